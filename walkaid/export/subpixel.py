@@ -22,25 +22,23 @@ class PhaseInterleave(nn.Module):
     """(B, 4C, H+1, W+1) phase-major conv output -> (B, C, 2H, 2W). Works on quantized tensors.
 
     Works in channels-last order (what quantized Conv2d produces and consumes), so neither this
-    nor the next convolution has to transpose the activations.
+    nor the next convolution has to transpose the activations: each phase is one strided copy
+    into its rows and columns of the output, quantized bytes moved as they are.
     """
 
     def forward(self, y: torch.Tensor) -> torch.Tensor:
-        if y.is_quantized:  # torch.cat on quantized tensors falls back to dequantize-cat-quantize: move the bytes instead
-            out = _interleave(y.int_repr())
-            return torch._make_per_tensor_quantized_tensor(out, y.q_scale(), y.q_zero_point()).permute(0, 3, 1, 2)
-        return _interleave(y).permute(0, 3, 1, 2)  # (B, C, 2H, 2W), channels-last in memory
-
-
-def _interleave(y: torch.Tensor) -> torch.Tensor:
-    """(B, 4C, H+1, W+1) -> (B, 2H, 2W, C), contiguous."""
-    b, c4, h1, w1 = y.shape
-    c, h, w = c4 // 4, h1 - 1, w1 - 1
-    t = y.permute(0, 2, 3, 1)  # (B, H+1, W+1, 4C); phase (a, b) in channels [(2a+b) C, (2a+b+1) C)
-    row0 = torch.cat([t[:, 0:h, 0:w, 0:c].unsqueeze(3), t[:, 0:h, 1:w1, c : 2 * c].unsqueeze(3)], 3)
-    row1 = torch.cat([t[:, 1:h1, 0:w, 2 * c : 3 * c].unsqueeze(3), t[:, 1:h1, 1:w1, 3 * c :].unsqueeze(3)], 3)
-    out = torch.cat([row0.unsqueeze(2), row1.unsqueeze(2)], 2)  # (B, H, 2, W, 2, C): rows 2m+a, columns 2n+b
-    return out.reshape(b, 2 * h, 2 * w, c)
+        b, c4, h1, w1 = y.shape
+        c, h, w = c4 // 4, h1 - 1, w1 - 1
+        t = y.permute(0, 2, 3, 1)  # (B, H+1, W+1, 4C); phase (a, b) in channels [(2a+b) C, (2a+b+1) C)
+        if y.is_quantized:
+            out = torch._empty_affine_quantized([b, h, 2, w, 2, c], scale=y.q_scale(), zero_point=y.q_zero_point(), dtype=y.dtype)
+        else:
+            out = torch.empty([b, h, 2, w, 2, c], dtype=y.dtype)
+        for row in (0, 1):
+            for col in (0, 1):
+                phase = 2 * row + col
+                out[:, :, row, :, col, :] = t[:, row : row + h, col : col + w, phase * c : (phase + 1) * c]
+        return out.reshape(b, 2 * h, 2 * w, c).permute(0, 3, 1, 2)  # (B, C, 2H, 2W), channels-last in memory
 
 
 def subpixel_conv(deconv: nn.ConvTranspose2d) -> nn.Conv2d:
