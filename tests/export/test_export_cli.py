@@ -71,8 +71,8 @@ def test_export_refuses_a_disagreeing_int8_copy_and_writes_nothing(run_dir, tmp_
 def test_export_refuses_a_broken_quantization(tiny_nets, tiny_frames, tmp_path):
     from walkaid.export.quantize import quantize_step_model
 
-    def broken(model, calibration, engine):
-        q = quantize_step_model(model, calibration, engine)
+    def broken(model, calibration, engine, bits):
+        q = quantize_step_model(model, calibration, engine, bits)
         conv = q.gen_up[-1].conv  # the generator's last layer, int8: zero its weights
         conv.set_weight_bias(torch.quantize_per_tensor(torch.zeros_like(conv.weight().dequantize()), 1.0, 0, torch.qint8), conv.bias())
         return q

@@ -7,14 +7,15 @@ from pathlib import Path
 import pytest
 import torch
 
-from walkaid.export.load import load_exported
+from walkaid.export.graph import build_step_model
+from walkaid.export.load import full_range_exact, load_exported
+from walkaid.export.quantize import quantize_step_model
 
 EXPECT = Path(__file__).resolve().parents[1] / "expect" / "export_tiny.json"
 TOLERANCE = {"fp32": 1e-5, "int8": 2e-3}  # int8 kernels may round differently on another CPU
 
 
-def _figures(path) -> dict:
-    module, _ = load_exported(path)
+def _figures(module) -> dict:
     g = torch.Generator().manual_seed(1234)
     frames = [torch.rand(1, 3, 32, 32, generator=g) * 2 - 1 for _ in range(3)]
     rows = {"p": [], "energies": [], "generated_mean": [], "h_sum": []}
@@ -33,14 +34,26 @@ def _flat(rows: dict) -> torch.Tensor:
     return torch.tensor([v for key in sorted(rows) for item in rows[key] for v in (item if isinstance(item, list) else [item])])
 
 
-@pytest.mark.parametrize("precision", ["fp32", "int8"])
-def test_golden_outputs(exported, precision):
-    got = _figures(exported[precision])
+def _module(kind: str, exported: dict, tiny_nets, tiny_frames):
+    """fp32 and int8-8bit: the exported files; int8-7bit: the 7-bit quantization (what CPUs without VNNI get)."""
+    if kind == "int8-7bit":
+        return torch.jit.script(quantize_step_model(build_step_model(tiny_nets), tiny_frames.calibration, bits=7))
+    if kind == "int8-8bit" and not full_range_exact("x86"):
+        pytest.skip("this CPU's x86 engine cannot run full-range int8 activations (no VNNI)")
+    module, meta = load_exported(exported["fp32" if kind == "fp32" else "int8"])
+    assert kind == "fp32" or meta["quantization"]["activation_bits"] == 8
+    return module
+
+
+@pytest.mark.parametrize("kind", ["fp32", "int8-8bit", "int8-7bit"])
+def test_golden_outputs(exported, tiny_nets, tiny_frames, kind):
+    got = _figures(_module(kind, exported, tiny_nets, tiny_frames))
     if os.environ.get("WALKAID_REFRESH_EXPECT") == "1":
         stored = json.loads(EXPECT.read_text()) if EXPECT.is_file() else {}
-        stored[precision] = got
+        stored[kind] = got
+        stored.pop("int8", None)  # the key before activation ranges were told apart
         EXPECT.parent.mkdir(parents=True, exist_ok=True)
         EXPECT.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
-        pytest.skip(f"refreshed {EXPECT.name} [{precision}]")
-    expected = json.loads(EXPECT.read_text())[precision]
-    torch.testing.assert_close(_flat(got), _flat(expected), atol=TOLERANCE[precision], rtol=0)
+        pytest.skip(f"refreshed {EXPECT.name} [{kind}]")
+    expected = json.loads(EXPECT.read_text())[kind]
+    torch.testing.assert_close(_flat(got), _flat(expected), atol=TOLERANCE[kind.split("-")[0]], rtol=0)

@@ -25,6 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     precision.add_argument("--fp32", dest="precision", action="store_const", const="fp32", help="float32, no quantization")
     p.add_argument("--calibration", metavar="DATA", help="dataset directory: train positives calibrate, val/test frames verify "
                    "(without it: frames from the model's own generator, with a warning)")  # fmt: skip
+    p.add_argument("--verify-frames", type=int, default=200, metavar="N",
+                   help="held-out frames (val, else test, in walk order) the export is verified on (default 200)")  # fmt: skip
     p.add_argument("--engine", default="x86", help="quantized engine (default x86; see torch.backends.quantized.supported_engines)")
     p.add_argument("--max-dp", type=float, default=None, metavar="P", help="largest allowed |dp| against the float model (default 0.02)")
     p.add_argument("--max-flips", type=float, default=None, metavar="FRACTION",
@@ -53,6 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _export(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
 
+    if args.verify_frames < 1:
+        raise UserError(f"--verify-frames must be at least 1, got {args.verify_frames}")
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
     if args.untrained:
         if args.source or args.calibration:
@@ -75,10 +79,10 @@ def _export(args: argparse.Namespace) -> int:
         from walkaid.export.script import export_checkpoint
 
         written = export_checkpoint(args.source, args.out, precision=args.precision, calibration=args.calibration,
-                                    engine=args.engine, **limits)  # fmt: skip
+                                    verify_frames=args.verify_frames, engine=args.engine, **limits)  # fmt: skip
     v = written["verification"]
     print(f"wrote {args.out}: {written['precision']} GONet+T {written['image_size']} px, max |dp| {v['max_abs_dp']:.4f}, "
-          f"decision flips {v['decision_flips']}/{v['frames']} ({v['source']})")  # fmt: skip
+          f"p99 {v['p99_abs_dp']:.4f}, decision flips {v['decision_flips']}/{v['frames']} ({v['source']})")  # fmt: skip
     return 0
 
 

@@ -123,21 +123,14 @@ class StepModel(nn.Module):
         self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """x (1, n, S, S) in [-1, 1] and the LSTM state -> p (1,), h, c, energies (1, 3), I' (1, n, S, S)."""
-        code = self.invgen_down(self.quant_image(x))  # (1, 8w, b, b)
-        z = self.to_latent(torch.flatten(code, 1))  # (1, latent)
-        grid = self.project(z).reshape(z.shape[0], 8 * self.width, self.base, self.base)  # (1, 8w, b, b)
-        generated = torch.tanh(self.dequant_generated(self.gen_up(grid)))  # (1, n, S, S)
-        pair = self.dequant_features(self.dis_down(self.quant_pair(torch.cat([x, generated], 0))))  # (2, 8w, b, b)
-        f_real, f_generated = pair[0:1], pair[1:2]
-        residual = (x - generated).abs()  # phi_R (1, n, S, S)
-
+        residual, dis_residual, dis_features, generated = self.features(x)
         chosen: list[torch.Tensor] = []
         if self.use_r:
             chosen.append(residual)
         if self.use_d:
-            chosen.append((f_real - f_generated).abs())
+            chosen.append(dis_residual)
         if self.use_f:
-            chosen.append(f_real)
+            chosen.append(dis_features)
         parts: list[torch.Tensor] = []
         for i, lin in enumerate(self.reduce):
             parts.append(lin(torch.flatten(chosen[i], 1)))
@@ -145,6 +138,18 @@ class StepModel(nn.Module):
         out, (h, c) = self.lstm(embedded, (h, c))  # (1, 1, hidden)
         p = torch.sigmoid(self.out(out[:, 0])).reshape(-1)  # (1,)
         return p, h, c, _energies(residual), generated
+
+    @torch.jit.export
+    def features(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """x (B, n, S, S) -> phi_R (B, n, S, S), phi_D, phi_F (B, 8w, b, b), I' (B, n, S, S), as ``nets.Features``."""
+        batch = x.shape[0]
+        code = self.invgen_down(self.quant_image(x))  # (B, 8w, b, b)
+        z = self.to_latent(torch.flatten(code, 1))  # (B, latent)
+        grid = self.project(z).reshape(batch, 8 * self.width, self.base, self.base)  # (B, 8w, b, b)
+        generated = torch.tanh(self.dequant_generated(self.gen_up(grid)))  # (B, n, S, S)
+        pair = self.dequant_features(self.dis_down(self.quant_pair(torch.cat([x, generated], 0))))  # (2B, 8w, b, b)
+        f_real, f_generated = pair[:batch], pair[batch:]
+        return (x - generated).abs(), (f_real - f_generated).abs(), f_real, generated
 
     def forward(
         self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor

@@ -82,6 +82,12 @@ def load_exported(
         if expected is not None and meta.get(key) != expected:
             raise UserError(f"{path}: model {key} is {meta.get(key)!r} but the config needs {expected!r}; export a matching model or fix the config")
     set_engine(meta.get("quantized_engine"), path)
+    quantization = meta.get("quantization") if isinstance(meta.get("quantization"), dict) else {}
+    if quantization.get("activation_bits") == 8 and not full_range_exact(meta["quantized_engine"]):
+        raise UserError(
+            f"{path}: int8 model with full-range activations, which this CPU's {meta['quantized_engine']} engine cannot compute "
+            "exactly (no VNNI); use the fp32 model (models/gonet-t.fp32.pt) or export int8 on this machine"
+        )
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=r".*deprecated.*")
@@ -106,3 +112,33 @@ def _smoke_test(module: torch.jit.ScriptModule, meta: dict[str, Any], path: Path
     shapes = (tuple(p.shape), tuple(h2.shape) == tuple(h.shape), tuple(energies.shape), tuple(generated.shape))
     if shapes != ((1,), True, (1, 3), (1, channels, size, size)) or not bool(torch.isfinite(p).all()):
         raise UserError(f"{path}: the model's step returns {shapes}, not the walkaid-model/1 interface")
+
+
+def full_range_exact(engine: str) -> bool:
+    """Does ``engine`` compute int8 convolutions over full-range (0..255) uint8 activations exactly here?
+
+    CPUs without VNNI multiply uint8 by int8 in pairs summed into int16 (vpmaddubsw), which
+    overflows for full-range activations; that is why engines default to a 7-bit range. This
+    probe runs the worst case (every activation 255, every weight 127) through a quantized
+    Conv2d shaped like the model's and compares it with the exact sum.
+    """
+    from torch.ao.nn.quantized import Conv2d as QuantizedConv2d
+
+    if engine not in torch.backends.quantized.supported_engines or engine == "none":
+        return False
+    previous = torch.backends.quantized.engine
+    try:
+        torch.backends.quantized.engine = engine
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=r".*deprecated.*")
+            c_in, c_out = 32, 64
+            x = torch.quantize_per_tensor(torch.full((1, c_in, 8, 8), 255.0), 1.0, 0, torch.quint8)
+            w = torch.quantize_per_tensor(torch.full((c_out, c_in, 4, 4), 127.0), 1.0, 0, torch.qint8)
+            conv = QuantizedConv2d(c_in, c_out, 4, 2, 1)
+            conv.set_weight_bias(w, None)
+            exact = 255.0 * 127.0 * c_in * 16  # a centre output sees the whole kernel
+            conv.scale, conv.zero_point = exact / 200.0, 0
+            centre = conv(x).dequantize()[0, :, 1:3, 1:3]
+            return bool(torch.allclose(centre, torch.full_like(centre, exact), rtol=0.01))
+    finally:
+        torch.backends.quantized.engine = previous

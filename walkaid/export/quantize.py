@@ -1,12 +1,23 @@
 """int8 post-training static quantization of a StepModel (torchvision's recipe, beside the float model).
 
-Fuse, prepare, calibrate, convert, after checking the engine is supported:
+Fuse, prepare, calibrate, convert, correct biases, after checking the engine is supported:
 
 - the convolution stacks (InvGen, Gen, Dis) and the latent Linears (InvGen's ``to_latent``,
   Gen's ``project``) are quantized statically: int8 weights per output channel, activations
   calibrated on train frames, half of them positives (``frames`` says why);
 - the Gen's ConvTranspose2d layers are already sub-pixel Conv2d here (``graph``), so every
   layer runs on the fast and correct x86 Conv2d kernels;
+- activations use the full 8-bit range where the engine computes it exactly (CPUs with VNNI;
+  ``walkaid.export.load.full_range_exact`` probes it), else the engine default 7-bit range,
+  which cannot overflow the int16 sums of older CPUs. On the trained 64 px model the 8-bit
+  range halves the feature error (phi_D rms 0.109 -> 0.054);
+- empirical bias correction (Nagel et al., "Data-Free Quantization", 2019): rounding biases
+  every layer's output the same way on every frame, and the head reads those biases as
+  evidence. After conversion each int8 layer's mean output error per channel, measured on the
+  calibration frames against the float model, is subtracted from its bias, layer by layer in
+  graph order (twice, since correcting one layer changes what the next one sees), and then
+  the float reduce Linears of the head, whose inputs are the int8 features (on the trained
+  64 px model: max |dp| on 2700 val frames 0.44 -> 0.14 with the 8-bit range);
 - the head (reduce Linears, LSTM, last Linear) stays fp32: phi_R, phi_D, phi_F feed p directly,
   and measured at 128 px, w = 64, one thread, the fp32 reduce Linears (0.06-0.16 ms each) were
   faster than dynamic int8 ones (0.14-0.25 ms), which must quantize their inputs per frame.
@@ -21,10 +32,11 @@ from collections.abc import Iterable
 
 import torch
 from torch import nn
-from torch.ao.quantization import convert, fuse_modules, get_default_qconfig, prepare
+from torch.ao.quantization import HistogramObserver, QConfig, convert, fuse_modules, get_default_qconfig, prepare
 
 from walkaid.errors import UserError
 from walkaid.export.graph import StepModel
+from walkaid.export.load import full_range_exact
 
 log = logging.getLogger(__name__)
 
@@ -56,33 +68,112 @@ def _fuse(model: StepModel) -> None:
     fuse_modules(model.project, [["0", "1"]], inplace=True)
 
 
+def activation_bits(engine: str) -> int:
+    """8 where ``engine`` computes full-range uint8 activations exactly on this CPU, else 7."""
+    return 8 if full_range_exact(engine) else 7
+
+
+def _qconfig(engine: str, bits: int) -> QConfig:
+    default = get_default_qconfig(engine)
+    if bits == 7:
+        return default
+    return QConfig(activation=HistogramObserver.with_args(reduce_range=False), weight=default.weight)
+
+
 def quantize_step_model(
     float_model: StepModel,
     calibration: Iterable[torch.Tensor],
     engine: str = DEFAULT_ENGINE,
+    bits: int = 7,
+    bias_correction_passes: int = 2,
 ) -> StepModel:
     """An int8 copy of ``float_model`` calibrated on ``calibration`` frames (each (1, n, S, S) in [-1, 1]).
 
     Frames are fed in order through ``step`` with the LSTM state carried, as at run time.
+    ``bits`` is the activation range: 8 only where ``activation_bits(engine)`` says it is exact.
     ``float_model`` is left untouched.
     """
+    if bits not in (7, 8):
+        raise ValueError(f"activation bits must be 7 or 8, got {bits}")
     check_engine(engine)
     quiet_quantization_warnings()
     torch.backends.quantized.engine = engine
-    model = copy.deepcopy(float_model).eval()
-    _fuse(model)
-    qconfig = get_default_qconfig(engine)
+    frames = list(calibration)
+    if not frames:
+        raise UserError("no calibration frames: int8 quantization needs at least one")
+    fused = copy.deepcopy(float_model).eval()
+    _fuse(fused)
+    model = copy.deepcopy(fused)
+    qconfig = _qconfig(engine, bits)
     for name in STATIC_PARTS:
         getattr(model, name).qconfig = qconfig
     prepare(model, inplace=True)
-    seen = 0
     with torch.no_grad():
         h, c = model.initial_state()
-        for frame in calibration:
+        for frame in frames:
             _, h, c, _, _ = model.step(frame, h, c)
-            seen += 1
-    if seen == 0:
-        raise UserError("no calibration frames: int8 quantization needs at least one")
-    log.info("calibrated int8 activations on %d frames (engine %s)", seen, engine)
     convert(model, inplace=True)
-    return model.eval()
+    model.eval()
+    for _ in range(bias_correction_passes):
+        correct_biases(float_model, model, torch.cat(frames))
+    log.info("calibrated int8 activations (%d bits) on %d frames (engine %s), %d bias-correction passes",
+             bits, len(frames), engine, bias_correction_passes)  # fmt: skip
+    return model
+
+
+def _channel_means(model: StepModel, name: str, frames: torch.Tensor, batch: int = 32) -> torch.Tensor:
+    """Mean output per channel of module ``name`` over ``frames``, the model run on its own path."""
+    total, count = torch.zeros(()), 0
+
+    def record(_module, _inputs, out: torch.Tensor) -> None:
+        nonlocal total, count
+        out = out.dequantize() if out.is_quantized else out
+        total = total + out.mean(dim=[d for d in range(out.dim()) if d != 1]) * out.shape[0]  # (C,)
+        count += out.shape[0]
+
+    handle = dict(model.named_modules())[name].register_forward_hook(record)
+    try:
+        with torch.no_grad():
+            for chunk in frames.split(batch):
+                model.features(chunk)
+    finally:
+        handle.remove()
+    return total / count
+
+
+def correct_biases(float_model: StepModel, quantized: StepModel, frames: torch.Tensor) -> None:
+    """One pass of empirical bias correction of ``quantized``, layer by layer in graph order.
+
+    See the module docstring; ``frames`` (N, n, S, S) are the calibration frames. The float
+    model is compared fused as ``quantized`` was, so module names and outputs match.
+    """
+    fused_float = copy.deepcopy(float_model).eval()
+    _fuse(fused_float)
+    float_modules = dict(fused_float.named_modules())
+    for name, module in quantized.named_modules():
+        if not hasattr(module, "set_weight_bias") or name not in float_modules:
+            continue
+        error = _channel_means(quantized, name, frames) - _channel_means(fused_float, name, frames)
+        bias = module.bias()
+        module.set_weight_bias(module.weight(), (torch.zeros_like(error) if bias is None else bias) - error)
+    _correct_head_inputs(fused_float, quantized, frames)
+
+
+def _head_inputs(model: StepModel, frames: torch.Tensor, batch: int = 32) -> list[torch.Tensor]:
+    """Outputs of the head's reduce Linears for ``frames``: one (N, reduced) tensor per feature."""
+    keys = [k for k, used in (("R", model.use_r), ("D", model.use_d), ("F", model.use_f)) if used]
+    rows: list[list[torch.Tensor]] = [[] for _ in keys]
+    with torch.no_grad():
+        for chunk in frames.split(batch):
+            residual, dis_residual, dis_features, _ = model.features(chunk)
+            chosen = {"R": residual, "D": dis_residual, "F": dis_features}
+            for i, (key, linear) in enumerate(zip(keys, model.reduce)):
+                rows[i].append(linear(torch.flatten(chosen[key], 1)))
+    return [torch.cat(r) for r in rows]
+
+
+def _correct_head_inputs(fused_float: StepModel, quantized: StepModel, frames: torch.Tensor) -> None:
+    """The head's reduce Linears (float) see int8 features: subtract their mean output error too."""
+    for linear, got, expected in zip(quantized.reduce, _head_inputs(quantized, frames), _head_inputs(fused_float, frames)):
+        with torch.no_grad():
+            linear.bias -= (got - expected).mean(0)

@@ -25,7 +25,7 @@ from walkaid.errors import UserError
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
 from walkaid.export.graph import StepModel, build_step_model
 from walkaid.export.load import FORMAT, META_NAME, load_exported
-from walkaid.export.quantize import DEFAULT_ENGINE, quantize_step_model, quiet_quantization_warnings
+from walkaid.export.quantize import DEFAULT_ENGINE, activation_bits, quantize_step_model, quiet_quantization_warnings
 from walkaid.export.verify import MAX_ABS_DP, MAX_FLIP_FRACTION, candidate_outputs, compare, reference_outputs, require
 
 log = logging.getLogger(__name__)
@@ -78,8 +78,10 @@ def export_model(
     nets = {k: v.eval() for k, v in nets.items()}
     cfg = nets["temporal"].cfg
     model = build_step_model(nets)
+    bits = None
     if precision == "int8":
-        model = quantizer(model, (x for seq in [frames.calibration] for x in seq), engine)
+        bits = activation_bits(engine)
+        model = quantizer(model, frames.calibration, engine, bits)
     scripted = torch.jit.script(model)
 
     metadata: dict[str, Any] = {
@@ -96,7 +98,7 @@ def export_model(
         "thresholds": None,
         "precision": precision,
         "quantized_engine": engine if precision == "int8" else None,
-        "quantization": _SCHEME if precision == "int8" else None,
+        "quantization": _scheme(bits) if precision == "int8" else None,
         "calibration": {"frames": len(frames.calibration), "source": frames.source} if precision == "int8" else None,
         "data_fingerprint": frames.fingerprint,
         "weights_sha256": weights_sha256(nets),
@@ -136,14 +138,18 @@ def export_model(
     return metadata
 
 
-_SCHEME = {
-    "method": "eager-mode post-training static quantization (torch.ao.quantization), engine-default qconfig",
-    "int8": "InvGen, Gen and Dis convolution stacks (BatchNorm folded; Gen's ConvTranspose2d as sub-pixel Conv2d) "
-    "and the latent Linears (to_latent, project)",
-    "fp32": "temporal head: reduce Linears, LSTM, output Linear; tanh of I'",
-    "weights": "int8 per output channel",
-    "activations": "uint8 per tensor (the engine default 7-bit range, safe on CPUs without VNNI), calibrated on train frames, half positives",
-}
+def _scheme(bits: int) -> dict[str, Any]:
+    activations = ("uint8 per tensor, full 8-bit range: needs a CPU whose engine computes it exactly (VNNI), checked when loading"
+                   if bits == 8 else "uint8 per tensor, the engine-default 7-bit range (safe on CPUs without VNNI)")  # fmt: skip
+    return {
+        "method": "eager-mode post-training static quantization (torch.ao.quantization), histogram-calibrated, bias-corrected",
+        "int8": "InvGen, Gen and Dis convolution stacks (BatchNorm folded; Gen's ConvTranspose2d as sub-pixel Conv2d) "
+        "and the latent Linears (to_latent, project)",
+        "fp32": "temporal head: reduce Linears, LSTM, output Linear; tanh of I'",
+        "weights": "int8 per output channel",
+        "activations": activations + "; calibrated on train frames, half positives",
+        "activation_bits": bits,
+    }
 
 
 def resolve_checkpoint(source: str | Path) -> Path:
@@ -190,6 +196,7 @@ def export_checkpoint(
     *,
     precision: str = "int8",
     calibration: str | Path | None = None,
+    verify_frames: int = 200,
     **kwargs: Any,
 ) -> dict[str, Any]:
     """``walkaid export``: a run directory or GONet+T checkpoint -> verified model file."""
@@ -203,7 +210,7 @@ def export_checkpoint(
         raise UserError(f"{path}: not a GONet+T checkpoint (no {', '.join(sorted(missing))}; it has {', '.join(sorted(nets))})")
     cfg = nets["temporal"].cfg
     if calibration is not None:
-        frames = dataset_frames(calibration, cfg.image_size, cfg.channels)
+        frames = dataset_frames(calibration, cfg.image_size, cfg.channels, verification=verify_frames)
     else:
         frames = generated_frames(nets["gen"])
     meta = checkpoint_metadata(payload, frames)

@@ -23,6 +23,7 @@ class Verification:
     frames: int
     max_abs_dp: float
     mean_abs_dp: float
+    p99_abs_dp: float
     decision_flips: int
     flip_fraction: float
     max_abs_denergy: float
@@ -79,6 +80,7 @@ def compare(
         frames=int(p.numel()),
         max_abs_dp=float(dp.max()),
         mean_abs_dp=float(dp.mean()),
+        p99_abs_dp=float(torch.quantile(dp, 0.99)),
         decision_flips=flips,
         flip_fraction=flips / p.numel(),
         max_abs_denergy=float((e - e_ref).abs().max()),
@@ -92,6 +94,6 @@ def require(result: Verification, what: str) -> None:
     if not result.passed:
         raise UserError(
             f"{what} disagrees with the float model on {result.frames} held-out frames: max |dp| {result.max_abs_dp:.4f} "
-            f"(allowed {result.max_abs_dp_allowed}), decision at 0.5 differs on {result.decision_flips} frames "
+            f"(allowed {result.max_abs_dp_allowed}; p99 {result.p99_abs_dp:.4f}), decision at 0.5 differs on {result.decision_flips} frames "
             f"({100 * result.flip_fraction:.1f}%, allowed {100 * result.max_flip_fraction_allowed:.1f}%); nothing written"
         )
