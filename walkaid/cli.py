@@ -25,7 +25,7 @@ COMMAND_MODULES = [
     "walkaid.data.sim_commands",  # simulate
     "walkaid.data.commands",  # annotate, dataset
     "walkaid.train.commands",  # train
-    "walkaid.export.commands",  # export, bench
+    "walkaid.export.commands",  # export, export-study, bench
     "walkaid.evaluate.commands",  # evaluate
     "walkaid.commands",  # config, model
 ]

@@ -87,3 +87,19 @@ def test_export_errors_are_one_line(tmp_path, capsys):
     assert "run directory without gonet-t.ckpt" in capsys.readouterr().err
     assert main(["export", str(tmp_path / "missing.ckpt"), "--out", str(tmp_path / "m.pt")]) == 2
     assert "no such run directory or checkpoint file" in capsys.readouterr().err
+
+
+def test_export_study_scores_each_recipe_and_the_noise_sensitivity(run_dir, dataset, capsys):
+    assert main(["export-study", str(run_dir), "--calibration", str(dataset), "--noise", "1", "8", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    recipes = {(r["activation_bits"], r["bias_correction_passes"]): r for r in report["recipes"]}
+    assert {(7, 0), (7, 2)} <= set(recipes) and all(r["frames"] == 12 for r in recipes.values())
+    assert all(0 < r["max_abs_dp"] < 0.5 for r in recipes.values())  # int8 differs from float, but not wildly
+    one, eight = report["noise"]
+    assert one["noise_grey_levels"] == 1 and eight["noise_grey_levels"] == 8
+    assert 0 < one["mean_abs_dp"] < eight["mean_abs_dp"]  # more noise moves p more
+
+
+def test_export_study_refuses_bad_noise_levels(run_dir, dataset, capsys):
+    assert main(["export-study", str(run_dir), "--calibration", str(dataset), "--noise", "0"]) == 2
+    assert "--noise levels must be in (0, 64] grey levels, got 0" in capsys.readouterr().err

@@ -39,6 +39,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     untrained.add_argument("--seed", type=int, default=0, help="random seed (with --untrained)")
     p.set_defaults(func=_export, precision="int8")
 
+    st = subparsers.add_parser(
+        "export-study",
+        help="how well int8 can agree with a trained model: each int8 recipe, and the float model under pixel noise",
+        description="Score the int8 recipes (7- or 8-bit activations, with and without bias correction) against the "
+        "float model on the held-out frames export verifies on, and the float model's own sensitivity to "
+        "Gaussian pixel noise. Writes nothing.",
+    )
+    st.add_argument("source", metavar="RUN_OR_CHECKPOINT", help="run directory or GONet+T checkpoint")
+    st.add_argument("--calibration", required=True, metavar="DATA", help="dataset directory (as for export)")
+    st.add_argument("--verify-frames", type=int, default=200, metavar="N", help="held-out frames scored (default 200)")
+    st.add_argument("--noise", type=float, nargs="*", default=[1.0, 2.0], metavar="GREY",
+                    help="noise levels, sigma in grey levels of 255 (default 1 2)")  # fmt: skip
+    st.add_argument("--engine", default="x86", help="quantized engine (default x86)")
+    st.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    st.set_defaults(func=_study)
+
     b = subparsers.add_parser(
         "bench",
         help="time an exported model: ms per frame, Hz, peak memory, against the fp32 reference",
@@ -83,6 +99,31 @@ def _export(args: argparse.Namespace) -> int:
     v = written["verification"]
     print(f"wrote {args.out}: {written['precision']} GONet+T {written['image_size']} px, max |dp| {v['max_abs_dp']:.4f}, "
           f"p99 {v['p99_abs_dp']:.4f}, decision flips {v['decision_flips']}/{v['frames']} ({v['source']})")  # fmt: skip
+    return 0
+
+
+def _study(args: argparse.Namespace) -> int:
+    from walkaid.checkpoint import load_nets
+    from walkaid.errors import UserError
+    from walkaid.export.frames import dataset_frames
+    from walkaid.export.quantize import check_engine
+    from walkaid.export.script import resolve_checkpoint
+    from walkaid.export.study import format_markdown, noise_rows, recipe_rows
+
+    if args.verify_frames < 1:
+        raise UserError(f"--verify-frames must be at least 1, got {args.verify_frames}")
+    if any(not (0 < g <= 64) for g in args.noise):
+        raise UserError(f"--noise levels must be in (0, 64] grey levels, got {' '.join(f'{g:g}' for g in args.noise)}")
+    check_engine(args.engine)
+    path = resolve_checkpoint(args.source)
+    nets = {k: v.eval() for k, v in load_nets(path).items()}
+    if not {"gen", "invgen", "dis", "temporal"} <= set(nets):
+        raise UserError(f"{path}: not a GONet+T checkpoint (it has {', '.join(sorted(nets))})")
+    cfg = nets["temporal"].cfg
+    frames = dataset_frames(args.calibration, cfg.image_size, cfg.channels, verification=args.verify_frames)
+    recipe, noise = recipe_rows(nets, frames, args.engine), noise_rows(nets, frames, args.noise)
+    print(json.dumps({"frames": frames.source, "recipes": recipe, "noise": noise}, indent=1) if args.json
+          else format_markdown(recipe, noise, frames.source))  # fmt: skip
     return 0
 
 

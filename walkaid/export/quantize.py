@@ -101,9 +101,8 @@ def quantize_step_model(
     frames = list(calibration)
     if not frames:
         raise UserError("no calibration frames: int8 quantization needs at least one")
-    fused = copy.deepcopy(float_model).eval()
-    _fuse(fused)
-    model = copy.deepcopy(fused)
+    model = copy.deepcopy(float_model).eval()
+    _fuse(model)
     qconfig = _qconfig(engine, bits)
     for name in STATIC_PARTS:
         getattr(model, name).qconfig = qconfig
@@ -121,24 +120,29 @@ def quantize_step_model(
     return model
 
 
-def _channel_means(model: StepModel, name: str, frames: torch.Tensor, batch: int = 32) -> torch.Tensor:
-    """Mean output per channel of module ``name`` over ``frames``, the model run on its own path."""
-    total, count = torch.zeros(()), 0
+def _channel_means(model: StepModel, names: list[str], frames: torch.Tensor, batch: int = 32) -> dict[str, torch.Tensor]:
+    """Mean output per channel (C,) of each named module over ``frames``, the model run on its own path."""
+    totals: dict[str, torch.Tensor] = {name: torch.zeros(()) for name in names}
+    counts = dict.fromkeys(names, 0)  # output rows seen: the Dis runs on (I, I') as a batch of two per frame
+    modules = dict(model.named_modules())
 
-    def record(_module, _inputs, out: torch.Tensor) -> None:
-        nonlocal total, count
-        out = out.dequantize() if out.is_quantized else out
-        total = total + out.mean(dim=[d for d in range(out.dim()) if d != 1]) * out.shape[0]  # (C,)
-        count += out.shape[0]
+    def recorder(name: str):
+        def record(_module, _inputs, out: torch.Tensor) -> None:
+            out = out.dequantize() if out.is_quantized else out
+            totals[name] = totals[name] + out.mean(dim=[d for d in range(out.dim()) if d != 1]) * out.shape[0]
+            counts[name] += out.shape[0]
 
-    handle = dict(model.named_modules())[name].register_forward_hook(record)
+        return record
+
+    handles = [modules[name].register_forward_hook(recorder(name)) for name in names]
     try:
         with torch.no_grad():
             for chunk in frames.split(batch):
                 model.features(chunk)
     finally:
-        handle.remove()
-    return total / count
+        for handle in handles:
+            handle.remove()
+    return {name: totals[name] / counts[name] for name in names}
 
 
 def correct_biases(float_model: StepModel, quantized: StepModel, frames: torch.Tensor) -> None:
@@ -150,10 +154,10 @@ def correct_biases(float_model: StepModel, quantized: StepModel, frames: torch.T
     fused_float = copy.deepcopy(float_model).eval()
     _fuse(fused_float)
     float_modules = dict(fused_float.named_modules())
-    for name, module in quantized.named_modules():
-        if not hasattr(module, "set_weight_bias") or name not in float_modules:
-            continue
-        error = _channel_means(quantized, name, frames) - _channel_means(fused_float, name, frames)
+    layers = [(name, m) for name, m in quantized.named_modules() if hasattr(m, "set_weight_bias") and name in float_modules]
+    expected = _channel_means(fused_float, [name for name, _ in layers], frames)
+    for name, module in layers:  # in graph order: each correction changes what the next layer sees
+        error = _channel_means(quantized, [name], frames)[name] - expected[name]
         bias = module.bias()
         module.set_weight_bias(module.weight(), (torch.zeros_like(error) if bias is None else bias) - error)
     _correct_head_inputs(fused_float, quantized, frames)
