@@ -78,7 +78,8 @@ class ModelConfig(_Section):
     path: str = Field(
         "models/gonet-t.fp32.pt",
         description="exported TorchScript model file (walkaid export); a relative path not found in the "
-        "working folder is looked up in the walkaid checkout's models/",
+        "working folder is looked up in the walkaid checkout's models/. models/gonet-t.int8.pt is 4x faster "
+        "but agrees with the float model less closely than verified exports should (models/README.md)",
     )
     threads: int = Field(1, ge=1, le=64, description="CPU threads for inference")
 
