@@ -24,6 +24,9 @@ from torch import nn
 from walkaid.nets import GONetT, GONetTConfig, build_gonet_t, init_dcgan_weights, residual_energies
 
 MIB = 1024.0  # ru_maxrss is in KiB on Linux
+# The deployment targets (issue "Deployment model"), defined for GONet+T int8 at 128 px, w = 64, one thread.
+TARGETS = {"median_ms": 5.0, "peak_rss_mib": 300.0, "max_abs_dp": 0.02}
+TARGET_SIZE = {"image_size": 128, "width": 64}
 
 
 def _peak_rss_mib() -> float:
@@ -128,7 +131,23 @@ def bench(model: str, threads: int = 1, frames: int = 500, reference_frames: int
         result["fp32_reference"] = _run_worker("reference", model, threads, reference_frames, min(warmup, 5))
         result["speedup"] = round(result["fp32_reference"]["median_ms"] / result["exported"]["median_ms"], 2)
     result["import_torch_rss_mib"] = _run_worker("baseline", model, threads, 0, 0)["peak_rss_mib"]
+    result["verification"] = meta.get("verification")
+    result["targets"] = targets(result)
     return result
+
+
+def targets(result: dict[str, Any]) -> dict[str, Any]:
+    """Each deployment target beside what was measured (agreement comes from the file's export verification)."""
+    verification = result.get("verification") or {}
+    measured = {"median_ms": result["exported"]["median_ms"], "peak_rss_mib": result["exported"]["peak_rss_mib"],
+                "max_abs_dp": verification.get("max_abs_dp")}  # fmt: skip
+    out: dict[str, Any] = {
+        key: {"measured": value, "limit": limit, "met": None if value is None else value <= limit}
+        for key, value, limit in ((k, measured[k], v) for k, v in TARGETS.items())
+    }
+    out["defined_for"] = "GONet+T int8, 128 px, w = 64, 1 thread"
+    out["same_size"] = result["image_size"] == TARGET_SIZE["image_size"] and result["width"] == TARGET_SIZE["width"]
+    return out
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -142,6 +161,13 @@ def format_table(result: dict[str, Any]) -> str:
     if "speedup" in result:
         lines.append(f"speed-up over fp32: {result['speedup']:.2f}x")
     lines.append(f"(imports alone, no model: {result['import_torch_rss_mib']:.1f} MiB peak RSS; each row measured in its own process)")
+    t = result.get("targets")
+    if t:
+        lines.append(f"targets ({t['defined_for']}{'' if t['same_size'] else '; this file is another size'}):")
+        for key, unit in (("median_ms", "ms median"), ("peak_rss_mib", "MiB peak RSS"), ("max_abs_dp", "max |dp| at export")):
+            row = t[key]
+            verdict = "not recorded" if row["met"] is None else ("met" if row["met"] else "MISSED")
+            lines.append(f"  {unit:20} {row['measured'] if row['measured'] is not None else '-':>10} <= {row['limit']:<6} {verdict}")
     return "\n".join(lines)
 
 

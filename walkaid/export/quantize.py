@@ -17,7 +17,8 @@ Fuse, prepare, calibrate, convert, correct biases, after checking the engine is 
   calibration frames against the float model, is subtracted from its bias, layer by layer in
   graph order (twice, since correcting one layer changes what the next one sees), and then
   the float reduce Linears of the head, whose inputs are the int8 features (on the trained
-  64 px model: max |dp| on 2700 val frames 0.44 -> 0.14 with the 8-bit range);
+  64 px model: max |dp| on 2700 val frames 0.438 -> 0.132 with the 8-bit range; with the 7-bit
+  range the correction does not help, its error is mostly not bias: `walkaid export-study`);
 - the head (reduce Linears, LSTM, last Linear) stays fp32: phi_R, phi_D, phi_F feed p directly,
   and measured at 128 px, w = 64, one thread, the fp32 reduce Linears (0.06-0.16 ms each) were
   faster than dynamic int8 ones (0.14-0.25 ms), which must quantize their inputs per frame.
