@@ -22,7 +22,7 @@ def _feature_errors(float_model, quantized, frames: torch.Tensor) -> tuple[float
 
 def _head_input_bias(float_model, quantized, frames: torch.Tensor) -> float:
     """Mean |mean error| of what the head's reduce Linears output, over ``frames``."""
-    error = torch.cat(_head_inputs(quantized, frames), 1) - torch.cat(_head_inputs(float_model, frames), 1)
+    error = _head_inputs(quantized, frames) - _head_inputs(float_model, frames)
     return float(error.mean(0).abs().mean())
 
 

@@ -124,6 +124,14 @@ class StepModel(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """x (1, n, S, S) in [-1, 1] and the LSTM state -> p (1,), h, c, energies (1, 3), I' (1, n, S, S)."""
         residual, dis_residual, dis_features, generated = self.features(x)
+        embedded = self.embed(residual, dis_residual, dis_features).unsqueeze(1)  # (1, 1, 10k)
+        out, (h, c) = self.lstm(embedded, (h, c))  # (1, 1, hidden)
+        p = torch.sigmoid(self.out(out[:, 0])).reshape(-1)  # (1,)
+        return p, h, c, _energies(residual), generated
+
+    @torch.jit.export
+    def embed(self, residual: torch.Tensor, dis_residual: torch.Tensor, dis_features: torch.Tensor) -> torch.Tensor:
+        """The selected features through the head's reduce Linears: (B, 10k), k features in R, D, F order."""
         chosen: list[torch.Tensor] = []
         if self.use_r:
             chosen.append(residual)
@@ -134,10 +142,7 @@ class StepModel(nn.Module):
         parts: list[torch.Tensor] = []
         for i, lin in enumerate(self.reduce):
             parts.append(lin(torch.flatten(chosen[i], 1)))
-        embedded = torch.cat(parts, 1).unsqueeze(1)  # (1, 1, 10k)
-        out, (h, c) = self.lstm(embedded, (h, c))  # (1, 1, hidden)
-        p = torch.sigmoid(self.out(out[:, 0])).reshape(-1)  # (1,)
-        return p, h, c, _energies(residual), generated
+        return torch.cat(parts, 1)
 
     @torch.jit.export
     def features(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -164,21 +164,15 @@ def correct_biases(float_model: StepModel, quantized: StepModel, frames: torch.T
     _correct_head_inputs(fused_float, quantized, frames)
 
 
-def _head_inputs(model: StepModel, frames: torch.Tensor, batch: int = 32) -> list[torch.Tensor]:
-    """Outputs of the head's reduce Linears for ``frames``: one (N, reduced) tensor per feature."""
-    keys = [k for k, used in (("R", model.use_r), ("D", model.use_d), ("F", model.use_f)) if used]
-    rows: list[list[torch.Tensor]] = [[] for _ in keys]
+def _head_inputs(model: StepModel, frames: torch.Tensor, batch: int = 32) -> torch.Tensor:
+    """What the head's reduce Linears output for ``frames``: (N, 10k)."""
     with torch.no_grad():
-        for chunk in frames.split(batch):
-            residual, dis_residual, dis_features, _ = model.features(chunk)
-            chosen = {"R": residual, "D": dis_residual, "F": dis_features}
-            for i, (key, linear) in enumerate(zip(keys, model.reduce)):
-                rows[i].append(linear(torch.flatten(chosen[key], 1)))
-    return [torch.cat(r) for r in rows]
+        return torch.cat([model.embed(*model.features(chunk)[:3]) for chunk in frames.split(batch)])
 
 
 def _correct_head_inputs(fused_float: StepModel, quantized: StepModel, frames: torch.Tensor) -> None:
     """The head's reduce Linears (float) see int8 features: subtract their mean output error too."""
-    for linear, got, expected in zip(quantized.reduce, _head_inputs(quantized, frames), _head_inputs(fused_float, frames)):
-        with torch.no_grad():
-            linear.bias -= (got - expected).mean(0)
+    error = (_head_inputs(quantized, frames) - _head_inputs(fused_float, frames)).mean(0)  # (10k,)
+    with torch.no_grad():
+        for linear, part in zip(quantized.reduce, error.split([lin.out_features for lin in quantized.reduce])):
+            linear.bias -= part
