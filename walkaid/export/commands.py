@@ -9,6 +9,17 @@ import logging
 log = logging.getLogger(__name__)
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (argparse turns the ValueError into one usage line, exit 2)."""
+    value = int(text)
+    if value < 1:
+        raise ValueError(text)
+    return value
+
+
+_positive_int.__name__ = "positive integer"  # what argparse names in "invalid positive integer value: '0'"
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "export",
@@ -25,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     precision.add_argument("--fp32", dest="precision", action="store_const", const="fp32", help="float32, no quantization")
     p.add_argument("--calibration", metavar="DATA", help="dataset directory: train positives calibrate, val/test frames verify "
                    "(without it: frames from the model's own generator, with a warning)")  # fmt: skip
-    p.add_argument("--verify-frames", type=int, default=200, metavar="N",
+    p.add_argument("--verify-frames", type=_positive_int, default=200, metavar="N",
                    help="held-out frames (val, else test, in walk order) the export is verified on (default 200)")  # fmt: skip
     p.add_argument("--engine", default="x86", help="quantized engine (default x86; see torch.backends.quantized.supported_engines)")
     p.add_argument("--max-dp", type=float, default=None, metavar="P", help="largest allowed |dp| against the float model (default 0.02)")
@@ -48,7 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     st.add_argument("source", metavar="RUN_OR_CHECKPOINT", help="run directory or GONet+T checkpoint")
     st.add_argument("--calibration", required=True, metavar="DATA", help="dataset directory (as for export)")
-    st.add_argument("--verify-frames", type=int, default=200, metavar="N", help="held-out frames scored (default 200)")
+    st.add_argument("--verify-frames", type=_positive_int, default=200, metavar="N", help="held-out frames scored (default 200)")
     st.add_argument("--noise", type=float, nargs="*", default=[1.0, 2.0], metavar="GREY",
                     help="noise levels, sigma in grey levels of 255 (default 1 2)")  # fmt: skip
     st.add_argument("--engine", default="x86", help="quantized engine (default x86)")
@@ -71,8 +82,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _export(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
 
-    if args.verify_frames < 1:
-        raise UserError(f"--verify-frames must be at least 1, got {args.verify_frames}")
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
     if args.untrained:
         if args.source or args.calibration:
@@ -103,25 +112,21 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from walkaid.checkpoint import load_nets
     from walkaid.errors import UserError
     from walkaid.export.frames import dataset_frames
     from walkaid.export.quantize import check_engine
-    from walkaid.export.script import resolve_checkpoint
+    from walkaid.export.script import load_gonet_t
     from walkaid.export.study import format_markdown, noise_rows, recipe_rows
+    from walkaid.export.verify import reference_outputs
 
-    if args.verify_frames < 1:
-        raise UserError(f"--verify-frames must be at least 1, got {args.verify_frames}")
     if any(not (0 < g <= 64) for g in args.noise):
         raise UserError(f"--noise levels must be in (0, 64] grey levels, got {' '.join(f'{g:g}' for g in args.noise)}")
     check_engine(args.engine)
-    path = resolve_checkpoint(args.source)
-    nets = {k: v.eval() for k, v in load_nets(path).items()}
-    if not {"gen", "invgen", "dis", "temporal"} <= set(nets):
-        raise UserError(f"{path}: not a GONet+T checkpoint (it has {', '.join(sorted(nets))})")
+    _, nets = load_gonet_t(args.source)
     cfg = nets["temporal"].cfg
     frames = dataset_frames(args.calibration, cfg.image_size, cfg.channels, verification=args.verify_frames)
-    recipe, noise = recipe_rows(nets, frames, args.engine), noise_rows(nets, frames, args.noise)
+    reference = reference_outputs(nets, frames.verification)  # the float model on the clean frames, once
+    recipe, noise = recipe_rows(nets, frames, reference, args.engine), noise_rows(nets, frames, reference, args.noise)
     print(json.dumps({"frames": frames.source, "recipes": recipe, "noise": noise}, indent=1) if args.json
           else format_markdown(recipe, noise, frames.source))  # fmt: skip
     return 0

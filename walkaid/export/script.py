@@ -165,6 +165,19 @@ def resolve_checkpoint(source: str | Path) -> Path:
     return source
 
 
+def load_gonet_t(source: str | Path) -> tuple[dict[str, Any], dict[str, nn.Module]]:
+    """A run directory or GONet+T checkpoint -> (its payload, its nets in eval mode); UserError otherwise."""
+    from walkaid.checkpoint import load_checkpoint, load_nets
+
+    path = resolve_checkpoint(source)
+    payload = load_checkpoint(path)
+    nets = {name: net.eval() for name, net in load_nets(path).items()}
+    missing = {"gen", "invgen", "dis", "temporal"} - set(nets)
+    if missing:
+        raise UserError(f"{path}: not a GONet+T checkpoint (no {', '.join(sorted(missing))}; it has {', '.join(sorted(nets))})")
+    return payload, nets
+
+
 def checkpoint_metadata(payload: dict[str, Any], frames: FrameSet) -> dict[str, Any]:
     """What the metadata takes from the checkpoint and the dataset: fisheye settings, thresholds, fingerprint."""
     from walkaid.config import SENSITIVITY_PRESETS, FisheyeConfig
@@ -200,14 +213,7 @@ def export_checkpoint(
     **kwargs: Any,
 ) -> dict[str, Any]:
     """``walkaid export``: a run directory or GONet+T checkpoint -> verified model file."""
-    from walkaid.checkpoint import load_checkpoint, load_nets
-
-    path = resolve_checkpoint(source)
-    payload = load_checkpoint(path)
-    nets = load_nets(path)
-    missing = {"gen", "invgen", "dis", "temporal"} - set(nets)
-    if missing:
-        raise UserError(f"{path}: not a GONet+T checkpoint (no {', '.join(sorted(missing))}; it has {', '.join(sorted(nets))})")
+    payload, nets = load_gonet_t(source)
     cfg = nets["temporal"].cfg
     if calibration is not None:
         frames = dataset_frames(calibration, cfg.image_size, cfg.channels, verification=verify_frames)

@@ -26,10 +26,12 @@ from walkaid.export.verify import candidate_outputs, compare, reference_outputs
 GREY_LEVEL = 2.0 / 255.0  # one grey level in the network's [-1, 1] input scale
 
 
-def recipe_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, engine: str = "x86") -> list[dict[str, Any]]:
+Outputs = tuple[torch.Tensor, torch.Tensor]  # p (N,) and energies (N, 3), as verify computes them
+
+
+def recipe_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, reference: Outputs, engine: str = "x86") -> list[dict[str, Any]]:
     """One verification per (activation bits, bias-correction passes) this CPU can run exactly."""
     quiet_quantization_warnings()
-    reference = reference_outputs(nets, frames.verification)
     float_model = build_step_model(nets)
     rows = []
     for bits in sorted({7, activation_bits(engine)}):
@@ -40,9 +42,9 @@ def recipe_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, engine: str 
     return rows
 
 
-def noise_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, grey_levels: list[float], seed: int = 0) -> list[dict[str, Any]]:
-    """The float model on noisy copies of the frames (sigma in grey levels) against the clean frames."""
-    reference = reference_outputs(nets, frames.verification)
+def noise_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, reference: Outputs, grey_levels: list[float],
+               seed: int = 0) -> list[dict[str, Any]]:  # fmt: skip
+    """The float model on noisy copies of the frames (sigma in grey levels) against ``reference``, its clean-frame outputs."""
     g = torch.Generator().manual_seed(seed)
     rows = []
     for grey in grey_levels:
