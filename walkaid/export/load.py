@@ -9,6 +9,7 @@ module and runs one step on a blank frame. Every problem is one UserError line n
 
 from __future__ import annotations
 
+import functools
 import json
 import warnings
 import zipfile
@@ -114,6 +115,7 @@ def _smoke_test(module: torch.jit.ScriptModule, meta: dict[str, Any], path: Path
         raise UserError(f"{path}: the model's step returns {shapes}, not the walkaid-model/1 interface")
 
 
+@functools.cache  # the CPU does not change while the process runs: probe each engine once
 def full_range_exact(engine: str) -> bool:
     """Does ``engine`` compute int8 convolutions over full-range (0..255) uint8 activations exactly here?
 
