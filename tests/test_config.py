@@ -56,6 +56,17 @@ MALFORMED = {
     "backoff order": ("camera:\n  reconnect_min_s: 9\n  reconnect_max_s: 2\n", "reconnect_min_s (9.0) must not exceed"),
     "list for a number": ("camera:\n  device: [0, 1]\n", "camera.device"),
     "boolean where a number": ("rate:\n  inference_hz: yes\n", "rate.inference_hz"),
+    "infinite float": ("fisheye:\n  radius_px: .inf\n", "fisheye.radius_px: inf is not allowed"),
+    "not a number": ("camera:\n  lost_after_s: .nan\n", "camera.lost_after_s: nan is not allowed"),
+    "muted": ("audio:\n  volume: 0\n", "audio.volume: 0 is not allowed: Input should be greater than or equal to 0.2"),
+    "duplicate section": ("camera:\n  fps: 3\naudio:\n  volume: 0.5\ncamera:\n  fps: 5\n",
+                          ":5: camera: duplicate key (first given at line 1)"),
+    "duplicate key": ("camera:\n  fps: 3\n  fps: 5\n", ":3: camera.fps: duplicate key (first given at line 2)"),
+    "alias": ("camera: &c {fps: 3}\nother: *c\n", ":2: YAML aliases (*c) are not allowed"),
+    "no such camera": ("camera:\n  device: fast\n", ":2: camera.device: 'fast': no such file, folder or device"),
+    "no such device": ("camera:\n  device: /dev/video-none\n", "'/dev/video-none': no such device"),
+    "negative index": ("camera:\n  device: -1\n", "a camera index is 0 or more"),
+    "reopen order": ("audio:\n  reopen_min_s: 9\n  reopen_max_s: 2\n", "reopen_min_s (9.0) must not exceed"),
 }
 
 
@@ -81,7 +92,7 @@ def test_error_names_the_yaml_line(tmp_path):
         load_config(path)
     assert err.value.problems == [
         f"{path}:4: audio.volume: 7 is not allowed: Input should be less than or equal to 1 "
-        "(master volume, 0 (mute) to 1 (full scale))"
+        "(master volume, 0.2 to 1 (full scale); lower is refused, as the fault sound must stay audible)"
     ]
 
 
@@ -96,8 +107,8 @@ def test_binary_garbage_and_missing_files(tmp_path):
         load_config(tmp_path)
 
 
-def _cli(*args, stdin=None):
-    return subprocess.run([sys.executable, "-m", "walkaid", *args], input=stdin, capture_output=True, text=True)
+def _cli(*args, stdin=None, timeout=60):
+    return subprocess.run([sys.executable, "-m", "walkaid", *args], input=stdin, capture_output=True, text=True, timeout=timeout)
 
 
 def test_config_cli_default_pipes_into_check():
@@ -122,3 +133,47 @@ def test_config_check_cli_bad_input_is_one_line_exit_2(case, tmp_path):
 def test_config_check_cli_missing_file_exit_2(tmp_path):
     result = _cli("config", "check", str(tmp_path / "nope.yaml"))
     assert result.returncode == 2 and "no such config file" in result.stderr
+
+
+def test_existing_cameras_files_and_urls_are_accepted(tmp_path):
+    video = tmp_path / "v.mp4"
+    video.write_bytes(b"")
+    for device in ("0", "2", str(video), str(tmp_path), "/dev/null", "rtsp://camera.local/stream"):
+        assert parse_config(f"camera:\n  device: {device}\n").camera.device in (device, int(device) if device.isdigit() else None)
+
+
+def _alias_bomb(levels=9, width=9):
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x]"]
+    for i in range(1, levels):
+        lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * width) + "]")
+    return "\n".join(lines) + "\n"
+
+
+def test_an_alias_bomb_is_refused_at_once(tmp_path):
+    """9 levels of 9 aliases would expand to 9**9 nodes: refused before anything expands."""
+    path = tmp_path / "bomb.yaml"
+    path.write_text(_alias_bomb())
+    result = _cli("config", "check", str(path), timeout=20)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "YAML aliases (*a0)" in lines[0] and f"{path}:2:" in lines[0]
+
+
+def test_a_huge_file_is_refused_by_its_size(tmp_path):
+    path = tmp_path / "huge.yaml"
+    with open(path, "w") as f:
+        f.write("junk:\n")
+        for _ in range(200_000):
+            f.write("  - 123456789012345678901234567890\n")
+    with pytest.raises(ConfigError, match="a walkaid config is at most 262144 bytes"):
+        load_config(path)
+    result = _cli("config", "check", "-", stdin=path.read_text(), timeout=20)
+    assert result.returncode == 2 and "at most 262144 bytes" in result.stderr
+
+
+def test_config_check_refuses_a_camera_that_does_not_exist(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("camera:\n  device: fast\n")
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "camera.device: 'fast': no such file, folder or device" in result.stderr

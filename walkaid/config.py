@@ -6,10 +6,16 @@ false alarms). Unknown keys are errors: a typo must never silently fall back to 
 
 ``load_config(path)`` returns a :class:`WalkaidConfig` or raises :class:`ConfigError`, whose
 ``problems`` are one line each: ``file:line: key.path: bad value -> what is allowed``.
+
+The file is read defensively, as it may come from anywhere: at most :data:`MAX_CONFIG_BYTES`,
+no YAML aliases (an alias bomb expands exponentially), no duplicate keys (a second section
+would silently replace the first), and every number finite.
 """
 
 from __future__ import annotations
 
+import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Literal
@@ -20,8 +26,14 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from walkaid.errors import UserError
 
 
+# A walkaid config is a few kilobytes; anything much larger is a mistake or an attack.
+MAX_CONFIG_BYTES = 256 * 1024
+# Below this master volume the fault sound may go unheard, so the config is refused.
+MIN_VOLUME = 0.2
+
+
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True, allow_inf_nan=False)
 
 
 class CameraConfig(_Section):
@@ -36,7 +48,17 @@ class CameraConfig(_Section):
     height_px: int = Field(960, ge=64, le=4320, description="requested capture height in pixels")
     fps: float = Field(15.0, gt=0, le=120, description="requested capture rate in frames per second")
     lost_after_s: float = Field(
-        1.0, gt=0, le=10, description="no new frame for this long = camera lost: the fault sound plays"
+        1.0, gt=0, le=10, description="no new frame for this long, seconds = camera lost: the fault is declared and the fault sound plays; shorter = faults sooner"
+    )
+    recover_after_s: float = Field(
+        2.0,
+        ge=0,
+        le=60,
+        description="a fault (camera, model or sound device) clears only after this long without a problem, "
+        "seconds, so a slow or flickering camera gives one fault and one recovery, not a stream of both",
+    )
+    open_timeout_s: float = Field(
+        5.0, gt=0, le=60, description="opening the camera and its first frame must take at most this long, seconds, else `walkaid run` refuses to start"
     )
     frozen_after_s: float = Field(
         2.0,
@@ -142,13 +164,27 @@ class HysteresisConfig(_Section):
 class AudioConfig(_Section):
     """What the wearer hears."""
 
-    backend: Literal["auto", "sounddevice", "simpleaudio", "recording", "none"] = Field(
-        "auto", description="auto = sounddevice, else simpleaudio, else recording to a WAV file"
+    backend: Literal["auto", "sounddevice", "simpleaudio", "command", "recording", "none"] = Field(
+        "auto",
+        description="auto = the first audible output that opens: sounddevice, simpleaudio, then a player command "
+        "(aplay, paplay, pw-play); naming an audible one tries it first. `walkaid run` refuses to start when none "
+        "opens. recording = only write a WAV file (tests, benchmarks); none = play nothing (measuring)",
     )
     device: int | str | None = Field(None, description="output device name or index for sounddevice; null = system default")
-    volume: float = Field(0.8, ge=0, le=1, description="master volume, 0 (mute) to 1 (full scale)")
+    volume: float = Field(
+        0.8, ge=MIN_VOLUME, le=1, description=f"master volume, {MIN_VOLUME} to 1 (full scale); lower is refused, as the fault sound must stay audible"
+    )
     sample_rate_hz: int = Field(44100, ge=8000, le=96000, description="output sample rate")
-    recording_path: str = Field("walkaid-audio.wav", description="WAV file written by the recording backend")
+    recording_path: str | None = Field(
+        None,
+        description="WAV file written by the recording backend; it must not exist (a recording is never "
+        "overwritten); null = a new file under ~/.cache/walkaid/audio/",
+    )
+    stall_after_s: float = Field(
+        0.5, ge=0.05, le=5, description="a sound device call that takes longer, or a stream that stops asking for samples this long, seconds = the device is lost: a fault, and it is reopened"
+    )
+    reopen_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a lost sound device, seconds")
+    reopen_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between attempts to reopen the sound device, seconds (backoff)")
     hazard_repeat_s: float = Field(
         2.0, ge=0.3, le=30, description="repeat the hazard sound this often while unsafe, seconds; shorter = more insistent"
     )
@@ -190,6 +226,8 @@ class AudioConfig(_Section):
 
     @model_validator(mode="after")
     def _escalation_order(self) -> "AudioConfig":
+        if self.reopen_min_s > self.reopen_max_s:
+            raise ValueError(f"reopen_min_s ({self.reopen_min_s}) must not exceed reopen_max_s ({self.reopen_max_s})")
         if self.urgent_after_s < self.escalate_after_s:
             raise ValueError(
                 f"urgent_after_s ({self.urgent_after_s}) must not be below escalate_after_s ({self.escalate_after_s})"
@@ -233,19 +271,64 @@ class ConfigError(UserError):
         super().__init__("\n".join(problems) if problems else f"{source}: invalid config")
 
 
-def _line_index(node: yaml.Node, path: tuple = (), out: dict | None = None) -> dict[tuple, int]:
-    """Map each key path of a composed YAML document to its 1-based line number."""
-    out = {} if out is None else out
-    if isinstance(node, yaml.MappingNode):
-        for key_node, value_node in node.value:
-            key_path = path + (key_node.value,)
-            out[key_path] = key_node.start_mark.line + 1
-            _line_index(value_node, key_path, out)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            out[path + (i,)] = item.start_mark.line + 1
-            _line_index(item, path + (i,), out)
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _key_name(path: tuple) -> str:
+    return ".".join(str(p) for p in path) or "(top level)"
+
+
+def _line_index(node: yaml.Node, source: str) -> dict[tuple, int]:
+    """Map each key path of a composed YAML document to its 1-based line number.
+
+    Refuses (:class:`ConfigError`) a key given twice in one mapping, naming both lines.
+    """
+    out: dict[tuple, int] = {}
+    stack: list[tuple[yaml.Node, tuple]] = [(node, ())]
+    while stack:
+        current, path = stack.pop()
+        if isinstance(current, yaml.MappingNode):
+            first_line: dict[Any, int] = {}
+            for key_node, value_node in current.value:
+                key_path = path + (key_node.value,)
+                line = key_node.start_mark.line + 1
+                if key_node.value in first_line:
+                    raise ConfigError(source, [f"{source}:{line}: {_key_name(key_path)}: duplicate key (first given at line "
+                                               f"{first_line[key_node.value]}); give each key once"])
+                first_line[key_node.value] = line
+                out[key_path] = line
+                stack.append((value_node, key_path))
+        elif isinstance(current, yaml.SequenceNode):
+            for i, item in enumerate(current.value):
+                out[path + (i,)] = item.start_mark.line + 1
+                stack.append((item, path + (i,)))
     return out
+
+
+def _refuse_aliases(text: str, source: str) -> None:
+    """A YAML alias shares a node, and nested aliases expand exponentially: refused before composing."""
+    for event in yaml.parse(text, Loader=_Loader):
+        if isinstance(event, yaml.AliasEvent):
+            raise ConfigError(source, [f"{source}:{event.start_mark.line + 1}: YAML aliases (*{event.anchor}) are not "
+                                       "allowed in a walkaid config; write the value out"])
+
+
+def camera_device_problem(device: int | str) -> str | None:
+    """Why ``camera.device`` names nothing usable here, or None.
+
+    Allowed: a camera index, a stream URL, an existing device (``/dev/...``) or an existing
+    video file or recorded-walk folder. Shared by ``config check`` and ``walkaid run``.
+    """
+    if isinstance(device, int):
+        return None if device >= 0 else f"{device} is not allowed: a camera index is 0 or more"
+    if device.isdigit() or re.match(r"^[a-z][a-z0-9+.-]*://", device):
+        return None
+    if os.path.exists(device):
+        return None
+    if device.startswith("/dev/"):
+        return f"{device!r}: no such device (a camera index such as 0, an existing /dev/videoN, a video file or a walk folder)"
+    return (f"{device!r}: no such file, folder or device (a camera index such as 0, an existing /dev/videoN, "
+            "a video file or a walk folder)")
 
 
 def _allowed(section: type[BaseModel] | None, field: str | None) -> str:
@@ -317,9 +400,17 @@ def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
             raise ConfigError(source, [f"{source}: not a text file (a walkaid config is UTF-8 YAML)"]) from None
     if "\x00" in text:
         raise ConfigError(source, [f"{source}: not a text file (a walkaid config is UTF-8 YAML)"])
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(source, [f"{source}: {len(text)} characters; a walkaid config is at most {MAX_CONFIG_BYTES} bytes"])
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        _refuse_aliases(text, source)
+        loader = _Loader(text)
+        try:
+            node = loader.get_single_node()
+            lines = _line_index(node, source) if node is not None else {}
+            data = loader.construct_document(node) if node is not None else None
+        finally:
+            loader.dispose()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{source}:{mark.line + 1}" if mark else source
@@ -333,9 +424,8 @@ def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
             source,
             [f"{source}:1: the config must be a mapping of sections (allowed: {', '.join(WalkaidConfig.model_fields)}), not a {kind}"],
         )
-    lines = _line_index(node) if node is not None else {}
     try:
-        return WalkaidConfig.model_validate(data)
+        config = WalkaidConfig.model_validate(data)
     except ValidationError as exc:
         problems: list[str] = []
         for error in exc.errors():
@@ -350,6 +440,11 @@ def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
             else:
                 problems.append(line)
         raise ConfigError(source, problems) from None
+    problem = camera_device_problem(config.camera.device)
+    if problem is not None:
+        line = lines.get(("camera", "device"))
+        raise ConfigError(source, [f"{source}:{line}: camera.device: {problem}" if line else f"{source}: camera.device: {problem}"])
+    return config
 
 
 def load_config(path: str | Path | None) -> WalkaidConfig:
@@ -357,14 +452,18 @@ def load_config(path: str | Path | None) -> WalkaidConfig:
     if path is None:
         return WalkaidConfig()
     if str(path) == "-":
-        return parse_config(sys.stdin.buffer.read(), "<stdin>")
+        return parse_config(sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1), "<stdin>")
     p = Path(path)
     if not p.exists():
         raise ConfigError(str(p), [f"{p}: no such config file (`walkaid config default > {p.name}` writes one)"])
     if p.is_dir():
         raise ConfigError(str(p), [f"{p}: is a folder, not a config file"])
     try:
-        raw = p.read_bytes()
+        size = p.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(str(p), [f"{p}: {size} bytes; a walkaid config is at most {MAX_CONFIG_BYTES} bytes"])
+        with open(p, "rb") as f:
+            raw = f.read(MAX_CONFIG_BYTES + 1)
     except OSError as exc:
         raise ConfigError(str(p), [f"{p}: cannot read: {exc.strerror}"]) from None
     return parse_config(raw, str(p))
