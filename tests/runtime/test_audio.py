@@ -13,13 +13,13 @@ import pytest
 
 from walkaid.config import AudioConfig
 from walkaid.runtime.audio import (
-    AudioError, FallbackSink, NullSink, RecordingSink, SoundBank, SoundDeviceSink, open_sink, render,
+    AudioError, CommandSink, GuardedSink, NullSink, RecordingSink, SoundBank, SoundDeviceSink, open_sink, render,
 )
 from walkaid.runtime.direction import pan_gains
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 
-from .fakes import ScriptedModel, make_loop
+from .fakes import ScriptedModel, make_loop, wait_until
 
 RATE = 16000
 
@@ -87,40 +87,82 @@ def test_recording_is_readable_before_close(tmp_path):
     sink.close()
 
 
-class Broken:
-    name = "broken"
-
-    def __init__(self):
-        self.calls = 0
-
-    def play(self, samples, at_s):
-        self.calls += 1
-        raise AudioError("device unplugged")
-
-    def close(self, at_s=None):
-        pass
+def test_recording_never_overwrites_a_file(tmp_path):
+    path = tmp_path / "a.wav"
+    path.write_bytes(b"the wearer's earlier recording")
+    with pytest.raises(AudioError, match="already exists"):
+        RecordingSink(path, RATE)
+    assert path.read_bytes() == b"the wearer's earlier recording"
 
 
-def test_fallback_moves_on_when_a_backend_fails_at_start_or_later(caplog):
-    backup = NullSink()
-    broken = Broken()
+def test_the_default_recording_is_a_new_file_outside_the_current_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    first = open_sink(AudioConfig(backend="recording", sample_rate_hz=RATE), origin_s=0.0)
+    second = open_sink(AudioConfig(backend="recording", sample_rate_hz=RATE), origin_s=0.0)
+    for sink in (first, second):
+        sink.play(np.full((100, 2), 0.5, np.float32), 0.0)
+        sink.close(1.0)
+    files = sorted((tmp_path / "cache" / "audio").iterdir())
+    assert len(files) == 2 and all(read_stereo(f)[0].shape == (RATE, 2) for f in files)
+    assert not list(tmp_path.glob("*.wav"))
 
-    def cannot_open():
-        raise AudioError("no device")
 
-    sink = FallbackSink([("missing", cannot_open), ("broken", lambda: broken), ("backup", lambda: backup)])
-    assert sink.name == "broken"
-    sink.play(np.zeros((4, 2), np.float32), 0.0)  # fails on broken, replayed on backup
-    assert broken.calls == 1 and backup.played == 1 and sink.name == "none"
-    assert "no device" in caplog.text and "device unplugged" in caplog.text
+def test_no_audible_backend_is_an_error_naming_each_one(monkeypatch, tmp_path):
+    """Without PortAudio, simpleaudio or a player command nothing is silently recorded instead."""
+    monkeypatch.setitem(sys.modules, "sounddevice", None)  # import fails as without PortAudio
+    monkeypatch.setitem(sys.modules, "simpleaudio", None)
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(AudioError) as err:
+        open_sink(AudioConfig(), origin_s=0.0)
+    message = str(err.value)
+    assert message.startswith("no audible sound output")
+    for name in ("sounddevice:", "simpleaudio:", "command: no player command on PATH (tried aplay, paplay, pw-play)"):
+        assert name in message
 
 
-def test_every_configured_chain_ends_in_something_that_plays(tmp_path):
-    config = AudioConfig(backend="simpleaudio", recording_path=str(tmp_path / "fallback.wav"))
-    sink = open_sink(config, origin_s=0.0)  # simpleaudio is not installed here, or works: either way no exception
-    sink.play(np.zeros((4, 2), np.float32), 0.0)
+FAKE_PLAYER = """#!/bin/sh
+# a player command: records what it was asked to play, or fails like a player without a sound card
+if [ -e "{fail}" ]; then exit 1; fi
+n=$(/bin/ls "{out}" | /usr/bin/wc -l)
+/bin/cp "$1" "{out}/$n.wav"
+"""
+
+
+def fake_player(tmp_path, name="aplay"):
+    bin_dir, out = tmp_path / "bin", tmp_path / "played"
+    bin_dir.mkdir()
+    out.mkdir()
+    player = bin_dir / name
+    player.write_text(FAKE_PLAYER.format(out=out, fail=tmp_path / "fail"))
+    player.chmod(0o755)
+    return bin_dir, out
+
+
+def test_a_player_command_is_the_last_audible_fallback(monkeypatch, tmp_path):
+    bin_dir, played = fake_player(tmp_path, "pw-play")
+    monkeypatch.setitem(sys.modules, "sounddevice", None)
+    monkeypatch.setitem(sys.modules, "simpleaudio", None)
+    monkeypatch.setenv("PATH", str(bin_dir))
+    events = []
+    sink = open_sink(AudioConfig(sample_rate_hz=RATE), origin_s=0.0, on_event=events.append)
+    assert sink.name == "command pw-play" and events == [{"event": "audio_open", "backend": "command pw-play"}]
+    sink.play(np.full((RATE // 10, 2), 0.5, np.float32), 0.0)
+    assert wait_until(lambda: len(list(played.iterdir())) == 2)
     sink.close(1.0)
-    assert sink.name in ("simpleaudio", "recording")
+    files = sorted(played.iterdir(), key=lambda f: int(f.stem))
+    assert len(files) == 2  # the 50 ms probe at open, then the sound
+    assert read_stereo(files[0])[0].shape == (RATE // 20, 2) and not read_stereo(files[0])[0].any()
+    sound, rate = read_stereo(files[1])
+    assert rate == RATE and sound.shape == (RATE // 10, 2) and np.allclose(sound, 0.5, atol=1e-4)
+
+
+def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):
+    bin_dir, _ = fake_player(tmp_path)
+    (tmp_path / "fail").touch()
+    monkeypatch.setenv("PATH", str(bin_dir))
+    with pytest.raises(AudioError, match="the player failed"):
+        CommandSink(RATE)
 
 
 # --------------------------------------------------------------------------- sounddevice via ALSA

@@ -29,11 +29,12 @@ def test_ticks_on_absolute_times_and_records_each_stage():
 
 
 def test_ready_only_after_the_first_successful_inference():
-    loop, records, _ = make_loop(ScriptedModel([None, None, 0.9]))
-    loop.start(3.0, 6)
+    loop, records, _ = make_loop(ScriptedModel([None, None, 0.9]), recover_after_s=2.0)
+    loop.start(3.0, 10)
     assert records[0].fault.startswith("model error") and records[2].p == 0.9
-    # ready waits for the first good inference (tick 2), then for the fault sound (0.7 s) to end
-    assert [r.sound for r in records] == ["fault", None, None, "ready", None, None]
+    # the first good inference is tick 2; the fault clears 2 s (recover_after_s) later, at tick 8: ready then
+    assert [r.fault is not None for r in records] == [True] * 8 + [False] * 2
+    assert [r.sound for r in records] == ["fault"] + [None] * 7 + ["ready", None]
 
 
 def test_hazard_sound_starts_in_the_tick_that_decided_it():
@@ -47,14 +48,14 @@ def test_hazard_sound_starts_in_the_tick_that_decided_it():
 def test_camera_loss_gives_the_fault_sound_within_a_second_then_recovered():
     clock = VirtualClock(100.0)
     source = ScriptedSource(clock, dark=lambda t: 102.0 <= t < 109.0)
-    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, lost_after_s=1.0)
-    loop.start(3.0, 3 * 12)
+    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, lost_after_s=1.0, recover_after_s=2.0)
+    loop.start(3.0, 3 * 14)
     fault = next(r for r in records if r.sound == "fault")
     last_frame_s = max(r.capture_time_s for r in records if r.capture_time_s and r.capture_time_s < 102.0)
     assert 1.0 < fault.t_s - last_frame_s <= 1.0 + 1.0  # declared after lost_after_s, heard within 1 s
     assert fault.fault.startswith("camera lost")
     back = next(r for r in records if r.sound == "recovered")
-    assert back.t_s == pytest.approx(109.0, abs=0.34)
+    assert back.t_s == pytest.approx(109.0 + 2.0, abs=0.34)  # frames return at 109 s: good for recover_after_s
     timeline = sounds(records)
     assert [s for _, s in timeline] == ["ready", "fault", "fault", "recovered"]  # repeated after fault_repeat_s
     assert timeline[2][0] - timeline[1][0] == pytest.approx(5.0, abs=0.34)
@@ -63,10 +64,11 @@ def test_camera_loss_gives_the_fault_sound_within_a_second_then_recovered():
 
 def test_model_error_keeps_running_resets_state_and_recovers():
     model = ScriptedModel([0.9, 0.9, None, 0.9, 0.9])
-    loop, records, _ = make_loop(model)
-    summary = loop.start(3.0, 6)
-    assert summary.ticks == 6 and summary.model_errors == 1
-    assert [r.sound for r in records] == ["ready", None, "fault", None, None, "recovered"]  # after the 0.7 s fault sound
+    loop, records, _ = make_loop(model, recover_after_s=2.0)
+    summary = loop.start(3.0, 11)
+    assert summary.ticks == 11 and summary.model_errors == 1 and summary.faults == 1
+    # good again from tick 3 (1.0 s): "recovered" after recover_after_s more, at tick 9
+    assert [r.sound for r in records] == ["ready", None, "fault"] + [None] * 6 + ["recovered", None]
     assert [r.p for r in records][2:4] == [None, 0.9]
     assert model.resets == 2  # initial state, then again after the error
 

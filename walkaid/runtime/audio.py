@@ -8,23 +8,37 @@ interrupts cleanly), and ``close(at_s)``. Backends:
   callback copies from the current buffer under a lock (``sd.play`` can neither overlap nor
   interrupt cleanly and reopens the device every time).
 - :class:`SimpleAudioSink`: optional fallback (simpleaudio is unmaintained; import guarded).
+- :class:`CommandSink`: the last audible fallback, a player command found on PATH (aplay,
+  paplay, pw-play) run once per sound.
 - :class:`RecordingSink`: writes exactly what would have played, time-aligned, to a WAV file;
-  times come from the caller, so it works with a virtual clock (replay, tests).
+  times come from the caller, so it works with a virtual clock (replay, tests). It never
+  overwrites a file.
 - :class:`NullSink`: discards (``audio.backend: none``; measuring).
 
-:class:`FallbackSink` tries backends in order and, when one fails at start or later, logs it and
-carries on with the next: the aid must never go silent because an audio device broke.
-:class:`SoundBank` loads the WAV files from ``sounds/`` and :func:`render` applies pan and volume.
+:class:`GuardedSink` is what the live loop plays through: every device call (open, play, the
+health check, close) runs on a worker thread, and a call that takes longer than
+``stall_after_s`` (a device that stopped taking samples) or fails is a lost device. The loop
+never waits for the device: it reads :attr:`GuardedSink.problem` each tick (a fault), the
+guard logs the event, abandons the stuck thread and reopens the audible chain with backoff.
+:func:`open_sink` builds it; ``walkaid run`` refuses to start when no audible backend opens,
+unless the recording backend was asked for by name. :class:`SoundBank` loads the WAV files
+from ``sounds/`` and :func:`render` applies pan and volume.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
+import os
+import queue
+import shutil
+import subprocess
+import tempfile
 import threading
 import time
 import wave
 from pathlib import Path
-from typing import Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -134,10 +148,11 @@ class SoundDeviceSink:
     """One long-lived sounddevice OutputStream; ``play`` swaps the buffer its callback reads."""
 
     name = "sounddevice"
-    # A running stream calls back every block; silence for this long means the device hung.
-    STALL_S = 1.0
 
-    def __init__(self, sample_rate_hz: int = 44100, device: int | str | None = None, block_frames: int = 512):
+    def __init__(self, sample_rate_hz: int = 44100, device: int | str | None = None, block_frames: int = 512,
+                 stall_after_s: float = 0.5):
+        # A running stream calls back every block; no callback for stall_after_s means the device hung.
+        self.stall_after_s = stall_after_s
         try:
             import sounddevice as sd
         except (ImportError, OSError) as exc:  # OSError: the PortAudio library is missing
@@ -184,11 +199,16 @@ class SoundDeviceSink:
     def _finished(self) -> None:
         self._failed = self._failed or "the sound stream stopped"
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
+    def check(self) -> None:
+        """Raise AudioError when the stream died or stopped asking for samples."""
         if self._failed or not self._stream.active:
             raise AudioError(self._failed or "the sound stream is not running")
-        if time.monotonic() - self.last_callback_monotonic_s > self.STALL_S:
-            raise AudioError("the sound device stopped asking for samples")
+        silent_s = time.monotonic() - self.last_callback_monotonic_s
+        if silent_s > self.stall_after_s:
+            raise AudioError(f"the sound device stopped taking samples ({silent_s:.1f} s)")
+
+    def play(self, samples: np.ndarray, at_s: float) -> None:
+        self.check()
         with self._lock:
             self._buffer = np.ascontiguousarray(samples, dtype=np.float32)
             self._position = 0
@@ -236,12 +256,99 @@ class SimpleAudioSink:
             self._current.stop()
 
 
+PLAYER_COMMANDS: tuple[tuple[str, ...], ...] = (("aplay", "-q"), ("paplay",), ("pw-play",))
+
+
+class CommandSink:
+    """The last audible fallback: a player command run on a WAV file per sound.
+
+    The first of ``commands`` found on PATH is used. Opening plays 50 ms of silence and
+    waits for the player to succeed, so a player without a working output is refused at
+    once rather than silently failing later. A new sound stops the one still playing; a
+    player that exits with an error is reported at the next ``play`` or ``check``.
+    """
+
+    name = "command"
+    PROBE_TIMEOUT_S = 3.0
+
+    def __init__(self, sample_rate_hz: int = 44100, commands: Sequence[Sequence[str]] = PLAYER_COMMANDS):
+        found = next(((shutil.which(c[0]), c) for c in commands if shutil.which(c[0])), None)
+        if found is None:
+            raise AudioError(f"no player command on PATH (tried {', '.join(c[0] for c in commands)})")
+        self.command = [found[0], *found[1][1:]]
+        self.name = f"command {Path(found[0]).name}"
+        self._rate = sample_rate_hz
+        self._dir = Path(tempfile.mkdtemp(prefix="walkaid-sound-"))
+        self._files = itertools.cycle([self._dir / "a.wav", self._dir / "b.wav"])
+        self._process: subprocess.Popen | None = None
+        self._stopped_by_us = False
+        self.play(np.zeros((sample_rate_hz // 20, 2), np.float32), 0.0)
+        try:
+            code = self._process.wait(timeout=self.PROBE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.close()
+            raise AudioError(f"{self.name}: 50 ms of silence took over {self.PROBE_TIMEOUT_S:g} s to play") from None
+        if code != 0:
+            self.close()
+            raise AudioError(f"{self.name}: the player failed (exit code {code}): no working sound output")
+
+    def check(self) -> None:
+        process = self._process
+        if process is not None and not self._stopped_by_us and process.poll() not in (None, 0):
+            raise AudioError(f"{self.name}: the player failed (exit code {process.returncode})")
+
+    def _stop_current(self) -> None:
+        process, self._process = self._process, None
+        if process is not None and process.poll() is None:
+            self._stopped_by_us = True
+            process.terminate()
+            try:
+                process.wait(timeout=0.5)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=0.5)
+
+    def play(self, samples: np.ndarray, at_s: float) -> None:
+        self.check()
+        self._stop_current()
+        path = next(self._files)
+        with wave.open(str(path), "wb") as w:
+            w.setnchannels(2)
+            w.setsampwidth(2)
+            w.setframerate(self._rate)
+            w.writeframes(np.round(np.clip(samples, -1, 1) * 32767).astype("<i2").tobytes())
+        try:
+            self._process = subprocess.Popen([*self.command, str(path)], stdin=subprocess.DEVNULL,
+                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        except OSError as exc:
+            raise AudioError(f"{self.name}: cannot start the player: {exc.strerror}") from None
+        self._stopped_by_us = False
+
+    def close(self, at_s: float | None = None) -> None:
+        self._stop_current()
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def default_recording_path() -> Path:
+    """A new file under the cache folder (``~/.cache/walkaid/audio/``), never the current folder."""
+    from walkaid.replay.cache import cache_dir
+
+    folder = cache_dir() / "audio"
+    stem = f"walkaid-audio-{time.strftime('%Y%m%d-%H%M%S')}"
+    for n in itertools.count():
+        path = folder / (f"{stem}.wav" if n == 0 else f"{stem}-{n}.wav")
+        if not path.exists():
+            return path
+    raise AssertionError("unreachable")
+
+
 class RecordingSink:
     """Writes what would have played to a 16-bit stereo WAV, sample-aligned to the caller's clock.
 
     Sample ``i`` of the file is clock time ``origin_s + i / sample_rate_hz`` (``origin_s``
     defaults to the first ``play``). A new sound cuts off the current one, as on a speaker.
     The header is patched and the file flushed on every write, so a crash leaves a playable file.
+    An existing file is refused (AudioError), never overwritten.
     """
 
     name = "recording"
@@ -253,7 +360,10 @@ class RecordingSink:
         self.origin_s = origin_s
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "wb")
+            self._file = open(self.path, "xb")
+        except FileExistsError:
+            raise AudioError(f"the audio recording {self.path} already exists (a recording is never overwritten: "
+                             "move it away or set audio.recording_path to a new file)") from None
         except OSError as exc:
             raise AudioError(f"cannot write the audio recording {self.path}: {exc.strerror}") from None
         self._wav = wave.open(self._file, "wb")
@@ -312,74 +422,266 @@ class RecordingSink:
             self._file.close()
 
 
-class FallbackSink:
-    """Tries backends in order; when the current one fails, logs it and moves to the next.
+class GuardedSink:
+    """Plays through a backend on a worker thread, so a hung or lost device never blocks the loop.
 
-    ``factories`` are ``(name, make)`` pairs; ``make()`` returns a sink or raises AudioError.
-    When every backend has failed it keeps going silently with a :class:`NullSink` (logged
-    as an error): the warnings logic never stops because the audio did.
+    ``open_backend()`` returns a working sink or raises AudioError (:func:`audible_chain`).
+    ``play`` only queues the sound. The worker opens the backend, plays, and between sounds
+    calls the backend's ``check()`` (if it has one) every ``check_every_s``. A supervisor
+    thread watches the worker: a call that runs longer than ``stall_after_s`` is a stall. A
+    stall or a failure sets :attr:`problem` (the loop reports it as a fault), calls
+    ``on_event`` (the event log) and hands the device to a fresh worker, which reopens the
+    chain, waiting ``reopen_min_s`` doubling up to ``reopen_max_s`` between failed attempts.
+    A stuck worker is abandoned (a daemon thread); what is queued meanwhile is not lost: the
+    newest sound plays as soon as a device opens again.
     """
 
-    def __init__(self, factories: Sequence[tuple[str, Callable[[], AudioSink]]]):
-        self._factories = list(factories)
-        self.failures: list[str] = []
-        self.sink: AudioSink = self._open_next()
+    QUEUE_SOUNDS = 16
+    STALE_S = 2.0  # a sound queued longer than this while no device worked is not played late
 
-    @property
-    def name(self) -> str:
-        return self.sink.name
+    def __init__(self, open_backend: Callable[[], AudioSink], *, stall_after_s: float = 0.5, reopen_min_s: float = 0.5,
+                 reopen_max_s: float = 5.0, check_every_s: float = 0.1, on_event: Callable[[dict], None] | None = None):
+        self._open_backend = open_backend
+        self.stall_after_s = stall_after_s
+        self.reopen_min_s = reopen_min_s
+        self.reopen_max_s = reopen_max_s
+        self.check_every_s = check_every_s
+        self.on_event = on_event
+        self.name = "none yet"
+        self.problem: str | None = "the sound output is not open yet"
+        self.stalls = self.failures = self.opens = 0
+        self._left_behind: list[threading.Thread] = []
+        self._lock = threading.Lock()
+        self._closing = threading.Event()
+        self._opened = threading.Event()
+        self._generation = 0
+        self._queue: queue.Queue = queue.Queue(self.QUEUE_SOUNDS)
+        self._busy: tuple[int, float, str] | None = None  # (generation, since monotonic, what) of the call running
+        self._next_open_s = 0.0
+        self._backoff_s = reopen_min_s
+        self._worker: threading.Thread | None = None
+        self._supervisor = threading.Thread(target=self._supervise, name="walkaid-audio-supervisor", daemon=True)
 
-    def _open_next(self) -> AudioSink:
-        while self._factories:
-            name, make = self._factories.pop(0)
-            try:
-                sink = make()
-            except Exception as exc:  # one broken backend must not stop the others being tried
-                self._fail(f"{name}: {exc}")
-                continue
-            if self.failures:
-                log.warning("audio continues with the %s backend", sink.name)
-            return sink
-        log.error("no audio backend works: warnings are only logged")
-        return NullSink()
+    # -- the loop's side: nothing here waits for the device
 
-    def _fail(self, message: str) -> None:
-        self.failures.append(message)
-        log.error("audio backend failed: %s", message)
+    def start(self, timeout_s: float = 5.0) -> "GuardedSink":
+        """Open the first backend; AudioError if none opens within ``timeout_s`` (start-up refusal)."""
+        self._start_worker()
+        self._supervisor.start()
+        deadline = time.monotonic() + timeout_s
+        while not self._opened.wait(0.05):
+            if self.failures or self.stalls or time.monotonic() > deadline:
+                problem = self.problem if self.failures else f"opening the sound output took over {timeout_s:g} s"
+                self.close(timeout_s=0.5)
+                raise AudioError(problem.removeprefix("sound output lost: "))
+        return self
 
     def play(self, samples: np.ndarray, at_s: float) -> None:
-        while True:
-            try:
-                self.sink.play(samples, at_s)
-                return
-            except Exception as exc:
-                self._fail(f"{self.sink.name}: {exc}")
+        self._put(("play", samples, at_s, time.monotonic()))
+
+    def _put(self, item: tuple) -> None:
+        with self._lock:
+            while True:
                 try:
-                    self.sink.close(at_s)
-                except Exception:  # the broken backend may fail again while closing
-                    pass
-                self.sink = self._open_next()
+                    self._queue.put_nowait(item)
+                    return
+                except queue.Full:  # the device is gone for now: the oldest waiting sound goes
+                    try:
+                        self._queue.get_nowait()
+                    except queue.Empty:
+                        pass
 
-    def close(self, at_s: float | None = None) -> None:
-        self.sink.close(at_s)
+    def close(self, at_s: float | None = None, timeout_s: float = 2.0) -> None:
+        """Finish what is queued and let go of the device, waiting at most ``timeout_s``."""
+        if self._closing.is_set():
+            return
+        self._put(("close", at_s))
+        self._closing.set()  # a worker waiting to reopen stops; one with a device closes it first
+        worker = self._worker
+        if worker is not None:
+            worker.join(timeout_s)
+        if worker is not None and worker.is_alive():
+            self._left_behind.append(worker)
+            log.error("the sound output (%s) did not close within %.1f s: left behind", self.name, timeout_s)
+        if self._supervisor.is_alive():
+            self._supervisor.join(1.0)
+
+    @property
+    def stuck(self) -> bool:
+        """A device call never returned (its thread was left behind): the process should not wait for it at exit."""
+        return any(thread.is_alive() for thread in self._left_behind)
+
+    # -- worker and supervisor
+
+    def _event(self, kind: str, **fields: Any) -> None:
+        if self.on_event is not None:
+            try:
+                self.on_event({"event": kind, **fields})
+            except Exception:  # the log must not take the audio down with it
+                log.exception("audio event not logged")
+
+    def _start_worker(self) -> None:
+        with self._lock:
+            self._generation += 1
+            self._worker = threading.Thread(target=self._work, args=(self._generation,),
+                                            name=f"walkaid-audio-{self._generation}", daemon=True)
+            self._worker.start()
+
+    def _call(self, generation: int, what: str, function: Callable, *args):
+        marker = self._busy = (generation, time.monotonic(), what)
+        try:
+            return function(*args)
+        finally:
+            if self._busy is marker:
+                self._busy = None
+
+    def _lost(self, generation: int, reason: str, kind: str) -> bool:
+        """Record a lost device (failed, stalled, or a reopen that failed); False if ``generation`` was replaced."""
+        with self._lock:
+            if generation != self._generation:
+                return False
+            self.problem = f"sound output lost: {reason}"
+            if kind == "reopen_failed":  # back off between attempts that fail; a device that just broke is retried at once
+                self._next_open_s = time.monotonic() + self._backoff_s
+                self._backoff_s = min(self.reopen_max_s, 2 * self._backoff_s)
+            else:
+                self._next_open_s = time.monotonic()
+        log.error("sound output (%s): %s", self.name, reason)
+        self._event("audio_" + kind, backend=self.name, reason=reason)
+        return True
+
+    def _work(self, generation: int) -> None:
+        sink: AudioSink | None = None
+        requests = self._queue
+        while generation == self._generation:
+            if sink is None:
+                if self._closing.wait(max(0.0, self._next_open_s - time.monotonic())):
+                    return
+                try:
+                    sink = self._call(generation, "open", self._open_backend)
+                except Exception as exc:
+                    self.failures += 1
+                    self._lost(generation, str(exc), "reopen_failed")
+                    continue
+                if generation != self._generation:  # opened too late: a fresh worker has taken over
+                    self._quiet_close(sink)
+                    return
+                self._opened_with(sink, requests)
+            try:
+                request = requests.get(timeout=self.check_every_s)
+            except queue.Empty:
+                if self._closing.is_set():
+                    break
+                request = None
+            try:
+                if request is None:
+                    check = getattr(sink, "check", None)
+                    if check is not None:
+                        self._call(generation, "check", check)
+                elif request[0] == "play":
+                    self._call(generation, "play", sink.play, request[1], request[2])
+                else:  # close: complete the recording up to the given time
+                    self._call(generation, "close", sink.close, request[1])
+                    return
+            except Exception as exc:  # the device failed: close it here (the supervisor times that) and reopen
+                self.failures += 1
+                self._lost(generation, str(exc), "failed")
+                self._call(generation, "close", self._quiet_close, sink)
+                sink = None
+        if sink is not None:
+            self._quiet_close(sink)
+
+    def _opened_with(self, sink: AudioSink, requests: queue.Queue) -> None:
+        first = self.opens == 0
+        self.opens += 1
+        self.name = sink.name
+        self.problem = None
+        self._backoff_s = self.reopen_min_s
+        self._opened.set()
+        log.info("sound output: %s%s", sink.name, "" if first else " (reopened)")
+        self._event("audio_open" if first else "audio_reopened", backend=sink.name)
+        if first:
+            return
+        with self._lock:  # sounds queued while no device worked: only the newest, and only if still current
+            waiting = []
+            while True:
+                try:
+                    waiting.append(requests.get_nowait())
+                except queue.Empty:
+                    break
+            plays = [item for item in waiting if item[0] == "play"]
+            if plays and time.monotonic() - plays[-1][3] < self.STALE_S:
+                requests.put_nowait(plays[-1])
+            for item in waiting:
+                if item[0] != "play":
+                    requests.put_nowait(item)
+
+    @staticmethod
+    def _quiet_close(sink: AudioSink, at_s: float | None = None) -> None:
+        try:
+            sink.close(at_s)
+        except Exception as exc:  # closing a dead device must not mask the failure
+            log.debug("closing the sound output: %s", exc)
+
+    def _supervise(self) -> None:
+        while not self._closing.wait(min(0.05, self.stall_after_s / 4)):
+            busy = self._busy
+            if busy is None:
+                continue
+            generation, since_s, what = busy
+            stuck_s = time.monotonic() - since_s
+            if stuck_s > self.stall_after_s and self._lost(
+                generation, f"the device's {what} call has not returned for {stuck_s:.1f} s (stalled)",
+                "reopen_failed" if what == "open" else "stall",
+            ):
+                self.stalls += 1
+                self._left_behind.append(self._worker)
+                self._start_worker()
 
 
-def open_sink(audio_config, origin_s: float | None = None) -> FallbackSink:
-    """The sink chain for ``audio.backend``; every chain ends with the WAV recording."""
+def audible_chain(audio_config, first: str | None = None) -> Callable[[], AudioSink]:
+    """``open_backend`` for :class:`GuardedSink`: the first audible backend that opens.
+
+    Order: sounddevice, simpleaudio, a player command (``first`` moves one to the front).
+    Raises AudioError naming why each one failed.
+    """
     rate = audio_config.sample_rate_hz
     makers: dict[str, Callable[[], AudioSink]] = {
-        "sounddevice": lambda: SoundDeviceSink(rate, audio_config.device, audio_config.block_frames),
+        "sounddevice": lambda: SoundDeviceSink(rate, audio_config.device, audio_config.block_frames, audio_config.stall_after_s),
         "simpleaudio": lambda: SimpleAudioSink(rate),
-        "recording": lambda: RecordingSink(audio_config.recording_path, rate, origin_s),
-        "none": NullSink,
+        "command": lambda: CommandSink(rate),
     }
-    order = {
-        "auto": ["sounddevice", "simpleaudio", "recording"],
-        "sounddevice": ["sounddevice", "recording"],
-        "simpleaudio": ["simpleaudio", "recording"],
-        "recording": ["recording"],
-        "none": ["none"],
-    }[audio_config.backend]
-    if audio_config.backend == "none":
+    order = sorted(makers, key=lambda name: name != first)
+
+    def open_backend() -> AudioSink:
+        failures = []
+        for name in order:
+            try:
+                return makers[name]()
+            except Exception as exc:  # one broken backend must not stop the others being tried
+                failures.append(f"{name}: {exc}")
+        raise AudioError("no audible sound output (" + "; ".join(failures) + ")")
+
+    return open_backend
+
+
+def open_sink(audio_config, origin_s: float | None = None, *, on_event: Callable[[dict], None] | None = None,
+              timeout_s: float = 5.0) -> GuardedSink:
+    """The started sink for ``audio.backend``; AudioError when it cannot open (``walkaid run`` refuses).
+
+    ``auto`` and the audible names open the audible chain; ``recording`` writes
+    ``audio.recording_path`` (default :func:`default_recording_path`) and ``none`` discards.
+    """
+    backend = audio_config.backend
+    if backend == "recording":
+        path = audio_config.recording_path or default_recording_path()
+        log.warning("audio.backend is recording: the warnings are written to %s, not played", path)
+        open_backend: Callable[[], AudioSink] = lambda: RecordingSink(path, audio_config.sample_rate_hz, origin_s)  # noqa: E731
+    elif backend == "none":
         log.warning("audio.backend is none: warnings are not played")
-    return FallbackSink([(name, makers[name]) for name in order])
+        open_backend = NullSink
+    else:
+        open_backend = audible_chain(audio_config, None if backend == "auto" else backend)
+    sink = GuardedSink(open_backend, stall_after_s=audio_config.stall_after_s, reopen_min_s=audio_config.reopen_min_s,
+                       reopen_max_s=audio_config.reopen_max_s, on_event=on_event)
+    return sink.start(timeout_s)

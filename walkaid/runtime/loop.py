@@ -8,11 +8,15 @@ never drifts; a tick that overruns skips the ticks it missed (logged), it never 
 stale frames. Each tick produces a :class:`TickRecord` handed to every observer (event log,
 recorder, replay's report) after the sound, if any, was started.
 
-Fail-safe: no new frame for ``lost_after_s`` (or a source that knows it is broken) is the
-"camera lost" fault; an exception from preprocessing or the model is the "model error"
-fault, the recurrent state is reset and the loop goes on. The scheduler turns faults into
-the fault sound and their end into "recovered". An optional :class:`Watchdog` thread plays
-the fault sound if one tick hangs (a stuck driver or model).
+Fail-safe: each tick finds at most one problem: no good frame for ``lost_after_s`` (none, or
+bit-identical ones for ``frozen_after_s``, or a source that knows it is broken) is "camera
+lost"; an exception from preprocessing or the model is "model error" (the recurrent state
+and the hysteresis are reset); a sink whose ``problem`` is set is "sound output lost". A
+:class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
+``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
+brief gap (under ``lost_after_s``) resets nothing. The scheduler turns the fault into the fault
+sound and its end into "recovered". An optional :class:`Watchdog` thread plays the fault sound
+if one tick hangs (a stuck driver or model).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import numpy as np
 from walkaid.runtime.audio import AudioSink, SoundBank
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.direction import pan_from_energies
+from walkaid.runtime.faults import FaultDebounce, FrozenDetector
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings, Safety
 from walkaid.runtime.model import TraversabilityModel
 from walkaid.runtime.scheduler import SchedulerSettings, Sound, WarningScheduler
@@ -55,7 +60,7 @@ class TickRecord:
     pan: float = 0.0  # of the sound started, -1 left .. +1 right
     sound: str | None = None  # Sound value started this tick
     interrupted: str | None = None  # the sound it cut off
-    fault: str | None = None  # "camera lost: ..." / "model error: ..."; None = fine
+    fault: str | None = None  # "camera lost: ..." / "model error: ..." / "sound output lost: ..."; None = fine
     skipped_ticks: int = 0  # ticks skipped just before this one (overrun)
     latency_s: float | None = None  # frame capture -> sound handed to the sink (clock time)
     timings_s: dict[str, float] = field(default_factory=dict)  # per stage, perf_counter seconds
@@ -93,6 +98,7 @@ class LoopSummary:
     inferences: int = 0
     model_errors: int = 0
     camera_lost_ticks: int = 0
+    faults: int = 0  # fault episodes (each begins with one fault sound)
     sounds: Counter = field(default_factory=Counter)
     stopped_by: str = "max_loop_count"
 
@@ -153,6 +159,8 @@ class Loop:
         clock: Clock,
         observers: Sequence[Callable[[TickRecord], None]] = (),
         lost_after_s: float = 1.0,
+        recover_after_s: float = 2.0,
+        frozen_after_s: float | None = None,
         volume: float = 0.8,
         directional_cue: bool = False,
         pan_strength: float = 1.0,
@@ -170,6 +178,8 @@ class Loop:
         self.clock = clock
         self.observers = list(observers)
         self.lost_after_s = lost_after_s
+        self.faults = FaultDebounce(recover_after_s)
+        self._frozen = FrozenDetector(frozen_after_s) if frozen_after_s else None
         self.volume = volume
         self.directional_cue = directional_cue
         self.pan_strength = pan_strength
@@ -179,8 +189,8 @@ class Loop:
         self.summary = LoopSummary()
         self._stop = threading.Event()
         self._state = None
-        self._last_frame_s: float | None = None
-        self._camera_lost = False
+        self._last_frame_s: float | None = None  # capture time of the latest good (not frozen) frame
+        self._problem_kind: str | None = None
         self._model_failing = False
         self._pan = 0.0
         self._started_s: float | None = None
@@ -249,12 +259,12 @@ class Loop:
         if frame is None and self.source.finished:
             return None
         now_s = self.clock.now()
-        if frame is not None:
-            self._last_frame_s = frame.capture_time_s
-        fault = self._camera_fault(now_s, frame)
+        problem = self._camera_problem(now_s, frame)
         p = energies = x = generated = None
-        if fault is None and frame is not None:
-            p, energies, x, generated, fault = self._infer(frame, timings)
+        if problem is None and frame is not None:
+            p, energies, x, generated, problem = self._infer(frame, timings)
+        problem = problem or getattr(self.sink, "problem", None)  # a lost sound output is a fault too
+        fault = self._debounced(now_s, problem)
 
         t = perf()
         if p is not None:
@@ -296,21 +306,44 @@ class Loop:
                 log.exception("observer %r failed", observer)
         return record
 
-    def _camera_fault(self, now_s: float, frame: Frame | None) -> str | None:
+    def _camera_problem(self, now_s: float, frame: Frame | None) -> str | None:
+        frozen = None
+        if frame is not None:
+            frozen = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else None
+            if frozen is None:
+                self._last_frame_s = frame.capture_time_s
         since_s = self._last_frame_s if self._last_frame_s is not None else self._started_s
         silent_s = now_s - since_s if since_s is not None else 0.0
-        lost = self.source.lost or (frame is None and silent_s > self.lost_after_s)
-        if lost and not self._camera_lost:
-            log.error("camera lost: %s", self.source.problem or f"no new frame for {silent_s:.1f} s")
-            self.hysteresis.reset()  # what it knew is stale; start afresh when frames return
-            self._state = self._fresh_state()
-        elif not lost and self._camera_lost:
-            log.info("camera back")
-        self._camera_lost = lost
-        if not lost:
+        if self.source.lost:
+            problem = self.source.problem or "the source reports it is broken"
+        elif frozen is not None:
+            problem = frozen
+        elif silent_s > self.lost_after_s:
+            problem = self.source.problem or f"no new frame for {silent_s:.1f} s"
+        else:
             return None
         self.summary.camera_lost_ticks += 1
-        return f"camera lost: {self.source.problem or f'no new frame for {silent_s:.1f} s'}"
+        return f"camera lost: {problem}"
+
+    def _debounced(self, now_s: float, problem: str | None) -> str | None:
+        """The fault this tick: starts with a problem, ends ``recover_after_s`` after the last one."""
+        kind = problem.split(":")[0] if problem else None
+        if kind != self._problem_kind:
+            if kind is not None:
+                log.error("%s", problem)
+            elif self.faults.fault is not None:
+                log.info("%s: no longer (the fault clears after %.1f s without a problem)", self._problem_kind, self.faults.recover_after_s)
+            self._problem_kind = kind
+        was = self.faults.fault
+        fault, started = self.faults.update(now_s, problem)
+        if started:
+            self.summary.faults += 1
+            if kind == "camera lost":  # what it knew is stale; start afresh when frames return
+                self.hysteresis.reset()
+                self._state = self._fresh_state()
+        elif was is not None and fault is None:
+            log.info("fault cleared: %s", was)
+        return fault
 
     def _infer(self, frame: Frame, timings: dict[str, float]):
         perf = time.perf_counter
@@ -410,6 +443,8 @@ def build_loop_parts(
         "sounds": sounds,
         "sink": sink,
         "lost_after_s": config.camera.lost_after_s,
+        "recover_after_s": config.camera.recover_after_s,
+        "frozen_after_s": config.camera.frozen_after_s,
         "volume": config.audio.volume,
         "directional_cue": config.audio.directional_cue,
         "pan_strength": config.audio.pan_strength,

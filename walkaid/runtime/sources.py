@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Protocol
@@ -23,6 +22,7 @@ import numpy as np
 
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
+from walkaid.runtime.faults import frame_fingerprint
 
 log = logging.getLogger(__name__)
 
@@ -85,11 +85,6 @@ def opencv_opener(device: int | str, width_px: int, height_px: int, fps: float) 
         capture.set(cv2.CAP_PROP_FPS, fps)
         capture.set(cv2.CAP_PROP_BUFFERSIZE, 1)
     return capture
-
-
-def frame_fingerprint(image: np.ndarray) -> int:
-    """A cheap checksum of a subsample: a live sensor's noise changes it every frame."""
-    return zlib.crc32(np.ascontiguousarray(image[::4, ::4]).data)
 
 
 class CameraSource:

@@ -1,0 +1,71 @@
+"""When the aid is in a fault, and when a camera is frozen (pure state machines fed with times).
+
+The loop finds at most one *problem* per tick (camera lost or frozen, model error, sound
+output lost). :class:`FaultDebounce` turns problems into a fault that starts with the first
+problem and ends only after ``recover_after_s`` without one, so a slow or flickering camera
+gives one fault and one recovery rather than a stream of both (and the scheduler one fault
+sound, repeated, and one "recovered"). :class:`FrozenDetector` calls a source frozen when its
+frames stay bit-identical for ``frozen_after_s``: a live sensor's noise changes every frame,
+so identical frames mean a stuck driver, an unplugged camera OpenCV keeps repeating, or a
+video of one still image.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+_EPS_S = 1e-6
+
+
+def frame_fingerprint(image: np.ndarray) -> int:
+    """A cheap checksum of a subsample: a live sensor's noise changes it every frame."""
+    return zlib.crc32(np.ascontiguousarray(image[::4, ::4]).data)
+
+
+class FaultDebounce:
+    """Call :meth:`update` once per tick with that tick's problem (or None)."""
+
+    def __init__(self, recover_after_s: float):
+        self.recover_after_s = recover_after_s
+        self.fault: str | None = None  # the problem that started or last renewed the fault
+        self.since_s: float | None = None  # when the fault started
+        self._clear_since_s: float | None = None
+
+    def update(self, now_s: float, problem: str | None) -> tuple[str | None, bool]:
+        """Returns (the fault now or None, True when it started this tick)."""
+        if problem is not None:
+            started = self.fault is None
+            if started:
+                self.since_s = now_s
+            self.fault, self._clear_since_s = problem, None
+            return problem, started
+        if self.fault is None:
+            return None, False
+        if self._clear_since_s is None:
+            self._clear_since_s = now_s
+        if now_s - self._clear_since_s + _EPS_S >= self.recover_after_s:
+            self.fault = self.since_s = self._clear_since_s = None
+            return None, False
+        return self.fault, False
+
+
+class FrozenDetector:
+    """Feed it every new frame; it says when the frames have been identical for ``frozen_after_s``."""
+
+    def __init__(self, frozen_after_s: float):
+        self.frozen_after_s = frozen_after_s
+        self._fingerprint: int | None = None
+        self._since_s = 0.0
+
+    def update(self, image_bgr: np.ndarray, t_s: float) -> str | None:
+        """The problem ("frozen: ...") or None for a frame captured at ``t_s``."""
+        fingerprint = frame_fingerprint(image_bgr)
+        if fingerprint != self._fingerprint:
+            self._fingerprint, self._since_s = fingerprint, t_s
+            return None
+        same_s = t_s - self._since_s
+        if same_s + _EPS_S >= self.frozen_after_s:
+            return f"frozen: identical frames for {same_s:.1f} s"
+        return None
