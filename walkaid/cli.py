@@ -3,7 +3,7 @@
 Each area of the package registers its own subcommands through a ``register(subparsers)``
 function, so this file only lists the areas. A command's handler receives the parsed
 arguments and returns an exit code (or None for 0). Any :class:`UserError` becomes one line
-on stderr and exit code 2; Ctrl-C exits 130 without a traceback.
+on stderr and exit code 2; Ctrl-C exits 130 (SIGTERM, where a command catches it, 143) without a traceback.
 """
 
 from __future__ import annotations
@@ -86,9 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"walkaid: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print("walkaid: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or walkaid.errors.Interrupted (SIGTERM: 143)
+        print(f"walkaid: {exc or 'interrupted'}", file=sys.stderr)
+        return getattr(exc, "exit_code", 130)
     except BrokenPipeError:  # e.g. `walkaid config default | head`
         return 0
     return int(code or 0)

@@ -10,3 +10,18 @@ class UserError(Exception):
     """
 
     exit_code = 2
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM: the command stops cleanly and exits ``128 + signal number``.
+
+    A KeyboardInterrupt, so code that already handles Ctrl-C handles SIGTERM the same way.
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = signum
+        self.signal_name = signal.Signals(signum).name
+        self.exit_code = 128 + signum
+        super().__init__(f"interrupted ({self.signal_name})")

@@ -69,7 +69,7 @@ def test_reconnect_backoff_doubles_up_to_the_maximum():
     waits = []
     source._stop.wait = lambda s: waits.append(s) or len(waits) > 6  # record the waits, stop after 7
     rig.unplugged = True
-    source._run()  # the grabber loop, in this thread
+    source._run(source._generation)  # the grabber loop, in this thread
     assert waits[:7] == pytest.approx([0.01, 0.02, 0.04, 0.04, 0.04, 0.04, 0.04])
 
 
@@ -165,8 +165,10 @@ def test_walk_source_replays_a_recorded_walk(tmp_path):
 def test_make_source_picks_the_kind_from_camera_device(tmp_path):
     clock = VirtualClock()
     assert isinstance(make_source(CameraConfig(device=0), clock), CameraSource)
-    assert isinstance(make_source(CameraConfig(device="/dev/video7"), clock), CameraSource)
-    with pytest.raises(UserError, match="no such video file"):
+    assert isinstance(make_source(CameraConfig(device="/dev/null"), clock), CameraSource)
+    with pytest.raises(UserError, match="camera /dev/video7: no such device"):
+        make_source(CameraConfig(device="/dev/video7"), clock)  # refused as `config check` refuses it
+    with pytest.raises(UserError, match="missing.mp4: no such file, folder or device"):
         make_source(CameraConfig(device=str(tmp_path / "missing.mp4")), clock)
     with pytest.raises(UserError, match="not a recorded walk"):
         make_source(CameraConfig(device=str(tmp_path)), clock)

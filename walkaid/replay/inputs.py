@@ -20,7 +20,7 @@ import numpy as np
 from walkaid.data.walk import META_FILE, Walk, open_walk
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
-from walkaid.runtime.sources import VIDEO_SUFFIXES, PacedSource, TimedImage
+from walkaid.runtime.sources import VIDEO_SUFFIXES, PacedSource, TimedImage, video_frames
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 # Frames decoded ahead of the loop by a helper thread (decode overlaps inference on 2 cores).
@@ -136,24 +136,7 @@ def _open_video(path: Path, fps: float | None) -> ReplayInput:
     rate = float(fps or (video_fps if video_fps and video_fps > 0 else 30.0))
 
     def frames() -> Iterator[TimedImage]:
-        capture = cv2.VideoCapture(str(path))
-        index = 0
-        shape = None
-        try:
-            while True:
-                ok, image = capture.read()
-                if not ok or image is None:
-                    break
-                if shape is None:
-                    shape = image.shape
-                elif image.shape != shape:
-                    raise UserError(f"{path}: frame {index} is {image.shape[1]}x{image.shape[0]}, the first was {shape[1]}x{shape[0]}")
-                yield TimedImage(index, index / rate, image)
-                index += 1
-        finally:
-            capture.release()
-        if count > 0 and index < count:
-            raise UserError(f"{path}: the video ends after {index} of {count} frames (truncated?)")
+        return video_frames(path, rate)
 
     return ReplayInput(path=path, kind="video", fps=rate, frame_count=count, first_t_s=0.0,
                        duration_s=max(count, 1) / rate, walk=None, frames=frames)

@@ -438,6 +438,7 @@ class GuardedSink:
 
     QUEUE_SOUNDS = 16
     STALE_S = 2.0  # a sound queued longer than this while no device worked is not played late
+    HEALTHY_S = 10.0  # a device that worked this long and then fails is reopened without waiting
 
     def __init__(self, open_backend: Callable[[], AudioSink], *, stall_after_s: float = 0.5, reopen_min_s: float = 0.5,
                  reopen_max_s: float = 5.0, check_every_s: float = 0.1, on_event: Callable[[dict], None] | None = None):
@@ -458,6 +459,7 @@ class GuardedSink:
         self._queue: queue.Queue = queue.Queue(self.QUEUE_SOUNDS)
         self._busy: tuple[int, float, str] | None = None  # (generation, since monotonic, what) of the call running
         self._next_open_s = 0.0
+        self._opened_at_s = float("-inf")
         self._backoff_s = reopen_min_s
         self._worker: threading.Thread | None = None
         self._supervisor = threading.Thread(target=self._supervise, name="walkaid-audio-supervisor", daemon=True)
@@ -536,16 +538,23 @@ class GuardedSink:
                 self._busy = None
 
     def _lost(self, generation: int, reason: str, kind: str) -> bool:
-        """Record a lost device (failed, stalled, or a reopen that failed); False if ``generation`` was replaced."""
+        """Record a lost device (failed, stalled, or a reopen that failed); False if ``generation`` was replaced.
+
+        A device that had worked for ``HEALTHY_S`` is reopened at once; one that keeps failing
+        waits ``reopen_min_s``, doubling up to ``reopen_max_s``, so a broken device is not
+        hammered (nor a stuck thread left behind on every tick).
+        """
         with self._lock:
             if generation != self._generation:
                 return False
             self.problem = f"sound output lost: {reason}"
-            if kind == "reopen_failed":  # back off between attempts that fail; a device that just broke is retried at once
-                self._next_open_s = time.monotonic() + self._backoff_s
-                self._backoff_s = min(self.reopen_max_s, 2 * self._backoff_s)
+            now_s = time.monotonic()
+            if kind != "reopen_failed" and now_s - self._opened_at_s > self.HEALTHY_S:
+                self._backoff_s = self.reopen_min_s
+                self._next_open_s = now_s
             else:
-                self._next_open_s = time.monotonic()
+                self._next_open_s = now_s + self._backoff_s
+                self._backoff_s = min(self.reopen_max_s, 2 * self._backoff_s)
         log.error("sound output (%s): %s", self.name, reason)
         self._event("audio_" + kind, backend=self.name, reason=reason)
         return True
@@ -596,7 +605,7 @@ class GuardedSink:
         self.opens += 1
         self.name = sink.name
         self.problem = None
-        self._backoff_s = self.reopen_min_s
+        self._opened_at_s = time.monotonic()
         self._opened.set()
         log.info("sound output: %s%s", sink.name, "" if first else " (reopened)")
         self._event("audio_open" if first else "audio_reopened", backend=sink.name)

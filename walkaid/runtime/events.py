@@ -12,6 +12,7 @@ import json
 import logging
 import math
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -39,15 +40,20 @@ class EventLog:
         self.max_bytes = max_bytes
         self.backups = backups
         self.records = 0
+        self._lock = threading.Lock()  # the loop and the audio guard's threads both write
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "a", encoding="utf-8")
         self._size = self._file.tell()
 
     def write(self, record: dict[str, Any]) -> None:
-        """Append one record (one line) and flush it to the OS."""
+        """Append one record (one line) and flush it to the OS (from any thread)."""
+        line = json.dumps(_clean(record), separators=(",", ":"), allow_nan=False) + "\n"
+        with self._lock:
+            self._write(line)
+
+    def _write(self, line: str) -> None:
         if self._file is None:
             return
-        line = json.dumps(_clean(record), separators=(",", ":"), allow_nan=False) + "\n"
         try:
             if self._size and self._size + len(line) > self.max_bytes:
                 self._rotate()
@@ -57,7 +63,7 @@ class EventLog:
             self.records += 1
         except OSError as exc:
             log.error("event log %s stopped: %s", self.path, exc.strerror or exc)
-            self.close()
+            self._close()
 
     def _rotate(self) -> None:
         self._file.close()
@@ -73,6 +79,10 @@ class EventLog:
         self._size = 0
 
     def close(self) -> None:
+        with self._lock:
+            self._close()
+
+    def _close(self) -> None:
         if self._file is not None:
             try:
                 self._file.close()

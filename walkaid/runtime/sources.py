@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Protocol
@@ -64,6 +65,42 @@ class FrameSource(Protocol):
 # --------------------------------------------------------------------------- camera
 
 
+def within(seconds: float, function: Callable[[], Any], what: str, late: Callable[[Any], None] | None = None):
+    """``(True, function())`` run on a helper thread, or ``(False, None)`` when it takes over ``seconds``.
+
+    A driver call that never returns (a camera that blocks) is left behind on its daemon
+    thread; ``late(result)`` cleans up if it returns after all. The wait is interruptible
+    (Ctrl-C and SIGTERM handlers run while the main thread waits here).
+    """
+    result: dict[str, Any] = {}
+    timed_out = threading.Event()
+
+    def run() -> None:
+        try:
+            result["value"] = function()
+        except BaseException as exc:  # re-raised in the caller's thread
+            result["error"] = exc
+        if timed_out.is_set() and late is not None and "value" in result:
+            late(result["value"])
+
+    thread = threading.Thread(target=run, name=f"walkaid-{what}", daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        timed_out.set()
+        return False, None
+    if "error" in result:
+        raise result["error"]
+    return True, result.get("value")
+
+
+def _release_quietly(capture: Capture) -> None:
+    try:
+        capture.release()
+    except Exception as exc:
+        log.debug("camera release failed: %s", exc)
+
+
 class Capture(Protocol):
     """The part of ``cv2.VideoCapture`` the camera source uses (fakes implement this)."""
 
@@ -95,6 +132,10 @@ class CameraSource:
     releases the device and reopens it with exponential backoff (``reconnect_min_s`` doubling
     up to ``reconnect_max_s``). Bit-identical frames for ``frozen_after_s`` (OpenCV can keep
     returning the last frame after an unplug) count as lost and force a reopen.
+
+    No driver call can hang the aid: opening (and releasing) runs under ``open_timeout_s``
+    on a helper thread, and a grabber stuck in one ``grab()`` for ``open_timeout_s`` is left
+    behind and replaced by a fresh one that reopens the device.
     """
 
     def __init__(
@@ -129,6 +170,8 @@ class CameraSource:
         self._frame_ready = threading.Condition(self._lock)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._generation = 0
+        self._call_since_s: float | None = None  # monotonic start of the grabber's current driver call
         self._want_not_before_s: float | None = None
         self._newest: Frame | None = None
         self._returned_index = -1
@@ -147,14 +190,14 @@ class CameraSource:
                 "index, /dev/videoN path or video file"
             )
         self._capture = capture
-        self._thread = threading.Thread(target=self._run, name="walkaid-camera", daemon=True)
-        self._thread.start()
+        self._start_grabber()
         if self.read(timeout_s=self.open_timeout_s) is None:
             self.close()
             raise UserError(f"{self.name}: the camera opened but gave no frame within {self.open_timeout_s:g} s")
 
     def read(self, not_before_s: float | None = None, timeout_s: float = 0.0) -> Frame | None:
         not_before_s = float("-inf") if not_before_s is None else not_before_s
+        self._replace_stuck_grabber()
 
         def fresh() -> bool:
             frame = self._newest
@@ -177,15 +220,36 @@ class CameraSource:
             self._frame_ready.notify_all()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
-        self._release()
+        if self._thread is None or not self._thread.is_alive():  # else the stuck grabber still holds it
+            self._release()
+
+    def _start_grabber(self) -> None:
+        self._generation += 1
+        self._call_since_s = None
+        self._thread = threading.Thread(target=self._run, args=(self._generation,), name="walkaid-camera", daemon=True)
+        self._thread.start()
+
+    def _replace_stuck_grabber(self) -> None:
+        since_s = self._call_since_s
+        if since_s is None or self._stop.is_set():
+            return
+        stuck_s = time.monotonic() - since_s
+        if stuck_s > self.open_timeout_s:
+            log.error("%s: a read has not returned for %.1f s; leaving it and reopening the camera", self.name, stuck_s)
+            self.problem, self.lost = f"read stuck for {stuck_s:.0f} s", True
+            self._capture = None  # the stuck thread keeps (and releases, if it ever returns) its capture
+            self._start_grabber()
 
     # -- the grabber thread
 
     def _try_open(self) -> Capture | None:
         try:
-            capture = self._open_capture()
+            opened, capture = within(self.open_timeout_s, self._open_capture, "camera-open", late=_release_quietly)
         except Exception as exc:  # a driver error is one more failed attempt
             self.problem = f"open failed: {exc}"
+            return None
+        if not opened:
+            self.problem = f"opening took over {self.open_timeout_s:g} s (a device that never answers?)"
             return None
         if not capture.isOpened():
             self.problem = "device not available"
@@ -195,15 +259,25 @@ class CameraSource:
 
     def _release(self) -> None:
         capture, self._capture = self._capture, None
-        if capture is not None:
-            try:
-                capture.release()
-            except Exception as exc:
-                log.debug("%s: release failed: %s", self.name, exc)
+        if capture is not None and not within(self.open_timeout_s, lambda: _release_quietly(capture), "camera-release")[0]:
+            log.warning("%s: releasing the camera took over %g s; left behind", self.name, self.open_timeout_s)
 
-    def _run(self) -> None:
+    def _driver_call(self, call: Callable[[], Any]) -> Any:
+        """A grab or retrieve, timed so that :meth:`read` can replace a grabber stuck in it."""
+        self._call_since_s = time.monotonic()
+        try:
+            return call()
+        finally:
+            self._call_since_s = None
+
+    def _run(self, generation: int) -> None:
         backoff_s = self.reconnect_min_s
+        capture = None
         while not self._stop.is_set():
+            if generation != self._generation:  # replaced while stuck in a driver call
+                if capture is not None:
+                    _release_quietly(capture)
+                return
             if self._capture is None:
                 if self._stop.wait(backoff_s):
                     return
@@ -214,10 +288,13 @@ class CameraSource:
                     continue
                 self.reconnects += 1
                 log.info("%s: reopened", self.name)
+            capture = self._capture
             try:
-                ok = self._capture.grab()
+                ok = self._driver_call(capture.grab)
             except Exception as exc:
                 ok, self.problem = False, f"read failed: {exc}"
+            if generation != self._generation:
+                continue
             if not ok:
                 self._fail(self.problem if self.problem and "read failed" in self.problem else "read failed")
                 continue
@@ -231,7 +308,7 @@ class CameraSource:
 
     def _deliver(self, grabbed_s: float) -> None:
         try:
-            ok, image = self._capture.retrieve()
+            ok, image = self._driver_call(self._capture.retrieve)
         except Exception:
             ok, image = False, None
         if not ok or image is None:
@@ -329,24 +406,37 @@ class PacedSource:
         self._frames = None
 
 
-def video_frames(path: str | Path) -> Iterator[TimedImage]:
-    """Decode a video file frame by frame, timed by its frame rate."""
+def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedImage]:
+    """Decode a video file frame by frame, timed by its frame rate (``fps`` overrides it).
+
+    Raises UserError (one line naming the file) when it cannot be opened, when a frame's size
+    changes, and when it ends before the frame count its container declares (truncated), so
+    ``walkaid run`` and ``walkaid replay`` report a damaged file alike.
+    """
     import cv2
 
     capture = cv2.VideoCapture(str(path))
+    index, count = 0, 0
     try:
         if not capture.isOpened():
-            raise UserError(f"{path}: cannot open the video file (is it a video OpenCV can read?)")
-        fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
-        index = 0
+            raise UserError(f"{path}: cannot open the video (truncated, or not a video OpenCV can read)")
+        rate = float(fps or capture.get(cv2.CAP_PROP_FPS) or 30.0)
+        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        shape = None
         while True:
             ok, image = capture.read()
-            if not ok:
-                return
-            yield TimedImage(index, index / fps, image)
+            if not ok or image is None:
+                break
+            if shape is None:
+                shape = image.shape
+            elif image.shape != shape:
+                raise UserError(f"{path}: frame {index} is {image.shape[1]}x{image.shape[0]}, the first was {shape[1]}x{shape[0]}")
+            yield TimedImage(index, index / rate, image)
             index += 1
     finally:
         capture.release()
+    if count > 0 and index < count:
+        raise UserError(f"{path}: the video ends after {index} of {count} frames (truncated?)")
 
 
 class VideoFileSource(PacedSource):
@@ -380,7 +470,12 @@ class WalkSource(PacedSource):
 
 def make_source(camera_config, clock: Clock, opener: Callable[..., Capture] = opencv_opener) -> FrameSource:
     """The source ``camera.device`` names: a walk folder, a video file, or a camera."""
+    from walkaid.config import camera_device_problem
+
     device = camera_config.device
+    problem = camera_device_problem(device)
+    if problem is not None:
+        raise UserError(f"camera {device}: {problem.split(': ', 1)[-1]}")
     if isinstance(device, str) and not device.startswith("/dev/"):
         path = Path(device)
         if path.is_dir():
@@ -400,5 +495,6 @@ def make_source(camera_config, clock: Clock, opener: Callable[..., Capture] = op
         frozen_after_s=camera_config.frozen_after_s,
         reconnect_min_s=camera_config.reconnect_min_s,
         reconnect_max_s=camera_config.reconnect_max_s,
+        open_timeout_s=camera_config.open_timeout_s,
         opener=opener,
     )
