@@ -66,7 +66,8 @@ def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub):
                  "--record", str(tmp_path / "rec")])
     assert code == 0
     events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
-    assert events[0]["event"] == "start" and events[-1]["event"] == "stop"
+    assert [e["event"] for e in events[:2]] == ["audio_open", "start"] and events[-1]["event"] == "stop"
+    assert events[0]["backend"] == events[1]["audio"] == "recording"  # the backend in use is logged
     ticks = [e for e in events if "tick" in e]
     assert [e["frame"] for e in ticks if e["frame"] is not None] == [0, 1, 2, 3]
     assert ticks[0]["sound"] == "ready" and all(0 <= e["p"] <= 1 for e in ticks if e["p"] is not None)
@@ -113,9 +114,10 @@ def test_signal_stops_cleanly_flushing_log_and_recording(tmp_path, config, stub,
         if process.poll() is None:
             os.kill(process.pid, signal.SIGKILL)
     stderr = process.stderr.read()
-    assert code == 0, stderr[-2000:]
+    assert code == {"SIGINT": 130, "SIGTERM": 143}[signal_name], stderr[-2000:]
+    assert "Traceback" not in stderr
     lines = [json.loads(line) for line in events.read_text().splitlines()]
-    assert lines[-1]["event"] == "stop" and lines[-1]["stopped_by"] == "stop"
+    assert lines[-1]["event"] == "stop" and lines[-1]["stopped_by"] == signal_name
     walk = open_walk(tmp_path / "rec")  # finished: frame count written, no allow_incomplete needed
     framed_ticks = [e for e in lines if "tick" in e and e["frame"] is not None]
     assert len(walk) == len(framed_ticks) >= 3 and len(walk) < 300

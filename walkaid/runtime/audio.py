@@ -27,12 +27,14 @@ from ``sounds/`` and :func:`render` applies pan and volume.
 
 from __future__ import annotations
 
+import atexit
 import itertools
 import logging
 import os
 import queue
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -422,6 +424,14 @@ class RecordingSink:
             self._file.close()
 
 
+def _let_the_process_exit() -> None:
+    """sounddevice's exit handler stops every open stream, and a stalled one never stops: with a
+    device thread left behind, the interpreter would hang at exit. Without the handler it exits."""
+    sounddevice = sys.modules.get("sounddevice")
+    if sounddevice is not None and hasattr(sounddevice, "_exit_handler"):
+        atexit.unregister(sounddevice._exit_handler)
+
+
 class GuardedSink:
     """Plays through a backend on a worker thread, so a hung or lost device never blocks the loop.
 
@@ -504,6 +514,7 @@ class GuardedSink:
             worker.join(timeout_s)
         if worker is not None and worker.is_alive():
             self._left_behind.append(worker)
+            _let_the_process_exit()
             log.error("the sound output (%s) did not close within %.1f s: left behind", self.name, timeout_s)
         if self._supervisor.is_alive():
             self._supervisor.join(1.0)
@@ -645,6 +656,7 @@ class GuardedSink:
             ):
                 self.stalls += 1
                 self._left_behind.append(self._worker)
+                _let_the_process_exit()
                 self._start_worker()
 
 

@@ -12,8 +12,10 @@ Run the aid: read the camera about three times a second, judge the way ahead wit
 exported GONet+T model, and warn with sounds (see sounds/README.md for what each means).
 
 camera.device in the config may also be a video file or a recorded walk folder, played as
-if it were the camera. Ctrl-C or SIGTERM stops cleanly. Exit codes: 0 done, 2 a problem you
-can fix (missing model, unusable camera, bad config: one line says which), 130 interrupted.
+if it were the camera. It refuses to start when no audible sound output opens (unless
+audio.backend is recording, for tests). Ctrl-C or SIGTERM stops cleanly at any point, start-up
+included. Exit codes: 0 done, 2 a problem you can fix (missing model, unusable camera or sound
+output, bad config, a damaged video: one line says which), 130 Ctrl-C (SIGINT), 143 SIGTERM.
 """
 
 

@@ -1,14 +1,25 @@
-"""Assembling and running the live aid: start-up checks, signals, clean shutdown."""
+"""Assembling and running the live aid: start-up checks, signals, clean shutdown.
+
+Order matters for the wearer: the signal handlers go in first (Ctrl-C and SIGTERM work at
+any point, start-up included), then the event log (a start-up failure is logged too), then
+the sound output (no audible output: refuse to start), then the model, the camera and the
+recorder. Every device call at start-up and shutdown has a time limit, so the aid never
+hangs: a signal ends it within a few seconds with exit code 130 (SIGINT) or 143 (SIGTERM).
+"""
 
 from __future__ import annotations
 
 import logging
 import signal
 import threading
+import time
 
-from walkaid.errors import UserError
+from walkaid.errors import Interrupted, UserError
 
 log = logging.getLogger(__name__)
+
+# Shutdown waits at most this long for the recorder to write what is queued.
+RECORDER_CLOSE_S = 3.0
 
 
 def _announce_fault(sink, sounds, clock, volume: float) -> None:
@@ -33,75 +44,139 @@ def frame_wait_s(source, rate_hz: float) -> float:
     return min(1.5 / fps, 0.25 / rate_hz)
 
 
+class Signals:
+    """SIGINT / SIGTERM for the whole run: before the loop runs they raise :class:`Interrupted`
+    (start-up is abandoned at once); while it runs they stop it after the current tick; a
+    second signal raises, to stop waiting for a clean exit."""
+
+    def __init__(self) -> None:
+        self.loop = None
+        self.received: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def install(self) -> "Signals":
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._on_signal)
+        return self
+
+    def _on_signal(self, signum, _frame) -> None:
+        first = self.received is None
+        self.received = signum
+        if self.loop is None or not first:
+            raise Interrupted(signum)
+        log.info("stopping (%s)", signal.Signals(signum).name)
+        self.loop.stop()
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.received is None else 128 + self.received
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+
+def _open_event_log(config):
+    from walkaid.runtime.events import EventLog
+
+    if not config.logging.event_log:
+        return None
+    try:
+        return EventLog(config.logging.event_log, config.logging.max_bytes, config.logging.backups)
+    except OSError as exc:
+        raise UserError(f"logging.event_log {config.logging.event_log}: cannot write: {exc.strerror}") from None
+
+
+def _open_audio(config, clock, event_log):
+    """The guarded sink; no audible output (unless recording or none was named) refuses the start."""
+    from walkaid.runtime.audio import AudioError, open_sink
+
+    def on_event(event: dict) -> None:
+        if event_log is not None:
+            event_log.write({**event, "t_s": clock.now(), "wall_time": round(time.time(), 3)})
+
+    try:
+        return open_sink(config.audio, origin_s=clock.now(), on_event=on_event)
+    except AudioError as exc:
+        if config.audio.backend in ("recording", "none"):
+            raise UserError(f"audio.backend {config.audio.backend}: {exc}") from None
+        raise UserError(f"{exc}: the aid would be silent, so it does not start (install libportaudio2, check the "
+                        "sound card and audio.device; audio.backend: recording only writes a WAV file, for tests)") from None
+
+
 def run_live(config, record_dir: str | None = None, max_ticks: int | None = None, clock=None, opener=None) -> int:
-    """``walkaid run``: returns the exit code; start-up problems raise UserError (exit 2)."""
-    from walkaid.runtime.audio import SoundBank, open_sink
+    """``walkaid run``: returns the exit code (0, or 130 / 143 after a signal); start-up
+    problems raise UserError (exit 2), a signal during start-up :class:`Interrupted`."""
+    from walkaid.runtime.audio import SoundBank
     from walkaid.runtime.clock import SystemClock
-    from walkaid.runtime.events import EventLog, EventLogger
+    from walkaid.runtime.events import EventLogger
     from walkaid.runtime.loop import Loop, build_loop_parts
     from walkaid.runtime.model import load_model
     from walkaid.runtime.sources import make_source, opencv_opener
 
     clock = clock or SystemClock()
-    sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
-    sink = open_sink(config.audio, origin_s=clock.now())
-    source = recorder = event_log = None
+    signals = Signals().install()
+    event_log = sink = source = recorder = loop = None
     try:
-        model = load_model(config.model.path, threads=config.model.threads)
-        source = make_source(config.camera, clock, opener or opencv_opener)
-        source.open()
-        observers = []
-        if config.logging.event_log:
-            event_log = EventLog(config.logging.event_log, config.logging.max_bytes, config.logging.backups)
-            observers.append(EventLogger(event_log))
-        if record_dir:
-            from walkaid.runtime.recording import WalkRecorder
+        event_log = _open_event_log(config)
+        sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
+        sink = _open_audio(config, clock, event_log)
+        try:
+            model = load_model(config.model.path, threads=config.model.threads)
+            source = make_source(config.camera, clock, opener or opencv_opener)
+            source.open()
+            observers = [EventLogger(event_log)] if event_log else []
+            if record_dir:
+                from walkaid.runtime.recording import WalkRecorder
 
-            recorder = WalkRecorder(record_dir, fps=config.rate.inference_hz, queue_frames=config.logging.record_queue_frames,
-                                    fisheye_config=config.fisheye, source=f"walkaid run {source.name}")
-            observers.append(recorder)
-    except UserError:
-        if source is not None:
-            source.close()
-        _announce_fault(sink, sounds, clock, config.audio.volume)
-        raise
-    except OSError as exc:
-        if source is not None:
-            source.close()
-        _announce_fault(sink, sounds, clock, config.audio.volume)
-        raise UserError(f"cannot write {exc.filename}: {exc.strerror} (check logging.event_log / --record)") from None
-
-    parts = build_loop_parts(config, model=model, sink=sink, clock=clock)
-    loop = Loop(source=source, clock=clock, observers=observers, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),
-                watchdog_s=config.rate.watchdog_s, **parts)
-    previous = {}
-
-    def on_signal(signum, _frame):
-        if loop.stopping:  # a second Ctrl-C: stop waiting for a clean exit
-            raise KeyboardInterrupt
-        log.info("stopping (%s)", signal.Signals(signum).name)
-        loop.stop()
-
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, on_signal)
-    if event_log:
-        event_log.write({"event": "start", "t_s": clock.now(), "source": source.name, "model": config.model.path,
-                         "audio": sink.name, "hysteresis": config.hysteresis.resolved()})
-    log.info("running: %s, %s, %.1f Hz, sound via %s", source.name, config.model.path, config.rate.inference_hz, sink.name)
-    try:
-        summary = loop.start(config.rate.inference_hz, max_ticks)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        source.close()
-        if recorder:
-            recorder.close()
-        sink.close(clock.now())
+                recorder = WalkRecorder(record_dir, fps=config.rate.inference_hz, queue_frames=config.logging.record_queue_frames,
+                                        fisheye_config=config.fisheye, source=f"walkaid run {source.name}")
+                observers.append(recorder)
+        except OSError as exc:
+            raise UserError(f"cannot write {exc.filename}: {exc.strerror} (check --record)") from None
+        parts = build_loop_parts(config, model=model, sink=sink, clock=clock)
+        loop = Loop(source=source, clock=clock, observers=observers, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),
+                    watchdog_s=config.rate.watchdog_s, **parts)
         if event_log:
-            event_log.write({"event": "stop", "t_s": clock.now(), "ticks": loop.summary.ticks,
-                             "skipped_ticks": loop.summary.skipped_ticks, "sounds": dict(loop.summary.sounds),
-                             "model_errors": loop.summary.model_errors, "stopped_by": loop.summary.stopped_by})
-            event_log.close()
+            event_log.write({"event": "start", "t_s": clock.now(), "source": source.name, "model": config.model.path,
+                             "audio": sink.name, "hysteresis": config.hysteresis.resolved()})
+        log.info("running: %s, %s, %.1f Hz, sound via %s", source.name, config.model.path, config.rate.inference_hz, sink.name)
+        signals.loop = loop
+        if signals.received is None:
+            loop.start(config.rate.inference_hz, max_ticks)
+        if signals.received is not None:
+            loop.summary.stopped_by = signal.Signals(signals.received).name
+    except (UserError, Interrupted) as exc:
+        if event_log:
+            event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
+        if isinstance(exc, UserError) and sink is not None:  # the wearer hears that it did not start (or stopped)
+            _announce_fault(sink, sounds, clock, config.audio.volume)
+        raise
+    finally:
+        _shut_down(signals, source, recorder, sink, event_log, loop, clock)
+    summary = loop.summary
     log.info("stopped after %d ticks (%s); sounds: %s", summary.ticks, summary.stopped_by, dict(summary.sounds) or "none")
-    return 0
+    return signals.exit_code
+
+
+def _shut_down(signals, source, recorder, sink, event_log, loop, clock) -> None:
+    """Release everything within a few seconds whatever hangs; the event log is closed last."""
+    try:
+        if source is not None:
+            source.close()
+        if recorder is not None:
+            recorder.close(timeout_s=RECORDER_CLOSE_S)
+        if sink is not None:
+            sink.close(clock.now())
+        if event_log and loop is not None:
+            s = loop.summary
+            event_log.write({"event": "stop", "t_s": clock.now(), "ticks": s.ticks, "skipped_ticks": s.skipped_ticks,
+                             "sounds": dict(s.sounds), "faults": s.faults, "model_errors": s.model_errors,
+                             "stopped_by": s.stopped_by, "audio": sink.name if sink is not None else None,
+                             "audio_stalls": getattr(sink, "stalls", 0), "audio_failures": getattr(sink, "failures", 0)})
+    finally:
+        if event_log:
+            event_log.close()
+        signals.restore()
