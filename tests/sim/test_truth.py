@@ -2,6 +2,7 @@ import pytest
 
 from walkaid.data.sim.building import straight_corridor
 from walkaid.data.sim.truth import GroundTruth, TruthSettings
+from walkaid.horizon import HORIZON_M
 
 
 def _truth(hazards, **settings):
@@ -24,13 +25,19 @@ def test_an_empty_corridor_is_traversable():
     assert row.traversable and row.hazard_id is None
 
 
-def test_the_same_box_beyond_the_distance_is_traversable_but_reported_ahead():
-    truth = _truth([("box", 6.0, 0.0)])
+def test_the_same_box_beyond_the_horizon_is_traversable_but_its_distance_is_kept():
+    truth = _truth([("box", 8.0, 0.0)])
     near_x = truth.building.hazards[0].points[:, 0].min()
-    row = truth.at(near_x - 2.0, 0.0, 0.0)
-    assert row.traversable and row.hazard_type == "box"
-    assert row.hazard_distance_m == pytest.approx(2.0, abs=0.05)
-    assert not truth.at(near_x - 0.5, 0.0, 0.0).traversable
+    far = truth.at(near_x - (HORIZON_M + 0.5), 0.0, 0.0)
+    assert far.traversable and far.hazard_type == "box"
+    assert far.corridor_distance_m == pytest.approx(HORIZON_M + 0.5, abs=0.05)
+    near = truth.at(near_x - (HORIZON_M - 0.5), 0.0, 0.0)
+    assert not near.traversable and near.corridor_distance_m == pytest.approx(HORIZON_M - 0.5, abs=0.05)
+
+
+def test_nothing_in_the_corridor_within_the_lookahead_leaves_no_corridor_distance():
+    row = _truth([("box", 15.0, 0.0)]).at(2.0, 0.0, 0.0)  # 12.6 m ahead, beyond the 8 m lookahead
+    assert row.traversable and row.corridor_distance_m is None
 
 
 @pytest.mark.parametrize("side_m, sign", [(0.35, 1), (-0.35, -1)])
@@ -62,7 +69,7 @@ def test_corridor_hazards_ahead_are_not_traversable(kind):
     truth = _truth([(kind, 10.0, 0.0)])
     row = truth.at(9.3, 0.2, 0.0)
     assert not row.traversable and row.hazard_type == kind
-    assert truth.at(6.0, 0.0, 0.0).traversable
+    assert truth.at(10.0 - HORIZON_M - 0.5, 0.0, 0.0).traversable
 
 
 def test_the_distance_setting_moves_the_threshold():

@@ -6,7 +6,7 @@ The folder (docs/architecture.md, "Recorded walk")::
     video.mp4        the frames (or frames/000000.png ...); stereo = left|right side by side
     telemetry.csv    frame,t_s,speed_mps,yaw_rate_rps        one row per frame, t strictly increasing
     labels.csv       frame,t_s,label,source,probability      optional
-    truth.csv        frame,t_s,traversable,hazard_id,hazard_type,hazard_distance_m,hazard_bearing_deg
+    truth.csv        frame,t_s,traversable,hazard_id,hazard_type,hazard_distance_m,hazard_bearing_deg,corridor_distance_m
     depth.npy        optional float16 (N, H, W), metres along the ray
 
 The writer appends and flushes every CSV row as it goes and keeps ``depth.npy``'s header
@@ -47,7 +47,10 @@ TELEMETRY_COLUMNS = ("frame", "t_s", "speed_mps", "yaw_rate_rps")
 LABEL_COLUMNS = ("frame", "t_s", "label", "source", "probability")
 TRUTH_COLUMNS = (
     "frame", "t_s", "traversable", "hazard_id", "hazard_type", "hazard_distance_m", "hazard_bearing_deg",
+    "corridor_distance_m",
 )
+# truth.csv before the warning horizon (walkaid 0.1 walks): no corridor_distance_m column.
+TRUTH_COLUMNS_V1 = TRUTH_COLUMNS[:-1]
 LABEL_SOURCES = ("hand", "auto", "model")
 
 TELEMETRY_DTYPE = np.dtype([("frame", np.int32), ("t_s", np.float64), ("speed_mps", np.float64), ("yaw_rate_rps", np.float64)])
@@ -55,6 +58,7 @@ LABEL_DTYPE = np.dtype([("frame", np.int32), ("t_s", np.float64), ("label", np.i
 TRUTH_DTYPE = np.dtype([
     ("frame", np.int32), ("t_s", np.float64), ("traversable", np.int8), ("hazard_id", "U64"),
     ("hazard_type", "U64"), ("hazard_distance_m", np.float64), ("hazard_bearing_deg", np.float64),
+    ("corridor_distance_m", np.float64),
 ])
 
 # A depth.npy header of fixed length, rewritten in place after each frame (see _DepthAppender).
@@ -152,6 +156,8 @@ class TruthRow:
     """Simulator ground truth for one frame; hazard fields are None when no hazard is ahead.
 
     ``hazard_bearing_deg`` > 0 means the hazard is to the walker's LEFT, < 0 to the right.
+    ``corridor_distance_m``: how far ahead the nearest thing in the walking corridor is (then it
+    is the hazard named), None when the corridor is free as far as the simulator looks.
     """
 
     traversable: bool
@@ -159,6 +165,7 @@ class TruthRow:
     hazard_type: str | None = None
     hazard_distance_m: float | None = None
     hazard_bearing_deg: float | None = None
+    corridor_distance_m: float | None = None
 
 
 @dataclass
@@ -320,6 +327,7 @@ class WalkWriter:
             self._truth_csv.writerow([
                 index, repr(float(t_s)), int(bool(truth.traversable)), truth.hazard_id or "",
                 truth.hazard_type or "", _fmt(truth.hazard_distance_m), _fmt(truth.hazard_bearing_deg),
+                _fmt(truth.corridor_distance_m),
             ])
             self._truth.flush()
         self._telemetry_csv.writerow([index, repr(float(t_s)), repr(float(speed_mps)), repr(float(yaw_rate_rps))])
@@ -360,7 +368,8 @@ class WalkWriter:
 # --------------------------------------------------------------------------- reading
 
 
-def _read_csv(path: Path, columns: tuple[str, ...]) -> list[list[str]]:
+def _read_csv(path: Path, columns: tuple[str, ...], older: tuple[str, ...] | None = None) -> list[list[str]]:
+    """The rows of a CSV file whose header is ``columns`` (or ``older``: rows padded with "" to ``columns``)."""
     try:
         with open(path, newline="") as f:
             rows = list(csv.reader(f))
@@ -368,14 +377,15 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> list[list[str]]:
         raise UserError(f"{path}: cannot read ({exc.strerror})") from None
     except (UnicodeDecodeError, csv.Error):
         raise UserError(f"{path}: not a CSV text file") from None
-    if not rows or tuple(c.strip() for c in rows[0]) != columns:
+    header = tuple(c.strip() for c in rows[0]) if rows else ()
+    if header != columns and not (older and header == older):
         got = ",".join(rows[0]) if rows else "an empty file"
         raise UserError(f"{path}: header must be {','.join(columns)}, got {got}")
     body = [r for r in rows[1:] if r]
     for i, row in enumerate(body):
-        if len(row) != len(columns):
-            raise UserError(f"{path}:{i + 2}: expected {len(columns)} columns ({','.join(columns)}), got {len(row)}")
-    return body
+        if len(row) != len(header):
+            raise UserError(f"{path}:{i + 2}: expected {len(header)} columns ({','.join(header)}), got {len(row)}")
+    return [row + [""] * (len(columns) - len(header)) for row in body]
 
 
 def _number(text: str, path: Path, line: int, column: str, empty_ok: bool = False) -> float:
@@ -439,7 +449,7 @@ def read_labels(path: Path, n_frames: int | None = None) -> np.ndarray:
 
 def read_truth(path: Path) -> np.ndarray:
     """``truth.csv`` → structured array with TRUTH_DTYPE (NaN / "" where no hazard is ahead)."""
-    body = _read_csv(path, TRUTH_COLUMNS)
+    body = _read_csv(path, TRUTH_COLUMNS, older=TRUTH_COLUMNS_V1)
     out = np.zeros(len(body), TRUTH_DTYPE)
     for i, row in enumerate(body):
         line = i + 2
@@ -448,7 +458,8 @@ def read_truth(path: Path) -> np.ndarray:
             raise UserError(f"{path}:{line}: traversable must be 1 or 0, got {row[2]!r}")
         out[i] = (int(_number(row[0], path, line, "frame")), _number(row[1], path, line, "t_s"), int(traversable),
                   row[3], row[4], _number(row[5], path, line, "hazard_distance_m", empty_ok=True),
-                  _number(row[6], path, line, "hazard_bearing_deg", empty_ok=True))
+                  _number(row[6], path, line, "hazard_bearing_deg", empty_ok=True),
+                  _number(row[7], path, line, "corridor_distance_m", empty_ok=True))
     _check_frames_and_time(path, out["frame"], out["t_s"], expect_all=True)
     return out
 

@@ -1,11 +1,16 @@
 """Per-frame ground truth: is the walking corridor ahead free, and where is the nearest hazard.
 
-The corridor is a rectangle in front of the walker, ``corridor_width_m`` wide (shoulders plus a
-margin) and ``distance_m`` long. Any hazard point inside it makes the frame not traversable, and
-so does any wall inside it: a wall met head-on is a dead end, while walls alongside stay out of
-the corridor. The reported hazard is the nearest one in the corridor; when the corridor is
-free, the nearest hazard ahead (within ``lookahead_m`` and ``sector_deg`` either side, in line
-of sight), or none. Bearings are positive to the walker's left.
+The corridor is a strip in front of the walker, ``corridor_width_m`` wide (shoulders plus a
+margin), along its heading. Any hazard point inside it within ``distance_m`` (the warning
+horizon, :mod:`walkaid.horizon`) makes the frame not traversable, and so does any wall inside
+it: a wall met head-on is a dead end, while walls alongside stay out of the corridor.
+
+``corridor_distance_m`` is how far ahead the nearest thing in the corridor is, up to
+``corridor_lookahead_m`` (None beyond), so that scores can recompute the label for another
+horizon and leave out frames near it. The reported hazard is that nearest thing in the
+corridor; when the corridor is free that far, the nearest hazard ahead (within ``lookahead_m``
+and ``sector_deg`` either side, in line of sight), or none. Bearings are positive to the
+walker's left.
 """
 
 from __future__ import annotations
@@ -17,14 +22,16 @@ import numpy as np
 
 from walkaid.data.sim.building import Building
 from walkaid.data.walk import TruthRow
+from walkaid.horizon import CORRIDOR_LOOKAHEAD_M, CORRIDOR_WIDTH_M, HORIZON_M
 
 
 @dataclass(frozen=True)
 class TruthSettings:
     """What counts as "not traversable" (``distance_m``, ``corridor_width_m``) and what as "ahead"."""
 
-    distance_m: float = 1.0
-    corridor_width_m: float = 0.8
+    distance_m: float = HORIZON_M
+    corridor_width_m: float = CORRIDOR_WIDTH_M
+    corridor_lookahead_m: float = CORRIDOR_LOOKAHEAD_M
     lookahead_m: float = 5.0
     sector_deg: float = 60.0
 
@@ -59,22 +66,27 @@ class GroundTruth:
         left = -rx * si + ry * c
         dist = np.hypot(fwd, left)
         lane = np.abs(left) <= s.corridor_width_m / 2
-        blocking = lane & (fwd > 0) & (fwd <= s.distance_m)
+        in_corridor = lane & (fwd > 0) & (fwd <= max(s.corridor_lookahead_m, s.distance_m))
         # Ties between a dead-end hazard and the wall it lies on go to the hazard.
-        rank = dist + 0.02 * self.is_wall
-        if blocking.any():
-            i = np.flatnonzero(blocking)[np.argmin(rank[blocking])]
-            return self._row(False, i, dist[i], fwd[i], left[i])
+        rank = fwd + 0.02 * self.is_wall
+        if in_corridor.any():
+            # What the walker would meet first; reported at its nearest point in the corridor.
+            first = np.flatnonzero(in_corridor)[np.argmin(rank[in_corridor])]
+            own = np.flatnonzero(in_corridor & (self.owner == self.owner[first]))
+            i = own[np.argmin(dist[own])]
+            return self._row(bool(fwd[first] > s.distance_m), i, dist[i], fwd[i], left[i], corridor_m=fwd[first])
         bearing = np.degrees(np.arctan2(left, fwd))
         ahead = (fwd > 0) & (dist <= s.lookahead_m)
         ahead &= np.where(self.is_wall, lane, np.abs(bearing) <= s.sector_deg)
-        for i in np.flatnonzero(ahead)[np.argsort(rank[ahead])][:8]:
+        near = dist + 0.02 * self.is_wall
+        for i in np.flatnonzero(ahead)[np.argsort(near[ahead])][:8]:
             if self.is_wall[i] or self._visible(x_m, y_m, self.points[i]):
                 return self._row(True, i, dist[i], fwd[i], left[i])
         return TruthRow(traversable=True)
 
-    def _row(self, traversable: bool, i: int, dist: float, fwd: float, left: float) -> TruthRow:
+    def _row(self, traversable: bool, i: int, dist: float, fwd: float, left: float, corridor_m: float | None = None) -> TruthRow:
         owner = int(self.owner[i])
         return TruthRow(traversable=traversable, hazard_id=self.ids[owner], hazard_type=self.types[owner],
                         hazard_distance_m=round(float(dist), 3),
-                        hazard_bearing_deg=round(float(math.degrees(math.atan2(left, fwd))), 2))
+                        hazard_bearing_deg=round(float(math.degrees(math.atan2(left, fwd))), 2),
+                        corridor_distance_m=None if corridor_m is None else round(float(corridor_m), 3))
