@@ -6,7 +6,9 @@ import argparse
 import logging
 from pathlib import Path
 
+from walkaid.data.sim import WALKERS
 from walkaid.errors import UserError
+from walkaid.horizon import HORIZON_M
 
 log = logging.getLogger(__name__)
 
@@ -40,8 +42,12 @@ def register(subparsers) -> None:
     p.add_argument("--stereo", action="store_true", help="two lenses 0.115 m apart, frames side by side (stereo-sbs)")
     p.add_argument("--depth", action="store_true", help="also write depth.npy (float16 metres along the ray; mono only)")
     p.add_argument("--no-sway", action="store_true", help="hold the camera steady (no gait bob and sway)")
-    p.add_argument("--distance", type=float, default=1.0, dest="distance_m",
-                   help="ground truth: a hazard this close ahead in the walking corridor is not traversable (m, default 1.0)")
+    p.add_argument("--walker", choices=WALKERS, default="wearer",
+                   help="who walks: wearer (default; the aid's user: steady pace, finds hazards with a cane) or sighted "
+                        "(walks up to hazards and stops, as in the paper's data collection; for training data)")
+    p.add_argument("--horizon", type=float, default=HORIZON_M, dest="distance_m",
+                   help=f"ground truth: something this close ahead in the walking corridor makes the frame not "
+                        f"traversable (m, default {HORIZON_M:g}: the warning horizon, see walkaid/horizon.py)")
     p.add_argument("--corridor-width", type=float, default=0.8, dest="corridor_width_m",
                    help="ground truth: walking corridor width (m, default 0.8 = shoulders 0.6 + margin)")
     p.add_argument("--png", action="store_true", help="write lossless frames/NNNNNN.png instead of video.mp4")
@@ -62,8 +68,8 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--camera-height must be {HEIGHT_RANGE_M[0]} to {HEIGHT_RANGE_M[1]} m, got {args.camera_height_m}")
     if not PITCH_RANGE_DEG[0] <= args.camera_pitch_deg <= PITCH_RANGE_DEG[1]:
         raise UserError(f"--camera-pitch must be {PITCH_RANGE_DEG[0]} to {PITCH_RANGE_DEG[1]} degrees, got {args.camera_pitch_deg}")
-    if not 0.1 <= args.distance_m <= 5.0:
-        raise UserError(f"--distance must be 0.1 to 5.0 m, got {args.distance_m}")
+    if not 0.1 <= args.distance_m <= 8.0:
+        raise UserError(f"--horizon must be 0.1 to 8.0 m, got {args.distance_m}")
     if not 0.3 <= args.corridor_width_m <= 2.0:
         raise UserError(f"--corridor-width must be 0.3 to 2.0 m, got {args.corridor_width_m}")
     if args.seed < 0:
@@ -111,7 +117,7 @@ def _simulate(args: argparse.Namespace) -> int:
     settings = SimSettings(
         seconds=args.seconds, fps=args.fps, size_px=args.size, camera_height_m=args.camera_height_m,
         camera_pitch_deg=args.camera_pitch_deg, sway=not args.no_sway, stereo=args.stereo, depth=args.depth,
-        video="png" if args.png else "mp4",
+        video="png" if args.png else "mp4", walker_mode=args.walker,
         truth=TruthSettings(distance_m=args.distance_m, corridor_width_m=args.corridor_width_m),
     )
     from tqdm import tqdm

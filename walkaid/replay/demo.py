@@ -33,7 +33,9 @@ def demo_walk(seed: int, seconds: float) -> Path:
     from walkaid.data.sim.simulate import SimSettings, simulate_walk
     from walkaid.data.walk import open_walk
 
-    walk_dir = cache_dir() / f"demo-walk-{seed}-{seconds:g}s"
+    from walkaid.data.sim import SIM_VERSION
+
+    walk_dir = cache_dir() / f"demo-walk-{seed}-{seconds:g}s-{SIM_VERSION}"
     if walk_dir.exists():
         try:
             open_walk(walk_dir)

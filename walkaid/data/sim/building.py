@@ -28,6 +28,8 @@ HAZARD_TYPES = (
 # Hazards that close a corridor across its whole width, or lie at a corridor's end.
 CORRIDOR_HAZARDS = ("door", "glass_door", "glass_wall", "stairs_down", "platform_edge", "dead_end")
 POINT_SPACING_M = 0.05
+# The farthest a free-standing hazard reaches across from its centre (clutter, a box's corner).
+OBJECT_REACH_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,8 @@ class BuildingSettings:
     branch_length_m: tuple[float, float] = (7.0, 14.0)
     wall_thickness_m: float = 0.2
     hazards: tuple[int, int] = (8, 12)
+    # Free-standing hazards in corridors leave at least this much room on one side (None: anywhere).
+    passage_m: float | None = None
 
 
 @dataclass
@@ -802,7 +806,11 @@ def generate_building(seed: int, settings: BuildingSettings = BuildingSettings()
                     at = np.array([rng.uniform(x0 + 0.8, x1 - 0.8), rng.uniform(y0 + 0.8, y1 - 0.8)])
                 else:
                     c = plan.corridors[int(rng.integers(len(plan.corridors)))]
-                    lateral = (c.width_m / 2 - 0.45) * rng.uniform(-0.8, 0.8)
+                    if settings.passage_m is None:
+                        lateral = (c.width_m / 2 - 0.45) * rng.uniform(-0.8, 0.8)
+                    else:  # off the middle just enough to leave the passage beside it
+                        lateral = (max(0.0, settings.passage_m + OBJECT_REACH_M - c.width_m / 2) + rng.uniform(0.0, 0.15)) \
+                            * rng.choice([-1.0, 1.0])
                     at = c.point(rng.uniform(1.0, c.length_m - 1.0), lateral)
                 if np.hypot(at[0] - start[0], at[1] - start[1]) > 4.0 and _far_enough(plan, at, 3.0):
                     _place_object(plan, kind, at, rng.uniform(0, 2 * math.pi))

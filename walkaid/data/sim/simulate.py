@@ -14,19 +14,28 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from walkaid.data.sim import WALKERS
 from walkaid.data.sim.building import Building, BuildingSettings, generate_building, straight_corridor
 from walkaid.data.sim.camera import FisheyeLens
 from walkaid.data.sim.render import CameraPose, Renderer, RenderSettings
 from walkaid.data.sim.truth import GroundTruth, TruthSettings
 from walkaid.data.sim.walker import WalkerSettings, WalkerTrack, simulate_walker
+from walkaid.data.sim.wearer import WearerSettings, simulate_wearer
 from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, WalkWriter
 
 STEREO_BASELINE_M = 0.115
+# The wearer's buildings: long corridors and hazards on the way, each object leaving room to pass, at a
+# density that leaves over half of a walk clear (see walkaid.data.sim.wearer).
+WEARER_BUILDING = BuildingSettings(main_length_m=(45.0, 70.0), branch_length_m=(12.0, 22.0), hazards=(6, 10),
+                                   passage_m=0.9)
 
 
 @dataclass(frozen=True)
 class SimSettings:
-    """One simulated walk: length, frame rate, image size, camera mount, stereo and depth."""
+    """One simulated walk: length, frame rate, image size, camera mount, stereo, depth, who walks.
+
+    ``building`` None means the walker's own kind of building (:data:`WEARER_BUILDING` for the wearer).
+    """
 
     seconds: float = 60.0
     fps: float = 3.0
@@ -37,10 +46,27 @@ class SimSettings:
     stereo: bool = False
     depth: bool = False
     video: str = "mp4"
-    building: BuildingSettings = field(default_factory=BuildingSettings)
+    walker_mode: str = "wearer"
+    building: BuildingSettings | None = None
     walker: WalkerSettings = field(default_factory=WalkerSettings)
+    wearer: WearerSettings = field(default_factory=WearerSettings)
     truth: TruthSettings = field(default_factory=TruthSettings)
     render: RenderSettings = field(default_factory=RenderSettings)
+
+    def __post_init__(self) -> None:
+        if self.walker_mode not in WALKERS:
+            raise ValueError(f"walker_mode must be one of {WALKERS}, got {self.walker_mode!r}")
+
+    def building_settings(self) -> BuildingSettings:
+        if self.building is not None:
+            return self.building
+        return WEARER_BUILDING if self.walker_mode == "wearer" else BuildingSettings()
+
+    def track(self, building: Building, seed: int) -> WalkerTrack:
+        """The walker's track through ``building``."""
+        if self.walker_mode == "wearer":
+            return simulate_wearer(building, self.seconds, seed, self.wearer)
+        return simulate_walker(building, self.seconds, seed, self.walker)
 
 
 @dataclass
@@ -82,8 +108,8 @@ def _stride_phase(track: WalkerTrack) -> np.ndarray:
 
 def render_walk(seed: int, settings: SimSettings = SimSettings(), building: Building | None = None) -> Iterator[SimFrame]:
     """Frames of a walk through ``building`` (default: the generated building of ``seed``)."""
-    building = building or generate_building(seed, settings.building)
-    track = simulate_walker(building, settings.seconds, seed, settings.walker)
+    building = building or generate_building(seed, settings.building_settings())
+    track = settings.track(building, seed)
     lens = FisheyeLens(settings.size_px)
     renderer = Renderer(building, lens, settings.camera_pitch_deg, settings.render, seed=seed)
     truth = GroundTruth(building, settings.truth)
@@ -112,7 +138,8 @@ def walk_meta(seed: int, settings: SimSettings, building_name: str) -> WalkMeta:
         fps=settings.fps, width_px=2 * s if settings.stereo else s, height_px=s,
         layout="stereo-sbs" if settings.stereo else "mono",
         camera=CameraModel(model="equidistant", fov_deg=180.0, cx_px=s / 2, cy_px=s / 2, radius_px=s / 2),
-        camera_height_m=settings.camera_height_m, source=f"simulator seed {seed}", building=building_name,
+        camera_height_m=settings.camera_height_m, source=f"simulator seed {seed}, {settings.walker_mode} walker",
+        building=building_name,
     )
 
 
@@ -124,7 +151,7 @@ def simulate_walk(out_dir: str | Path, seed: int, settings: SimSettings = SimSet
     """
     if settings.stereo and settings.depth:
         raise ValueError("depth is for mono walks (the RGB-D baseline)")
-    building = generate_building(seed, settings.building)
+    building = generate_building(seed, settings.building_settings())
     total = max(1, int(math.floor(settings.seconds * settings.fps + 1e-9)))
     with WalkWriter(out_dir, walk_meta(seed, settings, building.name), video=settings.video) as writer:
         for frame in render_walk(seed, settings, building):

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from walkaid.data.sim.building import WALKER_CLEARANCE_M, Building, clearance_m
+from walkaid.data.sim.building import WALKER_CLEARANCE_M, Building
+from walkaid.data.sim.building import clearance_m as _building_clearance_m
 
 PLAN_CELLS = 2  # planning grid cell = 2 building cells
 
@@ -59,14 +60,24 @@ def _wrap(a: float) -> float:
 
 
 class _Planner:
-    """Paths on a coarse grid of places with enough clearance for a person."""
+    """Paths on a coarse grid of places with enough clearance for a person.
 
-    def __init__(self, building: Building):
+    ``walkable`` (H, W) bool says where the walker believes it can go: by default the building's
+    own (every hazard known, as a sighted walker sees them). Paths keep ``clearance_m`` from
+    everything not walkable.
+    """
+
+    def __init__(self, building: Building, walkable: np.ndarray | None = None, clearance_m: float = WALKER_CLEARANCE_M):
         self.b = building
-        clear = clearance_m(building)
+        if walkable is None:
+            clear = _building_clearance_m(building)
+        else:
+            clear = cv2.distanceTransform(walkable.astype(np.uint8), cv2.DIST_L2, 5) * building.cell_m
+        self.clear_m = clear
         h, w = (clear.shape[0] // PLAN_CELLS) * PLAN_CELLS, (clear.shape[1] // PLAN_CELLS) * PLAN_CELLS
         pooled = clear[:h, :w].reshape(h // PLAN_CELLS, PLAN_CELLS, w // PLAN_CELLS, PLAN_CELLS).min(axis=(1, 3))
-        self.ok = pooled >= WALKER_CLEARANCE_M
+        self.pooled_m = pooled
+        self.ok = pooled >= clearance_m
         self.cell_m = building.cell_m * PLAN_CELLS
 
     def cell(self, xy) -> tuple[int, int]:
@@ -187,9 +198,10 @@ class _Walker:
         return self.planner.path(dist, goal), -1, None
 
     # -- motion
-    def _step(self, v_target: float, w_target: float) -> None:
+    def _step(self, v_target: float, w_target: float, decel_mps2: float | None = None) -> None:
         dt, s = self.s.dt_s, self.s
-        dv = np.clip(v_target - self.v, -1.2 * s.accel_mps2 * dt, s.accel_mps2 * dt)
+        decel_mps2 = 1.2 * s.accel_mps2 if decel_mps2 is None else decel_mps2
+        dv = np.clip(v_target - self.v, -decel_mps2 * dt, s.accel_mps2 * dt)
         self.v = max(0.0, self.v + dv)
         w_target = float(np.clip(w_target, -s.turn_rate_rps, s.turn_rate_rps))
         self.w += float(np.clip(w_target - self.w, -4.0 * dt, 4.0 * dt))
