@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from walkaid.data.annotate import annotate_walk, auto_positive
+from walkaid.data.annotate import annotate_walk, auto_positive, certifies_horizon, speed_rule
 from walkaid.data.walk import LabelRow, open_walk, write_labels
 
 from .helpers import write_walk
@@ -72,7 +72,7 @@ def test_annotate_walk_keeps_hand_labels(tmp_path):
     speeds = [1.0] * 12 + [0.0] * 4  # 3 Hz: moving 0..3.67 s; frames 4..8 (t 1.33..2.67) positive
     walk_dir = write_walk(tmp_path / "w", speeds)
     write_labels(walk_dir, [LabelRow(5, 5 / 3, 0, "hand"), LabelRow(14, 14 / 3, 0, "hand"), LabelRow(0, 0.0, 1, "auto")])
-    report = annotate_walk(walk_dir)
+    report = annotate_walk(walk_dir, horizon_m=None)  # the paper's rule alone
     labels = open_walk(walk_dir).labels
     by_frame = {int(r["frame"]): (int(r["label"]), str(r["source"])) for r in labels}
     expected_auto = np.flatnonzero(auto_positive(np.arange(16) / 3.0, np.array(speeds)))
@@ -80,7 +80,7 @@ def test_annotate_walk_keeps_hand_labels(tmp_path):
     assert by_frame == {4: (1, "auto"), 5: (0, "hand"), 6: (1, "auto"), 7: (1, "auto"), 8: (1, "auto"), 14: (0, "hand")}
     assert (report.positive, report.hand, report.unlabelled) == (4, 2, 10)
     # Idempotent: running again changes nothing.
-    annotate_walk(walk_dir)
+    annotate_walk(walk_dir, horizon_m=None)
     again = {int(r["frame"]): (int(r["label"]), str(r["source"])) for r in open_walk(walk_dir).labels}
     assert again == by_frame
 
@@ -88,3 +88,23 @@ def test_annotate_walk_keeps_hand_labels(tmp_path):
 def test_rule_rejects_bad_input():
     with pytest.raises(ValueError):
         auto_positive(np.array([0.0, 0.0]), np.array([1.0, 1.0]))
+
+
+def test_positives_must_certify_the_horizon_straight_ahead():
+    t = np.arange(30) / 3.0
+    speed = np.where(t < 6.0, 1.0, 0.0)  # 1 m/s straight for 6 s, then a stop
+    straight = certifies_horizon(t, speed, np.zeros_like(t), horizon_m=2.0)
+    # Frame i needs 2 m (6 intervals of 1/3 s) of walking after it; the last moving sample is frame 17.
+    assert np.flatnonzero(straight).tolist() == list(range(0, 13))
+    turning = certifies_horizon(t, speed, np.full_like(t, 0.6), horizon_m=2.0)  # about 34 degrees a second
+    assert not turning.any()
+    assert not certifies_horizon(t, np.full_like(t, np.nan), np.zeros_like(t), horizon_m=2.0).any()
+
+
+def test_the_speed_rule_with_the_horizon_is_the_paper_rule_and_the_certificate(tmp_path):
+    speeds = [1.0] * 20 + [0.0] * 6
+    walk = open_walk(write_walk(tmp_path / "w", speeds))
+    paper = speed_rule(walk.telemetry, horizon_m=None)
+    both = speed_rule(walk.telemetry, horizon_m=3.0)
+    assert both.sum() < paper.sum() and not (both & ~paper).any()
+    assert annotate_walk(walk.path, horizon_m=3.0).positive == int(both.sum())

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from walkaid.cli import main
-from walkaid.data.annotate import auto_positive
+from walkaid.data.annotate import speed_rule
 from walkaid.data.dataset import (
     BuildOptions, assign_splits, build_dataset, fingerprint, flip_horizontal, import_folders, import_gonet,
     load_dataset, random_flip, sample_hand_labels,
@@ -42,8 +42,12 @@ def walks(tmp_path):
             for i, (b, n) in enumerate(specs)]
 
 
+# The tiny walks move in bursts of 3-5 m: a horizon of 1 m is what they can certify.
+HORIZON_M = 1.0
+
+
 def _options(**kw):
-    return BuildOptions(**{"size": SIZE, "hand_per_class": 3, "progress": False, **kw})
+    return BuildOptions(**{"size": SIZE, "hand_per_class": 3, "progress": False, "horizon_m": HORIZON_M, **kw})
 
 
 def test_build_splits_by_building_with_correct_labels(walks, tmp_path):
@@ -74,7 +78,7 @@ def test_build_splits_by_building_with_correct_labels(walks, tmp_path):
             assert split.frame[rows].tolist() == list(range(len(rows)))  # in frame order
             walk = open_walk(meta["walks"][w]["path"])
             assert meta["walks"][w]["split"] == name and seen[walk.meta.building] == name
-            expected = auto_positive(walk.telemetry["t_s"], walk.telemetry["speed_mps"])
+            expected = speed_rule(walk.telemetry, horizon_m=HORIZON_M)
             assert split.auto_positive[rows].tolist() == expected.tolist()
             assert split.truth[rows].tolist() == walk.truth["traversable"].tolist()
             np.testing.assert_allclose(split.t_s[rows], walk.telemetry["t_s"], rtol=1e-6)
@@ -261,9 +265,10 @@ def test_load_dataset_validation(walks, tmp_path):
 
 
 def test_annotate_command(walks, capsys):
-    assert main(["annotate", str(walks[0])]) == 0
+    assert main(["annotate", str(walks[0]), "--horizon", str(HORIZON_M)]) == 0
     out = capsys.readouterr().out
     walk = open_walk(walks[0])
-    n_pos = int(auto_positive(walk.telemetry["t_s"], walk.telemetry["speed_mps"]).sum())
+    n_pos = int(speed_rule(walk.telemetry, horizon_m=HORIZON_M).sum())
+    assert n_pos > 0
     assert f"{n_pos} positive" in out and (walk.labels["source"] == "auto").sum() == n_pos
     assert main(["annotate", str(walks[0].parent / "nope")]) == 2

@@ -1,9 +1,15 @@
 """Automatic positive labels from the walker's speed (GONet, Hirose et al. 2018).
 
-The rule: if the walker moved continuously for ``window_s`` (2.4 s) at ``min_speed_mps``
+The paper's rule: if the walker moved continuously for ``window_s`` (2.4 s) at ``min_speed_mps``
 (0.3 m/s) or faster, the frame in the middle of that interval is traversable. The camera saw
 the way ahead and the walker then walked it. Every other frame stays unlabelled (not
 negative: a stop does not mean an obstacle) unless a person labelled it by hand.
+
+A frame is labelled for the whole warning horizon (:mod:`walkaid.horizon`), so the rule must
+certify that much: with ``horizon_m`` given, the walker must also have gone on, moving
+continuously, until it had walked ``horizon_m`` straight ahead, its dead-reckoned path (speed
+and yaw rate) staying within ``lane_m`` of the line it faced. A walk that turned away before the
+horizon, or stopped short of it, certifies nothing about the way it faced.
 """
 
 from __future__ import annotations
@@ -14,9 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.data.walk import LabelRow, labels_to_rows, open_walk, write_labels
+from walkaid.horizon import HORIZON_M, truth_traversable
 
 WINDOW_S = 2.4
 MIN_SPEED_MPS = 0.3
+# How far the dead-reckoned path may stray sideways from the line faced and still certify it (m).
+LANE_M = 0.15
 # Comparisons of times read from CSV: a frame exactly 1.2 s away counts as inside the window.
 _EPS_S = 1e-6
 
@@ -63,6 +72,72 @@ def auto_positive(
     return covered & all_fast & no_inner_gap & edges_close
 
 
+def certifies_horizon(
+    t_s: np.ndarray,
+    speed_mps: np.ndarray,
+    yaw_rate_rps: np.ndarray,
+    horizon_m: float,
+    min_speed_mps: float = MIN_SPEED_MPS,
+    lane_m: float = LANE_M,
+    max_gap_s: float | None = None,
+) -> np.ndarray:
+    """bool (N,): from frame i on, the walker walked ``horizon_m`` straight ahead without stopping.
+
+    Dead reckoning from the telemetry (speed and yaw rate held over each frame interval) in the
+    frame of frame i: forward must reach ``horizon_m`` while every sample moves at
+    ``min_speed_mps`` or more, no interval is longer than ``max_gap_s`` (default 1.5x the median)
+    and the sideways offset stays within ``lane_m``. NaN telemetry certifies nothing.
+    """
+    t = np.asarray(t_s, dtype=np.float64)
+    v = np.asarray(speed_mps, dtype=np.float64)
+    w = np.asarray(yaw_rate_rps, dtype=np.float64)
+    n = len(t)
+    out = np.zeros(n, bool)
+    if n < 2:
+        return out
+    dt = np.diff(t)
+    if max_gap_s is None:
+        max_gap_s = 1.5 * float(np.median(dt))
+    # Per interval k (sample k to k+1): heading change, and the step in the walk's own frame.
+    heading = np.concatenate([[0.0], np.cumsum(np.nan_to_num(w[:-1]) * dt)])
+    mid = heading[:-1] + np.nan_to_num(w[:-1]) * dt / 2
+    step = np.nan_to_num(v[:-1]) * dt
+    x = np.concatenate([[0.0], np.cumsum(step * np.cos(mid))])
+    y = np.concatenate([[0.0], np.cumsum(step * np.sin(mid))])
+    moving = (v >= min_speed_mps) & np.isfinite(w)  # NaN speed counts as not moving
+    for i in range(n - 1):
+        c, s = np.cos(heading[i]), np.sin(heading[i])
+        for j in range(i + 1, n):
+            if not moving[j - 1] or dt[j - 1] > max_gap_s + _EPS_S:
+                break
+            dx, dy = x[j] - x[i], y[j] - y[i]
+            if abs(-dx * s + dy * c) > lane_m:
+                break
+            if dx * c + dy * s >= horizon_m:
+                out[i] = True
+                break
+    return out
+
+
+def speed_rule(telemetry: np.ndarray, window_s: float = WINDOW_S, min_speed_mps: float = MIN_SPEED_MPS,
+               horizon_m: float | None = HORIZON_M) -> np.ndarray:
+    """bool (N,) automatic positives of a walk's telemetry: the paper's rule, certified to ``horizon_m``.
+
+    ``horizon_m`` None is the paper's rule alone.
+    """
+    positive = auto_positive(telemetry["t_s"], telemetry["speed_mps"], window_s, min_speed_mps)
+    if horizon_m is not None:
+        positive &= certifies_horizon(telemetry["t_s"], telemetry["speed_mps"], telemetry["yaw_rate_rps"], horizon_m,
+                                      min_speed_mps)
+    return positive
+
+
+def blocked_share(positive: np.ndarray, traversable: np.ndarray) -> float | None:
+    """The share of automatic positives that the truth (1 / 0, -1 unknown) calls not traversable."""
+    known = positive & (traversable >= 0)
+    return float(np.mean(traversable[known] == 0)) if known.any() else None
+
+
 @dataclass
 class AnnotationReport:
     """What :func:`annotate_walk` wrote."""
@@ -73,16 +148,18 @@ class AnnotationReport:
     model: int  # kept model labels on frames the rule leaves unlabelled
     unlabelled: int
     labels_path: Path
+    truth_blocked_share: float | None = None  # of the auto positives, where the walk has truth
 
 
-def annotate_walk(walk_dir: str | Path, window_s: float = WINDOW_S, min_speed_mps: float = MIN_SPEED_MPS) -> AnnotationReport:
+def annotate_walk(walk_dir: str | Path, window_s: float = WINDOW_S, min_speed_mps: float = MIN_SPEED_MPS,
+                  horizon_m: float | None = HORIZON_M) -> AnnotationReport:
     """Rewrite the walk's labels.csv: rule positives (source=auto) plus the existing hand labels.
 
     Earlier auto rows are replaced; hand rows are kept and win; model rows are kept where the
     rule gives no label.
     """
     walk = open_walk(walk_dir)
-    positive = auto_positive(walk.telemetry["t_s"], walk.telemetry["speed_mps"], window_s, min_speed_mps)
+    positive = speed_rule(walk.telemetry, window_s, min_speed_mps, horizon_m)
     old = labels_to_rows(walk.labels)
     hand = {r.frame: r for r in old if r.source == "hand"}
     model = {r.frame: r for r in old if r.source == "model" and not positive[r.frame] and r.frame not in hand}
@@ -93,4 +170,5 @@ def annotate_walk(walk_dir: str | Path, window_s: float = WINDOW_S, min_speed_mp
     return AnnotationReport(
         frames=len(walk), positive=len(auto), hand=len(hand), model=len(model),
         unlabelled=len(walk) - len(rows), labels_path=path,
+        truth_blocked_share=None if walk.truth is None else blocked_share(positive, truth_traversable(walk.truth, horizon_m or HORIZON_M)),
     )

@@ -17,12 +17,15 @@ def register(subparsers) -> None:
         "annotate",
         help="label a recorded walk's traversable frames from the walker's speed",
         description="The GONet rule: if the walker moved continuously for --window-s at >= --min-speed-mps, "
-        "the frame in the middle of that interval is positive (traversable). Other frames stay unlabelled; "
-        "hand labels already in labels.csv are kept and win. Writes labels.csv with source=auto.",
+        "the frame in the middle of that interval is positive (traversable), provided the walker then went on "
+        "straight ahead for the warning horizon (--horizon). Other frames stay unlabelled; hand labels already "
+        "in labels.csv are kept and win. Writes labels.csv with source=auto, and prints the share of positives "
+        "that the simulator's truth calls blocked.",
     )
     p.add_argument("walk", nargs="+", metavar="WALK", help="recorded walk folder(s)")
     p.add_argument("--window-s", type=float, default=2.4, help="how long the walker must keep moving, seconds (default 2.4)")
     p.add_argument("--min-speed-mps", type=float, default=0.3, help="the slowest speed that counts as moving, m/s (default 0.3)")
+    _add_horizon(p)
     p.set_defaults(func=_annotate)
 
     p = subparsers.add_parser("dataset", help="build, import and inspect training datasets",
@@ -49,6 +52,7 @@ def register(subparsers) -> None:
                    "time (for trying one walk; neighbouring frames leak across the cuts)")
     b.add_argument("--window-s", type=float, default=2.4, help="speed rule: seconds of continuous motion (default 2.4)")
     b.add_argument("--min-speed-mps", type=float, default=0.3, help="speed rule: minimum speed, m/s (default 0.3)")
+    _add_horizon(b)
     b.add_argument("--depth", action="store_true", help="also store depth.npy (mono walks with depth, RGB-D baseline)")
     b.add_argument("--config", help="walkaid config whose fisheye section sets rotation and masking (the walks set the circle)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -98,14 +102,29 @@ def _add_import_args(g: argparse.ArgumentParser) -> None:
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _add_horizon(parser) -> None:
+    from walkaid.horizon import HORIZON_M
+
+    parser.add_argument("--horizon", type=float, default=HORIZON_M, dest="horizon_m", metavar="M",
+                        help=f"the warning horizon, m: labels are about the walking corridor this far ahead "
+                             f"(default {HORIZON_M:g}, see walkaid/horizon.py)")
+
+
+def _check_horizon(args: argparse.Namespace) -> None:
+    if not 0.5 <= args.horizon_m <= 8.0:
+        raise UserError(f"--horizon must be 0.5 to 8.0 m, got {args.horizon_m:g}")
+
+
 def _annotate(args: argparse.Namespace) -> int:
     from walkaid.data.annotate import annotate_walk
 
     if args.window_s <= 0 or args.min_speed_mps < 0:
         raise UserError("--window-s must be > 0 and --min-speed-mps >= 0")
+    _check_horizon(args)
     for walk in args.walk:
-        r = annotate_walk(walk, args.window_s, args.min_speed_mps)
-        print(f"{walk}: {r.frames} frames: {r.positive} positive (auto), {r.hand} hand-labelled kept, "
+        r = annotate_walk(walk, args.window_s, args.min_speed_mps, args.horizon_m)
+        blocked = "" if r.truth_blocked_share is None else f" ({100 * r.truth_blocked_share:.1f}% of them blocked by the truth)"
+        print(f"{walk}: {r.frames} frames: {r.positive} positive (auto){blocked}, {r.hand} hand-labelled kept, "
               f"{r.model} model-labelled kept, {r.unlabelled} unlabelled -> {r.labels_path}")
     return 0
 
@@ -121,8 +140,9 @@ def _build(args: argparse.Namespace) -> int:
     options = BuildOptions(
         size=args.size, hand_per_class=args.hand_per_class, seed=args.seed, val_fraction=args.val_fraction,
         test_fraction=args.test_fraction, split_by=args.split_by, window_s=args.window_s,
-        min_speed_mps=args.min_speed_mps, depth=args.depth, progress=not args.no_progress,
+        min_speed_mps=args.min_speed_mps, horizon_m=args.horizon_m, depth=args.depth, progress=not args.no_progress,
     )
+    _check_horizon(args)
     build_dataset(args.walks, args.out, options, fisheye=fisheye)
     print(describe(load_dataset(args.out)))
     return 0

@@ -29,6 +29,7 @@ from typing import Callable, Iterable, Iterator, Literal
 import numpy as np
 
 from walkaid.errors import UserError
+from walkaid.horizon import HORIZON_M, truth_traversable
 
 DATASET_FORMAT = "walkaid-dataset/1"
 SPLITS = ("train", "val", "test")
@@ -171,6 +172,7 @@ def _counts(auto_positive: np.ndarray, hand: np.ndarray, truth: np.ndarray) -> d
         "hand_positive": int((hand == 1).sum()),
         "hand_negative": int((hand == 0).sum()),
         "unlabelled": int((~auto_positive & (hand < 0)).sum()),
+        "auto_positive_truth_blocked": int((auto_positive & (truth == 0)).sum()),
         "truth_positive": int((truth == 1).sum()),
         "truth_negative": int((truth == 0).sum()),
     }
@@ -282,6 +284,7 @@ class BuildOptions:
     split_by: Literal["building", "walk", "time"] = "building"
     window_s: float = 2.4
     min_speed_mps: float = 0.3
+    horizon_m: float = HORIZON_M
     depth: bool = False
     progress: bool = True
 
@@ -330,7 +333,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     ``fisheye`` is an optional :class:`walkaid.config.FisheyeConfig` for rotation and masking;
     each walk's camera intrinsics set the circle.
     """
-    from walkaid.data.annotate import auto_positive
+    from walkaid.data.annotate import speed_rule
     from walkaid.data.fisheye import Preprocessor
     from walkaid.data.walk import open_walk
 
@@ -378,8 +381,8 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     per_walk = []
     for index, walk in enumerate(walks):
         n = len(walk)
-        auto = auto_positive(walk.telemetry["t_s"], walk.telemetry["speed_mps"], opt.window_s, opt.min_speed_mps)
-        truth = walk.truth["traversable"].astype(np.int8) if walk.truth is not None else np.full(n, -1, np.int8)
+        auto = speed_rule(walk.telemetry, opt.window_s, opt.min_speed_mps, opt.horizon_m)
+        truth = truth_traversable(walk.truth, opt.horizon_m) if walk.truth is not None else np.full(n, -1, np.int8)
         hand = np.full(n, -1, np.int8)
         rows = walk.labels[walk.labels["source"] == "hand"]
         hand[rows["frame"]] = rows["label"]
@@ -421,8 +424,9 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
             for i, w in enumerate(walks)
         ],
         "annotation": {
-            "rule": "moved continuously for window_s at >= min_speed_mps: the middle frame is auto_positive",
-            "window_s": opt.window_s, "min_speed_mps": opt.min_speed_mps,
+            "rule": "moved continuously for window_s at >= min_speed_mps, then on straight ahead for horizon_m: "
+                    "the middle frame is auto_positive; truth is 'nothing in the corridor within horizon_m'",
+            "window_s": opt.window_s, "min_speed_mps": opt.min_speed_mps, "horizon_m": opt.horizon_m,
             "hand_per_class": opt.hand_per_class, "hand_from": "labels.csv source=hand, then sampled from truth.csv",
             "hand_shortfall": shortfall, "seed": opt.seed, "split_by": opt.split_by,
             "val_fraction": opt.val_fraction, "test_fraction": opt.test_fraction,
@@ -672,6 +676,14 @@ def load_dataset(path: str | Path) -> Dataset:
     return ds
 
 
+def _blocked_note(counts: dict) -> str:
+    """" (x% blocked by the truth)" for the auto positives, where the split has truth."""
+    known = counts.get("auto_positive_truth_blocked")
+    if known is None or not counts.get("auto_positive") or not counts.get("truth_negative", 0) + counts.get("truth_positive", 0):
+        return ""
+    return f" ({100 * known / counts['auto_positive']:.1f}% blocked by the truth)"
+
+
 def describe(ds: Dataset) -> str:
     """A few lines for `walkaid dataset info`."""
     lines = [f"{ds.path}: {ds.meta['format']}, {ds.image_size}x{ds.image_size}x{ds.channels} ({ds.layout})"
@@ -680,7 +692,8 @@ def describe(ds: Dataset) -> str:
         c = ds.meta["splits"].get(split, {})
         buildings = ds.meta.get("buildings", {}).get(split, [])
         lines.append(
-            f"{split:5s} {c.get('frames', 0):7d} frames: {c.get('auto_positive', 0)} auto-positive, "
+            f"{split:5s} {c.get('frames', 0):7d} frames: {c.get('auto_positive', 0)} auto-positive"
+            f"{_blocked_note(c)}, "
             f"{c.get('hand_positive', 0)}/{c.get('hand_negative', 0)} hand +/-, {c.get('unlabelled', 0)} unlabelled; "
             f"buildings: {', '.join(buildings) or '-'}"
         )
