@@ -36,15 +36,18 @@ def sim_walk(tmp_path_factory) -> Path:
     return simulate_walk(tmp_path_factory.mktemp("sim") / "walk", seed=2, settings=SimSettings(seconds=6.0, size_px=48))
 
 
-def scripted_truth(n: int, hazards: list[tuple[str, int, int]]) -> list[TruthRow]:
-    """Truth rows for ``n`` frames at FPS: each (id, first, last) hazard approaches at 1 m/s, reaching
-    1.0 m at ``last - 1`` (not traversable from there) and 2/3 m at ``last``; free walking elsewhere."""
+def scripted_truth(n: int, hazards: list[tuple[str, int, int]], kind: str = "box") -> list[TruthRow]:
+    """Truth rows for ``n`` frames at FPS: each (id, first, last) obstacle is in the walking corridor from
+    ``first`` to ``last``, approached at 1 m/s so that it is 1.0 m ahead at ``last - 1`` (not traversable
+    within the 4.5 m horizon); the corridor is free elsewhere."""
+    from walkaid.horizon import HORIZON_M
+
     rows = [TruthRow(traversable=True) for _ in range(n)]
     for hazard_id, first, last in hazards:
         for i in range(first, last + 1):
-            distance_m = 1.0 + (last - 1 - i) / FPS
-            rows[i] = TruthRow(traversable=distance_m > 1.0 + 1e-9, hazard_id=hazard_id, hazard_type="box",
-                               hazard_distance_m=round(distance_m, 6), hazard_bearing_deg=0.0)
+            distance_m = round(1.0 + (last - 1 - i) / FPS, 6)
+            rows[i] = TruthRow(traversable=distance_m > HORIZON_M, hazard_id=hazard_id, hazard_type=kind,
+                               hazard_distance_m=distance_m, hazard_bearing_deg=0.0, corridor_distance_m=distance_m)
     return rows
 
 

@@ -1,4 +1,5 @@
-"""The replay metrics on hand-made timelines: a hazard warned 2 s early, one missed, one false alarm."""
+"""The warning score on scripted timelines: each definition of walkaid/replay/metrics.py, and that
+the truth, "always UNSAFE" and "never UNSAFE" score as the definitions promise."""
 
 from __future__ import annotations
 
@@ -6,121 +7,155 @@ import numpy as np
 import pytest
 
 from walkaid.data.walk import TRUTH_DTYPE
-from walkaid.replay.metrics import evaluate, find_encounters, warning_onsets
+from walkaid.errors import UserError
+from walkaid.horizon import HORIZON_M
+from walkaid.replay.metrics import Definitions, clear_walking, combine, evaluate, find_encounters
+from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 
 from .conftest import FPS, scripted_truth
+
+N = 240  # 80 s at 3 Hz
+HAZARD_A = ("a", 30, 50)  # 1 m at frame 49 (t 16.33 s); within the horizon from frame 39 (3.3 s before)
+HAZARD_B = ("b", 120, 140)  # 1 m at frame 139
+STANDARD = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
 
 
 def truth_array(rows) -> np.ndarray:
     out = np.zeros(len(rows), TRUTH_DTYPE)
     for i, r in enumerate(rows):
+        nan = np.nan
         out[i] = (i, i / FPS, int(r.traversable), r.hazard_id or "", r.hazard_type or "",
-                  np.nan if r.hazard_distance_m is None else r.hazard_distance_m, np.nan)
+                  nan if r.hazard_distance_m is None else r.hazard_distance_m, nan,
+                  nan if r.corridor_distance_m is None else r.corridor_distance_m)
     return out
 
 
-N = 180  # 60 s at 3 Hz
-HAZARD_A = ("a", 30, 45)  # named from 5.67 m at t=10 s, within 5 m from frame 32; 1.0 m at frame 44
-HAZARD_B = ("b", 90, 105)  # never warned
-FALSE_ALARM_FRAME = 150  # free walking
+def score(unsafe: np.ndarray, truth: np.ndarray, p: np.ndarray | None = None) -> dict:
+    n = len(truth)
+    p = np.where(unsafe, 0.2, 0.9) if p is None else p
+    return evaluate(t_s=np.arange(n) / FPS, frame=np.arange(n), p=p, unsafe=unsafe, truth=truth)
 
 
-def scripted_timeline():
-    """Ticks = frames. UNSAFE spans with a hazard sound at their first tick, and repeats."""
+def through_hysteresis(p: np.ndarray) -> np.ndarray:
+    """The UNSAFE state per tick for probabilities ``p`` at 3 Hz (the standard preset)."""
+    h = Hysteresis(STANDARD)
+    return np.array([h.update(float(v), i / FPS).value == "UNSAFE" for i, v in enumerate(p)])
+
+
+@pytest.fixture()
+def truth() -> np.ndarray:
+    return truth_array(scripted_truth(N, [HAZARD_A, HAZARD_B]))
+
+
+def test_an_encounter_is_the_1_m_crossing_with_its_blocked_run(truth):
+    a, b = find_encounters(truth)
+    assert (a.hazard_id, b.hazard_id) == ("a", "b")
+    assert a.crossing_t_s == pytest.approx(49 / FPS)
+    assert a.blocked_since_t_s == pytest.approx(39 / FPS)  # 1 + 10/3 = 4.33 m <= 4.5 m
+    assert not a.sudden and not a.wall
+
+
+def test_warned_in_time_needs_the_unsafe_state_1_5_s_before_the_line(truth):
     unsafe = np.zeros(N, bool)
-    sound = np.zeros(N, bool)
-    warn_a = 44 - 6  # 6 ticks = 2.0 s before the 1 m frame
-    unsafe[warn_a:50] = True
-    sound[[warn_a, warn_a + 6]] = True  # the onset and one repeat
-    unsafe[FALSE_ALARM_FRAME:FALSE_ALARM_FRAME + 4] = True
-    sound[FALSE_ALARM_FRAME] = True
-    p = np.where(unsafe, 0.2, 0.9)
-    return np.arange(N) / FPS, np.arange(N), p, unsafe, sound
+    unsafe[44:52] = True  # from 1.67 s before the line: in time
+    unsafe[136:142] = True  # from 1.0 s before: too late, though it sounds before the line
+    m = score(unsafe, truth)
+    assert (m["hazards_scored"], m["hazards_warned"]) == (2, 1)
+    assert m["missed"][0]["hazard_id"] == "b"
+    assert m["lead_s_median"] == pytest.approx(5 / FPS)
 
 
-def test_warned_missed_and_false_alarm_give_the_expected_numbers():
-    truth = truth_array(scripted_truth(N, [HAZARD_A, HAZARD_B]))
-    t_s, frame, p, unsafe, sound = scripted_timeline()
-    m = evaluate(t_s=t_s, frame=frame, p=p, unsafe=unsafe, hazard_sound=sound, truth=truth)
-
-    assert (m["hazards"], m["hazards_warned"], m["hazards_missed"]) == (2, 1, 1)
-    a, b = m["encounters"]
-    assert a["hazard_id"] == "a" and a["warned"]
-    assert a["first_t_s"] == pytest.approx(32 / FPS)
-    assert a["lead_s"] == pytest.approx(2.0)
-    assert a["warn_distance_m"] == pytest.approx(3.0)  # 2 s at 1 m/s before the 1.0 m line
-    assert a["lead_m"] == pytest.approx(2.0)
-    assert not b["warned"] and b["lead_s"] is None
-    assert [x["hazard_id"] for x in m["missed"]] == ["b"]
-    assert m["missed"][0]["deadline_t_s"] == pytest.approx(104 / FPS)
-
-    # Free walking: no hazard within range_m = 5 m, for clear_grace_s = 2 s already. Each approach
-    # names its hazard for 16 frames, the first two (5.67 m, 5.33 m) beyond range; the 5 frames
-    # after each are within 2 s of it.
-    free_s = (N - 2 * 14 - 2 * 5) / FPS
-    assert m["free_walking_s"] == pytest.approx(free_s)
-    assert m["false_alarms"] == 1
-    assert m["false_alarm_t_s"] == [pytest.approx(FALSE_ALARM_FRAME / FPS)]
-    assert m["false_alarms_per_10min"] == pytest.approx(600.0 / free_s)
-    assert m["warning_onsets"] == 2  # the repeat during hazard a is not a new alarm
+def test_a_warning_that_never_stops_warns_of_everything_and_spends_all_clear_time_unsafe(truth):
+    m = score(np.ones(N, bool), truth)
+    assert m["warned_fraction"] == 1.0
+    assert m["clear_time_unsafe_fraction"] == pytest.approx(1.0)
+    assert m["clear_walking_min"] > 0.5
 
 
-def test_per_frame_scores_follow_the_truth():
-    truth = truth_array(scripted_truth(N, [HAZARD_A, HAZARD_B]))
-    t_s, frame, p, unsafe, sound = scripted_timeline()
-    m = evaluate(t_s=t_s, frame=frame, p=p, unsafe=unsafe, hazard_sound=sound, truth=truth)["per_frame"]
-    truth_ok = truth["traversable"].astype(bool)
-    called_ok = p >= 0.5
-    assert m["accuracy"] == pytest.approx(np.mean(called_ok == truth_ok))
-    assert m["precision"] == pytest.approx(np.sum(called_ok & truth_ok) / np.sum(called_ok))
-    assert m["accuracy"] < 1.0  # the false alarm and the missed hazard cost frames
+def test_an_alarm_carried_over_from_the_previous_hazard_counts_with_its_whole_lead():
+    truth = truth_array(scripted_truth(90, [("a", 10, 30), ("b", 32, 52)]))
+    unsafe = np.zeros(90, bool)
+    unsafe[20:60] = True  # one span through both hazards
+    m = score(unsafe, truth)
+    assert m["hazards_warned"] == 2
+    lead_b = next(e["lead_s"] for e in m["encounters"] if e["hazard_id"] == "b")
+    assert lead_b == pytest.approx((51 - 20) / FPS)
+    assert m["false_alarms"] == 0  # the span began while the way was blocked
 
 
-def test_a_warning_at_the_1m_moment_is_too_late():
-    truth = truth_array(scripted_truth(N, [HAZARD_A]))
-    t_s, frame, p, unsafe, _ = scripted_timeline()
-    sound = np.zeros(N, bool)
-    sound[44] = True  # exactly when the walker is within 1.0 m
-    unsafe[:] = False
-    unsafe[44:48] = True
-    m = evaluate(t_s=t_s, frame=frame, p=p, unsafe=unsafe, hazard_sound=sound, truth=truth)
-    assert m["hazards_missed"] == 1
+def test_a_hazard_that_appears_suddenly_is_listed_not_scored():
+    truth = truth_array(scripted_truth(60, [("s", 20, 25)]))  # in the way 1.7 s before the line
+    m = score(np.zeros(60, bool), truth)
+    assert m["hazards_scored"] == 0
+    assert [e["hazard_id"] for e in m["sudden"]] == ["s"]
 
 
-def test_a_hazard_only_passed_is_not_scored():
-    rows = scripted_truth(N, [HAZARD_A])
-    for i in range(30, 46):  # the same approach, but it stays 2 m away to the side
-        rows[i].traversable = True
-        rows[i].hazard_distance_m = max(rows[i].hazard_distance_m, 2.0)
-    encounters = find_encounters(truth_array(rows))
-    assert len(encounters) == 1 and not encounters[0].reached
+def test_walls_are_scored_apart_from_hazards():
+    truth = truth_array(scripted_truth(60, [("wall-3", 10, 30)], kind="dead_end"))
+    m = score(np.zeros(60, bool), truth)
+    assert (m["hazards_scored"], m["walls_scored"], m["walls_warned"]) == (0, 1, 0)
+    assert m["per_type"]["dead_end"]["scored"] == 1
 
 
-def test_onsets_are_the_first_warning_of_each_unsafe_span():
-    unsafe = np.array([0, 1, 1, 1, 0, 1, 1, 0], bool)
-    sound = np.array([0, 0, 1, 1, 0, 1, 0, 0], bool)
-    assert warning_onsets(unsafe, sound).tolist() == [2, 5]
-
-
-def test_a_warning_that_never_ends_is_a_false_alarm_once():
-    truth = truth_array(scripted_truth(N, [HAZARD_A]))
-    t_s, frame, p, _, _ = scripted_timeline()
+def test_a_false_alarm_is_an_unsafe_onset_during_clear_walking(truth):
     unsafe = np.zeros(N, bool)
-    unsafe[38:] = True  # warned in time for hazard a, then never SAFE again
-    sound = np.zeros(N, bool)
-    sound[38::6] = True  # repeating every 2 s
-    m = evaluate(t_s=t_s, frame=frame, p=p, unsafe=unsafe, hazard_sound=sound, truth=truth)
-    assert m["hazards_warned"] == 1 and m["warning_onsets"] == 1
-    assert m["false_alarms"] == 1
-    first_free_repeat = next(i for i in range(38, N, 6) if i >= 45 + 6)  # 2 s after the hazard's last row
-    assert m["false_alarm_t_s"] == [pytest.approx(first_free_repeat / FPS)]
+    unsafe[80:83] = True  # clear: a false alarm
+    unsafe[53:56] = True  # 1 s after hazard a left the corridor: inside the grace, not clear
+    m = score(unsafe, truth)
+    assert m["false_alarms"] == 1 and m["false_alarm_t_s"] == [pytest.approx(80 / FPS)]
+    assert m["false_alarms_per_10min"] == pytest.approx(600.0 / m["clear_walking_s"])
 
 
-def test_a_hazard_that_appears_already_close_is_not_scored():
-    rows = scripted_truth(N, [HAZARD_A])
-    for i in range(30, 43):  # hazard a first comes into range 0.67 s before the 1 m moment
-        rows[i] = type(rows[i])(traversable=True)
-    t_s, frame, p, unsafe, _ = scripted_timeline()
-    m = evaluate(t_s=t_s, frame=frame, p=p, unsafe=unsafe, hazard_sound=np.zeros(N, bool), truth=truth_array(rows))
-    assert m["hazards"] == 0 and m["hazards_missed"] == 0
-    assert [e["hazard_id"] for e in m["sudden"]] == ["a"]
+def test_clear_walking_waits_for_the_grace_after_the_corridor_clears(truth):
+    t = np.arange(N) / FPS
+    clear = clear_walking(truth, t)
+    assert not clear[:6].any()  # no history yet
+    assert not clear[50] and not clear[50 + 5]  # within 2 s of the hazard
+    assert clear[50 + 6]
+    # Hazard a is within 5.5 m (horizon + 1 m) from frame 36 on: clear stops then.
+    assert clear[35] and not clear[36]
+
+
+def test_per_frame_balanced_accuracy_leaves_out_the_band_around_the_horizon(truth):
+    p = np.where(truth["traversable"] == 1, 0.9, 0.1)
+    band = np.abs(truth["corridor_distance_m"] - HORIZON_M) <= 0.25
+    wrong_in_band = p.copy()
+    wrong_in_band[band] = 1 - wrong_in_band[band]
+    for probabilities in (p, wrong_in_band):
+        pf = score(np.zeros(N, bool), truth, p=probabilities)["per_frame"]
+        assert pf["balanced_accuracy"] == pytest.approx(1.0)
+    always_free = score(np.zeros(N, bool), truth, p=np.full(N, 0.9))["per_frame"]
+    assert always_free["balanced_accuracy"] == pytest.approx(0.5)
+
+
+def test_the_truth_scores_perfectly_and_the_trivial_policies_score_as_they_should(truth):
+    oracle_p = truth["traversable"].astype(float)
+    oracle = score(through_hysteresis(oracle_p), truth, p=oracle_p)
+    assert oracle["warned_fraction"] == 1.0 and oracle["false_alarms"] == 0
+    assert oracle["clear_time_unsafe_fraction"] == 0.0
+    always = score(through_hysteresis(np.zeros(N)), truth, p=np.zeros(N))
+    assert always["clear_time_unsafe_fraction"] == pytest.approx(1.0)
+    never = score(through_hysteresis(np.ones(N)), truth, p=np.ones(N))
+    assert never["hazards_warned"] == 0
+
+
+def test_combine_pools_counts_over_walks(truth):
+    unsafe = np.zeros(N, bool)
+    unsafe[44:52] = True
+    one = score(unsafe, truth)
+    both = combine([one, one])
+    assert (both["hazards_scored"], both["hazards_warned"]) == (4, 2)
+    assert both["clear_walking_s"] == pytest.approx(2 * one["clear_walking_s"])
+    assert both["false_alarms_per_10min"] == pytest.approx(one["false_alarms_per_10min"])
+
+
+def test_truth_without_corridor_distances_is_refused():
+    old = truth_array(scripted_truth(30, [("a", 5, 20)]))
+    old["corridor_distance_m"] = np.nan
+    with pytest.raises(UserError, match="predates the warning horizon"):
+        find_encounters(old)
+
+
+def test_a_shorter_horizon_shortens_the_blocked_run(truth):
+    (a, _), (a2, _) = find_encounters(truth), find_encounters(truth, Definitions(horizon_m=3.0, min_approach_s=1.0))
+    assert a2.blocked_since_t_s > a.blocked_since_t_s

@@ -11,9 +11,7 @@ import pytest
 from walkaid.cli import main
 from walkaid.config import WalkaidConfig
 from walkaid.replay import tune
-from walkaid.runtime.audio import NullSink
 from walkaid.runtime.hysteresis import HysteresisSettings
-from walkaid.runtime.loop import build_loop_parts
 
 from .conftest import FPS, scripted_truth, write_scripted_walk
 from .test_metrics import truth_array
@@ -25,7 +23,7 @@ def _own_cache(tmp_path, monkeypatch):
 
 
 def _parts(trace):
-    parts = build_loop_parts(WalkaidConfig(), model=tune.RecordedModel({}), preprocess=lambda image: image[0], sink=NullSink())
+    parts = tune.recorded_parts(WalkaidConfig())
     return {**parts, "model": tune.RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))}
 
 

@@ -5,6 +5,7 @@
     walkaid evaluate stereo          --run RUN_STEREO [--mono-run RUN] [--rgbd-run RUN] --out docs/results/stereo/
     walkaid evaluate figures         --run runs/cpu-mono [--stereo-run RUN] --out docs/results/figures/
     walkaid evaluate real            --data /path/to/jetbot --out docs/results/real/
+    walkaid evaluate warnings        --model models/gonet-t.fp32.pt --seeds 9001-9010 --out docs/results/warnings/
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from __future__ import annotations
 import argparse
 import shlex
 
-SUITES = ("data-efficiency", "mono", "stereo", "figures", "real")
+SUITES = ("data-efficiency", "mono", "stereo", "figures", "real", "warnings")
 
 
 def register(subparsers) -> None:
@@ -22,7 +23,8 @@ def register(subparsers) -> None:
         description="Run one evaluation suite and write OUT/results.md, OUT/results.json (every number, "
         "the seeds, the data fingerprints and the command that regenerates them) and PNG plots.",
         epilog="Suites: data-efficiency (Table I), mono (Table II), stereo (Table III), figures, real "
-        "(leave-environments-out on an image-folder tree).",
+        "(leave-environments-out on an image-folder tree), warnings (warned in time and false alarms on unseen "
+        "simulated buildings, beside the truth and the always/never-warn floors).",
     )
     p.add_argument("suite", choices=SUITES, help="which experiment")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder, e.g. docs/results/SUITE/")
@@ -51,6 +53,15 @@ def register(subparsers) -> None:
     g.add_argument("--width", type=int, default=16, help="conv width w (default 16)")
     g.add_argument("--minutes", type=float, default=15.0, help="time box of the whole suite's training (default 15)")
     g.add_argument("--work", metavar="DIR", help="keep the fold datasets and runs here (default: a temporary folder)")
+    g = p.add_argument_group("warnings")
+    g.add_argument("--model", metavar="FILE", help="exported model file (default: the config's model.path)")
+    g.add_argument("--config", metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings are used")
+    g.add_argument("--seeds", metavar="A-B", help="simulator seeds, one building and walk each: A-B or A,B,C (keep them "
+                   "apart from the seeds of training and tuning)")
+    g.add_argument("--seconds", type=float, default=300.0, help="length of each walk, s (default 300)")
+    g.add_argument("--camera-height", type=float, default=1.0, dest="camera_height",
+                   help="camera height, m: 1.0 belt (default), 1.3 hand")
+    g.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
     p.set_defaults(func=_evaluate)
 
 
@@ -61,6 +72,7 @@ _OPTIONS = {
     "stereo": ("run", "data", "mono_run", "rgbd_run", "seed"),
     "figures": ("run", "stereo_run", "walk_seconds", "seed"),
     "real": ("data", "folds", "image_size", "width", "minutes", "seed"),
+    "warnings": ("model", "config", "seeds", "seconds", "camera_height"),
 }
 
 
@@ -83,7 +95,16 @@ def _evaluate(args: argparse.Namespace) -> int:
         raise UserError(f"--threads must be at least 1, got {args.threads}")
     torch.set_num_threads(args.threads)
     command = command_line(args)
-    if args.suite == "real":
+    if args.suite == "warnings":
+        from walkaid.evaluate.warning_benchmark import parse_seeds, run_warnings
+
+        if not args.seeds:
+            raise UserError("warnings needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
+        if args.jobs is not None and args.jobs < 1:
+            raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+        path = run_warnings(args.model, args.out, command=command, seeds=parse_seeds(args.seeds), seconds=args.seconds,
+                            camera_height_m=args.camera_height, config_path=args.config, jobs=args.jobs)
+    elif args.suite == "real":
         from walkaid.evaluate.real import run_real
 
         if not args.data:

@@ -1,31 +1,37 @@
-"""How well a replay warned: pure functions over the timeline and the simulator's truth.
+"""How well the aid warned: pure functions of the per-tick state and the simulator's truth.
 
-Definitions (the report and ``walkaid tune`` use exactly these):
+The score asks what the wearer needs (:mod:`walkaid.horizon` derives the numbers) and is
+state-based: what counts is whether the aid was UNSAFE (sounding its warning) when it mattered,
+not when a sound started. The report, ``walkaid tune`` and ``walkaid evaluate warnings`` use
+exactly these definitions:
 
-- **per frame**: a tick counts when its frame has a truth row. ``p >= 0.5`` predicts
-  traversable (the paper's convention: traversable is the positive class), so *precision* is
-  the share of frames called traversable that were. ``state_accuracy`` scores the decision the
-  wearer gets instead: SAFE when traversable, UNSAFE when not.
-- **a warning** is a hazard (or urgent) sound starting; repeats count, so a warning that began
-  for an earlier reason and keeps sounding also warns of the next hazard.
-- **a warning onset** is the first warning in one UNSAFE span (a new alarm, not a repeat).
-- **a hazard encounter** is a run of truth rows with one ``hazard_id`` within ``range_m``;
-  runs of the same id less than ``merge_gap_s`` apart are one encounter (another hazard was
-  briefly nearer). The simulator also names walls met head-on (``dead_end``): walking into one
-  is a hazard too. An encounter is *reached* when the hazard is in the walker's way
-  (``traversable`` 0) within ``critical_m``; its *deadline* is the first such row. Hazards the
-  walker only passed, or turned away from, are listed (``passed``) but not scored, and so are
-  *sudden* ones, in range for less than ``min_approach_s`` before the deadline (a wall that
-  swings into the way as the walker turns on the spot): no 3 Hz aid could warn of those.
-- a reached encounter is **warned** when a warning starts between its first row and (strictly
-  before) its deadline. The **lead** is the deadline minus the first such warning, in seconds,
-  and the distance to the hazard then minus the distance at the deadline, in metres.
-- **free walking** is a frame that is traversable with no hazard within ``range_m``, at least
-  ``clear_grace_s`` after the last one that was not (a warning that outlasts a hazard by a
-  moment is not false). Walls and dead ends ahead are not free walking.
-- a **false alarm** is a warning heard during free walking; repeats of one warning (one UNSAFE
-  span) count once until a hazard comes into range again. So a warning that never ends counts,
-  however it began. Their rate is per 10 minutes of free walking.
+- **blocked**: a truth row whose nearest obstacle in the walking corridor is within the
+  horizon (``corridor_distance_m <= horizon_m``).
+- an **encounter**: the walker crosses the ``critical_m`` (1 m) line of an obstacle in its
+  corridor. The time of the crossing is interpolated between the two truth rows around it.
+  One blocked run (consecutive blocked rows) holds at most one encounter, its first crossing,
+  so standing at a hazard or turning away from it past a wall does not count twice. An
+  encounter whose blocked run began less than ``min_approach_s`` (2.5 s) before the crossing
+  is **sudden** (a hazard that swung into the way as the walker turned): listed, not scored,
+  since no aid could warn of it in time.
+- **warned in time**: the state is UNSAFE at ``lead_s`` (1.5 s) before the crossing. The
+  **lead** is the time from the start of that UNSAFE span to the crossing. An alarm carried
+  over from an earlier hazard counts: the wearer was being warned.
+- **walls** (``hazard_type`` ``dead_end``: a wall met head-on) are scored apart from hazards
+  (objects, people, glass, drop-offs).
+- **clear walking**: a tick at which nothing has been in the corridor within ``horizon_m +
+  clear_margin_m`` for the last ``clear_grace_s`` (2 s). A **false alarm** is an UNSAFE onset
+  (SAFE -> UNSAFE) at a clear-walking tick, rated per 10 minutes of clear walking; the share
+  of clear-walking time spent UNSAFE is reported beside it, so an alarm that never stops
+  scores as badly as it is.
+- **per frame**: ``p >= 0.5`` predicts traversable (the paper's convention). The balanced
+  accuracy (mean of the traversable and blocked recalls) leaves out frames whose corridor
+  distance lies within ``ambiguous_band_m`` of the horizon.
+
+Under these definitions the truth itself (p = 1 when free, 0 when blocked) through the standard
+hysteresis warns of every scored encounter with no false alarm, "always UNSAFE" spends all clear
+time UNSAFE, and "never UNSAFE" warns of nothing: ``walkaid evaluate warnings`` prints all three
+beside the model.
 """
 
 from __future__ import annotations
@@ -35,47 +41,61 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-CRITICAL_M = 1.0
-RANGE_M = 5.0
-MERGE_GAP_S = 3.0
-CLEAR_GRACE_S = 2.0
-MIN_APPROACH_S = 1.0
+from walkaid.errors import UserError
+from walkaid.horizon import (
+    AMBIGUOUS_BAND_M, CLEAR_GRACE_S, CLEAR_MARGIN_M, CRITICAL_M, HORIZON_M, LEAD_S, MIN_APPROACH_S,
+)
+
+WALL_TYPES = ("dead_end",)
 _EPS_S = 1e-6
 
 
 @dataclass(frozen=True)
+class Definitions:
+    """The numbers the score is defined by (metres and seconds); the defaults are the wearer's."""
+
+    horizon_m: float = HORIZON_M
+    critical_m: float = CRITICAL_M
+    lead_s: float = LEAD_S
+    min_approach_s: float = MIN_APPROACH_S
+    clear_margin_m: float = CLEAR_MARGIN_M
+    clear_grace_s: float = CLEAR_GRACE_S
+    ambiguous_band_m: float = AMBIGUOUS_BAND_M
+
+
+@dataclass(frozen=True)
 class Encounter:
-    """One approach to one hazard, from the truth rows."""
+    """One approach to one obstacle, from the truth rows: the blocked run that ends at its 1 m line."""
 
     hazard_id: str
     hazard_type: str
-    first_t_s: float
-    last_t_s: float
-    deadline_t_s: float
-    deadline_distance_m: float
-    closest_m: float
-    reached: bool  # the hazard was in the walker's way within critical_m (scored only then)
+    wall: bool
+    blocked_since_t_s: float  # the start of the blocked run
+    crossing_t_s: float  # when the walker crossed the critical line
+    sudden: bool
 
 
 @dataclass(frozen=True)
 class EncounterScore:
     encounter: Encounter
     warned: bool
-    warn_t_s: float | None
-    warn_distance_m: float | None
+    unsafe_since_t_s: float | None  # start of the UNSAFE span in force lead_s before the crossing
     lead_s: float | None
-    lead_m: float | None
 
     def to_dict(self) -> dict:
-        return {**asdict(self.encounter), "warned": self.warned, "warn_t_s": self.warn_t_s,
-                "warn_distance_m": self.warn_distance_m, "lead_s": self.lead_s, "lead_m": self.lead_m}
+        return {**asdict(self.encounter), "check_t_s": None, "warned": self.warned,
+                "unsafe_since_t_s": self.unsafe_since_t_s, "lead_s": self.lead_s}
 
 
-def hazard_present(truth: np.ndarray, range_m: float = RANGE_M) -> np.ndarray:
-    """bool per truth row: a hazard is ahead within ``range_m`` (an unknown distance counts as within)."""
-    named = np.char.str_len(truth["hazard_id"].astype(str)) > 0
-    distance = truth["hazard_distance_m"]
-    return named & ~(distance > range_m)
+def corridor_distance(truth: np.ndarray) -> np.ndarray:
+    """Metres to the nearest obstacle in the corridor per truth row (NaN: nothing that near).
+
+    Truth written before the warning horizon has no such column; it cannot be scored.
+    """
+    d = truth["corridor_distance_m"].astype(np.float64)
+    if len(truth) and np.isnan(d).all() and np.any(truth["traversable"] == 0):
+        raise UserError("truth.csv has no corridor_distance_m: it predates the warning horizon; simulate the walk again")
+    return d
 
 
 def frame_intervals_s(t_s: np.ndarray) -> np.ndarray:
@@ -90,188 +110,208 @@ def frame_intervals_s(t_s: np.ndarray) -> np.ndarray:
 def truth_at_ticks(truth: np.ndarray, tick_frame: np.ndarray) -> np.ndarray:
     """Row index into ``truth`` for each tick's frame, -1 where the tick had no frame or no row."""
     tick_frame = np.asarray(tick_frame, dtype=np.int64)
+    if not len(truth):
+        return np.full(len(tick_frame), -1)
     order = np.argsort(truth["frame"], kind="stable")
     frames = truth["frame"][order]
-    pos = np.clip(np.searchsorted(frames, tick_frame), 0, max(len(frames) - 1, 0))
-    found = (len(frames) > 0) & (tick_frame >= 0)
-    found = found & (frames[pos] == tick_frame) if len(frames) else np.zeros(len(tick_frame), bool)
-    return np.where(found, order[pos] if len(frames) else -1, -1)
+    pos = np.clip(np.searchsorted(frames, tick_frame), 0, len(frames) - 1)
+    found = (tick_frame >= 0) & (frames[pos] == tick_frame)
+    return np.where(found, order[pos], -1)
 
 
-def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray) -> dict:
-    """Per-frame accuracy and precision of ``p >= 0.5``, and accuracy of the SAFE/UNSAFE state.
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) index pairs of the runs of True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
-    Ticks with no probability (NaN) are left out of the ``p`` scores. Returns NaN where a score
-    has no frames to count.
+
+def find_encounters(truth: np.ndarray, d: Definitions = Definitions()) -> list[Encounter]:
+    """The encounters of a walk (see the module docstring), in time order."""
+    t_s = truth["t_s"].astype(np.float64)
+    distance = corridor_distance(truth)
+    blocked = distance <= d.horizon_m
+    near = distance <= d.critical_m
+    encounters = []
+    for start, stop in _runs(blocked):
+        crossing = [i for i in range(start, stop) if near[i] and (i == 0 or not near[i - 1])]
+        if not crossing:
+            continue
+        i = crossing[0]
+        t_cross = float(t_s[i])
+        if i > 0 and np.isfinite(distance[i - 1]) and distance[i - 1] > distance[i]:
+            # Linear between the row before (farther than the line) and this one.
+            share = (distance[i - 1] - d.critical_m) / (distance[i - 1] - distance[i])
+            t_cross = float(t_s[i - 1] + share * (t_s[i] - t_s[i - 1]))
+        hazard_type = str(truth["hazard_type"][i])
+        encounters.append(Encounter(
+            hazard_id=str(truth["hazard_id"][i]), hazard_type=hazard_type, wall=hazard_type in WALL_TYPES,
+            blocked_since_t_s=float(t_s[start]), crossing_t_s=t_cross,
+            sudden=t_cross - float(t_s[start]) + _EPS_S < d.min_approach_s,
+        ))
+    return encounters
+
+
+def unsafe_spans(t_s: np.ndarray, unsafe: np.ndarray) -> list[tuple[float, float]]:
+    """[start, end) walk times of the UNSAFE spans; the state holds from a tick to the next."""
+    t_s = np.asarray(t_s, dtype=np.float64)
+    step = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0
+    return [(float(t_s[a]), float(t_s[b]) if b < len(t_s) else float(t_s[-1] + step))
+            for a, b in _runs(np.asarray(unsafe, bool))]
+
+
+def score_encounters(encounters: list[Encounter], t_s: np.ndarray, unsafe: np.ndarray,
+                     d: Definitions = Definitions()) -> list[EncounterScore]:
+    """Whether the state was UNSAFE ``lead_s`` before each crossing, and since when."""
+    spans = unsafe_spans(t_s, unsafe)
+    scores = []
+    for e in encounters:
+        check = e.crossing_t_s - d.lead_s
+        span = next((s for s in spans if s[0] - _EPS_S <= check < s[1] - _EPS_S), None)
+        if span is None:
+            scores.append(EncounterScore(e, False, None, None))
+        else:
+            scores.append(EncounterScore(e, True, span[0], e.crossing_t_s - span[0]))
+    return scores
+
+
+def clear_walking(truth: np.ndarray, tick_t_s: np.ndarray, d: Definitions = Definitions()) -> np.ndarray:
+    """bool per tick: nothing in the corridor within horizon + margin for the last ``clear_grace_s``."""
+    t_s = truth["t_s"].astype(np.float64)
+    busy_t = t_s[corridor_distance(truth) <= d.horizon_m + d.clear_margin_m]
+    tick_t_s = np.asarray(tick_t_s, dtype=np.float64)
+    # The last busy row at or before each tick (or the walk's start: no history is not clear).
+    if not len(t_s):
+        return np.zeros(len(tick_t_s), bool)
+    k = np.searchsorted(busy_t, tick_t_s + _EPS_S, side="right") - 1
+    last_busy = busy_t[np.maximum(k, 0)] if len(busy_t) else np.zeros(len(tick_t_s))
+    last_busy = np.where(k >= 0, last_busy, t_s[0])
+    inside = (tick_t_s >= t_s[0] - _EPS_S) & (tick_t_s <= t_s[-1] + _EPS_S)
+    return inside & (tick_t_s - last_busy + _EPS_S >= d.clear_grace_s)
+
+
+def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
+                 in_band: np.ndarray | None = None) -> dict:
+    """Per-frame scores of ``p >= 0.5`` and of the SAFE/UNSAFE state (see the module docstring).
+
+    ``in_band`` marks frames left out of the balanced accuracy. NaN where nothing is counted.
     """
     p = np.asarray(p, dtype=np.float64)
     truth = np.asarray(traversable).astype(bool)
     unsafe = np.asarray(unsafe).astype(bool)
     scored = np.isfinite(p)
-    called = p[scored] >= 0.5
-    actual = truth[scored]
+    called, actual = p[scored] >= 0.5, truth[scored]
+    kept = scored & ~(np.zeros(len(p), bool) if in_band is None else np.asarray(in_band, bool))
+    counts = {
+        "traversable_frames": int(np.sum(kept & truth)), "traversable_right": int(np.sum(kept & truth & (p >= 0.5))),
+        "blocked_frames": int(np.sum(kept & ~truth)), "blocked_right": int(np.sum(kept & ~truth & ~(p >= 0.5))),
+    }
     true_pos = int(np.sum(called & actual))
     return {
         "frames": int(len(truth)),
         "accuracy": float(np.mean(called == actual)) if called.size else math.nan,
+        **balanced_accuracy(counts),
+        **counts,
         "precision": true_pos / int(np.sum(called)) if np.any(called) else math.nan,
         "state_accuracy": float(np.mean(unsafe != truth)) if truth.size else math.nan,
     }
 
 
-def warning_onsets(unsafe: np.ndarray, hazard_sound: np.ndarray) -> np.ndarray:
-    """Tick indices of the first warning in each UNSAFE span."""
-    unsafe = np.asarray(unsafe).astype(bool)
-    hazard_sound = np.asarray(hazard_sound).astype(bool)
-    onsets: list[int] = []
-    warned_this_span = False
-    for i in range(len(unsafe)):
-        if not unsafe[i]:
-            warned_this_span = False
-        elif hazard_sound[i] and not warned_this_span:
-            onsets.append(i)
-            warned_this_span = True
-    return np.asarray(onsets, dtype=np.int64)
+def balanced_accuracy(counts: dict) -> dict:
+    """Recalls of both classes and their mean from the counts of :func:`frame_scores` (NaN if a class is absent)."""
+    free = counts["traversable_right"] / counts["traversable_frames"] if counts["traversable_frames"] else math.nan
+    blocked = counts["blocked_right"] / counts["blocked_frames"] if counts["blocked_frames"] else math.nan
+    return {"balanced_accuracy": (free + blocked) / 2, "traversable_recall": free, "blocked_recall": blocked}
 
 
-def find_encounters(
-    truth: np.ndarray, critical_m: float = CRITICAL_M, range_m: float = RANGE_M, merge_gap_s: float = MERGE_GAP_S
-) -> list[Encounter]:
-    """Group truth rows into hazard encounters (see the module docstring), in time order."""
-    present = hazard_present(truth, range_m)
-    runs: dict[str, list[list[int]]] = {}
-    for i in np.flatnonzero(present):
-        hazard_id = str(truth["hazard_id"][i])
-        hazard_runs = runs.setdefault(hazard_id, [])
-        if hazard_runs and truth["t_s"][i] - truth["t_s"][hazard_runs[-1][-1]] < merge_gap_s:
-            hazard_runs[-1].append(int(i))
-        else:
-            hazard_runs.append([int(i)])
-    encounters: list[Encounter] = []
-    for hazard_id, hazard_runs in runs.items():
-        for rows in hazard_runs:
-            t_s = truth["t_s"][rows]
-            distance = truth["hazard_distance_m"][rows]
-            known = np.where(np.isfinite(distance), distance, np.inf)
-            close = np.flatnonzero((known <= critical_m) & (truth["traversable"][rows] == 0))
-            at = int(close[0]) if close.size else int(np.argmin(known))
-            encounters.append(Encounter(
-                hazard_id=hazard_id, hazard_type=str(truth["hazard_type"][rows[0]]),
-                first_t_s=float(t_s[0]), last_t_s=float(t_s[-1]), deadline_t_s=float(t_s[at]),
-                deadline_distance_m=float(distance[at]), closest_m=float(np.min(known)), reached=bool(close.size),
-            ))
-    return sorted(encounters, key=lambda e: (e.first_t_s, e.hazard_id))
+def _fraction(part: int, whole: int) -> float | None:
+    return part / whole if whole else None
 
 
-def _distance_at(truth: np.ndarray, hazard_id: str, t_s: float) -> float:
-    """The hazard's distance in the last truth row at or before ``t_s`` that names it."""
-    rows = np.flatnonzero((truth["hazard_id"].astype(str) == hazard_id) & (truth["t_s"] <= t_s + _EPS_S))
-    return float(truth["hazard_distance_m"][rows[-1]]) if rows.size else math.nan
-
-
-def score_encounters(encounters: list[Encounter], truth: np.ndarray, warning_t_s: np.ndarray) -> list[EncounterScore]:
-    """Whether and how early each reached encounter was warned (see the module docstring)."""
-    warning_t_s = np.sort(np.asarray(warning_t_s, dtype=np.float64))
-    scores = []
-    for e in encounters:
-        inside = warning_t_s[(warning_t_s >= e.first_t_s - _EPS_S) & (warning_t_s < e.deadline_t_s - _EPS_S)]
-        if not inside.size:
-            scores.append(EncounterScore(e, False, None, None, None, None))
-            continue
-        warn_t_s = float(inside[0])
-        warn_distance_m = _distance_at(truth, e.hazard_id, warn_t_s)
-        scores.append(EncounterScore(
-            e, True, warn_t_s, warn_distance_m, e.deadline_t_s - warn_t_s, warn_distance_m - e.deadline_distance_m,
-        ))
-    return scores
-
-
-def free_walking(truth: np.ndarray, range_m: float = RANGE_M, clear_grace_s: float = CLEAR_GRACE_S) -> np.ndarray:
-    """bool per truth row: traversable, no hazard within ``range_m``, for ``clear_grace_s`` already."""
-    clear = truth["traversable"].astype(bool) & ~hazard_present(truth, range_m)
-    free = np.zeros(len(truth), bool)
-    last_busy_s = -np.inf
-    for i in np.argsort(truth["t_s"], kind="stable"):
-        if not clear[i]:
-            last_busy_s = truth["t_s"][i]
-        else:
-            free[i] = truth["t_s"][i] - last_busy_s + _EPS_S >= clear_grace_s
-    return free
-
-
-def false_alarm_ticks(unsafe: np.ndarray, hazard_sound: np.ndarray, tick_free: np.ndarray, tick_known: np.ndarray) -> np.ndarray:
-    """Tick indices of false alarms: the first warning on a free-walking tick in each UNSAFE span,
-    counted again only after a tick that was not free walking (see the module docstring)."""
-    alarms: list[int] = []
-    counted = False
-    for i in range(len(unsafe)):
-        if not unsafe[i]:
-            counted = False
-            continue
-        if tick_known[i] and not tick_free[i]:
-            counted = False
-        elif hazard_sound[i] and tick_free[i] and not counted:
-            alarms.append(i)
-            counted = True
-    return np.asarray(alarms, dtype=np.int64)
-
-
-def evaluate(
-    *,
-    t_s: np.ndarray,
-    frame: np.ndarray,
-    p: np.ndarray,
-    unsafe: np.ndarray,
-    hazard_sound: np.ndarray,
-    truth: np.ndarray,
-    critical_m: float = CRITICAL_M,
-    range_m: float = RANGE_M,
-    merge_gap_s: float = MERGE_GAP_S,
-    clear_grace_s: float = CLEAR_GRACE_S,
-    min_approach_s: float = MIN_APPROACH_S,
-) -> dict:
-    """All the replay metrics from per-tick arrays and the walk's truth rows, as a JSON-able dict."""
+def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.ndarray, truth: np.ndarray,
+             definitions: Definitions = Definitions()) -> dict:
+    """All the warning metrics from per-tick arrays (walk time, frame, p, UNSAFE) and the truth rows."""
+    d = definitions
     t_s = np.asarray(t_s, dtype=np.float64)
     unsafe = np.asarray(unsafe).astype(bool)
-    hazard_sound = np.asarray(hazard_sound).astype(bool)
+    p = np.asarray(p, dtype=np.float64)
+    distance = corridor_distance(truth)
     rows = truth_at_ticks(truth, frame)
     has_row = rows >= 0
-    per_frame = frame_scores(np.asarray(p, dtype=np.float64)[has_row], unsafe[has_row], truth["traversable"][rows[has_row]])
+    tick_distance = distance[rows[has_row]]
+    per_frame = frame_scores(p[has_row], unsafe[has_row], ~(tick_distance <= d.horizon_m),
+                             in_band=np.abs(tick_distance - d.horizon_m) <= d.ambiguous_band_m)
 
-    encounters = find_encounters(truth, critical_m, range_m, merge_gap_s)
-    def sudden(e: Encounter) -> bool:
-        return e.deadline_t_s - e.first_t_s + _EPS_S < min_approach_s
+    encounters = find_encounters(truth, d)
+    scores = score_encounters([e for e in encounters if not e.sudden], t_s, unsafe, d)
+    hazards = [s for s in scores if not s.encounter.wall]
+    walls = [s for s in scores if s.encounter.wall]
+    warned = [s for s in hazards if s.warned]
 
-    scored = [e for e in encounters if e.reached and not sudden(e)]
-    scores = score_encounters(scored, truth, t_s[hazard_sound])
-    onsets = warning_onsets(unsafe, hazard_sound)
-    free = free_walking(truth, range_m, clear_grace_s)
-    tick_free = has_row & free[np.maximum(rows, 0)]
-    false_t_s = [float(t_s[i]) for i in false_alarm_ticks(unsafe, hazard_sound, tick_free, has_row)]
-    free_s = float(np.sum(frame_intervals_s(truth["t_s"])[free]))
-    warned = [s for s in scores if s.warned]
+    clear = clear_walking(truth, t_s, d)
+    intervals = frame_intervals_s(t_s)
+    onset = unsafe & ~np.concatenate([[False], unsafe[:-1]])
+    false_t_s = [float(t) for t in t_s[onset & clear]]
+    clear_s = float(np.sum(intervals[clear]))
+    per_type: dict[str, dict] = {}
+    for s in scores:
+        entry = per_type.setdefault(s.encounter.hazard_type, {"scored": 0, "warned": 0})
+        entry["scored"] += 1
+        entry["warned"] += int(s.warned)
+    for entry in per_type.values():
+        entry["warned_fraction"] = _fraction(entry["warned"], entry["scored"])
     return {
-        "definitions": {"critical_m": critical_m, "range_m": range_m, "merge_gap_s": merge_gap_s,
-                        "clear_grace_s": clear_grace_s, "min_approach_s": min_approach_s},
+        "definitions": asdict(d),
         "per_frame": per_frame,
-        "hazards": len(scores),
+        "hazards_scored": len(hazards),
         "hazards_warned": len(warned),
-        "hazards_missed": len(scores) - len(warned),
+        "hazards_missed": len(hazards) - len(warned),
+        "warned_fraction": _fraction(len(warned), len(hazards)),
         "lead_s_median": float(np.median([s.lead_s for s in warned])) if warned else None,
         "lead_s_min": float(min(s.lead_s for s in warned)) if warned else None,
-        "lead_m_median": float(np.median([s.lead_m for s in warned])) if warned else None,
-        "warning_onsets": int(len(onsets)),
+        "walls_scored": len(walls),
+        "walls_warned": sum(s.warned for s in walls),
+        "walls_warned_fraction": _fraction(sum(s.warned for s in walls), len(walls)),
+        "clear_walking_s": clear_s,
+        "clear_walking_min": clear_s / 60.0,
         "false_alarms": len(false_t_s),
         "false_alarm_t_s": false_t_s,
-        "free_walking_s": free_s,
-        "false_alarms_per_10min": len(false_t_s) / free_s * 600.0 if free_s > 0 else None,
-        "missed": [
-            {"hazard_id": s.encounter.hazard_id, "hazard_type": s.encounter.hazard_type,
-             "first_t_s": s.encounter.first_t_s, "deadline_t_s": s.encounter.deadline_t_s,
-             "closest_m": s.encounter.closest_m}
-            for s in scores if not s.warned
-        ],
-        "encounters": [s.to_dict() for s in scores],
-        "passed": [asdict(e) for e in encounters if not e.reached],
-        "sudden": [asdict(e) for e in encounters if e.reached and sudden(e)],
+        "false_alarms_per_10min": len(false_t_s) / clear_s * 600.0 if clear_s > 0 else None,
+        "clear_time_unsafe_fraction": float(np.sum(intervals[clear & unsafe]) / clear_s) if clear_s > 0 else None,
+        "per_type": dict(sorted(per_type.items())),
+        "encounters": [s.to_dict() | {"check_t_s": s.encounter.crossing_t_s - d.lead_s} for s in scores],
+        "missed": [s.to_dict() | {"check_t_s": s.encounter.crossing_t_s - d.lead_s} for s in hazards if not s.warned],
+        "sudden": [asdict(e) for e in encounters if e.sudden],
+    }
+
+
+def combine(results: list[dict]) -> dict:
+    """Sum the counts of several walks' :func:`evaluate` results into one (same keys, pooled)."""
+    hazards = sum(r["hazards_scored"] for r in results)
+    warned = sum(r["hazards_warned"] for r in results)
+    walls = sum(r["walls_scored"] for r in results)
+    walls_warned = sum(r["walls_warned"] for r in results)
+    clear_s = sum(r["clear_walking_s"] for r in results)
+    false_alarms = sum(r["false_alarms"] for r in results)
+    unsafe_s = sum((r["clear_time_unsafe_fraction"] or 0.0) * r["clear_walking_s"] for r in results)
+    leads = [e["lead_s"] for r in results for e in r["encounters"] if e["warned"] and not e["wall"]]
+    per_type: dict[str, dict] = {}
+    for r in results:
+        for kind, entry in r["per_type"].items():
+            total = per_type.setdefault(kind, {"scored": 0, "warned": 0})
+            total["scored"] += entry["scored"]
+            total["warned"] += entry["warned"]
+    for entry in per_type.values():
+        entry["warned_fraction"] = _fraction(entry["warned"], entry["scored"])
+    counts = {k: sum(r["per_frame"][k] for r in results)
+              for k in ("traversable_frames", "traversable_right", "blocked_frames", "blocked_right")}
+    return {
+        "per_frame": {**balanced_accuracy(counts), **counts},
+        "hazards_scored": hazards, "hazards_warned": warned, "hazards_missed": hazards - warned,
+        "warned_fraction": _fraction(warned, hazards),
+        "lead_s_median": float(np.median(leads)) if leads else None,
+        "walls_scored": walls, "walls_warned": walls_warned, "walls_warned_fraction": _fraction(walls_warned, walls),
+        "clear_walking_s": clear_s, "clear_walking_min": clear_s / 60.0, "false_alarms": false_alarms,
+        "false_alarms_per_10min": false_alarms / clear_s * 600.0 if clear_s > 0 else None,
+        "clear_time_unsafe_fraction": unsafe_s / clear_s if clear_s > 0 else None,
+        "per_type": dict(sorted(per_type.items())),
     }

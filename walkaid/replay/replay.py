@@ -301,8 +301,7 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
     if truth is not None and len(timeline.t_s):
         last_frame = int(arrays["frame"].max())
         seen = truth[truth["frame"] <= last_frame]  # a partial replay is scored on what it saw
-        summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"],
-                                      hazard_sound=arrays["hazard_sound"], truth=seen)
+        summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"], truth=seen)
     elif any(v >= 0 for v in timeline.truth):
         from walkaid.replay.metrics import frame_scores
 

@@ -63,7 +63,7 @@ def plot_timeline(path: Path, arrays: dict[str, np.ndarray], truth: np.ndarray |
     if warn_t.size:
         ax.plot(warn_t, np.full(warn_t.size, 1.04), "v", color="tab:red", ms=6, clip_on=False, label="warning sound")
     metrics = summary.get("metrics") or {}
-    missed = [m["deadline_t_s"] for m in metrics.get("missed", [])]
+    missed = [m["crossing_t_s"] for m in metrics.get("missed", [])]
     if missed:
         ax.plot(missed, np.full(len(missed), -0.06), "X", color="black", ms=8, clip_on=False, label="missed hazard (at 1 m)")
     false_t = metrics.get("false_alarm_t_s", [])
@@ -88,15 +88,15 @@ def _thumbnail_requests(arrays: dict[str, np.ndarray], metrics: dict[str, Any]) 
     def ticks_at(times: list[float]) -> list[int]:
         return sorted({int(np.argmin(np.abs(t_s - t))) for t in times})
 
+    d = metrics.get("definitions") or {}
     for m in metrics.get("missed", [])[:MAX_EVENTS_SHOWN]:
-        at = m["deadline_t_s"]
-        critical_m = metrics["definitions"]["critical_m"]
+        at = m["crossing_t_s"]
         events.append({"kind": "missed", "t_s": at, "ticks": ticks_at([at + o for o in MISSED_OFFSETS_S]),
-                       "text": f"{m['hazard_type'] or 'hazard'} {m['hazard_id']}: no warning before it was "
-                               f"within {critical_m:g} m (closest {m['closest_m']:.2f} m)"})
+                       "text": f"{m['hazard_type'] or 'hazard'} {m['hazard_id']}: not warned {d['lead_s']:g} s before "
+                               f"the walker was within {d['critical_m']:g} m of it"})
     for at in metrics.get("false_alarm_t_s", [])[:MAX_EVENTS_SHOWN]:
         events.append({"kind": "false alarm", "t_s": at, "ticks": ticks_at([at + o for o in FALSE_ALARM_OFFSETS_S]),
-                       "text": "warning with the way ahead clear"})
+                       "text": "warning while walking clear"})
     return events
 
 
@@ -172,36 +172,38 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]]) -> str:
         parts.append(f"<p class='partial'><b>Partial replay</b>: {html.escape(str(summary.get('reason')))}</p>")
     parts.append(f"<table>{_rows(overview)}</table>")
     parts.append("<p><img src='timeline.png' alt='p(t) with the ground-truth unsafe spans shaded' style='max-width:100%'></p>")
-    if metrics.get("hazards") is not None:
+    if metrics.get("hazards_scored") is not None:
         pf = metrics["per_frame"]
+        d = metrics["definitions"]
         scores = [
-            ("hazards warned before 1 m", f"{metrics['hazards_warned']} of {metrics['hazards']}"),
-            ("median lead", f"{_fmt(metrics['lead_s_median'], 1, ' s')} / {_fmt(metrics['lead_m_median'], 1, ' m')}"),
-            ("shortest lead", _fmt(metrics["lead_s_min"], 1, " s")),
-            ("false alarms", f"{metrics['false_alarms']} in {metrics['free_walking_s'] / 60:.1f} min of free walking "
+            (f"hazards warned in time ({d['lead_s']:g} s before 1 m)", f"{metrics['hazards_warned']} of {metrics['hazards_scored']}"),
+            ("walls met head-on, warned in time", f"{metrics['walls_warned']} of {metrics['walls_scored']}"),
+            ("median lead (hazards)", _fmt(metrics["lead_s_median"], 1, " s")),
+            ("false alarms", f"{metrics['false_alarms']} in {metrics['clear_walking_min']:.1f} min of clear walking "
                              f"({_fmt(metrics['false_alarms_per_10min'], 1)} per 10 min)"),
-            ("per-frame accuracy / precision (p ≥ 0.5)", f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
+            ("clear walking spent UNSAFE", _fmt(metrics["clear_time_unsafe_fraction"], 3)),
+            (f"per-frame balanced accuracy (outside ±{d['ambiguous_band_m']:g} m of the horizon)", _fmt(pf["balanced_accuracy"], 3)),
             ("SAFE/UNSAFE state accuracy", _fmt(pf["state_accuracy"], 3)),
         ]
         parts.append("<h2>Summary</h2><table>" + _rows(scores) + "</table>")
-        rows = ["<tr><th>hazard</th><th>type</th><th>seen at (s)</th><th>1 m / closest at (s)</th><th>closest (m)</th>"
-                "<th>warned</th><th>lead (s)</th><th>lead (m)</th></tr>"]
+        rows = ["<tr><th>what</th><th>type</th><th>in the way since (s)</th><th>1 m line at (s)</th>"
+                "<th>warned in time</th><th>lead (s)</th></tr>"]
         for e in metrics["encounters"]:
             cls = "" if e["warned"] else " class='bad'"
             rows.append(
                 f"<tr{cls}><td>{html.escape(e['hazard_id'])}</td><td>{html.escape(e['hazard_type'])}</td>"
-                f"<td>{e['first_t_s']:.1f}</td><td>{e['deadline_t_s']:.1f}</td><td>{e['closest_m']:.2f}</td>"
-                f"<td>{'yes' if e['warned'] else 'MISSED'}</td><td>{_fmt(e['lead_s'], 1)}</td><td>{_fmt(e['lead_m'], 1)}</td></tr>")
-        parts.append("<h2>Hazard encounters</h2><table>" + "".join(rows) + "</table>")
-        d = metrics["definitions"]
-        passed, sudden = len(metrics.get("passed", [])), len(metrics.get("sudden", []))
-        parts.append("<p>Definitions: a hazard counts once the walker comes within "
-                     f"{d['critical_m']:g} m of it with it in the way; it was warned when a warning sound started after "
-                     f"it came within {d['range_m']:g} m and before that moment. Not scored: {passed} hazard(s) the walker "
-                     f"only passed or turned away from, and {sudden} that came into the way less than "
-                     f"{d['min_approach_s']:g} s before (turning on the spot towards a wall). A false alarm is a warning heard while walking freely (the way "
-                     f"traversable, no hazard within {d['range_m']:g} m, for {d['clear_grace_s']:g} s already); repeats "
-                     "of one warning count once.</p>")
+                f"<td>{e['blocked_since_t_s']:.1f}</td><td>{e['crossing_t_s']:.1f}</td>"
+                f"<td>{'yes' if e['warned'] else 'MISSED'}</td><td>{_fmt(e['lead_s'], 1)}</td></tr>")
+        parts.append("<h2>Encounters</h2><table>" + "".join(rows) + "</table>")
+        sudden = len(metrics.get("sudden", []))
+        parts.append(
+            f"<p>Definitions (walkaid/replay/metrics.py): the way is blocked when something is in the walking corridor "
+            f"within the {d['horizon_m']:g} m horizon. An encounter is the walker crossing the {d['critical_m']:g} m line "
+            f"of what is in its way; it was warned in time when the aid was UNSAFE {d['lead_s']:g} s before that; the lead "
+            f"runs from the start of that UNSAFE span. Not scored: {sudden} sudden encounter(s), in the way for less than "
+            f"{d['min_approach_s']:g} s before the line. Clear walking: nothing in the corridor within "
+            f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:g} s; a false alarm is the aid turning "
+            "UNSAFE then.</p>")
     elif metrics.get("per_frame"):
         pf = metrics["per_frame"]
         parts.append("<h2>Summary (hand labels)</h2><table>" + _rows([
@@ -226,7 +228,7 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]]) -> str:
 
 def write_report(out: Path, summary: dict[str, Any], arrays: dict[str, np.ndarray], truth: np.ndarray | None) -> Path:
     """timeline.png, thumbnails and report.html in ``out``; returns the report's path."""
-    plot_timeline(out / "timeline.png", arrays, truth if (summary.get("metrics") or {}).get("hazards") is not None else None, summary)
+    plot_timeline(out / "timeline.png", arrays, truth if (summary.get("metrics") or {}).get("hazards_scored") is not None else None, summary)
     events = _thumbnail_requests(arrays, summary.get("metrics") or {})
     try:
         write_thumbnails(out, events)
@@ -243,16 +245,18 @@ def console_summary(summary: dict, out_dir) -> str:
     m = summary.get("metrics") or {}
     seconds = summary["ticks"] / summary["inference_hz"]
     lines.append(f"replayed {summary['ticks']} ticks ({seconds:.0f} s of walk) from {summary['input']}")
-    if m.get("hazards") is not None:
-        leads = [e["lead_s"] for e in m["encounters"] if e["warned"]]
+    if m.get("hazards_scored") is not None:
+        d = m["definitions"]
+        leads = [e["lead_s"] for e in m["encounters"] if e["warned"] and not e["wall"]]
         lead_text = ", ".join(f"{t:.1f}" for t in leads[:12]) + (" ..." if len(leads) > 12 else "")
-        lines.append(f"hazards warned before 1 m: {m['hazards_warned']} of {m['hazards']}"
+        lines.append(f"hazards warned in time ({d['lead_s']:g} s before 1 m): {m['hazards_warned']} of {m['hazards_scored']}"
                      + (f" (lead times s: {lead_text})" if leads else ""))
         for missed in m["missed"][:5]:
-            lines.append(f"  missed {missed['hazard_type']} {missed['hazard_id']} at {missed['deadline_t_s']:.1f} s")
-        rate = m["false_alarms_per_10min"]
-        lines.append(f"false alarms: {m['false_alarms']} in {m['free_walking_s'] / 60:.1f} min of free walking"
-                     + (f" ({rate:.1f} per 10 min)" if rate is not None else ""))
+            lines.append(f"  missed {missed['hazard_type']} {missed['hazard_id']} at {missed['crossing_t_s']:.1f} s")
+        lines.append(f"walls met head-on, warned in time: {m['walls_warned']} of {m['walls_scored']}")
+        rate, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
+        lines.append(f"false alarms: {m['false_alarms']} in {m['clear_walking_min']:.1f} min of clear walking"
+                     + (f" ({rate:.1f} per 10 min, UNSAFE {100 * unsafe:.0f}% of that time)" if rate is not None else ""))
     elif m.get("per_frame"):
         lines.append(f"per-frame accuracy against hand labels: {m['per_frame']['accuracy']:.3f}")
     speed = summary.get("speed") or {}

@@ -9,7 +9,8 @@
    live, and a sweep costs milliseconds per walk-minute instead of a network pass.
 3. Each setting is scored with :mod:`walkaid.replay.metrics`, summed over the walks; the
    recommendation is the setting with the fewest false alarms among those missing at most
-   ``--max-missed`` hazards (ties: the longer median lead, then a preset).
+   ``--max-missed`` hazards (ties: less clear walking spent UNSAFE, the longer median lead,
+   then a preset). UNSAFE% in the table is the share of clear walking spent UNSAFE.
 """
 
 from __future__ import annotations
@@ -73,12 +74,17 @@ class Score:
     hazards: int
     missed: int
     false_alarms: int
-    free_walking_s: float
+    clear_walking_s: float
     leads_s: list[float]
+    clear_unsafe_s: float = 0.0  # of the clear walking, how long the aid was UNSAFE
+
+    @property
+    def clear_time_unsafe_fraction(self) -> float:
+        return self.clear_unsafe_s / self.clear_walking_s if self.clear_walking_s > 0 else math.nan
 
     @property
     def false_alarms_per_10min(self) -> float:
-        return self.false_alarms / self.free_walking_s * 600.0 if self.free_walking_s > 0 else math.nan
+        return self.false_alarms / self.clear_walking_s * 600.0 if self.clear_walking_s > 0 else math.nan
 
     @property
     def lead_s_median(self) -> float:
@@ -188,6 +194,14 @@ class RecordedModel:
         return p, state, (0.0, 0.0, 0.0)
 
 
+def recorded_parts(config) -> dict[str, Any]:
+    """The live loop's parts for :func:`simulate_ticks`: a RecordedModel (give it the trace's p) and no sound device."""
+    from walkaid.runtime.audio import NullSink
+    from walkaid.runtime.loop import build_loop_parts
+
+    return build_loop_parts(config, model=RecordedModel({}), preprocess=lambda image: int(image[0, 0]), sink=NullSink())
+
+
 def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: dict[str, Any]) -> dict[str, np.ndarray]:
     """Run the live loop over ``trace`` with ``settings``; per-tick arrays for :func:`evaluate`."""
     from walkaid.runtime.clock import VirtualClock
@@ -195,16 +209,16 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
     from walkaid.runtime.scheduler import SchedulerSettings, WarningScheduler
 
     clock = VirtualClock(start_s=trace.first_t_s)
-    frames = [TimedImage(int(f), float(t), np.array([f])) for f, t in zip(trace.frame, trace.source_t_s)]
+    # Each "image" is its frame index (1 x 1), which recorded_parts' preprocessing hands to the RecordedModel.
+    frames = [TimedImage(int(f), float(t), np.full((1, 1), f, np.int64)) for f, t in zip(trace.frame, trace.source_t_s)]
     source = PacedSource(f"trace {trace.name}", lambda: frames, clock)
-    ticks: dict[str, list] = {"t_s": [], "frame": [], "p": [], "unsafe": [], "hazard_sound": []}
+    ticks: dict[str, list] = {"t_s": [], "frame": [], "p": [], "unsafe": []}
 
     def observe(record) -> None:
         ticks["t_s"].append(record.t_s)
         ticks["frame"].append(-1 if record.frame_index is None else record.frame_index)
         ticks["p"].append(math.nan if record.p is None else record.p)
         ticks["unsafe"].append(record.state == "UNSAFE")
-        ticks["hazard_sound"].append(record.sound in ("hazard", "urgent"))
 
     scheduler = WarningScheduler(SchedulerSettings.from_config(config.audio), parts["sounds"].durations_s)
     loop = Loop(source=source, clock=clock, observers=[observe],
@@ -216,24 +230,26 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
 
 def score(candidate: Candidate, traces: Sequence[Trace], config, parts_by_trace: Sequence[dict[str, Any]]) -> Score:
     hazards = missed = false_alarms = 0
-    free_s = 0.0
+    free_s = unsafe_s = 0.0
     leads: list[float] = []
     for trace, parts in zip(traces, parts_by_trace):
         m = evaluate(truth=trace.truth, **simulate_ticks(trace, config, candidate.settings, parts))
-        hazards += m["hazards"]
+        hazards += m["hazards_scored"]
         missed += m["hazards_missed"]
         false_alarms += m["false_alarms"]
-        free_s += m["free_walking_s"]
-        leads += [e["lead_s"] for e in m["encounters"] if e["warned"]]
-    return Score(candidate, hazards, missed, false_alarms, free_s, leads)
+        free_s += m["clear_walking_s"]
+        unsafe_s += (m["clear_time_unsafe_fraction"] or 0.0) * m["clear_walking_s"]
+        leads += [e["lead_s"] for e in m["encounters"] if e["warned"] and not e["wall"]]
+    return Score(candidate, hazards, missed, false_alarms, free_s, leads, unsafe_s)
 
 
 def recommend(scores: Sequence[Score], max_missed: int) -> tuple[Score, bool]:
     """The best score and whether it meets ``max_missed`` (else: the fewest misses)."""
     def rank(s: Score):
-        fa = s.false_alarms_per_10min
-        lead = s.lead_s_median
-        return (fa if math.isfinite(fa) else 0.0, -(lead if math.isfinite(lead) else -1e9), s.candidate.preset is None)
+        fa, unsafe, lead = s.false_alarms_per_10min, s.clear_time_unsafe_fraction, s.lead_s_median
+        # An alarm that never ends has no false-alarm onsets: the time spent UNSAFE while clear counts too.
+        return (fa if math.isfinite(fa) else 0.0, round(unsafe, 2) if math.isfinite(unsafe) else 0.0,
+                -(lead if math.isfinite(lead) else -1e9), s.candidate.preset is None)
 
     meeting = [s for s in scores if s.missed <= max_missed]
     if meeting:
@@ -245,8 +261,9 @@ def recommend(scores: Sequence[Score], max_missed: int) -> tuple[Score, bool]:
 def pareto(scores: Sequence[Score]) -> list[Score]:
     """Settings no other beats on all of: fewer misses, fewer false alarms, longer median lead."""
     def key(s: Score):
-        lead = s.lead_s_median
-        return s.missed, s.false_alarms_per_10min if math.isfinite(s.false_alarms_per_10min) else 0.0, -(lead if math.isfinite(lead) else -1e9)
+        lead, unsafe = s.lead_s_median, s.clear_time_unsafe_fraction
+        return (s.missed, s.false_alarms_per_10min if math.isfinite(s.false_alarms_per_10min) else 0.0,
+                round(unsafe, 2) if math.isfinite(unsafe) else 0.0, -(lead if math.isfinite(lead) else -1e9))
 
     keys = [key(s) for s in scores]
     front = []
@@ -264,15 +281,17 @@ def pareto(scores: Sequence[Score]) -> list[Score]:
 
 
 def format_table(rows: Sequence[Score], best: Score) -> str:
-    head = f"{'t_enter':>7} {'t_exit':>6} {'dwell_in':>8} {'dwell_out':>9} {'missed':>8} {'lead_s':>6} {'FA/10min':>8}  preset"
+    head = (f"{'t_enter':>7} {'t_exit':>6} {'dwell_in':>8} {'dwell_out':>9} {'missed':>8} {'lead_s':>6} {'FA/10min':>8} "
+            f"{'UNSAFE%':>7}  preset")
     lines = [head]
     for s in rows:
         c = s.candidate.settings
         lead = f"{s.lead_s_median:6.1f}" if math.isfinite(s.lead_s_median) else f"{'-':>6}"
         fa = f"{s.false_alarms_per_10min:8.1f}" if math.isfinite(s.false_alarms_per_10min) else f"{'-':>8}"
         mark = "  <- recommended" if s is best else ""
+        unsafe = f"{100 * s.clear_time_unsafe_fraction:7.1f}" if math.isfinite(s.clear_time_unsafe_fraction) else f"{'-':>7}"
         lines.append(f"{c.t_enter:7.2f} {c.t_exit:6.2f} {c.dwell_enter_s:8.1f} {c.dwell_exit_s:9.1f} "
-                     f"{s.missed:>3}/{s.hazards:<4} {lead} {fa}  {s.candidate.preset or ''}{mark}")
+                     f"{s.missed:>3}/{s.hazards:<4} {lead} {fa} {unsafe}  {s.candidate.preset or ''}{mark}")
     return "\n".join(lines)
 
 
@@ -296,7 +315,7 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score) -> Path:
                         xytext=(4, 4), textcoords="offset points")
             ax.plot(np.nan_to_num(s.false_alarms_per_10min), s.missed, "s", mfc="none", mec="black", ms=8)
     ax.plot(np.nan_to_num(best.false_alarms_per_10min), best.missed, "*", color="tab:red", ms=16, label="recommended")
-    ax.set_xlabel("false alarms per 10 min of free walking")
+    ax.set_xlabel("false alarms per 10 min of clear walking")
     ax.set_ylabel(f"missed hazards (of {best.hazards})")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
@@ -314,7 +333,7 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
         f"# Walks: {', '.join(walks)}",
         f"# Model: {model_path}",
         f"# On these walks: {best.missed} of {best.hazards} hazards missed, median lead {lead}, "
-        f"{fa} false alarms per 10 min of free walking.",
+        f"{fa} false alarms per 10 min of clear walking.",
     ]
     if not met:
         lines.append(f"# NOTE: no setting missed at most {max_missed} hazard(s); this one misses the fewest.")
@@ -350,7 +369,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     model_path = config.model.path
     model = load_model(model_path, threads=config.model.threads)
     traces = [record_trace(w, config, model, model_path) for w in walks]
-    parts = build_loop_parts(config, model=RecordedModel({}), preprocess=lambda image: image[0], sink=NullSink())
+    parts = recorded_parts(config)
     parts_by_trace = []
     for trace in traces:
         parts_by_trace.append({**parts, "model": RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))})
@@ -363,7 +382,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     if best not in shown:
         shown.append(best)
     print(f"{len(scores)} settings on {len(walks)} walk(s), {best.hazards} hazard encounters, "
-          f"{best.free_walking_s / 60:.1f} min of free walking")
+          f"{best.clear_walking_s / 60:.1f} min of clear walking")
     print(format_table(shown, best))
     if not met:
         print(f"no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest ({best.missed})")

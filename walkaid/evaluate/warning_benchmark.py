@@ -1,0 +1,263 @@
+"""``walkaid evaluate warnings``: does the aid warn in time on buildings it never saw?
+
+One simulated walk per seed (the wearer walker, cached), each replayed through the same loop as
+``walkaid run`` with the model; then the same loop again with three reference probabilities in
+the model's place, through the same hysteresis and scheduler:
+
+- ``oracle``: the simulator's truth as p (1 when the corridor is free to the horizon, else 0),
+  the ceiling any model can reach under these definitions;
+- ``always_unsafe`` (p = 0) and ``never_unsafe`` (p = 1), the two floors.
+
+Every row is scored with :mod:`walkaid.replay.metrics`, pooled over the walks and per building
+and per hazard type, into ``results.json``, ``results.md`` and ``results.png``. The walks run one
+process per core.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from walkaid.errors import UserError
+
+log = logging.getLogger(__name__)
+
+ROWS = ("model", "oracle", "always_unsafe", "never_unsafe")
+ROW_TITLES = {"model": "model", "oracle": "oracle (truth as p)", "always_unsafe": "always UNSAFE (p = 0)",
+              "never_unsafe": "never UNSAFE (p = 1)"}
+KEYS = ("hazards_scored", "hazards_warned", "warned_fraction", "lead_s_median", "walls_scored", "walls_warned_fraction",
+        "clear_walking_min", "false_alarms_per_10min", "clear_time_unsafe_fraction")
+MAX_SEEDS = 200
+
+
+@dataclass(frozen=True)
+class WalkSpec:
+    """One benchmark walk: the seed (building and walk), its length and the camera height."""
+
+    seed: int
+    seconds: float
+    camera_height_m: float
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"A-B"`` (inclusive) or ``"A,B,C"`` -> seeds; one clear line for anything else."""
+    try:
+        if "-" in text.strip().lstrip("-"):
+            a, b = (int(v) for v in text.split("-", 1))
+            seeds = list(range(a, b + 1))
+        else:
+            seeds = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        seeds = []
+    if not seeds or any(s < 0 for s in seeds) or len(seeds) > MAX_SEEDS:
+        raise UserError(f"--seeds must be A-B (A <= B) or a comma-separated list of 1 to {MAX_SEEDS} seeds >= 0, got {text!r}")
+    return seeds
+
+
+def walk_path(spec: WalkSpec) -> Path:
+    """The cached walk of ``spec``, simulated now (atomically) if it is not there yet."""
+    from walkaid.data.sim import SIM_VERSION
+    from walkaid.data.sim.simulate import SimSettings, simulate_walk
+    from walkaid.replay.cache import cache_dir
+
+    path = cache_dir() / "warnings" / f"wearer-{spec.seed}-{spec.seconds:g}s-{spec.camera_height_m:g}m-{SIM_VERSION}"
+    if (path / "walk.yaml").exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".sim-") as tmp:
+        settings = SimSettings(seconds=spec.seconds, camera_height_m=spec.camera_height_m)
+        simulate_walk(Path(tmp) / "walk", spec.seed, settings)
+        try:
+            (Path(tmp) / "walk").replace(path)
+        except OSError:  # another process finished the same walk first
+            if not (path / "walk.yaml").exists():
+                raise
+    return path
+
+
+def _score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
+    """Simulate (or reuse) one walk, replay it with the model, score all four rows (runs in a worker)."""
+    import torch
+
+    from walkaid.config import load_config
+    from walkaid.data.walk import open_walk
+    from walkaid.horizon import truth_traversable
+    from walkaid.replay.metrics import evaluate
+    from walkaid.replay.tune import RecordedModel, Trace, record_trace, recorded_parts, simulate_ticks
+    from walkaid.runtime.model import load_model
+
+    torch.set_num_threads(1)
+    spec, model_path, config_path = job
+    config = load_config(config_path)
+    config.model.path = model_path
+    path = walk_path(spec)
+    walk = open_walk(path)
+    model = load_model(model_path, threads=1)
+    trace = record_trace(path, config, model, model_path)
+    truth_p = dict(zip(walk.truth["frame"].tolist(), truth_traversable(walk.truth).astype(float).tolist()))
+    p_rows = {
+        "model": dict(zip(trace.frame.tolist(), trace.p.tolist())),
+        "oracle": truth_p,
+        "always_unsafe": {f: 0.0 for f in truth_p},
+        "never_unsafe": {f: 1.0 for f in truth_p},
+    }
+    parts = recorded_parts(config)
+    settings = parts["hysteresis"].settings
+    result = {"seed": spec.seed, "building": walk.meta.building, "walk": str(path)}
+    for row, p_by_frame in p_rows.items():
+        # Every row sees the frames the model's loop saw, at the ticks it saw them.
+        row_trace = Trace(trace.name, trace.frame, trace.source_t_s, np.array([p_by_frame[int(f)] for f in trace.frame]),
+                          walk.truth, trace.first_t_s)
+        ticks = simulate_ticks(row_trace, config, settings, {**parts, "model": RecordedModel(p_by_frame)})
+        result[row] = evaluate(truth=walk.truth, **ticks)
+    return result
+
+
+def _rounded(value):
+    if isinstance(value, float):
+        return None if not math.isfinite(value) else round(value, 4)
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    return value
+
+
+def _cell(value, key: str) -> str:
+    if value is None:
+        return "–"
+    if key.endswith("fraction"):
+        return f"{100 * value:.1f}%"
+    if isinstance(value, float):
+        return f"{value:.2f}"
+    return str(value)
+
+
+def results_markdown(results: dict) -> str:
+    """The tables of results.md: the four rows pooled, per hazard type, per building."""
+    heads = ["row", "hazards", "warned in time", "median lead s", "walls", "walls warned", "clear min", "false alarms /10 min",
+             "clear time UNSAFE", "balanced acc."]
+    lines = [f"# Warnings in time on {len(results['seeds'])} unseen buildings", "",
+             f"Regenerate: `{results['command']}`", "",
+             f"Model: `{results['model_file']}`; hysteresis {results['hysteresis']}; walks of {results['seconds']:g} s "
+             f"at camera height {results['camera_height_m']:g} m, seeds {results['seeds'][0]}-{results['seeds'][-1]}; "
+             f"horizon {results['definitions']['horizon_m']:g} m (definitions: walkaid/replay/metrics.py).", "",
+             "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for row in ROWS:
+        r = results[row]
+        cells = [ROW_TITLES[row], str(r["hazards_scored"]), _cell(r["warned_fraction"], "warned_fraction"),
+                 _cell(r["lead_s_median"], ""), str(r["walls_scored"]), _cell(r["walls_warned_fraction"], "walls_warned_fraction"),
+                 f"{r['clear_walking_min']:.1f}", _cell(r["false_alarms_per_10min"], ""),
+                 _cell(r["clear_time_unsafe_fraction"], "clear_time_unsafe_fraction"),
+                 _cell(r["per_frame"]["balanced_accuracy"], "")]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "## Warned in time, per hazard type", "", "| type | scored | " + " | ".join(ROW_TITLES[r] for r in ROWS) + " |",
+              "|" + "---|" * (len(ROWS) + 2)]
+    for kind in sorted(results["oracle"]["per_type"]):
+        cells = [kind, str(results["oracle"]["per_type"][kind]["scored"])]
+        cells += [_cell(results[r]["per_type"].get(kind, {}).get("warned_fraction"), "warned_fraction") for r in ROWS]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "## Per building (model / oracle)", "",
+              "| seed | building | hazards | warned (model / oracle) | walls warned | clear min | false alarms /10 min | clear time UNSAFE |",
+              "|---|---|---|---|---|---|---|---|"]
+    for seed, b in results["per_building"].items():
+        m, o = b["model"], b["oracle"]
+        lines.append(f"| {seed} | {b['building']} | {m['hazards_scored']} | {_cell(m['warned_fraction'], 'warned_fraction')} / "
+                     f"{_cell(o['warned_fraction'], 'warned_fraction')} | {_cell(m['walls_warned_fraction'], 'walls_warned_fraction')} | "
+                     f"{m['clear_walking_min']:.1f} | {_cell(m['false_alarms_per_10min'], '')} | "
+                     f"{_cell(m['clear_time_unsafe_fraction'], 'clear_time_unsafe_fraction')} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_results(path: Path, results: dict) -> Path:
+    """Per building: share of hazards warned in time and false alarms per 10 min, model beside the oracle."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    seeds = list(results["per_building"])
+    x = np.arange(len(seeds))
+    fig, (a, b) = plt.subplots(2, 1, figsize=(max(6, 0.6 * len(seeds) + 2), 5.5), dpi=100, sharex=True)
+    for offset, row, colour in ((-0.2, "model", "tab:blue"), (0.2, "oracle", "tab:green")):
+        warned = [results["per_building"][s][row]["warned_fraction"] for s in seeds]
+        false = [results["per_building"][s][row]["false_alarms_per_10min"] for s in seeds]
+        a.bar(x + offset, [np.nan if v is None else 100 * v for v in warned], 0.4, color=colour, label=ROW_TITLES[row])
+        b.bar(x + offset, [np.nan if v is None else v for v in false], 0.4, color=colour)
+    a.set_ylabel("hazards warned in time (%)")
+    a.set_ylim(0, 105)
+    a.legend(fontsize=8, loc="lower right")
+    b.set_ylabel("false alarms / 10 min clear")
+    b.set_xticks(x, seeds, rotation=45, fontsize=8)
+    b.set_xlabel("seed (building)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int], seconds: float = 300.0,
+                 camera_height_m: float = 1.0, config_path: str | None = None, jobs: int | None = None) -> Path:
+    """Run the benchmark and write ``results.json``, ``results.md`` and ``results.png`` in ``out_dir``."""
+    from tqdm import tqdm
+
+    from walkaid.config import load_config
+    from walkaid.replay.metrics import Definitions, combine
+    from walkaid.runtime.model import load_model, resolve_model_path
+
+    if not 10.0 <= seconds <= 3600.0:
+        raise UserError(f"--seconds must be 10 to 3600, got {seconds:g}")
+    if not 0.2 <= camera_height_m <= 2.0:
+        raise UserError(f"--camera-height must be 0.2 to 2.0 m, got {camera_height_m:g}")
+    config = load_config(config_path)  # a bad config or model fails before minutes of simulation
+    model_file = str(resolve_model_path(model_path or config.model.path))
+    load_model(model_file, threads=1)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
+    specs = [WalkSpec(seed, seconds, camera_height_m) for seed in seeds]
+    work = [(spec, model_file, config_path) for spec in specs]
+    with tqdm(total=len(specs), unit="walk", desc="evaluate warnings", disable=None) as bar:
+        if jobs == 1:
+            per_walk = []
+            for job in work:
+                per_walk.append(_score_walk(job))
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(jobs) as pool:
+                per_walk = []
+                for result in pool.map(_score_walk, work):
+                    per_walk.append(result)
+                    bar.update(1)
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    results = {
+        "format": "walkaid-warnings/1", "command": command, "model_file": model_file, "seeds": seeds, "seconds": seconds,
+        "camera_height_m": camera_height_m, "hysteresis": HysteresisSettings.from_config(config.hysteresis).__dict__,
+        "definitions": Definitions().__dict__,
+        **{row: combine([w[row] for w in per_walk]) for row in ROWS},
+        "per_building": {str(w["seed"]): {"building": w["building"], **{row: {k: w[row][k] for k in KEYS + ("per_type",)}
+                                                                         for row in ROWS}} for w in per_walk},
+        "encounters": {str(w["seed"]): w["model"]["encounters"] for w in per_walk},
+    }
+    results = _rounded(results)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "results.json.tmp"
+    tmp.write_text(json.dumps(results, indent=1) + "\n")
+    tmp.replace(out / "results.json")
+    (out / "results.md").write_text(results_markdown(results))
+    plot_results(out / "results.png", results)
+    print(results_markdown(results).split("\n## ")[0])
+    return out / "results.md"
+
+
+__all__ = ["run_warnings", "parse_seeds", "results_markdown", "walk_path", "WalkSpec", "ROWS"]
