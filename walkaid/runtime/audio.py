@@ -600,7 +600,9 @@ class GuardedSink:
                         self._call(generation, "check", check)
                 elif request[0] == "play":
                     self._call(generation, "play", sink.play, request[1], request[2])
-                else:  # close: complete the recording up to the given time
+                if self.problem is not None and generation == self._generation:
+                    self.problem = None  # a reopened device counts as back once a call has gone through
+                if request is not None and request[0] == "close":  # close: complete the recording up to the given time
                     self._call(generation, "close", sink.close, request[1])
                     return
             except Exception as exc:  # the device failed: close it here (the supervisor times that) and reopen
@@ -615,7 +617,8 @@ class GuardedSink:
         first = self.opens == 0
         self.opens += 1
         self.name = sink.name
-        self.problem = None
+        if first:  # a reopened one stays "lost" until a call to it has gone through
+            self.problem = None
         self._opened_at_s = time.monotonic()
         self._opened.set()
         log.info("sound output: %s%s", sink.name, "" if first else " (reopened)")

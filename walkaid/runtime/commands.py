@@ -33,6 +33,9 @@ def register(subparsers) -> None:
     parser.add_argument("--max-ticks", type=int, metavar="N", help="stop after N loop ticks (default: run until stopped)")
     parser.add_argument("--bench", action="store_true", help="measure latency, CPU and memory with a synthetic camera and the model, then exit")
     parser.add_argument("--bench-seconds", type=float, default=20.0, metavar="S", help="--bench: how long to run in real time (default 20)")
+    parser.add_argument("--soak", type=float, metavar="MINUTES",
+                        help="run the loop this long against a flickering fake camera and a sound output that stalls "
+                        "twice; print ticks on time, memory growth and the stalls logged, then exit")
     parser.add_argument(
         "--measure-pan", nargs="+", metavar="WALK",
         help="replay simulated walks and report how often the directional cue points to the hazard's side "
@@ -71,6 +74,15 @@ def run_command(args) -> int:
         print(f"{result.walks} walk(s), {result.hazard_sounds} hazard sounds with an off-centre hazard: pan pointed "
               f"to the hazard's side {100 * result.accuracy:.1f}% of the time "
               f"(needs {100 * PAN_REQUIRED_ACCURACY:.0f}%): {verdict} (audio.directional_cue)")
+        return 0
+    if args.soak is not None:
+        from walkaid.runtime.soak import format_soak, run_soak
+
+        if not args.soak > 0:
+            from walkaid.errors import UserError
+
+            raise UserError(f"--soak must be a positive number of minutes, got {args.soak}")
+        print(format_soak(run_soak(config, seconds=60 * args.soak)))
         return 0
     if args.bench:
         from walkaid.runtime.bench import format_report, run_bench

@@ -1,0 +1,204 @@
+"""``walkaid run --soak MINUTES``: the live loop for a long time against faults, measured.
+
+Real time, the configured model and the whole live assembly (the guarded sink, the event log,
+a :class:`~walkaid.runtime.sources.CameraSource`), but two fake devices that misbehave on a
+schedule:
+
+- :class:`FlickeringCapture`: a camera at ``camera.fps`` whose frames differ (sensor noise)
+  but which drops out: a short gap (under ``camera.lost_after_s``) every ``FLICKER_EVERY_S``,
+  and a long one (over it) every ``DROPOUT_EVERY_S``, where it fails its reads as an
+  unplugged camera does, so the source reconnects;
+- :class:`StallingDevice`: a sound output that stops taking samples twice (its calls block for
+  ``STALL_S``, like a stalled ALSA device), at one third and two thirds of the run.
+
+It prints whether the ticks stayed on time, how much the resident memory grew after the
+warm-up, and whether every stall was logged (as an ``audio_stall`` event) and became a fault.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from walkaid.runtime.bench import _percentiles_ms, _rss_mib
+
+FLICKER_EVERY_S, FLICKER_S = 7.0, 0.4  # a gap the debounce must ride through without a fault
+DROPOUT_EVERY_S, DROPOUT_S = 45.0, 2.5  # a real loss: one fault, one recovery
+STALL_S = 4.0
+ON_TIME_S = 0.050  # a tick later than this after its due time counts as late
+
+
+class FlickeringCapture:
+    """A fake ``cv2.VideoCapture`` paced at ``fps``, dark on the schedule above."""
+
+    def __init__(self, width_px: int, height_px: int, fps: float, started_s: float, seed: int = 0):
+        rng = np.random.default_rng(seed)
+        self._frames = [rng.integers(0, 256, (height_px, width_px, 3), dtype=np.uint8) for _ in range(4)]
+        self._period_s = 1.0 / fps
+        self._started_s = started_s
+        self._next_s = time.monotonic()
+        self._i = 0
+
+    def _t(self) -> float:
+        return time.monotonic() - self._started_s
+
+    def _in_dropout(self) -> bool:
+        return self._t() % DROPOUT_EVERY_S > DROPOUT_EVERY_S - DROPOUT_S
+
+    def isOpened(self) -> bool:
+        return not self._in_dropout()
+
+    def grab(self) -> bool:
+        self._next_s = max(self._next_s + self._period_s, time.monotonic() - self._period_s)
+        delay = self._next_s - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        if self._in_dropout():  # unplugged: reads fail, and reopening fails until it is back
+            time.sleep(self._period_s)
+            return False
+        flicker_left_s = self._t() % FLICKER_EVERY_S - (FLICKER_EVERY_S - FLICKER_S)
+        if flicker_left_s > 0:  # no frames for a moment, no error
+            time.sleep(FLICKER_S - flicker_left_s)
+        self._i += 1
+        return True
+
+    def retrieve(self):
+        frame = self._frames[self._i % len(self._frames)].copy()
+        frame[0, 0, 0] = self._i % 256  # never bit-identical: this camera is not frozen
+        return True, frame
+
+    def release(self) -> None:
+        pass
+
+
+class StallingDevice:
+    """A sound output that takes everything, except during a stall, when every call blocks."""
+
+    name = "stalling test device"
+
+    def __init__(self, stalls_at_s: list[float], started_s: float, played: list[float]):
+        self._stalls_at_s = stalls_at_s
+        self._started_s = started_s
+        self._played = played
+
+    def _wait_out_stall(self) -> None:
+        t = time.monotonic() - self._started_s
+        for at_s in self._stalls_at_s:
+            if at_s <= t < at_s + STALL_S:
+                time.sleep(at_s + STALL_S - t)
+
+    def check(self) -> None:
+        self._wait_out_stall()
+
+    def play(self, samples: np.ndarray, at_s: float) -> None:
+        self._wait_out_stall()
+        self._played.append(time.monotonic() - self._started_s)
+
+    def close(self, at_s: float | None = None) -> None:
+        pass
+
+
+def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str, Any]:
+    """Run the loop for ``seconds`` in real time; returns the figures :func:`format_soak` prints."""
+    from walkaid.runtime.audio import GuardedSink
+    from walkaid.runtime.clock import SystemClock
+    from walkaid.runtime.events import EventLog, EventLogger
+    from walkaid.runtime.live import frame_wait_s
+    from walkaid.runtime.loop import Loop, build_loop_parts
+    from walkaid.runtime.sources import CameraSource
+
+    config = config.model_copy(deep=True)
+    warmup_s = min(60.0, seconds / 4) if warmup_s is None else warmup_s
+    tmp = tempfile.TemporaryDirectory(prefix="walkaid-soak-")
+    events_path = Path(tmp.name) / "events.jsonl"
+    clock = SystemClock()
+    started_s = time.monotonic()
+    stalls_at_s = [seconds / 3, 2 * seconds / 3]
+    played: list[float] = []
+    event_log = EventLog(events_path, max_bytes=10_000_000_000, backups=0)
+
+    def on_event(event: dict) -> None:
+        event_log.write({**event, "t_s": clock.now()})
+
+    cam = config.camera
+    sink = GuardedSink(lambda: StallingDevice(stalls_at_s, started_s, played), stall_after_s=config.audio.stall_after_s,
+                       reopen_min_s=config.audio.reopen_min_s, reopen_max_s=config.audio.reopen_max_s, on_event=on_event).start()
+    source = CameraSource("flickering test camera", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
+                          frozen_after_s=cam.frozen_after_s, reconnect_min_s=cam.reconnect_min_s, reconnect_max_s=cam.reconnect_max_s,
+                          opener=lambda d, w, h, f: FlickeringCapture(w, h, f, started_s))
+    source.open()
+    lateness_s: list[float] = []
+    faults: list[tuple[float, str]] = []
+    memory: dict[str, float] = {}
+
+    def observe(record) -> None:
+        lateness_s.append(record.t_s - record.scheduled_s - record.timings_s.get("grab", 0.0))  # not the wait for a fresh frame
+        if record.sound == "fault":
+            faults.append((record.t_s - started_s, record.fault))
+        if "rss_start_mib" not in memory and record.t_s - started_s >= warmup_s:
+            memory["rss_start_mib"] = _rss_mib()[0]
+
+    parts = build_loop_parts(config, sink=sink, clock=clock)
+    loop = Loop(source=source, clock=clock, observers=[EventLogger(event_log), observe],
+                frame_wait_s=frame_wait_s(source, config.rate.inference_hz), watchdog_s=config.rate.watchdog_s, **parts)
+    timer = threading.Timer(seconds, loop.stop)
+    usage0 = resource.getrusage(resource.RUSAGE_SELF)
+    timer.start()
+    try:
+        loop.start(config.rate.inference_hz)
+    finally:
+        timer.cancel()
+        source.close()
+        sink.close(clock.now())
+    usage1 = resource.getrusage(resource.RUSAGE_SELF)
+    wall_s = time.monotonic() - started_s
+    rss_end = _rss_mib()[0]
+    event_log.close()
+    events = [json.loads(line) for line in events_path.read_text().splitlines()]
+    tmp.cleanup()
+    stall_events = [e for e in events if e.get("event") == "audio_stall"]
+    sound_faults = [e for e in events if "tick" in e and (e.get("fault") or "").startswith("sound output lost")]
+    stalls_logged = sum(any(at_s <= e["t_s"] - started_s <= at_s + 1.5 for e in stall_events) for at_s in stalls_at_s)
+    late = np.asarray(lateness_s)
+    summary = loop.summary
+    return {
+        "seconds": wall_s, "ticks": summary.ticks, "rate_hz": config.rate.inference_hz,
+        "expected_ticks": int(wall_s * config.rate.inference_hz),
+        "skipped_ticks": summary.skipped_ticks, "lateness_ms": _percentiles_ms(lateness_s),
+        "on_time_fraction": float(np.mean(late <= ON_TIME_S)) if late.size else 0.0,
+        "rss_start_mib": memory.get("rss_start_mib", float("nan")), "rss_end_mib": rss_end,
+        "cpu_percent_of_one_core": 100 * ((usage1.ru_utime - usage0.ru_utime) + (usage1.ru_stime - usage0.ru_stime)) / wall_s,
+        "stalls_injected": len(stalls_at_s), "stalls_logged": stalls_logged, "stall_events": len(stall_events),
+        "audio_reopened": sum(e.get("event") == "audio_reopened" for e in events),
+        "first_sound_fault_s": [round(min((e["t_s"] - started_s - at_s for e in sound_faults if e["t_s"] - started_s >= at_s), default=float("nan")), 2)
+                                for at_s in stalls_at_s],
+        "fault_episodes": summary.faults, "fault_sounds": summary.sounds.get("fault", 0),
+        "recovered_sounds": summary.sounds.get("recovered", 0), "camera_reconnects": source.reconnects,
+        "dropouts": int(wall_s // DROPOUT_EVERY_S), "flickers": int(wall_s // FLICKER_EVERY_S),
+        "model": getattr(parts["model"], "path", "?"),
+    }
+
+
+def format_soak(r: dict[str, Any]) -> str:
+    growth = r["rss_end_mib"] - r["rss_start_mib"]
+    lines = [
+        f"walkaid run --soak: {r['ticks']} ticks in {r['seconds']:.0f} s at {r['rate_hz']:g} Hz "
+        f"(expected {r['expected_ticks']}), {r['skipped_ticks']} skipped; model {r['model']}",
+        f"  ticks on time (<= {1000 * ON_TIME_S:.0f} ms late): {100 * r['on_time_fraction']:.2f}%   "
+        f"lateness p50 {r['lateness_ms']['p50']:.1f}  p99 {r['lateness_ms']['p99']:.1f}  max {r['lateness_ms']['max']:.1f} ms",
+        f"  RSS {r['rss_start_mib']:.1f} MiB after the warm-up -> {r['rss_end_mib']:.1f} MiB at the end: "
+        f"growth {growth:+.2f} MiB   [target < 5 MiB]",
+        f"  CPU {r['cpu_percent_of_one_core']:.1f}% of one core",
+        f"  camera: {r['flickers']} short gaps and {r['dropouts']} drop-outs scheduled, {r['camera_reconnects']} reconnects; "
+        f"{r['fault_episodes']} fault episodes, {r['fault_sounds']} fault sounds, {r['recovered_sounds']} recovered",
+        f"  sound: {r['stalls_injected']} stalls injected, {r['stalls_logged']} logged ({r['stall_events']} audio_stall events, "
+        f"{r['audio_reopened']} reopens); sound-output fault in the log {r['first_sound_fault_s']} s after each stall began",
+    ]
+    return "\n".join(lines)
