@@ -1,5 +1,7 @@
 """Shared test settings: small thread counts keep the suite fast and repeatable on 2 cores."""
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -9,3 +11,18 @@ def _seed_and_threads():
     torch.manual_seed(0)
     torch.set_num_threads(1)
     yield
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory) -> Path:
+    """The exporter's untrained 32 px GONet+T (int8), verified on a handful of frames: fast to make."""
+    from walkaid.export.frames import generated_frames
+    from walkaid.export.script import export_model
+    from walkaid.export.untrained import untrained_nets
+
+    torch.set_num_threads(1)
+    nets = untrained_nets(image_size=32, width=8, seed=0)
+    path = tmp_path_factory.mktemp("model") / "tiny.int8.pt"
+    export_model(nets, path, generated_frames(nets["gen"], calibration=4, verification=4), precision="int8",
+                 meta={"untrained": True})
+    return path

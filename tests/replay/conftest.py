@@ -1,4 +1,4 @@
-"""Fixtures: a tiny untrained exported GONet+T, a few seconds of simulated walk, and a scripted walk."""
+"""Fixtures: a few seconds of simulated walk and a scripted walk (the tiny model is in tests/conftest.py)."""
 
 from __future__ import annotations
 
@@ -6,26 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, WalkWriter
 
 FPS = 3.0
-
-
-@pytest.fixture(scope="session")
-def tiny_model(tmp_path_factory) -> Path:
-    """The exporter's untrained 32 px GONet+T (int8), verified on a handful of frames: fast to make."""
-    from walkaid.export.frames import generated_frames
-    from walkaid.export.script import export_model
-    from walkaid.export.untrained import untrained_nets
-
-    torch.set_num_threads(1)
-    nets = untrained_nets(image_size=32, width=8, seed=0)
-    path = tmp_path_factory.mktemp("model") / "tiny.int8.pt"
-    export_model(nets, path, generated_frames(nets["gen"], calibration=4, verification=4), precision="int8",
-                 meta={"untrained": True})
-    return path
 
 
 @pytest.fixture(scope="session")

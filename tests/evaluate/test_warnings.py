@@ -1,0 +1,65 @@
+"""walkaid evaluate warnings: one tiny unseen building end to end, its reference rows, its refusals."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from walkaid.cli import main
+from walkaid.evaluate.warning_benchmark import ROWS, parse_seeds
+
+
+@pytest.fixture(autouse=True)
+def _own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
+
+
+def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model, capsys):
+    out = tmp_path / "warnings"
+    argv = ["evaluate", "warnings", "--model", str(tiny_model), "--seeds", "9005", "--seconds", "40", "--out", str(out),
+            "--jobs", "1"]
+    assert main(argv) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert set(ROWS) <= set(results) and list(results["per_building"]) == ["9005"]
+    for row in ROWS:
+        for key in ("hazards_scored", "hazards_warned", "warned_fraction", "lead_s_median", "walls_scored",
+                    "walls_warned_fraction", "clear_walking_min", "false_alarms_per_10min", "clear_time_unsafe_fraction"):
+            assert key in results[row] and key in results["per_building"]["9005"][row]
+        assert "per_type" in results[row]
+    oracle, always, never = results["oracle"], results["always_unsafe"], results["never_unsafe"]
+    assert oracle["clear_walking_min"] > 0.1
+    assert oracle["false_alarms"] == 0 and oracle["clear_time_unsafe_fraction"] == 0
+    assert oracle["per_frame"]["balanced_accuracy"] == 1.0
+    assert always["clear_time_unsafe_fraction"] == 1.0
+    assert never["hazards_warned"] == 0 and never["walls_warned"] == 0
+    assert oracle["hazards_warned"] == oracle["hazards_scored"] and oracle["walls_warned"] == oracle["walls_scored"]
+    assert "oracle (truth as p)" in (out / "results.md").read_text()
+    assert (out / "results.png").read_bytes()[:4] == b"\x89PNG"
+    assert "walkaid evaluate warnings" in results["command"]
+    printed = capsys.readouterr().out
+    assert "always UNSAFE" in printed
+    # The walk is cached: a second run reads it (and the model's p) instead of simulating again.
+    walks = list((tmp_path / "cache" / "warnings").iterdir())
+    assert len(walks) == 1
+    assert main(argv) == 0
+
+
+@pytest.mark.parametrize("text, seeds", [("9001-9003", [9001, 9002, 9003]), ("4,7", [4, 7]), ("12", [12])])
+def test_seed_ranges(text, seeds):
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--seeds", "9-3"], "--seeds"),
+    (["--seeds", "x"], "--seeds"),
+    ([], "needs --seeds"),
+    (["--seeds", "1", "--seconds", "5"], "--seconds"),
+    (["--seeds", "1", "--camera-height", "3"], "--camera-height"),
+    (["--seeds", "1", "--model", "/no/such/model.pt"], "model.pt"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):
+    assert main(["evaluate", "warnings", "--out", str(tmp_path / "o"), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0]
+    assert not (tmp_path / "o").exists()
