@@ -9,6 +9,7 @@ and replay keeps what it wrote and marks it partial.
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 from dataclasses import dataclass
@@ -17,10 +18,12 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from walkaid.data.walk import META_FILE, Walk, open_walk
+from walkaid.data.walk import META_FILE, Walk, open_walk, read_meta
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.sources import VIDEO_SUFFIXES, PacedSource, TimedImage, video_frames
+
+log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 # Frames decoded ahead of the loop by a helper thread (decode overlaps inference on 2 cores).
@@ -107,9 +110,14 @@ def open_input(path: str | Path, fps: float | None = None) -> ReplayInput:
 
 
 def _open_walk(path: Path) -> ReplayInput:
-    walk = open_walk(path)
+    # A walk whose writer never finished (`walkaid run --record` killed or crashed) has no frame
+    # count in walk.yaml; replay reads the prefix that every file agrees on, and says so.
+    unfinished = read_meta(path).frames is None
+    walk = open_walk(path, allow_incomplete=unfinished)
     if len(walk) == 0:
         raise UserError(f"{path}: the walk has no frames")
+    if unfinished:
+        log.warning("%s: the recording was not finished (crashed or killed?): replaying the %d frames it kept", path, len(walk))
     t_s = walk.telemetry["t_s"]
     step_s = 1.0 / walk.meta.fps
     return ReplayInput(

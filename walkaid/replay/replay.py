@@ -26,7 +26,6 @@ import dataclasses
 import json
 import logging
 import math
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,18 +46,66 @@ TIMELINE_COLUMNS = ("t_s", "frame", "p", "state", "truth", "sound", "fault",
 HAZARD_SOUNDS = ("hazard", "urgent")
 OUTPUTS = ("timeline.csv", "events.jsonl", "audio.wav", "annotated.mp4", "report.html", "timeline.png", "thumbs",
            "summary.json", "timings.json")
+THUMB_PATTERN = "tick-*.jpg"  # report.py's thumbs/tick-NNNNNN.jpg: --force removes these, never other files there
 # Show a progress bar from this many ticks on (about a minute of walk at 3 Hz).
 PROGRESS_MIN_TICKS = 200
 
 
 def check_out_dir(out_dir: str | Path, force: bool = False) -> Path:
-    """``out_dir`` as a Path; one that exists and is not empty is refused unless ``force``."""
+    """``out_dir`` as a Path; one that exists and is not empty is refused unless ``force``
+    (which then replaces only the files replay writes: :func:`remove_earlier_outputs`)."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
     if out.exists() and any(out.iterdir()) and not force:
         raise UserError(f"--out {out}: already exists and is not empty (use --force to replace its replay files)")
     return out
+
+
+def remove_earlier_outputs(out: Path) -> None:
+    """``--force``: remove what an earlier replay wrote (the event log would be appended to),
+    and nothing else: in ``thumbs/`` only walkaid's thumbnails, the folder only if then empty."""
+    for name in OUTPUTS:
+        stale = out / name
+        if name == "thumbs" and stale.is_dir():
+            for thumb in stale.glob(THUMB_PATTERN):
+                thumb.unlink()
+            if any(stale.iterdir()):
+                log.warning("--force: %s holds files walkaid did not write: left as they are", stale)
+            else:
+                stale.rmdir()
+        elif stale.is_file() or stale.is_symlink():
+            stale.unlink()
+
+
+class _TermAsInterrupt:
+    """SIGTERM raises :class:`~walkaid.errors.Interrupted` while replaying, so a terminated
+    replay ends like a Ctrl-C one: what was written is kept, summary.json says partial and the
+    exit code is 143. Later SIGTERMs are ignored while the outputs are finished."""
+
+    def __init__(self) -> None:
+        import signal
+        import threading
+
+        self._previous = None
+        self.received = False
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._on_signal)
+
+    def _on_signal(self, signum, _frame) -> None:
+        from walkaid.errors import Interrupted
+
+        if not self.received:
+            self.received = True
+            raise Interrupted(signum)
+        log.warning("SIGTERM again: finishing the partial outputs first")
+
+    def restore(self) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+            self._previous = None
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -198,12 +245,7 @@ def run_replay(
         model = load_model(model_path or config.model.path, threads=config.model.threads)
     load_s = time.perf_counter() - load_started
     out.mkdir(parents=True, exist_ok=True)
-    for name in OUTPUTS:  # --force: earlier replay files go (the event log would be appended to)
-        stale = out / name
-        if stale.is_dir():
-            shutil.rmtree(stale)
-        elif stale.exists():
-            stale.unlink()
+    remove_earlier_outputs(out)
     clock = SystemClock() if realtime else VirtualClock(start_s=replay_input.first_t_s)
     origin_s = clock.now()
     sink = RecordingSink(out / "audio.wav", config.audio.sample_rate_hz, origin_s=origin_s)
@@ -231,13 +273,14 @@ def run_replay(
     partial_reason: str | None = None
     failure: BaseException | None = None
     started = time.perf_counter()
+    terminate = _TermAsInterrupt()
     try:
         source.open()
         loop.start(rate_hz)
     except UserError as exc:
         partial_reason, failure = str(exc), exc
-    except KeyboardInterrupt as exc:
-        partial_reason, failure = "interrupted (Ctrl-C)", exc
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (errors.Interrupted): the same partial outputs
+        partial_reason, failure = f"interrupted ({getattr(exc, 'signal_name', 'Ctrl-C')})", exc
     except Exception as exc:  # a bug: keep what was written, say so, then let it surface
         partial_reason, failure = f"replay failed: {type(exc).__name__}: {exc}", exc
     finally:
@@ -271,6 +314,7 @@ def run_replay(
     _write_json(out / "timings.json", summary["speed"])
     summary["outputs"] = sorted(p.name for p in out.iterdir() if not p.name.endswith(".tmp")) + ["summary.json"]
     _write_json(out / "summary.json", summary)
+    terminate.restore()
     if failure is not None:
         raise failure
     return summary

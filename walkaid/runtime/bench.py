@@ -3,8 +3,9 @@
 Real time, with a synthetic camera (a :class:`~walkaid.runtime.sources.CameraSource` over a
 fake capture that delivers pre-made frames at ``camera.fps`` and resolution, so decoding
 costs nothing: a real camera adds its driver's and JPEG decoder's cost), the configured
-model (or, when its file does not exist, the untrained stub: then "infer" is not a real
-network's cost) and the configured audio chain. To measure capture-to-sound latency on
+model (found as ``walkaid run`` finds it, from any folder; a missing one is refused rather
+than silently replaced) and the configured audio chain (the recording backend when no
+audible output opens, said in the report). To measure capture-to-sound latency on
 every other tick, the model's p is overridden to alternate hazard / clear, with zero dwell
 and zero cooldown, so each hazard onset starts a sound in the tick that saw it.
 
@@ -17,8 +18,6 @@ from __future__ import annotations
 import logging
 import random
 import resource
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -138,26 +137,24 @@ def simulated_drift(rate_hz: float = 3.0, hours: float = 1.0, seed: int = 0) -> 
 
 def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     """Run the real-time benchmark; returns the figures (see :func:`format_report`)."""
-    from walkaid.runtime.audio import open_sink
+    from walkaid.errors import UserError
+    from walkaid.runtime.audio import AudioError, open_sink
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.live import frame_wait_s
     from walkaid.runtime.loop import Loop, build_loop_parts
-    from walkaid.runtime.model import load_model
+    from walkaid.runtime.model import load_model, resolve_model_path
     from walkaid.runtime.sources import CameraSource
 
     config = config.model_copy(deep=True)
     config.hysteresis.t_enter, config.hysteresis.t_exit = 0.45, 0.6
     config.hysteresis.dwell_enter_s = config.hysteresis.dwell_exit_s = 0.0
     config.audio.cooldown_s = 0.0
+    model_path = resolve_model_path(config.model.path)
+    if not model_path.exists():
+        raise UserError(f"model.path {config.model.path}: no such model file, here or in the walkaid checkout "
+                        "(--model FILE; `walkaid export` makes one)")
     tmp = tempfile.TemporaryDirectory(prefix="walkaid-bench-")
-    if config.audio.backend in ("auto", "recording"):
-        config.audio.recording_path = str(Path(tmp.name) / "bench.wav")
-    model_path = Path(config.model.path)
-    stub = not model_path.exists()
-    if stub:  # scripted in a subprocess: compiling would inflate this process's peak memory
-        model_path = Path(tmp.name) / "stub.pt"
-        subprocess.run([sys.executable, "-c", "import sys; from walkaid.runtime.stub_model import write_stub_model; "
-                        "write_stub_model(sys.argv[1])", str(model_path)], check=True)
+    config.audio.recording_path = str(Path(tmp.name) / "bench.wav")
     model = load_model(model_path, threads=config.model.threads)
     clock = SystemClock()
     cam = config.camera
@@ -165,7 +162,12 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
                           frozen_after_s=cam.frozen_after_s,
                           opener=lambda d, w, h, f: SyntheticCapture(w, h, f))
     source.open()
-    sink = open_sink(config.audio, origin_s=clock.now())
+    try:
+        sink = open_sink(config.audio, origin_s=clock.now())
+    except AudioError as exc:  # measuring needs no speaker: record instead, and say so
+        log.warning("%s: measuring with the recording backend", exc)
+        config.audio.backend = "recording"
+        sink = open_sink(config.audio, origin_s=clock.now())
     records: list = []
     parts = build_loop_parts(config, model=AlternatingProbability(model), sink=sink, clock=clock)
     loop = Loop(source=source, clock=clock, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),
@@ -191,7 +193,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     result = {
         "seconds": wall1 - wall0, "ticks": len(measured), "rate_hz": config.rate.inference_hz,
         "camera": f"synthetic {cam.width_px}x{cam.height_px} @ {cam.fps:g} fps",
-        "model": "untrained stub (not a real network's cost)" if stub else str(config.model.path),
+        "model": str(model_path),
         "audio": sink.name, "output_latency_ms": 1000 * getattr(getattr(sink, "sink", sink), "output_latency_s", 0.0),
         "latency_ms": _percentiles_ms([lat for lat, _, _, _ in measured if lat is not None]),
         "tick_lateness_ms": _percentiles_ms([late for _, _, late, _ in measured]),
