@@ -10,8 +10,6 @@ and replay keeps what it wrote and marks it partial.
 from __future__ import annotations
 
 import logging
-import queue
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
@@ -21,7 +19,7 @@ import numpy as np
 from walkaid.data.walk import META_FILE, Walk, open_walk, read_meta
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
-from walkaid.runtime.sources import VIDEO_SUFFIXES, PacedSource, TimedImage, video_frames
+from walkaid.runtime.sources import VIDEO_SUFFIXES, PacedSource, ReadAhead, TimedImage, video_frames
 
 log = logging.getLogger(__name__)
 
@@ -61,38 +59,12 @@ class ReplayInput:
 
 def prefetched(frames: Iterable[TimedImage], depth: int = PREFETCH_FRAMES) -> Iterator[TimedImage]:
     """Decode ``frames`` in a helper thread, ``depth`` ahead; its exceptions re-raise here, in order."""
-    slots: queue.Queue = queue.Queue(maxsize=depth)
-    stop = threading.Event()
-    end = object()
-
-    def produce() -> None:
-        try:
-            for item in frames:
-                while not stop.is_set():
-                    try:
-                        slots.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
-                    return
-            slots.put(end)
-        except BaseException as exc:  # handed to the consumer, which raises it where the frame was due
-            slots.put(exc)
-
-    thread = threading.Thread(target=produce, name="walkaid-replay-decode", daemon=True)
-    thread.start()
+    ahead = ReadAhead(frames, depth, name="walkaid-replay-decode")
     try:
-        while True:
-            item = slots.get()
-            if item is end:
-                return
-            if isinstance(item, BaseException):
-                raise item
+        while (item := ahead.get()) is not ReadAhead.END:
             yield item
     finally:
-        stop.set()
-        thread.join(timeout=2.0)
+        ahead.close()
 
 
 def open_input(path: str | Path, fps: float | None = None) -> ReplayInput:

@@ -13,6 +13,7 @@ been waiting, which keeps capture-to-sound latency low. Clock-paced sources neve
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -350,34 +351,104 @@ class TimedImage:
     image_bgr: np.ndarray
 
 
+class ReadAhead:
+    """Decode ``items`` on a helper thread, ``depth`` ahead, so the reader never waits on the file.
+
+    ``get(timeout_s)`` returns the next item, :attr:`END` after the last, or :attr:`NOT_YET`
+    when none came within ``timeout_s`` (a pipe that stopped delivering); an exception the
+    items raised is raised there, in order. ``timeout_s=None`` waits (replay: deterministic).
+    """
+
+    END = object()
+    NOT_YET = object()
+
+    def __init__(self, items: Iterable, depth: int = 8, name: str = "walkaid-decode"):
+        self._slots: queue.Queue = queue.Queue(maxsize=depth)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._produce, args=(items,), name=name, daemon=True)
+        self._thread.start()
+
+    def _produce(self, items: Iterable) -> None:
+        try:
+            for item in items:
+                while not self._stop.is_set():
+                    try:
+                        self._slots.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self._stop.is_set():
+                    return
+            self._slots.put(self.END)
+        except BaseException as exc:  # handed to the reader, which raises it where the item was due
+            self._slots.put(exc)
+
+    def get(self, timeout_s: float | None = None):
+        try:
+            item = self._slots.get(timeout=timeout_s)
+        except queue.Empty:
+            return self.NOT_YET
+        if isinstance(item, BaseException):
+            raise item
+        return item
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
 class PacedSource:
     """Frames from an iterable of :class:`TimedImage`, released by the clock.
 
     At clock time ``origin + (t_s - t_first)`` frame ``t_s`` becomes available; ``read`` returns
     the newest available one (older ones are skipped, as a camera would). With a virtual clock
-    this replays as fast as the loop runs.
+    this replays as fast as the loop runs. With ``read_timeout_s`` the frames are decoded on a
+    helper thread (:class:`ReadAhead`) and a read waits at most that long for one, so a file
+    or pipe that stops delivering is a camera loss, never a hung loop.
     """
 
     # A frame due within this much of "now" counts as due (3 Hz ticks vs 3 fps frames).
     TOLERANCE_S = 1e-3
 
-    def __init__(self, name: str, frames: Callable[[], Iterable[TimedImage]], clock: Clock):
+    def __init__(self, name: str, frames: Callable[[], Iterable[TimedImage]], clock: Clock,
+                 read_timeout_s: float | None = None):
         self.name = name
         self._make_frames = frames
         self.clock = clock
+        self.read_timeout_s = read_timeout_s
         self.problem: str | None = None
         self.lost = False
         self.finished = False
         self._frames: Iterator[TimedImage] | None = None
+        self._ahead: ReadAhead | None = None
         self._peek: TimedImage | None = None
         self._origin_s: float | None = None
         self._t_first_s: float | None = None
 
     def open(self) -> None:
-        self._frames = iter(self._make_frames())
+        if self.read_timeout_s is None:
+            self._frames = iter(self._make_frames())
+        else:
+            self._ahead = ReadAhead(self._make_frames(), name=f"walkaid-{self.name.split()[0]}-decode")
+
+    def _pull(self, timeout_s: float | None = None) -> TimedImage | None:
+        """The next frame; None when none is ready yet (or at the end, which sets ``finished``)."""
+        if self._ahead is None:
+            item = next(self._frames, None)
+            self.finished = item is None
+            return item
+        item = self._ahead.get(self.read_timeout_s if timeout_s is None else timeout_s)
+        if item is ReadAhead.NOT_YET:
+            self.problem = f"no frame from the file for {self.read_timeout_s:g} s"
+            return None
+        self.problem = None
+        if item is ReadAhead.END:
+            self.finished = True
+            return None
+        return item
 
     def read(self, not_before_s: float | None = None, timeout_s: float = 0.0) -> Frame | None:
-        if self._frames is None:
+        if self._frames is None and self._ahead is None:
             raise RuntimeError(f"{self.name}: read before open")
         if self._origin_s is None:  # the first read (the loop's first tick time) is the walk's start
             self._origin_s = self.clock.now() if not_before_s is None else min(not_before_s, self.clock.now())
@@ -385,9 +456,8 @@ class PacedSource:
         newest: TimedImage | None = None
         while not self.finished:
             if self._peek is None:
-                self._peek = next(self._frames, None)
+                self._peek = self._pull()
                 if self._peek is None:
-                    self.finished = True
                     break
                 if self._t_first_s is None:
                     self._t_first_s = self._peek.t_s
@@ -400,6 +470,9 @@ class PacedSource:
         return Frame(newest.image_bgr, capture_time_s, newest.index, newest.t_s)
 
     def close(self) -> None:
+        if self._ahead is not None:
+            self._ahead.close()
+            self._ahead = None
         close = getattr(self._frames, "close", None)
         if close is not None:
             close()
@@ -440,17 +513,27 @@ def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedIm
 
 
 class VideoFileSource(PacedSource):
-    """A video file played in real time (on the loop's clock) as if it were the camera."""
+    """A video file (or a pipe) played in real time (on the loop's clock) as if it were the camera.
 
-    def __init__(self, path: str | Path, clock: Clock):
-        super().__init__(f"video {path}", lambda: video_frames(path), clock)
+    Decoded on a helper thread: opening must give the first frame within ``open_timeout_s``
+    and each read waits at most ``read_timeout_s``, so a pipe that never (or no longer)
+    delivers is a refusal at start-up or a camera loss, never a hang.
+    """
+
+    def __init__(self, path: str | Path, clock: Clock, open_timeout_s: float = 5.0, read_timeout_s: float = 0.02):
+        super().__init__(f"video {path}", lambda: video_frames(path), clock, read_timeout_s=read_timeout_s)
         self.path = Path(path)
+        self.open_timeout_s = open_timeout_s
 
     def open(self) -> None:
         super().open()
-        self._peek = next(self._frames, None)  # fail now, with one line, if it cannot be read
+        self._peek = self._pull(self.open_timeout_s)  # fail now, with one line, if it cannot be read
         if self._peek is None:
-            raise UserError(f"{self.path}: the video file has no frames")
+            self.close()
+            if self.finished:
+                raise UserError(f"{self.path}: the video file has no frames")
+            raise UserError(f"{self.path}: no frame within {self.open_timeout_s:g} s (camera.open_timeout_s): "
+                            "a pipe or device that never delivers?")
         self._t_first_s = self._peek.t_s
 
 
@@ -485,7 +568,7 @@ def make_source(camera_config, clock: Clock, opener: Callable[..., Capture] = op
         if path.suffix.lower() in VIDEO_SUFFIXES or path.exists():
             if not path.exists():
                 raise UserError(f"camera.device: no such video file {path}")
-            return VideoFileSource(path, clock)
+            return VideoFileSource(path, clock, open_timeout_s=camera_config.open_timeout_s)
     return CameraSource(
         device,
         clock,
