@@ -44,7 +44,7 @@ class WearerSettings:
     goal_distance_m: tuple[float, float] = (12.0, 40.0)
     goal_end_margin_m: float = 3.0
     middle_clearance_m: float = 0.7
-    squeeze_clearance_m: float = 0.35
+    squeeze_clearance_m: float = 0.45
     room_visit_probability: float = 0.15
     accel_mps2: float = 0.8
     turn_rate_rps: float = 2.0
