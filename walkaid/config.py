@@ -55,7 +55,8 @@ class CameraConfig(_Section):
         ge=0,
         le=60,
         description="a fault (camera, model or sound device) clears only after this long without a problem, "
-        "seconds, so a slow or flickering camera gives one fault and one recovery, not a stream of both",
+        "seconds (for the camera: good frames at least every lost_after_s / 2), so a slow or flickering camera "
+        "gives one fault and one recovery, not a stream of both; longer = fewer recoveries announced too early",
     )
     open_timeout_s: float = Field(
         5.0, gt=0, le=60, description="opening the camera and its first frame must take at most this long, seconds, else `walkaid run` refuses to start"

@@ -140,3 +140,52 @@ def wait_until(condition, timeout_s=5.0):
             return True
         time.sleep(0.005)
     return condition()
+
+
+class TimedSource(ScriptedSource):
+    """A camera whose frames arrive at the given clock times (a slow or flickering camera)."""
+
+    def __init__(self, clock, frame_times_s):
+        super().__init__(clock)
+        self.frame_times_s = list(frame_times_s)
+        self._next = 0
+
+    def read(self, not_before_s=None, timeout_s=0.0):
+        now_s = self.clock.now()
+        newest = None
+        while self._next < len(self.frame_times_s) and self.frame_times_s[self._next] <= now_s + 1e-9:
+            newest = self.frame_times_s[self._next]
+            self._next += 1
+        if newest is None:
+            return None
+        self.index += 1
+        return Frame(np.full((8, 8, 3), self.index % 256, np.uint8), newest, self.index - 1, newest)
+
+
+class FakeDevice:
+    """A sound output for GuardedSink: records what it plays; ``fail`` raises, ``block`` hangs its calls."""
+
+    def __init__(self, name, played, fail=None, block=None):
+        self.name = name
+        self.played = played  # shared list of (device name, monotonic time, samples)
+        self.fail = fail or threading.Event()
+        self.block = block or threading.Event()
+        self.release = threading.Event()
+
+    def _misbehave(self):
+        if self.block.is_set():
+            self.release.wait(30)
+        if self.fail.is_set():
+            from walkaid.runtime.audio import AudioError
+
+            raise AudioError(f"{self.name} unplugged")
+
+    def check(self):
+        self._misbehave()
+
+    def play(self, samples, at_s):
+        self._misbehave()
+        self.played.append((self.name, time.monotonic(), samples))
+
+    def close(self, at_s=None):
+        self._misbehave()

@@ -314,11 +314,16 @@ class Loop:
                 self._last_frame_s = frame.capture_time_s
         since_s = self._last_frame_s if self._last_frame_s is not None else self._started_s
         silent_s = now_s - since_s if since_s is not None else 0.0
+        # Hysteresis on the gap: lost after lost_after_s without a good frame, but back only
+        # while good frames come at least every lost_after_s / 2, so a camera hovering near
+        # the limit (about 1 frame/s) stays one fault instead of flapping.
+        recovering = (self.faults.fault or "").startswith("camera lost")
+        limit_s = self.lost_after_s / 2 if recovering else self.lost_after_s
         if self.source.lost:
             problem = self.source.problem or "the source reports it is broken"
         elif frozen is not None:
             problem = frozen
-        elif silent_s > self.lost_after_s:
+        elif silent_s > limit_s:
             problem = self.source.problem or f"no new frame for {silent_s:.1f} s"
         else:
             return None

@@ -83,16 +83,17 @@ class StallingDevice:
 
     name = "stalling test device"
 
-    def __init__(self, stalls_at_s: list[float], started_s: float, played: list[float]):
+    def __init__(self, stalls_at_s: list[float], stall_s: float, started_s: float, played: list[float]):
         self._stalls_at_s = stalls_at_s
+        self._stall_s = stall_s
         self._started_s = started_s
         self._played = played
 
     def _wait_out_stall(self) -> None:
         t = time.monotonic() - self._started_s
         for at_s in self._stalls_at_s:
-            if at_s <= t < at_s + STALL_S:
-                time.sleep(at_s + STALL_S - t)
+            if at_s <= t < at_s + self._stall_s:
+                time.sleep(at_s + self._stall_s - t)
 
     def check(self) -> None:
         self._wait_out_stall()
@@ -106,7 +107,10 @@ class StallingDevice:
 
 
 def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str, Any]:
-    """Run the loop for ``seconds`` in real time; returns the figures :func:`format_soak` prints."""
+    """Run the loop for ``seconds`` in real time; returns the figures :func:`format_soak` prints.
+
+    The two stalls begin at one third and two thirds of the run and last ``STALL_S`` (less
+    in a short run, so that they do not overlap)."""
     from walkaid.runtime.audio import GuardedSink
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLog, EventLogger
@@ -121,6 +125,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     clock = SystemClock()
     started_s = time.monotonic()
     stalls_at_s = [seconds / 3, 2 * seconds / 3]
+    stall_s = min(STALL_S, seconds / 6)
     played: list[float] = []
     event_log = EventLog(events_path, max_bytes=10_000_000_000, backups=0)
 
@@ -128,7 +133,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
         event_log.write({**event, "t_s": clock.now()})
 
     cam = config.camera
-    sink = GuardedSink(lambda: StallingDevice(stalls_at_s, started_s, played), stall_after_s=config.audio.stall_after_s,
+    sink = GuardedSink(lambda: StallingDevice(stalls_at_s, stall_s, started_s, played), stall_after_s=config.audio.stall_after_s,
                        reopen_min_s=config.audio.reopen_min_s, reopen_max_s=config.audio.reopen_max_s, on_event=on_event).start()
     source = CameraSource("flickering test camera", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
                           frozen_after_s=cam.frozen_after_s, reconnect_min_s=cam.reconnect_min_s, reconnect_max_s=cam.reconnect_max_s,
