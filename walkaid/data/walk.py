@@ -606,7 +606,7 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
         if not allow_incomplete:
             raise UserError(
                 f"{walk_dir / META_FILE}: no frame count: the writer did not finish (crashed?); "
-                "open_walk(..., allow_incomplete=True) reads the readable prefix"
+                f"`walkaid replay {walk_dir}` replays the frames it kept"
             )
         n = min([len(telemetry), video_count] + ([len(truth)] if truth is not None else []))
         telemetry = telemetry[:n]
