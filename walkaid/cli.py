@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"walkaid: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:  # Ctrl-C, or walkaid.errors.Interrupted (SIGTERM: 143)
-        print(f"walkaid: {exc or 'interrupted'}", file=sys.stderr)
+        print(f"walkaid: {str(exc) or 'interrupted'}", file=sys.stderr)
         return getattr(exc, "exit_code", 130)
     except BrokenPipeError:  # e.g. `walkaid config default | head`
         return 0
