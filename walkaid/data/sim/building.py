@@ -28,8 +28,9 @@ HAZARD_TYPES = (
 # Hazards that close a corridor across its whole width, or lie at a corridor's end.
 CORRIDOR_HAZARDS = ("door", "glass_door", "glass_wall", "stairs_down", "platform_edge", "dead_end")
 POINT_SPACING_M = 0.05
-# The farthest a free-standing hazard reaches across from its centre (clutter, a box's corner).
-OBJECT_REACH_M = 0.5
+# The farthest each free-standing hazard reaches across from its centre (clutter's spread, a box's
+# corner, a person's arms); a cable lies across the way and is stepped over, so it needs no passage.
+OBJECT_REACH_M = {"box": 0.55, "clutter": 0.7, "pole": 0.15, "person": 0.35, "bag": 0.3, "cable": None}
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,8 @@ class BuildingSettings:
     hazards: tuple[int, int] = (8, 12)
     # Free-standing hazards in corridors leave at least this much room on one side (None: anywhere).
     passage_m: float | None = None
+    # Each hazard of a building of a different type (so every type turns up across a few buildings).
+    distinct_hazards: bool = False
 
 
 @dataclass
@@ -767,7 +770,8 @@ def generate_building(seed: int, settings: BuildingSettings = BuildingSettings()
 
     if hazard_types is None:
         n = int(rng.integers(settings.hazards[0], settings.hazards[1] + 1))
-        hazard_types = [str(k) for k in rng.choice(HAZARD_TYPES, size=n, replace=True)]
+        hazard_types = [str(k) for k in rng.choice(HAZARD_TYPES, size=min(n, len(HAZARD_TYPES)),
+                                                    replace=not settings.distinct_hazards)]
     start = (1.2, 0.0, 0.0)
     # Corridor hazards first (they need a free arm), then the free-standing ones.
     order = sorted(hazard_types, key=lambda k: k not in CORRIDOR_HAZARDS)
@@ -809,8 +813,9 @@ def generate_building(seed: int, settings: BuildingSettings = BuildingSettings()
                     if settings.passage_m is None:
                         lateral = (c.width_m / 2 - 0.45) * rng.uniform(-0.8, 0.8)
                     else:  # off the middle just enough to leave the passage beside it
-                        lateral = (max(0.0, settings.passage_m + OBJECT_REACH_M - c.width_m / 2) + rng.uniform(0.0, 0.15)) \
-                            * rng.choice([-1.0, 1.0])
+                        reach = OBJECT_REACH_M[kind]
+                        off = 0.0 if reach is None else max(0.0, settings.passage_m + reach - c.width_m / 2)
+                        lateral = (off + rng.uniform(0.0, 0.15)) * rng.choice([-1.0, 1.0])
                     at = c.point(rng.uniform(1.0, c.length_m - 1.0), lateral)
                 if np.hypot(at[0] - start[0], at[1] - start[1]) > 4.0 and _far_enough(plan, at, 3.0):
                     _place_object(plan, kind, at, rng.uniform(0, 2 * math.pi))

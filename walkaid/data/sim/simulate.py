@@ -27,7 +27,7 @@ STEREO_BASELINE_M = 0.115
 # The wearer's buildings: long corridors and hazards on the way, each object leaving room to pass, at a
 # density that leaves over half of a walk clear (see walkaid.data.sim.wearer).
 WEARER_BUILDING = BuildingSettings(main_length_m=(45.0, 70.0), branch_length_m=(12.0, 22.0), hazards=(6, 10),
-                                   passage_m=0.9)
+                                   passage_m=0.9, distinct_hazards=True)
 
 
 @dataclass(frozen=True)
