@@ -262,3 +262,13 @@ def test_sounddevice_callback_interrupts_without_overlap(monkeypatch):
     sink._stream.active = False
     with pytest.raises(AudioError):
         sink.play(np.zeros((4, 2), np.float32), 0.2)  # a dead stream is reported, so the chain falls back
+
+
+def test_an_output_that_never_opens_is_refused_naming_the_stall(monkeypatch):
+    never = __import__("threading").Event()
+    monkeypatch.setattr(GuardedSink, "OPEN_S", 0.2)
+    try:
+        with pytest.raises(AudioError, match="the device's open call has not returned for 0.2 s"):
+            GuardedSink(lambda: never.wait(30)).start(timeout_s=5.0)
+    finally:
+        never.set()

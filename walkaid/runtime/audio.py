@@ -449,6 +449,7 @@ class GuardedSink:
     QUEUE_SOUNDS = 16
     STALE_S = 2.0  # a sound queued longer than this while no device worked is not played late
     HEALTHY_S = 10.0  # a device that worked this long and then fails is reopened without waiting
+    OPEN_S = 4.0  # opening may take longer than a call to an open device (a player's probe, a sound server)
 
     def __init__(self, open_backend: Callable[[], AudioSink], *, stall_after_s: float = 0.5, reopen_min_s: float = 0.5,
                  reopen_max_s: float = 5.0, check_every_s: float = 0.1, on_event: Callable[[dict], None] | None = None):
@@ -483,7 +484,7 @@ class GuardedSink:
         deadline = time.monotonic() + timeout_s
         while not self._opened.wait(0.05):
             if self.failures or self.stalls or time.monotonic() > deadline:
-                problem = self.problem if self.failures else f"opening the sound output took over {timeout_s:g} s"
+                problem = self.problem if self.failures or self.stalls else f"opening the sound output took over {timeout_s:g} s"
                 self.close(timeout_s=0.5)
                 raise AudioError(problem.removeprefix("sound output lost: "))
         return self
@@ -653,7 +654,7 @@ class GuardedSink:
                 continue
             generation, since_s, what = busy
             stuck_s = time.monotonic() - since_s
-            if stuck_s > self.stall_after_s and self._lost(
+            if stuck_s > (self.OPEN_S if what == "open" else self.stall_after_s) and self._lost(
                 generation, f"the device's {what} call has not returned for {stuck_s:.1f} s (stalled)",
                 "reopen_failed" if what == "open" else "stall",
             ):
