@@ -41,8 +41,8 @@ class CameraConfig(_Section):
 
     device: int | str = Field(
         0,
-        description="OpenCV camera index (0 = first camera), a device path such as /dev/video2, "
-        "or a video file, which is then played as if it were the camera",
+        description="OpenCV camera index (0 = first camera), an existing device path such as /dev/video2, "
+        "a stream URL, or an existing video file or recorded walk folder, which is then played as if it were the camera",
     )
     width_px: int = Field(1920, ge=64, le=7680, description="requested capture width in pixels")
     height_px: int = Field(960, ge=64, le=4320, description="requested capture height in pixels")
@@ -65,8 +65,8 @@ class CameraConfig(_Section):
         2.0,
         gt=0,
         le=30,
-        description="identical frames for this long = frozen camera (OpenCV can repeat the last "
-        "frame after an unplug): treated as lost",
+        description="identical frames for this long, seconds = frozen camera (OpenCV can repeat the last "
+        "frame after an unplug; a video may be one still picture), from any source: treated as lost",
     )
     reconnect_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a failed camera")
     reconnect_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between reopen attempts (backoff)")
@@ -205,7 +205,7 @@ class AudioConfig(_Section):
         "fatigue; it never holds a warning back longer than hazard_repeat_s); 0 = every return warns at once",
     )
     fault_repeat_s: float = Field(
-        5.0, ge=1, le=60, description="repeat the fault sound this often while a fault lasts (camera lost, model error); shorter = harder to miss"
+        5.0, ge=1, le=60, description="repeat the fault sound this often while a fault lasts (camera lost, model error, sound output lost); shorter = harder to miss"
     )
     sounds_dir: str | None = Field(
         None, description="folder with the warning WAV files (see sounds/README.md); null = the sounds/ folder shipped with walkaid"
