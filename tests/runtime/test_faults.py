@@ -250,6 +250,26 @@ def test_a_slow_camera_within_lost_after_s_is_no_fault_and_still_warns():
     assert loop.summary.faults == 0 and "hazard" in [r.sound for r in records]
 
 
+def test_a_camera_loss_during_a_sound_fault_still_forgets_the_stale_judgement():
+    class LostOutput:
+        name, problem = "lost", "sound output lost: test"
+
+        def play(self, samples, at_s):
+            pass
+
+        def close(self, at_s=None):
+            pass
+
+    clock = VirtualClock(0.0)
+    source = ScriptedSource(clock, dark=lambda t: 3.0 <= t < 6.0)
+    model = ScriptedModel([0.1])
+    loop, records, _ = make_loop(model, clock=clock, source=source, sink=LostOutput(), lost_after_s=1.0)
+    loop.start(3.0, 3 * 8)
+    assert loop.summary.faults == 1 and all(r.fault for r in records)
+    assert records[3 * 3 - 1].state == "UNSAFE" and records[3 * 5].state == "SAFE"  # reset when the camera went
+    assert model.resets == 2
+
+
 # --------------------------------------------------------------------------- cameras and files
 
 

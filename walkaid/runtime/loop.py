@@ -341,11 +341,11 @@ class Loop:
             self._problem_kind = kind
         was = self.faults.fault
         fault, started = self.faults.update(now_s, problem)
+        if kind == "camera lost" and not (was or "").startswith("camera lost"):
+            self.hysteresis.reset()  # a new loss: what it knew is stale; start afresh when frames return
+            self._state = self._fresh_state()
         if started:
             self.summary.faults += 1
-            if kind == "camera lost":  # what it knew is stale; start afresh when frames return
-                self.hysteresis.reset()
-                self._state = self._fresh_state()
         elif was is not None and fault is None:
             log.info("fault cleared: %s", was)
         return fault
