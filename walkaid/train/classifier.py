@@ -62,12 +62,12 @@ def predict(head: ClassifierHead, store: FeatureStore, idx: np.ndarray, device) 
 
 def fit_head(ctx: Context, features: str, store: FeatureStore, idx: np.ndarray, y: np.ndarray,
              val_store: FeatureStore, val_idx: np.ndarray, val_y: np.ndarray, *, epochs: int, patience: int,
-             lr: float, batch_size: int, seed: int) -> tuple[ClassifierHead, dict]:
+             lr: float, batch_size: int, seed: int, weight_decay: float = 0.0) -> tuple[ClassifierHead, dict]:
     """Train one classifier head with MSE and early stopping; returns the best head."""
     torch.manual_seed(seed)
     head = ClassifierHead(head_config(ctx, features)).to(ctx.device)
     head_t = wrap(head, ctx.dist, ctx.device)
-    opt = torch.optim.Adam(head.parameters(), lr=lr)
+    opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=weight_decay)
     targets = torch.from_numpy(y).to(ctx.device)
     best = {"val_loss": float("inf"), "epoch": -1, "state": None}
     for epoch in range(epochs):
@@ -110,7 +110,8 @@ def train_classifier(ctx: Context) -> dict:
             heads[features], results[features] = build_net(done["nets"]["classifier"]).to(ctx.device).eval(), done["summary"]
             continue
         head, info = fit_head(ctx, features, stores["train"], idx, y, stores["val"], val_idx, val_y, epochs=st.epochs,
-                              patience=st.patience, lr=st.lr, batch_size=st.batch_size, seed=ctx.cfg.seed)
+                              patience=st.patience, lr=st.lr, batch_size=st.batch_size, seed=ctx.cfg.seed,
+                              weight_decay=st.weight_decay)
         results[features] = {
             **info,
             "val_accuracy": accuracy(predict(head, stores["val"], val_idx, ctx.device), val_y, st.threshold),

@@ -78,6 +78,7 @@ class ClassifierStage(_Section):
     patience: int = Field(30, ge=1, description="early stopping: epochs without a better validation loss")
     batch_size: int = Field(64, ge=2, description="global batch")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
+    weight_decay: float = Field(0.0, ge=0, description="decoupled weight decay of the heads (AdamW; 0 = the paper's plain Adam)")
     threshold: float = Field(0.5, gt=0, lt=1, description="probability above which a frame counts as traversable")
 
 
@@ -99,6 +100,7 @@ class TemporalStage(_Section):
     patience: int = Field(8, ge=1, description="early stopping patience, epochs")
     batch_size: int = Field(32, ge=2, description="sequences per global batch")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
+    weight_decay: float = Field(0.0, ge=0, description="decoupled weight decay (AdamW; 0 = plain Adam)")
     reduced: int = Field(10, ge=1, description="each feature is reduced to this many values (the paper: 10)")
     hidden: int = Field(32, ge=1, description="LSTM hidden size")
     max_minutes: float | None = Field(None, gt=0, description="time box, minutes")

@@ -49,7 +49,8 @@ def reannotate(ctx: Context) -> dict:
     test_idx, test_y = eval_frames(ctx.ds.splits["test"])
     head, info = fit_head(ctx, "R+D+F", stores["train"], np.arange(len(split)), targets, stores["val"], val_idx, val_y,
                           epochs=st.epochs, patience=st.patience, lr=ctx.cfg.classifier.lr,
-                          batch_size=ctx.cfg.classifier.batch_size, seed=ctx.cfg.seed + 4)
+                          batch_size=ctx.cfg.classifier.batch_size, seed=ctx.cfg.seed + 4,
+                          weight_decay=ctx.cfg.classifier.weight_decay)
     p_retrained = predict(head, stores["train"], unlabelled, ctx.device)
     summary = {
         "unlabelled_frames": int(len(unlabelled)),

@@ -107,7 +107,7 @@ def train_temporal(ctx: Context) -> dict:
                                      features="R+D+F", reduced=st.reduced, hidden=st.hidden)).to(ctx.device)
     state = {"step": 0, "epoch": 0, "batch": 0, "elapsed_s": 0.0}
     best = {"val_loss": float("inf"), "epoch": -1, "state_dict": {k: v.clone() for k, v in head.state_dict().items()}}
-    opt = torch.optim.Adam(head.parameters(), lr=st.lr)
+    opt = torch.optim.AdamW(head.parameters(), lr=st.lr, weight_decay=st.weight_decay)
     if resumed is not None:
         head.load_state_dict(resumed["nets"]["temporal"]["state_dict"])
         opt.load_state_dict(resumed["optimizers"]["temporal"])
