@@ -14,4 +14,4 @@ simulate.py  ties them together and writes a recorded walk
 WALKERS = ("wearer", "sighted")
 # Names the simulator's output: bumped whenever the same seed would give another walk, so that a
 # cached walk of an older simulator (the demo's, the warning benchmark's) is never replayed.
-SIM_VERSION = "wearer-3"
+SIM_VERSION = "wearer-4"

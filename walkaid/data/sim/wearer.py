@@ -9,7 +9,7 @@ warning score is measured on this walker instead (the default for evaluation):
 - it plans with what it knows: the walls, and the hazards it has already touched. A hazard it
   has not touched changes nothing, until the cane finds it: then the wearer stops 0.3-0.5 m
   short of it within a step (a firm stop, ``stop_decel_mps2``), stands a moment, turns to the
-  way round or back, and goes on (a cable it steps over);
+  way round or back, and goes on (a cable it steps over, slowly);
 - now and then it pauses.
 
 The camera's gait sway is added by the renderer, as for the other walker.
@@ -34,12 +34,13 @@ STEP_OVER = ("cable",)
 
 @dataclass(frozen=True)
 class WearerSettings:
-    """Pace (m/s), stop (m, m/s^2), stand (s) and pause rate (per s) of the simulated wearer."""
+    """Pace (m/s), stop (m, m/s^2), stand and step-over (s, m, m/s), pause rate (per s) of the simulated wearer."""
 
     speed_mps: tuple[float, float] = (1.0, 1.4)
     stop_distance_m: tuple[float, float] = (0.3, 0.5)
     stop_decel_mps2: float = 3.0
     stand_s: tuple[float, float] = (0.6, 1.5)
+    step_over_speed_mps: float = 0.25
     pause_per_s: float = 0.004
     goal_distance_m: tuple[float, float] = (12.0, 40.0)
     goal_end_margin_m: float = 3.0
@@ -150,6 +151,12 @@ class _Wearer(_Walker):
         # Of a few places, the one that needs the least turning: a person walks on rather than back.
         return min(paths, key=self._turn_needed)
 
+    def _ahead(self, points: np.ndarray, half_width_m: float = 0.4) -> bool:
+        """Whether any of ``points`` is still ahead of the walker within ``half_width_m`` either side."""
+        c, si = math.cos(self.yaw), math.sin(self.yaw)
+        rx, ry = points[:, 0] - self.x, points[:, 1] - self.y
+        return bool(np.any((rx * c + ry * si > -0.1) & (np.abs(-rx * si + ry * c) < half_width_m)))
+
     def _turn_needed(self, path: np.ndarray) -> float:
         """How far (rad) the walker must turn to set off along ``path``."""
         ahead = path[min(1, len(path) - 1)] - np.array([self.x, self.y])
@@ -198,16 +205,25 @@ class _Wearer(_Walker):
                     if math.dist(progress_xy, (self.x, self.y)) < 1.5:
                         path, mode = None, "turn"  # stuck: plan again
                     progress_t, progress_xy = t, (self.x, self.y)
+            elif mode == "step":
+                # Over (or along) the cable with care until it is behind, then on at the walking pace.
+                v_t, w_t, _, _ = self._pursue(path)
+                v_t = min(v_t, ws.step_over_speed_mps)
+                if not self._ahead(self.hazard_points[found]):
+                    mode = "walk"
+                    self.stepped_over.discard(found)  # met again, the cane finds it again
             elif mode in ("stand", "pause"):
                 v_t, decel = 0.0, ws.stop_decel_mps2
                 if t >= until:
                     if mode == "stand":
-                        if found >= 0 and self.b.hazards[found].type in STEP_OVER:
-                            self.stepped_over.add(found)
-                        elif found >= 0:
-                            self._learn(found)
                         stop_m = float(self.rng.uniform(*ws.stop_distance_m))
-                        path, mode = None, "turn"
+                        if found >= 0 and self.b.hazards[found].type in STEP_OVER and path is not None:
+                            self.stepped_over.add(found)
+                            mode = "step"
+                        else:
+                            if found >= 0:
+                                self._learn(found)
+                            path, mode = None, "turn"
                     else:
                         mode = "walk"
             if mode in ("walk", "turn") and self.v > 0:
