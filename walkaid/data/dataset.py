@@ -413,7 +413,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     if train_positives == 0:
         raise UserError(
             f"no positives in the train split: no walk there moved {opt.window_s} s at >= {opt.min_speed_mps} m/s "
-            "(check telemetry.csv speeds, or --window-s / --min-speed-mps)"
+            f"and then {opt.horizon_m:g} m straight ahead (check telemetry.csv speeds, or --window-s / --min-speed-mps / --horizon)"
         )
     meta = {
         "buildings": {s: sorted({walks[p[0]].meta.building for p in per_walk if p[2] == s}) for s in SPLITS},

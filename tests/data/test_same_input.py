@@ -1,0 +1,34 @@
+"""Training and live use see the same pixels: a frame through `dataset build` (at the model's size)
+and through the live loop's preprocessing agree to within one grey level."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from walkaid.config import WalkaidConfig
+from walkaid.data.dataset import BuildOptions, build_dataset, load_dataset
+from walkaid.data.sim.simulate import SimSettings, simulate_walk
+from walkaid.data.walk import open_walk
+from walkaid.replay.inputs import open_input
+from walkaid.replay.replay import walk_config
+from walkaid.runtime.audio import NullSink
+from walkaid.runtime.loop import build_loop_parts
+from walkaid.runtime.model import load_model
+from walkaid.train.data import load_images, to_float
+
+
+def test_a_frame_through_the_training_path_and_the_live_path(tmp_path, tiny_model):
+    model = load_model(tiny_model)
+    walk_dir = simulate_walk(tmp_path / "walk", seed=4, settings=SimSettings(seconds=9.0, size_px=96))
+    build_dataset([walk_dir], tmp_path / "ds", BuildOptions(size=model.input_size, hand_per_class=1, progress=False,
+                                                            split_by="time", horizon_m=1.0))
+    train = load_dataset(tmp_path / "ds").splits["train"]
+    trained_on = to_float(load_images(train, np.array([0]), model.input_size))[0]  # (3, S, S)
+
+    config = walk_config(WalkaidConfig(), open_input(walk_dir))
+    live = build_loop_parts(config, model=model, sink=NullSink())["preprocess"]
+    first = next(open_walk(walk_dir).frames())
+    seen_live = torch.as_tensor(np.asarray(live(first.image_bgr)))[0]
+    assert seen_live.shape == trained_on.shape
+    assert float((seen_live - trained_on).abs().max()) <= 1.0 / 127.5 + 1e-6
