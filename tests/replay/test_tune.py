@@ -84,3 +84,17 @@ def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, ca
     assert main(["config", "check", str(snippet)]) == 0
     assert "OK" in capsys.readouterr().out
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(snippet)]) == 2  # no overwrite
+
+
+def test_with_a_false_alarm_target_it_warns_most_among_the_quiet_settings():
+    trace = scripted_trace()
+    config = WalkaidConfig()
+    scores = [tune.score(c, [trace], config, [_parts(trace)]) for c in tune.candidates()]
+    best, met = tune.recommend(scores, max_missed=0, max_false_alarms=0.0)
+    assert met and best.missed == 0 and best.false_alarms == 0
+    assert best.clear_time_unsafe_fraction <= tune.QUIET_UNSAFE_FRACTION
+    # A limit no setting can meet recommends the quietest and says so.
+    loud = [tune.Score(s.candidate, s.hazards, s.missed, s.false_alarms + 5, s.clear_walking_s, s.leads_s, s.clear_unsafe_s)
+            for s in scores]
+    quietest, met = tune.recommend(loud, max_missed=0, max_false_alarms=0.0)
+    assert not met and quietest.false_alarms == min(s.false_alarms for s in loud)

@@ -61,7 +61,12 @@ def register(subparsers) -> None:
     tune.add_argument("--walks", nargs="+", metavar="WALK", required=True, help="walk folders with truth.csv")
     tune.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
     tune.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
-    tune.add_argument("--max-missed", type=int, default=0, metavar="N", help="missed hazards allowed over all walks (default 0)")
+    target = tune.add_mutually_exclusive_group()
+    target.add_argument("--max-missed", type=int, default=0, metavar="N",
+                        help="missed hazards allowed over all walks (default 0); then the fewest false alarms")
+    target.add_argument("--max-false-alarms", type=float, metavar="PER_10MIN",
+                        help="false alarms allowed per 10 min of clear walking (and at most 10%% of it UNSAFE); "
+                             "then the fewest missed hazards")
     tune.add_argument("--out", metavar="FILE", required=True, help="the YAML snippet to write (a .png of the trade-off goes beside it)")
     tune.add_argument("--force", action="store_true", help="replace an existing --out")
     tune.set_defaults(func=tune_command)
@@ -95,4 +100,5 @@ def demo_command(args) -> int:
 def tune_command(args) -> int:
     from walkaid.replay.tune import run_tune
 
-    return run_tune(args.walks, _config(args), out_path=args.out, max_missed=args.max_missed, force=args.force)
+    return run_tune(args.walks, _config(args), out_path=args.out, max_missed=args.max_missed, force=args.force,
+                    max_false_alarms=args.max_false_alarms)

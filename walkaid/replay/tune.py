@@ -243,14 +243,37 @@ def score(candidate: Candidate, traces: Sequence[Trace], config, parts_by_trace:
     return Score(candidate, hazards, missed, false_alarms, free_s, leads, unsafe_s)
 
 
-def recommend(scores: Sequence[Score], max_missed: int) -> tuple[Score, bool]:
-    """The best score and whether it meets ``max_missed`` (else: the fewest misses)."""
+# With --max-false-alarms, a setting also counts as quiet only when the aid spends at most this
+# share of clear walking UNSAFE (an alarm that never ends has no false-alarm onsets at all).
+QUIET_UNSAFE_FRACTION = 0.1
+
+
+def recommend(scores: Sequence[Score], max_missed: int, max_false_alarms: float | None = None) -> tuple[Score, bool]:
+    """The best score and whether it meets the target.
+
+    By default the target is ``max_missed``: the fewest false alarms among settings missing at
+    most that many hazards (else the fewest misses). With ``max_false_alarms`` (per 10 min of
+    clear walking) it is the other way round: the fewest misses, then the longest lead, among
+    settings that quiet (else the fewest false alarms).
+    """
     def rank(s: Score):
         fa, unsafe, lead = s.false_alarms_per_10min, s.clear_time_unsafe_fraction, s.lead_s_median
         # An alarm that never ends has no false-alarm onsets: the time spent UNSAFE while clear counts too.
         return (fa if math.isfinite(fa) else 0.0, round(unsafe, 2) if math.isfinite(unsafe) else 0.0,
                 -(lead if math.isfinite(lead) else -1e9), s.candidate.preset is None)
 
+    if max_false_alarms is not None:
+        def quiet(s: Score) -> bool:
+            fa, unsafe = s.false_alarms_per_10min, s.clear_time_unsafe_fraction
+            return (not math.isfinite(fa) or fa <= max_false_alarms + 1e-9) and \
+                (not math.isfinite(unsafe) or unsafe <= QUIET_UNSAFE_FRACTION)
+
+        def warns(s: Score):
+            lead = s.lead_s_median
+            return (s.missed, -(lead if math.isfinite(lead) else -1e9), rank(s))
+
+        calm = [s for s in scores if quiet(s)]
+        return (min(calm, key=warns), True) if calm else (min(scores, key=rank), False)
     meeting = [s for s in scores if s.missed <= max_missed]
     if meeting:
         return min(meeting, key=rank), True
@@ -324,7 +347,8 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score) -> Path:
     return path
 
 
-def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], model_path: str) -> str:
+def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], model_path: str,
+                 max_false_alarms: float | None = None) -> str:
     s = best.candidate.settings
     lead = f"{best.lead_s_median:.1f} s" if math.isfinite(best.lead_s_median) else "n/a"
     fa = f"{best.false_alarms_per_10min:.1f}" if math.isfinite(best.false_alarms_per_10min) else "n/a"
@@ -335,7 +359,9 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
         f"# On these walks: {best.missed} of {best.hazards} hazards missed, median lead {lead}, "
         f"{fa} false alarms per 10 min of clear walking.",
     ]
-    if not met:
+    if not met and max_false_alarms is not None:
+        lines.append(f"# NOTE: no setting stayed under {max_false_alarms:g} false alarms per 10 min; this one has the fewest.")
+    elif not met:
         lines.append(f"# NOTE: no setting missed at most {max_missed} hazard(s); this one misses the fewest.")
     lines += [
         "hysteresis:",
@@ -353,7 +379,8 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
     return "\n".join(lines) + "\n"
 
 
-def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0, force: bool = False) -> int:
+def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0, force: bool = False,
+             max_false_alarms: float | None = None) -> int:
     """``walkaid tune``; prints the table and writes the snippet and its plot."""
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.loop import build_loop_parts
@@ -362,6 +389,8 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     out = Path(out_path)
     if max_missed < 0:
         raise UserError(f"--max-missed must be >= 0, got {max_missed}")
+    if max_false_alarms is not None and not (0 <= max_false_alarms < 1e6):
+        raise UserError(f"--max-false-alarms must be >= 0 (per 10 minutes of clear walking), got {max_false_alarms:g}")
     if out.exists() and not force:
         raise UserError(f"--out {out}: already exists (use --force to replace it)")
     if out.suffix.lower() not in (".yaml", ".yml"):
@@ -376,7 +405,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     scores = [score(c, traces, config, parts_by_trace) for c in candidates()]
     if scores[0].hazards == 0:
         raise UserError(f"the walks have no hazard the walker approached to within 1 m: nothing to tune for ({', '.join(walks)})")
-    best, met = recommend(scores, max_missed)
+    best, met = recommend(scores, max_missed, max_false_alarms)
     front = pareto(scores)
     shown = [s for s in scores if s.candidate.preset] + [s for s in front if not s.candidate.preset][:TABLE_ROWS]
     if best not in shown:
@@ -384,9 +413,11 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     print(f"{len(scores)} settings on {len(walks)} walk(s), {best.hazards} hazard encounters, "
           f"{best.clear_walking_s / 60:.1f} min of clear walking")
     print(format_table(shown, best))
-    if not met:
+    if not met and max_false_alarms is not None:
+        print(f"no setting stays under {max_false_alarms:g} false alarms per 10 min; recommending the quietest")
+    elif not met:
         print(f"no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest ({best.missed})")
-    text = snippet_text(best, met, max_missed, [str(w) for w in walks], model_path)
+    text = snippet_text(best, met, max_missed, [str(w) for w in walks], model_path, max_false_alarms)
     parse_config(text, str(out))  # the snippet must pass `walkaid config check`
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
