@@ -46,6 +46,8 @@ def test_stereo_frames_are_side_by_side_and_differ(tmp_path):
     (["--camera-height", "0.1"], "--camera-height"),
     (["--size", "7"], "--size"),
     (["--stereo", "--depth"], "--depth"),
+    (["--horizon", "0"], "--horizon"),
+    (["--horizon", "12"], "--horizon"),
 ])
 def test_bad_inputs_are_refused_with_one_line(tmp_path, capsys, argv, words):
     code = main(["simulate", "--out", str(tmp_path / "w"), *argv])
@@ -68,3 +70,12 @@ def test_cli_writes_a_short_walk(tmp_path):
     assert main(["simulate", "--out", str(out), "--seed", "4", "--seconds", "2", "--size", "64", "--stereo"]) == 0
     walk = open_walk(out)
     assert walk.meta.layout == "stereo-sbs" and walk.meta.width_px == 128 and len(walk) == 6
+
+
+@pytest.mark.parametrize("walker", ["wearer", "sighted"])
+def test_both_walkers_write_a_walk_that_says_who_walked(tmp_path, walker):
+    out = tmp_path / walker
+    assert main(["simulate", "--out", str(out), "--seed", "4", "--seconds", "3", "--size", "48", "--walker", walker]) == 0
+    walk = open_walk(out)
+    assert walk.meta.source.endswith(f"{walker} walker") and len(walk) == 9
+    assert np.isfinite(walk.truth["corridor_distance_m"]).any() or (walk.truth["traversable"] == 1).all()

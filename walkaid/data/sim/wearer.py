@@ -103,7 +103,6 @@ class _Wearer(_Walker):
     def _learn(self, hazard: int) -> None:
         """The cane found ``hazard``: plan around it from now on."""
         row, col = self.b.cell_of(self.hazard_points[hazard])
-        self.known[row, col] = True
         grown = np.zeros_like(self.known)
         for dr in (-1, 0, 1):  # one cell around each boundary point, so the outline is closed
             for dc in (-1, 0, 1):
