@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from walkaid.config import FisheyeConfig
-from walkaid.data.fisheye import Preprocessor, find_fisheye_circle, uint8_to_input
+from walkaid.data.fisheye import Preprocessor, View, find_fisheye_circle, uint8_to_input
 from walkaid.errors import UserError
 
 
@@ -115,3 +115,44 @@ def test_wrong_frame_shape_is_refused():
     pre = Preprocessor(FisheyeConfig(), (90, 120), size=24)
     with pytest.raises(UserError, match="camera resolution"):
         pre.to_uint8(np.zeros((91, 120, 3), np.uint8))
+
+
+# --------------------------------------------------------------------------- the view of the walking area
+
+
+def _line_frame(size: int, degrees_below: float) -> np.ndarray:
+    """A 180-degree equidistant lens image, black but for a bright row ``degrees_below`` the axis."""
+    frame = np.zeros((size, size, 3), np.uint8)
+    row = int(round((size - 1) / 2 + size / 2 * degrees_below / 90))
+    frame[row - 1: row + 2] = 255
+    return frame
+
+
+def test_the_whole_view_is_the_plain_crop():
+    frame = _disc_frame(200, 200, 99.5, 99.5, 100, seed=3)
+    plain = Preprocessor(FisheyeConfig(), (200, 200), 48).to_uint8(frame)
+    assert np.array_equal(plain, Preprocessor(FisheyeConfig(), (200, 200), 48, view=View()).to_uint8(frame))
+
+
+def test_a_pitched_view_centres_what_lies_that_far_below_the_axis():
+    frame = _line_frame(256, 20.0)
+    out = Preprocessor(FisheyeConfig(), (256, 256), 64, view=View(fov_deg=70.0, pitch_deg=20.0)).to_uint8(frame)[..., 0]
+    bright_rows = np.flatnonzero(out[:, 32] > 100)
+    assert bright_rows.min() >= 30 and bright_rows.max() <= 33
+    whole = Preprocessor(FisheyeConfig(), (256, 256), 64).to_uint8(frame)[..., 0]
+    assert np.flatnonzero(whole[:, 32] > 100).min() > 36  # the whole view has it well below the centre
+
+
+def test_a_narrow_view_magnifies():
+    frame = _line_frame(256, 10.0)
+    narrow = Preprocessor(FisheyeConfig(), (256, 256), 64, view=View(fov_deg=60.0)).to_uint8(frame)[..., 0]
+    whole = Preprocessor(FisheyeConfig(), (256, 256), 64).to_uint8(frame)[..., 0]
+    # 10 degrees below the axis: 10/30 of the way to the narrow view's rim, 10/90 of the whole view's.
+    assert abs(np.flatnonzero(narrow[:, 32] > 100).mean() - 31.5 - 32 * 10 / 30) <= 1.5
+    assert abs(np.flatnonzero(whole[:, 32] > 100).mean() - 31.5 - 32 * 10 / 90) <= 1.5
+
+
+@pytest.mark.parametrize("fov, pitch", [(5.0, 0.0), (200.0, 0.0), (90.0, 85.0), (90.0, -70.0)])
+def test_a_view_out_of_range_is_refused(fov, pitch):
+    with pytest.raises(UserError, match="view"):
+        View(fov, pitch)

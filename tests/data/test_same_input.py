@@ -32,3 +32,30 @@ def test_a_frame_through_the_training_path_and_the_live_path(tmp_path, tiny_mode
     seen_live = torch.as_tensor(np.asarray(live(first.image_bgr)))[0]
     assert seen_live.shape == trained_on.shape
     assert float((seen_live - trained_on).abs().max()) <= 1.0 / 127.5 + 1e-6
+
+
+def test_with_a_view_of_the_walking_area_too_and_the_model_file_carries_it(tmp_path, tiny_model):
+    from types import SimpleNamespace
+
+    from walkaid.export.script import checkpoint_metadata
+    from walkaid.runtime.model import ModelInfo
+
+    walk_dir = simulate_walk(tmp_path / "walk", seed=4, settings=SimSettings(seconds=9.0, size_px=96))
+    view = {"fov_deg": 70.0, "pitch_deg": 20.0}
+    meta = build_dataset([walk_dir], tmp_path / "ds", BuildOptions(size=32, hand_per_class=1, progress=False, split_by="time",
+                                                                   horizon_m=1.0, view_fov_deg=70.0, view_pitch_deg=20.0))
+    assert meta["view"] == view
+    # export writes the calibration dataset's view into the model file's metadata ...
+    written = checkpoint_metadata({}, SimpleNamespace(dataset_meta=meta, fingerprint=meta["fingerprint"]))
+    assert written["preprocessing"]["view"] == view
+    # ... and the live loop preprocesses with the model's view.
+    model = load_model(tiny_model)
+    model.info = ModelInfo(input_size=32, channels=3, metadata={"preprocessing": {"view": view}})
+    train = load_dataset(tmp_path / "ds").splits["train"]
+    trained_on = to_float(load_images(train, np.array([0]), 32))[0]
+    live = build_loop_parts(walk_config(WalkaidConfig(), open_input(walk_dir)), model=model, sink=NullSink())["preprocess"]
+    seen_live = torch.as_tensor(np.asarray(live(next(open_walk(walk_dir).frames()).image_bgr)))[0]
+    assert float((seen_live - trained_on).abs().max()) <= 1.0 / 127.5 + 1e-6
+    whole = build_loop_parts(walk_config(WalkaidConfig(), open_input(walk_dir)), model=load_model(tiny_model),
+                             sink=NullSink())["preprocess"]
+    assert float((torch.as_tensor(np.asarray(whole(next(open_walk(walk_dir).frames()).image_bgr)))[0] - trained_on).abs().max()) > 0.1

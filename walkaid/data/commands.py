@@ -53,6 +53,10 @@ def register(subparsers) -> None:
     b.add_argument("--window-s", type=float, default=2.4, help="speed rule: seconds of continuous motion (default 2.4)")
     b.add_argument("--min-speed-mps", type=float, default=0.3, help="speed rule: minimum speed, m/s (default 0.3)")
     _add_horizon(b)
+    b.add_argument("--view-fov", type=float, default=180.0, dest="view_fov_deg", metavar="DEG",
+                   help="the part of the fisheye the network sees: this many degrees across (default 180: the whole lens)")
+    b.add_argument("--view-pitch", type=float, default=0.0, dest="view_pitch_deg", metavar="DEG",
+                   help="... with its axis this many degrees below the lens axis (default 0); the model file records the view")
     b.add_argument("--depth", action="store_true", help="also store depth.npy (mono walks with depth, RGB-D baseline)")
     b.add_argument("--config", help="walkaid config whose fisheye section sets rotation and masking (the walks set the circle)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -141,6 +145,7 @@ def _build(args: argparse.Namespace) -> int:
         size=args.size, hand_per_class=args.hand_per_class, seed=args.seed, val_fraction=args.val_fraction,
         test_fraction=args.test_fraction, split_by=args.split_by, window_s=args.window_s,
         min_speed_mps=args.min_speed_mps, horizon_m=args.horizon_m, depth=args.depth, progress=not args.no_progress,
+        view_fov_deg=args.view_fov_deg, view_pitch_deg=args.view_pitch_deg,
     )
     _check_horizon(args)
     build_dataset(args.walks, args.out, options, fisheye=fisheye)

@@ -285,6 +285,8 @@ class BuildOptions:
     window_s: float = 2.4
     min_speed_mps: float = 0.3
     horizon_m: float = HORIZON_M
+    view_fov_deg: float = 180.0  # the part of the fisheye kept (walkaid.data.fisheye.View)
+    view_pitch_deg: float = 0.0
     depth: bool = False
     progress: bool = True
 
@@ -334,10 +336,11 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     each walk's camera intrinsics set the circle.
     """
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import Preprocessor
+    from walkaid.data.fisheye import Preprocessor, View
     from walkaid.data.walk import open_walk
 
     opt = options or BuildOptions()
+    view = View(opt.view_fov_deg, opt.view_pitch_deg)
     out_dir = Path(out_dir)
     _check_out_dir(out_dir)
     if not walk_dirs:
@@ -401,7 +404,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
         offset = 0
         for index, walk, _, auto, walk_truth, _, start, stop in members:
             n = stop - start
-            pre = Preprocessor(_fisheye_for(walk, fisheye), (walk.meta.height_px, walk.meta.width_px), opt.size, layout)
+            pre = Preprocessor(_fisheye_for(walk, fisheye), (walk.meta.height_px, walk.meta.width_px), opt.size, layout, view)
             parts[split].append(_Part(
                 walk_index=index, auto_positive=auto, hand_label=hand[offset : offset + n], truth=walk_truth,
                 frame=np.arange(start, stop, dtype=np.int32), t_s=walk.telemetry["t_s"][start:stop].astype(np.float32),
@@ -416,6 +419,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
             f"and then {opt.horizon_m:g} m straight ahead (check telemetry.csv speeds, or --window-s / --min-speed-mps / --horizon)"
         )
     meta = {
+        "view": None if view.whole else {"fov_deg": view.fov_deg, "pitch_deg": view.pitch_deg},
         "buildings": {s: sorted({walks[p[0]].meta.building for p in per_walk if p[2] == s}) for s in SPLITS},
         "walks": [
             {"path": str(resolved[i]), "building": w.meta.building, "frames": len(w), "split": "+".join(ranges[i]),

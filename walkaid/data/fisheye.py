@@ -7,7 +7,11 @@ A camera frame (OpenCV BGR uint8 (H, W, 3)) becomes the network's input:
 3. rotate the view, resize to S x S and black out everything outside the circle,
 4. RGB, and for the network ``float32 (C, S, S)`` in ``[-1, 1]``.
 
-Steps 2-3 are one ``cv2.remap`` with maps computed once in :class:`Preprocessor`. When the
+Steps 2-3 are one ``cv2.remap`` with maps computed once in :class:`Preprocessor`. A
+:class:`View` narrower than the lens, or pitched down, gives the network a view of the walking
+area instead of the whole hemisphere: an equidistant view of ``fov_deg`` whose axis points
+``pitch_deg`` below the lens axis (the lens is taken as a 180-degree equidistant fisheye). The
+view belongs to the model (its file records it), not to the camera. When the
 circle is much larger than S, each output pixel is sampled 2x2 times and box-averaged, which
 tames aliasing of thin structures at a fraction of a full ``INTER_AREA`` resize's cost.
 ``stereo-sbs`` frames (left|right side by side) give 6 channels: left RGB, then right RGB.
@@ -33,6 +37,43 @@ _MAX_SUPERSAMPLE = 2
 
 
 @dataclass(frozen=True)
+class View:
+    """What part of the fisheye the network sees: ``fov_deg`` across, its axis ``pitch_deg`` below the lens'."""
+
+    fov_deg: float = 180.0
+    pitch_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (10.0 <= self.fov_deg <= 180.0 and -60.0 <= self.pitch_deg <= 80.0):
+            raise UserError(f"view must have fov_deg 10-180 and pitch_deg -60-80, got {self.fov_deg:g} and {self.pitch_deg:g}")
+
+    @property
+    def whole(self) -> bool:
+        return self.fov_deg == 180.0 and self.pitch_deg == 0.0
+
+    @classmethod
+    def from_meta(cls, meta: dict | None) -> "View":
+        """From a dataset's or model file's ``{"fov_deg": ..., "pitch_deg": ...}`` (None: the whole lens)."""
+        return cls(**meta) if meta else cls()
+
+
+def view_to_lens(xo: np.ndarray, yo: np.ndarray, view: View) -> tuple[np.ndarray, np.ndarray]:
+    """Lens image positions (normalised: the circle is radius 1) of view positions (xo, yo) in [-1, 1].
+
+    Both are equidistant fisheyes, y downwards: a view pixel at radius rho looks rho * fov / 2
+    off the view's axis, which is pitched ``pitch_deg`` down from the lens axis.
+    """
+    angle = np.hypot(xo, yo) * math.radians(view.fov_deg) / 2
+    azimuth = np.arctan2(yo, xo)
+    x, y, z = np.sin(angle) * np.cos(azimuth), np.sin(angle) * np.sin(azimuth), np.cos(angle)
+    p = math.radians(view.pitch_deg)
+    y, z = y * math.cos(p) + z * math.sin(p), -y * math.sin(p) + z * math.cos(p)  # into the lens' frame
+    off_axis = np.arccos(np.clip(z, -1.0, 1.0)) / (math.pi / 2)  # 1 at 90 degrees: the circle's edge
+    heading = np.arctan2(y, x)
+    return off_axis * np.cos(heading), off_axis * np.sin(heading)
+
+
+@dataclass(frozen=True)
 class _LensMaps:
     """Where one lens' output samples come from: cv2.convertMaps fixed-point maps into the frame."""
 
@@ -54,29 +95,30 @@ def lens_rect(lens: str, frame_shape: tuple[int, int]) -> tuple[int, int, int, i
     raise UserError(f"fisheye.lens must be single, dual-left or dual-right, got {lens!r}")
 
 
-def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str, size: int) -> _LensMaps:
+def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str, size: int, view: View = View()) -> _LensMaps:
     lx, ly, lw, lh = lens_rect(lens, frame_shape)
     cx = cfg.center_x_px if cfg.center_x_px is not None else (lw - 1) / 2
     cy = cfg.center_y_px if cfg.center_y_px is not None else (lh - 1) / 2
     radius = cfg.radius_px if cfg.radius_px is not None else min(lw, lh) / 2
     if not (0 <= cx < lw and 0 <= cy < lh):
         raise UserError(f"fisheye centre ({cx}, {cy}) lies outside the {lw}x{lh} lens image")
-    input_px_per_output_px = 2 * radius / size
+    input_px_per_output_px = 2 * radius / size * view.fov_deg / 180.0
     k = int(min(_MAX_SUPERSAMPLE, max(1, math.floor(input_px_per_output_px))))
     n = size * k
 
     # Sample centres in [-1, 1], then the inverse of a visual counter-clockwise rotation.
     grid = (np.arange(n, dtype=np.float64) + 0.5) / n * 2 - 1
     xo, yo = np.meshgrid(grid, grid)  # (S*k, S*k) each; y grows downwards as in images
+    xl, yl = (xo, yo) if view.whole else view_to_lens(xo, yo, view)
     theta = math.radians(cfg.rotation_deg)
-    xr = xo * math.cos(theta) - yo * math.sin(theta)
-    yr = xo * math.sin(theta) + yo * math.cos(theta)
+    xr = xl * math.cos(theta) - yl * math.sin(theta)
+    yr = xl * math.sin(theta) + yl * math.cos(theta)
     # Pixel centres are integers in OpenCV: the circle spans [c - r, c + r] around the centre.
     map_x = lx + cx + radius * xr  # frame pixels
     map_y = ly + cy + radius * yr
     black = (map_x < lx - 0.5) | (map_x > lx + lw - 0.5) | (map_y < ly - 0.5) | (map_y > ly + lh - 0.5)
     if cfg.mask_outside:
-        black |= xo**2 + yo**2 > 1.0  # outside the circle (rotation-invariant)
+        black |= (xo**2 + yo**2 > 1.0) | (xl**2 + yl**2 > 1.0)  # outside the view's or the lens' circle
     # Never sample the other lens of a dual frame; remap's constant black border does the masking.
     map_x[black] = -10.0
     map_y[black] = -10.0
@@ -98,6 +140,7 @@ class Preprocessor:
         frame_shape: tuple[int, int],
         size: int = 128,
         layout: Literal["mono", "stereo-sbs"] = "mono",
+        view: View = View(),
     ):
         if size < 8:
             raise UserError(f"preprocessing size must be >= 8 px, got {size}")
@@ -105,10 +148,11 @@ class Preprocessor:
         self.frame_shape = (int(frame_shape[0]), int(frame_shape[1]))
         self.size = size
         self.layout = layout
+        self.view = view
         if layout == "mono":
-            self._lenses = [_build_lens_maps(cfg, self.frame_shape, cfg.lens, size)]
+            self._lenses = [_build_lens_maps(cfg, self.frame_shape, cfg.lens, size, view)]
         elif layout == "stereo-sbs":
-            self._lenses = [_build_lens_maps(cfg, self.frame_shape, lens, size) for lens in ("dual-left", "dual-right")]
+            self._lenses = [_build_lens_maps(cfg, self.frame_shape, lens, size, view) for lens in ("dual-left", "dual-right")]
         else:
             raise UserError(f"layout must be mono or stereo-sbs, got {layout!r}")
 

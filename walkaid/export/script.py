@@ -196,6 +196,8 @@ def checkpoint_metadata(payload: dict[str, Any], frames: FrameSet) -> dict[str, 
             "color": "RGB",
             "fisheye": fisheye or FisheyeConfig().model_dump(),
             "fisheye_source": fisheye_source,
+            # The part of the fisheye the network was trained on (the calibration dataset's; None: the whole lens).
+            "view": dataset.get("view"),
         },
         "thresholds": thresholds,
         "data_fingerprint": payload.get("data_fingerprint") or frames.fingerprint,

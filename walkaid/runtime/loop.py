@@ -391,24 +391,28 @@ class Loop:
 # ---------------------------------------------------------------------- assembly
 
 
-def make_preprocess(fisheye_config, input_size: int, layout: str = "mono") -> Callable[[np.ndarray], Any]:
+def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None) -> Callable[[np.ndarray], Any]:
     """frame BGR -> torch (1, C, S, S) float32 in [-1, 1], via ``walkaid.data.fisheye.Preprocessor``.
+
+    ``view`` is the model's (its file's ``preprocessing.view``): the part of the fisheye it was
+    trained on; None is the whole lens.
 
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
     shape changes (a camera reopened at another resolution).
     """
     import torch
 
-    from walkaid.data.fisheye import Preprocessor
+    from walkaid.data.fisheye import Preprocessor, View
 
     cache: dict[tuple[int, int], Any] = {}
+    view_ = View.from_meta(view)
 
     def preprocess(frame_bgr: np.ndarray):
         shape = frame_bgr.shape[:2]
         pre = cache.get(shape)
         if pre is None:
             cache.clear()
-            pre = cache[shape] = Preprocessor(fisheye_config, shape, input_size, layout=layout)
+            pre = cache[shape] = Preprocessor(fisheye_config, shape, input_size, layout=layout, view=view_)
         return torch.from_numpy(pre.to_tensor_input(frame_bgr))[None]
 
     return preprocess
@@ -435,8 +439,10 @@ def build_loop_parts(
     if model is None:
         model = load_model(model_path or config.model.path, threads=config.model.threads)
     if preprocess is None:
-        layout = getattr(getattr(model, "info", None), "layout", "mono")
-        preprocess = make_preprocess(config.fisheye, model.input_size, "stereo-sbs" if layout.startswith("stereo") else "mono")
+        info = getattr(model, "info", None)
+        layout = getattr(info, "layout", "mono")
+        preprocess = make_preprocess(config.fisheye, model.input_size, "stereo-sbs" if layout.startswith("stereo") else "mono",
+                                     view=getattr(info, "view", None))
     sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
     if sink is None:
         sink = open_sink(config.audio, origin_s=clock.now() if clock is not None else None)

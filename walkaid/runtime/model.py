@@ -46,6 +46,11 @@ class ModelInfo:
     thresholds: dict[str, Any] = field(default_factory=dict)  # recommended t_enter, t_exit
     metadata: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def view(self) -> dict[str, float] | None:
+        """The part of the fisheye the model was trained on (``preprocessing.view``; None: the whole lens)."""
+        return (self.metadata.get("preprocessing") or {}).get("view")
+
     @classmethod
     def from_metadata(cls, meta: dict[str, Any]) -> "ModelInfo":
         return cls(
