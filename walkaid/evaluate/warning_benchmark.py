@@ -21,7 +21,7 @@ import math
 import os
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -242,8 +242,8 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
 
     results = {
         "format": "walkaid-warnings/1", "command": command, "model_file": model_file, "seeds": seeds, "seconds": seconds,
-        "camera_height_m": camera_height_m, "hysteresis": HysteresisSettings.from_config(config.hysteresis).__dict__,
-        "definitions": Definitions().__dict__,
+        "camera_height_m": camera_height_m, "hysteresis": asdict(HysteresisSettings.from_config(config.hysteresis)),
+        "definitions": asdict(Definitions()),
         **{row: combine([w[row] for w in per_walk]) for row in ROWS},
         "per_building": {str(w["seed"]): {"building": w["building"], **{row: {k: w[row][k] for k in KEYS + ("per_type",)}
                                                                          for row in ROWS}} for w in per_walk},

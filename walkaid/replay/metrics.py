@@ -79,11 +79,12 @@ class Encounter:
 class EncounterScore:
     encounter: Encounter
     warned: bool
-    unsafe_since_t_s: float | None  # start of the UNSAFE span in force lead_s before the crossing
+    check_t_s: float  # lead_s before the crossing: when the state must be UNSAFE
+    unsafe_since_t_s: float | None  # start of the UNSAFE span in force then
     lead_s: float | None
 
     def to_dict(self) -> dict:
-        return {**asdict(self.encounter), "check_t_s": None, "warned": self.warned,
+        return {**asdict(self.encounter), "check_t_s": self.check_t_s, "warned": self.warned,
                 "unsafe_since_t_s": self.unsafe_since_t_s, "lead_s": self.lead_s}
 
 
@@ -168,9 +169,9 @@ def score_encounters(encounters: list[Encounter], t_s: np.ndarray, unsafe: np.nd
         check = e.crossing_t_s - d.lead_s
         span = next((s for s in spans if s[0] - _EPS_S <= check < s[1] - _EPS_S), None)
         if span is None:
-            scores.append(EncounterScore(e, False, None, None))
+            scores.append(EncounterScore(e, False, check, None, None))
         else:
-            scores.append(EncounterScore(e, True, span[0], e.crossing_t_s - span[0]))
+            scores.append(EncounterScore(e, True, check, span[0], e.crossing_t_s - span[0]))
     return scores
 
 
@@ -278,8 +279,8 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
         "false_alarms_per_10min": len(false_t_s) / clear_s * 600.0 if clear_s > 0 else None,
         "clear_time_unsafe_fraction": float(np.sum(intervals[clear & unsafe]) / clear_s) if clear_s > 0 else None,
         "per_type": dict(sorted(per_type.items())),
-        "encounters": [s.to_dict() | {"check_t_s": s.encounter.crossing_t_s - d.lead_s} for s in scores],
-        "missed": [s.to_dict() | {"check_t_s": s.encounter.crossing_t_s - d.lead_s} for s in hazards if not s.warned],
+        "encounters": [s.to_dict() for s in scores],
+        "missed": [s.to_dict() for s in hazards if not s.warned],
         "sudden": [asdict(e) for e in encounters if e.sudden],
     }
 

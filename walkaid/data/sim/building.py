@@ -655,11 +655,16 @@ def _approaches(building: Building, hazard: Hazard, corridor_pose: tuple[np.ndar
 WALKER_CLEARANCE_M = 0.45
 
 
+def distance_to_blocked_m(walkable: np.ndarray, cell_m: float) -> np.ndarray:
+    """Distance (H, W) in metres from each cell of a ``walkable`` grid to the nearest cell that is not."""
+    return cv2.distanceTransform(walkable.astype(np.uint8), cv2.DIST_L2, 5) * cell_m
+
+
 def clearance_m(building: Building) -> np.ndarray:
-    """Distance (H, W) in metres from each cell to the nearest wall, hazard or hole."""
+    """Distance (H, W) in metres from each cell to the nearest wall, hazard or hole (cached on the building)."""
     cached = getattr(building, "_clearance", None)
     if cached is None:
-        cached = cv2.distanceTransform(building.walkable.astype(np.uint8), cv2.DIST_L2, 5) * building.cell_m
+        cached = distance_to_blocked_m(building.walkable, building.cell_m)
         building._clearance = cached
     return cached
 

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from walkaid.data.sim.building import WALKER_CLEARANCE_M, Building
-from walkaid.data.sim.building import clearance_m as _building_clearance_m
+from walkaid.data.sim.building import WALKER_CLEARANCE_M, Building, distance_to_blocked_m
+from walkaid.data.sim.building import clearance_m as building_clearance_m  # the planner's own clearance_m is a number
 
 PLAN_CELLS = 2  # planning grid cell = 2 building cells
 
@@ -69,10 +69,7 @@ class _Planner:
 
     def __init__(self, building: Building, walkable: np.ndarray | None = None, clearance_m: float = WALKER_CLEARANCE_M):
         self.b = building
-        if walkable is None:
-            clear = _building_clearance_m(building)
-        else:
-            clear = cv2.distanceTransform(walkable.astype(np.uint8), cv2.DIST_L2, 5) * building.cell_m
+        clear = building_clearance_m(building) if walkable is None else distance_to_blocked_m(walkable, building.cell_m)
         self.clear_m = clear
         h, w = (clear.shape[0] // PLAN_CELLS) * PLAN_CELLS, (clear.shape[1] // PLAN_CELLS) * PLAN_CELLS
         pooled = clear[:h, :w].reshape(h // PLAN_CELLS, PLAN_CELLS, w // PLAN_CELLS, PLAN_CELLS).min(axis=(1, 3))

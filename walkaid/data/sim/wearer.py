@@ -20,10 +20,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from walkaid.data.sim.building import Building
+from walkaid.data.sim.building import Building, clearance_m
 from walkaid.data.sim.walker import WalkerSettings, WalkerTrack, _Planner, _Walker, _wrap
 
 # The cane sweeps the walker's width: obstacles within this half-width ahead are found.
@@ -91,7 +90,7 @@ class _Wearer(_Walker):
     def _start(self) -> tuple[float, float, float]:
         """The middle of the main corridor, where every corridor hazard lies further out (see the building)."""
         x0, y0, x1, y1 = self.b.corridors[0].rect
-        clear = cv2.distanceTransform(self.b.walkable.astype(np.uint8), cv2.DIST_L2, 5) * self.b.cell_m
+        clear = clearance_m(self.b)
         xs = (x0 + x1) / 2 + np.arange(0.0, (x1 - x0) / 2, 0.2)
         for x in np.stack([xs, 2 * xs[0] - xs], axis=1).ravel():
             row, col = self.b.cell_of(np.array([x, (y0 + y1) / 2]))
