@@ -171,15 +171,17 @@ def test_classifier_resumes_per_ablation_with_the_same_heads(heads_run, tmp_path
 def test_fit_head_lowers_the_validation_loss_from_its_initial_value(heads_run):
     from walkaid.nets import ClassifierHead
     from walkaid.train.classifier import eval_frames, fit_head, head_config, labelled_train_set, predict
-    from walkaid.train.features import FeatureStore
+    from walkaid.train.features import FeatureStore, train_stores
 
-    stores = {s: FeatureStore(heads_run.run.path / "cache" / f"features-{s}") for s in ("train", "val")}
+    names = ("train", "val", "train-aug1")
+    stores = {s: FeatureStore(heads_run.run.path / "cache" / f"features-{s}") for s in names}
     idx, y = labelled_train_set(heads_run)
     vi, vy = eval_frames(heads_run.ds.splits["val"])
     torch.manual_seed(0)
     untrained = ClassifierHead(head_config(heads_run, "R+D+F"))
     before = float(np.mean((predict(untrained, stores["val"], vi, "cpu") - vy) ** 2))
-    _, info = fit_head(heads_run, "R+D+F", stores["train"], idx, y, stores["val"], vi, vy, epochs=20, patience=5, lr=3e-3, batch_size=16, seed=0)
+    _, info = fit_head(heads_run, "R+D+F", train_stores(heads_run, stores), idx, y, stores["val"], vi, vy, epochs=20,
+                       patience=5, lr=3e-3, batch_size=16, seed=0, balance=True)
     assert info["val_loss"] < 0.5 * before
 
 
@@ -195,13 +197,14 @@ def test_reannotation_keeps_known_labels_and_reports_epsilon(heads_run):
     assert summary["unlabelled_frames"] == len(u) and 0 <= summary["epsilon"] < 0.5
 
 
-def test_temporal_loss_falls_and_resume_equals_uninterrupted(heads_run, tmp_path):
+@pytest.mark.parametrize("carry_state", [True, False], ids=["whole-walks-state-carried", "paper-sequences"])
+def test_temporal_loss_falls_and_resume_equals_uninterrupted(heads_run, tmp_path, carry_state):
     import shutil
 
     from walkaid.train.loop import STOP
     from walkaid.train.temporal import train_temporal
 
-    over = {**GAN, "temporal": {"epochs": 3, "patience": 10}}
+    over = {**GAN, "temporal": {"epochs": 3, "patience": 10, "carry_state": carry_state}}
     shutil.copytree(heads_run.run.path, tmp_path / "full")
     shutil.copytree(heads_run.run.path, tmp_path / "cut")
     full = tiny_context(tmp_path / "full", heads_run.ds.path, over)
@@ -209,7 +212,7 @@ def test_temporal_loss_falls_and_resume_equals_uninterrupted(heads_run, tmp_path
     rows = read_log(full.run.path / "logs" / "temporal.csv")
     per_epoch = len(rows) // 3
     assert _mean(rows[-per_epoch:], "loss") < _mean(rows[:per_epoch], "loss")
-    assert summary["variant"] == "GONet+T" and 0 <= summary["test_accuracy"] <= 1
+    assert summary["variant"] == "GONet+T" and summary["carry_state"] is carry_state
 
     ctx = tiny_context(tmp_path / "cut", heads_run.ds.path, over, run_class=interrupting_run(per_epoch + 2))
     with pytest.raises(Interrupted):
@@ -249,3 +252,54 @@ def test_balancing_weights_make_both_classes_count_the_same():
     weighted = temporal_loss(always, y, 0.5, w.view(1, -1)), temporal_loss(never, y, 0.5, w.view(1, -1))
     assert unweighted[0] < unweighted[1]
     assert torch.isclose(weighted[0], weighted[1])
+
+
+def test_walk_streams_cover_every_frame_of_every_copy_once(tiny_data):
+    from walkaid.train.data import open_dataset
+    from walkaid.train.temporal import walk_streams
+
+    train = open_dataset(tiny_data).splits["train"]
+    streams = walk_streams(train, copies=2)
+    assert len(streams) == 2 * len(np.unique(train.walk))
+    assert np.array_equal(np.sort(np.concatenate(streams)), np.arange(2 * len(train)))
+    for s in streams:  # one walk, in frame order
+        local = s % len(train)
+        assert len(np.unique(train.walk[local])) == 1 and np.all(np.diff(train.frame[local]) == 1)
+
+
+def test_truth_targets_replace_the_reannotation_where_the_truth_is_known(heads_run):
+    from walkaid.train.temporal import training_targets
+
+    train = heads_run.ds.splits["train"]
+    y = training_targets(heads_run)
+    assert len(y) == 2 * len(train)  # the original frames, then the augmented copy
+    known = train.truth >= 0
+    assert known.any() and np.array_equal(y[: len(train)][known], train.truth[known])
+    assert np.array_equal(y[len(train) :], y[: len(train)])
+
+
+def test_the_heads_learn_from_every_truth_labelled_frame_of_both_copies(heads_run):
+    from walkaid.train.classifier import labelled_train_set
+
+    train = heads_run.ds.splits["train"]
+    idx, y = labelled_train_set(heads_run)
+    labelled = np.flatnonzero((train.hand_label >= 0) | (train.truth >= 0))
+    assert np.array_equal(idx, np.concatenate([labelled, labelled + len(train)]))
+    assert set(np.unique(y)) == {0.0, 1.0}
+
+
+def test_stacked_stores_read_each_copy_in_place(heads_run):
+    from walkaid.train.features import FeatureStore, train_stores
+
+    names = ("train", "train-aug1")
+    stores = {s: FeatureStore(heads_run.run.path / "cache" / f"features-{s}") for s in names}
+    stacked, n = train_stores(heads_run, stores), len(stores["train"])
+    idx = np.array([n + 3, 1, n, 2])
+    got = stacked.get(idx)
+    for row, i in enumerate(idx):
+        copy = stores["train-aug1"] if i >= n else stores["train"]
+        want = copy.get(np.array([i % n]))
+        for a, b in zip(got[:3], want[:3]):
+            assert torch.equal(a[row], b[0])
+    # the augmented copy is another view of the same frames, not the same pixels
+    assert not torch.equal(stacked.get(np.arange(n))[0], stacked.get(np.arange(n, 2 * n))[0])

@@ -21,7 +21,7 @@ from walkaid.errors import UserError
 from walkaid.nets import FEATURE_SETS, ClassifierHead, GONetConfig
 from walkaid.train.data import Split
 from walkaid.train.distributed import barrier, unwrap, wrap
-from walkaid.train.features import FeatureStore, run_feature_stores
+from walkaid.train.features import FeatureStore, run_feature_stores, train_stores
 from walkaid.train.loop import epoch_batches
 from walkaid.train.run import Context
 
@@ -36,7 +36,36 @@ def eval_frames(split: Split) -> tuple[np.ndarray, np.ndarray]:
 
 
 def labelled_train_set(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
-    """Up to n_positive + n_negative hand-labelled train frames, a seeded sample."""
+    """The labelled train frames the heads learn from, and their labels.
+
+    The paper's protocol: up to n_positive + n_negative hand-labelled frames, a seeded sample.
+    With ``classifier.truth_labels``: every frame with a hand label or the simulator's truth.
+    Indices count the train split's augmented copies too (``features.train_stores``): frame i
+    of copy c is c * len(train) + i.
+    """
+    split, st = ctx.ds.splits["train"], ctx.cfg.classifier
+    if st.truth_labels and (split.truth >= 0).any():
+        idx = np.flatnonzero((split.hand_label >= 0) | (split.truth >= 0))
+        y = np.where(split.hand_label[idx] >= 0, split.hand_label[idx], split.truth[idx]).astype(np.float32)
+    else:
+        idx, y = hand_labelled_sample(ctx)
+    copies = 1 + ctx.cfg.augment.feature_copies
+    return np.concatenate([idx + c * len(split) for c in range(copies)]), np.tile(y, copies)
+
+
+def balancing_weights(targets: torch.Tensor) -> torch.Tensor:
+    """Per-frame weights under which traversable (y >= 0.5) and untraversable frames weigh the same.
+
+    Walks are mostly free space, so without them the cheapest fit is "always traversable".
+    The mean weight stays 1.
+    """
+    positive = targets >= 0.5
+    share = positive.float().mean().clamp(1e-3, 1 - 1e-3)
+    return torch.where(positive, 0.5 / share, 0.5 / (1 - share))
+
+
+def hand_labelled_sample(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+    """Up to n_positive + n_negative hand-labelled train frames, a seeded sample (the paper's 400 + 400)."""
     split, st = ctx.ds.splits["train"], ctx.cfg.classifier
     rng = np.random.default_rng([ctx.cfg.seed, 3])
     pos = np.flatnonzero(split.hand_label == 1)
@@ -62,19 +91,23 @@ def predict(head: ClassifierHead, store: FeatureStore, idx: np.ndarray, device) 
 
 def fit_head(ctx: Context, features: str, store: FeatureStore, idx: np.ndarray, y: np.ndarray,
              val_store: FeatureStore, val_idx: np.ndarray, val_y: np.ndarray, *, epochs: int, patience: int,
-             lr: float, batch_size: int, seed: int, weight_decay: float = 0.0) -> tuple[ClassifierHead, dict]:
-    """Train one classifier head with MSE and early stopping; returns the best head."""
+             lr: float, batch_size: int, seed: int, weight_decay: float = 0.0, balance: bool = False) -> tuple[ClassifierHead, dict]:
+    """Train one classifier head with MSE and early stopping; returns the best head.
+
+    ``balance`` weighs both classes equally in the loss (``balancing_weights``).
+    """
     torch.manual_seed(seed)
     head = ClassifierHead(head_config(ctx, features)).to(ctx.device)
     head_t = wrap(head, ctx.dist, ctx.device)
     opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=weight_decay)
     targets = torch.from_numpy(y).to(ctx.device)
+    weights = balancing_weights(targets) if balance else torch.ones_like(targets)
     best = {"val_loss": float("inf"), "epoch": -1, "state": None}
     for epoch in range(epochs):
         for _, local, global_size in epoch_batches(len(idx), batch_size, seed, epoch, 0, ctx.dist.rank, ctx.dist.world):
             p = head_t(store.get(idx[local], head.keys, ctx.device))
             # sum * world / global batch: DDP's gradient average is then the global batch's mean
-            loss = (p - targets[local]).pow(2).sum() * ctx.dist.world / global_size
+            loss = (weights[local] * (p - targets[local]).pow(2)).sum() * ctx.dist.world / global_size
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -109,9 +142,9 @@ def train_classifier(ctx: Context) -> dict:
         if done is not None:
             heads[features], results[features] = build_net(done["nets"]["classifier"]).to(ctx.device).eval(), done["summary"]
             continue
-        head, info = fit_head(ctx, features, stores["train"], idx, y, stores["val"], val_idx, val_y, epochs=st.epochs,
+        head, info = fit_head(ctx, features, train_stores(ctx, stores), idx, y, stores["val"], val_idx, val_y, epochs=st.epochs,
                               patience=st.patience, lr=st.lr, batch_size=st.batch_size, seed=ctx.cfg.seed,
-                              weight_decay=st.weight_decay)
+                              weight_decay=st.weight_decay, balance=st.truth_labels)
         results[features] = {
             **info,
             "val_accuracy": accuracy(predict(head, stores["val"], val_idx, ctx.device), val_y, st.threshold),
@@ -122,7 +155,8 @@ def train_classifier(ctx: Context) -> dict:
             save_checkpoint(ctx.run.checkpoint(name), stage="classifier", nets={"classifier": ("classifier", head)},
                             **ctx.checkpoint_extra(step=0, epoch=info["epochs_run"], complete=True, summary=results[features]))
         barrier(ctx.dist)
-    summary = {"train_frames": int(len(idx)), "train_positive": int(y.sum()), "val_frames": int(len(val_idx)),
+    summary = {"train_frames": int(len(idx)), "train_positive": int(y.sum()), "truth_labels": st.truth_labels,
+               "augmented_copies": ctx.cfg.augment.feature_copies, "val_frames": int(len(val_idx)),
                "test_frames": int(len(test_idx)), "threshold": st.threshold, "ablations": results}
     write_report(ctx, summary)
     if ctx.dist.is_main:
@@ -135,9 +169,10 @@ def train_classifier(ctx: Context) -> dict:
 def write_report(ctx: Context, summary: dict) -> None:
     ctx.run.write_json("classifier.json", summary)
     pct = lambda v: "-" if v is None else f"{100 * v:.1f}%"  # noqa: E731
+    labels = "truth- or hand-labelled (the classes weighed equally)" if summary["truth_labels"] else "hand-labelled"
     md = ["# GONet feature ablations", "",
-          f"{summary['train_frames']} hand-labelled train frames ({summary['train_positive']} traversable); "
-          f"val {summary['val_frames']}, test {summary['test_frames']} frames; threshold {summary['threshold']}.", "",
+          f"{summary['train_frames']} {labels} train frames ({summary['train_positive']} traversable), "
+          f"counting {summary['augmented_copies']} augmented copies; val {summary['val_frames']}, test {summary['test_frames']} frames; threshold {summary['threshold']}.", "",
           "| features | val accuracy | test accuracy | best epoch | val MSE |", "|---|---|---|---|---|"]
     md += [f"| {k} | {pct(r['val_accuracy'])} | {pct(r['test_accuracy'])} | {r['best_epoch']} | {r['val_loss']:.4f} |"
            for k, r in summary["ablations"].items()]

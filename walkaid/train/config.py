@@ -46,6 +46,7 @@ class GanStage(_Section):
     beta1: float = Field(0.5, ge=0, lt=1, description="Adam beta1")
     max_minutes: float | None = Field(None, gt=0, description="time box: stop cleanly at the first epoch boundary after this many minutes (null = no limit)")
     grid_size: int = Field(64, ge=1, le=256, description="images in the fixed-noise sample grid written each epoch")
+    dis_stats_on_real: bool = Field(True, description="after training, recompute the discriminator's BatchNorm statistics on the real positives (training mixes one real and two generated batches per step; features are taken from real views)")
 
 
 class InvGenStage(_Section):
@@ -80,6 +81,7 @@ class ClassifierStage(_Section):
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
     weight_decay: float = Field(0.0, ge=0, description="decoupled weight decay of the heads (AdamW; 0 = the paper's plain Adam)")
     threshold: float = Field(0.5, gt=0, lt=1, description="probability above which a frame counts as traversable")
+    truth_labels: bool = Field(True, description="train on every train frame that has a hand label or the simulator's truth, the two classes weighed equally (false = the paper's n_positive + n_negative hand labels)")
 
 
 class ReannotateStage(_Section):
@@ -92,18 +94,33 @@ class ReannotateStage(_Section):
 class TemporalStage(_Section):
     """Stage 5: GONet+T's LSTM head on sequences of consecutive frames."""
 
-    seq_len: int = Field(8, ge=2, le=256, description="T: frames per training sequence")
+    seq_len: int = Field(8, ge=2, le=256, description="T: frames per training sequence (with carry_state: per chunk of a walk)")
     seq_stride: int = Field(2, ge=1, description="start a training sequence every this many frames")
     lam: float = Field(0.5, ge=0, le=1, description="lambda: weight of |y - y'| against the smoothness term |y'(i+1) - y'(i)|")
     balance: bool = Field(True, description="weigh traversable and untraversable frames equally in |y - y'| (false = the paper's unweighted loss, which on mostly-free walks learns 'always traversable')")
     epochs: int = Field(40, ge=1, description="most epochs")
     patience: int = Field(8, ge=1, description="early stopping patience, epochs")
-    batch_size: int = Field(32, ge=2, description="sequences per global batch")
+    batch_size: int = Field(32, ge=2, description="sequences per global batch (with carry_state: whole walks)")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
     weight_decay: float = Field(0.0, ge=0, description="decoupled weight decay (AdamW; 0 = plain Adam)")
     reduced: int = Field(10, ge=1, description="each feature is reduced to this many values (the paper: 10)")
     hidden: int = Field(32, ge=1, description="LSTM hidden size")
     max_minutes: float | None = Field(None, gt=0, description="time box, minutes")
+    carry_state: bool = Field(True, description="train on whole walks (batch_size of them per batch) cut into seq_len chunks, the LSTM state carried (detached) from chunk to chunk as the live loop carries it (false = the paper's independent sequences from the initial state, one every seq_stride frames)")
+    truth_targets: bool = Field(True, description="fit the simulator's truth where a frame has it, the re-annotation's targets elsewhere")
+
+
+class AugmentSettings(_Section):
+    """Augmentation of training images (walkaid/train/augment.py): what differs between buildings, not what is ahead."""
+
+    enabled: bool = Field(True, description="augment at all (false: every stage sees the dataset's pixels as they are)")
+    flip: bool = Field(True, description="mirror left-right, half the images (GAN, InvGen, feature copies)")
+    exposure_stops: float = Field(0.5, ge=0, le=3, description="exposure change, up to this many stops either way (GAN, InvGen, feature copies)")
+    blur_sigma_px: float = Field(0.8, ge=0, le=5, description="Gaussian blur, sigma up to this many pixels (InvGen, feature copies)")
+    noise_grey_levels: float = Field(3.0, ge=0, le=30, description="Gaussian sensor noise, sigma up to this many grey levels (InvGen, feature copies)")
+    jpeg_p: float = Field(0.5, ge=0, le=1, description="share of images sent through a JPEG round trip (InvGen, feature copies)")
+    jpeg_quality_min: int = Field(50, ge=5, le=95, description="lowest JPEG quality of that round trip")
+    feature_copies: int = Field(1, ge=0, le=8, description="augmented copies of the train split whose features the GONet heads and GONet+T train on, besides the original")
 
 
 class CheckpointSettings(_Section):
@@ -124,6 +141,7 @@ class TrainConfig(_Section):
     classifier: ClassifierStage = ClassifierStage()
     reannotate: ReannotateStage = ReannotateStage()
     temporal: TemporalStage = TemporalStage()
+    augment: AugmentSettings = AugmentSettings()
     checkpoint: CheckpointSettings = CheckpointSettings()
 
 
@@ -142,12 +160,13 @@ PRESET_NOTES = {
         "  under load (load average ~4.5): 64 px w=32 1.0 s with 1 thread, 3.3 s with 2 threads,",
         "  hence `walkaid train --threads 1` (the default) while other work shares the cores.",
         "64 px keeps the floor, doorways and obstacles recognisable after the fisheye crop, and",
-        "w = 32 is the widest that fits ~1300-2400 GAN steps (22 min) into the budget; w = 64 at",
+        "w = 32 is the widest that fits ~1800-3300 GAN steps (30 min) into the budget; w = 64 at",
         "64 px would be 5x slower per step. A 128 px dataset is resized to 64 px (area interpolation).",
         "The stages are time-boxed (max_minutes) and stop cleanly at the first epoch boundary after",
-        "it, with a checkpoint: GAN 22 min, InvGen sweep 3 x 1.5 min + 8 min, temporal 5 min, feature",
-        "cache + heads ~4 min. An epoch can overshoot its box (10k positives = ~2.5 min per epoch at",
-        "1 s per batch): with such data the whole pipeline takes ~55 min.",
+        "it, with a checkpoint: GAN 30 min, InvGen sweep 3 x 1.5 min + 8 min, temporal 8 min. The",
+        "feature cache (the splits and one augmented copy of train) and the heads, trained on the",
+        "truth of every train frame, take ~20 min on 30 buildings. An epoch can overshoot its box",
+        "(10k positives = ~2.5 min per epoch at 1 s per batch): the whole pipeline takes ~80 min.",
         "Raise the epochs / max_minutes for a better model; --resume continues a stopped run.",
     ],
     "paper": [
@@ -160,9 +179,11 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "cpu": {
         "model": {"image_size": 64, "width": 32, "latent": 100},
-        "gan": {"epochs": 200, "max_minutes": 22.0},
+        "gan": {"epochs": 200, "max_minutes": 30.0},
         "invgen": {"sweep_epochs": 2, "sweep_max_minutes": 1.5, "epochs": 100, "max_minutes": 8.0, "val_frames": 384},
-        "temporal": {"epochs": 40, "max_minutes": 5.0},
+        "classifier": {"epochs": 60, "patience": 8, "batch_size": 256, "weight_decay": 1e-4},
+        "reannotate": {"epochs": 40, "patience": 6},
+        "temporal": {"seq_len": 32, "batch_size": 8, "epochs": 40, "patience": 8, "weight_decay": 1e-4, "max_minutes": 8.0},
         "checkpoint": {"every_steps": 300, "every_minutes": 5.0},
     },
     "tiny": {
@@ -172,7 +193,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "invgen": {"lambdas": [0.0, 0.1, 0.3], "sweep_epochs": 2, "epochs": 4, "batch_size": 16, "lr": 2e-3, "val_frames": 64},
         "classifier": {"n_positive": 40, "n_negative": 40, "epochs": 40, "patience": 8, "batch_size": 16, "lr": 3e-3},
         "reannotate": {"epochs": 20, "patience": 5},
-        "temporal": {"seq_len": 6, "seq_stride": 3, "epochs": 6, "patience": 3, "batch_size": 8, "lr": 3e-3, "hidden": 8},
+        "temporal": {"seq_len": 6, "seq_stride": 3, "epochs": 6, "patience": 3, "batch_size": 4, "lr": 3e-3, "hidden": 8},
         "checkpoint": {"every_steps": 50, "every_minutes": 5.0},
     },
 }

@@ -4,6 +4,12 @@ The generator learns what a traversable view looks like; GONet later measures ho
 fails to reproduce a view. Adam (lr 2e-4, beta1 0.5), N(0, 0.02) initialisation,
 BCE-with-logits, as in the DCGAN paper. A fixed noise batch gives one sample grid per epoch
 (RUN/samples/gan-epochNNN.png): look at them.
+
+The real views are mirrored and their exposure changed (``augment``; the generator should
+learn corridors, not one building's lighting). When training ends, the discriminator's
+BatchNorm statistics are recomputed on the real positives (``gan.dis_stats_on_real``): in
+training each step normalises one real and two generated batches, so the running statistics
+are mostly those of generated views, while GONet takes its features from real ones.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from torch import nn
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.errors import UserError
 from walkaid.nets import Dis, GanConfig, Gen, init_dcgan_weights
+from walkaid.train.augment import augment, step_rng
 from walkaid.train.data import load_images, to_float
 from walkaid.train.distributed import barrier, unwrap, wrap
 from walkaid.train.loop import rng_state, set_rng_state, step_generator, train_epochs
@@ -28,6 +35,30 @@ def gan_config(ctx: Context) -> GanConfig:
 
 def adam(params, lr: float, beta1: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, betas=(beta1, 0.999))
+
+
+def recompute_batchnorm_statistics(net: nn.Module, images: torch.Tensor, device, batch_size: int = 64) -> None:
+    """Replace every BatchNorm's running mean and variance by their average over ``images`` (uint8)."""
+    norms = [m for m in net.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+    if not norms or not len(images):
+        return
+    momenta = [m.momentum for m in norms]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None  # cumulative average over the batches below
+    was_training = net.training
+    net.train()
+    with torch.no_grad():
+        for start in range(0, len(images), batch_size):
+            net(to_float(images[start : start + batch_size]).to(device))
+    for m, momentum in zip(norms, momenta):
+        m.momentum = momentum
+    net.train(was_training)
+
+
+def gan_augmentation(ctx: Context):
+    """The GAN's share of the augmentation: mirror and exposure (blur, noise and JPEG are InvGen's)."""
+    return ctx.cfg.augment.model_copy(update={"blur_sigma_px": 0.0, "noise_grey_levels": 0.0, "jpeg_p": 0.0})
 
 
 def positive_indices(ctx: Context, split: str = "train") -> np.ndarray:
@@ -67,9 +98,10 @@ def train_gan(ctx: Context) -> dict:
     images = load_images(ctx.ds.splits["train"], positives, cfg.image_size)  # uint8 (P, C, S, S)
     fixed_noise = torch.randn(st.grid_size, cfg.latent, generator=step_generator(seed, 0, salt=1)).to(ctx.device)
     bce = nn.BCEWithLogitsLoss()
+    aug, stereo = gan_augmentation(ctx), ctx.ds.channels == 6
 
     def step(epoch: int, idx: np.ndarray, step: int, _global_size: int) -> dict:
-        real = to_float(images[idx]).to(ctx.device)
+        real = to_float(augment(images[idx], step_rng(seed, step, 100 + ctx.dist.rank), aug, stereo)).to(ctx.device)
         z = torch.randn(len(idx), cfg.latent, generator=step_generator(seed, step, salt=ctx.dist.rank)).to(ctx.device)
         ones, zeros = torch.ones(len(idx), device=ctx.device), torch.zeros(len(idx), device=ctx.device)
 
@@ -107,8 +139,11 @@ def train_gan(ctx: Context) -> dict:
 
     stopped_by = train_epochs(ctx, state, desc="gan", n=len(positives), batch_size=st.batch_size, epochs=st.epochs,
                               max_minutes=st.max_minutes, step_fn=step, save_fn=save, epoch_end_fn=epoch_end)
+    if st.dis_stats_on_real:
+        recompute_batchnorm_statistics(unwrap(dis_t), images, ctx.device)
     summary = {"positives": int(len(positives)), "epochs": state["epoch"], "steps": state["step"],
-               "elapsed_s": round(state["elapsed_s"], 1), "stopped_by": stopped_by}
+               "elapsed_s": round(state["elapsed_s"], 1), "stopped_by": stopped_by,
+               "dis_stats_on_real": st.dis_stats_on_real}
     save(complete=True, summary=summary)
     return summary
 

@@ -2,7 +2,9 @@
 
     L(z) = (1 - lambda) * |I - Gen(InvGen(I))| + lambda * |f(I) - f(Gen(InvGen(I)))|,  f = Dis.features
 
-(mean absolute errors), on the same positives as the GAN. lambda is chosen on the validation
+(mean absolute errors), on the same positives as the GAN, fully augmented (mirror, exposure,
+blur, sensor noise, JPEG: ``augment``), so that a noisy or soft view maps to the code of the
+clean one. lambda is chosen on the validation
 split: each value of ``invgen.lambdas`` is trained on a short schedule from the same
 initialisation, scored, and the best one trained on the full schedule. The score does not
 depend on lambda itself: how well the reconstruction residuals |I - I'| and |f(I) - f(I')|
@@ -18,6 +20,7 @@ import torch
 
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.nets import Dis, Gen, InvGen, init_dcgan_weights
+from walkaid.train.augment import augment, step_rng
 from walkaid.train.data import load_images, to_float
 from walkaid.train.distributed import barrier, unwrap, wrap
 from walkaid.train.gan import adam, gan_config, load_gan, positive_indices
@@ -100,8 +103,10 @@ def fit_invgen(ctx: Context, name: str, lam: float, epochs: int, max_minutes: fl
     images = load_images(ctx.ds.splits["train"], positives, cfg.image_size)
     shown = to_float(images[: min(8, len(images))]).to(ctx.device)
 
+    stereo = ctx.ds.channels == 6
+
     def step(epoch: int, idx: np.ndarray, step: int, _global_size: int) -> dict:
-        x = to_float(images[idx]).to(ctx.device)
+        x = to_float(augment(images[idx], step_rng(seed, step, 200 + ctx.dist.rank), ctx.cfg.augment, stereo)).to(ctx.device)
         # (1) Reconstruct the view through the frozen generator
         xr = gen(invgen_t(x))
         pixel = (x - xr).abs().mean()

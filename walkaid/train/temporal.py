@@ -10,10 +10,19 @@ with the fit term weighted so that traversable and untraversable frames count th
 (``temporal.balance``, on by default: walks are mostly free space, and unweighted the head
 learns to answer "traversable" always).
 
-The feature extractor is frozen: its features come from the run's feature cache; the three
-reducing Linear layers, the LSTM and the output layer train. Validation and test run the
-LSTM over whole walks from the initial state, as the live loop does, and score the labelled
-frames (early stopping on the validation mean |y - y'|).
+The feature extractor is frozen: its features come from the run's feature cache (with the
+train split's augmented copies, ``augment.feature_copies``); the three reducing Linear
+layers, the LSTM and the output layer train. Validation and test run the LSTM over whole
+walks from the initial state, as the live loop does, and score the labelled frames (early
+stopping on the validation mean |y - y'|).
+
+With ``temporal.carry_state`` the head trains as it runs: a batch is ``batch_size`` whole
+walks, cut into chunks of ``seq_len`` frames (the first chunk of an epoch shorter by a seeded
+offset, so the cuts move), and the LSTM state is carried from one chunk to the next
+(truncated back-propagation: detached at each cut, one optimizer step per chunk). The paper's
+independent sequences start from the initial state, a state the live loop is in only at the
+first frame of a walk. With ``temporal.truth_targets`` the targets are the simulator's truth
+wherever a frame has it.
 """
 
 from __future__ import annotations
@@ -25,10 +34,10 @@ from torch import nn
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.errors import UserError
 from walkaid.nets import Features, GONetTConfig, TemporalHead
-from walkaid.train.classifier import accuracy, eval_frames
+from walkaid.train.classifier import accuracy, balancing_weights, eval_frames
 from walkaid.train.data import Split
 from walkaid.train.distributed import barrier, unwrap, wrap
-from walkaid.train.features import FeatureStore, run_feature_stores
+from walkaid.train.features import FeatureStore, run_feature_stores, train_stores
 from walkaid.train.loop import rng_state, set_rng_state, train_epochs
 from walkaid.train.run import Context
 
@@ -44,16 +53,22 @@ def sequence_starts(split: Split, length: int, stride: int) -> np.ndarray:
     return split.sequences(length)[::stride, 0]
 
 
+def walk_streams(split: Split, copies: int) -> list[np.ndarray]:
+    """Every walk of the split, in each of its ``copies`` (original, augmented...), as stacked-store indices."""
+    runs = consecutive_runs(split)
+    return [run + c * len(split) for c in range(copies) for run in runs]
+
+
 class _Sequences(nn.Module):
-    """(B*T) frames' features -> (B, T) probabilities: a forward() for DDP to wrap."""
+    """(B*T) frames' features (+ LSTM state) -> (B, T) probabilities and the state: a forward() for DDP to wrap."""
 
     def __init__(self, head: TemporalHead):
         super().__init__()
         self.head = head
 
-    def forward(self, features: Features, batch: int) -> torch.Tensor:
+    def forward(self, features: Features, batch: int, state=None):
         embedded = self.head.embed(features).view(batch, -1, self.head.lstm.input_size)  # (B, T, 10k)
-        return self.head.forward_embedded(embedded)[0]  # (B, T)
+        return self.head.forward_embedded(embedded, state)  # (B, T), state
 
 
 @torch.no_grad()
@@ -77,15 +92,14 @@ def temporal_loss(p: torch.Tensor, y: torch.Tensor, lam: float, weight: torch.Te
     return lam * fit.sum(1) + (1 - lam) * (p[:, 1:] - p[:, :-1]).abs().sum(1)
 
 
-def balancing_weights(targets: torch.Tensor) -> torch.Tensor:
-    """Per-frame weights under which traversable (y >= 0.5) and untraversable frames weigh the same.
-
-    Walks are mostly free space, so without them the cheapest fit is "always traversable"
-    (the smoothness term rewards a constant too). The mean weight stays 1.
-    """
-    positive = targets >= 0.5
-    share = positive.float().mean().clamp(1e-3, 1 - 1e-3)
-    return torch.where(positive, 0.5 / share, 0.5 / (1 - share))
+def training_targets(ctx: Context) -> np.ndarray:
+    """One target per frame of the stacked train stores: the re-annotation's, or the truth where it exists."""
+    train = ctx.ds.splits["train"]
+    targets = np.asarray(ctx.completed("reannotate")["targets"], np.float32).copy()
+    if ctx.cfg.temporal.truth_targets:
+        known = np.asarray(train.truth) >= 0
+        targets[known] = np.asarray(train.truth)[known]
+    return np.tile(targets, 1 + ctx.cfg.augment.feature_copies)
 
 
 def train_temporal(ctx: Context) -> dict:
@@ -93,13 +107,17 @@ def train_temporal(ctx: Context) -> dict:
     if resumed is not None and resumed.get("complete"):
         return resumed["summary"]
     st, m, seed = ctx.cfg.temporal, ctx.cfg.model, ctx.cfg.seed
-    targets = torch.as_tensor(ctx.completed("reannotate")["targets"]).to(ctx.device)
+    targets = torch.as_tensor(training_targets(ctx)).to(ctx.device)
     weights = balancing_weights(targets) if st.balance else None
     stores = run_feature_stores(ctx)
+    train_store = train_stores(ctx, stores)
     train, val, test = (ctx.ds.splits[k] for k in ("train", "val", "test"))
-    starts = sequence_starts(train, st.seq_len, st.seq_stride)
+    copies = 1 + ctx.cfg.augment.feature_copies
+    starts = np.concatenate([sequence_starts(train, st.seq_len, st.seq_stride) + c * len(train) for c in range(copies)])
     if not len(starts):
         raise UserError(f"{ctx.ds.path}: no walk in the train split has {st.seq_len} consecutive frames (lower temporal.seq_len)")
+    streams = walk_streams(train, copies)
+    longest = max(len(s) for s in streams)
     val_idx, val_y = eval_frames(val)
 
     torch.manual_seed(seed + 5)
@@ -116,18 +134,37 @@ def train_temporal(ctx: Context) -> dict:
     model = wrap(_Sequences(head), ctx.dist, ctx.device)
     offsets = np.arange(st.seq_len)
 
-    def step(epoch: int, local: np.ndarray, step: int, global_size: int) -> dict:
-        b = len(local)
-        frames = (starts[local][:, None] + offsets).reshape(-1)  # (b*T,)
-        p = model(stores["train"].get(frames, head.keys, ctx.device), b)  # (b, T)
-        at = torch.from_numpy(frames).to(ctx.device)
+    def fit(frames: np.ndarray, lstm_state, global_size: int, mask: np.ndarray | None = None):
+        """One optimizer step on frames (b, T); returns the per-frame loss and the LSTM state after it."""
+        b = len(frames)
+        p, lstm_state = model(train_store.get(frames.reshape(-1), head.keys, ctx.device), b, lstm_state)  # (b, T)
+        at = torch.from_numpy(frames.reshape(-1)).to(ctx.device)
         y = targets[at].view(b, -1)
-        per_sequence = temporal_loss(p, y, st.lam, None if weights is None else weights[at].view(b, -1))
+        w = torch.ones_like(y) if weights is None else weights[at].view(b, -1)
+        if mask is not None:
+            w = w * torch.from_numpy(mask).to(w)
+        per_sequence = temporal_loss(p, y, st.lam, w)
         loss = per_sequence.sum() * ctx.dist.world / global_size  # DDP's average = the global batch mean
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        return {"loss": per_sequence.mean().item() / st.seq_len}
+        return per_sequence.mean().item() / frames.shape[1], tuple(t.detach() for t in lstm_state)
+
+    def step(epoch: int, local: np.ndarray, step: int, global_size: int) -> dict:
+        frames = starts[local][:, None] + offsets  # (b, T)
+        return {"loss": fit(frames, None, global_size)[0]}
+
+    def carried_step(epoch: int, local: np.ndarray, step: int, global_size: int) -> dict:
+        """Whole walks, chunk after chunk, the state carried (padding repeats a walk's last frame, unweighted)."""
+        group = [streams[i] for i in local]
+        frames = np.stack([np.pad(s, (0, longest - len(s)), mode="edge") for s in group])  # (b, L)
+        mask = (np.arange(longest)[None, :] < np.array([len(s) for s in group])[:, None]).astype(np.float32)
+        cuts = [0, *range(int(np.random.default_rng([seed, epoch, 7]).integers(1, st.seq_len + 1)), longest, st.seq_len), longest]
+        lstm_state, losses = None, []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            loss, lstm_state = fit(frames[:, a:b], lstm_state, global_size, mask[:, a:b])
+            losses.append(loss)
+        return {"loss": float(np.mean(losses))}
 
     def epoch_end(epoch: int) -> dict:
         p = stream(head, stores["val"], val, ctx.device)[val_idx]
@@ -147,13 +184,16 @@ def train_temporal(ctx: Context) -> dict:
         barrier(ctx.dist)
 
     variant = "GONet+TS" if ctx.ds.channels == 6 else "GONet+T"
-    stopped_by = train_epochs(ctx, state, desc="temporal", n=len(starts), batch_size=st.batch_size, epochs=st.epochs,
-                              max_minutes=st.max_minutes, step_fn=step, save_fn=save, epoch_end_fn=epoch_end)
+    items = len(streams) if st.carry_state else len(starts)
+    stopped_by = train_epochs(ctx, state, desc="temporal", n=items, batch_size=st.batch_size, epochs=st.epochs,
+                              max_minutes=st.max_minutes, step_fn=carried_step if st.carry_state else step,
+                              save_fn=save, epoch_end_fn=epoch_end)
     head.load_state_dict(best["state_dict"])
     test_idx, test_y = eval_frames(test)
     threshold = ctx.cfg.classifier.threshold
     summary = {
-        "variant": variant, "sequences": int(len(starts)), "seq_len": st.seq_len, "lambda": st.lam,
+        "variant": variant, "sequences": int(len(starts)), "walks": len(streams), "carry_state": st.carry_state,
+        "truth_targets": st.truth_targets, "seq_len": st.seq_len, "lambda": st.lam,
         "epochs": state["epoch"], "steps": state["step"], "best_epoch": best["epoch"], "stopped_by": stopped_by,
         "elapsed_s": round(state["elapsed_s"], 1), "val_l1": best["val_loss"],
         "val_accuracy": accuracy(stream(head, stores["val"], val, ctx.device)[val_idx], val_y, threshold),
