@@ -8,6 +8,8 @@ The folder (docs/architecture.md, "Recorded walk")::
     labels.csv       frame,t_s,label,source,probability      optional
     truth.csv        frame,t_s,traversable,hazard_id,hazard_type,hazard_distance_m,hazard_bearing_deg,corridor_distance_m
     depth.npy        optional float16 (N, H, W), metres along the ray
+    hazards.csv      start_s,end_s,what   optional: a caregiver's hazard spans, read as the truth
+                     where there is no truth.csv (walkaid.data.hazard_spans)
 
 The writer appends and flushes every CSV row as it goes and keeps ``depth.npy``'s header
 current, so a crash leaves a readable prefix; ``walk.yaml`` gets the final frame count on
@@ -28,6 +30,7 @@ from typing import Iterable, Iterator, Literal
 import numpy as np
 import yaml
 
+from walkaid.data.hazard_spans import HAZARDS_FILE, read_hazard_spans, spans_truth
 from walkaid.errors import UserError
 
 WALK_FORMAT = "walkaid-walk/1"
@@ -469,15 +472,19 @@ class Walk:
 
     ``telemetry``: structured array (frame, t_s, speed_mps, yaw_rate_rps), one row per frame.
     ``labels``: structured array (frame, t_s, label, source, probability), sorted by frame;
-    empty when there is no labels.csv. ``truth``: structured array per TRUTH_COLUMNS, or None.
+    empty when there is no labels.csv. ``truth``: structured array per TRUTH_COLUMNS, or None;
+    ``truth_source`` says where it came from: "simulator" (truth.csv), "caregiver" (hazards.csv,
+    :mod:`walkaid.data.hazard_spans`) or None.
     """
 
-    def __init__(self, path: Path, meta: WalkMeta, telemetry: np.ndarray, labels: np.ndarray, truth: np.ndarray | None):
+    def __init__(self, path: Path, meta: WalkMeta, telemetry: np.ndarray, labels: np.ndarray, truth: np.ndarray | None,
+                 truth_source: str | None = None):
         self.path = path
         self.meta = meta
         self.telemetry = telemetry
         self.labels = labels
         self.truth = truth
+        self.truth_source = truth_source if truth is not None else None
 
     def __len__(self) -> int:
         return len(self.telemetry)
@@ -622,9 +629,14 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
             raise UserError(f"{walk_dir / TRUTH_FILE}: {len(truth)} rows, but the walk has {n} frames")
     if truth is not None and not np.allclose(truth["t_s"], telemetry["t_s"]):
         raise UserError(f"{walk_dir / TRUTH_FILE}: t_s differs from telemetry.csv")
+    truth_source = "simulator" if truth is not None else None
+    if truth is None and (walk_dir / HAZARDS_FILE).exists():
+        end_s = float(telemetry["t_s"][-1]) if len(telemetry) else 0.0
+        truth = spans_truth(read_hazard_spans(walk_dir / HAZARDS_FILE, end_s), telemetry["frame"], telemetry["t_s"])
+        truth_source = "caregiver"
     labels_path = walk_dir / LABELS_FILE
     labels = read_labels(labels_path, n) if labels_path.exists() else np.zeros(0, LABEL_DTYPE)
-    walk = Walk(walk_dir, meta, telemetry, labels, truth)
+    walk = Walk(walk_dir, meta, telemetry, labels, truth, truth_source)
     if walk.has_depth:
         walk.depth()  # validates the shape now rather than mid-build
     return walk

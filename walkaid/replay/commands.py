@@ -12,7 +12,8 @@ Run a recorded walk, a plain video or a folder of images through the same loop a
 `walkaid run` (a virtual clock instead of the wall clock, so as fast as the CPU allows) and
 write, in --out: timeline.csv, events.jsonl, audio.wav (what the wearer would have heard),
 annotated.mp4, report.html with timeline.png, and summary.json. With ground truth (a
-simulated walk's truth.csv) the report scores every hazard encounter and false alarm.
+simulated walk's truth.csv, or a caregiver's hazards.csv in a recorded walk) the report scores
+every hazard encounter and false alarm.
 
 timeline.csv and events.jsonl are byte-identical for the same input, config and model; the
 machine-dependent speed figures are in timings.json and summary.json. Bad input (an unreadable
@@ -31,7 +32,9 @@ For caregivers: find hysteresis settings for a wearer's walks. The model runs on
 (p(t) is cached); the warning settings are then swept without re-running it. Prints the
 trade-off between missed hazards, lead time and false alarms, draws it next to the snippet,
 and writes the recommended `hysteresis:` section as YAML (paste it into the config; it passes
-`walkaid config check`). The walks need ground truth (simulated walks, truth.csv).
+`walkaid config check`). The walks need ground truth: a simulated walk's truth.csv, or a caregiver's
+hazards.csv (start_s,end_s,what per hazard met: when it came into the way and when the wearer was 1 m
+from it) in a recorded walk's folder.
 """
 
 
@@ -58,7 +61,7 @@ def register(subparsers) -> None:
 
     tune = subparsers.add_parser("tune", help="find warning settings for a wearer's walks (writes a config snippet)",
                                  description=TUNE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    tune.add_argument("--walks", nargs="+", metavar="WALK", required=True, help="walk folders with truth.csv")
+    tune.add_argument("--walks", nargs="+", metavar="WALK", required=True, help="walk folders with truth.csv or hazards.csv")
     tune.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
     tune.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
     target = tune.add_mutually_exclusive_group()

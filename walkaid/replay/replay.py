@@ -340,6 +340,7 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
         "reason": partial_reason,
         "sounds": {s: int(np.sum(arrays["sound"] == s)) for s in sorted(set(timeline.sound) - {""})},
         "metrics": None,
+        "truth_source": None if replay_input.walk is None else replay_input.walk.truth_source,
     }
     truth = replay_input.truth
     if truth is not None and len(timeline.t_s):

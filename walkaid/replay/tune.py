@@ -143,7 +143,8 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
 
     replay_input = open_input(walk_path)
     if replay_input.truth is None:
-        raise UserError(f"{walk_path}: no truth.csv; tune scores warnings against ground truth (simulated walks)")
+        raise UserError(f"{walk_path}: no truth.csv or hazards.csv; tune scores warnings against the simulator's truth "
+                        "or a caregiver's hazard spans (hazards.csv: start_s,end_s,what; see the README)")
     config = walk_config(config, replay_input)
     cache_file = cache_dir() / "tune" / f"{_trace_key(replay_input, config, model_path)}.npz"
     if use_cache and cache_file.exists():

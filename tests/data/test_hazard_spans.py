@@ -1,0 +1,71 @@
+"""A caregiver's hazards.csv: read strictly, and scored as the simulator's truth would be."""
+
+import numpy as np
+import pytest
+
+from walkaid.data.hazard_spans import HazardSpan, read_hazard_spans, spans_truth
+from walkaid.errors import UserError
+from walkaid.horizon import CRITICAL_M, HORIZON_M
+from walkaid.replay.metrics import clear_walking, find_encounters
+
+
+def write(tmp_path, text):
+    path = tmp_path / "hazards.csv"
+    path.write_text(text)
+    return path
+
+
+def test_reads_spans_with_comments_and_calls_walls_dead_ends(tmp_path):
+    path = write(tmp_path, "# the guided walk of 3 May\nstart_s,end_s,what\n12.5,16,box\n\n40,44.5,wall\n")
+    spans = read_hazard_spans(path)
+    assert spans == [HazardSpan(12.5, 16.0, "box"), HazardSpan(40.0, 44.5, "wall")]
+    assert [s.hazard_type for s in spans] == ["box", "dead_end"]
+
+
+@pytest.mark.parametrize("body, message", [
+    ("start,end,what\n1,2,box\n", "first line must be the header"),
+    ("start_s,end_s,what\n1,two,box\n", ":2: start_s and end_s must be numbers"),
+    ("start_s,end_s,what\n3,2,box\n", ":2: a span needs 0 <= start_s < end_s"),
+    ("start_s,end_s,what\n1,5,box\n4,8,door\n", ":3: starts at 4 s, before the previous span ends at 5 s"),
+    ("start_s,end_s,what\n1,5,\n", ":2: what must be a word"),
+    ("start_s,end_s,what\n1,5\n", ":2: 2 values"),
+    ("start_s,end_s,what\n100,105,box\n", ":2: starts at 100 s, after the walk's end at 60 s"),
+])
+def test_refuses_a_bad_file_in_one_line_naming_file_and_line(tmp_path, body, message):
+    with pytest.raises(UserError) as err:
+        read_hazard_spans(write(tmp_path, body), walk_end_s=60.0)
+    assert message in str(err.value) and str(tmp_path / "hazards.csv") in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_spans_become_encounters_at_their_end_and_clear_walking_elsewhere():
+    t_s = np.arange(0, 60, 1 / 3)
+    spans = [HazardSpan(10.0, 15.0, "box"), HazardSpan(30.0, 31.0, "person"), HazardSpan(45.0, 50.0, "wall")]
+    truth = spans_truth(spans, np.arange(len(t_s)), t_s)
+    encounters = find_encounters(truth)
+    assert [e.hazard_type for e in encounters] == ["box", "person", "dead_end"]
+    assert [e.wall for e in encounters] == [False, False, True]
+    assert np.allclose([e.crossing_t_s for e in encounters], [15.0, 31.0, 50.0], atol=1e-6)
+    assert [e.sudden for e in encounters] == [False, True, False]  # 1 s of warning is too short for anyone
+    d = truth["corridor_distance_m"]
+    assert np.isclose(d[np.argmin(np.abs(t_s - 10.0))], HORIZON_M) and np.isclose(d[np.argmin(np.abs(t_s - 15.0))], CRITICAL_M)
+    assert np.all(truth["traversable"][(t_s > 10.01) & (t_s < 15)] == 0)
+    clear = clear_walking(truth, t_s)
+    assert clear[(t_s > 20) & (t_s < 29)].all() and not clear[(t_s > 10) & (t_s < 17)].any()
+
+
+def test_a_recorded_walk_without_truth_reads_the_caregivers_spans(tmp_path):
+    from walkaid.data.walk import CameraModel, WalkMeta, WalkWriter, open_walk
+
+    meta = WalkMeta(fps=3.0, width_px=16, height_px=16, camera=CameraModel(), source="camera", building="home")
+    with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
+        for i in range(30):
+            writer.add(np.zeros((16, 16, 3), np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+    assert open_walk(tmp_path / "walk").truth is None
+    (tmp_path / "walk" / "hazards.csv").write_text("start_s,end_s,what\n2,6,door\n")
+    walk = open_walk(tmp_path / "walk")
+    assert walk.truth_source == "caregiver" and len(walk.truth) == 30
+    assert set(walk.truth["hazard_type"]) == {"", "door"}
+    (tmp_path / "walk" / "hazards.csv").write_text("start_s,end_s,what\n20,26,door\n")
+    with pytest.raises(UserError, match="after the walk's end"):
+        open_walk(tmp_path / "walk")

@@ -1,0 +1,39 @@
+"""A recorded walk with a caregiver's hazards.csv (no truth.csv) is scored by replay and tune."""
+
+import json
+
+from walkaid.cli import main
+from walkaid.config import WalkaidConfig
+from walkaid.replay import tune
+
+from .conftest import scripted_truth, write_scripted_walk
+
+
+def caregivers_walk(tmp_path):
+    """The scripted walk of the tune tests, its truth.csv replaced by the spans a caregiver would write."""
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
+    truth = tune.open_input(walk).truth
+    blocked = truth["t_s"][truth["corridor_distance_m"] <= 4.5]
+    (walk / "truth.csv").unlink()
+    # in the way from the first blocked frame; 1 m ahead at frame 20
+    (walk / "hazards.csv").write_text(f"start_s,end_s,what\n{blocked[0]:.3f},{20 / 3:.3f},box\n")
+    return walk
+
+
+def test_replay_scores_the_caregivers_spans(tmp_path, tiny_model):
+    from walkaid.replay.replay import run_replay
+
+    walk = caregivers_walk(tmp_path)
+    run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), video=False, report=False, progress=False)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["truth_source"] == "caregiver"
+    assert summary["metrics"]["hazards_scored"] == 1 and summary["metrics"]["per_type"]["box"]["scored"] == 1
+
+
+def test_tune_accepts_a_walk_with_hazard_spans_and_refuses_one_without(tmp_path, tiny_model, capsys):
+    walk = caregivers_walk(tmp_path)
+    assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "tuned.yaml")]) == 0
+    assert "recommended" in capsys.readouterr().out
+    (walk / "hazards.csv").unlink()
+    assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "again.yaml")]) == 2
+    assert "no truth.csv or hazards.csv" in capsys.readouterr().err

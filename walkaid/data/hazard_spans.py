@@ -1,0 +1,115 @@
+"""A caregiver's labels for a recorded walk: when something was in the wearer's way.
+
+A walk recorded with ``walkaid run --record`` has no simulator truth. The caregiver who walked
+beside the wearer (or who watches the recording) writes ``hazards.csv`` into the walk folder,
+one row per hazard met:
+
+    start_s,end_s,what
+    12.5,16.0,box
+    40.0,44.5,wall
+
+- ``start_s``: when it came into the way, about 4.5 m ahead (seconds from the walk's start, the
+  ``t_s`` of telemetry.csv; ``walkaid replay`` shows it);
+- ``end_s``: when the wearer was 1 m from it (stopped, or stepped round it);
+- ``what``: a word for it; ``wall`` (or ``dead_end``) is a wall met head-on, scored apart from
+  hazards as for simulated walks. Lines starting with ``#`` are comments.
+
+``spans_truth`` turns the spans into rows of truth.csv's columns: inside a span the corridor
+distance falls linearly from the warning horizon at ``start_s`` to the 1 m line at ``end_s``,
+so the wearer "crosses" that line at ``end_s``; everywhere else the way is clear. Everything
+that scores simulated walks (``walkaid replay``'s report, ``walkaid tune``) then scores the
+caregiver's walk by the same definitions (:mod:`walkaid.replay.metrics`).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from walkaid.errors import UserError
+from walkaid.horizon import CRITICAL_M, HORIZON_M
+
+HAZARDS_FILE = "hazards.csv"
+HEADER = ("start_s", "end_s", "what")
+WALL_WORDS = ("wall", "dead_end")
+_WHAT = re.compile(r"^[A-Za-z][A-Za-z0-9 _-]{0,39}$")
+
+
+@dataclass(frozen=True)
+class HazardSpan:
+    start_s: float
+    end_s: float
+    what: str
+
+    @property
+    def hazard_type(self) -> str:
+        """The truth's hazard type: walls are ``dead_end``, as the simulator calls them."""
+        return "dead_end" if self.what.lower() in WALL_WORDS else self.what
+
+
+def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list[HazardSpan]:
+    """The spans of ``hazards.csv``, in time order; any problem is one line naming the file and line."""
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: cannot read the hazard spans ({exc})") from None
+    rows = [(n, line) for n, line in enumerate(lines, 1) if line.strip() and not line.lstrip().startswith("#")]
+    if not rows or tuple(c.strip() for c in next(csv.reader([rows[0][1]]))) != HEADER:
+        raise UserError(f"{path}: the first line must be the header {','.join(HEADER)}")
+    spans: list[HazardSpan] = []
+    for n, line in rows[1:]:
+        where = f"{path}:{n}"
+        cells = [c.strip() for c in next(csv.reader([line]))]
+        if len(cells) != 3:
+            raise UserError(f"{where}: {len(cells)} values; a span is start_s,end_s,what")
+        try:
+            start_s, end_s = float(cells[0]), float(cells[1])
+        except ValueError:
+            raise UserError(f"{where}: start_s and end_s must be numbers of seconds, got {cells[0]!r}, {cells[1]!r}") from None
+        if not (math.isfinite(start_s) and math.isfinite(end_s)) or start_s < 0 or end_s <= start_s:
+            raise UserError(f"{where}: a span needs 0 <= start_s < end_s, got {start_s:g}-{end_s:g} s")
+        if walk_end_s is not None and start_s > walk_end_s:
+            raise UserError(f"{where}: starts at {start_s:g} s, after the walk's end at {walk_end_s:g} s")
+        if not _WHAT.match(cells[2]):
+            raise UserError(f"{where}: what must be a word of letters, digits, spaces, _ or - (at most 40, a letter first), got {cells[2]!r}")
+        if spans and start_s < spans[-1].end_s:
+            raise UserError(f"{where}: starts at {start_s:g} s, before the previous span ends at {spans[-1].end_s:g} s "
+                            "(spans are in time order and do not overlap)")
+        spans.append(HazardSpan(start_s, end_s, cells[2]))
+    return spans
+
+
+def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray,
+                horizon_m: float = HORIZON_M, critical_m: float = CRITICAL_M) -> np.ndarray:
+    """Truth rows (walkaid.data.walk.TRUTH_DTYPE) for frames at ``t_s``, from the caregiver's spans.
+
+    Inside a span the distance falls linearly from ``horizon_m`` at its start through
+    ``critical_m`` at its end, and goes on falling for the frames up to one frame interval
+    after the end (so the crossing lies between two rows and is found at ``end_s``).
+    """
+    from walkaid.data.walk import TRUTH_DTYPE
+
+    t_s = np.asarray(t_s, dtype=np.float64)
+    truth = np.zeros(len(t_s), TRUTH_DTYPE)
+    truth["frame"], truth["t_s"] = frame, t_s
+    truth["traversable"] = 1
+    truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
+    step = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0
+    for k, span in enumerate(spans, 1):
+        inside = (t_s >= span.start_s) & (t_s <= span.end_s + step)
+        if not inside.any():
+            continue
+        rate = (horizon_m - critical_m) / (span.end_s - span.start_s)  # metres per second of approach
+        distance = np.maximum(critical_m + rate * (span.end_s - t_s[inside]), 0.0)
+        truth["corridor_distance_m"][inside] = truth["hazard_distance_m"][inside] = distance
+        truth["hazard_bearing_deg"][inside] = 0.0
+        truth["hazard_id"][inside] = f"span-{k}"
+        truth["hazard_type"][inside] = span.hazard_type
+        truth["traversable"][inside] = (distance > horizon_m).astype(np.int8)
+    return truth
