@@ -98,11 +98,18 @@ def test_invgen_loss_falls_and_resume_equals_uninterrupted(gan_run, tmp_path):
     from walkaid.train.invgen import fit_invgen
     from walkaid.train.loop import STOP
 
+    from walkaid.nets import InvGen, init_dcgan_weights
+    from walkaid.train.gan import gan_config
+    from walkaid.train.invgen import validation_metrics
+
     gen, dis = load_gan(gan_run)
     full = fit_invgen(gan_run, "invgen-test", 0.1, 4, None, gen, dis)
     rows = read_log(gan_run.run.path / "logs" / "invgen-test.csv")
     assert full["steps"] == len(rows) == 24
-    assert _mean(rows[-4:], "loss") < 0.85 * _mean(rows[:2], "loss")
+    # training batches are augmented (noisy losses): judge on the clean validation positives
+    torch.manual_seed(0)
+    untrained = InvGen(gan_config(gan_run)).apply(init_dcgan_weights)
+    assert full["val_pixel_l1"] < 0.85 * validation_metrics(gan_run, untrained, gen, dis)["val_pixel_l1"]
     assert {"val_pixel_l1", "auc_R", "auc_D", "score"} <= set(full)
 
     shutil.copytree(gan_run.run.path, tmp_path / "run")

@@ -46,6 +46,9 @@ class GanStage(_Section):
     beta1: float = Field(0.5, ge=0, lt=1, description="Adam beta1")
     max_minutes: float | None = Field(None, gt=0, description="time box: stop cleanly at the first epoch boundary after this many minutes (null = no limit)")
     grid_size: int = Field(64, ge=1, le=256, description="images in the fixed-noise sample grid written each epoch")
+    real_label: float = Field(0.9, gt=0.5, le=1, description="the discriminator's target for real views (< 1: one-sided label smoothing, so it cannot become certain and starve the generator; the DCGAN paper: 1)")
+    instance_noise: float = Field(0.1, ge=0, le=1, description="Gaussian noise (sigma, in [-1, 1] units) added to both inputs of the discriminator, falling linearly to 0 over instance_noise_steps (0 = none, as the DCGAN paper)")
+    instance_noise_steps: int = Field(1500, ge=1, description="steps over which the instance noise falls to 0")
     dis_stats_on_real: bool = Field(True, description="after training, recompute the discriminator's BatchNorm statistics on the real positives (training mixes one real and two generated batches per step; features are taken from real views)")
 
 
@@ -189,7 +192,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "tiny": {
         "model": {"image_size": 32, "width": 8, "latent": 16},
         # lr 10x the paper's: a few dozen steps must give a generator InvGen can invert
-        "gan": {"epochs": 10, "batch_size": 16, "lr": 2e-3, "grid_size": 16},
+        "gan": {"epochs": 10, "batch_size": 16, "lr": 2e-3, "grid_size": 16, "instance_noise_steps": 30},
         "invgen": {"lambdas": [0.0, 0.1, 0.3], "sweep_epochs": 2, "epochs": 4, "batch_size": 16, "lr": 2e-3, "val_frames": 64},
         "classifier": {"n_positive": 40, "n_negative": 40, "epochs": 40, "patience": 8, "batch_size": 16, "lr": 3e-3},
         "reannotate": {"epochs": 20, "patience": 5},

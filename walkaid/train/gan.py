@@ -2,7 +2,11 @@
 
 The generator learns what a traversable view looks like; GONet later measures how badly it
 fails to reproduce a view. Adam (lr 2e-4, beta1 0.5), N(0, 0.02) initialisation,
-BCE-with-logits, as in the DCGAN paper. A fixed noise batch gives one sample grid per epoch
+BCE-with-logits, as in the DCGAN paper, with two guards against a discriminator that wins at
+once (on fisheye views it tells the generator's grey noise from the black-rimmed lens in a few
+dozen steps, after which the generator learns nothing): one-sided label smoothing
+(``gan.real_label``) and instance noise on its inputs, fading out (``gan.instance_noise``).
+A fixed noise batch gives one sample grid per epoch
 (RUN/samples/gan-epochNNN.png): look at them.
 
 The real views are mirrored and their exposure changed (``augment``; the generator should
@@ -98,6 +102,9 @@ def train_gan(ctx: Context) -> dict:
     images = load_images(ctx.ds.splits["train"], positives, cfg.image_size)  # uint8 (P, C, S, S)
     fixed_noise = torch.randn(st.grid_size, cfg.latent, generator=step_generator(seed, 0, salt=1)).to(ctx.device)
     bce = nn.BCEWithLogitsLoss()
+
+    def instance_noise(step: int) -> float:
+        return st.instance_noise * max(0.0, 1.0 - step / st.instance_noise_steps)
     aug, stereo = gan_augmentation(ctx), ctx.ds.channels == 6
 
     def step(epoch: int, idx: np.ndarray, step: int, _global_size: int) -> dict:
@@ -105,16 +112,22 @@ def train_gan(ctx: Context) -> dict:
         z = torch.randn(len(idx), cfg.latent, generator=step_generator(seed, step, salt=ctx.dist.rank)).to(ctx.device)
         ones, zeros = torch.ones(len(idx), device=ctx.device), torch.zeros(len(idx), device=ctx.device)
 
-        # (1) Discriminator: real views -> 1, generated views -> 0
+        noise = instance_noise(step)
+        gen_noise = step_generator(seed, step, salt=50 + ctx.dist.rank)
+
+        def seen(x: torch.Tensor) -> torch.Tensor:  # what the discriminator sees
+            return x + noise * torch.randn(x.shape, generator=gen_noise).to(x.device) if noise > 0 else x
+
+        # (1) Discriminator: real views -> real_label, generated views -> 0
         fake = gen_t(z)
-        logit_real, logit_fake = dis_t(real), dis_t(fake.detach())
-        loss_d = bce(logit_real, ones) + bce(logit_fake, zeros)
+        logit_real, logit_fake = dis_t(seen(real)), dis_t(seen(fake.detach()))
+        loss_d = bce(logit_real, st.real_label * ones) + bce(logit_fake, zeros)
         opt_d.zero_grad(set_to_none=True)
         loss_d.backward()
         opt_d.step()
 
         # (2) Generator: make the discriminator call generated views real
-        loss_g = bce(dis_t(fake), ones)
+        loss_g = bce(dis_t(seen(fake)), ones)
         opt_g.zero_grad(set_to_none=True)
         loss_g.backward()
         opt_g.step()
