@@ -7,9 +7,10 @@ false alarms). Unknown keys are errors: a typo must never silently fall back to 
 ``load_config(path)`` returns a :class:`WalkaidConfig` or raises :class:`ConfigError`, whose
 ``problems`` are one line each: ``file:line: key.path: bad value -> what is allowed``.
 
-The file is read defensively, as it may come from anywhere: at most :data:`MAX_CONFIG_BYTES`,
-no YAML aliases (an alias bomb expands exponentially), no duplicate keys (a second section
-would silently replace the first), and every number finite.
+The file is read defensively, as it may come from anywhere (:mod:`walkaid.configbase`, the
+framework the training config shares): at most :data:`MAX_CONFIG_BYTES`, no YAML aliases (an
+alias bomb expands exponentially), no duplicate keys (a second section would silently replace
+the first), and every number finite.
 """
 
 from __future__ import annotations
@@ -18,25 +19,17 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
-from walkaid.errors import UserError
+from walkaid.configbase import MAX_CONFIG_BYTES, ConfigError, Section, commented_yaml, read_config_file, read_yaml, validate
 
-
-# A walkaid config is a few kilobytes; anything much larger is a mistake or an attack.
-MAX_CONFIG_BYTES = 256 * 1024
 # Below this master volume the fault sound may go unheard, so the config is refused.
 MIN_VOLUME = 0.2
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True, allow_inf_nan=False)
-
-
-class CameraConfig(_Section):
+class CameraConfig(Section):
     """Where frames come from."""
 
     device: int | str = Field(
@@ -80,7 +73,7 @@ class CameraConfig(_Section):
         return self
 
 
-class FisheyeConfig(_Section):
+class FisheyeConfig(Section):
     """How a camera frame becomes the network's input (one implementation for training, replay and live)."""
 
     lens: Literal["single", "dual-left", "dual-right"] = Field(
@@ -95,7 +88,7 @@ class FisheyeConfig(_Section):
     mask_outside: bool = Field(True, description="black out everything outside the fisheye circle")
 
 
-class ModelConfig(_Section):
+class ModelConfig(Section):
     """The network that runs on the laptop."""
 
     path: str = Field(
@@ -107,7 +100,7 @@ class ModelConfig(_Section):
     threads: int = Field(1, ge=1, le=64, description="CPU threads for inference")
 
 
-class RateConfig(_Section):
+class RateConfig(Section):
     """How often the aid looks."""
 
     inference_hz: float = Field(
@@ -126,7 +119,7 @@ SENSITIVITY_PRESETS: dict[str, dict[str, float]] = {
 }
 
 
-class HysteresisConfig(_Section):
+class HysteresisConfig(Section):
     """When the way ahead counts as unsafe. A preset sets all four values; any value given here overrides it."""
 
     sensitivity: Literal["quiet", "standard", "sensitive"] = Field(
@@ -162,7 +155,7 @@ class HysteresisConfig(_Section):
         return self
 
 
-class AudioConfig(_Section):
+class AudioConfig(Section):
     """What the wearer hears."""
 
     backend: Literal["auto", "sounddevice", "simpleaudio", "command", "recording", "none"] = Field(
@@ -236,7 +229,7 @@ class AudioConfig(_Section):
         return self
 
 
-class LoggingConfig(_Section):
+class LoggingConfig(Section):
     """The event log (JSON lines) and console logging."""
 
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field("INFO", description="console log level")
@@ -248,7 +241,7 @@ class LoggingConfig(_Section):
     )
 
 
-class WalkaidConfig(_Section):
+class WalkaidConfig(Section):
     """The whole application config (one YAML file)."""
 
     camera: CameraConfig = Field(default_factory=CameraConfig)
@@ -261,57 +254,6 @@ class WalkaidConfig(_Section):
 
 
 # --------------------------------------------------------------------------- loading
-
-
-class ConfigError(UserError):
-    """Invalid config: ``problems`` holds one line per problem."""
-
-    def __init__(self, source: str, problems: list[str]):
-        self.source = source
-        self.problems = problems
-        super().__init__("\n".join(problems) if problems else f"{source}: invalid config")
-
-
-_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-
-def _key_name(path: tuple) -> str:
-    return ".".join(str(p) for p in path) or "(top level)"
-
-
-def _line_index(node: yaml.Node, source: str) -> dict[tuple, int]:
-    """Map each key path of a composed YAML document to its 1-based line number.
-
-    Refuses (:class:`ConfigError`) a key given twice in one mapping, naming both lines.
-    """
-    out: dict[tuple, int] = {}
-    stack: list[tuple[yaml.Node, tuple]] = [(node, ())]
-    while stack:
-        current, path = stack.pop()
-        if isinstance(current, yaml.MappingNode):
-            first_line: dict[Any, int] = {}
-            for key_node, value_node in current.value:
-                key_path = path + (key_node.value,)
-                line = key_node.start_mark.line + 1
-                if key_node.value in first_line:
-                    raise ConfigError(source, [f"{source}:{line}: {_key_name(key_path)}: duplicate key (first given at line "
-                                               f"{first_line[key_node.value]}); give each key once"])
-                first_line[key_node.value] = line
-                out[key_path] = line
-                stack.append((value_node, key_path))
-        elif isinstance(current, yaml.SequenceNode):
-            for i, item in enumerate(current.value):
-                out[path + (i,)] = item.start_mark.line + 1
-                stack.append((item, path + (i,)))
-    return out
-
-
-def _refuse_aliases(text: str, source: str) -> None:
-    """A YAML alias shares a node, and nested aliases expand exponentially: refused before composing."""
-    for event in yaml.parse(text, Loader=_Loader):
-        if isinstance(event, yaml.AliasEvent):
-            raise ConfigError(source, [f"{source}:{event.start_mark.line + 1}: YAML aliases (*{event.anchor}) are not "
-                                       "allowed in a walkaid config; write the value out"])
 
 
 def camera_device_problem(device: int | str) -> str | None:
@@ -332,115 +274,13 @@ def camera_device_problem(device: int | str) -> str | None:
             "a video file or a walk folder)")
 
 
-def _allowed(section: type[BaseModel] | None, field: str | None) -> str:
-    if section is None:
-        return ""
-    if field is None or field not in section.model_fields:
-        return "allowed keys: " + ", ".join(section.model_fields)
-    return ""
-
-
-def _model_at(path: tuple) -> type[BaseModel] | None:
-    """The pydantic model class that owns the mapping at ``path`` (for 'allowed keys')."""
-    model: type[BaseModel] = WalkaidConfig
-    for key in path:
-        field = model.model_fields.get(str(key))
-        annotation = getattr(field, "annotation", None) if field else None
-        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-            model = annotation
-        else:
-            return None
-    return model
-
-
-def _describe(error: dict[str, Any], lines: dict[tuple, int], source: str) -> str:
-    loc = tuple(part for part in error["loc"] if not (isinstance(part, str) and part.startswith("function-")))
-    # pydantic reports union members as extra loc parts ('int', 'str'); drop what is not a real key.
-    real: list = []
-    model: type[BaseModel] | None = WalkaidConfig
-    for part in loc:
-        if model is not None and isinstance(part, str) and (part in model.model_fields or error["type"] == "extra_forbidden"):
-            real.append(part)
-            model = _model_at(tuple(real))
-        elif isinstance(part, int):
-            real.append(part)
-    key = ".".join(str(p) for p in real) or "(top level)"
-    line = None
-    for n in range(len(real), 0, -1):
-        if tuple(real[:n]) in lines:
-            line = lines[tuple(real[:n])]
-            break
-    where = f"{source}:{line}" if line else source
-    if error["type"] == "extra_forbidden":
-        parent = _model_at(tuple(real[:-1]))
-        allowed = ", ".join(parent.model_fields) if parent else ""
-        return f"{where}: {key}: unknown key (allowed here: {allowed})"
-    value = error.get("input")
-    shown = repr(value) if not isinstance(value, dict) else "a mapping"
-    if len(shown) > 60:
-        shown = shown[:57] + "..."
-    message = error["msg"]
-    if message.startswith("Value error, "):
-        message = message[len("Value error, "):]
-    description = ""
-    owner = _model_at(tuple(real[:-1])) if real else None
-    if owner is not None and real and str(real[-1]) in owner.model_fields:
-        description = owner.model_fields[str(real[-1])].description or ""
-    hint = f" ({description})" if description and error["type"] != "value_error" else ""
-    if error["type"] == "value_error" or error["type"] == "model_type" and not real:
-        return f"{where}: {key}: {message}"
-    return f"{where}: {key}: {shown} is not allowed: {message}{hint}"
+WHAT = "a walkaid config"
 
 
 def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
     """Validate YAML text. An empty document is the default config."""
-    if isinstance(text, bytes):
-        try:
-            text = text.decode("utf-8")
-        except UnicodeDecodeError:
-            raise ConfigError(source, [f"{source}: not a text file (a walkaid config is UTF-8 YAML)"]) from None
-    if "\x00" in text:
-        raise ConfigError(source, [f"{source}: not a text file (a walkaid config is UTF-8 YAML)"])
-    if len(text) > MAX_CONFIG_BYTES:
-        raise ConfigError(source, [f"{source}: {len(text)} characters; a walkaid config is at most {MAX_CONFIG_BYTES} bytes"])
-    try:
-        _refuse_aliases(text, source)
-        loader = _Loader(text)
-        try:
-            node = loader.get_single_node()
-            lines = _line_index(node, source) if node is not None else {}
-            data = loader.construct_document(node) if node is not None else None
-        finally:
-            loader.dispose()
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{source}:{mark.line + 1}" if mark else source
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(source, [f"{where}: not valid YAML: {problem}"]) from None
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        kind = type(data).__name__
-        raise ConfigError(
-            source,
-            [f"{source}:1: the config must be a mapping of sections (allowed: {', '.join(WalkaidConfig.model_fields)}), not a {kind}"],
-        )
-    try:
-        config = WalkaidConfig.model_validate(data)
-    except ValidationError as exc:
-        problems: list[str] = []
-        for error in exc.errors():
-            line = _describe(error, lines, source)
-            # A union (e.g. `int | str`) reports one error per member: keep one line per key.
-            head = line.split(" is not allowed: ")[0]
-            same = [i for i, p in enumerate(problems) if p.split(" is not allowed: ")[0] == head]
-            if same and " is not allowed: " in line:
-                i = same[0]
-                extra = line.split(" is not allowed: ")[1].split(" (")[0].replace("Input should be ", "")
-                problems[i] = problems[i].replace(" (", f" or {extra} (", 1) if " (" in problems[i] else problems[i] + f" or {extra}"
-            else:
-                problems.append(line)
-        raise ConfigError(source, problems) from None
+    data, lines = read_yaml(text, source, WalkaidConfig, WHAT)
+    config = validate(WalkaidConfig, data, lines, source)
     problem = camera_device_problem(config.camera.device)
     if problem is not None:
         line = lines.get(("camera", "device"))
@@ -454,54 +294,19 @@ def load_config(path: str | Path | None) -> WalkaidConfig:
         return WalkaidConfig()
     if str(path) == "-":
         return parse_config(sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1), "<stdin>")
-    p = Path(path)
-    if not p.exists():
-        raise ConfigError(str(p), [f"{p}: no such config file (`walkaid config default > {p.name}` writes one)"])
-    if p.is_dir():
-        raise ConfigError(str(p), [f"{p}: is a folder, not a config file"])
-    try:
-        size = p.stat().st_size
-        if size > MAX_CONFIG_BYTES:
-            raise ConfigError(str(p), [f"{p}: {size} bytes; a walkaid config is at most {MAX_CONFIG_BYTES} bytes"])
-        with open(p, "rb") as f:
-            raw = f.read(MAX_CONFIG_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(str(p), [f"{p}: cannot read: {exc.strerror}"]) from None
-    return parse_config(raw, str(p))
+    raw = read_config_file(path, WHAT, f"`walkaid config default > {Path(path).name}` writes one")
+    return parse_config(raw, str(Path(path)))
 
 
 # --------------------------------------------------------------------------- the commented default
 
 
-def _yaml_scalar(value: Any) -> str:
-    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
-
-
 def default_config_text() -> str:
     """The default config as YAML, every key commented with its meaning, unit and bounds."""
-    lines = [
+    header = [
         "# walkaid configuration. Every key is optional: a missing key takes the value shown.",
         "# Check a file with `walkaid config check FILE`.",
         "",
     ]
-    defaults = WalkaidConfig()
-    for section_name, section_field in WalkaidConfig.model_fields.items():
-        section = getattr(defaults, section_name)
-        lines.append(f"{section_name}:")
-        doc = (type(section).__doc__ or "").strip().splitlines()[0]
-        lines.insert(len(lines) - 1, f"# {doc}")
-        if section_name == "hysteresis":
-            for name, preset in SENSITIVITY_PRESETS.items():
-                shown = ", ".join(f"{k}={v}" for k, v in preset.items())
-                lines.append(f"  # preset {name}: {shown}")
-        for name, field in type(section).model_fields.items():
-            bounds = []
-            for meta in field.metadata:
-                for attr, sym in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")):
-                    if getattr(meta, attr, None) is not None:
-                        bounds.append(f"{sym} {getattr(meta, attr)}")
-            suffix = f" [{', '.join(bounds)}]" if bounds else ""
-            lines.append(f"  # {field.description}{suffix}")
-            lines.append(f"  {name}: {_yaml_scalar(getattr(section, name))}")
-        lines.append("")
-    return "\n".join(lines)
+    presets = [f"preset {name}: " + ", ".join(f"{k}={v}" for k, v in preset.items()) for name, preset in SENSITIVITY_PRESETS.items()]
+    return commented_yaml(WalkaidConfig(), header, notes={"hysteresis": presets})

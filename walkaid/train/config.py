@@ -11,14 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, field_validator
 
+from walkaid.configbase import ConfigError, commented_yaml, read_config_file, read_yaml, validate
+from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
-
-
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
 class ModelSizes(_Section):
@@ -206,40 +203,25 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _validate(data: dict[str, Any], source: str) -> TrainConfig:
-    try:
-        return TrainConfig.model_validate(data)
-    except ValidationError as exc:
-        problems = []
-        for error in exc.errors():
-            key = ".".join(str(p) for p in error["loc"]) or "(top level)"
-            message = "unknown key" if error["type"] == "extra_forbidden" else error["msg"].removeprefix("Value error, ")
-            problems.append(f"{key}: {message}")
-        raise UserError(f"{source}: " + "; ".join(problems)) from None
+WHAT = "a training config"
 
 
 def preset(name: str) -> TrainConfig:
     if name not in PRESETS:
         raise UserError(f"unknown training preset {name!r} (allowed: {', '.join(PRESETS)}, or a YAML file)")
-    return _validate(PRESETS[name], f"preset {name}")
+    return validate(TrainConfig, PRESETS[name], {}, f"preset {name}")
 
 
-def parse_train_config(text: str, source: str) -> TrainConfig:
+def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     """A YAML training config. ``preset: NAME`` at the top starts from that preset."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{source}:{mark.line + 1}" if mark else source
-        raise UserError(f"{where}: not valid YAML: {getattr(exc, 'problem', None) or exc}") from None
-    data = {} if data is None else data
-    if not isinstance(data, dict):
-        raise UserError(f"{source}: a training config is a mapping of sections ({', '.join(TrainConfig.model_fields)})")
+    data, lines = read_yaml(text, source, TrainConfig, WHAT)
     base = data.pop("preset", None)
     if base is not None:
-        preset(str(base))  # an unknown name is a UserError
+        if str(base) not in PRESETS:
+            raise ConfigError(source, [f"{source}:{lines[('preset',)]}: preset: unknown training preset {str(base)!r} "
+                                       f"(allowed: {', '.join(PRESETS)})"])
         data = _merge(PRESETS[str(base)], data)
-    return _validate(data, source)
+    return validate(TrainConfig, data, lines, source)
 
 
 def load_train_config(name_or_path: str) -> TrainConfig:
@@ -247,33 +229,15 @@ def load_train_config(name_or_path: str) -> TrainConfig:
     if name_or_path in PRESETS:
         return preset(name_or_path)
     path = Path(name_or_path)
-    if not path.is_file():
-        raise UserError(f"{path}: no such training config (a preset: {', '.join(PRESETS)}; `walkaid train --print-preset cpu > {path.name}` writes one)")
-    return parse_train_config(path.read_text(encoding="utf-8", errors="replace"), str(path))
+    hint = f"a preset: {', '.join(PRESETS)}; `walkaid train --print-preset cpu > {path.name}` writes one"
+    return parse_train_config(read_config_file(path, WHAT, hint), str(path))
 
 
 def config_yaml(cfg: TrainConfig, header: list[str] | None = None) -> str:
     """The config as YAML, each key commented with its meaning and bounds."""
     lines = [f"# {line}" if line else "#" for line in (header or [])]
     lines += ["# walkaid training config: `walkaid train all --config THIS_FILE --data DATASET_DIR`", ""]
-
-    def describe(model: type[BaseModel], name: str) -> str:
-        field = model.model_fields[name]
-        bounds = [f"{sym} {getattr(m, attr)}" for m in field.metadata for attr, sym in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")) if getattr(m, attr, None) is not None]
-        return f"# {field.description}" + (f" [{', '.join(bounds)}]" if bounds else "")
-
-    for name, value in cfg:
-        if isinstance(value, BaseModel):
-            lines.append(f"# {(type(value).__doc__ or '').strip().splitlines()[0]}")
-            lines.append(f"{name}:")
-            for key, sub in value:
-                lines.append("  " + describe(type(value), key))
-                lines.append(f"  {key}: {yaml.safe_dump(sub, default_flow_style=True).strip().removesuffix('...').strip()}")
-        else:
-            lines.append(describe(TrainConfig, name))
-            lines.append(f"{name}: {yaml.safe_dump(value, default_flow_style=True).strip().removesuffix('...').strip()}")
-        lines.append("")
-    return "\n".join(lines)
+    return commented_yaml(cfg, lines)
 
 
 def preset_yaml(name: str) -> str:

@@ -1,0 +1,264 @@
+"""The config framework that the aid's config (:mod:`walkaid.config`) and the training config
+(:mod:`walkaid.train.config`) are built on: strict sections, YAML read defensively, errors
+a person can act on, and one commented-YAML writer.
+
+- :class:`Section` is the base of every config model: unknown keys are errors (a typo never
+  silently falls back to a default), values are not coerced (``"yes"`` is not a bool), and
+  every number is finite.
+- :func:`read_yaml` reads the text: at most :data:`MAX_CONFIG_BYTES`, UTF-8, no YAML aliases
+  (an alias bomb expands exponentially), no key given twice (a second section would silently
+  replace the first); it returns the data and the line of every key. ``2e-4`` is a number, as
+  in YAML 1.2 (PyYAML alone reads it as a string).
+- :func:`validate` turns pydantic's errors into :class:`ConfigError` lines
+  ``file:line: key.path: bad value is not allowed: what is wrong (the key's description)``.
+- :func:`commented_yaml` writes a config with every key commented with its meaning and bounds;
+  the file reads back as the same config.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from walkaid.errors import UserError
+
+# A config is a few kilobytes; anything much larger is a mistake or an attack.
+MAX_CONFIG_BYTES = 256 * 1024
+
+Model = TypeVar("Model", bound=BaseModel)
+
+
+class Section(BaseModel):
+    """Base of every config model: strict, no unknown keys, finite numbers, checked on assignment."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True, allow_inf_nan=False)
+
+
+class ConfigError(UserError):
+    """Invalid config: ``problems`` holds one line per problem."""
+
+    def __init__(self, source: str, problems: list[str]):
+        self.source = source
+        self.problems = problems
+        super().__init__("\n".join(problems) if problems else f"{source}: invalid config")
+
+
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """The safe loader, reading ``1e-3`` and ``2E+4`` as numbers (YAML 1.2), not strings."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][-+]?[0-9]+$"), list("-+0123456789.")
+)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_config_file(path: str | Path, what: str, hint: str) -> bytes:
+    """The bytes of a config file, or a :class:`ConfigError`.
+
+    ``what`` names the kind of file in messages ("a walkaid config"); ``hint`` says how to get one when it is missing.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(str(p), [f"{p}: no such config file ({hint})"])
+    if p.is_dir():
+        raise ConfigError(str(p), [f"{p}: is a folder, not a config file"])
+    try:
+        size = p.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(str(p), [f"{p}: {size} bytes; {what} is at most {MAX_CONFIG_BYTES} bytes"])
+        with open(p, "rb") as f:
+            return f.read(MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(str(p), [f"{p}: cannot read: {exc.strerror}"]) from None
+
+
+def _key_name(path: tuple) -> str:
+    return ".".join(str(p) for p in path) or "(top level)"
+
+
+def _line_index(node: yaml.Node, source: str) -> dict[tuple, int]:
+    """Map each key path of a composed YAML document to its 1-based line number.
+
+    Refuses (:class:`ConfigError`) a key given twice in one mapping, naming both lines.
+    """
+    out: dict[tuple, int] = {}
+    stack: list[tuple[yaml.Node, tuple]] = [(node, ())]
+    while stack:
+        current, path = stack.pop()
+        if isinstance(current, yaml.MappingNode):
+            first_line: dict[Any, int] = {}
+            for key_node, value_node in current.value:
+                key_path = path + (key_node.value,)
+                line = key_node.start_mark.line + 1
+                if key_node.value in first_line:
+                    raise ConfigError(source, [f"{source}:{line}: {_key_name(key_path)}: duplicate key (first given at line "
+                                               f"{first_line[key_node.value]}); give each key once"])
+                first_line[key_node.value] = line
+                out[key_path] = line
+                stack.append((value_node, key_path))
+        elif isinstance(current, yaml.SequenceNode):
+            for i, item in enumerate(current.value):
+                out[path + (i,)] = item.start_mark.line + 1
+                stack.append((item, path + (i,)))
+    return out
+
+
+def _refuse_aliases(text: str, source: str, what: str) -> None:
+    """A YAML alias shares a node, and nested aliases expand exponentially: refused before composing."""
+    for event in yaml.parse(text, Loader=_Loader):
+        if isinstance(event, yaml.AliasEvent):
+            raise ConfigError(source, [f"{source}:{event.start_mark.line + 1}: YAML aliases (*{event.anchor}) are not "
+                                       f"allowed in {what}; write the value out"])
+
+
+def read_yaml(text: str | bytes, source: str, root: type[BaseModel], what: str) -> tuple[dict, dict[tuple, int]]:
+    """The mapping a config file holds (empty for an empty file) and the line of each key path.
+
+    ``root`` is the model the mapping is for (its keys are named when the file is not a
+    mapping); ``what`` names the file in messages ("a walkaid config").
+    """
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ConfigError(source, [f"{source}: not a text file ({what} is UTF-8 YAML)"]) from None
+    if "\x00" in text:
+        raise ConfigError(source, [f"{source}: not a text file ({what} is UTF-8 YAML)"])
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(source, [f"{source}: {len(text)} characters; {what} is at most {MAX_CONFIG_BYTES} bytes"])
+    try:
+        _refuse_aliases(text, source, what)
+        loader = _Loader(text)
+        try:
+            node = loader.get_single_node()
+            lines = _line_index(node, source) if node is not None else {}
+            data = loader.construct_document(node) if node is not None else None
+        finally:
+            loader.dispose()
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{source}:{mark.line + 1}" if mark else source
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(source, [f"{where}: not valid YAML: {problem}"]) from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        kind = type(data).__name__
+        raise ConfigError(source, [f"{source}:1: {what} must be a mapping of sections "
+                                   f"(allowed: {', '.join(root.model_fields)}), not a {kind}"])
+    return data, lines
+
+
+# --------------------------------------------------------------------------- validating
+
+
+def _model_at(root: type[BaseModel], path: tuple) -> type[BaseModel] | None:
+    """The pydantic model class that owns the mapping at ``path`` (for 'allowed keys')."""
+    model: type[BaseModel] = root
+    for key in path:
+        field = model.model_fields.get(str(key))
+        annotation = getattr(field, "annotation", None) if field else None
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            model = annotation
+        else:
+            return None
+    return model
+
+
+def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, int], source: str) -> str:
+    loc = tuple(part for part in error["loc"] if not (isinstance(part, str) and part.startswith("function-")))
+    # pydantic reports union members as extra loc parts ('int', 'str'); drop what is not a real key.
+    real: list = []
+    model: type[BaseModel] | None = root
+    for part in loc:
+        if model is not None and isinstance(part, str) and (part in model.model_fields or error["type"] == "extra_forbidden"):
+            real.append(part)
+            model = _model_at(root, tuple(real))
+        elif isinstance(part, int):
+            real.append(part)
+    key = _key_name(tuple(real))
+    line = next((lines[tuple(real[:n])] for n in range(len(real), 0, -1) if tuple(real[:n]) in lines), None)
+    where = f"{source}:{line}" if line else source
+    if error["type"] == "extra_forbidden":
+        parent = _model_at(root, tuple(real[:-1]))
+        allowed = ", ".join(parent.model_fields) if parent else ""
+        return f"{where}: {key}: unknown key (allowed here: {allowed})"
+    value = error.get("input")
+    shown = repr(value) if not isinstance(value, dict) else "a mapping"
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    message = error["msg"].removeprefix("Value error, ")
+    description = ""
+    owner = _model_at(root, tuple(real[:-1])) if real else None
+    if owner is not None and real and str(real[-1]) in owner.model_fields:
+        description = owner.model_fields[str(real[-1])].description or ""
+    hint = f" ({description})" if description and error["type"] != "value_error" else ""
+    if error["type"] == "value_error" or error["type"] == "model_type" and not real:
+        return f"{where}: {key}: {message}"
+    return f"{where}: {key}: {shown} is not allowed: {message}{hint}"
+
+
+def validate(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -> Model:
+    """``root`` validated from ``data``, or a :class:`ConfigError` with one line per key at fault."""
+    try:
+        return root.model_validate(data)
+    except ValidationError as exc:
+        problems: list[str] = []
+        for error in exc.errors():
+            line = _describe(root, error, lines, source)
+            # A union (e.g. `int | str`) reports one error per member: keep one line per key.
+            head = line.split(" is not allowed: ")[0]
+            same = [i for i, p in enumerate(problems) if p.split(" is not allowed: ")[0] == head]
+            if same and " is not allowed: " in line:
+                i = same[0]
+                extra = line.split(" is not allowed: ")[1].split(" (")[0].replace("Input should be ", "")
+                problems[i] = problems[i].replace(" (", f" or {extra} (", 1) if " (" in problems[i] else problems[i] + f" or {extra}"
+            else:
+                problems.append(line)
+        raise ConfigError(source, problems) from None
+
+
+# --------------------------------------------------------------------------- the commented writer
+
+
+def yaml_scalar(value: Any) -> str:
+    """One value as inline YAML (``0.5``, ``null``, ``[0.0, 0.1]``)."""
+    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+
+
+def _comment(model: type[BaseModel], name: str) -> str:
+    """``# description [bounds]`` of one field."""
+    field = model.model_fields[name]
+    bounds = [f"{sym} {getattr(meta, attr)}" for meta in field.metadata
+              for attr, sym in (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<")) if getattr(meta, attr, None) is not None]
+    return f"# {field.description}" + (f" [{', '.join(bounds)}]" if bounds else "")
+
+
+def commented_yaml(config: BaseModel, header: list[str], notes: dict[str, list[str]] | None = None) -> str:
+    """``config`` as YAML, each section titled by its docstring and each key commented.
+
+    ``header`` are the file's first lines (written as given, comment signs included);
+    ``notes[section]`` are extra comment lines at the top of that section.
+    """
+    lines = list(header)
+    for name in type(config).model_fields:
+        value = getattr(config, name)
+        if isinstance(value, BaseModel):
+            lines.append(f"# {(type(value).__doc__ or '').strip().splitlines()[0]}")
+            lines.append(f"{name}:")
+            lines += [f"  # {note}" for note in (notes or {}).get(name, [])]
+            for key in type(value).model_fields:
+                lines.append("  " + _comment(type(value), key))
+                lines.append(f"  {key}: {yaml_scalar(getattr(value, key))}")
+        else:
+            lines.append(_comment(type(config), name))
+            lines.append(f"{name}: {yaml_scalar(value)}")
+        lines.append("")
+    return "\n".join(lines)
