@@ -23,8 +23,7 @@ def register(subparsers) -> None:
         "that the simulator's truth calls blocked.",
     )
     p.add_argument("walk", nargs="+", metavar="WALK", help="recorded walk folder(s)")
-    p.add_argument("--window-s", type=float, default=2.4, help="how long the walker must keep moving, seconds (default 2.4)")
-    p.add_argument("--min-speed-mps", type=float, default=0.3, help="the slowest speed that counts as moving, m/s (default 0.3)")
+    _add_speed_rule(p)
     _add_horizon(p)
     p.set_defaults(func=_annotate)
 
@@ -50,8 +49,7 @@ def register(subparsers) -> None:
                    help="building (default); walk: the fallback when there are fewer than 3 buildings (frames of "
                    "one building may then appear in two splits); time: each walk cut into train, val and test by "
                    "time (for trying one walk; neighbouring frames leak across the cuts)")
-    b.add_argument("--window-s", type=float, default=2.4, help="speed rule: seconds of continuous motion (default 2.4)")
-    b.add_argument("--min-speed-mps", type=float, default=0.3, help="speed rule: minimum speed, m/s (default 0.3)")
+    _add_speed_rule(b)
     _add_horizon(b)
     b.add_argument("--view-fov", type=float, default=180.0, dest="view_fov_deg", metavar="DEG",
                    help="the part of the fisheye the network sees: this many degrees across (default 180: the whole lens)")
@@ -104,6 +102,15 @@ def _add_import_args(g: argparse.ArgumentParser) -> None:
     g.add_argument("--out", required=True, help="new (or empty) output folder; never overwritten")
     g.add_argument("--size", type=int, default=128, help="image side in pixels (default 128)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _add_speed_rule(parser) -> None:
+    from walkaid.data.annotate import MIN_SPEED_MPS, WINDOW_S
+
+    parser.add_argument("--window-s", type=float, default=WINDOW_S,
+                        help=f"speed rule: how long the walker must keep moving, seconds (default {WINDOW_S:g})")
+    parser.add_argument("--min-speed-mps", type=float, default=MIN_SPEED_MPS,
+                        help=f"speed rule: the slowest speed that counts as moving, m/s (default {MIN_SPEED_MPS:g})")
 
 
 def _add_horizon(parser) -> None:

@@ -28,7 +28,9 @@ from typing import Callable, Iterable, Iterator, Literal
 
 import numpy as np
 
+from walkaid.data.annotate import MIN_SPEED_MPS, WINDOW_S
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 from walkaid.horizon import HORIZON_M, truth_traversable
 
 DATASET_FORMAT = "walkaid-dataset/1"
@@ -161,8 +163,7 @@ class _Part:
 
 
 def _check_out_dir(out_dir: Path) -> None:
-    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
-        raise UserError(f"{out_dir}: already exists and is not empty (pick a new --out; nothing is overwritten)")
+    require_empty_dir(out_dir, "pick a new --out; nothing is overwritten")
 
 
 def _counts(auto_positive: np.ndarray, hand: np.ndarray, truth: np.ndarray) -> dict[str, int]:
@@ -282,26 +283,13 @@ class BuildOptions:
     val_fraction: float = 0.15
     test_fraction: float = 0.15
     split_by: Literal["building", "walk", "time"] = "building"
-    window_s: float = 2.4
-    min_speed_mps: float = 0.3
+    window_s: float = WINDOW_S
+    min_speed_mps: float = MIN_SPEED_MPS
     horizon_m: float = HORIZON_M
     view_fov_deg: float = 180.0  # the part of the fisheye kept (walkaid.data.fisheye.View)
     view_pitch_deg: float = 0.0
     depth: bool = False
     progress: bool = True
-
-
-def _fisheye_for(walk, base):
-    """The walk's own camera intrinsics over the config's fisheye settings."""
-    from walkaid.config import FisheyeConfig
-
-    cfg = base.model_copy() if base is not None else FisheyeConfig()
-    cam = walk.meta.camera
-    updates = {"lens": "single"}
-    for key, value in (("center_x_px", cam.cx_px), ("center_y_px", cam.cy_px), ("radius_px", cam.radius_px)):
-        if value is not None:
-            updates[key] = value
-    return cfg.model_copy(update=updates)
 
 
 def _walk_images(walk, pre, start: int, stop: int) -> Callable[[], Iterator[np.ndarray]]:
@@ -336,7 +324,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     each walk's camera intrinsics set the circle.
     """
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import Preprocessor, View
+    from walkaid.data.fisheye import Preprocessor, View, fisheye_for_camera
     from walkaid.data.walk import open_walk
 
     opt = options or BuildOptions()
@@ -404,7 +392,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
         offset = 0
         for index, walk, _, auto, walk_truth, _, start, stop in members:
             n = stop - start
-            pre = Preprocessor(_fisheye_for(walk, fisheye), (walk.meta.height_px, walk.meta.width_px), opt.size, layout, view)
+            pre = Preprocessor(fisheye_for_camera(walk.meta.camera, walk.meta.layout, fisheye), (walk.meta.height_px, walk.meta.width_px), opt.size, layout, view)
             parts[split].append(_Part(
                 walk_index=index, auto_positive=auto, hand_label=hand[offset : offset + n], truth=walk_truth,
                 frame=np.arange(start, stop, dtype=np.int32), t_s=walk.telemetry["t_s"][start:stop].astype(np.float32),

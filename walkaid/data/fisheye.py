@@ -57,6 +57,38 @@ class View:
         return cls(**meta) if meta else cls()
 
 
+def fisheye_for_camera(camera, layout: str, base: FisheyeConfig | None = None) -> FisheyeConfig:
+    """The fisheye settings for frames recorded by ``camera``: the one rule for walks.
+
+    ``camera`` is a walk's :class:`walkaid.data.walk.CameraModel` (its circle in one lens
+    image's pixels, ``None`` where unknown). The circle the walk records wins over ``base``'s (a
+    config's fisheye section, or the defaults), which fills in what the walk leaves unknown
+    and gives rotation and masking. A mono walk's frame is one lens image, so its lens is
+    ``single``; a ``stereo-sbs`` walk keeps ``base``'s lens (a mono model looks through one
+    half). Used by ``dataset build``, ``replay`` and ``evaluate``; :func:`camera_for_fisheye`
+    is its reverse, for ``walkaid run --record``.
+    """
+    cfg = base if base is not None else FisheyeConfig()
+    circle = (("center_x_px", camera.cx_px), ("center_y_px", camera.cy_px), ("radius_px", camera.radius_px))
+    updates: dict = {name: float(value) for name, value in circle if value is not None}
+    if layout == "mono":
+        updates["lens"] = "single"
+    return cfg.model_copy(update=updates)
+
+
+def camera_for_fisheye(fisheye: FisheyeConfig | None) -> tuple[dict, str]:
+    """What a walk recorded through ``fisheye`` says of its camera: (CameraModel fields, layout).
+
+    The reverse of :func:`fisheye_for_camera`: replaying the recording gives back the same
+    circle. A dual-fisheye lens records the whole side-by-side frame (``stereo-sbs``);
+    ``None`` (no settings) records an unknown circle on a mono frame.
+    """
+    if fisheye is None:
+        return {}, "mono"
+    circle = {"cx_px": fisheye.center_x_px, "cy_px": fisheye.center_y_px, "radius_px": fisheye.radius_px}
+    return circle, "mono" if fisheye.lens == "single" else "stereo-sbs"
+
+
 def view_to_lens(xo: np.ndarray, yo: np.ndarray, view: View) -> tuple[np.ndarray, np.ndarray]:
     """Lens image positions (normalised: the circle is radius 1) of view positions (xo, yo) in [-1, 1].
 

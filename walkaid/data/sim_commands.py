@@ -8,6 +8,7 @@ from pathlib import Path
 
 from walkaid.data.sim import WALKERS
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 from walkaid.horizon import HORIZON_M
 
 log = logging.getLogger(__name__)
@@ -90,8 +91,7 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--seconds must be > 0 and at most {MAX_SECONDS:.0f}, got {args.seconds}")
     if args.seconds * args.fps < 1:
         raise UserError(f"--seconds {args.seconds} at --fps {args.fps} is less than one frame")
-    if args.out.exists() and (not args.out.is_dir() or any(args.out.iterdir())):
-        raise UserError(f"--out {args.out} already exists and is not empty (a walk is never written over)")
+    require_empty_dir(args.out, "a walk is never written over", flag="--out")
     if args.stereo and args.depth:
         raise UserError("--depth is for mono walks (the RGB-D baseline); leave out --stereo or --depth")
 

@@ -32,6 +32,7 @@ import yaml
 
 from walkaid.data.hazard_spans import HAZARDS_FILE, read_hazard_spans, spans_truth
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 
 WALK_FORMAT = "walkaid-walk/1"
 META_FILE = "walk.yaml"
@@ -253,8 +254,7 @@ class WalkWriter:
 
         self._cv2 = cv2
         self.dir = Path(out_dir)
-        if self.dir.exists() and (not self.dir.is_dir() or any(self.dir.iterdir())):
-            raise UserError(f"{self.dir}: already exists and is not empty (a walk is never written over)")
+        require_empty_dir(self.dir, "a walk is never written over")
         if video not in ("mp4", *FRAME_PATTERNS):
             raise UserError(f"video must be mp4, png or jpg, got {video!r}")
         self.dir.mkdir(parents=True, exist_ok=True)

@@ -85,13 +85,15 @@ def preprocess(frames: list[np.ndarray], dataset_size: int, model_size: int, ste
     """Simulator frames -> the network input, through the dataset's fisheye preprocessing."""
     import cv2
 
-    from walkaid.config import FisheyeConfig
-    from walkaid.data.fisheye import Preprocessor
+    from walkaid.data.fisheye import Preprocessor, fisheye_for_camera
+    from walkaid.data.walk import CameraModel
     from walkaid.train.data import to_float
 
     h, w = frames[0].shape[:2]
-    cfg = FisheyeConfig() if stereo else FisheyeConfig(lens="single", center_x_px=w / 2, center_y_px=h / 2, radius_px=h / 2)
-    pre = Preprocessor(cfg, (h, w), size=dataset_size, layout="stereo-sbs" if stereo else "mono")
+    layout = "stereo-sbs" if stereo else "mono"
+    # The circle the simulator records for a mono walk (walkaid.data.sim.simulate); unknown for stereo.
+    camera = CameraModel() if stereo else CameraModel(cx_px=w / 2, cy_px=h / 2, radius_px=h / 2)
+    pre = Preprocessor(fisheye_for_camera(camera, layout), (h, w), size=dataset_size, layout=layout)
     out = []
     for frame in frames:
         img = pre.to_uint8(frame)

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 from walkaid.evaluate import baselines, metrics
 from walkaid.evaluate.runs import fingerprints, frozen_gan, labelled, open_run
 from walkaid.evaluate.tables import Report, bar_chart
@@ -48,8 +49,7 @@ def write_rgbd_dataset(src: str | Path, out: str | Path, depth_range_m: float = 
     ds, out = load_dataset(src), Path(out)
     if ds.channels != 3 or not ds.meta.get("depth"):
         raise UserError(f"{src}: an RGB-D dataset is made from a mono dataset with depth.npy (walkaid dataset build --depth)")
-    if out.exists() and any(out.iterdir()):
-        raise UserError(f"{out}: already exists and is not empty")
+    require_empty_dir(out, "pick a new --out; nothing is overwritten")
     for split in SPLITS:
         (out / split).mkdir(parents=True, exist_ok=True)
         s = ds.splits[split]

@@ -95,7 +95,11 @@ def _export(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UserError(f"--untrained: {exc}") from None
         log.warning("exporting an UNTRAINED model: for plumbing tests only, its p means nothing")
-        meta = {"untrained": True, "thresholds": {"t_enter": 0.45, "t_exit": 0.6, "source": "standard preset"}}
+        from walkaid.config import SENSITIVITY_PRESETS
+
+        standard = SENSITIVITY_PRESETS["standard"]
+        meta = {"untrained": True,
+                "thresholds": {"t_enter": standard["t_enter"], "t_exit": standard["t_exit"], "source": "standard preset"}}
         written = export_model(nets, args.out, generated_frames(nets["gen"]), precision=args.precision,
                                engine=args.engine, meta=meta, **limits)  # fmt: skip
     else:

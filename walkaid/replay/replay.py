@@ -35,6 +35,7 @@ import numpy as np
 
 from walkaid import __version__
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 from walkaid.replay.inputs import ReplayInput, open_input
 from walkaid.runtime.loop import TickRecord
 
@@ -57,8 +58,8 @@ def check_out_dir(out_dir: str | Path, force: bool = False) -> Path:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
-    if out.exists() and any(out.iterdir()) and not force:
-        raise UserError(f"--out {out}: already exists and is not empty (use --force to replace its replay files)")
+    if not force:
+        require_empty_dir(out, "use --force to replace its replay files", flag="--out")
     return out
 
 
@@ -199,15 +200,14 @@ def _truth_by_frame(replay_input: ReplayInput) -> dict[int, int]:
 
 
 def walk_config(config, replay_input: ReplayInput):
-    """The config with the walk's own lens circle where the config leaves it to the default."""
+    """The config with the fisheye settings of the walk's own camera (:func:`walkaid.data.fisheye.fisheye_for_camera`)."""
+    from walkaid.data.fisheye import fisheye_for_camera
+
     walk = replay_input.walk
-    if walk is None or walk.meta.layout != "mono":
+    if walk is None:
         return config
     config = config.model_copy(deep=True)
-    camera, fisheye = walk.meta.camera, config.fisheye
-    for field_name, value in (("center_x_px", camera.cx_px), ("center_y_px", camera.cy_px), ("radius_px", camera.radius_px)):
-        if getattr(fisheye, field_name) is None and value is not None:
-            setattr(fisheye, field_name, float(value))
+    config.fisheye = fisheye_for_camera(walk.meta.camera, walk.meta.layout, config.fisheye)
     return config
 
 

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from walkaid.config import SENSITIVITY_PRESETS
+
 log = logging.getLogger(__name__)
 
 
@@ -123,7 +125,7 @@ def simulated_drift(rate_hz: float = 3.0, hours: float = 1.0, seed: int = 0) -> 
     source.open()
     last: dict[str, Any] = {}
     loop = Loop(source=source, model=BusyModel(), preprocess=lambda f: f, clock=clock,
-                hysteresis=Hysteresis(HysteresisSettings(0.45, 0.6, 0.6, 1.0)),
+                hysteresis=Hysteresis(HysteresisSettings(**SENSITIVITY_PRESETS["standard"])),
                 scheduler=WarningScheduler(SchedulerSettings(), sounds.durations_s), sounds=sounds, sink=NullSink(),
                 observers=[lambda r: last.update(index=r.index, scheduled_s=r.scheduled_s, frame=r.frame_index)])
     t0 = clock.now()
@@ -146,7 +148,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     from walkaid.runtime.sources import CameraSource
 
     config = config.model_copy(deep=True)
-    config.hysteresis.t_enter, config.hysteresis.t_exit = 0.45, 0.6
+    config.hysteresis.t_enter, config.hysteresis.t_exit = SENSITIVITY_PRESETS["standard"]["t_enter"], SENSITIVITY_PRESETS["standard"]["t_exit"]
     config.hysteresis.dwell_enter_s = config.hysteresis.dwell_exit_s = 0.0
     config.audio.cooldown_s = 0.0
     model_path = resolve_model_path(config.model.path)

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +55,7 @@ class WalkRecorder:
         image_format: str = "jpg",
     ):
         self.out_dir = Path(out_dir)
-        if self.out_dir.exists() and (not self.out_dir.is_dir() or any(self.out_dir.iterdir())):
-            raise UserError(f"--record {self.out_dir}: already exists and is not empty (a walk is never written over)")
+        require_empty_dir(self.out_dir, "a walk is never written over", flag="--record")
         self.fps = fps
         self.image_format = image_format  # "jpg" (fast) or "png" (lossless)
         self.fisheye_config = fisheye_config
@@ -123,16 +123,12 @@ class WalkRecorder:
             self._finish()
 
     def _open(self, frame) -> None:
+        from walkaid.data.fisheye import camera_for_fisheye
         from walkaid.data.walk import LABEL_COLUMNS, LABELS_FILE, CameraModel, WalkMeta, WalkWriter
 
-        fish = self.fisheye_config
         height, width = frame.image_bgr.shape[:2]
-        camera = CameraModel()
-        layout = "mono"
-        if fish is not None:
-            camera = CameraModel(cx_px=fish.center_x_px, cy_px=fish.center_y_px, radius_px=fish.radius_px)
-            layout = "mono" if fish.lens == "single" else "stereo-sbs"
-        meta = WalkMeta(fps=self.fps, width_px=width, height_px=height, layout=layout, camera=camera,
+        circle, layout = camera_for_fisheye(self.fisheye_config)
+        meta = WalkMeta(fps=self.fps, width_px=width, height_px=height, layout=layout, camera=CameraModel(**circle),
                         source=f"{self.source} {time.strftime('%Y-%m-%d %H:%M:%S')}")
         self._writer = WalkWriter(self.out_dir, meta, video=self.image_format)
         self._labels = open(self.out_dir / LABELS_FILE, "w", newline="")

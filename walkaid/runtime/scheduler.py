@@ -22,7 +22,10 @@ import enum
 from dataclasses import dataclass
 from typing import Mapping
 
+from walkaid.config import AudioConfig
+
 _EPS_S = 1e-6
+_AUDIO_DEFAULTS = AudioConfig()
 
 
 class Sound(str, enum.Enum):
@@ -48,14 +51,14 @@ PRIORITY: dict[Sound, int] = {
 
 @dataclass(frozen=True)
 class SchedulerSettings:
-    """Timing of warnings, seconds (see :class:`walkaid.config.AudioConfig`)."""
+    """Timing of warnings, seconds; the defaults are :class:`walkaid.config.AudioConfig`'s (written once, there)."""
 
-    hazard_repeat_s: float = 2.0
-    escalate_after_s: float = 4.0
-    urgent_after_s: float = 8.0
-    cooldown_s: float = 3.0
-    fault_repeat_s: float = 5.0
-    alive_tick_s: float = 0.0
+    hazard_repeat_s: float = _AUDIO_DEFAULTS.hazard_repeat_s
+    escalate_after_s: float = _AUDIO_DEFAULTS.escalate_after_s
+    urgent_after_s: float = _AUDIO_DEFAULTS.urgent_after_s
+    cooldown_s: float = _AUDIO_DEFAULTS.cooldown_s
+    fault_repeat_s: float = _AUDIO_DEFAULTS.fault_repeat_s
+    alive_tick_s: float = _AUDIO_DEFAULTS.alive_tick_s
 
     @classmethod
     def from_config(cls, audio_config) -> "SchedulerSettings":

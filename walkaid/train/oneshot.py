@@ -31,6 +31,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 
 log = logging.getLogger(__name__)
 
@@ -67,9 +68,7 @@ def _simulate_one(job: tuple[str, int, float, int]) -> str:
 
 
 def _check(args: argparse.Namespace) -> Path:
-    out = Path(args.out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise UserError(f"--out {out}: already exists and is not empty (a one-shot run starts from nothing)")
+    out = require_empty_dir(args.out, "a one-shot run starts from nothing", flag="--out")
     if args.walks < 3:
         raise UserError(f"--walks must be at least 3 (train, validation and test buildings), got {args.walks}")
     if not 10.0 <= args.seconds <= 3600.0:

@@ -26,6 +26,7 @@ import yaml
 
 from walkaid import __version__
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 from walkaid.train.config import TrainConfig, config_yaml, parse_train_config
 from walkaid.train.data import Dataset
 from walkaid.train.distributed import DistInfo
@@ -39,8 +40,7 @@ class Run:
     def create(cls, path: str | Path, cfg: TrainConfig, ds: Dataset, device: str, is_main: bool = True) -> "Run":
         path = Path(path)
         if is_main:
-            if path.exists() and (not path.is_dir() or any(path.iterdir())):
-                raise UserError(f"{path}: already exists and is not empty (choose a new --out, or --resume {path})")
+            require_empty_dir(path, f"choose a new --out, or --resume {path}")
             path.mkdir(parents=True, exist_ok=True)
             (path / "config.yaml").write_text(config_yaml(cfg))
         run = cls(path, is_main)

@@ -1,0 +1,31 @@
+"""The one rule for output folders: walkaid never writes into a folder that already holds something.
+
+A command that creates a walk, a dataset, a training run or a table refuses an output path
+that exists and is a file or a non-empty folder, with one line naming the path and what to
+do instead. Nothing is deleted or overwritten because of a wrong path.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from walkaid.errors import UserError
+
+
+def is_empty_or_missing(path: str | Path) -> bool:
+    """True when ``path`` does not exist or is an empty folder."""
+    path = Path(path)
+    return not path.exists() or (path.is_dir() and not any(path.iterdir()))
+
+
+def require_empty_dir(path: str | Path, what_to_do: str, flag: str | None = None) -> Path:
+    """``path`` as a Path, or a :class:`UserError` when it exists and is not an empty folder.
+
+    ``what_to_do`` ends the message in brackets (e.g. "pick a new --out; nothing is
+    overwritten"); ``flag`` (e.g. "--out") is named before the path when the user typed it.
+    """
+    path = Path(path)
+    if not is_empty_or_missing(path):
+        named = f"{flag} {path}" if flag else str(path)
+        raise UserError(f"{named}: already exists and is not empty ({what_to_do})")
+    return path
