@@ -26,8 +26,7 @@ import torch
 from torch import nn
 
 from walkaid.nets import Dis, GanConfig, Gen, InvGen, init_dcgan_weights
-from walkaid.train.data import to_float
-from walkaid.train.loop import epoch_batches
+from walkaid.train.api import epoch_batches, to_float
 
 
 def fit(model: nn.Module, batch_loss: Callable[[np.ndarray], torch.Tensor], n: int, *,

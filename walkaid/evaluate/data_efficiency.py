@@ -44,8 +44,7 @@ def sample_labelled(pools: dict, per_class: int, rng: np.random.Generator) -> tu
 def run_data_efficiency(run: str | Path | None, data: str | Path | None, out: str | Path, *, command: str,
                         sizes: list[int], repeats: int = 3, seed: int = 0) -> Path:
     from walkaid.errors import UserError
-    from walkaid.train.classifier import fit_head, predict
-    from walkaid.train.features import run_feature_stores
+    from walkaid.train.api import fit_head, predict, run_feature_stores
 
     if repeats < 1:
         raise UserError(f"--repeats must be at least 1, got {repeats}")

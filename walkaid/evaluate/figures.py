@@ -87,7 +87,7 @@ def preprocess(frames: list[np.ndarray], dataset_size: int, model_size: int, ste
 
     from walkaid.data.fisheye import Preprocessor, fisheye_for_camera
     from walkaid.data.walk import CameraModel
-    from walkaid.train.data import to_float
+    from walkaid.train.api import to_float
 
     h, w = frames[0].shape[:2]
     layout = "stereo-sbs" if stereo else "mono"
@@ -127,7 +127,7 @@ def _to_rgb(x: torch.Tensor) -> np.ndarray:
 
 
 def pairs_figure(report: Report, ctx, per_class: int, seed: int) -> dict:
-    from walkaid.train.data import to_float
+    from walkaid.train.api import to_float
 
     idx, y = labelled(ctx, "test")
     rng = np.random.default_rng(seed)
@@ -168,7 +168,7 @@ def saliency(model, x: torch.Tensor, temporal: bool) -> torch.Tensor:
 
 
 def saliency_figure(report: Report, mono, stereo, frames: int) -> dict:
-    from walkaid.train.data import to_float
+    from walkaid.train.api import to_float
 
     ctx, label = (stereo, "GONet+TS") if stereo is not None else (mono, "GONet+T")
     models = _models(ctx)

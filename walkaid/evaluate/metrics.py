@@ -1,5 +1,8 @@
 """Scores of binary traversability predictions, threshold choice, speed and size of a model.
 
+The counting is :mod:`walkaid.metrics` (shared with training and replay); here the
+predictions are probabilities thresholded at ``p > threshold``.
+
 Labels are 1 = traversable, 0 = untraversable (blocked), as in the dataset. ``p`` is the
 predicted traversable probability (or any score that is higher for traversable views);
 a frame is predicted traversable when ``p > threshold``.
@@ -21,6 +24,8 @@ from typing import Callable
 
 import numpy as np
 
+from walkaid import metrics as shared
+
 
 def _arrays(p, y) -> tuple[np.ndarray, np.ndarray]:
     p, y = np.asarray(p, np.float64).ravel(), np.asarray(y).ravel()
@@ -31,50 +36,37 @@ def _arrays(p, y) -> tuple[np.ndarray, np.ndarray]:
 
 def confusion(p, y, threshold: float = 0.5) -> dict[str, int]:
     """Counts with traversable as the positive class: tp, fn (traversable), tn, fp (blocked)."""
-    p, truth = _arrays(p, y)
-    pred = p > threshold
-    return {"tp": int((pred & truth).sum()), "fn": int((~pred & truth).sum()),
-            "tn": int((~pred & ~truth).sum()), "fp": int((pred & ~truth).sum())}
-
-
-def _ratio(a: int, b: int) -> float | None:
-    return a / b if b else None
+    return shared.confusion_at(p, y, threshold)
 
 
 def accuracy(p, y, threshold: float = 0.5) -> float | None:
-    c = confusion(p, y, threshold)
-    return _ratio(c["tp"] + c["tn"], sum(c.values()))
+    return shared.accuracy(confusion(p, y, threshold))
 
 
 def precision(p, y, threshold: float = 0.5) -> float | None:
     """Of the frames predicted traversable, the fraction that are (None when none is predicted)."""
-    c = confusion(p, y, threshold)
-    return _ratio(c["tp"], c["tp"] + c["fp"])
+    return shared.precision(confusion(p, y, threshold))
 
 
 def per_class_recall(p, y, threshold: float = 0.5) -> dict[int, float | None]:
     """{1: recall of traversable frames, 0: recall of blocked frames}; None for an absent class."""
-    c = confusion(p, y, threshold)
-    return {1: _ratio(c["tp"], c["tp"] + c["fn"]), 0: _ratio(c["tn"], c["tn"] + c["fp"])}
+    return shared.recalls(confusion(p, y, threshold))
 
 
 def balanced_accuracy(p, y, threshold: float = 0.5) -> float | None:
     """Mean recall over the classes present (None without labels)."""
-    recalls = [r for r in per_class_recall(p, y, threshold).values() if r is not None]
-    return float(np.mean(recalls)) if recalls else None
+    return shared.balanced_accuracy(confusion(p, y, threshold))
 
 
 def roc_auc(p, y) -> float | None:
     """P(a traversable frame scores higher than a blocked one), ties half: threshold-free.
 
-    None when a class is missing. (The rank statistic of ``walkaid.train.invgen.auc``.)
+    None when a class is missing (:func:`walkaid.metrics.rank_auc`).
     """
-    from walkaid.train.invgen import auc
-
     p, truth = _arrays(p, y)
     if truth.all() or not truth.any():
         return None
-    return auc(p[truth], p[~truth])  # auc(a, b) = P(a > b)
+    return shared.rank_auc(p[truth], p[~truth])
 
 
 def scores(p, y, threshold: float = 0.5) -> dict:

@@ -45,10 +45,7 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
              baseline_minutes: float = 5.0, seed: int = 0) -> Path:
     from walkaid.checkpoint import build_net
     from walkaid.errors import UserError
-    from walkaid.train.classifier import labelled_train_set, predict
-    from walkaid.train.data import to_float
-    from walkaid.train.features import run_feature_stores
-    from walkaid.train.gan import gan_config
+    from walkaid.train.api import gan_config, labelled_train_set, predict, run_feature_stores, to_float
 
     if latent_steps < 1 or latent_frames < 2:
         raise UserError(f"--latent-steps must be >= 1 and --latent-frames >= 2, got {latent_steps}, {latent_frames}")

@@ -133,7 +133,7 @@ def write_fold_dataset(out: Path, envs: dict[str, dict], fold: dict[str, list[st
 
 def train_config(image_size: int, width: int, fold_minutes: float, seed: int):
     """The training config of one fold: small model, every long stage time-boxed."""
-    from walkaid.train.config import TrainConfig
+    from walkaid.train.api import TrainConfig
 
     return TrainConfig.model_validate({
         "seed": seed,
@@ -148,11 +148,7 @@ def train_config(image_size: int, width: int, fold_minutes: float, seed: int):
 
 def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray], dict]:
     """Train GAN, InvGen and the GONet heads with walkaid.train; test-set probabilities per feature set."""
-    from walkaid.train.classifier import predict
-    from walkaid.train.data import open_dataset
-    from walkaid.train.features import run_feature_stores
-    from walkaid.train.pipeline import run_stages
-    from walkaid.train.run import Context, Run
+    from walkaid.train.api import Context, Run, open_dataset, predict, run_feature_stores, run_stages
     from walkaid.checkpoint import build_net
 
     ds = open_dataset(data_dir)

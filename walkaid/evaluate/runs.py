@@ -17,8 +17,7 @@ from walkaid.errors import UserError
 
 def open_run(run_dir: str | Path | None, data_dir: str | Path | None = None, *, need: tuple[str, ...] = ()):
     """A training Context for ``run_dir`` on its dataset (or ``data_dir``); checks ``need`` stages."""
-    from walkaid.train.data import check_model_fits, open_dataset
-    from walkaid.train.run import Context, Run
+    from walkaid.train.api import Context, Run, check_model_fits, open_dataset
 
     if run_dir is None:
         raise UserError("this suite needs a trained run: pass --run RUN (a `walkaid train all` folder)")
@@ -39,7 +38,7 @@ def open_run(run_dir: str | Path | None, data_dir: str | Path | None = None, *, 
 
 def labelled(ctx, split: str) -> tuple[np.ndarray, np.ndarray]:
     """(indices, labels) of the frames ``split`` is scored on."""
-    from walkaid.train.classifier import eval_frames
+    from walkaid.train.api import eval_frames
 
     idx, y = eval_frames(ctx.ds.splits[split])
     return idx, y.astype(np.float32)
@@ -47,7 +46,7 @@ def labelled(ctx, split: str) -> tuple[np.ndarray, np.ndarray]:
 
 def images(ctx, split: str, idx: np.ndarray) -> torch.Tensor:
     """uint8 (n, C, S, S) at the run's model size."""
-    from walkaid.train.data import load_images
+    from walkaid.train.api import load_images
 
     return load_images(ctx.ds.splits[split], np.asarray(idx), ctx.cfg.model.image_size)
 
@@ -68,8 +67,7 @@ def subsample(idx: np.ndarray, y: np.ndarray, limit: int | None, seed: int) -> t
 
 def frozen_gan(ctx):
     """The run's trained Gen, Dis and InvGen (frozen, eval mode)."""
-    from walkaid.train.gan import load_gan
-    from walkaid.train.invgen import load_invgen
+    from walkaid.train.api import load_gan, load_invgen
 
     gen, dis = load_gan(ctx)
     return gen, dis, load_invgen(ctx)

@@ -84,7 +84,7 @@ class ArrayStore:
 
 def split_features(extractor: FeatureExtractor, split, size: int, channels: slice = slice(None)) -> ArrayStore:
     """phi_R, phi_D, phi_F (float16) of every frame of ``split``, images cut to ``channels``."""
-    from walkaid.train.data import load_images, to_float
+    from walkaid.train.api import load_images, to_float
 
     arrays: dict[str, list] = {"R": [], "D": [], "F": []}
     with torch.no_grad():
@@ -102,8 +102,7 @@ def run_rows(ctx, names: tuple[str, str, str], split, test_idx, test_y, channels
     ``names`` are the three rows' names. Returns the rows and the (row, reason) pairs it could not produce.
     """
     from walkaid.checkpoint import build_net
-    from walkaid.train.classifier import predict
-    from walkaid.train.temporal import stream
+    from walkaid.train.api import predict, stream
 
     gen, dis, invgen = frozen_gan(ctx)
     extractor = FeatureExtractor(gen, invgen, dis).eval()
@@ -138,8 +137,7 @@ def run_rows(ctx, names: tuple[str, str, str], split, test_idx, test_y, channels
 
 def disparity_row(ctx, test_idx, test_y, seed: int) -> tuple[dict, dict]:
     """The StereoSGBM disparity -> 2 FC baseline on the stereo run's labelled train set."""
-    from walkaid.train.classifier import labelled_train_set
-    from walkaid.train.data import load_images
+    from walkaid.train.api import labelled_train_set, load_images
 
     size = ctx.cfg.model.image_size
     train_idx, train_y = labelled_train_set(ctx)

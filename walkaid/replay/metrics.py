@@ -42,6 +42,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from walkaid.errors import UserError
+from walkaid.metrics import accuracy, confusion, precision, ratio
 from walkaid.horizon import (
     AMBIGUOUS_BAND_M, CLEAR_GRACE_S, CLEAR_MARGIN_M, CRITICAL_M, HORIZON_M, LEAD_S, MIN_APPROACH_S,
 )
@@ -200,32 +201,32 @@ def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
     truth = np.asarray(traversable).astype(bool)
     unsafe = np.asarray(unsafe).astype(bool)
     scored = np.isfinite(p)
-    called, actual = p[scored] >= 0.5, truth[scored]
     kept = scored & ~(np.zeros(len(p), bool) if in_band is None else np.asarray(in_band, bool))
+    every = confusion(p[scored] >= 0.5, truth[scored])
+    outside_band = confusion(p[kept] >= 0.5, truth[kept])
     counts = {
-        "traversable_frames": int(np.sum(kept & truth)), "traversable_right": int(np.sum(kept & truth & (p >= 0.5))),
-        "blocked_frames": int(np.sum(kept & ~truth)), "blocked_right": int(np.sum(kept & ~truth & ~(p >= 0.5))),
+        "traversable_frames": outside_band["tp"] + outside_band["fn"], "traversable_right": outside_band["tp"],
+        "blocked_frames": outside_band["tn"] + outside_band["fp"], "blocked_right": outside_band["tn"],
     }
-    true_pos = int(np.sum(called & actual))
     return {
         "frames": int(len(truth)),
-        "accuracy": float(np.mean(called == actual)) if called.size else math.nan,
+        "accuracy": _nan_for_none(accuracy(every)),
         **balanced_accuracy(counts),
         **counts,
-        "precision": true_pos / int(np.sum(called)) if np.any(called) else math.nan,
+        "precision": _nan_for_none(precision(every)),
         "state_accuracy": float(np.mean(unsafe != truth)) if truth.size else math.nan,
     }
 
 
+def _nan_for_none(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
 def balanced_accuracy(counts: dict) -> dict:
     """Recalls of both classes and their mean from the counts of :func:`frame_scores` (NaN if a class is absent)."""
-    free = counts["traversable_right"] / counts["traversable_frames"] if counts["traversable_frames"] else math.nan
-    blocked = counts["blocked_right"] / counts["blocked_frames"] if counts["blocked_frames"] else math.nan
+    free = _nan_for_none(ratio(counts["traversable_right"], counts["traversable_frames"]))
+    blocked = _nan_for_none(ratio(counts["blocked_right"], counts["blocked_frames"]))
     return {"balanced_accuracy": (free + blocked) / 2, "traversable_recall": free, "blocked_recall": blocked}
-
-
-def _fraction(part: int, whole: int) -> float | None:
-    return part / whole if whole else None
 
 
 def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.ndarray, truth: np.ndarray,
@@ -259,19 +260,19 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
         entry["scored"] += 1
         entry["warned"] += int(s.warned)
     for entry in per_type.values():
-        entry["warned_fraction"] = _fraction(entry["warned"], entry["scored"])
+        entry["warned_fraction"] = ratio(entry["warned"], entry["scored"])
     return {
         "definitions": asdict(d),
         "per_frame": per_frame,
         "hazards_scored": len(hazards),
         "hazards_warned": len(warned),
         "hazards_missed": len(hazards) - len(warned),
-        "warned_fraction": _fraction(len(warned), len(hazards)),
+        "warned_fraction": ratio(len(warned), len(hazards)),
         "lead_s_median": float(np.median([s.lead_s for s in warned])) if warned else None,
         "lead_s_min": float(min(s.lead_s for s in warned)) if warned else None,
         "walls_scored": len(walls),
         "walls_warned": sum(s.warned for s in walls),
-        "walls_warned_fraction": _fraction(sum(s.warned for s in walls), len(walls)),
+        "walls_warned_fraction": ratio(sum(s.warned for s in walls), len(walls)),
         "clear_walking_s": clear_s,
         "clear_walking_min": clear_s / 60.0,
         "false_alarms": len(false_t_s),
@@ -302,15 +303,15 @@ def combine(results: list[dict]) -> dict:
             total["scored"] += entry["scored"]
             total["warned"] += entry["warned"]
     for entry in per_type.values():
-        entry["warned_fraction"] = _fraction(entry["warned"], entry["scored"])
+        entry["warned_fraction"] = ratio(entry["warned"], entry["scored"])
     counts = {k: sum(r["per_frame"][k] for r in results)
               for k in ("traversable_frames", "traversable_right", "blocked_frames", "blocked_right")}
     return {
         "per_frame": {**balanced_accuracy(counts), **counts},
         "hazards_scored": hazards, "hazards_warned": warned, "hazards_missed": hazards - warned,
-        "warned_fraction": _fraction(warned, hazards),
+        "warned_fraction": ratio(warned, hazards),
         "lead_s_median": float(np.median(leads)) if leads else None,
-        "walls_scored": walls, "walls_warned": walls_warned, "walls_warned_fraction": _fraction(walls_warned, walls),
+        "walls_scored": walls, "walls_warned": walls_warned, "walls_warned_fraction": ratio(walls_warned, walls),
         "clear_walking_s": clear_s, "clear_walking_min": clear_s / 60.0, "false_alarms": false_alarms,
         "false_alarms_per_10min": false_alarms / clear_s * 600.0 if clear_s > 0 else None,
         "clear_time_unsafe_fraction": unsafe_s / clear_s if clear_s > 0 else None,
