@@ -7,7 +7,8 @@ import numpy as np
 import torch
 
 from walkaid.config import WalkaidConfig
-from walkaid.data.dataset import BuildOptions, build_dataset, load_dataset
+from walkaid.data.build import BuildOptions, build_dataset
+from walkaid.data.dataset import load_dataset
 from walkaid.data.sim.simulate import SimSettings, simulate_walk
 from walkaid.data.walk import open_walk
 from walkaid.replay.inputs import open_input

@@ -141,7 +141,8 @@ def _annotate(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from walkaid.data.dataset import BuildOptions, build_dataset, describe, load_dataset
+    from walkaid.data.build import BuildOptions, build_dataset
+    from walkaid.data.dataset import describe, load_dataset
 
     fisheye = None
     if args.config:
@@ -161,7 +162,8 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _import_gonet(args: argparse.Namespace) -> int:
-    from walkaid.data.dataset import describe, import_gonet, load_dataset
+    from walkaid.data.dataset import describe, load_dataset
+    from walkaid.data.importers import import_gonet
 
     import_gonet(args.src, args.out, size=args.size, mono=args.mono, progress=not args.no_progress)
     print(describe(load_dataset(args.out)))
@@ -169,7 +171,8 @@ def _import_gonet(args: argparse.Namespace) -> int:
 
 
 def _import_folders(args: argparse.Namespace) -> int:
-    from walkaid.data.dataset import describe, import_folders, load_dataset
+    from walkaid.data.dataset import describe, load_dataset
+    from walkaid.data.importers import import_folders
 
     import_folders(args.src, args.out, size=args.size, seed=args.seed, val_fraction=args.val_fraction,
                    test_fraction=args.test_fraction, free_as_positive=not args.no_free_as_positive,

@@ -43,11 +43,12 @@ METHODS = ("GONet", "supervised CNN", "autoencoder")
 def read_environments(src: Path, size: int, work: Path, seed: int) -> tuple[dict[str, dict[str, np.ndarray]], str]:
     """Every environment's images (uint8 (n, S, S, 3) RGB) and labels (1 free / 0 blocked).
 
-    The images are read and resized by ``walkaid.data.dataset.import_folders`` (into a scratch
+    The images are read and resized by ``walkaid.data.importers.import_folders`` (into a scratch
     dataset under ``work``), so they are exactly what ``walkaid dataset import`` would give.
     Returns the environments and the imported dataset's fingerprint.
     """
-    from walkaid.data.dataset import SPLITS, import_folders, load_dataset
+    from walkaid.data.dataset import SPLITS, load_dataset
+    from walkaid.data.importers import import_folders
 
     if not src.is_dir():
         raise UserError(f"{src}: no such folder (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")

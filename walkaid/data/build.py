@@ -1,0 +1,190 @@
+"""``walkaid dataset build``: recorded walks -> a dataset folder.
+
+Labels per walk: ``auto_positive`` from the speed rule (:func:`walkaid.data.annotate.speed_rule`),
+``hand_label`` from labels.csv, topped up for simulated walks by sampling ``hand_per_class``
+frames per class and split from truth.csv (the paper's small hand-labelled set), ``truth``
+from the simulator. Each walk's frames go through the fisheye preprocessing with the walk's
+own camera (:func:`walkaid.data.fisheye.fisheye_for_camera`). Everything is checked before
+anything is written.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterator, Literal
+
+import numpy as np
+
+from walkaid.data.annotate import MIN_SPEED_MPS, WINDOW_S
+from walkaid.data.dataset import SPLITS
+from walkaid.data.dataset_writer import Part, check_out_dir, write_dataset
+from walkaid.data.splits import assign_splits, time_split_ranges
+from walkaid.errors import UserError
+from walkaid.horizon import HORIZON_M, truth_traversable
+
+
+def sample_hand_labels(
+    truth: np.ndarray, existing: np.ndarray, per_class: int, rng: np.random.Generator
+) -> tuple[np.ndarray, dict[int, int]]:
+    """int8 (N,) hand labels: ``existing`` (1 / 0 / -1) topped up from ``truth`` to ``per_class`` per class.
+
+    Returns the labels and, per class, how many were wanted but not available.
+    """
+    hand = np.asarray(existing, np.int8).copy()
+    shortfall: dict[int, int] = {}
+    for cls in (1, 0):
+        need = per_class - int((hand == cls).sum())
+        candidates = np.flatnonzero((truth == cls) & (hand < 0))
+        take = min(max(need, 0), len(candidates))
+        if take:
+            hand[rng.choice(candidates, size=take, replace=False)] = cls
+        shortfall[cls] = max(need, 0) - take
+    return hand, shortfall
+
+
+@dataclass
+class BuildOptions:
+    """Settings of ``walkaid dataset build`` (see its --help)."""
+
+    size: int = 128
+    hand_per_class: int = 400
+    seed: int = 0
+    val_fraction: float = 0.15
+    test_fraction: float = 0.15
+    split_by: Literal["building", "walk", "time"] = "building"
+    window_s: float = WINDOW_S
+    min_speed_mps: float = MIN_SPEED_MPS
+    horizon_m: float = HORIZON_M
+    view_fov_deg: float = 180.0  # the part of the fisheye kept (walkaid.data.fisheye.View)
+    view_pitch_deg: float = 0.0
+    depth: bool = False
+    progress: bool = True
+
+
+def _walk_images(walk, pre, start: int, stop: int) -> Callable[[], Iterator[np.ndarray]]:
+    return lambda: (pre.to_uint8(frame.image_bgr) for frame in walk.frames(start, stop))
+
+
+def _walk_depth(walk, pre, start: int, stop: int) -> Callable[[], Iterator[np.ndarray]]:
+    def run():
+        depth = walk.depth()
+        for i in range(start, stop):
+            yield pre.to_depth(np.asarray(depth[i], np.float32))
+
+    return run
+
+
+def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: BuildOptions | None = None, fisheye=None) -> dict:
+    """Build a dataset folder from recorded walks; returns dataset.json's content.
+
+    Everything is validated (walks, layouts, buildings, positives) before anything is written.
+    ``fisheye`` is an optional :class:`walkaid.config.FisheyeConfig` for rotation and masking;
+    each walk's camera intrinsics set the circle.
+    """
+    from walkaid.data.annotate import speed_rule
+    from walkaid.data.fisheye import Preprocessor, View, fisheye_for_camera
+    from walkaid.data.walk import open_walk
+
+    opt = options or BuildOptions()
+    view = View(opt.view_fov_deg, opt.view_pitch_deg)
+    out_dir = Path(out_dir)
+    check_out_dir(out_dir)
+    if not walk_dirs:
+        raise UserError("no walks given (--walks W1 W2 ...)")
+    if opt.size < 8:
+        raise UserError(f"--size must be >= 8, got {opt.size}")
+    if opt.hand_per_class < 0:
+        raise UserError(f"--hand-per-class must be >= 0, got {opt.hand_per_class}")
+    resolved = [Path(p).resolve() for p in walk_dirs]
+    if len(set(resolved)) != len(resolved):
+        raise UserError("a walk is listed twice in --walks")
+    walks = [open_walk(p) for p in walk_dirs]
+    layouts = {w.meta.layout for w in walks}
+    if len(layouts) > 1:
+        raise UserError(f"walks mix layouts {sorted(layouts)}: a dataset is all mono or all stereo-sbs")
+    layout = layouts.pop()
+    if opt.depth:
+        if layout != "mono":
+            raise UserError("--depth needs mono walks (the RGB-D baseline)")
+        missing = [str(w.path) for w in walks if not w.has_depth]
+        if missing:
+            raise UserError(f"{missing[0]}: no depth.npy, but --depth was given")
+    if opt.split_by == "building":
+        unnamed = [str(w.path) for w in walks if not w.meta.building]
+        if unnamed:
+            raise UserError(f"{unnamed[0]}/walk.yaml: no building (set it, or pass --split-by walk)")
+        unit_of = [w.meta.building for w in walks]
+    elif opt.split_by in ("walk", "time"):
+        unit_of = [str(p) for p in resolved]
+    else:
+        raise UserError(f"--split-by must be building, walk or time, got {opt.split_by!r}")
+    if opt.split_by == "time":
+        if not (0 < opt.val_fraction < 1 and 0 < opt.test_fraction < 1 and opt.val_fraction + opt.test_fraction < 1):
+            raise UserError(f"--val-fraction {opt.val_fraction} and --test-fraction {opt.test_fraction} must be in (0, 1) and sum below 1")
+        ranges = [time_split_ranges(len(w), opt.val_fraction, opt.test_fraction) for w in walks]
+    else:
+        split_of_unit = assign_splits(unit_of, opt.val_fraction, opt.test_fraction, opt.seed)
+        ranges = [{split_of_unit[unit_of[i]]: (0, len(w))} for i, w in enumerate(walks)]
+
+    # Labels per walk, then hand labels sampled per split.
+    per_walk = []
+    for index, walk in enumerate(walks):
+        n = len(walk)
+        auto = speed_rule(walk.telemetry, opt.window_s, opt.min_speed_mps, opt.horizon_m)
+        truth = truth_traversable(walk.truth, opt.horizon_m) if walk.truth is not None else np.full(n, -1, np.int8)
+        hand = np.full(n, -1, np.int8)
+        rows = walk.labels[walk.labels["source"] == "hand"]
+        hand[rows["frame"]] = rows["label"]
+        for split, (start, stop) in ranges[index].items():
+            per_walk.append((index, walk, split, auto[start:stop], truth[start:stop], hand[start:stop], start, stop))
+    rng = np.random.default_rng(opt.seed)
+    parts: dict[str, list[Part]] = {s: [] for s in SPLITS}
+    shortfall: dict[str, dict[str, int]] = {}
+    for split in SPLITS:
+        members = [p for p in per_walk if p[2] == split]
+        if not members:
+            continue
+        truth = np.concatenate([p[4] for p in members])
+        hand, short = sample_hand_labels(truth, np.concatenate([p[5] for p in members]), opt.hand_per_class, rng)
+        shortfall[split] = {"positive": short[1], "negative": short[0]}
+        offset = 0
+        for index, walk, _, auto, walk_truth, _, start, stop in members:
+            n = stop - start
+            pre = Preprocessor(fisheye_for_camera(walk.meta.camera, walk.meta.layout, fisheye), (walk.meta.height_px, walk.meta.width_px), opt.size, layout, view)
+            parts[split].append(Part(
+                walk_index=index, auto_positive=auto, hand_label=hand[offset : offset + n], truth=walk_truth,
+                frame=np.arange(start, stop, dtype=np.int32), t_s=walk.telemetry["t_s"][start:stop].astype(np.float32),
+                images=_walk_images(walk, pre, start, stop),
+                depth=_walk_depth(walk, pre, start, stop) if opt.depth else None,
+            ))
+            offset += n
+    train_positives = sum(int(p.auto_positive.sum()) for p in parts["train"])
+    if train_positives == 0:
+        raise UserError(
+            f"no positives in the train split: no walk there moved {opt.window_s} s at >= {opt.min_speed_mps} m/s "
+            f"and then {opt.horizon_m:g} m straight ahead (check telemetry.csv speeds, or --window-s / --min-speed-mps / --horizon)"
+        )
+    meta = {
+        "view": None if view.whole else {"fov_deg": view.fov_deg, "pitch_deg": view.pitch_deg},
+        "buildings": {s: sorted({walks[p[0]].meta.building for p in per_walk if p[2] == s}) for s in SPLITS},
+        "walks": [
+            {"path": str(resolved[i]), "building": w.meta.building, "frames": len(w), "split": "+".join(ranges[i]),
+             "frame_ranges": {split: list(r) for split, r in ranges[i].items()},
+             "source": w.meta.source, "fps": w.meta.fps, "timed": True}
+            for i, w in enumerate(walks)
+        ],
+        "annotation": {
+            "rule": "moved continuously for window_s at >= min_speed_mps, then on straight ahead for horizon_m: "
+                    "the middle frame is auto_positive; truth is 'nothing in the corridor within horizon_m'",
+            "window_s": opt.window_s, "min_speed_mps": opt.min_speed_mps, "horizon_m": opt.horizon_m,
+            "hand_per_class": opt.hand_per_class, "hand_from": "labels.csv source=hand, then sampled from truth.csv",
+            "hand_shortfall": shortfall, "seed": opt.seed, "split_by": opt.split_by,
+            "val_fraction": opt.val_fraction, "test_fraction": opt.test_fraction,
+        },
+    }
+    channels = 6 if layout == "stereo-sbs" else 3
+    return write_dataset(
+        out_dir, parts, size=opt.size, channels=channels, layout="stereo" if channels == 6 else "mono",
+        with_depth=opt.depth, meta=meta, progress=opt.progress,
+    )

@@ -1,0 +1,127 @@
+"""Writing a dataset folder: each part streamed once into preallocated memmaps, then dataset.json.
+
+Memory stays flat however long the walks are (``np.lib.format.open_memmap``), and
+``dataset.json`` is written last, atomically: a folder without it is an unfinished build.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+
+from walkaid.data.dataset import ARRAY_DTYPES, DATASET_FORMAT, SPLITS, fingerprint
+from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
+
+
+@dataclass
+class Part:
+    """A run of consecutive rows from one walk (or one image folder) for one split."""
+
+    walk_index: int
+    auto_positive: np.ndarray  # bool (n,)
+    hand_label: np.ndarray  # int8 (n,)
+    truth: np.ndarray  # int8 (n,)
+    frame: np.ndarray  # int32 (n,)
+    t_s: np.ndarray  # float32 (n,)
+    images: Callable[[], Iterator[np.ndarray]]  # yields uint8 (S, S, C) RGB, n of them
+    depth: Callable[[], Iterator[np.ndarray]] | None = None  # yields float (S, S)
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+
+def check_out_dir(out_dir: Path) -> None:
+    """Refuse an output folder that holds something: a dataset is never written over."""
+    require_empty_dir(out_dir, "pick a new --out; nothing is overwritten")
+
+
+def _counts(auto_positive: np.ndarray, hand: np.ndarray, truth: np.ndarray) -> dict[str, int]:
+    return {
+        "frames": int(len(hand)),
+        "auto_positive": int(auto_positive.sum()),
+        "hand_positive": int((hand == 1).sum()),
+        "hand_negative": int((hand == 0).sum()),
+        "unlabelled": int((~auto_positive & (hand < 0)).sum()),
+        "auto_positive_truth_blocked": int((auto_positive & (truth == 0)).sum()),
+        "truth_positive": int((truth == 1).sum()),
+        "truth_negative": int((truth == 0).sum()),
+    }
+
+
+def write_dataset(
+    out_dir: Path,
+    parts: dict[str, list[Part]],
+    *,
+    size: int,
+    channels: int,
+    layout: str,
+    with_depth: bool,
+    meta: dict,
+    progress: bool,
+) -> dict:
+    """Stream every part into preallocated memmaps, then fingerprint and write dataset.json."""
+    from tqdm import tqdm
+
+    check_out_dir(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    total = sum(len(p) for split_parts in parts.values() for p in split_parts)
+    bar = tqdm(total=total, unit="frame", desc="dataset", disable=not progress, mininterval=1.0)
+    counts = {}
+    for split in SPLITS:
+        split_parts = parts.get(split, [])
+        n = sum(len(p) for p in split_parts)
+        folder = out_dir / split
+        folder.mkdir()
+        arrays = {
+            "images": np.lib.format.open_memmap(folder / "images.npy", mode="w+", dtype=np.uint8, shape=(n, size, size, channels)),
+        }
+        for name, dtype in ARRAY_DTYPES.items():
+            arrays[name] = np.lib.format.open_memmap(folder / f"{name}.npy", mode="w+", dtype=dtype, shape=(n,))
+        if with_depth:
+            arrays["depth"] = np.lib.format.open_memmap(folder / "depth.npy", mode="w+", dtype=np.float16, shape=(n, size, size))
+        row = 0
+        for part in split_parts:
+            m = len(part)
+            sl = slice(row, row + m)
+            arrays["auto_positive"][sl] = part.auto_positive
+            arrays["hand_label"][sl] = part.hand_label
+            arrays["truth"][sl] = part.truth
+            arrays["walk"][sl] = part.walk_index
+            arrays["frame"][sl] = part.frame
+            arrays["t_s"][sl] = part.t_s
+            written = 0
+            for i, image in enumerate(part.images()):
+                arrays["images"][row + i] = image
+                written += 1
+                bar.update(1)
+            if written != m:
+                raise UserError(f"{meta['walks'][part.walk_index]['path']}: gave {written} images where {m} were expected")
+            if with_depth and part.depth is not None:
+                for i, depth in enumerate(part.depth()):
+                    arrays["depth"][row + i] = depth
+            row += m
+        counts[split] = _counts(np.asarray(arrays["auto_positive"]), np.asarray(arrays["hand_label"]), np.asarray(arrays["truth"]))
+        for array in arrays.values():
+            array.flush()
+        del arrays
+    bar.close()
+    description = {
+        "format": DATASET_FORMAT,
+        "image_size": size,
+        "channels": channels,
+        "layout": layout,
+        "depth": with_depth,
+        "fingerprint": fingerprint(out_dir),
+        "splits": counts,
+        **meta,
+    }
+    tmp = out_dir / "dataset.json.tmp"
+    tmp.write_text(json.dumps(description, indent=2) + "\n")
+    os.replace(tmp, out_dir / "dataset.json")
+    return description
