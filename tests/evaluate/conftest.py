@@ -1,6 +1,6 @@
 import pytest
 
-from train.helpers import make_dataset, tiny_context
+from tests.train.helpers import make_dataset, tiny_context
 
 # The tiny preset, shortened further: the suites need trained checkpoints, not good ones.
 FAST = {

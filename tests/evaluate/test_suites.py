@@ -134,7 +134,7 @@ def test_bad_input_is_one_line_and_exit_2_and_writes_nothing(argv, tmp_path, cap
 
 
 def test_a_run_without_the_needed_stage_or_the_wrong_kind_is_a_user_error(mono_run, tmp_path, capsys):
-    from train.helpers import tiny_context
+    from tests.train.helpers import tiny_context
 
     import walkaid.train.run  # noqa: F401
 
@@ -147,7 +147,7 @@ def test_a_run_without_the_needed_stage_or_the_wrong_kind_is_a_user_error(mono_r
 
 
 def test_rgbd_dataset_puts_depth_in_a_fourth_channel_and_trains(tmp_path):
-    from train.helpers import make_dataset
+    from tests.train.helpers import make_dataset
     from walkaid.data.dataset import load_dataset
     from walkaid.errors import UserError
     from walkaid.evaluate.stereo import write_rgbd_dataset

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from tiny_gonet import make_frames, make_tiny_nets
+from .tiny_gonet import make_frames, make_tiny_nets
 
 from walkaid.export.frames import FrameSet
 

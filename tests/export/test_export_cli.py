@@ -13,7 +13,7 @@ from walkaid.errors import UserError
 from walkaid.export.load import load_exported
 from walkaid.export.script import export_model, weights_sha256
 
-from tiny_gonet import synthetic_images
+from .tiny_gonet import synthetic_images
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ import torch
 from walkaid.export.graph import build_step_model
 from walkaid.nets import FeatureExtractor, GONetT, residual_energies
 
-from tiny_gonet import synthetic_images, to_frames
+from .tiny_gonet import synthetic_images, to_frames
 
 
 def test_step_model_matches_the_nets_frame_by_frame(tiny_nets):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from tiny_gonet import synthetic_images, to_frames
+from .tiny_gonet import synthetic_images, to_frames
 
 from walkaid.errors import UserError
 from walkaid.export import load as load_module

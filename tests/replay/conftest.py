@@ -1,15 +1,10 @@
-"""Fixtures: a few seconds of simulated walk and a scripted walk (the tiny model is in tests/conftest.py)."""
+"""Fixtures: a few seconds of simulated walk (the tiny model is in tests/conftest.py; scripted walks in helpers.py)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
-
-from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, WalkWriter
-
-FPS = 3.0
 
 
 @pytest.fixture(scope="session")
@@ -18,28 +13,3 @@ def sim_walk(tmp_path_factory) -> Path:
     from walkaid.data.sim.simulate import SimSettings, simulate_walk
 
     return simulate_walk(tmp_path_factory.mktemp("sim") / "walk", seed=2, settings=SimSettings(seconds=6.0, size_px=48))
-
-
-def scripted_truth(n: int, hazards: list[tuple[str, int, int]], kind: str = "box") -> list[TruthRow]:
-    """Truth rows for ``n`` frames at FPS: each (id, first, last) obstacle is in the walking corridor from
-    ``first`` to ``last``, approached at 1 m/s so that it is 1.0 m ahead at ``last - 1`` (not traversable
-    within the 4.5 m horizon); the corridor is free elsewhere."""
-    from walkaid.horizon import HORIZON_M
-
-    rows = [TruthRow(traversable=True) for _ in range(n)]
-    for hazard_id, first, last in hazards:
-        for i in range(first, last + 1):
-            distance_m = round(1.0 + (last - 1 - i) / FPS, 6)
-            rows[i] = TruthRow(traversable=distance_m > HORIZON_M, hazard_id=hazard_id, hazard_type=kind,
-                               hazard_distance_m=distance_m, hazard_bearing_deg=0.0, corridor_distance_m=distance_m)
-    return rows
-
-
-def write_scripted_walk(path: Path, truth: list[TruthRow], size_px: int = 32, video: str = "png") -> Path:
-    rng = np.random.default_rng(0)
-    meta = WalkMeta(fps=FPS, width_px=size_px, height_px=size_px, camera=CameraModel(), source="test", building="t")
-    with WalkWriter(path, meta, video=video) as writer:
-        for i, row in enumerate(truth):
-            image = rng.integers(0, 255, (size_px, size_px, 3), dtype=np.uint8)
-            writer.add(image, t_s=i / FPS, speed_mps=1.0, yaw_rate_rps=0.0, truth=row)
-    return path

@@ -6,28 +6,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from walkaid.data.walk import TRUTH_DTYPE
+from walkaid.config import SENSITIVITY_PRESETS
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M
 from walkaid.replay.metrics import Definitions, clear_walking, combine, evaluate, find_encounters
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 
-from .conftest import FPS, scripted_truth
+from .helpers import FPS, scripted_truth, truth_array
 
 N = 240  # 80 s at 3 Hz
 HAZARD_A = ("a", 30, 50)  # 1 m at frame 49 (t 16.33 s); within the horizon from frame 39 (3.3 s before)
 HAZARD_B = ("b", 120, 140)  # 1 m at frame 139
-STANDARD = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
-
-
-def truth_array(rows) -> np.ndarray:
-    out = np.zeros(len(rows), TRUTH_DTYPE)
-    for i, r in enumerate(rows):
-        nan = np.nan
-        out[i] = (i, i / FPS, int(r.traversable), r.hazard_id or "", r.hazard_type or "",
-                  nan if r.hazard_distance_m is None else r.hazard_distance_m, nan,
-                  nan if r.corridor_distance_m is None else r.corridor_distance_m)
-    return out
+STANDARD = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
 
 
 def score(unsafe: np.ndarray, truth: np.ndarray, p: np.ndarray | None = None) -> dict:

@@ -98,7 +98,7 @@ def test_force_replaces_the_earlier_replay(replayed, sim_walk, tiny_model, tmp_p
 
 
 def test_realtime_paces_like_live(tmp_path, tiny_model):
-    from .conftest import scripted_truth, write_scripted_walk
+    from .helpers import scripted_truth, write_scripted_walk
 
     walk = write_scripted_walk(tmp_path / "walk", scripted_truth(6, []))  # 2 s at 3 fps
     summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False,

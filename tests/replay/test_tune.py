@@ -13,8 +13,7 @@ from walkaid.config import WalkaidConfig
 from walkaid.replay import tune
 from walkaid.runtime.hysteresis import HysteresisSettings
 
-from .conftest import FPS, scripted_truth, write_scripted_walk
-from .test_metrics import truth_array
+from .helpers import FPS, scripted_truth, truth_array, write_scripted_walk
 
 
 @pytest.fixture(autouse=True)
