@@ -1,28 +1,66 @@
+"""The command line: what `walkaid --help` offers, and how it answers bad input."""
+
+import argparse
 import importlib
 import json
+import re
 import subprocess
 import sys
 
 import pytest
 
-from walkaid.cli import COMMAND_MODULES, main
+from walkaid.cli import COMMAND_MODULES, build_parser, main
 
 
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "walkaid", *args], capture_output=True, text=True)
 
 
-@pytest.mark.parametrize("name", COMMAND_MODULES)
-def test_every_command_area_imports_and_registers(name):
-    module = importlib.import_module(name)
-    assert callable(module.register)
-
-
-def test_help_lists_the_commands():
+@pytest.fixture(scope="module")
+def help_commands() -> set[str]:
+    """The command names `walkaid --help` lists (one indented name per command)."""
     result = _cli("--help")
-    assert result.returncode == 0
-    for command in ("config", "model"):
-        assert command in result.stdout
+    assert result.returncode == 0 and not result.stderr
+    return set(re.findall(r"^ {4}([a-z][a-z-]*)\b", result.stdout, flags=re.MULTILINE))
+
+
+def _commands_of(module_name: str) -> set[str]:
+    """The commands one area adds, registered on a parser of their own."""
+    subparsers = argparse.ArgumentParser().add_subparsers()
+    importlib.import_module(module_name).register(subparsers)
+    return set(subparsers.choices)
+
+
+@pytest.mark.parametrize("name", COMMAND_MODULES)
+def test_every_command_area_adds_commands_that_help_lists(name, help_commands):
+    commands = _commands_of(name)
+    assert commands and commands <= help_commands, (commands, help_commands)
+
+
+def test_help_lists_the_commands(help_commands):
+    assert {"run", "replay", "demo", "tune", "simulate", "annotate", "dataset", "train", "export", "evaluate",
+            "config", "model"} <= help_commands
+
+
+def test_every_command_has_its_own_help(capsys):
+    subparsers = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for command in subparsers.choices:
+        with pytest.raises(SystemExit) as exit_:
+            main([command, "--help"])
+        assert exit_.value.code == 0, command
+        assert capsys.readouterr().out.startswith(f"usage: walkaid {command}"), command
+
+
+@pytest.mark.parametrize("args, named", [
+    (["run", "--no-such-flag"], "--no-such-flag"),
+    (["dataset", "build", "--walks", "w", "--out", "o", "--size", "many"], "--size"),
+    (["replay"], "--out"),
+])
+def test_a_bad_flag_exits_2_with_one_error_line_naming_it(args, named):
+    result = _cli(*args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("walkaid: error:")]
+    assert len(errors) == 1 and named in errors[0], result.stderr
 
 
 def test_model_info_json_counts_the_real_module():

@@ -13,7 +13,7 @@ from walkaid.data.annotate import speed_rule
 from walkaid.data.build import BuildOptions, build_dataset, sample_hand_labels
 from walkaid.data.dataset import fingerprint, load_dataset
 from walkaid.data.flip import flip_horizontal, random_flip
-from walkaid.data.importers import import_folders, import_gonet
+from walkaid.data.importers import import_gonet
 from walkaid.data.splits import assign_splits
 from walkaid.data.walk import LabelRow, open_walk, write_labels
 from walkaid.errors import UserError

@@ -156,3 +156,30 @@ def test_a_narrow_view_magnifies():
 def test_a_view_out_of_range_is_refused(fov, pitch):
     with pytest.raises(UserError, match="view"):
         View(fov, pitch)
+
+
+def test_a_walks_recorded_circle_wins_over_the_config_and_a_mono_walk_is_one_lens():
+    from walkaid.data.fisheye import fisheye_for_camera
+    from walkaid.data.walk import CameraModel
+
+    config = FisheyeConfig(lens="dual-left", center_x_px=10.0, radius_px=20.0, rotation_deg=90.0)
+    mono = fisheye_for_camera(CameraModel(cx_px=50, cy_px=40, radius_px=None), "mono", config)
+    assert (mono.lens, mono.center_x_px, mono.center_y_px, mono.radius_px) == ("single", 50.0, 40.0, 20.0)
+    assert mono.rotation_deg == 90.0 and config.center_x_px == 10.0  # the config's own settings stay as they were
+    stereo = fisheye_for_camera(CameraModel(), "stereo-sbs", config)
+    assert stereo == config  # nothing recorded: the config decides, its lens included
+    assert fisheye_for_camera(CameraModel(), "mono") == FisheyeConfig()
+
+
+@pytest.mark.parametrize("lens, layout", [("single", "mono"), ("dual-right", "stereo-sbs")])
+def test_a_recording_replays_with_the_circle_it_was_recorded_through(lens, layout):
+    from walkaid.data.fisheye import camera_for_fisheye, fisheye_for_camera
+    from walkaid.data.walk import CameraModel
+
+    live = FisheyeConfig(lens=lens, center_x_px=30.0, center_y_px=31.0, radius_px=29.0)
+    circle, recorded_layout = camera_for_fisheye(live)
+    assert recorded_layout == layout
+    replayed = fisheye_for_camera(CameraModel(**circle), recorded_layout, FisheyeConfig(lens=lens))
+    assert (replayed.center_x_px, replayed.center_y_px, replayed.radius_px) == (30.0, 31.0, 29.0)
+    assert replayed.lens == lens
+

@@ -97,7 +97,16 @@ def test_model_size_counts_parameters_and_bytes_with_buffers():
     assert size["params"] == 16 and size["mb"] >= round((16 + 8) * 4 / 2**20, 3)
 
 
-def test_frames_per_second_measures_a_slow_call_as_slow():
-    import time
+def test_frames_per_second_is_one_over_the_median_call_not_the_mean(monkeypatch):
+    """A scripted clock: calls of 0.1, 0.1 and 1.0 s give 10 frames/s (one slow call does not decide)."""
+    durations_s = iter([0.1, 0.1, 1.0])
+    now_s = [0.0]
 
-    assert metrics.frames_per_second(lambda: time.sleep(0.01), frames=3, warmup=0) < 100
+    def perf_counter():
+        return now_s[0]
+
+    def call():
+        now_s[0] += next(durations_s)
+
+    monkeypatch.setattr(metrics.time, "perf_counter", perf_counter)
+    assert metrics.frames_per_second(call, frames=3, warmup=0) == pytest.approx(10.0)

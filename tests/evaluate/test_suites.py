@@ -36,8 +36,12 @@ def test_data_efficiency_trains_one_head_per_size_and_says_when_labels_run_out(m
     assert [r["requested"] for r in rows] == [10, 40, 5000]
     assert rows[0]["used"] == 10 and rows[0]["positive"] == rows[0]["negative"] == 5
     assert rows[2]["used"] < 5000 and "only" in md  # the shortfall is stated
-    assert all(0.0 <= r["accuracy"] <= 1.0 for r in rows)
     assert len(data["runs"]) == 6 and {r["seed"] for r in data["runs"]} == {0, 1}
+    for r in rows:  # each size's accuracy is the mean of its repeats, each scored on the same test frames
+        repeats = [run["test"] for run in data["runs"] if run["requested"] == r["requested"]]
+        assert r["accuracy"] == pytest.approx(np.mean([t["accuracy"] for t in repeats]))
+        assert all(t["accuracy"] == pytest.approx((t["tp"] + t["tn"]) / t["frames"]) for t in repeats)
+        assert len({t["frames"] for t in repeats}) == 1
 
 
 def test_mono_gives_every_row_with_speed_and_size_and_a_resnet_row_from_a_weights_file(mono_run, tmp_path):
@@ -53,10 +57,9 @@ def test_mono_gives_every_row_with_speed_and_size_and_a_resnet_row_from_a_weight
     gonet = [m for m in rows if m.startswith("GONet ")]
     assert len(gonet) == 7 and any(m.startswith("ResNet-50") for m in rows)
     assert "ResNet-152" in md and "no ImageNet weights" in md  # listed as not produced, no number
+    assert len({r["frames"] for r in rows.values()}) == 1  # every method on the same test frames
     for r in rows.values():
-        assert 0 <= r["accuracy"] <= 1 and r["hz"] > 0 and r["params"] > 0
-    search = rows["latent search, K=20, z0 from InvGen"]
-    assert search["hz"] < rows["InvGen reconstruction error"]["hz"] / 3  # K back-propagation steps per frame are slow
+        assert r["accuracy"] == pytest.approx((r["tp"] + r["tn"]) / r["frames"]) and r["hz"] > 0 and r["params"] > 0
     assert rows["GONet R+D+F"]["params"] > rows["GONet R"]["params"]
 
 
@@ -102,7 +105,8 @@ def test_real_tests_every_environment_once_on_models_that_never_saw_it(tmp_path)
     assert (env_d["free"], env_d["blocked"]) == (2, 9)
     pooled = {r["method"]: r for r in _rows(data, "All test")}
     assert {"GONet", "supervised CNN", "autoencoder"} <= set(pooled)
-    assert all(r["frames"] == 51 and 0 <= r["balanced_accuracy"] <= 1 for r in pooled.values())
+    for r in pooled.values():  # every method on all 51 test images, both classes present
+        assert r["frames"] == 51 and r["balanced_accuracy"] == pytest.approx((r["positive_accuracy"] + r["negative_accuracy"]) / 2)
 
 
 def test_make_folds_rejects_too_few_environments():

@@ -7,6 +7,7 @@ import json
 import wave
 
 import cv2
+import numpy as np
 import pytest
 
 from walkaid.config import WalkaidConfig
@@ -97,14 +98,25 @@ def test_force_replaces_the_earlier_replay(replayed, sim_walk, tiny_model, tmp_p
         assert (again / name).read_bytes() == (out / name).read_bytes(), name
 
 
-def test_realtime_paces_like_live(tmp_path, tiny_model):
+def test_realtime_paces_like_live(tmp_path, tiny_model, monkeypatch):
+    """--realtime runs on the system clock, and the loop sleeps until each tick is due: 1 / inference_hz apart."""
+    from walkaid.runtime.clock import SystemClock
+
     from .helpers import scripted_truth, write_scripted_walk
 
+    due_s, sleep_until = [], SystemClock.sleep_until
+
+    def recording_sleep_until(clock, deadline_s, interrupt=None):
+        due_s.append(deadline_s)
+        return sleep_until(clock, deadline_s, interrupt)
+
+    monkeypatch.setattr(SystemClock, "sleep_until", recording_sleep_until)
     walk = write_scripted_walk(tmp_path / "walk", scripted_truth(6, []))  # 2 s at 3 fps
     summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False,
                          video=False, realtime=True)
     # As live, a slow first inference (warm-up on a loaded machine) may skip a tick; never more.
     assert summary["ticks"] in (5, 6)
     assert summary["frames_replayed"] == summary["ticks"]
-    assert summary["speed"]["wall_s"] >= 5 / 3.0  # the sixth tick is due 5/3 s after the first
-    assert summary["speed"]["x_realtime"] < 1.25
+    assert summary["speed"]["realtime"] is True
+    periods = (np.array(due_s) - due_s[0]) * 3.0  # in ticks of the 3 Hz loop
+    assert len(due_s) >= summary["ticks"] and np.allclose(periods, np.round(periods)) and np.all(np.diff(periods) > 0)

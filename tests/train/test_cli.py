@@ -24,8 +24,10 @@ def test_tiny_pipeline_end_to_end(tiny_data, tmp_path, capsys):
     summary = json.loads((run / "summary.json").read_text())
     variants = summary["accuracy"]
     assert {f"GONet {k}" for k in ("R", "D", "F", "R+D", "D+F", "R+F", "R+D+F")} | {"GONet+T"} <= set(variants)
-    assert all(0 <= v["test"] <= 1 for v in variants.values())
-    assert 0 <= summary["epsilon"] <= 1 and len(summary["lambda_sweep"]) == 3
+    ablations = json.loads((run / "classifier.json").read_text())["ablations"]
+    assert all(variants[f"GONet {k}"]["test"] == r["test_accuracy"] for k, r in ablations.items())  # the stages' own numbers
+    assert summary["epsilon"] == json.loads((run / "reannotate.json").read_text())["epsilon"]
+    assert len(summary["lambda_sweep"]) == 3
     assert summary["data_fingerprint"] == json.loads((tiny_data / "dataset.json").read_text())["fingerprint"]
     assert set(summary["stage_wall_s"]) == {"gan", "invgen", "classifier", "reannotate", "temporal"}
     assert "| GONet+T |" in (run / "summary.md").read_text()

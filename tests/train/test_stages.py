@@ -146,7 +146,7 @@ def test_every_ablation_is_reported_and_beats_chance(heads_run):
     report = heads_run.run.read_json("classifier.json")
     assert list(report["ablations"]) == list(FEATURE_SETS)
     for r in report["ablations"].values():
-        assert 0 <= r["val_accuracy"] <= 1 and 0 <= r["test_accuracy"] <= 1
+        assert {"val_accuracy", "test_accuracy", "best_epoch", "val_loss"} <= set(r) and r["test_accuracy"] is not None
     # the synthetic obstacles change the pixels: the residual alone must separate them
     assert report["ablations"]["R"]["test_accuracy"] > 0.8
     assert "| R+D+F |" in (heads_run.run.path / "classifier.md").read_text()

@@ -1,0 +1,34 @@
+"""The config framework both configs use: strict sections, file:line errors, the commented writer."""
+
+import pytest
+
+from walkaid.configbase import ConfigError
+from walkaid.train.config import load_train_config, parse_train_config, preset
+
+
+def test_training_config_errors_name_the_file_line_key_and_what_is_allowed():
+    text = "gan:\n  epochs: 3\n  lr: -1\n"
+    with pytest.raises(ConfigError) as err:
+        parse_train_config(text, "t.yaml")
+    assert err.value.problems == ["t.yaml:3: gan.lr: -1 is not allowed: Input should be greater than 0 (Adam learning rate)"]
+
+
+def test_training_configs_are_strict_and_refuse_duplicates_and_aliases():
+    for text, needle in [("gan:\n  epochs: '3'\n", "t.yaml:2: gan.epochs: '3' is not allowed"),
+                         ("gan:\n  epochs: 3\ngan:\n  lr: 0.1\n", "t.yaml:3: gan: duplicate key (first given at line 1)"),
+                         ("gan: &g {epochs: 3}\ninvgen: *g\n", "t.yaml:2: YAML aliases (*g) are not allowed in a training config")]:
+        with pytest.raises(ConfigError) as err:
+            parse_train_config(text, "t.yaml")
+        assert needle in str(err.value), (text, str(err.value))
+
+
+def test_an_exponent_is_a_number_and_a_missing_file_says_how_to_make_one(tmp_path):
+    assert parse_train_config("gan:\n  lr: 2e-4\n", "t.yaml").gan.lr == 2e-4
+    with pytest.raises(ConfigError, match=r"no such config file \(a preset: .*--print-preset cpu > none.yaml"):
+        load_train_config(str(tmp_path / "none.yaml"))
+
+
+def test_an_unknown_preset_in_a_file_names_its_line():
+    with pytest.raises(ConfigError, match=r"^t.yaml:2: preset: unknown training preset 'huge'"):
+        parse_train_config("seed: 1\npreset: huge\n", "t.yaml")
+    assert parse_train_config("preset: tiny\nseed: 3\n", "t.yaml") == preset("tiny").model_copy(update={"seed": 3})

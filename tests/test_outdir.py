@@ -1,0 +1,39 @@
+"""The one rule for output folders: missing or empty is fine, anything else is refused and left alone."""
+
+import pytest
+
+from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
+
+
+def test_a_missing_or_empty_folder_is_accepted(tmp_path):
+    assert require_empty_dir(tmp_path / "new", "x") == tmp_path / "new"
+    (tmp_path / "empty").mkdir()
+    assert require_empty_dir(str(tmp_path / "empty"), "x") == tmp_path / "empty"
+
+
+def test_a_folder_with_something_in_it_or_a_file_is_refused_and_kept(tmp_path):
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "mine.txt").write_text("keep")
+    with pytest.raises(UserError, match=r"^--out .*full: already exists and is not empty \(pick a new --out\)$"):
+        require_empty_dir(tmp_path / "full", "pick a new --out", flag="--out")
+    (tmp_path / "file").write_text("keep")
+    with pytest.raises(UserError, match=r"file: already exists and is not empty"):
+        require_empty_dir(tmp_path / "file", "x")
+    assert (tmp_path / "full" / "mine.txt").read_text() == (tmp_path / "file").read_text() == "keep"
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--out", "{out}", "--seconds", "1"],
+    ["dataset", "build", "--walks", "w", "--out", "{out}"],
+])
+def test_commands_refuse_a_full_output_folder_with_one_line(tmp_path, capsys, argv):
+    from walkaid.cli import main
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "mine.txt").write_text("keep")
+    assert main([a.format(out=out) for a in argv]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid: error:")]
+    assert len(errors) == 1 and "already exists and is not empty" in errors[0]
+    assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
