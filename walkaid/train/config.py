@@ -3,7 +3,9 @@
 ``load_train_config("cpu")`` returns a preset; ``load_train_config("train.yaml")`` reads a
 file (every key optional, unknown keys are errors). ``preset_yaml("cpu")`` is an editable
 YAML file with every key commented. The config is saved in every run directory and inside
-every checkpoint, so a run can be reproduced from its folder alone.
+every checkpoint, so a run can be reproduced from its folder alone. Reading, errors (with the
+file's line numbers) and the commented writer are :mod:`walkaid.configbase`'s, shared with the
+aid's config.
 """
 
 from __future__ import annotations
