@@ -25,8 +25,8 @@ from typing import Iterable
 
 import numpy as np
 
-# Kept importable from here: walkaid.train takes the flip from this module.
-from walkaid.data.flip import flip_depth, flip_horizontal, random_flip  # noqa: F401
+# Kept importable from here: walkaid/train/augment.py takes the flip from this module.
+from walkaid.data.flip import flip_horizontal  # noqa: F401
 from walkaid.errors import UserError
 
 DATASET_FORMAT = "walkaid-dataset/1"

@@ -23,7 +23,9 @@ import numpy as np
 import torch
 
 from walkaid.evaluate import baselines, metrics
-from walkaid.evaluate.runs import fingerprints, frozen_gan, images, invgen_lambda, labelled, open_run, subsample
+from walkaid.evaluate.runs import (
+    fingerprints, frozen_gan, images, invgen_lambda, labelled, labelled_train_frames, open_run, subsample,
+)
 from walkaid.evaluate.tables import Report, pyplot, save_figure
 from walkaid.nets import FEATURE_SETS, FeatureExtractor, GONet
 
@@ -45,7 +47,7 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
              baseline_minutes: float = 5.0, seed: int = 0) -> Path:
     from walkaid.checkpoint import build_net
     from walkaid.errors import UserError
-    from walkaid.train.api import gan_config, labelled_train_set, predict, run_feature_stores, to_float
+    from walkaid.train.api import gan_config, predict, run_feature_stores, to_float
 
     if latent_steps < 1 or latent_frames < 2:
         raise UserError(f"--latent-steps must be >= 1 and --latent-frames >= 2, got {latent_steps}, {latent_frames}")
@@ -60,7 +62,7 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
     (val_idx, val_y), (test_idx, test_y) = labelled(ctx, "val"), labelled(ctx, "test")
     if not len(val_idx) or not len(test_idx) or len(np.unique(val_y)) < 2:
         raise UserError(f"{ctx.ds.path}: the val split needs labelled frames of both classes and the test split labelled frames")
-    train_idx, train_y = labelled_train_set(ctx)
+    train_idx, train_y = labelled_train_frames(ctx)
     x_val, x_test = images(ctx, "val", val_idx), images(ctx, "test", test_idx)
     x1 = to_float(x_test[:1])
     max_s = 60 * baseline_minutes

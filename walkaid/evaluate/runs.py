@@ -44,6 +44,19 @@ def labelled(ctx, split: str) -> tuple[np.ndarray, np.ndarray]:
     return idx, y.astype(np.float32)
 
 
+def labelled_train_frames(ctx) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, labels) of the train frames the heads learn from, for baselines that read the split's images.
+
+    ``labelled_train_set`` also counts the augmented feature copies (index ``c * len(train) + i``);
+    a baseline trained on images takes each frame once, as it is in the dataset.
+    """
+    from walkaid.train.api import labelled_train_set
+
+    idx, y = labelled_train_set(ctx)
+    original = idx < len(ctx.ds.splits["train"])
+    return idx[original], y[original]
+
+
 def images(ctx, split: str, idx: np.ndarray) -> torch.Tensor:
     """uint8 (n, C, S, S) at the run's model size."""
     from walkaid.train.api import load_images

@@ -26,7 +26,7 @@ import torch
 from walkaid.errors import UserError
 from walkaid.outdir import require_empty_dir
 from walkaid.evaluate import baselines, metrics
-from walkaid.evaluate.runs import fingerprints, frozen_gan, labelled, open_run
+from walkaid.evaluate.runs import fingerprints, frozen_gan, labelled, labelled_train_frames, open_run
 from walkaid.evaluate.tables import Report, bar_chart
 from walkaid.nets import FeatureExtractor, Features, GONet
 
@@ -137,10 +137,10 @@ def run_rows(ctx, names: tuple[str, str, str], split, test_idx, test_y, channels
 
 def disparity_row(ctx, test_idx, test_y, seed: int) -> tuple[dict, dict]:
     """The StereoSGBM disparity -> 2 FC baseline on the stereo run's labelled train set."""
-    from walkaid.train.api import labelled_train_set, load_images
+    from walkaid.train.api import load_images
 
     size = ctx.cfg.model.image_size
-    train_idx, train_y = labelled_train_set(ctx)
+    train_idx, train_y = labelled_train_frames(ctx)
     val_idx, val_y = labelled(ctx, "val")
 
     def stereo_images(split, idx) -> np.ndarray:
