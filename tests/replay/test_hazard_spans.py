@@ -6,7 +6,7 @@ from walkaid.cli import main
 from walkaid.config import WalkaidConfig
 from walkaid.replay import tune
 
-from .conftest import scripted_truth, write_scripted_walk
+from .helpers import scripted_truth, write_scripted_walk
 
 
 def caregivers_walk(tmp_path):
