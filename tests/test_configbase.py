@@ -32,3 +32,14 @@ def test_an_unknown_preset_in_a_file_names_its_line():
     with pytest.raises(ConfigError, match=r"^t.yaml:2: preset: unknown training preset 'huge'"):
         parse_train_config("seed: 1\npreset: huge\n", "t.yaml")
     assert parse_train_config("preset: tiny\nseed: 3\n", "t.yaml") == preset("tiny").model_copy(update={"seed": 3})
+
+
+def test_walkaid_train_with_a_bad_config_is_one_line_naming_its_line_and_writes_nothing(tmp_path, capsys):
+    from walkaid.cli import main
+
+    config = tmp_path / "train.yaml"
+    config.write_text("seed: 1\ngan:\n  lr: -1\n")
+    assert main(["train", "all", "--config", str(config), "--data", str(tmp_path / "data"), "--out", str(tmp_path / "run")]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
+    assert errors == [f"walkaid: error: {config}:3: gan.lr: -1 is not allowed: Input should be greater than 0 (Adam learning rate)"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["train.yaml"]
