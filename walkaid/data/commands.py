@@ -23,8 +23,7 @@ def register(subparsers) -> None:
         "that the simulator's truth calls blocked.",
     )
     p.add_argument("walk", nargs="+", metavar="WALK", help="recorded walk folder(s)")
-    p.add_argument("--window-s", type=float, default=2.4, help="how long the walker must keep moving, seconds (default 2.4)")
-    p.add_argument("--min-speed-mps", type=float, default=0.3, help="the slowest speed that counts as moving, m/s (default 0.3)")
+    _add_speed_rule(p)
     _add_horizon(p)
     p.set_defaults(func=_annotate)
 
@@ -50,8 +49,7 @@ def register(subparsers) -> None:
                    help="building (default); walk: the fallback when there are fewer than 3 buildings (frames of "
                    "one building may then appear in two splits); time: each walk cut into train, val and test by "
                    "time (for trying one walk; neighbouring frames leak across the cuts)")
-    b.add_argument("--window-s", type=float, default=2.4, help="speed rule: seconds of continuous motion (default 2.4)")
-    b.add_argument("--min-speed-mps", type=float, default=0.3, help="speed rule: minimum speed, m/s (default 0.3)")
+    _add_speed_rule(b)
     _add_horizon(b)
     b.add_argument("--view-fov", type=float, default=180.0, dest="view_fov_deg", metavar="DEG",
                    help="the part of the fisheye the network sees: this many degrees across (default 180: the whole lens)")
@@ -106,6 +104,15 @@ def _add_import_args(g: argparse.ArgumentParser) -> None:
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _add_speed_rule(parser) -> None:
+    from walkaid.data.annotate import MIN_SPEED_MPS, WINDOW_S
+
+    parser.add_argument("--window-s", type=float, default=WINDOW_S,
+                        help=f"speed rule: how long the walker must keep moving, seconds (default {WINDOW_S:g})")
+    parser.add_argument("--min-speed-mps", type=float, default=MIN_SPEED_MPS,
+                        help=f"speed rule: the slowest speed that counts as moving, m/s (default {MIN_SPEED_MPS:g})")
+
+
 def _add_horizon(parser) -> None:
     from walkaid.horizon import HORIZON_M
 
@@ -134,7 +141,8 @@ def _annotate(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from walkaid.data.dataset import BuildOptions, build_dataset, describe, load_dataset
+    from walkaid.data.build import BuildOptions, build_dataset
+    from walkaid.data.dataset import describe, load_dataset
 
     fisheye = None
     if args.config:
@@ -154,7 +162,8 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _import_gonet(args: argparse.Namespace) -> int:
-    from walkaid.data.dataset import describe, import_gonet, load_dataset
+    from walkaid.data.dataset import describe, load_dataset
+    from walkaid.data.importers import import_gonet
 
     import_gonet(args.src, args.out, size=args.size, mono=args.mono, progress=not args.no_progress)
     print(describe(load_dataset(args.out)))
@@ -162,7 +171,8 @@ def _import_gonet(args: argparse.Namespace) -> int:
 
 
 def _import_folders(args: argparse.Namespace) -> int:
-    from walkaid.data.dataset import describe, import_folders, load_dataset
+    from walkaid.data.dataset import describe, load_dataset
+    from walkaid.data.importers import import_folders
 
     import_folders(args.src, args.out, size=args.size, seed=args.seed, val_fraction=args.val_fraction,
                    test_fraction=args.test_fraction, free_as_positive=not args.no_free_as_positive,

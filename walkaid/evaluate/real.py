@@ -43,11 +43,12 @@ METHODS = ("GONet", "supervised CNN", "autoencoder")
 def read_environments(src: Path, size: int, work: Path, seed: int) -> tuple[dict[str, dict[str, np.ndarray]], str]:
     """Every environment's images (uint8 (n, S, S, 3) RGB) and labels (1 free / 0 blocked).
 
-    The images are read and resized by ``walkaid.data.dataset.import_folders`` (into a scratch
+    The images are read and resized by ``walkaid.data.importers.import_folders`` (into a scratch
     dataset under ``work``), so they are exactly what ``walkaid dataset import`` would give.
     Returns the environments and the imported dataset's fingerprint.
     """
-    from walkaid.data.dataset import SPLITS, import_folders, load_dataset
+    from walkaid.data.dataset import SPLITS, load_dataset
+    from walkaid.data.importers import import_folders
 
     if not src.is_dir():
         raise UserError(f"{src}: no such folder (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
@@ -133,7 +134,7 @@ def write_fold_dataset(out: Path, envs: dict[str, dict], fold: dict[str, list[st
 
 def train_config(image_size: int, width: int, fold_minutes: float, seed: int):
     """The training config of one fold: small model, every long stage time-boxed."""
-    from walkaid.train.config import TrainConfig
+    from walkaid.train.api import TrainConfig
 
     return TrainConfig.model_validate({
         "seed": seed,
@@ -148,11 +149,7 @@ def train_config(image_size: int, width: int, fold_minutes: float, seed: int):
 
 def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray], dict]:
     """Train GAN, InvGen and the GONet heads with walkaid.train; test-set probabilities per feature set."""
-    from walkaid.train.classifier import predict
-    from walkaid.train.data import open_dataset
-    from walkaid.train.features import run_feature_stores
-    from walkaid.train.pipeline import run_stages
-    from walkaid.train.run import Context, Run
+    from walkaid.train.api import Context, Run, open_dataset, predict, run_feature_stores, run_stages
     from walkaid.checkpoint import build_net
 
     ds = open_dataset(data_dir)

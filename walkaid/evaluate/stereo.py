@@ -24,8 +24,9 @@ import numpy as np
 import torch
 
 from walkaid.errors import UserError
+from walkaid.outdir import require_empty_dir
 from walkaid.evaluate import baselines, metrics
-from walkaid.evaluate.runs import fingerprints, frozen_gan, labelled, open_run
+from walkaid.evaluate.runs import fingerprints, frozen_gan, labelled, labelled_train_frames, open_run
 from walkaid.evaluate.tables import Report, bar_chart
 from walkaid.nets import FeatureExtractor, Features, GONet
 
@@ -48,8 +49,7 @@ def write_rgbd_dataset(src: str | Path, out: str | Path, depth_range_m: float = 
     ds, out = load_dataset(src), Path(out)
     if ds.channels != 3 or not ds.meta.get("depth"):
         raise UserError(f"{src}: an RGB-D dataset is made from a mono dataset with depth.npy (walkaid dataset build --depth)")
-    if out.exists() and any(out.iterdir()):
-        raise UserError(f"{out}: already exists and is not empty")
+    require_empty_dir(out, "pick a new --out; nothing is overwritten")
     for split in SPLITS:
         (out / split).mkdir(parents=True, exist_ok=True)
         s = ds.splits[split]
@@ -84,7 +84,7 @@ class ArrayStore:
 
 def split_features(extractor: FeatureExtractor, split, size: int, channels: slice = slice(None)) -> ArrayStore:
     """phi_R, phi_D, phi_F (float16) of every frame of ``split``, images cut to ``channels``."""
-    from walkaid.train.data import load_images, to_float
+    from walkaid.train.api import load_images, to_float
 
     arrays: dict[str, list] = {"R": [], "D": [], "F": []}
     with torch.no_grad():
@@ -102,8 +102,7 @@ def run_rows(ctx, names: tuple[str, str, str], split, test_idx, test_y, channels
     ``names`` are the three rows' names. Returns the rows and the (row, reason) pairs it could not produce.
     """
     from walkaid.checkpoint import build_net
-    from walkaid.train.classifier import predict
-    from walkaid.train.temporal import stream
+    from walkaid.train.api import predict, stream
 
     gen, dis, invgen = frozen_gan(ctx)
     extractor = FeatureExtractor(gen, invgen, dis).eval()
@@ -138,11 +137,10 @@ def run_rows(ctx, names: tuple[str, str, str], split, test_idx, test_y, channels
 
 def disparity_row(ctx, test_idx, test_y, seed: int) -> tuple[dict, dict]:
     """The StereoSGBM disparity -> 2 FC baseline on the stereo run's labelled train set."""
-    from walkaid.train.classifier import labelled_train_set
-    from walkaid.train.data import load_images
+    from walkaid.train.api import load_images
 
     size = ctx.cfg.model.image_size
-    train_idx, train_y = labelled_train_set(ctx)
+    train_idx, train_y = labelled_train_frames(ctx)
     val_idx, val_y = labelled(ctx, "val")
 
     def stereo_images(split, idx) -> np.ndarray:
