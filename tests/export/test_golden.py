@@ -12,7 +12,14 @@ from walkaid.export.load import full_range_exact, load_exported
 from walkaid.export.quantize import quantize_step_model
 
 EXPECT = Path(__file__).resolve().parents[1] / "expect" / "export_tiny.json"
-TOLERANCE = {"fp32": 1e-5, "int8": 2e-3}  # int8 kernels may round differently on another CPU
+TOLERANCE = {"fp32": 1e-5, "int8": 2e-3}
+
+
+def _key(kind: str) -> str:
+    """int8 kernels round differently with and without VNNI: one golden record per kernel family."""
+    if kind == "fp32":
+        return kind
+    return f"{kind}@{'vnni' if full_range_exact('x86') else 'no-vnni'}"
 
 
 def _figures(module) -> dict:
@@ -48,12 +55,14 @@ def _module(kind: str, exported: dict, tiny_nets, tiny_frames):
 @pytest.mark.parametrize("kind", ["fp32", "int8-8bit", "int8-7bit"])
 def test_golden_outputs(exported, tiny_nets, tiny_frames, kind):
     got = _figures(_module(kind, exported, tiny_nets, tiny_frames))
+    key = _key(kind)
     if os.environ.get("WALKAID_REFRESH_EXPECT") == "1":
         stored = json.loads(EXPECT.read_text()) if EXPECT.is_file() else {}
-        stored[kind] = got
-        stored.pop("int8", None)  # the key before activation ranges were told apart
+        stored[key] = got
         EXPECT.parent.mkdir(parents=True, exist_ok=True)
         EXPECT.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n")
-        pytest.skip(f"refreshed {EXPECT.name} [{kind}]")
-    expected = json.loads(EXPECT.read_text())[kind]
+        pytest.skip(f"refreshed {EXPECT.name} [{key}]")
+    stored = json.loads(EXPECT.read_text())
+    assert key in stored, f"no golden record for {key} (this CPU's kernels): WALKAID_REFRESH_EXPECT=1 on it adds one"
+    expected = stored[key]
     torch.testing.assert_close(_flat(got), _flat(expected), atol=TOLERANCE[kind.split("-")[0]], rtol=0)

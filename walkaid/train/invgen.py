@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from walkaid.checkpoint import build_net, save_checkpoint
+from walkaid.metrics import rank_auc
 from walkaid.nets import Dis, Gen, InvGen, init_dcgan_weights
 from walkaid.train.augment import augment, step_rng
 from walkaid.train.data import load_images, to_float
@@ -26,19 +27,6 @@ from walkaid.train.distributed import barrier, unwrap, wrap
 from walkaid.train.gan import adam, gan_config, load_gan, positive_indices
 from walkaid.train.loop import rng_state, set_rng_state, train_epochs
 from walkaid.train.run import Context
-
-
-def auc(scores_negative: np.ndarray, scores_positive: np.ndarray) -> float:
-    """P(an untraversable frame scores higher than a traversable one), ties counted half."""
-    s = np.concatenate([scores_negative, scores_positive])
-    ranks = np.empty(len(s))
-    order = np.argsort(s, kind="mergesort")
-    ranks[order] = np.arange(1, len(s) + 1)
-    for value in np.unique(s):  # average ranks of ties
-        tied = s == value
-        ranks[tied] = ranks[tied].mean()
-    n_neg, n_pos = len(scores_negative), len(scores_positive)
-    return float((ranks[:n_neg].sum() - n_neg * (n_neg + 1) / 2) / (n_neg * n_pos))
 
 
 @torch.no_grad()
@@ -69,7 +57,7 @@ def validation_metrics(ctx: Context, invgen: InvGen, gen: Gen, dis: Dis) -> dict
     labels = val.hand_label[labelled]
     if (labels == 1).any() and (labels == 0).any():
         pixel, feature = residual_scores(ctx, invgen, gen, dis, "val", labelled)
-        metrics.update(auc_R=auc(pixel[labels == 0], pixel[labels == 1]), auc_D=auc(feature[labels == 0], feature[labels == 1]))
+        metrics.update(auc_R=rank_auc(pixel[labels == 0], pixel[labels == 1]), auc_D=rank_auc(feature[labels == 0], feature[labels == 1]))
         metrics["score"] = (metrics["auc_R"] + metrics["auc_D"]) / 2
     elif "val_pixel_l1" in metrics:
         metrics["score"] = -metrics["val_pixel_l1"]
