@@ -183,3 +183,18 @@ def test_a_recording_replays_with_the_circle_it_was_recorded_through(lens, layou
     assert (replayed.center_x_px, replayed.center_y_px, replayed.radius_px) == (30.0, 31.0, 29.0)
     assert replayed.lens == lens
 
+
+
+def test_a_config_that_reads_the_lens_otherwise_than_the_model_was_trained_is_refused():
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.fisheye import check_model_preprocessing
+    from walkaid.errors import UserError
+
+    trained = {"normalisation": "rgb/127.5-1", "color": "RGB", "fisheye": {"lens": "single", "mask_outside": True}}
+    check_model_preprocessing(trained, FisheyeConfig(), "m.pt")  # the same: fine
+    check_model_preprocessing(trained, FisheyeConfig(lens="dual-left", rotation_deg=10), "m.pt")  # another camera: fine
+    check_model_preprocessing(None, FisheyeConfig(), "old.pt")  # a file from before the record
+    with pytest.raises(UserError, match=r"m.pt was trained on frames with mask_outside: true, but the config's fisheye.mask_outside is false"):
+        check_model_preprocessing(trained, FisheyeConfig(mask_outside=False), "m.pt")
+    with pytest.raises(UserError, match="m.pt expects BGR input"):
+        check_model_preprocessing({**trained, "color": "BGR"}, FisheyeConfig(), "m.pt")

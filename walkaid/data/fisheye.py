@@ -232,6 +232,30 @@ class Preprocessor:
         return self.to_tensor_input(frame_bgr)
 
 
+NORMALISATION = "rgb/127.5-1"  # what uint8_to_input does, as a model file's metadata names it
+
+
+def check_model_preprocessing(preprocessing: dict | None, fisheye: FisheyeConfig, model_name: str) -> None:
+    """Refuse, in one line naming both, a config whose preprocessing differs from the model file's.
+
+    The model file decides the size and the view; the config decides the camera's lens (its
+    circle, rotation, which half of a dual lens), which may differ from the training camera's.
+    What must agree is what the network learnt to read: the colour order and scaling, and
+    whether everything outside the fisheye circle was blacked out.
+    """
+    if not preprocessing:
+        return  # files from before walkaid recorded it
+    normalisation = preprocessing.get("normalisation", NORMALISATION)
+    if normalisation != NORMALISATION or preprocessing.get("color", "RGB") != "RGB":
+        raise UserError(f"{model_name} expects {preprocessing.get('color')} input scaled {normalisation}, but this walkaid "
+                        f"feeds RGB scaled {NORMALISATION} (use a model exported by this version)")
+    trained = (preprocessing.get("fisheye") or {}).get("mask_outside")
+    if trained is not None and bool(trained) != fisheye.mask_outside:
+        raise UserError(f"{model_name} was trained on frames with mask_outside: {str(bool(trained)).lower()}, but the "
+                        f"config's fisheye.mask_outside is {str(fisheye.mask_outside).lower()} (set it to "
+                        f"{str(bool(trained)).lower()}, or use a model trained the other way)")
+
+
 def uint8_to_input(images: np.ndarray) -> np.ndarray:
     """uint8 (..., S, S, C) RGB → float32 (..., C, S, S) in [-1, 1] (dataset images → network input)."""
     x = np.moveaxis(np.asarray(images), -1, -3).astype(np.float32)
