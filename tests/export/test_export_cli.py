@@ -10,7 +10,7 @@ import torch
 from walkaid.checkpoint import save_checkpoint
 from walkaid.cli import main
 from walkaid.errors import UserError
-from walkaid.export.load import load_exported
+from walkaid.modelfile import load_exported
 from walkaid.export.script import export_model, weights_sha256
 
 from .tiny_gonet import synthetic_images

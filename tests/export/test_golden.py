@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from walkaid.export.graph import build_step_model
-from walkaid.export.load import full_range_exact, load_exported
+from walkaid.modelfile import full_range_exact, load_exported
 from walkaid.export.quantize import quantize_step_model
 
 EXPECT = Path(__file__).resolve().parents[1] / "expect" / "export_tiny.json"

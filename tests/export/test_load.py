@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from walkaid.errors import UserError
-from walkaid.export.load import META_NAME, load_exported
+from walkaid.modelfile import META_NAME, load_exported
 
 
 def test_loads_with_the_metadata_the_runtime_codes_against(exported):

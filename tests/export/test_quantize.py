@@ -6,9 +6,9 @@ import torch
 from .tiny_gonet import synthetic_images, to_frames
 
 from walkaid.errors import UserError
-from walkaid.export import load as load_module
+from walkaid import modelfile
 from walkaid.export.graph import build_step_model
-from walkaid.export.load import full_range_exact, load_exported
+from walkaid.modelfile import full_range_exact, load_exported
 from walkaid.export.quantize import _head_inputs, activation_bits, correct_biases, quantize_step_model
 
 
@@ -65,7 +65,7 @@ def test_an_8_bit_file_is_refused_where_the_engine_would_saturate(exported, monk
     module, meta = load_exported(exported["int8"])
     if meta["quantization"]["activation_bits"] != 8:
         pytest.skip("this CPU exported with the 7-bit range")
-    monkeypatch.setattr(load_module, "full_range_exact", lambda engine: False)
+    monkeypatch.setattr(modelfile, "full_range_exact", lambda engine: False)
     with pytest.raises(UserError, match=r"tiny\.int8\.pt: int8 model with full-range activations.*no VNNI.*fp32 model"):
         load_exported(exported["int8"])
 

@@ -3,7 +3,7 @@
 import torch
 
 from walkaid.export.graph import build_step_model
-from walkaid.export.load import load_exported
+from walkaid.modelfile import load_exported
 from walkaid.export.quantize import quantize_step_model
 from walkaid.export.verify import candidate_outputs, compare, reference_outputs
 

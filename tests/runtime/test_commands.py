@@ -8,12 +8,6 @@ import pytest
 
 from walkaid.cli import main
 from walkaid.data.walk import WalkMeta, WalkWriter, open_walk
-from walkaid.runtime.stub_model import write_stub_model
-
-
-@pytest.fixture(scope="module")
-def stub(tmp_path_factory):
-    return write_stub_model(tmp_path_factory.mktemp("model") / "stub.pt", input_size=32)
 
 
 @pytest.fixture
@@ -81,7 +75,7 @@ def test_help_explains_the_command(capsys):
         main(["run", "--help"])
     out = capsys.readouterr().out
     assert exit_info.value.code == 0
-    for option in ("--config", "--record", "--bench", "--measure-pan", "--max-ticks"):
+    for option in ("--config", "--record", "--model", "--camera", "--max-ticks"):
         assert option in out
 
 

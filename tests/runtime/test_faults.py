@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from walkaid.cli import main
-from walkaid.config import WalkaidConfig, parse_config
+from walkaid.config import parse_config
 from walkaid.data.walk import WalkMeta, WalkWriter
 from walkaid.errors import UserError
 from walkaid.runtime.audio import GuardedSink, SoundBank
@@ -33,17 +33,11 @@ from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sources import CameraSource, VideoFileSource
-from walkaid.runtime.stub_model import write_stub_model
 
 from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, wait_until
 
 DEADLINE_S = 1.5  # fault event and fault sound after the wearer's aid is affected
 EXIT_S = 5.0  # exit after a signal
-
-
-@pytest.fixture(scope="module")
-def stub(tmp_path_factory):
-    return write_stub_model(tmp_path_factory.mktemp("model") / "stub.pt", input_size=32)
 
 
 @pytest.fixture(scope="module")
@@ -443,23 +437,3 @@ def test_force_removes_only_what_replay_writes(tmp_path, stub, long_walk):
     assert (out / "thumbs" / "holiday.jpg").read_bytes() == b"the user's photo" and (out / "notes.txt").read_text() == "mine"
     assert not (out / "thumbs" / "tick-000003.jpg").exists()
     assert (out / "timeline.csv").read_text().startswith("t_s,frame")
-
-
-def test_bench_refuses_a_model_it_cannot_find(tmp_path, capsys, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    assert main(["run", "--bench", "--model", "models/none.pt"]) == 2
-    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
-    assert len(err) == 1 and "models/none.pt: no such model file" in err[0]
-
-
-# --------------------------------------------------------------------------- soak
-
-
-def test_a_short_soak_keeps_time_and_logs_both_stalls():
-    """`walkaid run --soak` for 12 s (the 30-minute run is a command; its figures are in the README)."""
-    from walkaid.runtime.soak import run_soak
-
-    config = WalkaidConfig()
-    config.camera.width_px, config.camera.height_px = 320, 160
-    result = run_soak(config, seconds=12.0)
-    assert result["stalls_logged"] == 2 and not np.isnan(result["first_sound_fault_s"]).any()  # a fault sound after each stall

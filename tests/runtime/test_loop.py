@@ -5,7 +5,7 @@ import random
 import numpy as np
 import pytest
 
-from walkaid.runtime.bench import simulated_drift
+from walkaid.bench.live import simulated_drift
 from walkaid.runtime.clock import VirtualClock
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.loop import Watchdog

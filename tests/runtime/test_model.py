@@ -6,18 +6,14 @@ import pytest
 import torch
 
 from walkaid.errors import UserError
-from walkaid.export.load import FORMAT, META_NAME
+from walkaid.modelfile import FORMAT, META_NAME
 from walkaid.runtime.model import load_model
-from walkaid.runtime.stub_model import StubGONetT, write_stub_model
+
+from .stub_model import StubGONetT, write_stub_model
 
 
-@pytest.fixture(scope="module")
-def stub_path(tmp_path_factory):
-    return write_stub_model(tmp_path_factory.mktemp("model") / "stub.pt", input_size=32)
-
-
-def test_loads_the_interface_and_steps_with_explicit_state(stub_path):
-    model = load_model(stub_path)
+def test_loads_the_interface_and_steps_with_explicit_state(stub):
+    model = load_model(stub)
     assert (model.input_size, model.channels) == (32, 3)
     x = torch.rand(1, 3, 32, 32) * 2 - 1
     state = model.initial_state()
@@ -29,10 +25,10 @@ def test_loads_the_interface_and_steps_with_explicit_state(stub_path):
     assert model.last_generated.shape == (1, 3, 32, 32)
 
 
-def test_scripted_matches_eager(stub_path):
+def test_scripted_matches_eager(stub):
     torch.manual_seed(0)
     eager = StubGONetT(3).eval()
-    model = load_model(stub_path)
+    model = load_model(stub)
     model.module.load_state_dict(eager.state_dict())
     x = torch.rand(1, 3, 32, 32) * 2 - 1
     with torch.no_grad():

@@ -7,8 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from walkaid.runtime.audio import SOUNDS_DIR, SoundBank
+from walkaid.resources import shipped_dir
+from walkaid.runtime.audio import SoundBank
 from walkaid.runtime.scheduler import Sound
+
+SOUNDS_DIR = shipped_dir("sounds")  # the checkout's sounds/ when the tests run from a clone
 
 RATE = 44100
 

@@ -82,15 +82,6 @@ def register(subparsers) -> None:
     i.add_argument("dir", metavar="DIR")
     i.set_defaults(func=_info)
 
-    k = sub.add_parser("bench-preprocess", help="time the fisheye preprocessing (ms per frame)")
-    k.add_argument("--width", type=int, default=1920, help="frame width, px (default 1920)")
-    k.add_argument("--height", type=int, default=960, help="frame height, px (default 960)")
-    k.add_argument("--size", type=int, default=128, help="output side, px (default 128)")
-    k.add_argument("--lens", choices=("single", "dual-left", "dual-right"), default="dual-left")
-    k.add_argument("--layout", choices=("mono", "stereo-sbs"), default="mono")
-    k.add_argument("--frames", type=int, default=200)
-    k.set_defaults(func=_bench)
-
     c = sub.add_parser("find-circle", help="find the fisheye circle in an image; prints the fisheye config lines")
     c.add_argument("image", metavar="IMAGE")
     c.add_argument("--lens", choices=("single", "dual-left", "dual-right"), default="single")
@@ -185,17 +176,6 @@ def _info(args: argparse.Namespace) -> int:
     from walkaid.data.dataset import describe, load_dataset
 
     print(describe(load_dataset(args.dir)))
-    return 0
-
-
-def _bench(args: argparse.Namespace) -> int:
-    from walkaid.config import FisheyeConfig
-    from walkaid.data.fisheye import benchmark
-
-    r = benchmark(FisheyeConfig(lens=args.lens), (args.height, args.width), args.size, args.frames, args.layout)
-    print(f"fisheye preprocessing {args.width}x{args.height} -> {args.size}x{args.size} ({args.lens}, {args.layout}): "
-          f"{r['median_ms']:.2f} ms/frame median, {r['p95_ms']:.2f} ms p95 over {args.frames} frames "
-          f"(maps built once in {r['setup_ms']:.1f} ms)")
     return 0
 
 

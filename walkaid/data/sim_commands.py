@@ -1,4 +1,4 @@
-"""``walkaid simulate``: simulated walks through procedural buildings, a speed benchmark, a contact sheet."""
+"""``walkaid simulate``: simulated walks through procedural buildings, a contact sheet (its speed: ``walkaid bench simulate``)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def register(subparsers) -> None:
         description=(
             "Render a walk through a procedurally generated indoor building, seen through a "
             "180-degree equidistant fisheye, with telemetry and per-frame ground truth (truth.csv). "
-            "Also: --bench measures rendering speed; --contact-sheet draws one frame of every hazard type."
+            "Also: --contact-sheet draws one frame of every hazard type (rendering speed: `walkaid bench simulate`)."
         ),
     )
     p.add_argument("--out", type=Path, help="walk folder to write (must not exist, or be empty)")
@@ -52,8 +52,6 @@ def register(subparsers) -> None:
     p.add_argument("--corridor-width", type=float, default=0.8, dest="corridor_width_m",
                    help="ground truth: walking corridor width (m, default 0.8 = shoulders 0.6 + margin)")
     p.add_argument("--png", action="store_true", help="write lossless frames/NNNNNN.png instead of video.mp4")
-    p.add_argument("--bench", action="store_true", help="measure rendering speed (frames/s) and print it; writes nothing")
-    p.add_argument("--bench-frames", type=int, default=150, help="frames rendered by --bench (default 150)")
     p.add_argument("--contact-sheet", type=Path, metavar="PNG",
                    help="write a PNG with one frame of every hazard type and several building styles")
     p.set_defaults(func=_simulate)
@@ -75,10 +73,6 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--corridor-width must be 0.3 to 2.0 m, got {args.corridor_width_m}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
-    if args.bench:
-        if args.bench_frames < 1:
-            raise UserError(f"--bench-frames must be >= 1, got {args.bench_frames}")
-        return
     if args.contact_sheet is not None:
         if args.contact_sheet.suffix.lower() != ".png":
             raise UserError(f"--contact-sheet must name a .png file, got {args.contact_sheet}")
@@ -86,7 +80,7 @@ def _check(args: argparse.Namespace) -> None:
             raise UserError(f"--contact-sheet: folder {args.contact_sheet.parent} does not exist")
         return
     if args.out is None:
-        raise UserError("--out DIR is required (or --bench, or --contact-sheet PNG)")
+        raise UserError("--out DIR is required (or --contact-sheet PNG)")
     if not 0 < args.seconds <= MAX_SECONDS:
         raise UserError(f"--seconds must be > 0 and at most {MAX_SECONDS:.0f}, got {args.seconds}")
     if args.seconds * args.fps < 1:
@@ -98,16 +92,9 @@ def _check(args: argparse.Namespace) -> None:
 
 def _simulate(args: argparse.Namespace) -> int:
     _check(args)
-    from walkaid.data.sim.simulate import SimSettings, benchmark, simulate_walk
+    from walkaid.data.sim.simulate import SimSettings, simulate_walk
     from walkaid.data.sim.truth import TruthSettings
 
-    if args.bench:
-        for depth in (False, True):
-            r = benchmark(size_px=args.size, frames=args.bench_frames, seed=args.seed, with_depth=depth)
-            print(f"walkaid simulate --bench: {r['size_px']}x{r['size_px']} mono{' +depth' if depth else ''}: "
-                  f"{r['fps_cpu']:.1f} frames/s on one core (CPU time; {r['fps']:.1f} frames/s wall clock), "
-                  f"{r['frames']} frames")
-        return 0
     if args.contact_sheet is not None:
         from walkaid.data.sim.contact_sheet import write_contact_sheet
 

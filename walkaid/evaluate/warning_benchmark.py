@@ -66,7 +66,7 @@ def walk_path(spec: WalkSpec) -> Path:
     """The cached walk of ``spec``, simulated now (atomically) if it is not there yet."""
     from walkaid.data.sim import SIM_VERSION
     from walkaid.data.sim.simulate import SimSettings, simulate_walk
-    from walkaid.replay.cache import cache_dir
+    from walkaid.resources import cache_dir
 
     path = cache_dir() / "warnings" / f"wearer-{spec.seed}-{spec.seconds:g}s-{spec.camera_height_m:g}m-{SIM_VERSION}"
     if (path / "walk.yaml").exists():

@@ -1,4 +1,4 @@
-"""CLI: ``walkaid export`` and ``walkaid bench`` (heavy imports inside the handlers)."""
+"""CLI: ``walkaid export`` and ``walkaid export-study`` (heavy imports inside the handlers)."""
 
 from __future__ import annotations
 
@@ -66,18 +66,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.add_argument("--json", action="store_true", help="print JSON instead of tables")
     st.set_defaults(func=_study)
 
-    b = subparsers.add_parser(
-        "bench",
-        help="time an exported model: ms per frame, Hz, peak memory, against the fp32 reference",
-        description="Each figure comes from its own subprocess, so peak RSS is the model's alone.",
-    )
-    b.add_argument("model", metavar="MODEL", help="exported model file")
-    b.add_argument("--threads", type=int, default=1, help="CPU threads (default 1, as the aid runs)")
-    b.add_argument("--frames", type=int, default=500, help="timed frames for the model (default 500)")
-    b.add_argument("--reference-frames", type=int, default=100, help="timed frames for the fp32 reference; 0 skips it (default 100)")
-    b.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    b.set_defaults(func=_bench)
-
 
 def _export(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
@@ -135,10 +123,3 @@ def _study(args: argparse.Namespace) -> int:
           else format_markdown(recipe, noise, frames.source))  # fmt: skip
     return 0
 
-
-def _bench(args: argparse.Namespace) -> int:
-    from walkaid.export.bench import bench, format_table
-
-    result = bench(args.model, threads=args.threads, frames=args.frames, reference_frames=args.reference_frames)
-    print(json.dumps(result, indent=1) if args.json else format_table(result))
-    return 0

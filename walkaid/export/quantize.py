@@ -8,7 +8,7 @@ Fuse, prepare, calibrate, convert, correct biases, after checking the engine is 
 - the Gen's ConvTranspose2d layers are already sub-pixel Conv2d here (``graph``), so every
   layer runs on the fast and correct x86 Conv2d kernels;
 - activations use the full 8-bit range where the engine computes it exactly (CPUs with VNNI;
-  ``walkaid.export.load.full_range_exact`` probes it), else the engine default 7-bit range,
+  ``walkaid.modelfile.full_range_exact`` probes it), else the engine default 7-bit range,
   which cannot overflow the int16 sums of older CPUs. On the trained 64 px model the 8-bit
   range halves the feature error (phi_D rms 0.109 -> 0.054);
 - empirical bias correction (Nagel et al., "Data-Free Quantization", 2019): rounding biases
@@ -37,7 +37,7 @@ from torch.ao.quantization import HistogramObserver, QConfig, convert, fuse_modu
 
 from walkaid.errors import UserError
 from walkaid.export.graph import StepModel
-from walkaid.export.load import full_range_exact
+from walkaid.modelfile import full_range_exact
 
 log = logging.getLogger(__name__)
 

@@ -24,7 +24,7 @@ from walkaid import __version__
 from walkaid.errors import UserError
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
 from walkaid.export.graph import StepModel, build_step_model
-from walkaid.export.load import FORMAT, META_NAME, load_exported
+from walkaid.modelfile import FORMAT, META_NAME, load_exported
 from walkaid.export.quantize import DEFAULT_ENGINE, activation_bits, quantize_step_model, quiet_quantization_warnings
 from walkaid.export.verify import MAX_ABS_DP, MAX_FLIP_FRACTION, candidate_outputs, compare, reference_outputs, require
 

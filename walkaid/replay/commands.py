@@ -1,4 +1,4 @@
-"""``walkaid replay``, ``walkaid demo`` and ``walkaid tune``."""
+"""``walkaid replay``, ``walkaid demo``, ``walkaid tune`` and ``walkaid tune-pan``."""
 
 from __future__ import annotations
 
@@ -35,6 +35,13 @@ and writes the recommended `hysteresis:` section as YAML (paste it into the conf
 `walkaid config check`). The walks need ground truth: a simulated walk's truth.csv, or a caregiver's
 hazards.csv (start_s,end_s,what per hazard met: when it came into the way and when the wearer was 1 m
 from it) in a recorded walk's folder.
+"""
+
+TUNE_PAN_HELP = """\
+For caregivers: should audio.directional_cue be on? Replays simulated walks through the
+live loop with the cue on, and counts how often the hazard sound was panned to the side the
+hazard was on (truth.csv; hazards within 10 degrees of straight ahead are not counted).
+Switch the cue on only if it points the right way at least 80% of the time. Writes nothing.
 """
 
 
@@ -74,6 +81,13 @@ def register(subparsers) -> None:
     tune.add_argument("--force", action="store_true", help="replace an existing --out")
     tune.set_defaults(func=tune_command)
 
+    pan = subparsers.add_parser("tune-pan", help="measure whether the directional cue points to the hazard's side",
+                                description=TUNE_PAN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    pan.add_argument("--walks", nargs="+", metavar="WALK", required=True, help="walk folders with truth.csv")
+    pan.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
+    pan.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
+    pan.set_defaults(func=tune_pan_command)
+
 
 def _config(args):
     from walkaid.config import load_config
@@ -105,3 +119,11 @@ def tune_command(args) -> int:
 
     return run_tune(args.walks, _config(args), out_path=args.out, max_missed=args.max_missed, force=args.force,
                     max_false_alarms=args.max_false_alarms)
+
+
+def tune_pan_command(args) -> int:
+    from walkaid.replay.pan import format_measurement, measure_pan
+
+    config = _config(args)
+    print(format_measurement(measure_pan(args.walks, config, model_path=config.model.path)))
+    return 0

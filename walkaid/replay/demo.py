@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from walkaid.errors import UserError
-from walkaid.replay.cache import cache_dir
+from walkaid.resources import cache_dir
 
 log = logging.getLogger(__name__)
 

@@ -29,7 +29,8 @@ import numpy as np
 from walkaid import __version__
 from walkaid.config import SENSITIVITY_PRESETS, parse_config
 from walkaid.errors import UserError
-from walkaid.replay.cache import cache_dir, file_sha256
+from walkaid.replay.cache import file_sha256
+from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input
 from walkaid.replay.metrics import evaluate
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings

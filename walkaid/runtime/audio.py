@@ -44,12 +44,11 @@ from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 
+from walkaid.resources import shipped_dir
 from walkaid.runtime.direction import pan_gains
 from walkaid.runtime.scheduler import Sound
 
 log = logging.getLogger(__name__)
-
-SOUNDS_DIR = Path(__file__).resolve().parents[2] / "sounds"
 
 
 class AudioError(RuntimeError):
@@ -74,13 +73,13 @@ class AudioSink(Protocol):
 class SoundBank:
     """The warning sounds as mono float32 at ``sample_rate_hz``, loaded from WAV files.
 
-    A missing or unreadable file is logged and replaced by a plain beep, so a damaged install
-    still warns.
+    ``directory`` defaults to the shipped sounds (:func:`walkaid.resources.shipped_dir`). A missing
+    or unreadable file is logged and replaced by a plain beep, so a damaged install still warns.
     """
 
     def __init__(self, sample_rate_hz: int = 44100, directory: str | Path | None = None):
         self.sample_rate_hz = sample_rate_hz
-        self.directory = Path(directory) if directory else SOUNDS_DIR
+        self.directory = Path(directory) if directory else shipped_dir("sounds")
         self.samples: dict[Sound, np.ndarray] = {}
         for sound in Sound:
             path = self.directory / f"{sound.value}.wav"
@@ -333,7 +332,7 @@ class CommandSink:
 
 def default_recording_path() -> Path:
     """A new file under the cache folder (``~/.cache/walkaid/audio/``), never the current folder."""
-    from walkaid.replay.cache import cache_dir
+    from walkaid.resources import cache_dir
 
     folder = cache_dir() / "audio"
     stem = f"walkaid-audio-{time.strftime('%Y%m%d-%H%M%S')}"

@@ -1,4 +1,4 @@
-"""``walkaid run``: the live aid (and its benchmark and directional-cue measurement)."""
+"""``walkaid run``: the live aid (its benchmarks are ``walkaid bench live`` and ``bench soak``)."""
 
 from __future__ import annotations
 
@@ -31,16 +31,6 @@ def register(subparsers) -> None:
     parser.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
     parser.add_argument("--camera", metavar="DEVICE", help="camera index, /dev/videoN, video file or walk folder (overrides camera.device)")
     parser.add_argument("--max-ticks", type=int, metavar="N", help="stop after N loop ticks (default: run until stopped)")
-    parser.add_argument("--bench", action="store_true", help="measure latency, CPU and memory with a synthetic camera and the model, then exit")
-    parser.add_argument("--bench-seconds", type=float, default=20.0, metavar="S", help="--bench: how long to run in real time (default 20)")
-    parser.add_argument("--soak", type=float, metavar="MINUTES",
-                        help="run the loop this long against a flickering fake camera and a sound output that stalls "
-                        "twice; print ticks on time, memory growth and the stalls logged, then exit")
-    parser.add_argument(
-        "--measure-pan", nargs="+", metavar="WALK",
-        help="replay simulated walks and report how often the directional cue points to the hazard's side "
-        "(switch audio.directional_cue on only if >= 80%%)",
-    )
     parser.set_defaults(func=run_command)
 
 
@@ -63,32 +53,6 @@ def run_command(args) -> int:
     config = _load(args)
     if not (getattr(args, "verbose", 0) or getattr(args, "quiet", 0)):
         logging.getLogger().setLevel(config.logging.level)
-    if args.measure_pan:
-        from walkaid.runtime.direction import PAN_REQUIRED_ACCURACY, measure_pan
-
-        result = measure_pan(args.measure_pan, config, model_path=config.model.path)
-        if not result.hazard_sounds:
-            print(f"{result.walks} walk(s): no hazard sound played with an off-centre hazard ahead: nothing to score")
-            return 0
-        verdict = "switch it on" if result.recommend_on else "leave it off"
-        print(f"{result.walks} walk(s), {result.hazard_sounds} hazard sounds with an off-centre hazard: pan pointed "
-              f"to the hazard's side {100 * result.accuracy:.1f}% of the time "
-              f"(needs {100 * PAN_REQUIRED_ACCURACY:.0f}%): {verdict} (audio.directional_cue)")
-        return 0
-    if args.soak is not None:
-        from walkaid.runtime.soak import format_soak, run_soak
-
-        if not args.soak > 0:
-            from walkaid.errors import UserError
-
-            raise UserError(f"--soak must be a positive number of minutes, got {args.soak}")
-        print(format_soak(run_soak(config, seconds=60 * args.soak)))
-        return 0
-    if args.bench:
-        from walkaid.runtime.bench import format_report, run_bench
-
-        print(format_report(run_bench(config, seconds=args.bench_seconds)))
-        return 0
     from walkaid.runtime.live import run_live
 
     return run_live(config, record_dir=args.record, max_ticks=args.max_ticks)

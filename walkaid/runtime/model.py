@@ -2,7 +2,7 @@
 
 :class:`TraversabilityModel` is the interface the loop uses (fakes in tests implement it);
 :func:`load_model` loads the TorchScript file ``walkaid export`` writes, through
-``walkaid.export.load`` (the interface is in docs/architecture.md, "Exported model"). The loop owns the recurrent state:
+``walkaid.modelfile`` (the interface is in docs/architecture.md, "Exported model"). The loop owns the recurrent state:
 ``state = model.initial_state()`` then ``p, state, energies = model.step(x, state)`` per frame.
 """
 
@@ -91,20 +91,18 @@ class TorchScriptModel:
 
 
 def resolve_model_path(path: str | Path) -> Path:
-    """``path`` as given, or, for a relative path missing from the working folder, the same path
-    inside the walkaid checkout (where ``models/`` ships), so ``walkaid run`` works from anywhere."""
-    path = Path(path)
-    if path.is_absolute() or path.exists():
-        return path
-    beside_package = Path(__file__).resolve().parents[2] / path
-    return beside_package if beside_package.exists() else path
+    """``path`` as given, or, for ``models/NAME`` missing from the working folder, the shipped
+    model of that name (:func:`walkaid.resources.find_shipped_file`), so ``walkaid run`` works from anywhere."""
+    from walkaid.resources import find_shipped_file
+
+    return find_shipped_file(path)
 
 
 def load_model(path: str | Path, threads: int = 1) -> TorchScriptModel:
-    """Load and smoke-test an exported model (``walkaid.export.load``); any problem is one UserError line."""
+    """Load and smoke-test an exported model (``walkaid.modelfile``); any problem is one UserError line."""
     import torch
 
-    from walkaid.export.load import load_exported
+    from walkaid.modelfile import load_exported
 
     path = resolve_model_path(path)
     if path.is_dir():

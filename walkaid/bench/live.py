@@ -1,4 +1,4 @@
-"""``walkaid run --bench``: latency, CPU and memory of the live loop, and drift over an hour.
+"""``walkaid bench live``: latency, CPU and memory of the live loop, and drift over an hour.
 
 Real time, with a synthetic camera (a :class:`~walkaid.runtime.sources.CameraSource` over a
 fake capture that delivers pre-made frames at ``camera.fps`` and resolution, so decoding
@@ -75,14 +75,14 @@ class AlternatingProbability:
         return (0.05 if self._n % 2 else 0.95), state, energies
 
 
-def _percentiles_ms(values: list[float]) -> dict[str, float]:
+def percentiles_ms(values: list[float]) -> dict[str, float]:
     if not values:
         return {}
     a = np.asarray(values) * 1000
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max()), "n": len(a)}
 
 
-def _rss_mib() -> tuple[float, float]:
+def rss_mib() -> tuple[float, float]:
     current = peak = float("nan")
     try:
         for line in Path("/proc/self/status").read_text().splitlines():
@@ -97,6 +97,7 @@ def _rss_mib() -> tuple[float, float]:
 
 def simulated_drift(rate_hz: float = 3.0, hours: float = 1.0, seed: int = 0) -> dict[str, float]:
     """Run the loop for ``hours`` on a virtual clock with random per-tick work; report drift."""
+    from walkaid.config import SENSITIVITY_PRESETS
     from walkaid.runtime.audio import NullSink, SoundBank
     from walkaid.runtime.clock import VirtualClock
     from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
@@ -139,6 +140,7 @@ def simulated_drift(rate_hz: float = 3.0, hours: float = 1.0, seed: int = 0) -> 
 
 def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     """Run the real-time benchmark; returns the figures (see :func:`format_report`)."""
+    from walkaid.config import SENSITIVITY_PRESETS
     from walkaid.errors import UserError
     from walkaid.runtime.audio import AudioError, open_sink
     from walkaid.runtime.clock import SystemClock
@@ -148,7 +150,8 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     from walkaid.runtime.sources import CameraSource
 
     config = config.model_copy(deep=True)
-    config.hysteresis.t_enter, config.hysteresis.t_exit = SENSITIVITY_PRESETS["standard"]["t_enter"], SENSITIVITY_PRESETS["standard"]["t_exit"]
+    standard = SENSITIVITY_PRESETS["standard"]  # the thresholds only need to lie between the alternating p's
+    config.hysteresis.t_enter, config.hysteresis.t_exit = standard["t_enter"], standard["t_exit"]
     config.hysteresis.dwell_enter_s = config.hysteresis.dwell_exit_s = 0.0
     config.audio.cooldown_s = 0.0
     model_path = resolve_model_path(config.model.path)
@@ -189,16 +192,16 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
         sink.close(clock.now())
     measured = records[warmup:]
     cpu_s = (usage1.ru_utime - usage0.ru_utime) + (usage1.ru_stime - usage0.ru_stime)
-    rss, peak = _rss_mib()
-    stage = {name: _percentiles_ms([t[name] for _, t, _, _ in measured if name in t])
+    rss, peak = rss_mib()
+    stage = {name: percentiles_ms([t[name] for _, t, _, _ in measured if name in t])
              for name in ("grab", "preprocess", "infer", "decide", "audio")}
     result = {
         "seconds": wall1 - wall0, "ticks": len(measured), "rate_hz": config.rate.inference_hz,
         "camera": f"synthetic {cam.width_px}x{cam.height_px} @ {cam.fps:g} fps",
         "model": str(model_path),
         "audio": sink.name, "output_latency_ms": 1000 * getattr(getattr(sink, "sink", sink), "output_latency_s", 0.0),
-        "latency_ms": _percentiles_ms([lat for lat, _, _, _ in measured if lat is not None]),
-        "tick_lateness_ms": _percentiles_ms([late for _, _, late, _ in measured]),
+        "latency_ms": percentiles_ms([lat for lat, _, _, _ in measured if lat is not None]),
+        "tick_lateness_ms": percentiles_ms([late for _, _, late, _ in measured]),
         "stages_ms": stage, "cpu_percent_of_one_core": 100 * cpu_s / (wall1 - wall0),
         "rss_mib": rss, "peak_rss_mib": peak, "skipped_ticks": loop.summary.skipped_ticks,
         "drift": simulated_drift(config.rate.inference_hz),
@@ -212,7 +215,7 @@ def format_report(r: dict[str, Any]) -> str:
         return f"p50 {d['p50']:.2f}  p99 {d['p99']:.2f}  max {d['max']:.2f} ms (n={d['n']})" if d else "n/a"
 
     lines = [
-        f"walkaid run --bench: {r['ticks']} ticks in {r['seconds']:.1f} s at {r['rate_hz']:g} Hz",
+        f"walkaid bench live: {r['ticks']} ticks in {r['seconds']:.1f} s at {r['rate_hz']:g} Hz",
         f"  camera  {r['camera']}",
         f"  model   {r['model']}",
         f"  audio   {r['audio']} (device output latency {r['output_latency_ms']:.1f} ms, not included below)",

@@ -1,9 +1,9 @@
 """A tiny stand-in for an exported GONet+T, with the exact TorchScript interface.
 
 Not a trained network, nor GONet+T's architecture: it scripts in a second, where
-``walkaid export --untrained`` takes minutes, so the runtime tests and a quick ``walkaid run
---bench`` can run the real loading path (docs/architecture.md, "Exported model").
-``write_stub_model(path)`` saves one.
+``walkaid export --untrained`` takes minutes, so the runtime tests can run the real loading
+path (docs/architecture.md, "Exported model"). ``write_stub_model(path)`` saves one; the
+``stub`` fixture (conftest.py) is a saved 32 px one.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Tuple
 import torch
 from torch import Tensor, nn
 
-from walkaid.export.load import FORMAT, META_NAME
+from walkaid.modelfile import FORMAT, META_NAME
 
 
 class StubGONetT(nn.Module):

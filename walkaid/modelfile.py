@@ -1,4 +1,8 @@
-"""Loading an exported model: the one function the runtime needs (no training imports here).
+"""The exported model file (``walkaid-model/1``): its format, its metadata, and loading it.
+
+The one module that reads model files: ``walkaid export`` writes them (and verifies its
+round trip through :func:`load_exported`), ``walkaid run`` / ``replay`` / ``bench`` load them
+through :mod:`walkaid.runtime.model`. It imports torch and nothing of training.
 
 ``load_exported(path, expect_size, expect_channels) -> (module, meta)`` reads the metadata
 first (the file is a zip), checks the format and that it fits the config, sets

@@ -1,4 +1,4 @@
-"""``walkaid run --soak MINUTES``: the live loop for a long time against faults, measured.
+"""``walkaid bench soak --minutes M``: the live loop for a long time against faults, measured.
 
 Real time, the configured model and the whole live assembly (the guarded sink, the event log,
 a :class:`~walkaid.runtime.sources.CameraSource`), but two fake devices that misbehave on a
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from walkaid.runtime.bench import _percentiles_ms, _rss_mib
+from walkaid.bench.live import percentiles_ms, rss_mib
 
 FLICKER_EVERY_S, FLICKER_S = 7.0, 0.4  # a gap the debounce must ride through without a fault
 DROPOUT_EVERY_S, DROPOUT_S = 45.0, 2.5  # a real loss: one fault, one recovery
@@ -148,7 +148,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
         if record.sound == "fault":
             faults.append((record.t_s - started_s, record.fault))
         if "rss_start_mib" not in memory and record.t_s - started_s >= warmup_s:
-            memory["rss_start_mib"] = _rss_mib()[0]
+            memory["rss_start_mib"] = rss_mib()[0]
 
     parts = build_loop_parts(config, sink=sink, clock=clock)
     loop = Loop(source=source, clock=clock, observers=[EventLogger(event_log), observe],
@@ -164,7 +164,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
         sink.close(clock.now())
     usage1 = resource.getrusage(resource.RUSAGE_SELF)
     wall_s = time.monotonic() - started_s
-    rss_end = _rss_mib()[0]
+    rss_end = rss_mib()[0]
     event_log.close()
     events = [json.loads(line) for line in events_path.read_text().splitlines()]
     tmp.cleanup()
@@ -176,7 +176,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     return {
         "seconds": wall_s, "ticks": summary.ticks, "rate_hz": config.rate.inference_hz,
         "expected_ticks": int(wall_s * config.rate.inference_hz),
-        "skipped_ticks": summary.skipped_ticks, "lateness_ms": _percentiles_ms(lateness_s),
+        "skipped_ticks": summary.skipped_ticks, "lateness_ms": percentiles_ms(lateness_s),
         "on_time_fraction": float(np.mean(late <= ON_TIME_S)) if late.size else 0.0,
         "rss_start_mib": memory.get("rss_start_mib", float("nan")), "rss_end_mib": rss_end,
         "cpu_percent_of_one_core": 100 * ((usage1.ru_utime - usage0.ru_utime) + (usage1.ru_stime - usage0.ru_stime)) / wall_s,
@@ -194,7 +194,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
 def format_soak(r: dict[str, Any]) -> str:
     growth = r["rss_end_mib"] - r["rss_start_mib"]
     lines = [
-        f"walkaid run --soak: {r['ticks']} ticks in {r['seconds']:.0f} s at {r['rate_hz']:g} Hz "
+        f"walkaid bench soak: {r['ticks']} ticks in {r['seconds']:.0f} s at {r['rate_hz']:g} Hz "
         f"(expected {r['expected_ticks']}), {r['skipped_ticks']} skipped; model {r['model']}",
         f"  ticks on time (<= {1000 * ON_TIME_S:.0f} ms late): {100 * r['on_time_fraction']:.2f}%   "
         f"lateness p50 {r['lateness_ms']['p50']:.1f}  p99 {r['lateness_ms']['p99']:.1f}  max {r['lateness_ms']['max']:.1f} ms",

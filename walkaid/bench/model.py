@@ -1,6 +1,6 @@
-"""``walkaid bench MODEL``: ms per frame, Hz and peak memory of an exported model, and the fp32 reference.
+"""``walkaid bench model FILE``: ms per frame, Hz and peak memory of an exported model, and the fp32 reference.
 
-Each measurement runs in a fresh subprocess (``python -m walkaid.export.bench --worker ...``),
+Each measurement runs in a fresh subprocess (``python -m walkaid.bench.model --worker ...``),
 so its peak RSS (``ru_maxrss``) is its own: the fp32 reference never inflates the int8 figure.
 The reference is the float GONet+T as trained (``walkaid.nets``: ConvTranspose2d, BatchNorm),
 TorchScript (traced), with the exported model's architecture and random weights (speed does not
@@ -81,7 +81,7 @@ def worker(kind: str, model: str, threads: int, frames: int, warmup: int) -> dic
     torch.set_num_threads(threads)
     if kind == "baseline":
         return {"peak_rss_mib": round(_peak_rss_mib(), 1)}
-    from walkaid.export.load import load_exported, read_metadata
+    from walkaid.modelfile import load_exported, read_metadata
 
     meta = read_metadata(model)
     start = time.perf_counter()
@@ -104,7 +104,7 @@ def worker(kind: str, model: str, threads: int, frames: int, warmup: int) -> dic
 
 
 def _run_worker(kind: str, model: str, threads: int, frames: int, warmup: int) -> dict[str, Any]:
-    cmd = [sys.executable, "-m", "walkaid.export.bench", "--worker", kind, model, "--threads", str(threads),
+    cmd = [sys.executable, "-m", "walkaid.bench.model", "--worker", kind, model, "--threads", str(threads),
            "--frames", str(frames), "--warmup", str(warmup)]  # fmt: skip
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
@@ -116,15 +116,15 @@ def _run_worker(kind: str, model: str, threads: int, frames: int, warmup: int) -
 
 
 def bench(model: str, threads: int = 1, frames: int = 500, reference_frames: int | None = 100, warmup: int = 20) -> dict[str, Any]:
-    """Measure ``model`` and the fp32 reference, each in its own process. ``reference_frames=0`` skips the reference."""
-    from walkaid.export.load import read_metadata
+    """Measure ``model`` and the fp32 reference, each in its own process. ``reference_frames=0`` skips the reference.
+
+    Returns the results of the ``walkaid bench model`` report (the settings are the arguments)."""
+    from walkaid.modelfile import read_metadata
 
     meta = read_metadata(model)  # a clear error before spawning anything
     result: dict[str, Any] = {
-        "model": model,
         "image_size": meta["image_size"],
         "width": (meta.get("config") or {}).get("width"),
-        "threads": threads,
         "exported": _run_worker("model", model, threads, frames, warmup),
     }
     if reference_frames:
@@ -150,11 +150,11 @@ def targets(result: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def format_table(result: dict[str, Any]) -> str:
+def format_table(settings: dict[str, Any], result: dict[str, Any]) -> str:
     rows = [("exported " + result["exported"]["precision"] + (f" ({result['exported']['engine']})" if result["exported"]["engine"] else ""), result["exported"])]
     if "fp32_reference" in result:
         rows.append(("fp32 reference (nets as trained)", result["fp32_reference"]))
-    head = f"{result['model']}: {result['image_size']} px, w = {result['width']}, {result['threads']} thread(s)"
+    head = f"{settings['model']}: {result['image_size']} px, w = {result['width']}, {settings['threads']} thread(s)"
     lines = [head, f"{'':34} {'frames':>6} {'median ms':>10} {'p99 ms':>8} {'Hz':>7} {'peak RSS MiB':>13}"]
     for name, r in rows:
         lines.append(f"{name:34} {r['frames']:>6} {r['median_ms']:>10.2f} {r['p99_ms']:>8.2f} {r['hz']:>7.1f} {r['peak_rss_mib']:>13.1f}")

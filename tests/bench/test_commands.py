@@ -1,0 +1,68 @@
+"""The benchmark family: one command in ``walkaid --help``, one output shape, bad input refused before measuring."""
+
+import json
+
+import pytest
+
+from walkaid.cli import build_parser, main
+
+
+def _subcommands(parser):
+    action = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    return action.choices
+
+
+def test_help_lists_one_benchmark_family_and_no_benchmark_flags_elsewhere(capsys):
+    commands = _subcommands(build_parser())
+    assert [name for name in commands if "bench" in name] == ["bench"]
+    assert set(_subcommands(commands["bench"])) == {"model", "live", "soak", "preprocess", "simulate"}
+    for name, parser in commands.items():
+        if name == "bench":
+            continue
+        options = {o for a in parser._actions for o in a.option_strings}
+        assert not {o for o in options if "bench" in o or o in ("--soak", "--measure-pan")}, name
+    assert not [name for name in _subcommands(commands["dataset"]) if "bench" in name]
+
+
+def test_preprocess_report_has_the_common_envelope(capsys):
+    assert main(["bench", "preprocess", "--width", "64", "--height", "32", "--size", "32", "--frames", "2", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["bench"] == "preprocess" and report["format"] == "walkaid-bench/1"
+    assert report["settings"] == {"width_px": 64, "height_px": 32, "size_px": 32, "lens": "dual-left", "layout": "mono", "frames": 2}
+    assert set(report["results"]) == {"setup_ms", "median_ms", "p95_ms"}
+    assert report["machine"]["logical_cpus"] >= 1
+
+
+def test_simulate_table_and_json_file_carry_the_same_figures(tmp_path, capsys):
+    out = tmp_path / "sim.json"
+    assert main(["bench", "simulate", "--size", "32", "--frames", "2", "--json", str(out)]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert table[0].startswith("walkaid bench simulate: 32x32 mono:") and table[1].startswith("walkaid bench simulate: 32x32 mono+depth:")
+    report = json.loads(out.read_text())
+    assert report["bench"] == "simulate" and report["settings"] == {"size_px": 32, "frames": 2, "seed": 1}
+    assert report["results"]["mono"]["frames"] == 2 and report["results"]["mono+depth"]["depth"] is True
+    assert f"{report['results']['mono']['fps_cpu']:.1f} frames/s" in table[0]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["bench", "simulate", "--size", "33"], "--size must be an even number of pixels from 32 to 1024, got 33"),
+    (["bench", "simulate", "--frames", "0"], "--frames must be >= 1, got 0"),
+    (["bench", "preprocess", "--frames", "0"], "--frames must be >= 1, got 0"),
+    (["bench", "model", "x.pt", "--threads", "0"], "--threads must be >= 1, got 0"),
+    (["bench", "live", "--seconds", "0"], "--seconds must be a positive number of seconds, got 0"),
+    (["bench", "soak", "--minutes", "-1"], "--minutes must be a positive number of minutes, got -1"),
+])
+def test_bad_arguments_are_one_line_and_exit_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"walkaid: error: {message}"]
+
+
+def test_an_existing_json_file_is_refused_before_measuring(tmp_path, capsys):
+    out = tmp_path / "earlier.json"
+    out.write_text("an earlier run")
+    assert main(["bench", "preprocess", "--frames", "1", "--json", str(out)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert out.read_text() == "an earlier run"
+    assert main(["bench", "preprocess", "--frames", "1", "--json", str(tmp_path / "no" / "such.json")]) == 2
+    assert "does not exist" in capsys.readouterr().err

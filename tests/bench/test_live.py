@@ -1,0 +1,44 @@
+"""``walkaid bench live`` and ``bench soak``: the live loop measured; tests check what is reported, not how fast."""
+
+import json
+import math
+
+from walkaid.cli import main
+
+
+def _quiet_config(tmp_path):
+    path = tmp_path / "bench.yaml"
+    path.write_text("audio:\n  backend: none\n")
+    return path
+
+
+def test_live_reports_latency_stages_memory_and_drift(tiny_model, tmp_path, capsys):
+    argv = ["bench", "live", "--seconds", "1", "--model", str(tiny_model), "--config", str(_quiet_config(tmp_path)), "--json"]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["bench"] == "live" and report["settings"]["model"] == str(tiny_model)
+    results = report["results"]
+    assert results["ticks"] >= 1 and "none" in results["audio"]
+    assert set(results["stages_ms"]) == {"grab", "preprocess", "infer", "decide", "audio"}
+    assert results["drift"]["ticks"] == 3 * 3600 and results["drift"]["skipped_ticks"] == 0
+    assert {"latency_ms", "tick_lateness_ms", "cpu_percent_of_one_core", "rss_mib", "peak_rss_mib"} <= set(results)
+
+
+def test_live_refuses_a_model_it_cannot_find(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["bench", "live", "--model", "models/none.pt"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
+    assert len(err) == 1 and "models/none.pt: no such model file" in err[0]
+
+
+def test_a_short_soak_logs_both_stalls_as_faults(tiny_model, tmp_path, capsys):
+    """`walkaid bench soak` for 12 s (the 30-minute run's figures are in the README)."""
+    config = tmp_path / "soak.yaml"
+    config.write_text("camera:\n  width_px: 320\n  height_px: 160\n")
+    assert main(["bench", "soak", "--minutes", "0.2", "--model", str(tiny_model), "--config", str(config), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    results = report["results"]
+    assert report["bench"] == "soak" and report["settings"]["minutes"] == 0.2
+    assert results["stalls_injected"] == 2 and results["stalls_logged"] == 2  # each stall is an audio_stall event
+    assert len(results["first_sound_fault_s"]) == 2 and all(math.isfinite(s) for s in results["first_sound_fault_s"])  # ... and a fault
+    assert {"on_time_fraction", "lateness_ms", "rss_start_mib", "rss_end_mib", "camera_reconnects"} <= set(results)
