@@ -189,3 +189,14 @@ class FakeDevice:
 
     def close(self, at_s=None):
         self._misbehave()
+
+
+def read_each_tick(source, clock: VirtualClock, ticks: int, rate_hz: float = 3.0) -> list[Frame]:
+    """The frames a clock-paced source gives when read once per tick (nothing when none is due)."""
+    frames = []
+    for k in range(ticks):
+        clock.sleep_until(k / rate_hz)
+        frame = source.read()
+        if frame is not None:
+            frames.append(frame)
+    return frames

@@ -8,7 +8,7 @@ from walkaid.errors import UserError
 from walkaid.runtime.clock import SystemClock, VirtualClock
 from walkaid.runtime.sources import CameraSource, PacedSource, TimedImage, VideoFileSource, WalkSource, make_source
 
-from .fakes import CameraRig, ScriptedModel, make_loop, wait_until
+from .fakes import CameraRig, ScriptedModel, make_loop, read_each_tick, wait_until
 
 
 def camera(rig, **kwargs):
@@ -170,7 +170,7 @@ def test_make_source_picks_the_kind_from_camera_device(tmp_path):
         make_source(CameraConfig(device="/dev/video7"), clock)  # refused as `config check` refuses it
     with pytest.raises(UserError, match="missing.mp4: no such file, folder or device"):
         make_source(CameraConfig(device=str(tmp_path / "missing.mp4")), clock)
-    with pytest.raises(UserError, match="not a recorded walk"):
+    with pytest.raises(UserError, match="an empty folder"):  # neither a walk nor a folder of images
         make_source(CameraConfig(device=str(tmp_path)), clock)
 
 
@@ -186,12 +186,7 @@ def test_video_file_source_reads_a_video(tmp_path):
     source = make_source(CameraConfig(device=str(path)), clock)
     assert isinstance(source, VideoFileSource)
     source.open()
-    got = []
-    for k in range(6):
-        clock.sleep_until(k / 3)
-        frame = source.read()
-        if frame is not None:
-            got.append(frame.index)
+    got = [frame.index for frame in read_each_tick(source, clock, 6)]
     assert got == [0, 1, 2] and source.finished
     bad = tmp_path / "bad.mp4"
     bad.write_bytes(b"not a video")

@@ -1,6 +1,7 @@
 """What replay can read: a recorded walk folder, a plain video file, or a folder of images.
 
-Each becomes one of the runtime's clock-paced frame sources (:mod:`walkaid.runtime.sources`),
+Which of them a path is, is decided by :func:`walkaid.runtime.inputs.input_kind`, as for
+``walkaid run``. Each becomes one of the runtime's clock-paced frame sources (:mod:`walkaid.runtime.sources`),
 so replay runs the live loop unchanged. Everything that can be checked before the first frame
 is checked here and raised as one :class:`UserError` line; problems found only while decoding
 (a video that ends early, an unreadable image) are raised from the frame iterator mid-replay,
@@ -16,14 +17,14 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from walkaid.data.walk import META_FILE, Walk, open_walk, read_meta
+from walkaid.data.walk import Walk, open_walk, read_meta
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
-from walkaid.runtime.sources import VIDEO_SUFFIXES, PacedSource, ReadAhead, TimedImage, video_frames
+from walkaid.runtime.inputs import FILE_KINDS, IMAGE_FOLDER_FPS, TimedImage, image_files, image_frames, input_kind, video_frames
+from walkaid.runtime.sources import PacedSource, ReadAhead
 
 log = logging.getLogger(__name__)
 
-IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 # Frames decoded ahead of the loop by a helper thread (decode overlaps inference on 2 cores).
 PREFETCH_FRAMES = 8
 
@@ -69,16 +70,13 @@ def prefetched(frames: Iterable[TimedImage], depth: int = PREFETCH_FRAMES) -> It
 
 def open_input(path: str | Path, fps: float | None = None) -> ReplayInput:
     """Open INPUT; ``fps`` times the frames of an image folder (default 3) or overrides a video's."""
+    kind = input_kind(path, FILE_KINDS)
     path = Path(path)
-    if not path.exists():
-        raise UserError(f"{path}: no such walk folder, video file or image folder")
-    if path.is_dir():
-        if (path / META_FILE).exists():
-            return _open_walk(path)
-        return _open_images(path, fps or 3.0)
-    if path.suffix.lower() in VIDEO_SUFFIXES or path.suffix.lower() not in IMAGE_SUFFIXES:
-        return _open_video(path, fps)
-    raise UserError(f"{path}: a single image; replay needs a walk folder, a video file or a folder of images")
+    if kind == "walk":
+        return _open_walk(path)
+    if kind == "images":
+        return _open_images(path, fps or IMAGE_FOLDER_FPS)
+    return _open_video(path, fps)
 
 
 def _open_walk(path: Path) -> ReplayInput:
@@ -123,23 +121,6 @@ def _open_video(path: Path, fps: float | None) -> ReplayInput:
 
 
 def _open_images(path: Path, fps: float) -> ReplayInput:
-    import cv2
-
-    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
-    if not files:
-        raise UserError(f"{path}: an empty folder (no walk.yaml and no images: {', '.join(sorted(IMAGE_SUFFIXES))})")
-
-    def frames() -> Iterator[TimedImage]:
-        shape = None
-        for index, file in enumerate(files):
-            image = cv2.imread(str(file), cv2.IMREAD_COLOR)
-            if image is None:
-                raise UserError(f"{file}: cannot read the image (damaged or not an image)")
-            if shape is None:
-                shape = image.shape
-            elif image.shape != shape:
-                raise UserError(f"{file}: is {image.shape[1]}x{image.shape[0]}, the first image was {shape[1]}x{shape[0]} (one camera per folder)")
-            yield TimedImage(index, index / fps, image)
-
-    return ReplayInput(path=path, kind="images", fps=fps, frame_count=len(files), first_t_s=0.0,
-                       duration_s=len(files) / fps, walk=None, frames=frames)
+    count = len(image_files(path))
+    return ReplayInput(path=path, kind="images", fps=fps, frame_count=count, first_t_s=0.0,
+                       duration_s=count / fps, walk=None, frames=lambda: image_frames(path, fps))

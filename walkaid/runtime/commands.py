@@ -11,8 +11,8 @@ RUN_HELP = """\
 Run the aid: read the camera about three times a second, judge the way ahead with the
 exported GONet+T model, and warn with sounds (see sounds/README.md for what each means).
 
-camera.device in the config may also be a video file or a recorded walk folder, played as
-if it were the camera. It refuses to start when no audible sound output opens (unless
+camera.device in the config may also be a video file, a folder of images (3 per second) or
+a recorded walk folder, played as if it were the camera (the same inputs as `walkaid replay`). It refuses to start when no audible sound output opens (unless
 audio.backend is recording, for tests). Ctrl-C or SIGTERM stops cleanly at any point, start-up
 included. Exit codes: 0 done, 2 a problem you can fix (missing model, unusable camera or sound
 output, bad config, a damaged video: one line says which), 130 Ctrl-C (SIGINT), 143 SIGTERM.
@@ -29,7 +29,7 @@ def register(subparsers) -> None:
     parser.add_argument("--config", metavar="FILE", help="walkaid YAML config (default: built-in defaults; `walkaid config default` writes one)")
     parser.add_argument("--record", metavar="DIR", help="also save the walk (frames, p, state, sounds) as a recorded walk in DIR (must not exist or be empty)")
     parser.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
-    parser.add_argument("--camera", metavar="DEVICE", help="camera index, /dev/videoN, video file or walk folder (overrides camera.device)")
+    parser.add_argument("--camera", metavar="DEVICE", help="camera index, /dev/videoN, stream URL, video file, image folder or walk folder (overrides camera.device)")
     parser.add_argument("--max-ticks", type=int, metavar="N", help="stop after N loop ticks (default: run until stopped)")
     parser.set_defaults(func=run_command)
 

@@ -25,10 +25,9 @@ import numpy as np
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.faults import frame_fingerprint
+from walkaid.runtime.inputs import IMAGE_FOLDER_FPS, TimedImage, image_frames, input_kind, video_frames
 
 log = logging.getLogger(__name__)
-
-VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpeg"}
 
 
 @dataclass(frozen=True)
@@ -344,13 +343,6 @@ class CameraSource:
 # --------------------------------------------------------------------------- files and walks
 
 
-@dataclass(frozen=True)
-class TimedImage:
-    index: int
-    t_s: float
-    image_bgr: np.ndarray
-
-
 class ReadAhead:
     """Decode ``items`` on a helper thread, ``depth`` ahead, so the reader never waits on the file.
 
@@ -479,49 +471,17 @@ class PacedSource:
         self._frames = None
 
 
-def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedImage]:
-    """Decode a video file frame by frame, timed by its frame rate (``fps`` overrides it).
-
-    Raises UserError (one line naming the file) when it cannot be opened, when a frame's size
-    changes, and when it ends before the frame count its container declares (truncated), so
-    ``walkaid run`` and ``walkaid replay`` report a damaged file alike.
-    """
-    import cv2
-
-    capture = cv2.VideoCapture(str(path))
-    index, count = 0, 0
-    try:
-        if not capture.isOpened():
-            raise UserError(f"{path}: cannot open the video (truncated, or not a video OpenCV can read)")
-        rate = float(fps or capture.get(cv2.CAP_PROP_FPS) or 30.0)
-        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
-        shape = None
-        while True:
-            ok, image = capture.read()
-            if not ok or image is None:
-                break
-            if shape is None:
-                shape = image.shape
-            elif image.shape != shape:
-                raise UserError(f"{path}: frame {index} is {image.shape[1]}x{image.shape[0]}, the first was {shape[1]}x{shape[0]}")
-            yield TimedImage(index, index / rate, image)
-            index += 1
-    finally:
-        capture.release()
-    if count > 0 and index < count:
-        raise UserError(f"{path}: the video ends after {index} of {count} frames (truncated?)")
-
-
-class VideoFileSource(PacedSource):
-    """A video file (or a pipe) played in real time (on the loop's clock) as if it were the camera.
+class FileSource(PacedSource):
+    """A file played in real time (on the loop's clock) as if it were the camera.
 
     Decoded on a helper thread: opening must give the first frame within ``open_timeout_s``
     and each read waits at most ``read_timeout_s``, so a pipe that never (or no longer)
     delivers is a refusal at start-up or a camera loss, never a hang.
     """
 
-    def __init__(self, path: str | Path, clock: Clock, open_timeout_s: float = 5.0, read_timeout_s: float = 0.02):
-        super().__init__(f"video {path}", lambda: video_frames(path), clock, read_timeout_s=read_timeout_s)
+    def __init__(self, name: str, path: str | Path, frames: Callable[[], Iterable[TimedImage]], clock: Clock,
+                 open_timeout_s: float = 5.0, read_timeout_s: float | None = 0.02):
+        super().__init__(name, frames, clock, read_timeout_s=read_timeout_s)
         self.path = Path(path)
         self.open_timeout_s = open_timeout_s
 
@@ -531,10 +491,25 @@ class VideoFileSource(PacedSource):
         if self._peek is None:
             self.close()
             if self.finished:
-                raise UserError(f"{self.path}: the video file has no frames")
+                raise UserError(f"{self.path}: no frames in it")
             raise UserError(f"{self.path}: no frame within {self.open_timeout_s:g} s (camera.open_timeout_s): "
                             "a pipe or device that never delivers?")
         self._t_first_s = self._peek.t_s
+
+
+class VideoFileSource(FileSource):
+    """A video file (or a pipe) played as if it were the camera."""
+
+    def __init__(self, path: str | Path, clock: Clock, open_timeout_s: float = 5.0, read_timeout_s: float | None = 0.02):
+        super().__init__(f"video {path}", path, lambda: video_frames(path), clock, open_timeout_s, read_timeout_s)
+
+
+class ImageFolderSource(FileSource):
+    """A folder of images played as if it were the camera, ``fps`` apart (in name order)."""
+
+    def __init__(self, path: str | Path, clock: Clock, fps: float = IMAGE_FOLDER_FPS, open_timeout_s: float = 5.0,
+                 read_timeout_s: float | None = 0.02):
+        super().__init__(f"images {path}", path, lambda: image_frames(path, fps), clock, open_timeout_s, read_timeout_s)
 
 
 class WalkSource(PacedSource):
@@ -552,23 +527,19 @@ class WalkSource(PacedSource):
 
 
 def make_source(camera_config, clock: Clock, opener: Callable[..., Capture] = opencv_opener) -> FrameSource:
-    """The source ``camera.device`` names: a walk folder, a video file, or a camera."""
-    from walkaid.config import camera_device_problem
-
+    """The source ``camera.device`` names (:func:`walkaid.runtime.inputs.input_kind`): a camera
+    (index, device or stream URL), a recorded walk, a video file or a folder of images."""
     device = camera_config.device
-    problem = camera_device_problem(device)
-    if problem is not None:
-        raise UserError(f"camera {device}: {problem.split(': ', 1)[-1]}")
-    if isinstance(device, str) and not device.startswith("/dev/"):
-        path = Path(device)
-        if path.is_dir():
-            if not (path / "walk.yaml").exists():
-                raise UserError(f"camera.device: {path} is a folder but not a recorded walk (no walk.yaml)")
-            return WalkSource(path, clock)
-        if path.suffix.lower() in VIDEO_SUFFIXES or path.exists():
-            if not path.exists():
-                raise UserError(f"camera.device: no such video file {path}")
-            return VideoFileSource(path, clock, open_timeout_s=camera_config.open_timeout_s)
+    try:
+        kind = input_kind(device)
+    except UserError as exc:
+        raise UserError(f"camera {exc}") from None
+    if kind == "walk":
+        return WalkSource(device, clock)
+    if kind == "video":
+        return VideoFileSource(device, clock, open_timeout_s=camera_config.open_timeout_s)
+    if kind == "images":
+        return ImageFolderSource(device, clock, open_timeout_s=camera_config.open_timeout_s)
     return CameraSource(
         device,
         clock,

@@ -1,0 +1,78 @@
+"""One answer to "what is this input": the same kinds, and the same refusals, for run and replay."""
+
+import cv2
+import numpy as np
+import pytest
+
+from walkaid.cli import main
+from walkaid.data.walk import WalkMeta, WalkWriter
+from walkaid.errors import UserError
+from walkaid.replay.inputs import open_input
+from walkaid.runtime.clock import VirtualClock
+from walkaid.runtime.inputs import FILE_KINDS, input_kind
+
+from .fakes import read_each_tick
+
+
+def _image_folder(path, count=4):
+    path.mkdir()
+    for i in range(count):
+        cv2.imwrite(str(path / f"{i:03d}.png"), np.full((24, 32, 3), 40 * i, np.uint8))
+    return path
+
+
+def _walk(path):
+    with WalkWriter(path, WalkMeta(fps=3.0, width_px=32, height_px=24), video="png") as writer:
+        for i in range(3):
+            writer.add(np.full((24, 32, 3), 50 * i, np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+    return path
+
+
+def test_each_kind_of_input(tmp_path):
+    video = tmp_path / "clip.avi"
+    video.write_bytes(b"decoded later")
+    assert input_kind(0) == input_kind("2") == "camera"
+    assert input_kind("rtsp://camera.local/stream") == "stream"
+    assert input_kind("/dev/null") == "device"
+    assert input_kind(_walk(tmp_path / "walk")) == "walk"
+    assert input_kind(_image_folder(tmp_path / "images")) == "images"
+    assert input_kind(video) == input_kind(str(video), FILE_KINDS) == "video"
+
+
+@pytest.mark.parametrize("name, allowed, message", [
+    (-1, None, "a camera index is 0 or more"),
+    ("/dev/video-none", None, "no such device"),
+    ("{tmp}/missing.mp4", None, "no such file, folder or device"),
+    ("{tmp}/missing.mp4", FILE_KINDS, "no such file or folder (allowed: a recorded walk folder, a video file or a folder of images)"),
+    ("{tmp}", None, "an empty folder (no walk.yaml and no images"),
+    ("{tmp}/one.png", FILE_KINDS, "a single image"),
+    ("0", FILE_KINDS, "0: a camera, not a file"),
+])
+def test_what_is_not_an_input_is_one_line_saying_what_is_allowed(tmp_path, name, allowed, message):
+    (tmp_path / "one.png").write_bytes(b"")  # a file named as an image: refused by name, before decoding
+    if isinstance(name, str):
+        name = name.format(tmp=tmp_path / "empty" if name == "{tmp}" else tmp_path)
+        (tmp_path / "empty").mkdir(exist_ok=True)
+    with pytest.raises(UserError) as raised:
+        input_kind(name) if allowed is None else input_kind(name, allowed)
+    text = str(raised.value)
+    assert message in text and "\n" not in text and "allowed:" in text
+
+
+def test_run_plays_an_image_folder_that_replay_accepts(tmp_path, stub):
+    from walkaid.config import CameraConfig
+    from walkaid.runtime.sources import ImageFolderSource, make_source
+
+    folder = _image_folder(tmp_path / "images")
+    assert open_input(folder).kind == "images" and open_input(folder).frame_count == 4
+    clock = VirtualClock()
+    source = make_source(CameraConfig(device=str(folder)), clock)
+    assert isinstance(source, ImageFolderSource)
+    source.open()
+    got = [int(frame.image_bgr[0, 0, 0]) for frame in read_each_tick(source, clock, 6)]
+    source.close()
+    assert got == [0, 40, 80, 120] and source.finished  # every image once, in name order, 1/3 s apart
+
+    config = tmp_path / "walkaid.yaml"
+    config.write_text(f"audio:\n  backend: recording\n  recording_path: {tmp_path / 'audio.wav'}\n")
+    assert main(["run", "--config", str(config), "--model", str(stub), "--camera", str(folder)]) == 0

@@ -1,0 +1,136 @@
+"""What an input names: the one answer for ``walkaid run`` (``camera.device``, ``--camera``) and
+``walkaid replay`` / ``tune`` (INPUT).
+
+:func:`input_kind` says which of these a name is, or raises one :class:`UserError` line that
+says what is wrong and what is allowed:
+
+- ``camera``: a camera index (``0``, ``"1"``), opened by OpenCV;
+- ``stream``: a URL (``rtsp://...``), opened by OpenCV like a camera;
+- ``device``: an existing ``/dev/...`` path (``/dev/video0``);
+- ``walk``: a recorded walk folder (it holds ``walk.yaml``);
+- ``images``: a folder of images, in name order, timed at ``fps`` (default :data:`IMAGE_FOLDER_FPS`);
+- ``video``: any other file (OpenCV says whether it can decode it when it is opened).
+
+The frame iterators for files (:func:`video_frames`, :func:`image_frames`) live here too, so
+``run`` and ``replay`` decode a file alike and report a damaged one alike.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from walkaid.data.walk import META_FILE as WALK_META_FILE
+from walkaid.errors import UserError
+
+VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpeg"}
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
+# A folder of images has no frame rate of its own: it plays at the aid's rate.
+IMAGE_FOLDER_FPS = 3.0
+
+LIVE_KINDS = ("camera", "stream", "device", "walk", "video", "images")  # walkaid run
+FILE_KINDS = ("walk", "video", "images")  # walkaid replay, tune
+_ALLOWED = {
+    LIVE_KINDS: "a camera index such as 0, an existing /dev/videoN, a stream URL, a video file, a walk folder or a folder of images",
+    FILE_KINDS: "a recorded walk folder, a video file or a folder of images",
+}
+
+
+@dataclass(frozen=True)
+class TimedImage:
+    index: int
+    t_s: float
+    image_bgr: np.ndarray
+
+
+def input_kind(name: int | str | Path, allowed: tuple[str, ...] = LIVE_KINDS) -> str:
+    """The kind of input ``name`` is (see the module doc); UserError when it is none of ``allowed``."""
+    kind, problem = _classify(name)
+    if problem is None and kind not in allowed:
+        problem = f"a {kind}, not a file"
+    if problem == "no such file, folder or device" and "device" not in allowed:
+        problem = "no such file or folder"
+    if problem is not None:
+        raise UserError(f"{name}: {problem} (allowed: {_ALLOWED.get(allowed, ', '.join(allowed))})")
+    return kind
+
+
+def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
+    """(kind, None) or (None, what is wrong)."""
+    if isinstance(name, int) or (isinstance(name, str) and name.isdigit()):
+        return ("camera", None) if int(name) >= 0 else (None, "a camera index is 0 or more")
+    text = str(name)
+    if re.match(r"^[a-z][a-z0-9+.-]*://", text):
+        return "stream", None
+    path = Path(text)
+    if text.startswith("/dev/"):
+        return ("device", None) if path.exists() else (None, "no such device")
+    if not path.exists():
+        return None, "no such file, folder or device"
+    if path.is_dir():
+        if (path / WALK_META_FILE).exists():
+            return "walk", None
+        if image_files(path):
+            return "images", None
+        return None, f"an empty folder (no {WALK_META_FILE} and no images: {', '.join(sorted(IMAGE_SUFFIXES))})"
+    if path.suffix.lower() in IMAGE_SUFFIXES:
+        return None, "a single image"
+    return "video", None
+
+
+def image_files(folder: Path) -> list[Path]:
+    """The images of an image folder, in name order."""
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def image_frames(folder: str | Path, fps: float = IMAGE_FOLDER_FPS) -> Iterator[TimedImage]:
+    """The images of ``folder`` as frames ``fps`` apart; UserError for an unreadable image or a size change."""
+    import cv2
+
+    shape = None
+    for index, file in enumerate(image_files(Path(folder))):
+        image = cv2.imread(str(file), cv2.IMREAD_COLOR)
+        if image is None:
+            raise UserError(f"{file}: cannot read the image (damaged or not an image)")
+        if shape is None:
+            shape = image.shape
+        elif image.shape != shape:
+            raise UserError(f"{file}: is {image.shape[1]}x{image.shape[0]}, the first image was {shape[1]}x{shape[0]} (one camera per folder)")
+        yield TimedImage(index, index / fps, image)
+
+
+def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedImage]:
+    """Decode a video file frame by frame, timed by its frame rate (``fps`` overrides it).
+
+    Raises UserError (one line naming the file) when it cannot be opened, when a frame's size
+    changes, and when it ends before the frame count its container declares (truncated), so
+    ``walkaid run`` and ``walkaid replay`` report a damaged file alike.
+    """
+    import cv2
+
+    capture = cv2.VideoCapture(str(path))
+    index, count = 0, 0
+    try:
+        if not capture.isOpened():
+            raise UserError(f"{path}: cannot open the video (truncated, or not a video OpenCV can read)")
+        rate = float(fps or capture.get(cv2.CAP_PROP_FPS) or 30.0)
+        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        shape = None
+        while True:
+            ok, image = capture.read()
+            if not ok or image is None:
+                break
+            if shape is None:
+                shape = image.shape
+            elif image.shape != shape:
+                raise UserError(f"{path}: frame {index} is {image.shape[1]}x{image.shape[0]}, the first was {shape[1]}x{shape[0]}")
+            yield TimedImage(index, index / rate, image)
+            index += 1
+    finally:
+        capture.release()
+    if count > 0 and index < count:
+        raise UserError(f"{path}: the video ends after {index} of {count} frames (truncated?)")
