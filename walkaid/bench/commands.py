@@ -1,6 +1,6 @@
 """CLI: ``walkaid bench {model,live,soak,preprocess,simulate}`` (heavy imports inside the handlers).
 
-Every subcommand measures, prints a table and, with ``--json [FILE]``, gives the same figures
+Every subcommand measures, prints a table and, with ``--json [OUT]``, gives the same figures
 in the envelope of :mod:`walkaid.bench.report`. Bad arguments are refused before measuring.
 """
 
@@ -12,8 +12,8 @@ from walkaid.bench.report import add_json_option, check_json_target, emit, envel
 from walkaid.errors import UserError
 
 BENCH_HELP = """\
-Measure and print; nothing here changes a file except --json FILE. Each subcommand prints a
-table; --json prints the same figures as JSON instead, --json FILE writes them there too, as
+Measure and print; nothing here changes a file except --json OUT. Each subcommand prints a
+table; --json prints the same figures as JSON instead, --json OUT writes them there too, as
 {"bench", "settings", "results", "machine"} (docs/architecture.md, "Benchmarks").
 """
 

@@ -7,8 +7,8 @@ and machines can be compared and told apart:
     {"format": "walkaid-bench/1", "bench": "model", "settings": {...}, "results": {...},
      "machine": {"walkaid", "python", "torch", "platform", "cpu", "logical_cpus", "measured_at"}}
 
-``--json`` prints that as JSON instead of the table; ``--json FILE`` prints the table and
-writes the JSON to FILE (a new file: an existing one is refused before anything is measured).
+``--json`` prints that as JSON instead of the table; ``--json OUT`` prints the table and
+writes the JSON to OUT (a new file: an existing one is refused before anything is measured).
 """
 
 from __future__ import annotations
@@ -30,13 +30,13 @@ STDOUT = "-"
 
 
 def add_json_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--json", nargs="?", const=STDOUT, metavar="FILE",
-                        help="print the figures as JSON instead of the table; with FILE, print the table and write "
-                             "the JSON there (a new file)")
+    parser.add_argument("--json", nargs="?", const=STDOUT, metavar="OUT",
+                        help="print the figures as JSON instead of the table; --json OUT prints the table and writes "
+                             "the JSON to the new file OUT")
 
 
 def check_json_target(target: str | None) -> None:
-    """Refuse a ``--json FILE`` that cannot be written, before minutes of measuring."""
+    """Refuse a ``--json OUT`` that cannot be written, before minutes of measuring."""
     if target is None or target == STDOUT:
         return
     path = Path(target)
@@ -75,7 +75,7 @@ def envelope(bench: str, settings: dict[str, Any], results: dict[str, Any]) -> d
 
 
 def emit(report: dict[str, Any], table: str, target: str | None) -> None:
-    """Print the table (or, for a bare ``--json``, the JSON); write ``--json FILE``."""
+    """Print the table (or, for a bare ``--json``, the JSON); write ``--json OUT``."""
     text = json.dumps(report, indent=1)
     if target == STDOUT:
         print(text)
