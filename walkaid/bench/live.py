@@ -156,7 +156,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     config.audio.cooldown_s = 0.0
     model_path = resolve_model_path(config.model.path)
     if not model_path.exists():
-        raise UserError(f"model.path {config.model.path}: no such model file, here or in the walkaid checkout "
+        raise UserError(f"model.path {config.model.path}: no such model file, here or among the shipped models "
                         "(--model FILE; `walkaid export` makes one)")
     tmp = tempfile.TemporaryDirectory(prefix="walkaid-bench-")
     config.audio.recording_path = str(Path(tmp.name) / "bench.wav")

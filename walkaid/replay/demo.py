@@ -21,7 +21,7 @@ DEMO_CAMERA_HEIGHT_M = 1.0  # a belt-mounted camera
 
 
 def shipped_model_path() -> Path:
-    """The default config's model (models/gonet-t.fp32.pt), here or in the walkaid checkout."""
+    """The default config's model (models/gonet-t.fp32.pt), here or among the shipped models (walkaid.resources)."""
     from walkaid.config import ModelConfig
     from walkaid.runtime.model import resolve_model_path
 
