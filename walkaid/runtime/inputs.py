@@ -27,7 +27,6 @@ import numpy as np
 from walkaid.data.walk import META_FILE as WALK_META_FILE
 from walkaid.errors import UserError
 
-VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpeg"}
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 # A folder of images has no frame rate of its own: it plays at the aid's rate.
 IMAGE_FOLDER_FPS = 3.0
