@@ -68,9 +68,7 @@ def register(subparsers) -> None:
 
     tune = subparsers.add_parser("tune", help="find warning settings for a wearer's walks (writes a config snippet)",
                                  description=TUNE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    tune.add_argument("--walks", nargs="+", metavar="WALK", required=True, help="walk folders with truth.csv or hazards.csv")
-    tune.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
-    tune.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
+    _add_walks_config_model(tune, walks_help="walk folders with truth.csv or hazards.csv")
     target = tune.add_mutually_exclusive_group()
     target.add_argument("--max-missed", type=int, default=0, metavar="N",
                         help="missed hazards allowed over all walks (default 0); then the fewest false alarms")
@@ -83,10 +81,15 @@ def register(subparsers) -> None:
 
     pan = subparsers.add_parser("tune-pan", help="measure whether the directional cue points to the hazard's side",
                                 description=TUNE_PAN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    pan.add_argument("--walks", nargs="+", metavar="WALK", required=True, help="walk folders with truth.csv")
-    pan.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
-    pan.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
+    _add_walks_config_model(pan, walks_help="simulated walk folders (truth.csv: the hazard's bearing)")
     pan.set_defaults(func=tune_pan_command)
+
+
+def _add_walks_config_model(parser, walks_help: str) -> None:
+    """The inputs of the offline experiments on walks with known hazards (tune, tune-pan)."""
+    parser.add_argument("--walks", nargs="+", metavar="WALK", required=True, help=walks_help)
+    parser.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
+    parser.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
 
 
 def _config(args):
