@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from walkaid.data.hazard_spans import HazardSpan, read_hazard_spans, spans_truth
+from walkaid.data.walk import TRUTH_DTYPE
 from walkaid.errors import UserError
 from walkaid.horizon import CRITICAL_M, HORIZON_M
 from walkaid.replay.metrics import clear_walking, find_encounters
@@ -41,7 +42,7 @@ def test_refuses_a_bad_file_in_one_line_naming_file_and_line(tmp_path, body, mes
 def test_spans_become_encounters_at_their_end_and_clear_walking_elsewhere():
     t_s = np.arange(0, 60, 1 / 3)
     spans = [HazardSpan(10.0, 15.0, "box"), HazardSpan(30.0, 31.0, "person"), HazardSpan(45.0, 50.0, "wall")]
-    truth = spans_truth(spans, np.arange(len(t_s)), t_s)
+    truth = spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE)
     encounters = find_encounters(truth)
     assert [e.hazard_type for e in encounters] == ["box", "person", "dead_end"]
     assert [e.wall for e in encounters] == [False, False, True]

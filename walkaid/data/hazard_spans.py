@@ -85,18 +85,17 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
     return spans
 
 
-def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray,
+def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray, truth_dtype: np.dtype,
                 horizon_m: float = HORIZON_M, critical_m: float = CRITICAL_M) -> np.ndarray:
-    """Truth rows (walkaid.data.walk.TRUTH_DTYPE) for frames at ``t_s``, from the caregiver's spans.
+    """Truth rows of ``truth_dtype`` (walkaid.data.walk.TRUTH_DTYPE, passed in: walk.py imports this
+    module, so importing it back would be a cycle) for frames at ``t_s``, from the caregiver's spans.
 
     Inside a span the distance falls linearly from ``horizon_m`` at its start through
     ``critical_m`` at its end, and goes on falling for the frames up to one frame interval
     after the end (so the crossing lies between two rows and is found at ``end_s``).
     """
-    from walkaid.data.walk import TRUTH_DTYPE
-
     t_s = np.asarray(t_s, dtype=np.float64)
-    truth = np.zeros(len(t_s), TRUTH_DTYPE)
+    truth = np.zeros(len(t_s), truth_dtype)
     truth["frame"], truth["t_s"] = frame, t_s
     truth["traversable"] = 1
     truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
