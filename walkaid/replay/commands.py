@@ -1,4 +1,4 @@
-"""``walkaid replay``, ``walkaid demo`` and ``walkaid tune``."""
+"""``walkaid replay``, ``walkaid demo``, ``walkaid tune`` and ``walkaid tune-pan``."""
 
 from __future__ import annotations
 
@@ -37,6 +37,13 @@ hazards.csv (start_s,end_s,what per hazard met: when it came into the way and wh
 from it) in a recorded walk's folder.
 """
 
+TUNE_PAN_HELP = """\
+For caregivers: should audio.directional_cue be on? Replays simulated walks through the
+live loop with the cue on, and counts how often the hazard sound was panned to the side the
+hazard was on (truth.csv; hazards within 10 degrees of straight ahead are not counted).
+Switch the cue on only if it points the right way at least 80% of the time. Writes nothing.
+"""
+
 
 def register(subparsers) -> None:
     replay = subparsers.add_parser("replay", help="a recorded walk or video through the aid, into a report",
@@ -61,9 +68,7 @@ def register(subparsers) -> None:
 
     tune = subparsers.add_parser("tune", help="find warning settings for a wearer's walks (writes a config snippet)",
                                  description=TUNE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
-    tune.add_argument("--walks", nargs="+", metavar="WALK", required=True, help="walk folders with truth.csv or hazards.csv")
-    tune.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
-    tune.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
+    _add_walks_config_model(tune, walks_help="walk folders with truth.csv or hazards.csv")
     target = tune.add_mutually_exclusive_group()
     target.add_argument("--max-missed", type=int, default=0, metavar="N",
                         help="missed hazards allowed over all walks (default 0); then the fewest false alarms")
@@ -73,6 +78,18 @@ def register(subparsers) -> None:
     tune.add_argument("--out", metavar="FILE", required=True, help="the YAML snippet to write (a .png of the trade-off goes beside it)")
     tune.add_argument("--force", action="store_true", help="replace an existing --out")
     tune.set_defaults(func=tune_command)
+
+    pan = subparsers.add_parser("tune-pan", help="measure whether the directional cue points to the hazard's side",
+                                description=TUNE_PAN_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_walks_config_model(pan, walks_help="simulated walk folders (truth.csv: the hazard's bearing)")
+    pan.set_defaults(func=tune_pan_command)
+
+
+def _add_walks_config_model(parser, walks_help: str) -> None:
+    """The inputs of the offline experiments on walks with known hazards (tune, tune-pan)."""
+    parser.add_argument("--walks", nargs="+", metavar="WALK", required=True, help=walks_help)
+    parser.add_argument("--config", metavar="FILE", help="walkaid YAML config (its model, rate and audio settings are used)")
+    parser.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
 
 
 def _config(args):
@@ -105,3 +122,11 @@ def tune_command(args) -> int:
 
     return run_tune(args.walks, _config(args), out_path=args.out, max_missed=args.max_missed, force=args.force,
                     max_false_alarms=args.max_false_alarms)
+
+
+def tune_pan_command(args) -> int:
+    from walkaid.replay.pan import format_measurement, measure_pan
+
+    config = _config(args)
+    print(format_measurement(measure_pan(args.walks, config, model_path=config.model.path)))
+    return 0
