@@ -94,7 +94,7 @@ class ModelConfig(Section):
     path: str = Field(
         "models/gonet-t.fp32.pt",
         description="exported TorchScript model file (walkaid export); a relative path not found in the "
-        "working folder is looked up in the walkaid checkout's models/. models/gonet-t.int8.pt is 4x faster "
+        "working folder is looked up among the shipped models (the installed package's, else the checkout's models/). models/gonet-t.int8.pt is 4x faster "
         "but agrees with the float model less closely than verified exports should (models/README.md)",
     )
     threads: int = Field(1, ge=1, le=64, description="CPU threads for inference")
@@ -212,7 +212,7 @@ class AudioConfig(Section):
     directional_cue: bool = Field(
         False,
         description="pan the hazard sound towards the side where the obstacle seems to be (off until "
-        "`walkaid run --measure-pan` shows it points the right way >= 80% of the time)",
+        "`walkaid tune-pan --walks ...` shows it points the right way >= 80% of the time)",
     )
     pan_strength: float = Field(
         1.0, ge=0, le=1, description="how far the directional cue pans: 0 = always centred, 1 = fully to one ear when the residual is all on one side"

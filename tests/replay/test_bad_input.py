@@ -75,3 +75,21 @@ def test_an_image_folder_replays(tmp_path, tiny_model):
         cv2.imwrite(str(folder / f"{i:03d}.png"), rng.integers(0, 255, (40, 40, 3), dtype=np.uint8))
     summary = run_replay(folder, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
     assert summary["kind"] == "images" and summary["ticks"] == 6 and summary["metrics"] is None
+
+
+def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp_path, sim_walk, capsys):
+    from walkaid.export.frames import generated_frames
+    from walkaid.export.script import export_model
+    from walkaid.export.untrained import untrained_nets
+
+    nets = untrained_nets(image_size=32, width=8, seed=0)
+    model = tmp_path / "masked.fp32.pt"
+    trained = {"normalisation": "rgb/127.5-1", "color": "RGB", "fisheye": {"lens": "single", "mask_outside": True}}
+    export_model(nets, model, generated_frames(nets["gen"], calibration=4, verification=4), precision="fp32",
+                 meta={"untrained": True, "preprocessing": trained})
+    config = tmp_path / "walkaid.yaml"
+    config.write_text("fisheye:\n  mask_outside: false\n")
+    assert main(["replay", str(sim_walk), "--out", str(tmp_path / "out"), "--model", str(model), "--config", str(config)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "masked.fp32.pt was trained on frames with mask_outside: true" in err
+    assert "fisheye.mask_outside is false" in err

@@ -21,6 +21,7 @@ import torch
 from torch import nn
 
 from walkaid import __version__
+from walkaid.data.fisheye import NORMALISATION
 from walkaid.errors import UserError
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
 from walkaid.export.graph import StepModel, build_step_model
@@ -31,7 +32,6 @@ from walkaid.export.verify import MAX_ABS_DP, MAX_FLIP_FRACTION, candidate_outpu
 log = logging.getLogger(__name__)
 
 CHECKPOINT_NAME = "gonet-t.ckpt"  # what a run directory holds
-NORMALISATION = "rgb/127.5-1"
 
 
 def weights_sha256(nets: dict[str, nn.Module]) -> str:

@@ -439,7 +439,11 @@ def build_loop_parts(
     if model is None:
         model = load_model(model_path or config.model.path, threads=config.model.threads)
     if preprocess is None:
+        from walkaid.data.fisheye import check_model_preprocessing
+
         info = getattr(model, "info", None)
+        check_model_preprocessing(getattr(info, "metadata", {}).get("preprocessing"), config.fisheye,
+                                  getattr(model, "path", "the model"))
         layout = getattr(info, "layout", "mono")
         preprocess = make_preprocess(config.fisheye, model.input_size, "stereo-sbs" if layout.startswith("stereo") else "mono",
                                      view=getattr(info, "view", None))
