@@ -1,0 +1,136 @@
+"""walkaid adapt: a tiny walk adapts end to end; exclusions, refusals and resume."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from walkaid.cli import main
+from walkaid.data.walk import CameraModel, WalkMeta, WalkWriter
+from walkaid.train import adapt
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory):
+    """An untrained 32 px GONet+T saved as a training checkpoint (adapt fine-tunes checkpoints)."""
+    from walkaid.checkpoint import save_checkpoint
+    from walkaid.export.untrained import untrained_nets
+
+    nets = untrained_nets(image_size=32, width=8, seed=0)
+    path = tmp_path_factory.mktemp("model") / "gonet-t.ckpt"
+    save_checkpoint(path, stage="gonet-t", nets={k: (k, v) for k, v in nets.items()}, step=0, epoch=0, complete=True,
+                    invgen_lambda=0.1)
+    return path
+
+
+def write_walk(path, frames: int, speed_mps: float = 1.0, layout: str = "mono"):
+    rng = np.random.default_rng(0)
+    width = 64 if layout == "stereo-sbs" else 32
+    meta = WalkMeta(fps=3.0, width_px=width, height_px=32, camera=CameraModel(), source="test", building="home", layout=layout)
+    with WalkWriter(path, meta, video="png") as writer:
+        for i in range(frames):
+            writer.add(rng.integers(0, 255, (32, width, 3), dtype=np.uint8), t_s=i / 3, speed_mps=speed_mps, yaw_rate_rps=0.0)
+    return path
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    return write_walk(tmp_path_factory.mktemp("walk") / "walk", 180)  # one minute
+
+
+def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path, tiny_checkpoint, walk, capsys):
+    from walkaid.modelfile import read_metadata
+    from walkaid.runtime.model import load_model
+
+    out = tmp_path / "home.fp32.pt"
+    args = ["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "3", "--no-progress"]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert "false alarms per 10 min" in printed and "wrote" in printed
+    adapted = read_metadata(out)["adapted"]
+    assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
+    assert adapted["train_frames"] + adapted["held_out_frames"] + adapted["excluded_frames"] == adapted["frames"] == 180
+    assert load_model(out).step(torch.zeros(1, 3, 32, 32), load_model(out).initial_state())[0] >= 0
+    assert (tmp_path / "home.ckpt").is_file()  # so it can be adapted again or exported as int8
+    assert not list(tmp_path.glob(".home.fp32.pt.adapt-*"))  # the work file is gone
+    assert main(args) == 2  # never overwrites
+    assert "already exists" in capsys.readouterr().err
+
+
+def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
+    from walkaid.modelfile import read_metadata
+
+    def adapted(*extra):
+        out = tmp_path / f"m{len(extra)}.fp32.pt"
+        assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1",
+                     "--no-progress", *extra]) == 0
+        return read_metadata(out)["adapted"]
+
+    plain = adapted()
+    cut = adapted("--exclude", "10-20", "--exclude", "30-31")
+    # 31 frames lie in [10, 20] s and 4 in [30, 31] s at 3 Hz, all certified by the speed rule mid-walk
+    assert cut["excluded_frames"] == plain["excluded_frames"] + 35
+    assert cut["train_frames"] + cut["held_out_frames"] == plain["train_frames"] + plain["held_out_frames"] - 35
+    assert cut["exclude_s"] == [[10.0, 20.0], [30.0, 31.0]]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--exclude", "0-50"], "excluded or not certified"),
+    (["--exclude", "5-3"], "--exclude must be START-END"),
+    (["--steps", "0"], "--steps must be at least 1"),
+])
+def test_refusals_are_one_line(tmp_path, tiny_checkpoint, walk, capsys, extra, message):
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt"), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "m.pt").exists()
+
+
+def test_a_walk_too_short_or_of_another_lens_is_refused(tmp_path, tiny_checkpoint, capsys):
+    short = write_walk(tmp_path / "short", 40)
+    assert main(["adapt", str(short), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
+    assert "adaptation needs at least" in capsys.readouterr().err
+    stereo = write_walk(tmp_path / "stereo", 180, layout="stereo-sbs")
+    assert main(["adapt", str(stereo), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
+    assert "stereo-sbs walk, but the model reads one lens" in capsys.readouterr().err
+
+
+def test_an_exported_file_without_its_checkpoint_is_refused(tmp_path, tiny_model, walk, capsys):
+    assert main(["adapt", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "m.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "an exported file cannot be fine-tuned and its checkpoint" in err and "is missing" in err
+
+
+def test_a_resumed_fine_tune_equals_an_uninterrupted_one(tmp_path):
+    from walkaid.export.untrained import untrained_nets
+
+    nets = untrained_nets(image_size=32, width=8, seed=0)
+    images = torch.from_numpy(np.random.default_rng(1).integers(0, 255, (40, 3, 32, 32), dtype=np.uint8))
+    whole, _ = adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=6, batch_size=8), 0.1, progress=False)
+    work = tmp_path / "work.pt"
+    adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=3, batch_size=8), 0.1, checkpoint=work, progress=False)
+    resumed, info = adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=6, batch_size=8), 0.1, checkpoint=work, progress=False)
+    assert info["steps"] == 6
+    for name in ("gen", "invgen"):
+        for a, b in zip(whole[name].state_dict().values(), resumed[name].state_dict().values()):
+            assert torch.equal(a, b)
+    # and it learnt: the reconstruction of these frames improved
+    for key in ("gen", "invgen"):
+        assert any(not torch.equal(a, b) for a, b in zip(nets[key].state_dict().values(), whole[key].state_dict().values()))
+
+
+def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    t = np.arange(0, 120, 1 / 3)
+    p = np.where((t % 20) < 3, 0.3, 0.7)  # an alarm every 20 s on clear walking: 30 per 10 min
+    offset, rows = adapt.choose_offset([p], [t], standard, 1.0)
+    assert rows[0]["false_alarms"] == 6 and offset > 0
+    assert adapt.shift_p(np.array([0.3]), offset)[0] > 0.45  # the dips no longer cross t_enter
+    assert rows[-1]["per_10min"] <= 1.0 and all(r["per_10min"] > 1.0 for r in rows[:-1])
+    head = torch.nn.Module()
+    head.out = torch.nn.Linear(2, 1)
+    shifted = adapt.shift_output_bias(head, offset)
+    assert torch.isclose(shifted.out.bias, head.out.bias + offset).all()

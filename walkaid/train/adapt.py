@@ -1,0 +1,214 @@
+"""Adapt a trained GONet+T to the wearer's own building from one guided walk.
+
+GONet learns "safe" from positives alone, and positives are cheap: any stretch of walk where
+the way was free. A caregiver walks the wearer's usual routes once with a sighted guide; its
+frames are positives except the time ranges the caregiver excludes (anything that was in the
+way) and, where the walk has telemetry, the frames the speed rule does not certify. Then:
+
+1. **Fine-tune the reconstruction on them** (positives only, as the paper trains its GAN):
+   InvGen and Gen learn to reproduce this building's safe views, with the InvGen loss
+   ``(1 - lambda) |I - I'| + lambda |f(I) - f(I')|``; the discriminator stays frozen, so its
+   features f keep the meaning the heads were trained on. The last ``holdout_fraction`` of
+   each walk's positives (in time) is held out.
+2. **Set the operating point**: the temporal head's output bias is raised by the smallest
+   logit offset under which the standard hysteresis, run over the held-out part, raises at most
+   ``max_false_alarms_per_10min`` (the held-out part is clear walking: every UNSAFE onset there
+   is a false alarm). Shifting the output bias shifts logit(p) exactly, so the offset is found
+   from one pass of the LSTM.
+
+Training is resumable (a checkpoint every ``checkpoint_steps`` steps, the augmentation and
+batch order drawn from (seed, step)), so a resumed run equals an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from walkaid.errors import UserError
+
+# The standard preset's numbers come from the config; the hysteresis is the live loop's.
+OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
+
+
+@dataclass(frozen=True)
+class AdaptSettings:
+    steps: int = 400  # optimizer steps of the fine-tuning
+    batch_size: int = 32
+    lr: float = 5e-5  # Adam, a quarter of the training rate: a nudge, not a new model
+    lam: float | None = None  # InvGen's lambda; None = the one the checkpoint was trained with
+    holdout_fraction: float = 0.25
+    min_positives: int = 90  # 30 s at 3 Hz
+    max_excluded_fraction: float = 0.5
+    max_false_alarms_per_10min: float = 1.0
+    checkpoint_steps: int = 50
+    seed: int = 0
+
+
+@dataclass
+class Positives:
+    """The frames adaptation learns from (uint8 (N, C, S, S)) and the held-out ones, in walk order."""
+
+    train: torch.Tensor
+    holdout: list[torch.Tensor]  # one (n, C, S, S) sequence per walk
+    holdout_t_s: list[np.ndarray]
+    frames: int  # frames read
+    excluded: int  # frames left out (excluded ranges, uncertified by the speed rule)
+
+
+def parse_time_range(text: str) -> tuple[float, float]:
+    """``"12.5-14.0"`` -> (12.5, 14.0) seconds; one clear line for anything else."""
+    try:
+        a, b = (float(v) for v in text.split("-", 1))
+    except ValueError:
+        a = b = math.nan
+    if not (math.isfinite(a) and math.isfinite(b)) or a < 0 or b <= a:
+        raise UserError(f"--exclude must be START-END in seconds of the walk with 0 <= START < END, got {text!r}")
+    return a, b
+
+
+def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[np.ndarray],
+                    settings: AdaptSettings, names: list[str]) -> Positives:
+    """Per walk: the kept frames, the last ``holdout_fraction`` of them held out; refusals in one line."""
+    train, holdout, holdout_t = [], [], []
+    frames = sum(len(k) for k in keep)
+    kept = sum(int(k.sum()) for k in keep)
+    if frames and (frames - kept) / frames > settings.max_excluded_fraction:
+        raise UserError(f"{', '.join(names)}: {frames - kept} of {frames} frames are excluded or not certified by the "
+                        f"speed rule (more than {settings.max_excluded_fraction:.0%}): record a walk with more clear walking")
+    for x, t, k in zip(images, t_s, keep):
+        idx = np.flatnonzero(k)
+        cut = int(round(len(idx) * (1 - settings.holdout_fraction)))
+        train.append(x[idx[:cut]])
+        if cut < len(idx):
+            holdout.append(torch.from_numpy(x[idx[cut:]]).permute(0, 3, 1, 2).contiguous())
+            holdout_t.append(t[idx[cut:]])
+    n_train = sum(len(a) for a in train)
+    if n_train < settings.min_positives or not holdout:
+        raise UserError(f"{', '.join(names)}: {n_train} frames to learn from and {sum(len(h) for h in holdout)} held out, "
+                        f"after exclusions; adaptation needs at least {settings.min_positives} and some held out "
+                        f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
+    train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
+    return Positives(train_images, holdout, holdout_t, frames, frames - kept)
+
+
+def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings, lam: float,
+              checkpoint: Path | None = None, progress: bool = True) -> tuple[dict[str, nn.Module], dict]:
+    """InvGen and Gen fine-tuned on ``positives`` (uint8), Dis frozen; resumes from ``checkpoint``."""
+    from tqdm import tqdm
+
+    from walkaid.train.augment import augment, step_rng
+    from walkaid.train.config import AugmentSettings
+    from walkaid.train.data import to_float
+    from walkaid.train.loop import STOP, Interrupted
+
+    nets = {k: copy.deepcopy(v) for k, v in nets.items()}
+    gen, invgen, dis = nets["gen"], nets["invgen"], nets["dis"]
+    dis.eval().requires_grad_(False)
+    gen.eval()  # BatchNorm keeps the statistics of training: a few hundred images would move them too far
+    invgen.train()
+    params = list(invgen.parameters()) + list(gen.parameters())
+    opt = torch.optim.Adam(params, lr=settings.lr, betas=(0.5, 0.999))
+    step, losses, started = 0, [], time.monotonic()
+    if checkpoint is not None and checkpoint.is_file():
+        state = torch.load(checkpoint, weights_only=True)
+        gen.load_state_dict(state["gen"])
+        invgen.load_state_dict(state["invgen"])
+        opt.load_state_dict(state["optimizer"])
+        step, losses = int(state["step"]), list(state["losses"])
+    aug = AugmentSettings()
+
+    def save() -> None:
+        if checkpoint is not None:
+            tmp = checkpoint.with_suffix(".tmp")
+            torch.save({"gen": gen.state_dict(), "invgen": invgen.state_dict(), "optimizer": opt.state_dict(),
+                        "step": step, "losses": losses}, tmp)
+            tmp.replace(checkpoint)
+
+    with tqdm(total=settings.steps, initial=step, desc="adapt", unit="step", disable=not progress, dynamic_ncols=True) as bar:
+        while step < settings.steps:
+            rng = step_rng(settings.seed, step, 300)
+            idx = rng.choice(len(positives), size=min(settings.batch_size, len(positives)), replace=False)
+            x = to_float(augment(positives[np.sort(idx)], rng, aug))
+            xr = gen(invgen(x))
+            loss = (1 - lam) * (x - xr).abs().mean() + lam * (dis.features(x) - dis.features(xr)).abs().mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            losses.append(loss.item())
+            bar.update(1)
+            if STOP.requested:
+                save()
+                raise Interrupted(f"adapt: stopped by {STOP.signal_name or 'request'} at step {step}; "
+                                  "the same command again resumes")
+            if step % settings.checkpoint_steps == 0 or step == settings.steps:
+                save()
+    for net in nets.values():
+        net.eval()
+    return nets, {"steps": step, "loss_first": losses[0] if losses else None,
+                  "loss_last": float(np.mean(losses[-10:])) if losses else None,
+                  "elapsed_s": round(time.monotonic() - started, 1)}
+
+
+@torch.no_grad()
+def walk_probabilities(nets: dict[str, nn.Module], sequence: torch.Tensor) -> np.ndarray:
+    """p of each frame of one walk (uint8 (n, C, S, S)), the LSTM run from its initial state as live."""
+    from walkaid.nets import FeatureExtractor
+    from walkaid.train.data import to_float
+
+    extractor = FeatureExtractor(nets["gen"], nets["invgen"], nets["dis"]).eval()
+    head = nets["temporal"].eval()
+    embedded = torch.cat([head.embed(extractor(to_float(sequence[s : s + 64]))) for s in range(0, len(sequence), 64)])
+    return head.forward_embedded(embedded.unsqueeze(0))[0][0].numpy().astype(np.float64)
+
+
+def false_alarms(p: np.ndarray, t_s: np.ndarray, hysteresis) -> int:
+    """UNSAFE onsets of the live hysteresis over p(t) (frames at their walk times)."""
+    from walkaid.runtime.hysteresis import Hysteresis
+
+    h = Hysteresis(hysteresis)
+    onsets, unsafe = 0, False
+    for p_i, t_i in zip(p, t_s):
+        now_unsafe = h.update(float(p_i), float(t_i)) == "UNSAFE"
+        onsets += now_unsafe and not unsafe
+        unsafe = now_unsafe
+    return onsets
+
+
+def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, max_per_10min: float) -> tuple[float, list[dict]]:
+    """The smallest logit offset (of OFFSET_GRID) meeting the false-alarm target on the held-out walks."""
+    seconds = sum(float(t[-1] - t[0]) + float(np.median(np.diff(t)) if len(t) > 1 else 0.0) for t in t_s)
+    rows = []
+    for b in OFFSET_GRID:
+        count = sum(false_alarms(shift_p(p, b), t, hysteresis) for p, t in zip(probabilities, t_s))
+        rate = count / seconds * 600.0 if seconds > 0 else math.nan
+        rows.append({"logit_offset": float(b), "false_alarms": count, "per_10min": rate})
+        if rate <= max_per_10min:
+            return float(b), rows
+    return float(OFFSET_GRID[-1]), rows
+
+
+def shift_p(p: np.ndarray, offset: float) -> np.ndarray:
+    """p after adding ``offset`` to its logit (what the shifted output bias gives)."""
+    p = np.clip(np.asarray(p, np.float64), 1e-7, 1 - 1e-7)
+    return 1.0 / (1.0 + np.exp(-(np.log(p / (1 - p)) + offset)))
+
+
+def shift_output_bias(temporal: nn.Module, offset: float) -> nn.Module:
+    """A copy of the temporal head whose output logit is ``offset`` higher (more traversable)."""
+    head = copy.deepcopy(temporal)
+    with torch.no_grad():
+        head.out.bias += offset
+    return head
+
+
+def settings_dict(settings: AdaptSettings) -> dict:
+    return asdict(settings)

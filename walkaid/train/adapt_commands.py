@@ -1,0 +1,189 @@
+"""CLI: ``walkaid adapt`` (heavy imports inside the handler)."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+HELP = """\
+Adapt the model to the place where the aid will be worn, from one guided walk. WALK is a recorded
+walk (`walkaid run --record`), a video or an image folder from that place. Its frames are taken as
+traversable, except the time ranges given with --exclude (anything that was in the way) and, where
+the walk has speed telemetry, the frames the speed rule does not certify. InvGen and the generator
+are fine-tuned on them (positives only, as the paper trains the GAN; the discriminator and the
+heads stay as trained); the last quarter of the walk is held out, and the output is shifted by
+the smallest amount under which the held-out part raises at most --max-false-alarms with the
+standard preset. The new file is exported and verified like `walkaid export` and records what it
+was adapted on; its checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same
+command again resumes.
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("adapt", help="adapt the model to the wearer's own building from one guided walk",
+                              description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("walks", nargs="+", metavar="WALK", help="recorded walk folders, videos or image folders")
+    p.add_argument("--model", required=True, metavar="MODEL",
+                   help="a GONet+T checkpoint or training run, or an exported model file with its checkpoint beside it "
+                        "(models/gonet-t.fp32.pt -> models/gonet-t.ckpt)")  # fmt: skip
+    p.add_argument("--out", required=True, metavar="FILE", help="the adapted model file to write (new), e.g. home.fp32.pt")
+    p.add_argument("--exclude", action="append", default=[], metavar="START-END",
+                   help="seconds of the walk to leave out (something was in the way), e.g. 12.5-14.0; repeatable; "
+                        "with several walks, they apply to every walk")  # fmt: skip
+    p.add_argument("--steps", type=int, default=400, help="fine-tuning steps (default 400; about 8 min on 2 CPU cores at 64 px)")
+    p.add_argument("--max-false-alarms", type=float, default=1.0, metavar="PER_10MIN",
+                   help="false alarms allowed per 10 minutes on the held-out part (default 1)")  # fmt: skip
+    p.add_argument("--int8", action="store_true", help="export int8 (default float32, as the shipped default)")
+    p.add_argument("--calibration-frames", type=int, default=128, help=argparse.SUPPRESS)
+    p.add_argument("--config", metavar="FILE", help="walkaid config whose fisheye section reads the walks' frames")
+    p.add_argument("--seed", type=int, default=0, help="seed of the batch order and augmentation (default 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_adapt)
+
+
+def checkpoint_beside(model_file: Path) -> Path:
+    """models/gonet-t.fp32.pt -> models/gonet-t.ckpt (the checkpoint an exported file was made from)."""
+    name = model_file.name
+    for suffix in (".fp32.pt", ".int8.pt", ".pt"):
+        if name.endswith(suffix):
+            return model_file.with_name(name[: -len(suffix)] + ".ckpt")
+    return model_file.with_suffix(".ckpt")
+
+
+def _source(model: str) -> tuple[Path, dict | None]:
+    """The checkpoint to fine-tune, and the preprocessing the model was trained with (None: unknown)."""
+    from walkaid.errors import UserError
+    from walkaid.export.script import resolve_checkpoint
+    from walkaid.modelfile import read_metadata
+    from walkaid.resources import find_shipped_file
+
+    path = find_shipped_file(model)
+    if not path.exists():
+        raise UserError(f"--model {model}: no such model file, checkpoint or training run")
+    if path.is_dir() or path.suffix == ".ckpt":
+        return resolve_checkpoint(path), None
+    beside = checkpoint_beside(path)
+    if not beside.is_file():
+        raise UserError(f"--model {model}: an exported file cannot be fine-tuned and its checkpoint {beside} is missing "
+                        "(give the training run or its gonet-t.ckpt)")
+    return beside, read_metadata(path).get("preprocessing")
+
+
+def _adapt(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from walkaid.config import SENSITIVITY_PRESETS, load_config
+    from walkaid.data.annotate import speed_rule
+    from walkaid.data.fisheye import Preprocessor, View
+    from walkaid.errors import UserError
+    from walkaid.export.frames import FrameSet
+    from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
+    from walkaid.replay.inputs import open_input
+    from walkaid.replay.replay import walk_config
+    from walkaid.runtime.hysteresis import HysteresisSettings
+    from walkaid.train import adapt
+    from walkaid.train.loop import graceful_stop
+
+    out = Path(args.out)
+    if out.exists():
+        raise UserError(f"--out {out}: already exists (adapt never overwrites a model; choose a new name)")
+    if args.steps < 1:
+        raise UserError(f"--steps must be at least 1, got {args.steps}")
+    if not args.max_false_alarms >= 0:
+        raise UserError(f"--max-false-alarms must be >= 0 per 10 minutes, got {args.max_false_alarms}")
+    excludes = [adapt.parse_time_range(text) for text in args.exclude]
+    config = load_config(args.config)
+    source, preprocessing = _source(args.model)
+    payload, nets = load_gonet_t(source)
+    preprocessing = preprocessing or payload.get("preprocessing")
+    cfg = nets["temporal"].cfg
+    view = View.from_meta((preprocessing or {}).get("view"))
+    settings = adapt.AdaptSettings(steps=args.steps, max_false_alarms_per_10min=args.max_false_alarms, seed=args.seed)
+    lam = float(payload.get("invgen_lambda") or 0.3)
+
+    # (1) the walks' frames, as the live loop would see them, and which of them are positives
+    images, times, keep, names = [], [], [], []
+    for walk_path in args.walks:
+        replay_input = open_input(walk_path)
+        walk = replay_input.walk
+        if walk is not None and walk.meta.layout.startswith("stereo") != (cfg.channels == 6):
+            raise UserError(f"{walk_path}: a {walk.meta.layout} walk, but the model reads "
+                            f"{'stereo pairs' if cfg.channels == 6 else 'one lens'} ({cfg.channels} channels)")
+        fisheye = walk_config(config, replay_input).fisheye
+        pre, rows, t_s = None, [], []
+        for frame in replay_input.frames():
+            if pre is None:
+                layout = "stereo-sbs" if cfg.channels == 6 else "mono"
+                pre = Preprocessor(fisheye, frame.image_bgr.shape[:2], cfg.image_size, layout=layout, view=view)
+            rows.append(pre.to_uint8(frame.image_bgr))
+            t_s.append(frame.t_s)
+        if not rows:
+            raise UserError(f"{walk_path}: no frames")
+        t = np.asarray(t_s, np.float64)
+        k = np.ones(len(t), bool)
+        for a, b in excludes:
+            k &= ~((t >= a) & (t <= b))
+        if walk is not None and np.isfinite(walk.telemetry["speed_mps"]).all():
+            k &= speed_rule(walk.telemetry)[: len(k)]
+        images.append(np.stack(rows))
+        times.append(t)
+        keep.append(k)
+        names.append(str(walk_path))
+    positives = adapt.split_positives(images, times, keep, settings, names)
+
+    # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
+    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, adapt.settings_dict(settings)]).encode()).hexdigest()[:16]
+    work = out.with_name(f".{out.name}.adapt-{key}.pt")
+    with graceful_stop():
+        tuned, info = adapt.fine_tune(nets, positives.train, settings, lam, checkpoint=work, progress=not args.no_progress)
+
+    # (3) the operating point on the held-out part, before and after
+    standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
+    before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
+    after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
+    offset, sweep = adapt.choose_offset(after, positives.holdout_t_s, standard, settings.max_false_alarms_per_10min)
+    _, sweep_before = adapt.choose_offset(before, positives.holdout_t_s, standard, float("inf"))
+    tuned["temporal"] = adapt.shift_output_bias(tuned["temporal"], offset)
+
+    # (4) export and verify like `walkaid export`, with what it was adapted on
+    as_input = lambda x: x.float().div(127.5).sub(1.0)  # noqa: E731  (uint8 -> the network's [-1, 1])
+    rng = np.random.default_rng(args.seed)
+    chosen = np.sort(rng.choice(len(positives.train), size=min(args.calibration_frames, len(positives.train)), replace=False))
+    frames = FrameSet(calibration=[as_input(positives.train[i : i + 1]) for i in chosen],
+                      verification=[[as_input(s[i : i + 1]) for i in range(len(s))] for s in positives.holdout],
+                      source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
+    summary = {
+        "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
+        "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
+        "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
+        "fine_tune": info, "logit_offset": offset, "offset_sweep": sweep,
+        "held_out_false_alarms_before": sweep_before[0], "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
+        "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
+    }
+    meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
+    if preprocessing:
+        meta["preprocessing"] = preprocessing
+    written = export_model(tuned, out, frames, precision="int8" if args.int8 else "fp32", meta=meta)
+    from walkaid.checkpoint import save_checkpoint
+
+    save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
+                    **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "invgen_lambda")},
+                    step=info["steps"], epoch=0, complete=True, adapted=summary,
+                    preprocessing=meta["preprocessing"])  # fmt: skip
+    work.unlink(missing_ok=True)
+
+    after_fa = next(r for r in sweep if r["logit_offset"] == offset)
+    print(f"adapted on {summary['train_frames']} frames of {len(names)} walk(s) ({positives.excluded} excluded), "
+          f"{info['steps']} steps in {info['elapsed_s']:.0f} s")
+    print(f"held-out part ({summary['held_out_frames']} frames, clear walking): false alarms per 10 min "
+          f"{sweep_before[0]['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after (logit offset {offset:+.2f}); "
+          f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
+    v = written["verification"]
+    print(f"wrote {out} ({written['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
+    return 0
