@@ -13,8 +13,9 @@ from setuptools import setup
 from setuptools.command.build_py import build_py
 
 ROOT = Path(__file__).resolve().parent
-# What a wheel ships: the warning sounds, and the default model files (each under 20 MB) with their card.
-SHIPPED = {"sounds": ("*.wav", "README.md"), "models": ("*.pt", "README.md")}
+# What a wheel ships: the warning sounds, the default model files and the checkpoint `walkaid adapt` fine-tunes
+# (each under 20 MB), with their card.
+SHIPPED = {"sounds": ("*.wav", "README.md"), "models": ("*.pt", "*.ckpt", "README.md")}
 
 
 class BuildPyWithShippedFiles(build_py):
