@@ -33,6 +33,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", type=Path, help="walk folder to write (must not exist, or be empty)")
     p.add_argument("--seed", type=int, default=1, help="building and walk seed (default 1)")
+    p.add_argument("--walk-seed", type=int, default=None,
+                   help="another walk (start and route) through the building of --seed, e.g. a guided walk for "
+                        "`walkaid adapt` (default: --seed)")  # fmt: skip
     p.add_argument("--seconds", type=float, default=60.0, help="walk length in seconds (default 60)")
     p.add_argument("--fps", type=float, default=3.0, help="frames per second (default 3, as GONet+T runs)")
     p.add_argument("--size", type=int, default=256, help="lens image size in pixels (default 256)")
@@ -71,8 +74,8 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--horizon must be 0.1 to 8.0 m, got {args.distance_m}")
     if not 0.3 <= args.corridor_width_m <= 2.0:
         raise UserError(f"--corridor-width must be 0.3 to 2.0 m, got {args.corridor_width_m}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    if args.seed < 0 or (args.walk_seed is not None and args.walk_seed < 0):
+        raise UserError(f"--seed and --walk-seed must be >= 0, got {args.seed} and {args.walk_seed}")
     if args.contact_sheet is not None:
         if args.contact_sheet.suffix.lower() != ".png":
             raise UserError(f"--contact-sheet must name a .png file, got {args.contact_sheet}")
@@ -111,6 +114,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
     total = max(1, int(args.seconds * args.fps + 1e-9))
     with tqdm(total=total, unit="frame", disable=None, desc="simulate") as bar:
-        out = simulate_walk(args.out, args.seed, settings, progress=lambda done, _: bar.update(1))
-    print(f"wrote {out} ({total} frames, seed {args.seed})")
+        out = simulate_walk(args.out, args.seed, settings, progress=lambda done, _: bar.update(1), walk_seed=args.walk_seed)
+    walk = "" if args.walk_seed is None else f", walk seed {args.walk_seed}"
+    print(f"wrote {out} ({total} frames, seed {args.seed}{walk})")
     return 0

@@ -79,3 +79,14 @@ def test_both_walkers_write_a_walk_that_says_who_walked(tmp_path, walker):
     walk = open_walk(out)
     assert walk.meta.source.endswith(f"{walker} walker") and len(walk) == 9
     assert np.isfinite(walk.truth["corridor_distance_m"]).any() or (walk.truth["traversable"] == 1).all()
+
+
+def test_a_walk_seed_walks_the_same_building_another_way(tmp_path):
+    from walkaid.data.sim.building import generate_building
+
+    a = simulate_walk(tmp_path / "a", 11, SMALL)
+    b = simulate_walk(tmp_path / "b", 11, SMALL, walk_seed=500)
+    assert open_walk(a).meta.building == open_walk(b).meta.building == generate_building(11, SMALL.building_settings()).name
+    speeds = [open_walk(w).telemetry["speed_mps"] for w in (a, b)]
+    assert not np.allclose(speeds[0], speeds[1])  # another walk: another pace and route
+    assert main(["simulate", "--out", str(tmp_path / "c"), "--seed", "11", "--walk-seed", "-1"]) == 2

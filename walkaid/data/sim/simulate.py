@@ -106,10 +106,14 @@ def _stride_phase(track: WalkerTrack) -> np.ndarray:
     return np.cumsum(rate * dt)
 
 
-def render_walk(seed: int, settings: SimSettings = SimSettings(), building: Building | None = None) -> Iterator[SimFrame]:
-    """Frames of a walk through ``building`` (default: the generated building of ``seed``)."""
+def render_walk(seed: int, settings: SimSettings = SimSettings(), building: Building | None = None,
+                walk_seed: int | None = None) -> Iterator[SimFrame]:
+    """Frames of a walk through ``building`` (default: the generated building of ``seed``).
+
+    ``walk_seed`` draws another walk (start and route) through the same building; None: ``seed``.
+    """
     building = building or generate_building(seed, settings.building_settings())
-    track = settings.track(building, seed)
+    track = settings.track(building, seed if walk_seed is None else walk_seed)
     lens = FisheyeLens(settings.size_px)
     renderer = Renderer(building, lens, settings.camera_pitch_deg, settings.render, seed=seed)
     truth = GroundTruth(building, settings.truth)
@@ -144,17 +148,18 @@ def walk_meta(seed: int, settings: SimSettings, building_name: str) -> WalkMeta:
 
 
 def simulate_walk(out_dir: str | Path, seed: int, settings: SimSettings = SimSettings(),
-                  progress: Callable[[int, int], None] | None = None) -> Path:
+                  progress: Callable[[int, int], None] | None = None, walk_seed: int | None = None) -> Path:
     """Simulate one walk and write it to ``out_dir`` (which must not exist or be empty).
 
-    Returns the walk folder. ``progress(done, total)`` is called after each frame.
+    Returns the walk folder. ``progress(done, total)`` is called after each frame. ``walk_seed``:
+    another walk through the building of ``seed`` (e.g. a guided walk for ``walkaid adapt``).
     """
     if settings.stereo and settings.depth:
         raise ValueError("depth is for mono walks (the RGB-D baseline)")
     building = generate_building(seed, settings.building_settings())
     total = max(1, int(math.floor(settings.seconds * settings.fps + 1e-9)))
     with WalkWriter(out_dir, walk_meta(seed, settings, building.name), video=settings.video) as writer:
-        for frame in render_walk(seed, settings, building):
+        for frame in render_walk(seed, settings, building, walk_seed):
             writer.add(frame.image_bgr, t_s=frame.t_s, speed_mps=frame.speed_mps, yaw_rate_rps=frame.yaw_rate_rps,
                        truth=frame.truth, depth=None if frame.depth_m is None else frame.depth_m.astype(np.float16))
             if progress:
