@@ -105,7 +105,8 @@ def _adapt(args: argparse.Namespace) -> int:
     cfg = nets["temporal"].cfg
     view = View.from_meta((preprocessing or {}).get("view"))
     settings = adapt.AdaptSettings(steps=args.steps, max_false_alarms_per_10min=args.max_false_alarms, seed=args.seed)
-    lam = float(payload.get("invgen_lambda") or 0.3)
+    # InvGen's lambda as trained (the stage checkpoint records it; combined checkpoints may not: the cpu preset's 0.3)
+    lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
     images, times, keep, names = [], [], [], []
