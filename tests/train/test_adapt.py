@@ -76,7 +76,7 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--exclude", "0-50"], "excluded or not certified"),
+    (["--exclude", "0-50"], "151 of 180 frames are excluded"),
     (["--exclude", "5-3"], "--exclude must be START-END"),
     (["--steps", "0"], "--steps must be at least 1"),
 ])

@@ -75,14 +75,18 @@ def parse_time_range(text: str) -> tuple[float, float]:
 
 
 def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[np.ndarray],
-                    settings: AdaptSettings, names: list[str]) -> Positives:
-    """Per walk: the kept frames, the last ``holdout_fraction`` of them held out; refusals in one line."""
+                    settings: AdaptSettings, names: list[str], excluded: int = 0) -> Positives:
+    """Per walk: the kept frames, the last ``holdout_fraction`` of them held out; refusals in one line.
+
+    ``excluded`` counts the frames the caregiver's ranges leave out (the rest of what ``keep``
+    drops is what the speed rule does not certify): a walk mostly excluded is refused.
+    """
     train, holdout, holdout_t = [], [], []
     frames = sum(len(k) for k in keep)
     kept = sum(int(k.sum()) for k in keep)
-    if frames and (frames - kept) / frames > settings.max_excluded_fraction:
-        raise UserError(f"{', '.join(names)}: {frames - kept} of {frames} frames are excluded or not certified by the "
-                        f"speed rule (more than {settings.max_excluded_fraction:.0%}): record a walk with more clear walking")
+    if frames and excluded / frames > settings.max_excluded_fraction:
+        raise UserError(f"{', '.join(names)}: {excluded} of {frames} frames are excluded (more than "
+                        f"{settings.max_excluded_fraction:.0%}): record a walk with more clear walking")
     for x, t, k in zip(images, t_s, keep):
         idx = np.flatnonzero(k)
         cut = int(round(len(idx) * (1 - settings.holdout_fraction)))

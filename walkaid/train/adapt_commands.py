@@ -109,7 +109,7 @@ def _adapt(args: argparse.Namespace) -> int:
     lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
-    images, times, keep, names = [], [], [], []
+    images, times, keep, names, excluded = [], [], [], [], 0
     for walk_path in args.walks:
         replay_input = open_input(walk_path)
         walk = replay_input.walk
@@ -130,17 +130,19 @@ def _adapt(args: argparse.Namespace) -> int:
         k = np.ones(len(t), bool)
         for a, b in excludes:
             k &= ~((t >= a) & (t <= b))
+        excluded += int((~k).sum())
         if walk is not None and np.isfinite(walk.telemetry["speed_mps"]).all():
             k &= speed_rule(walk.telemetry)[: len(k)]
         images.append(np.stack(rows))
         times.append(t)
         keep.append(k)
         names.append(str(walk_path))
-    positives = adapt.split_positives(images, times, keep, settings, names)
+    positives = adapt.split_positives(images, times, keep, settings, names, excluded)
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
     key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, adapt.settings_dict(settings)]).encode()).hexdigest()[:16]
     work = out.with_name(f".{out.name}.adapt-{key}.pt")
+    out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
         tuned, info = adapt.fine_tune(nets, positives.train, settings, lam, checkpoint=work, progress=not args.no_progress)
 
@@ -161,6 +163,7 @@ def _adapt(args: argparse.Namespace) -> int:
                       source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
     summary = {
         "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
+        "excluded_by_caregiver_frames": excluded,
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "logit_offset": offset, "offset_sweep": sweep,
@@ -180,7 +183,8 @@ def _adapt(args: argparse.Namespace) -> int:
     work.unlink(missing_ok=True)
 
     after_fa = next(r for r in sweep if r["logit_offset"] == offset)
-    print(f"adapted on {summary['train_frames']} frames of {len(names)} walk(s) ({positives.excluded} excluded), "
+    print(f"adapted on {summary['train_frames']} frames of {len(names)} walk(s) ({positives.excluded} left out: {excluded} by "
+          f"--exclude, the rest not certified by the speed rule), "
           f"{info['steps']} steps in {info['elapsed_s']:.0f} s")
     print(f"held-out part ({summary['held_out_frames']} frames, clear walking): false alarms per 10 min "
           f"{sweep_before[0]['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after (logit offset {offset:+.2f}); "
