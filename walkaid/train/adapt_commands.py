@@ -76,7 +76,6 @@ def _source(model: str) -> tuple[Path, dict | None]:
 
 def _adapt(args: argparse.Namespace) -> int:
     import numpy as np
-    import torch
 
     from walkaid.config import SENSITIVITY_PRESETS, load_config
     from walkaid.data.annotate import speed_rule
