@@ -49,7 +49,7 @@ def fingerprint(out_dir: str | Path, splits: Iterable[str] = SPLITS) -> str:
                 continue
             array = np.load(path, mmap_mode="r")
             digest.update(f"{split}/{name}:{array.dtype.str}:{array.shape}".encode())
-            flat = array.reshape(len(array), -1) if array.ndim > 1 else array
+            flat = array.reshape(len(array), int(np.prod(array.shape[1:]))) if array.ndim > 1 else array  # (an empty split too)
             step = max(1, (64 << 20) // max(1, flat[:1].nbytes))  # ~64 MB at a time
             for start in range(0, len(flat), step):
                 digest.update(np.ascontiguousarray(flat[start : start + step]).tobytes())

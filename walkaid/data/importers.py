@@ -113,7 +113,7 @@ def import_gonet(src: str | Path, out_dir: str | Path, size: int = 128, mono: bo
 
 def import_folders(
     src: str | Path, out_dir: str | Path, size: int = 128, seed: int = 0, val_fraction: float = 0.15,
-    test_fraction: float = 0.15, free_as_positive: bool = True, progress: bool = True,
+    test_fraction: float = 0.15, free_as_positive: bool = True, progress: bool = True, split: str | None = None,
 ) -> dict:
     """Import ``SRC/<env>/{free,blocked}/*.jpg`` (e.g. JetBot collision-avoidance sets).
 
@@ -121,6 +121,8 @@ def import_folders(
     label 1, ``blocked`` → 0. With ``free_as_positive`` the free images are also the
     ``auto_positive`` set the GAN trains on (there is no speed telemetry to apply the rule to);
     that is only done in the train split, so val / test stay a clean hand-labelled benchmark.
+    ``split`` puts every environment in that one split instead of dealing them (any number of
+    environments; for a tree that is only ever tested on).
     """
     src = Path(src)
     check_out_dir(Path(out_dir))
@@ -129,7 +131,7 @@ def import_folders(
     envs = sorted(p.name for p in src.iterdir() if p.is_dir() and (_images_in(p / "free") or _images_in(p / "blocked")))
     if not envs:
         raise UserError(f"{src}: no <env>/free or <env>/blocked image folders found")
-    split_of = assign_splits(envs, val_fraction, test_fraction, seed)
+    split_of = {env: split for env in envs} if split else assign_splits(envs, val_fraction, test_fraction, seed)
     parts: dict[str, list[Part]] = {s: [] for s in SPLITS}
     walks = []
     for env in envs:

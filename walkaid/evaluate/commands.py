@@ -6,6 +6,7 @@
     walkaid evaluate figures         --run runs/cpu-mono [--stereo-run RUN] --out docs/results/figures/
     walkaid evaluate real            --data /path/to/jetbot --out docs/results/real/
     walkaid evaluate warnings        --model models/gonet-t.fp32.pt --seeds 9001-9010 --out docs/results/warnings/
+    walkaid evaluate adapt           --model models/gonet-t.fp32.pt --seeds 9001-9010 --out docs/results/adapt/
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import argparse
 import shlex
 
-SUITES = ("data-efficiency", "mono", "stereo", "figures", "real", "warnings")
+SUITES = ("data-efficiency", "mono", "stereo", "figures", "real", "warnings", "adapt")
 
 
 def register(subparsers) -> None:
@@ -24,7 +25,8 @@ def register(subparsers) -> None:
         "the seeds, the data fingerprints and the command that regenerates them) and PNG plots.",
         epilog="Suites: data-efficiency (Table I), mono (Table II), stereo (Table III), figures, real "
         "(leave-environments-out on an image-folder tree), warnings (warned in time and false alarms on unseen "
-        "simulated buildings, beside the truth and the always/never-warn floors).",
+        "simulated buildings, beside the truth and the always/never-warn floors), adapt (the same, before and after "
+        "`walkaid adapt` on a guided walk of each building).",
     )
     p.add_argument("suite", choices=SUITES, help="which experiment")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder, e.g. docs/results/SUITE/")
@@ -53,6 +55,11 @@ def register(subparsers) -> None:
     g.add_argument("--width", type=int, default=16, help="conv width w (default 16)")
     g.add_argument("--minutes", type=float, default=15.0, help="time box of the whole suite's training (default 15)")
     g.add_argument("--work", metavar="DIR", help="keep the fold datasets and runs here (default: a temporary folder)")
+    g.add_argument("--test-data", metavar="DIR", dest="test_data",
+                   help="test on every environment of this tree (same layout), after training on all of --data")
+    g.add_argument("--adapt", action="store_true",
+                   help="also adapt GONet to each test environment on a seeded half of its free images (--steps) "
+                        "and score the rest before and after")
     g = p.add_argument_group("warnings")
     g.add_argument("--model", metavar="FILE", help="exported model file (default: the config's model.path)")
     g.add_argument("--config", metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings are used")
@@ -62,6 +69,10 @@ def register(subparsers) -> None:
     g.add_argument("--camera-height", type=float, default=1.0, dest="camera_height",
                    help="camera height, m: 1.0 belt (default), 1.3 hand")
     g.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
+    g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height)")
+    g.add_argument("--guided-seconds", type=float, default=180.0, dest="guided_seconds",
+                   help="length of each building's guided walk that is adapted on, s (default 180)")
+    g.add_argument("--steps", type=int, default=400, help="fine-tuning steps of each adaptation (default 400; also real --adapt)")
     p.set_defaults(func=_evaluate)
 
 
@@ -71,8 +82,9 @@ _OPTIONS = {
     "mono": ("run", "data", "resnet50", "resnet152", "resnet_size", "latent_steps", "latent_frames", "baseline_minutes", "seed"),
     "stereo": ("run", "data", "mono_run", "rgbd_run", "seed"),
     "figures": ("run", "stereo_run", "walk_seconds", "seed"),
-    "real": ("data", "folds", "image_size", "width", "minutes", "seed"),
+    "real": ("data", "test_data", "folds", "image_size", "width", "minutes", "seed", "adapt", "steps"),
     "warnings": ("model", "config", "seeds", "seconds", "camera_height"),
+    "adapt": ("model", "config", "seeds", "guided_seconds", "seconds", "camera_height", "steps"),
 }
 
 
@@ -81,7 +93,11 @@ def command_line(args: argparse.Namespace) -> str:
     parts = ["walkaid", "evaluate", args.suite]
     for name in _OPTIONS[args.suite]:
         value = getattr(args, name)
-        if value is not None:
+        if args.suite == "real" and name == "steps" and not args.adapt:
+            continue
+        if value is True:
+            parts.append(f"--{name.replace('_', '-')}")
+        elif value is not None and value is not False:
             parts += [f"--{name.replace('_', '-')}", str(value)]
     return " ".join(shlex.quote(p) for p in parts + ["--out", str(args.out)])
 
@@ -104,13 +120,23 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise UserError(f"--jobs must be at least 1, got {args.jobs}")
         path = run_warnings(args.model, args.out, command=command, seeds=parse_seeds(args.seeds), seconds=args.seconds,
                             camera_height_m=args.camera_height, config_path=args.config, jobs=args.jobs)
+    elif args.suite == "adapt":
+        from walkaid.evaluate.adapt_benchmark import run_adapt_benchmark
+        from walkaid.evaluate.warning_benchmark import parse_seeds
+
+        if not args.seeds:
+            raise UserError("adapt needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
+        path = run_adapt_benchmark(args.model, args.out, command=command, seeds=parse_seeds(args.seeds),
+                                   guided_s=args.guided_seconds, seconds=args.seconds, camera_height_m=args.camera_height,
+                                   steps=args.steps, config_path=args.config)
     elif args.suite == "real":
         from walkaid.evaluate.real import run_real
 
         if not args.data:
             raise UserError("real needs --data DIR: an image-folder tree <env>/free/*.jpg, <env>/blocked/*.jpg")
         path = run_real(args.data, args.out, command=command, folds=args.folds, image_size=args.image_size,
-                        width=args.width, minutes=args.minutes, seed=args.seed, work=args.work)
+                        width=args.width, minutes=args.minutes, seed=args.seed, work=args.work,
+                        test_src=args.test_data, adapt=args.adapt, adapt_steps=args.steps)
     elif args.suite == "data-efficiency":
         from walkaid.evaluate.data_efficiency import run_data_efficiency
 

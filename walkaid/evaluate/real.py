@@ -35,12 +35,14 @@ from walkaid.evaluate.tables import Report, bar_chart
 from walkaid.nets import FEATURE_SETS, GanConfig
 
 METHODS = ("GONet", "supervised CNN", "autoencoder")
+# The floors and the ceiling, scored beside every method: p from the labels y (1 free, 0 blocked).
+REFERENCES = {"always free (floor)": np.ones_like, "always blocked (floor)": np.zeros_like, "the labels (ceiling)": lambda y: y}
 
 
 # --------------------------------------------------------------------------- data
 
 
-def read_environments(src: Path, size: int, work: Path, seed: int) -> tuple[dict[str, dict[str, np.ndarray]], str]:
+def read_environments(src: Path, size: int, work: Path, seed: int, name: str = "imported") -> tuple[dict[str, dict[str, np.ndarray]], str]:
     """Every environment's images (uint8 (n, S, S, 3) RGB) and labels (1 free / 0 blocked).
 
     The images are read and resized by ``walkaid.data.importers.import_folders`` (into a scratch
@@ -52,10 +54,10 @@ def read_environments(src: Path, size: int, work: Path, seed: int) -> tuple[dict
 
     if not src.is_dir():
         raise UserError(f"{src}: no such folder (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
-    imported = work / "imported"
+    imported = work / name
     if imported.exists():
         shutil.rmtree(imported)
-    import_folders(src, imported, size=size, seed=seed, progress=False)
+    import_folders(src, imported, size=size, seed=seed, progress=False, split="train")  # pooled below: the split is not used
     ds = load_dataset(imported)
     names = [w["name"] for w in ds.meta["walks"]]
     envs: dict[str, dict[str, np.ndarray]] = {}
@@ -147,9 +149,13 @@ def train_config(image_size: int, width: int, fold_minutes: float, seed: int):
     })
 
 
-def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray], dict]:
-    """Train GAN, InvGen and the GONet heads with walkaid.train; test-set probabilities per feature set."""
-    from walkaid.train.api import Context, Run, open_dataset, predict, run_feature_stores, run_stages
+def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray], dict, dict]:
+    """Train GAN, InvGen and the GONet heads with walkaid.train.
+
+    Returns the test-set probabilities per feature set, a summary, and the trained networks
+    (gen, invgen, dis and the R+D+F head, for adaptation).
+    """
+    from walkaid.train.api import Context, Run, load_gan, load_invgen, open_dataset, predict, run_feature_stores, run_stages
     from walkaid.checkpoint import build_net
 
     ds = open_dataset(data_dir)
@@ -166,7 +172,10 @@ def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray
     summary = {"gan": {k: info["gan"][k] for k in ("positives", "epochs", "steps", "elapsed_s", "stopped_by")},
                "invgen": {k: info["invgen"].get(k) for k in ("lambda", "epochs", "steps", "elapsed_s", "stopped_by")},
                "classifier_train_frames": info["classifier"]["train_frames"]}
-    return p, summary
+    gen, dis = load_gan(ctx)
+    nets = {"gen": gen, "invgen": load_invgen(ctx), "dis": dis,
+            "head": build_net(ctx.completed("classifier-RDF")["nets"]["classifier"]).eval()}
+    return p, summary, nets
 
 
 def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minutes: float, seed: int) -> tuple[dict, dict]:
@@ -196,30 +205,65 @@ def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minu
 
 
 def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, image_size: int = 32, width: int = 16,
-             minutes: float = 15.0, seed: int = 0, work: str | Path | None = None) -> Path:
+             minutes: float = 15.0, seed: int = 0, work: str | Path | None = None, test_src: str | Path | None = None,
+             adapt: bool = False, adapt_steps: int = 300) -> Path:
+    """Train per fold, score every environment by a model that never saw it (and, with ``adapt``, after adapting to it).
+
+    With ``test_src``, one fold: every environment of ``src`` trains (one of them validates) and
+    every environment of ``test_src`` is tested.
+    """
     src, out = Path(src), Path(out)
     if image_size < 32 or image_size % 16:
         raise UserError(f"--image-size must be a multiple of 16 and >= 32, got {image_size}")
     if minutes <= 0:
         raise UserError(f"--minutes must be positive, got {minutes}")
+    if adapt_steps < 1:
+        raise UserError(f"--steps must be at least 1, got {adapt_steps}")
     scratch = Path(work) if work else Path(tempfile.mkdtemp(prefix="walkaid-real-"))
     scratch.mkdir(parents=True, exist_ok=True)
     try:
-        return _run(src, out, scratch, command=command, k=folds, size=image_size, width=width, minutes=minutes, seed=seed)
+        return _run(src, out, scratch, command=command, k=folds, size=image_size, width=width, minutes=minutes, seed=seed,
+                    test_src=Path(test_src) if test_src else None, adapt=adapt, adapt_steps=adapt_steps)
     finally:
         if not work:
             shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _run(src, out, scratch, *, command, k, size, width, minutes, seed) -> Path:
+def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]]]:
+    """One fold: test = every environment of the test tree; val = one training environment (as make_folds)."""
+    clash = sorted(set(train_envs) & set(test_envs))
+    if clash:
+        raise UserError(f"--test-data holds environments that --data also holds ({', '.join(clash[:3])}): "
+                        "the test environments must be unseen")
+    names = sorted(train_envs)
+    if len(names) < 2:
+        raise UserError(f"--data has {len(names)} environment(s); training with --test-data needs at least 2 (train, val)")
+    balanced = [e for e in names if min((train_envs[e]["labels"] == 1).sum(), (train_envs[e]["labels"] == 0).sum()) >= 10]
+    val = (balanced or names)[:1]
+    return [{"test": sorted(test_envs), "val": val, "train": [e for e in names if e not in val]}]
+
+
+def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=300) -> Path:
+    from walkaid.evaluate.real_adapt import ImageAdaptSettings, adapt_environment, adapt_split, gonet_logits, residual_energy, sigmoid
+
     started = time.monotonic()
     envs, imported_fp = read_environments(src, size, scratch, seed)
-    plan = make_folds(envs, k, seed)
+    if test_src is not None:
+        test_envs, test_fp = read_environments(test_src, size, scratch, seed, name="imported-test")
+        plan = held_out_plan(envs, test_envs)
+        envs = {**envs, **test_envs}
+        k = 1
+    else:
+        plan = make_folds(envs, k, seed)
     fold_minutes = minutes / k
-    report = Report("real", out, command, "Real images: leave-environments-out (GONet, supervised CNN, autoencoder)")
+    report = Report("real", out, command, "Real images: leave-environments-out (GONet, supervised CNN, autoencoder)"
+                    + (", and GONet adapted to each test environment" if adapt else ""))
     report.seeds = {"seed": seed, "fold assignment": seed}
     report.fingerprints = {"images (imported)": imported_fp}
+    if test_src is not None:
+        report.fingerprints["test images (imported)"] = test_fp
     predictions: dict[str, dict[str, np.ndarray]] = {}  # env -> method -> p
+    adapted: dict[str, dict] = {}  # env -> scored mask, p before / after, summary
     fold_info = []
     for i, fold in enumerate(plan):
         fold_dir = scratch / f"fold{i}"
@@ -227,7 +271,7 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed) -> Path:
             shutil.rmtree(fold_dir)
         data_dir = write_fold_dataset(fold_dir / "data", envs, fold)
         cfg = train_config(size, width, fold_minutes, seed)
-        p_gonet, gonet_info = gonet_fold(fold_dir / "run", data_dir, cfg)
+        p_gonet, gonet_info, nets = gonet_fold(fold_dir / "run", data_dir, cfg)
         p_base, base_info = baseline_fold(envs, fold, size, width, fold_minutes, seed)
         start = 0
         for e in fold["test"]:
@@ -235,6 +279,22 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed) -> Path:
             predictions[e] = {"GONet": p_gonet["R+D+F"][start : start + n], **{m: v[start : start + n] for m, v in p_base.items()},
                               **{f"GONet {f}": p_gonet[f][start : start + n] for f in FEATURE_SETS}}
             start += n
+            if adapt:
+                images, labels = envs[e]["images"], envs[e]["labels"]
+                learn = adapt_split(labels, seed, e)
+                settings = ImageAdaptSettings(steps=adapt_steps, lam=float(gonet_info["invgen"]["lambda"] or 0.0), seed=seed)
+                if not learn.any():  # fewer than two free images: nothing to adapt on, scored as it is
+                    tuned, summary = nets, {"logit_offset": 0.0, "residual_threshold": None, "residual_threshold_untuned": None}
+                else:
+                    tuned, summary = adapt_environment(nets, images[learn], settings)
+                scored = images[~learn]
+                residual = {"after_residual": (residual_energy(tuned, scored), summary["residual_threshold"]),
+                            "untuned_residual": (residual_energy(nets, scored), summary["residual_threshold_untuned"])}
+                adapted[e] = {"scored": ~learn, "before": sigmoid(gonet_logits(nets, scored)),
+                              "after": sigmoid(gonet_logits(tuned, scored) + summary["logit_offset"]),
+                              **{k: metrics.anomaly_probability(r, t) if t is not None else np.full(len(r), 0.5 + 1e-6)
+                                 for k, (r, t) in residual.items()},
+                              "summary": {"fold": i, "adapt_images": int(learn.sum()), **summary}}
         fold_info.append({"fold": i, **fold, "gonet": gonet_info, "baselines": base_info,
                           "data_fingerprint": json.loads((data_dir / "dataset.json").read_text())["fingerprint"]})
         report.fingerprints[f"fold {i}"] = fold_info[-1]["data_fingerprint"]
@@ -269,12 +329,20 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed) -> Path:
     )
     all_y = np.concatenate([envs[e]["labels"] for e in predictions])
     both = [e for e in predictions if len(np.unique(envs[e]["labels"])) == 2]
-    for m in list(METHODS) + [f"GONet {f}" for f in FEATURE_SETS]:
+    for e in predictions:  # the floors and the ceiling, under the same definitions
+        y = envs[e]["labels"].astype(np.float64)
+        predictions[e].update({m: f(y) for m, f in REFERENCES.items()})
+    for m in list(METHODS) + [f"GONet {f}" for f in FEATURE_SETS] + list(REFERENCES):
         p = np.concatenate([predictions[e][m] for e in predictions])
         row = {"method": m, **metrics.scores(p, all_y)}
         row["mean_env_balanced"] = float(np.mean([metrics.balanced_accuracy(predictions[e][m], envs[e]["labels"]) for e in both])) if both else None
         row["mean_env_auc"] = float(np.mean([metrics.roc_auc(predictions[e][m], envs[e]["labels"]) for e in both])) if both else None
         pooled.rows.append(row)
+    if adapt:
+        _adapt_tables(report, envs, adapted)
+    else:
+        report.data["pooled"] = {"before": _four(np.concatenate([predictions[e]["GONet"] for e in predictions]), all_y)}
+        report.data["per_environment"] = {e: {"before": _four(predictions[e]["GONet"], envs[e]["labels"])} for e in predictions}
 
     folds_table = report.table("Folds", [("fold", "fold", ""), ("train", "train environments", ""), ("val", "val", ""),
                                          ("test", "test", ""), ("gan_steps", "GAN steps", ""), ("gan_s", "GAN s", ""),
@@ -296,6 +364,61 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed) -> Path:
     report.note("Labels follow each source's own idea of 'blocked' (see the data's MANIFEST); environments with one "
                 "class dominant make per-environment balanced accuracy noisy.")
     return report.write()
+
+
+def _four(p: np.ndarray, y: np.ndarray) -> dict:
+    """The four numbers results.json keeps per environment and pooled."""
+    recall = metrics.per_class_recall(p, y)
+    return {"balanced_accuracy": metrics.balanced_accuracy(p, y), "free_recall": recall[1], "blocked_recall": recall[0],
+            "roc_auc": metrics.roc_auc(p, y), "images": int(len(y))}
+
+
+# The decisions scored before and after adapting (walkaid.evaluate.real_adapt).
+ADAPTED = {"before": "GONet before adapting", "after": "GONet after adapting (head, shifted)",
+           "untuned_residual": "GONet R one-class, not fine-tuned", "after_residual": "GONet R one-class, after adapting"}
+
+
+def _adapt_tables(report: Report, envs: dict, adapted: dict) -> None:
+    """Before and after adapting to each test environment, on the images it was not adapted on."""
+    env_table = report.table(
+        "Adapted to each test environment (scored on the images not adapted on)",
+        [("env", "environment", ""), ("adapt", "free images adapted on", ""), ("free", "scored free", ""),
+         ("blocked", "scored blocked", "")]
+        + [(f"{w}:{c}", f"{c} {w.replace('_', ' ')}", "pct") for c in ("balanced", "AUC") for w in ADAPTED],
+        caption="A fixed seeded half of each test environment's free images is adapted on (three quarters fine-tune "
+                "InvGen and Gen, a quarter sets the operating point: at most 10% of them called blocked); the other "
+                "free images and every blocked one are scored. No blocked image is seen first. before: the fold's "
+                "GONet at 0.5; after: the same head on the tuned networks, its logit shifted; R one-class: the "
+                "residual |I - I'| alone, called blocked above the threshold set on the held-out free images, with "
+                "the untuned and the tuned generator. Free and blocked recalls: results.json.",
+    )
+    per_env, ys, ps = {}, [], {w: [] for w in ADAPTED}
+    for e in sorted(adapted):
+        a = adapted[e]
+        y = envs[e]["labels"][a["scored"]]
+        per_env[e] = {w: _four(a[w], y) for w in ADAPTED} | {"adaptation": a["summary"]}
+        row = {"env": e, "adapt": a["summary"]["adapt_images"], "free": int((y == 1).sum()), "blocked": int((y == 0).sum())}
+        for w in ADAPTED:
+            row.update({f"{w}:balanced": per_env[e][w]["balanced_accuracy"], f"{w}:AUC": per_env[e][w]["roc_auc"]})
+            ps[w].append(a[w])
+        env_table.rows.append(row)
+        ys.append(y)
+    pooled_table = report.table(
+        "Adapted: all test environments pooled (the scored images)",
+        [("method", "method", ""), ("balanced_accuracy", "balanced accuracy", "pct"), ("free_recall", "free recall", "pct"),
+         ("blocked_recall", "blocked recall", "pct"), ("roc_auc", "AUC (pooled)", ""), ("mean_env_balanced", "mean per-env balanced", "pct"),
+         ("images", "images", "")],
+        caption="The floors (always free, always blocked) and the ceiling (the labels) on the same images.")
+    y_all = np.concatenate(ys)
+    both = [i for i, y in enumerate(ys) if len(np.unique(y)) == 2]
+    pooled = {}
+    for key, title, per in [(w, t, ps[w]) for w, t in ADAPTED.items()] + [
+            (m, m, [f(y.astype(np.float64)) for y in ys]) for m, f in REFERENCES.items()]:
+        pooled[key] = _four(np.concatenate(per), y_all)
+        mean_env = float(np.mean([metrics.balanced_accuracy(per[i], ys[i]) for i in both])) if both else None
+        pooled_table.rows.append({"method": title, **pooled[key], "mean_env_balanced": mean_env})
+    report.data["pooled"] = pooled
+    report.data["per_environment"] = per_env
 
 
 def _short(env: str) -> str:

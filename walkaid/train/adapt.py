@@ -116,8 +116,8 @@ def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: Ada
     nets = {k: copy.deepcopy(v) for k, v in nets.items()}
     gen, invgen, dis = nets["gen"], nets["invgen"], nets["dis"]
     dis.eval().requires_grad_(False)
-    gen.eval()  # BatchNorm keeps the statistics of training: a few hundred images would move them too far
-    invgen.train()
+    gen.eval().requires_grad_(True)  # BatchNorm keeps the statistics of training: a few hundred images would move them too far
+    invgen.train().requires_grad_(True)
     params = list(invgen.parameters()) + list(gen.parameters())
     opt = torch.optim.Adam(params, lr=settings.lr, betas=(0.5, 0.999))
     step, losses, started = 0, [], time.monotonic()

@@ -75,6 +75,39 @@ def _source(model: str) -> tuple[Path, dict | None]:
 
 
 def _adapt(args: argparse.Namespace) -> int:
+    from walkaid.errors import UserError
+    from walkaid.train import adapt
+
+    if args.steps < 1:
+        raise UserError(f"--steps must be at least 1, got {args.steps}")
+    if not args.max_false_alarms >= 0:
+        raise UserError(f"--max-false-alarms must be >= 0 per 10 minutes, got {args.max_false_alarms}")
+    excludes = [adapt.parse_time_range(text) for text in args.exclude]
+    settings = adapt.AdaptSettings(steps=args.steps, max_false_alarms_per_10min=args.max_false_alarms, seed=args.seed)
+    summary = adapt_model(args.walks, args.model, Path(args.out), excludes=excludes, settings=settings,
+                          config_path=args.config, int8=args.int8, calibration_frames=args.calibration_frames,
+                          progress=not args.no_progress)
+    info, out = summary["fine_tune"], Path(args.out)
+    after_fa = next(r for r in summary["offset_sweep"] if r["logit_offset"] == summary["logit_offset"])
+    print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
+          f"out: {summary['excluded_by_caregiver_frames']} by --exclude, the rest not certified by the speed rule), "
+          f"{info['steps']} steps in {info['elapsed_s']:.0f} s")
+    print(f"held-out part ({summary['held_out_frames']} frames, clear walking): false alarms per 10 min "
+          f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
+          f"(logit offset {summary['logit_offset']:+.2f}); "
+          f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
+    v = summary["verification"]
+    print(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
+    return 0
+
+
+def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple[float, float]], settings,
+                config_path: str | None = None, int8: bool = False, calibration_frames: int = 128,
+                progress: bool = True) -> dict:
+    """Adapt ``model`` on ``walks`` and write ``out`` (and its checkpoint beside it); returns the summary.
+
+    ``walkaid adapt`` and ``walkaid evaluate adapt`` both come through here.
+    """
     import numpy as np
 
     from walkaid.config import SENSITIVITY_PRESETS, load_config
@@ -89,27 +122,21 @@ def _adapt(args: argparse.Namespace) -> int:
     from walkaid.train import adapt
     from walkaid.train.loop import graceful_stop
 
-    out = Path(args.out)
+    out = Path(out)
     if out.exists():
         raise UserError(f"--out {out}: already exists (adapt never overwrites a model; choose a new name)")
-    if args.steps < 1:
-        raise UserError(f"--steps must be at least 1, got {args.steps}")
-    if not args.max_false_alarms >= 0:
-        raise UserError(f"--max-false-alarms must be >= 0 per 10 minutes, got {args.max_false_alarms}")
-    excludes = [adapt.parse_time_range(text) for text in args.exclude]
-    config = load_config(args.config)
-    source, preprocessing = _source(args.model)
+    config = load_config(config_path)
+    source, preprocessing = _source(model)
     payload, nets = load_gonet_t(source)
     preprocessing = preprocessing or payload.get("preprocessing")
     cfg = nets["temporal"].cfg
     view = View.from_meta((preprocessing or {}).get("view"))
-    settings = adapt.AdaptSettings(steps=args.steps, max_false_alarms_per_10min=args.max_false_alarms, seed=args.seed)
     # InvGen's lambda as trained (the stage checkpoint records it; combined checkpoints may not: the cpu preset's 0.3)
     lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
     images, times, keep, names, excluded = [], [], [], [], 0
-    for walk_path in args.walks:
+    for walk_path in walks:
         replay_input = open_input(walk_path)
         walk = replay_input.walk
         if walk is not None and walk.meta.layout.startswith("stereo") != (cfg.channels == 6):
@@ -143,7 +170,7 @@ def _adapt(args: argparse.Namespace) -> int:
     work = out.with_name(f".{out.name}.adapt-{key}.pt")
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
-        tuned, info = adapt.fine_tune(nets, positives.train, settings, lam, checkpoint=work, progress=not args.no_progress)
+        tuned, info = adapt.fine_tune(nets, positives.train, settings, lam, checkpoint=work, progress=progress)
 
     # (3) the operating point on the held-out part, before and after
     standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
@@ -155,8 +182,8 @@ def _adapt(args: argparse.Namespace) -> int:
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
     as_input = lambda x: x.float().div(127.5).sub(1.0)  # noqa: E731  (uint8 -> the network's [-1, 1])
-    rng = np.random.default_rng(args.seed)
-    chosen = np.sort(rng.choice(len(positives.train), size=min(args.calibration_frames, len(positives.train)), replace=False))
+    rng = np.random.default_rng(settings.seed)
+    chosen = np.sort(rng.choice(len(positives.train), size=min(calibration_frames, len(positives.train)), replace=False))
     frames = FrameSet(calibration=[as_input(positives.train[i : i + 1]) for i in chosen],
                       verification=[[as_input(s[i : i + 1]) for i in range(len(s))] for s in positives.holdout],
                       source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
@@ -172,7 +199,7 @@ def _adapt(args: argparse.Namespace) -> int:
     meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
     if preprocessing:
         meta["preprocessing"] = preprocessing
-    written = export_model(tuned, out, frames, precision="int8" if args.int8 else "fp32", meta=meta)
+    written = export_model(tuned, out, frames, precision="int8" if int8 else "fp32", meta=meta)
     from walkaid.checkpoint import save_checkpoint
 
     save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
@@ -181,13 +208,4 @@ def _adapt(args: argparse.Namespace) -> int:
                     preprocessing=meta["preprocessing"])  # fmt: skip
     work.unlink(missing_ok=True)
 
-    after_fa = next(r for r in sweep if r["logit_offset"] == offset)
-    print(f"adapted on {summary['train_frames']} frames of {len(names)} walk(s) ({positives.excluded} left out: {excluded} by "
-          f"--exclude, the rest not certified by the speed rule), "
-          f"{info['steps']} steps in {info['elapsed_s']:.0f} s")
-    print(f"held-out part ({summary['held_out_frames']} frames, clear walking): false alarms per 10 min "
-          f"{sweep_before[0]['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after (logit offset {offset:+.2f}); "
-          f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
-    v = written["verification"]
-    print(f"wrote {out} ({written['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
-    return 0
+    return {**summary, "precision": written["precision"], "verification": written["verification"]}

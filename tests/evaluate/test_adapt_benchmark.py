@@ -1,0 +1,97 @@
+"""walkaid evaluate adapt: a guided walk per building, adapted on its clear walking, scored before and after."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from walkaid.cli import main
+from walkaid.evaluate.adapt_benchmark import ROWS, caregiver_excludes, kept_warnings, run_adapt_benchmark
+
+
+@pytest.fixture(autouse=True)
+def _own_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
+
+
+@pytest.fixture(scope="module")
+def tiny_fp32(tmp_path_factory):
+    """An untrained 32 px GONet+T exported as float32 with its checkpoint beside it (adapt fine-tunes that)."""
+    from walkaid.checkpoint import save_checkpoint
+    from walkaid.export.frames import generated_frames
+    from walkaid.export.script import export_model
+    from walkaid.export.untrained import untrained_nets
+
+    torch.set_num_threads(1)
+    nets = untrained_nets(image_size=32, width=8, seed=0)
+    folder = tmp_path_factory.mktemp("model")
+    save_checkpoint(folder / "tiny.ckpt", stage="gonet-t", nets={k: (k, v) for k, v in nets.items()}, step=0, epoch=0,
+                    complete=True, invgen_lambda=0.1)
+    export_model(nets, folder / "tiny.fp32.pt", generated_frames(nets["gen"], calibration=4, verification=4),
+                 precision="fp32", meta={"untrained": True})
+    return folder / "tiny.fp32.pt"
+
+
+def test_the_caregiver_excludes_every_blocked_stretch_padded_and_merged():
+    t = np.arange(12) / 2.0  # 0.0 .. 5.5 s
+    traversable = np.array([1, 1, 0, 0, 1, 1, 1, 1, 1, 0, 1, 1])
+    assert caregiver_excludes(t, traversable, pad_s=0.5) == [(0.5, 2.0), (4.0, 5.0)]
+    assert caregiver_excludes(t, traversable, pad_s=1.5) == [(0.0, 6.0)]  # padding joins the two
+    assert caregiver_excludes(t, np.ones(12), pad_s=1.0) == []
+
+
+def test_kept_warnings_allows_one_fewer():
+    b = lambda before, after: {"before": {"hazards_warned": before}, "after": {"hazards_warned": after}}  # noqa: E731
+    assert kept_warnings(b(5, 5)) and kept_warnings(b(5, 4)) and kept_warnings(b(2, 7))
+    assert not kept_warnings(b(5, 3))
+
+
+def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny_fp32):
+    from walkaid.train.adapt import AdaptSettings
+
+    out = tmp_path / "adapt"
+    settings = AdaptSettings(steps=2, min_positives=5, max_excluded_fraction=1.0)
+    run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    results = json.loads((out / "results.json").read_text())
+    (b,) = results["per_building"]
+    assert b["seed"] == 9005 and b["refused"] is None and b["train_frames"] >= 5
+    assert set(ROWS) <= set(results["pooled"]) and set(ROWS) <= set(b)
+    assert results["pooled"]["oracle"]["per_frame"]["balanced_accuracy"] == 1.0
+    assert results["pooled"]["always_unsafe"]["clear_time_unsafe_fraction"] == 1.0
+    assert results["pooled"]["never_unsafe"]["hazards_warned"] == 0
+    guided = b["guided_walk"]
+    assert "w509005" in guided and "9005-300s" not in guided  # another walk than the one scored
+    text = (out / "results.md").read_text()
+    assert "model after adapting" in text and "oracle (truth as p)" in text and "kept warnings" in text
+    # The adapted model is cached: a second run scores again without adapting again.
+    models = sorted((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))
+    assert len(models) == 1
+    mtime = models[0].stat().st_mtime_ns
+    run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    assert models[0].stat().st_mtime_ns == mtime
+
+
+def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, tiny_fp32):
+    from walkaid.train.adapt import AdaptSettings
+
+    settings = AdaptSettings(steps=2, min_positives=100000, max_excluded_fraction=1.0)
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "o", command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    (b,) = json.loads((tmp_path / "o" / "results.json").read_text())["per_building"]
+    assert "adaptation needs at least 100000" in b["refused"]
+    assert b["after"] == b["before"]
+
+
+@pytest.mark.parametrize("extra, words", [
+    ([], "--seeds"),
+    (["--seeds", "9001", "--guided-seconds", "5"], "--guided-seconds"),
+    (["--seeds", "9001", "--steps", "0"], "--steps"),
+    (["--seeds", "9001", "--model", "/nonexistent.pt"], "nonexistent"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):
+    assert main(["evaluate", "adapt", "--out", str(tmp_path / "o"), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0]
+    assert not (tmp_path / "o").exists()

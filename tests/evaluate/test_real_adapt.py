@@ -1,0 +1,63 @@
+"""walkaid evaluate real --test-data / --adapt: unseen environments, adapted on half their free images."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.evaluate.helpers import make_image_tree
+from walkaid.cli import main
+from walkaid.evaluate.real_adapt import adapt_split, operating_offset
+
+
+def test_the_adapt_half_is_seeded_free_only_and_differs_per_environment():
+    labels = np.array([1] * 20 + [0] * 30 + [1] * 11)
+    a = adapt_split(labels, seed=0, env="envA")
+    assert a.sum() == 15 and (labels[a] == 1).all()
+    assert (a == adapt_split(labels, seed=0, env="envA")).all()
+    assert not (a == adapt_split(labels, seed=0, env="envB")).all()
+    assert adapt_split(np.array([1, 0, 0]), seed=0, env="e").sum() == 0  # one free image: nothing to spare
+
+
+@pytest.mark.parametrize("fraction", [0.0, 0.1, 0.25, 0.5])
+def test_the_operating_offset_calls_at_most_the_allowed_share_of_held_out_free_images_blocked(fraction):
+    logits = np.random.default_rng(3).normal(-1.0, 2.0, 40)
+    offset = operating_offset(logits, fraction)
+    blocked = np.mean(logits + offset <= 0)
+    assert blocked <= fraction
+    assert np.mean(logits + offset - 2e-6 <= 0) > blocked  # and no smaller shift would do
+    assert operating_offset(np.zeros(0), fraction) == 0.0
+
+
+def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
+    train = make_image_tree(tmp_path / "train", {"envA": (8, 6), "envB": (6, 8), "envC": (10, 10)})
+    test = make_image_tree(tmp_path / "test", {"envX": (10, 6), "envY": (7, 9)}, seed=1)
+    out = tmp_path / "real"
+    argv = ["evaluate", "real", "--data", str(train), "--test-data", str(test), "--adapt", "--steps", "2",
+            "--minutes", "0.05", "--out", str(out)]
+    assert main(argv) == 0
+    data = json.loads((out / "results.json").read_text())
+    (fold,) = data["folds"]
+    assert fold["test"] == ["envX", "envY"] and len(fold["val"]) == 1 and set(fold["train"] + fold["val"]) == {"envA", "envB", "envC"}
+    keys = {"balanced_accuracy", "free_recall", "blocked_recall", "roc_auc"}
+    for decision in ("before", "after", "after_residual", "untuned_residual"):
+        assert keys <= set(data["pooled"][decision])
+    for env, (free, blocked) in {"envX": (10, 6), "envY": (7, 9)}.items():
+        e = data["per_environment"][env]
+        assert e["adaptation"]["adapt_images"] == free // 2
+        assert e["before"]["images"] == e["after"]["images"] == free - free // 2 + blocked  # scored: the rest
+        assert e["adaptation"]["train_images"] + e["adaptation"]["held_out_images"] == free // 2
+    assert data["pooled"]["always free (floor)"]["balanced_accuracy"] == 0.5
+    assert data["pooled"]["the labels (ceiling)"]["balanced_accuracy"] == 1.0
+    assert "--test-data" in data["command"] and "--adapt" in data["command"]
+    assert "after adapting" in (out / "results.md").read_text()
+
+
+def test_a_test_tree_that_overlaps_the_training_tree_is_refused(tmp_path, capsys):
+    tree = make_image_tree(tmp_path / "tree", {"envA": (6, 6), "envB": (6, 6)})
+    assert main(["evaluate", "real", "--data", str(tree), "--test-data", str(tree), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unseen" in err[0]
+    assert not (tmp_path / "o").exists()

@@ -1,0 +1,202 @@
+"""``walkaid evaluate adapt``: does adapting to a building from one guided walk help there?
+
+Per unseen building (a simulator seed):
+
+1. a **guided walk**: another walk through the same building (``walk_seed = seed + 500000``,
+   ``guided_s`` long, the wearer walker at the benchmark's camera height). It is adapted on as a
+   caregiver would: its clear walking only, i.e. every stretch where something is within the
+   horizon in the walking corridor is excluded (padded by ``EXCLUDE_PAD_S`` each side), and the
+   speed rule applies as to any recorded walk. Hazards take much of a walk, so the refusal of a
+   "mostly excluded" walk (meant for a caregiver's mistake) is lifted here; a building whose
+   guided walk still leaves too little to learn from is reported as refused, its "after" equal
+   to its "before";
+2. ``walkaid adapt`` on it (the same function, :func:`walkaid.train.adapt_commands.adapt_model`);
+3. the **benchmark walk** of that building (the one ``walkaid evaluate warnings`` scores, a
+   different start and route) scored with the model before and after, with the same floors and
+   ceiling (always / never UNSAFE, the truth as p) as the warnings benchmark.
+
+The claim under test (issue "Adapt"): after adapting, false alarms on clear walking fall, and
+every building warns of at least as many hazards as before, within one.
+
+Guided walks and adapted models are cached (``walkaid.resources.cache_dir``), so a stopped run
+resumes at the building it was on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from walkaid.errors import UserError
+
+GUIDED_WALK_SEED_OFFSET = 500000
+EXCLUDE_PAD_S = 1.0
+ROWS = ("before", "after", "oracle", "always_unsafe", "never_unsafe")
+TITLES = {"before": "model before adapting", "after": "model after adapting", "oracle": "oracle (truth as p)",
+          "always_unsafe": "always UNSAFE (p = 0)", "never_unsafe": "never UNSAFE (p = 1)"}
+
+
+def guided_walk(seed: int, seconds: float, camera_height_m: float) -> Path:
+    """The cached guided walk through building ``seed`` (simulated now if missing)."""
+    from walkaid.data.sim import SIM_VERSION
+    from walkaid.data.sim.simulate import SimSettings, simulate_walk
+    from walkaid.resources import cache_dir
+
+    walk_seed = seed + GUIDED_WALK_SEED_OFFSET
+    path = cache_dir() / "adapt" / f"guided-{seed}-w{walk_seed}-{seconds:g}s-{camera_height_m:g}m-{SIM_VERSION}"
+    if (path / "walk.yaml").exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".sim-") as tmp:
+        simulate_walk(Path(tmp) / "walk", seed, SimSettings(seconds=seconds, camera_height_m=camera_height_m), walk_seed=walk_seed)
+        (Path(tmp) / "walk").replace(path)
+    return path
+
+
+def caregiver_excludes(t_s: np.ndarray, traversable: np.ndarray, pad_s: float = EXCLUDE_PAD_S) -> list[tuple[float, float]]:
+    """The time ranges a caregiver would exclude: every run of not-traversable frames, padded, merged."""
+    ranges: list[list[float]] = []
+    blocked = np.flatnonzero(np.asarray(traversable) == 0)
+    for i in blocked:
+        a, b = max(0.0, float(t_s[i]) - pad_s), float(t_s[i]) + pad_s
+        if ranges and a <= ranges[-1][1]:
+            ranges[-1][1] = b
+        else:
+            ranges.append([a, b])
+    return [(a, b) for a, b in ranges]
+
+
+def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int],
+                        guided_s: float = 180.0, seconds: float = 300.0, camera_height_m: float = 1.0,
+                        steps: int = 400, config_path: str | None = None, settings=None) -> Path:
+    """Adapt per building and score before/after; writes results.json and results.md in ``out_dir``.
+
+    ``settings`` (an :class:`~walkaid.train.adapt.AdaptSettings`) replaces the default of ``steps``
+    steps with the "mostly excluded" refusal lifted.
+    """
+    from tqdm import tqdm
+
+    from walkaid.data.walk import open_walk
+    from walkaid.evaluate.warning_benchmark import WalkSpec, _rounded, _score_walk
+    from walkaid.horizon import truth_traversable
+    from walkaid.replay.metrics import combine
+    from walkaid.resources import cache_dir
+    from walkaid.runtime.model import load_model, resolve_model_path
+    from walkaid.train.adapt import AdaptSettings
+    from walkaid.train.adapt_commands import adapt_model
+
+    if not 60.0 <= guided_s <= 1800.0:
+        raise UserError(f"--guided-seconds must be 60 to 1800, got {guided_s:g}")
+    if steps < 1:
+        raise UserError(f"--steps must be at least 1, got {steps}")
+    model_file = str(resolve_model_path(model_path))
+    load_model(model_file, threads=1)  # a bad model fails before minutes of simulation
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    settings = settings or AdaptSettings(steps=steps, max_excluded_fraction=1.0)
+    model_key = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()[:12]
+    settings_key = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True).encode()).hexdigest()[:8]
+    per_building = []
+    for seed in tqdm(seeds, unit="building", desc="evaluate adapt", disable=None):
+        guided = guided_walk(seed, guided_s, camera_height_m)
+        walk = open_walk(guided)
+        excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
+        adapted = cache_dir() / "adapt" / "models" / f"{model_key}-{seed}-{guided_s:g}s-{camera_height_m:g}m-{settings_key}.fp32.pt"
+        summary_file = adapted.with_suffix(".json")
+        adapted.parent.mkdir(parents=True, exist_ok=True)
+        if not summary_file.is_file():
+            adapted.unlink(missing_ok=True)
+            try:
+                summary = adapt_model([str(guided)], model_file, adapted, excludes=excludes, settings=settings,
+                                      config_path=config_path, progress=False)
+            except UserError as error:  # too little clear walking to learn from: reported, not fatal
+                summary = {"refused": str(error)}
+            summary_file.write_text(json.dumps(summary, default=str))
+        summary = json.loads(summary_file.read_text())
+        spec = WalkSpec(seed, seconds, camera_height_m)
+        before = _score_walk((spec, model_file, config_path))
+        after = before if "refused" in summary else _score_walk((spec, str(adapted), config_path))
+        per_building.append({"seed": seed, "building": before["building"], "guided_walk": str(guided),
+                             "excluded_s": excludes, "refused": summary.get("refused"),
+                             "train_frames": summary.get("train_frames", 0),
+                             "held_out_frames": summary.get("held_out_frames", 0), "logit_offset": summary.get("logit_offset"),
+                             "fine_tune_s": summary.get("fine_tune", {}).get("elapsed_s"),
+                             "rows": {"before": before["model"], "after": after["model"],
+                                      **{r: before[r] for r in ("oracle", "always_unsafe", "never_unsafe")}}})
+    results = {
+        "format": "walkaid-adapt/1", "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
+        "seconds": seconds, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings), "exclude_pad_s": EXCLUDE_PAD_S,
+        "guided_walk_seed_offset": GUIDED_WALK_SEED_OFFSET,
+        "pooled": {row: combine([b["rows"][row] for b in per_building]) for row in ROWS},
+        "per_building": [{**{k: v for k, v in b.items() if k != "rows"},
+                          **{row: {k: b["rows"][row][k] for k in ("hazards_scored", "hazards_warned", "warned_fraction",
+                                                                  "walls_scored", "walls_warned_fraction", "clear_walking_min",
+                                                                  "false_alarms", "false_alarms_per_10min",
+                                                                  "clear_time_unsafe_fraction")}
+                             for row in ROWS}} for b in per_building],
+    }
+    results = _rounded(results)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    text = results_markdown(results)
+    (out / "results.md").write_text(text)
+    print(text.split("\n## ")[0])
+    return out / "results.md"
+
+
+def _pct(value) -> str:
+    return "–" if value is None else f"{100 * value:.1f}%"
+
+
+def _num(value) -> str:
+    return "–" if value is None else f"{value:.2f}"
+
+
+def kept_warnings(building: dict) -> bool:
+    """After adapting, the building warns of at least as many hazards as before, within one."""
+    return building["after"]["hazards_warned"] >= building["before"]["hazards_warned"] - 1
+
+
+def results_markdown(results: dict) -> str:
+    pooled, buildings = results["pooled"], results["per_building"]
+    kept = sum(kept_warnings(b) for b in buildings)
+    lines = [f"# Adapting from one guided walk, on {len(buildings)} unseen buildings", "",
+             f"Regenerate: `{results['command']}`", "",
+             f"Model: `{results['model_file']}`. Per building: a {results['guided_s']:g} s guided walk (walk seed = seed + "
+             f"{results['guided_walk_seed_offset']}), adapted on its clear walking only (every stretch with something within "
+             f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk), "
+             f"{results['steps']} fine-tuning steps; then the building's benchmark walk ({results['seconds']:g} s, "
+             f"another route, the one `walkaid evaluate warnings` scores) at camera height {results['camera_height_m']:g} m, "
+             "before and after. The floors and the ceiling go through the same hysteresis and scheduler.", "",
+             "| row | hazards | warned in time | walls warned | clear min | false alarms /10 min | clear time UNSAFE | balanced acc. |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row in ROWS:
+        r = pooled[row]
+        lines.append(f"| {TITLES[row]} | {r['hazards_scored']} | {_pct(r['warned_fraction'])} | {_pct(r['walls_warned_fraction'])} | "
+                     f"{r['clear_walking_min']:.1f} | {_num(r['false_alarms_per_10min'])} | {_pct(r['clear_time_unsafe_fraction'])} | "
+                     f"{_num(r['per_frame']['balanced_accuracy'])} |")
+    lines += ["", f"Buildings that warn of at least as many hazards after as before, within one: **{kept} of {len(buildings)}**.",
+              "", "## Per building", "",
+              "| seed | frames learnt | logit offset | hazards | warned before → after (oracle) | false alarms /10 min before → after "
+              "| clear time UNSAFE before → after | kept warnings |",
+              "|---|---|---|---|---|---|---|---|"]
+    for b in buildings:
+        offset = "refused" if b["refused"] else f"{b['logit_offset']:+.2f}"
+        lines.append(f"| {b['seed']} | {b['train_frames']} | {offset} | {b['before']['hazards_scored']} | "
+                     f"{b['before']['hazards_warned']} → {b['after']['hazards_warned']} ({b['oracle']['hazards_warned']}) | "
+                     f"{_num(b['before']['false_alarms_per_10min'])} → {_num(b['after']['false_alarms_per_10min'])} | "
+                     f"{_pct(b['before']['clear_time_unsafe_fraction'])} → {_pct(b['after']['clear_time_unsafe_fraction'])} | "
+                     f"{'yes' if kept_warnings(b) else 'no'} |")
+    refused = [b for b in buildings if b["refused"]]
+    if refused:
+        lines += ["", "Refused (scored as before):"] + [f"- {b['seed']}: {b['refused']}" for b in refused]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["run_adapt_benchmark", "caregiver_excludes", "guided_walk", "kept_warnings", "results_markdown"]
