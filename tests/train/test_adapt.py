@@ -134,3 +134,32 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     head.out = torch.nn.Linear(2, 1)
     shifted = adapt.shift_output_bias(head, offset)
     assert torch.isclose(shifted.out.bias, head.out.bias + offset).all()
+
+
+@pytest.mark.parametrize("kind", ["images", "video"])
+def test_an_image_folder_or_a_video_adapts_every_frame_but_the_excluded(tmp_path, tiny_checkpoint, kind):
+    """Without telemetry there is no speed rule: every frame is a positive unless the caregiver excludes it."""
+    import cv2
+
+    from walkaid.modelfile import read_metadata
+
+    rng = np.random.default_rng(2)
+    frames = [rng.integers(0, 255, (48, 48, 3), dtype=np.uint8) for _ in range(150)]
+    if kind == "images":
+        src = tmp_path / "frames"
+        src.mkdir()
+        for i, f in enumerate(frames):
+            cv2.imwrite(str(src / f"{i:04d}.png"), f)
+    else:
+        src = tmp_path / "walk.mp4"
+        writer = cv2.VideoWriter(str(src), cv2.VideoWriter_fourcc(*"mp4v"), 3.0, (48, 48))
+        for f in frames:
+            writer.write(f)
+        writer.release()
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(src), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1",
+                 "--exclude", "0-9.9", "--no-progress"]) == 0
+    adapted = read_metadata(out)["adapted"]
+    assert adapted["frames"] == 150
+    assert adapted["excluded_frames"] == adapted["excluded_by_caregiver_frames"] == 30  # 0 .. 9.67 s at 3 Hz
+    assert adapted["train_frames"] + adapted["held_out_frames"] == 120

@@ -32,6 +32,8 @@ def test_tiny_pipeline_end_to_end(tiny_data, tmp_path, capsys):
     assert set(summary["stage_wall_s"]) == {"gan", "invgen", "classifier", "reannotate", "temporal"}
     assert "| GONet+T |" in (run / "summary.md").read_text()
     assert set(load_nets(run / "gonet-t.ckpt")) == {"gen", "invgen", "dis", "temporal"}
+    chosen = load_checkpoint(run / "checkpoints" / "invgen.ckpt")["invgen_lambda"]
+    assert load_checkpoint(run / "gonet-t.ckpt")["invgen_lambda"] == chosen  # walkaid adapt fine-tunes with it
     assert set(load_nets(run / "gonet.ckpt")) == {"gen", "invgen", "dis", "classifier"}
     assert (run / "config.yaml").is_file() and (run / "samples" / "gan-epoch000.png").is_file()
     print(f"tiny pipeline wall time {wall_s:.1f} s")

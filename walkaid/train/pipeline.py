@@ -82,6 +82,7 @@ def write_final(ctx: Context) -> None:
     nets = {**ctx.completed("gan")["nets"], **ctx.completed("invgen")["nets"]}
     frozen = {name: (name, build_net(nets[name])) for name in ("gen", "invgen", "dis")}
     extra = ctx.checkpoint_extra(step=0, epoch=0, complete=True)
+    extra["invgen_lambda"] = ctx.completed("invgen").get("invgen_lambda")  # walkaid adapt fine-tunes with it
     classifier = build_net(ctx.completed("classifier")["nets"]["classifier"])
     save_checkpoint(ctx.run.path / "gonet.ckpt", stage="gonet", nets={**frozen, "classifier": ("classifier", classifier)}, **extra)
     if _complete(ctx, "temporal"):
