@@ -42,6 +42,12 @@ def test_data_efficiency_trains_one_head_per_size_and_says_when_labels_run_out(m
         assert r["accuracy"] == pytest.approx(np.mean([t["accuracy"] for t in repeats]))
         assert all(t["accuracy"] == pytest.approx((t["tp"] + t["tn"]) / t["frames"]) for t in repeats)
         assert len({t["frames"] for t in repeats}) == 1
+        assert r["balanced"] == pytest.approx(np.mean([t["balanced_accuracy"] for t in repeats]))
+    floors = {r["policy"]: r for r in _rows(data, "The floors")}
+    assert floors["always traversable"]["balanced"] == floors["always untraversable"]["balanced"] == 0.5
+    assert floors["the truth"]["accuracy"] == floors["the truth"]["balanced"] == 1.0
+    frames, positives = data["runs"][0]["test"]["frames"], data["runs"][0]["test"]["positive"]
+    assert floors["always traversable"]["accuracy"] == pytest.approx(positives / frames)
 
 
 def test_mono_gives_every_row_with_speed_and_size_and_a_resnet_row_from_a_weights_file(mono_run, tmp_path):
@@ -57,9 +63,13 @@ def test_mono_gives_every_row_with_speed_and_size_and_a_resnet_row_from_a_weight
     gonet = [m for m in rows if m.startswith("GONet ")]
     assert len(gonet) == 7 and any(m.startswith("ResNet-50") for m in rows)
     assert "ResNet-152" in md and "no ImageNet weights" in md  # listed as not produced, no number
+    references = {m: rows.pop(m) for m in ("always traversable (floor)", "always blocked (floor)", "the truth (ceiling)")}
     for r in rows.values():
         assert r["accuracy"] == pytest.approx((r["tp"] + r["tn"]) / r["frames"]) and r["hz"] > 0 and r["params"] > 0
     assert rows["GONet R+D+F"]["params"] > rows["GONet R"]["params"]
+    assert references["always traversable (floor)"]["balanced_accuracy"] == 0.5
+    assert references["always blocked (floor)"]["negative_accuracy"] == 1.0
+    assert references["the truth (ceiling)"]["accuracy"] == references["the truth (ceiling)"]["balanced_accuracy"] == 1.0
 
 
 def test_stereo_lists_the_rows_it_cannot_produce(stereo_run, mono_run, tmp_path):

@@ -50,7 +50,10 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     assert "false alarms per 10 min" in printed and "wrote" in printed
     adapted = read_metadata(out)["adapted"]
     assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
-    assert adapted["train_frames"] + adapted["held_out_frames"] + adapted["excluded_frames"] == adapted["frames"] == 180
+    certified = adapted["frames"] - adapted["excluded_frames"]
+    assert adapted["frames"] == 180 and adapted["train_frames"] == round(0.75 * certified)
+    # the held-out part is every frame after the cut, certified or not, as the LSTM meets it live
+    assert certified - adapted["train_frames"] <= adapted["held_out_frames"] <= 180 - adapted["train_frames"]
     assert load_model(out).step(torch.zeros(1, 3, 32, 32), load_model(out).initial_state())[0] >= 0
     assert (tmp_path / "home.ckpt").is_file()  # so it can be adapted again or exported as int8
     assert not list(tmp_path.glob(".home.fp32.pt.adapt-*"))  # the work file is gone
@@ -71,7 +74,7 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
     cut = adapted("--exclude", "10-20", "--exclude", "30-31")
     # 31 frames lie in [10, 20] s and 4 in [30, 31] s at 3 Hz, all certified by the speed rule mid-walk
     assert cut["excluded_frames"] == plain["excluded_frames"] + 35
-    assert cut["train_frames"] + cut["held_out_frames"] == plain["train_frames"] + plain["held_out_frames"] - 35
+    assert cut["train_frames"] == round(0.75 * (180 - cut["excluded_frames"]))
     assert cut["exclude_s"] == [[10.0, 20.0], [30.0, 31.0]]
 
 
@@ -120,16 +123,23 @@ def test_a_resumed_fine_tune_equals_an_uninterrupted_one(tmp_path):
         assert any(not torch.equal(a, b) for a, b in zip(nets[key].state_dict().values(), whole[key].state_dict().values()))
 
 
-def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
+def test_the_offset_is_the_most_sensitive_that_meets_the_false_alarm_target():
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
     t = np.arange(0, 120, 1 / 3)
     p = np.where((t % 20) < 3, 0.3, 0.7)  # an alarm every 20 s on clear walking: 30 per 10 min
-    offset, rows = adapt.choose_offset([p], [t], standard, 1.0)
-    assert rows[0]["false_alarms"] == 6 and offset > 0
+    offset, rows = adapt.choose_offset([p], [t], standard, None, 1.0)
+    assert next(r for r in rows if r["logit_offset"] == 0)["false_alarms"] == 6 and offset > 0
     assert adapt.shift_p(np.array([0.3]), offset)[0] > 0.45  # the dips no longer cross t_enter
     assert rows[-1]["per_10min"] <= 1.0 and all(r["per_10min"] > 1.0 for r in rows[:-1])
+    # a model already quiet there is made more sensitive, as far as the grid goes
+    quiet, rows = adapt.choose_offset([np.full(len(t), 0.999)], [t], standard, None, 1.0)
+    assert quiet == adapt.OFFSET_GRID[0] < 0 and rows[0]["false_alarms"] == 0
+    # an alarm that starts inside an excluded stretch is not false: the caregiver said something was there
+    clear = (t % 20) >= 3
+    assert adapt.false_alarms(p, t, standard, clear) == 0 and adapt.false_alarms(p, t, standard) == 6
+    assert adapt.clear_seconds(t, clear) == pytest.approx(clear.sum() / 3)
     head = torch.nn.Module()
     head.out = torch.nn.Linear(2, 1)
     shifted = adapt.shift_output_bias(head, offset)
@@ -162,4 +172,4 @@ def test_an_image_folder_or_a_video_adapts_every_frame_but_the_excluded(tmp_path
     adapted = read_metadata(out)["adapted"]
     assert adapted["frames"] == 150
     assert adapted["excluded_frames"] == adapted["excluded_by_caregiver_frames"] == 30  # 0 .. 9.67 s at 3 Hz
-    assert adapted["train_frames"] + adapted["held_out_frames"] == 120
+    assert adapted["train_frames"] == 90 and adapted["held_out_frames"] == 30  # the last quarter of the 120

@@ -66,13 +66,14 @@ def run_data_efficiency(run: str | Path | None, data: str | Path | None, out: st
         "GONet (R+D+F) test accuracy", [
             ("requested", "labelled examples", ""), ("used", "used", ""), ("positive", "traversable", ""),
             ("negative", "untraversable", ""), ("from_truth", "of which from ground truth", ""),
-            ("accuracy", "test accuracy (mean)", "pct"), ("std", "std", "pct"), ("repeats", "repeats", "")],
+            ("accuracy", "test accuracy (mean)", "pct"), ("std", "std", "pct"),
+            ("balanced", "test balanced accuracy (mean)", "pct"), ("repeats", "repeats", "")],
         caption=f"Test split: {len(test_idx)} labelled frames of held-out buildings ({int(test_y.sum())} traversable); "
                 f"threshold {st.threshold}; each size repeated {repeats}x with seeds {seed}..{seed + repeats - 1}.",
     )
     runs = []
     for n in sizes:
-        accs, used = [], None
+        accs, balanced, used = [], [], None
         for r in range(repeats):
             rng = np.random.default_rng([seed + r, n])
             idx, y, counts = sample_labelled(pools, n // 2, rng)
@@ -80,30 +81,42 @@ def run_data_efficiency(run: str | Path | None, data: str | Path | None, out: st
                                   patience=st.patience, lr=st.lr, batch_size=st.batch_size, seed=seed + r)
             p = predict(head, stores["test"], test_idx, ctx.device)
             accs.append(metrics.accuracy(p, test_y, st.threshold))
+            balanced.append(metrics.balanced_accuracy(p, test_y, st.threshold))
             used = counts
             runs.append({"requested": n, "repeat": r, "seed": seed + r, "counts": counts, **info,
                          "test": metrics.scores(p, test_y, st.threshold)})
         positive, negative = used[1]["hand"] + used[1]["truth"], used[0]["hand"] + used[0]["truth"]
         table.rows.append({"requested": n, "used": positive + negative, "positive": positive, "negative": negative,
                            "from_truth": used[1]["truth"] + used[0]["truth"], "accuracy": float(np.mean(accs)),
-                           "std": float(np.std(accs)), "repeats": repeats})
+                           "std": float(np.std(accs)), "balanced": float(np.mean(balanced)), "repeats": repeats})
         if positive + negative < n:
             report.note(f"{n} labelled examples requested, only {positive + negative} exist in the train split "
                         f"({positive} traversable, {negative} untraversable): that row uses them all.")
+    references = report.table(
+        "The floors and the ceiling on the same test frames",
+        [("policy", "policy", ""), ("accuracy", "test accuracy", "pct"), ("balanced", "test balanced accuracy", "pct")],
+        caption="A trivial policy needs no labels; the truth is what a perfect classifier scores.")
+    for name, p in (("always traversable", np.ones(len(test_y))), ("always untraversable", np.zeros(len(test_y))),
+                    ("the truth", np.asarray(test_y, np.float64))):
+        references.rows.append({"policy": name, "accuracy": metrics.accuracy(p, test_y, st.threshold),
+                                "balanced": metrics.balanced_accuracy(p, test_y, st.threshold)})
     report.data.update(runs=runs, available={"traversable": available[1], "untraversable": available[0]},
                        hand_labelled={"traversable": int(len(pools[1][0])), "untraversable": int(len(pools[0][0]))})
     if any(r["from_truth"] for r in table.rows):
         report.note("Where the hand labels ran short, simulator ground truth of other train frames topped the set up "
                     "(the dataset's hand labels are themselves sampled from that ground truth).")
-    _plot(report, table.rows)
+    _plot(report, table.rows, references.rows[0]["accuracy"])
     return report.write()
 
 
-def _plot(report: Report, rows: list[dict]) -> None:
+def _plot(report: Report, rows: list[dict], always_traversable: float) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.4))
     x = [r["used"] for r in rows]
     ax.errorbar(x, [r["accuracy"] for r in rows], yerr=[r["std"] for r in rows], marker="o", capsize=3, label="GONet R+D+F")
+    ax.plot(x, [r["balanced"] for r in rows], marker="s", label="GONet R+D+F, balanced")
+    ax.axhline(always_traversable, color="grey", ls="--", lw=1, label="always traversable (accuracy)")
+    ax.axhline(0.5, color="grey", ls=":", lw=1, label="any trivial policy (balanced)")
     ax.set_xscale("log")
     ax.set_xlabel("labelled training examples (half traversable)")
     ax.set_ylabel("test accuracy")

@@ -71,7 +71,8 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
     report.seeds = {"baselines": seed, "latent search sample / random z": seed}
     report.fingerprints = fingerprints(ctx)
     table = report.table("Test accuracy, speed and size", [
-        ("method", "method", ""), ("accuracy", "accuracy", "pct"), ("positive_accuracy", "traversable recall", "pct"),
+        ("method", "method", ""), ("accuracy", "accuracy", "pct"), ("balanced_accuracy", "balanced accuracy", "pct"),
+        ("positive_accuracy", "traversable recall", "pct"),
         ("negative_accuracy", "blocked recall", "pct"), ("hz", "Hz", ""), ("params", "params", ""), ("mb", "MB", ""),
         ("frames", "test frames", ""), ("how", "decision", "")],
         caption=f"Test split: held-out buildings ({len(test_idx)} labelled frames, {int(test_y.sum())} traversable). "
@@ -143,6 +144,10 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
                            "how": f"p > {threshold}"})
         details[f"gonet_{features}"] = row
 
+    # (7) The floors and the ceiling under the same definitions
+    for name, p in (("always traversable (floor)", np.ones(len(test_y))), ("always blocked (floor)", np.zeros(len(test_y))),
+                    ("the truth (ceiling)", np.asarray(test_y, np.float64))):
+        table.rows.append({"method": name, **metrics.scores(p, test_y, threshold), "how": "no model"})
     report.data.update(details=details, train_labelled_frames=int(len(train_idx)), invgen_lambda=lam,
                        model=ctx.cfg.model.model_dump())
     report.note(f"Model {cfg.image_size} px, w = {cfg.width}, latent {cfg.latent}; baselines trained from scratch with a "
@@ -173,6 +178,9 @@ def _plot(report: Report, rows: list[dict]) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in rows:
+        if r.get("hz") is None:  # the floors and the ceiling: lines
+            ax.axhline(r["accuracy"], color="grey", ls=":", lw=1)
+            continue
         ax.scatter(r["hz"], r["accuracy"], s=20)
         ax.annotate(r["method"].split(" (")[0].replace("latent search, ", "LS "), (r["hz"], r["accuracy"]), fontsize=6,
                     xytext=(3, 2), textcoords="offset points")

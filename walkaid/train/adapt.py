@@ -8,13 +8,16 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
 1. **Fine-tune the reconstruction on them** (positives only, as the paper trains its GAN):
    InvGen and Gen learn to reproduce this building's safe views, with the InvGen loss
    ``(1 - lambda) |I - I'| + lambda |f(I) - f(I')|``; the discriminator stays frozen, so its
-   features f keep the meaning the heads were trained on. The last ``holdout_fraction`` of
-   each walk's positives (in time) is held out.
-2. **Set the operating point**: the temporal head's output bias is raised by the smallest
-   logit offset under which the standard hysteresis, run over the held-out part, raises at most
-   ``max_false_alarms_per_10min`` (the held-out part is clear walking: every UNSAFE onset there
-   is a false alarm). Shifting the output bias shifts logit(p) exactly, so the offset is found
-   from one pass of the LSTM.
+   features f keep the meaning the heads were trained on. Each walk is cut in time where the
+   last ``holdout_fraction`` of its positives begins; what comes before the cut is learnt from,
+   what comes after is held out.
+2. **Set the operating point**: the held-out part is run through the LSTM as live (every frame
+   from the cut on, in order), and the temporal head's output bias is moved by the most
+   sensitive logit offset (the lowest of ``OFFSET_GRID``, which runs from stricter to more
+   lenient) under which the standard hysteresis raises at most ``max_false_alarms_per_10min``
+   there, counting UNSAFE onsets in clear walking: the frames the caregiver did not exclude,
+   whether or not the speed rule certified them (turns, slowing down). Shifting the output bias
+   shifts logit(p) exactly, so the offset is found from one pass of the LSTM.
 
 Training is resumable (a checkpoint every ``checkpoint_steps`` steps, the augmentation and
 batch order drawn from (seed, step)), so a resumed run equals an uninterrupted one.
@@ -35,7 +38,7 @@ from torch import nn
 from walkaid.errors import UserError
 
 # The standard preset's numbers come from the config; the hysteresis is the live loop's.
-OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
+OFFSET_GRID = np.round(np.arange(-4.0, 4.01, 0.25), 2)  # logit offsets tried, most sensitive first
 
 
 @dataclass(frozen=True)
@@ -57,8 +60,9 @@ class Positives:
     """The frames adaptation learns from (uint8 (N, C, S, S)) and the held-out ones, in walk order."""
 
     train: torch.Tensor
-    holdout: list[torch.Tensor]  # one (n, C, S, S) sequence per walk
+    holdout: list[torch.Tensor]  # one (n, C, S, S) sequence per walk: every frame from the cut on
     holdout_t_s: list[np.ndarray]
+    holdout_clear: list[np.ndarray]  # bool per held-out frame: not excluded by the caregiver
     frames: int  # frames read
     excluded: int  # frames left out (excluded ranges, uncertified by the speed rule)
 
@@ -75,32 +79,38 @@ def parse_time_range(text: str) -> tuple[float, float]:
 
 
 def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[np.ndarray],
-                    settings: AdaptSettings, names: list[str], excluded: int = 0) -> Positives:
-    """Per walk: the kept frames, the last ``holdout_fraction`` of them held out; refusals in one line.
+                    settings: AdaptSettings, names: list[str], excluded: int = 0,
+                    clear: list[np.ndarray] | None = None) -> Positives:
+    """Per walk: the kept frames before the cut are learnt from, every frame after it is held out.
 
-    ``excluded`` counts the frames the caregiver's ranges leave out (the rest of what ``keep``
-    drops is what the speed rule does not certify): a walk mostly excluded is refused.
+    The cut is where the last ``holdout_fraction`` of the kept frames begins. ``clear`` marks the
+    frames the caregiver did not exclude (default: the kept ones); ``excluded`` counts those the
+    caregiver's ranges leave out (the rest of what ``keep`` drops is what the speed rule does not
+    certify): a walk mostly excluded is refused, in one line.
     """
-    train, holdout, holdout_t = [], [], []
+    clear = clear if clear is not None else keep
+    train, holdout, holdout_t, holdout_clear = [], [], [], []
     frames = sum(len(k) for k in keep)
     kept = sum(int(k.sum()) for k in keep)
     if frames and excluded / frames > settings.max_excluded_fraction:
         raise UserError(f"{', '.join(names)}: {excluded} of {frames} frames are excluded (more than "
                         f"{settings.max_excluded_fraction:.0%}): record a walk with more clear walking")
-    for x, t, k in zip(images, t_s, keep):
+    for x, t, k, c in zip(images, t_s, keep, clear):
         idx = np.flatnonzero(k)
         cut = int(round(len(idx) * (1 - settings.holdout_fraction)))
         train.append(x[idx[:cut]])
         if cut < len(idx):
-            holdout.append(torch.from_numpy(x[idx[cut:]]).permute(0, 3, 1, 2).contiguous())
-            holdout_t.append(t[idx[cut:]])
+            start = idx[cut]
+            holdout.append(torch.from_numpy(x[start:]).permute(0, 3, 1, 2).contiguous())
+            holdout_t.append(t[start:])
+            holdout_clear.append(np.asarray(c[start:], bool))
     n_train = sum(len(a) for a in train)
     if n_train < settings.min_positives or not holdout:
         raise UserError(f"{', '.join(names)}: {n_train} frames to learn from and {sum(len(h) for h in holdout)} held out, "
                         f"after exclusions; adaptation needs at least {settings.min_positives} and some held out "
                         f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
-    return Positives(train_images, holdout, holdout_t, frames, frames - kept)
+    return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept)
 
 
 def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings, lam: float,
@@ -174,28 +184,47 @@ def walk_probabilities(nets: dict[str, nn.Module], sequence: torch.Tensor) -> np
     return head.forward_embedded(embedded.unsqueeze(0))[0][0].numpy().astype(np.float64)
 
 
-def false_alarms(p: np.ndarray, t_s: np.ndarray, hysteresis) -> int:
-    """UNSAFE onsets of the live hysteresis over p(t) (frames at their walk times)."""
+def false_alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> int:
+    """UNSAFE onsets of the live hysteresis over p(t) (frames at their walk times), at ``clear`` frames only."""
     from walkaid.runtime.hysteresis import Hysteresis
 
+    clear = np.ones(len(p), bool) if clear is None else clear
     h = Hysteresis(hysteresis)
     onsets, unsafe = 0, False
-    for p_i, t_i in zip(p, t_s):
+    for p_i, t_i, c in zip(p, t_s, clear):
         now_unsafe = h.update(float(p_i), float(t_i)) == "UNSAFE"
-        onsets += now_unsafe and not unsafe
+        onsets += bool(now_unsafe and not unsafe and c)
         unsafe = now_unsafe
     return onsets
 
 
-def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, max_per_10min: float) -> tuple[float, list[dict]]:
-    """The smallest logit offset (of OFFSET_GRID) meeting the false-alarm target on the held-out walks."""
-    seconds = sum(float(t[-1] - t[0]) + float(np.median(np.diff(t)) if len(t) > 1 else 0.0) for t in t_s)
+def clear_seconds(t_s: np.ndarray, clear: np.ndarray | None = None) -> float:
+    """Seconds of clear walking: the clear frames times the frame interval."""
+    if len(t_s) < 2:
+        return 0.0
+    n = len(t_s) if clear is None else int(np.sum(clear))
+    return n * float(np.median(np.diff(t_s)))
+
+
+def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis,
+                          clear: list[np.ndarray] | None, offset: float) -> dict:
+    """False alarms of the held-out walks with ``offset`` added to logit(p): the count and the rate per 10 min."""
+    clear = clear if clear is not None else [None] * len(t_s)
+    seconds = sum(clear_seconds(t, c) for t, c in zip(t_s, clear))
+    count = sum(false_alarms(shift_p(p, offset), t, hysteresis, c) for p, t, c in zip(probabilities, t_s, clear))
+    return {"logit_offset": float(offset), "false_alarms": count, "per_10min": count / seconds * 600.0 if seconds > 0 else math.nan}
+
+
+def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None,
+                  max_per_10min: float) -> tuple[float, list[dict]]:
+    """The most sensitive logit offset (of OFFSET_GRID) meeting the false-alarm target on the held-out walks.
+
+    Returns it and the rows tried; the most lenient offset when none meets the target.
+    """
     rows = []
     for b in OFFSET_GRID:
-        count = sum(false_alarms(shift_p(p, b), t, hysteresis) for p, t in zip(probabilities, t_s))
-        rate = count / seconds * 600.0 if seconds > 0 else math.nan
-        rows.append({"logit_offset": float(b), "false_alarms": count, "per_10min": rate})
-        if rate <= max_per_10min:
+        rows.append(held_out_false_alarms(probabilities, t_s, hysteresis, clear, b))
+        if rows[-1]["per_10min"] <= max_per_10min:
             return float(b), rows
     return float(OFFSET_GRID[-1]), rows
 

@@ -16,9 +16,9 @@ walk (`walkaid run --record`), a video or an image folder from that place. Its f
 traversable, except the time ranges given with --exclude (anything that was in the way) and, where
 the walk has speed telemetry, the frames the speed rule does not certify. InvGen and the generator
 are fine-tuned on them (positives only, as the paper trains the GAN; the discriminator and the
-heads stay as trained); the last quarter of the walk is held out, and the output is shifted by
-the smallest amount under which the held-out part raises at most --max-false-alarms with the
-standard preset. The new file is exported and verified like `walkaid export` and records what it
+heads stay as trained); the last quarter of the walk is held out, and the output is shifted to
+the most sensitive setting under which the held-out part raises at most --max-false-alarms with
+the standard preset (alarms that begin inside an excluded range are not counted as false). The new file is exported and verified like `walkaid export` and records what it
 was adapted on; its checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same
 command again resumes.
 """
@@ -92,7 +92,7 @@ def _adapt(args: argparse.Namespace) -> int:
     print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
           f"out: {summary['excluded_by_caregiver_frames']} by --exclude, the rest not certified by the speed rule), "
           f"{info['steps']} steps in {info['elapsed_s']:.0f} s")
-    print(f"held-out part ({summary['held_out_frames']} frames, clear walking): false alarms per 10 min "
+    print(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
           f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
           f"(logit offset {summary['logit_offset']:+.2f}); "
           f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
@@ -135,7 +135,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
-    images, times, keep, names, excluded = [], [], [], [], 0
+    images, times, keep, clear, names, excluded = [], [], [], [], [], 0
     for walk_path in walks:
         replay_input = open_input(walk_path)
         walk = replay_input.walk
@@ -157,13 +157,14 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         for a, b in excludes:
             k &= ~((t >= a) & (t <= b))
         excluded += int((~k).sum())
+        clear.append(k.copy())  # what the caregiver calls clear walking
         if walk is not None and np.isfinite(walk.telemetry["speed_mps"]).all():
             k &= speed_rule(walk.telemetry)[: len(k)]
         images.append(np.stack(rows))
         times.append(t)
         keep.append(k)
         names.append(str(walk_path))
-    positives = adapt.split_positives(images, times, keep, settings, names, excluded)
+    positives = adapt.split_positives(images, times, keep, settings, names, excluded, clear)
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
     key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, adapt.settings_dict(settings)]).encode()).hexdigest()[:16]
@@ -176,8 +177,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
     before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
     after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
-    offset, sweep = adapt.choose_offset(after, positives.holdout_t_s, standard, settings.max_false_alarms_per_10min)
-    _, sweep_before = adapt.choose_offset(before, positives.holdout_t_s, standard, float("inf"))
+    held = (positives.holdout_t_s, standard, positives.holdout_clear)
+    offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min)
+    before_row = adapt.held_out_false_alarms(before, *held, 0.0)
     tuned["temporal"] = adapt.shift_output_bias(tuned["temporal"], offset)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
@@ -193,7 +195,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "logit_offset": offset, "offset_sweep": sweep,
-        "held_out_false_alarms_before": sweep_before[0], "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
+        "held_out_false_alarms_before": before_row, "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
         "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
     }
     meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
