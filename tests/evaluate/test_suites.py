@@ -98,6 +98,9 @@ def test_figures_writes_pairs_saliency_and_time_series(mono_run, stereo_run, tmp
     assert set(ts) == {"glass_door", "shadows"}
     assert set(ts["glass_door"]) >= {"GONet", "GONet+T", "GONet+TS", "truth_traversable"}
     assert 0 in ts["glass_door"]["truth_traversable"] and set(ts["shadows"]["truth_traversable"]) == {1}
+    rows = {(r["walk"], r["model"]): r["accuracy"] for r in _rows(data, "Time series")}
+    assert rows[("shadows", "always traversable")] == rows[("glass_door", "the truth")] == 1.0
+    assert rows[("glass_door", "always blocked")] == pytest.approx(1 - np.mean(ts["glass_door"]["truth_traversable"]))
     assert set(data["saliency"]["mean"]) == {"left", "right"} and not data["unavailable"]
 
 

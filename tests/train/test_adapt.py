@@ -123,7 +123,7 @@ def test_a_resumed_fine_tune_equals_an_uninterrupted_one(tmp_path):
         assert any(not torch.equal(a, b) for a, b in zip(nets[key].state_dict().values(), whole[key].state_dict().values()))
 
 
-def test_the_offset_is_the_most_sensitive_that_meets_the_false_alarm_target():
+def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
@@ -133,9 +133,9 @@ def test_the_offset_is_the_most_sensitive_that_meets_the_false_alarm_target():
     assert next(r for r in rows if r["logit_offset"] == 0)["false_alarms"] == 6 and offset > 0
     assert adapt.shift_p(np.array([0.3]), offset)[0] > 0.45  # the dips no longer cross t_enter
     assert rows[-1]["per_10min"] <= 1.0 and all(r["per_10min"] > 1.0 for r in rows[:-1])
-    # a model already quiet there is made more sensitive, as far as the grid goes
+    # a model already quiet there is left as it is (never made more sensitive than trained)
     quiet, rows = adapt.choose_offset([np.full(len(t), 0.999)], [t], standard, None, 1.0)
-    assert quiet == adapt.OFFSET_GRID[0] < 0 and rows[0]["false_alarms"] == 0
+    assert quiet == 0.0 and len(rows) == 1 and rows[0]["false_alarms"] == 0
     # an alarm that starts inside an excluded stretch is not false: the caregiver said something was there
     clear = (t % 20) >= 3
     assert adapt.false_alarms(p, t, standard, clear) == 0 and adapt.false_alarms(p, t, standard) == 6
@@ -173,3 +173,4 @@ def test_an_image_folder_or_a_video_adapts_every_frame_but_the_excluded(tmp_path
     assert adapted["frames"] == 150
     assert adapted["excluded_frames"] == adapted["excluded_by_caregiver_frames"] == 30  # 0 .. 9.67 s at 3 Hz
     assert adapted["train_frames"] == 90 and adapted["held_out_frames"] == 30  # the last quarter of the 120
+

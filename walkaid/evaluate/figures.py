@@ -259,6 +259,9 @@ def run_figures(run, out, *, command: str, stereo_run: str | None = None, walk_s
     for walk, d in report.data["timeseries"].items():
         for model, acc in d["accuracy"].items():
             table.rows.append({"walk": walk, "model": model, "accuracy": acc, "frames": len(d["t_s"])})
+        truth = np.asarray(d["truth_traversable"], np.float64)  # the floors and the ceiling of the same frames
+        for name, value in (("always traversable", truth.mean()), ("always blocked", 1 - truth.mean()), ("the truth", 1.0)):
+            table.rows.append({"walk": walk, "model": name, "accuracy": float(value), "frames": len(truth)})
     r = report.data["pairs"]["mean_abs_residual"]
     report.table("Reconstruction of the frames shown", [("class", "class", ""), ("residual", "mean |I - I'|", "")]).rows += [
         {"class": k, "residual": v} for k, v in r.items()]

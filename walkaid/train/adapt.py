@@ -12,12 +12,15 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    last ``holdout_fraction`` of its positives begins; what comes before the cut is learnt from,
    what comes after is held out.
 2. **Set the operating point**: the held-out part is run through the LSTM as live (every frame
-   from the cut on, in order), and the temporal head's output bias is moved by the most
-   sensitive logit offset (the lowest of ``OFFSET_GRID``, which runs from stricter to more
-   lenient) under which the standard hysteresis raises at most ``max_false_alarms_per_10min``
-   there, counting UNSAFE onsets in clear walking: the frames the caregiver did not exclude,
-   whether or not the speed rule certified them (turns, slowing down). Shifting the output bias
-   shifts logit(p) exactly, so the offset is found from one pass of the LSTM.
+   from the cut on, in order), and the temporal head's output bias is raised by the smallest
+   logit offset (of ``OFFSET_GRID``) under which the standard hysteresis raises at most
+   ``max_false_alarms_per_10min`` there, counting UNSAFE onsets in clear walking: the frames
+   the caregiver did not exclude, whether or not the speed rule certified them (turns, slowing
+   down). Shifting the output bias shifts logit(p) exactly, so the offset is found from one
+   pass of the LSTM. The offset is never negative: a minute of held-out walking without an
+   alarm cannot show that a more sensitive model would stay quiet (measured: offsets down to -4
+   that met the target there raised 6-15 false alarms per 10 minutes on another walk of the
+   same building, `docs/results/README.md`, "Adapting").
 
 Training is resumable (a checkpoint every ``checkpoint_steps`` steps, the augmentation and
 batch order drawn from (seed, step)), so a resumed run equals an uninterrupted one.
@@ -38,7 +41,7 @@ from torch import nn
 from walkaid.errors import UserError
 
 # The standard preset's numbers come from the config; the hysteresis is the live loop's.
-OFFSET_GRID = np.round(np.arange(-4.0, 4.01, 0.25), 2)  # logit offsets tried, most sensitive first
+OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
 
 
 @dataclass(frozen=True)
@@ -217,7 +220,7 @@ def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray]
 
 def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None,
                   max_per_10min: float) -> tuple[float, list[dict]]:
-    """The most sensitive logit offset (of OFFSET_GRID) meeting the false-alarm target on the held-out walks.
+    """The smallest logit offset (of OFFSET_GRID) meeting the false-alarm target on the held-out walks.
 
     Returns it and the rows tried; the most lenient offset when none meets the target.
     """

@@ -16,11 +16,11 @@ walk (`walkaid run --record`), a video or an image folder from that place. Its f
 traversable, except the time ranges given with --exclude (anything that was in the way) and, where
 the walk has speed telemetry, the frames the speed rule does not certify. InvGen and the generator
 are fine-tuned on them (positives only, as the paper trains the GAN; the discriminator and the
-heads stay as trained); the last quarter of the walk is held out, and the output is shifted to
-the most sensitive setting under which the held-out part raises at most --max-false-alarms with
-the standard preset (alarms that begin inside an excluded range are not counted as false). The new file is exported and verified like `walkaid export` and records what it
-was adapted on; its checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same
-command again resumes.
+heads stay as trained); the last quarter of the walk is held out, and the output is shifted by
+the smallest amount under which the held-out part raises at most --max-false-alarms with the
+standard preset (alarms that begin inside an excluded range are not counted as false). The new
+file is exported and verified like `walkaid export` and records what it was adapted on; its
+checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same command again resumes.
 """
 
 
