@@ -19,7 +19,8 @@ The claim under test (issue "Adapt"): after adapting, false alarms on clear walk
 every building warns of at least as many hazards as before, within one.
 
 Guided walks and adapted models are cached (``walkaid.resources.cache_dir``), so a stopped run
-resumes at the building it was on.
+resumes at the building it was on. The models are keyed by the model file and the settings, not
+by the adaptation code: after changing that code, delete ``CACHE/adapt/models``.
 """
 
 from __future__ import annotations
@@ -131,7 +132,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
                                       **{r: before[r] for r in ("oracle", "always_unsafe", "never_unsafe")}}})
     results = {
         "format": "walkaid-adapt/1", "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
-        "seconds": seconds, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings), "exclude_pad_s": EXCLUDE_PAD_S,
+        "seconds": seconds, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings),
+        "exclude_pad_s": EXCLUDE_PAD_S,
         "guided_walk_seed_offset": GUIDED_WALK_SEED_OFFSET,
         "pooled": {row: combine([b["rows"][row] for b in per_building]) for row in ROWS},
         "per_building": [{**{k: v for k, v in b.items() if k != "rows"},
