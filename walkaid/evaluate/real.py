@@ -206,7 +206,7 @@ def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minu
 
 def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, image_size: int = 32, width: int = 16,
              minutes: float = 15.0, seed: int = 0, work: str | Path | None = None, test_src: str | Path | None = None,
-             adapt: bool = False, adapt_steps: int = 300) -> Path:
+             adapt: bool = False, adapt_steps: int = 400) -> Path:
     """Train per fold, score every environment by a model that never saw it (and, with ``adapt``, after adapting to it).
 
     With ``test_src``, one fold: every environment of ``src`` trains (one of them validates) and
@@ -243,7 +243,7 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
     return [{"test": sorted(test_envs), "val": val, "train": [e for e in names if e not in val]}]
 
 
-def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=300) -> Path:
+def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=400) -> Path:
     from walkaid.evaluate.real_adapt import ImageAdaptSettings, adapt_environment, adapt_split, gonet_logits, residual_energy, sigmoid
 
     started = time.monotonic()

@@ -30,7 +30,7 @@ from torch import nn
 
 @dataclass(frozen=True)
 class ImageAdaptSettings:
-    steps: int = 300
+    steps: int = 400  # as --steps
     batch_size: int = 32
     lr: float = 5e-5
     lam: float = 0.3  # InvGen's lambda (set from the fold's InvGen stage)
@@ -52,11 +52,12 @@ def adapt_split(labels: np.ndarray, seed: int, env: str) -> np.ndarray:
 @torch.no_grad()
 def residual_energy(nets: dict[str, nn.Module], images: np.ndarray) -> np.ndarray:
     """Mean |I - I'| per image (uint8 (n, S, S, 3)), on the network's [-1, 1] scale."""
+    from walkaid.evaluate.baselines import absolute_error
     from walkaid.train.api import to_float
 
     gen, invgen = nets["gen"].eval(), nets["invgen"].eval()
     x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2)
-    out = [(to_float(x[s : s + 128]) - gen(invgen(to_float(x[s : s + 128])))).abs().flatten(1).mean(1) for s in range(0, len(x), 128)]
+    out = [absolute_error(to_float(x[s : s + 128]), gen(invgen(to_float(x[s : s + 128])))) for s in range(0, len(x), 128)]
     return torch.cat(out).double().numpy() if out else np.zeros(0)
 
 
