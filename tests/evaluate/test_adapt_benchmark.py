@@ -88,6 +88,7 @@ def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, 
     ([], "--seeds"),
     (["--seeds", "9001", "--guided-seconds", "5"], "--guided-seconds"),
     (["--seeds", "9001", "--steps", "0"], "--steps"),
+    (["--seeds", "9001", "--steps", "400,800"], "--steps must be one count"),
     (["--seeds", "9001", "--model", "/nonexistent.pt"], "nonexistent"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):

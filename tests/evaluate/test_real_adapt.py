@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from tests.evaluate.helpers import make_image_tree
 from walkaid.cli import main
@@ -35,12 +36,18 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     train = make_image_tree(tmp_path / "train", {"envA": (8, 6), "envB": (6, 8), "envC": (10, 10)})
     test = make_image_tree(tmp_path / "test", {"envX": (10, 6), "envY": (7, 9)}, seed=1)
     out = tmp_path / "real"
-    argv = ["evaluate", "real", "--data", str(train), "--test-data", str(test), "--adapt", "--steps", "2",
+    argv = ["evaluate", "real", "--data", str(train), "--test-data", str(test), "--adapt", "--steps", "2,1",
             "--minutes", "0.05", "--out", str(out)]
     assert main(argv) == 0
     data = json.loads((out / "results.json").read_text())
     (fold,) = data["folds"]
-    assert fold["test"] == ["envX", "envY"] and len(fold["val"]) == 1 and set(fold["train"] + fold["val"]) == {"envA", "envB", "envC"}
+    assert fold["test"] == ["envX", "envY"] and fold["val"] == ["envC"] and set(fold["train"]) == {"envA", "envB"}
+    # the step count is chosen on the validation environment, each candidate scored there
+    tried = fold["adapt_steps_validation"]
+    assert [r["steps"] for r in tried] == [1, 2] and all(0.0 <= r["balanced_accuracy"] <= 1.0 for r in tried)
+    best = max(r["balanced_accuracy"] for r in tried)
+    assert fold["adapt_steps"] == min(r["steps"] for r in tried if r["balanced_accuracy"] == best)
+    assert all(data["per_environment"][e]["adaptation"]["fine_tune"]["steps"] == fold["adapt_steps"] for e in ("envX", "envY"))
     keys = {"balanced_accuracy", "free_recall", "blocked_recall", "roc_auc"}
     for decision in ("before", "after", "after_residual", "untuned_residual"):
         assert keys <= set(data["pooled"][decision])
@@ -53,6 +60,28 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     assert data["pooled"]["the labels (ceiling)"]["balanced_accuracy"] == 1.0
     assert "--test-data" in data["command"] and "--adapt" in data["command"]
     assert "after adapting" in (out / "results.md").read_text()
+
+
+def test_choosing_the_steps_resumes_one_run_and_equals_separate_runs(tmp_path):
+    """Each candidate count is scored on the fine-tuning it would get alone (the run resumed from count to count)."""
+    from walkaid.evaluate.real_adapt import ImageAdaptSettings, adapt_environment, choose_steps
+    from walkaid.nets import Dis, Gen, InvGen
+    from walkaid.nets.gonet import ClassifierHead, GONetConfig
+
+    cfg = GONetConfig(image_size=32, width=4, latent=8)
+    torch.manual_seed(0)
+    nets = {"gen": Gen(cfg.gan), "invgen": InvGen(cfg.gan), "dis": Dis(cfg.gan), "head": ClassifierHead(cfg)}
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, (24, 32, 32, 3), dtype=np.uint8)
+    labels = np.array([1] * 14 + [0] * 10)
+    settings = ImageAdaptSettings(steps=1, batch_size=4)
+    chosen, rows = choose_steps(nets, images, labels, "envV", settings, [3, 1], tmp_path / "val.pt")
+    assert [r["steps"] for r in rows] == [1, 3] and chosen in (1, 3)
+    learn = adapt_split(labels, 0, "envV")
+    alone, _ = adapt_environment(nets, images[learn], ImageAdaptSettings(steps=3, batch_size=4))
+    resumed, _ = adapt_environment(nets, images[learn], ImageAdaptSettings(steps=3, batch_size=4), checkpoint=tmp_path / "val.pt")
+    for a, b in zip(alone["gen"].state_dict().values(), resumed["gen"].state_dict().values()):
+        assert torch.equal(a, b)
 
 
 def test_a_test_tree_that_overlaps_the_training_tree_is_refused(tmp_path, capsys):

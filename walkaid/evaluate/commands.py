@@ -72,7 +72,9 @@ def register(subparsers) -> None:
     g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height)")
     g.add_argument("--guided-seconds", type=float, default=180.0, dest="guided_seconds",
                    help="length of each building's guided walk that is adapted on, s (default 180)")
-    g.add_argument("--steps", type=int, default=400, help="fine-tuning steps of each adaptation (default 400; also real --adapt)")
+    g.add_argument("--steps", default="400",
+                   help="fine-tuning steps of each adaptation (default 400; also real --adapt, where a list such as "
+                        "400,800,1600 is a set of candidates: each fold chooses one on its validation environment)")
     p.set_defaults(func=_evaluate)
 
 
@@ -128,7 +130,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise UserError("adapt needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
         path = run_adapt_benchmark(args.model, args.out, command=command, seeds=parse_seeds(args.seeds),
                                    guided_s=args.guided_seconds, seconds=args.seconds, camera_height_m=args.camera_height,
-                                   steps=args.steps, config_path=args.config)
+                                   steps=_steps(args.steps, several=False), config_path=args.config)
     elif args.suite == "real":
         from walkaid.evaluate.real import run_real
 
@@ -136,7 +138,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise UserError("real needs --data DIR: an image-folder tree <env>/free/*.jpg, <env>/blocked/*.jpg")
         path = run_real(args.data, args.out, command=command, folds=args.folds, image_size=args.image_size,
                         width=args.width, minutes=args.minutes, seed=args.seed, work=args.work,
-                        test_src=args.test_data, adapt=args.adapt, adapt_steps=args.steps)
+                        test_src=args.test_data, adapt=args.adapt, adapt_steps=_steps(args.steps, several=True))
     elif args.suite == "data-efficiency":
         from walkaid.evaluate.data_efficiency import run_data_efficiency
 
@@ -160,6 +162,20 @@ def _evaluate(args: argparse.Namespace) -> int:
                            walk_seconds=args.walk_seconds, seed=args.seed)
     print(f"walkaid evaluate {args.suite}: wrote {path}")
     return 0
+
+
+def _steps(text: str, *, several: bool) -> int | list[int]:
+    """--steps: one count of at least 1, or (``several``) a comma-separated list of them."""
+    from walkaid.errors import UserError
+
+    try:
+        steps = [int(s) for s in text.split(",")]
+    except ValueError:
+        steps = []
+    if not steps or any(s < 1 for s in steps) or (len(steps) > 1 and not several):
+        allowed = "one count, or a comma-separated list of counts," if several else "one count"
+        raise UserError(f"--steps must be {allowed} of at least 1, got {text!r}")
+    return steps if several else steps[0]
 
 
 def _sizes(text: str) -> list[int]:

@@ -24,6 +24,7 @@ import json
 import shutil
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -206,19 +207,21 @@ def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minu
 
 def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, image_size: int = 32, width: int = 16,
              minutes: float = 15.0, seed: int = 0, work: str | Path | None = None, test_src: str | Path | None = None,
-             adapt: bool = False, adapt_steps: int = 400) -> Path:
+             adapt: bool = False, adapt_steps: int | list[int] = 400) -> Path:
     """Train per fold, score every environment by a model that never saw it (and, with ``adapt``, after adapting to it).
 
     With ``test_src``, one fold: every environment of ``src`` trains (one of them validates) and
-    every environment of ``test_src`` is tested.
+    every environment of ``test_src`` is tested. ``adapt_steps``: the fine-tuning steps, or several
+    candidates, one of which each fold chooses on its validation environment.
     """
     src, out = Path(src), Path(out)
     if image_size < 32 or image_size % 16:
         raise UserError(f"--image-size must be a multiple of 16 and >= 32, got {image_size}")
     if minutes <= 0:
         raise UserError(f"--minutes must be positive, got {minutes}")
-    if adapt_steps < 1:
-        raise UserError(f"--steps must be at least 1, got {adapt_steps}")
+    adapt_steps = sorted(set([adapt_steps] if isinstance(adapt_steps, int) else adapt_steps))
+    if not adapt_steps or adapt_steps[0] < 1:
+        raise UserError(f"--steps must be one or more step counts of at least 1, got {adapt_steps}")
     scratch = Path(work) if work else Path(tempfile.mkdtemp(prefix="walkaid-real-"))
     scratch.mkdir(parents=True, exist_ok=True)
     try:
@@ -243,8 +246,9 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
     return [{"test": sorted(test_envs), "val": val, "train": [e for e in names if e not in val]}]
 
 
-def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=400) -> Path:
-    from walkaid.evaluate.real_adapt import ImageAdaptSettings, adapt_environment, adapt_split, gonet_logits, residual_energy, sigmoid
+def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
+    from walkaid.evaluate.real_adapt import (ImageAdaptSettings, adapt_environment, adapt_split, choose_steps, gonet_logits,
+                                             residual_energy, sigmoid)
 
     started = time.monotonic()
     envs, imported_fp = read_environments(src, size, scratch, seed)
@@ -273,6 +277,13 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
         cfg = train_config(size, width, fold_minutes, seed)
         p_gonet, gonet_info, nets = gonet_fold(fold_dir / "run", data_dir, cfg)
         p_base, base_info = baseline_fold(envs, fold, size, width, fold_minutes, seed)
+        settings = ImageAdaptSettings(steps=adapt_steps[0], lam=float(gonet_info["invgen"]["lambda"] or 0.0), seed=seed)
+        steps_rows = []
+        if adapt and len(adapt_steps) > 1:  # chosen on the fold's validation environment, never on a test one
+            val = fold["val"][0]
+            chosen, steps_rows = choose_steps(nets, envs[val]["images"], envs[val]["labels"], val, settings, adapt_steps,
+                                              fold_dir / "val-adapt.pt")
+            settings = replace(settings, steps=chosen)
         start = 0
         for e in fold["test"]:
             n = len(envs[e]["labels"])
@@ -282,7 +293,6 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
             if adapt:
                 images, labels = envs[e]["images"], envs[e]["labels"]
                 learn = adapt_split(labels, seed, e)
-                settings = ImageAdaptSettings(steps=adapt_steps, lam=float(gonet_info["invgen"]["lambda"] or 0.0), seed=seed)
                 if not learn.any():  # fewer than two free images: nothing to adapt on, scored as it is
                     tuned, summary = nets, {"logit_offset": 0.0, "residual_threshold": None, "residual_threshold_untuned": None}
                 else:
@@ -296,6 +306,7 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
                                  for k, (r, t) in residual.items()},
                               "summary": {"fold": i, "adapt_images": int(learn.sum()), **summary}}
         fold_info.append({"fold": i, **fold, "gonet": gonet_info, "baselines": base_info,
+                          **({"adapt_steps": settings.steps, "adapt_steps_validation": steps_rows} if adapt else {}),
                           "data_fingerprint": json.loads((data_dir / "dataset.json").read_text())["fingerprint"]})
         report.fingerprints[f"fold {i}"] = fold_info[-1]["data_fingerprint"]
 
@@ -346,9 +357,15 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
 
     folds_table = report.table("Folds", [("fold", "fold", ""), ("train", "train environments", ""), ("val", "val", ""),
                                          ("test", "test", ""), ("gan_steps", "GAN steps", ""), ("gan_s", "GAN s", ""),
-                                         ("train_images", "labelled train images", "")])
+                                         ("train_images", "labelled train images", "")]
+                              + ([("adapt_steps", "adaptation steps (val env balanced per candidate)", "")] if adapt else []))
     for f in fold_info:
-        folds_table.rows.append({"fold": f["fold"], "train": ", ".join(_short(e) for e in f["train"]), "val": ", ".join(_short(e) for e in f["val"]),
+        if adapt:
+            tried = ", ".join(f"{r['steps']}: {100 * r['balanced_accuracy']:.1f}%" for r in f["adapt_steps_validation"])
+            f_steps = {"adapt_steps": f"{f['adapt_steps']}" + (f" ({tried})" if tried else "")}
+        else:
+            f_steps = {}
+        folds_table.rows.append({**f_steps, "fold": f["fold"], "train": ", ".join(_short(e) for e in f["train"]), "val": ", ".join(_short(e) for e in f["val"]),
                                  "test": ", ".join(_short(e) for e in f["test"]), "gan_steps": f["gonet"]["gan"]["steps"],
                                  "gan_s": f["gonet"]["gan"]["elapsed_s"], "train_images": f["gonet"]["classifier_train_frames"]})
     envs_series = [r["env"] for r in per_env.rows]

@@ -17,11 +17,18 @@ it" with the generator taught this place. The residual threshold is also set on 
 networks, to show what the fine-tuning itself adds.
 
 No blocked image of the test environment is seen before it is scored.
+
+How long to fine-tune is chosen per fold, never on a test environment: with several candidate
+step counts, the fold's validation environment (one of its training environments, labels
+known) is adapted the same way at each count (one run, resumed from count to count) and the
+count whose tuned residual scores the best balanced accuracy there is used for the fold's test
+environments (:func:`choose_steps`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -94,12 +101,13 @@ def operating_offset(held_out_logits: np.ndarray, max_blocked_fraction: float) -
     return float(-logits[allowed] + 1e-6)
 
 
-def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, settings: ImageAdaptSettings) -> tuple[dict, dict]:
+def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, settings: ImageAdaptSettings,
+                      checkpoint: Path | None = None) -> tuple[dict, dict]:
     """Fine-tune on the positives (uint8 (n, S, S, 3)); returns (nets, summary).
 
     The summary holds the head's ``logit_offset`` and the residual thresholds of the tuned and
     the untuned networks (``residual_threshold``, ``residual_threshold_untuned``), all set on the
-    held-out positives.
+    held-out positives. With ``checkpoint``, the fine-tuning resumes from it (and saves to it).
     """
     from walkaid.train.adapt import AdaptSettings, fine_tune
 
@@ -109,7 +117,7 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
     hold, train = order[:n_hold], order[n_hold:]
     x_train = torch.from_numpy(np.ascontiguousarray(positives[np.sort(train)])).permute(0, 3, 1, 2).contiguous()
     tuned, info = fine_tune(nets, x_train, AdaptSettings(steps=settings.steps, batch_size=settings.batch_size,
-                                                         lr=settings.lr, seed=settings.seed), settings.lam, progress=False)
+                                                         lr=settings.lr, seed=settings.seed), settings.lam, checkpoint=checkpoint, progress=False)
     held = positives[np.sort(hold)]
     frac = settings.max_blocked_fraction
     # free when the residual is below the threshold: the offset rule on -residual
@@ -119,5 +127,30 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
                    "residual_threshold_untuned": operating_offset(-residual_energy(nets, held), frac), "fine_tune": info}
 
 
-__all__ = ["ImageAdaptSettings", "adapt_split", "adapt_environment", "gonet_logits", "operating_offset", "residual_energy",
+def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndarray, env: str,
+                 settings: ImageAdaptSettings, candidates: list[int], checkpoint: Path) -> tuple[int, list[dict]]:
+    """The step count (of ``candidates``) whose tuned residual scores best on a validation environment.
+
+    The environment is adapted as a test environment would be (its :func:`adapt_split` half of
+    free images) at each count in increasing order, the fine-tuning resumed from ``checkpoint``
+    (so the counts cost one run of the largest), and scored on the rest by balanced accuracy.
+    Ties go to fewer steps; without both classes to score, the smallest count is returned.
+    """
+    from walkaid.evaluate import metrics
+
+    counts = sorted(set(candidates))
+    learn = adapt_split(labels, settings.seed, env)
+    scored_y = np.asarray(labels)[~learn]
+    if not learn.any() or len(np.unique(scored_y)) < 2:
+        return counts[0], []
+    rows = []
+    for steps in counts:
+        tuned, summary = adapt_environment(nets, images[learn], replace(settings, steps=steps), checkpoint=checkpoint)
+        p = metrics.anomaly_probability(residual_energy(tuned, images[~learn]), summary["residual_threshold"])
+        rows.append({"steps": steps, "balanced_accuracy": metrics.balanced_accuracy(p, scored_y)})
+    best = max(rows, key=lambda r: (r["balanced_accuracy"], -r["steps"]))
+    return best["steps"], rows
+
+
+__all__ = ["ImageAdaptSettings", "adapt_split", "adapt_environment", "choose_steps", "gonet_logits", "operating_offset", "residual_energy",
            "sigmoid"]
