@@ -64,8 +64,9 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
 
 def test_choosing_the_steps_resumes_one_run_and_equals_separate_runs(tmp_path):
     """Each candidate count is scored on the fine-tuning it would get alone (the run resumed from count to count)."""
-    from walkaid.evaluate.real_adapt import ImageAdaptSettings, adapt_environment, choose_steps
+    from walkaid.evaluate.real_adapt import adapt_environment, choose_steps
     from walkaid.nets import Dis, Gen, InvGen
+    from walkaid.train.adapt import AdaptSettings
     from walkaid.nets.gonet import ClassifierHead, GONetConfig
 
     cfg = GONetConfig(image_size=32, width=4, latent=8)
@@ -74,12 +75,12 @@ def test_choosing_the_steps_resumes_one_run_and_equals_separate_runs(tmp_path):
     rng = np.random.default_rng(0)
     images = rng.integers(0, 256, (24, 32, 32, 3), dtype=np.uint8)
     labels = np.array([1] * 14 + [0] * 10)
-    settings = ImageAdaptSettings(steps=1, batch_size=4)
+    settings = AdaptSettings(steps=1, batch_size=4)
     chosen, rows = choose_steps(nets, images, labels, "envV", settings, [3, 1], tmp_path / "val.pt")
     assert [r["steps"] for r in rows] == [1, 3] and chosen in (1, 3)
     learn = adapt_split(labels, 0, "envV")
-    alone, _ = adapt_environment(nets, images[learn], ImageAdaptSettings(steps=3, batch_size=4))
-    resumed, _ = adapt_environment(nets, images[learn], ImageAdaptSettings(steps=3, batch_size=4), checkpoint=tmp_path / "val.pt")
+    alone, _ = adapt_environment(nets, images[learn], AdaptSettings(steps=3, batch_size=4))
+    resumed, _ = adapt_environment(nets, images[learn], AdaptSettings(steps=3, batch_size=4), checkpoint=tmp_path / "val.pt")
     for a, b in zip(alone["gen"].state_dict().values(), resumed["gen"].state_dict().values()):
         assert torch.equal(a, b)
 

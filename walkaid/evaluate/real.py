@@ -247,8 +247,8 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
 
 
 def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
-    from walkaid.evaluate.real_adapt import (ImageAdaptSettings, adapt_environment, adapt_split, choose_steps, gonet_logits,
-                                             residual_energy, sigmoid)
+    from walkaid.evaluate.real_adapt import adapt_environment, adapt_split, choose_steps, gonet_logits, residual_energy, sigmoid
+    from walkaid.train.adapt import AdaptSettings
 
     started = time.monotonic()
     envs, imported_fp = read_environments(src, size, scratch, seed)
@@ -277,7 +277,7 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
         cfg = train_config(size, width, fold_minutes, seed)
         p_gonet, gonet_info, nets = gonet_fold(fold_dir / "run", data_dir, cfg)
         p_base, base_info = baseline_fold(envs, fold, size, width, fold_minutes, seed)
-        settings = ImageAdaptSettings(steps=adapt_steps[0], lam=float(gonet_info["invgen"]["lambda"] or 0.0), seed=seed)
+        settings = AdaptSettings(steps=adapt_steps[0], lam=float(gonet_info["invgen"]["lambda"] or 0.0), seed=seed)
         steps_rows = []
         if adapt and len(adapt_steps) > 1:  # chosen on the fold's validation environment, never on a test one
             val = fold["val"][0]

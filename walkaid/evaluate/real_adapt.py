@@ -6,7 +6,7 @@ the environment (the other free images and every blocked one) is scored before a
 
 1. InvGen and Gen are fine-tuned on three quarters of the positives
    (:func:`walkaid.train.adapt.fine_tune`: positives only, the discriminator and the head frozen);
-2. the operating point: the head's logit is shifted so that at most ``max_blocked_fraction``
+2. the operating point: the head's logit is shifted so that at most ``MAX_BLOCKED_FRACTION``
    of the held-out quarter of the positives is called blocked (the image analogue of the walk's
    false-alarm target: those images are free by the caregiver's word).
 
@@ -27,23 +27,19 @@ environments (:func:`choose_steps`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
+from walkaid.train.adapt import AdaptSettings
 
-@dataclass(frozen=True)
-class ImageAdaptSettings:
-    steps: int = 400  # as --steps
-    batch_size: int = 32
-    lr: float = 5e-5
-    lam: float = 0.3  # InvGen's lambda (set from the fold's InvGen stage)
-    holdout_fraction: float = 0.25
-    max_blocked_fraction: float = 0.1  # of the held-out positives
-    seed: int = 0
+
+# The image analogue of the walk's false-alarm target: at most this share of the held-out
+# positives (free by the caregiver's word) may be called blocked.
+MAX_BLOCKED_FRACTION = 0.1
 
 
 def adapt_split(labels: np.ndarray, seed: int, env: str) -> np.ndarray:
@@ -101,25 +97,26 @@ def operating_offset(held_out_logits: np.ndarray, max_blocked_fraction: float) -
     return float(-logits[allowed] + 1e-6)
 
 
-def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, settings: ImageAdaptSettings,
+def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, settings: AdaptSettings,
                       checkpoint: Path | None = None) -> tuple[dict, dict]:
     """Fine-tune on the positives (uint8 (n, S, S, 3)); returns (nets, summary).
 
-    The summary holds the head's ``logit_offset`` and the residual thresholds of the tuned and
-    the untuned networks (``residual_threshold``, ``residual_threshold_untuned``), all set on the
-    held-out positives. With ``checkpoint``, the fine-tuning resumes from it (and saves to it).
+    ``settings`` are those of ``walkaid adapt`` (its steps, batch, rate, lambda, held-out share
+    and seed; lambda None = 0). The summary holds the head's ``logit_offset`` and the residual
+    thresholds of the tuned and the untuned networks (``residual_threshold``,
+    ``residual_threshold_untuned``), all set on the held-out positives. With ``checkpoint``, the
+    fine-tuning resumes from it (and saves to it).
     """
-    from walkaid.train.adapt import AdaptSettings, fine_tune
+    from walkaid.train.adapt import fine_tune
 
     rng = np.random.default_rng(settings.seed)
     order = rng.permutation(len(positives))
     n_hold = max(1, int(round(len(order) * settings.holdout_fraction))) if len(order) >= 2 else 0
     hold, train = order[:n_hold], order[n_hold:]
     x_train = torch.from_numpy(np.ascontiguousarray(positives[np.sort(train)])).permute(0, 3, 1, 2).contiguous()
-    tuned, info = fine_tune(nets, x_train, AdaptSettings(steps=settings.steps, batch_size=settings.batch_size,
-                                                         lr=settings.lr, seed=settings.seed), settings.lam, checkpoint=checkpoint, progress=False)
+    tuned, info = fine_tune(nets, x_train, settings, settings.lam or 0.0, checkpoint=checkpoint, progress=False)
     held = positives[np.sort(hold)]
-    frac = settings.max_blocked_fraction
+    frac = MAX_BLOCKED_FRACTION
     # free when the residual is below the threshold: the offset rule on -residual
     return tuned, {"train_images": int(len(train)), "held_out_images": int(n_hold),
                    "logit_offset": operating_offset(gonet_logits(tuned, held), frac),
@@ -128,7 +125,7 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
 
 
 def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndarray, env: str,
-                 settings: ImageAdaptSettings, candidates: list[int], checkpoint: Path) -> tuple[int, list[dict]]:
+                 settings: AdaptSettings, candidates: list[int], checkpoint: Path) -> tuple[int, list[dict]]:
     """The step count (of ``candidates``) whose tuned residual scores best on a validation environment.
 
     The environment is adapted as a test environment would be (its :func:`adapt_split` half of
@@ -152,5 +149,5 @@ def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndar
     return best["steps"], rows
 
 
-__all__ = ["ImageAdaptSettings", "adapt_split", "adapt_environment", "choose_steps", "gonet_logits", "operating_offset", "residual_energy",
+__all__ = ["MAX_BLOCKED_FRACTION", "adapt_split", "adapt_environment", "choose_steps", "gonet_logits", "operating_offset", "residual_energy",
            "sigmoid"]
