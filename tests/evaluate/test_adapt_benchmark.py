@@ -66,6 +66,10 @@ def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny
     assert "w509005" in guided and "9005-300s" not in guided  # another walk than the one scored
     text = (out / "results.md").read_text()
     assert "model after adapting" in text and "oracle (truth as p)" in text and "kept warnings" in text
+    # the output calibration is reported per building: fitted (logit x a + b) or why not
+    c = b["output_calibration"]
+    assert {"scale", "shift", "clear_frames", "excluded_frames"} <= set(c)
+    assert (f"x {c['scale']:.2f} {c['shift']:+.2f}" in text) if "skipped" not in c else (c["skipped"] in text)
     # The adapted model is cached: a second run scores again without adapting again.
     models = sorted((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))
     assert len(models) == 1

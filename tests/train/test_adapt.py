@@ -76,6 +76,17 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
     assert cut["excluded_frames"] == plain["excluded_frames"] + 35
     assert cut["train_frames"] == round(0.75 * (180 - cut["excluded_frames"]))
     assert cut["exclude_s"] == [[10.0, 20.0], [30.0, 31.0]]
+    # the excluded frames (all before the cut) are the calibration's other class; without them it is skipped
+    assert "skipped" in plain["output_calibration"] and plain["output_calibration"]["excluded_frames"] == 0
+    assert cut["output_calibration"]["excluded_frames"] == 35
+    assert cut["output_calibration"]["clear_frames"] + 35 == 180 - cut["held_out_frames"]
+    # with two walks, one --exclude list marks both of them: not the hazards of either, so no calibration
+    two = tmp_path / "two.fp32.pt"
+    assert main(["adapt", str(walk), str(walk), "--model", str(tiny_checkpoint), "--out", str(two), "--steps", "1",
+                 "--no-progress", "--exclude", "10-20"]) == 0
+    both = read_metadata(two)["adapted"]
+    assert both["walks"] == [str(walk)] * 2 and both["excluded_by_caregiver_frames"] == 62
+    assert "several walks" in both["output_calibration"]["skipped"]
 
 
 @pytest.mark.parametrize("extra, message", [
@@ -115,6 +126,8 @@ def test_a_resumed_fine_tune_equals_an_uninterrupted_one(tmp_path):
     adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=3, batch_size=8), 0.1, checkpoint=work, progress=False)
     resumed, info = adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=6, batch_size=8), 0.1, checkpoint=work, progress=False)
     assert info["steps"] == 6
+    with pytest.raises(ValueError, match="more than the 3 asked for"):  # a work file further on is not silently used
+        adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=3, batch_size=8), 0.1, checkpoint=work, progress=False)
     for name in ("gen", "invgen"):
         for a, b in zip(whole[name].state_dict().values(), resumed[name].state_dict().values()):
             assert torch.equal(a, b)
@@ -142,8 +155,51 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     assert adapt.clear_seconds(t, clear) == pytest.approx(clear.sum() / 3)
     head = torch.nn.Module()
     head.out = torch.nn.Linear(2, 1)
-    shifted = adapt.shift_output_bias(head, offset)
+    shifted = adapt.rescale_output(head, offset=offset)
     assert torch.isclose(shifted.out.bias, head.out.bias + offset).all()
+    assert torch.equal(shifted.out.weight, head.out.weight)
+
+
+def test_the_calibration_separates_what_the_caregiver_excluded_from_clear_walking():
+    """Platt scaling on the caregiver's word: excluded stretches read as blocked, clear walking as traversable."""
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    rng = np.random.default_rng(0)
+    clear = np.r_[np.ones(200, bool), np.zeros(60, bool)]
+    # the tuned model reads everything as fairly traversable, the excluded stretches a little less
+    p = np.where(clear, 0.8, 0.6) + rng.normal(0, 0.03, len(clear))
+    settings = adapt.AdaptSettings()
+    c = adapt.fit_output_calibration([p], [clear], settings, standard)
+    assert "skipped" not in c and c["scale"] > 1 and (c["clear_frames"], c["excluded_frames"]) == (200, 60)
+    calibrated = adapt.shift_p(p, c["shift"], scale=c["scale"])
+    assert np.median(calibrated[clear]) > 0.6 > 0.45 > np.median(calibrated[~clear])  # standard t_exit, t_enter
+    # a saturated LSTM output (p near 0 or 1; measured on a guided walk): plain Newton steps diverge on it
+    high = np.where(clear, rng.random(len(clear)) < 0.95, rng.random(len(clear)) < 0.4)
+    saturated = np.where(high, 0.995, 0.01) * rng.uniform(0.99, 1.0, len(clear))
+    s = adapt.fit_output_calibration([saturated], [clear], settings, standard)
+    assert "skipped" not in s and 0 < s["scale"] < 1 and abs(s["shift"]) < 2
+
+    def left_as_it_is(result, words):
+        assert (result["scale"], result["shift"]) == (1.0, 0.0) and words in result["skipped"]
+
+    left_as_it_is(adapt.fit_output_calibration([p[:220]], [clear[:220]], settings, standard), "needs 30 of each")
+    # an output that does not rank clear walking higher is not calibrated (nor turned upside down)
+    left_as_it_is(adapt.fit_output_calibration([1 - p], [clear], settings, standard), "AUC")
+    left_as_it_is(adapt.fit_output_calibration([np.full(len(clear), 0.8)], [clear], settings, standard), "AUC 0.50")
+    # a fit that would leave clear walking below t_exit (an alarm that never ends) is refused
+    weak = np.where(clear, 0.8, 0.6) + rng.normal(0, 0.3, len(clear))
+    left_as_it_is(adapt.fit_output_calibration([np.clip(weak, 0.01, 0.99)], [clear], settings, standard), "t_exit")
+
+
+def test_the_rescaled_output_gives_the_calibrated_p():
+    torch.manual_seed(0)
+    head = torch.nn.Module()
+    head.out = torch.nn.Linear(4, 1)
+    h = torch.randn(10, 4)
+    before = torch.sigmoid(head.out(h)).squeeze(1).detach().numpy()
+    after = torch.sigmoid(adapt.rescale_output(head, scale=2.5, offset=-0.75).out(h)).squeeze(1).detach().numpy()
+    assert np.allclose(after, adapt.shift_p(before, -0.75, scale=2.5), atol=1e-6)
 
 
 @pytest.mark.parametrize("kind", ["images", "video"])

@@ -126,7 +126,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
         per_building.append({"seed": seed, "building": before["building"], "guided_walk": str(guided),
                              "excluded_s": excludes, "refused": summary.get("refused"),
                              "train_frames": summary.get("train_frames", 0),
-                             "held_out_frames": summary.get("held_out_frames", 0), "logit_offset": summary.get("logit_offset"),
+                             "held_out_frames": summary.get("held_out_frames", 0),
+                             "output_calibration": summary.get("output_calibration"), "logit_offset": summary.get("logit_offset"),
                              "fine_tune_s": summary.get("fine_tune", {}).get("elapsed_s"),
                              "rows": {"before": before["model"], "after": after["model"],
                                       **{r: before[r] for r in ("oracle", "always_unsafe", "never_unsafe")}}})
@@ -160,6 +161,13 @@ def _num(value) -> str:
     return "–" if value is None else f"{value:.2f}"
 
 
+def _calibration(c: dict | None) -> str:
+    """The output calibration of one building: "logit x a + b", or why there was none."""
+    if not c:
+        return "–"
+    return "none" if "skipped" in c else f"x {c['scale']:.2f} {c['shift']:+.2f}"
+
+
 def kept_warnings(building: dict) -> bool:
     """After adapting, the building warns of at least as many hazards as before, within one."""
     return building["after"]["hazards_warned"] >= building["before"]["hazards_warned"] - 1
@@ -173,7 +181,9 @@ def results_markdown(results: dict) -> str:
              f"Model: `{results['model_file']}`. Per building: a {results['guided_s']:g} s guided walk (walk seed = seed + "
              f"{results['guided_walk_seed_offset']}), adapted on its clear walking only (every stretch with something within "
              f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk), "
-             f"{results['steps']} fine-tuning steps; then the building's benchmark walk ({results['seconds']:g} s, "
+             f"{results['steps']} fine-tuning steps, the output calibrated on the excluded stretches before the held-out "
+             "part (logit x a + b) and shifted for the false-alarm target on the held-out part; then the building's "
+             f"benchmark walk ({results['seconds']:g} s, "
              f"another route, the one `walkaid evaluate warnings` scores) at camera height {results['camera_height_m']:g} m, "
              "before and after. The floors and the ceiling go through the same hysteresis and scheduler.", "",
              "| row | hazards | warned in time | walls warned | clear min | false alarms /10 min | clear time UNSAFE | balanced acc. |",
@@ -185,16 +195,20 @@ def results_markdown(results: dict) -> str:
                      f"{_num(r['per_frame']['balanced_accuracy'])} |")
     lines += ["", f"Buildings that warn of at least as many hazards after as before, within one: **{kept} of {len(buildings)}**.",
               "", "## Per building", "",
-              "| seed | frames learnt | logit offset | hazards | warned before → after (oracle) | false alarms /10 min before → after "
-              "| clear time UNSAFE before → after | kept warnings |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| seed | frames learnt | output calibration | logit offset | hazards | warned before → after (oracle) "
+              "| false alarms /10 min before → after | clear time UNSAFE before → after | kept warnings |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for b in buildings:
         offset = "refused" if b["refused"] else f"{b['logit_offset']:+.2f}"
-        lines.append(f"| {b['seed']} | {b['train_frames']} | {offset} | {b['before']['hazards_scored']} | "
+        lines.append(f"| {b['seed']} | {b['train_frames']} | {_calibration(b.get('output_calibration'))} | {offset} | "
+                     f"{b['before']['hazards_scored']} | "
                      f"{b['before']['hazards_warned']} → {b['after']['hazards_warned']} ({b['oracle']['hazards_warned']}) | "
                      f"{_num(b['before']['false_alarms_per_10min'])} → {_num(b['after']['false_alarms_per_10min'])} | "
                      f"{_pct(b['before']['clear_time_unsafe_fraction'])} → {_pct(b['after']['clear_time_unsafe_fraction'])} | "
                      f"{'yes' if kept_warnings(b) else 'no'} |")
+    skipped = [b for b in buildings if (b.get("output_calibration") or {}).get("skipped")]
+    if skipped:
+        lines += ["", "Output not calibrated:"] + [f"- {b['seed']}: {b['output_calibration']['skipped']}" for b in skipped]
     refused = [b for b in buildings if b["refused"]]
     if refused:
         lines += ["", "Refused (scored as before):"] + [f"- {b['seed']}: {b['refused']}" for b in refused]

@@ -58,8 +58,9 @@ def register(subparsers) -> None:
     g.add_argument("--test-data", metavar="DIR", dest="test_data",
                    help="test on every environment of this tree (same layout), after training on all of --data")
     g.add_argument("--adapt", action="store_true",
-                   help="also adapt GONet to each test environment on a seeded half of its free images (--steps) "
-                        "and score the rest before and after")
+                   help="also adapt GONet to each test environment on a seeded half of its free images (--steps: "
+                        "one count, or candidates such as 400,800,1600 that each fold chooses from on its validation "
+                        "environment) and score the rest before and after")
     g = p.add_argument_group("warnings")
     g.add_argument("--model", metavar="FILE", help="exported model file (default: the config's model.path)")
     g.add_argument("--config", metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings are used")
@@ -138,7 +139,8 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise UserError("real needs --data DIR: an image-folder tree <env>/free/*.jpg, <env>/blocked/*.jpg")
         path = run_real(args.data, args.out, command=command, folds=args.folds, image_size=args.image_size,
                         width=args.width, minutes=args.minutes, seed=args.seed, work=args.work,
-                        test_src=args.test_data, adapt=args.adapt, adapt_steps=_steps(args.steps, several=True))
+                        test_src=args.test_data, adapt=args.adapt,
+                        adapt_steps=_steps(args.steps, several=True) if args.adapt else 400)
     elif args.suite == "data-efficiency":
         from walkaid.evaluate.data_efficiency import run_data_efficiency
 

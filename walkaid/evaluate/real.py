@@ -362,7 +362,9 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
     for f in fold_info:
         if adapt:
             tried = ", ".join(f"{r['steps']}: {100 * r['balanced_accuracy']:.1f}%" for r in f["adapt_steps_validation"])
-            f_steps = {"adapt_steps": f"{f['adapt_steps']}" + (f" ({tried})" if tried else "")}
+            why = f" ({tried})" if tried else (" (the validation environment cannot score: too few images of a class)"
+                                               if len(adapt_steps) > 1 else "")
+            f_steps = {"adapt_steps": f"{f['adapt_steps']}{why}"}
         else:
             f_steps = {}
         folds_table.rows.append({**f_steps, "fold": f["fold"], "train": ", ".join(_short(e) for e in f["train"]), "val": ", ".join(_short(e) for e in f["val"]),

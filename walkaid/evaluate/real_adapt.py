@@ -19,8 +19,8 @@ networks, to show what the fine-tuning itself adds.
 No blocked image of the test environment is seen before it is scored.
 
 How long to fine-tune is chosen per fold, never on a test environment: with several candidate
-step counts, the fold's validation environment (one of its training environments, labels
-known) is adapted the same way at each count (one run, resumed from count to count) and the
+step counts, the fold's validation environment (which its GAN never sees; its labels choose
+InvGen's lambda and stop the heads' training) is adapted the same way at each count (one run, resumed from count to count) and the
 count whose tuned residual scores the best balanced accuracy there is used for the fold's test
 environments (:func:`choose_steps`).
 """

@@ -11,7 +11,21 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    features f keep the meaning the heads were trained on. Each walk is cut in time where the
    last ``holdout_fraction`` of its positives begins; what comes before the cut is learnt from,
    what comes after is held out.
-2. **Set the operating point**: the held-out part is run through the LSTM as live (every frame
+2. **Calibrate the output on the caregiver's word**: fine-tuning teaches the generator this
+   building, hazards included, and the frozen head reads the lower residuals everywhere as "more
+   traversable" (measured: 9008's benchmark walk, 3 hazards warned before, 1 after). The
+   stretches the caregiver excluded are where something was in the way, so before the cut the
+   walk holds both classes by the caregiver's word: its frames run through the LSTM as live, and
+   the output logit is refitted to them, ``a * logit(p) + b`` (Platt scaling: clear frames
+   traversable, excluded frames not, both classes weighed equally, a light ridge towards a = 1,
+   b = 0). It is left out, and the output left as it is, without ``min_calibration_frames`` of
+   each class, when the output does not already rank clear walking higher (AUC below
+   ``min_calibration_auc``), or when the fit would not read clear walking as clear (its median
+   p at or below t_exit). With several walks it is left out too: ``--exclude`` applies to each
+   of them, so its ranges are not the hazards of any one walk. The clear frames it sees were
+   also fine-tuned on, which flatters them; the offset of step 3 is set on frames neither step
+   has seen. The GAN and InvGen still learn from positives only.
+3. **Set the operating point**: the held-out part is run through the LSTM as live (every frame
    from the cut on, in order), and the temporal head's output bias is raised by the smallest
    logit offset (of ``OFFSET_GRID``) under which the standard hysteresis raises at most
    ``max_false_alarms_per_10min`` there, counting UNSAFE onsets in clear walking: the frames
@@ -21,6 +35,9 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    alarm cannot show that a more sensitive model would stay quiet (measured: offsets down to -4
    that met the target there raised 6-15 false alarms per 10 minutes on another walk of the
    same building, `docs/results/README.md`, "Adapting").
+
+Steps 2 and 3 act on the head's output Linear alone (its weight times a, its bias times a plus
+b and the offset), so the exported model is the same network with other numbers in it.
 
 Training is resumable (a checkpoint every ``checkpoint_steps`` steps, the augmentation and
 batch order drawn from (seed, step)), so a resumed run equals an uninterrupted one.
@@ -39,6 +56,7 @@ import torch
 from torch import nn
 
 from walkaid.errors import UserError
+from walkaid.metrics import rank_auc
 
 # The standard preset's numbers come from the config; the hysteresis is the live loop's.
 OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
@@ -54,6 +72,9 @@ class AdaptSettings:
     min_positives: int = 90  # 30 s at 3 Hz
     max_excluded_fraction: float = 0.5
     max_false_alarms_per_10min: float = 1.0
+    min_calibration_frames: int = 30  # excluded (and clear) frames before the cut the calibration needs
+    min_calibration_auc: float = 0.6  # how well the output must already tell excluded from clear to be calibrated
+    calibration_l2: float = 1.0  # ridge per frame pulling the calibration's (a, b) towards (1, 0)
     checkpoint_steps: int = 50
     seed: int = 0
 
@@ -68,6 +89,8 @@ class Positives:
     holdout_clear: list[np.ndarray]  # bool per held-out frame: not excluded by the caregiver
     frames: int  # frames read
     excluded: int  # frames left out (excluded ranges, uncertified by the speed rule)
+    before_cut: list[torch.Tensor]  # one (n, C, S, S) sequence per walk: every frame before the cut, excluded ones too
+    before_cut_clear: list[np.ndarray]  # bool per frame before the cut: not excluded by the caregiver
 
 
 def parse_time_range(text: str) -> tuple[float, float]:
@@ -92,7 +115,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
     certify): a walk mostly excluded is refused, in one line.
     """
     clear = clear if clear is not None else keep
-    train, holdout, holdout_t, holdout_clear = [], [], [], []
+    train, holdout, holdout_t, holdout_clear, before, before_clear = [], [], [], [], [], []
     frames = sum(len(k) for k in keep)
     kept = sum(int(k.sum()) for k in keep)
     if frames and excluded / frames > settings.max_excluded_fraction:
@@ -102,8 +125,11 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
         idx = np.flatnonzero(k)
         cut = int(round(len(idx) * (1 - settings.holdout_fraction)))
         train.append(x[idx[:cut]])
+        start = idx[cut] if cut < len(idx) else len(x)
+        if start:
+            before.append(torch.from_numpy(x[:start]).permute(0, 3, 1, 2).contiguous())
+            before_clear.append(np.asarray(c[:start], bool))
         if cut < len(idx):
-            start = idx[cut]
             holdout.append(torch.from_numpy(x[start:]).permute(0, 3, 1, 2).contiguous())
             holdout_t.append(t[start:])
             holdout_clear.append(np.asarray(c[start:], bool))
@@ -113,7 +139,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
                         f"after exclusions; adaptation needs at least {settings.min_positives} and some held out "
                         f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
-    return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept)
+    return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear)
 
 
 def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings, lam: float,
@@ -140,6 +166,8 @@ def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: Ada
         invgen.load_state_dict(state["invgen"])
         opt.load_state_dict(state["optimizer"])
         step, losses = int(state["step"]), list(state["losses"])
+        if step > settings.steps:
+            raise ValueError(f"{checkpoint}: holds {step} fine-tuning steps, more than the {settings.steps} asked for")
     aug = AugmentSettings()
 
     def save() -> None:
@@ -232,17 +260,85 @@ def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hyster
     return float(OFFSET_GRID[-1]), rows
 
 
-def shift_p(p: np.ndarray, offset: float) -> np.ndarray:
-    """p after adding ``offset`` to its logit (what the shifted output bias gives)."""
+def logit(p: np.ndarray) -> np.ndarray:
+    """log(p / (1 - p)), p clipped to [1e-7, 1 - 1e-7] (a saturated float32 p reads as about +-16)."""
     p = np.clip(np.asarray(p, np.float64), 1e-7, 1 - 1e-7)
-    return 1.0 / (1.0 + np.exp(-(np.log(p / (1 - p)) + offset)))
+    return np.log(p / (1 - p))
 
 
-def shift_output_bias(temporal: nn.Module, offset: float) -> nn.Module:
-    """A copy of the temporal head whose output logit is ``offset`` higher (more traversable)."""
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, np.float64)))  # no overflow for large |z|
+
+
+def shift_p(p: np.ndarray, offset: float, *, scale: float = 1.0) -> np.ndarray:
+    """p after its logit is scaled by ``scale`` and ``offset`` added (what :func:`rescale_output` gives)."""
+    return _sigmoid(scale * logit(p) + offset)
+
+
+def fit_output_calibration(probabilities: list[np.ndarray], clear: list[np.ndarray], settings: AdaptSettings,
+                           hysteresis) -> dict:
+    """Platt scaling of the output on the caregiver's word: (a, b) with p' = sigmoid(a logit(p) + b).
+
+    ``clear`` marks the frames the caregiver did not exclude (traversable); the excluded ones are
+    the other class; both classes weigh half. A ridge of ``calibration_l2`` per frame pulls
+    (a, b) towards (1, 0), the output as it is; damped Newton steps. Returns
+    ``{"scale": a, "shift": b, ...}``, or ``{"scale": 1, "shift": 0, "skipped": why, ...}`` when
+    the fit would not mean what it says: too few frames of a class, an output that does not rank
+    clear walking above the excluded stretches (AUC below ``min_calibration_auc``), or a fit under
+    which clear walking would not read as clear (its median p' at or below ``hysteresis.t_exit``,
+    so an alarm would never end).
+    """
+    x = logit(np.concatenate(probabilities)) if probabilities else np.zeros(0)
+    y = np.concatenate(clear).astype(bool) if clear else np.zeros(0, bool)
+    positives, negatives = int(y.sum()), int((~y).sum())
+    result = {"scale": 1.0, "shift": 0.0, "clear_frames": positives, "excluded_frames": negatives}
+    if min(positives, negatives) < settings.min_calibration_frames:
+        return {**result, "skipped": f"{negatives} excluded and {positives} clear frames before the held-out part; "
+                                     f"the calibration needs {settings.min_calibration_frames} of each"}
+    auc = float(rank_auc(x[y], x[~y]))
+    result["auc"] = auc
+    if auc < settings.min_calibration_auc:
+        return {**result, "skipped": f"the output ranks clear walking above the excluded stretches with AUC {auc:.2f} "
+                                     f"(at least {settings.min_calibration_auc} needed): too little to calibrate on"}
+    features = np.c_[x, np.ones(len(x))]
+    target = y.astype(np.float64)
+    weight = np.where(y, 0.5 / positives, 0.5 / negatives)
+    ridge, prior = settings.calibration_l2 / len(x), np.array([1.0, 0.0])
+
+    def loss(w: np.ndarray) -> float:  # the weighted log loss plus the ridge
+        z = features @ w
+        return float(weight @ (np.logaddexp(0.0, z) - target * z) + 0.5 * ridge * np.sum((w - prior) ** 2))
+
+    w = prior.copy()
+    for _ in range(100):  # Newton's method, each step halved until the loss falls (plain Newton can diverge here)
+        p = _sigmoid(features @ w)
+        grad = features.T @ (weight * (p - target)) + ridge * (w - prior)
+        hess = (features * (weight * p * (1 - p))[:, None]).T @ features + ridge * np.eye(2)
+        step, current = np.linalg.solve(hess, grad), loss(w)
+        for _ in range(60):
+            if np.isfinite(step).all() and loss(w - step) <= current:
+                break
+            step = step / 2
+        else:
+            break  # no step lowers the loss: w is as good as it gets
+        w = w - step
+        if np.abs(step).max() < 1e-9:
+            break
+    result.update(scale=float(w[0]), shift=float(w[1]))
+    clear_median = float(np.median(_sigmoid(w[0] * x[y] + w[1])))
+    if not (w[0] > 0 and clear_median > hysteresis.t_exit):
+        return {**result, "scale": 1.0, "shift": 0.0, "fitted": [float(w[0]), float(w[1])],
+                "skipped": f"the fit (logit x {w[0]:.2f} {w[1]:+.2f}) would put clear walking at a median p of "
+                           f"{clear_median:.2f}, not above t_exit {hysteresis.t_exit}: left as it is"}
+    return result
+
+
+def rescale_output(temporal: nn.Module, *, scale: float = 1.0, offset: float = 0.0) -> nn.Module:
+    """A copy of the temporal head whose output logit is ``scale * logit + offset``."""
     head = copy.deepcopy(temporal)
     with torch.no_grad():
-        head.out.bias += offset
+        head.out.weight *= scale
+        head.out.bias.mul_(scale).add_(offset)
     return head
 
 

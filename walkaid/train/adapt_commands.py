@@ -16,9 +16,12 @@ walk (`walkaid run --record`), a video or an image folder from that place. Its f
 traversable, except the time ranges given with --exclude (anything that was in the way) and, where
 the walk has speed telemetry, the frames the speed rule does not certify. InvGen and the generator
 are fine-tuned on them (positives only, as the paper trains the GAN; the discriminator and the
-heads stay as trained); the last quarter of the walk is held out, and the output is shifted by
-the smallest amount under which the held-out part raises at most --max-false-alarms with the
-standard preset (alarms that begin inside an excluded range are not counted as false). The new
+heads are not fine-tuned); the last quarter of the walk is held out. Before it, the excluded
+ranges (read as "something was in the way") and the clear walking recalibrate the output
+(logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
+apart); then the output is shifted by the smallest amount under
+which the held-out part raises at most --max-false-alarms with the standard preset (alarms that
+begin inside an excluded range are not counted as false). The new
 file is exported and verified like `walkaid export` and records what it was adapted on; its
 checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same command again resumes.
 """
@@ -34,7 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="FILE", help="the adapted model file to write (new), e.g. home.fp32.pt")
     p.add_argument("--exclude", action="append", default=[], metavar="START-END",
                    help="seconds of the walk to leave out (something was in the way), e.g. 12.5-14.0; repeatable; "
-                        "with several walks, they apply to every walk")  # fmt: skip
+                        "they are also what the output is calibrated to warn of, so mark what was in the way, not "
+                        "more; with several walks, they apply to every walk (and the output is not calibrated)")  # fmt: skip
     p.add_argument("--steps", type=int, default=400, help="fine-tuning steps (default 400; about 8 min on 2 CPU cores at 64 px)")
     p.add_argument("--max-false-alarms", type=float, default=1.0, metavar="PER_10MIN",
                    help="false alarms allowed per 10 minutes on the held-out part (default 1)")  # fmt: skip
@@ -92,6 +96,10 @@ def _adapt(args: argparse.Namespace) -> int:
     print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
           f"out: {summary['excluded_by_caregiver_frames']} by --exclude, the rest not certified by the speed rule), "
           f"{info['steps']} steps in {info['elapsed_s']:.0f} s")
+    c = summary["output_calibration"]
+    print(f"output not calibrated: {c['skipped']}" if "skipped" in c else
+          f"output calibrated on {c['excluded_frames']} excluded and {c['clear_frames']} clear frames before the "
+          f"held-out part: logit x {c['scale']:.2f} {c['shift']:+.2f}")
     print(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
           f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
           f"(logit offset {summary['logit_offset']:+.2f}); "
@@ -173,14 +181,24 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     with graceful_stop():
         tuned, info = adapt.fine_tune(nets, positives.train, settings, lam, checkpoint=work, progress=progress)
 
-    # (3) the operating point on the held-out part, before and after
+    # (3) the output calibrated on the caregiver's exclusions before the cut, then the operating
+    # point on the held-out part, before and after
     standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
+    if len(names) > 1:
+        output_calibration = {"scale": 1.0, "shift": 0.0, "skipped": "several walks: --exclude applies to each, so its "
+                                                                     "ranges are not the hazards of any one walk"}
+    else:
+        output_calibration = adapt.fit_output_calibration(
+            [adapt.walk_probabilities(tuned, seq) for seq in positives.before_cut], positives.before_cut_clear, settings,
+            standard)
+    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], scale=output_calibration["scale"],
+                                             offset=output_calibration["shift"])
     before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
     after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
     held = (positives.holdout_t_s, standard, positives.holdout_clear)
     offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min)
     before_row = adapt.held_out_false_alarms(before, *held, 0.0)
-    tuned["temporal"] = adapt.shift_output_bias(tuned["temporal"], offset)
+    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
     as_input = lambda x: x.float().div(127.5).sub(1.0)  # noqa: E731  (uint8 -> the network's [-1, 1])
@@ -194,7 +212,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "excluded_by_caregiver_frames": excluded,
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
-        "fine_tune": info, "logit_offset": offset, "offset_sweep": sweep,
+        "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
         "held_out_false_alarms_before": before_row, "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
         "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
     }
