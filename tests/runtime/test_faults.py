@@ -37,7 +37,10 @@ from walkaid.runtime.sources import CameraSource, VideoFileSource
 from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, wait_until
 
 DEADLINE_S = 1.5  # fault event and fault sound after the wearer's aid is affected
-EXIT_S = 5.0  # exit after a signal
+# How long a signalled process may take to exit before the test calls it hung. Not a performance
+# target (none is asserted here): a replay finishes its video, audio and report first, which on
+# two shared, busy cores has taken more than 15 s.
+HANG_S = 60.0
 
 
 @pytest.fixture(scope="module")
@@ -75,15 +78,14 @@ def walkaid(*args, env=None, cwd=None):
 
 
 def stop_with(process, signal_name):
-    """Send the signal; (exit code, seconds to exit, stderr). Kills the process if it hangs."""
-    sent = time.monotonic()
+    """Send the signal; (exit code, stderr). Kills the process if it hangs."""
     process.send_signal(getattr(signal, signal_name))
     try:
-        code = process.wait(timeout=EXIT_S + 10)
+        code = process.wait(timeout=HANG_S)
     finally:
         if process.poll() is None:
             process.kill()
-    return code, time.monotonic() - sent, process.stderr.read()
+    return code, process.stderr.read()
 
 
 def wait_for_events(tmp_path, condition, timeout_s=60):
@@ -124,7 +126,7 @@ def test_an_alsa_device_that_stops_taking_samples_is_a_fault_and_sigterm_still_e
         reading.clear()
         stalled_at = time.time()
         wait_for_events(tmp_path, lambda ev: sum("tick" in e and e["wall_time"] > stalled_at + 2.5 for e in ev) >= 3)
-        code, exit_s, stderr = stop_with(process, "SIGTERM")
+        code, stderr = stop_with(process, "SIGTERM")
     finally:
         if process.poll() is None:
             process.kill()
@@ -291,7 +293,7 @@ def test_a_signal_during_a_blocked_start_up_ends_it(tmp_path, stub, signal_name,
     try:
         wait_for_events(tmp_path, lambda ev: any(e.get("event") == "audio_open" for e in ev))
         time.sleep(1.0)  # well into the model load and the blocked open
-        got, exit_s, stderr = stop_with(process, signal_name)
+        got, stderr = stop_with(process, signal_name)
     finally:
         if process.poll() is None:
             process.kill()
@@ -410,7 +412,7 @@ def test_replay_stopped_by_a_signal_keeps_a_partial_replay(tmp_path, stub, long_
     process = walkaid("replay", str(long_walk), "--out", str(out), "--model", str(stub), "--realtime")
     try:
         assert wait_until(lambda: (out / "timeline.csv").exists() and len((out / "timeline.csv").read_text().splitlines()) > 4, 60)
-        got, exit_s, stderr = stop_with(process, signal_name)
+        got, stderr = stop_with(process, signal_name)
     finally:
         if process.poll() is None:
             process.kill()
