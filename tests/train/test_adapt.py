@@ -47,7 +47,7 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     args = ["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "3", "--no-progress"]
     assert main(args) == 0
     printed = capsys.readouterr().out
-    assert "false alarms per 10 min" in printed and "wrote" in printed
+    assert "false alarms per 10 min" in printed and "clear walking UNSAFE" in printed and "wrote" in printed
     adapted = read_metadata(out)["adapted"]
     assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
     certified = adapted["frames"] - adapted["excluded_frames"]
@@ -149,6 +149,15 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     # a model already quiet there is left as it is (never made more sensitive than trained)
     quiet, rows = adapt.choose_offset([np.full(len(t), 0.999)], [t], standard, None, 1.0)
     assert quiet == 0.0 and len(rows) == 1 and rows[0]["false_alarms"] == 0
+    # an alarm that begins at a hazard and never ends raises no false alarm, but the clear walking after it
+    # is spent UNSAFE: that share has its own target
+    hazard_then_stuck = np.where(t < 10, 0.3, 0.55)  # below t_enter at the hazard, then never above t_exit
+    clear_after = t >= 10
+    row = adapt.held_out_false_alarms([hazard_then_stuck], [t], standard, [clear_after], 0.0)
+    assert row["false_alarms"] == 0 and row["clear_unsafe_fraction"] == 1.0
+    stuck_offset, _ = adapt.choose_offset([hazard_then_stuck], [t], standard, [clear_after], 1.0, 0.05)
+    assert stuck_offset > 0 and adapt.shift_p(np.array([0.55]), stuck_offset)[0] > 0.6
+    assert adapt.choose_offset([hazard_then_stuck], [t], standard, [clear_after], 1.0)[0] == 0.0  # onsets alone miss it
     # an alarm that starts inside an excluded stretch is not false: the caregiver said something was there
     clear = (t % 20) >= 3
     assert adapt.false_alarms(p, t, standard, clear) == 0 and adapt.false_alarms(p, t, standard) == 6

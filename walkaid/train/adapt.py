@@ -28,9 +28,11 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
 3. **Set the operating point**: the held-out part is run through the LSTM as live (every frame
    from the cut on, in order), and the temporal head's output bias is raised by the smallest
    logit offset (of ``OFFSET_GRID``) under which the standard hysteresis raises at most
-   ``max_false_alarms_per_10min`` there, counting UNSAFE onsets in clear walking: the frames
-   the caregiver did not exclude, whether or not the speed rule certified them (turns, slowing
-   down). Shifting the output bias shifts logit(p) exactly, so the offset is found from one
+   ``max_false_alarms_per_10min`` there, counting UNSAFE onsets in clear walking (the frames
+   the caregiver did not exclude, whether or not the speed rule certified them: turns, slowing
+   down), and spends at most ``max_clear_unsafe_fraction`` of the clear walking UNSAFE (measured:
+   without that bound, a calibrated model that entered UNSAFE at a hazard and never left it
+   raised no false alarm and spent 44% of a building's clear walking UNSAFE). Shifting the output bias shifts logit(p) exactly, so the offset is found from one
    pass of the LSTM. The offset is never negative: a minute of held-out walking without an
    alarm cannot show that a more sensitive model would stay quiet (measured: offsets down to -4
    that met the target there raised 6-15 false alarms per 10 minutes on another walk of the
@@ -72,6 +74,7 @@ class AdaptSettings:
     min_positives: int = 90  # 30 s at 3 Hz
     max_excluded_fraction: float = 0.5
     max_false_alarms_per_10min: float = 1.0
+    max_clear_unsafe_fraction: float = 0.05  # of the held-out clear walking spent UNSAFE
     min_calibration_frames: int = 30  # excluded (and clear) frames before the cut the calibration needs
     min_calibration_auc: float = 0.6  # how well the output must already tell excluded from clear to be calibrated
     calibration_l2: float = 1.0  # ridge per frame pulling the calibration's (a, b) towards (1, 0)
@@ -215,18 +218,25 @@ def walk_probabilities(nets: dict[str, nn.Module], sequence: torch.Tensor) -> np
     return head.forward_embedded(embedded.unsqueeze(0))[0][0].numpy().astype(np.float64)
 
 
-def false_alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> int:
-    """UNSAFE onsets of the live hysteresis over p(t) (frames at their walk times), at ``clear`` frames only."""
+def alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> tuple[int, int]:
+    """The live hysteresis over p(t) (frames at their walk times): (UNSAFE onsets at ``clear`` frames,
+    ``clear`` frames spent UNSAFE)."""
     from walkaid.runtime.hysteresis import Hysteresis
 
     clear = np.ones(len(p), bool) if clear is None else clear
     h = Hysteresis(hysteresis)
-    onsets, unsafe = 0, False
+    onsets, unsafe_frames, unsafe = 0, 0, False
     for p_i, t_i, c in zip(p, t_s, clear):
         now_unsafe = h.update(float(p_i), float(t_i)) == "UNSAFE"
         onsets += bool(now_unsafe and not unsafe and c)
+        unsafe_frames += bool(now_unsafe and c)
         unsafe = now_unsafe
-    return onsets
+    return onsets, unsafe_frames
+
+
+def false_alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> int:
+    """UNSAFE onsets of the live hysteresis over p(t), at ``clear`` frames only."""
+    return alarms(p, t_s, hysteresis, clear)[0]
 
 
 def clear_seconds(t_s: np.ndarray, clear: np.ndarray | None = None) -> float:
@@ -239,23 +249,30 @@ def clear_seconds(t_s: np.ndarray, clear: np.ndarray | None = None) -> float:
 
 def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis,
                           clear: list[np.ndarray] | None, offset: float) -> dict:
-    """False alarms of the held-out walks with ``offset`` added to logit(p): the count and the rate per 10 min."""
+    """The held-out walks with ``offset`` added to logit(p): false alarms (the count and the rate per
+    10 min) and the share of clear walking spent UNSAFE."""
     clear = clear if clear is not None else [None] * len(t_s)
     seconds = sum(clear_seconds(t, c) for t, c in zip(t_s, clear))
-    count = sum(false_alarms(shift_p(p, offset), t, hysteresis, c) for p, t, c in zip(probabilities, t_s, clear))
-    return {"logit_offset": float(offset), "false_alarms": count, "per_10min": count / seconds * 600.0 if seconds > 0 else math.nan}
+    counted = [alarms(shift_p(p, offset), t, hysteresis, c) for p, t, c in zip(probabilities, t_s, clear)]
+    count, unsafe = sum(a for a, _ in counted), sum(u for _, u in counted)
+    frames = sum(len(t) if c is None else int(np.sum(c)) for t, c in zip(t_s, clear))
+    return {"logit_offset": float(offset), "false_alarms": count, "per_10min": count / seconds * 600.0 if seconds > 0 else math.nan,
+            "clear_unsafe_fraction": unsafe / frames if frames else math.nan}
 
 
 def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None,
-                  max_per_10min: float) -> tuple[float, list[dict]]:
-    """The smallest logit offset (of OFFSET_GRID) meeting the false-alarm target on the held-out walks.
+                  max_per_10min: float, max_clear_unsafe_fraction: float = 1.0) -> tuple[float, list[dict]]:
+    """The smallest logit offset (of OFFSET_GRID) meeting the targets on the held-out walks.
 
-    Returns it and the rows tried; the most lenient offset when none meets the target.
+    The targets: at most ``max_per_10min`` false alarms, and at most ``max_clear_unsafe_fraction``
+    of the clear walking spent UNSAFE (an alarm that begins at a hazard and never ends raises no
+    false alarm, but the wearer hears it all the same). Returns the offset and the rows tried; the
+    most lenient offset when none meets them.
     """
     rows = []
     for b in OFFSET_GRID:
         rows.append(held_out_false_alarms(probabilities, t_s, hysteresis, clear, b))
-        if rows[-1]["per_10min"] <= max_per_10min:
+        if rows[-1]["per_10min"] <= max_per_10min and rows[-1]["clear_unsafe_fraction"] <= max_clear_unsafe_fraction:
             return float(b), rows
     return float(OFFSET_GRID[-1]), rows
 

@@ -19,10 +19,10 @@ are fine-tuned on them (positives only, as the paper trains the GAN; the discrim
 heads are not fine-tuned); the last quarter of the walk is held out. Before it, the excluded
 ranges (read as "something was in the way") and the clear walking recalibrate the output
 (logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
-apart); then the output is shifted by the smallest amount under
-which the held-out part raises at most --max-false-alarms with the standard preset (alarms that
-begin inside an excluded range are not counted as false). The new
-file is exported and verified like `walkaid export` and records what it was adapted on; its
+apart); then the output is shifted by the smallest amount under which the held-out part, with
+the standard preset, raises at most --max-false-alarms (alarms that begin inside an excluded
+range are not counted as false) and spends at most 5% of its clear walking UNSAFE. The new file
+is exported and verified like `walkaid export` and records what it was adapted on; its
 checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same command again resumes.
 """
 
@@ -102,7 +102,8 @@ def _adapt(args: argparse.Namespace) -> int:
           f"held-out part: logit x {c['scale']:.2f} {c['shift']:+.2f}")
     print(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
           f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
-          f"(logit offset {summary['logit_offset']:+.2f}); "
+          f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
+          f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
           f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
     v = summary["verification"]
     print(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
@@ -196,7 +197,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
     after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
     held = (positives.holdout_t_s, standard, positives.holdout_clear)
-    offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min)
+    offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction)
     before_row = adapt.held_out_false_alarms(before, *held, 0.0)
     tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
 
