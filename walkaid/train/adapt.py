@@ -30,13 +30,15 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    logit offset (of ``OFFSET_GRID``) under which the standard hysteresis raises at most
    ``max_false_alarms_per_10min`` there, counting UNSAFE onsets in clear walking (the frames
    the caregiver did not exclude, whether or not the speed rule certified them: turns, slowing
-   down), and spends at most ``max_clear_unsafe_fraction`` of the clear walking UNSAFE (measured:
-   without that bound, a calibrated model that entered UNSAFE at a hazard and never left it
-   raised no false alarm and spent 44% of a building's clear walking UNSAFE). Shifting the output bias shifts logit(p) exactly, so the offset is found from one
-   pass of the LSTM. The offset is never negative: a minute of held-out walking without an
-   alarm cannot show that a more sensitive model would stay quiet (measured: offsets down to -4
-   that met the target there raised 6-15 false alarms per 10 minutes on another walk of the
-   same building, `docs/results/README.md`, "Adapting").
+   down), and spends at most ``max_clear_unsafe_fraction`` of the clear walking UNSAFE
+   (measured: without that bound, a calibrated model that entered UNSAFE at a hazard and never
+   left it raised no false alarm and spent 44% of a building's clear walking UNSAFE). Shifting
+   the output bias shifts logit(p) exactly, so the offset is found from one pass of the LSTM.
+   The offset is never negative: a minute of held-out walking without an alarm cannot show that
+   a more sensitive model would stay quiet (measured: offsets down to -4 that met the target
+   there raised 6-15 false alarms per 10 minutes on another walk of the same building,
+   `docs/results/README.md`, "Adapting"). Only the calibration of step 2 may make the model
+   more sensitive, and it is fitted to the caregiver's hazards, not to a quiet minute.
 
 Steps 2 and 3 act on the head's output Linear alone (its weight times a, its bias times a plus
 b and the offset), so the exported model is the same network with other numbers in it.
