@@ -247,8 +247,8 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
 
 
 def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
-    from walkaid.evaluate.real_adapt import adapt_environment, adapt_split, choose_steps, gonet_logits, residual_energy, sigmoid
-    from walkaid.train.adapt import AdaptSettings
+    from walkaid.evaluate.real_adapt import adapt_environment, adapt_split, choose_steps, gonet_logits, residual_energy
+    from walkaid.train.adapt import AdaptSettings, sigmoid
 
     started = time.monotonic()
     envs, imported_fp = read_environments(src, size, scratch, seed)

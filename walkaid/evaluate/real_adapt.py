@@ -20,9 +20,9 @@ No blocked image of the test environment is seen before it is scored.
 
 How long to fine-tune is chosen per fold, never on a test environment: with several candidate
 step counts, the fold's validation environment (which its GAN never sees; its labels choose
-InvGen's lambda and stop the heads' training) is adapted the same way at each count (one run, resumed from count to count) and the
-count whose tuned residual scores the best balanced accuracy there is used for the fold's test
-environments (:func:`choose_steps`).
+InvGen's lambda and stop the heads' training) is adapted the same way at each count (one run,
+resumed from count to count), and the count whose tuned residual scores the best balanced
+accuracy there is used for the fold's test environments (:func:`choose_steps`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from walkaid.train.adapt import AdaptSettings
+from walkaid.train.adapt import AdaptSettings, fine_tune
 
 
 # The image analogue of the walk's false-alarm target: at most this share of the held-out
@@ -80,10 +80,6 @@ def gonet_logits(nets: dict[str, nn.Module], images: np.ndarray) -> np.ndarray:
     return torch.cat(out).numpy() if out else np.zeros(0)
 
 
-def sigmoid(logit: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-np.asarray(logit, np.float64)))
-
-
 def operating_offset(held_out_logits: np.ndarray, max_blocked_fraction: float) -> float:
     """The logit shift under which at most ``max_blocked_fraction`` of these free images are called blocked.
 
@@ -107,8 +103,6 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
     ``residual_threshold_untuned``), all set on the held-out positives. With ``checkpoint``, the
     fine-tuning resumes from it (and saves to it).
     """
-    from walkaid.train.adapt import fine_tune
-
     rng = np.random.default_rng(settings.seed)
     order = rng.permutation(len(positives))
     n_hold = max(1, int(round(len(order) * settings.holdout_fraction))) if len(order) >= 2 else 0
@@ -149,5 +143,5 @@ def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndar
     return best["steps"], rows
 
 
-__all__ = ["MAX_BLOCKED_FRACTION", "adapt_split", "adapt_environment", "choose_steps", "gonet_logits", "operating_offset", "residual_energy",
-           "sigmoid"]
+__all__ = ["MAX_BLOCKED_FRACTION", "adapt_split", "adapt_environment", "choose_steps", "gonet_logits", "operating_offset",
+           "residual_energy"]

@@ -285,13 +285,14 @@ def logit(p: np.ndarray) -> np.ndarray:
     return np.log(p / (1 - p))
 
 
-def _sigmoid(z: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, np.float64)))  # no overflow for large |z|
+def sigmoid(z: np.ndarray) -> np.ndarray:
+    """1 / (1 + exp(-z)), written with tanh so that large |z| does not overflow."""
+    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, np.float64)))
 
 
 def shift_p(p: np.ndarray, offset: float, *, scale: float = 1.0) -> np.ndarray:
     """p after its logit is scaled by ``scale`` and ``offset`` added (what :func:`rescale_output` gives)."""
-    return _sigmoid(scale * logit(p) + offset)
+    return sigmoid(scale * logit(p) + offset)
 
 
 def fit_output_calibration(probabilities: list[np.ndarray], clear: list[np.ndarray], settings: AdaptSettings,
@@ -330,7 +331,7 @@ def fit_output_calibration(probabilities: list[np.ndarray], clear: list[np.ndarr
 
     w = prior.copy()
     for _ in range(100):  # Newton's method, each step halved until the loss falls (plain Newton can diverge here)
-        p = _sigmoid(features @ w)
+        p = sigmoid(features @ w)
         grad = features.T @ (weight * (p - target)) + ridge * (w - prior)
         hess = (features * (weight * p * (1 - p))[:, None]).T @ features + ridge * np.eye(2)
         step, current = np.linalg.solve(hess, grad), loss(w)
@@ -344,7 +345,7 @@ def fit_output_calibration(probabilities: list[np.ndarray], clear: list[np.ndarr
         if np.abs(step).max() < 1e-9:
             break
     result.update(scale=float(w[0]), shift=float(w[1]))
-    clear_median = float(np.median(_sigmoid(w[0] * x[y] + w[1])))
+    clear_median = float(np.median(sigmoid(w[0] * x[y] + w[1])))
     if not (w[0] > 0 and clear_median > hysteresis.t_exit):
         return {**result, "scale": 1.0, "shift": 0.0, "fitted": [float(w[0]), float(w[1])],
                 "skipped": f"the fit (logit x {w[0]:.2f} {w[1]:+.2f}) would put clear walking at a median p of "
