@@ -92,8 +92,9 @@ def test_export_errors_are_one_line(tmp_path, capsys):
 def test_export_study_scores_each_recipe_and_the_noise_sensitivity(run_dir, dataset, capsys):
     assert main(["export-study", str(run_dir), "--calibration", str(dataset), "--noise", "1", "8", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    recipes = {(r["activation_bits"], r["bias_correction_passes"]): r for r in report["recipes"]}
-    assert {(7, 0), (7, 2)} <= set(recipes) and all(r["frames"] == 12 for r in recipes.values())
+    recipes = {(r["int8"], r["activation_bits"], r["bias_correction_passes"]): r for r in report["recipes"]}
+    assert {(nets, 7, passes) for nets in ("InvGen, Gen, Dis", "InvGen, Gen") for passes in (0, 2)} <= set(recipes)
+    assert all(r["frames"] == 12 for r in recipes.values())
     assert all(0 < r["max_abs_dp"] < 0.5 for r in recipes.values())  # int8 differs from float, but not wildly
     one, eight = report["noise"]
     assert one["noise_grey_levels"] == 1 and eight["noise_grey_levels"] == 8

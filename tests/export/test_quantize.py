@@ -44,6 +44,21 @@ def test_bias_correction_removes_a_systematic_error_on_held_out_frames(tiny_nets
     assert corrected < 1.5 * before
 
 
+def test_a_float_discriminator_stays_exact_while_the_generator_is_quantized(tiny_nets, tiny_frames):
+    float_model = build_step_model(tiny_nets)
+    held_out = torch.cat([x for seq in tiny_frames.verification for x in seq])
+    mixed = quantize_step_model(float_model, tiny_frames.calibration, float_discriminator=True)
+    assert all(type(m) in (torch.nn.Conv2d, torch.nn.LeakyReLU) for m in mixed.dis_down)
+    assert any(hasattr(m, "set_weight_bias") for m in mixed.invgen_down.modules())  # InvGen is int8
+    with torch.no_grad():
+        ref, got = float_model.features(held_out), mixed.features(held_out)
+        # The discriminator itself is float: fed the int8 I', it gives the float Dis's features of that I'.
+        f_of_generated = float_model.dis_down(torch.cat([held_out, got[3]], 0))
+    assert not torch.allclose(got[3], ref[3])  # I' comes from int8 InvGen and Gen
+    assert torch.allclose(got[2], ref[2], atol=1e-5)  # phi_F of the real frame: float all the way
+    assert torch.allclose(got[1], (f_of_generated[: len(held_out)] - f_of_generated[len(held_out) :]).abs(), atol=1e-5)
+
+
 def test_bias_correction_leaves_the_float_model_alone(tiny_nets, tiny_frames):
     float_model = build_step_model(tiny_nets)
     before = {k: v.clone() for k, v in float_model.state_dict().items()}

@@ -42,8 +42,8 @@ from walkaid.modelfile import full_range_exact
 log = logging.getLogger(__name__)
 
 DEFAULT_ENGINE = "x86"
-STATIC_PARTS = ("quant_image", "invgen_down", "to_latent", "project", "gen_up", "dequant_generated",
-                "quant_pair", "dis_down", "dequant_features")  # fmt: skip
+GENERATOR_PARTS = ("quant_image", "invgen_down", "to_latent", "project", "gen_up", "dequant_generated")
+DISCRIMINATOR_PARTS = ("quant_pair", "dis_down", "dequant_features")
 
 
 def check_engine(engine: str) -> None:
@@ -87,11 +87,14 @@ def quantize_step_model(
     engine: str = DEFAULT_ENGINE,
     bits: int = 7,
     bias_correction_passes: int = 2,
+    float_discriminator: bool = False,
 ) -> StepModel:
     """An int8 copy of ``float_model`` calibrated on ``calibration`` frames (each (1, n, S, S) in [-1, 1]).
 
     Frames are fed in order through ``step`` with the LSTM state carried, as at run time.
     ``bits`` is the activation range: 8 only where ``activation_bits(engine)`` says it is exact.
+    With ``float_discriminator`` only InvGen and Gen are quantized and the discriminator stays
+    fp32 (``walkaid export-study`` scores both: most of the int8 error is the discriminator's).
     ``float_model`` is left untouched.
     """
     if bits not in (7, 8):
@@ -105,7 +108,7 @@ def quantize_step_model(
     model = copy.deepcopy(float_model).eval()
     _fuse(model)
     qconfig = _qconfig(engine, bits)
-    for name in STATIC_PARTS:
+    for name in GENERATOR_PARTS + (() if float_discriminator else DISCRIMINATOR_PARTS):
         getattr(model, name).qconfig = qconfig
     prepare(model, inplace=True)
     with torch.no_grad():

@@ -3,8 +3,9 @@
 Two measurements on the held-out frames export verifies on (``frames.dataset_frames``):
 
 - the int8 recipe, one row per choice: activation range (7 or 8 bits, 8 only where this CPU
-  computes it exactly) and bias-correction passes (0 or 2), each scored like ``walkaid export``
-  (max, p99 and mean |dp|, decisions at 0.5 differing);
+  computes it exactly), bias-correction passes (0 or 2) and what is quantized (InvGen, Gen and
+  Dis as ``walkaid export`` does, or the discriminator left fp32), each scored like ``walkaid
+  export`` (max, p99 and mean |dp|, decisions at 0.5 differing);
 - the float model's own sensitivity: p under Gaussian pixel noise of a few grey levels (seeded),
   against p on the clean frames. A model that moves by 0.02 under one grey level of noise
   cannot meet a 0.02 limit through post-training quantization alone.
@@ -30,15 +31,18 @@ Outputs = tuple[torch.Tensor, torch.Tensor]  # p (N,) and energies (N, 3), as ve
 
 
 def recipe_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, reference: Outputs, engine: str = "x86") -> list[dict[str, Any]]:
-    """One verification per (activation bits, bias-correction passes) this CPU can run exactly."""
+    """One verification per (activation bits, bias-correction passes, Dis int8 or fp32) this CPU can run exactly."""
     quiet_quantization_warnings()
     float_model = build_step_model(nets)
     rows = []
-    for bits in sorted({7, activation_bits(engine)}):
-        for passes in (0, 2):
-            quantized = quantize_step_model(float_model, frames.calibration, engine, bits, bias_correction_passes=passes)
-            result = compare(reference, candidate_outputs(quantized, frames.verification))
-            rows.append({"activation_bits": bits, "bias_correction_passes": passes, **result.as_dict()})
+    for float_dis in (False, True):
+        for bits in sorted({7, activation_bits(engine)}):
+            for passes in (0, 2):
+                quantized = quantize_step_model(float_model, frames.calibration, engine, bits, bias_correction_passes=passes,
+                                                float_discriminator=float_dis)  # fmt: skip
+                result = compare(reference, candidate_outputs(quantized, frames.verification))
+                rows.append({"int8": "InvGen, Gen" if float_dis else "InvGen, Gen, Dis", "activation_bits": bits,
+                             "bias_correction_passes": passes, **result.as_dict()})  # fmt: skip
     return rows
 
 
@@ -55,9 +59,10 @@ def noise_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, reference: Ou
 
 
 def format_markdown(recipe: list[dict[str, Any]], noise: list[dict[str, Any]], source: str) -> str:
-    lines = [f"Frames: {source}", "", "| activations | bias correction | max \\|dp\\| | p99 | mean | decisions differing |", "|---|---|---|---|---|---|"]
+    lines = [f"Frames: {source}", "", "| int8 nets | activations | bias correction | max \\|dp\\| | p99 | mean | decisions differing |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in recipe:
-        lines.append(f"| {r['activation_bits']}-bit | {r['bias_correction_passes']} passes | {r['max_abs_dp']:.3f} | {r['p99_abs_dp']:.3f} "
+        lines.append(f"| {r['int8']} | {r['activation_bits']}-bit | {r['bias_correction_passes']} passes | {r['max_abs_dp']:.3f} | {r['p99_abs_dp']:.3f} "
                      f"| {r['mean_abs_dp']:.4f} | {r['decision_flips']} ({100 * r['flip_fraction']:.2f}%) |")  # fmt: skip
     lines += ["", "Float model under Gaussian pixel noise (against its clean-frame p):", "",
               "| noise (grey levels, sigma) | max \\|dp\\| | p99 | mean | decisions differing |", "|---|---|---|---|---|"]  # fmt: skip
