@@ -34,10 +34,11 @@ from typing import Any
 import numpy as np
 
 from walkaid import __version__
-from walkaid.errors import UserError
+from walkaid.errors import Interrupted, UserError
 from walkaid.outdir import require_empty_dir
 from walkaid.replay.inputs import ReplayInput, open_input
 from walkaid.runtime.loop import TickRecord
+from walkaid.runtime.signals import Signals, describe
 
 log = logging.getLogger(__name__)
 
@@ -77,36 +78,6 @@ def remove_earlier_outputs(out: Path) -> None:
                 stale.rmdir()
         elif stale.is_file() or stale.is_symlink():
             stale.unlink()
-
-
-class _TermAsInterrupt:
-    """SIGTERM raises :class:`~walkaid.errors.Interrupted` while replaying, so a terminated
-    replay ends like a Ctrl-C one: what was written is kept, summary.json says partial and the
-    exit code is 143. Later SIGTERMs are ignored while the outputs are finished."""
-
-    def __init__(self) -> None:
-        import signal
-        import threading
-
-        self._previous = None
-        self.received = False
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGTERM, self._on_signal)
-
-    def _on_signal(self, signum, _frame) -> None:
-        from walkaid.errors import Interrupted
-
-        if not self.received:
-            self.received = True
-            raise Interrupted(signum)
-        log.warning("SIGTERM again: finishing the partial outputs first")
-
-    def restore(self) -> None:
-        import signal
-
-        if self._previous is not None:
-            signal.signal(signal.SIGTERM, self._previous)
-            self._previous = None
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -272,49 +243,55 @@ def run_replay(
                      "audio": sink.name, "hysteresis": thresholds})
     partial_reason: str | None = None
     failure: BaseException | None = None
-    started = time.perf_counter()
-    terminate = _TermAsInterrupt()
-    try:
-        source.open()
-        loop.start(rate_hz)
-    except UserError as exc:
-        partial_reason, failure = str(exc), exc
-    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (errors.Interrupted): the same partial outputs
-        partial_reason, failure = f"interrupted ({getattr(exc, 'signal_name', 'Ctrl-C')})", exc
-    except Exception as exc:  # a bug: keep what was written, say so, then let it surface
-        partial_reason, failure = f"replay failed: {type(exc).__name__}: {exc}", exc
-    finally:
-        source.close()
-        recorder.close()  # waits for the video's last frames: part of the replay's time
-        loop_s = time.perf_counter() - started
-        timeline = recorder.timeline
-        end_s = (timeline.t_s[-1] + 1.0 / rate_hz) if timeline.t_s else replay_input.first_t_s
-        sink.close(end_s - (recorder.walk_offset_s or 0.0))
-        done = loop.summary
-        event_log.write({"event": "stop", "t_s": clock.now(), "ticks": len(timeline.t_s), "sounds": dict(sorted(done.sounds.items())),
-                         "model_errors": done.model_errors, "stopped_by": done.stopped_by, "partial": partial_reason})
-        event_log.close()
+    with Signals() as signals:  # a signal stops the loop after its tick (walkaid.runtime.signals)
+        started = time.perf_counter()
+        try:
+            source.open()
+            signals.loop = loop
+            if signals.received is None:
+                loop.start(rate_hz)
+            if signals.received is not None:  # the loop stopped after the tick the signal came in
+                loop.summary.stopped_by = describe(signals.received)
+                raise Interrupted(signals.received)
+        except UserError as exc:
+            partial_reason, failure = str(exc), exc
+        except KeyboardInterrupt as exc:  # a signal (errors.Interrupted) or a plain KeyboardInterrupt: the same partial outputs
+            partial_reason, failure = f"interrupted ({describe(getattr(exc, 'signum', None))})", exc
+        except Exception as exc:  # a bug: keep what was written, say so, then let it surface
+            partial_reason, failure = f"replay failed: {type(exc).__name__}: {exc}", exc
+        finally:
+            source.close()
+            recorder.close()  # waits for the video's last frames: part of the replay's time
+            loop_s = time.perf_counter() - started
+            timeline = recorder.timeline
+            end_s = (timeline.t_s[-1] + 1.0 / rate_hz) if timeline.t_s else replay_input.first_t_s
+            sink.close(end_s - (recorder.walk_offset_s or 0.0))
+            done = loop.summary
+            event_log.write({"event": "stop", "t_s": clock.now(), "ticks": len(timeline.t_s), "sounds": dict(sorted(done.sounds.items())),
+                             "model_errors": done.model_errors, "stopped_by": done.stopped_by, "partial": partial_reason})
+            event_log.close()
 
-    summary = _summary(replay_input, config, parts, thresholds, timeline, partial_reason, out)
-    walk_s = len(timeline.t_s) / rate_hz
-    summary["speed"] = {
-        "x_realtime": walk_s / loop_s if loop_s > 0 else None,
-        "walk_s": walk_s, "wall_s": loop_s, "model_load_s": load_s, "realtime": realtime,
-        "ms_per_tick": {stage: 1000 * s / max(1, len(timeline.t_s)) for stage, s in sorted(recorder.stage_s.items())}
-        | {"video (beside the loop)": 1000 * (recorder.video.busy_s if recorder.video else 0.0) / max(1, len(timeline.t_s))},
-    }
-    if video:
-        from walkaid.replay.video import mux_audio
+        summary = _summary(replay_input, config, parts, thresholds, timeline, partial_reason, out)
+        walk_s = len(timeline.t_s) / rate_hz
+        summary["speed"] = {
+            "x_realtime": walk_s / loop_s if loop_s > 0 else None,
+            "walk_s": walk_s, "wall_s": loop_s, "model_load_s": load_s, "realtime": realtime,
+            "ms_per_tick": {stage: 1000 * s / max(1, len(timeline.t_s)) for stage, s in sorted(recorder.stage_s.items())}
+            | {"video (beside the loop)": 1000 * (recorder.video.busy_s if recorder.video else 0.0) / max(1, len(timeline.t_s))},
+        }
+        if video:
+            from walkaid.replay.video import mux_audio
 
-        summary["audio_in_video"] = mux_audio(out / "annotated.mp4", out / "audio.wav") is not None
-    if report and timeline.t_s:
-        from walkaid.replay.report import write_report
+            summary["audio_in_video"] = mux_audio(out / "annotated.mp4", out / "audio.wav") is not None
+        if report and timeline.t_s:
+            from walkaid.replay.report import write_report
 
-        write_report(out, summary, timeline.arrays(), replay_input.truth)
-    _write_json(out / "timings.json", summary["speed"])
-    summary["outputs"] = sorted(p.name for p in out.iterdir() if not p.name.endswith(".tmp")) + ["summary.json"]
-    _write_json(out / "summary.json", summary)
-    terminate.restore()
+            write_report(out, summary, timeline.arrays(), replay_input.truth)
+        _write_json(out / "timings.json", summary["speed"])
+        summary["outputs"] = sorted(p.name for p in out.iterdir() if not p.name.endswith(".tmp")) + ["summary.json"]
+        _write_json(out / "summary.json", summary)
+    if failure is None and signals.received is not None:  # came while the outputs were finished: they are whole
+        failure = Interrupted(signals.received)
     if failure is not None:
         raise failure
     return summary

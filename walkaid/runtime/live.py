@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import logging
 import signal
-import threading
 import time
 
 from walkaid.errors import Interrupted, UserError
+from walkaid.runtime.signals import Signals
 
 log = logging.getLogger(__name__)
 
@@ -42,40 +42,6 @@ def frame_wait_s(source, rate_hz: float) -> float:
     if not fps:
         return 0.0
     return min(1.5 / fps, 0.25 / rate_hz)
-
-
-class Signals:
-    """SIGINT / SIGTERM for the whole run: before the loop runs they raise :class:`Interrupted`
-    (start-up is abandoned at once); while it runs they stop it after the current tick; a
-    second signal raises, to stop waiting for a clean exit."""
-
-    def __init__(self) -> None:
-        self.loop = None
-        self.received: int | None = None
-        self._previous: dict[int, object] = {}
-
-    def install(self) -> "Signals":
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._previous[sig] = signal.signal(sig, self._on_signal)
-        return self
-
-    def _on_signal(self, signum, _frame) -> None:
-        first = self.received is None
-        self.received = signum
-        if self.loop is None or not first:
-            raise Interrupted(signum)
-        log.info("stopping (%s)", signal.Signals(signum).name)
-        self.loop.stop()
-
-    @property
-    def exit_code(self) -> int:
-        return 0 if self.received is None else 128 + self.received
-
-    def restore(self) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous.clear()
 
 
 def _open_event_log(config):

@@ -1,0 +1,40 @@
+"""Signals: while the loop runs a first signal only asks it to stop; otherwise a signal raises."""
+
+import signal
+
+import pytest
+
+from walkaid.errors import Interrupted
+from walkaid.runtime.signals import Signals, describe
+
+
+class FakeLoop:
+    def __init__(self):
+        self.stops = 0
+
+    def stop(self):
+        self.stops += 1
+
+
+def test_a_first_signal_stops_the_running_loop_and_a_second_one_raises():
+    loop = FakeLoop()
+    with Signals() as signals:
+        signals.loop = loop
+        signal.raise_signal(signal.SIGINT)  # no exception: the loop finishes its tick and stops
+        assert loop.stops == 1 and signals.received == signal.SIGINT and signals.exit_code == 130
+        with pytest.raises(Interrupted) as second:
+            signal.raise_signal(signal.SIGTERM)
+    assert second.value.exit_code == 143 and loop.stops == 1
+
+
+def test_before_the_loop_runs_a_signal_raises_and_the_handlers_are_restored():
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Interrupted) as stopped:
+        with Signals():
+            signal.raise_signal(signal.SIGTERM)
+    assert stopped.value.exit_code == 143
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_what_a_person_did_is_named():
+    assert describe(signal.SIGINT) == describe(None) == "Ctrl-C" and describe(signal.SIGTERM) == "SIGTERM"
