@@ -87,6 +87,9 @@ def test_stereo_lists_the_rows_it_cannot_produce(stereo_run, mono_run, tmp_path)
     assert len({r["frames"] for r in rows.values()}) == 1  # every row on the same test frames
     for r in rows.values():
         assert r["tp"] + r["fn"] + r["tn"] + r["fp"] == r["frames"]
+    floors = [rows["always traversable (floor)"], rows["always blocked (floor)"]]
+    assert [f["balanced_accuracy"] for f in floors] == [0.5, 0.5] and rows["the truth (ceiling)"]["balanced_accuracy"] == 1.0
+    assert floors[0]["accuracy"] == pytest.approx(floors[0]["positive"] / floors[0]["frames"])
 
 
 def test_figures_writes_pairs_saliency_and_time_series(mono_run, stereo_run, tmp_path):

@@ -185,11 +185,12 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, rgb
     report.fingerprints = fingerprints(ctx)
     table = report.table("Test split", [
         ("method", "method", ""), ("negative_accuracy", "negative accuracy", "pct"), ("positive_accuracy", "positive accuracy", "pct"),
-        ("accuracy", "accuracy", "pct"), ("precision", "precision", "pct"), ("hz", "Hz", ""), ("params", "params", ""),
-        ("mb", "MB", ""), ("frames", "test frames", "")],
+        ("accuracy", "accuracy", "pct"), ("balanced_accuracy", "balanced accuracy", "pct"), ("precision", "precision", "pct"),
+        ("hz", "Hz", ""), ("params", "params", ""), ("mb", "MB", ""), ("frames", "test frames", "")],
         caption=f"Stereo test split: {len(test_idx)} labelled frames ({int(test_y.sum())} traversable). Negative / positive "
-                "accuracy = recall of blocked / traversable frames; precision = of the frames called traversable, the "
-                "fraction that are. Hz: batch 1, CPU, this machine.")
+                "accuracy = recall of blocked / traversable frames; balanced accuracy = their mean; precision = of the "
+                "frames called traversable, the fraction that are. Hz: batch 1, CPU, this machine. The floors and the "
+                "ceiling are scored on the same stereo test frames.")
 
     if rgbd is None:
         report.missing("RGB-D GONet", "no run on a 4-channel RGB-D dataset given (--rgbd-run RUN; make the dataset with "
@@ -222,9 +223,13 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, rgb
     table.rows += rows
     for name, reason in missing:
         report.missing(name, reason)
-    bar_chart(report.figure_path("accuracy.png", "Accuracy and precision of every row produced."),
+    bar_chart(report.figure_path("accuracy.png", "Accuracy and balanced accuracy of every row produced."),
               [r["method"] for r in table.rows], {"accuracy": [r["accuracy"] for r in table.rows],
-                                                  "precision": [r["precision"] for r in table.rows]},
+                                                  "balanced accuracy": [r["balanced_accuracy"] for r in table.rows]},
               "fraction", "Table III (test split)")
+    # The floors and the ceiling under the same definitions, on the same frames
+    for name, p in (("always traversable (floor)", np.ones(len(test_y))), ("always blocked (floor)", np.zeros(len(test_y))),
+                    ("the truth (ceiling)", np.asarray(test_y, np.float64))):
+        table.rows.append({"method": name, **metrics.scores(p, test_y)})
     report.note(f"Computed in {time.monotonic() - started:.0f} s.")
     return report.write()
