@@ -2,7 +2,8 @@
 
 On the test split of a stereo dataset (6 channels: left RGB, right RGB) with a run trained on
 it (``--run``), each row gives negative / positive accuracy (blocked / traversable recall),
-accuracy, precision (of "traversable" calls), Hz and size:
+accuracy, balanced accuracy, precision (of "traversable" calls), Hz and size, with the floors
+(always traversable, always blocked) and the ceiling (the truth) on the same frames:
 
 - RGB-D GONet: a run on a 4-channel RGB-D dataset (``--rgbd-run``), on its own test split;
 - disparity baseline: OpenCV StereoSGBM disparity of left / right -> two FC layers, trained
