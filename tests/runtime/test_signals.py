@@ -38,3 +38,22 @@ def test_before_the_loop_runs_a_signal_raises_and_the_handlers_are_restored():
 
 def test_what_a_person_did_is_named():
     assert describe(signal.SIGINT) == describe(None) == "Ctrl-C" and describe(signal.SIGTERM) == "SIGTERM"
+
+
+def test_a_signal_while_the_model_loads_is_held_until_the_load_is_done():
+    loaded = []
+    with pytest.raises(Interrupted) as stopped:
+        with Signals() as signals:
+            with signals.deferred():
+                signal.raise_signal(signal.SIGTERM)  # recorded, not raised half-way through the load
+                loaded.append("model")
+    assert loaded == ["model"] and stopped.value.exit_code == 143
+
+
+def test_a_second_signal_while_the_model_loads_raises_at_once():
+    with pytest.raises(Interrupted):
+        with Signals() as signals:
+            with signals.deferred():
+                signal.raise_signal(signal.SIGINT)
+                signal.raise_signal(signal.SIGINT)
+                pytest.fail("the second signal did not raise")

@@ -90,7 +90,8 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
         sink = _open_audio(config, clock, event_log)
         try:
-            model = load_model(config.model.path, threads=config.model.threads)
+            with signals.deferred():  # importing torch must not be interrupted half-way
+                model = load_model(config.model.path, threads=config.model.threads)
             source = make_source(config.camera, clock, opener or opencv_opener)
             source.open()
             observers = [EventLogger(event_log)] if event_log else []

@@ -6,7 +6,9 @@ for ever (CPython cannot make ``with`` atomic against asynchronous exceptions). 
 loop runs, the first signal only asks it to stop, and the command finishes its outputs from
 a known point. Before the loop runs (start-up) or after a first signal, a signal raises
 :class:`~walkaid.errors.Interrupted`: start-up is abandoned at once, and a second Ctrl-C stops
-waiting for a clean exit. ``walkaid run`` and ``walkaid replay`` both use it.
+waiting for a clean exit. Inside :meth:`Signals.deferred` (loading the model: importing torch
+and its C++ initialisation, where an exception can abort the process) a first signal is only
+recorded, and raises when the block ends. ``walkaid run`` and ``walkaid replay`` both use it.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from walkaid.errors import Interrupted
 
@@ -27,6 +31,7 @@ class Signals:
     def __init__(self) -> None:
         self.loop = None  # anything with stop(); None: a signal raises
         self.received: int | None = None
+        self._deferring = False
         self._previous: dict[int, object] = {}
 
     def install(self) -> "Signals":
@@ -38,10 +43,24 @@ class Signals:
     def _on_signal(self, signum, _frame) -> None:
         first = self.received is None
         self.received = signum
+        if first and self._deferring:
+            log.info("%s: stopping once the model has loaded", signal.Signals(signum).name)
+            return
         if self.loop is None or not first:
             raise Interrupted(signum)
         log.info("stopping (%s)", signal.Signals(signum).name)
         self.loop.stop()
+
+    @contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A block a first signal must not interrupt: it is recorded, and raises when the block ends."""
+        self._deferring = True
+        try:
+            yield
+        finally:
+            self._deferring = False
+        if self.received is not None and self.loop is None:
+            raise Interrupted(self.received)
 
     @property
     def exit_code(self) -> int:
