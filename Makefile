@@ -17,8 +17,10 @@ $(STAMP): pyproject.toml Makefile
 	$(PY) -m pip install -q -e ".[dev]" "$(TORCH)"
 	touch $(STAMP)
 
+# Two workers, one per core of the development machine; each test file stays on one worker
+# (its session fixtures are built once there). Plain `pytest` runs them in one process.
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 demo: install
 	$(VENV)/bin/walkaid demo
