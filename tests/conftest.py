@@ -13,6 +13,13 @@ def _seed_and_threads():
     yield
 
 
+@pytest.fixture(autouse=True)
+def _own_cache(tmp_path, monkeypatch):
+    """Every test its own walkaid cache (walks, traces, adapted models): nothing read from or left in
+    ~/.cache/walkaid, and no two parallel workers writing the same entry. Subprocesses inherit it."""
+    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
+
+
 @pytest.fixture(scope="session")
 def tiny_model(tmp_path_factory) -> Path:
     """The exporter's untrained 32 px GONet+T (int8), verified on a handful of frames: fast to make."""

@@ -12,11 +12,6 @@ from walkaid.cli import main
 from walkaid.evaluate.adapt_benchmark import ROWS, caregiver_excludes, kept_warnings, run_adapt_benchmark
 
 
-@pytest.fixture(autouse=True)
-def _own_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
-
-
 @pytest.fixture(scope="module")
 def tiny_fp32(tmp_path_factory):
     """An untrained 32 px GONet+T exported as float32 with its checkpoint beside it (adapt fine-tunes that)."""

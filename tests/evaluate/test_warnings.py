@@ -10,11 +10,6 @@ from walkaid.cli import main
 from walkaid.evaluate.warning_benchmark import ROWS, parse_seeds
 
 
-@pytest.fixture(autouse=True)
-def _own_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
-
-
 def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model, capsys):
     out = tmp_path / "warnings"
     argv = ["evaluate", "warnings", "--model", str(tiny_model), "--seeds", "9005", "--seconds", "40", "--out", str(out),

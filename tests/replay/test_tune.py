@@ -16,11 +16,6 @@ from walkaid.runtime.hysteresis import HysteresisSettings
 from .helpers import FPS, scripted_truth, truth_array, write_scripted_walk
 
 
-@pytest.fixture(autouse=True)
-def _own_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
-
-
 def _parts(trace):
     parts = tune.recorded_parts(WalkaidConfig())
     return {**parts, "model": tune.RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))}

@@ -26,6 +26,7 @@ import dataclasses
 import json
 import logging
 import math
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -208,42 +209,45 @@ def run_replay(
     from walkaid.runtime.loop import Loop, build_loop_parts
     from walkaid.runtime.model import load_model
 
-    out = check_out_dir(out_dir, force)  # --out, input and model are checked before anything is written
-    replay_input = open_input(input_path, fps)
-    config = walk_config(config, replay_input)
-    load_started = time.perf_counter()
-    if model is None:
-        model = load_model(model_path or config.model.path, threads=config.model.threads)
-    load_s = time.perf_counter() - load_started
-    out.mkdir(parents=True, exist_ok=True)
-    remove_earlier_outputs(out)
-    clock = SystemClock() if realtime else VirtualClock(start_s=replay_input.first_t_s)
-    origin_s = clock.now()
-    sink = RecordingSink(out / "audio.wav", config.audio.sample_rate_hz, origin_s=origin_s)
-    parts = build_loop_parts(config, model=model, sink=sink, clock=clock)
-    thresholds = dataclasses.asdict(parts["hysteresis"].settings)
-    rate_hz = config.rate.inference_hz
-    expected_ticks = int(math.ceil(replay_input.duration_s * rate_hz))
-    bar = None
-    if progress and expected_ticks >= PROGRESS_MIN_TICKS:
-        from tqdm import tqdm
-
-        bar = tqdm(total=expected_ticks, unit="tick", desc=f"replay {replay_input.path.name}", leave=False, disable=None)
-    recorder = ReplayRecorder(
-        out, walk_start_s=replay_input.first_t_s,
-        truth_by_frame=_truth_by_frame(replay_input), thresholds=thresholds,
-        video_fps=rate_hz if video else None, progress=bar,
-    )
-    # The live aid's event log, without what differs run to run (stage timings, wall-clock time).
-    event_log = EventLog(out / "events.jsonl", max_bytes=config.logging.max_bytes, backups=0)
-    source = replay_input.make_source(clock)
-    observers = [EventLogger(event_log, timings=False, wall_clock=False), recorder]
-    loop = Loop(source=source, clock=clock, observers=observers, keep_generated=video, **parts)
-    event_log.write({"event": "start", "t_s": clock.now(), "source": source.name, "model": summary_model_name(parts),
-                     "audio": sink.name, "hysteresis": thresholds})
+    # walkaid.runtime.signals: a signal abandons start-up at once (the model load excepted) and,
+    # once the loop runs, stops it after its tick; the outputs are then finished.
     partial_reason: str | None = None
     failure: BaseException | None = None
-    with Signals() as signals:  # a signal stops the loop after its tick (walkaid.runtime.signals)
+    with Signals() as signals:
+        out = check_out_dir(out_dir, force)  # --out, input and model are checked before anything is written
+        replay_input = open_input(input_path, fps)
+        config = walk_config(config, replay_input)
+        load_started = time.perf_counter()
+        if model is None:
+            with signals.deferred():  # importing torch must not be interrupted half-way
+                model = load_model(model_path or config.model.path, threads=config.model.threads)
+        load_s = time.perf_counter() - load_started
+        out.mkdir(parents=True, exist_ok=True)
+        remove_earlier_outputs(out)
+        clock = SystemClock() if realtime else VirtualClock(start_s=replay_input.first_t_s)
+        origin_s = clock.now()
+        sink = RecordingSink(out / "audio.wav", config.audio.sample_rate_hz, origin_s=origin_s)
+        parts = build_loop_parts(config, model=model, sink=sink, clock=clock)
+        thresholds = dataclasses.asdict(parts["hysteresis"].settings)
+        rate_hz = config.rate.inference_hz
+        expected_ticks = int(math.ceil(replay_input.duration_s * rate_hz))
+        bar = None
+        if progress and expected_ticks >= PROGRESS_MIN_TICKS:
+            from tqdm import tqdm
+
+            bar = tqdm(total=expected_ticks, unit="tick", desc=f"replay {replay_input.path.name}", leave=False, disable=None)
+        recorder = ReplayRecorder(
+            out, walk_start_s=replay_input.first_t_s,
+            truth_by_frame=_truth_by_frame(replay_input), thresholds=thresholds,
+            video_fps=rate_hz if video else None, progress=bar,
+        )
+        # The live aid's event log, without what differs run to run (stage timings, wall-clock time).
+        event_log = EventLog(out / "events.jsonl", max_bytes=config.logging.max_bytes, backups=0)
+        source = replay_input.make_source(clock)
+        observers = [EventLogger(event_log, timings=False, wall_clock=False), recorder]
+        loop = Loop(source=source, clock=clock, observers=observers, keep_generated=video, **parts)
+        event_log.write({"event": "start", "t_s": clock.now(), "source": source.name, "model": summary_model_name(parts),
+                         "audio": sink.name, "hysteresis": thresholds})
         started = time.perf_counter()
         try:
             source.open()
@@ -251,7 +255,7 @@ def run_replay(
             if signals.received is None:
                 loop.start(rate_hz)
             if signals.received is not None:  # the loop stopped after the tick the signal came in
-                loop.summary.stopped_by = describe(signals.received)
+                loop.summary.stopped_by = signal.Signals(signals.received).name
                 raise Interrupted(signals.received)
         except UserError as exc:
             partial_reason, failure = str(exc), exc

@@ -20,6 +20,7 @@ import itertools
 import json
 import logging
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -165,7 +166,7 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
     trace = Trace(str(walk_path), np.asarray(observer.frame, np.int64), np.asarray(observer.source_t_s, np.float64),
                   np.asarray(observer.p, np.float64), replay_input.truth, replay_input.first_t_s)
     cache_file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache_file.with_name(cache_file.stem + ".tmp.npz")
+    tmp = cache_file.with_name(f"{cache_file.stem}.{os.getpid()}.tmp.npz")  # two processes may fill the same entry
     np.savez(tmp, frame=trace.frame, source_t_s=trace.source_t_s, p=trace.p)
     tmp.replace(cache_file)
     return trace

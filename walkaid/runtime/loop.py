@@ -196,7 +196,9 @@ class Loop:
         self._started_s: float | None = None
 
     def stop(self) -> None:
-        """Ask the loop to finish after the current tick (safe from signal handlers and threads)."""
+        """Ask the loop to finish after the current tick, from any thread (a signal handler must
+        hand it to a thread, as :mod:`walkaid.runtime.signals` does: ``Event.set`` takes a lock
+        the interrupted main thread may hold)."""
         self._stop.set()
 
     @property

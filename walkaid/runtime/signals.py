@@ -4,11 +4,17 @@ A signal handler that raises lands wherever the main thread happens to be, inclu
 ``with lock:`` of a queue that a writer thread waits on; the cleanup then waits on that lock
 for ever (CPython cannot make ``with`` atomic against asynchronous exceptions). So while the
 loop runs, the first signal only asks it to stop, and the command finishes its outputs from
-a known point. Before the loop runs (start-up) or after a first signal, a signal raises
-:class:`~walkaid.errors.Interrupted`: start-up is abandoned at once, and a second Ctrl-C stops
-waiting for a clean exit. Inside :meth:`Signals.deferred` (loading the model: importing torch
-and its C++ initialisation, where an exception can abort the process) a first signal is only
-recorded, and raises when the block ends. ``walkaid run`` and ``walkaid replay`` both use it.
+a known point. The handler itself takes no lock and writes nothing: the main thread may be
+holding the loop's stop-event lock or be half-way through a write to stderr when the signal
+lands, so a helper thread logs and calls ``loop.stop()``.
+
+Before the loop runs (start-up) a signal raises :class:`~walkaid.errors.Interrupted`: start-up
+is abandoned at once. Inside :meth:`Signals.deferred` (loading the model: importing torch and
+its C++ initialisation, where an exception can abort the process) a first signal is only
+recorded, and raises when the block ends. After a first signal, a second Ctrl-C raises (a
+person insisting) while a repeated SIGTERM is ignored (a supervisor repeating itself; the
+outputs are being finished, and SIGKILL is the hard stop). ``walkaid run`` and ``walkaid
+replay`` both use it.
 """
 
 from __future__ import annotations
@@ -42,14 +48,21 @@ class Signals:
 
     def _on_signal(self, signum, _frame) -> None:
         first = self.received is None
-        self.received = signum
-        if first and self._deferring:
-            log.info("%s: stopping once the model has loaded", signal.Signals(signum).name)
-            return
-        if self.loop is None or not first:
+        if not first:
+            if signum == signal.SIGTERM:
+                return
             raise Interrupted(signum)
+        self.received = signum
+        if self._deferring:
+            return
+        if self.loop is None:
+            raise Interrupted(signum)
+        threading.Thread(target=self._stop_loop, args=(self.loop, signum), name="walkaid-signal", daemon=True).start()
+
+    @staticmethod
+    def _stop_loop(loop, signum: int) -> None:
         log.info("stopping (%s)", signal.Signals(signum).name)
-        self.loop.stop()
+        loop.stop()
 
     @contextmanager
     def deferred(self) -> Iterator[None]:
