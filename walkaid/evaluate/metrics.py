@@ -79,6 +79,14 @@ def scores(p, y, threshold: float = 0.5) -> dict:
             **confusion(p, y, threshold)}
 
 
+def reference_rows(y, threshold: float = 0.5) -> list[dict]:
+    """The floors (always traversable, always blocked) and the ceiling (the truth), scored like any method."""
+    truth = np.asarray(y, np.float64)
+    return [{"method": name, **scores(p, truth, threshold)}
+            for name, p in (("always traversable (floor)", np.ones(len(truth))), ("always blocked (floor)", np.zeros(len(truth))),
+                            ("the truth (ceiling)", truth))]
+
+
 CRITERIA: dict[str, Callable] = {"accuracy": accuracy, "balanced_accuracy": balanced_accuracy}
 
 

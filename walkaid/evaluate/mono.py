@@ -145,9 +145,7 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
         details[f"gonet_{features}"] = row
 
     # (7) The floors and the ceiling under the same definitions
-    for name, p in (("always traversable (floor)", np.ones(len(test_y))), ("always blocked (floor)", np.zeros(len(test_y))),
-                    ("the truth (ceiling)", np.asarray(test_y, np.float64))):
-        table.rows.append({"method": name, **metrics.scores(p, test_y, threshold), "how": "no model"})
+    table.rows += [{**row, "how": "no model"} for row in metrics.reference_rows(test_y, threshold)]
     report.data.update(details=details, train_labelled_frames=int(len(train_idx)), invgen_lambda=lam,
                        model=ctx.cfg.model.model_dump())
     report.note(f"Model {cfg.image_size} px, w = {cfg.width}, latent {cfg.latent}; baselines trained from scratch with a "

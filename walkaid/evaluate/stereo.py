@@ -229,8 +229,6 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, rgb
                                                   "balanced accuracy": [r["balanced_accuracy"] for r in table.rows]},
               "fraction", "Table III (test split)")
     # The floors and the ceiling under the same definitions, on the same frames
-    for name, p in (("always traversable (floor)", np.ones(len(test_y))), ("always blocked (floor)", np.zeros(len(test_y))),
-                    ("the truth (ceiling)", np.asarray(test_y, np.float64))):
-        table.rows.append({"method": name, **metrics.scores(p, test_y)})
+    table.rows += metrics.reference_rows(test_y)
     report.note(f"Computed in {time.monotonic() - started:.0f} s.")
     return report.write()
