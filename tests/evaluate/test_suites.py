@@ -92,6 +92,41 @@ def test_stereo_lists_the_rows_it_cannot_produce(stereo_run, mono_run, tmp_path)
     assert floors[0]["accuracy"] == pytest.approx(floors[0]["positive"] / floors[0]["frames"])
 
 
+def test_stereo_refuses_a_mono_run_that_sees_another_view(stereo_run, mono_run, tmp_path, capsys):
+    import shutil
+
+    data = json.loads((stereo_run / "run.json").read_text())["dataset"]
+    narrowed = tmp_path / "stereo-view"
+    shutil.copytree(data, narrowed)
+    meta = json.loads((narrowed / "dataset.json").read_text())
+    (narrowed / "dataset.json").write_text(json.dumps({**meta, "view": {"fov_deg": 70.0, "pitch_deg": 20.0}}))
+    out = tmp_path / "stereo"
+    assert main(["evaluate", "stereo", "--run", str(stereo_run), "--data", str(narrowed), "--mono-run", str(mono_run),
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "the whole lens" in err and "a 70° view pitched 20° down" in err and "--view-fov" in err
+    assert not (out / "results.md").exists()
+
+
+def test_figures_preprocess_the_walks_with_the_runs_view():
+    from types import SimpleNamespace
+
+    from walkaid.data.fisheye import Preprocessor, View, fisheye_for_camera
+    from walkaid.data.walk import CameraModel
+    from walkaid.evaluate.figures import corridor_walk, preprocess
+    from walkaid.train.api import to_float
+
+    frames, _, _ = corridor_walk("shadows", 1.0, 128, seed=0)
+    run = lambda view: SimpleNamespace(ds=SimpleNamespace(image_size=32, meta={"view": view}),  # noqa: E731
+                                       cfg=SimpleNamespace(model=SimpleNamespace(image_size=32)))
+    narrow = preprocess(frames, run({"fov_deg": 70.0, "pitch_deg": 20.0}), stereo=False)
+    whole = preprocess(frames, run(None), stereo=False)
+    camera = CameraModel(cx_px=64, cy_px=64, radius_px=64)
+    built = Preprocessor(fisheye_for_camera(camera, "mono"), (128, 128), size=32, view=View(70.0, 20.0)).to_uint8(frames[0])
+    assert torch.equal(narrow[0], to_float(torch.from_numpy(built).permute(2, 0, 1).contiguous()))
+    assert (narrow - whole).abs().mean() > 0.05
+
+
 def test_figures_writes_pairs_saliency_and_time_series(mono_run, stereo_run, tmp_path):
     out = tmp_path / "fig"
     assert main(["evaluate", "figures", "--run", str(mono_run), "--stereo-run", str(stereo_run), "--walk-seconds", "4",

@@ -51,6 +51,9 @@ class View:
     def whole(self) -> bool:
         return self.fov_deg == 180.0 and self.pitch_deg == 0.0
 
+    def describe(self) -> str:
+        return "the whole lens" if self.whole else f"a {self.fov_deg:g}° view pitched {self.pitch_deg:g}° down"
+
     @classmethod
     def from_meta(cls, meta: dict | None) -> "View":
         """From a dataset's or model file's ``{"fov_deg": ..., "pitch_deg": ...}`` (None: the whole lens)."""

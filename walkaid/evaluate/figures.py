@@ -81,19 +81,22 @@ def corridor_walk(kind: str, seconds: float, size_px: int, seed: int, stereo: bo
     return frames, np.array(traversable), np.array(t_s)
 
 
-def preprocess(frames: list[np.ndarray], dataset_size: int, model_size: int, stereo: bool) -> torch.Tensor:
-    """Simulator frames -> the network input, through the dataset's fisheye preprocessing."""
+def preprocess(frames: list[np.ndarray], ctx, stereo: bool) -> torch.Tensor:
+    """Simulator frames -> the run's network input: its dataset's fisheye preprocessing and view
+    (``walkaid.data.fisheye``), then the run's model size."""
     import cv2
 
-    from walkaid.data.fisheye import Preprocessor, fisheye_for_camera
+    from walkaid.data.fisheye import Preprocessor, View, fisheye_for_camera
     from walkaid.data.walk import CameraModel
     from walkaid.train.api import to_float
 
+    dataset_size, model_size = ctx.ds.image_size, ctx.cfg.model.image_size
     h, w = frames[0].shape[:2]
     layout = "stereo-sbs" if stereo else "mono"
     # The circle the simulator records for a mono walk (walkaid.data.sim.simulate); unknown for stereo.
     camera = CameraModel() if stereo else CameraModel(cx_px=w / 2, cy_px=h / 2, radius_px=h / 2)
-    pre = Preprocessor(fisheye_for_camera(camera, layout), (h, w), size=dataset_size, layout=layout)
+    pre = Preprocessor(fisheye_for_camera(camera, layout), (h, w), size=dataset_size, layout=layout,
+                       view=View.from_meta(ctx.ds.meta.get("view")))
     out = []
     for frame in frames:
         img = pre.to_uint8(frame)
@@ -198,6 +201,8 @@ def saliency_figure(report: Report, mono, stereo, frames: int) -> dict:
 
 
 def timeseries_figure(report: Report, mono, stereo, seconds: float, seed: int) -> dict:
+    from walkaid.data.sim.simulate import SimSettings
+
     plt = pyplot()
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=False)
     models = {"mono": _models(mono)}
@@ -206,16 +211,17 @@ def timeseries_figure(report: Report, mono, stereo, seconds: float, seed: int) -
     else:
         report.missing("GONet+TS time series", "no stereo run given (--stereo-run RUN)")
     data = {}
+    walk_px = SimSettings().size_px  # rendered as a recorded walk is, then preprocessed as its dataset was
     for ax, kind in zip(axes, ("glass_door", "shadows")):
-        frames, truth, t_s = corridor_walk(kind, seconds, mono.ds.image_size, seed)
+        frames, truth, t_s = corridor_walk(kind, seconds, walk_px, seed)
         series = {}
-        p = probabilities(models["mono"], preprocess(frames, mono.ds.image_size, mono.cfg.model.image_size, False))
+        p = probabilities(models["mono"], preprocess(frames, mono, False))
         series["GONet"] = p["gonet"]
         if "temporal" in p:
             series["GONet+T"] = p["temporal"]
         if "stereo" in models:
-            sframes, _, _ = corridor_walk(kind, seconds, stereo.ds.image_size, seed, stereo=True)
-            ps = probabilities(models["stereo"], preprocess(sframes, stereo.ds.image_size, stereo.cfg.model.image_size, True))
+            sframes, _, _ = corridor_walk(kind, seconds, walk_px, seed, stereo=True)
+            ps = probabilities(models["stereo"], preprocess(sframes, stereo, True))
             if "temporal" in ps:
                 series["GONet+TS"] = ps["temporal"]
         for t0, blocked in zip(t_s, ~truth):

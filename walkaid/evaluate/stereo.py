@@ -172,6 +172,13 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, rgb
     mono = open_run(mono_run, None, need=("gan", "invgen")) if mono_run else None
     if mono is not None and mono.ds.channels != 3:
         raise UserError(f"{mono_run}: a {mono.ds.channels}-channel run; --mono-run needs a mono (3-channel) run")
+    if mono is not None:
+        from walkaid.data.fisheye import View
+
+        mono_view, stereo_view = View.from_meta(mono.ds.meta.get("view")), View.from_meta(ctx.ds.meta.get("view"))
+        if mono_view != stereo_view:
+            raise UserError(f"{mono_run} was trained on {mono_view.describe()} but {ctx.ds.path} holds {stereo_view.describe()}: "
+                            "build the stereo dataset with the mono dataset's --view-fov and --view-pitch")
     rgbd = open_run(rgbd_run, None, need=("gan", "invgen")) if rgbd_run else None
     if rgbd is not None and rgbd.ds.channels != 4:
         raise UserError(f"{rgbd_run}: a {rgbd.ds.channels}-channel run; --rgbd-run needs a run on a 4-channel RGB-D dataset")
