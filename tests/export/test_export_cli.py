@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -55,6 +56,45 @@ def test_export_run_directory_with_dataset(run_dir, dataset, tiny_nets, tmp_path
     umask = os.umask(0)
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o666 & ~umask  # an ordinary file, not mkstemp's 0600
+
+
+VIEW = {"fov_deg": 70.0, "pitch_deg": 20.0}
+
+
+def _view_run(tiny_nets, root, view):
+    """A run whose checkpoint records the view its dataset showed (as training writes it)."""
+    nets = {name: (name, net) for name, net in tiny_nets.items()}
+    save_checkpoint(root / "gonet-t.ckpt", stage="temporal", nets=nets, data_fingerprint="abc123", step=7, view=view)
+    return root
+
+
+def test_export_writes_the_view_the_checkpoint_was_trained_on(tiny_nets, tmp_path, caplog):
+    """Without a dataset beside it, the model file still tells the live loop which part of the lens to cut."""
+    run = _view_run(tiny_nets, tmp_path, VIEW)
+    out = tmp_path / "m.pt"
+    assert main(["export", str(run), "--fp32", "--out", str(out)]) == 0
+    assert load_exported(out, expect_size=32, expect_channels=3)[1]["preprocessing"]["view"] == VIEW
+    assert "does not record the view" not in caplog.text
+
+
+def test_export_refuses_a_calibration_dataset_of_another_view(tiny_nets, dataset, tmp_path, capsys):
+    run = _view_run(tiny_nets, tmp_path, VIEW)
+    out = tmp_path / "m.pt"
+    assert main(["export", str(run), "--fp32", "--out", str(out), "--calibration", str(dataset)]) == 2
+    err = capsys.readouterr().err
+    assert "the whole lens" in err and "a 70° view pitched 20° down" in err and not out.exists()
+
+
+def test_export_of_an_old_checkpoint_takes_the_calibration_datasets_view_or_warns(run_dir, dataset, tmp_path, caplog):
+    narrowed = tmp_path / "data"
+    shutil.copytree(dataset, narrowed)
+    meta = json.loads((narrowed / "dataset.json").read_text())
+    (narrowed / "dataset.json").write_text(json.dumps({**meta, "view": VIEW}))
+    assert main(["export", str(run_dir), "--fp32", "--out", str(tmp_path / "a.pt"), "--calibration", str(narrowed)]) == 0
+    assert load_exported(tmp_path / "a.pt")[1]["preprocessing"]["view"] == VIEW
+    assert main(["export", str(run_dir), "--fp32", "--out", str(tmp_path / "b.pt")]) == 0
+    assert load_exported(tmp_path / "b.pt")[1]["preprocessing"]["view"] is None
+    assert "does not record the view" in caplog.text
 
 
 def test_export_refuses_a_disagreeing_int8_copy_and_writes_nothing(run_dir, tmp_path, capsys):

@@ -51,12 +51,25 @@ def test_gan_checkpoint_round_trips_with_everything_resume_needs(gan_run):
     payload = load_checkpoint(gan_run.run.checkpoint("gan"))
     assert payload["complete"] and payload["step"] == 60 and payload["epoch"] == 10
     assert payload["data_fingerprint"] == gan_run.ds.fingerprint
+    assert "view" in payload and payload["view"] is None  # the whole lens, said (an export need not guess)
     assert payload["train_config"]["model"]["width"] == 8
     assert {"gen", "dis"} <= set(payload["optimizers"]) and "torch" in payload["rng"]
     nets = load_nets(gan_run.run.checkpoint("gan"))
     assert same_weights(nets["gen"].state_dict(), payload["nets"]["gen"]["state_dict"])
     z = torch.randn(2, 16)
     assert nets["gen"](z).shape == (2, 3, 32, 32)
+
+
+def test_checkpoints_record_the_view_their_dataset_shows(tiny_data, tmp_path):
+    import json
+    import shutil
+
+    narrowed = tmp_path / "data"
+    shutil.copytree(tiny_data, narrowed)
+    meta = json.loads((narrowed / "dataset.json").read_text())
+    (narrowed / "dataset.json").write_text(json.dumps({**meta, "view": {"fov_deg": 70.0, "pitch_deg": 20.0}}))
+    extra = tiny_context(tmp_path / "run", narrowed).checkpoint_extra(step=3)
+    assert extra["view"] == {"fov_deg": 70.0, "pitch_deg": 20.0} and extra["step"] == 3
 
 
 def test_gan_resumed_after_an_interruption_equals_the_uninterrupted_run(gan_run, tiny_data, tmp_path):

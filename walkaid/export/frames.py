@@ -47,7 +47,7 @@ def to_tensor(images: np.ndarray, size: int) -> torch.Tensor:
 
         resized = [cv2.resize(np.ascontiguousarray(im), (size, size), interpolation=cv2.INTER_AREA) for im in images]
         images = np.stack([r if r.ndim == 3 else r[..., None] for r in resized])
-    x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float()
+    x = torch.from_numpy(np.array(images)).permute(0, 3, 1, 2).float()  # a copy: images may be a read-only memory map
     return x / 127.5 - 1.0
 
 

@@ -178,6 +178,27 @@ def load_gonet_t(source: str | Path) -> tuple[dict[str, Any], dict[str, nn.Modul
     return payload, nets
 
 
+def trained_view(payload: dict[str, Any], frames: FrameSet) -> dict | None:
+    """The part of the fisheye the network was trained on (None: the whole lens), as the model file records it.
+
+    The checkpoint says (training records its dataset's view in every checkpoint); a checkpoint
+    written before it did takes the calibration dataset's, else the whole lens, with a warning.
+    A calibration dataset of another view is refused: its frames are not what the model sees.
+    """
+    from walkaid.data.fisheye import View
+
+    dataset = frames.dataset_meta
+    if "view" not in payload:
+        if dataset is None:
+            log.warning("the checkpoint does not record the view it was trained on: the model file says the whole lens "
+                        "(pass --calibration with its dataset to take the dataset's view)")
+        return (dataset or {}).get("view")
+    if dataset is not None and View.from_meta(dataset.get("view")) != View.from_meta(payload["view"]):
+        raise UserError(f"--calibration: the dataset shows {View.from_meta(dataset.get('view')).describe()}, but the model was "
+                        f"trained on {View.from_meta(payload['view']).describe()} (calibrate on the model's own dataset)")
+    return payload["view"]
+
+
 def checkpoint_metadata(payload: dict[str, Any], frames: FrameSet) -> dict[str, Any]:
     """What the metadata takes from the checkpoint and the dataset: fisheye settings, thresholds, fingerprint."""
     from walkaid.config import SENSITIVITY_PRESETS, FisheyeConfig
@@ -196,8 +217,7 @@ def checkpoint_metadata(payload: dict[str, Any], frames: FrameSet) -> dict[str, 
             "color": "RGB",
             "fisheye": fisheye or FisheyeConfig().model_dump(),
             "fisheye_source": fisheye_source,
-            # The part of the fisheye the network was trained on (the calibration dataset's; None: the whole lens).
-            "view": dataset.get("view"),
+            "view": trained_view(payload, frames),
         },
         "thresholds": thresholds,
         "data_fingerprint": payload.get("data_fingerprint") or frames.fingerprint,

@@ -138,8 +138,10 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     source, preprocessing = _source(model)
     payload, nets = load_gonet_t(source)
     preprocessing = preprocessing or payload.get("preprocessing")
+    if preprocessing:  # the model file's (or an adapted checkpoint's) word on the view overrides the checkpoint's
+        payload = {**payload, "view": preprocessing.get("view")}
     cfg = nets["temporal"].cfg
-    view = View.from_meta((preprocessing or {}).get("view"))
+    view = View.from_meta(payload.get("view"))
     # InvGen's lambda as trained (the stage checkpoint records it; combined checkpoints may not: the cpu preset's 0.3)
     lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
 
@@ -224,7 +226,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.checkpoint import save_checkpoint
 
     save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
-                    **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "invgen_lambda")},
+                    **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "view", "invgen_lambda")},
                     step=info["steps"], epoch=0, complete=True, adapted=summary,
                     preprocessing=meta["preprocessing"])  # fmt: skip
     work.unlink(missing_ok=True)

@@ -143,7 +143,11 @@ class Context:
     progress: bool = True
 
     def checkpoint_extra(self, **items) -> dict:
-        return {"train_config": self.cfg.model_dump(), "data_fingerprint": self.ds.fingerprint, **items}
+        """What every checkpoint records besides its nets: the config, the dataset's fingerprint and its
+        view (the part of the fisheye the network sees, None for the whole lens), which the export
+        writes into the model file for the live loop."""
+        return {"train_config": self.cfg.model_dump(), "data_fingerprint": self.ds.fingerprint,
+                "view": self.ds.meta.get("view"), **items}
 
     def completed(self, stage: str) -> dict:
         """The checkpoint of a finished stage, or a UserError saying which stage to run first."""
