@@ -108,6 +108,26 @@ def test_stereo_refuses_a_mono_run_that_sees_another_view(stereo_run, mono_run, 
     assert not (out / "results.md").exists()
 
 
+def test_stereo_mono_rows_read_another_build_of_the_same_frames_and_refuse_other_frames(stereo_run, mono_run, tmp_path, capsys):
+    import shutil
+
+    data = json.loads((stereo_run / "run.json").read_text())["dataset"]
+    again = tmp_path / "again"
+    shutil.copytree(data, again)
+    out = tmp_path / "stereo"
+    args = ["evaluate", "stereo", "--run", str(stereo_run), "--mono-run", str(mono_run), "--mono-data", str(again)]
+    assert main(args + ["--out", str(out)]) == 0
+    md, data_out = _outputs(out, ["accuracy.png"])
+    assert "--mono-data" in data_out["command"] and "the same stereo walks and test frames" in md
+    assert {"GONet", "GONet+T"} <= {r["method"] for r in _rows(data_out, "Test split")}
+    truth = np.load(again / "test" / "truth.npy")
+    np.save(again / "test" / "truth.npy", 1 - truth)
+    assert main(args + ["--out", str(tmp_path / "stereo2")]) == 2
+    assert "not the same frames" in capsys.readouterr().err
+    assert main(["evaluate", "stereo", "--run", str(stereo_run), "--mono-data", str(again), "--out", str(tmp_path / "s3")]) == 2
+    assert "with --mono-run only" in capsys.readouterr().err
+
+
 def test_figures_preprocess_the_walks_with_the_runs_view():
     from types import SimpleNamespace
 

@@ -2,7 +2,7 @@
 
     walkaid evaluate data-efficiency --run runs/cpu-mono --out docs/results/data-efficiency/
     walkaid evaluate mono            --run runs/cpu-mono --out docs/results/mono/ [--resnet50 PATH]
-    walkaid evaluate stereo          --run RUN_STEREO [--mono-run RUN] [--rgbd-run RUN] --out docs/results/stereo/
+    walkaid evaluate stereo          --run RUN_STEREO [--mono-run RUN [--mono-data DIR]] [--rgbd-run RUN] --out docs/results/stereo/
     walkaid evaluate figures         --run runs/cpu-mono [--stereo-run RUN] --out docs/results/figures/
     walkaid evaluate real            --data /path/to/jetbot --out docs/results/real/
     walkaid evaluate warnings        --model models/gonet-t.fp32.pt --seeds 9001-9010 --out docs/results/warnings/
@@ -46,6 +46,9 @@ def register(subparsers) -> None:
     g.add_argument("--baseline-minutes", type=float, default=5.0, help="time box of each baseline trained from scratch (default 5)")
     g = p.add_argument_group("stereo / figures")
     g.add_argument("--mono-run", metavar="RUN", help="stereo: a mono run on the left images, for the GONet row")
+    g.add_argument("--mono-data", metavar="DIR",
+                   help="stereo: the stereo walks built again with the mono run's --view-fov/--view-pitch, when its view "
+                        "is not the stereo dataset's; the mono rows read its left images (the same test frames)")
     g.add_argument("--rgbd-run", metavar="RUN", help="stereo: a run on a 4-channel RGB-D dataset, for the RGB-D row")
     g.add_argument("--stereo-run", metavar="RUN", help="figures: a GONet+TS run for the saliency maps")
     g.add_argument("--walk-seconds", type=float, default=12.0, help="figures: length of each simulated walk (default 12)")
@@ -83,7 +86,7 @@ def register(subparsers) -> None:
 _OPTIONS = {
     "data-efficiency": ("run", "data", "sizes", "repeats", "seed"),
     "mono": ("run", "data", "resnet50", "resnet152", "resnet_size", "latent_steps", "latent_frames", "baseline_minutes", "seed"),
-    "stereo": ("run", "data", "mono_run", "rgbd_run", "seed"),
+    "stereo": ("run", "data", "mono_run", "mono_data", "rgbd_run", "seed"),
     "figures": ("run", "stereo_run", "walk_seconds", "seed"),
     "real": ("data", "test_data", "folds", "image_size", "width", "minutes", "seed", "adapt", "steps"),
     "warnings": ("model", "config", "seeds", "seconds", "camera_height"),
@@ -155,8 +158,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     elif args.suite == "stereo":
         from walkaid.evaluate.stereo import run_stereo
 
-        path = run_stereo(args.run, args.data, args.out, command=command, mono_run=args.mono_run, rgbd_run=args.rgbd_run,
-                          seed=args.seed)
+        path = run_stereo(args.run, args.data, args.out, command=command, mono_run=args.mono_run, mono_data=args.mono_data,
+                          rgbd_run=args.rgbd_run, seed=args.seed)
     else:
         from walkaid.evaluate.figures import run_figures
 

@@ -164,21 +164,39 @@ def disparity_row(ctx, test_idx, test_y, seed: int) -> tuple[dict, dict]:
     return row, {**info, "train_frames": int(len(train_idx))}
 
 
-def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, rgbd_run: str | None = None,
-               seed: int = 0) -> Path:
+def mono_rows_split(ctx, mono, mono_data: str | None):
+    """The stereo test split the mono run reads its left images from: the stereo dataset's own, or
+    ``mono_data`` (the same walks built with the mono run's view), which must hold the same test frames."""
+    from walkaid.data.fisheye import View
+    from walkaid.train.api import open_dataset
+
+    ds = ctx.ds
+    if mono_data is not None:
+        ds = open_dataset(mono_data)
+        if ds.channels != 6:
+            raise UserError(f"--mono-data {mono_data}: {ds.channels}-channel images; it must be the stereo walks (6 channels)")
+        mine, theirs = ctx.ds.splits["test"], ds.splits["test"]
+        if len(mine) != len(theirs) or any(not np.array_equal(getattr(mine, k), getattr(theirs, k)) for k in ("walk", "frame", "truth", "hand_label")):
+            raise UserError(f"--mono-data {mono_data}: its test split is not the same frames as {ctx.ds.path}'s "
+                            "(build it from the same walks with the same --seed and split options)")
+    mono_view, data_view = View.from_meta(mono.ds.meta.get("view")), View.from_meta(ds.meta.get("view"))
+    if mono_view != data_view:
+        raise UserError(f"{mono.run.path} was trained on {mono_view.describe()} but {ds.path} holds {data_view.describe()}: "
+                        "build the stereo walks again with the mono dataset's --view-fov and --view-pitch and pass it as --mono-data")
+    return ds.splits["test"], ds
+
+
+def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, mono_data: str | None = None,
+               rgbd_run: str | None = None, seed: int = 0) -> Path:
     ctx = open_run(run, data, need=("gan", "invgen", "classifier"))
     if ctx.ds.channels != 6:
         raise UserError(f"{ctx.ds.path}: {ctx.ds.channels}-channel images; the stereo suite needs a stereo dataset (6 channels) and a run on it")
     mono = open_run(mono_run, None, need=("gan", "invgen")) if mono_run else None
     if mono is not None and mono.ds.channels != 3:
         raise UserError(f"{mono_run}: a {mono.ds.channels}-channel run; --mono-run needs a mono (3-channel) run")
-    if mono is not None:
-        from walkaid.data.fisheye import View
-
-        mono_view, stereo_view = View.from_meta(mono.ds.meta.get("view")), View.from_meta(ctx.ds.meta.get("view"))
-        if mono_view != stereo_view:
-            raise UserError(f"{mono_run} was trained on {mono_view.describe()} but {ctx.ds.path} holds {stereo_view.describe()}: "
-                            "build the stereo dataset with the mono dataset's --view-fov and --view-pitch")
+    if mono_data is not None and mono is None:
+        raise UserError("--mono-data is read with --mono-run only (the mono run's view of the stereo walks)")
+    mono_split, mono_ds = mono_rows_split(ctx, mono, mono_data) if mono is not None else (None, None)
     rgbd = open_run(rgbd_run, None, need=("gan", "invgen")) if rgbd_run else None
     if rgbd is not None and rgbd.ds.channels != 4:
         raise UserError(f"{rgbd_run}: a {rgbd.ds.channels}-channel run; --rgbd-run needs a run on a 4-channel RGB-D dataset")
@@ -220,12 +238,18 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, rgb
         for name in ("GONet", "GONet + re-annotation", "GONet+T"):
             report.missing(name, "no mono run given (--mono-run RUN: a run on the left images, applied to the stereo test frames)")
     else:
-        rows, missing = run_rows(mono, ("GONet", "GONet + re-annotation", "GONet+T"), split, test_idx, test_y, channels=slice(0, 3))
+        rows, missing = run_rows(mono, ("GONet", "GONet + re-annotation", "GONet+T"), mono_split, test_idx, test_y, channels=slice(0, 3))
         table.rows += rows
         for name, reason in missing:
             report.missing(name, reason)
         report.fingerprints["mono run dataset"] = mono.ds.fingerprint
         report.note("The mono rows apply the mono run to the left camera's images of the stereo test frames.")
+        if mono_ds is not ctx.ds:
+            from walkaid.data.fisheye import View
+
+            report.fingerprints["mono rows' stereo dataset"] = mono_ds.fingerprint
+            report.note(f"The mono run sees {View.from_meta(mono_ds.meta.get('view')).describe()}: its rows read the left images "
+                        f"of {mono_ds.path.name}, the same stereo walks and test frames built with that view.")
 
     rows, missing = run_rows(ctx, ("GONet+S", "GONet+S + re-annotation", "GONet+TS"), split, test_idx, test_y)
     table.rows += rows
