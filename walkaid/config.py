@@ -95,7 +95,7 @@ class ModelConfig(Section):
         "models/gonet-t.fp32.pt",
         description="exported TorchScript model file (walkaid export); a relative path not found in the "
         "working folder is looked up among the shipped models (the installed package's, else the checkout's models/). models/gonet-t.int8.pt is 4x faster "
-        "but agrees with the float model less closely than verified exports should (models/README.md)",
+        "but is the previous model's int8 copy (the whole lens), not the default's (models/README.md)",
     )
     threads: int = Field(1, ge=1, le=64, description="CPU threads for inference")
 
