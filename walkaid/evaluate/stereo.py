@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from walkaid.data.fisheye import View
 from walkaid.errors import UserError
 from walkaid.outdir import require_empty_dir
 from walkaid.evaluate import baselines, metrics
@@ -164,10 +165,9 @@ def disparity_row(ctx, test_idx, test_y, seed: int) -> tuple[dict, dict]:
     return row, {**info, "train_frames": int(len(train_idx))}
 
 
-def mono_rows_split(ctx, mono, mono_data: str | None):
-    """The stereo test split the mono run reads its left images from: the stereo dataset's own, or
+def mono_rows_dataset(ctx, mono, mono_data: str | None):
+    """The stereo dataset the mono run reads its left images from: the stereo run's own, or
     ``mono_data`` (the same walks built with the mono run's view), which must hold the same test frames."""
-    from walkaid.data.fisheye import View
     from walkaid.train.api import open_dataset
 
     ds = ctx.ds
@@ -183,7 +183,7 @@ def mono_rows_split(ctx, mono, mono_data: str | None):
     if mono_view != data_view:
         raise UserError(f"{mono.run.path} was trained on {mono_view.describe()} but {ds.path} holds {data_view.describe()}: "
                         "build the stereo walks again with the mono dataset's --view-fov and --view-pitch and pass it as --mono-data")
-    return ds.splits["test"], ds
+    return ds
 
 
 def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, mono_data: str | None = None,
@@ -196,7 +196,7 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, mon
         raise UserError(f"{mono_run}: a {mono.ds.channels}-channel run; --mono-run needs a mono (3-channel) run")
     if mono_data is not None and mono is None:
         raise UserError("--mono-data is read with --mono-run only (the mono run's view of the stereo walks)")
-    mono_split, mono_ds = mono_rows_split(ctx, mono, mono_data) if mono is not None else (None, None)
+    mono_ds = mono_rows_dataset(ctx, mono, mono_data) if mono is not None else None
     rgbd = open_run(rgbd_run, None, need=("gan", "invgen")) if rgbd_run else None
     if rgbd is not None and rgbd.ds.channels != 4:
         raise UserError(f"{rgbd_run}: a {rgbd.ds.channels}-channel run; --rgbd-run needs a run on a 4-channel RGB-D dataset")
@@ -238,15 +238,13 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, mon
         for name in ("GONet", "GONet + re-annotation", "GONet+T"):
             report.missing(name, "no mono run given (--mono-run RUN: a run on the left images, applied to the stereo test frames)")
     else:
-        rows, missing = run_rows(mono, ("GONet", "GONet + re-annotation", "GONet+T"), mono_split, test_idx, test_y, channels=slice(0, 3))
+        rows, missing = run_rows(mono, ("GONet", "GONet + re-annotation", "GONet+T"), mono_ds.splits["test"], test_idx, test_y, channels=slice(0, 3))
         table.rows += rows
         for name, reason in missing:
             report.missing(name, reason)
         report.fingerprints["mono run dataset"] = mono.ds.fingerprint
         report.note("The mono rows apply the mono run to the left camera's images of the stereo test frames.")
         if mono_ds is not ctx.ds:
-            from walkaid.data.fisheye import View
-
             report.fingerprints["mono rows' stereo dataset"] = mono_ds.fingerprint
             report.note(f"The mono run sees {View.from_meta(mono_ds.meta.get('view')).describe()}: its rows read the left images "
                         f"of {mono_ds.path.name}, the same stereo walks and test frames built with that view.")
