@@ -129,6 +129,22 @@ def test_the_truth_scores_perfectly_and_the_trivial_policies_score_as_they_shoul
     assert never["hazards_warned"] == 0
 
 
+def test_a_missed_hazard_says_whether_the_model_never_saw_it_saw_it_late_or_let_it_go(truth):
+    p = np.full(N, 0.9)
+    p[46:50] = 0.2  # hazard a: below 0.5 only after its check (frame 44.5, 1.5 s before the line)
+    p[131] = 0.2  # hazard b: one low frame before its check, too brief for the 0.6 s dwell
+    m = score(through_hysteresis(p), truth, p=p)
+    assert m["hazards_warned"] == 0
+    assert {e["hazard_id"]: e["missed_because"] for e in m["missed"]} == {"a": "late", "b": "not_held"}
+    assert m["missed_because"] == {"unseen": 0, "late": 1, "not_held": 1}
+    blind = score(through_hysteresis(np.full(N, 0.9)), truth, p=np.full(N, 0.9))
+    assert blind["missed_because"] == {"unseen": 2, "late": 0, "not_held": 0}
+    assert combine([m, blind])["missed_because"] == {"unseen": 2, "late": 1, "not_held": 1}
+    warned = score(through_hysteresis(truth["traversable"].astype(float)), truth, p=truth["traversable"].astype(float))
+    assert warned["missed_because"] == {"unseen": 0, "late": 0, "not_held": 0}
+    assert all(e["missed_because"] is None for e in warned["encounters"])
+
+
 def test_combine_pools_counts_over_walks(truth):
     unsafe = np.zeros(N, bool)
     unsafe[44:52] = True

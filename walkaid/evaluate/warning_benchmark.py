@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
+from walkaid.replay.metrics import MISSED_BECAUSE
 
 log = logging.getLogger(__name__)
 
@@ -159,6 +160,13 @@ def results_markdown(results: dict) -> str:
                  _cell(r["clear_time_unsafe_fraction"], "clear_time_unsafe_fraction"),
                  _cell(r["per_frame"]["balanced_accuracy"], "")]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "## Why hazards were missed (walls apart; definitions: walkaid/replay/metrics.py)", "",
+              "unseen: p never fell below 0.5 before the 1 m line; late: it first fell after the check (1.5 s before "
+              "the line); not held: it fell before the check, yet the state was not UNSAFE then.", "",
+              "| row | missed | unseen | late | not held |", "|---|---|---|---|---|"]
+    for row in ROWS:
+        r, why = results[row], results[row].get("missed_because", {})
+        lines.append(f"| {ROW_TITLES[row]} | {r['hazards_missed']} | " + " | ".join(str(why.get(k, 0)) for k in MISSED_BECAUSE) + " |")
     lines += ["", "## Warned in time, per hazard type", "", "| type | scored | " + " | ".join(ROW_TITLES[r] for r in ROWS) + " |",
               "|" + "---|" * (len(ROWS) + 2)]
     for kind in sorted(results["oracle"]["per_type"]):

@@ -24,6 +24,12 @@ exactly these definitions:
   (SAFE -> UNSAFE) at a clear-walking tick, rated per 10 minutes of clear walking; the share
   of clear-walking time spent UNSAFE is reported beside it, so an alarm that never stops
   scores as badly as it is.
+- **why a hazard was missed** (per missed encounter, from p at the ticks of its blocked run up
+  to the crossing): ``unseen`` if p never fell below 0.5 (the model did not see it, even at the
+  1 m line); ``late`` if p first fell below 0.5 after the check; ``not_held`` if it fell below
+  0.5 before the check yet the state was not UNSAFE then (the dwell or the all-clear let it go).
+  Unseen hazards are the model's to fix; late and not-held ones are where the operating point
+  or the model's speed may help.
 - **per frame**: ``p >= 0.5`` predicts traversable (the paper's convention). The balanced
   accuracy (mean of the traversable and blocked recalls) leaves out frames whose corridor
   distance lies within ``ambiguous_band_m`` of the horizon.
@@ -48,6 +54,7 @@ from walkaid.horizon import (
 )
 
 WALL_TYPES = ("dead_end",)
+MISSED_BECAUSE = ("unseen", "late", "not_held")
 _EPS_S = 1e-6
 
 
@@ -83,10 +90,11 @@ class EncounterScore:
     check_t_s: float  # lead_s before the crossing: when the state must be UNSAFE
     unsafe_since_t_s: float | None  # start of the UNSAFE span in force then
     lead_s: float | None
+    missed_because: str | None = None  # of MISSED_BECAUSE when missed and p was given, else None
 
     def to_dict(self) -> dict:
         return {**asdict(self.encounter), "check_t_s": self.check_t_s, "warned": self.warned,
-                "unsafe_since_t_s": self.unsafe_since_t_s, "lead_s": self.lead_s}
+                "unsafe_since_t_s": self.unsafe_since_t_s, "lead_s": self.lead_s, "missed_because": self.missed_because}
 
 
 def corridor_distance(truth: np.ndarray) -> np.ndarray:
@@ -162,18 +170,30 @@ def unsafe_spans(t_s: np.ndarray, unsafe: np.ndarray) -> list[tuple[float, float
 
 
 def score_encounters(encounters: list[Encounter], t_s: np.ndarray, unsafe: np.ndarray,
-                     d: Definitions = Definitions()) -> list[EncounterScore]:
-    """Whether the state was UNSAFE ``lead_s`` before each crossing, and since when."""
+                     d: Definitions = Definitions(), p: np.ndarray | None = None) -> list[EncounterScore]:
+    """Whether the state was UNSAFE ``lead_s`` before each crossing, and since when; with ``p``
+    (per tick), why each missed one was missed (:func:`missed_because`)."""
     spans = unsafe_spans(t_s, unsafe)
     scores = []
     for e in encounters:
         check = e.crossing_t_s - d.lead_s
         span = next((s for s in spans if s[0] - _EPS_S <= check < s[1] - _EPS_S), None)
         if span is None:
-            scores.append(EncounterScore(e, False, check, None, None))
+            why = None if p is None else missed_because(e, check, t_s, p)
+            scores.append(EncounterScore(e, False, check, None, None, why))
         else:
             scores.append(EncounterScore(e, True, check, span[0], e.crossing_t_s - span[0]))
     return scores
+
+
+def missed_because(e: Encounter, check_t_s: float, t_s: np.ndarray, p: np.ndarray) -> str:
+    """``unseen``, ``late`` or ``not_held`` (see the module docstring) for a missed encounter."""
+    t_s, p = np.asarray(t_s, np.float64), np.asarray(p, np.float64)
+    during = (t_s >= e.blocked_since_t_s - _EPS_S) & (t_s <= e.crossing_t_s + _EPS_S)
+    low = t_s[during & (p < 0.5)]  # NaN (no inference) is never low
+    if not len(low):
+        return "unseen"
+    return "late" if low[0] > check_t_s + _EPS_S else "not_held"
 
 
 def clear_walking(truth: np.ndarray, tick_t_s: np.ndarray, d: Definitions = Definitions()) -> np.ndarray:
@@ -244,7 +264,7 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
                              in_band=np.abs(tick_distance - d.horizon_m) <= d.ambiguous_band_m)
 
     encounters = find_encounters(truth, d)
-    scores = score_encounters([e for e in encounters if not e.sudden], t_s, unsafe, d)
+    scores = score_encounters([e for e in encounters if not e.sudden], t_s, unsafe, d, p)
     hazards = [s for s in scores if not s.encounter.wall]
     walls = [s for s in scores if s.encounter.wall]
     warned = [s for s in hazards if s.warned]
@@ -280,6 +300,7 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
         "false_alarms_per_10min": len(false_t_s) / clear_s * 600.0 if clear_s > 0 else None,
         "clear_time_unsafe_fraction": float(np.sum(intervals[clear & unsafe]) / clear_s) if clear_s > 0 else None,
         "per_type": dict(sorted(per_type.items())),
+        "missed_because": {why: sum(s.missed_because == why for s in hazards if not s.warned) for why in MISSED_BECAUSE},
         "encounters": [s.to_dict() for s in scores],
         "missed": [s.to_dict() for s in hazards if not s.warned],
         "sudden": [asdict(e) for e in encounters if e.sudden],
@@ -316,4 +337,5 @@ def combine(results: list[dict]) -> dict:
         "false_alarms_per_10min": false_alarms / clear_s * 600.0 if clear_s > 0 else None,
         "clear_time_unsafe_fraction": unsafe_s / clear_s if clear_s > 0 else None,
         "per_type": dict(sorted(per_type.items())),
+        "missed_because": {why: sum(r.get("missed_because", {}).get(why, 0) for r in results) for why in MISSED_BECAUSE},
     }

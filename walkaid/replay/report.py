@@ -252,7 +252,9 @@ def console_summary(summary: dict, out_dir) -> str:
         lines.append(f"hazards warned in time ({d['lead_s']:g} s before 1 m): {m['hazards_warned']} of {m['hazards_scored']}"
                      + (f" (lead times s: {lead_text})" if leads else ""))
         for missed in m["missed"][:5]:
-            lines.append(f"  missed {missed['hazard_type']} {missed['hazard_id']} at {missed['crossing_t_s']:.1f} s")
+            why = {"unseen": "p never below 0.5", "late": "p fell too late", "not_held": "p fell, the alarm did not hold"}
+            because = f" ({why[missed['missed_because']]})" if missed.get("missed_because") in why else ""
+            lines.append(f"  missed {missed['hazard_type']} {missed['hazard_id']} at {missed['crossing_t_s']:.1f} s{because}")
         lines.append(f"walls met head-on, warned in time: {m['walls_warned']} of {m['walls_scored']}")
         rate, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
         lines.append(f"false alarms: {m['false_alarms']} in {m['clear_walking_min']:.1f} min of clear walking"
