@@ -274,6 +274,37 @@ def test_balancing_weights_make_both_classes_count_the_same():
     assert torch.isclose(weighted[0], weighted[1])
 
 
+def test_cross_entropy_still_teaches_where_the_head_is_confidently_wrong():
+    from walkaid.train.temporal import fit_term
+
+    y = torch.tensor([0.0, 1.0, 1.0])
+    logits = torch.tensor([8.0, 8.0, -8.0], requires_grad=True)  # wrong and sure / right and sure / wrong and sure
+    grads = {}
+    for kind in ("l1", "bce"):
+        (grad,) = torch.autograd.grad(fit_term(torch.sigmoid(logits), y, kind).sum(), logits)
+        grads[kind] = grad.abs()
+    assert torch.all(grads["l1"][[0, 2]] < 1e-3)  # |y - y'| has all but stopped learning from its worst frames
+    assert torch.all(grads["bce"][[0, 2]] > 0.99)
+    assert grads["bce"][1] < 1e-3  # and neither pushes a frame it already has right
+    with pytest.raises(ValueError, match="l1 or bce"):
+        fit_term(torch.sigmoid(logits), y, "l2")
+
+
+def test_temporal_trains_with_the_cross_entropy(heads_run, tmp_path):
+    import shutil
+
+    from walkaid.train.temporal import train_temporal
+
+    over = {**GAN, "temporal": {"epochs": 3, "patience": 10, "fit_loss": "bce"}}
+    shutil.copytree(heads_run.run.path, tmp_path / "run")
+    ctx = tiny_context(tmp_path / "run", heads_run.ds.path, over)
+    summary = train_temporal(ctx)
+    rows = read_log(ctx.run.path / "logs" / "temporal.csv")
+    per_epoch = len(rows) // 3
+    assert summary["fit_loss"] == "bce" and np.isfinite(summary["val_loss"])
+    assert _mean(rows[-per_epoch:], "loss") < _mean(rows[:per_epoch], "loss")
+
+
 def test_walk_streams_cover_every_frame_of_every_copy_once(tiny_data):
     from walkaid.train.data import open_dataset
     from walkaid.train.temporal import walk_streams

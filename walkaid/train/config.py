@@ -11,7 +11,7 @@ aid's config.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
@@ -98,7 +98,8 @@ class TemporalStage(_Section):
 
     seq_len: int = Field(8, ge=2, le=256, description="T: frames per training sequence (with carry_state: per chunk of a walk)")
     seq_stride: int = Field(2, ge=1, description="start a training sequence every this many frames")
-    lam: float = Field(0.5, ge=0, le=1, description="lambda: weight of |y - y'| against the smoothness term |y'(i+1) - y'(i)|")
+    lam: float = Field(0.5, ge=0, le=1, description="lambda: weight of the fit term against the smoothness term |y'(i+1) - y'(i)|")
+    fit_loss: Literal["l1", "bce"] = Field("l1", description="fit term per frame: l1 = |y - y'| (the paper's), bce = binary cross-entropy, whose gradient does not vanish on a frame the head is confidently wrong about, and whose output stays a probability instead of saturating at 0 or 1")
     balance: bool = Field(True, description="weigh traversable and untraversable frames equally in |y - y'| (false = the paper's unweighted loss, which on mostly-free walks learns 'always traversable')")
     epochs: int = Field(40, ge=1, description="most epochs")
     patience: int = Field(8, ge=1, description="early stopping patience, epochs")

@@ -6,15 +6,18 @@ automatic positives, GONet's probabilities). The loss of one sequence is
 
     lambda * sum_i |y_i - y'_i| + (1 - lambda) * sum_i |y'_(i+1) - y'_i|,   lambda = 0.5
 
-with the fit term weighted so that traversable and untraversable frames count the same
-(``temporal.balance``, on by default: walks are mostly free space, and unweighted the head
-learns to answer "traversable" always).
+or, with ``temporal.fit_loss: bce``, the binary cross-entropy in place of |y_i - y'_i|: through
+the sigmoid, |y - y'| stops teaching on a frame the head is sure of, right or wrong, and drives
+the output to 0 or 1, where a probability should say how sure it is. The fit term is weighted
+so that traversable and untraversable frames count the same (``temporal.balance``, on by
+default: walks are mostly free space, and unweighted the head learns to answer "traversable"
+always).
 
 The feature extractor is frozen: its features come from the run's feature cache (with the
 train split's augmented copies, ``augment.feature_copies``); the three reducing Linear
 layers, the LSTM and the output layer train. Validation and test run the LSTM over whole
 walks from the initial state, as the live loop does, and score the labelled frames (early
-stopping on the validation mean |y - y'|).
+stopping on the validation mean of the fit term).
 
 With ``temporal.carry_state`` the head trains as it runs: a batch is ``batch_size`` whole
 walks, cut into chunks of ``seq_len`` frames (the first chunk of an epoch shorter by a seeded
@@ -30,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.errors import UserError
@@ -83,12 +87,29 @@ def stream(head: TemporalHead, store: FeatureStore, split: Split, device) -> np.
     return p
 
 
-def temporal_loss(p: torch.Tensor, y: torch.Tensor, lam: float, weight: torch.Tensor | None = None) -> torch.Tensor:
-    """Per sequence: lambda * sum w |y - y'| + (1 - lambda) * sum |y'(i+1) - y'(i)|; (B,).
+def fit_term(p: torch.Tensor, y: torch.Tensor, kind: str = "l1") -> torch.Tensor:
+    """Per frame: |y - y'| (``l1``, the paper's) or the binary cross-entropy (``bce``); the shape of ``p``.
 
-    ``weight`` (B, T) weighs each frame's fit term (None: all 1, the paper's loss).
+    Through the sigmoid, |y - y'| has the gradient p (1 - p) on the logit, which vanishes on a frame
+    the head has become sure of, right or wrong; the cross-entropy's is p - y.
     """
-    fit = (y - p).abs() if weight is None else weight * (y - p).abs()
+    if kind == "l1":
+        return (y - p).abs()
+    if kind == "bce":
+        return F.binary_cross_entropy(p, y, reduction="none")
+    raise ValueError(f"fit loss must be l1 or bce, got {kind!r}")
+
+
+def temporal_loss(p: torch.Tensor, y: torch.Tensor, lam: float, weight: torch.Tensor | None = None,
+                  fit_loss: str = "l1") -> torch.Tensor:
+    """Per sequence: lambda * sum w fit(y, y') + (1 - lambda) * sum |y'(i+1) - y'(i)|; (B,).
+
+    ``weight`` (B, T) weighs each frame's fit term (None: all 1, the paper's loss); ``fit_loss``
+    names the fit term (:func:`fit_term`; ``l1`` is the paper's |y - y'|).
+    """
+    fit = fit_term(p, y, fit_loss)
+    if weight is not None:
+        fit = weight * fit
     return lam * fit.sum(1) + (1 - lam) * (p[:, 1:] - p[:, :-1]).abs().sum(1)
 
 
@@ -143,7 +164,7 @@ def train_temporal(ctx: Context) -> dict:
         w = torch.ones_like(y) if weights is None else weights[at].view(b, -1)
         if mask is not None:
             w = w * torch.from_numpy(mask).to(w)
-        per_sequence = temporal_loss(p, y, st.lam, w)
+        per_sequence = temporal_loss(p, y, st.lam, w, st.fit_loss)
         loss = per_sequence.sum() * ctx.dist.world / global_size  # DDP's average = the global batch mean
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -168,10 +189,10 @@ def train_temporal(ctx: Context) -> dict:
 
     def epoch_end(epoch: int) -> dict:
         p = stream(head, stores["val"], val, ctx.device)[val_idx]
-        val_loss = float(np.abs(p - val_y).mean()) if len(val_idx) else 0.0
+        val_loss = float(fit_term(torch.from_numpy(p), torch.from_numpy(val_y.astype(np.float32)), st.fit_loss).mean()) if len(val_idx) else 0.0
         if val_loss < best["val_loss"] - 1e-7:
             best.update(val_loss=val_loss, epoch=epoch, state_dict={k: v.detach().clone() for k, v in head.state_dict().items()})
-        return {"val_l1": val_loss, "val_accuracy": accuracy(p, val_y, ctx.cfg.classifier.threshold) or 0.0,
+        return {"val_loss": val_loss, "val_accuracy": accuracy(p, val_y, ctx.cfg.classifier.threshold) or 0.0,
                 "early_stop": epoch - best["epoch"] >= st.patience}
 
     def save(complete: bool = False, summary: dict | None = None) -> None:
@@ -195,7 +216,7 @@ def train_temporal(ctx: Context) -> dict:
         "variant": variant, "sequences": int(len(starts)), "walks": len(streams), "carry_state": st.carry_state,
         "truth_targets": st.truth_targets, "seq_len": st.seq_len, "lambda": st.lam,
         "epochs": state["epoch"], "steps": state["step"], "best_epoch": best["epoch"], "stopped_by": stopped_by,
-        "elapsed_s": round(state["elapsed_s"], 1), "val_l1": best["val_loss"],
+        "elapsed_s": round(state["elapsed_s"], 1), "fit_loss": st.fit_loss, "val_loss": best["val_loss"],
         "val_accuracy": accuracy(stream(head, stores["val"], val, ctx.device)[val_idx], val_y, threshold),
         "test_accuracy": accuracy(stream(head, stores["test"], test, ctx.device)[test_idx], test_y, threshold),
         "test_frames": int(len(test_idx)),
