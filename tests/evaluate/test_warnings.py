@@ -7,7 +7,7 @@ import json
 import pytest
 
 from walkaid.cli import main
-from walkaid.evaluate.warning_benchmark import ROWS, parse_seeds
+from walkaid.evaluate.warning_benchmark import ROWS, parse_seeds, seeds_text
 
 
 def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model, capsys):
@@ -43,6 +43,11 @@ def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model
 @pytest.mark.parametrize("text, seeds", [("9001-9003", [9001, 9002, 9003]), ("4,7", [4, 7]), ("12", [12])])
 def test_seed_ranges(text, seeds):
     assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("seeds, text", [([9001, 9002, 9003], "9001-9003"), ([1001, 1006, 1007], "1001,1006,1007"), ([12], "12")])
+def test_results_name_the_seeds_as_given(seeds, text):
+    assert seeds_text(seeds) == text and parse_seeds(text) == seeds
 
 
 @pytest.mark.parametrize("extra, words", [

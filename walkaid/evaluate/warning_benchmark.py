@@ -63,6 +63,13 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def seeds_text(seeds: list[int]) -> str:
+    """``[1, 2, 3]`` -> ``"1-3"``; a list with gaps is written out: ``"1,6,7"``."""
+    if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ",".join(str(s) for s in seeds)
+
+
 def walk_path(spec: WalkSpec) -> Path:
     """The cached walk of ``spec``, simulated now (atomically) if it is not there yet."""
     from walkaid.data.sim import SIM_VERSION
@@ -146,10 +153,10 @@ def results_markdown(results: dict) -> str:
     """The tables of results.md: the four rows pooled, per hazard type, per building."""
     heads = ["row", "hazards", "warned in time", "median lead s", "walls", "walls warned", "clear min", "false alarms /10 min",
              "clear time UNSAFE", "balanced acc."]
-    lines = [f"# Warnings in time on {len(results['seeds'])} unseen buildings", "",
+    lines = [f"# Warnings in time on {len(results['seeds'])} buildings", "",
              f"Regenerate: `{results['command']}`", "",
              f"Model: `{results['model_file']}`; hysteresis {results['hysteresis']}; walks of {results['seconds']:g} s "
-             f"at camera height {results['camera_height_m']:g} m, seeds {results['seeds'][0]}-{results['seeds'][-1]}; "
+             f"at camera height {results['camera_height_m']:g} m, seeds {seeds_text(results['seeds'])}; "
              f"horizon {results['definitions']['horizon_m']:g} m (definitions: walkaid/replay/metrics.py).", "",
              "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for row in ROWS:
@@ -268,4 +275,4 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     return out / "results.md"
 
 
-__all__ = ["run_warnings", "parse_seeds", "results_markdown", "walk_path", "WalkSpec", "ROWS"]
+__all__ = ["run_warnings", "parse_seeds", "seeds_text", "results_markdown", "walk_path", "WalkSpec", "ROWS"]
