@@ -305,6 +305,30 @@ def test_temporal_trains_with_the_cross_entropy(heads_run, tmp_path):
     assert _mean(rows[-per_epoch:], "loss") < _mean(rows[:per_epoch], "loss")
 
 
+def test_temporal_reads_only_the_features_it_is_given(heads_run, tmp_path):
+    import shutil
+
+    from walkaid.train.temporal import load_temporal, train_temporal
+
+    over = {**GAN, "temporal": {"epochs": 2, "patience": 10, "features": "R+F", "reduced": 3}}
+    shutil.copytree(heads_run.run.path, tmp_path / "run")
+    ctx = tiny_context(tmp_path / "run", heads_run.ds.path, over)
+    assert train_temporal(ctx)["features"] == "R+F"
+    head = load_temporal(ctx)  # rebuilt from the checkpoint's own settings
+    assert head.keys == ("R", "F") and head.lstm.input_size == 2 * 3
+
+
+def test_temporal_features_must_be_a_known_set(tmp_path):
+    from typing import get_args
+
+    from walkaid.nets import FEATURE_SETS
+    from walkaid.train.config import TemporalStage
+
+    assert get_args(TemporalStage.model_fields["features"].annotation) == FEATURE_SETS
+    with pytest.raises(Exception, match="R\\+D\\+F"):
+        TemporalStage(features="R+X")
+
+
 def test_walk_streams_cover_every_frame_of_every_copy_once(tiny_data):
     from walkaid.train.data import open_dataset
     from walkaid.train.temporal import walk_streams

@@ -106,6 +106,8 @@ class TemporalStage(_Section):
     batch_size: int = Field(32, ge=2, description="sequences per global batch (with carry_state: whole walks)")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
     weight_decay: float = Field(0.0, ge=0, description="decoupled weight decay (AdamW; 0 = plain Adam)")
+    features: Literal["R", "D", "F", "R+D", "D+F", "R+F", "R+D+F"] = Field(
+        "R+D+F", description="which GONet features the LSTM reads: R = |I - I'|, D = |f(I) - f(I')|, F = f(I) (the paper: R+D+F)")
     reduced: int = Field(10, ge=1, description="each feature is reduced to this many values (the paper: 10)")
     hidden: int = Field(32, ge=1, description="LSTM hidden size")
     max_minutes: float | None = Field(None, gt=0, description="time box, minutes")

@@ -143,7 +143,7 @@ def train_temporal(ctx: Context) -> dict:
 
     torch.manual_seed(seed + 5)
     head = TemporalHead(GONetTConfig(image_size=m.image_size, channels=ctx.ds.channels, width=m.width, latent=m.latent,
-                                     features="R+D+F", reduced=st.reduced, hidden=st.hidden)).to(ctx.device)
+                                     features=st.features, reduced=st.reduced, hidden=st.hidden)).to(ctx.device)
     state = {"step": 0, "epoch": 0, "batch": 0, "elapsed_s": 0.0}
     best = {"val_loss": float("inf"), "epoch": -1, "state_dict": {k: v.clone() for k, v in head.state_dict().items()}}
     opt = torch.optim.AdamW(head.parameters(), lr=st.lr, weight_decay=st.weight_decay)
@@ -214,7 +214,7 @@ def train_temporal(ctx: Context) -> dict:
     threshold = ctx.cfg.classifier.threshold
     summary = {
         "variant": variant, "sequences": int(len(starts)), "walks": len(streams), "carry_state": st.carry_state,
-        "truth_targets": st.truth_targets, "seq_len": st.seq_len, "lambda": st.lam,
+        "truth_targets": st.truth_targets, "features": st.features, "seq_len": st.seq_len, "lambda": st.lam,
         "epochs": state["epoch"], "steps": state["step"], "best_epoch": best["epoch"], "stopped_by": stopped_by,
         "elapsed_s": round(state["elapsed_s"], 1), "fit_loss": st.fit_loss, "val_loss": best["val_loss"],
         "val_accuracy": accuracy(stream(head, stores["val"], val, ctx.device)[val_idx], val_y, threshold),
