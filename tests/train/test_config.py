@@ -26,7 +26,8 @@ def test_a_file_can_start_from_a_preset_and_override_one_key(tmp_path):
 @pytest.mark.parametrize(
     "text, needle",
     [("gan:\n  epoch: 3\n", "gan.epoch: unknown key"), ("model:\n  image_size: 40\n", "multiple of 16"),
-     ("invgen:\n  lambdas: [1.5]\n", "[0, 1]"), ("preset: huge\n", "unknown training preset"), ("- 1\n", "mapping")],
+     ("invgen:\n  lambdas: [1.5]\n", "[0, 1]"), ("preset: huge\n", "unknown training preset"),
+     ("temporal:\n  features: R+X\n", "temporal.features: 'R+X' is not allowed"), ("- 1\n", "mapping")],
 )
 def test_bad_configs_are_one_clear_error(text, needle):
     with pytest.raises(UserError) as err:

@@ -318,15 +318,13 @@ def test_temporal_reads_only_the_features_it_is_given(heads_run, tmp_path):
     assert head.keys == ("R", "F") and head.lstm.input_size == 2 * 3
 
 
-def test_temporal_features_must_be_a_known_set(tmp_path):
+def test_temporal_features_are_the_heads_feature_sets():
     from typing import get_args
 
     from walkaid.nets import FEATURE_SETS
     from walkaid.train.config import TemporalStage
 
     assert get_args(TemporalStage.model_fields["features"].annotation) == FEATURE_SETS
-    with pytest.raises(Exception, match="R\\+D\\+F"):
-        TemporalStage(features="R+X")
 
 
 def test_walk_streams_cover_every_frame_of_every_copy_once(tiny_data):
