@@ -19,6 +19,8 @@ FALSE_ALARM_OFFSETS_S = (-1.0, 0.0, 1.0)
 MISSED_OFFSETS_S = (-2.0, -1.0, 0.0)
 MAX_EVENTS_SHOWN = 12  # per kind; a report of a long bad walk stays readable
 THUMB_WIDTH_PX = 320
+# Why a hazard was missed (walkaid.replay.metrics.MISSED_BECAUSE), in the console's words.
+MISSED_TEXT = {"unseen": "p never below 0.5", "late": "p fell too late", "not_held": "p fell, the alarm did not hold"}
 
 
 def _spans(mask: np.ndarray, t_s: np.ndarray, step_s: float) -> list[tuple[float, float]]:
@@ -252,8 +254,7 @@ def console_summary(summary: dict, out_dir) -> str:
         lines.append(f"hazards warned in time ({d['lead_s']:g} s before 1 m): {m['hazards_warned']} of {m['hazards_scored']}"
                      + (f" (lead times s: {lead_text})" if leads else ""))
         for missed in m["missed"][:5]:
-            why = {"unseen": "p never below 0.5", "late": "p fell too late", "not_held": "p fell, the alarm did not hold"}
-            because = f" ({why[missed['missed_because']]})" if missed.get("missed_because") in why else ""
+            because = f" ({MISSED_TEXT[missed['missed_because']]})" if missed.get("missed_because") in MISSED_TEXT else ""
             lines.append(f"  missed {missed['hazard_type']} {missed['hazard_id']} at {missed['crossing_t_s']:.1f} s{because}")
         lines.append(f"walls met head-on, warned in time: {m['walls_warned']} of {m['walls_scored']}")
         rate, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
