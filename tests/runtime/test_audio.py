@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 import wave
 
 import numpy as np
@@ -155,6 +156,21 @@ def test_a_player_command_is_the_last_audible_fallback(monkeypatch, tmp_path):
     assert read_stereo(files[0])[0].shape == (RATE // 20, 2) and not read_stereo(files[0])[0].any()
     sound, rate = read_stereo(files[1])
     assert rate == RATE and sound.shape == (RATE // 10, 2) and np.allclose(sound, 0.5, atol=1e-4)
+
+
+def test_the_open_event_is_logged_before_open_returns():
+    """A slow event log still sees "audio_open" before the caller goes on (it once raced the worker)."""
+    events = []
+
+    def slow_log(event):
+        time.sleep(0.3)
+        events.append(event)
+
+    sink = open_sink(AudioConfig(backend="none", sample_rate_hz=RATE), origin_s=0.0, on_event=slow_log)
+    try:
+        assert events == [{"event": "audio_open", "backend": sink.name}]
+    finally:
+        sink.close(0.0)
 
 
 def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):

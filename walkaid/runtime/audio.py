@@ -620,9 +620,9 @@ class GuardedSink:
         if first:  # a reopened one stays "lost" until a call to it has gone through
             self.problem = None
         self._opened_at_s = time.monotonic()
-        self._opened.set()
         log.info("sound output: %s%s", sink.name, "" if first else " (reopened)")
         self._event("audio_open" if first else "audio_reopened", backend=sink.name)
+        self._opened.set()  # after the event: whoever start() returns to finds "audio_open" already logged
         if first:
             return
         with self._lock:  # sounds queued while no device worked: only the newest, and only if still current
