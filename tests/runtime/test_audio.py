@@ -20,7 +20,7 @@ from walkaid.runtime.direction import pan_gains
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 
-from .fakes import ScriptedModel, make_loop, wait_until
+from .fakes import FakeDevice, ScriptedModel, make_loop, wait_until
 
 RATE = 16000
 
@@ -126,7 +126,7 @@ FAKE_PLAYER = """#!/bin/sh
 # a player command: records what it was asked to play, or fails like a player without a sound card
 if [ -e "{fail}" ]; then exit 1; fi
 n=$(/bin/ls "{out}" | /usr/bin/wc -l)
-/bin/cp "$1" "{out}/$n.wav"
+/bin/cp "$1" "{stage}/$$.part" && /bin/mv "{stage}/$$.part" "{out}/$n.wav"  # only whole files appear in out
 """
 
 
@@ -135,7 +135,7 @@ def fake_player(tmp_path, name="aplay"):
     bin_dir.mkdir()
     out.mkdir()
     player = bin_dir / name
-    player.write_text(FAKE_PLAYER.format(out=out, fail=tmp_path / "fail"))
+    player.write_text(FAKE_PLAYER.format(out=out, stage=tmp_path, fail=tmp_path / "fail"))
     player.chmod(0o755)
     return bin_dir, out
 
@@ -169,6 +169,27 @@ def test_the_open_event_is_logged_before_open_returns():
     sink = open_sink(AudioConfig(backend="none", sample_rate_hz=RATE), origin_s=0.0, on_event=slow_log)
     try:
         assert events == [{"event": "audio_open", "backend": sink.name}]
+    finally:
+        sink.close(0.0)
+
+
+def test_a_loss_that_heals_before_the_loop_looks_is_still_reported_once():
+    """A device that fails and is reopened between two ticks is a fault of that tick, not nothing."""
+    played, devices = [], []
+
+    def open_device():
+        devices.append(FakeDevice(f"device {len(devices)}", played))
+        return devices[-1]
+
+    events = []
+    sink = GuardedSink(open_device, reopen_min_s=0.01, check_every_s=0.01, on_event=events.append).start()
+    try:
+        assert sink.problem is None
+        devices[0].fail.set()
+        assert wait_until(lambda: "audio_reopened" in [e["event"] for e in events])
+        assert wait_until(lambda: sink._problem is None)  # healed: a call to the reopened device went through
+        assert sink.problem == "sound output lost: device 0 unplugged"  # the first read after it: reported
+        assert sink.problem is None  # and only once
     finally:
         sink.close(0.0)
 
@@ -284,7 +305,7 @@ def test_an_output_that_never_opens_is_refused_naming_the_stall(monkeypatch):
     never = __import__("threading").Event()
     monkeypatch.setattr(GuardedSink, "OPEN_S", 0.2)
     try:
-        with pytest.raises(AudioError, match="the device's open call has not returned for 0.2 s"):
+        with pytest.raises(AudioError, match=r"the device's open call has not returned for \d+\.\d s \(stalled\)"):
             GuardedSink(lambda: never.wait(30)).start(timeout_s=5.0)
     finally:
         never.set()

@@ -63,7 +63,9 @@ def write_config(tmp_path, text=""):
 
 def events_of(tmp_path):
     path = tmp_path / "events.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")]  # not a half-written last line
 
 
 def fault_sound_in(wav_path):
@@ -395,7 +397,8 @@ def test_a_walk_recorded_by_a_crashed_run_replays_its_prefix(tmp_path, stub, lon
                       "--record", str(tmp_path / "rec"))
     try:
         wait_for_events(tmp_path, lambda ev: sum("tick" in e for e in ev) >= 4)
-        time.sleep(0.5)
+        telemetry = tmp_path / "rec" / "telemetry.csv"  # a row is flushed after its frame: 3 rows, 3 frames on disk
+        assert wait_until(lambda: telemetry.exists() and len(telemetry.read_text().splitlines()) > 3, 60)
     finally:
         process.kill()  # a crash: the recorder never finishes the walk
         process.wait(10)

@@ -438,7 +438,8 @@ class GuardedSink:
     ``play`` only queues the sound. The worker opens the backend, plays, and between sounds
     calls the backend's ``check()`` (if it has one) every ``check_every_s``. A supervisor
     thread watches the worker: a call that runs longer than ``stall_after_s`` is a stall. A
-    stall or a failure sets :attr:`problem` (the loop reports it as a fault), calls
+    stall or a failure sets :attr:`problem` (the loop reports it as a fault; a loss that healed
+    before the loop looked is still reported once), calls
     ``on_event`` (the event log) and hands the device to a fresh worker, which reopens the
     chain, waiting ``reopen_min_s`` doubling up to ``reopen_max_s`` between failed attempts.
     A stuck worker is abandoned (a daemon thread); what is queued meanwhile is not lost: the
@@ -459,7 +460,8 @@ class GuardedSink:
         self.check_every_s = check_every_s
         self.on_event = on_event
         self.name = "none yet"
-        self.problem: str | None = "the sound output is not open yet"
+        self._problem: str | None = "the sound output is not open yet"
+        self._unread_loss: str | None = None  # the last loss, until the loop has read :attr:`problem`
         self.stalls = self.failures = self.opens = 0
         self._left_behind: list[threading.Thread] = []
         self._lock = threading.Lock()
@@ -473,6 +475,15 @@ class GuardedSink:
         self._backoff_s = reopen_min_s
         self._worker: threading.Thread | None = None
         self._supervisor = threading.Thread(target=self._supervise, name="walkaid-audio-supervisor", daemon=True)
+
+    @property
+    def problem(self) -> str | None:
+        """Why there is no working sound output, or None. The loop reads this once a tick: a loss
+        that healed since the previous read (a reopen faster than a tick) is returned this once,
+        so no fault goes unreported."""
+        with self._lock:
+            current, missed, self._unread_loss = self._problem, self._unread_loss, None
+        return current or missed
 
     # -- the loop's side: nothing here waits for the device
 
@@ -558,7 +569,7 @@ class GuardedSink:
         with self._lock:
             if generation != self._generation:
                 return False
-            self.problem = f"sound output lost: {reason}"
+            self._problem = self._unread_loss = f"sound output lost: {reason}"
             now_s = time.monotonic()
             if kind != "reopen_failed" and now_s - self._opened_at_s > self.HEALTHY_S:
                 self._backoff_s = self.reopen_min_s
@@ -580,8 +591,8 @@ class GuardedSink:
                 try:
                     sink = self._call(generation, "open", self._open_backend)
                 except Exception as exc:
-                    self.failures += 1
                     self._lost(generation, str(exc), "reopen_failed")
+                    self.failures += 1  # after _lost: start() reads problem as soon as this is non-zero
                     continue
                 if generation != self._generation:  # opened too late: a fresh worker has taken over
                     self._quiet_close(sink)
@@ -600,14 +611,14 @@ class GuardedSink:
                         self._call(generation, "check", check)
                 elif request[0] == "play":
                     self._call(generation, "play", sink.play, request[1], request[2])
-                if self.problem is not None and generation == self._generation:
-                    self.problem = None  # a reopened device counts as back once a call has gone through
+                if self._problem is not None and generation == self._generation:
+                    self._problem = None  # a reopened device counts as back once a call has gone through
                 if request is not None and request[0] == "close":  # close: complete the recording up to the given time
                     self._call(generation, "close", sink.close, request[1])
                     return
             except Exception as exc:  # the device failed: close it here (the supervisor times that) and reopen
-                self.failures += 1
                 self._lost(generation, str(exc), "failed")
+                self.failures += 1
                 self._call(generation, "close", self._quiet_close, sink)
                 sink = None
         if sink is not None:
@@ -618,7 +629,7 @@ class GuardedSink:
         self.opens += 1
         self.name = sink.name
         if first:  # a reopened one stays "lost" until a call to it has gone through
-            self.problem = None
+            self._problem = None
         self._opened_at_s = time.monotonic()
         log.info("sound output: %s%s", sink.name, "" if first else " (reopened)")
         self._event("audio_open" if first else "audio_reopened", backend=sink.name)
