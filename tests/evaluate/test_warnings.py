@@ -30,6 +30,14 @@ def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model
     assert never["hazards_warned"] == 0 and never["walls_warned"] == 0
     assert oracle["hazards_warned"] == oracle["hazards_scored"] and oracle["walls_warned"] == oracle["walls_scored"]
     assert "oracle (truth as p)" in (out / "results.md").read_text()
+    # where it sees: the oracle calls every frame within the horizon blocked and none beyond; the floors all or none
+    bands = list(oracle["per_distance"])
+    seen = {row: [results[row]["per_distance"][b]["called_blocked_fraction"] for b in bands if results[row]["per_distance"][b]["frames"]]
+            for row in ("oracle", "always_unsafe", "never_unsafe")}
+    near = [b for b in bands[:5] if oracle["per_distance"][b]["frames"]]
+    assert seen["oracle"] == [1.0] * len(near) + [0.0] * (len(seen["oracle"]) - len(near))
+    assert set(seen["always_unsafe"]) == {1.0} and set(seen["never_unsafe"]) == {0.0}
+    assert "## Where it sees" in (out / "results.md").read_text()
     assert (out / "results.png").read_bytes()[:4] == b"\x89PNG"
     assert "walkaid evaluate warnings" in results["command"]
     printed = capsys.readouterr().out

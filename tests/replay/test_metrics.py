@@ -9,7 +9,7 @@ import pytest
 from walkaid.config import SENSITIVITY_PRESETS
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M
-from walkaid.replay.metrics import Definitions, clear_walking, combine, evaluate, find_encounters
+from walkaid.replay.metrics import Definitions, clear_walking, combine, distance_bands, evaluate, find_encounters
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 
 from .helpers import FPS, scripted_truth, truth_array
@@ -143,6 +143,31 @@ def test_a_missed_hazard_says_whether_the_model_never_saw_it_saw_it_late_or_let_
     warned = score(through_hysteresis(truth["traversable"].astype(float)), truth, p=truth["traversable"].astype(float))
     assert warned["missed_because"] == {"unseen": 0, "late": 0, "not_held": 0}
     assert all(e["missed_because"] is None for e in warned["encounters"])
+
+
+def test_where_it_sees_counts_the_frames_called_blocked_per_distance_band(truth):
+    """Each hazard is approached at 1 m/s from 7.3 m to 0.7 m, one frame per 1/3 m (helpers.scripted_truth)."""
+    assert distance_bands() == ["0-1 m", "1-2 m", "2-3 m", "3-4 m", "4-4.5 m", "4.5-5.5 m", "over 5.5 m or nothing"]
+    distance = truth["corridor_distance_m"]
+    near_sighted = np.where(distance <= 2.0, 0.2, 0.9)  # sees an obstacle only from 2 m (an edge is in the nearer band)
+    rows = {"near-sighted": near_sighted, "oracle": truth["traversable"].astype(float), "always": np.zeros(N), "never": np.ones(N)}
+    fractions = {name: [b["called_blocked_fraction"] for b in score(p < 0.5, truth, p=p)["per_distance"].values()]
+                 for name, p in rows.items()}
+    assert fractions == {"near-sighted": [1, 1, 0, 0, 0, 0, 0], "oracle": [1, 1, 1, 1, 1, 0, 0],
+                         "always": [1] * 7, "never": [0] * 7}
+    bands = score(near_sighted < 0.5, truth, p=near_sighted)["per_distance"]
+    assert [b["frames"] for b in bands.values()] == [4, 6, 6, 6, 2, 6, N - 30]  # 2 hazards; the rest: far or nothing
+    both = combine([score(near_sighted < 0.5, truth, p=near_sighted)] * 2)["per_distance"]
+    assert [b["frames"] for b in both.values()] == [8, 12, 12, 12, 4, 12, 2 * (N - 30)]
+    assert [b["called_blocked_fraction"] for b in both.values()] == fractions["near-sighted"]
+
+
+def test_the_blocked_frames_per_type_say_how_many_were_called_blocked(truth):
+    near_sighted = np.where(truth["corridor_distance_m"] <= 2.0, 0.2, 0.9)
+    box = score(near_sighted < 0.5, truth, p=near_sighted)["per_type"]["box"]
+    assert (box["frames"], box["frames_called_blocked"]) == (24, 10)  # within the horizon; seen from 2 m
+    assert box["frames_called_blocked_fraction"] == pytest.approx(10 / 24)
+    assert combine([score(near_sighted < 0.5, truth, p=near_sighted)] * 2)["per_type"]["box"]["frames"] == 48
 
 
 def test_combine_pools_counts_over_walks(truth):

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
-from walkaid.replay.metrics import MISSED_BECAUSE
+from walkaid.replay.metrics import DISTANCE_BANDS_M, MISSED_BECAUSE
 
 log = logging.getLogger(__name__)
 
@@ -174,11 +174,24 @@ def results_markdown(results: dict) -> str:
     for row in ROWS:
         r, why = results[row], results[row].get("missed_because", {})
         lines.append(f"| {ROW_TITLES[row]} | {r['hazards_missed']} | " + " | ".join(str(why.get(k, 0)) for k in MISSED_BECAUSE) + " |")
-    lines += ["", "## Warned in time, per hazard type", "", "| type | scored | " + " | ".join(ROW_TITLES[r] for r in ROWS) + " |",
-              "|" + "---|" * (len(ROWS) + 2)]
+    lines += ["", "## Warned in time, per hazard type", "",
+              "Blocked frames: the frames with this type in the corridor within the horizon; called blocked: the "
+              "model's p < 0.5 there (the oracle and always UNSAFE: all of them; never UNSAFE: none).", "",
+              "| type | scored | " + " | ".join(ROW_TITLES[r] for r in ROWS) + " | blocked frames | model: called blocked |",
+              "|" + "---|" * (len(ROWS) + 4)]
     for kind in sorted(results["oracle"]["per_type"]):
+        entry = results["model"]["per_type"].get(kind, {})
         cells = [kind, str(results["oracle"]["per_type"][kind]["scored"])]
         cells += [_cell(results[r]["per_type"].get(kind, {}).get("warned_fraction"), "warned_fraction") for r in ROWS]
+        cells += [str(entry.get("frames", 0)), _cell(entry.get("frames_called_blocked_fraction"), "fraction")]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "## Where it sees: frames called blocked (p < 0.5), by metres to the nearest obstacle in the corridor", "",
+              f"Up to the horizon ({results['definitions']['horizon_m']:g} m) the truth says blocked: the model should "
+              "call them blocked; beyond it, not.", "",
+              "| distance | truth | frames | " + " | ".join(ROW_TITLES[r] for r in ROWS) + " |", "|" + "---|" * (len(ROWS) + 3)]
+    for k, (band, counts) in enumerate(results["model"].get("per_distance", {}).items()):
+        cells = [band, "blocked" if k < len(DISTANCE_BANDS_M) else "not blocked", str(counts["frames"])]
+        cells += [_cell(results[r]["per_distance"][band]["called_blocked_fraction"], "fraction") for r in ROWS]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "## Per building (model / oracle)", "",
               "| seed | building | hazards | warned (model / oracle) | walls warned | clear min | false alarms /10 min | clear time UNSAFE |",

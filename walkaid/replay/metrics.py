@@ -33,6 +33,11 @@ exactly these definitions:
 - **per frame**: ``p >= 0.5`` predicts traversable (the paper's convention). The balanced
   accuracy (mean of the traversable and blocked recalls) leaves out frames whose corridor
   distance lies within ``ambiguous_band_m`` of the horizon.
+- **where it sees** (``per_distance``): the frames called blocked (``p < 0.5``) per band of
+  corridor distance (:data:`DISTANCE_BANDS_M`): the bands up to the horizon are blocked by the
+  truth, the one beyond it (up to ``horizon_m + clear_margin_m``) and "farther or nothing" are
+  not; and (``per_type``, ``frames`` and ``frames_called_blocked``) the blocked frames per type
+  of what is in the corridor. A model that warns late or never shows here where it goes blind.
 
 Under these definitions the truth itself (p = 1 when free, 0 when blocked) through the standard
 hysteresis warns of every scored encounter with no false alarm, "always UNSAFE" spends all clear
@@ -54,6 +59,10 @@ from walkaid.horizon import (
 )
 
 WALL_TYPES = ("dead_end",)
+# Lower edges of the corridor-distance bands of ``per_distance``, metres: 0-1, 1-2, 2-3, 3-4,
+# 4 to the horizon (blocked by the truth), the horizon to horizon + clear margin (not blocked),
+# then farther or nothing in the corridor.
+DISTANCE_BANDS_M = (0.0, 1.0, 2.0, 3.0, 4.0)
 MISSED_BECAUSE = ("unseen", "late", "not_held")
 _EPS_S = 1e-6
 
@@ -238,6 +247,36 @@ def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
     }
 
 
+def _band_edges(d: Definitions) -> list[float]:
+    return [*DISTANCE_BANDS_M, d.horizon_m, d.horizon_m + d.clear_margin_m]
+
+
+def distance_bands(d: Definitions = Definitions()) -> list[str]:
+    """The names of the ``per_distance`` bands, nearest first."""
+    edges = _band_edges(d)
+    return [f"{lo:g}-{hi:g} m" for lo, hi in zip(edges[:-1], edges[1:])] + [f"over {edges[-1]:g} m or nothing"]
+
+
+def called_blocked_by_distance(p: np.ndarray, distance: np.ndarray, d: Definitions = Definitions()) -> dict[str, dict]:
+    """Per band of corridor distance (NaN: nothing in the corridor), the frames and those with p < 0.5.
+
+    A band's upper edge belongs to it (the truth calls ``distance <= horizon_m`` blocked).
+    """
+    p, distance = np.asarray(p, np.float64), np.asarray(distance, np.float64)
+    scored = np.isfinite(p)
+    edges = np.array(_band_edges(d))
+    band = np.where(np.isnan(distance), len(edges) - 1, np.clip(np.searchsorted(edges, distance, side="left") - 1, 0, len(edges) - 1))
+    out = {}
+    for k, name in enumerate(distance_bands(d)):
+        at = scored & (band == k)
+        out[name] = {"frames": int(at.sum()), "called_blocked": int(np.sum(p[at] < 0.5))}
+    return _with_fractions(out)
+
+
+def _with_fractions(bands: dict[str, dict]) -> dict[str, dict]:
+    return {name: {**c, "called_blocked_fraction": ratio(c["called_blocked"], c["frames"])} for name, c in bands.items()}
+
+
 def _nan_for_none(value: float | None) -> float:
     return math.nan if value is None else value
 
@@ -279,11 +318,17 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
         entry = per_type.setdefault(s.encounter.hazard_type, {"scored": 0, "warned": 0})
         entry["scored"] += 1
         entry["warned"] += int(s.warned)
-    for entry in per_type.values():
-        entry["warned_fraction"] = ratio(entry["warned"], entry["scored"])
+    tick_p, tick_type = p[has_row], truth["hazard_type"][rows[has_row]]
+    blocked = np.isfinite(tick_p) & (tick_distance <= d.horizon_m)
+    for kind in np.unique(tick_type[blocked]):
+        entry = per_type.setdefault(str(kind), {"scored": 0, "warned": 0})
+        at = blocked & (tick_type == kind)
+        entry["frames"], entry["frames_called_blocked"] = int(at.sum()), int(np.sum(tick_p[at] < 0.5))
+    _type_fractions(per_type)
     return {
         "definitions": asdict(d),
         "per_frame": per_frame,
+        "per_distance": called_blocked_by_distance(tick_p, tick_distance, d),
         "hazards_scored": len(hazards),
         "hazards_warned": len(warned),
         "hazards_missed": len(hazards) - len(warned),
@@ -307,6 +352,14 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
     }
 
 
+def _type_fractions(per_type: dict[str, dict]) -> None:
+    for entry in per_type.values():
+        entry["warned_fraction"] = ratio(entry["warned"], entry["scored"])
+        entry.setdefault("frames", 0)
+        entry.setdefault("frames_called_blocked", 0)
+        entry["frames_called_blocked_fraction"] = ratio(entry["frames_called_blocked"], entry["frames"])
+
+
 def combine(results: list[dict]) -> dict:
     """Sum the counts of several walks' :func:`evaluate` results into one (same keys, pooled)."""
     hazards = sum(r["hazards_scored"] for r in results)
@@ -321,14 +374,16 @@ def combine(results: list[dict]) -> dict:
     for r in results:
         for kind, entry in r["per_type"].items():
             total = per_type.setdefault(kind, {"scored": 0, "warned": 0})
-            total["scored"] += entry["scored"]
-            total["warned"] += entry["warned"]
-    for entry in per_type.values():
-        entry["warned_fraction"] = ratio(entry["warned"], entry["scored"])
+            for key in ("scored", "warned", "frames", "frames_called_blocked"):
+                total[key] = total.get(key, 0) + entry.get(key, 0)
+    _type_fractions(per_type)
     counts = {k: sum(r["per_frame"][k] for r in results)
               for k in ("traversable_frames", "traversable_right", "blocked_frames", "blocked_right")}
+    bands = {name: {key: sum(r["per_distance"][name][key] for r in results) for key in ("frames", "called_blocked")}
+             for name in (results[0]["per_distance"] if results else {})}
     return {
         "per_frame": {**balanced_accuracy(counts), **counts},
+        "per_distance": _with_fractions(bands),
         "hazards_scored": hazards, "hazards_warned": warned, "hazards_missed": hazards - warned,
         "warned_fraction": ratio(warned, hazards),
         "lead_s_median": float(np.median(leads)) if leads else None,
