@@ -82,6 +82,8 @@ def test_build_splits_by_building_with_correct_labels(walks, tmp_path):
             expected = speed_rule(walk.telemetry, horizon_m=HORIZON_M)
             assert split.auto_positive[rows].tolist() == expected.tolist()
             assert split.truth[rows].tolist() == walk.truth["traversable"].tolist()
+            # what blocks each frame: the truth's hazard type, by its index in hazard_types; -1 when free
+            assert split.hazard[rows].tolist() == np.where(walk.truth["traversable"] == 0, 0, -1).tolist()
             np.testing.assert_allclose(split.t_s[rows], walk.telemetry["t_s"], rtol=1e-6)
         # Hand labels: at most 3 per class, and sampled ones agree with the truth.
         hand = np.asarray(split.hand_label)
@@ -98,6 +100,9 @@ def test_build_splits_by_building_with_correct_labels(walks, tmp_path):
     assert (ds.splits["train"].images[:, 0, 0] == 0).all()
     assert ds.splits["train"].images[:, SIZE // 2, SIZE // 2].max() > 0
     assert ds.fingerprint == fingerprint(out)
+    assert meta["hazard_types"] == ["box"]
+    np.save(out / "train" / "hazard.npy", np.full(len(ds.splits["train"]), -1, np.int8))
+    assert fingerprint(out) == ds.fingerprint  # hazard.npy names what blocks a frame; the runs' fingerprint stays
     seqs = ds.splits["train"].sequences(4)
     assert len(seqs) and all(len(set(ds.splits["train"].walk[s].tolist())) == 1 for s in seqs)
 

@@ -274,6 +274,19 @@ def test_balancing_weights_make_both_classes_count_the_same():
     assert torch.isclose(weighted[0], weighted[1])
 
 
+def test_type_balancing_weighs_each_kind_of_obstacle_the_same():
+    from walkaid.train.classifier import balancing_weights, type_balancing_weights
+
+    targets = torch.tensor([1.0] * 6 + [0.0] * 6)
+    hazard = torch.tensor([-1] * 6 + [0, 0, 0, 0, 1, -1])  # 4 walls, 1 pole, 1 blocked frame of no known kind
+    w = type_balancing_weights(targets, hazard)
+    blocked = targets < 0.5
+    assert torch.isclose(w[blocked].sum(), w[~blocked].sum()) and torch.isclose(w.mean(), torch.tensor(1.0))
+    assert torch.isclose(w[hazard == 0].sum(), w[hazard == 1].sum())  # the pole counts as much as the walls
+    assert torch.isclose(w[11], balancing_weights(targets)[11])  # an unknown kind keeps its class weight
+    assert torch.equal(type_balancing_weights(targets, torch.full((12,), -1)), balancing_weights(targets))
+
+
 def test_cross_entropy_still_teaches_where_the_head_is_confidently_wrong():
     from walkaid.train.temporal import fit_term
 
@@ -303,6 +316,31 @@ def test_temporal_trains_with_the_cross_entropy(heads_run, tmp_path):
     per_epoch = len(rows) // 3
     assert summary["fit_loss"] == "bce" and np.isfinite(summary["val_loss"])
     assert _mean(rows[-per_epoch:], "loss") < _mean(rows[:per_epoch], "loss")
+
+
+def test_temporal_balances_kinds_of_obstacle_only_with_a_dataset_that_names_them(heads_run, tmp_path):
+    import json
+    import shutil
+
+    from walkaid.errors import UserError
+    from walkaid.train.temporal import train_temporal
+
+    over = {**GAN, "temporal": {"epochs": 2, "patience": 10, "balance_types": True}}
+    shutil.copytree(heads_run.run.path, tmp_path / "run")
+    ctx = tiny_context(tmp_path / "run", heads_run.ds.path, over)
+    with pytest.raises(UserError, match="hazard.npy"):
+        train_temporal(ctx)
+    data = tmp_path / "data"  # the same dataset, with what blocks each frame: two kinds, by walk
+    shutil.copytree(heads_run.ds.path, data)
+    for split in ("train", "val", "test"):
+        truth, walk = np.load(data / split / "truth.npy"), np.load(data / split / "walk.npy")
+        np.save(data / split / "hazard.npy", np.where(truth == 0, walk % 2, -1).astype(np.int8))
+    meta = json.loads((data / "dataset.json").read_text())
+    (data / "dataset.json").write_text(json.dumps({**meta, "hazard_types": ["box", "wall"]}))
+    shutil.rmtree(tmp_path / "run")
+    shutil.copytree(heads_run.run.path, tmp_path / "run")
+    summary = train_temporal(tiny_context(tmp_path / "run", data, over))
+    assert summary["balance_types"] is True and np.isfinite(summary["val_loss"])
 
 
 def test_temporal_reads_only_the_features_it_is_given(heads_run, tmp_path):

@@ -75,6 +75,18 @@ def _walk_depth(walk, pre, start: int, stop: int) -> Callable[[], Iterator[np.nd
     return run
 
 
+
+def blocking_hazard(walk, truth: np.ndarray, hazard_types: list[str], start: int, stop: int) -> np.ndarray | None:
+    """int8 (stop - start,): what blocks each frame (its index in ``hazard_types``), -1 where the
+    truth says traversable or is unknown; None for a walk without truth."""
+    if walk.truth is None:
+        return None
+    code = {name: i for i, name in enumerate(hazard_types)}
+    kinds = walk.truth["hazard_type"][start:stop]
+    out = np.array([code.get(str(k), -1) for k in kinds], np.int8)
+    out[np.asarray(truth) != 0] = -1
+    return out
+
 def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: BuildOptions | None = None, fisheye=None) -> dict:
     """Build a dataset folder from recorded walks; returns dataset.json's content.
 
@@ -128,6 +140,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
         ranges = [{split_of_unit[unit_of[i]]: (0, len(w))} for i, w in enumerate(walks)]
 
     # Labels per walk, then hand labels sampled per split.
+    hazard_types = sorted({str(k) for w in walks if w.truth is not None for k in w.truth["hazard_type"] if k})
     per_walk = []
     for index, walk in enumerate(walks):
         n = len(walk)
@@ -157,6 +170,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
                 frame=np.arange(start, stop, dtype=np.int32), t_s=walk.telemetry["t_s"][start:stop].astype(np.float32),
                 images=_walk_images(walk, pre, start, stop),
                 depth=_walk_depth(walk, pre, start, stop) if opt.depth else None,
+                hazard=blocking_hazard(walk, walk_truth, hazard_types, start, stop),
             ))
             offset += n
     train_positives = sum(int(p.auto_positive.sum()) for p in parts["train"])
@@ -167,6 +181,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
         )
     meta = {
         "view": None if view.whole else {"fov_deg": view.fov_deg, "pitch_deg": view.pitch_deg},
+        "hazard_types": hazard_types,
         "buildings": {s: sorted({walks[p[0]].meta.building for p in per_walk if p[2] == s}) for s in SPLITS},
         "walks": [
             {"path": str(resolved[i]), "building": w.meta.building, "frames": len(w), "split": "+".join(ranges[i]),

@@ -39,7 +39,11 @@ ARRAY_DTYPES = {
 
 
 def fingerprint(out_dir: str | Path, splits: Iterable[str] = SPLITS) -> str:
-    """sha256 over every split's arrays (names, shapes, dtypes and bytes), in a fixed order."""
+    """sha256 over every split's arrays (names, shapes, dtypes and bytes), in a fixed order.
+
+    ``hazard.npy`` is left out: it only names what blocks a frame, read from the same truth.csv
+    as ``truth``, so a dataset rebuilt with it keeps the fingerprint its runs were trained on.
+    """
     out_dir = Path(out_dir)
     digest = hashlib.sha256()
     for split in splits:
@@ -70,6 +74,7 @@ class Split:
     frame: np.ndarray  # int32 (N,)
     t_s: np.ndarray  # float32 (N,), NaN where times are unknown (imports)
     depth: np.ndarray | None = None  # float16 (N, S, S)
+    hazard: np.ndarray | None = None  # int8 (N,): what blocks the frame, an index into meta["hazard_types"]; -1 none
 
     def __len__(self) -> int:
         return len(self.images)
@@ -129,7 +134,7 @@ def load_dataset(path: str | Path) -> Dataset:
     n_walks = len(meta.get("walks", []))
     for split in SPLITS:
         arrays = {}
-        names = ARRAYS + (("depth",) if meta.get("depth") else ())
+        names = ARRAYS + (("depth",) if meta.get("depth") else ()) + (("hazard",) if meta.get("hazard_types") is not None else ())
         for name in names:
             file = path / split / f"{name}.npy"
             if not file.is_file():
@@ -140,7 +145,7 @@ def load_dataset(path: str | Path) -> Dataset:
                 raise UserError(f"{file}: not a readable .npy file ({exc})") from None
         n = len(arrays["images"])
         for name, array in arrays.items():
-            expected = np.uint8 if name == "images" else np.float16 if name == "depth" else ARRAY_DTYPES[name]
+            expected = np.uint8 if name == "images" else np.float16 if name == "depth" else np.int8 if name == "hazard" else ARRAY_DTYPES[name]
             if len(array) != n:
                 raise UserError(f"{path / split / (name + '.npy')}: {len(array)} rows, images.npy has {n}")
             if array.dtype != expected:

@@ -31,6 +31,7 @@ class Part:
     t_s: np.ndarray  # float32 (n,)
     images: Callable[[], Iterator[np.ndarray]]  # yields uint8 (S, S, C) RGB, n of them
     depth: Callable[[], Iterator[np.ndarray]] | None = None  # yields float (S, S)
+    hazard: np.ndarray | None = None  # int8 (n,): index into the dataset's hazard_types, -1 none
 
     def __len__(self) -> int:
         return len(self.frame)
@@ -85,6 +86,8 @@ def write_dataset(
             arrays[name] = np.lib.format.open_memmap(folder / f"{name}.npy", mode="w+", dtype=dtype, shape=(n,))
         if with_depth:
             arrays["depth"] = np.lib.format.open_memmap(folder / "depth.npy", mode="w+", dtype=np.float16, shape=(n, size, size))
+        if meta.get("hazard_types") is not None:
+            arrays["hazard"] = np.lib.format.open_memmap(folder / "hazard.npy", mode="w+", dtype=np.int8, shape=(n,))
         row = 0
         for part in split_parts:
             m = len(part)
@@ -95,6 +98,8 @@ def write_dataset(
             arrays["walk"][sl] = part.walk_index
             arrays["frame"][sl] = part.frame
             arrays["t_s"][sl] = part.t_s
+            if "hazard" in arrays:
+                arrays["hazard"][sl] = -1 if part.hazard is None else part.hazard
             written = 0
             for i, image in enumerate(part.images()):
                 arrays["images"][row + i] = image

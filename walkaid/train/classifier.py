@@ -64,6 +64,37 @@ def balancing_weights(targets: torch.Tensor) -> torch.Tensor:
     return torch.where(positive, 0.5 / share, 0.5 / (1 - share))
 
 
+def type_balancing_weights(targets: torch.Tensor, hazard: torch.Tensor) -> torch.Tensor:
+    """:func:`balancing_weights`, with each kind of obstacle weighing the same within the untraversable frames.
+
+    ``hazard`` (int, per frame): the dataset's index of what blocks the frame, -1 none. Among
+    the untraversable frames each kind gets an equal share of their weight (a kind's frames
+    share it evenly); untraversable frames of no known kind keep their class weight. The
+    mean weight stays 1.
+    """
+    weights = balancing_weights(targets).clone()
+    blocked = targets < 0.5
+    kinds = hazard[blocked & (hazard >= 0)]
+    if not len(kinds):
+        return weights
+    kind_ids, kind_counts = torch.unique(kinds, return_counts=True)
+    class_weight = weights[blocked][0]
+    known_frames = int(kind_counts.sum())
+    for kind, count in zip(kind_ids.tolist(), kind_counts.tolist()):
+        at = blocked & (hazard == kind)
+        weights[at] = class_weight * known_frames / (len(kind_ids) * count)
+    return weights
+
+
+def train_hazards(ctx: Context, idx: np.ndarray) -> np.ndarray:
+    """What blocks each of the stacked train frames ``idx`` (copies included), -1 none; refused without hazard.npy."""
+    split = ctx.ds.splits["train"]
+    if split.hazard is None:
+        raise UserError(f"{ctx.ds.path}: balance_types needs to know what blocks each frame (hazard.npy); "
+                        "build the dataset again with `walkaid dataset build`, or set balance_types: false")
+    return np.asarray(split.hazard)[idx % len(split)]
+
+
 def hand_labelled_sample(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
     """Up to n_positive + n_negative hand-labelled train frames, a seeded sample (the paper's 400 + 400)."""
     split, st = ctx.ds.splits["train"], ctx.cfg.classifier
@@ -91,17 +122,22 @@ def predict(head: ClassifierHead, store: FeatureStore, idx: np.ndarray, device) 
 
 def fit_head(ctx: Context, features: str, store: FeatureStore, idx: np.ndarray, y: np.ndarray,
              val_store: FeatureStore, val_idx: np.ndarray, val_y: np.ndarray, *, epochs: int, patience: int,
-             lr: float, batch_size: int, seed: int, weight_decay: float = 0.0, balance: bool = False) -> tuple[ClassifierHead, dict]:
+             lr: float, batch_size: int, seed: int, weight_decay: float = 0.0, balance: bool = False,
+             hazard: np.ndarray | None = None) -> tuple[ClassifierHead, dict]:
     """Train one classifier head with MSE and early stopping; returns the best head.
 
-    ``balance`` weighs both classes equally in the loss (``balancing_weights``).
+    ``balance`` weighs both classes equally in the loss (``balancing_weights``); with ``hazard``
+    (what blocks each frame of ``idx``), each kind of obstacle too (``type_balancing_weights``).
     """
     torch.manual_seed(seed)
     head = ClassifierHead(head_config(ctx, features)).to(ctx.device)
     head_t = wrap(head, ctx.dist, ctx.device)
     opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=weight_decay)
     targets = torch.from_numpy(y).to(ctx.device)
-    weights = balancing_weights(targets) if balance else torch.ones_like(targets)
+    if balance and hazard is not None:
+        weights = type_balancing_weights(targets, torch.from_numpy(np.asarray(hazard, np.int64)).to(ctx.device))
+    else:
+        weights = balancing_weights(targets) if balance else torch.ones_like(targets)
     best = {"val_loss": float("inf"), "epoch": -1, "state": None}
     for epoch in range(epochs):
         for _, local, global_size in epoch_batches(len(idx), batch_size, seed, epoch, 0, ctx.dist.rank, ctx.dist.world):
@@ -132,6 +168,7 @@ def train_classifier(ctx: Context) -> dict:
     st = ctx.cfg.classifier
     stores = run_feature_stores(ctx)
     idx, y = labelled_train_set(ctx)
+    hazard = train_hazards(ctx, idx) if st.balance_types and st.truth_labels else None
     (val_idx, val_y), (test_idx, test_y) = eval_frames(ctx.ds.splits["val"]), eval_frames(ctx.ds.splits["test"])
     if not len(val_idx):
         raise UserError(f"{ctx.ds.path}: the val split has no hand-labelled (or ground-truth) frames; early stopping needs them")
@@ -144,7 +181,7 @@ def train_classifier(ctx: Context) -> dict:
             continue
         head, info = fit_head(ctx, features, train_stores(ctx, stores), idx, y, stores["val"], val_idx, val_y, epochs=st.epochs,
                               patience=st.patience, lr=st.lr, batch_size=st.batch_size, seed=ctx.cfg.seed,
-                              weight_decay=st.weight_decay, balance=st.truth_labels)
+                              weight_decay=st.weight_decay, balance=st.truth_labels, hazard=hazard)
         results[features] = {
             **info,
             "val_accuracy": accuracy(predict(head, stores["val"], val_idx, ctx.device), val_y, st.threshold),
@@ -155,7 +192,7 @@ def train_classifier(ctx: Context) -> dict:
             save_checkpoint(ctx.run.checkpoint(name), stage="classifier", nets={"classifier": ("classifier", head)},
                             **ctx.checkpoint_extra(step=0, epoch=info["epochs_run"], complete=True, summary=results[features]))
         barrier(ctx.dist)
-    summary = {"train_frames": int(len(idx)), "train_positive": int(y.sum()), "truth_labels": st.truth_labels,
+    summary = {"train_frames": int(len(idx)), "train_positive": int(y.sum()), "truth_labels": st.truth_labels, "balance_types": hazard is not None,
                "augmented_copies": ctx.cfg.augment.feature_copies, "val_frames": int(len(val_idx)),
                "test_frames": int(len(test_idx)), "threshold": st.threshold, "ablations": results}
     write_report(ctx, summary)

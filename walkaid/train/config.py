@@ -84,6 +84,7 @@ class ClassifierStage(_Section):
     weight_decay: float = Field(0.0, ge=0, description="decoupled weight decay of the heads (AdamW; 0 = the paper's plain Adam)")
     threshold: float = Field(0.5, gt=0, lt=1, description="probability above which a frame counts as traversable")
     truth_labels: bool = Field(True, description="train on every train frame that has a hand label or the simulator's truth, the two classes weighed equally (false = the paper's n_positive + n_negative hand labels)")
+    balance_types: bool = Field(False, description="within the untraversable frames, weigh each kind of obstacle (the dataset's hazard_types: walls, cables, glass...) the same, so the walls that block most frames do not drown the rarer hazards (needs a dataset built with hazard.npy; with truth_labels)")
 
 
 class ReannotateStage(_Section):
@@ -101,6 +102,7 @@ class TemporalStage(_Section):
     lam: float = Field(0.5, ge=0, le=1, description="lambda: weight of the fit term against the smoothness term |y'(i+1) - y'(i)|")
     fit_loss: Literal["l1", "bce"] = Field("l1", description="fit term per frame: l1 = |y - y'| (the paper's), bce = binary cross-entropy, whose gradient does not vanish on a frame the head is confidently wrong about, and whose output stays a probability instead of saturating at 0 or 1")
     balance: bool = Field(True, description="weigh traversable and untraversable frames equally in |y - y'| (false = the paper's unweighted loss, which on mostly-free walks learns 'always traversable')")
+    balance_types: bool = Field(False, description="within the untraversable frames, weigh each kind of obstacle the same (as classifier.balance_types; with balance)")
     epochs: int = Field(40, ge=1, description="most epochs")
     patience: int = Field(8, ge=1, description="early stopping patience, epochs")
     batch_size: int = Field(32, ge=2, description="sequences per global batch (with carry_state: whole walks)")

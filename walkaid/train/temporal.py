@@ -38,7 +38,7 @@ from torch.nn import functional as F
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.errors import UserError
 from walkaid.nets import Features, GONetTConfig, TemporalHead
-from walkaid.train.classifier import accuracy, balancing_weights, eval_frames
+from walkaid.train.classifier import accuracy, balancing_weights, eval_frames, train_hazards, type_balancing_weights
 from walkaid.train.data import Split
 from walkaid.train.distributed import barrier, unwrap, wrap
 from walkaid.train.features import FeatureStore, run_feature_stores, train_stores
@@ -129,7 +129,11 @@ def train_temporal(ctx: Context) -> dict:
         return resumed["summary"]
     st, m, seed = ctx.cfg.temporal, ctx.cfg.model, ctx.cfg.seed
     targets = torch.as_tensor(training_targets(ctx)).to(ctx.device)
-    weights = balancing_weights(targets) if st.balance else None
+    if st.balance and st.balance_types:
+        hazard = train_hazards(ctx, np.arange(len(targets)))
+        weights = type_balancing_weights(targets, torch.from_numpy(hazard.astype(np.int64)).to(ctx.device))
+    else:
+        weights = balancing_weights(targets) if st.balance else None
     stores = run_feature_stores(ctx)
     train_store = train_stores(ctx, stores)
     train, val, test = (ctx.ds.splits[k] for k in ("train", "val", "test"))
@@ -216,7 +220,7 @@ def train_temporal(ctx: Context) -> dict:
         "variant": variant, "sequences": int(len(starts)), "walks": len(streams), "carry_state": st.carry_state,
         "truth_targets": st.truth_targets, "features": st.features, "seq_len": st.seq_len, "lambda": st.lam,
         "epochs": state["epoch"], "steps": state["step"], "best_epoch": best["epoch"], "stopped_by": stopped_by,
-        "elapsed_s": round(state["elapsed_s"], 1), "fit_loss": st.fit_loss, "val_loss": best["val_loss"],
+        "elapsed_s": round(state["elapsed_s"], 1), "fit_loss": st.fit_loss, "balance_types": st.balance and st.balance_types, "val_loss": best["val_loss"],
         "val_accuracy": accuracy(stream(head, stores["val"], val, ctx.device)[val_idx], val_y, threshold),
         "test_accuracy": accuracy(stream(head, stores["test"], test, ctx.device)[test_idx], test_y, threshold),
         "test_frames": int(len(test_idx)),
