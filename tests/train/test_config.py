@@ -27,7 +27,9 @@ def test_a_file_can_start_from_a_preset_and_override_one_key(tmp_path):
     "text, needle",
     [("gan:\n  epoch: 3\n", "gan.epoch: unknown key"), ("model:\n  image_size: 40\n", "multiple of 16"),
      ("invgen:\n  lambdas: [1.5]\n", "[0, 1]"), ("preset: huge\n", "unknown training preset"),
-     ("temporal:\n  features: R+X\n", "temporal.features: 'R+X' is not allowed"), ("- 1\n", "mapping")],
+     ("temporal:\n  features: R+X\n", "temporal.features: 'R+X' is not allowed"), ("- 1\n", "mapping"),
+     ("classifier:\n  balance_types: true\n  truth_labels: false\n", "needs truth_labels: true"),
+     ("temporal:\n  balance_types: true\n  balance: false\n", "needs balance: true")],
 )
 def test_bad_configs_are_one_clear_error(text, needle):
     with pytest.raises(UserError) as err:

@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from walkaid.configbase import ConfigError, commented_yaml, read_config_file, read_yaml, validate
 from walkaid.configbase import Section as _Section
@@ -86,6 +86,12 @@ class ClassifierStage(_Section):
     truth_labels: bool = Field(True, description="train on every train frame that has a hand label or the simulator's truth, the two classes weighed equally (false = the paper's n_positive + n_negative hand labels)")
     balance_types: bool = Field(False, description="within the untraversable frames, weigh each kind of obstacle (the dataset's hazard_types: walls, cables, glass...) the same, so the walls that block most frames do not drown the rarer hazards (needs a dataset built with hazard.npy; with truth_labels)")
 
+    @model_validator(mode="after")
+    def _types_need_truth(self) -> "ClassifierStage":
+        if self.balance_types and not self.truth_labels:
+            raise ValueError("balance_types weighs the truth-labelled frames: it needs truth_labels: true")
+        return self
+
 
 class ReannotateStage(_Section):
     """Re-annotation: GONet labels the unlabelled frames, is retrained, epsilon is reported."""
@@ -115,6 +121,12 @@ class TemporalStage(_Section):
     max_minutes: float | None = Field(None, gt=0, description="time box, minutes")
     carry_state: bool = Field(True, description="train on whole walks (batch_size of them per batch) cut into seq_len chunks, the LSTM state carried (detached) from chunk to chunk as the live loop carries it (false = the paper's independent sequences from the initial state, one every seq_stride frames)")
     truth_targets: bool = Field(True, description="fit the simulator's truth where a frame has it, the re-annotation's targets elsewhere")
+
+    @model_validator(mode="after")
+    def _types_need_balance(self) -> "TemporalStage":
+        if self.balance_types and not self.balance:
+            raise ValueError("balance_types divides the untraversable frames' weight by kind: it needs balance: true")
+        return self
 
 
 class AugmentSettings(_Section):
