@@ -107,6 +107,15 @@ def test_build_splits_by_building_with_correct_labels(walks, tmp_path):
     assert len(seqs) and all(len(set(ds.splits["train"].walk[s].tolist())) == 1 for s in seqs)
 
 
+def test_too_many_kinds_of_hazard_are_refused_in_one_line(walks, tmp_path, monkeypatch):
+    import walkaid.data.build as build
+
+    monkeypatch.setattr(build, "MAX_HAZARD_TYPES", 0)  # the walks name one kind ("box")
+    with pytest.raises(UserError, match="name 1 kinds of hazard .* at most 0"):
+        build_dataset(walks, tmp_path / "ds", _options())
+    assert not (tmp_path / "ds").exists()
+
+
 def test_fingerprint_is_deterministic_and_tracks_content(walks, tmp_path):
     a = build_dataset(walks, tmp_path / "a", _options())
     b = build_dataset(walks, tmp_path / "b", _options())

@@ -9,7 +9,9 @@ import pytest
 from walkaid.config import SENSITIVITY_PRESETS
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M
-from walkaid.replay.metrics import Definitions, clear_walking, combine, distance_bands, evaluate, find_encounters
+from walkaid.replay.metrics import (
+    Definitions, blocked_bands, clear_walking, combine, distance_bands, evaluate, find_encounters,
+)
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 
 from .helpers import FPS, scripted_truth, truth_array
@@ -148,6 +150,9 @@ def test_a_missed_hazard_says_whether_the_model_never_saw_it_saw_it_late_or_let_
 def test_where_it_sees_counts_the_frames_called_blocked_per_distance_band(truth):
     """Each hazard is approached at 1 m/s from 7.3 m to 0.7 m, one frame per 1/3 m (helpers.scripted_truth)."""
     assert distance_bands() == ["0-1 m", "1-2 m", "2-3 m", "3-4 m", "4-4.5 m", "4.5-5.5 m", "over 5.5 m or nothing"]
+    assert blocked_bands() == 5
+    short = Definitions(horizon_m=3.0)  # a shorter horizon cuts the bands there
+    assert distance_bands(short) == ["0-1 m", "1-2 m", "2-3 m", "3-4 m", "over 4 m or nothing"] and blocked_bands(short) == 3
     distance = truth["corridor_distance_m"]
     near_sighted = np.where(distance <= 2.0, 0.2, 0.9)  # sees an obstacle only from 2 m (an edge is in the nearer band)
     rows = {"near-sighted": near_sighted, "oracle": truth["traversable"].astype(float), "always": np.zeros(N), "never": np.ones(N)}

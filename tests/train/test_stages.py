@@ -318,29 +318,69 @@ def test_temporal_trains_with_the_cross_entropy(heads_run, tmp_path):
     assert _mean(rows[-per_epoch:], "loss") < _mean(rows[:per_epoch], "loss")
 
 
-def test_temporal_balances_kinds_of_obstacle_only_with_a_dataset_that_names_them(heads_run, tmp_path):
+def with_hazards(dataset, out):
+    """A copy of ``dataset`` that names what blocks each frame: two kinds, by walk."""
     import json
     import shutil
 
+    shutil.copytree(dataset, out)
+    for split in ("train", "val", "test"):
+        truth, walk = np.load(out / split / "truth.npy"), np.load(out / split / "walk.npy")
+        np.save(out / split / "hazard.npy", np.where(truth == 0, walk % 2, -1).astype(np.int8))
+    meta = json.loads((out / "dataset.json").read_text())
+    (out / "dataset.json").write_text(json.dumps({**meta, "hazard_types": ["box", "wall"]}))
+    return out
+
+
+def spy_on_type_weights(monkeypatch, module):
+    """Record the hazard arrays ``module``'s type_balancing_weights is called with."""
+    calls = []
+    real = module.type_balancing_weights
+
+    def spy(targets, hazard):
+        calls.append(hazard.cpu().numpy().copy())
+        return real(targets, hazard)
+
+    monkeypatch.setattr(module, "type_balancing_weights", spy)
+    return calls
+
+
+def test_temporal_balances_kinds_of_obstacle_only_with_a_dataset_that_names_them(heads_run, tmp_path, monkeypatch):
+    import shutil
+
+    import walkaid.train.temporal as temporal
     from walkaid.errors import UserError
-    from walkaid.train.temporal import train_temporal
 
     over = {**GAN, "temporal": {"epochs": 2, "patience": 10, "balance_types": True}}
     shutil.copytree(heads_run.run.path, tmp_path / "run")
-    ctx = tiny_context(tmp_path / "run", heads_run.ds.path, over)
     with pytest.raises(UserError, match="hazard.npy"):
-        train_temporal(ctx)
-    data = tmp_path / "data"  # the same dataset, with what blocks each frame: two kinds, by walk
-    shutil.copytree(heads_run.ds.path, data)
-    for split in ("train", "val", "test"):
-        truth, walk = np.load(data / split / "truth.npy"), np.load(data / split / "walk.npy")
-        np.save(data / split / "hazard.npy", np.where(truth == 0, walk % 2, -1).astype(np.int8))
-    meta = json.loads((data / "dataset.json").read_text())
-    (data / "dataset.json").write_text(json.dumps({**meta, "hazard_types": ["box", "wall"]}))
-    shutil.rmtree(tmp_path / "run")
-    shutil.copytree(heads_run.run.path, tmp_path / "run")
-    summary = train_temporal(tiny_context(tmp_path / "run", data, over))
+        temporal.train_temporal(tiny_context(tmp_path / "run", heads_run.ds.path, over))
+    data = with_hazards(heads_run.ds.path, tmp_path / "data")
+    calls = spy_on_type_weights(monkeypatch, temporal)
+    summary = temporal.train_temporal(tiny_context(tmp_path / "run", data, over))
     assert summary["balance_types"] is True and np.isfinite(summary["val_loss"])
+    train = np.load(data / "train" / "hazard.npy")
+    (hazard,) = calls  # every frame of every copy, in the stores' order
+    assert np.array_equal(hazard, np.tile(train, len(hazard) // len(train))) and set(hazard) == {-1, 0, 1}
+
+
+def test_the_heads_balance_kinds_of_obstacle_on_their_labelled_frames(heads_run, tmp_path, monkeypatch):
+    import shutil
+
+    import walkaid.train.classifier as classifier
+
+    over = {**GAN, "classifier": {"epochs": 2, "patience": 10, "balance_types": True}}
+    shutil.copytree(heads_run.run.path, tmp_path / "run")
+    for stale in (tmp_path / "run" / "checkpoints").glob("classifier*.ckpt"):
+        stale.unlink()
+    data = with_hazards(heads_run.ds.path, tmp_path / "data")
+    calls = spy_on_type_weights(monkeypatch, classifier)
+    ctx = tiny_context(tmp_path / "run", data, over)
+    summary = classifier.train_classifier(ctx)
+    assert summary["balance_types"] is True and len(calls) == 7  # one per feature ablation
+    idx, _ = classifier.labelled_train_set(ctx)
+    train = np.load(data / "train" / "hazard.npy")
+    assert all(np.array_equal(c, train[idx % len(train)]) for c in calls)
 
 
 def test_temporal_reads_only_the_features_it_is_given(heads_run, tmp_path):

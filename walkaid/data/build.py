@@ -76,6 +76,10 @@ def _walk_depth(walk, pre, start: int, stop: int) -> Callable[[], Iterator[np.nd
 
 
 
+# hazard.npy is int8: -1 for none, then one index per kind.
+MAX_HAZARD_TYPES = 127
+
+
 def blocking_hazard(walk, truth: np.ndarray, hazard_types: list[str], start: int, stop: int) -> np.ndarray | None:
     """int8 (stop - start,): what blocks each frame (its index in ``hazard_types``), -1 where the
     truth says traversable or is unknown; None for a walk without truth."""
@@ -141,6 +145,9 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
 
     # Labels per walk, then hand labels sampled per split.
     hazard_types = sorted({str(k) for w in walks if w.truth is not None for k in w.truth["hazard_type"] if k})
+    if len(hazard_types) > MAX_HAZARD_TYPES:
+        raise UserError(f"the walks name {len(hazard_types)} kinds of hazard (truth.csv hazard_type, hazards.csv what); "
+                        f"a dataset holds at most {MAX_HAZARD_TYPES}: name them with a few words used again")
     per_walk = []
     for index, walk in enumerate(walks):
         n = len(walk)

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
-from walkaid.replay.metrics import DISTANCE_BANDS_M, MISSED_BECAUSE
+from walkaid.replay.metrics import MISSED_BECAUSE, Definitions, blocked_bands
 
 log = logging.getLogger(__name__)
 
@@ -189,8 +189,9 @@ def results_markdown(results: dict) -> str:
               f"Up to the horizon ({results['definitions']['horizon_m']:g} m) the truth says blocked: the model should "
               "call them blocked; beyond it, not.", "",
               "| distance | truth | frames | " + " | ".join(ROW_TITLES[r] for r in ROWS) + " |", "|" + "---|" * (len(ROWS) + 3)]
+    within = blocked_bands(Definitions(**results["definitions"]))
     for k, (band, counts) in enumerate(results["model"].get("per_distance", {}).items()):
-        cells = [band, "blocked" if k < len(DISTANCE_BANDS_M) else "not blocked", str(counts["frames"])]
+        cells = [band, "blocked" if k < within else "not blocked", str(counts["frames"])]
         cells += [_cell(results[r]["per_distance"][band]["called_blocked_fraction"], "fraction") for r in ROWS]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "## Per building (model / oracle)", "",

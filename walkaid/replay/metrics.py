@@ -248,13 +248,19 @@ def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
 
 
 def _band_edges(d: Definitions) -> list[float]:
-    return [*DISTANCE_BANDS_M, d.horizon_m, d.horizon_m + d.clear_margin_m]
+    """Lower edges of the bands: DISTANCE_BANDS_M below the horizon, the horizon, horizon + clear margin."""
+    return [b for b in DISTANCE_BANDS_M if b < d.horizon_m] + [d.horizon_m, d.horizon_m + d.clear_margin_m]
 
 
 def distance_bands(d: Definitions = Definitions()) -> list[str]:
-    """The names of the ``per_distance`` bands, nearest first."""
+    """The names of the ``per_distance`` bands, nearest first (the first :func:`blocked_bands` are within the horizon)."""
     edges = _band_edges(d)
     return [f"{lo:g}-{hi:g} m" for lo, hi in zip(edges[:-1], edges[1:])] + [f"over {edges[-1]:g} m or nothing"]
+
+
+def blocked_bands(d: Definitions = Definitions()) -> int:
+    """How many of the :func:`distance_bands`, nearest first, the truth calls blocked."""
+    return len(_band_edges(d)) - 2
 
 
 def called_blocked_by_distance(p: np.ndarray, distance: np.ndarray, d: Definitions = Definitions()) -> dict[str, dict]:

@@ -634,6 +634,7 @@ class GuardedSink:
         log.info("sound output: %s%s", sink.name, "" if first else " (reopened)")
         self._event("audio_open" if first else "audio_reopened", backend=sink.name)
         self._opened.set()  # after the event: whoever start() returns to finds "audio_open" already logged
+        # (so an event log slower than start()'s timeout_s makes start() refuse a device that did open)
         if first:
             return
         with self._lock:  # sounds queued while no device worked: only the newest, and only if still current

@@ -90,8 +90,9 @@ def train_hazards(ctx: Context, idx: np.ndarray) -> np.ndarray:
     """What blocks each of the stacked train frames ``idx`` (copies included), -1 none; refused without hazard.npy."""
     split = ctx.ds.splits["train"]
     if split.hazard is None:
-        raise UserError(f"{ctx.ds.path}: balance_types needs to know what blocks each frame (hazard.npy); "
-                        "build the dataset again with `walkaid dataset build`, or set balance_types: false")
+        raise UserError(f"{ctx.ds.path}: balance_types needs to know what blocks each frame (hazard.npy, written by "
+                        "`walkaid dataset build` from walks with truth; imported image sets have none): "
+                        "build the dataset again from its walks, or set balance_types: false")
     return np.asarray(split.hazard)[idx % len(split)]
 
 
