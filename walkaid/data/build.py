@@ -75,7 +75,6 @@ def _walk_depth(walk, pre, start: int, stop: int) -> Callable[[], Iterator[np.nd
     return run
 
 
-
 # hazard.npy is int8: -1 for none, then one index per kind.
 MAX_HAZARD_TYPES = 127
 
@@ -90,6 +89,7 @@ def blocking_hazard(walk, truth: np.ndarray, hazard_types: list[str], start: int
     out = np.array([code.get(str(k), -1) for k in kinds], np.int8)
     out[np.asarray(truth) != 0] = -1
     return out
+
 
 def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: BuildOptions | None = None, fisheye=None) -> dict:
     """Build a dataset folder from recorded walks; returns dataset.json's content.
