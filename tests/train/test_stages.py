@@ -1,5 +1,7 @@
 """Each stage on tiny data: the loss falls, checkpoints round-trip, resume = uninterrupted, seeded = repeatable."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -454,3 +456,57 @@ def test_stacked_stores_read_each_copy_in_place(heads_run):
             assert torch.equal(a[row], b[0])
     # the augmented copy is another view of the same frames, not the same pixels
     assert not torch.equal(stacked.get(np.arange(n))[0], stacked.get(np.arange(n, 2 * n))[0])
+
+
+@pytest.fixture(scope="module")
+def source_checkpoint(heads_run):
+    """A trained run's combined checkpoint (Gen, InvGen, Dis, classifier), as `--gan-from` takes it."""
+    from walkaid.train.pipeline import write_final
+
+    write_final(heads_run)
+    return heads_run.run.path / "gonet.ckpt"
+
+
+def test_a_run_started_from_a_checkpoint_keeps_its_gan_and_trains_the_rest(source_checkpoint, tiny_data, tmp_path):
+    import torch
+
+    from walkaid.checkpoint import load_checkpoint, load_nets
+    from walkaid.cli import main
+
+    run = tmp_path / "run"
+    argv = ["train", "all", "--config", "tiny", "--data", str(tiny_data), "--out", str(run), "--gan-from", str(source_checkpoint),
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    source, result = load_nets(source_checkpoint), load_nets(run / "gonet-t.ckpt")
+    for name in ("gen", "invgen", "dis"):  # the very weights of the source, untouched by the heads' training
+        assert all(torch.equal(a, b) for a, b in zip(source[name].state_dict().values(), result[name].state_dict().values()))
+    assert load_checkpoint(run / "gonet-t.ckpt")["invgen_lambda"] == load_checkpoint(source_checkpoint)["invgen_lambda"]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["gan_from"] == str(source_checkpoint) and summary["lambda_sweep"] == []
+    assert set(summary["stage_wall_s"]) == {"classifier", "reannotate", "temporal"}  # the GAN and InvGen were not trained
+    assert "GONet+T" in summary["accuracy"] and f"taken with InvGen from `{source_checkpoint}`" in (run / "summary.md").read_text()
+    assert not (run / "checkpoints" / "invgen-sweep0.ckpt").exists()
+
+
+def test_gan_from_refuses_what_does_not_fit(source_checkpoint, heads_run, tiny_data, tmp_path, capsys):
+    from walkaid.cli import main
+
+    def refused(*argv) -> str:
+        out = tmp_path / "out"
+        assert main(["train", *argv, "--out", str(out), "--no-progress"]) == 2
+        assert not out.exists()  # nothing written
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("walkaid: error: ") and "\n" not in err
+        return err
+
+    base = ["--config", "tiny", "--data", str(tiny_data), "--gan-from"]
+    gan_only = heads_run.run.path / "checkpoints" / "gan.ckpt"  # Gen and Dis, no InvGen
+    assert "needs gen, invgen and dis" in refused("all", *base, str(gan_only))
+    assert "no such checkpoint" in refused("all", *base, str(tmp_path / "nope.ckpt"))
+    wide = tmp_path / "wide.yaml"
+    wide.write_text("preset: tiny\nmodel: {width: 16}\n")
+    assert "w = 8" in refused("all", "--config", str(wide), "--data", str(tiny_data), "--gan-from", str(source_checkpoint))
+    assert "not with --resume or another stage" in refused("gan", *base, str(source_checkpoint))
+    payload = torch.load(source_checkpoint, weights_only=True)
+    torch.save({**payload, "view": {"fov_deg": 70.0, "pitch_deg": 20.0}}, tmp_path / "view.ckpt")
+    assert "a 70° view pitched 20° down" in refused("all", *base, str(tmp_path / "view.ckpt"))

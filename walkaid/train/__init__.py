@@ -6,6 +6,7 @@
     reannotate.py  GONet labels the unlabelled frames; epsilon
     temporal.py    stage 5: GONet+T (GONet+TS for stereo) on sequences
     pipeline.py    the stages in order, the checks before them, summary and final checkpoints
+    inherit.py     a new run that takes the GAN and InvGen of a trained checkpoint (--gan-from)
     config.py      the strict training config and its presets (tiny, cpu, paper)
     data.py        reading the dataset; features.py the frozen-feature cache
     run.py         the run directory; loop.py what the loops share; distributed.py torchrun/DDP
@@ -15,6 +16,7 @@ Build the cpu model from a dataset folder::
 
     walkaid train all --config cpu --data data/sim --out runs/cpu
     walkaid train all --resume runs/cpu          # after Ctrl-C, SIGTERM or a crash
+    walkaid train all --config heads.yaml --data data/sim --gan-from runs/cpu/gonet-t.ckpt --out runs/heads
 
 Several GPUs::
 

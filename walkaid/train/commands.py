@@ -26,6 +26,9 @@ def register(subparsers) -> None:
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="auto = cuda when present")
     p.add_argument("--resume", metavar="RUN", help="continue this run directory with its own config.yaml")
     p.add_argument("--out", metavar="RUN_DIR", help="new run directory (default: runs/DATE-TIME)")
+    p.add_argument("--gan-from", metavar="CKPT",
+                   help="a new `train all` run takes the GAN and InvGen of this checkpoint (a run's gonet-t.ckpt, or "
+                        "models/gonet-t.ckpt) as they are, and trains only the heads and GONet+T: minutes instead of an hour")
     p.add_argument("--print-preset", metavar="NAME", help="print a preset (tiny, cpu, paper) as an editable YAML file and exit")
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="CPU threads for torch (default 1: on cores shared with other work, 2 threads ran 3x slower than 1)")
@@ -53,6 +56,8 @@ def _train(args: argparse.Namespace) -> int:
         raise UserError("--resume RUN continues RUN in place; --out is for a new run (give one of them)")
     if not args.resume and args.stage not in ("gan", "all"):
         raise UserError(f"a new run starts with `train gan` or `train all`; `train {args.stage}` continues one: add --resume RUN")
+    if args.gan_from and (args.resume or args.stage != "all"):
+        raise UserError("--gan-from starts a new run that trains everything after the GAN: use it with `train all` (a new run), not with --resume or another stage")
     if args.resume and args.config:
         raise UserError(f"--resume uses {args.resume}/config.yaml (edit that file to change a resumed run); drop --config")
 
@@ -60,6 +65,7 @@ def _train(args: argparse.Namespace) -> int:
 
     from walkaid.train.data import check_model_fits, open_dataset
     from walkaid.train.distributed import barrier, broadcast, setup_from_env
+    from walkaid.train.inherit import check_source, inherit_gan
     from walkaid.train.loop import Interrupted, graceful_stop
     from walkaid.train.pipeline import check_data, run_stages, stages_for
     from walkaid.train.run import Context, Run
@@ -84,12 +90,17 @@ def _train(args: argparse.Namespace) -> int:
     check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
     if not args.resume:
         check_data(Context(Run(".", False), cfg, ds, device, dist), stages_for(args.stage))  # before anything is written
+        if args.gan_from:
+            check_source(args.gan_from, Context(Run(".", False), cfg, ds, device, dist))
         out = broadcast(dist, args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}-{args.stage}")
         run = Run.create(out, cfg, ds, device.type, dist.is_main) if dist.is_main else None
         barrier(dist)
         run = run or Run(out, False)
     run.note_command(sys.argv[1:], str(device))
     ctx = Context(run, cfg, ds, device, dist, progress=not args.no_progress)
+    if args.gan_from and dist.is_main:
+        inherit_gan(ctx, args.gan_from)
+    barrier(dist)
     try:
         with graceful_stop():
             run_stages(ctx, args.stage)

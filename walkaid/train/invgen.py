@@ -26,6 +26,7 @@ from walkaid.train.data import load_images, to_float
 from walkaid.train.distributed import barrier, unwrap, wrap
 from walkaid.train.gan import adam, gan_config, load_gan, positive_indices
 from walkaid.train.loop import rng_state, set_rng_state, train_epochs
+from walkaid.train.inherit import taken_from
 from walkaid.train.run import Context
 
 
@@ -135,6 +136,9 @@ def fit_invgen(ctx: Context, name: str, lam: float, epochs: int, max_minutes: fl
 def train_invgen(ctx: Context) -> dict:
     """The lambda sweep, then the chosen lambda on the full schedule."""
     st = ctx.cfg.invgen
+    done = ctx.resumable("invgen")
+    if done is not None and done.get("complete") and taken_from(done["summary"]):
+        return {**done["summary"], "sweep": []}  # taken with the GAN from another run's checkpoint: no sweep here
     gen, dis = load_gan(ctx)
     sweep = [fit_invgen(ctx, f"invgen-sweep{i}", lam, st.sweep_epochs, st.sweep_max_minutes, gen, dis) for i, lam in enumerate(st.lambdas)]
     best = max(sweep, key=lambda r: r["score"])

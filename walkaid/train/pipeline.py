@@ -92,12 +92,15 @@ def write_final(ctx: Context) -> None:
 
 
 def write_summary(ctx: Context) -> None:
+    from walkaid.train.inherit import taken_from
+
     gan = ctx.completed("gan")["summary"]
     invgen = ctx.completed("invgen")
     classifier = ctx.completed("classifier")["summary"]
     reann = ctx.completed("reannotate")["summary"]
     temporal = ctx.completed("temporal")["summary"]
-    sweep = [ctx.completed(f"invgen-sweep{i}")["summary"] for i in range(len(ctx.cfg.invgen.lambdas))]
+    source = taken_from(gan)  # the GAN and InvGen of another checkpoint (walkaid train all --gan-from)
+    sweep = [] if source else [ctx.completed(f"invgen-sweep{i}")["summary"] for i in range(len(ctx.cfg.invgen.lambdas))]
     variants = {f"GONet {k}": {"val": r["val_accuracy"], "test": r["test_accuracy"]} for k, r in classifier["ablations"].items()}
     variants["GONet R+D+F (re-annotated)"] = {"val": reann["retrained_val_accuracy"], "test": reann["retrained_test_accuracy"]}
     variants[temporal["variant"]] = {"val": temporal["val_accuracy"], "test": temporal["test_accuracy"]}
@@ -108,7 +111,7 @@ def write_summary(ctx: Context) -> None:
         "accuracy": variants, "test_frames": temporal["test_frames"], "threshold": ctx.cfg.classifier.threshold,
         "epsilon": reann["epsilon"], "invgen_lambda": invgen["invgen_lambda"],
         "lambda_sweep": [{k: r.get(k) for k in ("lambda", "val_pixel_l1", "val_feature_l1", "auc_R", "auc_D", "score")} for r in sweep],
-        "gan": gan, "temporal": temporal, "stage_wall_s": info.get("stage_wall_s", {}),
+        "gan": gan, "temporal": temporal, "stage_wall_s": info.get("stage_wall_s", {}), "gan_from": source,
     }
     ctx.run.write_json("summary.json", summary)
     pct = lambda v: "-" if v is None else f"{100 * v:.1f}%"  # noqa: E731
@@ -121,12 +124,16 @@ def write_summary(ctx: Context) -> None:
     md += [f"| {k} | {pct(v['val'])} | {pct(v['test'])} |" for k, v in variants.items()]
     md += ["", f"Re-annotation consistency epsilon = mean |P - P'| = {num(reann['epsilon'])} over "
            f"{reann['unlabelled_frames']} unlabelled train frames (the paper: 0.04).", "",
-           f"## InvGen lambda sweep (chosen: {summary['invgen_lambda']})", "",
-           "| lambda | val pixel L1 | val feature L1 | AUC R | AUC D | score |", "|---|---|---|---|---|---|"]
-    md += [f"| {r['lambda']} | {num(r['val_pixel_l1'])} | {num(r['val_feature_l1'])} | {num(r['auc_R'])} | {num(r['auc_D'])} | {num(r['score'])} |"
-           for r in summary["lambda_sweep"]]
+           f"## InvGen lambda sweep (chosen: {summary['invgen_lambda']})", ""]
+    if source:
+        md += [f"None in this run: the GAN and InvGen (lambda {summary['invgen_lambda']}) were taken from `{source}`."]
+    else:
+        md += ["| lambda | val pixel L1 | val feature L1 | AUC R | AUC D | score |", "|---|---|---|---|---|---|"]
+        md += [f"| {r['lambda']} | {num(r['val_pixel_l1'])} | {num(r['val_feature_l1'])} | {num(r['auc_R'])} | {num(r['auc_D'])} | {num(r['score'])} |"
+               for r in summary["lambda_sweep"]]
     md += ["", "## Time per stage (wall seconds)", "", "| stage | s |", "|---|---|"]
     md += [f"| {k} | {v} |" for k, v in summary["stage_wall_s"].items()]
-    md += ["", f"GAN: {gan['epochs']} epochs, {gan['steps']} steps, stopped by {gan['stopped_by']}; "
+    trained = f"taken with InvGen from `{source}`" if source else f"{gan['epochs']} epochs, {gan['steps']} steps, stopped by {gan['stopped_by']}"
+    md += ["", f"GAN: {trained}; "
            f"{temporal['variant']}: {temporal['epochs']} epochs, best {temporal['best_epoch']}, stopped by {temporal['stopped_by']}."]
     ctx.run.write_text("summary.md", "\n".join(md) + "\n")
