@@ -9,9 +9,11 @@ from walkaid.nets import (
     GONetConfig,
     GONetTConfig,
     InvGen,
+    TemporalHead,
     build_gonet,
     build_gonet_t,
     init_dcgan_weights,
+    merge_temporal_heads,
     residual_energies,
 )
 from walkaid.nets.info import count_model
@@ -95,6 +97,42 @@ def test_step_over_a_sequence_equals_the_sequence_forward(cfg):
             stepped.append(p)
     assert whole.shape == (2, 7)
     assert torch.allclose(torch.stack(stepped, dim=1), whole, atol=1e-6)
+
+
+@pytest.mark.parametrize("features", ["R+D+F", "D"])
+def test_merged_heads_give_the_mean_of_the_members_logits_stepped_as_live(features):
+    torch.manual_seed(0)
+    cfg = GONetTConfig(image_size=32, width=8, latent=16, features=features, reduced=3, hidden=4)
+    members = [TemporalHead(cfg).eval() for _ in range(3)]
+    merged = merge_temporal_heads(members).eval()
+    assert (merged.cfg.reduced, merged.cfg.hidden) == (9, 12)
+    extractor = build_gonet_t(cfg).extractor.eval()
+    frames = torch.rand(5, 3, 32, 32) * 2 - 1
+    with torch.no_grad():
+        features_per_frame = [extractor(frames[t : t + 1]) for t in range(5)]
+        logit = lambda p: torch.log(p) - torch.log1p(-p)  # noqa: E731
+        per_member, stepped = [], []
+        for head in members:
+            state, p = head.initial_state(), []
+            for f in features_per_frame:
+                q, state = head.step(f, state)
+                p.append(q)
+            per_member.append(logit(torch.cat(p)))
+        state = merged.initial_state()
+        for f in features_per_frame:
+            q, state = merged.step(f, state)
+            stepped.append(q)
+    assert torch.allclose(logit(torch.cat(stepped)), torch.stack(per_member).mean(0), atol=1e-5)
+    assert not torch.allclose(per_member[0], per_member[1])  # the members differ, so the mean is a real test
+
+
+def test_merging_heads_of_different_settings_is_refused():
+    a = TemporalHead(GONetTConfig(image_size=32, width=8, latent=16))
+    b = TemporalHead(GONetTConfig(image_size=32, width=8, latent=16, hidden=8))
+    with pytest.raises(ValueError, match="same settings"):
+        merge_temporal_heads([a, b])
+    with pytest.raises(ValueError, match="no heads"):
+        merge_temporal_heads([])
 
 
 def test_temporal_head_gradients_reach_every_parameter():

@@ -13,6 +13,7 @@ from walkaid.nets.gonet import (
     TemporalHead,
     build_gonet,
     build_gonet_t,
+    merge_temporal_heads,
     parse_features,
     residual_energies,
 )
@@ -25,6 +26,7 @@ __all__ = [
     "build_gonet",
     "build_gonet_t",
     "init_dcgan_weights",
+    "merge_temporal_heads",
     "parse_features",
     "Dis",
     "FeatureExtractor",

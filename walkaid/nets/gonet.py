@@ -14,6 +14,8 @@ Stereo (6 channels) and RGB-D (4 channels) use the same code with another ``chan
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -162,6 +164,41 @@ class TemporalHead(nn.Module):
         """One frame per batch element: (B,) probability and the new state."""
         p, state = self.forward_embedded(self.embed(features).unsqueeze(1), state)
         return p[:, 0], state
+
+
+@torch.no_grad()
+def merge_temporal_heads(heads: Sequence[TemporalHead]) -> TemporalHead:
+    """One TemporalHead whose logit is the mean of the members' logits, exactly.
+
+    K members of ``reduced`` r and ``hidden`` H become one head of K r and K H: each feature's
+    reducing layer stacks the members' rows, the LSTM's weights are block-diagonal (member m reads
+    only its own embedding values and its own hidden units), and the output layer averages. The
+    result is an ordinary TemporalHead, so export, int8 and the live loop need nothing new.
+    """
+    if not heads:
+        raise ValueError("no heads to merge")
+    cfg = heads[0].cfg
+    if any(h.cfg != cfg for h in heads):
+        raise ValueError(f"heads to merge must have the same settings, got {sorted({str(h.cfg) for h in heads})}")
+    k, r, hid, nf = len(heads), cfg.reduced, cfg.hidden, len(heads[0].keys)
+    merged = TemporalHead(dataclasses.replace(cfg, reduced=k * r, hidden=k * hid))
+    for f, lin in enumerate(merged.reduce):
+        lin.weight.copy_(torch.cat([h.reduce[f].weight for h in heads]))
+        lin.bias.copy_(torch.cat([h.reduce[f].bias for h in heads]))
+    lstm = merged.lstm
+    for name in ("weight_ih_l0", "weight_hh_l0", "bias_ih_l0", "bias_hh_l0"):
+        getattr(lstm, name).zero_()
+    for m, h in enumerate(heads):
+        own_hidden = torch.arange(m * hid, (m + 1) * hid)
+        rows = torch.cat([g * k * hid + own_hidden for g in range(4)])  # gates i, f, g, o of member m
+        cols = torch.cat([f * k * r + torch.arange(m * r, (m + 1) * r) for f in range(nf)])  # its embedding values
+        lstm.weight_ih_l0[rows[:, None], cols] = h.lstm.weight_ih_l0
+        lstm.weight_hh_l0[rows[:, None], own_hidden] = h.lstm.weight_hh_l0
+        lstm.bias_ih_l0[rows] = h.lstm.bias_ih_l0
+        lstm.bias_hh_l0[rows] = h.lstm.bias_hh_l0
+    merged.out.weight.copy_(torch.cat([h.out.weight for h in heads], dim=1) / k)
+    merged.out.bias.copy_(torch.stack([h.out.bias for h in heads]).mean(0))
+    return merged
 
 
 class GONet(nn.Module):
