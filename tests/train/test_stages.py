@@ -247,6 +247,45 @@ def test_temporal_loss_falls_and_resume_equals_uninterrupted(heads_run, tmp_path
     assert same_weights(a["nets"]["temporal"]["state_dict"], b["nets"]["temporal"]["state_dict"])
 
 
+def test_temporal_members_train_from_their_own_seeds_and_resume_into_the_same_merged_head(heads_run, tmp_path):
+    import shutil
+
+    from walkaid.checkpoint import build_net
+    from walkaid.train.loop import STOP
+    from walkaid.train.run import Run
+    from walkaid.train.temporal import train_temporal
+
+    single = {**GAN, "temporal": {"epochs": 2, "patience": 10}}
+    over = {**GAN, "temporal": {"epochs": 2, "patience": 10, "members": 2}}
+    for name in ("single", "full", "cut"):
+        shutil.copytree(heads_run.run.path, tmp_path / name)
+    train_temporal(tiny_context(tmp_path / "single", heads_run.ds.path, single))
+    full = tiny_context(tmp_path / "full", heads_run.ds.path, over)
+    summary = train_temporal(full)
+    assert summary["members"] == 2 and [r["seed"] for r in summary["member_heads"]] == [0, 1000]
+    members = [load_checkpoint(full.run.checkpoint(f"temporal-member{i}"))["nets"]["temporal"] for i in range(2)]
+    single_head = load_checkpoint(tmp_path / "single" / "checkpoints" / "temporal.ckpt")["nets"]["temporal"]
+    assert same_weights(members[0]["state_dict"], single_head["state_dict"])  # member 0 is the single head
+    assert not same_weights(members[0]["state_dict"], members[1]["state_dict"])
+    merged = build_net(load_checkpoint(full.run.checkpoint("temporal"))["nets"]["temporal"])
+    assert (merged.cfg.reduced, merged.cfg.hidden) == (2 * full.cfg.temporal.reduced, 2 * full.cfg.temporal.hidden)
+
+    class StopInSecondMember(Run):
+        def log(self, stage: str, row: dict) -> None:
+            super().log(stage, row)
+            if stage == "temporal-member1" and row.get("step") == 2:
+                STOP.requested = True
+
+    with pytest.raises(Interrupted, match="temporal-member1"):
+        train_temporal(tiny_context(tmp_path / "cut", heads_run.ds.path, over, run_class=StopInSecondMember))
+    STOP.requested = False
+    again = train_temporal(tiny_context(tmp_path / "cut", heads_run.ds.path, over))
+    steady = lambda rows: [{k: v for k, v in r.items() if k != "elapsed_s"} for r in rows]  # noqa: E731
+    assert steady(again["member_heads"]) == steady(summary["member_heads"])
+    resumed = load_checkpoint(tmp_path / "cut" / "checkpoints" / "temporal.ckpt")["nets"]["temporal"]
+    assert same_weights(resumed["state_dict"], merged.state_dict())
+
+
 def test_sequences_never_cross_a_walk_boundary(tiny_data):
     from walkaid.train.data import open_dataset
     from walkaid.train.temporal import sequence_starts

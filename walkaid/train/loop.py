@@ -113,14 +113,14 @@ def set_rng_state(state: dict) -> None:
 
 
 def train_epochs(ctx, state: dict, *, desc: str, n: int, batch_size: int, epochs: int, max_minutes: float | None,
-                 step_fn, save_fn, epoch_end_fn=None) -> str:
+                 step_fn, save_fn, epoch_end_fn=None, seed: int | None = None) -> str:
     """The resumable epoch/batch loop that the long stages share.
 
     ``state`` ({"step", "epoch", "batch", "elapsed_s"}, from the checkpoint) is advanced in
     place. ``step_fn(epoch, indices, step, global_size) -> losses`` does one optimizer step on
     this rank's share of a batch of ``global_size`` items; ``save_fn()`` writes the checkpoint from ``state``;
     ``epoch_end_fn(epoch) -> dict`` runs after each epoch (sample grids, validation; a true
-    "early_stop" ends training). Returns why it stopped: "epochs", "time" or "patience". Ctrl-C / SIGTERM: checkpoint, then Interrupted.
+    "early_stop" ends training); ``seed`` orders the data (default: the config's). Returns why it stopped: "epochs", "time" or "patience". Ctrl-C / SIGTERM: checkpoint, then Interrupted.
     """
     from tqdm import tqdm
 
@@ -136,7 +136,7 @@ def train_epochs(ctx, state: dict, *, desc: str, n: int, batch_size: int, epochs
     try:
         while state["epoch"] < epochs:
             epoch = state["epoch"]
-            for b, indices, global_size in epoch_batches(n, batch_size, ctx.cfg.seed, epoch, state["batch"], ctx.dist.rank, ctx.dist.world):
+            for b, indices, global_size in epoch_batches(n, batch_size, ctx.cfg.seed if seed is None else seed, epoch, state["batch"], ctx.dist.rank, ctx.dist.world):
                 losses = step_fn(epoch, indices, state["step"], global_size)
                 state["step"] += 1
                 state["batch"] = b + 1

@@ -91,6 +91,16 @@ def write_final(ctx: Context) -> None:
         write_summary(ctx)
 
 
+def _temporal_training(temporal: dict) -> str:
+    members = temporal.get("member_heads") or []
+    if not members:
+        return f"{temporal['epochs']} epochs, best {temporal['best_epoch']}, stopped by {temporal['stopped_by']}"
+    pct = lambda v: "-" if v is None else f"{100 * v:.1f}%"  # noqa: E731
+    heads = "; ".join(f"seed {r['seed']}: best epoch {r['best_epoch']} of {r['epochs']}, val {pct(r['val_accuracy'])}, "
+                      f"test {pct(r['test_accuracy'])}" for r in members)
+    return f"{len(members)} heads merged into one (their mean logit); {heads}"
+
+
 def write_summary(ctx: Context) -> None:
     from walkaid.train.inherit import taken_from
 
@@ -135,5 +145,5 @@ def write_summary(ctx: Context) -> None:
     md += [f"| {k} | {v} |" for k, v in summary["stage_wall_s"].items()]
     trained = f"taken with InvGen from `{source}`" if source else f"{gan['epochs']} epochs, {gan['steps']} steps, stopped by {gan['stopped_by']}"
     md += ["", f"GAN: {trained}; "
-           f"{temporal['variant']}: {temporal['epochs']} epochs, best {temporal['best_epoch']}, stopped by {temporal['stopped_by']}."]
+           f"{temporal['variant']}: {_temporal_training(temporal)}."]
     ctx.run.write_text("summary.md", "\n".join(md) + "\n")

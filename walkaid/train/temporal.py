@@ -26,9 +26,17 @@ offset, so the cuts move), and the LSTM state is carried from one chunk to the n
 independent sequences start from the initial state, a state the live loop is in only at the
 first frame of a walk. With ``temporal.truth_targets`` the targets are the simulator's truth
 wherever a frame has it.
+
+With ``temporal.members`` K > 1, K heads train on the same targets from different seeds
+(initialisation, data order, chunk cuts; checkpoints ``temporal-member{m}``) and are merged into
+one head whose logit is their mean (``merge_temporal_heads``): an ordinary TemporalHead, so
+export and the live loop are unchanged. One head's p can flip on a change of a grey level (the
+model card measures it); K heads flip together less often.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -37,11 +45,11 @@ from torch.nn import functional as F
 
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.errors import UserError
-from walkaid.nets import Features, GONetTConfig, TemporalHead
+from walkaid.nets import Features, GONetTConfig, TemporalHead, merge_temporal_heads
 from walkaid.train.classifier import accuracy, balancing_weights, eval_frames, train_hazards, type_balancing_weights
 from walkaid.train.data import Split
 from walkaid.train.distributed import barrier, unwrap, wrap
-from walkaid.train.features import FeatureStore, run_feature_stores, train_stores
+from walkaid.train.features import FeatureStore, StackedStores, run_feature_stores, train_stores
 from walkaid.train.loop import rng_state, set_rng_state, train_epochs
 from walkaid.train.run import Context
 
@@ -123,11 +131,22 @@ def training_targets(ctx: Context) -> np.ndarray:
     return np.tile(targets, 1 + ctx.cfg.augment.feature_copies)
 
 
-def train_temporal(ctx: Context) -> dict:
-    resumed = ctx.resumable("temporal")
-    if resumed is not None and resumed.get("complete"):
-        return resumed["summary"]
-    st, m, seed = ctx.cfg.temporal, ctx.cfg.model, ctx.cfg.seed
+@dataclass
+class _Inputs:
+    """What every head of the stage trains and is scored on (one GONet+T, or each member of an ensemble)."""
+
+    targets: torch.Tensor  # one per frame of the stacked train stores
+    weights: torch.Tensor | None  # the fit term's per-frame weights (None: all 1)
+    stores: dict[str, FeatureStore]
+    train_store: StackedStores
+    starts: np.ndarray  # first frames of the independent training sequences
+    streams: list[np.ndarray]  # whole walks, for carry_state
+    val_idx: np.ndarray
+    val_y: np.ndarray
+
+
+def _inputs(ctx: Context) -> _Inputs:
+    st = ctx.cfg.temporal
     targets = torch.as_tensor(training_targets(ctx)).to(ctx.device)
     if st.balance and st.balance_types:
         hazard = train_hazards(ctx, np.arange(len(targets)))
@@ -135,15 +154,27 @@ def train_temporal(ctx: Context) -> dict:
     else:
         weights = balancing_weights(targets) if st.balance else None
     stores = run_feature_stores(ctx)
-    train_store = train_stores(ctx, stores)
-    train, val, test = (ctx.ds.splits[k] for k in ("train", "val", "test"))
+    train = ctx.ds.splits["train"]
     copies = 1 + ctx.cfg.augment.feature_copies
     starts = np.concatenate([sequence_starts(train, st.seq_len, st.seq_stride) + c * len(train) for c in range(copies)])
     if not len(starts):
         raise UserError(f"{ctx.ds.path}: no walk in the train split has {st.seq_len} consecutive frames (lower temporal.seq_len)")
-    streams = walk_streams(train, copies)
-    longest = max(len(s) for s in streams)
-    val_idx, val_y = eval_frames(val)
+    val_idx, val_y = eval_frames(ctx.ds.splits["val"])
+    return _Inputs(targets, weights, stores, train_stores(ctx, stores), starts, walk_streams(train, copies), val_idx, val_y)
+
+
+def _fit_head(ctx: Context, d: _Inputs, name: str, seed: int, *, mark_complete: bool) -> tuple[TemporalHead, dict]:
+    """Train one head from ``seed`` (initialisation, data order, chunk cuts), resumable in checkpoint ``name``.
+
+    Returns the head at its best validation epoch and how its training went. ``mark_complete``
+    marks the checkpoint complete (an ensemble member's; the stage's own is completed by the caller).
+    """
+    st, m = ctx.cfg.temporal, ctx.cfg.model
+    resumed = ctx.resumable(name)
+    if resumed is not None and resumed.get("complete"):
+        return build_net(resumed["nets"]["temporal"]).to(ctx.device), resumed["summary"]
+    longest = max(len(s) for s in d.streams)
+    val = ctx.ds.splits["val"]
 
     torch.manual_seed(seed + 5)
     head = TemporalHead(GONetTConfig(image_size=m.image_size, channels=ctx.ds.channels, width=m.width, latent=m.latent,
@@ -162,10 +193,10 @@ def train_temporal(ctx: Context) -> dict:
     def fit(frames: np.ndarray, lstm_state, global_size: int, mask: np.ndarray | None = None):
         """One optimizer step on frames (b, T); returns the per-frame loss and the LSTM state after it."""
         b = len(frames)
-        p, lstm_state = model(train_store.get(frames.reshape(-1), head.keys, ctx.device), b, lstm_state)  # (b, T)
+        p, lstm_state = model(d.train_store.get(frames.reshape(-1), head.keys, ctx.device), b, lstm_state)  # (b, T)
         at = torch.from_numpy(frames.reshape(-1)).to(ctx.device)
-        y = targets[at].view(b, -1)
-        w = torch.ones_like(y) if weights is None else weights[at].view(b, -1)
+        y = d.targets[at].view(b, -1)
+        w = torch.ones_like(y) if d.weights is None else d.weights[at].view(b, -1)
         if mask is not None:
             w = w * torch.from_numpy(mask).to(w)
         per_sequence = temporal_loss(p, y, st.lam, w, st.fit_loss)
@@ -176,12 +207,12 @@ def train_temporal(ctx: Context) -> dict:
         return per_sequence.mean().item() / frames.shape[1], tuple(t.detach() for t in lstm_state)
 
     def step(epoch: int, local: np.ndarray, step: int, global_size: int) -> dict:
-        frames = starts[local][:, None] + offsets  # (b, T)
+        frames = d.starts[local][:, None] + offsets  # (b, T)
         return {"loss": fit(frames, None, global_size)[0]}
 
     def carried_step(epoch: int, local: np.ndarray, step: int, global_size: int) -> dict:
         """Whole walks, chunk after chunk, the state carried (padding repeats a walk's last frame, unweighted)."""
-        group = [streams[i] for i in local]
+        group = [d.streams[i] for i in local]
         frames = np.stack([np.pad(s, (0, longest - len(s)), mode="edge") for s in group])  # (b, L)
         mask = (np.arange(longest)[None, :] < np.array([len(s) for s in group])[:, None]).astype(np.float32)
         cuts = [0, *range(int(np.random.default_rng([seed, epoch, 7]).integers(1, st.seq_len + 1)), longest, st.seq_len), longest]
@@ -192,41 +223,72 @@ def train_temporal(ctx: Context) -> dict:
         return {"loss": float(np.mean(losses))}
 
     def epoch_end(epoch: int) -> dict:
-        p = stream(head, stores["val"], val, ctx.device)[val_idx]
-        val_loss = float(fit_term(torch.from_numpy(p), torch.from_numpy(val_y.astype(np.float32)), st.fit_loss).mean()) if len(val_idx) else 0.0
+        p = stream(head, d.stores["val"], val, ctx.device)[d.val_idx]
+        val_loss = float(fit_term(torch.from_numpy(p), torch.from_numpy(d.val_y.astype(np.float32)), st.fit_loss).mean()) if len(d.val_idx) else 0.0
         if val_loss < best["val_loss"] - 1e-7:
             best.update(val_loss=val_loss, epoch=epoch, state_dict={k: v.detach().clone() for k, v in head.state_dict().items()})
-        return {"val_loss": val_loss, "val_accuracy": accuracy(p, val_y, ctx.cfg.classifier.threshold) or 0.0,
+        return {"val_loss": val_loss, "val_accuracy": accuracy(p, d.val_y, ctx.cfg.classifier.threshold) or 0.0,
                 "early_stop": epoch - best["epoch"] >= st.patience}
 
     def save(complete: bool = False, summary: dict | None = None) -> None:
         if ctx.dist.is_main:
             save_checkpoint(
-                ctx.run.checkpoint("temporal"), stage="temporal", nets={"temporal": ("temporal", head)},
+                ctx.run.checkpoint(name), stage="temporal", nets={"temporal": ("temporal", head)},
                 **ctx.checkpoint_extra(**state, optimizers={"temporal": opt.state_dict()}, rng=rng_state(), best=best,
                                        complete=complete, summary=summary),
             )
         barrier(ctx.dist)
 
-    variant = "GONet+TS" if ctx.ds.channels == 6 else "GONet+T"
-    items = len(streams) if st.carry_state else len(starts)
-    stopped_by = train_epochs(ctx, state, desc="temporal", n=items, batch_size=st.batch_size, epochs=st.epochs,
+    items = len(d.streams) if st.carry_state else len(d.starts)
+    stopped_by = train_epochs(ctx, state, desc=name, n=items, batch_size=st.batch_size, epochs=st.epochs,
                               max_minutes=st.max_minutes, step_fn=carried_step if st.carry_state else step,
-                              save_fn=save, epoch_end_fn=epoch_end)
+                              save_fn=save, epoch_end_fn=epoch_end, seed=seed)
     head.load_state_dict(best["state_dict"])
+    info = {"seed": seed, "epochs": state["epoch"], "steps": state["step"], "best_epoch": best["epoch"],
+            "stopped_by": stopped_by, "elapsed_s": round(state["elapsed_s"], 1), "val_loss": best["val_loss"]}
+    if mark_complete:
+        save(complete=True, summary=info)
+    return head, info
+
+
+def train_temporal(ctx: Context) -> dict:
+    """GONet+T: one head, or ``temporal.members`` heads from different seeds merged into one (their mean logit)."""
+    resumed = ctx.resumable("temporal")
+    if resumed is not None and resumed.get("complete"):
+        return resumed["summary"]
+    st, seed = ctx.cfg.temporal, ctx.cfg.seed
+    d = _inputs(ctx)
+    val, test = ctx.ds.splits["val"], ctx.ds.splits["test"]
     test_idx, test_y = eval_frames(test)
     threshold = ctx.cfg.classifier.threshold
+
+    def scores(head: TemporalHead) -> dict:
+        return {"val_accuracy": accuracy(stream(head, d.stores["val"], val, ctx.device)[d.val_idx], d.val_y, threshold),
+                "test_accuracy": accuracy(stream(head, d.stores["test"], test, ctx.device)[test_idx], test_y, threshold)}
+
+    if st.members == 1:
+        head, info = _fit_head(ctx, d, "temporal", seed, mark_complete=False)
+        members = []
+    else:  # member m trains from seed + 1000 m, so member 0 is the single head of the same config
+        fitted = [_fit_head(ctx, d, f"temporal-member{i}", seed + 1000 * i, mark_complete=True) for i in range(st.members)]
+        members = [{**info, **scores(h)} for h, info in fitted]
+        head = merge_temporal_heads([h for h, _ in fitted]).to(ctx.device)
+        info = {"epochs": sum(r["epochs"] for r in members), "steps": sum(r["steps"] for r in members),
+                "best_epoch": [r["best_epoch"] for r in members],
+                "stopped_by": ", ".join(sorted({r["stopped_by"] for r in members})),
+                "elapsed_s": round(sum(r["elapsed_s"] for r in members), 1), "val_loss": None}
     summary = {
-        "variant": variant, "sequences": int(len(starts)), "walks": len(streams), "carry_state": st.carry_state,
-        "truth_targets": st.truth_targets, "features": st.features, "seq_len": st.seq_len, "lambda": st.lam,
-        "epochs": state["epoch"], "steps": state["step"], "best_epoch": best["epoch"], "stopped_by": stopped_by,
-        "elapsed_s": round(state["elapsed_s"], 1), "fit_loss": st.fit_loss, "balance_types": st.balance and st.balance_types, "val_loss": best["val_loss"],
-        "val_accuracy": accuracy(stream(head, stores["val"], val, ctx.device)[val_idx], val_y, threshold),
-        "test_accuracy": accuracy(stream(head, stores["test"], test, ctx.device)[test_idx], test_y, threshold),
-        "test_frames": int(len(test_idx)),
+        "variant": "GONet+TS" if ctx.ds.channels == 6 else "GONet+T", "sequences": int(len(d.starts)), "walks": len(d.streams),
+        "carry_state": st.carry_state, "truth_targets": st.truth_targets, "features": st.features, "seq_len": st.seq_len,
+        "lambda": st.lam, **{k: v for k, v in info.items() if k != "seed"}, "fit_loss": st.fit_loss,
+        "balance_types": st.balance and st.balance_types, "members": st.members, "member_heads": members,
+        **scores(head), "test_frames": int(len(test_idx)),
     }
     ctx.run.write_json("temporal.json", summary)
-    save(complete=True, summary=summary)
+    if ctx.dist.is_main:
+        save_checkpoint(ctx.run.checkpoint("temporal"), stage="temporal", nets={"temporal": ("temporal", head)},
+                        **ctx.checkpoint_extra(step=summary["steps"], epoch=summary["epochs"], complete=True, summary=summary))
+    barrier(ctx.dist)
     return summary
 
 
