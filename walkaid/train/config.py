@@ -121,7 +121,7 @@ class TemporalStage(_Section):
     max_minutes: float | None = Field(None, gt=0, description="time box, minutes")
     carry_state: bool = Field(True, description="train on whole walks (batch_size of them per batch) cut into seq_len chunks, the LSTM state carried (detached) from chunk to chunk as the live loop carries it (false = the paper's independent sequences from the initial state, one every seq_stride frames)")
     truth_targets: bool = Field(True, description="fit the simulator's truth where a frame has it, the re-annotation's targets elsewhere")
-    members: int = Field(1, ge=1, le=16, description="heads trained from different seeds (seed + 1000 m) and merged into one whose logit is their mean: steadier under pixel noise and between retrainings, for a negligible cost per frame (1 = the paper's single head)")
+    members: int = Field(1, ge=1, le=16, description="heads trained from different seeds (seed + 1000 m) and merged into one whose logit is their mean, which averages out how single heads differ from seed to seed, at a small cost per frame (the model card measures it; 1 = the paper's single head)")
 
     @model_validator(mode="after")
     def _types_need_balance(self) -> "TemporalStage":

@@ -30,8 +30,8 @@ wherever a frame has it.
 With ``temporal.members`` K > 1, K heads train on the same targets from different seeds
 (initialisation, data order, chunk cuts; checkpoints ``temporal-member{m}``) and are merged into
 one head whose logit is their mean (``merge_temporal_heads``): an ordinary TemporalHead, so
-export and the live loop are unchanged. One head's p can flip on a change of a grey level (the
-model card measures it); K heads flip together less often.
+export and the live loop are unchanged. Single heads of one recipe differ a lot from seed to
+seed; the merge averages that out (the model card compares single heads with one merge).
 """
 
 from __future__ import annotations
