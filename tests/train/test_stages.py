@@ -523,8 +523,24 @@ def test_a_run_started_from_a_checkpoint_keeps_its_gan_and_trains_the_rest(sourc
     summary = json.loads((run / "summary.json").read_text())
     assert summary["gan_from"] == str(source_checkpoint) and summary["lambda_sweep"] == []
     assert set(summary["stage_wall_s"]) == {"classifier", "reannotate", "temporal"}  # the GAN and InvGen were not trained
-    assert "GONet+T" in summary["accuracy"] and f"taken with InvGen from `{source_checkpoint}`" in (run / "summary.md").read_text()
+    assert "GONet+T" in summary["accuracy"] and f"GAN: taken from `{source_checkpoint}`" in (run / "summary.md").read_text()
     assert not (run / "checkpoints" / "invgen-sweep0.ckpt").exists()
+
+
+def test_a_dataset_without_positives_trains_heads_on_a_taken_gan(source_checkpoint, tiny_data, tmp_path, capsys):
+    import shutil
+
+    from walkaid.cli import main
+
+    data = tmp_path / "no-positives"
+    shutil.copytree(tiny_data, data)
+    auto = np.load(data / "train" / "auto_positive.npy")
+    np.save(data / "train" / "auto_positive.npy", np.zeros_like(auto))
+    argv = ["train", "all", "--config", "tiny", "--data", str(data), "--no-progress"]
+    assert main([*argv, "--out", str(tmp_path / "gan")]) == 2  # the GAN needs positives...
+    assert "the GAN needs traversable examples" in capsys.readouterr().err
+    assert main([*argv, "--out", str(tmp_path / "heads"), "--gan-from", str(source_checkpoint)]) == 0  # ...the heads do not
+    assert (tmp_path / "heads" / "gonet-t.ckpt").is_file()
 
 
 def test_gan_from_refuses_what_does_not_fit(source_checkpoint, heads_run, tiny_data, tmp_path, capsys):

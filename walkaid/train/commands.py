@@ -89,7 +89,8 @@ def _train(args: argparse.Namespace) -> int:
     ds = open_dataset(data)
     check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
     if not args.resume:
-        check_data(Context(Run(".", False), cfg, ds, device, dist), stages_for(args.stage))  # before anything is written
+        taken = ("gan", "invgen") if args.gan_from else ()
+        check_data(Context(Run(".", False), cfg, ds, device, dist), tuple(s for s in stages_for(args.stage) if s not in taken))  # before anything is written
         if args.gan_from:
             check_source(args.gan_from, Context(Run(".", False), cfg, ds, device, dist))
         out = broadcast(dist, args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}-{args.stage}")

@@ -118,7 +118,7 @@ class TemporalStage(_Section):
         "R+D+F", description="which GONet features the LSTM reads: R = |I - I'|, D = |f(I) - f(I')|, F = f(I) (the paper: R+D+F)")
     reduced: int = Field(10, ge=1, description="each feature is reduced to this many values (the paper: 10)")
     hidden: int = Field(32, ge=1, description="LSTM hidden size")
-    max_minutes: float | None = Field(None, gt=0, description="time box, minutes")
+    max_minutes: float | None = Field(None, gt=0, description="time box, minutes (with members: for all of them, each getting an equal share)")
     carry_state: bool = Field(True, description="train on whole walks (batch_size of them per batch) cut into seq_len chunks, the LSTM state carried (detached) from chunk to chunk as the live loop carries it (false = the paper's independent sequences from the initial state, one every seq_stride frames)")
     truth_targets: bool = Field(True, description="fit the simulator's truth where a frame has it, the re-annotation's targets elsewhere")
     members: int = Field(1, ge=1, le=16, description="heads trained from different seeds (seed + 1000 m) and merged into one whose logit is their mean, which averages out how single heads differ from seed to seed, at a small cost per frame (the model card measures it; 1 = the paper's single head)")

@@ -34,20 +34,24 @@ def check_source(path: str | Path, ctx: Context) -> dict:
                         "(a run's gonet-t.ckpt or gonet.ckpt, or models/gonet-t.ckpt)")
     theirs = {k: nets["gen"]["config"].get(k) for k in ("image_size", "width", "latent")}
     ours = {"image_size": ctx.cfg.model.image_size, "width": ctx.cfg.model.width, "latent": ctx.cfg.model.latent}
-    if theirs != ours or nets["gen"]["config"].get("channels") != ctx.ds.channels:
-        raise UserError(f"{path}: its GAN is {_sizes(theirs, nets['gen']['config'].get('channels'))}; this run's config and dataset "
-                        f"ask for {_sizes(ours, ctx.ds.channels)} (set model: in the config to match)")
+    if theirs != ours:
+        raise UserError(f"{path}: its GAN is {_sizes(theirs)}; this run's config asks for {_sizes(ours)} "
+                        "(set model: in the config to match)")
+    if nets["gen"]["config"].get("channels") != ctx.ds.channels:
+        raise UserError(f"{path}: its GAN reads {nets['gen']['config'].get('channels')} channels, the dataset {ctx.ds.path} "
+                        f"has {ctx.ds.channels} (use a dataset of the GAN's layout)")
     view, data_view = View.from_meta(payload.get("view")), View.from_meta(ctx.ds.meta.get("view"))
     if view != data_view:
         raise UserError(f"{path}: its GAN saw {view.describe()}, the dataset {ctx.ds.path} shows {data_view.describe()} "
                         "(build the dataset with the same --view-fov / --view-pitch)")
     if payload.get("invgen_lambda") is None:
-        raise UserError(f"{path}: records no invgen_lambda (written by an older walkaid); export it again from its run")
+        raise UserError(f"{path}: records no invgen_lambda (written by an older walkaid); rewrite it with "
+                        "`walkaid train all --resume RUN` on the run it came from")
     return payload
 
 
-def _sizes(sizes: dict, channels) -> str:
-    return f"{sizes['image_size']} px, w = {sizes['width']}, latent {sizes['latent']}, {channels} channels"
+def _sizes(sizes: dict) -> str:
+    return f"{sizes['image_size']} px, w = {sizes['width']}, latent {sizes['latent']}"
 
 
 def inherit_gan(ctx: Context, path: str | Path) -> None:

@@ -51,7 +51,7 @@ def run_stages(ctx: Context, target: str) -> dict:
     runners = {"gan": train_gan, "invgen": train_invgen, "classifier": train_classifier,
                "reannotate": reannotate, "temporal": train_temporal}
     stages = stages_for(target)
-    check_data(ctx, stages)
+    check_data(ctx, tuple(s for s in stages if not _complete(ctx, s)))  # a GAN taken or trained before needs no positives
     results = {}
     for stage in stages:
         started = time.monotonic()
@@ -109,7 +109,7 @@ def write_summary(ctx: Context) -> None:
     classifier = ctx.completed("classifier")["summary"]
     reann = ctx.completed("reannotate")["summary"]
     temporal = ctx.completed("temporal")["summary"]
-    source = taken_from(gan)  # the GAN and InvGen of another checkpoint (walkaid train all --gan-from)
+    source = taken_from(invgen["summary"])  # InvGen (with the GAN) of another checkpoint: walkaid train all --gan-from
     sweep = [] if source else [ctx.completed(f"invgen-sweep{i}")["summary"] for i in range(len(ctx.cfg.invgen.lambdas))]
     variants = {f"GONet {k}": {"val": r["val_accuracy"], "test": r["test_accuracy"]} for k, r in classifier["ablations"].items()}
     variants["GONet R+D+F (re-annotated)"] = {"val": reann["retrained_val_accuracy"], "test": reann["retrained_test_accuracy"]}
@@ -143,7 +143,7 @@ def write_summary(ctx: Context) -> None:
                for r in summary["lambda_sweep"]]
     md += ["", "## Time per stage (wall seconds)", "", "| stage | s |", "|---|---|"]
     md += [f"| {k} | {v} |" for k, v in summary["stage_wall_s"].items()]
-    trained = f"taken with InvGen from `{source}`" if source else f"{gan['epochs']} epochs, {gan['steps']} steps, stopped by {gan['stopped_by']}"
+    trained = f"taken from `{taken_from(gan)}`" if taken_from(gan) else f"{gan['epochs']} epochs, {gan['steps']} steps, stopped by {gan['stopped_by']}"
     md += ["", f"GAN: {trained}; "
            f"{temporal['variant']}: {_temporal_training(temporal)}."]
     ctx.run.write_text("summary.md", "\n".join(md) + "\n")

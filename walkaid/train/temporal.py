@@ -233,15 +233,16 @@ def _fit_head(ctx: Context, d: _Inputs, name: str, seed: int, *, mark_complete: 
     def save(complete: bool = False, summary: dict | None = None) -> None:
         if ctx.dist.is_main:
             save_checkpoint(
-                ctx.run.checkpoint(name), stage="temporal", nets={"temporal": ("temporal", head)},
+                ctx.run.checkpoint(name), stage="temporal" if name == "temporal" else "temporal-member", nets={"temporal": ("temporal", head)},
                 **ctx.checkpoint_extra(**state, optimizers={"temporal": opt.state_dict()}, rng=rng_state(), best=best,
                                        complete=complete, summary=summary),
             )
         barrier(ctx.dist)
 
     items = len(d.streams) if st.carry_state else len(d.starts)
+    box = None if st.max_minutes is None else st.max_minutes / st.members  # the stage's time box, shared by its heads
     stopped_by = train_epochs(ctx, state, desc=name, n=items, batch_size=st.batch_size, epochs=st.epochs,
-                              max_minutes=st.max_minutes, step_fn=carried_step if st.carry_state else step,
+                              max_minutes=box, step_fn=carried_step if st.carry_state else step,
                               save_fn=save, epoch_end_fn=epoch_end, seed=seed)
     head.load_state_dict(best["state_dict"])
     info = {"seed": seed, "epochs": state["epoch"], "steps": state["step"], "best_epoch": best["epoch"],
@@ -273,10 +274,11 @@ def train_temporal(ctx: Context) -> dict:
         fitted = [_fit_head(ctx, d, f"temporal-member{i}", seed + 1000 * i, mark_complete=True) for i in range(st.members)]
         members = [{**info, **scores(h)} for h, info in fitted]
         head = merge_temporal_heads([h for h, _ in fitted]).to(ctx.device)
-        info = {"epochs": sum(r["epochs"] for r in members), "steps": sum(r["steps"] for r in members),
-                "best_epoch": [r["best_epoch"] for r in members],
-                "stopped_by": ", ".join(sorted({r["stopped_by"] for r in members})),
-                "elapsed_s": round(sum(r["elapsed_s"] for r in members), 1), "val_loss": None}
+        p = stream(head, d.stores["val"], val, ctx.device)[d.val_idx]
+        val_loss = float(fit_term(torch.from_numpy(p), torch.from_numpy(d.val_y.astype(np.float32)), st.fit_loss).mean()) if len(d.val_idx) else 0.0
+        info = {"epochs": max(r["epochs"] for r in members), "steps": sum(r["steps"] for r in members),
+                "best_epoch": None, "stopped_by": ", ".join(sorted({r["stopped_by"] for r in members})),
+                "elapsed_s": round(sum(r["elapsed_s"] for r in members), 1), "val_loss": val_loss}  # per head: member_heads
     summary = {
         "variant": "GONet+TS" if ctx.ds.channels == 6 else "GONet+T", "sequences": int(len(d.starts)), "walks": len(d.streams),
         "carry_state": st.carry_state, "truth_targets": st.truth_targets, "features": st.features, "seq_len": st.seq_len,
