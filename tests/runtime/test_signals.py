@@ -54,6 +54,64 @@ def test_before_the_loop_runs_a_signal_raises_and_the_handlers_are_restored():
     assert {sig: signal.getsignal(sig) for sig in before} == before
 
 
+class BusyFinaliser:
+    """An object whose __del__ runs until a signal's handler raises inside it (at most 5 s)."""
+
+    def __del__(self):
+        until = time.monotonic() + 5
+        while time.monotonic() < until:
+            pass
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_start_up_signal_dropped_inside_a_finaliser_is_raised_again(signum, monkeypatch):
+    """CPython prints and drops an exception a handler raises inside __del__; start-up must still end."""
+    import walkaid.runtime.signals as signals_module
+
+    monkeypatch.setattr(signals_module, "RESEND_S", 0.2)
+    unraisable = []
+    monkeypatch.setattr("sys.unraisablehook", unraisable.append)
+    with Signals() as signals:
+        threading.Timer(0.1, signal.pthread_kill, (threading.main_thread().ident, signum)).start()
+        finaliser = BusyFinaliser()
+        with pytest.raises(Interrupted) as stopped:
+            del finaliser  # the signal lands in __del__ and is dropped there...
+            assert [type(u.exc_value) for u in unraisable] == [Interrupted]
+            waiting = time.monotonic()
+            threading.Event().wait(5)  # ...as start-up would go on waiting for a camera: the raise comes again
+        signals.heard()
+    assert stopped.value.exit_code == 128 + signum
+    assert time.monotonic() - waiting < 2.5  # it woke the blocked wait, not after it
+
+
+def test_once_start_up_heard_its_signal_it_is_not_raised_again(monkeypatch):
+    import walkaid.runtime.signals as signals_module
+
+    monkeypatch.setattr(signals_module, "RESEND_S", 0.05)
+    with Signals() as signals:
+        with pytest.raises(Interrupted):
+            signal.raise_signal(signal.SIGTERM)
+        signals.heard()
+        time.sleep(0.3)  # several resend periods: nothing is raised into the cleanup
+
+
+def test_a_resent_signal_waits_for_the_end_of_a_model_load(monkeypatch):
+    import walkaid.runtime.signals as signals_module
+
+    monkeypatch.setattr(signals_module, "RESEND_S", 0.05)
+    monkeypatch.setattr("sys.unraisablehook", lambda _: None)
+    with Signals() as signals:
+        threading.Timer(0.1, signal.pthread_kill, (threading.main_thread().ident, signal.SIGTERM)).start()
+        finaliser = BusyFinaliser()
+        del finaliser  # dropped: start-up goes on into the model load
+        with pytest.raises(Interrupted):
+            with signals.deferred():
+                time.sleep(0.5)  # resends land here: held, not raised into the import
+                loaded = True
+        signals.heard()
+    assert loaded
+
+
 def test_what_a_person_did_is_named():
     assert describe(signal.SIGINT) == describe(None) == "Ctrl-C" and describe(signal.SIGTERM) == "SIGTERM"
 

@@ -260,6 +260,7 @@ def run_replay(
         except UserError as exc:
             partial_reason, failure = str(exc), exc
         except KeyboardInterrupt as exc:  # a signal (errors.Interrupted) or a plain KeyboardInterrupt: the same partial outputs
+            signals.heard()
             partial_reason, failure = f"interrupted ({describe(getattr(exc, 'signum', None))})", exc
         except Exception as exc:  # a bug: keep what was written, say so, then let it surface
             partial_reason, failure = f"replay failed: {type(exc).__name__}: {exc}", exc

@@ -116,6 +116,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         if signals.received is not None:
             loop.summary.stopped_by = signal.Signals(signals.received).name
     except (UserError, Interrupted) as exc:
+        signals.heard()
         if event_log:
             event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
         if isinstance(exc, UserError) and sink is not None:  # the wearer hears that it did not start (or stopped)

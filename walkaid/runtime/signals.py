@@ -9,8 +9,12 @@ holding the loop's stop-event lock or be half-way through a write to stderr when
 lands, so a helper thread logs and calls ``loop.stop()``.
 
 Before the loop runs (start-up) a signal raises :class:`~walkaid.errors.Interrupted`: start-up
-is abandoned at once. Inside :meth:`Signals.deferred` (loading the model: importing torch and
-its C++ initialisation, where an exception can abort the process) a first signal is only
+is abandoned at once. A handler that runs inside a finaliser (a ``__del__``, a weakref callback:
+the garbage collector picks the moment) has its exception printed and dropped by CPython, and
+start-up would carry on, blocked in a camera open for up to ``camera.open_timeout_s``; so the
+signal is sent again every ``RESEND_S`` until start-up says it heard it (:meth:`Signals.heard`,
+or :meth:`Signals.restore`). Inside :meth:`Signals.deferred` (loading the model: importing torch
+and its C++ initialisation, where an exception can abort the process) a first signal is only
 recorded, and raises when the block ends. After a first signal, a second Ctrl-C raises (a
 person insisting) while a repeated SIGTERM is ignored (a supervisor repeating itself; the
 outputs are being finished, and SIGKILL is the hard stop). ``walkaid run`` and ``walkaid
@@ -22,12 +26,15 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 from walkaid.errors import Interrupted
 
 log = logging.getLogger(__name__)
+
+RESEND_S = 1.0  # a start-up Interrupted not yet heard is raised again this often
 
 
 class Signals:
@@ -39,6 +46,8 @@ class Signals:
         self.received: int | None = None
         self._deferring = False
         self._previous: dict[int, object] = {}
+        self._unheard: int | None = None  # a start-up Interrupted raised, not yet heard
+        self._unheard_lock = threading.Lock()
 
     def install(self) -> "Signals":
         if threading.current_thread() is threading.main_thread():
@@ -47,6 +56,10 @@ class Signals:
         return self
 
     def _on_signal(self, signum, _frame) -> None:
+        if self._unheard is not None:  # start-up has not heard its Interrupted (or is being resent it)
+            if self._deferring:
+                return  # the block raises it when it ends
+            raise Interrupted(self._unheard)
         first = self.received is None
         if not first:
             if signum == signal.SIGTERM:
@@ -56,8 +69,27 @@ class Signals:
         if self._deferring:
             return
         if self.loop is None:
-            raise Interrupted(signum)
+            self._raise_at_start_up(signum)
         threading.Thread(target=self._stop_loop, args=(self.loop, signum), name="walkaid-signal", daemon=True).start()
+
+    def _raise_at_start_up(self, signum: int) -> None:
+        self._unheard = signum
+        threading.Thread(target=self._resend, name="walkaid-signal-resend", daemon=True).start()
+        raise Interrupted(signum)
+
+    def _resend(self) -> None:
+        while True:
+            time.sleep(RESEND_S)
+            with self._unheard_lock:
+                if self._unheard is None:
+                    return
+                log.debug("start-up has not heard %s yet; raising it again", signal.Signals(self._unheard).name)
+                signal.pthread_kill(threading.main_thread().ident, self._unheard)  # a real signal: it wakes a blocked wait
+
+    def heard(self) -> None:
+        """Start-up caught its Interrupted: stop raising it again."""
+        with self._unheard_lock:
+            self._unheard = None
 
     @staticmethod
     def _stop_loop(loop, signum: int) -> None:
@@ -73,13 +105,14 @@ class Signals:
         finally:
             self._deferring = False
         if self.received is not None and self.loop is None:
-            raise Interrupted(self.received)
+            raise Interrupted(self.received)  # raised here, not in a handler: it cannot be dropped
 
     @property
     def exit_code(self) -> int:
         return 0 if self.received is None else 128 + self.received
 
     def restore(self) -> None:
+        self.heard()
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         self._previous.clear()
