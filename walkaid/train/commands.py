@@ -89,10 +89,10 @@ def _train(args: argparse.Namespace) -> int:
     ds = open_dataset(data)
     check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
     if not args.resume:
+        probe = Context(Run(".", False), cfg, ds, device, dist)  # checks before anything is written
         taken = ("gan", "invgen") if args.gan_from else ()
-        check_data(Context(Run(".", False), cfg, ds, device, dist), tuple(s for s in stages_for(args.stage) if s not in taken))  # before anything is written
-        if args.gan_from:
-            check_source(args.gan_from, Context(Run(".", False), cfg, ds, device, dist))
+        check_data(probe, tuple(s for s in stages_for(args.stage) if s not in taken))
+        source = check_source(args.gan_from, probe) if args.gan_from else None
         out = broadcast(dist, args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}-{args.stage}")
         run = Run.create(out, cfg, ds, device.type, dist.is_main) if dist.is_main else None
         barrier(dist)
@@ -100,7 +100,7 @@ def _train(args: argparse.Namespace) -> int:
     run.note_command(sys.argv[1:], str(device))
     ctx = Context(run, cfg, ds, device, dist, progress=not args.no_progress)
     if args.gan_from and dist.is_main:
-        inherit_gan(ctx, args.gan_from)
+        inherit_gan(ctx, args.gan_from, source)
     barrier(dist)
     try:
         with graceful_stop():

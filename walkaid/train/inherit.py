@@ -54,9 +54,8 @@ def _sizes(sizes: dict) -> str:
     return f"{sizes['image_size']} px, w = {sizes['width']}, latent {sizes['latent']}"
 
 
-def inherit_gan(ctx: Context, path: str | Path) -> None:
-    """Write the run's gan and invgen stages, complete, from the checkpoint at ``path``."""
-    payload = check_source(path, ctx)
+def inherit_gan(ctx: Context, path: str | Path, payload: dict) -> None:
+    """Write the run's gan and invgen stages, complete, from the checkpoint at ``path`` (its ``payload``, checked)."""
     nets = {name: build_net(payload["nets"][name]) for name in NEEDED}
     taken = {"taken_from": str(path), "gan_data_fingerprint": payload.get("data_fingerprint")}
     extra = ctx.checkpoint_extra(step=0, epoch=0, batch=0, elapsed_s=0.0, complete=True)
