@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import json
 
+import pytest
+import yaml
+
 from walkaid.cli import main
 from walkaid.runtime.model import load_model
-from walkaid.train.oneshot import TIME_SHARES, boxed_config
+from walkaid.train.oneshot import TIME_SHARES, boxed_config, camera_heights
 
 
 def test_the_time_boxes_split_the_training_minutes():
@@ -26,7 +29,29 @@ def test_end_to_end_on_the_cpu(tmp_path, capsys):
     assert set(summary["steps_s"]) >= {"simulate", "dataset", "train", "export_fp32"}
     model = load_model(out / "gonet-t.fp32.pt")
     assert model.input_size == 32
+    assert model.info.view == {"fov_deg": 70.0, "pitch_deg": 20.0}  # the shipped model's view, not the whole lens
+    heights = [yaml.safe_load((out / "walks" / f"w{1001 + i}" / "walk.yaml").read_text())["camera_height_m"] for i in range(3)]
+    assert heights == [1.0, 1.0, 1.3] and summary["hand_walks"] == 1
     for name in summary["bring_back"]:
         assert (out / name).is_file(), name
     assert "bring back" in capsys.readouterr().out
     assert main(argv) == 2  # never over an earlier run
+
+
+def test_the_last_share_of_walks_is_at_hand_height():
+    assert camera_heights(8, 0.25) == [1.0] * 6 + [1.3] * 2
+    assert camera_heights(3, 0.0) == [1.0] * 3
+    assert camera_heights(3, 1.0) == [1.3] * 3
+
+
+@pytest.mark.parametrize("bad, names", [
+    (["--hand-share", "1.5"], "--hand-share"),
+    (["--first-seed", "7998"], "--first-seed"),  # 3 walks would reach the tuning buildings' 8000s
+    (["--view-fov", "5"], "fov_deg"),
+])
+def test_bad_options_are_refused_before_anything_is_simulated(tmp_path, capsys, bad, names):
+    out = tmp_path / "oneshot"
+    assert main(["oneshot", "--out", str(out), "--preset", "tiny", "--walks", "3", *bad]) == 2
+    err = capsys.readouterr().err
+    assert names in err and "Traceback" not in err
+    assert not (out / "walks").exists()

@@ -5,8 +5,10 @@ nothing is brought but the code: the walks are simulated there, in parallel on a
 and only the exported model files (and the small run reports) come back. The steps are the
 ordinary commands, run in-process one after the other under ``--out``::
 
-    walks/      walkaid simulate        (the wearer walker, seeds --first-seed ..., --jobs processes)
-    data/       walkaid dataset build   (at the preset's image size: the same pixels as live use)
+    walks/      walkaid simulate        (the wearer walker, seeds --first-seed ..., --jobs processes;
+                                         the last --hand-share of them at hand height)
+    data/       walkaid dataset build   (at the preset's image size and the --view-fov / --view-pitch
+                                         view: the same pixels as live use)
     run/        walkaid train all       (the preset, its stage time boxes scaled to --train-minutes)
     gonet-t.fp32.pt, gonet-t.int8.pt    walkaid export (verified; the int8 one only when it agrees)
     oneshot.json                        what ran, how long each step took, the files to bring back
@@ -30,6 +32,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from walkaid.data.fisheye import View
 from walkaid.errors import UserError
 from walkaid.outdir import require_empty_dir
 
@@ -38,6 +41,9 @@ log = logging.getLogger(__name__)
 # Shares of --train-minutes per time-boxed stage; the heads and re-annotation are quick and unboxed.
 TIME_SHARES = {"gan": 0.55, "invgen": 0.2, "invgen_sweep": 0.03, "temporal": 0.07}
 FIRST_SEED = 1001  # training buildings; the warnings benchmark reports on 9001 and up, tuning uses 8001 and up
+LAST_SEED = 7999  # ... so the buildings must stay below the tuning ones
+BELT_M, HAND_M = 1.0, 1.3  # camera heights (walkaid simulate --camera-height)
+VIEW_FOV_DEG, VIEW_PITCH_DEG = 70.0, 20.0  # the shipped model's view of the walking area (models/README.md)
 
 
 def register(subparsers) -> None:
@@ -48,10 +54,18 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="new (or empty) folder for everything the run makes")
     p.add_argument("--preset", default="paper", metavar="PRESET|FILE", help="training preset or YAML file (default paper)")
-    p.add_argument("--walks", type=int, default=40, help="simulated 5-minute walks, one building each (default 40)")
-    p.add_argument("--seconds", type=float, default=300.0, help="length of each walk, s (default 300)")
+    p.add_argument("--walks", type=int, default=120,
+                   help="simulated walks, one building each (default 120: more buildings beat longer walks, models/README.md)")
+    p.add_argument("--seconds", type=float, default=150.0, help="length of each walk, s (default 150)")
     p.add_argument("--size", type=int, default=256, help="simulated lens image side, px (default 256)")
     p.add_argument("--first-seed", type=int, default=FIRST_SEED, help=f"seed of the first building (default {FIRST_SEED})")
+    p.add_argument("--hand-share", type=float, default=0.25,
+                   help=f"share of the walks (the last ones) with the camera at hand height, {HAND_M} m; "
+                        f"the others at belt height, {BELT_M} m (default 0.25)")
+    p.add_argument("--view-fov", type=float, default=VIEW_FOV_DEG, dest="view_fov_deg", metavar="DEG",
+                   help=f"degrees of the fisheye the network sees (default {VIEW_FOV_DEG:g}, the shipped model's; 180: the whole lens)")
+    p.add_argument("--view-pitch", type=float, default=VIEW_PITCH_DEG, dest="view_pitch_deg", metavar="DEG",
+                   help=f"... its axis this many degrees below the lens axis (default {VIEW_PITCH_DEG:g})")
     p.add_argument("--jobs", type=int, help="simulation processes (default: one per core)")
     p.add_argument("--train-minutes", type=float, default=7.0, help="time box of the training, minutes (default 7)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="training device (auto = cuda when present)")
@@ -59,12 +73,18 @@ def register(subparsers) -> None:
     p.set_defaults(func=_oneshot)
 
 
-def _simulate_one(job: tuple[str, int, float, int]) -> str:
+def _simulate_one(job: tuple[str, int, float, int, float]) -> str:
     from walkaid.data.sim.simulate import SimSettings, simulate_walk
 
-    out, seed, seconds, size = job
-    simulate_walk(out, seed, SimSettings(seconds=seconds, size_px=size))
+    out, seed, seconds, size, height_m = job
+    simulate_walk(out, seed, SimSettings(seconds=seconds, size_px=size, camera_height_m=height_m))
     return out
+
+
+def camera_heights(walks: int, hand_share: float) -> list[float]:
+    """Per walk, in seed order: belt height, then the last ``round(walks * hand_share)`` at hand height."""
+    hand = round(walks * hand_share)
+    return [BELT_M] * (walks - hand) + [HAND_M] * hand
 
 
 def _check(args: argparse.Namespace) -> Path:
@@ -77,8 +97,12 @@ def _check(args: argparse.Namespace) -> Path:
         raise UserError(f"--train-minutes must be 0.1 to 600, got {args.train_minutes:g}")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.first_seed < 0:
-        raise UserError(f"--first-seed must be >= 0, got {args.first_seed}")
+    if not 0 <= args.first_seed <= LAST_SEED - args.walks + 1:
+        raise UserError(f"--first-seed with --walks {args.walks} must keep the buildings within 0-{LAST_SEED} "
+                        f"(8001 and up are the tuning and report buildings), got {args.first_seed}")
+    if not 0.0 <= args.hand_share <= 1.0:
+        raise UserError(f"--hand-share must be 0 to 1, got {args.hand_share:g}")
+    View(args.view_fov_deg, args.view_pitch_deg)  # a one-line error for a view out of range
     return out
 
 
@@ -114,12 +138,15 @@ def _oneshot(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     jobs = args.jobs or os.cpu_count() or 1
     walks = [str(out / "walks" / f"w{args.first_seed + i}") for i in range(args.walks)]
+    heights = camera_heights(args.walks, args.hand_share)
     with ProcessPoolExecutor(min(jobs, len(walks))) as pool:
-        list(pool.map(_simulate_one, [(w, args.first_seed + i, args.seconds, args.size) for i, w in enumerate(walks)]))
+        list(pool.map(_simulate_one, [(w, args.first_seed + i, args.seconds, args.size, h)
+                                      for i, (w, h) in enumerate(zip(walks, heights))]))
     steps["simulate"] = round(time.perf_counter() - started, 1)
     size = cfg["model"]["image_size"]
     step("dataset", ["dataset", "build", "--walks", *walks, "--out", str(out / "data"), "--size", str(size),
-                     "--hand-per-class", "4000", "--no-progress"])
+                     "--hand-per-class", "4000", "--view-fov", f"{args.view_fov_deg:g}", "--view-pitch", f"{args.view_pitch_deg:g}",
+                     "--no-progress"])
     (out / "train.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     step("train", ["train", "all", "--config", str(out / "train.yaml"), "--data", str(out / "data"), "--out", str(out / "run"),
                    "--device", args.device, "--threads", str(args.threads), "--no-progress"])
@@ -133,6 +160,7 @@ def _oneshot(args: argparse.Namespace) -> int:
     except UserError as exc:
         log.warning("%s", exc)
     summary = {"preset": args.preset, "walks": args.walks, "seconds": args.seconds, "first_seed": args.first_seed,
+               "hand_walks": heights.count(HAND_M), "view": {"fov_deg": args.view_fov_deg, "pitch_deg": args.view_pitch_deg},
                "train_minutes": args.train_minutes, "device": args.device, "steps_s": steps,
                "total_s": round(time.perf_counter() - started, 1),
                "bring_back": files + ["run/summary.md", "run/run.json", "oneshot.json"]}
