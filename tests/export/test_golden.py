@@ -16,10 +16,15 @@ TOLERANCE = {"fp32": 1e-5, "int8": 2e-3}
 
 
 def _key(kind: str) -> str:
-    """int8 kernels round differently with and without VNNI: one golden record per kernel family."""
+    """int8 kernels round differently with and without VNNI, and without VNNI differently again on
+    an AVX2-only CPU (an AMD EPYC) than on the Intel Xeon that made the 'no-vnni' record (taken to
+    be AVX-512, the CPU capability torch reports there): one golden record per kernel family."""
     if kind == "fp32":
         return kind
-    return f"{kind}@{'vnni' if full_range_exact('x86') else 'no-vnni'}"
+    if full_range_exact("x86"):
+        return f"{kind}@vnni"
+    capability = torch.backends.cpu.get_cpu_capability()  # "AVX512", "AVX2", "DEFAULT"...
+    return f"{kind}@no-vnni" if capability == "AVX512" else f"{kind}@no-vnni-{capability.lower()}"
 
 
 def _figures(module) -> dict:
