@@ -65,12 +65,32 @@ def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny
     c = b["output_calibration"]
     assert {"scale", "shift", "clear_frames", "excluded_frames"} <= set(c)
     assert (f"x {c['scale']:.2f} {c['shift']:+.2f}" in text) if "skipped" not in c else (c["skipped"] in text)
+    # and whether the shift was bounded to keep the guided walk's warnings
+    k = b["caregiver_warnings"]
+    assert {"stretches", "warned", "max_offset", "offset_for_target"} <= set(k) and 0 <= k["warned"] <= k["stretches"]
+    assert f"| {k['warned']} of {k['stretches']} |" in text
+    assert b["logit_offset"] <= k["offset_for_target"] and (k["max_offset"] is None or b["logit_offset"] <= k["max_offset"])
     # The adapted model is cached: a second run scores again without adapting again.
     models = sorted((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))
     assert len(models) == 1
     mtime = models[0].stat().st_mtime_ns
     run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
     assert models[0].stat().st_mtime_ns == mtime
+
+
+def test_buildings_adapted_in_parallel_give_the_same_results(tmp_path, tiny_fp32, monkeypatch):
+    from walkaid.train.adapt import AdaptSettings
+
+    settings = AdaptSettings(steps=2, min_positives=5, max_excluded_fraction=1.0)
+    for jobs in (1, 2):
+        monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / f"cache{jobs}"))  # each simulates and adapts afresh
+        run_adapt_benchmark(str(tiny_fp32), tmp_path / f"o{jobs}", command="test", seeds=[9005, 9006], guided_s=60,
+                            seconds=30, settings=settings, jobs=jobs)
+    one, two = (json.loads((tmp_path / f"o{jobs}" / "results.json").read_text()) for jobs in (1, 2))
+    assert [b["seed"] for b in two["per_building"]] == [9005, 9006]
+    same = lambda b: {k: v for k, v in b.items() if k not in ("guided_walk", "fine_tune_s")}  # noqa: E731  (its cache, its clock)
+    assert [same(b) for b in one["per_building"]] == [same(b) for b in two["per_building"]]
+    assert one["pooled"] == two["pooled"]
 
 
 def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, tiny_fp32):
@@ -88,6 +108,7 @@ def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, 
     (["--seeds", "9001", "--guided-seconds", "5"], "--guided-seconds"),
     (["--seeds", "9001", "--steps", "0"], "--steps"),
     (["--seeds", "9001", "--steps", "400,800"], "--steps must be one count"),
+    (["--seeds", "9001", "--jobs", "0"], "--jobs must be at least 1"),
     (["--seeds", "9001", "--model", "/nonexistent.pt"], "nonexistent"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):

@@ -169,6 +169,33 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     assert torch.equal(shifted.out.weight, head.out.weight)
 
 
+def test_the_offset_never_silences_an_excluded_stretch_the_model_warned_of():
+    """Building 9009 lost both its warnings to the false-alarm shift: the caregiver's hazards bound it."""
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    t = np.arange(0, 120, 1 / 3)
+    hazard = (t >= 60) & (t < 66)  # the caregiver excluded 60-66 s
+    p = np.where((t % 20) < 3, 0.25, 0.8)  # false alarms every 20 s ...
+    p = np.where(hazard, 0.3, p)  # ... and a shallower dip at the hazard
+    clear = ~hazard
+    assert adapt.excluded_spans(clear) == [(180, 198)]
+    assert adapt.warned_spans([p], [t], standard, [clear], 0.0) == [True]
+    kept = adapt.keep_warnings_offset([p], [t], standard, [clear])
+    assert kept["stretches"] == 1 and kept["warned"] == 1
+    cap = kept["max_offset"]
+    assert adapt.warned_spans([p], [t], standard, [clear], cap) == [True]
+    assert adapt.warned_spans([p], [t], standard, [clear], cap + 0.25) == [False]
+    unbounded, _ = adapt.choose_offset([p], [t], standard, [clear], 1.0)
+    assert unbounded > cap  # the target alone would have silenced the hazard
+    offset, rows = adapt.choose_offset([p], [t], standard, [clear], 1.0, max_offset=cap)
+    assert offset == cap and rows[-1]["logit_offset"] == cap and rows[-1]["per_10min"] > 1.0  # target missed, said so
+    # nothing warned at offset 0, nothing to keep: no bound
+    assert adapt.keep_warnings_offset([np.full(len(t), 0.9)], [t], standard, [clear])["max_offset"] == float("inf")
+    # stretches at the start and the end of a walk count too
+    assert adapt.excluded_spans(np.array([False, True, True, False])) == [(0, 1), (3, 4)]
+
+
 def test_the_calibration_separates_what_the_caregiver_excluded_from_clear_walking():
     """Platt scaling on the caregiver's word: excluded stretches read as blocked, clear walking as traversable."""
     from walkaid.runtime.hysteresis import HysteresisSettings

@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import tempfile
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
@@ -72,24 +74,62 @@ def caregiver_excludes(t_s: np.ndarray, traversable: np.ndarray, pad_s: float = 
     return [(a, b) for a, b in ranges]
 
 
+def _adapt_building(job: tuple) -> dict:
+    """One building: its guided walk adapted on (cached), its benchmark walk scored before and after (runs in a worker)."""
+    import torch
+
+    from walkaid.data.walk import open_walk
+    from walkaid.evaluate.warning_benchmark import WalkSpec, _score_walk
+    from walkaid.horizon import truth_traversable
+    from walkaid.resources import cache_dir
+    from walkaid.train.adapt_commands import adapt_model
+
+    torch.set_num_threads(1)
+    seed, model_file, model_key, settings, settings_key, guided_s, seconds, camera_height_m, config_path = job
+    guided = guided_walk(seed, guided_s, camera_height_m)
+    walk = open_walk(guided)
+    excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
+    adapted = cache_dir() / "adapt" / "models" / f"{model_key}-{seed}-{guided_s:g}s-{camera_height_m:g}m-{settings_key}.fp32.pt"
+    summary_file = adapted.with_suffix(".json")
+    adapted.parent.mkdir(parents=True, exist_ok=True)
+    if not summary_file.is_file():
+        adapted.unlink(missing_ok=True)
+        try:
+            summary = adapt_model([str(guided)], model_file, adapted, excludes=excludes, settings=settings,
+                                  config_path=config_path, progress=False)
+        except UserError as error:  # too little clear walking to learn from: reported, not fatal
+            summary = {"refused": str(error)}
+        summary_file.write_text(json.dumps(summary, default=str))
+    summary = json.loads(summary_file.read_text())
+    spec = WalkSpec(seed, seconds, camera_height_m)
+    before = _score_walk((spec, model_file, config_path))
+    after = before if "refused" in summary else _score_walk((spec, str(adapted), config_path))
+    return {"seed": seed, "building": before["building"], "guided_walk": str(guided),
+            "excluded_s": excludes, "refused": summary.get("refused"),
+            "train_frames": summary.get("train_frames", 0),
+            "held_out_frames": summary.get("held_out_frames", 0),
+            "output_calibration": summary.get("output_calibration"), "logit_offset": summary.get("logit_offset"),
+            "caregiver_warnings": summary.get("caregiver_warnings"),
+            "fine_tune_s": summary.get("fine_tune", {}).get("elapsed_s"),
+            "rows": {"before": before["model"], "after": after["model"],
+                     **{r: before[r] for r in ("oracle", "always_unsafe", "never_unsafe")}}}
+
+
 def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int],
                         guided_s: float = 180.0, seconds: float = 300.0, camera_height_m: float = 1.0,
-                        steps: int = 400, config_path: str | None = None, settings=None) -> Path:
+                        steps: int = 400, config_path: str | None = None, settings=None, jobs: int | None = 1) -> Path:
     """Adapt per building and score before/after; writes results.json and results.md in ``out_dir``.
 
     ``settings`` (an :class:`~walkaid.train.adapt.AdaptSettings`) replaces the default of ``steps``
-    steps with the "mostly excluded" refusal lifted.
+    steps with the "mostly excluded" refusal lifted. ``jobs`` buildings are adapted at once, each
+    in its own process on one thread (None: one per core); the results do not depend on it.
     """
     from tqdm import tqdm
 
-    from walkaid.data.walk import open_walk
-    from walkaid.evaluate.warning_benchmark import WalkSpec, _rounded, _score_walk
-    from walkaid.horizon import truth_traversable
+    from walkaid.evaluate.warning_benchmark import _rounded
     from walkaid.replay.metrics import combine
-    from walkaid.resources import cache_dir
     from walkaid.runtime.model import load_model, resolve_model_path
     from walkaid.train.adapt import AdaptSettings
-    from walkaid.train.adapt_commands import adapt_model
 
     if not 60.0 <= guided_s <= 1800.0:
         raise UserError(f"--guided-seconds must be 60 to 1800, got {guided_s:g}")
@@ -103,34 +143,20 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     settings = settings or AdaptSettings(steps=steps, max_excluded_fraction=1.0)
     model_key = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()[:12]
     settings_key = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True).encode()).hexdigest()[:8]
-    per_building = []
-    for seed in tqdm(seeds, unit="building", desc="evaluate adapt", disable=None):
-        guided = guided_walk(seed, guided_s, camera_height_m)
-        walk = open_walk(guided)
-        excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
-        adapted = cache_dir() / "adapt" / "models" / f"{model_key}-{seed}-{guided_s:g}s-{camera_height_m:g}m-{settings_key}.fp32.pt"
-        summary_file = adapted.with_suffix(".json")
-        adapted.parent.mkdir(parents=True, exist_ok=True)
-        if not summary_file.is_file():
-            adapted.unlink(missing_ok=True)
-            try:
-                summary = adapt_model([str(guided)], model_file, adapted, excludes=excludes, settings=settings,
-                                      config_path=config_path, progress=False)
-            except UserError as error:  # too little clear walking to learn from: reported, not fatal
-                summary = {"refused": str(error)}
-            summary_file.write_text(json.dumps(summary, default=str))
-        summary = json.loads(summary_file.read_text())
-        spec = WalkSpec(seed, seconds, camera_height_m)
-        before = _score_walk((spec, model_file, config_path))
-        after = before if "refused" in summary else _score_walk((spec, str(adapted), config_path))
-        per_building.append({"seed": seed, "building": before["building"], "guided_walk": str(guided),
-                             "excluded_s": excludes, "refused": summary.get("refused"),
-                             "train_frames": summary.get("train_frames", 0),
-                             "held_out_frames": summary.get("held_out_frames", 0),
-                             "output_calibration": summary.get("output_calibration"), "logit_offset": summary.get("logit_offset"),
-                             "fine_tune_s": summary.get("fine_tune", {}).get("elapsed_s"),
-                             "rows": {"before": before["model"], "after": after["model"],
-                                      **{r: before[r] for r in ("oracle", "always_unsafe", "never_unsafe")}}})
+    work = [(seed, model_file, model_key, settings, settings_key, guided_s, seconds, camera_height_m, config_path)
+            for seed in seeds]
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
+    with tqdm(total=len(seeds), unit="building", desc="evaluate adapt", disable=None) as bar:
+        per_building = []
+        if jobs == 1:
+            for job in work:
+                per_building.append(_adapt_building(job))
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(jobs) as pool:
+                for result in pool.map(_adapt_building, work):
+                    per_building.append(result)
+                    bar.update(1)
     results = {
         "format": "walkaid-adapt/1", "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
         "seconds": seconds, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings),
@@ -173,6 +199,12 @@ def kept_warnings(building: dict) -> bool:
     return building["after"]["hazards_warned"] >= building["before"]["hazards_warned"] - 1
 
 
+def bounded(building: dict) -> bool:
+    """The false-alarm shift was stopped short to keep the guided walk's warnings."""
+    k = building.get("caregiver_warnings") or {}
+    return k.get("offset_for_target") is not None and k["offset_for_target"] > (building["logit_offset"] or 0.0)
+
+
 def results_markdown(results: dict) -> str:
     pooled, buildings = results["pooled"], results["per_building"]
     kept = sum(kept_warnings(b) for b in buildings)
@@ -182,7 +214,8 @@ def results_markdown(results: dict) -> str:
              f"{results['guided_walk_seed_offset']}), adapted on its clear walking only (every stretch with something within "
              f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk), "
              f"{results['steps']} fine-tuning steps, the output calibrated on the excluded stretches before the held-out "
-             "part (logit x a + b) and shifted for the false-alarm target on the held-out part; then the building's "
+             "part (logit x a + b) and shifted for the false-alarm target on the held-out part, but never so far that an "
+             "excluded stretch of the guided walk that the model warned of goes unwarned; then the building's "
              f"benchmark walk ({results['seconds']:g} s, "
              f"another route, the one `walkaid evaluate warnings` scores) at camera height {results['camera_height_m']:g} m, "
              "before and after. The floors and the ceiling go through the same hysteresis and scheduler.", "",
@@ -195,12 +228,16 @@ def results_markdown(results: dict) -> str:
                      f"{_num(r['per_frame']['balanced_accuracy'])} |")
     lines += ["", f"Buildings that warn of at least as many hazards after as before, within one: **{kept} of {len(buildings)}**.",
               "", "## Per building", "",
-              "| seed | frames learnt | output calibration | logit offset | hazards | warned before → after (oracle) "
+              "| seed | frames learnt | output calibration | guided walk: excluded stretches warned | logit offset "
+              "| hazards | warned before → after (oracle) "
               "| false alarms /10 min before → after | clear time UNSAFE before → after | kept warnings |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for b in buildings:
-        offset = "refused" if b["refused"] else f"{b['logit_offset']:+.2f}"
-        lines.append(f"| {b['seed']} | {b['train_frames']} | {_calibration(b.get('output_calibration'))} | {offset} | "
+        k = b.get("caregiver_warnings") or {}
+        offset = "refused" if b["refused"] else f"{b['logit_offset']:+.2f}" + (
+            f" (target: {k['offset_for_target']:+.2f})" if bounded(b) else "")
+        stretches = f"{k['warned']} of {k['stretches']}" if "stretches" in k else "–"
+        lines.append(f"| {b['seed']} | {b['train_frames']} | {_calibration(b.get('output_calibration'))} | {stretches} | {offset} | "
                      f"{b['before']['hazards_scored']} | "
                      f"{b['before']['hazards_warned']} → {b['after']['hazards_warned']} ({b['oracle']['hazards_warned']}) | "
                      f"{_num(b['before']['false_alarms_per_10min'])} → {_num(b['after']['false_alarms_per_10min'])} | "
@@ -212,6 +249,10 @@ def results_markdown(results: dict) -> str:
     refused = [b for b in buildings if b["refused"]]
     if refused:
         lines += ["", "Refused (scored as before):"] + [f"- {b['seed']}: {b['refused']}" for b in refused]
+    capped = [b for b in buildings if bounded(b)]
+    if capped:
+        lines += ["", "Shift bounded to keep the guided walk's warnings (the held-out part's false-alarm target missed): "
+                  + ", ".join(str(b["seed"]) for b in capped)]
     return "\n".join(lines) + "\n"
 
 

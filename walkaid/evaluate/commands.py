@@ -73,7 +73,7 @@ def register(subparsers) -> None:
     g.add_argument("--camera-height", type=float, default=1.0, dest="camera_height",
                    help="camera height, m: 1.0 belt (default), 1.3 hand")
     g.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
-    g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height)")
+    g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height, --jobs)")
     g.add_argument("--guided-seconds", type=float, default=180.0, dest="guided_seconds",
                    help="length of each building's guided walk that is adapted on, s (default 180)")
     g.add_argument("--steps", default="400",
@@ -132,9 +132,11 @@ def _evaluate(args: argparse.Namespace) -> int:
 
         if not args.seeds:
             raise UserError("adapt needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
+        if args.jobs is not None and args.jobs < 1:
+            raise UserError(f"--jobs must be at least 1, got {args.jobs}")
         path = run_adapt_benchmark(args.model, args.out, command=command, seeds=parse_seeds(args.seeds),
                                    guided_s=args.guided_seconds, seconds=args.seconds, camera_height_m=args.camera_height,
-                                   steps=_steps(args.steps, several=False), config_path=args.config)
+                                   steps=_steps(args.steps, several=False), config_path=args.config, jobs=args.jobs)
     elif args.suite == "real":
         from walkaid.evaluate.real import run_real
 

@@ -39,6 +39,11 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    there raised 6-15 false alarms per 10 minutes on another walk of the same building,
    `docs/results/README.md`, "Adapting"). Only the calibration of step 2 may make the model
    more sensitive, and it is fitted to the caregiver's hazards, not to a quiet minute.
+   Nor may the offset silence the caregiver's hazards (``keep_caregiver_warnings``, one walk):
+   it stops below the first offset under which an excluded stretch that the model warns of at
+   offset 0 (UNSAFE at any of its frames, before the cut or after it) is no longer warned of,
+   and the false-alarm target is then missed, and reported (measured: building 9009 warned of 2
+   hazards of its benchmark walk before adapting and of none after, at offset +2.50).
 
 Steps 2 and 3 act on the head's output Linear alone (its weight times a, its bias times a plus
 b and the offset), so the exported model is the same network with other numbers in it.
@@ -77,6 +82,7 @@ class AdaptSettings:
     max_excluded_fraction: float = 0.5
     max_false_alarms_per_10min: float = 1.0
     max_clear_unsafe_fraction: float = 0.05  # of the held-out clear walking spent UNSAFE
+    keep_caregiver_warnings: bool = True  # the offset never silences an excluded stretch the model warned of
     min_calibration_frames: int = 30  # excluded (and clear) frames before the cut the calibration needs
     min_calibration_auc: float = 0.6  # how well the output must already tell excluded from clear to be calibrated
     calibration_l2: float = 1.0  # ridge per frame pulling the calibration's (a, b) towards (1, 0)
@@ -96,6 +102,7 @@ class Positives:
     excluded: int  # frames left out (excluded ranges, uncertified by the speed rule)
     before_cut: list[torch.Tensor]  # one (n, C, S, S) sequence per walk: every frame before the cut, excluded ones too
     before_cut_clear: list[np.ndarray]  # bool per frame before the cut: not excluded by the caregiver
+    before_cut_t_s: list[np.ndarray]
 
 
 def parse_time_range(text: str) -> tuple[float, float]:
@@ -120,7 +127,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
     certify): a walk mostly excluded is refused, in one line.
     """
     clear = clear if clear is not None else keep
-    train, holdout, holdout_t, holdout_clear, before, before_clear = [], [], [], [], [], []
+    train, holdout, holdout_t, holdout_clear, before, before_clear, before_t = [], [], [], [], [], [], []
     frames = sum(len(k) for k in keep)
     kept = sum(int(k.sum()) for k in keep)
     if frames and excluded / frames > settings.max_excluded_fraction:
@@ -134,6 +141,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
         if start:
             before.append(torch.from_numpy(x[:start]).permute(0, 3, 1, 2).contiguous())
             before_clear.append(np.asarray(c[:start], bool))
+            before_t.append(t[:start])
         if cut < len(idx):
             holdout.append(torch.from_numpy(x[start:]).permute(0, 3, 1, 2).contiguous())
             holdout_t.append(t[start:])
@@ -144,7 +152,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
                         f"after exclusions; adaptation needs at least {settings.min_positives} and some held out "
                         f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
-    return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear)
+    return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear, before_t)
 
 
 def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings, lam: float,
@@ -220,20 +228,21 @@ def walk_probabilities(nets: dict[str, nn.Module], sequence: torch.Tensor) -> np
     return head.forward_embedded(embedded.unsqueeze(0))[0][0].numpy().astype(np.float64)
 
 
+def unsafe_states(p: np.ndarray, t_s: np.ndarray, hysteresis) -> np.ndarray:
+    """Whether the live hysteresis is UNSAFE at each frame of p(t) (frames at their walk times)."""
+    from walkaid.runtime.hysteresis import Hysteresis
+
+    h = Hysteresis(hysteresis)
+    return np.array([h.update(float(p_i), float(t_i)) == "UNSAFE" for p_i, t_i in zip(p, t_s)], bool)
+
+
 def alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> tuple[int, int]:
     """The live hysteresis over p(t) (frames at their walk times): (UNSAFE onsets at ``clear`` frames,
     ``clear`` frames spent UNSAFE)."""
-    from walkaid.runtime.hysteresis import Hysteresis
-
-    clear = np.ones(len(p), bool) if clear is None else clear
-    h = Hysteresis(hysteresis)
-    onsets, unsafe_frames, unsafe = 0, 0, False
-    for p_i, t_i, c in zip(p, t_s, clear):
-        now_unsafe = h.update(float(p_i), float(t_i)) == "UNSAFE"
-        onsets += bool(now_unsafe and not unsafe and c)
-        unsafe_frames += bool(now_unsafe and c)
-        unsafe = now_unsafe
-    return onsets, unsafe_frames
+    clear = np.ones(len(p), bool) if clear is None else np.asarray(clear, bool)
+    unsafe = unsafe_states(p, t_s, hysteresis)
+    onsets = unsafe & ~np.r_[False, unsafe[:-1]]
+    return int((onsets & clear).sum()), int((unsafe & clear).sum())
 
 
 def false_alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> int:
@@ -263,20 +272,56 @@ def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray]
 
 
 def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None,
-                  max_per_10min: float, max_clear_unsafe_fraction: float = 1.0) -> tuple[float, list[dict]]:
-    """The smallest logit offset (of OFFSET_GRID) meeting the targets on the held-out walks.
+                  max_per_10min: float, max_clear_unsafe_fraction: float = 1.0,
+                  max_offset: float = math.inf) -> tuple[float, list[dict]]:
+    """The smallest logit offset (of OFFSET_GRID, up to ``max_offset``) meeting the targets on the held-out walks.
 
     The targets: at most ``max_per_10min`` false alarms, and at most ``max_clear_unsafe_fraction``
     of the clear walking spent UNSAFE (an alarm that begins at a hazard and never ends raises no
     false alarm, but the wearer hears it all the same). Returns the offset and the rows tried; the
-    most lenient offset when none meets them.
+    most lenient offset allowed when none meets them.
     """
     rows = []
-    for b in OFFSET_GRID:
+    for b in OFFSET_GRID[OFFSET_GRID <= max_offset]:
         rows.append(held_out_false_alarms(probabilities, t_s, hysteresis, clear, b))
         if rows[-1]["per_10min"] <= max_per_10min and rows[-1]["clear_unsafe_fraction"] <= max_clear_unsafe_fraction:
             return float(b), rows
-    return float(OFFSET_GRID[-1]), rows
+    return rows[-1]["logit_offset"], rows
+
+
+def excluded_spans(clear: np.ndarray) -> list[tuple[int, int]]:
+    """The [start, end) frame ranges the caregiver excluded (each a stretch where something was in the way)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, (~np.asarray(clear, bool)).astype(np.int8), 0]))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def warned_spans(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray],
+                 offset: float) -> list[bool]:
+    """Per excluded stretch of every walk, in order: whether the hysteresis is UNSAFE at any of its frames
+    with ``offset`` added to logit(p)."""
+    warned = []
+    for p, t, c in zip(probabilities, t_s, clear):
+        unsafe = unsafe_states(shift_p(p, offset), t, hysteresis)
+        warned += [bool(unsafe[a:b].any()) for a, b in excluded_spans(c)]
+    return warned
+
+
+def keep_warnings_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis,
+                         clear: list[np.ndarray]) -> dict:
+    """The largest logit offset (of OFFSET_GRID) under which every excluded stretch the model warns of
+    at offset 0 is still warned of, and each offset below it too.
+
+    A positive offset raises p everywhere, so it can only take warnings away; the caregiver's
+    exclusions say where something was in the way, and the operating point must not silence
+    them. Returns ``{"stretches", "warned", "max_offset"}`` (``warned``: at offset 0).
+    """
+    at_zero = warned_spans(probabilities, t_s, hysteresis, clear, 0.0)
+    cap = float(OFFSET_GRID[0])
+    for b in OFFSET_GRID[1:]:
+        if warned_spans(probabilities, t_s, hysteresis, clear, float(b)) != at_zero:
+            break
+        cap = float(b)
+    return {"stretches": len(at_zero), "warned": int(sum(at_zero)), "max_offset": cap if any(at_zero) else math.inf}
 
 
 def logit(p: np.ndarray) -> np.ndarray:

@@ -21,7 +21,9 @@ ranges (read as "something was in the way") and the clear walking recalibrate th
 (logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
 apart); then the output is shifted by the smallest amount under which the held-out part, with
 the standard preset, raises at most --max-false-alarms (alarms that begin inside an excluded
-range are not counted as false) and spends at most 5% of its clear walking UNSAFE. The new file
+range are not counted as false) and spends at most 5% of its clear walking UNSAFE, but never so far
+that an excluded range the model warned of goes unwarned (one walk): then the target is missed and
+said so. The new file
 is exported and verified like `walkaid export` and records what it was adapted on; its
 checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same command again resumes.
 """
@@ -105,6 +107,13 @@ def _adapt(args: argparse.Namespace) -> int:
           f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
           f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
           f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
+    k = summary["caregiver_warnings"]
+    if "stretches" in k:
+        capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
+        print(f"the model warns of {k['warned']} of the {k['stretches']} excluded ranges"
+              + (f"; the target needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
+                 f"kept at {summary['logit_offset']:+.2f}, the false-alarm target is missed" if capped else
+                 ", and still does after the shift"))
     v = summary["verification"]
     print(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
     return 0
@@ -117,6 +126,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     ``walkaid adapt`` and ``walkaid evaluate adapt`` both come through here.
     """
+    import math
+
     import numpy as np
 
     from walkaid.config import SENSITIVITY_PRESETS, load_config
@@ -187,19 +198,27 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     # (3) the output calibrated on the caregiver's exclusions before the cut, then the operating
     # point on the held-out part, before and after
     standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
+    before_cut = [adapt.walk_probabilities(tuned, seq) for seq in positives.before_cut]
     if len(names) > 1:
         output_calibration = {"scale": 1.0, "shift": 0.0, "skipped": "several walks: --exclude applies to each, so its "
                                                                      "ranges are not the hazards of any one walk"}
     else:
-        output_calibration = adapt.fit_output_calibration(
-            [adapt.walk_probabilities(tuned, seq) for seq in positives.before_cut], positives.before_cut_clear, settings,
-            standard)
-    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], scale=output_calibration["scale"],
-                                             offset=output_calibration["shift"])
+        output_calibration = adapt.fit_output_calibration(before_cut, positives.before_cut_clear, settings, standard)
+    scale, shift = output_calibration["scale"], output_calibration["shift"]
+    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)
     before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
     after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
     held = (positives.holdout_t_s, standard, positives.holdout_clear)
-    offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction)
+    # the excluded stretches of the whole walk, before the cut and after it, as the calibrated model reads them
+    kept = {"skipped": "several walks: --exclude applies to each" if len(names) > 1 else "off", "max_offset": math.inf}
+    if settings.keep_caregiver_warnings and len(names) == 1:
+        kept = adapt.keep_warnings_offset([adapt.shift_p(p, shift, scale=scale) for p in before_cut] + after,
+                                          positives.before_cut_t_s + positives.holdout_t_s, standard,
+                                          positives.before_cut_clear + positives.holdout_clear)
+    unbounded, _ = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction)
+    offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction,
+                                        max_offset=kept["max_offset"])
+    kept = {**kept, "max_offset": None if math.isinf(kept["max_offset"]) else kept["max_offset"], "offset_for_target": unbounded}
     before_row = adapt.held_out_false_alarms(before, *held, 0.0)
     tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
 
@@ -216,6 +235,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
+        "caregiver_warnings": kept,
         "held_out_false_alarms_before": before_row, "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
         "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
     }
