@@ -18,11 +18,13 @@ TOLERANCE = {"fp32": 1e-5, "int8": 2e-3}
 def _key(kind: str) -> str:
     """int8 kernels round differently with and without VNNI, and without VNNI differently again on
     an AVX2-only CPU (an AMD EPYC) than on the Intel Xeon that made the 'no-vnni' record (taken to
-    be AVX-512, the CPU capability torch reports there): one golden record per kernel family."""
+    be AVX-512, the CPU capability torch reports there). With VNNI, an AMD EPYC without AMX rounds
+    differently from the CPU that made the 'vnni' record (taken to have AMX, the one other path
+    its int8 kernels can take). One golden record per kernel family."""
     if kind == "fp32":
         return kind
     if full_range_exact("x86"):
-        return f"{kind}@vnni"
+        return f"{kind}@vnni" if torch.cpu._is_amx_tile_supported() else f"{kind}@vnni-no-amx"
     capability = torch.backends.cpu.get_cpu_capability()  # "AVX512", "AVX2", "DEFAULT"...
     return f"{kind}@no-vnni" if capability == "AVX512" else f"{kind}@no-vnni-{capability.lower()}"
 
