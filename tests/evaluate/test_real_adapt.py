@@ -37,7 +37,7 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     test = make_image_tree(tmp_path / "test", {"envX": (10, 6), "envY": (7, 9)}, seed=1)
     out = tmp_path / "real"
     argv = ["evaluate", "real", "--data", str(train), "--test-data", str(test), "--adapt", "--steps", "2,1",
-            "--minutes", "0.05", "--out", str(out)]
+            "--gan-steps", "6", "--out", str(out)]
     assert main(argv) == 0
     data = json.loads((out / "results.json").read_text())
     (fold,) = data["folds"]

@@ -165,8 +165,12 @@ def test_figures_writes_pairs_saliency_and_time_series(mono_run, stereo_run, tmp
 def test_real_tests_every_environment_once_on_models_that_never_saw_it(tmp_path):
     tree = make_image_tree(tmp_path / "tree", {"envA": (8, 6), "envB": (6, 8), "envC": (7, 5), "envD": (2, 9)})
     out = tmp_path / "real"
-    assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--minutes", "0.05", "--out", str(out)]) == 0
+    assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", "9", "--out", str(out)]) == 0
     md, data = _outputs(out, ["balanced_accuracy_per_env.png"])
+    for fold in data["folds"]:  # a fixed budget, not a time box: 9 steps rounded up to whole epochs
+        gan, invgen = fold["gonet"]["gan"], fold["gonet"]["invgen"]
+        assert gan["stopped_by"] == "epochs" and 9 <= gan["steps"] < 9 + gan["steps"] / gan["epochs"]
+        assert invgen["steps"] <= gan["steps"] and invgen["stopped_by"] in ("epochs", "patience")
     per_env = _rows(data, "Per test environment")
     assert sorted(r["env"] for r in per_env) == ["envA", "envB", "envC", "envD"]
     for fold in data["folds"]:
@@ -177,6 +181,19 @@ def test_real_tests_every_environment_once_on_models_that_never_saw_it(tmp_path)
     assert {"GONet", "supervised CNN", "autoencoder"} <= set(pooled)
     for r in pooled.values():  # every method on all 51 test images, both classes present
         assert r["frames"] == 51 and r["balanced_accuracy"] == pytest.approx((r["positive_accuracy"] + r["negative_accuracy"]) / 2)
+
+
+def test_real_with_a_step_budget_gives_the_same_figures_twice(tmp_path):
+    """The benchmark is reproducible: the same command, run again, scores every image the same."""
+    tree = make_image_tree(tmp_path / "tree", {"envA": (8, 6), "envB": (6, 8), "envC": (7, 5), "envD": (6, 6)})
+    runs = []
+    for name in ("first", "second"):
+        assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", "6",
+                     "--out", str(tmp_path / name)]) == 0
+        runs.append(json.loads((tmp_path / name / "results.json").read_text()))
+    first, second = ({"pooled": d["pooled"], "per_env": _rows(d, "Per test environment"),
+                      "all": _rows(d, "All test"), "steps": [f["gonet"]["gan"]["steps"] for f in d["folds"]]} for d in runs)
+    assert first == second
 
 
 def test_make_folds_rejects_too_few_environments():
@@ -190,6 +207,8 @@ def test_make_folds_rejects_too_few_environments():
         make_folds({e: envs[e] for e in "ab"}, 2, seed=0)
     with pytest.raises(UserError):
         make_folds(envs, 5, seed=0)
+    with pytest.raises(UserError, match="no training environment"):  # 3 environments in 2 folds: test 2, validation 1
+        make_folds({e: envs[e] for e in "abc"}, 2, seed=0)
 
 
 @pytest.mark.parametrize("argv", [

@@ -56,7 +56,12 @@ def register(subparsers) -> None:
     g.add_argument("--folds", type=int, default=3, help="k folds over environments (default 3)")
     g.add_argument("--image-size", type=int, default=32, help="model input side in px (default 32)")
     g.add_argument("--width", type=int, default=16, help="conv width w (default 16)")
-    g.add_argument("--minutes", type=float, default=15.0, help="time box of the whole suite's training (default 15)")
+    g.add_argument("--gan-steps", type=int, default=4000,
+                   help="GAN optimizer steps per fold (default 4000; InvGen trains a quarter as many): a fixed budget, "
+                        "so a rerun gives the same figures")
+    g.add_argument("--minutes", type=float, default=None,
+                   help="optional time box of the whole suite's training, shared by the folds (default: none); "
+                        "stages that reach it stop early and the folds table says so")
     g.add_argument("--work", metavar="DIR", help="keep the fold datasets and runs here (default: a temporary folder)")
     g.add_argument("--test-data", metavar="DIR", dest="test_data",
                    help="test on every environment of this tree (same layout), after training on all of --data")
@@ -88,7 +93,7 @@ _OPTIONS = {
     "mono": ("run", "data", "resnet50", "resnet152", "resnet_size", "latent_steps", "latent_frames", "baseline_minutes", "seed"),
     "stereo": ("run", "data", "mono_run", "mono_data", "rgbd_run", "seed"),
     "figures": ("run", "stereo_run", "walk_seconds", "seed"),
-    "real": ("data", "test_data", "folds", "image_size", "width", "minutes", "seed", "adapt", "steps"),
+    "real": ("data", "test_data", "folds", "image_size", "width", "gan_steps", "minutes", "seed", "adapt", "steps"),
     "warnings": ("model", "config", "seeds", "seconds", "camera_height"),
     "adapt": ("model", "config", "seeds", "guided_seconds", "seconds", "camera_height", "steps"),
 }
@@ -143,7 +148,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         if not args.data:
             raise UserError("real needs --data DIR: an image-folder tree <env>/free/*.jpg, <env>/blocked/*.jpg")
         path = run_real(args.data, args.out, command=command, folds=args.folds, image_size=args.image_size,
-                        width=args.width, minutes=args.minutes, seed=args.seed, work=args.work,
+                        width=args.width, gan_steps=args.gan_steps, minutes=args.minutes, seed=args.seed, work=args.work,
                         test_src=args.test_data, adapt=args.adapt,
                         adapt_steps=_steps(args.steps, several=True) if args.adapt else 400)
     elif args.suite == "data-efficiency":

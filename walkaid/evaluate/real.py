@@ -14,13 +14,16 @@ Per fold, on the same training images:
   reconstruction error thresholded on the validation environment (balanced accuracy).
 
 Environments are very imbalanced, so the headline is balanced accuracy (mean of the free and
-blocked recalls), with per-class recall per environment. Everything is time-boxed
-(``minutes`` in all, shared by the folds).
+blocked recalls), with per-class recall per environment. Training is a fixed number of steps
+(``gan_steps`` per fold, the other stages in proportion; the baselines stop by patience on the
+validation environment), so a rerun of the same command gives the same figures;
+``minutes`` adds an optional time box, shared by the folds.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import tempfile
 import time
@@ -89,6 +92,9 @@ def make_folds(envs: dict[str, dict], k: int, seed: int) -> list[dict[str, list[
         balanced = [e for e in nxt if min((envs[e]["labels"] == 1).sum(), (envs[e]["labels"] == 0).sum()) >= 10]
         val = (balanced or nxt)[:1]
         train = [e for e in order if e not in test and e not in val]
+        if not train:
+            raise UserError(f"--folds {k} leaves no training environment in fold {i} of {len(names)} environments "
+                            f"(test {len(test)}, validation 1); use more folds or more environments")
         folds.append({"test": sorted(test), "val": val, "train": sorted(train)})
     return folds
 
@@ -135,16 +141,33 @@ def write_fold_dataset(out: Path, envs: dict[str, dict], fold: dict[str, list[st
 # --------------------------------------------------------------------------- training per fold
 
 
-def train_config(image_size: int, width: int, fold_minutes: float, seed: int):
-    """The training config of one fold: small model, every long stage time-boxed."""
-    from walkaid.train.api import TrainConfig
+# Each fold's training budget, as shares of the GAN's steps: InvGen's full run and each lambda of its sweep.
+INVGEN_SHARE, SWEEP_SHARE = 0.25, 0.05
+BATCH_SIZE = 32
 
+
+def train_config(image_size: int, width: int, seed: int, positives: int, *, gan_steps: int, fold_minutes: float | None = None):
+    """The training config of one fold: small model, every long stage a fixed number of steps.
+
+    The GAN trains for ``gan_steps`` optimizer steps (rounded up to whole epochs over the fold's
+    ``positives``), InvGen for ``INVGEN_SHARE`` of them after a sweep of ``SWEEP_SHARE`` each, so
+    the same command gives the same networks on any machine, however busy. ``fold_minutes``
+    adds a time box on top (null: none): stages that reach it stop early, and the folds table
+    says so.
+    """
+    from walkaid.train.api import TrainConfig
+    from walkaid.train.loop import batches_per_epoch
+
+    per_epoch = max(1, batches_per_epoch(positives, BATCH_SIZE))
+    epochs = lambda steps: max(1, math.ceil(steps / per_epoch))  # noqa: E731
+    box = lambda share: None if fold_minutes is None else share * fold_minutes  # noqa: E731
     return TrainConfig.model_validate({
         "seed": seed,
         "model": {"image_size": image_size, "width": width, "latent": 32},
-        "gan": {"epochs": 10000, "batch_size": 32, "max_minutes": 0.45 * fold_minutes, "grid_size": 16},
-        "invgen": {"lambdas": [0.0, 0.3], "sweep_epochs": 10000, "sweep_max_minutes": 0.04 * fold_minutes,
-                   "epochs": 10000, "max_minutes": 0.12 * fold_minutes, "batch_size": 32, "lr": 1e-3, "val_frames": 256},
+        "gan": {"epochs": epochs(gan_steps), "batch_size": BATCH_SIZE, "max_minutes": box(0.45), "grid_size": 16},
+        "invgen": {"lambdas": [0.0, 0.3], "sweep_epochs": epochs(SWEEP_SHARE * gan_steps), "sweep_max_minutes": box(0.04),
+                   "epochs": epochs(INVGEN_SHARE * gan_steps), "max_minutes": box(0.12), "batch_size": BATCH_SIZE, "lr": 1e-3,
+                   "val_frames": 256},
         "classifier": {"n_positive": 100000, "n_negative": 100000, "epochs": 300, "patience": 30, "batch_size": 64},
         "checkpoint": {"every_steps": 100000, "every_minutes": 1000.0},
     })
@@ -179,7 +202,7 @@ def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray
     return p, summary, nets
 
 
-def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minutes: float, seed: int) -> tuple[dict, dict]:
+def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minutes: float | None, seed: int) -> tuple[dict, dict]:
     """The supervised CNN and the autoencoder on the fold's data; test probabilities (and thresholds)."""
     from walkaid.evaluate.baselines import absolute_error, batched, train_autoencoder, train_cnn
 
@@ -190,10 +213,11 @@ def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minu
 
     (x_tr, y_tr), (x_va, y_va), (x_te, y_te) = stack("train"), stack("val"), stack("test")
     cfg = GanConfig(image_size, 3, width, 32)
+    max_s = None if fold_minutes is None else 60 * 0.12 * fold_minutes
     cnn, cnn_info = train_cnn(cfg, x_tr, y_tr, x_va, y_va, seed=seed, epochs=300, batch_size=32, patience=15,
-                              max_s=60 * 0.12 * fold_minutes)
+                              max_s=max_s)
     ae, ae_info = train_autoencoder(cfg, x_tr[y_tr > 0.5], x_va[y_va > 0.5], seed=seed, epochs=300, batch_size=32,
-                                    lr=1e-3, patience=15, max_s=60 * 0.12 * fold_minutes)
+                                    lr=1e-3, patience=15, max_s=max_s)
     error = lambda x: absolute_error(x, ae(x))  # noqa: E731
     val_error, test_error = batched(error, x_va), batched(error, x_te)
     # predicted traversable when error <= t, i.e. -error > -t
@@ -206,7 +230,7 @@ def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minu
 
 
 def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, image_size: int = 32, width: int = 16,
-             minutes: float = 15.0, seed: int = 0, work: str | Path | None = None, test_src: str | Path | None = None,
+             gan_steps: int = 4000, minutes: float | None = None, seed: int = 0, work: str | Path | None = None, test_src: str | Path | None = None,
              adapt: bool = False, adapt_steps: int | list[int] = 400) -> Path:
     """Train per fold, score every environment by a model that never saw it (and, with ``adapt``, after adapting to it).
 
@@ -217,7 +241,9 @@ def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, 
     src, out = Path(src), Path(out)
     if image_size < 32 or image_size % 16:
         raise UserError(f"--image-size must be a multiple of 16 and >= 32, got {image_size}")
-    if minutes <= 0:
+    if gan_steps < 1:
+        raise UserError(f"--gan-steps must be at least 1, got {gan_steps}")
+    if minutes is not None and minutes <= 0:
         raise UserError(f"--minutes must be positive, got {minutes}")
     adapt_steps = sorted(set([adapt_steps] if isinstance(adapt_steps, int) else adapt_steps))
     if not adapt_steps or adapt_steps[0] < 1:
@@ -225,7 +251,7 @@ def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, 
     scratch = Path(work) if work else Path(tempfile.mkdtemp(prefix="walkaid-real-"))
     scratch.mkdir(parents=True, exist_ok=True)
     try:
-        return _run(src, out, scratch, command=command, k=folds, size=image_size, width=width, minutes=minutes, seed=seed,
+        return _run(src, out, scratch, command=command, k=folds, size=image_size, width=width, gan_steps=gan_steps, minutes=minutes, seed=seed,
                     test_src=Path(test_src) if test_src else None, adapt=adapt, adapt_steps=adapt_steps)
     finally:
         if not work:
@@ -246,7 +272,7 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
     return [{"test": sorted(test_envs), "val": val, "train": [e for e in names if e not in val]}]
 
 
-def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
+def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
     from walkaid.evaluate.real_adapt import adapt_environment, adapt_split, choose_steps, gonet_logits, residual_energy
     from walkaid.train.adapt import AdaptSettings, sigmoid
 
@@ -259,7 +285,7 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
         k = 1
     else:
         plan = make_folds(envs, k, seed)
-    fold_minutes = minutes / k
+    fold_minutes = None if minutes is None else minutes / k
     report = Report("real", out, command, "Real images: leave-environments-out (GONet, supervised CNN, autoencoder)"
                     + (", and GONet adapted to each test environment" if adapt else ""))
     report.seeds = {"seed": seed, "fold assignment": seed}
@@ -274,7 +300,8 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
         if fold_dir.exists():
             shutil.rmtree(fold_dir)
         data_dir = write_fold_dataset(fold_dir / "data", envs, fold)
-        cfg = train_config(size, width, fold_minutes, seed)
+        positives = sum(int((envs[e]["labels"] == 1).sum()) for e in fold["train"])
+        cfg = train_config(size, width, seed, positives, gan_steps=gan_steps, fold_minutes=fold_minutes)
         p_gonet, gonet_info, nets = gonet_fold(fold_dir / "run", data_dir, cfg)
         p_base, base_info = baseline_fold(envs, fold, size, width, fold_minutes, seed)
         settings = AdaptSettings(steps=adapt_steps[0], lam=float(gonet_info["invgen"]["lambda"] or 0.0), seed=seed)
@@ -357,6 +384,7 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
 
     folds_table = report.table("Folds", [("fold", "fold", ""), ("train", "train environments", ""), ("val", "val", ""),
                                          ("test", "test", ""), ("gan_steps", "GAN steps", ""), ("gan_s", "GAN s", ""),
+                                         ("invgen_steps", "InvGen steps", ""), ("stopped", "stopped by", ""),
                                          ("train_images", "labelled train images", "")]
                               + ([("adapt_steps", "adaptation steps (val env balanced per candidate)", "")] if adapt else []))
     for f in fold_info:
@@ -369,15 +397,19 @@ def _run(src, out, scratch, *, command, k, size, width, minutes, seed, test_src=
             f_steps = {}
         folds_table.rows.append({**f_steps, "fold": f["fold"], "train": ", ".join(_short(e) for e in f["train"]), "val": ", ".join(_short(e) for e in f["val"]),
                                  "test": ", ".join(_short(e) for e in f["test"]), "gan_steps": f["gonet"]["gan"]["steps"],
-                                 "gan_s": f["gonet"]["gan"]["elapsed_s"], "train_images": f["gonet"]["classifier_train_frames"]})
+                                 "gan_s": f["gonet"]["gan"]["elapsed_s"], "invgen_steps": f["gonet"]["invgen"]["steps"],
+                                 "stopped": f"GAN {f['gonet']['gan']['stopped_by']}, InvGen {f['gonet']['invgen']['stopped_by']}",
+                                 "train_images": f["gonet"]["classifier_train_frames"]})
     envs_series = [r["env"] for r in per_env.rows]
     bar_chart(report.figure_path("balanced_accuracy_per_env.png", "Balanced accuracy per unseen test environment."),
               [_short(e) for e in envs_series], {m: [r[f"{m}:balanced"] for r in per_env.rows] for m in METHODS},
               "balanced accuracy", "Leave-environments-out, per test environment")
     report.data.update(folds=fold_info, settings={"folds": k, "image_size": size, "width": width, "latent": 32,
-                                                  "minutes": minutes, "source": str(src), "environments": {e: {"free": int((v["labels"] == 1).sum()), "blocked": int((v["labels"] == 0).sum())} for e, v in envs.items()}})
+                                                  "gan_steps": gan_steps, "minutes": minutes, "source": str(src), "environments": {e: {"free": int((v["labels"] == 1).sum()), "blocked": int((v["labels"] == 0).sum())} for e, v in envs.items()}})
     report.note(f"{len(envs)} environments, {sum(len(v['labels']) for v in envs.values())} images, {k} folds; "
-                f"{size} px, width {width}; time box {minutes} min in all ({time.monotonic() - started:.0f} s used).")
+                f"{size} px, width {width}; {gan_steps} GAN steps per fold, InvGen {INVGEN_SHARE:g} of them; "
+                + (f"time box {minutes} min in all; " if minutes is not None else "no time box; ")
+                + f"{time.monotonic() - started:.0f} s used.")
     report.note("GONet decides at probability 0.5 (the training recipe); the autoencoder's error threshold is chosen "
                 "on the validation environment for balanced accuracy; the CNN decides at 0.5.")
     report.note("Labels follow each source's own idea of 'blocked' (see the data's MANIFEST); environments with one "
