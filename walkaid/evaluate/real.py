@@ -152,9 +152,8 @@ def train_config(image_size: int, width: int, seed: int, positives: int, *, gan_
     The GAN trains for ``gan_steps`` optimizer steps (rounded up to whole epochs over the fold's
     ``positives``), InvGen for ``INVGEN_SHARE`` of them after a sweep of ``SWEEP_SHARE`` each, so
     the same command gives the same networks however busy the cores are (another kind of CPU
-    may round differently). ``fold_minutes``
-    adds a time box on top (null: none): stages that reach it stop early, and the folds table
-    says so.
+    may round differently). ``fold_minutes`` adds a time box on top (None: none): stages that
+    reach it stop early, and the folds table says so.
     """
     from walkaid.train.api import TrainConfig
     from walkaid.train.loop import batches_per_epoch
