@@ -37,3 +37,32 @@ def test_commands_refuse_a_full_output_folder_with_one_line(tmp_path, capsys, ar
     errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid: error:")]
     assert len(errors) == 1 and "already exists and is not empty" in errors[0]
     assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
+
+
+def test_check_writable_dir_names_what_is_in_the_way_and_creates_nothing(tmp_path):
+    from walkaid.outdir import check_writable_dir
+
+    (tmp_path / "a-file").write_text("kept")
+    assert check_writable_dir(tmp_path / "new" / "deeper") == tmp_path / "new" / "deeper"
+    assert not (tmp_path / "new").exists()
+    with pytest.raises(UserError, match="is a file, not a folder"):
+        check_writable_dir(tmp_path / "a-file")
+    with pytest.raises(UserError, match="cannot be made, .*a-file is a file"):
+        check_writable_dir(tmp_path / "a-file" / "sub", flag="--work")
+    assert (tmp_path / "a-file").read_text() == "kept"
+
+
+def test_a_checkpoint_is_an_ordinary_file_not_owner_only(tmp_path):
+    """tempfile.mkstemp makes 0600 files; a checkpoint written through it must get the umask's mode."""
+    import os
+
+    from walkaid.checkpoint import save_checkpoint
+    from walkaid.outdir import ordinary_file_mode
+
+    old = os.umask(0o022)
+    try:
+        path = save_checkpoint(tmp_path / "x.ckpt", stage="test", nets={})
+    finally:
+        os.umask(old)
+    assert os.stat(path).st_mode & 0o777 == 0o644
+

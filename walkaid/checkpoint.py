@@ -19,6 +19,7 @@ from torch import nn
 
 from walkaid import __version__
 from walkaid.errors import UserError
+from walkaid.outdir import ordinary_file_mode
 from walkaid.nets import (
     ClassifierHead,
     Dis,
@@ -78,6 +79,7 @@ def save_checkpoint(path: str | Path, *, stage: str, nets: dict[str, tuple[str, 
             torch.save(payload, f)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, ordinary_file_mode())  # mkstemp makes 0600 files; a checkpoint is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -93,8 +95,9 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # truncated zip, pickle with code, not a torch file...
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UserError(f"{path}: not a readable walkaid checkpoint ({reason[:120]})") from None
+        detail = str(exc).strip().splitlines()[0][:100] if str(exc).strip() else ""
+        raise UserError(f"{path}: not a readable walkaid checkpoint: not a torch file, or truncated "
+                        f"({type(exc).__name__}{': ' + detail if detail else ''})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
         raise UserError(f"{path}: not a walkaid checkpoint (format {found!r}, expected {FORMAT!r})")

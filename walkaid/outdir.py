@@ -7,6 +7,7 @@ do instead. Nothing is deleted or overwritten because of a wrong path.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from walkaid.errors import UserError
@@ -29,3 +30,29 @@ def require_empty_dir(path: str | Path, what_to_do: str, flag: str | None = None
         named = f"{flag} {path}" if flag else str(path)
         raise UserError(f"{named}: already exists and is not empty ({what_to_do})")
     return path
+
+
+def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
+    """``path`` as a Path, or a :class:`UserError` when no folder could be made or written there.
+
+    Nothing is created: a command checks its output folder before any long work (so that a
+    wrong path costs a line, not an hour of results) and makes it when it writes.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{flag} {path}: is a file, not a folder")
+    existing = path
+    while not existing.exists():  # the first ancestor that exists must be a folder we may write into
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"{flag} {path}: cannot be made, {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UserError(f"{flag} {path}: cannot write into {existing} (permission denied)")
+    return path
+
+
+def ordinary_file_mode() -> int:
+    """The mode a new file gets from open() under the current umask (tempfile.mkstemp makes 0600)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask

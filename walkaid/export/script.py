@@ -23,6 +23,7 @@ from torch import nn
 from walkaid import __version__
 from walkaid.data.fisheye import NORMALISATION
 from walkaid.errors import UserError
+from walkaid.outdir import ordinary_file_mode
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
 from walkaid.export.graph import StepModel, build_step_model
 from walkaid.modelfile import FORMAT, META_NAME, load_exported
@@ -43,12 +44,6 @@ def weights_sha256(nets: dict[str, nn.Module]) -> str:
             digest.update(f"{name}.{key}:{t.dtype}:{tuple(t.shape)}".encode())
             digest.update(t.numpy().tobytes() if t.dtype != torch.bfloat16 else t.view(torch.int16).numpy().tobytes())
     return digest.hexdigest()
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def export_model(
@@ -128,7 +123,7 @@ def export_model(
             again, _ = load_exported(final, cfg.image_size, cfg.channels)
             if not torch.equal(candidate_outputs(again, frames.verification[:1])[0], outputs[0][: len(frames.verification[0])]):
                 raise RuntimeError("re-saving the verified model changed its outputs")
-            os.chmod(final, 0o666 & ~_umask())  # mkstemp makes 0600 files; a model file is an ordinary file
+            os.chmod(final, ordinary_file_mode())  # mkstemp makes 0600 files; a model file is an ordinary file
             os.replace(final, out)
         finally:
             final.unlink(missing_ok=True)
