@@ -31,12 +31,27 @@ def test_reads_spans_with_comments_and_calls_walls_dead_ends(tmp_path):
     ("start_s,end_s,what\n1,5,\n", ":2: what must be a word"),
     ("start_s,end_s,what\n1,5\n", ":2: 2 values"),
     ("start_s,end_s,what\n100,105,box\n", ":2: starts at 100 s, after the walk's end at 60 s"),
+    # a span running past the walk would have no 1 m crossing: the hazard would vanish from the score
+    ("start_s,end_s,what\n1,300,box\n", ":2: ends at 300 s, after the walk's end at 60 s"),
+    ("start_s,end_s,what\n1_0,3_0,box\n", ":2: start_s and end_s must be numbers"),  # float() would read 10, 30
+    ("start_s,end_s,what\nnan,5,box\n", ":2: start_s and end_s must be numbers"),
+    ("start_s,end_s,what\n-1,5,box\n", ":2: start_s and end_s must be numbers"),
 ])
 def test_refuses_a_bad_file_in_one_line_naming_file_and_line(tmp_path, body, message):
     with pytest.raises(UserError) as err:
         read_hazard_spans(write(tmp_path, body), walk_end_s=60.0)
     assert message in str(err.value) and str(tmp_path / "hazards.csv") in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_a_span_may_end_within_half_a_second_of_the_walks_end(tmp_path):
+    assert read_hazard_spans(write(tmp_path, "start_s,end_s,what\n50,60.5,box\n"), walk_end_s=60.0)[0].end_s == 60.5
+
+
+def test_a_spreadsheets_byte_order_mark_is_read_as_the_header(tmp_path):
+    path = tmp_path / "hazards.csv"
+    path.write_bytes("start_s,end_s,what\r\n1,5,box\r\n".encode("utf-8-sig"))  # Excel's "CSV UTF-8"
+    assert read_hazard_spans(path) == [HazardSpan(1.0, 5.0, "box")]
 
 
 def test_spans_become_encounters_at_their_end_and_clear_walking_elsewhere():
@@ -70,3 +85,17 @@ def test_a_recorded_walk_without_truth_reads_the_caregivers_spans(tmp_path):
     (tmp_path / "walk" / "hazards.csv").write_text("start_s,end_s,what\n20,26,door\n")
     with pytest.raises(UserError, match="after the walk's end"):
         open_walk(tmp_path / "walk")
+
+
+def test_a_simulated_walk_keeps_its_truth_and_says_hazards_csv_is_ignored(tmp_path, caplog):
+    from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, WalkWriter, open_walk
+
+    meta = WalkMeta(fps=3.0, width_px=16, height_px=16, camera=CameraModel(), source="simulator", building="b")
+    with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
+        for i in range(30):
+            writer.add(np.zeros((16, 16, 3), np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0, truth=TruthRow(traversable=True))
+    (tmp_path / "walk" / "hazards.csv").write_text("start_s,end_s,what\n2,6,door\n")
+    with caplog.at_level("WARNING"):
+        walk = open_walk(tmp_path / "walk")
+    assert walk.truth_source == "simulator" and set(walk.truth["hazard_type"]) == {""}
+    assert "hazards.csv: ignored, the walk has the simulator's truth.csv" in caplog.text

@@ -37,6 +37,9 @@ from walkaid.horizon import CRITICAL_M, HORIZON_M
 HAZARDS_FILE = "hazards.csv"
 HEADER = ("start_s", "end_s", "what")
 WALL_WORDS = ("wall", "dead_end")
+_SECONDS = re.compile(r"^\d+(\.\d*)?$|^\.\d+$")  # plain decimals: float() would also take 1_0, 1e3, nan
+# A span may end this long after the last frame (the end is typed by hand, to the half second).
+END_SLACK_S = 0.5
 _WHAT = re.compile(r"^[A-Za-z][A-Za-z0-9 _-]{0,39}$")
 
 
@@ -56,7 +59,7 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
     """The spans of ``hazards.csv``, in time order; any problem is one line naming the file and line."""
     path = Path(path)
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()  # -sig: spreadsheets' "CSV UTF-8" starts with a BOM
     except (OSError, UnicodeDecodeError) as exc:
         raise UserError(f"{path}: cannot read the hazard spans ({exc})") from None
     rows = [(n, line) for n, line in enumerate(lines, 1) if line.strip() and not line.lstrip().startswith("#")]
@@ -68,14 +71,16 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
         cells = [c.strip() for c in next(csv.reader([line]))]
         if len(cells) != 3:
             raise UserError(f"{where}: {len(cells)} values; a span is start_s,end_s,what")
-        try:
-            start_s, end_s = float(cells[0]), float(cells[1])
-        except ValueError:
-            raise UserError(f"{where}: start_s and end_s must be numbers of seconds, got {cells[0]!r}, {cells[1]!r}") from None
+        if not (_SECONDS.match(cells[0]) and _SECONDS.match(cells[1])):
+            raise UserError(f"{where}: start_s and end_s must be numbers of seconds (like 12.5), got {cells[0]!r}, {cells[1]!r}")
+        start_s, end_s = float(cells[0]), float(cells[1])
         if not (math.isfinite(start_s) and math.isfinite(end_s)) or start_s < 0 or end_s <= start_s:
             raise UserError(f"{where}: a span needs 0 <= start_s < end_s, got {start_s:g}-{end_s:g} s")
         if walk_end_s is not None and start_s > walk_end_s:
             raise UserError(f"{where}: starts at {start_s:g} s, after the walk's end at {walk_end_s:g} s")
+        if walk_end_s is not None and end_s > walk_end_s + END_SLACK_S:
+            raise UserError(f"{where}: ends at {end_s:g} s, after the walk's end at {walk_end_s:g} s "
+                            "(end_s is when the wearer was 1 m from it, within the walk)")
         if not _WHAT.match(cells[2]):
             raise UserError(f"{where}: what must be a word of letters, digits, spaces, _ or - (at most 40, a letter first), got {cells[2]!r}")
         if spans and start_s < spans[-1].end_s:

@@ -21,6 +21,7 @@ while decoding (a truncated video) are raised from :meth:`Walk.frames`.
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import os
 from dataclasses import asdict, dataclass, field
@@ -33,6 +34,8 @@ import yaml
 from walkaid.data.hazard_spans import HAZARDS_FILE, read_hazard_spans, spans_truth
 from walkaid.errors import UserError
 from walkaid.outdir import require_empty_dir
+
+log = logging.getLogger(__name__)
 
 WALK_FORMAT = "walkaid-walk/1"
 META_FILE = "walk.yaml"
@@ -630,6 +633,8 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
     if truth is not None and not np.allclose(truth["t_s"], telemetry["t_s"]):
         raise UserError(f"{walk_dir / TRUTH_FILE}: t_s differs from telemetry.csv")
     truth_source = "simulator" if truth is not None else None
+    if truth is not None and (walk_dir / HAZARDS_FILE).exists():
+        log.warning("%s: ignored, the walk has the simulator's %s", walk_dir / HAZARDS_FILE, TRUTH_FILE)
     if truth is None and (walk_dir / HAZARDS_FILE).exists():
         end_s = float(telemetry["t_s"][-1]) if len(telemetry) else 0.0
         truth = spans_truth(read_hazard_spans(walk_dir / HAZARDS_FILE, end_s), telemetry["frame"], telemetry["t_s"], TRUTH_DTYPE)
