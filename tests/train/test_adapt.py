@@ -93,12 +93,32 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
     (["--exclude", "0-50"], "151 of 180 frames are excluded"),
     (["--exclude", "5-3"], "--exclude must be START-END"),
     (["--steps", "0"], "--steps must be at least 1"),
+    (["--seed", "-1"], "--seed must be 0 or more"),
+    # typed in minutes, say: the obstacle's frames would be learnt from as clear walking
+    (["--exclude", "10-20", "--exclude", "500-600"], "--exclude 500-600: no frame falls in it"),
 ])
 def test_refusals_are_one_line(tmp_path, tiny_checkpoint, walk, capsys, extra, message):
     assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt"), *extra]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_an_existing_checkpoint_beside_out_is_never_overwritten(tmp_path, tiny_checkpoint, walk, capsys):
+    """--out NAME.pt writes NAME.ckpt beside it: naming it after the source would overwrite the source."""
+    source = tmp_path / "gonet-t.ckpt"
+    source.write_bytes(tiny_checkpoint.read_bytes())
+    assert main(["adapt", str(walk), "--model", str(source), "--out", str(tmp_path / "gonet-t.pt"), "--steps", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"its checkpoint {source} already exists" in err and len(err.splitlines()) == 1
+    assert source.read_bytes() == tiny_checkpoint.read_bytes() and not (tmp_path / "gonet-t.pt").exists()
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_any_work(tmp_path, tiny_checkpoint, walk, capsys):
+    (tmp_path / "a-file").write_text("not a folder")
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "a-file" / "m.pt")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "is a file" in err and len(err.splitlines()) == 1 and "Traceback" not in err
 
 
 def test_a_walk_too_short_or_of_another_lens_is_refused(tmp_path, tiny_checkpoint, capsys):

@@ -88,6 +88,8 @@ def _adapt(args: argparse.Namespace) -> int:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
     if not args.max_false_alarms >= 0:
         raise UserError(f"--max-false-alarms must be >= 0 per 10 minutes, got {args.max_false_alarms}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {args.seed}")
     excludes = [adapt.parse_time_range(text) for text in args.exclude]
     settings = adapt.AdaptSettings(steps=args.steps, max_false_alarms_per_10min=args.max_false_alarms, seed=args.seed)
     summary = adapt_model(args.walks, args.model, Path(args.out), excludes=excludes, settings=settings,
@@ -136,6 +138,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.errors import UserError
     from walkaid.export.frames import FrameSet
     from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
+    from walkaid.outdir import check_writable_dir
     from walkaid.replay.inputs import open_input
     from walkaid.replay.replay import walk_config
     from walkaid.runtime.hysteresis import HysteresisSettings
@@ -145,6 +148,10 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     out = Path(out)
     if out.exists():
         raise UserError(f"--out {out}: already exists (adapt never overwrites a model; choose a new name)")
+    if checkpoint_beside(out).exists():
+        raise UserError(f"--out {out}: its checkpoint {checkpoint_beside(out)} already exists "
+                        "(adapt never overwrites a checkpoint; choose a new name)")
+    check_writable_dir(out.parent, flag=f"--out {out}: its folder")
     config = load_config(config_path)
     source, preprocessing = _source(model)
     payload, nets = load_gonet_t(source)
@@ -186,6 +193,10 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         times.append(t)
         keep.append(k)
         names.append(str(walk_path))
+    for a, b in excludes:  # a range typed in minutes, or for another walk, would leave the obstacle in as clear walking
+        if not any(((t >= a) & (t <= b)).any() for t in times):
+            lengths = ", ".join(f"{name}: {t[0]:.1f}-{t[-1]:.1f} s" for name, t in zip(names, times))
+            raise UserError(f"--exclude {a:g}-{b:g}: no frame falls in it ({lengths}); give seconds from the walk's start")
     positives = adapt.split_positives(images, times, keep, settings, names, excluded, clear)
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
