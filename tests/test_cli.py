@@ -84,3 +84,13 @@ def test_unknown_command_exits_2(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["fly"])
     assert exit_.value.code == 2
+
+
+def test_a_config_with_two_problems_prints_two_error_lines(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("hysteresis:\n  no_such_key: 1\nrate:\n  nor_this: 2\n")
+    assert main(["evaluate", "warnings", "--seeds", "9001", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("walkaid: error: ") for line in err)
+    assert any("no_such_key" in line for line in err) and any("nor_this" in line for line in err)
+

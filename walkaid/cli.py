@@ -87,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         code = args.func(args)
     except UserError as exc:
-        print(f"walkaid: error: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines() or [""]:  # a config error holds one line per problem
+            print(f"walkaid: error: {line}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:  # Ctrl-C, or walkaid.errors.Interrupted (SIGTERM: 143)
         print(f"walkaid: {str(exc) or 'interrupted'}", file=sys.stderr)

@@ -46,6 +46,9 @@ class ConfigError(UserError):
         self.problems = problems
         super().__init__("\n".join(problems) if problems else f"{source}: invalid config")
 
+    def __reduce__(self):  # so that it crosses from a worker process intact (evaluate --jobs)
+        return type(self), (self.source, self.problems)
+
 
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
     """The safe loader, reading ``1e-3`` and ``2E+4`` as numbers (YAML 1.2), not strings."""

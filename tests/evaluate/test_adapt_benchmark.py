@@ -110,9 +110,26 @@ def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, 
     (["--seeds", "9001", "--steps", "400,800"], "--steps must be one count"),
     (["--seeds", "9001", "--jobs", "0"], "--jobs must be at least 1"),
     (["--seeds", "9001", "--model", "/nonexistent.pt"], "nonexistent"),
+    (["--seeds", "9001", "--camera-height", "5"], "--camera-height must be 0.2 to 2.0 m"),
+    (["--seeds", "9001", "--seconds", "5"], "--seconds must be 10 to 3600"),
+    (["--seeds", "9001", "--config", "CONFIG"], "unknown key"),  # now, not in each building's worker (nor cached)
+    (["--seeds", "9001", "--seed", "-1"], "--seed must be 0 or more"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):
+    (tmp_path / "bad.yaml").write_text("hysteresis:\n  no_such_key: 1\n")
+    extra = [str(tmp_path / "bad.yaml") if a == "CONFIG" else a for a in extra]
     assert main(["evaluate", "adapt", "--out", str(tmp_path / "o"), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0]
     assert not (tmp_path / "o").exists()
+    assert not (tmp_path / "cache").exists()  # nothing simulated, adapted or cached
+
+
+def test_a_config_error_crosses_from_a_worker_process_intact():
+    import pickle
+
+    from walkaid.configbase import ConfigError
+
+    error = pickle.loads(pickle.dumps(ConfigError("c.yaml", ["c.yaml: hysteresis.x: unknown key", "c.yaml: rate: bad"])))
+    assert isinstance(error, ConfigError) and error.source == "c.yaml" and len(error.problems) == 2
+

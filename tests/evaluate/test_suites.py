@@ -196,6 +196,18 @@ def test_real_with_a_step_budget_gives_the_same_figures_twice(tmp_path):
     assert first == second
 
 
+def test_a_work_folder_walkaid_did_not_make_is_left_alone(tmp_path, capsys):
+    """--work's folds are replaced on every run: only in a folder this suite made."""
+    tree = make_image_tree(tmp_path / "tree", {"a": (12, 12), "b": (12, 12), "c": (12, 12), "d": (12, 12)}, size=32)
+    work = tmp_path / "work"
+    (work / "imported").mkdir(parents=True)
+    (work / "imported" / "keep.txt").write_text("mine")
+    assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", "1", "--work", str(work),
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "holds files walkaid did not write" in capsys.readouterr().err
+    assert (work / "imported" / "keep.txt").read_text() == "mine"
+
+
 def test_make_folds_rejects_too_few_environments():
     from walkaid.errors import UserError
     from walkaid.evaluate.real import make_folds
@@ -205,10 +217,14 @@ def test_make_folds_rejects_too_few_environments():
     assert sorted(e for f in folds for e in f["test"]) == list("abcde")
     with pytest.raises(UserError):
         make_folds({e: envs[e] for e in "ab"}, 2, seed=0)
-    with pytest.raises(UserError):
-        make_folds(envs, 5, seed=0)
-    with pytest.raises(UserError, match="no training environment"):  # 3 environments in 2 folds: test 2, validation 1
+    with pytest.raises(UserError, match="between 2 and 5 for 5 environments"):
+        make_folds(envs, 6, seed=0)
+    one_out = make_folds(envs, 5, seed=0)  # leave one out: test 1, validation 1, train 3
+    assert [len(f["test"]) for f in one_out] == [1] * 5 and all(len(f["train"]) == 3 for f in one_out)
+    # 3 environments in 2 folds would test 2, validate 1 and train on none: the line names the k that works
+    with pytest.raises(UserError, match="between 3 and 3 for 3 environments"):
         make_folds({e: envs[e] for e in "abc"}, 2, seed=0)
+    assert all(f["train"] for f in make_folds({e: envs[e] for e in "abc"}, 3, seed=0))
 
 
 @pytest.mark.parametrize("argv", [
@@ -218,9 +234,13 @@ def test_make_folds_rejects_too_few_environments():
     ["evaluate", "real", "--out", "OUT"],
     ["evaluate", "real", "--data", "/nonexistent/tree", "--gan-steps", "0", "--out", "OUT"],
     ["evaluate", "data-efficiency", "--run", "RUN", "--sizes", "ten", "--out", "OUT"],
+    ["evaluate", "real", "--data", "/nonexistent/tree", "--seed", "-1", "--out", "OUT"],
+    ["evaluate", "real", "--data", "/nonexistent/tree", "--out", "FILE/sub"],  # refused before any training
 ])
 def test_bad_input_is_one_line_and_exit_2_and_writes_nothing(argv, tmp_path, capsys, mono_run):
+    (tmp_path / "a-file").write_text("kept")
     argv = [str(tmp_path / "out") if a == "OUT" else str(mono_run) if a == "RUN" else a for a in argv]
+    argv = [str(tmp_path / "a-file" / "sub") if a == "FILE/sub" else a for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("walkaid: error:")

@@ -79,6 +79,7 @@ def _adapt_building(job: tuple) -> dict:
     import torch
 
     from walkaid.data.walk import open_walk
+    from walkaid.evaluate.tables import atomic_write
     from walkaid.evaluate.warning_benchmark import WalkSpec, _score_walk
     from walkaid.horizon import truth_traversable
     from walkaid.resources import cache_dir
@@ -99,7 +100,7 @@ def _adapt_building(job: tuple) -> dict:
                                   config_path=config_path, progress=False)
         except UserError as error:  # too little clear walking to learn from: reported, not fatal
             summary = {"refused": str(error)}
-        summary_file.write_text(json.dumps(summary, default=str))
+        atomic_write(summary_file, json.dumps(summary, default=str))
     summary = json.loads(summary_file.read_text())
     spec = WalkSpec(seed, seconds, camera_height_m)
     before = _score_walk((spec, model_file, config_path))
@@ -126,7 +127,9 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     """
     from tqdm import tqdm
 
-    from walkaid.evaluate.warning_benchmark import _rounded
+    from walkaid.config import load_config
+    from walkaid.evaluate.tables import atomic_write
+    from walkaid.evaluate.warning_benchmark import _rounded, check_walk
     from walkaid.replay.metrics import combine
     from walkaid.runtime.model import load_model, resolve_model_path
     from walkaid.train.adapt import AdaptSettings
@@ -135,6 +138,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
         raise UserError(f"--guided-seconds must be 60 to 1800, got {guided_s:g}")
     if steps < 1:
         raise UserError(f"--steps must be at least 1, got {steps}")
+    check_walk(seconds, camera_height_m)
+    load_config(config_path)  # a bad config fails now, not in every building's worker
     model_file = str(resolve_model_path(model_path))
     load_model(model_file, threads=1)  # a bad model fails before minutes of simulation
     out = Path(out_dir)
@@ -142,7 +147,9 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
         raise UserError(f"--out {out}: exists and is not a folder")
     settings = settings or AdaptSettings(steps=steps, max_excluded_fraction=1.0)
     model_key = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()[:12]
-    settings_key = hashlib.sha256(json.dumps(asdict(settings), sort_keys=True).encode()).hexdigest()[:8]
+    # the adapted model depends on the settings and on the config (its fisheye section reads the frames)
+    config_text = Path(config_path).read_text() if config_path else ""
+    settings_key = hashlib.sha256(json.dumps([asdict(settings), config_text], sort_keys=True).encode()).hexdigest()[:8]
     work = [(seed, model_file, model_key, settings, settings_key, guided_s, seconds, camera_height_m, config_path)
             for seed in seeds]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
@@ -172,9 +179,9 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     }
     results = _rounded(results)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
+    atomic_write(out / "results.json", json.dumps(results, indent=1) + "\n")
     text = results_markdown(results)
-    (out / "results.md").write_text(text)
+    atomic_write(out / "results.md", text)
     print(text.split("\n## ")[0])
     return out / "results.md"
 

@@ -117,9 +117,13 @@ def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
     from walkaid.errors import UserError
+    from walkaid.outdir import check_writable_dir
 
     if args.threads < 1:
         raise UserError(f"--threads must be at least 1, got {args.threads}")
+    if args.seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {args.seed}")
+    check_writable_dir(args.out)  # now, not after an hour of work
     torch.set_num_threads(args.threads)
     command = command_line(args)
     if args.suite == "warnings":

@@ -37,8 +37,10 @@ from walkaid.errors import UserError
 from walkaid.evaluate import metrics
 from walkaid.evaluate.tables import Report, bar_chart
 from walkaid.nets import FEATURE_SETS, GanConfig
+from walkaid.outdir import check_writable_dir, is_empty_or_missing
 
 METHODS = ("GONet", "supervised CNN", "autoencoder")
+WORK_MARKER = ".walkaid-real-work"  # marks a --work folder as this suite's, whose folds a rerun replaces
 # The floors and the ceiling, scored beside every method: p from the labels y (1 free, 0 blocked).
 REFERENCES = {"always free (floor)": np.ones_like, "always blocked (floor)": np.zeros_like, "the labels (ceiling)": lambda y: y}
 
@@ -82,8 +84,11 @@ def make_folds(envs: dict[str, dict], k: int, seed: int) -> list[dict[str, list[
     names = sorted(envs)
     if len(names) < 3:
         raise UserError(f"{len(names)} environment(s) found; leave-environments-out needs at least 3 (train, val, test)")
-    if not 2 <= k <= len(names) - 1:
-        raise UserError(f"--folds must be between 2 and {len(names) - 1} for {len(names)} environments, got {k}")
+    # every fold needs a test, a validation and a training environment; the first fold tests ceil(n / k)
+    allowed = [j for j in range(2, len(names) + 1) if len(names) - math.ceil(len(names) / j) - 1 >= 1]
+    if k not in allowed:
+        raise UserError(f"--folds must be between {allowed[0]} and {allowed[-1]} for {len(names)} environments "
+                        f"(every fold needs a test, a validation and a training environment), got {k}")
     order = [names[i] for i in np.random.default_rng(seed).permutation(len(names))]
     chunks = [order[i::k] for i in range(k)]
     folds = []
@@ -92,9 +97,6 @@ def make_folds(envs: dict[str, dict], k: int, seed: int) -> list[dict[str, list[
         balanced = [e for e in nxt if min((envs[e]["labels"] == 1).sum(), (envs[e]["labels"] == 0).sum()) >= 10]
         val = (balanced or nxt)[:1]
         train = [e for e in order if e not in test and e not in val]
-        if not train:
-            raise UserError(f"--folds {k} leaves no training environment in fold {i} of {len(names)} environments "
-                            f"(test {len(test)}, validation 1); use more folds or more environments")
         folds.append({"test": sorted(test), "val": val, "train": sorted(train)})
     return folds
 
@@ -249,7 +251,13 @@ def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, 
     if not adapt_steps or adapt_steps[0] < 1:
         raise UserError(f"--steps must be one or more step counts of at least 1, got {adapt_steps}")
     scratch = Path(work) if work else Path(tempfile.mkdtemp(prefix="walkaid-real-"))
+    marker = scratch / WORK_MARKER  # its folders are replaced on every run: only in a folder walkaid made
+    if work and not is_empty_or_missing(scratch) and not marker.is_file():
+        raise UserError(f"--work {scratch}: holds files walkaid did not write (each run replaces the folds there); "
+                        "give a new or empty folder")
+    check_writable_dir(scratch, flag="--work")
     scratch.mkdir(parents=True, exist_ok=True)
+    marker.touch()
     try:
         return _run(src, out, scratch, command=command, k=folds, size=image_size, width=width, gan_steps=gan_steps, minutes=minutes, seed=seed,
                     test_src=Path(test_src) if test_src else None, adapt=adapt, adapt_steps=adapt_steps)

@@ -106,8 +106,8 @@ class Report:
             "tables": [{"title": t.title, "columns": [k for k, _, _ in t.columns], "rows": t.rows} for t in self.tables],
             "unavailable": self.unavailable, "notes": self.notes, "figures": [n for n, _ in self.figures], **self.data,
         }
-        _atomic_write(self.out / "results.json", json.dumps(_clean(payload), indent=2, allow_nan=False) + "\n")
-        _atomic_write(self.out / "results.md", "\n".join(md) + "\n")
+        atomic_write(self.out / "results.json", json.dumps(_clean(payload), indent=2, allow_nan=False) + "\n")
+        atomic_write(self.out / "results.md", "\n".join(md) + "\n")
         return self.out / "results.md"
 
 
@@ -124,7 +124,7 @@ def _clean(value):
     return value
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
     os.replace(tmp, path)

@@ -233,6 +233,14 @@ def plot_results(path: Path, results: dict) -> Path:
     return path
 
 
+def check_walk(seconds: float, camera_height_m: float) -> None:
+    """The benchmark walk's length and camera height, or one line saying what is allowed."""
+    if not 10.0 <= seconds <= 3600.0:
+        raise UserError(f"--seconds must be 10 to 3600, got {seconds:g}")
+    if not 0.2 <= camera_height_m <= 2.0:
+        raise UserError(f"--camera-height must be 0.2 to 2.0 m, got {camera_height_m:g}")
+
+
 def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int], seconds: float = 300.0,
                  camera_height_m: float = 1.0, config_path: str | None = None, jobs: int | None = None) -> Path:
     """Run the benchmark and write ``results.json``, ``results.md`` and ``results.png`` in ``out_dir``."""
@@ -242,10 +250,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     from walkaid.replay.metrics import Definitions, combine
     from walkaid.runtime.model import load_model, resolve_model_path
 
-    if not 10.0 <= seconds <= 3600.0:
-        raise UserError(f"--seconds must be 10 to 3600, got {seconds:g}")
-    if not 0.2 <= camera_height_m <= 2.0:
-        raise UserError(f"--camera-height must be 0.2 to 2.0 m, got {camera_height_m:g}")
+    check_walk(seconds, camera_height_m)
     config = load_config(config_path)  # a bad config or model fails before minutes of simulation
     model_file = str(resolve_model_path(model_path or config.model.path))
     load_model(model_file, threads=1)
