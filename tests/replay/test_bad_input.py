@@ -93,3 +93,23 @@ def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "masked.fp32.pt was trained on frames with mask_outside: true" in err
     assert "fisheye.mask_outside is false" in err
+
+
+@pytest.mark.parametrize("fps", ["nan", "-1", "0", "1e-9", "1000"])
+def test_an_fps_no_camera_runs_at_is_refused_before_anything_is_written(tmp_path, tiny_model, capsys, fps):
+    """1e-9 Hz once wrote a 4.3 GB audio track; nan and -1 a traceback or a one-tick report."""
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), np.zeros((32, 32, 3), np.uint8))
+    assert main(["replay", str(folder), "--model", str(tiny_model), "--out", str(tmp_path / "o"), "--fps", fps]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--fps must be between 0.5 and 120 frames per second" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_recorded_walk_is_timed_by_its_telemetry_not_by_fps(sim_walk, tiny_model, tmp_path, capsys):
+    assert main(["replay", str(sim_walk), "--model", str(tiny_model), "--out", str(tmp_path / "o"), "--fps", "10"]) == 2
+    assert "is a recorded walk, timed by its telemetry.csv; leave --fps out" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+

@@ -92,3 +92,26 @@ def test_with_a_false_alarm_target_it_warns_most_among_the_quiet_settings():
             for s in scores]
     quietest, met = tune.recommend(loud, max_missed=0, max_false_alarms=0.0)
     assert not met and quietest.false_alarms == min(s.false_alarms for s in loud)
+
+
+def test_without_model_it_tunes_the_shipped_one_from_any_folder(tmp_path, monkeypatch, capsys):
+    """The default model.path (models/gonet-t.fp32.pt) is found from anywhere, and keys the cache by that file."""
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert main(["tune", "--walks", str(walk), "--out", "tuned.yaml"]) == 0
+    assert "# Model: models/gonet-t.fp32.pt" in (elsewhere / "tuned.yaml").read_text()  # as the config names it
+
+
+def test_an_out_that_is_a_folder_or_would_replace_a_plot_is_refused(tmp_path, tiny_model, capsys):
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
+    (tmp_path / "folder.yaml").mkdir()
+    assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "folder.yaml"),
+                 "--force"]) == 2
+    assert "is a folder; the snippet is one file" in capsys.readouterr().err
+    (tmp_path / "tuned.png").write_bytes(b"someone's plot")
+    assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "tuned.yaml")]) == 2
+    assert "tuned.png already exists (use --force" in capsys.readouterr().err
+    assert (tmp_path / "tuned.png").read_bytes() == b"someone's plot" and not (tmp_path / "tuned.yaml").exists()
+

@@ -68,11 +68,19 @@ def prefetched(frames: Iterable[TimedImage], depth: int = PREFETCH_FRAMES) -> It
         ahead.close()
 
 
+# --fps: slower than one frame in 2 s is not a walk; faster than 120 Hz no camera of the aid runs
+MIN_FPS, MAX_FPS = 0.5, 120.0
+
+
 def open_input(path: str | Path, fps: float | None = None) -> ReplayInput:
     """Open INPUT; ``fps`` times the frames of an image folder (default 3) or overrides a video's."""
     kind = input_kind(path, FILE_KINDS)
     path = Path(path)
+    if fps is not None and not MIN_FPS <= fps <= MAX_FPS:
+        raise UserError(f"--fps must be between {MIN_FPS:g} and {MAX_FPS:g} frames per second, got {fps:g}")
     if kind == "walk":
+        if fps is not None:
+            raise UserError(f"--fps: {path} is a recorded walk, timed by its telemetry.csv; leave --fps out")
         return _open_walk(path)
     if kind == "images":
         return _open_images(path, fps or IMAGE_FOLDER_FPS)

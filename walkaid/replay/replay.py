@@ -36,7 +36,7 @@ import numpy as np
 
 from walkaid import __version__
 from walkaid.errors import Interrupted, UserError
-from walkaid.outdir import require_empty_dir
+from walkaid.outdir import check_writable_dir, require_empty_dir
 from walkaid.replay.inputs import ReplayInput, open_input
 from walkaid.runtime.loop import TickRecord
 from walkaid.runtime.signals import Signals, describe
@@ -62,7 +62,7 @@ def check_out_dir(out_dir: str | Path, force: bool = False) -> Path:
         raise UserError(f"--out {out}: exists and is not a folder")
     if not force:
         require_empty_dir(out, "use --force to replace its replay files", flag="--out")
-    return out
+    return check_writable_dir(out)
 
 
 def remove_earlier_outputs(out: Path) -> None:

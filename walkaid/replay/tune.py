@@ -387,20 +387,25 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     """``walkaid tune``; prints the table and writes the snippet and its plot."""
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.loop import build_loop_parts
-    from walkaid.runtime.model import load_model
+    from walkaid.outdir import check_writable_dir
+    from walkaid.runtime.model import load_model, resolve_model_path
 
     out = Path(out_path)
     if max_missed < 0:
         raise UserError(f"--max-missed must be >= 0, got {max_missed}")
     if max_false_alarms is not None and not (0 <= max_false_alarms < 1e6):
         raise UserError(f"--max-false-alarms must be >= 0 (per 10 minutes of clear walking), got {max_false_alarms:g}")
-    if out.exists() and not force:
-        raise UserError(f"--out {out}: already exists (use --force to replace it)")
+    if out.is_dir():
+        raise UserError(f"--out {out}: is a folder; the snippet is one file, e.g. {out / 'tuned.yaml'}")
     if out.suffix.lower() not in (".yaml", ".yml"):
         raise UserError(f"--out {out}: the snippet is YAML; name it something.yaml")
-    model_path = config.model.path
+    for path in (out, out.with_suffix(".png")):  # the snippet and its trade-off plot
+        if path.exists() and not force:
+            raise UserError(f"--out {out}: {path} already exists (use --force to replace it)")
+    check_writable_dir(out.parent, flag=f"--out {out}: its folder")
+    model_path = config.model.path  # as the config says it, for the snippet; the file found from it keys the cache
     model = load_model(model_path, threads=config.model.threads)
-    traces = [record_trace(w, config, model, model_path) for w in walks]
+    traces = [record_trace(w, config, model, str(resolve_model_path(model_path))) for w in walks]
     parts = recorded_parts(config)
     parts_by_trace = []
     for trace in traces:
