@@ -27,6 +27,7 @@ from walkaid.configbase import MAX_CONFIG_BYTES, ConfigError, Section, commented
 
 # Below this master volume the fault sound may go unheard, so the config is refused.
 MIN_VOLUME = 0.2
+MAX_THREADS = 64  # torch CPU threads: more than a laptop's cores, fewer than crash torch
 
 
 class CameraConfig(Section):
@@ -97,7 +98,7 @@ class ModelConfig(Section):
         "working folder is looked up among the shipped models (the installed package's, else the checkout's models/). models/gonet-t.int8.pt is 4x faster "
         "but is the previous model's int8 copy (the whole lens), not the default's (models/README.md)",
     )
-    threads: int = Field(1, ge=1, le=64, description="CPU threads for inference")
+    threads: int = Field(1, ge=1, le=MAX_THREADS, description="CPU threads for inference")
 
 
 class RateConfig(Section):
@@ -229,11 +230,16 @@ class AudioConfig(Section):
         return self
 
 
+EVENT_LOG_AUTO = "auto"
+
+
 class LoggingConfig(Section):
     """The event log (JSON lines) and console logging."""
 
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field("INFO", description="console log level")
-    event_log: str | None = Field("walkaid-events.jsonl", description="JSON-lines event log file; null = none")
+    event_log: str | None = Field(
+        EVENT_LOG_AUTO, description="JSON-lines event log file; auto = walkaid-events.jsonl in the walkaid cache folder (~/.cache/walkaid), never the current folder; null = none"
+    )
     max_bytes: int = Field(10_000_000, ge=10_000, le=10_000_000_000, description="rotate the event log at this size, bytes")
     backups: int = Field(5, ge=0, le=100, description="rotated event logs kept")
     record_queue_frames: int = Field(

@@ -115,3 +115,33 @@ def test_signal_stops_cleanly_flushing_log_and_recording(tmp_path, config, stub,
     walk = open_walk(tmp_path / "rec")  # finished: frame count written, no allow_incomplete needed
     framed_ticks = [e for e in lines if "tick" in e and e["frame"] is not None]
     assert len(walk) == len(framed_ticks) >= 3 and len(walk) < 300
+
+
+def test_a_record_folder_that_cannot_be_made_is_refused_before_anything_opens(tmp_path, config, stub, capsys):
+    """It used to start and log "recording stopped": the guided walk meant for adapt was lost."""
+    (tmp_path / "a-file").write_text("kept")
+    code = main(["run", "--config", str(config), "--model", str(stub), "--camera", "0", "--record", str(tmp_path / "a-file" / "rec")])
+    lines = error_lines(capsys)
+    assert code == 2 and len(lines) == 1 and "--record" in lines[0] and "a-file is a file" in lines[0]
+    assert (tmp_path / "a-file").read_text() == "kept"
+
+
+def test_the_default_event_log_is_in_the_cache_not_the_current_folder(tmp_path, monkeypatch):
+    from walkaid.config import WalkaidConfig
+    from walkaid.resources import cache_dir
+    from walkaid.runtime.live import event_log_path
+
+    monkeypatch.chdir(tmp_path)
+    assert event_log_path(WalkaidConfig().logging.event_log) == cache_dir() / "walkaid-events.jsonl"
+    assert event_log_path("logs/mine.jsonl").as_posix() == "logs/mine.jsonl"  # a path named is a path
+
+
+
+def test_a_model_the_camera_cannot_feed_is_refused_in_one_line(tmp_path, config, capsys):
+    """A 4-channel (RGB-D) model used to start, then fail every tick with a traceback, and exit 0."""
+    from .stub_model import write_stub_model
+
+    rgbd = write_stub_model(tmp_path / "rgbd.pt", input_size=32, channels=4)
+    assert main(["run", "--config", str(config), "--model", str(rgbd), "--camera", "0"]) == 2
+    lines = error_lines(capsys)
+    assert len(lines) == 1 and "reads 4 channels; the aid feeds 3 (one lens) or 6 (a stereo pair)" in lines[0]

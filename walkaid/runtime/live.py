@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import signal
 import time
+from pathlib import Path
 
 from walkaid.errors import Interrupted, UserError
 from walkaid.runtime.signals import Signals
@@ -49,10 +50,19 @@ def _open_event_log(config):
 
     if not config.logging.event_log:
         return None
+    path = event_log_path(config.logging.event_log)
     try:
-        return EventLog(config.logging.event_log, config.logging.max_bytes, config.logging.backups)
+        return EventLog(path, config.logging.max_bytes, config.logging.backups)
     except OSError as exc:
-        raise UserError(f"logging.event_log {config.logging.event_log}: cannot write: {exc.strerror}") from None
+        raise UserError(f"logging.event_log {path}: cannot write: {exc.strerror}") from None
+
+
+def event_log_path(setting: str) -> Path:
+    """``logging.event_log`` as a path: ``auto`` is the cache folder's walkaid-events.jsonl."""
+    from walkaid.config import EVENT_LOG_AUTO
+    from walkaid.resources import cache_dir
+
+    return cache_dir() / "walkaid-events.jsonl" if setting == EVENT_LOG_AUTO else Path(setting)
 
 
 def _open_audio(config, clock, event_log):
@@ -79,7 +89,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLogger
     from walkaid.runtime.loop import Loop, build_loop_parts
-    from walkaid.runtime.model import load_model
+    from walkaid.runtime.model import check_camera_channels, load_model
     from walkaid.runtime.sources import make_source, opencv_opener
 
     clock = clock or SystemClock()
@@ -92,6 +102,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         try:
             with signals.deferred():  # importing torch must not be interrupted half-way
                 model = load_model(config.model.path, threads=config.model.threads)
+            check_camera_channels(model)  # before the camera opens
             source = make_source(config.camera, clock, opener or opencv_opener)
             source.open()
             observers = [EventLogger(event_log)] if event_log else []

@@ -114,3 +114,12 @@ def load_model(path: str | Path, threads: int = 1) -> TorchScriptModel:
         log.warning("%s is an UNTRAINED model: its warnings mean nothing, never walk with it", path)
     log.debug("model %s: %dpx, %d channels, quantization %s", path, info.input_size, info.channels, info.quantization_engine or "none")
     return TorchScriptModel(module, info, str(path))
+
+
+def check_camera_channels(model) -> None:
+    """A model the frames of a camera can feed: 3 channels (one lens) or 6 (a side-by-side pair)."""
+    channels = getattr(model, "channels", 3)
+    if channels not in (3, 6):
+        raise UserError(f"{getattr(model, 'path', 'the model')}: reads {channels} channels; the aid feeds 3 (one lens) "
+                        "or 6 (a stereo pair); an RGB-D model is for `walkaid evaluate` only")
+

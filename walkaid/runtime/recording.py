@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from walkaid.errors import UserError
-from walkaid.outdir import require_empty_dir
+from walkaid.outdir import make_dir, require_empty_dir
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +56,7 @@ class WalkRecorder:
     ):
         self.out_dir = Path(out_dir)
         require_empty_dir(self.out_dir, "a walk is never written over", flag="--record")
+        make_dir(self.out_dir, flag="--record")  # now, not as a log line once the walk has begun
         self.fps = fps
         self.image_format = image_format  # "jpg" (fast) or "png" (lossless)
         self.fisheye_config = fisheye_config
