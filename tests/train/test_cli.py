@@ -125,6 +125,24 @@ def test_model_for_other_channels(tiny_data, tmp_path, capsys):
     assert "channels" in _error_line(capsys)
 
 
+def test_a_resumed_run_refuses_another_dataset(tiny_data, tmp_path, capsys):
+    """It used to train the GAN on the other dataset, then fail at the next stage: the run was corrupted."""
+    from .helpers import tiny_context
+
+    run = tmp_path / "run"
+    tiny_context(run, tiny_data)  # a run started on tiny_data, nothing trained yet
+    other = make_dataset(tmp_path / "other", seed=1)
+    assert main(["train", "gan", "--resume", str(run), "--data", str(other), "--no-progress"]) == 2
+    line = _error_line(capsys)
+    assert f"--data {other}" in line and "a run trains on one dataset" in line
+    assert not (run / "checkpoints").exists() or not any((run / "checkpoints").iterdir())
+
+
+def test_threads_beyond_what_torch_takes_are_refused(tiny_data, tmp_path, capsys):
+    assert _bad(tmp_path, "gan", "--config", "tiny", "--data", str(tiny_data), "--threads", "100000") == 2
+    assert "--threads must be 1 to 64" in _error_line(capsys)
+
+
 def test_a_stage_after_gan_needs_a_run(tiny_data, tmp_path, capsys):
     assert _bad(tmp_path, "invgen", "--config", "tiny", "--data", str(tiny_data)) == 2
     assert "--resume" in _error_line(capsys)

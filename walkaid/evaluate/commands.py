@@ -116,11 +116,12 @@ def command_line(args: argparse.Namespace) -> str:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
+    from walkaid.config import MAX_THREADS
     from walkaid.errors import UserError
     from walkaid.outdir import check_writable_dir
 
-    if args.threads < 1:
-        raise UserError(f"--threads must be at least 1, got {args.threads}")
+    if not 1 <= args.threads <= MAX_THREADS:
+        raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")
     check_writable_dir(args.out)  # now, not after an hour of work

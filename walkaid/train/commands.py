@@ -45,6 +45,7 @@ def _device(name: str):
 
 
 def _train(args: argparse.Namespace) -> int:
+    from walkaid.config import MAX_THREADS
     from walkaid.train.config import load_train_config, preset_yaml
 
     if args.print_preset:
@@ -70,8 +71,8 @@ def _train(args: argparse.Namespace) -> int:
     from walkaid.train.pipeline import check_data, run_stages, stages_for
     from walkaid.train.run import Context, Run
 
-    if args.threads < 1:
-        raise UserError(f"--threads must be at least 1, got {args.threads}")
+    if not 1 <= args.threads <= MAX_THREADS:
+        raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     torch.set_num_threads(args.threads)
     device = _device(args.device)
     dist = setup_from_env(device.type)
@@ -87,6 +88,10 @@ def _train(args: argparse.Namespace) -> int:
         if not data:
             raise UserError("no dataset: pass --data DIR (a `walkaid dataset build` folder) or set dataset: in the config")
     ds = open_dataset(data)
+    if args.resume and run.info.get("data_fingerprint") not in (None, ds.fingerprint):
+        raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {args.resume} was started on "
+                        f"{str(run.info['data_fingerprint'])[:12]}... ({run.info.get('dataset')}); a run trains on one "
+                        "dataset: leave --data out, or start a new run")
     check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
     if not args.resume:
         probe = Context(Run(".", False), cfg, ds, device, dist)  # checks before anything is written

@@ -26,7 +26,7 @@ import yaml
 
 from walkaid import __version__
 from walkaid.errors import UserError
-from walkaid.outdir import require_empty_dir
+from walkaid.outdir import make_dir, require_empty_dir
 from walkaid.train.config import TrainConfig, config_yaml, parse_train_config
 from walkaid.train.data import Dataset
 from walkaid.train.distributed import DistInfo
@@ -41,7 +41,7 @@ class Run:
         path = Path(path)
         if is_main:
             require_empty_dir(path, f"choose a new --out, or --resume {path}")
-            path.mkdir(parents=True, exist_ok=True)
+            make_dir(path)
             (path / "config.yaml").write_text(config_yaml(cfg))
         run = cls(path, is_main)
         run.update_info(
