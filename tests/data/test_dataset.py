@@ -176,6 +176,38 @@ def test_no_positives_and_existing_out_are_refused(tmp_path):
     assert main(["dataset", "build", "--walks", str(tmp_path / "missing"), "--out", str(tmp_path / "x")]) == 2
 
 
+@pytest.mark.parametrize("flags, message", [
+    (["--window-s", "-1"], "--window-s must be > 0"),
+    (["--window-s", "nan"], "--window-s must be > 0"),
+    (["--min-speed-mps", "nan"], "--min-speed-mps must be 0 to 5 m/s"),
+    (["--seed", "-1"], "--seed must be 0 or more"),
+    (["--size", "4000"], "--size must be 8 to 512 px"),
+])
+def test_build_refuses_numbers_that_make_no_dataset(tmp_path, capsys, flags, message):
+    walks = [write_walk(tmp_path / f"w{i}", _speeds(16, i), building=f"b{i}", seed=i) for i in range(3)]
+    assert main(["dataset", "build", "--walks", *map(str, walks), "--out", str(tmp_path / "ds"), "--no-progress", *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and not (tmp_path / "ds").exists()
+
+
+def test_an_import_that_fails_part_way_leaves_nothing_behind(tmp_path, capsys):
+    """An unreadable image used to leave a half-written dataset that blocked the retry."""
+    src = tmp_path / "jet"
+    for e in range(3):
+        for i in range(3):
+            _jpg(src / f"env{e}" / "free" / f"f{i}.jpg", 180)
+            _jpg(src / f"env{e}" / "blocked" / f"b{i}.jpg", 20)
+    (src / "env2" / "free" / "f9.jpg").write_bytes(b"not a jpeg")
+    out = tmp_path / "ds"
+    assert main(["dataset", "import-folders", str(src), "--out", str(out), "--size", str(SIZE), "--no-progress"]) == 2
+    assert "f9.jpg" in capsys.readouterr().err and not out.exists()
+    (src / "env2" / "free" / "f9.jpg").unlink()
+    assert main(["dataset", "import-folders", str(src), "--out", str(out), "--size", str(SIZE), "--no-progress"]) == 0
+    for size in ("0", "-5"):
+        assert main(["dataset", "import-folders", str(src), "--out", str(tmp_path / "x"), "--size", size]) == 2
+        assert "--size must be 8 to 512 px" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
 def test_stereo_walks_give_six_channels_and_depth(tmp_path):
     walks = [write_walk(tmp_path / f"s{i}", _speeds(16, i), building=f"b{i}", layout="stereo-sbs", seed=i) for i in range(3)]
     meta = build_dataset(walks, tmp_path / "ds", _options())

@@ -18,7 +18,7 @@ import numpy as np
 
 from walkaid.data.annotate import MIN_SPEED_MPS, WINDOW_S
 from walkaid.data.dataset import SPLITS
-from walkaid.data.dataset_writer import Part, check_out_dir, write_dataset
+from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_dataset
 from walkaid.data.splits import assign_splits, time_split_ranges
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M, truth_traversable
@@ -108,8 +108,13 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     check_out_dir(out_dir)
     if not walk_dirs:
         raise UserError("no walks given (--walks W1 W2 ...)")
-    if opt.size < 8:
-        raise UserError(f"--size must be >= 8, got {opt.size}")
+    check_size(opt.size)
+    if opt.seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {opt.seed}")
+    if not 0 < opt.window_s <= 60:  # NaN too
+        raise UserError(f"--window-s must be > 0 and at most 60 s, got {opt.window_s:g}")
+    if not 0 <= opt.min_speed_mps <= 5:
+        raise UserError(f"--min-speed-mps must be 0 to 5 m/s, got {opt.min_speed_mps:g}")
     if opt.hand_per_class < 0:
         raise UserError(f"--hand-per-class must be >= 0, got {opt.hand_per_class}")
     resolved = [Path(p).resolve() for p in walk_dirs]

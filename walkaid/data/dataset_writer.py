@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
@@ -16,7 +17,7 @@ import numpy as np
 
 from walkaid.data.dataset import ARRAY_DTYPES, DATASET_FORMAT, SPLITS, fingerprint
 from walkaid.errors import UserError
-from walkaid.outdir import require_empty_dir
+from walkaid.outdir import check_writable_dir, make_dir, require_empty_dir
 
 
 @dataclass
@@ -37,9 +38,19 @@ class Part:
         return len(self.frame)
 
 
+SIZE_RANGE_PX = (8, 512)  # a dataset's image side: the paper's is 128
+
+
+def check_size(size: int) -> None:
+    """A dataset's image side in pixels, or one line saying what is allowed."""
+    if not SIZE_RANGE_PX[0] <= size <= SIZE_RANGE_PX[1]:
+        raise UserError(f"--size must be {SIZE_RANGE_PX[0]} to {SIZE_RANGE_PX[1]} px, got {size}")
+
+
 def check_out_dir(out_dir: Path) -> None:
     """Refuse an output folder that holds something: a dataset is never written over."""
     require_empty_dir(out_dir, "pick a new --out; nothing is overwritten")
+    check_writable_dir(out_dir)
 
 
 def _counts(auto_positive: np.ndarray, hand: np.ndarray, truth: np.ndarray) -> dict[str, int]:
@@ -66,11 +77,28 @@ def write_dataset(
     meta: dict,
     progress: bool,
 ) -> dict:
-    """Stream every part into preallocated memmaps, then fingerprint and write dataset.json."""
+    """Stream every part into preallocated memmaps, then fingerprint and write dataset.json.
+
+    A failure part way (an unreadable image, Ctrl-C) removes what was written, so the same
+    command can be run again; the folder was missing or empty before (:func:`check_out_dir`).
+    """
+    check_out_dir(out_dir)
+    existed = out_dir.exists()
+    make_dir(out_dir)
+    try:
+        return _write(out_dir, parts, size=size, channels=channels, layout=layout, with_depth=with_depth, meta=meta,
+                      progress=progress)
+    except BaseException:
+        shutil.rmtree(out_dir, ignore_errors=True)
+        if existed:
+            out_dir.mkdir()
+        raise
+
+
+def _write(out_dir: Path, parts: dict[str, list[Part]], *, size: int, channels: int, layout: str, with_depth: bool,
+           meta: dict, progress: bool) -> dict:
     from tqdm import tqdm
 
-    check_out_dir(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     total = sum(len(p) for split_parts in parts.values() for p in split_parts)
     bar = tqdm(total=total, unit="frame", desc="dataset", disable=not progress, mininterval=1.0)
     counts = {}

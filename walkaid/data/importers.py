@@ -13,7 +13,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from walkaid.data.dataset import SPLITS
-from walkaid.data.dataset_writer import Part, check_out_dir, write_dataset
+from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_dataset
 from walkaid.data.splits import assign_splits
 from walkaid.errors import UserError
 
@@ -71,6 +71,7 @@ def import_gonet(src: str | Path, out_dir: str | Path, size: int = 128, mono: bo
     """
     src = Path(src)
     check_out_dir(Path(out_dir))
+    check_size(size)
     if not src.is_dir():
         raise UserError(f"{src}: no such folder (expected the GONet release with hand_labelled_dataset/ and whole_dataset/)")
     groups = []  # (split, name, folder_base, auto, hand)
@@ -126,6 +127,9 @@ def import_folders(
     """
     src = Path(src)
     check_out_dir(Path(out_dir))
+    check_size(size)
+    if seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {seed}")
     if not src.is_dir():
         raise UserError(f"{src}: no such folder (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
     envs = sorted(p.name for p in src.iterdir() if p.is_dir() and (_images_in(p / "free") or _images_in(p / "blocked")))

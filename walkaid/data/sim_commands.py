@@ -8,7 +8,7 @@ from pathlib import Path
 
 from walkaid.data.sim import WALKERS
 from walkaid.errors import UserError
-from walkaid.outdir import require_empty_dir
+from walkaid.outdir import check_writable_dir, require_empty_dir
 from walkaid.horizon import HORIZON_M
 
 log = logging.getLogger(__name__)
@@ -81,6 +81,9 @@ def _check(args: argparse.Namespace) -> None:
             raise UserError(f"--contact-sheet must name a .png file, got {args.contact_sheet}")
         if not args.contact_sheet.parent.is_dir():
             raise UserError(f"--contact-sheet: folder {args.contact_sheet.parent} does not exist")
+        if args.contact_sheet.exists():
+            raise UserError(f"--contact-sheet {args.contact_sheet}: already exists (nothing is written over; name a new file)")
+        check_writable_dir(args.contact_sheet.parent, flag=f"--contact-sheet {args.contact_sheet}: its folder")
         return
     if args.out is None:
         raise UserError("--out DIR is required (or --contact-sheet PNG)")
@@ -89,6 +92,7 @@ def _check(args: argparse.Namespace) -> None:
     if args.seconds * args.fps < 1:
         raise UserError(f"--seconds {args.seconds} at --fps {args.fps} is less than one frame")
     require_empty_dir(args.out, "a walk is never written over", flag="--out")
+    check_writable_dir(args.out)
     if args.stereo and args.depth:
         raise UserError("--depth is for mono walks (the RGB-D baseline); leave out --stereo or --depth")
 

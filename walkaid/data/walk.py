@@ -33,7 +33,7 @@ import yaml
 
 from walkaid.data.hazard_spans import HAZARDS_FILE, read_hazard_spans, spans_truth
 from walkaid.errors import UserError
-from walkaid.outdir import require_empty_dir
+from walkaid.outdir import make_dir, require_empty_dir
 
 log = logging.getLogger(__name__)
 
@@ -260,7 +260,7 @@ class WalkWriter:
         require_empty_dir(self.dir, "a walk is never written over")
         if video not in ("mp4", *FRAME_PATTERNS):
             raise UserError(f"video must be mp4, png or jpg, got {video!r}")
-        self.dir.mkdir(parents=True, exist_ok=True)
+        make_dir(self.dir, flag="walk folder")
         self.meta = WalkMeta(**{**asdict(meta), "camera": CameraModel(**asdict(meta.camera))})
         self.meta.video = MP4_FILE if video == "mp4" else f"{FRAMES_DIR}/{FRAME_PATTERNS[video]}"
         self._image_params = (

@@ -65,6 +65,16 @@ def test_an_existing_walk_is_never_overwritten(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
 
 
+def test_an_out_or_contact_sheet_that_cannot_be_written_is_one_line_and_nothing_is_replaced(tmp_path, capsys):
+    (tmp_path / "a-file").write_text("kept")
+    assert main(["simulate", "--out", str(tmp_path / "a-file" / "w"), "--seconds", "1"]) == 2
+    assert "a-file is a file" in capsys.readouterr().err
+    sheet = tmp_path / "sheet.png"
+    sheet.write_bytes(b"someone's picture")
+    assert main(["simulate", "--contact-sheet", str(sheet), "--size", "64"]) == 2
+    assert "already exists" in capsys.readouterr().err and sheet.read_bytes() == b"someone's picture"
+
+
 def test_cli_writes_a_short_walk(tmp_path):
     out = tmp_path / "w"
     assert main(["simulate", "--out", str(out), "--seed", "4", "--seconds", "2", "--size", "64", "--stereo"]) == 0
