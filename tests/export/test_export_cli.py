@@ -144,3 +144,27 @@ def test_export_study_scores_each_recipe_and_the_noise_sensitivity(run_dir, data
 def test_export_study_refuses_bad_noise_levels(run_dir, dataset, capsys):
     assert main(["export-study", str(run_dir), "--calibration", str(dataset), "--noise", "0"]) == 2
     assert "--noise levels must be in (0, 64] grey levels, got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--max-dp", "nan"], "--max-dp must be between 0 and 1"),
+    (["--max-dp", "-1"], "--max-dp must be between 0 and 1"),
+    (["--max-flips", "5"], "--max-flips must be between 0 and 1"),
+    (["--out", "FILE/m.pt"], "a-file: is a file, not a folder"),  # before quantizing, not after
+])
+def test_export_checks_its_limits_and_out_before_any_work(run_dir, tmp_path, capsys, flags, message):
+    (tmp_path / "a-file").write_text("kept")
+    flags = [str(tmp_path / "a-file" / "m.pt") if f == "FILE/m.pt" else f for f in flags]
+    argv = ["export", str(run_dir / "gonet-t.ckpt"), "--out", str(tmp_path / "m.pt"), *flags]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0] and not (tmp_path / "m.pt").exists()
+
+
+def test_export_study_needs_noise_levels_and_the_models_own_view(tiny_nets, dataset, tmp_path, capsys):
+    ckpt = _view_run(tiny_nets, tmp_path, VIEW) / "gonet-t.ckpt"  # trained on a view; the dataset shows the whole lens
+    assert main(["export-study", str(ckpt), "--calibration", str(dataset), "--noise"]) == 2
+    assert "--noise needs one or more levels" in capsys.readouterr().err
+    assert main(["export-study", str(ckpt), "--calibration", str(dataset), "--noise", "2"]) == 2
+    assert "but the model was trained on" in capsys.readouterr().err
+

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+from pathlib import Path
 
 log = logging.getLogger(__name__)
 
@@ -70,8 +71,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _export(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
 
+    from walkaid.outdir import check_writable_dir
+
+    for flag, value in (("--max-dp", args.max_dp), ("--max-flips", args.max_flips)):
+        if value is not None and not 0 <= value <= 1:
+            raise UserError(f"{flag} must be between 0 and 1, got {value:g}")
+    check_writable_dir(Path(args.out).parent, flag=f"--out {args.out}: its folder")  # now, not after quantizing
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
     if args.untrained:
+        if args.channels not in (3, 4, 6):
+            raise UserError(f"--channels must be 3 (mono), 4 (RGB-D) or 6 (stereo), got {args.channels}")
         if args.source or args.calibration:
             raise UserError("--untrained exports a random model: give no RUN_OR_CHECKPOINT and no --calibration")
         from walkaid.export.frames import generated_frames
@@ -107,16 +116,22 @@ def _study(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
     from walkaid.export.frames import dataset_frames
     from walkaid.export.quantize import check_engine
-    from walkaid.export.script import load_gonet_t
+    from walkaid.export.script import load_gonet_t, trained_view
     from walkaid.export.study import format_markdown, noise_rows, recipe_rows
     from walkaid.export.verify import reference_outputs
 
     if any(not (0 < g <= 64) for g in args.noise):
         raise UserError(f"--noise levels must be in (0, 64] grey levels, got {' '.join(f'{g:g}' for g in args.noise)}")
     check_engine(args.engine)
-    _, nets = load_gonet_t(args.source)
+    if not args.noise:
+        raise UserError("--noise needs one or more levels in grey levels, e.g. --noise 1 2 4")
+    payload, nets = load_gonet_t(args.source)
     cfg = nets["temporal"].cfg
     frames = dataset_frames(args.calibration, cfg.image_size, cfg.channels, verification=args.verify_frames)
+    trained_view(payload, frames)  # the study's frames must be the ones the model sees (another view is refused)
+    if frames.dataset_meta is not None and frames.dataset_meta.get("image_size", cfg.image_size) < cfg.image_size:
+        raise UserError(f"--calibration {args.calibration}: {frames.dataset_meta['image_size']} px frames, smaller than the "
+                        f"model's {cfg.image_size} px (they would be upscaled: not what the model sees)")
     reference = reference_outputs(nets, frames.verification)  # the float model on the clean frames, once
     recipe, noise = recipe_rows(nets, frames, reference, args.engine), noise_rows(nets, frames, reference, args.noise)
     print(json.dumps({"frames": frames.source, "recipes": recipe, "noise": noise}, indent=1) if args.json
