@@ -177,3 +177,13 @@ def test_config_check_refuses_a_camera_that_does_not_exist(tmp_path):
     result = _cli("config", "check", str(path))
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "camera.device: 'fast': no such file, folder or device" in result.stderr
+
+
+def test_config_check_refuses_a_model_that_is_not_there(tmp_path):
+    """`walkaid run` would refuse it; the caregiver hears it from the check first."""
+    path = tmp_path / "c.yaml"
+    path.write_text(f"model:\n  path: {tmp_path / 'nope.pt'}\n")
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 2 and "model.path" in result.stderr and "no such model file" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+

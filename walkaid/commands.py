@@ -52,6 +52,13 @@ def _config_check(args: argparse.Namespace) -> int:
             print(f"walkaid: config error: {problem}", file=__import__("sys").stderr)
         return 2
     name = "<stdin>" if args.file == "-" else args.file
+    from walkaid.runtime.model import resolve_model_path
+
+    model = resolve_model_path(cfg.model.path)
+    if not model.is_file():  # `walkaid run` would refuse it: say so now
+        print(f"walkaid: config error: {name}: model.path {cfg.model.path}: no such model file "
+              "(make one with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)", file=__import__("sys").stderr)
+        return 2
     h = cfg.hysteresis.resolved()
     print(
         f"{name}: OK (sensitivity {cfg.hysteresis.sensitivity}: t_enter {h['t_enter']}, t_exit {h['t_exit']}, "

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from walkaid.cli import main
 
 
@@ -13,6 +15,23 @@ def test_demo_without_the_model_is_one_clear_line(tmp_path, capsys, monkeypatch)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "gonet-t.int8.pt" in err[0]
     assert not (tmp_path / "cache").exists()  # nothing simulated for a demo that cannot run
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--seconds", "nan"], "--seconds must be > 0 and at most 3600"),
+    (["--seconds", "1e9"], "--seconds must be > 0 and at most 3600"),
+    (["--seed", "-1"], "--seed must be 0 or more"),
+    (["--out", "FULL"], "already exists and is not empty"),  # said before minutes of simulation
+])
+def test_bad_input_is_refused_before_anything_is_simulated(tmp_path, tiny_model, capsys, monkeypatch, argv, message):
+    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "keep.txt").write_text("mine")
+    argv = [str(tmp_path / "full") if a == "FULL" else a for a in argv]
+    assert main(["demo", "--model", str(tiny_model), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "cache").exists() and (tmp_path / "full" / "keep.txt").read_text() == "mine"
 
 
 def test_demo_simulates_once_and_reports(tmp_path, tiny_model, capsys, monkeypatch):

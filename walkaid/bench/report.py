@@ -24,6 +24,7 @@ from typing import Any
 
 from walkaid import __version__
 from walkaid.errors import UserError
+from walkaid.outdir import check_writable_dir
 
 FORMAT = "walkaid-bench/1"
 STDOUT = "-"
@@ -44,6 +45,7 @@ def check_json_target(target: str | None) -> None:
         raise UserError(f"--json {path}: already exists (a benchmark never writes over a file; name a new one)")
     if not path.parent.is_dir():
         raise UserError(f"--json {path}: folder {path.parent} does not exist")
+    check_writable_dir(path.parent, flag=f"--json {path}: its folder")
 
 
 def machine() -> dict[str, Any]:
@@ -82,6 +84,9 @@ def emit(report: dict[str, Any], table: str, target: str | None) -> None:
         return
     print(table)
     if target is not None:
-        with open(target, "x", encoding="utf-8") as f:  # "x": never replaces a file that appeared meanwhile
-            f.write(text + "\n")
+        try:
+            with open(target, "x", encoding="utf-8") as f:  # "x": never replaces a file that appeared meanwhile
+                f.write(text + "\n")
+        except OSError as exc:  # the table above is printed: only the file is lost
+            raise UserError(f"--json {target}: cannot write ({exc.strerror or exc})") from None
         print(f"wrote {target}")

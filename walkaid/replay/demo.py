@@ -61,8 +61,16 @@ def run_demo(model_path: str | None = None, seed: int = 1, seconds: float = 120.
     from walkaid.replay.report import console_summary
     from walkaid.runtime.model import load_model
 
-    if seconds <= 0:
-        raise UserError(f"--seconds must be > 0, got {seconds:g}")
+    from walkaid.data.sim_commands import MAX_SECONDS
+    from walkaid.outdir import check_writable_dir, require_empty_dir
+
+    if not 0 < seconds <= MAX_SECONDS:  # NaN too
+        raise UserError(f"--seconds must be > 0 and at most {MAX_SECONDS:.0f}, got {seconds:g}")
+    if seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {seed}")
+    if out_dir:  # before minutes of simulation
+        require_empty_dir(out_dir, "the demo never writes over a folder; name a new one", flag="--out")
+        check_writable_dir(out_dir)
     model_file = Path(model_path) if model_path else shipped_model_path()
     if not model_file.exists():
         raise UserError(f"{model_file}: the shipped model is not there yet (train and `walkaid export` it, or pass --model FILE)")
