@@ -51,6 +51,16 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     return path
 
 
+def make_dir(path: str | Path, flag: str = "--out") -> Path:
+    """Create the folder ``path`` (and its parents), or one line saying why it cannot be."""
+    path = check_writable_dir(path, flag)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{flag} {path}: cannot create the folder ({exc.strerror or exc})") from None
+    return path
+
+
 def ordinary_file_mode() -> int:
     """The mode a new file gets from open() under the current umask (tempfile.mkstemp makes 0600)."""
     mask = os.umask(0)
