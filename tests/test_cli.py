@@ -72,7 +72,8 @@ def test_model_info_json_counts_the_real_module():
     assert wider["params"] > info["params"] and wider["macs"] > info["macs"]
 
 
-@pytest.mark.parametrize("args", [["--size", "33"], ["--features", "R+X"], ["--arch", "resnet"]])
+@pytest.mark.parametrize("args", [["--size", "33"], ["--features", "R+X"], ["--arch", "resnet"],
+                                  ["--size", "100000"], ["--width", "100000"], ["--channels", "5"]])  # MemoryError, or accepted
 def test_model_info_bad_values_exit_2(args):
     result = _cli("model", "info", *args)
     assert result.returncode == 2

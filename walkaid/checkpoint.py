@@ -87,11 +87,27 @@ def save_checkpoint(path: str | Path, *, stage: str, nets: dict[str, tuple[str, 
     return path
 
 
+def _is_exported_model(path: Path) -> bool:
+    """A TorchScript file with walkaid's metadata (``walkaid export``), not a ``torch.save`` checkpoint."""
+    import zipfile
+
+    from walkaid.modelfile import META_NAME
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return any(n.endswith(f"/extra/{META_NAME}") for n in archive.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Load a checkpoint dict safely; a missing, truncated or foreign file is a UserError."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such checkpoint file")
+    if _is_exported_model(path):
+        raise UserError(f"{path}: an exported model file, not a checkpoint; fine-tuning and exporting read the "
+                        f"checkpoint it was made from (its training run, or the .ckpt beside it)")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # truncated zip, pickle with code, not a torch file...

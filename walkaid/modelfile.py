@@ -38,6 +38,9 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
         with zipfile.ZipFile(path) as archive:
             names = [n for n in archive.namelist() if n.endswith(f"/extra/{META_NAME}")]
             if not names:
+                if any(n.endswith("/data.pkl") for n in archive.namelist()) and not any("/code/" in n for n in archive.namelist()):
+                    raise UserError(f"{path}: a training checkpoint, not an exported model file "
+                                    "(make one from it with `walkaid export`)")
                 raise UserError(f"{path}: not a walkaid model (a TorchScript file without {META_NAME} metadata)")
             bad = archive.testzip()  # reads every member and checks its CRC: catches flipped bytes
             if bad is not None:

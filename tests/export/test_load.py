@@ -89,3 +89,16 @@ def test_not_a_walkaid_model(tmp_path):
 def test_metadata_that_does_not_fit_the_config(exported, kwargs, message):
     with pytest.raises(UserError, match=message):
         load_exported(exported["fp32"], **kwargs)
+
+
+def test_a_checkpoint_and_a_model_file_each_name_what_they_are_when_mixed_up(tmp_path, tiny_model):
+    """A caregiver handed the wrong one of models/gonet-t.{ckpt,fp32.pt} hears which it is."""
+    from walkaid.checkpoint import load_checkpoint, save_checkpoint
+    from walkaid.runtime.model import load_model
+
+    ckpt = save_checkpoint(tmp_path / "gonet-t.ckpt", stage="test", nets={})
+    with pytest.raises(UserError, match="a training checkpoint, not an exported model file"):
+        load_model(ckpt)
+    with pytest.raises(UserError, match="an exported model file, not a checkpoint"):
+        load_checkpoint(tiny_model)
+

@@ -130,6 +130,9 @@ def _preprocess(args: argparse.Namespace) -> int:
 
     for name in ("width", "height", "size", "frames"):
         _at_least(f"--{name}", getattr(args, name), 1)
+    for name in ("width", "height", "size"):
+        if getattr(args, name) > 8192:  # a 8K frame is the largest camera the aid could meet
+            raise UserError(f"--{name} must be at most 8192 px, got {getattr(args, name)}")
     check_json_target(args.json)
     settings = {"width_px": args.width, "height_px": args.height, "size_px": args.size, "lens": args.lens,
                 "layout": args.layout, "frames": args.frames}
