@@ -38,7 +38,7 @@ def test_missing_model_exits_2_with_one_line_and_the_fault_sound(tmp_path, confi
 
 
 def test_bad_camera_exits_2_with_one_line(tmp_path, config, stub, capsys):
-    code = main(["run", "--config", str(config), "--model", str(stub), "--camera", "/dev/video-none"])
+    code = main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", "/dev/video-none"])
     lines = error_lines(capsys)
     assert code == 2 and len(lines) == 1 and "camera /dev/video-none" in lines[0]
     assert fault_was_played(tmp_path)
@@ -56,7 +56,7 @@ def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub):
     with WalkWriter(tmp_path / "walk", WalkMeta(fps=3.0, width_px=64, height_px=48), video="png") as writer:
         for i in range(4):
             writer.add(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
-    code = main(["run", "--config", str(config), "--model", str(stub), "--camera", str(tmp_path / "walk"),
+    code = main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(tmp_path / "walk"),
                  "--record", str(tmp_path / "rec")])
     assert code == 0
     events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
@@ -93,7 +93,7 @@ def test_signal_stops_cleanly_flushing_log_and_recording(tmp_path, config, stub,
             writer.add(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
     events = tmp_path / "events.jsonl"
     process = subprocess.Popen(
-        [sys.executable, "-m", "walkaid", "run", "--config", str(config), "--model", str(stub),
+        [sys.executable, "-m", "walkaid", "run", "--config", str(config), "--model", str(stub), "--allow-untrained",
          "--camera", str(tmp_path / "walk"), "--record", str(tmp_path / "rec")],
         stderr=subprocess.PIPE, text=True,
     )
@@ -120,7 +120,7 @@ def test_signal_stops_cleanly_flushing_log_and_recording(tmp_path, config, stub,
 def test_a_record_folder_that_cannot_be_made_is_refused_before_anything_opens(tmp_path, config, stub, capsys):
     """It used to start and log "recording stopped": the guided walk meant for adapt was lost."""
     (tmp_path / "a-file").write_text("kept")
-    code = main(["run", "--config", str(config), "--model", str(stub), "--camera", "0", "--record", str(tmp_path / "a-file" / "rec")])
+    code = main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", "0", "--record", str(tmp_path / "a-file" / "rec")])
     lines = error_lines(capsys)
     assert code == 2 and len(lines) == 1 and "--record" in lines[0] and "a-file is a file" in lines[0]
     assert (tmp_path / "a-file").read_text() == "kept"
@@ -145,3 +145,11 @@ def test_a_model_the_camera_cannot_feed_is_refused_in_one_line(tmp_path, config,
     assert main(["run", "--config", str(config), "--model", str(rgbd), "--camera", "0"]) == 2
     lines = error_lines(capsys)
     assert len(lines) == 1 and "reads 4 channels; the aid feeds 3 (one lens) or 6 (a stereo pair)" in lines[0]
+
+
+def test_an_untrained_model_is_refused_for_walking(tmp_path, config, stub, capsys):
+    """`walkaid export --untrained` makes plumbing-test models: a wearer never walks with one."""
+    assert main(["run", "--config", str(config), "--model", str(stub), "--camera", "0"]) == 2
+    lines = error_lines(capsys)
+    assert len(lines) == 1 and "an UNTRAINED model" in lines[0] and "--allow-untrained" in lines[0]
+    assert fault_was_played(tmp_path)  # the wearer hears that it did not start

@@ -120,7 +120,7 @@ def test_an_alsa_device_that_stops_taking_samples_is_a_fault_and_sigterm_still_e
 
     threading.Thread(target=speaker, daemon=True).start()
     config = write_config(tmp_path, "audio:\n  backend: sounddevice\n  sample_rate_hz: 16000\n")
-    process = walkaid("run", "--config", str(config), "--model", str(stub), "--camera", str(long_walk),
+    process = walkaid("run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(long_walk),
                       env={"HOME": str(home), "ALSA_CONFIG_PATH": ""})
     try:
         wait_for_events(tmp_path, lambda ev: sum("tick" in e for e in ev) >= 3)
@@ -186,7 +186,7 @@ def test_without_an_audible_output_run_refuses_to_start(tmp_path, stub, long_wal
     monkeypatch.chdir(tmp_path)
     config = tmp_path / "c.yaml"
     config.write_text(f"logging:\n  event_log: {tmp_path / 'logs' / 'events.jsonl'}\n")
-    code = main(["run", "--config", str(config), "--model", str(stub), "--camera", str(long_walk)])
+    code = main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(long_walk)])
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
     assert code == 2 and len(lines) == 1
     assert lines[0].startswith("walkaid: error: no audible sound output (sounddevice: ") and "audio.backend: recording" in lines[0]
@@ -278,7 +278,7 @@ def test_a_camera_that_blocks_when_opened_is_refused_in_time_with_the_fault_soun
     config = parse_config(write_config(tmp_path, "camera:\n  device: 0\n  open_timeout_s: 0.5\n").read_text())
     try:
         with pytest.raises(UserError, match=r"camera 0: cannot open the camera \(opening took over 0.5 s"):
-            run_live(config, opener=blocking_opener)
+            run_live(config, opener=blocking_opener, allow_untrained=True)
     finally:
         never.set()
     assert fault_sound_in(tmp_path / "audio.wav")
@@ -291,7 +291,7 @@ def test_a_signal_during_a_blocked_start_up_ends_it(tmp_path, stub, signal_name,
     fifo = tmp_path / "camera.fifo"
     os.mkfifo(fifo)
     config = write_config(tmp_path, f"camera:\n  device: {fifo}\n  open_timeout_s: 60\n")
-    process = walkaid("run", "--config", str(config), "--model", str(stub))
+    process = walkaid("run", "--config", str(config), "--model", str(stub), "--allow-untrained")
     try:
         wait_for_events(tmp_path, lambda ev: any(e.get("event") == "audio_open" for e in ev))
         time.sleep(1.0)  # well into the model load and the blocked open
@@ -331,7 +331,7 @@ def test_run_passes_frozen_detection_to_every_source(tmp_path, stub):
     video = write_video(tmp_path / "still.avi", [np.full((24, 32, 3), 90, np.uint8)] * 60, 3.0)
     config = parse_config(write_config(tmp_path, f"camera:\n  device: {video}\n  frozen_after_s: 2\n").read_text())
     config.model.path = str(stub)
-    assert run_live(config, max_ticks=3 * 5, clock=VirtualClock(0.0)) == 0
+    assert run_live(config, max_ticks=3 * 5, clock=VirtualClock(0.0), allow_untrained=True) == 0
     ticks = [e for e in events_of(tmp_path) if "tick" in e]
     assert any((e["fault"] or "").startswith("camera lost: frozen") and e["sound"] == "fault" for e in ticks)
 
@@ -341,7 +341,7 @@ def test_a_truncated_video_in_run_is_one_line_exit_2_and_the_fault_sound(tmp_pat
     full = write_video(tmp_path / "full.avi", [rng.integers(0, 255, (24, 32, 3), dtype=np.uint8) for _ in range(30)], 30.0)
     cut = tmp_path / "cut.avi"
     cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
-    code = main(["run", "--config", str(write_config(tmp_path)), "--model", str(stub), "--camera", str(cut)])
+    code = main(["run", "--config", str(write_config(tmp_path)), "--model", str(stub), "--allow-untrained", "--camera", str(cut)])
     lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
     assert code == 2 and len(lines) == 1 and "cut.avi: the video ends after" in lines[0] and "(truncated?)" in lines[0]
     assert fault_sound_in(tmp_path / "audio.wav")
@@ -393,7 +393,7 @@ def test_a_camera_whose_reads_hang_is_replaced_and_reported():
 
 def test_a_walk_recorded_by_a_crashed_run_replays_its_prefix(tmp_path, stub, long_walk, caplog):
     config = write_config(tmp_path)
-    process = walkaid("run", "--config", str(config), "--model", str(stub), "--camera", str(long_walk),
+    process = walkaid("run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(long_walk),
                       "--record", str(tmp_path / "rec"))
     try:
         wait_for_events(tmp_path, lambda ev: sum("tick" in e for e in ev) >= 4)

@@ -76,6 +76,6 @@ def test_run_plays_an_image_folder_that_replay_accepts(tmp_path, stub):
     config = tmp_path / "walkaid.yaml"
     config.write_text(f"audio:\n  backend: recording\n  recording_path: {tmp_path / 'audio.wav'}\n"
                       f"logging:\n  event_log: {tmp_path / 'events.jsonl'}\n")  # nothing in the current folder
-    assert main(["run", "--config", str(config), "--model", str(stub), "--camera", str(folder)]) == 0
+    assert main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(folder)]) == 0
     ticks = [line for line in (tmp_path / "events.jsonl").read_text().splitlines() if '"tick"' in line]
     assert len(ticks) >= 4  # it ran until the folder's last image

@@ -12,8 +12,9 @@ Run the aid: read the camera about three times a second, judge the way ahead wit
 exported GONet+T model, and warn with sounds (see sounds/README.md for what each means).
 
 camera.device in the config may also be a video file, a folder of images (3 per second) or
-a recorded walk folder, played as if it were the camera (the same inputs as `walkaid replay`). It refuses to start when no audible sound output opens (unless
-audio.backend is recording, for tests). Ctrl-C or SIGTERM stops cleanly at any point, start-up
+a recorded walk folder, played as if it were the camera (the same inputs as `walkaid replay`).
+It refuses to start when no audible sound output opens (unless audio.backend is recording, for
+tests), with an untrained model, and with a --record folder it could not write. Ctrl-C or SIGTERM stops cleanly at any point, start-up
 included. Exit codes: 0 done, 2 a problem you can fix (missing model, unusable camera or sound
 output, bad config, a damaged video: one line says which), 130 Ctrl-C (SIGINT), 143 SIGTERM.
 """
@@ -31,6 +32,8 @@ def register(subparsers) -> None:
     parser.add_argument("--model", metavar="FILE", help="exported model file (overrides model.path)")
     parser.add_argument("--camera", metavar="DEVICE", help="camera index, /dev/videoN, stream URL, video file, image folder or walk folder (overrides camera.device)")
     parser.add_argument("--max-ticks", type=int, metavar="N", help="stop after N loop ticks (default: run until stopped)")
+    parser.add_argument("--allow-untrained", action="store_true",
+                        help="run a model made by `walkaid export --untrained` (plumbing tests only: its warnings mean nothing)")
     parser.set_defaults(func=run_command)
 
 
@@ -60,4 +63,4 @@ def run_command(args) -> int:
         logging.getLogger().setLevel(config.logging.level)
     from walkaid.runtime.live import run_live
 
-    return run_live(config, record_dir=args.record, max_ticks=args.max_ticks)
+    return run_live(config, record_dir=args.record, max_ticks=args.max_ticks, allow_untrained=args.allow_untrained)

@@ -82,9 +82,13 @@ def _open_audio(config, clock, event_log):
                         "sound card and audio.device; audio.backend: recording only writes a WAV file, for tests)") from None
 
 
-def run_live(config, record_dir: str | None = None, max_ticks: int | None = None, clock=None, opener=None) -> int:
+def run_live(config, record_dir: str | None = None, max_ticks: int | None = None, clock=None, opener=None,
+             allow_untrained: bool = False) -> int:
     """``walkaid run``: returns the exit code (0, or 130 / 143 after a signal); start-up
-    problems raise UserError (exit 2), a signal during start-up :class:`Interrupted`."""
+    problems raise UserError (exit 2), a signal during start-up :class:`Interrupted`.
+
+    An untrained model (``walkaid export --untrained``: its p means nothing) is refused unless
+    ``allow_untrained`` (plumbing tests of the loop)."""
     from walkaid.runtime.audio import SoundBank
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLogger
@@ -103,6 +107,9 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             with signals.deferred():  # importing torch must not be interrupted half-way
                 model = load_model(config.model.path, threads=config.model.threads)
             check_camera_channels(model)  # before the camera opens
+            if getattr(getattr(model, "info", None), "metadata", {}).get("untrained") and not allow_untrained:
+                raise UserError(f"{config.model.path}: an UNTRAINED model (its warnings mean nothing): the aid does not "
+                                "walk with it (--allow-untrained runs it for plumbing tests only)")
             source = make_source(config.camera, clock, opener or opencv_opener)
             source.open()
             observers = [EventLogger(event_log)] if event_log else []
