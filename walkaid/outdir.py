@@ -39,11 +39,14 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     wrong path costs a line, not an hour of results) and makes it when it writes.
     """
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise UserError(f"{flag} {path}: is a file, not a folder")
-    existing = path
-    while not existing.exists():  # the first ancestor that exists must be a folder we may write into
-        existing = existing.parent
+    try:
+        if path.exists() and not path.is_dir():
+            raise UserError(f"{flag} {path}: is a file, not a folder")
+        existing = path
+        while not existing.exists():  # the first ancestor that exists must be a folder we may write into
+            existing = existing.parent
+    except OSError as exc:  # e.g. a folder on the way that may not be searched
+        raise UserError(f"{flag} {path}: cannot be reached ({exc.strerror or exc})") from None
     if not existing.is_dir():
         raise UserError(f"{flag} {path}: cannot be made, {existing} is a file")
     if not os.access(existing, os.W_OK | os.X_OK):

@@ -196,6 +196,21 @@ def test_real_with_a_step_budget_gives_the_same_figures_twice(tmp_path):
     assert first == second
 
 
+@pytest.mark.parametrize("flags, message", [
+    (["--seed", "-1", "--out", "OUT"], "--seed must be 0 or more"),
+    (["--out", "FILE/sub"], "a-file is a file"),  # said before any training, not after it
+    (["--image-size", "1024", "--out", "OUT"], "--image-size must be a multiple of 16 from 32 to 512"),
+])
+def test_a_real_tree_with_bad_flags_is_refused_before_any_training(tmp_path, capsys, flags, message):
+    tree = make_image_tree(tmp_path / "tree", {"a": (12, 12), "b": (12, 12), "c": (12, 12), "d": (12, 12)}, size=32)
+    (tmp_path / "a-file").write_text("kept")
+    flags = [str(tmp_path / "out") if f == "OUT" else str(tmp_path / "a-file" / "sub") if f == "FILE/sub" else f for f in flags]
+    assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", "1", *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "out").exists() and (tmp_path / "a-file").read_text() == "kept"
+
+
 def test_a_work_folder_walkaid_did_not_make_is_left_alone(tmp_path, capsys):
     """--work's folds are replaced on every run: only in a folder this suite made."""
     tree = make_image_tree(tmp_path / "tree", {"a": (12, 12), "b": (12, 12), "c": (12, 12), "d": (12, 12)}, size=32)
@@ -204,7 +219,7 @@ def test_a_work_folder_walkaid_did_not_make_is_left_alone(tmp_path, capsys):
     (work / "imported" / "keep.txt").write_text("mine")
     assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", "1", "--work", str(work),
                  "--out", str(tmp_path / "out")]) == 2
-    assert "holds files walkaid did not write" in capsys.readouterr().err
+    assert "not empty, and not marked as this suite's" in capsys.readouterr().err
     assert (work / "imported" / "keep.txt").read_text() == "mine"
 
 
@@ -234,8 +249,6 @@ def test_make_folds_rejects_too_few_environments():
     ["evaluate", "real", "--out", "OUT"],
     ["evaluate", "real", "--data", "/nonexistent/tree", "--gan-steps", "0", "--out", "OUT"],
     ["evaluate", "data-efficiency", "--run", "RUN", "--sizes", "ten", "--out", "OUT"],
-    ["evaluate", "real", "--data", "/nonexistent/tree", "--seed", "-1", "--out", "OUT"],
-    ["evaluate", "real", "--data", "/nonexistent/tree", "--out", "FILE/sub"],  # refused before any training
 ])
 def test_bad_input_is_one_line_and_exit_2_and_writes_nothing(argv, tmp_path, capsys, mono_run):
     (tmp_path / "a-file").write_text("kept")

@@ -88,7 +88,11 @@ def _at_least(name: str, value: float, minimum: float) -> None:
 def _model(args: argparse.Namespace) -> int:
     from walkaid.bench.model import bench, format_table
 
+    from walkaid.config import MAX_THREADS
+
     _at_least("--threads", args.threads, 1)
+    if args.threads > MAX_THREADS:
+        raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     _at_least("--frames", args.frames, 1)
     _at_least("--reference-frames", args.reference_frames, 0)
     check_json_target(args.json)

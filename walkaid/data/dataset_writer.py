@@ -91,7 +91,7 @@ def write_dataset(
     except BaseException:
         shutil.rmtree(out_dir, ignore_errors=True)
         if existed:
-            out_dir.mkdir()
+            out_dir.mkdir(exist_ok=True)
         raise
 
 

@@ -83,7 +83,7 @@ def _adapt_building(job: tuple) -> dict:
     from walkaid.evaluate.warning_benchmark import WalkSpec, _score_walk
     from walkaid.horizon import truth_traversable
     from walkaid.resources import cache_dir
-    from walkaid.train.adapt_commands import adapt_model
+    from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
 
     torch.set_num_threads(1)
     seed, model_file, model_key, settings, settings_key, guided_s, seconds, camera_height_m, config_path = job
@@ -93,8 +93,9 @@ def _adapt_building(job: tuple) -> dict:
     adapted = cache_dir() / "adapt" / "models" / f"{model_key}-{seed}-{guided_s:g}s-{camera_height_m:g}m-{settings_key}.fp32.pt"
     summary_file = adapted.with_suffix(".json")
     adapted.parent.mkdir(parents=True, exist_ok=True)
-    if not summary_file.is_file():
+    if not summary_file.is_file():  # a run stopped before its summary: start the building afresh
         adapted.unlink(missing_ok=True)
+        checkpoint_beside(adapted).unlink(missing_ok=True)
         try:
             summary = adapt_model([str(guided)], model_file, adapted, excludes=excludes, settings=settings,
                                   config_path=config_path, progress=False)

@@ -241,8 +241,8 @@ def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, 
     candidates, one of which each fold chooses on its validation environment.
     """
     src, out = Path(src), Path(out)
-    if image_size < 32 or image_size % 16:
-        raise UserError(f"--image-size must be a multiple of 16 and >= 32, got {image_size}")
+    if not 32 <= image_size <= 512 or image_size % 16:
+        raise UserError(f"--image-size must be a multiple of 16 from 32 to 512, got {image_size}")
     if gan_steps < 1:
         raise UserError(f"--gan-steps must be at least 1, got {gan_steps}")
     if minutes is not None and minutes <= 0:
@@ -252,10 +252,10 @@ def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, 
         raise UserError(f"--steps must be one or more step counts of at least 1, got {adapt_steps}")
     scratch = Path(work) if work else Path(tempfile.mkdtemp(prefix="walkaid-real-"))
     marker = scratch / WORK_MARKER  # its folders are replaced on every run: only in a folder walkaid made
-    if work and not is_empty_or_missing(scratch) and not marker.is_file():
-        raise UserError(f"--work {scratch}: holds files walkaid did not write (each run replaces the folds there); "
-                        "give a new or empty folder")
     check_writable_dir(scratch, flag="--work")
+    if work and not is_empty_or_missing(scratch) and not marker.is_file():
+        raise UserError(f"--work {scratch}: not empty, and not marked as this suite's (each run replaces the folds "
+                        f"there; a folder from before walkaid marked them has no {WORK_MARKER}): give a new or empty folder")
     scratch.mkdir(parents=True, exist_ok=True)
     marker.touch()
     try:

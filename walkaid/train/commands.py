@@ -89,9 +89,11 @@ def _train(args: argparse.Namespace) -> int:
             raise UserError("no dataset: pass --data DIR (a `walkaid dataset build` folder) or set dataset: in the config")
     ds = open_dataset(data)
     if args.resume and run.info.get("data_fingerprint") not in (None, ds.fingerprint):
-        raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {args.resume} was started on "
-                        f"{str(run.info['data_fingerprint'])[:12]}... ({run.info.get('dataset')}); a run trains on one "
-                        "dataset: leave --data out, or start a new run")
+        started = f"{args.resume} was started on dataset {str(run.info['data_fingerprint'])[:12]}..."
+        raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {started}; a run trains on one dataset: "
+                        "leave --data out, or start a new run" if args.data else
+                        f"{data}: now holds dataset {ds.fingerprint[:12]}..., but {started} (rebuilt since?); a run "
+                        "trains on one dataset: pass --data with that one, or start a new run")
     check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
     if not args.resume:
         probe = Context(Run(".", False), cfg, ds, device, dist)  # checks before anything is written

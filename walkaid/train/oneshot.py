@@ -88,6 +88,8 @@ def camera_heights(walks: int, hand_share: float) -> list[float]:
 
 
 def _check(args: argparse.Namespace) -> Path:
+    from walkaid.config import MAX_THREADS
+
     out = require_empty_dir(args.out, "a one-shot run starts from nothing", flag="--out")
     if args.walks < 3:
         raise UserError(f"--walks must be at least 3 (train, validation and test buildings), got {args.walks}")
@@ -97,6 +99,8 @@ def _check(args: argparse.Namespace) -> Path:
         raise UserError(f"--train-minutes must be 0.1 to 600, got {args.train_minutes:g}")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    if not 1 <= args.threads <= MAX_THREADS:  # said now, not after the walks are simulated
+        raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     if not 0 <= args.first_seed <= LAST_SEED - args.walks + 1:
         raise UserError(f"--first-seed with --walks {args.walks} must keep the buildings within 0-{LAST_SEED} "
                         f"(8001 and up are the tuning and report buildings), got {args.first_seed}")
