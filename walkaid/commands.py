@@ -27,8 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     info.add_argument("--arch", choices=("gonet", "gonet-t"), default="gonet-t", help="network (default gonet-t)")
     info.add_argument("--features", default="R+D+F", help="feature set: R, D, F, R+D, D+F, R+F or R+D+F (default R+D+F)")
-    info.add_argument("--size", type=int, default=128, help="image size in pixels, a multiple of 16 from 32 to 1024 (default 128)")
-    info.add_argument("--width", type=int, default=64, help="base width w of the conv stacks, 1 to 512 (default 64)")
+    info.add_argument("--size", type=int, default=128, help="image size in pixels, a multiple of 16 from 32 to 512 (default 128)")
+    info.add_argument("--width", type=int, default=64, help="base width w of the conv stacks, 1 to 256 (default 64)")
     info.add_argument("--channels", type=int, default=3, help="input channels: 3 mono, 6 stereo, 4 RGB-D (default 3)")
     info.add_argument("--latent", type=int, default=100, help="latent size z (default 100)")
     info.add_argument("--json", action="store_true", help="print JSON (keys include params and macs)")
@@ -70,10 +70,9 @@ def _config_check(args: argparse.Namespace) -> int:
 def _model_info(args: argparse.Namespace) -> int:
     from walkaid.nets.info import count_model
 
-    for flag, value, low, high in (("--size", args.size, 32, 1024), ("--width", args.width, 1, 512),
-                                   ("--latent", args.latent, 1, 4096)):
-        if not low <= value <= high:  # beyond these the networks do not fit in memory
-            raise UserError(f"{flag} must be {low} to {high}, got {value}")
+    from walkaid.train.config import check_network_size
+
+    check_network_size(args.size, args.width, args.latent)
     if args.channels not in (3, 4, 6):
         raise UserError(f"--channels must be 3 (mono), 4 (RGB-D) or 6 (stereo), got {args.channels}")
     try:

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.data.walk import LabelRow, labels_to_rows, open_walk, write_labels
+from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M, truth_traversable
 
 WINDOW_S = 2.4
@@ -28,6 +29,14 @@ MIN_SPEED_MPS = 0.3
 LANE_M = 0.15
 # Comparisons of times read from CSV: a frame exactly 1.2 s away counts as inside the window.
 _EPS_S = 1e-6
+
+
+def check_speed_rule(window_s: float, min_speed_mps: float) -> None:
+    """The speed rule's window and speed, or one line saying what is allowed (NaN included)."""
+    if not 0 < window_s <= 60:
+        raise UserError(f"--window-s must be > 0 and at most 60 s, got {window_s:g}")
+    if not 0 <= min_speed_mps <= 5:
+        raise UserError(f"--min-speed-mps must be 0 to 5 m/s, got {min_speed_mps:g}")
 
 
 def auto_positive(

@@ -98,7 +98,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     ``fisheye`` is an optional :class:`walkaid.config.FisheyeConfig` for rotation and masking;
     each walk's camera intrinsics set the circle.
     """
-    from walkaid.data.annotate import speed_rule
+    from walkaid.data.annotate import check_speed_rule, speed_rule
     from walkaid.data.fisheye import Preprocessor, View, fisheye_for_camera
     from walkaid.data.walk import open_walk
 
@@ -111,10 +111,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     check_size(opt.size)
     if opt.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {opt.seed}")
-    if not 0 < opt.window_s <= 60:  # NaN too
-        raise UserError(f"--window-s must be > 0 and at most 60 s, got {opt.window_s:g}")
-    if not 0 <= opt.min_speed_mps <= 5:
-        raise UserError(f"--min-speed-mps must be 0 to 5 m/s, got {opt.min_speed_mps:g}")
+    check_speed_rule(opt.window_s, opt.min_speed_mps)
     if opt.hand_per_class < 0:
         raise UserError(f"--hand-per-class must be >= 0, got {opt.hand_per_class}")
     resolved = [Path(p).resolve() for p in walk_dirs]

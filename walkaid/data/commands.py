@@ -118,10 +118,9 @@ def _check_horizon(args: argparse.Namespace) -> None:
 
 
 def _annotate(args: argparse.Namespace) -> int:
-    from walkaid.data.annotate import annotate_walk
+    from walkaid.data.annotate import annotate_walk, check_speed_rule
 
-    if args.window_s <= 0 or args.min_speed_mps < 0:
-        raise UserError("--window-s must be > 0 and --min-speed-mps >= 0")
+    check_speed_rule(args.window_s, args.min_speed_mps)
     _check_horizon(args)
     for walk in args.walk:
         r = annotate_walk(walk, args.window_s, args.min_speed_mps, args.horizon_m)

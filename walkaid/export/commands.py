@@ -79,6 +79,9 @@ def _export(args: argparse.Namespace) -> int:
     check_writable_dir(Path(args.out).parent, flag=f"--out {args.out}: its folder")  # now, not after quantizing
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
     if args.untrained:
+        from walkaid.train.config import check_network_size
+
+        check_network_size(args.size, args.width)
         if args.channels not in (3, 4, 6):
             raise UserError(f"--channels must be 3 (mono), 4 (RGB-D) or 6 (stereo), got {args.channels}")
         if args.source or args.calibration:

@@ -20,13 +20,28 @@ from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
 
 
+# The networks' sizes a command accepts (the paper's: 128 px, w = 64, z = 100); beyond them a
+# network does not fit in a laptop's memory.
+IMAGE_SIZE_RANGE = (32, 512)
+WIDTH_RANGE = (1, 256)
+LATENT_RANGE = (1, 1024)
+
+
+def check_network_size(image_size: int, width: int, latent: int | None = None) -> None:
+    """One line for a network size out of range (``--size``, ``--width``, ``--latent``)."""
+    for flag, value, (low, high) in (("--size", image_size, IMAGE_SIZE_RANGE), ("--width", width, WIDTH_RANGE),
+                                     ("--latent", latent, LATENT_RANGE)):
+        if value is not None and not low <= value <= high:
+            raise UserError(f"{flag} must be {low} to {high}, got {value}")
+
+
 class ModelSizes(_Section):
     """Network sizes (the dataset decides the channels: 3 mono, 6 stereo)."""
 
-    image_size: int = Field(128, ge=32, le=512, description="model input side in pixels (multiple of 16); a larger dataset is resized down (area interpolation)")
+    image_size: int = Field(128, ge=IMAGE_SIZE_RANGE[0], le=IMAGE_SIZE_RANGE[1], description="model input side in pixels (multiple of 16); a larger dataset is resized down (area interpolation)")
     channels: int | None = Field(None, ge=1, le=16, description="input channels the model is meant for (3 mono, 6 stereo); null = whatever the dataset has")
-    width: int = Field(64, ge=1, le=256, description="w: channels of the first conv stage (the paper: 64)")
-    latent: int = Field(100, ge=1, le=1024, description="z size (the paper: 100)")
+    width: int = Field(64, ge=WIDTH_RANGE[0], le=WIDTH_RANGE[1], description="w: channels of the first conv stage (the paper: 64)")
+    latent: int = Field(100, ge=LATENT_RANGE[0], le=LATENT_RANGE[1], description="z size (the paper: 100)")
 
     @field_validator("image_size")
     @classmethod
