@@ -187,3 +187,12 @@ def test_config_check_refuses_a_model_that_is_not_there(tmp_path):
     assert result.returncode == 2 and "model.path" in result.stderr and "no such model file" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 
+
+def test_config_check_refuses_a_single_image_as_the_camera(tmp_path):
+    (tmp_path / "frame.png").write_bytes(b"\x89PNG")
+    path = tmp_path / "c.yaml"
+    path.write_text(f"camera:\n  device: {tmp_path / 'frame.png'}\n")
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 2 and "is a single image, not a camera" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+

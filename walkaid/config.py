@@ -272,6 +272,9 @@ def camera_device_problem(device: int | str) -> str | None:
         return None if device >= 0 else f"{device} is not allowed: a camera index is 0 or more"
     if device.isdigit() or re.match(r"^[a-z][a-z0-9+.-]*://", device):
         return None
+    if os.path.isfile(device) and device.lower().endswith((".jpg", ".jpeg", ".png", ".bmp")):
+        return (f"{device!r} is a single image, not a camera (a folder of images plays as one, "
+                "3 per second: give the folder)")
     if os.path.exists(device):
         return None
     if device.startswith("/dev/"):

@@ -168,3 +168,14 @@ def test_export_study_needs_noise_levels_and_the_models_own_view(tiny_nets, data
     assert main(["export-study", str(ckpt), "--calibration", str(dataset), "--noise", "2"]) == 2
     assert "but the model was trained on" in capsys.readouterr().err
 
+
+
+def test_export_refuses_a_calibration_dataset_smaller_than_the_model(run_dir, dataset, tmp_path, capsys):
+    import shutil
+
+    small = tmp_path / "small"
+    shutil.copytree(dataset, small)
+    meta = json.loads((small / "dataset.json").read_text())
+    (small / "dataset.json").write_text(json.dumps({**meta, "image_size": 16}))
+    assert main(["export", str(run_dir), "--fp32", "--out", str(tmp_path / "m.pt"), "--calibration", str(small)]) == 2
+    assert "16 px frames, smaller than the model's 32 px" in capsys.readouterr().err and not (tmp_path / "m.pt").exists()

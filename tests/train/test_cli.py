@@ -173,3 +173,6 @@ def test_print_preset_is_an_editable_yaml(capsys, tmp_path):
     from walkaid.train.config import load_train_config, preset
 
     assert load_train_config(str(tmp_path / "cpu.yaml")) == preset("cpu")
+    # with --out it used to print and ignore the folder, as if a run had been started there
+    assert main(["train", "--print-preset", "tiny", "--out", str(tmp_path / "run")]) == 2
+    assert "--print-preset only prints a preset's YAML" in capsys.readouterr().err and not (tmp_path / "run").exists()

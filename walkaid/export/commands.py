@@ -132,9 +132,6 @@ def _study(args: argparse.Namespace) -> int:
     cfg = nets["temporal"].cfg
     frames = dataset_frames(args.calibration, cfg.image_size, cfg.channels, verification=args.verify_frames)
     trained_view(payload, frames)  # the study's frames must be the ones the model sees (another view is refused)
-    if frames.dataset_meta is not None and frames.dataset_meta.get("image_size", cfg.image_size) < cfg.image_size:
-        raise UserError(f"--calibration {args.calibration}: {frames.dataset_meta['image_size']} px frames, smaller than the "
-                        f"model's {cfg.image_size} px (they would be upscaled: not what the model sees)")
     reference = reference_outputs(nets, frames.verification)  # the float model on the clean frames, once
     recipe, noise = recipe_rows(nets, frames, reference, args.engine), noise_rows(nets, frames, reference, args.noise)
     print(json.dumps({"frames": frames.source, "recipes": recipe, "noise": noise}, indent=1) if args.json

@@ -80,6 +80,9 @@ def dataset_frames(data: str | Path, size: int, channels: int, calibration: int 
         raise UserError(f"{meta_path}: format {meta.get('format')!r}, expected {DATASET_FORMAT!r}")
     if meta.get("channels") != channels:
         raise UserError(f"{data}: dataset has {meta.get('channels')} channels but the model takes {channels}")
+    if isinstance(meta.get("image_size"), int) and meta["image_size"] < size:
+        raise UserError(f"{data}: {meta['image_size']} px frames, smaller than the model's {size} px (they would be "
+                        "upscaled, which is not what the model sees; calibrate on its own dataset)")
 
     images = _load_split(data, "train", "images.npy")
     positive = np.flatnonzero(np.asarray(_load_split(data, "train", "auto_positive.npy"), dtype=bool))

@@ -49,6 +49,9 @@ def _train(args: argparse.Namespace) -> int:
     from walkaid.train.config import load_train_config, preset_yaml
 
     if args.print_preset:
+        if args.stage or args.out or args.resume:
+            raise UserError("--print-preset only prints a preset's YAML (redirect it to a file: > my.yaml); "
+                            "give no stage, --out or --resume with it")
         sys.stdout.write(preset_yaml(args.print_preset))
         return 0
     if not args.stage:
