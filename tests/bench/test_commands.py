@@ -49,6 +49,7 @@ def test_simulate_table_and_json_file_carry_the_same_figures(tmp_path, capsys):
     (["bench", "simulate", "--frames", "0"], "--frames must be >= 1, got 0"),
     (["bench", "preprocess", "--frames", "0"], "--frames must be >= 1, got 0"),
     (["bench", "model", "x.pt", "--threads", "0"], "--threads must be >= 1, got 0"),
+    (["bench", "model", "x.pt", "--threads", "100000"], "--threads must be 1 to 64, got 100000"),
     (["bench", "live", "--seconds", "0"], "--seconds must be a positive number of seconds, got 0"),
     (["bench", "soak", "--minutes", "-1"], "--minutes must be a positive number of minutes, got -1"),
 ])

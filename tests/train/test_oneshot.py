@@ -48,6 +48,7 @@ def test_the_last_share_of_walks_is_at_hand_height():
     (["--hand-share", "1.5"], "--hand-share"),
     (["--first-seed", "7998"], "--first-seed"),  # 7998-8000: past 7999, the last seed below the tuning buildings
     (["--view-fov", "5"], "--view-fov 5"),
+    (["--threads", "100"], "--threads must be 1 to 64"),  # it used to fail at the training step, after simulating
 ])
 def test_bad_options_are_refused_before_anything_is_simulated(tmp_path, capsys, bad, names):
     out = tmp_path / "oneshot"
