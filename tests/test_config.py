@@ -196,3 +196,12 @@ def test_config_check_refuses_a_single_image_as_the_camera(tmp_path):
     assert result.returncode == 2 and "is a single image, not a camera" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 
+
+
+def test_a_training_config_is_named_as_one_not_listed_key_by_key(tmp_path):
+    preset = _cli("train", "--print-preset", "tiny")
+    path = tmp_path / "tiny.yaml"
+    path.write_text(preset.stdout)
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
+    assert "a training config (for `walkaid train --config`), not a walkaid config" in result.stderr

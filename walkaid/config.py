@@ -284,11 +284,16 @@ def camera_device_problem(device: int | str) -> str | None:
 
 
 WHAT = "a walkaid config"
+# Top-level sections only a training config (walkaid.train.config) has.
+TRAINING_ONLY_KEYS = frozenset({"gan", "invgen", "classifier", "reannotate", "temporal", "augment", "checkpoint"})
 
 
 def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
     """Validate YAML text. An empty document is the default config."""
     data, lines = read_yaml(text, source, WalkaidConfig, WHAT)
+    if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
+        raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
+                                   "`walkaid config default` writes one"])
     config = validate(WalkaidConfig, data, lines, source)
     problem = camera_device_problem(config.camera.device)
     if problem is not None:
