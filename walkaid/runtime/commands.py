@@ -55,10 +55,9 @@ def _load(args):
 def run_command(args) -> int:
     config = _load(args)
     if args.record:  # before the camera, the model and the sound open: a guided walk must not be lost to a typo
-        from walkaid.outdir import check_writable_dir, require_empty_dir
+        from walkaid.runtime.recording import check_record_dir
 
-        require_empty_dir(args.record, "a walk is never written over", flag="--record")
-        check_writable_dir(args.record, flag="--record")
+        check_record_dir(args.record)
     if not (getattr(args, "verbose", 0) or getattr(args, "quiet", 0)):
         logging.getLogger().setLevel(config.logging.level)
     from walkaid.runtime.live import run_live

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from walkaid.errors import UserError
-from walkaid.outdir import make_dir, require_empty_dir
+from walkaid.outdir import check_writable_dir, make_dir, require_empty_dir
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +39,12 @@ _STOP = object()
 
 def _num(value: float | None, digits: int = 6) -> str:
     return "" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def check_record_dir(out_dir: str | Path) -> Path:
+    """``--record DIR``: missing or empty, and a folder that can be made and written (one line if not)."""
+    require_empty_dir(out_dir, "a walk is never written over", flag="--record")
+    return check_writable_dir(out_dir, flag="--record")
 
 
 class WalkRecorder:
@@ -55,7 +61,7 @@ class WalkRecorder:
         image_format: str = "jpg",
     ):
         self.out_dir = Path(out_dir)
-        require_empty_dir(self.out_dir, "a walk is never written over", flag="--record")
+        check_record_dir(self.out_dir)
         make_dir(self.out_dir, flag="--record")  # now, not as a log line once the walk has begun
         self.fps = fps
         self.image_format = image_format  # "jpg" (fast) or "png" (lossless)
