@@ -10,7 +10,7 @@ import torch
 
 from tests.evaluate.helpers import make_image_tree
 from walkaid.cli import main
-from walkaid.evaluate.real_adapt import adapt_split, operating_offset
+from walkaid.evaluate.real_adapt import RULES, OneClassRules, adapt_split, choose_rules, operating_offset
 
 
 def test_the_adapt_half_is_seeded_free_only_and_differs_per_environment():
@@ -32,6 +32,41 @@ def test_the_operating_offset_calls_at_most_the_allowed_share_of_held_out_free_i
     assert operating_offset(np.zeros(0), fraction) == 0.0
 
 
+def test_one_class_rules_standardise_against_the_images_fine_tuned_on_and_threshold_on_the_held_out_ones():
+    rng = np.random.default_rng(5)
+    train = rng.gamma(2.0, 0.05, (30, 8, 8))
+    held = rng.gamma(2.0, 0.05, (21, 8, 8))
+    rules = OneClassRules.fit(train, held)
+    assert set(rules.thresholds) == set(RULES)
+    assert rules.scores(train.mean(0)[None])["Z"][0] == 0.0  # the mean free map is not unusual at all
+    calm, restless = train.mean(0).copy(), train.mean(0).copy()
+    calm[2, 3] += 0.5  # the same rise of |I - I'| where the free images never vary ...
+    restless[5, 5] += 0.5  # ... and where they vary a lot
+    varied = OneClassRules.fit(np.where(np.arange(8)[:, None] + np.arange(8) == 10, train * 20, train), held)
+    assert varied.scores(calm[None])["Z"][0] > 2 * varied.scores(restless[None])["Z"][0]
+    assert varied.scores(calm[None])["R"][0] == pytest.approx(varied.scores(restless[None])["R"][0])  # R cannot tell them apart
+    p = rules.probabilities(held)
+    for read in ("R", "Z"):
+        assert np.mean(p[f"{read} 0%"] <= 0.5) == 0.0  # none of the held-out images called blocked
+        assert 0.0 < np.mean(p[f"{read} 10%"] <= 0.5) <= 0.1
+        median = np.median(rules.scores(held)[read])
+        assert rules.thresholds[f"{read} 1.3x median"] == pytest.approx(1.3 * median)
+
+
+def test_an_environments_rule_is_chosen_by_the_other_environments_labels_only():
+    y = {e: np.array([1, 1, 1, 0, 0, 0]) for e in ("a", "b", "c")}
+    right, wrong = np.array([0.9, 0.9, 0.9, 0.1, 0.1, 0.1]), np.array([0.1, 0.1, 0.1, 0.9, 0.9, 0.9])
+    probs = {e: {r: np.full(6, 0.9) for r in RULES} for e in y}  # every rule says "free" ...
+    for e in ("b", "c"):
+        probs[e]["Z 0%"] = right  # ... except one, right on b and c
+    probs["a"]["Z 0%"] = wrong  # and wrong on a
+    chosen = choose_rules(probs, y)
+    assert chosen == {"a": "Z 0%", "b": "R 10%", "c": "R 10%"}  # a is not spared its bad rule; ties: the first
+    flipped = {**y, "a": 1 - y["a"]}  # a's own labels cannot change its choice
+    assert choose_rules(probs, flipped)["a"] == "Z 0%"
+    assert choose_rules({"a": probs["a"]}, {"a": y["a"]}) == {"a": RULES[0]}  # alone: the suite's rule
+
+
 def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     train = make_image_tree(tmp_path / "train", {"envA": (8, 6), "envB": (6, 8), "envC": (10, 10)})
     test = make_image_tree(tmp_path / "test", {"envX": (10, 6), "envY": (7, 9)}, seed=1)
@@ -49,8 +84,12 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     assert fold["adapt_steps"] == min(r["steps"] for r in tried if r["balanced_accuracy"] == best)
     assert all(data["per_environment"][e]["adaptation"]["fine_tune"]["steps"] == fold["adapt_steps"] for e in ("envX", "envY"))
     keys = {"balanced_accuracy", "free_recall", "blocked_recall", "roc_auc"}
-    for decision in ("before", "after", "after_residual", "untuned_residual"):
-        assert keys <= set(data["pooled"][decision])
+    for decision in ("before", "after", "after_head", "after_residual", "untuned_residual", *RULES):
+        assert keys <= set(data["pooled"]["rules"].get(decision, data["pooled"].get(decision, {})))
+    for env in ("envX", "envY"):  # the headline is the rule the other environment chose, R 10% the suite's old one
+        e = data["per_environment"][env]
+        assert e["chosen_rule"] in RULES and e["after"] == e["rules"][e["chosen_rule"]]
+        assert e["after_residual"] == e["rules"]["R 10%"]
     for env, (free, blocked) in {"envX": (10, 6), "envY": (7, 9)}.items():
         e = data["per_environment"][env]
         assert e["adaptation"]["adapt_images"] == free // 2
@@ -79,8 +118,8 @@ def test_choosing_the_steps_resumes_one_run_and_equals_separate_runs(tmp_path):
     chosen, rows = choose_steps(nets, images, labels, "envV", settings, [3, 1], tmp_path / "val.pt")
     assert [r["steps"] for r in rows] == [1, 3] and chosen in (1, 3)
     learn = adapt_split(labels, 0, "envV")
-    alone, _ = adapt_environment(nets, images[learn], AdaptSettings(steps=3, batch_size=4))
-    resumed, _ = adapt_environment(nets, images[learn], AdaptSettings(steps=3, batch_size=4), checkpoint=tmp_path / "val.pt")
+    alone, _, _ = adapt_environment(nets, images[learn], AdaptSettings(steps=3, batch_size=4))
+    resumed, _, _ = adapt_environment(nets, images[learn], AdaptSettings(steps=3, batch_size=4), checkpoint=tmp_path / "val.pt")
     for a, b in zip(alone["gen"].state_dict().values(), resumed["gen"].state_dict().values()):
         assert torch.equal(a, b)
 

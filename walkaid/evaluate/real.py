@@ -281,7 +281,7 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
 
 
 def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
-    from walkaid.evaluate.real_adapt import adapt_environment, adapt_split, choose_steps, gonet_logits, residual_energy
+    from walkaid.evaluate.real_adapt import RULES, adapt_environment, adapt_split, choose_steps, gonet_logits, residual_energy, residual_maps
     from walkaid.train.adapt import AdaptSettings, sigmoid
 
     started = time.monotonic()
@@ -328,17 +328,18 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
             if adapt:
                 images, labels = envs[e]["images"], envs[e]["labels"]
                 learn = adapt_split(labels, seed, e)
+                scored = images[~learn]
+                unsure = np.full(len(scored), 0.5 + 1e-6)  # without images to adapt on: called free
                 if not learn.any():  # fewer than two free images: nothing to adapt on, scored as it is
                     tuned, summary = nets, {"logit_offset": 0.0, "residual_threshold": None, "residual_threshold_untuned": None}
+                    rules, untuned = {rule: unsure for rule in RULES}, unsure
                 else:
-                    tuned, summary = adapt_environment(nets, images[learn], settings)
-                scored = images[~learn]
-                residual = {"after_residual": (residual_energy(tuned, scored), summary["residual_threshold"]),
-                            "untuned_residual": (residual_energy(nets, scored), summary["residual_threshold_untuned"])}
+                    tuned, summary, one_class = adapt_environment(nets, images[learn], settings)
+                    rules = one_class.probabilities(residual_maps(tuned, scored))
+                    untuned = metrics.anomaly_probability(residual_energy(nets, scored), summary["residual_threshold_untuned"])
                 adapted[e] = {"scored": ~learn, "before": sigmoid(gonet_logits(nets, scored)),
-                              "after": sigmoid(gonet_logits(tuned, scored) + summary["logit_offset"]),
-                              **{k: metrics.anomaly_probability(r, t) if t is not None else np.full(len(r), 0.5 + 1e-6)
-                                 for k, (r, t) in residual.items()},
+                              "after_head": sigmoid(gonet_logits(tuned, scored) + summary["logit_offset"]),
+                              "untuned_residual": untuned, "after_residual": rules[RULES[0]], "rules": rules,
                               "summary": {"fold": i, "adapt_images": int(learn.sum()), **summary}}
         fold_info.append({"fold": i, **fold, "gonet": gonet_info, "baselines": base_info,
                           **({"adapt_steps": settings.steps, "adapt_steps_validation": steps_rows} if adapt else {}),
@@ -432,50 +433,78 @@ def _four(p: np.ndarray, y: np.ndarray) -> dict:
             "roc_auc": metrics.roc_auc(p, y), "images": int(len(y))}
 
 
-# The decisions scored before and after adapting (walkaid.evaluate.real_adapt).
-ADAPTED = {"before": "GONet before adapting", "after": "GONet after adapting (head, shifted)",
-           "untuned_residual": "GONet R one-class, not fine-tuned", "after_residual": "GONet R one-class, after adapting"}
+# The decisions scored before and after adapting (walkaid.evaluate.real_adapt); "after" is the headline.
+ADAPTED = {"before": "GONet before adapting", "after_head": "GONet head on the tuned networks, logit shifted",
+           "untuned_residual": "GONet R one-class, not fine-tuned", "after_residual": "GONet R one-class after adapting, R 10%",
+           "after": "GONet one-class after adapting, rule chosen on the other environments"}
 
 
 def _adapt_tables(report: Report, envs: dict, adapted: dict) -> None:
     """Before and after adapting to each test environment, on the images it was not adapted on."""
+    from walkaid.evaluate.real_adapt import POINTS, READS, RULES, choose_rules
+
+    labels = {e: envs[e]["labels"][a["scored"]] for e, a in adapted.items()}
+    chosen = choose_rules({e: a["rules"] for e, a in adapted.items()}, labels)
+    for e, a in adapted.items():
+        a["after"] = a["rules"][chosen[e]]
     env_table = report.table(
         "Adapted to each test environment (scored on the images not adapted on)",
         [("env", "environment", ""), ("adapt", "free images adapted on", ""), ("free", "scored free", ""),
-         ("blocked", "scored blocked", "")]
+         ("blocked", "scored blocked", ""), ("rule", "rule chosen on the other environments", "")]
         + [(f"{w}:{c}", f"{c} {w.replace('_', ' ')}", "pct") for c in ("balanced", "AUC") for w in ADAPTED],
         caption="A fixed seeded half of each test environment's free images is adapted on (three quarters fine-tune "
-                "InvGen and Gen, a quarter sets the operating point: at most 10% of them called blocked); the other "
-                "free images and every blocked one are scored. No blocked image is seen first. before: the fold's "
-                "GONet at 0.5; after: the same head on the tuned networks, its logit shifted; R one-class: the "
-                "residual |I - I'| alone, called blocked above the threshold set on the held-out free images, with "
-                "the untuned and the tuned generator. Free and blocked recalls: results.json.",
+                "InvGen and Gen, a quarter sets the operating point); the other free images and every blocked one "
+                "are scored. No blocked image is seen first. before: the fold's GONet at 0.5; after head: the same "
+                "head on the tuned networks, its logit shifted so that at most 10% of the held-out free images are "
+                "called blocked; R one-class: the residual |I - I'| alone, called blocked above the threshold set on "
+                "the held-out free images, with the untuned and the tuned generator; after: the one-class rule "
+                "chosen for this environment by the other environments' labels (table below). Free and blocked "
+                "recalls: results.json.",
     )
     per_env, ys, ps = {}, [], {w: [] for w in ADAPTED}
     for e in sorted(adapted):
-        a = adapted[e]
-        y = envs[e]["labels"][a["scored"]]
-        per_env[e] = {w: _four(a[w], y) for w in ADAPTED} | {"adaptation": a["summary"]}
-        row = {"env": e, "adapt": a["summary"]["adapt_images"], "free": int((y == 1).sum()), "blocked": int((y == 0).sum())}
+        a, y = adapted[e], labels[e]
+        per_env[e] = {w: _four(a[w], y) for w in ADAPTED} | {"chosen_rule": chosen[e],
+                                                             "rules": {r: _four(a["rules"][r], y) for r in RULES},
+                                                             "adaptation": a["summary"]}
+        row = {"env": e, "adapt": a["summary"]["adapt_images"], "free": int((y == 1).sum()), "blocked": int((y == 0).sum()),
+               "rule": chosen[e]}
         for w in ADAPTED:
             row.update({f"{w}:balanced": per_env[e][w]["balanced_accuracy"], f"{w}:AUC": per_env[e][w]["roc_auc"]})
             ps[w].append(a[w])
         env_table.rows.append(row)
         ys.append(y)
-    pooled_table = report.table(
-        "Adapted: all test environments pooled (the scored images)",
-        [("method", "method", ""), ("balanced_accuracy", "balanced accuracy", "pct"), ("free_recall", "free recall", "pct"),
-         ("blocked_recall", "blocked recall", "pct"), ("roc_auc", "AUC (pooled)", ""), ("mean_env_balanced", "mean per-env balanced", "pct"),
-         ("images", "images", "")],
-        caption="The floors (always free, always blocked) and the ceiling (the labels) on the same images.")
     y_all = np.concatenate(ys)
     both = [i for i, y in enumerate(ys) if len(np.unique(y)) == 2]
-    pooled = {}
-    for key, title, per in [(w, t, ps[w]) for w, t in ADAPTED.items()] + [
-            (m, m, [f(y.astype(np.float64)) for y in ys]) for m, f in REFERENCES.items()]:
-        pooled[key] = _four(np.concatenate(per), y_all)
-        mean_env = float(np.mean([metrics.balanced_accuracy(per[i], ys[i]) for i in both])) if both else None
-        pooled_table.rows.append({"method": title, **pooled[key], "mean_env_balanced": mean_env})
+    floors = [(m, m, [f(y.astype(np.float64)) for y in ys]) for m, f in REFERENCES.items()]
+
+    def pooled_rows(table, decisions) -> dict:
+        out = {}
+        for key, title, per in decisions + floors:
+            out[key] = _four(np.concatenate(per), y_all)
+            mean_env = float(np.mean([metrics.balanced_accuracy(per[i], ys[i]) for i in both])) if both else None
+            table.rows.append({"method": title, **out[key], "mean_env_balanced": mean_env,
+                               "chosen": sum(c == key for c in chosen.values()) if key in RULES else None})
+        return out
+
+    columns = [("method", "method", ""), ("balanced_accuracy", "balanced accuracy", "pct"), ("free_recall", "free recall", "pct"),
+               ("blocked_recall", "blocked recall", "pct"), ("roc_auc", "AUC (pooled)", ""),
+               ("mean_env_balanced", "mean per-env balanced", "pct"), ("images", "images", "")]
+    pooled = pooled_rows(report.table("Adapted: all test environments pooled (the scored images)", columns,
+                                      caption="The floors (always free, always blocked) and the ceiling (the labels) "
+                                              "on the same images."),
+                         [(w, t, ps[w]) for w, t in ADAPTED.items()])
+    rules_table = report.table(
+        "The one-class rules after adapting, each on every test environment",
+        columns + [("chosen", "chosen for (environments)", "")],
+        caption="Reads: " + "; ".join(f"{k} = {v}" for k, v in READS.items()) + ". Operating points, set on the "
+                "held-out free images: " + "; ".join(f"{k} = {v}" for k, v in POINTS.items()) + ". Each environment "
+                "is scored by the rule with the best pooled balanced accuracy on the other environments (its own "
+                "labels never choose; ties go to the earlier row); that is the headline row 'after' above. A row "
+                "here applies one rule to every environment: choosing a row by this table would choose on the "
+                "test labels.")
+    per_rule = [(r, r, [adapted[e]["rules"][r] for e in sorted(adapted)]) for r in RULES]
+    pooled["rules"] = {k: v for k, v in pooled_rows(rules_table, per_rule).items() if k in RULES}
     report.data["pooled"] = pooled
     report.data["per_environment"] = per_env
 

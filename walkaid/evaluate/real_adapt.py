@@ -10,11 +10,20 @@ the environment (the other free images and every blocked one) is scored before a
    of the held-out quarter of the positives is called blocked (the image analogue of the walk's
    false-alarm target: those images are free by the caregiver's word).
 
-Two adapted decisions are scored: the GONet head (frozen, its logit shifted), and GONet's
-residual alone as a one-class test (``|I - I'|`` of the fine-tuned generator, called blocked
-above a threshold set the same way on the held-out positives): "the generator cannot reproduce
-it" with the generator taught this place. The residual threshold is also set on the untuned
+Two kinds of adapted decision are scored: the GONet head (frozen, its logit shifted), and
+GONet's residual alone as a one-class test (``|I - I'|`` of the fine-tuned generator, called
+blocked above a threshold set on the held-out positives): "the generator cannot reproduce it"
+with the generator taught this place. The residual threshold is also set on the untuned
 networks, to show what the fine-tuning itself adds.
+
+The one-class test has :data:`RULES`, two reads of the residual map times three operating
+points (:class:`OneClassRules`): R is the mean residual; Z standardises each pixel's residual
+against the same pixel over the images fine-tuned on (as PaDiM does with features), so that a
+rise where this place's free views never vary counts more than one where they always do. Which
+rule an environment is scored by is chosen by the other test environments' labels, each scored
+by its own fold, never by its own (:func:`choose_rules`): a choice among six is itself fitted,
+and is scored as such. Z and the operating points were proposed after looking at the JetBot
+environments (docs/results/README.md, "Real images").
 
 No blocked image of the test environment is seen before it is scored.
 
@@ -27,7 +36,7 @@ accuracy there is used for the fold's test environments (:func:`choose_steps`).
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -53,15 +62,103 @@ def adapt_split(labels: np.ndarray, seed: int, env: str) -> np.ndarray:
 
 
 @torch.no_grad()
-def residual_energy(nets: dict[str, nn.Module], images: np.ndarray) -> np.ndarray:
-    """Mean |I - I'| per image (uint8 (n, S, S, 3)), on the network's [-1, 1] scale."""
-    from walkaid.evaluate.baselines import absolute_error
+def residual_maps(nets: dict[str, nn.Module], images: np.ndarray) -> np.ndarray:
+    """|I - I'| per pixel, averaged over the colour channels: (n, S, S) float64 on the [-1, 1] scale."""
     from walkaid.train.api import to_float
 
     gen, invgen = nets["gen"].eval(), nets["invgen"].eval()
     x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2)
-    out = [absolute_error(to_float(x[s : s + 128]), gen(invgen(to_float(x[s : s + 128])))) for s in range(0, len(x), 128)]
-    return torch.cat(out).double().numpy() if out else np.zeros(0)
+    out = []
+    for s in range(0, len(x), 128):
+        xf = to_float(x[s : s + 128])
+        out.append((xf - gen(invgen(xf))).abs().mean(1))
+    return torch.cat(out).double().numpy() if out else np.zeros((0, *images.shape[1:3]))
+
+
+def residual_energy(nets: dict[str, nn.Module], images: np.ndarray) -> np.ndarray:
+    """Mean |I - I'| per image (uint8 (n, S, S, 3)), on the network's [-1, 1] scale: the read R."""
+    return residual_maps(nets, images).mean((1, 2))
+
+
+# The one-class reads of the tuned residual map, and the operating points set on the held-out
+# positives (free by the caregiver's word). RULES is every pair, the suite's own first: ties go to it.
+READS = {
+    "R": "mean |I - I'|",
+    "Z": "mean of the per-pixel standardised residual (its positive part), against the images fine-tuned on",
+}
+POINTS = {
+    "10%": f"at most {MAX_BLOCKED_FRACTION:.0%} of the held-out free images called blocked",
+    "0%": "none of the held-out free images called blocked",
+    "1.3x median": "1.3 x the held-out free images' median",
+}
+RULES = tuple(f"{read} {point}" for read in READS for point in POINTS)
+Z_STD_FLOOR = 0.02  # added to the per-pixel spread, so that pixels that barely vary cannot dominate Z
+
+
+def held_out_threshold(held_scores: np.ndarray, point: str) -> float:
+    """The score above which an image is called blocked, set on held-out free images' scores."""
+    held = np.asarray(held_scores, np.float64)
+    if point == "1.3x median":
+        return float(1.3 * np.median(held)) if len(held) else 0.0
+    fraction = {"10%": MAX_BLOCKED_FRACTION, "0%": 0.0}[point]
+    return operating_offset(-held, fraction)  # free when -score + t > 0: the offset rule on -score
+
+
+@dataclass(frozen=True)
+class OneClassRules:
+    """Every rule of :data:`RULES`, fitted on one environment's adapted positives.
+
+    Z's per-pixel mean and spread come from the residual maps of the images fine-tuned on; every
+    threshold from the held-out quarter, which neither the fine-tuning nor Z's statistics saw.
+    """
+
+    mean_map: np.ndarray  # (S, S)
+    std_map: np.ndarray  # (S, S)
+    thresholds: dict[str, float]  # rule -> score above which an image is called blocked
+
+    @classmethod
+    def fit(cls, train_maps: np.ndarray, held_maps: np.ndarray) -> "OneClassRules":
+        rules = cls(train_maps.mean(0), train_maps.std(0), {})
+        held = rules.scores(held_maps)
+        thresholds = {f"{read} {point}": held_out_threshold(held[read], point) for read in READS for point in POINTS}
+        return cls(rules.mean_map, rules.std_map, thresholds)
+
+    def scores(self, maps: np.ndarray) -> dict[str, np.ndarray]:
+        """read -> one score per map (high = unlike the free images adapted on)."""
+        z = np.clip((maps - self.mean_map) / (self.std_map + Z_STD_FLOOR), 0.0, None)
+        return {"R": maps.mean((1, 2)), "Z": z.mean((1, 2))}
+
+    def probabilities(self, maps: np.ndarray) -> dict[str, np.ndarray]:
+        """rule -> a traversable 'probability' per map that crosses 0.5 at the rule's threshold."""
+        from walkaid.evaluate import metrics
+
+        scores = self.scores(maps)
+        return {rule: metrics.anomaly_probability(scores[rule.split()[0]], t) for rule, t in self.thresholds.items()}
+
+
+def choose_rules(probabilities: dict[str, dict[str, np.ndarray]], labels: dict[str, np.ndarray]) -> dict[str, str]:
+    """environment -> the rule it is scored by: the best pooled balanced accuracy over every other environment.
+
+    ``probabilities`` maps environment -> rule -> p of its scored images, ``labels`` environment
+    -> their labels. An environment's own labels never choose its rule; ties go to the earlier
+    rule of :data:`RULES`, and an environment with no other to learn from gets the suite's own
+    (the first).
+    """
+    from walkaid.evaluate import metrics
+
+    chosen = {}
+    for env in probabilities:
+        others = [e for e in probabilities if e != env]
+        if not others:
+            chosen[env] = RULES[0]
+            continue
+        y = np.concatenate([labels[e] for e in others])
+
+        def pooled(rule: str) -> float:
+            return metrics.balanced_accuracy(np.concatenate([probabilities[e][rule] for e in others]), y) or 0.0
+
+        chosen[env] = max(RULES, key=lambda rule: (pooled(rule), -RULES.index(rule)))
+    return chosen
 
 
 @torch.no_grad()
@@ -94,13 +191,14 @@ def operating_offset(held_out_logits: np.ndarray, max_blocked_fraction: float) -
 
 
 def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, settings: AdaptSettings,
-                      checkpoint: Path | None = None) -> tuple[dict, dict]:
-    """Fine-tune on the positives (uint8 (n, S, S, 3)); returns (nets, summary).
+                      checkpoint: Path | None = None) -> tuple[dict, dict, OneClassRules]:
+    """Fine-tune on the positives (uint8 (n, S, S, 3)); returns (nets, summary, one-class rules).
 
     ``settings`` are those of ``walkaid adapt`` (its steps, batch, rate, lambda, held-out share
     and seed; lambda None = 0). The summary holds the head's ``logit_offset`` and the residual
     thresholds of the tuned and the untuned networks (``residual_threshold``,
-    ``residual_threshold_untuned``), all set on the held-out positives. With ``checkpoint``, the
+    ``residual_threshold_untuned``: the suite's rule, R at 10%), all set on the held-out
+    positives, and every rule's threshold (``rule_thresholds``). With ``checkpoint``, the
     fine-tuning resumes from it (and saves to it).
     """
     rng = np.random.default_rng(settings.seed)
@@ -111,11 +209,13 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
     tuned, info = fine_tune(nets, x_train, settings, settings.lam or 0.0, checkpoint=checkpoint, progress=False)
     held = positives[np.sort(hold)]
     frac = MAX_BLOCKED_FRACTION
+    rules = OneClassRules.fit(residual_maps(tuned, positives[np.sort(train)]), residual_maps(tuned, held))
     # free when the residual is below the threshold: the offset rule on -residual
     return tuned, {"train_images": int(len(train)), "held_out_images": int(n_hold),
                    "logit_offset": operating_offset(gonet_logits(tuned, held), frac),
-                   "residual_threshold": operating_offset(-residual_energy(tuned, held), frac),
-                   "residual_threshold_untuned": operating_offset(-residual_energy(nets, held), frac), "fine_tune": info}
+                   "residual_threshold": rules.thresholds[RULES[0]],
+                   "residual_threshold_untuned": operating_offset(-residual_energy(nets, held), frac),
+                   "rule_thresholds": rules.thresholds, "fine_tune": info}, rules
 
 
 def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndarray, env: str,
@@ -136,12 +236,13 @@ def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndar
         return counts[0], []
     rows = []
     for steps in counts:
-        tuned, summary = adapt_environment(nets, images[learn], replace(settings, steps=steps), checkpoint=checkpoint)
+        tuned, summary, _ = adapt_environment(nets, images[learn], replace(settings, steps=steps), checkpoint=checkpoint)
         p = metrics.anomaly_probability(residual_energy(tuned, images[~learn]), summary["residual_threshold"])
         rows.append({"steps": steps, "balanced_accuracy": metrics.balanced_accuracy(p, scored_y)})
     best = max(rows, key=lambda r: (r["balanced_accuracy"], -r["steps"]))
     return best["steps"], rows
 
 
-__all__ = ["MAX_BLOCKED_FRACTION", "adapt_split", "adapt_environment", "choose_steps", "gonet_logits", "operating_offset",
-           "residual_energy"]
+__all__ = ["MAX_BLOCKED_FRACTION", "POINTS", "READS", "RULES", "OneClassRules", "adapt_split", "adapt_environment",
+           "choose_rules", "choose_steps", "gonet_logits", "held_out_threshold", "operating_offset", "residual_energy",
+           "residual_maps"]
