@@ -10,7 +10,8 @@ import torch
 
 from tests.evaluate.helpers import make_image_tree
 from walkaid.cli import main
-from walkaid.evaluate.real_adapt import RULES, OneClassRules, adapt_split, choose_rules, operating_offset
+from walkaid.evaluate.real_adapt import (RULES, SUITE_RULE, Z_STD_FLOOR, OneClassRules, adapt_split, choose_rules,
+                                         operating_offset)
 
 
 def test_the_adapt_half_is_seeded_free_only_and_differs_per_environment():
@@ -20,6 +21,16 @@ def test_the_adapt_half_is_seeded_free_only_and_differs_per_environment():
     assert (a == adapt_split(labels, seed=0, env="envA")).all()
     assert not (a == adapt_split(labels, seed=0, env="envB")).all()
     assert adapt_split(np.array([1, 0, 0]), seed=0, env="e").sum() == 0  # one free image: nothing to spare
+    assert adapt_split(np.array([1, 1, 1, 0]), seed=0, env="e").sum() == 0  # one to adapt on would leave none held out
+    assert adapt_split(np.array([1, 1, 1, 1, 0]), seed=0, env="e").sum() == 2
+
+
+def test_adapting_on_fewer_than_two_free_images_is_refused():
+    from walkaid.evaluate.real_adapt import adapt_environment
+    from walkaid.train.adapt import AdaptSettings
+
+    with pytest.raises(ValueError, match="at least 2 free images"):
+        adapt_environment({}, np.zeros((1, 8, 8, 3), np.uint8), AdaptSettings(steps=1))
 
 
 @pytest.mark.parametrize("fraction", [0.0, 0.1, 0.25, 0.5])
@@ -39,11 +50,16 @@ def test_one_class_rules_standardise_against_the_images_fine_tuned_on_and_thresh
     rules = OneClassRules.fit(train, held)
     assert set(rules.thresholds) == set(RULES)
     assert rules.scores(train.mean(0)[None])["Z"][0] == 0.0  # the mean free map is not unusual at all
-    calm, restless = train.mean(0).copy(), train.mean(0).copy()
-    calm[2, 3] += 0.5  # the same rise of |I - I'| where the free images never vary ...
-    restless[5, 5] += 0.5  # ... and where they vary a lot
-    varied = OneClassRules.fit(np.where(np.arange(8)[:, None] + np.arange(8) == 10, train * 20, train), held)
-    assert varied.scores(calm[None])["Z"][0] > 2 * varied.scores(restless[None])["Z"][0]
+    mean = train.mean(0)
+    wide = np.where(np.arange(8)[:, None] + np.arange(8) == 10, mean + 20 * (train - mean), train)  # same mean, 20x the spread
+    varied = OneClassRules.fit(wide, held)
+    calm, restless = mean.copy(), mean.copy()
+    calm[2, 3] += 0.5  # the same rise of |I - I'| where the free images vary little ...
+    restless[5, 5] += 0.5  # ... and where they vary 20 times as much
+    z_calm, z_restless = varied.scores(calm[None])["Z"][0], varied.scores(restless[None])["Z"][0]
+    spread = wide.std(0)
+    assert z_calm / z_restless == pytest.approx((spread[5, 5] + Z_STD_FLOOR) / (spread[2, 3] + Z_STD_FLOOR), rel=1e-6)
+    assert z_calm > 5 * z_restless
     assert varied.scores(calm[None])["R"][0] == pytest.approx(varied.scores(restless[None])["R"][0])  # R cannot tell them apart
     p = rules.probabilities(held)
     for read in ("R", "Z"):
@@ -54,17 +70,18 @@ def test_one_class_rules_standardise_against_the_images_fine_tuned_on_and_thresh
 
 
 def test_an_environments_rule_is_chosen_by_the_other_environments_labels_only():
-    y = {e: np.array([1, 1, 1, 0, 0, 0]) for e in ("a", "b", "c")}
-    right, wrong = np.array([0.9, 0.9, 0.9, 0.1, 0.1, 0.1]), np.array([0.1, 0.1, 0.1, 0.9, 0.9, 0.9])
-    probs = {e: {r: np.full(6, 0.9) for r in RULES} for e in y}  # every rule says "free" ...
+    y = {"a": np.array([1] * 6 + [0] * 6), "b": np.array([1, 1, 1, 0, 0, 0]), "c": np.array([1, 1, 1, 0, 0, 0])}
+    right = {e: np.where(labels == 1, 0.9, 0.1) for e, labels in y.items()}
+    probs = {e: {r: np.full(len(labels), 0.9) for r in RULES} for e, labels in y.items()}  # every rule says "free" ...
     for e in ("b", "c"):
-        probs[e]["Z 0%"] = right  # ... except one, right on b and c
-    probs["a"]["Z 0%"] = wrong  # and wrong on a
-    chosen = choose_rules(probs, y)
-    assert chosen == {"a": "Z 0%", "b": "R 10%", "c": "R 10%"}  # a is not spared its bad rule; ties: the first
-    flipped = {**y, "a": 1 - y["a"]}  # a's own labels cannot change its choice
-    assert choose_rules(probs, flipped)["a"] == "Z 0%"
-    assert choose_rules({"a": probs["a"]}, {"a": y["a"]}) == {"a": RULES[0]}  # alone: the suite's rule
+        probs[e]["Z 0%"] = right[e]  # ... except Z 0%, right on b and c
+    probs["a"]["Z 0%"] = 1 - right["a"]  # and wrong on a,
+    probs["a"]["R 0%"] = right["a"]  # where R 0% is right: a's own labels, or all three pooled, would choose R 0%
+    # b and c choose Z 0% for a; a and c choose R 0% for b (pooled 83% against Z 0%'s 33%), a and b for c
+    assert choose_rules(probs, y) == {"a": "Z 0%", "b": "R 0%", "c": "R 0%"}
+    probs["a"]["R 0%"] = probs["a"]["R 10%"]  # R 0% no better than the rest on a: for b, the first of the tied rules
+    assert choose_rules(probs, y)["b"] == "R 10%"
+    assert choose_rules({"a": probs["a"]}, {"a": y["a"]}) == {"a": SUITE_RULE}  # alone: the suite's rule
 
 
 def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
@@ -84,12 +101,16 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     assert fold["adapt_steps"] == min(r["steps"] for r in tried if r["balanced_accuracy"] == best)
     assert all(data["per_environment"][e]["adaptation"]["fine_tune"]["steps"] == fold["adapt_steps"] for e in ("envX", "envY"))
     keys = {"balanced_accuracy", "free_recall", "blocked_recall", "roc_auc"}
-    for decision in ("before", "after", "after_head", "after_residual", "untuned_residual", *RULES):
-        assert keys <= set(data["pooled"]["rules"].get(decision, data["pooled"].get(decision, {})))
-    for env in ("envX", "envY"):  # the headline is the rule the other environment chose, R 10% the suite's old one
+    for decision in ("before", "after", "after_head", "after_residual", "untuned_residual"):
+        assert keys <= set(data["pooled"][decision])
+    for rule in RULES:
+        assert keys <= set(data["pooled"]["rules"][rule])
+    for env, other in (("envX", "envY"), ("envY", "envX")):  # the headline: the rule the other environment's labels chose
         e = data["per_environment"][env]
-        assert e["chosen_rule"] in RULES and e["after"] == e["rules"][e["chosen_rule"]]
-        assert e["after_residual"] == e["rules"]["R 10%"]
+        on_other = {r: data["per_environment"][other]["rules"][r]["balanced_accuracy"] or 0.0 for r in RULES}
+        assert e["chosen_rule"] == next(r for r in RULES if on_other[r] == max(on_other.values()))
+        assert e["after"] == e["rules"][e["chosen_rule"]]
+        assert e["after_residual"] == e["rules"][SUITE_RULE]  # the suite's rule before the choice, still reported
     for env, (free, blocked) in {"envX": (10, 6), "envY": (7, 9)}.items():
         e = data["per_environment"][env]
         assert e["adaptation"]["adapt_images"] == free // 2

@@ -281,7 +281,8 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
 
 
 def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
-    from walkaid.evaluate.real_adapt import RULES, adapt_environment, adapt_split, choose_steps, gonet_logits, residual_energy, residual_maps
+    from walkaid.evaluate.real_adapt import (RULES, SUITE_RULE, adapt_environment, adapt_split, choose_steps, gonet_logits,
+                                             residual_energy, residual_maps)
     from walkaid.train.adapt import AdaptSettings, sigmoid
 
     started = time.monotonic()
@@ -330,7 +331,7 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
                 learn = adapt_split(labels, seed, e)
                 scored = images[~learn]
                 unsure = np.full(len(scored), 0.5 + 1e-6)  # without images to adapt on: called free
-                if not learn.any():  # fewer than two free images: nothing to adapt on, scored as it is
+                if not learn.any():  # too few free images to adapt on (MIN_FREE_TO_ADAPT): scored as it is
                     tuned, summary = nets, {"logit_offset": 0.0, "residual_threshold": None, "residual_threshold_untuned": None}
                     rules, untuned = {rule: unsure for rule in RULES}, unsure
                 else:
@@ -339,7 +340,7 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
                     untuned = metrics.anomaly_probability(residual_energy(nets, scored), summary["residual_threshold_untuned"])
                 adapted[e] = {"scored": ~learn, "before": sigmoid(gonet_logits(nets, scored)),
                               "after_head": sigmoid(gonet_logits(tuned, scored) + summary["logit_offset"]),
-                              "untuned_residual": untuned, "after_residual": rules[RULES[0]], "rules": rules,
+                              "untuned_residual": untuned, "after_residual": rules[SUITE_RULE], "rules": rules,
                               "summary": {"fold": i, "adapt_images": int(learn.sum()), **summary}}
         fold_info.append({"fold": i, **fold, "gonet": gonet_info, "baselines": base_info,
                           **({"adapt_steps": settings.steps, "adapt_steps_validation": steps_rows} if adapt else {}),

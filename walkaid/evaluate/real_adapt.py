@@ -49,13 +49,18 @@ from walkaid.train.adapt import AdaptSettings, fine_tune
 # The image analogue of the walk's false-alarm target: at most this share of the held-out
 # positives (free by the caregiver's word) may be called blocked.
 MAX_BLOCKED_FRACTION = 0.1
+MIN_FREE_TO_ADAPT = 4  # a half of them to adapt on: at least one to fine-tune on and one held out
 
 
 def adapt_split(labels: np.ndarray, seed: int, env: str) -> np.ndarray:
-    """bool mask of the environment's images adapted on: a seeded half of its free ones (at least one)."""
+    """bool mask of the environment's images adapted on: a seeded half of its free ones.
+
+    Under :data:`MIN_FREE_TO_ADAPT` free images it is empty: adapting needs one image to fine-tune
+    on and one held out to set the operating point.
+    """
     free = np.flatnonzero(np.asarray(labels) == 1)
     rng = np.random.default_rng([seed, *env.encode()])
-    chosen = rng.permutation(free)[: max(1, len(free) // 2)] if len(free) >= 2 else free[:0]
+    chosen = rng.permutation(free)[: len(free) // 2] if len(free) >= MIN_FREE_TO_ADAPT else free[:0]
     mask = np.zeros(len(labels), bool)
     mask[chosen] = True
     return mask
@@ -91,7 +96,10 @@ POINTS = {
     "0%": "none of the held-out free images called blocked",
     "1.3x median": "1.3 x the held-out free images' median",
 }
+# With fewer than 10 held-out images "10%" may call none of them blocked, so it equals "0%".
 RULES = tuple(f"{read} {point}" for read in READS for point in POINTS)
+RULE_READ = {f"{read} {point}": read for read in READS for point in POINTS}
+SUITE_RULE = RULES[0]  # "R 10%": the suite's one-class rule before the choice among RULES
 Z_STD_FLOOR = 0.02  # added to the per-pixel spread, so that pixels that barely vary cannot dominate Z
 
 
@@ -133,7 +141,7 @@ class OneClassRules:
         from walkaid.evaluate import metrics
 
         scores = self.scores(maps)
-        return {rule: metrics.anomaly_probability(scores[rule.split()[0]], t) for rule, t in self.thresholds.items()}
+        return {rule: metrics.anomaly_probability(scores[RULE_READ[rule]], t) for rule, t in self.thresholds.items()}
 
 
 def choose_rules(probabilities: dict[str, dict[str, np.ndarray]], labels: dict[str, np.ndarray]) -> dict[str, str]:
@@ -150,7 +158,7 @@ def choose_rules(probabilities: dict[str, dict[str, np.ndarray]], labels: dict[s
     for env in probabilities:
         others = [e for e in probabilities if e != env]
         if not others:
-            chosen[env] = RULES[0]
+            chosen[env] = SUITE_RULE
             continue
         y = np.concatenate([labels[e] for e in others])
 
@@ -201,9 +209,11 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
     positives, and every rule's threshold (``rule_thresholds``). With ``checkpoint``, the
     fine-tuning resumes from it (and saves to it).
     """
+    if len(positives) < 2:
+        raise ValueError(f"adapting needs at least 2 free images (one to fine-tune on, one held out), got {len(positives)}")
     rng = np.random.default_rng(settings.seed)
     order = rng.permutation(len(positives))
-    n_hold = max(1, int(round(len(order) * settings.holdout_fraction))) if len(order) >= 2 else 0
+    n_hold = max(1, int(round(len(order) * settings.holdout_fraction)))
     hold, train = order[:n_hold], order[n_hold:]
     x_train = torch.from_numpy(np.ascontiguousarray(positives[np.sort(train)])).permute(0, 3, 1, 2).contiguous()
     tuned, info = fine_tune(nets, x_train, settings, settings.lam or 0.0, checkpoint=checkpoint, progress=False)
@@ -213,7 +223,7 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
     # free when the residual is below the threshold: the offset rule on -residual
     return tuned, {"train_images": int(len(train)), "held_out_images": int(n_hold),
                    "logit_offset": operating_offset(gonet_logits(tuned, held), frac),
-                   "residual_threshold": rules.thresholds[RULES[0]],
+                   "residual_threshold": rules.thresholds[SUITE_RULE],
                    "residual_threshold_untuned": operating_offset(-residual_energy(nets, held), frac),
                    "rule_thresholds": rules.thresholds, "fine_tune": info}, rules
 
@@ -243,6 +253,7 @@ def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndar
     return best["steps"], rows
 
 
-__all__ = ["MAX_BLOCKED_FRACTION", "POINTS", "READS", "RULES", "OneClassRules", "adapt_split", "adapt_environment",
+__all__ = ["MAX_BLOCKED_FRACTION", "MIN_FREE_TO_ADAPT", "POINTS", "READS", "RULES", "RULE_READ", "SUITE_RULE", "OneClassRules",
+           "adapt_split", "adapt_environment",
            "choose_rules", "choose_steps", "gonet_logits", "held_out_threshold", "operating_offset", "residual_energy",
            "residual_maps"]
