@@ -122,6 +122,21 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     assert "after adapting" in (out / "results.md").read_text()
 
 
+def test_an_environment_with_too_few_free_images_to_adapt_on_is_scored_as_it_is(tmp_path):
+    train = make_image_tree(tmp_path / "train", {"envA": (8, 6), "envB": (6, 8), "envC": (10, 10)})
+    test = make_image_tree(tmp_path / "test", {"envX": (10, 6), "envZ": (3, 5)}, seed=1)
+    out = tmp_path / "real"
+    assert main(["evaluate", "real", "--data", str(train), "--test-data", str(test), "--adapt", "--steps", "1",
+                 "--gan-steps", "6", "--out", str(out)]) == 0
+    data = json.loads((out / "results.json").read_text())
+    z, x = data["per_environment"]["envZ"], data["per_environment"]["envX"]
+    assert z["adaptation"]["adapt_images"] == 0 and z["adaptation"]["rule_thresholds"] == {}
+    assert z["before"]["images"] == 8  # nothing spent on adapting: every image scored
+    for rule in RULES:  # no held-out free image to set a threshold: called free, not blocked
+        assert (z["rules"][rule]["free_recall"], z["rules"][rule]["blocked_recall"]) == (1.0, 0.0)
+    assert x["adaptation"]["adapt_images"] == 5 and set(x["adaptation"]["rule_thresholds"]) == set(RULES)
+
+
 def test_choosing_the_steps_resumes_one_run_and_equals_separate_runs(tmp_path):
     """Each candidate count is scored on the fine-tuning it would get alone (the run resumed from count to count)."""
     from walkaid.evaluate.real_adapt import adapt_environment, choose_steps

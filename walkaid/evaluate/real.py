@@ -332,7 +332,8 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
                 scored = images[~learn]
                 unsure = np.full(len(scored), 0.5 + 1e-6)  # without images to adapt on: called free
                 if not learn.any():  # too few free images to adapt on (MIN_FREE_TO_ADAPT): scored as it is
-                    tuned, summary = nets, {"logit_offset": 0.0, "residual_threshold": None, "residual_threshold_untuned": None}
+                    tuned, summary = nets, {"train_images": 0, "held_out_images": 0, "logit_offset": 0.0, "residual_threshold": None,
+                                            "residual_threshold_untuned": None, "rule_thresholds": {}}
                     rules, untuned = {rule: unsure for rule in RULES}, unsure
                 else:
                     tuned, summary, one_class = adapt_environment(nets, images[learn], settings)
