@@ -25,7 +25,9 @@ by its own fold, never by its own (:func:`choose_rules`): a choice among six is 
 and is scored as such. Z and the operating points were proposed after looking at the JetBot
 environments (docs/results/README.md, "Real images").
 
-No blocked image of the test environment is seen before it is scored.
+No blocked image of the test environment is seen before it is scored. An environment with fewer
+than ``MIN_FREE_TO_ADAPT`` free images is not adapted: it is scored as it is, every one-class rule
+calling its images free.
 
 How long to fine-tune is chosen per fold, never on a test environment: with several candidate
 step counts, the fold's validation environment (which its GAN never sees; its labels choose
