@@ -99,8 +99,8 @@ POINTS = {
     "1.3x median": "1.3 x the held-out free images' median",
 }
 # With fewer than 10 held-out images "10%" may call none of them blocked, so it equals "0%".
-RULES = tuple(f"{read} {point}" for read in READS for point in POINTS)
-RULE_READ = {f"{read} {point}": read for read in READS for point in POINTS}
+RULE_PARTS = {f"{read} {point}": (read, point) for read in READS for point in POINTS}  # rule -> (read, point)
+RULES = tuple(RULE_PARTS)
 SUITE_RULE = RULES[0]  # "R 10%": the suite's one-class rule before the choice among RULES
 Z_STD_FLOOR = 0.02  # added to the per-pixel spread, so that pixels that barely vary cannot dominate Z
 
@@ -130,7 +130,7 @@ class OneClassRules:
     def fit(cls, train_maps: np.ndarray, held_maps: np.ndarray) -> "OneClassRules":
         rules = cls(train_maps.mean(0), train_maps.std(0), {})
         held = rules.scores(held_maps)
-        thresholds = {f"{read} {point}": held_out_threshold(held[read], point) for read in READS for point in POINTS}
+        thresholds = {rule: held_out_threshold(held[read], point) for rule, (read, point) in RULE_PARTS.items()}
         return cls(rules.mean_map, rules.std_map, thresholds)
 
     def scores(self, maps: np.ndarray) -> dict[str, np.ndarray]:
@@ -143,7 +143,7 @@ class OneClassRules:
         from walkaid.evaluate import metrics
 
         scores = self.scores(maps)
-        return {rule: metrics.anomaly_probability(scores[RULE_READ[rule]], t) for rule, t in self.thresholds.items()}
+        return {rule: metrics.anomaly_probability(scores[RULE_PARTS[rule][0]], t) for rule, t in self.thresholds.items()}
 
 
 def choose_rules(probabilities: dict[str, dict[str, np.ndarray]], labels: dict[str, np.ndarray]) -> dict[str, str]:
@@ -255,7 +255,6 @@ def choose_steps(nets: dict[str, nn.Module], images: np.ndarray, labels: np.ndar
     return best["steps"], rows
 
 
-__all__ = ["MAX_BLOCKED_FRACTION", "MIN_FREE_TO_ADAPT", "POINTS", "READS", "RULES", "RULE_READ", "SUITE_RULE", "OneClassRules",
-           "adapt_split", "adapt_environment",
-           "choose_rules", "choose_steps", "gonet_logits", "held_out_threshold", "operating_offset", "residual_energy",
-           "residual_maps"]
+__all__ = ["MAX_BLOCKED_FRACTION", "MIN_FREE_TO_ADAPT", "POINTS", "READS", "RULES", "RULE_PARTS", "SUITE_RULE",
+           "OneClassRules", "adapt_environment", "adapt_split", "choose_rules", "choose_steps", "gonet_logits",
+           "held_out_threshold", "operating_offset", "residual_energy", "residual_maps"]
