@@ -196,6 +196,35 @@ def test_real_with_a_step_budget_gives_the_same_figures_twice(tmp_path):
     assert first == second
 
 
+def test_a_rerun_in_the_same_work_folder_reuses_the_trained_folds_and_gives_the_same_figures(tmp_path):
+    """--work keeps each fold's training run; the same command again trains nothing, another budget retrains."""
+    tree = make_image_tree(tmp_path / "tree", {"envA": (8, 6), "envB": (6, 8), "envC": (7, 5), "envD": (6, 6)})
+    work = tmp_path / "work"
+
+    def run(name, gan_steps):
+        assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", str(gan_steps), "--adapt",
+                     "--steps", "2", "--work", str(work), "--out", str(tmp_path / name)]) == 0
+        data = json.loads((tmp_path / name / "results.json").read_text())
+        gan_files = sorted(work.glob("fold*/run/checkpoints/gan.ckpt"))
+        return data, {f: f.stat().st_mtime_ns for f in gan_files}
+
+    def figures(d):  # every score and threshold; not the seconds the fine-tuning took
+        scrub = lambda x: ({k: scrub(v) for k, v in x.items() if k != "elapsed_s"} if isinstance(x, dict) else x)  # noqa: E731
+        return scrub({"pooled": d["pooled"], "per_env": d["per_environment"], "all": _rows(d, "All test")})
+
+    first, trained = run("first", 6)
+    again, kept = run("again", 6)
+    assert [f["gonet"]["reused"] for f in first["folds"]] == [False, False]
+    assert [f["gonet"]["reused"] for f in again["folds"]] == [True, True]
+    assert len(trained) == 2 and kept == trained  # the GAN checkpoints were not written again
+    assert figures(again) == figures(first)
+    assert "trained by an earlier run in --work" in (tmp_path / "again" / "results.md").read_text()
+    other, retrained = run("other", 12)  # another budget: another config, so the folds train again
+    assert [f["gonet"]["reused"] for f in other["folds"]] == [False, False]
+    assert all(retrained[f] != trained[f] for f in trained)
+    assert all(f["gonet"]["gan"]["steps"] > g["gonet"]["gan"]["steps"] for f, g in zip(other["folds"], first["folds"]))
+
+
 @pytest.mark.parametrize("flags, message", [
     (["--seed", "-1", "--out", "OUT"], "--seed must be 0 or more"),
     (["--out", "FILE/sub"], "a-file is a file"),  # said before any training, not after it

@@ -18,6 +18,11 @@ blocked recalls), with per-class recall per environment. Training is a fixed num
 (``gan_steps`` per fold, the other stages in proportion; the baselines stop by patience on the
 validation environment), so a rerun of the same command gives the same figures;
 ``minutes`` adds an optional time box, shared by the folds.
+
+With ``--work``, a rerun reuses a fold's trained GONet (GAN, InvGen, heads) when the fold's
+dataset and training config are exactly those it was trained with, and resumes it where a stop
+left it; anything else in the fold is made again. So a run that was stopped resumes, and a
+change to what is scored after training (the adaptation, the one-class rules) costs no training.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from walkaid.nets import FEATURE_SETS, GanConfig
 from walkaid.outdir import check_writable_dir, is_empty_or_missing
 
 METHODS = ("GONet", "supervised CNN", "autoencoder")
-WORK_MARKER = ".walkaid-real-work"  # marks a --work folder as this suite's, whose folds a rerun replaces
+WORK_MARKER = ".walkaid-real-work"  # marks a --work folder as this suite's, whose folds a rerun reuses or replaces
 # The floors and the ceiling, scored beside every method: p from the labels y (1 free, 0 blocked).
 REFERENCES = {"always free (floor)": np.ones_like, "always blocked (floor)": np.zeros_like, "the labels (ceiling)": lambda y: y}
 
@@ -185,7 +190,11 @@ def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray
     from walkaid.checkpoint import build_net
 
     ds = open_dataset(data_dir)
-    ctx = Context(Run.create(run_dir, cfg, ds, "cpu"), cfg, ds, torch.device("cpu"), progress=False)
+    reused = reusable_run(run_dir, ds.fingerprint, cfg)
+    if run_dir.exists() and not reused:
+        shutil.rmtree(run_dir)
+    run = Run.open(run_dir)[0] if reused else Run.create(run_dir, cfg, ds, "cpu")
+    ctx = Context(run, cfg, ds, torch.device("cpu"), progress=False)
     info = {}
     for stage in ("gan", "invgen", "classifier"):
         info[stage] = run_stages(ctx, stage)[stage]
@@ -197,11 +206,30 @@ def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray
         p[features] = predict(head, stores["test"], test_idx, ctx.device)
     summary = {"gan": {k: info["gan"][k] for k in ("positives", "epochs", "steps", "elapsed_s", "stopped_by")},
                "invgen": {k: info["invgen"].get(k) for k in ("lambda", "epochs", "steps", "elapsed_s", "stopped_by")},
-               "classifier_train_frames": info["classifier"]["train_frames"]}
+               "classifier_train_frames": info["classifier"]["train_frames"], "reused": reused}
     gen, dis = load_gan(ctx)
     nets = {"gen": gen, "invgen": load_invgen(ctx), "dis": dis,
             "head": build_net(ctx.completed("classifier-RDF")["nets"]["classifier"]).eval()}
     return p, summary, nets
+
+
+def reusable_run(run_dir: Path, data_fingerprint: str, cfg) -> bool:
+    """Whether a fold's earlier training run was made from this very dataset and config (so it can go on)."""
+    from walkaid.train.config import config_yaml
+
+    try:
+        info = json.loads((run_dir / "run.json").read_text())
+        return info.get("data_fingerprint") == data_fingerprint and (run_dir / "config.yaml").read_text() == config_yaml(cfg)
+    except (OSError, ValueError):
+        return False
+
+
+def prepare_fold_dir(fold_dir: Path) -> None:
+    """Empty a fold's folder for a new run, all but its training run, which :func:`gonet_fold` reuses if it matches."""
+    if fold_dir.exists():
+        for child in fold_dir.iterdir():
+            if child.name != "run":
+                shutil.rmtree(child) if child.is_dir() else child.unlink()
 
 
 def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minutes: float | None, seed: int) -> tuple[dict, dict]:
@@ -251,10 +279,10 @@ def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, 
     if not adapt_steps or adapt_steps[0] < 1:
         raise UserError(f"--steps must be one or more step counts of at least 1, got {adapt_steps}")
     scratch = Path(work) if work else Path(tempfile.mkdtemp(prefix="walkaid-real-"))
-    marker = scratch / WORK_MARKER  # its folders are replaced on every run: only in a folder walkaid made
+    marker = scratch / WORK_MARKER  # its folders are rewritten on every run: only in a folder walkaid made
     check_writable_dir(scratch, flag="--work")
     if work and not is_empty_or_missing(scratch) and not marker.is_file():
-        raise UserError(f"--work {scratch}: not empty, and not marked as this suite's (each run replaces the folds "
+        raise UserError(f"--work {scratch}: not empty, and not marked as this suite's (each run rewrites the folds "
                         f"there; a folder from before walkaid marked them has no {WORK_MARKER}): give a new or empty folder")
     scratch.mkdir(parents=True, exist_ok=True)
     marker.touch()
@@ -306,8 +334,7 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
     fold_info = []
     for i, fold in enumerate(plan):
         fold_dir = scratch / f"fold{i}"
-        if fold_dir.exists():
-            shutil.rmtree(fold_dir)
+        prepare_fold_dir(fold_dir)
         data_dir = write_fold_dataset(fold_dir / "data", envs, fold)
         positives = sum(int((envs[e]["labels"] == 1).sum()) for e in fold["train"])
         cfg = train_config(size, width, seed, positives, gan_steps=gan_steps, fold_minutes=fold_minutes)
@@ -409,7 +436,8 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
         folds_table.rows.append({**f_steps, "fold": f["fold"], "train": ", ".join(_short(e) for e in f["train"]), "val": ", ".join(_short(e) for e in f["val"]),
                                  "test": ", ".join(_short(e) for e in f["test"]), "gan_steps": f["gonet"]["gan"]["steps"],
                                  "gan_s": f["gonet"]["gan"]["elapsed_s"], "invgen_steps": f["gonet"]["invgen"]["steps"],
-                                 "stopped": f"GAN {f['gonet']['gan']['stopped_by']}, InvGen {f['gonet']['invgen']['stopped_by']}",
+                                 "stopped": f"GAN {f['gonet']['gan']['stopped_by']}, InvGen {f['gonet']['invgen']['stopped_by']}"
+                                            + (" (trained by an earlier run in --work)" if f["gonet"]["reused"] else ""),
                                  "train_images": f["gonet"]["classifier_train_frames"]})
     envs_series = [r["env"] for r in per_env.rows]
     bar_chart(report.figure_path("balanced_accuracy_per_env.png", "Balanced accuracy per unseen test environment."),
