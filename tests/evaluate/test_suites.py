@@ -197,32 +197,55 @@ def test_real_with_a_step_budget_gives_the_same_figures_twice(tmp_path):
 
 
 def test_a_rerun_in_the_same_work_folder_reuses_the_trained_folds_and_gives_the_same_figures(tmp_path):
-    """--work keeps each fold's training run; the same command again trains nothing, another budget retrains."""
+    """--work keeps each fold's training run: the same command again trains nothing, a stopped run
+    resumes where it stopped, another budget or other training code retrains."""
+    from walkaid.evaluate import real
+    from walkaid.train.run import Run
+
     tree = make_image_tree(tmp_path / "tree", {"envA": (8, 6), "envB": (6, 8), "envC": (7, 5), "envD": (6, 6)})
     work = tmp_path / "work"
 
-    def run(name, gan_steps):
+    def run(name, gan_steps=6):
         assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", str(gan_steps), "--adapt",
                      "--steps", "2", "--work", str(work), "--out", str(tmp_path / name)]) == 0
         data = json.loads((tmp_path / name / "results.json").read_text())
-        gan_files = sorted(work.glob("fold*/run/checkpoints/gan.ckpt"))
-        return data, {f: f.stat().st_mtime_ns for f in gan_files}
+        return data, [f["gonet"]["reused"] for f in data["folds"]]
+
+    def written():  # every checkpoint and feature-cache file of the folds' training runs, and when it was written
+        files = [*work.glob("fold*/run/checkpoints/*.ckpt"), *work.glob("fold*/run/cache/**/done.json")]
+        return {f: f.stat().st_mtime_ns for f in files}
 
     def figures(d):  # every score and threshold; not the seconds the fine-tuning took
         scrub = lambda x: ({k: scrub(v) for k, v in x.items() if k != "elapsed_s"} if isinstance(x, dict) else x)  # noqa: E731
         return scrub({"pooled": d["pooled"], "per_env": d["per_environment"], "all": _rows(d, "All test")})
 
-    first, trained = run("first", 6)
-    again, kept = run("again", 6)
-    assert [f["gonet"]["reused"] for f in first["folds"]] == [False, False]
-    assert [f["gonet"]["reused"] for f in again["folds"]] == [True, True]
-    assert len(trained) == 2 and kept == trained  # the GAN checkpoints were not written again
+    first, reused = run("first")
+    trained = written()
+    assert reused == [False, False] and len([f for f in trained if f.name == "gan.ckpt"]) == 2
+    assert any(f.name == "done.json" for f in trained) and any(f.name.startswith("classifier") for f in trained)
+    again, reused = run("again")
+    assert reused == [True, True] and written() == trained  # nothing trained or cached again
     assert figures(again) == figures(first)
     assert "trained by an earlier run in --work" in (tmp_path / "again" / "results.md").read_text()
-    other, retrained = run("other", 12)  # another budget: another config, so the folds train again
-    assert [f["gonet"]["reused"] for f in other["folds"]] == [False, False]
-    assert all(retrained[f] != trained[f] for f in trained)
+
+    heads = sorted((work / "fold0" / "run" / "checkpoints").glob("classifier*.ckpt"))
+    for f in heads:  # as if stopped before the heads were trained
+        f.unlink()
+    resumed, reused = run("resumed")
+    now = written()
+    assert reused == [True, True] and figures(resumed) == figures(first)
+    assert all(now[f] == trained[f] for f in trained if f not in heads) and all(f in now for f in heads)
+
+    other, reused = run("other", gan_steps=12)  # another budget: another config
+    assert reused == [False, False] and all(written()[f] != now[f] for f in now if f.name == "gan.ckpt")
     assert all(f["gonet"]["gan"]["steps"] > g["gonet"]["gan"]["steps"] for f, g in zip(other["folds"], first["folds"]))
+    run_dir = work / "fold0" / "run"
+    info, cfg = json.loads((run_dir / "run.json").read_text()), Run.open(run_dir)[1]
+    assert real.reusable_run(run_dir, info["data_fingerprint"], cfg)
+    (run_dir / "run.json").write_text(json.dumps({**info, "training_code": "other code"}))
+    assert not real.reusable_run(run_dir, info["data_fingerprint"], cfg)  # trained by other code: never reused
+    (run_dir / "run.json").write_text("[]")  # not a run's record at all: retrained, no traceback
+    assert run("broken", gan_steps=12)[1] == [False, True]
 
 
 @pytest.mark.parametrize("flags, message", [

@@ -64,7 +64,7 @@ def register(subparsers) -> None:
                         "stages that reach it stop early and the folds table says so")
     g.add_argument("--work", metavar="DIR", help="keep the fold datasets and runs here (default: a temporary folder); "
                    "a new or empty folder, or one an earlier run made: a rerun reuses (and resumes) each fold's trained "
-                   "networks when the fold's data and training config are the same, and replaces the rest")
+                   "networks when the fold's data, training config and training code are the same, and replaces the rest")
     g.add_argument("--test-data", metavar="DIR", dest="test_data",
                    help="test on every environment of this tree (same layout), after training on all of --data")
     g.add_argument("--adapt", action="store_true",

@@ -20,8 +20,8 @@ validation environment), so a rerun of the same command gives the same figures;
 ``minutes`` adds an optional time box, shared by the folds.
 
 With ``--work``, a rerun reuses a fold's trained GONet (GAN, InvGen, heads) when the fold's
-dataset and training config are exactly those it was trained with, and resumes it where a stop
-left it; anything else in the fold is made again. So a run that was stopped resumes, and a
+dataset, its training config and the code that trains it are exactly those it was trained with,
+and resumes it where a stop left it; anything else in the fold is made again. So a run that was stopped resumes, and a
 change to what is scored after training (the adaptation, the one-class rules) costs no training.
 """
 
@@ -191,9 +191,10 @@ def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray
 
     ds = open_dataset(data_dir)
     reused = reusable_run(run_dir, ds.fingerprint, cfg)
-    if run_dir.exists() and not reused:
-        shutil.rmtree(run_dir)
-    run = Run.open(run_dir)[0] if reused else Run.create(run_dir, cfg, ds, "cpu")
+    if not reused:
+        remove(run_dir)
+        Run.create(run_dir, cfg, ds, "cpu").update_info(training_code=training_code())
+    run = Run.open(run_dir)[0]
     ctx = Context(run, cfg, ds, torch.device("cpu"), progress=False)
     info = {}
     for stage in ("gan", "invgen", "classifier"):
@@ -213,15 +214,43 @@ def gonet_fold(run_dir: Path, data_dir: Path, cfg) -> tuple[dict[str, np.ndarray
     return p, summary, nets
 
 
+# What trains a fold, beside its dataset and config: a run made by other code is not reused.
+TRAINING_CODE = ("walkaid/checkpoint.py", "walkaid/nets", "walkaid/train")
+NOT_TRAINING = ("adapt.py", "adapt_commands.py", "commands.py", "oneshot.py")  # in walkaid/train, run after training
+
+
+def training_code() -> str:
+    """A hash of the source files that train a fold (and of torch's version)."""
+    import hashlib
+
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256(torch.__version__.encode())
+    for part in TRAINING_CODE:
+        files = sorted((root / part).rglob("*.py")) if (root / part).is_dir() else [root / part]
+        for f in files:
+            if f.name not in NOT_TRAINING:
+                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
 def reusable_run(run_dir: Path, data_fingerprint: str, cfg) -> bool:
-    """Whether a fold's earlier training run was made from this very dataset and config (so it can go on)."""
+    """Whether a fold's earlier training run was made from this very dataset, config and training code."""
     from walkaid.train.config import config_yaml
 
     try:
         info = json.loads((run_dir / "run.json").read_text())
-        return info.get("data_fingerprint") == data_fingerprint and (run_dir / "config.yaml").read_text() == config_yaml(cfg)
+        return (isinstance(info, dict) and info.get("data_fingerprint") == data_fingerprint
+                and info.get("training_code") == training_code() and (run_dir / "config.yaml").read_text() == config_yaml(cfg))
     except (OSError, ValueError):
         return False
+
+
+def remove(path: Path) -> None:
+    """Delete a file, a link or a folder tree, if it is there."""
+    if path.is_symlink() or path.is_file():
+        path.unlink()
+    elif path.exists():
+        shutil.rmtree(path)
 
 
 def prepare_fold_dir(fold_dir: Path) -> None:
@@ -229,7 +258,7 @@ def prepare_fold_dir(fold_dir: Path) -> None:
     if fold_dir.exists():
         for child in fold_dir.iterdir():
             if child.name != "run":
-                shutil.rmtree(child) if child.is_dir() else child.unlink()
+                remove(child)
 
 
 def baseline_fold(envs: dict, fold: dict, image_size: int, width: int, fold_minutes: float | None, seed: int) -> tuple[dict, dict]:
