@@ -248,6 +248,28 @@ def test_a_rerun_in_the_same_work_folder_reuses_the_trained_folds_and_gives_the_
     assert run("broken", gan_steps=12)[1] == [False, True]
 
 
+def test_a_fold_folder_is_emptied_all_but_its_run_and_a_link_in_it_is_removed_not_followed(tmp_path):
+    from walkaid.evaluate.real import prepare_fold_dir, remove
+
+    elsewhere = tmp_path / "elsewhere"
+    (elsewhere / "sub").mkdir(parents=True)
+    (elsewhere / "sub" / "keep.txt").write_text("not the suite's")
+    fold = tmp_path / "fold0"
+    (fold / "run").mkdir(parents=True)
+    (fold / "run" / "run.json").write_text("{}")
+    (fold / "data").mkdir()
+    (fold / "val-adapt.pt").write_text("x")
+    (fold / "linked").symlink_to(elsewhere)
+    prepare_fold_dir(fold)
+    assert sorted(c.name for c in fold.iterdir()) == ["run"] and (elsewhere / "sub" / "keep.txt").is_file()
+    remove(fold / "run")
+    assert not (fold / "run").exists()
+    (fold / "run").write_text("a file where the run was")
+    remove(fold / "run")
+    remove(fold / "run")  # nothing there: nothing to do
+    assert not (fold / "run").exists()
+
+
 @pytest.mark.parametrize("flags, message", [
     (["--seed", "-1", "--out", "OUT"], "--seed must be 0 or more"),
     (["--out", "FILE/sub"], "a-file is a file"),  # said before any training, not after it
