@@ -100,7 +100,7 @@ def test_export_of_an_old_checkpoint_takes_the_calibration_datasets_view_or_warn
 def test_export_refuses_a_disagreeing_int8_copy_and_writes_nothing(run_dir, tmp_path, capsys):
     out = tmp_path / "m.pt"
     out.write_bytes(b"the previous model")
-    code = main(["export", str(run_dir / "gonet-t.ckpt"), "--out", str(out), "--max-dp", "1e-9"])
+    code = main(["export", str(run_dir / "gonet-t.ckpt"), "--out", str(out), "--max-dp", "1e-9", "--force"])
     assert code == 2
     err = capsys.readouterr().err
     assert "walkaid: error: the int8 export" in err and "nothing written" in err and "Traceback" not in err
@@ -120,6 +120,25 @@ def test_export_refuses_a_broken_quantization(tiny_nets, tiny_frames, tmp_path):
     with pytest.raises(UserError, match="disagrees with the float model"):
         export_model(tiny_nets, tmp_path / "m.pt", tiny_frames, quantizer=broken)
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_export_never_overwrites_a_file_unasked_nor_ever_the_checkpoint_it_exports(run_dir, tmp_path, capsys):
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    assert main(["export", str(run_dir), "--fp32", "--out", str(notes)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "already exists" in err[0] and "--force" in err[0] and notes.read_text() == "mine"
+    ckpt = run_dir / "gonet-t.ckpt"
+    before = ckpt.read_bytes()
+    for source in (run_dir, ckpt):  # the run folder or its checkpoint: --force or not, the checkpoint stays
+        for force in ([], ["--force"]):
+            assert main(["export", str(source), "--fp32", "--out", str(ckpt), *force]) == 2
+            assert "the checkpoint being exported" in capsys.readouterr().err
+    assert ckpt.read_bytes() == before
+    assert main(["export", str(run_dir), "--fp32", "--out", str(tmp_path)]) == 2  # a folder is not a model file
+    assert "a folder" in capsys.readouterr().err
+    assert main(["export", str(run_dir), "--fp32", "--out", str(notes), "--force"]) == 0  # asked: replaced
+    assert notes.read_bytes()[:2] == b"PK"  # a TorchScript archive now
 
 
 def test_export_errors_are_one_line(tmp_path, capsys):

@@ -32,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("source", nargs="?", metavar="RUN_OR_CHECKPOINT", help="run directory or GONet+T checkpoint")
     p.add_argument("--out", required=True, metavar="FILE", help="model file to write, e.g. models/gonet-t.int8.pt")
+    p.add_argument("--force", action="store_true", help="replace --out if it is already there (never the checkpoint exported)")
     precision = p.add_mutually_exclusive_group()
     precision.add_argument("--int8", dest="precision", action="store_const", const="int8", help="int8 (default)")
     precision.add_argument("--fp32", dest="precision", action="store_const", const="fp32", help="float32, no quantization")
@@ -68,6 +69,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.set_defaults(func=_study)
 
 
+def check_out(out: Path, source: str | None, *, force: bool) -> None:
+    """Refuse an --out that would overwrite a file without --force, or, ever, the checkpoint being exported."""
+    from walkaid.errors import UserError
+
+    if out.is_dir():
+        raise UserError(f"--out {out}: a folder; give the model file to write, e.g. {out / 'gonet-t.fp32.pt'}")
+    if not (out.exists() or out.is_symlink()):
+        return
+    if source and out.resolve() in {Path(source).resolve(), (Path(source) / "gonet-t.ckpt").resolve()}:
+        raise UserError(f"--out {out}: that is the checkpoint being exported; give the model file a new name")
+    if not force:
+        raise UserError(f"--out {out}: already exists (export never overwrites a file unless --force is given)")
+
+
 def _export(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
 
@@ -76,6 +91,7 @@ def _export(args: argparse.Namespace) -> int:
     for flag, value in (("--max-dp", args.max_dp), ("--max-flips", args.max_flips)):
         if value is not None and not 0 <= value <= 1:
             raise UserError(f"{flag} must be between 0 and 1, got {value:g}")
+    check_out(Path(args.out), args.source, force=args.force)
     check_writable_dir(Path(args.out).parent, flag=f"--out {args.out}: its folder")  # now, not after quantizing
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
     if args.untrained:
