@@ -79,6 +79,33 @@ def test_missing_walk_and_bad_yaml(tmp_path):
         open_walk(tmp_path / "w")
 
 
+@pytest.mark.parametrize("edit, message", [
+    ({"camera": {"radius_px": "abc"}}, "camera.radius_px must be a number, got 'abc'"),
+    ({"camera": {"cx_px": [1, 2]}}, "camera.cx_px must be a number"),
+    ({"camera": {"cx_px": float("nan")}}, "camera.cx_px must lie in the lens image"),
+    ({"camera": {"cy_px": -3}}, "camera.cy_px must lie in the lens image"),
+    ({"camera": {"radius_px": 0}}, "camera.radius_px must be above 0"),
+    ({"camera": {"radius_px": 1e12}}, "camera.radius_px must be above 0"),
+    ({"camera": {"fov_deg": "wide"}}, "camera.fov_deg must be a number"),
+    ({"camera": {"fov_deg": 220}}, "camera must be model equidistant with fov_deg 180 (the only lens walkaid models)"),
+    ({"camera": {"model": "rectilinear"}}, "camera must be model equidistant"),
+    ({"camera_height_m": "tall"}, "camera_height_m must be a number"),
+    ({"camera_height_m": 9.0}, "camera_height_m must be from 0.2 to 2.5"),
+    ({"fps": True}, "fps must be a number"),
+])
+def test_a_walks_camera_and_height_are_checked(tmp_path, edit, message):
+    import yaml
+
+    write_walk(tmp_path / "w", [1.0] * 3)
+    assert open_walk(tmp_path / "w").meta.camera.model == "equidistant"  # as written: fine
+    file = tmp_path / "w" / "walk.yaml"
+    meta = yaml.safe_load(file.read_text())
+    meta.update({k: ({**meta.get(k, {}), **v} if isinstance(v, dict) else v) for k, v in edit.items()})
+    file.write_text(yaml.safe_dump(meta))
+    with pytest.raises(UserError, match=r"walk\.yaml: " + __import__("re").escape(message)):
+        open_walk(tmp_path / "w")
+
+
 def test_mismatched_counts(tmp_path):
     write_walk(tmp_path / "w", [1.0] * 5)
     lines = (tmp_path / "w" / "telemetry.csv").read_text().splitlines()

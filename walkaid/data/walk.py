@@ -130,6 +130,11 @@ class WalkMeta:
         for key in ("fps", "width_px", "height_px"):
             if key not in body:
                 raise UserError(f"{where}: missing {key}")
+        numbers = {"fps": body.get("fps"), "camera_height_m": body.get("camera_height_m", 1.0),
+                   **{f"camera.{k}": camera.get(k) for k in ("fov_deg", "cx_px", "cy_px", "radius_px") if camera.get(k) is not None}}
+        for key, value in numbers.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise UserError(f"{where}: {key} must be a number, got {value!r}")
         try:
             meta = cls(camera=CameraModel(**camera), **body)
             meta.fps = float(meta.fps)
@@ -148,6 +153,19 @@ class WalkMeta:
             raise UserError(f"{where}: layout must be mono or stereo-sbs, got {self.layout!r}")
         if self.layout == "stereo-sbs" and self.width_px % 2:
             raise UserError(f"{where}: a stereo-sbs frame needs an even width, got {self.width_px}")
+        if not (isinstance(self.camera_height_m, (int, float)) and 0.2 <= self.camera_height_m <= 2.5):
+            raise UserError(f"{where}: camera_height_m must be from 0.2 to 2.5 (metres above the floor), got {self.camera_height_m!r}")
+        cam = self.camera
+        if cam.model != "equidistant" or cam.fov_deg != 180:
+            raise UserError(f"{where}: camera must be model equidistant with fov_deg 180 (the only lens walkaid models), "
+                            f"got {cam.model!r} with {cam.fov_deg!r}")
+        lens_w = self.width_px // 2 if self.layout == "stereo-sbs" else self.width_px
+        for key, value, limit in (("cx_px", cam.cx_px, lens_w), ("cy_px", cam.cy_px, self.height_px)):
+            if value is not None and not (isinstance(value, (int, float)) and 0 <= value <= limit):
+                raise UserError(f"{where}: camera.{key} must lie in the lens image, from 0 to {limit} px, got {value!r}")
+        if cam.radius_px is not None and not (isinstance(cam.radius_px, (int, float)) and 0 < cam.radius_px <= max(lens_w, self.height_px)):
+            raise UserError(f"{where}: camera.radius_px must be above 0 and at most {max(lens_w, self.height_px)} px "
+                            f"(the lens image's longer side), got {cam.radius_px!r}")
         allowed = [MP4_FILE] + [f"{FRAMES_DIR}/{pattern}" for pattern in FRAME_PATTERNS.values()]
         if self.video not in allowed:
             raise UserError(f"{where}: video must be one of {', '.join(allowed)}, got {self.video!r}")
