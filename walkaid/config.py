@@ -299,6 +299,12 @@ def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
     if problem is not None:
         line = lines.get(("camera", "device"))
         raise ConfigError(source, [f"{source}:{line}: camera.device: {problem}" if line else f"{source}: camera.device: {problem}"])
+    sounds = config.audio.sounds_dir
+    if sounds is not None and not os.path.isdir(sounds):
+        line = lines.get(("audio", "sounds_dir"))
+        where = f"{source}:{line}" if line else source
+        raise ConfigError(source, [f"{where}: audio.sounds_dir: {sounds!r}: no such folder (a folder of the warning WAV "
+                                   "files, see sounds/README.md; null = the sounds shipped with walkaid)"])
     return config
 
 

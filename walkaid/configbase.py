@@ -98,8 +98,11 @@ def _line_index(node: yaml.Node, source: str) -> dict[tuple, int]:
         if isinstance(current, yaml.MappingNode):
             first_line: dict[Any, int] = {}
             for key_node, value_node in current.value:
-                key_path = path + (key_node.value,)
                 line = key_node.start_mark.line + 1
+                if not isinstance(key_node, yaml.ScalarNode):  # `[a, b]: c` or `{a: 1}: c`
+                    raise ConfigError(source, [f"{source}:{line}: {_key_name(path)}: a key must be a plain name, "
+                                               "not a list or a mapping"])
+                key_path = path + (key_node.value,)
                 if key_node.value in first_line:
                     raise ConfigError(source, [f"{source}:{line}: {_key_name(key_path)}: duplicate key (first given at line "
                                                f"{first_line[key_node.value]}); give each key once"])
