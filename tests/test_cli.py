@@ -95,3 +95,32 @@ def test_a_config_with_two_problems_prints_two_error_lines(tmp_path, capsys):
     assert len(err) == 2 and all(line.startswith("walkaid: error: ") for line in err)
     assert any("no_such_key" in line for line in err) and any("nor_this" in line for line in err)
 
+
+
+def test_a_name_that_is_not_utf8_is_one_line_not_a_crash(tmp_path, capsys):
+    """OpenCV crashes (a segfault) on such a path: refused before anything opens it."""
+    import os
+
+    bad = os.fsdecode(bytes(tmp_path) + b"/w\xff")  # how Python hands such a name over: a surrogate escape
+    assert main(["replay", bad, "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not valid UTF-8" in err[0] and "\\xff" in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+def test_an_image_folder_with_a_name_that_is_not_utf8_is_refused_with_one_line(tmp_path):
+    import os
+
+    import cv2
+    import numpy as np
+
+    from walkaid.errors import UserError
+    from walkaid.runtime.inputs import image_frames
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a.png"), np.zeros((8, 8, 3), np.uint8))
+    with open(os.path.join(os.fsencode(folder), b"b\xff.png"), "wb") as f:
+        f.write((folder / "a.png").read_bytes())
+    with pytest.raises(UserError, match="is not valid UTF-8"):
+        list(image_frames(folder))

@@ -14,7 +14,7 @@ import logging
 import sys
 
 from walkaid import __version__
-from walkaid.errors import UserError
+from walkaid.errors import UserError, utf8_path
 
 log = logging.getLogger("walkaid")
 
@@ -78,6 +78,12 @@ def _configure_logging(verbose: int, quiet: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:  # before anything opens a path: OpenCV crashes on a name that is not UTF-8
+        for arg in sys.argv[1:] if argv is None else argv:
+            utf8_path(arg)
+    except UserError as exc:
+        print(f"walkaid: error: {exc}", file=sys.stderr)
+        return exc.exit_code
     parser = build_parser()
     args = parser.parse_args(argv)
     _configure_logging(args.verbose, args.quiet)

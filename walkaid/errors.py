@@ -12,6 +12,17 @@ class UserError(Exception):
     exit_code = 2
 
 
+def utf8_path(path) -> str:
+    """``str(path)``, or a UserError if the name is not valid UTF-8 (OpenCV crashes on such a name)."""
+    text = str(path)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        shown = text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+        raise UserError(f"{shown!r} is not valid UTF-8: walkaid reads only UTF-8 names; rename the file or folder") from None
+    return text
+
+
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C (SIGINT) or SIGTERM: the command stops cleanly and exits ``128 + signal number``.
 

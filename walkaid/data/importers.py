@@ -15,7 +15,7 @@ import numpy as np
 from walkaid.data.dataset import SPLITS
 from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_dataset
 from walkaid.data.splits import assign_splits
-from walkaid.errors import UserError
+from walkaid.errors import UserError, utf8_path
 
 _IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
 
@@ -34,7 +34,7 @@ def _read_rgb(path: Path, size: int) -> np.ndarray:
     """uint8 (size, size, 3) RGB from an image file (area-resized if needed)."""
     import cv2
 
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    image = cv2.imread(utf8_path(path), cv2.IMREAD_COLOR)
     if image is None:
         raise UserError(f"{path}: not a readable image")
     if image.shape[:2] != (size, size):

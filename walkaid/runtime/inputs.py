@@ -25,7 +25,7 @@ from typing import Iterator
 import numpy as np
 
 from walkaid.data.walk import META_FILE as WALK_META_FILE
-from walkaid.errors import UserError
+from walkaid.errors import UserError, utf8_path
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 # A folder of images has no frame rate of its own: it plays at the aid's rate.
@@ -92,7 +92,7 @@ def image_frames(folder: str | Path, fps: float = IMAGE_FOLDER_FPS) -> Iterator[
 
     shape = None
     for index, file in enumerate(image_files(Path(folder))):
-        image = cv2.imread(str(file), cv2.IMREAD_COLOR)
+        image = cv2.imread(utf8_path(file), cv2.IMREAD_COLOR)
         if image is None:
             raise UserError(f"{file}: cannot read the image (damaged or not an image)")
         if shape is None:
