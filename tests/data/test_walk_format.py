@@ -106,6 +106,21 @@ def test_a_walks_camera_and_height_are_checked(tmp_path, edit, message):
         open_walk(tmp_path / "w")
 
 
+@pytest.mark.parametrize("speed, accepted", [("nan", True), ("0.0", True), ("-5", False), ("inf", False)])
+def test_a_walks_speed_is_a_magnitude_or_unknown(tmp_path, speed, accepted):
+    write_walk(tmp_path / "w", [1.0] * 3)
+    file = tmp_path / "w" / "telemetry.csv"
+    lines = file.read_text().splitlines()
+    frame, t_s, _, yaw = lines[2].split(",")
+    lines[2] = ",".join([frame, t_s, speed, yaw])
+    file.write_text("\n".join(lines) + "\n")
+    if accepted:  # nan: a recording without a speed sensor
+        assert len(open_walk(tmp_path / "w").telemetry) == 3
+    else:
+        with pytest.raises(UserError, match=r"telemetry\.csv:3: speed_mps must be 0 or more \(m/s\), or nan where unknown"):
+            open_walk(tmp_path / "w")
+
+
 def test_mismatched_counts(tmp_path):
     write_walk(tmp_path / "w", [1.0] * 5)
     lines = (tmp_path / "w" / "telemetry.csv").read_text().splitlines()

@@ -443,6 +443,12 @@ def read_telemetry(path: Path) -> np.ndarray:
         for j, name in enumerate(TELEMETRY_COLUMNS):
             out[name][i] = _number(row[j], path, i + 2, name)
     _check_frames_and_time(path, out["frame"], out["t_s"], expect_all=True)
+    for name, bad, allowed in (("speed_mps", ~(np.isnan(out["speed_mps"]) | ((out["speed_mps"] >= 0) & np.isfinite(out["speed_mps"]))),
+                                "0 or more (m/s), or nan where unknown"),
+                               ("yaw_rate_rps", np.isinf(out["yaw_rate_rps"]), "finite (rad/s), or nan where unknown")):
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise UserError(f"{path}:{i + 2}: {name} must be {allowed}, got {float(out[name][i]):g}")
     return out
 
 
