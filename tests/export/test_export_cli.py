@@ -166,6 +166,7 @@ def test_export_study_refuses_bad_noise_levels(run_dir, dataset, capsys):
 
 
 @pytest.mark.parametrize("flags, message", [
+    (["--seed", "-1"], "--seed must be 0 or more"),
     (["--max-dp", "nan"], "--max-dp must be between 0 and 1"),
     (["--max-dp", "-1"], "--max-dp must be between 0 and 1"),
     (["--max-flips", "5"], "--max-flips must be between 0 and 1"),

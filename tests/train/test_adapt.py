@@ -94,6 +94,8 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
     (["--exclude", "5-3"], "--exclude must be START-END"),
     (["--steps", "0"], "--steps must be at least 1"),
     (["--seed", "-1"], "--seed must be 0 or more"),
+    (["--max-false-alarms", "inf"], "--max-false-alarms must be a number of 0 or more per 10 minutes, got inf"),
+    (["--max-false-alarms", "nan"], "--max-false-alarms must be a number of 0 or more"),
     # typed in minutes, say: the obstacle's frames would be learnt from as clear walking
     (["--exclude", "10-20", "--exclude", "500-600"], "--exclude 500-600: no frame falls in it"),
 ])

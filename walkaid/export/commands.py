@@ -94,6 +94,8 @@ def _export(args: argparse.Namespace) -> int:
     check_out(Path(args.out), args.source, force=args.force)
     check_writable_dir(Path(args.out).parent, flag=f"--out {args.out}: its folder")  # now, not after quantizing
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
+    if args.seed < 0:
+        raise UserError(f"--seed must be 0 or more, got {args.seed}")
     if args.untrained:
         from walkaid.train.config import check_network_size
 

@@ -86,8 +86,8 @@ def _adapt(args: argparse.Namespace) -> int:
 
     if args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
-    if not args.max_false_alarms >= 0:
-        raise UserError(f"--max-false-alarms must be >= 0 per 10 minutes, got {args.max_false_alarms}")
+    if not 0 <= args.max_false_alarms < float("inf"):
+        raise UserError(f"--max-false-alarms must be a number of 0 or more per 10 minutes, got {args.max_false_alarms}")
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")
     excludes = [adapt.parse_time_range(text) for text in args.exclude]
