@@ -121,6 +121,23 @@ def test_a_walks_speed_is_a_magnitude_or_unknown(tmp_path, speed, accepted):
             open_walk(tmp_path / "w")
 
 
+def test_labels_that_cannot_be_written_are_one_line_and_the_old_ones_stay(tmp_path, monkeypatch):
+    from walkaid.data import walk as walk_module
+
+    write_walk(tmp_path / "w", [1.0] * 3)
+    write_labels(tmp_path / "w", [LabelRow(0, 0.0, 1, "hand")])
+    before = (tmp_path / "w" / "labels.csv").read_text()
+
+    def read_only(src, dst):  # as on a read-only card or share
+        raise PermissionError(13, "Permission denied", str(dst))
+
+    monkeypatch.setattr(walk_module.os, "replace", read_only)
+    with pytest.raises(UserError, match=r"labels\.csv: cannot write it \(Permission denied\)"):
+        write_labels(tmp_path / "w", [LabelRow(1, 0.33, 0, "hand")])
+    assert (tmp_path / "w" / "labels.csv").read_text() == before
+    assert not list((tmp_path / "w").glob("*.tmp"))  # no half-written file left behind
+
+
 def test_mismatched_counts(tmp_path):
     write_walk(tmp_path / "w", [1.0] * 5)
     lines = (tmp_path / "w" / "telemetry.csv").read_text().splitlines()

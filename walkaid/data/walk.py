@@ -20,6 +20,7 @@ while decoding (a truncated video) are raised from :meth:`Walk.frames`.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import logging
 import math
@@ -691,12 +692,18 @@ def write_labels(walk_dir: str | Path, rows: Iterable[LabelRow]) -> Path:
             raise UserError(f"{path}: frame {row.frame} is labelled twice (one label per frame)")
         seen.add(row.frame)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as f:
-        out = csv.writer(f)
-        out.writerow(LABEL_COLUMNS)
-        for row in rows:
-            out.writerow([int(row.frame), repr(float(row.t_s)), int(row.label), row.source, _fmt(row.probability)])
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", newline="") as f:
+            out = csv.writer(f)
+            out.writerow(LABEL_COLUMNS)
+            for row in rows:
+                out.writerow([int(row.frame), repr(float(row.t_s)), int(row.label), row.source, _fmt(row.probability)])
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise UserError(f"{path}: cannot write it ({exc.strerror}); labels are written into the walk folder, "
+                        "so it must be writable (copy the walk somewhere writable)") from None
     return path
 
 
