@@ -124,3 +124,14 @@ def test_an_image_folder_with_a_name_that_is_not_utf8_is_refused_with_one_line(t
         f.write((folder / "a.png").read_bytes())
     with pytest.raises(UserError, match="is not valid UTF-8"):
         list(image_frames(folder))
+
+
+def test_a_broken_video_is_one_line_without_opencvs_own_log_lines(tmp_path):
+    """FFmpeg used to print "moov atom not found" before walkaid's line about the same file."""
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    done = subprocess.run([sys.executable, "-m", "walkaid", "replay", str(tmp_path / "empty.mp4"), "--out", str(tmp_path / "r")],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                          env={k: v for k, v in __import__("os").environ.items() if not k.startswith("OPENCV_")})
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [f"walkaid: error: {tmp_path / 'empty.mp4'}: cannot open the video "
+                                                "(truncated, or not a video OpenCV can read)"]

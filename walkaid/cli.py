@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 
 from walkaid import __version__
@@ -77,7 +78,14 @@ def _configure_logging(verbose: int, quiet: int) -> None:
     )
 
 
+# OpenCV's and FFmpeg's own log lines ("moov atom not found") would print before walkaid's one error
+# line about the same file; set these variables in the environment to see them again.
+QUIET_OPENCV = {"OPENCV_LOG_LEVEL": "ERROR", "OPENCV_FFMPEG_LOGLEVEL": "-8"}
+
+
 def main(argv: list[str] | None = None) -> int:
+    for name, value in QUIET_OPENCV.items():  # before cv2 is imported
+        os.environ.setdefault(name, value)
     try:  # before anything opens a path: OpenCV crashes on a name that is not UTF-8
         for arg in sys.argv[1:] if argv is None else argv:
             utf8_path(arg)
