@@ -135,3 +135,17 @@ def test_a_broken_video_is_one_line_without_opencvs_own_log_lines(tmp_path):
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [f"walkaid: error: {tmp_path / 'empty.mp4'}: cannot open the video "
                                                 "(truncated, or not a video OpenCV can read)"]
+
+
+def test_a_path_the_system_refuses_is_one_line_not_a_traceback(capsys, monkeypatch):
+    """/proc, /sys, a read-only share or a full disk: what no check can foresee still ends in one line."""
+    import walkaid.config
+
+    def refused():
+        raise PermissionError(1, "Operation not permitted", "/sys/rx")
+
+    monkeypatch.setattr(walkaid.config, "default_config_text", refused)
+    assert main(["config", "default"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == ["walkaid: error: /sys/rx: Operation not permitted (-v shows where)"]
+    with pytest.raises(PermissionError):  # -v: the traceback, for the developer
+        main(["-v", "config", "default"])

@@ -109,4 +109,10 @@ def main(argv: list[str] | None = None) -> int:
         return getattr(exc, "exit_code", 130)
     except BrokenPipeError:  # e.g. `walkaid config default | head`
         return 0
+    except OSError as exc:  # a path the system refuses (/proc, a read-only share, a full disk): one line, not a traceback
+        if args.verbose:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"walkaid: error: {where}{exc.strerror or exc} (-v shows where)", file=sys.stderr)
+        return 2
     return int(code or 0)
