@@ -70,6 +70,9 @@ def test_missing_telemetry(tmp_path):
 def test_missing_walk_and_bad_yaml(tmp_path):
     with pytest.raises(UserError, match="no such walk folder"):
         open_walk(tmp_path / "nope")
+    (tmp_path / "notes.txt").write_text("hello")
+    with pytest.raises(UserError, match="notes.txt: a file, not a walk folder"):
+        open_walk(tmp_path / "notes.txt")
     write_walk(tmp_path / "w", [1.0] * 3)
     (tmp_path / "w" / "walk.yaml").write_text("fps: [3\n")
     with pytest.raises(UserError, match=r"walk\.yaml:\d+: not valid YAML"):

@@ -106,6 +106,13 @@ def test_refusals_are_one_line(tmp_path, tiny_checkpoint, walk, capsys, extra, m
     assert not (tmp_path / "m.pt").exists()
 
 
+def test_a_model_that_is_not_a_model_is_named_so(tmp_path, walk, capsys):
+    (tmp_path / "notes.txt").write_text("hello")
+    assert main(["adapt", str(walk), "--model", str(tmp_path / "notes.txt"), "--out", str(tmp_path / "m.pt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "notes.txt: not a model" in err[0] and not (tmp_path / "m.pt").exists()
+
+
 def test_an_existing_checkpoint_beside_out_is_never_overwritten(tmp_path, tiny_checkpoint, walk, capsys):
     """--out NAME.pt writes NAME.ckpt beside it: naming it after the source would overwrite the source."""
     source = tmp_path / "gonet-t.ckpt"

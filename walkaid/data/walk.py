@@ -608,7 +608,8 @@ def read_meta(walk_dir: str | Path) -> WalkMeta:
     walk_dir = Path(walk_dir)
     path = walk_dir / META_FILE
     if not walk_dir.is_dir():
-        raise UserError(f"{walk_dir}: no such walk folder")
+        raise UserError(f"{walk_dir}: a file, not a walk folder (a recorded walk is a folder with walk.yaml)"
+                        if walk_dir.exists() else f"{walk_dir}: no such walk folder")
     if not path.exists():
         raise UserError(f"{path}: missing (a recorded walk needs walk.yaml)")
     try:

@@ -73,6 +73,9 @@ def _source(model: str) -> tuple[Path, dict | None]:
         raise UserError(f"--model {model}: no such model file, checkpoint or training run")
     if path.is_dir() or path.suffix == ".ckpt":
         return resolve_checkpoint(path), None
+    if path.suffix != ".pt":
+        raise UserError(f"--model {model}: not a model (a walkaid model file NAME.pt with NAME.ckpt beside it, "
+                        "a checkpoint .ckpt or a training run folder)")
     beside = checkpoint_beside(path)
     if not beside.is_file():
         raise UserError(f"--model {model}: an exported file cannot be fine-tuned and its checkpoint {beside} is missing "
