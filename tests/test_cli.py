@@ -55,6 +55,7 @@ def test_every_command_has_its_own_help(capsys):
     (["run", "--no-such-flag"], "--no-such-flag"),
     (["dataset", "build", "--walks", "w", "--out", "o", "--size", "many"], "--size"),
     (["replay"], "--out"),
+    (["dataset"], "SUBCOMMAND"),  # as config, model and bench: an area without its action is an error
 ])
 def test_a_bad_flag_exits_2_with_one_error_line_naming_it(args, named):
     result = _cli(*args)

@@ -29,7 +29,7 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser("dataset", help="build, import and inspect training datasets",
                               description="Training datasets (docs/architecture.md, 'Dataset').")
-    sub = p.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
+    sub = p.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND", required=True)
     p.set_defaults(func=lambda args: p.print_help())
 
     b = sub.add_parser(
