@@ -21,8 +21,9 @@ validation environment), so a rerun of the same command gives the same figures;
 
 With ``--work``, a rerun reuses a fold's trained GONet (GAN, InvGen, heads) when the fold's
 dataset, its training config and the code that trains it are exactly those it was trained with,
-and resumes it where a stop left it; anything else in the fold is made again. So a run that was stopped resumes, and a
-change to what is scored after training (the adaptation, the one-class rules) costs no training.
+and resumes it where a stop left it; anything else in the fold is made again. So a run that was
+stopped resumes, and a change to what is scored after training (the adaptation, the one-class
+rules) costs no training.
 """
 
 from __future__ import annotations
