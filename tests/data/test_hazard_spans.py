@@ -34,6 +34,7 @@ def test_reads_spans_with_comments_and_calls_walls_dead_ends(tmp_path):
     # a span running past the walk would have no 1 m crossing: the hazard would vanish from the score
     ("start_s,end_s,what\n1,300,box\n", ":2: ends at 300 s, after the walk's end at 60 s"),
     ("start_s,end_s,what\n1_0,3_0,box\n", ":2: start_s and end_s must be numbers"),  # float() would read 10, 30
+    ('start_s,end_s,what\n1,3,"box\n', ":2: a quote is not closed"),
     ("start_s,end_s,what\nnan,5,box\n", ":2: start_s and end_s must be numbers"),
     ("start_s,end_s,what\n-1,5,box\n", ":2: start_s and end_s must be numbers"),
 ])

@@ -68,7 +68,10 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
     spans: list[HazardSpan] = []
     for n, line in rows[1:]:
         where = f"{path}:{n}"
-        cells = [c.strip() for c in next(csv.reader([line]))]
+        try:
+            cells = [c.strip() for c in next(csv.reader([line], strict=True))]
+        except csv.Error:
+            raise UserError(f"{where}: a quote is not closed, or stray; a span is start_s,end_s,what") from None
         if len(cells) != 3:
             raise UserError(f"{where}: {len(cells)} values; a span is start_s,end_s,what")
         if not (_SECONDS.match(cells[0]) and _SECONDS.match(cells[1])):
