@@ -52,6 +52,28 @@ def test_check_writable_dir_names_what_is_in_the_way_and_creates_nothing(tmp_pat
     assert (tmp_path / "a-file").read_text() == "kept"
 
 
+def test_a_single_output_file_must_be_new_unless_forced(tmp_path):
+    from walkaid.outdir import require_new_file
+
+    assert require_new_file(str(tmp_path / "new" / "m.pt")) == tmp_path / "new" / "m.pt"  # its folder is made later
+    assert not (tmp_path / "new").exists()
+    old = tmp_path / "old.yaml"
+    old.write_text("mine")
+    with pytest.raises(UserError, match=r"^--out .*old.yaml: already exists \(nothing is written over; name a new file\)$"):
+        require_new_file(old)  # a command without --force
+    with pytest.raises(UserError, match=r"^--json .*old.yaml: already exists \(.*use --force to replace it\)$"):
+        require_new_file(old, "--json", force=False)
+    assert require_new_file(old, force=True) == old
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")  # writing would follow it
+    with pytest.raises(UserError, match="already exists"):
+        require_new_file(tmp_path / "dangling")
+    with pytest.raises(UserError, match="is a folder; name the file to write in it"):
+        require_new_file(tmp_path, force=True)
+    with pytest.raises(UserError, match=r"^--out .*old.yaml/x.pt: its folder .*old.yaml: is a file, not a folder$"):
+        require_new_file(old / "x.pt")
+    assert old.read_text() == "mine"
+
+
 def test_a_checkpoint_is_an_ordinary_file_not_owner_only(tmp_path):
     """tempfile.mkstemp makes 0600 files; a checkpoint written through it must get the umask's mode."""
     import os

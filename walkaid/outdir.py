@@ -1,8 +1,11 @@
-"""The one rule for output folders: walkaid never writes into a folder that already holds something.
+"""The one rule for outputs: walkaid never writes over what is already there.
 
 A command that creates a walk, a dataset, a training run or a table refuses an output path
-that exists and is a file or a non-empty folder, with one line naming the path and what to
-do instead. Nothing is deleted or overwritten because of a wrong path.
+that exists and is a file or a non-empty folder (:func:`require_empty_dir`); one that writes a
+single file (a model, a snippet, a picture, a benchmark's JSON) refuses a file that exists,
+unless the command has ``--force`` and it was given (:func:`require_new_file`). Either way it is
+one line naming the path and what to do instead, said before any long work. Nothing is deleted
+or overwritten because of a wrong path.
 """
 
 from __future__ import annotations
@@ -29,6 +32,23 @@ def require_empty_dir(path: str | Path, what_to_do: str, flag: str | None = None
     if not is_empty_or_missing(path):
         named = f"{flag} {path}" if flag else str(path)
         raise UserError(f"{named}: already exists and is not empty ({what_to_do})")
+    return path
+
+
+def require_new_file(path: str | Path, flag: str = "--out", *, force: bool | None = None) -> Path:
+    """``path`` as a Path, or a :class:`UserError` when it cannot be written as a new file.
+
+    ``force`` is None for a command without ``--force``; False or True is whether it was
+    given. The folder the file goes in may be missing (the writer makes it) but must be one
+    that can be made and written into.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{flag} {path}: is a folder; name the file to write in it")
+    if (path.exists() or path.is_symlink()) and not force:  # a dangling link, too: writing would follow it
+        hint = "use --force to replace it" if force is False else "name a new file"
+        raise UserError(f"{flag} {path}: already exists (nothing is written over; {hint})")
+    check_writable_dir(path.parent, flag=f"{flag} {path}: its folder")
     return path
 
 

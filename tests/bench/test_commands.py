@@ -65,5 +65,5 @@ def test_an_existing_json_file_is_refused_before_measuring(tmp_path, capsys):
     assert main(["bench", "preprocess", "--frames", "1", "--json", str(out)]) == 2
     assert "already exists" in capsys.readouterr().err
     assert out.read_text() == "an earlier run"
-    assert main(["bench", "preprocess", "--frames", "1", "--json", str(tmp_path / "no" / "such.json")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    assert main(["bench", "preprocess", "--frames", "1", "--json", str(tmp_path / "a" / "new.json")]) == 0
+    assert json.loads((tmp_path / "a" / "new.json").read_text())["bench"] == "preprocess"  # its folder is made

@@ -112,6 +112,7 @@ def test_an_out_that_is_a_folder_or_would_replace_a_plot_is_refused(tmp_path, ti
     assert "is a folder; the snippet is one file" in capsys.readouterr().err
     (tmp_path / "tuned.png").write_bytes(b"someone's plot")
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "tuned.yaml")]) == 2
-    assert "tuned.png already exists (use --force" in capsys.readouterr().err
+    plot = tmp_path / "tuned.png"
+    assert f"its plot {plot}: already exists (nothing is written over; use --force" in capsys.readouterr().err
     assert (tmp_path / "tuned.png").read_bytes() == b"someone's plot" and not (tmp_path / "tuned.yaml").exists()
 

@@ -24,7 +24,7 @@ from typing import Any
 
 from walkaid import __version__
 from walkaid.errors import UserError
-from walkaid.outdir import check_writable_dir
+from walkaid.outdir import require_new_file
 
 FORMAT = "walkaid-bench/1"
 STDOUT = "-"
@@ -40,12 +40,7 @@ def check_json_target(target: str | None) -> None:
     """Refuse a ``--json OUT`` that cannot be written, before minutes of measuring."""
     if target is None or target == STDOUT:
         return
-    path = Path(target)
-    if path.exists():
-        raise UserError(f"--json {path}: already exists (a benchmark never writes over a file; name a new one)")
-    if not path.parent.is_dir():
-        raise UserError(f"--json {path}: folder {path.parent} does not exist")
-    check_writable_dir(path.parent, flag=f"--json {path}: its folder")
+    require_new_file(target, "--json")
 
 
 def machine() -> dict[str, Any]:
@@ -85,6 +80,7 @@ def emit(report: dict[str, Any], table: str, target: str | None) -> None:
     print(table)
     if target is not None:
         try:
+            Path(target).parent.mkdir(parents=True, exist_ok=True)
             with open(target, "x", encoding="utf-8") as f:  # "x": never replaces a file that appeared meanwhile
                 f.write(text + "\n")
         except OSError as exc:  # the table above is printed: only the file is lost

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from walkaid.data.sim import WALKERS
 from walkaid.errors import UserError
-from walkaid.outdir import check_writable_dir, require_empty_dir
+from walkaid.outdir import check_writable_dir, require_empty_dir, require_new_file
 from walkaid.horizon import HORIZON_M
 
 log = logging.getLogger(__name__)
@@ -79,11 +79,7 @@ def _check(args: argparse.Namespace) -> None:
     if args.contact_sheet is not None:
         if args.contact_sheet.suffix.lower() != ".png":
             raise UserError(f"--contact-sheet must name a .png file, got {args.contact_sheet}")
-        if not args.contact_sheet.parent.is_dir():
-            raise UserError(f"--contact-sheet: folder {args.contact_sheet.parent} does not exist")
-        if args.contact_sheet.exists():
-            raise UserError(f"--contact-sheet {args.contact_sheet}: already exists (nothing is written over; name a new file)")
-        check_writable_dir(args.contact_sheet.parent, flag=f"--contact-sheet {args.contact_sheet}: its folder")
+        require_new_file(args.contact_sheet, "--contact-sheet")
         return
     if args.out is None:
         raise UserError("--out DIR is required (or --contact-sheet PNG)")

@@ -73,26 +73,23 @@ def check_out(out: Path, source: str | None, *, force: bool) -> None:
     """Refuse an --out that would overwrite a file without --force, or, ever, the checkpoint being exported."""
     from walkaid.errors import UserError
 
+    from walkaid.outdir import require_new_file
+
     if out.is_dir():
         raise UserError(f"--out {out}: a folder; give the model file to write, e.g. {out / 'gonet-t.fp32.pt'}")
-    if not (out.exists() or out.is_symlink()):
-        return
-    if source and out.resolve() in {Path(source).resolve(), (Path(source) / "gonet-t.ckpt").resolve()}:
+    if source and (out.exists() or out.is_symlink()) and out.resolve() in {
+            Path(source).resolve(), (Path(source) / "gonet-t.ckpt").resolve()}:
         raise UserError(f"--out {out}: that is the checkpoint being exported; give the model file a new name")
-    if not force:
-        raise UserError(f"--out {out}: already exists (export never overwrites a file unless --force is given)")
+    require_new_file(out, force=force)  # and its folder can be written: now, not after quantizing
 
 
 def _export(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
 
-    from walkaid.outdir import check_writable_dir
-
     for flag, value in (("--max-dp", args.max_dp), ("--max-flips", args.max_flips)):
         if value is not None and not 0 <= value <= 1:
             raise UserError(f"{flag} must be between 0 and 1, got {value:g}")
     check_out(Path(args.out), args.source, force=args.force)
-    check_writable_dir(Path(args.out).parent, flag=f"--out {args.out}: its folder")  # now, not after quantizing
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")

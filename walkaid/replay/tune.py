@@ -387,7 +387,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     """``walkaid tune``; prints the table and writes the snippet and its plot."""
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.loop import build_loop_parts
-    from walkaid.outdir import check_writable_dir
+    from walkaid.outdir import require_new_file
     from walkaid.runtime.model import load_model, resolve_model_path
 
     out = Path(out_path)
@@ -399,10 +399,8 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
         raise UserError(f"--out {out}: is a folder; the snippet is one file, e.g. {out / 'tuned.yaml'}")
     if out.suffix.lower() not in (".yaml", ".yml"):
         raise UserError(f"--out {out}: the snippet is YAML; name it something.yaml")
-    for path in (out, out.with_suffix(".png")):  # the snippet and its trade-off plot
-        if path.exists() and not force:
-            raise UserError(f"--out {out}: {path} already exists (use --force to replace it)")
-    check_writable_dir(out.parent, flag=f"--out {out}: its folder")
+    require_new_file(out, force=force)
+    require_new_file(out.with_suffix(".png"), f"--out {out}: its plot", force=force)
     model_path = config.model.path  # as the config says it, for the snippet; the file found from it keys the cache
     model = load_model(model_path, threads=config.model.threads)
     traces = [record_trace(w, config, model, str(resolve_model_path(model_path))) for w in walks]

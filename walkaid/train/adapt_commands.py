@@ -141,20 +141,17 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.errors import UserError
     from walkaid.export.frames import FrameSet
     from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
-    from walkaid.outdir import check_writable_dir
+    from walkaid.outdir import require_new_file
     from walkaid.replay.inputs import open_input
     from walkaid.replay.replay import walk_config
     from walkaid.runtime.hysteresis import HysteresisSettings
     from walkaid.train import adapt
     from walkaid.train.loop import graceful_stop
 
-    out = Path(out)
-    if out.exists():
-        raise UserError(f"--out {out}: already exists (adapt never overwrites a model; choose a new name)")
+    out = require_new_file(out)
     if checkpoint_beside(out).exists():
         raise UserError(f"--out {out}: its checkpoint {checkpoint_beside(out)} already exists "
                         "(adapt never overwrites a checkpoint; choose a new name)")
-    check_writable_dir(out.parent, flag=f"--out {out}: its folder")
     config = load_config(config_path)
     source, preprocessing = _source(model)
     payload, nets = load_gonet_t(source)

@@ -75,6 +75,12 @@ def test_an_out_or_contact_sheet_that_cannot_be_written_is_one_line_and_nothing_
     assert "already exists" in capsys.readouterr().err and sheet.read_bytes() == b"someone's picture"
 
 
+def test_a_contact_sheet_is_written_into_a_new_folder(tmp_path):
+    sheet = tmp_path / "new" / "sheet.png"
+    assert main(["simulate", "--contact-sheet", str(sheet), "--size", "64"]) == 0
+    assert sheet.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_cli_writes_a_short_walk(tmp_path):
     out = tmp_path / "w"
     assert main(["simulate", "--out", str(out), "--seed", "4", "--seconds", "2", "--size", "64", "--stereo"]) == 0

@@ -77,6 +77,7 @@ def write_contact_sheet(path: str | Path, size_px: int = 256, seed: int = 0, til
         if len(data) < MAX_BYTES or tile_px <= 96:
             break
         tile_px -= 16
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(data.tobytes())
     return path
 
