@@ -52,6 +52,8 @@ def test_simulate_table_and_json_file_carry_the_same_figures(tmp_path, capsys):
     (["bench", "model", "x.pt", "--threads", "100000"], "--threads must be 1 to 64, got 100000"),
     (["bench", "live", "--seconds", "0"], "--seconds must be a positive number of seconds, got 0"),
     (["bench", "soak", "--minutes", "-1"], "--minutes must be a positive number of minutes, got -1"),
+    (["bench", "soak", "--minutes", "inf"], "--minutes must be a positive number of minutes, got inf"),  # would never end
+    (["bench", "live", "--seconds", "nan"], "--seconds must be a positive number of seconds, got nan"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(argv, message, capsys):
     assert main(argv) == 2

@@ -7,6 +7,7 @@ in the envelope of :mod:`walkaid.bench.report`. Bad arguments are refused before
 from __future__ import annotations
 
 import argparse
+import math
 
 from walkaid.bench.report import add_json_option, check_json_target, emit, envelope
 from walkaid.errors import UserError
@@ -105,7 +106,7 @@ def _model(args: argparse.Namespace) -> int:
 def _live(args: argparse.Namespace) -> int:
     from walkaid.bench.live import format_report, run_bench
 
-    if not args.seconds > 0:
+    if not 0 < args.seconds < math.inf:
         raise UserError(f"--seconds must be a positive number of seconds, got {args.seconds:g}")
     return _run_loop_bench(args, "live", {"seconds": args.seconds}, lambda c: run_bench(c, seconds=args.seconds), format_report)
 
@@ -113,7 +114,7 @@ def _live(args: argparse.Namespace) -> int:
 def _soak(args: argparse.Namespace) -> int:
     from walkaid.bench.soak import format_soak, run_soak
 
-    if not args.minutes > 0:
+    if not 0 < args.minutes < math.inf:
         raise UserError(f"--minutes must be a positive number of minutes, got {args.minutes:g}")
     return _run_loop_bench(args, "soak", {"minutes": args.minutes}, lambda c: run_soak(c, seconds=60 * args.minutes), format_soak)
 
