@@ -86,7 +86,7 @@ def test_a_wheel_installed_outside_the_checkout_runs_the_demo_with_the_shipped_f
 
     report = tmp_path / "report"
     demo = _run([str(env_dir / "bin" / "walkaid"), "demo", "--seconds", "8", "--out", str(report)], cwd=elsewhere, env=env)
-    assert "using a plain beep instead" not in demo.stderr and "unusable" not in demo.stderr
+    assert "making it from its signal" not in demo.stderr and "unusable" not in demo.stderr
     assert "replayed" in demo.stdout
     summary = json.loads((report / "summary.json").read_text())
     assert Path(summary["model"]) == installed / "_shipped" / "models" / "gonet-t.fp32.pt"

@@ -52,7 +52,15 @@ def _config_check(args: argparse.Namespace) -> int:
             print(f"walkaid: config error: {problem}", file=__import__("sys").stderr)
         return 2
     name = "<stdin>" if args.file == "-" else args.file
+    from walkaid.runtime.audio import check_sounds_dir
     from walkaid.runtime.model import resolve_model_path
+
+    if cfg.audio.sounds_dir is not None:
+        try:
+            check_sounds_dir(cfg.audio.sounds_dir)
+        except UserError as exc:
+            print(f"walkaid: config error: {name}: {exc}", file=__import__("sys").stderr)
+            return 2
 
     model = resolve_model_path(cfg.model.path)
     if not model.is_file():  # `walkaid run` would refuse it: say so now

@@ -110,6 +110,10 @@ class RateConfig(Section):
     watchdog_s: float = Field(
         2.0, ge=0.5, le=30, description="if one loop step hangs this long (a stuck model or camera driver), a watchdog plays the fault sound"
     )
+    max_decision_age_s: float = Field(
+        1.0, ge=0.2, le=10, description="a decision made longer than this after its frame was captured (a computer too slow for "
+        "the model) is a fault: its warning would come too late to act on"
+    )
 
 
 SENSITIVITY_PRESETS: dict[str, dict[str, float]] = {
@@ -300,7 +304,7 @@ def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
         line = lines.get(("camera", "device"))
         raise ConfigError(source, [f"{source}:{line}: camera.device: {problem}" if line else f"{source}: camera.device: {problem}"])
     sounds = config.audio.sounds_dir
-    if sounds is not None and not os.path.isdir(sounds):
+    if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.audio.check_sounds_dir
         line = lines.get(("audio", "sounds_dir"))
         where = f"{source}:{line}" if line else source
         raise ConfigError(source, [f"{where}: audio.sounds_dir: {sounds!r}: no such folder (a folder of the warning WAV "

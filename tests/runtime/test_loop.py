@@ -150,7 +150,7 @@ def test_event_dict_is_plain_json():
 
 def test_watchdog_alarms_while_a_tick_hangs():
     alarms = []
-    dog = Watchdog(0.05, lambda: alarms.append(1))
+    dog = Watchdog(0.05, alarms.append)
     dog.start()
     try:
         dog.busy(True)
@@ -159,4 +159,4 @@ def test_watchdog_alarms_while_a_tick_hangs():
         count = len(alarms)
     finally:
         dog.stop()
-    assert count >= 1 and dog.stalls == len(alarms)
+    assert count >= 1 and dog.stalls == len(alarms) and all(s > 0.05 for s in alarms)  # each alarm says how long

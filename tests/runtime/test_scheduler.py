@@ -93,11 +93,40 @@ def test_fault_interrupts_hazard_and_silences_it_then_recovered():
 
 def test_lower_priority_waits_for_the_current_sound_and_never_overlaps():
     s = make()
-    s.update(0.0, hazard=True, fault=False, inference_ok=True)  # hazard (ready pending: lower)
-    assert s.playing is Sound.HAZARD
-    assert s.update(0.2, hazard=True, fault=False, inference_ok=True) is None  # ready waits
-    cue = s.update(0.45, hazard=True, fault=False, inference_ok=True)  # hazard ended at 0.4
-    assert cue.sound is Sound.READY and cue.interrupts is None
+    assert s.update(0.0, hazard=False, fault=False, inference_ok=True).sound is Sound.READY
+    assert s.update(1.0, hazard=False, fault=True, inference_ok=False).sound is Sound.FAULT  # 0.7 s long
+    assert s.update(1.2, hazard=False, fault=False, inference_ok=True) is None  # recovered waits
+    cue = s.update(1.75, hazard=False, fault=False, inference_ok=True)  # the fault sound ended at 1.7
+    assert cue.sound is Sound.RECOVERED and cue.interrupts is None
+
+
+def test_good_news_never_follows_a_warning():
+    """A rising "ready" or "recovered" just after a hazard sound would be heard as an all-clear."""
+    s = make()
+    assert s.update(0.0, hazard=True, fault=False, inference_ok=True).sound is Sound.HAZARD  # says: it works
+    cues = drive(s, lambda t: {"hazard": t < 3.0}, start_s=TICK_S, ticks=30)
+    assert [c.sound for _, c in cues] == [Sound.HAZARD]  # the repeat at 2 s; "ready" was dropped, not delayed
+    s = make()
+    s.update(0.0, hazard=False, fault=False, inference_ok=True)
+    assert s.update(1.0, hazard=False, fault=True, inference_ok=False).sound is Sound.FAULT
+    cues = drive(s, lambda t: {"hazard": True}, start_s=1.0 + TICK_S, ticks=3)  # unsafe as the fault clears
+    assert [c.sound for _, c in cues] == [Sound.HAZARD]  # at 1.67, when the fault sound has ended; no "recovered"
+
+
+def test_a_lost_sound_output_keeps_the_hazard_warnings_going():
+    """Its fault sound repeats, but the hazard information is good: the episode and its rhythm go on."""
+    s = make()
+    assert s.update(0.0, hazard=True, fault=False, inference_ok=True).sound is Sound.HAZARD
+    cues = drive(s, lambda t: {"hazard": True, "fault": 2.9 < t < 3.2, "output_fault": 2.9 < t < 3.2},
+                 start_s=TICK_S, ticks=30)
+    assert [(t, c.sound) for t, c in cues][:3] == [(2.0, Sound.HAZARD), (3.0, Sound.FAULT), (4.0, Sound.HAZARD)]
+    assert cues[3] == (5.0, cues[3][1]) and cues[3][1].sound is Sound.HAZARD  # escalated at 4 s: every second
+    other = make()
+    other.update(0.0, hazard=True, fault=False, inference_ok=True)
+    cues = drive(other, lambda t: {"hazard": True, "fault": 2.9 < t < 3.2}, start_s=TICK_S, ticks=30)
+    assert [(t, c.sound) for t, c in cues][:4] == [(2.0, Sound.HAZARD), (3.0, Sound.FAULT), (4.0, Sound.HAZARD),
+                                                   (6.0, Sound.HAZARD)]
+    # a camera or model fault ends the episode: after the fault sound the hazard starts afresh, on the 2 s rhythm
 
 
 def test_higher_priority_always_interrupts_lower():

@@ -85,14 +85,46 @@ def test_make_sounds_regenerates_the_committed_files_byte_for_byte(tmp_path):
         assert (tmp_path / f"{sound.value}.wav").read_bytes() == (SOUNDS_DIR / f"{sound.value}.wav").read_bytes()
 
 
-def test_a_missing_sound_file_falls_back_to_a_beep(tmp_path, caplog):
-    for sound in Sound:
-        if sound is not Sound.FAULT:
-            (tmp_path / f"{sound.value}.wav").write_bytes((SOUNDS_DIR / f"{sound.value}.wav").read_bytes())
-    (tmp_path / "fault.wav").write_bytes(b"not a wav")
+def test_a_missing_or_damaged_sound_file_is_made_from_its_signal(tmp_path, caplog):
+    """Six different sounds even so: a plain beep for all would make a fault sound like a hazard."""
+    from walkaid.runtime import tones
+
+    (tmp_path / "fault.wav").write_bytes(b"not a wav")  # and the other five are missing
     bank = SoundBank(RATE, tmp_path)
-    assert np.abs(bank.samples[Sound.FAULT]).max() > 0.1  # still audible
-    assert "fault.wav" in caplog.text
+    assert all(np.array_equal(bank.samples[sound], tones.make(sound.value, RATE)) for sound in Sound)
+    assert len({bank.samples[sound].tobytes() for sound in Sound}) == len(Sound)
+    assert "fault.wav" in caplog.text and "hazard.wav" in caplog.text
+
+
+def test_a_sounds_dir_that_is_not_six_usable_sounds_is_refused_in_one_line(tmp_path, capsys):
+    from walkaid.cli import main
+    from walkaid.runtime.audio import sound_problems
+
+    for sound in Sound:
+        (tmp_path / f"{sound.value}.wav").write_bytes((SOUNDS_DIR / f"{sound.value}.wav").read_bytes())
+    assert sound_problems(tmp_path) == []
+    (tmp_path / "alive.wav").unlink()
+    _write_wav(tmp_path / "fault.wav", np.zeros(RATE // 2))  # silence would defeat the fault sound
+    _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(np.arange(30 * RATE) * 0.1))  # 30 s would block every other
+    assert sound_problems(tmp_path) == [
+        "hazard.wav: 30.0 s long (at most 1.5 s: a sound holds up every other)",
+        "fault.wav: almost silent (peak 0.000 of full scale, at least 0.05 is heard)",
+        "alive.wav is missing",
+    ]
+    config = tmp_path.parent / f"{tmp_path.name}-care.yaml"
+    config.write_text(f"audio:\n  sounds_dir: {tmp_path}\n")
+    assert main(["config", "check", str(config)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"walkaid: config error: {config}: audio.sounds_dir")
+    assert "alive.wav is missing" in err[0] and "all six warning sounds" in err[0]
+
+
+def _write_wav(path, mono):
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(RATE)
+        w.writeframes(np.round(np.clip(mono, -1, 1) * 32767).astype("<i2").tobytes())
 
 
 def test_sound_bank_resamples_to_the_output_rate():

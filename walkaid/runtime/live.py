@@ -5,6 +5,11 @@ any point, start-up included), then the event log (a start-up failure is logged 
 the sound output (no audible output: refuse to start), then the model, the camera and the
 recorder. Every device call at start-up and shutdown has a time limit, so the aid never
 hangs: a signal ends it within a few seconds with exit code 130 (SIGINT) or 143 (SIGTERM).
+
+The aid never falls silent without saying so. Once the sound output is open, every way the
+run ends after start-up plays the fault sound ("do not rely on it") before the sound output
+closes: a refused start, a signal, the end of a video given as the camera, and an error no one
+foresaw (which is then raised as it was).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ RECORDER_CLOSE_S = 3.0
 
 
 def _announce_fault(sink, sounds, clock, volume: float) -> None:
-    """Play the fault sound and let it finish (start-up failed; the wearer must hear it)."""
+    """Play the fault sound and let it finish (the aid did not start, or stopped: the wearer must hear it)."""
     from walkaid.runtime.scheduler import Sound
 
     try:
@@ -89,7 +94,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
 
     An untrained model (``walkaid export --untrained``: its p means nothing) is refused unless
     ``allow_untrained`` (plumbing tests of the loop)."""
-    from walkaid.runtime.audio import SoundBank
+    from walkaid.runtime.audio import SoundBank, check_sounds_dir
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLogger
     from walkaid.runtime.loop import Loop, build_loop_parts
@@ -103,6 +108,8 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         event_log = _open_event_log(config)
         sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
         sink = _open_audio(config, clock, event_log)
+        if config.audio.sounds_dir is not None:  # refused with the fault sound (made from its signal if need be)
+            check_sounds_dir(config.audio.sounds_dir)
         try:
             with signals.deferred():  # importing torch must not be interrupted half-way
                 model = load_model(config.model.path, threads=config.model.threads)
@@ -133,11 +140,18 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             loop.start(config.rate.inference_hz, max_ticks)
         if signals.received is not None:
             loop.summary.stopped_by = signal.Signals(signals.received).name
+        _announce_fault(sink, sounds, clock, config.audio.volume)  # stopped: the silence that follows is not "all clear"
     except (UserError, Interrupted) as exc:
         signals.heard()
         if event_log:
             event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
         if isinstance(exc, UserError) and sink is not None:  # the wearer hears that it did not start (or stopped)
+            _announce_fault(sink, sounds, clock, config.audio.volume)
+        raise
+    except Exception as exc:  # a defect: the aid stops, and the wearer must hear that it did
+        if event_log:
+            event_log.write({"event": "crashed", "t_s": clock.now(), "reason": f"{type(exc).__name__}: {exc}"})
+        if sink is not None:
             _announce_fault(sink, sounds, clock, config.audio.volume)
         raise
     finally:

@@ -9,14 +9,21 @@ stale frames. Each tick produces a :class:`TickRecord` handed to every observer 
 recorder, replay's report) after the sound, if any, was started.
 
 Fail-safe: each tick finds at most one problem: no good frame for ``lost_after_s`` (none, or
-bit-identical ones for ``frozen_after_s``, or a source that knows it is broken) is "camera
-lost"; an exception from preprocessing or the model is "model error" (the recurrent state
-and the hysteresis are reset); a sink whose ``problem`` is set is "sound output lost". A
+bit-identical ones for ``frozen_after_s``, a source that knows it is broken, or one whose read
+raised) is "camera lost"; an exception from preprocessing or the model, or output that is not
+a probability and three energies, is "model error" (the recurrent state and the hysteresis are
+reset); a decision made more than ``max_decision_age_s`` after its frame was captured is "too
+slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
+is "loop stuck"; a sink whose ``problem`` is set is "sound output lost". A
 :class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
 ``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
 brief gap (under ``lost_after_s``) resets nothing. The scheduler turns the fault into the fault
-sound and its end into "recovered". An optional :class:`Watchdog` thread plays the fault sound
-if one tick hangs (a stuck driver or model).
+sound and its end into "recovered"; only a lost sound output leaves the hazard warnings going
+(their information is still good). The optional watchdog thread plays the fault sound while one
+tick hangs (a stuck driver or model), since the loop cannot.
+
+The scheduler runs on the ticks' scheduled times, so warnings keep the grid's rhythm: waiting
+for a frame or a slow step delays a sound by that much, never the ones after it.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from walkaid.errors import UserError
 from walkaid.runtime.audio import AudioSink, SoundBank
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.direction import pan_from_energies
@@ -60,7 +68,8 @@ class TickRecord:
     pan: float = 0.0  # of the sound started, -1 left .. +1 right
     sound: str | None = None  # Sound value started this tick
     interrupted: str | None = None  # the sound it cut off
-    fault: str | None = None  # "camera lost: ..." / "model error: ..." / "sound output lost: ..."; None = fine
+    fault: str | None = None  # "camera lost: ..." / "model error: ..." / "too slow: ..." / "loop stuck: ..." /
+    # "sound output lost: ..."; None = fine
     skipped_ticks: int = 0  # ticks skipped just before this one (overrun)
     latency_s: float | None = None  # frame capture -> sound handed to the sink (clock time)
     timings_s: dict[str, float] = field(default_factory=dict)  # per stage, perf_counter seconds
@@ -104,13 +113,15 @@ class LoopSummary:
 
 
 class Watchdog:
-    """Calls ``on_stall()`` (every ``timeout_s``) while one tick has been running too long.
+    """Calls ``on_stall(stuck_s)`` while one tick has been running longer than ``timeout_s``:
+    at once, then every ``repeat_s`` (default ``timeout_s``).
 
     Real time on purpose: it guards against the loop itself hanging, whatever its clock.
     """
 
-    def __init__(self, timeout_s: float, on_stall: Callable[[], None]):
+    def __init__(self, timeout_s: float, on_stall: Callable[[float], None], repeat_s: float | None = None):
         self.timeout_s = timeout_s
+        self.repeat_s = max(timeout_s, repeat_s or 0.0)
         self._on_stall = on_stall
         self._busy_since: float | None = None
         self._stop = threading.Event()
@@ -124,16 +135,18 @@ class Watchdog:
         self._busy_since = time.monotonic() if is_busy else None
 
     def _run(self) -> None:
-        last_alarm = 0.0
+        last_alarm, last_since = 0.0, None
         while not self._stop.wait(min(0.25, self.timeout_s / 4)):
             since = self._busy_since
             now = time.monotonic()
-            if since is not None and now - since > self.timeout_s and now - last_alarm > self.timeout_s:
-                last_alarm = now
+            if since is None or now - since <= self.timeout_s:
+                continue
+            if since != last_since or now - last_alarm >= self.repeat_s:  # a new hang alarms at once
+                last_alarm, last_since = now, since
                 self.stalls += 1
                 log.error("the loop has been stuck for %.1f s", now - since)
                 try:
-                    self._on_stall()
+                    self._on_stall(now - since)
                 except Exception:
                     log.exception("watchdog could not play the fault sound")
 
@@ -167,6 +180,7 @@ class Loop:
         frame_wait_s: float = 0.0,
         keep_generated: bool = False,
         watchdog_s: float | None = None,
+        max_decision_age_s: float | None = None,
     ):
         self.source = source
         self.model = model
@@ -186,12 +200,15 @@ class Loop:
         self.frame_wait_s = frame_wait_s
         self.keep_generated = keep_generated
         self.watchdog_s = watchdog_s
+        self.max_decision_age_s = max_decision_age_s
         self.summary = LoopSummary()
         self._stop = threading.Event()
         self._state = None
         self._last_frame_s: float | None = None  # capture time of the latest good (not frozen) frame
         self._problem_kind: str | None = None
         self._model_failing = False
+        self._source_failing = False
+        self._stuck_s: float | None = None  # set by the watchdog thread: the longest hang it saw in this tick
         self._pan = 0.0
         self._started_s: float | None = None
 
@@ -212,7 +229,7 @@ class Loop:
         period_s = 1.0 / rate_hz
         watchdog = None
         if self.watchdog_s:
-            watchdog = Watchdog(self.watchdog_s, lambda: self.sink.play(self.sounds.render(Sound.FAULT, 0.0, self.volume), self.clock.now()))
+            watchdog = Watchdog(self.watchdog_s, self._on_stall, repeat_s=self.scheduler.settings.fault_repeat_s)
             watchdog.start()
         t0 = self._started_s = self.clock.now()
         self._state = self.model.initial_state()
@@ -245,6 +262,11 @@ class Loop:
                 watchdog.stop()
         return self.summary
 
+    def _on_stall(self, stuck_s: float) -> None:
+        """The watchdog's alarm (its thread): the fault sound now, and a "loop stuck" problem for the tick."""
+        self._stuck_s = stuck_s
+        self.sink.play(self.sounds.render(Sound.FAULT, 0.0, self.volume), self.clock.now())
+
     # ------------------------------------------------------------------ one tick
 
     def tick(self, index: int, scheduled_s: float, skipped_ticks: int = 0) -> TickRecord | None:
@@ -256,15 +278,16 @@ class Loop:
         perf = time.perf_counter
         timings: dict[str, float] = {}
         t = perf()
-        frame = self.source.read(not_before_s=scheduled_s, timeout_s=self.frame_wait_s)
+        frame, read_error = self._read(scheduled_s)
         timings["grab"] = perf() - t
-        if frame is None and self.source.finished:
+        if frame is None and read_error is None and self.source.finished:
             return None
         now_s = self.clock.now()
-        problem = self._camera_problem(now_s, frame)
+        problem = self._camera_problem(now_s, frame, read_error)
         p = energies = x = generated = None
         if problem is None and frame is not None:
             p, energies, x, generated, problem = self._infer(frame, timings)
+        problem = problem or self._slow_problem(frame if p is not None else None)
         problem = problem or getattr(self.sink, "problem", None)  # a lost sound output is a fault too
         fault = self._debounced(now_s, problem)
 
@@ -276,7 +299,8 @@ class Loop:
         if self.directional_cue and energies is not None:
             self._pan = pan_from_energies(energies, self.pan_strength)
         cue = self.scheduler.update(
-            now_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None, pan=self._pan
+            scheduled_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None,
+            pan=self._pan, output_fault=(fault or "").startswith("sound output lost"),
         )
         timings["decide"] = perf() - t
 
@@ -308,7 +332,35 @@ class Loop:
                 log.exception("observer %r failed", observer)
         return record
 
-    def _camera_problem(self, now_s: float, frame: Frame | None) -> str | None:
+    def _read(self, scheduled_s: float) -> tuple[Frame | None, str | None]:
+        """The source's frame, or (None, why) when its read raised: a broken camera is a lost camera, not a crash."""
+        try:
+            frame = self.source.read(not_before_s=scheduled_s, timeout_s=self.frame_wait_s)
+        except UserError:  # a file that cannot be read on: the run ends with one line (and the fault sound)
+            raise
+        except Exception as exc:
+            if not self._source_failing:
+                log.exception("%s: read failed", getattr(self.source, "name", "the source"))
+            self._source_failing = True
+            return None, f"read failed: {type(exc).__name__}: {str(exc)[:120]}"
+        self._source_failing = False
+        return frame, None
+
+    def _slow_problem(self, decided: Frame | None) -> str | None:
+        """"loop stuck" when the watchdog caught this tick hanging; "too slow" when the decision on
+        ``decided`` (the frame inferred this tick) came over ``max_decision_age_s`` after its capture."""
+        stuck_s, self._stuck_s = self._stuck_s, None
+        if stuck_s is not None:
+            return f"loop stuck: one step took over {stuck_s:.1f} s"
+        if decided is None or self.max_decision_age_s is None:
+            return None
+        age_s = self.clock.now() - decided.capture_time_s
+        if age_s > self.max_decision_age_s:
+            return (f"too slow: the decision came {age_s:.1f} s after its frame (more than rate.max_decision_age_s "
+                    f"{self.max_decision_age_s:g} s)")
+        return None
+
+    def _camera_problem(self, now_s: float, frame: Frame | None, read_error: str | None = None) -> str | None:
         frozen = None
         if frame is not None:
             frozen = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else None
@@ -321,7 +373,9 @@ class Loop:
         # the limit (about 1 frame/s) stays one fault instead of flapping.
         recovering = (self.faults.fault or "").startswith("camera lost")
         limit_s = self.lost_after_s / 2 if recovering else self.lost_after_s
-        if self.source.lost:
+        if read_error is not None:
+            problem = read_error
+        elif self.source.lost:
             problem = self.source.problem or "the source reports it is broken"
         elif frozen is not None:
             problem = frozen
@@ -362,8 +416,12 @@ class Loop:
             t = perf()
             p, self._state, energies = self.model.step(x, self._state)
             timings["infer"] = perf() - t
+            p = float(p)
             if not 0.0 <= p <= 1.0:  # also catches NaN
                 raise ValueError(f"p = {p} is not a probability")
+            energies = tuple(float(e) for e in energies)
+            if len(energies) != 3:
+                raise ValueError(f"{len(energies)} residual energies, not 3 (left, centre, right)")
         except Exception as exc:
             timings.setdefault("preprocess", perf() - t)
             timings.setdefault("infer", perf() - t)
@@ -380,7 +438,7 @@ class Loop:
         self.summary.inferences += 1
         if self.keep_generated:
             generated = getattr(self.model, "last_generated", None)
-        return p, tuple(float(e) for e in energies), x, generated, None
+        return p, energies, x, generated, None
 
     def _fresh_state(self):
         try:
@@ -459,6 +517,7 @@ def build_loop_parts(
         "scheduler": WarningScheduler(SchedulerSettings.from_config(config.audio), sounds.durations_s),
         "sounds": sounds,
         "sink": sink,
+        "max_decision_age_s": config.rate.max_decision_age_s,
         "lost_after_s": config.camera.lost_after_s,
         "recover_after_s": config.camera.recover_after_s,
         "frozen_after_s": config.camera.frozen_after_s,

@@ -12,8 +12,12 @@ continues the same episode (same repeat rhythm, escalation keeps counting), so a
 hazard cannot make the aid chatter, yet no warning is ever held back longer than one repeat.
 
 "ready" plays once, after the first successful inference; "recovered" when a fault clears
-after that. While a fault lasts only the fault sound plays (repeating every
-``fault_repeat_s``): the hazard information is stale or missing then.
+after that. Neither plays while the way is unsafe, and a hazard sound makes them moot (it
+says as much: the aid works), so a rising "good news" sound never follows a warning. While
+a fault lasts the fault sound repeats every ``fault_repeat_s`` and, for most faults, nothing
+else plays: the hazard information is stale or missing then, and the hazard episode ends.
+When the fault is the sound output's own (``output_fault``), the hazard information is still
+good: the episode goes on and its sounds play between the fault sounds.
 """
 
 from __future__ import annotations
@@ -108,12 +112,14 @@ class WarningScheduler:
             return s.hazard_repeat_s / 2.0
         return s.hazard_repeat_s
 
-    def update(self, now_s: float, *, hazard: bool, fault: bool, inference_ok: bool, pan: float = 0.0) -> Cue | None:
+    def update(self, now_s: float, *, hazard: bool, fault: bool, inference_ok: bool, pan: float = 0.0,
+               output_fault: bool = False) -> Cue | None:
         """Advance to ``now_s`` and decide.
 
-        ``hazard``: the hysteresis says UNSAFE. ``fault``: the camera is lost or the model
-        failed this tick. ``inference_ok``: an inference succeeded this tick (for "ready").
-        ``pan``: where the hazard is, -1 left .. +1 right (0 when the cue is off).
+        ``hazard``: the hysteresis says UNSAFE. ``fault``: the aid is in a fault (camera lost,
+        model error, too slow, ...). ``output_fault``: that fault is the sound output's (the
+        hazard information is still good). ``inference_ok``: an inference succeeded this tick
+        (for "ready"). ``pan``: where the hazard is, -1 left .. +1 right (0 when the cue is off).
         """
         if self.playing is not None and now_s + _EPS_S >= self._busy_until_s:
             self.playing = None
@@ -125,7 +131,6 @@ class WarningScheduler:
                 self.fault_active = True
                 self._last_fault_sound_s = None
                 self._pending_status = None
-            self._episode_start_s = self._clear_since_s = None
             if self._last_fault_sound_s is None or now_s - self._last_fault_sound_s + _EPS_S >= self.settings.fault_repeat_s:
                 wanted.append(Sound.FAULT)
         else:
@@ -136,10 +141,13 @@ class WarningScheduler:
             if inference_ok and not self._ready_done:
                 self._ready_done = True
                 self._pending_status = Sound.READY
+        if fault and not output_fault:
+            self._episode_start_s = self._clear_since_s = None
+        else:
             hazard_sound = self._hazard_due(now_s, hazard)
             if hazard_sound is not None:
                 wanted.append(hazard_sound)
-        if self._pending_status is not None:
+        if self._pending_status is not None and not hazard:
             wanted.append(self._pending_status)
         if self._alive_due(now_s, fault):
             wanted.append(Sound.ALIVE)
@@ -187,5 +195,6 @@ class WarningScheduler:
             self._last_fault_sound_s = cue.start_s
         elif cue.sound in (Sound.HAZARD, Sound.URGENT):
             self._last_hazard_sound_s = cue.start_s
+            self._pending_status = None  # the warning itself says the aid works: no "good news" after it
         elif cue.sound is self._pending_status:
             self._pending_status = None

@@ -230,8 +230,15 @@ class CameraSource:
         self._thread.start()
 
     def _replace_stuck_grabber(self) -> None:
+        if self._stop.is_set():
+            return
+        if self._thread is not None and not self._thread.is_alive():  # _run guards itself; this is the last line
+            log.error("%s: the frame grabber stopped; starting a new one", self.name)
+            self._capture = None
+            self._start_grabber()
+            return
         since_s = self._call_since_s
-        if since_s is None or self._stop.is_set():
+        if since_s is None:
             return
         stuck_s = time.monotonic() - since_s
         if stuck_s > self.open_timeout_s:
@@ -271,6 +278,13 @@ class CameraSource:
             self._call_since_s = None
 
     def _run(self, generation: int) -> None:
+        try:
+            self._grab_frames(generation)
+        except Exception as exc:  # a bug or a driver's odd answer: a lost camera (read() starts a new grabber)
+            log.exception("%s: the frame grabber failed", self.name)
+            self.problem, self.lost = f"grabber failed: {type(exc).__name__}: {str(exc)[:120]}", True
+
+    def _grab_frames(self, generation: int) -> None:
         backoff_s = self.reconnect_min_s
         capture = None
         while not self._stop.is_set():
@@ -311,8 +325,8 @@ class CameraSource:
             ok, image = self._driver_call(self._capture.retrieve)
         except Exception:
             ok, image = False, None
-        if not ok or image is None:
-            self._fail("decode failed")
+        if not ok or not isinstance(image, np.ndarray) or image.ndim not in (2, 3) or 0 in image.shape:
+            self._fail("decode failed" if not ok or image is None else f"a malformed frame (shape {getattr(image, 'shape', None)})")
             return
         fingerprint = frame_fingerprint(image)
         if self.lost and fingerprint == self._frozen_fingerprint:  # reopened, still the same picture
@@ -411,6 +425,7 @@ class PacedSource:
         self.problem: str | None = None
         self.lost = False
         self.finished = False
+        self._error: Exception | None = None  # met while looking ahead: raised by the next read
         self._frames: Iterator[TimedImage] | None = None
         self._ahead: ReadAhead | None = None
         self._peek: TimedImage | None = None
@@ -442,13 +457,22 @@ class PacedSource:
     def read(self, not_before_s: float | None = None, timeout_s: float = 0.0) -> Frame | None:
         if self._frames is None and self._ahead is None:
             raise RuntimeError(f"{self.name}: read before open")
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
         if self._origin_s is None:  # the first read (the loop's first tick time) is the walk's start
             self._origin_s = self.clock.now() if not_before_s is None else min(not_before_s, self.clock.now())
         elapsed_s = self.clock.now() - self._origin_s
         newest: TimedImage | None = None
         while not self.finished:
             if self._peek is None:
-                self._peek = self._pull()
+                try:
+                    self._peek = self._pull()
+                except Exception as exc:
+                    if newest is None:
+                        raise
+                    self._error = exc  # the frame before the bad one is still this read's
+                    break
                 if self._peek is None:
                     break
                 if self._t_first_s is None:

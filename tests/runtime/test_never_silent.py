@@ -1,0 +1,209 @@
+"""Ways the aid could stop warning without a sound, each made to happen (found by probing the live path).
+
+Each test fails on the code before its fix: the aid went quiet, or stayed in a fault for good,
+or its warnings came late with nothing said.
+"""
+
+from __future__ import annotations
+
+import time
+import wave
+
+import numpy as np
+import pytest
+
+from walkaid.config import parse_config
+from walkaid.runtime.audio import NullSink, SoundBank
+from walkaid.runtime.clock import SystemClock, VirtualClock
+from walkaid.runtime.live import run_live
+from walkaid.runtime.scheduler import SchedulerSettings, Sound
+from walkaid.runtime.sources import CameraSource, PacedSource, TimedImage
+
+from .fakes import CameraRig, FakeCapture, ScriptedModel, ScriptedSource, make_loop, wait_until
+from .test_faults import events_of, write_config, write_video
+
+
+def test_a_camera_whose_read_raises_is_a_lost_camera_not_a_crash():
+    clock = VirtualClock(0.0)
+    source = ScriptedSource(clock)
+    read = source.read
+
+    def flaky(not_before_s=None, timeout_s=0.0):
+        if 3.0 <= clock.now() < 6.0:
+            raise RuntimeError("driver fell over")
+        return read(not_before_s, timeout_s)
+
+    source.read = flaky
+    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source)
+    loop.start(3.0, 3 * 12)
+    faults = [r for r in records if r.fault]
+    assert faults[0].fault.startswith("camera lost: read failed: RuntimeError: driver fell over")
+    assert faults[0].sound == "fault" and faults[0].t_s == pytest.approx(3.0)
+    assert [r.sound for r in records if r.sound] == ["ready", "fault", "recovered"]  # and it came back
+
+
+def test_model_output_that_is_not_three_energies_is_a_model_error():
+    model = ScriptedModel([0.9])
+    model.energies = None  # a broken export: p but no residual energies
+    loop, records, _ = make_loop(model)
+    loop.start(3.0, 6)
+    assert records[0].fault.startswith("model error: TypeError") and records[0].sound == "fault"
+
+
+def test_a_model_too_slow_to_warn_in_time_is_a_fault():
+    clock = VirtualClock(0.0)
+    loop, records, _ = make_loop(ScriptedModel([0.9], clock=clock, work_s=1.5), clock=clock, max_decision_age_s=1.0)
+    loop.start(3.0, 8)
+    assert records[0].fault.startswith("too slow: the decision came 1.5 s after its frame")
+    assert records[0].sound == "fault" and all(r.fault for r in records)  # for as long as it stays slow
+    quick = make_loop(ScriptedModel([0.9], clock=clock, work_s=0.6), clock=clock, max_decision_age_s=1.0)
+    quick[0].start(3.0, 8)
+    assert not any(r.fault for r in quick[1])  # skipping ticks, but each decision is still recent
+
+
+def test_a_tick_the_watchdog_caught_hanging_is_a_fault_then_recovered():
+    sink = NullSink()
+    model = ScriptedModel([0.9])
+    step = model.step
+
+    def hangs_once(x, state):
+        if model.steps == 3:
+            time.sleep(0.4)  # real time: the watchdog (0.1 s) is real time on purpose
+        return step(x, state)
+
+    model.step = hangs_once
+    loop, records, _ = make_loop(model, sink=sink, watchdog_s=0.1)
+    loop.start(3.0, 3 * 6)
+    stuck = records[3]
+    assert stuck.fault.startswith("loop stuck: one step took over") and stuck.sound == "fault"
+    assert loop.summary.faults == 1 and sink.played >= 3  # ready, the watchdog's fault sound, the loop's
+    assert [r.sound for r in records if r.sound] == ["ready", "fault", "recovered"]
+
+
+@pytest.mark.parametrize("bad", [np.empty((0,), np.uint8), np.zeros((4,), np.uint8), "not an image"])
+def test_a_malformed_camera_frame_is_a_failed_read_and_the_camera_comes_back(bad):
+    rig = CameraRig()
+    served = []
+
+    class OneBadFrame(FakeCapture):
+        def retrieve(self):
+            if not served:
+                served.append(bad)
+                return True, bad
+            return super().retrieve()
+
+    source = CameraSource(0, SystemClock(), fps=200.0, frozen_after_s=5.0, reconnect_min_s=0.01,
+                          opener=lambda *args: OneBadFrame(rig))
+    source.open()  # its first frame is the bad one: open() waits for the next, after the reopen
+    try:
+        assert served and wait_until(lambda: source.read(timeout_s=0.05) is not None)
+        assert source._thread.is_alive()
+    finally:
+        source.close()
+
+
+def test_a_grabber_thread_that_died_is_started_again():
+    rig = CameraRig()
+    source = CameraSource(0, SystemClock(), fps=200.0, frozen_after_s=5.0, reconnect_min_s=0.01, opener=rig.opener)
+    source.open()
+    try:
+        source._stop.set()  # the grabber ends as if it had died ...
+        source._thread.join(2.0)
+        source._stop.clear()  # ... while the aid still runs
+        assert not source._thread.is_alive()
+        assert wait_until(lambda: source.read(timeout_s=0.05) is not None)
+        assert source._thread.is_alive()
+    finally:
+        source.close()
+
+
+def test_the_frame_before_an_unreadable_one_is_still_replayed():
+    def frames():
+        for i in range(3):
+            yield TimedImage(i, i / 3, np.full((4, 4, 3), i, np.uint8))
+        raise ValueError("frame 3 is damaged")
+
+    clock = VirtualClock(0.0)
+    source = PacedSource("walk", frames, clock)
+    source.open()
+    got = []
+    for k in range(3):
+        clock.sleep_until(k / 3)
+        got.append(source.read(k / 3).index)
+    assert got == [0, 1, 2]  # frame 2 was read while frame 3's error was met looking ahead
+    clock.sleep_until(1.0)
+    with pytest.raises(ValueError, match="frame 3 is damaged"):
+        source.read(1.0)
+
+
+def test_repeats_keep_their_rhythm_when_frames_come_late():
+    """Waiting 0-67 ms for each frame must not make the 1 s repeat slip to 1.33 s."""
+    rng = np.random.default_rng(0)
+    clock = VirtualClock(0.0)
+    source = ScriptedSource(clock)
+    read = source.read
+
+    def late(not_before_s=None, timeout_s=0.0):
+        clock.advance(float(rng.uniform(0.0, 0.067)))
+        return read(not_before_s, timeout_s)
+
+    source.read = late
+    loop, records, _ = make_loop(ScriptedModel([0.1]), clock=clock, source=source,
+                                 scheduler_settings=SchedulerSettings(urgent_after_s=100.0))
+    loop.start(3.0, 3 * 12)
+    hazards = [r.scheduled_s for r in records if r.sound == "hazard"]
+    gaps = np.round(np.diff(hazards), 6)
+    assert list(gaps) == [2.0, 2.0] + [1.0] * (len(gaps) - 2)  # every 2 s, then every second after 4 s
+
+
+def _live_config(tmp_path, stub):
+    rng = np.random.default_rng(0)
+    video = write_video(tmp_path / "camera.avi", [rng.integers(0, 255, (24, 32, 3), dtype=np.uint8) for _ in range(30)], 3.0)
+    config = parse_config(write_config(tmp_path).read_text())
+    config.model.path, config.camera.device = str(stub), str(video)
+    return config
+
+
+def ends_with_the_fault_sound(wav_path, volume):
+    """The recording's last sound is the fault sound (the samples match it), then silence."""
+    with wave.open(str(wav_path)) as w:
+        rate = w.getframerate()
+        audio = np.frombuffer(w.readframes(w.getnframes()), "<i2").reshape(-1, w.getnchannels())[:, 0] / 32767.0
+    fault = SoundBank(rate).render(Sound.FAULT, 0.0, volume)[:, 0]
+    loud = np.flatnonzero(np.abs(audio) > 1e-3)
+    start = (loud[-1] if len(loud) else -1) - np.flatnonzero(np.abs(fault) > 1e-3)[-1]  # align the last loud samples
+    tail = audio[max(start, 0): start + len(fault)]
+    return start >= 0 and len(tail) == len(fault) and float(np.corrcoef(tail, fault)[0, 1]) > 0.99
+
+
+def test_every_end_of_a_live_run_is_heard(tmp_path, stub):
+    """The loop ended (here: its tick limit); the wearer hears the fault sound, for silence is not "all clear"."""
+    config = _live_config(tmp_path, stub)
+    assert run_live(config, max_ticks=3, clock=VirtualClock(0.0), allow_untrained=True) == 0
+    assert events_of(tmp_path)[-1]["event"] == "stop"
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav", config.audio.volume)
+
+
+def test_an_error_no_one_foresaw_stops_the_aid_with_the_fault_sound(tmp_path, stub, monkeypatch):
+    from walkaid.runtime import loop as loop_module
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError("a defect in the hysteresis")
+
+    monkeypatch.setattr(loop_module.Hysteresis, "update", broken)
+    config = _live_config(tmp_path, stub)
+    with pytest.raises(RuntimeError, match="a defect in the hysteresis"):
+        run_live(config, max_ticks=30, clock=VirtualClock(0.0), allow_untrained=True)
+    assert [e["event"] for e in events_of(tmp_path)][-2:] == ["crashed", "stop"]
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav", config.audio.volume)
+
+
+def test_a_sounds_dir_missing_its_sounds_is_refused_at_start_with_the_fault_sound(tmp_path, stub):
+    from walkaid.errors import UserError
+
+    config = _live_config(tmp_path, stub)
+    (tmp_path / "sounds").mkdir()
+    config.audio.sounds_dir = str(tmp_path / "sounds")  # the caregiver's own sounds: none there
+    with pytest.raises(UserError, match="fault.wav is missing; recovered.wav is missing"):
+        run_live(config, max_ticks=3, clock=VirtualClock(0.0), allow_untrained=True)
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav", config.audio.volume)  # made from its signal
