@@ -118,5 +118,7 @@ def test_realtime_paces_like_live(tmp_path, tiny_model, monkeypatch):
     assert summary["ticks"] in (5, 6)
     assert summary["frames_replayed"] == summary["ticks"]
     assert summary["speed"]["realtime"] is True
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "href='audio.wav'" in html and "annotated.mp4" not in html  # no link to a video not written
     periods = (np.array(due_s) - due_s[0]) * 3.0  # in ticks of the 3 Hz loop
     assert len(due_s) >= summary["ticks"] and np.allclose(periods, np.round(periods)) and np.all(np.diff(periods) > 0)

@@ -149,7 +149,10 @@ def _rows(pairs: list[tuple[str, str]]) -> str:
     return "\n".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in pairs)
 
 
-def render_html(summary: dict[str, Any], events: list[dict[str, Any]]) -> str:
+LINKED_FILES = ("annotated.mp4", "audio.wav", "timeline.csv", "events.jsonl", "summary.json")
+
+
+def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tuple[str, ...] = LINKED_FILES) -> str:
     """The report page (self-contained apart from the PNG, thumbnails and linked outputs beside it)."""
     metrics = summary.get("metrics") or {}
     speed = summary.get("speed") or {}
@@ -223,7 +226,7 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]]) -> str:
         for e in shown:
             images = "".join(f"<img src='{html.escape(f)}' width='{THUMB_WIDTH_PX}'>" for f in e.get("files", []))
             parts.append(f"<div class='event'><p><b>{e['t_s']:.1f} s</b>: {html.escape(e['text'])}</p>{images}</div>")
-    links = " · ".join(f"<a href='{n}'>{n}</a>" for n in ("annotated.mp4", "audio.wav", "timeline.csv", "events.jsonl", "summary.json"))
+    links = " · ".join(f"<a href='{n}'>{n}</a>" for n in files)
     parts.append(f"<h2>Files</h2><p>{links}</p></body></html>\n")
     return "\n".join(parts)
 
@@ -237,7 +240,8 @@ def write_report(out: Path, summary: dict[str, Any], arrays: dict[str, np.ndarra
     except Exception as exc:  # thumbnails are a convenience: the report stands without them
         log.warning("no thumbnails: %s", exc)
     path = out / "report.html"
-    path.write_text(render_html(summary, events), encoding="utf-8")
+    written = tuple(n for n in LINKED_FILES if n == "summary.json" or (out / n).exists())  # summary.json comes next
+    path.write_text(render_html(summary, events, written), encoding="utf-8")
     return path
 
 
