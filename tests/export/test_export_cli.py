@@ -171,10 +171,12 @@ def test_export_study_refuses_bad_noise_levels(run_dir, dataset, capsys):
     (["--max-dp", "-1"], "--max-dp must be between 0 and 1"),
     (["--max-flips", "5"], "--max-flips must be between 0 and 1"),
     (["--out", "FILE/m.pt"], "a-file: is a file, not a folder"),  # before quantizing, not after
+    (["--out", "FILE.yaml"], "a model file is named NAME.pt"),
 ])
 def test_export_checks_its_limits_and_out_before_any_work(run_dir, tmp_path, capsys, flags, message):
     (tmp_path / "a-file").write_text("kept")
-    flags = [str(tmp_path / "a-file" / "m.pt") if f == "FILE/m.pt" else f for f in flags]
+    flags = [str(tmp_path / "a-file" / "m.pt") if f == "FILE/m.pt" else str(tmp_path / "m.yaml") if f == "FILE.yaml"
+             else f for f in flags]
     argv = ["export", str(run_dir / "gonet-t.ckpt"), "--out", str(tmp_path / "m.pt"), *flags]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -128,6 +128,8 @@ def test_an_out_that_cannot_be_written_is_refused_before_any_work(tmp_path, tiny
     assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "a-file" / "m.pt")]) == 2
     err = capsys.readouterr().err.strip()
     assert "is a file" in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "home.yaml")]) == 2
+    assert "a model file is named NAME.pt" in capsys.readouterr().err and not (tmp_path / "home.yaml").exists()
 
 
 def test_a_walk_too_short_or_of_another_lens_is_refused(tmp_path, tiny_checkpoint, capsys):

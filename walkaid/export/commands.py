@@ -80,6 +80,8 @@ def check_out(out: Path, source: str | None, *, force: bool) -> None:
     if source and (out.exists() or out.is_symlink()) and out.resolve() in {
             Path(source).resolve(), (Path(source) / "gonet-t.ckpt").resolve()}:
         raise UserError(f"--out {out}: that is the checkpoint being exported; give the model file a new name")
+    if out.suffix != ".pt":  # run, replay and adapt take NAME.pt
+        raise UserError(f"--out {out}: a model file is named NAME.pt, e.g. gonet-t.fp32.pt")
     require_new_file(out, force=force)  # and its folder can be written: now, not after quantizing
 
 

@@ -149,6 +149,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.train.loop import graceful_stop
 
     out = require_new_file(out)
+    if out.suffix != ".pt":  # run, replay and adapt itself take NAME.pt
+        raise UserError(f"--out {out}: a model file is named NAME.pt, e.g. home.fp32.pt")
     if checkpoint_beside(out).exists():
         raise UserError(f"--out {out}: its checkpoint {checkpoint_beside(out)} already exists "
                         "(adapt never overwrites a checkpoint; choose a new name)")
