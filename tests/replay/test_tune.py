@@ -92,6 +92,9 @@ def test_with_a_false_alarm_target_it_warns_most_among_the_quiet_settings():
             for s in scores]
     quietest, met = tune.recommend(loud, max_missed=0, max_false_alarms=0.0)
     assert not met and quietest.false_alarms == min(s.false_alarms for s in loud)
+    why = tune.quiet_shortfall(quietest, 0.0)  # both limits named, with the quietest's figures
+    assert why.startswith("no setting stays under 0 false alarms per 10 min with at most 10% of clear walking UNSAFE")
+    assert f"the quietest has {quietest.false_alarms_per_10min:.1f} false alarms per 10 min" in why
 
 
 def test_without_model_it_tunes_the_shipped_one_from_any_folder(tmp_path, monkeypatch, capsys):

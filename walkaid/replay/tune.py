@@ -284,6 +284,14 @@ def recommend(scores: Sequence[Score], max_missed: int, max_false_alarms: float 
     return min((s for s in scores if s.missed == fewest), key=rank), False
 
 
+def quiet_shortfall(best: Score, max_false_alarms: float) -> str:
+    """Why no setting met ``--max-false-alarms``, with the quietest one's figures (both limits count)."""
+    fa, unsafe = best.false_alarms_per_10min, best.clear_time_unsafe_fraction
+    return (f"no setting stays under {max_false_alarms:g} false alarms per 10 min with at most "
+            f"{100 * QUIET_UNSAFE_FRACTION:g}% of clear walking UNSAFE; the quietest has {fa:.1f} false alarms per 10 min "
+            f"and {100 * unsafe:.1f}% of clear walking UNSAFE")
+
+
 def pareto(scores: Sequence[Score]) -> list[Score]:
     """Settings no other beats on all of: fewer misses, fewer false alarms, longer median lead."""
     def key(s: Score):
@@ -363,7 +371,7 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
         f"{fa} false alarms per 10 min of clear walking.",
     ]
     if not met and max_false_alarms is not None:
-        lines.append(f"# NOTE: no setting stayed under {max_false_alarms:g} false alarms per 10 min; this one has the fewest.")
+        lines.append(f"# NOTE: {quiet_shortfall(best, max_false_alarms)}: this one.")
     elif not met:
         lines.append(f"# NOTE: no setting missed at most {max_missed} hazard(s); this one misses the fewest.")
     lines += [
@@ -420,7 +428,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
           f"{best.clear_walking_s / 60:.1f} min of clear walking")
     print(format_table(shown, best))
     if not met and max_false_alarms is not None:
-        print(f"no setting stays under {max_false_alarms:g} false alarms per 10 min; recommending the quietest")
+        print(f"{quiet_shortfall(best, max_false_alarms)}: recommending it")
     elif not met:
         print(f"no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest ({best.missed})")
     text = snippet_text(best, met, max_missed, [str(w) for w in walks], model_path, max_false_alarms)
