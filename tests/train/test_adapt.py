@@ -297,3 +297,14 @@ def test_an_image_folder_or_a_video_adapts_every_frame_but_the_excluded(tmp_path
     assert adapted["excluded_frames"] == adapted["excluded_by_caregiver_frames"] == 30  # 0 .. 9.67 s at 3 Hz
     assert adapted["train_frames"] == 90 and adapted["held_out_frames"] == 30  # the last quarter of the 120
 
+
+
+def test_a_missed_target_is_named_with_its_figure_and_limit():
+    from walkaid.train.adapt_commands import missed_targets
+
+    settings = adapt.AdaptSettings(max_false_alarms_per_10min=1.0, max_clear_unsafe_fraction=0.05)
+    assert missed_targets({"per_10min": 0.5, "clear_unsafe_fraction": 0.01}, settings) == []
+    assert missed_targets({"per_10min": 26.47, "clear_unsafe_fraction": 0.294}, settings) == [
+        "26.47 false alarms per 10 min of clear walking, at most 1 wanted", "29.4% of clear walking UNSAFE, at most 5% wanted"]
+    assert missed_targets({"per_10min": 0.0, "clear_unsafe_fraction": 0.2}, settings) == [
+        "20.0% of clear walking UNSAFE, at most 5% wanted"]  # not "the false-alarm target": there were none

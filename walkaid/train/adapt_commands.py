@@ -113,15 +113,30 @@ def _adapt(args: argparse.Namespace) -> int:
           f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
           f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
     k = summary["caregiver_warnings"]
-    if "stretches" in k:
+    if k.get("stretches"):
         capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
         print(f"the model warns of {k['warned']} of the {k['stretches']} excluded ranges"
-              + (f"; the target needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
-                 f"kept at {summary['logit_offset']:+.2f}, the false-alarm target is missed" if capped else
-                 ", and still does after the shift"))
+              + (f"; the targets needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
+                 f"kept at {summary['logit_offset']:+.2f}" if capped else ", and still does after the shift"))
+    missed = missed_targets(after_fa, settings)
+    if missed:
+        print(f"the held-out part misses the target{'s' if len(missed) > 1 else ''}: {'; '.join(missed)} "
+              "(a longer guided walk, more --exclude of what was in the way, or a quieter hysteresis may help)")
     v = summary["verification"]
     print(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
     return 0
+
+
+def missed_targets(held_out: dict, settings) -> list[str]:
+    """What the adapted model misses on the held-out part, each with its figure and its limit ([] = none)."""
+    missed = []
+    if not held_out["per_10min"] <= settings.max_false_alarms_per_10min:
+        missed.append(f"{held_out['per_10min']:.2f} false alarms per 10 min of clear walking, at most "
+                      f"{settings.max_false_alarms_per_10min:g} wanted")
+    if not held_out["clear_unsafe_fraction"] <= settings.max_clear_unsafe_fraction:
+        missed.append(f"{held_out['clear_unsafe_fraction']:.1%} of clear walking UNSAFE, at most "
+                      f"{settings.max_clear_unsafe_fraction:.0%} wanted")
+    return missed
 
 
 def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple[float, float]], settings,
