@@ -71,6 +71,26 @@ def test_spans_become_encounters_at_their_end_and_clear_walking_elsewhere():
     assert clear[(t_s > 20) & (t_s < 29)].all() and not clear[(t_s > 10) & (t_s < 17)].any()
 
 
+def test_the_obstacle_is_there_just_before_a_span_and_just_after_it_as_in_a_simulated_walk():
+    """Found by a helper: an early warning counted as a false alarm, and standing at the obstacle as clear walking."""
+    from walkaid.data.hazard_spans import AT_HAZARD_S
+    from walkaid.horizon import CLEAR_MARGIN_M
+
+    t_s = np.arange(0, 40, 1 / 3)
+    truth = spans_truth([HazardSpan(10.0, 15.0, "box")], np.arange(len(t_s)), t_s, TRUTH_DTYPE)
+    d, free = truth["corridor_distance_m"], truth["traversable"] == 1
+    lead_s = CLEAR_MARGIN_M / ((HORIZON_M - CRITICAL_M) / 5.0)  # the approach's own pace, back to the margin
+    before = (t_s >= 10.0 - lead_s + 1e-6) & (t_s < 10.0 - 1e-6)
+    assert before.sum() >= 3 and np.all((d[before] > HORIZON_M) & (d[before] <= HORIZON_M + CLEAR_MARGIN_M)) and free[before].all()
+    assert np.isnan(d[t_s < 10.0 - lead_s - 1e-6]).all()
+    at = (t_s > 15.0) & (t_s <= 15.0 + AT_HAZARD_S + 1e-6)
+    assert np.all(d[at] < CRITICAL_M) and not free[at].any()  # blocked while the wearer is at it
+    assert np.isnan(d[t_s > 15.0 + AT_HAZARD_S + 1e-6]).all()
+    clear = clear_walking(truth, t_s)
+    assert not clear[before].any() and not clear[(t_s > 15) & (t_s < 15 + AT_HAZARD_S + 2.0)].any()
+    assert clear[t_s > 15 + AT_HAZARD_S + 2.0 + 1e-6].all()  # then the 2 s grace, as after a simulated hazard
+
+
 def test_a_recorded_walk_without_truth_reads_the_caregivers_spans(tmp_path):
     from walkaid.data.walk import CameraModel, WalkMeta, WalkWriter, open_walk
 

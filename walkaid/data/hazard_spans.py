@@ -16,9 +16,13 @@ one row per hazard met:
 
 ``spans_truth`` turns the spans into rows of truth.csv's columns: inside a span the corridor
 distance falls linearly from the warning horizon at ``start_s`` to the 1 m line at ``end_s``,
-so the wearer "crosses" that line at ``end_s``; everywhere else the way is clear. Everything
-that scores simulated walks (``walkaid replay``'s report, ``walkaid tune``) then scores the
-caregiver's walk by the same definitions (:mod:`walkaid.replay.metrics`).
+so the wearer "crosses" that line at ``end_s``. As in a simulated walk's truth, the obstacle is
+also there just before and just after: the same approach goes back to the clear-walking margin
+beyond the horizon (not blocked, but an early warning there is no false alarm), and after
+``end_s`` the wearer is at it for ``AT_HAZARD_S`` (stopping, turning away: the simulated wearer
+takes 0.7-1.0 s). Everywhere else the way is clear. Everything that scores simulated walks
+(``walkaid replay``'s report, ``walkaid tune``) then scores the caregiver's walk by the same
+definitions (:mod:`walkaid.replay.metrics`).
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
-from walkaid.horizon import CRITICAL_M, HORIZON_M
+from walkaid.horizon import CLEAR_MARGIN_M, CRITICAL_M, HORIZON_M
 
 HAZARDS_FILE = "hazards.csv"
 HEADER = ("start_s", "end_s", "what")
@@ -41,6 +45,8 @@ _SECONDS = re.compile(r"^\d+(\.\d*)?$|^\.\d+$")  # plain decimals: float() would
 # A span may end this long after the last frame (the end is typed by hand, to the half second).
 END_SLACK_S = 0.5
 _WHAT = re.compile(r"^[A-Za-z][A-Za-z0-9 _-]{0,39}$")
+# After end_s the wearer is taken to be at the obstacle this long (blocked, at under 1 m).
+AT_HAZARD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -94,13 +100,15 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
 
 
 def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray, truth_dtype: np.dtype,
-                horizon_m: float = HORIZON_M, critical_m: float = CRITICAL_M) -> np.ndarray:
+                horizon_m: float = HORIZON_M, critical_m: float = CRITICAL_M,
+                clear_margin_m: float = CLEAR_MARGIN_M) -> np.ndarray:
     """Truth rows of ``truth_dtype`` (walkaid.data.walk.TRUTH_DTYPE, passed in: walk.py imports this
     module, so importing it back would be a cycle) for frames at ``t_s``, from the caregiver's spans.
 
     Inside a span the distance falls linearly from ``horizon_m`` at its start through
-    ``critical_m`` at its end, and goes on falling for the frames up to one frame interval
-    after the end (so the crossing lies between two rows and is found at ``end_s``).
+    ``critical_m`` at its end. The same line runs back to ``horizon_m + clear_margin_m`` before
+    the start and on, down to 0, for ``AT_HAZARD_S`` (at least a frame interval) after the end,
+    so the crossing lies between two rows and is found at ``end_s``.
     """
     t_s = np.asarray(t_s, dtype=np.float64)
     truth = np.zeros(len(t_s), truth_dtype)
@@ -109,10 +117,10 @@ def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray, tru
     truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
     step = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0
     for k, span in enumerate(spans, 1):
-        inside = (t_s >= span.start_s) & (t_s <= span.end_s + step)
+        rate = (horizon_m - critical_m) / (span.end_s - span.start_s)  # metres per second of approach
+        inside = (t_s >= span.start_s - clear_margin_m / rate) & (t_s <= span.end_s + max(step, AT_HAZARD_S))
         if not inside.any():
             continue
-        rate = (horizon_m - critical_m) / (span.end_s - span.start_s)  # metres per second of approach
         distance = np.maximum(critical_m + rate * (span.end_s - t_s[inside]), 0.0)
         truth["corridor_distance_m"][inside] = truth["hazard_distance_m"][inside] = distance
         truth["hazard_bearing_deg"][inside] = 0.0
