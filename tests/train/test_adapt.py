@@ -200,6 +200,29 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     assert torch.equal(shifted.out.weight, head.out.weight)
 
 
+def test_a_walks_hazards_csv_is_left_out_as_replay_scores_it(tmp_path, tiny_checkpoint, walk, capsys):
+    """Found by a helper: adapt learnt every frame of a caregiver's spans as clear floor."""
+    import shutil
+
+    from walkaid.data.hazard_spans import AT_HAZARD_S
+    from walkaid.horizon import CLEAR_GRACE_S, CLEAR_MARGIN_M, CRITICAL_M, HORIZON_M
+    from walkaid.modelfile import read_metadata
+
+    labelled = tmp_path / "monday"
+    shutil.copytree(walk, labelled)
+    (labelled / "hazards.csv").write_text("start_s,end_s,what\n10,15,bin\n")
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(labelled), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1",
+                 "--no-progress"]) == 0
+    adapted = read_metadata(out)["adapted"]
+    lead_s = CLEAR_MARGIN_M / ((HORIZON_M - CRITICAL_M) / 5.0)
+    t = np.arange(180) / 3
+    in_way = (t >= 10 - lead_s - 1e-6) & (t <= 15 + AT_HAZARD_S + CLEAR_GRACE_S + 1e-6)
+    assert adapted["excluded_by_hazards_csv_frames"] == int(in_way.sum())
+    assert f"{int(in_way.sum())} by the walk's hazards.csv" in capsys.readouterr().out
+    assert adapted["output_calibration"]["excluded_frames"] == int(in_way.sum())  # the calibration's blocked class
+
+
 def test_the_offset_never_silences_an_excluded_stretch_the_model_warned_of():
     """Building 9009 lost both its warnings to the false-alarm shift: the caregiver's hazards bound it."""
     from walkaid.runtime.hysteresis import HysteresisSettings

@@ -13,8 +13,10 @@ log = logging.getLogger(__name__)
 HELP = """\
 Adapt the model to the place where the aid will be worn, from one guided walk. WALK is a recorded
 walk (`walkaid run --record`), a video or an image folder from that place. Its frames are taken as
-traversable, except the time ranges given with --exclude (anything that was in the way) and, where
-the walk has speed telemetry, the frames the speed rule does not certify. InvGen and the generator
+traversable, except the time ranges given with --exclude (anything that was in the way), what a
+walk's hazards.csv says was in the way (its spans, as `walkaid replay` scores them: from a moment
+before each start until clear walking resumes after its end), and, where the walk has speed
+telemetry, the frames the speed rule does not certify. InvGen and the generator
 are fine-tuned on them (positives only, as the paper trains the GAN; the discriminator and the
 heads are not fine-tuned); the last quarter of the walk is held out. Before it, the excluded
 ranges (read as "something was in the way") and the clear walking recalibrate the output
@@ -100,9 +102,11 @@ def _adapt(args: argparse.Namespace) -> int:
                           progress=not args.no_progress)
     info, out = summary["fine_tune"], Path(args.out)
     after_fa = next(r for r in summary["offset_sweep"] if r["logit_offset"] == summary["logit_offset"])
+    by_spans = summary["excluded_by_hazards_csv_frames"]
     print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
-          f"out: {summary['excluded_by_caregiver_frames']} by --exclude, the rest not certified by the speed rule), "
-          f"{info['steps']} steps in {info['elapsed_s']:.0f} s")
+          f"out: {summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
+          + (f"{by_spans} by the walk's hazards.csv, " if summary["hazards_csv"] else "")
+          + f"the rest not certified by the speed rule), {info['steps']} steps in {info['elapsed_s']:.0f} s")
     c = summary["output_calibration"]
     print(f"output not calibrated: {c['skipped']}" if "skipped" in c else
           f"output calibrated on {c['excluded_frames']} excluded and {c['clear_frames']} clear frames before the "
@@ -125,6 +129,18 @@ def _adapt(args: argparse.Namespace) -> int:
     v = summary["verification"]
     print(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
     return 0
+
+
+def clear_by_spans(truth, t_s):
+    """bool per frame at ``t_s``: clear walking by a caregiver's hazards.csv (read as truth, as replay
+    scores it: nothing within the horizon and its margin for the last ``CLEAR_GRACE_S``)."""
+    import numpy as np
+
+    from walkaid.horizon import CLEAR_GRACE_S
+
+    busy = np.sort(truth["t_s"][np.isfinite(truth["corridor_distance_m"])])
+    recent = np.searchsorted(busy, t_s, side="right") - np.searchsorted(busy, t_s - CLEAR_GRACE_S - 1e-6, side="left")
+    return recent == 0
 
 
 def missed_targets(held_out: dict, settings) -> list[str]:
@@ -152,6 +168,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     from walkaid.config import SENSITIVITY_PRESETS, load_config
     from walkaid.data.annotate import speed_rule
+    from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.fisheye import Preprocessor, View
     from walkaid.errors import UserError
     from walkaid.export.frames import FrameSet
@@ -182,6 +199,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
     images, times, keep, clear, names, excluded = [], [], [], [], [], 0
+    by_spans, spans_files = 0, []
     for walk_path in walks:
         replay_input = open_input(walk_path)
         walk = replay_input.walk
@@ -202,6 +220,11 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         k = np.ones(len(t), bool)
         for a, b in excludes:
             k &= ~((t >= a) & (t <= b))
+        if walk is not None and walk.truth_source == "caregiver":  # its hazards.csv: what was in the way is no clear floor
+            in_way = ~clear_by_spans(walk.truth, t)
+            by_spans += int((in_way & k).sum())
+            k &= ~in_way
+            spans_files.append(hashlib.sha256((Path(walk_path) / HAZARDS_FILE).read_bytes()).hexdigest())
         excluded += int((~k).sum())
         clear.append(k.copy())  # what the caregiver calls clear walking
         if walk is not None and np.isfinite(walk.telemetry["speed_mps"]).all():
@@ -217,7 +240,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     positives = adapt.split_positives(images, times, keep, settings, names, excluded, clear)
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
-    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, adapt.settings_dict(settings)]).encode()).hexdigest()[:16]
+    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, spans_files,
+                                     adapt.settings_dict(settings)]).encode()).hexdigest()[:16]
     work = out.with_name(f".{out.name}.adapt-{key}.pt")
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
@@ -259,7 +283,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
                       source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
     summary = {
         "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
-        "excluded_by_caregiver_frames": excluded,
+        "excluded_by_caregiver_frames": excluded, "excluded_by_hazards_csv_frames": by_spans,
+        "hazards_csv": len(spans_files),
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
