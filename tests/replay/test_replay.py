@@ -122,3 +122,13 @@ def test_realtime_paces_like_live(tmp_path, tiny_model, monkeypatch):
     assert "href='audio.wav'" in html and "annotated.mp4" not in html  # no link to a video not written
     periods = (np.array(due_s) - due_s[0]) * 3.0  # in ticks of the 3 Hz loop
     assert len(due_s) >= summary["ticks"] and np.allclose(periods, np.round(periods)) and np.all(np.diff(periods) > 0)
+
+
+def test_the_report_says_why_a_hazard_was_missed():
+    """As the console does: '(p never below 0.5)' beside the missed hazard, not just that it was missed."""
+    from walkaid.replay.report import _thumbnail_requests
+
+    metrics = {"definitions": {"lead_s": 1.5, "critical_m": 1.0},
+               "missed": [{"crossing_t_s": 5.0, "hazard_type": "box", "hazard_id": "box-1", "missed_because": "unseen"}]}
+    events = _thumbnail_requests({"t_s": np.arange(0, 10, 1 / 3)}, metrics)
+    assert events[0]["text"] == "box box-1: not warned 1.5 s before the walker was within 1 m of it (p never below 0.5)"

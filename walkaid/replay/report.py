@@ -93,9 +93,10 @@ def _thumbnail_requests(arrays: dict[str, np.ndarray], metrics: dict[str, Any]) 
     d = metrics.get("definitions") or {}
     for m in metrics.get("missed", [])[:MAX_EVENTS_SHOWN]:
         at = m["crossing_t_s"]
+        because = f" ({MISSED_TEXT[m['missed_because']]})" if m.get("missed_because") in MISSED_TEXT else ""
         events.append({"kind": "missed", "t_s": at, "ticks": ticks_at([at + o for o in MISSED_OFFSETS_S]),
                        "text": f"{m['hazard_type'] or 'hazard'} {m['hazard_id']}: not warned {d['lead_s']:g} s before "
-                               f"the walker was within {d['critical_m']:g} m of it"})
+                               f"the walker was within {d['critical_m']:g} m of it{because}"})
     for at in metrics.get("false_alarm_t_s", [])[:MAX_EVENTS_SHOWN]:
         events.append({"kind": "false alarm", "t_s": at, "ticks": ticks_at([at + o for o in FALSE_ALARM_OFFSETS_S]),
                        "text": "warning while walking clear"})
