@@ -123,7 +123,7 @@ def test_export_refuses_a_broken_quantization(tiny_nets, tiny_frames, tmp_path):
 
 
 def test_export_never_overwrites_a_file_unasked_nor_ever_the_checkpoint_it_exports(run_dir, tmp_path, capsys):
-    notes = tmp_path / "notes.txt"
+    notes = tmp_path / "mine.pt"  # someone's file, named as a model is
     notes.write_text("mine")
     assert main(["export", str(run_dir), "--fp32", "--out", str(notes)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
