@@ -64,15 +64,30 @@ def test_a_warning_that_never_stops_warns_of_everything_and_spends_all_clear_tim
     assert m["clear_walking_min"] > 0.5
 
 
-def test_an_alarm_carried_over_from_the_previous_hazard_counts_with_its_whole_lead():
+def test_an_alarm_carried_over_from_the_previous_hazard_warns_its_lead_from_when_it_came_into_the_way():
     truth = truth_array(scripted_truth(90, [("a", 10, 30), ("b", 32, 52)]))
     unsafe = np.zeros(90, bool)
     unsafe[20:60] = True  # one span through both hazards
     m = score(unsafe, truth)
     assert m["hazards_warned"] == 2
-    lead_b = next(e["lead_s"] for e in m["encounters"] if e["hazard_id"] == "b")
-    assert lead_b == pytest.approx((51 - 20) / FPS)
-    assert m["false_alarms"] == 0  # the span began while the way was blocked
+    b = next(e for e in m["encounters"] if e["hazard_id"] == "b")
+    assert b["unsafe_since_t_s"] == pytest.approx(20 / FPS)  # the span began at hazard a ...
+    assert b["lead_s"] == pytest.approx(b["crossing_t_s"] - b["blocked_since_t_s"])  # ... but b's lead is its own
+
+
+def test_a_false_alarm_is_each_stretch_of_clear_walking_spent_unsafe_however_the_alarm_began():
+    """Found by a helper: counting onsets only, "always UNSAFE" scored no false alarm, as the truth does."""
+    truth = truth_array(scripted_truth(90, [("a", 10, 30), ("b", 32, 52)]))
+    clear = clear_walking(truth, np.arange(90) / FPS)
+    assert np.flatnonzero(clear[30:]).tolist()[:2] == [6, 7] and clear[58:].all()  # 2 ticks between a and b, then 58 on
+    unsafe = np.zeros(90, bool)
+    unsafe[20:60] = True  # begun at a, held through the gap, and 2 ticks into the clear walking after b
+    assert score(unsafe, truth)["false_alarm_t_s"] == pytest.approx([36 / FPS, 58 / FPS])
+    always = score(np.ones(90, bool), truth)
+    assert always["false_alarms"] == 3  # one per stretch of clear walking: before a, between, after b
+    unsafe[34:] = False  # the alarm for a ends before the way is clear
+    unsafe[40:57] = True  # and b's before clear walking begins after it
+    assert score(unsafe, truth)["false_alarms"] == 0
 
 
 def test_a_hazard_that_appears_suddenly_is_listed_not_scored():

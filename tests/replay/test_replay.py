@@ -132,3 +132,22 @@ def test_the_report_says_why_a_hazard_was_missed():
                "missed": [{"crossing_t_s": 5.0, "hazard_type": "box", "hazard_id": "box-1", "missed_because": "unseen"}]}
     events = _thumbnail_requests({"t_s": np.arange(0, 10, 1 / 3)}, metrics)
     assert events[0]["text"] == "box box-1: not warned 1.5 s before the walker was within 1 m of it (p never below 0.5)"
+
+
+def test_the_replay_shows_the_ceiling_and_both_floors_beside_the_model(tmp_path, tiny_model):
+    """Found by a helper: the replay and the demo printed the model's figures alone."""
+    from walkaid.replay.report import console_summary
+
+    from .helpers import scripted_truth, write_scripted_walk
+
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(90, [("a", 30, 50)]))
+    summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
+    r = summary["references"]
+    assert r["oracle"]["hazards_warned"] == r["oracle"]["hazards_scored"] == 1 and r["oracle"]["false_alarms"] == 0
+    assert r["always_unsafe"]["hazards_warned"] == 1 and r["always_unsafe"]["clear_time_unsafe_fraction"] == 1.0
+    assert r["always_unsafe"]["false_alarms"] >= 1  # it alarms through clear walking: not "no false alarm"
+    assert r["never_unsafe"]["hazards_warned"] == 0 and r["never_unsafe"]["per_frame"]["state_accuracy"] == 0.5
+    printed = console_summary(summary, tmp_path / "out")
+    assert "oracle (truth as p): 1 of 1 warned" in printed and "never UNSAFE (p = 1): 0 of 1 warned" in printed
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert all(name in html for name in ("this model", "oracle (truth as p)", "always UNSAFE (p = 0)", "never UNSAFE (p = 1)"))

@@ -73,6 +73,9 @@ def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, ca
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(snippet)]) == 0
     printed = capsys.readouterr().out
     assert "recommended" in printed and "standard" in printed  # the table shows the presets
+    assert "oracle (truth as p): 0 of 1 missed, 0.0 false alarms" in printed  # the ceiling and the floors beside it
+    assert "always UNSAFE (p = 0): 0 of 1 missed" in printed and "never UNSAFE (p = 1): 1 of 1 missed" in printed
+    assert "% of it UNSAFE." in snippet.read_text()
     assert snippet.read_text().count("hysteresis:") == 1
     assert (tmp_path / "tuned.png").read_bytes()[:4] == b"\x89PNG"
     assert main(["config", "check", str(snippet)]) == 0

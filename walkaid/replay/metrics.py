@@ -15,15 +15,20 @@ exactly these definitions:
   is **sudden** (a hazard that swung into the way as the walker turned): listed, not scored,
   since no aid could warn of it in time.
 - **warned in time**: the state is UNSAFE at ``lead_s`` (1.5 s) before the crossing. The
-  **lead** is the time from the start of that UNSAFE span to the crossing. An alarm carried
-  over from an earlier hazard counts: the wearer was being warned.
+  **lead** is the time from the start of that UNSAFE span, or from the start of the blocked
+  run if the alarm began earlier, to the crossing: a warning cannot be earlier than the
+  hazard's coming into the way, so an alarm that never stops has no longer lead than the truth.
+  An alarm carried over from an earlier hazard counts: the wearer was being warned.
 - **walls** (``hazard_type`` ``dead_end``: a wall met head-on) are scored apart from hazards
   (objects, people, glass, drop-offs).
 - **clear walking**: a tick at which nothing has been in the corridor within ``horizon_m +
-  clear_margin_m`` for the last ``clear_grace_s`` (2 s). A **false alarm** is an UNSAFE onset
-  (SAFE -> UNSAFE) at a clear-walking tick, rated per 10 minutes of clear walking; the share
-  of clear-walking time spent UNSAFE is reported beside it, so an alarm that never stops
-  scores as badly as it is.
+  clear_margin_m`` for the last ``clear_grace_s`` (2 s). A **false alarm** is a stretch of
+  clear walking spent UNSAFE, however the alarm began: an onset during clear walking, or an
+  alarm still sounding when clear walking begins (the wearer hears it all the same). So an
+  alarm that never stops raises one per stretch of clear walking, not none. They are rated per
+  10 minutes of clear walking, and the share of clear-walking time spent UNSAFE is reported
+  beside them. (Until session 24 only onsets during clear walking counted; "always UNSAFE"
+  then scored no false alarm at all.)
 - **why a hazard was missed** (per missed encounter, from p at the ticks of its blocked run up
   to the crossing): ``unseen`` if p never fell below 0.5 (the model did not see it, even at the
   1 m line); ``late`` if p first fell below 0.5 after the check; ``not_held`` if it fell below
@@ -32,7 +37,9 @@ exactly these definitions:
   or the model's speed may help.
 - **per frame**: ``p >= 0.5`` predicts traversable (the paper's convention). The balanced
   accuracy (mean of the traversable and blocked recalls) leaves out frames whose corridor
-  distance lies within ``ambiguous_band_m`` of the horizon.
+  distance lies within ``ambiguous_band_m`` of the horizon. The state accuracy is balanced
+  too (SAFE on traversable frames, UNSAFE on blocked ones, averaged), so "never UNSAFE" scores
+  0.5 on any walk.
 - **where it sees** (``per_distance``): the frames called blocked (``p < 0.5``) per band of
   corridor distance (:data:`DISTANCE_BANDS_M`): the bands up to the horizon are blocked by the
   truth, the one beyond it (up to ``horizon_m + clear_margin_m``) and "farther or nothing" are
@@ -40,9 +47,10 @@ exactly these definitions:
   of what is in the corridor. A model that warns late or never shows here where it goes blind.
 
 Under these definitions the truth itself (p = 1 when free, 0 when blocked) through the standard
-hysteresis warns of every scored encounter with no false alarm, "always UNSAFE" spends all clear
-time UNSAFE, and "never UNSAFE" warns of nothing: ``walkaid evaluate warnings`` prints all three
-beside the model.
+hysteresis warns of every scored encounter with no false alarm, "always UNSAFE" raises a false
+alarm in every stretch of clear walking and spends all clear time UNSAFE, and "never UNSAFE"
+warns of nothing: ``walkaid evaluate warnings`` and ``walkaid replay`` print all three beside
+the model (:func:`reference_policies`).
 """
 
 from __future__ import annotations
@@ -191,7 +199,7 @@ def score_encounters(encounters: list[Encounter], t_s: np.ndarray, unsafe: np.nd
             why = None if p is None else missed_because(e, check, t_s, p)
             scores.append(EncounterScore(e, False, check, None, None, why))
         else:
-            scores.append(EncounterScore(e, True, check, span[0], e.crossing_t_s - span[0]))
+            scores.append(EncounterScore(e, True, check, span[0], e.crossing_t_s - max(span[0], e.blocked_since_t_s)))
     return scores
 
 
@@ -243,8 +251,14 @@ def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
         **balanced_accuracy(counts),
         **counts,
         "precision": _nan_for_none(precision(every)),
-        "state_accuracy": float(np.mean(unsafe != truth)) if truth.size else math.nan,
+        "state_accuracy": _balanced(~unsafe[truth], unsafe[~truth]),
     }
+
+
+def _balanced(right_when_free: np.ndarray, right_when_blocked: np.ndarray) -> float:
+    """The mean of two recalls; one alone when the other class is absent; NaN when both are."""
+    recalls = [float(np.mean(r)) for r in (right_when_free, right_when_blocked) if r.size]
+    return float(np.mean(recalls)) if recalls else math.nan
 
 
 def _band_edges(d: Definitions) -> list[float]:
@@ -316,8 +330,8 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
 
     clear = clear_walking(truth, t_s, d)
     intervals = frame_intervals_s(t_s)
-    onset = unsafe & ~np.concatenate([[False], unsafe[:-1]])
-    false_t_s = [float(t) for t in t_s[onset & clear]]
+    alarmed = unsafe & clear  # a false alarm: each stretch of it, however the alarm began
+    false_t_s = [float(t) for t in t_s[alarmed & ~np.concatenate([[False], alarmed[:-1]])]]
     clear_s = float(np.sum(intervals[clear]))
     per_type: dict[str, dict] = {}
     for s in scores:
@@ -356,6 +370,27 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
         "missed": [s.to_dict() for s in hazards if not s.warned],
         "sudden": [asdict(e) for e in encounters if e.sudden],
     }
+
+
+REFERENCES = {"oracle": "oracle (truth as p)", "always_unsafe": "always UNSAFE (p = 0)", "never_unsafe": "never UNSAFE (p = 1)"}
+
+
+def reference_policies(*, t_s: np.ndarray, frame: np.ndarray, truth: np.ndarray, hysteresis_settings,
+                       definitions: Definitions = Definitions()) -> dict[str, dict]:
+    """:func:`evaluate` of the ceiling and the two floors at the same ticks and the same hysteresis:
+    the truth as p (1 where the corridor is free to the horizon, else 0), p = 0 and p = 1."""
+    from walkaid.horizon import truth_traversable
+    from walkaid.runtime.hysteresis import Hysteresis, Safety
+
+    t_s = np.asarray(t_s, np.float64)
+    rows = truth_at_ticks(truth, frame)
+    free = np.where(rows >= 0, truth_traversable(truth, definitions.horizon_m)[np.maximum(rows, 0)], 1).astype(float)
+    out = {}
+    for name, p in (("oracle", free), ("always_unsafe", np.zeros(len(t_s))), ("never_unsafe", np.ones(len(t_s)))):
+        h = Hysteresis(hysteresis_settings)
+        unsafe = np.array([h.update(float(v), float(t)) is Safety.UNSAFE for v, t in zip(p, t_s)], bool)
+        out[name] = evaluate(t_s=t_s, frame=frame, p=p, unsafe=unsafe, truth=truth, definitions=definitions)
+    return out
 
 
 def _type_fractions(per_type: dict[str, dict]) -> None:

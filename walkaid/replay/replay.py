@@ -304,7 +304,8 @@ def run_replay(
 
 def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Timeline,
              partial_reason: str | None, out: Path) -> dict[str, Any]:
-    from walkaid.replay.metrics import evaluate
+    from walkaid.replay.metrics import evaluate, reference_policies
+    from walkaid.runtime.hysteresis import HysteresisSettings
 
     arrays = timeline.arrays()
     summary: dict[str, Any] = {
@@ -329,12 +330,22 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
         last_frame = int(arrays["frame"].max())
         seen = truth[truth["frame"] <= last_frame]  # a partial replay is scored on what it saw
         summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"], truth=seen)
+        references = reference_policies(t_s=arrays["t_s"], frame=arrays["frame"], truth=seen,
+                                        hysteresis_settings=HysteresisSettings(**thresholds))
+        summary["references"] = {name: {key: m[key] for key in REFERENCE_KEYS} | {"per_frame": {
+            "balanced_accuracy": m["per_frame"]["balanced_accuracy"], "state_accuracy": m["per_frame"]["state_accuracy"]}}
+            for name, m in references.items()}
     elif any(v >= 0 for v in timeline.truth):
         from walkaid.replay.metrics import frame_scores
 
         known = arrays["truth"] >= 0
         summary["metrics"] = {"per_frame": frame_scores(arrays["p"][known], arrays["unsafe"][known], arrays["truth"][known])}
     return summary
+
+
+# What summary.json keeps of each reference policy's metrics (the figures the report and console show).
+REFERENCE_KEYS = ("hazards_scored", "hazards_warned", "walls_scored", "walls_warned", "lead_s_median", "clear_walking_min",
+                  "false_alarms", "false_alarms_per_10min", "clear_time_unsafe_fraction")
 
 
 def summary_model_name(parts: dict[str, Any]) -> str | None:

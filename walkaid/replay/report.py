@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from walkaid.replay.metrics import REFERENCES
+
 log = logging.getLogger(__name__)
 
 # Thumbnails: these offsets (seconds) around a false alarm's onset / a missed hazard's deadline.
@@ -179,19 +181,27 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
     parts.append(f"<table>{_rows(overview)}</table>")
     parts.append("<p><img src='timeline.png' alt='p(t) with the ground-truth unsafe spans shaded' style='max-width:100%'></p>")
     if metrics.get("hazards_scored") is not None:
-        pf = metrics["per_frame"]
         d = metrics["definitions"]
+        columns = [("this model", metrics)] + [(REFERENCES[k], m) for k, m in (summary.get("references") or {}).items()]
+
+        def row(title: str, cell) -> str:
+            return f"<tr><th>{html.escape(title)}</th>" + "".join(f"<td>{html.escape(cell(m))}</td>" for _, m in columns) + "</tr>"
+
         scores = [
-            (f"hazards warned in time ({d['lead_s']:g} s before 1 m)", f"{metrics['hazards_warned']} of {metrics['hazards_scored']}"),
-            ("walls met head-on, warned in time", f"{metrics['walls_warned']} of {metrics['walls_scored']}"),
-            ("median lead (hazards)", _fmt(metrics["lead_s_median"], 1, " s")),
-            ("false alarms", f"{metrics['false_alarms']} in {metrics['clear_walking_min']:.1f} min of clear walking "
-                             f"({_fmt(metrics['false_alarms_per_10min'], 1)} per 10 min)"),
-            ("clear walking spent UNSAFE", _fmt(metrics["clear_time_unsafe_fraction"], 3)),
-            (f"per-frame balanced accuracy (outside ±{d['ambiguous_band_m']:g} m of the horizon)", _fmt(pf["balanced_accuracy"], 3)),
-            ("SAFE/UNSAFE state accuracy", _fmt(pf["state_accuracy"], 3)),
+            "<tr><th></th>" + "".join(f"<th>{html.escape(name)}</th>" for name, _ in columns) + "</tr>",
+            row(f"hazards warned in time ({d['lead_s']:g} s before 1 m)", lambda m: f"{m['hazards_warned']} of {m['hazards_scored']}"),
+            row("walls met head-on, warned in time", lambda m: f"{m['walls_warned']} of {m['walls_scored']}"),
+            row("median lead (hazards)", lambda m: _fmt(m["lead_s_median"], 1, " s")),
+            row(f"false alarms in {metrics['clear_walking_min']:.1f} min of clear walking (per 10 min)",
+                lambda m: f"{m['false_alarms']} ({_fmt(m['false_alarms_per_10min'], 1)})"),
+            row("clear walking spent UNSAFE", lambda m: _fmt(m["clear_time_unsafe_fraction"], 3)),
+            row(f"per-frame balanced accuracy (outside ±{d['ambiguous_band_m']:g} m of the horizon)",
+                lambda m: _fmt(m["per_frame"]["balanced_accuracy"], 3)),
+            row("SAFE/UNSAFE state accuracy (balanced)", lambda m: _fmt(m["per_frame"]["state_accuracy"], 3)),
         ]
-        parts.append("<h2>Summary</h2><table>" + _rows(scores) + "</table>")
+        parts.append("<h2>Summary</h2><p>Beside the model: a perfect aid (the simulator's truth as p) and the two "
+                     "trivial ones, through the same hysteresis and scored by the same definitions.</p><table>"
+                     + "".join(scores) + "</table>")
         rows = ["<tr><th>what</th><th>type</th><th>in the way since (s)</th><th>1 m line at (s)</th>"
                 "<th>warned in time</th><th>lead (s)</th></tr>"]
         for e in metrics["encounters"]:
@@ -208,8 +218,8 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             f"of what is in its way; it was warned in time when the aid was UNSAFE {d['lead_s']:g} s before that; the lead "
             f"runs from the start of that UNSAFE span. Not scored: {sudden} sudden encounter(s), in the way for less than "
             f"{d['min_approach_s']:g} s before the line. Clear walking: nothing in the corridor within "
-            f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:g} s; a false alarm is the aid turning "
-            "UNSAFE then.</p>")
+            f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:g} s; a false alarm is each stretch of "
+            "clear walking the aid spends UNSAFE, however the alarm began.</p>")
     elif metrics.get("per_frame"):
         pf = metrics["per_frame"]
         parts.append("<h2>Summary (hand labels)</h2><table>" + _rows([
@@ -265,6 +275,14 @@ def console_summary(summary: dict, out_dir) -> str:
         rate, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
         lines.append(f"false alarms: {m['false_alarms']} in {m['clear_walking_min']:.1f} min of clear walking"
                      + (f" ({rate:.1f} per 10 min, UNSAFE {100 * unsafe:.0f}% of that time)" if rate is not None else ""))
+        references = summary.get("references") or {}
+        if references:
+            lines.append("beside it, on the same walk and definitions:")
+        for key, r in references.items():
+            fa, u = r["false_alarms_per_10min"], r["clear_time_unsafe_fraction"]
+            lines.append(f"  {REFERENCES[key]}: {r['hazards_warned']} of {r['hazards_scored']} warned, walls "
+                         f"{r['walls_warned']} of {r['walls_scored']}, " + (f"{fa:.1f} false alarms per 10 min, UNSAFE "
+                         f"{100 * u:.0f}% of clear walking" if fa is not None else "no clear walking"))
     elif m.get("per_frame"):
         lines.append(f"per-frame accuracy against hand labels: {m['per_frame']['accuracy']:.3f}")
     speed = summary.get("speed") or {}

@@ -358,6 +358,21 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score) -> Path:
     return path
 
 
+def reference_lines(traces: Sequence[Trace], settings: HysteresisSettings) -> str:
+    """The ceiling and both floors on the same walks, at the recommended setting (the table's yardstick)."""
+    from walkaid.replay.metrics import REFERENCES, combine, reference_policies
+
+    per_walk = [reference_policies(t_s=t.source_t_s, frame=t.frame, truth=t.truth, hysteresis_settings=settings)
+                for t in traces]
+    lines = ["beside it, on the same walks and definitions, at the recommended setting:"]
+    for key, title in REFERENCES.items():
+        m = combine([w[key] for w in per_walk])
+        fa, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
+        lines.append(f"  {title}: {m['hazards_missed']} of {m['hazards_scored']} missed, "
+                     + (f"{fa:.1f} false alarms per 10 min, UNSAFE {100 * unsafe:.1f}%" if fa is not None else "no clear walking"))
+    return "\n".join(lines)
+
+
 def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], model_path: str,
                  max_false_alarms: float | None = None) -> str:
     s = best.candidate.settings
@@ -368,7 +383,8 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
         f"# Walks: {', '.join(walks)}",
         f"# Model: {model_path}",
         f"# On these walks: {best.missed} of {best.hazards} hazards missed, median lead {lead}, "
-        f"{fa} false alarms per 10 min of clear walking.",
+        f"{fa} false alarms per 10 min of clear walking"
+        + (f", {100 * best.clear_time_unsafe_fraction:.1f}% of it UNSAFE." if math.isfinite(best.clear_time_unsafe_fraction) else "."),
     ]
     if not met and max_false_alarms is not None:
         lines.append(f"# NOTE: {quiet_shortfall(best, max_false_alarms)}: this one.")
@@ -427,6 +443,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     print(f"{len(scores)} settings on {len(walks)} walk(s), {best.hazards} hazard encounters, "
           f"{best.clear_walking_s / 60:.1f} min of clear walking")
     print(format_table(shown, best))
+    print(reference_lines(traces, best.candidate.settings))
     if not met and max_false_alarms is not None:
         print(f"{quiet_shortfall(best, max_false_alarms)}: recommending it")
     elif not met:
