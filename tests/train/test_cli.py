@@ -176,3 +176,38 @@ def test_print_preset_is_an_editable_yaml(capsys, tmp_path):
     # with --out it used to print and ignore the folder, as if a run had been started there
     assert main(["train", "--print-preset", "tiny", "--out", str(tmp_path / "run")]) == 2
     assert "--print-preset only prints a preset's YAML" in capsys.readouterr().err and not (tmp_path / "run").exists()
+
+
+def test_an_empty_array_file_is_one_line(tiny_data, tmp_path, capsys):
+    """Found by a helper: a 0-byte .npy gave an EOFError traceback."""
+    import shutil
+
+    data = tmp_path / "data"
+    shutil.copytree(tiny_data, data)
+    (data / "train" / "frame.npy").write_bytes(b"")
+    assert _bad(tmp_path, "all", "--config", "tiny", "--data", str(data)) == 2
+    assert "frame.npy: not a readable .npy file" in _error_line(capsys)
+
+
+def test_a_damaged_run_json_is_one_line(tiny_data, tmp_path, capsys):
+    from .helpers import tiny_context
+
+    run = tmp_path / "run"
+    tiny_context(run, tiny_data)
+    (run / "run.json").write_text("{")
+    assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 2
+    assert "run.json: damaged" in _error_line(capsys)
+
+
+def test_a_resumed_run_refuses_other_network_sizes_in_one_line(tiny_data, tmp_path, capsys):
+    """The help says to edit config.yaml to change a resumed run; a changed width gave a size-mismatch traceback."""
+    import re
+
+    run = tmp_path / "run"
+    assert main(["train", "gan", "--config", "tiny", "--data", str(tiny_data), "--out", str(run), "--no-progress"]) == 0
+    capsys.readouterr()
+    config = (run / "config.yaml").read_text()
+    width = int(re.search(r"^  width: (\d+)$", config, re.M).group(1))
+    (run / "config.yaml").write_text(config.replace(f"  width: {width}\n", f"  width: {2 * width}\n"))
+    assert main(["train", "invgen", "--resume", str(run), "--no-progress"]) == 2
+    assert f"model.width: {width} there, {2 * width} in config.yaml" in _error_line(capsys)

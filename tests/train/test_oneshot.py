@@ -23,7 +23,7 @@ def test_the_time_boxes_split_the_training_minutes():
 def test_end_to_end_on_the_cpu(tmp_path, capsys):
     out = tmp_path / "oneshot"
     argv = ["oneshot", "--out", str(out), "--preset", "tiny", "--walks", "3", "--seconds", "40", "--size", "96",
-            "--train-minutes", "0.5", "--device", "cpu", "--jobs", "2"]
+            "--train-minutes", "0.5", "--device", "cpu", "--jobs", "2", "--bring-back", str(tmp_path / "OUT")]
     assert main(argv) == 0
     summary = json.loads((out / "oneshot.json").read_text())
     assert set(summary["steps_s"]) >= {"simulate", "dataset", "train", "export_fp32"}
@@ -34,6 +34,9 @@ def test_end_to_end_on_the_cpu(tmp_path, capsys):
     assert heights == [1.0, 1.0, 1.3] and summary["hand_walks"] == 1
     for name in summary["bring_back"]:
         assert (out / name).is_file(), name
+    back = sorted(p.name for p in (tmp_path / "OUT").iterdir())  # flat, few and small: what the device tool returns
+    assert back == sorted(n.replace("/", "-") for n in summary["bring_back"]) and len(back) <= 8
+    assert all((tmp_path / "OUT" / n).stat().st_size < 16 * 2**20 for n in back)
     assert "bring back" in capsys.readouterr().out
     assert main(argv) == 2  # never over an earlier run
 
@@ -49,6 +52,7 @@ def test_the_last_share_of_walks_is_at_hand_height():
     (["--first-seed", "7998"], "--first-seed"),  # 7998-8000: past 7999, the last seed below the tuning buildings
     (["--view-fov", "5"], "--view-fov 5"),
     (["--threads", "100"], "--threads must be 1 to 64"),  # it used to fail at the training step, after simulating
+    (["--size", "5"], "--size must be an even number of pixels from 32"),  # it failed at the dataset build
 ])
 def test_bad_options_are_refused_before_anything_is_simulated(tmp_path, capsys, bad, names):
     out = tmp_path / "oneshot"
@@ -56,3 +60,56 @@ def test_bad_options_are_refused_before_anything_is_simulated(tmp_path, capsys, 
     err = capsys.readouterr().err
     assert names in err and "Traceback" not in err
     assert not (out / "walks").exists()
+
+
+def test_a_preset_whose_model_could_not_come_back_is_refused_with_the_widest_that_fits(tmp_path, capsys):
+    """The paper's 128 px, w = 64 model is a 64 MB file: a lent machine returns at most 16 MiB a file."""
+    out = tmp_path / "oneshot"
+    assert main(["oneshot", "--out", str(out), "--preset", "paper", "--device", "cpu"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "would be a 64 MB file" in err[0] and "w = 22 is the widest that fits" in err[0]
+    assert not (out / "walks").exists()
+    from walkaid.nets.info import count_params
+    from walkaid.train.oneshot import MAX_MODEL_BYTES
+
+    assert 4 * count_params(image_size=128, width=22) <= MAX_MODEL_BYTES < 4 * count_params(image_size=128, width=23)
+
+
+def test_a_sigterm_while_simulating_ends_the_workers_too(tmp_path):
+    """Found by a helper: the parent died of SIGTERM and its two workers ran on, writing walks, never exiting."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "oneshot-sigterm"
+    process = subprocess.Popen([sys.executable, "-m", "walkaid", "oneshot", "--out", str(out), "--preset", "tiny",
+                                "--walks", "6", "--seconds", "60", "--size", "96", "--jobs", "2", "--device", "cpu"],
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "walks").exists() and time.monotonic() < deadline:  # the workers have started
+        time.sleep(0.1)
+    process.send_signal(signal.SIGTERM)
+    try:
+        code = process.wait(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert code == 143 and "Traceback" not in process.stderr.read()
+
+    def still_running() -> list[str]:
+        found = []
+        for pid in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                cmdline = open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace")
+            except OSError:
+                continue
+            if str(out) in cmdline and int(pid) != os.getpid():
+                found.append(pid)
+        return found
+
+    deadline = time.monotonic() + 10
+    while still_running() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert still_running() == []

@@ -141,8 +141,8 @@ def load_dataset(path: str | Path) -> Dataset:
                 raise UserError(f"{file}: missing (every split needs {', '.join(a + '.npy' for a in names)})")
             try:
                 arrays[name] = np.load(file, mmap_mode="r")
-            except (ValueError, OSError) as exc:
-                raise UserError(f"{file}: not a readable .npy file ({exc})") from None
+            except (ValueError, OSError, EOFError) as exc:  # EOFError: an empty file
+                raise UserError(f"{file}: not a readable .npy file ({exc or 'empty'})") from None
         n = len(arrays["images"])
         for name, array in arrays.items():
             expected = np.uint8 if name == "images" else np.float16 if name == "depth" else np.int8 if name == "hazard" else ARRAY_DTYPES[name]

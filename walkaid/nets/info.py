@@ -20,6 +20,12 @@ def _macs(fn) -> int:
     return counter.get_total_flops() // 2  # one multiply-add = two FLOPs
 
 
+def count_params(*, image_size: int, width: int, latent: int = 100, channels: int = 3, features: str = "R+D+F") -> int:
+    """Parameters of a GONet+T (every part a model file holds), without counting its multiply-adds."""
+    return _params(build_gonet_t(GONetTConfig(image_size=image_size, channels=channels, width=width, features=features,
+                                              latent=latent)))
+
+
 def count_model(arch: str, *, features: str = "R+D+F", image_size: int = 128, width: int = 64,
                 channels: int = 3, latent: int = 100) -> dict:
     """Counts for one frame of ``gonet`` or ``gonet-t`` (one ``step``), with a per-part breakdown.

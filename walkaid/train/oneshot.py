@@ -3,7 +3,8 @@
 A GPU machine lent for a few minutes has no internet and takes at most 64 MiB of files, so
 nothing is brought but the code: the walks are simulated there, in parallel on all its cores,
 and only the exported model files (and the small run reports) come back. The steps are the
-ordinary commands, run in-process one after the other under ``--out``::
+ordinary commands, run in-process one after the other under ``--out``; ``--bring-back DIR``
+then copies the few files worth bringing back into one flat folder::
 
     walks/      walkaid simulate        (the wearer walker, seeds --first-seed ..., --jobs processes;
                                          the last --hand-share of them at hand height)
@@ -13,9 +14,17 @@ ordinary commands, run in-process one after the other under ``--out``::
     gonet-t.fp32.pt, gonet-t.int8.pt    walkaid export (verified; the int8 one only when it agrees)
     oneshot.json                        what ran, how long each step took, the files to bring back
 
-On the GPU machine (the device tool runs commands in the repository root)::
+On the GPU machine (the device tool runs commands in the repository root, and brings back at
+most 8 files of at most 16 MiB each from ``$OUT``: so the work stays in /tmp)::
 
-    python -m walkaid oneshot --out "$OUT/oneshot" --preset paper --device cuda --train-minutes 7
+    python -m walkaid oneshot --out /tmp/oneshot --bring-back "$OUT" --preset FILE --device cuda --train-minutes 7
+
+A model file must come back in one piece and be committed under ``models/`` (under 20 MB), so
+oneshot refuses, before simulating, a preset whose float model file would be larger than 16 MiB
+(about 4 bytes a parameter), and says the widest network of its image size that fits. The
+paper's own size (128 px, w = 64: 16 M parameters, 64 MB) does not: at 128 px the widest is
+w = 22; give it as a preset file (``walkaid train --print-preset paper``, then edit
+``model.width``).
 
 and on the CPU, to try it (the test suite does this with the tiny preset)::
 
@@ -28,12 +37,13 @@ import argparse
 import json
 import logging
 import os
+import signal
+import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from walkaid.data.fisheye import View
-from walkaid.errors import UserError
+from walkaid.errors import Interrupted, UserError
 from walkaid.outdir import require_empty_dir
 
 log = logging.getLogger(__name__)
@@ -42,6 +52,10 @@ log = logging.getLogger(__name__)
 TIME_SHARES = {"gan": 0.55, "invgen": 0.2, "invgen_sweep": 0.03, "temporal": 0.07}
 FIRST_SEED = 1001  # training buildings; the warnings benchmark reports on 9001 and up, tuning uses 8001 and up
 LAST_SEED = 7999  # ... so the buildings must stay below the tuning ones
+# A file back from the lent machine holds at most 16 MiB (the device tool's limit; 8 files at most),
+# and models/ holds files under 20 MB: the float model file takes about 4 bytes a parameter.
+MAX_MODEL_BYTES = 16 * 2**20
+BYTES_PER_PARAM = 4
 BELT_M, HAND_M = 1.0, 1.3  # camera heights (walkaid simulate --camera-height)
 VIEW_FOV_DEG, VIEW_PITCH_DEG = 70.0, 20.0  # the shipped model's view of the walking area (models/README.md)
 
@@ -53,6 +67,8 @@ def register(subparsers) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--out", required=True, metavar="DIR", help="new (or empty) folder for everything the run makes")
+    p.add_argument("--bring-back", metavar="DIR", help="also copy the files worth bringing back (the models, oneshot.json, "
+                                                        "the run's summary) into this flat folder, e.g. the device's $OUT")
     p.add_argument("--preset", default="paper", metavar="PRESET|FILE", help="training preset or YAML file (default paper)")
     p.add_argument("--walks", type=int, default=120,
                    help="simulated walks, one building each (default 120: more buildings beat longer walks, models/README.md)")
@@ -81,16 +97,72 @@ def _simulate_one(job: tuple[str, int, float, int, float]) -> str:
     return out
 
 
+def _worker_signals() -> None:
+    """In a simulation worker: the parent alone answers Ctrl-C, and a SIGTERM ends the worker."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def simulate_all(simulate, jobs: list, processes: int) -> None:
+    """``simulate`` over ``jobs`` in ``processes`` workers; a signal ends the workers with the parent.
+
+    (With SIGTERM's default action the parent died and left its workers running, writing walks
+    into the folder and never exiting.)
+    """
+    import multiprocessing
+
+    def stop(signum, _frame):
+        raise Interrupted(signum)
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with multiprocessing.get_context().Pool(processes, initializer=_worker_signals) as pool:  # exit: terminate()
+            pool.map(simulate, jobs, chunksize=1)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def camera_heights(walks: int, hand_share: float) -> list[float]:
     """Per walk, in seed order: belt height, then the last ``round(walks * hand_share)`` at hand height."""
     hand = round(walks * hand_share)
     return [BELT_M] * (walks - hand) + [HAND_M] * hand
 
 
+def check_model_size(model_cfg: dict, preset: str) -> None:
+    """Refuse a preset whose float model file could neither come back nor be committed (see the module doc)."""
+    from walkaid.nets.info import count_params
+
+    size, latent, channels = model_cfg["image_size"], model_cfg["latent"], model_cfg.get("channels") or 3  # null: mono
+    params = count_params(image_size=size, width=model_cfg["width"], latent=latent, channels=channels)
+    if params * BYTES_PER_PARAM <= MAX_MODEL_BYTES:
+        return
+    def small_enough(w: int) -> bool:
+        return count_params(image_size=size, width=w, latent=latent, channels=channels) * BYTES_PER_PARAM <= MAX_MODEL_BYTES
+
+    low, high = 0, model_cfg["width"]  # the size grows with the width: bisect for the widest that fits
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (mid, high) if small_enough(mid) else (low, mid)
+    fits = low or None
+    raise UserError(f"--preset {preset}: its model ({size} px, w = {model_cfg['width']}, {params / 1e6:.1f} M parameters) would be a "
+                    f"{params * BYTES_PER_PARAM / 1e6:.0f} MB file; one file back from a lent machine holds at most "
+                    f"{MAX_MODEL_BYTES / 2**20:.0f} MiB, and models/ holds files under 20 MB: "
+                    + (f"at {size} px, w = {fits} is the widest that fits (a preset file with model.width: {fits})" if fits else
+                       "no width fits at this size"))
+
+
 def _check(args: argparse.Namespace) -> Path:
     from walkaid.config import MAX_THREADS
+    from walkaid.data.sim_commands import SIZE_RANGE_PX
+    from walkaid.train.commands import _device
 
     out = require_empty_dir(args.out, "a one-shot run starts from nothing", flag="--out")
+    if args.bring_back is not None:
+        require_empty_dir(args.bring_back, "the files brought back are copied into an empty folder", flag="--bring-back")
+    if not SIZE_RANGE_PX[0] <= args.size <= SIZE_RANGE_PX[1] or args.size % 2:  # walkaid simulate's own rule
+        raise UserError(f"--size must be an even number of pixels from {SIZE_RANGE_PX[0]} to {SIZE_RANGE_PX[1]}, got {args.size}")
+    _device(args.device)  # no CUDA here: said now, not after minutes of simulation
     if args.walks < 3:
         raise UserError(f"--walks must be at least 3 (train, validation and test buildings), got {args.walks}")
     if not 10.0 <= args.seconds <= 3600.0:
@@ -132,6 +204,7 @@ def _oneshot(args: argparse.Namespace) -> int:
 
     out = _check(args)
     cfg = boxed_config(args.preset, args.train_minutes)  # a bad preset fails before any simulation
+    check_model_size(cfg["model"], args.preset)
     out.mkdir(parents=True, exist_ok=True)
     steps: dict[str, float] = {}
 
@@ -139,6 +212,11 @@ def _oneshot(args: argparse.Namespace) -> int:
         started = time.perf_counter()
         code = walkaid(argv)
         steps[name] = round(time.perf_counter() - started, 1)
+        if code in (130, 143):  # stopped by a signal: the training resumes, and the exports are the steps left
+            print(f"walkaid oneshot: stopped during {name}; what was made is in {out}: continue with `walkaid train all "
+                  f"--resume {out / 'run'}`, then `walkaid export {out / 'run'} --fp32 --out {out / 'gonet-t.fp32.pt'} "
+                  f"--calibration {out / 'data'}`", file=sys.stderr)
+            raise Interrupted(code - 128)
         if code != 0:
             raise UserError(f"oneshot: `walkaid {' '.join(argv)}` failed (exit {code}); what was made so far is in {out}")
 
@@ -146,9 +224,8 @@ def _oneshot(args: argparse.Namespace) -> int:
     jobs = args.jobs or os.cpu_count() or 1
     walks = [str(out / "walks" / f"w{args.first_seed + i}") for i in range(args.walks)]
     heights = camera_heights(args.walks, args.hand_share)
-    with ProcessPoolExecutor(min(jobs, len(walks))) as pool:
-        list(pool.map(_simulate_one, [(w, args.first_seed + i, args.seconds, args.size, h)
-                                      for i, (w, h) in enumerate(zip(walks, heights))]))
+    simulate_all(_simulate_one, [(w, args.first_seed + i, args.seconds, args.size, h)
+                                 for i, (w, h) in enumerate(zip(walks, heights))], min(jobs, len(walks)))
     steps["simulate"] = round(time.perf_counter() - started, 1)
     size = cfg["model"]["image_size"]
     step("dataset", ["dataset", "build", "--walks", *walks, "--out", str(out / "data"), "--size", str(size),
@@ -172,6 +249,13 @@ def _oneshot(args: argparse.Namespace) -> int:
                "total_s": round(time.perf_counter() - started, 1),
                "bring_back": files + ["run/summary.md", "run/run.json", "oneshot.json"]}
     (out / "oneshot.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if args.bring_back is not None:
+        import shutil
+
+        back = Path(args.bring_back)
+        back.mkdir(parents=True, exist_ok=True)
+        for name in summary["bring_back"]:  # flat: run/summary.md -> run-summary.md
+            shutil.copy2(out / name, back / name.replace("/", "-"))
     print(f"walkaid oneshot: done in {summary['total_s']:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in steps.items())}); "
           f"bring back {', '.join(str(out / f) for f in files)}")
     return 0

@@ -66,8 +66,7 @@ class Run:
 
     @property
     def info(self) -> dict:
-        file = self.path / "run.json"
-        return json.loads(file.read_text()) if file.is_file() else {}
+        return self.read_json("run.json") or {}
 
     def update_info(self, **items) -> None:
         if self.is_main:
@@ -107,7 +106,15 @@ class Run:
 
     def read_json(self, name: str) -> dict | None:
         file = self.path / name
-        return json.loads(file.read_text()) if file.is_file() else None
+        if not file.is_file():
+            return None
+        try:
+            data = json.loads(file.read_text())
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise UserError(f"{file}: damaged ({exc}); the run cannot be resumed from it (start a new --out)") from None
+        if not isinstance(data, dict):
+            raise UserError(f"{file}: damaged (not a JSON object); the run cannot be resumed from it (start a new --out)")
+        return data
 
     def save_grid(self, images, name: str, columns: int = 8) -> None:
         """Float images (B, C, S, S) in [-1, 1] -> samples/NAME.png; stereo shows left | right."""
@@ -172,6 +179,11 @@ class Context:
         return payload
 
     def check_fingerprint(self, payload: dict, file: Path) -> None:
+        """The checkpoint must come from this dataset and these network sizes (config.yaml's model section)."""
+        saved, now = (payload.get("train_config") or {}).get("model") or {}, self.cfg.model.model_dump()
+        changed = [f"model.{k}: {saved[k]} there, {now[k]} in config.yaml" for k in now if k in saved and saved[k] != now[k]]
+        if changed:
+            raise UserError(f"{file}: {'; '.join(changed)} (a resumed run keeps its network sizes; change them in a new --out)")
         if payload.get("data_fingerprint") != self.ds.fingerprint:
             raise UserError(
                 f"{file}: trained on dataset {str(payload.get('data_fingerprint'))[:12]}..., but {self.ds.path} is "
