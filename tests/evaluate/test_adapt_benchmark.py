@@ -114,10 +114,13 @@ def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, 
     (["--seeds", "9001", "--seconds", "5"], "--seconds must be 10 to 3600"),
     (["--seeds", "9001", "--config", "CONFIG"], "unknown key"),  # now, not in each building's worker (nor cached)
     (["--seeds", "9001", "--seed", "-1"], "--seed must be 0 or more"),
+    (["--seeds", "9001", "--config", "MODELCFG"], "/nowhere/home.fp32.pt"),  # no --model: the config's (was a TypeError)
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):
     (tmp_path / "bad.yaml").write_text("hysteresis:\n  no_such_key: 1\n")
-    extra = [str(tmp_path / "bad.yaml") if a == "CONFIG" else a for a in extra]
+    (tmp_path / "model.yaml").write_text("model:\n  path: /nowhere/home.fp32.pt\n")
+    extra = [str(tmp_path / "bad.yaml") if a == "CONFIG" else str(tmp_path / "model.yaml") if a == "MODELCFG" else a
+             for a in extra]
     assert main(["evaluate", "adapt", "--out", str(tmp_path / "o"), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0]

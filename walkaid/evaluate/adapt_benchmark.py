@@ -140,8 +140,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     if steps < 1:
         raise UserError(f"--steps must be at least 1, got {steps}")
     check_walk(seconds, camera_height_m)
-    load_config(config_path)  # a bad config fails now, not in every building's worker
-    model_file = str(resolve_model_path(model_path))
+    config = load_config(config_path)  # a bad config fails now, not in every building's worker
+    model_file = str(resolve_model_path(model_path or config.model.path))  # as its help says: the config's model
     load_model(model_file, threads=1)  # a bad model fails before minutes of simulation
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
