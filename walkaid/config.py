@@ -217,7 +217,7 @@ class AudioConfig(Section):
     directional_cue: bool = Field(
         False,
         description="pan the hazard sound towards the side where the obstacle seems to be (off until "
-        "`walkaid tune-pan --walks ...` shows it points the right way >= 80% of the time)",
+        "`walkaid tune-pan --walks ...` shows it points the right way >= 80% of the time, and more often than a constant pan)",
     )
     pan_strength: float = Field(
         1.0, ge=0, le=1, description="how far the directional cue pans: 0 = always centred, 1 = fully to one ear when the residual is all on one side"

@@ -5,7 +5,7 @@ import numpy as np
 from walkaid.cli import main
 from walkaid.config import WalkaidConfig
 from walkaid.data.walk import TruthRow, WalkMeta, WalkWriter
-from walkaid.replay.pan import measure_pan, pan_points_to, score_pans
+from walkaid.replay.pan import format_measurement, measure_pan, pan_points_to, score_pans
 
 
 def test_scoring_uses_the_truth_bearing_convention():
@@ -18,7 +18,11 @@ def test_scoring_uses_the_truth_bearing_convention():
     result = score_pans([(-0.5, 30.0), (0.4, -20.0), (0.3, 25.0), (0.9, 0.0), (-0.2, 45.0)])
     assert (result.hazard_sounds, result.correct) == (4, 3)
     assert result.accuracy == 0.75 and not result.recommend_on
-    assert score_pans([(-0.5, 30.0)] * 4 + [(0.5, 30.0)]).recommend_on  # 80% is enough
+    mixed = score_pans([(-0.5, 30.0)] * 2 + [(0.5, -30.0)] * 2 + [(0.5, 30.0)])  # 4 of 5 right, 3 on the left
+    assert mixed.accuracy == 0.8 and mixed.constant_accuracy == 0.6 and mixed.recommend_on  # 80% is enough
+    one_side = score_pans([(-0.5, 30.0)] * 4 + [(0.5, 30.0)])  # 80% right, but every hazard on the left
+    assert one_side.accuracy == 0.8 and one_side.constant_accuracy == 1.0 and not one_side.recommend_on  # "always left": 100%
+    assert "always left 100.0%, always right 0.0%" in format_measurement(one_side)
 
 
 def _walk_with_truth(path, bearing_deg):
@@ -56,7 +60,7 @@ def test_measure_pan_pairs_hazard_sounds_with_the_truth_side(tmp_path):
     right = measure_pan([str(left_walk)], config, model=SideModel((0.0, 0.1, 1.0)))  # residual on the right
     left = measure_pan([str(left_walk)], config, model=SideModel((1.0, 0.1, 0.0)))
     assert left.hazard_sounds == right.hazard_sounds >= 2
-    assert left.accuracy == 1.0 and left.recommend_on
+    assert left.accuracy == 1.0 and not left.recommend_on  # every hazard on the left: "always left" does as well
     assert right.accuracy == 0.0 and not right.recommend_on
     ahead = measure_pan([str(_walk_with_truth(tmp_path / "ahead", bearing_deg=0.0))], config, model=SideModel((1.0, 0.1, 0.0)))
     assert ahead.hazard_sounds == 0  # straight ahead has no side to score

@@ -3,7 +3,10 @@
 An offline experiment beside :mod:`walkaid.replay.tune`, not part of the live aid: it replays
 simulated walks through the live loop with ``audio.directional_cue`` on and pairs every hazard
 sound with the simulator's truth. The cue is off by default and should be switched on only if
-it points to the hazard's side at least :data:`PAN_REQUIRED_ACCURACY` of the time. The pan
+it points to the hazard's side at least :data:`PAN_REQUIRED_ACCURACY` of the time, and more
+often than a pan that always points the same way (the floor: on walks whose hazards are mostly
+on one side, "always left" can reach 80% too). The ceiling, a pan from the truth's bearing, is
+right every time. The pan
 maths itself is in :mod:`walkaid.runtime.direction`.
 """
 
@@ -25,14 +28,20 @@ class PanMeasurement:
     hazard_sounds: int  # hazard sounds played while the truth had a hazard off-centre
     correct: int
     walks: int
+    on_left: int = 0  # of those, with the hazard on the walker's left
 
     @property
     def accuracy(self) -> float:
         return self.correct / self.hazard_sounds if self.hazard_sounds else float("nan")
 
     @property
+    def constant_accuracy(self) -> float:
+        """The floor: the better of always panning left and always panning right, on the same sounds."""
+        return max(self.on_left, self.hazard_sounds - self.on_left) / self.hazard_sounds if self.hazard_sounds else float("nan")
+
+    @property
     def recommend_on(self) -> bool:
-        return self.hazard_sounds > 0 and self.accuracy >= PAN_REQUIRED_ACCURACY
+        return self.hazard_sounds > 0 and self.accuracy >= PAN_REQUIRED_ACCURACY and self.accuracy > self.constant_accuracy
 
 
 def pan_points_to(pan: float, hazard_bearing_deg: float) -> bool | None:
@@ -47,14 +56,15 @@ def pan_points_to(pan: float, hazard_bearing_deg: float) -> bool | None:
 
 def score_pans(samples: Iterable[tuple[float, float]], walks: int = 1) -> PanMeasurement:
     """Score (pan, hazard_bearing_deg) pairs, one per hazard sound played."""
-    counted = correct = 0
+    counted = correct = left = 0
     for pan, bearing_deg in samples:
         verdict = pan_points_to(pan, bearing_deg)
         if verdict is None:
             continue
         counted += 1
         correct += bool(verdict)
-    return PanMeasurement(counted, correct, walks)
+        left += bearing_deg > 0
+    return PanMeasurement(counted, correct, walks, left)
 
 
 def measure_pan(walk_paths: Sequence[str], config, model_path: str | None = None, model=None) -> PanMeasurement:
@@ -104,6 +114,8 @@ def format_measurement(result: PanMeasurement) -> str:
     if not result.hazard_sounds:
         return f"{result.walks} walk(s): no hazard sound played with an off-centre hazard ahead: nothing to score"
     verdict = "switch it on" if result.recommend_on else "leave it off"
+    left = result.on_left / result.hazard_sounds
     return (f"{result.walks} walk(s), {result.hazard_sounds} hazard sounds with an off-centre hazard: pan pointed "
-            f"to the hazard's side {100 * result.accuracy:.1f}% of the time "
-            f"(needs {100 * PAN_REQUIRED_ACCURACY:.0f}%): {verdict} (audio.directional_cue)")
+            f"to the hazard's side {100 * result.accuracy:.1f}% of the time (needs {100 * PAN_REQUIRED_ACCURACY:.0f}% "
+            f"and more than a constant pan; always left {100 * left:.1f}%, always right {100 * (1 - left):.1f}%, "
+            f"the truth's bearing 100%): {verdict} (audio.directional_cue)")
