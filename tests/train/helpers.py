@@ -7,7 +7,6 @@ approaches it. Each walk is safe, then an obstacle for a stretch, then safe agai
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -63,7 +62,9 @@ def make_dataset(root: str | Path, *, size: int = 32, channels: int = 3, walks: 
         for key, values in arrays.items():
             np.save(out / f"{key}.npy", np.asarray(values, dtypes[key]))
         counts[split] = {"frames": len(arrays["images"])}
-    fingerprint = hashlib.sha256(json.dumps([seed, size, channels, walks, frames_per_walk]).encode()).hexdigest()
+    from walkaid.data.dataset import fingerprint as dataset_fingerprint
+
+    fingerprint = dataset_fingerprint(root)  # as `walkaid dataset build` records it
     meta = {"format": "walkaid-dataset/1", "image_size": size, "channels": channels,
             "layout": "stereo" if channels == 6 else "mono", "fingerprint": fingerprint, "splits": counts,
             "buildings": {}, "walks": walk_names, "annotation": {"synthetic": True}}

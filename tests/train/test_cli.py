@@ -211,3 +211,19 @@ def test_a_resumed_run_refuses_other_network_sizes_in_one_line(tiny_data, tmp_pa
     (run / "config.yaml").write_text(config.replace(f"  width: {width}\n", f"  width: {2 * width}\n"))
     assert main(["train", "invgen", "--resume", str(run), "--no-progress"]) == 2
     assert f"model.width: {width} there, {2 * width} in config.yaml" in _error_line(capsys)
+
+
+def test_a_resumed_run_refuses_a_dataset_whose_arrays_changed(tiny_data, tmp_path, capsys):
+    """Found by a helper: zeroed images passed, since the fingerprint was read from dataset.json, never recomputed."""
+    import shutil
+
+    from .helpers import tiny_context
+
+    data = tmp_path / "data"
+    shutil.copytree(tiny_data, data)
+    run = tmp_path / "run"
+    tiny_context(run, data)
+    images = np.load(data / "train" / "images.npy")
+    np.save(data / "train" / "images.npy", np.zeros_like(images))
+    assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 2
+    assert "its arrays changed since it was built" in _error_line(capsys)

@@ -91,6 +91,13 @@ def _train(args: argparse.Namespace) -> int:
         if not data:
             raise UserError("no dataset: pass --data DIR (a `walkaid dataset build` folder) or set dataset: in the config")
     ds = open_dataset(data)
+    if args.resume:  # the arrays themselves, not only dataset.json's word: a damaged or edited file is not the data
+        from walkaid.data.dataset import fingerprint
+
+        now = fingerprint(ds.path)
+        if now != ds.fingerprint:
+            raise UserError(f"{ds.path}: its arrays changed since it was built (fingerprint {now[:12]}..., dataset.json "
+                            f"says {ds.fingerprint[:12]}...): rebuild it, or resume with the data the run started with")
     if args.resume and run.info.get("data_fingerprint") not in (None, ds.fingerprint):
         started = f"{args.resume} was started on dataset {str(run.info['data_fingerprint'])[:12]}..."
         raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {started}; a run trains on one dataset: "
