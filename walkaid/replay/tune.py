@@ -247,7 +247,8 @@ def score(candidate: Candidate, traces: Sequence[Trace], config, parts_by_trace:
 
 
 # With --max-false-alarms, a setting also counts as quiet only when the aid spends at most this
-# share of clear walking UNSAFE (an alarm that never ends has no false-alarm onsets at all).
+# share of clear walking UNSAFE (an alarm that never ends raises only one false alarm per stretch
+# of clear walking, however long the stretch).
 QUIET_UNSAFE_FRACTION = 0.1
 
 
@@ -261,7 +262,7 @@ def recommend(scores: Sequence[Score], max_missed: int, max_false_alarms: float 
     """
     def rank(s: Score):
         fa, unsafe, lead = s.false_alarms_per_10min, s.clear_time_unsafe_fraction, s.lead_s_median
-        # An alarm that never ends has no false-alarm onsets: the time spent UNSAFE while clear counts too.
+        # An alarm that never ends raises one false alarm per stretch: the time spent UNSAFE while clear counts too.
         return (fa if math.isfinite(fa) else 0.0, round(unsafe, 2) if math.isfinite(unsafe) else 0.0,
                 -(lead if math.isfinite(lead) else -1e9), s.candidate.preset is None)
 

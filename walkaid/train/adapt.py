@@ -32,7 +32,10 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    the caregiver did not exclude, whether or not the speed rule certified them: turns, slowing
    down), and spends at most ``max_clear_unsafe_fraction`` of the clear walking UNSAFE
    (measured: without that bound, a calibrated model that entered UNSAFE at a hazard and never
-   left it raised no false alarm and spent 44% of a building's clear walking UNSAFE). Shifting
+   left it raised no false alarm and spent 44% of a building's clear walking UNSAFE). This target
+   counts onsets, unlike the benchmark (:mod:`walkaid.replay.metrics`), which also counts an alarm
+   still sounding when clear walking begins: here the clear frames have no grace after an
+   excluded stretch, so that count would blame the alarm a hazard rightly raised. Shifting
    the output bias shifts logit(p) exactly, so the offset is found from one pass of the LSTM.
    The offset is never negative: a minute of held-out walking without an alarm cannot show that
    a more sensitive model would stay quiet (measured: offsets down to -4 that met the target
