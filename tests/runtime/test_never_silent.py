@@ -207,3 +207,33 @@ def test_a_sounds_dir_missing_its_sounds_is_refused_at_start_with_the_fault_soun
     with pytest.raises(UserError, match="fault.wav is missing; recovered.wav is missing"):
         run_live(config, max_ticks=3, clock=VirtualClock(0.0), allow_untrained=True)
     assert ends_with_the_fault_sound(tmp_path / "audio.wav", config.audio.volume)  # made from its signal
+
+
+def test_a_grabber_that_raises_lets_go_of_the_camera_and_a_new_one_takes_over(monkeypatch):
+    from walkaid.runtime import sources
+
+    rig = CameraRig()
+    fingerprint, calls = sources.frame_fingerprint, []
+
+    def fails_once(image):
+        calls.append(1)
+        if len(calls) == 3:  # after open() has had its first frame
+            raise RuntimeError("a bug in the grabber")
+        return fingerprint(image)
+
+    monkeypatch.setattr(sources, "frame_fingerprint", fails_once)
+    captures = []
+
+    def opener(*args):
+        captures.append(rig.opener(*args))
+        return captures[-1]
+
+    source = CameraSource(0, SystemClock(), fps=200.0, frozen_after_s=5.0, reconnect_min_s=0.01, opener=opener)
+    source.open()
+    try:
+        assert wait_until(lambda: source.read(timeout_s=0.05) is None and len(calls) >= 3)  # the grabber failed
+        assert wait_until(lambda: source.read(timeout_s=0.05) is not None and len(captures) > 1)  # reopened, frames again
+        assert not captures[0].opened  # the failed grabber's device was let go (a real one is busy until then)
+        assert source._thread.is_alive() and not source.lost
+    finally:
+        source.close()

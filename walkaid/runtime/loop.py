@@ -208,7 +208,7 @@ class Loop:
         self._problem_kind: str | None = None
         self._model_failing = False
         self._source_failing = False
-        self._stuck_s: float | None = None  # set by the watchdog thread: the longest hang it saw in this tick
+        self._stuck_s: float | None = None  # set by the watchdog thread when it caught this tick hanging
         self._pan = 0.0
         self._started_s: float | None = None
 

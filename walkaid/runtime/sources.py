@@ -282,7 +282,9 @@ class CameraSource:
             self._grab_frames(generation)
         except Exception as exc:  # a bug or a driver's odd answer: a lost camera (read() starts a new grabber)
             log.exception("%s: the frame grabber failed", self.name)
-            self.problem, self.lost = f"grabber failed: {type(exc).__name__}: {str(exc)[:120]}", True
+            if generation == self._generation:  # let go of the device, so that the next grabber can open it
+                self._fail(f"grabber failed: {type(exc).__name__}: {str(exc)[:120]}")
+            self.lost = True
 
     def _grab_frames(self, generation: int) -> None:
         backoff_s = self.reconnect_min_s
