@@ -116,6 +116,10 @@ def test_hand_labels_of_one_class_only(tmp_path, capsys):
 def test_model_larger_than_the_data(tiny_data, tmp_path, capsys):
     assert _bad(tmp_path, "gan", "--config", "paper", "--data", str(tiny_data)) == 2
     assert "32 px" in _error_line(capsys)
+    small = make_dataset(tmp_path / "small", size=30)  # `dataset build --size 30` is allowed; no model is that small
+    assert _bad(tmp_path, "gan", "--config", "tiny", "--data", str(small)) == 2
+    line = _error_line(capsys)
+    assert "build the dataset at 32 px or more" in line and "<= 30" not in line  # it advised a size the config refuses
 
 
 def test_model_for_other_channels(tiny_data, tmp_path, capsys):

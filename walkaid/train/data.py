@@ -25,9 +25,12 @@ def check_model_fits(ds: Dataset, image_size: int, channels: int | None = None) 
     if channels is not None and channels != ds.channels:
         raise UserError(f"{ds.path}: images have {ds.channels} channels ({ds.layout}) but the config's model.channels is {channels} (set it to {ds.channels} or null)")
     if ds.image_size < image_size:
+        largest = ds.image_size // 16 * 16  # model.image_size: a multiple of 16 from 32
+        advice = (f"set model.image_size to {largest} or less" if largest >= 32 else
+                  "no model is that small (model.image_size is a multiple of 16 from 32): build the dataset at 32 px or more")
         raise UserError(
             f"{ds.path}: images are {ds.image_size} px but the config's model.image_size is {image_size} px "
-            f"(use a preset or model.image_size <= {ds.image_size}; images are only ever resized down)"
+            f"({advice}; images are only ever resized down)"
         )
 
 
