@@ -66,9 +66,14 @@ def test_sigterm_saves_a_checkpoint_and_resume_finishes(tiny_data, tmp_path):
 
     # Two more epochs than the interrupted one: the signal may land on an epoch's last step.
     (run / "config.yaml").write_text((run / "config.yaml").read_text().replace("epochs: 500", f"epochs: {payload['epoch'] + 2}", 1))
+    lines = log.read_text().splitlines()  # as if a kill -9 had come 3 steps after the checkpoint
+    last = lines[-1].split(",")
+    log.write_text("\n".join(lines + [",".join([str(payload["step"] + k)] + last[1:]) for k in (1, 2, 3)]) + "\n")
     assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 0
     done = load_checkpoint(run / "checkpoints" / "gan.ckpt")
     assert done["complete"] and done["step"] > payload["step"]
+    steps = [int(line.split(",")[0]) for line in log.read_text().splitlines()[1:]]
+    assert steps == list(range(1, done["step"] + 1))  # each step once: what came after the checkpoint was dropped
 
 
 def _bad(tmp_path, *argv):

@@ -127,6 +127,9 @@ def train_epochs(ctx, state: dict, *, desc: str, n: int, batch_size: int, epochs
     from walkaid.train.distributed import agree
 
     per_epoch = batches_per_epoch(n, batch_size)
+    if state["step"] or state["epoch"]:  # resumed: the rows logged after the checkpoint are logged again
+        ctx.run.rewind_log(desc, lambda row: int(row["step"]) <= state["step"])
+        ctx.run.rewind_log(f"{desc}-epochs", lambda row: int(row["epoch"]) < state["epoch"])
     timer = CheckpointTimer(ctx.cfg.checkpoint.every_steps, ctx.cfg.checkpoint.every_minutes)
     timer.reset(state["step"])
     bar = tqdm(total=epochs * per_epoch, initial=state["epoch"] * per_epoch + state["batch"], desc=desc,

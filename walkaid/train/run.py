@@ -94,6 +94,25 @@ class Run:
                 writer.writeheader()
             writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
 
+    def rewind_log(self, stage: str, keep) -> None:
+        """Drop the rows of logs/STAGE.csv that ``keep(row)`` rejects: what a stopped stage logged
+        after its last checkpoint, which the resumed stage logs again."""
+        file = self.path / "logs" / f"{stage}.csv"
+        if not self.is_main or not file.is_file():
+            return
+        with file.open(newline="") as f:
+            reader = csv.DictReader(f)
+            fields, rows = reader.fieldnames, list(reader)
+        kept = [row for row in rows if keep(row)]
+        if len(kept) == len(rows) or not fields:
+            return
+        tmp = file.with_name(f".{file.name}.tmp")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(kept)
+        tmp.replace(file)
+
     def write_json(self, name: str, obj) -> None:
         if self.is_main:
             tmp = self.path / f".{name}.tmp"
