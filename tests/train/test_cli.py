@@ -236,3 +236,18 @@ def test_a_resumed_run_refuses_a_dataset_whose_arrays_changed(tiny_data, tmp_pat
     np.save(data / "train" / "images.npy", np.zeros_like(images))
     assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 2
     assert "its arrays changed since it was built" in _error_line(capsys)
+
+
+def test_a_run_whose_dataset_moved_says_so_and_remembers_the_new_place(tiny_data, tmp_path, capsys):
+    import shutil
+
+    from .helpers import tiny_context
+
+    data, moved, run = tmp_path / "data", tmp_path / "elsewhere", tmp_path / "run"
+    shutil.copytree(tiny_data, data)
+    tiny_context(run, data)
+    data.rename(moved)
+    assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 2
+    assert f"started on the dataset {data}, which is no longer there" in _error_line(capsys)
+    assert main(["train", "gan", "--resume", str(run), "--data", str(moved), "--no-progress"]) == 0
+    assert json.loads((run / "run.json").read_text())["dataset"] == str(moved.resolve())

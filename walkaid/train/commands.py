@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from walkaid.errors import UserError
 
@@ -85,6 +86,9 @@ def _train(args: argparse.Namespace) -> int:
     if args.resume:
         run, cfg = Run.open(args.resume, dist.is_main)
         data = args.data or run.info.get("dataset")
+        if not args.data and data and not Path(data).is_dir():
+            raise UserError(f"{args.resume} was started on the dataset {data}, which is no longer there: if it moved, "
+                            "resume with --data and its new place")
     else:
         cfg = load_train_config(args.config or "cpu")
         data = args.data or cfg.dataset
@@ -114,6 +118,8 @@ def _train(args: argparse.Namespace) -> int:
         run = Run.create(out, cfg, ds, device.type, dist.is_main) if dist.is_main else None
         barrier(dist)
         run = run or Run(out, False)
+    if args.resume and args.data and dist.is_main:  # the same data (checked above), perhaps moved: remember where
+        run.update_info(dataset=str(Path(args.data).resolve()))
     run.note_command(sys.argv[1:], str(device))
     ctx = Context(run, cfg, ds, device, dist, progress=not args.no_progress)
     if args.gan_from and dist.is_main:
