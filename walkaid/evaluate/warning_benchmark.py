@@ -27,13 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
-from walkaid.replay.metrics import MISSED_BECAUSE, Definitions, blocked_bands
+from walkaid.replay.metrics import MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
 
 log = logging.getLogger(__name__)
 
-ROWS = ("model", "oracle", "always_unsafe", "never_unsafe")
-ROW_TITLES = {"model": "model", "oracle": "oracle (truth as p)", "always_unsafe": "always UNSAFE (p = 0)",
-              "never_unsafe": "never UNSAFE (p = 1)"}
+ROW_TITLES = {"model": "model", **REFERENCES}  # the ceiling and the floors, named as replay and tune name them
+ROWS = tuple(ROW_TITLES)
 KEYS = ("hazards_scored", "hazards_warned", "warned_fraction", "lead_s_median", "walls_scored", "walls_warned_fraction",
         "clear_walking_min", "false_alarms_per_10min", "clear_time_unsafe_fraction")
 MAX_SEEDS = 200
