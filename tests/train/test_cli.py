@@ -251,3 +251,19 @@ def test_a_run_whose_dataset_moved_says_so_and_remembers_the_new_place(tiny_data
     assert f"started on the dataset {data}, which is no longer there" in _error_line(capsys)
     assert main(["train", "gan", "--resume", str(run), "--data", str(moved), "--no-progress"]) == 0
     assert json.loads((run / "run.json").read_text())["dataset"] == str(moved.resolve())
+
+
+def test_a_resumed_run_refuses_an_edited_lambda_sweep_in_one_line(tiny_data, tmp_path, capsys):
+    """Found by a helper: an edit to invgen.lambdas after the sweep was silently ignored (the sweep's checkpoints
+    are kept by position, so the old lambdas' results were reported as the new ones')."""
+    run = tmp_path / "run"
+    cfg = tmp_path / "sweep.yaml"
+    cfg.write_text("preset: tiny\ninvgen: {lambdas: [0.0, 0.3], sweep_epochs: 1, epochs: 1}\n")
+    assert main(["train", "gan", "--config", str(cfg), "--data", str(tiny_data), "--out", str(run), "--no-progress"]) == 0
+    assert main(["train", "invgen", "--resume", str(run), "--no-progress"]) == 0
+    capsys.readouterr()
+    config = (run / "config.yaml").read_text()
+    assert "lambdas: [0.0, 0.3]\n" in config
+    (run / "config.yaml").write_text(config.replace("lambdas: [0.0, 0.3]\n", "lambdas: [0.0, 0.1]\n"))
+    assert main(["train", "invgen", "--resume", str(run), "--no-progress"]) == 2
+    assert "invgen-sweep1.ckpt: trained with lambda 0.3, but invgen.lambdas in config.yaml now gives it 0.1" in _error_line(capsys)

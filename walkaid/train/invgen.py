@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from walkaid.checkpoint import build_net, save_checkpoint
+from walkaid.errors import UserError
 from walkaid.metrics import rank_auc
 from walkaid.nets import Dis, Gen, InvGen, init_dcgan_weights
 from walkaid.train.augment import augment, step_rng
@@ -71,6 +72,11 @@ def fit_invgen(ctx: Context, name: str, lam: float, epochs: int, max_minutes: fl
     """Train one InvGen run (resumable under checkpoints/NAME.ckpt); returns its summary."""
     st, seed = ctx.cfg.invgen, ctx.cfg.seed
     resumed = ctx.resumable(name)
+    if resumed is not None and resumed.get("invgen_lambda", lam) != lam:
+        raise UserError(
+            f"{ctx.run.checkpoint(name)}: trained with lambda {resumed['invgen_lambda']}, but invgen.lambdas in config.yaml now "
+            f"gives it {lam} (a resumed run keeps the sweep it made; try other lambdas in a new --out)"
+        )
     if resumed is not None and resumed.get("complete"):
         return resumed["summary"]
     cfg = gan_config(ctx)
