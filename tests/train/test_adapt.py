@@ -48,6 +48,8 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "false alarms per 10 min" in printed and "clear walking UNSAFE" in printed and "wrote" in printed
+    assert "always UNSAFE" in printed and "never UNSAFE 0.00 and 0.0%" in printed
+    assert set(read_metadata(out)["adapted"]["held_out_references"]) == {"always_unsafe", "never_unsafe"}
     adapted = read_metadata(out)["adapted"]
     assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
     certified = adapted["frames"] - adapted["excluded_frames"]
@@ -198,6 +200,21 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     shifted = adapt.rescale_output(head, offset=offset)
     assert torch.isclose(shifted.out.bias, head.out.bias + offset).all()
     assert torch.equal(shifted.out.weight, head.out.weight)
+
+
+def test_the_held_out_figures_come_with_both_floors_under_the_same_count():
+    """The printed held-out figures had no floors: always UNSAFE scores few false alarms under the onset
+    count, and only its clear time UNSAFE shows it up."""
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    t = np.arange(0, 60, 1 / 3)
+    clear = t >= 5  # the first 5 s excluded by the caregiver
+    refs = adapt.held_out_references([t], standard, [clear])
+    always, never = refs["always_unsafe"], refs["never_unsafe"]
+    assert always["clear_unsafe_fraction"] == 1.0 and always["false_alarms"] == 0  # it began in the excluded stretch
+    assert never["clear_unsafe_fraction"] == 0.0 and never["false_alarms"] == 0
+    assert adapt.held_out_references([t], standard, None)["always_unsafe"]["false_alarms"] == 1
 
 
 def test_a_walks_hazards_csv_is_left_out_as_replay_scores_it(tmp_path, tiny_checkpoint, walk, capsys):

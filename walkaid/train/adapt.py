@@ -274,6 +274,13 @@ def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray]
             "clear_unsafe_fraction": unsafe / frames if frames else math.nan}
 
 
+def held_out_references(t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None) -> dict[str, dict]:
+    """:func:`held_out_false_alarms` of the two floors on the held-out walks: always UNSAFE (p = 0) and never
+    UNSAFE (p = 1). The ceiling, the caregiver's word, is clear wherever it is scored: no false alarm, 0% UNSAFE."""
+    return {name: held_out_false_alarms([np.full(len(t), p) for t in t_s], t_s, hysteresis, clear, 0.0)
+            for name, p in (("always_unsafe", 0.0), ("never_unsafe", 1.0))}
+
+
 def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None,
                   max_per_10min: float, max_clear_unsafe_fraction: float = 1.0,
                   max_offset: float = math.inf) -> tuple[float, list[dict]]:

@@ -116,10 +116,14 @@ def _adapt(args: argparse.Namespace) -> int:
           f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
           f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
           f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
+    always, never = (summary["held_out_references"][k] for k in ("always_unsafe", "never_unsafe"))
+    print(f"  beside it, under the same count: always UNSAFE {always['per_10min']:.2f} and {always['clear_unsafe_fraction']:.1%}, "
+          f"never UNSAFE {never['per_10min']:.2f} and {never['clear_unsafe_fraction']:.1%}, the caregiver's word 0.00 and 0.0%")
     k = summary["caregiver_warnings"]
     if k.get("stretches"):
         capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
-        print(f"the model warns of {k['warned']} of the {k['stretches']} excluded ranges"
+        print(f"the model warns of {k['warned']} of the {k['stretches']} excluded ranges (always UNSAFE and the "
+              f"caregiver's word: {k['stretches']}, never UNSAFE: 0)"
               + (f"; the targets needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
                  f"kept at {summary['logit_offset']:+.2f}" if capped else ", and still does after the shift"))
     missed = missed_targets(after_fa, settings)
@@ -272,6 +276,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
                                         max_offset=kept["max_offset"])
     kept = {**kept, "max_offset": None if math.isinf(kept["max_offset"]) else kept["max_offset"], "offset_for_target": unbounded}
     before_row = adapt.held_out_false_alarms(before, *held, 0.0)
+    references = adapt.held_out_references(*held)
     tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
@@ -289,7 +294,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
         "caregiver_warnings": kept,
-        "held_out_false_alarms_before": before_row, "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
+        "held_out_false_alarms_before": before_row, "held_out_references": references, "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
         "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
     }
     meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
