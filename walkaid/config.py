@@ -188,10 +188,10 @@ class AudioConfig(Section):
         2.0, ge=0.3, le=30, description="repeat the hazard sound this often while unsafe, seconds; shorter = more insistent"
     )
     escalate_after_s: float = Field(
-        4.0, ge=0, le=60, description="unsafe this long, seconds: repeat twice as fast; shorter = escalates sooner"
+        4.0, ge=0, le=60, description="UNSAFE this long in one hazard, seconds (clear spells within cooldown_s do not count): repeat twice as fast; shorter = escalates sooner"
     )
     urgent_after_s: float = Field(
-        8.0, ge=0, le=120, description="unsafe this long, seconds: switch to the distinct urgent sound; shorter = escalates sooner"
+        8.0, ge=0, le=120, description="UNSAFE this long in one hazard, seconds (clear spells within cooldown_s do not count): switch to the distinct urgent sound; shorter = escalates sooner"
     )
     cooldown_s: float = Field(
         3.0,
@@ -199,7 +199,7 @@ class AudioConfig(Section):
         le=60,
         description="a hazard that returns within this many seconds of the all-clear counts as the same "
         "hazard: its warning keeps the repeat rhythm (never sooner than hazard_repeat_s after the last one) "
-        "and its escalation keeps counting, so a flickering hazard cannot chatter (guards against alarm "
+        "and its UNSAFE time keeps adding up towards escalation, so a flickering hazard cannot chatter (guards against alarm "
         "fatigue; it never holds a warning back longer than hazard_repeat_s); 0 = every return warns at once",
     )
     fault_repeat_s: float = Field(

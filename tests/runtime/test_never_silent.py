@@ -237,3 +237,42 @@ def test_a_grabber_that_raises_lets_go_of_the_camera_and_a_new_one_takes_over(mo
         assert source._thread.is_alive() and not source.lost
     finally:
         source.close()
+
+
+def _model_error_every(n: int, p: float, steps: int) -> ScriptedModel:
+    return ScriptedModel([None if k % n == n // 2 else p for k in range(steps)])
+
+
+def test_a_model_error_every_few_frames_is_one_steady_fault_not_a_stream_of_recoveries():
+    """Found by a helper: an error every 8 frames (2.7 s, just over recover_after_s) gave 22 fault and 21
+    "recovered" sounds a minute, each "recovered" contradicted a moment later."""
+    loop, records, _ = make_loop(_model_error_every(8, 0.9, 180), recover_after_s=2.0)
+    loop.start(3.0, 180)  # a minute
+    sounds = [r.sound for r in records if r.sound]
+    assert sounds.count("recovered") <= 1 and loop.summary.faults <= 2
+    assert sounds.count("fault") >= 60 // 5 - 1  # the fault goes on being said, every fault_repeat_s
+    steady = make_loop(ScriptedModel([0.9] * 10 + [None] + [0.9] * 200), recover_after_s=2.0)
+    steady[0].start(3.0, 60)
+    assert [r.sound for r in steady[1] if r.sound] == ["ready", "fault", "recovered"]  # one error: one recovery
+
+
+def test_a_model_error_every_few_frames_does_not_hide_the_obstacle_the_other_frames_show():
+    """Found by a helper: facing an obstacle, an error every 8 frames let hazard and fault sounds alternate
+    and the warning never escalated; one error silenced the hazard for the fault's whole debounce."""
+    loop, records, _ = make_loop(_model_error_every(8, 0.1, 90), recover_after_s=2.0)
+    loop.start(3.0, 90)  # 30 s
+    warnings = [r.t_s for r in records if r.sound in ("hazard", "urgent")]
+    assert "urgent" in [r.sound for r in records] and "fault" in [r.sound for r in records]
+    assert max(b - a for a, b in zip(warnings, warnings[1:])) <= 2.0 + 1.0  # never more than a repeat and a fault sound
+
+
+def test_a_relapse_doubles_the_time_to_recover_and_a_calm_half_minute_forgives_it():
+    from walkaid.runtime.faults import RELAPSE_WINDOW_S, FaultDebounce
+
+    d = FaultDebounce(2.0)
+    d.update(0.0, "model error: x")
+    assert d.update(0.5, None)[0] and d.update(2.4, None)[0] and d.update(2.5, None) == (None, False)  # 2 s clean
+    assert d.update(3.0, "model error: x")[1] and d.needed_clear_s == 4.0  # back within the window: a relapse
+    assert d.update(4.0, None)[0] and d.update(7.9, None)[0] and d.update(8.0, None)[0] is None
+    d.update(8.0 + RELAPSE_WINDOW_S + 1.0, "model error: x")
+    assert d.needed_clear_s == 2.0  # long after: a new fault, not a relapse

@@ -117,7 +117,7 @@ def test_a_lost_sound_output_keeps_the_hazard_warnings_going():
     """Its fault sound repeats, but the hazard information is good: the episode and its rhythm go on."""
     s = make()
     assert s.update(0.0, hazard=True, fault=False, inference_ok=True).sound is Sound.HAZARD
-    cues = drive(s, lambda t: {"hazard": True, "fault": 2.9 < t < 3.2, "output_fault": 2.9 < t < 3.2},
+    cues = drive(s, lambda t: {"hazard": True, "fault": 2.9 < t < 3.2, "decision_fresh": True},
                  start_s=TICK_S, ticks=30)
     assert [(t, c.sound) for t, c in cues][:3] == [(2.0, Sound.HAZARD), (3.0, Sound.FAULT), (4.0, Sound.HAZARD)]
     assert cues[3] == (5.0, cues[3][1]) and cues[3][1].sound is Sound.HAZARD  # escalated at 4 s: every second
@@ -125,8 +125,38 @@ def test_a_lost_sound_output_keeps_the_hazard_warnings_going():
     other.update(0.0, hazard=True, fault=False, inference_ok=True)
     cues = drive(other, lambda t: {"hazard": True, "fault": 2.9 < t < 3.2}, start_s=TICK_S, ticks=30)
     assert [(t, c.sound) for t, c in cues][:4] == [(2.0, Sound.HAZARD), (3.0, Sound.FAULT), (4.0, Sound.HAZARD),
-                                                   (6.0, Sound.HAZARD)]
-    # a camera or model fault ends the episode: after the fault sound the hazard starts afresh, on the 2 s rhythm
+                                                   (5.0, Sound.HAZARD)]
+    # a stale tick (camera or model fault) counts as clear: within the cooldown the episode goes on
+
+
+def test_only_unsafe_time_escalates():
+    """Found by a helper: the escalation clock ran from the episode's first onset, clear spells included,
+    so a return 3 s after a 4 s alarm was "stop" at once, and one UNSAFE tick every 3 s was urgent forever."""
+    s = make(hazard_repeat_s=2.0, escalate_after_s=4.0, urgent_after_s=8.0, cooldown_s=3.0)
+    s.update(-1.0, hazard=False, fault=False, inference_ok=True)
+    cues = drive(s, lambda t: {"hazard": t < 4.0 or t > 6.9}, ticks=45)  # 4 s unsafe, 2.9 s clear, unsafe again
+    back = [(t, c.sound) for t, c in cues if t > 6.9]
+    assert back[0][1] is Sound.HAZARD  # the return is a hazard sound, not "stop"
+    urgent = [t for t, c in cues if c.sound is Sound.URGENT]
+    assert urgent and urgent[0] >= 4.0 + 6.9 - 1e-6  # after 8 s of UNSAFE time: 4 s before the spell, 4 s after
+    flicker = make(hazard_repeat_s=2.0, escalate_after_s=4.0, urgent_after_s=8.0, cooldown_s=3.0)
+    one_tick_in_nine = drive(flicker, lambda t: {"hazard": round(t * 3) % 9 == 0}, ticks=180)  # 60 s
+    assert not [c for _, c in one_tick_in_nine if c.sound is Sound.URGENT]
+
+
+def test_fresh_decisions_warn_while_a_fault_lasts():
+    """Found by a helper: one model error every 8 frames kept the aid in a fault, and the hazard in front of
+    the wearer, which the other 7 frames showed, was never warned of between the fault sounds."""
+    s = make(hazard_repeat_s=2.0, escalate_after_s=4.0, urgent_after_s=8.0, fault_repeat_s=5.0)
+    s.update(-1.0, hazard=False, fault=False, inference_ok=True)
+    error = lambda t: round(t * 3) % 8 == 4  # noqa: E731
+    cues = drive(s, lambda t: {"hazard": True, "fault": t >= 1.0, "decision_fresh": not error(t),
+                               "inference_ok": not error(t)}, ticks=60)
+    sounds = [c.sound for _, c in cues]
+    assert Sound.FAULT in sounds and Sound.URGENT in sounds
+    warnings = [t for t, c in cues if c.sound in (Sound.HAZARD, Sound.URGENT)]
+    assert max(b - a for a, b in zip(warnings, warnings[1:])) <= 2.0 + 2 * TICK_S + 1e-6
+    assert not any(error(t) for t in warnings)  # never on a stale tick
 
 
 def test_higher_priority_always_interrupts_lower():

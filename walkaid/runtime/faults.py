@@ -4,7 +4,10 @@ The loop finds at most one *problem* per tick (camera lost or frozen, model erro
 output lost). :class:`FaultDebounce` turns problems into a fault that starts with the first
 problem and ends only after ``recover_after_s`` without one, so a slow or flickering camera
 gives one fault and one recovery rather than a stream of both (and the scheduler one fault
-sound, repeated, and one "recovered"). :class:`FrozenDetector` calls a source frozen when its
+sound, repeated, and one "recovered"). A fault that comes back within ``RELAPSE_WINDOW_S`` of
+its recovery is a relapse: each relapse doubles the time without a problem the next recovery
+needs (up to ``MAX_RELAPSE_FACTOR`` times), so a problem that recurs a little more slowly than
+``recover_after_s`` gives one steady fault, not "recovered" and "fault" in turn. :class:`FrozenDetector` calls a source frozen when its
 frames stay bit-identical for ``frozen_after_s``: a live sensor's noise changes every frame,
 so identical frames mean a stuck driver, an unplugged camera OpenCV keeps repeating, or a
 video of one still image.
@@ -17,6 +20,8 @@ import zlib
 import numpy as np
 
 _EPS_S = 1e-6
+RELAPSE_WINDOW_S = 30.0
+MAX_RELAPSE_FACTOR = 8
 
 
 def frame_fingerprint(image: np.ndarray) -> int:
@@ -32,6 +37,13 @@ class FaultDebounce:
         self.fault: str | None = None  # the problem that started or last renewed the fault
         self.since_s: float | None = None  # when the fault started
         self._clear_since_s: float | None = None
+        self._recovered_s: float | None = None  # when the last fault cleared
+        self.relapse_factor = 1  # the next recovery needs recover_after_s times this
+
+    @property
+    def needed_clear_s(self) -> float:
+        """How long without a problem the current fault needs to clear."""
+        return self.recover_after_s * self.relapse_factor
 
     def update(self, now_s: float, problem: str | None) -> tuple[str | None, bool]:
         """Returns (the fault now or None, True when it started this tick)."""
@@ -39,14 +51,17 @@ class FaultDebounce:
             started = self.fault is None
             if started:
                 self.since_s = now_s
+                relapse = self._recovered_s is not None and now_s - self._recovered_s < RELAPSE_WINDOW_S
+                self.relapse_factor = min(2 * self.relapse_factor, MAX_RELAPSE_FACTOR) if relapse else 1
             self.fault, self._clear_since_s = problem, None
             return problem, started
         if self.fault is None:
             return None, False
         if self._clear_since_s is None:
             self._clear_since_s = now_s
-        if now_s - self._clear_since_s + _EPS_S >= self.recover_after_s:
+        if now_s - self._clear_since_s + _EPS_S >= self.needed_clear_s:
             self.fault = self.since_s = self._clear_since_s = None
+            self._recovered_s = now_s
             return None, False
         return self.fault, False
 

@@ -18,8 +18,9 @@ is "loop stuck"; a sink whose ``problem`` is set is "sound output lost". A
 :class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
 ``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
 brief gap (under ``lost_after_s``) resets nothing. The scheduler turns the fault into the fault
-sound and its end into "recovered"; only a lost sound output leaves the hazard warnings going
-(their information is still good). The optional watchdog thread plays the fault sound while one
+sound and its end into "recovered"; a tick whose frame was inferred in time still warns of a
+hazard while the fault lasts (a lost sound output, or a model error every few frames, must not
+hide what the good frames show). The optional watchdog thread plays the fault sound while one
 tick hangs (a stuck driver or model), since the loop cannot.
 
 The scheduler runs on the ticks' scheduled times, so warnings keep the grid's rhythm: waiting
@@ -300,7 +301,7 @@ class Loop:
             self._pan = pan_from_energies(energies, self.pan_strength)
         cue = self.scheduler.update(
             scheduled_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None,
-            pan=self._pan, output_fault=(fault or "").startswith("sound output lost"),
+            pan=self._pan, decision_fresh=p is not None and (problem is None or problem.startswith("sound output lost")),
         )
         timings["decide"] = perf() - t
 
@@ -393,7 +394,7 @@ class Loop:
             if kind is not None:
                 log.error("%s", problem)
             elif self.faults.fault is not None:
-                log.info("%s: no longer (the fault clears after %.1f s without a problem)", self._problem_kind, self.faults.recover_after_s)
+                log.info("%s: no longer (the fault clears after %.1f s without a problem)", self._problem_kind, self.faults.needed_clear_s)
             self._problem_kind = kind
         was = self.faults.fault
         fault, started = self.faults.update(now_s, problem)

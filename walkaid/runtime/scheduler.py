@@ -6,18 +6,21 @@ higher priority interrupts whatever lower one is playing; a lower or equal one w
 the current sound has ended (the scheduler knows every sound's duration).
 
 A hazard plays as soon as the way becomes UNSAFE, repeats every ``hazard_repeat_s`` while it
-stays unsafe, twice as often after ``escalate_after_s``, and switches to the distinct urgent
-sound after ``urgent_after_s``. A hazard that returns within ``cooldown_s`` of the all-clear
-continues the same episode (same repeat rhythm, escalation keeps counting), so a flickering
-hazard cannot make the aid chatter, yet no warning is ever held back longer than one repeat.
+stays unsafe, twice as often after ``escalate_after_s`` of UNSAFE time, and switches to the
+distinct urgent sound after ``urgent_after_s`` of it. A hazard that returns within ``cooldown_s``
+of the all-clear continues the same episode (same repeat rhythm, its UNSAFE time keeps adding
+up), so a flickering hazard cannot make the aid chatter, yet no warning is ever held back longer
+than one repeat. Only UNSAFE time escalates: the clear spells of a flickering episode do not, so
+a return after a short alarm starts with the hazard sound, not "stop".
 
 "ready" plays once, after the first successful inference; "recovered" when a fault clears
 after that. Neither plays while the way is unsafe, and a hazard sound makes them moot (it
 says as much: the aid works), so a rising "good news" sound never follows a warning. While
-a fault lasts the fault sound repeats every ``fault_repeat_s`` and, for most faults, nothing
-else plays: the hazard information is stale or missing then, and the hazard episode ends.
-When the fault is the sound output's own (``output_fault``), the hazard information is still
-good: the episode goes on and its sounds play between the fault sounds.
+a fault lasts the fault sound repeats every ``fault_repeat_s``. A tick whose decision is stale
+or missing (camera lost, model error, too slow) plays no hazard sound and counts as clear for
+the episode; a tick with a fresh decision (``decision_fresh``: a good frame inferred in time)
+warns as usual, between the fault sounds, even while the fault lasts. So a lost sound output, or
+a model error every few frames, never hides a hazard the good frames show.
 """
 
 from __future__ import annotations
@@ -97,6 +100,8 @@ class WarningScheduler:
         self._last_fault_sound_s: float | None = None
         self._episode_start_s: float | None = None
         self._clear_since_s: float | None = None
+        self._unsafe_s = 0.0  # UNSAFE time of this episode before its current UNSAFE run
+        self._unsafe_since_s: float | None = None  # when the current UNSAFE run began
         self._last_hazard_sound_s: float | None = None
         self._last_sound_s: float | None = None
 
@@ -106,21 +111,23 @@ class WarningScheduler:
         return self._episode_start_s is not None
 
     def hazard_interval_s(self, unsafe_for_s: float) -> float:
-        """The repeat interval after ``unsafe_for_s`` seconds of one hazard episode."""
+        """The repeat interval after ``unsafe_for_s`` seconds of UNSAFE time in one hazard episode."""
         s = self.settings
         if unsafe_for_s + _EPS_S >= s.escalate_after_s:
             return s.hazard_repeat_s / 2.0
         return s.hazard_repeat_s
 
     def update(self, now_s: float, *, hazard: bool, fault: bool, inference_ok: bool, pan: float = 0.0,
-               output_fault: bool = False) -> Cue | None:
+               decision_fresh: bool | None = None) -> Cue | None:
         """Advance to ``now_s`` and decide.
 
         ``hazard``: the hysteresis says UNSAFE. ``fault``: the aid is in a fault (camera lost,
-        model error, too slow, ...). ``output_fault``: that fault is the sound output's (the
-        hazard information is still good). ``inference_ok``: an inference succeeded this tick
-        (for "ready"). ``pan``: where the hazard is, -1 left .. +1 right (0 when the cue is off).
+        model error, too slow, sound output lost; debounced, so it outlasts its problem).
+        ``decision_fresh``: this tick's ``hazard`` comes from a good frame inferred in time
+        (default: ``not fault``). ``inference_ok``: an inference succeeded this tick (for
+        "ready"). ``pan``: where the hazard is, -1 left .. +1 right (0 when the cue is off).
         """
+        fresh = not fault if decision_fresh is None else decision_fresh
         if self.playing is not None and now_s + _EPS_S >= self._busy_until_s:
             self.playing = None
         wanted: list[Sound] = []
@@ -141,12 +148,9 @@ class WarningScheduler:
             if inference_ok and not self._ready_done:
                 self._ready_done = True
                 self._pending_status = Sound.READY
-        if fault and not output_fault:
-            self._episode_start_s = self._clear_since_s = None
-        else:
-            hazard_sound = self._hazard_due(now_s, hazard)
-            if hazard_sound is not None:
-                wanted.append(hazard_sound)
+        hazard_sound = self._hazard_due(now_s, hazard and fresh)
+        if hazard_sound is not None:
+            wanted.append(hazard_sound)
         if self._pending_status is not None and not hazard:
             wanted.append(self._pending_status)
         if self._alive_due(now_s, fault):
@@ -164,6 +168,9 @@ class WarningScheduler:
     def _hazard_due(self, now_s: float, hazard: bool) -> Sound | None:
         s = self.settings
         if not hazard:
+            if self._unsafe_since_s is not None:
+                self._unsafe_s += now_s - self._unsafe_since_s
+                self._unsafe_since_s = None
             if self._episode_start_s is not None:
                 if self._clear_since_s is None:
                     self._clear_since_s = now_s
@@ -173,8 +180,11 @@ class WarningScheduler:
         if self._episode_start_s is None:
             self._episode_start_s = now_s
             self._last_hazard_sound_s = None
+            self._unsafe_s = 0.0
+        if self._unsafe_since_s is None:
+            self._unsafe_since_s = now_s
         self._clear_since_s = None
-        unsafe_for_s = now_s - self._episode_start_s
+        unsafe_for_s = self._unsafe_s + now_s - self._unsafe_since_s
         if self._last_hazard_sound_s is not None:
             due_s = self._last_hazard_sound_s + self.hazard_interval_s(unsafe_for_s)
             if now_s + _EPS_S < due_s:
