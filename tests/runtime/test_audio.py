@@ -194,6 +194,36 @@ def test_a_loss_that_heals_before_the_loop_looks_is_still_reported_once():
         sink.close(0.0)
 
 
+def test_a_device_slower_than_the_loop_plays_what_is_due_now_not_a_backlog():
+    """Found by a helper: a device taking 0.45 s a call (under the 0.5 s stall limit) played every sound
+    first-in first-out, each later than the last: warnings came 2.7 s late after 10 s, and nothing said so."""
+    started = []
+
+    class SlowDevice:
+        name = "slow"
+
+        def play(self, samples, at_s):
+            started.append((at_s, time.monotonic()))
+            time.sleep(0.45)
+
+        def close(self, at_s=None):
+            pass
+
+    events = []
+    sink = GuardedSink(SlowDevice, stall_after_s=0.5, on_event=events.append).start()
+    try:
+        for _ in range(15):  # a sound every 0.2 s for 3 s, each tagged with when it was queued
+            sink.play(np.zeros((RATE // 10, 2), np.float32), time.monotonic())
+            time.sleep(0.2)
+        assert wait_until(lambda: started and time.monotonic() - started[-1][1] > 0.5, timeout_s=10.0)
+    finally:
+        sink.close(None)
+    late_s = [began - queued for queued, began in started]
+    assert max(late_s) < GuardedSink.LATE_S + 0.45 + 0.5  # never more than about one call behind
+    assert "audio_behind" in [e["event"] for e in events] and len(started) < 15
+    assert sink.problem is None  # slow, not lost: no call stalled
+
+
 def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):
     bin_dir, _ = fake_player(tmp_path)
     (tmp_path / "fail").touch()

@@ -478,11 +478,14 @@ class GuardedSink:
     ``on_event`` (the event log) and hands the device to a fresh worker, which reopens the
     chain, waiting ``reopen_min_s`` doubling up to ``reopen_max_s`` between failed attempts.
     A stuck worker is abandoned (a daemon thread); what is queued meanwhile is not lost: the
-    newest sound plays as soon as a device opens again.
+    newest sound plays as soon as a device opens again. A device slower than the loop (each call
+    just under ``stall_after_s``) does not build a backlog: a sound that waited over ``LATE_S``
+    gives way to the newest one waiting, which is what the scheduler wants heard now.
     """
 
     QUEUE_SOUNDS = 16
     STALE_S = 2.0  # a sound queued longer than this while no device worked is not played late
+    LATE_S = 0.5  # a sound that waited longer for a slow device gives way to the newest one waiting
     HEALTHY_S = 10.0  # a device that worked this long and then fails is reopened without waiting
     OPEN_S = 4.0  # opening may take longer than a call to an open device (a player's probe, a sound server)
 
@@ -645,7 +648,9 @@ class GuardedSink:
                     if check is not None:
                         self._call(generation, "check", check)
                 elif request[0] == "play":
-                    self._call(generation, "play", sink.play, request[1], request[2])
+                    request = self._newest_if_late(request, requests)
+                    if request[0] == "play":
+                        self._call(generation, "play", sink.play, request[1], request[2])
                 if self._problem is not None and generation == self._generation:
                     self._problem = None  # a reopened device counts as back once a call has gone through
                 if request is not None and request[0] == "close":  # close: complete the recording up to the given time
@@ -685,6 +690,28 @@ class GuardedSink:
             for item in waiting:
                 if item[0] != "play":
                     requests.put_nowait(item)
+
+    def _newest_if_late(self, request: tuple, requests: queue.Queue) -> tuple:
+        """``request``, or when it waited over ``LATE_S`` the newest sound waiting behind it (a warning
+        played seconds late says nothing the wearer can act on); a skipped one is logged."""
+        if time.monotonic() - request[3] <= self.LATE_S:
+            return request
+        with self._lock:
+            waiting = []
+            while True:
+                try:
+                    waiting.append(requests.get_nowait())
+                except queue.Empty:
+                    break
+            plays = [item for item in waiting if item[0] == "play"]
+            for item in waiting:
+                if item[0] != "play":
+                    requests.put_nowait(item)
+        if not plays:
+            return request
+        log.warning("sound output (%s) is behind: %d late sound(s) skipped for the newest", self.name, len(plays))
+        self._event("audio_behind", backend=self.name, skipped=len(plays))
+        return plays[-1]
 
     @staticmethod
     def _quiet_close(sink: AudioSink, at_s: float | None = None) -> None:
