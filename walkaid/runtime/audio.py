@@ -678,12 +678,7 @@ class GuardedSink:
         if first:
             return
         with self._lock:  # sounds queued while no device worked: only the newest, and only if still current
-            waiting = []
-            while True:
-                try:
-                    waiting.append(requests.get_nowait())
-                except queue.Empty:
-                    break
+            waiting = self._drain(requests)
             plays = [item for item in waiting if item[0] == "play"]
             if plays and time.monotonic() - plays[-1][3] < self.STALE_S:
                 requests.put_nowait(plays[-1])
@@ -697,12 +692,7 @@ class GuardedSink:
         if time.monotonic() - request[3] <= self.LATE_S:
             return request
         with self._lock:
-            waiting = []
-            while True:
-                try:
-                    waiting.append(requests.get_nowait())
-                except queue.Empty:
-                    break
+            waiting = self._drain(requests)
             plays = [item for item in waiting if item[0] == "play"]
             for item in waiting:
                 if item[0] != "play":
@@ -712,6 +702,16 @@ class GuardedSink:
         log.warning("sound output (%s) is behind: %d late sound(s) skipped for the newest", self.name, len(plays))
         self._event("audio_behind", backend=self.name, skipped=len(plays))
         return plays[-1]
+
+    @staticmethod
+    def _drain(requests: queue.Queue) -> list[tuple]:
+        """Everything waiting in ``requests``, oldest first (the caller holds the lock and puts back what stays)."""
+        waiting = []
+        while True:
+            try:
+                waiting.append(requests.get_nowait())
+            except queue.Empty:
+                return waiting
 
     @staticmethod
     def _quiet_close(sink: AudioSink, at_s: float | None = None) -> None:
