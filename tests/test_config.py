@@ -70,6 +70,11 @@ MALFORMED = {
     "no such device": ("camera:\n  device: /dev/video-none\n", "'/dev/video-none': no such device"),
     "negative index": ("camera:\n  device: -1\n", "a camera index is 0 or more"),
     "reopen order": ("audio:\n  reopen_min_s: 9\n  reopen_max_s: 2\n", "reopen_min_s (9.0) must not exceed"),
+    # found by a helper: each of these passed the check, and sounded 89% of the time, or a tick on every loop step
+    "hazard repeat too short": ("audio:\n  hazard_repeat_s: 0.3\n", "hazard_repeat_s"),
+    "hazard repeat too long": ("audio:\n  hazard_repeat_s: 30\n", "hazard_repeat_s"),
+    "alive tick a buzz": ("audio:\n  alive_tick_s: 0.01\n", "alive_tick_s (0.01) must be 0 (off) or at least 2"),
+    "settle before urgent": ("audio:\n  settle_after_s: 5\n", "settle_after_s (5.0) must be 0 (never) or at least urgent_after_s"),
 }
 
 

@@ -185,13 +185,17 @@ class AudioConfig(Section):
     reopen_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a lost sound device, seconds")
     reopen_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between attempts to reopen the sound device, seconds (backoff)")
     hazard_repeat_s: float = Field(
-        2.0, ge=0.3, le=30, description="repeat the hazard sound this often while unsafe, seconds; shorter = more insistent"
+        2.0, ge=1.0, le=10, description="repeat the hazard sound this often while unsafe, seconds (half this once escalated); shorter = more insistent"
     )
     escalate_after_s: float = Field(
         4.0, ge=0, le=60, description="UNSAFE this long in one hazard, seconds (clear spells within cooldown_s do not count): repeat twice as fast; shorter = escalates sooner"
     )
     urgent_after_s: float = Field(
         8.0, ge=0, le=120, description="UNSAFE this long in one hazard, seconds (clear spells within cooldown_s do not count): switch to the distinct urgent sound; shorter = escalates sooner"
+    )
+    settle_after_s: float = Field(
+        30.0, ge=0, le=600, description="UNSAFE this long in one hazard, seconds: the urgent sound goes back to repeating every "
+        "hazard_repeat_s (a wearer stopped at a wall is still told, but not every second for minutes); 0 = never"
     )
     cooldown_s: float = Field(
         3.0,
@@ -212,7 +216,7 @@ class AudioConfig(Section):
         512, ge=64, le=8192, description="sounddevice buffer size in samples; smaller = a warning starts sooner but costs more CPU"
     )
     alive_tick_s: float = Field(
-        0.0, ge=0, le=600, description="play a soft tick this often to show the aid is running; 0 = off"
+        0.0, ge=0, le=600, description="play a soft tick this often to show the aid is running, seconds (2 or more); 0 = off"
     )
     directional_cue: bool = Field(
         False,
@@ -231,6 +235,10 @@ class AudioConfig(Section):
             raise ValueError(
                 f"urgent_after_s ({self.urgent_after_s}) must not be below escalate_after_s ({self.escalate_after_s})"
             )
+        if 0 < self.settle_after_s < self.urgent_after_s:
+            raise ValueError(f"settle_after_s ({self.settle_after_s}) must be 0 (never) or at least urgent_after_s ({self.urgent_after_s})")
+        if 0 < self.alive_tick_s < 2:
+            raise ValueError(f"alive_tick_s ({self.alive_tick_s}) must be 0 (off) or at least 2 seconds (a tick more often is a buzz)")
         return self
 
 

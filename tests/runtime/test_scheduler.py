@@ -53,6 +53,21 @@ def test_escalates_faster_then_urgent():
     assert all(b - a == pytest.approx(1.0) for a, b in zip(times[Sound.URGENT], times[Sound.URGENT][1:]))
 
 
+def test_a_long_hazard_settles_back_to_the_slower_rhythm_but_never_stops():
+    """Found by a helper: two minutes in front of a wall gave 112 urgent sounds, one a second."""
+    s = make(hazard_repeat_s=2.0, escalate_after_s=4.0, urgent_after_s=8.0, settle_after_s=30.0)
+    s.update(-1.0, hazard=False, fault=False, inference_ok=True)
+    cues = drive(s, lambda t: {"hazard": True}, ticks=3 * 120)
+    urgent = [t for t, c in cues if c.sound is Sound.URGENT]
+    gaps = [(a, b - a) for a, b in zip(urgent, urgent[1:])]
+    assert all(g == pytest.approx(1.0) for a, g in gaps if a < 29.0)
+    assert all(g == pytest.approx(2.0) for a, g in gaps if a >= 30.0)  # still urgent, every 2 s, to the end
+    assert urgent[-1] >= 118.0 and len(urgent) < 112
+    never = make(hazard_repeat_s=2.0, escalate_after_s=4.0, urgent_after_s=8.0, settle_after_s=0.0)
+    never.update(-1.0, hazard=False, fault=False, inference_ok=True)
+    assert len([c for _, c in drive(never, lambda t: {"hazard": True}, ticks=3 * 120) if c.sound is Sound.URGENT]) == 112
+
+
 def test_cooldown_keeps_a_flickering_hazard_on_the_repeat_rhythm():
     flicker = lambda t: {"hazard": int(t * 3 + 1e-6) % 3 != 2}  # unsafe 2 ticks, clear 1 tick
     with_cooldown = make(hazard_repeat_s=2.0, escalate_after_s=30, urgent_after_s=60, cooldown_s=3.0)

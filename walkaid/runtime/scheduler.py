@@ -7,7 +7,9 @@ the current sound has ended (the scheduler knows every sound's duration).
 
 A hazard plays as soon as the way becomes UNSAFE, repeats every ``hazard_repeat_s`` while it
 stays unsafe, twice as often after ``escalate_after_s`` of UNSAFE time, and switches to the
-distinct urgent sound after ``urgent_after_s`` of it. A hazard that returns within ``cooldown_s``
+distinct urgent sound after ``urgent_after_s`` of it; after ``settle_after_s`` of it (0 = never)
+the urgent sound goes back to the ``hazard_repeat_s`` rhythm, so a wearer stopped at a wall is
+still told, but not every second for minutes. A hazard that returns within ``cooldown_s``
 of the all-clear continues the same episode (same repeat rhythm, its UNSAFE time keeps adding
 up), so a flickering hazard cannot make the aid chatter, yet no warning is ever held back longer
 than one repeat. Only UNSAFE time escalates: the clear spells of a flickering episode do not, so
@@ -63,6 +65,7 @@ class SchedulerSettings:
     hazard_repeat_s: float = _AUDIO_DEFAULTS.hazard_repeat_s
     escalate_after_s: float = _AUDIO_DEFAULTS.escalate_after_s
     urgent_after_s: float = _AUDIO_DEFAULTS.urgent_after_s
+    settle_after_s: float = _AUDIO_DEFAULTS.settle_after_s
     cooldown_s: float = _AUDIO_DEFAULTS.cooldown_s
     fault_repeat_s: float = _AUDIO_DEFAULTS.fault_repeat_s
     alive_tick_s: float = _AUDIO_DEFAULTS.alive_tick_s
@@ -113,7 +116,8 @@ class WarningScheduler:
     def hazard_interval_s(self, unsafe_for_s: float) -> float:
         """The repeat interval after ``unsafe_for_s`` seconds of UNSAFE time in one hazard episode."""
         s = self.settings
-        if unsafe_for_s + _EPS_S >= s.escalate_after_s:
+        settled = s.settle_after_s > 0 and unsafe_for_s + _EPS_S >= s.settle_after_s
+        if unsafe_for_s + _EPS_S >= s.escalate_after_s and not settled:
             return s.hazard_repeat_s / 2.0
         return s.hazard_repeat_s
 
