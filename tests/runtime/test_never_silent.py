@@ -276,3 +276,8 @@ def test_a_relapse_doubles_the_time_to_recover_and_a_calm_half_minute_forgives_i
     assert d.update(4.0, None)[0] and d.update(7.9, None)[0] and d.update(8.0, None)[0] is None
     d.update(8.0 + RELAPSE_WINDOW_S + 1.0, "model error: x")
     assert d.needed_clear_s == 2.0  # long after: a new fault, not a relapse
+    other = FaultDebounce(2.0)
+    other.update(0.0, "camera lost: unplugged")
+    other.update(0.5, None), other.update(2.5, None)
+    other.update(3.0, "sound output lost: stalled")
+    assert other.needed_clear_s == 2.0  # another kind of fault soon after is not a relapse of the first

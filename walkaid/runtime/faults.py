@@ -4,8 +4,8 @@ The loop finds at most one *problem* per tick (camera lost or frozen, model erro
 output lost). :class:`FaultDebounce` turns problems into a fault that starts with the first
 problem and ends only after ``recover_after_s`` without one, so a slow or flickering camera
 gives one fault and one recovery rather than a stream of both (and the scheduler one fault
-sound, repeated, and one "recovered"). A fault that comes back within ``RELAPSE_WINDOW_S`` of
-its recovery is a relapse: each relapse doubles the time without a problem the next recovery
+sound, repeated, and one "recovered"). A fault of the same kind (camera lost, model error, ...)
+that comes back within ``RELAPSE_WINDOW_S`` of its recovery is a relapse: each relapse doubles the time without a problem the next recovery
 needs (up to ``MAX_RELAPSE_FACTOR`` times), so a problem that recurs a little more slowly than
 ``recover_after_s`` gives one steady fault, not "recovered" and "fault" in turn. :class:`FrozenDetector` calls a source frozen when its
 frames stay bit-identical for ``frozen_after_s``: a live sensor's noise changes every frame,
@@ -29,6 +29,10 @@ def frame_fingerprint(image: np.ndarray) -> int:
     return zlib.crc32(np.ascontiguousarray(image[::4, ::4]).data)
 
 
+def _kind(problem: str) -> str:
+    return problem.split(":")[0]
+
+
 class FaultDebounce:
     """Call :meth:`update` once per tick with that tick's problem (or None)."""
 
@@ -38,6 +42,7 @@ class FaultDebounce:
         self.since_s: float | None = None  # when the fault started
         self._clear_since_s: float | None = None
         self._recovered_s: float | None = None  # when the last fault cleared
+        self._recovered_kind: str | None = None  # and its kind: the text before the first ":"
         self.relapse_factor = 1  # the next recovery needs recover_after_s times this
 
     @property
@@ -51,7 +56,8 @@ class FaultDebounce:
             started = self.fault is None
             if started:
                 self.since_s = now_s
-                relapse = self._recovered_s is not None and now_s - self._recovered_s < RELAPSE_WINDOW_S
+                relapse = (self._recovered_s is not None and now_s - self._recovered_s < RELAPSE_WINDOW_S
+                           and _kind(problem) == self._recovered_kind)
                 self.relapse_factor = min(2 * self.relapse_factor, MAX_RELAPSE_FACTOR) if relapse else 1
             self.fault, self._clear_since_s = problem, None
             return problem, started
@@ -60,8 +66,8 @@ class FaultDebounce:
         if self._clear_since_s is None:
             self._clear_since_s = now_s
         if now_s - self._clear_since_s + _EPS_S >= self.needed_clear_s:
+            self._recovered_s, self._recovered_kind = now_s, _kind(self.fault)
             self.fault = self.since_s = self._clear_since_s = None
-            self._recovered_s = now_s
             return None, False
         return self.fault, False
 
