@@ -73,6 +73,16 @@ def test_presets_order_sensitivity():
     assert onset["sensitive"] < onset["standard"] < onset["quiet"]
 
 
+def test_quiet_ends_an_alarm_no_later_than_standard():
+    """A quiet preset with a higher t_exit and a longer dwell_exit_s held every alarm on into clear walking:
+    on the tuning walks it raised 8.8 false alarms per 10 min against the standard preset's 2.2."""
+    probabilities = [0.9] * 3 + [0.2] * 9 + [0.62] * 12  # an obstacle, then a clear way with p at 0.62
+    unsafe = {name: run(HysteresisSettings(**HysteresisConfig(sensitivity=name).resolved()), probabilities)
+              for name in SENSITIVITY_PRESETS}
+    ends = {name: max(k for k, state in enumerate(states) if state is Safety.UNSAFE) for name, states in unsafe.items()}
+    assert ends["quiet"] <= ends["standard"] < len(probabilities) - 1  # standard ends it; quiet no later
+
+
 def test_raw_values_override_the_preset():
     cfg = HysteresisConfig(sensitivity="quiet", dwell_enter_s=0.0)
     values = cfg.resolved()
