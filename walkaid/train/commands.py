@@ -37,7 +37,8 @@ def register(subparsers) -> None:
     p.set_defaults(func=_train)
 
 
-def _device(name: str):
+def torch_device(name: str):
+    """The torch device for ``--device`` (auto, cpu or cuda); a UserError when CUDA is asked for and absent."""
     import torch
 
     if name == "cuda" and not torch.cuda.is_available():
@@ -78,7 +79,7 @@ def _train(args: argparse.Namespace) -> int:
     if not 1 <= args.threads <= MAX_THREADS:
         raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     torch.set_num_threads(args.threads)
-    device = _device(args.device)
+    device = torch_device(args.device)
     dist = setup_from_env(device.type)
     if device.type == "cuda":
         device = torch.device("cuda", dist.local_rank)

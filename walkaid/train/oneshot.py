@@ -155,14 +155,14 @@ def check_model_size(model_cfg: dict, preset: str) -> None:
 def _check(args: argparse.Namespace) -> Path:
     from walkaid.config import MAX_THREADS
     from walkaid.data.sim_commands import SIZE_RANGE_PX
-    from walkaid.train.commands import _device
+    from walkaid.train.commands import torch_device
 
     out = require_empty_dir(args.out, "a one-shot run starts from nothing", flag="--out")
     if args.bring_back is not None:
         require_empty_dir(args.bring_back, "the files brought back are copied into an empty folder", flag="--bring-back")
     if not SIZE_RANGE_PX[0] <= args.size <= SIZE_RANGE_PX[1] or args.size % 2:  # walkaid simulate's own rule
         raise UserError(f"--size must be an even number of pixels from {SIZE_RANGE_PX[0]} to {SIZE_RANGE_PX[1]}, got {args.size}")
-    _device(args.device)  # no CUDA here: said now, not after minutes of simulation
+    torch_device(args.device)  # no CUDA here: said now, not after minutes of simulation
     if args.walks < 3:
         raise UserError(f"--walks must be at least 3 (train, validation and test buildings), got {args.walks}")
     if not 10.0 <= args.seconds <= 3600.0:
