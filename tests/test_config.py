@@ -15,6 +15,11 @@ def test_default_config_round_trips():
     assert set(data) == set(WalkaidConfig.model_fields)
     for section, fields in data.items():
         assert set(fields) == set(type(getattr(WalkaidConfig(), section)).model_fields)
+    lines = text.splitlines()
+    keyed = [i for i, line in enumerate(lines) if line.strip() and not line.lstrip().startswith("#")]
+    assert len(keyed) == len(data) + sum(len(fields) for fields in data.values())  # one line per section and key
+    for i in keyed:
+        assert lines[i - 1].lstrip().startswith("# ") and len(lines[i - 1].strip()) > 3, f"no comment above {lines[i]!r}"
 
 
 def test_empty_file_is_the_default(tmp_path):

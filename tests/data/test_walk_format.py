@@ -183,6 +183,11 @@ def test_writer_refuses_to_overwrite_and_crash_leaves_prefix(tmp_path):
             for i in range(3):
                 writer.add(np.zeros((32, 32, 3), np.uint8), t_s=i * 0.3, speed_mps=1.0, yaw_rate_rps=0.0,
                            truth=TruthRow(True), depth=np.zeros((32, 32)))
+            # read while the writer is still open: what a crash (no close, no exit handler) would leave
+            walk = open_walk(tmp_path / "c", allow_incomplete=True)
+            assert len(walk) == 3 and len(list(walk.frames())) == 3 and walk.depth().shape == (3, 32, 32)
+            assert walk.truth["traversable"].tolist() == [1, 1, 1]
+            np.testing.assert_allclose(walk.telemetry["t_s"], [0.0, 0.3, 0.6])
             raise RuntimeError("simulated crash")
     assert read_meta(tmp_path / "c").frames is None
     with pytest.raises(UserError, match="writer did not finish"):

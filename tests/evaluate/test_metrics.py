@@ -91,10 +91,15 @@ def test_anomaly_probability_crosses_one_half_at_the_threshold():
 
 
 def test_model_size_counts_parameters_and_bytes_with_buffers():
+    """1 MiB of float32 weights plus a 0.25 MiB float32 buffer: 262144 parameters, 1.25 MB; shared modules once."""
     linear, bn = torch.nn.Linear(3, 2), torch.nn.BatchNorm1d(4)
     assert metrics.model_size(linear) == {"params": 8, "mb": round(8 * 4 / 2**20, 3)}
-    size = metrics.model_size(linear, bn, linear)  # shared modules count once
-    assert size["params"] == 16 and size["mb"] >= round((16 + 8) * 4 / 2**20, 3)
+    assert metrics.model_size(linear, bn, linear)["params"] == 16  # the batch norm's running stats are no parameters
+    net = torch.nn.Module()
+    net.linear = torch.nn.Linear(511, 512)  # 511 * 512 weights + 512 biases = 262144 = 2**18 parameters
+    net.register_buffer("table", torch.zeros(2**16))  # a buffer, not a parameter: 2**18 bytes
+    assert metrics.model_size(net) == {"params": 2**18, "mb": 1.25}
+    assert metrics.model_size(net, net.linear, net) == {"params": 2**18, "mb": 1.25}  # counted once
 
 
 def test_frames_per_second_is_one_over_the_median_call_not_the_mean(monkeypatch):

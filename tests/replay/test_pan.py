@@ -66,10 +66,19 @@ def test_measure_pan_pairs_hazard_sounds_with_the_truth_side(tmp_path):
     assert ahead.hazard_sounds == 0  # straight ahead has no side to score
 
 
-def test_tune_pan_prints_the_verdict_and_refuses_walks_without_truth(tmp_path, tiny_model, capsys):
+def test_tune_pan_prints_the_verdict_and_refuses_walks_without_truth(tmp_path, tiny_model, capsys, monkeypatch):
+    """With the residual on the right of a hazard on the left, every pan is wrong: the verdict is "leave it off"."""
+    from walkaid.runtime import model as runtime_model
+
     walk = _walk_with_truth(tmp_path / "left", bearing_deg=30.0)
-    assert main(["tune-pan", "--walks", str(walk), "--model", str(tiny_model)]) == 0
-    assert capsys.readouterr().out.startswith("1 walk(s)")
+    config = tmp_path / "pan.yaml"
+    config.write_text("hysteresis:\n  dwell_enter_s: 0.0\naudio:\n  hazard_repeat_s: 1.0\n")
+    with monkeypatch.context() as patch:  # the scripted model instead of the tiny one, which sounds no hazard
+        patch.setattr(runtime_model, "load_model", lambda path, threads=1: SideModel((0.0, 0.1, 1.0)))
+        assert main(["tune-pan", "--walks", str(walk), "--config", str(config), "--model", str(tiny_model)]) == 0
+    out = capsys.readouterr().out.strip()
+    assert out.startswith("1 walk(s), ") and "hazard sounds with an off-centre hazard" in out
+    assert "to the hazard's side 0.0% of the time" in out and out.endswith(": leave it off (audio.directional_cue)")
     with WalkWriter(tmp_path / "plain", WalkMeta(fps=3.0, width_px=16, height_px=16), video="png") as writer:
         for i in range(3):
             writer.add(np.full((16, 16, 3), 20 * i, np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)

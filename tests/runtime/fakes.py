@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import ctypes.util
+import os
 import threading
 import time
 
 import numpy as np
+import pytest
 
 from walkaid.runtime.audio import NullSink, SoundBank
 from walkaid.runtime.clock import VirtualClock
@@ -200,3 +203,14 @@ def read_each_tick(source, clock: VirtualClock, ticks: int, rate_hz: float = 3.0
         if frame is not None:
             frames.append(frame)
     return frames
+
+
+def require_portaudio() -> None:
+    """sounddevice is a required dependency: without libportaudio2 a test that needs it fails with the
+    install hint, unless WALKAID_TEST_WITHOUT_PORTAUDIO=1 asks to skip it."""
+    if ctypes.util.find_library("portaudio"):
+        return
+    reason = "libportaudio2 is not installed (apt-get install -y libportaudio2; CI installs it)"
+    if os.environ.get("WALKAID_TEST_WITHOUT_PORTAUDIO") == "1":
+        pytest.skip(f"{reason}; skipped as WALKAID_TEST_WITHOUT_PORTAUDIO=1 asks")
+    pytest.fail(f"{reason}; sounddevice needs it (WALKAID_TEST_WITHOUT_PORTAUDIO=1 skips this test)")

@@ -1,6 +1,5 @@
 """Audio sinks: the recording backend against the schedule, fallback, and sounddevice via an ALSA file device."""
 
-import ctypes.util
 import json
 import os
 import subprocess
@@ -20,7 +19,7 @@ from walkaid.runtime.direction import pan_gains
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 
-from .fakes import FakeDevice, ScriptedModel, make_loop, wait_until
+from .fakes import FakeDevice, ScriptedModel, make_loop, require_portaudio, wait_until
 
 RATE = 16000
 
@@ -235,12 +234,6 @@ def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):
 # --------------------------------------------------------------------------- sounddevice via ALSA
 
 
-def _portaudio_reason():
-    if ctypes.util.find_library("portaudio") is None:
-        return "libportaudio2 is not installed (apt-get install -y libportaudio2; CI installs it)"
-    return None
-
-
 SOUNDDEVICE_SCRIPT = textwrap.dedent(
     """
     import json, sys, time
@@ -261,14 +254,15 @@ SOUNDDEVICE_SCRIPT = textwrap.dedent(
 )
 
 
-@pytest.mark.skipif(_portaudio_reason() is not None, reason=_portaudio_reason() or "")
 def test_sounddevice_plays_what_it_was_given_through_one_stream(tmp_path):
     """sounddevice in a subprocess whose ALSA default PCM is a file over the null device.
 
     The null device consumes samples as fast as the callback supplies them (no real-time
     pacing), so this checks the plumbing and the samples, not timing; interruption is
-    checked on the callback itself below.
+    checked on the callback itself below. sounddevice is a required dependency: without
+    libportaudio2 this fails with the install hint, unless WALKAID_TEST_WITHOUT_PORTAUDIO=1.
     """
+    require_portaudio()
     raw = tmp_path / "played.raw"
     home = tmp_path / "home"
     home.mkdir()

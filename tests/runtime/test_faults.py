@@ -8,7 +8,6 @@ one line for what the user can fix, no traceback, nothing already written lost.
 
 from __future__ import annotations
 
-import ctypes.util
 import json
 import os
 import signal
@@ -34,7 +33,7 @@ from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sources import CameraSource, VideoFileSource
 
-from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, wait_until
+from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, require_portaudio, wait_until
 
 DEADLINE_S = 1.5  # fault event and fault sound after the wearer's aid is affected
 # How long a signalled process may take to exit before the test calls it hung. Not a performance
@@ -97,13 +96,9 @@ def wait_for_events(tmp_path, condition, timeout_s=60):
 # --------------------------------------------------------------------------- sound output
 
 
-def _portaudio_reason():
-    return None if ctypes.util.find_library("portaudio") else "libportaudio2 is not installed (CI installs it)"
-
-
-@pytest.mark.skipif(_portaudio_reason() is not None, reason=_portaudio_reason() or "")
 def test_an_alsa_device_that_stops_taking_samples_is_a_fault_and_sigterm_still_ends_the_aid(tmp_path, stub, long_walk):
     """sounddevice through an ALSA file device writing to a FIFO that the test stops reading."""
+    require_portaudio()
     fifo = tmp_path / "speaker.fifo"
     os.mkfifo(fifo)
     home = tmp_path / "home"
@@ -140,7 +135,12 @@ def test_an_alsa_device_that_stops_taking_samples_is_a_fault_and_sigterm_still_e
     ticks_after = [e for e in events if "tick" in e and e["wall_time"] > stalled_at]
     assert len(ticks_after) >= 3 * 2  # the loop kept ticking at 3 Hz through the stall
     assert code == 143 and "Traceback" not in stderr, stderr[-2000:]
-    assert events[-1]["event"] == "stop" and events[-1]["stopped_by"] == "SIGTERM" and events[-1]["audio_stalls"] >= 0
+    stop = events[-1]
+    assert stop["event"] == "stop" and stop["stopped_by"] == "SIGTERM"
+    # the device the test stopped feeding was counted lost, as a stall or a failure, as often as it was logged
+    assert stop["audio_stalls"] >= sum(e.get("event") == "audio_stall" for e in events)
+    assert stop["audio_failures"] >= sum(e.get("event") == "audio_failed" for e in events)
+    assert stop["audio_stalls"] + stop["audio_failures"] >= 1
 
 
 @pytest.mark.parametrize("how", ["raises", "blocks"])

@@ -6,7 +6,7 @@ import threading
 import numpy as np
 import pytest
 
-from walkaid.data.walk import open_walk
+from walkaid.data.walk import open_walk, read_meta
 from walkaid.runtime import recording
 from walkaid.runtime.recording import SOUNDS_FILE, WalkRecorder
 
@@ -47,18 +47,24 @@ def test_recording_is_a_readable_walk_with_model_labels_and_sounds(tmp_path, ima
         assert error < 4
 
 
-def test_a_crash_leaves_a_readable_prefix(tmp_path):
+def test_a_crash_leaves_a_readable_prefix(tmp_path, monkeypatch):
+    """The writer thread ends without closing a file (as in a crash): what it wrote is readable all the same."""
+    finish = WalkRecorder._finish
+    monkeypatch.setattr(WalkRecorder, "_finish", lambda self: None)  # no WalkWriter.close, no file closed
     recorder = WalkRecorder(tmp_path / "rec", fps=3.0)
     loop, _, clock = make_loop(ScriptedModel([0.9]), observers=[recorder])
     loop.source = image_source(clock)
     loop.start(3.0, 4)
     recorder._queue.put(recording._STOP)
     recorder._thread.join(5)
-    # the writer thread ended without WalkWriter.close (as after a crash): patch the count out again
-    meta = (tmp_path / "rec" / "walk.yaml").read_text()
-    (tmp_path / "rec" / "walk.yaml").write_text(meta.replace("frames: 4", "frames: null"))
-    walk = open_walk(tmp_path / "rec", allow_incomplete=True)
-    assert len(walk) == 4 and len(list(walk.frames())) == 4
+    assert not recorder._thread.is_alive() and recorder.recorded_frames == 4
+    try:
+        assert read_meta(tmp_path / "rec").frames is None  # unfinished: no frame count
+        walk = open_walk(tmp_path / "rec", allow_incomplete=True)  # the files are still open
+        assert len(walk) == 4 and len(list(walk.frames())) == 4
+        assert len(walk.labels) == 4
+    finally:
+        finish(recorder)  # close the files the "crash" left open
 
 
 def test_a_slow_disk_drops_frames_and_never_blocks_the_loop(tmp_path, monkeypatch):

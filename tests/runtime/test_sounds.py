@@ -128,6 +128,13 @@ def _write_wav(path, mono):
 
 
 def test_sound_bank_resamples_to_the_output_rate():
+    """At 16 kHz each sound lasts as long and has the same pitch (dominant frequency) as at 44.1 kHz."""
     bank44, bank16 = SoundBank(44100), SoundBank(16000)
+
+    def dominant_hz(x, rate):
+        magnitude = np.abs(np.fft.rfft(x * np.hanning(len(x)), n=1 << 17))
+        return np.fft.rfftfreq(1 << 17, 1 / rate)[np.argmax(magnitude)]
+
     for sound in Sound:
         assert bank16.durations_s[sound] == pytest.approx(bank44.durations_s[sound], abs=1e-3)
+        assert dominant_hz(bank16.samples[sound], 16000) == pytest.approx(dominant_hz(bank44.samples[sound], 44100), abs=3.0)

@@ -56,7 +56,9 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     assert adapted["frames"] == 180 and adapted["train_frames"] == round(0.75 * certified)
     # the held-out part is every frame after the cut, certified or not, as the LSTM meets it live
     assert certified - adapted["train_frames"] <= adapted["held_out_frames"] <= 180 - adapted["train_frames"]
-    assert load_model(out).step(torch.zeros(1, 3, 32, 32), load_model(out).initial_state())[0] >= 0
+    model = load_model(out)
+    p = model.step(torch.zeros(1, 3, 32, 32), model.initial_state())[0]
+    assert np.isfinite(p) and 0.0 <= p <= 1.0  # a probability
     assert (tmp_path / "home.ckpt").is_file()  # so it can be adapted again or exported as int8
     assert not list(tmp_path.glob(".home.fp32.pt.adapt-*"))  # the work file is gone
     assert main(args) == 2  # never overwrites

@@ -46,11 +46,28 @@ def test_a_hazard_on_the_left_shows_on_the_left_of_the_image():
     assert 20 < len(cols) < 0.2 * 96 * 96 and cols.mean() < 42
 
 
+def _floor_edge_row(image):
+    """The first row below the centre, in the centre columns, where the (brighter) floor begins."""
+    column = image[:, image.shape[1] // 2 - 1:image.shape[1] // 2 + 1].astype(int).sum(axis=(1, 2)) / 2
+    centre = image.shape[0] // 2
+    wall, floor = column[centre], column[-8]  # the end wall just below the axis, the floor near the bottom
+    assert floor > wall + 40  # the two are told apart by brightness
+    return centre + int(np.argmax(column[centre:] > (wall + floor) / 2))
+
+
 def test_a_lower_camera_sees_the_horizon_of_the_floor_lower_down():
-    # The floor's edge against the end wall rises towards the centre as the camera drops.
+    """The floor's edge against the end wall (8 m ahead) rises towards the centre as the camera drops.
+
+    Equidistant lens: the edge, atan(h / 8 m) below the axis, lands f * atan(h / 8) px below the
+    centre (f = 32 / (pi / 2) px per radian at 64 px): 3.3 px for h = 1.3 m, 1.2 px for 0.46 m.
+    """
     high, _ = _frame([], CameraPose(12.0, 0.0, 1.3, 0.0), size=64)
     low, _ = _frame([], CameraPose(12.0, 0.0, 0.46, 0.0), size=64)
-    assert not np.array_equal(high, low)
+    f = 32 / (np.pi / 2)
+    for image, height_m in ((high, 1.3), (low, 0.46)):
+        expected = 32 + f * np.arctan(height_m / 8.0)  # v of the edge; pixel i covers [i, i + 1)
+        assert abs(_floor_edge_row(image) - expected) <= 1.0
+    assert _floor_edge_row(low) < _floor_edge_row(high)  # nearer the centre (row 32) for the lower camera
 
 
 def test_rendering_is_deterministic():

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from walkaid.cli import main
+from walkaid.data.sim.render import RenderSettings
 from walkaid.data.sim.simulate import SimSettings, render_walk, simulate_walk
 from walkaid.data.walk import open_walk
 
@@ -31,11 +32,14 @@ def test_simulated_walk_is_a_valid_walk_with_truth(tmp_path):
 
 
 def test_stereo_frames_are_side_by_side_and_differ(tmp_path):
-    frames = list(render_walk(2, SimSettings(seconds=1.0, fps=2.0, size_px=64, stereo=True)))
+    """Without render noise the two views differ only by the baseline: the same scene, not the same pixels."""
+    quiet = RenderSettings(noise_std=0.0, blur=False)
+    frames = list(render_walk(2, SimSettings(seconds=1.0, fps=2.0, size_px=64, stereo=True, render=quiet)))
     image = frames[0].image_bgr
     assert image.shape == (64, 128, 3)
-    left, right = image[:, :64], image[:, 64:]
+    left, right = image[:, :64].astype(int), image[:, 64:].astype(int)
     assert not np.array_equal(left, right)
+    assert np.abs(left - right).mean() < 0.25 * np.abs(left - left.mean()).mean()  # 11.5 cm apart: nearly alike
 
 
 @pytest.mark.parametrize("argv, words", [

@@ -73,6 +73,9 @@ def test_corridor_hazards_ahead_are_not_traversable(kind):
 
 
 def test_the_distance_setting_moves_the_threshold():
+    """A box 3.5 m ahead: beyond a 2.5 m warning distance (traversable), within the default 4.5 m (not)."""
     truth = _truth([("box", 6.0, 0.0)], distance_m=2.5)
     near_x = truth.building.hazards[0].points[:, 0].min()
     assert not truth.at(near_x - 2.0, 0.0, 0.0).traversable
+    assert truth.at(near_x - 3.5, 0.0, 0.0).traversable
+    assert HORIZON_M == 4.5 and not _truth([("box", 6.0, 0.0)]).at(near_x - 3.5, 0.0, 0.0).traversable

@@ -40,6 +40,9 @@ def test_in_a_generated_building_it_walks_steadily_and_stays_inside():
 
 
 def test_the_wearer_is_reproducible_from_the_seed():
+    """The same seed gives the same track; another seed another one (start, pace, route)."""
     building = generate_building(9003, WEARER_BUILDING)
     a, b = simulate_wearer(building, 20.0, seed=1), simulate_wearer(building, 20.0, seed=1)
     assert np.array_equal(a.x_m, b.x_m) and np.array_equal(a.mode, b.mode)
+    c = simulate_wearer(building, 20.0, seed=2)
+    assert not (np.array_equal(a.x_m, c.x_m) and np.array_equal(a.y_m, c.y_m))
