@@ -47,6 +47,20 @@ def test_fundamental_in_alarm_band_with_harmonics_and_nothing_shrill(sound):
     assert power[near_2f].sum() / power.sum() > 0.02
 
 
+def _pulse_rms_db(x):
+    """RMS level (dBFS) over the sound's pulses: 5 ms windows above a tenth of the loudest."""
+    hop = int(0.005 * RATE)
+    rms = np.sqrt([np.mean(x[i:i + hop] ** 2) for i in range(0, len(x) - hop, hop)])
+    return 10 * np.log10(np.mean(rms[rms > 0.1 * rms.max()] ** 2))
+
+
+def test_the_levels_rise_with_what_the_wearer_must_do():
+    """Found by a helper: hazard was 0.7 dB above "ready", and urgent no louder than hazard."""
+    level = {s: _pulse_rms_db(load(s.value)) for s in (Sound.READY, Sound.RECOVERED, Sound.HAZARD, Sound.URGENT)}
+    assert level[Sound.HAZARD] >= max(level[Sound.READY], level[Sound.RECOVERED]) + 2.0
+    assert level[Sound.URGENT] >= level[Sound.HAZARD] + 2.0
+
+
 @pytest.mark.parametrize("sound", list(Sound))
 def test_soft_attack_and_release_no_clicks(sound):
     x = load(sound.value)

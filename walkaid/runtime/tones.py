@@ -22,16 +22,18 @@ RELEASE_S = 0.025
 HARMONICS = (1.0, 0.45, 0.25, 0.12)
 MAX_HARMONIC_HZ = 6000.0
 
-# name: (peak amplitude 0..1, [(onset_s, fundamental_hz, length_s), ...])
+# name: (peak amplitude 0..1, [(onset_s, fundamental_hz, length_s), ...]). The levels rise with what
+# the wearer must do: status 0.4, hazard 0.6, urgent 0.84 (about 3.5 and 2.5 dB louder in RMS over
+# the pulses; the higher, shorter urgent pulses alone sounded no louder than the hazard's), fault 0.7.
 PULSES: dict[str, tuple[float, list[tuple[float, float, float]]]] = {
     # Two rising notes: the aid is running and has seen the way ahead once.
-    "ready": (0.6, [(0.00, 660.0, 0.15), (0.22, 880.0, 0.20)]),
+    "ready": (0.4, [(0.00, 660.0, 0.15), (0.22, 880.0, 0.20)]),
     # Three quick rising notes: the camera / model works again after a fault.
-    "recovered": (0.6, [(0.00, 523.0, 0.09), (0.13, 659.0, 0.09), (0.26, 784.0, 0.16)]),
+    "recovered": (0.4, [(0.00, 523.0, 0.09), (0.13, 659.0, 0.09), (0.26, 784.0, 0.16)]),
     # Three equal pulses at one pitch: obstacle or drop ahead.
-    "hazard": (0.7, [(0.00, 988.0, 0.10), (0.16, 988.0, 0.10), (0.32, 988.0, 0.10)]),
+    "hazard": (0.6, [(0.00, 988.0, 0.10), (0.16, 988.0, 0.10), (0.32, 988.0, 0.10)]),
     # Five faster, higher pulses in a 3 + 2 rhythm: the hazard persists, stop.
-    "urgent": (0.8, [(0.00, 1319.0, 0.07), (0.11, 1319.0, 0.07), (0.22, 1319.0, 0.07),
+    "urgent": (0.84, [(0.00, 1319.0, 0.07), (0.11, 1319.0, 0.07), (0.22, 1319.0, 0.07),
                      (0.44, 1319.0, 0.07), (0.55, 1319.0, 0.07)]),
     # Two long falling notes: the aid cannot see (camera lost) or cannot judge (model error).
     "fault": (0.7, [(0.00, 784.0, 0.28), (0.36, 523.0, 0.34)]),
