@@ -23,7 +23,7 @@ HARMONICS = (1.0, 0.45, 0.25, 0.12)
 MAX_HARMONIC_HZ = 6000.0
 
 # name: (peak amplitude 0..1, [(onset_s, fundamental_hz, length_s), ...]). The levels rise with what
-# the wearer must do: status 0.4, hazard 0.6, urgent 0.84 (about 3.5 and 2.5 dB louder in RMS over
+# the wearer must do: status 0.4, hazard 0.6, urgent 0.84 (about 3.1 and 2.4 dB louder in RMS over
 # the pulses; the higher, shorter urgent pulses alone sounded no louder than the hazard's), fault 0.7.
 PULSES: dict[str, tuple[float, list[tuple[float, float, float]]]] = {
     # Two rising notes: the aid is running and has seen the way ahead once.
