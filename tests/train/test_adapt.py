@@ -184,19 +184,22 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     # a model already quiet there is left as it is (never made more sensitive than trained)
     quiet, rows = adapt.choose_offset([np.full(len(t), 0.999)], [t], standard, None, 1.0)
     assert quiet == 0.0 and len(rows) == 1 and rows[0]["false_alarms"] == 0
-    # an alarm that begins at a hazard and never ends raises no false alarm, but the clear walking after it
-    # is spent UNSAFE: that share has its own target
+    # an alarm that begins at a hazard and never ends is a false alarm once clear walking begins, as the
+    # benchmark counts it (it counted none when only onsets counted), and its clear time UNSAFE has a target too
     hazard_then_stuck = np.where(t < 10, 0.3, 0.55)  # below t_enter at the hazard, then never above t_exit
     clear_after = t >= 10
     row = adapt.held_out_false_alarms([hazard_then_stuck], [t], standard, [clear_after], 0.0)
-    assert row["false_alarms"] == 0 and row["clear_unsafe_fraction"] == 1.0
+    assert row["false_alarms"] == 1 and row["clear_unsafe_fraction"] == 1.0
     stuck_offset, _ = adapt.choose_offset([hazard_then_stuck], [t], standard, [clear_after], 1.0, 0.05)
     assert stuck_offset > 0 and adapt.shift_p(np.array([0.55]), stuck_offset)[0] > 0.6
-    assert adapt.choose_offset([hazard_then_stuck], [t], standard, [clear_after], 1.0)[0] == 0.0  # onsets alone miss it
-    # an alarm that starts inside an excluded stretch is not false: the caregiver said something was there
+    assert adapt.choose_offset([hazard_then_stuck], [t], standard, [clear_after], 1.0)[0] > 0.0
+    # an alarm that starts inside an excluded stretch and ends within CLEAR_GRACE_S of it is not false:
+    # the caregiver said something was there
     clear = (t % 20) >= 3
-    assert adapt.false_alarms(p, t, standard, clear) == 0 and adapt.false_alarms(p, t, standard) == 6
-    assert adapt.clear_seconds(t, clear) == pytest.approx(clear.sum() / 3)
+    assert adapt.alarms(p, t, standard, clear)[0] == 0 and adapt.alarms(p, t, standard)[0] == 6
+    lingering = np.where((t % 20) < 6, 0.3, 0.7)  # still low 3 s after each excluded stretch: past the grace
+    assert adapt.alarms(lingering, t, standard, clear)[0] == 6
+    assert adapt.alarms(p, t, standard, clear)[2] == pytest.approx(np.sum(adapt.scored_clear(t, clear)) / 3)
     head = torch.nn.Module()
     head.out = torch.nn.Linear(2, 1)
     shifted = adapt.rescale_output(head, offset=offset)
@@ -214,7 +217,7 @@ def test_the_held_out_figures_come_with_both_floors_under_the_same_count():
     clear = t >= 5  # the first 5 s excluded by the caregiver
     refs = adapt.held_out_references([t], standard, [clear])
     always, never = refs["always_unsafe"], refs["never_unsafe"]
-    assert always["clear_unsafe_fraction"] == 1.0 and always["false_alarms"] == 0  # it began in the excluded stretch
+    assert always["clear_unsafe_fraction"] == 1.0 and always["false_alarms"] == 1  # however it began: not 0
     assert never["clear_unsafe_fraction"] == 0.0 and never["false_alarms"] == 0
     assert adapt.held_out_references([t], standard, None)["always_unsafe"]["false_alarms"] == 1
 
@@ -236,7 +239,8 @@ def test_a_walks_hazards_csv_is_left_out_as_replay_scores_it(tmp_path, tiny_chec
     adapted = read_metadata(out)["adapted"]
     lead_s = CLEAR_MARGIN_M / ((HORIZON_M - CRITICAL_M) / 5.0)
     t = np.arange(180) / 3
-    in_way = (t >= 10 - lead_s - 1e-6) & (t <= 15 + AT_HAZARD_S + CLEAR_GRACE_S + 1e-6)
+    in_way = (t >= 10 - lead_s - 1e-6) & (t < 15 + AT_HAZARD_S + CLEAR_GRACE_S - 1e-6)
+    in_way |= t < CLEAR_GRACE_S - 1e-6  # replay does not call a walk's first seconds clear (no history yet)
     assert adapted["excluded_by_hazards_csv_frames"] == int(in_way.sum())
     assert f"{int(in_way.sum())} by the walk's hazards.csv" in capsys.readouterr().out
     assert adapted["output_calibration"]["excluded_frames"] == int(in_way.sum())  # the calibration's blocked class

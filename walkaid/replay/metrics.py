@@ -216,16 +216,28 @@ def missed_because(e: Encounter, check_t_s: float, t_s: np.ndarray, p: np.ndarra
 def clear_walking(truth: np.ndarray, tick_t_s: np.ndarray, d: Definitions = Definitions()) -> np.ndarray:
     """bool per tick: nothing in the corridor within horizon + margin for the last ``clear_grace_s``."""
     t_s = truth["t_s"].astype(np.float64)
-    busy_t = t_s[corridor_distance(truth) <= d.horizon_m + d.clear_margin_m]
     tick_t_s = np.asarray(tick_t_s, dtype=np.float64)
-    # The last busy row at or before each tick (or the walk's start: no history is not clear).
     if not len(t_s):
         return np.zeros(len(tick_t_s), bool)
-    k = np.searchsorted(busy_t, tick_t_s + _EPS_S, side="right") - 1
-    last_busy = busy_t[np.maximum(k, 0)] if len(busy_t) else np.zeros(len(tick_t_s))
-    last_busy = np.where(k >= 0, last_busy, t_s[0])
+    busy_t = t_s[corridor_distance(truth) <= d.horizon_m + d.clear_margin_m]
     inside = (tick_t_s >= t_s[0] - _EPS_S) & (tick_t_s <= t_s[-1] + _EPS_S)
-    return inside & (tick_t_s - last_busy + _EPS_S >= d.clear_grace_s)
+    return inside & quiet_for(busy_t, tick_t_s, d.clear_grace_s, since_t_s=float(t_s[0]))  # no history is not clear
+
+
+def quiet_for(busy_t_s: np.ndarray, tick_t_s: np.ndarray, grace_s: float, since_t_s: float = -np.inf) -> np.ndarray:
+    """bool per tick: no ``busy_t_s`` (sorted) at or before it for the last ``grace_s``; before the
+    first busy time, counted from ``since_t_s``."""
+    busy_t_s, tick_t_s = np.asarray(busy_t_s, np.float64), np.asarray(tick_t_s, np.float64)
+    k = np.searchsorted(busy_t_s, tick_t_s + _EPS_S, side="right") - 1
+    last_busy = np.where(k >= 0, busy_t_s[np.maximum(k, 0)] if len(busy_t_s) else since_t_s, since_t_s)
+    return tick_t_s - last_busy + _EPS_S >= grace_s
+
+
+def false_alarm_starts(unsafe: np.ndarray, clear: np.ndarray) -> np.ndarray:
+    """bool per tick: where a false alarm begins. Each stretch of ``clear`` ticks spent UNSAFE is one,
+    however the alarm began (an onset there, or an alarm still sounding when clear walking begins)."""
+    alarmed = np.asarray(unsafe, bool) & np.asarray(clear, bool)
+    return alarmed & ~np.concatenate([[False], alarmed[:-1]])
 
 
 def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
@@ -330,8 +342,7 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
 
     clear = clear_walking(truth, t_s, d)
     intervals = frame_intervals_s(t_s)
-    alarmed = unsafe & clear  # a false alarm: each stretch of it, however the alarm began
-    false_t_s = [float(t) for t in t_s[alarmed & ~np.concatenate([[False], alarmed[:-1]])]]
+    false_t_s = [float(t) for t in t_s[false_alarm_starts(unsafe, clear)]]
     clear_s = float(np.sum(intervals[clear]))
     per_type: dict[str, dict] = {}
     for s in scores:

@@ -28,14 +28,14 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
 3. **Set the operating point**: the held-out part is run through the LSTM as live (every frame
    from the cut on, in order), and the temporal head's output bias is raised by the smallest
    logit offset (of ``OFFSET_GRID``) under which the standard hysteresis raises at most
-   ``max_false_alarms_per_10min`` there, counting UNSAFE onsets in clear walking (the frames
-   the caregiver did not exclude, whether or not the speed rule certified them: turns, slowing
-   down), and spends at most ``max_clear_unsafe_fraction`` of the clear walking UNSAFE
-   (measured: without that bound, a calibrated model that entered UNSAFE at a hazard and never
-   left it raised no false alarm and spent 44% of a building's clear walking UNSAFE). This target
-   counts onsets, unlike the benchmark (:mod:`walkaid.replay.metrics`), which also counts an alarm
-   still sounding when clear walking begins: here the clear frames have no grace after an
-   excluded stretch, so that count would blame the alarm a hazard rightly raised. Shifting
+   ``max_false_alarms_per_10min`` there, counted as the benchmark counts them
+   (:mod:`walkaid.replay.metrics`): each stretch of clear walking spent UNSAFE, however the alarm
+   began. Clear walking is the frames the caregiver did not exclude (whether or not the speed
+   rule certified them: turns, slowing down), from ``CLEAR_GRACE_S`` after an excluded stretch
+   on, so an alarm a hazard raised may end a moment after it. It also spends at most
+   ``max_clear_unsafe_fraction`` of the clear walking UNSAFE (measured, when only onsets were
+   counted: a calibrated model that entered UNSAFE at a hazard and never left it raised no false
+   alarm and spent 44% of a building's clear walking UNSAFE). Shifting
    the output bias shifts logit(p) exactly, so the offset is found from one pass of the LSTM.
    The offset is never negative: a minute of held-out walking without an alarm cannot show that
    a more sensitive model would stay quiet (measured: offsets down to -4 that met the target
@@ -68,7 +68,9 @@ import torch
 from torch import nn
 
 from walkaid.errors import UserError
+from walkaid.horizon import CLEAR_GRACE_S
 from walkaid.metrics import rank_auc
+from walkaid.replay.metrics import false_alarm_starts, frame_intervals_s, quiet_for
 
 # The standard preset's numbers come from the config; the hysteresis is the live loop's.
 OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
@@ -239,37 +241,34 @@ def unsafe_states(p: np.ndarray, t_s: np.ndarray, hysteresis) -> np.ndarray:
     return np.array([h.update(float(p_i), float(t_i)) == "UNSAFE" for p_i, t_i in zip(p, t_s)], bool)
 
 
-def alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> tuple[int, int]:
-    """The live hysteresis over p(t) (frames at their walk times): (UNSAFE onsets at ``clear`` frames,
-    ``clear`` frames spent UNSAFE)."""
-    clear = np.ones(len(p), bool) if clear is None else np.asarray(clear, bool)
+def scored_clear(t_s: np.ndarray, clear: np.ndarray | None = None) -> np.ndarray:
+    """bool per frame: the clear walking false alarms are counted in, as the benchmark counts them
+    (:mod:`walkaid.replay.metrics`): a frame the caregiver did not exclude, at least ``CLEAR_GRACE_S``
+    after the last one they did (an alarm a hazard raised may end a moment after it)."""
+    if clear is None:
+        return np.ones(len(t_s), bool)
+    clear = np.asarray(clear, bool)
+    return clear & quiet_for(np.asarray(t_s, np.float64)[~clear], t_s, CLEAR_GRACE_S)
+
+
+def alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> tuple[int, int, float]:
+    """The live hysteresis over p(t) (frames at their walk times) on the :func:`scored_clear` frames of
+    ``clear``: (false alarms, those frames spent UNSAFE, their seconds). A false alarm is each stretch of
+    them spent UNSAFE, however the alarm began."""
+    scored = scored_clear(t_s, clear)
     unsafe = unsafe_states(p, t_s, hysteresis)
-    onsets = unsafe & ~np.r_[False, unsafe[:-1]]
-    return int((onsets & clear).sum()), int((unsafe & clear).sum())
-
-
-def false_alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> int:
-    """UNSAFE onsets of the live hysteresis over p(t), at ``clear`` frames only."""
-    return alarms(p, t_s, hysteresis, clear)[0]
-
-
-def clear_seconds(t_s: np.ndarray, clear: np.ndarray | None = None) -> float:
-    """Seconds of clear walking: the clear frames times the frame interval."""
-    if len(t_s) < 2:
-        return 0.0
-    n = len(t_s) if clear is None else int(np.sum(clear))
-    return n * float(np.median(np.diff(t_s)))
+    seconds = float(np.sum(frame_intervals_s(t_s)[scored]))
+    return int(false_alarm_starts(unsafe, scored).sum()), int((unsafe & scored).sum()), seconds
 
 
 def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis,
                           clear: list[np.ndarray] | None, offset: float) -> dict:
     """The held-out walks with ``offset`` added to logit(p): false alarms (the count and the rate per
-    10 min) and the share of clear walking spent UNSAFE."""
+    10 min of clear walking) and the share of clear walking spent UNSAFE, counted as the benchmark does."""
     clear = clear if clear is not None else [None] * len(t_s)
-    seconds = sum(clear_seconds(t, c) for t, c in zip(t_s, clear))
     counted = [alarms(shift_p(p, offset), t, hysteresis, c) for p, t, c in zip(probabilities, t_s, clear)]
-    count, unsafe = sum(a for a, _ in counted), sum(u for _, u in counted)
-    frames = sum(len(t) if c is None else int(np.sum(c)) for t, c in zip(t_s, clear))
+    count, unsafe, seconds = (sum(c[i] for c in counted) for i in range(3))
+    frames = sum(int(scored_clear(t, c).sum()) for t, c in zip(t_s, clear))
     return {"logit_offset": float(offset), "false_alarms": count, "per_10min": count / seconds * 600.0 if seconds > 0 else math.nan,
             "clear_unsafe_fraction": unsafe / frames if frames else math.nan}
 

@@ -22,8 +22,9 @@ heads are not fine-tuned); the last quarter of the walk is held out. Before it, 
 ranges (read as "something was in the way") and the clear walking recalibrate the output
 (logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
 apart); then the output is shifted by the smallest amount under which the held-out part, with
-the standard preset, raises at most --max-false-alarms (alarms that begin inside an excluded
-range are not counted as false) and spends at most 5% of its clear walking UNSAFE, but never so far
+the standard preset, raises at most --max-false-alarms (counted as `walkaid evaluate warnings`
+counts them: each stretch of clear walking spent UNSAFE; clear walking resumes 2 s after an
+excluded range) and spends at most 5% of its clear walking UNSAFE, but never so far
 that an excluded range the model warned of goes unwarned (one walk): then the target is missed and
 said so. The new file
 is exported and verified like `walkaid export` and records what it was adapted on; its
@@ -135,18 +136,6 @@ def _adapt(args: argparse.Namespace) -> int:
     return 0
 
 
-def clear_by_spans(truth, t_s):
-    """bool per frame at ``t_s``: clear walking by a caregiver's hazards.csv (read as truth, as replay
-    scores it: nothing within the horizon and its margin for the last ``CLEAR_GRACE_S``)."""
-    import numpy as np
-
-    from walkaid.horizon import CLEAR_GRACE_S
-
-    busy = np.sort(truth["t_s"][np.isfinite(truth["corridor_distance_m"])])
-    recent = np.searchsorted(busy, t_s, side="right") - np.searchsorted(busy, t_s - CLEAR_GRACE_S - 1e-6, side="left")
-    return recent == 0
-
-
 def missed_targets(held_out: dict, settings) -> list[str]:
     """What the adapted model misses on the held-out part, each with its figure and its limit ([] = none)."""
     missed = []
@@ -179,6 +168,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
     from walkaid.outdir import require_new_file
     from walkaid.replay.inputs import open_input
+    from walkaid.replay.metrics import clear_walking
     from walkaid.replay.replay import walk_config
     from walkaid.runtime.hysteresis import HysteresisSettings
     from walkaid.train import adapt
@@ -225,7 +215,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         for a, b in excludes:
             k &= ~((t >= a) & (t <= b))
         if walk is not None and walk.truth_source == "caregiver":  # its hazards.csv: what was in the way is no clear floor
-            in_way = ~clear_by_spans(walk.truth, t)
+            in_way = ~clear_walking(walk.truth, t)  # as replay scores it
             by_spans += int((in_way & k).sum())
             k &= ~in_way
             spans_files.append(hashlib.sha256((Path(walk_path) / HAZARDS_FILE).read_bytes()).hexdigest())
