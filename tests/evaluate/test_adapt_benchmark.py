@@ -78,6 +78,20 @@ def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny
     assert models[0].stat().st_mtime_ns == mtime
 
 
+def test_a_model_adapted_by_other_code_is_adapted_again(tmp_path, tiny_fp32, monkeypatch):
+    """Found in session 25: after adapt's false-alarm count changed, the benchmark reused every cached
+    model the old code had adapted, and wrote the old figures in seconds."""
+    from walkaid.evaluate import runs
+    from walkaid.train.adapt import AdaptSettings
+
+    settings = AdaptSettings(steps=1, min_positives=5, max_excluded_fraction=1.0)
+    args = dict(command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "a", **args)
+    monkeypatch.setattr(runs, "code_hash", lambda parts, skip=(): "other code")
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "b", **args)
+    assert len(list((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))) == 2
+
+
 def test_buildings_adapted_in_parallel_give_the_same_results(tmp_path, tiny_fp32, monkeypatch):
     from walkaid.train.adapt import AdaptSettings
 

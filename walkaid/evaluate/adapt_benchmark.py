@@ -38,6 +38,9 @@ import numpy as np
 from walkaid.errors import UserError
 
 GUIDED_WALK_SEED_OFFSET = 500000
+# What an adapted model depends on beside its inputs: a cached one adapted by other code is not reused.
+ADAPTING_CODE = ("walkaid/train", "walkaid/replay", "walkaid/runtime", "walkaid/data", "walkaid/nets", "walkaid/export",
+                 "walkaid/checkpoint.py", "walkaid/modelfile.py", "walkaid/config.py", "walkaid/horizon.py")
 EXCLUDE_PAD_S = 1.0
 ROWS = ("before", "after", "oracle", "always_unsafe", "never_unsafe")
 TITLES = {"before": "model before adapting", "after": "model after adapting", "oracle": "oracle (truth as p)",
@@ -129,6 +132,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     from tqdm import tqdm
 
     from walkaid.config import load_config
+    from walkaid.evaluate.runs import code_hash
     from walkaid.evaluate.tables import atomic_write
     from walkaid.evaluate.warning_benchmark import _rounded, check_walk
     from walkaid.replay.metrics import combine
@@ -148,9 +152,11 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
         raise UserError(f"--out {out}: exists and is not a folder")
     settings = settings or AdaptSettings(steps=steps, max_excluded_fraction=1.0)
     model_key = hashlib.sha256(Path(model_file).read_bytes()).hexdigest()[:12]
-    # the adapted model depends on the settings and on the config (its fisheye section reads the frames)
+    # the adapted model depends on the settings, on the config (its fisheye section reads the frames) and
+    # on the code that adapts (a cached model adapted by other code is not reused)
     config_text = Path(config_path).read_text() if config_path else ""
-    settings_key = hashlib.sha256(json.dumps([asdict(settings), config_text], sort_keys=True).encode()).hexdigest()[:8]
+    settings_key = hashlib.sha256(json.dumps([asdict(settings), config_text, code_hash(ADAPTING_CODE)],
+                                             sort_keys=True).encode()).hexdigest()[:8]
     work = [(seed, model_file, model_key, settings, settings_key, guided_s, seconds, camera_height_m, config_path)
             for seed in seeds]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))

@@ -222,16 +222,9 @@ NOT_TRAINING = ("adapt.py", "adapt_commands.py", "commands.py", "oneshot.py")  #
 
 def training_code() -> str:
     """A hash of the source files that train a fold (and of torch's version)."""
-    import hashlib
+    from walkaid.evaluate.runs import code_hash
 
-    root = Path(__file__).resolve().parents[2]
-    h = hashlib.sha256(torch.__version__.encode())
-    for part in TRAINING_CODE:
-        files = sorted((root / part).rglob("*.py")) if (root / part).is_dir() else [root / part]
-        for f in files:
-            if f.name not in NOT_TRAINING:
-                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
-    return h.hexdigest()
+    return code_hash(TRAINING_CODE, skip=NOT_TRAINING)
 
 
 def reusable_run(run_dir: Path, data_fingerprint: str, cfg) -> bool:

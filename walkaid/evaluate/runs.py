@@ -15,6 +15,21 @@ import torch
 from walkaid.errors import UserError
 
 
+def code_hash(parts: tuple[str, ...], skip: tuple[str, ...] = ()) -> str:
+    """A hash of torch's version and the source files under ``parts`` (paths from the repository root,
+    files or folders; file names in ``skip`` left out): work cached by other code is not reused."""
+    import hashlib
+
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256(torch.__version__.encode())
+    for part in parts:
+        files = sorted((root / part).rglob("*.py")) if (root / part).is_dir() else [root / part]
+        for f in files:
+            if f.name not in skip:
+                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
 def open_run(run_dir: str | Path | None, data_dir: str | Path | None = None, *, need: tuple[str, ...] = ()):
     """A training Context for ``run_dir`` on its dataset (or ``data_dir``); checks ``need`` stages."""
     from walkaid.train.api import Context, Run, check_model_fits, open_dataset
