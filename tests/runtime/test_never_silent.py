@@ -281,3 +281,18 @@ def test_a_relapse_doubles_the_time_to_recover_and_a_calm_half_minute_forgives_i
     other.update(0.5, None), other.update(2.5, None)
     other.update(3.0, "sound output lost: stalled")
     assert other.needed_clear_s == 2.0  # another kind of fault soon after is not a relapse of the first
+
+
+@pytest.mark.parametrize("every", [3, 4])
+def test_a_model_error_every_third_or_fourth_frame_still_warns_of_the_wall_and_escalates(every):
+    """Found by a helper: each model error reset the hysteresis to SAFE, and the 0.6 s dwell needs three
+    good frames in a row, so an error every third frame hid a wall for good (only fault sounds)."""
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    loop, records, _ = make_loop(_model_error_every(every, 0.05, 120), recover_after_s=2.0,
+                                 settings=HysteresisSettings(0.45, 0.6, 0.6, 1.0))
+    loop.start(3.0, 120)  # 40 s in front of a wall
+    sounds = [r.sound for r in records if r.sound]
+    assert "urgent" in sounds and "fault" in sounds
+    unsafe_from = next(i for i, r in enumerate(records) if r.state == "UNSAFE")
+    assert all(r.state == "UNSAFE" for r in records[unsafe_from:])

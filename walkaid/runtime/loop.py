@@ -11,8 +11,8 @@ recorder, replay's report) after the sound, if any, was started.
 Fail-safe: each tick finds at most one problem: no good frame for ``lost_after_s`` (none, or
 bit-identical ones for ``frozen_after_s``, a source that knows it is broken, or one whose read
 raised) is "camera lost"; an exception from preprocessing or the model, or output that is not
-a probability and three energies, is "model error" (the recurrent state and the hysteresis are
-reset); a decision made more than ``max_decision_age_s`` after its frame was captured is "too
+a probability and three energies, is "model error" (the recurrent state is reset; the
+hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after its frame was captured is "too
 slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost". A
 :class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
@@ -430,7 +430,8 @@ class Loop:
             if not self._model_failing:
                 log.exception("model error on frame %d", frame.index)
             self._model_failing = True
-            self.hysteresis.reset()
+            # The recurrent state may be what broke: start it afresh. The hysteresis keeps its last
+            # judgement (resetting it to SAFE let an error every third frame hide a wall for good).
             self._state = self._fresh_state()
             return None, None, x, None, f"model error: {type(exc).__name__}: {str(exc)[:120]}"
         if self._model_failing:
