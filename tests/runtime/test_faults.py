@@ -303,6 +303,7 @@ def test_a_signal_during_a_blocked_start_up_ends_it(tmp_path, stub, signal_name,
     assert "Traceback" not in stderr and f"walkaid: interrupted ({signal_name})" in stderr
     assert events_of(tmp_path)[-1] == {"event": "start_failed", "t_s": events_of(tmp_path)[-1]["t_s"],
                                        "reason": f"interrupted ({signal_name})"}
+    assert fault_sound_in(tmp_path / "audio.wav")  # the aid stopped: the wearer hears it (it was silent)
 
 
 def write_video(path, frames, fps):

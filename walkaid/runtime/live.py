@@ -145,7 +145,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         signals.heard()
         if event_log:
             event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
-        if isinstance(exc, UserError) and sink is not None:  # the wearer hears that it did not start (or stopped)
+        if sink is not None:  # the wearer hears that it did not start (or stopped), whatever the reason
             _announce_fault(sink, sounds, clock, config.audio.volume)
         raise
     except Exception as exc:  # a defect: the aid stops, and the wearer must hear that it did
