@@ -75,6 +75,18 @@ def test_a_preset_whose_model_could_not_come_back_is_refused_with_the_widest_tha
     assert 4 * count_params(image_size=128, width=22) <= MAX_MODEL_BYTES < 4 * count_params(image_size=128, width=23)
 
 
+def test_the_default_preset_is_one_whose_model_can_come_back(tmp_path):
+    """Found by a helper: the default was the paper preset, so a plain `walkaid oneshot --out DIR` was refused."""
+    from walkaid.train.config import preset
+    from walkaid.train.oneshot import check_model_size
+
+    from walkaid.cli import build_parser
+
+    default = build_parser().parse_args(["oneshot", "--out", str(tmp_path / "oneshot")]).preset
+    check_model_size(preset(default).model.model_dump(), default)  # does not raise
+    assert preset(default).model.image_size == 128  # the paper's size, narrowed
+
+
 def test_a_sigterm_while_simulating_ends_the_workers_too(tmp_path):
     """Found by a helper: the parent died of SIGTERM and its two workers ran on, writing walks, never exiting."""
     import os
