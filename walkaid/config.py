@@ -50,7 +50,8 @@ class CameraConfig(Section):
         le=60,
         description="a fault (camera, model or sound device) clears only after this long without a problem, "
         "seconds (for the camera: good frames at least every lost_after_s / 2), so a slow or flickering camera "
-        "gives one fault and one recovery, not a stream of both; longer = fewer recoveries announced too early",
+        "gives one fault and one recovery, not a stream of both; a fault of the same kind back within 30 s of its "
+        "recovery needs twice as long as the last time (up to 8 times this); longer = fewer recoveries announced too early",
     )
     open_timeout_s: float = Field(
         5.0, gt=0, le=60, description="opening the camera and its first frame must take at most this long, seconds, else `walkaid run` refuses to start"
@@ -62,8 +63,8 @@ class CameraConfig(Section):
         description="identical frames for this long, seconds = frozen camera (OpenCV can repeat the last "
         "frame after an unplug; a video may be one still picture), from any source: treated as lost",
     )
-    reconnect_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a failed camera")
-    reconnect_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between reopen attempts (backoff)")
+    reconnect_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a failed camera, seconds")
+    reconnect_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between reopen attempts (backoff), seconds")
 
     @model_validator(mode="after")
     def _backoff_order(self) -> "CameraConfig":
@@ -108,10 +109,10 @@ class RateConfig(Section):
         3.0, ge=0.5, le=30, description="inferences per second; the model is trained at 3 Hz, keep it near that"
     )
     watchdog_s: float = Field(
-        2.0, ge=0.5, le=30, description="if one loop step hangs this long (a stuck model or camera driver), a watchdog plays the fault sound"
+        2.0, ge=0.5, le=30, description="if one loop step hangs this long, seconds (a stuck model or camera driver), a watchdog plays the fault sound"
     )
     max_decision_age_s: float = Field(
-        1.0, ge=0.2, le=10, description="a decision made longer than this after its frame was captured (a computer too slow for "
+        1.0, ge=0.2, le=10, description="a decision made longer than this after its frame was captured, seconds (a computer too slow for "
         "the model) is a fault: its warning would come too late to act on"
     )
 
@@ -175,11 +176,12 @@ class AudioConfig(Section):
     volume: float = Field(
         0.8, ge=MIN_VOLUME, le=1, description=f"master volume, {MIN_VOLUME} to 1 (full scale); lower is refused, as the fault sound must stay audible"
     )
-    sample_rate_hz: int = Field(44100, ge=8000, le=96000, description="output sample rate")
+    sample_rate_hz: int = Field(44100, ge=8000, le=96000, description="output sample rate, Hz (the sounds are resampled to it)")
     recording_path: str | None = Field(
         None,
         description="WAV file written by the recording backend; it must not exist (a recording is never "
-        "overwritten); null = a new file under ~/.cache/walkaid/audio/",
+        "overwritten); null = a new file in the cache folder's audio/ (~/.cache/walkaid, or $WALKAID_CACHE, or "
+        "$XDG_CACHE_HOME/walkaid)",
     )
     stall_after_s: float = Field(
         0.5, ge=0.05, le=5, description="a sound device call that takes longer, or a stream that stops asking for samples this long, seconds = the device is lost: a fault, and it is reopened"
@@ -187,7 +189,7 @@ class AudioConfig(Section):
     reopen_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a lost sound device, seconds")
     reopen_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between attempts to reopen the sound device, seconds (backoff)")
     hazard_repeat_s: float = Field(
-        2.0, ge=1.0, le=10, description="repeat the hazard sound this often while unsafe, seconds (half this once escalated); shorter = more insistent"
+        2.0, ge=1.0, le=10, description="repeat the hazard sound this often while unsafe, seconds (half this once escalated, until settle_after_s); shorter = more insistent"
     )
     escalate_after_s: float = Field(
         4.0, ge=0, le=60, description="UNSAFE this long in one hazard, seconds (clear spells within cooldown_s do not count): repeat twice as fast; shorter = escalates sooner"
@@ -204,7 +206,7 @@ class AudioConfig(Section):
         ge=0,
         le=60,
         description="a hazard that returns within this many seconds of the all-clear counts as the same "
-        "hazard: its warning keeps the repeat rhythm (never sooner than hazard_repeat_s after the last one) "
+        "hazard: its warning keeps the repeat rhythm (never sooner than the current repeat interval after the last one) "
         "and its UNSAFE time keeps adding up towards escalation, so a flickering hazard cannot chatter (guards against alarm "
         "fatigue; it never holds a warning back longer than hazard_repeat_s); 0 = every return warns at once",
     )

@@ -46,3 +46,12 @@ def test_demo_simulates_once_and_reports(tmp_path, tiny_model, capsys, monkeypat
     second = capsys.readouterr().out
     assert "simulating" not in second  # the cached walk
     assert second.splitlines()[-1] == first.splitlines()[-1]
+
+
+def test_a_shipped_model_named_models_slash_name_is_found_from_any_folder(tmp_path, capsys, monkeypatch):
+    """Found by a helper: `walkaid demo --model models/gonet-t.int8.pt` (the README's) failed outside the
+    checkout with "the shipped model is not there yet", where `replay --model` found it."""
+    monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--model", "models/gonet-t.int8.pt", "--seconds", "4", "--seed", "3"]) == 0
+    assert "hazards warned" in capsys.readouterr().out

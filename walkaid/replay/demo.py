@@ -59,7 +59,7 @@ def run_demo(model_path: str | None = None, seed: int = 1, seconds: float = 120.
     from walkaid.config import WalkaidConfig
     from walkaid.replay.replay import run_replay
     from walkaid.replay.report import console_summary
-    from walkaid.runtime.model import load_model
+    from walkaid.runtime.model import load_model, resolve_model_path
 
     from walkaid.data.sim_commands import MAX_SECONDS
     from walkaid.outdir import check_writable_dir, require_empty_dir
@@ -71,7 +71,7 @@ def run_demo(model_path: str | None = None, seed: int = 1, seconds: float = 120.
     if out_dir:  # before minutes of simulation
         require_empty_dir(out_dir, "the demo never writes over a folder; name a new one", flag="--out")
         check_writable_dir(out_dir)
-    model_file = Path(model_path) if model_path else shipped_model_path()
+    model_file = resolve_model_path(model_path) if model_path else shipped_model_path()  # models/NAME from anywhere
     if not model_file.exists():
         raise UserError(f"{model_file}: the shipped model is not there yet (train and `walkaid export` it, or pass --model FILE)")
     model = load_model(model_file)  # a broken model fails before minutes of simulation
