@@ -60,3 +60,29 @@ def test_with_a_view_of_the_walking_area_too_and_the_model_file_carries_it(tmp_p
     whole = build_loop_parts(walk_config(WalkaidConfig(), open_input(walk_dir)), model=load_model(tiny_model),
                              sink=NullSink())["preprocess"]
     assert float((torch.as_tensor(np.asarray(whole(next(open_walk(walk_dir).frames()).image_bgr)))[0] - trained_on).abs().max()) > 0.1
+
+
+def test_one_normalisation_bit_for_bit_everywhere():
+    """Found by a helper: training, export and adapt divided by 127.5 and the live path multiplied by 2/255;
+    111 of the 256 grey levels differed by one float32 step, so the export check never ran the live rule."""
+    from walkaid.data.fisheye import uint8_tensor_to_input, uint8_to_input
+    from walkaid.export.frames import to_tensor
+
+    levels = np.arange(256, dtype=np.uint8).reshape(1, 16, 16, 1).repeat(3, axis=-1)  # every grey level
+    live = uint8_to_input(levels)
+    assert np.array_equal(to_float(torch.from_numpy(levels).permute(0, 3, 1, 2).contiguous()).numpy(), live)
+    assert np.array_equal(uint8_tensor_to_input(torch.from_numpy(levels).permute(0, 3, 1, 2).contiguous()).numpy(), live)
+    assert np.array_equal(to_tensor(levels, 16).numpy(), live)
+
+
+def test_a_stereo_pair_is_resized_per_camera_for_export_as_for_training():
+    """Found by a helper: export resized all six channels in one OpenCV call, which takes at most four:
+    `walkaid export --calibration` on a 96 px stereo dataset for a 64 px model was a traceback."""
+    from types import SimpleNamespace
+
+    from walkaid.export.frames import to_tensor
+
+    rng = np.random.default_rng(0)
+    pairs = rng.integers(0, 256, (2, 96, 96, 6), dtype=np.uint8)
+    trained_on = to_float(load_images(SimpleNamespace(images=pairs), np.arange(2), 64))  # a split's images
+    assert np.array_equal(to_tensor(pairs, 64).numpy(), trained_on.numpy())

@@ -259,10 +259,30 @@ def check_model_preprocessing(preprocessing: dict | None, fisheye: FisheyeConfig
                         f"{str(bool(trained)).lower()}, or use a model trained the other way)")
 
 
+INPUT_SCALE = float(np.float32(2 / 255))  # uint8 v -> v * INPUT_SCALE - 1, in float32: the network's [-1, 1]
+
+
 def uint8_to_input(images: np.ndarray) -> np.ndarray:
     """uint8 (..., S, S, C) RGB → float32 (..., C, S, S) in [-1, 1] (dataset images → network input)."""
     x = np.moveaxis(np.asarray(images), -1, -3).astype(np.float32)
-    return x * np.float32(2 / 255) - np.float32(1)
+    return x * np.float32(INPUT_SCALE) - np.float32(1)
+
+
+def uint8_tensor_to_input(images):
+    """The same for a torch uint8 tensor already (..., C, S, S): float32, bit for bit :func:`uint8_to_input`'s."""
+    return images.float().mul_(INPUT_SCALE).sub_(1.0)
+
+
+def resize_area(image: np.ndarray, size: int) -> np.ndarray:
+    """One uint8 (S', S', C) image resized (area) to (size, size, C); C may be 6 (a stereo pair, resized per
+    camera: OpenCV resizes at most 4 channels at a time)."""
+    import cv2
+
+    if image.shape[0] == image.shape[1] == size:
+        return image
+    parts = [cv2.resize(np.ascontiguousarray(image[..., c : c + 3]), (size, size), interpolation=cv2.INTER_AREA)
+             for c in range(0, image.shape[-1], 3)]
+    return np.concatenate([p.reshape(size, size, -1) for p in parts], axis=-1)
 
 
 def find_fisheye_circle(frame_bgr: np.ndarray, threshold: int | None = None) -> tuple[float, float, float]:

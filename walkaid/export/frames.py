@@ -41,14 +41,13 @@ class FrameSet:
 
 
 def to_tensor(images: np.ndarray, size: int) -> torch.Tensor:
-    """uint8 (N, S', S', C) RGB -> float32 (N, C, S, S) in [-1, 1], resized (area) if S' != S."""
-    if images.shape[1] != size or images.shape[2] != size:
-        import cv2
+    """uint8 (N, S', S', C) RGB -> float32 (N, C, S, S) in [-1, 1], resized (area) if S' != S, as training
+    reads them (stereo per camera) and normalised as the live path does."""
+    from walkaid.data.fisheye import resize_area, uint8_to_input
 
-        resized = [cv2.resize(np.ascontiguousarray(im), (size, size), interpolation=cv2.INTER_AREA) for im in images]
-        images = np.stack([r if r.ndim == 3 else r[..., None] for r in resized])
-    x = torch.from_numpy(np.array(images)).permute(0, 3, 1, 2).float()  # a copy: images may be a read-only memory map
-    return x / 127.5 - 1.0
+    if images.shape[1] != size or images.shape[2] != size:
+        images = np.stack([resize_area(im, size) for im in images])
+    return torch.from_numpy(uint8_to_input(images))
 
 
 def _load_split(data: Path, split: str, name: str) -> np.ndarray:

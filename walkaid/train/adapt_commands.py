@@ -162,7 +162,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.config import SENSITIVITY_PRESETS, load_config
     from walkaid.data.annotate import speed_rule
     from walkaid.data.hazard_spans import HAZARDS_FILE
-    from walkaid.data.fisheye import Preprocessor, View
+    from walkaid.data.fisheye import Preprocessor, View, uint8_tensor_to_input
     from walkaid.errors import UserError
     from walkaid.export.frames import FrameSet
     from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
@@ -270,7 +270,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
-    as_input = lambda x: x.float().div(127.5).sub(1.0)  # noqa: E731  (uint8 -> the network's [-1, 1])
+    as_input = uint8_tensor_to_input  # uint8 -> the network's [-1, 1], as live
     rng = np.random.default_rng(settings.seed)
     chosen = np.sort(rng.choice(len(positives.train), size=min(calibration_frames, len(positives.train)), replace=False))
     frames = FrameSet(calibration=[as_input(positives.train[i : i + 1]) for i in chosen],

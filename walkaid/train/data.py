@@ -36,8 +36,9 @@ def check_model_fits(ds: Dataset, image_size: int, channels: int | None = None) 
 
 def load_images(split: Split, indices: np.ndarray, size: int):
     """uint8 tensor (n, C, size, size) of the frames ``indices``, resized down if needed."""
-    import cv2
     import torch
+
+    from walkaid.data.fisheye import resize_area
 
     out = np.empty((len(indices), size, size, split.images.shape[-1]), np.uint8)
     for start in range(0, len(indices), 256):
@@ -46,14 +47,14 @@ def load_images(split: Split, indices: np.ndarray, size: int):
         chunk = chunk[order]
         if chunk.shape[1] != size:
             for i, img in enumerate(chunk):
-                # cv2 resizes at most 4 channels at a time: stereo is resized per camera
-                parts = [cv2.resize(np.ascontiguousarray(img[..., c : c + 3]), (size, size), interpolation=cv2.INTER_AREA) for c in range(0, img.shape[-1], 3)]
-                out[start + i] = np.concatenate([p.reshape(size, size, -1) for p in parts], axis=-1)
+                out[start + i] = resize_area(img, size)
         else:
             out[start : start + len(chunk)] = chunk
     return torch.from_numpy(out).permute(0, 3, 1, 2).contiguous()  # (n, C, S, S)
 
 
 def to_float(images_uint8):
-    """uint8 (B, C, S, S) -> float32 in [-1, 1] (the network's input normalisation)."""
-    return images_uint8.float().div_(127.5).sub_(1.0)
+    """uint8 (B, C, S, S) -> float32 in [-1, 1]: the live path's normalisation (:mod:`walkaid.data.fisheye`)."""
+    from walkaid.data.fisheye import uint8_tensor_to_input
+
+    return uint8_tensor_to_input(images_uint8)
