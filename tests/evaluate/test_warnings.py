@@ -61,6 +61,7 @@ def test_results_name_the_seeds_as_given(seeds, text):
 @pytest.mark.parametrize("extra, words", [
     (["--seeds", "9-3"], "--seeds"),
     (["--seeds", "x"], "--seeds"),
+    (["--seeds", "9001,9002,9001"], "9001 given more than once"),  # found by a helper: the building counted twice
     ([], "needs --seeds"),
     (["--seeds", "1", "--seconds", "5"], "--seconds"),
     (["--seeds", "1", "--camera-height", "3"], "--camera-height"),

@@ -110,6 +110,29 @@ def test_a_full_disk_stops_the_recording_not_the_warnings(tmp_path, monkeypatch,
     assert len(open_walk(tmp_path / "rec")) == 2
 
 
+def test_an_unforeseen_error_stops_the_recording_with_its_reason_not_the_warnings(tmp_path, monkeypatch, caplog):
+    """Found by a helper: any other exception (an encoder's cv2.error, a bug) killed the writer thread with no
+    reason, and the loop then said the disk was too slow."""
+    original = WalkRecorder._write
+    calls = []
+
+    def broken_after_two(self, record):
+        calls.append(record.index)
+        if len(calls) > 2:
+            raise RuntimeError("encoder fell over")
+        original(self, record)
+
+    monkeypatch.setattr(WalkRecorder, "_write", broken_after_two)
+    recorder = WalkRecorder(tmp_path / "rec", fps=3.0)
+    loop, records, clock = make_loop(ScriptedModel([0.9, 0.9, 0.9, 0.1, 0.1]), observers=[recorder])
+    loop.source = image_source(clock)
+    loop.start(3.0, 5)
+    recorder.close()
+    assert [r.sound for r in records][:4] == ["ready", None, None, "hazard"]
+    assert recorder.stopped_reason == "RuntimeError: encoder fell over"
+    assert len(open_walk(tmp_path / "rec")) == 2
+
+
 def test_refuses_to_record_over_an_existing_walk(tmp_path):
     import pytest
 

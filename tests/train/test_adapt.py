@@ -96,6 +96,8 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
 @pytest.mark.parametrize("extra, message", [
     (["--exclude", "0-50"], "151 of 180 frames are excluded"),
     (["--exclude", "5-3"], "--exclude must be START-END"),
+    (["--exclude", "1e1-2e1"], "--exclude must be START-END"),  # plain decimals, as a hazards.csv takes them
+    (["--exclude", "1_0-12"], "--exclude must be START-END"),
     (["--steps", "0"], "--steps must be at least 1"),
     (["--seed", "-1"], "--seed must be 0 or more"),
     (["--max-false-alarms", "inf"], "--max-false-alarms must be a number of 0 or more per 10 minutes, got inf"),

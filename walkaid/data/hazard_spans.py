@@ -41,7 +41,7 @@ from walkaid.horizon import CLEAR_MARGIN_M, CRITICAL_M, HORIZON_M
 HAZARDS_FILE = "hazards.csv"
 HEADER = ("start_s", "end_s", "what")
 WALL_WORDS = ("wall", "dead_end")
-_SECONDS = re.compile(r"^\d+(\.\d*)?$|^\.\d+$")  # plain decimals: float() would also take 1_0, 1e3, nan
+SECONDS_PATTERN = re.compile(r"^\d+(\.\d*)?$|^\.\d+$")  # plain decimals: float() would also take 1_0, 1e3, nan
 # A span may end this long after the last frame (the end is typed by hand, to the half second).
 END_SLACK_S = 0.5
 _WHAT = re.compile(r"^[A-Za-z][A-Za-z0-9 _-]{0,39}$")
@@ -80,7 +80,7 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
             raise UserError(f"{where}: a quote is not closed, or stray; a span is start_s,end_s,what") from None
         if len(cells) != 3:
             raise UserError(f"{where}: {len(cells)} values; a span is start_s,end_s,what")
-        if not (_SECONDS.match(cells[0]) and _SECONDS.match(cells[1])):
+        if not (SECONDS_PATTERN.match(cells[0]) and SECONDS_PATTERN.match(cells[1])):
             raise UserError(f"{where}: start_s and end_s must be numbers of seconds (like 12.5), got {cells[0]!r}, {cells[1]!r}")
         start_s, end_s = float(cells[0]), float(cells[1])
         if not (math.isfinite(start_s) and math.isfinite(end_s)) or start_s < 0 or end_s <= start_s:

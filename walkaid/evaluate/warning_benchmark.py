@@ -59,6 +59,9 @@ def parse_seeds(text: str) -> list[int]:
         seeds = []
     if not seeds or any(s < 0 for s in seeds) or len(seeds) > MAX_SEEDS:
         raise UserError(f"--seeds must be A-B (A <= B) or a comma-separated list of 1 to {MAX_SEEDS} seeds >= 0, got {text!r}")
+    if len(set(seeds)) < len(seeds):  # a building counted twice in the pooled rows, once per building
+        twice = sorted({s for s in seeds if seeds.count(s) > 1})
+        raise UserError(f"--seeds {text!r}: {', '.join(map(str, twice))} given more than once (each building is scored once)")
     return seeds
 
 

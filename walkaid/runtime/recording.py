@@ -126,6 +126,9 @@ class WalkRecorder:
                     except (OSError, ValueError, UserError) as exc:
                         self.stopped_reason = getattr(exc, "strerror", None) or str(exc)
                         log.error("recording to %s stopped: %s (the warnings go on)", self.out_dir, self.stopped_reason)
+                    except Exception as exc:  # a defect (an encoder error, a bug): said so, not "the disk is too slow"
+                        self.stopped_reason = f"{type(exc).__name__}: {exc}"
+                        log.exception("recording to %s stopped: %s (the warnings go on)", self.out_dir, self.stopped_reason)
         finally:
             self._finish()
 

@@ -111,10 +111,13 @@ class Positives:
 
 
 def parse_time_range(text: str) -> tuple[float, float]:
-    """``"12.5-14.0"`` -> (12.5, 14.0) seconds; one clear line for anything else."""
-    try:
-        a, b = (float(v) for v in text.split("-", 1))
-    except ValueError:
+    """``"12.5-14.0"`` -> (12.5, 14.0) seconds (plain decimals, as a hazards.csv takes them); one clear line for anything else."""
+    from walkaid.data.hazard_spans import SECONDS_PATTERN
+
+    parts = text.split("-", 1)
+    if len(parts) == 2 and all(SECONDS_PATTERN.match(v.strip()) for v in parts):
+        a, b = (float(v) for v in parts)
+    else:
         a = b = math.nan
     if not (math.isfinite(a) and math.isfinite(b)) or a < 0 or b <= a:
         raise UserError(f"--exclude must be START-END in seconds of the walk with 0 <= START < END, got {text!r}")
