@@ -88,48 +88,31 @@ def test_a_slow_disk_drops_frames_and_never_blocks_the_loop(tmp_path, monkeypatc
     assert len(open_walk(tmp_path / "rec")) == recorder.recorded_frames
 
 
-def test_a_full_disk_stops_the_recording_not_the_warnings(tmp_path, monkeypatch, caplog):
+@pytest.mark.parametrize("error, reason", [
+    (OSError(28, "No space left on device"), "No space left on device"),
+    # found by a helper: any other exception (an encoder's cv2.error, a bug) killed the writer thread with
+    # no reason, and the loop then said the disk was too slow
+    (RuntimeError("encoder fell over"), "RuntimeError: encoder fell over"),
+])
+def test_a_write_that_fails_stops_the_recording_with_its_reason_not_the_warnings(tmp_path, monkeypatch, caplog, error, reason):
     calls = []
     original = WalkRecorder._write
 
-    def full_after_two(self, record):
+    def fails_after_two(self, record):
         calls.append(record.index)
         if len(calls) > 2:
-            raise OSError(28, "No space left on device")
+            raise error
         original(self, record)
 
-    monkeypatch.setattr(WalkRecorder, "_write", full_after_two)
+    monkeypatch.setattr(WalkRecorder, "_write", fails_after_two)
     recorder = WalkRecorder(tmp_path / "rec", fps=3.0)
     loop, records, clock = make_loop(ScriptedModel([0.9, 0.9, 0.9, 0.1, 0.1]), observers=[recorder])
     loop.source = image_source(clock)
     loop.start(3.0, 5)
     recorder.close()
     assert [r.sound for r in records][:4] == ["ready", None, None, "hazard"]
-    assert recorder.stopped_reason == "No space left on device"
+    assert recorder.stopped_reason == reason
     assert "recording" in caplog.text and "stopped" in caplog.text
-    assert len(open_walk(tmp_path / "rec")) == 2
-
-
-def test_an_unforeseen_error_stops_the_recording_with_its_reason_not_the_warnings(tmp_path, monkeypatch, caplog):
-    """Found by a helper: any other exception (an encoder's cv2.error, a bug) killed the writer thread with no
-    reason, and the loop then said the disk was too slow."""
-    original = WalkRecorder._write
-    calls = []
-
-    def broken_after_two(self, record):
-        calls.append(record.index)
-        if len(calls) > 2:
-            raise RuntimeError("encoder fell over")
-        original(self, record)
-
-    monkeypatch.setattr(WalkRecorder, "_write", broken_after_two)
-    recorder = WalkRecorder(tmp_path / "rec", fps=3.0)
-    loop, records, clock = make_loop(ScriptedModel([0.9, 0.9, 0.9, 0.1, 0.1]), observers=[recorder])
-    loop.source = image_source(clock)
-    loop.start(3.0, 5)
-    recorder.close()
-    assert [r.sound for r in records][:4] == ["ready", None, None, "hazard"]
-    assert recorder.stopped_reason == "RuntimeError: encoder fell over"
     assert len(open_walk(tmp_path / "rec")) == 2
 
 
