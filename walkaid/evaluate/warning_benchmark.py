@@ -99,9 +99,8 @@ def _score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
 
     from walkaid.config import load_config
     from walkaid.data.walk import open_walk
-    from walkaid.horizon import truth_traversable
     from walkaid.replay.metrics import evaluate
-    from walkaid.replay.tune import RecordedModel, Trace, record_trace, recorded_parts, simulate_ticks
+    from walkaid.replay.tune import RecordedModel, record_trace, recorded_parts, reference_rows, simulate_ticks
     from walkaid.runtime.model import load_model
 
     torch.set_num_threads(1)
@@ -112,23 +111,13 @@ def _score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     walk = open_walk(path)
     model = load_model(model_path, threads=1)
     trace = record_trace(path, config, model, model_path)
-    truth_p = dict(zip(walk.truth["frame"].tolist(), truth_traversable(walk.truth).astype(float).tolist()))
-    p_rows = {
-        "model": dict(zip(trace.frame.tolist(), trace.p.tolist())),
-        "oracle": truth_p,
-        "always_unsafe": {f: 0.0 for f in truth_p},
-        "never_unsafe": {f: 1.0 for f in truth_p},
-    }
     parts = recorded_parts(config)
     settings = parts["hysteresis"].settings
     result = {"seed": spec.seed, "building": walk.meta.building, "walk": str(path)}
-    for row, p_by_frame in p_rows.items():
-        # Every row sees the frames the model's loop saw, at the ticks it saw them.
-        row_trace = Trace(trace.name, trace.frame, trace.source_t_s, np.array([p_by_frame[int(f)] for f in trace.frame]),
-                          walk.truth, trace.first_t_s)
-        ticks = simulate_ticks(row_trace, config, settings, {**parts, "model": RecordedModel(p_by_frame)})
-        result[row] = evaluate(truth=walk.truth, **ticks)
-    return result
+    # Every row sees the frames the model's loop saw, at the ticks it saw them.
+    model_p = dict(zip(trace.frame.tolist(), trace.p.tolist()))
+    result["model"] = evaluate(truth=walk.truth, **simulate_ticks(trace, config, settings, {**parts, "model": RecordedModel(model_p)}))
+    return {**result, **reference_rows(trace, config, settings, parts)}
 
 
 def _rounded(value):

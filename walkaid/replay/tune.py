@@ -231,6 +231,22 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
     return {k: np.asarray(v) for k, v in ticks.items()}
 
 
+def reference_rows(trace: Trace, config, settings: HysteresisSettings, parts: dict[str, Any]) -> dict[str, dict]:
+    """:func:`evaluate` of the ceiling and the two floors through the live loop, as :func:`simulate_ticks`
+    runs the model's p: the truth as p (1 where the corridor is free to the horizon, else 0), p = 0 and
+    p = 1, at the frames the model's loop saw (so a camera gap or a fault counts for them as for it)."""
+    from walkaid.horizon import truth_traversable
+
+    free = dict(zip(trace.truth["frame"].tolist(), truth_traversable(trace.truth).astype(float).tolist()))
+    rows = {"oracle": free, "always_unsafe": dict.fromkeys(free, 0.0), "never_unsafe": dict.fromkeys(free, 1.0)}
+    out = {}
+    for name, p_by_frame in rows.items():
+        row = Trace(trace.name, trace.frame, trace.source_t_s, np.array([p_by_frame[int(f)] for f in trace.frame]),
+                    trace.truth, trace.first_t_s)
+        out[name] = evaluate(truth=trace.truth, **simulate_ticks(row, config, settings, {**parts, "model": RecordedModel(p_by_frame)}))
+    return out
+
+
 def score(candidate: Candidate, traces: Sequence[Trace], config, parts_by_trace: Sequence[dict[str, Any]]) -> Score:
     hazards = missed = false_alarms = 0
     free_s = unsafe_s = 0.0
@@ -359,12 +375,12 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score) -> Path:
     return path
 
 
-def reference_lines(traces: Sequence[Trace], settings: HysteresisSettings) -> str:
-    """The ceiling and both floors on the same walks, at the recommended setting (the table's yardstick)."""
-    from walkaid.replay.metrics import REFERENCES, combine, reference_policies
+def reference_lines(traces: Sequence[Trace], config, settings: HysteresisSettings) -> str:
+    """The ceiling and both floors on the same walks, at the recommended setting, through the same loop as the table's rows."""
+    from walkaid.replay.metrics import REFERENCES, combine
 
-    per_walk = [reference_policies(t_s=t.source_t_s, frame=t.frame, truth=t.truth, hysteresis_settings=settings)
-                for t in traces]
+    parts = recorded_parts(config)
+    per_walk = [reference_rows(t, config, settings, parts) for t in traces]
     lines = ["beside it, on the same walks and definitions, at the recommended setting:"]
     for key, title in REFERENCES.items():
         m = combine([w[key] for w in per_walk])
@@ -444,7 +460,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     print(f"{len(scores)} settings on {len(walks)} walk(s), {best.hazards} hazard encounters, "
           f"{best.clear_walking_s / 60:.1f} min of clear walking")
     print(format_table(shown, best))
-    print(reference_lines(traces, best.candidate.settings))
+    print(reference_lines(traces, config, best.candidate.settings))
     if not met and max_false_alarms is not None:
         print(f"{quiet_shortfall(best, max_false_alarms)}: recommending it")
     elif not met:
