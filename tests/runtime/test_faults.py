@@ -178,7 +178,7 @@ def test_a_sound_device_that_fails_or_hangs_mid_walk_is_logged_reopened_and_soun
     assert len(records) == 12
 
 
-def test_without_an_audible_output_run_refuses_to_start(tmp_path, stub, long_walk, monkeypatch, capsys):
+def test_without_an_audible_output_run_refuses_to_start(tmp_path, stub, long_walk, monkeypatch, capsys, caplog):
     """No PortAudio, no simpleaudio, no player command: exit 2, one line; nothing written in the current folder."""
     monkeypatch.setitem(sys.modules, "sounddevice", None)
     monkeypatch.setitem(sys.modules, "simpleaudio", None)
@@ -187,8 +187,10 @@ def test_without_an_audible_output_run_refuses_to_start(tmp_path, stub, long_wal
     config = tmp_path / "c.yaml"
     config.write_text(f"logging:\n  event_log: {tmp_path / 'logs' / 'events.jsonl'}\n")
     code = main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(long_walk)])
-    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
-    assert code == 2 and len(lines) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    # the refusal alone: no error logged for the failed open beside it (a helper saw two lines)
+    assert not [r for r in caplog.records if r.levelname == "ERROR" and r.name == "walkaid.runtime.audio"]
     assert lines[0].startswith("walkaid: error: no audible sound output (sounddevice: ") and "audio.backend: recording" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "logs"]  # no walkaid-audio.wav here
     events = [json.loads(line) for line in (tmp_path / "logs" / "events.jsonl").read_text().splitlines()]
@@ -343,8 +345,10 @@ def test_a_truncated_video_in_run_is_one_line_exit_2_and_the_fault_sound(tmp_pat
     cut = tmp_path / "cut.avi"
     cut.write_bytes(full.read_bytes()[: full.stat().st_size // 2])
     code = main(["run", "--config", str(write_config(tmp_path)), "--model", str(stub), "--allow-untrained", "--camera", str(cut)])
-    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
-    assert code == 2 and len(lines) == 1 and "cut.avi: the video ends after" in lines[0] and "(truncated?)" in lines[0]
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    # the refusal alone: no error logged for the failed open beside it (a helper saw two lines)
+    assert not [r for r in caplog.records if r.levelname == "ERROR" and r.name == "walkaid.runtime.audio"] and "cut.avi: the video ends after" in lines[0] and "(truncated?)" in lines[0]
     assert fault_sound_in(tmp_path / "audio.wav")
     events = events_of(tmp_path)
     assert events[-2]["event"] == "stopped" and "truncated" in events[-2]["reason"] and events[-1]["event"] == "stop"

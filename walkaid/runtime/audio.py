@@ -615,7 +615,8 @@ class GuardedSink:
             else:
                 self._next_open_s = now_s + self._backoff_s
                 self._backoff_s = min(self.reopen_max_s, 2 * self._backoff_s)
-        log.error("sound output (%s): %s", self.name, reason)
+        # before any device opened, start() refuses with this reason in one line: no log line beside it
+        (log.error if self.opens else log.debug)("sound output (%s): %s", self.name, reason)
         self._event("audio_" + kind, backend=self.name, reason=reason)
         return True
 
