@@ -346,6 +346,24 @@ def test_an_image_folder_or_a_video_adapts_every_frame_but_the_excluded(tmp_path
     assert adapted["train_frames"] == 90 and adapted["held_out_frames"] == 30  # the last quarter of the 120
 
 
+def test_a_faster_video_is_taken_as_the_live_loop_takes_it(tmp_path, tiny_checkpoint):
+    """Found by a helper: a 30 fps video ran the LSTM and the false-alarm count at 30 Hz, where the live loop
+    infers at rate.inference_hz (3 Hz), and "30 s of walking" meant 3 s of it."""
+    import cv2
+
+    from walkaid.modelfile import read_metadata
+
+    rng = np.random.default_rng(3)
+    src = tmp_path / "phone.mp4"
+    writer = cv2.VideoWriter(str(src), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (48, 48))
+    for _ in range(1500):  # 50 s at 30 fps
+        writer.write(rng.integers(0, 255, (48, 48, 3), dtype=np.uint8))
+    writer.release()
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(src), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1", "--no-progress"]) == 0
+    assert read_metadata(out)["adapted"]["frames"] == 150  # 50 s at 3 Hz
+
+
 
 def test_a_missed_target_is_named_with_its_figure_and_limit():
     from walkaid.train.adapt_commands import missed_targets

@@ -12,7 +12,8 @@ log = logging.getLogger(__name__)
 
 HELP = """\
 Adapt the model to the place where the aid will be worn, from one guided walk. WALK is a recorded
-walk (`walkaid run --record`), a video or an image folder from that place. Its frames are taken as
+walk (`walkaid run --record`), a video or an image folder from that place, taken as the live loop
+takes it (a frame per tick at rate.inference_hz: a 30 fps video gives 3 a second). Its frames are taken as
 traversable, except the time ranges given with --exclude (anything that was in the way), what a
 walk's hazards.csv says was in the way (its spans, as `walkaid replay` scores them: from a moment
 before each start until clear walking resumes after its end), and, where the walk has speed
@@ -202,7 +203,12 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
                             f"{'stereo pairs' if cfg.channels == 6 else 'one lens'} ({cfg.channels} channels)")
         fisheye = walk_config(config, replay_input).fisheye
         pre, rows, t_s = None, [], []
+        period_s, next_t_s = 1.0 / config.rate.inference_hz, -math.inf
         for frame in replay_input.frames():
+            if frame.t_s < next_t_s - 1e-6:  # a faster video, as the live loop takes it: one frame per tick
+                continue
+            on_grid = math.isfinite(next_t_s) and frame.t_s - next_t_s < period_s  # else a gap: the grid starts again
+            next_t_s = (next_t_s if on_grid else frame.t_s) + period_s
             if pre is None:
                 layout = "stereo-sbs" if cfg.channels == 6 else "mono"
                 pre = Preprocessor(fisheye, frame.image_bgr.shape[:2], cfg.image_size, layout=layout, view=view)
