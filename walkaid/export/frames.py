@@ -35,10 +35,6 @@ class FrameSet:
     fingerprint: str | None = None  # the dataset's, when there is one
     dataset_meta: dict | None = None
 
-    @property
-    def verification_frames(self) -> int:
-        return sum(len(s) for s in self.verification)
-
 
 def to_tensor(images: np.ndarray, size: int) -> torch.Tensor:
     """uint8 (N, S', S', C) RGB -> float32 (N, C, S, S) in [-1, 1], resized (area) if S' != S, as training

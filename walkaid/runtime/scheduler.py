@@ -108,11 +108,6 @@ class WarningScheduler:
         self._last_hazard_sound_s: float | None = None
         self._last_sound_s: float | None = None
 
-    @property
-    def hazard_episode_active(self) -> bool:
-        """True from the first hazard sound until cooldown_s after the all-clear."""
-        return self._episode_start_s is not None
-
     def hazard_interval_s(self, unsafe_for_s: float) -> float:
         """The repeat interval after ``unsafe_for_s`` seconds of UNSAFE time in one hazard episode."""
         s = self.settings
