@@ -124,11 +124,12 @@ def _refuse_aliases(text: str, source: str, what: str) -> None:
                                        f"allowed in {what}; write the value out"])
 
 
-def read_yaml(text: str | bytes, source: str, root: type[BaseModel], what: str) -> tuple[dict, dict[tuple, int]]:
+def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what: str) -> tuple[dict, dict[tuple, int]]:
     """The mapping a config file holds (empty for an empty file) and the line of each key path.
 
     ``root`` is the model the mapping is for (its keys are named when the file is not a
-    mapping); ``what`` names the file in messages ("a walkaid config").
+    mapping; None for a file validated otherwise, such as a walk's walk.yaml); ``what`` names
+    the file in messages ("a walkaid config").
     """
     if isinstance(text, bytes):
         try:
@@ -157,8 +158,8 @@ def read_yaml(text: str | bytes, source: str, root: type[BaseModel], what: str) 
         data = {}
     if not isinstance(data, dict):
         kind = type(data).__name__
-        raise ConfigError(source, [f"{source}:1: {what} must be a mapping of sections "
-                                   f"(allowed: {', '.join(root.model_fields)}), not a {kind}"])
+        allowed = f" (allowed: {', '.join(root.model_fields)})" if root is not None else ""
+        raise ConfigError(source, [f"{source}:1: {what} must be a mapping of {'sections' if root else 'keys'}{allowed}, not a {kind}"])
     return data, lines
 
 

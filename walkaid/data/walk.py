@@ -612,14 +612,13 @@ def read_meta(walk_dir: str | Path) -> WalkMeta:
                         if walk_dir.exists() else f"{walk_dir}: no such walk folder")
     if not path.exists():
         raise UserError(f"{path}: missing (a recorded walk needs walk.yaml)")
+    from walkaid.configbase import read_yaml
+
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"{path}:{mark.line + 1}" if mark else str(path)
-        raise UserError(f"{where}: not valid YAML: {getattr(exc, 'problem', None) or exc}") from None
-    except (OSError, UnicodeDecodeError):
+        text = path.read_bytes()
+    except OSError:
         raise UserError(f"{path}: cannot read as text") from None
+    data, _ = read_yaml(text, str(path), None, "walk.yaml")  # as a config is read: a key given twice is refused
     return WalkMeta.from_dict(data, str(path))
 
 
