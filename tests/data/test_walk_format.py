@@ -74,19 +74,17 @@ def test_missing_walk_and_bad_yaml(tmp_path):
     with pytest.raises(UserError, match="notes.txt: a file, not a walk folder"):
         open_walk(tmp_path / "notes.txt")
     write_walk(tmp_path / "w", [1.0] * 3)
-    (tmp_path / "w" / "walk.yaml").write_text("fps: [3\n")
-    with pytest.raises(UserError, match=r"walk\.yaml:\d+: not valid YAML"):
-        open_walk(tmp_path / "w")
-    (tmp_path / "w" / "walk.yaml").write_text("format: walkaid-walk/1\nfps: 3\n")
-    with pytest.raises(UserError, match=r"walk\.yaml: missing width_px"):
-        open_walk(tmp_path / "w")
-    # found by a helper: a key given twice was read as its last value, where a config refuses it
-    (tmp_path / "w" / "walk.yaml").write_text("format: walkaid-walk/1\nfps: 3\nwidth_px: 32\nheight_px: 24\nfps: 30\n")
-    with pytest.raises(UserError, match=r"walk\.yaml:5: fps: duplicate key \(first given at line 2\)"):
-        open_walk(tmp_path / "w")
-    (tmp_path / "w" / "walk.yaml").write_text("- fps\n")
-    with pytest.raises(UserError, match=r"walk\.yaml:1: walk\.yaml must be a mapping of keys, not a list"):
-        open_walk(tmp_path / "w")
+    for text, message in [
+        ("fps: [3\n", r"walk\.yaml:\d+: not valid YAML"),
+        ("format: walkaid-walk/1\nfps: 3\n", r"walk\.yaml: missing width_px"),
+        # found by a helper: a key given twice was read as its last value, where a config refuses it
+        ("format: walkaid-walk/1\nfps: 3\nwidth_px: 32\nheight_px: 24\nfps: 30\n",
+         r"walk\.yaml:5: fps: duplicate key \(first given at line 2\)"),
+        ("- fps\n", r"walk\.yaml:1: walk\.yaml must be a mapping of keys, not a list"),
+    ]:
+        (tmp_path / "w" / "walk.yaml").write_text(text)
+        with pytest.raises(UserError, match=message):
+            open_walk(tmp_path / "w")
 
 
 @pytest.mark.parametrize("edit, message", [
