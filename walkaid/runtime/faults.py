@@ -5,9 +5,10 @@ output lost). :class:`FaultDebounce` turns problems into a fault that starts wit
 problem and ends only after ``recover_after_s`` without one, so a slow or flickering camera
 gives one fault and one recovery rather than a stream of both (and the scheduler one fault
 sound, repeated, and one "recovered"). A fault of the same kind (camera lost, model error, ...)
-that comes back within ``RELAPSE_WINDOW_S`` of its recovery is a relapse: each relapse doubles the time without a problem the next recovery
-needs (up to ``MAX_RELAPSE_FACTOR`` times), so a problem that recurs a little more slowly than
-``recover_after_s`` gives one steady fault, not "recovered" and "fault" in turn. :class:`FrozenDetector` calls a source frozen when its
+that comes back within ``RELAPSE_WINDOW_S`` of its recovery is a relapse: each relapse doubles
+the time without a problem the next recovery needs (up to ``MAX_RELAPSE_FACTOR`` times), so a
+problem that recurs a little more slowly than ``recover_after_s`` gives one steady fault, not
+"recovered" and "fault" in turn. :class:`FrozenDetector` calls a source frozen when its
 frames stay bit-identical for ``frozen_after_s``: a live sensor's noise changes every frame,
 so identical frames mean a stuck driver, an unplugged camera OpenCV keeps repeating, or a
 video of one still image.

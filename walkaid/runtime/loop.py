@@ -12,8 +12,8 @@ Fail-safe: each tick finds at most one problem: no good frame for ``lost_after_s
 bit-identical ones for ``frozen_after_s``, a source that knows it is broken, or one whose read
 raised) is "camera lost"; an exception from preprocessing or the model, or output that is not
 a probability and three energies, is "model error" (the recurrent state is reset; the
-hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after its frame was captured is "too
-slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
+hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after
+its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost". A
 :class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
 ``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
