@@ -96,3 +96,27 @@ def test_a_disk_error_disables_the_log_without_raising(tmp_path, caplog):
     log.write({"i": 1})
     log.write({"i": 2})  # no exception, no second error
     assert "No space left" in caplog.text and caplog.text.count("stopped") == 1
+
+
+def test_the_live_log_never_waits_for_storage_that_stalls(tmp_path, monkeypatch):
+    """Found by a helper: the loop wrote and flushed each tick's line itself, so a stalled disk held up
+    the warnings until the watchdog said so. In the background the loop only queues the line."""
+    import threading
+
+    log = EventLog(tmp_path / "events.jsonl", background=True)
+    storage_back = threading.Event()
+    write = log._write
+
+    def stalled(line):
+        storage_back.wait(30)
+        write(line)
+
+    monkeypatch.setattr(log, "_write", stalled)
+    for i in range(log.QUEUE_LINES + 5):  # the first is stuck in the storage, then the queue fills
+        log.write({"tick": i})
+    assert not storage_back.is_set() and log.dropped >= 4  # write returned each time: nothing waited
+    storage_back.set()
+    log.close()
+    lines = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert lines[0] == {"tick": 0} and len(lines) == log.QUEUE_LINES + 5 - log.dropped  # all that was taken, in order
+    assert [e["tick"] for e in lines] == sorted(e["tick"] for e in lines)

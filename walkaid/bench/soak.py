@@ -127,7 +127,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     stalls_at_s = [seconds / 3, 2 * seconds / 3]
     stall_s = min(STALL_S, seconds / 6)
     played: list[float] = []
-    event_log = EventLog(events_path, max_bytes=10_000_000_000, backups=0)
+    event_log = EventLog(events_path, max_bytes=10_000_000_000, backups=0, background=True)  # as the live aid
 
     def on_event(event: dict) -> None:
         event_log.write({**event, "t_s": clock.now()})

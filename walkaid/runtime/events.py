@@ -3,7 +3,11 @@
 Each line is complete when written (``write`` then ``flush``), so a crash loses at most the
 line being written. At ``max_bytes`` the file is renamed to ``NAME.1`` (older ones shift up
 to ``NAME.<backups>``, the oldest is dropped) and a new file begins. A disk error disables
-the log with one line on the console; it never stops the warnings.
+the log with one line on the console; it never stops the warnings. With ``background`` (the
+live aid) a writer thread does the writing, so storage that stalls (a full SD card, a network
+home folder) never holds up the loop's warnings: lines wait in a bounded queue, and when it is
+full they are dropped and counted, not waited for. Replay writes in the caller's thread, so its
+log is complete and byte-identical when the replay returns.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ import json
 import logging
 import math
 import os
+import queue
 import threading
 from pathlib import Path
 from typing import Any
@@ -33,23 +38,46 @@ def _clean(value: Any) -> Any:
 
 
 class EventLog:
-    """Append JSON lines to ``path`` with size-based rotation."""
+    """Append JSON lines to ``path`` with size-based rotation (in a writer thread with ``background``)."""
 
-    def __init__(self, path: str | Path, max_bytes: int = 10_000_000, backups: int = 5):
+    QUEUE_LINES = 2000  # about 10 minutes of ticks at 3 Hz waiting for slow storage
+
+    def __init__(self, path: str | Path, max_bytes: int = 10_000_000, backups: int = 5, *, background: bool = False):
         self.path = Path(path)
         self.max_bytes = max_bytes
         self.backups = backups
         self.records = 0
+        self.dropped = 0  # lines a full queue could not take (background only)
         self._lock = threading.Lock()  # the loop and the audio guard's threads both write
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "a", encoding="utf-8")
         self._size = self._file.tell()
+        self._queue: queue.Queue | None = None
+        self._writer: threading.Thread | None = None
+        if background:
+            self._queue = queue.Queue(self.QUEUE_LINES)
+            self._writer = threading.Thread(target=self._write_queued, name="walkaid-event-log", daemon=True)
+            self._writer.start()
 
     def write(self, record: dict[str, Any]) -> None:
-        """Append one record (one line) and flush it to the OS (from any thread)."""
+        """Append one record (one line) and flush it to the OS (from any thread); with ``background``,
+        hand it to the writer thread without waiting for the storage."""
         line = json.dumps(_clean(record), separators=(",", ":"), allow_nan=False) + "\n"
-        with self._lock:
-            self._write(line)
+        if self._queue is None:
+            with self._lock:
+                self._write(line)
+            return
+        try:
+            self._queue.put_nowait(line)
+        except queue.Full:
+            self.dropped += 1
+            if self.dropped == 1:
+                log.error("event log %s is behind (slow storage?): lines are dropped; the warnings go on", self.path)
+
+    def _write_queued(self) -> None:
+        while (line := self._queue.get()) is not None:
+            with self._lock:
+                self._write(line)
 
     def _write(self, line: str) -> None:
         if self._file is None:
@@ -78,9 +106,19 @@ class EventLog:
         self._file = open(self.path, "a", encoding="utf-8")
         self._size = 0
 
-    def close(self) -> None:
-        with self._lock:
-            self._close()
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Write what is queued and close, waiting at most ``timeout_s`` for storage that stalls."""
+        if self._writer is not None and self._writer.is_alive():
+            try:
+                self._queue.put(None, timeout=timeout_s)
+            except queue.Full:
+                pass
+            self._writer.join(timeout_s)
+        if self._lock.acquire(timeout=timeout_s):  # a writer stuck in the storage holds it: left to the exit
+            try:
+                self._close()
+            finally:
+                self._lock.release()
 
     def _close(self) -> None:
         if self._file is not None:

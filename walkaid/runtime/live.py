@@ -57,7 +57,7 @@ def _open_event_log(config):
         return None
     path = event_log_path(config.logging.event_log)
     try:
-        return EventLog(path, config.logging.max_bytes, config.logging.backups)
+        return EventLog(path, config.logging.max_bytes, config.logging.backups, background=True)
     except OSError as exc:
         raise UserError(f"logging.event_log {path}: cannot write: {exc.strerror}") from None
 
