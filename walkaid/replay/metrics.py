@@ -49,8 +49,9 @@ exactly these definitions:
 Under these definitions the truth itself (p = 1 when free, 0 when blocked) through the standard
 hysteresis warns of every scored encounter with no false alarm, "always UNSAFE" raises a false
 alarm in every stretch of clear walking and spends all clear time UNSAFE, and "never UNSAFE"
-warns of nothing: ``walkaid evaluate warnings`` and ``walkaid replay`` print all three beside
-the model (:func:`reference_policies`).
+warns of nothing: ``walkaid evaluate warnings``, ``walkaid replay`` and ``walkaid tune`` print all
+three beside the model, run through the same loop as the model
+(:func:`walkaid.replay.tune.reference_rows`).
 """
 
 from __future__ import annotations
@@ -384,24 +385,6 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
 
 
 REFERENCES = {"oracle": "oracle (truth as p)", "always_unsafe": "always UNSAFE (p = 0)", "never_unsafe": "never UNSAFE (p = 1)"}
-
-
-def reference_policies(*, t_s: np.ndarray, frame: np.ndarray, truth: np.ndarray, hysteresis_settings,
-                       definitions: Definitions = Definitions()) -> dict[str, dict]:
-    """:func:`evaluate` of the ceiling and the two floors at the same ticks and the same hysteresis:
-    the truth as p (1 where the corridor is free to the horizon, else 0), p = 0 and p = 1."""
-    from walkaid.horizon import truth_traversable
-    from walkaid.runtime.hysteresis import Hysteresis, Safety
-
-    t_s = np.asarray(t_s, np.float64)
-    rows = truth_at_ticks(truth, frame)
-    free = np.where(rows >= 0, truth_traversable(truth, definitions.horizon_m)[np.maximum(rows, 0)], 1).astype(float)
-    out = {}
-    for name, p in (("oracle", free), ("always_unsafe", np.zeros(len(t_s))), ("never_unsafe", np.ones(len(t_s)))):
-        h = Hysteresis(hysteresis_settings)
-        unsafe = np.array([h.update(float(v), float(t)) is Safety.UNSAFE for v, t in zip(p, t_s)], bool)
-        out[name] = evaluate(t_s=t_s, frame=frame, p=p, unsafe=unsafe, truth=truth, definitions=definitions)
-    return out
 
 
 def _type_fractions(per_type: dict[str, dict]) -> None:

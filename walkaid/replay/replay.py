@@ -93,6 +93,7 @@ class Timeline:
 
     t_s: list[float] = field(default_factory=list)
     frame: list[int] = field(default_factory=list)
+    source_t_s: list[float] = field(default_factory=list)  # the frame's time in the walk (NaN: no frame)
     p: list[float] = field(default_factory=list)
     unsafe: list[bool] = field(default_factory=list)
     sound: list[str] = field(default_factory=list)
@@ -101,6 +102,7 @@ class Timeline:
     def arrays(self) -> dict[str, np.ndarray]:
         return {
             "t_s": np.asarray(self.t_s, np.float64), "frame": np.asarray(self.frame, np.int64),
+            "source_t_s": np.asarray(self.source_t_s, np.float64),
             "p": np.asarray(self.p, np.float64), "unsafe": np.asarray(self.unsafe, bool),
             "sound": np.asarray(self.sound, dtype=object), "truth": np.asarray(self.truth, np.int64),
             "hazard_sound": np.isin(np.asarray(self.sound, dtype=object), HAZARD_SOUNDS),
@@ -143,6 +145,7 @@ class ReplayRecorder:
         tl = self.timeline
         tl.t_s.append(t_s)
         tl.frame.append(frame)
+        tl.source_t_s.append(math.nan if record.source_t_s is None else float(record.source_t_s))
         tl.p.append(p)
         tl.unsafe.append(record.state == "UNSAFE")
         tl.sound.append(record.sound or "")
@@ -304,7 +307,8 @@ def run_replay(
 
 def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Timeline,
              partial_reason: str | None, out: Path) -> dict[str, Any]:
-    from walkaid.replay.metrics import evaluate, reference_policies
+    from walkaid.replay.metrics import evaluate
+    from walkaid.replay.tune import Trace, recorded_parts, reference_rows
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     arrays = timeline.arrays()
@@ -330,8 +334,11 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
         last_frame = int(arrays["frame"].max())
         seen = truth[truth["frame"] <= last_frame]  # a partial replay is scored on what it saw
         summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"], truth=seen)
-        references = reference_policies(t_s=arrays["t_s"], frame=arrays["frame"], truth=seen,
-                                        hysteresis_settings=HysteresisSettings(**thresholds))
+        # the ceiling and the floors through the same loop, at the frames and times the model's loop saw
+        had = arrays["frame"] >= 0
+        trace = Trace(str(replay_input.path), arrays["frame"][had], arrays["source_t_s"][had], arrays["p"][had], seen,
+                      replay_input.first_t_s)
+        references = reference_rows(trace, config, HysteresisSettings(**thresholds), recorded_parts(config))
         summary["references"] = {name: {key: m[key] for key in REFERENCE_KEYS} | {"per_frame": {
             "balanced_accuracy": m["per_frame"]["balanced_accuracy"], "state_accuracy": m["per_frame"]["state_accuracy"]}}
             for name, m in references.items()}
