@@ -83,7 +83,7 @@ def _adapt_building(job: tuple) -> dict:
 
     from walkaid.data.walk import open_walk
     from walkaid.evaluate.tables import atomic_write
-    from walkaid.evaluate.warning_benchmark import WalkSpec, _score_walk
+    from walkaid.evaluate.warning_benchmark import WalkSpec, score_walk
     from walkaid.horizon import truth_traversable
     from walkaid.resources import cache_dir
     from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
@@ -107,8 +107,8 @@ def _adapt_building(job: tuple) -> dict:
         atomic_write(summary_file, json.dumps(summary, default=str))
     summary = json.loads(summary_file.read_text())
     spec = WalkSpec(seed, seconds, camera_height_m)
-    before = _score_walk((spec, model_file, config_path))
-    after = before if "refused" in summary else _score_walk((spec, str(adapted), config_path))
+    before = score_walk((spec, model_file, config_path))
+    after = before if "refused" in summary else score_walk((spec, str(adapted), config_path))
     return {"seed": seed, "building": before["building"], "guided_walk": str(guided),
             "excluded_s": excludes, "refused": summary.get("refused"),
             "train_frames": summary.get("train_frames", 0),
@@ -134,7 +134,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     from walkaid.config import load_config
     from walkaid.evaluate.runs import code_hash
     from walkaid.evaluate.tables import atomic_write
-    from walkaid.evaluate.warning_benchmark import _rounded, check_walk
+    from walkaid.evaluate.warning_benchmark import rounded, check_walk
     from walkaid.replay.metrics import combine
     from walkaid.runtime.model import load_model, resolve_model_path
     from walkaid.train.adapt import AdaptSettings
@@ -184,7 +184,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
                                                                   "clear_time_unsafe_fraction")}
                              for row in ROWS}} for b in per_building],
     }
-    results = _rounded(results)
+    results = rounded(results)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "results.json", json.dumps(results, indent=1) + "\n")
     text = results_markdown(results)

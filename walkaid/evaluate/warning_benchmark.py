@@ -93,7 +93,7 @@ def walk_path(spec: WalkSpec) -> Path:
     return path
 
 
-def _score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
+def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     """Simulate (or reuse) one walk, replay it with the model, score all four rows (runs in a worker)."""
     import torch
 
@@ -120,13 +120,14 @@ def _score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     return {**result, **reference_rows(trace, config, settings, parts)}
 
 
-def _rounded(value):
+def rounded(value):
+    """``value`` with every float rounded to 4 places (non-finite: None), through dicts and lists: for results.json."""
     if isinstance(value, float):
         return None if not math.isfinite(value) else round(value, 4)
     if isinstance(value, dict):
-        return {k: _rounded(v) for k, v in value.items()}
+        return {k: rounded(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_rounded(v) for v in value]
+        return [rounded(v) for v in value]
     return value
 
 
@@ -255,12 +256,12 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
         if jobs == 1:
             per_walk = []
             for job in work:
-                per_walk.append(_score_walk(job))
+                per_walk.append(score_walk(job))
                 bar.update(1)
         else:
             with ProcessPoolExecutor(jobs) as pool:
                 per_walk = []
-                for result in pool.map(_score_walk, work):
+                for result in pool.map(score_walk, work):
                     per_walk.append(result)
                     bar.update(1)
     from walkaid.runtime.hysteresis import HysteresisSettings
@@ -274,7 +275,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
                                                                          for row in ROWS}} for w in per_walk},
         "encounters": {str(w["seed"]): w["model"]["encounters"] for w in per_walk},
     }
-    results = _rounded(results)
+    results = rounded(results)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "results.json.tmp"
     tmp.write_text(json.dumps(results, indent=1) + "\n")
