@@ -218,3 +218,10 @@ def test_a_training_config_is_named_as_one_not_listed_key_by_key(tmp_path):
     result = _cli("config", "check", str(path))
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "a training config (for `walkaid train --config`), not a walkaid config" in result.stderr
+
+
+def test_a_late_urgent_sound_needs_no_settle_after_s_of_its_own():
+    """Found by a reviewer: urgent_after_s 40 (allowed up to 120) was refused for the default settle_after_s 30,
+    a key the caregiver never set; the settle waits for the urgent sound instead."""
+    config = parse_config("audio:\n  escalate_after_s: 10\n  urgent_after_s: 40\n")
+    assert config.audio.urgent_after_s == 40 and config.audio.settle_after_s == 30

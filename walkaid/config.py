@@ -198,8 +198,9 @@ class AudioConfig(Section):
         8.0, ge=0, le=120, description="UNSAFE this long in one hazard, seconds (clear spells within cooldown_s do not count): switch to the distinct urgent sound; shorter = escalates sooner"
     )
     settle_after_s: float = Field(
-        30.0, ge=0, le=600, description="UNSAFE this long in one hazard, seconds: the urgent sound goes back to repeating every "
-        "hazard_repeat_s (a wearer stopped at a wall is still told, but not every second for minutes); 0 = never"
+        30.0, ge=0, le=600, description="UNSAFE this long in one hazard, seconds (and never before urgent_after_s): the urgent "
+        "sound goes back to repeating every hazard_repeat_s (a wearer stopped at a wall is still told, but not every "
+        "second for minutes); 0 = never"
     )
     cooldown_s: float = Field(
         3.0,
@@ -239,7 +240,7 @@ class AudioConfig(Section):
             raise ValueError(
                 f"urgent_after_s ({self.urgent_after_s}) must not be below escalate_after_s ({self.escalate_after_s})"
             )
-        if 0 < self.settle_after_s < self.urgent_after_s:
+        if "settle_after_s" in self.model_fields_set and 0 < self.settle_after_s < self.urgent_after_s:
             raise ValueError(f"settle_after_s ({self.settle_after_s}) must be 0 (never) or at least urgent_after_s ({self.urgent_after_s})")
         if 0 < self.alive_tick_s < 2:
             raise ValueError(f"alive_tick_s ({self.alive_tick_s}) must be 0 (off) or at least 2 seconds (a tick more often is a buzz)")

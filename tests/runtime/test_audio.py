@@ -209,7 +209,7 @@ def test_a_device_slower_than_the_loop_plays_what_is_due_now_not_a_backlog():
             pass
 
     events = []
-    sink = GuardedSink(SlowDevice, stall_after_s=0.5, on_event=events.append).start()
+    sink = GuardedSink(SlowDevice, stall_after_s=2.0, on_event=events.append).start()  # slow, never a stall
     try:
         for _ in range(15):  # a sound every 0.2 s for 3 s, each tagged with when it was queued
             sink.play(np.zeros((RATE // 10, 2), np.float32), time.monotonic())

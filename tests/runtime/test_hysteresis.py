@@ -88,3 +88,18 @@ def test_raw_values_override_the_preset():
     values = cfg.resolved()
     assert values["dwell_enter_s"] == 0.0 and values["t_enter"] == SENSITIVITY_PRESETS["quiet"]["t_enter"]
     assert first_unsafe(run(HysteresisSettings(**values), [0.9, 0.1])) == 1
+
+
+def test_after_a_model_error_an_all_clear_needs_its_whole_dwell_but_a_warning_keeps_its_progress():
+    """Found by a reviewer: kept across a model error, a pending all-clear finished on the first good frame."""
+    h = Hysteresis(HysteresisSettings(0.45, 0.6, 0.6, 1.0))
+    for t in (0.0, 0.33, 0.67):
+        h.update(0.1, t)
+    assert h.state is Safety.UNSAFE
+    h.update(0.9, 1.0)  # an all-clear begins ...
+    h.hold()  # ... then the model fails for a while
+    assert h.update(0.9, 5.0) is Safety.UNSAFE and h.update(0.9, 5.67) is Safety.UNSAFE
+    assert h.update(0.9, 6.0) is Safety.SAFE  # a whole dwell_exit_s after the error
+    h.update(0.1, 7.0)  # a warning begins ...
+    h.hold()
+    assert h.update(0.1, 7.67) is Safety.UNSAFE  # ... and the frame after the error finishes its dwell

@@ -296,3 +296,23 @@ def test_a_model_error_every_third_or_fourth_frame_still_warns_of_the_wall_and_e
     assert "urgent" in sounds and "fault" in sounds
     unsafe_from = next(i for i, r in enumerate(records) if r.state == "UNSAFE")
     assert all(r.state == "UNSAFE" for r in records[unsafe_from:])
+
+
+@pytest.mark.parametrize("camera_fps", [2.0, 1.2])
+def test_a_camera_slower_than_the_loop_escalates_on_time(camera_fps):
+    """Found by a reviewer: a tick without a new frame (and no fault yet) counted as clear walking, so a
+    2 fps camera in front of a wall went urgent at 12 s of UNSAFE instead of 8."""
+    from walkaid.runtime.clock import VirtualClock
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    from .fakes import TimedSource
+
+    clock = VirtualClock(0.0)
+    source = TimedSource(clock, list(np.arange(0.0, 30.0, 1 / camera_fps)))
+    loop, records, _ = make_loop(ScriptedModel([0.05]), clock=clock, source=source, lost_after_s=1.0,
+                                 settings=HysteresisSettings(0.45, 0.6, 0.6, 1.0))
+    loop.start(3.0, 3 * 20)
+    assert not any(r.fault for r in records)
+    unsafe_from = next(r.t_s for r in records if r.state == "UNSAFE")
+    urgent = next(r.t_s for r in records if r.sound == "urgent")
+    assert urgent <= unsafe_from + SchedulerSettings().urgent_after_s + 1 / 3 + 1e-6

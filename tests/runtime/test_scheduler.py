@@ -209,3 +209,14 @@ def test_pan_only_on_hazard_sounds():
 def test_every_sound_needs_a_duration():
     with pytest.raises(ValueError):
         WarningScheduler(SchedulerSettings(), {Sound.HAZARD: 0.4})
+
+
+def test_the_settle_never_comes_before_the_urgent_sound():
+    s = make(hazard_repeat_s=2.0, escalate_after_s=10.0, urgent_after_s=40.0, settle_after_s=30.0)
+    s.update(-1.0, hazard=False, fault=False, inference_ok=True)
+    cues = drive(s, lambda t: {"hazard": True}, ticks=3 * 50)
+    sounds = [(t, c.sound) for t, c in cues]
+    assert [t for t, c in sounds if c is Sound.HAZARD and 10.0 < t < 30.0] == pytest.approx(list(range(11, 30)))
+    urgent = [t for t, c in sounds if c is Sound.URGENT]
+    assert 40.0 <= urgent[0] <= 41.0 + 1e-6  # settled as it turns urgent: the next repeat, 2 s after the last
+    assert all(b - a == pytest.approx(2.0) for a, b in zip(urgent, urgent[1:]))

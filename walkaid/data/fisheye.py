@@ -270,6 +270,10 @@ def uint8_to_input(images: np.ndarray) -> np.ndarray:
 
 def uint8_tensor_to_input(images):
     """The same for a torch uint8 tensor already (..., C, S, S): float32, bit for bit :func:`uint8_to_input`'s."""
+    import torch
+
+    if images.dtype != torch.uint8:  # a float tensor would be scaled in place, twice over
+        raise TypeError(f"expected uint8 images, got {images.dtype}")
     return images.float().mul_(INPUT_SCALE).sub_(1.0)
 
 

@@ -52,10 +52,17 @@ class Hysteresis:
         self.reset()
 
     def reset(self) -> None:
-        """Forget everything: SAFE, no pending dwell (after a camera drop-out or model error)."""
+        """Forget everything: SAFE, no pending dwell (after a camera drop-out)."""
         self.state = Safety.SAFE
         self.state_since_s: float | None = None
         self._pending_since_s: float | None = None
+
+    def hold(self) -> None:
+        """After a model error: keep the state, and forget a pending all-clear (the way counts as clear
+        again only after a whole ``dwell_exit_s`` of good frames after the error). A pending warning is
+        kept: the frames on both sides of the error may finish its dwell together."""
+        if self.state is Safety.UNSAFE:
+            self._pending_since_s = None
 
     def update(self, traversable_probability: float, t_s: float) -> Safety:
         """Take one probability observed at time ``t_s`` (seconds) and return the state."""

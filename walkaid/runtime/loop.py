@@ -301,7 +301,7 @@ class Loop:
             self._pan = pan_from_energies(energies, self.pan_strength)
         cue = self.scheduler.update(
             scheduled_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None,
-            pan=self._pan, decision_fresh=p is not None and (problem is None or problem.startswith("sound output lost")),
+            pan=self._pan, decision_fresh=problem is None or problem.startswith("sound output lost"),
         )
         timings["decide"] = perf() - t
 
@@ -431,7 +431,9 @@ class Loop:
                 log.exception("model error on frame %d", frame.index)
             self._model_failing = True
             # The recurrent state may be what broke: start it afresh. The hysteresis keeps its last
-            # judgement (resetting it to SAFE let an error every third frame hide a wall for good).
+            # judgement (resetting it to SAFE let an error every third frame hide a wall for good),
+            # and an all-clear needs its whole dwell of good frames after the error.
+            self.hysteresis.hold()
             self._state = self._fresh_state()
             return None, None, x, None, f"model error: {type(exc).__name__}: {str(exc)[:120]}"
         if self._model_failing:

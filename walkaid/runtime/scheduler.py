@@ -19,10 +19,10 @@ a return after a short alarm starts with the hazard sound, not "stop".
 after that. Neither plays while the way is unsafe, and a hazard sound makes them moot (it
 says as much: the aid works), so a rising "good news" sound never follows a warning. While
 a fault lasts the fault sound repeats every ``fault_repeat_s``. A tick whose decision is stale
-or missing (camera lost, model error, too slow) plays no hazard sound and counts as clear for
-the episode; a tick with a fresh decision (``decision_fresh``: a good frame inferred in time)
-warns as usual, between the fault sounds, even while the fault lasts. So a lost sound output, or
-a model error every few frames, never hides a hazard the good frames show.
+(``decision_fresh`` false: camera lost, model error, too slow) plays no hazard sound, but the
+state it holds counts (its UNSAFE time escalates); a tick with a fresh decision warns as usual,
+between the fault sounds, even while the fault lasts. So a lost sound output, or a model error
+every few frames, never hides a hazard the good frames show.
 """
 
 from __future__ import annotations
@@ -111,7 +111,7 @@ class WarningScheduler:
     def hazard_interval_s(self, unsafe_for_s: float) -> float:
         """The repeat interval after ``unsafe_for_s`` seconds of UNSAFE time in one hazard episode."""
         s = self.settings
-        settled = s.settle_after_s > 0 and unsafe_for_s + _EPS_S >= s.settle_after_s
+        settled = s.settle_after_s > 0 and unsafe_for_s + _EPS_S >= max(s.settle_after_s, s.urgent_after_s)
         if unsafe_for_s + _EPS_S >= s.escalate_after_s and not settled:
             return s.hazard_repeat_s / 2.0
         return s.hazard_repeat_s
@@ -147,7 +147,7 @@ class WarningScheduler:
             if inference_ok and not self._ready_done:
                 self._ready_done = True
                 self._pending_status = Sound.READY
-        hazard_sound = self._hazard_due(now_s, hazard and fresh)
+        hazard_sound = self._hazard_due(now_s, hazard, fresh)
         if hazard_sound is not None:
             wanted.append(hazard_sound)
         if self._pending_status is not None and not hazard:
@@ -164,7 +164,7 @@ class WarningScheduler:
         self._started(cue)
         return cue
 
-    def _hazard_due(self, now_s: float, hazard: bool) -> Sound | None:
+    def _hazard_due(self, now_s: float, hazard: bool, fresh: bool = True) -> Sound | None:
         s = self.settings
         if not hazard:
             if self._unsafe_since_s is not None:
@@ -183,6 +183,8 @@ class WarningScheduler:
         if self._unsafe_since_s is None:
             self._unsafe_since_s = now_s
         self._clear_since_s = None
+        if not fresh:  # the held state says UNSAFE: its time counts, but a stale tick sounds nothing
+            return None
         unsafe_for_s = self._unsafe_s + now_s - self._unsafe_since_s
         if self._last_hazard_sound_s is not None:
             due_s = self._last_hazard_sound_s + self.hazard_interval_s(unsafe_for_s)
