@@ -185,7 +185,8 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
         "first_sound_fault_s": [round(min((e["t_s"] - started_s - at_s for e in sound_faults if e["t_s"] - started_s >= at_s), default=float("nan")), 2)
                                 for at_s in stalls_at_s],
         "fault_episodes": summary.faults, "fault_sounds": summary.sounds.get("fault", 0),
-        "recovered_sounds": summary.sounds.get("recovered", 0), "camera_reconnects": source.reconnects,
+        "recovered_sounds": summary.sounds.get("recovered", 0),
+        "hazard_sounds": summary.sounds.get("hazard", 0) + summary.sounds.get("urgent", 0), "camera_reconnects": source.reconnects,
         "dropouts": int(wall_s // DROPOUT_EVERY_S), "flickers": int(wall_s // FLICKER_EVERY_S),
         "model": getattr(parts["model"], "path", "?"),
     }
@@ -202,7 +203,8 @@ def format_soak(r: dict[str, Any]) -> str:
         f"growth {growth:+.2f} MiB   [target < 5 MiB]",
         f"  CPU {r['cpu_percent_of_one_core']:.1f}% of one core",
         f"  camera: {r['flickers']} short gaps and {r['dropouts']} drop-outs scheduled, {r['camera_reconnects']} reconnects; "
-        f"{r['fault_episodes']} fault episodes, {r['fault_sounds']} fault sounds, {r['recovered_sounds']} recovered",
+        f"{r['fault_episodes']} fault episodes, {r['fault_sounds']} fault sounds, {r['recovered_sounds']} recovered "
+        f"({r['hazard_sounds']} hazard or urgent sounds; \"recovered\" is not played while the way is unsafe)",
         f"  sound: {r['stalls_injected']} stalls injected, {r['stalls_logged']} logged ({r['stall_events']} audio_stall events, "
         f"{r['audio_reopened']} reopens); sound-output fault in the log {r['first_sound_fault_s']} s after each stall began",
     ]
