@@ -100,7 +100,8 @@ def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     from walkaid.config import load_config
     from walkaid.data.walk import open_walk
     from walkaid.replay.metrics import evaluate
-    from walkaid.replay.tune import RecordedModel, record_trace, recorded_parts, reference_rows, simulate_ticks
+    from walkaid.replay.recorded import RecordedModel, recorded_parts, reference_rows, simulate_ticks
+    from walkaid.replay.tune import record_trace
     from walkaid.runtime.model import load_model
 
     torch.set_num_threads(1)

@@ -51,7 +51,7 @@ hysteresis warns of every scored encounter with no false alarm, "always UNSAFE" 
 alarm in every stretch of clear walking and spends all clear time UNSAFE, and "never UNSAFE"
 warns of nothing: ``walkaid evaluate warnings``, ``walkaid replay`` and ``walkaid tune`` print all
 three beside the model, run through the same loop as the model
-(:func:`walkaid.replay.tune.reference_rows`).
+(:func:`walkaid.replay.recorded.reference_rows`).
 """
 
 from __future__ import annotations

@@ -308,7 +308,7 @@ def run_replay(
 def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Timeline,
              partial_reason: str | None, out: Path) -> dict[str, Any]:
     from walkaid.replay.metrics import evaluate
-    from walkaid.replay.tune import Trace, recorded_parts, reference_rows
+    from walkaid.replay.recorded import Trace, recorded_parts, reference_rows
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     arrays = timeline.arrays()
