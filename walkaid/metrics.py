@@ -1,8 +1,11 @@
 """Scores of traversability decisions, shared by training, evaluation and replay.
 
-Traversable is the positive class (label 1; 0 = blocked). The functions take decisions
-already made (``predicted``: called traversable; ``actual``: is traversable), so each caller
-keeps its own threshold rule, and count once with :func:`confusion`:
+Traversable is the positive class (label 1; 0 = blocked). One decision rule,
+:func:`called_traversable`: a probability at or above the threshold is called traversable, as
+the live hysteresis does (it enters UNSAFE only when ``p < t_enter``), so training, evaluation,
+export checks, recordings and replay call a frame at exactly the threshold the same way. The
+counting functions take decisions already made (``predicted``: called traversable; ``actual``:
+is traversable) and count once with :func:`confusion`:
 
 - accuracy = the share of frames called right;
 - precision = of the frames called traversable, the share that are (the number that matters
@@ -28,12 +31,20 @@ def confusion(predicted, actual) -> dict[str, int]:
             "tn": int((~predicted & ~actual).sum()), "fp": int((predicted & ~actual).sum())}
 
 
-def confusion_at(p, labels, threshold: float = 0.5) -> dict[str, int]:
-    """:func:`confusion` of calling ``p > threshold`` traversable, against ``labels > 0.5``."""
+DECISION_THRESHOLD = 0.5  # the probability at which a single-threshold decision is made
+
+
+def called_traversable(p, threshold: float = DECISION_THRESHOLD):
+    """The one decision rule: traversable when ``p >= threshold`` (bool, or a bool array for an array)."""
+    return np.asarray(p, np.float64) >= threshold
+
+
+def confusion_at(p, labels, threshold: float = DECISION_THRESHOLD) -> dict[str, int]:
+    """:func:`confusion` of :func:`called_traversable` at ``threshold``, against ``labels > 0.5``."""
     p, labels = np.asarray(p, np.float64).ravel(), np.asarray(labels).ravel()
     if p.shape != labels.shape:
         raise ValueError(f"{len(p)} predictions but {len(labels)} labels")
-    return confusion(p > threshold, labels > 0.5)
+    return confusion(called_traversable(p, threshold), labels > 0.5)
 
 
 def ratio(part: int, whole: int) -> float | None:

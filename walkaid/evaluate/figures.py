@@ -22,6 +22,7 @@ import torch
 from walkaid.errors import UserError
 from walkaid.evaluate.runs import fingerprints, frozen_gan, images, labelled, open_run
 from walkaid.evaluate.tables import Report, pyplot, save_figure
+from walkaid.metrics import called_traversable
 from walkaid.nets import FeatureExtractor, GONet, GONetT
 
 SPEED_MPS = 0.8
@@ -236,7 +237,7 @@ def timeseries_figure(report: Report, mono, stereo, seconds: float, seed: int) -
                       "shadows": "Corridor with strong sunlight and window shadows (all traversable)"}[kind], fontsize=9)
         ax.legend(fontsize=7, loc="lower left")
         data[kind] = {"t_s": t_s, "truth_traversable": truth.astype(int), **{k: np.round(v, 4) for k, v in series.items()},
-                      "accuracy": {k: float(((v > 0.5) == truth).mean()) for k, v in series.items()}}
+                      "accuracy": {k: float((called_traversable(v) == truth).mean()) for k, v in series.items()}}
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
     save_figure(fig, report.figure_path("timeseries.png", "Traversable probability along two simulated walks."))

@@ -1,11 +1,11 @@
 """Scores of binary traversability predictions, threshold choice, speed and size of a model.
 
-The counting is :mod:`walkaid.metrics` (shared with training and replay); here the
-predictions are probabilities thresholded at ``p > threshold``.
+The counting and the decision rule are :mod:`walkaid.metrics` (shared with training and
+replay); here the predictions are probabilities thresholded at ``p >= threshold``.
 
 Labels are 1 = traversable, 0 = untraversable (blocked), as in the dataset. ``p`` is the
 predicted traversable probability (or any score that is higher for traversable views);
-a frame is predicted traversable when ``p > threshold``.
+a frame is predicted traversable when ``p >= threshold`` (:func:`walkaid.metrics.called_traversable`).
 
 - positive accuracy = recall of traversable frames, negative accuracy = recall of blocked
   frames (the paper's Table III columns);

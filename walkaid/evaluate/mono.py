@@ -11,7 +11,7 @@ Every row is scored on the run's test split (held-out buildings) and measured fo
 - InvGen reconstruction error |I - Gen(InvGen(I))| alone, threshold on validation;
 - supervised CNN: the discriminator's architecture trained from scratch on GONet's labelled set;
 - ResNet-50 / ResNet-152 ImageNet features + a linear head (only when a weights file is given);
-- GONet with R, D, F, R+D, D+F, R+F, R+D+F (the run's trained heads, probability > threshold).
+- GONet with R, D, F, R+D, D+F, R+F, R+D+F (the run's trained heads, probability >= threshold).
 """
 
 from __future__ import annotations
@@ -120,7 +120,7 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
                                     epochs=1000, batch_size=ctx.cfg.classifier.batch_size)
     row = metrics.scores(baselines.batched(cnn, x_test), test_y, threshold)
     table.rows.append({"method": "supervised CNN (Dis architecture, from scratch)", **row, "hz": _speed(cnn, x1),
-                       **metrics.model_size(cnn), "how": f"p > {threshold}"})
+                       **metrics.model_size(cnn), "how": f"p >= {threshold}"})
     details["supervised_cnn"] = {**info, **row, "train_frames": int(len(train_idx))}
 
     # (5) ResNet features + linear head, when weights are given
@@ -141,7 +141,7 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
         model = GONet(extractor, head).eval()
         row = metrics.scores(p, test_y, threshold)
         table.rows.append({"method": f"GONet {features}", **row, "hz": _speed(model, x1), **metrics.model_size(model),
-                           "how": f"p > {threshold}"})
+                           "how": f"p >= {threshold}"})
         details[f"gonet_{features}"] = row
 
     # (7) The floors and the ceiling under the same definitions
@@ -169,7 +169,7 @@ def _resnet_row(ctx, depth, path, size, train_idx, train_y, x_val, val_y, x_test
     row = metrics.scores(p, test_y, threshold)
     hz = _speed(lambda x: head(feats(x)), x1, frames=5)
     return ({"method": f"ResNet-{depth} features + linear head ({size} px)", **row, "hz": hz,
-             **metrics.model_size(net, head), "how": f"p > {threshold}"}, {**info, **row, "weights": str(path)})
+             **metrics.model_size(net, head), "how": f"p >= {threshold}"}, {**info, **row, "weights": str(path)})
 
 
 def _plot(report: Report, rows: list[dict]) -> None:

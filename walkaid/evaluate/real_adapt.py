@@ -190,8 +190,9 @@ def gonet_logits(nets: dict[str, nn.Module], images: np.ndarray) -> np.ndarray:
 def operating_offset(held_out_logits: np.ndarray, max_blocked_fraction: float) -> float:
     """The logit shift under which at most ``max_blocked_fraction`` of these free images are called blocked.
 
-    Called free means p > 0.5 after the shift, i.e. logit + shift > 0; the shift puts the
-    boundary just below the ``max_blocked_fraction`` quantile (0 without images).
+    Called free means p >= 0.5 after the shift (:func:`walkaid.metrics.called_traversable`), i.e.
+    logit + shift >= 0; the shift puts the boundary just below the ``max_blocked_fraction``
+    quantile (0 without images).
     """
     logits = np.sort(np.asarray(held_out_logits, np.float64))
     if not len(logits):

@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 import torch
 
 from walkaid.errors import UserError
+from walkaid.metrics import called_traversable
 from walkaid.nets import FeatureExtractor, residual_energies
 
 MAX_ABS_DP = 0.02  # largest allowed |p_exported - p_float| on any frame
@@ -75,7 +76,7 @@ def compare(
 ) -> Verification:
     (p_ref, e_ref), (p, e) = reference, candidate
     dp = (p - p_ref).abs()
-    flips = int(((p >= 0.5) != (p_ref >= 0.5)).sum())
+    flips = int((called_traversable(p.numpy()) != called_traversable(p_ref.numpy())).sum())
     return Verification(
         frames=int(p.numel()),
         max_abs_dp=float(dp.max()),

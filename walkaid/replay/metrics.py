@@ -35,7 +35,8 @@ exactly these definitions:
   0.5 before the check yet the state was not UNSAFE then (the dwell or the all-clear let it go).
   Unseen hazards are the model's to fix; late and not-held ones are where the operating point
   or the model's speed may help.
-- **per frame**: ``p >= 0.5`` predicts traversable (the paper's convention). The balanced
+- **per frame**: ``p >= 0.5`` predicts traversable (:func:`walkaid.metrics.called_traversable`, the
+  rule of training and evaluation too). The balanced
   accuracy (mean of the traversable and blocked recalls) leaves out frames whose corridor
   distance lies within ``ambiguous_band_m`` of the horizon. The state accuracy is balanced
   too (SAFE on traversable frames, UNSAFE on blocked ones, averaged), so "never UNSAFE" scores
@@ -62,7 +63,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from walkaid.errors import UserError
-from walkaid.metrics import accuracy, confusion, precision, ratio
+from walkaid.metrics import accuracy, called_traversable, confusion, precision, ratio
 from walkaid.horizon import (
     AMBIGUOUS_BAND_M, CLEAR_GRACE_S, CLEAR_MARGIN_M, CRITICAL_M, HORIZON_M, LEAD_S, MIN_APPROACH_S,
 )
@@ -252,8 +253,8 @@ def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
     unsafe = np.asarray(unsafe).astype(bool)
     scored = np.isfinite(p)
     kept = scored & ~(np.zeros(len(p), bool) if in_band is None else np.asarray(in_band, bool))
-    every = confusion(p[scored] >= 0.5, truth[scored])
-    outside_band = confusion(p[kept] >= 0.5, truth[kept])
+    every = confusion(called_traversable(p[scored]), truth[scored])
+    outside_band = confusion(called_traversable(p[kept]), truth[kept])
     counts = {
         "traversable_frames": outside_band["tp"] + outside_band["fn"], "traversable_right": outside_band["tp"],
         "blocked_frames": outside_band["tn"] + outside_band["fp"], "blocked_right": outside_band["tn"],

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from walkaid.errors import UserError
+from walkaid.metrics import called_traversable
 from walkaid.outdir import check_writable_dir, make_dir, require_empty_dir
 
 log = logging.getLogger(__name__)
@@ -162,7 +163,7 @@ class WalkRecorder:
             frame_index = self._writer.add(record.frame.image_bgr, t_s=t_s, speed_mps=math.nan, yaw_rate_rps=math.nan)
             self.recorded_frames += 1
             if record.p is not None:
-                self._labels_csv.writerow([frame_index, repr(float(t_s)), int(record.p >= 0.5), "model", _num(record.p)])
+                self._labels_csv.writerow([frame_index, repr(float(t_s)), int(called_traversable(record.p)), "model", _num(record.p)])
                 self._labels.flush()
         self._sounds_csv.writerow([frame_index, _num(t_s), record.state, _num(record.p), record.sound or "",
                                    _num(record.pan, 3) if record.sound else "", record.fault or ""])

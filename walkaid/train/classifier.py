@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from walkaid import metrics
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.errors import UserError
 from walkaid.nets import FEATURE_SETS, ClassifierHead, GONetConfig
@@ -158,7 +159,8 @@ def fit_head(ctx: Context, features: str, store: FeatureStore, idx: np.ndarray, 
 
 
 def accuracy(p: np.ndarray, y: np.ndarray, threshold: float) -> float | None:
-    return float(((p > threshold) == (y > 0.5)).mean()) if len(y) else None
+    """The share of frames called right at ``threshold`` (:func:`walkaid.metrics.called_traversable`)."""
+    return metrics.accuracy(metrics.confusion_at(p, y, threshold))
 
 
 def train_classifier(ctx: Context) -> dict:

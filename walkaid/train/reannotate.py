@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from walkaid.checkpoint import save_checkpoint
-from walkaid.metrics import accuracy, confusion_at
+from walkaid.metrics import accuracy, called_traversable, confusion_at
 from walkaid.train.classifier import eval_frames, fit_head, load_classifier, predict
 from walkaid.train.distributed import barrier
 from walkaid.train.features import run_feature_stores
@@ -57,7 +57,7 @@ def reannotate(ctx: Context) -> dict:
         "unlabelled_frames": int(len(unlabelled)),
         "epsilon": float(np.abs(p - p_retrained).mean()) if len(unlabelled) else None,
         "mean_probability": float(p.mean()) if len(unlabelled) else None,
-        "labelled_traversable_fraction": float((p > threshold).mean()) if len(unlabelled) else None,
+        "labelled_traversable_fraction": float(called_traversable(p, threshold).mean()) if len(unlabelled) else None,
         "retrained_val_accuracy": accuracy(confusion_at(predict(head, stores["val"], val_idx, ctx.device), val_y, threshold)),
         "retrained_test_accuracy": accuracy(confusion_at(predict(head, stores["test"], test_idx, ctx.device), test_y, threshold)),
         **info,
