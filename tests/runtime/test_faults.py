@@ -251,7 +251,7 @@ def test_a_camera_loss_during_a_sound_fault_still_forgets_the_stale_judgement():
     class LostOutput:
         name, problem = "lost", "sound output lost: test"
 
-        def play(self, samples, at_s):
+        def play(self, samples, at_s, sound=None):
             pass
 
         def close(self, at_s=None):

@@ -1,8 +1,9 @@
 """Audio sinks: where the warning sounds go.
 
-Every sink has one job, ``play(samples, at_s)``: start this (N, 2) float32 stereo buffer now,
+Every sink has one job, ``play(samples, at_s, sound)``: start this (N, 2) float32 stereo buffer now,
 *replacing* whatever is still playing (so sounds never overlap and a higher-priority sound
-interrupts cleanly), and ``close(at_s)``. Backends:
+interrupts cleanly), and ``close(at_s)``. ``sound`` says which warning the buffer is (the
+guard ranks a late backlog by it; a backend ignores it). Backends:
 
 - :class:`SoundDeviceSink`: the primary. ONE long-lived ``sounddevice.OutputStream`` whose
   callback copies from the current buffer under a lock (``sd.play`` can neither overlap nor
@@ -61,8 +62,9 @@ class AudioSink(Protocol):
 
     name: str
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
-        """Start ``samples`` (N, 2) float32 in [-1, 1] at clock time ``at_s``, cutting off the current sound."""
+    def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
+        """Start ``samples`` (N, 2) float32 in [-1, 1] at clock time ``at_s``, cutting off the current sound;
+        ``sound``: which warning it is (None: not said)."""
 
     def close(self, at_s: float | None = None) -> None:
         """Let go of the device or file (a recording is completed up to ``at_s``)."""
@@ -173,7 +175,7 @@ class NullSink:
     def __init__(self) -> None:
         self.played = 0
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
+    def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
         self.played += 1
 
     def close(self, at_s: float | None = None) -> None:
@@ -243,7 +245,7 @@ class SoundDeviceSink:
         if silent_s > self.stall_after_s:
             raise AudioError(f"the sound device stopped taking samples ({silent_s:.1f} s)")
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
+    def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
         self.check()
         with self._lock:
             self._buffer = np.ascontiguousarray(samples, dtype=np.float32)
@@ -278,7 +280,7 @@ class SimpleAudioSink:
         self._rate = sample_rate_hz
         self._current = None
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
+    def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
         pcm = np.ascontiguousarray(np.round(np.clip(samples, -1, 1) * 32767).astype("<i2"))
         try:
             if self._current is not None:
@@ -344,7 +346,7 @@ class CommandSink:
                 process.kill()
                 process.wait(timeout=0.5)
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
+    def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
         self.check()
         self._stop_current()
         path = next(self._files)
@@ -431,7 +433,7 @@ class RecordingSink:
             self._written += n
         self._file.flush()
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
+    def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
         if self._closed:
             raise AudioError("the audio recording is closed")
         try:
@@ -537,8 +539,8 @@ class GuardedSink:
                 raise AudioError(problem.removeprefix("sound output lost: "))
         return self
 
-    def play(self, samples: np.ndarray, at_s: float) -> None:
-        self._put(("play", samples, at_s, time.monotonic()))
+    def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
+        self._put(("play", samples, at_s, time.monotonic(), sound))
 
     def _put(self, item: tuple) -> None:
         with self._lock:

@@ -34,7 +34,7 @@ def _announce_fault(sink, sounds, clock, volume: float) -> None:
 
     try:
         now_s = clock.now()
-        sink.play(sounds.render(Sound.FAULT, 0.0, volume), now_s)
+        sink.play(sounds.render(Sound.FAULT, 0.0, volume), now_s, Sound.FAULT)
         end_s = now_s + sounds.durations_s[Sound.FAULT] + 0.1
         clock.sleep_until(end_s)
         sink.close(end_s)

@@ -266,7 +266,7 @@ class Loop:
     def _on_stall(self, stuck_s: float) -> None:
         """The watchdog's alarm (its thread): the fault sound now, and a "loop stuck" problem for the tick."""
         self._stuck_s = stuck_s
-        self.sink.play(self.sounds.render(Sound.FAULT, 0.0, self.volume), self.clock.now())
+        self.sink.play(self.sounds.render(Sound.FAULT, 0.0, self.volume), self.clock.now(), Sound.FAULT)
 
     # ------------------------------------------------------------------ one tick
 
@@ -308,7 +308,7 @@ class Loop:
         t = perf()
         latency_s = None
         if cue is not None:
-            self.sink.play(self.sounds.render(cue.sound, cue.pan, self.volume), now_s)
+            self.sink.play(self.sounds.render(cue.sound, cue.pan, self.volume), now_s, cue.sound)
             self.summary.sounds[cue.sound.value] += 1
             if frame is not None:
                 latency_s = self.clock.now() - frame.capture_time_s
