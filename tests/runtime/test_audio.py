@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 import wave
 
@@ -221,6 +222,76 @@ def test_a_device_slower_than_the_loop_plays_what_is_due_now_not_a_backlog():
     assert max(late_s) < GuardedSink.LATE_S + 0.45 + 0.5  # never more than about one call behind
     assert "audio_behind" in [e["event"] for e in events] and len(started) < 15
     assert sink.problem is None  # slow, not lost: no call stalled
+
+
+class GatedDevice:
+    """A device whose first play call waits for ``gate``; it records the kind of every sound it plays."""
+
+    name = "gated"
+
+    def __init__(self, played, gate):
+        self.played, self.gate = played, gate
+
+    def play(self, samples, at_s):
+        if not self.played:
+            self.gate.wait(30)
+        self.played.append(KINDS[int(samples[0, 0])])
+
+    def close(self, at_s=None):
+        pass
+
+
+KINDS = list(Sound)
+
+
+def tagged(sound):
+    """A buffer its device can tell apart: the first sample is the sound's index in Sound."""
+    return np.full((8, 2), KINDS.index(sound), np.float32)
+
+
+@pytest.mark.parametrize("backlog, heard", [
+    ([Sound.FAULT, Sound.ALIVE], Sound.FAULT),  # the late one itself was the most important
+    ([Sound.ALIVE, Sound.HAZARD, Sound.RECOVERED], Sound.HAZARD),
+    ([Sound.HAZARD, Sound.URGENT], Sound.URGENT),  # equals: the newest
+])
+def test_a_late_backlog_gives_way_to_its_most_important_sound(backlog, heard):
+    """Found by a helper: a late backlog gave way to the newest sound, so a fault sound was dropped for an alive tick."""
+    played, gate = [], threading.Event()
+    sink = GuardedSink(lambda: GatedDevice(played, gate), stall_after_s=30.0).start()
+    try:
+        sink.play(tagged(Sound.READY), 0.0, Sound.READY)  # the device takes this one and hangs (under the stall limit)
+        assert wait_until(lambda: sink._busy is not None and sink._busy[2] == "play")
+        for sound in backlog:
+            sink.play(tagged(sound), 0.0, sound)
+        time.sleep(GuardedSink.LATE_S + 0.1)  # the backlog is now late
+        gate.set()
+        assert wait_until(lambda: len(played) >= 2)
+    finally:
+        sink.close(None)
+    assert played == [Sound.READY, heard]  # the rest of the backlog was dropped
+
+
+def test_a_reopened_device_plays_the_most_important_sound_queued_while_it_was_gone():
+    played, devices, reopen = [], [], threading.Event()
+
+    def open_device():
+        if devices:
+            reopen.wait(30)
+        devices.append(FakeDevice(f"device {len(devices)}", played))
+        return devices[-1]
+
+    events = []
+    sink = GuardedSink(open_device, reopen_min_s=0.01, check_every_s=0.01, on_event=events.append).start()
+    try:
+        devices[0].fail.set()
+        assert wait_until(lambda: "audio_failed" in [e["event"] for e in events])
+        for sound in (Sound.HAZARD, Sound.FAULT, Sound.ALIVE):
+            sink.play(tagged(sound), 0.0, sound)
+        reopen.set()
+        assert wait_until(lambda: played)
+    finally:
+        sink.close(None)
+    assert [KINDS[int(samples[0, 0])] for _, _, samples in played] == [Sound.FAULT]  # not the newest, the alive tick
 
 
 def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):

@@ -48,7 +48,7 @@ import numpy as np
 from walkaid.resources import shipped_dir
 from walkaid.runtime import tones
 from walkaid.runtime.direction import pan_gains
-from walkaid.runtime.scheduler import Sound
+from walkaid.runtime.scheduler import PRIORITY, Sound
 
 log = logging.getLogger(__name__)
 
@@ -480,14 +480,16 @@ class GuardedSink:
     ``on_event`` (the event log) and hands the device to a fresh worker, which reopens the
     chain, waiting ``reopen_min_s`` doubling up to ``reopen_max_s`` between failed attempts.
     A stuck worker is abandoned (a daemon thread); what is queued meanwhile is not lost: the
-    newest sound plays as soon as a device opens again. A device slower than the loop (each call
-    just under ``stall_after_s``) does not build a backlog: a sound that waited over ``LATE_S``
-    gives way to the newest one waiting, which is what the scheduler wants heard now.
+    most important sound still current plays as soon as a device opens again. A device slower than
+    the loop (each call just under ``stall_after_s``) does not build a backlog: a sound that waited
+    over ``LATE_S`` gives way to the most important one waiting (by the scheduler's ``PRIORITY``; of
+    equals the newest, which is what the scheduler wants heard now), so a late fault or "stop" is
+    never dropped for a later status or alive tick. A device that keeps up plays every sound in turn.
     """
 
     QUEUE_SOUNDS = 16
     STALE_S = 2.0  # a sound queued longer than this while no device worked is not played late
-    LATE_S = 0.5  # a sound that waited longer for a slow device gives way to the newest one waiting
+    LATE_S = 0.5  # a sound that waited longer for a slow device gives way to the most important one waiting
     HEALTHY_S = 10.0  # a device that worked this long and then fails is reopened without waiting
     OPEN_S = 4.0  # opening may take longer than a call to an open device (a player's probe, a sound server)
 
@@ -651,7 +653,7 @@ class GuardedSink:
                     if check is not None:
                         self._call(generation, "check", check)
                 elif request[0] == "play":
-                    request = self._newest_if_late(request, requests)
+                    request = self._most_important_if_late(request, requests)
                     if request[0] == "play":
                         self._call(generation, "play", sink.play, request[1], request[2])
                 if self._problem is not None and generation == self._generation:
@@ -680,18 +682,20 @@ class GuardedSink:
         # (so an event log slower than start()'s timeout_s makes start() refuse a device that did open)
         if first:
             return
-        with self._lock:  # sounds queued while no device worked: only the newest, and only if still current
+        with self._lock:  # sounds queued while no device worked: only the most important still current
             waiting = self._drain(requests)
-            plays = [item for item in waiting if item[0] == "play"]
-            if plays and time.monotonic() - plays[-1][3] < self.STALE_S:
-                requests.put_nowait(plays[-1])
+            now_s = time.monotonic()
+            current = [item for item in waiting if item[0] == "play" and now_s - item[3] < self.STALE_S]
+            if current:
+                requests.put_nowait(_most_important(current))
             for item in waiting:
                 if item[0] != "play":
                     requests.put_nowait(item)
 
-    def _newest_if_late(self, request: tuple, requests: queue.Queue) -> tuple:
-        """``request``, or when it waited over ``LATE_S`` the newest sound waiting behind it (a warning
-        played seconds late says nothing the wearer can act on); a skipped one is logged."""
+    def _most_important_if_late(self, request: tuple, requests: queue.Queue) -> tuple:
+        """``request``, or when it waited over ``LATE_S`` the most important of it and the sounds waiting
+        behind it (:func:`_most_important`: a backlog played in turn would make every warning later);
+        the skipped ones are logged."""
         if time.monotonic() - request[3] <= self.LATE_S:
             return request
         with self._lock:
@@ -702,9 +706,11 @@ class GuardedSink:
                     requests.put_nowait(item)
         if not plays:
             return request
-        log.warning("sound output (%s) is behind: %d late sound(s) skipped for the newest", self.name, len(plays))
+        chosen = _most_important([request, *plays])
+        log.warning("sound output (%s) is behind: %d late sound(s) skipped, the most important (%s) plays", self.name,
+                    len(plays), chosen[4].value if chosen[4] is not None else "unnamed")
         self._event("audio_behind", backend=self.name, skipped=len(plays))
-        return plays[-1]
+        return chosen
 
     @staticmethod
     def _drain(requests: queue.Queue) -> list[tuple]:
@@ -738,6 +744,14 @@ class GuardedSink:
                 self._left_behind.append(self._worker)
                 _let_the_process_exit()
                 self._start_worker()
+
+
+def _most_important(plays: list[tuple]) -> tuple:
+    """The play request to keep of ``plays`` (oldest first): the highest :data:`~walkaid.runtime.scheduler.PRIORITY`
+    (fault > hazard and urgent > ready and recovered > alive), the newest of equals. A sound whose kind
+    was not given ranks with the fault: nothing unnamed is dropped for a tick."""
+    top = max(PRIORITY.values())
+    return max(reversed(plays), key=lambda item: top if item[4] is None else PRIORITY[item[4]])
 
 
 def audible_chain(audio_config, first: str | None = None) -> Callable[[], AudioSink]:
