@@ -184,7 +184,7 @@ class AudioConfig(Section):
         "$XDG_CACHE_HOME/walkaid)",
     )
     stall_after_s: float = Field(
-        0.5, ge=0.05, le=5, description="a sound device call that takes longer, or a stream that stops asking for samples this long, seconds = the device is lost: a fault, and it is reopened"
+        0.5, ge=0.05, le=5, description="a sound device call that takes longer, or a stream that stops asking for samples this long, seconds = the device is lost: a fault, and it is reopened (a device under it that starts 3 sounds in a row over 0.5 s late is a fault too, \"sound output slow\", until one starts on time)"
     )
     reopen_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a lost sound device, seconds")
     reopen_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between attempts to reopen the sound device, seconds (backoff)")
@@ -212,7 +212,7 @@ class AudioConfig(Section):
         "fatigue; it never holds a warning back longer than hazard_repeat_s); 0 = every return warns at once",
     )
     fault_repeat_s: float = Field(
-        5.0, ge=1, le=60, description="repeat the fault sound this often while a fault lasts (camera lost, model error, sound output lost); shorter = harder to miss"
+        5.0, ge=1, le=60, description="repeat the fault sound this often while a fault lasts (camera lost, model error, sound output lost or slow); shorter = harder to miss"
     )
     sounds_dir: str | None = Field(
         None, description="folder with the warning WAV files (see sounds/README.md); null = the sounds/ folder shipped with walkaid"

@@ -14,7 +14,8 @@ import pytest
 
 from walkaid.config import AudioConfig
 from walkaid.runtime.audio import (
-    AudioError, CommandSink, GuardedSink, NullSink, RecordingSink, SoundBank, SoundDeviceSink, open_sink, render,
+    AudioError, CommandSink, GuardedSink, LateStarts, NullSink, RecordingSink, SoundBank, SoundDeviceSink, open_sink,
+    render,
 )
 from walkaid.runtime.direction import pan_gains
 from walkaid.runtime.hysteresis import HysteresisSettings
@@ -29,6 +30,14 @@ def read_stereo(path):
     with wave.open(str(path)) as w:
         assert (w.getnchannels(), w.getsampwidth()) == (2, 2)
         return np.frombuffer(w.readframes(w.getnframes()), "<i2").reshape(-1, 2).astype(np.float32) / 32767, w.getframerate()
+
+
+KINDS = list(Sound)
+
+
+def tagged(sound):
+    """A buffer its device can tell apart: the first sample is the sound's index in Sound."""
+    return np.full((8, 2), KINDS.index(sound), np.float32)
 
 
 def test_render_uses_constant_power_pan_and_volume():
@@ -221,7 +230,48 @@ def test_a_device_slower_than_the_loop_plays_what_is_due_now_not_a_backlog():
     late_s = [began - queued for queued, began in started]
     assert max(late_s) < GuardedSink.LATE_S + 0.45 + 0.5  # never more than about one call behind
     assert "audio_behind" in [e["event"] for e in events] and len(started) < 15
-    assert sink.problem is None  # slow, not lost: no call stalled
+    assert not (sink.problem or "").startswith("sound output lost")  # slow, not lost: no call stalled
+
+
+def test_late_starts_make_the_output_slow_after_three_in_a_row_and_one_on_time_ends_it():
+    late = LateStarts(0.5, in_a_row=3)
+    assert [late.update(s) is not None for s in (0.9, 0.9, 0.1, 0.9, 0.9)] == [False] * 5  # an on-time one restarts the count
+    assert late.update(0.7) == "sound output slow: the last 3 sounds started at least 0.7 s late (over 0.5 s)"
+    assert late.update(1.2) is not None and late.update(0.5) is None  # on time (0.5 s is not over 0.5 s): fine again
+
+
+def test_a_device_just_under_the_stall_limit_is_a_fault_until_its_sounds_start_on_time():
+    """Found by a helper: a device whose every call took just under stall_after_s played every warning
+    that late, and the wearer was never told."""
+    played, slow = [], threading.Event()
+    slow.set()
+
+    class JustUnderTheStallLimit:
+        name = "just under"
+
+        def play(self, samples, at_s):
+            if slow.is_set():
+                time.sleep(GuardedSink.LATE_S + 0.2)  # stall_after_s is 2 s: never a stall
+            played.append(samples)
+
+        def close(self, at_s=None):
+            pass
+
+    events = []
+    sink = GuardedSink(JustUnderTheStallLimit, stall_after_s=2.0, on_event=events.append).start()
+    try:
+        for n in range(1, GuardedSink.LATE_IN_A_ROW + 1):  # one at a time: no backlog, each call just slow
+            sink.play(tagged(Sound.HAZARD), 0.0, Sound.HAZARD)
+            assert wait_until(lambda: sink.late_starts == n)
+        assert wait_until(lambda: [e["event"] for e in events] == ["audio_open", "audio_slow"])
+        assert (sink.problem or "").startswith("sound output slow: the last 3 sounds started at least ")
+        slow.clear()
+        sink.play(tagged(Sound.FAULT), 0.0, Sound.FAULT)
+        assert wait_until(lambda: events[-1]["event"] == "audio_on_time")
+        assert sink.problem is None
+    finally:
+        sink.close(None)
+    assert sink.stalls == 0 and len(played) == 4
 
 
 class GatedDevice:
@@ -239,14 +289,6 @@ class GatedDevice:
 
     def close(self, at_s=None):
         pass
-
-
-KINDS = list(Sound)
-
-
-def tagged(sound):
-    """A buffer its device can tell apart: the first sample is the sound's index in Sound."""
-    return np.full((8, 2), KINDS.index(sound), np.float32)
 
 
 @pytest.mark.parametrize("backlog, heard", [

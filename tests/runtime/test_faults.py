@@ -247,6 +247,30 @@ def test_a_slow_camera_within_lost_after_s_is_no_fault_and_still_warns():
     assert loop.summary.faults == 0 and "hazard" in [r.sound for r in records]
 
 
+@pytest.mark.parametrize("problem", ["sound output lost: test", "sound output slow: the last 3 sounds started 0.9 s late"])
+def test_a_sound_output_fault_still_warns_of_what_fresh_frames_show(problem):
+    """A slow sound output is a fault as a lost one is, and neither makes the good frames' decisions stale."""
+    class FaultyOutput:
+        name = "faulty"
+
+        def __init__(self):
+            self.problem, self.played = problem, []
+
+        def play(self, samples, at_s, sound=None):
+            self.played.append(sound)
+
+        def close(self, at_s=None):
+            pass
+
+    sink = FaultyOutput()
+    loop, records, _ = make_loop(ScriptedModel([0.1]), sink=sink)
+    loop.start(3.0, 3 * 6)
+    assert loop.summary.faults == 1 and all(r.fault == problem for r in records)
+    sounds = [r.sound for r in records if r.sound]
+    assert sounds[0] == "fault" and "hazard" in sounds
+    assert [s.value for s in sink.played] == sounds  # the sink was told which sound each one is
+
+
 def test_a_camera_loss_during_a_sound_fault_still_forgets_the_stale_judgement():
     class LostOutput:
         name, problem = "lost", "sound output lost: test"

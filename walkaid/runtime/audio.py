@@ -468,6 +468,36 @@ def _let_the_process_exit() -> None:
         atexit.unregister(sounddevice._exit_handler)
 
 
+class LateStarts:
+    """Whether a sound output keeps starting its sounds late (a pure state machine fed with lateness).
+
+    Call :meth:`update` once per sound with how long after it was asked for its play call had
+    returned (by then it has started). ``in_a_row`` sounds in a row later than ``late_s`` make
+    the output slow; the next sound on time ends it (the loop's
+    :class:`~walkaid.runtime.faults.FaultDebounce` then holds the fault for ``recover_after_s``,
+    as for a stall). A device just under the stall limit is never lost, yet every warning it
+    plays comes late: the wearer is told, through the same fault.
+    """
+
+    def __init__(self, late_s: float, in_a_row: int = 3):
+        self.late_s = late_s
+        self.in_a_row = in_a_row
+        self._late_s: list[float] = []  # the lateness of the latest sounds in a row that were late
+        self.problem: str | None = None
+
+    def update(self, late_s: float) -> str | None:
+        """The problem ("sound output slow: ...") after a sound that started ``late_s`` late, or None."""
+        if late_s <= self.late_s:
+            self._late_s.clear()
+            self.problem = None
+            return None
+        self._late_s = [*self._late_s, late_s][-self.in_a_row:]
+        if len(self._late_s) == self.in_a_row:
+            self.problem = (f"sound output slow: the last {self.in_a_row} sounds started at least {min(self._late_s):.1f} s "
+                            f"late (over {self.late_s:g} s)")
+        return self.problem
+
+
 class GuardedSink:
     """Plays through a backend on a worker thread, so a hung or lost device never blocks the loop.
 
@@ -485,11 +515,16 @@ class GuardedSink:
     over ``LATE_S`` gives way to the most important one waiting (by the scheduler's ``PRIORITY``; of
     equals the newest, which is what the scheduler wants heard now), so a late fault or "stop" is
     never dropped for a later status or alive tick. A device that keeps up plays every sound in turn.
+    A device that keeps starting sounds late (``LATE_IN_A_ROW`` in a row over ``LATE_S`` after
+    ``play``, however long each call: just under ``stall_after_s`` is no stall) sets
+    :attr:`problem` to "sound output slow: ..." (:class:`LateStarts`) until a sound starts on time:
+    the loop reports it as a fault, as a lost one.
     """
 
     QUEUE_SOUNDS = 16
     STALE_S = 2.0  # a sound queued longer than this while no device worked is not played late
     LATE_S = 0.5  # a sound that waited longer for a slow device gives way to the most important one waiting
+    LATE_IN_A_ROW = 3  # this many sounds in a row that started over LATE_S late: the output is slow (a fault)
     HEALTHY_S = 10.0  # a device that worked this long and then fails is reopened without waiting
     OPEN_S = 4.0  # opening may take longer than a call to an open device (a player's probe, a sound server)
 
@@ -505,6 +540,8 @@ class GuardedSink:
         self._problem: str | None = "the sound output is not open yet"
         self._unread_loss: str | None = None  # the last loss, until the loop has read :attr:`problem`
         self.stalls = self.failures = self.opens = 0
+        self.late_starts = 0  # sounds that started over LATE_S after they were asked for
+        self._late = LateStarts(self.LATE_S, self.LATE_IN_A_ROW)
         self._left_behind: list[threading.Thread] = []
         self._lock = threading.Lock()
         self._closing = threading.Event()
@@ -522,10 +559,11 @@ class GuardedSink:
     def problem(self) -> str | None:
         """Why there is no working sound output, or None. The loop reads this once a tick: a loss
         that healed since the previous read (a reopen faster than a tick) is returned this once,
-        so no fault goes unreported."""
+        so no fault goes unreported. A device that works but keeps starting sounds late is "sound output
+        slow: ..." (:class:`LateStarts`)."""
         with self._lock:
             current, missed, self._unread_loss = self._problem, self._unread_loss, None
-        return current or missed
+        return current or missed or self._late.problem
 
     # -- the loop's side: nothing here waits for the device
 
@@ -656,6 +694,10 @@ class GuardedSink:
                     request = self._most_important_if_late(request, requests)
                     if request[0] == "play":
                         self._call(generation, "play", sink.play, request[1], request[2])
+                        if generation == self._generation:  # not a stalled call that returned after all
+                            # how late it started: after play(), or after this device opened (a reopened
+                            # device is not late for what waited while none worked)
+                            self._started_late(time.monotonic() - max(request[3], self._opened_at_s))
                 if self._problem is not None and generation == self._generation:
                     self._problem = None  # a reopened device counts as back once a call has gone through
                 if request is not None and request[0] == "close":  # close: complete the recording up to the given time
@@ -669,9 +711,25 @@ class GuardedSink:
         if sink is not None:
             self._quiet_close(sink)
 
+    def _started_late(self, late_s: float) -> None:
+        """Count a sound that started ``late_s`` after ``play``; log when the output turns slow or is on time again."""
+        was = self._late.problem
+        if late_s > self.LATE_S:
+            self.late_starts += 1
+        with self._lock:
+            problem = self._late.update(late_s)
+        if problem is not None and was is None:
+            log.error("sound output (%s): %s", self.name, problem.removeprefix("sound output slow: "))
+            self._event("audio_slow", backend=self.name, late_s=round(late_s, 3))
+        elif problem is None and was is not None:
+            log.info("sound output (%s): sounds start on time again", self.name)
+            self._event("audio_on_time", backend=self.name, late_s=round(late_s, 3))
+
     def _opened_with(self, sink: AudioSink, requests: queue.Queue) -> None:
         first = self.opens == 0
         self.opens += 1
+        with self._lock:
+            self._late = LateStarts(self.LATE_S, self.LATE_IN_A_ROW)  # a new device: its own lateness
         self.name = sink.name
         if first:  # a reopened one stays "lost" until a call to it has gone through
             self._problem = None

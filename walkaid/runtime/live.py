@@ -175,7 +175,8 @@ def _shut_down(signals, source, recorder, sink, event_log, loop, clock) -> None:
             event_log.write({"event": "stop", "t_s": clock.now(), "ticks": s.ticks, "skipped_ticks": s.skipped_ticks,
                              "sounds": dict(s.sounds), "faults": s.faults, "model_errors": s.model_errors,
                              "stopped_by": s.stopped_by, "audio": sink.name if sink is not None else None,
-                             "audio_stalls": getattr(sink, "stalls", 0), "audio_failures": getattr(sink, "failures", 0)})
+                             "audio_stalls": getattr(sink, "stalls", 0), "audio_failures": getattr(sink, "failures", 0),
+                             "audio_late_starts": getattr(sink, "late_starts", 0)})
     finally:
         if event_log:
             event_log.close()

@@ -14,7 +14,8 @@ raised) is "camera lost"; an exception from preprocessing or the model, or outpu
 a probability and three energies, is "model error" (the recurrent state is reset; the
 hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
-is "loop stuck"; a sink whose ``problem`` is set is "sound output lost". A
+is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
+its sounds keep starting late). A
 :class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
 ``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
 brief gap (under ``lost_after_s``) resets nothing. The scheduler turns the fault into the fault
@@ -70,7 +71,7 @@ class TickRecord:
     sound: str | None = None  # Sound value started this tick
     interrupted: str | None = None  # the sound it cut off
     fault: str | None = None  # "camera lost: ..." / "model error: ..." / "too slow: ..." / "loop stuck: ..." /
-    # "sound output lost: ..."; None = fine
+    # "sound output lost: ..." / "sound output slow: ..."; None = fine
     skipped_ticks: int = 0  # ticks skipped just before this one (overrun)
     latency_s: float | None = None  # frame capture -> sound handed to the sink (clock time)
     timings_s: dict[str, float] = field(default_factory=dict)  # per stage, perf_counter seconds
@@ -289,7 +290,7 @@ class Loop:
         if problem is None and frame is not None:
             p, energies, x, generated, problem = self._infer(frame, timings)
         problem = problem or self._slow_problem(frame if p is not None else None)
-        problem = problem or getattr(self.sink, "problem", None)  # a lost sound output is a fault too
+        problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
         fault = self._debounced(now_s, problem)
 
         t = perf()
@@ -301,7 +302,7 @@ class Loop:
             self._pan = pan_from_energies(energies, self.pan_strength)
         cue = self.scheduler.update(
             scheduled_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None,
-            pan=self._pan, decision_fresh=problem is None or problem.startswith("sound output lost"),
+            pan=self._pan, decision_fresh=problem is None or problem.startswith("sound output"),
         )
         timings["decide"] = perf() - t
 

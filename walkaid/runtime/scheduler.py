@@ -121,7 +121,7 @@ class WarningScheduler:
         """Advance to ``now_s`` and decide.
 
         ``hazard``: the hysteresis says UNSAFE. ``fault``: the aid is in a fault (camera lost,
-        model error, too slow, sound output lost; debounced, so it outlasts its problem).
+        model error, too slow, sound output lost or slow; debounced, so it outlasts its problem).
         ``decision_fresh``: this tick's ``hazard`` comes from a good frame inferred in time
         (default: ``not fault``). ``inference_ok``: an inference succeeded this tick (for
         "ready"). ``pan``: where the hazard is, -1 left .. +1 right (0 when the cue is off).
