@@ -58,9 +58,13 @@ class ScriptedSource:
         self.finished = False
         self.index = 0
         self.image = np.zeros((8, 8, 3), np.uint8)
+        self.reopened_at_s = []  # the loop's reopen requests (clock times)
 
     def open(self):
         pass
+
+    def reopen(self, problem):
+        self.reopened_at_s.append(self.clock.now())
 
     def read(self, not_before_s=None, timeout_s=0.0):
         if self.frames is not None and self.index >= self.frames:

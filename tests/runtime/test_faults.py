@@ -31,7 +31,7 @@ from walkaid.runtime.clock import SystemClock, VirtualClock
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
-from walkaid.runtime.sources import CameraSource, VideoFileSource
+from walkaid.runtime.sources import CameraSource, Frame, VideoFileSource
 
 from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, require_portaudio, wait_until
 
@@ -352,6 +352,55 @@ def test_a_frozen_video_faults_in_time(tmp_path):
     assert fault.fault.startswith("camera lost: frozen: identical frames") and fault.sound == "fault"
     assert fault.t_s - records[0].t_s <= 2.0 + DEADLINE_S
     assert all(r.fault for r in records[records.index(fault):])  # no flapping while it stays frozen
+
+
+class FreezingCamera(ScriptedSource):
+    """A camera on the loop's clock whose picture stops changing while ``start_s <= t < end_s``; a
+    reopen takes it away for ``reopen_s``, and the reopened one shows the same picture while frozen."""
+
+    name = "freezing camera"
+
+    def __init__(self, clock, start_s, end_s, reopen_s=0.5):
+        super().__init__(clock)
+        self.start_s, self.end_s, self.reopen_s = start_s, end_s, reopen_s
+
+    def reopen(self, problem):
+        super().reopen(problem)
+        self.lost, self.problem = True, problem
+
+    def read(self, not_before_s=None, timeout_s=0.0):
+        now_s = self.clock.now()
+        if self.reopened_at_s and now_s < self.reopened_at_s[-1] + self.reopen_s:
+            return None
+        self.lost, self.problem = False, None
+        self.index += 1
+        value = 255 if self.start_s <= now_s < self.end_s else self.index % 200
+        return Frame(np.full((8, 8, 3), value, np.uint8), now_s, self.index - 1)
+
+
+def test_a_frozen_camera_is_one_fault_episode_one_reopen_and_one_recovery():
+    """Found by a review: the camera and the loop each judged frozen frames, each with its own threshold.
+    One rule (the loop's): frozen from 101 s, judged at 102 s, reopened once (the reopened camera
+    shows the same picture until 102.9 s, less than another frozen_after_s), one fault, one "recovered"."""
+    clock = VirtualClock(100.0)
+    source = FreezingCamera(clock, start_s=100.9, end_s=102.9)
+    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, frozen_after_s=1.0, recover_after_s=2.0)
+    loop.start(3.0, 3 * 8)
+    assert source.reopened_at_s == pytest.approx([102.0])
+    faulty = [r for r in records if r.fault]
+    assert faulty[0].t_s == pytest.approx(102.0) and faulty[0].fault == "camera lost: frozen: identical frames for 1.0 s"
+    assert all(r.fault.startswith("camera lost: ") for r in faulty)
+    assert loop.summary.faults == 1
+    assert [r.sound for r in records].count("fault") == 1 and [r.sound for r in records].count("recovered") == 1
+
+
+def test_a_camera_still_frozen_after_its_reopen_is_reopened_once_per_frozen_after_s():
+    clock = VirtualClock(100.0)
+    source = FreezingCamera(clock, start_s=100.9, end_s=106.0)
+    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, frozen_after_s=1.0)
+    loop.start(3.0, 3 * 10)
+    assert source.reopened_at_s == pytest.approx([102.0, 103.0, 104.0, 105.0])
+    assert loop.summary.faults == 1
 
 
 def test_run_passes_frozen_detection_to_every_source(tmp_path, stub):

@@ -92,7 +92,7 @@ def test_a_malformed_camera_frame_is_a_failed_read_and_the_camera_comes_back(bad
                 return True, bad
             return super().retrieve()
 
-    source = CameraSource(0, SystemClock(), fps=200.0, frozen_after_s=5.0, reconnect_min_s=0.01,
+    source = CameraSource(0, SystemClock(), fps=200.0, reconnect_min_s=0.01,
                           opener=lambda *args: OneBadFrame(rig))
     source.open()  # its first frame is the bad one: open() waits for the next, after the reopen
     try:
@@ -104,7 +104,7 @@ def test_a_malformed_camera_frame_is_a_failed_read_and_the_camera_comes_back(bad
 
 def test_a_grabber_thread_that_died_is_started_again():
     rig = CameraRig()
-    source = CameraSource(0, SystemClock(), fps=200.0, frozen_after_s=5.0, reconnect_min_s=0.01, opener=rig.opener)
+    source = CameraSource(0, SystemClock(), fps=200.0, reconnect_min_s=0.01, opener=rig.opener)
     source.open()
     try:
         source._stop.set()  # the grabber ends as if it had died ...
@@ -213,22 +213,22 @@ def test_a_grabber_that_raises_lets_go_of_the_camera_and_a_new_one_takes_over(mo
     from walkaid.runtime import sources
 
     rig = CameraRig()
-    fingerprint, calls = sources.frame_fingerprint, []
+    frame, calls = sources.Frame, []
 
-    def fails_once(image):
+    def fails_once(*args):
         calls.append(1)
         if len(calls) == 3:  # after open() has had its first frame
             raise RuntimeError("a bug in the grabber")
-        return fingerprint(image)
+        return frame(*args)
 
-    monkeypatch.setattr(sources, "frame_fingerprint", fails_once)
+    monkeypatch.setattr(sources, "Frame", fails_once)
     captures = []
 
     def opener(*args):
         captures.append(rig.opener(*args))
         return captures[-1]
 
-    source = CameraSource(0, SystemClock(), fps=200.0, frozen_after_s=5.0, reconnect_min_s=0.01, opener=opener)
+    source = CameraSource(0, SystemClock(), fps=200.0, reconnect_min_s=0.01, opener=opener)
     source.open()
     try:
         assert wait_until(lambda: source.read(timeout_s=0.05) is None and len(calls) >= 3)  # the grabber failed

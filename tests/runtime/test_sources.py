@@ -1,4 +1,4 @@
-"""Frame sources: the camera grabber (drop-out, reconnect with backoff, frozen frames), paced files and walks."""
+"""Frame sources: the camera grabber (drop-out, reconnect with backoff, reopen when the loop finds it frozen), paced files and walks."""
 
 import numpy as np
 import pytest
@@ -12,7 +12,7 @@ from .fakes import CameraRig, ScriptedModel, make_loop, read_each_tick, wait_unt
 
 
 def camera(rig, **kwargs):
-    settings = dict(fps=200.0, frozen_after_s=0.3, reconnect_min_s=0.01, reconnect_max_s=0.04, open_timeout_s=5.0)
+    settings = dict(fps=200.0, reconnect_min_s=0.01, reconnect_max_s=0.04, open_timeout_s=5.0)
     settings.update(kwargs)
     return CameraSource(0, SystemClock(), opener=rig.opener, **settings)
 
@@ -73,34 +73,67 @@ def test_reconnect_backoff_doubles_up_to_the_maximum():
     assert waits[:7] == pytest.approx([0.01, 0.02, 0.04, 0.04, 0.04, 0.04, 0.04])
 
 
-def test_frozen_frames_count_as_lost_and_force_a_reopen():
+class JumpingClock:
+    """A clock that moves on 1 s at each look: every grab is a second after the one before."""
+
+    def __init__(self):
+        self.t_s = 0.0
+
+    def now(self):
+        self.t_s += 1.0
+        return self.t_s
+
+
+def test_the_camera_leaves_frozen_frames_to_the_loop():
+    """Whether frames are frozen is the loop's one rule (FrozenDetector): the camera hands them on."""
     rig = CameraRig()
-    source = camera(rig, frozen_after_s=0.1)
+    rig.frozen = True
+    source = CameraSource(0, JumpingClock(), opener=rig.opener, fps=200.0, reconnect_min_s=0.01, reconnect_max_s=0.04)
     source.open()
     try:
-        rig.frozen = True
-        opens = rig.opens
-        seen = []
-        assert wait_until(lambda: seen.append(source.read(timeout_s=0.01)) or source.lost)
-        assert "frozen" in source.problem
-        assert wait_until(lambda: rig.opens > opens + 1)  # reopened, more than once
-        assert source.lost and source.read(timeout_s=0.05) is None  # the same picture after reopening: still lost
-        rig.frozen = False
-        assert wait_until(lambda: source.read(timeout_s=0.05) is not None and not source.lost)
+        frames = [source.read(timeout_s=2.0) for _ in range(6)]  # identical, and seconds apart
+        assert all(f is not None for f in frames) and not source.lost and source.problem is None
+        assert rig.opens == 1
     finally:
         source.close()
 
 
-def test_frozen_camera_in_the_loop_gives_the_fault_sound():
+def test_reopen_lets_go_of_the_camera_and_is_lost_until_the_reopened_one_gives_a_frame():
     rig = CameraRig()
-    source = camera(rig, frozen_after_s=0.1)
+    captures = []
+
+    def opener(*args):
+        captures.append(rig.opener(*args))
+        return captures[-1]
+
+    source = CameraSource(0, SystemClock(), opener=opener, fps=200.0, reconnect_min_s=0.01, reconnect_max_s=0.04)
+    source.open()
+    try:
+        assert source.read(timeout_s=2.0) is not None
+        source.reopen("frozen: identical frames for 2.0 s")
+        assert wait_until(lambda: source.lost and not captures[0].opened)  # let go of; no read asks for a frame: still lost
+        assert source.problem == "frozen: identical frames for 2.0 s"
+        assert wait_until(lambda: source.read(timeout_s=0.05) is not None)
+        assert len(captures) == 2 and source.reconnects == 1 and not source.lost and source.problem is None
+    finally:
+        source.close()
+
+
+def test_a_frozen_camera_in_the_loop_gives_the_fault_sound_and_is_reopened():
+    rig = CameraRig()
+    clock = SystemClock()
+    source = CameraSource(0, clock, opener=rig.opener, fps=200.0, reconnect_min_s=0.01, reconnect_max_s=0.04)
     source.open()
     try:
         rig.frozen = True
-        assert wait_until(lambda: source.read(timeout_s=0.01) is None and source.lost)
-        loop, records, _ = make_loop(ScriptedModel([0.9]), source=source)
-        loop.start(3.0, 1)
-        assert records[0].sound == "fault" and "frozen" in records[0].fault
+        opens = rig.opens
+        loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, frozen_after_s=0.1,
+                                     frame_wait_s=0.05, observers=[lambda r: rig.opens > opens and loop.stop()])
+        loop.start(20.0, 400)  # until the camera was reopened (at most 20 s)
+        assert rig.opens > opens
+        fault = next(r for r in records if r.fault)
+        assert fault.sound == "fault" and fault.fault.startswith("camera lost: frozen: identical frames")
+        assert loop.summary.faults == 1
     finally:
         source.close()
 

@@ -164,7 +164,6 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     clock = SystemClock()
     cam = config.camera
     source = CameraSource("synthetic", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
-                          frozen_after_s=cam.frozen_after_s,
                           opener=lambda d, w, h, f: SyntheticCapture(w, h, f))
     source.open()
     try:

@@ -136,7 +136,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     sink = GuardedSink(lambda: StallingDevice(stalls_at_s, stall_s, started_s, played), stall_after_s=config.audio.stall_after_s,
                        reopen_min_s=config.audio.reopen_min_s, reopen_max_s=config.audio.reopen_max_s, on_event=on_event).start()
     source = CameraSource("flickering test camera", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
-                          frozen_after_s=cam.frozen_after_s, reconnect_min_s=cam.reconnect_min_s, reconnect_max_s=cam.reconnect_max_s,
+                          reconnect_min_s=cam.reconnect_min_s, reconnect_max_s=cam.reconnect_max_s,
                           opener=lambda d, w, h, f: FlickeringCapture(w, h, f, started_s))
     source.open()
     lateness_s: list[float] = []

@@ -11,7 +11,8 @@ problem that recurs a little more slowly than ``recover_after_s`` gives one stea
 "recovered" and "fault" in turn. :class:`FrozenDetector` calls a source frozen when its
 frames stay bit-identical for ``frozen_after_s``: a live sensor's noise changes every frame,
 so identical frames mean a stuck driver, an unplugged camera OpenCV keeps repeating, or a
-video of one still image.
+video of one still image. It is the only place that rule lives: the loop feeds it every frame
+of every source and asks the source to reopen when it says so (only a camera can).
 """
 
 from __future__ import annotations
@@ -74,20 +75,28 @@ class FaultDebounce:
 
 
 class FrozenDetector:
-    """Feed it every new frame; it says when the frames have been identical for ``frozen_after_s``."""
+    """Feed it every new frame; it says when the frames have been identical for ``frozen_after_s``,
+    and when to reopen the source: once they first count as frozen, then after every further
+    ``frozen_after_s`` of identical frames (a reopened camera still showing the same picture is
+    tried again, at most once per ``frozen_after_s``)."""
 
     def __init__(self, frozen_after_s: float):
         self.frozen_after_s = frozen_after_s
         self._fingerprint: int | None = None
-        self._since_s = 0.0
+        self._since_s = 0.0  # capture time of the first of the identical frames
+        self._reopen_asked_s: float | None = None  # capture time of the frame that last asked for a reopen
 
-    def update(self, image_bgr: np.ndarray, t_s: float) -> str | None:
-        """The problem ("frozen: ...") or None for a frame captured at ``t_s``."""
+    def update(self, image_bgr: np.ndarray, t_s: float) -> tuple[str | None, bool]:
+        """(the problem "frozen: ..." or None, True when the source should be reopened now) for a
+        frame captured at ``t_s``."""
         fingerprint = frame_fingerprint(image_bgr)
         if fingerprint != self._fingerprint:
-            self._fingerprint, self._since_s = fingerprint, t_s
-            return None
+            self._fingerprint, self._since_s, self._reopen_asked_s = fingerprint, t_s, None
+            return None, False
         same_s = t_s - self._since_s
-        if same_s + _EPS_S >= self.frozen_after_s:
-            return f"frozen: identical frames for {same_s:.1f} s"
-        return None
+        if same_s + _EPS_S < self.frozen_after_s:
+            return None, False
+        reopen = self._reopen_asked_s is None or t_s - self._reopen_asked_s + _EPS_S >= self.frozen_after_s
+        if reopen:
+            self._reopen_asked_s = t_s
+        return f"frozen: identical frames for {same_s:.1f} s", reopen

@@ -10,8 +10,12 @@ recorder, replay's report) after the sound, if any, was started.
 
 Fail-safe: each tick finds at most one problem: no good frame for ``lost_after_s`` (none, or
 bit-identical ones for ``frozen_after_s``, a source that knows it is broken, or one whose read
-raised) is "camera lost"; an exception from preprocessing or the model, or output that is not
-a probability and three energies, is "model error" (the recurrent state is reset; the
+raised) is "camera lost". Frozen frames are judged here only, for every source, on the frames'
+capture times (a :class:`~walkaid.runtime.faults.FrozenDetector`), and the source is asked to
+``reopen`` when they first count as frozen and after every further ``frozen_after_s`` (a camera
+lets go of the device and opens it again; a file or walk cannot). An exception from
+preprocessing or the model, or output that is not a probability and three energies, is
+"model error" (the recurrent state is reset; the
 hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
@@ -365,9 +369,11 @@ class Loop:
     def _camera_problem(self, now_s: float, frame: Frame | None, read_error: str | None = None) -> str | None:
         frozen = None
         if frame is not None:
-            frozen = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else None
+            frozen, reopen = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else (None, False)
             if frozen is None:
                 self._last_frame_s = frame.capture_time_s
+            elif reopen:
+                self.source.reopen(frozen)  # a camera lets go of the device and opens it again; a file cannot
         since_s = self._last_frame_s if self._last_frame_s is not None else self._started_s
         silent_s = now_s - since_s if since_s is not None else 0.0
         # Hysteresis on the gap: lost after lost_after_s without a good frame, but back only

@@ -24,7 +24,6 @@ import numpy as np
 
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
-from walkaid.runtime.faults import frame_fingerprint
 from walkaid.runtime.inputs import IMAGE_FOLDER_FPS, TimedImage, image_frames, input_kind, video_frames
 
 log = logging.getLogger(__name__)
@@ -46,8 +45,8 @@ class FrameSource(Protocol):
     name: str
     #: why frames are not coming right now (for the log and the fault record); None = fine
     problem: str | None
-    #: the source knows it is broken (e.g. frozen); the loop also calls it lost after
-    #: camera.lost_after_s without a new frame
+    #: the source knows it is broken (a stuck read, a reopen the loop asked for); the loop
+    #: also calls it lost after camera.lost_after_s without a good frame
     lost: bool
     #: a file or walk has no more frames (a camera never finishes)
     finished: bool
@@ -57,6 +56,10 @@ class FrameSource(Protocol):
 
     def read(self, not_before_s: float | None = None, timeout_s: float = 0.0) -> Frame | None:
         """The newest frame not returned before, or None."""
+
+    def reopen(self, problem: str) -> None:
+        """The loop found the frames no good (``problem``: frozen): let go of the device and open it
+        again; a file or walk has nothing to reopen. Sources never judge their frames themselves."""
 
     def close(self) -> None:
         """Release the device or file."""
@@ -130,8 +133,10 @@ class CameraSource:
     The thread ``grab()``s every frame (so the driver's queue never holds stale ones) but
     decodes (``retrieve()``) only when the loop asks, which keeps CPU low. A failed read
     releases the device and reopens it with exponential backoff (``reconnect_min_s`` doubling
-    up to ``reconnect_max_s``). Bit-identical frames for ``frozen_after_s`` (OpenCV can keep
-    returning the last frame after an unplug) count as lost and force a reopen.
+    up to ``reconnect_max_s``), as does :meth:`reopen`: the loop calls it when the frames are
+    frozen (OpenCV can keep returning the last frame after an unplug), a judgement the camera
+    leaves to the loop (:class:`~walkaid.runtime.faults.FrozenDetector`), so that every source,
+    live or replayed, is judged by one rule.
 
     No driver call can hang the aid: opening (and releasing) runs under ``open_timeout_s``
     on a helper thread, and a grabber stuck in one ``grab()`` for ``open_timeout_s`` is left
@@ -146,7 +151,6 @@ class CameraSource:
         width_px: int = 1920,
         height_px: int = 960,
         fps: float = 15.0,
-        frozen_after_s: float = 2.0,
         reconnect_min_s: float = 0.5,
         reconnect_max_s: float = 5.0,
         open_timeout_s: float = 5.0,
@@ -156,7 +160,6 @@ class CameraSource:
         self.device = device
         self.clock = clock
         self.fps = fps
-        self.frozen_after_s = frozen_after_s
         self.reconnect_min_s = reconnect_min_s
         self.reconnect_max_s = reconnect_max_s
         self.open_timeout_s = open_timeout_s
@@ -176,9 +179,7 @@ class CameraSource:
         self._newest: Frame | None = None
         self._returned_index = -1
         self._index = 0
-        self._fingerprint: int | None = None
-        self._frozen_fingerprint: int | None = None
-        self._fingerprint_since_s = 0.0
+        self._reopen_for: str | None = None  # the problem the loop asked a reopen for, until the grabber acts
 
     # -- the loop's side
 
@@ -213,6 +214,12 @@ class CameraSource:
                 return None
             self._returned_index = frame.index
             return frame
+
+    def reopen(self, problem: str) -> None:
+        """Lost with ``problem`` until a frame comes from the device, released and opened again by the
+        grabber (with the backoff of a failed read); ignored while the grabber is already reopening."""
+        with self._lock:
+            self._reopen_for = problem
 
     def close(self) -> None:
         self._stop.set()
@@ -294,6 +301,10 @@ class CameraSource:
                 if capture is not None:
                     _release_quietly(capture)
                 return
+            with self._lock:
+                reopen_for, self._reopen_for = self._reopen_for, None
+            if reopen_for is not None and self._capture is not None:
+                self._fail(reopen_for, lost=True)
             if self._capture is None:
                 if self._stop.wait(backoff_s):
                     return
@@ -330,17 +341,6 @@ class CameraSource:
         if not ok or not isinstance(image, np.ndarray) or image.ndim not in (2, 3) or 0 in image.shape:
             self._fail("decode failed" if not ok or image is None else f"a malformed frame (shape {getattr(image, 'shape', None)})")
             return
-        fingerprint = frame_fingerprint(image)
-        if self.lost and fingerprint == self._frozen_fingerprint:  # reopened, still the same picture
-            self._fail(self.problem or "frozen", frozen=True)
-            return
-        if fingerprint != self._fingerprint:
-            self._fingerprint, self._fingerprint_since_s = fingerprint, grabbed_s
-        elif grabbed_s - self._fingerprint_since_s >= self.frozen_after_s:
-            self._frozen_fingerprint, self._fingerprint = fingerprint, None
-            self._fail(f"frozen: identical frames for {self.frozen_after_s:g} s", frozen=True)
-            return
-        self._frozen_fingerprint = None
         with self._lock:
             self._newest = Frame(image, grabbed_s, self._index)
             self._index += 1
@@ -348,11 +348,11 @@ class CameraSource:
             self.problem, self.lost = None, False
             self._frame_ready.notify_all()
 
-    def _fail(self, problem: str, frozen: bool = False) -> None:
+    def _fail(self, problem: str, lost: bool = False) -> None:
         if self.problem != problem:
             log.warning("%s: %s; reconnecting", self.name, problem)
         self.problem = problem
-        self.lost = self.lost or frozen
+        self.lost = self.lost or lost
         self._release()
 
 
@@ -487,6 +487,9 @@ class PacedSource:
         capture_time_s = self._origin_s + (newest.t_s - self._t_first_s)
         return Frame(newest.image_bgr, capture_time_s, newest.index, newest.t_s)
 
+    def reopen(self, problem: str) -> None:
+        """Nothing: a file or walk stays as it is (the loop calls its frozen frames lost, as a camera's)."""
+
     def close(self) -> None:
         if self._ahead is not None:
             self._ahead.close()
@@ -572,7 +575,6 @@ def make_source(camera_config, clock: Clock, opener: Callable[..., Capture] = op
         width_px=camera_config.width_px,
         height_px=camera_config.height_px,
         fps=camera_config.fps,
-        frozen_after_s=camera_config.frozen_after_s,
         reconnect_min_s=camera_config.reconnect_min_s,
         reconnect_max_s=camera_config.reconnect_max_s,
         open_timeout_s=camera_config.open_timeout_s,
