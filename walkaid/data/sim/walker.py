@@ -55,11 +55,12 @@ class WalkerTrack:
         return int(np.clip(np.searchsorted(self.t_s, t_s + 1e-9) - 1, 0, len(self.t_s) - 1))
 
 
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
+def wrap_angle_rad(angle_rad: float) -> float:
+    """``angle_rad`` brought into [-pi, pi]."""
+    return math.atan2(math.sin(angle_rad), math.cos(angle_rad))
 
 
-class _Planner:
+class Planner:
     """Paths on a coarse grid of places with enough clearance for a person.
 
     ``walkable`` (H, W) bool says where the walker believes it can go: by default the building's
@@ -149,14 +150,16 @@ class _Planner:
 def simulate_walker(building: Building, seconds: float, seed: int,
                     settings: WalkerSettings = WalkerSettings()) -> WalkerTrack:
     """The walker's track through ``building`` for ``seconds``, reproducible from ``seed``."""
-    return _Walker(building, seed, settings).run(seconds)
+    return Walker(building, seed, settings).run(seconds)
 
 
-class _Walker:
+class Walker:
+    """The walker's motion and plans, stepped by :meth:`run`; the wearer (``wearer.py``) walks as one."""
+
     def __init__(self, building: Building, seed: int, settings: WalkerSettings):
         self.b, self.s = building, settings
         self.rng = np.random.default_rng(seed)
-        self.planner = _Planner(building)
+        self.planner = Planner(building)
         self.x, self.y, self.yaw = building.start
         self.v = 0.0
         self.w = 0.0
@@ -202,7 +205,7 @@ class _Walker:
         self.v = max(0.0, self.v + dv)
         w_target = float(np.clip(w_target, -s.turn_rate_rps, s.turn_rate_rps))
         self.w += float(np.clip(w_target - self.w, -4.0 * dt, 4.0 * dt))
-        self.yaw = _wrap(self.yaw + self.w * dt)
+        self.yaw = wrap_angle_rad(self.yaw + self.w * dt)
         self.x += self.v * math.cos(self.yaw) * dt
         self.y += self.v * math.sin(self.yaw) * dt
 
@@ -257,7 +260,7 @@ class _Walker:
                 if t >= stand_until and self.v < 0.05:
                     mode = "walk"
             elif mode == "face":
-                err = _wrap(turn_to - self.yaw)
+                err = wrap_angle_rad(turn_to - self.yaw)
                 v_t, w_t = min(self.v, approach_speed), 2.5 * err
                 if abs(err) < 0.08:
                     mode = "approach"
@@ -277,9 +280,9 @@ class _Walker:
             elif mode == "stand":
                 if t >= stand_until:
                     mode = "turn"
-                    turn_to = _wrap(self.yaw + self.rng.choice([-1, 1]) * self.rng.uniform(2.1, 3.14))
+                    turn_to = wrap_angle_rad(self.yaw + self.rng.choice([-1, 1]) * self.rng.uniform(2.1, 3.14))
             elif mode == "turn":
-                err = _wrap(turn_to - self.yaw)
+                err = wrap_angle_rad(turn_to - self.yaw)
                 w_t = 2.5 * err
                 if abs(err) < 0.1:
                     mode, leg = "walk", None
@@ -306,7 +309,7 @@ class _Walker:
         cum = np.concatenate([[0.0], np.cumsum(length)])
         j = int(np.clip(np.searchsorted(cum, look) - 1, 0, len(seg) - 1))
         target = seg_start[j] + seg[j] * (look - cum[j]) / safe[j]
-        err = _wrap(math.atan2(target[1] - self.y, target[0] - self.x) - self.yaw)
+        err = wrap_angle_rad(math.atan2(target[1] - self.y, target[0] - self.x) - self.yaw)
         done = remaining < 0.15 or (remaining < 0.4 and np.linalg.norm(path[-1] - here) < 0.3)
         # Slow down for sharp turns, never below half the cruising speed while walking on.
         v = self.cruise * max(0.5, math.cos(min(abs(err), math.pi / 2)))

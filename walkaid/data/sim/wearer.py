@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from walkaid.data.sim.building import Building, clearance_m
-from walkaid.data.sim.walker import WalkerSettings, WalkerTrack, _Planner, _Walker, _wrap
+from walkaid.data.sim.walker import Planner, Walker, WalkerSettings, WalkerTrack, wrap_angle_rad
 
 # The cane sweeps the walker's width: obstacles within this half-width ahead are found.
 CANE_HALF_WIDTH_M = 0.3
@@ -57,7 +57,7 @@ def simulate_wearer(building: Building, seconds: float, seed: int,
     return _Wearer(building, seed, settings).run(seconds)
 
 
-class _Wearer(_Walker):
+class _Wearer(Walker):
     def __init__(self, building: Building, seed: int, settings: WearerSettings):
         motion = WalkerSettings(accel_mps2=settings.accel_mps2, turn_rate_rps=settings.turn_rate_rps, dt_s=settings.dt_s)
         super().__init__(building, seed, motion)
@@ -109,11 +109,11 @@ class _Wearer(_Walker):
         self.known |= grown
         self.planners = self._planners()
 
-    def _planners(self) -> tuple[_Planner, _Planner]:
+    def _planners(self) -> tuple[Planner, Planner]:
         """Planners on what the wearer knows: wide clearance (down the middle), and enough to squeeze past."""
         walkable = self.b.free & ~self.known
-        return (_Planner(self.b, walkable, self.w_settings.middle_clearance_m),
-                _Planner(self.b, walkable, self.w_settings.squeeze_clearance_m))
+        return (Planner(self.b, walkable, self.w_settings.middle_clearance_m),
+                Planner(self.b, walkable, self.w_settings.squeeze_clearance_m))
 
     def _route(self):
         """Waypoints (K, 2) to a far place on a corridor's (or now and then a room's) middle line, or None.
@@ -158,7 +158,7 @@ class _Wearer(_Walker):
     def _turn_needed(self, path: np.ndarray) -> float:
         """How far (rad) the walker must turn to set off along ``path``."""
         ahead = path[min(1, len(path) - 1)] - np.array([self.x, self.y])
-        return abs(_wrap(math.atan2(ahead[1], ahead[0]) - self.yaw)) if np.hypot(*ahead) > 1e-6 else 0.0
+        return abs(wrap_angle_rad(math.atan2(ahead[1], ahead[0]) - self.yaw)) if np.hypot(*ahead) > 1e-6 else 0.0
 
     def _cane(self) -> tuple[float, int]:
         """Distance to the nearest obstacle straight ahead within the cane's sweep, and its hazard (-1 wall)."""
