@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from walkaid.cli import main
+from walkaid.config import WalkaidConfig
 from walkaid.data.walk import CameraModel, WalkMeta, WalkWriter
 from walkaid.train import adapt
 
@@ -177,31 +178,32 @@ def test_the_offset_is_the_smallest_that_meets_the_false_alarm_target():
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    loop = adapt.RecordedLoop(WalkaidConfig(), standard)
     t = np.arange(0, 120, 1 / 3)
     p = np.where((t % 20) < 3, 0.3, 0.7)  # an alarm every 20 s on clear walking: 30 per 10 min
-    offset, rows = adapt.choose_offset([p], [t], standard, None, 1.0)
+    offset, rows = adapt.choose_offset([p], [t], loop, None, 1.0)
     assert next(r for r in rows if r["logit_offset"] == 0)["false_alarms"] == 6 and offset > 0
     assert adapt.shift_p(np.array([0.3]), offset)[0] > 0.45  # the dips no longer cross t_enter
     assert rows[-1]["per_10min"] <= 1.0 and all(r["per_10min"] > 1.0 for r in rows[:-1])
     # a model already quiet there is left as it is (never made more sensitive than trained)
-    quiet, rows = adapt.choose_offset([np.full(len(t), 0.999)], [t], standard, None, 1.0)
+    quiet, rows = adapt.choose_offset([np.full(len(t), 0.999)], [t], loop, None, 1.0)
     assert quiet == 0.0 and len(rows) == 1 and rows[0]["false_alarms"] == 0
     # an alarm that begins at a hazard and never ends is a false alarm once clear walking begins, as the
     # benchmark counts it (it counted none when only onsets counted), and its clear time UNSAFE has a target too
     hazard_then_stuck = np.where(t < 10, 0.3, 0.55)  # below t_enter at the hazard, then never above t_exit
     clear_after = t >= 10
-    row = adapt.held_out_false_alarms([hazard_then_stuck], [t], standard, [clear_after], 0.0)
+    row = adapt.held_out_false_alarms([hazard_then_stuck], [t], loop, [clear_after], 0.0)
     assert row["false_alarms"] == 1 and row["clear_unsafe_fraction"] == 1.0
-    stuck_offset, _ = adapt.choose_offset([hazard_then_stuck], [t], standard, [clear_after], 1.0, 0.05)
+    stuck_offset, _ = adapt.choose_offset([hazard_then_stuck], [t], loop, [clear_after], 1.0, 0.05)
     assert stuck_offset > 0 and adapt.shift_p(np.array([0.55]), stuck_offset)[0] > 0.6
-    assert adapt.choose_offset([hazard_then_stuck], [t], standard, [clear_after], 1.0)[0] > 0.0
+    assert adapt.choose_offset([hazard_then_stuck], [t], loop, [clear_after], 1.0)[0] > 0.0
     # an alarm that starts inside an excluded stretch and ends within CLEAR_GRACE_S of it is not false:
     # the caregiver said something was there
     clear = (t % 20) >= 3
-    assert adapt.alarms(p, t, standard, clear)[0] == 0 and adapt.alarms(p, t, standard)[0] == 6
+    assert adapt.alarms(p, t, loop, clear)[0] == 0 and adapt.alarms(p, t, loop)[0] == 6
     lingering = np.where((t % 20) < 6, 0.3, 0.7)  # still low 3 s after each excluded stretch: past the grace
-    assert adapt.alarms(lingering, t, standard, clear)[0] == 6
-    assert adapt.alarms(p, t, standard, clear)[2] == pytest.approx(np.sum(adapt.scored_clear(t, clear)) / 3)
+    assert adapt.alarms(lingering, t, loop, clear)[0] == 6
+    assert adapt.alarms(p, t, loop, clear)[2] == pytest.approx(np.sum(adapt.scored_clear(t, clear)) / 3)
     head = torch.nn.Module()
     head.out = torch.nn.Linear(2, 1)
     shifted = adapt.rescale_output(head, offset=offset)
@@ -215,14 +217,65 @@ def test_the_held_out_figures_come_with_both_floors_under_the_same_count():
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    loop = adapt.RecordedLoop(WalkaidConfig(), standard)
     t = np.arange(0, 60, 1 / 3)
     clear = t >= 5  # the first 5 s excluded by the caregiver
-    refs = adapt.held_out_references([t], standard, [clear])
+    refs = adapt.held_out_references([t], loop, [clear])
     always, never = refs["always_unsafe"], refs["never_unsafe"]
     assert always["clear_unsafe_fraction"] == 1.0 and always["false_alarms"] == 1  # however it began: not 0
     assert never["clear_unsafe_fraction"] == 0.0 and never["false_alarms"] == 0
-    assert adapt.held_out_references([t], standard, None)["always_unsafe"]["false_alarms"] == 1
+    assert adapt.held_out_references([t], loop, None)["always_unsafe"]["false_alarms"] == 1
 
+
+def test_the_held_out_part_is_counted_through_the_live_loop_as_the_benchmark_counts_it():
+    """Found in review: adapt counted its held-out false alarms, and the floors beside them, with a bare
+    hysteresis over the frames, while tune, replay and evaluate warnings run recorded p through the live
+    loop. A camera gap (the loop calls the camera lost and forgets its alarm, which starts again when the
+    frames return) and a model error (the loop holds a pending warning; a bare NaN restarted its dwell)
+    counted otherwise than the benchmark would count them on the same frames."""
+    from walkaid.data.walk import TRUTH_DTYPE
+    from walkaid.replay.metrics import evaluate, false_alarm_starts
+    from walkaid.replay.recorded import RecordedModel, Trace, recorded_parts, reference_rows, simulate_ticks
+    from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
+
+    config = WalkaidConfig()
+    standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    t = np.arange(0, 120, 1 / 3)
+    t = t[(t < 40) | (t >= 43)]  # the camera gave nothing for 3 s (lost after camera.lost_after_s, 1 s)
+    p = np.full(len(t), 0.8)
+    p[(t >= 30) & (t < 55)] = 0.3  # one long alarm, across the gap
+    dip = int(np.flatnonzero(t >= 80)[0])
+    p[dip : dip + 4] = [0.3, 0.3, np.nan, 0.3]  # a model error inside a dip of 1 s, over dwell_enter_s
+    bare = Hysteresis(standard)
+    unsafe = np.array([bare.update(float(a), float(b)) == "UNSAFE" for a, b in zip(p, t)])
+    assert false_alarm_starts(unsafe, t >= 2).sum() == 1  # what adapt counted: one alarm, no gap, no dip
+
+    # the benchmark's count on these frames: the live loop over the recorded p, scored by evaluate
+    # (a truth with nothing in the way: clear walking from 2 s on, where adapt's ticks are clear too)
+    truth = np.zeros(len(t), TRUTH_DTYPE)
+    truth["frame"], truth["t_s"], truth["traversable"] = np.arange(len(t)), t, 1
+    truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
+    trace = Trace("held out", np.arange(len(t)), t, p, truth, float(t[0]))
+    parts = recorded_parts(config)
+    ticks = simulate_ticks(trace, config, standard, {**parts, "model": RecordedModel(dict(enumerate(p.tolist())))})
+    benchmark = evaluate(truth=truth, **ticks)
+    assert benchmark["false_alarms"] == 3  # the alarm before the gap, again after it, and the dip
+
+    loop = adapt.RecordedLoop(config, standard)
+    assert adapt.held_out_false_alarms([p], [t], loop, None, 0.0)["false_alarms"] == benchmark["false_alarms"]
+    assert adapt.alarms(p, t, loop)[0] == benchmark["false_alarms"]
+    # a tick in the gap takes the caregiver's word of the frame before it: inside an excluded stretch, not clear
+    gap = (ticks["t_s"] > 40) & (ticks["t_s"] < 43)
+    excluded = (t >= 38) & (t < 45)
+    assert gap.sum() == 8 and not adapt.scored_clear(t, ~excluded, ticks["t_s"])[gap].any()
+    # the floors too: always UNSAFE forgets its alarm in the gap as the model's loop does (the bare count: 1)
+    floors = reference_rows(trace, config, standard, parts)
+    refs = adapt.held_out_references([t], loop, None)
+    assert refs["always_unsafe"]["false_alarms"] == floors["always_unsafe"]["false_alarms"] == 2
+    assert refs["never_unsafe"]["false_alarms"] == floors["never_unsafe"]["false_alarms"] == 0
+    # and the offset search sees it: the dip's alarm (and the gap's second one) go only once p clears t_enter
+    offset, rows = adapt.choose_offset([p], [t], loop, None, 0.0)
+    assert rows[0]["false_alarms"] == 3 and adapt.shift_p(np.array([0.3]), offset)[0] >= 0.45
 
 def test_a_walks_hazards_csv_is_left_out_as_replay_scores_it(tmp_path, tiny_checkpoint, walk, capsys):
     """Found by a helper: adapt learnt every frame of a caregiver's spans as clear floor."""
@@ -253,24 +306,25 @@ def test_the_offset_never_silences_an_excluded_stretch_the_model_warned_of():
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     standard = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    loop = adapt.RecordedLoop(WalkaidConfig(), standard)
     t = np.arange(0, 120, 1 / 3)
     hazard = (t >= 60) & (t < 66)  # the caregiver excluded 60-66 s
     p = np.where((t % 20) < 3, 0.25, 0.8)  # false alarms every 20 s ...
     p = np.where(hazard, 0.3, p)  # ... and a shallower dip at the hazard
     clear = ~hazard
     assert adapt.excluded_spans(clear) == [(180, 198)]
-    assert adapt.warned_spans([p], [t], standard, [clear], 0.0) == [True]
-    kept = adapt.keep_warnings_offset([p], [t], standard, [clear])
+    assert adapt.warned_spans([p], [t], loop, [clear], 0.0) == [True]
+    kept = adapt.keep_warnings_offset([p], [t], loop, [clear])
     assert kept["stretches"] == 1 and kept["warned"] == 1
     cap = kept["max_offset"]
-    assert adapt.warned_spans([p], [t], standard, [clear], cap) == [True]
-    assert adapt.warned_spans([p], [t], standard, [clear], cap + 0.25) == [False]
-    unbounded, _ = adapt.choose_offset([p], [t], standard, [clear], 1.0)
+    assert adapt.warned_spans([p], [t], loop, [clear], cap) == [True]
+    assert adapt.warned_spans([p], [t], loop, [clear], cap + 0.25) == [False]
+    unbounded, _ = adapt.choose_offset([p], [t], loop, [clear], 1.0)
     assert unbounded > cap  # the target alone would have silenced the hazard
-    offset, rows = adapt.choose_offset([p], [t], standard, [clear], 1.0, max_offset=cap)
+    offset, rows = adapt.choose_offset([p], [t], loop, [clear], 1.0, max_offset=cap)
     assert offset == cap and rows[-1]["logit_offset"] == cap and rows[-1]["per_10min"] > 1.0  # target missed, said so
     # nothing warned at offset 0, nothing to keep: no bound
-    assert adapt.keep_warnings_offset([np.full(len(t), 0.9)], [t], standard, [clear])["max_offset"] == float("inf")
+    assert adapt.keep_warnings_offset([np.full(len(t), 0.9)], [t], loop, [clear])["max_offset"] == float("inf")
     # stretches at the start and the end of a walk count too
     assert adapt.excluded_spans(np.array([False, True, True, False])) == [(0, 1), (3, 4)]
 

@@ -27,12 +27,17 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    has seen. The GAN and InvGen still learn from positives only.
 3. **Set the operating point**: the held-out part is run through the LSTM as live (every frame
    from the cut on, in order), and the temporal head's output bias is raised by the smallest
-   logit offset (of ``OFFSET_GRID``) under which the standard hysteresis raises at most
-   ``max_false_alarms_per_10min`` there, counted as the benchmark counts them
+   logit offset (of ``OFFSET_GRID``) under which the live loop with the standard preset raises at
+   most ``max_false_alarms_per_10min`` there, counted as the benchmark counts them
    (:mod:`walkaid.replay.metrics`): each stretch of clear walking spent UNSAFE, however the alarm
-   began. Clear walking is the frames the caregiver did not exclude (whether or not the speed
-   rule certified them: turns, slowing down), from ``CLEAR_GRACE_S`` after an excluded stretch
-   on, so an alarm a hazard raised may end a moment after it. It also spends at most
+   began. The loop is the one ``walkaid tune``, ``walkaid replay`` and ``walkaid evaluate warnings``
+   score recorded p with (:mod:`walkaid.replay.recorded`: a camera gap, a model error, the ticks'
+   timing and the fault handling count as they do live), and so are the floors printed beside the
+   figures (always UNSAFE, never UNSAFE) and the caregiver's warnings below. Clear walking is the
+   frames the caregiver did not exclude (whether or not the speed rule certified them: turns,
+   slowing down), from ``CLEAR_GRACE_S`` after an excluded stretch on, so an alarm a hazard raised
+   may end a moment after it; a tick without a frame (a camera gap) takes the word of the frame
+   before it. It also spends at most
    ``max_clear_unsafe_fraction`` of the clear walking UNSAFE (measured, when only onsets were
    counted: a calibrated model that entered UNSAFE at a hazard and never left it raised no false
    alarm and spent 44% of a building's clear walking UNSAFE). Shifting
@@ -44,7 +49,7 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    more sensitive, and it is fitted to the caregiver's hazards, not to a quiet minute.
    Nor may the offset silence the caregiver's hazards (``keep_caregiver_warnings``, one walk):
    it stops below the first offset under which an excluded stretch that the model warns of at
-   offset 0 (UNSAFE at any of its frames, before the cut or after it) is no longer warned of,
+   offset 0 (the loop UNSAFE at any of its frames, before the cut or after it) is no longer warned of,
    and the false-alarm target is then missed, and reported (measured: building 9009 warned of 2
    hazards of its benchmark walk before adapting and of none after, at offset +2.50).
 
@@ -58,6 +63,7 @@ batch order drawn from (seed, step)), so a resumed run equals an uninterrupted o
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -72,7 +78,7 @@ from walkaid.horizon import CLEAR_GRACE_S
 from walkaid.metrics import rank_auc
 from walkaid.replay.metrics import false_alarm_starts, frame_intervals_s, quiet_for
 
-# The standard preset's numbers come from the config; the hysteresis is the live loop's.
+# The standard preset's numbers come from the config; held-out parts are scored through the live loop (RecordedLoop).
 OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
 
 
@@ -236,66 +242,111 @@ def walk_probabilities(nets: dict[str, nn.Module], sequence: torch.Tensor) -> np
     return head.forward_embedded(embedded.unsqueeze(0))[0][0].numpy().astype(np.float64)
 
 
-def unsafe_states(p: np.ndarray, t_s: np.ndarray, hysteresis) -> np.ndarray:
-    """Whether the live hysteresis is UNSAFE at each frame of p(t) (frames at their walk times)."""
-    from walkaid.runtime.hysteresis import Hysteresis
+class RecordedLoop:
+    """The live loop over a recorded p(t) (:mod:`walkaid.replay.recorded`): the yardstick ``walkaid tune``,
+    ``walkaid replay`` and ``walkaid evaluate warnings`` score p with, here with the hysteresis ``settings``
+    and the rest (camera, rate, scheduler) of ``config``.
 
-    h = Hysteresis(hysteresis)
-    return np.array([h.update(float(p_i), float(t_i)) == "UNSAFE" for p_i, t_i in zip(p, t_s)], bool)
+    Each held-out walk is one trace: its frames at their walk times, each answered with its p (NaN: a
+    model error), so a camera gap, a model error and the ticks' timing count as they count live and
+    in the benchmark, not as a bare hysteresis over the frames would have them.
+    """
+
+    def __init__(self, config, settings):
+        from walkaid.replay.recorded import recorded_parts
+
+        self.config, self.settings = config, settings
+        self.parts = recorded_parts(config)
+
+    def ticks(self, p: np.ndarray, t_s: np.ndarray) -> dict[str, np.ndarray]:
+        """:func:`walkaid.replay.recorded.simulate_ticks` of frames 0..n-1 at ``t_s`` (walk seconds) with p ``p``."""
+        from walkaid.replay.recorded import RecordedModel, Trace, simulate_ticks
+
+        p, t_s = np.asarray(p, np.float64), np.asarray(t_s, np.float64)
+        if not len(t_s):
+            return {"t_s": np.zeros(0), "frame": np.zeros(0, np.int64), "p": np.zeros(0), "unsafe": np.zeros(0, bool)}
+        trace = Trace("held-out part", np.arange(len(t_s)), t_s, p, None, float(t_s[0]))  # no truth: adapt scores clear walking by the caregiver's word
+        model = RecordedModel(dict(enumerate(p.tolist())))
+        # the search replays each walk dozens of times: its camera gaps and model errors are not news each time
+        runtime_log = logging.getLogger("walkaid.runtime")
+        level = runtime_log.level
+        runtime_log.setLevel(logging.CRITICAL)
+        try:
+            return simulate_ticks(trace, self.config, self.settings, {**self.parts, "model": model})
+        finally:
+            runtime_log.setLevel(level)
 
 
-def scored_clear(t_s: np.ndarray, clear: np.ndarray | None = None) -> np.ndarray:
-    """bool per frame: the clear walking false alarms are counted in, as the benchmark counts them
-    (:mod:`walkaid.replay.metrics`): a frame the caregiver did not exclude, at least ``CLEAR_GRACE_S``
-    after the last one they did (an alarm a hazard raised may end a moment after it)."""
+def latest_frame(t_s: np.ndarray, at_t_s: np.ndarray) -> np.ndarray:
+    """Per time of ``at_t_s``: the index of the latest frame of ``t_s`` (sorted) at or before it (0 before the first)."""
+    k = np.searchsorted(np.asarray(t_s, np.float64), np.asarray(at_t_s, np.float64) + 1e-6, side="right") - 1
+    return np.maximum(k, 0)
+
+
+def scored_clear(t_s: np.ndarray, clear: np.ndarray | None = None, at_t_s: np.ndarray | None = None) -> np.ndarray:
+    """bool per time of ``at_t_s`` (default: per frame, at ``t_s``): the clear walking false alarms are
+    counted in, as the benchmark counts them (:mod:`walkaid.replay.metrics`): the latest frame at or
+    before it is one the caregiver did not exclude, at least ``CLEAR_GRACE_S`` after the last one they
+    did (an alarm a hazard raised may end a moment after it). A loop tick without a frame of its own (a
+    camera gap) takes the word of the frame before it."""
+    t_s = np.asarray(t_s, np.float64)
+    at = t_s if at_t_s is None else np.asarray(at_t_s, np.float64)
     if clear is None:
-        return np.ones(len(t_s), bool)
+        return np.ones(len(at), bool)
     clear = np.asarray(clear, bool)
-    return clear & quiet_for(np.asarray(t_s, np.float64)[~clear], t_s, CLEAR_GRACE_S)
+    if not len(t_s):
+        return np.zeros(len(at), bool)
+    return clear[latest_frame(t_s, at)] & quiet_for(t_s[~clear], at, CLEAR_GRACE_S)
 
 
-def alarms(p: np.ndarray, t_s: np.ndarray, hysteresis, clear: np.ndarray | None = None) -> tuple[int, int, float]:
-    """The live hysteresis over p(t) (frames at their walk times) on the :func:`scored_clear` frames of
-    ``clear``: (false alarms, those frames spent UNSAFE, their seconds). A false alarm is each stretch of
-    them spent UNSAFE, however the alarm began."""
-    scored = scored_clear(t_s, clear)
-    unsafe = unsafe_states(p, t_s, hysteresis)
-    seconds = float(np.sum(frame_intervals_s(t_s)[scored]))
-    return int(false_alarm_starts(unsafe, scored).sum()), int((unsafe & scored).sum()), seconds
+def alarms(p: np.ndarray, t_s: np.ndarray, loop: RecordedLoop, clear: np.ndarray | None = None) -> tuple[int, float, float]:
+    """p(t) (frames at their walk times) through the live loop, scored on the ticks :func:`scored_clear` calls
+    clear walking: (false alarms, seconds of that clear walking spent UNSAFE, its seconds), as the
+    benchmark counts them (:func:`walkaid.replay.metrics.evaluate`): a false alarm is each stretch of clear
+    walking spent UNSAFE, however the alarm began; a tick stands for the time to the next one."""
+    ticks = loop.ticks(p, t_s)
+    scored = scored_clear(t_s, clear, ticks["t_s"])
+    unsafe = ticks["unsafe"]
+    intervals = frame_intervals_s(ticks["t_s"])
+    return (int(false_alarm_starts(unsafe, scored).sum()), float(np.sum(intervals[scored & unsafe])),
+            float(np.sum(intervals[scored])))
 
 
-def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis,
+def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,
                           clear: list[np.ndarray] | None, offset: float) -> dict:
-    """The held-out walks with ``offset`` added to logit(p): false alarms (the count and the rate per
-    10 min of clear walking) and the share of clear walking spent UNSAFE, counted as the benchmark does."""
+    """The held-out walks with ``offset`` added to logit(p), through the live loop (:func:`alarms`): false
+    alarms (the count and the rate per 10 min of clear walking) and the share of clear walking spent
+    UNSAFE, counted as the benchmark does."""
     clear = clear if clear is not None else [None] * len(t_s)
-    counted = [alarms(shift_p(p, offset), t, hysteresis, c) for p, t, c in zip(probabilities, t_s, clear)]
-    count, unsafe, seconds = (sum(c[i] for c in counted) for i in range(3))
-    frames = sum(int(scored_clear(t, c).sum()) for t, c in zip(t_s, clear))
+    counted = [alarms(shift_p(p, offset), t, loop, c) for p, t, c in zip(probabilities, t_s, clear)]
+    count, unsafe_s, seconds = (sum(c[i] for c in counted) for i in range(3))
     return {"logit_offset": float(offset), "false_alarms": count, "per_10min": count / seconds * 600.0 if seconds > 0 else math.nan,
-            "clear_unsafe_fraction": unsafe / frames if frames else math.nan}
+            "clear_unsafe_fraction": unsafe_s / seconds if seconds > 0 else math.nan}
 
 
-def held_out_references(t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None) -> dict[str, dict]:
-    """:func:`held_out_false_alarms` of the two floors on the held-out walks: always UNSAFE (p = 0) and never
+def held_out_references(t_s: list[np.ndarray], loop: RecordedLoop, clear: list[np.ndarray] | None) -> dict[str, dict]:
+    """:func:`held_out_false_alarms` of the two floors on the held-out walks, through the same loop at the same
+    frames (as :func:`walkaid.replay.recorded.reference_rows` runs them): always UNSAFE (p = 0) and never
     UNSAFE (p = 1). The ceiling, the caregiver's word, is clear wherever it is scored: no false alarm, 0% UNSAFE."""
-    return {name: held_out_false_alarms([np.full(len(t), p) for t in t_s], t_s, hysteresis, clear, 0.0)
+    return {name: held_out_false_alarms([np.full(len(t), p) for t in t_s], t_s, loop, clear, 0.0)
             for name, p in (("always_unsafe", 0.0), ("never_unsafe", 1.0))}
 
 
-def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray] | None,
+def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop, clear: list[np.ndarray] | None,
                   max_per_10min: float, max_clear_unsafe_fraction: float = 1.0,
                   max_offset: float = math.inf) -> tuple[float, list[dict]]:
     """The smallest logit offset (of OFFSET_GRID, up to ``max_offset``) meeting the targets on the held-out walks.
 
     The targets: at most ``max_per_10min`` false alarms, and at most ``max_clear_unsafe_fraction``
     of the clear walking spent UNSAFE (an alarm that begins at a hazard and never ends raises no
-    false alarm, but the wearer hears it all the same). Returns the offset and the rows tried; the
-    most lenient offset allowed when none meets them.
+    false alarm, but the wearer hears it all the same), each through the live loop
+    (:func:`held_out_false_alarms`). Returns the offset and the rows tried; the most lenient offset
+    allowed when none meets them. The search stops at the first offset that meets them: at most
+    ``len(OFFSET_GRID)`` runs of the loop per walk (measured: about 8 ms for 225 frames, 75 s at 3 Hz).
     """
     rows = []
     for b in OFFSET_GRID[OFFSET_GRID <= max_offset]:
-        rows.append(held_out_false_alarms(probabilities, t_s, hysteresis, clear, b))
+        rows.append(held_out_false_alarms(probabilities, t_s, loop, clear, b))
         if rows[-1]["per_10min"] <= max_per_10min and rows[-1]["clear_unsafe_fraction"] <= max_clear_unsafe_fraction:
             return float(b), rows
     return rows[-1]["logit_offset"], rows
@@ -307,30 +358,31 @@ def excluded_spans(clear: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
-def warned_spans(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis, clear: list[np.ndarray],
+def warned_spans(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop, clear: list[np.ndarray],
                  offset: float) -> list[bool]:
-    """Per excluded stretch of every walk, in order: whether the hysteresis is UNSAFE at any of its frames
-    with ``offset`` added to logit(p)."""
+    """Per excluded stretch of every walk, in order: whether the live loop (:class:`RecordedLoop`) is UNSAFE
+    at any tick whose latest frame is one of its frames, with ``offset`` added to logit(p)."""
     warned = []
     for p, t, c in zip(probabilities, t_s, clear):
-        unsafe = unsafe_states(shift_p(p, offset), t, hysteresis)
-        warned += [bool(unsafe[a:b].any()) for a, b in excluded_spans(c)]
+        ticks = loop.ticks(shift_p(p, offset), t)
+        at = latest_frame(t, ticks["t_s"])
+        warned += [bool(ticks["unsafe"][(at >= a) & (at < b)].any()) for a, b in excluded_spans(c)]
     return warned
 
 
-def keep_warnings_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], hysteresis,
+def keep_warnings_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,
                          clear: list[np.ndarray]) -> dict:
     """The largest logit offset (of OFFSET_GRID) under which every excluded stretch the model warns of
-    at offset 0 is still warned of, and each offset below it too.
+    at offset 0 is still warned of, and each offset below it too (through the live loop, :func:`warned_spans`).
 
     A positive offset raises p everywhere, so it can only take warnings away; the caregiver's
     exclusions say where something was in the way, and the operating point must not silence
     them. Returns ``{"stretches", "warned", "max_offset"}`` (``warned``: at offset 0).
     """
-    at_zero = warned_spans(probabilities, t_s, hysteresis, clear, 0.0)
+    at_zero = warned_spans(probabilities, t_s, loop, clear, 0.0)
     cap = float(OFFSET_GRID[0])
     for b in OFFSET_GRID[1:]:
-        if warned_spans(probabilities, t_s, hysteresis, clear, float(b)) != at_zero:
+        if warned_spans(probabilities, t_s, loop, clear, float(b)) != at_zero:
             break
         cap = float(b)
     return {"stretches": len(at_zero), "warned": int(sum(at_zero)), "max_offset": cap if any(at_zero) else math.inf}

@@ -24,8 +24,8 @@ ranges (read as "something was in the way") and the clear walking recalibrate th
 (logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
 apart); then the output is shifted by the smallest amount under which the held-out part, with
 the standard preset, raises at most --max-false-alarms (counted as `walkaid evaluate warnings`
-counts them: each stretch of clear walking spent UNSAFE; clear walking resumes 2 s after an
-excluded range) and spends at most 5% of its clear walking UNSAFE, but never so far
+counts them, through the same live loop over the recorded p: each stretch of clear walking spent
+UNSAFE; clear walking resumes 2 s after an excluded range) and spends at most 5% of its clear walking UNSAFE, but never so far
 that an excluded range the model warned of goes unwarned (one walk): then the target is missed and
 said so. The new file
 is exported and verified like `walkaid export` and records what it was adapted on; its
@@ -260,12 +260,14 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     tuned["temporal"] = adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)
     before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
     after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
-    held = (positives.holdout_t_s, standard, positives.holdout_clear)
+    # every held-out count, and the floors beside it, through the live loop over the recorded p, as the benchmark scores
+    loop = adapt.RecordedLoop(config, standard)
+    held = (positives.holdout_t_s, loop, positives.holdout_clear)
     # the excluded stretches of the whole walk, before the cut and after it, as the calibrated model reads them
     kept = {"skipped": "several walks: --exclude applies to each" if len(names) > 1 else "off", "max_offset": math.inf}
     if settings.keep_caregiver_warnings and len(names) == 1:
         kept = adapt.keep_warnings_offset([adapt.shift_p(p, shift, scale=scale) for p in before_cut] + after,
-                                          positives.before_cut_t_s + positives.holdout_t_s, standard,
+                                          positives.before_cut_t_s + positives.holdout_t_s, loop,
                                           positives.before_cut_clear + positives.holdout_clear)
     unbounded, _ = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction)
     offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction,
