@@ -225,3 +225,69 @@ def test_a_late_urgent_sound_needs_no_settle_after_s_of_its_own():
     a key the caregiver never set; the settle waits for the urgent sound instead."""
     config = parse_config("audio:\n  escalate_after_s: 10\n  urgent_after_s: 40\n")
     assert config.audio.urgent_after_s == 40 and config.audio.settle_after_s == 30
+
+
+# Found by a helper: a caregiver fixing a config one `config check` at a time. A bad key hid the checks that need
+# the file's other keys (the camera, the sounds folder, the model file), and a section's first contradiction hid its next.
+EVERY_PROBLEM = """\
+camera:
+  fps: -1
+  device: fast
+  reconnect_min_s: 9
+  reconnect_max_s: 2
+hysteresis:
+  t_enter: 0.8
+  t_exit: 0.6
+audio:
+  reopen_min_s: 9
+  reopen_max_s: 2
+  escalate_after_s: 10
+  urgent_after_s: 5
+  sounds_dir: /nonexistent-sounds
+model:
+  path: /nonexistent-model.pt
+"""
+
+
+def test_every_problem_is_listed_in_one_run(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(EVERY_PROBLEM)
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    problems = err.value.problems
+    expected = [":2: camera.fps: -1 is not allowed", ":3: camera.device: 'fast': no such file",
+                ":6: hysteresis: t_enter (0.8) must be below t_exit (0.6)",
+                ":9: audio: reopen_min_s (9.0) must not exceed reopen_max_s (2.0)",
+                ":9: audio: urgent_after_s (5.0) must not be below escalate_after_s (10.0)",
+                ":14: audio.sounds_dir: '/nonexistent-sounds': no such folder"]
+    assert len(problems) == len(expected), problems
+    for want in expected:
+        assert sum(want in p for p in problems) == 1, (want, problems)
+    for line in problems:
+        assert line.startswith(f"{path}:") and "\n" not in line
+    # camera's own keys failed, so whether they agree with each other is not known yet, and is not guessed
+    assert not any("reconnect_min_s" in p for p in problems)
+    assert err.value.notes == [f"{path}:1: camera: whether its keys agree with each other is checked once its errors above are fixed"]
+
+
+def test_config_check_lists_every_problem_one_line_each_exit_2(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(EVERY_PROBLEM)
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    errors = [line for line in lines if line.startswith("walkaid: config error: ")]
+    notes = [line for line in lines if line.startswith("walkaid: note: ")]
+    assert len(errors) + len(notes) == len(lines) and len(notes) == 1 and "camera:" in notes[0]
+    assert len(errors) == 7, lines  # the six of load_config, and the model file
+    assert "model.path /nonexistent-model.pt: no such model file" in errors[-1] and f"{path}:16:" in errors[-1]
+
+
+def test_a_section_with_good_keys_is_checked_across_them_beside_another_sections_bad_key(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("rate:\n  inference_hz: -3\naudio:\n  settle_after_s: 5\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert len(err.value.problems) == 2 and "rate.inference_hz: -3" in err.value.problems[0]
+    assert f"{path}:3: audio: settle_after_s (5.0) must be 0 (never) or at least urgent_after_s (8.0)" == err.value.problems[1]
+    assert err.value.notes == []

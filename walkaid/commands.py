@@ -43,30 +43,39 @@ def _config_default(args: argparse.Namespace) -> int:
 
 
 def _config_check(args: argparse.Namespace) -> int:
-    from walkaid.config import ConfigError, load_config
+    import os
+    import sys
 
-    try:
-        cfg = load_config(args.file)
-    except ConfigError as exc:
-        for problem in exc.problems:
-            print(f"walkaid: config error: {problem}", file=__import__("sys").stderr)
-        return 2
-    name = "<stdin>" if args.file == "-" else args.file
+    from walkaid.config import ConfigError, check_config
     from walkaid.runtime.audio import check_sounds_dir
     from walkaid.runtime.model import resolve_model_path
 
-    if cfg.audio.sounds_dir is not None:
-        try:
-            check_sounds_dir(cfg.audio.sounds_dir)
-        except UserError as exc:
-            print(f"walkaid: config error: {name}: {exc}", file=__import__("sys").stderr)
-            return 2
-
-    model = resolve_model_path(cfg.model.path)
-    if not model.is_file():  # `walkaid run` would refuse it: say so now
-        print(f"walkaid: config error: {name}: model.path {cfg.model.path}: no such model file "
-              "(make one with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)", file=__import__("sys").stderr)
+    try:
+        checked = check_config(args.file)
+    except ConfigError as exc:  # not a file, or not YAML: nothing more to check
+        checked = None
+        problems, notes = exc.problems, exc.notes
+    if checked is not None:
+        problems, notes = checked.problems, checked.notes
+        # what `walkaid run` would refuse besides: checked on each key that is valid, whatever else is wrong
+        sounds = checked.valid.get(("audio", "sounds_dir"))
+        if sounds is not None and os.path.isdir(sounds):  # not a folder: a problem already
+            try:
+                check_sounds_dir(sounds)
+            except UserError as exc:  # "audio.sounds_dir '...': what is wrong with its files"
+                problems.append(f"{checked.where(('audio', 'sounds_dir'))}: {exc}")
+        model = checked.valid.get(("model", "path"))
+        if model is not None and not resolve_model_path(model).is_file():  # `walkaid run` would refuse it: say so now
+            problems.append(f"{checked.where(('model', 'path'))}: model.path {model}: no such model file "
+                            "(make one with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)")
+    if problems:
+        for problem in problems:
+            print(f"walkaid: config error: {problem}", file=sys.stderr)
+        for note in notes:
+            print(f"walkaid: note: {note}", file=sys.stderr)
         return 2
+    cfg = checked.config
+    name = "<stdin>" if args.file == "-" else args.file
     h = cfg.hysteresis.resolved()
     print(
         f"{name}: OK (sensitivity {cfg.hysteresis.sensitivity}: t_enter {h['t_enter']}, t_exit {h['t_exit']}, "

@@ -21,9 +21,9 @@ import sys
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
-from walkaid.configbase import MAX_CONFIG_BYTES, ConfigError, Section, commented_yaml, read_config_file, read_yaml, validate
+from walkaid.configbase import MAX_CONFIG_BYTES, Checked, ConfigError, Section, check, commented_yaml, read_config_file, read_yaml
 
 # Below this master volume the fault sound may go unheard, so the config is refused.
 MIN_VOLUME = 0.2
@@ -67,13 +67,10 @@ class CameraConfig(Section):
     reconnect_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a failed camera, seconds")
     reconnect_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between reopen attempts (backoff), seconds")
 
-    @model_validator(mode="after")
-    def _backoff_order(self) -> "CameraConfig":
+    def cross_field_problems(self) -> list[str]:
         if self.reconnect_min_s > self.reconnect_max_s:
-            raise ValueError(
-                f"reconnect_min_s ({self.reconnect_min_s}) must not exceed reconnect_max_s ({self.reconnect_max_s})"
-            )
-        return self
+            return [f"reconnect_min_s ({self.reconnect_min_s}) must not exceed reconnect_max_s ({self.reconnect_max_s})"]
+        return []
 
 
 class FisheyeConfig(Section):
@@ -156,12 +153,11 @@ class HysteresisConfig(Section):
                 values[key] = getattr(self, key)
         return values
 
-    @model_validator(mode="after")
-    def _thresholds_in_order(self) -> "HysteresisConfig":
+    def cross_field_problems(self) -> list[str]:
         v = self.resolved()
         if not v["t_enter"] < v["t_exit"]:
-            raise ValueError(f"t_enter ({v['t_enter']}) must be below t_exit ({v['t_exit']})")
-        return self
+            return [f"t_enter ({v['t_enter']}) must be below t_exit ({v['t_exit']})"]
+        return []
 
 
 class AudioConfig(Section):
@@ -233,19 +229,17 @@ class AudioConfig(Section):
         1.0, ge=0, le=1, description="how far the directional cue pans: 0 = always centred, 1 = fully to one ear when the residual is all on one side"
     )
 
-    @model_validator(mode="after")
-    def _escalation_order(self) -> "AudioConfig":
+    def cross_field_problems(self) -> list[str]:
+        problems = []
         if self.reopen_min_s > self.reopen_max_s:
-            raise ValueError(f"reopen_min_s ({self.reopen_min_s}) must not exceed reopen_max_s ({self.reopen_max_s})")
+            problems.append(f"reopen_min_s ({self.reopen_min_s}) must not exceed reopen_max_s ({self.reopen_max_s})")
         if self.urgent_after_s < self.escalate_after_s:
-            raise ValueError(
-                f"urgent_after_s ({self.urgent_after_s}) must not be below escalate_after_s ({self.escalate_after_s})"
-            )
+            problems.append(f"urgent_after_s ({self.urgent_after_s}) must not be below escalate_after_s ({self.escalate_after_s})")
         if "settle_after_s" in self.model_fields_set and 0 < self.settle_after_s < self.urgent_after_s:
-            raise ValueError(f"settle_after_s ({self.settle_after_s}) must be 0 (never) or at least urgent_after_s ({self.urgent_after_s})")
-        if 0 < self.alive_tick_s < 2:
-            raise ValueError(f"alive_tick_s ({self.alive_tick_s}) must be 0 (off) or at least 2 seconds (a tick more often is a buzz)")
-        return self
+            problems.append(f"settle_after_s ({self.settle_after_s}) must be 0 (never) or at least urgent_after_s ({self.urgent_after_s})")
+        if 0 < self.alive_tick_s < 2:  # one key, but a range with a hole in it: pydantic's bounds cannot say it
+            problems.append(f"alive_tick_s ({self.alive_tick_s}) must be 0 (off) or at least 2 seconds (a tick more often is a buzz)")
+        return problems
 
 
 EVENT_LOG_AUTO = "auto"
@@ -306,34 +300,50 @@ WHAT = "a walkaid config"
 TRAINING_ONLY_KEYS = frozenset({"gan", "invgen", "classifier", "reannotate", "temporal", "augment", "checkpoint"})
 
 
-def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
-    """Validate YAML text. An empty document is the default config."""
+def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[WalkaidConfig]:
+    """Every problem of YAML text as a walkaid config, listed at once (a file that is no YAML: a :class:`ConfigError`).
+
+    The keys' values, each section's keys against each other (where each of them is valid), and
+    what must exist on this computer (the camera, the sounds folder; where that key is valid).
+    """
     data, lines = read_yaml(text, source, WalkaidConfig, WHAT)
     if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
         raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
                                    "`walkaid config default` writes one"])
-    config = validate(WalkaidConfig, data, lines, source)
-    problem = camera_device_problem(config.camera.device)
-    if problem is not None:
-        line = lines.get(("camera", "device"))
-        raise ConfigError(source, [f"{source}:{line}: camera.device: {problem}" if line else f"{source}: camera.device: {problem}"])
-    sounds = config.audio.sounds_dir
+    checked = check(WalkaidConfig, data, lines, source)
+    if ("camera", "device") in checked.valid:
+        problem = camera_device_problem(checked.valid[("camera", "device")])
+        if problem is not None:
+            checked.add(("camera", "device"), problem)
+    sounds = checked.valid.get(("audio", "sounds_dir"))
     if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.audio.check_sounds_dir
-        line = lines.get(("audio", "sounds_dir"))
-        where = f"{source}:{line}" if line else source
-        raise ConfigError(source, [f"{where}: audio.sounds_dir: {sounds!r}: no such folder (a folder of the warning WAV "
-                                   "files, see sounds/README.md; null = the sounds shipped with walkaid)"])
-    return config
+        checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "
+                                             "sounds/README.md; null = the sounds shipped with walkaid)")
+    checked.problems.sort(key=lambda line: _line_number(line, source))  # in the file's order
+    return checked
+
+
+def _line_number(problem: str, source: str) -> int:
+    head = problem[len(source) + 1:].split(":", 1)[0]
+    return int(head) if head.isdigit() else 0
+
+
+def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
+    """Validate YAML text. An empty document is the default config."""
+    return check_config_text(text, source).raise_if_any()
+
+
+def check_config(path: str | Path) -> Checked[WalkaidConfig]:
+    """:func:`check_config_text` of a file, ``"-"`` = standard input (a file that cannot be read: a :class:`ConfigError`)."""
+    if str(path) == "-":
+        return check_config_text(sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1), "<stdin>")
+    raw = read_config_file(path, WHAT, f"`walkaid config default > {Path(path).name}` writes one")
+    return check_config_text(raw, str(Path(path)))
 
 
 def load_config(path: str | Path | None) -> WalkaidConfig:
     """Load a config file; ``None`` gives the defaults and ``"-"`` reads standard input."""
-    if path is None:
-        return WalkaidConfig()
-    if str(path) == "-":
-        return parse_config(sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1), "<stdin>")
-    raw = read_config_file(path, WHAT, f"`walkaid config default > {Path(path).name}` writes one")
-    return parse_config(raw, str(Path(path)))
+    return WalkaidConfig() if path is None else check_config(path).raise_if_any()
 
 
 # --------------------------------------------------------------------------- the commented default

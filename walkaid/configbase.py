@@ -10,7 +10,11 @@ a person can act on, and one commented-YAML writer.
   replace the first); it returns the data and the line of every key. ``2e-4`` is a number, as
   in YAML 1.2 (PyYAML alone reads it as a string).
 - :func:`validate` turns pydantic's errors into :class:`ConfigError` lines
-  ``file:line: key.path: bad value is not allowed: what is wrong (the key's description)``.
+  ``file:line: key.path: bad value is not allowed: what is wrong (the key's description)``;
+  :func:`check` gives every such line at once, with what is known of the keys that are valid
+  (for the checks a config needs beyond its own values: a file that must exist...).
+- A section's checks *between* its keys (t_enter < t_exit) are :meth:`Section.cross_field_problems`,
+  every one listed; they run only on a section whose keys are each valid.
 - :func:`commented_yaml` writes a config with every key commented with its meaning and bounds;
   the file reads back as the same config.
 """
@@ -19,10 +23,11 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Any, TypeVar
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
 from walkaid.errors import UserError
 
@@ -37,17 +42,40 @@ class Section(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True, allow_inf_nan=False)
 
+    def cross_field_problems(self) -> list[str]:
+        """What is wrong between this section's keys, each valid on its own: one line each, empty when nothing.
+
+        Override it rather than adding a ``model_validator``: every line is listed, not only the first.
+        """
+        return []
+
+    @model_validator(mode="after")
+    def _keys_agree(self) -> "Section":
+        problems = self.cross_field_problems()
+        if problems:  # one message, a line per problem; validate() lists each line as a problem of its own
+            raise ValueError("\n".join(problems))
+        return self
+
+
+def _checks_across_keys(model: type[BaseModel]) -> bool:
+    """Whether ``model`` has checks between its keys (which cannot run while one of its keys is invalid)."""
+    own = getattr(model, "cross_field_problems", None) is not Section.cross_field_problems
+    others = set(model.__pydantic_decorators__.model_validators) - {"_keys_agree"}
+    return own or bool(others)
+
 
 class ConfigError(UserError):
     """Invalid config: ``problems`` holds one line per problem."""
 
-    def __init__(self, source: str, problems: list[str]):
+    def __init__(self, source: str, problems: list[str], notes: list[str] | None = None):
         self.source = source
         self.problems = problems
+        # What could not be checked because of a problem listed (a section's keys against each other): not errors.
+        self.notes = list(notes or [])
         super().__init__("\n".join(problems) if problems else f"{source}: invalid config")
 
     def __reduce__(self):  # so that it crosses from a worker process intact (evaluate --jobs)
-        return type(self), (self.source, self.problems)
+        return type(self), (self.source, self.problems, self.notes)
 
 
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
@@ -179,7 +207,8 @@ def _model_at(root: type[BaseModel], path: tuple) -> type[BaseModel] | None:
     return model
 
 
-def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, int], source: str) -> str:
+def _key_path(root: type[BaseModel], error: dict[str, Any]) -> tuple:
+    """The key path an error is about, without pydantic's extra loc parts (validator and union member names)."""
     loc = tuple(part for part in error["loc"] if not (isinstance(part, str) and part.startswith("function-")))
     # pydantic reports union members as extra loc parts ('int', 'str'); drop what is not a real key.
     real: list = []
@@ -190,13 +219,19 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
             model = _model_at(root, tuple(real))
         elif isinstance(part, int):
             real.append(part)
+    return tuple(real)
+
+
+def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, int], source: str) -> list[str]:
+    """The lines of one pydantic error: one, or one per problem of a section's :meth:`Section.cross_field_problems`."""
+    real = list(_key_path(root, error))
     key = _key_name(tuple(real))
     line = next((lines[tuple(real[:n])] for n in range(len(real), 0, -1) if tuple(real[:n]) in lines), None)
     where = f"{source}:{line}" if line else source
     if error["type"] == "extra_forbidden":
         parent = _model_at(root, tuple(real[:-1]))
         allowed = ", ".join(parent.model_fields) if parent else ""
-        return f"{where}: {key}: unknown key (allowed here: {allowed})"
+        return [f"{where}: {key}: unknown key (allowed here: {allowed})"]
     value = error.get("input")
     shown = repr(value) if not isinstance(value, dict) else "a mapping"
     if len(shown) > 60:
@@ -208,18 +243,84 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
         description = owner.model_fields[str(real[-1])].description or ""
     hint = f" ({description})" if description and error["type"] != "value_error" else ""
     if error["type"] == "value_error" or error["type"] == "model_type" and not real:
-        return f"{where}: {key}: {message}"
-    return f"{where}: {key}: {shown} is not allowed: {message}{hint}"
+        return [f"{where}: {key}: {part}" for part in message.split("\n")]
+    return [f"{where}: {key}: {shown} is not allowed: {message}{hint}"]
 
 
-def validate(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -> Model:
-    """``root`` validated from ``data``, or a :class:`ConfigError` with one line per key at fault."""
+def _across_keys(root: type[BaseModel], error: dict[str, Any], path: tuple) -> bool:
+    """Whether ``error`` is a model's check between its keys (its keys are then each valid), not a key's own."""
+    return error["type"] == "value_error" and (not path or _model_at(root, path) is not None)
+
+
+@dataclass
+class Checked(Generic[Model]):
+    """What :func:`check` found: the config (None when anything is wrong), one line per problem, and notes."""
+
+    source: str
+    lines: dict[tuple, int]
+    config: Model | None
+    problems: list[str]
+    notes: list[str]
+    # Every key of every section (and every top-level key) whose own value is valid: its value as given (the default
+    # where the file does not give it), for the checks beyond the values (a file that must exist), which can run on
+    # it whatever else is wrong.
+    valid: dict[tuple, Any] = field(default_factory=dict)
+
+    def where(self, path: tuple) -> str:
+        """``file:line`` of a key path (of its section where the key is not given), or the file."""
+        line = next((self.lines[path[:n]] for n in range(len(path), 0, -1) if path[:n] in self.lines), None)
+        return f"{self.source}:{line}" if line else self.source
+
+    def add(self, path: tuple, problem: str) -> None:
+        """One more problem, about the key at ``path``: ``file:line: key.path: problem``; the config is then None."""
+        self.problems.append(f"{self.where(path)}: {_key_name(path)}: {problem}")
+        self.config = None
+
+    def raise_if_any(self) -> Model:
+        """The config, or a :class:`ConfigError` with every problem found."""
+        if self.problems or self.config is None:
+            raise ConfigError(self.source, self.problems, self.notes)
+        return self.config
+
+
+def _valid_values(root: type[BaseModel], data: dict, bad: set[tuple]) -> dict[tuple, Any]:
+    def at_fault(path: tuple) -> bool:
+        return any(path[:n] in bad for n in range(1, len(path) + 1))
+
+    out: dict[tuple, Any] = {}
+    for name, info in root.model_fields.items():
+        annotation = info.annotation
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            given = data.get(name, {})
+            if at_fault((name,)) or not isinstance(given, dict):
+                continue
+            for key, sub in annotation.model_fields.items():
+                if not at_fault((name, key)):
+                    out[(name, key)] = given[key] if key in given else sub.get_default(call_default_factory=True)
+        elif not at_fault((name,)):
+            out[(name,)] = data[name] if name in data else info.get_default(call_default_factory=True)
+    return out
+
+
+def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -> Checked[Model]:
+    """Every problem of ``data`` as ``root`` (a line each), and the value of every key that is valid itself.
+
+    A section's checks between its keys run only when each of its keys is valid: for a section
+    that has such checks and a key at fault, a note says they are still to come.
+    """
     try:
-        return root.model_validate(data)
+        config = root.model_validate(data)
     except ValidationError as exc:
-        problems: list[str] = []
-        for error in exc.errors():
-            line = _describe(root, error, lines, source)
+        errors = exc.errors()
+    else:
+        return Checked(source, lines, config, [], [], _valid_values(root, data, set()))
+    problems: list[str] = []
+    bad: set[tuple] = set()
+    for error in errors:
+        path = _key_path(root, error)
+        if not _across_keys(root, error, path):
+            bad.add(path)
+        for line in _describe(root, error, lines, source):
             # A union (e.g. `int | str`) reports one error per member: keep one line per key.
             head = line.split(" is not allowed: ")[0]
             same = [i for i, p in enumerate(problems) if p.split(" is not allowed: ")[0] == head]
@@ -229,7 +330,19 @@ def validate(root: type[Model], data: dict, lines: dict[tuple, int], source: str
                 problems[i] = problems[i].replace(" (", f" or {extra} (", 1) if " (" in problems[i] else problems[i] + f" or {extra}"
             else:
                 problems.append(line)
-        raise ConfigError(source, problems) from None
+    notes = []
+    for name, info in root.model_fields.items():
+        section = info.annotation
+        if (isinstance(section, type) and issubclass(section, BaseModel) and _checks_across_keys(section)
+                and (name,) not in bad and any(len(p) > 1 and p[0] == name for p in bad)):
+            where = f"{source}:{lines[(name,)]}" if (name,) in lines else source
+            notes.append(f"{where}: {name}: whether its keys agree with each other is checked once its errors above are fixed")
+    return Checked(source, lines, None, problems, notes, _valid_values(root, data, bad))
+
+
+def validate(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -> Model:
+    """``root`` validated from ``data``, or a :class:`ConfigError` with one line per key at fault."""
+    return check(root, data, lines, source).raise_if_any()
 
 
 # --------------------------------------------------------------------------- the commented writer
