@@ -42,3 +42,6 @@ def test_a_short_soak_logs_both_stalls_as_faults(tiny_model, tmp_path, capsys):
     assert results["stalls_injected"] == 2 and results["stalls_logged"] == 2  # each stall is an audio_stall event
     assert len(results["first_sound_fault_s"]) == 2 and all(math.isfinite(s) for s in results["first_sound_fault_s"])  # ... and a fault
     assert {"on_time_fraction", "lateness_ms", "rss_start_mib", "rss_end_mib", "camera_reconnects"} <= set(results)
+    # the fault episodes that ended while SAFE, each answered by "recovered" or cut off (tests/bench/test_soak.py)
+    assert {"fault_episodes_ended_safe", "ended_safe_then_cut_off"} <= set(results) and results["ended_safe_unanswered"] >= 0
+    assert 0 <= results["ended_safe_then_recovered"] <= results["recovered_sounds"]

@@ -13,6 +13,9 @@ schedule:
 
 It prints whether the ticks stayed on time, how much the resident memory grew after the
 warm-up, and whether every stall was logged (as an ``audio_stall`` event) and became a fault.
+Its random frames mostly look blocked, so the way is UNSAFE almost always and "recovered"
+(never played while UNSAFE) is rare: :class:`RecoveryTally` counts the fault episodes that
+ended while the way was SAFE, each of which owes a "recovered", so that a broken one shows.
 """
 
 from __future__ import annotations
@@ -33,6 +36,39 @@ FLICKER_EVERY_S, FLICKER_S = 7.0, 0.4  # a gap the debounce must ride through wi
 DROPOUT_EVERY_S, DROPOUT_S = 45.0, 2.5  # a real loss: one fault, one recovery
 STALL_S = 4.0
 ON_TIME_S = 0.050  # a tick later than this after its due time counts as late
+
+
+class RecoveryTally:
+    """From the tick records: the fault episodes that ended while the way was SAFE, and what followed each.
+
+    Each owes a "recovered", unless a hazard (or urgent) sound or a new fault comes first and
+    makes it moot; ``unanswered`` are those neither followed (a broken "recovered", or one the
+    run's end cut off).
+    """
+
+    def __init__(self) -> None:
+        self.ended_safe = 0  # fault episodes whose first tick without the fault was SAFE
+        self.recovered = 0  # of them: a "recovered" played before any hazard sound or new fault
+        self.cut_off = 0  # of them: a hazard or urgent sound, or a new fault, came first
+        self._in_fault = False
+        self._owed = False
+
+    def observe(self, record) -> None:
+        if self._in_fault and record.fault is None and record.state == "SAFE":
+            self.ended_safe += 1
+            self._owed = True
+        self._in_fault = record.fault is not None
+        if self._owed:
+            if record.sound == "recovered":
+                self.recovered += 1
+                self._owed = False
+            elif record.fault is not None or record.sound in ("hazard", "urgent"):
+                self.cut_off += 1
+                self._owed = False
+
+    @property
+    def unanswered(self) -> int:
+        return self.ended_safe - self.recovered - self.cut_off
 
 
 class FlickeringCapture:
@@ -142,8 +178,10 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     lateness_s: list[float] = []
     faults: list[tuple[float, str]] = []
     memory: dict[str, float] = {}
+    recoveries = RecoveryTally()
 
     def observe(record) -> None:
+        recoveries.observe(record)
         lateness_s.append(record.t_s - record.scheduled_s - record.timings_s.get("grab", 0.0))  # not the wait for a fresh frame
         if record.sound == "fault":
             faults.append((record.t_s - started_s, record.fault))
@@ -186,6 +224,8 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
                                 for at_s in stalls_at_s],
         "fault_episodes": summary.faults, "fault_sounds": summary.sounds.get("fault", 0),
         "recovered_sounds": summary.sounds.get("recovered", 0),
+        "fault_episodes_ended_safe": recoveries.ended_safe, "ended_safe_then_recovered": recoveries.recovered,
+        "ended_safe_then_cut_off": recoveries.cut_off, "ended_safe_unanswered": recoveries.unanswered,
         "hazard_sounds": summary.sounds.get("hazard", 0) + summary.sounds.get("urgent", 0), "camera_reconnects": source.reconnects,
         "dropouts": int(wall_s // DROPOUT_EVERY_S), "flickers": int(wall_s // FLICKER_EVERY_S),
         "model": getattr(parts["model"], "path", "?"),
@@ -205,6 +245,9 @@ def format_soak(r: dict[str, Any]) -> str:
         f"  camera: {r['flickers']} short gaps and {r['dropouts']} drop-outs scheduled, {r['camera_reconnects']} reconnects; "
         f"{r['fault_episodes']} fault episodes, {r['fault_sounds']} fault sounds, {r['recovered_sounds']} recovered "
         f"({r['hazard_sounds']} hazard or urgent sounds; \"recovered\" is not played while the way is unsafe)",
+        f"  recovered: {r['fault_episodes_ended_safe']} fault episodes ended while the way was SAFE: "
+        f"{r['ended_safe_then_recovered']} followed by \"recovered\", {r['ended_safe_then_cut_off']} cut off first by a "
+        f"hazard or a new fault, {r['ended_safe_unanswered']} neither   [target 0; {r['recovered_sounds']} \"recovered\" played in all]",
         f"  sound: {r['stalls_injected']} stalls injected, {r['stalls_logged']} logged ({r['stall_events']} audio_stall events, "
         f"{r['audio_reopened']} reopens); sound-output fault in the log {r['first_sound_fault_s']} s after each stall began",
     ]
