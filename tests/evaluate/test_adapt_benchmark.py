@@ -49,7 +49,7 @@ def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny
 
     out = tmp_path / "adapt"
     settings = AdaptSettings(steps=2, min_positives=5, max_excluded_fraction=1.0)
-    run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, walk_duration_s=30, settings=settings)
     results = json.loads((out / "results.json").read_text())
     (b,) = results["per_building"]
     assert b["seed"] == 9005 and b["refused"] is None and b["train_frames"] >= 5
@@ -74,7 +74,7 @@ def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny
     models = sorted((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))
     assert len(models) == 1
     mtime = models[0].stat().st_mtime_ns
-    run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, walk_duration_s=30, settings=settings)
     assert models[0].stat().st_mtime_ns == mtime
 
 
@@ -85,7 +85,7 @@ def test_a_model_adapted_by_other_code_is_adapted_again(tmp_path, tiny_fp32, mon
     from walkaid.train.adapt import AdaptSettings
 
     settings = AdaptSettings(steps=1, min_positives=5, max_excluded_fraction=1.0)
-    args = dict(command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    args = dict(command="test", seeds=[9005], guided_s=60, walk_duration_s=30, settings=settings)
     run_adapt_benchmark(str(tiny_fp32), tmp_path / "a", **args)
     monkeypatch.setattr(runs, "code_hash", lambda parts, skip=(): "other code")
     run_adapt_benchmark(str(tiny_fp32), tmp_path / "b", **args)
@@ -99,7 +99,7 @@ def test_buildings_adapted_in_parallel_give_the_same_results(tmp_path, tiny_fp32
     for jobs in (1, 2):
         monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / f"cache{jobs}"))  # each simulates and adapts afresh
         run_adapt_benchmark(str(tiny_fp32), tmp_path / f"o{jobs}", command="test", seeds=[9005, 9006], guided_s=60,
-                            seconds=30, settings=settings, jobs=jobs)
+                            walk_duration_s=30, settings=settings, jobs=jobs)
     one, two = (json.loads((tmp_path / f"o{jobs}" / "results.json").read_text()) for jobs in (1, 2))
     assert [b["seed"] for b in two["per_building"]] == [9005, 9006]
     same = lambda b: {k: v for k, v in b.items() if k not in ("guided_walk", "fine_tune_s")}  # noqa: E731  (its cache, its clock)
@@ -111,7 +111,7 @@ def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, 
     from walkaid.train.adapt import AdaptSettings
 
     settings = AdaptSettings(steps=2, min_positives=100000, max_excluded_fraction=1.0)
-    run_adapt_benchmark(str(tiny_fp32), tmp_path / "o", command="test", seeds=[9005], guided_s=60, seconds=30, settings=settings)
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "o", command="test", seeds=[9005], guided_s=60, walk_duration_s=30, settings=settings)
     (b,) = json.loads((tmp_path / "o" / "results.json").read_text())["per_building"]
     assert "adaptation needs at least 100000" in b["refused"]
     assert b["after"] == b["before"]

@@ -47,19 +47,19 @@ TITLES = {"before": "model before adapting", "after": "model after adapting", "o
           "always_unsafe": "always UNSAFE (p = 0)", "never_unsafe": "never UNSAFE (p = 1)"}
 
 
-def guided_walk(seed: int, seconds: float, camera_height_m: float) -> Path:
+def guided_walk(seed: int, duration_s: float, camera_height_m: float) -> Path:
     """The cached guided walk through building ``seed`` (simulated now if missing)."""
     from walkaid.data.sim import SIM_VERSION
     from walkaid.data.sim.simulate import SimSettings, simulate_walk
     from walkaid.resources import cache_dir
 
     walk_seed = seed + GUIDED_WALK_SEED_OFFSET
-    path = cache_dir() / "adapt" / f"guided-{seed}-w{walk_seed}-{seconds:g}s-{camera_height_m:g}m-{SIM_VERSION}"
+    path = cache_dir() / "adapt" / f"guided-{seed}-w{walk_seed}-{duration_s:g}s-{camera_height_m:g}m-{SIM_VERSION}"
     if (path / "walk.yaml").exists():
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=".sim-") as tmp:
-        simulate_walk(Path(tmp) / "walk", seed, SimSettings(seconds=seconds, camera_height_m=camera_height_m), walk_seed=walk_seed)
+        simulate_walk(Path(tmp) / "walk", seed, SimSettings(seconds=duration_s, camera_height_m=camera_height_m), walk_seed=walk_seed)
         (Path(tmp) / "walk").replace(path)
     return path
 
@@ -89,7 +89,7 @@ def _adapt_building(job: tuple) -> dict:
     from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
 
     torch.set_num_threads(1)
-    seed, model_file, model_key, settings, settings_key, guided_s, seconds, camera_height_m, config_path = job
+    seed, model_file, model_key, settings, settings_key, guided_s, walk_duration_s, camera_height_m, config_path = job
     guided = guided_walk(seed, guided_s, camera_height_m)
     walk = open_walk(guided)
     excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
@@ -106,7 +106,7 @@ def _adapt_building(job: tuple) -> dict:
             summary = {"refused": str(error)}
         atomic_write(summary_file, json.dumps(summary, default=str))
     summary = json.loads(summary_file.read_text())
-    spec = WalkSpec(seed, seconds, camera_height_m)
+    spec = WalkSpec(seed, walk_duration_s, camera_height_m)
     before = score_walk((spec, model_file, config_path))
     after = before if "refused" in summary else score_walk((spec, str(adapted), config_path))
     return {"seed": seed, "building": before["building"], "guided_walk": str(guided),
@@ -121,7 +121,7 @@ def _adapt_building(job: tuple) -> dict:
 
 
 def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int],
-                        guided_s: float = 180.0, seconds: float = 300.0, camera_height_m: float = 1.0,
+                        guided_s: float = 180.0, walk_duration_s: float = 300.0, camera_height_m: float = 1.0,
                         steps: int = 400, config_path: str | None = None, settings=None, jobs: int | None = 1) -> Path:
     """Adapt per building and score before/after; writes results.json and results.md in ``out_dir``.
 
@@ -143,7 +143,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
         raise UserError(f"--guided-seconds must be 60 to 1800, got {guided_s:g}")
     if steps < 1:
         raise UserError(f"--steps must be at least 1, got {steps}")
-    check_walk(seconds, camera_height_m)
+    check_walk(walk_duration_s, camera_height_m)
     config = load_config(config_path)  # a bad config fails now, not in every building's worker
     model_file = str(resolve_model_path(model_path or config.model.path))  # as its help says: the config's model
     load_model(model_file, threads=1)  # a bad model fails before minutes of simulation
@@ -157,7 +157,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     config_text = Path(config_path).read_text() if config_path else ""
     settings_key = hashlib.sha256(json.dumps([asdict(settings), config_text, code_hash(ADAPTING_CODE)],
                                              sort_keys=True).encode()).hexdigest()[:8]
-    work = [(seed, model_file, model_key, settings, settings_key, guided_s, seconds, camera_height_m, config_path)
+    work = [(seed, model_file, model_key, settings, settings_key, guided_s, walk_duration_s, camera_height_m, config_path)
             for seed in seeds]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
     with tqdm(total=len(seeds), unit="building", desc="evaluate adapt", disable=None) as bar:
@@ -173,7 +173,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
                     bar.update(1)
     results = {
         "format": "walkaid-adapt/1", "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
-        "seconds": seconds, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings),
+        "seconds": walk_duration_s, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings),
         "exclude_pad_s": EXCLUDE_PAD_S,
         "guided_walk_seed_offset": GUIDED_WALK_SEED_OFFSET,
         "pooled": {row: combine([b["rows"][row] for b in per_building]) for row in ROWS},

@@ -136,7 +136,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             raise UserError("warnings needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
         if args.jobs is not None and args.jobs < 1:
             raise UserError(f"--jobs must be at least 1, got {args.jobs}")
-        path = run_warnings(args.model, args.out, command=command, seeds=parse_seeds(args.seeds), seconds=args.seconds,
+        path = run_warnings(args.model, args.out, command=command, seeds=parse_seeds(args.seeds), walk_duration_s=args.seconds,
                             camera_height_m=args.camera_height, config_path=args.config, jobs=args.jobs)
     elif args.suite == "adapt":
         from walkaid.evaluate.adapt_benchmark import run_adapt_benchmark
@@ -147,7 +147,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         if args.jobs is not None and args.jobs < 1:
             raise UserError(f"--jobs must be at least 1, got {args.jobs}")
         path = run_adapt_benchmark(args.model, args.out, command=command, seeds=parse_seeds(args.seeds),
-                                   guided_s=args.guided_seconds, seconds=args.seconds, camera_height_m=args.camera_height,
+                                   guided_s=args.guided_seconds, walk_duration_s=args.seconds, camera_height_m=args.camera_height,
                                    steps=_steps(args.steps, several=False), config_path=args.config, jobs=args.jobs)
     elif args.suite == "real":
         from walkaid.evaluate.real import run_real

@@ -43,7 +43,7 @@ class WalkSpec:
     """One benchmark walk: the seed (building and walk), its length and the camera height."""
 
     seed: int
-    seconds: float
+    duration_s: float  # the walk's length
     camera_height_m: float
 
 
@@ -78,12 +78,12 @@ def walk_path(spec: WalkSpec) -> Path:
     from walkaid.data.sim.simulate import SimSettings, simulate_walk
     from walkaid.resources import cache_dir
 
-    path = cache_dir() / "warnings" / f"wearer-{spec.seed}-{spec.seconds:g}s-{spec.camera_height_m:g}m-{SIM_VERSION}"
+    path = cache_dir() / "warnings" / f"wearer-{spec.seed}-{spec.duration_s:g}s-{spec.camera_height_m:g}m-{SIM_VERSION}"
     if (path / "walk.yaml").exists():
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=".sim-") as tmp:
-        settings = SimSettings(seconds=spec.seconds, camera_height_m=spec.camera_height_m)
+        settings = SimSettings(seconds=spec.duration_s, camera_height_m=spec.camera_height_m)
         simulate_walk(Path(tmp) / "walk", spec.seed, settings)
         try:
             (Path(tmp) / "walk").replace(path)
@@ -226,15 +226,15 @@ def plot_results(path: Path, results: dict) -> Path:
     return path
 
 
-def check_walk(seconds: float, camera_height_m: float) -> None:
+def check_walk(duration_s: float, camera_height_m: float) -> None:
     """The benchmark walk's length and camera height, or one line saying what is allowed."""
-    if not 10.0 <= seconds <= 3600.0:
-        raise UserError(f"--seconds must be 10 to 3600, got {seconds:g}")
+    if not 10.0 <= duration_s <= 3600.0:
+        raise UserError(f"--seconds must be 10 to 3600, got {duration_s:g}")
     if not 0.2 <= camera_height_m <= 2.0:
         raise UserError(f"--camera-height must be 0.2 to 2.0 m, got {camera_height_m:g}")
 
 
-def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int], seconds: float = 300.0,
+def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int], walk_duration_s: float = 300.0,
                  camera_height_m: float = 1.0, config_path: str | None = None, jobs: int | None = None) -> Path:
     """Run the benchmark and write ``results.json``, ``results.md`` and ``results.png`` in ``out_dir``."""
     from tqdm import tqdm
@@ -243,7 +243,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     from walkaid.replay.metrics import Definitions, combine
     from walkaid.runtime.model import load_model, resolve_model_path
 
-    check_walk(seconds, camera_height_m)
+    check_walk(walk_duration_s, camera_height_m)
     config = load_config(config_path)  # a bad config or model fails before minutes of simulation
     model_file = str(resolve_model_path(model_path or config.model.path))
     load_model(model_file, threads=1)
@@ -251,7 +251,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
-    specs = [WalkSpec(seed, seconds, camera_height_m) for seed in seeds]
+    specs = [WalkSpec(seed, walk_duration_s, camera_height_m) for seed in seeds]
     work = [(spec, model_file, config_path) for spec in specs]
     with tqdm(total=len(specs), unit="walk", desc="evaluate warnings", disable=None) as bar:
         if jobs == 1:
@@ -268,7 +268,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     results = {
-        "format": "walkaid-warnings/1", "command": command, "model_file": model_file, "seeds": seeds, "seconds": seconds,
+        "format": "walkaid-warnings/1", "command": command, "model_file": model_file, "seeds": seeds, "seconds": walk_duration_s,
         "camera_height_m": camera_height_m, "hysteresis": asdict(HysteresisSettings.from_config(config.hysteresis)),
         "definitions": asdict(Definitions()),
         **{row: combine([w[row] for w in per_walk]) for row in ROWS},
