@@ -178,7 +178,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         from walkaid.evaluate.figures import run_figures
 
         path = run_figures(args.run, args.out, command=command, stereo_run=args.stereo_run,
-                           walk_seconds=args.walk_seconds, seed=args.seed)
+                           walk_duration_s=args.walk_seconds, seed=args.seed)
     print(f"walkaid evaluate {args.suite}: wrote {path}")
     return 0
 

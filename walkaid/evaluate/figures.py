@@ -46,7 +46,7 @@ def _models(ctx) -> dict:
 # --------------------------------------------------------------------------- simulated walks
 
 
-def corridor_walk(kind: str, seconds: float, size_px: int, seed: int, stereo: bool = False):
+def corridor_walk(kind: str, duration_s: float, size_px: int, seed: int, stereo: bool = False):
     """Frames (BGR, mono or side-by-side stereo) and truth of a straight walk.
 
     ``glass_door``: a glass door across the corridor; the walker walks up to it and stops
@@ -59,7 +59,7 @@ def corridor_walk(kind: str, seconds: float, size_px: int, seed: int, stereo: bo
     from walkaid.data.sim.simulate import STEREO_BASELINE_M
     from walkaid.data.sim.truth import GroundTruth
 
-    n = max(2, int(seconds * FPS))
+    n = max(2, int(duration_s * FPS))
     travel = SPEED_MPS * (n - 1) / FPS
     door_x = 1.0 + travel * 0.9 + 0.4
     hazards = [("glass_door", door_x, 0.0)] if kind == "glass_door" else []
@@ -201,7 +201,7 @@ def saliency_figure(report: Report, mono, stereo, frames: int) -> dict:
             "mean": {k: float(v.mean()) for k, v in maps.items()}}
 
 
-def timeseries_figure(report: Report, mono, stereo, seconds: float, seed: int) -> dict:
+def timeseries_figure(report: Report, mono, stereo, walk_duration_s: float, seed: int) -> dict:
     from walkaid.data.sim.simulate import SimSettings
 
     plt = pyplot()
@@ -214,14 +214,14 @@ def timeseries_figure(report: Report, mono, stereo, seconds: float, seed: int) -
     data = {}
     walk_px = SimSettings().size_px  # rendered as a recorded walk is, then preprocessed as its dataset was
     for ax, kind in zip(axes, ("glass_door", "shadows")):
-        frames, truth, t_s = corridor_walk(kind, seconds, walk_px, seed)
+        frames, truth, t_s = corridor_walk(kind, walk_duration_s, walk_px, seed)
         series = {}
         p = probabilities(models["mono"], preprocess(frames, mono, False))
         series["GONet"] = p["gonet"]
         if "temporal" in p:
             series["GONet+T"] = p["temporal"]
         if "stereo" in models:
-            sframes, _, _ = corridor_walk(kind, seconds, walk_px, seed, stereo=True)
+            sframes, _, _ = corridor_walk(kind, walk_duration_s, walk_px, seed, stereo=True)
             ps = probabilities(models["stereo"], preprocess(sframes, stereo, True))
             if "temporal" in ps:
                 series["GONet+TS"] = ps["temporal"]
@@ -244,9 +244,9 @@ def timeseries_figure(report: Report, mono, stereo, seconds: float, seed: int) -
     return data
 
 
-def run_figures(run, out, *, command: str, stereo_run: str | None = None, walk_seconds: float = 12.0, seed: int = 0) -> Path:
-    if walk_seconds < 1:
-        raise UserError(f"--walk-seconds must be at least 1, got {walk_seconds}")
+def run_figures(run, out, *, command: str, stereo_run: str | None = None, walk_duration_s: float = 12.0, seed: int = 0) -> Path:
+    if walk_duration_s < 1:
+        raise UserError(f"--walk-seconds must be at least 1, got {walk_duration_s}")
     mono = open_run(run, None, need=("gan", "invgen", "classifier"))
     if mono.ds.channels != 3:
         raise UserError(f"{run}: a {mono.ds.channels}-channel run; figures needs a mono run (--run) and takes a stereo one as --stereo-run")
@@ -260,7 +260,7 @@ def run_figures(run, out, *, command: str, stereo_run: str | None = None, walk_s
         report.fingerprints["stereo dataset"] = stereo.ds.fingerprint
     report.data["pairs"] = pairs_figure(report, mono, 6, seed)
     report.data["saliency"] = saliency_figure(report, mono, stereo, 64)
-    report.data["timeseries"] = timeseries_figure(report, mono, stereo, walk_seconds, seed)
+    report.data["timeseries"] = timeseries_figure(report, mono, stereo, walk_duration_s, seed)
     table = report.table("Time series: frame accuracy along each simulated walk", [("walk", "walk", ""), ("model", "model", ""),
                                                                                   ("accuracy", "accuracy", "pct"), ("frames", "frames", "")])
     for walk, d in report.data["timeseries"].items():

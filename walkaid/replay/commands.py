@@ -114,7 +114,7 @@ def replay_command(args) -> int:
 def demo_command(args) -> int:
     from walkaid.replay.demo import run_demo
 
-    return run_demo(model_path=args.model, seed=args.seed, seconds=args.seconds, out_dir=args.out)
+    return run_demo(model_path=args.model, seed=args.seed, duration_s=args.seconds, out_dir=args.out)
 
 
 def tune_command(args) -> int:

@@ -28,14 +28,14 @@ def shipped_model_path() -> Path:
     return resolve_model_path(ModelConfig().path)
 
 
-def demo_walk(seed: int, seconds: float) -> Path:
+def demo_walk(seed: int, duration_s: float) -> Path:
     """The cached demo walk for ``seed``, simulated now if it is not in the cache yet."""
     from walkaid.data.sim.simulate import SimSettings, simulate_walk
     from walkaid.data.walk import open_walk
 
     from walkaid.data.sim import SIM_VERSION
 
-    walk_dir = cache_dir() / f"demo-walk-{seed}-{seconds:g}s-{SIM_VERSION}"
+    walk_dir = cache_dir() / f"demo-walk-{seed}-{duration_s:g}s-{SIM_VERSION}"
     if walk_dir.exists():
         try:
             open_walk(walk_dir)
@@ -43,19 +43,19 @@ def demo_walk(seed: int, seconds: float) -> Path:
         except UserError as exc:
             log.warning("cached demo walk unusable (%s); simulating it again", exc)
             shutil.rmtree(walk_dir)
-    settings = SimSettings(seconds=seconds, camera_height_m=DEMO_CAMERA_HEIGHT_M)
+    settings = SimSettings(seconds=duration_s, camera_height_m=DEMO_CAMERA_HEIGHT_M)
     walk_dir.parent.mkdir(parents=True, exist_ok=True)
-    print(f"simulating a {seconds:g} s walk (seed {seed}) once; it is cached in {walk_dir}")
+    print(f"simulating a {duration_s:g} s walk (seed {seed}) once; it is cached in {walk_dir}")
     from tqdm import tqdm
 
     with tempfile.TemporaryDirectory(dir=walk_dir.parent, prefix=".demo-walk-") as tmp:
-        with tqdm(total=int(seconds * settings.fps), unit="frame", desc="simulate", leave=False, disable=None) as bar:
+        with tqdm(total=int(duration_s * settings.fps), unit="frame", desc="simulate", leave=False, disable=None) as bar:
             simulate_walk(Path(tmp) / "walk", seed, settings, progress=lambda done, total: bar.update(done - bar.n))
         (Path(tmp) / "walk").replace(walk_dir)  # only a complete walk reaches the cache
     return walk_dir
 
 
-def run_demo(model_path: str | None = None, seed: int = 1, seconds: float = 120.0, out_dir: str | None = None) -> int:
+def run_demo(model_path: str | None = None, seed: int = 1, duration_s: float = 120.0, out_dir: str | None = None) -> int:
     from walkaid.config import WalkaidConfig
     from walkaid.replay.replay import run_replay
     from walkaid.replay.report import console_summary
@@ -64,8 +64,8 @@ def run_demo(model_path: str | None = None, seed: int = 1, seconds: float = 120.
     from walkaid.data.sim_commands import MAX_SECONDS
     from walkaid.outdir import check_writable_dir, require_empty_dir
 
-    if not 0 < seconds <= MAX_SECONDS:  # NaN too
-        raise UserError(f"--seconds must be > 0 and at most {MAX_SECONDS:.0f}, got {seconds:g}")
+    if not 0 < duration_s <= MAX_SECONDS:  # NaN too
+        raise UserError(f"--seconds must be > 0 and at most {MAX_SECONDS:.0f}, got {duration_s:g}")
     if seed < 0:
         raise UserError(f"--seed must be 0 or more, got {seed}")
     if out_dir:  # before minutes of simulation
@@ -75,7 +75,7 @@ def run_demo(model_path: str | None = None, seed: int = 1, seconds: float = 120.
     if not model_file.exists():
         raise UserError(f"{model_file}: the shipped model is not there yet (train and `walkaid export` it, or pass --model FILE)")
     model = load_model(model_file)  # a broken model fails before minutes of simulation
-    walk = demo_walk(seed, seconds)
+    walk = demo_walk(seed, duration_s)
     config = WalkaidConfig()
     config.model.path = str(model_file)
     config.audio.backend = "recording"
