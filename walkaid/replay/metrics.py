@@ -291,15 +291,15 @@ def blocked_bands(d: Definitions = Definitions()) -> int:
     return len(_band_edges(d)) - 2
 
 
-def called_blocked_by_distance(p: np.ndarray, distance: np.ndarray, d: Definitions = Definitions()) -> dict[str, dict]:
-    """Per band of corridor distance (NaN: nothing in the corridor), the frames and those with p < 0.5.
+def called_blocked_by_distance(p: np.ndarray, distance_m: np.ndarray, d: Definitions = Definitions()) -> dict[str, dict]:
+    """Per band of corridor distance, metres (NaN: nothing in the corridor), the frames and those with p < 0.5.
 
-    A band's upper edge belongs to it (the truth calls ``distance <= horizon_m`` blocked).
+    A band's upper edge belongs to it (the truth calls ``distance_m <= horizon_m`` blocked).
     """
-    p, distance = np.asarray(p, np.float64), np.asarray(distance, np.float64)
+    p, distance_m = np.asarray(p, np.float64), np.asarray(distance_m, np.float64)
     scored = np.isfinite(p)
     edges = np.array(_band_edges(d))
-    band = np.where(np.isnan(distance), len(edges) - 1, np.clip(np.searchsorted(edges, distance, side="left") - 1, 0, len(edges) - 1))
+    band = np.where(np.isnan(distance_m), len(edges) - 1, np.clip(np.searchsorted(edges, distance_m, side="left") - 1, 0, len(edges) - 1))
     out = {}
     for k, name in enumerate(distance_bands(d)):
         at = scored & (band == k)
