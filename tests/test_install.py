@@ -73,7 +73,7 @@ def test_a_wheel_installed_outside_the_checkout_runs_the_demo_with_the_shipped_f
     env = {k: v for k, v in os.environ.items() if not k.startswith(("WALKAID_", "PYTHON"))}
     env.update(WALKAID_CACHE=str(tmp_path / "cache"), OMP_NUM_THREADS="1")
     found = json.loads(_run([str(python), "-c", (
-        "import json, walkaid; from walkaid.resources import shipped_dir; from walkaid.runtime.audio import SoundBank; "
+        "import json, walkaid; from walkaid.resources import shipped_dir; from walkaid.runtime.sounds import SoundBank; "
         "from walkaid.runtime.model import resolve_model_path; bank = SoundBank(); "
         "print(json.dumps({'package': walkaid.__file__, 'sounds': str(bank.directory), "
         "'model': str(resolve_model_path('models/gonet-t.fp32.pt')), "

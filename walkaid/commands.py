@@ -47,8 +47,8 @@ def _config_check(args: argparse.Namespace) -> int:
     import sys
 
     from walkaid.config import ConfigError, check_config
-    from walkaid.runtime.audio import check_sounds_dir
     from walkaid.runtime.model import resolve_model_path
+    from walkaid.runtime.sounds import check_sounds_dir
 
     try:
         checked = check_config(args.file)

@@ -10,11 +10,12 @@ import time
 import numpy as np
 import pytest
 
-from walkaid.runtime.audio import NullSink, SoundBank
+from walkaid.runtime.audio import NullSink
 from walkaid.runtime.clock import VirtualClock
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 from walkaid.runtime.loop import Loop
 from walkaid.runtime.scheduler import SchedulerSettings, WarningScheduler
+from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.sources import Frame
 
 

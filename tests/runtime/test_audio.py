@@ -14,12 +14,12 @@ import pytest
 
 from walkaid.config import AudioConfig
 from walkaid.runtime.audio import (
-    AudioError, CommandSink, GuardedSink, LateStarts, NullSink, RecordingSink, SoundBank, SoundDeviceSink, open_sink,
-    render,
+    AudioError, CommandSink, GuardedSink, LateStarts, NullSink, RecordingSink, SoundDeviceSink, open_sink,
 )
 from walkaid.runtime.direction import pan_gains
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
+from walkaid.runtime.sounds import SoundBank, render
 
 from .fakes import FakeDevice, ScriptedModel, make_loop, require_portaudio, wait_until
 

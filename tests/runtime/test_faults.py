@@ -26,7 +26,7 @@ from walkaid.cli import main
 from walkaid.config import parse_config
 from walkaid.data.walk import WalkMeta, WalkWriter
 from walkaid.errors import UserError
-from walkaid.runtime.audio import GuardedSink, SoundBank
+from walkaid.runtime.audio import GuardedSink
 from walkaid.runtime.clock import SystemClock, VirtualClock
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.live import run_live

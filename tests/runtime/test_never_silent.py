@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from walkaid.config import parse_config
-from walkaid.runtime.audio import NullSink, SoundBank
+from walkaid.runtime.audio import NullSink
 from walkaid.runtime.clock import SystemClock, VirtualClock
 from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
+from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.sources import CameraSource, PacedSource, TimedImage
 
 from .fakes import CameraRig, FakeCapture, ScriptedModel, ScriptedSource, make_loop, wait_until

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from walkaid.resources import shipped_dir
-from walkaid.runtime.audio import SoundBank
+from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.scheduler import Sound
 
 SOUNDS_DIR = shipped_dir("sounds")  # the checkout's sounds/ when the tests run from a clone
@@ -112,7 +112,7 @@ def test_a_missing_or_damaged_sound_file_is_made_from_its_signal(tmp_path, caplo
 
 def test_a_sounds_dir_that_is_not_six_usable_sounds_is_refused_in_one_line(tmp_path, capsys):
     from walkaid.cli import main
-    from walkaid.runtime.audio import sound_problems
+    from walkaid.runtime.sounds import sound_problems
 
     for sound in Sound:
         (tmp_path / f"{sound.value}.wav").write_bytes((SOUNDS_DIR / f"{sound.value}.wav").read_bytes())

@@ -98,11 +98,12 @@ def rss_mib() -> tuple[float, float]:
 def simulated_drift(rate_hz: float = 3.0, hours: float = 1.0, seed: int = 0) -> dict[str, float]:
     """Run the loop for ``hours`` on a virtual clock with random per-tick work; report drift."""
     from walkaid.config import SENSITIVITY_PRESETS
-    from walkaid.runtime.audio import NullSink, SoundBank
+    from walkaid.runtime.audio import NullSink
     from walkaid.runtime.clock import VirtualClock
     from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
     from walkaid.runtime.loop import Loop
     from walkaid.runtime.scheduler import SchedulerSettings, WarningScheduler
+    from walkaid.runtime.sounds import SoundBank
     from walkaid.runtime.sources import PacedSource, TimedImage
 
     clock = VirtualClock(1000.0)

@@ -44,13 +44,14 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from walkaid.errors import UserError
-from walkaid.runtime.audio import AudioSink, SoundBank
+from walkaid.runtime.audio import AudioSink
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.direction import pan_from_energies
 from walkaid.runtime.faults import FaultDebounce, FrozenDetector
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings, Safety
 from walkaid.runtime.model import TraversabilityModel
 from walkaid.runtime.scheduler import SchedulerSettings, Sound, WarningScheduler
+from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.sources import Frame, FrameSource
 
 log = logging.getLogger(__name__)

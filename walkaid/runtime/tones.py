@@ -6,7 +6,7 @@ short pulses with soft attack and release (no clicks, not startling), a distinct
 melodic contour per meaning (rising = good news, falling = something is wrong, steady
 repeated pulses = hazard), harmonics above 6 kHz left out (not shrill), and few sounds.
 
-``sounds/make_sounds.py`` writes these as the shipped WAV files; :class:`walkaid.runtime.audio.SoundBank`
+``sounds/make_sounds.py`` writes these as the shipped WAV files; :class:`walkaid.runtime.sounds.SoundBank`
 makes one here when its file is missing or damaged, so a broken install still tells the six
 meanings apart. ``sounds/README.md`` says what each sound means.
 """
