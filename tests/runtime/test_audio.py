@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 
 from walkaid.config import AudioConfig
-from walkaid.runtime.audio import (
-    AudioError, CommandSink, GuardedSink, LateStarts, NullSink, RecordingSink, SoundDeviceSink, open_sink,
-)
+from walkaid.runtime.audio import AudioError, CommandSink, NullSink, RecordingSink, SoundDeviceSink
 from walkaid.runtime.direction import pan_gains
+from walkaid.runtime.guard import GuardedSink, LateStarts, open_sink
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sounds import SoundBank, render

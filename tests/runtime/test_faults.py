@@ -26,8 +26,8 @@ from walkaid.cli import main
 from walkaid.config import parse_config
 from walkaid.data.walk import WalkMeta, WalkWriter
 from walkaid.errors import UserError
-from walkaid.runtime.audio import GuardedSink
 from walkaid.runtime.clock import SystemClock, VirtualClock
+from walkaid.runtime.guard import GuardedSink
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
@@ -190,7 +190,7 @@ def test_without_an_audible_output_run_refuses_to_start(tmp_path, stub, long_wal
     lines = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(lines) == 1, lines
     # the refusal alone: no error logged for the failed open beside it (a helper saw two lines)
-    assert not [r for r in caplog.records if r.levelname == "ERROR" and r.name == "walkaid.runtime.audio"]
+    assert not [r for r in caplog.records if r.levelname == "ERROR" and r.name in ("walkaid.runtime.audio", "walkaid.runtime.guard")]
     assert lines[0].startswith("walkaid: error: no audible sound output (sounddevice: ") and "audio.backend: recording" in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.yaml", "logs"]  # no walkaid-audio.wav here
     events = [json.loads(line) for line in (tmp_path / "logs" / "events.jsonl").read_text().splitlines()]

@@ -143,8 +143,9 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     """Run the real-time benchmark; returns the figures (see :func:`format_report`)."""
     from walkaid.config import SENSITIVITY_PRESETS
     from walkaid.errors import UserError
-    from walkaid.runtime.audio import AudioError, open_sink
+    from walkaid.runtime.audio import AudioError
     from walkaid.runtime.clock import SystemClock
+    from walkaid.runtime.guard import open_sink
     from walkaid.runtime.live import frame_wait_s
     from walkaid.runtime.loop import Loop, build_loop_parts
     from walkaid.runtime.model import load_model, resolve_model_path

@@ -72,7 +72,8 @@ def event_log_path(setting: str) -> Path:
 
 def _open_audio(config, clock, event_log):
     """The guarded sink; no audible output (unless recording or none was named) refuses the start."""
-    from walkaid.runtime.audio import AudioError, open_sink
+    from walkaid.runtime.audio import AudioError
+    from walkaid.runtime.guard import open_sink
 
     def on_event(event: dict) -> None:
         if event_log is not None:

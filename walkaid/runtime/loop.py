@@ -505,7 +505,7 @@ def build_loop_parts(
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
     is the config's fallback chain unless one is given.
     """
-    from walkaid.runtime.audio import open_sink
+    from walkaid.runtime.guard import open_sink
     from walkaid.runtime.model import load_model
 
     if model is None:
