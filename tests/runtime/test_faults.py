@@ -26,12 +26,13 @@ from walkaid.cli import main
 from walkaid.config import parse_config
 from walkaid.data.walk import WalkMeta, WalkWriter
 from walkaid.errors import UserError
+from walkaid.runtime.camera import CameraSource
 from walkaid.runtime.clock import SystemClock, VirtualClock
 from walkaid.runtime.guard import GuardedSink
 from walkaid.runtime.hysteresis import HysteresisSettings
 from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
-from walkaid.runtime.sources import CameraSource, Frame, VideoFileSource
+from walkaid.runtime.sources import Frame, VideoFileSource
 
 from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, require_portaudio, wait_until
 

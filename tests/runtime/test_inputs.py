@@ -61,7 +61,8 @@ def test_what_is_not_an_input_is_one_line_saying_what_is_allowed(tmp_path, name,
 
 def test_run_plays_an_image_folder_that_replay_accepts(tmp_path, stub):
     from walkaid.config import CameraConfig
-    from walkaid.runtime.sources import ImageFolderSource, make_source
+    from walkaid.runtime.camera import make_source
+    from walkaid.runtime.sources import ImageFolderSource
 
     folder = _image_folder(tmp_path / "images")
     assert open_input(folder).kind == "images" and open_input(folder).frame_count == 4

@@ -14,11 +14,12 @@ import pytest
 
 from walkaid.config import parse_config
 from walkaid.runtime.audio import NullSink
+from walkaid.runtime.camera import CameraSource
 from walkaid.runtime.clock import SystemClock, VirtualClock
 from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sounds import SoundBank
-from walkaid.runtime.sources import CameraSource, PacedSource, TimedImage
+from walkaid.runtime.sources import PacedSource, TimedImage
 
 from .fakes import CameraRig, FakeCapture, ScriptedModel, ScriptedSource, make_loop, wait_until
 from .test_faults import events_of, write_config, write_video
@@ -211,10 +212,10 @@ def test_a_sounds_dir_missing_its_sounds_is_refused_at_start_with_the_fault_soun
 
 
 def test_a_grabber_that_raises_lets_go_of_the_camera_and_a_new_one_takes_over(monkeypatch):
-    from walkaid.runtime import sources
+    from walkaid.runtime import camera
 
     rig = CameraRig()
-    frame, calls = sources.Frame, []
+    frame, calls = camera.Frame, []
 
     def fails_once(*args):
         calls.append(1)
@@ -222,7 +223,7 @@ def test_a_grabber_that_raises_lets_go_of_the_camera_and_a_new_one_takes_over(mo
             raise RuntimeError("a bug in the grabber")
         return frame(*args)
 
-    monkeypatch.setattr(sources, "Frame", fails_once)
+    monkeypatch.setattr(camera, "Frame", fails_once)
     captures = []
 
     def opener(*args):

@@ -5,8 +5,9 @@ import pytest
 
 from walkaid.config import CameraConfig
 from walkaid.errors import UserError
+from walkaid.runtime.camera import CameraSource, make_source
 from walkaid.runtime.clock import SystemClock, VirtualClock
-from walkaid.runtime.sources import CameraSource, PacedSource, TimedImage, VideoFileSource, WalkSource, make_source
+from walkaid.runtime.sources import PacedSource, TimedImage, VideoFileSource, WalkSource
 
 from .fakes import CameraRig, ScriptedModel, make_loop, read_each_tick, wait_until
 

@@ -1,6 +1,6 @@
 """``walkaid bench live``: latency, CPU and memory of the live loop, and drift over an hour.
 
-Real time, with a synthetic camera (a :class:`~walkaid.runtime.sources.CameraSource` over a
+Real time, with a synthetic camera (a :class:`~walkaid.runtime.camera.CameraSource` over a
 fake capture that delivers pre-made frames at ``camera.fps`` and resolution, so decoding
 costs nothing: a real camera adds its driver's and JPEG decoder's cost), the configured
 model (found as ``walkaid run`` finds it, from any folder; a missing one is refused rather
@@ -144,12 +144,12 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     from walkaid.config import SENSITIVITY_PRESETS
     from walkaid.errors import UserError
     from walkaid.runtime.audio import AudioError
+    from walkaid.runtime.camera import CameraSource
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.guard import open_sink
     from walkaid.runtime.live import frame_wait_s
     from walkaid.runtime.loop import Loop, build_loop_parts
     from walkaid.runtime.model import load_model, resolve_model_path
-    from walkaid.runtime.sources import CameraSource
 
     config = config.model_copy(deep=True)
     standard = SENSITIVITY_PRESETS["standard"]  # the thresholds only need to lie between the alternating p's

@@ -147,12 +147,12 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
 
     The two stalls begin at one third and two thirds of the run and last ``STALL_S`` (less
     in a short run, so that they do not overlap)."""
+    from walkaid.runtime.camera import CameraSource
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLog, EventLogger
     from walkaid.runtime.guard import GuardedSink
     from walkaid.runtime.live import frame_wait_s
     from walkaid.runtime.loop import Loop, build_loop_parts
-    from walkaid.runtime.sources import CameraSource
 
     config = config.model_copy(deep=True)
     warmup_s = min(60.0, seconds / 4) if warmup_s is None else warmup_s

@@ -95,12 +95,12 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
 
     An untrained model (``walkaid export --untrained``: its p means nothing) is refused unless
     ``allow_untrained`` (plumbing tests of the loop)."""
+    from walkaid.runtime.camera import make_source, opencv_opener
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLogger
     from walkaid.runtime.loop import Loop, build_loop_parts
     from walkaid.runtime.model import check_camera_channels, load_model
     from walkaid.runtime.sounds import SoundBank, check_sounds_dir
-    from walkaid.runtime.sources import make_source, opencv_opener
 
     clock = clock or SystemClock()
     signals = Signals().install()
