@@ -316,7 +316,7 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
         if problem is not None:
             checked.add(("camera", "device"), problem)
     sounds = checked.valid.get(("audio", "sounds_dir"))
-    if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.audio.check_sounds_dir
+    if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.sounds.check_sounds_dir
         checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "
                                              "sounds/README.md; null = the sounds shipped with walkaid)")
     checked.problems.sort(key=lambda line: _line_number(line, source))  # in the file's order

@@ -129,7 +129,7 @@ def test_a_sounds_dir_that_is_not_six_usable_sounds_is_refused_in_one_line(tmp_p
     config.write_text(f"audio:\n  sounds_dir: {tmp_path}\n")
     assert main(["config", "check", str(config)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"walkaid: config error: {config}: audio.sounds_dir")
+    assert len(err) == 1 and err[0].startswith(f"walkaid: config error: {config}:2: audio.sounds_dir")
     assert "alive.wav is missing" in err[0] and "all six warning sounds" in err[0]
 
 

@@ -1,7 +1,7 @@
 """``walkaid bench soak --minutes M``: the live loop for a long time against faults, measured.
 
 Real time, the configured model and the whole live assembly (the guarded sink, the event log,
-a :class:`~walkaid.runtime.sources.CameraSource`), but two fake devices that misbehave on a
+a :class:`~walkaid.runtime.camera.CameraSource`), but two fake devices that misbehave on a
 schedule:
 
 - :class:`FlickeringCapture`: a camera at ``camera.fps`` whose frames differ (sensor noise)
