@@ -181,7 +181,7 @@ class AudioConfig(Section):
         "$XDG_CACHE_HOME/walkaid)",
     )
     stall_after_s: float = Field(
-        0.5, ge=0.05, le=5, description="a sound device call that takes longer, or a stream that stops asking for samples this long, seconds = the device is lost: a fault, and it is reopened (a device under it that starts 3 sounds in a row over 0.5 s late is a fault too, \"sound output slow\", until one starts on time)"
+        0.5, ge=0.05, le=5, description="a sound device call that takes longer, or a stream that stops asking for samples this long, seconds = the device is lost: a fault, and it is reopened (a device under it that starts 3 of 4 sounds over 0.5 s late is a fault too, \"sound output slow\", until 4 in a row start on time)"
     )
     reopen_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a lost sound device, seconds")
     reopen_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between attempts to reopen the sound device, seconds (backoff)")
@@ -319,13 +319,8 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
     if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.sounds.check_sounds_dir
         checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "
                                              "sounds/README.md; null = the sounds shipped with walkaid)")
-    checked.problems.sort(key=lambda line: _line_number(line, source))  # in the file's order
+    checked.in_file_order()
     return checked
-
-
-def _line_number(problem: str, source: str) -> int:
-    head = problem[len(source) + 1:].split(":", 1)[0]
-    return int(head) if head.isdigit() else 0
 
 
 def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:

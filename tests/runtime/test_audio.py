@@ -232,11 +232,17 @@ def test_a_device_slower_than_the_loop_plays_what_is_due_now_not_a_backlog():
     assert not (sink.problem or "").startswith("sound output lost")  # slow, not lost: no call stalled
 
 
-def test_late_starts_make_the_output_slow_after_three_in_a_row_and_one_on_time_ends_it():
-    late = LateStarts(0.5, in_a_row=3)
-    assert [late.update(s) is not None for s in (0.9, 0.9, 0.1, 0.9, 0.9)] == [False] * 5  # an on-time one restarts the count
-    assert late.update(0.7) == "sound output slow: the last 3 sounds started at least 0.7 s late (over 0.5 s)"
-    assert late.update(1.2) is not None and late.update(0.5) is None  # on time (0.5 s is not over 0.5 s): fine again
+def test_late_starts_make_the_output_slow_at_three_of_four_and_only_four_on_time_in_a_row_end_it():
+    late = LateStarts(0.5, late_of=3, window=4)
+    assert [late.update(s) is not None for s in (0.9, 0.1, 0.9, 0.1, 0.9, 0.1)] == [False] * 6  # one in two: not slow
+    assert late.update(0.9) is None  # two of the last four
+    assert late.update(0.7) == "sound output slow: 3 of the last 4 sounds started over 0.5 s late (up to 0.9 s)"
+    # Found by a review: one sound on time ended the fault, so a device late for three sounds in four
+    # flapped between "slow" and "recovered" while nothing about it changed.
+    assert all(late.update(s) is not None for s in (0.1, 0.9, 0.9, 0.1, 0.9, 0.9, 0.1))
+    assert [late.update(0.5) is None for _ in range(4)] == [False, False, True, True]  # 0.5 s is on time
+    with pytest.raises(ValueError):
+        LateStarts(0.5, late_of=5, window=4)
 
 
 def test_a_device_just_under_the_stall_limit_is_a_fault_until_its_sounds_start_on_time():
@@ -259,18 +265,21 @@ def test_a_device_just_under_the_stall_limit_is_a_fault_until_its_sounds_start_o
     events = []
     sink = GuardedSink(JustUnderTheStallLimit, stall_after_s=2.0, on_event=events.append).start()
     try:
-        for n in range(1, GuardedSink.LATE_IN_A_ROW + 1):  # one at a time: no backlog, each call just slow
+        for n in range(1, GuardedSink.LATE_OF + 1):  # one at a time: no backlog, each call just slow
             sink.play(tagged(Sound.HAZARD), 0.0, Sound.HAZARD)
             assert wait_until(lambda: sink.late_starts == n)
         assert wait_until(lambda: [e["event"] for e in events] == ["audio_open", "audio_slow"])
-        assert (sink.problem or "").startswith("sound output slow: the last 3 sounds started at least ")
+        assert (sink.problem or "").startswith("sound output slow: 3 of the last 3 sounds started over 0.5 s late")
         slow.clear()
-        sink.play(tagged(Sound.FAULT), 0.0, Sound.FAULT)
+        for n in range(GuardedSink.LATE_WINDOW):  # on time, one at a time: slow until the whole window is
+            assert sink.problem is not None
+            sink.play(tagged(Sound.FAULT), 0.0, Sound.FAULT)
+            assert wait_until(lambda: len(played) == GuardedSink.LATE_OF + n + 1)
         assert wait_until(lambda: events[-1]["event"] == "audio_on_time")
         assert sink.problem is None
     finally:
         sink.close(None)
-    assert sink.stalls == 0 and len(played) == 4
+    assert sink.stalls == 0 and len(played) == GuardedSink.LATE_OF + GuardedSink.LATE_WINDOW
 
 
 class GatedDevice:

@@ -248,7 +248,7 @@ def test_a_slow_camera_within_lost_after_s_is_no_fault_and_still_warns():
     assert loop.summary.faults == 0 and "hazard" in [r.sound for r in records]
 
 
-@pytest.mark.parametrize("problem", ["sound output lost: test", "sound output slow: the last 3 sounds started 0.9 s late"])
+@pytest.mark.parametrize("problem", ["sound output lost: test", "sound output slow: 3 of the last 4 sounds started over 0.5 s late (up to 0.9 s)"])
 def test_a_sound_output_fault_still_warns_of_what_fresh_frames_show(problem):
     """A slow sound output is a fault as a lost one is, and neither makes the good frames' decisions stale."""
     class FaultyOutput:
@@ -520,3 +520,30 @@ def test_force_removes_only_what_replay_writes(tmp_path, stub, long_walk):
     assert (out / "thumbs" / "holiday.jpg").read_bytes() == b"the user's photo" and (out / "notes.txt").read_text() == "mine"
     assert not (out / "thumbs" / "tick-000003.jpg").exists()
     assert (out / "timeline.csv").read_text().startswith("t_s,frame")
+
+
+@pytest.mark.parametrize("broken", ["raises", "missing"])
+def test_a_source_whose_reopen_fails_stays_a_fault_and_the_loop_keeps_ticking(broken):
+    """Found by a review: the loop called ``source.reopen`` bare, so a source without it, or one whose
+    reopen raised, ended the run at the first frozen frames after one fault sound."""
+
+    class ReopenRaises(ScriptedSource):
+        def reopen(self, problem):
+            raise OSError("the driver said no")
+
+    class NoReopen:  # a source of its own making, from before reopen was part of the interface
+        def __init__(self, clock):
+            self._inner = ScriptedSource(clock)
+
+        def __getattr__(self, name):
+            if name == "reopen":
+                raise AttributeError(name)
+            return getattr(self._inner, name)
+
+    clock = VirtualClock(100.0)
+    source = ReopenRaises(clock) if broken == "raises" else NoReopen(clock)
+    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, frozen_after_s=1.0)
+    loop.start(3.0, 3 * 8)
+    assert len(records) == 3 * 8  # every tick ran
+    assert loop.summary.faults == 1 and [r.sound for r in records].count("fault") >= 2  # repeated while frozen
+    assert all(r.fault.startswith("camera lost: frozen") for r in records[4:])

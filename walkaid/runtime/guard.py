@@ -14,6 +14,7 @@ when no audible backend opens, unless the recording backend was asked for by nam
 from __future__ import annotations
 
 import atexit
+from collections import deque
 import logging
 import queue
 import sys
@@ -41,29 +42,32 @@ class LateStarts:
     """Whether a sound output keeps starting its sounds late (a pure state machine fed with lateness).
 
     Call :meth:`update` once per sound with how long after it was asked for its play call had
-    returned (by then it has started). ``in_a_row`` sounds in a row later than ``late_s`` make
-    the output slow; the next sound on time ends it (the loop's
+    returned (by then it has started). ``late_of`` of the last ``window`` sounds later than
+    ``late_s`` make the output slow; ``window`` sounds in a row on time end it (the loop's
     :class:`~walkaid.runtime.faults.FaultDebounce` then holds the fault for ``recover_after_s``,
-    as for a stall). A device just under the stall limit is never lost, yet every warning it
-    plays comes late: the wearer is told, through the same fault.
+    as for a stall). Ending it takes more than starting it on purpose: a device late for three
+    sounds in four, with one on time between, is still slow, and "recovered" would be a lie. A
+    device just under the stall limit is never lost, yet the warnings it plays come late: the
+    wearer is told, through the same fault.
     """
 
-    def __init__(self, late_s: float, in_a_row: int = 3):
+    def __init__(self, late_s: float, late_of: int = 3, window: int = 4):
+        if not 1 <= late_of <= window:
+            raise ValueError(f"need 1 <= late_of ({late_of}) <= window ({window})")
         self.late_s = late_s
-        self.in_a_row = in_a_row
-        self._late_s: list[float] = []  # the lateness of the latest sounds in a row that were late
+        self.late_of = late_of
+        self._recent_s: deque[float] = deque(maxlen=window)  # how late the last ``window`` sounds started
         self.problem: str | None = None
 
     def update(self, late_s: float) -> str | None:
         """The problem ("sound output slow: ...") after a sound that started ``late_s`` late, or None."""
-        if late_s <= self.late_s:
-            self._late_s.clear()
+        self._recent_s.append(late_s)
+        late = [s for s in self._recent_s if s > self.late_s]
+        if self.problem is None and len(late) >= self.late_of:
+            self.problem = (f"sound output slow: {len(late)} of the last {len(self._recent_s)} sounds started over "
+                            f"{self.late_s:g} s late (up to {max(late):.1f} s)")
+        elif self.problem is not None and not late and len(self._recent_s) == self._recent_s.maxlen:
             self.problem = None
-            return None
-        self._late_s = [*self._late_s, late_s][-self.in_a_row:]
-        if len(self._late_s) == self.in_a_row:
-            self.problem = (f"sound output slow: the last {self.in_a_row} sounds started at least {min(self._late_s):.1f} s "
-                            f"late (over {self.late_s:g} s)")
         return self.problem
 
 
@@ -84,16 +88,17 @@ class GuardedSink:
     over ``LATE_S`` gives way to the most important one waiting (by the scheduler's ``PRIORITY``; of
     equals the newest, which is what the scheduler wants heard now), so a late fault or "stop" is
     never dropped for a later status or alive tick. A device that keeps up plays every sound in turn.
-    A device that keeps starting sounds late (``LATE_IN_A_ROW`` in a row over ``LATE_S`` after
-    ``play``, however long each call: just under ``stall_after_s`` is no stall) sets
-    :attr:`problem` to "sound output slow: ..." (:class:`LateStarts`) until a sound starts on time:
-    the loop reports it as a fault, as a lost one.
+    A device that keeps starting sounds late (``LATE_OF`` of the last ``LATE_WINDOW`` over ``LATE_S``
+    after ``play``, however long each call: just under ``stall_after_s`` is no stall) sets
+    :attr:`problem` to "sound output slow: ..." (:class:`LateStarts`) until ``LATE_WINDOW`` sounds in
+    a row start on time: the loop reports it as a fault, as a lost one.
     """
 
     QUEUE_SOUNDS = 16
     STALE_S = 2.0  # a sound queued longer than this while no device worked is not played late
     LATE_S = 0.5  # a sound that waited longer for a slow device gives way to the most important one waiting
-    LATE_IN_A_ROW = 3  # this many sounds in a row that started over LATE_S late: the output is slow (a fault)
+    LATE_OF, LATE_WINDOW = 3, 4  # 3 of the last 4 sounds started over LATE_S late: the output is slow (a fault);
+    # 4 in a row on time: it is not
     HEALTHY_S = 10.0  # a device that worked this long and then fails is reopened without waiting
     OPEN_S = 4.0  # opening may take longer than a call to an open device (a player's probe, a sound server)
 
@@ -110,7 +115,7 @@ class GuardedSink:
         self._unread_loss: str | None = None  # the last loss, until the loop has read :attr:`problem`
         self.stalls = self.failures = self.opens = 0
         self.late_starts = 0  # sounds that started over LATE_S after they were asked for
-        self._late = LateStarts(self.LATE_S, self.LATE_IN_A_ROW)
+        self._late = LateStarts(self.LATE_S, self.LATE_OF, self.LATE_WINDOW)
         self._left_behind: list[threading.Thread] = []
         self._lock = threading.Lock()
         self._closing = threading.Event()
@@ -132,7 +137,8 @@ class GuardedSink:
         slow: ..." (:class:`LateStarts`)."""
         with self._lock:
             current, missed, self._unread_loss = self._problem, self._unread_loss, None
-        return current or missed or self._late.problem
+            slow = self._late.problem
+        return current or missed or slow
 
     # -- the loop's side: nothing here waits for the device
 
@@ -247,7 +253,14 @@ class GuardedSink:
                 if generation != self._generation:  # opened too late: a fresh worker has taken over
                     self._quiet_close(sink)
                     return
-                self._opened_with(sink, requests)
+                try:
+                    self._opened_with(sink, requests)
+                except Exception as exc:  # never a dead worker: a device that cannot be set up is a lost one
+                    self._lost(generation, f"setting up {getattr(sink, 'name', 'the device')} failed: {exc}", "failed")
+                    self.failures += 1
+                    self._quiet_close(sink)
+                    sink = None
+                    continue
             try:
                 request = requests.get(timeout=self.check_every_s)
             except queue.Empty:
@@ -263,10 +276,9 @@ class GuardedSink:
                     request = self._most_important_if_late(request, requests)
                     if request[0] == "play":
                         self._call(generation, "play", sink.play, request[1], request[2])
-                        if generation == self._generation:  # not a stalled call that returned after all
-                            # how late it started: after play(), or after this device opened (a reopened
-                            # device is not late for what waited while none worked)
-                            self._started_late(time.monotonic() - max(request[3], self._opened_at_s))
+                        # how late it started: after play(), or after this device opened (a reopened
+                        # device is not late for what waited while none worked)
+                        self._started_late(generation, time.monotonic() - max(request[3], self._opened_at_s))
                 if self._problem is not None and generation == self._generation:
                     self._problem = None  # a reopened device counts as back once a call has gone through
                 if request is not None and request[0] == "close":  # close: complete the recording up to the given time
@@ -280,13 +292,16 @@ class GuardedSink:
         if sink is not None:
             self._quiet_close(sink)
 
-    def _started_late(self, late_s: float) -> None:
-        """Count a sound that started ``late_s`` after ``play``; log when the output turns slow or is on time again."""
-        was = self._late.problem
-        if late_s > self.LATE_S:
-            self.late_starts += 1
+    def _started_late(self, generation: int, late_s: float) -> None:
+        """Count a sound that started ``late_s`` after ``play``; log when the output turns slow or is on time again.
+        A stalled call that returned after all (an older ``generation``) counts for no device."""
         with self._lock:
+            if generation != self._generation:
+                return
+            was = self._late.problem
             problem = self._late.update(late_s)
+            if late_s > self.LATE_S:
+                self.late_starts += 1
         if problem is not None and was is None:
             log.error("sound output (%s): %s", self.name, problem.removeprefix("sound output slow: "))
             self._event("audio_slow", backend=self.name, late_s=round(late_s, 3))
@@ -298,7 +313,7 @@ class GuardedSink:
         first = self.opens == 0
         self.opens += 1
         with self._lock:
-            self._late = LateStarts(self.LATE_S, self.LATE_IN_A_ROW)  # a new device: its own lateness
+            self._late = LateStarts(self.LATE_S, self.LATE_OF, self.LATE_WINDOW)  # a new device: its own lateness
         self.name = sink.name
         if first:  # a reopened one stays "lost" until a call to it has gone through
             self._problem = None
@@ -378,7 +393,7 @@ def _most_important(plays: list[tuple]) -> tuple:
     (fault > hazard and urgent > ready and recovered > alive), the newest of equals. A sound whose kind
     was not given ranks with the fault: nothing unnamed is dropped for a tick."""
     top = max(PRIORITY.values())
-    return max(reversed(plays), key=lambda item: top if item[4] is None else PRIORITY[item[4]])
+    return max(reversed(plays), key=lambda item: PRIORITY.get(item[4], top))
 
 
 def open_sink(audio_config, origin_s: float | None = None, *, on_event: Callable[[dict], None] | None = None,

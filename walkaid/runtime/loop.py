@@ -367,6 +367,14 @@ class Loop:
                     f"{self.max_decision_age_s:g} s)")
         return None
 
+    def _reopen(self, problem: str) -> None:
+        """Ask the source to reopen (a camera lets go of the device and opens it again; a file cannot). A source
+        without ``reopen``, or one that raises, stays as it is: the frames stay frozen, a fault, never a stop."""
+        try:
+            getattr(self.source, "reopen", lambda problem: None)(problem)
+        except Exception:
+            log.exception("%s: reopening after %s failed", self.source.name, problem)
+
     def _camera_problem(self, now_s: float, frame: Frame | None, read_error: str | None = None) -> str | None:
         frozen = None
         if frame is not None:
@@ -374,7 +382,7 @@ class Loop:
             if frozen is None:
                 self._last_frame_s = frame.capture_time_s
             elif reopen:
-                self.source.reopen(frozen)  # a camera lets go of the device and opens it again; a file cannot
+                self._reopen(frozen)
         since_s = self._last_frame_s if self._last_frame_s is not None else self._started_s
         silent_s = now_s - since_s if since_s is not None else 0.0
         # Hysteresis on the gap: lost after lost_after_s without a good frame, but back only
