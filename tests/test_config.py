@@ -291,3 +291,14 @@ def test_a_section_with_good_keys_is_checked_across_them_beside_another_sections
     assert len(err.value.problems) == 2 and "rate.inference_hz: -3" in err.value.problems[0]
     assert f"{path}:3: audio: settle_after_s (5.0) must be 0 (never) or at least urgent_after_s (8.0)" == err.value.problems[1]
     assert err.value.notes == []
+
+
+def test_config_check_prints_its_problems_in_the_files_order(tmp_path):
+    """Found by a review: the model file's problem was added after the others were sorted, so line 1's
+    printed after line 3's."""
+    path = tmp_path / "c.yaml"
+    path.write_text("model:\n  path: /nonexistent-model.pt\nrate:\n  inference_hz: -3\n")
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 2 and f"{path}:2: model.path" in lines[0] and f"{path}:4: rate.inference_hz" in lines[1], lines

@@ -68,6 +68,7 @@ def _config_check(args: argparse.Namespace) -> int:
         if model is not None and not resolve_model_path(model).is_file():  # `walkaid run` would refuse it: say so now
             problems.append(f"{checked.where(('model', 'path'))}: model.path {model}: no such model file "
                             "(make one with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)")
+        checked.in_file_order()
     if problems:
         for problem in problems:
             print(f"walkaid: config error: {problem}", file=sys.stderr)

@@ -276,6 +276,15 @@ class Checked(Generic[Model]):
         self.problems.append(f"{self.where(path)}: {_key_name(path)}: {problem}")
         self.config = None
 
+    def in_file_order(self) -> None:
+        """Sort the problems and the notes by the line they name (a problem of the whole file first)."""
+        def line(text: str) -> int:
+            head = text[len(self.source) + 1:].split(":", 1)[0] if text.startswith(self.source + ":") else ""
+            return int(head) if head.isdigit() else 0
+
+        self.problems.sort(key=line)
+        self.notes.sort(key=line)
+
     def raise_if_any(self) -> Model:
         """The config, or a :class:`ConfigError` with every problem found."""
         if self.problems or self.config is None:

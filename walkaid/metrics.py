@@ -2,7 +2,7 @@
 
 Traversable is the positive class (label 1; 0 = blocked). One decision rule,
 :func:`called_traversable`: a probability at or above the threshold is called traversable, as
-the live hysteresis does (it enters UNSAFE only when ``p < t_enter``), so training, evaluation,
+the live hysteresis treats ``p == t_enter`` (UNSAFE is entered only below it), so training, evaluation,
 export checks, recordings and replay call a frame at exactly the threshold the same way. The
 counting functions take decisions already made (``predicted``: called traversable; ``actual``:
 is traversable) and count once with :func:`confusion`:

@@ -97,7 +97,7 @@ class ClassifierStage(_Section):
     batch_size: int = Field(64, ge=2, description="global batch")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
     weight_decay: float = Field(0.0, ge=0, description="decoupled weight decay of the heads (AdamW; 0 = the paper's plain Adam)")
-    threshold: float = Field(0.5, gt=0, lt=1, description="probability above which a frame counts as traversable")
+    threshold: float = Field(0.5, gt=0, lt=1, description="probability at or above which a frame counts as traversable (walkaid.metrics.called_traversable)")
     truth_labels: bool = Field(True, description="train on every train frame that has a hand label or the simulator's truth, the two classes weighed equally (false = the paper's n_positive + n_negative hand labels)")
     balance_types: bool = Field(False, description="within the untraversable frames, weigh each kind of obstacle (the dataset's hazard_types: walls, cables, glass...) the same, so the walls that block most frames do not drown the rarer hazards (needs a dataset built with hazard.npy; with truth_labels)")
 
