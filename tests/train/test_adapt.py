@@ -301,6 +301,39 @@ def test_a_walks_hazards_csv_is_left_out_as_replay_scores_it(tmp_path, tiny_chec
     assert adapted["output_calibration"]["excluded_frames"] == int(in_way.sum())  # the calibration's blocked class
 
 
+def test_a_simulated_walks_truth_is_left_out_as_its_hazards_csv_would_be(tmp_path, tiny_checkpoint, capsys):
+    """Found by a probe: adapt on a simulated walk used neither its truth.csv nor (ignored beside the
+    truth) a hazards.csv, so a pole in the walk was learnt from and scored as clear walking."""
+    from walkaid.data.walk import TruthRow, open_walk
+    from walkaid.modelfile import read_metadata
+    from walkaid.replay.metrics import clear_walking
+    from walkaid.train.adapt_commands import adapt_model
+
+    rng = np.random.default_rng(0)
+    meta = WalkMeta(fps=3.0, width_px=32, height_px=32, camera=CameraModel(), source="simulator", building="b")
+    path = tmp_path / "sim"
+    with WalkWriter(path, meta, video="png") as writer:
+        for i in range(180):
+            pole = 30 <= i < 45  # a pole 2 m ahead for 5 s
+            truth = TruthRow(not pole, "p1" if pole else None, "pole" if pole else None, 2.0 if pole else None,
+                             0.0 if pole else None, 2.0 if pole else None)
+            writer.add(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0,
+                       truth=truth)
+    in_way = int((~clear_walking(open_walk(path).truth, np.arange(180) / 3)).sum())
+    assert in_way > 15
+    runs = {}
+    for use in (True, False):
+        out = tmp_path / f"{use}.fp32.pt"
+        runs[use] = adapt_model([str(path)], str(tiny_checkpoint), out, excludes=[], settings=adapt.AdaptSettings(steps=1),
+                                progress=False, use_simulator_truth=use)
+        assert read_metadata(out)["adapted"]["excluded_by_hazards_csv_frames"] == runs[use]["excluded_by_hazards_csv_frames"]
+    assert runs[True]["excluded_by_hazards_csv_frames"] == in_way and runs[True]["spans_files"] == ["truth.csv"]
+    assert runs[False]["excluded_by_hazards_csv_frames"] == 0 and runs[False]["spans_files"] == []
+    assert main(["adapt", str(path), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "cli.fp32.pt"),
+                 "--steps", "1", "--no-progress"]) == 0
+    assert f"{in_way} by the walk's truth.csv" in capsys.readouterr().out
+
+
 def test_the_offset_never_silences_an_excluded_stretch_the_model_warned_of():
     """Building 9009 lost both its warnings to the false-alarm shift: the caregiver's hazards bound it."""
     from walkaid.runtime.hysteresis import HysteresisSettings

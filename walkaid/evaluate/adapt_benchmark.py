@@ -100,8 +100,9 @@ def _adapt_building(job: tuple) -> dict:
         adapted.unlink(missing_ok=True)
         checkpoint_beside(adapted).unlink(missing_ok=True)
         try:
+            # a caregiver has no simulator truth: the guided walk's hazards are the excludes above alone
             summary = adapt_model([str(guided)], model_file, adapted, excludes=excludes, settings=settings,
-                                  config_path=config_path, progress=False)
+                                  config_path=config_path, progress=False, use_simulator_truth=False)
         except UserError as error:  # too little clear walking to learn from: reported, not fatal
             summary = {"refused": str(error)}
         atomic_write(summary_file, json.dumps(summary, default=str))

@@ -107,7 +107,7 @@ def _adapt(args: argparse.Namespace) -> int:
     by_spans = summary["excluded_by_hazards_csv_frames"]
     print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
           f"out: {summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
-          + (f"{by_spans} by the walk's hazards.csv, " if summary["hazards_csv"] else "")
+          + (f"{by_spans} by the walk's {' and '.join(summary['spans_files'])}, " if summary["hazards_csv"] else "")
           + f"the rest not certified by the speed rule), {info['steps']} steps in {info['elapsed_s']:.0f} s")
     c = summary["output_calibration"]
     print(f"output not calibrated: {c['skipped']}" if "skipped" in c else
@@ -151,10 +151,13 @@ def missed_targets(held_out: dict, settings) -> list[str]:
 
 def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple[float, float]], settings,
                 config_path: str | None = None, int8: bool = False, calibration_frames: int = 128,
-                progress: bool = True) -> dict:
+                progress: bool = True, use_simulator_truth: bool = True) -> dict:
     """Adapt ``model`` on ``walks`` and write ``out`` (and its checkpoint beside it); returns the summary.
 
-    ``walkaid adapt`` and ``walkaid evaluate adapt`` both come through here.
+    ``walkaid adapt`` and ``walkaid evaluate adapt`` both come through here. What a walk's
+    hazards.csv or, for a simulated walk, its truth.csv has in the way is left out as replay scores
+    it; ``use_simulator_truth=False`` leaves a simulated walk to ``excludes`` alone, as a caregiver
+    without the simulator's truth would have it (the adapt benchmark).
     """
     import math
 
@@ -163,6 +166,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.config import SENSITIVITY_PRESETS, load_config
     from walkaid.data.annotate import speed_rule
     from walkaid.data.hazard_spans import HAZARDS_FILE
+    from walkaid.data.walk import TRUTH_FILE
     from walkaid.data.fisheye import Preprocessor, View, uint8_tensor_to_input
     from walkaid.errors import UserError
     from walkaid.export.frames import FrameSet
@@ -194,7 +198,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
     images, times, keep, clear, names, excluded = [], [], [], [], [], 0
-    by_spans, spans_files = 0, []
+    by_spans, spans_files, spans_names = 0, [], []  # what hazards.csv / truth.csv left out
     for walk_path in walks:
         replay_input = open_input(walk_path)
         walk = replay_input.walk
@@ -220,11 +224,15 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         k = np.ones(len(t), bool)
         for a, b in excludes:
             k &= ~((t >= a) & (t <= b))
-        if walk is not None and walk.truth_source == "caregiver":  # its hazards.csv: what was in the way is no clear floor
+        spans_file = {"caregiver": HAZARDS_FILE, "simulator": TRUTH_FILE}.get(walk.truth_source) if walk is not None else None
+        if spans_file == TRUTH_FILE and not use_simulator_truth:
+            spans_file = None
+        if spans_file is not None:  # its hazards.csv or truth.csv: what was in the way is no clear floor
             in_way = ~clear_walking(walk.truth, t)  # as replay scores it
             by_spans += int((in_way & k).sum())
             k &= ~in_way
-            spans_files.append(hashlib.sha256((Path(walk_path) / HAZARDS_FILE).read_bytes()).hexdigest())
+            spans_files.append(hashlib.sha256((Path(walk_path) / spans_file).read_bytes()).hexdigest())
+            spans_names.append(spans_file)
         excluded += int((~k).sum())
         clear.append(k.copy())  # what the caregiver calls clear walking
         if walk is not None and np.isfinite(walk.telemetry["speed_mps"]).all():
@@ -287,7 +295,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     summary = {
         "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
         "excluded_by_caregiver_frames": excluded, "excluded_by_hazards_csv_frames": by_spans,
-        "hazards_csv": len(spans_files),
+        "hazards_csv": len(spans_files), "spans_files": sorted(set(spans_names)),
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
