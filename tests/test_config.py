@@ -302,3 +302,16 @@ def test_config_check_prints_its_problems_in_the_files_order(tmp_path):
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 2 and f"{path}:2: model.path" in lines[0] and f"{path}:4: rate.inference_hz" in lines[1], lines
+
+
+def test_a_section_with_every_key_commented_out_is_the_sections_defaults(tmp_path):
+    """Found by a probe: `hysteresis:` alone (its keys of `config default` commented out) was refused,
+    and a section given a number named a Python class."""
+    path = tmp_path / "c.yaml"
+    path.write_text("hysteresis:\n#  sensitivity: quiet\naudio:\n  volume: 0.5\n")
+    assert load_config(path).hysteresis == WalkaidConfig().hysteresis
+    path.write_text("camera: 5\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.problems == [f"{path}:1: camera: 5 is not allowed: a section holds keys, each on its own indented "
+                                  "line below its name (or leave the section out)"]

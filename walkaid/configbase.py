@@ -237,6 +237,8 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
     if len(shown) > 60:
         shown = shown[:57] + "..."
     message = error["msg"].removeprefix("Value error, ")
+    if error["type"] == "model_type" and real:  # not "... instance of CameraConfig": a caregiver never sees a class
+        message = "a section holds keys, each on its own indented line below its name (or leave the section out)"
     description = ""
     owner = _model_at(root, tuple(real[:-1])) if real else None
     if owner is not None and real and str(real[-1]) in owner.model_fields:
@@ -317,6 +319,8 @@ def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -
     A section's checks between its keys run only when each of its keys is valid: for a section
     that has such checks and a key at fault, a note says they are still to come.
     """
+    if isinstance(data, dict):  # a section header whose keys are all commented out: the section's defaults
+        data = {name: {} if value is None and _is_section(root, name) else value for name, value in data.items()}
     try:
         config = root.model_validate(data)
     except ValidationError as exc:
@@ -347,6 +351,11 @@ def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -
             where = f"{source}:{lines[(name,)]}" if (name,) in lines else source
             notes.append(f"{where}: {name}: whether its keys agree with each other is checked once its errors above are fixed")
     return Checked(source, lines, None, problems, notes, _valid_values(root, data, bad))
+
+
+def _is_section(root: type[BaseModel], name: str) -> bool:
+    info = root.model_fields.get(name)
+    return info is not None and isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel)
 
 
 def validate(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -> Model:

@@ -236,7 +236,7 @@ def test_late_starts_make_the_output_slow_at_three_of_four_and_only_four_on_time
     late = LateStarts(0.5, late_of=3, window=4)
     assert [late.update(s) is not None for s in (0.9, 0.1, 0.9, 0.1, 0.9, 0.1)] == [False] * 6  # one in two: not slow
     assert late.update(0.9) is None  # two of the last four
-    assert late.update(0.7) == "sound output slow: 3 of the last 4 sounds started over 0.5 s late (up to 0.9 s)"
+    assert late.update(0.7) == "sound output slow: 3 of the last 4 sounds started over 0.5 s late (up to 0.90 s)"
     # Found by a review: one sound on time ended the fault, so a device late for three sounds in four
     # flapped between "slow" and "recovered" while nothing about it changed.
     assert all(late.update(s) is not None for s in (0.1, 0.9, 0.9, 0.1, 0.9, 0.9, 0.1))

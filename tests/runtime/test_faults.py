@@ -248,7 +248,7 @@ def test_a_slow_camera_within_lost_after_s_is_no_fault_and_still_warns():
     assert loop.summary.faults == 0 and "hazard" in [r.sound for r in records]
 
 
-@pytest.mark.parametrize("problem", ["sound output lost: test", "sound output slow: 3 of the last 4 sounds started over 0.5 s late (up to 0.9 s)"])
+@pytest.mark.parametrize("problem", ["sound output lost: test", "sound output slow: 3 of the last 4 sounds started over 0.5 s late (up to 0.90 s)"])
 def test_a_sound_output_fault_still_warns_of_what_fresh_frames_show(problem):
     """A slow sound output is a fault as a lost one is, and neither makes the good frames' decisions stale."""
     class FaultyOutput:
