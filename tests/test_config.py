@@ -315,3 +315,14 @@ def test_a_section_with_every_key_commented_out_is_the_sections_defaults(tmp_pat
         load_config(path)
     assert err.value.problems == [f"{path}:1: camera: 5 is not allowed: a section holds keys, each on its own indented "
                                   "line below its name (or leave the section out)"]
+
+
+def test_a_key_given_twice_is_listed_beside_the_other_problems(tmp_path):
+    """Found by a probe: one duplicate key hid every other problem of the file."""
+    path = tmp_path / "c.yaml"
+    path.write_text("camera:\n  fps: 1\ncamera:\n  fps: 2\naudio:\n  volume: 7\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert len(err.value.problems) == 2, err.value.problems
+    assert err.value.problems[0] == f"{path}:3: camera: duplicate key (first given at line 1); give each key once"
+    assert err.value.problems[1].startswith(f"{path}:6: audio.volume: 7 is not allowed")

@@ -306,7 +306,8 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
     The keys' values, each section's keys against each other (where each of them is valid), and
     what must exist on this computer (the camera, the sounds folder; where that key is valid).
     """
-    data, lines = read_yaml(text, source, WalkaidConfig, WHAT)
+    duplicates: list[str] = []  # listed with every other problem, not instead of them
+    data, lines = read_yaml(text, source, WalkaidConfig, WHAT, duplicates)
     if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
         raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
                                    "`walkaid config default` writes one"])
@@ -319,6 +320,9 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
     if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.sounds.check_sounds_dir
         checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "
                                              "sounds/README.md; null = the sounds shipped with walkaid)")
+    if duplicates:
+        checked.problems.extend(duplicates)
+        checked.config = None
     checked.in_file_order()
     return checked
 

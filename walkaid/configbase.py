@@ -114,10 +114,11 @@ def _key_name(path: tuple) -> str:
     return ".".join(str(p) for p in path) or "(top level)"
 
 
-def _line_index(node: yaml.Node, source: str) -> dict[tuple, int]:
+def _line_index(node: yaml.Node, source: str, duplicates: list[str] | None = None) -> dict[tuple, int]:
     """Map each key path of a composed YAML document to its 1-based line number.
 
-    Refuses (:class:`ConfigError`) a key given twice in one mapping, naming both lines.
+    Refuses (:class:`ConfigError`) a key given twice in one mapping, naming both lines; with a
+    ``duplicates`` list, adds that line to it instead (the later value counts, as YAML has it).
     """
     out: dict[tuple, int] = {}
     stack: list[tuple[yaml.Node, tuple]] = [(node, ())]
@@ -132,9 +133,12 @@ def _line_index(node: yaml.Node, source: str) -> dict[tuple, int]:
                                                "not a list or a mapping"])
                 key_path = path + (key_node.value,)
                 if key_node.value in first_line:
-                    raise ConfigError(source, [f"{source}:{line}: {_key_name(key_path)}: duplicate key (first given at line "
-                                               f"{first_line[key_node.value]}); give each key once"])
-                first_line[key_node.value] = line
+                    problem = (f"{source}:{line}: {_key_name(key_path)}: duplicate key (first given at line "
+                               f"{first_line[key_node.value]}); give each key once")
+                    if duplicates is None:
+                        raise ConfigError(source, [problem])
+                    duplicates.append(problem)
+                first_line.setdefault(key_node.value, line)
                 out[key_path] = line
                 stack.append((value_node, key_path))
         elif isinstance(current, yaml.SequenceNode):
@@ -152,12 +156,14 @@ def _refuse_aliases(text: str, source: str, what: str) -> None:
                                        f"allowed in {what}; write the value out"])
 
 
-def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what: str) -> tuple[dict, dict[tuple, int]]:
+def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what: str,
+              duplicates: list[str] | None = None) -> tuple[dict, dict[tuple, int]]:
     """The mapping a config file holds (empty for an empty file) and the line of each key path.
 
     ``root`` is the model the mapping is for (its keys are named when the file is not a
     mapping; None for a file validated otherwise, such as a walk's walk.yaml); ``what`` names
-    the file in messages ("a walkaid config").
+    the file in messages ("a walkaid config"). A key given twice is refused, or with a
+    ``duplicates`` list, added to it as a problem line (so it is listed beside the others).
     """
     if isinstance(text, bytes):
         try:
@@ -173,7 +179,7 @@ def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what
         loader = _Loader(text)
         try:
             node = loader.get_single_node()
-            lines = _line_index(node, source) if node is not None else {}
+            lines = _line_index(node, source, duplicates) if node is not None else {}
             data = loader.construct_document(node) if node is not None else None
         finally:
             loader.dispose()
