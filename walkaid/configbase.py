@@ -59,9 +59,7 @@ class Section(BaseModel):
 
 def _checks_across_keys(model: type[BaseModel]) -> bool:
     """Whether ``model`` has checks between its keys (which cannot run while one of its keys is invalid)."""
-    own = getattr(model, "cross_field_problems", None) is not Section.cross_field_problems
-    others = set(model.__pydantic_decorators__.model_validators) - {"_keys_agree"}
-    return own or bool(others)
+    return getattr(model, "cross_field_problems", None) is not Section.cross_field_problems
 
 
 class ConfigError(UserError):

@@ -35,3 +35,18 @@ def test_bad_configs_are_one_clear_error(text, needle):
     with pytest.raises(UserError) as err:
         parse_train_config(text, "t.yaml")
     assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_every_contradiction_between_a_training_configs_keys_is_listed():
+    """Both sections' checks between their keys, in one run, through Section.cross_field_problems (a guard: the
+    pydantic validators they replaced listed these two as well)."""
+    from walkaid.configbase import ConfigError
+    from walkaid.train.config import parse_train_config
+
+    text = "classifier:\n  balance_types: true\n  truth_labels: false\ntemporal:\n  balance_types: true\n  balance: false\n"
+    with pytest.raises(ConfigError) as err:
+        parse_train_config(text, "t.yaml")
+    assert err.value.problems == [
+        "t.yaml:1: classifier: balance_types weighs the truth-labelled frames: it needs truth_labels: true",
+        "t.yaml:4: temporal: balance_types divides the untraversable frames' weight by kind: it needs balance: true",
+    ]

@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator
 
 from walkaid.configbase import ConfigError, commented_yaml, read_config_file, read_yaml, validate
 from walkaid.configbase import Section as _Section
@@ -101,11 +101,10 @@ class ClassifierStage(_Section):
     truth_labels: bool = Field(True, description="train on every train frame that has a hand label or the simulator's truth, the two classes weighed equally (false = the paper's n_positive + n_negative hand labels)")
     balance_types: bool = Field(False, description="within the untraversable frames, weigh each kind of obstacle (the dataset's hazard_types: walls, cables, glass...) the same, so the walls that block most frames do not drown the rarer hazards (needs a dataset built with hazard.npy; with truth_labels)")
 
-    @model_validator(mode="after")
-    def _types_need_truth(self) -> "ClassifierStage":
+    def cross_field_problems(self) -> list[str]:
         if self.balance_types and not self.truth_labels:
-            raise ValueError("balance_types weighs the truth-labelled frames: it needs truth_labels: true")
-        return self
+            return ["balance_types weighs the truth-labelled frames: it needs truth_labels: true"]
+        return []
 
 
 class ReannotateStage(_Section):
@@ -138,11 +137,10 @@ class TemporalStage(_Section):
     truth_targets: bool = Field(True, description="fit the simulator's truth where a frame has it, the re-annotation's targets elsewhere")
     members: int = Field(1, ge=1, le=16, description="heads trained from different seeds (seed + 1000 m) and merged into one whose logit is their mean, which averages out how single heads differ from seed to seed, at a small cost per frame (the model card measures it; 1 = the paper's single head)")
 
-    @model_validator(mode="after")
-    def _types_need_balance(self) -> "TemporalStage":
+    def cross_field_problems(self) -> list[str]:
         if self.balance_types and not self.balance:
-            raise ValueError("balance_types divides the untraversable frames' weight by kind: it needs balance: true")
-        return self
+            return ["balance_types divides the untraversable frames' weight by kind: it needs balance: true"]
+        return []
 
 
 class AugmentSettings(_Section):
