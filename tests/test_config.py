@@ -326,3 +326,13 @@ def test_a_key_given_twice_is_listed_beside_the_other_problems(tmp_path):
     assert len(err.value.problems) == 2, err.value.problems
     assert err.value.problems[0] == f"{path}:3: camera: duplicate key (first given at line 1); give each key once"
     assert err.value.problems[1].startswith(f"{path}:6: audio.volume: 7 is not allowed")
+
+
+def test_a_section_given_twice_is_checked_at_the_lines_of_the_one_that_counts(tmp_path):
+    """Found by a review: the first copy's lines were given for the second copy's values (YAML keeps the later)."""
+    path = tmp_path / "c.yaml"
+    path.write_text("camera:\n  fps: -1\ncamera:\n  fps: 99999\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.problems[0].startswith(f"{path}:3: camera: duplicate key")
+    assert err.value.problems[1].startswith(f"{path}:4: camera.fps: 99999 is not allowed"), err.value.problems

@@ -124,6 +124,8 @@ def _line_index(node: yaml.Node, source: str, duplicates: list[str] | None = Non
         current, path = stack.pop()
         if isinstance(current, yaml.MappingNode):
             first_line: dict[Any, int] = {}
+            last_value = {key_node.value: value_node for key_node, value_node in current.value
+                          if isinstance(key_node, yaml.ScalarNode)}  # a key given twice: YAML keeps the later value
             for key_node, value_node in current.value:
                 line = key_node.start_mark.line + 1
                 if not isinstance(key_node, yaml.ScalarNode):  # `[a, b]: c` or `{a: 1}: c`
@@ -137,8 +139,9 @@ def _line_index(node: yaml.Node, source: str, duplicates: list[str] | None = Non
                         raise ConfigError(source, [problem])
                     duplicates.append(problem)
                 first_line.setdefault(key_node.value, line)
-                out[key_path] = line
-                stack.append((value_node, key_path))
+                if value_node is last_value[key_node.value]:  # the lines of the value that counts
+                    out[key_path] = line
+                    stack.append((value_node, key_path))
         elif isinstance(current, yaml.SequenceNode):
             for i, item in enumerate(current.value):
                 out[path + (i,)] = item.start_mark.line + 1
@@ -323,8 +326,7 @@ def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -
     A section's checks between its keys run only when each of its keys is valid: for a section
     that has such checks and a key at fault, a note says they are still to come.
     """
-    if isinstance(data, dict):  # a section header whose keys are all commented out: the section's defaults
-        data = {name: {} if value is None and _is_section(root, name) else value for name, value in data.items()}
+    data = empty_sections_as_defaults(root, data)
     try:
         config = root.model_validate(data)
     except ValidationError as exc:
@@ -360,6 +362,14 @@ def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -
 def _is_section(root: type[BaseModel], name: str) -> bool:
     info = root.model_fields.get(name)
     return info is not None and isinstance(info.annotation, type) and issubclass(info.annotation, BaseModel)
+
+
+def empty_sections_as_defaults(root: type[BaseModel], data: Any) -> Any:
+    """``data`` with each section header whose keys are all commented out (None) as an empty section: its
+    defaults (a training config's: its preset's, when this runs before the preset is merged in)."""
+    if not isinstance(data, dict):
+        return data
+    return {name: {} if value is None and _is_section(root, name) else value for name, value in data.items()}
 
 
 def validate(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -> Model:

@@ -50,3 +50,13 @@ def test_every_contradiction_between_a_training_configs_keys_is_listed():
         "t.yaml:1: classifier: balance_types weighs the truth-labelled frames: it needs truth_labels: true",
         "t.yaml:4: temporal: balance_types divides the untraversable frames' weight by kind: it needs balance: true",
     ]
+
+
+def test_an_empty_section_keeps_the_presets_values_and_an_empty_preset_is_refused():
+    """Found by a review: a section whose keys were all commented out replaced the preset's section with the
+    class defaults (a cpu run that would have trained a 128 px model)."""
+    from walkaid.configbase import ConfigError
+
+    assert parse_train_config("preset: cpu\nmodel:\n#  width: 32\n", "t.yaml").model == preset("cpu").model
+    with pytest.raises(ConfigError, match="t.yaml:1: preset: no preset named"):
+        parse_train_config("preset:\n", "t.yaml")

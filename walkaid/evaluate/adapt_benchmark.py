@@ -19,8 +19,8 @@ The claim under test (issue "Adapt"): after adapting, false alarms on clear walk
 every building warns of at least as many hazards as before, within one.
 
 Guided walks and adapted models are cached (``walkaid.resources.cache_dir``), so a stopped run
-resumes at the building it was on. The models are keyed by the model file and the settings, not
-by the adaptation code: after changing that code, delete ``CACHE/adapt/models``.
+resumes at the building it was on. The models are keyed by the model file, the settings and a
+hash of the adapting code (:data:`ADAPTING_CODE`), so other code adapts again.
 """
 
 from __future__ import annotations

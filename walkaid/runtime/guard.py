@@ -16,6 +16,7 @@ from __future__ import annotations
 import atexit
 from collections import deque
 import logging
+import math
 import queue
 import sys
 import threading
@@ -65,7 +66,7 @@ class LateStarts:
         late = [s for s in self._recent_s if s > self.late_s]
         if self.problem is None and len(late) >= self.late_of:
             self.problem = (f"sound output slow: {len(late)} of the last {len(self._recent_s)} sounds started over "
-                            f"{self.late_s:g} s late (up to {max(late):.2f} s)")
+                            f"{self.late_s:g} s late (up to {math.ceil(max(late) * 100 - 1e-9) / 100:.2f} s)")  # rounded up: never "0.50" for 0.503
         elif self.problem is not None and not late and len(self._recent_s) == self._recent_s.maxlen:
             self.problem = None
         return self.problem

@@ -105,9 +105,10 @@ def _adapt(args: argparse.Namespace) -> int:
     info, out = summary["fine_tune"], Path(args.out)
     after_fa = next(r for r in summary["offset_sweep"] if r["logit_offset"] == summary["logit_offset"])
     by_spans = summary["excluded_by_hazards_csv_frames"]
+    whose = "walks'" if len(summary["walks"]) > 1 else "walk's"
     print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
           f"out: {summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
-          + (f"{by_spans} by the walk's {' and '.join(summary['spans_files'])}, " if summary["hazards_csv"] else "")
+          + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["hazards_csv"] else "")
           + f"the rest not certified by the speed rule), {info['steps']} steps in {info['elapsed_s']:.0f} s")
     c = summary["output_calibration"]
     print(f"output not calibrated: {c['skipped']}" if "skipped" in c else

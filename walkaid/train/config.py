@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
-from walkaid.configbase import ConfigError, commented_yaml, read_config_file, read_yaml, validate
+from walkaid.configbase import ConfigError, commented_yaml, empty_sections_as_defaults, read_config_file, read_yaml, validate
 from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
 
@@ -257,11 +257,13 @@ def preset(name: str) -> TrainConfig:
 def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     """A YAML training config. ``preset: NAME`` at the top starts from that preset."""
     data, lines = read_yaml(text, source, TrainConfig, WHAT)
+    data = empty_sections_as_defaults(TrainConfig, data)  # before the merge: an empty section keeps the preset's
+    given = "preset" in data
     base = data.pop("preset", None)
-    if base is not None:
-        if str(base) not in PRESETS:
-            raise ConfigError(source, [f"{source}:{lines[('preset',)]}: preset: unknown training preset {str(base)!r} "
-                                       f"(allowed: {', '.join(PRESETS)})"])
+    if given:
+        if base is None or str(base) not in PRESETS:
+            what = "no preset named" if base is None else f"unknown training preset {str(base)!r}"
+            raise ConfigError(source, [f"{source}:{lines[('preset',)]}: preset: {what} (allowed: {', '.join(PRESETS)})"])
         data = _merge(PRESETS[str(base)], data)
     return validate(TrainConfig, data, lines, source)
 
