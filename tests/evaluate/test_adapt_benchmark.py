@@ -77,7 +77,7 @@ def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny
     from walkaid.modelfile import read_metadata
 
     adapted = read_metadata(models[0])["adapted"]
-    assert adapted["spans_files"] == [] and adapted["excluded_by_hazards_csv_frames"] == 0 and adapted["exclude_s"]
+    assert adapted["spans_files"] == [] and adapted["excluded_by_spans_frames"] == 0 and adapted["exclude_s"]
     mtime = models[0].stat().st_mtime_ns
     run_adapt_benchmark(str(tiny_fp32), out, command="test", seeds=[9005], guided_s=60, walk_duration_s=30, settings=settings)
     assert models[0].stat().st_mtime_ns == mtime

@@ -296,7 +296,7 @@ def test_a_walks_hazards_csv_is_left_out_as_replay_scores_it(tmp_path, tiny_chec
     t = np.arange(180) / 3
     in_way = (t >= 10 - lead_s - 1e-6) & (t < 15 + AT_HAZARD_S + CLEAR_GRACE_S - 1e-6)
     in_way |= t < CLEAR_GRACE_S - 1e-6  # replay does not call a walk's first seconds clear (no history yet)
-    assert adapted["excluded_by_hazards_csv_frames"] == int(in_way.sum())
+    assert adapted["excluded_by_spans_frames"] == int(in_way.sum())
     assert f"{int(in_way.sum())} by the walk's hazards.csv" in capsys.readouterr().out
     assert adapted["output_calibration"]["excluded_frames"] == int(in_way.sum())  # the calibration's blocked class
 
@@ -326,9 +326,9 @@ def test_a_simulated_walks_truth_is_left_out_as_its_hazards_csv_would_be(tmp_pat
         out = tmp_path / f"{use}.fp32.pt"
         runs[use] = adapt_model([str(path)], str(tiny_checkpoint), out, excludes=[], settings=adapt.AdaptSettings(steps=1),
                                 progress=False, use_simulator_truth=use)
-        assert read_metadata(out)["adapted"]["excluded_by_hazards_csv_frames"] == runs[use]["excluded_by_hazards_csv_frames"]
-    assert runs[True]["excluded_by_hazards_csv_frames"] == in_way and runs[True]["spans_files"] == ["truth.csv"]
-    assert runs[False]["excluded_by_hazards_csv_frames"] == 0 and runs[False]["spans_files"] == []
+        assert read_metadata(out)["adapted"]["excluded_by_spans_frames"] == runs[use]["excluded_by_spans_frames"]
+    assert runs[True]["excluded_by_spans_frames"] == in_way and runs[True]["spans_files"] == ["truth.csv"]
+    assert runs[False]["excluded_by_spans_frames"] == 0 and runs[False]["spans_files"] == []
     assert main(["adapt", str(path), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "cli.fp32.pt"),
                  "--steps", "1", "--no-progress"]) == 0
     assert f"{in_way} by the walk's truth.csv" in capsys.readouterr().out

@@ -104,11 +104,11 @@ def _adapt(args: argparse.Namespace) -> int:
                           progress=not args.no_progress)
     info, out = summary["fine_tune"], Path(args.out)
     after_fa = next(r for r in summary["offset_sweep"] if r["logit_offset"] == summary["logit_offset"])
-    by_spans = summary["excluded_by_hazards_csv_frames"]
+    by_spans = summary["excluded_by_spans_frames"]
     whose = "walks'" if len(summary["walks"]) > 1 else "walk's"
     print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
           f"out: {summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
-          + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["hazards_csv"] else "")
+          + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["spans_files"] else "")
           + f"the rest not certified by the speed rule), {info['steps']} steps in {info['elapsed_s']:.0f} s")
     c = summary["output_calibration"]
     print(f"output not calibrated: {c['skipped']}" if "skipped" in c else
@@ -295,8 +295,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
                       source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
     summary = {
         "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
-        "excluded_by_caregiver_frames": excluded, "excluded_by_hazards_csv_frames": by_spans,
-        "hazards_csv": len(spans_files), "spans_files": sorted(set(spans_names)),
+        "excluded_by_caregiver_frames": excluded, "excluded_by_spans_frames": by_spans,
+        "spans_files": sorted(set(spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
