@@ -2,6 +2,7 @@
 
 import json
 import wave
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -65,6 +66,9 @@ def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub):
     ticks = [e for e in events if "tick" in e]
     assert [e["frame"] for e in ticks if e["frame"] is not None] == [0, 1, 2, 3]
     assert ticks[0]["sound"] == "ready" and all(0 <= e["p"] <= 1 for e in ticks if e["p"] is not None)
+    # the stop event counts every sound played, the fault sound at the stop too (found by a probe: it left it out)
+    played = Counter(e["sound"] for e in ticks if e["sound"])
+    assert events[-1]["sounds"] == {**played, "fault": played["fault"] + 1}
     assert len(open_walk(tmp_path / "rec")) == 4
     with wave.open(str(tmp_path / "audio.wav")) as w:
         assert w.getnframes() > 0

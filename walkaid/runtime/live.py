@@ -28,13 +28,16 @@ log = logging.getLogger(__name__)
 RECORDER_CLOSE_S = 3.0
 
 
-def _announce_fault(sink, sounds, clock, volume: float) -> None:
-    """Play the fault sound and let it finish (the aid did not start, or stopped: the wearer must hear it)."""
+def _announce_fault(sink, sounds, clock, volume: float, loop=None) -> None:
+    """Play the fault sound and let it finish (the aid did not start, or stopped: the wearer must hear it);
+    counted among ``loop``'s sounds, so the stop event says it was played."""
     from walkaid.runtime.scheduler import Sound
 
     try:
         now_s = clock.now()
         sink.play(sounds.render(Sound.FAULT, 0.0, volume), now_s, Sound.FAULT)
+        if loop is not None:
+            loop.summary.sounds[Sound.FAULT.value] += 1
         end_s = now_s + sounds.durations_s[Sound.FAULT] + 0.1
         clock.sleep_until(end_s)
         sink.close(end_s)
@@ -141,19 +144,19 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             loop.start(config.rate.inference_hz, max_ticks)
         if signals.received is not None:
             loop.summary.stopped_by = signal.Signals(signals.received).name
-        _announce_fault(sink, sounds, clock, config.audio.volume)  # stopped: the silence that follows is not "all clear"
+        _announce_fault(sink, sounds, clock, config.audio.volume, loop)  # stopped: the silence that follows is not "all clear"
     except (UserError, Interrupted) as exc:
         signals.heard()
         if event_log:
             event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
         if sink is not None:  # the wearer hears that it did not start (or stopped), whatever the reason
-            _announce_fault(sink, sounds, clock, config.audio.volume)
+            _announce_fault(sink, sounds, clock, config.audio.volume, loop)
         raise
     except Exception as exc:  # a defect: the aid stops, and the wearer must hear that it did
         if event_log:
             event_log.write({"event": "crashed", "t_s": clock.now(), "reason": f"{type(exc).__name__}: {exc}"})
         if sink is not None:
-            _announce_fault(sink, sounds, clock, config.audio.volume)
+            _announce_fault(sink, sounds, clock, config.audio.volume, loop)
         raise
     finally:
         _shut_down(signals, source, recorder, sink, event_log, loop, clock)
