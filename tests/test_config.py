@@ -256,9 +256,9 @@ def test_every_problem_is_listed_in_one_run(tmp_path):
         load_config(path)
     problems = err.value.problems
     expected = [":2: camera.fps: -1 is not allowed", ":3: camera.device: 'fast': no such file",
-                ":6: hysteresis: t_enter (0.8) must be below t_exit (0.6)",
-                ":9: audio: reopen_min_s (9.0) must not exceed reopen_max_s (2.0)",
-                ":9: audio: urgent_after_s (5.0) must not be below escalate_after_s (10.0)",
+                ":7: hysteresis: t_enter (0.8) must be below t_exit (0.6)",  # at the key each names first
+                ":10: audio: reopen_min_s (9.0) must not exceed reopen_max_s (2.0)",
+                ":13: audio: urgent_after_s (5.0) must not be below escalate_after_s (10.0)",
                 ":14: audio.sounds_dir: '/nonexistent-sounds': no such folder"]
     assert len(problems) == len(expected), problems
     for want in expected:
@@ -289,7 +289,7 @@ def test_a_section_with_good_keys_is_checked_across_them_beside_another_sections
     with pytest.raises(ConfigError) as err:
         load_config(path)
     assert len(err.value.problems) == 2 and "rate.inference_hz: -3" in err.value.problems[0]
-    assert f"{path}:3: audio: settle_after_s (5.0) must be 0 (never) or at least urgent_after_s (8.0)" == err.value.problems[1]
+    assert f"{path}:4: audio: settle_after_s (5.0) must be 0 (never) or at least urgent_after_s (8.0)" == err.value.problems[1]
     assert err.value.notes == []
 
 

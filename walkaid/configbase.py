@@ -252,7 +252,9 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
         description = owner.model_fields[str(real[-1])].description or ""
     hint = f" ({description})" if description and error["type"] != "value_error" else ""
     if error["type"] == "value_error" or error["type"] == "model_type" and not real:
-        return [f"{where}: {key}: {part}" for part in message.split("\n")]
+        # a check between a section's keys names the key it is about first: its line, where the file gives it
+        return [f"{source}:{lines[(*real, part.split(' ', 1)[0])]}: {key}: {part}" if (*real, part.split(' ', 1)[0]) in lines
+                else f"{where}: {key}: {part}" for part in message.split("\n")]
     return [f"{where}: {key}: {shown} is not allowed: {message}{hint}"]
 
 

@@ -47,8 +47,8 @@ def test_every_contradiction_between_a_training_configs_keys_is_listed():
     with pytest.raises(ConfigError) as err:
         parse_train_config(text, "t.yaml")
     assert err.value.problems == [
-        "t.yaml:1: classifier: balance_types weighs the truth-labelled frames: it needs truth_labels: true",
-        "t.yaml:4: temporal: balance_types divides the untraversable frames' weight by kind: it needs balance: true",
+        "t.yaml:2: classifier: balance_types weighs the truth-labelled frames: it needs truth_labels: true",
+        "t.yaml:5: temporal: balance_types divides the untraversable frames' weight by kind: it needs balance: true",
     ]
 
 
