@@ -320,9 +320,7 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
     if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.sounds.check_sounds_dir
         checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "
                                              "sounds/README.md; null = the sounds shipped with walkaid)")
-    if duplicates:
-        checked.problems.extend(duplicates)
-        checked.config = None
+    checked.add_lines(duplicates)
     checked.in_file_order()
     return checked
 

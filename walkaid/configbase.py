@@ -287,6 +287,12 @@ class Checked(Generic[Model]):
         self.problems.append(f"{self.where(path)}: {_key_name(path)}: {problem}")
         self.config = None
 
+    def add_lines(self, problems: list[str]) -> None:
+        """More problems, already ``file:line: ...`` lines (a key given twice); the config is then None if any."""
+        if problems:
+            self.problems.extend(problems)
+            self.config = None
+
     def in_file_order(self) -> None:
         """Sort the problems and the notes by the line they name (a problem of the whole file first)."""
         def line(text: str) -> int:

@@ -60,3 +60,13 @@ def test_an_empty_section_keeps_the_presets_values_and_an_empty_preset_is_refuse
     assert parse_train_config("preset: cpu\nmodel:\n#  width: 32\n", "t.yaml").model == preset("cpu").model
     with pytest.raises(ConfigError, match="t.yaml:1: preset: no preset named"):
         parse_train_config("preset:\n", "t.yaml")
+
+
+def test_a_key_given_twice_in_a_training_config_is_listed_beside_its_other_problems():
+    from walkaid.configbase import ConfigError
+
+    with pytest.raises(ConfigError) as err:
+        parse_train_config("preset: tiny\ngan:\n  lr: 1\ngan:\n  lr: -1\n", "t.yaml")
+    assert len(err.value.problems) == 2, err.value.problems
+    assert err.value.problems[0] == "t.yaml:4: gan: duplicate key (first given at line 2); give each key once"
+    assert err.value.problems[1].startswith("t.yaml:5: gan.lr: -1")

@@ -15,7 +15,8 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
-from walkaid.configbase import ConfigError, commented_yaml, empty_sections_as_defaults, read_config_file, read_yaml, validate
+from walkaid.configbase import (ConfigError, check, commented_yaml, empty_sections_as_defaults, read_config_file, read_yaml,
+                                validate)
 from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
 
@@ -256,7 +257,8 @@ def preset(name: str) -> TrainConfig:
 
 def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     """A YAML training config. ``preset: NAME`` at the top starts from that preset."""
-    data, lines = read_yaml(text, source, TrainConfig, WHAT)
+    duplicates: list[str] = []  # listed with every other problem, not instead of them
+    data, lines = read_yaml(text, source, TrainConfig, WHAT, duplicates)
     data = empty_sections_as_defaults(TrainConfig, data)  # before the merge: an empty section keeps the preset's
     given = "preset" in data
     base = data.pop("preset", None)
@@ -265,7 +267,10 @@ def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
             what = "no preset named" if base is None else f"unknown training preset {str(base)!r}"
             raise ConfigError(source, [f"{source}:{lines[('preset',)]}: preset: {what} (allowed: {', '.join(PRESETS)})"])
         data = _merge(PRESETS[str(base)], data)
-    return validate(TrainConfig, data, lines, source)
+    checked = check(TrainConfig, data, lines, source)
+    checked.add_lines(duplicates)
+    checked.in_file_order()
+    return checked.raise_if_any()
 
 
 def load_train_config(name_or_path: str) -> TrainConfig:
