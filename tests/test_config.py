@@ -336,3 +336,12 @@ def test_a_section_given_twice_is_checked_at_the_lines_of_the_one_that_counts(tm
         load_config(path)
     assert err.value.problems[0].startswith(f"{path}:3: camera: duplicate key")
     assert err.value.problems[1].startswith(f"{path}:4: camera.fps: 99999 is not allowed"), err.value.problems
+
+
+def test_a_problem_between_keys_points_at_the_key_the_file_gives(tmp_path):
+    """Found by a review: with only t_exit in the file, t_enter's (the preset's) problem pointed at the header."""
+    path = tmp_path / "c.yaml"
+    path.write_text("hysteresis:\n  sensitivity: standard\n  t_exit: 0.3\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.problems == [f"{path}:3: hysteresis: t_enter (0.45) must be below t_exit (0.3)"]

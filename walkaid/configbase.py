@@ -252,10 +252,17 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
         description = owner.model_fields[str(real[-1])].description or ""
     hint = f" ({description})" if description and error["type"] != "value_error" else ""
     if error["type"] == "value_error" or error["type"] == "model_type" and not real:
-        # a check between a section's keys names the key it is about first: its line, where the file gives it
-        return [f"{source}:{lines[(*real, part.split(' ', 1)[0])]}: {key}: {part}" if (*real, part.split(' ', 1)[0]) in lines
-                else f"{where}: {key}: {part}" for part in message.split("\n")]
+        return [f"{_keys_line(part, tuple(real), lines, source) or where}: {key}: {part}" for part in message.split("\n")]
     return [f"{where}: {key}: {shown} is not allowed: {message}{hint}"]
+
+
+def _keys_line(problem: str, section: tuple, lines: dict[tuple, int], source: str) -> str | None:
+    """``file:line`` of the first key a check between a section's keys names ("t_enter (0.8) must be below
+    t_exit (0.6)") that the file gives, else None (the section's line then)."""
+    for name in [problem.split(" ", 1)[0], *re.findall(r"\b([a-z][a-z0-9_]*) \(", problem)]:
+        if (*section, name) in lines:
+            return f"{source}:{lines[(*section, name)]}"
+    return None
 
 
 def _across_keys(root: type[BaseModel], error: dict[str, Any], path: tuple) -> bool:

@@ -70,3 +70,11 @@ def test_a_key_given_twice_in_a_training_config_is_listed_beside_its_other_probl
     assert len(err.value.problems) == 2, err.value.problems
     assert err.value.problems[0] == "t.yaml:4: gan: duplicate key (first given at line 2); give each key once"
     assert err.value.problems[1].startswith("t.yaml:5: gan.lr: -1")
+
+
+def test_a_bad_preset_is_listed_with_a_key_given_twice():
+    from walkaid.configbase import ConfigError
+
+    with pytest.raises(ConfigError) as err:
+        parse_train_config("gan:\n  lr: 1\ngan:\n  lr: 2\npreset: nope\n", "t.yaml")
+    assert [p.split(": ")[0] + ": " + p.split(": ")[1] for p in err.value.problems] == ["t.yaml:3: gan", "t.yaml:5: preset"]

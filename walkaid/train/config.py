@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
-from walkaid.configbase import (ConfigError, check, commented_yaml, empty_sections_as_defaults, read_config_file, read_yaml,
+from walkaid.configbase import (Checked, ConfigError, check, commented_yaml, empty_sections_as_defaults, read_config_file, read_yaml,
                                 validate)
 from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
@@ -265,7 +265,10 @@ def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     if given:
         if base is None or str(base) not in PRESETS:
             what = "no preset named" if base is None else f"unknown training preset {str(base)!r}"
-            raise ConfigError(source, [f"{source}:{lines[('preset',)]}: preset: {what} (allowed: {', '.join(PRESETS)})"])
+            checked = Checked(source, lines, None, [f"{source}:{lines[('preset',)]}: preset: {what} (allowed: {', '.join(PRESETS)})"], [])
+            checked.add_lines(duplicates)
+            checked.in_file_order()
+            checked.raise_if_any()
         data = _merge(PRESETS[str(base)], data)
     checked = check(TrainConfig, data, lines, source)
     checked.add_lines(duplicates)
