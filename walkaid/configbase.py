@@ -233,8 +233,7 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
     """The lines of one pydantic error: one, or one per problem of a section's :meth:`Section.cross_field_problems`."""
     real = list(_key_path(root, error))
     key = _key_name(tuple(real))
-    line = next((lines[tuple(real[:n])] for n in range(len(real), 0, -1) if tuple(real[:n]) in lines), None)
-    where = f"{source}:{line}" if line else source
+    where = _where(tuple(real), lines, source)
     if error["type"] == "extra_forbidden":
         parent = _model_at(root, tuple(real[:-1]))
         allowed = ", ".join(parent.model_fields) if parent else ""
@@ -254,6 +253,12 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
     if error["type"] == "value_error" or error["type"] == "model_type" and not real:
         return [f"{_keys_line(part, tuple(real), lines, source) or where}: {key}: {part}" for part in message.split("\n")]
     return [f"{where}: {key}: {shown} is not allowed: {message}{hint}"]
+
+
+def _where(path: tuple, lines: dict[tuple, int], source: str) -> str:
+    """``file:line`` of a key path (of its nearest enclosing key the file gives), or the file."""
+    line = next((lines[path[:n]] for n in range(len(path), 0, -1) if path[:n] in lines), None)
+    return f"{source}:{line}" if line else source
 
 
 def _keys_line(problem: str, section: tuple, lines: dict[tuple, int], source: str) -> str | None:
@@ -286,8 +291,7 @@ class Checked(Generic[Model]):
 
     def where(self, path: tuple) -> str:
         """``file:line`` of a key path (of its section where the key is not given), or the file."""
-        line = next((self.lines[path[:n]] for n in range(len(path), 0, -1) if path[:n] in self.lines), None)
-        return f"{self.source}:{line}" if line else self.source
+        return _where(path, self.lines, self.source)
 
     def add(self, path: tuple, problem: str) -> None:
         """One more problem, about the key at ``path``: ``file:line: key.path: problem``; the config is then None."""
@@ -323,7 +327,7 @@ def _valid_values(root: type[BaseModel], data: dict, bad: set[tuple]) -> dict[tu
     out: dict[tuple, Any] = {}
     for name, info in root.model_fields.items():
         annotation = info.annotation
-        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        if _is_section(root, name):
             given = data.get(name, {})
             if at_fault((name,)) or not isinstance(given, dict):
                 continue
@@ -366,11 +370,9 @@ def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -
                 problems.append(line)
     notes = []
     for name, info in root.model_fields.items():
-        section = info.annotation
-        if (isinstance(section, type) and issubclass(section, BaseModel) and _checks_across_keys(section)
+        if (_is_section(root, name) and _checks_across_keys(info.annotation)
                 and (name,) not in bad and any(len(p) > 1 and p[0] == name for p in bad)):
-            where = f"{source}:{lines[(name,)]}" if (name,) in lines else source
-            notes.append(f"{where}: {name}: whether its keys agree with each other is checked once its errors above are fixed")
+            notes.append(f"{_where((name,), lines, source)}: {name}: whether its keys agree with each other is checked once its errors above are fixed")
     return Checked(source, lines, None, problems, notes, _valid_values(root, data, bad))
 
 
