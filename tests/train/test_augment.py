@@ -90,3 +90,23 @@ def test_batchnorm_statistics_recomputed_on_the_given_images():
         conv = net[0](images.float() / 127.5 - 1)
     assert torch.allclose(net[1].running_mean, conv.mean(dim=(0, 2, 3)), atol=1e-5)
     assert not net.training and net[1].momentum == 0.1
+
+
+def test_a_colour_cast_changes_the_channels_apart_and_leaves_the_rest_alone():
+    images, inside = lens_images(n=16)
+    out = augment(images, step_rng(0, 0, 0), AugmentSettings(**{**OFF, "colour_stops": 0.5})).float()
+    ratio = out[:, :, inside].sum(-1) / images.float()[:, :, inside].sum(-1)  # (n, 3): each channel's gain
+    assert torch.all(ratio > 2 ** -0.5 - 0.02) and torch.all(ratio < 2 ** 0.5 + 0.02)
+    assert (ratio.max(1).values - ratio.min(1).values).mean() > 0.1  # the channels get different gains
+    assert torch.all(out[:, :, ~inside] == 0)
+
+
+def test_a_stereo_pair_gets_one_cast_and_a_walk_keeps_it():
+    frame, inside = lens_images(n=2)
+    stereo = torch.cat([frame[:1], frame[1:2]], dim=1)  # (1, 6, S, S)
+    out = augment(stereo, step_rng(0, 0, 0), AugmentSettings(**{**OFF, "colour_stops": 0.5}), stereo=True).float()
+    gains = out[0][:, inside].sum(-1) / stereo[0].float()[:, inside].sum(-1)  # (6,)
+    assert torch.allclose(gains[:3], gains[3:], atol=0.02) and gains[:3].std() > 0.02
+    images, walk = frame[:1].repeat(4, 1, 1, 1), np.array([0, 0, 1, 1])
+    walked = augment_walk(images, walk, np.arange(4), 1, seed=0, settings=AugmentSettings(**{**OFF, "colour_stops": 0.5}))
+    assert torch.equal(walked[0], walked[1]) and torch.equal(walked[2], walked[3]) and not torch.equal(walked[0], walked[2])

@@ -6,6 +6,8 @@ batch gets, independently and with the settings of ``AugmentSettings``:
 
 - a left-right mirror (the wearer's left becomes the right: stereo pairs swap eyes);
 - an exposure change, a gain of 2**u stops, u uniform in [-exposure_stops, exposure_stops];
+- a colour cast (the building's palette and its lights' white balance), a gain of 2**v per
+  colour channel, each v uniform in [-colour_stops, colour_stops];
 - a Gaussian blur of sigma uniform in [0, blur_sigma_px] (focus, motion);
 - Gaussian sensor noise of sigma uniform in [0, noise_grey_levels] grey levels;
 - a JPEG round trip at a quality uniform in [jpeg_quality_min, 95], with probability jpeg_p.
@@ -42,8 +44,9 @@ def augment_walk(images: torch.Tensor, walk: np.ndarray, frame: np.ndarray, copy
                  stereo: bool = False) -> torch.Tensor:
     """An augmented copy of frames of recorded walks, as a camera would have seen the same walk.
 
-    Mirror and exposure are drawn once per (walk, copy): the whole walk turns the other way or
-    is brighter, as the LSTM would meet it. Blur, noise and JPEG are drawn per frame.
+    Mirror, exposure and colour cast are drawn once per (walk, copy): the whole walk turns the
+    other way or is brighter or another colour, as the LSTM would meet it. Blur, noise and JPEG
+    are drawn per frame.
     """
     if not settings.enabled or not len(images):
         return images
@@ -54,20 +57,26 @@ def augment_walk(images: torch.Tensor, walk: np.ndarray, frame: np.ndarray, copy
     return torch.from_numpy(out).permute(0, 3, 1, 2).contiguous()
 
 
-def draw_view(rng: np.random.Generator, s) -> tuple[bool, float]:
-    """(mirror?, exposure gain) for one image or one walk."""
+def draw_view(rng: np.random.Generator, s) -> tuple[bool, np.ndarray]:
+    """(mirror?, gain per colour channel (3,)) for one image or one walk: exposure times colour cast.
+
+    The colour cast is drawn only when ``colour_stops`` > 0, so the draws of runs without it are unchanged.
+    """
     mirror = bool(s.flip and rng.random() < 0.5)
     gain = float(2.0 ** rng.uniform(-s.exposure_stops, s.exposure_stops)) if s.exposure_stops > 0 else 1.0
-    return mirror, gain
+    cast = 2.0 ** rng.uniform(-s.colour_stops, s.colour_stops, 3) if s.colour_stops > 0 else np.ones(3)
+    return mirror, (gain * cast).astype(np.float32)
 
 
-def augment_image(img: np.ndarray, rng: np.random.Generator, s, stereo: bool, mirror: bool, gain: float) -> np.ndarray:
-    """One uint8 (S, S, C) image: mirrored if asked, ``gain`` applied, then blur, noise and JPEG drawn from ``rng``."""
+def augment_image(img: np.ndarray, rng: np.random.Generator, s, stereo: bool, mirror: bool,
+                  gain: np.ndarray) -> np.ndarray:
+    """One uint8 (S, S, C) image: mirrored if asked, ``gain`` (3,) applied to each camera's
+    channels, then blur, noise and JPEG drawn from ``rng``."""
     lens = img.max(axis=-1, keepdims=True) > 0  # inside the fisheye circle
     if mirror:
         img = flip_horizontal(img, stereo=stereo)
         lens = lens[:, ::-1]
-    x = img.astype(np.float32) * gain
+    x = img.astype(np.float32) * np.resize(gain, img.shape[-1])  # each camera of a stereo pair alike
     if s.blur_sigma_px > 0:
         sigma = rng.uniform(0, s.blur_sigma_px)
         if sigma > 0.2:

@@ -150,6 +150,7 @@ class AugmentSettings(_Section):
     enabled: bool = Field(True, description="augment at all (false: every stage sees the dataset's pixels as they are)")
     flip: bool = Field(True, description="mirror left-right, half the images (GAN, InvGen, feature copies)")
     exposure_stops: float = Field(0.5, ge=0, le=3, description="exposure change, up to this many stops either way (GAN, InvGen, feature copies)")
+    colour_stops: float = Field(0.0, ge=0, le=2, description="colour cast: each colour channel's gain changed by up to this many stops either way, once per image or walk (GAN, InvGen, feature copies; 0: none)")
     blur_sigma_px: float = Field(0.8, ge=0, le=5, description="Gaussian blur, sigma up to this many pixels (InvGen, feature copies)")
     noise_grey_levels: float = Field(3.0, ge=0, le=30, description="Gaussian sensor noise, sigma up to this many grey levels (InvGen, feature copies)")
     jpeg_p: float = Field(0.5, ge=0, le=1, description="share of images sent through a JPEG round trip (InvGen, feature copies)")
