@@ -47,35 +47,30 @@ def _config_check(args: argparse.Namespace) -> int:
     import sys
 
     from walkaid.config import ConfigError, check_config
+    from walkaid.configbase import Problem
     from walkaid.runtime.model import resolve_model_path
     from walkaid.runtime.sounds import check_sounds_dir
 
     try:
-        checked = check_config(args.file)
-    except ConfigError as exc:  # not a file, or not YAML: nothing more to check
-        checked = None
-        problems, notes = exc.problems, exc.notes
-    if checked is not None:
-        problems, notes = checked.problems, checked.notes
+        checked = check_config(args.file)  # not a file, or not YAML: a ConfigError, nothing more to check
         # what `walkaid run` would refuse besides: checked on each key that is valid, whatever else is wrong
         sounds = checked.valid.get(("audio", "sounds_dir"))
         if sounds is not None and os.path.isdir(sounds):  # not a folder: a problem already
             try:
                 check_sounds_dir(sounds)
             except UserError as exc:  # "audio.sounds_dir '...': what is wrong with its files"
-                problems.append(f"{checked.where(('audio', 'sounds_dir'))}: {exc}")
+                checked.add_problems([Problem(checked.line(("audio", "sounds_dir")), str(exc))])
         model = checked.valid.get(("model", "path"))
         if model is not None and not resolve_model_path(model).is_file():  # `walkaid run` would refuse it: say so now
-            problems.append(f"{checked.where(('model', 'path'))}: model.path {model}: no such model file "
-                            "(make one with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)")
-        checked.in_file_order()
-    if problems:
-        for problem in problems:
+            checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {model}: no such model file (make one "
+                                          "with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)")])
+        cfg = checked.raise_if_any()
+    except ConfigError as exc:
+        for problem in exc.problems:
             print(f"walkaid: config error: {problem}", file=sys.stderr)
-        for note in notes:
+        for note in exc.notes:
             print(f"walkaid: note: {note}", file=sys.stderr)
         return 2
-    cfg = checked.config
     name = "<stdin>" if args.file == "-" else args.file
     h = cfg.hysteresis.resolved()
     print(

@@ -23,7 +23,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from walkaid.configbase import MAX_CONFIG_BYTES, Checked, ConfigError, Section, check, commented_yaml, read_config_file, read_yaml
+from walkaid.configbase import MAX_CONFIG_BYTES, Checked, ConfigError, Problem, Section, check, commented_yaml, read_config_file, read_yaml
 
 # Below this master volume the fault sound may go unheard, so the config is refused.
 MIN_VOLUME = 0.2
@@ -306,7 +306,7 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
     The keys' values, each section's keys against each other (where each of them is valid), and
     what must exist on this computer (the camera, the sounds folder; where that key is valid).
     """
-    duplicates: list[str] = []  # listed with every other problem, not instead of them
+    duplicates: list[Problem] = []  # listed with every other problem, not instead of them
     data, lines = read_yaml(text, source, WalkaidConfig, WHAT, duplicates)
     if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
         raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
@@ -320,8 +320,7 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
     if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.sounds.check_sounds_dir
         checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "
                                              "sounds/README.md; null = the sounds shipped with walkaid)")
-    checked.add_lines(duplicates)
-    checked.in_file_order()
+    checked.add_problems(duplicates)
     return checked
 
 

@@ -11,8 +11,9 @@ a person can act on, and one commented-YAML writer.
   in YAML 1.2 (PyYAML alone reads it as a string).
 - :func:`validate` turns pydantic's errors into :class:`ConfigError` lines
   ``file:line: key.path: bad value is not allowed: what is wrong (the key's description)``;
-  :func:`check` gives every such line at once, with what is known of the keys that are valid
-  (for the checks a config needs beyond its own values: a file that must exist...).
+  :func:`check` gives every such problem at once (a :class:`Problem`: its line and text, written
+  out in the file's order), with what is known of the keys that are valid (for the checks a
+  config needs beyond its own values: a file that must exist...).
 - A section's checks *between* its keys (t_enter < t_exit) are :meth:`Section.cross_field_problems`,
   every one listed; they run only on a section whose keys are each valid.
 - :func:`commented_yaml` writes a config with every key commented with its meaning and bounds;
@@ -76,6 +77,23 @@ class ConfigError(UserError):
         return type(self), (self.source, self.problems, self.notes)
 
 
+@dataclass(frozen=True)
+class Problem:
+    """One problem (or note) of a config file: the line it is about (None: the whole file) and what is wrong."""
+
+    line: int | None
+    text: str  # "key.path: what is wrong"
+
+    def at(self, source: str) -> str:
+        """The line a person reads: ``file:line: text`` (``file: text`` for the whole file)."""
+        return f"{source}:{self.line}: {self.text}" if self.line else f"{source}: {self.text}"
+
+
+def in_file_order(problems: list[Problem], source: str) -> list[str]:
+    """The lines a person reads, in the order of the lines they are about (the whole file's first)."""
+    return [problem.at(source) for problem in sorted(problems, key=lambda problem: problem.line or 0)]
+
+
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
     """The safe loader, reading ``1e-3`` and ``2E+4`` as numbers (YAML 1.2), not strings."""
 
@@ -112,7 +130,7 @@ def _key_name(path: tuple) -> str:
     return ".".join(str(p) for p in path) or "(top level)"
 
 
-def _line_index(node: yaml.Node, source: str, duplicates: list[str] | None = None) -> dict[tuple, int]:
+def _line_index(node: yaml.Node, source: str, duplicates: list[Problem] | None = None) -> dict[tuple, int]:
     """Map each key path of a composed YAML document to its 1-based line number.
 
     Refuses (:class:`ConfigError`) a key given twice in one mapping, naming both lines; with a
@@ -133,10 +151,10 @@ def _line_index(node: yaml.Node, source: str, duplicates: list[str] | None = Non
                                                "not a list or a mapping"])
                 key_path = path + (key_node.value,)
                 if key_node.value in first_line:
-                    problem = (f"{source}:{line}: {_key_name(key_path)}: duplicate key (first given at line "
-                               f"{first_line[key_node.value]}); give each key once")
+                    problem = Problem(line, f"{_key_name(key_path)}: duplicate key (first given at line "
+                                            f"{first_line[key_node.value]}); give each key once")
                     if duplicates is None:
-                        raise ConfigError(source, [problem])
+                        raise ConfigError(source, [problem.at(source)])
                     duplicates.append(problem)
                 first_line.setdefault(key_node.value, line)
                 if value_node is last_value[key_node.value]:  # the lines of the value that counts
@@ -158,13 +176,13 @@ def _refuse_aliases(text: str, source: str, what: str) -> None:
 
 
 def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what: str,
-              duplicates: list[str] | None = None) -> tuple[dict, dict[tuple, int]]:
+              duplicates: list[Problem] | None = None) -> tuple[dict, dict[tuple, int]]:
     """The mapping a config file holds (empty for an empty file) and the line of each key path.
 
     ``root`` is the model the mapping is for (its keys are named when the file is not a
     mapping; None for a file validated otherwise, such as a walk's walk.yaml); ``what`` names
     the file in messages ("a walkaid config"). A key given twice is refused, or with a
-    ``duplicates`` list, added to it as a problem line (so it is listed beside the others).
+    ``duplicates`` list, added to it as a :class:`Problem` (so it is listed beside the others).
     """
     if isinstance(text, bytes):
         try:
@@ -229,15 +247,15 @@ def _key_path(root: type[BaseModel], error: dict[str, Any]) -> tuple:
     return tuple(real)
 
 
-def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, int], source: str) -> list[str]:
-    """The lines of one pydantic error: one, or one per problem of a section's :meth:`Section.cross_field_problems`."""
+def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, int]) -> list[Problem]:
+    """The problems of one pydantic error: one, or one per problem of a section's :meth:`Section.cross_field_problems`."""
     real = list(_key_path(root, error))
     key = _key_name(tuple(real))
-    where = _where(tuple(real), lines, source)
+    line = _line_of(tuple(real), lines)
     if error["type"] == "extra_forbidden":
         parent = _model_at(root, tuple(real[:-1]))
         allowed = ", ".join(parent.model_fields) if parent else ""
-        return [f"{where}: {key}: unknown key (allowed here: {allowed})"]
+        return [Problem(line, f"{key}: unknown key (allowed here: {allowed})")]
     value = error.get("input")
     shown = repr(value) if not isinstance(value, dict) else "a mapping"
     if len(shown) > 60:
@@ -251,22 +269,21 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
         description = owner.model_fields[str(real[-1])].description or ""
     hint = f" ({description})" if description and error["type"] != "value_error" else ""
     if error["type"] == "value_error" or error["type"] == "model_type" and not real:
-        return [f"{_keys_line(part, tuple(real), lines, source) or where}: {key}: {part}" for part in message.split("\n")]
-    return [f"{where}: {key}: {shown} is not allowed: {message}{hint}"]
+        return [Problem(_keys_line(part, tuple(real), lines) or line, f"{key}: {part}") for part in message.split("\n")]
+    return [Problem(line, f"{key}: {shown} is not allowed: {message}{hint}")]
 
 
-def _where(path: tuple, lines: dict[tuple, int], source: str) -> str:
-    """``file:line`` of a key path (of its nearest enclosing key the file gives), or the file."""
-    line = next((lines[path[:n]] for n in range(len(path), 0, -1) if path[:n] in lines), None)
-    return f"{source}:{line}" if line else source
+def _line_of(path: tuple, lines: dict[tuple, int]) -> int | None:
+    """The line of a key path (of its nearest enclosing key the file gives), or None (the whole file)."""
+    return next((lines[path[:n]] for n in range(len(path), 0, -1) if path[:n] in lines), None)
 
 
-def _keys_line(problem: str, section: tuple, lines: dict[tuple, int], source: str) -> str | None:
-    """``file:line`` of the first key a check between a section's keys names ("t_enter (0.8) must be below
+def _keys_line(problem: str, section: tuple, lines: dict[tuple, int]) -> int | None:
+    """The line of the first key a check between a section's keys names ("t_enter (0.8) must be below
     t_exit (0.6)") that the file gives, else None (the section's line then)."""
     for name in [problem.split(" ", 1)[0], *re.findall(r"\b([a-z][a-z0-9_]*) \(", problem)]:
         if (*section, name) in lines:
-            return f"{source}:{lines[(*section, name)]}"
+            return lines[(*section, name)]
     return None
 
 
@@ -277,46 +294,36 @@ def _across_keys(root: type[BaseModel], error: dict[str, Any], path: tuple) -> b
 
 @dataclass
 class Checked(Generic[Model]):
-    """What :func:`check` found: the config (None when anything is wrong), one line per problem, and notes."""
+    """What :func:`check` found: the config (None when anything is wrong), its problems, and notes."""
 
     source: str
     lines: dict[tuple, int]
     config: Model | None
-    problems: list[str]
-    notes: list[str]
+    problems: list[Problem]
+    notes: list[Problem]
     # Every key of every section (and every top-level key) whose own value is valid: its value as given (the default
     # where the file does not give it), for the checks beyond the values (a file that must exist), which can run on
     # it whatever else is wrong.
     valid: dict[tuple, Any] = field(default_factory=dict)
 
-    def where(self, path: tuple) -> str:
-        """``file:line`` of a key path (of its section where the key is not given), or the file."""
-        return _where(path, self.lines, self.source)
+    def line(self, path: tuple) -> int | None:
+        """The line of a key path (of its section where the key is not given), or None (the whole file)."""
+        return _line_of(path, self.lines)
 
     def add(self, path: tuple, problem: str) -> None:
-        """One more problem, about the key at ``path``: ``file:line: key.path: problem``; the config is then None."""
-        self.problems.append(f"{self.where(path)}: {_key_name(path)}: {problem}")
-        self.config = None
+        """One more problem, about the key at ``path``: ``key.path: problem`` at its line; the config is then None."""
+        self.add_problems([Problem(self.line(path), f"{_key_name(path)}: {problem}")])
 
-    def add_lines(self, problems: list[str]) -> None:
-        """More problems, already ``file:line: ...`` lines (a key given twice); the config is then None if any."""
+    def add_problems(self, problems: list[Problem]) -> None:
+        """More problems (a key given twice, a file a key names that is wrong); the config is then None if any."""
         if problems:
             self.problems.extend(problems)
             self.config = None
 
-    def in_file_order(self) -> None:
-        """Sort the problems and the notes by the line they name (a problem of the whole file first)."""
-        def line(text: str) -> int:
-            head = text[len(self.source) + 1:].split(":", 1)[0] if text.startswith(self.source + ":") else ""
-            return int(head) if head.isdigit() else 0
-
-        self.problems.sort(key=line)
-        self.notes.sort(key=line)
-
     def raise_if_any(self) -> Model:
-        """The config, or a :class:`ConfigError` with every problem found."""
+        """The config, or a :class:`ConfigError` with every problem found, in the file's order."""
         if self.problems or self.config is None:
-            raise ConfigError(self.source, self.problems, self.notes)
+            raise ConfigError(self.source, in_file_order(self.problems, self.source), in_file_order(self.notes, self.source))
         return self.config
 
 
@@ -340,7 +347,7 @@ def _valid_values(root: type[BaseModel], data: dict, bad: set[tuple]) -> dict[tu
 
 
 def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -> Checked[Model]:
-    """Every problem of ``data`` as ``root`` (a line each), and the value of every key that is valid itself.
+    """Every problem of ``data`` as ``root``, and the value of every key that is valid itself.
 
     A section's checks between its keys run only when each of its keys is valid: for a section
     that has such checks and a key at fault, a note says they are still to come.
@@ -352,27 +359,28 @@ def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -
         errors = exc.errors()
     else:
         return Checked(source, lines, config, [], [], _valid_values(root, data, set()))
-    problems: list[str] = []
+    problems: list[Problem] = []
     bad: set[tuple] = set()
     for error in errors:
         path = _key_path(root, error)
         if not _across_keys(root, error, path):
             bad.add(path)
-        for line in _describe(root, error, lines, source):
-            # A union (e.g. `int | str`) reports one error per member: keep one line per key.
-            head = line.split(" is not allowed: ")[0]
-            same = [i for i, p in enumerate(problems) if p.split(" is not allowed: ")[0] == head]
-            if same and " is not allowed: " in line:
-                i = same[0]
-                extra = line.split(" is not allowed: ")[1].split(" (")[0].replace("Input should be ", "")
-                problems[i] = problems[i].replace(" (", f" or {extra} (", 1) if " (" in problems[i] else problems[i] + f" or {extra}"
+        for problem in _describe(root, error, lines):
+            # A union (e.g. `int | str`) reports one error per member: keep one problem per key.
+            head = problem.text.split(" is not allowed: ")[0]
+            same = [i for i, p in enumerate(problems) if (p.line, p.text.split(" is not allowed: ")[0]) == (problem.line, head)]
+            if same and " is not allowed: " in problem.text:
+                i, text = same[0], problems[same[0]].text
+                extra = problem.text.split(" is not allowed: ")[1].split(" (")[0].replace("Input should be ", "")
+                problems[i] = Problem(problem.line, text.replace(" (", f" or {extra} (", 1) if " (" in text else text + f" or {extra}")
             else:
-                problems.append(line)
+                problems.append(problem)
     notes = []
     for name, info in root.model_fields.items():
         if (_is_section(root, name) and _checks_across_keys(info.annotation)
                 and (name,) not in bad and any(len(p) > 1 and p[0] == name for p in bad)):
-            notes.append(f"{_where((name,), lines, source)}: {name}: whether its keys agree with each other is checked once its errors above are fixed")
+            notes.append(Problem(_line_of((name,), lines), f"{name}: whether its keys agree with each other is checked once "
+                                                           "its errors above are fixed"))
     return Checked(source, lines, None, problems, notes, _valid_values(root, data, bad))
 
 

@@ -15,8 +15,8 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
-from walkaid.configbase import (Checked, ConfigError, check, commented_yaml, empty_sections_as_defaults, read_config_file, read_yaml,
-                                validate)
+from walkaid.configbase import (ConfigError, Problem, check, commented_yaml, empty_sections_as_defaults, in_file_order,
+                                read_config_file, read_yaml, validate)
 from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
 
@@ -258,7 +258,7 @@ def preset(name: str) -> TrainConfig:
 
 def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     """A YAML training config. ``preset: NAME`` at the top starts from that preset."""
-    duplicates: list[str] = []  # listed with every other problem, not instead of them
+    duplicates: list[Problem] = []  # listed with every other problem, not instead of them
     data, lines = read_yaml(text, source, TrainConfig, WHAT, duplicates)
     data = empty_sections_as_defaults(TrainConfig, data)  # before the merge: an empty section keeps the preset's
     given = "preset" in data
@@ -266,14 +266,11 @@ def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     if given:
         if base is None or str(base) not in PRESETS:
             what = "no preset named" if base is None else f"unknown training preset {str(base)!r}"
-            checked = Checked(source, lines, None, [f"{source}:{lines[('preset',)]}: preset: {what} (allowed: {', '.join(PRESETS)})"], [])
-            checked.add_lines(duplicates)
-            checked.in_file_order()
-            checked.raise_if_any()
+            problem = Problem(lines[("preset",)], f"preset: {what} (allowed: {', '.join(PRESETS)})")
+            raise ConfigError(source, in_file_order([problem, *duplicates], source))
         data = _merge(PRESETS[str(base)], data)
     checked = check(TrainConfig, data, lines, source)
-    checked.add_lines(duplicates)
-    checked.in_file_order()
+    checked.add_problems(duplicates)
     return checked.raise_if_any()
 
 
