@@ -53,7 +53,7 @@ def corridor_walk(kind: str, duration_s: float, size_px: int, seed: int, stereo:
     0.4 m short. ``shadows``: no hazard; windows on every wall and a strong low sun throw
     bright patches and frame shadows across the floor.
     """
-    from walkaid.data.sim.building import straight_corridor
+    from walkaid.data.sim.generate import straight_corridor
     from walkaid.data.sim.camera import FisheyeLens
     from walkaid.data.sim.render import CameraPose, Renderer
     from walkaid.data.sim.simulate import STEREO_BASELINE_M

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from walkaid.data.sim.building import straight_corridor
+from walkaid.data.sim.generate import straight_corridor
 from walkaid.data.sim.camera import FisheyeLens
 from walkaid.data.sim.render import CameraPose, Renderer, RenderSettings
 

@@ -102,7 +102,7 @@ def test_both_walkers_write_a_walk_that_says_who_walked(tmp_path, walker):
 
 
 def test_a_walk_seed_walks_the_same_building_another_way(tmp_path):
-    from walkaid.data.sim.building import generate_building
+    from walkaid.data.sim.generate import generate_building
 
     a = simulate_walk(tmp_path / "a", 11, SMALL)
     b = simulate_walk(tmp_path / "b", 11, SMALL, walk_seed=500)

@@ -1,6 +1,6 @@
 import pytest
 
-from walkaid.data.sim.building import straight_corridor
+from walkaid.data.sim.generate import straight_corridor
 from walkaid.data.sim.truth import GroundTruth, TruthSettings
 from walkaid.horizon import HORIZON_M
 

@@ -1,6 +1,6 @@
 import numpy as np
 
-from walkaid.data.sim.building import generate_building, straight_corridor
+from walkaid.data.sim.generate import generate_building, straight_corridor
 from walkaid.data.sim.walker import WalkerSettings, simulate_walker
 
 

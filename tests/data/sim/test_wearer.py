@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from walkaid.data.sim.building import straight_corridor
+from walkaid.data.sim.generate import generate_building, straight_corridor
 from walkaid.data.sim.simulate import WEARER_BUILDING
-from walkaid.data.sim.building import generate_building
 from walkaid.data.sim.wearer import WearerSettings, simulate_wearer
 
 

@@ -1,6 +1,7 @@
 """The walk simulator: procedural buildings seen through a 180-degree equidistant fisheye.
 
 building.py  layouts (corridors, rooms, doorways) and hazards, as plain geometry
+generate.py  draws a building for a seed (main corridor, branches, rooms, hazards), or a straight corridor
 textures.py  the material pool: procedural textures shared by floors, walls and hazards
 camera.py    the fisheye ray model (pixel <-> direction)
 render.py    the 2.5D ray caster: one cast per azimuth, then per-pixel height analytics

@@ -33,22 +33,6 @@ POINT_SPACING_M = 0.05
 OBJECT_REACH_M = {"box": 0.55, "clutter": 0.7, "pole": 0.15, "person": 0.35, "bag": 0.3, "cable": None}
 
 
-@dataclass(frozen=True)
-class BuildingSettings:
-    """How big and how varied generated buildings are."""
-
-    cell_m: float = 0.1
-    main_length_m: tuple[float, float] = (24.0, 40.0)
-    branches: tuple[int, int] = (2, 4)
-    branch_length_m: tuple[float, float] = (7.0, 14.0)
-    wall_thickness_m: float = 0.2
-    hazards: tuple[int, int] = (8, 12)
-    # Free-standing hazards in corridors leave at least this much room on one side (None: anywhere).
-    passage_m: float | None = None
-    # Each hazard of a building of a different type (so every type turns up across a few buildings).
-    distinct_hazards: bool = False
-
-
 @dataclass
 class Corridor:
     """An axis-aligned corridor: ``rect`` (x0, y0, x1, y1); ``axis`` 0 runs along x, 1 along y.
@@ -238,7 +222,7 @@ class Building:
         """Points along every wall segment every POINT_SPACING_M: (P, 2) and their segment (P,)."""
         points, owner = [], []
         for i, (a, b) in enumerate(zip(self.wall_p0, self.wall_p1)):
-            pts = _sample_segment(a, b)
+            pts = sample_segment(a, b)
             points.append(pts)
             owner.append(np.full(len(pts), i))
         return np.concatenate(points), np.concatenate(owner)
@@ -247,7 +231,7 @@ class Building:
 # --------------------------------------------------------------------------- helpers
 
 
-def _sample_segment(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def sample_segment(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a, b = np.asarray(a, float), np.asarray(b, float)
     n = max(2, int(math.ceil(np.linalg.norm(b - a) / POINT_SPACING_M)) + 1)
     t = np.linspace(0.0, 1.0, n)[:, None]
@@ -255,7 +239,7 @@ def _sample_segment(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _sample_polygon(corners: np.ndarray) -> np.ndarray:
-    return np.concatenate([_sample_segment(corners[i], corners[(i + 1) % len(corners)]) for i in range(len(corners))])
+    return np.concatenate([sample_segment(corners[i], corners[(i + 1) % len(corners)]) for i in range(len(corners))])
 
 
 def _sample_circle(centre: tuple[float, float], radius_m: float) -> np.ndarray:
@@ -307,16 +291,9 @@ def _grid_walls(free: np.ndarray, region_map: np.ndarray, origin: tuple[float, f
 FLOOR_PATTERNS = ("plain", "tiles", "planks", "carpet", "concrete", "marble")
 WALL_PATTERNS = ("plain", "panels", "brick", "concrete", "tiles", "plain")
 SKIN_BGR = ((170, 190, 225), (120, 150, 200), (80, 110, 160), (50, 70, 110))
-STYLES = {
-    # style: corridor width range (m), ceiling height range (m)
-    "office": ((1.8, 2.4), (2.6, 2.9)),
-    "school": ((2.4, 3.2), (2.9, 3.3)),
-    "hospital": ((2.2, 2.8), (2.7, 3.0)),
-    "hall": ((4.5, 7.0), (3.5, 4.5)),
-}
 
 
-class _Plan:
+class Plan:
     """Mutable state while a building is generated; :meth:`finish` turns it into a Building."""
 
     def __init__(self, seed: int, rng: np.random.Generator, style: str, ceiling_m: float, cell_m: float):
@@ -385,7 +362,7 @@ class _Plan:
             rx0, rx1 = (x1 + wall_m, x1 + wall_m + depth) if side > 0 else (x0 - wall_m - depth, x0 - wall_m)
         rect = (rx0, ry0, rx1, ry1)
         grow = wall_m - 0.05
-        if any(_overlaps((rx0 - grow, ry0 - grow, rx1 + grow, ry1 + grow), r) for r, _ in self.rects):
+        if any(overlaps((rx0 - grow, ry0 - grow, rx1 + grow, ry1 + grow), r) for r, _ in self.rects):
             return
         region = self.region("room")
         self.rects.append((rect, region))
@@ -426,14 +403,14 @@ class _Plan:
         return _finish(self, name, start)
 
 
-def _overlaps(a, b) -> bool:
+def overlaps(a, b) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
 
 # --------------------------------------------------------------------------- hazards on the floor
 
 
-def _place_object(plan: _Plan, kind: str, xy: np.ndarray, yaw: float) -> int:
+def place_object(plan: Plan, kind: str, xy: np.ndarray, yaw: float) -> int:
     """A free-standing hazard (box, clutter, pole, person, bag, cable) centred at ``xy``."""
     rng = plan.hazard_rng
     h = plan.new_hazard(kind)
@@ -511,7 +488,7 @@ def _place_object(plan: _Plan, kind: str, xy: np.ndarray, yaw: float) -> int:
 # --------------------------------------------------------------------------- hazards across corridors
 
 
-def _place_across(plan: _Plan, kind: str, arm: Corridor, along_m: float) -> int:
+def place_across(plan: Plan, kind: str, arm: Corridor, along_m: float) -> int:
     """A hazard that closes corridor ``arm`` at ``along_m`` from its root (or ends it)."""
     rng = plan.hazard_rng
     h = plan.new_hazard(kind)
@@ -522,7 +499,7 @@ def _place_across(plan: _Plan, kind: str, arm: Corridor, along_m: float) -> int:
     centre = arm.point(along_m)
     edge_l, edge_r = centre + left * w / 2, centre - left * w / 2
     ceiling = plan.ceiling_m
-    points = [_sample_segment(edge_l, edge_r)]
+    points = [sample_segment(edge_l, edge_r)]
     wall = plan.regions[arm.region].wall
     if kind == "door":
         top = rng.uniform(2.0, 2.2)
@@ -585,7 +562,7 @@ def _place_across(plan: _Plan, kind: str, arm: Corridor, along_m: float) -> int:
 # --------------------------------------------------------------------------- assembling
 
 
-def _rasterise(plan: _Plan, origin: tuple[float, float], shape: tuple[int, int]):
+def _rasterise(plan: Plan, origin: tuple[float, float], shape: tuple[int, int]):
     """free, region_map and walkable grids from the plan's rectangles and hazards."""
     c = plan.cell_m
     free = np.zeros(shape, bool)
@@ -669,7 +646,7 @@ def clearance_m(building: Building) -> np.ndarray:
     return cached
 
 
-def _finish(plan: _Plan, name: str, start: tuple[float, float, float]) -> Building:
+def _finish(plan: Plan, name: str, start: tuple[float, float, float]) -> Building:
     rng = plan.light_rng
     all_rects = [r for r, _ in plan.rects + plan.doorways]
     margin = 1.0
@@ -720,139 +697,4 @@ def _finish(plan: _Plan, name: str, start: tuple[float, float, float]) -> Buildi
     )
     for hazard, pose in zip(building.hazards, plan.hazard_poses):
         hazard.approaches = _approaches(building, hazard, pose)
-    return building
-
-
-def _far_enough(plan: _Plan, xy: np.ndarray, min_m: float) -> bool:
-    return all(len(h.points) == 0 or np.linalg.norm(h.points - xy, axis=1).min() > min_m for h in plan.hazards)
-
-
-def generate_building(seed: int, settings: BuildingSettings = BuildingSettings(),
-                      hazard_types: list[str] | None = None) -> Building:
-    """A random building for ``seed``: main corridor, branches, rooms, hazards, materials, light.
-
-    ``hazard_types`` forces which hazards appear (each at most once per free slot); by default a
-    random selection of ``settings.hazards`` from HAZARD_TYPES.
-    """
-    rng = np.random.default_rng(seed)
-    style = str(rng.choice(list(STYLES)))
-    (w_lo, w_hi), (c_lo, c_hi) = STYLES[style]
-    plan = _Plan(seed, rng, style, float(rng.uniform(c_lo, c_hi)), settings.cell_m)
-    plan.hazard_poses = []
-    wall = settings.wall_thickness_m
-    width = rng.uniform(w_lo, w_hi)
-    length = rng.uniform(*settings.main_length_m)
-    main = plan.corridor((0.0, -width / 2, length, width / 2), axis=0, root_end=0)
-    # Branches at junctions along the main corridor, each going up (+y) or down (-y).
-    n_branches = int(rng.integers(settings.branches[0], settings.branches[1] + 1))
-    xs = np.sort(rng.choice(np.arange(4.0, length - 4.0, 4.5), size=min(n_branches, int((length - 8) // 4.5)), replace=False))
-    junctions = []
-    for x in xs:
-        bw = min(rng.uniform(1.7, max(1.8, w_hi)), width) if style != "hall" else rng.uniform(2.0, 3.2)
-        blen = rng.uniform(*settings.branch_length_m)
-        side = 1 if rng.random() < 0.5 else -1
-        if side > 0:
-            rect = (x - bw / 2, width / 2, x + bw / 2, width / 2 + blen)
-        else:
-            rect = (x - bw / 2, -width / 2 - blen, x + bw / 2, -width / 2)
-        if any(_overlaps((rect[0] - wall - 0.5, rect[1], rect[2] + wall + 0.5, rect[3]), r) for r, _ in plan.rects[1:]):
-            continue
-        branch = plan.corridor(rect, axis=1, root_end=0 if side > 0 else 1)
-        plan.arms.append((branch, 0.0))
-        junctions.append(x)
-    # The two halves of the main corridor, seen from its middle, are arms too (beyond the last junction).
-    mid = length / 2
-    low_arm = Corridor((0.0, -width / 2, mid, width / 2), 0, 1, main.region)
-    high_arm = Corridor((mid, -width / 2, length, width / 2), 0, 0, main.region)
-    low_free = mid - (min(junctions) - 1.5) if junctions else 2.0
-    high_free = (max(junctions) + 1.5) - mid if junctions else 2.0
-    plan.arms += [(low_arm, max(low_free, 1.0)), (high_arm, max(high_free, 1.0))]
-    for c in list(plan.corridors):
-        for side in (1, -1):
-            for _ in range(2):
-                plan.room_beside(c, side, wall)
-    room_rects = [(r, reg) for r, reg in plan.rects if plan.regions[reg].kind == "room"]
-
-    if hazard_types is None:
-        n = int(rng.integers(settings.hazards[0], settings.hazards[1] + 1))
-        hazard_types = [str(k) for k in rng.choice(HAZARD_TYPES, size=min(n, len(HAZARD_TYPES)),
-                                                    replace=not settings.distinct_hazards)]
-    start = (1.2, 0.0, 0.0)
-    # Corridor hazards first (they need a free arm), then the free-standing ones.
-    order = sorted(hazard_types, key=lambda k: k not in CORRIDOR_HAZARDS)
-    for kind in order:
-        if kind in CORRIDOR_HAZARDS:
-            arms = [(a, f) for a, f in plan.arms if not a.blocked and a.length_m - f > 4.5]
-            if not arms:
-                continue
-            arm, first = arms[int(rng.integers(len(arms)))]
-            if kind == "dead_end":
-                along = arm.length_m
-            elif kind == "stairs_down":
-                along = max(first + 2.5, arm.length_m - rng.uniform(3.5, 5.0))
-            elif kind == "platform_edge":
-                along = rng.uniform(first + 2.5, max(first + 2.6, arm.length_m - 4.0))
-                if along + 3.8 > arm.length_m:
-                    continue
-            else:
-                along = rng.uniform(first + 2.5, max(first + 2.6, arm.length_m - 0.5))
-            at = arm.point(min(along, arm.length_m))
-            if not _far_enough(plan, at, 2.5) or (kind != "dead_end" and np.hypot(at[0] - start[0], at[1]) < 4):
-                continue
-            h = _place_across(plan, kind, arm, min(along, arm.length_m))
-            plan.hazard_poses.append((arm.point(min(along, arm.length_m)), arm.outward_yaw))
-            if kind == "dead_end":  # the end wall line, where the walls will be
-                w = arm.width_m
-                fwd = np.array([math.cos(arm.outward_yaw), math.sin(arm.outward_yaw)])
-                left = np.array([-fwd[1], fwd[0]])
-                plan.hazards[h].points = _sample_segment(at + left * w / 2, at - left * w / 2)
-        else:
-            for _ in range(20):
-                if room_rects and rng.random() < 0.3:
-                    (x0, y0, x1, y1), _ = room_rects[int(rng.integers(len(room_rects)))]
-                    if x1 - x0 < 1.6 or y1 - y0 < 1.6:
-                        continue
-                    at = np.array([rng.uniform(x0 + 0.8, x1 - 0.8), rng.uniform(y0 + 0.8, y1 - 0.8)])
-                else:
-                    c = plan.corridors[int(rng.integers(len(plan.corridors)))]
-                    if settings.passage_m is None:
-                        lateral = (c.width_m / 2 - 0.45) * rng.uniform(-0.8, 0.8)
-                    else:  # off the middle just enough to leave the passage beside it
-                        reach = OBJECT_REACH_M[kind]
-                        off = 0.0 if reach is None else max(0.0, settings.passage_m + reach - c.width_m / 2)
-                        lateral = (off + rng.uniform(0.0, 0.15)) * rng.choice([-1.0, 1.0])
-                    at = c.point(rng.uniform(1.0, c.length_m - 1.0), lateral)
-                if np.hypot(at[0] - start[0], at[1] - start[1]) > 4.0 and _far_enough(plan, at, 3.0):
-                    _place_object(plan, kind, at, rng.uniform(0, 2 * math.pi))
-                    plan.hazard_poses.append(None)
-                    break
-    return plan.finish(f"sim-{seed:04d}", start)
-
-
-def straight_corridor(seed: int, length_m: float = 20.0, width_m: float = 2.4,
-                      hazards: list[tuple[str, float, float]] = ()) -> Building:
-    """One straight corridor along +x from x = 0, centred on y = 0, with hazards placed exactly.
-
-    ``hazards``: (type, x, y); corridor types (door, glass, stairs, ...) ignore y and close the
-    corridor at x. For tests and benchmarks: no rooms, no windows, a fixed style.
-    """
-    rng = np.random.default_rng(seed)
-    plan = _Plan(seed, rng, "office", 2.7, 0.1)
-    plan.hazard_poses = []
-    ends = [x for kind, x, _ in hazards if kind == "dead_end"]
-    length_m = min([length_m] + ends)  # a dead end is where the corridor stops
-    corridor = plan.corridor((0.0, -width_m / 2, length_m, width_m / 2), axis=0, root_end=0)
-    for kind, x, y in hazards:
-        if kind in CORRIDOR_HAZARDS:
-            h = _place_across(plan, kind, corridor, min(x, length_m))
-            plan.hazard_poses.append((corridor.point(min(x, length_m)), 0.0))
-            corridor.blocked = False
-            if kind == "dead_end":
-                plan.hazards[h].points = _sample_segment((length_m, width_m / 2), (length_m, -width_m / 2))
-        else:
-            _place_object(plan, kind, np.array([x, y]), 0.0)
-            plan.hazard_poses.append(None)
-    building = plan.finish(f"corridor-{seed:04d}", (1.0, 0.0, 0.0))
-    building.wall_window[:] = False
-    building.lighting.sun = False
     return building

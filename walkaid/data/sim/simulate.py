@@ -15,8 +15,9 @@ from typing import Callable, Iterator
 import numpy as np
 
 from walkaid.data.sim import WALKERS
-from walkaid.data.sim.building import Building, BuildingSettings, generate_building, straight_corridor
+from walkaid.data.sim.building import Building
 from walkaid.data.sim.camera import FisheyeLens
+from walkaid.data.sim.generate import BuildingSettings, generate_building, straight_corridor
 from walkaid.data.sim.render import CameraPose, Renderer, RenderSettings
 from walkaid.data.sim.truth import GroundTruth, TruthSettings
 from walkaid.data.sim.walker import WalkerSettings, WalkerTrack, simulate_walker
