@@ -11,9 +11,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from walkaid.data.sim.building import HAZARD_TYPES, Building
+from walkaid.data.sim.building import Building
 from walkaid.data.sim.camera import FisheyeLens
 from walkaid.data.sim.generate import STYLES, generate_building
+from walkaid.data.sim.hazards import HAZARD_TYPES
 from walkaid.data.sim.render import CameraPose, Renderer
 from walkaid.data.sim.truth import GroundTruth
 

@@ -13,10 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from walkaid.data.sim.building import (
-    CORRIDOR_HAZARDS, HAZARD_TYPES, OBJECT_REACH_M, Building, Corridor, Plan, overlaps, place_across, place_object,
-    sample_segment,
-)
+from walkaid.data.sim.building import Building, Corridor, Plan, overlaps, sample_segment
+from walkaid.data.sim.hazards import CORRIDOR_HAZARDS, HAZARD_TYPES, OBJECT_REACH_M, place_across, place_object
 
 
 @dataclass(frozen=True)
