@@ -1,6 +1,7 @@
 """The walk simulator: procedural buildings seen through a 180-degree equidistant fisheye.
 
-building.py  layouts (corridors, rooms, doorways) and hazards, as plain geometry
+building.py  a building as plain geometry: corridors, rooms, walls, hazards, materials, light; its clearance
+floorplan.py the plan of a building being generated, and finishing it: grids, walls, windows, light
 hazards.py   the hazard types and the boxes, cylinders, panes and holes each is made of
 generate.py  draws a building for a seed (main corridor, branches, rooms, hazards), or a straight corridor
 textures.py  the material pool: procedural textures shared by floors, walls and hazards

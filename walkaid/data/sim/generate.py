@@ -2,7 +2,7 @@
 
 :func:`generate_building` draws a random building for a seed; :func:`straight_corridor` builds one
 straight corridor with hazards placed exactly, for tests and benchmarks. Both fill a
-:class:`~walkaid.data.sim.building.Plan` and finish it into a
+:class:`~walkaid.data.sim.floorplan.Plan` and finish it into a
 :class:`~walkaid.data.sim.building.Building`.
 """
 
@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from walkaid.data.sim.building import Building, Corridor, Plan, overlaps, sample_segment
+from walkaid.data.sim.building import Building, Corridor, sample_segment
+from walkaid.data.sim.floorplan import Plan, overlaps
 from walkaid.data.sim.hazards import CORRIDOR_HAZARDS, HAZARD_TYPES, OBJECT_REACH_M, place_across, place_object
 
 

@@ -2,7 +2,7 @@
 
 A free-standing hazard (box, clutter, pole, person, bag, cable) stands somewhere on the floor; a
 corridor hazard (door, glass door or wall, stairs down, platform edge, dead end) closes a corridor
-across its whole width. Each is added to a :class:`~walkaid.data.sim.building.Plan` as boxes,
+across its whole width. Each is added to a :class:`~walkaid.data.sim.floorplan.Plan` as boxes,
 cylinders, glass panes or holes in the floor, with its boundary points for the ground truth.
 """
 
@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from walkaid.data.sim.building import Corridor, Pane, Pit, Plan, sample_circle, sample_polygon, sample_segment
+from walkaid.data.sim.building import Corridor, Pane, Pit, sample_circle, sample_polygon, sample_segment
+from walkaid.data.sim.floorplan import Plan
 from walkaid.data.sim.textures import Material, random_material
 
 HAZARD_TYPES = (
