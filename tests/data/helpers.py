@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, WalkWriter
+from walkaid.data.walk import CameraModel, TruthRow, WalkMeta
+from walkaid.data.walk_writer import WalkWriter
 
 
 def fisheye_frame(height_px: int, width_px: int, value: int, rng: np.random.Generator, circle: bool = True) -> np.ndarray:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from walkaid.data.annotate import annotate_walk, auto_positive, certifies_horizon, speed_rule
-from walkaid.data.walk import LabelRow, open_walk, write_labels
+from walkaid.data.walk import LabelRow, open_walk
+from walkaid.data.walk_writer import write_labels
 
 from .helpers import write_walk
 

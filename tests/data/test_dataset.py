@@ -15,7 +15,8 @@ from walkaid.data.dataset import fingerprint, load_dataset
 from walkaid.data.flip import flip_horizontal, random_flip
 from walkaid.data.importers import import_gonet
 from walkaid.data.splits import assign_splits
-from walkaid.data.walk import LabelRow, open_walk, write_labels
+from walkaid.data.walk import LabelRow, open_walk
+from walkaid.data.walk_writer import write_labels
 from walkaid.errors import UserError
 
 from .helpers import write_walk

@@ -92,7 +92,8 @@ def test_the_obstacle_is_there_just_before_a_span_and_just_after_it_as_in_a_simu
 
 
 def test_a_recorded_walk_without_truth_reads_the_caregivers_spans(tmp_path):
-    from walkaid.data.walk import CameraModel, WalkMeta, WalkWriter, open_walk
+    from walkaid.data.walk import CameraModel, WalkMeta, open_walk
+    from walkaid.data.walk_writer import WalkWriter
 
     meta = WalkMeta(fps=3.0, width_px=16, height_px=16, camera=CameraModel(), source="camera", building="home")
     with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
@@ -109,7 +110,8 @@ def test_a_recorded_walk_without_truth_reads_the_caregivers_spans(tmp_path):
 
 
 def test_a_simulated_walk_keeps_its_truth_and_says_hazards_csv_is_ignored(tmp_path, caplog):
-    from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, WalkWriter, open_walk
+    from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, open_walk
+    from walkaid.data.walk_writer import WalkWriter
 
     meta = WalkMeta(fps=3.0, width_px=16, height_px=16, camera=CameraModel(), source="simulator", building="b")
     with WalkWriter(tmp_path / "walk", meta, video="png") as writer:

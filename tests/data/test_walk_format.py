@@ -6,9 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from walkaid.data.walk import (
-    LabelRow, TruthRow, WalkMeta, WalkWriter, open_walk, read_meta, write_labels,
-)
+from walkaid.data.walk import LabelRow, TruthRow, WalkMeta, open_walk, read_meta
+from walkaid.data.walk_writer import WalkWriter, write_labels
 from walkaid.errors import UserError
 
 from .helpers import write_walk
@@ -130,7 +129,7 @@ def test_a_walks_speed_is_a_magnitude_or_unknown(tmp_path, speed, accepted):
 
 
 def test_labels_that_cannot_be_written_are_one_line_and_the_old_ones_stay(tmp_path, monkeypatch):
-    from walkaid.data import walk as walk_module
+    from walkaid.data import walk_writer
 
     write_walk(tmp_path / "w", [1.0] * 3)
     write_labels(tmp_path / "w", [LabelRow(0, 0.0, 1, "hand")])
@@ -139,7 +138,7 @@ def test_labels_that_cannot_be_written_are_one_line_and_the_old_ones_stay(tmp_pa
     def read_only(src, dst):  # as on a read-only card or share
         raise PermissionError(13, "Permission denied", str(dst))
 
-    monkeypatch.setattr(walk_module.os, "replace", read_only)
+    monkeypatch.setattr(walk_writer.os, "replace", read_only)
     with pytest.raises(UserError, match=r"labels\.csv: cannot write it \(Permission denied\)"):
         write_labels(tmp_path / "w", [LabelRow(1, 0.33, 0, "hand")])
     assert (tmp_path / "w" / "labels.csv").read_text() == before

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from walkaid.data.walk import TRUTH_DTYPE, CameraModel, TruthRow, WalkMeta, WalkWriter
+from walkaid.data.walk import TRUTH_DTYPE, CameraModel, TruthRow, WalkMeta
+from walkaid.data.walk_writer import WalkWriter
 
 FPS = 3.0
 

@@ -4,7 +4,8 @@ import numpy as np
 
 from walkaid.cli import main
 from walkaid.config import WalkaidConfig
-from walkaid.data.walk import TruthRow, WalkMeta, WalkWriter
+from walkaid.data.walk import TruthRow, WalkMeta
+from walkaid.data.walk_writer import WalkWriter
 from walkaid.replay.pan import format_measurement, measure_pan, pan_points_to, score_pans
 
 

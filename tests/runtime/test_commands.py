@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from walkaid.cli import main
-from walkaid.data.walk import WalkMeta, WalkWriter, open_walk
+from walkaid.data.walk import WalkMeta, open_walk
+from walkaid.data.walk_writer import WalkWriter
 
 
 @pytest.fixture

@@ -24,7 +24,8 @@ import pytest
 
 from walkaid.cli import main
 from walkaid.config import parse_config
-from walkaid.data.walk import WalkMeta, WalkWriter
+from walkaid.data.walk import WalkMeta
+from walkaid.data.walk_writer import WalkWriter
 from walkaid.errors import UserError
 from walkaid.runtime.camera import CameraSource
 from walkaid.runtime.clock import SystemClock, VirtualClock

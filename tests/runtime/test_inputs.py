@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from walkaid.cli import main
-from walkaid.data.walk import WalkMeta, WalkWriter
+from walkaid.data.walk import WalkMeta
+from walkaid.data.walk_writer import WalkWriter
 from walkaid.errors import UserError
 from walkaid.replay.inputs import open_input
 from walkaid.runtime.clock import VirtualClock

@@ -32,7 +32,8 @@ def test_paced_source_releases_frames_by_the_clock_and_skips_to_the_newest():
 
 
 def test_walk_source_replays_a_recorded_walk(tmp_path):
-    from walkaid.data.walk import WalkMeta, WalkWriter
+    from walkaid.data.walk import WalkMeta
+    from walkaid.data.walk_writer import WalkWriter
 
     with WalkWriter(tmp_path / "walk", WalkMeta(fps=3.0, width_px=16, height_px=8), video="png") as writer:
         for i in range(4):

@@ -8,7 +8,8 @@ import torch
 
 from walkaid.cli import main
 from walkaid.config import WalkaidConfig
-from walkaid.data.walk import CameraModel, WalkMeta, WalkWriter
+from walkaid.data.walk import CameraModel, WalkMeta
+from walkaid.data.walk_writer import WalkWriter
 from walkaid.train import adapt
 
 

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from walkaid.data.walk import LabelRow, labels_to_rows, open_walk, write_labels
+from walkaid.data.walk import LabelRow, labels_to_rows, open_walk
+from walkaid.data.walk_writer import write_labels
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M, truth_traversable
 

@@ -3,7 +3,7 @@
 A loop observer that hands each frame (with its capture time, p, state and the sound
 played) to a writer thread through a bounded queue: the loop never waits for the disk.
 When the queue is full the frame is dropped and counted. The writer uses
-:class:`walkaid.data.walk.WalkWriter` with JPEG frames (every file complete once written, so
+:class:`walkaid.data.walk_writer.WalkWriter` with JPEG frames (every file complete once written, so
 a crash leaves a readable walk up to the last frame; JPEG encodes about ten times faster than PNG) and adds two files of its own as it
 goes, flushed per row:
 
@@ -135,7 +135,8 @@ class WalkRecorder:
 
     def _open(self, frame) -> None:
         from walkaid.data.fisheye import camera_for_fisheye
-        from walkaid.data.walk import LABEL_COLUMNS, LABELS_FILE, CameraModel, WalkMeta, WalkWriter
+        from walkaid.data.walk import LABEL_COLUMNS, LABELS_FILE, CameraModel, WalkMeta
+        from walkaid.data.walk_writer import WalkWriter
 
         height, width = frame.image_bgr.shape[:2]
         circle, layout = camera_for_fisheye(self.fisheye_config)

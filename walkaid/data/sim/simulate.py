@@ -22,7 +22,8 @@ from walkaid.data.sim.render import CameraPose, Renderer, RenderSettings
 from walkaid.data.sim.truth import GroundTruth, TruthSettings
 from walkaid.data.sim.walker import WalkerSettings, WalkerTrack, simulate_walker
 from walkaid.data.sim.wearer import WearerSettings, simulate_wearer
-from walkaid.data.walk import CameraModel, TruthRow, WalkMeta, WalkWriter
+from walkaid.data.walk import CameraModel, TruthRow, WalkMeta
+from walkaid.data.walk_writer import WalkWriter
 
 STEREO_BASELINE_M = 0.115
 # The wearer's buildings: long corridors and hazards on the way, each object leaving room to pass, at a
