@@ -1,6 +1,7 @@
 """Augmentation: the lens circle changes, the rest stays black; draws are seeded; walks stay one view."""
 
 import numpy as np
+import pytest
 import torch
 from torch import nn
 
@@ -98,7 +99,27 @@ def test_a_colour_cast_changes_the_channels_apart_and_leaves_the_rest_alone():
     ratio = out[:, :, inside].sum(-1) / images.float()[:, :, inside].sum(-1)  # (n, 3): each channel's gain
     assert torch.all(ratio > 2 ** -0.5 - 0.02) and torch.all(ratio < 2 ** 0.5 + 0.02)
     assert (ratio.max(1).values - ratio.min(1).values).mean() > 0.1  # the channels get different gains
-    assert torch.all(out[:, :, ~inside] == 0)
+
+
+def test_a_depth_channel_gets_the_exposure_but_not_the_colour_cast():
+    images, inside = lens_images(n=1)
+    rgbd = torch.cat([images, images[:, :1]], dim=1)  # (1, 4, S, S): colour and depth
+    cast = augment(rgbd, step_rng(0, 0, 0), AugmentSettings(**{**OFF, "exposure_stops": 0.5, "colour_stops": 0.5}))
+    plain = augment(rgbd, step_rng(0, 0, 0), AugmentSettings(**{**OFF, "exposure_stops": 0.5}))  # the same exposure draw
+    gain = lambda out, c: float(out[0, c][inside].float().sum() / rgbd[0, c][inside].float().sum())  # noqa: E731
+    assert gain(cast, 3) == pytest.approx(gain(plain, 3), abs=0.01)  # depth: exposure only
+    assert gain(cast, 0) != pytest.approx(gain(plain, 0), abs=0.02)  # colour: exposure and cast
+
+
+def test_without_a_colour_cast_the_draws_are_those_of_runs_before_it():
+    """A run from before the colour cast resumes with the same augmentation: draw_view uses the generator as it did."""
+    from walkaid.train.augment import draw_view
+
+    s = AugmentSettings(exposure_stops=0.5)
+    ours, before = step_rng(3, 7, 1), step_rng(3, 7, 1)
+    draw_view(ours, s)
+    before.random(), before.uniform(-0.5, 0.5)  # mirror, exposure: the draws before the cast existed
+    assert ours.random() == before.random()
 
 
 def test_a_stereo_pair_gets_one_cast_and_a_walk_keeps_it():

@@ -57,26 +57,29 @@ def augment_walk(images: torch.Tensor, walk: np.ndarray, frame: np.ndarray, copy
     return torch.from_numpy(out).permute(0, 3, 1, 2).contiguous()
 
 
-def draw_view(rng: np.random.Generator, s) -> tuple[bool, np.ndarray]:
-    """(mirror?, gain per colour channel (3,)) for one image or one walk: exposure times colour cast.
+def draw_view(rng: np.random.Generator, s) -> tuple[bool, float, np.ndarray]:
+    """(mirror?, exposure gain, colour cast (3,): a gain per colour channel) for one image or one walk.
 
     The colour cast is drawn only when ``colour_stops`` > 0, so the draws of runs without it are unchanged.
     """
     mirror = bool(s.flip and rng.random() < 0.5)
     gain = float(2.0 ** rng.uniform(-s.exposure_stops, s.exposure_stops)) if s.exposure_stops > 0 else 1.0
     cast = 2.0 ** rng.uniform(-s.colour_stops, s.colour_stops, 3) if s.colour_stops > 0 else np.ones(3)
-    return mirror, (gain * cast).astype(np.float32)
+    return mirror, gain, cast
 
 
-def augment_image(img: np.ndarray, rng: np.random.Generator, s, stereo: bool, mirror: bool,
-                  gain: np.ndarray) -> np.ndarray:
-    """One uint8 (S, S, C) image: mirrored if asked, ``gain`` (3,) applied to each camera's
-    channels, then blur, noise and JPEG drawn from ``rng``."""
+def augment_image(img: np.ndarray, rng: np.random.Generator, s, stereo: bool, mirror: bool, gain: float,
+                  cast: np.ndarray) -> np.ndarray:
+    """One uint8 (S, S, C) image: mirrored if asked, ``gain`` applied, ``cast`` to each camera's three
+    colour channels (not to a depth channel), then blur, noise and JPEG drawn from ``rng``."""
     lens = img.max(axis=-1, keepdims=True) > 0  # inside the fisheye circle
     if mirror:
         img = flip_horizontal(img, stereo=stereo)
         lens = lens[:, ::-1]
-    x = img.astype(np.float32) * np.resize(gain, img.shape[-1])  # each camera of a stereo pair alike
+    channels = img.shape[-1]
+    gains = np.full(channels, gain)
+    gains[: channels // 3 * 3] *= np.tile(cast, channels // 3)
+    x = img.astype(np.float32) * gains.astype(np.float32)
     if s.blur_sigma_px > 0:
         sigma = rng.uniform(0, s.blur_sigma_px)
         if sigma > 0.2:

@@ -61,7 +61,7 @@ def recompute_batchnorm_statistics(net: nn.Module, images: torch.Tensor, device,
 
 
 def gan_augmentation(ctx: Context):
-    """The GAN's share of the augmentation: mirror and exposure (blur, noise and JPEG are InvGen's)."""
+    """The GAN's share of the augmentation: mirror, exposure and colour cast (blur, noise and JPEG are InvGen's)."""
     return ctx.cfg.augment.model_copy(update={"blur_sigma_px": 0.0, "noise_grey_levels": 0.0, "jpeg_p": 0.0})
 
 
