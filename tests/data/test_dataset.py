@@ -302,6 +302,20 @@ def test_import_folders_splits_by_environment(tmp_path):
     assert main(["dataset", "import-folders", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
 
 
+def test_import_folders_too_few_environments_names_its_own_remedy(tmp_path, capsys):
+    """Two environments: the line speaks of environments, not of --split-by (import-folders has none)."""
+    src = tmp_path / "jet"
+    for e in range(2):
+        _jpg(src / f"env{e}" / "free" / "f.jpg", 180)
+    out = tmp_path / "ds"
+    assert main(["dataset", "import-folders", str(src), "--out", str(out), "--size", str(SIZE), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "only 2 environment(s) (env0, env1)" in err and "3 or more <env> folders" in err and "--split-by" not in err
+    assert main(["dataset", "import-folders", str(src), "--out", str(out), "--val-fraction", "2"]) == 2
+    assert "--val-fraction 2.0" in capsys.readouterr().err  # a bad fraction is named first, whatever the folders hold
+    assert not out.exists()
+
+
 def test_load_dataset_validation(walks, tmp_path):
     build_dataset(walks[:4], tmp_path / "ds", _options())
     (tmp_path / "ds" / "val" / "truth.npy").unlink()

@@ -19,7 +19,7 @@ import numpy as np
 from walkaid.data.annotate import MIN_SPEED_MPS, WINDOW_S
 from walkaid.data.dataset import SPLITS
 from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_dataset
-from walkaid.data.splits import assign_splits, time_split_ranges
+from walkaid.data.splits import assign_splits, check_fractions, time_split_ranges
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M, truth_traversable
 
@@ -138,8 +138,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     else:
         raise UserError(f"--split-by must be building, walk or time, got {opt.split_by!r}")
     if opt.split_by == "time":
-        if not (0 < opt.val_fraction < 1 and 0 < opt.test_fraction < 1 and opt.val_fraction + opt.test_fraction < 1):
-            raise UserError(f"--val-fraction {opt.val_fraction} and --test-fraction {opt.test_fraction} must be in (0, 1) and sum below 1")
+        check_fractions(opt.val_fraction, opt.test_fraction)
         ranges = [time_split_ranges(len(w), opt.val_fraction, opt.test_fraction) for w in walks]
     else:
         split_of_unit = assign_splits(unit_of, opt.val_fraction, opt.test_fraction, opt.seed)

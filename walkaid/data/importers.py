@@ -135,7 +135,9 @@ def import_folders(
     envs = sorted(p.name for p in src.iterdir() if p.is_dir() and (_images_in(p / "free") or _images_in(p / "blocked")))
     if not envs:
         raise UserError(f"{src}: no <env>/free or <env>/blocked image folders found")
-    split_of = {env: split for env in envs} if split else assign_splits(envs, val_fraction, test_fraction, seed)
+    split_of = {env: split for env in envs} if split else assign_splits(
+        envs, val_fraction, test_fraction, seed, unit="environment(s)",
+        remedy="SRC needs 3 or more <env> folders, each with free/ or blocked/ images")
     parts: dict[str, list[Part]] = {s: [] for s in SPLITS}
     walks = []
     for env in envs:

@@ -13,19 +13,30 @@ import numpy as np
 from walkaid.errors import UserError
 
 
-def assign_splits(units: Iterable[str], val_fraction: float, test_fraction: float, seed: int) -> dict[str, str]:
+BUILD_REMEDY = "record more, or pass --split-by walk (3 walks or more) or --split-by time (each walk cut by time)"
+
+
+def check_fractions(val_fraction: float, test_fraction: float) -> None:
+    """One line when --val-fraction / --test-fraction cannot both be shares of the data."""
+    if not (0 < val_fraction < 1 and 0 < test_fraction < 1 and val_fraction + test_fraction < 1):
+        raise UserError(f"--val-fraction {val_fraction} and --test-fraction {test_fraction} must be in (0, 1) and sum below 1")
+
+
+def assign_splits(
+    units: Iterable[str], val_fraction: float, test_fraction: float, seed: int,
+    unit: str = "building(s) or walk(s)", remedy: str = BUILD_REMEDY,
+) -> dict[str, str]:
     """Deal units (buildings or walks) to train / val / test: at least one each, seeded.
 
-    Raises UserError when there are fewer than three units.
+    Raises UserError when the fractions are off or there are fewer than three units; ``unit``
+    names them and ``remedy`` says what to do, in the words of the command that deals them.
     """
+    check_fractions(val_fraction, test_fraction)
     names = sorted(set(units))
     if len(names) < 3:
         raise UserError(
-            f"only {len(names)} building(s) or walk(s) ({', '.join(names) or 'none'}): train, val and test need 3; "
-            "record more, or pass --split-by walk (3 walks or more) or --split-by time (each walk cut by time)"
+            f"only {len(names)} {unit} ({', '.join(names) or 'none'}): train, val and test need 3; {remedy}"
         )
-    if not (0 < val_fraction < 1 and 0 < test_fraction < 1 and val_fraction + test_fraction < 1):
-        raise UserError(f"--val-fraction {val_fraction} and --test-fraction {test_fraction} must be in (0, 1) and sum below 1")
     order = [names[i] for i in np.random.default_rng(seed).permutation(len(names))]
     n_test = max(1, round(len(names) * test_fraction))
     n_val = max(1, round(len(names) * val_fraction))
