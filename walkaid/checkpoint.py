@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pickle
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -100,6 +102,26 @@ def _is_exported_model(path: Path) -> bool:
         return False
 
 
+def _why_unreadable(path: Path, exc: Exception) -> str:
+    """What a file that ``torch.load(weights_only=True)`` refused is, in a few words.
+
+    torch's own messages run to paragraphs (with terminal colour codes); the file's first
+    bytes tell a foreign file from a damaged torch file and from a pickle of Python objects.
+    """
+    try:
+        with path.open("rb") as f:
+            head = f.read(4)
+    except OSError as err:
+        return f"cannot be read ({err.strerror or err})"
+    if not head:
+        return "the file is empty"
+    if not (head.startswith(b"PK\x03\x04") or head[:1] == b"\x80"):  # torch.save: a zip archive, or a legacy pickle
+        return "not a torch file (a checkpoint is the .ckpt that `walkaid train` writes)"
+    if isinstance(exc, pickle.UnpicklingError):
+        return "a pickle that the safe loader refuses (a walkaid checkpoint holds only tensors and plain values)"
+    return f"truncated or damaged ({type(exc).__name__})"
+
+
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Load a checkpoint dict safely; a missing, truncated or foreign file is a UserError."""
     path = Path(path)
@@ -109,11 +131,11 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         raise UserError(f"{path}: an exported model file, not a checkpoint; fine-tuning and exporting read the "
                         f"checkpoint it was made from (its training run, or the .ckpt beside it)")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch warns about pickle protocols before it refuses a file: one line, ours
+            warnings.simplefilter("ignore")
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # truncated zip, pickle with code, not a torch file...
-        detail = str(exc).strip().splitlines()[0][:100] if str(exc).strip() else ""
-        raise UserError(f"{path}: not a readable walkaid checkpoint: not a torch file, or truncated "
-                        f"({type(exc).__name__}{': ' + detail if detail else ''})") from None
+        raise UserError(f"{path}: not a readable walkaid checkpoint: {_why_unreadable(path, exc)}") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
         raise UserError(f"{path}: not a walkaid checkpoint (format {found!r}, expected {FORMAT!r})")

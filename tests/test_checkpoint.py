@@ -1,0 +1,38 @@
+"""Loading a checkpoint: a file that is not one is one short line saying what it is."""
+
+import pickle
+
+import pytest
+import torch
+
+from walkaid.checkpoint import load_checkpoint, save_checkpoint
+from walkaid.errors import UserError
+
+
+def _refusal(path) -> str:
+    with pytest.raises(UserError) as info:
+        load_checkpoint(path)
+    return str(info.value)
+
+
+def test_a_file_that_is_not_a_checkpoint_is_named_in_one_short_line(tmp_path, recwarn):
+    (tmp_path / "empty.ckpt").write_bytes(b"")
+    (tmp_path / "photo.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
+    torch.save(torch.nn.Linear(2, 2), tmp_path / "module.pt")  # a whole pickled model: the safe loader refuses it
+    with (tmp_path / "objects.pkl").open("wb") as f:
+        pickle.dump({"a": {1, 2}}, f, protocol=4)  # torch would warn about the protocol before refusing it
+    good = save_checkpoint(tmp_path / "good.ckpt", stage="test", nets={})
+    (tmp_path / "cut.ckpt").write_bytes(good.read_bytes()[:200])
+    expected = {
+        "empty.ckpt": "the file is empty",
+        "photo.png": "not a torch file (a checkpoint is the .ckpt that `walkaid train` writes)",
+        "module.pt": "a pickle that the safe loader refuses",
+        "objects.pkl": "a pickle that the safe loader refuses",
+        "cut.ckpt": "truncated or damaged",
+    }
+    for name, reason in expected.items():
+        line = _refusal(tmp_path / name)
+        assert line.startswith(f"{tmp_path / name}: not a readable walkaid checkpoint: {reason}"), line
+        assert "\n" not in line and "\x1b" not in line and "weights_only" not in line and len(line) < 200 + len(str(tmp_path)), line
+    assert not [w for w in recwarn if "pickle protocol" in str(w.message)]
+    assert load_checkpoint(good)["stage"] == "test"
