@@ -172,8 +172,13 @@ def test_export_study_refuses_bad_noise_levels(run_dir, dataset, capsys):
     (["--max-flips", "5"], "--max-flips must be between 0 and 1"),
     (["--out", "FILE/m.pt"], "a-file: is a file, not a folder"),  # before quantizing, not after
     (["--out", "FILE.yaml"], "a model file is named NAME.pt"),
+    (["--engine", "foo"], "quantized engine 'foo' is not supported"),
 ])
-def test_export_checks_its_limits_and_out_before_any_work(run_dir, tmp_path, capsys, flags, message):
+def test_export_checks_its_limits_and_out_before_any_work(run_dir, tmp_path, capsys, monkeypatch, flags, message):
+    def no_work(*args, **kwargs):
+        raise AssertionError("the checkpoint was loaded before the flags were checked")
+
+    monkeypatch.setattr("walkaid.export.script.export_checkpoint", no_work)
     (tmp_path / "a-file").write_text("kept")
     flags = [str(tmp_path / "a-file" / "m.pt") if f == "FILE/m.pt" else str(tmp_path / "m.yaml") if f == "FILE.yaml"
              else f for f in flags]

@@ -92,6 +92,10 @@ def _export(args: argparse.Namespace) -> int:
         if value is not None and not 0 <= value <= 1:
             raise UserError(f"{flag} must be between 0 and 1, got {value:g}")
     check_out(Path(args.out), args.source, force=args.force)
+    if args.precision == "int8":
+        from walkaid.export.quantize import check_engine
+
+        check_engine(args.engine)
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")
