@@ -274,6 +274,7 @@ def test_a_fold_folder_is_emptied_all_but_its_run_and_a_link_in_it_is_removed_no
     (["--seed", "-1", "--out", "OUT"], "--seed must be 0 or more"),
     (["--out", "FILE/sub"], "a-file is a file"),  # said before any training, not after it
     (["--image-size", "1024", "--out", "OUT"], "--image-size must be a multiple of 16 from 32 to 512"),
+    (["--width", "0", "--out", "OUT"], "--width must be 1 to 256, got 0"),  # not pydantic's traceback from the fold's config
 ])
 def test_a_real_tree_with_bad_flags_is_refused_before_any_training(tmp_path, capsys, flags, message):
     tree = make_image_tree(tmp_path / "tree", {"a": (12, 12), "b": (12, 12), "c": (12, 12), "d": (12, 12)}, size=32)

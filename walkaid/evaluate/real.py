@@ -44,6 +44,7 @@ from walkaid.evaluate import metrics
 from walkaid.evaluate.tables import Report, bar_chart
 from walkaid.nets import FEATURE_SETS, GanConfig
 from walkaid.outdir import check_writable_dir, is_empty_or_missing
+from walkaid.train.config import WIDTH_RANGE
 
 METHODS = ("GONet", "supervised CNN", "autoencoder")
 WORK_MARKER = ".walkaid-real-work"  # marks a --work folder as this suite's, whose folds a rerun reuses or replaces
@@ -294,6 +295,8 @@ def run_real(src: str | Path, out: str | Path, *, command: str, folds: int = 3, 
     src, out = Path(src), Path(out)
     if not 32 <= image_size <= 512 or image_size % 16:
         raise UserError(f"--image-size must be a multiple of 16 from 32 to 512, got {image_size}")
+    if not WIDTH_RANGE[0] <= width <= WIDTH_RANGE[1]:
+        raise UserError(f"--width must be {WIDTH_RANGE[0]} to {WIDTH_RANGE[1]}, got {width}")
     if gan_steps < 1:
         raise UserError(f"--gan-steps must be at least 1, got {gan_steps}")
     if minutes is not None and minutes <= 0:
