@@ -26,7 +26,7 @@ def test_a_file_that_is_not_a_checkpoint_is_named_in_one_short_line(tmp_path, re
     expected = {
         "empty.ckpt": "the file is empty",
         "photo.png": "not a torch file (a checkpoint is the .ckpt that `walkaid train` writes)",
-        "module.pt": "a pickle that the safe loader refuses",
+        "module.pt": "a pickle that the safe loader refuses (it takes only tensors and plain values)",
         "objects.pkl": "a pickle that the safe loader refuses",
         "cut.ckpt": "truncated or damaged",
     }

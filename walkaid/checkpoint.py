@@ -102,12 +102,22 @@ def _is_exported_model(path: Path) -> bool:
         return False
 
 
-def _why_unreadable(path: Path, exc: Exception) -> str:
-    """What a file that ``torch.load(weights_only=True)`` refused is, in a few words.
+def safe_torch_load(path: Path, what: str, made_by: str) -> Any:
+    """``torch.load(path, weights_only=True)``, or one short UserError: ``PATH: not a readable WHAT: why``.
 
-    torch's own messages run to paragraphs (with terminal colour codes); the file's first
-    bytes tell a foreign file from a damaged torch file and from a pickle of Python objects.
+    torch's own messages run to paragraphs (with terminal colour codes), after a warning about
+    pickle protocols; the file's first bytes tell a foreign file (``made_by`` says where the
+    right one comes from) from a damaged torch file and from a pickle of Python objects.
     """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated zip, pickle with code, not a torch file...
+        raise UserError(f"{path}: not a readable {what}: {_why_unreadable(path, exc, made_by)}") from None
+
+
+def _why_unreadable(path: Path, exc: Exception, made_by: str) -> str:
     try:
         with path.open("rb") as f:
             head = f.read(4)
@@ -116,9 +126,9 @@ def _why_unreadable(path: Path, exc: Exception) -> str:
     if not head:
         return "the file is empty"
     if not (head.startswith(b"PK\x03\x04") or head[:1] == b"\x80"):  # torch.save: a zip archive, or a legacy pickle
-        return "not a torch file (a checkpoint is the .ckpt that `walkaid train` writes)"
+        return f"not a torch file ({made_by})"
     if isinstance(exc, pickle.UnpicklingError):
-        return "a pickle that the safe loader refuses (a walkaid checkpoint holds only tensors and plain values)"
+        return "a pickle that the safe loader refuses (it takes only tensors and plain values)"
     return f"truncated or damaged ({type(exc).__name__})"
 
 
@@ -130,12 +140,7 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     if _is_exported_model(path):
         raise UserError(f"{path}: an exported model file, not a checkpoint; fine-tuning and exporting read the "
                         f"checkpoint it was made from (its training run, or the .ckpt beside it)")
-    try:
-        with warnings.catch_warnings():  # torch warns about pickle protocols before it refuses a file: one line, ours
-            warnings.simplefilter("ignore")
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated zip, pickle with code, not a torch file...
-        raise UserError(f"{path}: not a readable walkaid checkpoint: {_why_unreadable(path, exc)}") from None
+    payload = safe_torch_load(path, "walkaid checkpoint", "a checkpoint is the .ckpt that `walkaid train` writes")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
         raise UserError(f"{path}: not a walkaid checkpoint (format {found!r}, expected {FORMAT!r})")

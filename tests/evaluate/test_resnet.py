@@ -30,5 +30,9 @@ def test_load_resnet_round_trips_and_rejects_wrong_files(tmp_path):
     with pytest.raises(UserError, match="no such"):
         load_resnet(tmp_path / "missing.pt", 50)
     (tmp_path / "junk.pt").write_bytes(b"not a torch file")
-    with pytest.raises(UserError, match="not a readable"):
+    with pytest.raises(UserError, match=r"junk.pt: not a readable state-dict file: not a torch file \(.*resnet50\(\)"):
         load_resnet(tmp_path / "junk.pt", 50)
+    torch.save(model, tmp_path / "whole-model.pt")  # the model, not its state dict: torch's paragraph, cut mid-word, before
+    with pytest.raises(UserError) as refused:
+        load_resnet(tmp_path / "whole-model.pt", 50)
+    assert str(refused.value).endswith("a pickle that the safe loader refuses (it takes only tensors and plain values)")

@@ -14,6 +14,7 @@ import torch
 from torch import nn
 import torch.nn.functional as F
 
+from walkaid.checkpoint import safe_torch_load
 from walkaid.errors import UserError
 
 DEPTHS = {50: (3, 4, 6, 3), 152: (3, 8, 36, 3)}
@@ -82,10 +83,7 @@ def load_resnet(path: str | Path, depth: int) -> ResNet:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: no such ResNet-{depth} weights file (a torch.save of torchvision's resnet{depth}().state_dict())")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise UserError(f"{path}: not a readable state-dict file ({str(exc).splitlines()[0][:100] if str(exc) else type(exc).__name__})") from None
+    state = safe_torch_load(path, "state-dict file", f"the weights are a torch.save of torchvision's resnet{depth}().state_dict()")
     if isinstance(state, dict) and "state_dict" in state and isinstance(state["state_dict"], dict):
         state = state["state_dict"]
     if not isinstance(state, dict):
