@@ -335,6 +335,17 @@ def test_bad_input_is_one_line_and_exit_2_and_writes_nothing(argv, tmp_path, cap
     assert not (tmp_path / "out").exists()
 
 
+def test_mono_refuses_a_resnet_size_the_resnet_cannot_take_before_any_work(mono_run, tmp_path, capsys):
+    """--resnet-size 0 was a traceback from F.interpolate at the ResNet row, after the latent search and baselines."""
+    from walkaid.evaluate.resnet import ResNet
+
+    torch.save(ResNet(50).state_dict(), tmp_path / "r50.pt")
+    assert main(["evaluate", "mono", "--run", str(mono_run), "--resnet50", str(tmp_path / "r50.pt"), "--resnet-size", "0",
+                 "--latent-steps", "1", "--latent-frames", "2", "--baseline-minutes", "0.01", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["walkaid: error: --resnet-size must be 32 to 1024 px, got 0"] and not (tmp_path / "out").exists()
+
+
 def test_a_run_without_the_needed_stage_or_the_wrong_kind_is_a_user_error(mono_run, tmp_path, capsys):
     from tests.train.helpers import tiny_context
 

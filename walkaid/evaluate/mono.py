@@ -42,6 +42,9 @@ def _speed(fn, x1: torch.Tensor, frames: int = 20) -> float:
         return metrics.frames_per_second(lambda: fn(x1), frames=frames)
 
 
+RESNET_SIZE_RANGE = (32, 1024)
+
+
 def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resnet152: str | None = None,
              resnet_size: int = 224, latent_steps: int = 100, latent_frames: int = 100,
              baseline_minutes: float = 5.0, seed: int = 0) -> Path:
@@ -53,6 +56,8 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
         raise UserError(f"--latent-steps must be >= 1 and --latent-frames >= 2, got {latent_steps}, {latent_frames}")
     if baseline_minutes <= 0:
         raise UserError(f"--baseline-minutes must be positive, got {baseline_minutes}")
+    if not RESNET_SIZE_RANGE[0] <= resnet_size <= RESNET_SIZE_RANGE[1]:  # ResNet halves its input 5 times
+        raise UserError(f"--resnet-size must be {RESNET_SIZE_RANGE[0]} to {RESNET_SIZE_RANGE[1]} px, got {resnet_size}")
     ctx = open_run(run, data, need=("gan", "invgen", "classifier"))
     for depth, path in ((50, resnet50), (152, resnet152)):
         if path is not None and not Path(path).is_file():
