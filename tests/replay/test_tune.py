@@ -122,3 +122,19 @@ def test_an_out_that_is_a_folder_or_would_replace_a_plot_is_refused(tmp_path, ti
     assert f"its plot {plot}: already exists (nothing is written over; use --force" in capsys.readouterr().err
     assert (tmp_path / "tuned.png").read_bytes() == b"someone's plot" and not (tmp_path / "tuned.yaml").exists()
 
+
+
+def test_walks_are_checked_before_the_model_loads_and_each_is_scored_once(tmp_path, capsys, monkeypatch):
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
+
+    def no_model(*args, **kwargs):
+        raise AssertionError("the model was loaded before the walks were checked")
+
+    monkeypatch.setattr("walkaid.runtime.model.load_model", no_model)
+    snippet = tmp_path / "tuned.yaml"
+    assert main(["tune", "--walks", str(walk), f"{walk}/", "--out", str(snippet)]) == 2  # twice: its hazards counted twice
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"walkaid: error: --walks: {walk}/ is listed twice (as {walk}); each walk is scored once"]
+    assert main(["tune", "--walks", str(walk), str(tmp_path / "missing"), "--out", str(snippet)]) == 2
+    assert f"{tmp_path / 'missing'}: no such file or folder" in capsys.readouterr().err
+    assert not snippet.exists()

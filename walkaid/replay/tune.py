@@ -124,17 +124,38 @@ def _trace_key(replay_input: ReplayInput, config, model_path: str) -> str:
     return digest.hexdigest()[:32]
 
 
-def record_trace(walk_path: str | Path, config, model, model_path: str, use_cache: bool = True) -> Trace:
-    """p(t) of one walk through the live loop, from the cache when this walk and model were seen before."""
+def open_scored_walk(walk_path: str | Path) -> ReplayInput:
+    """A walk with ground truth to score warnings against, or one line saying what it lacks."""
+    replay_input = open_input(walk_path)
+    if replay_input.truth is None:
+        raise UserError(f"{walk_path}: no truth.csv or hazards.csv; tune scores warnings against the simulator's truth "
+                        "or a caregiver's hazard spans (hazards.csv: start_s,end_s,what; see the README)")
+    return replay_input
+
+
+def open_scored_walks(walks: Sequence[str | Path]) -> list[ReplayInput]:
+    """Every --walks entry opened (once each: a walk given twice would count its hazards twice)."""
+    seen: dict[Path, str | Path] = {}
+    for walk in walks:
+        key = Path(walk).resolve()
+        if key in seen:
+            raise UserError(f"--walks: {walk} is listed twice (as {seen[key]}); each walk is scored once")
+        seen[key] = walk
+    return [open_scored_walk(w) for w in walks]
+
+
+def record_trace(walk_path: str | Path, config, model, model_path: str, use_cache: bool = True,
+                 replay_input: ReplayInput | None = None) -> Trace:
+    """p(t) of one walk through the live loop, from the cache when this walk and model were seen before.
+
+    ``replay_input``: the walk already opened (:func:`open_scored_walk`), else it is opened here.
+    """
     from walkaid.replay.replay import walk_config
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.clock import VirtualClock
     from walkaid.runtime.loop import Loop, build_loop_parts
 
-    replay_input = open_input(walk_path)
-    if replay_input.truth is None:
-        raise UserError(f"{walk_path}: no truth.csv or hazards.csv; tune scores warnings against the simulator's truth "
-                        "or a caregiver's hazard spans (hazards.csv: start_s,end_s,what; see the README)")
+    replay_input = replay_input or open_scored_walk(walk_path)
     config = walk_config(config, replay_input)
     cache_file = cache_dir() / "tune" / f"{_trace_key(replay_input, config, model_path)}.npz"
     if use_cache and cache_file.exists():
@@ -358,9 +379,10 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
         raise UserError(f"--out {out}: the snippet is YAML; name it something.yaml")
     require_new_file(out, force=force)
     require_new_file(out.with_suffix(".png"), f"--out {out}: its plot", force=force)
+    inputs = open_scored_walks(walks)  # before the model loads: a wrong walk is one line, and said first
     model_path = config.model.path  # as the config says it, for the snippet; the file found from it keys the cache
     model = load_model(model_path, threads=config.model.threads)
-    traces = [record_trace(w, config, model, str(resolve_model_path(model_path))) for w in walks]
+    traces = [record_trace(w, config, model, str(resolve_model_path(model_path)), replay_input=i) for w, i in zip(walks, inputs)]
     parts = recorded_parts(config)
     parts_by_trace = []
     for trace in traces:
