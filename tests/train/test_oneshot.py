@@ -53,9 +53,19 @@ def test_the_last_share_of_walks_is_at_hand_height():
     (["--view-fov", "5"], "--view-fov 5"),
     (["--threads", "100"], "--threads must be 1 to 64"),  # it used to fail at the training step, after simulating
     (["--size", "5"], "--size must be an even number of pixels from 32"),  # it failed at the dataset build
+    (["--bring-back", "OUT"], "is --out itself; name another folder"),  # it failed copying a file onto itself, at the end
+    (["--bring-back", "FILE/back"], "cannot be made, FILE is a file"),  # ... making it, at the end
 ])
-def test_bad_options_are_refused_before_anything_is_simulated(tmp_path, capsys, bad, names):
+def test_bad_options_are_refused_before_anything_is_simulated(tmp_path, capsys, monkeypatch, bad, names):
+    def no_walks(*args, **kwargs):
+        raise AssertionError("walks were simulated before the options were checked")
+
+    monkeypatch.setattr("walkaid.train.oneshot.simulate_all", no_walks)
     out = tmp_path / "oneshot"
+    (tmp_path / "a-file").write_text("kept")
+    places = {"OUT": str(out), "FILE/back": str(tmp_path / "a-file" / "back"), "FILE": str(tmp_path / "a-file")}
+    bad = [places.get(b, b) for b in bad]
+    names = " ".join(places.get(n, n) for n in names.split(" "))
     assert main(["oneshot", "--out", str(out), "--preset", "tiny", "--walks", "3", *bad]) == 2
     err = capsys.readouterr().err
     assert names in err and "Traceback" not in err

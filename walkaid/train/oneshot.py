@@ -43,7 +43,7 @@ from pathlib import Path
 
 from walkaid.data.fisheye import View
 from walkaid.errors import Interrupted, UserError
-from walkaid.outdir import require_empty_dir
+from walkaid.outdir import check_writable_dir, require_empty_dir
 
 log = logging.getLogger(__name__)
 
@@ -158,9 +158,13 @@ def _check(args: argparse.Namespace) -> Path:
     from walkaid.data.sim_commands import SIZE_RANGE_PX
     from walkaid.train.commands import torch_device
 
-    out = require_empty_dir(args.out, "a one-shot run starts from nothing", flag="--out")
-    if args.bring_back is not None:
-        require_empty_dir(args.bring_back, "the files brought back are copied into an empty folder", flag="--bring-back")
+    out = check_writable_dir(require_empty_dir(args.out, "a one-shot run starts from nothing", flag="--out"), "--out")
+    if args.bring_back is not None:  # written last, after all the work: so checked first
+        back = require_empty_dir(args.bring_back, "the files brought back are copied into an empty folder", flag="--bring-back")
+        if back.resolve() == out.resolve():
+            raise UserError(f"--bring-back {back}: is --out itself; name another folder (the files worth bringing back "
+                            "are copied out of --out into it)")
+        check_writable_dir(back, "--bring-back")
     if not SIZE_RANGE_PX[0] <= args.size <= SIZE_RANGE_PX[1] or args.size % 2:  # walkaid simulate's own rule
         raise UserError(f"--size must be an even number of pixels from {SIZE_RANGE_PX[0]} to {SIZE_RANGE_PX[1]}, got {args.size}")
     torch_device(args.device)  # no CUDA here: said now, not after minutes of simulation
