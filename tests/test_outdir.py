@@ -18,8 +18,11 @@ def test_a_folder_with_something_in_it_or_a_file_is_refused_and_kept(tmp_path):
     with pytest.raises(UserError, match=r"^--out .*full: already exists and is not empty \(pick a new --out\)$"):
         require_empty_dir(tmp_path / "full", "pick a new --out", flag="--out")
     (tmp_path / "file").write_text("keep")
-    with pytest.raises(UserError, match=r"file: already exists and is not empty"):
-        require_empty_dir(tmp_path / "file", "x")
+    with pytest.raises(UserError, match=r"^--out .*file: is a file, not a folder \(name a new or empty folder; the file is left as it is\)$"):
+        require_empty_dir(tmp_path / "file", "choose a new --out, or --resume it", flag="--out")
+    (tmp_path / "empty-file").touch()  # was "already exists and is not empty"
+    with pytest.raises(UserError, match=r"empty-file: is a file, not a folder"):
+        require_empty_dir(tmp_path / "empty-file", "x")
     assert (tmp_path / "full" / "mine.txt").read_text() == (tmp_path / "file").read_text() == "keep"
 
 

@@ -31,6 +31,8 @@ def require_empty_dir(path: str | Path, what_to_do: str, flag: str | None = None
     path = Path(path)
     if not is_empty_or_missing(path):
         named = f"{flag} {path}" if flag else str(path)
+        if not path.is_dir():  # an empty file is not "not empty", and --resume or a new name means nothing for it
+            raise UserError(f"{named}: is a file, not a folder (name a new or empty folder; the file is left as it is)")
         raise UserError(f"{named}: already exists and is not empty ({what_to_do})")
     return path
 
