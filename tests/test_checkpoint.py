@@ -36,3 +36,14 @@ def test_a_file_that_is_not_a_checkpoint_is_named_in_one_short_line(tmp_path, re
         assert "\n" not in line and "\x1b" not in line and "weights_only" not in line and len(line) < 200 + len(str(tmp_path)), line
     assert not [w for w in recwarn if "pickle protocol" in str(w.message)]
     assert load_checkpoint(good)["stage"] == "test"
+
+
+def test_a_folder_is_not_called_missing_and_its_checkpoints_are_named(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    assert _refusal(run) == f"{run}: a folder, not a checkpoint file"  # was "no such checkpoint file"
+    save_checkpoint(run / "gonet-t.ckpt", stage="test", nets={})
+    save_checkpoint(run / "gonet.ckpt", stage="test", nets={})
+    assert _refusal(run) == (f"{run}: a folder, not a checkpoint file; it holds gonet-t.ckpt, gonet.ckpt: "
+                             f"name one, e.g. {run / 'gonet-t.ckpt'}")
+    assert _refusal(tmp_path / "missing.ckpt") == f"{tmp_path / 'missing.ckpt'}: no such checkpoint file"

@@ -135,6 +135,10 @@ def _why_unreadable(path: Path, exc: Exception, made_by: str) -> str:
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Load a checkpoint dict safely; a missing, truncated or foreign file is a UserError."""
     path = Path(path)
+    if path.is_dir():  # e.g. --gan-from RUN: name the checkpoint in it
+        inside = sorted(p.name for p in path.glob("*.ckpt"))
+        hint = f"; it holds {', '.join(inside)}: name one, e.g. {path / inside[0]}" if inside else ""
+        raise UserError(f"{path}: a folder, not a checkpoint file{hint}")
     if not path.is_file():
         raise UserError(f"{path}: no such checkpoint file")
     if _is_exported_model(path):
