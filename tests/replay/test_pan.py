@@ -86,3 +86,17 @@ def test_tune_pan_prints_the_verdict_and_refuses_walks_without_truth(tmp_path, t
     assert main(["tune-pan", "--walks", str(tmp_path / "plain"), "--model", str(tiny_model)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no truth.csv" in err[0]
+
+
+def test_tune_pan_checks_its_walks_before_the_model_loads_and_scores_each_once(tmp_path, capsys, monkeypatch):
+    walk = _walk_with_truth(tmp_path / "left", bearing_deg=30.0)
+
+    def no_model(*args, **kwargs):
+        raise AssertionError("the model was loaded before the walks were checked")
+
+    monkeypatch.setattr("walkaid.runtime.model.load_model", no_model)
+    assert main(["tune-pan", "--walks", str(walk), f"{walk}/"]) == 2  # was "2 walk(s)", its sounds counted twice
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"walkaid: error: --walks: {walk}/ is listed twice (as {walk}); each walk is scored once"]
+    assert main(["tune-pan", "--walks", str(walk), str(tmp_path / "missing")]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"walkaid: error: {tmp_path / 'missing'}: no such walk folder"]

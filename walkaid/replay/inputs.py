@@ -72,6 +72,16 @@ def prefetched(frames: Iterable[TimedImage], depth: int = PREFETCH_FRAMES) -> It
 MIN_FPS, MAX_FPS = 0.5, 120.0
 
 
+def refuse_repeated_walks(walks: Iterable[str | Path]) -> None:
+    """One line when --walks names a walk twice (as ``w`` and ``w/``, too): its hazards would count twice."""
+    seen: dict[Path, str | Path] = {}
+    for walk in walks:
+        key = Path(walk).resolve()
+        if key in seen:
+            raise UserError(f"--walks: {walk} is listed twice (as {seen[key]}); each walk is scored once")
+        seen[key] = walk
+
+
 def open_input(path: str | Path, fps: float | None = None) -> ReplayInput:
     """Open INPUT; ``fps`` times the frames of an image folder (default 3) or overrides a video's."""
     kind = input_kind(path, FILE_KINDS)

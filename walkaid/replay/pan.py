@@ -76,6 +76,7 @@ def measure_pan(walk_paths: Sequence[str], config, model_path: str | None = None
     default ``config.model.path``, or an already loaded ``model``).
     """
     from walkaid.errors import UserError
+    from walkaid.replay.inputs import refuse_repeated_walks
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.clock import VirtualClock
     from walkaid.runtime.loop import Loop, build_loop_parts
@@ -85,15 +86,19 @@ def measure_pan(walk_paths: Sequence[str], config, model_path: str | None = None
 
     config = config.model_copy(deep=True)
     config.audio.directional_cue = True
-    if model is None:
-        model = load_model(model_path or config.model.path, threads=config.model.threads)
-    samples: list[tuple[float, float]] = []
+    refuse_repeated_walks(walk_paths)
+    sources = []  # every walk opened before the model loads: a wrong one is the first and only line
     for walk_path in walk_paths:
         clock = VirtualClock()
         source = WalkSource(walk_path, clock)
-        truth = source.walk.truth
-        if truth is None:
+        if source.walk.truth is None:
             raise UserError(f"{walk_path}: no truth.csv (measuring the directional cue needs simulated walks)")
+        sources.append((clock, source))
+    if model is None:
+        model = load_model(model_path or config.model.path, threads=config.model.threads)
+    samples: list[tuple[float, float]] = []
+    for clock, source in sources:
+        truth = source.walk.truth
         bearing_by_frame = {int(f): float(b) for f, b in zip(truth["frame"], truth["hazard_bearing_deg"])}
         records = []
         loop = Loop(source=source, clock=clock, observers=[records.append],

@@ -32,7 +32,7 @@ from walkaid.config import SENSITIVITY_PRESETS, parse_config
 from walkaid.errors import UserError
 from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
-from walkaid.replay.inputs import ReplayInput, open_input
+from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
 from walkaid.replay.metrics import evaluate
 from walkaid.replay.recorded import RecordedModel, Trace, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
@@ -135,12 +135,7 @@ def open_scored_walk(walk_path: str | Path) -> ReplayInput:
 
 def open_scored_walks(walks: Sequence[str | Path]) -> list[ReplayInput]:
     """Every --walks entry opened (once each: a walk given twice would count its hazards twice)."""
-    seen: dict[Path, str | Path] = {}
-    for walk in walks:
-        key = Path(walk).resolve()
-        if key in seen:
-            raise UserError(f"--walks: {walk} is listed twice (as {seen[key]}); each walk is scored once")
-        seen[key] = walk
+    refuse_repeated_walks(walks)
     return [open_scored_walk(w) for w in walks]
 
 
