@@ -334,3 +334,13 @@ def test_annotate_command(walks, capsys):
     assert n_pos > 0
     assert f"{n_pos} positive" in out and (walk.labels["source"] == "auto").sum() == n_pos
     assert main(["annotate", str(walks[0].parent / "nope")]) == 2
+
+
+@pytest.mark.parametrize("flags, line", [
+    (["--view-fov", "300"], "--view-fov must be 10 to 180 degrees, got 300"),  # was "view must have fov_deg 10-180 ..."
+    (["--view-pitch", "-90"], "--view-pitch must be -60 to 80 degrees, got -90"),
+])
+def test_build_names_the_view_flag_that_is_out_of_range(tmp_path, capsys, flags, line):
+    out = tmp_path / "ds"
+    assert main(["dataset", "build", "--walks", str(tmp_path / "w"), "--out", str(out), *flags]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"walkaid: error: {line}"] and not out.exists()

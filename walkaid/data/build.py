@@ -103,7 +103,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     from walkaid.data.walk import open_walk
 
     opt = options or BuildOptions()
-    view = View(opt.view_fov_deg, opt.view_pitch_deg)
+    view = View.from_flags(opt.view_fov_deg, opt.view_pitch_deg)
     out_dir = Path(out_dir)
     check_out_dir(out_dir)
     if not walk_dirs:

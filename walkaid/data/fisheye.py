@@ -36,6 +36,10 @@ from walkaid.errors import UserError
 _MAX_SUPERSAMPLE = 2
 
 
+VIEW_FOV_RANGE_DEG = (10.0, 180.0)
+VIEW_PITCH_RANGE_DEG = (-60.0, 80.0)
+
+
 @dataclass(frozen=True)
 class View:
     """What part of the fisheye the network sees: ``fov_deg`` across, its axis ``pitch_deg`` below the lens'."""
@@ -44,8 +48,17 @@ class View:
     pitch_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (10.0 <= self.fov_deg <= 180.0 and -60.0 <= self.pitch_deg <= 80.0):
+        if not (VIEW_FOV_RANGE_DEG[0] <= self.fov_deg <= VIEW_FOV_RANGE_DEG[1]
+                and VIEW_PITCH_RANGE_DEG[0] <= self.pitch_deg <= VIEW_PITCH_RANGE_DEG[1]):
             raise UserError(f"view must have fov_deg 10-180 and pitch_deg -60-80, got {self.fov_deg:g} and {self.pitch_deg:g}")
+
+    @classmethod
+    def from_flags(cls, fov_deg: float, pitch_deg: float) -> "View":
+        """From ``--view-fov`` / ``--view-pitch``: a value out of range is one line naming its flag."""
+        for flag, value, (low, high) in (("--view-fov", fov_deg, VIEW_FOV_RANGE_DEG), ("--view-pitch", pitch_deg, VIEW_PITCH_RANGE_DEG)):
+            if not low <= value <= high:
+                raise UserError(f"{flag} must be {low:g} to {high:g} degrees, got {value:g}")
+        return cls(fov_deg, pitch_deg)
 
     @property
     def whole(self) -> bool:

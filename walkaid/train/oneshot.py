@@ -183,10 +183,7 @@ def _check(args: argparse.Namespace) -> Path:
                         f"(8001 and up are the tuning and report buildings), got {args.first_seed}")
     if not 0.0 <= args.hand_share <= 1.0:
         raise UserError(f"--hand-share must be 0 to 1, got {args.hand_share:g}")
-    try:
-        View(args.view_fov_deg, args.view_pitch_deg)
-    except UserError as exc:
-        raise UserError(f"--view-fov {args.view_fov_deg:g} / --view-pitch {args.view_pitch_deg:g}: {exc}") from None
+    View.from_flags(args.view_fov_deg, args.view_pitch_deg)
     return out
 
 
