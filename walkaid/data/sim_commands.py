@@ -74,8 +74,9 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--horizon must be 0.1 to 8.0 m, got {args.distance_m}")
     if not 0.3 <= args.corridor_width_m <= 2.0:
         raise UserError(f"--corridor-width must be 0.3 to 2.0 m, got {args.corridor_width_m}")
-    if args.seed < 0 or (args.walk_seed is not None and args.walk_seed < 0):
-        raise UserError(f"--seed and --walk-seed must be >= 0, got {args.seed} and {args.walk_seed}")
+    for flag, seed in (("--seed", args.seed), ("--walk-seed", args.walk_seed)):
+        if seed is not None and seed < 0:
+            raise UserError(f"{flag} must be >= 0, got {seed}")
     if args.contact_sheet is not None:
         if args.contact_sheet.suffix.lower() != ".png":
             raise UserError(f"--contact-sheet must name a .png file, got {args.contact_sheet}")

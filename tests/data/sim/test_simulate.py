@@ -52,6 +52,8 @@ def test_stereo_frames_are_side_by_side_and_differ(tmp_path):
     (["--stereo", "--depth"], "--depth"),
     (["--horizon", "0"], "--horizon"),
     (["--horizon", "12"], "--horizon"),
+    (["--seed", "-1"], "walkaid: error: --seed must be >= 0, got -1"),  # was "... got -1 and None"
+    (["--walk-seed", "-5"], "walkaid: error: --walk-seed must be >= 0, got -5"),
 ])
 def test_bad_inputs_are_refused_with_one_line(tmp_path, capsys, argv, words):
     code = main(["simulate", "--out", str(tmp_path / "w"), *argv])
