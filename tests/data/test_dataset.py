@@ -344,3 +344,10 @@ def test_build_names_the_view_flag_that_is_out_of_range(tmp_path, capsys, flags,
     out = tmp_path / "ds"
     assert main(["dataset", "build", "--walks", str(tmp_path / "w"), "--out", str(out), *flags]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [f"walkaid: error: {line}"] and not out.exists()
+
+
+def test_info_on_a_file_says_it_is_a_file(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("kept")
+    assert main(["dataset", "info", str(tmp_path / "notes.txt")]) == 2  # was "no such dataset folder"
+    assert capsys.readouterr().err.strip() == (f"walkaid: error: {tmp_path / 'notes.txt'}: a file, not a dataset folder "
+                                               "(`walkaid dataset build` makes one)")

@@ -119,7 +119,8 @@ def load_dataset(path: str | Path) -> Dataset:
     path = Path(path)
     meta_path = path / "dataset.json"
     if not path.is_dir():
-        raise UserError(f"{path}: no such dataset folder (`walkaid dataset build` makes one)")
+        what = "a file, not a dataset folder" if path.exists() else "no such dataset folder"
+        raise UserError(f"{path}: {what} (`walkaid dataset build` makes one)")
     if not meta_path.is_file():
         raise UserError(f"{meta_path}: missing (not a walkaid dataset, or its build did not finish)")
     try:
