@@ -198,3 +198,14 @@ def test_a_config_that_reads_the_lens_otherwise_than_the_model_was_trained_is_re
         check_model_preprocessing(trained, FisheyeConfig(mask_outside=False), "m.pt")
     with pytest.raises(UserError, match="m.pt expects BGR input"):
         check_model_preprocessing({**trained, "color": "BGR"}, FisheyeConfig(), "m.pt")
+
+
+def test_find_circle_says_a_missing_file_or_a_folder_is_one(tmp_path, capsys):
+    from walkaid.cli import main
+
+    (tmp_path / "junk.png").write_text("not an image")
+    for arg, line in ((tmp_path / "missing.png", "no such image file"),  # was "not a readable image", as for junk
+                      (tmp_path, "a folder; name one frame of the lens, e.g. a .png or .jpg"),
+                      (tmp_path / "junk.png", "not a readable image")):
+        assert main(["dataset", "find-circle", str(arg)]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == [f"walkaid: error: {arg}: {line}"]

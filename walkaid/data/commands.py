@@ -183,6 +183,9 @@ def _find_circle(args: argparse.Namespace) -> int:
 
     from walkaid.data.fisheye import find_fisheye_circle, lens_rect
 
+    if not Path(args.image).is_file():
+        raise UserError(f"{args.image}: no such image file" if not Path(args.image).exists()
+                        else f"{args.image}: a folder; name one frame of the lens, e.g. a .png or .jpg")
     image = cv2.imread(args.image, cv2.IMREAD_COLOR)
     if image is None:
         raise UserError(f"{args.image}: not a readable image")
