@@ -91,3 +91,62 @@ def test_a_checkpoint_is_an_ordinary_file_not_owner_only(tmp_path):
         os.umask(old)
     assert os.stat(path).st_mode & 0o777 == 0o644
 
+
+
+def test_an_atomic_write_leaves_files_named_like_its_temporary_file_alone(tmp_path):
+    """Each writer used to have its own fixed temporary name (OUT.tmp, .OUT.tmp): a user's file by that name was lost."""
+    from walkaid.outdir import atomic_file, atomic_write_text
+
+    target = tmp_path / "out.yaml"
+    for name in ("out.yaml.tmp", ".out.yaml.tmp", "out.tmp"):
+        (tmp_path / name).write_text("mine")
+    atomic_write_text(target, "old")
+    with atomic_file(target) as tmp:
+        assert tmp.parent == tmp_path and tmp.name.startswith(".out.yaml.") and tmp.name.endswith(".tmp")
+        tmp.write_text("new")
+    assert target.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.yaml.tmp", "out.tmp", "out.yaml", "out.yaml.tmp"]
+    assert all((tmp_path / name).read_text() == "mine" for name in ("out.yaml.tmp", ".out.yaml.tmp", "out.tmp"))
+
+
+def test_a_failed_atomic_write_keeps_the_old_file_and_leaves_no_temporary_file(tmp_path):
+    from walkaid.outdir import atomic_file, atomic_write_text
+
+    target = tmp_path / "results.json"
+    target.write_text("old")
+    with pytest.raises(RuntimeError, match="disk full"):
+        with atomic_file(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("disk full")
+    with pytest.raises(UnicodeEncodeError):  # fails after the file is opened
+        atomic_write_text(target, "\ud800")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_file(tmp_path / "new.json") as tmp:
+            raise KeyboardInterrupt
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["results.json"]
+
+
+def test_two_atomic_writes_of_one_file_do_not_share_a_temporary_file(tmp_path):
+    from walkaid.outdir import atomic_file
+
+    with atomic_file(tmp_path / "x.npz", suffix=".npz") as first, atomic_file(tmp_path / "x.npz", suffix=".npz") as second:
+        assert first != second and first.suffix == second.suffix == ".npz"
+        first.write_text("first")
+        second.write_text("second")
+    assert (tmp_path / "x.npz").read_text() == "first"  # the last to finish wins, whole
+    assert [p.name for p in tmp_path.iterdir()] == ["x.npz"]
+
+
+def test_an_atomically_written_file_is_an_ordinary_file_not_owner_only(tmp_path):
+    """tempfile.mkstemp makes 0600 files; what replaces the target must get the umask's mode, as open() gives."""
+    import os
+
+    from walkaid.outdir import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "x.json", "{}")
+    finally:
+        os.umask(old)
+    assert os.stat(tmp_path / "x.json").st_mode & 0o777 == 0o644

@@ -6,11 +6,18 @@ single file (a model, a snippet, a picture, a benchmark's JSON) refuses a file t
 unless the command has ``--force`` and it was given (:func:`require_new_file`). Either way it is
 one line naming the path and what to do instead, said before any long work. Nothing is deleted
 or overwritten because of a wrong path.
+
+What a command does write, it writes whole (:func:`atomic_file`): under a hidden, unique name
+beside the target, renamed into place only once complete. A stopped or failed write leaves the
+old file as it was and no half-written one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 from walkaid.errors import UserError
@@ -91,3 +98,38 @@ def ordinary_file_mode() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return 0o666 & ~mask
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; what the block writes there replaces ``path`` when it ends.
+
+    The temporary file (``.NAME.XXXXXXXX.tmp``, made by tempfile.mkstemp in ``path``'s folder) is
+    hidden and unique, so no user's file and no second writer shares its name. It is synced and
+    renamed over ``path`` with os.replace (atomic on one file system) and gets the mode of a file
+    made by open(). If the block raises, it is removed, ``path`` keeps its old content, and the
+    exception propagates. ``suffix`` ends the name: ".npz" for np.savez, which adds one otherwise.
+    """
+    path = Path(path)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)  # the content reaches the disk before the rename does
+        finally:
+            os.close(fd)
+        os.chmod(tmp, ordinary_file_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):  # the write's own error is the one to report
+            tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through :func:`atomic_file`."""
+    with atomic_file(path) as tmp:
+        tmp.write_text(text)
