@@ -9,9 +9,7 @@ replaces a good one.
 from __future__ import annotations
 
 import dataclasses
-import os
 import pickle
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -21,7 +19,7 @@ from torch import nn
 
 from walkaid import __version__
 from walkaid.errors import UserError
-from walkaid.outdir import ordinary_file_mode
+from walkaid.outdir import atomic_file
 from walkaid.nets import (
     ClassifierHead,
     Dis,
@@ -75,17 +73,8 @@ def save_checkpoint(path: str | Path, *, stage: str, nets: dict[str, tuple[str, 
         "nets": {name: net_entry(kind, net) for name, (kind, net) in nets.items()},
         **extra,
     }
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, ordinary_file_mode())  # mkstemp makes 0600 files; a checkpoint is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        torch.save(payload, tmp)
     return path
 
 

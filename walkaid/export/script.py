@@ -23,7 +23,7 @@ from torch import nn
 from walkaid import __version__
 from walkaid.data.fisheye import NORMALISATION
 from walkaid.errors import UserError
-from walkaid.outdir import ordinary_file_mode
+from walkaid.outdir import atomic_file
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
 from walkaid.export.graph import StepModel, build_step_model
 from walkaid.modelfile import FORMAT, META_NAME, load_exported
@@ -115,18 +115,11 @@ def export_model(
         require(result, f"the {precision} export of {cfg.image_size} px w={cfg.width}")
         # (2) write the final file with the figures; its outputs must equal the verified file's exactly
         metadata["verification"] = {**result.as_dict(), "source": frames.source}
-        fd, final = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-        os.close(fd)
-        final = Path(final)
-        try:
+        with atomic_file(out) as final:
             torch.jit.save(loaded, str(final), _extra_files={META_NAME: json.dumps(metadata, indent=1, sort_keys=True)})
             again, _ = load_exported(final, cfg.image_size, cfg.channels)
             if not torch.equal(candidate_outputs(again, frames.verification[:1])[0], outputs[0][: len(frames.verification[0])]):
                 raise RuntimeError("re-saving the verified model changed its outputs")
-            os.chmod(final, ordinary_file_mode())  # mkstemp makes 0600 files; a model file is an ordinary file
-            os.replace(final, out)
-        finally:
-            final.unlink(missing_ok=True)
     finally:
         first.unlink(missing_ok=True)
     log.info("wrote %s (%s, max |dp| %.4f on %d frames)", out, precision, result.max_abs_dp, result.frames)
