@@ -145,6 +145,14 @@ def test_labels_that_cannot_be_written_are_one_line_and_the_old_ones_stay(tmp_pa
     assert not list((tmp_path / "w").glob("*.tmp"))  # no half-written file left behind
 
 
+def test_writing_labels_leaves_a_file_named_like_the_old_temporary_file_alone(tmp_path):
+    write_walk(tmp_path / "w", [1.0] * 3)
+    (tmp_path / "w" / "labels.csv.tmp").write_text("mine")  # was overwritten and renamed over labels.csv
+    write_labels(tmp_path / "w", [LabelRow(0, 0.0, 1, "hand")])
+    assert (tmp_path / "w" / "labels.csv.tmp").read_text() == "mine"
+    assert open_walk(tmp_path / "w").labels["frame"].tolist() == [0]
+
+
 def test_mismatched_counts(tmp_path):
     write_walk(tmp_path / "w", [1.0] * 5)
     lines = (tmp_path / "w" / "telemetry.csv").read_text().splitlines()

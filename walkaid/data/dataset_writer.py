@@ -7,7 +7,6 @@ Memory stays flat however long the walks are (``np.lib.format.open_memmap``), an
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +16,7 @@ import numpy as np
 
 from walkaid.data.dataset import ARRAY_DTYPES, DATASET_FORMAT, SPLITS, fingerprint
 from walkaid.errors import UserError
-from walkaid.outdir import check_writable_dir, make_dir, require_empty_dir
+from walkaid.outdir import atomic_write_text, check_writable_dir, make_dir, require_empty_dir
 
 
 @dataclass
@@ -154,7 +153,5 @@ def _write(out_dir: Path, parts: dict[str, list[Part]], *, size: int, channels: 
         "splits": counts,
         **meta,
     }
-    tmp = out_dir / "dataset.json.tmp"
-    tmp.write_text(json.dumps(description, indent=2) + "\n")
-    os.replace(tmp, out_dir / "dataset.json")
+    atomic_write_text(out_dir / "dataset.json", json.dumps(description, indent=2) + "\n")
     return description

@@ -7,7 +7,6 @@ leaves a readable prefix; ``walk.yaml`` gets the final frame count on close.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import math
 import os
@@ -23,7 +22,7 @@ from walkaid.data.walk import (
     TELEMETRY_COLUMNS, TELEMETRY_FILE, TRUTH_COLUMNS, TRUTH_FILE, CameraModel, LabelRow, TruthRow, WalkMeta, read_meta,
 )
 from walkaid.errors import UserError
-from walkaid.outdir import make_dir, require_empty_dir
+from walkaid.outdir import atomic_file, atomic_write_text, make_dir, require_empty_dir
 
 JPEG_QUALITY = 92
 # A depth.npy header of fixed length, rewritten in place after each frame (see _DepthAppender).
@@ -37,9 +36,7 @@ def _fmt(value: float | None) -> str:
 
 
 def _write_meta(path: Path, meta: WalkMeta) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(meta.to_dict(), sort_keys=False))
-    os.replace(tmp, path)
+    atomic_write_text(path, yaml.safe_dump(meta.to_dict(), sort_keys=False))
 
 
 class _DepthAppender:
@@ -222,17 +219,13 @@ def write_labels(walk_dir: str | Path, rows: Iterable[LabelRow]) -> Path:
         if row.frame in seen:
             raise UserError(f"{path}: frame {row.frame} is labelled twice (one label per frame)")
         seen.add(row.frame)
-    tmp = path.with_name(path.name + ".tmp")
     try:
-        with open(tmp, "w", newline="") as f:
+        with atomic_file(path) as tmp, open(tmp, "w", newline="") as f:
             out = csv.writer(f)
             out.writerow(LABEL_COLUMNS)
             for row in rows:
                 out.writerow([int(row.frame), repr(float(row.t_s)), int(row.label), row.source, _fmt(row.probability)])
-        os.replace(tmp, path)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
         raise UserError(f"{path}: cannot write it ({exc.strerror}); labels are written into the walk folder, "
                         "so it must be writable (copy the walk somewhere writable)") from None
     return path
