@@ -82,9 +82,9 @@ def _adapt_building(job: tuple) -> dict:
     import torch
 
     from walkaid.data.walk import open_walk
-    from walkaid.evaluate.tables import atomic_write
     from walkaid.evaluate.warning_benchmark import WalkSpec, score_walk
     from walkaid.horizon import truth_traversable
+    from walkaid.outdir import atomic_write_text
     from walkaid.resources import cache_dir
     from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
 
@@ -105,7 +105,7 @@ def _adapt_building(job: tuple) -> dict:
                                   config_path=config_path, progress=False, use_simulator_truth=False)
         except UserError as error:  # too little clear walking to learn from: reported, not fatal
             summary = {"refused": str(error)}
-        atomic_write(summary_file, json.dumps(summary, default=str))
+        atomic_write_text(summary_file, json.dumps(summary, default=str))
     summary = json.loads(summary_file.read_text())
     spec = WalkSpec(seed, walk_duration_s, camera_height_m)
     before = score_walk((spec, model_file, config_path))
@@ -134,8 +134,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
 
     from walkaid.config import load_config
     from walkaid.evaluate.runs import code_hash
-    from walkaid.evaluate.tables import atomic_write
     from walkaid.evaluate.warning_benchmark import rounded, check_walk
+    from walkaid.outdir import atomic_write_text
     from walkaid.replay.metrics import combine
     from walkaid.runtime.model import load_model, resolve_model_path
     from walkaid.train.adapt import AdaptSettings
@@ -187,9 +187,9 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     }
     results = rounded(results)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / "results.json", json.dumps(results, indent=1) + "\n")
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     text = results_markdown(results)
-    atomic_write(out / "results.md", text)
+    atomic_write_text(out / "results.md", text)
     print(text.split("\n## ")[0])
     return out / "results.md"
 

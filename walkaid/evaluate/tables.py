@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import platform
 import time
 from dataclasses import dataclass, field
@@ -17,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from walkaid import __version__
+from walkaid.outdir import atomic_write_text
 
 
 def fmt(value: Any, kind: str = "") -> str:
@@ -106,8 +106,8 @@ class Report:
             "tables": [{"title": t.title, "columns": [k for k, _, _ in t.columns], "rows": t.rows} for t in self.tables],
             "unavailable": self.unavailable, "notes": self.notes, "figures": [n for n, _ in self.figures], **self.data,
         }
-        atomic_write(self.out / "results.json", json.dumps(_clean(payload), indent=2, allow_nan=False) + "\n")
-        atomic_write(self.out / "results.md", "\n".join(md) + "\n")
+        atomic_write_text(self.out / "results.json", json.dumps(_clean(payload), indent=2, allow_nan=False) + "\n")
+        atomic_write_text(self.out / "results.md", "\n".join(md) + "\n")
         return self.out / "results.md"
 
 
@@ -122,12 +122,6 @@ def _clean(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
-
-
-def atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def pyplot():

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
+from walkaid.outdir import atomic_write_text
 from walkaid.replay.metrics import MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
 
 log = logging.getLogger(__name__)
@@ -278,9 +279,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     }
     results = rounded(results)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "results.json.tmp"
-    tmp.write_text(json.dumps(results, indent=1) + "\n")
-    tmp.replace(out / "results.json")
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     (out / "results.md").write_text(results_markdown(results))
     plot_results(out / "results.png", results)
     print(results_markdown(results).split("\n## ")[0])
