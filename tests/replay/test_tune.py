@@ -70,7 +70,9 @@ def test_the_sweep_reproduces_the_replay(tmp_path, tiny_model, sim_walk):
 def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, capsys):
     walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
     snippet = tmp_path / "tuned.yaml"
+    (tmp_path / "tuned.yaml.tmp").write_text("mine")  # tune once wrote its snippet there first, then renamed it
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(snippet)]) == 0
+    assert (tmp_path / "tuned.yaml.tmp").read_text() == "mine"
     printed = capsys.readouterr().out
     assert "recommended" in printed and "standard" in printed  # the table shows the presets
     assert "oracle (truth as p): 0 of 1 missed, 0.0 false alarms" in printed  # the ceiling and the floors beside it

@@ -36,7 +36,7 @@ import numpy as np
 
 from walkaid import __version__
 from walkaid.errors import Interrupted, UserError
-from walkaid.outdir import check_writable_dir, require_empty_dir
+from walkaid.outdir import atomic_write_text, check_writable_dir, require_empty_dir
 from walkaid.replay.inputs import ReplayInput, open_input
 from walkaid.runtime.loop import TickRecord
 from walkaid.runtime.signals import Signals, describe
@@ -296,6 +296,7 @@ def run_replay(
 
             write_report(out, summary, timeline.arrays(), replay_input.truth)
         _write_json(out / "timings.json", summary["speed"])
+        # not a file still being written (outdir.atomic_file names it .NAME.XXXXXXXX.tmp)
         summary["outputs"] = sorted(p.name for p in out.iterdir() if not p.name.endswith(".tmp")) + ["summary.json"]
         _write_json(out / "summary.json", summary)
     if failure is None and signals.received is not None:  # came while the outputs were finished: they are whole
@@ -371,6 +372,4 @@ def _write_json(path: Path, data: Any) -> None:
             return clean(value.item())
         return value
 
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(clean(data), indent=2) + "\n")
-    tmp.replace(path)
+    atomic_write_text(path, json.dumps(clean(data), indent=2) + "\n")

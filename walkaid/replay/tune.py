@@ -20,7 +20,6 @@ import itertools
 import json
 import logging
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -30,6 +29,7 @@ import numpy as np
 from walkaid import __version__
 from walkaid.config import SENSITIVITY_PRESETS, parse_config
 from walkaid.errors import UserError
+from walkaid.outdir import atomic_file, atomic_write_text, require_new_file
 from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
@@ -170,9 +170,8 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
     trace = Trace(str(walk_path), np.asarray(observer.frame, np.int64), np.asarray(observer.source_t_s, np.float64),
                   np.asarray(observer.p, np.float64), replay_input.truth, replay_input.first_t_s)
     cache_file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache_file.with_name(f"{cache_file.stem}.{os.getpid()}.tmp.npz")  # two processes may fill the same entry
-    np.savez(tmp, frame=trace.frame, source_t_s=trace.source_t_s, p=trace.p)
-    tmp.replace(cache_file)
+    with atomic_file(cache_file, suffix=".tmp.npz") as tmp:  # np.savez adds .npz to a name without it
+        np.savez(tmp, frame=trace.frame, source_t_s=trace.source_t_s, p=trace.p)
     return trace
 
 
@@ -360,7 +359,6 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     """``walkaid tune``; prints the table and writes the snippet and its plot."""
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.loop import build_loop_parts
-    from walkaid.outdir import require_new_file
     from walkaid.runtime.model import load_model, resolve_model_path
 
     out = Path(out_path)
@@ -401,9 +399,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     text = snippet_text(best, met, max_missed, [str(w) for w in walks], model_path, max_false_alarms)
     parse_config(text, str(out))  # the snippet must pass `walkaid config check`
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(out)
+    atomic_write_text(out, text)
     plot = plot_tradeoff(out.with_suffix(".png"), scores, best)
     print(f"wrote {out} (and the trade-off plot {plot})")
     return 0
