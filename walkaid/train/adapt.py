@@ -76,6 +76,7 @@ from torch import nn
 from walkaid.errors import UserError
 from walkaid.horizon import CLEAR_GRACE_S
 from walkaid.metrics import rank_auc
+from walkaid.outdir import atomic_file
 from walkaid.replay.metrics import false_alarm_starts, frame_intervals_s, quiet_for
 
 # The standard preset's numbers come from the config; held-out parts are scored through the live loop (RecordedLoop).
@@ -199,10 +200,9 @@ def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: Ada
 
     def save() -> None:
         if checkpoint is not None:
-            tmp = checkpoint.with_suffix(".tmp")
-            torch.save({"gen": gen.state_dict(), "invgen": invgen.state_dict(), "optimizer": opt.state_dict(),
-                        "step": step, "losses": losses}, tmp)
-            tmp.replace(checkpoint)
+            with atomic_file(checkpoint) as tmp:
+                torch.save({"gen": gen.state_dict(), "invgen": invgen.state_dict(), "optimizer": opt.state_dict(),
+                            "step": step, "losses": losses}, tmp)
 
     with tqdm(total=settings.steps, initial=step, desc="adapt", unit="step", disable=not progress, dynamic_ncols=True) as bar:
         while step < settings.steps:

@@ -26,7 +26,7 @@ import yaml
 
 from walkaid import __version__
 from walkaid.errors import UserError
-from walkaid.outdir import make_dir, require_empty_dir
+from walkaid.outdir import atomic_file, atomic_write_text, make_dir, require_empty_dir
 from walkaid.train.config import TrainConfig, config_yaml, parse_train_config
 from walkaid.train.data import Dataset
 from walkaid.train.distributed import DistInfo
@@ -106,18 +106,14 @@ class Run:
         kept = [row for row in rows if keep(row)]
         if len(kept) == len(rows) or not fields:
             return
-        tmp = file.with_name(f".{file.name}.tmp")
-        with tmp.open("w", newline="") as f:
+        with atomic_file(file) as tmp, tmp.open("w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=fields)
             writer.writeheader()
             writer.writerows(kept)
-        tmp.replace(file)
 
     def write_json(self, name: str, obj) -> None:
         if self.is_main:
-            tmp = self.path / f".{name}.tmp"
-            tmp.write_text(json.dumps(obj, indent=2, default=float) + "\n")
-            tmp.replace(self.path / name)
+            atomic_write_text(self.path / name, json.dumps(obj, indent=2, default=float) + "\n")
 
     def write_text(self, name: str, text: str) -> None:
         if self.is_main:
