@@ -82,7 +82,6 @@ def test_a_checkpoint_is_an_ordinary_file_not_owner_only(tmp_path):
     import os
 
     from walkaid.checkpoint import save_checkpoint
-    from walkaid.outdir import ordinary_file_mode
 
     old = os.umask(0o022)
     try:
@@ -150,3 +149,34 @@ def test_an_atomically_written_file_is_an_ordinary_file_not_owner_only(tmp_path)
     finally:
         os.umask(old)
     assert os.stat(tmp_path / "x.json").st_mode & 0o777 == 0o644
+
+
+def test_an_atomic_write_does_not_touch_the_umask(tmp_path, monkeypatch):
+    """Reading the umask means setting it for a moment: a file another thread made then (the event log's) was world-writable."""
+    import os
+
+    from walkaid.outdir import atomic_write_text
+
+    old = os.umask(0o022)
+    os.umask(old)
+
+    def no_umask(mask):
+        raise AssertionError("os.umask called while other threads may be creating files")
+
+    monkeypatch.setattr(os, "umask", no_umask)
+    atomic_write_text(tmp_path / "a.txt", "x")
+    monkeypatch.undo()
+    assert (tmp_path / "a.txt").read_text() == "x"
+    assert os.stat(tmp_path / "a.txt").st_mode & 0o777 == 0o666 & ~old
+
+
+def test_np_savez_through_an_atomic_file_leaves_only_the_target(tmp_path):
+    """np.savez adds .npz to a name without it: the suffix keeps it writing the temporary file itself."""
+    import numpy as np
+
+    from walkaid.outdir import atomic_file
+
+    with atomic_file(tmp_path / "trace.npz", suffix=".tmp.npz") as tmp:
+        np.savez(tmp, p=np.arange(3))
+    assert [p.name for p in tmp_path.iterdir()] == ["trace.npz"]
+    assert np.load(tmp_path / "trace.npz")["p"].tolist() == [0, 1, 2]

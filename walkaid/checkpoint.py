@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -80,13 +81,20 @@ def save_checkpoint(path: str | Path, *, stage: str, nets: dict[str, tuple[str, 
 
 def _is_exported_model(path: Path) -> bool:
     """A TorchScript file with walkaid's metadata (``walkaid export``), not a ``torch.save`` checkpoint."""
-    import zipfile
-
     from walkaid.modelfile import META_NAME
 
     try:
         with zipfile.ZipFile(path) as archive:
             return any(n.endswith(f"/extra/{META_NAME}") for n in archive.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
+
+
+def _is_torchscript(path: Path) -> bool:
+    """A torch.jit.save archive (its compiled code and constants), which torch.load(weights_only=True) refuses."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return any(n.endswith("/constants.pkl") or "/code/" in n for n in archive.namelist())
     except (OSError, zipfile.BadZipFile):
         return False
 
@@ -102,6 +110,8 @@ def safe_torch_load(path: Path, what: str, made_by: str) -> Any:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             return torch.load(path, map_location="cpu", weights_only=True)
+    except MemoryError:
+        raise
     except Exception as exc:  # truncated zip, pickle with code, not a torch file...
         raise UserError(f"{path}: not a readable {what}: {_why_unreadable(path, exc, made_by)}") from None
 
@@ -116,6 +126,8 @@ def _why_unreadable(path: Path, exc: Exception, made_by: str) -> str:
         return "the file is empty"
     if not (head.startswith(b"PK\x03\x04") or head[:1] == b"\x80"):  # torch.save: a zip archive, or a legacy pickle
         return f"not a torch file ({made_by})"
+    if _is_torchscript(path):
+        return f"a TorchScript model (torch.jit.save), not tensors ({made_by})"
     if isinstance(exc, pickle.UnpicklingError):
         return "a pickle that the safe loader refuses (it takes only tensors and plain values)"
     return f"truncated or damaged ({type(exc).__name__})"

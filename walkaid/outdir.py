@@ -7,16 +7,17 @@ unless the command has ``--force`` and it was given (:func:`require_new_file`). 
 one line naming the path and what to do instead, said before any long work. Nothing is deleted
 or overwritten because of a wrong path.
 
-What a command does write, it writes whole (:func:`atomic_file`): under a hidden, unique name
-beside the target, renamed into place only once complete. A stopped or failed write leaves the
-old file as it was and no half-written one.
+A file a command writes in one go (a checkpoint, a model, a snippet, a results table, a run's
+JSON) it writes whole (:func:`atomic_file`): under a hidden, unique name beside the target,
+renamed into place only once complete, so a stopped or failed write leaves the old file as it
+was and no half-written one. Streams (videos, event logs, training logs) are written as they come.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -93,27 +94,35 @@ def make_dir(path: str | Path, flag: str = "--out") -> Path:
     return path
 
 
-def ordinary_file_mode() -> int:
-    """The mode a new file gets from open() under the current umask (tempfile.mkstemp makes 0600)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
+def _new_hidden_file(path: Path, suffix: str) -> Path:
+    """Create ``.NAME.XXXXXXXX<suffix>`` beside ``path``, empty and new (never an existing file).
+
+    Made by open(O_CREAT | O_EXCL, 0o666), so the kernel gives it the mode of any new file under
+    the umask (tempfile.mkstemp makes 0600; reading the umask means setting it, which races with
+    the threads that create files meanwhile).
+    """
+    for _ in range(100):
+        tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}{suffix}")
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{path.parent}: no free name for a temporary file beside {path.name}")
 
 
 @contextlib.contextmanager
 def atomic_file(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; what the block writes there replaces ``path`` when it ends.
 
-    The temporary file (``.NAME.XXXXXXXX.tmp``, made by tempfile.mkstemp in ``path``'s folder) is
-    hidden and unique, so no user's file and no second writer shares its name. It is synced and
-    renamed over ``path`` with os.replace (atomic on one file system) and gets the mode of a file
-    made by open(). If the block raises, it is removed, ``path`` keeps its old content, and the
-    exception propagates. ``suffix`` ends the name: ".npz" for np.savez, which adds one otherwise.
+    The temporary file (``.NAME.XXXXXXXX.tmp`` in ``path``'s folder) is hidden and unique, so no
+    user's file and no second writer shares its name, and it has the mode of a file made by
+    open(). It is synced and renamed over ``path`` with os.replace (atomic on one file system).
+    If the block raises, it is removed, ``path`` keeps its old content, and the exception
+    propagates. ``suffix`` ends the name: ".npz" for np.savez, which adds one otherwise.
     """
     path = Path(path)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    tmp = Path(name)
+    tmp = _new_hidden_file(path, suffix)
     try:
         yield tmp
         fd = os.open(tmp, os.O_RDONLY)
@@ -121,7 +130,6 @@ def atomic_file(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
             os.fsync(fd)  # the content reaches the disk before the rename does
         finally:
             os.close(fd)
-        os.chmod(tmp, ordinary_file_mode())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):  # the write's own error is the one to report

@@ -1,5 +1,6 @@
 import pytest
 import torch
+from torch import nn
 
 from walkaid.errors import UserError
 from walkaid.evaluate.resnet import ResNet, imagenet_input, load_resnet
@@ -36,3 +37,6 @@ def test_load_resnet_round_trips_and_rejects_wrong_files(tmp_path):
     with pytest.raises(UserError) as refused:
         load_resnet(tmp_path / "whole-model.pt", 50)
     assert str(refused.value).endswith("a pickle that the safe loader refuses (it takes only tensors and plain values)")
+    torch.jit.save(torch.jit.script(nn.Linear(2, 1)), tmp_path / "scripted.pt")  # torch's "Cannot use weights_only ..."
+    with pytest.raises(UserError, match=r"scripted.pt: not a readable state-dict file: a TorchScript model \(torch.jit.save\), not tensors \(.*resnet50\(\)"):
+        load_resnet(tmp_path / "scripted.pt", 50)

@@ -280,7 +280,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     results = rounded(results)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
-    (out / "results.md").write_text(results_markdown(results))
+    atomic_write_text(out / "results.md", results_markdown(results))
     plot_results(out / "results.png", results)
     print(results_markdown(results).split("\n## ")[0])
     return out / "results.md"

@@ -117,7 +117,7 @@ class Run:
 
     def write_text(self, name: str, text: str) -> None:
         if self.is_main:
-            (self.path / name).write_text(text)
+            atomic_write_text(self.path / name, text)
 
     def read_json(self, name: str) -> dict | None:
         file = self.path / name
