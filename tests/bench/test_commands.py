@@ -1,6 +1,7 @@
 """The benchmark family: one command in ``walkaid --help``, one output shape, bad input refused before measuring."""
 
 import json
+import logging
 
 import pytest
 
@@ -59,6 +60,15 @@ def test_bad_arguments_are_one_line_and_exit_2(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"walkaid: error: {message}"]
+
+
+def test_soak_refuses_a_bad_model_before_the_sound_output_opens(tmp_path, capsys, caplog):
+    (tmp_path / "bad.pt").write_text("not a model")
+    caplog.set_level(logging.INFO)
+    assert main(["bench", "soak", "--model", str(tmp_path / "bad.pt"), "--minutes", "0.1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"walkaid: error: {tmp_path / 'bad.pt'}: not a readable model file"), err
+    assert not [r for r in caplog.records if r.name.startswith("walkaid.runtime")], caplog.text  # "sound output: ..." came first
 
 
 def test_an_existing_json_file_is_refused_before_measuring(tmp_path, capsys):

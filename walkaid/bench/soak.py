@@ -156,21 +156,23 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
 
     config = config.model_copy(deep=True)
     warmup_s = min(60.0, seconds / 4) if warmup_s is None else warmup_s
-    tmp = tempfile.TemporaryDirectory(prefix="walkaid-soak-")
-    events_path = Path(tmp.name) / "events.jsonl"
     clock = SystemClock()
-    started_s = time.monotonic()
     stalls_at_s = [seconds / 3, 2 * seconds / 3]
     stall_s = min(STALL_S, seconds / 6)
     played: list[float] = []
-    event_log = EventLog(events_path, max_bytes=10_000_000_000, backups=0, background=True)  # as the live aid
 
     def on_event(event: dict) -> None:
         event_log.write({**event, "t_s": clock.now()})
 
     cam = config.camera
     sink = GuardedSink(lambda: StallingDevice(stalls_at_s, stall_s, started_s, played), stall_after_s=config.audio.stall_after_s,
-                       reopen_min_s=config.audio.reopen_min_s, reopen_max_s=config.audio.reopen_max_s, on_event=on_event).start()
+                       reopen_min_s=config.audio.reopen_min_s, reopen_max_s=config.audio.reopen_max_s, on_event=on_event)
+    parts = build_loop_parts(config, sink=sink, clock=clock)  # a refused model or view: before anything opens or starts
+    tmp = tempfile.TemporaryDirectory(prefix="walkaid-soak-")
+    events_path = Path(tmp.name) / "events.jsonl"
+    event_log = EventLog(events_path, max_bytes=10_000_000_000, backups=0, background=True)  # as the live aid
+    started_s = time.monotonic()
+    sink.start()
     source = CameraSource("flickering test camera", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
                           reconnect_min_s=cam.reconnect_min_s, reconnect_max_s=cam.reconnect_max_s,
                           opener=lambda d, w, h, f: FlickeringCapture(w, h, f, started_s))
@@ -188,7 +190,6 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
         if "rss_start_mib" not in memory and record.t_s - started_s >= warmup_s:
             memory["rss_start_mib"] = rss_mib()[0]
 
-    parts = build_loop_parts(config, sink=sink, clock=clock)
     loop = Loop(source=source, clock=clock, observers=[EventLogger(event_log), observe],
                 frame_wait_s=frame_wait_s(source, config.rate.inference_hz), watchdog_s=config.rate.watchdog_s, **parts)
     timer = threading.Timer(seconds, loop.stop)
