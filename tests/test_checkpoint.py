@@ -1,6 +1,7 @@
 """Loading a checkpoint: a file that is not one is one short line saying what it is."""
 
 import pickle
+import warnings
 
 import pytest
 import torch
@@ -47,3 +48,17 @@ def test_a_folder_is_not_called_missing_and_its_checkpoints_are_named(tmp_path):
     assert _refusal(run) == (f"{run}: a folder, not a checkpoint file; it holds gonet-t.ckpt, gonet.ckpt: "
                              f"name one, e.g. {run / 'gonet-t.ckpt'}")
     assert _refusal(tmp_path / "missing.ckpt") == f"{tmp_path / 'missing.ckpt'}: no such checkpoint file"
+
+
+def test_only_torchs_pickle_protocol_note_is_silenced_while_loading(tmp_path, monkeypatch):
+    from walkaid import checkpoint
+
+    def load(*args, **kwargs):
+        warnings.warn("Detected pickle protocol 4 in the checkpoint", UserWarning)
+        warnings.warn("something else worth seeing", UserWarning)
+        return {"ok": 1}
+
+    monkeypatch.setattr(checkpoint.torch, "load", load)
+    with pytest.warns(UserWarning) as seen:
+        assert checkpoint.safe_torch_load(tmp_path / "x.pt", "test file", "made by a test") == {"ok": 1}
+    assert [str(w.message) for w in seen] == ["something else worth seeing"]

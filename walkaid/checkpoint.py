@@ -107,8 +107,8 @@ def safe_torch_load(path: Path, what: str, made_by: str) -> Any:
     right one comes from) from a damaged torch file and from a pickle of Python objects.
     """
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with warnings.catch_warnings():  # only torch's note on the pickle protocol: a refusal follows it
+            warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
             return torch.load(path, map_location="cpu", weights_only=True)
     except MemoryError:
         raise

@@ -8,6 +8,7 @@ import pytest
 
 from walkaid.cli import main
 from walkaid.evaluate.warning_benchmark import ROWS, parse_seeds, seeds_text
+from walkaid.errors import UserError
 
 
 def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model, capsys):
@@ -51,6 +52,12 @@ def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model
 @pytest.mark.parametrize("text, seeds", [("9001-9003", [9001, 9002, 9003]), ("4,7", [4, 7]), ("12", [12])])
 def test_seed_ranges(text, seeds):
     assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("text", ["1,,2", "1,2,", ",1", " , "])
+def test_an_empty_seed_in_a_list_is_refused_not_skipped(text):
+    with pytest.raises(UserError, match="--seeds must be"):
+        parse_seeds(text)
 
 
 @pytest.mark.parametrize("seeds, text", [([9001, 9002, 9003], "9001-9003"), ([1001, 1006, 1007], "1001,1006,1007"), ([12], "12")])

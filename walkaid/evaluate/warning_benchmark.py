@@ -55,7 +55,7 @@ def parse_seeds(text: str) -> list[int]:
             a, b = (int(v) for v in text.split("-", 1))
             seeds = list(range(a, b + 1))
         else:
-            seeds = [int(v) for v in text.split(",") if v.strip()]
+            seeds = [int(v) for v in text.split(",")]  # an empty item ("1,,2", "1,") is refused, not skipped
     except ValueError:
         seeds = []
     if not seeds or any(s < 0 for s in seeds) or len(seeds) > MAX_SEEDS:
