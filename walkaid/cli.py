@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         "`walkaid COMMAND --help` explains each command.",
     )
     parser.add_argument("--version", action="version", version=f"walkaid {__version__}")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: debug)")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: debug), and torch's own C++ warnings")
     parser.add_argument("-q", "--quiet", action="count", default=0, help="less log output (warnings and errors only)")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
@@ -81,6 +81,9 @@ def _configure_logging(verbose: int, quiet: int) -> None:
 # OpenCV's and FFmpeg's own log lines ("moov atom not found") would print before walkaid's one error
 # line about the same file; set these variables in the environment to see them again.
 QUIET_OPENCV = {"OPENCV_LOG_LEVEL": "ERROR", "OPENCV_FFMPEG_LOGLEVEL": "-8"}
+# torch's C++ warnings bypass Python's logging: an int8 model printed a paragraph on quantized tensors'
+# deprecation at its first frame of every replay and run. Kept under -v (torch reads this at import).
+QUIET_TORCH = {"TORCH_CPP_LOG_LEVEL": "ERROR"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,6 +98,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _configure_logging(args.verbose, args.quiet)
+    if not args.verbose and "torch" not in sys.modules:
+        for name, value in QUIET_TORCH.items():
+            os.environ.setdefault(name, value)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0

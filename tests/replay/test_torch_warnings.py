@@ -1,0 +1,22 @@
+"""torch's C++ warnings (an int8 model's deprecation paragraph) stay out of replay's output unless -v."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+
+def _replay(walk, model, out, *flags):
+    env = {k: v for k, v in os.environ.items() if k != "TORCH_CPP_LOG_LEVEL"}
+    return subprocess.run([sys.executable, "-m", "walkaid", *flags, "replay", str(walk), "--model", str(model), "--out", str(out),
+                           "--no-video"], capture_output=True, text=True, timeout=300, env=env, cwd=out.parent)
+
+
+def test_an_int8_replay_prints_no_cpp_warning_unless_verbose(sim_walk, tiny_model, tmp_path):
+    quiet = _replay(sim_walk, tiny_model, tmp_path / "quiet")
+    assert quiet.returncode == 0, quiet.stderr
+    assert "Warning: torch.quantize_per_tensor" not in quiet.stderr and "[W" not in quiet.stderr, quiet.stderr
+    loud = _replay(sim_walk, tiny_model, tmp_path / "loud", "-v")
+    assert loud.returncode == 0, loud.stderr
+    assert "quantize_per_tensor" in loud.stderr  # the warning is torch's, and -v still shows it
