@@ -55,6 +55,25 @@ def test_check_writable_dir_names_what_is_in_the_way_and_creates_nothing(tmp_pat
     assert (tmp_path / "a-file").read_text() == "kept"
 
 
+def test_a_folder_the_system_refuses_is_found_before_the_work_not_after(tmp_path, monkeypatch):
+    """os.access says yes to root on a read-only disk, in /proc and /sys: the folder is tried, and nothing stays."""
+    import errno
+    import tempfile
+
+    from walkaid.outdir import check_writable_dir
+
+    with pytest.raises(UserError, match=r"^--out /proc/walkaid-test/x: cannot write into /proc"):
+        check_writable_dir("/proc/walkaid-test/x")
+    assert check_writable_dir(tmp_path / "fine") == tmp_path / "fine" and list(tmp_path.iterdir()) == []
+
+    def read_only(*args, **kwargs):
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
+    with pytest.raises(UserError, match=rf"^--out {tmp_path}/r: cannot write into {tmp_path} \(Read-only file system\)$"):
+        check_writable_dir(tmp_path / "r")
+
+
 def test_a_single_output_file_must_be_new_unless_forced(tmp_path):
     from walkaid.outdir import require_new_file
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -65,7 +66,7 @@ def require_new_file(path: str | Path, flag: str = "--out", *, force: bool | Non
 def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     """``path`` as a Path, or a :class:`UserError` when no folder could be made or written there.
 
-    Nothing is created: a command checks its output folder before any long work (so that a
+    Nothing is left behind (an empty folder is made and removed at once, to be sure): a command checks its output folder before any long work (so that a
     wrong path costs a line, not an hour of results) and makes it when it writes.
     """
     path = Path(path)
@@ -81,6 +82,10 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
         raise UserError(f"{flag} {path}: cannot be made, {existing} is a file")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise UserError(f"{flag} {path}: cannot write into {existing} (permission denied)")
+    try:  # os.access says yes to root everywhere: a read-only disk, /proc or /sys answer only when tried
+        os.rmdir(tempfile.mkdtemp(prefix=".walkaid-probe-", dir=existing))
+    except OSError as exc:
+        raise UserError(f"{flag} {path}: cannot write into {existing} ({exc.strerror or exc})") from None
     return path
 
 
