@@ -50,6 +50,21 @@ def test_a_folder_is_not_called_missing_and_its_checkpoints_are_named(tmp_path):
     assert _refusal(tmp_path / "missing.ckpt") == f"{tmp_path / 'missing.ckpt'}: no such checkpoint file"
 
 
+def test_a_torchscript_file_given_as_a_checkpoint_is_one_line_without_torchs_warning(tmp_path):
+    """torch warns that it is dispatching to torch.jit.load before refusing: the refusal alone is printed."""
+    import subprocess
+    import sys
+
+    torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), tmp_path / "model.pt")
+    done = subprocess.run([sys.executable, "-c", "import sys; from walkaid.checkpoint import load_checkpoint\n"
+                           "from walkaid.errors import UserError\ntry:\n    load_checkpoint(sys.argv[1])\n"
+                           "except UserError as e:\n    print(e, file=sys.stderr)", str(tmp_path / "model.pt")],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.stderr.strip().splitlines() == [f"{tmp_path / 'model.pt'}: not a readable walkaid checkpoint: a TorchScript "
+                                                "model (torch.jit.save), not tensors (a checkpoint is the .ckpt that "
+                                                "`walkaid train` writes)"], done.stderr
+
+
 def test_only_torchs_pickle_protocol_note_is_silenced_while_loading(tmp_path, monkeypatch):
     from walkaid import checkpoint
 

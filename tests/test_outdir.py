@@ -62,7 +62,7 @@ def test_a_folder_the_system_refuses_is_found_before_the_work_not_after(tmp_path
 
     from walkaid.outdir import check_writable_dir
 
-    with pytest.raises(UserError, match=r"^--out /proc/walkaid-test/x: cannot write into /proc"):
+    with pytest.raises(UserError, match=r"^--out /proc/walkaid-test/x: (the system refuses new files and folders in|cannot write into) /proc"):
         check_writable_dir("/proc/walkaid-test/x")
     assert check_writable_dir(tmp_path / "fine") == tmp_path / "fine" and list(tmp_path.iterdir()) == []
 
@@ -70,7 +70,7 @@ def test_a_folder_the_system_refuses_is_found_before_the_work_not_after(tmp_path
         raise OSError(errno.EROFS, "Read-only file system")
 
     monkeypatch.setattr(tempfile, "mkdtemp", read_only)
-    with pytest.raises(UserError, match=rf"^--out {tmp_path}/r: cannot write into {tmp_path} \(Read-only file system\)$"):
+    with pytest.raises(UserError, match=rf"^--out {tmp_path}/r: the system refuses new files and folders in {tmp_path} \(Read-only file system\)$"):
         check_writable_dir(tmp_path / "r")
 
 

@@ -107,13 +107,17 @@ def safe_torch_load(path: Path, what: str, made_by: str) -> Any:
     right one comes from) from a damaged torch file and from a pickle of Python objects.
     """
     try:
-        with warnings.catch_warnings():  # only torch's note on the pickle protocol: a refusal follows it
-            warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
-            return torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings(record=True) as seen:  # kept back: a refusal says it better, in one line
+            warnings.simplefilter("always")
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except MemoryError:
         raise
     except Exception as exc:  # truncated zip, pickle with code, not a torch file...
         raise UserError(f"{path}: not a readable {what}: {_why_unreadable(path, exc, made_by)}") from None
+    for w in seen:  # a file that loads: what torch said about it is news, but its pickle-protocol note is not
+        if not str(w.message).startswith("Detected pickle protocol"):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+    return payload
 
 
 def _why_unreadable(path: Path, exc: Exception, made_by: str) -> str:

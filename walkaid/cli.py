@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         "`walkaid COMMAND --help` explains each command.",
     )
     parser.add_argument("--version", action="version", version=f"walkaid {__version__}")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: debug), and torch's own C++ warnings")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="debug log output, and torch's own C++ warnings")
     parser.add_argument("-q", "--quiet", action="count", default=0, help="less log output (warnings and errors only)")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:

@@ -83,9 +83,11 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     if not os.access(existing, os.W_OK | os.X_OK):
         raise UserError(f"{flag} {path}: cannot write into {existing} (permission denied)")
     try:  # os.access says yes to root everywhere: a read-only disk, /proc or /sys answer only when tried
-        os.rmdir(tempfile.mkdtemp(prefix=".walkaid-probe-", dir=existing))
+        probe = tempfile.mkdtemp(prefix=".walkaid-probe-", dir=existing)
     except OSError as exc:
-        raise UserError(f"{flag} {path}: cannot write into {existing} ({exc.strerror or exc})") from None
+        raise UserError(f"{flag} {path}: the system refuses new files and folders in {existing} ({exc.strerror or exc})") from None
+    with contextlib.suppress(OSError):  # made, so writable; a folder that keeps what is made in it keeps this one
+        os.rmdir(probe)
     return path
 
 

@@ -324,6 +324,7 @@ def test_make_folds_rejects_too_few_environments():
     ["evaluate", "real", "--out", "OUT"],
     ["evaluate", "real", "--data", "/nonexistent/tree", "--gan-steps", "0", "--out", "OUT"],
     ["evaluate", "data-efficiency", "--run", "RUN", "--sizes", "ten", "--out", "OUT"],
+    ["evaluate", "data-efficiency", "--run", "RUN", "--sizes", "10,,40", "--out", "OUT"],  # was read as 10,40
 ])
 def test_bad_input_is_one_line_and_exit_2_and_writes_nothing(argv, tmp_path, capsys, mono_run):
     (tmp_path / "a-file").write_text("kept")

@@ -54,9 +54,9 @@ def test_seed_ranges(text, seeds):
     assert parse_seeds(text) == seeds
 
 
-@pytest.mark.parametrize("text", ["1,,2", "1,2,", ",1", " , "])
+@pytest.mark.parametrize("text", ["1,,2", "1,2,", ",1", "1, ,2"])
 def test_an_empty_seed_in_a_list_is_refused_not_skipped(text):
-    with pytest.raises(UserError, match="--seeds must be"):
+    with pytest.raises(UserError, match="an empty item in the list"):
         parse_seeds(text)
 
 

@@ -201,7 +201,7 @@ def _sizes(text: str) -> list[int]:
     from walkaid.errors import UserError
 
     try:
-        sizes = [int(s) for s in text.split(",") if s.strip()]
+        sizes = [int(s) for s in text.split(",")]  # an empty item ("2,,4") is refused, not skipped
     except ValueError:
         sizes = []
     if not sizes or any(s < 2 for s in sizes):

@@ -50,12 +50,14 @@ class WalkSpec:
 
 def parse_seeds(text: str) -> list[int]:
     """``"A-B"`` (inclusive) or ``"A,B,C"`` -> seeds; one clear line for anything else."""
+    if "," in text and any(not v.strip() for v in text.split(",")):
+        raise UserError(f"--seeds {text!r}: an empty item in the list (give A-B or seeds separated by single commas)")
     try:
         if "-" in text.strip().lstrip("-"):
             a, b = (int(v) for v in text.split("-", 1))
             seeds = list(range(a, b + 1))
         else:
-            seeds = [int(v) for v in text.split(",")]  # an empty item ("1,,2", "1,") is refused, not skipped
+            seeds = [int(v) for v in text.split(",")]
     except ValueError:
         seeds = []
     if not seeds or any(s < 0 for s in seeds) or len(seeds) > MAX_SEEDS:
