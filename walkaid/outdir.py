@@ -66,8 +66,9 @@ def require_new_file(path: str | Path, flag: str = "--out", *, force: bool | Non
 def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     """``path`` as a Path, or a :class:`UserError` when no folder could be made or written there.
 
-    Nothing is left behind (an empty folder is made and removed at once, to be sure): a command checks its output folder before any long work (so that a
-    wrong path costs a line, not an hour of results) and makes it when it writes.
+    Nothing is left behind (an empty folder is made and removed at once, to be sure): a command
+    checks its output folder before any long work (so that a wrong path costs a line, not an hour
+    of results) and makes it when it writes.
     """
     path = Path(path)
     try:
