@@ -128,6 +128,38 @@ def test_a_walks_speed_is_a_magnitude_or_unknown(tmp_path, speed, accepted):
             open_walk(tmp_path / "w")
 
 
+def _edit_row(file, line: int, column: int, value: str) -> None:
+    lines = file.read_text().splitlines()
+    cells = lines[line - 1].split(",")
+    cells[column] = value
+    lines[line - 1] = ",".join(cells)
+    file.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("name", ["telemetry.csv", "truth.csv", "labels.csv"])
+@pytest.mark.parametrize("frame", ["nan", "inf", "3000000001", "1.5", "-1"])
+def test_a_frame_that_is_not_a_whole_number_is_one_line(tmp_path, name, frame):
+    """Until session 29 nan and inf crashed every command opening the walk, and 1.5 was read as 1."""
+    write_walk(tmp_path / "w", [1.0] * 3, truth=[True] * 3)
+    write_labels(tmp_path / "w", [LabelRow(0, 0.0, 1, "hand"), LabelRow(1, 1 / 3, 1, "hand")])
+    _edit_row(tmp_path / "w" / name, 3, 0, frame)
+    with pytest.raises(UserError, match=rf"{name}:3: frame must be a whole number, 0 or more, got '{frame}'"):
+        open_walk(tmp_path / "w")
+
+
+@pytest.mark.parametrize("column, value, message", [
+    (4, "2.0", "probability must be 0 to 1, or empty, got '2.0'"),
+    (4, "nan", "probability must be 0 to 1, or empty, got 'nan'"),  # empty is the word for "none"
+    (1, "nan", "t_s must be a finite number of seconds, got 'nan'"),
+])
+def test_a_label_rows_probability_and_time_are_checked(tmp_path, column, value, message):
+    write_walk(tmp_path / "w", [1.0] * 3)
+    write_labels(tmp_path / "w", [LabelRow(0, 0.0, 1, "hand", 0.5), LabelRow(1, 1 / 3, 1, "model", 0.75)])
+    _edit_row(tmp_path / "w" / "labels.csv", 3, column, value)
+    with pytest.raises(UserError, match=rf"labels\.csv:3: {__import__('re').escape(message)}"):
+        open_walk(tmp_path / "w")
+
+
 def test_labels_that_cannot_be_written_are_one_line_and_the_old_ones_stay(tmp_path, monkeypatch):
     from walkaid.data import walk_writer
 

@@ -236,6 +236,14 @@ def _number(text: str, path: Path, line: int, column: str, empty_ok: bool = Fals
         raise UserError(f"{path}:{line}: {column} must be a number, got {text!r}") from None
 
 
+def _frame(text: str, path: Path, line: int) -> int:
+    """A frame number: a whole number from 0 (int32, as the arrays hold it)."""
+    value = _number(text, path, line, "frame")
+    if not (math.isfinite(value) and value == int(value) and 0 <= value <= np.iinfo(np.int32).max):
+        raise UserError(f"{path}:{line}: frame must be a whole number, 0 or more, got {text.strip()!r}")
+    return int(value)
+
+
 def _check_frames_and_time(path: Path, frames: np.ndarray, t_s: np.ndarray, expect_all: bool) -> None:
     """Frames 0..N-1 in order (or, for labels, any existing frames) and t strictly increasing."""
     if expect_all and not np.array_equal(frames, np.arange(len(frames))):
@@ -256,7 +264,7 @@ def read_telemetry(path: Path) -> np.ndarray:
     out = np.zeros(len(body), TELEMETRY_DTYPE)
     for i, row in enumerate(body):
         for j, name in enumerate(TELEMETRY_COLUMNS):
-            out[name][i] = _number(row[j], path, i + 2, name)
+            out[name][i] = _frame(row[j], path, i + 2) if name == "frame" else _number(row[j], path, i + 2, name)
     _check_frames_and_time(path, out["frame"], out["t_s"], expect_all=True)
     for name, bad, allowed in (("speed_mps", ~(np.isnan(out["speed_mps"]) | ((out["speed_mps"] >= 0) & np.isfinite(out["speed_mps"]))),
                                 "0 or more (m/s), or nan where unknown"),
@@ -273,7 +281,10 @@ def read_labels(path: Path, n_frames: int | None = None) -> np.ndarray:
     out = np.zeros(len(body), LABEL_DTYPE)
     for i, row in enumerate(body):
         line = i + 2
-        frame = _number(row[0], path, line, "frame")
+        frame = _frame(row[0], path, line)
+        t_s = _number(row[1], path, line, "t_s")
+        if not math.isfinite(t_s):
+            raise UserError(f"{path}:{line}: t_s must be a finite number of seconds, got {row[1].strip()!r}")
         label = _number(row[2], path, line, "label")
         if label not in (0, 1):
             raise UserError(f"{path}:{line}: label must be 1 (traversable) or 0 (not), got {row[2]!r}")
@@ -281,9 +292,11 @@ def read_labels(path: Path, n_frames: int | None = None) -> np.ndarray:
         if source not in LABEL_SOURCES:
             raise UserError(f"{path}:{line}: source must be one of {'|'.join(LABEL_SOURCES)}, got {source!r}")
         if n_frames is not None and not 0 <= frame < n_frames:
-            raise UserError(f"{path}:{line}: label for frame {int(frame)}, but the walk has frames 0..{n_frames - 1}")
-        out[i] = (int(frame), _number(row[1], path, line, "t_s"), int(label), source,
-                  _number(row[4], path, line, "probability", empty_ok=True))
+            raise UserError(f"{path}:{line}: label for frame {frame}, but the walk has frames 0..{n_frames - 1}")
+        probability = _number(row[4], path, line, "probability", empty_ok=True)
+        if not (math.isnan(probability) and row[4].strip() == "") and not 0 <= probability <= 1:
+            raise UserError(f"{path}:{line}: probability must be 0 to 1, or empty, got {row[4].strip()!r}")
+        out[i] = (frame, t_s, int(label), source, probability)
     order = np.argsort(out["frame"], kind="stable")
     out = out[order]
     if len(out) and np.any(np.diff(out["frame"]) == 0):
@@ -301,7 +314,7 @@ def read_truth(path: Path) -> np.ndarray:
         traversable = _number(row[2], path, line, "traversable")
         if traversable not in (0, 1):
             raise UserError(f"{path}:{line}: traversable must be 1 or 0, got {row[2]!r}")
-        out[i] = (int(_number(row[0], path, line, "frame")), _number(row[1], path, line, "t_s"), int(traversable),
+        out[i] = (_frame(row[0], path, line), _number(row[1], path, line, "t_s"), int(traversable),
                   row[3], row[4], _number(row[5], path, line, "hazard_distance_m", empty_ok=True),
                   _number(row[6], path, line, "hazard_bearing_deg", empty_ok=True),
                   _number(row[7], path, line, "corridor_distance_m", empty_ok=True))
