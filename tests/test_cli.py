@@ -150,3 +150,30 @@ def test_a_path_the_system_refuses_is_one_line_not_a_traceback(capsys, monkeypat
     assert capsys.readouterr().err.strip().splitlines() == ["walkaid: error: /sys/rx: Operation not permitted (-v shows where)"]
     with pytest.raises(PermissionError):  # -v: the traceback, for the developer
         main(["-v", "config", "default"])
+
+
+def _all_actions(parser):
+    """Every option of every command and subcommand, with the command's name."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                yield from _all_actions(sub)
+        else:
+            yield parser.prog, action
+
+
+def test_every_number_option_refuses_nan_and_infinity():
+    """argparse's float takes "nan" and "inf": --minutes nan reached pydantic as a traceback (evaluate real)."""
+    from walkaid.errors import finite_float
+
+    floats = [(prog, a.option_strings) for prog, a in _all_actions(build_parser()) if a.type is float]
+    assert floats == []
+    assert sum(a.type is finite_float for _, a in _all_actions(build_parser())) > 20
+    for text in ("nan", "inf", "-inf", "NaN", "ten"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            finite_float(text)
+    assert finite_float("1e3") == 1000.0
+    result = _cli("simulate", "--out", "o", "--seconds", "inf")
+    assert result.returncode == 2 and result.stderr.strip().splitlines()[-1] == (
+        "walkaid: error: argument --seconds: must be a finite number, got 'inf'")
+

@@ -201,6 +201,34 @@ def test_config_check_refuses_a_model_that_is_not_there(tmp_path):
     assert len(result.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize("setting, message", [
+    ("model:\n  path: FOLDER\n", "model.path FOLDER: a folder, not a model file"),
+    ("model:\n  path: NOTES\n", "model.path NOTES: not a readable model file"),  # OK until session 29; run refused it
+    ("model:\n  path: ''\n", "model.path: '' is not allowed"),
+    ("logging:\n  event_log: /proc/walkaid/e.jsonl\n", "logging.event_log /proc/walkaid: the system refuses new files"),
+    ("audio:\n  recording_path: /proc/walkaid/r.wav\n", "audio.recording_path /proc/walkaid: the system refuses new files"),
+])
+def test_config_check_refuses_what_run_would_refuse(tmp_path, setting, message):
+    (tmp_path / "notes.txt").write_text("not a model")
+    places = {"FOLDER": str(tmp_path), "NOTES": str(tmp_path / "notes.txt")}
+    for key, value in places.items():
+        setting, message = setting.replace(key, value), message.replace(key, value)
+    path = tmp_path / "c.yaml"
+    path.write_text(setting)
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert message in result.stderr
+
+
+def test_config_check_reads_the_model_files_metadata_without_torch(tmp_path, tiny_model):
+    """Quick enough to run on every edit of the config (importing torch takes seconds)."""
+    path = tmp_path / "c.yaml"
+    path.write_text(f"model:\n  path: {tiny_model}\n")
+    code = f"import sys; from walkaid.cli import main; print(main(['config', 'check', {str(path)!r}]), 'torch' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.stdout.strip().splitlines()[-1] == "0 False", (result.stdout, result.stderr)
+
+
 def test_config_check_refuses_a_single_image_as_the_camera(tmp_path):
     (tmp_path / "frame.png").write_bytes(b"\x89PNG")
     path = tmp_path / "c.yaml"

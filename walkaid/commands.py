@@ -48,6 +48,11 @@ def _config_check(args: argparse.Namespace) -> int:
 
     from walkaid.config import ConfigError, check_config
     from walkaid.configbase import Problem
+    from pathlib import Path
+
+    from walkaid.modelfile import read_metadata
+    from walkaid.outdir import check_writable_dir
+    from walkaid.runtime.events import event_log_path
     from walkaid.runtime.model import resolve_model_path
     from walkaid.runtime.sounds import check_sounds_dir
 
@@ -62,8 +67,21 @@ def _config_check(args: argparse.Namespace) -> int:
                 checked.add_problems([Problem(checked.line(("audio", "sounds_dir")), str(exc))])
         model = checked.valid.get(("model", "path"))
         if model is not None and not resolve_model_path(model).is_file():  # `walkaid run` would refuse it: say so now
-            checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {model}: no such model file (make one "
+            what = "a folder, not a model file" if resolve_model_path(model).is_dir() else "no such model file"
+            checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {model}: {what} (make one "
                                           "with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)")])
+        elif model is not None:
+            try:
+                read_metadata(resolve_model_path(model))  # the file's own metadata: a checkpoint or text file is refused
+            except UserError as exc:
+                checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {exc}")])
+        for key, path in ((("logging", "event_log"), event_log_path), (("audio", "recording_path"), Path)):
+            value = checked.valid.get(key)
+            if value:  # a file `walkaid run` makes: its folder must take new files
+                try:
+                    check_writable_dir(path(value).parent, flag=".".join(key))
+                except UserError as exc:
+                    checked.add_problems([Problem(checked.line(key), str(exc))])
         cfg = checked.raise_if_any()
     except ConfigError as exc:
         for problem in exc.problems:

@@ -93,6 +93,7 @@ class ModelConfig(Section):
 
     path: str = Field(
         "models/gonet-t.fp32.pt",
+        min_length=1,
         description="exported TorchScript model file (walkaid export); a relative path not found in the "
         "working folder is looked up among the shipped models (the installed package's, else the checkout's models/). models/gonet-t.int8.pt is 4x faster "
         "but is the previous model's int8 copy (the whole lens), not the default's (models/README.md)",

@@ -23,6 +23,20 @@ def utf8_path(path) -> str:
     return text
 
 
+def finite_float(text: str) -> float:
+    """An argparse ``type``: a number, refused if it is nan or infinite (``float`` takes both)."""
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C (SIGINT) or SIGTERM: the command stops cleanly and exits ``128 + signal number``.
 

@@ -2,7 +2,8 @@
 
 The one module that reads model files: ``walkaid export`` writes them (and verifies its
 round trip through :func:`load_exported`), ``walkaid run`` / ``replay`` / ``bench`` load them
-through :mod:`walkaid.runtime.model`. It imports torch and nothing of training.
+through :mod:`walkaid.runtime.model`. It imports nothing of training, and torch only to load
+(reading the metadata needs none: `walkaid config check` stays quick).
 
 ``load_exported(path, expect_size, expect_channels) -> (module, meta)`` reads the metadata
 first (the file is a zip), checks the format and that it fits the config, sets
@@ -20,8 +21,6 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from walkaid.errors import UserError
 
 FORMAT = "walkaid-model/1"
@@ -32,6 +31,8 @@ REQUIRED_INT_KEYS = ("image_size", "channels")
 def read_metadata(path: str | Path) -> dict[str, Any]:
     """The ``walkaid.json`` of an exported model, checked for format; UserError on any problem."""
     path = Path(path)
+    if path.is_dir():
+        raise UserError(f"{path}: a folder, not a model file (give the .pt file `walkaid export` wrote)")
     if not path.is_file():
         raise UserError(f"{path}: no such model file (make one with `walkaid export`)")
     try:
@@ -70,6 +71,8 @@ def set_engine(engine: str | None, path: str | Path = "<model>") -> None:
     """Select the quantized engine an int8 file needs (no-op for fp32 files)."""
     if engine is None:
         return
+    import torch
+
     supported = torch.backends.quantized.supported_engines
     if engine not in supported:
         raise UserError(f"{path}: needs the quantized engine {engine!r}, which this torch build lacks (it has {', '.join(supported)})")
@@ -84,6 +87,8 @@ def load_exported(
     ``expect_size`` / ``expect_channels`` are what the config's preprocessing produces; a model
     made for another size or camera layout is refused rather than fed frames it cannot read.
     """
+    import torch
+
     path = Path(path)
     meta = read_metadata(path)
     for key, expected in (("image_size", expect_size), ("channels", expect_channels)):
@@ -109,6 +114,8 @@ def load_exported(
 
 def _smoke_test(module: torch.jit.ScriptModule, meta: dict[str, Any], path: Path) -> None:
     """One step on a blank frame: the interface of docs/architecture.md, with the shapes it promises."""
+    import torch
+
     size, channels = int(meta["image_size"]), int(meta["channels"])
     try:
         with torch.no_grad(), warnings.catch_warnings():
@@ -131,6 +138,7 @@ def full_range_exact(engine: str) -> bool:
     probe runs the worst case (every activation 255, every weight 127) through a quantized
     Conv2d shaped like the model's and compares it with the exact sum.
     """
+    import torch
     from torch.ao.nn.quantized import Conv2d as QuantizedConv2d
 
     if engine not in torch.backends.quantized.supported_engines or engine == "none":

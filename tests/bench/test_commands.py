@@ -47,19 +47,29 @@ def test_simulate_table_and_json_file_carry_the_same_figures(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["bench", "simulate", "--size", "33"], "--size must be an even number of pixels from 32 to 1024, got 33"),
-    (["bench", "simulate", "--frames", "0"], "--frames must be >= 1, got 0"),
-    (["bench", "preprocess", "--frames", "0"], "--frames must be >= 1, got 0"),
+    (["bench", "simulate", "--frames", "0"], "--frames must be 1 to 1,000,000, got 0"),
+    (["bench", "preprocess", "--frames", "0"], "--frames must be 1 to 1,000,000, got 0"),
+    (["bench", "preprocess", "--frames", "100000000000"], "--frames must be 1 to 1,000,000, got 100000000000"),
     (["bench", "model", "x.pt", "--threads", "0"], "--threads must be >= 1, got 0"),
     (["bench", "model", "x.pt", "--threads", "100000"], "--threads must be 1 to 64, got 100000"),
-    (["bench", "live", "--seconds", "0"], "--seconds must be a positive number of seconds, got 0"),
-    (["bench", "soak", "--minutes", "-1"], "--minutes must be a positive number of minutes, got -1"),
-    (["bench", "soak", "--minutes", "inf"], "--minutes must be a positive number of minutes, got inf"),  # would never end
-    (["bench", "live", "--seconds", "nan"], "--seconds must be a positive number of seconds, got nan"),
+    (["bench", "model", "x.pt", "--frames", "100000000000"], "--frames must be 1 to 1,000,000, got 100000000000"),  # ran for days
+    (["bench", "live", "--seconds", "0"], "--seconds must be more than 0 and at most 86400 (a day), got 0"),
+    (["bench", "live", "--seconds", "1e9"], "--seconds must be more than 0 and at most 86400 (a day), got 1e+09"),
+    (["bench", "soak", "--minutes", "-1"], "--minutes must be more than 0 and at most 10080 (a week), got -1"),
+    (["bench", "soak", "--minutes", "1e9"], "--minutes must be more than 0 and at most 10080 (a week), got 1e+09"),  # a thread crashed
 ])
 def test_bad_arguments_are_one_line_and_exit_2(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"walkaid: error: {message}"]
+
+
+@pytest.mark.parametrize("argv", [["bench", "soak", "--minutes", "inf"], ["bench", "live", "--seconds", "nan"]])
+def test_a_number_that_is_not_finite_is_refused_by_the_parser(argv, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == f"walkaid: error: argument {argv[2]}: must be a finite number, got {argv[3]!r}"
 
 
 def test_soak_refuses_a_bad_model_before_the_sound_output_opens(tmp_path, capsys, caplog):

@@ -179,8 +179,8 @@ def test_no_positives_and_existing_out_are_refused(tmp_path):
 
 @pytest.mark.parametrize("flags, message", [
     (["--window-s", "-1"], "--window-s must be > 0"),
-    (["--window-s", "nan"], "--window-s must be > 0"),
-    (["--min-speed-mps", "nan"], "--min-speed-mps must be 0 to 5 m/s"),
+    (["--window-s", "0"], "--window-s must be > 0"),
+    (["--min-speed-mps", "6"], "--min-speed-mps must be 0 to 5 m/s"),
     (["--seed", "-1"], "--seed must be 0 or more"),
     (["--size", "4000"], "--size must be 8 to 512 px"),
 ])
@@ -351,3 +351,11 @@ def test_info_on_a_file_says_it_is_a_file(tmp_path, capsys):
     assert main(["dataset", "info", str(tmp_path / "notes.txt")]) == 2  # was "no such dataset folder"
     assert capsys.readouterr().err.strip() == (f"walkaid: error: {tmp_path / 'notes.txt'}: a file, not a dataset folder "
                                                "(`walkaid dataset build` makes one)")
+
+
+@pytest.mark.parametrize("command", ["import-folders", "import-gonet"])
+def test_an_import_source_that_is_a_file_is_named_a_file(tmp_path, capsys, command):
+    (tmp_path / "notes.txt").write_text("not a folder")
+    assert main(["dataset", command, str(tmp_path / "notes.txt"), "--out", str(tmp_path / "ds")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{tmp_path / 'notes.txt'}: a file, not a folder (expected" in err[0]

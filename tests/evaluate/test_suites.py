@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from walkaid.cli import main
+from walkaid.errors import UserError
 
 from .helpers import make_image_tree
 
@@ -299,7 +300,6 @@ def test_a_work_folder_walkaid_did_not_make_is_left_alone(tmp_path, capsys):
 
 
 def test_make_folds_rejects_too_few_environments():
-    from walkaid.errors import UserError
     from walkaid.evaluate.real import make_folds
 
     envs = {e: {"labels": np.array([1] * 12 + [0] * 12)} for e in "abcde"}
@@ -334,6 +334,51 @@ def test_bad_input_is_one_line_and_exit_2_and_writes_nothing(argv, tmp_path, cap
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("walkaid: error:")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["warnings", "--seeds", "9001", "--steps", "5"], "--steps does not apply to evaluate warnings (it reads --model, --config, "),
+    (["warnings", "--seeds", "9001", "--seed", "3"], "--seed does not apply to evaluate warnings"),
+    (["warnings", "--seeds", "9001", "--work", "W"], "--work does not apply to evaluate warnings"),
+    (["mono", "--run", "R", "--sizes", "1,2"], "--sizes does not apply to evaluate mono"),
+    (["real", "--data", "D", "--steps", "800"], "--steps applies to evaluate real only with --adapt"),
+    (["real", "--data", "D", "--minutes", "nan"], "argument --minutes: must be a finite number, got 'nan'"),
+])
+def test_an_option_the_suite_does_not_read_is_refused_not_ignored(argv, message, tmp_path, capsys):
+    """Until session 29 each of these ran the suite with the option silently ignored (nan: a pydantic traceback)."""
+    try:
+        code = main(["evaluate", *argv, "--out", str(tmp_path / "out")])
+    except SystemExit as exit_:  # the parser's own refusal
+        code = exit_.code
+    assert code == 2
+    assert message in capsys.readouterr().err.strip().splitlines()[-1]
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_is_new_empty_or_this_suites_results_never_another_folder(tmp_path, capsys):
+    """Results are regenerated in place (docs/results/SUITE/), but a folder of something else is not written into."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    argv = ["evaluate", "warnings", "--seeds", "9001", "--seconds", "1", "--out", str(out)]
+    assert main(argv) == 2
+    assert "not empty, and not the results of an earlier `walkaid evaluate warnings`" in capsys.readouterr().err
+    (out / "results.json").write_text(json.dumps({"format": "walkaid-adapt/1"}))  # another suite's
+    assert main(argv) == 2
+    assert "not the results of an earlier" in capsys.readouterr().err
+    (out / "results.json").write_text(json.dumps({"format": "walkaid-warnings/1"}))
+    assert main(argv) == 2  # accepted as this suite's folder: refused only further on, for its --seconds
+    assert "--seconds must be" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "mine"
+
+
+def test_a_seed_range_too_long_is_refused_before_it_is_built():
+    """1-10**18 was built in full first: a MemoryError (1-10**9: minutes of swapping)."""
+    from walkaid.evaluate.warning_benchmark import MAX_SEEDS, parse_seeds
+
+    with pytest.raises(UserError, match=f"1 to {MAX_SEEDS} seeds"):
+        parse_seeds(f"1-{10**18}")
+    assert parse_seeds(f"1-{MAX_SEEDS}") == list(range(1, MAX_SEEDS + 1))
 
 
 def test_mono_refuses_a_resnet_size_the_resnet_cannot_take_before_any_work(mono_run, tmp_path, capsys):

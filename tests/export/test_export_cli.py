@@ -11,7 +11,7 @@ import torch
 from walkaid.checkpoint import save_checkpoint
 from walkaid.cli import main
 from walkaid.errors import UserError
-from walkaid.modelfile import load_exported
+from walkaid.modelfile import load_exported, read_metadata
 from walkaid.export.script import export_model, weights_sha256
 
 from .tiny_gonet import synthetic_images
@@ -166,8 +166,8 @@ def test_export_study_refuses_bad_noise_levels(run_dir, dataset, capsys):
 
 
 @pytest.mark.parametrize("flags, message", [
-    (["--seed", "-1"], "--seed must be 0 or more"),
-    (["--max-dp", "nan"], "--max-dp must be between 0 and 1"),
+    (["--seed", "1"], "--seed: only with --untrained"),  # the checkpoint's own network: it was ignored
+    (["--max-dp", "2"], "--max-dp must be between 0 and 1"),
     (["--max-dp", "-1"], "--max-dp must be between 0 and 1"),
     (["--max-flips", "5"], "--max-flips must be between 0 and 1"),
     (["--out", "FILE/m.pt"], "a-file: is a file, not a folder"),  # before quantizing, not after
@@ -206,3 +206,28 @@ def test_export_refuses_a_calibration_dataset_smaller_than_the_model(run_dir, da
     (small / "dataset.json").write_text(json.dumps({**meta, "image_size": 16}))
     assert main(["export", str(run_dir), "--fp32", "--out", str(tmp_path / "m.pt"), "--calibration", str(small)]) == 2
     assert "16 px frames, smaller than the model's 32 px" in capsys.readouterr().err and not (tmp_path / "m.pt").exists()
+
+
+def test_the_untrained_models_options_are_refused_for_a_checkpoint(run_dir, tmp_path, capsys):
+    """--width 99 --seed 5 with a checkpoint wrote the checkpoint's own network, the options ignored."""
+    assert main(["export", str(run_dir), "--fp32", "--out", str(tmp_path / "m.pt"), "--width", "99", "--seed", "5"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "walkaid: error: --width, --seed: only with --untrained (a checkpoint exports at its own size, width and channels)"]
+    assert not (tmp_path / "m.pt").exists()
+
+
+def test_verify_frames_counts_without_a_calibration_dataset_too(run_dir, tmp_path):
+    """Without --calibration the generator's frames verify the export: 64 of them, whatever --verify-frames said."""
+    out = tmp_path / "m.pt"
+    assert main(["export", str(run_dir), "--fp32", "--out", str(out), "--verify-frames", "5"]) == 0
+    assert read_metadata(out)["verification"]["frames"] == 5
+
+
+def test_an_untrained_model_takes_its_own_options(tmp_path, capsys):
+    out = tmp_path / "u.pt"
+    assert main(["export", "--untrained", "--fp32", "--size", "32", "--width", "4", "--seed", "1", "--out", str(out)]) == 0
+    meta = read_metadata(out)
+    assert meta["untrained"] is True and meta["image_size"] == 32
+    assert main(["export", "--untrained", "--fp32", "--seed", "-1", "--out", str(tmp_path / "v.pt")]) == 2
+    assert "--seed must be 0 or more, got -1" in capsys.readouterr().err
+

@@ -36,6 +36,11 @@ def test_missing_file(tmp_path):
         load_exported(tmp_path / "nope.pt")
 
 
+def test_a_folder_is_named_a_folder(tmp_path):
+    with pytest.raises(UserError, match=rf"{tmp_path}: a folder, not a model file"):
+        load_exported(tmp_path)
+
+
 def test_truncated_file(exported, tmp_path):
     bad = tmp_path / "truncated.pt"
     bad.write_bytes(exported["int8"].read_bytes()[:5000])

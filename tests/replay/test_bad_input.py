@@ -95,7 +95,7 @@ def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp
     assert "fisheye.mask_outside is false" in err
 
 
-@pytest.mark.parametrize("fps", ["nan", "-1", "0", "1e-9", "1000"])
+@pytest.mark.parametrize("fps", ["-1", "0", "1e-9", "1000"])  # nan: the parser's (tests/test_cli.py)
 def test_an_fps_no_camera_runs_at_is_refused_before_anything_is_written(tmp_path, tiny_model, capsys, fps):
     """1e-9 Hz once wrote a 4.3 GB audio track; nan and -1 a traceback or a one-tick report."""
     folder = tmp_path / "imgs"

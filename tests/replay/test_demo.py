@@ -9,6 +9,12 @@ import pytest
 from walkaid.cli import main
 
 
+def test_a_model_named_that_is_not_there_is_named_not_the_shipped_one(tmp_path, capsys):
+    assert main(["demo", "--model", str(tmp_path / "mine.pt")]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"walkaid: error: --model {tmp_path / 'mine.pt'}: no such model file (make one with `walkaid export`)"]
+
+
 def test_demo_without_the_model_is_one_clear_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("WALKAID_CACHE", str(tmp_path / "cache"))
     assert main(["demo", "--model", str(tmp_path / "gonet-t.int8.pt")]) == 2
@@ -18,7 +24,7 @@ def test_demo_without_the_model_is_one_clear_line(tmp_path, capsys, monkeypatch)
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--seconds", "nan"], "--seconds must be > 0 and at most 3600"),
+    (["--seconds", "0"], "--seconds must be > 0 and at most 3600"),
     (["--seconds", "1e9"], "--seconds must be > 0 and at most 3600"),
     (["--seed", "-1"], "--seed must be 0 or more"),
     (["--out", "FULL"], "already exists and is not empty"),  # said before minutes of simulation

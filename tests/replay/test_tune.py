@@ -140,3 +140,14 @@ def test_walks_are_checked_before_the_model_loads_and_each_is_scored_once(tmp_pa
     assert main(["tune", "--walks", str(walk), str(tmp_path / "missing"), "--out", str(snippet)]) == 2
     assert f"{tmp_path / 'missing'}: no such file or folder" in capsys.readouterr().err
     assert not snippet.exists()
+
+
+def test_the_snippet_never_replaces_the_config_it_was_tuned_with(tmp_path, tiny_model, capsys):
+    """--out my.yaml --config my.yaml --force replaced a whole config with its 15-line hysteresis snippet."""
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
+    config = tmp_path / "my.yaml"
+    config.write_text("rate:\n  inference_hz: 3.0\n")
+    assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--config", str(config),
+                 "--out", str(config), "--force"]) == 2
+    assert "that is the --config being read" in capsys.readouterr().err
+    assert config.read_text() == "rate:\n  inference_hz: 3.0\n"

@@ -134,7 +134,7 @@ def test_a_record_folder_that_cannot_be_made_is_refused_before_anything_opens(tm
 def test_the_default_event_log_is_in_the_cache_not_the_current_folder(tmp_path, monkeypatch):
     from walkaid.config import WalkaidConfig
     from walkaid.resources import cache_dir
-    from walkaid.runtime.live import event_log_path
+    from walkaid.runtime.events import event_log_path
 
     monkeypatch.chdir(tmp_path)
     assert event_log_path(WalkaidConfig().logging.event_log) == cache_dir() / "walkaid-events.jsonl"

@@ -1,6 +1,7 @@
 """walkaid adapt: a tiny walk adapts end to end; exclusions, refusals and resume."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -87,11 +88,12 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
     assert cut["output_calibration"]["excluded_frames"] == 35
     assert cut["output_calibration"]["clear_frames"] + 35 == 180 - cut["held_out_frames"]
     # with two walks, one --exclude list marks both of them: not the hazards of either, so no calibration
-    two = tmp_path / "two.fp32.pt"
-    assert main(["adapt", str(walk), str(walk), "--model", str(tiny_checkpoint), "--out", str(two), "--steps", "1",
+    two, again = tmp_path / "two.fp32.pt", tmp_path / "again"
+    shutil.copytree(walk, again)
+    assert main(["adapt", str(walk), str(again), "--model", str(tiny_checkpoint), "--out", str(two), "--steps", "1",
                  "--no-progress", "--exclude", "10-20"]) == 0
     both = read_metadata(two)["adapted"]
-    assert both["walks"] == [str(walk)] * 2 and both["excluded_by_caregiver_frames"] == 62
+    assert both["walks"] == [str(walk), str(again)] and both["excluded_by_caregiver_frames"] == 62
     assert "several walks" in both["output_calibration"]["skipped"]
 
 
@@ -102,8 +104,7 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
     (["--exclude", "1_0-12"], "--exclude must be START-END"),
     (["--steps", "0"], "--steps must be at least 1"),
     (["--seed", "-1"], "--seed must be 0 or more"),
-    (["--max-false-alarms", "inf"], "--max-false-alarms must be a number of 0 or more per 10 minutes, got inf"),
-    (["--max-false-alarms", "nan"], "--max-false-alarms must be a number of 0 or more"),
+    (["--max-false-alarms", "-1"], "--max-false-alarms must be a number of 0 or more per 10 minutes, got -1"),
     # typed in minutes, say: the obstacle's frames would be learnt from as clear walking
     (["--exclude", "10-20", "--exclude", "500-600"], "--exclude 500-600: no frame falls in it"),
 ])
@@ -111,6 +112,14 @@ def test_refusals_are_one_line(tmp_path, tiny_checkpoint, walk, capsys, extra, m
     assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt"), *extra]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "m.pt").exists()
+
+
+def test_a_walk_given_twice_is_refused(tmp_path, tiny_checkpoint, walk, capsys):
+    """It was adapted on twice, its held-out frames counted twice (as tune and dataset build refuse it)."""
+    assert main(["adapt", str(walk), f"{walk}/", "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"walkaid: error: adapt: {walk}/ is listed twice (as {walk}); its frames would count twice"]
     assert not (tmp_path / "m.pt").exists()
 
 

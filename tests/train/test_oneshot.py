@@ -50,8 +50,9 @@ def test_the_last_share_of_walks_is_at_hand_height():
 @pytest.mark.parametrize("bad, names", [
     (["--hand-share", "1.5"], "--hand-share"),
     (["--first-seed", "7998"], "--first-seed"),  # 7998-8000: past 7999, the last seed below the tuning buildings
+    (["--walks", "1000000000"], "--walks must be 3 (train, validation and test buildings) to 8000"),  # blamed --first-seed
     (["--view-fov", "5"], "--view-fov must be 10 to 180 degrees, got 5"),
-    (["--view-pitch", "nan"], "--view-pitch must be -60 to 80 degrees, got nan"),
+    (["--view-pitch", "90"], "--view-pitch must be -60 to 80 degrees, got 90"),
     (["--threads", "100"], "--threads must be 1 to 64"),  # it used to fail at the training step, after simulating
     (["--size", "5"], "--size must be an even number of pixels from 32"),  # it failed at the dataset build
     (["--bring-back", "OUT"], "is --out itself; name another folder"),  # it failed copying a file onto itself, at the end

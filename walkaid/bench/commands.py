@@ -7,10 +7,9 @@ in the envelope of :mod:`walkaid.bench.report`. Bad arguments are refused before
 from __future__ import annotations
 
 import argparse
-import math
 
 from walkaid.bench.report import add_json_option, check_json_target, emit, envelope
-from walkaid.errors import UserError
+from walkaid.errors import UserError, finite_float
 
 BENCH_HELP = """\
 Measure and print; nothing here changes a file except --json OUT. Each subcommand prints a
@@ -37,7 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           description="Runs the live loop in real time with a synthetic camera, the configured model and "
                           "sound output (the recording backend if none opens), then a simulated hour for drift.")
     _add_config_args(live)
-    live.add_argument("--seconds", type=float, default=20.0, metavar="S", help="how long to run in real time (default 20)")
+    live.add_argument("--seconds", type=finite_float, default=20.0, metavar="S",
+                      help="how long to run in real time, seconds (default 20, at most a day)")
     add_json_option(live)
     live.set_defaults(func=_live)
 
@@ -45,7 +45,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           description="Prints ticks on time, memory growth after the warm-up, and whether each of the "
                           "two sound-output stalls was logged and became a fault.")
     _add_config_args(soak)
-    soak.add_argument("--minutes", type=float, required=True, metavar="M", help="how long to run in real time")
+    soak.add_argument("--minutes", type=finite_float, required=True, metavar="M",
+                      help="how long to run in real time, minutes (at most a week)")
     add_json_option(soak)
     soak.set_defaults(func=_soak)
 
@@ -53,8 +54,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pre.add_argument("--width", type=int, default=1920, help="frame width, px (default 1920)")
     pre.add_argument("--height", type=int, default=960, help="frame height, px (default 960)")
     pre.add_argument("--size", type=int, default=128, help="output side, px (default 128)")
-    pre.add_argument("--lens", choices=("single", "dual-left", "dual-right"), default="dual-left")
-    pre.add_argument("--layout", choices=("mono", "stereo-sbs"), default="mono")
+    pre.add_argument("--lens", choices=("single", "dual-left", "dual-right"), default="dual-left",
+                     help="which lens of the frame is cut (default dual-left)")
+    pre.add_argument("--layout", choices=("mono", "stereo-sbs"), default="mono",
+                     help="one view, or both lenses side by side for GONet+TS (default mono)")
     pre.add_argument("--frames", type=int, default=200, help="timed frames (default 200)")
     add_json_option(pre)
     pre.set_defaults(func=_preprocess)
@@ -81,9 +84,15 @@ def _config(args: argparse.Namespace):
     return config
 
 
-def _at_least(name: str, value: float, minimum: float) -> None:
-    if not value >= minimum:
-        raise UserError(f"{name} must be >= {minimum:g}, got {value:g}")
+MAX_FRAMES = 1_000_000  # a benchmark of more frames is a mistake, not a measurement
+MAX_LIVE_S = 24 * 3600.0  # bench live: a day
+MAX_SOAK_MIN = 7 * 24 * 60.0  # bench soak: a week
+
+
+def _at_least(name: str, value: float, minimum: float, maximum: float | None = None) -> None:
+    if not value >= minimum or (maximum is not None and value > maximum):
+        allowed = f">= {minimum:g}" if maximum is None else f"{minimum:g} to {maximum:,.0f}"
+        raise UserError(f"{name} must be {allowed}, got {value if isinstance(value, int) else format(value, 'g')}")
 
 
 def _model(args: argparse.Namespace) -> int:
@@ -94,8 +103,8 @@ def _model(args: argparse.Namespace) -> int:
     _at_least("--threads", args.threads, 1)
     if args.threads > MAX_THREADS:
         raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
-    _at_least("--frames", args.frames, 1)
-    _at_least("--reference-frames", args.reference_frames, 0)
+    _at_least("--frames", args.frames, 1, MAX_FRAMES)
+    _at_least("--reference-frames", args.reference_frames, 0, MAX_FRAMES)
     check_json_target(args.json)
     settings = {"model": args.model, "threads": args.threads, "frames": args.frames, "reference_frames": args.reference_frames}
     results = bench(args.model, threads=args.threads, frames=args.frames, reference_frames=args.reference_frames)
@@ -106,16 +115,16 @@ def _model(args: argparse.Namespace) -> int:
 def _live(args: argparse.Namespace) -> int:
     from walkaid.bench.live import format_report, run_bench
 
-    if not 0 < args.seconds < math.inf:
-        raise UserError(f"--seconds must be a positive number of seconds, got {args.seconds:g}")
+    if not 0 < args.seconds <= MAX_LIVE_S:
+        raise UserError(f"--seconds must be more than 0 and at most {MAX_LIVE_S:.0f} (a day), got {args.seconds:g}")
     return _run_loop_bench(args, "live", {"seconds": args.seconds}, lambda c: run_bench(c, seconds=args.seconds), format_report)
 
 
 def _soak(args: argparse.Namespace) -> int:
     from walkaid.bench.soak import format_soak, run_soak
 
-    if not 0 < args.minutes < math.inf:
-        raise UserError(f"--minutes must be a positive number of minutes, got {args.minutes:g}")
+    if not 0 < args.minutes <= MAX_SOAK_MIN:
+        raise UserError(f"--minutes must be more than 0 and at most {MAX_SOAK_MIN:.0f} (a week), got {args.minutes:g}")
     return _run_loop_bench(args, "soak", {"minutes": args.minutes}, lambda c: run_soak(c, seconds=60 * args.minutes), format_soak)
 
 
@@ -133,8 +142,9 @@ def _preprocess(args: argparse.Namespace) -> int:
     from walkaid.config import FisheyeConfig
     from walkaid.data.fisheye import benchmark
 
-    for name in ("width", "height", "size", "frames"):
+    for name in ("width", "height", "size"):
         _at_least(f"--{name}", getattr(args, name), 1)
+    _at_least("--frames", args.frames, 1, MAX_FRAMES)
     for name in ("width", "height", "size"):
         if getattr(args, name) > 8192:  # a 8K frame is the largest camera the aid could meet
             raise UserError(f"--{name} must be at most 8192 px, got {getattr(args, name)}")
@@ -155,7 +165,7 @@ def _simulate(args: argparse.Namespace) -> int:
     low, high = SIZE_RANGE_PX
     if not low <= args.size <= high or args.size % 2:
         raise UserError(f"--size must be an even number of pixels from {low} to {high}, got {args.size}")
-    _at_least("--frames", args.frames, 1)
+    _at_least("--frames", args.frames, 1, MAX_FRAMES)
     _at_least("--seed", args.seed, 0)
     check_json_target(args.json)
     from walkaid.data.sim.simulate import benchmark

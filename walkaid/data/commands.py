@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from walkaid.errors import UserError
+from walkaid.errors import UserError, finite_float
 
 
 def register(subparsers) -> None:
@@ -43,17 +43,17 @@ def register(subparsers) -> None:
     b.add_argument("--size", type=int, default=128, help="image side in pixels (default 128)")
     b.add_argument("--hand-per-class", type=int, default=400, help="hand-labelled frames per class and split (default 400)")
     b.add_argument("--seed", type=int, default=0, help="seed for the split and the hand-label sample")
-    b.add_argument("--val-fraction", type=float, default=0.15, help="share of buildings for validation (default 0.15, at least one)")
-    b.add_argument("--test-fraction", type=float, default=0.15, help="share of buildings for test (default 0.15, at least one)")
+    b.add_argument("--val-fraction", type=finite_float, default=0.15, help="share of buildings for validation (default 0.15, at least one)")
+    b.add_argument("--test-fraction", type=finite_float, default=0.15, help="share of buildings for test (default 0.15, at least one)")
     b.add_argument("--split-by", choices=("building", "walk", "time"), default="building",
                    help="building (default); walk: the fallback when there are fewer than 3 buildings (frames of "
                    "one building may then appear in two splits); time: each walk cut into train, val and test by "
                    "time (for trying one walk; neighbouring frames leak across the cuts)")
     _add_speed_rule(b)
     _add_horizon(b)
-    b.add_argument("--view-fov", type=float, default=180.0, dest="view_fov_deg", metavar="DEG",
+    b.add_argument("--view-fov", type=finite_float, default=180.0, dest="view_fov_deg", metavar="DEG",
                    help="the part of the fisheye the network sees: this many degrees across (default 180: the whole lens)")
-    b.add_argument("--view-pitch", type=float, default=0.0, dest="view_pitch_deg", metavar="DEG",
+    b.add_argument("--view-pitch", type=finite_float, default=0.0, dest="view_pitch_deg", metavar="DEG",
                    help="... with its axis this many degrees below the lens axis (default 0); the model file records the view")
     b.add_argument("--depth", action="store_true", help="also store depth.npy (mono walks with depth, RGB-D baseline)")
     b.add_argument("--config", help="walkaid config whose fisheye section sets rotation and masking (the walks set the circle)")
@@ -72,8 +72,8 @@ def register(subparsers) -> None:
                        "environments play the role of buildings in the split.")
     _add_import_args(f)
     f.add_argument("--seed", type=int, default=0, help="seed for the split by environment")
-    f.add_argument("--val-fraction", type=float, default=0.15, help="share of environments for validation (at least one)")
-    f.add_argument("--test-fraction", type=float, default=0.15, help="share of environments for test (at least one)")
+    f.add_argument("--val-fraction", type=finite_float, default=0.15, help="share of environments for validation (at least one)")
+    f.add_argument("--test-fraction", type=finite_float, default=0.15, help="share of environments for test (at least one)")
     f.add_argument("--no-free-as-positive", action="store_true",
                    help="do not use the train split's free images as the GAN's positive set")
     f.set_defaults(func=_import_folders)
@@ -98,16 +98,16 @@ def _add_import_args(g: argparse.ArgumentParser) -> None:
 def _add_speed_rule(parser) -> None:
     from walkaid.data.annotate import MIN_SPEED_MPS, WINDOW_S
 
-    parser.add_argument("--window-s", type=float, default=WINDOW_S,
+    parser.add_argument("--window-s", type=finite_float, default=WINDOW_S,
                         help=f"speed rule: how long the walker must keep moving, seconds (default {WINDOW_S:g})")
-    parser.add_argument("--min-speed-mps", type=float, default=MIN_SPEED_MPS,
+    parser.add_argument("--min-speed-mps", type=finite_float, default=MIN_SPEED_MPS,
                         help=f"speed rule: the slowest speed that counts as moving, m/s (default {MIN_SPEED_MPS:g})")
 
 
 def _add_horizon(parser) -> None:
     from walkaid.horizon import HORIZON_M
 
-    parser.add_argument("--horizon", type=float, default=HORIZON_M, dest="horizon_m", metavar="M",
+    parser.add_argument("--horizon", type=finite_float, default=HORIZON_M, dest="horizon_m", metavar="M",
                         help=f"the warning horizon, m: labels are about the walking corridor this far ahead "
                              f"(default {HORIZON_M:g}, see walkaid/horizon.py)")
 

@@ -73,7 +73,8 @@ def import_gonet(src: str | Path, out_dir: str | Path, size: int = 128, mono: bo
     check_out_dir(Path(out_dir))
     check_size(size)
     if not src.is_dir():
-        raise UserError(f"{src}: no such folder (expected the GONet release with hand_labelled_dataset/ and whole_dataset/)")
+        what = "a file, not a folder" if src.exists() else "no such folder"
+        raise UserError(f"{src}: {what} (expected the GONet release with hand_labelled_dataset/ and whole_dataset/)")
     groups = []  # (split, name, folder_base, auto, hand)
     for release, split in GONET_SPLITS.items():
         for cls, hand in (("positive", 1), ("negative", 0)):
@@ -131,7 +132,8 @@ def import_folders(
     if seed < 0:
         raise UserError(f"--seed must be 0 or more, got {seed}")
     if not src.is_dir():
-        raise UserError(f"{src}: no such folder (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
+        what = "a file, not a folder" if src.exists() else "no such folder"
+        raise UserError(f"{src}: {what} (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
     envs = sorted(p.name for p in src.iterdir() if p.is_dir() and (_images_in(p / "free") or _images_in(p / "blocked")))
     if not envs:
         raise UserError(f"{src}: no <env>/free or <env>/blocked image folders found")

@@ -7,7 +7,7 @@ import logging
 from pathlib import Path
 
 from walkaid.data.sim import WALKERS
-from walkaid.errors import UserError
+from walkaid.errors import UserError, finite_float
 from walkaid.outdir import check_writable_dir, require_empty_dir, require_new_file
 from walkaid.horizon import HORIZON_M
 
@@ -36,12 +36,12 @@ def register(subparsers) -> None:
     p.add_argument("--walk-seed", type=int, default=None,
                    help="another walk (start and route) through the building of --seed, e.g. a guided walk for "
                         "`walkaid adapt` (default: --seed)")  # fmt: skip
-    p.add_argument("--seconds", type=float, default=60.0, help="walk length in seconds (default 60)")
-    p.add_argument("--fps", type=float, default=3.0, help="frames per second (default 3, as GONet+T runs)")
+    p.add_argument("--seconds", type=finite_float, default=60.0, help="walk length in seconds (default 60)")
+    p.add_argument("--fps", type=finite_float, default=3.0, help="frames per second (default 3, as GONet+T runs)")
     p.add_argument("--size", type=int, default=256, help="lens image size in pixels (default 256)")
-    p.add_argument("--camera-height", type=float, default=1.0, dest="camera_height_m",
+    p.add_argument("--camera-height", type=finite_float, default=1.0, dest="camera_height_m",
                    help="lens height in metres: 0.46 robot, 1.0 belt (default), 1.3 hand")
-    p.add_argument("--camera-pitch", type=float, default=0.0, dest="camera_pitch_deg",
+    p.add_argument("--camera-pitch", type=finite_float, default=0.0, dest="camera_pitch_deg",
                    help="lens pitch in degrees, > 0 up, < 0 down (default 0: level)")
     p.add_argument("--stereo", action="store_true", help="two lenses 0.115 m apart, frames side by side (stereo-sbs)")
     p.add_argument("--depth", action="store_true", help="also write depth.npy (float16 metres along the ray; mono only)")
@@ -49,10 +49,10 @@ def register(subparsers) -> None:
     p.add_argument("--walker", choices=WALKERS, default="wearer",
                    help="who walks: wearer (default; the aid's user: steady pace, finds hazards with a cane) or sighted "
                         "(walks up to hazards and stops, as in the paper's data collection; for training data)")
-    p.add_argument("--horizon", type=float, default=HORIZON_M, dest="distance_m",
+    p.add_argument("--horizon", type=finite_float, default=HORIZON_M, dest="distance_m",
                    help=f"ground truth: something this close ahead in the walking corridor makes the frame not "
                         f"traversable (m, default {HORIZON_M:g}: the warning horizon, see walkaid/horizon.py)")
-    p.add_argument("--corridor-width", type=float, default=0.8, dest="corridor_width_m",
+    p.add_argument("--corridor-width", type=finite_float, default=0.8, dest="corridor_width_m",
                    help="ground truth: walking corridor width (m, default 0.8 = shoulders 0.6 + margin)")
     p.add_argument("--png", action="store_true", help="write lossless frames/NNNNNN.png instead of video.mp4")
     p.add_argument("--contact-sheet", type=Path, metavar="PNG",

@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import shlex
 
+from walkaid.errors import finite_float
+
 SUITES = ("data-efficiency", "mono", "stereo", "figures", "real", "warnings", "adapt")
 
 
@@ -29,7 +31,9 @@ def register(subparsers) -> None:
         "`walkaid adapt` on a guided walk of each building).",
     )
     p.add_argument("suite", choices=SUITES, help="which experiment")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder, e.g. docs/results/SUITE/")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder, e.g. docs/results/SUITE/: new, empty, or an earlier run's results of the same "
+                        "suite, which are regenerated in place")
     p.add_argument("--run", metavar="RUN", help="trained run folder (walkaid train all --out RUN)")
     p.add_argument("--data", metavar="DIR", help="dataset folder (default: the run's own); for real: the image-folder tree")
     p.add_argument("--seed", type=int, default=0, help="seed of sampling and baseline training (default 0)")
@@ -43,7 +47,7 @@ def register(subparsers) -> None:
     g.add_argument("--resnet-size", type=int, default=224, help="ResNet input side in px (default 224)")
     g.add_argument("--latent-steps", type=int, default=100, help="K: back-propagation steps of the latent search (default 100)")
     g.add_argument("--latent-frames", type=int, default=100, help="frames per split scored by the (slow) latent search (default 100)")
-    g.add_argument("--baseline-minutes", type=float, default=5.0, help="time box of each baseline trained from scratch (default 5)")
+    g.add_argument("--baseline-minutes", type=finite_float, default=5.0, help="time box of each baseline trained from scratch (default 5)")
     g = p.add_argument_group("stereo / figures")
     g.add_argument("--mono-run", metavar="RUN", help="stereo: a mono run on the left images, for the GONet row")
     g.add_argument("--mono-data", metavar="DIR",
@@ -51,7 +55,7 @@ def register(subparsers) -> None:
                         "is not the stereo dataset's; the mono rows read its left images (the same test frames)")
     g.add_argument("--rgbd-run", metavar="RUN", help="stereo: a run on a 4-channel RGB-D dataset, for the RGB-D row")
     g.add_argument("--stereo-run", metavar="RUN", help="figures: a GONet+TS run for the saliency maps")
-    g.add_argument("--walk-seconds", type=float, default=12.0, help="figures: length of each simulated walk (default 12)")
+    g.add_argument("--walk-seconds", type=finite_float, default=12.0, help="figures: length of each simulated walk (default 12)")
     g = p.add_argument_group("real")
     g.add_argument("--folds", type=int, default=3, help="k folds over environments (default 3)")
     g.add_argument("--image-size", type=int, default=32, help="model input side in px (default 32)")
@@ -59,7 +63,7 @@ def register(subparsers) -> None:
     g.add_argument("--gan-steps", type=int, default=4000,
                    help="GAN optimizer steps per fold (default 4000; InvGen trains a quarter as many): a fixed budget, "
                         "so a rerun gives the same figures")
-    g.add_argument("--minutes", type=float, default=None,
+    g.add_argument("--minutes", type=finite_float, default=None,
                    help="optional time box of the whole suite's training, shared by the folds (default: none); "
                         "stages that reach it stop early and the folds table says so")
     g.add_argument("--work", metavar="DIR", help="keep the fold datasets and runs here (default: a temporary folder); "
@@ -76,17 +80,18 @@ def register(subparsers) -> None:
     g.add_argument("--config", metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings are used")
     g.add_argument("--seeds", metavar="A-B", help="simulator seeds, one building and walk each: A-B or A,B,C (keep them "
                    "apart from the seeds of training and tuning)")
-    g.add_argument("--seconds", type=float, default=300.0, help="length of each walk, s (default 300)")
-    g.add_argument("--camera-height", type=float, default=1.0, dest="camera_height",
+    g.add_argument("--seconds", type=finite_float, default=300.0, help="length of each walk, s (default 300)")
+    g.add_argument("--camera-height", type=finite_float, default=1.0, dest="camera_height",
                    help="camera height, m: 1.0 belt (default), 1.3 hand")
     g.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
     g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height, --jobs)")
-    g.add_argument("--guided-seconds", type=float, default=180.0, dest="guided_seconds",
+    g.add_argument("--guided-seconds", type=finite_float, default=180.0, dest="guided_seconds",
                    help="length of each building's guided walk that is adapted on, s (default 180)")
     g.add_argument("--steps", default="400",
                    help="fine-tuning steps of each adaptation (default 400; also real --adapt, where a list such as "
                         "400,800,1600 is a set of candidates: each fold chooses one on its validation environment)")
     p.set_defaults(func=_evaluate)
+    _DEFAULTS.update({name: p.get_default(name) for name in _SUITE_OPTIONS})
 
 
 # The options each suite reads (for the "Regenerate:" line of its results).
@@ -99,6 +104,44 @@ _OPTIONS = {
     "warnings": ("model", "config", "seeds", "seconds", "camera_height"),
     "adapt": ("model", "config", "seeds", "guided_seconds", "seconds", "camera_height", "steps"),
 }
+_NOT_IN_COMMAND = {"real": ("work",), "warnings": ("jobs",), "adapt": ("jobs",)}  # read, but the results do not depend on them
+_SUITE_OPTIONS = sorted({name for names in (*_OPTIONS.values(), *_NOT_IN_COMMAND.values()) for name in names})
+_DEFAULTS: dict[str, object] = {}  # each suite option's default, filled in by register()
+
+
+def check_options_apply(args: argparse.Namespace) -> None:
+    """An option another suite reads, given to this one, is refused (it would be ignored without a word)."""
+    from walkaid.errors import UserError
+
+    reads = (*_OPTIONS[args.suite], *_NOT_IN_COMMAND.get(args.suite, ()))
+    for name in _SUITE_OPTIONS:
+        if name not in reads and getattr(args, name) != _DEFAULTS[name]:
+            flags = ", ".join(f"--{n.replace('_', '-')}" for n in reads)
+            raise UserError(f"--{name.replace('_', '-')} does not apply to evaluate {args.suite} (it reads {flags}, --out, --threads)")
+    if args.suite == "real" and not args.adapt and args.steps != _DEFAULTS["steps"]:
+        raise UserError("--steps applies to evaluate real only with --adapt (the fine-tuning steps of each adaptation)")
+
+
+def check_results_dir(out: str, suite: str) -> None:
+    """--out must be new, empty, or an earlier run's results of this suite, which are regenerated in place
+    (their files replaced, any other file kept): never a folder of something else."""
+    import json
+    from pathlib import Path
+
+    from walkaid.errors import UserError
+    from walkaid.outdir import is_empty_or_missing
+
+    folder = Path(out)
+    if is_empty_or_missing(folder) or not folder.is_dir():  # a file: check_writable_dir says so
+        return
+    try:
+        earlier = json.loads((folder / "results.json").read_text())
+    except (OSError, ValueError):
+        earlier = None
+    own_format = {"warnings": "walkaid-warnings/1", "adapt": "walkaid-adapt/1"}.get(suite)  # the others name their suite
+    if not (isinstance(earlier, dict) and (earlier.get("suite") == suite or (own_format and earlier.get("format") == own_format))):
+        raise UserError(f"--out {folder}: not empty, and not the results of an earlier `walkaid evaluate {suite}` "
+                        "(which it would regenerate in place); give a new or empty folder")
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -126,6 +169,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")
+    check_options_apply(args)
+    check_results_dir(args.out, args.suite)
     check_writable_dir(args.out)  # now, not after an hour of work
     torch.set_num_threads(args.threads)
     command = command_line(args)

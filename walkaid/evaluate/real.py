@@ -66,7 +66,8 @@ def read_environments(src: Path, size: int, work: Path, seed: int, name: str = "
     from walkaid.data.importers import import_folders
 
     if not src.is_dir():
-        raise UserError(f"{src}: no such folder (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
+        what = "a file, not a folder" if src.exists() else "no such folder"
+        raise UserError(f"{src}: {what} (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
     imported = work / name
     if imported.exists():
         shutil.rmtree(imported)

@@ -55,7 +55,7 @@ def parse_seeds(text: str) -> list[int]:
     try:
         if "-" in text.strip().lstrip("-"):
             a, b = (int(v) for v in text.split("-", 1))
-            seeds = list(range(a, b + 1))
+            seeds = list(range(a, b + 1)) if b - a < MAX_SEEDS else []  # a range too long is refused before it is built
         else:
             seeds = [int(v) for v in text.split(",")]
     except ValueError:

@@ -7,6 +7,8 @@ import json
 import logging
 from pathlib import Path
 
+from walkaid.errors import finite_float
+
 log = logging.getLogger(__name__)
 
 
@@ -41,15 +43,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--verify-frames", type=_positive_int, default=200, metavar="N",
                    help="held-out frames (val, else test, in walk order) the export is verified on (default 200)")  # fmt: skip
     p.add_argument("--engine", default="x86", help="quantized engine (default x86; see torch.backends.quantized.supported_engines)")
-    p.add_argument("--max-dp", type=float, default=None, metavar="P", help="largest allowed |dp| against the float model (default 0.02)")
-    p.add_argument("--max-flips", type=float, default=None, metavar="FRACTION",
+    p.add_argument("--max-dp", type=finite_float, default=None, metavar="P", help="largest allowed |dp| against the float model (default 0.02)")
+    p.add_argument("--max-flips", type=finite_float, default=None, metavar="FRACTION",
                    help="largest allowed fraction of frames whose decision at 0.5 differs (default 0.01)")  # fmt: skip
     untrained = p.add_argument_group("untrained model, for plumbing tests only (p means nothing)")
     untrained.add_argument("--untrained", action="store_true", help="export a random-init GONet+T instead of a checkpoint")
-    untrained.add_argument("--size", type=int, default=32, help="image size in px (with --untrained; default 32)")
-    untrained.add_argument("--width", type=int, default=8, help="GAN width w (with --untrained; default 8, the paper's 64)")
-    untrained.add_argument("--channels", type=int, default=3, help="3 mono, 6 stereo, 4 RGB-D (with --untrained)")
-    untrained.add_argument("--seed", type=int, default=0, help="random seed (with --untrained)")
+    untrained.add_argument("--size", type=int, help="image size in px (with --untrained; default 32)")
+    untrained.add_argument("--width", type=int, help="GAN width w (with --untrained; default 8, the paper's 64)")
+    untrained.add_argument("--channels", type=int, help="3 mono, 6 stereo, 4 RGB-D (with --untrained; default 3)")
+    untrained.add_argument("--seed", type=int, help="random seed (with --untrained; default 0)")
     p.set_defaults(func=_export, precision="int8")
 
     st = subparsers.add_parser(
@@ -62,11 +64,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     st.add_argument("source", metavar="RUN_OR_CHECKPOINT", help="run directory or GONet+T checkpoint")
     st.add_argument("--calibration", required=True, metavar="DATA", help="dataset directory (as for export)")
     st.add_argument("--verify-frames", type=_positive_int, default=200, metavar="N", help="held-out frames scored (default 200)")
-    st.add_argument("--noise", type=float, nargs="*", default=[1.0, 2.0], metavar="GREY",
+    st.add_argument("--noise", type=finite_float, nargs="*", default=[1.0, 2.0], metavar="GREY",
                     help="noise levels, sigma in grey levels of 255 (default 1 2)")  # fmt: skip
     st.add_argument("--engine", default="x86", help="quantized engine (default x86)")
     st.add_argument("--json", action="store_true", help="print JSON instead of tables")
     st.set_defaults(func=_study)
+
+
+UNTRAINED_DEFAULTS = {"size": 32, "width": 8, "channels": 3, "seed": 0}  # --untrained's network, when not given
 
 
 def check_out(out: Path, source: str | None, *, force: bool) -> None:
@@ -97,6 +102,12 @@ def _export(args: argparse.Namespace) -> int:
 
         check_engine(args.engine)
     limits = {k: v for k, v in (("max_abs_dp", args.max_dp), ("max_flip_fraction", args.max_flips)) if v is not None}
+    given = [f"--{name}" for name in UNTRAINED_DEFAULTS if getattr(args, name) is not None]
+    if given and not args.untrained:  # a trained model's size, width, channels and seed are its checkpoint's
+        raise UserError(f"{', '.join(given)}: only with --untrained (a checkpoint exports at its own size, width and channels)")
+    for name, default in UNTRAINED_DEFAULTS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")
     if args.untrained:

@@ -228,6 +228,6 @@ def export_checkpoint(
     if calibration is not None:
         frames = dataset_frames(calibration, cfg.image_size, cfg.channels, verification=verify_frames)
     else:
-        frames = generated_frames(nets["gen"])
+        frames = generated_frames(nets["gen"], verification=verify_frames)
     meta = checkpoint_metadata(payload, frames)
     return export_model(nets, out, frames, precision=precision, meta=meta, **kwargs)

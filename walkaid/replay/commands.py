@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from walkaid.errors import finite_float
+
 log = logging.getLogger(__name__)
 
 REPLAY_HELP = """\
@@ -54,7 +56,7 @@ def register(subparsers) -> None:
     replay.add_argument("--out", metavar="DIR", required=True, help="output folder (must not exist or be empty, unless --force)")
     replay.add_argument("--force", action="store_true", help="write into a non-empty --out, replacing earlier replay files")
     replay.add_argument("--realtime", action="store_true", help="pace like live use instead of as fast as possible")
-    replay.add_argument("--fps", type=float, metavar="HZ", help="frame rate of an image folder (default 3) or a video (default: its own)")
+    replay.add_argument("--fps", type=finite_float, metavar="HZ", help="frame rate of an image folder (default 3) or a video (default: its own)")
     replay.add_argument("--no-video", action="store_true", help="skip annotated.mp4 (faster; the report then has no thumbnails)")
     replay.set_defaults(func=replay_command)
 
@@ -62,7 +64,7 @@ def register(subparsers) -> None:
                                  description=DEMO_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     demo.add_argument("--model", metavar="FILE", help="exported model file (default: the config default, models/gonet-t.fp32.pt)")
     demo.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
-    demo.add_argument("--seconds", type=float, default=120.0, help="length of the simulated walk (default 120)")
+    demo.add_argument("--seconds", type=finite_float, default=120.0, help="length of the simulated walk, seconds (default 120)")
     demo.add_argument("--out", metavar="DIR", help="report folder (default: demo-report-<seed> in the cache folder)")
     demo.set_defaults(func=demo_command)
 
@@ -72,7 +74,7 @@ def register(subparsers) -> None:
     target = tune.add_mutually_exclusive_group()
     target.add_argument("--max-missed", type=int, default=0, metavar="N",
                         help="missed hazards allowed over all walks (default 0); then the fewest false alarms")
-    target.add_argument("--max-false-alarms", type=float, metavar="PER_10MIN",
+    target.add_argument("--max-false-alarms", type=finite_float, metavar="PER_10MIN",
                         help="false alarms allowed per 10 min of clear walking (and at most 10%% of it UNSAFE); "
                              "then the fewest missed hazards")
     tune.add_argument("--out", metavar="FILE", required=True, help="the YAML snippet to write (a .png of the trade-off goes beside it)")
@@ -118,8 +120,14 @@ def demo_command(args) -> int:
 
 
 def tune_command(args) -> int:
+    from pathlib import Path
+
+    from walkaid.errors import UserError
     from walkaid.replay.tune import run_tune
 
+    if args.config and Path(args.out).exists() and Path(args.out).resolve() == Path(args.config).resolve():
+        raise UserError(f"--out {args.out}: that is the --config being read, which the snippet would replace; "
+                        "write the snippet to a new file and copy its lines into the config")
     return run_tune(args.walks, _config(args), out_path=args.out, max_missed=args.max_missed, force=args.force,
                     max_false_alarms=args.max_false_alarms)
 

@@ -72,6 +72,8 @@ def run_demo(model_path: str | None = None, seed: int = 1, duration_s: float = 1
         require_empty_dir(out_dir, "the demo never writes over a folder; name a new one", flag="--out")
         check_writable_dir(out_dir)
     model_file = resolve_model_path(model_path) if model_path else shipped_model_path()  # models/NAME from anywhere
+    if model_path and not model_file.exists():
+        raise UserError(f"--model {model_path}: no such model file (make one with `walkaid export`)")
     if not model_file.exists():
         raise UserError(f"{model_file}: the shipped model is not there yet (train and `walkaid export` it, or pass --model FILE)")
     model = load_model(model_file)  # a broken model fails before minutes of simulation

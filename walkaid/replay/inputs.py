@@ -72,13 +72,13 @@ def prefetched(frames: Iterable[TimedImage], depth: int = PREFETCH_FRAMES) -> It
 MIN_FPS, MAX_FPS = 0.5, 120.0
 
 
-def refuse_repeated_walks(walks: Iterable[str | Path]) -> None:
-    """One line when --walks names a walk twice (as ``w`` and ``w/``, too): its hazards would count twice."""
+def refuse_repeated_walks(walks: Iterable[str | Path], flag: str = "--walks", why: str = "each walk is scored once") -> None:
+    """One line when ``walks`` names a walk twice (as ``w`` and ``w/``, too): its hazards would count twice."""
     seen: dict[Path, str | Path] = {}
     for walk in walks:
         key = Path(walk).resolve()
         if key in seen:
-            raise UserError(f"--walks: {walk} is listed twice (as {seen[key]}); each walk is scored once")
+            raise UserError(f"{flag}: {walk} is listed twice (as {seen[key]}); {why}")
         seen[key] = walk
 
 

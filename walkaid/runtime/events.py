@@ -37,6 +37,14 @@ def _clean(value: Any) -> Any:
     return value
 
 
+
+def event_log_path(setting: str) -> Path:
+    """``logging.event_log`` as a path: ``auto`` is the cache folder's walkaid-events.jsonl."""
+    from walkaid.config import EVENT_LOG_AUTO
+    from walkaid.resources import cache_dir
+
+    return cache_dir() / "walkaid-events.jsonl" if setting == EVENT_LOG_AUTO else Path(setting)
+
 class EventLog:
     """Append JSON lines to ``path`` with size-based rotation (in a writer thread with ``background``)."""
 

@@ -54,7 +54,7 @@ def frame_wait_s(source, rate_hz: float) -> float:
 
 
 def _open_event_log(config):
-    from walkaid.runtime.events import EventLog
+    from walkaid.runtime.events import EventLog, event_log_path
 
     if not config.logging.event_log:
         return None
@@ -63,14 +63,6 @@ def _open_event_log(config):
         return EventLog(path, config.logging.max_bytes, config.logging.backups, background=True)
     except OSError as exc:
         raise UserError(f"logging.event_log {path}: cannot write: {exc.strerror}") from None
-
-
-def event_log_path(setting: str) -> Path:
-    """``logging.event_log`` as a path: ``auto`` is the cache folder's walkaid-events.jsonl."""
-    from walkaid.config import EVENT_LOG_AUTO
-    from walkaid.resources import cache_dir
-
-    return cache_dir() / "walkaid-events.jsonl" if setting == EVENT_LOG_AUTO else Path(setting)
 
 
 def _open_audio(config, clock, event_log):

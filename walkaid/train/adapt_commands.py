@@ -8,6 +8,8 @@ import json
 import logging
 from pathlib import Path
 
+from walkaid.errors import finite_float
+
 log = logging.getLogger(__name__)
 
 HELP = """\
@@ -46,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "they are also what the output is calibrated to warn of, so mark what was in the way, not "
                         "more; with several walks, they apply to every walk (and the output is not calibrated)")  # fmt: skip
     p.add_argument("--steps", type=int, default=400, help="fine-tuning steps (default 400; about 8 min on 2 CPU cores at 64 px)")
-    p.add_argument("--max-false-alarms", type=float, default=1.0, metavar="PER_10MIN",
+    p.add_argument("--max-false-alarms", type=finite_float, default=1.0, metavar="PER_10MIN",
                    help="false alarms allowed per 10 minutes on the held-out part (default 1)")  # fmt: skip
     p.add_argument("--int8", action="store_true", help="export int8 (default float32, as the shipped default)")
     p.add_argument("--calibration-frames", type=int, default=128, help=argparse.SUPPRESS)
@@ -173,13 +175,14 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.export.frames import FrameSet
     from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
     from walkaid.outdir import require_new_file
-    from walkaid.replay.inputs import open_input
+    from walkaid.replay.inputs import open_input, refuse_repeated_walks
     from walkaid.replay.metrics import clear_walking
     from walkaid.replay.replay import walk_config
     from walkaid.runtime.hysteresis import HysteresisSettings
     from walkaid.train import adapt
     from walkaid.train.loop import graceful_stop
 
+    refuse_repeated_walks(walks, flag="adapt", why="its frames would count twice")
     out = require_new_file(out)
     if out.suffix != ".pt":  # run, replay and adapt itself take NAME.pt
         raise UserError(f"--out {out}: a model file is named NAME.pt, e.g. home.fp32.pt")

@@ -42,7 +42,7 @@ import time
 from pathlib import Path
 
 from walkaid.data.fisheye import View
-from walkaid.errors import Interrupted, UserError
+from walkaid.errors import Interrupted, UserError, finite_float
 from walkaid.outdir import check_writable_dir, require_empty_dir
 
 log = logging.getLogger(__name__)
@@ -73,18 +73,18 @@ def register(subparsers) -> None:
                         "file can come back; the paper's own w = 64 cannot)")
     p.add_argument("--walks", type=int, default=120,
                    help="simulated walks, one building each (default 120: more buildings beat longer walks, models/README.md)")
-    p.add_argument("--seconds", type=float, default=150.0, help="length of each walk, s (default 150)")
+    p.add_argument("--seconds", type=finite_float, default=150.0, help="length of each walk, s (default 150)")
     p.add_argument("--size", type=int, default=256, help="simulated lens image side, px (default 256)")
     p.add_argument("--first-seed", type=int, default=FIRST_SEED, help=f"seed of the first building (default {FIRST_SEED})")
-    p.add_argument("--hand-share", type=float, default=0.25,
+    p.add_argument("--hand-share", type=finite_float, default=0.25,
                    help=f"share of the walks (the last ones) with the camera at hand height, {HAND_M} m; "
                         f"the others at belt height, {BELT_M} m (default 0.25)")
-    p.add_argument("--view-fov", type=float, default=VIEW_FOV_DEG, dest="view_fov_deg", metavar="DEG",
+    p.add_argument("--view-fov", type=finite_float, default=VIEW_FOV_DEG, dest="view_fov_deg", metavar="DEG",
                    help=f"degrees of the fisheye the network sees (default {VIEW_FOV_DEG:g}, the shipped model's; 180: the whole lens)")
-    p.add_argument("--view-pitch", type=float, default=VIEW_PITCH_DEG, dest="view_pitch_deg", metavar="DEG",
+    p.add_argument("--view-pitch", type=finite_float, default=VIEW_PITCH_DEG, dest="view_pitch_deg", metavar="DEG",
                    help=f"... its axis this many degrees below the lens axis (default {VIEW_PITCH_DEG:g})")
     p.add_argument("--jobs", type=int, help="simulation processes (default: one per core)")
-    p.add_argument("--train-minutes", type=float, default=7.0, help="time box of the training, minutes (default 7)")
+    p.add_argument("--train-minutes", type=finite_float, default=7.0, help="time box of the training, minutes (default 7)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="training device (auto = cuda when present)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads of the training (default 1)")
     p.set_defaults(func=_oneshot)
@@ -168,8 +168,9 @@ def _check(args: argparse.Namespace) -> Path:
     if not SIZE_RANGE_PX[0] <= args.size <= SIZE_RANGE_PX[1] or args.size % 2:  # walkaid simulate's own rule
         raise UserError(f"--size must be an even number of pixels from {SIZE_RANGE_PX[0]} to {SIZE_RANGE_PX[1]}, got {args.size}")
     torch_device(args.device)  # no CUDA here: said now, not after minutes of simulation
-    if args.walks < 3:
-        raise UserError(f"--walks must be at least 3 (train, validation and test buildings), got {args.walks}")
+    if not 3 <= args.walks <= LAST_SEED + 1:
+        raise UserError(f"--walks must be 3 (train, validation and test buildings) to {LAST_SEED + 1} "
+                        f"(seeds 0-{LAST_SEED}; 8001 and up are the tuning and report buildings), got {args.walks}")
     if not 10.0 <= args.seconds <= 3600.0:
         raise UserError(f"--seconds must be 10 to 3600, got {args.seconds:g}")
     if not 0.1 <= args.train_minutes <= 600.0:
