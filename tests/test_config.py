@@ -206,7 +206,9 @@ def test_config_check_refuses_a_model_that_is_not_there(tmp_path):
     ("model:\n  path: NOTES\n", "model.path NOTES: not a readable model file"),  # OK until session 29; run refused it
     ("model:\n  path: ''\n", "model.path: '' is not allowed"),
     ("logging:\n  event_log: /proc/walkaid/e.jsonl\n", "logging.event_log /proc/walkaid: the system refuses new files"),
-    ("audio:\n  recording_path: /proc/walkaid/r.wav\n", "audio.recording_path /proc/walkaid: the system refuses new files"),
+    ("audio:\n  backend: recording\n  recording_path: /proc/walkaid/r.wav\n",
+     "audio.recording_path /proc/walkaid: the system refuses new files"),
+    ("audio:\n  backend: recording\n  recording_path: NOTES\n", "audio.recording_path NOTES: already exists"),
 ])
 def test_config_check_refuses_what_run_would_refuse(tmp_path, setting, message):
     (tmp_path / "notes.txt").write_text("not a model")
@@ -218,6 +220,13 @@ def test_config_check_refuses_what_run_would_refuse(tmp_path, setting, message):
     result = _cli("config", "check", str(path))
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert message in result.stderr
+
+
+def test_config_check_ignores_a_recording_path_no_backend_writes(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("audio:\n  backend: none\n  recording_path: /proc/walkaid/r.wav\n")
+    result = _cli("config", "check", str(path))
+    assert result.returncode == 0, result.stderr
 
 
 def test_config_check_reads_the_model_files_metadata_without_torch(tmp_path, tiny_model):

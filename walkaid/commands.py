@@ -75,13 +75,19 @@ def _config_check(args: argparse.Namespace) -> int:
                 read_metadata(resolve_model_path(model))  # the file's own metadata: a checkpoint or text file is refused
             except UserError as exc:
                 checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {exc}")])
-        for key, path in ((("logging", "event_log"), event_log_path), (("audio", "recording_path"), Path)):
-            value = checked.valid.get(key)
-            if value:  # a file `walkaid run` makes: its folder must take new files
-                try:
-                    check_writable_dir(path(value).parent, flag=".".join(key))
-                except UserError as exc:
-                    checked.add_problems([Problem(checked.line(key), str(exc))])
+        event_log = checked.valid.get(("logging", "event_log"))  # None: not in the file, or off
+        recording = checked.valid.get(("audio", "recording_path"))  # written by the recording backend only
+        recording = recording if checked.valid.get(("audio", "backend")) == "recording" else None
+        for key, path in ((("logging", "event_log"), event_log and event_log_path(event_log)),
+                          (("audio", "recording_path"), recording and Path(recording))):
+            if not path:
+                continue
+            try:  # a file `walkaid run` makes: its folder must take new files
+                check_writable_dir(path.parent, flag=".".join(key))
+                if key[0] == "audio" and path.exists():
+                    raise UserError(f"audio.recording_path {path}: already exists (a recording is never overwritten)")
+            except UserError as exc:
+                checked.add_problems([Problem(checked.line(key), str(exc))])
         cfg = checked.raise_if_any()
     except ConfigError as exc:
         for problem in exc.problems:

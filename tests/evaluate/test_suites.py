@@ -341,7 +341,8 @@ def test_bad_input_is_one_line_and_exit_2_and_writes_nothing(argv, tmp_path, cap
     (["warnings", "--seeds", "9001", "--seed", "3"], "--seed does not apply to evaluate warnings"),
     (["warnings", "--seeds", "9001", "--work", "W"], "--work does not apply to evaluate warnings"),
     (["mono", "--run", "R", "--sizes", "1,2"], "--sizes does not apply to evaluate mono"),
-    (["real", "--data", "D", "--steps", "800"], "--steps applies to evaluate real only with --adapt"),
+    (["real", "--data", "D", "--steps", "400"], "--steps applies to evaluate real only with --adapt"),  # the default, given
+    (["warnings", "--seeds", "9001", "--seed", "0"], "--seed does not apply to evaluate warnings"),
     (["real", "--data", "D", "--minutes", "nan"], "argument --minutes: must be a finite number, got 'nan'"),
 ])
 def test_an_option_the_suite_does_not_read_is_refused_not_ignored(argv, message, tmp_path, capsys):
@@ -357,19 +358,47 @@ def test_an_option_the_suite_does_not_read_is_refused_not_ignored(argv, message,
 
 def test_out_is_new_empty_or_this_suites_results_never_another_folder(tmp_path, capsys):
     """Results are regenerated in place (docs/results/SUITE/), but a folder of something else is not written into."""
+    from walkaid.evaluate.adapt_benchmark import FORMAT as ADAPT_FORMAT
+    from walkaid.evaluate.commands import check_results_dir
+    from walkaid.evaluate.tables import Report
+    from walkaid.evaluate.warning_benchmark import FORMAT as WARNINGS_FORMAT
+
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     argv = ["evaluate", "warnings", "--seeds", "9001", "--seconds", "1", "--out", str(out)]
     assert main(argv) == 2
     assert "not empty, and not the results of an earlier `walkaid evaluate warnings`" in capsys.readouterr().err
-    (out / "results.json").write_text(json.dumps({"format": "walkaid-adapt/1"}))  # another suite's
+    (out / "results.json").write_text(json.dumps({"format": ADAPT_FORMAT}))  # another suite's
     assert main(argv) == 2
     assert "not the results of an earlier" in capsys.readouterr().err
-    (out / "results.json").write_text(json.dumps({"format": "walkaid-warnings/1"}))
+    (out / "results.json").write_text(json.dumps({"format": WARNINGS_FORMAT}))
     assert main(argv) == 2  # accepted as this suite's folder: refused only further on, for its --seconds
     assert "--seconds must be" in capsys.readouterr().err
     assert (out / "keep.txt").read_text() == "mine"
+    # the suites written through Report name themselves; a run stopped before its results.json left only plots
+    Report("mono", tmp_path / "mono", "walkaid evaluate mono", "t").write()
+    check_results_dir(str(tmp_path / "mono"), "mono")
+    with pytest.raises(UserError, match="not the results of an earlier `walkaid evaluate figures`"):
+        check_results_dir(str(tmp_path / "mono"), "figures")
+    (tmp_path / "stopped").mkdir()
+    (tmp_path / "stopped" / "pairs.png").write_bytes(b"png")
+    (tmp_path / "stopped" / ".gitkeep").write_text("")
+    check_results_dir(str(tmp_path / "stopped"), "figures")
+
+
+def test_the_help_states_each_suite_options_default():
+    """The parser's defaults are None (an option given is told from one left out): the help must say them."""
+    import argparse
+
+    from walkaid.cli import build_parser
+    from walkaid.evaluate.commands import _DEFAULTS
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices["evaluate"]
+    helps = {a.dest: a.help for a in sub._actions}
+    for name, default in _DEFAULTS.items():
+        if name != "sizes":  # "default: the paper's"
+            assert (f"default {default:g}" if not isinstance(default, str) else f"default {default}") in helps[name], name
 
 
 def test_a_seed_range_too_long_is_refused_before_it_is_built():

@@ -221,6 +221,8 @@ def test_verify_frames_counts_without_a_calibration_dataset_too(run_dir, tmp_pat
     out = tmp_path / "m.pt"
     assert main(["export", str(run_dir), "--fp32", "--out", str(out), "--verify-frames", "5"]) == 0
     assert read_metadata(out)["verification"]["frames"] == 5
+    assert main(["export", "--untrained", "--fp32", "--out", str(tmp_path / "u.pt"), "--verify-frames", "7"]) == 0
+    assert read_metadata(tmp_path / "u.pt")["verification"]["frames"] == 7
 
 
 def test_an_untrained_model_takes_its_own_options(tmp_path, capsys):

@@ -37,6 +37,7 @@ import numpy as np
 
 from walkaid.errors import UserError
 
+FORMAT = "walkaid-adapt/1"  # results.json's format, by which `evaluate --out` knows this suite's folder
 GUIDED_WALK_SEED_OFFSET = 500000
 # What an adapted model depends on beside its inputs: a cached one adapted by other code is not reused.
 ADAPTING_CODE = ("walkaid/train", "walkaid/replay", "walkaid/runtime", "walkaid/data", "walkaid/nets", "walkaid/export",
@@ -173,7 +174,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
                     per_building.append(result)
                     bar.update(1)
     results = {
-        "format": "walkaid-adapt/1", "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
+        "format": FORMAT, "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
         "seconds": walk_duration_s, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings),
         "exclude_pad_s": EXCLUDE_PAD_S,
         "guided_walk_seed_offset": GUIDED_WALK_SEED_OFFSET,

@@ -36,18 +36,18 @@ def register(subparsers) -> None:
                         "suite, which are regenerated in place")
     p.add_argument("--run", metavar="RUN", help="trained run folder (walkaid train all --out RUN)")
     p.add_argument("--data", metavar="DIR", help="dataset folder (default: the run's own); for real: the image-folder tree")
-    p.add_argument("--seed", type=int, default=0, help="seed of sampling and baseline training (default 0)")
+    p.add_argument("--seed", type=int, help="seed of sampling and baseline training (default 0)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1; the cores are shared)")
     g = p.add_argument_group("data-efficiency")
-    g.add_argument("--sizes", default="100,200,400,800,1600,2400", help="labelled set sizes, half positive (default: the paper's)")
-    g.add_argument("--repeats", type=int, default=3, help="seeded repeats per size (default 3)")
+    g.add_argument("--sizes", help="labelled set sizes, half positive (default: the paper's)")
+    g.add_argument("--repeats", type=int, help="seeded repeats per size (default 3)")
     g = p.add_argument_group("mono")
     g.add_argument("--resnet50", metavar="PATH", help="ImageNet ResNet-50 state dict (torchvision keys) for the ResNet row")
     g.add_argument("--resnet152", metavar="PATH", help="ImageNet ResNet-152 state dict (torchvision keys)")
-    g.add_argument("--resnet-size", type=int, default=224, help="ResNet input side in px (default 224)")
-    g.add_argument("--latent-steps", type=int, default=100, help="K: back-propagation steps of the latent search (default 100)")
-    g.add_argument("--latent-frames", type=int, default=100, help="frames per split scored by the (slow) latent search (default 100)")
-    g.add_argument("--baseline-minutes", type=finite_float, default=5.0, help="time box of each baseline trained from scratch (default 5)")
+    g.add_argument("--resnet-size", type=int, help="ResNet input side in px (default 224)")
+    g.add_argument("--latent-steps", type=int, help="K: back-propagation steps of the latent search (default 100)")
+    g.add_argument("--latent-frames", type=int, help="frames per split scored by the (slow) latent search (default 100)")
+    g.add_argument("--baseline-minutes", type=finite_float, help="time box of each baseline trained from scratch (default 5)")
     g = p.add_argument_group("stereo / figures")
     g.add_argument("--mono-run", metavar="RUN", help="stereo: a mono run on the left images, for the GONet row")
     g.add_argument("--mono-data", metavar="DIR",
@@ -55,12 +55,12 @@ def register(subparsers) -> None:
                         "is not the stereo dataset's; the mono rows read its left images (the same test frames)")
     g.add_argument("--rgbd-run", metavar="RUN", help="stereo: a run on a 4-channel RGB-D dataset, for the RGB-D row")
     g.add_argument("--stereo-run", metavar="RUN", help="figures: a GONet+TS run for the saliency maps")
-    g.add_argument("--walk-seconds", type=finite_float, default=12.0, help="figures: length of each simulated walk (default 12)")
+    g.add_argument("--walk-seconds", type=finite_float, help="figures: length of each simulated walk (default 12)")
     g = p.add_argument_group("real")
-    g.add_argument("--folds", type=int, default=3, help="k folds over environments (default 3)")
-    g.add_argument("--image-size", type=int, default=32, help="model input side in px (default 32)")
-    g.add_argument("--width", type=int, default=16, help="conv width w (default 16)")
-    g.add_argument("--gan-steps", type=int, default=4000,
+    g.add_argument("--folds", type=int, help="k folds over environments (default 3)")
+    g.add_argument("--image-size", type=int, help="model input side in px (default 32)")
+    g.add_argument("--width", type=int, help="conv width w (default 16)")
+    g.add_argument("--gan-steps", type=int,
                    help="GAN optimizer steps per fold (default 4000; InvGen trains a quarter as many): a fixed budget, "
                         "so a rerun gives the same figures")
     g.add_argument("--minutes", type=finite_float, default=None,
@@ -80,18 +80,17 @@ def register(subparsers) -> None:
     g.add_argument("--config", metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings are used")
     g.add_argument("--seeds", metavar="A-B", help="simulator seeds, one building and walk each: A-B or A,B,C (keep them "
                    "apart from the seeds of training and tuning)")
-    g.add_argument("--seconds", type=finite_float, default=300.0, help="length of each walk, s (default 300)")
-    g.add_argument("--camera-height", type=finite_float, default=1.0, dest="camera_height",
-                   help="camera height, m: 1.0 belt (default), 1.3 hand")
+    g.add_argument("--seconds", type=finite_float, help="length of each walk, s (default 300)")
+    g.add_argument("--camera-height", type=finite_float, dest="camera_height",
+                   help="camera height, m (default 1.0: the belt; 1.3: the hand)")
     g.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
     g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height, --jobs)")
-    g.add_argument("--guided-seconds", type=finite_float, default=180.0, dest="guided_seconds",
+    g.add_argument("--guided-seconds", type=finite_float, dest="guided_seconds",
                    help="length of each building's guided walk that is adapted on, s (default 180)")
-    g.add_argument("--steps", default="400",
+    g.add_argument("--steps",
                    help="fine-tuning steps of each adaptation (default 400; also real --adapt, where a list such as "
                         "400,800,1600 is a set of candidates: each fold chooses one on its validation environment)")
     p.set_defaults(func=_evaluate)
-    _DEFAULTS.update({name: p.get_default(name) for name in _SUITE_OPTIONS})
 
 
 # The options each suite reads (for the "Regenerate:" line of its results).
@@ -106,29 +105,43 @@ _OPTIONS = {
 }
 _NOT_IN_COMMAND = {"real": ("work",), "warnings": ("jobs",), "adapt": ("jobs",)}  # read, but the results do not depend on them
 _SUITE_OPTIONS = sorted({name for names in (*_OPTIONS.values(), *_NOT_IN_COMMAND.values()) for name in names})
-_DEFAULTS: dict[str, object] = {}  # each suite option's default, filled in by register()
+# Each suite option's default. The parser's is None, so that an option given can be told from one left out
+# (an option another suite reads is refused even at its default value); _evaluate fills these in.
+_DEFAULTS: dict[str, object] = {
+    "seed": 0, "sizes": "100,200,400,800,1600,2400", "repeats": 3, "resnet_size": 224, "latent_steps": 100,
+    "latent_frames": 100, "baseline_minutes": 5.0, "walk_seconds": 12.0, "folds": 3, "image_size": 32, "width": 16,
+    "gan_steps": 4000, "seconds": 300.0, "camera_height": 1.0, "guided_seconds": 180.0, "steps": "400",
+}
 
 
-def check_options_apply(args: argparse.Namespace) -> None:
-    """An option another suite reads, given to this one, is refused (it would be ignored without a word)."""
+def apply_suite_options(args: argparse.Namespace) -> None:
+    """Refuse an option that another suite reads, given to this one (it would be ignored without a word);
+    then fill in the defaults of the options left out."""
     from walkaid.errors import UserError
 
     reads = (*_OPTIONS[args.suite], *_NOT_IN_COMMAND.get(args.suite, ()))
     for name in _SUITE_OPTIONS:
-        if name not in reads and getattr(args, name) != _DEFAULTS[name]:
+        if name not in reads and getattr(args, name) is not None and getattr(args, name) is not False:  # 0 is given
             flags = ", ".join(f"--{n.replace('_', '-')}" for n in reads)
             raise UserError(f"--{name.replace('_', '-')} does not apply to evaluate {args.suite} (it reads {flags}, --out, --threads)")
-    if args.suite == "real" and not args.adapt and args.steps != _DEFAULTS["steps"]:
+    if args.suite == "real" and not args.adapt and args.steps is not None:
         raise UserError("--steps applies to evaluate real only with --adapt (the fine-tuning steps of each adaptation)")
+    for name, default in _DEFAULTS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
 
 
 def check_results_dir(out: str, suite: str) -> None:
     """--out must be new, empty, or an earlier run's results of this suite, which are regenerated in place
-    (their files replaced, any other file kept): never a folder of something else."""
+    (their files replaced, any other file kept): never a folder of something else. A run stopped before
+    its results.json leaves only the files a suite writes (results.md, PNG plots, hidden temporary files):
+    the same command again goes on there."""
     import json
     from pathlib import Path
 
     from walkaid.errors import UserError
+    from walkaid.evaluate.adapt_benchmark import FORMAT as ADAPT_FORMAT
+    from walkaid.evaluate.warning_benchmark import FORMAT as WARNINGS_FORMAT
     from walkaid.outdir import is_empty_or_missing
 
     folder = Path(out)
@@ -138,10 +151,13 @@ def check_results_dir(out: str, suite: str) -> None:
         earlier = json.loads((folder / "results.json").read_text())
     except (OSError, ValueError):
         earlier = None
-    own_format = {"warnings": "walkaid-warnings/1", "adapt": "walkaid-adapt/1"}.get(suite)  # the others name their suite
-    if not (isinstance(earlier, dict) and (earlier.get("suite") == suite or (own_format and earlier.get("format") == own_format))):
-        raise UserError(f"--out {folder}: not empty, and not the results of an earlier `walkaid evaluate {suite}` "
-                        "(which it would regenerate in place); give a new or empty folder")
+    own_format = {"warnings": WARNINGS_FORMAT, "adapt": ADAPT_FORMAT}.get(suite)  # the other suites name theirs
+    if isinstance(earlier, dict) and (earlier.get("suite") == suite or (own_format and earlier.get("format") == own_format)):
+        return
+    if earlier is None and all(f.name.startswith(".") or f.name == "results.md" or f.suffix == ".png" for f in folder.iterdir()):
+        return
+    raise UserError(f"--out {folder}: not empty, and not the results of an earlier `walkaid evaluate {suite}` "
+                    "(which it would regenerate in place); give a new or empty folder")
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -167,9 +183,9 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     if not 1 <= args.threads <= MAX_THREADS:
         raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
+    apply_suite_options(args)
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")
-    check_options_apply(args)
     check_results_dir(args.out, args.suite)
     check_writable_dir(args.out)  # now, not after an hour of work
     torch.set_num_threads(args.threads)

@@ -36,6 +36,7 @@ ROW_TITLES = {"model": "model", **REFERENCES}  # the ceiling and the floors, nam
 ROWS = tuple(ROW_TITLES)
 KEYS = ("hazards_scored", "hazards_warned", "warned_fraction", "lead_s_median", "walls_scored", "walls_warned_fraction",
         "clear_walking_min", "false_alarms_per_10min", "clear_time_unsafe_fraction")
+FORMAT = "walkaid-warnings/1"  # results.json's format, by which `evaluate --out` knows this suite's folder
 MAX_SEEDS = 200
 
 
@@ -271,7 +272,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     results = {
-        "format": "walkaid-warnings/1", "command": command, "model_file": model_file, "seeds": seeds, "seconds": walk_duration_s,
+        "format": FORMAT, "command": command, "model_file": model_file, "seeds": seeds, "seconds": walk_duration_s,
         "camera_height_m": camera_height_m, "hysteresis": asdict(HysteresisSettings.from_config(config.hysteresis)),
         "definitions": asdict(Definitions()),
         **{row: combine([w[row] for w in per_walk]) for row in ROWS},

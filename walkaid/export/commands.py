@@ -132,7 +132,7 @@ def _export(args: argparse.Namespace) -> int:
         standard = SENSITIVITY_PRESETS["standard"]
         meta = {"untrained": True,
                 "thresholds": {"t_enter": standard["t_enter"], "t_exit": standard["t_exit"], "source": "standard preset"}}
-        written = export_model(nets, args.out, generated_frames(nets["gen"]), precision=args.precision,
+        written = export_model(nets, args.out, generated_frames(nets["gen"], verification=args.verify_frames), precision=args.precision,
                                engine=args.engine, meta=meta, **limits)  # fmt: skip
     else:
         if not args.source:
