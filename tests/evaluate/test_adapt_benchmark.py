@@ -132,7 +132,7 @@ def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, 
     (["--seeds", "9001", "--camera-height", "5"], "--camera-height must be 0.2 to 2.0 m"),
     (["--seeds", "9001", "--seconds", "5"], "--seconds must be 10 to 3600"),
     (["--seeds", "9001", "--config", "CONFIG"], "unknown key"),  # now, not in each building's worker (nor cached)
-    (["--seeds", "9001", "--seed", "-1"], "--seed must be 0 or more"),
+    (["--seeds", "9001", "--seed", "-1"], "--seed does not apply to evaluate adapt"),  # its seeds are --seeds
     (["--seeds", "9001", "--config", "MODELCFG"], "/nowhere/home.fp32.pt"),  # no --model: the config's (was a TypeError)
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, words):
