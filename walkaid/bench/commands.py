@@ -89,7 +89,8 @@ MAX_LIVE_S = 24 * 3600.0  # bench live: a day
 MAX_SOAK_MIN = 7 * 24 * 60.0  # bench soak: a week
 
 
-def _at_least(name: str, value: float, minimum: float, maximum: float | None = None) -> None:
+def _in_range(name: str, value: float, minimum: float, maximum: float | None = None) -> None:
+    """One line unless minimum <= value (<= maximum, when there is one)."""
     if not value >= minimum or (maximum is not None and value > maximum):
         allowed = f">= {minimum:g}" if maximum is None else f"{minimum:g} to {maximum:,.0f}"
         raise UserError(f"{name} must be {allowed}, got {value if isinstance(value, int) else format(value, 'g')}")
@@ -100,11 +101,11 @@ def _model(args: argparse.Namespace) -> int:
 
     from walkaid.config import MAX_THREADS
 
-    _at_least("--threads", args.threads, 1)
+    _in_range("--threads", args.threads, 1)
     if args.threads > MAX_THREADS:
         raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
-    _at_least("--frames", args.frames, 1, MAX_FRAMES)
-    _at_least("--reference-frames", args.reference_frames, 0, MAX_FRAMES)
+    _in_range("--frames", args.frames, 1, MAX_FRAMES)
+    _in_range("--reference-frames", args.reference_frames, 0, MAX_FRAMES)
     check_json_target(args.json)
     settings = {"model": args.model, "threads": args.threads, "frames": args.frames, "reference_frames": args.reference_frames}
     results = bench(args.model, threads=args.threads, frames=args.frames, reference_frames=args.reference_frames)
@@ -143,8 +144,8 @@ def _preprocess(args: argparse.Namespace) -> int:
     from walkaid.data.fisheye import benchmark
 
     for name in ("width", "height", "size"):
-        _at_least(f"--{name}", getattr(args, name), 1)
-    _at_least("--frames", args.frames, 1, MAX_FRAMES)
+        _in_range(f"--{name}", getattr(args, name), 1)
+    _in_range("--frames", args.frames, 1, MAX_FRAMES)
     for name in ("width", "height", "size"):
         if getattr(args, name) > 8192:  # a 8K frame is the largest camera the aid could meet
             raise UserError(f"--{name} must be at most 8192 px, got {getattr(args, name)}")
@@ -165,8 +166,8 @@ def _simulate(args: argparse.Namespace) -> int:
     low, high = SIZE_RANGE_PX
     if not low <= args.size <= high or args.size % 2:
         raise UserError(f"--size must be an even number of pixels from {low} to {high}, got {args.size}")
-    _at_least("--frames", args.frames, 1, MAX_FRAMES)
-    _at_least("--seed", args.seed, 0)
+    _in_range("--frames", args.frames, 1, MAX_FRAMES)
+    _in_range("--seed", args.seed, 0)
     check_json_target(args.json)
     from walkaid.data.sim.simulate import benchmark
 
