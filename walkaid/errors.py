@@ -23,6 +23,17 @@ def utf8_path(path) -> str:
     return text
 
 
+def require_folder(path, expected: str):
+    """``path`` as a Path, or a UserError when it is a file or missing; ``expected`` says what it should hold."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_dir():
+        what = "a file, not a folder" if path.exists() else "no such folder"
+        raise UserError(f"{path}: {what} (expected {expected})")
+    return path
+
+
 def finite_float(text: str) -> float:
     """An argparse ``type``: a number, refused if it is nan or infinite (``float`` takes both)."""
     import argparse

@@ -15,7 +15,7 @@ import numpy as np
 from walkaid.data.dataset import SPLITS
 from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_dataset
 from walkaid.data.splits import assign_splits
-from walkaid.errors import UserError, utf8_path
+from walkaid.errors import UserError, require_folder, utf8_path
 
 _IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
 
@@ -72,9 +72,7 @@ def import_gonet(src: str | Path, out_dir: str | Path, size: int = 128, mono: bo
     src = Path(src)
     check_out_dir(Path(out_dir))
     check_size(size)
-    if not src.is_dir():
-        what = "a file, not a folder" if src.exists() else "no such folder"
-        raise UserError(f"{src}: {what} (expected the GONet release with hand_labelled_dataset/ and whole_dataset/)")
+    require_folder(src, "the GONet release with hand_labelled_dataset/ and whole_dataset/")
     groups = []  # (split, name, folder_base, auto, hand)
     for release, split in GONET_SPLITS.items():
         for cls, hand in (("positive", 1), ("negative", 0)):
@@ -131,9 +129,7 @@ def import_folders(
     check_size(size)
     if seed < 0:
         raise UserError(f"--seed must be 0 or more, got {seed}")
-    if not src.is_dir():
-        what = "a file, not a folder" if src.exists() else "no such folder"
-        raise UserError(f"{src}: {what} (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
+    require_folder(src, "<env>/free/*.jpg and <env>/blocked/*.jpg")
     envs = sorted(p.name for p in src.iterdir() if p.is_dir() and (_images_in(p / "free") or _images_in(p / "blocked")))
     if not envs:
         raise UserError(f"{src}: no <env>/free or <env>/blocked image folders found")

@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from walkaid.errors import UserError
+from walkaid.errors import UserError, require_folder
 from walkaid.evaluate import metrics
 from walkaid.evaluate.tables import Report, bar_chart
 from walkaid.nets import FEATURE_SETS, GanConfig
@@ -65,9 +65,7 @@ def read_environments(src: Path, size: int, work: Path, seed: int, name: str = "
     from walkaid.data.dataset import SPLITS, load_dataset
     from walkaid.data.importers import import_folders
 
-    if not src.is_dir():
-        what = "a file, not a folder" if src.exists() else "no such folder"
-        raise UserError(f"{src}: {what} (expected <env>/free/*.jpg and <env>/blocked/*.jpg)")
+    require_folder(src, "<env>/free/*.jpg and <env>/blocked/*.jpg")
     imported = work / name
     if imported.exists():
         shutil.rmtree(imported)
