@@ -122,3 +122,28 @@ def test_a_simulated_walk_keeps_its_truth_and_says_hazards_csv_is_ignored(tmp_pa
         walk = open_walk(tmp_path / "walk")
     assert walk.truth_source == "simulator" and set(walk.truth["hazard_type"]) == {""}
     assert "hazards.csv: ignored, the walk has the simulator's truth.csv" in caplog.text
+
+
+def test_each_span_is_scored_even_when_the_next_one_follows_closely_or_is_long():
+    """Found by a helper: the next span's approach overwrote the previous one's 1 m line, so it vanished from the score."""
+    t_s = np.arange(0, 130, 1 / 3)
+    for spans in ([HazardSpan(10.0, 14.0, "bin"), HazardSpan(14.7, 18.0, "box")],  # the next thing right behind it
+                  [HazardSpan(93.0, 96.0, "glass door"), HazardSpan(100.0, 117.0, "wall")]):  # a slow approach reaching back
+        encounters = find_encounters(spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE))
+        assert [e.hazard_type for e in encounters] == [s.hazard_type for s in spans]
+        assert np.allclose([e.crossing_t_s for e in encounters], [s.end_s for s in spans], atol=1e-6)
+        assert not any(e.sudden for e in encounters)
+
+
+def test_spans_too_close_to_score_apart_are_refused_naming_the_line(tmp_path):
+    t_s = np.arange(0, 60, 1 / 3)
+    spans = read_hazard_spans(write(tmp_path, "start_s,end_s,what\n10,14,bin\n14.2,18,box\n"))
+    with pytest.raises(UserError, match=r"hazards.csv:3: starts at 14.2 s, too soon after the span that ends at 14 s.*0.67 s"):
+        spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE, source=tmp_path / "hazards.csv")
+
+
+def test_a_span_ending_after_the_last_frame_is_scored_at_the_last_frame():
+    """Found by a helper: end_s up to half a second past the last frame was accepted, then never scored."""
+    t_s = np.arange(0, 120, 1 / 3)  # the last frame at 119.67 s
+    encounters = find_encounters(spans_truth([HazardSpan(110.0, 120.1, "wall")], np.arange(len(t_s)), t_s, TRUTH_DTYPE))
+    assert len(encounters) == 1 and np.isclose(encounters[0].crossing_t_s, t_s[-1])

@@ -30,7 +30,7 @@ from __future__ import annotations
 import csv
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +54,7 @@ class HazardSpan:
     start_s: float
     end_s: float
     what: str
+    line: int = field(default=0, compare=False)  # in hazards.csv, for messages; 0: not from a file
 
     @property
     def hazard_type(self) -> str:
@@ -95,36 +96,60 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
         if spans and start_s < spans[-1].end_s:
             raise UserError(f"{where}: starts at {start_s:g} s, before the previous span ends at {spans[-1].end_s:g} s "
                             "(spans are in time order and do not overlap)")
-        spans.append(HazardSpan(start_s, end_s, cells[2]))
+        spans.append(HazardSpan(start_s, end_s, cells[2], n))
     return spans
 
 
 def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray, truth_dtype: np.dtype,
                 horizon_m: float = HORIZON_M, critical_m: float = CRITICAL_M,
-                clear_margin_m: float = CLEAR_MARGIN_M) -> np.ndarray:
+                clear_margin_m: float = CLEAR_MARGIN_M, source: str | Path = HAZARDS_FILE) -> np.ndarray:
     """Truth rows of ``truth_dtype`` (walkaid.data.walk.TRUTH_DTYPE, passed in: walk.py imports this
     module, so importing it back would be a cycle) for frames at ``t_s``, from the caregiver's spans.
 
     Inside a span the distance falls linearly from ``horizon_m`` at its start through
-    ``critical_m`` at its end. The same line runs back to ``horizon_m + clear_margin_m`` before
-    the start and on, down to 0, for ``AT_HAZARD_S`` (at least a frame interval) after the end,
-    so the crossing lies between two rows and is found at ``end_s``.
+    ``critical_m`` at its end. The same line runs on, down to 0, for ``AT_HAZARD_S`` (at least a
+    frame interval) after the end, so the crossing lies between two rows and is found at
+    ``end_s``; a span that ends after the last frame is taken to end at it. The rows from a span's
+    start to the end of that time at it are the span's own. Before its start the line runs back
+    to ``horizon_m + clear_margin_m`` (not blocked), in rows no span owns. Each span is its own
+    encounter: the time at one hazard is cut short so that a row between it and the next span
+    is not blocked, and spans too close for that are refused with one line naming ``source``.
     """
     t_s = np.asarray(t_s, dtype=np.float64)
     truth = np.zeros(len(t_s), truth_dtype)
     truth["frame"], truth["t_s"] = frame, t_s
     truth["traversable"] = 1
     truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
+    if not len(t_s):
+        return truth
     step = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0
-    for k, span in enumerate(spans, 1):
-        rate = (horizon_m - critical_m) / (span.end_s - span.start_s)  # metres per second of approach
-        inside = (t_s >= span.start_s - clear_margin_m / rate) & (t_s <= span.end_s + max(step, AT_HAZARD_S))
-        if not inside.any():
+    end_s = [min(span.end_s, float(t_s[-1])) for span in spans]
+    rate = [(horizon_m - critical_m) / (span.end_s - span.start_s) for span in spans]  # metres per second of approach
+    own = [np.flatnonzero((t_s >= span.start_s) & (t_s <= end + max(step, AT_HAZARD_S))) for span, end in zip(spans, end_s)]
+    for k in range(len(spans) - 1):
+        if not (len(own[k]) and len(own[k + 1])):
             continue
-        distance = np.maximum(critical_m + rate * (span.end_s - t_s[inside]), 0.0)
-        truth["corridor_distance_m"][inside] = truth["hazard_distance_m"][inside] = distance
-        truth["hazard_bearing_deg"][inside] = 0.0
-        truth["hazard_id"][inside] = f"span-{k}"
-        truth["hazard_type"][inside] = span.hazard_type
-        truth["traversable"][inside] = (distance > horizon_m).astype(np.int8)
+        first_next = own[k + 1][0]
+        reached = own[k][t_s[own[k]] >= end_s[k] - 1e-9]  # the rows at 1 m or nearer
+        if not len(reached) or reached[0] >= first_next - 1:
+            raise UserError(
+                f"{source}:{spans[k + 1].line}: starts at {spans[k + 1].start_s:g} s, too soon after the span that ends at "
+                f"{spans[k].end_s:g} s to be scored apart (start it at least {2 * step:.2f} s, two frame intervals, after "
+                "that end: the next thing came into the way once the wearer had turned from the first)")
+        own[k] = own[k][own[k] < first_next - 1]  # the row before the next span is not blocked: two encounters
+    owned = np.zeros(len(t_s), bool)
+    for k, (span, end, rows) in enumerate(zip(spans, end_s, own), 1):
+        r = rate[k - 1]
+        before = np.flatnonzero((t_s >= span.start_s - clear_margin_m / r) & (t_s < span.start_s))
+        for idx, blocked_part in ((before, False), (rows, True)):
+            distance = np.maximum(critical_m + r * (end - t_s[idx]), 0.0)
+            if not blocked_part:  # an approach's margin goes only where no span is, and the nearer thing counts
+                keep = ~owned[idx] & ~(truth["corridor_distance_m"][idx] <= distance)
+                idx, distance = idx[keep], distance[keep]
+            truth["corridor_distance_m"][idx] = truth["hazard_distance_m"][idx] = distance
+            truth["hazard_bearing_deg"][idx] = 0.0
+            truth["hazard_id"][idx] = f"span-{k}"
+            truth["hazard_type"][idx] = span.hazard_type
+            truth["traversable"][idx] = (distance > horizon_m).astype(np.int8)
+        owned[rows] = True
     return truth

@@ -489,7 +489,8 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
         log.warning("%s: ignored, the walk has the simulator's %s", walk_dir / HAZARDS_FILE, TRUTH_FILE)
     if truth is None and (walk_dir / HAZARDS_FILE).exists():
         end_s = float(telemetry["t_s"][-1]) if len(telemetry) else 0.0
-        truth = spans_truth(read_hazard_spans(walk_dir / HAZARDS_FILE, end_s), telemetry["frame"], telemetry["t_s"], TRUTH_DTYPE)
+        truth = spans_truth(read_hazard_spans(walk_dir / HAZARDS_FILE, end_s), telemetry["frame"], telemetry["t_s"], TRUTH_DTYPE,
+                            source=walk_dir / HAZARDS_FILE)
         truth_source = "caregiver"
     labels_path = walk_dir / LABELS_FILE
     labels = read_labels(labels_path, n) if labels_path.exists() else np.zeros(0, LABEL_DTYPE)
