@@ -162,6 +162,23 @@ def _all_actions(parser):
             yield parser.prog, action
 
 
+def _all_parsers(parser):
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                yield from _all_parsers(sub)
+
+
+def test_options_that_exclude_each_other_have_no_default_a_user_could_type():
+    """argparse takes a value equal to the default as not given: "tune --max-missed 0 --max-false-alarms 1" passed."""
+    flags = (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse._StoreConstAction)
+    groups = [g for p in _all_parsers(build_parser()) for g in p._mutually_exclusive_groups]
+    assert len(groups) >= 2
+    typed = [a.option_strings for g in groups for a in g._group_actions if not isinstance(a, flags) and a.default is not None]
+    assert typed == []
+
+
 def test_every_number_option_refuses_nan_and_infinity():
     """argparse's float takes "nan" and "inf": --minutes nan reached pydantic as a traceback (evaluate real)."""
     from walkaid.errors import finite_float

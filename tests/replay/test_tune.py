@@ -151,3 +151,12 @@ def test_the_snippet_never_replaces_the_config_it_was_tuned_with(tmp_path, tiny_
                  "--out", str(config), "--force"]) == 2
     assert "that is the --config being read" in capsys.readouterr().err
     assert config.read_text() == "rate:\n  inference_hz: 3.0\n"
+
+
+@pytest.mark.parametrize("missed", ["0", "1"])
+def test_max_missed_and_max_false_alarms_are_refused_together_even_at_the_default(tmp_path, capsys, missed):
+    """Found by a helper: "--max-missed 0" equals the old default, so argparse let it pass beside --max-false-alarms."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(["tune", "--walks", str(tmp_path), "--out", str(tmp_path / "s.yaml"), "--max-missed", missed, "--max-false-alarms", "1"])
+    assert exit_info.value.code == 2
+    assert "not allowed with argument --max-missed" in capsys.readouterr().err

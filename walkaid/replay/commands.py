@@ -72,7 +72,9 @@ def register(subparsers) -> None:
                                  description=TUNE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_walks_config_model(tune, walks_help="walk folders with truth.csv or hazards.csv")
     target = tune.add_mutually_exclusive_group()
-    target.add_argument("--max-missed", type=int, default=0, metavar="N",
+    # default None, not 0: argparse takes a value equal to the default as not given, so
+    # "--max-missed 0 --max-false-alarms 1" would pass the exclusive group; 0 is filled in below.
+    target.add_argument("--max-missed", type=int, default=None, metavar="N",
                         help="missed hazards allowed over all walks (default 0); then the fewest false alarms")
     target.add_argument("--max-false-alarms", type=finite_float, metavar="PER_10MIN",
                         help="false alarms allowed per 10 min of clear walking (and at most 10%% of it UNSAFE); "
@@ -128,7 +130,8 @@ def tune_command(args) -> int:
     if args.config and Path(args.out).exists() and Path(args.out).resolve() == Path(args.config).resolve():
         raise UserError(f"--out {args.out}: that is the --config being read, which the snippet would replace; "
                         "write the snippet to a new file and copy its lines into the config")
-    return run_tune(args.walks, _config(args), out_path=args.out, max_missed=args.max_missed, force=args.force,
+    max_missed = 0 if args.max_missed is None else args.max_missed
+    return run_tune(args.walks, _config(args), out_path=args.out, max_missed=max_missed, force=args.force,
                     max_false_alarms=args.max_false_alarms)
 
 
