@@ -133,17 +133,40 @@ def test_each_span_is_scored_even_when_the_next_one_follows_closely_or_is_long()
         assert [e.hazard_type for e in encounters] == [s.hazard_type for s in spans]
         assert np.allclose([e.crossing_t_s for e in encounters], [s.end_s for s in spans], atol=1e-6)
         assert not any(e.sudden for e in encounters)
+    t_s[42] = 14.0 - 1e-11  # a frame a hair before the end is not yet at the 1 m line (found by a reviewer)
+    spans = [HazardSpan(10.0, 14.0, "bin"), HazardSpan(14.6, 18.0, "box")]
+    assert len(find_encounters(spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE))) == 2
 
 
 def test_spans_too_close_to_score_apart_are_refused_naming_the_line(tmp_path):
     t_s = np.arange(0, 60, 1 / 3)
     spans = read_hazard_spans(write(tmp_path, "start_s,end_s,what\n10,14,bin\n14.2,18,box\n"))
-    with pytest.raises(UserError, match=r"hazards.csv:3: starts at 14.2 s, too soon after the span that ends at 14 s.*0.67 s"):
+    with pytest.raises(UserError, match=r"hazards.csv:3: starts at 14.2 s, too soon after the span that ends at 14 s.*"
+                                        r"\(start it at 14.34 s or later\)"):
         spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE, source=tmp_path / "hazards.csv")
+    spans[1] = HazardSpan(14.34, 18.0, "box")
+    assert len(find_encounters(spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE))) == 2
+    uneven = np.concatenate([np.arange(0, 14.01, 1 / 3), np.arange(15, 60, 1 / 3)])  # a second without frames
+    with pytest.raises(UserError, match=r"\(start it at 15.01 s or later\)"):  # the rule is the rows', not a typical gap's
+        spans_truth([HazardSpan(10.0, 14.0, "bin"), HazardSpan(15.0, 19.0, "box")], np.arange(len(uneven)), uneven, TRUTH_DTYPE)
 
 
-def test_a_span_ending_after_the_last_frame_is_scored_at_the_last_frame():
-    """Found by a helper: end_s up to half a second past the last frame was accepted, then never scored."""
+def test_a_span_ending_after_the_last_frame_is_scored_at_the_last_frame_and_starts_at_its_start():
+    """Found by a helper: end_s up to half a second past the last frame was accepted, then never scored; then
+    (found by a reviewer) its line was shifted, blocking a row before its start and joining it to the span before."""
     t_s = np.arange(0, 120, 1 / 3)  # the last frame at 119.67 s
     encounters = find_encounters(spans_truth([HazardSpan(110.0, 120.1, "wall")], np.arange(len(t_s)), t_s, TRUTH_DTYPE))
     assert len(encounters) == 1 and np.isclose(encounters[0].crossing_t_s, t_s[-1])
+    truth = spans_truth([HazardSpan(117.1, 119.8, "box")], np.arange(len(t_s)), t_s, TRUTH_DTYPE)
+    assert truth["traversable"][t_s < 117.1].all()
+    assert find_encounters(truth)[0].sudden  # its first frame, 117.33 s, is under 2.5 s before its end
+    spans = [HazardSpan(100.0, 108.9, "bin"), HazardSpan(110.1, 120.1, "wall")]
+    assert [e.hazard_type for e in find_encounters(spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE))] == ["bin", "dead_end"]
+
+
+def test_a_span_whose_end_falls_in_a_gap_of_the_recording_is_still_scored():
+    """Found by a reviewer: with no frame within a second after end_s, the span had no row at 1 m and vanished."""
+    t_s = np.concatenate([np.arange(0, 13.9, 1 / 3), np.arange(15.2, 60, 1 / 3)])
+    truth = spans_truth([HazardSpan(10.0, 14.0, "box"), HazardSpan(40.0, 44.0, "bin")], np.arange(len(t_s)), t_s, TRUTH_DTYPE)
+    encounters = find_encounters(truth)
+    assert [e.hazard_type for e in encounters] == ["box", "bin"] and np.allclose([e.crossing_t_s for e in encounters], [14.0, 44.0], atol=0.05)

@@ -47,6 +47,8 @@ END_SLACK_S = 0.5
 _WHAT = re.compile(r"^[A-Za-z][A-Za-z0-9 _-]{0,39}$")
 # After end_s the wearer is taken to be at the obstacle this long (blocked, at under 1 m).
 AT_HAZARD_S = 1.0
+# Frame times this close to end_s are at it (times summed from 1/3 s land a hair off).
+SAME_TIME_S = 1e-6
 
 
 @dataclass(frozen=True)
@@ -107,13 +109,14 @@ def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray, tru
     module, so importing it back would be a cycle) for frames at ``t_s``, from the caregiver's spans.
 
     Inside a span the distance falls linearly from ``horizon_m`` at its start through
-    ``critical_m`` at its end. The same line runs on, down to 0, for ``AT_HAZARD_S`` (at least a
-    frame interval) after the end, so the crossing lies between two rows and is found at
-    ``end_s``; a span that ends after the last frame is taken to end at it. The rows from a span's
-    start to the end of that time at it are the span's own. Before its start the line runs back
-    to ``horizon_m + clear_margin_m`` (not blocked), in rows no span owns. Each span is its own
-    encounter: the time at one hazard is cut short so that a row between it and the next span
-    is not blocked, and spans too close for that are refused with one line naming ``source``.
+    ``critical_m`` at its end, and on, down to 0, while the wearer is at it: ``AT_HAZARD_S`` (at
+    least a frame interval, and at least to the first frame at or after the end) after the end,
+    so the crossing lies between two rows and is found at ``end_s``. A span that ends after the
+    last frame is taken to end at it. Those rows are the span's own. Before its start the same
+    line runs back to ``horizon_m + clear_margin_m`` (not blocked), in rows no span owns, the
+    nearer thing counting where two approaches meet. Each span is its own encounter: the time at
+    one hazard is cut short so that the row before the next span is not blocked, and spans too
+    close for that are refused with one line naming ``source``.
     """
     t_s = np.asarray(t_s, dtype=np.float64)
     truth = np.zeros(len(t_s), truth_dtype)
@@ -122,34 +125,53 @@ def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray, tru
     truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
     if not len(t_s):
         return truth
-    step = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0
-    end_s = [min(span.end_s, float(t_s[-1])) for span in spans]
-    rate = [(horizon_m - critical_m) / (span.end_s - span.start_s) for span in spans]  # metres per second of approach
-    own = [np.flatnonzero((t_s >= span.start_s) & (t_s <= end + max(step, AT_HAZARD_S))) for span, end in zip(spans, end_s)]
-    for k in range(len(spans) - 1):
-        if not (len(own[k]) and len(own[k + 1])):
+    tail_s = max(float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0, AT_HAZARD_S)
+    placed: list[_Placed] = []
+    for k, span in enumerate(spans, 1):
+        end = min(span.end_s, float(t_s[-1]))
+        if span.start_s > end:  # after the last frame: nothing of it was recorded
             continue
-        first_next = own[k + 1][0]
-        reached = own[k][t_s[own[k]] >= end_s[k] - 1e-9]  # the rows at 1 m or nearer
-        if not len(reached) or reached[0] >= first_next - 1:
+        at_line = int(np.searchsorted(t_s, end - SAME_TIME_S, side="left"))  # the first row at or after the end: at 1 m or nearer
+        last = max(at_line, int(np.searchsorted(t_s, end + tail_s, side="right")) - 1)
+        rows = np.arange(int(np.searchsorted(t_s, span.start_s, side="left")), last + 1)
+        placed.append(_Placed(k, span, end, (horizon_m - critical_m) / max(end - span.start_s, 1e-9), rows, at_line))
+    for a, b in zip(placed, placed[1:]):
+        if a.at_line >= b.rows[0] - 1:
+            after = t_s[min(a.at_line + 1, len(t_s) - 1)]
             raise UserError(
-                f"{source}:{spans[k + 1].line}: starts at {spans[k + 1].start_s:g} s, too soon after the span that ends at "
-                f"{spans[k].end_s:g} s to be scored apart (start it at least {2 * step:.2f} s, two frame intervals, after "
-                "that end: the next thing came into the way once the wearer had turned from the first)")
-        own[k] = own[k][own[k] < first_next - 1]  # the row before the next span is not blocked: two encounters
+                f"{source}:{b.span.line}: starts at {b.span.start_s:g} s, too soon after the span that ends at "
+                f"{a.span.end_s:g} s to be scored apart: a frame must come between the wearer at the first and the next "
+                f"in the way (start it at {math.floor(after * 100) / 100 + 0.01:.2f} s or later)")
+        a.rows = a.rows[a.rows < b.rows[0] - 1]
     owned = np.zeros(len(t_s), bool)
-    for k, (span, end, rows) in enumerate(zip(spans, end_s, own), 1):
-        r = rate[k - 1]
-        before = np.flatnonzero((t_s >= span.start_s - clear_margin_m / r) & (t_s < span.start_s))
-        for idx, blocked_part in ((before, False), (rows, True)):
-            distance = np.maximum(critical_m + r * (end - t_s[idx]), 0.0)
-            if not blocked_part:  # an approach's margin goes only where no span is, and the nearer thing counts
-                keep = ~owned[idx] & ~(truth["corridor_distance_m"][idx] <= distance)
-                idx, distance = idx[keep], distance[keep]
-            truth["corridor_distance_m"][idx] = truth["hazard_distance_m"][idx] = distance
-            truth["hazard_bearing_deg"][idx] = 0.0
-            truth["hazard_id"][idx] = f"span-{k}"
-            truth["hazard_type"][idx] = span.hazard_type
-            truth["traversable"][idx] = (distance > horizon_m).astype(np.int8)
-        owned[rows] = True
+    for p in placed:
+        _write_approach(truth, p, p.rows, horizon_m, critical_m)
+        owned[p.rows] = True
+    for p in placed:
+        before = np.flatnonzero((t_s >= p.span.start_s - clear_margin_m / p.rate) & (t_s < p.span.start_s) & ~owned)
+        farther = truth["corridor_distance_m"][before] <= critical_m + p.rate * (p.end_s - t_s[before])
+        _write_approach(truth, p, before[~farther], horizon_m, critical_m)
     return truth
+
+
+@dataclass
+class _Placed:
+    """One span laid on the walk's rows: ``end_s`` within the walk, metres per second of approach,
+    its own rows and the first of them at the 1 m line."""
+
+    k: int
+    span: HazardSpan
+    end_s: float
+    rate: float
+    rows: np.ndarray
+    at_line: int
+
+
+def _write_approach(truth: np.ndarray, p: _Placed, rows: np.ndarray, horizon_m: float, critical_m: float) -> None:
+    distance = np.maximum(critical_m + p.rate * (p.end_s - truth["t_s"][rows]), 0.0)
+    distance[rows == p.at_line] = np.minimum(distance[rows == p.at_line], critical_m)  # a hair before the end is at it
+    truth["corridor_distance_m"][rows] = truth["hazard_distance_m"][rows] = distance
+    truth["hazard_bearing_deg"][rows] = 0.0
+    truth["hazard_id"][rows] = f"span-{p.k}"
+    truth["hazard_type"][rows] = p.span.hazard_type
+    truth["traversable"][rows] = (distance > horizon_m).astype(np.int8)
