@@ -224,7 +224,7 @@ def test_config_check_refuses_what_run_would_refuse(tmp_path, setting, message):
 
 def test_config_check_ignores_a_recording_path_no_backend_writes(tmp_path):
     path = tmp_path / "c.yaml"
-    path.write_text("audio:\n  backend: none\n  recording_path: /proc/walkaid/r.wav\n")
+    path.write_text("audio:\n  backend: auto\n  recording_path: /proc/walkaid/r.wav\n")
     result = _cli("config", "check", str(path))
     assert result.returncode == 0, result.stderr
 

@@ -75,6 +75,10 @@ def _config_check(args: argparse.Namespace) -> int:
                 read_metadata(resolve_model_path(model))  # the file's own metadata: a checkpoint or text file is refused
             except UserError as exc:
                 checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {exc}")])
+        if checked.valid.get(("audio", "backend")) == "none":
+            from walkaid.runtime.live import NONE_BACKEND_REFUSED
+
+            checked.add_problems([Problem(checked.line(("audio", "backend")), NONE_BACKEND_REFUSED)])
         event_log = checked.valid.get(("logging", "event_log"))  # None: not in the file, or off
         recording = checked.valid.get(("audio", "recording_path"))  # written by the recording backend only
         recording = recording if checked.valid.get(("audio", "backend")) == "recording" else None

@@ -168,7 +168,8 @@ class AudioConfig(Section):
         "auto",
         description="auto = the first audible output that opens: sounddevice, simpleaudio, then a player command "
         "(aplay, paplay, pw-play); naming an audible one tries it first. `walkaid run` refuses to start when none "
-        "opens. recording = only write a WAV file (tests, benchmarks); none = play nothing (measuring)",
+        "opens. recording = only write a WAV file (tests, benchmarks); none = play nothing (measuring with "
+        "`walkaid bench`; `walkaid run` refuses it)",
     )
     device: int | str | None = Field(None, description="output device name or index for sounddevice; null = system default")
     volume: float = Field(

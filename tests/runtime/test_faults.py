@@ -548,3 +548,14 @@ def test_a_source_whose_reopen_fails_stays_a_fault_and_the_loop_keeps_ticking(br
     assert len(records) == 3 * 8  # every tick ran
     assert loop.summary.faults == 1 and [r.sound for r in records].count("fault") >= 2  # repeated while frozen
     assert all(r.fault.startswith("camera lost: frozen") for r in records[4:])
+
+
+def test_run_refuses_the_none_backend_and_config_check_says_so(tmp_path, stub, long_walk, capsys):
+    """Found by a helper: audio.backend none started a silent aid with one warning in the log."""
+    config = tmp_path / "c.yaml"
+    config.write_text("audio:\n  backend: none\n")
+    code = main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(long_walk)])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "audio.backend none plays nothing" in lines[0], lines
+    assert main(["config", "check", str(config)]) == 2
+    assert "audio.backend none plays nothing: `walkaid run` does not start a silent aid" in capsys.readouterr().err

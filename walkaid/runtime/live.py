@@ -65,10 +65,17 @@ def _open_event_log(config):
         raise UserError(f"logging.event_log {path}: cannot write: {exc.strerror}") from None
 
 
+NONE_BACKEND_REFUSED = ("audio.backend none plays nothing: `walkaid run` does not start a silent aid (auto or an "
+                        "audible backend for the wearer; recording writes a WAV file, for tests; none is for `walkaid bench`)")
+
+
 def _open_audio(config, clock, event_log):
-    """The guarded sink; no audible output (unless recording or none was named) refuses the start."""
+    """The guarded sink; no audible output (unless recording was named) refuses the start."""
     from walkaid.runtime.audio import AudioError
     from walkaid.runtime.guard import open_sink
+
+    if config.audio.backend == "none":
+        raise UserError(NONE_BACKEND_REFUSED)
 
     def on_event(event: dict) -> None:
         if event_log is not None:
@@ -77,7 +84,7 @@ def _open_audio(config, clock, event_log):
     try:
         return open_sink(config.audio, origin_s=clock.now(), on_event=on_event)
     except AudioError as exc:
-        if config.audio.backend in ("recording", "none"):
+        if config.audio.backend == "recording":
             raise UserError(f"audio.backend {config.audio.backend}: {exc}") from None
         raise UserError(f"{exc}: the aid would be silent, so it does not start (install libportaudio2, check the "
                         "sound card and audio.device; audio.backend: recording only writes a WAV file, for tests)") from None
