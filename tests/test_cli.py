@@ -51,17 +51,19 @@ def test_every_command_has_its_own_help(capsys):
         assert capsys.readouterr().out.startswith(f"usage: walkaid {command}"), command
 
 
-@pytest.mark.parametrize("args, named", [
-    (["run", "--no-such-flag"], "--no-such-flag"),
-    (["dataset", "build", "--walks", "w", "--out", "o", "--size", "many"], "--size"),
-    (["replay"], "--out"),
-    (["dataset"], "SUBCOMMAND"),  # as config, model and bench: an area without its action is an error
+@pytest.mark.parametrize("args, named, help_of", [
+    (["run", "--no-such-flag"], "--no-such-flag", "walkaid run"),  # not the top level's usage (found by a helper)
+    (["dataset", "build", "--walks", "w", "--out", "o", "--size", "many"], "--size", "walkaid dataset build"),
+    (["simulate", "--out", "x", "--seconds", "abc"], "--seconds", "walkaid simulate"),
+    (["replay"], "--out", "walkaid replay"),
+    (["dataset"], "SUBCOMMAND", "walkaid dataset"),  # as config, model and bench: an area without its action is an error
 ])
-def test_a_bad_flag_exits_2_with_one_error_line_naming_it(args, named):
+def test_a_bad_flag_exits_2_with_one_line_naming_it_and_where_the_options_are(args, named, help_of):
+    """One line, not argparse's usage block before it (nine lines for simulate)."""
     result = _cli(*args)
-    assert result.returncode == 2 and "Traceback" not in result.stderr
-    errors = [line for line in result.stderr.splitlines() if line.startswith("walkaid: error:")]
-    assert len(errors) == 1 and named in errors[0], result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1, result.stderr
+    assert lines[0].startswith("walkaid: error:") and named in lines[0] and f"`{help_of} --help`" in lines[0]
 
 
 def test_model_info_json_counts_the_real_module():
@@ -191,6 +193,6 @@ def test_every_number_option_refuses_nan_and_infinity():
             finite_float(text)
     assert finite_float("1e3") == 1000.0
     result = _cli("simulate", "--out", "o", "--seconds", "inf")
-    assert result.returncode == 2 and result.stderr.strip().splitlines()[-1] == (
-        "walkaid: error: argument --seconds: must be a finite number, got 'inf'")
+    assert result.returncode == 2 and result.stderr.strip().splitlines() == [
+        "walkaid: error: argument --seconds: must be a finite number, got 'inf' (`walkaid simulate --help` lists the options)"]
 

@@ -36,12 +36,19 @@ COMMAND_MODULES = [
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with our error line and exit code 2 (argparse's own default is 2 too)."""
+    """argparse with our one error line (no usage block: the line says where the options are) and exit code 2."""
 
     def error(self, message: str) -> None:  # pragma: no cover - exercised through main()
-        self.print_usage(sys.stderr)
-        print(f"walkaid: error: {message}", file=sys.stderr)
+        print(f"walkaid: error: {message} (`{self.prog} --help` lists the options)", file=sys.stderr)
         raise SystemExit(2)
+
+
+def _command_parser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The (sub)command's own parser that ``args`` were parsed by: ``walkaid dataset build``, not ``walkaid``."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and getattr(args, action.dest, None) in action.choices:
+            return _command_parser(action.choices[getattr(args, action.dest)], args)
+    return parser
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -96,7 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"walkaid: error: {exc}", file=sys.stderr)
         return exc.exit_code
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # named by the command's parser, which knows its options (the top one would say `walkaid --help`)
+        _command_parser(parser, args).error(f"unrecognized arguments: {' '.join(unknown)}")
     _configure_logging(args.verbose, args.quiet)
     if not args.verbose and "torch" not in sys.modules:
         for name, value in QUIET_TORCH.items():

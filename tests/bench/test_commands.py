@@ -69,7 +69,8 @@ def test_a_number_that_is_not_finite_is_refused_by_the_parser(argv, capsys):
     with pytest.raises(SystemExit) as exit_:
         main(argv)
     assert exit_.value.code == 2
-    assert capsys.readouterr().err.strip().splitlines()[-1] == f"walkaid: error: argument {argv[2]}: must be a finite number, got {argv[3]!r}"
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"walkaid: error: argument {argv[2]}: must be a finite number, got {argv[3]!r} (`walkaid bench {argv[1]} --help` lists the options)"]
 
 
 def test_soak_refuses_a_bad_model_before_the_sound_output_opens(tmp_path, capsys, caplog):
