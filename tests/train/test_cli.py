@@ -267,3 +267,15 @@ def test_a_resumed_run_refuses_an_edited_lambda_sweep_in_one_line(tiny_data, tmp
     (run / "config.yaml").write_text(config.replace("lambdas: [0.0, 0.3]\n", "lambdas: [0.0, 0.1]\n"))
     assert main(["train", "invgen", "--resume", str(run), "--no-progress"]) == 2
     assert "invgen-sweep1.ckpt: trained with lambda 0.3, but invgen.lambdas in config.yaml now gives it 0.1" in _error_line(capsys)
+
+
+def test_train_help_names_every_preset(capsys):
+    """Found by a helper: --help said "tiny, cpu, paper" while the gpu preset existed."""
+    from walkaid.train.commands import PRESET_NAMES
+    from walkaid.train.config import PRESETS
+
+    assert sorted(PRESET_NAMES) == sorted(PRESETS)
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    out = capsys.readouterr().out
+    assert all(name in out for name in PRESETS)

@@ -7,7 +7,7 @@
     temporal.py    stage 5: GONet+T (GONet+TS for stereo) on sequences
     pipeline.py    the stages in order, the checks before them, summary and final checkpoints
     inherit.py     a new run that takes the GAN and InvGen of a trained checkpoint (--gan-from)
-    config.py      the strict training config and its presets (tiny, cpu, paper)
+    config.py      the strict training config and its presets (tiny, cpu, gpu, paper)
     data.py        reading the dataset; features.py the frozen-feature cache
     run.py         the run directory; loop.py what the loops share; distributed.py torchrun/DDP
     commands.py    `walkaid train`

@@ -10,6 +10,8 @@ from pathlib import Path
 from walkaid.errors import UserError
 
 TARGETS = ("gan", "invgen", "classifier", "reannotate", "temporal", "all")
+# walkaid.train.config.PRESETS' names, written out so that `walkaid --help` need not import pydantic (a test keeps them equal)
+PRESET_NAMES = ("tiny", "cpu", "gpu", "paper")
 
 
 def register(subparsers) -> None:
@@ -22,7 +24,7 @@ def register(subparsers) -> None:
         epilog="Example: walkaid train all --config cpu --data data/sim --out runs/cpu",
     )
     p.add_argument("stage", nargs="?", choices=TARGETS, help="which stage(s): all = the whole pipeline")
-    p.add_argument("--config", metavar="PRESET|FILE", help="tiny, cpu, paper, or a YAML file (default: cpu)")
+    p.add_argument("--config", metavar="PRESET|FILE", help=f"{', '.join(PRESET_NAMES)}, or a YAML file (default: cpu)")
     p.add_argument("--data", metavar="DIR", help="dataset folder (walkaid dataset build); default: the config's dataset")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="auto = cuda when present")
     p.add_argument("--resume", metavar="RUN", help="continue this run directory with its own config.yaml")
@@ -30,7 +32,7 @@ def register(subparsers) -> None:
     p.add_argument("--gan-from", metavar="CKPT",
                    help="a new `train all` run takes the GAN and InvGen of this checkpoint (a run's gonet-t.ckpt, or "
                         "models/gonet-t.ckpt) as they are, and trains only the heads and GONet+T: minutes instead of an hour")
-    p.add_argument("--print-preset", metavar="NAME", help="print a preset (tiny, cpu, paper) as an editable YAML file and exit")
+    p.add_argument("--print-preset", metavar="NAME", help=f"print a preset ({', '.join(PRESET_NAMES)}) as an editable YAML file and exit")
     p.add_argument("--threads", type=int, default=1, metavar="N",
                    help="CPU threads for torch (default 1: on cores shared with other work, 2 threads ran 3x slower than 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

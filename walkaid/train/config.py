@@ -275,7 +275,7 @@ def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
 
 
 def load_train_config(name_or_path: str) -> TrainConfig:
-    """A preset name (tiny, cpu, paper) or a YAML file."""
+    """A preset name (tiny, cpu, gpu, paper) or a YAML file."""
     if name_or_path in PRESETS:
         return preset(name_or_path)
     path = Path(name_or_path)
