@@ -81,3 +81,15 @@ def test_run_plays_an_image_folder_that_replay_accepts(tmp_path, stub):
     assert main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(folder)]) == 0
     ticks = [line for line in (tmp_path / "events.jsonl").read_text().splitlines() if '"tick"' in line]
     assert len(ticks) >= 4  # it ran until the folder's last image
+
+
+def test_a_folder_of_walks_or_of_other_files_is_not_called_empty(tmp_path):
+    """Found by a helper: `--camera walks` (a folder holding walks) said "an empty folder"."""
+    for name in ("monday", "tuesday"):
+        _walk(tmp_path / "walks" / name)
+    with pytest.raises(UserError, match=r"a folder of 2 walks \(monday, tuesday\), not one walk: name one"):
+        input_kind(tmp_path / "walks")
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "readme.txt").write_text("x")
+    with pytest.raises(UserError, match="a folder with no walk.yaml and no images"):
+        input_kind(tmp_path / "notes")

@@ -75,7 +75,13 @@ def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
             return "walk", None
         if image_files(path):
             return "images", None
-        return None, f"an empty folder (no {WALK_META_FILE} and no images: {', '.join(sorted(IMAGE_SUFFIXES))})"
+        walks = sorted(p.name for p in path.iterdir() if (p / WALK_META_FILE).is_file())
+        if walks:  # a folder of walks: name one of them
+            return None, f"a folder of {len(walks)} walks ({', '.join(walks[:3])}{', ...' if len(walks) > 3 else ''}), not one walk: name one"
+        suffixes = ", ".join(sorted(IMAGE_SUFFIXES))
+        if not any(path.iterdir()):
+            return None, f"an empty folder (no {WALK_META_FILE} and no images: {suffixes})"
+        return None, f"a folder with no {WALK_META_FILE} and no images ({suffixes}) in it"
     if path.suffix.lower() in IMAGE_SUFFIXES:
         return None, "a single image"
     return "video", None
