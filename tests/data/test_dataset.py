@@ -149,6 +149,15 @@ def test_too_few_buildings_is_refused_and_walk_split_is_the_fallback(tmp_path):
     assert load_dataset(tmp_path / "ds").splits["train"].truth.tolist() == [-1] * meta["splits"]["train"]["frames"]
 
 
+def test_a_walk_without_a_building_is_refused_saying_how_to_split_or_name_it(tmp_path):
+    """Found by a helper: the wearer's own recording (no building) in `--walks walks/*` stopped the build."""
+    walks = [write_walk(tmp_path / f"w{i}", _speeds(20, i), building=f"b{i}" if i else "", seed=i) for i in range(3)]
+    with pytest.raises(UserError, match=r"w0/walk.yaml: no building, and the split is by building .*walkaid run --record.*"
+                                        r"building: NAME.*--split-by walk"):
+        build_dataset(walks, tmp_path / "ds", _options())
+    assert not (tmp_path / "ds").exists()
+
+
 def test_one_walk_splits_by_time_in_order(tmp_path):
     speeds = [1.0] * 40
     walk = write_walk(tmp_path / "w", speeds, truth=_truth(40, 0), size_px=24)

@@ -131,7 +131,9 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     if opt.split_by == "building":
         unnamed = [str(w.path) for w in walks if not w.meta.building]
         if unnamed:
-            raise UserError(f"{unnamed[0]}/walk.yaml: no building (set it, or pass --split-by walk)")
+            raise UserError(f"{unnamed[0]}/walk.yaml: no building, and the split is by building (a walk recorded by "
+                            "`walkaid run --record` names none: write `building: NAME` into its walk.yaml, leave it out "
+                            "of --walks, or pass --split-by walk)")
         unit_of = [w.meta.building for w in walks]
     elif opt.split_by in ("walk", "time"):
         unit_of = [str(p) for p in resolved]
