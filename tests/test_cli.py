@@ -6,6 +6,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -179,6 +180,21 @@ def test_options_that_exclude_each_other_have_no_default_a_user_could_type():
     assert len(groups) >= 2
     typed = [a.option_strings for g in groups for a in g._group_actions if not isinstance(a, flags) and a.default is not None]
     assert typed == []
+
+
+@pytest.mark.parametrize("argv, dest", [
+    (["bench", "model", "models/gonet-t.fp32.pt"], "model"),
+    (["train", "all", "--data", "d", "--out", "o", "--gan-from", "models/gonet-t.ckpt"], "gan_from"),
+    (["adapt", "w", "--model", "models/gonet-t.fp32.pt", "--out", "o.fp32.pt"], "model"),
+    (["export", "models/gonet-t.ckpt", "--fp32", "--out", "o.pt"], "source"),
+    (["export-study", "models/gonet-t.ckpt", "--calibration", "d"], "source"),
+])
+def test_a_shipped_file_is_found_from_any_folder_by_every_command_that_takes_one(tmp_path, monkeypatch, argv, dest):
+    """Found by a helper: `run --model models/...` worked from anywhere, `bench model models/...` only in the checkout."""
+    monkeypatch.chdir(tmp_path)
+    shipped = next(a for a in argv if a.startswith("models/"))
+    given = Path(getattr(build_parser().parse_args(argv), dest))
+    assert given.is_file() and given.name == Path(shipped).name
 
 
 def test_every_number_option_refuses_nan_and_infinity():

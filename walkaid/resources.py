@@ -48,6 +48,11 @@ def find_shipped_file(path: str | Path) -> Path:
     return path
 
 
+def shipped_or_given(text: str) -> str:
+    """An argparse ``type`` for a file that may be a shipped one (``models/gonet-t.ckpt``): its path from here."""
+    return str(find_shipped_file(text))
+
+
 def cache_dir() -> Path:
     """``$XDG_CACHE_HOME/walkaid`` (default ``~/.cache/walkaid``); ``WALKAID_CACHE`` overrides both."""
     if os.environ.get("WALKAID_CACHE"):

@@ -10,6 +10,7 @@ import argparse
 
 from walkaid.bench.report import add_json_option, check_json_target, emit, envelope
 from walkaid.errors import UserError, finite_float
+from walkaid.resources import shipped_or_given
 
 BENCH_HELP = """\
 Measure and print; nothing here changes a file except --json OUT. Each subcommand prints a
@@ -25,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     m = sub.add_parser("model", help="time an exported model: ms per frame, Hz, peak memory, against the fp32 reference",
                        description="Each figure comes from its own subprocess, so peak RSS is the model's alone.")
-    m.add_argument("model", metavar="FILE", help="exported model file")
+    m.add_argument("model", metavar="FILE", type=shipped_or_given, help="exported model file")
     m.add_argument("--threads", type=int, default=1, help="CPU threads (default 1, as the aid runs)")
     m.add_argument("--frames", type=int, default=500, help="timed frames for the model (default 500)")
     m.add_argument("--reference-frames", type=int, default=100, help="timed frames for the fp32 reference; 0 skips it (default 100)")

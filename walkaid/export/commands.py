@@ -8,6 +8,7 @@ import logging
 from pathlib import Path
 
 from walkaid.errors import finite_float
+from walkaid.resources import shipped_or_given
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "training frames and verified on held-out frames; if it disagrees with the float model "
         "(max |dp| or decisions at 0.5), nothing is written.",
     )
-    p.add_argument("source", nargs="?", metavar="RUN_OR_CHECKPOINT", help="run directory or GONet+T checkpoint")
+    p.add_argument("source", nargs="?", metavar="RUN_OR_CHECKPOINT", type=shipped_or_given, help="run directory or GONet+T checkpoint")
     p.add_argument("--out", required=True, metavar="FILE", help="model file to write, e.g. models/gonet-t.int8.pt")
     p.add_argument("--force", action="store_true", help="replace --out if it is already there (never the checkpoint exported)")
     precision = p.add_mutually_exclusive_group()
@@ -61,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "float model on the held-out frames export verifies on, and the float model's own sensitivity to "
         "Gaussian pixel noise. Writes nothing.",
     )
-    st.add_argument("source", metavar="RUN_OR_CHECKPOINT", help="run directory or GONet+T checkpoint")
+    st.add_argument("source", metavar="RUN_OR_CHECKPOINT", type=shipped_or_given, help="run directory or GONet+T checkpoint")
     st.add_argument("--calibration", required=True, metavar="DATA", help="dataset directory (as for export)")
     st.add_argument("--verify-frames", type=_positive_int, default=200, metavar="N", help="held-out frames scored (default 200)")
     st.add_argument("--noise", type=finite_float, nargs="*", default=[1.0, 2.0], metavar="GREY",

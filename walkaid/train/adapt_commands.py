@@ -9,6 +9,7 @@ import logging
 from pathlib import Path
 
 from walkaid.errors import finite_float
+from walkaid.resources import shipped_or_given
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("adapt", help="adapt the model to the wearer's own building from one guided walk",
                               description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("walks", nargs="+", metavar="WALK", help="recorded walk folders, videos or image folders")
-    p.add_argument("--model", required=True, metavar="MODEL",
+    p.add_argument("--model", required=True, metavar="MODEL", type=shipped_or_given,
                    help="a GONet+T checkpoint or training run, or an exported model file with its checkpoint beside it "
                         "(models/gonet-t.fp32.pt -> models/gonet-t.ckpt)")  # fmt: skip
     p.add_argument("--out", required=True, metavar="FILE", help="the adapted model file to write (new), e.g. home.fp32.pt")

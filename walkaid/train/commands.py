@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from walkaid.errors import UserError
+from walkaid.resources import shipped_or_given
 
 TARGETS = ("gan", "invgen", "classifier", "reannotate", "temporal", "all")
 # walkaid.train.config.PRESETS' names, written out so that `walkaid --help` need not import pydantic (a test keeps them equal)
@@ -29,7 +30,7 @@ def register(subparsers) -> None:
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="auto = cuda when present")
     p.add_argument("--resume", metavar="RUN", help="continue this run directory with its own config.yaml")
     p.add_argument("--out", metavar="RUN_DIR", help="new run directory (default: runs/DATE-TIME)")
-    p.add_argument("--gan-from", metavar="CKPT",
+    p.add_argument("--gan-from", metavar="CKPT", type=shipped_or_given,
                    help="a new `train all` run takes the GAN and InvGen of this checkpoint (a run's gonet-t.ckpt, or "
                         "models/gonet-t.ckpt) as they are, and trains only the heads and GONet+T: minutes instead of an hour")
     p.add_argument("--print-preset", metavar="NAME", help=f"print a preset ({', '.join(PRESET_NAMES)}) as an editable YAML file and exit")
