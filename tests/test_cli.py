@@ -3,9 +3,12 @@
 import argparse
 import importlib
 import json
+import os
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -212,3 +215,21 @@ def test_every_number_option_refuses_nan_and_infinity():
     assert result.returncode == 2 and result.stderr.strip().splitlines() == [
         "walkaid: error: argument --seconds: must be a finite number, got 'inf' (`walkaid simulate --help` lists the options)"]
 
+
+
+@pytest.mark.parametrize("signum, code, line", [(signal.SIGINT, 130, "walkaid: interrupted"),
+                                                (signal.SIGTERM, 143, "walkaid: interrupted (SIGTERM)")])
+def test_a_signal_while_the_commands_load_is_one_line_and_its_exit_code(monkeypatch, capsys, signum, code, line):
+    """Found by a helper: Ctrl-C in walkaid run's first 0.3 s printed a traceback from the imports; SIGTERM killed it silently."""
+    import walkaid.cli
+
+    def interrupted_while_importing():
+        os.kill(os.getpid(), signum)
+        time.sleep(5)  # the handler raises before this ends
+        raise AssertionError("the signal was not delivered")
+
+    before = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(walkaid.cli, "build_parser", interrupted_while_importing)
+    assert main(["run"]) == code
+    assert capsys.readouterr().err.strip().splitlines() == [line]
+    assert signal.getsignal(signal.SIGTERM) is before  # main leaves the handler as it found it

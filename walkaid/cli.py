@@ -3,7 +3,8 @@
 Each area of the package registers its own subcommands through a ``register(subparsers)``
 function, so this file only lists the areas. A command's handler receives the parsed
 arguments and returns an exit code (or None for 0). Any :class:`UserError` becomes one line
-on stderr and exit code 2; Ctrl-C exits 130 (SIGTERM, where a command catches it, 143) without a traceback.
+on stderr and exit code 2; Ctrl-C exits 130 and SIGTERM 143, with one line, not a traceback (from
+the start of :func:`main`; a command may handle them itself, as ``walkaid run`` and training do).
 """
 
 from __future__ import annotations
@@ -12,10 +13,12 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
+import threading
 
 from walkaid import __version__
-from walkaid.errors import UserError, utf8_path
+from walkaid.errors import Interrupted, UserError, utf8_path
 
 log = logging.getLogger("walkaid")
 
@@ -94,6 +97,33 @@ QUIET_TORCH = {"TORCH_CPP_LOG_LEVEL": "ERROR"}
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command's exit code; a signal before the command handles its own (importing the
+    commands takes most of a second) is one line and 130 or 143, not a traceback or a silent kill."""
+    previous = _sigterm_raises()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or walkaid.errors.Interrupted (SIGTERM: 143)
+        print(f"walkaid: {str(exc) or 'interrupted'}", file=sys.stderr)
+        return getattr(exc, "exit_code", 130)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _sigterm_raises():
+    """SIGTERM raises Interrupted, as Ctrl-C raises KeyboardInterrupt, until main returns (a command
+    may install its own handling meanwhile: walkaid.runtime.signals); the previous handler, or None
+    off the main thread (where no handler can be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def interrupt(signum, _frame):
+        raise Interrupted(signum)
+
+    return signal.signal(signal.SIGTERM, interrupt)
+
+
+def _main(argv: list[str] | None) -> int:
     for name, value in QUIET_OPENCV.items():  # before cv2 is imported
         os.environ.setdefault(name, value)
     try:  # before anything opens a path: OpenCV crashes on a name that is not UTF-8
@@ -119,9 +149,6 @@ def main(argv: list[str] | None = None) -> int:
         for line in str(exc).splitlines() or [""]:  # a config error holds one line per problem
             print(f"walkaid: error: {line}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt as exc:  # Ctrl-C, or walkaid.errors.Interrupted (SIGTERM: 143)
-        print(f"walkaid: {str(exc) or 'interrupted'}", file=sys.stderr)
-        return getattr(exc, "exit_code", 130)
     except BrokenPipeError:  # e.g. `walkaid config default | head`
         return 0
     except OSError as exc:  # a path the system refuses (/proc, a read-only share, a full disk): one line, not a traceback
