@@ -57,6 +57,7 @@ def test_every_command_has_its_own_help(capsys):
 
 @pytest.mark.parametrize("args, named, help_of", [
     (["run", "--no-such-flag"], "--no-such-flag", "walkaid run"),  # not the top level's usage (found by a helper)
+    (["--no-such-flag", "run"], "--no-such-flag", "walkaid"),  # but an option before the command is the top level's
     (["dataset", "build", "--walks", "w", "--out", "o", "--size", "many"], "--size", "walkaid dataset build"),
     (["simulate", "--out", "x", "--seconds", "abc"], "--seconds", "walkaid simulate"),
     (["replay"], "--out", "walkaid replay"),
@@ -198,6 +199,13 @@ def test_a_shipped_file_is_found_from_any_folder_by_every_command_that_takes_one
     shipped = next(a for a in argv if a.startswith("models/"))
     given = Path(getattr(build_parser().parse_args(argv), dest))
     assert given.is_file() and given.name == Path(shipped).name
+
+
+def test_a_name_too_long_for_the_system_is_one_line(tmp_path, monkeypatch):
+    """Found by a reviewer: looking for a shipped file while parsing met ENAMETOOLONG outside the one-line handler."""
+    monkeypatch.chdir(tmp_path)
+    result = _cli("bench", "model", "a" * 300 + ".pt")
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
 
 
 def test_every_number_option_refuses_nan_and_infinity():

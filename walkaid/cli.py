@@ -134,8 +134,10 @@ def _main(argv: list[str] | None) -> int:
         return exc.exit_code
     parser = build_parser()
     args, unknown = parser.parse_known_args(argv)
-    if unknown:  # named by the command's parser, which knows its options (the top one would say `walkaid --help`)
-        _command_parser(parser, args).error(f"unrecognized arguments: {' '.join(unknown)}")
+    if unknown:  # named by the command's parser, which knows its options, unless it came before the command
+        given = sys.argv[1:] if argv is None else list(argv)
+        before_command = args.command in given and given.index(unknown[0]) < given.index(args.command)
+        (parser if before_command else _command_parser(parser, args)).error(f"unrecognized arguments: {' '.join(unknown)}")
     _configure_logging(args.verbose, args.quiet)
     if not args.verbose and "torch" not in sys.modules:
         for name, value in QUIET_TORCH.items():

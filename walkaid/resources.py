@@ -39,12 +39,15 @@ def find_shipped_file(path: str | Path) -> Path:
     ``sounds/NAME``, the shipped copy (:func:`shipped_dir`), so ``walkaid run`` works from any
     folder. A path found nowhere is returned as given, for the caller's error message."""
     path = Path(path)
-    if path.is_absolute() or path.exists():
-        return path
-    if len(path.parts) > 1 and path.parts[0] in SHIPPED_FOLDERS:
-        candidate = shipped_dir(path.parts[0]).joinpath(*path.parts[1:])
-        if candidate.exists():
-            return candidate
+    try:  # a name too long, or under a folder that may not be searched: the caller's check says so
+        if path.is_absolute() or path.exists():
+            return path
+        if len(path.parts) > 1 and path.parts[0] in SHIPPED_FOLDERS:
+            candidate = shipped_dir(path.parts[0]).joinpath(*path.parts[1:])
+            if candidate.exists():
+                return candidate
+    except OSError:
+        pass
     return path
 
 

@@ -1,5 +1,7 @@
 """One answer to "what is this input": the same kinds, and the same refusals, for run and replay."""
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -93,3 +95,19 @@ def test_a_folder_of_walks_or_of_other_files_is_not_called_empty(tmp_path):
     (tmp_path / "notes" / "readme.txt").write_text("x")
     with pytest.raises(UserError, match="a folder with no walk.yaml and no images"):
         input_kind(tmp_path / "notes")
+
+
+def test_a_subfolder_that_may_not_be_searched_does_not_hide_what_the_folder_is(tmp_path, monkeypatch):
+    """Found by a reviewer: a USB stick's root-only lost+found made the folder-of-walks check a permission error."""
+    (tmp_path / "stick" / "lost+found").mkdir(parents=True)
+    (tmp_path / "stick" / "notes.txt").write_text("x")
+    is_file = Path.is_file
+
+    def locked(self):
+        if self.parent.name == "lost+found":
+            raise PermissionError(13, "Permission denied", str(self))
+        return is_file(self)
+
+    monkeypatch.setattr(Path, "is_file", locked)
+    with pytest.raises(UserError, match="a folder with no walk.yaml and no images"):
+        input_kind(tmp_path / "stick")

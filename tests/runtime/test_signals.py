@@ -1,5 +1,7 @@
 """Signals: while the loop runs a first signal only asks it to stop; otherwise a signal raises."""
 
+import multiprocessing
+import os
 import signal
 import threading
 import time
@@ -7,7 +9,8 @@ import time
 import pytest
 
 from walkaid.errors import Interrupted
-from walkaid.runtime.signals import Signals, describe
+from walkaid.errors import UserError
+from walkaid.runtime.signals import Signals, describe, worker_pool
 
 
 class FakeLoop:
@@ -133,3 +136,44 @@ def test_a_second_ctrl_c_while_the_model_loads_raises_at_once():
                 signal.raise_signal(signal.SIGINT)
                 signal.raise_signal(signal.SIGINT)
                 pytest.fail("the second Ctrl-C did not raise")
+
+
+def _worker_handlers(_):
+    return signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+
+
+def _dies(_):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _sleeps(seconds):
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def test_pool_workers_leave_signals_to_the_parent_and_end_with_it():
+    """Found by a reviewer: forked workers of `evaluate --jobs 2` inherited walkaid's raising SIGTERM handler
+    (tracebacks, and a broken pool ran on); a stopped parent waited for every running walk."""
+    def raising(signum, _frame):
+        raise Interrupted(signum)
+
+    previous = signal.signal(signal.SIGTERM, raising)
+    try:
+        with worker_pool(2) as pool:
+            assert list(pool.map(_worker_handlers, [0, 1])) == [(signal.SIG_IGN, signal.SIG_DFL)] * 2
+        with pytest.raises(UserError, match="a worker process died .*smaller --jobs"):
+            with worker_pool(2) as pool:
+                list(pool.map(_dies, [0]))
+        started = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            with worker_pool(2) as pool:
+                futures = [pool.submit(_sleeps, 30) for _ in range(6)]
+                time.sleep(1.0)  # both workers busy, one walk in the call queue, three waiting
+                raise KeyboardInterrupt
+        assert time.monotonic() - started < 10 and not any(f.done() and not f.cancelled() for f in futures)  # not waited for
+        deadline = time.monotonic() + 5
+        while multiprocessing.active_children() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert multiprocessing.active_children() == []  # the running ones ended
+    finally:
+        signal.signal(signal.SIGTERM, previous)

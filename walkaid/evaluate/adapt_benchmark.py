@@ -29,13 +29,13 @@ import hashlib
 import json
 import os
 import tempfile
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
 from walkaid.errors import UserError
+from walkaid.runtime.signals import worker_pool
 
 FORMAT = "walkaid-adapt/1"  # results.json's format, by which `evaluate --out` knows this suite's folder
 GUIDED_WALK_SEED_OFFSET = 500000
@@ -169,7 +169,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
                 per_building.append(_adapt_building(job))
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(jobs) as pool:
+            with worker_pool(jobs) as pool:
                 for result in pool.map(_adapt_building, work):
                     per_building.append(result)
                     bar.update(1)

@@ -20,7 +20,6 @@ import logging
 import math
 import os
 import tempfile
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import numpy as np
 from walkaid.errors import UserError
 from walkaid.outdir import atomic_write_text
 from walkaid.replay.metrics import MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
+from walkaid.runtime.signals import worker_pool
 
 log = logging.getLogger(__name__)
 
@@ -264,7 +264,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
                 per_walk.append(score_walk(job))
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(jobs) as pool:
+            with worker_pool(jobs) as pool:
                 per_walk = []
                 for result in pool.map(score_walk, work):
                     per_walk.append(result)

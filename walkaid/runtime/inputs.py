@@ -75,7 +75,7 @@ def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
             return "walk", None
         if image_files(path):
             return "images", None
-        walks = sorted(p.name for p in path.iterdir() if (p / WALK_META_FILE).is_file())
+        walks = sorted(p.name for p in path.iterdir() if _holds_walk(p))
         if walks:  # a folder of walks: name one of them
             return None, f"a folder of {len(walks)} walks ({', '.join(walks[:3])}{', ...' if len(walks) > 3 else ''}), not one walk: name one"
         suffixes = ", ".join(sorted(IMAGE_SUFFIXES))
@@ -85,6 +85,13 @@ def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
     if path.suffix.lower() in IMAGE_SUFFIXES:
         return None, "a single image"
     return "video", None
+
+
+def _holds_walk(folder: Path) -> bool:
+    try:
+        return (folder / WALK_META_FILE).is_file()
+    except OSError:  # a subfolder that may not be searched (a USB stick's lost+found)
+        return False
 
 
 def image_files(folder: Path) -> list[Path]:

@@ -124,6 +124,44 @@ class Signals:
         self.restore()
 
 
+def worker_signals() -> None:
+    """A worker process's initializer: the parent alone answers Ctrl-C, and SIGTERM ends the
+    worker at once (forked workers would inherit the parent's raising handler and print tracebacks)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextmanager
+def worker_pool(jobs: int, flag: str = "--jobs") -> Iterator:
+    """A ProcessPoolExecutor of ``jobs`` workers that ends with the parent: on Ctrl-C or SIGTERM
+    the queued work is cancelled and the running workers are ended, not waited for; a worker
+    that died (killed, out of memory) is one UserError line naming ``flag``."""
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from walkaid.errors import UserError
+
+    pool = ProcessPoolExecutor(jobs, initializer=worker_signals)
+    try:
+        yield pool
+    except BrokenProcessPool:
+        _end(pool)
+        raise UserError(f"a worker process died (killed, or out of memory?): run again, with a smaller {flag} "
+                        "if memory is short") from None
+    except BaseException:
+        _end(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _end(pool) -> None:
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython's own table of the workers
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+
+
 def describe(signum: int | None) -> str:
     """What a person did: "Ctrl-C" for SIGINT (or a plain KeyboardInterrupt), else the signal's name."""
     return "Ctrl-C" if signum in (None, signal.SIGINT) else signal.Signals(signum).name

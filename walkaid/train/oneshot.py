@@ -44,6 +44,7 @@ from pathlib import Path
 from walkaid.data.fisheye import View
 from walkaid.errors import Interrupted, UserError, finite_float
 from walkaid.outdir import check_writable_dir, require_empty_dir
+from walkaid.runtime.signals import worker_signals
 
 log = logging.getLogger(__name__)
 
@@ -98,12 +99,6 @@ def _simulate_one(job: tuple[str, int, float, int, float]) -> str:
     return out
 
 
-def _worker_signals() -> None:
-    """In a simulation worker: the parent alone answers Ctrl-C, and a SIGTERM ends the worker."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
 def simulate_all(simulate, jobs: list, processes: int) -> None:
     """``simulate`` over ``jobs`` in ``processes`` workers; a signal ends the workers with the parent.
 
@@ -117,7 +112,7 @@ def simulate_all(simulate, jobs: list, processes: int) -> None:
 
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        with multiprocessing.get_context().Pool(processes, initializer=_worker_signals) as pool:  # exit: terminate()
+        with multiprocessing.get_context().Pool(processes, initializer=worker_signals) as pool:  # exit: terminate()
             pool.map(simulate, jobs, chunksize=1)
     finally:
         for sig, handler in previous.items():
