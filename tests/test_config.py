@@ -151,7 +151,8 @@ def test_config_check_cli_missing_file_exit_2(tmp_path):
 def test_existing_cameras_files_and_urls_are_accepted(tmp_path):
     video = tmp_path / "v.mp4"
     video.write_bytes(b"")
-    for device in ("0", "2", str(video), str(tmp_path), "/dev/null", "rtsp://camera.local/stream"):
+    walk = _walk_folder(tmp_path / "walk")
+    for device in ("0", "2", str(video), str(walk), "/dev/null", "rtsp://camera.local/stream"):
         assert parse_config(f"camera:\n  device: {device}\n").camera.device in (device, int(device) if device.isdigit() else None)
 
 
@@ -243,8 +244,33 @@ def test_config_check_refuses_a_single_image_as_the_camera(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_text(f"camera:\n  device: {tmp_path / 'frame.png'}\n")
     result = _cli("config", "check", str(path))
-    assert result.returncode == 2 and "is a single image, not a camera" in result.stderr
+    assert result.returncode == 2 and "a single image; a folder of images plays as a camera" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def _walk_folder(folder):
+    folder.mkdir()
+    (folder / "walk.yaml").write_text("format: walkaid-walk/1\n")
+    return folder
+
+
+@pytest.mark.parametrize("case", ["empty folder", "folder of walks", "folder of other files"])
+def test_config_check_refuses_the_camera_folders_walkaid_run_refuses(tmp_path, case):
+    """config check and `walkaid run` give one answer (walkaid.runtime.inputs): it accepted any folder."""
+    from walkaid.errors import UserError
+    from walkaid.runtime.inputs import input_kind
+
+    device = tmp_path / "camera"
+    device.mkdir()
+    if case == "folder of walks":
+        _walk_folder(device / "w1"), _walk_folder(device / "w2")
+    elif case == "folder of other files":
+        (device / "notes.txt").write_text("x")
+    with pytest.raises(UserError) as refused:
+        input_kind(str(device))
+    with pytest.raises(ConfigError) as checked:
+        parse_config(f"camera:\n  device: {device}\n")
+    assert str(refused.value).split(": ", 1)[1] in str(checked.value)
 
 
 

@@ -16,7 +16,6 @@ the first), and every number finite.
 from __future__ import annotations
 
 import os
-import re
 import sys
 from pathlib import Path
 from typing import Literal
@@ -276,27 +275,6 @@ class WalkaidConfig(Section):
 # --------------------------------------------------------------------------- loading
 
 
-def camera_device_problem(device: int | str) -> str | None:
-    """Why ``camera.device`` names nothing usable here, or None.
-
-    Allowed: a camera index, a stream URL, an existing device (``/dev/...``) or an existing
-    video file or recorded-walk folder. Shared by ``config check`` and ``walkaid run``.
-    """
-    if isinstance(device, int):
-        return None if device >= 0 else f"{device} is not allowed: a camera index is 0 or more"
-    if device.isdigit() or re.match(r"^[a-z][a-z0-9+.-]*://", device):
-        return None
-    if os.path.isfile(device) and device.lower().endswith((".jpg", ".jpeg", ".png", ".bmp")):
-        return (f"{device!r} is a single image, not a camera (a folder of images plays as one, "
-                "3 per second: give the folder)")
-    if os.path.exists(device):
-        return None
-    if device.startswith("/dev/"):
-        return f"{device!r}: no such device (a camera index such as 0, an existing /dev/videoN, a video file or a walk folder)"
-    return (f"{device!r}: no such file, folder or device (a camera index such as 0, an existing /dev/videoN, "
-            "a video file or a walk folder)")
-
-
 WHAT = "a walkaid config"
 # Top-level sections only a training config (walkaid.train.config) has.
 TRAINING_ONLY_KEYS = frozenset({"gan", "invgen", "classifier", "reannotate", "temporal", "augment", "checkpoint"})
@@ -315,9 +293,12 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
                                    "`walkaid config default` writes one"])
     checked = check(WalkaidConfig, data, lines, source)
     if ("camera", "device") in checked.valid:
-        problem = camera_device_problem(checked.valid[("camera", "device")])
+        from walkaid.runtime.inputs import input_problem  # the same answer as `walkaid run`'s
+
+        device = checked.valid[("camera", "device")]
+        problem = input_problem(device)
         if problem is not None:
-            checked.add(("camera", "device"), problem)
+            checked.add(("camera", "device"), f"{device!r}: {problem}")
     sounds = checked.valid.get(("audio", "sounds_dir"))
     if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.sounds.check_sounds_dir
         checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "

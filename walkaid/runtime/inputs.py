@@ -48,14 +48,29 @@ class TimedImage:
 
 def input_kind(name: int | str | Path, allowed: tuple[str, ...] = LIVE_KINDS) -> str:
     """The kind of input ``name`` is (see the module doc); UserError when it is none of ``allowed``."""
+    kind, problem = _checked(name, allowed)
+    if problem is not None:
+        raise UserError(f"{name}: {problem}")
+    return kind
+
+
+def input_problem(name: int | str | Path, allowed: tuple[str, ...] = LIVE_KINDS) -> str | None:
+    """What :func:`input_kind` would refuse ``name`` for (what is wrong, then what is allowed), or None.
+
+    ``walkaid config check`` asks this of ``camera.device``, so it refuses what ``walkaid run`` refuses.
+    """
+    return _checked(name, allowed)[1]
+
+
+def _checked(name: int | str | Path, allowed: tuple[str, ...]) -> tuple[str | None, str | None]:
     kind, problem = _classify(name)
     if problem is None and kind not in allowed:
         problem = f"a {kind}, not a file"
     if problem == "no such file, folder or device" and "device" not in allowed:
         problem = "no such file or folder"
     if problem is not None:
-        raise UserError(f"{name}: {problem} (allowed: {_ALLOWED.get(allowed, ', '.join(allowed))})")
-    return kind
+        return None, f"{problem} (allowed: {_ALLOWED.get(allowed, ', '.join(allowed))})"
+    return kind, None
 
 
 def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
@@ -83,7 +98,7 @@ def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
             return None, f"an empty folder (no {WALK_META_FILE} and no images: {suffixes})"
         return None, f"a folder with no {WALK_META_FILE} and no images ({suffixes}) in it"
     if path.suffix.lower() in IMAGE_SUFFIXES:
-        return None, "a single image"
+        return None, f"a single image; a folder of images plays as a camera, {IMAGE_FOLDER_FPS:g} per second: give the folder"
     return "video", None
 
 
