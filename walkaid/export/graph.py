@@ -22,7 +22,7 @@ from torch.ao.quantization import DeQuantStub, QuantStub
 from torch.nn.utils.fusion import fuse_conv_bn_eval, fuse_linear_bn_eval
 
 from walkaid.export.subpixel import PhaseInterleave, subpixel_conv
-from walkaid.nets import Dis, Gen, InvGen, TemporalHead
+from walkaid.nets import Dis, Gen, InvGen, TemporalHead, residual_energies
 
 
 def _folded_down_stack(down: nn.Sequential) -> nn.Sequential:
@@ -127,7 +127,7 @@ class StepModel(nn.Module):
         embedded = self.embed(residual, dis_residual, dis_features).unsqueeze(1)  # (1, 1, 10k)
         out, (h, c) = self.lstm(embedded, (h, c))  # (1, 1, hidden)
         p = torch.sigmoid(self.out(out[:, 0])).reshape(-1)  # (1,)
-        return p, h, c, _energies(residual), generated
+        return p, h, c, residual_energies(residual), generated
 
     @torch.jit.export
     def embed(self, residual: torch.Tensor, dis_residual: torch.Tensor, dis_features: torch.Tensor) -> torch.Tensor:
@@ -160,16 +160,6 @@ class StepModel(nn.Module):
         self, x: torch.Tensor, h: torch.Tensor, c: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         return self.step(x, h, c)
-
-
-def _energies(residual: torch.Tensor) -> torch.Tensor:
-    """walkaid.nets.residual_energies, repeated here in TorchScript-friendly form (tested equal)."""
-    size = residual.shape[-1]
-    lower = residual[:, :, size // 2 :, :].mean(dim=(1, 2))  # (B, S)
-    third = size // 3
-    return torch.stack(
-        (lower[:, :third].mean(1), lower[:, third : size - third].mean(1), lower[:, size - third :].mean(1)), dim=1
-    )
 
 
 def build_step_model(nets: dict[str, nn.Module]) -> StepModel:
