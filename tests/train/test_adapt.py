@@ -55,6 +55,7 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     assert set(read_metadata(out)["adapted"]["held_out_references"]) == {"always_unsafe", "never_unsafe"}
     adapted = read_metadata(out)["adapted"]
     assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
+    assert adapted["settings"]["lam"] == adapted["invgen_lambda"] is not None  # the lambda it was fine-tuned with
     certified = adapted["frames"] - adapted["excluded_frames"]
     assert adapted["frames"] == 180 and adapted["train_frames"] == round(0.75 * certified)
     # the held-out part is every frame after the cut, certified or not, as the LSTM meets it live
@@ -169,13 +170,13 @@ def test_a_resumed_fine_tune_equals_an_uninterrupted_one(tmp_path):
 
     nets = untrained_nets(image_size=32, width=8, seed=0)
     images = torch.from_numpy(np.random.default_rng(1).integers(0, 255, (40, 3, 32, 32), dtype=np.uint8))
-    whole, _ = adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=6, batch_size=8), 0.1, progress=False)
+    whole, _ = adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=6, batch_size=8, lam=0.1), progress=False)
     work = tmp_path / "work.pt"
-    adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=3, batch_size=8), 0.1, checkpoint=work, progress=False)
-    resumed, info = adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=6, batch_size=8), 0.1, checkpoint=work, progress=False)
+    adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=3, batch_size=8, lam=0.1), checkpoint=work, progress=False)
+    resumed, info = adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=6, batch_size=8, lam=0.1), checkpoint=work, progress=False)
     assert info["steps"] == 6
     with pytest.raises(ValueError, match="more than the 3 asked for"):  # a work file further on is not silently used
-        adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=3, batch_size=8), 0.1, checkpoint=work, progress=False)
+        adapt.fine_tune(nets, images, adapt.AdaptSettings(steps=3, batch_size=8, lam=0.1), checkpoint=work, progress=False)
     for name in ("gen", "invgen"):
         for a, b in zip(whole[name].state_dict().values(), resumed[name].state_dict().values()):
             assert torch.equal(a, b)

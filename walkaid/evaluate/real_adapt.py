@@ -219,7 +219,9 @@ def adapt_environment(nets: dict[str, nn.Module], positives: np.ndarray, setting
     n_hold = max(1, int(round(len(order) * settings.holdout_fraction)))
     hold, train = order[:n_hold], order[n_hold:]
     x_train = torch.from_numpy(np.ascontiguousarray(positives[np.sort(train)])).permute(0, 3, 1, 2).contiguous()
-    tuned, info = fine_tune(nets, x_train, settings, settings.lam or 0.0, checkpoint=checkpoint, progress=False)
+    if settings.lam is None:
+        settings = replace(settings, lam=0.0)
+    tuned, info = fine_tune(nets, x_train, settings, checkpoint=checkpoint, progress=False)
     held = positives[np.sort(hold)]
     frac = MAX_BLOCKED_FRACTION
     rules = OneClassRules.fit(residual_maps(tuned, positives[np.sort(train)]), residual_maps(tuned, held))

@@ -88,7 +88,7 @@ class AdaptSettings:
     steps: int = 400  # optimizer steps of the fine-tuning
     batch_size: int = 32
     lr: float = 5e-5  # Adam, a quarter of the training rate: a nudge, not a new model
-    lam: float | None = None  # InvGen's lambda; None = the one the checkpoint was trained with
+    lam: float | None = None  # InvGen's lambda; None = the one the model was trained with (filled in before fine_tune)
     holdout_fraction: float = 0.25
     min_positives: int = 90  # 30 s at 3 Hz
     max_excluded_fraction: float = 0.5
@@ -170,15 +170,19 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
     return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear, before_t)
 
 
-def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings, lam: float,
+def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings,
               checkpoint: Path | None = None, progress: bool = True) -> tuple[dict[str, nn.Module], dict]:
-    """InvGen and Gen fine-tuned on ``positives`` (uint8), Dis frozen; resumes from ``checkpoint``."""
+    """InvGen and Gen fine-tuned on ``positives`` (uint8), Dis frozen, with ``settings.lam``; resumes from ``checkpoint``."""
     from tqdm import tqdm
 
     from walkaid.train.augment import augment, step_rng
     from walkaid.train.config import AugmentSettings
     from walkaid.train.data import to_float
     from walkaid.train.loop import STOP, Interrupted
+
+    if settings.lam is None:
+        raise ValueError("fine_tune needs settings.lam: the lambda the model's InvGen was trained with")
+    lam = settings.lam
 
     nets = {k: copy.deepcopy(v) for k, v in nets.items()}
     gen, invgen, dis = nets["gen"], nets["invgen"], nets["dis"]

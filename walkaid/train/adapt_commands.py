@@ -6,6 +6,7 @@ import argparse
 import hashlib
 import json
 import logging
+from dataclasses import replace
 from pathlib import Path
 
 from walkaid.errors import finite_float
@@ -200,6 +201,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     view = View.from_meta(payload.get("view"))
     # InvGen's lambda as trained (the stage checkpoint records it; combined checkpoints may not: the cpu preset's 0.3)
     lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
+    if settings.lam is None:
+        settings = replace(settings, lam=lam)
+    lam = settings.lam
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
     images, times, keep, clear, names, excluded = [], [], [], [], [], 0
@@ -258,7 +262,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     work = out.with_name(f".{out.name}.adapt-{key}.pt")
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
-        tuned, info = adapt.fine_tune(nets, positives.train, settings, lam, checkpoint=work, progress=progress)
+        tuned, info = adapt.fine_tune(nets, positives.train, settings, checkpoint=work, progress=progress)
 
     # (3) the output calibrated on the caregiver's exclusions before the cut, then the operating
     # point on the held-out part, before and after
