@@ -262,7 +262,7 @@ def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
     return {
         "frames": int(len(truth)),
         "accuracy": _nan_for_none(accuracy(every)),
-        **balanced_accuracy(counts),
+        **recalls(counts),
         **counts,
         "precision": _nan_for_none(precision(every)),
         "state_accuracy": _balanced(~unsafe[truth], unsafe[~truth]),
@@ -303,7 +303,7 @@ def called_blocked_by_distance(p: np.ndarray, distance_m: np.ndarray, d: Definit
     out = {}
     for k, name in enumerate(distance_bands(d)):
         at = scored & (band == k)
-        out[name] = {"frames": int(at.sum()), "called_blocked": int(np.sum(p[at] < 0.5))}
+        out[name] = {"frames": int(at.sum()), "called_blocked": int(np.sum(~called_traversable(p[at])))}
     return _with_fractions(out)
 
 
@@ -315,8 +315,12 @@ def _nan_for_none(value: float | None) -> float:
     return math.nan if value is None else value
 
 
-def balanced_accuracy(counts: dict) -> dict:
-    """Recalls of both classes and their mean from the counts of :func:`frame_scores` (NaN if a class is absent)."""
+def recalls(counts: dict) -> dict:
+    """Both classes' recalls and their mean (balanced accuracy) from the counts of :func:`frame_scores`.
+
+    Unlike :func:`walkaid.metrics.balanced_accuracy`, which averages the classes present, the
+    mean is NaN when a class is absent: a walk with no blocked frame says nothing of blocked recall.
+    """
     free = _nan_for_none(ratio(counts["traversable_right"], counts["traversable_frames"]))
     blocked = _nan_for_none(ratio(counts["blocked_right"], counts["blocked_frames"]))
     return {"balanced_accuracy": (free + blocked) / 2, "traversable_recall": free, "blocked_recall": blocked}
@@ -418,7 +422,7 @@ def combine(results: list[dict]) -> dict:
     bands = {name: {key: sum(r["per_distance"][name][key] for r in results) for key in ("frames", "called_blocked")}
              for name in (results[0]["per_distance"] if results else {})}
     return {
-        "per_frame": {**balanced_accuracy(counts), **counts},
+        "per_frame": {**recalls(counts), **counts},
         "per_distance": _with_fractions(bands),
         "hazards_scored": hazards, "hazards_warned": warned, "hazards_missed": hazards - warned,
         "warned_fraction": ratio(warned, hazards),
