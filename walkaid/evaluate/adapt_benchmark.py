@@ -28,7 +28,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
@@ -51,18 +50,12 @@ TITLES = {"before": "model before adapting", "after": "model after adapting", "o
 def guided_walk(seed: int, duration_s: float, camera_height_m: float) -> Path:
     """The cached guided walk through building ``seed`` (simulated now if missing)."""
     from walkaid.data.sim import SIM_VERSION
-    from walkaid.data.sim.simulate import SimSettings, simulate_walk
+    from walkaid.data.sim.simulate import SimSettings, cached_walk
     from walkaid.resources import cache_dir
 
     walk_seed = seed + GUIDED_WALK_SEED_OFFSET
     path = cache_dir() / "adapt" / f"guided-{seed}-w{walk_seed}-{duration_s:g}s-{camera_height_m:g}m-{SIM_VERSION}"
-    if (path / "walk.yaml").exists():
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".sim-") as tmp:
-        simulate_walk(Path(tmp) / "walk", seed, SimSettings(seconds=duration_s, camera_height_m=camera_height_m), walk_seed=walk_seed)
-        (Path(tmp) / "walk").replace(path)
-    return path
+    return cached_walk(path, seed, SimSettings(seconds=duration_s, camera_height_m=camera_height_m), walk_seed=walk_seed)
 
 
 def caregiver_excludes(t_s: np.ndarray, traversable: np.ndarray, pad_s: float = EXCLUDE_PAD_S) -> list[tuple[float, float]]:

@@ -19,7 +19,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -77,24 +76,13 @@ def seeds_text(seeds: list[int]) -> str:
 
 
 def walk_path(spec: WalkSpec) -> Path:
-    """The cached walk of ``spec``, simulated now (atomically) if it is not there yet."""
+    """The cached walk of ``spec``, simulated now if it is not there yet."""
     from walkaid.data.sim import SIM_VERSION
-    from walkaid.data.sim.simulate import SimSettings, simulate_walk
+    from walkaid.data.sim.simulate import SimSettings, cached_walk
     from walkaid.resources import cache_dir
 
     path = cache_dir() / "warnings" / f"wearer-{spec.seed}-{spec.duration_s:g}s-{spec.camera_height_m:g}m-{SIM_VERSION}"
-    if (path / "walk.yaml").exists():
-        return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".sim-") as tmp:
-        settings = SimSettings(seconds=spec.duration_s, camera_height_m=spec.camera_height_m)
-        simulate_walk(Path(tmp) / "walk", spec.seed, settings)
-        try:
-            (Path(tmp) / "walk").replace(path)
-        except OSError:  # another process finished the same walk first
-            if not (path / "walk.yaml").exists():
-                raise
-    return path
+    return cached_walk(path, spec.seed, SimSettings(seconds=spec.duration_s, camera_height_m=spec.camera_height_m))
 
 
 def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import logging
 import shutil
-import tempfile
 from pathlib import Path
 
 from walkaid.errors import UserError
@@ -30,7 +29,7 @@ def shipped_model_path() -> Path:
 
 def demo_walk(seed: int, duration_s: float) -> Path:
     """The cached demo walk for ``seed``, simulated now if it is not in the cache yet."""
-    from walkaid.data.sim.simulate import SimSettings, simulate_walk
+    from walkaid.data.sim.simulate import SimSettings, cached_walk
     from walkaid.data.walk import open_walk
 
     from walkaid.data.sim import SIM_VERSION
@@ -48,11 +47,8 @@ def demo_walk(seed: int, duration_s: float) -> Path:
     print(f"simulating a {duration_s:g} s walk (seed {seed}) once; it is cached in {walk_dir}")
     from tqdm import tqdm
 
-    with tempfile.TemporaryDirectory(dir=walk_dir.parent, prefix=".demo-walk-") as tmp:
-        with tqdm(total=int(duration_s * settings.fps), unit="frame", desc="simulate", leave=False, disable=None) as bar:
-            simulate_walk(Path(tmp) / "walk", seed, settings, progress=lambda done, total: bar.update(done - bar.n))
-        (Path(tmp) / "walk").replace(walk_dir)  # only a complete walk reaches the cache
-    return walk_dir
+    with tqdm(total=int(duration_s * settings.fps), unit="frame", desc="simulate", leave=False, disable=None) as bar:
+        return cached_walk(walk_dir, seed, settings, progress=lambda done, total: bar.update(done - bar.n))
 
 
 def run_demo(model_path: str | None = None, seed: int = 1, duration_s: float = 120.0, out_dir: str | None = None) -> int:

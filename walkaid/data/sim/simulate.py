@@ -7,6 +7,7 @@ frames and rows without writing anything; :func:`benchmark` measures rendering s
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,7 @@ from walkaid.data.sim.render import CameraPose, Renderer, RenderSettings
 from walkaid.data.sim.truth import GroundTruth, TruthSettings
 from walkaid.data.sim.walker import WalkerSettings, WalkerTrack, simulate_walker
 from walkaid.data.sim.wearer import WearerSettings, simulate_wearer
-from walkaid.data.walk import CameraModel, TruthRow, WalkMeta
+from walkaid.data.walk import META_FILE, CameraModel, TruthRow, WalkMeta
 from walkaid.data.walk_writer import WalkWriter
 
 STEREO_BASELINE_M = 0.115
@@ -169,6 +170,28 @@ def simulate_walk(out_dir: str | Path, seed: int, settings: SimSettings = SimSet
     return Path(out_dir)
 
 
+def cached_walk(path: str | Path, seed: int, settings: SimSettings = SimSettings(),
+                progress: Callable[[int, int], None] | None = None, walk_seed: int | None = None) -> Path:
+    """The simulated walk at ``path`` (a cache entry), simulated there first if it is not there yet.
+
+    The walk is written to a hidden folder beside ``path`` and moved into place only when
+    complete, so a stopped simulation leaves no half walk behind; when another process finishes
+    the same walk first, its copy is kept. Arguments as :func:`simulate_walk`.
+    """
+    path = Path(path)
+    if (path / META_FILE).exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}-") as tmp:
+        simulate_walk(Path(tmp) / "walk", seed, settings, progress, walk_seed)
+        try:
+            (Path(tmp) / "walk").replace(path)
+        except OSError:  # another process finished the same walk first
+            if not (path / META_FILE).exists():
+                raise
+    return path
+
+
 def benchmark(size_px: int = 256, frames: int = 120, seed: int = 0, with_depth: bool = False) -> dict:
     """Rendering speed on this machine (one thread): frames per second, mono, at ``size_px``.
 
@@ -189,5 +212,5 @@ def benchmark(size_px: int = 256, frames: int = 120, seed: int = 0, with_depth: 
             "depth": with_depth}
 
 
-__all__ = ["SimSettings", "SimFrame", "simulate_walk", "render_walk", "benchmark", "walk_meta",
+__all__ = ["SimSettings", "SimFrame", "simulate_walk", "cached_walk", "render_walk", "benchmark", "walk_meta",
            "straight_corridor", "generate_building"]
