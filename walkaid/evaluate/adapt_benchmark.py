@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
+from walkaid.jsonsafe import json_safe
 from walkaid.runtime.signals import worker_pool
 
 FORMAT = "walkaid-adapt/1"  # results.json's format, by which `evaluate --out` knows this suite's folder
@@ -128,7 +129,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
 
     from walkaid.config import load_config
     from walkaid.evaluate.runs import code_hash
-    from walkaid.evaluate.warning_benchmark import rounded, check_walk
+    from walkaid.evaluate.warning_benchmark import check_walk
     from walkaid.outdir import atomic_write_text
     from walkaid.replay.metrics import combine
     from walkaid.runtime.model import load_model, resolve_model_path
@@ -179,7 +180,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
                                                                   "clear_time_unsafe_fraction")}
                              for row in ROWS}} for b in per_building],
     }
-    results = rounded(results)
+    results = json_safe(results, digits=4)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     text = results_markdown(results)

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from walkaid import __version__
+from walkaid.jsonsafe import json_safe
 from walkaid.outdir import atomic_write_text
 
 
@@ -106,22 +107,9 @@ class Report:
             "tables": [{"title": t.title, "columns": [k for k, _, _ in t.columns], "rows": t.rows} for t in self.tables],
             "unavailable": self.unavailable, "notes": self.notes, "figures": [n for n, _ in self.figures], **self.data,
         }
-        atomic_write_text(self.out / "results.json", json.dumps(_clean(payload), indent=2, allow_nan=False) + "\n")
+        atomic_write_text(self.out / "results.json", json.dumps(json_safe(payload), indent=2, allow_nan=False) + "\n")
         atomic_write_text(self.out / "results.md", "\n".join(md) + "\n")
         return self.out / "results.md"
-
-
-def _clean(value):
-    """JSON-safe: NaN / inf become null, numpy scalars and arrays become Python values."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if hasattr(value, "tolist"):
-        return _clean(value.tolist())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def pyplot():

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from walkaid.errors import UserError
+from walkaid.jsonsafe import json_safe
 from walkaid.outdir import atomic_write_text
 from walkaid.replay.metrics import MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
 from walkaid.runtime.signals import worker_pool
@@ -111,17 +111,6 @@ def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     model_p = dict(zip(trace.frame.tolist(), trace.p.tolist()))
     result["model"] = evaluate(truth=walk.truth, **simulate_ticks(trace, config, settings, {**parts, "model": RecordedModel(model_p)}))
     return {**result, **reference_rows(trace, config, settings, parts)}
-
-
-def rounded(value):
-    """``value`` with every float rounded to 4 places (non-finite: None), through dicts and lists: for results.json."""
-    if isinstance(value, float):
-        return None if not math.isfinite(value) else round(value, 4)
-    if isinstance(value, dict):
-        return {k: rounded(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [rounded(v) for v in value]
-    return value
 
 
 def _cell(value, key: str) -> str:
@@ -268,7 +257,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
                                                                          for row in ROWS}} for w in per_walk},
         "encounters": {str(w["seed"]): w["model"]["encounters"] for w in per_walk},
     }
-    results = rounded(results)
+    results = json_safe(results, digits=4)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     atomic_write_text(out / "results.md", results_markdown(results))

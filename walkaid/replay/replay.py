@@ -36,6 +36,7 @@ import numpy as np
 
 from walkaid import __version__
 from walkaid.errors import Interrupted, UserError
+from walkaid.jsonsafe import json_safe
 from walkaid.outdir import atomic_write_text, check_writable_dir, require_empty_dir
 from walkaid.replay.inputs import ReplayInput, open_input
 from walkaid.runtime.loop import TickRecord
@@ -361,15 +362,4 @@ def summary_model_name(parts: dict[str, Any]) -> str | None:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    def clean(value):
-        if isinstance(value, float):
-            return value if math.isfinite(value) else None
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [clean(v) for v in value]
-        if isinstance(value, np.generic):
-            return clean(value.item())
-        return value
-
-    atomic_write_text(path, json.dumps(clean(data), indent=2) + "\n")
+    atomic_write_text(path, json.dumps(json_safe(data), indent=2) + "\n")

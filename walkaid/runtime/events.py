@@ -14,28 +14,15 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import queue
 import threading
 from pathlib import Path
 from typing import Any
 
+from walkaid.jsonsafe import json_safe
+
 log = logging.getLogger(__name__)
-
-
-def _clean(value: Any) -> Any:
-    """JSON-safe: NaN/inf become null, tuples lists, enums their value."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if hasattr(value, "value") and isinstance(getattr(value, "value"), (str, int)):
-        return value.value
-    return value
-
 
 
 def event_log_path(setting: str) -> Path:
@@ -70,7 +57,7 @@ class EventLog:
     def write(self, record: dict[str, Any]) -> None:
         """Append one record (one line) and flush it to the OS (from any thread); with ``background``,
         hand it to the writer thread without waiting for the storage."""
-        line = json.dumps(_clean(record), separators=(",", ":"), allow_nan=False) + "\n"
+        line = json.dumps(json_safe(record), separators=(",", ":"), allow_nan=False) + "\n"
         if self._queue is None:
             with self._lock:
                 self._write(line)

@@ -1,0 +1,28 @@
+"""Values as plain JSON: what results.json, summary.json and the event log write.
+
+NaN and infinity become null (JSON has neither, and a reader should see "not measured", not a
+number), numpy scalars and arrays become Python numbers and lists, enums their value, tuples
+lists, keys strings; floats are rounded to ``digits`` places where that is asked for.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from typing import Any
+
+
+def json_safe(value: Any, digits: int | None = None) -> Any:
+    if isinstance(value, dict):
+        return {str(k): json_safe(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v, digits) for v in value]
+    if isinstance(value, enum.Enum):
+        return value.value
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return json_safe(value.tolist(), digits)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return None
+        return value if digits is None else round(value, digits)
+    return value
