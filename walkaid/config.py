@@ -118,7 +118,7 @@ class RateConfig(Section):
 SENSITIVITY_PRESETS: dict[str, dict[str, float]] = {
     # Lower t_enter / longer dwell_enter_s = fewer false alarms but later (or missed) warnings. Quiet
     # ends an alarm as standard does: a higher t_exit or longer dwell_exit_s would hold every alarm on
-    # into clear walking (session 25: 8.8 false alarms per 10 min on the tuning walks, standard 2.2).
+    # into clear walking (the model card: 8.8 false alarms per 10 min on the tuning walks, standard 2.2).
     "quiet": {"t_enter": 0.35, "t_exit": 0.6, "dwell_enter_s": 1.0, "dwell_exit_s": 1.0},
     "standard": {"t_enter": 0.45, "t_exit": 0.6, "dwell_enter_s": 0.6, "dwell_exit_s": 1.0},
     "sensitive": {"t_enter": 0.55, "t_exit": 0.7, "dwell_enter_s": 0.3, "dwell_exit_s": 1.0},

@@ -12,7 +12,7 @@ from walkaid.cli import main
 from walkaid.data.annotate import speed_rule
 from walkaid.data.build import BuildOptions, build_dataset, sample_hand_labels
 from walkaid.data.dataset import fingerprint, load_dataset
-from walkaid.data.flip import flip_horizontal, random_flip
+from walkaid.data.flip import flip_horizontal
 from walkaid.data.importers import import_gonet
 from walkaid.data.splits import assign_splits
 from walkaid.data.walk import LabelRow, open_walk
@@ -248,8 +248,6 @@ def test_flip_mono_and_stereo():
     nchw = torch.from_numpy(np.moveaxis(images, -1, 1).copy())
     out = flip_horizontal(nchw, stereo=True, channel_axis=-3)
     np.testing.assert_array_equal(np.moveaxis(out.numpy(), 1, -1), flipped)
-    batch, _ = random_flip(mono, np.random.default_rng(1), p=1.0)
-    np.testing.assert_array_equal(batch, flip_horizontal(mono))
 
 
 def test_pure_helpers():

@@ -25,8 +25,6 @@ from typing import Iterable
 
 import numpy as np
 
-# Kept importable from here: walkaid/train/augment.py takes the flip from this module.
-from walkaid.data.flip import flip_horizontal  # noqa: F401
 from walkaid.errors import UserError
 
 DATASET_FORMAT = "walkaid-dataset/1"

@@ -30,26 +30,3 @@ def flip_horizontal(images, stereo: bool = False, channel_axis: int = -1, width_
         left, right = np.split(flipped, 2, axis=channel_axis)
         flipped = np.concatenate([right, left], axis=channel_axis)
     return np.ascontiguousarray(flipped)
-
-
-def flip_depth(depth):
-    """Mirror depth maps (N, S, S) or (S, S) left-right, to go with :func:`flip_horizontal`."""
-    if hasattr(depth, "detach"):
-        import torch
-
-        return torch.flip(depth, dims=(depth.ndim - 1,))
-    return np.ascontiguousarray(np.flip(depth, axis=-1))
-
-
-def random_flip(images, rng: np.random.Generator, stereo: bool = False, p: float = 0.5, depth=None):
-    """Flip each image of a batch (N, S, S, C) with probability ``p``; returns (images, depth)."""
-    flip = rng.random(len(images)) < p
-    out = np.array(images, copy=True)
-    if flip.any():
-        out[flip] = flip_horizontal(out[flip], stereo=stereo)
-    if depth is None:
-        return out, None
-    depth_out = np.array(depth, copy=True)
-    if flip.any():
-        depth_out[flip] = flip_depth(depth_out[flip])
-    return out, depth_out

@@ -27,8 +27,8 @@ exactly these definitions:
   alarm still sounding when clear walking begins (the wearer hears it all the same). So an
   alarm that never stops raises one per stretch of clear walking, not none. They are rated per
   10 minutes of clear walking, and the share of clear-walking time spent UNSAFE is reported
-  beside them. (Until session 24 only onsets during clear walking counted; "always UNSAFE"
-  then scored no false alarm at all.)
+  beside them. (Counting only the onsets during clear walking would let "always UNSAFE" score
+  no false alarm at all.)
 - **why a hazard was missed** (per missed encounter, from p at the ticks of its blocked run up
   to the crossing): ``unseen`` if p never fell below 0.5 (the model did not see it, even at the
   1 m line); ``late`` if p first fell below 0.5 after the check; ``not_held`` if it fell below

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import torch
 
-from walkaid.data.dataset import flip_horizontal
+from walkaid.data.flip import flip_horizontal
 
 
 def step_rng(seed: int, step: int, salt: int) -> np.random.Generator:
