@@ -50,8 +50,7 @@ def torch_device(name: str):
 
 
 def _train(args: argparse.Namespace) -> int:
-    from walkaid.config import MAX_THREADS
-    from walkaid.train.config import load_train_config, preset_yaml
+    from walkaid.train.config import preset_yaml
 
     if args.print_preset:
         if args.stage or args.out or args.resume:
@@ -59,71 +58,23 @@ def _train(args: argparse.Namespace) -> int:
                             "give no stage, --out or --resume with it")
         sys.stdout.write(preset_yaml(args.print_preset))
         return 0
-    if not args.stage:
-        raise UserError(f"name what to train: walkaid train {{{','.join(TARGETS)}}} (or --print-preset NAME)")
-    if args.resume and args.out:
-        raise UserError("--resume RUN continues RUN in place; --out is for a new run (give one of them)")
-    if not args.resume and args.stage not in ("gan", "all"):
-        raise UserError(f"a new run starts with `train gan` or `train all`; `train {args.stage}` continues one: add --resume RUN")
-    if args.gan_from and (args.resume or args.stage != "all"):
-        raise UserError("--gan-from starts a new run that trains everything after the GAN: use it with `train all` (a new run), not with --resume or another stage")
-    if args.resume and args.config:
-        raise UserError(f"--resume uses {args.resume}/config.yaml (edit that file to change a resumed run); drop --config")
+    _check_arguments(args)
 
     import torch
 
-    from walkaid.train.data import check_model_fits, open_dataset
-    from walkaid.train.distributed import barrier, broadcast, setup_from_env
-    from walkaid.train.inherit import check_source, inherit_gan
+    from walkaid.train.distributed import barrier, setup_from_env
+    from walkaid.train.inherit import inherit_gan
     from walkaid.train.loop import Interrupted, graceful_stop
-    from walkaid.train.pipeline import check_data, run_stages, stages_for
-    from walkaid.train.run import Context, Run
+    from walkaid.train.pipeline import run_stages
+    from walkaid.train.run import Context
 
-    if not 1 <= args.threads <= MAX_THREADS:
-        raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     torch.set_num_threads(args.threads)
     device = torch_device(args.device)
     dist = setup_from_env(device.type)
     if device.type == "cuda":
         device = torch.device("cuda", dist.local_rank)
         torch.cuda.set_device(device)
-    if args.resume:
-        run, cfg = Run.open(args.resume, dist.is_main)
-        data = args.data or run.info.get("dataset")
-        if not args.data and data and not Path(data).is_dir():
-            raise UserError(f"{args.resume} was started on the dataset {data}, which is no longer there: if it moved, "
-                            "resume with --data and its new place")
-    else:
-        cfg = load_train_config(args.config or "cpu")
-        data = args.data or cfg.dataset
-        if not data:
-            raise UserError("no dataset: pass --data DIR (a `walkaid dataset build` folder) or set dataset: in the config")
-    ds = open_dataset(data)
-    if args.resume:  # the arrays themselves, not only dataset.json's word: a damaged or edited file is not the data
-        from walkaid.data.dataset import fingerprint
-
-        now = fingerprint(ds.path)
-        if now != ds.fingerprint:
-            raise UserError(f"{ds.path}: its arrays changed since it was built (fingerprint {now[:12]}..., dataset.json "
-                            f"says {ds.fingerprint[:12]}...): rebuild it, or resume with the data the run started with")
-    if args.resume and run.info.get("data_fingerprint") not in (None, ds.fingerprint):
-        started = f"{args.resume} was started on dataset {str(run.info['data_fingerprint'])[:12]}..."
-        raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {started}; a run trains on one dataset: "
-                        "leave --data out, or start a new run" if args.data else
-                        f"{data}: now holds dataset {ds.fingerprint[:12]}..., but {started} (rebuilt since?); a run "
-                        "trains on one dataset: pass --data with that one, or start a new run")
-    check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
-    if not args.resume:
-        probe = Context(Run(".", False), cfg, ds, device, dist)  # checks before anything is written
-        taken = ("gan", "invgen") if args.gan_from else ()
-        check_data(probe, tuple(s for s in stages_for(args.stage) if s not in taken))
-        source = check_source(args.gan_from, probe) if args.gan_from else None
-        out = broadcast(dist, args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}-{args.stage}")
-        run = Run.create(out, cfg, ds, device.type, dist.is_main) if dist.is_main else None
-        barrier(dist)
-        run = run or Run(out, False)
-    if args.resume and args.data and dist.is_main:  # the same data (checked above), perhaps moved: remember where
-        run.update_info(dataset=str(Path(args.data).resolve()))
+    run, cfg, ds, source = _resumed_run(args, dist) if args.resume else _new_run(args, device, dist)
     run.note_command(sys.argv[1:], str(device))
     ctx = Context(run, cfg, ds, device, dist, progress=not args.no_progress)
     if args.gan_from and dist.is_main:
@@ -142,3 +93,74 @@ def _train(args: argparse.Namespace) -> int:
         done = run.path / ("summary.md" if (run.path / "summary.md").is_file() else "run.json")
         print(f"walkaid train {args.stage}: done; run directory {run.path} (see {done.name})")
     return 0
+
+
+def _check_arguments(args: argparse.Namespace) -> None:
+    """The options against each other, before anything heavy is imported."""
+    from walkaid.config import MAX_THREADS
+
+    if not args.stage:
+        raise UserError(f"name what to train: walkaid train {{{','.join(TARGETS)}}} (or --print-preset NAME)")
+    if args.resume and args.out:
+        raise UserError("--resume RUN continues RUN in place; --out is for a new run (give one of them)")
+    if not args.resume and args.stage not in ("gan", "all"):
+        raise UserError(f"a new run starts with `train gan` or `train all`; `train {args.stage}` continues one: add --resume RUN")
+    if args.gan_from and (args.resume or args.stage != "all"):
+        raise UserError("--gan-from starts a new run that trains everything after the GAN: use it with `train all` (a new run), not with --resume or another stage")
+    if args.resume and args.config:
+        raise UserError(f"--resume uses {args.resume}/config.yaml (edit that file to change a resumed run); drop --config")
+    if not 1 <= args.threads <= MAX_THREADS:
+        raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
+
+
+def _resumed_run(args: argparse.Namespace, dist):
+    """(run, config, dataset, None) of ``--resume RUN``: its own config, and the dataset it started on, unchanged."""
+    from walkaid.data.dataset import fingerprint
+    from walkaid.train.data import check_model_fits, open_dataset
+    from walkaid.train.run import Run
+
+    run, cfg = Run.open(args.resume, dist.is_main)
+    data = args.data or run.info.get("dataset")
+    if not args.data and data and not Path(data).is_dir():
+        raise UserError(f"{args.resume} was started on the dataset {data}, which is no longer there: if it moved, "
+                        "resume with --data and its new place")
+    ds = open_dataset(data)
+    now = fingerprint(ds.path)  # the arrays themselves, not only dataset.json's word: a damaged or edited file is not the data
+    if now != ds.fingerprint:
+        raise UserError(f"{ds.path}: its arrays changed since it was built (fingerprint {now[:12]}..., dataset.json "
+                        f"says {ds.fingerprint[:12]}...): rebuild it, or resume with the data the run started with")
+    if run.info.get("data_fingerprint") not in (None, ds.fingerprint):
+        started = f"{args.resume} was started on dataset {str(run.info['data_fingerprint'])[:12]}..."
+        raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {started}; a run trains on one dataset: "
+                        "leave --data out, or start a new run" if args.data else
+                        f"{data}: now holds dataset {ds.fingerprint[:12]}..., but {started} (rebuilt since?); a run "
+                        "trains on one dataset: pass --data with that one, or start a new run")
+    check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
+    if args.data and dist.is_main:  # the same data (checked above), perhaps moved: remember where
+        run.update_info(dataset=str(Path(args.data).resolve()))
+    return run, cfg, ds, None
+
+
+def _new_run(args: argparse.Namespace, device, dist):
+    """(run, config, dataset, --gan-from source) of a new run, everything checked before its folder is made."""
+    from walkaid.train.config import load_train_config
+    from walkaid.train.data import check_model_fits, open_dataset
+    from walkaid.train.distributed import barrier, broadcast
+    from walkaid.train.inherit import check_source
+    from walkaid.train.pipeline import check_data, stages_for
+    from walkaid.train.run import Context, Run
+
+    cfg = load_train_config(args.config or "cpu")
+    data = args.data or cfg.dataset
+    if not data:
+        raise UserError("no dataset: pass --data DIR (a `walkaid dataset build` folder) or set dataset: in the config")
+    ds = open_dataset(data)
+    check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
+    probe = Context(Run(".", False), cfg, ds, device, dist)  # checks before anything is written
+    taken = ("gan", "invgen") if args.gan_from else ()
+    check_data(probe, tuple(s for s in stages_for(args.stage) if s not in taken))
+    source = check_source(args.gan_from, probe) if args.gan_from else None
+    out = broadcast(dist, args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}-{args.stage}")
+    run = Run.create(out, cfg, ds, device.type, dist.is_main) if dist.is_main else None
+    barrier(dist)
+    return run or Run(out, False), cfg, ds, source
