@@ -6,7 +6,7 @@ import argparse
 import hashlib
 import json
 import logging
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from walkaid.errors import finite_float
@@ -154,60 +154,39 @@ def missed_targets(held_out: dict, settings) -> list[str]:
     return missed
 
 
-def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple[float, float]], settings,
-                config_path: str | None = None, int8: bool = False, calibration_frames: int = 128,
-                progress: bool = True, use_simulator_truth: bool = True) -> dict:
-    """Adapt ``model`` on ``walks`` and write ``out`` (and its checkpoint beside it); returns the summary.
+@dataclass
+class _WalkFrames:
+    """The adaptation walks as the live loop takes them: per walk its frames (uint8), their times,
+    which are positives (``keep``) and which the caregiver calls clear walking."""
 
-    ``walkaid adapt`` and ``walkaid evaluate adapt`` both come through here. What a walk's
-    hazards.csv or, for a simulated walk, its truth.csv has in the way is left out as replay scores
-    it; ``use_simulator_truth=False`` leaves a simulated walk to ``excludes`` alone, as a caregiver
-    without the simulator's truth would have it (the adapt benchmark).
-    """
+    images: list = field(default_factory=list)
+    times: list = field(default_factory=list)
+    keep: list = field(default_factory=list)
+    clear: list = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    excluded: int = 0  # frames left out by --exclude or the walk's spans
+    by_spans: int = 0  # of which by hazards.csv / truth.csv
+    spans_files: list[str] = field(default_factory=list)  # their sha256, per walk that has one
+    spans_names: list[str] = field(default_factory=list)
+
+
+def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float, float]],
+                use_simulator_truth: bool) -> _WalkFrames:
+    """Every walk's frames, one per tick at ``rate.inference_hz``, and which of them adapt may learn from."""
     import math
 
     import numpy as np
 
-    from walkaid.config import SENSITIVITY_PRESETS, load_config
     from walkaid.data.annotate import speed_rule
+    from walkaid.data.fisheye import Preprocessor
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
-    from walkaid.data.fisheye import Preprocessor, View, uint8_tensor_to_input
     from walkaid.errors import UserError
-    from walkaid.export.frames import FrameSet
-    from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
-    from walkaid.outdir import require_new_file
-    from walkaid.replay.inputs import open_input, refuse_repeated_walks
+    from walkaid.replay.inputs import open_input
     from walkaid.replay.metrics import clear_walking
     from walkaid.replay.replay import walk_config
-    from walkaid.runtime.hysteresis import HysteresisSettings
-    from walkaid.train import adapt
-    from walkaid.train.loop import graceful_stop
 
-    refuse_repeated_walks(walks, flag="adapt", why="its frames would count twice")
-    out = require_new_file(out)
-    if out.suffix != ".pt":  # run, replay and adapt itself take NAME.pt
-        raise UserError(f"--out {out}: a model file is named NAME.pt, e.g. home.fp32.pt")
-    if checkpoint_beside(out).exists():
-        raise UserError(f"--out {out}: its checkpoint {checkpoint_beside(out)} already exists "
-                        "(adapt never overwrites a checkpoint; choose a new name)")
-    config = load_config(config_path)
-    source, preprocessing = _source(model)
-    payload, nets = load_gonet_t(source)
-    preprocessing = preprocessing or payload.get("preprocessing")
-    if preprocessing:  # the model file's (or an adapted checkpoint's) word on the view overrides the checkpoint's
-        payload = {**payload, "view": preprocessing.get("view")}
-    cfg = nets["temporal"].cfg
-    view = View.from_meta(payload.get("view"))
-    # InvGen's lambda as trained (the stage checkpoint records it; combined checkpoints may not: the cpu preset's 0.3)
-    lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
-    if settings.lam is None:
-        settings = replace(settings, lam=lam)
-    lam = settings.lam
-
-    # (1) the walks' frames, as the live loop would see them, and which of them are positives
-    images, times, keep, clear, names, excluded = [], [], [], [], [], 0
-    by_spans, spans_files, spans_names = 0, [], []  # what hazards.csv / truth.csv left out
+    read = _WalkFrames()
     for walk_path in walks:
         replay_input = open_input(walk_path)
         walk = replay_input.walk
@@ -238,26 +217,78 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
             spans_file = None
         if spans_file is not None:  # its hazards.csv or truth.csv: what was in the way is no clear floor
             in_way = ~clear_walking(walk.truth, t)  # as replay scores it
-            by_spans += int((in_way & k).sum())
+            read.by_spans += int((in_way & k).sum())
             k &= ~in_way
-            spans_files.append(hashlib.sha256((Path(walk_path) / spans_file).read_bytes()).hexdigest())
-            spans_names.append(spans_file)
-        excluded += int((~k).sum())
-        clear.append(k.copy())  # what the caregiver calls clear walking
+            read.spans_files.append(hashlib.sha256((Path(walk_path) / spans_file).read_bytes()).hexdigest())
+            read.spans_names.append(spans_file)
+        read.excluded += int((~k).sum())
+        read.clear.append(k.copy())  # what the caregiver calls clear walking
         if walk is not None and np.isfinite(walk.telemetry["speed_mps"]).all():
             k &= speed_rule(walk.telemetry)[: len(k)]
-        images.append(np.stack(rows))
-        times.append(t)
-        keep.append(k)
-        names.append(str(walk_path))
+        read.images.append(np.stack(rows))
+        read.times.append(t)
+        read.keep.append(k)
+        read.names.append(str(walk_path))
     for a, b in excludes:  # a range typed in minutes, or for another walk, would leave the obstacle in as clear walking
-        if not any(((t >= a) & (t <= b)).any() for t in times):
-            lengths = ", ".join(f"{name}: {t[0]:.1f}-{t[-1]:.1f} s" for name, t in zip(names, times))
+        if not any(((t >= a) & (t <= b)).any() for t in read.times):
+            lengths = ", ".join(f"{name}: {t[0]:.1f}-{t[-1]:.1f} s" for name, t in zip(read.names, read.times))
             raise UserError(f"--exclude {a:g}-{b:g}: no frame falls in it ({lengths}); give seconds from the walk's start")
-    positives = adapt.split_positives(images, times, keep, settings, names, excluded, clear)
+    return read
+
+
+def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple[float, float]], settings,
+                config_path: str | None = None, int8: bool = False, calibration_frames: int = 128,
+                progress: bool = True, use_simulator_truth: bool = True) -> dict:
+    """Adapt ``model`` on ``walks`` and write ``out`` (and its checkpoint beside it); returns the summary.
+
+    ``walkaid adapt`` and ``walkaid evaluate adapt`` both come through here. What a walk's
+    hazards.csv or, for a simulated walk, its truth.csv has in the way is left out as replay scores
+    it; ``use_simulator_truth=False`` leaves a simulated walk to ``excludes`` alone, as a caregiver
+    without the simulator's truth would have it (the adapt benchmark).
+    """
+    import math
+
+    import numpy as np
+
+    from walkaid.config import SENSITIVITY_PRESETS, load_config
+    from walkaid.data.fisheye import View, uint8_tensor_to_input
+    from walkaid.errors import UserError
+    from walkaid.export.frames import FrameSet
+    from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
+    from walkaid.outdir import require_new_file
+    from walkaid.replay.inputs import refuse_repeated_walks
+    from walkaid.runtime.hysteresis import HysteresisSettings
+    from walkaid.train import adapt
+    from walkaid.train.loop import graceful_stop
+
+    refuse_repeated_walks(walks, flag="adapt", why="its frames would count twice")
+    out = require_new_file(out)
+    if out.suffix != ".pt":  # run, replay and adapt itself take NAME.pt
+        raise UserError(f"--out {out}: a model file is named NAME.pt, e.g. home.fp32.pt")
+    if checkpoint_beside(out).exists():
+        raise UserError(f"--out {out}: its checkpoint {checkpoint_beside(out)} already exists "
+                        "(adapt never overwrites a checkpoint; choose a new name)")
+    config = load_config(config_path)
+    source, preprocessing = _source(model)
+    payload, nets = load_gonet_t(source)
+    preprocessing = preprocessing or payload.get("preprocessing")
+    if preprocessing:  # the model file's (or an adapted checkpoint's) word on the view overrides the checkpoint's
+        payload = {**payload, "view": preprocessing.get("view")}
+    cfg = nets["temporal"].cfg
+    view = View.from_meta(payload.get("view"))
+    # InvGen's lambda as trained (the stage checkpoint records it; combined checkpoints may not: the cpu preset's 0.3)
+    lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
+    if settings.lam is None:
+        settings = replace(settings, lam=lam)
+    lam = settings.lam
+
+    # (1) the walks' frames, as the live loop would see them, and which of them are positives
+    read = _read_walks(walks, config, cfg, view, excludes, use_simulator_truth)
+    names = read.names
+    positives = adapt.split_positives(read.images, read.times, read.keep, settings, names, read.excluded, read.clear)
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
-    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, spans_files,
+    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_files,
                                      adapt.settings_dict(settings)]).encode()).hexdigest()[:16]
     work = out.with_name(f".{out.name}.adapt-{key}.pt")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -303,8 +334,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
                       source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
     summary = {
         "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
-        "excluded_by_caregiver_frames": excluded, "excluded_by_spans_frames": by_spans,
-        "spans_files": sorted(set(spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
+        "excluded_by_caregiver_frames": read.excluded, "excluded_by_spans_frames": read.by_spans,
+        "spans_files": sorted(set(read.spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
         "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
