@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, Literal
+from typing import TYPE_CHECKING, Callable, Iterator, Literal
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_d
 from walkaid.data.splits import assign_splits, check_fractions, time_split_ranges
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M, truth_traversable
+
+if TYPE_CHECKING:
+    from walkaid.data.walk import Walk
 
 
 def sample_hand_labels(
@@ -91,6 +94,53 @@ def blocking_hazard(walk, truth: np.ndarray, hazard_types: list[str], start: int
     return out
 
 
+@dataclass(frozen=True)
+class _WalkSlice:
+    """The frames ``start:stop`` of walk number ``index``, in one split, with their labels."""
+
+    index: int
+    walk: Walk
+    split: str
+    auto: np.ndarray  # the speed rule's positives
+    truth: np.ndarray  # the simulator's truth (-1 none)
+    hand: np.ndarray  # labels.csv's hand labels (-1 none)
+    start: int
+    stop: int
+
+
+def _check_walks(walks: list, opt: BuildOptions) -> str:
+    """The walks' one layout; UserError when they mix layouts, lack depth for --depth or a building to split by."""
+    layouts = {w.meta.layout for w in walks}
+    if len(layouts) > 1:
+        raise UserError(f"walks mix layouts {sorted(layouts)}: a dataset is all mono or all stereo-sbs")
+    layout = layouts.pop()
+    if opt.depth:
+        if layout != "mono":
+            raise UserError("--depth needs mono walks (the RGB-D baseline)")
+        missing = [str(w.path) for w in walks if not w.has_depth]
+        if missing:
+            raise UserError(f"{missing[0]}: no depth.npy, but --depth was given")
+    if opt.split_by == "building":
+        unnamed = [str(w.path) for w in walks if not w.meta.building]
+        if unnamed:
+            raise UserError(f"{unnamed[0]}/walk.yaml: no building, and the split is by building (a walk recorded by "
+                            "`walkaid run --record` names none: write `building: NAME` into its walk.yaml, leave it out "
+                            "of --walks, or pass --split-by walk)")
+    elif opt.split_by not in ("walk", "time"):
+        raise UserError(f"--split-by must be building, walk or time, got {opt.split_by!r}")
+    return layout
+
+
+def _split_ranges(walks: list, resolved: list[Path], opt: BuildOptions) -> list[dict[str, tuple[int, int]]]:
+    """Per walk, the frame range of each split it has frames in: by building, by walk or by time."""
+    if opt.split_by == "time":
+        check_fractions(opt.val_fraction, opt.test_fraction)
+        return [time_split_ranges(len(w), opt.val_fraction, opt.test_fraction) for w in walks]
+    unit_of = [w.meta.building for w in walks] if opt.split_by == "building" else [str(p) for p in resolved]
+    split_of_unit = assign_splits(unit_of, opt.val_fraction, opt.test_fraction, opt.seed)
+    return [{split_of_unit[unit_of[i]]: (0, len(w))} for i, w in enumerate(walks)]
+
+
 def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: BuildOptions | None = None, fisheye=None) -> dict:
     """Build a dataset folder from recorded walks; returns dataset.json's content.
 
@@ -118,33 +168,8 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     if len(set(resolved)) != len(resolved):
         raise UserError("a walk is listed twice in --walks")
     walks = [open_walk(p) for p in walk_dirs]
-    layouts = {w.meta.layout for w in walks}
-    if len(layouts) > 1:
-        raise UserError(f"walks mix layouts {sorted(layouts)}: a dataset is all mono or all stereo-sbs")
-    layout = layouts.pop()
-    if opt.depth:
-        if layout != "mono":
-            raise UserError("--depth needs mono walks (the RGB-D baseline)")
-        missing = [str(w.path) for w in walks if not w.has_depth]
-        if missing:
-            raise UserError(f"{missing[0]}: no depth.npy, but --depth was given")
-    if opt.split_by == "building":
-        unnamed = [str(w.path) for w in walks if not w.meta.building]
-        if unnamed:
-            raise UserError(f"{unnamed[0]}/walk.yaml: no building, and the split is by building (a walk recorded by "
-                            "`walkaid run --record` names none: write `building: NAME` into its walk.yaml, leave it out "
-                            "of --walks, or pass --split-by walk)")
-        unit_of = [w.meta.building for w in walks]
-    elif opt.split_by in ("walk", "time"):
-        unit_of = [str(p) for p in resolved]
-    else:
-        raise UserError(f"--split-by must be building, walk or time, got {opt.split_by!r}")
-    if opt.split_by == "time":
-        check_fractions(opt.val_fraction, opt.test_fraction)
-        ranges = [time_split_ranges(len(w), opt.val_fraction, opt.test_fraction) for w in walks]
-    else:
-        split_of_unit = assign_splits(unit_of, opt.val_fraction, opt.test_fraction, opt.seed)
-        ranges = [{split_of_unit[unit_of[i]]: (0, len(w))} for i, w in enumerate(walks)]
+    layout = _check_walks(walks, opt)
+    ranges = _split_ranges(walks, resolved, opt)
 
     # Labels per walk, then hand labels sampled per split.
     hazard_types = sorted({str(k) for w in walks if w.truth is not None for k in w.truth["hazard_type"] if k})
@@ -160,27 +185,27 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
         rows = walk.labels[walk.labels["source"] == "hand"]
         hand[rows["frame"]] = rows["label"]
         for split, (start, stop) in ranges[index].items():
-            per_walk.append((index, walk, split, auto[start:stop], truth[start:stop], hand[start:stop], start, stop))
+            per_walk.append(_WalkSlice(index, walk, split, auto[start:stop], truth[start:stop], hand[start:stop], start, stop))
     rng = np.random.default_rng(opt.seed)
     parts: dict[str, list[Part]] = {s: [] for s in SPLITS}
     shortfall: dict[str, dict[str, int]] = {}
     for split in SPLITS:
-        members = [p for p in per_walk if p[2] == split]
+        members = [p for p in per_walk if p.split == split]
         if not members:
             continue
-        truth = np.concatenate([p[4] for p in members])
-        hand, short = sample_hand_labels(truth, np.concatenate([p[5] for p in members]), opt.hand_per_class, rng)
+        truth = np.concatenate([p.truth for p in members])
+        hand, short = sample_hand_labels(truth, np.concatenate([p.hand for p in members]), opt.hand_per_class, rng)
         shortfall[split] = {"positive": short[1], "negative": short[0]}
         offset = 0
-        for index, walk, _, auto, walk_truth, _, start, stop in members:
-            n = stop - start
+        for m in members:
+            walk, start, stop, n = m.walk, m.start, m.stop, m.stop - m.start
             pre = Preprocessor(fisheye_for_camera(walk.meta.camera, walk.meta.layout, fisheye), (walk.meta.height_px, walk.meta.width_px), opt.size, layout, view)
             parts[split].append(Part(
-                walk_index=index, auto_positive=auto, hand_label=hand[offset : offset + n], truth=walk_truth,
+                walk_index=m.index, auto_positive=m.auto, hand_label=hand[offset : offset + n], truth=m.truth,
                 frame=np.arange(start, stop, dtype=np.int32), t_s=walk.telemetry["t_s"][start:stop].astype(np.float32),
                 images=_walk_images(walk, pre, start, stop),
                 depth=_walk_depth(walk, pre, start, stop) if opt.depth else None,
-                hazard=blocking_hazard(walk, walk_truth, hazard_types, start, stop),
+                hazard=blocking_hazard(walk, m.truth, hazard_types, start, stop),
             ))
             offset += n
     train_positives = sum(int(p.auto_positive.sum()) for p in parts["train"])
@@ -192,7 +217,7 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     meta = {
         "view": None if view.whole else {"fov_deg": view.fov_deg, "pitch_deg": view.pitch_deg},
         "hazard_types": hazard_types,
-        "buildings": {s: sorted({walks[p[0]].meta.building for p in per_walk if p[2] == s}) for s in SPLITS},
+        "buildings": {s: sorted({p.walk.meta.building for p in per_walk if p.split == s}) for s in SPLITS},
         "walks": [
             {"path": str(resolved[i]), "building": w.meta.building, "frames": len(w), "split": "+".join(ranges[i]),
              "frame_ranges": {split: list(r) for split, r in ranges[i].items()},
