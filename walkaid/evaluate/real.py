@@ -152,6 +152,7 @@ def write_fold_dataset(out: Path, envs: dict[str, dict], fold: dict[str, list[st
 # Each fold's training budget, as shares of the GAN's steps: InvGen's full run and each lambda of its sweep.
 INVGEN_SHARE, SWEEP_SHARE = 0.25, 0.05
 BATCH_SIZE = 32
+LATENT = 32  # the GAN's latent size in this suite
 
 
 def train_config(image_size: int, width: int, seed: int, positives: int, *, gan_steps: int, fold_minutes: float | None = None):
@@ -171,7 +172,7 @@ def train_config(image_size: int, width: int, seed: int, positives: int, *, gan_
     box = lambda share: None if fold_minutes is None else share * fold_minutes  # noqa: E731
     return TrainConfig.model_validate({
         "seed": seed,
-        "model": {"image_size": image_size, "width": width, "latent": 32},
+        "model": {"image_size": image_size, "width": width, "latent": LATENT},
         "gan": {"epochs": epochs(gan_steps), "batch_size": BATCH_SIZE, "max_minutes": box(0.45), "grid_size": 16},
         "invgen": {"lambdas": [0.0, 0.3], "sweep_epochs": epochs(SWEEP_SHARE * gan_steps), "sweep_max_minutes": box(0.04),
                    "epochs": epochs(INVGEN_SHARE * gan_steps), "max_minutes": box(0.12), "batch_size": BATCH_SIZE, "lr": 1e-3,
@@ -334,9 +335,8 @@ def held_out_plan(train_envs: dict, test_envs: dict) -> list[dict[str, list[str]
 
 
 def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed, test_src=None, adapt=False, adapt_steps=(400,)) -> Path:
-    from walkaid.evaluate.real_adapt import (RULES, SUITE_RULE, adapt_environment, adapt_split, choose_steps, gonet_logits,
-                                             residual_energy, residual_maps)
-    from walkaid.train.adapt import AdaptSettings, sigmoid
+    from walkaid.evaluate.real_adapt import choose_steps
+    from walkaid.train.adapt import AdaptSettings
 
     started = time.monotonic()
     envs, imported_fp = read_environments(src, size, scratch, seed)
@@ -379,28 +379,40 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
                               **{f"GONet {f}": p_gonet[f][start : start + n] for f in FEATURE_SETS}}
             start += n
             if adapt:
-                images, labels = envs[e]["images"], envs[e]["labels"]
-                learn = adapt_split(labels, seed, e)
-                scored = images[~learn]
-                unsure = np.full(len(scored), 0.5 + 1e-6)  # without images to adapt on: called free
-                if not learn.any():  # too few free images to adapt on (MIN_FREE_TO_ADAPT): scored as it is
-                    tuned, summary = nets, {"train_images": 0, "held_out_images": 0, "logit_offset": 0.0, "residual_threshold": None,
-                                            "residual_threshold_untuned": None, "rule_thresholds": {}}
-                    rules, untuned = {rule: unsure for rule in RULES}, unsure
-                else:
-                    tuned, summary, one_class = adapt_environment(nets, images[learn], settings)
-                    rules = one_class.probabilities(residual_maps(tuned, scored))
-                    untuned = metrics.anomaly_probability(residual_energy(nets, scored), summary["residual_threshold_untuned"])
-                adapted[e] = {"scored": ~learn, "before": sigmoid(gonet_logits(nets, scored)),
-                              "after_head": sigmoid(gonet_logits(tuned, scored) + summary["logit_offset"]),
-                              "untuned_residual": untuned, "after_residual": rules[SUITE_RULE], "rules": rules,
-                              "summary": {"fold": i, "adapt_images": int(learn.sum()), **summary}}
+                adapted[e] = _adapted_environment(nets, envs[e]["images"], envs[e]["labels"], e, settings, seed, fold=i)
         fold_info.append({"fold": i, **fold, "gonet": gonet_info, "baselines": base_info,
                           **({"adapt_steps": settings.steps, "adapt_steps_validation": steps_rows} if adapt else {}),
                           "data_fingerprint": json.loads((data_dir / "dataset.json").read_text())["fingerprint"]})
         report.fingerprints[f"fold {i}"] = fold_info[-1]["data_fingerprint"]
 
-    # Per environment, then pooled over all environments (each tested exactly once).
+    per_env = _per_environment_tables(report, envs, predictions, plan)
+    if adapt:
+        _adapt_tables(report, envs, adapted)
+    else:
+        all_y = np.concatenate([envs[e]["labels"] for e in predictions])
+        report.data["pooled"] = {"before": _four(np.concatenate([predictions[e]["GONet"] for e in predictions]), all_y)}
+        report.data["per_environment"] = {e: {"before": _four(predictions[e]["GONet"], envs[e]["labels"])} for e in predictions}
+
+    _folds_table(report, fold_info, adapt, adapt_steps)
+    envs_series = [r["env"] for r in per_env.rows]
+    bar_chart(report.figure_path("balanced_accuracy_per_env.png", "Balanced accuracy per unseen test environment."),
+              [_short(e) for e in envs_series], {m: [r[f"{m}:balanced"] for r in per_env.rows] for m in METHODS},
+              "balanced accuracy", "Leave-environments-out, per test environment")
+    report.data.update(folds=fold_info, settings={"folds": k, "image_size": size, "width": width, "latent": LATENT,
+                                                  "gan_steps": gan_steps, "minutes": minutes, "source": str(src), "environments": {e: {"free": int((v["labels"] == 1).sum()), "blocked": int((v["labels"] == 0).sum())} for e, v in envs.items()}})
+    report.note(f"{len(envs)} environments, {sum(len(v['labels']) for v in envs.values())} images, {k} folds; "
+                f"{size} px, width {width}; {gan_steps} GAN steps per fold, InvGen {INVGEN_SHARE:g} of them; "
+                + (f"time box {minutes} min in all; " if minutes is not None else "no time box; ")
+                + f"{time.monotonic() - started:.0f} s used.")
+    report.note("GONet decides at probability 0.5 (the training recipe); the autoencoder's error threshold is chosen "
+                "on the validation environment for balanced accuracy; the CNN decides at 0.5.")
+    report.note("Labels follow each source's own idea of 'blocked' (see the data's MANIFEST); environments with one "
+                "class dominant make per-environment balanced accuracy noisy.")
+    return report.write()
+
+
+def _per_environment_tables(report, envs: dict, predictions: dict, plan: list[dict]):
+    """The per-environment and pooled tables of every method, with the floors and the ceiling (added to ``predictions``)."""
     per_env = report.table(
         "Per test environment (each scored by the fold that never saw it)",
         [("env", "environment", ""), ("fold", "fold", ""), ("free", "free", ""), ("blocked", "blocked", "")]
@@ -439,12 +451,11 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
         row["mean_env_balanced"] = float(np.mean([metrics.balanced_accuracy(predictions[e][m], envs[e]["labels"]) for e in both])) if both else None
         row["mean_env_auc"] = float(np.mean([metrics.roc_auc(predictions[e][m], envs[e]["labels"]) for e in both])) if both else None
         pooled.rows.append(row)
-    if adapt:
-        _adapt_tables(report, envs, adapted)
-    else:
-        report.data["pooled"] = {"before": _four(np.concatenate([predictions[e]["GONet"] for e in predictions]), all_y)}
-        report.data["per_environment"] = {e: {"before": _four(predictions[e]["GONet"], envs[e]["labels"])} for e in predictions}
+    return per_env
 
+
+def _folds_table(report, fold_info: list[dict], adapt: bool, adapt_steps) -> None:
+    """The folds: what each trained on and for how long, and (with --adapt) the adaptation steps chosen on its validation environment."""
     folds_table = report.table("Folds", [("fold", "fold", ""), ("train", "train environments", ""), ("val", "val", ""),
                                          ("test", "test", ""), ("gan_steps", "GAN steps", ""), ("gan_s", "GAN s", ""),
                                          ("invgen_steps", "InvGen steps", ""), ("stopped", "stopped by", ""),
@@ -464,21 +475,34 @@ def _run(src, out, scratch, *, command, k, size, width, gan_steps, minutes, seed
                                  "stopped": f"GAN {f['gonet']['gan']['stopped_by']}, InvGen {f['gonet']['invgen']['stopped_by']}"
                                             + (" (trained by an earlier run in --work)" if f["gonet"]["reused"] else ""),
                                  "train_images": f["gonet"]["classifier_train_frames"]})
-    envs_series = [r["env"] for r in per_env.rows]
-    bar_chart(report.figure_path("balanced_accuracy_per_env.png", "Balanced accuracy per unseen test environment."),
-              [_short(e) for e in envs_series], {m: [r[f"{m}:balanced"] for r in per_env.rows] for m in METHODS},
-              "balanced accuracy", "Leave-environments-out, per test environment")
-    report.data.update(folds=fold_info, settings={"folds": k, "image_size": size, "width": width, "latent": 32,
-                                                  "gan_steps": gan_steps, "minutes": minutes, "source": str(src), "environments": {e: {"free": int((v["labels"] == 1).sum()), "blocked": int((v["labels"] == 0).sum())} for e, v in envs.items()}})
-    report.note(f"{len(envs)} environments, {sum(len(v['labels']) for v in envs.values())} images, {k} folds; "
-                f"{size} px, width {width}; {gan_steps} GAN steps per fold, InvGen {INVGEN_SHARE:g} of them; "
-                + (f"time box {minutes} min in all; " if minutes is not None else "no time box; ")
-                + f"{time.monotonic() - started:.0f} s used.")
-    report.note("GONet decides at probability 0.5 (the training recipe); the autoencoder's error threshold is chosen "
-                "on the validation environment for balanced accuracy; the CNN decides at 0.5.")
-    report.note("Labels follow each source's own idea of 'blocked' (see the data's MANIFEST); environments with one "
-                "class dominant make per-environment balanced accuracy noisy.")
-    return report.write()
+
+
+def _adapted_environment(nets, images: np.ndarray, labels: np.ndarray, env: str, settings, seed: int, *, fold: int) -> dict:
+    """One test environment adapted on a seeded half of its free images and scored on the rest.
+
+    The images it was adapted on are left out of its scores (``scored`` marks the others); p
+    before adapting, from the head on the tuned networks (logit shifted), from the residual
+    of the untuned networks, and from every one-class rule on the tuned ones.
+    """
+    from walkaid.evaluate.real_adapt import (RULES, SUITE_RULE, adapt_environment, adapt_split, gonet_logits, residual_energy,
+                                             residual_maps)
+    from walkaid.train.adapt import sigmoid
+
+    learn = adapt_split(labels, seed, env)
+    scored = images[~learn]
+    unsure = np.full(len(scored), 0.5 + 1e-6)  # without images to adapt on: called free
+    if not learn.any():  # too few free images to adapt on (MIN_FREE_TO_ADAPT): scored as it is
+        tuned, summary = nets, {"train_images": 0, "held_out_images": 0, "logit_offset": 0.0, "residual_threshold": None,
+                                "residual_threshold_untuned": None, "rule_thresholds": {}}
+        rules, untuned = {rule: unsure for rule in RULES}, unsure
+    else:
+        tuned, summary, one_class = adapt_environment(nets, images[learn], settings)
+        rules = one_class.probabilities(residual_maps(tuned, scored))
+        untuned = metrics.anomaly_probability(residual_energy(nets, scored), summary["residual_threshold_untuned"])
+    return {"scored": ~learn, "before": sigmoid(gonet_logits(nets, scored)),
+            "after_head": sigmoid(gonet_logits(tuned, scored) + summary["logit_offset"]),
+            "untuned_residual": untuned, "after_residual": rules[SUITE_RULE], "rules": rules,
+            "summary": {"fold": fold, "adapt_images": int(learn.sum()), **summary}}
 
 
 def _four(p: np.ndarray, y: np.ndarray) -> dict:
