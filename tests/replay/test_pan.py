@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from tests.data.helpers import fisheye_frame
 from walkaid.cli import main
 from walkaid.config import WalkaidConfig
 from walkaid.data.walk import TruthRow, WalkMeta
@@ -30,7 +31,7 @@ def _walk_with_truth(path, bearing_deg):
     with WalkWriter(path, WalkMeta(fps=3.0, width_px=16, height_px=16), video="png") as writer:
         for i in range(9):
             hazard = i >= 3
-            writer.add(np.full((16, 16, 3), 20 * i, np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0,
+            writer.add(fisheye_frame(16, 16, 20 * i, np.random.default_rng(i)), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0,
                        truth=TruthRow(traversable=not hazard, hazard_id="h1" if hazard else None,
                                       hazard_type="wall" if hazard else None, hazard_distance_m=2.0 if hazard else None,
                                       hazard_bearing_deg=bearing_deg if hazard else None))
@@ -82,7 +83,7 @@ def test_tune_pan_prints_the_verdict_and_refuses_walks_without_truth(tmp_path, t
     assert "to the hazard's side 0.0% of the time" in out and out.endswith(": leave it off (audio.directional_cue)")
     with WalkWriter(tmp_path / "plain", WalkMeta(fps=3.0, width_px=16, height_px=16), video="png") as writer:
         for i in range(3):
-            writer.add(np.full((16, 16, 3), 20 * i, np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+            writer.add(fisheye_frame(16, 16, 20 * i, np.random.default_rng(i)), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
     assert main(["tune-pan", "--walks", str(tmp_path / "plain"), "--model", str(tiny_model)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no truth.csv" in err[0]

@@ -19,6 +19,15 @@ from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.sources import Frame
 
 
+def picture(value: int, shape=(8, 8, 3)) -> np.ndarray:
+    """A frame that shows something (a fixed texture over a top-to-bottom ramp, brightened by
+    ``value`` % 100): the same ``value`` gives an identical frame. A uniform frame would be "no
+    picture" to the loop (walkaid.runtime.faults.no_picture)."""
+    ramp = np.linspace(0, 100, shape[0])[:, None, None]
+    texture = np.random.default_rng(list(shape)).integers(0, 20, shape)
+    return (ramp + texture + value % 100).astype(np.uint8)
+
+
 class ScriptedModel:
     """p from a list (one per step; the last repeats); None in the list raises (a model error)."""
 
@@ -58,7 +67,7 @@ class ScriptedSource:
         self.lost = False
         self.finished = False
         self.index = 0
-        self.image = np.zeros((8, 8, 3), np.uint8)
+        self.image = picture(0)
         self.reopened_at_s = []  # the loop's reopen requests (clock times)
 
     def open(self):
@@ -118,7 +127,7 @@ class FakeCapture:
     def retrieve(self):
         with self.rig.lock:
             self.rig.counter += 1
-            image = np.full((6, 8, 3), 0 if self.rig.frozen else self.rig.counter % 256, np.uint8)
+            image = picture(0 if self.rig.frozen else self.rig.counter, (6, 8, 3))
         return True, image
 
     def release(self):
@@ -167,7 +176,7 @@ class TimedSource(ScriptedSource):
         if newest is None:
             return None
         self.index += 1
-        return Frame(np.full((8, 8, 3), self.index % 256, np.uint8), newest, self.index - 1, newest)
+        return Frame(picture(self.index), newest, self.index - 1, newest)
 
 
 class FakeDevice:

@@ -35,7 +35,7 @@ from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sources import Frame, VideoFileSource
 
-from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, require_portaudio, wait_until
+from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, picture, require_portaudio, wait_until
 
 DEADLINE_S = 1.5  # fault event and fault sound after the wearer's aid is affected
 # How long a signalled process may take to exit before the test calls it hung. Not a performance
@@ -376,8 +376,8 @@ class FreezingCamera(ScriptedSource):
             return None
         self.lost, self.problem = False, None
         self.index += 1
-        value = 255 if self.start_s <= now_s < self.end_s else self.index % 200
-        return Frame(np.full((8, 8, 3), value, np.uint8), now_s, self.index - 1)
+        value = 99 if self.start_s <= now_s < self.end_s else self.index % 99
+        return Frame(picture(value), now_s, self.index - 1)
 
 
 def test_a_frozen_camera_is_one_fault_episode_one_reopen_and_one_recovery():
@@ -559,3 +559,18 @@ def test_run_refuses_the_none_backend_and_config_check_says_so(tmp_path, stub, l
     assert code == 2 and len(lines) == 1 and "audio.backend none plays nothing" in lines[0], lines
     assert main(["config", "check", str(config)]) == 2
     assert "audio.backend none plays nothing: `walkaid run` does not start a silent aid" in capsys.readouterr().err
+
+
+def test_no_picture_tells_a_covered_dark_or_overexposed_lens_from_a_view():
+    from walkaid.data.sim.simulate import SimSettings, render_walk
+    from walkaid.data.sim.generate import generate_building
+    from walkaid.runtime.faults import no_picture
+
+    rng = np.random.default_rng(0)
+    noisy = lambda level: np.clip(level + rng.normal(0, 3, (256, 256, 3)), 0, 255).astype(np.uint8)  # noqa: E731
+    assert "black or white" in no_picture(noisy(2)) and "black or white" in no_picture(noisy(253))
+    assert "uniform" in no_picture(noisy(128)) and "uniform" in no_picture(noisy(30))  # covered, or a dark room
+    settings = SimSettings(seconds=4.0)
+    frames = [f.image_bgr for f in render_walk(3, settings, generate_building(3, settings.building_settings()))]
+    assert len(frames) == 12 and all(no_picture(f) is None for f in frames)  # a simulated walk always shows something
+    assert no_picture(noisy(128).astype(np.float32)) is None and no_picture(noisy(128)[..., 0]) is not None  # gray too

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 import wave
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.sources import PacedSource, TimedImage
 
-from .fakes import CameraRig, FakeCapture, ScriptedModel, ScriptedSource, make_loop, wait_until
+from .fakes import CameraRig, FakeCapture, ScriptedModel, ScriptedSource, make_loop, picture, wait_until
 from .test_faults import events_of, write_config, write_video
 
 
@@ -318,3 +319,79 @@ def test_a_camera_slower_than_the_loop_escalates_on_time(camera_fps):
     unsafe_from = next(r.t_s for r in records if r.state == "UNSAFE")
     urgent = next(r.t_s for r in records if r.sound == "urgent")
     assert urgent <= unsafe_from + SchedulerSettings().urgent_after_s + 1 / 3 + 1e-6
+
+
+class _BlindAfter(ScriptedSource):
+    """A camera on the loop's clock that shows a hazard, then, from ``blind_s``, ``kind`` frames with live
+    sensor noise (never bit-identical, so not "frozen"): a covered lens, darkness, an overexposed sensor."""
+
+    def __init__(self, clock, blind_s, kind):
+        super().__init__(clock)
+        self.blind_s, self.kind = blind_s, kind
+        self.rng = np.random.default_rng(0)
+
+    def read(self, not_before_s=None, timeout_s=0.0):
+        frame = super().read(not_before_s, timeout_s)
+        if frame is None or self.clock.now() < self.blind_s:
+            return replace(frame, image_bgr=picture(frame.index, (256, 256, 3))) if frame is not None else None
+        level = {"black": 2, "grey": 128, "white": 253}[self.kind]
+        image = np.clip(level + self.rng.normal(0, 3, (256, 256, 3)), 0, 255).astype(np.uint8)
+        return replace(frame, image_bgr=image)
+
+
+class _SeesTexture:
+    """Calls blocked (p 0.1) what has texture and traversable (p 1.0) what is uniform, as the shipped model did
+    on a black, white or grey frame."""
+
+    input_size, channels = 8, 3
+
+    def initial_state(self):
+        return None
+
+    def step(self, image, state):
+        return (0.1 if float(np.std(image)) > 10 else 1.0), state, (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("kind", ["black", "grey", "white"])
+def test_a_camera_that_shows_nothing_holds_the_warning_then_is_a_fault(kind):
+    """Found by a fault-injection audit: a covered, dark or overexposed lens read as a clear way, UNSAFE
+    turned SAFE within a second and nothing was heard (the sensor's noise kept the frames from being frozen)."""
+    clock = VirtualClock(0.0)
+    loop, records, _ = make_loop(_SeesTexture(), clock=clock, source=_BlindAfter(clock, 3.0, kind), frozen_after_s=2.0)
+    loop.start(3.0, 3 * 10)
+    blind = [r for r in records if r.t_s >= 3.0 - 1e-9]
+    assert all(r.p is None for r in blind)  # frames that show nothing are not inferred
+    faults = [r for r in blind if r.fault]
+    assert faults and faults[0].t_s == pytest.approx(5.0) and faults[0].fault.startswith("camera lost: no picture for 2.0 s")
+    assert faults[0].sound == "fault" and all(r.fault for r in blind if r.t_s >= 5.0)  # from then on, a fault
+    before = [r for r in records if r.t_s < 5.0 - 1e-9]
+    assert all(r.state == "UNSAFE" for r in before) and [r.sound for r in before].count("hazard") == 3  # the warning held
+
+
+def test_a_frame_too_small_to_show_anything_is_a_lost_camera_at_once():
+    """Found by the same audit: 3 x 2 px frames mid-hazard were upscaled, inferred and read as a clear way."""
+    clock = VirtualClock(0.0)
+    source = ScriptedSource(clock)
+    source.image = picture(0, (32, 32, 3))
+    read = source.read
+
+    def shrinking(not_before_s=None, timeout_s=0.0):
+        frame = read(not_before_s, timeout_s)
+        return replace(frame, image_bgr=frame.image_bgr[:2, :3]) if frame is not None and clock.now() >= 2.0 else frame
+
+    source.read = shrinking
+    loop, records, _ = make_loop(ScriptedModel([0.1]), clock=clock, source=source, min_frame_side_px=16)
+    loop.start(3.0, 3 * 4)
+    late = [r for r in records if r.t_s >= 2.0 - 1e-9]
+    assert late[0].fault == "camera lost: a 3x2 px frame, too small to show anything (at least 16 px a side)"
+    assert late[0].sound == "fault" and all(r.p is None for r in late)
+
+
+def test_the_live_loop_refuses_frames_under_half_the_models_input():
+    from walkaid.runtime.loop import MIN_FRAME_SIDE_PX, build_loop_parts
+
+    config = parse_config("")
+    assert build_loop_parts(config, model=ScriptedModel([0.9]), sink=NullSink())["min_frame_side_px"] == MIN_FRAME_SIDE_PX
+    big = ScriptedModel([0.9])
+    big.input_size = 64
+    assert build_loop_parts(config, model=big, sink=NullSink())["min_frame_side_px"] == 32

@@ -56,7 +56,8 @@ def recorded_parts(config) -> dict[str, Any]:
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.loop import build_loop_parts
 
-    return build_loop_parts(config, model=RecordedModel({}), preprocess=lambda image: int(image[0, 0]), sink=NullSink())
+    parts = build_loop_parts(config, model=RecordedModel({}), preprocess=lambda image: int(image[0, 0]), sink=NullSink())
+    return {**parts, "min_frame_side_px": 0}  # its "frames" are 1 x 1 frame indices, not pictures
 
 
 def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: dict[str, Any]) -> dict[str, np.ndarray]:

@@ -13,6 +13,8 @@ frames stay bit-identical for ``frozen_after_s``: a live sensor's noise changes 
 so identical frames mean a stuck driver, an unplugged camera OpenCV keeps repeating, or a
 video of one still image. It is the only place that rule lives: the loop feeds it every frame
 of every source and asks the source to reopen when it says so (only a camera can).
+:class:`BlindDetector` does the same for frames that show nothing (:func:`no_picture`: a covered
+lens, darkness, an overexposed sensor), which a live sensor's noise keeps from being identical.
 """
 
 from __future__ import annotations
@@ -24,6 +26,12 @@ import numpy as np
 _EPS_S = 1e-6
 RELAPSE_WINDOW_S = 30.0
 MAX_RELAPSE_FACTOR = 8
+# A frame shows nothing when the centre of the view is nearly uniform or nearly all clipped. On
+# the 18,000 frames of the 20 benchmark walks the spread between cells never falls under 1.3
+# grey levels and at most 68% of the centre is clipped; on the real JetBot, THETA S and hazard
+# images 2.8 and 26%. A covered lens with sensor noise spreads about 0.5.
+NO_PICTURE_SPREAD_GREY = 1.0  # luma spread between the 16 x 16 cells of the view's centre under this
+NO_PICTURE_CLIPPED_SHARE = 0.95  # or this share of the centre's pixels at 0-8 or 247-255
 
 
 def frame_fingerprint(image: np.ndarray) -> int:
@@ -100,3 +108,56 @@ class FrozenDetector:
         if reopen:
             self._reopen_asked_s = t_s
         return f"frozen: identical frames for {same_s:.1f} s", reopen
+
+
+def no_picture(image: np.ndarray) -> str | None:
+    """Why a frame shows nothing, or None: the central half of the view (inside a fisheye's
+    circle) nearly uniform (a covered lens, darkness) or nearly all clipped (overexposed).
+
+    Frames this cannot read (not 8-bit, not gray, BGR or BGRA) are left to the model's checks.
+    """
+    import cv2
+
+    if image.dtype != np.uint8 or image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (3, 4)):
+        return None
+    h, w = image.shape[:2]
+    centre = image[h // 4 : h - h // 4, w // 4 : w - w // 4]
+    if centre.size == 0:
+        return None
+    luma = centre if centre.ndim == 2 else cv2.cvtColor(centre[..., :3], cv2.COLOR_BGR2GRAY)
+    clipped = float(np.mean((luma <= 8) | (luma >= 247)))
+    if clipped >= NO_PICTURE_CLIPPED_SHARE:
+        return f"{clipped:.0%} of the view black or white (a covered lens, darkness or an overexposed sensor?)"
+    spread = float(cv2.resize(luma, (16, 16), interpolation=cv2.INTER_AREA).astype(np.float32).std())
+    if spread < NO_PICTURE_SPREAD_GREY:
+        return f"the view is uniform (spread {spread:.1f} grey levels: a covered lens or darkness?)"
+    return None
+
+
+class BlindDetector:
+    """Feed it every new frame; it says when every frame for ``blind_after_s`` showed nothing
+    (:func:`no_picture`), and when to reopen the source (as :class:`FrozenDetector`). Until then
+    ``blind_now`` says whether the latest frame showed nothing: the loop does not infer it."""
+
+    def __init__(self, blind_after_s: float):
+        self.blind_after_s = blind_after_s
+        self.blind_now = False
+        self._since_s: float | None = None  # capture time of the first of the frames that showed nothing
+        self._reopen_asked_s: float | None = None
+
+    def update(self, image: np.ndarray, t_s: float) -> tuple[str | None, bool]:
+        """(the problem "no picture: ..." or None, True when the source should be reopened now)."""
+        why = no_picture(image)
+        self.blind_now = why is not None
+        if why is None:
+            self._since_s = self._reopen_asked_s = None
+            return None, False
+        if self._since_s is None:
+            self._since_s = t_s
+        blind_s = t_s - self._since_s
+        if blind_s + _EPS_S < self.blind_after_s:
+            return None, False
+        reopen = self._reopen_asked_s is None or t_s - self._reopen_asked_s + _EPS_S >= self.blind_after_s
+        if reopen:
+            self._reopen_asked_s = t_s
+        return f"no picture for {blind_s:.1f} s: {why}", reopen

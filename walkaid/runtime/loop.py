@@ -13,7 +13,11 @@ bit-identical ones for ``frozen_after_s``, a source that knows it is broken, or 
 raised) is "camera lost". Frozen frames are judged here only, for every source, on the frames'
 capture times (a :class:`~walkaid.runtime.faults.FrozenDetector`), and the source is asked to
 ``reopen`` when they first count as frozen and after every further ``frozen_after_s`` (a camera
-lets go of the device and opens it again; a file or walk cannot). An exception from
+lets go of the device and opens it again; a file or walk cannot). Frames that show nothing (a
+covered lens, darkness, an overexposed sensor: :func:`~walkaid.runtime.faults.no_picture`) are
+not inferred, so the last decision holds, and after ``frozen_after_s`` of them the camera is lost
+in the same way; a frame under ``MIN_FRAME_SIDE_PX`` (or half the model's input) a side is lost
+at once. An exception from
 preprocessing or the model, or output that is not a probability and three energies, is
 "model error" (the recurrent state is reset; the
 hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after
@@ -47,7 +51,7 @@ from walkaid.errors import UserError
 from walkaid.runtime.audio import AudioSink
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.direction import pan_from_energies
-from walkaid.runtime.faults import FaultDebounce, FrozenDetector
+from walkaid.runtime.faults import BlindDetector, FaultDebounce, FrozenDetector
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings, Safety
 from walkaid.runtime.model import TraversabilityModel
 from walkaid.runtime.scheduler import SchedulerSettings, Sound, WarningScheduler
@@ -57,6 +61,7 @@ from walkaid.runtime.sources import Frame, FrameSource
 log = logging.getLogger(__name__)
 
 STAGES = ("grab", "preprocess", "infer", "decide", "audio")
+MIN_FRAME_SIDE_PX = 16
 
 
 @dataclass
@@ -188,6 +193,7 @@ class Loop:
         keep_generated: bool = False,
         watchdog_s: float | None = None,
         max_decision_age_s: float | None = None,
+        min_frame_side_px: int = 0,
     ):
         self.source = source
         self.model = model
@@ -201,6 +207,8 @@ class Loop:
         self.lost_after_s = lost_after_s
         self.faults = FaultDebounce(recover_after_s)
         self._frozen = FrozenDetector(frozen_after_s) if frozen_after_s else None
+        self._blind = BlindDetector(frozen_after_s) if frozen_after_s else None
+        self.min_frame_side_px = min_frame_side_px
         self.volume = volume
         self.directional_cue = directional_cue
         self.pan_strength = pan_strength
@@ -292,8 +300,8 @@ class Loop:
         now_s = self.clock.now()
         problem = self._camera_problem(now_s, frame, read_error)
         p = energies = x = generated = None
-        if problem is None and frame is not None:
-            p, energies, x, generated, problem = self._infer(frame, timings)
+        if problem is None and frame is not None and not (self._blind is not None and self._blind.blind_now):
+            p, energies, x, generated, problem = self._infer(frame, timings)  # a frame showing nothing holds the last decision
         problem = problem or self._slow_problem(frame if p is not None else None)
         problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
         fault = self._debounced(now_s, problem)
@@ -378,10 +386,16 @@ class Loop:
     def _camera_problem(self, now_s: float, frame: Frame | None, read_error: str | None = None) -> str | None:
         frozen = None
         if frame is not None:
-            frozen, reopen = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else (None, False)
+            shape = np.shape(frame.image_bgr)
+            if len(shape) >= 2 and min(shape[:2]) < self.min_frame_side_px:
+                read_error = (f"a {shape[1]}x{shape[0]} px frame, too small to show anything (at least "
+                              f"{self.min_frame_side_px} px a side)")
+            stuck, reopen_stuck = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else (None, False)
+            blind, reopen_blind = self._blind.update(frame.image_bgr, frame.capture_time_s) if self._blind else (None, False)
+            frozen = stuck or blind
             if frozen is None:
                 self._last_frame_s = frame.capture_time_s
-            elif reopen:
+            elif reopen_stuck if stuck else reopen_blind:
                 self._reopen(frozen)
         since_s = self._last_frame_s if self._last_frame_s is not None else self._started_s
         silent_s = now_s - since_s if since_s is not None else 0.0
@@ -541,6 +555,8 @@ def build_loop_parts(
         "lost_after_s": config.camera.lost_after_s,
         "recover_after_s": config.camera.recover_after_s,
         "frozen_after_s": config.camera.frozen_after_s,
+        # Smaller frames hold nothing the model could read, whatever they are upscaled to.
+        "min_frame_side_px": max(MIN_FRAME_SIDE_PX, getattr(model, "input_size", 0) // 2),
         "volume": config.audio.volume,
         "directional_cue": config.audio.directional_cue,
         "pan_strength": config.audio.pan_strength,
