@@ -82,32 +82,49 @@ class FaultDebounce:
         return self.fault, False
 
 
+class _Lasting:
+    """How long a condition of the frames has lasted, on their capture times, and when to ask the
+    source to reopen: once it has lasted ``after_s``, then after every further ``after_s`` (a
+    reopened camera showing the same is tried again, at most once per ``after_s``)."""
+
+    def __init__(self, after_s: float):
+        self.after_s = after_s
+        self.since_s: float | None = None  # capture time of the first frame of the condition, None: it does not hold
+        self._reopen_asked_s: float | None = None  # capture time of the frame that last asked for a reopen
+
+    def restart(self, t_s: float | None) -> None:
+        self.since_s, self._reopen_asked_s = t_s, None
+
+    def check(self, t_s: float) -> tuple[float | None, bool]:
+        """(how long it has lasted, once that is at least ``after_s``, else None; True when to reopen now)."""
+        lasted_s = t_s - self.since_s
+        if lasted_s + _EPS_S < self.after_s:
+            return None, False
+        reopen = self._reopen_asked_s is None or t_s - self._reopen_asked_s + _EPS_S >= self.after_s
+        if reopen:
+            self._reopen_asked_s = t_s
+        return lasted_s, reopen
+
+
 class FrozenDetector:
     """Feed it every new frame; it says when the frames have been identical for ``frozen_after_s``,
-    and when to reopen the source: once they first count as frozen, then after every further
-    ``frozen_after_s`` of identical frames (a reopened camera still showing the same picture is
-    tried again, at most once per ``frozen_after_s``)."""
+    and when to reopen the source (:class:`_Lasting`)."""
 
     def __init__(self, frozen_after_s: float):
         self.frozen_after_s = frozen_after_s
         self._fingerprint: int | None = None
-        self._since_s = 0.0  # capture time of the first of the identical frames
-        self._reopen_asked_s: float | None = None  # capture time of the frame that last asked for a reopen
+        self._same = _Lasting(frozen_after_s)
 
     def update(self, image_bgr: np.ndarray, t_s: float) -> tuple[str | None, bool]:
         """(the problem "frozen: ..." or None, True when the source should be reopened now) for a
         frame captured at ``t_s``."""
         fingerprint = frame_fingerprint(image_bgr)
         if fingerprint != self._fingerprint:
-            self._fingerprint, self._since_s, self._reopen_asked_s = fingerprint, t_s, None
+            self._fingerprint = fingerprint
+            self._same.restart(t_s)
             return None, False
-        same_s = t_s - self._since_s
-        if same_s + _EPS_S < self.frozen_after_s:
-            return None, False
-        reopen = self._reopen_asked_s is None or t_s - self._reopen_asked_s + _EPS_S >= self.frozen_after_s
-        if reopen:
-            self._reopen_asked_s = t_s
-        return f"frozen: identical frames for {same_s:.1f} s", reopen
+        same_s, reopen = self._same.check(t_s)
+        return (None if same_s is None else f"frozen: identical frames for {same_s:.1f} s"), reopen
 
 
 def no_picture(image: np.ndarray) -> str | None:
@@ -136,28 +153,22 @@ def no_picture(image: np.ndarray) -> str | None:
 
 class BlindDetector:
     """Feed it every new frame; it says when every frame for ``blind_after_s`` showed nothing
-    (:func:`no_picture`), and when to reopen the source (as :class:`FrozenDetector`). Until then
+    (:func:`no_picture`), and when to reopen the source (:class:`_Lasting`). Until then
     ``blind_now`` says whether the latest frame showed nothing: the loop does not infer it."""
 
     def __init__(self, blind_after_s: float):
         self.blind_after_s = blind_after_s
         self.blind_now = False
-        self._since_s: float | None = None  # capture time of the first of the frames that showed nothing
-        self._reopen_asked_s: float | None = None
+        self._blind = _Lasting(blind_after_s)
 
     def update(self, image: np.ndarray, t_s: float) -> tuple[str | None, bool]:
         """(the problem "no picture: ..." or None, True when the source should be reopened now)."""
         why = no_picture(image)
         self.blind_now = why is not None
         if why is None:
-            self._since_s = self._reopen_asked_s = None
+            self._blind.restart(None)
             return None, False
-        if self._since_s is None:
-            self._since_s = t_s
-        blind_s = t_s - self._since_s
-        if blind_s + _EPS_S < self.blind_after_s:
-            return None, False
-        reopen = self._reopen_asked_s is None or t_s - self._reopen_asked_s + _EPS_S >= self.blind_after_s
-        if reopen:
-            self._reopen_asked_s = t_s
-        return f"no picture for {blind_s:.1f} s: {why}", reopen
+        if self._blind.since_s is None:
+            self._blind.restart(t_s)
+        blind_s, reopen = self._blind.check(t_s)
+        return (None if blind_s is None else f"no picture for {blind_s:.1f} s: {why}"), reopen
