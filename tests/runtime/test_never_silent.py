@@ -395,3 +395,23 @@ def test_the_live_loop_refuses_frames_under_half_the_models_input():
     big = ScriptedModel([0.9])
     big.input_size = 64
     assert build_loop_parts(config, model=big, sink=NullSink())["min_frame_side_px"] == 32
+
+
+def test_a_stalled_source_is_reported_with_the_real_gap_and_its_own_word():
+    """Found by the audit: a decoder stalled for 5 s was "no frame from the file for 0.02 s" (its read timeout)."""
+    clock = VirtualClock(0.0)
+    source = ScriptedSource(clock, dark=lambda t: 1.0 <= t < 4.0)
+    source.image = picture(0, (32, 32, 3))
+    read = source.read
+
+    def stalling(not_before_s=None, timeout_s=0.0):
+        frame = read(not_before_s, timeout_s)
+        source.problem = None if frame is not None else "the file's decoder is stalled"
+        return frame
+
+    source.read = stalling
+    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, lost_after_s=1.0)
+    loop.start(3.0, 3 * 5)
+    faults = [r.fault for r in records if r.fault and 1.0 <= r.t_s < 4.0]
+    assert faults[0] == "camera lost: no new frame for 1.3 s (the file's decoder is stalled)"
+    assert faults[-1] == "camera lost: no new frame for 3.0 s (the file's decoder is stalled)"

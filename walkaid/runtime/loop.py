@@ -218,6 +218,7 @@ class Loop:
         self.max_decision_age_s = max_decision_age_s
         self.summary = LoopSummary()
         self._stop = threading.Event()
+        self.finished = threading.Event()  # set when start() has returned (or raised)
         self._state = None
         self._last_frame_s: float | None = None  # capture time of the latest good (not frozen) frame
         self._problem_kind: str | None = None
@@ -249,6 +250,7 @@ class Loop:
         t0 = self._started_s = self.clock.now()
         self._state = self.model.initial_state()
         k = skipped = 0
+        self.finished.clear()
         try:
             while max_loop_count is None or self.summary.ticks < max_loop_count:
                 due_s = t0 + k * period_s
@@ -275,12 +277,14 @@ class Loop:
         finally:
             if watchdog:
                 watchdog.stop()
+            self.finished.set()
         return self.summary
 
     def _on_stall(self, stuck_s: float) -> None:
         """The watchdog's alarm (its thread): the fault sound now, and a "loop stuck" problem for the tick."""
         self._stuck_s = stuck_s
         self.sink.play(self.sounds.render(Sound.FAULT, 0.0, self.volume), self.clock.now(), Sound.FAULT)
+        self.summary.sounds[Sound.FAULT.value] += 1  # played, so counted: the stop record lists every sound
 
     # ------------------------------------------------------------------ one tick
 
@@ -411,7 +415,8 @@ class Loop:
         elif frozen is not None:
             problem = frozen
         elif silent_s > limit_s:
-            problem = self.source.problem or f"no new frame for {silent_s:.1f} s"
+            why = self.source.problem
+            problem = f"no new frame for {silent_s:.1f} s" + (f" ({why})" if why else "")
         else:
             return None
         self.summary.camera_lost_ticks += 1

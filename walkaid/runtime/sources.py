@@ -152,7 +152,7 @@ class PacedSource:
             return item
         item = self._ahead.get(self.read_timeout_s if timeout_s is None else timeout_s)
         if item is ReadAhead.NOT_YET:
-            self.problem = f"no frame from the file for {self.read_timeout_s:g} s"
+            self.problem = "the file's decoder is stalled"
             return None
         self.problem = None
         if item is ReadAhead.END:
