@@ -158,3 +158,56 @@ def test_an_untrained_model_is_refused_for_walking(tmp_path, config, stub, capsy
     lines = error_lines(capsys)
     assert len(lines) == 1 and "an UNTRAINED model" in lines[0] and "--allow-untrained" in lines[0]
     assert fault_was_played(tmp_path)  # the wearer hears that it did not start
+
+
+def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_stop_record(tmp_path, config, stub):
+    """Found by a fault-injection audit: with the model stuck for good, SIGTERM logged "stopping" and the
+    process never ended (the loop stops between ticks; a second SIGTERM was ignored): a supervisor had
+    to SIGKILL it, and the event log lost its stop record."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    rng = np.random.default_rng(1)
+    with WalkWriter(tmp_path / "walk", WalkMeta(fps=3.0, width_px=32, height_px=24), video="png") as writer:
+        for i in range(300):
+            writer.add(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+    events = tmp_path / "events.jsonl"
+    hanging = (
+        "import sys, threading\n"
+        "import walkaid.runtime.model as m\n"
+        "load = m.load_model\n"
+        "def load_hanging(*a, **k):\n"
+        "    model = load(*a, **k); step = model.step; n = [0]\n"
+        "    def stuck(x, state):\n"
+        "        n[0] += 1\n"
+        "        if n[0] > 3: threading.Event().wait()  # the model never returns\n"
+        "        return step(x, state)\n"
+        "    model.step = stuck\n"
+        "    return model\n"
+        "m.load_model = load_hanging\n"
+        "from walkaid.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    process = subprocess.Popen(
+        [sys.executable, "-c", hanging, "run", "--config", str(config), "--model", str(stub), "--allow-untrained",
+         "--camera", str(tmp_path / "walk"), "--record", str(tmp_path / "rec")], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (not events.exists() or events.read_text().count('"tick"') < 3):
+            time.sleep(0.1)
+        time.sleep(1.0)  # the fourth step is stuck by now
+        process.send_signal(signal.SIGTERM)
+        code = process.wait(timeout=30)
+    finally:
+        if process.poll() is None:
+            os.kill(process.pid, signal.SIGKILL)
+    stderr = process.stderr.read()
+    assert code == 143, stderr[-2000:]
+    assert "Traceback" not in stderr and "did not finish its tick" in stderr
+    last = json.loads(events.read_text().splitlines()[-1])
+    assert last["event"] == "stop" and last["stopped_by"] == "SIGTERM: a tick hung, exited without it"
+    assert last["sounds"].get("fault", 0) >= 2  # the watchdog's while it hung, and the one at the stop
+    assert len(open_walk(tmp_path / "rec")) >= 3  # the recording was closed and reads

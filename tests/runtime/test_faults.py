@@ -426,6 +426,8 @@ def test_a_truncated_video_in_run_is_one_line_exit_2_and_the_fault_sound(tmp_pat
     assert fault_sound_in(tmp_path / "audio.wav")
     events = events_of(tmp_path)
     assert events[-2]["event"] == "stopped" and "truncated" in events[-2]["reason"] and events[-1]["event"] == "stop"
+    # the stop record says why (it said "max_loop_count": found by a fault-injection audit)
+    assert events[-1]["stopped_by"].startswith("error: ") and "truncated" in events[-1]["stopped_by"]
 
 
 def test_a_camera_whose_reads_hang_is_replaced_and_reported():

@@ -26,6 +26,7 @@ log = logging.getLogger(__name__)
 
 # Shutdown waits at most this long for the recorder to write what is queued.
 RECORDER_CLOSE_S = 3.0
+STUCK_EXIT_MIN_S = 5.0  # a signal's stop waits this long (or two watchdog periods) for a hung tick
 
 
 def _announce_fault(sink, sounds, clock, volume: float, loop=None) -> None:
@@ -138,6 +139,8 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             event_log.write({"event": "start", "t_s": clock.now(), "source": source.name, "model": config.model.path,
                              "audio": sink.name, "hysteresis": config.hysteresis.resolved()})
         log.info("running: %s, %s, %.1f Hz, sound via %s", source.name, config.model.path, config.rate.inference_hz, sink.name)
+        signals.stuck_exit_s = max(STUCK_EXIT_MIN_S, 2 * (config.rate.watchdog_s or 0.0))
+        signals.on_stuck = lambda signum: _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log, clock)
         signals.loop = loop
         if signals.received is None:
             loop.start(config.rate.inference_hz, max_ticks)
@@ -146,12 +149,17 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         _announce_fault(sink, sounds, clock, config.audio.volume, loop)  # stopped: the silence that follows is not "all clear"
     except (UserError, Interrupted) as exc:
         signals.heard()
+        if loop is not None:  # the stop record says why, not the default "max_loop_count"
+            loop.summary.stopped_by = (signal.Signals(signals.received).name if signals.received is not None
+                                       else "SIGINT" if isinstance(exc, Interrupted) else f"error: {exc}")
         if event_log:
             event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
         if sink is not None:  # the wearer hears that it did not start (or stopped), whatever the reason
             _announce_fault(sink, sounds, clock, config.audio.volume, loop)
         raise
     except Exception as exc:  # a defect: the aid stops, and the wearer must hear that it did
+        if loop is not None:
+            loop.summary.stopped_by = f"crashed: {type(exc).__name__}: {exc}"
         if event_log:
             event_log.write({"event": "crashed", "t_s": clock.now(), "reason": f"{type(exc).__name__}: {exc}"})
         if sink is not None:
@@ -162,6 +170,15 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
     summary = loop.summary
     log.info("stopped after %d ticks (%s); sounds: %s", summary.ticks, summary.stopped_by, dict(summary.sounds) or "none")
     return signals.exit_code
+
+
+def _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log, clock) -> None:
+    """A signal came while a tick hangs (the signal thread; the process exits next): the fault sound,
+    the recording and the event log closed, the stop record saying so. The source is left alone:
+    it may be what hangs."""
+    loop.summary.stopped_by = f"{signal.Signals(signum).name}: a tick hung, exited without it"
+    _announce_fault(sink, sounds, clock, config.audio.volume, loop)
+    _shut_down(signals, None, recorder, sink, event_log, loop, clock)
 
 
 def _shut_down(signals, source, recorder, sink, event_log, loop, clock) -> None:

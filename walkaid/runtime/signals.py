@@ -24,6 +24,7 @@ replay`` both use it.
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import threading
 import time
@@ -44,6 +45,10 @@ class Signals:
     def __init__(self) -> None:
         self.loop = None  # anything with stop(); None: a signal raises
         self.received: int | None = None
+        # A loop whose tick hangs (a stuck driver or model) never gets to its stop: if the loop has
+        # not finished this long after a signal, on_stuck(signum) runs and the process exits.
+        self.stuck_exit_s: float | None = None
+        self.on_stuck = None
         self._deferring = False
         self._previous: dict[int, object] = {}
         self._unheard: int | None = None  # a start-up Interrupted raised, not yet heard
@@ -91,10 +96,23 @@ class Signals:
         with self._unheard_lock:
             self._unheard = None
 
-    @staticmethod
-    def _stop_loop(loop, signum: int) -> None:
-        log.info("stopping (%s)", signal.Signals(signum).name)
+    def _stop_loop(self, loop, signum: int) -> None:
+        name = signal.Signals(signum).name
+        log.info("stopping (%s)", name)
         loop.stop()
+        finished = getattr(loop, "finished", None)
+        if self.stuck_exit_s is None or finished is None or finished.wait(self.stuck_exit_s):
+            return
+        log.error("stopping (%s): the loop did not finish its tick within %.0f s (it hangs); exiting without it",
+                  name, self.stuck_exit_s)
+        try:
+            if self.on_stuck is not None:
+                self.on_stuck(signum)
+        except Exception:
+            log.exception("closing down after %s", name)
+        finally:
+            logging.shutdown()
+            os._exit(128 + signum)  # the main thread is stuck in the tick: nothing else can end the process
 
     @contextmanager
     def deferred(self) -> Iterator[None]:
@@ -112,7 +130,10 @@ class Signals:
         return 0 if self.received is None else 128 + self.received
 
     def restore(self) -> None:
+        """The handlers as they were (from the main thread only, as installed; elsewhere: the process is ending)."""
         self.heard()
+        if threading.current_thread() is not threading.main_thread():
+            return
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         self._previous.clear()
