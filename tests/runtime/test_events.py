@@ -120,3 +120,26 @@ def test_the_live_log_never_waits_for_storage_that_stalls(tmp_path, monkeypatch)
     lines = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
     assert lines[0] == {"tick": 0} and len(lines) == log.QUEUE_LINES + 5 - log.dropped  # all that was taken, in order
     assert [e["tick"] for e in lines] == sorted(e["tick"] for e in lines)
+
+
+def test_storage_that_stalls_at_the_close_is_said_and_counted(tmp_path, monkeypatch, caplog):
+    """Found by a fault-injection audit: the lines still queued (the stop record among them) vanished without a word."""
+    import threading
+
+    gate = threading.Event()
+    original = EventLog._write
+
+    def stalled(self, line):
+        gate.wait(10)
+        original(self, line)
+
+    monkeypatch.setattr(EventLog, "_write", stalled)
+    log = EventLog(tmp_path / "events.jsonl", background=True)
+    for i in range(5):
+        log.write({"n": i})
+    try:
+        log.close(timeout_s=0.3)
+        assert log.dropped == 4  # one in the writer's hands
+        assert any("4 queued line(s) lost" in r.getMessage() for r in caplog.records if r.levelname == "ERROR")
+    finally:
+        gate.set()

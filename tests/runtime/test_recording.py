@@ -125,3 +125,27 @@ def test_refuses_to_record_over_an_existing_walk(tmp_path):
     (tmp_path / "rec" / "keep.txt").write_text("x")
     with pytest.raises(UserError, match="not empty"):
         WalkRecorder(tmp_path / "rec", fps=3.0)
+
+
+def test_storage_that_stalls_at_the_stop_is_said_and_counted(tmp_path, monkeypatch, caplog):
+    """Found by a fault-injection audit: with the writer stalled at the stop the log said "0 dropped" and the
+    queued frames vanished, leaving an unfinished walk without a word."""
+    gate = threading.Event()
+    original = WalkRecorder._write
+
+    def stalled_write(self, record):
+        gate.wait(10)
+        original(self, record)
+
+    monkeypatch.setattr(WalkRecorder, "_write", stalled_write)
+    recorder = WalkRecorder(tmp_path / "rec", fps=3.0, queue_frames=8)
+    loop, records, clock = make_loop(ScriptedModel([0.9]), observers=[recorder])
+    loop.source = image_source(clock)
+    loop.start(3.0, 6)
+    recorder.close(timeout_s=0.5)
+    try:
+        assert recorder.dropped_frames == 5  # one in the writer's hands, five queued
+        said = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+        assert any("5 queued frame(s) lost" in m and "unfinished" in m for m in said), said
+    finally:
+        gate.set()

@@ -109,6 +109,10 @@ class EventLog:
             except queue.Full:
                 pass
             self._writer.join(timeout_s)
+            if self._writer.is_alive():  # the storage stalls: the lines still queued (the stop record among them) are lost
+                lost = sum(1 for item in list(self._queue.queue) if item is not None)
+                self.dropped += lost
+                log.error("event log %s: the storage did not finish within %.0f s: %d queued line(s) lost", self.path, timeout_s, lost)
         if self._lock.acquire(timeout=timeout_s):  # a writer stuck in the storage holds it: left to the exit
             try:
                 self._close()

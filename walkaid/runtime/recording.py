@@ -105,6 +105,11 @@ class WalkRecorder:
                 if time.monotonic() > deadline:
                     break
         self._thread.join(timeout=max(0.1, deadline - time.monotonic()))
+        if self._thread.is_alive():  # the storage stalls: what is still queued is lost, and the walk unfinished
+            lost = sum(1 for item in list(self._queue.queue) if item is not _STOP)
+            self.dropped_frames += lost
+            log.error("recording %s: the storage did not finish within %.0f s: %d queued frame(s) lost, and the walk "
+                      "is unfinished (`walkaid replay %s` replays the frames it kept)", self.out_dir, timeout_s, lost, self.out_dir)
         if self.recorded_frames or self.dropped_frames:
             log.info("recording %s: %d frames, %d dropped%s", self.out_dir, self.recorded_frames, self.dropped_frames,
                      f", stopped early: {self.stopped_reason}" if self.stopped_reason else "")
