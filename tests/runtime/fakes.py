@@ -28,6 +28,18 @@ def picture(value: int, shape=(8, 8, 3)) -> np.ndarray:
     return (ramp + texture + value % 100).astype(np.uint8)
 
 
+def stall(monkeypatch, cls, method: str) -> threading.Event:
+    """Make ``cls.method`` wait for the returned gate (at most 10 s) before it runs: storage that stalls."""
+    gate, original = threading.Event(), getattr(cls, method)
+
+    def stalled(self, *args, **kwargs):
+        gate.wait(10)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(cls, method, stalled)
+    return gate
+
+
 class ScriptedModel:
     """p from a list (one per step; the last repeats); None in the list raises (a model error)."""
 

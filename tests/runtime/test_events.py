@@ -2,7 +2,7 @@ import json
 
 from walkaid.runtime.events import EventLog, EventLogger
 
-from .fakes import ScriptedModel, make_loop
+from .fakes import ScriptedModel, make_loop, stall
 
 
 def lines(path):
@@ -124,16 +124,7 @@ def test_the_live_log_never_waits_for_storage_that_stalls(tmp_path, monkeypatch)
 
 def test_storage_that_stalls_at_the_close_is_said_and_counted(tmp_path, monkeypatch, caplog):
     """Found by a fault-injection audit: the lines still queued (the stop record among them) vanished without a word."""
-    import threading
-
-    gate = threading.Event()
-    original = EventLog._write
-
-    def stalled(self, line):
-        gate.wait(10)
-        original(self, line)
-
-    monkeypatch.setattr(EventLog, "_write", stalled)
+    gate = stall(monkeypatch, EventLog, "_write")
     log = EventLog(tmp_path / "events.jsonl", background=True)
     for i in range(5):
         log.write({"n": i})

@@ -10,7 +10,7 @@ from walkaid.data.walk import open_walk, read_meta
 from walkaid.runtime import recording
 from walkaid.runtime.recording import SOUNDS_FILE, WalkRecorder
 
-from .fakes import ScriptedModel, ScriptedSource, make_loop
+from .fakes import ScriptedModel, ScriptedSource, make_loop, stall
 
 
 def image_source(clock):
@@ -68,14 +68,7 @@ def test_a_crash_leaves_a_readable_prefix(tmp_path, monkeypatch):
 
 
 def test_a_slow_disk_drops_frames_and_never_blocks_the_loop(tmp_path, monkeypatch):
-    gate = threading.Event()
-    original = WalkRecorder._write
-
-    def slow_write(self, record):
-        gate.wait(10)
-        original(self, record)
-
-    monkeypatch.setattr(WalkRecorder, "_write", slow_write)
+    gate = stall(monkeypatch, WalkRecorder, "_write")
     recorder = WalkRecorder(tmp_path / "rec", fps=3.0, queue_frames=2)
     loop, records, clock = make_loop(ScriptedModel([0.9]), observers=[recorder])
     loop.source = image_source(clock)
@@ -130,14 +123,7 @@ def test_refuses_to_record_over_an_existing_walk(tmp_path):
 def test_storage_that_stalls_at_the_stop_is_said_and_counted(tmp_path, monkeypatch, caplog):
     """Found by a fault-injection audit: with the writer stalled at the stop the log said "0 dropped" and the
     queued frames vanished, leaving an unfinished walk without a word."""
-    gate = threading.Event()
-    original = WalkRecorder._write
-
-    def stalled_write(self, record):
-        gate.wait(10)
-        original(self, record)
-
-    monkeypatch.setattr(WalkRecorder, "_write", stalled_write)
+    gate = stall(monkeypatch, WalkRecorder, "_write")
     recorder = WalkRecorder(tmp_path / "rec", fps=3.0, queue_frames=8)
     loop, records, clock = make_loop(ScriptedModel([0.9]), observers=[recorder])
     loop.source = image_source(clock)
