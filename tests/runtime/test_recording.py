@@ -1,7 +1,6 @@
 """walkaid run --record: a readable walk, never delaying the loop, surviving a full disk."""
 
 import csv
-import threading
 
 import numpy as np
 import pytest
