@@ -27,10 +27,12 @@ _EPS_S = 1e-6
 RELAPSE_WINDOW_S = 30.0
 MAX_RELAPSE_FACTOR = 8
 # A frame shows nothing when the centre of the view is nearly uniform or nearly all clipped. On
-# the 18,000 frames of the 20 benchmark walks the spread between cells never falls under 1.3
-# grey levels and at most 68% of the centre is clipped; on the real JetBot, THETA S and hazard
-# images 2.8 and 26%. A covered lens with sensor noise spreads about 0.5.
-NO_PICTURE_SPREAD_GREY = 1.0  # luma spread between the 16 x 16 cells of the view's centre under this
+# the 54,000 frames of the 60 simulated walks of the model card (training, tuning and report
+# buildings, belt and hand height) the spread between cells never falls under 1.3 grey levels
+# (a dark plain wall filling the view at arm's length) and at most 68% of the centre is clipped;
+# on the real JetBot, THETA S and hazard images 2.8 and 26%. A covered lens whose sensor noise is
+# 3 grey levels spreads about 0.4 at 256 px (the cells average the noise away).
+NO_PICTURE_SPREAD_GREY = 0.75  # luma spread between the 16 x 16 cells of the view's centre under this
 NO_PICTURE_CLIPPED_SHARE = 0.95  # or this share of the centre's pixels at 0-8 or 247-255
 
 
