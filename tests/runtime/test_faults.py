@@ -570,8 +570,11 @@ def test_no_picture_tells_a_covered_dark_or_overexposed_lens_from_a_view():
 
     rng = np.random.default_rng(0)
     noisy = lambda level: np.clip(level + rng.normal(0, 3, (256, 256, 3)), 0, 255).astype(np.uint8)  # noqa: E731
-    assert "black or white" in no_picture(noisy(2)) and "black or white" in no_picture(noisy(253))
-    assert "uniform" in no_picture(noisy(128)) and "uniform" in no_picture(noisy(30))  # covered, or a dark room
+    assert "black" in no_picture(noisy(2)) and "white" in no_picture(noisy(253)) and "grey" in no_picture(noisy(128))
+    assert "black" in no_picture(noisy(30))  # a dark room
+    window = noisy(255)
+    window[:, ::40] = 30  # a sunlit window, mostly clipped, and its bars: it shows something
+    assert no_picture(window) is None
     settings = SimSettings(seconds=4.0)
     frames = [f.image_bgr for f in render_walk(3, settings, generate_building(3, settings.building_settings()))]
     assert len(frames) == 12 and all(no_picture(f) is None for f in frames)  # a simulated walk always shows something

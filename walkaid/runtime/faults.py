@@ -26,14 +26,14 @@ import numpy as np
 _EPS_S = 1e-6
 RELAPSE_WINDOW_S = 30.0
 MAX_RELAPSE_FACTOR = 8
-# A frame shows nothing when the centre of the view is nearly uniform or nearly all clipped. On
-# the 54,000 frames of the 60 simulated walks of the model card (training, tuning and report
-# buildings, belt and hand height) the spread between cells never falls under 1.3 grey levels
-# (a dark plain wall filling the view at arm's length) and at most 68% of the centre is clipped;
-# on the real JetBot, THETA S and hazard images 2.8 and 26%. A covered lens whose sensor noise is
-# 3 grey levels spreads about 0.4 at 256 px (the cells average the noise away).
+# A frame shows nothing when the centre of the view is nearly uniform: black (a covered lens,
+# darkness), white (an overexposed sensor) or grey. On the 54,000 frames of the 60 simulated
+# walks of the model card (training, tuning and report buildings, belt and hand height) the
+# spread between cells never falls under 1.3 grey levels (a dark plain wall filling the view at
+# arm's length), on the real JetBot, THETA S and hazard images under 2.8. A covered lens whose
+# sensor noise is 3 grey levels spreads about 0.4 at 256 px (the cells average the noise away).
+# A view mostly clipped but with something in it (a sunlit window and its bars) still shows it.
 NO_PICTURE_SPREAD_GREY = 0.75  # luma spread between the 16 x 16 cells of the view's centre under this
-NO_PICTURE_CLIPPED_SHARE = 0.95  # or this share of the centre's pixels at 0-8 or 247-255
 
 
 def frame_fingerprint(image: np.ndarray) -> int:
@@ -131,7 +131,7 @@ class FrozenDetector:
 
 def no_picture(image: np.ndarray) -> str | None:
     """Why a frame shows nothing, or None: the central half of the view (inside a fisheye's
-    circle) nearly uniform (a covered lens, darkness) or nearly all clipped (overexposed).
+    circle) nearly uniform, black (a covered lens, darkness), white (overexposed) or grey.
 
     Frames this cannot read (not 8-bit, not gray, BGR or BGRA) are left to the model's checks.
     """
@@ -144,13 +144,14 @@ def no_picture(image: np.ndarray) -> str | None:
     if centre.size == 0:
         return None
     luma = centre if centre.ndim == 2 else cv2.cvtColor(centre[..., :3], cv2.COLOR_BGR2GRAY)
-    clipped = float(np.mean((luma <= 8) | (luma >= 247)))
-    if clipped >= NO_PICTURE_CLIPPED_SHARE:
-        return f"{clipped:.0%} of the view black or white (a covered lens, darkness or an overexposed sensor?)"
-    spread = float(cv2.resize(luma, (16, 16), interpolation=cv2.INTER_AREA).astype(np.float32).std())
-    if spread < NO_PICTURE_SPREAD_GREY:
-        return f"the view is uniform (spread {spread:.1f} grey levels: a covered lens or darkness?)"
-    return None
+    cells = cv2.resize(luma, (16, 16), interpolation=cv2.INTER_AREA).astype(np.float32)
+    spread = float(cells.std())
+    if spread >= NO_PICTURE_SPREAD_GREY:
+        return None
+    level = float(cells.mean())
+    what = ("black: a covered lens or darkness?" if level < 40 else "white: an overexposed sensor?" if level > 215
+            else "grey: a covered or fogged lens?")
+    return f"the view is uniform ({what} spread {spread:.1f} grey levels)"
 
 
 class BlindDetector:
