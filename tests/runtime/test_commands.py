@@ -160,10 +160,13 @@ def test_an_untrained_model_is_refused_for_walking(tmp_path, config, stub, capsy
     assert fault_was_played(tmp_path)  # the wearer hears that it did not start
 
 
-def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_stop_record(tmp_path, config, stub):
+@pytest.mark.parametrize("where", ["python", "native"])
+def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_stop_record(tmp_path, config, stub, where):
     """Found by a fault-injection audit: with the model stuck for good, SIGTERM logged "stopping" and the
     process never ended (the loop stops between ticks; a second SIGTERM was ignored): a supervisor had
-    to SIGKILL it, and the event log lost its stop record."""
+    to SIGKILL it, and the event log lost its stop record. A review then found that a hang in native
+    code (a deadlocked mutex, the interpreter lock released) kept even the signal's Python handler
+    from running."""
     import os
     import signal
     import subprocess
@@ -175,15 +178,18 @@ def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_s
         for i in range(300):
             writer.add(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
     events = tmp_path / "events.jsonl"
+    hang = {"python": "threading.Event().wait()",
+            "native": "libc.pthread_mutex_lock(mutex); libc.pthread_mutex_lock(mutex)"}[where]  # never returns
     hanging = (
-        "import sys, threading\n"
+        "import ctypes, sys, threading\n"
         "import walkaid.runtime.model as m\n"
+        "libc, mutex = ctypes.CDLL(None), ctypes.create_string_buffer(64)  # a default mutex: all zero\n"
         "load = m.load_model\n"
         "def load_hanging(*a, **k):\n"
         "    model = load(*a, **k); step = model.step; n = [0]\n"
         "    def stuck(x, state):\n"
         "        n[0] += 1\n"
-        "        if n[0] > 3: threading.Event().wait()  # the model never returns\n"
+        f"        if n[0] > 3: {hang}\n"
         "        return step(x, state)\n"
         "    model.step = stuck\n"
         "    return model\n"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import signal
+import threading
 import time
 from pathlib import Path
 
@@ -107,6 +108,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
 
     clock = clock or SystemClock()
     signals = Signals().install()
+    closer = _Closer()
     event_log = sink = source = recorder = loop = None
     try:
         event_log = _open_event_log(config)
@@ -140,10 +142,15 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
                              "audio": sink.name, "hysteresis": config.hysteresis.resolved()})
         log.info("running: %s, %s, %.1f Hz, sound via %s", source.name, config.model.path, config.rate.inference_hz, sink.name)
         signals.stuck_exit_s = max(STUCK_EXIT_MIN_S, 2 * (config.rate.watchdog_s or 0.0))
-        signals.on_stuck = lambda signum: _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log, clock)
+        signals.on_stuck = lambda signum: _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log,
+                                                            clock, closer)
         signals.loop = loop
         if signals.received is None:
             loop.start(config.rate.inference_hz, max_ticks)
+        else:
+            loop.finished.set()  # stopped before it started: no tick to wait for
+        if not closer.take("main"):  # the tick hung, and the signal thread is closing down and ending the process
+            threading.Event().wait()
         if signals.received is not None:
             loop.summary.stopped_by = signal.Signals(signals.received).name
         _announce_fault(sink, sounds, clock, config.audio.volume, loop)  # stopped: the silence that follows is not "all clear"
@@ -166,19 +173,39 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             _announce_fault(sink, sounds, clock, config.audio.volume, loop)
         raise
     finally:
+        if not closer.take("main"):
+            threading.Event().wait()  # the signal thread is closing down, and ends the process
         _shut_down(signals, source, recorder, sink, event_log, loop, clock)
     summary = loop.summary
     log.info("stopped after %d ticks (%s); sounds: %s", summary.ticks, summary.stopped_by, dict(summary.sounds) or "none")
     return signals.exit_code
 
 
-def _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log, clock) -> None:
+class _Closer:
+    """Who closes the run down: the main thread once its loop returned, or the signal thread when a
+    tick hangs past a signal (:class:`walkaid.runtime.signals.Signals`), never both."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.owner: str | None = None
+
+    def take(self, who: str) -> bool:
+        with self._lock:
+            if self.owner is None:
+                self.owner = who
+            return self.owner == who
+
+
+def _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log, clock, closer: _Closer) -> bool:
     """A signal came while a tick hangs (the signal thread; the process exits next): the fault sound,
     the recording and the event log closed, the stop record saying so. The source is left alone:
-    it may be what hangs."""
+    it may be what hangs. False, doing nothing, when the loop came back in time after all."""
+    if loop.finished.is_set() or not closer.take("signal"):
+        return False
     loop.summary.stopped_by = f"{signal.Signals(signum).name}: a tick hung, exited without it"
     _announce_fault(sink, sounds, clock, config.audio.volume, loop)
     _shut_down(signals, None, recorder, sink, event_log, loop, clock)
+    return True
 
 
 def _shut_down(signals, source, recorder, sink, event_log, loop, clock) -> None:

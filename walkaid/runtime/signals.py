@@ -36,6 +36,7 @@ from walkaid.errors import Interrupted
 log = logging.getLogger(__name__)
 
 RESEND_S = 1.0  # a start-up Interrupted not yet heard is raised again this often
+CLOSE_DOWN_S = 10.0  # the most a stuck run's close-down may take before the exit
 
 
 class Signals:
@@ -53,12 +54,66 @@ class Signals:
         self._previous: dict[int, object] = {}
         self._unheard: int | None = None  # a start-up Interrupted raised, not yet heard
         self._unheard_lock = threading.Lock()
+        self._wakeup: tuple[int, int] | None = None  # the pipe the C-level handler writes each signal to
+        self._wakeup_thread: threading.Thread | None = None
+        self._previous_wakeup_fd = -1
+        self._stuck_armed = False
 
     def install(self) -> "Signals":
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._previous[sig] = signal.signal(sig, self._on_signal)
+            # Python runs _on_signal only when the main thread gets back to the interpreter; a tick stuck
+            # in native code (a driver, ATen) never does. The C-level handler still writes the signal to
+            # this pipe, and a thread reading it arms the stuck-tick exit whatever the main thread does.
+            read_fd, write_fd = os.pipe()
+            os.set_blocking(write_fd, False)
+            self._wakeup = (read_fd, write_fd)
+            self._previous_wakeup_fd = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+            self._wakeup_thread = threading.Thread(target=self._watch_wakeups, args=(read_fd,), name="walkaid-signal-wakeup",
+                                                   daemon=True)
+            self._wakeup_thread.start()
         return self
+
+    def _watch_wakeups(self, read_fd: int) -> None:
+        try:
+            while data := os.read(read_fd, 64):  # b"": restore() closed the write end
+                for signum in data:
+                    if signum in (signal.SIGINT, signal.SIGTERM):
+                        self._arm_stuck_exit(signum)
+        finally:
+            os.close(read_fd)
+
+    def _arm_stuck_exit(self, signum: int) -> None:
+        loop = self.loop
+        if loop is None or self.stuck_exit_s is None or self._stuck_armed or getattr(loop, "finished", None) is None:
+            return
+        self._stuck_armed = True
+        threading.Thread(target=self._exit_if_stuck, args=(loop, signum), name="walkaid-stuck-exit", daemon=True).start()
+
+    def _exit_if_stuck(self, loop, signum: int) -> None:
+        """After ``stuck_exit_s`` without the loop finishing: ``on_stuck`` (at most CLOSE_DOWN_S; it returns
+        False when the main thread turned out to be closing down itself), then the exit. Nothing here
+        waits on the main thread, the logging lock included, before the deadline is set."""
+        if loop.finished.wait(self.stuck_exit_s):
+            return
+        outcome: list[bool] = []
+
+        def close_down() -> None:
+            log.error("stopping (%s): the loop did not finish its tick within %.0f s (it hangs); exiting without it",
+                      signal.Signals(signum).name, self.stuck_exit_s)
+            try:
+                outcome.append(self.on_stuck(signum) if self.on_stuck is not None else True)
+            except Exception:
+                log.exception("closing down after %s", signal.Signals(signum).name)
+                outcome.append(True)
+
+        closer = threading.Thread(target=close_down, name="walkaid-stuck-close", daemon=True)
+        closer.start()
+        closer.join(CLOSE_DOWN_S)
+        if outcome == [False]:
+            return  # the tick came back and the main thread closes down
+        os._exit(128 + signum)  # the main thread is stuck in the tick: nothing else can end the process
 
     def _on_signal(self, signum, _frame) -> None:
         if self._unheard is not None:  # start-up has not heard its Interrupted (or is being resent it)
@@ -96,23 +151,10 @@ class Signals:
         with self._unheard_lock:
             self._unheard = None
 
-    def _stop_loop(self, loop, signum: int) -> None:
-        name = signal.Signals(signum).name
-        log.info("stopping (%s)", name)
+    @staticmethod
+    def _stop_loop(loop, signum: int) -> None:
+        log.info("stopping (%s)", signal.Signals(signum).name)
         loop.stop()
-        finished = getattr(loop, "finished", None)
-        if self.stuck_exit_s is None or finished is None or finished.wait(self.stuck_exit_s):
-            return
-        log.error("stopping (%s): the loop did not finish its tick within %.0f s (it hangs); exiting without it",
-                  name, self.stuck_exit_s)
-        try:
-            if self.on_stuck is not None:
-                self.on_stuck(signum)
-        except Exception:
-            log.exception("closing down after %s", name)
-        finally:
-            logging.shutdown()
-            os._exit(128 + signum)  # the main thread is stuck in the tick: nothing else can end the process
 
     @contextmanager
     def deferred(self) -> Iterator[None]:
@@ -137,6 +179,11 @@ class Signals:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         self._previous.clear()
+        if self._wakeup is not None:
+            signal.set_wakeup_fd(self._previous_wakeup_fd)
+            os.close(self._wakeup[1])  # the reading thread sees the end, and closes its side
+            self._wakeup = None
+            self._wakeup_thread.join(1.0)  # gone before the interpreter ends (a thread still ending then can abort it)
 
     def __enter__(self) -> "Signals":
         return self.install()
