@@ -395,6 +395,8 @@ def test_the_live_loop_refuses_frames_under_half_the_models_input():
     big = ScriptedModel([0.9])
     big.input_size = 64
     assert build_loop_parts(config, model=big, sink=NullSink())["min_frame_side_px"] == 32
+    dual = parse_config("fisheye:\n  lens: dual-right\n")
+    assert build_loop_parts(dual, model=big, sink=NullSink())["lens_rect"]((10, 20)) == (10, 0, 10, 10)  # where no_picture looks
 
 
 def test_a_stalled_source_is_reported_with_the_real_gap_and_its_own_word():
@@ -415,3 +417,26 @@ def test_a_stalled_source_is_reported_with_the_real_gap_and_its_own_word():
     faults = [r.fault for r in records if r.fault and 1.0 <= r.t_s < 4.0]
     assert faults[0] == "camera lost: no new frame for 1.3 s (the file's decoder is stalled)"
     assert faults[-1] == "camera lost: no new frame for 3.0 s (the file's decoder is stalled)"
+
+
+def test_a_covered_lens_of_a_dual_fisheye_is_seen_though_the_other_shows_a_view():
+    """Found by a review: no_picture read the middle of the whole frame, which straddles both lenses of a
+    side-by-side dual fisheye (fisheye.lens: dual-left), so the covered lens the model reads was still judged."""
+    from functools import partial
+
+    from walkaid.data.fisheye import lens_rect
+
+    clock = VirtualClock(0.0)
+    source = _BlindAfter(clock, 1.0, "black")
+    read = source.read
+
+    def dual(not_before_s=None, timeout_s=0.0):  # the used (left) lens as the camera gives it, the right one a view
+        frame = read(not_before_s, timeout_s)
+        return None if frame is None else replace(frame, image_bgr=np.concatenate([frame.image_bgr, picture(7, (256, 256, 3))], 1))
+
+    source.read = dual
+    loop, records, _ = make_loop(_SeesTexture(), clock=clock, source=source, frozen_after_s=2.0,
+                                 lens_rect=partial(lens_rect, "dual-left"))
+    loop.start(3.0, 3 * 4)
+    assert all(r.p is None for r in records if r.t_s >= 1.0 - 1e-9)
+    assert [r for r in records if r.fault][0].fault.startswith("camera lost: no picture")

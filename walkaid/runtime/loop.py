@@ -194,6 +194,7 @@ class Loop:
         watchdog_s: float | None = None,
         max_decision_age_s: float | None = None,
         min_frame_side_px: int = 0,
+        lens_rect: Callable[[tuple[int, int]], tuple[int, int, int, int]] | None = None,
     ):
         self.source = source
         self.model = model
@@ -209,6 +210,7 @@ class Loop:
         self._frozen = FrozenDetector(frozen_after_s) if frozen_after_s else None
         self._blind = BlindDetector(frozen_after_s) if frozen_after_s else None
         self.min_frame_side_px = min_frame_side_px
+        self.lens_rect = lens_rect  # (H, W) -> (x0, y0, w, h) of the lens the model reads: no_picture looks there
         self.volume = volume
         self.directional_cue = directional_cue
         self.pan_strength = pan_strength
@@ -395,7 +397,7 @@ class Loop:
                 read_error = (f"a {shape[1]}x{shape[0]} px frame, too small to show anything (at least "
                               f"{self.min_frame_side_px} px a side)")
             stuck, reopen_stuck = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else (None, False)
-            blind, reopen_blind = self._blind.update(frame.image_bgr, frame.capture_time_s) if self._blind else (None, False)
+            blind, reopen_blind = self._blind.update(self._lens_image(frame.image_bgr), frame.capture_time_s) if self._blind else (None, False)
             frozen = stuck or blind
             if frozen is None:
                 self._last_frame_s = frame.capture_time_s
@@ -421,6 +423,13 @@ class Loop:
             return None
         self.summary.camera_lost_ticks += 1
         return f"camera lost: {problem}"
+
+    def _lens_image(self, image: np.ndarray) -> np.ndarray:
+        """The part of the frame the model reads (one lens of a side-by-side dual fisheye)."""
+        if self.lens_rect is None or np.ndim(image) < 2:
+            return image
+        x0, y0, w, h = self.lens_rect(image.shape[:2])
+        return image[y0 : y0 + h, x0 : x0 + w]
 
     def _debounced(self, now_s: float, problem: str | None) -> str | None:
         """The fault this tick: starts with a problem, ends ``recover_after_s`` after the last one."""
@@ -532,6 +541,9 @@ def build_loop_parts(
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
     is the config's fallback chain unless one is given.
     """
+    from functools import partial
+
+    from walkaid.data.fisheye import lens_rect
     from walkaid.runtime.guard import open_sink
     from walkaid.runtime.model import load_model
 
@@ -562,6 +574,7 @@ def build_loop_parts(
         "frozen_after_s": config.camera.frozen_after_s,
         # Smaller frames hold nothing the model could read, whatever they are upscaled to.
         "min_frame_side_px": max(MIN_FRAME_SIDE_PX, getattr(model, "input_size", 0) // 2),
+        "lens_rect": partial(lens_rect, config.fisheye.lens),
         "volume": config.audio.volume,
         "directional_cue": config.audio.directional_cue,
         "pan_strength": config.audio.pan_strength,
