@@ -45,3 +45,15 @@ def test_a_short_soak_logs_both_stalls_as_faults(tiny_model, tmp_path, capsys):
     # the fault episodes that ended while SAFE, each answered by "recovered" or cut off (tests/bench/test_soak.py)
     assert {"fault_episodes_ended_safe", "ended_safe_then_cut_off"} <= set(results) and results["ended_safe_unanswered"] >= 0
     assert 0 <= results["ended_safe_then_recovered"] <= results["recovered_sounds"]
+
+
+def test_the_synthetic_cameras_show_a_picture_at_every_size():
+    """Found by a review: their frames were pure noise, which averages to a uniform grey at 2560 x 1280 and
+    above: the loop took them for a covered lens, judged no frame, and bench live timed a loop doing nothing."""
+    from walkaid.bench.live import synthetic_frames
+    from walkaid.runtime.faults import no_picture
+
+    for width, height in [(32, 24), (640, 480), (1920, 960), (3840, 1920)]:
+        frames = synthetic_frames(width, height, 2)
+        assert frames[0].shape == (height, width, 3) and not (frames[0] == frames[1]).all()
+        assert all(no_picture(f) is None for f in frames)

@@ -30,12 +30,20 @@ from walkaid.config import SENSITIVITY_PRESETS
 log = logging.getLogger(__name__)
 
 
+def synthetic_frames(width_px: int, height_px: int, count: int, seed: int = 0) -> list[np.ndarray]:
+    """Test-card frames: a diagonal ramp under noise, so that they show something at any size (noise
+    alone averages to a uniform grey, which the loop takes for a covered lens: ``faults.no_picture``)."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:height_px, 0:width_px]
+    ramp = (150 * (x / max(1, width_px - 1) + y / max(1, height_px - 1)) / 2)[..., None]
+    return [(ramp + rng.integers(0, 100, (height_px, width_px, 3))).astype(np.uint8) for _ in range(count)]
+
+
 class SyntheticCapture:
     """A fake ``cv2.VideoCapture``: ``grab`` paces at ``fps``; frames differ (not frozen)."""
 
     def __init__(self, width_px: int, height_px: int, fps: float, seed: int = 0):
-        rng = np.random.default_rng(seed)
-        self._frames = [rng.integers(0, 256, (height_px, width_px, 3), dtype=np.uint8) for _ in range(2)]
+        self._frames = synthetic_frames(width_px, height_px, 2, seed)
         self._period_s = 1.0 / fps
         self._next_s = time.monotonic()
         self._i = 0
@@ -192,6 +200,9 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
         source.close()
         sink.close(clock.now())
     measured = records[warmup:]
+    if not any("infer" in timings for _, timings, _, _ in measured):
+        raise UserError("bench live: no measured tick ran the model (each was a fault: see the log above); "
+                        "its figures would time a loop that judges nothing")
     cpu_s = (usage1.ru_utime - usage0.ru_utime) + (usage1.ru_stime - usage0.ru_stime)
     rss, peak = rss_mib()
     stage = {name: percentiles_ms([t[name] for _, t, _, _ in measured if name in t])

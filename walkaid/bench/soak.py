@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from walkaid.bench.live import percentiles_ms, rss_mib
+from walkaid.bench.live import percentiles_ms, rss_mib, synthetic_frames
 
 FLICKER_EVERY_S, FLICKER_S = 7.0, 0.4  # a gap the debounce must ride through without a fault
 DROPOUT_EVERY_S, DROPOUT_S = 45.0, 2.5  # a real loss: one fault, one recovery
@@ -75,8 +75,7 @@ class FlickeringCapture:
     """A fake ``cv2.VideoCapture`` paced at ``fps``, dark on the schedule above."""
 
     def __init__(self, width_px: int, height_px: int, fps: float, started_s: float, seed: int = 0):
-        rng = np.random.default_rng(seed)
-        self._frames = [rng.integers(0, 256, (height_px, width_px, 3), dtype=np.uint8) for _ in range(4)]
+        self._frames = synthetic_frames(width_px, height_px, 4, seed)
         self._period_s = 1.0 / fps
         self._started_s = started_s
         self._next_s = time.monotonic()
