@@ -62,7 +62,7 @@ class CameraConfig(Section):
         description="identical frames for this long, seconds = frozen camera (OpenCV can repeat the last "
         "frame after an unplug; a video may be one still picture), from any source: treated as lost, and a "
         "camera is reopened (again after every further this long while it stays frozen); so are frames that "
-        "show nothing for this long (a covered, dark or overexposed lens), whose last decision holds until then",
+        "show nothing for this long, at most 2 s (a covered, dark or overexposed lens), whose last decision holds until then",
     )
     reconnect_min_s: float = Field(0.5, gt=0, le=60, description="first wait before reopening a failed camera, seconds")
     reconnect_max_s: float = Field(5.0, gt=0, le=300, description="longest wait between reopen attempts (backoff), seconds")

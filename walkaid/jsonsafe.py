@@ -14,11 +14,11 @@ from typing import Any
 
 def json_safe(value: Any, digits: int | None = None) -> Any:
     if isinstance(value, dict):
-        return {str(k): json_safe(v, digits) for k, v in value.items()}
+        return {_key(k): json_safe(v, digits) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [json_safe(v, digits) for v in value]
     if isinstance(value, enum.Enum):
-        return value.value
+        return json_safe(value.value, digits)
     if hasattr(value, "tolist"):  # numpy arrays and scalars
         return json_safe(value.tolist(), digits)
     if isinstance(value, float):
@@ -26,3 +26,10 @@ def json_safe(value: Any, digits: int | None = None) -> Any:
             return None
         return value if digits is None else round(value, digits)
     return value
+
+
+def _key(key: Any) -> Any:
+    """A dict key as json writes it: an enum by its value, a numpy scalar as a number (json then spells it)."""
+    if isinstance(key, enum.Enum):
+        return _key(key.value)
+    return key.item() if hasattr(key, "item") and hasattr(key, "dtype") else key

@@ -160,3 +160,21 @@ def test_max_missed_and_max_false_alarms_are_refused_together_even_at_the_defaul
         main(["tune", "--walks", str(tmp_path), "--out", str(tmp_path / "s.yaml"), "--max-missed", missed, "--max-false-alarms", "1"])
     assert exit_info.value.code == 2
     assert "not allowed with argument --max-missed" in capsys.readouterr().err
+
+
+def test_a_recorded_p_is_not_reused_by_another_loop_or_fault_rule(tmp_path, tiny_model):
+    """Found by a review: the cache key of tune's p(t) named the walk, model and config but not the loop's code,
+    so p recorded before a change of what the loop judges (frames that show nothing) was reused after it."""
+    from pathlib import Path
+
+    import walkaid
+
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(30, [("box", 10, 20)]))
+    replay_input = tune.open_scored_walk(walk)
+    package = Path(walkaid.__file__).parent
+    assert all((package / source).is_file() for source in tune.TRACE_CODE)
+    key = tune._trace_key(replay_input, WalkaidConfig(), str(tiny_model))
+    other = WalkaidConfig()
+    other.camera.frozen_after_s = 5.0
+    assert tune._trace_key(replay_input, other, str(tiny_model)) != key
+    assert tune._trace_key(replay_input, WalkaidConfig(), str(tiny_model)) == key

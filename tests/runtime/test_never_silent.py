@@ -440,3 +440,11 @@ def test_a_covered_lens_of_a_dual_fisheye_is_seen_though_the_other_shows_a_view(
     loop.start(3.0, 3 * 4)
     assert all(r.p is None for r in records if r.t_s >= 1.0 - 1e-9)
     assert [r for r in records if r.fault][0].fault.startswith("camera lost: no picture")
+
+
+def test_a_long_frozen_limit_does_not_hold_a_camera_that_shows_nothing_longer_than_2_s():
+    """Found by a review: the hold of the last decision used camera.frozen_after_s, which may be 30 s."""
+    clock = VirtualClock(0.0)
+    loop, records, _ = make_loop(_SeesTexture(), clock=clock, source=_BlindAfter(clock, 1.0, "black"), frozen_after_s=10.0)
+    loop.start(3.0, 3 * 5)
+    assert [r for r in records if r.fault][0].t_s == pytest.approx(3.0)

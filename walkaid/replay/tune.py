@@ -112,6 +112,11 @@ class _TraceObserver:
             self.p.append(math.nan if record.p is None else record.p)
 
 
+# What a recorded p(t) depends on beside the walk, the model and the config: which frames reach
+# the model and how (the loop, its fault rules, the sources, the preprocessing).
+TRACE_CODE = ("runtime/loop.py", "runtime/faults.py", "runtime/sources.py", "data/fisheye.py")
+
+
 def _trace_key(replay_input: ReplayInput, config, model_path: str) -> str:
     walk_dir = replay_input.path
     digest = hashlib.sha256()
@@ -120,7 +125,11 @@ def _trace_key(replay_input: ReplayInput, config, model_path: str) -> str:
     video = walk_dir / "video.mp4"
     digest.update(str(video.stat().st_size if video.exists() else replay_input.frame_count).encode())
     digest.update(file_sha256(model_path).encode())
-    digest.update(json.dumps([config.fisheye.model_dump(), config.rate.inference_hz, config.camera.lost_after_s, __version__]).encode())
+    digest.update(json.dumps([config.fisheye.model_dump(), config.rate.inference_hz, config.camera.lost_after_s,
+                              config.camera.frozen_after_s, __version__]).encode())
+    package = Path(__file__).resolve().parents[1]
+    for source in TRACE_CODE:  # p(t) recorded by another loop or preprocessing is not reused
+        digest.update((package / source).read_bytes())
     return digest.hexdigest()[:32]
 
 

@@ -34,6 +34,9 @@ MAX_RELAPSE_FACTOR = 8
 # sensor noise is 3 grey levels spreads about 0.4 at 256 px (the cells average the noise away).
 # A view mostly clipped but with something in it (a sunlit window and its bars) still shows it.
 NO_PICTURE_SPREAD_GREY = 0.75  # luma spread between the 16 x 16 cells of the view's centre under this
+# Frames that show nothing are not judged, so the last decision holds: at most this long, whatever
+# camera.frozen_after_s allows for frozen frames, before the camera counts as lost.
+NO_PICTURE_AFTER_S = 2.0
 
 
 def frame_fingerprint(image: np.ndarray) -> int:

@@ -15,8 +15,8 @@ capture times (a :class:`~walkaid.runtime.faults.FrozenDetector`), and the sourc
 ``reopen`` when they first count as frozen and after every further ``frozen_after_s`` (a camera
 lets go of the device and opens it again; a file or walk cannot). Frames that show nothing (a
 covered lens, darkness, an overexposed sensor: :func:`~walkaid.runtime.faults.no_picture`) are
-not inferred, so the last decision holds, and after ``frozen_after_s`` of them the camera is lost
-in the same way; a frame under ``MIN_FRAME_SIDE_PX`` (or half the model's input) a side is lost
+not inferred, so the last decision holds, and after ``frozen_after_s`` of them (at most
+``NO_PICTURE_AFTER_S``) the camera is lost in the same way; a frame under ``MIN_FRAME_SIDE_PX`` (or half the model's input) a side is lost
 at once. An exception from
 preprocessing or the model, or output that is not a probability and three energies, is
 "model error" (the recurrent state is reset; the
@@ -51,7 +51,7 @@ from walkaid.errors import UserError
 from walkaid.runtime.audio import AudioSink
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.direction import pan_from_energies
-from walkaid.runtime.faults import BlindDetector, FaultDebounce, FrozenDetector
+from walkaid.runtime.faults import NO_PICTURE_AFTER_S, BlindDetector, FaultDebounce, FrozenDetector
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings, Safety
 from walkaid.runtime.model import TraversabilityModel
 from walkaid.runtime.scheduler import SchedulerSettings, Sound, WarningScheduler
@@ -208,7 +208,7 @@ class Loop:
         self.lost_after_s = lost_after_s
         self.faults = FaultDebounce(recover_after_s)
         self._frozen = FrozenDetector(frozen_after_s) if frozen_after_s else None
-        self._blind = BlindDetector(frozen_after_s) if frozen_after_s else None
+        self._blind = BlindDetector(min(frozen_after_s, NO_PICTURE_AFTER_S)) if frozen_after_s else None
         self.min_frame_side_px = min_frame_side_px
         self.lens_rect = lens_rect  # (H, W) -> (x0, y0, w, h) of the lens the model reads: no_picture looks there
         self.volume = volume
