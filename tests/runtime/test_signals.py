@@ -177,3 +177,14 @@ def test_pool_workers_leave_signals_to_the_parent_and_end_with_it():
         assert multiprocessing.active_children() == []  # the running ones ended
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def _square(x):
+    return x * x
+
+
+def test_map_in_workers_keeps_the_order_in_this_process_and_in_workers():
+    from walkaid.runtime.signals import map_in_workers
+
+    for jobs in (1, 2):
+        assert map_in_workers(_square, [3, 1, 2], jobs, desc="test", unit="job") == [9, 1, 4]

@@ -35,7 +35,7 @@ import numpy as np
 
 from walkaid.errors import UserError
 from walkaid.jsonsafe import json_safe
-from walkaid.runtime.signals import worker_pool
+from walkaid.runtime.signals import map_in_workers
 
 FORMAT = "walkaid-adapt/1"  # results.json's format, by which `evaluate --out` knows this suite's folder
 GUIDED_WALK_SEED_OFFSET = 500000
@@ -125,8 +125,6 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     steps with the "mostly excluded" refusal lifted. ``jobs`` buildings are adapted at once, each
     in its own process on one thread (None: one per core); the results do not depend on it.
     """
-    from tqdm import tqdm
-
     from walkaid.config import load_config
     from walkaid.evaluate.runs import code_hash
     from walkaid.evaluate.warning_benchmark import check_walk
@@ -156,17 +154,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     work = [(seed, model_file, model_key, settings, settings_key, guided_s, walk_duration_s, camera_height_m, config_path)
             for seed in seeds]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
-    with tqdm(total=len(seeds), unit="building", desc="evaluate adapt", disable=None) as bar:
-        per_building = []
-        if jobs == 1:
-            for job in work:
-                per_building.append(_adapt_building(job))
-                bar.update(1)
-        else:
-            with worker_pool(jobs) as pool:
-                for result in pool.map(_adapt_building, work):
-                    per_building.append(result)
-                    bar.update(1)
+    per_building = map_in_workers(_adapt_building, work, jobs, desc="evaluate adapt", unit="building")
     results = {
         "format": FORMAT, "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
         "seconds": walk_duration_s, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings),

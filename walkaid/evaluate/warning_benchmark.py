@@ -27,7 +27,7 @@ from walkaid.errors import UserError
 from walkaid.jsonsafe import json_safe
 from walkaid.outdir import atomic_write_text
 from walkaid.replay.metrics import MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
-from walkaid.runtime.signals import worker_pool
+from walkaid.runtime.signals import map_in_workers
 
 log = logging.getLogger(__name__)
 
@@ -218,8 +218,6 @@ def check_walk(duration_s: float, camera_height_m: float) -> None:
 def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, seeds: list[int], walk_duration_s: float = 300.0,
                  camera_height_m: float = 1.0, config_path: str | None = None, jobs: int | None = None) -> Path:
     """Run the benchmark and write ``results.json``, ``results.md`` and ``results.png`` in ``out_dir``."""
-    from tqdm import tqdm
-
     from walkaid.config import load_config
     from walkaid.replay.metrics import Definitions, combine
     from walkaid.runtime.model import load_model, resolve_model_path
@@ -234,18 +232,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
     specs = [WalkSpec(seed, walk_duration_s, camera_height_m) for seed in seeds]
     work = [(spec, model_file, config_path) for spec in specs]
-    with tqdm(total=len(specs), unit="walk", desc="evaluate warnings", disable=None) as bar:
-        if jobs == 1:
-            per_walk = []
-            for job in work:
-                per_walk.append(score_walk(job))
-                bar.update(1)
-        else:
-            with worker_pool(jobs) as pool:
-                per_walk = []
-                for result in pool.map(score_walk, work):
-                    per_walk.append(result)
-                    bar.update(1)
+    per_walk = map_in_workers(score_walk, work, jobs, desc="evaluate warnings", unit="walk")
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     results = {

@@ -222,6 +222,25 @@ def worker_pool(jobs: int, flag: str = "--jobs") -> Iterator:
     pool.shutdown(wait=True)
 
 
+def map_in_workers(fn, work: list, jobs: int, *, desc: str, unit: str) -> list:
+    """``[fn(job) for job in work]``, in this process (``jobs`` 1) or in a :func:`worker_pool`, in order,
+    with a progress bar of ``unit``s."""
+    from tqdm import tqdm
+
+    results = []
+    with tqdm(total=len(work), unit=unit, desc=desc, disable=None) as bar:
+        if jobs == 1:
+            for job in work:
+                results.append(fn(job))
+                bar.update(1)
+            return results
+        with worker_pool(jobs) as pool:
+            for result in pool.map(fn, work):
+                results.append(result)
+                bar.update(1)
+    return results
+
+
 def _end(pool) -> None:
     processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython's own table of the workers
     pool.shutdown(wait=False, cancel_futures=True)
