@@ -16,11 +16,10 @@ capture times (a :class:`~walkaid.runtime.faults.FrozenDetector`), and the sourc
 lets go of the device and opens it again; a file or walk cannot). Frames that show nothing (a
 covered lens, darkness, an overexposed sensor: :func:`~walkaid.runtime.faults.no_picture`) are
 not inferred, so the last decision holds, and after ``frozen_after_s`` of them (at most
-``NO_PICTURE_AFTER_S``) the camera is lost in the same way; a frame under ``MIN_FRAME_SIDE_PX`` (or half the model's input) a side is lost
-at once. An exception from
-preprocessing or the model, or output that is not a probability and three energies, is
-"model error" (the recurrent state is reset; the
-hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after
+``NO_PICTURE_AFTER_S``) the camera is lost in the same way; a frame under ``MIN_FRAME_SIDE_PX``
+(or half the model's input) a side is lost at once. An exception from preprocessing or the model,
+or output that is not a probability and three energies, is "model error" (the recurrent state is
+reset; the hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
 its sounds keep starting late). A
