@@ -236,6 +236,33 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     return read
 
 
+def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict, preprocessing: dict | None, summary: dict,
+                   *, seed: int, calibration_frames: int, int8: bool, steps: int) -> dict:
+    """The adapted model file, exported and verified like `walkaid export` (positives calibrate, the
+    held-out part verifies), with what it was adapted on; its checkpoint beside it. Returns the export's figures."""
+    import numpy as np
+
+    from walkaid.checkpoint import save_checkpoint
+    from walkaid.data.fisheye import uint8_tensor_to_input as as_input  # uint8 -> the network's [-1, 1], as live
+    from walkaid.export.frames import FrameSet
+    from walkaid.export.script import checkpoint_metadata, export_model
+
+    rng = np.random.default_rng(seed)
+    chosen = np.sort(rng.choice(len(positives.train), size=min(calibration_frames, len(positives.train)), replace=False))
+    frames = FrameSet(calibration=[as_input(positives.train[i : i + 1]) for i in chosen],
+                      verification=[[as_input(s[i : i + 1]) for i in range(len(s))] for s in positives.holdout],
+                      source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
+    meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
+    if preprocessing:
+        meta["preprocessing"] = preprocessing
+    written = export_model(tuned, out, frames, precision="int8" if int8 else "fp32", meta=meta)
+    save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
+                    **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "view", "invgen_lambda")},
+                    step=steps, epoch=0, complete=True, adapted=summary,
+                    preprocessing=meta["preprocessing"])  # fmt: skip
+    return written
+
+
 def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple[float, float]], settings,
                 config_path: str | None = None, int8: bool = False, calibration_frames: int = 128,
                 progress: bool = True, use_simulator_truth: bool = True) -> dict:
@@ -251,10 +278,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     import numpy as np
 
     from walkaid.config import SENSITIVITY_PRESETS, load_config
-    from walkaid.data.fisheye import View, uint8_tensor_to_input
+    from walkaid.data.fisheye import View
     from walkaid.errors import UserError
-    from walkaid.export.frames import FrameSet
-    from walkaid.export.script import checkpoint_metadata, export_model, load_gonet_t
+    from walkaid.export.script import load_gonet_t
     from walkaid.outdir import require_new_file
     from walkaid.replay.inputs import refuse_repeated_walks
     from walkaid.runtime.hysteresis import HysteresisSettings
@@ -326,12 +352,6 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
-    as_input = uint8_tensor_to_input  # uint8 -> the network's [-1, 1], as live
-    rng = np.random.default_rng(settings.seed)
-    chosen = np.sort(rng.choice(len(positives.train), size=min(calibration_frames, len(positives.train)), replace=False))
-    frames = FrameSet(calibration=[as_input(positives.train[i : i + 1]) for i in chosen],
-                      verification=[[as_input(s[i : i + 1]) for i in range(len(s))] for s in positives.holdout],
-                      source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
     summary = {
         "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
         "excluded_by_caregiver_frames": read.excluded, "excluded_by_spans_frames": read.by_spans,
@@ -343,16 +363,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "held_out_false_alarms_before": before_row, "held_out_references": references, "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
         "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
     }
-    meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
-    if preprocessing:
-        meta["preprocessing"] = preprocessing
-    written = export_model(tuned, out, frames, precision="int8" if int8 else "fp32", meta=meta)
-    from walkaid.checkpoint import save_checkpoint
-
-    save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
-                    **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "view", "invgen_lambda")},
-                    step=info["steps"], epoch=0, complete=True, adapted=summary,
-                    preprocessing=meta["preprocessing"])  # fmt: skip
+    written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
+                             calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
     work.unlink(missing_ok=True)
 
     return {**summary, "precision": written["precision"], "verification": written["verification"]}
