@@ -2,7 +2,7 @@
 
 NaN and infinity become null (JSON has neither, and a reader should see "not measured", not a
 number), numpy scalars and arrays become Python numbers and lists, enums their value, tuples
-lists, keys strings; floats are rounded to ``digits`` places where that is asked for.
+lists, keys json can write; floats are rounded to ``digits`` places where that is asked for.
 """
 
 from __future__ import annotations
@@ -29,7 +29,10 @@ def json_safe(value: Any, digits: int | None = None) -> Any:
 
 
 def _key(key: Any) -> Any:
-    """A dict key as json writes it: an enum by its value, a numpy scalar as a number (json then spells it)."""
+    """A dict key json can write: a string, a whole number or a bool as they are (json spells them), an
+    enum by its value, a finite numpy number as a number; anything else (a float, a tuple, a path) as str()."""
     if isinstance(key, enum.Enum):
         return _key(key.value)
-    return key.item() if hasattr(key, "item") and hasattr(key, "dtype") else key
+    if hasattr(key, "item") and hasattr(key, "dtype"):
+        key = key.item()
+    return key if isinstance(key, (str, int)) or key is None else str(key)

@@ -160,7 +160,7 @@ def test_an_untrained_model_is_refused_for_walking(tmp_path, config, stub, capsy
     assert fault_was_played(tmp_path)  # the wearer hears that it did not start
 
 
-@pytest.mark.parametrize("where", ["python", "native"])
+@pytest.mark.parametrize("where", ["python", "native", "python, Ctrl-C pressed again and again"])
 def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_stop_record(tmp_path, config, stub, where):
     """Found by a fault-injection audit: with the model stuck for good, SIGTERM logged "stopping" and the
     process never ended (the loop stops between ticks; a second SIGTERM was ignored): a supervisor had
@@ -178,8 +178,8 @@ def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_s
         for i in range(300):
             writer.add(rng.integers(0, 255, (24, 32, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
     events = tmp_path / "events.jsonl"
-    hang = {"python": "threading.Event().wait()",
-            "native": "libc.pthread_mutex_lock(mutex); libc.pthread_mutex_lock(mutex)"}[where]  # never returns
+    native = "libc.pthread_mutex_lock(mutex); libc.pthread_mutex_lock(mutex)"  # never returns
+    hang = native if where == "native" else "threading.Event().wait()"
     hanging = (
         "import ctypes, sys, threading\n"
         "import walkaid.runtime.model as m\n"
@@ -206,6 +206,11 @@ def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_s
             time.sleep(0.1)
         time.sleep(1.0)  # the fourth step is stuck by now
         process.send_signal(signal.SIGTERM)
+        if "again" in where:  # while the run closes down (from 5 s on): found by a review to cut it short
+            time.sleep(5.1)
+            for _ in range(6):
+                process.send_signal(signal.SIGINT)
+                time.sleep(0.1)
         code = process.wait(timeout=30)
     finally:
         if process.poll() is None:

@@ -114,7 +114,8 @@ class _TraceObserver:
 
 # What a recorded p(t) depends on beside the walk, the model and the config: which frames reach
 # the model and how (the loop, its fault rules, the sources, the preprocessing).
-TRACE_CODE = ("runtime/loop.py", "runtime/faults.py", "runtime/sources.py", "data/fisheye.py")
+TRACE_CODE = ("runtime/loop.py", "runtime/faults.py", "runtime/sources.py", "runtime/inputs.py", "runtime/model.py",
+              "replay/inputs.py", "data/fisheye.py", "data/walk.py", "modelfile.py")
 
 
 def _trace_key(replay_input: ReplayInput, config, model_path: str) -> str:

@@ -149,12 +149,14 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             loop.start(config.rate.inference_hz, max_ticks)
         else:
             loop.finished.set()  # stopped before it started: no tick to wait for
-        if not closer.take("main"):  # the tick hung, and the signal thread is closing down and ending the process
-            threading.Event().wait()
+        _leave_to_the_signal_thread_unless(closer.take("main"))
         if signals.received is not None:
             loop.summary.stopped_by = signal.Signals(signals.received).name
         _announce_fault(sink, sounds, clock, config.audio.volume, loop)  # stopped: the silence that follows is not "all clear"
+        if signals.received is not None:  # a signal during that last sound: the exit code says so, and so does the record
+            loop.summary.stopped_by = signal.Signals(signals.received).name
     except (UserError, Interrupted) as exc:
+        _leave_to_the_signal_thread_unless(closer.take("main"))
         signals.heard()
         if loop is not None:  # the stop record says why, not the default "max_loop_count"
             loop.summary.stopped_by = (signal.Signals(signals.received).name if signals.received is not None
@@ -165,6 +167,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             _announce_fault(sink, sounds, clock, config.audio.volume, loop)
         raise
     except Exception as exc:  # a defect: the aid stops, and the wearer must hear that it did
+        _leave_to_the_signal_thread_unless(closer.take("main"))
         if loop is not None:
             loop.summary.stopped_by = f"crashed: {type(exc).__name__}: {exc}"
         if event_log:
@@ -173,8 +176,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             _announce_fault(sink, sounds, clock, config.audio.volume, loop)
         raise
     finally:
-        if not closer.take("main"):
-            threading.Event().wait()  # the signal thread is closing down, and ends the process
+        _leave_to_the_signal_thread_unless(closer.take("main"))
         _shut_down(signals, source, recorder, sink, event_log, loop, clock)
     summary = loop.summary
     log.info("stopped after %d ticks (%s); sounds: %s", summary.ticks, summary.stopped_by, dict(summary.sounds) or "none")
@@ -196,12 +198,23 @@ class _Closer:
             return self.owner == who
 
 
+def _leave_to_the_signal_thread_unless(owned: bool) -> None:
+    """The main thread, when the signal thread owns the close-down (a tick hung past a signal): it waits
+    for the exit that thread makes, and no further Ctrl-C cuts that close-down short."""
+    while not owned:
+        try:
+            threading.Event().wait()
+        except BaseException:  # a further signal: keep waiting
+            pass
+
+
 def _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log, clock, closer: _Closer) -> bool:
     """A signal came while a tick hangs (the signal thread; the process exits next): the fault sound,
     the recording and the event log closed, the stop record saying so. The source is left alone:
     it may be what hangs. False, doing nothing, when the loop came back in time after all."""
     if loop.finished.is_set() or not closer.take("signal"):
         return False
+    signals.ignore_further()  # Ctrl-C pressed again and again must not cut the close-down short
     loop.summary.stopped_by = f"{signal.Signals(signum).name}: a tick hung, exited without it"
     _announce_fault(sink, sounds, clock, config.audio.volume, loop)
     _shut_down(signals, None, recorder, sink, event_log, loop, clock)

@@ -245,14 +245,14 @@ class Loop:
             raise ValueError("rate_hz must be positive")
         period_s = 1.0 / rate_hz
         watchdog = None
-        if self.watchdog_s:
-            watchdog = Watchdog(self.watchdog_s, self._on_stall, repeat_s=self.scheduler.settings.fault_repeat_s)
-            watchdog.start()
-        t0 = self._started_s = self.clock.now()
-        self._state = self.model.initial_state()
-        k = skipped = 0
         self.finished.clear()
         try:
+            if self.watchdog_s:
+                watchdog = Watchdog(self.watchdog_s, self._on_stall, repeat_s=self.scheduler.settings.fault_repeat_s)
+                watchdog.start()
+            t0 = self._started_s = self.clock.now()
+            self._state = self.model.initial_state()
+            k = skipped = 0
             while max_loop_count is None or self.summary.ticks < max_loop_count:
                 due_s = t0 + k * period_s
                 self.clock.sleep_until(due_s, self._stop)

@@ -58,6 +58,7 @@ class Signals:
         self._wakeup_thread: threading.Thread | None = None
         self._previous_wakeup_fd = -1
         self._stuck_armed = False
+        self._ignoring = False
 
     def install(self) -> "Signals":
         if threading.current_thread() is threading.main_thread():
@@ -115,7 +116,13 @@ class Signals:
             return  # the tick came back and the main thread closes down
         os._exit(128 + signum)  # the main thread is stuck in the tick: nothing else can end the process
 
+    def ignore_further(self) -> None:
+        """From now on a signal changes nothing (the run is closing down on its own and ends soon)."""
+        self._ignoring = True
+
     def _on_signal(self, signum, _frame) -> None:
+        if self._ignoring:
+            return
         if self._unheard is not None:  # start-up has not heard its Interrupted (or is being resent it)
             if self._deferring:
                 return  # the block raises it when it ends
