@@ -572,6 +572,10 @@ def test_no_picture_tells_a_covered_dark_or_overexposed_lens_from_a_view():
     noisy = lambda level: np.clip(level + rng.normal(0, 3, (256, 256, 3)), 0, 255).astype(np.uint8)  # noqa: E731
     assert "black" in no_picture(noisy(2)) and "white" in no_picture(noisy(253)) and "grey" in no_picture(noisy(128))
     assert "black" in no_picture(noisy(30))  # a dark room
+    leak = np.clip(8 + np.linspace(0, 5, 640)[None, :, None] + rng.normal(0, 3, (480, 640, 3)), 0, 255).astype(np.uint8)
+    assert "dark" in no_picture(leak)  # a covered lens that lets a little light in (found by a review)
+    gain = np.clip(15 + rng.normal(0, 10, (240, 320, 3)), 0, 255).astype(np.uint8)
+    assert "dark" in no_picture(gain)  # full gain in the dark: heavy noise on a small frame
     window = noisy(255)
     window[:, ::40] = 30  # a sunlit window, mostly clipped, and its bars: it shows something
     assert no_picture(window) is None

@@ -34,6 +34,12 @@ MAX_RELAPSE_FACTOR = 8
 # sensor noise is 3 grey levels spreads about 0.4 at 256 px (the cells average the noise away).
 # A view mostly clipped but with something in it (a sunlit window and its bars) still shows it.
 NO_PICTURE_SPREAD_GREY = 0.75  # luma spread between the 16 x 16 cells of the view's centre under this
+# Or dark and without structure: a covered lens that lets a little light in (a smooth ramp of a few
+# grey levels), or a sensor at full gain in the dark (heavy noise, which small frames average less).
+# What is left of the cells once a plane is fitted to them: under 1 for those, while the 3 simulated
+# and real frames whose centre is that dark (mean under 30 grey levels) keep 9.9 and more.
+NO_PICTURE_DARK_GREY = 30.0
+NO_PICTURE_DARK_RESIDUAL_GREY = 3.0
 # Frames that show nothing are not judged, so the last decision holds: at most this long, whatever
 # camera.frozen_after_s allows for frozen frames, before the camera counts as lost.
 NO_PICTURE_AFTER_S = 2.0
@@ -147,14 +153,22 @@ def no_picture(image: np.ndarray) -> str | None:
     if centre.size == 0:
         return None
     luma = centre if centre.ndim == 2 else cv2.cvtColor(centre[..., :3], cv2.COLOR_BGR2GRAY)
-    cells = cv2.resize(luma, (16, 16), interpolation=cv2.INTER_AREA).astype(np.float32)
-    spread = float(cells.std())
-    if spread >= NO_PICTURE_SPREAD_GREY:
-        return None
-    level = float(cells.mean())
-    what = ("black: a covered lens or darkness?" if level < 40 else "white: an overexposed sensor?" if level > 215
-            else "grey: a covered or fogged lens?")
-    return f"the view is uniform ({what} spread {spread:.1f} grey levels)"
+    cells = cv2.resize(luma, (16, 16), interpolation=cv2.INTER_AREA).astype(np.float64)
+    spread, level = float(cells.std()), float(cells.mean())
+    if spread < NO_PICTURE_SPREAD_GREY:
+        what = ("black: a covered lens or darkness?" if level < 40 else "white: an overexposed sensor?" if level > 215
+                else "grey: a covered or fogged lens?")
+        return f"the view is uniform ({what} spread {spread:.1f} grey levels)"
+    if level < NO_PICTURE_DARK_GREY:
+        residual = float((cells.ravel() - _PLANE @ np.linalg.lstsq(_PLANE, cells.ravel(), rcond=None)[0]).std())
+        if residual < NO_PICTURE_DARK_RESIDUAL_GREY:
+            return (f"the view is dark and shows nothing (mean {level:.0f}, {residual:.1f} grey levels beyond a smooth "
+                    "ramp: a covered lens or darkness?)")
+    return None
+
+
+_Y, _X = np.mgrid[0:16, 0:16]
+_PLANE = np.stack([np.ones(256), _X.ravel(), _Y.ravel()], axis=1)  # a + b x + c y over the 16 x 16 cells
 
 
 class BlindDetector:
