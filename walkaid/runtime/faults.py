@@ -140,7 +140,8 @@ class FrozenDetector:
 
 def no_picture(image: np.ndarray) -> str | None:
     """Why a frame shows nothing, or None: the central half of the view (inside a fisheye's
-    circle) nearly uniform, black (a covered lens, darkness), white (overexposed) or grey.
+    circle) nearly uniform, black (a covered lens, darkness), white (overexposed) or grey; or
+    dark with nothing in it beyond a smooth ramp (a covered lens letting a little light in).
 
     Frames this cannot read (not 8-bit, not gray, BGR or BGRA) are left to the model's checks.
     """
