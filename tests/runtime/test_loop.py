@@ -37,6 +37,30 @@ def test_ready_only_after_the_first_successful_inference():
     assert [r.sound for r in records] == ["fault"] + [None] * 7 + ["ready", None]
 
 
+def test_ready_never_comes_just_before_a_warning():
+    """Found by a tester: a walk starting in front of an obstacle played the rising "ready" at 0 s (p 0.005,
+    the dwell not yet over), then the warning 0.67 s later."""
+    dwell = HysteresisSettings(0.45, 0.6, 0.6, 1.0)
+    loop, records, _ = make_loop(ScriptedModel([0.1] * 9 + [0.9] * 12), settings=dwell)
+    loop.start(3.0, 21)
+    assert [s for _, s in sounds(records)][:1] == ["hazard"] and "ready" not in [s for _, s in sounds(records)]
+    loop, records, _ = make_loop(ScriptedModel([0.1, 0.9, 0.9]), settings=dwell)  # a dip shorter than the dwell
+    loop.start(3.0, 3)
+    assert sounds(records) == [(0.333, "ready")]
+    # found by a review: "recovered" as a fault cleared with a warning pending, and a "ready" queued behind a fault
+    # sound, still came just before the warning
+    slow = HysteresisSettings(0.45, 0.6, 1.0, 1.0)
+    loop, records, _ = make_loop(ScriptedModel([0.9] * 3 + [None] * 2 + [0.9] * 4 + [0.1] * 12), settings=slow,
+                                 recover_after_s=2.0)
+    loop.start(3.0, 21)
+    heard = [s for _, s in sounds(records)]
+    assert heard[:3] == ["ready", "fault", "hazard"] and "recovered" not in heard
+    loop, records, _ = make_loop(ScriptedModel([None] * 11 + [0.9] * 7 + [0.1] * 12), settings=slow)
+    loop.start(3.0, 30)
+    heard = [s for _, s in sounds(records)]
+    assert heard[:3] == ["fault", "fault", "hazard"] and "ready" not in heard
+
+
 def test_hazard_sound_starts_in_the_tick_that_decided_it():
     loop, records, _ = make_loop(ScriptedModel([0.9, 0.9, 0.1]))
     loop.start(3.0, 4)

@@ -396,7 +396,18 @@ def test_the_live_loop_refuses_frames_under_half_the_models_input():
     big.input_size = 64
     assert build_loop_parts(config, model=big, sink=NullSink())["min_frame_side_px"] == 32
     dual = parse_config("fisheye:\n  lens: dual-right\n")
-    assert build_loop_parts(dual, model=big, sink=NullSink())["lens_rect"]((10, 20)) == (10, 0, 10, 10)  # where no_picture looks
+    assert build_loop_parts(dual, model=big, sink=NullSink())["lens_rects"]((10, 20)) == [("dual-right", (10, 0, 10, 10))]  # where no_picture looks
+
+
+def test_no_picture_looks_at_both_lenses_of_a_stereo_model():
+    from types import SimpleNamespace
+
+    from walkaid.runtime.loop import build_loop_parts
+
+    stereo = ScriptedModel([0.9])
+    stereo.info = SimpleNamespace(layout="stereo")
+    parts = build_loop_parts(parse_config(""), model=stereo, sink=NullSink(), preprocess=lambda frame: frame)
+    assert parts["lens_rects"]((10, 20)) == [("dual-left", (0, 0, 10, 10)), ("dual-right", (10, 0, 10, 10))]
 
 
 def test_a_stalled_source_is_reported_with_the_real_gap_and_its_own_word():
@@ -422,8 +433,6 @@ def test_a_stalled_source_is_reported_with_the_real_gap_and_its_own_word():
 def test_a_covered_lens_of_a_dual_fisheye_is_seen_though_the_other_shows_a_view():
     """Found by a review: no_picture read the middle of the whole frame, which straddles both lenses of a
     side-by-side dual fisheye (fisheye.lens: dual-left), so the covered lens the model reads was still judged."""
-    from functools import partial
-
     from walkaid.data.fisheye import lens_rect
 
     clock = VirtualClock(0.0)
@@ -436,10 +445,31 @@ def test_a_covered_lens_of_a_dual_fisheye_is_seen_though_the_other_shows_a_view(
 
     source.read = dual
     loop, records, _ = make_loop(_SeesTexture(), clock=clock, source=source, frozen_after_s=2.0,
-                                 lens_rect=partial(lens_rect, "dual-left"))
+                                 lens_rects=lambda shape: [("dual-left", lens_rect("dual-left", shape))])
     loop.start(3.0, 3 * 4)
     assert all(r.p is None for r in records if r.t_s >= 1.0 - 1e-9)
     assert [r for r in records if r.fault][0].fault.startswith("camera lost: no picture")
+
+
+def test_a_stereo_pair_with_one_lens_covered_is_no_picture():
+    """Found by a review: no_picture read a stereo frame across both lenses, so one covered lens, which the
+    stereo model cannot do without, passed because the other half showed a view."""
+    from walkaid.data.fisheye import lens_rect
+
+    clock = VirtualClock(0.0)
+    source = _BlindAfter(clock, 1.0, "black")
+    read = source.read
+
+    def pair(not_before_s=None, timeout_s=0.0):  # the left lens a view, the right one covered from 1 s
+        frame = read(not_before_s, timeout_s)
+        return None if frame is None else replace(frame, image_bgr=np.concatenate([picture(7, (256, 256, 3)), frame.image_bgr], 1))
+
+    source.read = pair
+    both = lambda shape: [(lens, lens_rect(lens, shape)) for lens in ("dual-left", "dual-right")]  # noqa: E731
+    loop, records, _ = make_loop(_SeesTexture(), clock=clock, source=source, frozen_after_s=2.0, lens_rects=both)
+    loop.start(3.0, 3 * 4)
+    assert all(r.p is None for r in records if r.t_s >= 1.0 - 1e-9)
+    assert [r for r in records if r.fault][0].fault.startswith("camera lost: no picture for 2.0 s: the dual-right lens: the view is uniform")
 
 
 def test_a_long_frozen_limit_does_not_hold_a_camera_that_shows_nothing_longer_than_2_s():

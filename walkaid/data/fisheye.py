@@ -130,6 +130,15 @@ class _LensMaps:
     supersample: int  # the maps give (S*k, S*k) samples, box-averaged down to (S, S)
 
 
+def model_lenses(lens: str, layout: str = "mono") -> tuple[str, ...]:
+    """The lenses a model of this layout reads: ``lens`` for mono, both halves for stereo-sbs."""
+    if layout == "mono":
+        return (lens,)
+    if layout == "stereo-sbs":
+        return ("dual-left", "dual-right")
+    raise UserError(f"layout must be mono or stereo-sbs, got {layout!r}")
+
+
 def lens_rect(lens: str, frame_shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """(x0, y0, width, height) of the lens image inside a frame of shape (H, W)."""
     h, w = frame_shape
@@ -197,12 +206,7 @@ class Preprocessor:
         self.size = size
         self.layout = layout
         self.view = view
-        if layout == "mono":
-            self._lenses = [_build_lens_maps(cfg, self.frame_shape, cfg.lens, size, view)]
-        elif layout == "stereo-sbs":
-            self._lenses = [_build_lens_maps(cfg, self.frame_shape, lens, size, view) for lens in ("dual-left", "dual-right")]
-        else:
-            raise UserError(f"layout must be mono or stereo-sbs, got {layout!r}")
+        self._lenses = [_build_lens_maps(cfg, self.frame_shape, lens, size, view) for lens in model_lenses(cfg.lens, layout)]
 
     @property
     def channels(self) -> int:

@@ -20,6 +20,7 @@ lens, darkness, an overexposed sensor), which a live sensor's noise keeps from b
 from __future__ import annotations
 
 import zlib
+from typing import Sequence
 
 import numpy as np
 
@@ -172,6 +173,15 @@ _Y, _X = np.mgrid[0:16, 0:16]
 _PLANE = np.stack([np.ones(256), _X.ravel(), _Y.ravel()], axis=1)  # a + b x + c y over the 16 x 16 cells
 
 
+def _first_blind(lenses: Sequence[tuple[str, np.ndarray]]) -> str | None:
+    """no_picture's reason for the first (name, lens image) that shows nothing; of several, naming the lens."""
+    for name, image in lenses:
+        why = no_picture(image)
+        if why is not None:
+            return f"the {name} lens: {why}" if len(lenses) > 1 else why
+    return None
+
+
 class BlindDetector:
     """Feed it every new frame; it says when every frame for ``blind_after_s`` showed nothing
     (:func:`no_picture`), and when to reopen the source (:class:`_Lasting`). Until then
@@ -182,9 +192,12 @@ class BlindDetector:
         self.blind_now = False
         self._blind = _Lasting(blind_after_s)
 
-    def update(self, image: np.ndarray, t_s: float) -> tuple[str | None, bool]:
-        """(the problem "no picture: ..." or None, True when the source should be reopened now)."""
-        why = no_picture(image)
+    def update(self, lenses: Sequence[tuple[str, np.ndarray]], t_s: float) -> tuple[str | None, bool]:
+        """(the problem "no picture: ..." or None, True when the source should be reopened now).
+
+        ``lenses``: (name, image) of each lens the model reads from this frame; one that shows nothing
+        is enough (a stereo pair with one lens covered cannot be read)."""
+        why = _first_blind(lenses)
         self.blind_now = why is not None
         if why is None:
             self._blind.restart(None)

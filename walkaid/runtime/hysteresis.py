@@ -57,6 +57,11 @@ class Hysteresis:
         self.state_since_s: float | None = None
         self._pending_since_s: float | None = None
 
+    @property
+    def warning_pending(self) -> bool:
+        """SAFE, but p has been below ``t_enter`` and the dwell is running: a warning may come."""
+        return self.state is Safety.SAFE and self._pending_since_s is not None
+
     def hold(self) -> None:
         """After a model error: keep the state, and forget a pending all-clear (the way counts as clear
         again only after a whole ``dwell_exit_s`` of good frames after the error). A pending warning is

@@ -193,7 +193,7 @@ class Loop:
         watchdog_s: float | None = None,
         max_decision_age_s: float | None = None,
         min_frame_side_px: int = 0,
-        lens_rect: Callable[[tuple[int, int]], tuple[int, int, int, int]] | None = None,
+        lens_rects: Callable[[tuple[int, int]], Sequence[tuple[str, tuple[int, int, int, int]]]] | None = None,
     ):
         self.source = source
         self.model = model
@@ -209,7 +209,7 @@ class Loop:
         self._frozen = FrozenDetector(frozen_after_s) if frozen_after_s else None
         self._blind = BlindDetector(min(frozen_after_s, NO_PICTURE_AFTER_S)) if frozen_after_s else None
         self.min_frame_side_px = min_frame_side_px
-        self.lens_rect = lens_rect  # (H, W) -> (x0, y0, w, h) of the lens the model reads: no_picture looks there
+        self.lens_rects = lens_rects  # (H, W) -> [(lens, (x0, y0, w, h))] of each lens the model reads: no_picture looks there
         self.volume = volume
         self.directional_cue = directional_cue
         self.pan_strength = pan_strength
@@ -321,6 +321,7 @@ class Loop:
         cue = self.scheduler.update(
             scheduled_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None,
             pan=self._pan, decision_fresh=problem is None or problem.startswith("sound output"),
+            warning_pending=self.hysteresis.warning_pending,  # good news must not come just before a warning
         )
         timings["decide"] = perf() - t
 
@@ -396,7 +397,7 @@ class Loop:
                 read_error = (f"a {shape[1]}x{shape[0]} px frame, too small to show anything (at least "
                               f"{self.min_frame_side_px} px a side)")
             stuck, reopen_stuck = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else (None, False)
-            blind, reopen_blind = self._blind.update(self._lens_image(frame.image_bgr), frame.capture_time_s) if self._blind else (None, False)
+            blind, reopen_blind = self._blind.update(self._lens_images(frame.image_bgr), frame.capture_time_s) if self._blind else (None, False)
             frozen = stuck or blind
             if frozen is None:
                 self._last_frame_s = frame.capture_time_s
@@ -423,12 +424,12 @@ class Loop:
         self.summary.camera_lost_ticks += 1
         return f"camera lost: {problem}"
 
-    def _lens_image(self, image: np.ndarray) -> np.ndarray:
-        """The part of the frame the model reads (one lens of a side-by-side dual fisheye)."""
-        if self.lens_rect is None or np.ndim(image) < 2:
-            return image
-        x0, y0, w, h = self.lens_rect(image.shape[:2])
-        return image[y0 : y0 + h, x0 : x0 + w]
+    def _lens_images(self, image: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """(lens, image) of the parts of the frame the model reads (one lens of a side-by-side dual fisheye,
+        or both of a stereo pair)."""
+        if self.lens_rects is None or np.ndim(image) < 2:
+            return [("single", image)]
+        return [(lens, image[y0 : y0 + h, x0 : x0 + w]) for lens, (x0, y0, w, h) in self.lens_rects(image.shape[:2])]
 
     def _debounced(self, now_s: float, problem: str | None) -> str | None:
         """The fault this tick: starts with a problem, ends ``recover_after_s`` after the last one."""
@@ -525,6 +526,12 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
     return preprocess
 
 
+def _frame_layout(model) -> str:
+    """How a frame holds the model's lenses: side by side for a stereo model, else one (``fisheye.lens``)."""
+    layout = getattr(getattr(model, "info", None), "layout", "mono")
+    return "stereo-sbs" if layout.startswith("stereo") else "mono"
+
+
 def build_loop_parts(
     config,
     *,
@@ -540,23 +547,21 @@ def build_loop_parts(
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
     is the config's fallback chain unless one is given.
     """
-    from functools import partial
-
-    from walkaid.data.fisheye import lens_rect
+    from walkaid.data.fisheye import lens_rect, model_lenses
     from walkaid.runtime.guard import open_sink
     from walkaid.runtime.model import load_model
 
     if model is None:
         model = load_model(model_path or config.model.path, threads=config.model.threads)
+    layout = _frame_layout(model)
     if preprocess is None:
         from walkaid.data.fisheye import check_model_preprocessing
 
         info = getattr(model, "info", None)
         check_model_preprocessing(getattr(info, "metadata", {}).get("preprocessing"), config.fisheye,
                                   getattr(model, "path", "the model"))
-        layout = getattr(info, "layout", "mono")
-        preprocess = make_preprocess(config.fisheye, model.input_size, "stereo-sbs" if layout.startswith("stereo") else "mono",
-                                     view=getattr(info, "view", None))
+        preprocess = make_preprocess(config.fisheye, model.input_size, layout, view=getattr(info, "view", None))
+    lenses = model_lenses(config.fisheye.lens, layout)
     sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
     if sink is None:
         sink = open_sink(config.audio, origin_s=clock.now() if clock is not None else None)
@@ -573,7 +578,7 @@ def build_loop_parts(
         "frozen_after_s": config.camera.frozen_after_s,
         # Smaller frames hold nothing the model could read, whatever they are upscaled to.
         "min_frame_side_px": max(MIN_FRAME_SIDE_PX, getattr(model, "input_size", 0) // 2),
-        "lens_rect": partial(lens_rect, config.fisheye.lens),
+        "lens_rects": lambda shape: [(lens, lens_rect(lens, shape)) for lens in lenses],
         "volume": config.audio.volume,
         "directional_cue": config.audio.directional_cue,
         "pan_strength": config.audio.pan_strength,

@@ -16,8 +16,9 @@ than one repeat. Only UNSAFE time escalates: the clear spells of a flickering ep
 a return after a short alarm starts with the hazard sound, not "stop".
 
 "ready" plays once, after the first successful inference; "recovered" when a fault clears
-after that. Neither plays while the way is unsafe, and a hazard sound makes them moot (it
-says as much: the aid works), so a rising "good news" sound never follows a warning. While
+after that. Neither plays while the way is unsafe or a warning is pending (the loop says so),
+and a hazard sound makes them moot (it says as much: the aid works), so a rising "good news"
+sound never follows a warning, nor comes just before one. While
 a fault lasts the fault sound repeats every ``fault_repeat_s``. A tick whose decision is stale
 (``decision_fresh`` false: camera lost, model error, too slow) plays no hazard sound, but the
 state it holds counts (its UNSAFE time escalates); a tick with a fresh decision warns as usual,
@@ -117,14 +118,15 @@ class WarningScheduler:
         return s.hazard_repeat_s
 
     def update(self, now_s: float, *, hazard: bool, fault: bool, inference_ok: bool, pan: float = 0.0,
-               decision_fresh: bool | None = None) -> Cue | None:
+               decision_fresh: bool | None = None, warning_pending: bool = False) -> Cue | None:
         """Advance to ``now_s`` and decide.
 
         ``hazard``: the hysteresis says UNSAFE. ``fault``: the aid is in a fault (camera lost,
         model error, too slow, sound output lost or slow; debounced, so it outlasts its problem).
         ``decision_fresh``: this tick's ``hazard`` comes from a good frame inferred in time
         (default: ``not fault``). ``inference_ok``: an inference succeeded this tick (for
-        "ready"). ``pan``: where the hazard is, -1 left .. +1 right (0 when the cue is off).
+        "ready"). ``warning_pending``: SAFE, but a warning's dwell is running: "ready" and
+        "recovered" wait. ``pan``: where the hazard is, -1 left .. +1 right (0 when the cue is off).
         """
         fresh = not fault if decision_fresh is None else decision_fresh
         if self.playing is not None and now_s + _EPS_S >= self._busy_until_s:
@@ -150,7 +152,7 @@ class WarningScheduler:
         hazard_sound = self._hazard_due(now_s, hazard, fresh)
         if hazard_sound is not None:
             wanted.append(hazard_sound)
-        if self._pending_status is not None and not hazard:
+        if self._pending_status is not None and not hazard and not warning_pending:
             wanted.append(self._pending_status)
         if self._alive_due(now_s, fault):
             wanted.append(Sound.ALIVE)
@@ -207,5 +209,6 @@ class WarningScheduler:
         elif cue.sound in (Sound.HAZARD, Sound.URGENT):
             self._last_hazard_sound_s = cue.start_s
             self._pending_status = None  # the warning itself says the aid works: no "good news" after it
+            self._ready_done = True  # ... nor a "ready" once it has ended
         elif cue.sound is self._pending_status:
             self._pending_status = None
