@@ -237,7 +237,12 @@ def test_a_signal_while_the_commands_load_is_one_line_and_its_exit_code(monkeypa
         raise AssertionError("the signal was not delivered")
 
     before = signal.getsignal(signal.SIGTERM)
+    # as in a terminal: a suite started in the background of a non-interactive shell inherits SIGINT ignored
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     monkeypatch.setattr(walkaid.cli, "build_parser", interrupted_while_importing)
-    assert main(["run"]) == code
+    try:
+        assert main(["run"]) == code
+    finally:
+        signal.signal(signal.SIGINT, previous_int)
     assert capsys.readouterr().err.strip().splitlines() == [line]
     assert signal.getsignal(signal.SIGTERM) is before  # main leaves the handler as it found it

@@ -164,6 +164,8 @@ def test_pool_workers_leave_signals_to_the_parent_and_end_with_it():
         with pytest.raises(UserError, match="a worker process died .*smaller --jobs"):
             with worker_pool(2) as pool:
                 list(pool.map(_dies, [0]))
+        bystander = multiprocessing.Process(target=_sleeps, args=(30,))  # a child that is not the pool's
+        bystander.start()
         started = time.monotonic()
         with pytest.raises(KeyboardInterrupt):
             with worker_pool(2) as pool:
@@ -172,9 +174,11 @@ def test_pool_workers_leave_signals_to_the_parent_and_end_with_it():
                 raise KeyboardInterrupt
         assert time.monotonic() - started < 10 and not any(f.done() and not f.cancelled() for f in futures)  # not waited for
         deadline = time.monotonic() + 5
-        while multiprocessing.active_children() and time.monotonic() < deadline:
+        while multiprocessing.active_children() != [bystander] and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert multiprocessing.active_children() == []  # the running ones ended
+        assert multiprocessing.active_children() == [bystander]  # the running workers ended, nothing else
+        bystander.terminate()
+        bystander.join()
     finally:
         signal.signal(signal.SIGTERM, previous)
 

@@ -24,6 +24,7 @@ replay`` both use it.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import signal
 import threading
@@ -216,15 +217,16 @@ def worker_pool(jobs: int, flag: str = "--jobs") -> Iterator:
 
     from walkaid.errors import UserError
 
+    others = set(multiprocessing.active_children())  # children that are not this pool's workers
     pool = ProcessPoolExecutor(jobs, initializer=worker_signals)
     try:
         yield pool
     except BrokenProcessPool:
-        _end(pool)
+        _end(pool, others)
         raise UserError(f"a worker process died (killed, or out of memory?): run again, with a smaller {flag} "
                         "if memory is short") from None
     except BaseException:
-        _end(pool)
+        _end(pool, others)
         raise
     pool.shutdown(wait=True)
 
@@ -248,10 +250,10 @@ def map_in_workers(fn, work: list, jobs: int, *, desc: str, unit: str) -> list:
     return results
 
 
-def _end(pool) -> None:
-    processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython's own table of the workers
+def _end(pool, others: set) -> None:
+    workers = [child for child in multiprocessing.active_children() if child not in others]
     pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
+    for process in workers:
         if process.is_alive():
             process.terminate()
 
