@@ -1,3 +1,4 @@
+import shutil
 import subprocess
 import sys
 
@@ -56,7 +57,8 @@ MALFORMED = {
     "section is a scalar": ("camera: 5\n", "camera: 5"),
     "scalar document": ("hello\n", "must be a mapping of sections"),
     "invalid yaml": ("camera: {fps: [\n", "not valid YAML"),
-    "tabs": ("camera:\n\tfps: 3\n", "not valid YAML"),
+    "tabs": ("camera:\n\tfps: 3\n", "not valid YAML: found character that cannot start any token (a tab: indent with spaces"),
+    "indent": ("camera:\n  fps: 3\n   device: 0\n", "(check the indentation: a section's keys are indented by the same"),
     "escalation order": ("audio:\n  escalate_after_s: 10\n  urgent_after_s: 5\n", "urgent_after_s (5.0) must not be below"),
     "backoff order": ("camera:\n  reconnect_min_s: 9\n  reconnect_max_s: 2\n", "reconnect_min_s (9.0) must not exceed"),
     "list for a number": ("camera:\n  device: [0, 1]\n", "camera.device"),
@@ -120,8 +122,9 @@ def test_binary_garbage_and_missing_files(tmp_path):
         load_config(tmp_path)
 
 
-def _cli(*args, stdin=None, timeout=60):
-    return subprocess.run([sys.executable, "-m", "walkaid", *args], input=stdin, capture_output=True, text=True, timeout=timeout)
+def _cli(*args, stdin=None, timeout=60, cwd=None):
+    return subprocess.run([sys.executable, "-m", "walkaid", *args], input=stdin, capture_output=True, text=True, timeout=timeout,
+                          cwd=cwd)
 
 
 def test_config_cli_default_pipes_into_check():
@@ -387,7 +390,7 @@ def test_a_key_given_twice_is_listed_beside_the_other_problems(tmp_path):
     with pytest.raises(ConfigError) as err:
         load_config(path)
     assert len(err.value.problems) == 2, err.value.problems
-    assert err.value.problems[0] == f"{path}:3: camera: duplicate key (first given at line 1); give each key once"
+    assert err.value.problems[0] == f"{path}:3: camera: duplicate key (first given at line 1); give each section once: put its keys together under one, or replace the old section with the one pasted in"
     assert err.value.problems[1].startswith(f"{path}:6: audio.volume: 7 is not allowed")
 
 
@@ -408,3 +411,30 @@ def test_a_problem_between_keys_points_at_the_key_the_file_gives(tmp_path):
     with pytest.raises(ConfigError) as err:
         load_config(path)
     assert err.value.problems == [f"{path}:3: hysteresis: t_enter (0.45) must be below t_exit (0.3)"]
+
+
+def test_a_relative_model_path_is_looked_for_beside_the_config_first(tmp_path, tiny_model, monkeypatch):
+    """Found by a caregiver's walk-through: home.yaml beside models/home.fp32.pt passed `config check` in its own
+    folder and failed from any other ("no such model file"), which the wearer's `walkaid run` would meet."""
+    home = tmp_path / "home"
+    (home / "models").mkdir(parents=True)
+    shutil.copy(tiny_model, home / "models" / "home.fp32.pt")
+    (home / "sounds").mkdir()
+    (home / "home.yaml").write_text("model:\n  path: models/home.fp32.pt\naudio:\n  sounds_dir: sounds\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    config = load_config(home / "home.yaml")
+    assert config.model.path == str(home / "models" / "home.fp32.pt") and config.audio.sounds_dir == str(home / "sounds")
+    assert load_config(None).model.path == "models/gonet-t.fp32.pt"  # the default still finds the shipped model
+    (home / "other.yaml").write_text("model:\n  path: models/nope.pt\n")
+    result = _cli("config", "check", str(home / "other.yaml"), cwd=elsewhere)
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert f"model.path models/nope.pt: no such model file (looked for beside {home / 'other.yaml'}, in {elsewhere} and " \
+           "among the shipped models)" in result.stderr
+    # a review: a link to the config looks beside its target; an absolute path names no places it was not looked for
+    (elsewhere / "walkaid.yaml").symlink_to(home / "home.yaml")
+    assert load_config(elsewhere / "walkaid.yaml").model.path == str(home / "models" / "home.fp32.pt")
+    (home / "abs.yaml").write_text(f"model:\n  path: {home / 'nope.pt'}\n")
+    result = _cli("config", "check", str(home / "abs.yaml"), cwd=elsewhere)
+    assert f"model.path {home / 'nope.pt'}: no such model file (make one" in result.stderr, result.stderr

@@ -45,13 +45,13 @@ def _config_default(args: argparse.Namespace) -> int:
 def _config_check(args: argparse.Namespace) -> int:
     import os
     import sys
+    from pathlib import Path
 
     from walkaid.config import ConfigError, check_config
     from walkaid.configbase import Problem
-    from pathlib import Path
-
     from walkaid.modelfile import read_metadata
     from walkaid.outdir import check_writable_dir
+    from walkaid.resources import SHIPPED_FOLDERS
     from walkaid.runtime.events import event_log_path
     from walkaid.runtime.model import resolve_model_path
     from walkaid.runtime.sounds import check_sounds_dir
@@ -67,9 +67,18 @@ def _config_check(args: argparse.Namespace) -> int:
                 checked.add_problems([Problem(checked.line(("audio", "sounds_dir")), str(exc))])
         model = checked.valid.get(("model", "path"))
         if model is not None and not resolve_model_path(model).is_file():  # `walkaid run` would refuse it: say so now
-            what = "a folder, not a model file" if resolve_model_path(model).is_dir() else "no such model file"
+            places = []  # where a relative path was looked for (config.beside_config, resources.find_shipped_file)
+            if not os.path.isabs(model):
+                if str(args.file) != "-":
+                    places.append(f"beside {args.file}")
+                places.append(f"in {os.getcwd()}")
+                if Path(model).parts[0] in SHIPPED_FOLDERS:
+                    places.append("among the shipped models")
+            looked = f" (looked for {', '.join(places[:-1])} and {places[-1]})" if len(places) > 1 else ""
+            what = "a folder, not a model file" if resolve_model_path(model).is_dir() else f"no such model file{looked}"
             checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {model}: {what} (make one "
-                                          "with `walkaid export`, or name a shipped one such as models/gonet-t.fp32.pt)")])
+                                          "with `walkaid export` or `walkaid adapt`, or name a shipped one such as "
+                                          "models/gonet-t.fp32.pt)")])
         elif model is not None:
             try:
                 read_metadata(resolve_model_path(model))  # the file's own metadata: a checkpoint or text file is refused

@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field
 
@@ -94,8 +94,8 @@ class ModelConfig(Section):
     path: str = Field(
         "models/gonet-t.fp32.pt",
         min_length=1,
-        description="exported TorchScript model file (walkaid export); a relative path not found in the "
-        "working folder is looked up among the shipped models (the installed package's, else the checkout's models/). models/gonet-t.int8.pt is 4x faster "
+        description="exported TorchScript model file (walkaid export); a relative path is looked for beside this "
+        "config file, then in the working folder, then among the shipped models (the installed package's, else the checkout's models/). models/gonet-t.int8.pt is 4x faster "
         "but is the previous model's int8 copy (the whole lens), not the default's (models/README.md)",
     )
     threads: int = Field(1, ge=1, le=MAX_THREADS, description="CPU threads for inference")
@@ -214,7 +214,8 @@ class AudioConfig(Section):
         5.0, ge=1, le=60, description="repeat the fault sound this often while a fault lasts (camera lost, model error, sound output lost or slow); shorter = harder to miss"
     )
     sounds_dir: str | None = Field(
-        None, description="folder with the warning WAV files (see sounds/README.md); null = the sounds/ folder shipped with walkaid"
+        None, description="folder with the warning WAV files (see sounds/README.md; a relative path is looked for beside this config "
+        "file, then in the working folder); null = the sounds/ folder shipped with walkaid"
     )
     block_frames: int = Field(
         512, ge=64, le=8192, description="sounddevice buffer size in samples; smaller = a warning starts sooner but costs more CPU"
@@ -281,7 +282,32 @@ WHAT = "a walkaid config"
 TRAINING_ONLY_KEYS = frozenset({"gan", "invgen", "classifier", "reannotate", "temporal", "augment", "checkpoint"})
 
 
-def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[WalkaidConfig]:
+# The files a config names that must already exist. A relative one is looked for beside the config
+# file first, so a caregiver's home.yaml next to its models/ folder works from any folder; then as
+# given (the working folder; for models/ and sounds/, the shipped ones).
+INPUT_PATH_KEYS = (("model", "path"), ("audio", "sounds_dir"), ("camera", "device"))
+
+
+def beside_config(data: Any, config_dir: Path | None) -> Any:
+    """``data`` with each relative input path (:data:`INPUT_PATH_KEYS`) that exists beside the config made that path."""
+    if config_dir is None or not isinstance(data, dict):
+        return data
+    out = dict(data)
+    for section, key in INPUT_PATH_KEYS:
+        given = out.get(section)
+        value = given.get(key) if isinstance(given, dict) else None
+        if isinstance(value, str) and value and not os.path.isabs(value):
+            candidate = config_dir / value
+            try:
+                found = candidate.exists()
+            except OSError:  # a name too long: the value's own check says so
+                found = False
+            if found:
+                out[section] = {**given, key: str(candidate)}
+    return out
+
+
+def check_config_text(text: str | bytes, source: str = "<config>", config_dir: Path | None = None) -> Checked[WalkaidConfig]:
     """Every problem of YAML text as a walkaid config, listed at once (a file that is no YAML: a :class:`ConfigError`).
 
     The keys' values, each section's keys against each other (where each of them is valid), and
@@ -289,6 +315,7 @@ def check_config_text(text: str | bytes, source: str = "<config>") -> Checked[Wa
     """
     duplicates: list[Problem] = []  # listed with every other problem, not instead of them
     data, lines = read_yaml(text, source, WalkaidConfig, WHAT, duplicates)
+    data = beside_config(data, config_dir)
     if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
         raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
                                    "`walkaid config default` writes one"])
@@ -318,7 +345,7 @@ def check_config(path: str | Path) -> Checked[WalkaidConfig]:
     if str(path) == "-":
         return check_config_text(sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1), "<stdin>")
     raw = read_config_file(path, WHAT, f"`walkaid config default > {Path(path).name}` writes one")
-    return check_config_text(raw, str(Path(path)))
+    return check_config_text(raw, str(Path(path)), config_dir=Path(path).resolve().parent)  # a link: beside its target
 
 
 def load_config(path: str | Path | None) -> WalkaidConfig:

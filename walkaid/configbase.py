@@ -151,8 +151,10 @@ def _line_index(node: yaml.Node, source: str, duplicates: list[Problem] | None =
                                                "not a list or a mapping"])
                 key_path = path + (key_node.value,)
                 if key_node.value in first_line:
+                    again = ("give each section once: put its keys together under one, or replace the old section "
+                             "with the one pasted in" if len(key_path) == 1 else "give each key once")
                     problem = Problem(line, f"{_key_name(key_path)}: duplicate key (first given at line "
-                                            f"{first_line[key_node.value]}); give each key once")
+                                            f"{first_line[key_node.value]}); {again}")
                     if duplicates is None:
                         raise ConfigError(source, [problem.at(source)])
                     duplicates.append(problem)
@@ -173,6 +175,17 @@ def _refuse_aliases(text: str, source: str, what: str) -> None:
         if isinstance(event, yaml.AliasEvent):
             raise ConfigError(source, [f"{source}:{event.start_mark.line + 1}: YAML aliases (*{event.anchor}) are not "
                                        f"allowed in {what}; write the value out"])
+
+
+def _yaml_hint(line: str, problem: str) -> str:
+    """What a person most likely did, for PyYAML's words: a tab, or a key indented unlike its neighbours."""
+    if "\t" in line:
+        return " (a tab: indent with spaces, two per level; YAML takes no tabs)"
+    if any(words in problem for words in ("did not find expected key", "mapping values are not allowed",
+                                           "expected <block end>")):
+        return (" (check the indentation: a section's keys are indented by the same number of spaces, two, "
+                "and a section's name not at all)")
+    return ""
 
 
 def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what: str,
@@ -206,7 +219,8 @@ def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what
         mark = getattr(exc, "problem_mark", None)
         where = f"{source}:{mark.line + 1}" if mark else source
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(source, [f"{where}: not valid YAML: {problem}"]) from None
+        hint = _yaml_hint(text.splitlines()[mark.line] if mark and mark.line < len(text.splitlines()) else "", problem)
+        raise ConfigError(source, [f"{where}: not valid YAML: {problem}{hint}"]) from None
     if data is None:
         data = {}
     if not isinstance(data, dict):

@@ -68,7 +68,7 @@ def test_a_key_given_twice_in_a_training_config_is_listed_beside_its_other_probl
     with pytest.raises(ConfigError) as err:
         parse_train_config("preset: tiny\ngan:\n  lr: 1\ngan:\n  lr: -1\n", "t.yaml")
     assert len(err.value.problems) == 2, err.value.problems
-    assert err.value.problems[0] == "t.yaml:4: gan: duplicate key (first given at line 2); give each key once"
+    assert err.value.problems[0] == "t.yaml:4: gan: duplicate key (first given at line 2); give each section once: put its keys together under one, or replace the old section with the one pasted in"
     assert err.value.problems[1].startswith("t.yaml:5: gan.lr: -1")
 
 
