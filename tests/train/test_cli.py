@@ -31,6 +31,11 @@ def test_tiny_pipeline_end_to_end(tiny_data, tmp_path, capsys):
     assert summary["data_fingerprint"] == json.loads((tiny_data / "dataset.json").read_text())["fingerprint"]
     assert set(summary["stage_wall_s"]) == {"gan", "invgen", "classifier", "reannotate", "temporal"}
     assert "| GONet+T |" in (run / "summary.md").read_text()
+    floors = summary["floors_and_ceiling"]  # beside the variants, on the same frames
+    free, blocked = floors["always traversable (floor)"], floors["always blocked (floor)"]
+    assert 0 < free["val"] < 1 and free["val"] + blocked["val"] == pytest.approx(1.0)
+    assert floors["the labels (ceiling)"] == {"val": 1.0, "test": 1.0}
+    assert "| always traversable (floor) |" in (run / "summary.md").read_text()
     assert set(load_nets(run / "gonet-t.ckpt")) == {"gen", "invgen", "dis", "temporal"}
     chosen = load_checkpoint(run / "checkpoints" / "invgen.ckpt")["invgen_lambda"]
     assert load_checkpoint(run / "gonet-t.ckpt")["invgen_lambda"] == chosen  # walkaid adapt fine-tunes with it

@@ -190,6 +190,39 @@ def test_classifier_resumes_per_ablation_with_the_same_heads(heads_run, tmp_path
         assert same_weights(a, b)
 
 
+def test_ctrl_c_in_the_classifier_stage_stops_it_keeping_the_heads_finished(heads_run, tmp_path, monkeypatch):
+    """Found by a helper: the first Ctrl-C was ignored through every head of the classifier stage (and then named
+    the temporal stage as where it stopped)."""
+    import shutil
+
+    from walkaid.train import classifier
+    from walkaid.train.loop import STOP
+    from walkaid.train.pipeline import run_stages
+
+    shutil.copytree(heads_run.run.path, tmp_path / "run")
+    for name in ("classifier", "classifier-RDF", "classifier-RF"):
+        (tmp_path / "run" / "checkpoints" / f"{name}.ckpt").unlink()
+    real = classifier.predict
+    calls = []
+
+    def stop_in_rdf(head, store, idx, device):  # the stop comes while the R+D+F head trains
+        calls.append(head.keys)
+        if len(calls) == 1:
+            STOP.requested, STOP.signal_name = True, "SIGINT"
+        return real(head, store, idx, device)
+
+    monkeypatch.setattr(classifier, "predict", stop_in_rdf)
+    try:
+        with pytest.raises(Interrupted, match=r"classifier R\+F: epoch 1: stopped by SIGINT; the heads finished before it"):
+            classifier.train_classifier(tiny_context(tmp_path / "run", heads_run.ds.path, GAN))
+        STOP.requested = True
+        with pytest.raises(Interrupted, match="before gan: stopped by SIGINT"):  # between stages too
+            run_stages(tiny_context(tmp_path / "run", heads_run.ds.path, GAN), "all")
+    finally:
+        STOP.requested, STOP.signal_name = False, ""
+    assert not (tmp_path / "run" / "checkpoints" / "classifier-RF.ckpt").exists()
+
+
 def test_fit_head_lowers_the_validation_loss_from_its_initial_value(heads_run):
     from walkaid.nets import ClassifierHead
     from walkaid.train.classifier import eval_frames, fit_head, head_config, labelled_train_set, predict

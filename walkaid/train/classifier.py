@@ -23,7 +23,7 @@ from walkaid.nets import FEATURE_SETS, ClassifierHead, GONetConfig
 from walkaid.train.data import Split
 from walkaid.train.distributed import barrier, unwrap, wrap
 from walkaid.train.features import FeatureStore, run_feature_stores, train_stores
-from walkaid.train.loop import epoch_batches
+from walkaid.train.loop import epoch_batches, stop_if_requested
 from walkaid.train.run import Context
 
 
@@ -149,6 +149,8 @@ def fit_head(ctx: Context, features: str, store: FeatureStore, idx: np.ndarray, 
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+        stop_if_requested(ctx.dist, f"classifier {features}: epoch {epoch}",
+                          "the heads finished before it are saved")  # found by a helper: Ctrl-C ran on through every head
         val_loss = float(np.mean((predict(head, val_store, val_idx, ctx.device) - val_y) ** 2))
         if val_loss < best["val_loss"] - 1e-7:
             best = {"val_loss": val_loss, "epoch": epoch, "state": {k: v.detach().clone() for k, v in head.state_dict().items()}}

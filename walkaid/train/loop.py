@@ -56,6 +56,15 @@ def graceful_stop() -> Iterator[StopFlag]:
         STOP.requested, STOP.signal_name = False, ""
 
 
+def stop_if_requested(dist, where: str, saved: str) -> None:
+    """Raise :class:`Interrupted` when Ctrl-C or SIGTERM came (on any rank), for loops that save their own
+    checkpoints (the classifier heads) and between stages; ``saved`` says what a resume keeps."""
+    from walkaid.train.distributed import agree
+
+    if agree(dist, STOP.requested):
+        raise Interrupted(f"{where}: stopped by {STOP.signal_name or 'request'}; {saved}")
+
+
 def epoch_order(n: int, seed: int, epoch: int) -> np.ndarray:
     """The permutation of ``n`` items used in ``epoch``; depends on nothing else."""
     return np.random.default_rng([seed, epoch]).permutation(n)

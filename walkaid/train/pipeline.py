@@ -52,8 +52,11 @@ def run_stages(ctx: Context, target: str) -> dict:
                "reannotate": reannotate, "temporal": train_temporal}
     stages = stages_for(target)
     check_data(ctx, tuple(s for s in stages if not _complete(ctx, s)))  # a GAN taken or trained before needs no positives
+    from walkaid.train.loop import stop_if_requested
+
     results = {}
     for stage in stages:
+        stop_if_requested(ctx.dist, f"before {stage}", "the stages before it are saved")  # a stop in a stage that does not look
         started = time.monotonic()
         was_complete = _complete(ctx, stage)
         results[stage] = runners[stage](ctx)
@@ -101,6 +104,23 @@ def _temporal_training(temporal: dict) -> str:
     return f"{len(members)} heads merged into one (their mean logit); {heads}"
 
 
+def _floors(ctx: Context) -> dict[str, dict[str, float | None]]:
+    """Accuracy of always traversable, always blocked (floors) and the labels themselves (ceiling) on the frames the
+    heads are scored on (found by a helper: a tiny run's GONet+T scored exactly the val split's share of traversable
+    frames, and nothing said so)."""
+    import numpy as np
+
+    from walkaid.train.classifier import eval_frames
+
+    share = {}
+    for split in ("val", "test"):
+        _, y = eval_frames(ctx.ds.splits[split])
+        share[split] = float(np.mean(y)) if len(y) else None
+    flip = lambda v: None if v is None else 1.0 - v  # noqa: E731
+    return {"always traversable (floor)": share, "always blocked (floor)": {k: flip(v) for k, v in share.items()},
+            "the labels (ceiling)": {k: (None if v is None else 1.0) for k, v in share.items()}}
+
+
 def write_summary(ctx: Context) -> None:
     from walkaid.train.inherit import taken_from
 
@@ -114,11 +134,12 @@ def write_summary(ctx: Context) -> None:
     variants = {f"GONet {k}": {"val": r["val_accuracy"], "test": r["test_accuracy"]} for k, r in classifier["ablations"].items()}
     variants["GONet R+D+F (re-annotated)"] = {"val": reann["retrained_val_accuracy"], "test": reann["retrained_test_accuracy"]}
     variants[temporal["variant"]] = {"val": temporal["val_accuracy"], "test": temporal["test_accuracy"]}
+    floors = _floors(ctx)  # beside the variants, on the same frames: what a constant answer and the labels score
     info = ctx.run.info
     summary = {
         "dataset": info.get("dataset"), "data_fingerprint": ctx.ds.fingerprint, "data": info.get("data"),
         "model": ctx.cfg.model.model_dump() | {"channels": ctx.ds.channels},
-        "accuracy": variants, "test_frames": temporal["test_frames"], "threshold": ctx.cfg.classifier.threshold,
+        "accuracy": variants, "floors_and_ceiling": floors, "test_frames": temporal["test_frames"], "threshold": ctx.cfg.classifier.threshold,
         "epsilon": reann["epsilon"], "invgen_lambda": invgen["invgen_lambda"],
         "lambda_sweep": [{k: r.get(k) for k in ("lambda", "val_pixel_l1", "val_feature_l1", "auc_R", "auc_D", "score")} for r in sweep],
         "gan": gan, "temporal": temporal, "stage_wall_s": info.get("stage_wall_s", {}), "gan_from": source,
@@ -132,6 +153,7 @@ def write_summary(ctx: Context) -> None:
           f"## Accuracy (threshold {summary['threshold']}; test: {summary['test_frames']} labelled frames)", "",
           "| variant | val | test |", "|---|---|---|"]
     md += [f"| {k} | {pct(v['val'])} | {pct(v['test'])} |" for k, v in variants.items()]
+    md += [f"| {k} | {pct(v['val'])} | {pct(v['test'])} |" for k, v in floors.items()]
     md += ["", f"Re-annotation consistency epsilon = mean |P - P'| = {num(reann['epsilon'])} over "
            f"{reann['unlabelled_frames']} unlabelled train frames (the paper: 0.04).", "",
            f"## InvGen lambda sweep (chosen: {summary['invgen_lambda']})", ""]
