@@ -30,6 +30,8 @@ def test_the_table_and_the_json_file_carry_the_model_the_fp32_reference_and_the_
     assert targets["max_abs_dp"]["measured"] == results["verification"]["max_abs_dp"]
     assert targets["max_abs_dp"]["met"] == (results["verification"]["max_abs_dp"] <= 0.02)
     assert targets["median_ms"] == {"measured": model["median_ms"], "limit": 5.0, "met": model["median_ms"] <= 5.0}
+    # another size is never "met": the target is not about it (found by a tester)
+    assert " met" not in table.split("targets (")[1] and "the limit at this size (the target is for the size above)" in table
 
 
 def test_a_bad_file_is_one_line(tmp_path, capsys):

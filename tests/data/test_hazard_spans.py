@@ -36,7 +36,8 @@ def test_reads_spans_with_comments_and_calls_walls_dead_ends(tmp_path):
     ("start_s,end_s,what\n1_0,3_0,box\n", ":2: start_s and end_s must be numbers"),  # float() would read 10, 30
     ('start_s,end_s,what\n1,3,"box\n', ":2: a quote is not closed"),
     ("start_s,end_s,what\nnan,5,box\n", ":2: start_s and end_s must be numbers"),
-    ("start_s,end_s,what\n-1,5,box\n", ":2: start_s and end_s must be numbers"),
+    ("start_s,end_s,what\n-1,5,box\n", ":2: start_s and end_s must be numbers of seconds (like 12.5) from the walk's "
+                                         "start, 0 or more, got '-1', '5'"),  # found by a caregiver: the bound was not said
 ])
 def test_refuses_a_bad_file_in_one_line_naming_file_and_line(tmp_path, body, message):
     with pytest.raises(UserError) as err:
@@ -61,6 +62,7 @@ def test_spans_become_encounters_at_their_end_and_clear_walking_elsewhere():
     truth = spans_truth(spans, np.arange(len(t_s)), t_s, TRUTH_DTYPE)
     encounters = find_encounters(truth)
     assert [e.hazard_type for e in encounters] == ["box", "person", "dead_end"]
+    assert [e.hazard_id for e in encounters] == ["box-1", "person-2", "wall-3"]  # the caregiver's words, not span-N
     assert [e.wall for e in encounters] == [False, False, True]
     assert np.allclose([e.crossing_t_s for e in encounters], [15.0, 31.0, 50.0], atol=1e-6)
     assert [e.sudden for e in encounters] == [False, True, False]  # 1 s of warning is too short for anyone

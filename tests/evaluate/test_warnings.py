@@ -30,7 +30,10 @@ def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model
     assert always["clear_time_unsafe_fraction"] == 1.0
     assert never["hazards_warned"] == 0 and never["walls_warned"] == 0
     assert oracle["hazards_warned"] == oracle["hazards_scored"] and oracle["walls_warned"] == oracle["walls_scored"]
-    assert "oracle (truth as p)" in (out / "results.md").read_text()
+    md = (out / "results.md").read_text()
+    assert "oracle (truth as p)" in md and md.startswith("# Warnings in time on 1 building\n")
+    # 40 s hold well under 5 min of clear walking: found by a tester, the rates were printed as if they meant much
+    assert f"Only {oracle['clear_walking_min']:.1f} min of clear walking in all: one false alarm is" in md
     # where it sees: the oracle calls every frame within the horizon blocked and none beyond; the floors all or none
     bands = list(oracle["per_distance"])
     seen = {row: [results[row]["per_distance"][b]["called_blocked_fraction"] for b in bands if results[row]["per_distance"][b]["frames"]]

@@ -51,7 +51,9 @@ def test_export_run_directory_with_dataset(run_dir, dataset, tiny_nets, tmp_path
     assert meta["weights_sha256"] == weights_sha256(tiny_nets)
     assert meta["calibration"]["frames"] == 12 and "(6 positives)" in meta["calibration"]["source"]
     assert meta["verification"]["frames"] == 12 and meta["verification"]["max_abs_dp"] <= 0.02
-    assert "wrote" in capsys.readouterr().out
+    share, (low, high) = meta["verification"]["called_traversable_fraction"], meta["verification"]["p_range"]
+    printed = capsys.readouterr().out
+    assert "wrote" in printed and f"the float model calls {100 * share:.0f}% of these frames traversable (p {low:.3f}" in printed
     assert sorted(p.name for p in out.parent.iterdir()) == ["m.pt"]  # no temporary files left
     umask = os.umask(0)
     os.umask(umask)
@@ -158,6 +160,11 @@ def test_export_study_scores_each_recipe_and_the_noise_sensitivity(run_dir, data
     one, eight = report["noise"]
     assert one["noise_grey_levels"] == 1 and eight["noise_grey_levels"] == 8
     assert 0 < one["mean_abs_dp"] < eight["mean_abs_dp"]  # more noise moves p more
+    # the help promises 8-bit rows where the CPU runs them; where it cannot, the report says why (found by a helper)
+    if all(r["activation_bits"] == 7 for r in report["recipes"]):
+        assert report["note"].startswith("No 8-bit rows: this CPU's int8 engine cannot run full-range activations")
+    else:
+        assert report["note"] is None and any(r["activation_bits"] == 8 for r in report["recipes"])
 
 
 def test_export_study_refuses_bad_noise_levels(run_dir, dataset, capsys):
@@ -233,3 +240,13 @@ def test_an_untrained_model_takes_its_own_options(tmp_path, capsys):
     assert main(["export", "--untrained", "--fp32", "--seed", "-1", "--out", str(tmp_path / "v.pt")]) == 2
     assert "--seed must be 0 or more, got -1" in capsys.readouterr().err
 
+
+
+def test_agreement_on_frames_all_called_one_way_is_said_to_mean_little():
+    """Found by a helper: a tiny model whose p sat at 0.61-0.64 on every frame passed with 0 flips, and nothing said why."""
+    from walkaid.export.commands import one_way_note
+
+    assert one_way_note({"called_traversable_fraction": 1.0, "p_range": [0.609, 0.635]}) == (
+        "the float model calls 100% of these frames traversable (p 0.609 to 0.635); all one way, so the agreement says little")
+    assert one_way_note({"called_traversable_fraction": 0.4, "p_range": [0.1, 0.9]}).endswith("(p 0.100 to 0.900)")
+    assert one_way_note({}) == "the float model's own calls on these frames were not recorded"  # files exported before

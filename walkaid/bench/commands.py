@@ -13,9 +13,10 @@ from walkaid.errors import UserError, finite_float
 from walkaid.resources import shipped_or_given
 
 BENCH_HELP = """\
-Measure and print; nothing here changes a file except --json OUT. Each subcommand prints a
-table; --json prints the same figures as JSON instead, --json OUT writes them there too, as
-{"bench", "settings", "results", "machine"} (docs/architecture.md, "Benchmarks").
+Measure and print; nothing here changes a file except --json OUT. Each subcommand prints its
+figures (a table, or one line for simulate and preprocess); --json prints them as JSON instead,
+--json OUT writes them there too, as {"bench", "settings", "results", "machine"}
+(docs/architecture.md, "Benchmarks").
 """
 
 

@@ -167,6 +167,8 @@ def format_table(settings: dict[str, Any], result: dict[str, Any]) -> str:
         for key, unit in (("median_ms", "ms median"), ("peak_rss_mib", "MiB peak RSS"), ("max_abs_dp", "max |dp| at export")):
             row = t[key]
             verdict = "not recorded" if row["met"] is None else ("met" if row["met"] else "MISSED")
+            if row["met"] is not None and not t["same_size"]:  # found by a tester: "met" for a file the target is not about
+                verdict = ("under" if row["met"] else "OVER") + " the limit at this size (the target is for the size above)"
             lines.append(f"  {unit:20} {row['measured'] if row['measured'] is not None else '-':>10} <= {row['limit']:<6} {verdict}")
     return "\n".join(lines)
 

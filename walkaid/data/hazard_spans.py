@@ -84,7 +84,9 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
         if len(cells) != 3:
             raise UserError(f"{where}: {len(cells)} values; a span is start_s,end_s,what")
         if not (SECONDS_PATTERN.match(cells[0]) and SECONDS_PATTERN.match(cells[1])):
-            raise UserError(f"{where}: start_s and end_s must be numbers of seconds (like 12.5), got {cells[0]!r}, {cells[1]!r}")
+            negative = any(SECONDS_PATTERN.match(c.removeprefix("-")) and c.startswith("-") for c in cells[:2])
+            raise UserError(f"{where}: start_s and end_s must be numbers of seconds (like 12.5)"
+                            + (" from the walk's start, 0 or more" if negative else "") + f", got {cells[0]!r}, {cells[1]!r}")
         start_s, end_s = float(cells[0]), float(cells[1])
         if not (math.isfinite(start_s) and math.isfinite(end_s)) or start_s < 0 or end_s <= start_s:
             raise UserError(f"{where}: a span needs 0 <= start_s < end_s, got {start_s:g}-{end_s:g} s")
@@ -172,6 +174,6 @@ def _write_approach(truth: np.ndarray, p: _Placed, rows: np.ndarray, horizon_m: 
     distance[rows == p.at_line] = np.minimum(distance[rows == p.at_line], critical_m)  # a hair before the end is at it
     truth["corridor_distance_m"][rows] = truth["hazard_distance_m"][rows] = distance
     truth["hazard_bearing_deg"][rows] = 0.0
-    truth["hazard_id"][rows] = f"span-{p.k}"
+    truth["hazard_id"][rows] = f"{p.span.what}-{p.k}"  # the caregiver's word, numbered: "wall-3" is the third span
     truth["hazard_type"][rows] = p.span.hazard_type
     truth["traversable"][rows] = (distance > horizon_m).astype(np.int8)

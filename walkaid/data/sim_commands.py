@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 
 from walkaid.data.sim import WALKERS
@@ -78,6 +79,9 @@ def _check(args: argparse.Namespace) -> None:
         if seed is not None and seed < 0:
             raise UserError(f"{flag} must be >= 0, got {seed}")
     if args.contact_sheet is not None:
+        if args.out is not None:  # found by a tester: --out was dropped without a word
+            raise UserError("--contact-sheet draws one image of every hazard type and writes no walk: give --out or "
+                            "--contact-sheet, not both")
         if args.contact_sheet.suffix.lower() != ".png":
             raise UserError(f"--contact-sheet must name a .png file, got {args.contact_sheet}")
         require_new_file(args.contact_sheet, "--contact-sheet")
@@ -92,6 +96,20 @@ def _check(args: argparse.Namespace) -> None:
     check_writable_dir(args.out)
     if args.stereo and args.depth:
         raise UserError("--depth is for mono walks (the RGB-D baseline); leave out --stereo or --depth")
+
+
+def _remove_unfinished(folder: Path, keep_folder: bool) -> None:
+    """What a walk stopped before its first frame left in ``folder`` (which was new or empty)."""
+    import shutil
+
+    if keep_folder:
+        for child in folder.iterdir():
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+    else:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -114,8 +132,25 @@ def _simulate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     total = max(1, int(args.seconds * args.fps + 1e-9))
-    with tqdm(total=total, unit="frame", disable=None, desc="simulate") as bar:
-        out = simulate_walk(args.out, args.seed, settings, progress=lambda done, _: bar.update(1), walk_seed=args.walk_seed)
+    existed = Path(args.out).exists()  # empty, by _check
+    written = [0]
+
+    def progress(done, _total):
+        written[0] = done
+        bar.update(1)
+
+    try:
+        with tqdm(total=total, unit="frame", disable=None, desc="simulate") as bar:
+            out = simulate_walk(args.out, args.seed, settings, progress=progress, walk_seed=args.walk_seed)
+    except KeyboardInterrupt:  # found by a helper: a walk stopped early was left unreadable, without a word
+        if written[0] == 0:
+            _remove_unfinished(Path(args.out), keep_folder=existed)
+            print(f"simulate: stopped before any frame was written; {args.out} was removed" if not existed else
+                  f"simulate: stopped before any frame was written; {args.out} was emptied again", file=sys.stderr)
+        else:
+            print(f"simulate: stopped after {written[0]} of {total} frames: {args.out} holds them (a walk cut short; "
+                  "replay says it was not finished)", file=sys.stderr)
+        raise
     walk = "" if args.walk_seed is None else f", walk seed {args.walk_seed}"
     print(f"wrote {out} ({total} frames, seed {args.seed}{walk})")
     return 0

@@ -80,9 +80,9 @@ def register(subparsers) -> None:
     g.add_argument("--config", metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings are used")
     g.add_argument("--seeds", metavar="A-B", help="simulator seeds, one building and walk each: A-B or A,B,C (keep them "
                    "apart from the seeds of training and tuning)")
-    g.add_argument("--seconds", type=finite_float, help="length of each walk, s (default 300)")
+    g.add_argument("--seconds", type=finite_float, help="length of each walk, s, 10 to 3600 (default 300)")
     g.add_argument("--camera-height", type=finite_float, dest="camera_height",
-                   help="camera height, m (default 1.0: the belt; 1.3: the hand)")
+                   help="camera height, m, 0.2 to 2.0 (default 1.0: the belt; 1.3: the hand)")
     g.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
     g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height, --jobs)")
     g.add_argument("--guided-seconds", type=finite_float, dest="guided_seconds",

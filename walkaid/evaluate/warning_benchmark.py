@@ -123,11 +123,15 @@ def _cell(value, key: str) -> str:
     return str(value)
 
 
+FEW_CLEAR_MIN = 5.0  # under this much clear walking in all, results.md says the false-alarm rates say little
+
+
 def results_markdown(results: dict) -> str:
     """The tables of results.md: the four rows pooled, per hazard type, per building."""
     heads = ["row", "hazards", "warned in time", "median lead s", "walls", "walls warned", "clear min", "false alarms /10 min",
              "clear time UNSAFE", "balanced acc."]
-    lines = [f"# Warnings in time on {len(results['seeds'])} buildings", "",
+    n = len(results["seeds"])
+    lines = [f"# Warnings in time on {n} building{'s' if n != 1 else ''}", "",
              f"Regenerate: `{results['command']}`", "",
              f"Model: `{results['model_file']}`; hysteresis {results['hysteresis']}; walks of {results['seconds']:g} s "
              f"at camera height {results['camera_height_m']:g} m, seeds {seeds_text(results['seeds'])}; "
@@ -141,6 +145,11 @@ def results_markdown(results: dict) -> str:
                  _cell(r["clear_time_unsafe_fraction"], "clear_time_unsafe_fraction"),
                  _cell(r["per_frame"]["balanced_accuracy"], "")]
         lines.append("| " + " | ".join(cells) + " |")
+    clear_min = results["model"]["clear_walking_min"]
+    if clear_min < FEW_CLEAR_MIN:
+        lines += ["", f"Only {clear_min:.1f} min of clear walking in all" + (
+            f": one false alarm is {10 / clear_min:.1f} per 10 min, so these rates say little" if clear_min > 0 else
+            ": no false-alarm rate") + f". Score at least {FEW_CLEAR_MIN:g} min (longer walks or more seeds)."]
     lines += ["", "## Why hazards were missed (walls apart; definitions: walkaid/replay/metrics.py)", "",
               "unseen: p never fell below 0.5 before the 1 m line; late: it first fell after the check (1.5 s before "
               "the line); not held: it fell before the check, yet the state was not UNSAFE then.", "",

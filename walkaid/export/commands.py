@@ -145,7 +145,18 @@ def _export(args: argparse.Namespace) -> int:
     v = written["verification"]
     print(f"wrote {args.out}: {written['precision']} GONet+T {written['image_size']} px, max |dp| {v['max_abs_dp']:.4f}, "
           f"p99 {v['p99_abs_dp']:.4f}, decision flips {v['decision_flips']}/{v['frames']} ({v['source']})")  # fmt: skip
+    print(one_way_note(v))
     return 0
+
+
+def one_way_note(v: dict) -> str:
+    """What the float model itself called the verification frames: the agreement above means little when it
+    calls them all one way (found by a helper: an untrained-looking tiny model passed with no flip to make)."""
+    share, (low, high) = v.get("called_traversable_fraction"), v.get("p_range") or (None, None)
+    if share is None or low is None:
+        return "the float model's own calls on these frames were not recorded"
+    line = f"the float model calls {100 * share:.0f}% of these frames traversable (p {low:.3f} to {high:.3f})"
+    return line + ("; all one way, so the agreement says little" if share in (0.0, 1.0) else "")
 
 
 def _study(args: argparse.Namespace) -> int:
@@ -153,7 +164,7 @@ def _study(args: argparse.Namespace) -> int:
     from walkaid.export.frames import dataset_frames
     from walkaid.export.quantize import check_engine
     from walkaid.export.script import load_gonet_t, trained_view
-    from walkaid.export.study import format_markdown, noise_rows, recipe_rows
+    from walkaid.export.study import format_markdown, no_eight_bit_note, noise_rows, recipe_rows
     from walkaid.export.verify import reference_outputs
 
     if any(not (0 < g <= 64) for g in args.noise):
@@ -167,7 +178,8 @@ def _study(args: argparse.Namespace) -> int:
     trained_view(payload, frames)  # the study's frames must be the ones the model sees (another view is refused)
     reference = reference_outputs(nets, frames.verification)  # the float model on the clean frames, once
     recipe, noise = recipe_rows(nets, frames, reference, args.engine), noise_rows(nets, frames, reference, args.noise)
-    print(json.dumps({"frames": frames.source, "recipes": recipe, "noise": noise}, indent=1) if args.json
+    print(json.dumps({"frames": frames.source, "recipes": recipe, "noise": noise, "note": no_eight_bit_note(recipe)}, indent=1)
+          if args.json
           else format_markdown(recipe, noise, frames.source))  # fmt: skip
     return 0
 

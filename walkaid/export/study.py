@@ -58,12 +58,22 @@ def noise_rows(nets: dict[str, torch.nn.Module], frames: FrameSet, reference: Ou
     return rows
 
 
+def no_eight_bit_note(recipe: list[dict[str, Any]]) -> str | None:
+    """Why there are no 8-bit rows, when there are none (found by a helper: the help promises them)."""
+    if recipe and all(r["activation_bits"] == 7 for r in recipe):
+        return ("No 8-bit rows: this CPU's int8 engine cannot run full-range activations exactly (no VNNI), so only "
+                "the 7-bit range is studied.")
+    return None
+
+
 def format_markdown(recipe: list[dict[str, Any]], noise: list[dict[str, Any]], source: str) -> str:
     lines = [f"Frames: {source}", "", "| int8 nets | activations | bias correction | max \\|dp\\| | p99 | mean | decisions differing |",
              "|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in recipe:
         lines.append(f"| {r['int8']} | {r['activation_bits']}-bit | {r['bias_correction_passes']} passes | {r['max_abs_dp']:.3f} | {r['p99_abs_dp']:.3f} "
                      f"| {r['mean_abs_dp']:.4f} | {r['decision_flips']} ({100 * r['flip_fraction']:.2f}%) |")  # fmt: skip
+    if no_eight_bit_note(recipe):
+        lines += ["", no_eight_bit_note(recipe)]
     lines += ["", "Float model under Gaussian pixel noise (against its clean-frame p):", "",
               "| noise (grey levels, sigma) | max \\|dp\\| | p99 | mean | decisions differing |", "|---|---|---|---|---|"]  # fmt: skip
     for r in noise:

@@ -30,9 +30,15 @@ class Verification:
     max_abs_denergy: float
     max_abs_dp_allowed: float
     max_flip_fraction_allowed: float
+    # what the float model itself says on these frames: agreement on frames all called one way says little
+    called_traversable_fraction: float = float("nan")
+    p_range: tuple[float, float] = (float("nan"), float("nan"))
 
     def as_dict(self) -> dict:
-        return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+        def rounded(v):
+            return round(v, 6) if isinstance(v, float) else [rounded(x) for x in v] if isinstance(v, tuple) else v
+
+        return {k: rounded(v) for k, v in asdict(self).items()}
 
     @property
     def passed(self) -> bool:
@@ -87,6 +93,8 @@ def compare(
         max_abs_denergy=float((e - e_ref).abs().max()),
         max_abs_dp_allowed=max_abs_dp,
         max_flip_fraction_allowed=max_flip_fraction,
+        called_traversable_fraction=float(called_traversable(p_ref.numpy()).mean()),
+        p_range=(float(p_ref.min()), float(p_ref.max())),
     )
 
 

@@ -79,6 +79,9 @@ def test_an_out_or_contact_sheet_that_cannot_be_written_is_one_line_and_nothing_
     sheet.write_bytes(b"someone's picture")
     assert main(["simulate", "--contact-sheet", str(sheet), "--size", "64"]) == 2
     assert "already exists" in capsys.readouterr().err and sheet.read_bytes() == b"someone's picture"
+    # a walk asked for beside it was dropped without a word (found by a tester)
+    assert main(["simulate", "--out", str(tmp_path / "w"), "--contact-sheet", str(tmp_path / "s.png")]) == 2
+    assert "give --out or --contact-sheet, not both" in capsys.readouterr().err and not (tmp_path / "s.png").exists()
 
 
 def test_a_contact_sheet_is_written_into_a_new_folder(tmp_path):
@@ -112,3 +115,26 @@ def test_a_walk_seed_walks_the_same_building_another_way(tmp_path):
     speeds = [open_walk(w).telemetry["speed_mps"] for w in (a, b)]
     assert not np.allclose(speeds[0], speeds[1])  # another walk: another pace and route
     assert main(["simulate", "--out", str(tmp_path / "c"), "--seed", "11", "--walk-seed", "-1"]) == 2
+
+
+def test_a_walk_stopped_early_says_what_it_left(tmp_path, capsys, monkeypatch):
+    """Found by a helper: Ctrl-C in the first seconds left a walk folder replay could not open, without a word."""
+    from walkaid.data.sim import simulate
+
+    def stopped_after(frames):
+        def fake(out_dir, seed, settings, progress=None, walk_seed=None):
+            out = tmp_path / out_dir
+            out.mkdir(exist_ok=True)
+            (out / "walk.yaml").write_text("format: walkaid-walk/1\n")
+            for k in range(frames):
+                progress(k + 1, 30)
+            raise KeyboardInterrupt
+        return fake
+
+    monkeypatch.setattr(simulate, "simulate_walk", stopped_after(0))
+    assert main(["simulate", "--out", str(tmp_path / "w"), "--seconds", "10"]) == 130
+    assert "stopped before any frame was written; " in capsys.readouterr().err and not (tmp_path / "w").exists()
+    monkeypatch.setattr(simulate, "simulate_walk", stopped_after(4))
+    assert main(["simulate", "--out", str(tmp_path / "v"), "--seconds", "10"]) == 130
+    assert f"stopped after 4 of 30 frames: {tmp_path / 'v'} holds them" in capsys.readouterr().err
+    assert (tmp_path / "v" / "walk.yaml").exists()
