@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import wave
 
 import cv2
@@ -93,9 +94,12 @@ def test_force_replaces_the_earlier_replay(replayed, sim_walk, tiny_model, tmp_p
     (out, _), _ = replayed
     again = tmp_path / "again"
     shutil.copytree(out, again)
-    run_replay(sim_walk, again, WalkaidConfig(), model_path=str(tiny_model), progress=False, force=True)
+    (again / "mynotes.txt").write_text("mine")
+    summary = run_replay(sim_walk, again, WalkaidConfig(), model_path=str(tiny_model), progress=False, force=True)
     for name in ("timeline.csv", "events.jsonl"):
         assert (again / name).read_bytes() == (out / name).read_bytes(), name
+    # kept, and not listed as the replay's (found by a tester)
+    assert (again / "mynotes.txt").read_text() == "mine" and "mynotes.txt" not in summary["outputs"]
 
 
 def test_realtime_paces_like_live(tmp_path, tiny_model, monkeypatch):
@@ -122,6 +126,10 @@ def test_realtime_paces_like_live(tmp_path, tiny_model, monkeypatch):
     assert "href='audio.wav'" in html and "annotated.mp4" not in html  # no link to a video not written
     periods = (np.array(due_s) - due_s[0]) * 3.0  # in ticks of the 3 Hz loop
     assert len(due_s) >= summary["ticks"] and np.allclose(periods, np.round(periods)) and np.all(np.diff(periods) > 0)
+    # Found by a tester: the event log's times were the machine's monotonic clock, not walk time as audio.wav's are
+    events = [json.loads(line) for line in (tmp_path / "out" / "events.jsonl").read_text().splitlines()]
+    ticks = [e["t_s"] for e in events if "tick" in e]
+    assert 0.0 <= events[0]["t_s"] < 0.5 and 0.0 <= ticks[0] < 0.5 and ticks[-1] < 2.5
 
 
 def test_the_report_says_why_a_hazard_was_missed():
@@ -129,9 +137,45 @@ def test_the_report_says_why_a_hazard_was_missed():
     from walkaid.replay.report import _thumbnail_requests
 
     metrics = {"definitions": {"lead_s": 1.5, "critical_m": 1.0},
-               "missed": [{"crossing_t_s": 5.0, "hazard_type": "box", "hazard_id": "box-1", "missed_because": "unseen"}]}
+               "encounters": [{"crossing_t_s": 5.0, "hazard_type": "box", "hazard_id": "box-1", "missed_because": "unseen",
+                               "wall": False, "warned": False}]}
     events = _thumbnail_requests({"t_s": np.arange(0, 10, 1 / 3)}, metrics)
     assert events[0]["text"] == "box box-1: not warned 1.5 s before the walker was within 1 m of it (p never below 0.5)"
+
+
+def test_a_missed_wall_gets_its_frames_and_its_console_line_like_a_missed_hazard():
+    """Found by a tester: the report promised frames around each missed hazard, but a missed wall had none."""
+    from walkaid.replay.report import _thumbnail_requests, console_summary
+
+    wall = {"crossing_t_s": 7.0, "hazard_type": "dead_end", "hazard_id": "wall-97", "missed_because": "late",
+            "wall": True, "warned": False, "lead_s": None}
+    box = {**wall, "crossing_t_s": 3.0, "hazard_type": "box", "hazard_id": "box-1", "wall": False, "warned": True, "lead_s": 2.0}
+    metrics = {"definitions": {"lead_s": 1.5, "critical_m": 1.0}, "encounters": [box, wall], "missed": [],
+               "hazards_scored": 1, "hazards_warned": 1, "walls_scored": 1, "walls_warned": 0, "false_alarms": 0,
+               "clear_walking_min": 1.0, "false_alarms_per_10min": 0.0, "clear_time_unsafe_fraction": 0.0}
+    events = _thumbnail_requests({"t_s": np.arange(0, 10, 1 / 3)}, metrics)
+    assert [e["kind"] for e in events] == ["missed"] and events[0]["text"].startswith("dead_end wall-97: not warned")
+    printed = console_summary({"ticks": 30, "inference_hz": 3.0, "input": "w", "metrics": metrics}, "out")
+    assert "walls met head-on, warned in time: 0 of 1\n  missed dead_end wall-97 at 7.0 s (p fell too late)" in printed
+
+
+def test_the_report_shows_the_faults_the_wearer_heard(tmp_path, tiny_model):
+    """Found by a tester: two fault sounds in audio.wav, but the timeline and the report showed no fault."""
+    from walkaid.data.walk import CameraModel, TruthRow, WalkMeta
+    from walkaid.data.walk_writer import WalkWriter
+
+    rng = np.random.default_rng(0)
+    meta = WalkMeta(fps=3.0, width_px=32, height_px=32, camera=CameraModel(), source="test", building="t")
+    stuck = rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+    with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
+        for i in range(45):  # frames 9-24 bit-identical: a frozen camera from 3 s for 5 s
+            image = stuck if 9 <= i <= 24 else rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+            writer.add(image, t_s=i / 3.0, speed_mps=1.0, yaw_rate_rps=0.0, truth=TruthRow(traversable=True))
+    summary = run_replay(tmp_path / "walk", tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model),
+                         progress=False, video=False)
+    assert summary["sounds"].get("fault", 0) >= 1
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "<h2>Faults (the wearer heard the fault sound" in html and "camera lost: frozen: identical frames" in html
 
 
 def test_the_replay_shows_the_ceiling_and_both_floors_beside_the_model(tmp_path, tiny_model):
@@ -151,3 +195,55 @@ def test_the_replay_shows_the_ceiling_and_both_floors_beside_the_model(tmp_path,
     assert "oracle (truth as p): 1 of 1 warned" in printed and "never UNSAFE (p = 1): 0 of 1 warned" in printed
     html = (tmp_path / "out" / "report.html").read_text()
     assert all(name in html for name in ("this model", "oracle (truth as p)", "always UNSAFE (p = 0)", "never UNSAFE (p = 1)"))
+    # a share, as the console writes it (found by a caregiver: 0.163 in the report, 16% in the console)
+    assert re.search(r"<th>clear walking spent UNSAFE</th><td>\d+%</td>(<td>\d+%</td>){3}</tr>", html)
+
+
+def test_replay_says_where_it_writes_what_the_config_would_have_run_write(tmp_path, tiny_model, caplog):
+    """Found by a tester: the config's audio.recording_path and logging.event_log stayed empty without a word."""
+    import logging
+
+    from walkaid.config import parse_config
+
+    from .helpers import scripted_truth, write_scripted_walk
+
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(6, []))
+    config = parse_config(f"audio:\n  backend: recording\n  recording_path: {tmp_path / 'r.wav'}\n"
+                          f"logging:\n  event_log: {tmp_path / 'e.jsonl'}\n")
+    with caplog.at_level(logging.INFO, logger="walkaid.replay.replay"):
+        run_replay(walk, tmp_path / "out", config, model_path=str(tiny_model), progress=False, video=False)
+    said = caplog.text
+    assert f"audio.recording_path {tmp_path / 'r.wav'} is for `walkaid run`: replay writes" in said
+    assert f"logging.event_log {tmp_path / 'e.jsonl'} is for `walkaid run`: replay writes its event log to" in said
+    assert not (tmp_path / "r.wav").exists() and not (tmp_path / "e.jsonl").exists()
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="walkaid.replay.replay"):  # the default config: no word (every demo)
+        run_replay(walk, tmp_path / "out2", parse_config(""), model_path=str(tiny_model), progress=False, video=False)
+    assert "is for `walkaid run`" not in caplog.text
+
+
+def test_the_video_shows_each_sound_while_it_plays_and_no_longer(tmp_path):
+    """Found by a tester: a warning label stayed a whole second, past its sound (so a silent frame said
+    WARNING), and the ready and fault sounds were never shown."""
+    from walkaid.replay import video as video_module
+    from walkaid.runtime.scheduler import Sound
+
+    shown = []
+    real = video_module.compose
+
+    def recording(*args, **labels):
+        shown.append((labels["t_s"], labels["sound"]))
+        return real(*args, **labels)
+
+    video = video_module.AnnotatedVideo(tmp_path / "v.mp4", 3.0, 0.45, 0.6, {Sound.HAZARD: 0.42, Sound.READY: 0.3})
+    frame = np.zeros((32, 32, 3), np.uint8)
+    try:
+        video_module.compose = recording
+        for t_s, sound in ((0.0, "ready"), (1.0 / 3, None), (13.0, "hazard"), (13 + 1 / 3, None), (13 + 2 / 3, None),
+                           (14.0, "fault")):
+            video.submit(frame, None, t_s=t_s, p=0.9, state="SAFE", sound=sound, truth=None)
+        video.close()
+    finally:
+        video_module.compose = real
+    assert shown == [(0.0, "ready"), (1 / 3, None), (13.0, "hazard"), (13 + 1 / 3, "hazard"), (13 + 2 / 3, None), (14.0, "fault")]
+    assert (tmp_path / "v.mp4").stat().st_size > 0

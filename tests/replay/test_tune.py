@@ -85,6 +85,31 @@ def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, ca
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(snippet)]) == 2  # no overwrite
 
 
+def test_walls_are_shown_apart_and_a_walk_of_walls_alone_is_refused_saying_so(tmp_path, tiny_model, capsys):
+    """Found by a caregiver's walk-through: tune dropped walls without a word ("no hazard ... approached")."""
+    n = 150
+    truth = truth_array(scripted_truth(n, [("a", 30, 45)])[:60] + scripted_truth(n, [("w", 90, 105)], kind="dead_end")[60:])
+    p = np.full(n, 0.9)
+    p[36:46] = 0.1  # the box is seen; the wall is not
+    trace = tune.Trace("scripted", np.arange(n), np.arange(n) / FPS, p, truth, 0.0)
+    standard = next(c for c in tune.candidates() if c.preset == "standard")
+    s = tune.score(standard, [trace], WalkaidConfig(), [_parts(trace)])
+    assert (s.hazards, s.missed, s.walls, s.walls_missed) == (1, 0, 1, 1)
+    assert "walls missed" in tune.format_table([s], s).splitlines()[0] and "1/1" in tune.format_table([s], s)
+    walls = write_scripted_walk(tmp_path / "walls", scripted_truth(36, [("w", 6, 21)], kind="dead_end"))
+    assert main(["tune", "--walks", str(walls), "--model", str(tiny_model), "--out", str(tmp_path / "t.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "no hazard the walker approached to within 1 m" in err and "1 wall(s) met head-on, which are scored apart" in err
+
+
+def test_a_recommendation_that_keeps_the_aid_unsafe_through_clear_walking_says_so():
+    """Found by the same walk-through: tune recommended a setting 51% UNSAFE on clear walking without a word."""
+    noisy = tune.Score(tune.candidates()[0], 1, 0, 3, 600.0, [2.0], clear_unsafe_s=305.0)
+    assert tune.noisy_note(noisy).startswith("NOTE: even this setting spends 51% of the clear walking UNSAFE")
+    assert "# NOTE: even this setting" in tune.snippet_text(noisy, True, 0, ["w"], "m.pt")
+    assert tune.noisy_note(tune.Score(tune.candidates()[0], 1, 0, 0, 600.0, [2.0], clear_unsafe_s=30.0)) is None
+
+
 def test_with_a_false_alarm_target_it_warns_most_among_the_quiet_settings():
     trace = scripted_trace()
     config = WalkaidConfig()

@@ -24,9 +24,10 @@ exit 2; what was already written is kept and summary.json says "partial": true a
 """
 
 DEMO_HELP = """\
-Simulate a 2-minute walk at belt height past several kinds of hazard (cached after the first
-run), replay it with the shipped model and print what the aid would have done: hazards warned,
-lead times, false alarms, and where the report is. Needs no camera and no sound card.
+Simulate a 2-minute walk at belt height through a building the model never saw (the default
+seed's holds one hazard and a wall met head-on; cached after the first run), replay it with the
+shipped model and print what the aid would have done: hazards warned, lead times, false alarms,
+and where the report is. Needs no camera and no sound card.
 """
 
 TUNE_HELP = """\

@@ -22,10 +22,11 @@ exactly these definitions:
 - **walls** (``hazard_type`` ``dead_end``: a wall met head-on) are scored apart from hazards
   (objects, people, glass, drop-offs).
 - **clear walking**: a tick at which nothing has been in the corridor within ``horizon_m +
-  clear_margin_m`` for the last ``clear_grace_s`` (2 s). A **false alarm** is a stretch of
-  clear walking spent UNSAFE, however the alarm began: an onset during clear walking, or an
-  alarm still sounding when clear walking begins (the wearer hears it all the same). So an
-  alarm that never stops raises one per stretch of clear walking, not none. They are rated per
+  clear_margin_m`` for the last ``clear_grace_s`` (2 s). A **false alarm** is an unbroken
+  spell of UNSAFE during clear walking, however the alarm began: an onset during clear walking,
+  or an alarm still sounding when clear walking begins (the wearer hears it all the same). So an
+  alarm that never stops raises one per stretch of clear walking, not none, and one that stops
+  and starts again raises one per spell (a flickering aid can score more than "always UNSAFE"). They are rated per
   10 minutes of clear walking, and the share of clear-walking time spent UNSAFE is reported
   beside them. (Counting only the onsets during clear walking would let "always UNSAFE" score
   no false alarm at all.)
@@ -236,7 +237,7 @@ def quiet_for(busy_t_s: np.ndarray, tick_t_s: np.ndarray, grace_s: float, since_
 
 
 def false_alarm_starts(unsafe: np.ndarray, clear: np.ndarray) -> np.ndarray:
-    """bool per tick: where a false alarm begins. Each stretch of ``clear`` ticks spent UNSAFE is one,
+    """bool per tick: where a false alarm begins. Each unbroken run of ``clear`` ticks spent UNSAFE is one,
     however the alarm began (an onset there, or an alarm still sounding when clear walking begins)."""
     alarmed = np.asarray(unsafe, bool) & np.asarray(clear, bool)
     return alarmed & ~np.concatenate([[False], alarmed[:-1]])

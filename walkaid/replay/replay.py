@@ -82,6 +82,19 @@ def remove_earlier_outputs(out: Path) -> None:
             stale.unlink()
 
 
+def _say_what_replay_writes_instead(config, out: Path) -> None:
+    """The config's recording and event log are `walkaid run`'s: replay writes its own into --out (found by a
+    tester who looked for them where the config said). The default event log is not mentioned."""
+    from walkaid.config import EVENT_LOG_AUTO
+
+    if config.audio.backend == "recording" and config.audio.recording_path:
+        log.info("audio.recording_path %s is for `walkaid run`: replay writes what the wearer would hear to %s",
+                 config.audio.recording_path, out / "audio.wav")
+    if config.logging.event_log and config.logging.event_log != EVENT_LOG_AUTO:  # a path the caregiver named
+        log.info("logging.event_log %s is for `walkaid run`: replay writes its event log to %s", config.logging.event_log,
+                 out / "events.jsonl")
+
+
 def _fmt(value: float | None, digits: int) -> str:
     if value is None or not math.isfinite(value):
         return ""
@@ -99,6 +112,7 @@ class Timeline:
     unsafe: list[bool] = field(default_factory=list)
     sound: list[str] = field(default_factory=list)
     truth: list[int] = field(default_factory=list)  # 1 / 0, -1 unknown
+    fault: list[str] = field(default_factory=list)  # the fault in force ("" none), as the wearer is told of it
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {
@@ -107,6 +121,7 @@ class Timeline:
             "p": np.asarray(self.p, np.float64), "unsafe": np.asarray(self.unsafe, bool),
             "sound": np.asarray(self.sound, dtype=object), "truth": np.asarray(self.truth, np.int64),
             "hazard_sound": np.isin(np.asarray(self.sound, dtype=object), HAZARD_SOUNDS),
+            "fault": np.asarray(self.fault, dtype=object),
         }
 
 
@@ -114,7 +129,8 @@ class ReplayRecorder:
     """The loop observer: one timeline row and one annotated video frame per tick."""
 
     def __init__(self, out: Path, *, walk_start_s: float, truth_by_frame: dict[int, int],
-                 thresholds: dict[str, float], video_fps: float | None, progress=None):
+                 thresholds: dict[str, float], video_fps: float | None, progress=None,
+                 sound_durations_s: dict | None = None):
         self.walk_start_s = walk_start_s
         self.walk_offset_s: float | None = None  # walk time = clock time + offset (0 with the virtual clock)
         self.truth_by_frame = truth_by_frame
@@ -128,7 +144,8 @@ class ReplayRecorder:
         if video_fps:
             from walkaid.replay.video import AnnotatedVideo
 
-            self.video = AnnotatedVideo(out / "annotated.mp4", video_fps, thresholds["t_enter"], thresholds["t_exit"])
+            self.video = AnnotatedVideo(out / "annotated.mp4", video_fps, thresholds["t_enter"], thresholds["t_exit"],
+                                        sound_durations_s)
 
     def __call__(self, record: TickRecord) -> None:
         if self.walk_offset_s is None:  # the first tick is the walk's first frame
@@ -151,11 +168,12 @@ class ReplayRecorder:
         tl.unsafe.append(record.state == "UNSAFE")
         tl.sound.append(record.sound or "")
         tl.truth.append(truth)
+        tl.fault.append(record.fault or "")
         for stage, seconds in record.timings_s.items():
             self.stage_s[stage] = self.stage_s.get(stage, 0.0) + seconds
         if self.video is not None and record.image_bgr is not None:
             self.video.submit(record.image_bgr, record.generated, t_s=t_s, p=p, state=record.state,
-                              sound=record.sound if record.sound in HAZARD_SOUNDS else None,
+                              sound=record.sound or None,
                               truth=None if truth < 0 else truth)
         if self.progress is not None:
             self.progress.update(1)
@@ -228,7 +246,8 @@ def run_replay(
         load_s = time.perf_counter() - load_started
         out.mkdir(parents=True, exist_ok=True)
         remove_earlier_outputs(out)
-        clock = SystemClock() if realtime else VirtualClock(start_s=replay_input.first_t_s)
+        _say_what_replay_writes_instead(config, out)
+        clock = SystemClock(start_s=replay_input.first_t_s) if realtime else VirtualClock(start_s=replay_input.first_t_s)
         origin_s = clock.now()
         sink = RecordingSink(out / "audio.wav", config.audio.sample_rate_hz, origin_s=origin_s)
         parts = build_loop_parts(config, model=model, sink=sink, clock=clock)
@@ -243,7 +262,7 @@ def run_replay(
         recorder = ReplayRecorder(
             out, walk_start_s=replay_input.first_t_s,
             truth_by_frame=_truth_by_frame(replay_input), thresholds=thresholds,
-            video_fps=rate_hz if video else None, progress=bar,
+            video_fps=rate_hz if video else None, progress=bar, sound_durations_s=parts["sounds"].durations_s,
         )
         # The live aid's event log, without what differs run to run (stage timings, wall-clock time).
         event_log = EventLog(out / "events.jsonl", max_bytes=config.logging.max_bytes, backups=0)
@@ -298,7 +317,8 @@ def run_replay(
             write_report(out, summary, timeline.arrays(), replay_input.truth)
         _write_json(out / "timings.json", summary["speed"])
         # not a file still being written (outdir.atomic_file names it .NAME.XXXXXXXX.tmp)
-        summary["outputs"] = sorted(p.name for p in out.iterdir() if not p.name.endswith(".tmp")) + ["summary.json"]
+        # and only replay's own (--force leaves a person's files in --out as they are)
+        summary["outputs"] = sorted(p.name for p in out.iterdir() if p.name in OUTPUTS and p.name != "summary.json") + ["summary.json"]
         _write_json(out / "summary.json", summary)
     if failure is None and signals.received is not None:  # came while the outputs were finished: they are whole
         failure = Interrupted(signals.received)

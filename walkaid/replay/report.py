@@ -19,6 +19,7 @@ log = logging.getLogger(__name__)
 # Thumbnails: these offsets (seconds) around a false alarm's onset / a missed hazard's deadline.
 FALSE_ALARM_OFFSETS_S = (-1.0, 0.0, 1.0)
 MISSED_OFFSETS_S = (-2.0, -1.0, 0.0)
+FAULT_OFFSETS_S = (-1.0, 0.0)  # ... and a fault's first tick (what the camera showed as it was lost)
 MAX_EVENTS_SHOWN = 12  # per kind; a report of a long bad walk stays readable
 THUMB_WIDTH_PX = 320
 # Why a hazard was missed (walkaid.replay.metrics.MISSED_BECAUSE), in the console's words.
@@ -38,6 +39,19 @@ def _spans(mask: np.ndarray, t_s: np.ndarray, step_s: float) -> list[tuple[float
     if start is not None:
         spans.append((start, t_s[-1] + step_s))
     return spans
+
+
+def missed_encounters(metrics: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every scored encounter not warned in time, hazards and walls met head-on, in walk order."""
+    return sorted((e for e in metrics.get("encounters", []) if not e["warned"]), key=lambda e: e["crossing_t_s"])
+
+
+def fault_onsets(arrays: dict[str, np.ndarray]) -> list[tuple[float, str]]:
+    """(walk time, what) of each fault's first tick: when the wearer first heard the fault sound for it."""
+    fault = arrays.get("fault")
+    if fault is None:
+        return []
+    return [(float(arrays["t_s"][i]), str(fault[i])) for i in range(len(fault)) if fault[i] and (i == 0 or not fault[i - 1])]
 
 
 def plot_timeline(path: Path, arrays: dict[str, np.ndarray], truth: np.ndarray | None, summary: dict[str, Any]) -> Path:
@@ -66,10 +80,13 @@ def plot_timeline(path: Path, arrays: dict[str, np.ndarray], truth: np.ndarray |
     warn_t = t_s[arrays["hazard_sound"]]
     if warn_t.size:
         ax.plot(warn_t, np.full(warn_t.size, 1.04), "v", color="tab:red", ms=6, clip_on=False, label="warning sound")
+    if "fault" in arrays:
+        for i, (a, b) in enumerate(_spans(arrays["fault"].astype(bool), t_s, step_s)):
+            ax.axvspan(a, b, color="0.5", alpha=0.3, lw=0, label="fault (the fault sound: do not rely on the aid)" if i == 0 else None)
     metrics = summary.get("metrics") or {}
-    missed = [m["crossing_t_s"] for m in metrics.get("missed", [])]
+    missed = [m["crossing_t_s"] for m in missed_encounters(metrics)]
     if missed:
-        ax.plot(missed, np.full(len(missed), -0.06), "X", color="black", ms=8, clip_on=False, label="missed hazard (at 1 m)")
+        ax.plot(missed, np.full(len(missed), -0.06), "X", color="black", ms=8, clip_on=False, label="missed hazard or wall (at 1 m)")
     false_t = metrics.get("false_alarm_t_s", [])
     if false_t:
         ax.plot(false_t, np.full(len(false_t), 1.04), "v", color="tab:purple", ms=8, clip_on=False, label="false alarm")
@@ -93,7 +110,7 @@ def _thumbnail_requests(arrays: dict[str, np.ndarray], metrics: dict[str, Any]) 
         return sorted({int(np.argmin(np.abs(t_s - t))) for t in times})
 
     d = metrics.get("definitions") or {}
-    for m in metrics.get("missed", [])[:MAX_EVENTS_SHOWN]:
+    for m in missed_encounters(metrics)[:MAX_EVENTS_SHOWN]:
         at = m["crossing_t_s"]
         because = f" ({MISSED_TEXT[m['missed_because']]})" if m.get("missed_because") in MISSED_TEXT else ""
         events.append({"kind": "missed", "t_s": at, "ticks": ticks_at([at + o for o in MISSED_OFFSETS_S]),
@@ -102,6 +119,8 @@ def _thumbnail_requests(arrays: dict[str, np.ndarray], metrics: dict[str, Any]) 
     for at in metrics.get("false_alarm_t_s", [])[:MAX_EVENTS_SHOWN]:
         events.append({"kind": "false alarm", "t_s": at, "ticks": ticks_at([at + o for o in FALSE_ALARM_OFFSETS_S]),
                        "text": "warning while walking clear"})
+    for at, what in fault_onsets(arrays)[:MAX_EVENTS_SHOWN]:
+        events.append({"kind": "fault", "t_s": at, "ticks": ticks_at([at + o for o in FAULT_OFFSETS_S]), "text": what})
     return events
 
 
@@ -146,6 +165,10 @@ def _fmt(value: Any, digits: int = 2, unit: str = "") -> str:
     if isinstance(value, float):
         return f"{value:.{digits}f}{unit}"
     return f"{value}{unit}"
+
+
+def _percent(fraction: float | None) -> str:
+    return "–" if fraction is None or not np.isfinite(fraction) else f"{100 * fraction:.0f}%"
 
 
 def _rows(pairs: list[tuple[str, str]]) -> str:
@@ -194,12 +217,13 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             row("median lead (hazards)", lambda m: _fmt(m["lead_s_median"], 1, " s")),
             row(f"false alarms in {metrics['clear_walking_min']:.1f} min of clear walking (per 10 min)",
                 lambda m: f"{m['false_alarms']} ({_fmt(m['false_alarms_per_10min'], 1)})"),
-            row("clear walking spent UNSAFE", lambda m: _fmt(m["clear_time_unsafe_fraction"], 3)),
+            row("clear walking spent UNSAFE", lambda m: _percent(m["clear_time_unsafe_fraction"])),
             row(f"per-frame balanced accuracy (outside ±{d['ambiguous_band_m']:g} m of the horizon)",
                 lambda m: _fmt(m["per_frame"]["balanced_accuracy"], 3)),
             row("SAFE/UNSAFE state accuracy (balanced)", lambda m: _fmt(m["per_frame"]["state_accuracy"], 3)),
         ]
-        parts.append("<h2>Summary</h2><p>Beside the model: a perfect aid (the simulator's truth as p) and the two "
+        parts.append("<h2>Summary</h2><p>Beside the model: a perfect aid (the walk's truth as p: a simulated walk's "
+                     "truth.csv, or the caregiver's hazards.csv) and the two "
                      "trivial ones, through the same hysteresis and scored by the same definitions.</p><table>"
                      + "".join(scores) + "</table>")
         rows = ["<tr><th>what</th><th>type</th><th>in the way since (s)</th><th>1 m line at (s)</th>"
@@ -216,10 +240,11 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             f"<p>Definitions (walkaid/replay/metrics.py): the way is blocked when something is in the walking corridor "
             f"within the {d['horizon_m']:g} m horizon. An encounter is the walker crossing the {d['critical_m']:g} m line "
             f"of what is in its way; it was warned in time when the aid was UNSAFE {d['lead_s']:g} s before that; the lead "
-            f"runs from the start of that UNSAFE span. Not scored: {sudden} sudden encounter(s), in the way for less than "
+            f"runs from the start of that UNSAFE span, or from when the hazard came into the way if the aid was UNSAFE before "
+            f"that. Not scored: {sudden} sudden encounter(s), in the way for less than "
             f"{d['min_approach_s']:g} s before the line. Clear walking: nothing in the corridor within "
-            f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:g} s; a false alarm is each stretch of "
-            "clear walking the aid spends UNSAFE, however the alarm began.</p>")
+            f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:g} s; a false alarm is each unbroken "
+            "spell of UNSAFE during clear walking, however the alarm began.</p>")
     elif metrics.get("per_frame"):
         pf = metrics["per_frame"]
         parts.append("<h2>Summary (hand labels)</h2><table>" + _rows([
@@ -228,8 +253,11 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             ("SAFE/UNSAFE state accuracy", _fmt(pf["state_accuracy"], 3)),
         ]) + "</table>")
     else:
-        parts.append("<p>No ground truth in this input: the timeline shows what the aid did, not whether it was right.</p>")
-    for kind, title in (("missed", "Missed hazards"), ("false alarm", "False alarms")):
+        parts.append("<p>No ground truth in this input: the timeline shows what the aid did, not whether it was right. "
+                     "To score it, write down what was in the way in a hazards.csv beside the walk (README: \"Checking "
+                     "and tuning on the wearer's own walks\").</p>")
+    for kind, title in (("missed", "Missed hazards and walls"), ("false alarm", "False alarms"),
+                        ("fault", "Faults (the wearer heard the fault sound: do not rely on the aid)")):
         shown = [e for e in events if e["kind"] == kind]
         if not shown:
             continue
@@ -256,6 +284,11 @@ def write_report(out: Path, summary: dict[str, Any], arrays: dict[str, np.ndarra
     return path
 
 
+def _missed_line(e: dict[str, Any]) -> str:
+    because = f" ({MISSED_TEXT[e['missed_because']]})" if e.get("missed_because") in MISSED_TEXT else ""
+    return f"  missed {e['hazard_type']} {e['hazard_id']} at {e['crossing_t_s']:.1f} s{because}"
+
+
 def console_summary(summary: dict, out_dir) -> str:
     """A few lines for the console: what the aid did, how well, how fast, where the report is."""
     lines = []
@@ -268,10 +301,10 @@ def console_summary(summary: dict, out_dir) -> str:
         lead_text = ", ".join(f"{t:.1f}" for t in leads[:12]) + (" ..." if len(leads) > 12 else "")
         lines.append(f"hazards warned in time ({d['lead_s']:g} s before 1 m): {m['hazards_warned']} of {m['hazards_scored']}"
                      + (f" (lead times s: {lead_text})" if leads else ""))
-        for missed in m["missed"][:5]:
-            because = f" ({MISSED_TEXT[missed['missed_because']]})" if missed.get("missed_because") in MISSED_TEXT else ""
-            lines.append(f"  missed {missed['hazard_type']} {missed['hazard_id']} at {missed['crossing_t_s']:.1f} s{because}")
+        missed = missed_encounters(m)
+        lines += [_missed_line(e) for e in missed if not e["wall"]][:5]
         lines.append(f"walls met head-on, warned in time: {m['walls_warned']} of {m['walls_scored']}")
+        lines += [_missed_line(e) for e in missed if e["wall"]][:5]
         rate, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
         lines.append(f"false alarms: {m['false_alarms']} in {m['clear_walking_min']:.1f} min of clear walking"
                      + (f" ({rate:.1f} per 10 min, UNSAFE {100 * unsafe:.0f}% of that time)" if rate is not None else ""))

@@ -33,7 +33,7 @@ from walkaid.outdir import atomic_file, atomic_write_text, require_new_file
 from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
-from walkaid.replay.metrics import evaluate
+from walkaid.replay.metrics import REFERENCES, evaluate
 from walkaid.replay.recorded import RecordedModel, Trace, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
 
@@ -67,6 +67,8 @@ class Score:
     clear_walking_s: float
     leads_s: list[float]
     clear_unsafe_s: float = 0.0  # of the clear walking, how long the aid was UNSAFE
+    walls: int = 0  # walls met head-on: scored apart, shown, not tuned for (the benchmark's definitions)
+    walls_missed: int = 0
 
     @property
     def clear_time_unsafe_fraction(self) -> float:
@@ -189,7 +191,7 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
 
 
 def score(candidate: Candidate, traces: Sequence[Trace], config, parts_by_trace: Sequence[dict[str, Any]]) -> Score:
-    hazards = missed = false_alarms = 0
+    hazards = missed = false_alarms = walls = walls_missed = 0
     free_s = unsafe_s = 0.0
     leads: list[float] = []
     for trace, parts in zip(traces, parts_by_trace):
@@ -200,7 +202,9 @@ def score(candidate: Candidate, traces: Sequence[Trace], config, parts_by_trace:
         free_s += m["clear_walking_s"]
         unsafe_s += (m["clear_time_unsafe_fraction"] or 0.0) * m["clear_walking_s"]
         leads += [e["lead_s"] for e in m["encounters"] if e["warned"] and not e["wall"]]
-    return Score(candidate, hazards, missed, false_alarms, free_s, leads, unsafe_s)
+        walls += m["walls_scored"]
+        walls_missed += m["walls_scored"] - m["walls_warned"]
+    return Score(candidate, hazards, missed, false_alarms, free_s, leads, unsafe_s, walls, walls_missed)
 
 
 # With --max-false-alarms, a setting also counts as quiet only when the aid spends at most this
@@ -242,6 +246,16 @@ def recommend(scores: Sequence[Score], max_missed: int, max_false_alarms: float 
     return min((s for s in scores if s.missed == fewest), key=rank), False
 
 
+def noisy_note(best: Score) -> str | None:
+    """A word when even the recommended setting keeps the aid UNSAFE for much of the clear walking."""
+    unsafe = best.clear_time_unsafe_fraction
+    if not (math.isfinite(unsafe) and unsafe > QUIET_UNSAFE_FRACTION):
+        return None
+    return (f"NOTE: even this setting spends {100 * unsafe:.0f}% of the clear walking UNSAFE: the model does not tell "
+            "this place's clear walking from its hazards, which no hysteresis mends; adapting it to the place "
+            "(`walkaid adapt`) may, or --max-false-alarms trades missed hazards for quiet")
+
+
 def quiet_shortfall(best: Score, max_false_alarms: float) -> str:
     """Why no setting met ``--max-false-alarms``, with the quietest one's figures (both limits count)."""
     fa, unsafe = best.false_alarms_per_10min, best.clear_time_unsafe_fraction
@@ -274,7 +288,7 @@ def pareto(scores: Sequence[Score]) -> list[Score]:
 
 def format_table(rows: Sequence[Score], best: Score) -> str:
     head = (f"{'t_enter':>7} {'t_exit':>6} {'dwell_in':>8} {'dwell_out':>9} {'missed':>8} {'lead_s':>6} {'FA/10min':>8} "
-            f"{'UNSAFE%':>7}  preset")
+            f"{'UNSAFE%':>7} {'walls missed':>12}  preset")
     lines = [head]
     for s in rows:
         c = s.candidate.settings
@@ -283,11 +297,14 @@ def format_table(rows: Sequence[Score], best: Score) -> str:
         mark = "  <- recommended" if s is best else ""
         unsafe = f"{100 * s.clear_time_unsafe_fraction:7.1f}" if math.isfinite(s.clear_time_unsafe_fraction) else f"{'-':>7}"
         lines.append(f"{c.t_enter:7.2f} {c.t_exit:6.2f} {c.dwell_enter_s:8.1f} {c.dwell_exit_s:9.1f} "
-                     f"{s.missed:>3}/{s.hazards:<4} {lead} {fa} {unsafe}  {s.candidate.preset or ''}{mark}")
+                     f"{s.missed:>3}/{s.hazards:<4} {lead} {fa} {unsafe} {f'{s.walls_missed}/{s.walls}':>12}  "
+                     f"{s.candidate.preset or ''}{mark}")
     return "\n".join(lines)
 
 
-def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score) -> Path:
+def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score, references: dict[str, dict] | None = None) -> Path:
+    """Missed hazards against false alarms, a point per setting (the presets named), the recommended one
+    starred, and the ceiling and both floors (:func:`reference_scores`) marked on the same axes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -301,14 +318,20 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score) -> Path:
     fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=100)
     points = ax.scatter(np.nan_to_num(fa), missed + jitter, c=np.nan_to_num(lead), cmap="viridis", s=18, alpha=0.8)
     fig.colorbar(points, ax=ax, label="median lead time (s)")
-    for s in scores:
-        if s.candidate.preset:
-            ax.annotate(s.candidate.preset, (np.nan_to_num(s.false_alarms_per_10min), s.missed), fontsize=8,
-                        xytext=(4, 4), textcoords="offset points")
-            ax.plot(np.nan_to_num(s.false_alarms_per_10min), s.missed, "s", mfc="none", mec="black", ms=8)
+    presets = [s for s in scores if s.candidate.preset]
+    for k, s in enumerate(presets):  # labels stacked apart: two presets often share a point
+        ax.annotate(s.candidate.preset, (np.nan_to_num(s.false_alarms_per_10min), s.missed), fontsize=8,
+                    xytext=(6, 6 + 10 * k), textcoords="offset points", arrowprops={"arrowstyle": "-", "lw": 0.5})
+        ax.plot(np.nan_to_num(s.false_alarms_per_10min), s.missed, "s", mfc="none", mec="black", ms=8)
     ax.plot(np.nan_to_num(best.false_alarms_per_10min), best.missed, "*", color="tab:red", ms=16, label="recommended")
+    for (key, title), marker in zip(REFERENCES.items(), ("P", "X", "D")):
+        m = (references or {}).get(key)
+        if m is not None:
+            ax.plot(m["false_alarms_per_10min"] or 0.0, m["hazards_missed"], marker, color="0.3", ms=9, mfc="none", label=title)
     ax.set_xlabel("false alarms per 10 min of clear walking")
     ax.set_ylabel(f"missed hazards (of {best.hazards})")
+    ax.set_yticks(range(best.hazards + 1) if best.hazards <= 12 else ax.get_yticks())
+    ax.set_ylim(-0.5, best.hazards + 0.5)
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
@@ -316,17 +339,23 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score) -> Path:
     return path
 
 
-def reference_lines(traces: Sequence[Trace], config, settings: HysteresisSettings) -> str:
-    """The ceiling and both floors on the same walks, at the recommended setting, through the same loop as the table's rows."""
-    from walkaid.replay.metrics import REFERENCES, combine
+def reference_scores(traces: Sequence[Trace], config, settings: HysteresisSettings) -> dict[str, dict]:
+    """The ceiling and both floors on the same walks, at ``settings``, through the same loop as the table's rows."""
+    from walkaid.replay.metrics import combine
 
     parts = recorded_parts(config)
     per_walk = [reference_rows(t, config, settings, parts) for t in traces]
+    return {key: combine([w[key] for w in per_walk]) for key in REFERENCES}
+
+
+def reference_lines(references: dict[str, dict]) -> str:
+    """:func:`reference_scores` as the lines printed under the table."""
     lines = ["beside it, on the same walks and definitions, at the recommended setting:"]
     for key, title in REFERENCES.items():
-        m = combine([w[key] for w in per_walk])
+        m = references[key]
         fa, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
-        lines.append(f"  {title}: {m['hazards_missed']} of {m['hazards_scored']} missed, "
+        walls = f" ({m['walls_scored'] - m['walls_warned']} of {m['walls_scored']} walls)" if m["walls_scored"] else ""
+        lines.append(f"  {title}: {m['hazards_missed']} of {m['hazards_scored']} missed{walls}, "
                      + (f"{fa:.1f} false alarms per 10 min, UNSAFE {100 * unsafe:.1f}%" if fa is not None else "no clear walking"))
     return "\n".join(lines)
 
@@ -340,7 +369,8 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
         "# Warning settings recommended by `walkaid tune` (paste into the walkaid config).",
         f"# Walks: {', '.join(walks)}",
         f"# Model: {model_path}",
-        f"# On these walks: {best.missed} of {best.hazards} hazards missed, median lead {lead}, "
+        f"# On these walks: {best.missed} of {best.hazards} hazards missed ({best.walls_missed} of {best.walls} walls "
+        f"met head-on), median lead {lead}, "
         f"{fa} false alarms per 10 min of clear walking"
         + (f", {100 * best.clear_time_unsafe_fraction:.1f}% of it UNSAFE." if math.isfinite(best.clear_time_unsafe_fraction) else "."),
     ]
@@ -348,6 +378,9 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
         lines.append(f"# NOTE: {quiet_shortfall(best, max_false_alarms)}: this one.")
     elif not met:
         lines.append(f"# NOTE: no setting missed at most {max_missed} hazard(s); this one misses the fewest.")
+    noisy = noisy_note(best)
+    if noisy:
+        lines.append(f"# {noisy}.")
     lines += [
         "hysteresis:",
         "  # the four values below override the preset",
@@ -392,25 +425,33 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
         parts_by_trace.append({**parts, "model": RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))})
     scores = [score(c, traces, config, parts_by_trace) for c in candidates()]
     if scores[0].hazards == 0:
-        raise UserError(f"the walks have no hazard the walker approached to within 1 m: nothing to tune for ({', '.join(walks)})")
+        walls = (f"; {scores[0].walls} wall(s) met head-on, which are scored apart and not tuned for (the wearer's cane "
+                 "finds a wall; the settings are tuned for what it may not: objects, people, glass, drops)") if scores[0].walls else ""
+        raise UserError(f"the walks have no hazard the walker approached to within 1 m: nothing to tune for "
+                        f"({', '.join(walks)}){walls}")
     best, met = recommend(scores, max_missed, max_false_alarms)
     front = pareto(scores)
     shown = [s for s in scores if s.candidate.preset] + [s for s in front if not s.candidate.preset][:TABLE_ROWS]
     if best not in shown:
         shown.append(best)
-    print(f"{len(scores)} settings on {len(walks)} walk(s), {best.hazards} hazard encounters, "
+    walls = f" (and {best.walls} walls met head-on, scored apart: shown, not tuned for)" if best.walls else ""
+    print(f"{len(scores)} settings on {len(walks)} walk(s), {best.hazards} hazard encounters{walls}, "
           f"{best.clear_walking_s / 60:.1f} min of clear walking")
     print(format_table(shown, best))
-    print(reference_lines(traces, config, best.candidate.settings))
+    references = reference_scores(traces, config, best.candidate.settings)
+    print(reference_lines(references))
     if not met and max_false_alarms is not None:
         print(f"{quiet_shortfall(best, max_false_alarms)}: recommending it")
     elif not met:
         print(f"no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest ({best.missed})")
+    noisy = noisy_note(best)
+    if noisy:
+        print(noisy)
     text = snippet_text(best, met, max_missed, [str(w) for w in walks], model_path, max_false_alarms)
     parse_config(text, str(out))  # the snippet must pass `walkaid config check`
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, text)
-    plot = plot_tradeoff(out.with_suffix(".png"), scores, best)
+    plot = plot_tradeoff(out.with_suffix(".png"), scores, best, references)
     print(f"wrote {out} (and the trade-off plot {plot})")
     return 0
 

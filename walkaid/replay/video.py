@@ -15,6 +15,7 @@ import subprocess
 import threading
 import time
 from pathlib import Path
+from typing import Mapping
 
 import cv2
 import numpy as np
@@ -24,14 +25,16 @@ log = logging.getLogger(__name__)
 PANEL_PX = 256  # height of the frame and I' panels
 BAR_PX = 36  # width of the probability bar
 TEXT_PX = 44  # height of the text strip below
-# A warning label stays on screen this long after its sound starts, so it is visible at 3 fps.
-WARNING_LABEL_S = 1.0
 
 _WHITE = (255, 255, 255)
 _RED = (40, 40, 230)
 _GREEN = (60, 190, 60)
 _AMBER = (0, 190, 255)
 _GREY = (110, 110, 110)
+# What the wearer hears, as the frames show it while it plays: text and colour per sound.
+SOUND_LABELS = {"hazard": ("WARNING: hazard", _RED), "urgent": ("WARNING: urgent", _RED),
+                "fault": ("FAULT: do not rely on it", _AMBER), "ready": ("sound: ready", _GREEN),
+                "recovered": ("sound: recovered", _GREEN), "alive": ("sound: alive", _GREY)}
 
 
 def generated_to_bgr(generated) -> np.ndarray | None:
@@ -72,7 +75,7 @@ def compose(
     t_s: float,
     p: float | None,
     state: str,
-    warning: str | None,
+    sound: str | None,
     truth: int | None,
     t_enter: float,
     t_exit: float,
@@ -90,9 +93,11 @@ def compose(
     cv2.putText(strip, f"{t_s:7.1f} s  {p_text}  {state}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                 _RED if unsafe else _GREEN, 1, cv2.LINE_AA)
     cv2.putText(strip, truth_text, (6, 38), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _GREY, 1, cv2.LINE_AA)
-    if warning:
-        cv2.putText(strip, f"WARNING: {warning}", (top.shape[1] // 2, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.6, _RED, 2, cv2.LINE_AA)
-        cv2.rectangle(top, (0, 0), (top.shape[1] - 1, PANEL_PX - 1), _RED, 3)
+    if sound in SOUND_LABELS:  # playing during this frame
+        text, colour = SOUND_LABELS[sound]
+        cv2.putText(strip, text, (top.shape[1] // 2, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.6, colour, 2, cv2.LINE_AA)
+        if sound in ("hazard", "urgent", "fault"):
+            cv2.rectangle(top, (0, 0), (top.shape[1] - 1, PANEL_PX - 1), colour, 3)
     return np.concatenate([top, strip], axis=0)
 
 
@@ -106,27 +111,29 @@ class AnnotatedVideo:
 
     QUEUE_FRAMES = 16
 
-    def __init__(self, path: str | Path, fps: float, t_enter: float, t_exit: float):
+    def __init__(self, path: str | Path, fps: float, t_enter: float, t_exit: float,
+                 sound_durations_s: Mapping[str, float] | None = None):
         self.path = Path(path)
         self.fps = fps
         self.t_enter, self.t_exit = t_enter, t_exit
+        self.sound_durations_s = {str(getattr(k, "value", k)): v for k, v in (sound_durations_s or {}).items()}
         self.frames = 0
         self.busy_s = 0.0  # time the helper thread spent composing and encoding
         self._writer: cv2.VideoWriter | None = None
-        self._last_warning: tuple[str, float] | None = None
+        self._playing: tuple[str, float] | None = None  # (sound, when it ends)
         self._queue: queue.Queue = queue.Queue(maxsize=self.QUEUE_FRAMES)
         self._thread = threading.Thread(target=self._run, name="walkaid-replay-video", daemon=True)
         self._thread.start()
 
     def submit(self, frame_bgr: np.ndarray, generated, *, t_s: float, p: float | None, state: str,
                sound: str | None, truth: int | None) -> None:
-        """Queue one tick's frame; ``sound`` is the hazard sound started this tick, if any."""
+        """Queue one tick's frame; ``sound`` is the sound started this tick, if any. The frame shows the
+        sound playing during it: the one it starts, or one started earlier that has not ended (a sound
+        of unknown length shows on its first frame only)."""
         if sound:
-            self._last_warning = (sound, t_s)
-        warning = None
-        if self._last_warning and t_s - self._last_warning[1] < WARNING_LABEL_S:
-            warning = self._last_warning[0]
-        self._queue.put((frame_bgr, generated, dict(t_s=t_s, p=p, state=state, warning=warning, truth=truth)))
+            self._playing = (str(sound), t_s + self.sound_durations_s.get(sound, 0.0))
+        playing = self._playing[0] if self._playing and (sound or t_s < self._playing[1] - 1e-6) else None
+        self._queue.put((frame_bgr, generated, dict(t_s=t_s, p=p, state=state, sound=playing, truth=truth)))
 
     def _run(self) -> None:
         while True:

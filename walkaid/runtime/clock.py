@@ -23,13 +23,17 @@ class Clock(Protocol):
 
 
 class SystemClock:
-    """``time.monotonic``; sleeping is interruptible (Ctrl-C, SIGTERM)."""
+    """``time.monotonic``, or with ``start_s`` the seconds since it was made counted from there (a
+    replay paced as live reads walk time); sleeping is interruptible (Ctrl-C, SIGTERM)."""
+
+    def __init__(self, start_s: float | None = None):
+        self._offset_s = 0.0 if start_s is None else start_s - time.monotonic()
 
     def now(self) -> float:
-        return time.monotonic()
+        return time.monotonic() + self._offset_s
 
     def sleep_until(self, deadline_s: float, interrupt: threading.Event | None = None) -> None:
-        delay = deadline_s - time.monotonic()
+        delay = deadline_s - self.now()
         if delay <= 0:
             return
         if interrupt is None:
