@@ -1,6 +1,7 @@
 """walkaid adapt: a tiny walk adapts end to end; exclusions, refusals and resume."""
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -52,6 +53,9 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     printed = capsys.readouterr().out
     assert "false alarms per 10 min" in printed and "clear walking UNSAFE" in printed and "wrote" in printed
     assert "always UNSAFE" in printed and "never UNSAFE 0.00 and 0.0%" in printed
+    counts = re.search(r"Of the 180 frames, (\d+) were learnt from, (\d+) before the held-out part left out and the last "
+                       r"(\d+) held out", printed)
+    assert counts and sum(int(n) for n in counts.groups()) == 180  # found by a review: the line did not add up
     assert set(read_metadata(out)["adapted"]["held_out_references"]) == {"always_unsafe", "never_unsafe"}
     adapted = read_metadata(out)["adapted"]
     assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
@@ -96,10 +100,11 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
     both = read_metadata(two)["adapted"]
     assert both["walks"] == [str(walk), str(again)] and both["excluded_by_caregiver_frames"] == 62
     assert "several walks" in both["output_calibration"]["skipped"]
+    assert "several walks" in both["warnings_against_original"]["skipped"]  # nor a comparison of warnings (a review)
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--exclude", "0-50"], "151 of 180 frames are excluded"),
+    (["--exclude", "0-50"], "151 of 180 frames are excluded (more than 50%: 151 by --exclude): record a walk"),
     (["--exclude", "5-3"], "--exclude must be START-END"),
     (["--exclude", "1e1-2e1"], "--exclude must be START-END"),  # plain decimals, as a hazards.csv takes them
     (["--exclude", "1_0-12"], "--exclude must be START-END"),
@@ -342,7 +347,9 @@ def test_a_simulated_walks_truth_is_left_out_as_its_hazards_csv_would_be(tmp_pat
     assert runs[False]["excluded_by_spans_frames"] == 0 and runs[False]["spans_files"] == []
     assert main(["adapt", str(path), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "cli.fp32.pt"),
                  "--steps", "1", "--no-progress"]) == 0
-    assert f"{in_way} by the walk's truth.csv" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"{in_way} by the walk's truth.csv" in printed and "beside the model it started from, on the walk's" in printed
+    assert read_metadata(tmp_path / "cli.fp32.pt")["adapted"]["warnings_against_original"]["stretches"] >= 1
 
 
 def test_the_offset_never_silences_an_excluded_stretch_the_model_warned_of():
@@ -472,3 +479,62 @@ def test_a_missed_target_is_named_with_its_figure_and_limit():
         "26.47 false alarms per 10 min of clear walking, at most 1 wanted", "29.4% of clear walking UNSAFE, at most 5% wanted"]
     assert missed_targets({"per_10min": 0.0, "clear_unsafe_fraction": 0.2}, settings) == [
         "20.0% of clear walking UNSAFE, at most 5% wanted"]  # not "the false-alarm target": there were none
+
+
+def test_warnings_lost_or_delayed_by_adapting_are_found_against_the_original_model():
+    """Found by a caregiver's walk-through: adapt said the model "still" warned of every excluded range, but
+    fine-tuning had moved one warning from 141.0 s to 147.7 s, at the 1 m line (the offset check compares the
+    fine-tuned model with itself)."""
+    from walkaid.runtime.hysteresis import HysteresisSettings
+    from walkaid.train.adapt_commands import warnings_lines
+
+    loop = adapt.RecordedLoop(WalkaidConfig(), HysteresisSettings(0.45, 0.6, 0.6, 1.0))
+    t = np.arange(0, 90, 1 / 3)
+    first, second, third = (t >= 20) & (t < 28), (t >= 50) & (t < 58), (t >= 70) & (t < 78)
+    clear = ~(first | second | third)
+    original = np.where(first | second | third, 0.1, 0.9)
+    adapted = np.where(first | (second & (t >= 55)), 0.1, 0.9)  # the first kept, the second 5 s late, the third lost
+    w = adapt.warnings_against([original], [adapted], [t], loop, [clear])
+    assert (w["stretches"], w["warned_before"], w["warned_after"]) == (3, 3, 2)
+    assert [x["stretch_s"][0] for x in w["later"]] == [50.0] and w["later"][0]["now_at_s"] - w["later"][0]["warned_at_s"] == pytest.approx(5.0)
+    assert [x["stretch_s"][0] for x in w["lost"]] == [70.0]
+    lines = warnings_lines(w)
+    assert lines[0] == "beside the model it started from, on the walk's 3 excluded ranges: warned of 3 before adapting, 2 after"
+    assert lines[1].startswith("WARNING: the adapted model no longer warns of the range 70.0-77.7 s")
+    assert lines[2].startswith("WARNING: the adapted model warns of the range 50.0-57.7 s 5.0 s later")
+    assert adapt.warnings_against([original], [original], [t], loop, [clear])["later"] == []
+    assert len(warnings_lines(adapt.warnings_against([original], [original], [t], loop, [clear]))) == 1  # nothing loud
+
+
+def test_a_model_file_whose_checkpoint_beside_it_is_another_models_is_refused(tmp_path, tiny_checkpoint, walk, capsys):
+    """Found by a caregiver's walk-through: gonet-t.int8.pt is the previous model and gonet-t.ckpt the current one;
+    adapting "the int8 file" fine-tuned the other model under the int8 file's view and wrote one always UNSAFE.
+    A review: a checkpoint of the same data but other weights (a retrain) passed a data-fingerprint check."""
+    first = tmp_path / "a.int8.pt"  # an int8 file and its checkpoint: its own, so adapted again
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(first), "--int8", "--steps", "1",
+                 "--no-progress"]) == 0
+    assert main(["adapt", str(walk), "--model", str(first), "--out", str(tmp_path / "d.fp32.pt"), "--steps", "1",
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    shutil.copy(first, tmp_path / "b.int8.pt")  # the same file beside a retrained checkpoint
+    payload = torch.load(tmp_path / "a.ckpt", weights_only=False)
+    payload["nets"]["temporal"]["state_dict"]["out.bias"] = payload["nets"]["temporal"]["state_dict"]["out.bias"] - 3.0
+    torch.save(payload, tmp_path / "b.ckpt")
+    assert main(["adapt", str(walk), "--model", str(tmp_path / "b.int8.pt"), "--out", str(tmp_path / "c.fp32.pt"),
+                 "--steps", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"the checkpoint beside it, {tmp_path / 'b.ckpt'}, holds other weights than the file was exported from" in err
+    assert not (tmp_path / "c.fp32.pt").exists()
+
+
+def test_a_mostly_excluded_walk_is_told_how_much_its_hazards_csv_left_out(tmp_path, tiny_checkpoint, walk, capsys):
+    """Found by a caregiver's walk-through: "332 of 540 frames are excluded" with no word of what excluded them."""
+    marked = tmp_path / "marked"
+    shutil.copytree(walk, marked)
+    (marked / "hazards.csv").write_text("start_s,end_s,what\n5,30,box\n")
+    assert main(["adapt", str(marked), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.fp32.pt"),
+                 "--exclude", "40-52"]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"(\d+) of 180 frames are excluded \(more than 50%: (\d+) by --exclude, (\d+) by the walk's "
+                     r"hazards.csv \(what was in the way and the time around it that replay does not count as clear "
+                     r"walking\)\): record a walk with more clear walking, or exclude only what was in the way", err), err

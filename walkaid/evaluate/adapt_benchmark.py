@@ -28,7 +28,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +73,22 @@ def caregiver_excludes(t_s: np.ndarray, traversable: np.ndarray, pad_s: float = 
     return [(a, b) for a, b in ranges]
 
 
-def _adapt_building(job: tuple) -> dict:
+@dataclass(frozen=True)
+class _BuildingJob:
+    """One building's work, as a worker process receives it."""
+
+    seed: int
+    model_file: str
+    model_key: str  # the model file's hash: part of the cached adapted model's name
+    settings: Any  # AdaptSettings
+    settings_key: str  # the settings', config's and adapting code's hash
+    guided_s: float
+    walk_duration_s: float
+    camera_height_m: float
+    config_path: str | None
+
+
+def _adapt_building(job: _BuildingJob) -> dict:
     """One building: its guided walk adapted on (cached), its benchmark walk scored before and after (runs in a worker)."""
     import torch
 
@@ -84,11 +100,11 @@ def _adapt_building(job: tuple) -> dict:
     from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
 
     torch.set_num_threads(1)
-    seed, model_file, model_key, settings, settings_key, guided_s, walk_duration_s, camera_height_m, config_path = job
-    guided = guided_walk(seed, guided_s, camera_height_m)
+    guided = guided_walk(job.seed, job.guided_s, job.camera_height_m)
     walk = open_walk(guided)
     excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
-    adapted = cache_dir() / "adapt" / "models" / f"{model_key}-{seed}-{guided_s:g}s-{camera_height_m:g}m-{settings_key}.fp32.pt"
+    name = f"{job.model_key}-{job.seed}-{job.guided_s:g}s-{job.camera_height_m:g}m-{job.settings_key}.fp32.pt"
+    adapted = cache_dir() / "adapt" / "models" / name
     summary_file = adapted.with_suffix(".json")
     adapted.parent.mkdir(parents=True, exist_ok=True)
     if not summary_file.is_file():  # a run stopped before its summary: start the building afresh
@@ -96,16 +112,16 @@ def _adapt_building(job: tuple) -> dict:
         checkpoint_beside(adapted).unlink(missing_ok=True)
         try:
             # a caregiver has no simulator truth: the guided walk's hazards are the excludes above alone
-            summary = adapt_model([str(guided)], model_file, adapted, excludes=excludes, settings=settings,
-                                  config_path=config_path, progress=False, use_simulator_truth=False)
+            summary = adapt_model([str(guided)], job.model_file, adapted, excludes=excludes, settings=job.settings,
+                                  config_path=job.config_path, progress=False, use_simulator_truth=False)
         except UserError as error:  # too little clear walking to learn from: reported, not fatal
             summary = {"refused": str(error)}
         atomic_write_text(summary_file, json.dumps(summary, default=str))
     summary = json.loads(summary_file.read_text())
-    spec = WalkSpec(seed, walk_duration_s, camera_height_m)
-    before = score_walk((spec, model_file, config_path))
-    after = before if "refused" in summary else score_walk((spec, str(adapted), config_path))
-    return {"seed": seed, "building": before["building"], "guided_walk": str(guided),
+    spec = WalkSpec(job.seed, job.walk_duration_s, job.camera_height_m)
+    before = score_walk((spec, job.model_file, job.config_path))
+    after = before if "refused" in summary else score_walk((spec, str(adapted), job.config_path))
+    return {"seed": job.seed, "building": before["building"], "guided_walk": str(guided),
             "excluded_s": excludes, "refused": summary.get("refused"),
             "train_frames": summary.get("train_frames", 0),
             "held_out_frames": summary.get("held_out_frames", 0),
@@ -151,8 +167,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     config_text = Path(config_path).read_text() if config_path else ""
     settings_key = hashlib.sha256(json.dumps([asdict(settings), config_text, code_hash(ADAPTING_CODE)],
                                              sort_keys=True).encode()).hexdigest()[:8]
-    work = [(seed, model_file, model_key, settings, settings_key, guided_s, walk_duration_s, camera_height_m, config_path)
-            for seed in seeds]
+    work = [_BuildingJob(seed, model_file, model_key, settings, settings_key, guided_s, walk_duration_s, camera_height_m,
+                         config_path) for seed in seeds]
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(seeds)))
     per_building = map_in_workers(_adapt_building, work, jobs, desc="evaluate adapt", unit="building")
     results = {

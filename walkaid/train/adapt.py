@@ -29,8 +29,8 @@ way) and, where the walk has telemetry, the frames the speed rule does not certi
    from the cut on, in order), and the temporal head's output bias is raised by the smallest
    logit offset (of ``OFFSET_GRID``) under which the live loop with the standard preset raises at
    most ``max_false_alarms_per_10min`` there, counted as the benchmark counts them
-   (:mod:`walkaid.replay.metrics`): each stretch of clear walking spent UNSAFE, however the alarm
-   began. The loop is the one ``walkaid tune``, ``walkaid replay`` and ``walkaid evaluate warnings``
+   (:mod:`walkaid.replay.metrics`): each unbroken spell of UNSAFE during clear walking, however the
+   alarm began. The loop is the one ``walkaid tune``, ``walkaid replay`` and ``walkaid evaluate warnings``
    score recorded p with (:mod:`walkaid.replay.recorded`: a camera gap, a model error, the ticks'
    timing and the fault handling count as they do live), and so are the floors printed beside the
    figures (always UNSAFE, never UNSAFE) and the caregiver's warnings below. Clear walking is the
@@ -81,6 +81,7 @@ from walkaid.replay.metrics import false_alarm_starts, frame_intervals_s, quiet_
 
 # The standard preset's numbers come from the config; held-out parts are scored through the live loop (RecordedLoop).
 OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
+LATER_WARNING_S = 1.0  # a caregiver's hazard warned of this much later than before adapting is reported (1.2 m of walking)
 
 
 @dataclass(frozen=True)
@@ -133,21 +134,25 @@ def parse_time_range(text: str) -> tuple[float, float]:
 
 def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[np.ndarray],
                     settings: AdaptSettings, names: list[str], excluded: int = 0,
-                    clear: list[np.ndarray] | None = None) -> Positives:
+                    clear: list[np.ndarray] | None = None, by_spans: int = 0, spans_files: str = "hazards.csv") -> Positives:
     """Per walk: the kept frames before the cut are learnt from, every frame after it is held out.
 
     The cut is where the last ``holdout_fraction`` of the kept frames begins. ``clear`` marks the
     frames the caregiver did not exclude (default: the kept ones); ``excluded`` counts those the
     caregiver's ranges leave out (the rest of what ``keep`` drops is what the speed rule does not
-    certify): a walk mostly excluded is refused, in one line.
+    certify; ``by_spans`` of them the walks' ``spans_files`` leave out): a walk mostly excluded is refused,
+    in one line.
     """
     clear = clear if clear is not None else keep
     train, holdout, holdout_t, holdout_clear, before, before_clear, before_t = [], [], [], [], [], [], []
     frames = sum(len(k) for k in keep)
     kept = sum(int(k.sum()) for k in keep)
     if frames and excluded / frames > settings.max_excluded_fraction:
+        spans = (f", {by_spans} by the walk's {spans_files} (what was in the way and the time around it that replay "
+                 "does not count as clear walking)") if by_spans else ""
         raise UserError(f"{', '.join(names)}: {excluded} of {frames} frames are excluded (more than "
-                        f"{settings.max_excluded_fraction:.0%}): record a walk with more clear walking")
+                        f"{settings.max_excluded_fraction:.0%}: {excluded - by_spans} by --exclude{spans}): record a walk "
+                        "with more clear walking, or exclude only what was in the way")
     for x, t, k, c in zip(images, t_s, keep, clear):
         idx = np.flatnonzero(k)
         cut = int(round(len(idx) * (1 - settings.holdout_fraction)))
@@ -362,16 +367,42 @@ def excluded_spans(clear: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
+def first_warnings(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,
+                   clear: list[np.ndarray]) -> list[tuple[float, float, float | None]]:
+    """Per excluded stretch of every walk, in order: (its first frame's time, its last one's, the first tick
+    at which the live loop (:class:`RecordedLoop`) is UNSAFE whose latest frame is one of its frames, or None)."""
+    found = []
+    for p, t, c in zip(probabilities, t_s, clear):
+        ticks = loop.ticks(p, t)
+        at = latest_frame(t, ticks["t_s"])
+        for a, b in excluded_spans(c):
+            unsafe = np.flatnonzero(ticks["unsafe"] & (at >= a) & (at < b))
+            found.append((float(t[a]), float(t[b - 1]), float(ticks["t_s"][unsafe[0]]) if len(unsafe) else None))
+    return found
+
+
 def warned_spans(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop, clear: list[np.ndarray],
                  offset: float) -> list[bool]:
     """Per excluded stretch of every walk, in order: whether the live loop (:class:`RecordedLoop`) is UNSAFE
     at any tick whose latest frame is one of its frames, with ``offset`` added to logit(p)."""
-    warned = []
-    for p, t, c in zip(probabilities, t_s, clear):
-        ticks = loop.ticks(shift_p(p, offset), t)
-        at = latest_frame(t, ticks["t_s"])
-        warned += [bool(ticks["unsafe"][(at >= a) & (at < b)].any()) for a, b in excluded_spans(c)]
-    return warned
+    return [first is not None for *_, first in first_warnings([shift_p(p, offset) for p in probabilities], t_s, loop, clear)]
+
+
+def warnings_against(original: list[np.ndarray], adapted: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,
+                     clear: list[np.ndarray], later_s: float = LATER_WARNING_S) -> dict:
+    """The adapted model's warnings of the excluded stretches beside those of the model it started from
+    (both p as exported, through the live loop): which it no longer warns of, and which it warns of more
+    than ``later_s`` later. Fine-tuning and calibration, not only the offset, can delay a warning."""
+    before = first_warnings(original, t_s, loop, clear)
+    after = first_warnings(adapted, t_s, loop, clear)
+    lost, later = [], []
+    for (a, b, was), (_, _, now) in zip(before, after):
+        if was is not None and now is None:
+            lost.append({"stretch_s": [a, b], "warned_at_s": was})
+        elif was is not None and now - was > later_s:
+            later.append({"stretch_s": [a, b], "warned_at_s": was, "now_at_s": now})
+    return {"stretches": len(before), "warned_before": sum(w is not None for *_, w in before),
+            "warned_after": sum(w is not None for *_, w in after), "lost": lost, "later": later, "later_s": later_s}
 
 
 def keep_warnings_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,

@@ -17,23 +17,25 @@ log = logging.getLogger(__name__)
 HELP = """\
 Adapt the model to the place where the aid will be worn, from one guided walk. WALK is a recorded
 walk (`walkaid run --record`), a video or an image folder from that place, taken as the live loop
-takes it (a frame per tick at rate.inference_hz: a 30 fps video gives 3 a second). Its frames are taken as
-traversable, except the time ranges given with --exclude (anything that was in the way), what a
-walk's hazards.csv says was in the way (its spans, as `walkaid replay` scores them: from a moment
-before each start until clear walking resumes after its end), and, where the walk has speed
-telemetry, the frames the speed rule does not certify. InvGen and the generator
-are fine-tuned on them (positives only, as the paper trains the GAN; the discriminator and the
-heads are not fine-tuned); the last quarter of the walk is held out. Before it, the excluded
-ranges (read as "something was in the way") and the clear walking recalibrate the output
-(logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
-apart); then the output is shifted by the smallest amount under which the held-out part, with
-the standard preset, raises at most --max-false-alarms (counted as `walkaid evaluate warnings`
-counts them, through the same live loop over the recorded p: each stretch of clear walking spent
-UNSAFE; clear walking resumes 2 s after an excluded range) and spends at most 5% of its clear walking UNSAFE, but never so far
-that an excluded range the model warned of goes unwarned (one walk): then the target is missed and
-said so. The new file
-is exported and verified like `walkaid export` and records what it was adapted on; its
-checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same command again resumes.
+takes it (a frame per tick at rate.inference_hz: a 30 fps video gives 3 a second). Its frames are
+taken as traversable, except the time ranges given with --exclude (anything that was in the way),
+what a walk's hazards.csv says was in the way (its spans, as `walkaid replay` scores them: from a
+moment before each start until clear walking resumes after its end), and, where the walk has speed
+telemetry, the frames the speed rule does not certify. InvGen and the generator are fine-tuned on
+them (positives only, as the paper trains the GAN; the discriminator and the heads are not
+fine-tuned); the walk from where its last quarter of usable frames begins is held out. Before it,
+the excluded ranges (read as "something was in the way") and the clear walking recalibrate the
+output (logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
+apart); then the output is shifted by the smallest amount under which the held-out part, with the
+standard preset, raises at most --max-false-alarms (counted as `walkaid evaluate warnings` counts
+them, through the same live loop over the recorded p: each unbroken spell of UNSAFE during clear
+walking; clear walking resumes 2 s after an excluded range) and spends at most 5% of its clear
+walking UNSAFE, but never so far that an excluded range the model warned of goes unwarned (one
+walk): then the target is missed and said so. Every excluded range is then compared with the model
+it started from: a WARNING line names each one the adapted model no longer warns of, or warns of
+more than 1 s later. The new file is exported and verified like `walkaid export` and records what
+it was adapted on; its checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same
+command again resumes.
 """
 
 
@@ -49,7 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="seconds of the walk to leave out (something was in the way), e.g. 12.5-14.0; repeatable; "
                         "they are also what the output is calibrated to warn of, so mark what was in the way, not "
                         "more; with several walks, they apply to every walk (and the output is not calibrated)")  # fmt: skip
-    p.add_argument("--steps", type=int, default=400, help="fine-tuning steps (default 400; about 8 min on 2 CPU cores at 64 px)")
+    p.add_argument("--steps", type=int, default=400, help="fine-tuning steps (default 400: 2 to 3 min of fine-tuning on one CPU core at 64 px, "
+                   "as `walkaid evaluate adapt` measured it)")
     p.add_argument("--max-false-alarms", type=finite_float, default=1.0, metavar="PER_10MIN",
                    help="false alarms allowed per 10 minutes on the held-out part (default 1)")  # fmt: skip
     p.add_argument("--int8", action="store_true", help="export int8 (default float32, as the shipped default)")
@@ -70,7 +73,7 @@ def checkpoint_beside(model_file: Path) -> Path:
 
 
 def _source(model: str) -> tuple[Path, dict | None]:
-    """The checkpoint to fine-tune, and the preprocessing the model was trained with (None: unknown)."""
+    """The checkpoint to fine-tune, and the model file's metadata (None: a checkpoint or run was given)."""
     from walkaid.errors import UserError
     from walkaid.export.script import resolve_checkpoint
     from walkaid.modelfile import read_metadata
@@ -88,7 +91,25 @@ def _source(model: str) -> tuple[Path, dict | None]:
     if not beside.is_file():
         raise UserError(f"--model {model}: an exported file cannot be fine-tuned and its checkpoint {beside} is missing "
                         "(give the training run or its gonet-t.ckpt)")
-    return beside, read_metadata(path).get("preprocessing")
+    return beside, read_metadata(path)
+
+
+def _check_checkpoint_matches(model: str, checkpoint: Path, metadata: dict | None, payload: dict, nets: dict) -> None:
+    """Refuse a model file whose checkpoint beside it is another model's (found by a caregiver's walk-through:
+    models/gonet-t.int8.pt is the previous model, its gonet-t.ckpt the current one, and adapting "it" gave a
+    model that is always UNSAFE). The file records the sha256 of the float weights it was exported from."""
+    from walkaid.errors import UserError
+    from walkaid.export.script import weights_sha256
+
+    recorded = (metadata or {}).get("weights_sha256")
+    if not recorded or recorded == weights_sha256(nets):
+        return
+    file_data, checkpoint_data = (metadata or {}).get("data_fingerprint"), payload.get("data_fingerprint")
+    trained = (f", trained on other data ({checkpoint_data[:12]}, the file's {file_data[:12]})"
+               if file_data and checkpoint_data and file_data != checkpoint_data else "")
+    raise UserError(f"--model {model}: the checkpoint beside it, {checkpoint}, holds other weights than the file was "
+                    f"exported from{trained}, so it cannot be adapted from; give the model file that was exported from "
+                    "that checkpoint (models/gonet-t.fp32.pt for the shipped one)")
 
 
 def _adapt(args: argparse.Namespace) -> int:
@@ -110,10 +131,14 @@ def _adapt(args: argparse.Namespace) -> int:
     after_fa = next(r for r in summary["offset_sweep"] if r["logit_offset"] == summary["logit_offset"])
     by_spans = summary["excluded_by_spans_frames"]
     whose = "walks'" if len(summary["walks"]) > 1 else "walk's"
-    print(f"adapted on {summary['train_frames']} frames of {len(summary['walks'])} walk(s) ({summary['excluded_frames']} left "
-          f"out: {summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
+    uncertified = summary["excluded_frames"] - summary["excluded_by_caregiver_frames"]
+    train, held = summary["train_frames"], summary["held_out_frames"]
+    print(f"adapted on {train} frames of {len(summary['walks'])} walk(s), {info['steps']} steps in {info['elapsed_s']:.0f} s. "
+          f"Of the {summary['frames']} frames, {train} were learnt from, {summary['frames'] - train - held} before the "
+          f"held-out part left out and the last {held} held out; {summary['excluded_frames']} were left out in all "
+          f"({summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
           + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["spans_files"] else "")
-          + f"the rest not certified by the speed rule), {info['steps']} steps in {info['elapsed_s']:.0f} s")
+          + f"{uncertified} not certified by the speed rule)")
     c = summary["output_calibration"]
     print(f"output not calibrated: {c['skipped']}" if "skipped" in c else
           f"output calibrated on {c['excluded_frames']} excluded and {c['clear_frames']} clear frames before the "
@@ -129,10 +154,13 @@ def _adapt(args: argparse.Namespace) -> int:
     k = summary["caregiver_warnings"]
     if k.get("stretches"):
         capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
-        print(f"the model warns of {k['warned']} of the {k['stretches']} excluded ranges (always UNSAFE and the "
-              f"caregiver's word: {k['stretches']}, never UNSAFE: 0)"
+        kept = ", and still does after it" if k["warned"] else ""
+        print(f"the fine-tuned model warns of {k['warned']} of the walk's {_count(k['stretches'], 'excluded range')} "
+              f"before the shift (always UNSAFE and the caregiver's word: {k['stretches']}, never UNSAFE: 0)"
               + (f"; the targets needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
-                 f"kept at {summary['logit_offset']:+.2f}" if capped else ", and still does after the shift"))
+                 f"kept at {summary['logit_offset']:+.2f}" if capped else kept))
+    for line in warnings_lines(summary["warnings_against_original"]):
+        print(line)
     missed = missed_targets(after_fa, settings)
     if missed:
         print(f"the held-out part misses the target{'s' if len(missed) > 1 else ''}: {'; '.join(missed)} "
@@ -140,6 +168,32 @@ def _adapt(args: argparse.Namespace) -> int:
     v = summary["verification"]
     print(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
     return 0
+
+
+def warnings_lines(w: dict) -> list[str]:
+    """What adapting did to the warnings of the caregiver's excluded ranges, beside the model it started from;
+    a loud line for each range it no longer warns of, or warns of later (a late warning is one the wearer
+    cannot act on)."""
+    if not w["stretches"]:
+        return [f"not compared with the model it started from: {w['skipped']}"] if "skipped" in w else []
+    lines = [f"beside the model it started from, on the walk's {_count(w['stretches'], 'excluded range')}: warned of "
+             f"{w['warned_before']} before adapting, {w['warned_after']} after"]
+    for x in w["lost"]:
+        a, b = x["stretch_s"]
+        lines.append(f"WARNING: the adapted model no longer warns of the range {a:.1f}-{b:.1f} s (before: UNSAFE at "
+                     f"{x['warned_at_s']:.1f} s)")
+    for x in w["later"]:
+        a, b = x["stretch_s"]
+        lines.append(f"WARNING: the adapted model warns of the range {a:.1f}-{b:.1f} s {x['now_at_s'] - x['warned_at_s']:.1f} s "
+                     f"later (UNSAFE at {x['now_at_s']:.1f} s, before at {x['warned_at_s']:.1f} s)")
+    if w["lost"] or w["later"]:
+        lines.append("  check the adapted model on another walk (walkaid replay WALK --model FILE) before the wearer "
+                     "relies on it; fewer --steps or a longer guided walk may help, or keep the model you had")
+    return lines
+
+
+def _count(n: int, thing: str) -> str:
+    return f"{n} {thing}" + ("" if n == 1 else "s")
 
 
 def missed_targets(held_out: dict, settings) -> list[str]:
@@ -273,17 +327,12 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     it; ``use_simulator_truth=False`` leaves a simulated walk to ``excludes`` alone, as a caregiver
     without the simulator's truth would have it (the adapt benchmark).
     """
-    import math
-
-    import numpy as np
-
-    from walkaid.config import SENSITIVITY_PRESETS, load_config
+    from walkaid.config import load_config
     from walkaid.data.fisheye import View
     from walkaid.errors import UserError
     from walkaid.export.script import load_gonet_t
     from walkaid.outdir import require_new_file
     from walkaid.replay.inputs import refuse_repeated_walks
-    from walkaid.runtime.hysteresis import HysteresisSettings
     from walkaid.train import adapt
     from walkaid.train.loop import graceful_stop
 
@@ -295,9 +344,10 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         raise UserError(f"--out {out}: its checkpoint {checkpoint_beside(out)} already exists "
                         "(adapt never overwrites a checkpoint; choose a new name)")
     config = load_config(config_path)
-    source, preprocessing = _source(model)
+    source, metadata = _source(model)
     payload, nets = load_gonet_t(source)
-    preprocessing = preprocessing or payload.get("preprocessing")
+    _check_checkpoint_matches(model, source, metadata, payload, nets)
+    preprocessing = (metadata or {}).get("preprocessing") or payload.get("preprocessing")
     if preprocessing:  # the model file's (or an adapted checkpoint's) word on the view overrides the checkpoint's
         payload = {**payload, "view": preprocessing.get("view")}
     cfg = nets["temporal"].cfg
@@ -311,7 +361,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
     read = _read_walks(walks, config, cfg, view, excludes, use_simulator_truth)
     names = read.names
-    positives = adapt.split_positives(read.images, read.times, read.keep, settings, names, read.excluded, read.clear)
+    positives = adapt.split_positives(read.images, read.times, read.keep, settings, names, read.excluded, read.clear,
+                                      by_spans=read.by_spans, spans_files=" and ".join(sorted(set(read.spans_names))))
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
     key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_files,
@@ -323,33 +374,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (3) the output calibrated on the caregiver's exclusions before the cut, then the operating
     # point on the held-out part, before and after
-    standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
-    before_cut = [adapt.walk_probabilities(tuned, seq) for seq in positives.before_cut]
-    if len(names) > 1:
-        output_calibration = {"scale": 1.0, "shift": 0.0, "skipped": "several walks: --exclude applies to each, so its "
-                                                                     "ranges are not the hazards of any one walk"}
-    else:
-        output_calibration = adapt.fit_output_calibration(before_cut, positives.before_cut_clear, settings, standard)
-    scale, shift = output_calibration["scale"], output_calibration["shift"]
-    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)
-    before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
-    after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
-    # every held-out count, and the floors beside it, through the live loop over the recorded p, as the benchmark scores
-    loop = adapt.RecordedLoop(config, standard)
-    held = (positives.holdout_t_s, loop, positives.holdout_clear)
-    # the excluded stretches of the whole walk, before the cut and after it, as the calibrated model reads them
-    kept = {"skipped": "several walks: --exclude applies to each" if len(names) > 1 else "off", "max_offset": math.inf}
-    if settings.keep_caregiver_warnings and len(names) == 1:
-        kept = adapt.keep_warnings_offset([adapt.shift_p(p, shift, scale=scale) for p in before_cut] + after,
-                                          positives.before_cut_t_s + positives.holdout_t_s, loop,
-                                          positives.before_cut_clear + positives.holdout_clear)
-    unbounded, _ = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction)
-    offset, sweep = adapt.choose_offset(after, *held, settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction,
-                                        max_offset=kept["max_offset"])
-    kept = {**kept, "max_offset": None if math.isinf(kept["max_offset"]) else kept["max_offset"], "offset_for_target": unbounded}
-    before_row = adapt.held_out_false_alarms(before, *held, 0.0)
-    references = adapt.held_out_references(*held)
-    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
+    point = _operating_point(nets, tuned, positives, several_walks=len(names) > 1, settings=settings, config=config)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
     summary = {
@@ -358,13 +383,73 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "spans_files": sorted(set(read.spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
-        "fine_tune": info, "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep,
-        "caregiver_warnings": kept,
-        "held_out_false_alarms_before": before_row, "held_out_references": references, "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
-        "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
+        "fine_tune": info, **point,
     }
     written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
                              calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
     work.unlink(missing_ok=True)
 
     return {**summary, "precision": written["precision"], "verification": written["verification"]}
+
+
+def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool, settings, config) -> dict:
+    """Calibrate ``tuned``'s output in place and set its operating point; returns what the summary records.
+
+    The output is fitted (logit x a + b) to the caregiver's excluded stretches before the cut, then
+    shifted so that the held-out part raises no more false alarms than the target, but never so far
+    that an excluded stretch the model warned of goes unwarned. Every held-out count, and the floors
+    beside it, goes through the live loop over the recorded p, as the benchmark scores it.
+    """
+    import math
+
+    import numpy as np
+
+    from walkaid.config import SENSITIVITY_PRESETS
+    from walkaid.runtime.hysteresis import HysteresisSettings
+    from walkaid.train import adapt
+
+    standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
+    before_cut = [adapt.walk_probabilities(tuned, seq) for seq in positives.before_cut]
+    if several_walks:
+        output_calibration = {"scale": 1.0, "shift": 0.0, "skipped": "several walks: --exclude applies to each, so its "
+                                                                     "ranges are not the hazards of any one walk"}
+    else:
+        output_calibration = adapt.fit_output_calibration(before_cut, positives.before_cut_clear, settings, standard)
+    scale, shift = output_calibration["scale"], output_calibration["shift"]
+    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)
+    before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
+    after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
+    loop = adapt.RecordedLoop(config, standard)
+    held = (positives.holdout_t_s, loop, positives.holdout_clear)
+    # the excluded stretches of the whole walk, before the cut and after it, as the calibrated model reads them
+    kept = {"skipped": "several walks: --exclude applies to each" if several_walks else "off", "max_offset": math.inf}
+    if settings.keep_caregiver_warnings and not several_walks:
+        kept = adapt.keep_warnings_offset([adapt.shift_p(p, shift, scale=scale) for p in before_cut] + after,
+                                          positives.before_cut_t_s + positives.holdout_t_s, loop,
+                                          positives.before_cut_clear + positives.holdout_clear)
+    target = (settings.max_false_alarms_per_10min, settings.max_clear_unsafe_fraction)
+    unbounded, _ = adapt.choose_offset(after, *held, *target)
+    offset, sweep = adapt.choose_offset(after, *held, *target, max_offset=kept["max_offset"])
+    kept = {**kept, "max_offset": None if math.isinf(kept["max_offset"]) else kept["max_offset"], "offset_for_target": unbounded}
+    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
+    # the whole walk's excluded stretches (one stretch across the cut is one), as the model it started from and the
+    # adapted one (as exported) warn of them
+    if several_walks:
+        against = {"skipped": "several walks: --exclude applies to each, so its ranges are not the hazards of any one walk",
+                   "stretches": 0, "lost": [], "later": []}
+    else:
+        def whole(before_part: list, after_part: list) -> list:
+            return [np.concatenate([*before_part, *after_part])]
+
+        original = whole([adapt.walk_probabilities(nets, seq) for seq in positives.before_cut], before)
+        adapted = whole([adapt.shift_p(p, shift + offset, scale=scale) for p in before_cut], [adapt.shift_p(p, offset) for p in after])
+        against = adapt.warnings_against(original, adapted, whole(positives.before_cut_t_s, positives.holdout_t_s), loop,
+                                         whole(positives.before_cut_clear, positives.holdout_clear))
+    return {
+        "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep, "caregiver_warnings": kept,
+        "warnings_against_original": against,
+        "held_out_false_alarms_before": adapt.held_out_false_alarms(before, *held, 0.0),
+        "held_out_references": adapt.held_out_references(*held),
+        "held_out_mean_p_before": float(np.mean(np.concatenate(before))),
+        "held_out_mean_p_after": float(np.mean(adapt.shift_p(np.concatenate(after), offset))),
+    }
