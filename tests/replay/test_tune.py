@@ -16,9 +16,8 @@ from walkaid.runtime.hysteresis import HysteresisSettings
 from .helpers import FPS, scripted_truth, truth_array, write_scripted_walk
 
 
-def _parts(trace):
-    parts = tune.recorded_parts(WalkaidConfig())
-    return {**parts, "model": tune.RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))}
+def _parts():
+    return tune.recorded_parts(WalkaidConfig())
 
 
 def scripted_trace() -> tune.Trace:
@@ -35,7 +34,7 @@ def scripted_trace() -> tune.Trace:
 def test_recommends_no_misses_with_the_fewest_false_alarms():
     trace = scripted_trace()
     config = WalkaidConfig()
-    scores = [tune.score(c, [trace], config, [_parts(trace)]) for c in tune.candidates()]
+    scores = [tune.score(c, [trace], config, _parts()) for c in tune.candidates()]
     by_preset = {s.candidate.preset: s for s in scores if s.candidate.preset}
     assert by_preset["standard"].missed == 1  # t_enter 0.45: p = 0.5 is not low enough
     assert by_preset["sensitive"].missed == 0 and by_preset["sensitive"].false_alarms == 1  # dwell 0.3 s: the dip
@@ -55,7 +54,7 @@ def test_the_sweep_reproduces_the_replay(tmp_path, tiny_model, sim_walk):
 
     config = WalkaidConfig()
     trace = tune.record_trace(sim_walk, config, load_model(tiny_model), str(tiny_model))
-    ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts(trace))
+    ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts())
     run_replay(sim_walk, tmp_path / "out", config, model_path=str(tiny_model), video=False, report=False, progress=False)
     with open(tmp_path / "out" / "timeline.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -93,7 +92,7 @@ def test_walls_are_shown_apart_and_a_walk_of_walls_alone_is_refused_saying_so(tm
     p[36:46] = 0.1  # the box is seen; the wall is not
     trace = tune.Trace("scripted", np.arange(n), np.arange(n) / FPS, p, truth, 0.0)
     standard = next(c for c in tune.candidates() if c.preset == "standard")
-    s = tune.score(standard, [trace], WalkaidConfig(), [_parts(trace)])
+    s = tune.score(standard, [trace], WalkaidConfig(), _parts())
     assert (s.hazards, s.missed, s.walls, s.walls_missed) == (1, 0, 1, 1)
     assert "walls missed" in tune.format_table([s], s).splitlines()[0] and "1/1" in tune.format_table([s], s)
     walls = write_scripted_walk(tmp_path / "walls", scripted_truth(36, [("w", 6, 21)], kind="dead_end"))
@@ -113,7 +112,7 @@ def test_a_recommendation_that_keeps_the_aid_unsafe_through_clear_walking_says_s
 def test_with_a_false_alarm_target_it_warns_most_among_the_quiet_settings():
     trace = scripted_trace()
     config = WalkaidConfig()
-    scores = [tune.score(c, [trace], config, [_parts(trace)]) for c in tune.candidates()]
+    scores = [tune.score(c, [trace], config, _parts()) for c in tune.candidates()]
     best, met = tune.recommend(scores, max_missed=0, max_false_alarms=0.0)
     assert met and best.missed == 0 and best.false_alarms == 0
     assert best.clear_time_unsafe_fraction <= tune.QUIET_UNSAFE_FRACTION

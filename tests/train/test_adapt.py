@@ -251,7 +251,7 @@ def test_the_held_out_part_is_counted_through_the_live_loop_as_the_benchmark_cou
     counted otherwise than the benchmark would count them on the same frames."""
     from walkaid.data.walk import TRUTH_DTYPE
     from walkaid.replay.metrics import evaluate, false_alarm_starts
-    from walkaid.replay.recorded import RecordedModel, Trace, recorded_parts, reference_rows, simulate_ticks
+    from walkaid.replay.recorded import Trace, recorded_parts, reference_rows, simulate_ticks
     from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 
     config = WalkaidConfig()
@@ -273,7 +273,7 @@ def test_the_held_out_part_is_counted_through_the_live_loop_as_the_benchmark_cou
     truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
     trace = Trace("held out", np.arange(len(t)), t, p, truth, float(t[0]))
     parts = recorded_parts(config)
-    ticks = simulate_ticks(trace, config, standard, {**parts, "model": RecordedModel(dict(enumerate(p.tolist())))})
+    ticks = simulate_ticks(trace, config, standard, parts)
     benchmark = evaluate(truth=truth, **ticks)
     assert benchmark["false_alarms"] == 3  # the alarm before the gap, again after it, and the dip
 

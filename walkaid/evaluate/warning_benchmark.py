@@ -92,7 +92,7 @@ def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     from walkaid.config import load_config
     from walkaid.data.walk import open_walk
     from walkaid.replay.metrics import evaluate
-    from walkaid.replay.recorded import RecordedModel, recorded_parts, reference_rows, simulate_ticks
+    from walkaid.replay.recorded import recorded_parts, reference_rows, simulate_ticks
     from walkaid.replay.tune import record_trace
     from walkaid.runtime.model import load_model
 
@@ -108,8 +108,7 @@ def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     settings = parts["hysteresis"].settings
     result = {"seed": spec.seed, "building": walk.meta.building, "walk": str(path)}
     # Every row sees the frames the model's loop saw, at the ticks it saw them.
-    model_p = dict(zip(trace.frame.tolist(), trace.p.tolist()))
-    result["model"] = evaluate(truth=walk.truth, **simulate_ticks(trace, config, settings, {**parts, "model": RecordedModel(model_p)}))
+    result["model"] = evaluate(truth=walk.truth, **simulate_ticks(trace, config, settings, parts))
     return {**result, **reference_rows(trace, config, settings, parts)}
 
 

@@ -52,7 +52,7 @@ class RecordedModel:
 
 
 def recorded_parts(config) -> dict[str, Any]:
-    """The live loop's parts for :func:`simulate_ticks`: a RecordedModel (give it the trace's p) and no sound device."""
+    """The live loop's parts for :func:`simulate_ticks` (which gives each trace its own RecordedModel): no sound device."""
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.loop import build_loop_parts
 
@@ -61,7 +61,8 @@ def recorded_parts(config) -> dict[str, Any]:
 
 
 def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Run the live loop over ``trace`` with ``settings``; per-tick arrays for :func:`evaluate`."""
+    """Run the live loop over ``trace`` with ``settings``, a :class:`RecordedModel` answering each frame with the
+    trace's p; per-tick arrays for :func:`evaluate`."""
     from walkaid.runtime.clock import VirtualClock
     from walkaid.runtime.loop import Loop
     from walkaid.runtime.scheduler import SchedulerSettings, WarningScheduler
@@ -79,8 +80,9 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
         ticks["unsafe"].append(record.state == "UNSAFE")
 
     scheduler = WarningScheduler(SchedulerSettings.from_config(config.audio), parts["sounds"].durations_s)
+    model = RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))
     loop = Loop(source=source, clock=clock, observers=[observe],
-                **{**parts, "hysteresis": Hysteresis(settings), "scheduler": scheduler})
+                **{**parts, "model": model, "hysteresis": Hysteresis(settings), "scheduler": scheduler})
     source.open()
     loop.start(config.rate.inference_hz)
     return {k: np.asarray(v) for k, v in ticks.items()}
@@ -98,5 +100,5 @@ def reference_rows(trace: Trace, config, settings: HysteresisSettings, parts: di
     for name, p_by_frame in rows.items():
         row = Trace(trace.name, trace.frame, trace.source_t_s, np.array([p_by_frame[int(f)] for f in trace.frame]),
                     trace.truth, trace.first_t_s)
-        out[name] = evaluate(truth=trace.truth, **simulate_ticks(row, config, settings, {**parts, "model": RecordedModel(p_by_frame)}))
+        out[name] = evaluate(truth=trace.truth, **simulate_ticks(row, config, settings, parts))
     return out

@@ -34,7 +34,7 @@ from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
 from walkaid.replay.metrics import REFERENCES, evaluate
-from walkaid.replay.recorded import RecordedModel, Trace, recorded_parts, reference_rows, simulate_ticks
+from walkaid.replay.recorded import Trace, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
 
 log = logging.getLogger(__name__)
@@ -50,12 +50,6 @@ TABLE_ROWS = 12
 class Candidate:
     settings: HysteresisSettings
     preset: str | None = None
-
-    @property
-    def label(self) -> str:
-        s = self.settings
-        name = f"{s.t_enter:.2f}/{s.t_exit:.2f} dwell {s.dwell_enter_s:g}/{s.dwell_exit_s:g} s"
-        return f"{name} ({self.preset})" if self.preset else name
 
 
 @dataclass
@@ -190,11 +184,11 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
 # --------------------------------------------------------------------------- (2) the same loop, recorded p (walkaid.replay.recorded)
 
 
-def score(candidate: Candidate, traces: Sequence[Trace], config, parts_by_trace: Sequence[dict[str, Any]]) -> Score:
+def score(candidate: Candidate, traces: Sequence[Trace], config, parts: dict[str, Any]) -> Score:
     hazards = missed = false_alarms = walls = walls_missed = 0
     free_s = unsafe_s = 0.0
     leads: list[float] = []
-    for trace, parts in zip(traces, parts_by_trace):
+    for trace in traces:
         m = evaluate(truth=trace.truth, **simulate_ticks(trace, config, candidate.settings, parts))
         hazards += m["hazards_scored"]
         missed += m["hazards_missed"]
@@ -420,10 +414,7 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     model = load_model(model_path, threads=config.model.threads)
     traces = [record_trace(w, config, model, str(resolve_model_path(model_path)), replay_input=i) for w, i in zip(walks, inputs)]
     parts = recorded_parts(config)
-    parts_by_trace = []
-    for trace in traces:
-        parts_by_trace.append({**parts, "model": RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))})
-    scores = [score(c, traces, config, parts_by_trace) for c in candidates()]
+    scores = [score(c, traces, config, parts) for c in candidates()]
     if scores[0].hazards == 0:
         walls = (f"; {scores[0].walls} wall(s) met head-on, which are scored apart and not tuned for (the wearer's cane "
                  "finds a wall; the settings are tuned for what it may not: objects, people, glass, drops)") if scores[0].walls else ""

@@ -66,7 +66,7 @@ import copy
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -269,19 +269,18 @@ class RecordedLoop:
 
     def ticks(self, p: np.ndarray, t_s: np.ndarray) -> dict[str, np.ndarray]:
         """:func:`walkaid.replay.recorded.simulate_ticks` of frames 0..n-1 at ``t_s`` (walk seconds) with p ``p``."""
-        from walkaid.replay.recorded import RecordedModel, Trace, simulate_ticks
+        from walkaid.replay.recorded import Trace, simulate_ticks
 
         p, t_s = np.asarray(p, np.float64), np.asarray(t_s, np.float64)
         if not len(t_s):
             return {"t_s": np.zeros(0), "frame": np.zeros(0, np.int64), "p": np.zeros(0), "unsafe": np.zeros(0, bool)}
         trace = Trace("held-out part", np.arange(len(t_s)), t_s, p, None, float(t_s[0]))  # no truth: adapt scores clear walking by the caregiver's word
-        model = RecordedModel(dict(enumerate(p.tolist())))
         # the search replays each walk dozens of times: its camera gaps and model errors are not news each time
         runtime_log = logging.getLogger("walkaid.runtime")
         level = runtime_log.level
         runtime_log.setLevel(logging.CRITICAL)
         try:
-            return simulate_ticks(trace, self.config, self.settings, {**self.parts, "model": model})
+            return simulate_ticks(trace, self.config, self.settings, self.parts)
         finally:
             runtime_log.setLevel(level)
 
@@ -504,7 +503,3 @@ def rescale_output(temporal: nn.Module, *, scale: float = 1.0, offset: float = 0
         head.out.weight *= scale
         head.out.bias.mul_(scale).add_(offset)
     return head
-
-
-def settings_dict(settings: AdaptSettings) -> dict:
-    return asdict(settings)
