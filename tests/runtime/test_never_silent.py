@@ -400,12 +400,10 @@ def test_the_live_loop_refuses_frames_under_half_the_models_input():
 
 
 def test_no_picture_looks_at_both_lenses_of_a_stereo_model():
-    from types import SimpleNamespace
-
     from walkaid.runtime.loop import build_loop_parts
 
     stereo = ScriptedModel([0.9])
-    stereo.info = SimpleNamespace(layout="stereo")
+    stereo.channels = 6  # a stereo pair (GONet+TS)
     parts = build_loop_parts(parse_config(""), model=stereo, sink=NullSink(), preprocess=lambda frame: frame)
     assert parts["lens_rects"]((10, 20)) == [("dual-left", (0, 0, 10, 10)), ("dual-right", (10, 0, 10, 10))]
 

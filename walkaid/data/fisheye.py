@@ -130,6 +130,15 @@ class _LensMaps:
     supersample: int  # the maps give (S*k, S*k) samples, box-averaged down to (S, S)
 
 
+STEREO_CHANNELS = 6  # a stereo pair's two RGB lens images, stacked (GONet+TS)
+
+
+def frame_layout(channels: int) -> str:
+    """How a frame holds what a model of ``channels`` input channels reads: a stereo pair side by side
+    (``stereo-sbs``), else one lens (``mono``)."""
+    return "stereo-sbs" if channels == STEREO_CHANNELS else "mono"
+
+
 def model_lenses(lens: str, layout: str = "mono") -> tuple[str, ...]:
     """The lenses a model of this layout reads: ``lens`` for mono, both halves for stereo-sbs."""
     if layout == "mono":

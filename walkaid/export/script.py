@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from walkaid import __version__
-from walkaid.data.fisheye import NORMALISATION
+from walkaid.data.fisheye import NORMALISATION, STEREO_CHANNELS
 from walkaid.errors import UserError
 from walkaid.outdir import atomic_file
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
@@ -86,7 +86,7 @@ def export_model(
         "features": cfg.features,
         "image_size": cfg.image_size,
         "channels": cfg.channels,
-        "layout": "stereo" if cfg.channels == 6 else "mono",
+        "layout": "stereo" if cfg.channels == STEREO_CHANNELS else "mono",
         "depth": cfg.channels == 4,
         "config": dataclasses.asdict(cfg),
         "preprocessing": {"normalisation": NORMALISATION, "color": "RGB", "fisheye": None},

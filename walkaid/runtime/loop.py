@@ -399,9 +399,10 @@ class Loop:
             stuck, reopen_stuck = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else (None, False)
             blind, reopen_blind = self._blind.update(self._lens_images(frame.image_bgr), frame.capture_time_s) if self._blind else (None, False)
             frozen = stuck or blind
+            reopen = reopen_stuck if stuck else reopen_blind  # the detector that spoke says when to reopen
             if frozen is None:
                 self._last_frame_s = frame.capture_time_s
-            elif reopen_stuck if stuck else reopen_blind:
+            elif reopen:
                 self._reopen(frozen)
         since_s = self._last_frame_s if self._last_frame_s is not None else self._started_s
         silent_s = now_s - since_s if since_s is not None else 0.0
@@ -526,12 +527,6 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
     return preprocess
 
 
-def _frame_layout(model) -> str:
-    """How a frame holds the model's lenses: side by side for a stereo model, else one (``fisheye.lens``)."""
-    layout = getattr(getattr(model, "info", None), "layout", "mono")
-    return "stereo-sbs" if layout.startswith("stereo") else "mono"
-
-
 def build_loop_parts(
     config,
     *,
@@ -547,13 +542,13 @@ def build_loop_parts(
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
     is the config's fallback chain unless one is given.
     """
-    from walkaid.data.fisheye import lens_rect, model_lenses
+    from walkaid.data.fisheye import frame_layout, lens_rect, model_lenses
     from walkaid.runtime.guard import open_sink
     from walkaid.runtime.model import load_model
 
     if model is None:
         model = load_model(model_path or config.model.path, threads=config.model.threads)
-    layout = _frame_layout(model)
+    layout = frame_layout(getattr(model, "channels", 3))  # the frame holds a stereo model's pair side by side
     if preprocess is None:
         from walkaid.data.fisheye import check_model_preprocessing
 
