@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from walkaid.bench.live import percentiles_ms, rss_mib, synthetic_frames
+from walkaid.runtime.scheduler import HAZARD_SOUNDS
 
 FLICKER_EVERY_S, FLICKER_S = 7.0, 0.4  # a gap the debounce must ride through without a fault
 DROPOUT_EVERY_S, DROPOUT_S = 45.0, 2.5  # a real loss: one fault, one recovery
@@ -62,7 +63,7 @@ class RecoveryTally:
             if record.sound == "recovered":
                 self.recovered += 1
                 self._owed = False
-            elif record.fault is not None or record.sound in ("hazard", "urgent"):
+            elif record.fault is not None or record.sound in HAZARD_SOUNDS:
                 self.cut_off += 1
                 self._owed = False
 

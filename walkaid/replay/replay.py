@@ -40,6 +40,7 @@ from walkaid.jsonsafe import json_safe
 from walkaid.outdir import atomic_write_text, check_writable_dir, require_empty_dir
 from walkaid.replay.inputs import ReplayInput, open_input
 from walkaid.runtime.loop import TickRecord
+from walkaid.runtime.scheduler import HAZARD_SOUNDS
 from walkaid.runtime.signals import Signals, describe
 
 log = logging.getLogger(__name__)
@@ -47,7 +48,6 @@ log = logging.getLogger(__name__)
 SUMMARY_FORMAT = "walkaid-replay/1"
 TIMELINE_COLUMNS = ("t_s", "frame", "p", "state", "truth", "sound", "fault",
                     "energy_left", "energy_centre", "energy_right")
-HAZARD_SOUNDS = ("hazard", "urgent")
 OUTPUTS = ("timeline.csv", "events.jsonl", "audio.wav", "annotated.mp4", "report.html", "timeline.png", "thumbs",
            "summary.json", "timings.json")
 THUMB_PATTERN = "tick-*.jpg"  # report.py's thumbs/tick-NNNNNN.jpg: --force removes these, never other files there

@@ -20,6 +20,8 @@ from typing import Mapping
 import cv2
 import numpy as np
 
+from walkaid.runtime.scheduler import HAZARD_SOUNDS, Sound
+
 log = logging.getLogger(__name__)
 
 PANEL_PX = 256  # height of the frame and I' panels
@@ -96,7 +98,7 @@ def compose(
     if sound in SOUND_LABELS:  # playing during this frame
         text, colour = SOUND_LABELS[sound]
         cv2.putText(strip, text, (top.shape[1] // 2, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.6, colour, 2, cv2.LINE_AA)
-        if sound in ("hazard", "urgent", "fault"):
+        if sound in (*HAZARD_SOUNDS, Sound.FAULT.value):  # a frame around the picture: act now
             cv2.rectangle(top, (0, 0), (top.shape[1] - 1, PANEL_PX - 1), colour, 3)
     return np.concatenate([top, strip], axis=0)
 

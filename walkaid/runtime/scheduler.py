@@ -49,6 +49,8 @@ class Sound(str, enum.Enum):
     ALIVE = "alive"
 
 
+HAZARD_SOUNDS = (Sound.HAZARD.value, Sound.URGENT.value)  # the sounds that warn of what is ahead
+
 PRIORITY: dict[Sound, int] = {
     Sound.FAULT: 3,
     Sound.HAZARD: 2,

@@ -6,7 +6,7 @@ import argparse
 import hashlib
 import json
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from walkaid.errors import finite_float
@@ -127,47 +127,55 @@ def _adapt(args: argparse.Namespace) -> int:
     summary = adapt_model(args.walks, args.model, Path(args.out), excludes=excludes, settings=settings,
                           config_path=args.config, int8=args.int8, calibration_frames=args.calibration_frames,
                           progress=not args.no_progress)
-    info, out = summary["fine_tune"], Path(args.out)
+    for line in summary_lines(summary, settings, Path(args.out)):
+        print(line)
+    return 0
+
+
+def summary_lines(summary: dict, settings, out: Path) -> list[str]:
+    """What `walkaid adapt` prints when it has written ``out``: what it learnt from, the held-out part before and
+    after beside the floors, the caregiver's ranges, the targets missed, the file."""
+    lines: list[str] = []
+    info = summary["fine_tune"]
     after_fa = next(r for r in summary["offset_sweep"] if r["logit_offset"] == summary["logit_offset"])
     by_spans = summary["excluded_by_spans_frames"]
     whose = "walks'" if len(summary["walks"]) > 1 else "walk's"
     uncertified = summary["excluded_frames"] - summary["excluded_by_caregiver_frames"]
     train, held = summary["train_frames"], summary["held_out_frames"]
-    print(f"adapted on {train} frames of {len(summary['walks'])} walk(s), {info['steps']} steps in {info['elapsed_s']:.0f} s. "
-          f"Of the {summary['frames']} frames, {train} were learnt from, {summary['frames'] - train - held} before the "
-          f"held-out part left out and the last {held} held out; {summary['excluded_frames']} were left out in all "
-          f"({summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
-          + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["spans_files"] else "")
-          + f"{uncertified} not certified by the speed rule)")
+    lines.append(f"adapted on {train} frames of {len(summary['walks'])} walk(s), {info['steps']} steps in {info['elapsed_s']:.0f} s. "
+                 f"Of the {summary['frames']} frames, {train} were learnt from, {summary['frames'] - train - held} before the "
+                 f"held-out part left out and the last {held} held out; {summary['excluded_frames']} were left out in all "
+                 f"({summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
+                 + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["spans_files"] else "")
+                 + f"{uncertified} not certified by the speed rule)")
     c = summary["output_calibration"]
-    print(f"output not calibrated: {c['skipped']}" if "skipped" in c else
-          f"output calibrated on {c['excluded_frames']} excluded and {c['clear_frames']} clear frames before the "
-          f"held-out part: logit x {c['scale']:.2f} {c['shift']:+.2f}")
-    print(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
-          f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
-          f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
-          f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
-          f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
+    lines.append(f"output not calibrated: {c['skipped']}" if "skipped" in c else
+                 f"output calibrated on {c['excluded_frames']} excluded and {c['clear_frames']} clear frames before the "
+                 f"held-out part: logit x {c['scale']:.2f} {c['shift']:+.2f}")
+    lines.append(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
+                 f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
+                 f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
+                 f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
+                 f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
     always, never = (summary["held_out_references"][k] for k in ("always_unsafe", "never_unsafe"))
-    print(f"  beside it, under the same count: always UNSAFE {always['per_10min']:.2f} and {always['clear_unsafe_fraction']:.1%}, "
-          f"never UNSAFE {never['per_10min']:.2f} and {never['clear_unsafe_fraction']:.1%}, the caregiver's word 0.00 and 0.0%")
+    lines.append(f"  beside it, under the same count: always UNSAFE {always['per_10min']:.2f} and {always['clear_unsafe_fraction']:.1%}, "
+                 f"never UNSAFE {never['per_10min']:.2f} and {never['clear_unsafe_fraction']:.1%}, the caregiver's word 0.00 and 0.0%")
     k = summary["caregiver_warnings"]
     if k.get("stretches"):
         capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
         kept = ", and still does after it" if k["warned"] else ""
-        print(f"the fine-tuned model warns of {k['warned']} of the walk's {_count(k['stretches'], 'excluded range')} "
-              f"before the shift (always UNSAFE and the caregiver's word: {k['stretches']}, never UNSAFE: 0)"
-              + (f"; the targets needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
-                 f"kept at {summary['logit_offset']:+.2f}" if capped else kept))
-    for line in warnings_lines(summary["warnings_against_original"]):
-        print(line)
+        lines.append(f"the fine-tuned model warns of {k['warned']} of the walk's {_count(k['stretches'], 'excluded range')} "
+                     f"before the shift (always UNSAFE and the caregiver's word: {k['stretches']}, never UNSAFE: 0)"
+                     + (f"; the targets needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
+                        f"kept at {summary['logit_offset']:+.2f}" if capped else kept))
+    lines += warnings_lines(summary["warnings_against_original"])
     missed = missed_targets(after_fa, settings)
     if missed:
-        print(f"the held-out part misses the target{'s' if len(missed) > 1 else ''}: {'; '.join(missed)} "
-              "(a longer guided walk, more --exclude of what was in the way, or a quieter hysteresis may help)")
+        lines.append(f"the held-out part misses the target{'s' if len(missed) > 1 else ''}: {'; '.join(missed)} "
+                     "(a longer guided walk, more --exclude of what was in the way, or a quieter hysteresis may help)")
     v = summary["verification"]
-    print(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
-    return 0
+    lines.append(f"wrote {out} ({summary['precision']}, max |dp| {v['max_abs_dp']:.4f} against the float model) and {checkpoint_beside(out)}")
+    return lines
 
 
 def warnings_lines(w: dict) -> list[str]:
@@ -232,7 +240,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     import numpy as np
 
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import Preprocessor
+    from walkaid.data.fisheye import STEREO_CHANNELS, Preprocessor, frame_layout
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
     from walkaid.errors import UserError
@@ -244,9 +252,9 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     for walk_path in walks:
         replay_input = open_input(walk_path)
         walk = replay_input.walk
-        if walk is not None and walk.meta.layout.startswith("stereo") != (cfg.channels == 6):
+        if walk is not None and walk.meta.layout != frame_layout(cfg.channels):
             raise UserError(f"{walk_path}: a {walk.meta.layout} walk, but the model reads "
-                            f"{'stereo pairs' if cfg.channels == 6 else 'one lens'} ({cfg.channels} channels)")
+                            f"{'stereo pairs' if cfg.channels == STEREO_CHANNELS else 'one lens'} ({cfg.channels} channels)")
         fisheye = walk_config(config, replay_input).fisheye
         pre, rows, t_s = None, [], []
         period_s, next_t_s = 1.0 / config.rate.inference_hz, -math.inf
@@ -256,8 +264,8 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             on_grid = math.isfinite(next_t_s) and frame.t_s - next_t_s < period_s  # else a gap: the grid starts again
             next_t_s = (next_t_s if on_grid else frame.t_s) + period_s
             if pre is None:
-                layout = "stereo-sbs" if cfg.channels == 6 else "mono"
-                pre = Preprocessor(fisheye, frame.image_bgr.shape[:2], cfg.image_size, layout=layout, view=view)
+                pre = Preprocessor(fisheye, frame.image_bgr.shape[:2], cfg.image_size, layout=frame_layout(cfg.channels),
+                                   view=view)
             rows.append(pre.to_uint8(frame.image_bgr))
             t_s.append(frame.t_s)
         if not rows:
@@ -352,11 +360,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         payload = {**payload, "view": preprocessing.get("view")}
     cfg = nets["temporal"].cfg
     view = View.from_meta(payload.get("view"))
-    # InvGen's lambda as trained (the stage checkpoint records it; combined checkpoints may not: the cpu preset's 0.3)
-    lam = float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3
-    if settings.lam is None:
-        settings = replace(settings, lam=lam)
-    lam = settings.lam
+    if settings.lam is None:  # InvGen's lambda as trained (combined checkpoints may not record it: the cpu preset's 0.3)
+        settings = replace(settings, lam=float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3)
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
     read = _read_walks(walks, config, cfg, view, excludes, use_simulator_truth)
@@ -366,7 +371,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
     key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_files,
-                                     adapt.settings_dict(settings)]).encode()).hexdigest()[:16]
+                                     asdict(settings)]).encode()).hexdigest()[:16]
     work = out.with_name(f".{out.name}.adapt-{key}.pt")
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
@@ -374,7 +379,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (3) the output calibrated on the caregiver's exclusions before the cut, then the operating
     # point on the held-out part, before and after
-    point = _operating_point(nets, tuned, positives, several_walks=len(names) > 1, settings=settings, config=config)
+    tuned, point = _operating_point(nets, tuned, positives, several_walks=len(names) > 1, settings=settings, config=config)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
     summary = {
@@ -382,7 +387,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "excluded_by_caregiver_frames": read.excluded, "excluded_by_spans_frames": read.by_spans,
         "spans_files": sorted(set(read.spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
-        "from_checkpoint": str(source), "settings": adapt.settings_dict(settings), "invgen_lambda": lam,
+        "from_checkpoint": str(source), "settings": asdict(settings), "invgen_lambda": settings.lam,
         "fine_tune": info, **point,
     }
     written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
@@ -392,8 +397,12 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     return {**summary, "precision": written["precision"], "verification": written["verification"]}
 
 
-def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool, settings, config) -> dict:
-    """Calibrate ``tuned``'s output in place and set its operating point; returns what the summary records.
+# Why the caregiver's excluded ranges do not calibrate or check an adaptation on several walks.
+SEVERAL_WALKS = "several walks: --exclude applies to each, so its ranges are not the hazards of any one walk"
+
+
+def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool, settings, config) -> tuple[dict, dict]:
+    """``tuned`` with its output calibrated and its operating point set, and what the summary records.
 
     The output is fitted (logit x a + b) to the caregiver's excluded stretches before the cut, then
     shifted so that the held-out part raises no more false alarms than the target, but never so far
@@ -411,18 +420,17 @@ def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool,
     standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
     before_cut = [adapt.walk_probabilities(tuned, seq) for seq in positives.before_cut]
     if several_walks:
-        output_calibration = {"scale": 1.0, "shift": 0.0, "skipped": "several walks: --exclude applies to each, so its "
-                                                                     "ranges are not the hazards of any one walk"}
+        output_calibration = {"scale": 1.0, "shift": 0.0, "skipped": SEVERAL_WALKS}
     else:
         output_calibration = adapt.fit_output_calibration(before_cut, positives.before_cut_clear, settings, standard)
     scale, shift = output_calibration["scale"], output_calibration["shift"]
-    tuned["temporal"] = adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)
+    tuned = {**tuned, "temporal": adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)}
     before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
     after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
     loop = adapt.RecordedLoop(config, standard)
     held = (positives.holdout_t_s, loop, positives.holdout_clear)
     # the excluded stretches of the whole walk, before the cut and after it, as the calibrated model reads them
-    kept = {"skipped": "several walks: --exclude applies to each" if several_walks else "off", "max_offset": math.inf}
+    kept = {"skipped": SEVERAL_WALKS if several_walks else "off", "max_offset": math.inf}
     if settings.keep_caregiver_warnings and not several_walks:
         kept = adapt.keep_warnings_offset([adapt.shift_p(p, shift, scale=scale) for p in before_cut] + after,
                                           positives.before_cut_t_s + positives.holdout_t_s, loop,
@@ -435,8 +443,7 @@ def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool,
     # the whole walk's excluded stretches (one stretch across the cut is one), as the model it started from and the
     # adapted one (as exported) warn of them
     if several_walks:
-        against = {"skipped": "several walks: --exclude applies to each, so its ranges are not the hazards of any one walk",
-                   "stretches": 0, "lost": [], "later": []}
+        against = {"skipped": SEVERAL_WALKS, "stretches": 0, "lost": [], "later": []}
     else:
         def whole(before_part: list, after_part: list) -> list:
             return [np.concatenate([*before_part, *after_part])]
@@ -445,7 +452,7 @@ def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool,
         adapted = whole([adapt.shift_p(p, shift + offset, scale=scale) for p in before_cut], [adapt.shift_p(p, offset) for p in after])
         against = adapt.warnings_against(original, adapted, whole(positives.before_cut_t_s, positives.holdout_t_s), loop,
                                          whole(positives.before_cut_clear, positives.holdout_clear))
-    return {
+    return tuned, {
         "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep, "caregiver_warnings": kept,
         "warnings_against_original": against,
         "held_out_false_alarms_before": adapt.held_out_false_alarms(before, *held, 0.0),
