@@ -112,7 +112,7 @@ def _thumbnail_requests(arrays: dict[str, np.ndarray], metrics: dict[str, Any]) 
     d = metrics.get("definitions") or {}
     for m in missed_encounters(metrics)[:MAX_EVENTS_SHOWN]:
         at = m["crossing_t_s"]
-        because = f" ({MISSED_TEXT[m['missed_because']]})" if m.get("missed_because") in MISSED_TEXT else ""
+        because = _because(m)
         events.append({"kind": "missed", "t_s": at, "ticks": ticks_at([at + o for o in MISSED_OFFSETS_S]),
                        "text": f"{m['hazard_type'] or 'hazard'} {m['hazard_id']}: not warned {d['lead_s']:g} s before "
                                f"the walker was within {d['critical_m']:g} m of it{because}"})
@@ -284,9 +284,13 @@ def write_report(out: Path, summary: dict[str, Any], arrays: dict[str, np.ndarra
     return path
 
 
+def _because(e: dict[str, Any]) -> str:
+    """Why an encounter was missed, in parentheses ("" when the benchmark did not say)."""
+    return f" ({MISSED_TEXT[e['missed_because']]})" if e.get("missed_because") in MISSED_TEXT else ""
+
+
 def _missed_line(e: dict[str, Any]) -> str:
-    because = f" ({MISSED_TEXT[e['missed_because']]})" if e.get("missed_because") in MISSED_TEXT else ""
-    return f"  missed {e['hazard_type']} {e['hazard_id']} at {e['crossing_t_s']:.1f} s{because}"
+    return f"  missed {e['hazard_type']} {e['hazard_id']} at {e['crossing_t_s']:.1f} s{_because(e)}"
 
 
 def console_summary(summary: dict, out_dir) -> str:

@@ -250,6 +250,18 @@ def noisy_note(best: Score) -> str | None:
             "(`walkaid adapt`) may, or --max-false-alarms trades missed hazards for quiet")
 
 
+def notes(best: Score, met: bool, max_missed: int, max_false_alarms: float | None) -> list[str]:
+    """What the console and the snippet say about the recommended setting: the limit no setting met, and
+    :func:`noisy_note`."""
+    out = []
+    if not met and max_false_alarms is not None:
+        out.append(f"NOTE: {quiet_shortfall(best, max_false_alarms)}: recommending it")
+    elif not met:
+        out.append(f"NOTE: no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest "
+                   f"({best.missed})")
+    return out + [n for n in (noisy_note(best),) if n]
+
+
 def quiet_shortfall(best: Score, max_false_alarms: float) -> str:
     """Why no setting met ``--max-false-alarms``, with the quietest one's figures (both limits count)."""
     fa, unsafe = best.false_alarms_per_10min, best.clear_time_unsafe_fraction
@@ -368,13 +380,7 @@ def snippet_text(best: Score, met: bool, max_missed: int, walks: Sequence[str], 
         f"{fa} false alarms per 10 min of clear walking"
         + (f", {100 * best.clear_time_unsafe_fraction:.1f}% of it UNSAFE." if math.isfinite(best.clear_time_unsafe_fraction) else "."),
     ]
-    if not met and max_false_alarms is not None:
-        lines.append(f"# NOTE: {quiet_shortfall(best, max_false_alarms)}: this one.")
-    elif not met:
-        lines.append(f"# NOTE: no setting missed at most {max_missed} hazard(s); this one misses the fewest.")
-    noisy = noisy_note(best)
-    if noisy:
-        lines.append(f"# {noisy}.")
+    lines += [f"# {note}." for note in notes(best, met, max_missed, max_false_alarms)]
     lines += [
         "hysteresis:",
         "  # the four values below override the preset",
@@ -431,13 +437,8 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     print(format_table(shown, best))
     references = reference_scores(traces, config, best.candidate.settings)
     print(reference_lines(references))
-    if not met and max_false_alarms is not None:
-        print(f"{quiet_shortfall(best, max_false_alarms)}: recommending it")
-    elif not met:
-        print(f"no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest ({best.missed})")
-    noisy = noisy_note(best)
-    if noisy:
-        print(noisy)
+    for note in notes(best, met, max_missed, max_false_alarms):
+        print(note)
     text = snippet_text(best, met, max_missed, [str(w) for w in walks], model_path, max_false_alarms)
     parse_config(text, str(out))  # the snippet must pass `walkaid config check`
     out.parent.mkdir(parents=True, exist_ok=True)
