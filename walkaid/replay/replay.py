@@ -300,31 +300,44 @@ def run_replay(
             event_log.close()
 
         summary = _summary(replay_input, config, parts, thresholds, timeline, partial_reason, out)
-        walk_s = len(timeline.t_s) / rate_hz
-        summary["speed"] = {
-            "x_realtime": walk_s / loop_s if loop_s > 0 else None,
-            "walk_s": walk_s, "wall_s": loop_s, "model_load_s": load_s, "realtime": realtime,
-            "ms_per_tick": {stage: 1000 * s / max(1, len(timeline.t_s)) for stage, s in sorted(recorder.stage_s.items())}
-            | {"video (beside the loop)": 1000 * (recorder.video.busy_s if recorder.video else 0.0) / max(1, len(timeline.t_s))},
-        }
-        if video:
-            from walkaid.replay.video import mux_audio
-
-            summary["audio_in_video"] = mux_audio(out / "annotated.mp4", out / "audio.wav") is not None
-        if report and timeline.t_s:
-            from walkaid.replay.report import write_report
-
-            write_report(out, summary, timeline.arrays(), replay_input.truth)
-        _write_json(out / "timings.json", summary["speed"])
-        # not a file still being written (outdir.atomic_file names it .NAME.XXXXXXXX.tmp)
-        # and only replay's own (--force leaves a person's files in --out as they are)
-        summary["outputs"] = sorted(p.name for p in out.iterdir() if p.name in OUTPUTS and p.name != "summary.json") + ["summary.json"]
-        _write_json(out / "summary.json", summary)
+        summary["speed"] = _speed(recorder, len(timeline.t_s) / rate_hz, loop_s, load_s, realtime)
+        _finish_outputs(out, summary, timeline, replay_input, video=video, report=report)
     if failure is None and signals.received is not None:  # came while the outputs were finished: they are whole
         failure = Interrupted(signals.received)
     if failure is not None:
         raise failure
     return summary
+
+
+def _speed(recorder: ReplayRecorder, walk_s: float, loop_s: float, load_s: float, realtime: bool) -> dict[str, Any]:
+    """How fast the replay ran: times real time, and each stage's milliseconds per tick (timings.json)."""
+    ticks = max(1, len(recorder.timeline.t_s))
+    video_s = recorder.video.busy_s if recorder.video else 0.0
+    return {
+        "x_realtime": walk_s / loop_s if loop_s > 0 else None,
+        "walk_s": walk_s, "wall_s": loop_s, "model_load_s": load_s, "realtime": realtime,
+        "ms_per_tick": {stage: 1000 * s / ticks for stage, s in sorted(recorder.stage_s.items())}
+        | {"video (beside the loop)": 1000 * video_s / ticks},
+    }
+
+
+def _finish_outputs(out: Path, summary: dict[str, Any], timeline: Timeline, replay_input: ReplayInput, *,
+                    video: bool, report: bool) -> None:
+    """After the loop: the sound into the video, the report, timings.json, and summary.json last (its
+    ``outputs`` lists what is there)."""
+    if video:
+        from walkaid.replay.video import mux_audio
+
+        summary["audio_in_video"] = mux_audio(out / "annotated.mp4", out / "audio.wav") is not None
+    if report and timeline.t_s:
+        from walkaid.replay.report import write_report
+
+        write_report(out, summary, timeline.arrays(), replay_input.truth)
+    _write_json(out / "timings.json", summary["speed"])
+    # not a file still being written (outdir.atomic_file names it .NAME.XXXXXXXX.tmp)
+    # and only replay's own (--force leaves a person's files in --out as they are)
+    summary["outputs"] = sorted(p.name for p in out.iterdir() if p.name in OUTPUTS and p.name != "summary.json") + ["summary.json"]
+    _write_json(out / "summary.json", summary)
 
 
 def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Timeline,

@@ -228,7 +228,7 @@ class _WalkFrames:
     names: list[str] = field(default_factory=list)
     excluded: int = 0  # frames left out by --exclude or the walk's spans
     by_spans: int = 0  # of which by hazards.csv / truth.csv
-    spans_files: list[str] = field(default_factory=list)  # their sha256, per walk that has one
+    spans_sha256: list[str] = field(default_factory=list)  # of each walk's spans file, per walk that has one
     spans_names: list[str] = field(default_factory=list)
 
 
@@ -281,7 +281,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             in_way = ~clear_walking(walk.truth, t)  # as replay scores it
             read.by_spans += int((in_way & k).sum())
             k &= ~in_way
-            read.spans_files.append(hashlib.sha256((Path(walk_path) / spans_file).read_bytes()).hexdigest())
+            read.spans_sha256.append(hashlib.sha256((Path(walk_path) / spans_file).read_bytes()).hexdigest())
             read.spans_names.append(spans_file)
         read.excluded += int((~k).sum())
         read.clear.append(k.copy())  # what the caregiver calls clear walking
@@ -370,7 +370,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
                                       by_spans=read.by_spans, spans_files=" and ".join(sorted(set(read.spans_names))))
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
-    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_files,
+    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256,
                                      asdict(settings)]).encode()).hexdigest()[:16]
     work = out.with_name(f".{out.name}.adapt-{key}.pt")
     out.parent.mkdir(parents=True, exist_ok=True)
