@@ -209,7 +209,24 @@ def test_a_sounds_dir_missing_its_sounds_is_refused_at_start_with_the_fault_soun
     config.audio.sounds_dir = str(tmp_path / "sounds")  # the caregiver's own sounds: none there
     with pytest.raises(UserError, match="fault.wav is missing; recovered.wav is missing"):
         run_live(config, max_ticks=3, clock=VirtualClock(0.0), allow_untrained=True)
-    assert ends_with_the_fault_sound(tmp_path / "audio.wav", config.audio.volume)  # made from its signal
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav", config.audio.volume)  # the shipped one
+
+
+def test_a_refused_sounds_dir_is_one_line_without_promising_a_substitute(tmp_path, stub, caplog):
+    """Found by an audit: run logged "making it from its signal instead" for each bad file, then refused."""
+    import shutil
+
+    from walkaid.errors import UserError
+    from walkaid.resources import shipped_dir
+
+    config = _live_config(tmp_path, stub)
+    shutil.copytree(shipped_dir("sounds"), tmp_path / "sounds")
+    (tmp_path / "sounds" / "hazard.wav").write_bytes(b"")
+    config.audio.sounds_dir = str(tmp_path / "sounds")
+    with pytest.raises(UserError, match="hazard.wav: not a whole WAV file"):
+        run_live(config, max_ticks=3, clock=VirtualClock(0.0), allow_untrained=True)
+    assert "making it from its signal" not in caplog.text
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav", config.audio.volume)
 
 
 def test_a_grabber_that_raises_lets_go_of_the_camera_and_a_new_one_takes_over(monkeypatch):

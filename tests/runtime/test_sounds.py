@@ -122,7 +122,7 @@ def test_a_sounds_dir_that_is_not_six_usable_sounds_is_refused_in_one_line(tmp_p
     _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(np.arange(30 * RATE) * 0.1))  # 30 s would block every other
     assert sound_problems(tmp_path) == [
         "hazard.wav: 30.0 s long (at most 1.5 s: a sound holds up every other)",
-        "fault.wav: almost silent (peak 0.000 of full scale, at least 0.05 is heard)",
+        "fault.wav: almost silent (RMS 0.000 of full scale over its loudest 50 ms between 150 and 6000 Hz, at least 0.03 is heard)",
         "alive.wav is missing",
     ]
     config = tmp_path.parent / f"{tmp_path.name}-care.yaml"
@@ -131,6 +131,50 @@ def test_a_sounds_dir_that_is_not_six_usable_sounds_is_refused_in_one_line(tmp_p
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"walkaid: config error: {config}:2: audio.sounds_dir")
     assert "alive.wav is missing" in err[0] and "all six warning sounds" in err[0]
+
+
+def test_a_sound_nobody_would_hear_as_a_warning_is_refused(tmp_path):
+    """Found by an audit: these passed as "audible" (a peak over 0.05) or crashed the check."""
+    from walkaid.runtime.sounds import sound_problems
+
+    for sound in Sound:
+        (tmp_path / f"{sound.value}.wav").write_bytes((SOUNDS_DIR / f"{sound.value}.wav").read_bytes())
+    t = np.arange(int(0.42 * RATE)) / RATE
+    cases = {
+        "a constant offset": (np.full(len(t), 0.5), "almost silent (RMS 0.000"),
+        "one click": (np.where(np.arange(len(t)) == 100, 1.0, 0.0), "almost silent (RMS 0.01"),
+        "a 21 kHz tone": (0.6 * np.sin(2 * np.pi * 21000 * t), "almost silent (RMS 0.000"),
+        "one sample": (np.array([0.9]), "0 ms long (at least 30 ms is heard as a sound)"),
+    }
+    for what, (mono, problem) in cases.items():
+        _write_wav(tmp_path / "hazard.wav", mono)
+        assert sound_problems(tmp_path)[0].startswith(f"hazard.wav: {problem}"), what
+    _write_wav(tmp_path / "hazard.wav", 0.06 * np.sin(2 * np.pi * 988 * t))  # quiet, but a tone: heard
+    assert sound_problems(tmp_path) == []
+    _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(2 * np.pi * 988 * t))
+    header = bytearray((tmp_path / "hazard.wav").read_bytes())
+    header[24:32] = bytes(8)  # a header that says 0 Hz (and 0 bytes a second)
+    (tmp_path / "hazard.wav").write_bytes(bytes(header))
+    assert sound_problems(tmp_path) == ["hazard.wav: a sample rate of 0 Hz (8000 to 192000 Hz)"]  # was a ZeroDivisionError
+    _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(2 * np.pi * 988 * t))
+    whole = (tmp_path / "hazard.wav").read_bytes()
+    (tmp_path / "hazard.wav").write_bytes(whole[:1000])  # cut short: its header still says 0.42 s
+    assert sound_problems(tmp_path) == ["hazard.wav: cut short: its header says 0.42 s, it holds 0.01 s"]
+    (tmp_path / "hazard.wav").write_bytes(b"")
+    assert sound_problems(tmp_path) == ["hazard.wav: not a whole WAV file (it ends before its header does: empty, or cut short)"]
+
+
+def test_two_sounds_alike_are_refused_whatever_their_levels(tmp_path):
+    from walkaid.runtime.sounds import sound_problems
+
+    for sound in Sound:
+        (tmp_path / f"{sound.value}.wav").write_bytes((SOUNDS_DIR / f"{sound.value}.wav").read_bytes())
+    with wave.open(str(SOUNDS_DIR / "ready.wav")) as w:
+        ready = np.frombuffer(w.readframes(w.getnframes()), "<i2").reshape(-1, w.getnchannels()).mean(1) / 32767
+    _write_wav(tmp_path / "hazard.wav", 1.5 * ready)  # obstacles announced with the "ready" notes, louder
+    _write_wav(tmp_path / "fault.wav", ready)
+    assert sound_problems(tmp_path) == ["ready.wav, hazard.wav and fault.wav sound the same (the wearer could not tell "
+                                        "their meanings apart)"]
 
 
 def _write_wav(path, mono):

@@ -104,7 +104,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
     from walkaid.runtime.events import EventLogger
     from walkaid.runtime.loop import Loop, build_loop_parts
     from walkaid.runtime.model import check_camera_channels, load_model
-    from walkaid.runtime.sounds import SoundBank, check_sounds_dir
+    from walkaid.runtime.sounds import SoundBank, sound_problems, sounds_dir_error
 
     clock = clock or SystemClock()
     signals = Signals().install()
@@ -112,10 +112,12 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
     event_log = sink = source = recorder = loop = None
     try:
         event_log = _open_event_log(config)
-        sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
+        # a folder of the caregiver's own sounds with a problem is refused, with the shipped fault sound
+        problems = sound_problems(config.audio.sounds_dir) if config.audio.sounds_dir is not None else []
+        sounds = SoundBank(config.audio.sample_rate_hz, None if problems else config.audio.sounds_dir)
         sink = _open_audio(config, clock, event_log)
-        if config.audio.sounds_dir is not None:  # refused with the fault sound (made from its signal if need be)
-            check_sounds_dir(config.audio.sounds_dir)
+        if problems:
+            raise sounds_dir_error(config.audio.sounds_dir, problems)
         try:
             with signals.deferred():  # importing torch must not be interrupted half-way
                 model = load_model(config.model.path, threads=config.model.threads)

@@ -5,7 +5,8 @@
 the sound made from its signal (:mod:`walkaid.runtime.tones`). :func:`render` applies pan and
 volume, giving the (N, 2) float32 stereo buffer a sink plays (:mod:`walkaid.runtime.audio`).
 :func:`check_sounds_dir` and :func:`sound_problems` judge a folder given as ``audio.sounds_dir``
-(every sound there, 16-bit PCM, audible, at most ``MAX_SOUND_S`` long).
+(every sound there, 16-bit PCM, audible in the band where its notes lie, ``MIN_SOUND_S`` to
+``MAX_SOUND_S`` long, no two alike).
 """
 
 from __future__ import annotations
@@ -63,8 +64,22 @@ def render(mono: np.ndarray, pan: float, volume: float) -> np.ndarray:
 
 
 # A warning sound must be heard and must not hold the others up (sounds never overlap).
-MIN_PEAK = 0.05  # of full scale; the shipped "alive" tick, the softest, peaks at 0.15
+MIN_BAND_RMS = 0.03  # of full scale, over the loudest 50 ms in the audible band; the shipped "alive" tick, the softest: 0.06
+AUDIBLE_BAND_HZ = (150.0, 6000.0)  # where the warning sounds' notes lie (523 to 1319 Hz, with their harmonics)
+LOUDEST_S = 0.05  # long enough that a lone click or the step at the end of a cut-off tone counts for little
+MIN_SOUND_S = 0.03  # the shipped "alive" tick, the shortest, lasts 0.04 s
 MAX_SOUND_S = 1.5  # the shipped "fault", the longest, lasts 0.70 s
+RATE_RANGE_HZ = (8000, 192000)
+SAME_SOUND_CORRELATION = 0.95  # two files this alike would be heard as one sound
+
+
+def sounds_dir_error(directory: str | Path, problems: list[str]):
+    """The :class:`UserError` for a folder given as ``audio.sounds_dir`` with these problems."""
+    from walkaid.errors import UserError
+
+    return UserError(f"audio.sounds_dir {str(directory)!r}: {'; '.join(problems)} (it needs all six warning sounds, "
+                     f"16-bit PCM WAV, audible, {MIN_SOUND_S:g} to {MAX_SOUND_S:g} s each, no two alike: see sounds/README.md; "
+                     "null = the sounds shipped with walkaid)")
 
 
 def check_sounds_dir(directory: str | Path) -> None:
@@ -73,42 +88,90 @@ def check_sounds_dir(directory: str | Path) -> None:
     `walkaid config check` and `walkaid run` refuse such a folder; elsewhere (replay, tune)
     :class:`SoundBank` makes the unusable sounds from their signals and logs it.
     """
-    from walkaid.errors import UserError
-
     problems = sound_problems(directory)
     if problems:
-        raise UserError(f"audio.sounds_dir {str(directory)!r}: {'; '.join(problems)} (it needs all six warning sounds, "
-                        f"16-bit PCM WAV, audible, at most {MAX_SOUND_S:g} s each: see sounds/README.md; null = the "
-                        "sounds shipped with walkaid)")
+        raise sounds_dir_error(directory, problems)
 
 
 def sound_problems(directory: str | Path) -> list[str]:
-    """What makes a folder of warning sounds unusable, one line per file ([] = all six are fine)."""
-    problems = []
+    """What makes a folder of warning sounds unusable, one line per file, then any two that sound alike
+    ([] = all six are fine and distinct)."""
+    problems, read = [], {}
     for sound in Sound:
         path = Path(directory) / f"{sound.value}.wav"
         try:
-            _read_wav_mono(path, 44100)
+            read[sound] = _read_wav_mono(path, 44100)
         except FileNotFoundError:
             problems.append(f"{sound.value}.wav is missing")
         except (OSError, wave.Error, EOFError, ValueError) as exc:
-            problems.append(f"{sound.value}.wav: {exc}")
+            problems.append(f"{sound.value}.wav: {_reason(exc)}")
+    groups: list[list[Sound]] = []  # the sounds that match the first of their group
+    for sound, data in read.items():
+        group = next((g for g in groups if _alike(read[g[0]], data)), None)
+        if group is None:
+            groups.append([sound])
+        else:
+            group.append(sound)
+    for group in (g for g in groups if len(g) > 1):
+        names = [f"{s.value}.wav" for s in group]
+        problems.append(f"{', '.join(names[:-1])} and {names[-1]} sound the same (the wearer could not tell their "
+                        "meanings apart)")
     return problems
+
+
+def _reason(exc: BaseException) -> str:
+    """Words for why a file could not be read (the wave module's EOFError and some of its errors have none)."""
+    if isinstance(exc, EOFError):
+        return "not a whole WAV file (it ends before its header does: empty, or cut short)"
+    if isinstance(exc, wave.Error):
+        return f"not a WAV file that can be read ({exc or 'no RIFF header'})"
+    return str(exc) or type(exc).__name__
+
+
+def _alike(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two sounds of the same length whose waveforms match, whatever their levels."""
+    if len(a) != len(b):
+        return False
+    a, b = a - a.mean(), b - b.mean()
+    scale = float(np.linalg.norm(a) * np.linalg.norm(b))
+    return scale > 0 and float(np.dot(a, b)) / scale > SAME_SOUND_CORRELATION
+
+
+def band_rms(data: np.ndarray, rate_hz: int) -> float:
+    """RMS of the loudest ``LOUDEST_S`` of ``data`` in ``AUDIBLE_BAND_HZ``: what a listener hears of it
+    (a constant offset, a lone click, an ultrasonic or infrasonic tone give almost nothing)."""
+    spectrum = np.fft.rfft(data.astype(np.float64))
+    freqs = np.fft.rfftfreq(len(data), 1.0 / rate_hz)
+    spectrum[(freqs < AUDIBLE_BAND_HZ[0]) | (freqs > AUDIBLE_BAND_HZ[1])] = 0.0
+    heard = np.fft.irfft(spectrum, len(data))
+    window = max(1, min(len(heard), int(round(LOUDEST_S * rate_hz))))
+    energy = np.concatenate([[0.0], np.cumsum(heard**2)])
+    return float(np.sqrt(np.max(energy[window:] - energy[:-window]) / window))
 
 
 def _read_wav_mono(path: Path, sample_rate_hz: int) -> np.ndarray:
     with wave.open(str(path), "rb") as w:
         if w.getsampwidth() != 2:
             raise ValueError("only 16-bit PCM WAV files are supported")
-        channels, rate = w.getnchannels(), w.getframerate()
-        data = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2").astype(np.float32) / 32767.0
+        channels, rate, declared = w.getnchannels(), w.getframerate(), w.getnframes()
+        if not RATE_RANGE_HZ[0] <= rate <= RATE_RANGE_HZ[1]:
+            raise ValueError(f"a sample rate of {rate} Hz ({RATE_RANGE_HZ[0]} to {RATE_RANGE_HZ[1]} Hz)")
+        raw = w.readframes(declared)
+    data = np.frombuffer(raw[: len(raw) // (2 * channels) * 2 * channels], dtype="<i2").astype(np.float32) / 32767.0
     if data.size == 0:
         raise ValueError("empty sound")
     data = data.reshape(-1, channels).mean(axis=1)
-    if np.abs(data).max() < MIN_PEAK:
-        raise ValueError(f"almost silent (peak {np.abs(data).max():.3f} of full scale, at least {MIN_PEAK:g} is heard)")
+    if len(data) < declared:
+        raise ValueError(f"cut short: its header says {declared / rate:.2f} s, it holds {len(data) / rate:.2f} s")
+    if len(data) / rate < MIN_SOUND_S:
+        raise ValueError(f"{1000 * len(data) / rate:.0f} ms long (at least {1000 * MIN_SOUND_S:.0f} ms is heard as a sound)")
     if len(data) / rate > MAX_SOUND_S:
         raise ValueError(f"{len(data) / rate:.1f} s long (at most {MAX_SOUND_S:g} s: a sound holds up every other)")
+    heard = band_rms(data, rate)
+    if heard < MIN_BAND_RMS:
+        low, high = AUDIBLE_BAND_HZ
+        raise ValueError(f"almost silent (RMS {heard:.3f} of full scale over its loudest {1000 * LOUDEST_S:.0f} ms between "
+                         f"{low:g} and {high:g} Hz, at least {MIN_BAND_RMS:g} is heard)")
     if rate != sample_rate_hz:
         n_out = int(round(len(data) * sample_rate_hz / rate))
         data = np.interp(np.arange(n_out) * rate / sample_rate_hz, np.arange(len(data)), data).astype(np.float32)
