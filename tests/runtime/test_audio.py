@@ -133,6 +133,7 @@ def test_no_audible_backend_is_an_error_naming_each_one(monkeypatch, tmp_path):
 FAKE_PLAYER = """#!/bin/sh
 # a player command: records what it was asked to play, or fails like a player without a sound card
 if [ -e "{fail}" ]; then exit 1; fi
+if [ -e "{hang}" ]; then exec /bin/sleep 600; fi
 n=$(/bin/ls "{out}" | /usr/bin/wc -l)
 /bin/cp "$1" "{stage}/$$.part" && /bin/mv "{stage}/$$.part" "{out}/$n.wav"  # only whole files appear in out
 """
@@ -143,12 +144,12 @@ def fake_player(tmp_path, name="aplay"):
     bin_dir.mkdir()
     out.mkdir()
     player = bin_dir / name
-    player.write_text(FAKE_PLAYER.format(out=out, stage=tmp_path, fail=tmp_path / "fail"))
+    player.write_text(FAKE_PLAYER.format(out=out, stage=tmp_path, fail=tmp_path / "fail", hang=tmp_path / "hang"))
     player.chmod(0o755)
     return bin_dir, out
 
 
-def test_a_player_command_is_the_last_audible_fallback(monkeypatch, tmp_path):
+def test_a_player_command_is_the_last_audible_fallback(monkeypatch, tmp_path, caplog):
     bin_dir, played = fake_player(tmp_path, "pw-play")
     monkeypatch.setitem(sys.modules, "sounddevice", None)
     monkeypatch.setitem(sys.modules, "simpleaudio", None)
@@ -156,6 +157,8 @@ def test_a_player_command_is_the_last_audible_fallback(monkeypatch, tmp_path):
     events = []
     sink = open_sink(AudioConfig(sample_rate_hz=RATE), origin_s=0.0, on_event=events.append)
     assert sink.name == "command pw-play" and events == [{"event": "audio_open", "backend": "command pw-play"}]
+    # found by an audit: a named device that did not open gave way to another output without a word
+    assert "sound outputs failed (sounddevice: " in caplog.text and "playing through command pw-play instead" in caplog.text
     sink.play(np.full((RATE // 10, 2), 0.5, np.float32), 0.0)
     assert wait_until(lambda: len(list(played.iterdir())) == 2)
     sink.close(1.0)
@@ -350,6 +353,23 @@ def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):
     monkeypatch.setenv("PATH", str(bin_dir))
     with pytest.raises(AudioError, match="the player failed"):
         CommandSink(RATE)
+
+
+def test_a_player_command_that_hangs_is_a_failure(monkeypatch, tmp_path):
+    """Found by an audit: aplay waiting for a device another program holds heard nothing, and no fault was raised."""
+    bin_dir, _ = fake_player(tmp_path, "pw-play")
+    monkeypatch.setenv("PATH", str(bin_dir))
+    monkeypatch.setattr(CommandSink, "HANG_AFTER_S", 0.3)
+    sink = CommandSink(RATE)
+    try:
+        (tmp_path / "hang").touch()
+        sink.play(np.full((RATE // 10, 2), 0.5, np.float32), 0.0)
+        sink.check()  # not yet: the sound may still be playing
+        time.sleep(0.5)
+        with pytest.raises(AudioError, match=r"has not finished a 0.10 s sound in 0.\d s \(it hangs"):
+            sink.check()
+    finally:
+        sink.close()
 
 
 # --------------------------------------------------------------------------- sounddevice via ALSA

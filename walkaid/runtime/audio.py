@@ -199,11 +199,14 @@ class CommandSink:
     The first of ``commands`` found on PATH is used. Opening plays 50 ms of silence and
     waits for the player to succeed, so a player without a working output is refused at
     once rather than silently failing later. A new sound stops the one still playing; a
-    player that exits with an error is reported at the next ``play`` or ``check``.
+    player that exits with an error, or still runs ``HANG_AFTER_S`` after its sound should have
+    ended (as ``aplay`` waits while another program holds the device), is reported at the next
+    ``play`` or ``check``.
     """
 
     name = "command"
     PROBE_TIMEOUT_S = 3.0
+    HANG_AFTER_S = 2.0
 
     def __init__(self, sample_rate_hz: int = 44100, commands: Sequence[Sequence[str]] = PLAYER_COMMANDS):
         found = next(((shutil.which(c[0]), c) for c in commands if shutil.which(c[0])), None)
@@ -216,6 +219,8 @@ class CommandSink:
         self._files = itertools.cycle([self._dir / "a.wav", self._dir / "b.wav"])
         self._process: subprocess.Popen | None = None
         self._stopped_by_us = False
+        self._sound_s = 0.0  # the length of the sound the player was given
+        self._started_s = 0.0  # time.monotonic() when it was started
         self.play(np.zeros((sample_rate_hz // 20, 2), np.float32), 0.0)
         try:
             code = self._process.wait(timeout=self.PROBE_TIMEOUT_S)
@@ -228,8 +233,15 @@ class CommandSink:
 
     def check(self) -> None:
         process = self._process
-        if process is not None and not self._stopped_by_us and process.poll() not in (None, 0):
-            raise AudioError(f"{self.name}: the player failed (exit code {process.returncode})")
+        if process is None or self._stopped_by_us:
+            return
+        code = process.poll()
+        if code not in (None, 0):
+            raise AudioError(f"{self.name}: the player failed (exit code {code})")
+        running_s = time.monotonic() - self._started_s
+        if code is None and running_s > self._sound_s + self.HANG_AFTER_S:
+            raise AudioError(f"{self.name}: the player has not finished a {self._sound_s:.2f} s sound in {running_s:.1f} s "
+                             "(it hangs: another program holding the sound device?)")
 
     def _stop_current(self) -> None:
         process, self._process = self._process, None
@@ -257,6 +269,7 @@ class CommandSink:
         except OSError as exc:
             raise AudioError(f"{self.name}: cannot start the player: {exc.strerror}") from None
         self._stopped_by_us = False
+        self._sound_s, self._started_s = len(samples) / self._rate, time.monotonic()
 
     def close(self, at_s: float | None = None) -> None:
         self._stop_current()
@@ -374,9 +387,14 @@ def audible_chain(audio_config, first: str | None = None) -> Callable[[], AudioS
         failures = []
         for name in order:
             try:
-                return makers[name]()
+                sink = makers[name]()
             except Exception as exc:  # one broken backend must not stop the others being tried
                 failures.append(f"{name}: {exc}")
+                continue
+            if failures:  # e.g. audio.device not found: the wearer hears another output, and the log says why
+                log.warning("%s (%s): playing through %s instead", "sound output failed" if len(failures) == 1 else
+                            "sound outputs failed", "; ".join(failures), sink.name)
+            return sink
         raise AudioError("no audible sound output (" + "; ".join(failures) + ")")
 
     return open_backend
