@@ -26,6 +26,7 @@ from walkaid.configbase import MAX_CONFIG_BYTES, Checked, ConfigError, Problem, 
 
 # Below this master volume the fault sound may go unheard, so the config is refused.
 MIN_VOLUME = 0.2
+MAX_BLOCK_S = 0.2  # of a sound buffer: the most any warning may start late for it
 MAX_THREADS = 64  # torch CPU threads: more than a laptop's cores, fewer than crash torch
 
 
@@ -204,7 +205,7 @@ class AudioConfig(Section):
     cooldown_s: float = Field(
         3.0,
         ge=0,
-        le=60,
+        le=10,  # after longer, clear walking has carried the wearer past it: what comes is a new hazard, not "stop"
         description="a hazard that returns within this many seconds of the all-clear counts as the same "
         "hazard: its warning keeps the repeat rhythm (never sooner than the current repeat interval after the last one) "
         "and its UNSAFE time keeps adding up towards escalation, so a flickering hazard cannot chatter (guards against alarm "
@@ -218,7 +219,8 @@ class AudioConfig(Section):
         "file, then in the working folder); null = the sounds/ folder shipped with walkaid"
     )
     block_frames: int = Field(
-        512, ge=64, le=8192, description="sounddevice buffer size in samples; smaller = a warning starts sooner but costs more CPU"
+        512, ge=64, le=8192, description=f"sounddevice buffer size in samples, at most {MAX_BLOCK_S * 1000:.0f} ms of "
+        "sample_rate_hz; smaller = a warning starts sooner but costs more CPU"
     )
     alive_tick_s: float = Field(
         0.0, ge=0, le=600, description="play a soft tick this often to show the aid is running, seconds (2 or more); 0 = off"
@@ -240,6 +242,12 @@ class AudioConfig(Section):
             problems.append(f"urgent_after_s ({self.urgent_after_s}) must not be below escalate_after_s ({self.escalate_after_s})")
         if "settle_after_s" in self.model_fields_set and 0 < self.settle_after_s < self.urgent_after_s:
             problems.append(f"settle_after_s ({self.settle_after_s}) must be 0 (never) or at least urgent_after_s ({self.urgent_after_s})")
+        block_s, limit_s = self.block_frames / self.sample_rate_hz, min(MAX_BLOCK_S, self.stall_after_s / 2)
+        if block_s > limit_s:  # every sound may start a block late, and a stream this slow looks stalled
+            problems.append(f"block_frames ({self.block_frames}) at sample_rate_hz ({self.sample_rate_hz}) is "
+                            f"{1000 * block_s:.0f} ms a block, and every warning may start that late: at most "
+                            f"{1000 * limit_s:.0f} ms (the lesser of {1000 * MAX_BLOCK_S:.0f} ms and half of stall_after_s); "
+                            "a smaller block_frames or a higher sample_rate_hz")
         if 0 < self.alive_tick_s < 2:  # one key, but a range with a hole in it: pydantic's bounds cannot say it
             problems.append(f"alive_tick_s ({self.alive_tick_s}) must be 0 (off) or at least 2 seconds (a tick more often is a buzz)")
         return problems
