@@ -185,6 +185,17 @@ def _write_wav(path, mono):
         w.writeframes(np.round(np.clip(mono, -1, 1) * 32767).astype("<i2").tobytes())
 
 
+def test_going_down_in_rate_leaves_no_folded_tones():
+    """Found by an audit: urgent's 5272 Hz harmonic came out at 8 kHz as a 2728 Hz tone it does not have."""
+    from walkaid.runtime.sounds import resample
+
+    t = np.arange(RATE // 2) / RATE
+    high = resample(0.5 * np.sin(2 * np.pi * 5272 * t), RATE, 8000)  # above 8 kHz's 4 kHz: nothing of it can be played
+    assert len(high) == 4000 and np.sqrt(np.mean(high[200:-200] ** 2)) < 0.01
+    low = resample(0.5 * np.sin(2 * np.pi * 988 * t), RATE, 8000)
+    assert np.sqrt(np.mean(low[200:-200] ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.02)
+
+
 def test_sound_bank_resamples_to_the_output_rate():
     """At 16 kHz each sound lasts as long and has the same pitch (dominant frequency) as at 44.1 kHz."""
     bank44, bank16 = SoundBank(44100), SoundBank(16000)

@@ -172,7 +172,17 @@ def _read_wav_mono(path: Path, sample_rate_hz: int) -> np.ndarray:
         low, high = AUDIBLE_BAND_HZ
         raise ValueError(f"almost silent (RMS {heard:.3f} of full scale over its loudest {1000 * LOUDEST_S:.0f} ms between "
                          f"{low:g} and {high:g} Hz, at least {MIN_BAND_RMS:g} is heard)")
-    if rate != sample_rate_hz:
-        n_out = int(round(len(data) * sample_rate_hz / rate))
-        data = np.interp(np.arange(n_out) * rate / sample_rate_hz, np.arange(len(data)), data).astype(np.float32)
-    return data
+    return resample(data, rate, sample_rate_hz)
+
+
+def resample(data: np.ndarray, rate_hz: int, to_rate_hz: int) -> np.ndarray:
+    """``data`` at ``to_rate_hz``; going down, what lies above the new rate's Nyquist frequency is removed first
+    (else it folds back as tones the sound does not have: urgent's 5.3 kHz harmonic as 2.7 kHz at 8 kHz)."""
+    if rate_hz == to_rate_hz:
+        return data.astype(np.float32)
+    if to_rate_hz < rate_hz:
+        spectrum = np.fft.rfft(data.astype(np.float64))
+        spectrum[np.fft.rfftfreq(len(data), 1.0 / rate_hz) >= 0.5 * to_rate_hz] = 0.0
+        data = np.fft.irfft(spectrum, len(data))
+    n_out = int(round(len(data) * to_rate_hz / rate_hz))
+    return np.interp(np.arange(n_out) * rate_hz / to_rate_hz, np.arange(len(data)), data).astype(np.float32)
