@@ -149,8 +149,13 @@ def test_a_sound_nobody_would_hear_as_a_warning_is_refused(tmp_path):
     for what, (mono, problem) in cases.items():
         _write_wav(tmp_path / "hazard.wav", mono)
         assert sound_problems(tmp_path)[0].startswith(f"hazard.wav: {problem}"), what
-    _write_wav(tmp_path / "hazard.wav", 0.06 * np.sin(2 * np.pi * 988 * t))  # quiet, but a tone: heard
+    _write_wav(tmp_path / "ready.wav", 0.06 * np.sin(2 * np.pi * 660 * t))  # quiet, but a tone: heard
+    _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(2 * np.pi * 988 * t))
     assert sound_problems(tmp_path) == []
+    _write_wav(tmp_path / "hazard.wav", 0.06 * np.sin(2 * np.pi * 988 * t))  # heard, but no warning at the lowest volume
+    assert sound_problems(tmp_path) == ["hazard.wav: too quiet for a warning (RMS 0.042 of full scale over its loudest 50 ms, "
+                                        "at least 0.15: the shipped hazard.wav has more than twice that, so that the lowest "
+                                        "volume is still heard)"]
     _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(2 * np.pi * 988 * t))
     header = bytearray((tmp_path / "hazard.wav").read_bytes())
     header[24:32] = bytes(8)  # a header that says 0 Hz (and 0 bytes a second)

@@ -65,6 +65,10 @@ def render(mono: np.ndarray, pan: float, volume: float) -> np.ndarray:
 
 # A warning sound must be heard and must not hold the others up (sounds never overlap).
 MIN_BAND_RMS = 0.03  # of full scale, over the loudest 50 ms in the audible band; the shipped "alive" tick, the softest: 0.06
+# The sounds that tell the wearer to act are held to more: at the lowest volume (config.MIN_VOLUME) the shipped
+# ones still reach the ear (hazard 0.36, urgent 0.50, fault 0.42 by the same measure).
+MIN_WARNING_RMS = 0.15
+WARNING_SOUNDS = (Sound.HAZARD, Sound.URGENT, Sound.FAULT)
 AUDIBLE_BAND_HZ = (150.0, 6000.0)  # where the warning sounds' notes lie (523 to 1319 Hz, with their harmonics)
 LOUDEST_S = 0.05  # long enough that a lone click or the step at the end of a cut-off tone counts for little
 MIN_SOUND_S = 0.03  # the shipped "alive" tick, the shortest, lasts 0.04 s
@@ -101,6 +105,11 @@ def sound_problems(directory: str | Path) -> list[str]:
         path = Path(directory) / f"{sound.value}.wav"
         try:
             read[sound] = _read_wav_mono(path, 44100)
+            heard = band_rms(read[sound], 44100)
+            if sound in WARNING_SOUNDS and heard < MIN_WARNING_RMS:
+                problems.append(f"{sound.value}.wav: too quiet for a warning (RMS {heard:.3f} of full scale over its loudest "
+                                f"{1000 * LOUDEST_S:.0f} ms, at least {MIN_WARNING_RMS:g}: the shipped {sound.value}.wav "
+                                "has more than twice that, so that the lowest volume is still heard)")
         except FileNotFoundError:
             problems.append(f"{sound.value}.wav is missing")
         except (OSError, wave.Error, EOFError, ValueError) as exc:
