@@ -79,8 +79,8 @@ MALFORMED = {
     "reopen order": ("audio:\n  reopen_min_s: 9\n  reopen_max_s: 2\n", "reopen_min_s (9.0) must not exceed"),
     # found by an audit: every warning a second late, and new hazards 30 s apart announced as "stop"
     "a block a second long": ("audio:\n  sample_rate_hz: 8000\n  block_frames: 8192\n",
-                              "block_frames (8192) at sample_rate_hz (8000) is 1024 ms a block, and every warning may start that late: at most 200 ms"),
-    "a block near the stall limit": ("audio:\n  block_frames: 4096\n  stall_after_s: 0.1\n", "is 93 ms a block, and every warning may start that late: at most 50 ms"),
+                              "block_frames (8192) at sample_rate_hz (8000) is 1024.0 ms a block, and every warning may start that late: at most 200.0 ms"),
+    "a block near the stall limit": ("audio:\n  block_frames: 4096\n  stall_after_s: 0.1\n", "is 92.9 ms a block, and every warning may start that late: at most 50.0 ms"),
     "a cooldown that joins hazards": ("audio:\n  cooldown_s: 60\n", "audio.cooldown_s: 60 is not allowed: Input should be less than or equal to 10"),
     # found by a helper: each of these passed the check, and sounded 89% of the time, or a tick on every loop step
     "hazard repeat too short": ("audio:\n  hazard_repeat_s: 0.3\n", "hazard_repeat_s"),

@@ -62,7 +62,7 @@ def _config_check(args: argparse.Namespace) -> int:
         sounds = checked.valid.get(("audio", "sounds_dir"))
         if sounds is not None and os.path.isdir(sounds):  # not a folder: a problem already
             try:
-                check_sounds_dir(sounds)
+                check_sounds_dir(sounds, checked.valid.get(("audio", "sample_rate_hz"), 44100))  # as they will play
             except UserError as exc:  # "audio.sounds_dir '...': what is wrong with its files"
                 checked.add_problems([Problem(checked.line(("audio", "sounds_dir")), str(exc))])
         model = checked.valid.get(("model", "path"))

@@ -243,10 +243,11 @@ class AudioConfig(Section):
         if "settle_after_s" in self.model_fields_set and 0 < self.settle_after_s < self.urgent_after_s:
             problems.append(f"settle_after_s ({self.settle_after_s}) must be 0 (never) or at least urgent_after_s ({self.urgent_after_s})")
         block_s, limit_s = self.block_frames / self.sample_rate_hz, min(MAX_BLOCK_S, self.stall_after_s / 2)
-        if block_s > limit_s:  # every sound may start a block late, and a stream this slow looks stalled
+        # sounddevice's stream (auto tries it first): every sound may start a block late, and a slower one looks stalled
+        if self.backend in ("auto", "sounddevice") and block_s > limit_s:
             problems.append(f"block_frames ({self.block_frames}) at sample_rate_hz ({self.sample_rate_hz}) is "
-                            f"{1000 * block_s:.0f} ms a block, and every warning may start that late: at most "
-                            f"{1000 * limit_s:.0f} ms (the lesser of {1000 * MAX_BLOCK_S:.0f} ms and half of stall_after_s); "
+                            f"{1000 * block_s:.1f} ms a block, and every warning may start that late: at most "
+                            f"{1000 * limit_s:.1f} ms (the lesser of {1000 * MAX_BLOCK_S:.0f} ms and half of stall_after_s); "
                             "a smaller block_frames or a higher sample_rate_hz")
         if 0 < self.alive_tick_s < 2:  # one key, but a range with a hole in it: pydantic's bounds cannot say it
             problems.append(f"alive_tick_s ({self.alive_tick_s}) must be 0 (off) or at least 2 seconds (a tick more often is a buzz)")

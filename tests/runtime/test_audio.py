@@ -366,8 +366,31 @@ def test_a_player_command_that_hangs_is_a_failure(monkeypatch, tmp_path):
         sink.play(np.full((RATE // 10, 2), 0.5, np.float32), 0.0)
         sink.check()  # not yet: the sound may still be playing
         time.sleep(0.5)
-        with pytest.raises(AudioError, match=r"has not finished a 0.10 s sound in 0.\d s \(it hangs"):
+        with pytest.raises(AudioError, match=r"has not finished a 0.10 s sound in \d+\.\d s \(it hangs"):
             sink.check()
+    finally:
+        sink.close()
+
+
+def test_a_player_command_that_hangs_while_a_hazard_repeats_is_a_failure(monkeypatch, tmp_path):
+    """Found by a review: each repeat stopped the hung player before the check could see it (every 1 s, 0.42 s sounds)."""
+    bin_dir, _ = fake_player(tmp_path, "pw-play")
+    monkeypatch.setenv("PATH", str(bin_dir))
+    monkeypatch.setattr(CommandSink, "OVERRUN_S", 0.05)
+    sink = CommandSink(RATE)
+    hazard = np.full((RATE // 10, 2), 0.5, np.float32)
+    try:
+        sink.play(hazard, 0.0)
+        time.sleep(0.3)
+        sink.play(hazard, 0.3)  # the player had finished: fine
+        (tmp_path / "hang").touch()
+        sink.play(hazard, 0.6)
+        time.sleep(0.3)
+        sink.check()  # the check's own limit is not reached
+        sink.play(hazard, 0.9)  # one player ran on: perhaps a slow start
+        time.sleep(0.3)
+        with pytest.raises(AudioError, match="2 players in a row were still running"):
+            sink.play(hazard, 1.2)
     finally:
         sink.close()
 

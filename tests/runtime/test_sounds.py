@@ -122,7 +122,8 @@ def test_a_sounds_dir_that_is_not_six_usable_sounds_is_refused_in_one_line(tmp_p
     _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(np.arange(30 * RATE) * 0.1))  # 30 s would block every other
     assert sound_problems(tmp_path) == [
         "hazard.wav: 30.0 s long (at most 1.5 s: a sound holds up every other)",
-        "fault.wav: almost silent (RMS 0.000 of full scale over its loudest 50 ms between 150 and 6000 Hz, at least 0.03 is heard)",
+        "fault.wav: not heard as a sound: RMS 0.000 of full scale over its loudest 50 ms between 150 and 6000 Hz, where the "
+        "warnings are heard, at least 0.03 (a constant offset, a click or a tone outside that band gives almost none)",
         "alive.wav is missing",
     ]
     config = tmp_path.parent / f"{tmp_path.name}-care.yaml"
@@ -141,10 +142,11 @@ def test_a_sound_nobody_would_hear_as_a_warning_is_refused(tmp_path):
         (tmp_path / f"{sound.value}.wav").write_bytes((SOUNDS_DIR / f"{sound.value}.wav").read_bytes())
     t = np.arange(int(0.42 * RATE)) / RATE
     cases = {
-        "a constant offset": (np.full(len(t), 0.5), "almost silent (RMS 0.000"),
-        "one click": (np.where(np.arange(len(t)) == 100, 1.0, 0.0), "almost silent (RMS 0.01"),
-        "a 21 kHz tone": (0.6 * np.sin(2 * np.pi * 21000 * t), "almost silent (RMS 0.000"),
-        "one sample": (np.array([0.9]), "0 ms long (at least 30 ms is heard as a sound)"),
+        "a constant offset": (np.full(len(t), 0.5), "not heard as a sound: RMS 0.000"),
+        "one click": (np.where(np.arange(len(t)) == 100, 1.0, 0.0), "not heard as a sound: RMS 0.01"),
+        "a 21 kHz tone": (0.6 * np.sin(2 * np.pi * 21000 * t), "not heard as a sound: RMS 0.000"),
+        "one sample": (np.array([0.9]), "0.0227 ms long (at least 30 ms is heard as a sound)"),
+        "29.8 ms": (0.6 * np.sin(2 * np.pi * 988 * t[: int(0.0298 * RATE)]), "29.8 ms long (at least 30 ms"),
     }
     for what, (mono, problem) in cases.items():
         _write_wav(tmp_path / "hazard.wav", mono)
@@ -164,12 +166,38 @@ def test_a_sound_nobody_would_hear_as_a_warning_is_refused(tmp_path):
     _write_wav(tmp_path / "hazard.wav", 0.5 * np.sin(2 * np.pi * 988 * t))
     whole = (tmp_path / "hazard.wav").read_bytes()
     (tmp_path / "hazard.wav").write_bytes(whole[:1000])  # cut short: its header still says 0.42 s
-    assert sound_problems(tmp_path) == ["hazard.wav: cut short: its header says 0.42 s, it holds 0.01 s"]
+    assert sound_problems(tmp_path) == ["hazard.wav: cut short: its header says 0.420 s, it holds 0.011 s"]
     (tmp_path / "hazard.wav").write_bytes(b"")
     assert sound_problems(tmp_path) == ["hazard.wav: not a whole WAV file (it ends before its header does: empty, or cut short)"]
+    # found by a review: a damaged fmt chunk size made the wave module raise a bare RuntimeError, a crash before the fault sound
+    damaged = bytearray(whole)
+    damaged[16] = 0xFF
+    (tmp_path / "hazard.wav").write_bytes(bytes(damaged))
+    assert sound_problems(tmp_path)[0].startswith("hazard.wav: not a WAV file that can be read")
+    # ... while whole files are taken: ffmpeg's to a pipe (sizes 0xFFFFFFFF) and one a frame short of its header
+    piped = bytearray(whole)
+    piped[4:8] = piped[40:44] = b"\xff" * 4
+    (tmp_path / "hazard.wav").write_bytes(bytes(piped))
+    assert sound_problems(tmp_path) == []
+    (tmp_path / "hazard.wav").write_bytes(whole[:-2])
+    assert sound_problems(tmp_path) == []
 
 
-def test_two_sounds_alike_are_refused_whatever_their_levels(tmp_path):
+def test_the_shipped_sounds_pass_at_every_output_rate_and_a_sound_lost_at_a_low_one_is_refused(tmp_path):
+    from walkaid.runtime.sounds import sound_problems
+
+    for rate in (8000, 11025, 16000, 22050, 44100, 48000, 96000):
+        assert sound_problems(SOUNDS_DIR, rate) == [], rate
+    for sound in Sound:
+        (tmp_path / f"{sound.value}.wav").write_bytes((SOUNDS_DIR / f"{sound.value}.wav").read_bytes())
+    _write_wav(tmp_path / "hazard.wav", 0.6 * np.sin(2 * np.pi * 5000 * np.arange(int(0.42 * RATE)) / RATE))
+    assert sound_problems(tmp_path, 44100) == []
+    assert sound_problems(tmp_path, 8000)[0].startswith("hazard.wav: not heard as a sound played at 8000 Hz "
+                                                        "(audio.sample_rate_hz): RMS 0.000 of full scale over its loudest 50 ms "
+                                                        "between 150 and 4000 Hz")
+
+
+def test_two_sounds_alike_are_refused_whatever_their_levels(tmp_path, caplog):
     from walkaid.runtime.sounds import sound_problems
 
     for sound in Sound:
@@ -177,9 +205,13 @@ def test_two_sounds_alike_are_refused_whatever_their_levels(tmp_path):
     with wave.open(str(SOUNDS_DIR / "ready.wav")) as w:
         ready = np.frombuffer(w.readframes(w.getnframes()), "<i2").reshape(-1, w.getnchannels()).mean(1) / 32767
     _write_wav(tmp_path / "hazard.wav", 1.5 * ready)  # obstacles announced with the "ready" notes, louder
-    _write_wav(tmp_path / "fault.wav", ready)
+    _write_wav(tmp_path / "fault.wav", -np.concatenate([np.zeros(RATE // 50), ready]))  # inverted, 20 ms later
     assert sound_problems(tmp_path) == ["ready.wav, hazard.wav and fault.wav sound the same (the wearer could not tell "
                                         "their meanings apart)"]
+    with caplog.at_level("WARNING"):
+        bank = SoundBank(RATE, tmp_path)  # replay and tune play them all the same, and say so
+    assert "ready.wav, hazard.wav and fault.wav sound the same" in caplog.text
+    assert np.array_equal(bank.samples[Sound.URGENT], SoundBank(RATE).samples[Sound.URGENT])
 
 
 def _write_wav(path, mono):

@@ -199,14 +199,18 @@ class CommandSink:
     The first of ``commands`` found on PATH is used. Opening plays 50 ms of silence and
     waits for the player to succeed, so a player without a working output is refused at
     once rather than silently failing later. A new sound stops the one still playing; a
-    player that exits with an error, or still runs ``HANG_AFTER_S`` after its sound should have
-    ended (as ``aplay`` waits while another program holds the device), is reported at the next
-    ``play`` or ``check``.
+    player that exits with an error is reported at the next ``play`` or ``check``. So is one that
+    hangs (as ``aplay`` waits while another program holds the device): still running
+    ``HANG_AFTER_S`` after its sound should have ended, or, while sounds come faster than that
+    (a hazard repeating every second), still running ``OVERRUN_S`` after its end when the next
+    sound comes, twice in a row.
     """
 
     name = "command"
     PROBE_TIMEOUT_S = 3.0
     HANG_AFTER_S = 2.0
+    OVERRUN_S = 0.25  # a player's own start and drain take well under this
+    OVERRUNS = 2
 
     def __init__(self, sample_rate_hz: int = 44100, commands: Sequence[Sequence[str]] = PLAYER_COMMANDS):
         found = next(((shutil.which(c[0]), c) for c in commands if shutil.which(c[0])), None)
@@ -221,6 +225,7 @@ class CommandSink:
         self._stopped_by_us = False
         self._sound_s = 0.0  # the length of the sound the player was given
         self._started_s = 0.0  # time.monotonic() when it was started
+        self._overruns = 0  # players in a row still running when the next sound came, past their sound's end
         self.play(np.zeros((sample_rate_hz // 20, 2), np.float32), 0.0)
         try:
             code = self._process.wait(timeout=self.PROBE_TIMEOUT_S)
@@ -256,6 +261,14 @@ class CommandSink:
 
     def play(self, samples: np.ndarray, at_s: float, sound: Sound | None = None) -> None:
         self.check()
+        process = self._process
+        if process is not None and not self._stopped_by_us:
+            overran_s = time.monotonic() - self._started_s - self._sound_s
+            self._overruns = self._overruns + 1 if process.poll() is None and overran_s > self.OVERRUN_S else 0
+            if self._overruns >= self.OVERRUNS:
+                raise AudioError(f"{self.name}: {self._overruns} players in a row were still running "
+                                 f"{overran_s:.1f} s or more after their sound should have ended (they hang: another "
+                                 "program holding the sound device?)")
         self._stop_current()
         path = next(self._files)
         with wave.open(str(path), "wb") as w:

@@ -113,7 +113,8 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
     try:
         event_log = _open_event_log(config)
         # a folder of the caregiver's own sounds with a problem is refused, with the shipped fault sound
-        problems = sound_problems(config.audio.sounds_dir) if config.audio.sounds_dir is not None else []
+        problems = (sound_problems(config.audio.sounds_dir, config.audio.sample_rate_hz)
+                    if config.audio.sounds_dir is not None else [])
         sounds = SoundBank(config.audio.sample_rate_hz, None if problems else config.audio.sounds_dir)
         sink = _open_audio(config, clock, event_log)
         if problems:

@@ -29,8 +29,9 @@ class SoundBank:
     """The warning sounds as mono float32 at ``sample_rate_hz``, loaded from WAV files.
 
     ``directory`` defaults to the shipped sounds (:func:`walkaid.resources.shipped_dir`). A missing
-    or unreadable file is logged and the sound made from its signal (:mod:`walkaid.runtime.tones`),
-    so a damaged install still warns, with six sounds the wearer can tell apart.
+    or unusable file (:func:`read_sound`) is logged and the sound made from its signal
+    (:mod:`walkaid.runtime.tones`), so a damaged install still warns, with six sounds the wearer can
+    tell apart; two files that sound alike are logged.
     """
 
     def __init__(self, sample_rate_hz: int = 44100, directory: str | Path | None = None):
@@ -40,10 +41,12 @@ class SoundBank:
         for sound in Sound:
             path = self.directory / f"{sound.value}.wav"
             try:
-                self.samples[sound] = _read_wav_mono(path, sample_rate_hz)
-            except (OSError, wave.Error, EOFError, ValueError) as exc:
-                log.error("sound %s unusable (%s); making it from its signal instead", path, exc)
+                self.samples[sound] = read_sound(path, sound, sample_rate_hz)
+            except Exception as exc:  # a bad file of any kind: the wearer still hears this sound
+                log.error("sound %s unusable (%s); making it from its signal instead", path, _reason(exc))
                 self.samples[sound] = tones.make(sound.value, sample_rate_hz)
+        for line in alike_lines(self.samples):
+            log.warning("%s: %s", self.directory, line)
 
     @property
     def durations_s(self) -> dict[Sound, float]:
@@ -86,46 +89,47 @@ def sounds_dir_error(directory: str | Path, problems: list[str]):
                      "null = the sounds shipped with walkaid)")
 
 
-def check_sounds_dir(directory: str | Path) -> None:
+def check_sounds_dir(directory: str | Path, sample_rate_hz: int = 44100) -> None:
     """A :class:`UserError` naming every unusable file of a folder given as ``audio.sounds_dir``.
 
     `walkaid config check` and `walkaid run` refuse such a folder; elsewhere (replay, tune)
     :class:`SoundBank` makes the unusable sounds from their signals and logs it.
     """
-    problems = sound_problems(directory)
+    problems = sound_problems(directory, sample_rate_hz)
     if problems:
         raise sounds_dir_error(directory, problems)
 
 
-def sound_problems(directory: str | Path) -> list[str]:
-    """What makes a folder of warning sounds unusable, one line per file, then any two that sound alike
-    ([] = all six are fine and distinct)."""
+def sound_problems(directory: str | Path, sample_rate_hz: int = 44100) -> list[str]:
+    """What makes a folder of warning sounds unusable at the output rate ``sample_rate_hz``, one line per
+    file, then the sounds that sound alike ([] = all six are fine and distinct)."""
     problems, read = [], {}
     for sound in Sound:
         path = Path(directory) / f"{sound.value}.wav"
         try:
-            read[sound] = _read_wav_mono(path, 44100)
-            heard = band_rms(read[sound], 44100)
-            if sound in WARNING_SOUNDS and heard < MIN_WARNING_RMS:
-                problems.append(f"{sound.value}.wav: too quiet for a warning (RMS {heard:.3f} of full scale over its loudest "
-                                f"{1000 * LOUDEST_S:.0f} ms, at least {MIN_WARNING_RMS:g}: the shipped {sound.value}.wav "
-                                "has more than twice that, so that the lowest volume is still heard)")
+            read[sound] = read_sound(path, sound, sample_rate_hz)
         except FileNotFoundError:
             problems.append(f"{sound.value}.wav is missing")
-        except (OSError, wave.Error, EOFError, ValueError) as exc:
+        except Exception as exc:  # whatever is wrong with a file is said, never a crash
             problems.append(f"{sound.value}.wav: {_reason(exc)}")
-    groups: list[list[Sound]] = []  # the sounds that match the first of their group
-    for sound, data in read.items():
-        group = next((g for g in groups if _alike(read[g[0]], data)), None)
+    return problems + alike_lines(read)
+
+
+def alike_lines(samples: dict[Sound, np.ndarray]) -> list[str]:
+    """A line for each group of sounds that sound the same (the first of a group and each like it)."""
+    groups: list[list[Sound]] = []
+    for sound, data in samples.items():
+        group = next((g for g in groups if _alike(samples[g[0]], data)), None)
         if group is None:
             groups.append([sound])
         else:
             group.append(sound)
+    lines = []
     for group in (g for g in groups if len(g) > 1):
         names = [f"{s.value}.wav" for s in group]
-        problems.append(f"{', '.join(names[:-1])} and {names[-1]} sound the same (the wearer could not tell their "
-                        "meanings apart)")
-    return problems
+        lines.append(f"{', '.join(names[:-1])} and {names[-1]} sound the same (the wearer could not tell their "
+                     "meanings apart)")
+    return lines
 
 
 def _reason(exc: BaseException) -> str:
@@ -134,16 +138,20 @@ def _reason(exc: BaseException) -> str:
         return "not a whole WAV file (it ends before its header does: empty, or cut short)"
     if isinstance(exc, wave.Error):
         return f"not a WAV file that can be read ({exc or 'no RIFF header'})"
-    return str(exc) or type(exc).__name__
+    if isinstance(exc, (ValueError, OSError)) and str(exc):
+        return str(exc)
+    return f"not a WAV file that can be read (a damaged header: {type(exc).__name__}{f': {exc}' if str(exc) else ''})"
 
 
 def _alike(a: np.ndarray, b: np.ndarray) -> bool:
-    """Two sounds of the same length whose waveforms match, whatever their levels."""
-    if len(a) != len(b):
-        return False
+    """Two sounds whose waveforms match at some delay, whatever their levels and polarity."""
     a, b = a - a.mean(), b - b.mean()
     scale = float(np.linalg.norm(a) * np.linalg.norm(b))
-    return scale > 0 and float(np.dot(a, b)) / scale > SAME_SOUND_CORRELATION
+    if scale == 0:
+        return False
+    size = 1 << (len(a) + len(b) - 1).bit_length()
+    correlation = np.fft.irfft(np.fft.rfft(a, size) * np.conj(np.fft.rfft(b, size)), size)
+    return float(np.max(np.abs(correlation))) / scale > SAME_SOUND_CORRELATION
 
 
 def band_rms(data: np.ndarray, rate_hz: int) -> float:
@@ -158,7 +166,31 @@ def band_rms(data: np.ndarray, rate_hz: int) -> float:
     return float(np.sqrt(np.max(energy[window:] - energy[:-window]) / window))
 
 
-def _read_wav_mono(path: Path, sample_rate_hz: int) -> np.ndarray:
+def read_sound(path: Path, sound: Sound, sample_rate_hz: int) -> np.ndarray:
+    """``sound``'s file as mono float32 at ``sample_rate_hz``; ValueError (or the wave module's errors) when it
+    cannot serve as that sound: not 16-bit PCM, a sample rate outside ``RATE_RANGE_HZ``, cut short, too
+    short or long, or not heard at the output rate (and a warning sound too quiet)."""
+    data, rate = _read_wav_mono(path)
+    out = resample(data, rate, sample_rate_hz)
+    heard = band_rms(out, sample_rate_hz)
+    low, high = AUDIBLE_BAND_HZ[0], min(AUDIBLE_BAND_HZ[1], sample_rate_hz / 2)
+    at = f" played at {sample_rate_hz} Hz (audio.sample_rate_hz)" if sample_rate_hz < rate else ""
+    if heard < MIN_BAND_RMS:
+        raise ValueError(f"not heard as a sound{at}: RMS {heard:.3f} of full scale over its loudest {1000 * LOUDEST_S:.0f} ms "
+                         f"between {low:g} and {high:g} Hz, where the warnings are heard, at least {MIN_BAND_RMS:g} (a "
+                         "constant offset, a click or a tone outside that band gives almost none)")
+    if sound in WARNING_SOUNDS and heard < MIN_WARNING_RMS:
+        raise ValueError(f"too quiet for a warning{at} (RMS {heard:.3f} of full scale over its loudest {1000 * LOUDEST_S:.0f} "
+                         f"ms, at least {MIN_WARNING_RMS:g}: the shipped {sound.value}.wav has more than twice that, so "
+                         "that the lowest volume is still heard)")
+    return out
+
+
+STREAMED_SIZE = 0xFFFFFF00  # ffmpeg writing to a pipe leaves the sizes at 0xFFFFFFFF: the data runs to the end
+
+
+def _read_wav_mono(path: Path) -> tuple[np.ndarray, int]:
+    """The file's samples, mixed down to mono float32, and its sample rate."""
     with wave.open(str(path), "rb") as w:
         if w.getsampwidth() != 2:
             raise ValueError("only 16-bit PCM WAV files are supported")
@@ -170,18 +202,14 @@ def _read_wav_mono(path: Path, sample_rate_hz: int) -> np.ndarray:
     if data.size == 0:
         raise ValueError("empty sound")
     data = data.reshape(-1, channels).mean(axis=1)
-    if len(data) < declared:
-        raise ValueError(f"cut short: its header says {declared / rate:.2f} s, it holds {len(data) / rate:.2f} s")
+    streamed = declared * 2 * channels >= STREAMED_SIZE
+    if not streamed and len(data) < declared - max(1, int(0.01 * rate)):  # a few ms short: a chunk the header miscounts
+        raise ValueError(f"cut short: its header says {declared / rate:.3f} s, it holds {len(data) / rate:.3f} s")
     if len(data) / rate < MIN_SOUND_S:
-        raise ValueError(f"{1000 * len(data) / rate:.0f} ms long (at least {1000 * MIN_SOUND_S:.0f} ms is heard as a sound)")
+        raise ValueError(f"{1000 * len(data) / rate:.3g} ms long (at least {1000 * MIN_SOUND_S:.0f} ms is heard as a sound)")
     if len(data) / rate > MAX_SOUND_S:
         raise ValueError(f"{len(data) / rate:.1f} s long (at most {MAX_SOUND_S:g} s: a sound holds up every other)")
-    heard = band_rms(data, rate)
-    if heard < MIN_BAND_RMS:
-        low, high = AUDIBLE_BAND_HZ
-        raise ValueError(f"almost silent (RMS {heard:.3f} of full scale over its loudest {1000 * LOUDEST_S:.0f} ms between "
-                         f"{low:g} and {high:g} Hz, at least {MIN_BAND_RMS:g} is heard)")
-    return resample(data, rate, sample_rate_hz)
+    return data, rate
 
 
 def resample(data: np.ndarray, rate_hz: int, to_rate_hz: int) -> np.ndarray:
