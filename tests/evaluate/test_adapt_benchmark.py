@@ -38,10 +38,17 @@ def test_the_caregiver_excludes_every_blocked_stretch_padded_and_merged():
     assert caregiver_excludes(t, np.ones(12), pad_s=1.0) == []
 
 
-def test_kept_warnings_allows_one_fewer():
-    b = lambda before, after: {"before": {"hazards_warned": before}, "after": {"hazards_warned": after}}  # noqa: E731
+def test_kept_warnings_allows_one_fewer_and_a_refused_building_is_not_counted():
+    from walkaid.evaluate.adapt_benchmark import kept_line
+
+    b = lambda before, after, refused=None: {"before": {"hazards_warned": before}, "after": {"hazards_warned": after},  # noqa: E731
+                                             "refused": refused}
     assert kept_warnings(b(5, 5)) and kept_warnings(b(5, 4)) and kept_warnings(b(2, 7))
     assert not kept_warnings(b(5, 3))
+    # found by an audit: a refused adaptation, scored as before, counted as keeping its warnings
+    assert kept_line([b(5, 5), b(5, 3), b(4, 4, "too little clear walking")]).startswith(
+        "Buildings that warn of at least as many hazards after as before, within one: **1 of 2 adapted** (1 refused, "
+        "not counted: scored as before)")
 
 
 def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny_fp32):

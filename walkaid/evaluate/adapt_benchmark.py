@@ -209,8 +209,18 @@ def _calibration(c: dict | None) -> str:
 
 
 def kept_warnings(building: dict) -> bool:
-    """After adapting, the building warns of at least as many hazards as before, within one."""
+    """After adapting, the building warns of at least as many hazards as before, within one (a refused
+    adaptation, scored as before, is not counted: see :func:`kept_line`)."""
     return building["after"]["hazards_warned"] >= building["before"]["hazards_warned"] - 1
+
+
+def kept_line(buildings: list[dict]) -> str:
+    """The claim's count over the buildings that were adapted, the refused ones named apart."""
+    adapted = [b for b in buildings if not b.get("refused")]
+    refused = len(buildings) - len(adapted)
+    return (f"Buildings that warn of at least as many hazards after as before, within one: **{sum(map(kept_warnings, adapted))} "
+            f"of {len(adapted)} adapted**" + (f" ({refused} refused, not counted: scored as before)" if refused else "")
+            + ". Always UNSAFE would keep them all; the false alarms beside it, with its own, say what that costs.")
 
 
 def bounded(building: dict) -> bool:
@@ -221,7 +231,6 @@ def bounded(building: dict) -> bool:
 
 def results_markdown(results: dict) -> str:
     pooled, buildings = results["pooled"], results["per_building"]
-    kept = sum(kept_warnings(b) for b in buildings)
     lines = [f"# Adapting from one guided walk, on {len(buildings)} unseen buildings", "",
              f"Regenerate: `{results['command']}`", "",
              f"Model: `{results['model_file']}`. Per building: a {results['guided_s']:g} s guided walk (walk seed = seed + "
@@ -240,11 +249,14 @@ def results_markdown(results: dict) -> str:
         lines.append(f"| {TITLES[row]} | {r['hazards_scored']} | {_pct(r['warned_fraction'])} | {_pct(r['walls_warned_fraction'])} | "
                      f"{r['clear_walking_min']:.1f} | {_num(r['false_alarms_per_10min'])} | {_pct(r['clear_time_unsafe_fraction'])} | "
                      f"{_num(r['per_frame']['balanced_accuracy'])} |")
-    lines += ["", f"Buildings that warn of at least as many hazards after as before, within one: **{kept} of {len(buildings)}**.",
-              "", "## Per building", "",
+    lines += ["", kept_line(buildings), "", "## Per building", "",
+              "Beside each building's figures, in brackets: the oracle (truth as p) for hazards warned, always UNSAFE for "
+              "false alarms and clear time UNSAFE (never UNSAFE warns of none and raises none); of the guided walk's "
+              "excluded stretches, always UNSAFE warns of all and never UNSAFE of none.", "",
               "| seed | frames learnt | output calibration | guided walk: excluded stretches warned | logit offset "
               "| hazards | warned before → after (oracle) "
-              "| false alarms /10 min before → after | clear time UNSAFE before → after | kept warnings |",
+              "| false alarms /10 min before → after (always UNSAFE) | clear time UNSAFE before → after (always UNSAFE) "
+              "| kept warnings |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for b in buildings:
         k = b.get("caregiver_warnings") or {}
@@ -254,9 +266,11 @@ def results_markdown(results: dict) -> str:
         lines.append(f"| {b['seed']} | {b['train_frames']} | {_calibration(b.get('output_calibration'))} | {stretches} | {offset} | "
                      f"{b['before']['hazards_scored']} | "
                      f"{b['before']['hazards_warned']} → {b['after']['hazards_warned']} ({b['oracle']['hazards_warned']}) | "
-                     f"{_num(b['before']['false_alarms_per_10min'])} → {_num(b['after']['false_alarms_per_10min'])} | "
-                     f"{_pct(b['before']['clear_time_unsafe_fraction'])} → {_pct(b['after']['clear_time_unsafe_fraction'])} | "
-                     f"{'yes' if kept_warnings(b) else 'no'} |")
+                     f"{_num(b['before']['false_alarms_per_10min'])} → {_num(b['after']['false_alarms_per_10min'])} "
+                     f"({_num(b['always_unsafe']['false_alarms_per_10min'])}) | "
+                     f"{_pct(b['before']['clear_time_unsafe_fraction'])} → {_pct(b['after']['clear_time_unsafe_fraction'])} "
+                     f"({_pct(b['always_unsafe']['clear_time_unsafe_fraction'])}) | "
+                     f"{'refused' if b['refused'] else 'yes' if kept_warnings(b) else 'no'} |")
     skipped = [b for b in buildings if (b.get("output_calibration") or {}).get("skipped")]
     if skipped:
         lines += ["", "Output not calibrated:"] + [f"- {b['seed']}: {b['output_calibration']['skipped']}" for b in skipped]
