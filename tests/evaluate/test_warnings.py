@@ -34,6 +34,11 @@ def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model
     assert "oracle (truth as p)" in md and md.startswith("# Warnings in time on 1 building\n")
     # 40 s hold well under 5 min of clear walking: found by a tester, the rates were printed as if they meant much
     assert f"Only {oracle['clear_walking_min']:.1f} min of clear walking in all: one false alarm is" in md
+    # found by an audit: the per-building rows gave the model's false alarms with no floor beside them
+    seed = results["seeds"][0]
+    always_fa = results["per_building"][str(seed)]["always_unsafe"]["false_alarms_per_10min"]
+    row = next(line for line in md.splitlines() if line.startswith(f"| {seed} |"))
+    assert "(model / always UNSAFE)" in md and f" / {always_fa:.2f} |" in row and row.endswith(" / 100.0% |")
     # where it sees: the oracle calls every frame within the horizon blocked and none beyond; the floors all or none
     bands = list(oracle["per_distance"])
     seen = {row: [results[row]["per_distance"][b]["called_blocked_fraction"] for b in bands if results[row]["per_distance"][b]["frames"]]

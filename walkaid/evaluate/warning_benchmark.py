@@ -176,20 +176,26 @@ def results_markdown(results: dict) -> str:
         cells = [band, "blocked" if k < within else "not blocked", str(counts["frames"])]
         cells += [_cell(results[r]["per_distance"][band]["called_blocked_fraction"], "fraction") for r in ROWS]
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "## Per building (model / oracle)", "",
-              "| seed | building | hazards | warned (model / oracle) | walls warned | clear min | false alarms /10 min | clear time UNSAFE |",
+    lines += ["", "## Per building (model / oracle; false alarms and clear time UNSAFE: model / always UNSAFE)", "",
+              "Never UNSAFE warns of nothing and raises no false alarm; the oracle raises none and always UNSAFE warns "
+              "of every hazard and wall.", "",
+              "| seed | building | hazards | warned (model / oracle) | walls warned (model / oracle) | clear min "
+              "| false alarms /10 min (model / always UNSAFE) | clear time UNSAFE (model / always UNSAFE) |",
               "|---|---|---|---|---|---|---|---|"]
     for seed, b in results["per_building"].items():
-        m, o = b["model"], b["oracle"]
+        m, o, a = b["model"], b["oracle"], b["always_unsafe"]
         lines.append(f"| {seed} | {b['building']} | {m['hazards_scored']} | {_cell(m['warned_fraction'], 'warned_fraction')} / "
-                     f"{_cell(o['warned_fraction'], 'warned_fraction')} | {_cell(m['walls_warned_fraction'], 'walls_warned_fraction')} | "
-                     f"{m['clear_walking_min']:.1f} | {_cell(m['false_alarms_per_10min'], '')} | "
-                     f"{_cell(m['clear_time_unsafe_fraction'], 'clear_time_unsafe_fraction')} |")
+                     f"{_cell(o['warned_fraction'], 'warned_fraction')} | {_cell(m['walls_warned_fraction'], 'walls_warned_fraction')} / "
+                     f"{_cell(o['walls_warned_fraction'], 'walls_warned_fraction')} | "
+                     f"{m['clear_walking_min']:.1f} | {_cell(m['false_alarms_per_10min'], '')} / {_cell(a['false_alarms_per_10min'], '')} | "
+                     f"{_cell(m['clear_time_unsafe_fraction'], 'clear_time_unsafe_fraction')} / "
+                     f"{_cell(a['clear_time_unsafe_fraction'], 'clear_time_unsafe_fraction')} |")
     return "\n".join(lines) + "\n"
 
 
 def plot_results(path: Path, results: dict) -> Path:
-    """Per building: share of hazards warned in time and false alarms per 10 min, model beside the oracle."""
+    """Per building: share of hazards warned in time and false alarms per 10 min, the model beside the oracle
+    and always UNSAFE (never UNSAFE: no warning, no false alarm)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -198,14 +204,14 @@ def plot_results(path: Path, results: dict) -> Path:
     seeds = list(results["per_building"])
     x = np.arange(len(seeds))
     fig, (a, b) = plt.subplots(2, 1, figsize=(max(6, 0.6 * len(seeds) + 2), 5.5), dpi=100, sharex=True)
-    for offset, row, colour in ((-0.2, "model", "tab:blue"), (0.2, "oracle", "tab:green")):
+    for offset, row, colour in ((-0.27, "model", "tab:blue"), (0.0, "oracle", "tab:green"), (0.27, "always_unsafe", "0.6")):
         warned = [results["per_building"][s][row]["warned_fraction"] for s in seeds]
         false = [results["per_building"][s][row]["false_alarms_per_10min"] for s in seeds]
-        a.bar(x + offset, [np.nan if v is None else 100 * v for v in warned], 0.4, color=colour, label=ROW_TITLES[row])
-        b.bar(x + offset, [np.nan if v is None else v for v in false], 0.4, color=colour)
+        a.bar(x + offset, [np.nan if v is None else 100 * v for v in warned], 0.27, color=colour, label=ROW_TITLES[row])
+        b.bar(x + offset, [np.nan if v is None else v for v in false], 0.27, color=colour)
     a.set_ylabel("hazards warned in time (%)")
     a.set_ylim(0, 105)
-    a.legend(fontsize=8, loc="lower right")
+    a.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False)  # above: bars reach 100%
     b.set_ylabel("false alarms / 10 min clear")
     b.set_xticks(x, seeds, rotation=45, fontsize=8)
     b.set_xlabel("seed (building)")
