@@ -247,3 +247,29 @@ def test_the_video_shows_each_sound_while_it_plays_and_no_longer(tmp_path):
         video_module.compose = real
     assert shown == [(0.0, "ready"), (1 / 3, None), (13.0, "hazard"), (13 + 1 / 3, "hazard"), (13 + 2 / 3, None), (14.0, "fault")]
     assert (tmp_path / "v.mp4").stat().st_size > 0
+
+
+def test_a_walk_with_hand_labels_only_is_scored_beside_the_labels_and_both_constant_answers(sim_walk, tiny_model, tmp_path):
+    """Found by an audit: "per-frame accuracy against hand labels: 0.941" had no floor, though always traversable
+    scored 0.693 there."""
+    import shutil
+
+    from walkaid.data.walk import LabelRow
+    from walkaid.data.walk_writer import write_labels
+    from walkaid.replay.report import console_summary
+
+    walk = tmp_path / "walk"
+    shutil.copytree(sim_walk, walk)
+    (walk / "truth.csv").unlink()
+    write_labels(walk, [LabelRow(f, f / 3.0, int(f % 4 != 0), "hand") for f in range(18)])  # 3 of 4 traversable
+    summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
+    pf, refs = summary["metrics"]["per_frame"], summary["references"]
+    assert refs["oracle"]["per_frame"]["balanced_accuracy"] == refs["oracle"]["per_frame"]["accuracy"] == 1.0
+    assert refs["always_unsafe"]["per_frame"]["balanced_accuracy"] == refs["never_unsafe"]["per_frame"]["balanced_accuracy"] == 0.5
+    never, always = refs["never_unsafe"]["per_frame"]["accuracy"], refs["always_unsafe"]["per_frame"]["accuracy"]
+    assert never > 0.6 and never + always == pytest.approx(1.0)  # "always traversable" looks good by accuracy alone
+    lines = console_summary(summary, tmp_path / "out")
+    assert f"per-frame balanced accuracy against {pf['frames']} hand labels: {pf['balanced_accuracy']:.3f}" in lines
+    assert "  oracle (truth as p): 1.000 (accuracy 1.000)" in lines and "  always UNSAFE (p = 0): 0.500" in lines
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "Summary (hand labels" in html and "never UNSAFE (p = 1)" in html

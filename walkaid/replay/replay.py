@@ -381,7 +381,13 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
         from walkaid.replay.metrics import frame_scores
 
         known = arrays["truth"] >= 0
-        summary["metrics"] = {"per_frame": frame_scores(arrays["p"][known], arrays["unsafe"][known], arrays["truth"][known])}
+        p, unsafe, labels = arrays["p"][known], arrays["unsafe"][known], arrays["truth"][known]
+        free = labels.astype(bool)
+        summary["metrics"] = {"per_frame": frame_scores(p, unsafe, labels)}
+        # beside it on the same frames: both constant answers, and the labels themselves (their own state, no hysteresis)
+        summary["references"] = {name: {"per_frame": frame_scores(ref_p, ref_unsafe, labels)} for name, ref_p, ref_unsafe in (
+            ("oracle", free.astype(float), ~free), ("always_unsafe", np.zeros(len(p)), np.ones(len(p), bool)),
+            ("never_unsafe", np.ones(len(p)), np.zeros(len(p), bool)))}
     return summary
 
 

@@ -246,12 +246,21 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:g} s; a false alarm is each unbroken "
             "spell of UNSAFE during clear walking, however the alarm began.</p>")
     elif metrics.get("per_frame"):
-        pf = metrics["per_frame"]
-        parts.append("<h2>Summary (hand labels)</h2><table>" + _rows([
-            ("labelled frames", str(pf["frames"])),
-            ("per-frame accuracy / precision (p ≥ 0.5)", f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
-            ("SAFE/UNSAFE state accuracy", _fmt(pf["state_accuracy"], 3)),
-        ]) + "</table>")
+        columns = [("model", metrics)] + [(REFERENCES[k], summary["references"][k]) for k in REFERENCES
+                                          if k in (summary.get("references") or {})]
+        head = "<tr><th></th>" + "".join(f"<th>{html.escape(title)}</th>" for title, _ in columns) + "</tr>"
+
+        def row(label: str, value) -> str:
+            return f"<tr><th>{html.escape(label)}</th>" + "".join(
+                f"<td>{html.escape(value(m['per_frame']))}</td>" for _, m in columns) + "</tr>"
+
+        parts.append(f"<h2>Summary (hand labels, {metrics['per_frame']['frames']} labelled frames)</h2><p>Beside the model, "
+                     "on the same frames: the labels themselves (their own SAFE/UNSAFE, without the hysteresis's delay) "
+                     "and the two constant answers.</p><table>" + head + "".join([
+                         row("per-frame balanced accuracy (p ≥ 0.5)", lambda pf: _fmt(pf["balanced_accuracy"], 3)),
+                         row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
+                         row("SAFE/UNSAFE state accuracy (balanced)", lambda pf: _fmt(pf["state_accuracy"], 3)),
+                     ]) + "</table>")
     else:
         parts.append("<p>No ground truth in this input: the timeline shows what the aid did, not whether it was right. "
                      "To score it, write down what was in the way in a hazards.csv beside the walk (README: \"Checking "
@@ -321,7 +330,11 @@ def console_summary(summary: dict, out_dir) -> str:
                          f"{r['walls_warned']} of {r['walls_scored']}, " + (f"{fa:.1f} false alarms per 10 min, UNSAFE "
                          f"{100 * u:.0f}% of clear walking" if fa is not None else "no clear walking"))
     elif m.get("per_frame"):
-        lines.append(f"per-frame accuracy against hand labels: {m['per_frame']['accuracy']:.3f}")
+        pf, references = m["per_frame"], summary.get("references") or {}
+        lines.append(f"per-frame balanced accuracy against {pf['frames']} hand labels: {pf['balanced_accuracy']:.3f} "
+                     f"(accuracy {pf['accuracy']:.3f})")
+        lines += [f"  {REFERENCES[k]}: {references[k]['per_frame']['balanced_accuracy']:.3f} "
+                  f"(accuracy {references[k]['per_frame']['accuracy']:.3f})" for k in REFERENCES if k in references]
     speed = summary.get("speed") or {}
     if speed.get("x_realtime"):
         lines.append(f"speed: {speed['x_realtime']:.1f}x real time")
