@@ -56,7 +56,7 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     counts = re.search(r"Of the 180 frames, (\d+) were learnt from, (\d+) before the held-out part left out and the last "
                        r"(\d+) held out", printed)
     assert counts and sum(int(n) for n in counts.groups()) == 180  # found by a review: the line did not add up
-    assert set(read_metadata(out)["adapted"]["held_out_references"]) == {"always_unsafe", "never_unsafe"}
+    assert set(read_metadata(out)["adapted"]["held_out_references"]) == {"always_unsafe", "never_unsafe", "caregiver"}
     adapted = read_metadata(out)["adapted"]
     assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
     assert adapted["settings"]["lam"] == adapted["invgen_lambda"] is not None  # the lambda it was fine-tuned with
@@ -241,6 +241,9 @@ def test_the_held_out_figures_come_with_both_floors_under_the_same_count():
     assert always["clear_unsafe_fraction"] == 1.0 and always["false_alarms"] == 1  # however it began: not 0
     assert never["clear_unsafe_fraction"] == 0.0 and never["false_alarms"] == 0
     assert adapt.held_out_references([t], loop, None)["always_unsafe"]["false_alarms"] == 1
+    # the ceiling computed, not written in (found by an audit): UNSAFE in the excluded stretch, clear after it, no alarm
+    word = refs["caregiver"]
+    assert word["false_alarms"] == 0 and word["clear_unsafe_fraction"] == 0.0
 
 
 def test_the_held_out_part_is_counted_through_the_live_loop_as_the_benchmark_counts_it():

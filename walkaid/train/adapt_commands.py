@@ -157,9 +157,10 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
                  f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
                  f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
                  f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
-    always, never = (summary["held_out_references"][k] for k in ("always_unsafe", "never_unsafe"))
+    always, never, word = (summary["held_out_references"][k] for k in ("always_unsafe", "never_unsafe", "caregiver"))
     lines.append(f"  beside it, under the same count: always UNSAFE {always['per_10min']:.2f} and {always['clear_unsafe_fraction']:.1%}, "
-                 f"never UNSAFE {never['per_10min']:.2f} and {never['clear_unsafe_fraction']:.1%}, the caregiver's word 0.00 and 0.0%")
+                 f"never UNSAFE {never['per_10min']:.2f} and {never['clear_unsafe_fraction']:.1%}, the caregiver's word "
+                 f"{word['per_10min']:.2f} and {word['clear_unsafe_fraction']:.1%}")
     k = summary["caregiver_warnings"]
     if k.get("stretches"):
         capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
