@@ -31,7 +31,7 @@ def test_a_frame_at_the_threshold_is_traversable_for_every_scorer_and_the_hyster
     assert metrics.confusion_at(p, y) == {"tp": 2, "fn": 0, "tn": 1, "fp": 0}
     assert accuracy(p, y, 0.5) == 1.0
     assert evaluate_metrics.balanced_accuracy(p, y) == 1.0
-    assert frame_scores(p, np.zeros(3, bool), y.astype(bool))["balanced_accuracy"] == 1.0
+    assert frame_scores(p, y.astype(bool))["balanced_accuracy"] == 1.0
     at, below = torch.tensor([0.5]), torch.tensor([0.4999])
     assert compare((at, at), (torch.tensor([0.7]), at)).decision_flips == 0
     assert compare((at, at), (below, at)).decision_flips == 1

@@ -190,7 +190,7 @@ def test_the_replay_shows_the_ceiling_and_both_floors_beside_the_model(tmp_path,
     assert r["oracle"]["hazards_warned"] == r["oracle"]["hazards_scored"] == 1 and r["oracle"]["false_alarms"] == 0
     assert r["always_unsafe"]["hazards_warned"] == 1 and r["always_unsafe"]["clear_time_unsafe_fraction"] == 1.0
     assert r["always_unsafe"]["false_alarms"] >= 1  # it alarms through clear walking: not "no false alarm"
-    assert r["never_unsafe"]["hazards_warned"] == 0 and r["never_unsafe"]["per_frame"]["state_accuracy"] == 0.5
+    assert r["never_unsafe"]["hazards_warned"] == 0 and r["never_unsafe"]["per_frame"]["balanced_accuracy"] == 0.5
     printed = console_summary(summary, tmp_path / "out")
     assert "oracle (truth as p): 1 of 1 warned" in printed and "never UNSAFE (p = 1): 0 of 1 warned" in printed
     html = (tmp_path / "out" / "report.html").read_text()

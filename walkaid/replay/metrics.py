@@ -39,9 +39,10 @@ exactly these definitions:
 - **per frame**: ``p >= 0.5`` predicts traversable (:func:`walkaid.metrics.called_traversable`, the
   rule of training and evaluation too). The balanced
   accuracy (mean of the traversable and blocked recalls) leaves out frames whose corridor
-  distance lies within ``ambiguous_band_m`` of the horizon. The state accuracy is balanced
-  too (SAFE on traversable frames, UNSAFE on blocked ones, averaged), so "never UNSAFE" scores
-  0.5 on any walk.
+  distance lies within ``ambiguous_band_m`` of the horizon. (The SAFE/UNSAFE state is not scored
+  frame by frame: through the hysteresis it lags the truth by the dwells, so the truth itself
+  scored 0.81-0.87 on it and a model could score above it; the state is scored by the warnings
+  and false alarms above.)
 - **where it sees** (``per_distance``): the frames called blocked (``p < 0.5``) per band of
   corridor distance (:data:`DISTANCE_BANDS_M`): the bands up to the horizon are blocked by the
   truth, the one beyond it (up to ``horizon_m + clear_margin_m``) and "farther or nothing" are
@@ -243,15 +244,13 @@ def false_alarm_starts(unsafe: np.ndarray, clear: np.ndarray) -> np.ndarray:
     return alarmed & ~np.concatenate([[False], alarmed[:-1]])
 
 
-def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
-                 in_band: np.ndarray | None = None) -> dict:
-    """Per-frame scores of ``p >= 0.5`` and of the SAFE/UNSAFE state (see the module docstring).
+def frame_scores(p: np.ndarray, traversable: np.ndarray, in_band: np.ndarray | None = None) -> dict:
+    """Per-frame scores of ``p >= 0.5`` (see the module docstring).
 
     ``in_band`` marks frames left out of the balanced accuracy. NaN where nothing is counted.
     """
     p = np.asarray(p, dtype=np.float64)
     truth = np.asarray(traversable).astype(bool)
-    unsafe = np.asarray(unsafe).astype(bool)
     scored = np.isfinite(p)
     kept = scored & ~(np.zeros(len(p), bool) if in_band is None else np.asarray(in_band, bool))
     every = confusion(called_traversable(p[scored]), truth[scored])
@@ -266,14 +265,7 @@ def frame_scores(p: np.ndarray, unsafe: np.ndarray, traversable: np.ndarray,
         **recalls(counts),
         **counts,
         "precision": _nan_for_none(precision(every)),
-        "state_accuracy": _balanced(~unsafe[truth], unsafe[~truth]),
     }
-
-
-def _balanced(right_when_free: np.ndarray, right_when_blocked: np.ndarray) -> float:
-    """The mean of two recalls; one alone when the other class is absent; NaN when both are."""
-    recalls = [float(np.mean(r)) for r in (right_when_free, right_when_blocked) if r.size]
-    return float(np.mean(recalls)) if recalls else math.nan
 
 
 def _band_edges(d: Definitions) -> list[float]:
@@ -338,7 +330,7 @@ def evaluate(*, t_s: np.ndarray, frame: np.ndarray, p: np.ndarray, unsafe: np.nd
     rows = truth_at_ticks(truth, frame)
     has_row = rows >= 0
     tick_distance = distance[rows[has_row]]
-    per_frame = frame_scores(p[has_row], unsafe[has_row], ~(tick_distance <= d.horizon_m),
+    per_frame = frame_scores(p[has_row], ~(tick_distance <= d.horizon_m),
                              in_band=np.abs(tick_distance - d.horizon_m) <= d.ambiguous_band_m)
 
     encounters = find_encounters(truth, d)

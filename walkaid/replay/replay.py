@@ -375,19 +375,17 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
                       replay_input.first_t_s)
         references = reference_rows(trace, config, HysteresisSettings(**thresholds), recorded_parts(config))
         summary["references"] = {name: {key: m[key] for key in REFERENCE_KEYS} | {"per_frame": {
-            "balanced_accuracy": m["per_frame"]["balanced_accuracy"], "state_accuracy": m["per_frame"]["state_accuracy"]}}
+            "balanced_accuracy": m["per_frame"]["balanced_accuracy"]}}
             for name, m in references.items()}
     elif any(v >= 0 for v in timeline.truth):
         from walkaid.replay.metrics import frame_scores
 
         known = arrays["truth"] >= 0
-        p, unsafe, labels = arrays["p"][known], arrays["unsafe"][known], arrays["truth"][known]
-        free = labels.astype(bool)
-        summary["metrics"] = {"per_frame": frame_scores(p, unsafe, labels)}
-        # beside it on the same frames: both constant answers, and the labels themselves (their own state, no hysteresis)
-        summary["references"] = {name: {"per_frame": frame_scores(ref_p, ref_unsafe, labels)} for name, ref_p, ref_unsafe in (
-            ("oracle", free.astype(float), ~free), ("always_unsafe", np.zeros(len(p)), np.ones(len(p), bool)),
-            ("never_unsafe", np.ones(len(p)), np.zeros(len(p), bool)))}
+        p, labels = arrays["p"][known], arrays["truth"][known]
+        summary["metrics"] = {"per_frame": frame_scores(p, labels)}
+        # beside it on the same frames: the labels themselves and both constant answers
+        summary["references"] = {name: {"per_frame": frame_scores(ref_p, labels)} for name, ref_p in (
+            ("oracle", labels.astype(float)), ("always_unsafe", np.zeros(len(p))), ("never_unsafe", np.ones(len(p))))}
     return summary
 
 

@@ -220,7 +220,6 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             row("clear walking spent UNSAFE", lambda m: _percent(m["clear_time_unsafe_fraction"])),
             row(f"per-frame balanced accuracy (outside ±{d['ambiguous_band_m']:g} m of the horizon)",
                 lambda m: _fmt(m["per_frame"]["balanced_accuracy"], 3)),
-            row("SAFE/UNSAFE state accuracy (balanced)", lambda m: _fmt(m["per_frame"]["state_accuracy"], 3)),
         ]
         parts.append("<h2>Summary</h2><p>Beside the model: a perfect aid (the walk's truth as p: a simulated walk's "
                      "truth.csv, or the caregiver's hazards.csv) and the two "
@@ -255,11 +254,9 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
                 f"<td>{html.escape(value(m['per_frame']))}</td>" for _, m in columns) + "</tr>"
 
         parts.append(f"<h2>Summary (hand labels, {metrics['per_frame']['frames']} labelled frames)</h2><p>Beside the model, "
-                     "on the same frames: the labels themselves (their own SAFE/UNSAFE, without the hysteresis's delay) "
-                     "and the two constant answers.</p><table>" + head + "".join([
+                     "on the same frames: the labels themselves and the two constant answers.</p><table>" + head + "".join([
                          row("per-frame balanced accuracy (p ≥ 0.5)", lambda pf: _fmt(pf["balanced_accuracy"], 3)),
                          row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
-                         row("SAFE/UNSAFE state accuracy (balanced)", lambda pf: _fmt(pf["state_accuracy"], 3)),
                      ]) + "</table>")
     else:
         parts.append("<p>No ground truth in this input: the timeline shows what the aid did, not whether it was right. "
