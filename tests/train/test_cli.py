@@ -36,6 +36,7 @@ def test_tiny_pipeline_end_to_end(tiny_data, tmp_path, capsys):
     assert 0 < free["val"] < 1 and free["val"] + blocked["val"] == pytest.approx(1.0)
     assert floors["the labels (ceiling)"] == {"val": 1.0, "test": 1.0}
     assert "| always traversable (floor) |" in (run / "summary.md").read_text()
+    assert "| a constant residual (floor) | | | 0.5 | 0.5 | |" in (run / "summary.md").read_text()  # beside the sweep's AUCs
     assert set(load_nets(run / "gonet-t.ckpt")) == {"gen", "invgen", "dis", "temporal"}
     chosen = load_checkpoint(run / "checkpoints" / "invgen.ckpt")["invgen_lambda"]
     assert load_checkpoint(run / "gonet-t.ckpt")["invgen_lambda"] == chosen  # walkaid adapt fine-tunes with it

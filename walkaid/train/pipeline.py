@@ -163,6 +163,9 @@ def write_summary(ctx: Context) -> None:
         md += ["| lambda | val pixel L1 | val feature L1 | AUC R | AUC D | score |", "|---|---|---|---|---|---|"]
         md += [f"| {r['lambda']} | {num(r['val_pixel_l1'])} | {num(r['val_feature_l1'])} | {num(r['auc_R'])} | {num(r['auc_D'])} | {num(r['score'])} |"
                for r in summary["lambda_sweep"]]
+        md += ["| a constant residual (floor) | | | 0.5 | 0.5 | |", "| a perfect ranking (ceiling) | | | 1 | 1 | |", "",
+               "AUC R / D: how often the residual of a blocked validation frame is above a traversable one's; below 0.5 "
+               "it ranks them the wrong way round."]
     md += ["", "## Time per stage (wall seconds)", "", "| stage | s |", "|---|---|"]
     md += [f"| {k} | {v} |" for k, v in summary["stage_wall_s"].items()]
     trained = f"taken from `{taken_from(gan)}`" if taken_from(gan) else f"{gan['epochs']} epochs, {gan['steps']} steps, stopped by {gan['stopped_by']}"
