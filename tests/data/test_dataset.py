@@ -340,6 +340,13 @@ def test_annotate_command(walks, capsys):
     n_pos = int(speed_rule(walk.telemetry, horizon_m=HORIZON_M).sum())
     assert n_pos > 0
     assert f"{n_pos} positive" in out and (walk.labels["source"] == "auto").sum() == n_pos
+    # beside the positives' blocked share: what certifying every frame would give, and how many it certified
+    from walkaid.horizon import truth_traversable
+
+    free = truth_traversable(walk.truth, HORIZON_M)
+    assert f"against {100 * np.mean(free[free >= 0] == 0):.1f}% if every frame were certified" in out
+    certified = speed_rule(walk.telemetry, horizon_m=HORIZON_M)[free == 1].mean()
+    assert f"; {100 * certified:.0f}% of the traversable frames certified)" in out
     assert main(["annotate", str(walks[0].parent / "nope")]) == 2
 
 

@@ -148,6 +148,12 @@ def blocked_share(positive: np.ndarray, traversable: np.ndarray) -> float | None
     return float(np.mean(traversable[known] == 0)) if known.any() else None
 
 
+def certified_share(positive: np.ndarray, traversable: np.ndarray) -> float | None:
+    """The share of the truly traversable frames that the rule certifies (its recall; certifying none scores 0)."""
+    free = traversable == 1
+    return float(np.mean(positive[free])) if free.any() else None
+
+
 @dataclass
 class AnnotationReport:
     """What :func:`annotate_walk` wrote."""
@@ -159,6 +165,8 @@ class AnnotationReport:
     unlabelled: int
     labels_path: Path
     truth_blocked_share: float | None = None  # of the auto positives, where the walk has truth
+    walk_blocked_share: float | None = None  # of all the frames with truth: what certifying every frame would give
+    certified_share: float | None = None  # of the truly traversable frames, how many the rule certified
 
 
 def annotate_walk(walk_dir: str | Path, window_s: float = WINDOW_S, min_speed_mps: float = MIN_SPEED_MPS,
@@ -180,5 +188,12 @@ def annotate_walk(walk_dir: str | Path, window_s: float = WINDOW_S, min_speed_mp
     return AnnotationReport(
         frames=len(walk), positive=len(auto), hand=len(hand), model=len(model),
         unlabelled=len(walk) - len(rows), labels_path=path,
-        truth_blocked_share=None if walk.truth is None else blocked_share(positive, truth_traversable(walk.truth, horizon_m or HORIZON_M)),
+        **({} if walk.truth is None else _against_truth(positive, truth_traversable(walk.truth, horizon_m or HORIZON_M))),
     )
+
+
+def _against_truth(positive: np.ndarray, traversable: np.ndarray) -> dict:
+    """How the rule's positives compare with the truth, beside what certifying every frame would give."""
+    return {"truth_blocked_share": blocked_share(positive, traversable),
+            "walk_blocked_share": blocked_share(np.ones(len(positive), bool), traversable),
+            "certified_share": certified_share(positive, traversable)}

@@ -124,7 +124,10 @@ def _annotate(args: argparse.Namespace) -> int:
     _check_horizon(args)
     for walk in args.walk:
         r = annotate_walk(walk, args.window_s, args.min_speed_mps, args.horizon_m)
-        blocked = "" if r.truth_blocked_share is None else f" ({100 * r.truth_blocked_share:.1f}% of them blocked by the truth)"
+        blocked = "" if r.truth_blocked_share is None else (
+            f" ({100 * r.truth_blocked_share:.1f}% of them blocked by the truth, against {100 * r.walk_blocked_share:.1f}% "
+            "if every frame were certified"
+            + (f"; {100 * r.certified_share:.0f}% of the traversable frames certified)" if r.certified_share is not None else ")"))
         print(f"{walk}: {r.frames} frames: {r.positive} positive (auto){blocked}, {r.hand} hand-labelled kept, "
               f"{r.model} model-labelled kept, {r.unlabelled} unlabelled -> {r.labels_path}")
     return 0
