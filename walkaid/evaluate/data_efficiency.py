@@ -105,18 +105,21 @@ def run_data_efficiency(run: str | Path | None, data: str | Path | None, out: st
     if any(r["from_truth"] for r in table.rows):
         report.note("Where the hand labels ran short, simulator ground truth of other train frames topped the set up "
                     "(the dataset's hand labels are themselves sampled from that ground truth).")
-    _plot(report, table.rows, references.rows[0]["accuracy"])
+    _plot(report, table.rows, references.rows)
     return report.write()
 
 
-def _plot(report: Report, rows: list[dict], always_traversable: float) -> None:
+def _plot(report: Report, rows: list[dict], references: list[dict]) -> None:
+    """Accuracy against labels, with each reference policy's accuracy (both constant answers, the truth) and
+    the balanced accuracy every trivial policy gets."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.4))
     x = [r["used"] for r in rows]
     ax.errorbar(x, [r["accuracy"] for r in rows], yerr=[r["std"] for r in rows], marker="o", capsize=3, label="GONet R+D+F")
     ax.plot(x, [r["balanced"] for r in rows], marker="s", label="GONet R+D+F, balanced")
-    ax.axhline(always_traversable, color="grey", ls="--", lw=1, label="always traversable (accuracy)")
-    ax.axhline(0.5, color="grey", ls=":", lw=1, label="any trivial policy (balanced)")
+    for ref, style in zip(references, ("--", "-.", "-")):  # always traversable, always untraversable, the truth
+        ax.axhline(ref["accuracy"], color="grey", ls=style, lw=1, label=f"{ref['policy']} (accuracy)")
+    ax.axhline(0.5, color="grey", ls=":", lw=1, label="either constant answer (balanced)")
     ax.set_xscale("log")
     ax.set_xlabel("labelled training examples (half traversable)")
     ax.set_ylabel("test accuracy")
