@@ -46,9 +46,10 @@ def test_kept_warnings_allows_one_fewer_and_a_refused_building_is_not_counted():
     assert kept_warnings(b(5, 5)) and kept_warnings(b(5, 4)) and kept_warnings(b(2, 7))
     assert not kept_warnings(b(5, 3))
     # found by an audit: a refused adaptation, scored as before, counted as keeping its warnings
-    assert kept_line([b(5, 5), b(5, 3), b(4, 4, "too little clear walking")]).startswith(
-        "Buildings that warn of at least as many hazards after as before, within one: **1 of 2 adapted** (1 refused, "
-        "not counted: scored as before)")
+    line = kept_line([b(5, 5), b(5, 3), b(1, 1), b(4, 4, "too little clear walking")])
+    assert line.startswith("Buildings that warn of at least as many hazards after as before, within one: **2 of 3 adapted** "
+                           "(1 refused, not counted: scored as before)")
+    assert "never UNSAFE after adapting would keep 1 of them, always UNSAFE all 3" in line  # the floors beside it
 
 
 def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny_fp32):

@@ -273,3 +273,11 @@ def test_a_walk_with_hand_labels_only_is_scored_beside_the_labels_and_both_const
     assert "  oracle (truth as p): 1.000 (accuracy 1.000)" in lines and "  always UNSAFE (p = 0): 0.500" in lines
     html = (tmp_path / "out" / "report.html").read_text()
     assert "Summary (hand labels" in html and "never UNSAFE (p = 1)" in html
+    # labels of one class only: balanced accuracy is undefined, so the recall of that class, named (found by a review)
+    write_labels(walk, [LabelRow(f, f / 3.0, 1, "hand") for f in range(18)])
+    summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False,
+                         force=True)
+    lines = console_summary(summary, tmp_path / "out")
+    assert "per-frame recall of traversable (the labels are all traversable) against 18 hand labels: " in lines
+    assert "  never UNSAFE (p = 1): 1.000 (accuracy 1.000)" in lines and "  always UNSAFE (p = 0): 0.000 (accuracy 0.000)" in lines
+    assert "recall of traversable (the labels are all traversable)" in (tmp_path / "out" / "report.html").read_text()

@@ -218,9 +218,11 @@ def kept_line(buildings: list[dict]) -> str:
     """The claim's count over the buildings that were adapted, the refused ones named apart."""
     adapted = [b for b in buildings if not b.get("refused")]
     refused = len(buildings) - len(adapted)
+    silent = sum(kept_warnings({"before": b["before"], "after": {"hazards_warned": 0}}) for b in adapted)
     return (f"Buildings that warn of at least as many hazards after as before, within one: **{sum(map(kept_warnings, adapted))} "
             f"of {len(adapted)} adapted**" + (f" ({refused} refused, not counted: scored as before)" if refused else "")
-            + ". Always UNSAFE would keep them all; the false alarms beside it, with its own, say what that costs.")
+            + f". A weak criterion: a model never UNSAFE after adapting would keep {silent} of them, always UNSAFE all "
+            f"{len(adapted)}; the warned counts and the false alarms say more.")
 
 
 def bounded(building: dict) -> bool:

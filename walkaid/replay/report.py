@@ -255,7 +255,8 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
 
         parts.append(f"<h2>Summary (hand labels, {metrics['per_frame']['frames']} labelled frames)</h2><p>Beside the model, "
                      "on the same frames: the labels themselves and the two constant answers.</p><table>" + head + "".join([
-                         row("per-frame balanced accuracy (p ≥ 0.5)", lambda pf: _fmt(pf["balanced_accuracy"], 3)),
+                         row(f"per-frame {_hand_label_score(metrics['per_frame'])[1]} (p ≥ 0.5)",
+                             lambda pf: _fmt(_hand_label_score(metrics["per_frame"])[0](pf), 3)),
                          row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
                      ]) + "</table>")
     else:
@@ -295,6 +296,16 @@ def _because(e: dict[str, Any]) -> str:
     return f" ({MISSED_TEXT[e['missed_because']]})" if e.get("missed_because") in MISSED_TEXT else ""
 
 
+def _hand_label_score(pf: dict[str, Any]):
+    """The score of a hand-labelled walk: balanced accuracy, or, when the labels hold one class only (it is then
+    undefined), the recall of that class, named so."""
+    if np.isfinite(pf["balanced_accuracy"]):
+        return (lambda x: x["balanced_accuracy"]), "balanced accuracy"
+    if pf["traversable_frames"]:
+        return (lambda x: x["traversable_recall"]), "recall of traversable (the labels are all traversable)"
+    return (lambda x: x["blocked_recall"]), "recall of blocked (the labels are all blocked)"
+
+
 def _missed_line(e: dict[str, Any]) -> str:
     return f"  missed {e['hazard_type']} {e['hazard_id']} at {e['crossing_t_s']:.1f} s{_because(e)}"
 
@@ -328,10 +339,11 @@ def console_summary(summary: dict, out_dir) -> str:
                          f"{100 * u:.0f}% of clear walking" if fa is not None else "no clear walking"))
     elif m.get("per_frame"):
         pf, references = m["per_frame"], summary.get("references") or {}
-        lines.append(f"per-frame balanced accuracy against {pf['frames']} hand labels: {pf['balanced_accuracy']:.3f} "
-                     f"(accuracy {pf['accuracy']:.3f})")
-        lines += [f"  {REFERENCES[k]}: {references[k]['per_frame']['balanced_accuracy']:.3f} "
-                  f"(accuracy {references[k]['per_frame']['accuracy']:.3f})" for k in REFERENCES if k in references]
+        score, what = _hand_label_score(pf)
+        lines.append(f"per-frame {what} against {pf['frames']} hand labels: {score(pf):.3f} (accuracy {pf['accuracy']:.3f})")
+        lines.append("beside it, on the same frames:")
+        lines += [f"  {REFERENCES[k]}: {score(references[k]['per_frame']):.3f} (accuracy {references[k]['per_frame']['accuracy']:.3f})"
+                  for k in REFERENCES if k in references]
     speed = summary.get("speed") or {}
     if speed.get("x_realtime"):
         lines.append(f"speed: {speed['x_realtime']:.1f}x real time")
