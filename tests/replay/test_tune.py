@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 
 import numpy as np
 import pytest
@@ -74,7 +75,10 @@ def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, ca
     assert (tmp_path / "tuned.yaml.tmp").read_text() == "mine"
     printed = capsys.readouterr().out
     assert "recommended" in printed and "standard" in printed  # the table shows the presets
-    assert "oracle (truth as p): 0 of 1 missed, 0.0 false alarms" in printed  # the ceiling and the floors beside it
+    # the ceiling and the floors beside it, their leads too: always UNSAFE's is the longest there is, the truth loses the dwell
+    oracle = re.search(r"oracle \(truth as p\): 0 of 1 missed, median lead (\d+\.\d) s, 0\.0 false alarms", printed)
+    always = re.search(r"always UNSAFE \(p = 0\): 0 of 1 missed, median lead (\d+\.\d) s", printed)
+    assert oracle and always and float(always[1]) >= float(oracle[1])
     assert "always UNSAFE (p = 0): 0 of 1 missed" in printed and "never UNSAFE (p = 1): 1 of 1 missed" in printed
     assert "% of it UNSAFE." in snippet.read_text()
     assert snippet.read_text().count("hysteresis:") == 1

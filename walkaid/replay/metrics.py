@@ -17,7 +17,10 @@ exactly these definitions:
 - **warned in time**: the state is UNSAFE at ``lead_s`` (1.5 s) before the crossing. The
   **lead** is the time from the start of that UNSAFE span, or from the start of the blocked
   run if the alarm began earlier, to the crossing: a warning cannot be earlier than the
-  hazard's coming into the way, so an alarm that never stops has no longer lead than the truth.
+  hazard's coming into the way. So an alarm that never stops has the longest lead there is,
+  and the truth, through the hysteresis, that less the dwell (``dwell_enter_s``): like "warned",
+  the lead rewards alarming whatever it costs, and is read beside the false alarms (the
+  console, the report and tune print the references' leads beside the model's).
   An alarm carried over from an earlier hazard counts: the wearer was being warned.
 - **walls** (``hazard_type`` ``dead_end``: a wall met head-on) are scored apart from hazards
   (objects, people, glass, drop-offs).

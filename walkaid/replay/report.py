@@ -334,7 +334,8 @@ def console_summary(summary: dict, out_dir) -> str:
             lines.append("beside it, on the same walk and definitions:")
         for key, r in references.items():
             fa, u = r["false_alarms_per_10min"], r["clear_time_unsafe_fraction"]
-            lines.append(f"  {REFERENCES[key]}: {r['hazards_warned']} of {r['hazards_scored']} warned, walls "
+            lead = f", median lead {r['lead_s_median']:.1f} s" if r.get("lead_s_median") is not None else ""
+            lines.append(f"  {REFERENCES[key]}: {r['hazards_warned']} of {r['hazards_scored']} warned{lead}, walls "
                          f"{r['walls_warned']} of {r['walls_scored']}, " + (f"{fa:.1f} false alarms per 10 min, UNSAFE "
                          f"{100 * u:.0f}% of clear walking" if fa is not None else "no clear walking"))
     elif m.get("per_frame"):

@@ -361,7 +361,8 @@ def reference_lines(references: dict[str, dict]) -> str:
         m = references[key]
         fa, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
         walls = f" ({m['walls_scored'] - m['walls_warned']} of {m['walls_scored']} walls)" if m["walls_scored"] else ""
-        lines.append(f"  {title}: {m['hazards_missed']} of {m['hazards_scored']} missed{walls}, "
+        lead = f", median lead {m['lead_s_median']:.1f} s" if m.get("lead_s_median") is not None else ""
+        lines.append(f"  {title}: {m['hazards_missed']} of {m['hazards_scored']} missed{walls}{lead}, "
                      + (f"{fa:.1f} false alarms per 10 min, UNSAFE {100 * unsafe:.1f}%" if fa is not None else "no clear walking"))
     return "\n".join(lines)
 
