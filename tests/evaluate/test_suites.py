@@ -447,8 +447,11 @@ def test_rgbd_dataset_puts_depth_in_a_fourth_channel_and_trains(tmp_path):
     for split in ("train", "val", "test"):
         n = len(np.load(src / split / "images.npy", mmap_mode="r"))
         np.save(src / split / "depth.npy", np.linspace(0, 16, n * 32 * 32).reshape(n, 32, 32).astype(np.float16))
-    (src / "dataset.json").write_text(json.dumps({**meta, "depth": True}))
+        np.save(src / split / "hazard.npy", (np.arange(n) % 3 - 1).astype(np.int8))  # what blocks a frame, as build writes it
+    # found by an audit: the hazard kinds were not copied, so the RGB-D dataset did not load and its row never trained
+    (src / "dataset.json").write_text(json.dumps({**meta, "depth": True, "hazard_types": ["box", "pole"]}))
     ds = load_dataset(write_rgbd_dataset(src, tmp_path / "rgbd"))
+    assert np.array_equal(ds.splits["val"].hazard, load_dataset(src).splits["val"].hazard)
     images, depth = ds.splits["train"].images, load_dataset(src).splits["train"].depth
     assert ds.channels == 4 and images.shape[-1] == 4
     assert np.array_equal(images[..., :3], load_dataset(src).splits["train"].images)

@@ -61,7 +61,8 @@ def write_rgbd_dataset(src: str | Path, out: str | Path, depth_range_m: float = 
             rgbd[start : start + 512, ..., :3] = s.images[start : start + 512]
             rgbd[start : start + 512, ..., 3] = np.round(255 * d / depth_range_m).astype(np.uint8)
         rgbd.flush()
-        for name in ("auto_positive", "hand_label", "truth", "walk", "frame", "t_s"):
+        kinds = ("hazard",) if ds.meta.get("hazard_types") is not None else ()  # what blocks each frame, when recorded
+        for name in ("auto_positive", "hand_label", "truth", "walk", "frame", "t_s", *kinds):
             shutil.copyfile(Path(src) / split / f"{name}.npy", out / split / f"{name}.npy")
     meta = {**ds.meta, "channels": 4, "layout": "mono", "depth": False, "fingerprint": fingerprint(out),
             "rgbd": {"from": str(Path(src).resolve()), "from_fingerprint": ds.fingerprint, "depth_range_m": depth_range_m}}
