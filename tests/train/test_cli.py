@@ -34,7 +34,10 @@ def test_tiny_pipeline_end_to_end(tiny_data, tmp_path, capsys):
     floors = summary["floors_and_ceiling"]  # beside the variants, on the same frames
     free, blocked = floors["always traversable (floor)"], floors["always blocked (floor)"]
     assert 0 < free["val"] < 1 and free["val"] + blocked["val"] == pytest.approx(1.0)
-    assert floors["the labels (ceiling)"] == {"val": 1.0, "test": 1.0}
+    assert floors["the labels (ceiling)"] == {"val": 1.0, "test": 1.0, "val_balanced": 1.0, "test_balanced": 1.0}
+    assert free["val_balanced"] == blocked["val_balanced"] == 0.5  # balanced accuracy: no constant answer games it
+    variant = summary["balanced_accuracy"][summary["temporal"]["variant"]]
+    assert 0 <= variant["val"] <= 1 and "| val balanced | test balanced |" in (run / "summary.md").read_text()
     assert "| always traversable (floor) |" in (run / "summary.md").read_text()
     assert "| a constant residual (floor) | | | 0.5 | 0.5 | |" in (run / "summary.md").read_text()  # beside the sweep's AUCs
     assert set(load_nets(run / "gonet-t.ckpt")) == {"gen", "invgen", "dis", "temporal"}

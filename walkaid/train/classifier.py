@@ -165,6 +165,13 @@ def accuracy(p: np.ndarray, y: np.ndarray, threshold: float) -> float | None:
     return metrics.accuracy(metrics.confusion_at(p, y, threshold))
 
 
+def split_scores(p: np.ndarray, y: np.ndarray, threshold: float, split: str) -> dict[str, float | None]:
+    """``{split}_accuracy`` and ``{split}_balanced`` (the mean of both classes' recalls: what a constant answer
+    cannot game, 0.5 for either) at ``threshold``."""
+    counts = metrics.confusion_at(p, y, threshold)
+    return {f"{split}_accuracy": metrics.accuracy(counts), f"{split}_balanced": metrics.balanced_accuracy(counts)}
+
+
 def train_classifier(ctx: Context) -> dict:
     """Every feature ablation (R, D, F, R+D, D+F, R+F, R+D+F); resumes per ablation."""
     resumed = ctx.resumable("classifier")
@@ -189,8 +196,8 @@ def train_classifier(ctx: Context) -> dict:
                               weight_decay=st.weight_decay, balance=st.truth_labels, hazard=hazard)
         results[features] = {
             **info,
-            "val_accuracy": accuracy(predict(head, stores["val"], val_idx, ctx.device), val_y, st.threshold),
-            "test_accuracy": accuracy(predict(head, stores["test"], test_idx, ctx.device), test_y, st.threshold),
+            **split_scores(predict(head, stores["val"], val_idx, ctx.device), val_y, st.threshold, "val"),
+            **split_scores(predict(head, stores["test"], test_idx, ctx.device), test_y, st.threshold, "test"),
         }
         heads[features] = head
         if ctx.dist.is_main:
@@ -215,9 +222,11 @@ def write_report(ctx: Context, summary: dict) -> None:
     md = ["# GONet feature ablations", "",
           f"{summary['train_frames']} {labels} train frames ({summary['train_positive']} traversable), "
           f"counting {summary['augmented_copies']} augmented copies; val {summary['val_frames']}, test {summary['test_frames']} frames; threshold {summary['threshold']}.", "",
-          "| features | val accuracy | test accuracy | best epoch | val MSE |", "|---|---|---|---|---|"]
-    md += [f"| {k} | {pct(r['val_accuracy'])} | {pct(r['test_accuracy'])} | {r['best_epoch']} | {r['val_loss']:.4f} |"
-           for k, r in summary["ablations"].items()]
+          "| features | val accuracy | test accuracy | val balanced | test balanced | best epoch | val MSE |",
+          "|---|---|---|---|---|---|---|"]
+    md += [f"| {k} | {pct(r['val_accuracy'])} | {pct(r['test_accuracy'])} | {pct(r.get('val_balanced'))} | "
+           f"{pct(r.get('test_balanced'))} | {r['best_epoch']} | {r['val_loss']:.4f} |" for k, r in summary["ablations"].items()]
+    md += ["", "A constant answer scores 50% balanced (its accuracy is the share of the class it names); the labels, 100%."]
     ctx.run.write_text("classifier.md", "\n".join(md) + "\n")
 
 

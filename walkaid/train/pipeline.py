@@ -105,20 +105,21 @@ def _temporal_training(temporal: dict) -> str:
 
 
 def _floors(ctx: Context) -> dict[str, dict[str, float | None]]:
-    """Accuracy of always traversable, always blocked (floors) and the labels themselves (ceiling) on the frames the
-    heads are scored on (found by a helper: a tiny run's GONet+T scored exactly the val split's share of traversable
-    frames, and nothing said so)."""
+    """Accuracy and balanced accuracy of always traversable, always blocked (floors) and the labels themselves
+    (ceiling) on the frames the heads are scored on, by the heads' own definitions (found by a helper: a tiny
+    run's GONet+T scored exactly the val split's share of traversable frames, and nothing said so)."""
     import numpy as np
 
-    from walkaid.train.classifier import eval_frames
+    from walkaid.train.classifier import eval_frames, split_scores
 
-    share = {}
+    rows: dict[str, dict[str, float | None]] = {"always traversable (floor)": {}, "always blocked (floor)": {},
+                                                "the labels (ceiling)": {}}
     for split in ("val", "test"):
         _, y = eval_frames(ctx.ds.splits[split])
-        share[split] = float(np.mean(y)) if len(y) else None
-    flip = lambda v: None if v is None else 1.0 - v  # noqa: E731
-    return {"always traversable (floor)": share, "always blocked (floor)": {k: flip(v) for k, v in share.items()},
-            "the labels (ceiling)": {k: (None if v is None else 1.0) for k, v in share.items()}}
+        for name, p in zip(rows, (np.ones(len(y)), np.zeros(len(y)), np.asarray(y, np.float64))):
+            scores = split_scores(p, y, ctx.cfg.classifier.threshold, split)
+            rows[name].update({split: scores[f"{split}_accuracy"], f"{split}_balanced": scores[f"{split}_balanced"]})
+    return rows
 
 
 def write_summary(ctx: Context) -> None:
@@ -134,12 +135,16 @@ def write_summary(ctx: Context) -> None:
     variants = {f"GONet {k}": {"val": r["val_accuracy"], "test": r["test_accuracy"]} for k, r in classifier["ablations"].items()}
     variants["GONet R+D+F (re-annotated)"] = {"val": reann["retrained_val_accuracy"], "test": reann["retrained_test_accuracy"]}
     variants[temporal["variant"]] = {"val": temporal["val_accuracy"], "test": temporal["test_accuracy"]}
+    # the same, balanced (a stage checkpoint from before session 33 has none: "-")
+    balanced = {f"GONet {k}": {"val": r.get("val_balanced"), "test": r.get("test_balanced")} for k, r in classifier["ablations"].items()}
+    balanced["GONet R+D+F (re-annotated)"] = {"val": reann.get("retrained_val_balanced"), "test": reann.get("retrained_test_balanced")}
+    balanced[temporal["variant"]] = {"val": temporal.get("val_balanced"), "test": temporal.get("test_balanced")}
     floors = _floors(ctx)  # beside the variants, on the same frames: what a constant answer and the labels score
     info = ctx.run.info
     summary = {
         "dataset": info.get("dataset"), "data_fingerprint": ctx.ds.fingerprint, "data": info.get("data"),
         "model": ctx.cfg.model.model_dump() | {"channels": ctx.ds.channels},
-        "accuracy": variants, "floors_and_ceiling": floors, "test_frames": temporal["test_frames"], "threshold": ctx.cfg.classifier.threshold,
+        "accuracy": variants, "balanced_accuracy": balanced, "floors_and_ceiling": floors, "test_frames": temporal["test_frames"], "threshold": ctx.cfg.classifier.threshold,
         "epsilon": reann["epsilon"], "invgen_lambda": invgen["invgen_lambda"],
         "lambda_sweep": [{k: r.get(k) for k in ("lambda", "val_pixel_l1", "val_feature_l1", "auc_R", "auc_D", "score")} for r in sweep],
         "gan": gan, "temporal": temporal, "stage_wall_s": info.get("stage_wall_s", {}), "gan_from": source,
@@ -151,9 +156,13 @@ def write_summary(ctx: Context) -> None:
           f"dataset `{summary['dataset']}` (fingerprint `{ctx.ds.fingerprint[:16]}`), "
           f"model {ctx.cfg.model.image_size} px, w = {ctx.cfg.model.width}, latent {ctx.cfg.model.latent}, {ctx.ds.channels} channels.", "",
           f"## Accuracy (threshold {summary['threshold']}; test: {summary['test_frames']} labelled frames)", "",
-          "| variant | val | test |", "|---|---|---|"]
-    md += [f"| {k} | {pct(v['val'])} | {pct(v['test'])} |" for k, v in variants.items()]
-    md += [f"| {k} | {pct(v['val'])} | {pct(v['test'])} |" for k, v in floors.items()]
+          "| variant | val | test | val balanced | test balanced |", "|---|---|---|---|---|"]
+    md += [f"| {k} | {pct(v['val'])} | {pct(v['test'])} | {pct(balanced[k]['val'])} | {pct(balanced[k]['test'])} |"
+           for k, v in variants.items()]
+    md += [f"| {k} | {pct(v['val'])} | {pct(v['test'])} | {pct(v['val_balanced'])} | {pct(v['test_balanced'])} |"
+           for k, v in floors.items()]
+    md += ["", "Balanced: the mean of the traversable and blocked recalls, which a constant answer cannot game; plain "
+           "accuracy rewards naming the larger class (see the floors)."]
     md += ["", f"Re-annotation consistency epsilon = mean |P - P'| = {num(reann['epsilon'])} over "
            f"{reann['unlabelled_frames']} unlabelled train frames (the paper: 0.04).", "",
            f"## InvGen lambda sweep (chosen: {summary['invgen_lambda']})", ""]

@@ -16,8 +16,8 @@ import numpy as np
 import torch
 
 from walkaid.checkpoint import save_checkpoint
-from walkaid.metrics import accuracy, called_traversable, confusion_at
-from walkaid.train.classifier import eval_frames, fit_head, load_classifier, predict
+from walkaid.metrics import called_traversable
+from walkaid.train.classifier import eval_frames, fit_head, load_classifier, predict, split_scores
 from walkaid.train.distributed import barrier
 from walkaid.train.features import run_feature_stores
 from walkaid.train.run import Context
@@ -58,8 +58,8 @@ def reannotate(ctx: Context) -> dict:
         "epsilon": float(np.abs(p - p_retrained).mean()) if len(unlabelled) else None,
         "mean_probability": float(p.mean()) if len(unlabelled) else None,
         "labelled_traversable_fraction": float(called_traversable(p, threshold).mean()) if len(unlabelled) else None,
-        "retrained_val_accuracy": accuracy(confusion_at(predict(head, stores["val"], val_idx, ctx.device), val_y, threshold)),
-        "retrained_test_accuracy": accuracy(confusion_at(predict(head, stores["test"], test_idx, ctx.device), test_y, threshold)),
+        **{f"retrained_{k}": v for k, v in split_scores(predict(head, stores["val"], val_idx, ctx.device), val_y, threshold, "val").items()},
+        **{f"retrained_{k}": v for k, v in split_scores(predict(head, stores["test"], test_idx, ctx.device), test_y, threshold, "test").items()},
         **info,
     }
     ctx.run.write_json("reannotate.json", summary)

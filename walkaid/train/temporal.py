@@ -46,9 +46,9 @@ from torch.nn import functional as F
 from walkaid.checkpoint import build_net, save_checkpoint
 from walkaid.errors import UserError
 from walkaid.nets import Features, GONetTConfig, TemporalHead, merge_temporal_heads
-from walkaid.train.classifier import accuracy, balancing_weights, eval_frames, train_hazards, type_balancing_weights
+from walkaid.train.classifier import accuracy, balancing_weights, eval_frames, split_scores, train_hazards, type_balancing_weights
 from walkaid.train.data import Split
-from walkaid.train.distributed import barrier, unwrap, wrap
+from walkaid.train.distributed import barrier, wrap
 from walkaid.train.features import FeatureStore, StackedStores, run_feature_stores, train_stores
 from walkaid.train.loop import rng_state, set_rng_state, train_epochs
 from walkaid.train.run import Context
@@ -264,8 +264,8 @@ def train_temporal(ctx: Context) -> dict:
     threshold = ctx.cfg.classifier.threshold
 
     def scores(head: TemporalHead) -> dict:
-        return {"val_accuracy": accuracy(stream(head, d.stores["val"], val, ctx.device)[d.val_idx], d.val_y, threshold),
-                "test_accuracy": accuracy(stream(head, d.stores["test"], test, ctx.device)[test_idx], test_y, threshold)}
+        return {**split_scores(stream(head, d.stores["val"], val, ctx.device)[d.val_idx], d.val_y, threshold, "val"),
+                **split_scores(stream(head, d.stores["test"], test, ctx.device)[test_idx], test_y, threshold, "test")}
 
     if st.members == 1:
         head, info = _fit_head(ctx, d, "temporal", seed, mark_complete=False)
