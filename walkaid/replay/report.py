@@ -253,10 +253,10 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             return f"<tr><th>{html.escape(label)}</th>" + "".join(
                 f"<td>{html.escape(value(m['per_frame']))}</td>" for _, m in columns) + "</tr>"
 
+        score, what = _hand_label_score(metrics["per_frame"])
         parts.append(f"<h2>Summary (hand labels, {metrics['per_frame']['frames']} labelled frames)</h2><p>Beside the model, "
                      "on the same frames: the labels themselves and the two constant answers.</p><table>" + head + "".join([
-                         row(f"per-frame {_hand_label_score(metrics['per_frame'])[1]} (p ≥ 0.5)",
-                             lambda pf: _fmt(_hand_label_score(metrics["per_frame"])[0](pf), 3)),
+                         row(f"per-frame {what} (p ≥ 0.5)", lambda pf: _fmt(score(pf), 3)),
                          row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
                      ]) + "</table>")
     else:
