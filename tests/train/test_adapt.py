@@ -409,6 +409,9 @@ def test_the_calibration_separates_what_the_caregiver_excluded_from_clear_walkin
     left_as_it_is(adapt.fit_output_calibration([p[:220]], [clear[:220]], settings, standard), "needs 30 of each")
     # an output that does not rank clear walking higher is not calibrated (nor turned upside down)
     left_as_it_is(adapt.fit_output_calibration([1 - p], [clear], settings, standard), "AUC")
+    # the AUC is read beside what a constant and the caregiver's own word would score
+    assert "a constant ranks at 0.5, the caregiver's word at 1" in adapt.fit_output_calibration([1 - p], [clear], settings,
+                                                                                                   standard)["skipped"]
     left_as_it_is(adapt.fit_output_calibration([np.full(len(clear), 0.8)], [clear], settings, standard), "AUC 0.50")
     # a fit that would leave clear walking below t_exit (an alarm that never ends) is refused
     weak = np.where(clear, 0.8, 0.6) + rng.normal(0, 0.3, len(clear))

@@ -464,7 +464,8 @@ def fit_output_calibration(probabilities: list[np.ndarray], clear: list[np.ndarr
     result["auc"] = auc
     if auc < settings.min_calibration_auc:
         return {**result, "skipped": f"the output ranks clear walking above the excluded stretches with AUC {auc:.2f} "
-                                     f"(at least {settings.min_calibration_auc} needed): too little to calibrate on"}
+                                     f"(at least {settings.min_calibration_auc} needed; a constant ranks at 0.5, the caregiver's "
+                                     f"word at 1): too little to calibrate on"}
     features = np.c_[x, np.ones(len(x))]
     target = y.astype(np.float64)
     weight = np.where(y, 0.5 / positives, 0.5 / negatives)

@@ -151,7 +151,8 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     c = summary["output_calibration"]
     lines.append(f"output not calibrated: {c['skipped']}" if "skipped" in c else
                  f"output calibrated on {c['excluded_frames']} excluded and {c['clear_frames']} clear frames before the "
-                 f"held-out part: logit x {c['scale']:.2f} {c['shift']:+.2f}")
+                 f"held-out part: logit x {c['scale']:.2f} {c['shift']:+.2f} (the output ranked clear walking above the excluded "
+                 f"stretches with AUC {c['auc']:.2f}; a constant ranks at 0.5, the caregiver's word at 1)")
     lines.append(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
                  f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
                  f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
