@@ -10,6 +10,7 @@ import torch
 
 from tests.evaluate.helpers import make_image_tree
 from walkaid.cli import main
+from walkaid.evaluate.real import ENV_REFERENCES
 from walkaid.evaluate.real_adapt import (RULES, SUITE_RULE, Z_STD_FLOOR, OneClassRules, adapt_split, choose_rules,
                                          operating_offset)
 
@@ -120,6 +121,7 @@ def test_trained_on_one_tree_tested_on_another_with_adaptation(tmp_path):
     assert data["pooled"]["the labels (ceiling)"]["balanced_accuracy"] == 1.0
     assert "--test-data" in data["command"] and "--adapt" in data["command"]
     assert "after adapting" in (out / "results.md").read_text()
+    assert (out / "results.md").read_text().count(ENV_REFERENCES) == 2  # the per-environment tables name their floors
 
 
 def test_an_environment_with_too_few_free_images_to_adapt_on_is_scored_as_it_is(tmp_path):

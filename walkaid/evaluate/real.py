@@ -50,6 +50,8 @@ METHODS = ("GONet", "supervised CNN", "autoencoder")
 WORK_MARKER = ".walkaid-real-work"  # marks a --work folder as this suite's, whose folds a rerun reuses or replaces
 # The floors and the ceiling, scored beside every method: p from the labels y (1 free, 0 blocked).
 REFERENCES = {"always free (floor)": np.ones_like, "always blocked (floor)": np.zeros_like, "the labels (ceiling)": lambda y: y}
+ENV_REFERENCES = ("Beside every row: in an environment of both classes, always free and always blocked (the floors) "
+                  "score 50.0% balanced and AUC 0.5, the labels (the ceiling) 100% and 1.")
 
 
 # --------------------------------------------------------------------------- data
@@ -419,7 +421,7 @@ def _per_environment_tables(report, envs: dict, predictions: dict, plan: list[di
         + [(f"{m}:{c}", f"{m} {c}", "pct") for m in METHODS for c in ("free recall", "blocked recall", "balanced", "AUC")],
         caption="free recall = traversable images called free; blocked recall = blocked images called blocked; "
                 "balanced = their mean (one class only: that class's recall); AUC = threshold-free ranking "
-                "(P(a free image scores above a blocked one)).",
+                "(P(a free image scores above a blocked one)). " + ENV_REFERENCES,
     )
     fold_of = {e: i for i, f in enumerate(plan) for e in f["test"]}
     for e in sorted(predictions, key=lambda e: (fold_of[e], e)):
@@ -538,7 +540,7 @@ def _adapt_tables(report: Report, envs: dict, adapted: dict) -> None:
                 "called blocked; R one-class: the residual |I - I'| alone, called blocked above the threshold set on "
                 "the held-out free images, with the untuned and the tuned generator; after: the one-class rule "
                 "chosen for this environment by the other environments' labels (table below). Free and blocked "
-                "recalls: results.json.",
+                "recalls: results.json. " + ENV_REFERENCES,
     )
     per_env, ys, ps = {}, [], {w: [] for w in ADAPTED}
     for e in sorted(adapted):
