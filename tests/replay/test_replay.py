@@ -191,6 +191,13 @@ def test_the_replay_shows_the_ceiling_and_both_floors_beside_the_model(tmp_path,
     assert r["always_unsafe"]["hazards_warned"] == 1 and r["always_unsafe"]["clear_time_unsafe_fraction"] == 1.0
     assert r["always_unsafe"]["false_alarms"] >= 1  # it alarms through clear walking: not "no false alarm"
     assert r["never_unsafe"]["hazards_warned"] == 0 and r["never_unsafe"]["per_frame"]["balanced_accuracy"] == 0.5
+    # every figure of the model's that summary.json breaks down has the references' beside it (floors audit)
+    m = summary["metrics"]
+    assert set(r["oracle"]["per_type"]) == set(m["per_type"]) and set(r["oracle"]["per_distance"]) == set(m["per_distance"])
+    assert r["never_unsafe"]["missed_because"]["unseen"] == 1 and r["never_unsafe"]["lead_s_min"] is None
+    assert r["always_unsafe"]["lead_s_min"] >= r["oracle"]["lead_s_min"] > 0
+    seen = [band for band, c in r["always_unsafe"]["per_distance"].items() if c["frames"]]
+    assert seen and all(r["always_unsafe"]["per_distance"][b]["called_blocked_fraction"] == 1.0 for b in seen)
     printed = console_summary(summary, tmp_path / "out")
     assert "oracle (truth as p): 1 of 1 warned" in printed and "never UNSAFE (p = 1): 0 of 1 warned" in printed
     html = (tmp_path / "out" / "report.html").read_text()

@@ -390,8 +390,9 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
 
 
 # What summary.json keeps of each reference policy's metrics (the figures the report and console show).
-REFERENCE_KEYS = ("hazards_scored", "hazards_warned", "walls_scored", "walls_warned", "lead_s_median", "clear_walking_min",
-                  "false_alarms", "false_alarms_per_10min", "clear_time_unsafe_fraction")
+REFERENCE_KEYS = ("hazards_scored", "hazards_warned", "walls_scored", "walls_warned", "lead_s_median", "lead_s_min",
+                  "clear_walking_min", "false_alarms", "false_alarms_per_10min", "clear_time_unsafe_fraction",
+                  "per_type", "per_distance", "missed_because")
 
 
 def summary_model_name(parts: dict[str, Any]) -> str | None:
