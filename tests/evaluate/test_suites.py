@@ -65,6 +65,13 @@ def test_mono_gives_every_row_with_speed_and_size_and_a_resnet_row_from_a_weight
     assert len(gonet) == 7 and any(m.startswith("ResNet-50") for m in rows)
     assert "ResNet-152" in md and "no ImageNet weights" in md  # listed as not produced, no number
     references = {m: rows.pop(m) for m in ("always traversable (floor)", "always blocked (floor)", "the truth (ceiling)")}
+    # the latent search rows, scored on a sample, have the floors and the ceiling of that sample beside them
+    sample = {m: rows.pop(f"{m}, on the latent search sample") for m in references}
+    latent = [r for m, r in rows.items() if m.startswith("latent search")]
+    assert len(latent) == 2 and all((r["frames"], r["positive"]) == (sample["the truth (ceiling)"]["frames"],
+                                                                    sample["the truth (ceiling)"]["positive"]) for r in latent)
+    assert sample["the truth (ceiling)"]["frames"] < references["the truth (ceiling)"]["frames"]
+    assert sample["always traversable (floor)"]["accuracy"] == sample["the truth (ceiling)"]["positive"] / latent[0]["frames"]
     for r in rows.values():
         assert r["accuracy"] == pytest.approx((r["tp"] + r["tn"]) / r["frames"]) and r["hz"] > 0 and r["params"] > 0
     assert rows["GONet R+D+F"]["params"] > rows["GONet R"]["params"]

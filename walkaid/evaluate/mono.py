@@ -112,6 +112,8 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
                            "hz": metrics.frames_per_second(lambda: search(x1), frames=3, warmup=1), **metrics.model_size(*nets),
                            "how": "loss <= threshold (val)"})
         details[f"latent_search_{start}"] = {**row, "steps": latent_steps, "seconds": round(time.monotonic() - t0, 1)}
+    table.rows += [{**row, "method": f"{row['method']}, on the latent search sample", "how": "no model"}
+                   for row in metrics.reference_rows(lt_y, threshold)]  # its floors: the sample's, not all test frames'
 
     # (3) InvGen's reconstruction error alone
     err = lambda x: baselines.absolute_error(x, gen(invgen(x)))  # noqa: E731
@@ -156,7 +158,7 @@ def run_mono(run, data, out, *, command: str, resnet50: str | None = None, resne
     report.note(f"Model {cfg.image_size} px, w = {cfg.width}, latent {cfg.latent}; baselines trained from scratch with a "
                 f"{baseline_minutes} min time box each (early stopping on validation).")
     report.note(f"The latent search rows are scored on a stratified sample of at most {latent_frames} val and test frames; "
-                "the other rows on all test frames.")
+                "the other rows on all test frames; the floors and the ceiling are scored on both.")
     _plot(report, table.rows)
     return report.write()
 
@@ -181,8 +183,9 @@ def _plot(report: Report, rows: list[dict]) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in rows:
-        if r.get("hz") is None:  # the floors and the ceiling: lines
-            ax.axhline(r["accuracy"], color="grey", ls=":", lw=1)
+        if r.get("hz") is None:  # the floors and the ceiling of all test frames: lines (the sample's: the table)
+            if not r["method"].endswith("on the latent search sample"):
+                ax.axhline(r["accuracy"], color="grey", ls=":", lw=1)
             continue
         ax.scatter(r["hz"], r["accuracy"], s=20)
         ax.annotate(r["method"].split(" (")[0].replace("latent search, ", "LS "), (r["hz"], r["accuracy"]), fontsize=6,
