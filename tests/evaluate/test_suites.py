@@ -167,6 +167,17 @@ def test_figures_writes_pairs_saliency_and_time_series(mono_run, stereo_run, tmp
     rows = {(r["walk"], r["model"]): r["accuracy"] for r in _rows(data, "Time series")}
     assert rows[("shadows", "always traversable")] == rows[("glass_door", "the truth")] == 1.0
     assert rows[("glass_door", "always blocked")] == pytest.approx(1 - np.mean(ts["glass_door"]["truth_traversable"]))
+    balanced = {(r["walk"], r["model"]): r["balanced_accuracy"] for r in _rows(data, "Time series")}
+
+    def mean_recall(called: np.ndarray, free: np.ndarray) -> float:  # over the classes the walk holds
+        return float(np.mean([c[m].mean() for c, m in ((called, free), (~called, ~free)) if m.any()]))
+
+    for walk in ts:
+        free = np.asarray(ts[walk]["truth_traversable"]) == 1
+        for model, called in (("always traversable", np.ones_like(free)), ("always blocked", np.zeros_like(free)),
+                              ("the truth", free), ("GONet", np.asarray(ts[walk]["GONet"]) >= 0.5)):
+            assert balanced[(walk, model)] == pytest.approx(mean_recall(called, free)), (walk, model)
+    assert balanced[("shadows", "always blocked")] == 0.0 and balanced[("glass_door", "the truth")] == 1.0
     assert set(data["saliency"]["mean"]) == {"left", "right"} and not data["unavailable"]
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from walkaid.errors import UserError
+from walkaid.evaluate import metrics
 from walkaid.evaluate.runs import fingerprints, frozen_gan, images, labelled, open_run
 from walkaid.evaluate.tables import Report, pyplot, save_figure
 from walkaid.metrics import called_traversable
@@ -237,11 +238,29 @@ def timeseries_figure(report: Report, mono, stereo, walk_duration_s: float, seed
                       "shadows": "Corridor with strong sunlight and window shadows (all traversable)"}[kind], fontsize=9)
         ax.legend(fontsize=7, loc="lower left")
         data[kind] = {"t_s": t_s, "truth_traversable": truth.astype(int), **{k: np.round(v, 4) for k, v in series.items()},
-                      "accuracy": {k: float((called_traversable(v) == truth).mean()) for k, v in series.items()}}
+                      "accuracy": {k: float((called_traversable(v) == truth).mean()) for k, v in series.items()},
+                      "balanced_accuracy": {k: metrics.balanced_accuracy(v, truth) for k, v in series.items()}}
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
     save_figure(fig, report.figure_path("timeseries.png", "Traversable probability along two simulated walks."))
     return data
+
+
+def timeseries_table(report: Report, timeseries: dict) -> None:
+    """Each walk's frame accuracy and balanced accuracy per model, the floors and the ceiling of the same frames beside them."""
+    table = report.table("Time series: frame accuracy along each simulated walk", [
+        ("walk", "walk", ""), ("model", "model", ""), ("accuracy", "accuracy", "pct"),
+        ("balanced_accuracy", "balanced accuracy", "pct"), ("frames", "frames", "")],
+        caption="Balanced accuracy: the mean of the traversable and blocked recalls (a walk of one class only: that "
+                "class's recall, so never warning is perfect on a walk with nothing in the way).")
+    for walk, d in timeseries.items():
+        for model, acc in d["accuracy"].items():
+            table.rows.append({"walk": walk, "model": model, "accuracy": acc,
+                               "balanced_accuracy": d["balanced_accuracy"][model], "frames": len(d["t_s"])})
+        truth = np.asarray(d["truth_traversable"], np.float64)  # the floors and the ceiling of the same frames
+        for name, p in (("always traversable", np.ones(len(truth))), ("always blocked", np.zeros(len(truth))), ("the truth", truth)):
+            table.rows.append({"walk": walk, "model": name, "accuracy": metrics.accuracy(p, truth),
+                               "balanced_accuracy": metrics.balanced_accuracy(p, truth), "frames": len(truth)})
 
 
 def run_figures(run, out, *, command: str, stereo_run: str | None = None, walk_duration_s: float = 12.0, seed: int = 0) -> Path:
@@ -261,14 +280,7 @@ def run_figures(run, out, *, command: str, stereo_run: str | None = None, walk_d
     report.data["pairs"] = pairs_figure(report, mono, 6, seed)
     report.data["saliency"] = saliency_figure(report, mono, stereo, 64)
     report.data["timeseries"] = timeseries_figure(report, mono, stereo, walk_duration_s, seed)
-    table = report.table("Time series: frame accuracy along each simulated walk", [("walk", "walk", ""), ("model", "model", ""),
-                                                                                  ("accuracy", "accuracy", "pct"), ("frames", "frames", "")])
-    for walk, d in report.data["timeseries"].items():
-        for model, acc in d["accuracy"].items():
-            table.rows.append({"walk": walk, "model": model, "accuracy": acc, "frames": len(d["t_s"])})
-        truth = np.asarray(d["truth_traversable"], np.float64)  # the floors and the ceiling of the same frames
-        for name, value in (("always traversable", truth.mean()), ("always blocked", 1 - truth.mean()), ("the truth", 1.0)):
-            table.rows.append({"walk": walk, "model": name, "accuracy": float(value), "frames": len(truth)})
+    timeseries_table(report, report.data["timeseries"])
     r = report.data["pairs"]["mean_abs_residual"]
     report.table("Reconstruction of the frames shown", [("class", "class", ""), ("residual", "mean |I - I'|", "")]).rows += [
         {"class": k, "residual": v} for k, v in r.items()]
