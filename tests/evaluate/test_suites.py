@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from walkaid.cli import main
+from walkaid.evaluate.commands import SUITES
 from walkaid.errors import UserError
 
 from .helpers import make_image_tree
@@ -410,13 +411,31 @@ def test_the_help_states_each_suite_options_default():
     import argparse
 
     from walkaid.cli import build_parser
-    from walkaid.evaluate.commands import _DEFAULTS
+    from walkaid.evaluate.commands import _DEFAULTS, _NOT_IN_COMMAND, _OPTIONS
 
-    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices["evaluate"]
-    helps = {a.dest: a.help for a in sub._actions}
-    for name, default in _DEFAULTS.items():
-        if name != "sizes":  # "default: the paper's"
-            assert (f"default {default:g}" if not isinstance(default, str) else f"default {default}") in helps[name], name
+    def subparsers(parser):
+        return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+
+    suites = subparsers(subparsers(build_parser())["evaluate"])
+    assert set(suites) == set(SUITES)
+    for suite, parser in suites.items():
+        helps = {a.dest: a.help for a in parser._actions if a.help != argparse.SUPPRESS}
+        assert set(helps) == {"help", "out", "threads", *_OPTIONS[suite], *_NOT_IN_COMMAND.get(suite, ())}, suite
+        for name, default in _DEFAULTS.items():
+            if name in helps and name != "sizes":  # "default: the paper's"
+                assert (f"default {default:g}" if not isinstance(default, str) else f"default {default}") in helps[name], name
+
+
+def test_each_suites_help_lists_its_own_options_only(capsys):
+    """Found by a tester: `walkaid evaluate warnings --help` listed every suite's options, 38 of them."""
+    with pytest.raises(SystemExit):
+        main(["evaluate", "warnings", "--help"])
+    shown = capsys.readouterr().out
+    assert "--seeds" in shown and "--camera-height" in shown and "--folds" not in shown and "--resnet50" not in shown
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--help"])
+    shown = capsys.readouterr().out
+    assert all(suite in shown for suite in SUITES) and "--seeds" not in shown
 
 
 def test_a_seed_range_too_long_is_refused_before_it_is_built():

@@ -19,78 +19,109 @@ from walkaid.errors import finite_float
 SUITES = ("data-efficiency", "mono", "stereo", "figures", "real", "warnings", "adapt")
 
 
+# What each suite is, for `walkaid evaluate --help` and its own --help.
+_SUITE_HELP = {
+    "data-efficiency": "Table I: accuracy against the number of labelled examples",
+    "mono": "Table II: one camera, GONet against the baselines (autoencoder, latent search, CNN, ResNet)",
+    "stereo": "Table III: stereo (GONet+S, +TS), the disparity baseline and RGB-D",
+    "figures": "the paper's figures: I and I', saliency, prediction time series",
+    "real": "leave-environments-out on an image-folder tree of real images, optionally adapted to each test environment",
+    "warnings": "warned in time and false alarms on unseen simulated buildings, beside the truth and the "
+                "always/never-warn floors",
+    "adapt": "the warnings benchmark before and after `walkaid adapt` on a guided walk of each building",
+}
+
+
+def _suite_arguments() -> dict[str, tuple[str, dict]]:
+    """Every suite option: name -> (flag, add_argument keywords). Each suite's parser shows its own and
+    hides the others, which it still parses so that :func:`apply_suite_options` can say whose they are."""
+    return {
+        "run": ("--run", dict(metavar="RUN", help="trained run folder (walkaid train all --out RUN)")),
+        "data": ("--data", dict(metavar="DIR", help="dataset folder (default: the run's own)")),
+        "seed": ("--seed", dict(type=int, help="seed of sampling and baseline training (default 0)")),
+        "sizes": ("--sizes", dict(help="labelled set sizes, half positive (default: the paper's)")),
+        "repeats": ("--repeats", dict(type=int, help="seeded repeats per size (default 3)")),
+        "resnet50": ("--resnet50", dict(metavar="PATH", help="ImageNet ResNet-50 state dict (torchvision keys) for the "
+                                                              "ResNet row")),
+        "resnet152": ("--resnet152", dict(metavar="PATH", help="ImageNet ResNet-152 state dict (torchvision keys)")),
+        "resnet_size": ("--resnet-size", dict(type=int, help="ResNet input side in px (default 224)")),
+        "latent_steps": ("--latent-steps", dict(type=int, help="K: back-propagation steps of the latent search (default 100)")),
+        "latent_frames": ("--latent-frames", dict(type=int, help="frames per split scored by the (slow) latent search "
+                                                                  "(default 100)")),
+        "baseline_minutes": ("--baseline-minutes", dict(type=finite_float, help="time box of each baseline trained from "
+                                                                                 "scratch, min (default 5)")),
+        "mono_run": ("--mono-run", dict(metavar="RUN", help="a mono run on the left images, for the GONet row")),
+        "mono_data": ("--mono-data", dict(metavar="DIR", help="the stereo walks built again with the mono run's "
+                                                               "--view-fov/--view-pitch, when its view is not the stereo "
+                                                               "dataset's; the mono rows read its left images (the same "
+                                                               "test frames)")),
+        "rgbd_run": ("--rgbd-run", dict(metavar="RUN", help="a run on a 4-channel RGB-D dataset, for the RGB-D row")),
+        "stereo_run": ("--stereo-run", dict(metavar="RUN", help="a GONet+TS run for the saliency maps")),
+        "walk_seconds": ("--walk-seconds", dict(type=finite_float, help="length of each simulated walk, s (default 12)")),
+        "folds": ("--folds", dict(type=int, help="k folds over environments (default 3)")),
+        "image_size": ("--image-size", dict(type=int, help="model input side in px (default 32)")),
+        "width": ("--width", dict(type=int, help="conv width w (default 16)")),
+        "gan_steps": ("--gan-steps", dict(type=int, help="GAN optimizer steps per fold (default 4000; InvGen trains a "
+                                                          "quarter as many): a fixed budget, so a rerun gives the same "
+                                                          "figures")),
+        "minutes": ("--minutes", dict(type=finite_float, help="optional time box of the whole suite's training, min, "
+                                                               "shared by the folds (default: none); stages that reach it "
+                                                               "stop early and the folds table says so")),
+        "work": ("--work", dict(metavar="DIR", help="keep the fold datasets and runs here (default: a temporary folder); "
+                                                    "a new or empty folder, or one an earlier run made: a rerun reuses "
+                                                    "(and resumes) each fold's trained networks when the fold's data, "
+                                                    "training config and training code are the same, and replaces the "
+                                                    "rest")),
+        "test_data": ("--test-data", dict(metavar="DIR", help="test on every environment of this tree (same layout), "
+                                                               "after training on all of --data")),
+        "adapt": ("--adapt", dict(action="store_true", help="also adapt GONet to each test environment on a seeded half "
+                                                            "of its free images (--steps) and score the rest before and "
+                                                            "after")),
+        "model": ("--model", dict(metavar="FILE", help="exported model file (default: the config's model.path)")),
+        "config": ("--config", dict(metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings "
+                                                         "are used")),
+        "seeds": ("--seeds", dict(metavar="A-B", help="simulator seeds, one building and walk each: A-B or A,B,C (keep "
+                                                      "them apart from the seeds of training and tuning)")),
+        "seconds": ("--seconds", dict(type=finite_float, help="length of each walk, s, 10 to 3600 (default 300)")),
+        "camera_height": ("--camera-height", dict(type=finite_float, help="camera height, m, 0.2 to 2.0 (default 1.0: "
+                                                                          "the belt; 1.3: the hand)")),
+        "jobs": ("--jobs", dict(type=int, help="worker processes (default: one per core)")),
+        "guided_seconds": ("--guided-seconds", dict(type=finite_float, help="length of each building's guided walk that "
+                                                                            "is adapted on, s (default 180)")),
+        "steps": ("--steps", dict(help="fine-tuning steps of each adaptation (default 400)")),
+    }
+
+
+# Where one suite reads an option otherwise: its own help.
+_SUITE_HELP_FOR = {
+    ("real", "data"): "the image-folder tree <environment>/{free,blocked}/*.jpg (one environment: one room and labeller)",
+    ("real", "steps"): "with --adapt: fine-tuning steps of each adaptation (default 400), or candidates such as "
+                       "400,800,1600, each fold choosing one on its validation environment",
+}
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "evaluate",
-        help="the paper's experiments (tables I-III, figures) and the real-image test",
+        help="the paper's experiments (tables I-III, figures), the real-image test and the warnings benchmark",
         description="Run one evaluation suite and write OUT/results.md, OUT/results.json (every number, "
         "the seeds, the data fingerprints and the command that regenerates them) and PNG plots.",
-        epilog="Suites: data-efficiency (Table I), mono (Table II), stereo (Table III), figures, real "
-        "(leave-environments-out on an image-folder tree), warnings (warned in time and false alarms on unseen "
-        "simulated buildings, beside the truth and the always/never-warn floors), adapt (the same, before and after "
-        "`walkaid adapt` on a guided walk of each building).",
+        epilog="`walkaid evaluate SUITE --help` lists the suite's own options.",
     )
-    p.add_argument("suite", choices=SUITES, help="which experiment")
-    p.add_argument("--out", required=True, metavar="DIR",
-                   help="output folder, e.g. docs/results/SUITE/: new, empty, or an earlier run's results of the same "
-                        "suite, which are regenerated in place")
-    p.add_argument("--run", metavar="RUN", help="trained run folder (walkaid train all --out RUN)")
-    p.add_argument("--data", metavar="DIR", help="dataset folder (default: the run's own); for real: the image-folder tree")
-    p.add_argument("--seed", type=int, help="seed of sampling and baseline training (default 0)")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1; the cores are shared)")
-    g = p.add_argument_group("data-efficiency")
-    g.add_argument("--sizes", help="labelled set sizes, half positive (default: the paper's)")
-    g.add_argument("--repeats", type=int, help="seeded repeats per size (default 3)")
-    g = p.add_argument_group("mono")
-    g.add_argument("--resnet50", metavar="PATH", help="ImageNet ResNet-50 state dict (torchvision keys) for the ResNet row")
-    g.add_argument("--resnet152", metavar="PATH", help="ImageNet ResNet-152 state dict (torchvision keys)")
-    g.add_argument("--resnet-size", type=int, help="ResNet input side in px (default 224)")
-    g.add_argument("--latent-steps", type=int, help="K: back-propagation steps of the latent search (default 100)")
-    g.add_argument("--latent-frames", type=int, help="frames per split scored by the (slow) latent search (default 100)")
-    g.add_argument("--baseline-minutes", type=finite_float, help="time box of each baseline trained from scratch (default 5)")
-    g = p.add_argument_group("stereo / figures")
-    g.add_argument("--mono-run", metavar="RUN", help="stereo: a mono run on the left images, for the GONet row")
-    g.add_argument("--mono-data", metavar="DIR",
-                   help="stereo: the stereo walks built again with the mono run's --view-fov/--view-pitch, when its view "
-                        "is not the stereo dataset's; the mono rows read its left images (the same test frames)")
-    g.add_argument("--rgbd-run", metavar="RUN", help="stereo: a run on a 4-channel RGB-D dataset, for the RGB-D row")
-    g.add_argument("--stereo-run", metavar="RUN", help="figures: a GONet+TS run for the saliency maps")
-    g.add_argument("--walk-seconds", type=finite_float, help="figures: length of each simulated walk (default 12)")
-    g = p.add_argument_group("real")
-    g.add_argument("--folds", type=int, help="k folds over environments (default 3)")
-    g.add_argument("--image-size", type=int, help="model input side in px (default 32)")
-    g.add_argument("--width", type=int, help="conv width w (default 16)")
-    g.add_argument("--gan-steps", type=int,
-                   help="GAN optimizer steps per fold (default 4000; InvGen trains a quarter as many): a fixed budget, "
-                        "so a rerun gives the same figures")
-    g.add_argument("--minutes", type=finite_float, default=None,
-                   help="optional time box of the whole suite's training, shared by the folds (default: none); "
-                        "stages that reach it stop early and the folds table says so")
-    g.add_argument("--work", metavar="DIR", help="keep the fold datasets and runs here (default: a temporary folder); "
-                   "a new or empty folder, or one an earlier run made: a rerun reuses (and resumes) each fold's trained "
-                   "networks when the fold's data, training config and training code are the same, and replaces the rest")
-    g.add_argument("--test-data", metavar="DIR", dest="test_data",
-                   help="test on every environment of this tree (same layout), after training on all of --data")
-    g.add_argument("--adapt", action="store_true",
-                   help="also adapt GONet to each test environment on a seeded half of its free images (--steps: "
-                        "one count, or candidates such as 400,800,1600 that each fold chooses from on its validation "
-                        "environment) and score the rest before and after")
-    g = p.add_argument_group("warnings")
-    g.add_argument("--model", metavar="FILE", help="exported model file (default: the config's model.path)")
-    g.add_argument("--config", metavar="FILE", help="walkaid YAML config: its hysteresis, rate and audio settings are used")
-    g.add_argument("--seeds", metavar="A-B", help="simulator seeds, one building and walk each: A-B or A,B,C (keep them "
-                   "apart from the seeds of training and tuning)")
-    g.add_argument("--seconds", type=finite_float, help="length of each walk, s, 10 to 3600 (default 300)")
-    g.add_argument("--camera-height", type=finite_float, dest="camera_height",
-                   help="camera height, m, 0.2 to 2.0 (default 1.0: the belt; 1.3: the hand)")
-    g.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
-    g = p.add_argument_group("adapt (also --model, --config, --seeds, --seconds, --camera-height, --jobs)")
-    g.add_argument("--guided-seconds", type=finite_float, dest="guided_seconds",
-                   help="length of each building's guided walk that is adapted on, s (default 180)")
-    g.add_argument("--steps",
-                   help="fine-tuning steps of each adaptation (default 400; also real --adapt, where a list such as "
-                        "400,800,1600 is a set of candidates: each fold chooses one on its validation environment)")
-    p.set_defaults(func=_evaluate)
+    suites = p.add_subparsers(dest="suite", metavar="SUITE", required=True)
+    arguments = _suite_arguments()
+    for suite, what in _SUITE_HELP.items():
+        s = suites.add_parser(suite, help=what, description=f"walkaid evaluate {suite}: {what}. Writes OUT/results.md, "
+                              "OUT/results.json and PNG plots.")
+        s.add_argument("--out", required=True, metavar="DIR",
+                       help="output folder, e.g. docs/results/SUITE/: new, empty, or an earlier run's results of the "
+                            "same suite, which are regenerated in place")
+        s.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1; the cores are shared)")
+        reads = (*_OPTIONS[suite], *_NOT_IN_COMMAND.get(suite, ()))
+        for name, (flag, kwargs) in arguments.items():
+            shown = _SUITE_HELP_FOR.get((suite, name), kwargs["help"]) if name in reads else argparse.SUPPRESS
+            s.add_argument(flag, dest=name, **{**kwargs, "help": shown})
+        s.set_defaults(func=_evaluate)
 
 
 # The options each suite reads (for the "Regenerate:" line of its results).
