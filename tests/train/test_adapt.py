@@ -244,6 +244,12 @@ def test_the_held_out_figures_come_with_both_floors_under_the_same_count():
     # the ceiling computed, not written in (found by an audit): UNSAFE in the excluded stretch, clear after it, no alarm
     word = refs["caregiver"]
     assert word["false_alarms"] == 0 and word["clear_unsafe_fraction"] == 0.0
+    # and it warns of what the caregiver excluded, which never UNSAFE (as quiet) does not
+    hazard = clear & ~((t >= 30) & (t < 36))  # and 30-36 s: a stretch inside the walk
+    refs = adapt.held_out_references([t], loop, [hazard])
+    assert [(refs[k]["excluded_stretches"], refs[k]["excluded_stretches_warned"]) for k in ("caregiver", "never_unsafe",
+                                                                                           "always_unsafe")] == [(2, 2), (2, 0), (2, 2)]
+    assert refs["caregiver"]["false_alarms"] == refs["never_unsafe"]["false_alarms"] == 0
 
 
 def test_the_held_out_part_is_counted_through_the_live_loop_as_the_benchmark_counts_it():

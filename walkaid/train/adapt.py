@@ -335,11 +335,17 @@ def held_out_false_alarms(probabilities: list[np.ndarray], t_s: list[np.ndarray]
 def held_out_references(t_s: list[np.ndarray], loop: RecordedLoop, clear: list[np.ndarray] | None) -> dict[str, dict]:
     """:func:`held_out_false_alarms` of the two floors and the ceiling on the held-out walks, through the same
     loop at the same frames (as :func:`walkaid.replay.recorded.reference_rows` runs them): always UNSAFE
-    (p = 0), never UNSAFE (p = 1) and the caregiver's word (p = 1 where they did not exclude, else 0)."""
+    (p = 0), never UNSAFE (p = 1) and the caregiver's word (p = 1 where they did not exclude, else 0).
+    With the caregiver's ranges, each also says how many of their stretches it warns of (:func:`warned_spans`)."""
     word = [np.asarray(c, np.float64) for c in clear] if clear is not None else [np.ones(len(t)) for t in t_s]
     rows = {"always_unsafe": [np.zeros(len(t)) for t in t_s], "never_unsafe": [np.ones(len(t)) for t in t_s],
             "caregiver": word}
-    return {name: held_out_false_alarms(p, t_s, loop, clear, 0.0) for name, p in rows.items()}
+    out = {name: held_out_false_alarms(p, t_s, loop, clear, 0.0) for name, p in rows.items()}
+    if clear is not None:
+        for name, p in rows.items():
+            warned = warned_spans(p, t_s, loop, clear, 0.0)
+            out[name].update(excluded_stretches=len(warned), excluded_stretches_warned=sum(warned))
+    return out
 
 
 def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop, clear: list[np.ndarray] | None,
