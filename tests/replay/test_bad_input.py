@@ -113,3 +113,67 @@ def test_a_recorded_walk_is_timed_by_its_telemetry_not_by_fps(sim_walk, tiny_mod
     assert "is a recorded walk, timed by its telemetry.csv; leave --fps out" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
+
+
+def test_a_stereo_model_on_a_mono_walk_is_one_line_not_a_quiet_walk(sim_walk, tmp_path, capsys):
+    """Found by an audit: each frame failed as a model error (traceback in the log), and the replay reported
+    0 false alarms, exit 0."""
+    stereo = tmp_path / "stereo.fp32.pt"
+    assert main(["export", "--untrained", "--channels", "6", "--fp32", "--out", str(stereo)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "out"
+    assert main(["replay", str(sim_walk), "--model", str(stereo), "--out", str(out), "--no-video"]) == 2
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if line.startswith("walkaid: error:")]
+    assert len(errors) == 1 and "lies outside the 24x48 lens image (each half of a side-by-side stereo frame)" in errors[0]
+    assert "Traceback" not in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["partial"] is True and "lies outside" in summary["reason"]
+
+
+class _FailingModel:
+    """A model that raises on every frame (not a setting: a broken network)."""
+
+    input_size, channels = 8, 3
+
+    def initial_state(self):
+        return None
+
+    def step(self, x, state):
+        raise RuntimeError("broken")
+
+
+def test_a_model_that_fails_on_every_frame_leaves_nothing_to_score(sim_walk, tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(UserError, match=r"the model gave no probability for any of the \d+ frames it was given "
+                                        r"\(model error: RuntimeError: broken\)"):
+        run_replay(sim_walk, out, WalkaidConfig(), model=_FailingModel(), progress=False, video=False)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["partial"] is True and "no probability" in summary["reason"]
+
+
+def test_tune_refuses_a_walk_the_model_gave_no_probability_for(sim_walk, tmp_path):
+    from walkaid.replay.tune import record_trace
+
+    weights = tmp_path / "failing.pt"
+    weights.write_bytes(b"stands for the model file (the cache key hashes it)")
+    with pytest.raises(UserError, match="the model gave no probability for any of the"):
+        record_trace(sim_walk, WalkaidConfig(), _FailingModel(), str(weights), use_cache=False)
+
+
+def test_a_damaged_tune_cache_entry_is_recorded_again(sim_walk, tiny_model, tmp_path, caplog):
+    """Found by an audit: a truncated cache file was a traceback on every later `walkaid tune`."""
+    from walkaid.replay.tune import record_trace
+    from walkaid.resources import cache_dir
+    from walkaid.runtime.model import load_model
+
+    model = load_model(str(tiny_model))
+    first = record_trace(sim_walk, WalkaidConfig(), model, str(tiny_model))
+    (entry,) = (cache_dir() / "tune").glob("*.npz")
+    for damage in (entry.read_bytes()[:100], b"not a cache entry at all"):
+        entry.write_bytes(damage)
+        again = record_trace(sim_walk, WalkaidConfig(), load_model(str(tiny_model)), str(tiny_model))
+        assert np.array_equal(again.p, first.p) and np.array_equal(again.frame, first.frame)
+        assert "is unreadable" in caplog.text and "recording it again" in caplog.text
+        caplog.clear()
+    assert np.array_equal(np.load(entry)["p"], first.p)  # written whole again

@@ -37,6 +37,37 @@ def test_ready_only_after_the_first_successful_inference():
     assert [r.sound for r in records] == ["fault"] + [None] * 7 + ["ready", None]
 
 
+def test_a_setting_that_does_not_fit_the_frames_is_refused_before_any_inference_and_a_fault_after():
+    """Found by an audit: a fisheye centre outside the picture (or a stereo model on a mono camera) failed on
+    every frame as a "model error", so replay, tune and evaluate reported a quiet walk and `run` played the
+    fault sound for ever, exit 0."""
+    from walkaid.errors import UserError
+
+    def refusing(image):
+        raise UserError("fisheye centre (5000, 128) lies outside the 256x256 lens image")
+
+    loop, records, _ = make_loop(ScriptedModel([0.9]))
+    with pytest.raises(UserError, match=r"^frame 0: fisheye centre \(5000, 128\) lies outside"):
+        loop.preprocess = refusing
+        loop.start(3.0, 5)
+    assert loop.summary.inferences == 0 and not records
+    # once frames were inferred, the same error is a fault the wearer hears, and the loop goes on
+    loop, records, _ = make_loop(ScriptedModel([0.9]))
+    calls = []
+
+    def fails_later(image):
+        calls.append(1)
+        if len(calls) > 2:
+            raise UserError("the frame changed size")
+        return image
+
+    loop.preprocess = fails_later
+    loop.start(3.0, 6)
+    assert [r.fault is not None for r in records] == [False, False, True, True, True, True]
+    assert loop.summary.first_model_error == "model error: UserError: the frame changed size"
+    assert "fault" in [r.sound for r in records]
+
+
 def test_ready_never_comes_just_before_a_warning():
     """Found by a tester: a walk starting in front of an obstacle played the rising "ready" at 0 s (p 0.005,
     the dwell not yet over), then the warning 0.67 s later."""

@@ -167,7 +167,9 @@ def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str
     cy = cfg.center_y_px if cfg.center_y_px is not None else (lh - 1) / 2
     radius = cfg.radius_px if cfg.radius_px is not None else min(lw, lh) / 2
     if not (0 <= cx < lw and 0 <= cy < lh):
-        raise UserError(f"fisheye centre ({cx}, {cy}) lies outside the {lw}x{lh} lens image")
+        pair = " (each half of a side-by-side stereo frame)" if lens.startswith("dual") else ""
+        raise UserError(f"fisheye centre ({cx}, {cy}) lies outside the {lw}x{lh} lens image{pair}: fisheye.center_x_px "
+                        f"must be 0 to {lw - 1} and center_y_px 0 to {lh - 1} for these frames")
     input_px_per_output_px = 2 * radius / size * view.fov_deg / 180.0
     k = int(min(_MAX_SUPERSAMPLE, max(1, math.floor(input_px_per_output_px))))
     n = size * k

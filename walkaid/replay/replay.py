@@ -298,6 +298,10 @@ def run_replay(
             event_log.write({"event": "stop", "t_s": clock.now(), "ticks": len(timeline.t_s), "sounds": dict(sorted(done.sounds.items())),
                              "model_errors": done.model_errors, "stopped_by": done.stopped_by, "partial": partial_reason})
             event_log.close()
+        if failure is None and done.model_errors and not done.inferences:  # nothing to score: not a quiet walk
+            partial_reason = (f"the model gave no probability for any of the {done.model_errors} frames it was given "
+                              f"({done.first_model_error})")
+            failure = UserError(partial_reason)
 
         summary = _summary(replay_input, config, parts, thresholds, timeline, partial_reason, out)
         summary["speed"] = _speed(recorder, len(timeline.t_s) / rate_hz, loop_s, load_s, realtime)

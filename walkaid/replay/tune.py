@@ -20,6 +20,7 @@ import itertools
 import json
 import logging
 import math
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -160,9 +161,14 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
     config = walk_config(config, replay_input)
     cache_file = cache_dir() / "tune" / f"{_trace_key(replay_input, config, model_path)}.npz"
     if use_cache and cache_file.exists():
-        data = np.load(cache_file)
-        log.info("%s: p(t) from the cache %s", walk_path, cache_file)
-        return Trace(str(walk_path), data["frame"], data["source_t_s"], data["p"], replay_input.truth, replay_input.first_t_s)
+        try:
+            with np.load(cache_file) as data:
+                frame, source_t_s, p = data["frame"], data["source_t_s"], data["p"]
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:  # damaged: recorded again
+            log.warning("%s: the cached p(t) %s is unreadable (%s): recording it again", walk_path, cache_file, exc)
+        else:
+            log.info("%s: p(t) from the cache %s", walk_path, cache_file)
+            return Trace(str(walk_path), frame, source_t_s, p, replay_input.truth, replay_input.first_t_s)
     clock = VirtualClock(start_s=replay_input.first_t_s)
     observer = _TraceObserver()
     source = replay_input.make_source(clock)
@@ -173,6 +179,10 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
         loop.start(config.rate.inference_hz)
     finally:
         source.close()
+    done = loop.summary
+    if done.model_errors and not done.inferences:  # nothing to tune on: not a walk where the aid stayed quiet
+        raise UserError(f"{walk_path}: the model gave no probability for any of the {done.model_errors} frames it was "
+                        f"given ({done.first_model_error})")
     trace = Trace(str(walk_path), np.asarray(observer.frame, np.int64), np.asarray(observer.source_t_s, np.float64),
                   np.asarray(observer.p, np.float64), replay_input.truth, replay_input.first_t_s)
     cache_file.parent.mkdir(parents=True, exist_ok=True)

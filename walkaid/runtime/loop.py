@@ -19,7 +19,8 @@ not inferred, so the last decision holds, and after ``frozen_after_s`` of them (
 ``NO_PICTURE_AFTER_S``) the camera is lost in the same way; a frame under ``MIN_FRAME_SIDE_PX``
 (or half the model's input) a side is lost at once. An exception from preprocessing or the model,
 or output that is not a probability and three energies, is "model error" (the recurrent state is
-reset; the hysteresis keeps its last judgement); a decision made more than ``max_decision_age_s`` after
+reset; the hysteresis keeps its last judgement), except that a :class:`UserError` before any frame was
+inferred (a setting that does not fit the frames) stops the loop with that error; a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
 its sounds keep starting late). A
@@ -117,6 +118,7 @@ class LoopSummary:
     skipped_ticks: int = 0
     inferences: int = 0
     model_errors: int = 0
+    first_model_error: str | None = None  # the first one's fault line
     camera_lost_ticks: int = 0
     faults: int = 0  # fault episodes (each begins with one fault sound)
     sounds: Counter = field(default_factory=Counter)
@@ -469,6 +471,10 @@ class Loop:
             if len(energies) != 3:
                 raise ValueError(f"{len(energies)} residual energies, not 3 (left, centre, right)")
         except Exception as exc:
+            if isinstance(exc, UserError) and not self.summary.inferences:
+                # a setting that does not fit the frames (a fisheye centre outside the picture, a stereo model's
+                # pair on a mono camera) before any frame was inferred: refused, not a fault it would play forever
+                raise UserError(f"frame {frame.index}: {exc}") from exc
             timings.setdefault("preprocess", perf() - t)
             timings.setdefault("infer", perf() - t)
             self.summary.model_errors += 1
@@ -480,7 +486,9 @@ class Loop:
             # and an all-clear needs its whole dwell of good frames after the error.
             self.hysteresis.hold()
             self._state = self._fresh_state()
-            return None, None, x, None, f"model error: {type(exc).__name__}: {str(exc)[:120]}"
+            problem = f"model error: {type(exc).__name__}: {str(exc)[:120]}"
+            self.summary.first_model_error = self.summary.first_model_error or problem
+            return None, None, x, None, problem
         if self._model_failing:
             log.info("model works again")
         self._model_failing = False
