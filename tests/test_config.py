@@ -74,6 +74,9 @@ MALFORMED = {
     "a mapping as a key": ("camera:\n  {x: 1}: 2\n", ":2: camera: a key must be a plain name"),
     "no such sounds folder": ("audio:\n  sounds_dir: /nonexistent-sounds\n", ":2: audio.sounds_dir: '/nonexistent-sounds': no such folder"),
     "no such camera": ("camera:\n  device: fast\n", ":2: camera.device: 'fast': no such file, folder or device"),
+    "empty camera": ("camera:\n  device: ''\n", ":2: camera.device: '': empty: no camera"),  # was the current folder
+    "empty event log": ("logging:\n  event_log: ''\n", ":2: logging.event_log: '' is not allowed"),
+    "empty recording": ("audio:\n  recording_path: ''\n", ":2: audio.recording_path: '' is not allowed"),
     "no such device": ("camera:\n  device: /dev/video-none\n", "'/dev/video-none': no such device"),
     "negative index": ("camera:\n  device: -1\n", "a camera index is 0 or more"),
     "reopen order": ("audio:\n  reopen_min_s: 9\n  reopen_max_s: 2\n", "reopen_min_s (9.0) must not exceed"),

@@ -52,7 +52,7 @@ def _config_check(args: argparse.Namespace) -> int:
     from walkaid.modelfile import read_metadata
     from walkaid.outdir import check_writable_dir
     from walkaid.resources import SHIPPED_FOLDERS
-    from walkaid.runtime.events import event_log_path
+    from walkaid.runtime.events import event_log_path, event_log_problem
     from walkaid.runtime.model import resolve_model_path
     from walkaid.runtime.sounds import check_sounds_dir
 
@@ -99,6 +99,8 @@ def _config_check(args: argparse.Namespace) -> int:
                 check_writable_dir(path.parent, flag=".".join(key))
                 if key[0] == "audio" and path.exists():
                     raise UserError(f"audio.recording_path {path}: already exists (a recording is never overwritten)")
+                if key[0] == "logging" and (problem := event_log_problem(path)):
+                    raise UserError(f"logging.event_log {path}: {problem}")
             except UserError as exc:
                 checked.add_problems([Problem(checked.line(key), str(exc))])
         cfg = checked.raise_if_any()

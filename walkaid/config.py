@@ -179,6 +179,7 @@ class AudioConfig(Section):
     sample_rate_hz: int = Field(44100, ge=8000, le=96000, description="output sample rate, Hz (the sounds are resampled to it)")
     recording_path: str | None = Field(
         None,
+        min_length=1,
         description="WAV file written by the recording backend; it must not exist (a recording is never "
         "overwritten); null = a new file in the cache folder's audio/ (~/.cache/walkaid, or $WALKAID_CACHE, or "
         "$XDG_CACHE_HOME/walkaid)",
@@ -262,7 +263,7 @@ class LoggingConfig(Section):
 
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field("INFO", description="console log level")
     event_log: str | None = Field(
-        EVENT_LOG_AUTO, description="JSON-lines event log file; auto = walkaid-events.jsonl in the walkaid cache folder (~/.cache/walkaid), never the current folder; null = none"
+        EVENT_LOG_AUTO, min_length=1, description="JSON-lines event log file; auto = walkaid-events.jsonl in the walkaid cache folder (~/.cache/walkaid), never the current folder; null = none"
     )
     max_bytes: int = Field(10_000_000, ge=10_000, le=10_000_000_000, description="rotate the event log at this size, bytes")
     backups: int = Field(5, ge=0, le=100, description="rotated event logs kept")

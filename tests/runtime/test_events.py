@@ -1,6 +1,6 @@
 import json
 
-from walkaid.runtime.events import EventLog, EventLogger
+from walkaid.runtime.events import EventLog, EventLogger, event_log_problem
 
 from .fakes import ScriptedModel, make_loop, stall
 
@@ -134,3 +134,20 @@ def test_storage_that_stalls_at_the_close_is_said_and_counted(tmp_path, monkeypa
         assert any("4 queued line(s) lost" in r.getMessage() for r in caplog.records if r.levelname == "ERROR")
     finally:
         gate.set()
+
+
+def test_only_a_new_file_or_walkaids_own_log_is_taken_as_the_event_log(tmp_path):
+    """Found by an audit: event_log naming the config file itself (or a person's notes) appended JSON lines to
+    it, and with a small max_bytes the rotation deleted the original."""
+    log = tmp_path / "events.jsonl"
+    assert event_log_problem(log) is None  # new
+    EventLog(log).write({"event": "start", "t_s": 0.0})
+    assert event_log_problem(log) is None  # walkaid's own: appended to
+    log.write_text("")
+    assert event_log_problem(log) is None
+    notes = tmp_path / "home.yaml"
+    notes.write_text("audio:\n  backend: recording\n")
+    assert "not a walkaid event log" in event_log_problem(notes)
+    (tmp_path / "other.jsonl").write_text('{"name": "someone else\'s JSON lines"}\n')
+    assert "not a walkaid event log" in event_log_problem(tmp_path / "other.jsonl")
+    assert event_log_problem(tmp_path) == "a folder, not a file"

@@ -583,3 +583,18 @@ def test_no_picture_tells_a_covered_dark_or_overexposed_lens_from_a_view():
     frames = [f.image_bgr for f in render_walk(3, settings, generate_building(3, settings.building_settings()))]
     assert len(frames) == 12 and all(no_picture(f) is None for f in frames)  # a simulated walk always shows something
     assert no_picture(noisy(128).astype(np.float32)) is None and no_picture(noisy(128)[..., 0]) is not None  # gray too
+
+
+def test_an_event_log_that_would_overwrite_another_file_is_refused_by_run_and_config_check(tmp_path, stub, long_walk, capsys):
+    """Found by an audit: event_log naming the config file itself appended JSON lines to it (the next
+    `config check` failed on its own config), and a person's notes were rotated away."""
+    config = tmp_path / "home.yaml"
+    config.write_text(f"audio:\n  backend: recording\n  recording_path: {tmp_path / 'r.wav'}\nlogging:\n  event_log: {config}\n")
+    before = config.read_text()
+    assert main(["config", "check", str(config)]) == 2
+    assert "logging.event_log" in capsys.readouterr().err
+    code = main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(long_walk),
+                 "--max-ticks", "2"])
+    lines = [line for line in capsys.readouterr().err.strip().splitlines() if line.startswith("walkaid: error:")]
+    assert code == 2 and len(lines) == 1 and "not a walkaid event log" in lines[0]
+    assert config.read_text() == before

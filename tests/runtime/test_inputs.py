@@ -50,6 +50,8 @@ def test_each_kind_of_input(tmp_path):
     ("{tmp}", None, "an empty folder (no walk.yaml and no images"),
     ("{tmp}/one.png", FILE_KINDS, "a single image"),
     ("0", FILE_KINDS, "0: a camera, not a file"),
+    ("", None, "'': empty: no camera, file or folder named"),  # found by an audit: it ran the current folder's images
+    (" ", FILE_KINDS, "' ': empty"),
 ])
 def test_what_is_not_an_input_is_one_line_saying_what_is_allowed(tmp_path, name, allowed, message):
     (tmp_path / "one.png").write_bytes(b"")  # a file named as an image: refused by name, before decoding

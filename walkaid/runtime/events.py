@@ -32,6 +32,31 @@ def event_log_path(setting: str) -> Path:
 
     return cache_dir() / "walkaid-events.jsonl" if setting == EVENT_LOG_AUTO else Path(setting)
 
+def event_log_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be the event log (appended to, rotated away at ``max_bytes``), or None: a
+    folder, or an existing file that is not one walkaid wrote (its first line is not a JSON record of
+    walkaid's), which the log would corrupt and then rotate out of existence."""
+    if path.is_dir():
+        return "a folder, not a file"
+    try:
+        with open(path, "rb") as f:
+            first = f.readline(65536)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"cannot read it: {exc.strerror}"
+    if not first.strip():
+        return None
+    try:
+        record = json.loads(first)
+    except ValueError:
+        record = None
+    if not (isinstance(record, dict) and "t_s" in record):
+        return ("an existing file that is not a walkaid event log (it would be appended to, then rotated away): "
+                "give a new file, one walkaid wrote, or null for none")
+    return None
+
+
 class EventLog:
     """Append JSON lines to ``path`` with size-based rotation (in a writer thread with ``background``)."""
 

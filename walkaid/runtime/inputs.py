@@ -50,7 +50,7 @@ def input_kind(name: int | str | Path, allowed: tuple[str, ...] = LIVE_KINDS) ->
     """The kind of input ``name`` is (see the module doc); UserError when it is none of ``allowed``."""
     kind, problem = _checked(name, allowed)
     if problem is not None:
-        raise UserError(f"{name}: {problem}")
+        raise UserError(f"{name if str(name).strip() else repr(str(name))}: {problem}")
     return kind
 
 
@@ -75,6 +75,8 @@ def _checked(name: int | str | Path, allowed: tuple[str, ...]) -> tuple[str | No
 
 def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
     """(kind, None) or (None, what is wrong)."""
+    if isinstance(name, (str, Path)) and not str(name).strip():  # Path("") is "." : the current folder
+        return None, "empty: no camera, file or folder named"
     if isinstance(name, int) or (isinstance(name, str) and name.isdigit()):
         return ("camera", None) if int(name) >= 0 else (None, "a camera index is 0 or more")
     text = str(name)

@@ -56,11 +56,14 @@ def frame_wait_s(source, rate_hz: float) -> float:
 
 
 def _open_event_log(config):
-    from walkaid.runtime.events import EventLog, event_log_path
+    from walkaid.runtime.events import EventLog, event_log_path, event_log_problem
 
     if not config.logging.event_log:
         return None
     path = event_log_path(config.logging.event_log)
+    problem = event_log_problem(path)
+    if problem:
+        raise UserError(f"logging.event_log {path}: {problem}")
     try:
         return EventLog(path, config.logging.max_bytes, config.logging.backups, background=True)
     except OSError as exc:
