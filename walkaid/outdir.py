@@ -53,6 +53,8 @@ def require_new_file(path: str | Path, flag: str = "--out", *, force: bool | Non
     given. The folder the file goes in may be missing (the writer makes it) but must be one
     that can be made and written into.
     """
+    if str(path).endswith(("/", os.sep)):  # Path() drops it, open() does not: refused now, not after the work
+        raise UserError(f"{flag} {path}: ends in '/', a folder's name; name the file to write")
     path = Path(path)
     if path.is_dir():
         raise UserError(f"{flag} {path}: is a folder; name the file to write in it")

@@ -90,3 +90,7 @@ def test_an_existing_json_file_is_refused_before_measuring(tmp_path, capsys):
     assert out.read_text() == "an earlier run"
     assert main(["bench", "preprocess", "--frames", "1", "--json", str(tmp_path / "a" / "new.json")]) == 0
     assert json.loads((tmp_path / "a" / "new.json").read_text())["bench"] == "preprocess"  # its folder is made
+    capsys.readouterr()
+    # found by an audit: a trailing slash was refused only after the whole benchmark had run
+    assert main(["bench", "soak", "--minutes", "0.1", "--json", f"{tmp_path / 'soak.json'}/"]) == 2
+    assert "ends in '/', a folder's name" in capsys.readouterr().err

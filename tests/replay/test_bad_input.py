@@ -75,6 +75,11 @@ def test_an_image_folder_replays(tmp_path, tiny_model):
         cv2.imwrite(str(folder / f"{i:03d}.png"), rng.integers(0, 255, (40, 40, 3), dtype=np.uint8))
     summary = run_replay(folder, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
     assert summary["kind"] == "images" and summary["ticks"] == 6 and summary["metrics"] is None
+    # found by an audit: --out the image folder itself (with --force) wrote timeline.png among the frames
+    before = sorted(p.name for p in folder.iterdir())
+    with pytest.raises(UserError, match="is the input itself"):
+        run_replay(folder, folder, WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False, force=True)
+    assert sorted(p.name for p in folder.iterdir()) == before
 
 
 def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp_path, sim_walk, capsys):

@@ -238,6 +238,8 @@ def run_replay(
     with Signals() as signals:
         out = check_out_dir(out_dir, force)  # --out, input and model are checked before anything is written
         replay_input = open_input(input_path, fps)
+        if out.resolve() == Path(input_path).resolve():  # its report and plot would become frames of the input
+            raise UserError(f"--out {out}: is the input itself; give another folder for the results")
         config = walk_config(config, replay_input)
         load_started = time.perf_counter()
         if model is None:
