@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import warnings
 import zipfile
 from pathlib import Path
@@ -64,7 +65,43 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     for key in REQUIRED_INT_KEYS:
         if not isinstance(meta.get(key), int) or meta[key] < 1:
             raise UserError(f"{path}: {META_NAME} lacks a valid {key!r} (found {meta.get(key)!r}); export the model again")
+    problem = _structure_problem(meta)
+    if problem:
+        raise UserError(f"{path}: {META_NAME} has {problem}; export the model again")
     return meta
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _structure_problem(meta: dict[str, Any]) -> str | None:
+    """What is malformed in the parts of the metadata the runtime reads (each optional), or None."""
+    if meta.get("layout", "mono") not in ("mono", "stereo"):
+        return f"an invalid 'layout' {meta['layout']!r} (mono or stereo)"
+    thresholds = meta.get("thresholds")
+    if thresholds is not None:
+        if not isinstance(thresholds, dict):
+            return f"an invalid 'thresholds' {thresholds!r} (a mapping)"
+        for key in ("t_enter", "t_exit"):
+            if key in thresholds and not (_number(thresholds[key]) and 0 <= thresholds[key] <= 1):
+                return f"an invalid 'thresholds.{key}' {thresholds[key]!r} (a probability, 0 to 1)"
+    preprocessing = meta.get("preprocessing")
+    if preprocessing is None:
+        return None
+    if not isinstance(preprocessing, dict):
+        return f"an invalid 'preprocessing' {preprocessing!r} (a mapping)"
+    for part in ("fisheye", "view"):
+        if preprocessing.get(part) is not None and not isinstance(preprocessing[part], dict):
+            return f"an invalid 'preprocessing.{part}' {preprocessing[part]!r} (a mapping)"
+    view = preprocessing.get("view") or {}
+    for key in ("fov_deg", "pitch_deg"):
+        if key in view and not _number(view[key]):
+            return f"an invalid 'preprocessing.view.{key}' {view[key]!r} (degrees)"
+    lens = (preprocessing.get("fisheye") or {}).get("lens", "single")
+    if lens not in ("single", "dual-left", "dual-right"):
+        return f"an invalid 'preprocessing.fisheye.lens' {lens!r} (single, dual-left or dual-right)"
+    return None
 
 
 def set_engine(engine: str | None, path: str | Path = "<model>") -> None:

@@ -82,6 +82,23 @@ def test_metadata_without_the_input_size(exported, tmp_path):
         load_exported(bad)
 
 
+@pytest.mark.parametrize("changes, message", [
+    ({"thresholds": "nonsense"}, "an invalid 'thresholds' 'nonsense' (a mapping)"),
+    ({"thresholds": {"t_enter": 2}}, "an invalid 'thresholds.t_enter' 2 (a probability, 0 to 1)"),
+    ({"preprocessing": "x"}, "an invalid 'preprocessing' 'x' (a mapping)"),
+    ({"preprocessing": {"view": "x"}}, "an invalid 'preprocessing.view' 'x' (a mapping)"),
+    ({"preprocessing": {"view": {"fov_deg": "wide", "pitch_deg": 0}}}, "an invalid 'preprocessing.view.fov_deg' 'wide'"),
+    ({"preprocessing": {"fisheye": {"lens": "triple"}}}, "an invalid 'preprocessing.fisheye.lens' 'triple'"),
+    ({"layout": "quad"}, "an invalid 'layout' 'quad' (mono or stereo)"),
+])
+def test_malformed_metadata_the_runtime_reads_is_one_line(exported, tmp_path, changes, message):
+    """Found by an audit: each of these was a traceback (ValueError, AttributeError, TypeError) or passed silently."""
+    bad = _with_meta(exported["fp32"], tmp_path / "bad.pt", **changes)
+    with pytest.raises(UserError, match=r"bad\.pt: walkaid\.json has ") as raised:
+        load_exported(bad)
+    assert message in str(raised.value) and str(raised.value).endswith("export the model again")
+
+
 def test_not_a_walkaid_model(tmp_path):
     plain = tmp_path / "plain.pt"
     torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), str(plain))
