@@ -159,6 +159,23 @@ def test_a_path_the_system_refuses_is_one_line_not_a_traceback(capsys, monkeypat
         main(["-v", "config", "default"])
 
 
+def test_a_model_file_torch_cannot_write_is_one_line_not_a_traceback(tmp_path, capsys, monkeypatch):
+    """Found by an audit: on a full disk `walkaid adapt` ended in torch's RuntimeError traceback, exit 1."""
+    import torch
+
+    def full_disk(*args, **kwargs):
+        raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 576 vs 534")  # measured, tmpfs
+
+    monkeypatch.setattr(torch.jit, "save", full_disk)
+    assert main(["export", "--untrained", "--fp32", "--out", str(tmp_path / "m.pt")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "could not be written (a full disk?): [enforce fail at inline_container.cc:672]" in err[0]
+    assert not list(tmp_path.iterdir())  # nothing half-written left
+    monkeypatch.setattr(torch.jit, "save", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("another bug")))
+    with pytest.raises(RuntimeError, match="another bug"):  # any other RuntimeError is a defect: its traceback
+        main(["export", "--untrained", "--fp32", "--out", str(tmp_path / "m.pt")])
+
+
 def _all_actions(parser):
     """Every option of every command and subcommand, with the command's name."""
     for action in parser._actions:

@@ -13,6 +13,7 @@ import argparse
 import importlib
 import logging
 import os
+import re
 import signal
 import sys
 import threading
@@ -159,4 +160,15 @@ def _main(argv: list[str] | None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"walkaid: error: {where}{exc.strerror or exc} (-v shows where)", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # torch's archive writer on a full disk or a vanished folder: the same, in its words
+        if args.verbose or not TORCH_WRITE_FAILED.search(str(exc)):
+            raise
+        print(f"walkaid: error: a model or checkpoint file could not be written (a full disk?): "
+              f"{TORCH_WRITE_FAILED.search(str(exc)).group(0)} (-v shows where)", file=sys.stderr)
+        return 2
     return int(code or 0)
+
+
+# How torch.save and torch.jit.save say that writing failed (measured on a full tmpfs: "[enforce fail at
+# inline_container.cc:672] . unexpected pos 576 vs 534"; elsewhere "PytorchStreamWriter failed writing file ...").
+TORCH_WRITE_FAILED = re.compile(r"\[enforce fail at inline_container\.cc:\d+\][^\n]*|PytorchStreamWriter failed[^\n]*")

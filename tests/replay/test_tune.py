@@ -88,6 +88,27 @@ def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, ca
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(snippet)]) == 2  # no overwrite
 
 
+def test_a_plot_or_snippet_that_cannot_be_written_leaves_neither(tmp_path, tiny_model, capsys, monkeypatch):
+    """Found by an audit: on a full disk the snippet was written, then the plot failed, and the same command
+    again was refused for the snippet it had left."""
+    import walkaid.replay.tune as tune
+
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
+    snippet = tmp_path / "tuned.yaml"
+    argv = ["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(snippet)]
+
+    def full(path, *args):
+        raise OSError(28, "No space left on device")
+
+    for name in ("plot_tradeoff", "atomic_write_text"):
+        with monkeypatch.context() as m:
+            m.setattr(tune, name, full)
+            assert main(argv) == 2
+        assert "No space left on device" in capsys.readouterr().err
+        assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(("tuned", ".tuned"))], name
+    assert main(argv) == 0 and snippet.is_file() and snippet.with_suffix(".png").is_file()
+
+
 def test_walls_are_shown_apart_and_a_walk_of_walls_alone_is_refused_saying_so(tmp_path, tiny_model, capsys):
     """Found by a caregiver's walk-through: tune dropped walls without a word ("no hazard ... approached")."""
     n = 150

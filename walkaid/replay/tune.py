@@ -453,8 +453,14 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     text = snippet_text(best, met, max_missed, [str(w) for w in walks], model_path, max_false_alarms)
     parse_config(text, str(out))  # the snippet must pass `walkaid config check`
     out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, text)
-    plot = plot_tradeoff(out.with_suffix(".png"), scores, best, references)
+    plot = out.with_suffix(".png")
+    with atomic_file(plot, suffix=".tmp.png") as tmp:  # first: a plot that cannot be written leaves no snippet behind
+        plot_tradeoff(tmp, scores, best, references)
+    try:
+        atomic_write_text(out, text)
+    except BaseException:
+        plot.unlink(missing_ok=True)  # not a plot without its snippet: the same command again starts clean
+        raise
     print(f"wrote {out} (and the trade-off plot {plot})")
     return 0
 
