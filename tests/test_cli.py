@@ -89,6 +89,19 @@ def test_model_info_bad_values_exit_2(args):
     assert result.stderr.strip().splitlines()[-1].startswith("walkaid: error:")
 
 
+def test_a_network_size_names_both_rules_at_once(capsys):
+    """Found by an audit: --size 33 passed the "32 to 512" check, then failed deeper on a multiple of 16,
+    a rule neither the help nor the first line named."""
+    from walkaid.errors import UserError
+    from walkaid.train.config import check_network_size
+
+    for size in (33, 600):
+        with pytest.raises(UserError, match="^--size must be") as raised:
+            check_network_size(size, 8)
+        assert "multiple of 16" in str(raised.value) and "32 to 512" in str(raised.value)
+    check_network_size(48, 8)
+
+
 def test_unknown_command_exits_2(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["fly"])

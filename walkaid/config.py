@@ -213,7 +213,7 @@ class AudioConfig(Section):
         "fatigue; it never holds a warning back longer than hazard_repeat_s); 0 = every return warns at once",
     )
     fault_repeat_s: float = Field(
-        5.0, ge=1, le=60, description="repeat the fault sound this often while a fault lasts (camera lost, model error, sound output lost or slow); shorter = harder to miss"
+        5.0, ge=1, le=60, description="repeat the fault sound this often while a fault lasts (camera lost, model error, sound output lost or slow), seconds; shorter = harder to miss"
     )
     sounds_dir: str | None = Field(
         None, description="folder with the warning WAV files (see sounds/README.md; a relative path is looked for beside this config "

@@ -38,6 +38,7 @@ LATENCY_S = 1.0
 WALK_SPEED_MPS = 1.4
 HORIZON_M = CRITICAL_M + WALK_SPEED_MPS * (LEAD_S + LATENCY_S)
 MIN_APPROACH_S = LEAD_S + LATENCY_S
+HORIZON_RANGE_M = (0.5, 8.0)  # what `walkaid simulate --horizon` and `walkaid annotate --horizon` accept
 
 CORRIDOR_WIDTH_M = 0.8
 AMBIGUOUS_BAND_M = 0.25

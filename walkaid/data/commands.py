@@ -113,8 +113,10 @@ def _add_horizon(parser) -> None:
 
 
 def _check_horizon(args: argparse.Namespace) -> None:
-    if not 0.5 <= args.horizon_m <= 8.0:
-        raise UserError(f"--horizon must be 0.5 to 8.0 m, got {args.horizon_m:g}")
+    from walkaid.horizon import HORIZON_RANGE_M
+
+    if not HORIZON_RANGE_M[0] <= args.horizon_m <= HORIZON_RANGE_M[1]:
+        raise UserError(f"--horizon must be {HORIZON_RANGE_M[0]} to {HORIZON_RANGE_M[1]} m, got {args.horizon_m:g}")
 
 
 def _annotate(args: argparse.Namespace) -> int:

@@ -10,7 +10,7 @@ from pathlib import Path
 from walkaid.data.sim import WALKERS
 from walkaid.errors import UserError, finite_float
 from walkaid.outdir import check_writable_dir, require_empty_dir, require_new_file
-from walkaid.horizon import HORIZON_M
+from walkaid.horizon import HORIZON_M, HORIZON_RANGE_M
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +71,8 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"--camera-height must be {HEIGHT_RANGE_M[0]} to {HEIGHT_RANGE_M[1]} m, got {args.camera_height_m}")
     if not PITCH_RANGE_DEG[0] <= args.camera_pitch_deg <= PITCH_RANGE_DEG[1]:
         raise UserError(f"--camera-pitch must be {PITCH_RANGE_DEG[0]} to {PITCH_RANGE_DEG[1]} degrees, got {args.camera_pitch_deg}")
-    if not 0.1 <= args.distance_m <= 8.0:
-        raise UserError(f"--horizon must be 0.1 to 8.0 m, got {args.distance_m}")
+    if not HORIZON_RANGE_M[0] <= args.distance_m <= HORIZON_RANGE_M[1]:
+        raise UserError(f"--horizon must be {HORIZON_RANGE_M[0]} to {HORIZON_RANGE_M[1]} m, got {args.distance_m:g}")
     if not 0.3 <= args.corridor_width_m <= 2.0:
         raise UserError(f"--corridor-width must be 0.3 to 2.0 m, got {args.corridor_width_m}")
     for flag, seed in (("--seed", args.seed), ("--walk-seed", args.walk_seed)):

@@ -49,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="largest allowed fraction of frames whose decision at 0.5 differs (default 0.01)")  # fmt: skip
     untrained = p.add_argument_group("untrained model, for plumbing tests only (p means nothing)")
     untrained.add_argument("--untrained", action="store_true", help="export a random-init GONet+T instead of a checkpoint")
-    untrained.add_argument("--size", type=int, help="image size in px (with --untrained; default 32)")
+    untrained.add_argument("--size", type=int, help="image size in px, a multiple of 16 (with --untrained; default 32)")
     untrained.add_argument("--width", type=int, help="GAN width w (with --untrained; default 8, the paper's 64)")
     untrained.add_argument("--channels", type=int, help="3 mono, 6 stereo, 4 RGB-D (with --untrained; default 3)")
     untrained.add_argument("--seed", type=int, help="random seed (with --untrained; default 0)")

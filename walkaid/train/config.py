@@ -33,7 +33,10 @@ def check_network_size(image_size: int, width: int, latent: int | None = None) -
     for flag, value, (low, high) in (("--size", image_size, IMAGE_SIZE_RANGE), ("--width", width, WIDTH_RANGE),
                                      ("--latent", latent, LATENT_RANGE)):
         if value is not None and not low <= value <= high:
-            raise UserError(f"{flag} must be {low} to {high}, got {value}")
+            raise UserError(f"{flag} must be {low} to {high}" + (" and a multiple of 16" if flag == "--size" else "")
+                            + f", got {value}")
+    if image_size is not None and image_size % 16:  # the DCGAN halves it four times
+        raise UserError(f"--size must be a multiple of 16 ({IMAGE_SIZE_RANGE[0]} to {IMAGE_SIZE_RANGE[1]}), got {image_size}")
 
 
 class ModelSizes(_Section):

@@ -52,6 +52,7 @@ def test_stereo_frames_are_side_by_side_and_differ(tmp_path):
     (["--stereo", "--depth"], "--depth"),
     (["--horizon", "0"], "--horizon"),
     (["--horizon", "12"], "--horizon"),
+    (["--horizon", "0.2"], "--horizon must be 0.5 to 8.0 m, got 0.2"),  # annotate's range too (found by an audit)
     (["--seed", "-1"], "walkaid: error: --seed must be >= 0, got -1"),  # was "... got -1 and None"
     (["--walk-seed", "-5"], "walkaid: error: --walk-seed must be >= 0, got -5"),
 ])
