@@ -68,7 +68,7 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     p = model.step(torch.zeros(1, 3, 32, 32), model.initial_state())[0]
     assert np.isfinite(p) and 0.0 <= p <= 1.0  # a probability
     assert (tmp_path / "home.ckpt").is_file()  # so it can be adapted again or exported as int8
-    assert not list(tmp_path.glob(".home.fp32.pt.adapt-*"))  # the work file is gone
+    assert not list(tmp_path.glob(".home*.adapt-*"))  # the work file is gone
     assert main(args) == 2  # never overwrites
     assert "already exists" in capsys.readouterr().err
 
@@ -119,6 +119,35 @@ def test_refusals_are_one_line(tmp_path, tiny_checkpoint, walk, capsys, extra, m
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
     assert not (tmp_path / "m.pt").exists()
+
+
+def test_a_refused_int8_export_keeps_the_fine_tuning_for_the_float_file(tmp_path, tiny_checkpoint, walk, capsys, monkeypatch):
+    """Found by an audit: --int8 refused by its verification after the whole fine-tuning left a 26 MB hidden
+    file no rerun could use, without a word; the shipped model has no int8 copy, so this is the usual case."""
+    import walkaid.export.script as script
+    from walkaid.errors import UserError
+
+    export = script.export_model
+
+    def refuse_int8(nets, out, frames, precision, meta):
+        if precision == "int8":
+            raise UserError(f"{out}: int8 differs from fp32 by max |dp| 0.9 (allowed 0.05): nothing written")
+        return export(nets, out, frames, precision=precision, meta=meta)
+
+    monkeypatch.setattr(script, "export_model", refuse_int8)
+    base = ["adapt", str(walk), "--model", str(tiny_checkpoint), "--steps", "3", "--no-progress"]
+    assert main(base + ["--out", str(tmp_path / "home.int8.pt"), "--int8"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"the same command with --out {tmp_path / 'home.fp32.pt'} and without --int8" in err[0]
+    assert len(list(tmp_path.glob(".home.ckpt.adapt-*"))) == 1 and not (tmp_path / "home.int8.pt").exists()
+    import walkaid.train.augment as augment_module
+
+    def no_training_step(*args, **kwargs):
+        raise AssertionError("fine-tuned again instead of reusing the kept fine-tuning")
+
+    monkeypatch.setattr(augment_module, "augment", no_training_step)  # fine_tune's every step augments first
+    assert main(base + ["--out", str(tmp_path / "home.fp32.pt")]) == 0
+    assert (tmp_path / "home.fp32.pt").is_file() and not list(tmp_path.glob(".home*.adapt-*"))
 
 
 def test_a_walk_given_twice_is_refused(tmp_path, tiny_checkpoint, walk, capsys):

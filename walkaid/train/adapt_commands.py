@@ -371,10 +371,11 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     positives = adapt.split_positives(read.images, read.times, read.keep, settings, names, read.excluded, read.clear,
                                       by_spans=read.by_spans, spans_files=" and ".join(sorted(set(read.spans_names))))
 
-    # (2) fine-tune, resumably (the work file sits beside --out until the model is written)
+    # (2) fine-tune, resumably (the work file sits beside --out until the model is written; named by the
+    # checkpoint, so home.fp32.pt takes up the fine-tuning of a home.int8.pt whose int8 export was refused)
     key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256,
                                      asdict(settings)]).encode()).hexdigest()[:16]
-    work = out.with_name(f".{out.name}.adapt-{key}.pt")
+    work = out.with_name(f".{checkpoint_beside(out).name}.adapt-{key}.pt")
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
         tuned, info = adapt.fine_tune(nets, positives.train, settings, checkpoint=work, progress=progress)
@@ -392,8 +393,17 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "from_checkpoint": str(source), "settings": asdict(settings), "invgen_lambda": settings.lam,
         "fine_tune": info, **point,
     }
-    written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
-                             calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
+    try:
+        written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
+                                 calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
+    except UserError as exc:
+        if not int8:
+            raise
+        fp32 = checkpoint_beside(out).with_suffix(".fp32.pt")
+        if not work.exists():
+            raise
+        raise UserError(f"{exc}; the fine-tuning is kept ({work.name}, {work.stat().st_size / 2**20:.0f} MB): the same "
+                        f"command with --out {fp32} and without --int8 writes the float model from it at once") from None
     work.unlink(missing_ok=True)
 
     return {**summary, "precision": written["precision"], "verification": written["verification"]}
