@@ -248,3 +248,15 @@ def test_writer_rejects_wrong_frame_and_time(tmp_path):
         with pytest.raises(ValueError, match="t_s must increase"):
             writer.add(np.zeros((16, 32, 3), np.uint8), t_s=1.0, speed_mps=0.0, yaw_rate_rps=0.0)
     assert len(open_walk(tmp_path / "w")) == 1
+
+
+def test_a_damaged_depth_file_stops_only_what_reads_depth_and_says_so_plainly(tmp_path):
+    """Found by an audit: junk in depth.npy stopped replay and annotate (which never read depth), with numpy's
+    advice to load the file unsafely."""
+    write_walk(tmp_path / "w", [1.0, 1.0, 1.0], depth=True, size_px=32)
+    (tmp_path / "w" / "depth.npy").write_bytes(b"junk")
+    walk = open_walk(tmp_path / "w")  # replay, annotate and adapt open it as before
+    assert len(list(walk.frames())) == 3
+    with pytest.raises(UserError, match="depth.npy: not a readable .npy") as raised:
+        walk.depth()
+    assert "allow_pickle" not in str(raised.value)

@@ -120,6 +120,8 @@ def _check_walks(walks: list, opt: BuildOptions) -> str:
         missing = [str(w.path) for w in walks if not w.has_depth]
         if missing:
             raise UserError(f"{missing[0]}: no depth.npy, but --depth was given")
+        for walk in walks:
+            walk.depth()  # its file and shape checked now, not mid-build
     if opt.split_by == "building":
         unnamed = [str(w.path) for w in walks if not w.meta.building]
         if unnamed:

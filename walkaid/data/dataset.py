@@ -141,7 +141,9 @@ def load_dataset(path: str | Path) -> Dataset:
             try:
                 arrays[name] = np.load(file, mmap_mode="r")
             except (ValueError, OSError, EOFError) as exc:  # EOFError: an empty file
-                raise UserError(f"{file}: not a readable .npy file ({exc or 'empty'})") from None
+                from walkaid.data.walk import npy_problem
+
+                raise UserError(f"{file}: {npy_problem(exc)}") from None
         n = len(arrays["images"])
         for name, array in arrays.items():
             expected = np.uint8 if name == "images" else np.float16 if name == "depth" else np.int8 if name == "hazard" else ARRAY_DTYPES[name]

@@ -357,7 +357,7 @@ class Walk:
         try:
             depth = np.load(path, mmap_mode="r")
         except (OSError, ValueError) as exc:
-            raise UserError(f"{path}: not a readable .npy ({exc})") from None
+            raise UserError(f"{path}: {npy_problem(exc)}") from None
         expected = (len(self), self.meta.height_px, self.meta.width_px)
         if depth.shape[0] < len(self) or depth.shape[1:] != expected[1:]:
             raise UserError(f"{path}: shape {depth.shape}, expected {expected}")
@@ -494,10 +494,14 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
         truth_source = "caregiver"
     labels_path = walk_dir / LABELS_FILE
     labels = read_labels(labels_path, n) if labels_path.exists() else np.zeros(0, LABEL_DTYPE)
-    walk = Walk(walk_dir, meta, telemetry, labels, truth, truth_source)
-    if walk.has_depth:
-        walk.depth()  # validates the shape now rather than mid-build
-    return walk
+    return Walk(walk_dir, meta, telemetry, labels, truth, truth_source)  # depth.npy is checked by what reads it
+
+
+def npy_problem(exc: BaseException) -> str:
+    """Why np.load refused a file, in one line (numpy's own word on pickled data invites loading it unsafely)."""
+    if "allow_pickle" in str(exc):
+        return "not a readable .npy (it holds pickled Python objects, not an array walkaid wrote)"
+    return f"not a readable .npy ({exc or 'empty'})"
 
 
 def labels_to_rows(labels: np.ndarray) -> list[LabelRow]:
