@@ -260,3 +260,13 @@ def test_a_damaged_depth_file_stops_only_what_reads_depth_and_says_so_plainly(tm
     with pytest.raises(UserError, match="depth.npy: not a readable .npy") as raised:
         walk.depth()
     assert "allow_pickle" not in str(raised.value)
+
+
+def test_a_label_whose_time_is_not_its_frames_is_refused(tmp_path):
+    """Found by an audit: a labels.csv row "3,99.0,0,hand," for a frame at 1.0 s was taken as it was."""
+    write_walk(tmp_path / "w", [1.0] * 6, size_px=32)
+    write_labels(tmp_path / "w", [LabelRow(3, 1.0, 0, "hand")])
+    assert open_walk(tmp_path / "w").labels["frame"].tolist() == [3]
+    write_labels(tmp_path / "w", [LabelRow(3, 99.0, 0, "hand")])
+    with pytest.raises(UserError, match=r"labels.csv: the label of frame 3 says t_s 99, but frame 3 is at 1 s"):
+        open_walk(tmp_path / "w")

@@ -38,6 +38,7 @@ TELEMETRY_FILE = "telemetry.csv"
 LABELS_FILE = "labels.csv"
 TRUTH_FILE = "truth.csv"
 DEPTH_FILE = "depth.npy"
+LABEL_TIME_TOLERANCE_S = 0.01  # a label's t_s and its frame's in telemetry.csv agree to this
 MP4_FILE = "video.mp4"
 FRAMES_DIR = "frames"
 FRAME_PATTERN = "%06d.png"
@@ -494,6 +495,13 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
         truth_source = "caregiver"
     labels_path = walk_dir / LABELS_FILE
     labels = read_labels(labels_path, n) if labels_path.exists() else np.zeros(0, LABEL_DTYPE)
+    if len(labels) and len(telemetry) == n:
+        off = np.abs(labels["t_s"] - telemetry["t_s"][labels["frame"]]) > LABEL_TIME_TOLERANCE_S
+        if off.any():
+            k = int(np.flatnonzero(off)[0])
+            frame = int(labels["frame"][k])
+            raise UserError(f"{labels_path}: the label of frame {frame} says t_s {labels['t_s'][k]:g}, but frame {frame} "
+                            f"is at {telemetry['t_s'][frame]:g} s (telemetry.csv): a label for another walk or recording?")
     return Walk(walk_dir, meta, telemetry, labels, truth, truth_source)  # depth.npy is checked by what reads it
 
 
