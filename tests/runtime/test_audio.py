@@ -497,3 +497,25 @@ def test_an_output_that_never_opens_is_refused_naming_the_stall(monkeypatch):
             GuardedSink(lambda: never.wait(30)).start(timeout_s=5.0)
     finally:
         never.set()
+
+
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")  # an "Exception ignored" fails it
+def test_a_recording_that_fails_mid_write_closes_quietly(tmp_path, monkeypatch, caplog):
+    """Found by an audit: on a full disk replay ended with "Exception ignored in Wave_write.__del__ ... flush of
+    closed file" after its error line."""
+    import gc
+
+    from walkaid.runtime.audio import AudioError, RecordingSink
+
+    sink = RecordingSink(tmp_path / "a.wav", 8000, origin_s=0.0)
+
+    def full(data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(sink._wav, "writeframes", full)
+    with pytest.raises(AudioError, match="No space left on device"):
+        sink.play(np.zeros((80, 2), np.float32), 1.0)
+    sink.close(2.0)
+    assert "incomplete: No space left on device" in caplog.text
+    del sink
+    gc.collect()

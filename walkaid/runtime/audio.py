@@ -24,6 +24,7 @@ buffers come from the sound bank (:mod:`walkaid.runtime.sounds`).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import logging
 import os
@@ -379,6 +380,8 @@ class RecordingSink:
         except OSError as exc:
             log.error("audio recording %s incomplete: %s", self.path, exc.strerror)
         finally:
+            with contextlib.suppress(OSError, ValueError):  # closed now, or its __del__ writes to a closed file at exit
+                self._wav.close()
             self._file.close()
 
 
