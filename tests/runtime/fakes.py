@@ -6,6 +6,7 @@ import ctypes.util
 import os
 import threading
 import time
+import wave
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from walkaid.runtime.audio import NullSink
 from walkaid.runtime.clock import VirtualClock
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 from walkaid.runtime.loop import Loop
-from walkaid.runtime.scheduler import SchedulerSettings, WarningScheduler
+from walkaid.runtime.scheduler import SchedulerSettings, Sound, WarningScheduler
 from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.sources import Frame
 
@@ -240,3 +241,15 @@ def require_portaudio() -> None:
     if os.environ.get("WALKAID_TEST_WITHOUT_PORTAUDIO") == "1":
         pytest.skip(f"{reason}; skipped as WALKAID_TEST_WITHOUT_PORTAUDIO=1 asks")
     pytest.fail(f"{reason}; sounddevice needs it (WALKAID_TEST_WITHOUT_PORTAUDIO=1 skips this test)")
+
+
+def ends_with_the_fault_sound(wav_path, volume: float = 0.8) -> bool:
+    """The recording's last sound is the fault sound (its samples match it: not any loud sound), then silence."""
+    with wave.open(str(wav_path)) as w:
+        rate = w.getframerate()
+        audio = np.frombuffer(w.readframes(w.getnframes()), "<i2").reshape(-1, w.getnchannels())[:, 0] / 32767.0
+    fault = SoundBank(rate).render(Sound.FAULT, 0.0, volume)[:, 0]
+    loud = np.flatnonzero(np.abs(audio) > 1e-3)
+    start = (loud[-1] if len(loud) else -1) - np.flatnonzero(np.abs(fault) > 1e-3)[-1]  # align the last loud samples
+    tail = audio[max(start, 0): start + len(fault)]
+    return start >= 0 and len(tail) == len(fault) and float(np.corrcoef(tail, fault)[0, 1]) > 0.99

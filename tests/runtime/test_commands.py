@@ -11,6 +11,8 @@ from walkaid.cli import main
 from walkaid.data.walk import WalkMeta, open_walk
 from walkaid.data.walk_writer import WalkWriter
 
+from .fakes import ends_with_the_fault_sound
+
 
 @pytest.fixture
 def config(tmp_path):
@@ -27,9 +29,7 @@ def error_lines(capsys):
 
 
 def fault_was_played(tmp_path):
-    with wave.open(str(tmp_path / "audio.wav")) as w:
-        audio = np.frombuffer(w.readframes(w.getnframes()), "<i2")
-    return w.getnframes() > 0.6 * w.getframerate() and np.abs(audio).max() > 1000
+    return ends_with_the_fault_sound(tmp_path / "audio.wav")  # the fault sound's samples, not any loud sound
 
 
 def test_missing_model_exits_2_with_one_line_and_the_fault_sound(tmp_path, config, capsys):

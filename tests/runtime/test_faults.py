@@ -35,7 +35,8 @@ from walkaid.runtime.live import run_live
 from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sources import Frame, VideoFileSource
 
-from .fakes import FakeDevice, ScriptedModel, ScriptedSource, TimedSource, make_loop, picture, require_portaudio, wait_until
+from .fakes import (FakeDevice, ScriptedModel, ScriptedSource, TimedSource, ends_with_the_fault_sound, make_loop, picture,
+                    require_portaudio, wait_until)
 
 DEADLINE_S = 1.5  # fault event and fault sound after the wearer's aid is affected
 # How long a signalled process may take to exit before the test calls it hung. Not a performance
@@ -67,12 +68,6 @@ def events_of(tmp_path):
     if not path.exists():
         return []
     return [json.loads(line) for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")]  # not a half-written last line
-
-
-def fault_sound_in(wav_path):
-    with wave.open(str(wav_path)) as w:
-        audio = np.frombuffer(w.readframes(w.getnframes()), "<i2")
-    return w.getnframes() > 0.6 * w.getframerate() and np.abs(audio).max() > 1000
 
 
 def walkaid(*args, env=None, cwd=None):
@@ -309,7 +304,7 @@ def test_a_camera_that_blocks_when_opened_is_refused_in_time_with_the_fault_soun
             run_live(config, opener=blocking_opener, allow_untrained=True)
     finally:
         never.set()
-    assert fault_sound_in(tmp_path / "audio.wav")
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav")
     assert events_of(tmp_path)[-1]["event"] == "start_failed"
 
 
@@ -331,7 +326,7 @@ def test_a_signal_during_a_blocked_start_up_ends_it(tmp_path, stub, signal_name,
     assert "Traceback" not in stderr and f"walkaid: interrupted ({signal_name})" in stderr
     assert events_of(tmp_path)[-1] == {"event": "start_failed", "t_s": events_of(tmp_path)[-1]["t_s"],
                                        "reason": f"interrupted ({signal_name})"}
-    assert fault_sound_in(tmp_path / "audio.wav")  # the aid stopped: the wearer hears it (it was silent)
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav")  # the aid stopped: the wearer hears it (it was silent)
 
 
 def write_video(path, frames, fps):
@@ -423,7 +418,7 @@ def test_a_truncated_video_in_run_is_one_line_exit_2_and_the_fault_sound(tmp_pat
     lines = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(lines) == 1, lines
     assert "cut.avi: the video ends after" in lines[0] and "(truncated?)" in lines[0]
-    assert fault_sound_in(tmp_path / "audio.wav")
+    assert ends_with_the_fault_sound(tmp_path / "audio.wav")
     events = events_of(tmp_path)
     assert events[-2]["event"] == "stopped" and "truncated" in events[-2]["reason"] and events[-1]["event"] == "stop"
     # the stop record says why (it said "max_loop_count": found by a fault-injection audit)

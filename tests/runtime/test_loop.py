@@ -205,13 +205,15 @@ def test_event_dict_is_plain_json():
 
 def test_watchdog_alarms_while_a_tick_hangs():
     alarms = []
-    dog = Watchdog(0.05, alarms.append)
+    dog = Watchdog(0.05, alarms.append, repeat_s=0.1)
     dog.start()
     try:
         dog.busy(True)
-        assert wait_until(lambda: alarms, 5.0)
+        # at once, then every repeat_s for as long as it hangs (found by an audit: one alarm then silence passed)
+        assert wait_until(lambda: len(alarms) >= 3, 5.0)
         dog.busy(False)
         count = len(alarms)
     finally:
         dog.stop()
-    assert count >= 1 and dog.stalls == len(alarms) and all(s > 0.05 for s in alarms)  # each alarm says how long
+    assert count >= 3 and dog.stalls == len(alarms) and all(s > 0.05 for s in alarms)  # each alarm says how long
+    assert all(later > earlier + 0.05 for earlier, later in zip(alarms, alarms[1:]))  # the hang, longer each time

@@ -6,6 +6,7 @@ or its warnings came late with nothing said.
 
 from __future__ import annotations
 
+import threading
 import time
 import wave
 from dataclasses import replace
@@ -22,7 +23,8 @@ from walkaid.runtime.scheduler import SchedulerSettings, Sound
 from walkaid.runtime.sounds import SoundBank
 from walkaid.runtime.sources import PacedSource, TimedImage
 
-from .fakes import CameraRig, FakeCapture, ScriptedModel, ScriptedSource, make_loop, picture, wait_until
+from .fakes import (CameraRig, FakeCapture, ScriptedModel, ScriptedSource, ends_with_the_fault_sound, make_loop, picture,
+                    wait_until)
 from .test_faults import events_of, write_config, write_video
 
 
@@ -65,22 +67,32 @@ def test_a_model_too_slow_to_warn_in_time_is_a_fault():
 
 
 def test_a_tick_the_watchdog_caught_hanging_is_a_fault_then_recovered():
-    sink = NullSink()
+    played = []  # (sound, whether the hung step was still running)
+    hanging = threading.Event()
+
+    class Heard(NullSink):
+        def play(self, samples, at_s, sound=None):
+            super().play(samples, at_s, sound)
+            played.append((sound, hanging.is_set()))
+
     model = ScriptedModel([0.9])
     step = model.step
 
     def hangs_once(x, state):
         if model.steps == 3:
+            hanging.set()
             time.sleep(0.4)  # real time: the watchdog (0.1 s) is real time on purpose
+            hanging.clear()
         return step(x, state)
 
     model.step = hangs_once
-    loop, records, _ = make_loop(model, sink=sink, watchdog_s=0.1)
+    loop, records, _ = make_loop(model, sink=Heard(), watchdog_s=0.1)
     loop.start(3.0, 3 * 6)
     stuck = records[3]
     assert stuck.fault.startswith("loop stuck: one step took over") and stuck.sound == "fault"
-    assert loop.summary.faults == 1 and sink.played >= 3  # ready, the watchdog's fault sound, the loop's
     assert [r.sound for r in records if r.sound] == ["ready", "fault", "recovered"]
+    # the wearer hears the fault while the step still hangs (the watchdog's), not only once it returns (found by an audit)
+    assert (Sound.FAULT, True) in played and loop.summary.faults == 1
 
 
 @pytest.mark.parametrize("bad", [np.empty((0,), np.uint8), np.zeros((4,), np.uint8), "not an image"])
@@ -165,18 +177,6 @@ def _live_config(tmp_path, stub):
     config = parse_config(write_config(tmp_path).read_text())
     config.model.path, config.camera.device = str(stub), str(video)
     return config
-
-
-def ends_with_the_fault_sound(wav_path, volume):
-    """The recording's last sound is the fault sound (the samples match it), then silence."""
-    with wave.open(str(wav_path)) as w:
-        rate = w.getframerate()
-        audio = np.frombuffer(w.readframes(w.getnframes()), "<i2").reshape(-1, w.getnchannels())[:, 0] / 32767.0
-    fault = SoundBank(rate).render(Sound.FAULT, 0.0, volume)[:, 0]
-    loud = np.flatnonzero(np.abs(audio) > 1e-3)
-    start = (loud[-1] if len(loud) else -1) - np.flatnonzero(np.abs(fault) > 1e-3)[-1]  # align the last loud samples
-    tail = audio[max(start, 0): start + len(fault)]
-    return start >= 0 and len(tail) == len(fault) and float(np.corrcoef(tail, fault)[0, 1]) > 0.99
 
 
 def test_every_end_of_a_live_run_is_heard(tmp_path, stub):
