@@ -53,6 +53,11 @@ def test_model_output_that_is_not_three_energies_is_a_model_error():
     loop, records, _ = make_loop(model)
     loop.start(3.0, 6)
     assert records[0].fault.startswith("model error: TypeError") and records[0].sound == "fault"
+    # two energies reach the length check (with the directional cue on, pan would raise outside the check)
+    model = ScriptedModel([0.9], energies=(0.1, 0.2))
+    loop, records, _ = make_loop(model, directional_cue=True)
+    loop.start(3.0, 6)
+    assert records[0].fault.startswith("model error: ValueError: 2 residual energies, not 3") and len(records) == 6
 
 
 def test_a_model_too_slow_to_warn_in_time_is_a_fault():

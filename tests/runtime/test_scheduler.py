@@ -77,6 +77,7 @@ def test_cooldown_keeps_a_flickering_hazard_on_the_repeat_rhythm():
     calm = [t for t, c in drive(with_cooldown, flicker, ticks=30) if c.sound is Sound.HAZARD]
     chatty = [t for t, c in drive(without, flicker, ticks=30) if c.sound is Sound.HAZARD]
     assert len(chatty) == 10  # every return warns at once
+    assert len(calm) >= 4 and calm[-1] >= 8.0  # on the 2 s rhythm throughout, not silenced (found by an audit)
     assert all(b - a >= 2.0 - 1e-6 for a, b in zip(calm, calm[1:]))
     assert all(b - a <= 2.0 + TICK_S + 1e-6 for a, b in zip(calm, calm[1:]))  # never held back beyond one repeat
     assert len(calm) < len(chatty)
@@ -198,6 +199,24 @@ def test_alive_tick_only_when_enabled_and_quiet():
     assert alive == pytest.approx([5.0, 10.0, 15.0])
     busy = drive(make(alive_tick_s=5.0), lambda t: {"hazard": True}, ticks=60)
     assert not [c for _, c in busy if c.sound is Sound.ALIVE]
+    # a hazard whose repeats are further apart than the alive tick: still no "all is well" tick in front of it
+    # (found by an audit: with the 2 s repeat above, the alive tick was never due anyway)
+    slow = drive(make(alive_tick_s=2.0, hazard_repeat_s=10.0, escalate_after_s=30, urgent_after_s=60),
+                 lambda t: {"hazard": True}, ticks=60)
+    assert [c.sound for _, c in slow if c.sound is not None][:1] == [Sound.HAZARD]
+    assert not [c for _, c in slow if c.sound is Sound.ALIVE]
+
+
+def test_a_ready_waiting_for_a_dwell_is_dropped_when_a_fault_begins():
+    """Found by an audit (no test failed without it): "ready" pending behind a warning's dwell, then a fault: while
+    the fault lasts the wearer hears the fault sound only, never the rising "all good"."""
+    s = make(fault_repeat_s=5.0)
+    assert s.update(0.0, hazard=False, fault=False, inference_ok=True, warning_pending=True) is None  # ready waits
+    heard = []
+    for k in range(1, 12):
+        cue = s.update(k / 3, hazard=False, fault=True, inference_ok=False)
+        heard += [cue.sound] if cue else []
+    assert heard == [Sound.FAULT]
 
 
 def test_pan_only_on_hazard_sounds():
