@@ -446,3 +446,17 @@ def test_a_relative_model_path_is_looked_for_beside_the_config_first(tmp_path, t
     (home / "abs.yaml").write_text(f"model:\n  path: {home / 'nope.pt'}\n")
     result = _cli("config", "check", str(home / "abs.yaml"), cwd=elsewhere)
     assert f"model.path {home / 'nope.pt'}: no such model file (make one" in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize("text", [
+    "audio:\n  alive_tick_s: 2\n",  # the documented "2 or more"
+    "audio:\n  alive_tick_s: 0\n",  # off
+    "hysteresis:\n  t_enter: 0.5\n  t_exit: 0.55\n",  # a narrow band is a band
+    "audio:\n  escalate_after_s: 20\n  urgent_after_s: 20\n  settle_after_s: 20\n",  # the bounds themselves
+    "audio:\n  settle_after_s: 0\n",  # never
+    "audio:\n  reopen_min_s: 2\n  reopen_max_s: 2\n",
+    "camera:\n  reconnect_min_s: 2\n  reconnect_max_s: 2\n",
+])
+def test_the_edges_of_each_cross_field_rule_load(text):
+    """Found by an audit: the tests only checked refusals, so a rule tightened past its documented edge passed."""
+    parse_config(text)

@@ -200,6 +200,29 @@ def test_combine_pools_counts_over_walks(truth):
     assert both["false_alarms_per_10min"] == pytest.approx(one["false_alarms_per_10min"])
 
 
+def test_combine_pools_walls_and_rates_over_walks_that_differ(truth):
+    """Found by an audit: two identical walks could not tell pooled rates from per-walk means, nor warned walls
+    from all walls."""
+    unsafe = np.zeros(N, bool)
+    unsafe[44:52] = True
+    one = score(unsafe, truth)  # warns of a, misses b; quiet
+    walls = truth_array(scripted_truth(180, [("w1", 30, 50), ("w2", 120, 140)], kind="dead_end"))  # met head-on
+    alarm = np.zeros(180, bool)
+    alarm[:52] = True  # UNSAFE from the start: a false alarm in clear walking, and w1 warned; w2 missed
+    two = score(alarm, walls)
+    both = combine([one, two])
+    assert (both["walls_scored"], both["walls_warned"]) == (2, 1) and both["hazards_warned"] == 1
+    clear_s = one["clear_walking_s"] + two["clear_walking_s"]
+    assert one["clear_walking_s"] != two["clear_walking_s"] and two["false_alarms"] >= 1
+    pooled = (one["false_alarms"] + two["false_alarms"]) / clear_s * 600
+    assert both["false_alarms_per_10min"] == pytest.approx(pooled)
+    assert pooled != pytest.approx((one["false_alarms_per_10min"] + two["false_alarms_per_10min"]) / 2)
+    unsafe_s = one["clear_time_unsafe_fraction"] * one["clear_walking_s"] + two["clear_time_unsafe_fraction"] * two["clear_walking_s"]
+    assert both["clear_time_unsafe_fraction"] == pytest.approx(unsafe_s / clear_s)
+    assert both["clear_time_unsafe_fraction"] != pytest.approx(
+        (one["clear_time_unsafe_fraction"] + two["clear_time_unsafe_fraction"]) / 2)
+
+
 def test_truth_without_corridor_distances_is_refused():
     old = truth_array(scripted_truth(30, [("a", 5, 20)]))
     old["corridor_distance_m"] = np.nan
