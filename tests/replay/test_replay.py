@@ -288,3 +288,34 @@ def test_a_walk_with_hand_labels_only_is_scored_beside_the_labels_and_both_const
     assert "per-frame recall of traversable (the labels are all traversable) against 18 hand labels: " in lines
     assert "  never UNSAFE (p = 1): 1.000 (accuracy 1.000)" in lines and "  always UNSAFE (p = 0): 0.000 (accuracy 0.000)" in lines
     assert "recall of traversable (the labels are all traversable)" in (tmp_path / "out" / "report.html").read_text()
+
+
+class _SeesFrames:
+    """A model that says "blocked" (p 0.1) on the frames it is told, else "clear" (p 0.95): replay's own scoring,
+    not the network, under test."""
+
+    input_size, channels = 8, 3
+
+    def __init__(self, blocked: range):
+        self.blocked, self.steps = blocked, 0
+
+    def initial_state(self):
+        return None
+
+    def step(self, x, state):
+        self.steps += 1
+        return (0.1 if self.steps - 1 in self.blocked else 0.95), state, (0.0, 0.0, 0.0)
+
+
+def test_the_models_own_warnings_and_false_alarms_are_scored(tmp_path):
+    """Found by an audit: in every replay test the model was never UNSAFE, so its scoring was never exercised."""
+    from .helpers import scripted_truth, write_scripted_walk
+
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(120, [("a", 30, 50)]))
+    # blocked as the hazard comes within the horizon (frame 39), and once more in clear walking later
+    summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model=_SeesFrames(range(38, 52)), progress=False, video=False)
+    m = summary["metrics"]
+    assert (m["hazards_scored"], m["hazards_warned"], m["false_alarms"]) == (1, 1, 0) and m["lead_s_median"] > 1.5
+    both = run_replay(walk, tmp_path / "out2", WalkaidConfig(), model=_SeesFrames([*range(38, 52), *range(90, 100)]),
+                      progress=False, video=False)["metrics"]
+    assert (both["hazards_warned"], both["false_alarms"]) == (1, 1) and 0 < both["clear_time_unsafe_fraction"] < 0.5
