@@ -11,19 +11,47 @@ from walkaid.evaluate.warning_benchmark import ROWS, parse_seeds, seeds_text
 from walkaid.errors import UserError
 
 
+def test_the_model_row_is_the_models_own(tmp_path):
+    """Found by an audit: the tiny model is never UNSAFE, so a model row that was the never-UNSAFE floor's passed.
+    A model whose p is always near 0 must score exactly as the always-UNSAFE floor, through the same loop."""
+    import torch
+
+    from walkaid.export.frames import generated_frames
+    from walkaid.export.script import export_model
+    from walkaid.export.untrained import untrained_nets
+
+    nets = untrained_nets(image_size=32, width=8, seed=0)
+    with torch.no_grad():
+        nets["temporal"].out.weight.zero_()
+        nets["temporal"].out.bias.fill_(-9.0)  # p = 0.0001 whatever it sees
+    blocked = tmp_path / "blocked.fp32.pt"
+    export_model(nets, blocked, generated_frames(nets["gen"], calibration=4, verification=4), precision="fp32",
+                 meta={"untrained": True})
+    out = tmp_path / "warnings"
+    assert main(["evaluate", "warnings", "--model", str(blocked), "--seeds", "9009", "--seconds", "40", "--out", str(out),
+                 "--jobs", "1"]) == 0
+    results = json.loads((out / "results.json").read_text())
+    model, always = results["model"], results["always_unsafe"]
+    for key in ("hazards_warned", "walls_warned", "false_alarms", "clear_time_unsafe_fraction", "lead_s_median"):
+        assert model[key] == always[key], key
+    assert model["hazards_warned"] >= 1 and model["clear_time_unsafe_fraction"] == 1.0
+
+
 def test_one_walk_end_to_end_with_the_floor_and_the_ceiling(tmp_path, tiny_model, capsys):
     out = tmp_path / "warnings"
-    argv = ["evaluate", "warnings", "--model", str(tiny_model), "--seeds", "9005", "--seconds", "40", "--out", str(out),
+    argv = ["evaluate", "warnings", "--model", str(tiny_model), "--seeds", "9009", "--seconds", "40", "--out", str(out),
             "--jobs", "1"]
     assert main(argv) == 0
     results = json.loads((out / "results.json").read_text())
-    assert set(ROWS) <= set(results) and list(results["per_building"]) == ["9005"]
+    assert set(ROWS) <= set(results) and list(results["per_building"]) == ["9009"]
     for row in ROWS:
         for key in ("hazards_scored", "hazards_warned", "warned_fraction", "lead_s_median", "walls_scored",
                     "walls_warned_fraction", "clear_walking_min", "false_alarms_per_10min", "clear_time_unsafe_fraction"):
-            assert key in results[row] and key in results["per_building"]["9005"][row]
+            assert key in results[row] and key in results["per_building"]["9009"][row]
         assert "per_type" in results[row]
     oracle, always, never = results["oracle"], results["always_unsafe"], results["never_unsafe"]
+    # a walk with something to warn of (found by an audit: seed 9005's 40 s held no hazard and no wall)
+    assert oracle["hazards_scored"] >= 1 and oracle["walls_scored"] >= 1 and always["hazards_warned"] >= 1
     assert oracle["clear_walking_min"] > 0.1
     assert oracle["false_alarms"] == 0 and oracle["clear_time_unsafe_fraction"] == 0
     assert oracle["per_frame"]["balanced_accuracy"] == 1.0
