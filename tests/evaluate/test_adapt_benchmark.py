@@ -81,6 +81,12 @@ def test_one_building_end_to_end_before_and_after_with_the_floors(tmp_path, tiny
     # The adapted model is cached: a second run scores again without adapting again.
     models = sorted((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))
     assert len(models) == 1
+    # "after" is the adapted file's own score (found by an audit: after = before passed every test)
+    from walkaid.evaluate.warning_benchmark import WalkSpec, score_walk
+
+    assert b["scored_model_files"] == {"before": str(tiny_fp32), "after": str(models[0])}
+    adapted_row = score_walk((WalkSpec(9005, 30, 1.0), str(models[0]), None))["model"]
+    assert all(b["after"][k] == pytest.approx(adapted_row[k], abs=1e-4) for k in b["after"] if adapted_row[k] is not None)
     # a caregiver has no simulator truth: the guided walk's truth.csv leaves nothing out, the excludes do
     from walkaid.modelfile import read_metadata
 
@@ -115,7 +121,7 @@ def test_buildings_adapted_in_parallel_give_the_same_results(tmp_path, tiny_fp32
                             walk_duration_s=30, settings=settings, jobs=jobs)
     one, two = (json.loads((tmp_path / f"o{jobs}" / "results.json").read_text()) for jobs in (1, 2))
     assert [b["seed"] for b in two["per_building"]] == [9005, 9006]
-    same = lambda b: {k: v for k, v in b.items() if k not in ("guided_walk", "fine_tune_s")}  # noqa: E731  (its cache, its clock)
+    same = lambda b: {k: v for k, v in b.items() if k not in ("guided_walk", "scored_model_files", "fine_tune_s")}  # noqa: E731  (its cache, its clock)
     assert [same(b) for b in one["per_building"]] == [same(b) for b in two["per_building"]]
     assert one["pooled"] == two["pooled"]
 

@@ -128,6 +128,7 @@ def _adapt_building(job: _BuildingJob) -> dict:
             "output_calibration": summary.get("output_calibration"), "logit_offset": summary.get("logit_offset"),
             "caregiver_warnings": summary.get("caregiver_warnings"),
             "fine_tune_s": summary.get("fine_tune", {}).get("elapsed_s"),
+            "scored_model_files": {"before": before["model_file"], "after": after["model_file"]},  # a refused one: before's
             "rows": {"before": before["model"], "after": after["model"],
                      **{r: before[r] for r in ("oracle", "always_unsafe", "never_unsafe")}}}
 

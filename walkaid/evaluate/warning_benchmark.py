@@ -106,7 +106,7 @@ def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     trace = record_trace(path, config, model, model_path)
     parts = recorded_parts(config)
     settings = parts["hysteresis"].settings
-    result = {"seed": spec.seed, "building": walk.meta.building, "walk": str(path)}
+    result = {"seed": spec.seed, "building": walk.meta.building, "walk": str(path), "model_file": model_path}
     # Every row sees the frames the model's loop saw, at the ticks it saw them.
     result["model"] = evaluate(truth=walk.truth, **simulate_ticks(trace, config, settings, parts))
     return {**result, **reference_rows(trace, config, settings, parts)}
