@@ -129,6 +129,7 @@ def test_invgen_loss_falls_and_resume_equals_uninterrupted(gan_run, tmp_path):
 
     shutil.copytree(gan_run.run.path, tmp_path / "run")
     (tmp_path / "run" / "checkpoints" / "invgen-test.ckpt").unlink()
+    (tmp_path / "run" / "logs" / "invgen-test.csv").unlink()  # the full run's
     ctx = tiny_context(tmp_path / "run", gan_run.ds.path, GAN, run_class=interrupting_run(14))
     with pytest.raises(Interrupted):
         fit_invgen(ctx, "invgen-test", 0.1, 4, None, gen, dis)
@@ -139,6 +140,8 @@ def test_invgen_loss_falls_and_resume_equals_uninterrupted(gan_run, tmp_path):
     a = load_checkpoint(gan_run.run.checkpoint("invgen-test"))["nets"]["invgen"]["state_dict"]
     b = load_checkpoint(ctx.run.checkpoint("invgen-test"))["nets"]["invgen"]["state_dict"]
     assert same_weights(a, b)
+    # resumed from step 14, not run again from 0 (found by an audit: a seeded restart gives the same weights)
+    assert [r["step"] for r in read_log(ctx.run.path / "logs" / "invgen-test.csv")] == [str(s) for s in range(1, 25)]
 
 
 @pytest.fixture(scope="module")
@@ -278,6 +281,9 @@ def test_temporal_loss_falls_and_resume_equals_uninterrupted(heads_run, tmp_path
     b = load_checkpoint(tmp_path / "cut" / "checkpoints" / "temporal.ckpt")
     assert a["step"] == b["step"]
     assert same_weights(a["nets"]["temporal"]["state_dict"], b["nets"]["temporal"]["state_dict"])
+    # resumed, not run again from 0 (found by an audit: a seeded restart gives the same weights)
+    steps = [r["step"] for r in read_log(tmp_path / "cut" / "logs" / "temporal.csv")]
+    assert steps == [r["step"] for r in rows] and len(set(steps)) == len(steps)
 
 
 def test_temporal_members_train_from_their_own_seeds_and_resume_into_the_same_merged_head(heads_run, tmp_path):
