@@ -519,3 +519,27 @@ def test_a_recording_that_fails_mid_write_closes_quietly(tmp_path, monkeypatch, 
     assert "incomplete: No space left on device" in caplog.text
     del sink
     gc.collect()
+
+
+def test_a_device_that_will_not_reopen_is_tried_ever_less_often():
+    """Found by a test-honesty audit: no test failed when the reopen backoff stopped doubling (a broken device
+    hammered every reopen_min_s, with a stuck thread behind each try)."""
+    attempts, played = [], []
+    first = FakeDevice("device 0", played)
+
+    def open_device():
+        attempts.append(time.monotonic())
+        if len(attempts) == 1:
+            return first
+        raise AudioError("still unplugged")
+
+    sink = GuardedSink(open_device, reopen_min_s=0.05, reopen_max_s=0.4, check_every_s=0.01).start()
+    try:
+        first.fail.set()
+        assert wait_until(lambda: len(attempts) >= 7, 10.0)
+    finally:
+        sink.close(0.0)
+    gaps = np.diff(attempts[1:7])
+    # 0.05 s, then doubling to reopen_max_s (lower bounds: a loaded machine only makes the gaps longer)
+    assert all(gap >= 0.9 * least for gap, least in zip(gaps[1:], (0.1, 0.2, 0.4, 0.4))), gaps
+    assert gaps[-1] < 0.4 + 1.0  # and no longer than the maximum (with a second of slack)
