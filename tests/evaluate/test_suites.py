@@ -426,6 +426,18 @@ def test_the_help_states_each_suite_options_default():
                 assert (f"default {default:g}" if not isinstance(default, str) else f"default {default}") in helps[name], name
 
 
+def test_options_before_the_suite_are_read_as_after_it(tmp_path, capsys):
+    """Found by a review: one parser per suite refused `walkaid evaluate --out DIR warnings ...` ("invalid choice")."""
+    for argv in (["--out", str(tmp_path / "o"), "warnings", "--seeds", "9001", "--seconds", "1"],
+                 ["--seeds", "9001", "warnings", "--out", str(tmp_path / "o"), "--seconds", "1"],
+                 ["warnings", "--seeds", "9001", "--seconds", "1", "--out", str(tmp_path / "o")]):
+        assert main(["evaluate", *argv]) == 2
+        assert capsys.readouterr().err.strip().splitlines() == ["walkaid: error: --seconds must be 10 to 3600, got 1"]
+    assert main(["evaluate", "warnings", "--seeds", "9001"]) == 2
+    assert "evaluate warnings needs --out DIR" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_each_suites_help_lists_its_own_options_only(capsys):
     """Found by a tester: `walkaid evaluate warnings --help` listed every suite's options, 38 of them."""
     with pytest.raises(SystemExit):

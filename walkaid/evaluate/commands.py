@@ -100,6 +100,14 @@ _SUITE_HELP_FOR = {
 }
 
 
+# The two options every suite reads.
+_COMMON_ARGUMENTS = {
+    "out": ("--out", dict(metavar="DIR", help="output folder (required), e.g. docs/results/SUITE/: new, empty, or an "
+                                              "earlier run's results of the same suite, which are regenerated in place")),
+    "threads": ("--threads", dict(type=int, help="torch CPU threads (default 1; the cores are shared)")),
+}
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "evaluate",
@@ -108,20 +116,22 @@ def register(subparsers) -> None:
         "the seeds, the data fingerprints and the command that regenerates them) and PNG plots.",
         epilog="`walkaid evaluate SUITE --help` lists the suite's own options.",
     )
+    arguments = {**_suite_arguments(), **_COMMON_ARGUMENTS}
+    # Every option is taken before the suite too (`walkaid evaluate --out DIR warnings ...`), unlisted there. No
+    # option has a parser default (SUPPRESS), so one given before the suite is not overwritten by the suite's
+    # parser, and _evaluate can tell an option given from one left out.
+    for name, (flag, kwargs) in arguments.items():
+        p.add_argument(flag, dest=name, **{**kwargs, "help": argparse.SUPPRESS, "default": argparse.SUPPRESS})
     suites = p.add_subparsers(dest="suite", metavar="SUITE", required=True)
-    arguments = _suite_arguments()
     for suite, what in _SUITE_HELP.items():
         s = suites.add_parser(suite, help=what, description=f"walkaid evaluate {suite}: {what}. Writes OUT/results.md, "
                               "OUT/results.json and PNG plots.")
-        s.add_argument("--out", required=True, metavar="DIR",
-                       help="output folder, e.g. docs/results/SUITE/: new, empty, or an earlier run's results of the "
-                            "same suite, which are regenerated in place")
-        s.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1; the cores are shared)")
-        reads = (*_OPTIONS[suite], *_NOT_IN_COMMAND.get(suite, ()))
+        reads = ("out", "threads", *_OPTIONS[suite], *_NOT_IN_COMMAND.get(suite, ()))
         for name, (flag, kwargs) in arguments.items():
             shown = _SUITE_HELP_FOR.get((suite, name), kwargs["help"]) if name in reads else argparse.SUPPRESS
-            s.add_argument(flag, dest=name, **{**kwargs, "help": shown})
+            s.add_argument(flag, dest=name, **{**kwargs, "help": shown, "default": argparse.SUPPRESS})
         s.set_defaults(func=_evaluate)
+
 
 
 # The options each suite reads (for the "Regenerate:" line of its results).
@@ -212,6 +222,13 @@ def _evaluate(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
     from walkaid.outdir import check_writable_dir
 
+    for name in ("out", *_SUITE_OPTIONS):  # left out (no parser defaults: see register)
+        if not hasattr(args, name):
+            setattr(args, name, None)
+    args.threads = 1 if getattr(args, "threads", None) is None else args.threads
+    args.adapt = bool(args.adapt)
+    if args.out is None:
+        raise UserError(f"evaluate {args.suite} needs --out DIR: the folder for results.md, results.json and the plots")
     if not 1 <= args.threads <= MAX_THREADS:
         raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
     apply_suite_options(args)
