@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 from walkaid.runtime.events import EventLog, EventLogger, event_log_problem
 
@@ -151,3 +152,12 @@ def test_only_a_new_file_or_walkaids_own_log_is_taken_as_the_event_log(tmp_path)
     (tmp_path / "other.jsonl").write_text('{"name": "someone else\'s JSON lines"}\n')
     assert "not a walkaid event log" in event_log_problem(tmp_path / "other.jsonl")
     assert event_log_problem(tmp_path) == "a folder, not a file"
+    # found by a review: a blank first line let a person's file through; walkaid's own log cut short by a full
+    # disk, or NULs after a power cut, was refused, so the aid would not start
+    (tmp_path / "notes.txt").write_text("\naudio:\n  backend: recording\n")
+    assert "not a walkaid event log" in event_log_problem(tmp_path / "notes.txt")
+    (tmp_path / "cut.jsonl").write_bytes(b'{"event":"start","t_s":0.0,"hyst')
+    (tmp_path / "nul.jsonl").write_bytes(bytes(4096))
+    (tmp_path / "nul-then-log.jsonl").write_bytes(bytes(100) + b'{"event":"tick","t_s":1.0}\n')
+    assert all(event_log_problem(tmp_path / n) is None for n in ("cut.jsonl", "nul.jsonl", "nul-then-log.jsonl"))
+    assert "not a regular file" in event_log_problem(Path("/dev/null"))  # was read: /dev/stdout hung config check

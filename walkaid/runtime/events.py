@@ -34,27 +34,28 @@ def event_log_path(setting: str) -> Path:
 
 def event_log_problem(path: Path) -> str | None:
     """Why ``path`` cannot be the event log (appended to, rotated away at ``max_bytes``), or None: a
-    folder, or an existing file that is not one walkaid wrote (its first line is not a JSON record of
-    walkaid's), which the log would corrupt and then rotate out of existence."""
+    folder or another non-regular file (a device, a pipe), or an existing file walkaid did not write,
+    which the log would corrupt and then rotate out of existence. walkaid's own log starts with one of
+    its JSON records (``{"``, with its ``t_s``), perhaps cut short by a full disk, or is empty (NULs
+    after a power cut)."""
     if path.is_dir():
         return "a folder, not a file"
+    if path.exists() and not path.is_file():
+        return "not a regular file (a device or a pipe); null turns the event log off"
     try:
         with open(path, "rb") as f:
-            first = f.readline(65536)
+            head = f.read(4096).lstrip(b"\0")
     except FileNotFoundError:
         return None
     except OSError as exc:
         return f"cannot read it: {exc.strerror}"
-    if not first.strip():
+    if not head.strip() and path.stat().st_size <= 4096:
         return None
-    try:
-        record = json.loads(first)
-    except ValueError:
-        record = None
-    if not (isinstance(record, dict) and "t_s" in record):
-        return ("an existing file that is not a walkaid event log (it would be appended to, then rotated away): "
-                "give a new file, one walkaid wrote, or null for none")
-    return None
+    first, newline, _ = head.partition(b"\n")
+    if first.startswith(b'{"') and (b'"t_s":' in first or not newline):  # every record has t_s (cut short: perhaps not yet)
+        return None
+    return ("an existing file that is not a walkaid event log (it would be appended to, then rotated away): "
+            "give a new file, move this one away, or null for none")
 
 
 class EventLog:
