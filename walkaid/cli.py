@@ -124,6 +124,13 @@ def _sigterm_raises():
     return signal.signal(signal.SIGTERM, interrupt)
 
 
+# How torch.save and torch.jit.save say that writing failed: measured on a full tmpfs, "[enforce fail at
+# inline_container.cc:672] . unexpected pos 576 vs 534"; elsewhere "PytorchStreamWriter failed writing file ...".
+# (Its reader's complaints come from the same file, inline_container.cc, in other words: not these.)
+TORCH_WRITE_FAILED = re.compile(r"\[enforce fail at inline_container\.cc:\d+\] \. unexpected pos[^\n]*"
+                                r"|PytorchStreamWriter failed[^\n]*")
+
+
 def _main(argv: list[str] | None) -> int:
     for name, value in QUIET_OPENCV.items():  # before cv2 is imported
         os.environ.setdefault(name, value)
@@ -161,14 +168,10 @@ def _main(argv: list[str] | None) -> int:
         print(f"walkaid: error: {where}{exc.strerror or exc} (-v shows where)", file=sys.stderr)
         return 2
     except RuntimeError as exc:  # torch's archive writer on a full disk or a vanished folder: the same, in its words
-        if args.verbose or not TORCH_WRITE_FAILED.search(str(exc)):
+        failed = None if args.verbose else TORCH_WRITE_FAILED.search(str(exc))
+        if failed is None:
             raise
-        print(f"walkaid: error: a model or checkpoint file could not be written (a full disk?): "
-              f"{TORCH_WRITE_FAILED.search(str(exc)).group(0)} (-v shows where)", file=sys.stderr)
+        print(f"walkaid: error: a model or checkpoint file could not be written (a full disk?): {failed.group(0)} "
+              "(-v shows where)", file=sys.stderr)
         return 2
     return int(code or 0)
-
-
-# How torch.save and torch.jit.save say that writing failed (measured on a full tmpfs: "[enforce fail at
-# inline_container.cc:672] . unexpected pos 576 vs 534"; elsewhere "PytorchStreamWriter failed writing file ...").
-TORCH_WRITE_FAILED = re.compile(r"\[enforce fail at inline_container\.cc:\d+\][^\n]*|PytorchStreamWriter failed[^\n]*")

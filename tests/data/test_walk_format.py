@@ -257,9 +257,13 @@ def test_a_damaged_depth_file_stops_only_what_reads_depth_and_says_so_plainly(tm
     (tmp_path / "w" / "depth.npy").write_bytes(b"junk")
     walk = open_walk(tmp_path / "w")  # replay, annotate and adapt open it as before
     assert len(list(walk.frames())) == 3
-    with pytest.raises(UserError, match="depth.npy: not a readable .npy") as raised:
-        walk.depth()
-    assert "allow_pickle" not in str(raised.value)
+    for damage in (b"junk", b"", bytes(64), b"\x93NUM"):  # found by a review: these were "pickled objects"
+        (tmp_path / "w" / "depth.npy").write_bytes(damage)
+        with pytest.raises(UserError, match=r"depth.npy: not a .npy file \(no NumPy header") as raised:
+            walk.depth()
+        assert "allow_pickle" not in str(raised.value) and "pickled" not in str(raised.value)
+    with pytest.raises(UserError, match="'': empty, not a walk folder's path"):
+        open_walk("")  # found by a review: annotate '' annotated the current folder
 
 
 def test_a_label_whose_time_is_not_its_frames_is_refused(tmp_path):

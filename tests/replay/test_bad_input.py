@@ -130,10 +130,9 @@ def test_a_stereo_model_on_a_mono_walk_is_one_line_not_a_quiet_walk(sim_walk, tm
     assert main(["replay", str(sim_walk), "--model", str(stereo), "--out", str(out), "--no-video"]) == 2
     err = capsys.readouterr().err
     errors = [line for line in err.splitlines() if line.startswith("walkaid: error:")]
-    assert len(errors) == 1 and "lies outside the 24x48 lens image (each half of a side-by-side stereo frame)" in errors[0]
-    assert "Traceback" not in err
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["partial"] is True and "lies outside" in summary["reason"]
+    assert len(errors) == 1 and "a stereo model (6 channels) reads stereo-sbs frames, but" in errors[0]
+    assert errors[0].endswith("is a mono walk") and "Traceback" not in err
+    assert not out.exists()  # refused before anything was written (found by a review: it blamed the fisheye centre)
 
 
 class _FailingModel:
@@ -155,6 +154,8 @@ def test_a_model_that_fails_on_every_frame_leaves_nothing_to_score(sim_walk, tmp
         run_replay(sim_walk, out, WalkaidConfig(), model=_FailingModel(), progress=False, video=False)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["partial"] is True and "no probability" in summary["reason"]
+    stop = json.loads((out / "events.jsonl").read_text().splitlines()[-1])
+    assert stop["event"] == "stop" and stop["partial"] == summary["reason"]  # found by a review: it said null
 
 
 def test_tune_refuses_a_walk_the_model_gave_no_probability_for(sim_walk, tmp_path):

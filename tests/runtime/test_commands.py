@@ -129,6 +129,9 @@ def test_a_record_folder_that_cannot_be_made_is_refused_before_anything_opens(tm
     lines = error_lines(capsys)
     assert code == 2 and len(lines) == 1 and "--record" in lines[0] and "a-file is a file" in lines[0]
     assert (tmp_path / "a-file").read_text() == "kept"
+    # found by a review: --record '' recorded nothing, without a word
+    assert main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", "0", "--record", ""]) == 2
+    assert error_lines(capsys) == ["walkaid: error: --record '': empty; name the folder to record the walk in"]
 
 
 def test_the_default_event_log_is_in_the_cache_not_the_current_folder(tmp_path, monkeypatch):

@@ -204,7 +204,7 @@ def test_an_empty_array_file_is_one_line(tiny_data, tmp_path, capsys):
     shutil.copytree(tiny_data, data)
     (data / "train" / "frame.npy").write_bytes(b"")
     assert _bad(tmp_path, "all", "--config", "tiny", "--data", str(data)) == 2
-    assert "frame.npy: not a readable .npy file" in _error_line(capsys)
+    assert "frame.npy: not a .npy file (no NumPy header: empty" in _error_line(capsys)
 
 
 def test_a_damaged_run_json_is_one_line(tiny_data, tmp_path, capsys):

@@ -143,7 +143,7 @@ def load_dataset(path: str | Path) -> Dataset:
             except (ValueError, OSError, EOFError) as exc:  # EOFError: an empty file
                 from walkaid.data.walk import npy_problem
 
-                raise UserError(f"{file}: {npy_problem(exc)}") from None
+                raise UserError(f"{file}: {npy_problem(file, exc)}") from None
         n = len(arrays["images"])
         for name, array in arrays.items():
             expected = np.uint8 if name == "images" else np.float16 if name == "depth" else np.int8 if name == "hazard" else ARRAY_DTYPES[name]

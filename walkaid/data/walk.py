@@ -357,8 +357,8 @@ class Walk:
         path = self.path / DEPTH_FILE
         try:
             depth = np.load(path, mmap_mode="r")
-        except (OSError, ValueError) as exc:
-            raise UserError(f"{path}: {npy_problem(exc)}") from None
+        except (OSError, ValueError, EOFError) as exc:
+            raise UserError(f"{path}: {npy_problem(path, exc)}") from None
         expected = (len(self), self.meta.height_px, self.meta.width_px)
         if depth.shape[0] < len(self) or depth.shape[1:] != expected[1:]:
             raise UserError(f"{path}: shape {depth.shape}, expected {expected}")
@@ -456,6 +456,8 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
     A walk whose writer never closed (no frame count in walk.yaml) is refused unless
     ``allow_incomplete``, which reads the prefix that every file agrees on.
     """
+    if not str(path).strip():  # Path("") is the current folder
+        raise UserError(f"{str(path)!r}: empty, not a walk folder's path")
     walk_dir = Path(path)
     meta = read_meta(walk_dir)
     telemetry_path = walk_dir / TELEMETRY_FILE
@@ -505,11 +507,17 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
     return Walk(walk_dir, meta, telemetry, labels, truth, truth_source)  # depth.npy is checked by what reads it
 
 
-def npy_problem(exc: BaseException) -> str:
-    """Why np.load refused a file, in one line (numpy's own word on pickled data invites loading it unsafely)."""
-    if "allow_pickle" in str(exc):
-        return "not a readable .npy (it holds pickled Python objects, not an array walkaid wrote)"
-    return f"not a readable .npy ({exc or 'empty'})"
+def npy_problem(path: Path, exc: BaseException) -> str:
+    """Why np.load refused ``path``, in one line (numpy says "allow_pickle" of any file without its header,
+    which invites loading it unsafely)."""
+    try:
+        with open(path, "rb") as f:
+            magic = f.read(6)
+    except OSError:
+        magic = b""
+    if magic != b"\x93NUMPY":
+        return "not a .npy file (no NumPy header: empty, damaged or another format)"
+    return f"not a readable .npy ({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})"
 
 
 def labels_to_rows(labels: np.ndarray) -> list[LabelRow]:

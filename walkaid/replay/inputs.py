@@ -57,6 +57,18 @@ class ReplayInput:
     def make_source(self, clock: Clock) -> PacedSource:
         return PacedSource(f"{self.kind} {self.path}", lambda: prefetched(self.frames()), clock)
 
+    def check_model(self, model) -> None:
+        """Refuse a model that reads other frames than this walk's (a stereo model on a mono walk, or the
+        reverse), by name; a video or image folder says nothing of its layout."""
+        from walkaid.data.fisheye import frame_layout
+
+        if self.walk is None:
+            return
+        needs, has = frame_layout(getattr(model, "channels", 3)), self.walk.meta.layout
+        if needs != has:
+            raise UserError(f"{getattr(model, 'path', 'the model')}: a {'stereo' if needs == 'stereo-sbs' else 'mono'} "
+                            f"model ({model.channels} channels) reads {needs} frames, but {self.path} is a {has} walk")
+
 
 def prefetched(frames: Iterable[TimedImage], depth: int = PREFETCH_FRAMES) -> Iterator[TimedImage]:
     """Decode ``frames`` in a helper thread, ``depth`` ahead; its exceptions re-raise here, in order."""

@@ -246,6 +246,7 @@ def run_replay(
             with signals.deferred():  # importing torch must not be interrupted half-way
                 model = load_model(model_path or config.model.path, threads=config.model.threads)
         load_s = time.perf_counter() - load_started
+        replay_input.check_model(model)
         out.mkdir(parents=True, exist_ok=True)
         remove_earlier_outputs(out)
         _say_what_replay_writes_instead(config, out)
@@ -297,13 +298,12 @@ def run_replay(
             end_s = (timeline.t_s[-1] + 1.0 / rate_hz) if timeline.t_s else replay_input.first_t_s
             sink.close(end_s - (recorder.walk_offset_s or 0.0))
             done = loop.summary
+            if failure is None and done.nothing_inferred():  # nothing to score: not a quiet walk
+                partial_reason = done.nothing_inferred()
+                failure = UserError(partial_reason)
             event_log.write({"event": "stop", "t_s": clock.now(), "ticks": len(timeline.t_s), "sounds": dict(sorted(done.sounds.items())),
                              "model_errors": done.model_errors, "stopped_by": done.stopped_by, "partial": partial_reason})
             event_log.close()
-        if failure is None and done.model_errors and not done.inferences:  # nothing to score: not a quiet walk
-            partial_reason = (f"the model gave no probability for any of the {done.model_errors} frames it was given "
-                              f"({done.first_model_error})")
-            failure = UserError(partial_reason)
 
         summary = _summary(replay_input, config, parts, thresholds, timeline, partial_reason, out)
         summary["speed"] = _speed(recorder, len(timeline.t_s) / rate_hz, loop_s, load_s, realtime)

@@ -158,6 +158,7 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
     from walkaid.runtime.loop import Loop, build_loop_parts
 
     replay_input = replay_input or open_scored_walk(walk_path)
+    replay_input.check_model(model)
     config = walk_config(config, replay_input)
     cache_file = cache_dir() / "tune" / f"{_trace_key(replay_input, config, model_path)}.npz"
     if use_cache and cache_file.exists():
@@ -179,10 +180,8 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
         loop.start(config.rate.inference_hz)
     finally:
         source.close()
-    done = loop.summary
-    if done.model_errors and not done.inferences:  # nothing to tune on: not a walk where the aid stayed quiet
-        raise UserError(f"{walk_path}: the model gave no probability for any of the {done.model_errors} frames it was "
-                        f"given ({done.first_model_error})")
+    if loop.summary.nothing_inferred():  # nothing to tune on: not a walk where the aid stayed quiet
+        raise UserError(f"{walk_path}: {loop.summary.nothing_inferred()}")
     trace = Trace(str(walk_path), np.asarray(observer.frame, np.int64), np.asarray(observer.source_t_s, np.float64),
                   np.asarray(observer.p, np.float64), replay_input.truth, replay_input.first_t_s)
     cache_file.parent.mkdir(parents=True, exist_ok=True)

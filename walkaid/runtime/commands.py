@@ -54,6 +54,10 @@ def _load(args):
 
 def run_command(args) -> int:
     config = _load(args)
+    if args.record is not None and not args.record.strip():  # "" would record nothing, without a word
+        from walkaid.errors import UserError
+
+        raise UserError("--record '': empty; name the folder to record the walk in")
     if args.record:  # before the camera, the model and the sound open: a guided walk must not be lost to a typo
         from walkaid.runtime.recording import check_record_dir
 

@@ -124,6 +124,13 @@ class LoopSummary:
     sounds: Counter = field(default_factory=Counter)
     stopped_by: str = "max_loop_count"
 
+    def nothing_inferred(self) -> str | None:
+        """Why a recorded walk has nothing to score (the model failed on every frame it was given), or None."""
+        if self.model_errors and not self.inferences:
+            return (f"the model gave no probability for any of the {self.model_errors} frames it was given "
+                    f"({self.first_model_error})")
+        return None
+
 
 class Watchdog:
     """Calls ``on_stall(stuck_s)`` while one tick has been running longer than ``timeout_s``:
