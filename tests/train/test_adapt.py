@@ -121,7 +121,9 @@ def test_refusals_are_one_line(tmp_path, tiny_checkpoint, walk, capsys, extra, m
     assert not (tmp_path / "m.pt").exists()
 
 
-def test_a_refused_int8_export_keeps_the_fine_tuning_for_the_float_file(tmp_path, tiny_checkpoint, walk, capsys, monkeypatch):
+@pytest.mark.parametrize("named_as_before", [False, True])  # True: the work file's name until session 34
+def test_a_refused_int8_export_keeps_the_fine_tuning_for_the_float_file(tmp_path, tiny_checkpoint, walk, capsys, monkeypatch,
+                                                                        named_as_before):
     """Found by an audit: --int8 refused by its verification after the whole fine-tuning left a 26 MB hidden
     file no rerun could use, without a word; the shipped model has no int8 copy, so this is the usual case."""
     import walkaid.export.script as script
@@ -139,7 +141,10 @@ def test_a_refused_int8_export_keeps_the_fine_tuning_for_the_float_file(tmp_path
     assert main(base + ["--out", str(tmp_path / "home.int8.pt"), "--int8"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"the same command with --out {tmp_path / 'home.fp32.pt'} and without --int8" in err[0]
-    assert len(list(tmp_path.glob(".home.ckpt.adapt-*"))) == 1 and not (tmp_path / "home.int8.pt").exists()
+    (kept,) = tmp_path.glob(".home.ckpt.adapt-*")
+    assert not (tmp_path / "home.int8.pt").exists()
+    if named_as_before:  # an interrupted run of an earlier version: resumed too
+        kept.rename(tmp_path / kept.name.replace(".home.ckpt.", ".home.fp32.pt."))
     import walkaid.train.augment as augment_module
 
     def no_training_step(*args, **kwargs):

@@ -5,7 +5,7 @@ The folder (docs/architecture.md, "Recorded walk")::
     walk.yaml        format "walkaid-walk/1", fps, size, layout, camera model, height, source, building
     video.mp4        the frames (or frames/000000.png ...); stereo = left|right side by side
     telemetry.csv    frame,t_s,speed_mps,yaw_rate_rps        one row per frame, t strictly increasing
-    labels.csv       frame,t_s,label,source,probability      optional
+    labels.csv       frame,t_s,label,source,probability      optional; t_s is the frame's own (telemetry.csv, 0.01 s)
     truth.csv        frame,t_s,traversable,hazard_id,hazard_type,hazard_distance_m,hazard_bearing_deg,corridor_distance_m
     depth.npy        optional float16 (N, H, W), metres along the ray
     hazards.csv      start_s,end_s,what   optional: a caregiver's hazard spans, read as the truth
@@ -497,7 +497,7 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
         truth_source = "caregiver"
     labels_path = walk_dir / LABELS_FILE
     labels = read_labels(labels_path, n) if labels_path.exists() else np.zeros(0, LABEL_DTYPE)
-    if len(labels) and len(telemetry) == n:
+    if len(labels):
         off = np.abs(labels["t_s"] - telemetry["t_s"][labels["frame"]]) > LABEL_TIME_TOLERANCE_S
         if off.any():
             k = int(np.flatnonzero(off)[0])

@@ -376,6 +376,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256,
                                      asdict(settings)]).encode()).hexdigest()[:16]
     work = out.with_name(f".{checkpoint_beside(out).name}.adapt-{key}.pt")
+    earlier = out.with_name(f".{out.name}.adapt-{key}.pt")  # the name until session 34: its run is resumed too
+    if earlier.is_file() and not work.exists():
+        earlier.rename(work)
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
         tuned, info = adapt.fine_tune(nets, positives.train, settings, checkpoint=work, progress=progress)
