@@ -543,3 +543,26 @@ def test_a_device_that_will_not_reopen_is_tried_ever_less_often():
     # 0.05 s, then doubling to reopen_max_s (lower bounds: a loaded machine only makes the gaps longer)
     assert all(gap >= 0.9 * least for gap, least in zip(gaps[1:], (0.1, 0.2, 0.4, 0.4))), gaps
     assert gaps[-1] < 0.4 + 1.0  # and no longer than the maximum (with a second of slack)
+
+
+@pytest.mark.parametrize("first, order", [(None, ["sounddevice", "simpleaudio", "command"]),
+                                          ("command", ["command", "sounddevice", "simpleaudio"]),
+                                          ("simpleaudio", ["simpleaudio", "sounddevice", "command"])])
+def test_the_backend_the_config_names_is_tried_first_then_the_others(monkeypatch, first, order):
+    """Found by a test-honesty audit: no test failed when audio.backend no longer moved its backend to the front."""
+    import walkaid.runtime.audio as audio
+    from walkaid.runtime.audio import audible_chain
+
+    tried = []
+
+    def refusing(name):
+        def make(*args, **kwargs):
+            tried.append(name)
+            raise AudioError(f"{name} is not here")
+        return make
+
+    for name, cls in (("sounddevice", "SoundDeviceSink"), ("simpleaudio", "SimpleAudioSink"), ("command", "CommandSink")):
+        monkeypatch.setattr(audio, cls, refusing(name))
+    with pytest.raises(AudioError, match="no audible sound output") as raised:
+        audible_chain(AudioConfig(), first)()
+    assert tried == order and str(raised.value).index(order[0]) < str(raised.value).index(order[1])
