@@ -347,6 +347,35 @@ def test_a_reopened_device_plays_the_most_important_sound_queued_while_it_was_go
     assert [KINDS[int(samples[0, 0])] for _, _, samples in played] == [Sound.FAULT]  # not the newest, the alive tick
 
 
+def test_a_sound_queued_longer_than_stale_s_while_the_device_was_gone_is_not_played_late(monkeypatch):
+    """Found by a test-honesty audit: no test failed when the STALE_S filter was dropped (a warning for a
+    hazard long passed would play when the device came back)."""
+    monkeypatch.setattr(GuardedSink, "STALE_S", 0.2)
+    played, devices, reopen = [], [], threading.Event()
+
+    def open_device():
+        if devices:
+            reopen.wait(30)
+        devices.append(FakeDevice(f"device {len(devices)}", played))
+        return devices[-1]
+
+    events = []
+    sink = GuardedSink(open_device, reopen_min_s=0.01, check_every_s=0.01, on_event=events.append).start()
+    try:
+        devices[0].fail.set()
+        assert wait_until(lambda: "audio_failed" in [e["event"] for e in events])
+        sink.play(tagged(Sound.HAZARD), 0.0, Sound.HAZARD)
+        time.sleep(0.4)  # longer than STALE_S
+        reopen.set()
+        assert wait_until(lambda: "audio_reopened" in [e["event"] for e in events])
+        time.sleep(0.2)  # what the reopened device would play, it plays at once
+        sink.play(tagged(Sound.FAULT), 0.0, Sound.FAULT)  # a sound of now still plays
+        assert wait_until(lambda: played)
+    finally:
+        sink.close(None)
+    assert [KINDS[int(samples[0, 0])] for _, _, samples in played] == [Sound.FAULT]
+
+
 def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):
     bin_dir, _ = fake_player(tmp_path)
     (tmp_path / "fail").touch()
