@@ -324,7 +324,9 @@ def test_a_late_backlog_gives_way_to_its_most_important_sound(backlog, heard):
     assert played == [Sound.READY, heard]  # the rest of the backlog was dropped
 
 
-def test_a_reopened_device_plays_the_most_important_sound_queued_while_it_was_gone():
+def _a_device_gone_until_reopen():
+    """A GuardedSink whose device has just failed and opens again only once ``reopen`` is set:
+    (sink, what the devices played, the sink's events, reopen)."""
     played, devices, reopen = [], [], threading.Event()
 
     def open_device():
@@ -335,9 +337,14 @@ def test_a_reopened_device_plays_the_most_important_sound_queued_while_it_was_go
 
     events = []
     sink = GuardedSink(open_device, reopen_min_s=0.01, check_every_s=0.01, on_event=events.append).start()
+    devices[0].fail.set()
+    assert wait_until(lambda: "audio_failed" in [e["event"] for e in events])
+    return sink, played, events, reopen
+
+
+def test_a_reopened_device_plays_the_most_important_sound_queued_while_it_was_gone():
+    sink, played, events, reopen = _a_device_gone_until_reopen()
     try:
-        devices[0].fail.set()
-        assert wait_until(lambda: "audio_failed" in [e["event"] for e in events])
         for sound in (Sound.HAZARD, Sound.FAULT, Sound.ALIVE):
             sink.play(tagged(sound), 0.0, sound)
         reopen.set()
@@ -351,19 +358,8 @@ def test_a_sound_queued_longer_than_stale_s_while_the_device_was_gone_is_not_pla
     """Found by a test-honesty audit: no test failed when the STALE_S filter was dropped (a warning for a
     hazard long passed would play when the device came back)."""
     monkeypatch.setattr(GuardedSink, "STALE_S", 0.2)
-    played, devices, reopen = [], [], threading.Event()
-
-    def open_device():
-        if devices:
-            reopen.wait(30)
-        devices.append(FakeDevice(f"device {len(devices)}", played))
-        return devices[-1]
-
-    events = []
-    sink = GuardedSink(open_device, reopen_min_s=0.01, check_every_s=0.01, on_event=events.append).start()
+    sink, played, events, reopen = _a_device_gone_until_reopen()
     try:
-        devices[0].fail.set()
-        assert wait_until(lambda: "audio_failed" in [e["event"] for e in events])
         sink.play(tagged(Sound.HAZARD), 0.0, Sound.HAZARD)
         time.sleep(0.4)  # longer than STALE_S
         reopen.set()
