@@ -98,9 +98,14 @@ def _structure_problem(meta: dict[str, Any]) -> str | None:
     for key in ("fov_deg", "pitch_deg"):
         if key in view and not _number(view[key]):
             return f"an invalid 'preprocessing.view.{key}' {view[key]!r} (degrees)"
+    from typing import get_args
+
+    from walkaid.config import FisheyeConfig
+
+    lenses = get_args(FisheyeConfig.model_fields["lens"].annotation)  # the config's own choices
     lens = (preprocessing.get("fisheye") or {}).get("lens", "single")
-    if lens not in ("single", "dual-left", "dual-right"):
-        return f"an invalid 'preprocessing.fisheye.lens' {lens!r} (single, dual-left or dual-right)"
+    if lens not in lenses:
+        return f"an invalid 'preprocessing.fisheye.lens' {lens!r} ({', '.join(lenses)})"
     return None
 
 

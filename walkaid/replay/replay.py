@@ -298,9 +298,8 @@ def run_replay(
             end_s = (timeline.t_s[-1] + 1.0 / rate_hz) if timeline.t_s else replay_input.first_t_s
             sink.close(end_s - (recorder.walk_offset_s or 0.0))
             done = loop.summary
-            if failure is None and done.nothing_inferred():  # nothing to score: not a quiet walk
-                partial_reason = done.nothing_inferred()
-                failure = UserError(partial_reason)
+            if failure is None and (nothing := done.nothing_inferred()):  # nothing to score: not a quiet walk
+                partial_reason, failure = nothing, UserError(nothing)
             event_log.write({"event": "stop", "t_s": clock.now(), "ticks": len(timeline.t_s), "sounds": dict(sorted(done.sounds.items())),
                              "model_errors": done.model_errors, "stopped_by": done.stopped_by, "partial": partial_reason})
             event_log.close()

@@ -180,8 +180,8 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
         loop.start(config.rate.inference_hz)
     finally:
         source.close()
-    if loop.summary.nothing_inferred():  # nothing to tune on: not a walk where the aid stayed quiet
-        raise UserError(f"{walk_path}: {loop.summary.nothing_inferred()}")
+    if nothing := loop.summary.nothing_inferred():  # nothing to tune on: not a walk where the aid stayed quiet
+        raise UserError(f"{walk_path}: {nothing}")
     trace = Trace(str(walk_path), np.asarray(observer.frame, np.int64), np.asarray(observer.source_t_s, np.float64),
                   np.asarray(observer.p, np.float64), replay_input.truth, replay_input.first_t_s)
     cache_file.parent.mkdir(parents=True, exist_ok=True)

@@ -400,11 +400,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
                                  calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
     except UserError as exc:
-        if not int8:
+        if not int8 or not work.exists():
             raise
         fp32 = checkpoint_beside(out).with_suffix(".fp32.pt")
-        if not work.exists():
-            raise
         raise UserError(f"{exc}; the fine-tuning is kept ({work.name}, {work.stat().st_size / 2**20:.0f} MB): the same "
                         f"command with --out {fp32} and without --int8 writes the float model from it at once") from None
     work.unlink(missing_ok=True)
