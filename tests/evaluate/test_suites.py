@@ -395,15 +395,55 @@ def test_out_is_new_empty_or_this_suites_results_never_another_folder(tmp_path, 
     assert main(argv) == 2  # accepted as this suite's folder: refused only further on, for its --seconds
     assert "--seconds must be" in capsys.readouterr().err
     assert (out / "keep.txt").read_text() == "mine"
-    # the suites written through Report name themselves; a run stopped before its results.json left only plots
+    # the suites written through Report name themselves
     Report("mono", tmp_path / "mono", "walkaid evaluate mono", "t").write()
     check_results_dir(str(tmp_path / "mono"), "mono")
     with pytest.raises(UserError, match="not the results of an earlier `walkaid evaluate figures`"):
         check_results_dir(str(tmp_path / "mono"), "figures")
-    (tmp_path / "stopped").mkdir()
-    (tmp_path / "stopped" / "pairs.png").write_bytes(b"png")
-    (tmp_path / "stopped" / ".gitkeep").write_text("")
-    check_results_dir(str(tmp_path / "stopped"), "figures")
+    # a folder of someone's pictures is not taken for a stopped run's plots
+    pictures = tmp_path / "pictures"
+    pictures.mkdir()
+    (pictures / "pairs.png").write_bytes(b"png")
+    with pytest.raises(UserError, match="not the results of an earlier `walkaid evaluate figures`"):
+        check_results_dir(str(pictures), "figures")
+
+
+def test_a_stopped_suite_leaves_its_mark_and_goes_on_there_a_refused_one_leaves_nothing(tmp_path, capsys, monkeypatch):
+    """--out is marked while a suite runs: a run stopped before its results.json may be given the same
+    --out again (another suite's may not); a suite that refuses its input leaves no folder behind."""
+    from walkaid.evaluate import commands
+    from walkaid.cli import build_parser
+    from walkaid.evaluate.commands import IN_PROGRESS, check_results_dir
+
+    def stopped(*args, **kwargs):
+        (tmp_path / "out" / "pairs.png").write_bytes(b"png")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("walkaid.evaluate.figures.run_figures", stopped)
+    argv = ["evaluate", "figures", "--run", str(tmp_path / "run"), "--out", str(tmp_path / "out")]
+    with pytest.raises(KeyboardInterrupt):
+        commands._evaluate(build_parser().parse_args(argv))
+    assert (tmp_path / "out" / IN_PROGRESS).read_text() == "figures\n"
+    check_results_dir(str(tmp_path / "out"), "figures")
+    with pytest.raises(UserError, match="not the results of an earlier `walkaid evaluate mono`"):
+        check_results_dir(str(tmp_path / "out"), "mono")
+
+    def finished(run, out, **kwargs):
+        (tmp_path / "out" / "results.md").write_text("done")
+        return tmp_path / "out" / "results.md"
+
+    monkeypatch.setattr("walkaid.evaluate.figures.run_figures", finished)
+    assert commands._evaluate(build_parser().parse_args(argv)) == 0
+    assert sorted(f.name for f in (tmp_path / "out").iterdir()) == ["pairs.png", "results.md"]
+
+    def refused(*args, **kwargs):
+        raise UserError("--run: no such folder")
+
+    monkeypatch.setattr("walkaid.evaluate.figures.run_figures", refused)
+    argv[-1] = str(tmp_path / "new")
+    assert main(argv) == 2
+    assert "--run: no such folder" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
 
 
 def test_the_help_states_each_suite_options_default():

@@ -172,11 +172,15 @@ def apply_suite_options(args: argparse.Namespace) -> None:
             setattr(args, name, default)
 
 
+# Written into --out when a suite starts and removed when its results.json is written: a run stopped
+# before that left its mark, so the same command may go on there (and a folder of someone's pictures may not).
+IN_PROGRESS = ".walkaid-evaluate-in-progress"
+
+
 def check_results_dir(out: str, suite: str) -> None:
     """--out must be new, empty, or an earlier run's results of this suite, which are regenerated in place
     (their files replaced, any other file kept): never a folder of something else. A run stopped before
-    its results.json leaves only the files a suite writes (results.md, PNG plots, hidden temporary files):
-    the same command again goes on there."""
+    its results.json left :data:`IN_PROGRESS` naming its suite: the same command again goes on there."""
     import json
     from pathlib import Path
 
@@ -195,7 +199,11 @@ def check_results_dir(out: str, suite: str) -> None:
     own_format = {"warnings": WARNINGS_FORMAT, "adapt": ADAPT_FORMAT}.get(suite)  # the other suites name theirs
     if isinstance(earlier, dict) and (earlier.get("suite") == suite or (own_format and earlier.get("format") == own_format)):
         return
-    if earlier is None and all(f.name.startswith(".") or f.name == "results.md" or f.suffix == ".png" for f in folder.iterdir()):
+    try:
+        stopped = (folder / IN_PROGRESS).read_text().strip()
+    except (OSError, ValueError):
+        stopped = None
+    if earlier is None and stopped == suite:
         return
     raise UserError(f"--out {folder}: not empty, and not the results of an earlier `walkaid evaluate {suite}` "
                     "(which it would regenerate in place); give a new or empty folder")
@@ -234,35 +242,63 @@ def _evaluate(args: argparse.Namespace) -> int:
     apply_suite_options(args)
     if args.seed < 0:
         raise UserError(f"--seed must be 0 or more, got {args.seed}")
+    if args.suite in ("warnings", "adapt"):
+        if not args.seeds:
+            raise UserError(f"{args.suite} needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
+        if args.jobs is not None and args.jobs < 1:
+            raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.suite == "real" and not args.data:
+        raise UserError("real needs --data DIR: an image-folder tree <env>/free/*.jpg, <env>/blocked/*.jpg")
     check_results_dir(args.out, args.suite)
     check_writable_dir(args.out)  # now, not after an hour of work
     torch.set_num_threads(args.threads)
     command = command_line(args)
+    path = _run_suite(args, command)
+    print(f"walkaid evaluate {args.suite}: wrote {path}")
+    return 0
+
+
+def _run_suite(args: argparse.Namespace, command: str) -> object:
+    """Run the suite into --out, marked :data:`IN_PROGRESS` until it has written its results.
+
+    A suite refusing its input before it wrote anything leaves --out as it found it."""
+    from pathlib import Path
+
+    from walkaid.errors import UserError
+    from walkaid.outdir import atomic_write_text, make_dir
+
+    made = not Path(args.out).exists()
+    mark = make_dir(args.out) / IN_PROGRESS
+    atomic_write_text(mark, args.suite + "\n")
+    try:
+        path = _suite(args, command)
+    except UserError:
+        if [f.name for f in mark.parent.iterdir()] == [IN_PROGRESS]:
+            mark.unlink()
+            if made:
+                mark.parent.rmdir()
+        raise
+    mark.unlink(missing_ok=True)
+    return path
+
+
+def _suite(args: argparse.Namespace, command: str) -> object:
+    """The suite's own run; what it returns is the file it names as written."""
     if args.suite == "warnings":
         from walkaid.evaluate.warning_benchmark import parse_seeds, run_warnings
 
-        if not args.seeds:
-            raise UserError("warnings needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
-        if args.jobs is not None and args.jobs < 1:
-            raise UserError(f"--jobs must be at least 1, got {args.jobs}")
         path = run_warnings(args.model, args.out, command=command, seeds=parse_seeds(args.seeds), walk_duration_s=args.seconds,
                             camera_height_m=args.camera_height, config_path=args.config, jobs=args.jobs)
     elif args.suite == "adapt":
         from walkaid.evaluate.adapt_benchmark import run_adapt_benchmark
         from walkaid.evaluate.warning_benchmark import parse_seeds
 
-        if not args.seeds:
-            raise UserError("adapt needs --seeds A-B: the simulator seeds of the unseen buildings, e.g. 9001-9010")
-        if args.jobs is not None and args.jobs < 1:
-            raise UserError(f"--jobs must be at least 1, got {args.jobs}")
         path = run_adapt_benchmark(args.model, args.out, command=command, seeds=parse_seeds(args.seeds),
                                    guided_s=args.guided_seconds, walk_duration_s=args.seconds, camera_height_m=args.camera_height,
                                    steps=_steps(args.steps, several=False), config_path=args.config, jobs=args.jobs)
     elif args.suite == "real":
         from walkaid.evaluate.real import run_real
 
-        if not args.data:
-            raise UserError("real needs --data DIR: an image-folder tree <env>/free/*.jpg, <env>/blocked/*.jpg")
         path = run_real(args.data, args.out, command=command, folds=args.folds, image_size=args.image_size,
                         width=args.width, gan_steps=args.gan_steps, minutes=args.minutes, seed=args.seed, work=args.work,
                         test_src=args.test_data, adapt=args.adapt,
@@ -288,8 +324,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
         path = run_figures(args.run, args.out, command=command, stereo_run=args.stereo_run,
                            walk_duration_s=args.walk_seconds, seed=args.seed)
-    print(f"walkaid evaluate {args.suite}: wrote {path}")
-    return 0
+    return path
 
 
 def _steps(text: str, *, several: bool) -> int | list[int]:
