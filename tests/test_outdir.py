@@ -199,3 +199,37 @@ def test_np_savez_through_an_atomic_file_leaves_only_the_target(tmp_path):
         np.savez(tmp, p=np.arange(3))
     assert [p.name for p in tmp_path.iterdir()] == ["trace.npz"]
     assert np.load(tmp_path / "trace.npz")["p"].tolist() == [0, 1, 2]
+
+
+def test_a_full_disk_names_the_file_that_was_not_written(tmp_path, capsys, monkeypatch):
+    """write() on a full disk raises ENOSPC naming no file: the user's one line must say which one."""
+    import errno
+    import os
+
+    from walkaid import cli
+    from walkaid.outdir import atomic_file, atomic_write_text
+
+    target = tmp_path / "results.json"
+    target.write_text("old")
+    with pytest.raises(OSError) as failed:
+        with atomic_file(target) as tmp:
+            tmp.write_text("half")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    assert (failed.value.errno, failed.value.filename) == (errno.ENOSPC, str(target))
+    with pytest.raises(OSError) as named:  # an error that names its file keeps it
+        with atomic_file(target):
+            raise OSError(errno.EACCES, os.strerror(errno.EACCES), "/elsewhere")
+    assert named.value.filename == "/elsewhere"
+    assert target.read_text() == "old"
+
+    def full_disk(path, text):
+        with atomic_file(path) as tmp:
+            tmp.write_text(text[: len(text) // 2])
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr("walkaid.data.walk_writer.atomic_write_text", full_disk)
+    out = tmp_path / "walk"
+    assert cli.main(["simulate", "--seconds", "1", "--out", str(out)]) == 2
+    assert capsys.readouterr().err == f"walkaid: error: {out / 'walk.yaml'}: No space left on device (-v shows where)\n"
+    assert not (out / "walk.yaml").exists()
+    assert atomic_write_text  # the one the rest of walkaid writes with is untouched

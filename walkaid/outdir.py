@@ -129,7 +129,9 @@ def atomic_file(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     user's file and no second writer shares its name, and it has the mode of a file made by
     open(). It is synced and renamed over ``path`` with os.replace (atomic on one file system).
     If the block raises, it is removed, ``path`` keeps its old content, and the exception
-    propagates. ``suffix`` ends the name: ".npz" for np.savez, which adds one otherwise.
+    propagates; an OSError that names no file (a full disk: "No space left on device") is given
+    ``path``'s name, so the one line the user reads says which file was not written.
+    ``suffix`` ends the name: ".npz" for np.savez, which adds one otherwise.
     """
     path = Path(path)
     tmp = _new_hidden_file(path, suffix)
@@ -141,9 +143,11 @@ def atomic_file(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
         finally:
             os.close(fd)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):  # the write's own error is the one to report
             tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
 
 
