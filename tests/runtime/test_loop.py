@@ -47,10 +47,23 @@ def test_a_setting_that_does_not_fit_the_frames_is_refused_before_any_inference_
         raise UserError("fisheye centre (5000, 128) lies outside the 256x256 lens image")
 
     loop, records, _ = make_loop(ScriptedModel([0.9]))
-    with pytest.raises(UserError, match=r"^frame 0: fisheye centre \(5000, 128\) lies outside"):
+    with pytest.raises(UserError, match=r"^frame 2: fisheye centre \(5000, 128\) lies outside"):
         loop.preprocess = refusing
         loop.start(3.0, 5)
-    assert loop.summary.inferences == 0 and not records
+    assert loop.summary.inferences == 0 and len(records) == 2  # the first SETTING_ERROR_FRAMES - 1 were faults
+    # a camera still settling may send one odd first frame: a brief fault, not the end of the run
+    loop, records, _ = make_loop(ScriptedModel([0.9]), recover_after_s=1.0)
+    odd = [True, True]
+
+    def settling(image):
+        if odd.pop() if odd else False:
+            raise UserError("fisheye centre (5000, 128) lies outside the 256x256 lens image")
+        return image
+
+    loop.preprocess = settling
+    loop.start(3.0, 8)
+    assert [r.p for r in records] == [None, None] + [0.9] * 6
+    assert [r.fault is not None for r in records] == [True] * 5 + [False] * 3
     # once frames were inferred, the same error is a fault the wearer hears, and the loop goes on
     loop, records, _ = make_loop(ScriptedModel([0.9]))
     calls = []

@@ -19,8 +19,9 @@ not inferred, so the last decision holds, and after ``frozen_after_s`` of them (
 ``NO_PICTURE_AFTER_S``) the camera is lost in the same way; a frame under ``MIN_FRAME_SIDE_PX``
 (or half the model's input) a side is lost at once. An exception from preprocessing or the model,
 or output that is not a probability and three energies, is "model error" (the recurrent state is
-reset; the hysteresis keeps its last judgement), except that a :class:`UserError` before any frame was
-inferred (a setting that does not fit the frames) stops the loop with that error; a decision made more than ``max_decision_age_s`` after
+reset; the hysteresis keeps its last judgement), except that a :class:`UserError` on each of the first
+``SETTING_ERROR_FRAMES`` frames, none inferred (a setting that does not fit the frames), stops the loop with
+that error (one odd first frame from a camera still settling is a brief fault, not the end of the run); a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
 its sounds keep starting late). A
@@ -62,6 +63,7 @@ log = logging.getLogger(__name__)
 
 STAGES = ("grab", "preprocess", "infer", "decide", "audio")
 MIN_FRAME_SIDE_PX = 16
+SETTING_ERROR_FRAMES = 3  # frames in a row, from the first, that a setting must refuse before the run stops
 
 
 @dataclass
@@ -233,6 +235,7 @@ class Loop:
         self._last_frame_s: float | None = None  # capture time of the latest good (not frozen) frame
         self._problem_kind: str | None = None
         self._model_failing = False
+        self._setting_errors = 0  # frames in a row from the first refused by a UserError, none inferred
         self._source_failing = False
         self._stuck_s: float | None = None  # set by the watchdog thread when it caught this tick hanging
         self._pan = 0.0
@@ -478,7 +481,8 @@ class Loop:
             if len(energies) != 3:
                 raise ValueError(f"{len(energies)} residual energies, not 3 (left, centre, right)")
         except Exception as exc:
-            if isinstance(exc, UserError) and not self.summary.inferences:
+            self._setting_errors = self._setting_errors + 1 if isinstance(exc, UserError) else 0
+            if not self.summary.inferences and self._setting_errors >= SETTING_ERROR_FRAMES:
                 # a setting that does not fit the frames (a fisheye centre outside the picture, a stereo model's
                 # pair on a mono camera) before any frame was inferred: refused, not a fault it would play forever
                 raise UserError(f"frame {frame.index}: {exc}") from exc
