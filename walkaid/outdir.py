@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -92,6 +93,21 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     with contextlib.suppress(OSError):  # made, so writable; a folder that keeps what is made in it keeps this one
         os.rmdir(probe)
     return path
+
+
+def require_free_space(folder: str | Path, needed_bytes: int, what: str) -> None:
+    """A :class:`UserError` when ``folder``'s disk has less than ``needed_bytes`` free.
+
+    For writers that cannot fail cleanly on a full disk: torch.jit.save ends the process there
+    (a C++ terminate no ``except`` catches), leaving its half-written file behind.
+    """
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:  # not measurable here (a special file system): the write itself will say
+        return
+    if free < needed_bytes:
+        raise UserError(f"{folder}: {free / 1e6:.1f} MB free on its disk, {what} needs about {needed_bytes / 1e6:.1f} MB "
+                        "(free some space or write elsewhere; nothing was written)")
 
 
 def make_dir(path: str | Path, flag: str = "--out") -> Path:

@@ -250,3 +250,22 @@ def test_agreement_on_frames_all_called_one_way_is_said_to_mean_little():
         "the float model calls 100% of these frames traversable (p 0.609 to 0.635); all one way, so the agreement says little")
     assert one_way_note({"called_traversable_fraction": 0.4, "p_range": [0.1, 0.9]}).endswith("(p 0.100 to 0.900)")
     assert one_way_note({}) == "the float model's own calls on these frames were not recorded"  # files exported before
+
+
+def test_export_refuses_a_disk_too_full_before_writing(tiny_nets, tiny_frames, tmp_path, monkeypatch):
+    """torch.jit.save on a full disk ends the process (a C++ terminate), leaving a hidden .check file: so the
+    space the two files need is measured first, and too little is one line with nothing written."""
+    import shutil
+
+    from walkaid.export.script import SAVE_MARGIN_BYTES
+
+    usage = shutil.disk_usage(tmp_path)
+    weights = sum(t.numel() * t.element_size() for net in tiny_nets.values() for t in net.state_dict().values())
+    needed = 2 * weights + SAVE_MARGIN_BYTES
+    monkeypatch.setattr("walkaid.outdir.shutil.disk_usage", lambda path: usage._replace(free=needed - 1))
+    with pytest.raises(UserError, match=rf"^{tmp_path}: \d+\.\d MB free on its disk, exporting m\.pt needs about "):
+        export_model(tiny_nets, tmp_path / "m.pt", tiny_frames, precision="fp32")
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.setattr("walkaid.outdir.shutil.disk_usage", lambda path: usage._replace(free=needed))
+    export_model(tiny_nets, tmp_path / "m.pt", tiny_frames, precision="fp32")
+    assert [p.name for p in tmp_path.iterdir()] == ["m.pt"]

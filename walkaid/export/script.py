@@ -23,7 +23,7 @@ from torch import nn
 from walkaid import __version__
 from walkaid.data.fisheye import NORMALISATION, STEREO_CHANNELS
 from walkaid.errors import UserError
-from walkaid.outdir import atomic_file
+from walkaid.outdir import atomic_file, require_free_space
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
 from walkaid.export.graph import StepModel, build_step_model
 from walkaid.modelfile import FORMAT, META_NAME, load_exported
@@ -33,6 +33,7 @@ from walkaid.export.verify import MAX_ABS_DP, MAX_FLIP_FRACTION, candidate_outpu
 log = logging.getLogger(__name__)
 
 CHECKPOINT_NAME = "gonet-t.ckpt"  # what a run directory holds
+SAVE_MARGIN_BYTES = 4_000_000  # TorchScript code, metadata and the zip archive beside the weights
 
 
 def weights_sha256(nets: dict[str, nn.Module]) -> str:
@@ -71,6 +72,9 @@ def export_model(
     out.parent.mkdir(parents=True, exist_ok=True)
     quiet_quantization_warnings()
     nets = {k: v.eval() for k, v in nets.items()}
+    float_bytes = sum(t.numel() * t.element_size() for net in nets.values() for t in net.state_dict().values())
+    # the verified file and the final one lie side by side for a moment; the int8 file is smaller than this
+    require_free_space(out.parent, 2 * float_bytes + SAVE_MARGIN_BYTES, f"exporting {out.name}")
     cfg = nets["temporal"].cfg
     model = build_step_model(nets)
     bits = None
