@@ -59,6 +59,11 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     assert set(read_metadata(out)["adapted"]["held_out_references"]) == {"always_unsafe", "never_unsafe", "caregiver"}
     adapted = read_metadata(out)["adapted"]
     assert adapted["walks"] == [str(walk)] and adapted["fine_tune"]["steps"] == 3
+    from walkaid.train.adapt_commands import noisier_than_before
+
+    after = next(r for r in adapted["offset_sweep"] if r["logit_offset"] == adapted["logit_offset"])
+    worse = noisier_than_before(adapted["held_out_false_alarms_before"], after)
+    assert ("WARNING: on the held-out part the adapted model is noisier" in printed) == bool(worse)
     assert adapted["settings"]["lam"] == adapted["invgen_lambda"] is not None  # the lambda it was fine-tuned with
     certified = adapted["frames"] - adapted["excluded_frames"]
     assert adapted["frames"] == 180 and adapted["train_frames"] == round(0.75 * certified)
@@ -99,8 +104,59 @@ def test_excluded_ranges_are_left_out(tmp_path, tiny_checkpoint, walk):
                  "--no-progress", "--exclude", "10-20"]) == 0
     both = read_metadata(two)["adapted"]
     assert both["walks"] == [str(walk), str(again)] and both["excluded_by_caregiver_frames"] == 62
-    assert "several walks" in both["output_calibration"]["skipped"]
-    assert "several walks" in both["warnings_against_original"]["skipped"]  # nor a comparison of warnings (a review)
+    assert "several walks and --exclude" in both["output_calibration"]["skipped"]
+    assert "several walks and --exclude" in both["warnings_against_original"]["skipped"]  # nor a comparison (a review)
+
+
+def test_several_walks_each_with_its_hazards_csv_are_calibrated_and_checked_walk_by_walk(tmp_path, tiny_checkpoint, walk,
+                                                                                         capsys):
+    """Found by a README walk-through: two walks, each with its hazards.csv and no --exclude, skipped the
+    calibration, the cap that keeps the caregiver's warnings and the comparison with the model it started
+    from, "because --exclude applies to each", though none was given."""
+    from walkaid.modelfile import read_metadata
+
+    monday, tuesday = tmp_path / "monday", tmp_path / "tuesday"
+    for folder, span in ((monday, "10,15,bin"), (tuesday, "30,36,box")):
+        shutil.copytree(walk, folder)
+        (folder / "hazards.csv").write_text(f"start_s,end_s,what\n{span}\n")
+
+    def adapted(*walks):
+        out = tmp_path / f"{'-'.join(w.name for w in walks)}.fp32.pt"
+        assert main(["adapt", *map(str, walks), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1",
+                     "--no-progress"]) == 0
+        return read_metadata(out)["adapted"]
+
+    alone = [adapted(monday), adapted(tuesday)]
+    capsys.readouterr()
+    both = adapted(monday, tuesday)
+    printed = capsys.readouterr().out
+    assert "several walks" not in both["output_calibration"].get("skipped", "")  # an untrained model may rank too badly
+    assert "skipped" not in both["caregiver_warnings"]
+    assert both["output_calibration"]["excluded_frames"] == sum(a["output_calibration"]["excluded_frames"] for a in alone)
+    against = both["warnings_against_original"]
+    assert "skipped" not in against and against["stretches"] == sum(a["warnings_against_original"]["stretches"] for a in alone)
+    assert "on the walks' " in printed and "not compared" not in printed
+
+
+def test_a_stretch_lost_on_one_of_several_walks_names_that_walk():
+    from walkaid.runtime.hysteresis import HysteresisSettings
+    from walkaid.train.adapt_commands import warnings_lines
+
+    loop = adapt.RecordedLoop(WalkaidConfig(), HysteresisSettings(0.45, 0.6, 0.6, 1.0))
+    t = np.arange(0, 40, 1 / 3)
+    hazard = (t >= 20) & (t < 28)
+    original = np.where(hazard, 0.1, 0.9)
+    w = adapt.warnings_against([original, original], [original, np.full_like(t, 0.9)], [t, t], loop, [~hazard, ~hazard],
+                               walks=["monday", "tuesday"])
+    assert (w["stretches"], w["warned_before"], w["warned_after"]) == (2, 2, 1)
+    assert w["lost"] == [{"walk": "tuesday", "stretch_s": [20.0, pytest.approx(27.667, abs=1e-3)], "warned_at_s": w["lost"][0]["warned_at_s"]}]
+    assert warnings_lines(w, "walks'")[1].startswith("WARNING: the adapted model no longer warns of the range 20.0-27.7 s of tuesday")
+
+
+def test_the_parts_of_each_walk_are_joined_again_in_walk_order():
+    positives = adapt.Positives(torch.zeros(0), [], [], [], 0, 0, [], [], [], holdout_walk=[0, 2], before_cut_walk=[0, 1, 2])
+    joined = positives.whole_walks([np.array([1, 2]), np.array([5]), np.array([7])], [np.array([3]), np.array([8, 9])], 3)
+    assert [list(x) for x in joined] == [[1, 2, 3], [5], [7, 8, 9]]
 
 
 @pytest.mark.parametrize("extra, message", [
@@ -525,6 +581,20 @@ def test_a_missed_target_is_named_with_its_figure_and_limit():
         "26.47 false alarms per 10 min of clear walking, at most 1 wanted", "29.4% of clear walking UNSAFE, at most 5% wanted"]
     assert missed_targets({"per_10min": 0.0, "clear_unsafe_fraction": 0.2}, settings) == [
         "20.0% of clear walking UNSAFE, at most 5% wanted"]  # not "the false-alarm target": there were none
+
+
+def test_an_adapted_model_noisier_than_before_is_said_so():
+    """Found by a README walk-through: two fine-tuning steps took clear walking UNSAFE from 22.9% to 54.2% on the
+    held-out part, and adapt said only that the targets were missed."""
+    from walkaid.train.adapt_commands import noisier_than_before
+
+    before = {"per_10min": 12.0, "clear_unsafe_fraction": 0.229}
+    assert noisier_than_before(before, {"per_10min": 6.0, "clear_unsafe_fraction": 0.1}) == []
+    assert noisier_than_before(before, before) == []
+    assert noisier_than_before(before, {"per_10min": 6.0, "clear_unsafe_fraction": 0.542}) == [
+        "clear walking UNSAFE 54.2% against 22.9%"]
+    assert noisier_than_before(before, {"per_10min": 14.5, "clear_unsafe_fraction": 0.3}) == [
+        "14.50 false alarms per 10 min against 12.00", "clear walking UNSAFE 30.0% against 22.9%"]
 
 
 def test_warnings_lost_or_delayed_by_adapting_are_found_against_the_original_model():

@@ -116,6 +116,16 @@ class Positives:
     before_cut: list[torch.Tensor]  # one (n, C, S, S) sequence per walk: every frame before the cut, excluded ones too
     before_cut_clear: list[np.ndarray]  # bool per frame before the cut: not excluded by the caregiver
     before_cut_t_s: list[np.ndarray]
+    holdout_walk: list[int]  # which walk (its index in the walks given) each held-out sequence is of
+    before_cut_walk: list[int]
+
+    def whole_walks(self, before_cut: list, holdout: list, walks: int) -> list[np.ndarray]:
+        """Per walk given: its part before the cut and its held-out part joined again (``before_cut`` and
+        ``holdout`` are per-frame arrays in the order of those fields), so a stretch across the cut is one."""
+        parts: list[list] = [[] for _ in range(walks)]
+        for w, x in [*zip(self.before_cut_walk, before_cut), *zip(self.holdout_walk, holdout)]:
+            parts[w].append(np.asarray(x))
+        return [np.concatenate(x) for x in parts if x]
 
 
 def parse_time_range(text: str) -> tuple[float, float]:
@@ -145,6 +155,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
     """
     clear = clear if clear is not None else keep
     train, holdout, holdout_t, holdout_clear, before, before_clear, before_t = [], [], [], [], [], [], []
+    holdout_walk, before_walk = [], []
     frames = sum(len(k) for k in keep)
     kept = sum(int(k.sum()) for k in keep)
     if frames and excluded / frames > settings.max_excluded_fraction:
@@ -153,7 +164,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
         raise UserError(f"{', '.join(names)}: {excluded} of {frames} frames are excluded (more than "
                         f"{settings.max_excluded_fraction:.0%}: {excluded - by_spans} by --exclude{spans}): record a walk "
                         "with more clear walking, or exclude only what was in the way")
-    for x, t, k, c in zip(images, t_s, keep, clear):
+    for w, (x, t, k, c) in enumerate(zip(images, t_s, keep, clear)):
         idx = np.flatnonzero(k)
         cut = int(round(len(idx) * (1 - settings.holdout_fraction)))
         train.append(x[idx[:cut]])
@@ -162,17 +173,20 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
             before.append(torch.from_numpy(x[:start]).permute(0, 3, 1, 2).contiguous())
             before_clear.append(np.asarray(c[:start], bool))
             before_t.append(t[:start])
+            before_walk.append(w)
         if cut < len(idx):
             holdout.append(torch.from_numpy(x[start:]).permute(0, 3, 1, 2).contiguous())
             holdout_t.append(t[start:])
             holdout_clear.append(np.asarray(c[start:], bool))
+            holdout_walk.append(w)
     n_train = sum(len(a) for a in train)
     if n_train < settings.min_positives or not holdout:
         raise UserError(f"{', '.join(names)}: {n_train} frames to learn from and {sum(len(h) for h in holdout)} held out, "
                         f"after exclusions; adaptation needs at least {settings.min_positives} and some held out "
                         f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
-    return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear, before_t)
+    return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear, before_t,
+                     holdout_walk, before_walk)
 
 
 def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings,
@@ -396,20 +410,23 @@ def warned_spans(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: R
 
 
 def warnings_against(original: list[np.ndarray], adapted: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,
-                     clear: list[np.ndarray], later_s: float = LATER_WARNING_S) -> dict:
+                     clear: list[np.ndarray], later_s: float = LATER_WARNING_S, walks: list[str] | None = None) -> dict:
     """The adapted model's warnings of the excluded stretches beside those of the model it started from
     (both p as exported, through the live loop): which it no longer warns of, and which it warns of more
-    than ``later_s`` later. Fine-tuning and calibration, not only the offset, can delay a warning."""
-    before = first_warnings(original, t_s, loop, clear)
-    after = first_warnings(adapted, t_s, loop, clear)
-    lost, later = [], []
-    for (a, b, was), (_, _, now) in zip(before, after):
-        if was is not None and now is None:
-            lost.append({"stretch_s": [a, b], "warned_at_s": was})
-        elif was is not None and now - was > later_s:
-            later.append({"stretch_s": [a, b], "warned_at_s": was, "now_at_s": now})
-    return {"stretches": len(before), "warned_before": sum(w is not None for *_, w in before),
-            "warned_after": sum(w is not None for *_, w in after), "lost": lost, "later": later, "later_s": later_s}
+    than ``later_s`` later. Fine-tuning and calibration, not only the offset, can delay a warning.
+    With ``walks`` (one name per sequence), each such stretch names its walk."""
+    lost, later, was_warned, now_warned = [], [], [], []
+    for i, (p_before, p_after, t, c) in enumerate(zip(original, adapted, t_s, clear)):
+        named = {"walk": walks[i]} if walks else {}
+        for (a, b, was), (_, _, now) in zip(first_warnings([p_before], [t], loop, [c]), first_warnings([p_after], [t], loop, [c])):
+            was_warned.append(was is not None)
+            now_warned.append(now is not None)
+            if was is not None and now is None:
+                lost.append({**named, "stretch_s": [a, b], "warned_at_s": was})
+            elif was is not None and now - was > later_s:
+                later.append({**named, "stretch_s": [a, b], "warned_at_s": was, "now_at_s": now})
+    return {"stretches": len(was_warned), "warned_before": sum(was_warned), "warned_after": sum(now_warned),
+            "lost": lost, "later": later, "later_s": later_s}
 
 
 def keep_warnings_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,

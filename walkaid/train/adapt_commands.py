@@ -166,11 +166,15 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     if k.get("stretches"):
         capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
         kept = ", and still does after it" if k["warned"] else ""
-        lines.append(f"the fine-tuned model warns of {k['warned']} of the walk's {_count(k['stretches'], 'excluded range')} "
+        lines.append(f"the fine-tuned model warns of {k['warned']} of the {whose} {_count(k['stretches'], 'excluded range')} "
                      f"before the shift (always UNSAFE and the caregiver's word: {k['stretches']}, never UNSAFE: 0)"
                      + (f"; the targets needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
                         f"kept at {summary['logit_offset']:+.2f}" if capped else kept))
-    lines += warnings_lines(summary["warnings_against_original"])
+    lines += warnings_lines(summary["warnings_against_original"], whose)
+    worse = noisier_than_before(summary["held_out_false_alarms_before"], after_fa)
+    if worse:
+        lines.append(f"WARNING: on the held-out part the adapted model is noisier than the one it started from ({'; '.join(worse)}): "
+                     "keep the model you had, or adapt again on a longer guided walk")
     missed = missed_targets(after_fa, settings)
     if missed:
         lines.append(f"the held-out part misses the target{'s' if len(missed) > 1 else ''}: {'; '.join(missed)} "
@@ -180,21 +184,21 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     return lines
 
 
-def warnings_lines(w: dict) -> list[str]:
+def warnings_lines(w: dict, whose: str = "walk's") -> list[str]:
     """What adapting did to the warnings of the caregiver's excluded ranges, beside the model it started from;
     a loud line for each range it no longer warns of, or warns of later (a late warning is one the wearer
     cannot act on)."""
     if not w["stretches"]:
         return [f"not compared with the model it started from: {w['skipped']}"] if "skipped" in w else []
-    lines = [f"beside the model it started from, on the walk's {_count(w['stretches'], 'excluded range')}: warned of "
+    lines = [f"beside the model it started from, on the {whose} {_count(w['stretches'], 'excluded range')}: warned of "
              f"{w['warned_before']} before adapting, {w['warned_after']} after"]
     for x in w["lost"]:
         a, b = x["stretch_s"]
-        lines.append(f"WARNING: the adapted model no longer warns of the range {a:.1f}-{b:.1f} s (before: UNSAFE at "
+        lines.append(f"WARNING: the adapted model no longer warns of the range {a:.1f}-{b:.1f} s{_of(x)} (before: UNSAFE at "
                      f"{x['warned_at_s']:.1f} s)")
     for x in w["later"]:
         a, b = x["stretch_s"]
-        lines.append(f"WARNING: the adapted model warns of the range {a:.1f}-{b:.1f} s {x['now_at_s'] - x['warned_at_s']:.1f} s "
+        lines.append(f"WARNING: the adapted model warns of the range {a:.1f}-{b:.1f} s{_of(x)} {x['now_at_s'] - x['warned_at_s']:.1f} s "
                      f"later (UNSAFE at {x['now_at_s']:.1f} s, before at {x['warned_at_s']:.1f} s)")
     if w["lost"] or w["later"]:
         lines.append("  check the adapted model on another walk (walkaid replay WALK --model FILE) before the wearer "
@@ -202,8 +206,23 @@ def warnings_lines(w: dict) -> list[str]:
     return lines
 
 
+def _of(stretch: dict) -> str:
+    """" of WALK" for a stretch of one of several walks."""
+    return f" of {stretch['walk']}" if "walk" in stretch else ""
+
+
 def _count(n: int, thing: str) -> str:
     return f"{n} {thing}" + ("" if n == 1 else "s")
+
+
+def noisier_than_before(before: dict, after: dict) -> list[str]:
+    """Where the adapted model is noisier on the held-out part than the model it started from ([] = nowhere)."""
+    worse = []
+    if after["per_10min"] > before["per_10min"]:
+        worse.append(f"{after['per_10min']:.2f} false alarms per 10 min against {before['per_10min']:.2f}")
+    if after["clear_unsafe_fraction"] > before["clear_unsafe_fraction"]:
+        worse.append(f"clear walking UNSAFE {after['clear_unsafe_fraction']:.1%} against {before['clear_unsafe_fraction']:.1%}")
+    return worse
 
 
 def missed_targets(held_out: dict, settings) -> list[str]:
@@ -385,7 +404,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (3) the output calibrated on the caregiver's exclusions before the cut, then the operating
     # point on the held-out part, before and after
-    tuned, point = _operating_point(nets, tuned, positives, several_walks=len(names) > 1, settings=settings, config=config)
+    tuned, point = _operating_point(nets, tuned, positives, names, shared_excludes=len(names) > 1 and bool(excludes),
+                                    settings=settings, config=config)
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
     summary = {
@@ -410,11 +430,13 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     return {**summary, "precision": written["precision"], "verification": written["verification"]}
 
 
-# Why the caregiver's excluded ranges do not calibrate or check an adaptation on several walks.
-SEVERAL_WALKS = "several walks: --exclude applies to each, so its ranges are not the hazards of any one walk"
+# Why the caregiver's excluded ranges do not calibrate or check an adaptation on several walks given --exclude.
+SEVERAL_WALKS = ("several walks and --exclude: its ranges apply to each walk, so they are not the hazards of any one walk "
+                 "(give each walk a hazards.csv instead)")
 
 
-def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool, settings, config) -> tuple[dict, dict]:
+def _operating_point(nets: dict, tuned: dict, positives, names: list[str], *, shared_excludes: bool, settings,
+                     config) -> tuple[dict, dict]:
     """``tuned`` with its output calibrated and its operating point set, and what the summary records.
 
     The output is fitted (logit x a + b) to the caregiver's excluded stretches before the cut, then
@@ -432,7 +454,7 @@ def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool,
 
     standard = HysteresisSettings(**SENSITIVITY_PRESETS["standard"])
     before_cut = [adapt.walk_probabilities(tuned, seq) for seq in positives.before_cut]
-    if several_walks:
+    if shared_excludes:
         output_calibration = {"scale": 1.0, "shift": 0.0, "skipped": SEVERAL_WALKS}
     else:
         output_calibration = adapt.fit_output_calibration(before_cut, positives.before_cut_clear, settings, standard)
@@ -443,8 +465,8 @@ def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool,
     loop = adapt.RecordedLoop(config, standard)
     held = (positives.holdout_t_s, loop, positives.holdout_clear)
     # the excluded stretches of the whole walk, before the cut and after it, as the calibrated model reads them
-    kept = {"skipped": SEVERAL_WALKS if several_walks else "off", "max_offset": math.inf}
-    if settings.keep_caregiver_warnings and not several_walks:
+    kept = {"skipped": SEVERAL_WALKS if shared_excludes else "off", "max_offset": math.inf}
+    if settings.keep_caregiver_warnings and not shared_excludes:
         kept = adapt.keep_warnings_offset([adapt.shift_p(p, shift, scale=scale) for p in before_cut] + after,
                                           positives.before_cut_t_s + positives.holdout_t_s, loop,
                                           positives.before_cut_clear + positives.holdout_clear)
@@ -455,16 +477,18 @@ def _operating_point(nets: dict, tuned: dict, positives, *, several_walks: bool,
     tuned["temporal"] = adapt.rescale_output(tuned["temporal"], offset=offset)
     # the whole walk's excluded stretches (one stretch across the cut is one), as the model it started from and the
     # adapted one (as exported) warn of them
-    if several_walks:
+    if shared_excludes:
         against = {"skipped": SEVERAL_WALKS, "stretches": 0, "lost": [], "later": []}
     else:
         def whole(before_part: list, after_part: list) -> list:
-            return [np.concatenate([*before_part, *after_part])]
+            return positives.whole_walks(before_part, after_part, len(names))
 
         original = whole([adapt.walk_probabilities(nets, seq) for seq in positives.before_cut], before)
         adapted = whole([adapt.shift_p(p, shift + offset, scale=scale) for p in before_cut], [adapt.shift_p(p, offset) for p in after])
+        walks = sorted(set(positives.before_cut_walk) | set(positives.holdout_walk))
         against = adapt.warnings_against(original, adapted, whole(positives.before_cut_t_s, positives.holdout_t_s), loop,
-                                         whole(positives.before_cut_clear, positives.holdout_clear))
+                                         whole(positives.before_cut_clear, positives.holdout_clear),
+                                         walks=[names[w] for w in walks] if len(names) > 1 else None)
     return tuned, {
         "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep, "caregiver_warnings": kept,
         "warnings_against_original": against,
