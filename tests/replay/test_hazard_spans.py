@@ -37,3 +37,25 @@ def test_tune_accepts_a_walk_with_hazard_spans_and_refuses_one_without(tmp_path,
     (walk / "hazards.csv").unlink()
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "again.yaml")]) == 2
     assert "no truth.csv or hazards.csv" in capsys.readouterr().err
+
+
+def test_a_span_too_short_to_warn_of_is_named_not_dropped_in_silence(tmp_path, tiny_model, capsys):
+    """Found by a README walk-through: a span noted half a second late (in the way under 2.5 s before its end)
+    left the score as "0 of 0" with no word on the console."""
+    walk = caregivers_walk(tmp_path)
+    (walk / "hazards.csv").write_text(f"start_s,end_s,what\n{14 / 3:.3f},{20 / 3:.3f},box\n")  # 2 s before the 1 m line
+    assert main(["replay", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "out"), "--no-video"]) == 0
+    printed = capsys.readouterr().out
+    assert "hazards warned in time (1.5 s before 1 m): 0 of 0" in printed
+    line = next(x for x in printed.splitlines() if x.startswith("not scored:"))
+    assert line.startswith("not scored: 1 in the way less than 2.5 s before the 1 m line, too late for any warning: box-1 (")
+    assert line.endswith("in a hazards.csv, start a span when the thing came into the way, about 4.5 m ahead")
+    # tune: the walk's only hazard is not scored, so there is nothing to tune for, and the line says why
+    assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "tuned.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "nothing to tune for" in err and f"{walk}: not scored: 1 in the way less than 2.5 s before the 1 m line" in err
+    # beside a walk that has one, the tune goes on and names it once
+    other = caregivers_walk(tmp_path / "other")
+    assert main(["tune", "--walks", str(walk), str(other), "--model", str(tiny_model), "--out", str(tmp_path / "t.yaml")]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count(f"{walk}: not scored: 1 in the way") == 1 and "1 hazard encounters" in printed

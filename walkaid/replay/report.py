@@ -310,6 +310,20 @@ def _missed_line(e: dict[str, Any]) -> str:
     return f"  missed {e['hazard_type']} {e['hazard_id']} at {e['crossing_t_s']:.1f} s{_because(e)}"
 
 
+def sudden_lines(metrics: dict, truth_source: str | None) -> list[str]:
+    """The encounters not scored because they came into the way too late for any warning, named: a caregiver
+    who noted a start late would otherwise lose the hazard from the score without a word."""
+    sudden = metrics.get("sudden") or []
+    if not sudden:
+        return []
+    d = metrics["definitions"]
+    names = ", ".join(f"{e['hazard_id']} ({e['blocked_since_t_s']:.1f}-{e['crossing_t_s']:.1f} s)" for e in sudden[:8])
+    hint = (f"; in a hazards.csv, start a span when the thing came into the way, about {d['horizon_m']:g} m ahead"
+            if truth_source == "caregiver" else "")
+    return [f"not scored: {len(sudden)} in the way less than {d['min_approach_s']:g} s before the {d['critical_m']:g} m line, "
+            f"too late for any warning: {names}{' ...' if len(sudden) > 8 else ''}{hint}"]
+
+
 def console_summary(summary: dict, out_dir) -> str:
     """A few lines for the console: what the aid did, how well, how fast, where the report is."""
     lines = []
@@ -326,6 +340,7 @@ def console_summary(summary: dict, out_dir) -> str:
         lines += [_missed_line(e) for e in missed if not e["wall"]][:5]
         lines.append(f"walls met head-on, warned in time: {m['walls_warned']} of {m['walls_scored']}")
         lines += [_missed_line(e) for e in missed if e["wall"]][:5]
+        lines += sudden_lines(m, summary.get("truth_source"))
         rate, unsafe = m["false_alarms_per_10min"], m["clear_time_unsafe_fraction"]
         lines.append(f"false alarms: {m['false_alarms']} in {m['clear_walking_min']:.1f} min of clear walking"
                      + (f" ({rate:.1f} per 10 min, UNSAFE {100 * unsafe:.0f}% of that time)" if rate is not None else ""))

@@ -21,7 +21,7 @@ import json
 import logging
 import math
 import zipfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -34,7 +34,7 @@ from walkaid.outdir import atomic_file, atomic_write_text, require_new_file
 from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
-from walkaid.replay.metrics import REFERENCES, evaluate
+from walkaid.replay.metrics import REFERENCES, Definitions, evaluate, find_encounters
 from walkaid.replay.recorded import Trace, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
 
@@ -188,6 +188,20 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
     with atomic_file(cache_file, suffix=".tmp.npz") as tmp:  # np.savez adds .npz to a name without it
         np.savez(tmp, frame=trace.frame, source_t_s=trace.source_t_s, p=trace.p)
     return trace
+
+
+def sudden_lines(traces: Sequence[Trace], inputs: Sequence[ReplayInput]) -> list[str]:
+    """Per walk, its encounters not scored because they came into the way too late for any warning (as
+    replay names them): they do not depend on the settings, so they are said once, not per setting."""
+    from walkaid.replay.report import sudden_lines as walk_lines
+
+    d = Definitions()
+    lines = []
+    for trace, replay_input in zip(traces, inputs):
+        sudden = [asdict(e) for e in find_encounters(trace.truth, d) if e.sudden]
+        source = replay_input.walk.truth_source if replay_input.walk is not None else None
+        lines += [f"{trace.name}: {line}" for line in walk_lines({"sudden": sudden, "definitions": asdict(d)}, source)]
+    return lines
 
 
 # --------------------------------------------------------------------------- (2) the same loop, recorded p (walkaid.replay.recorded)
@@ -431,11 +445,12 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     traces = [record_trace(w, config, model, str(resolve_model_path(model_path)), replay_input=i) for w, i in zip(walks, inputs)]
     parts = recorded_parts(config)
     scores = [score(c, traces, config, parts) for c in candidates()]
+    sudden = sudden_lines(traces, inputs)
     if scores[0].hazards == 0:
         walls = (f"; {scores[0].walls} wall(s) met head-on, which are scored apart and not tuned for (the wearer's cane "
                  "finds a wall; the settings are tuned for what it may not: objects, people, glass, drops)") if scores[0].walls else ""
-        raise UserError(f"the walks have no hazard the walker approached to within 1 m: nothing to tune for "
-                        f"({', '.join(walks)}){walls}")
+        raise UserError(f"the walks have no hazard the walker approached to within 1 m from far enough to be warned: "
+                        f"nothing to tune for ({', '.join(walks)}){walls}" + "".join(f"; {line}" for line in sudden))
     best, met = recommend(scores, max_missed, max_false_alarms)
     front = pareto(scores)
     shown = [s for s in scores if s.candidate.preset] + [s for s in front if not s.candidate.preset][:TABLE_ROWS]
@@ -444,6 +459,8 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
     walls = f" (and {best.walls} walls met head-on, scored apart: shown, not tuned for)" if best.walls else ""
     print(f"{len(scores)} settings on {len(walks)} walk(s), {best.hazards} hazard encounters{walls}, "
           f"{best.clear_walking_s / 60:.1f} min of clear walking")
+    for line in sudden:
+        print(line)
     print(format_table(shown, best))
     references = reference_scores(traces, config, best.candidate.settings)
     print(reference_lines(references))
