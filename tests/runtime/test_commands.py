@@ -1,6 +1,7 @@
 """walkaid run from the command line: start-up errors (exit 2, one line, fault sound) and a full run."""
 
 import json
+import time
 import wave
 from collections import Counter
 
@@ -53,7 +54,7 @@ def test_bad_config_exits_2(tmp_path, capsys):
     assert "audio.volume" in capsys.readouterr().err
 
 
-def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub):
+def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub, caplog):
     rng = np.random.default_rng(0)
     with WalkWriter(tmp_path / "walk", WalkMeta(fps=3.0, width_px=64, height_px=48), video="png") as writer:
         for i in range(4):
@@ -64,6 +65,9 @@ def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub):
     events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
     assert [e["event"] for e in events[:2]] == ["audio_open", "start"] and events[-1]["event"] == "stop"
     assert events[0]["backend"] == events[1]["audio"] == "recording"  # the backend in use is logged
+    # where the log is, said at start (found by a README walk-through: only the config's comment said it)
+    assert f"events logged to {tmp_path / 'events.jsonl'}" in caplog.text
+    assert abs(events[1]["wall_time"] - time.time()) < 600  # the start in Unix time, to find a fault the wearer heard
     ticks = [e for e in events if "tick" in e]
     assert [e["frame"] for e in ticks if e["frame"] is not None] == [0, 1, 2, 3]
     assert ticks[0]["sound"] == "ready" and all(0 <= e["p"] <= 1 for e in ticks if e["p"] is not None)
@@ -225,3 +229,15 @@ def test_a_signal_while_a_tick_hangs_still_ends_the_run_with_the_fault_and_the_s
     assert last["event"] == "stop" and last["stopped_by"] == "SIGTERM: a tick hung, exited without it"
     assert last["sounds"].get("fault", 0) >= 2  # the watchdog's while it hung, and the one at the stop
     assert len(open_walk(tmp_path / "rec")) >= 3  # the recording was closed and reads
+
+
+def test_a_run_stopped_by_max_ticks_says_so_in_its_words(tmp_path, config, stub, caplog):
+    """Found by a README walk-through: the log said "stopped after 20 ticks (max_loop_count)", an internal name."""
+    rng = np.random.default_rng(0)
+    with WalkWriter(tmp_path / "walk", WalkMeta(fps=3.0, width_px=64, height_px=48), video="png") as writer:
+        for i in range(6):
+            writer.add(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+    assert main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera", str(tmp_path / "walk"),
+                 "--max-ticks", "2"]) == 0
+    events = [json.loads(line) for line in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert events[-1]["stopped_by"] == "--max-ticks reached" and "stopped after 2 ticks (--max-ticks reached)" in caplog.text

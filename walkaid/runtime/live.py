@@ -144,9 +144,11 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         loop = Loop(source=source, clock=clock, observers=observers, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),
                     watchdog_s=config.rate.watchdog_s, **parts)
         if event_log:
-            event_log.write({"event": "start", "t_s": clock.now(), "source": source.name, "model": config.model.path,
+            event_log.write({"event": "start", "t_s": clock.now(), "wall_time": round(time.time(), 3), "source": source.name,
+                             "model": config.model.path,
                              "audio": sink.name, "hysteresis": config.hysteresis.resolved()})
-        log.info("running: %s, %s, %.1f Hz, sound via %s", source.name, config.model.path, config.rate.inference_hz, sink.name)
+        log.info("running: %s, %s, %.1f Hz, sound via %s; events logged to %s", source.name, config.model.path,
+                 config.rate.inference_hz, sink.name, event_log.path if event_log else "nowhere (logging.event_log: null)")
         signals.stuck_exit_s = max(STUCK_EXIT_MIN_S, 2 * (config.rate.watchdog_s or 0.0))
         signals.on_stuck = lambda signum: _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, event_log,
                                                             clock, closer)
@@ -164,7 +166,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
     except (UserError, Interrupted) as exc:
         _leave_to_the_signal_thread_unless(closer.take("main"))
         signals.heard()
-        if loop is not None:  # the stop record says why, not the default "max_loop_count"
+        if loop is not None:  # the stop record says why, not the default "--max-ticks reached"
             loop.summary.stopped_by = (signal.Signals(signals.received).name if signals.received is not None
                                        else "SIGINT" if isinstance(exc, Interrupted) else f"error: {exc}")
         if event_log:

@@ -124,7 +124,7 @@ class LoopSummary:
     camera_lost_ticks: int = 0
     faults: int = 0  # fault episodes (each begins with one fault sound)
     sounds: Counter = field(default_factory=Counter)
-    stopped_by: str = "max_loop_count"
+    stopped_by: str = "--max-ticks reached"  # else set to why it stopped
 
     def nothing_inferred(self) -> str | None:
         """Why a recorded walk has nothing to score (the model failed on every frame it was given), or None."""
