@@ -87,6 +87,12 @@ def test_tune_pan_prints_the_verdict_and_refuses_walks_without_truth(tmp_path, t
     assert main(["tune-pan", "--walks", str(tmp_path / "plain"), "--model", str(tiny_model)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no truth.csv" in err[0]
+    # a caregiver's hazards.csv says when something was in the way, not on which side (found by a README
+    # walk-through: its bearing of 0 read as "no off-centre hazard", though 16 hazard sounds played)
+    (tmp_path / "plain" / "hazards.csv").write_text("start_s,end_s,what\n0,0.6,bin\n")
+    assert main(["tune-pan", "--walks", str(tmp_path / "plain"), "--model", str(tiny_model)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a hazards.csv, which says when, not where" in err[0]
 
 
 def test_tune_pan_checks_its_walks_before_the_model_loads_and_scores_each_once(tmp_path, capsys, monkeypatch):

@@ -91,8 +91,10 @@ def measure_pan(walk_paths: Sequence[str], config, model_path: str | None = None
     for walk_path in walk_paths:
         clock = VirtualClock()
         source = WalkSource(walk_path, clock)
-        if source.walk.truth is None:
-            raise UserError(f"{walk_path}: no truth.csv (measuring the directional cue needs simulated walks)")
+        if source.walk.truth is None or source.walk.truth_source != "simulator":  # a hazards.csv knows no bearing
+            found = "a hazards.csv, which says when, not where" if source.walk.truth is not None else "no truth.csv"
+            raise UserError(f"{walk_path}: {found} (measuring the directional cue needs simulated walks, whose "
+                            "truth.csv holds each hazard's bearing)")
         sources.append((clock, source))
     if model is None:
         model = load_model(model_path or config.model.path, threads=config.model.threads)
