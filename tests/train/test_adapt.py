@@ -654,3 +654,22 @@ def test_a_mostly_excluded_walk_is_told_how_much_its_hazards_csv_left_out(tmp_pa
     assert re.search(r"(\d+) of 180 frames are excluded \(more than 50%: (\d+) by --exclude, (\d+) by the walk's "
                      r"hazards.csv \(what was in the way and the time around it that replay does not count as clear "
                      r"walking\)\): record a walk with more clear walking, or exclude only what was in the way", err), err
+
+
+def test_a_stopped_adaptation_says_where_its_work_is_and_a_new_one_names_what_it_leaves(tmp_path, tiny_checkpoint, walk,
+                                                                                      caplog, capsys, monkeypatch):
+    """Found by a README walk-through: Ctrl-C left a hidden 26 MB work file beside --out, named in no message, and
+    the same command with other options began another, orphaning the first."""
+    from walkaid.train.loop import STOP
+
+    out = tmp_path / "home.fp32.pt"
+    args = ["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "3", "--no-progress"]
+    monkeypatch.setattr(STOP, "requested", True)  # as if Ctrl-C came during the first step
+    assert main(args) == 130
+    err = capsys.readouterr().err
+    work = next(tmp_path.glob(".home.ckpt.adapt-*.pt"))
+    assert "stopped by request at step 1; the same command again resumes" in err and f"is in {work}: delete it" in err
+    monkeypatch.setattr(STOP, "requested", False)
+    assert main([*args[:-3], "--steps", "2", "--no-progress"]) == 0  # other settings: another adaptation
+    assert f"{work}: an interrupted adaptation to home.fp32.pt with other walks or settings, not resumed" in caplog.text
+    assert work.is_file()  # kept: its own command resumes it

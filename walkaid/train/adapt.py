@@ -242,8 +242,9 @@ def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: Ada
             bar.update(1)
             if STOP.requested:
                 save()
+                kept = f" (the fine-tuning so far is in {checkpoint}: delete it to start afresh)" if checkpoint else ""
                 raise Interrupted(f"adapt: stopped by {STOP.signal_name or 'request'} at step {step}; "
-                                  "the same command again resumes")
+                                  f"the same command again resumes{kept}")
             if step % settings.checkpoint_steps == 0 or step == settings.steps:
                 save()
     for net in nets.values():

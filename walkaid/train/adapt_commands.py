@@ -398,6 +398,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     earlier = out.with_name(f".{out.name}.adapt-{key}.pt")  # the name until session 34: its run is resumed too
     if earlier.is_file() and not work.exists():
         earlier.rename(work)
+    for other in sorted(set(out.parent.glob(f".{checkpoint_beside(out).name}.adapt-*.pt")) - {work}):
+        log.warning("%s: an interrupted adaptation to %s with other walks or settings, not resumed by this one "
+                    "(its own command resumes it; delete it if it is not needed)", other, out.name)
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
         tuned, info = adapt.fine_tune(nets, positives.train, settings, checkpoint=work, progress=progress)
