@@ -132,6 +132,10 @@ def test_a_recommendation_that_keeps_the_aid_unsafe_through_clear_walking_says_s
     assert tune.noisy_note(noisy).startswith("NOTE: even this setting spends 51% of the clear walking UNSAFE")
     assert "# NOTE: even this setting" in tune.snippet_text(noisy, True, 0, ["w"], "m.pt")
     assert tune.noisy_note(tune.Score(tune.candidates()[0], 1, 0, 0, 600.0, [2.0], clear_unsafe_s=30.0)) is None
+    # the way out it names is not the option already given (found by a README walk-through)
+    assert tune.noisy_note(noisy).endswith("(`walkaid adapt`) may, or --max-false-alarms trades missed hazards for quiet")
+    given = tune.notes(noisy, False, 0, 1.0)
+    assert given[-1].endswith("(`walkaid adapt`) may") and "--max-false-alarms" not in given[-1]
 
 
 def test_with_a_false_alarm_target_it_warns_most_among_the_quiet_settings():

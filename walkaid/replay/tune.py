@@ -263,14 +263,16 @@ def recommend(scores: Sequence[Score], max_missed: int, max_false_alarms: float 
     return min((s for s in scores if s.missed == fewest), key=rank), False
 
 
-def noisy_note(best: Score) -> str | None:
-    """A word when even the recommended setting keeps the aid UNSAFE for much of the clear walking."""
+def noisy_note(best: Score, max_false_alarms: float | None = None) -> str | None:
+    """A word when even the recommended setting keeps the aid UNSAFE for much of the clear walking (naming
+    --max-false-alarms only when it was not given: given, no setting was that quiet)."""
     unsafe = best.clear_time_unsafe_fraction
     if not (math.isfinite(unsafe) and unsafe > QUIET_UNSAFE_FRACTION):
         return None
+    trade = ", or --max-false-alarms trades missed hazards for quiet" if max_false_alarms is None else ""
     return (f"NOTE: even this setting spends {100 * unsafe:.0f}% of the clear walking UNSAFE: the model does not tell "
             "this place's clear walking from its hazards, which no hysteresis mends; adapting it to the place "
-            "(`walkaid adapt`) may, or --max-false-alarms trades missed hazards for quiet")
+            f"(`walkaid adapt`) may{trade}")
 
 
 def notes(best: Score, met: bool, max_missed: int, max_false_alarms: float | None) -> list[str]:
@@ -282,7 +284,7 @@ def notes(best: Score, met: bool, max_missed: int, max_false_alarms: float | Non
     elif not met:
         out.append(f"NOTE: no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest "
                    f"({best.missed})")
-    return out + [n for n in (noisy_note(best),) if n]
+    return out + [n for n in (noisy_note(best, max_false_alarms),) if n]
 
 
 def quiet_shortfall(best: Score, max_false_alarms: float) -> str:
