@@ -620,6 +620,15 @@ def test_warnings_lost_or_delayed_by_adapting_are_found_against_the_original_mod
     assert lines[2].startswith("WARNING: the adapted model warns of the range 50.0-57.7 s 5.0 s later")
     assert adapt.warnings_against([original], [original], [t], loop, [clear])["later"] == []
     assert len(warnings_lines(adapt.warnings_against([original], [original], [t], loop, [clear]))) == 1  # nothing loud
+    assert "fewer --steps" in lines[3] and "calibration" not in lines[3]  # the cause not known: the fine-tuning's advice
+    # which step did it: the fine-tuned model alone delays the second range, the calibration lost the third
+    fine_tuned = np.where(first | (second & (t >= 55)) | third, 0.1, 0.9)
+    w = adapt.warnings_against([original], [adapted], [t], loop, [clear], fine_tuned=[fine_tuned])
+    assert [x["by"] for x in w["later"]] == ["fine-tuning"] and [x["by"] for x in w["lost"]] == ["output"]
+    advice = warnings_lines(w)[-1]
+    assert "fewer --steps or a longer guided walk may help; where the fine-tuned model alone warned in time" in advice
+    w = adapt.warnings_against([original], [adapted], [t], loop, [clear], fine_tuned=[original])
+    assert "fewer --steps" not in warnings_lines(w)[-1] and "its shift did it" in warnings_lines(w)[-1]
 
 
 def test_a_model_file_whose_checkpoint_beside_it_is_another_models_is_refused(tmp_path, tiny_checkpoint, walk, capsys):

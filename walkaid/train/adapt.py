@@ -411,21 +411,33 @@ def warned_spans(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: R
 
 
 def warnings_against(original: list[np.ndarray], adapted: list[np.ndarray], t_s: list[np.ndarray], loop: RecordedLoop,
-                     clear: list[np.ndarray], later_s: float = LATER_WARNING_S, walks: list[str] | None = None) -> dict:
+                     clear: list[np.ndarray], later_s: float = LATER_WARNING_S, walks: list[str] | None = None,
+                     fine_tuned: list[np.ndarray] | None = None) -> dict:
     """The adapted model's warnings of the excluded stretches beside those of the model it started from
     (both p as exported, through the live loop): which it no longer warns of, and which it warns of more
-    than ``later_s`` later. Fine-tuning and calibration, not only the offset, can delay a warning.
-    With ``walks`` (one name per sequence), each such stretch names its walk."""
+    than ``later_s`` later. Fine-tuning and calibration, not only the offset, can delay a warning: with
+    ``fine_tuned`` (the fine-tuned model's p before its output was calibrated and shifted), each such
+    stretch says which (``by``: "fine-tuning" if the fine-tuned model alone loses or delays it too, else
+    "output": its calibration and shift). With ``walks`` (one name per sequence), each names its walk."""
     lost, later, was_warned, now_warned = [], [], [], []
     for i, (p_before, p_after, t, c) in enumerate(zip(original, adapted, t_s, clear)):
         named = {"walk": walks[i]} if walks else {}
-        for (a, b, was), (_, _, now) in zip(first_warnings([p_before], [t], loop, [c]), first_warnings([p_after], [t], loop, [c])):
+        tuned_at = [w for *_, w in first_warnings([fine_tuned[i]], [t], loop, [c])] if fine_tuned else None
+        for k, ((a, b, was), (_, _, now)) in enumerate(zip(first_warnings([p_before], [t], loop, [c]),
+                                                           first_warnings([p_after], [t], loop, [c]))):
             was_warned.append(was is not None)
             now_warned.append(now is not None)
-            if was is not None and now is None:
-                lost.append({**named, "stretch_s": [a, b], "warned_at_s": was})
-            elif was is not None and now - was > later_s:
-                later.append({**named, "stretch_s": [a, b], "warned_at_s": was, "now_at_s": now})
+            if was is None or (now is not None and now - was <= later_s):
+                continue
+            if tuned_at is not None:
+                by_tuning = tuned_at[k] is None or tuned_at[k] - was > later_s
+                named_by = {**named, "by": "fine-tuning" if by_tuning else "output"}
+            else:
+                named_by = named
+            if now is None:
+                lost.append({**named_by, "stretch_s": [a, b], "warned_at_s": was})
+            else:
+                later.append({**named_by, "stretch_s": [a, b], "warned_at_s": was, "now_at_s": now})
     return {"stretches": len(was_warned), "warned_before": sum(was_warned), "warned_after": sum(now_warned),
             "lost": lost, "later": later, "later_s": later_s}
 

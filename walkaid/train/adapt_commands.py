@@ -200,9 +200,15 @@ def warnings_lines(w: dict, whose: str = "walk's") -> list[str]:
         a, b = x["stretch_s"]
         lines.append(f"WARNING: the adapted model warns of the range {a:.1f}-{b:.1f} s{_of(x)} {x['now_at_s'] - x['warned_at_s']:.1f} s "
                      f"later (UNSAFE at {x['now_at_s']:.1f} s, before at {x['warned_at_s']:.1f} s)")
-    if w["lost"] or w["later"]:
+    causes = {x.get("by") for x in w["lost"] + w["later"]}
+    if causes:
+        helps = {"fine-tuning": "fewer --steps or a longer guided walk may help",
+                 "output": "where the fine-tuned model alone warned in time, the output's calibration on the excluded "
+                           "ranges and its shift did it (mark each range from when the thing came into view until it "
+                           "was passed: one marked short teaches a late warning)"}
+        advice = "; ".join(helps[c] for c in ("fine-tuning", "output") if c in causes) or helps["fine-tuning"]
         lines.append("  check the adapted model on another walk (walkaid replay WALK --model FILE) before the wearer "
-                     "relies on it; fewer --steps or a longer guided walk may help, or keep the model you had")
+                     f"relies on it; {advice}; or keep the model you had")
     return lines
 
 
@@ -462,7 +468,7 @@ def _operating_point(nets: dict, tuned: dict, positives, names: list[str], *, sh
     else:
         output_calibration = adapt.fit_output_calibration(before_cut, positives.before_cut_clear, settings, standard)
     scale, shift = output_calibration["scale"], output_calibration["shift"]
-    tuned = {**tuned, "temporal": adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)}
+    fine_tuned, tuned = tuned, {**tuned, "temporal": adapt.rescale_output(tuned["temporal"], scale=scale, offset=shift)}
     before = [adapt.walk_probabilities(nets, seq) for seq in positives.holdout]
     after = [adapt.walk_probabilities(tuned, seq) for seq in positives.holdout]
     loop = adapt.RecordedLoop(config, standard)
@@ -491,7 +497,9 @@ def _operating_point(nets: dict, tuned: dict, positives, names: list[str], *, sh
         walks = sorted(set(positives.before_cut_walk) | set(positives.holdout_walk))
         against = adapt.warnings_against(original, adapted, whole(positives.before_cut_t_s, positives.holdout_t_s), loop,
                                          whole(positives.before_cut_clear, positives.holdout_clear),
-                                         walks=[names[w] for w in walks] if len(names) > 1 else None)
+                                         walks=[names[w] for w in walks] if len(names) > 1 else None,
+                                         fine_tuned=whole(before_cut, [adapt.walk_probabilities(fine_tuned, seq)
+                                                                       for seq in positives.holdout]))
     return tuned, {
         "output_calibration": output_calibration, "logit_offset": offset, "offset_sweep": sweep, "caregiver_warnings": kept,
         "warnings_against_original": against,
