@@ -421,6 +421,23 @@ def test_a_problem_between_keys_points_at_the_key_the_file_gives(tmp_path):
     assert err.value.problems == [f"{path}:3: hysteresis: t_enter (0.45) must be below t_exit (0.3)"]
 
 
+def test_a_relative_output_path_is_beside_the_config_never_the_working_folder(tmp_path, monkeypatch):
+    """Found by a README walk-through: model.path and sounds_dir were found beside the config, while
+    recording_path and event_log went wherever the command was typed."""
+    home = tmp_path / "home"
+    home.mkdir()
+    (home / "home.yaml").write_text("audio:\n  recording_path: out/run.wav\nlogging:\n  event_log: events.jsonl\n")
+    (home / "auto.yaml").write_text("logging:\n  event_log: auto\n")
+    (home / "absolute.yaml").write_text(f"logging:\n  event_log: {tmp_path / 'elsewhere.jsonl'}\n")
+    monkeypatch.chdir(tmp_path)
+    config = load_config(home / "home.yaml")
+    assert config.audio.recording_path == str(home / "out" / "run.wav")
+    assert config.logging.event_log == str(home / "events.jsonl")
+    assert load_config(home / "auto.yaml").logging.event_log == "auto"
+    assert load_config(home / "absolute.yaml").logging.event_log == str(tmp_path / "elsewhere.jsonl")
+    assert load_config(None).logging.event_log == "auto"
+
+
 def test_a_relative_model_path_is_looked_for_beside_the_config_first(tmp_path, tiny_model, monkeypatch):
     """Found by a caregiver's walk-through: home.yaml beside models/home.fp32.pt passed `config check` in its own
     folder and failed from any other ("no such model file"), which the wearer's `walkaid run` would meet."""

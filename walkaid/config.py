@@ -180,8 +180,8 @@ class AudioConfig(Section):
     recording_path: str | None = Field(
         None,
         min_length=1,
-        description="WAV file written by the recording backend; it must not exist (a recording is never "
-        "overwritten); null = a new file in the cache folder's audio/ (~/.cache/walkaid, or $WALKAID_CACHE, or "
+        description="WAV file written by the recording backend (a relative path is beside this config file); it must "
+        "not exist (a recording is never overwritten); null = a new file in the cache folder's audio/ (~/.cache/walkaid, or $WALKAID_CACHE, or "
         "$XDG_CACHE_HOME/walkaid)",
     )
     stall_after_s: float = Field(
@@ -263,7 +263,7 @@ class LoggingConfig(Section):
 
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field("INFO", description="console log level")
     event_log: str | None = Field(
-        EVENT_LOG_AUTO, min_length=1, description="JSON-lines event log file; auto = walkaid-events.jsonl in the walkaid cache folder (~/.cache/walkaid), never the current folder; null = none"
+        EVENT_LOG_AUTO, min_length=1, description="JSON-lines event log file (a relative path is beside this config file); auto = walkaid-events.jsonl in the walkaid cache folder (~/.cache/walkaid), never the current folder; null = none"
     )
     max_bytes: int = Field(10_000_000, ge=10_000, le=10_000_000_000, description="rotate the event log at this size, bytes")
     backups: int = Field(5, ge=0, le=100, description="rotated event logs kept")
@@ -296,25 +296,33 @@ TRAINING_ONLY_KEYS = frozenset({"gan", "invgen", "classifier", "reannotate", "te
 # file first, so a caregiver's home.yaml next to its models/ folder works from any folder; then as
 # given (the working folder; for models/ and sounds/, the shipped ones).
 INPUT_PATH_KEYS = (("model", "path"), ("audio", "sounds_dir"), ("camera", "device"))
+# The files a config has walkaid write: a relative one is always beside the config file (never the
+# working folder, which changes with where the command is typed).
+OUTPUT_PATH_KEYS = (("audio", "recording_path"), ("logging", "event_log"))
 
 
 def beside_config(data: Any, config_dir: Path | None) -> Any:
-    """``data`` with each relative input path (:data:`INPUT_PATH_KEYS`) that exists beside the config made that path."""
+    """``data`` with each relative input path (:data:`INPUT_PATH_KEYS`) that exists beside the config made that
+    path, and each relative output path (:data:`OUTPUT_PATH_KEYS`) put there."""
     if config_dir is None or not isinstance(data, dict):
         return data
     out = dict(data)
-    for section, key in INPUT_PATH_KEYS:
+    for section, key in INPUT_PATH_KEYS + OUTPUT_PATH_KEYS:
         given = out.get(section)
         value = given.get(key) if isinstance(given, dict) else None
-        if isinstance(value, str) and value and not os.path.isabs(value):
-            candidate = config_dir / value
-            try:
-                found = candidate.exists()
-            except OSError:  # a name too long: the value's own check says so
-                found = False
-            if found:
-                out[section] = {**given, key: str(candidate)}
+        if not isinstance(value, str) or not value or os.path.isabs(value) or (key, value) == ("event_log", EVENT_LOG_AUTO):
+            continue
+        candidate = config_dir / value
+        if (section, key) in OUTPUT_PATH_KEYS or _exists(candidate):
+            out[section] = {**given, key: str(candidate)}
     return out
+
+
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except OSError:  # a name too long: the value's own check says so
+        return False
 
 
 def check_config_text(text: str | bytes, source: str = "<config>", config_dir: Path | None = None) -> Checked[WalkaidConfig]:
