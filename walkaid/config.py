@@ -265,7 +265,7 @@ class LoggingConfig(Section):
     event_log: str | None = Field(
         EVENT_LOG_AUTO, min_length=1, description="JSON-lines event log file (a relative path is beside this config file); auto = walkaid-events.jsonl in the walkaid cache folder (~/.cache/walkaid), never the current folder; null = none"
     )
-    max_bytes: int = Field(10_000_000, ge=10_000, le=10_000_000_000, description="rotate the event log at this size, bytes")
+    max_bytes: int = Field(10_000_000, ge=10_000, le=10_000_000_000, description="rotate the live event log at this size, bytes (a replay's own events.jsonl is never rotated)")
     backups: int = Field(5, ge=0, le=100, description="rotated event logs kept")
     record_queue_frames: int = Field(
         30, ge=1, le=1000, description="`walkaid run --record`: frames waiting for the disk at most; beyond that frames are dropped (and counted), never the warnings delayed"

@@ -23,6 +23,21 @@ def replayed(sim_walk, tiny_model, tmp_path_factory):
     return outs, summaries
 
 
+def test_a_replays_event_log_is_whole_whatever_the_live_logs_size_limit(tiny_model, tmp_path):
+    """Found by an interruption audit: logging.max_bytes rotated replay's own events.jsonl, and with no backups
+    deleted its start and every tick before the last 34, without a word."""
+    from walkaid.data.sim.simulate import SimSettings, simulate_walk
+
+    walk = simulate_walk(tmp_path / "walk", seed=2, settings=SimSettings(seconds=20.0, size_px=48, video="png"))
+    config = WalkaidConfig.model_validate({"logging": {"max_bytes": 10_000}})  # the smallest allowed
+    summary = run_replay(walk, tmp_path / "out", config, model_path=str(tiny_model), video=False, report=False,
+                         progress=False)
+    log = tmp_path / "out" / "events.jsonl"
+    events = [json.loads(line) for line in log.read_text().splitlines()]
+    assert log.stat().st_size > 10_000 and events[0]["event"] == "start" and events[-1]["event"] == "stop"
+    assert len(events) == summary["ticks"] + 2 and sorted(p.name for p in log.parent.glob("events*")) == ["events.jsonl"]
+
+
 def test_every_output_exists_and_parses(replayed, sim_walk):
     (out, _), (summary, _) = replayed
     with open(out / "timeline.csv", newline="") as f:

@@ -267,8 +267,9 @@ def run_replay(
             truth_by_frame=_truth_by_frame(replay_input), thresholds=thresholds,
             video_fps=rate_hz if video else None, progress=bar, sound_durations_s=parts["sounds"].durations_s,
         )
-        # The live aid's event log, without what differs run to run (stage timings, wall-clock time).
-        event_log = EventLog(out / "events.jsonl", max_bytes=config.logging.max_bytes, backups=0)
+        # The live aid's event log, without what differs run to run (stage timings, wall-clock time); whole, never
+        # rotated (logging.max_bytes bounds the live aid's shared log, not one walk's record).
+        event_log = EventLog(out / "events.jsonl", max_bytes=None)
         source = replay_input.make_source(clock)
         observers = [EventLogger(event_log, timings=False, wall_clock=False), recorder]
         loop = Loop(source=source, clock=clock, observers=observers, keep_generated=video, **parts)

@@ -63,7 +63,8 @@ class EventLog:
 
     QUEUE_LINES = 2000  # about 10 minutes of ticks at 3 Hz waiting for slow storage
 
-    def __init__(self, path: str | Path, max_bytes: int = 10_000_000, backups: int = 5, *, background: bool = False):
+    def __init__(self, path: str | Path, max_bytes: int | None = 10_000_000, backups: int = 5, *, background: bool = False):
+        """``max_bytes`` None: never rotated (a replay's log, which is one walk's whole record)."""
         self.path = Path(path)
         self.max_bytes = max_bytes
         self.backups = backups
@@ -104,7 +105,7 @@ class EventLog:
         if self._file is None:
             return
         try:
-            if self._size and self._size + len(line) > self.max_bytes:
+            if self.max_bytes is not None and self._size and self._size + len(line) > self.max_bytes:
                 self._rotate()
             self._file.write(line)
             self._file.flush()
