@@ -426,8 +426,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "fine_tune": info, **point,
     }
     try:
-        written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
-                                 calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
+        with graceful_stop():  # a stop asked now waits for both files: a model without its checkpoint could not be finished
+            written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
+                                     calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
     except UserError as exc:
         if not int8 or not work.exists():
             raise
