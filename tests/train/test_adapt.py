@@ -673,12 +673,34 @@ def test_a_stopped_adaptation_says_where_its_work_is_and_a_new_one_names_what_it
 
     out = tmp_path / "home.fp32.pt"
     args = ["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "3", "--no-progress"]
-    monkeypatch.setattr(STOP, "requested", True)  # as if Ctrl-C came during the first step
-    assert main(args) == 130
+    monkeypatch.setattr(STOP, "requested", True)  # as if SIGTERM came during the first step
+    monkeypatch.setattr(STOP, "signal_name", "SIGTERM")
+    assert main(args) == 143  # 128 + SIGTERM, as every command exits (an interruption audit: it was 130)
     err = capsys.readouterr().err
     work = next(tmp_path.glob(".home.ckpt.adapt-*.pt"))
-    assert "stopped by request at step 1; the same command again resumes" in err and f"is in {work}: delete it" in err
+    assert "stopped by SIGTERM at step 1; the same command again resumes" in err and f"is in {work}: delete it" in err
     monkeypatch.setattr(STOP, "requested", False)
     assert main([*args[:-3], "--steps", "2", "--no-progress"]) == 0  # other settings: another adaptation
     assert f"{work}: an interrupted adaptation to home.fp32.pt with other walks or settings, not resumed" in caplog.text
     assert work.is_file()  # kept: its own command resumes it
+
+
+def test_a_stop_while_the_model_is_written_waits_for_its_checkpoint(tmp_path, tiny_checkpoint, walk, monkeypatch):
+    """Found by an interruption audit: Ctrl-C just after the model file appeared left it without its checkpoint
+    (so it could never be adapted again), the work file behind, and a rerun refused ("already exists")."""
+    import os
+    import signal
+
+    from walkaid.export import script
+
+    real = script.export_model
+
+    def interrupted_export(*args, **kwargs):
+        written = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)  # the model file is in place, its checkpoint not yet
+        return written
+
+    monkeypatch.setattr(script, "export_model", interrupted_export)
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2", "--no-progress"]) == 0
+    assert out.is_file() and (tmp_path / "home.ckpt").is_file() and not list(tmp_path.glob(".home*"))

@@ -66,7 +66,7 @@ def test_sigterm_saves_a_checkpoint_and_resume_finishes(tiny_data, tmp_path):
         time.sleep(0.2)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 143, err  # 128 + SIGTERM, as every command exits (an interruption audit: it was 130)
     assert f"--resume {run}" in err
     payload = load_checkpoint(run / "checkpoints" / "gan.ckpt")
     assert not payload["complete"] and payload["step"] >= 10

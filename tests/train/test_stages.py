@@ -226,6 +226,30 @@ def test_ctrl_c_in_the_classifier_stage_stops_it_keeping_the_heads_finished(head
     assert not (tmp_path / "run" / "checkpoints" / "classifier-RF.ckpt").exists()
 
 
+def test_ctrl_c_while_the_feature_cache_is_computed_stops_it_and_a_resume_computes_it_again(heads_run, tmp_path):
+    """Found by an interruption audit: a stop waited for every feature store to be computed (4-5 minutes at the cpu
+    preset), then for a classifier epoch."""
+    import shutil
+
+    from walkaid.train.features import run_feature_stores
+    from walkaid.train.loop import STOP
+
+    shutil.copytree(heads_run.run.path, tmp_path / "run", ignore=shutil.ignore_patterns("cache"))
+    ctx = tiny_context(tmp_path / "run", heads_run.ds.path, GAN)
+    try:
+        STOP.requested, STOP.signal_name = True, "SIGTERM"
+        with pytest.raises(Interrupted, match="features train: stopped by SIGTERM; the stores already computed are kept") as stop:
+            run_feature_stores(ctx)
+        assert stop.value.exit_code == 143
+    finally:
+        STOP.requested, STOP.signal_name = False, ""
+    assert not (tmp_path / "run" / "cache" / "features-train" / "done.json").exists()  # not taken as complete
+    stores = run_feature_stores(ctx)
+    for name in ("train", "val"):
+        ours, theirs = (np.load(root / "cache" / f"features-{name}" / "R.npy") for root in (tmp_path / "run", heads_run.run.path))
+        assert np.array_equal(ours, theirs) and len(stores[name]) == len(theirs)
+
+
 def test_fit_head_lowers_the_validation_loss_from_its_initial_value(heads_run):
     from walkaid.nets import ClassifierHead
     from walkaid.train.classifier import eval_frames, fit_head, head_config, labelled_train_set, predict

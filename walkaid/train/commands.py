@@ -85,7 +85,7 @@ def _train(args: argparse.Namespace) -> int:
             run_stages(ctx, args.stage)
     except Interrupted as exc:
         print(f"walkaid: {exc}; continue with: walkaid train {args.stage} --resume {run.path}", file=sys.stderr)
-        return 130
+        return exc.exit_code
     finally:
         if dist.active:
             torch.distributed.destroy_process_group()

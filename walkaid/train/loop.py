@@ -20,10 +20,6 @@ import numpy as np
 import torch
 
 
-class Interrupted(KeyboardInterrupt):
-    """Raised after the checkpoint of an interrupted run is written (the CLI exits 130)."""
-
-
 class StopFlag:
     def __init__(self) -> None:
         self.requested = False
@@ -31,6 +27,15 @@ class StopFlag:
 
 
 STOP = StopFlag()
+
+
+class Interrupted(KeyboardInterrupt):
+    """Raised after the checkpoint of an interrupted run is written: the CLI exits 128 + the signal's
+    number, as for any stopped command (Ctrl-C 130, SIGTERM 143)."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.exit_code = 128 + getattr(signal.Signals, STOP.signal_name or "SIGINT", signal.SIGINT).value
 
 
 @contextmanager
