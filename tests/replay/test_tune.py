@@ -67,6 +67,39 @@ def test_the_sweep_reproduces_the_replay(tmp_path, tiny_model, sim_walk):
     assert np.array_equal(again.p, trace.p)
 
 
+def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_them(tmp_path, tiny_model, caplog):
+    """Found by an interruption audit: a frame the live loop did not infer (a covered lens) was recorded as a
+    model error, so tune and the benchmarks scored an immediate fault the wearer would not have heard (and logged a
+    traceback per frame); replay held the last decision, and faulted only after 2 s of it."""
+    from walkaid.data.walk import CameraModel, WalkMeta
+    from walkaid.data.walk_writer import WalkWriter
+    from walkaid.replay.replay import run_replay
+    from walkaid.runtime.model import load_model
+
+    truth, rng = scripted_truth(45, [("a", 6, 21)]), np.random.default_rng(0)
+    blank = set(range(12, 15)) | set(range(26, 36))  # 1 s held, then 3.3 s: the camera is lost after 2 s of it
+    meta = WalkMeta(fps=FPS, width_px=32, height_px=32, camera=CameraModel(), source="test", building="t")
+    with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
+        for i, row in enumerate(truth):
+            image = np.zeros((32, 32, 3), np.uint8) if i in blank else rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+            writer.add(image, t_s=i / FPS, speed_mps=1.0, yaw_rate_rps=0.0, truth=row)
+    config = WalkaidConfig()
+    run_replay(tmp_path / "walk", tmp_path / "out", config, model_path=str(tiny_model), video=False, report=False, progress=False)
+    with open(tmp_path / "out" / "timeline.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["p"] == "" for r in rows] == [i in blank for i in range(45)] and {r["fault"][:11] for r in rows} == {"", "camera lost"}
+    caplog.clear()
+    trace = tune.record_trace(tmp_path / "walk", config, load_model(tiny_model), str(tiny_model), use_cache=False)
+    assert [p == tune.NOT_INFERRED for p in trace.p] == [i in blank for i in range(45)]
+    ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts())
+    assert "model error" not in caplog.text
+    assert [r["state"] == "UNSAFE" for r in rows] == ticks["unsafe"].tolist()
+    assert np.allclose([float(r["p"] or "nan") for r in rows], ticks["p"], atol=1e-6, equal_nan=True)
+    # the references are held at the same frames: the always-UNSAFE floor raises no fault of its own there
+    references = tune.reference_scores([trace], config, HysteresisSettings.from_config(config.hysteresis))
+    assert references and "model error" not in caplog.text
+
+
 def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, capsys):
     walk = write_scripted_walk(tmp_path / "walk", scripted_truth(36, [("a", 6, 21)]))
     snippet = tmp_path / "tuned.yaml"

@@ -17,9 +17,17 @@ from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 from walkaid.runtime.sources import PacedSource, TimedImage
 
 
+# The recorded p of a frame the live loop's camera rules held (it showed nothing, or was frozen): not
+# inferred. The recorded loop is handed HELD_IMAGE for it, which its own rules hold as well (a dark,
+# flat picture), so it holds the last decision and becomes a fault after the same time as live.
+NOT_INFERRED = -1.0
+HELD_IMAGE = np.zeros((64, 64, 3), np.uint8)
+
+
 @dataclass
 class Trace:
-    """One walk's recorded loop: the frames the ticks inferred and their p (NaN = model error)."""
+    """One walk's recorded loop: the frames the ticks met and their p (NaN = model error, :data:`NOT_INFERRED`
+    = held by the camera rules)."""
 
     name: str
     frame: np.ndarray  # int64 (F,) frame indices, in tick order
@@ -69,7 +77,8 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
 
     clock = VirtualClock(start_s=trace.first_t_s)
     # Each "image" is its frame index (1 x 1), which recorded_parts' preprocessing hands to the RecordedModel.
-    frames = [TimedImage(int(f), float(t), np.full((1, 1), f, np.int64)) for f, t in zip(trace.frame, trace.source_t_s)]
+    frames = [TimedImage(int(f), float(t), HELD_IMAGE if p == NOT_INFERRED else np.full((1, 1), f, np.int64))
+              for f, t, p in zip(trace.frame, trace.source_t_s, trace.p)]
     source = PacedSource(f"trace {trace.name}", lambda: frames, clock)
     ticks: dict[str, list] = {"t_s": [], "frame": [], "p": [], "unsafe": []}
 
@@ -98,7 +107,7 @@ def reference_rows(trace: Trace, config, settings: HysteresisSettings, parts: di
     rows = {"oracle": free, "always_unsafe": dict.fromkeys(free, 0.0), "never_unsafe": dict.fromkeys(free, 1.0)}
     out = {}
     for name, p_by_frame in rows.items():
-        row = Trace(trace.name, trace.frame, trace.source_t_s, np.array([p_by_frame[int(f)] for f in trace.frame]),
-                    trace.truth, trace.first_t_s)
+        p = np.array([NOT_INFERRED if q == NOT_INFERRED else p_by_frame[int(f)] for f, q in zip(trace.frame, trace.p)])
+        row = Trace(trace.name, trace.frame, trace.source_t_s, p, trace.truth, trace.first_t_s)
         out[name] = evaluate(truth=trace.truth, **simulate_ticks(row, config, settings, parts))
     return out

@@ -109,6 +109,7 @@ class Timeline:
     frame: list[int] = field(default_factory=list)
     source_t_s: list[float] = field(default_factory=list)  # the frame's time in the walk (NaN: no frame)
     p: list[float] = field(default_factory=list)
+    held: list[bool] = field(default_factory=list)  # the frame was held by the camera rules, not inferred
     unsafe: list[bool] = field(default_factory=list)
     sound: list[str] = field(default_factory=list)
     truth: list[int] = field(default_factory=list)  # 1 / 0, -1 unknown
@@ -165,6 +166,7 @@ class ReplayRecorder:
         tl.frame.append(frame)
         tl.source_t_s.append(math.nan if record.source_t_s is None else float(record.source_t_s))
         tl.p.append(p)
+        tl.held.append(record.held)
         tl.unsafe.append(record.state == "UNSAFE")
         tl.sound.append(record.sound or "")
         tl.truth.append(truth)
@@ -349,7 +351,7 @@ def _finish_outputs(out: Path, summary: dict[str, Any], timeline: Timeline, repl
 def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Timeline,
              partial_reason: str | None, out: Path) -> dict[str, Any]:
     from walkaid.replay.metrics import evaluate
-    from walkaid.replay.recorded import Trace, recorded_parts, reference_rows
+    from walkaid.replay.recorded import NOT_INFERRED, Trace, recorded_parts, reference_rows
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     arrays = timeline.arrays()
@@ -377,7 +379,8 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
         summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"], truth=seen)
         # the ceiling and the floors through the same loop, at the frames and times the model's loop saw
         had = arrays["frame"] >= 0
-        trace = Trace(str(replay_input.path), arrays["frame"][had], arrays["source_t_s"][had], arrays["p"][had], seen,
+        p = np.where(np.asarray(timeline.held, bool), NOT_INFERRED, arrays["p"])
+        trace = Trace(str(replay_input.path), arrays["frame"][had], arrays["source_t_s"][had], p[had], seen,
                       replay_input.first_t_s)
         references = reference_rows(trace, config, HysteresisSettings(**thresholds), recorded_parts(config))
         summary["references"] = {name: {key: m[key] for key in REFERENCE_KEYS} | {"per_frame": {

@@ -78,6 +78,7 @@ class TickRecord:
     capture_time_s: float | None = None  # loop clock
     source_t_s: float | None = None  # the frame's time within its walk or video
     p: float | None = None  # traversable probability; None: no inference this tick
+    held: bool = False  # a frame came but the camera rules held it, not inferred (no picture, frozen, too small)
     energies: tuple[float, float, float] | None = None  # residual (left, centre, right)
     pan: float = 0.0  # of the sound started, -1 left .. +1 right
     sound: str | None = None  # Sound value started this tick
@@ -317,7 +318,8 @@ class Loop:
         now_s = self.clock.now()
         problem = self._camera_problem(now_s, frame, read_error)
         p = energies = x = generated = None
-        if problem is None and frame is not None and not (self._blind is not None and self._blind.blind_now):
+        held = frame is not None and (problem is not None or (self._blind is not None and self._blind.blind_now))
+        if frame is not None and not held:
             p, energies, x, generated, problem = self._infer(frame, timings)  # a frame showing nothing holds the last decision
         problem = problem or self._slow_problem(frame if p is not None else None)
         problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
@@ -351,7 +353,7 @@ class Loop:
             frame_index=None if frame is None else frame.index,
             capture_time_s=None if frame is None else frame.capture_time_s,
             source_t_s=None if frame is None else frame.source_t_s,
-            p=p, energies=energies, pan=cue.pan if cue else 0.0,
+            p=p, held=held, energies=energies, pan=cue.pan if cue else 0.0,
             sound=cue.sound.value if cue else None,
             interrupted=cue.interrupts.value if cue and cue.interrupts else None,
             fault=fault, skipped_ticks=skipped_ticks, latency_s=latency_s, timings_s=timings,
