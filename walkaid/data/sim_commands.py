@@ -55,7 +55,8 @@ def register(subparsers) -> None:
                         f"traversable (m, default {HORIZON_M:g}: the warning horizon, see walkaid/horizon.py)")
     p.add_argument("--corridor-width", type=finite_float, default=0.8, dest="corridor_width_m",
                    help="ground truth: walking corridor width (m, default 0.8 = shoulders 0.6 + margin)")
-    p.add_argument("--png", action="store_true", help="write lossless frames/NNNNNN.png instead of video.mp4")
+    p.add_argument("--png", action="store_true", help="write lossless frames/NNNNNN.png instead of video.mp4 (an mp4 is "
+                   "readable only once closed: a process killed outright keeps none of it; PNG frames survive)")
     p.add_argument("--contact-sheet", type=Path, metavar="PNG",
                    help="write a PNG with one frame of every hazard type and several building styles")
     p.set_defaults(func=_simulate)

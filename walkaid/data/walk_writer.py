@@ -2,7 +2,10 @@
 
 The folder is walkaid.data.walk's (docs/architecture.md, "Recorded walk"). The writer appends
 and flushes every CSV row as it goes and keeps ``depth.npy``'s header current, so a crash
-leaves a readable prefix; ``walk.yaml`` gets the final frame count on close.
+leaves a readable prefix of them and of frames written as images (``walkaid run --record``'s
+JPEGs, ``--png``); ``walk.yaml`` gets the final frame count on close. An mp4 (``walkaid
+simulate``'s default) is readable only once closed: a process killed outright (SIGKILL, a power
+cut) leaves none of its frames, while Ctrl-C and SIGTERM close it first.
 """
 
 from __future__ import annotations
