@@ -408,6 +408,25 @@ def test_out_is_new_empty_or_this_suites_results_never_another_folder(tmp_path, 
         check_results_dir(str(pictures), "figures")
 
 
+def test_a_folder_of_results_is_regenerated_by_its_own_command_only(tmp_path, capsys):
+    """Found by an interruption audit: `evaluate warnings --seeds 9001` into the folder of a 9003-9005 run replaced
+    its results without a word."""
+    from walkaid.evaluate.commands import check_results_dir
+    from walkaid.evaluate.warning_benchmark import FORMAT
+
+    out = tmp_path / "ev"
+    out.mkdir()
+    theirs = f"walkaid evaluate warnings --seeds 9003-9005 --seconds 60.0 --camera-height 1.0 --out {out}"
+    (out / "results.json").write_text(json.dumps({"format": FORMAT, "command": theirs}))
+    check_results_dir(str(out), "warnings", theirs)
+    check_results_dir(str(out), "warnings", theirs.replace(f"--out {out}", "--jobs 2 --out elsewhere"))  # same results
+    with pytest.raises(UserError, match=r"holds the results of `walkaid evaluate warnings --seeds 9003-9005 .*`, which "
+                                        r"this command would replace \(regenerating in place takes that command"):
+        check_results_dir(str(out), "warnings", theirs.replace("9003-9005", "9001"))
+    argv = ["evaluate", "warnings", "--seeds", "9001", "--seconds", "60", "--out", str(out)]
+    assert main(argv) == 2 and "holds the results of" in capsys.readouterr().err
+
+
 def test_a_stopped_suite_leaves_its_mark_and_goes_on_there_a_refused_one_leaves_nothing(tmp_path, capsys, monkeypatch):
     """--out is marked while a suite runs: a run stopped before its results.json may be given the same
     --out again (another suite's may not); a suite that refuses its input leaves no folder behind."""
@@ -421,7 +440,7 @@ def test_a_stopped_suite_leaves_its_mark_and_goes_on_there_a_refused_one_leaves_
 
     monkeypatch.setattr("walkaid.evaluate.figures.run_figures", stopped)
     argv = ["evaluate", "figures", "--run", str(tmp_path / "run"), "--out", str(tmp_path / "out")]
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt, match=f"is marked unfinished \\({IN_PROGRESS}\\): the same command again"):
         commands._evaluate(build_parser().parse_args(argv))
     assert (tmp_path / "out" / IN_PROGRESS).read_text() == "figures\n"
     check_results_dir(str(tmp_path / "out"), "figures")

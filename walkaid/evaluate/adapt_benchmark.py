@@ -187,9 +187,9 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     }
     results = json_safe(results, digits=4)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     text = results_markdown(results)
-    atomic_write_text(out / "results.md", text)
+    atomic_write_text(out / "results.md", text)  # results.json last: a folder holding it holds the whole set
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     print(text.split("\n## ")[0])
     return out / "results.md"
 

@@ -17,7 +17,7 @@ from typing import Any
 
 from walkaid import __version__
 from walkaid.jsonsafe import json_safe
-from walkaid.outdir import atomic_write_text
+from walkaid.outdir import atomic_file, atomic_write_text
 
 
 def fmt(value: Any, kind: str = "") -> str:
@@ -107,8 +107,8 @@ class Report:
             "tables": [{"title": t.title, "columns": [k for k, _, _ in t.columns], "rows": t.rows} for t in self.tables],
             "unavailable": self.unavailable, "notes": self.notes, "figures": [n for n, _ in self.figures], **self.data,
         }
+        atomic_write_text(self.out / "results.md", "\n".join(md) + "\n")  # results.json last: it says the set is whole
         atomic_write_text(self.out / "results.json", json.dumps(json_safe(payload), indent=2, allow_nan=False) + "\n")
-        atomic_write_text(self.out / "results.md", "\n".join(md) + "\n")
         return self.out / "results.md"
 
 
@@ -123,7 +123,8 @@ def pyplot():
 
 
 def save_figure(fig, path: Path, dpi: int = 100) -> Path:
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    with atomic_file(path, suffix=".tmp.png") as tmp:  # matplotlib reads the format from the name's end
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
     pyplot().close(fig)
     return path
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from walkaid.errors import UserError
 from walkaid.jsonsafe import json_safe
-from walkaid.outdir import atomic_write_text
+from walkaid.outdir import atomic_file, atomic_write_text
 from walkaid.replay.metrics import MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
 from walkaid.runtime.signals import map_in_workers
 
@@ -216,7 +216,8 @@ def plot_results(path: Path, results: dict) -> Path:
     b.set_xticks(x, seeds, rotation=45, fontsize=8)
     b.set_xlabel("seed (building)")
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_file(path, suffix=".tmp.png") as tmp:  # matplotlib reads the format from the name's end
+        fig.savefig(tmp)
     plt.close(fig)
     return path
 
@@ -260,9 +261,9 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     }
     results = json_safe(results, digits=4)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
+    plot_results(out / "results.png", results)  # results.json last: a folder holding it holds the whole set
     atomic_write_text(out / "results.md", results_markdown(results))
-    plot_results(out / "results.png", results)
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1) + "\n")
     print(results_markdown(results).split("\n## ")[0])
     return out / "results.md"
 
