@@ -51,7 +51,7 @@ def _config_check(args: argparse.Namespace) -> int:
     from walkaid.configbase import Problem
     from walkaid.modelfile import read_metadata
     from walkaid.outdir import check_writable_dir
-    from walkaid.resources import SHIPPED_FOLDERS
+    from walkaid.resources import SHIPPED_FOLDERS, override_note
     from walkaid.runtime.events import event_log_path, event_log_problem
     from walkaid.runtime.model import resolve_model_path
     from walkaid.runtime.sounds import check_sounds_dir
@@ -73,7 +73,7 @@ def _config_check(args: argparse.Namespace) -> int:
                     places.append(f"beside {args.file}")
                 places.append(f"in {os.getcwd()}")
                 if Path(model).parts[0] in SHIPPED_FOLDERS:
-                    places.append("among the shipped models")
+                    places.append("among the shipped models" + override_note(model))
             looked = f" (looked for {', '.join(places[:-1])} and {places[-1]})" if len(places) > 1 else ""
             what = "a folder, not a model file" if resolve_model_path(model).is_dir() else f"no such model file{looked}"
             checked.add_problems([Problem(checked.line(("model", "path")), f"model.path {model}: {what} (make one "

@@ -35,7 +35,9 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     if path.is_dir():
         raise UserError(f"{path}: a folder, not a model file (give the .pt file `walkaid export` wrote)")
     if not path.is_file():
-        raise UserError(f"{path}: no such model file (make one with `walkaid export`)")
+        from walkaid.resources import override_note
+
+        raise UserError(f"{path}: no such model file (make one with `walkaid export`){override_note(path)}")
     try:
         with zipfile.ZipFile(path) as archive:
             names = [n for n in archive.namelist() if n.endswith(f"/extra/{META_NAME}")]

@@ -51,6 +51,17 @@ def find_shipped_file(path: str | Path) -> Path:
     return path
 
 
+def override_note(path: str | Path) -> str:
+    """For a message about a missing ``models/NAME`` or ``sounds/NAME``: where $WALKAID_<NAME>_DIR sent the
+    search for the shipped copy, when it is set ("" otherwise): the variable moved it from the shipped files."""
+    parts = Path(path).parts
+    if Path(path).is_absolute() or len(parts) < 2 or parts[0] not in SHIPPED_FOLDERS:
+        return ""
+    variable = f"WALKAID_{parts[0].upper()}_DIR"
+    override = os.environ.get(variable)
+    return f" (${variable} is set: the shipped {parts[0]} are looked for in {override}, not those walkaid ships)" if override else ""
+
+
 def shipped_or_given(text: str) -> str:
     """An argparse ``type`` for a file that may be a shipped one (``models/gonet-t.ckpt``): its path from here."""
     return str(find_shipped_file(text))
