@@ -41,3 +41,21 @@ def test_a_walk_another_process_finished_first_is_kept(tmp_path, monkeypatch):
     monkeypatch.setattr(sim, "simulate_walk", racing)
     assert cached_walk(target, seed=1, settings=TINY) == target
     assert (target / "walk.yaml").read_text() == "theirs\n"
+
+
+def test_work_a_killed_simulation_left_is_removed_and_another_runs_is_kept(tmp_path):
+    """Found by an interruption audit: SIGKILL skips the clean-up, and the hidden work folders piled up in the cache."""
+    import os
+    import time
+
+    cache = tmp_path / "cache"
+    killed, running, other = cache / ".w1-killed", cache / ".w1-running", cache / ".w2-killed"
+    for work in (killed, running, other):
+        (work / "walk").mkdir(parents=True)
+        (work / "walk" / "video.mp4").write_bytes(b"half")
+    old = time.time() - sim.STALE_WORK_S - 60
+    for work in (killed, other):
+        for item in (work / "walk" / "video.mp4", work / "walk", work):
+            os.utime(item, (old, old))
+    cached_walk(cache / "w1", seed=1, settings=TINY)
+    assert sorted(p.name for p in cache.iterdir()) == [".w1-running", ".w2-killed", "w1"]  # another walk's is its own

@@ -6,7 +6,10 @@ frames and rows without writing anything; :func:`benchmark` measures rendering s
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -25,6 +28,8 @@ from walkaid.data.sim.walker import WalkerSettings, WalkerTrack, simulate_walker
 from walkaid.data.sim.wearer import WearerSettings, simulate_wearer
 from walkaid.data.walk import META_FILE, CameraModel, TruthRow, WalkMeta
 from walkaid.data.walk_writer import WalkWriter
+
+log = logging.getLogger(__name__)
 
 STEREO_BASELINE_M = 0.115
 # The wearer's buildings: long corridors and hazards on the way, each object leaving room to pass, at a
@@ -182,6 +187,7 @@ def cached_walk(path: str | Path, seed: int, settings: SimSettings = SimSettings
     if (path / META_FILE).exists():
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_work(path)
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}-") as tmp:
         simulate_walk(Path(tmp) / "walk", seed, settings, progress, walk_seed)
         try:
@@ -190,6 +196,29 @@ def cached_walk(path: str | Path, seed: int, settings: SimSettings = SimSettings
             if not (path / META_FILE).exists():
                 raise
     return path
+
+
+STALE_WORK_S = 6 * 3600  # a hidden work folder untouched this long was left by a process killed outright
+
+
+def _remove_stale_work(path: Path) -> None:
+    """Remove the hidden work folders of ``path`` that a killed simulation left (SIGKILL skips the clean-up);
+    a folder written to in the last :data:`STALE_WORK_S` may be another process's, simulating now, and is kept."""
+    for work in path.parent.glob(f".{path.name}-*"):
+        try:
+            idle_s = time.time() - _last_written(work)
+        except OSError:  # gone meanwhile: its process finished
+            continue
+        if idle_s > STALE_WORK_S:
+            log.info("removing %s, left by a simulation that was killed", work)
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _last_written(work: Path) -> float:
+    """When anything in a work folder was last written (its walk's files are written as frames come)."""
+    walk = work / "walk"
+    entries = list(os.scandir(walk)) if walk.is_dir() else []
+    return max([work.stat().st_mtime, *(e.stat().st_mtime for e in entries)])
 
 
 def benchmark(size_px: int = 256, frames: int = 120, seed: int = 0, with_depth: bool = False) -> dict:
