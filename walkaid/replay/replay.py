@@ -9,13 +9,13 @@ and :class:`walkaid.runtime.loop.Loop`); only two parts differ:
   every time it records is walk time (``--realtime`` uses the system clock and paces like live).
 
 The audio sink is the recording backend, so ``audio.wav`` is what the wearer would have
-heard, sample-aligned with the walk. One observer writes the timeline, the event log and the
-annotated video as the ticks happen, so a replay stopped by bad input keeps everything up
+heard, sample-aligned with the walk. Two observers write as the ticks happen (``EventLogger`` the
+event log, ``ReplayRecorder`` the timeline and the annotated video), so a replay stopped by bad input keeps everything up
 to that point; ``summary.json`` then says ``"partial": true`` and why.
 
-Deterministic outputs: ``timeline.csv`` and ``events.jsonl`` hold walk time only and numbers
-at fixed precision (the event log without its stage timings), so the same input, config and
-model give byte-identical files. Machine-dependent numbers (x real time, ms per stage) go to
+Deterministic outputs: ``timeline.csv`` and ``events.jsonl`` hold walk time only (the timeline's
+numbers at fixed precision, the event log's unrounded and without its stage timings), so the same
+input, config and model give byte-identical files. Machine-dependent numbers (x real time, ms per stage) go to
 ``timings.json`` and the ``speed`` block of ``summary.json``.
 """
 

@@ -1,6 +1,7 @@
 """The replay report: ``timeline.png`` (p over time, like the paper's figure of predictions over
-time), ``report.html`` with the summary metrics, and thumbnails around every missed hazard and
-every false alarm, taken from ``annotated.mp4`` (so they show I' and the state too).
+time), ``report.html`` with the summary metrics, and thumbnails around the first
+``MAX_EVENTS_SHOWN`` (12) missed hazards, false alarms and fault onsets each, taken from
+``annotated.mp4`` (so they show I' and the state too).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The annotated replay video: the camera frame, the generated image I', a probability bar,
-the state and the warnings, one video frame per loop tick.
+the state and the warnings, one video frame per loop tick that had a frame.
 
 I' is what the GAN would expect to see if the way ahead were clear; where it differs from
 the input, GONet's residual features grow and p falls. Seeing the two side by side is the

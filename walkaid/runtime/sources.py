@@ -8,7 +8,8 @@ here (a video file, a folder of images, a recorded or simulated walk) are paced 
 
 ``read(not_before_s, timeout_s)`` may wait up to ``timeout_s`` for a frame captured at or
 after ``not_before_s`` (the tick time): the loop uses a fresh frame rather than one that has
-been waiting, which keeps capture-to-sound latency low. Clock-paced sources never wait.
+been waiting, which keeps capture-to-sound latency low. Clock-paced sources wait only for a
+frame being decoded (a file read at most ``read_timeout_s``, 20 ms; its open ``open_timeout_s``).
 :func:`walkaid.runtime.camera.make_source` picks the source ``camera.device`` names.
 """
 
