@@ -73,6 +73,7 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     traceback per frame); replay held the last decision, and faulted only after 2 s of it."""
     from walkaid.data.walk import CameraModel, WalkMeta
     from walkaid.data.walk_writer import WalkWriter
+    from walkaid.replay.recorded import CAMERA_LOST
     from walkaid.replay.replay import run_replay
     from walkaid.runtime.model import load_model
 
@@ -90,7 +91,7 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     assert [r["p"] == "" for r in rows] == [i in blank for i in range(45)] and {r["fault"][:11] for r in rows} == {"", "camera lost"}
     caplog.clear()
     trace = tune.record_trace(tmp_path / "walk", config, load_model(tiny_model), str(tiny_model), use_cache=False)
-    assert [p == tune.NOT_INFERRED for p in trace.p] == [i in blank for i in range(45)]
+    assert [p in (tune.NOT_INFERRED, CAMERA_LOST) for p in trace.p] == [i in blank for i in range(45)]
     ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts())
     assert "model error" not in caplog.text
     assert [r["state"] == "UNSAFE" for r in rows] == ticks["unsafe"].tolist()
@@ -98,6 +99,74 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     # the references are held at the same frames: the always-UNSAFE floor raises no fault of its own there
     references = tune.reference_scores([trace], config, HysteresisSettings.from_config(config.hysteresis))
     assert references and "model error" not in caplog.text
+
+
+def test_the_references_are_held_where_the_model_was_in_replay_and_in_tune(tmp_path, tiny_model):
+    """Found by a review: nothing tested that the ceiling and the floors meet the camera's blank frames as the
+    model did; a lens covered for the whole approach hides the hazard from the truth as p, too."""
+    from walkaid.data.walk import CameraModel, WalkMeta
+    from walkaid.data.walk_writer import WalkWriter
+    from walkaid.replay.replay import run_replay
+    from walkaid.runtime.model import load_model
+
+    truth, rng = scripted_truth(45, [("a", 6, 21)]), np.random.default_rng(0)
+    meta = WalkMeta(fps=FPS, width_px=32, height_px=32, camera=CameraModel(), source="test", building="t")
+    with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
+        for i, row in enumerate(truth):
+            image = np.zeros((32, 32, 3), np.uint8) if 5 <= i < 23 else rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+            writer.add(image, t_s=i / FPS, speed_mps=1.0, yaw_rate_rps=0.0, truth=row)
+    config = WalkaidConfig()
+    summary = run_replay(tmp_path / "walk", tmp_path / "out", config, model_path=str(tiny_model), video=False,
+                         report=False, progress=False)
+    oracle = summary["references"]["oracle"]
+    assert (oracle["hazards_scored"], oracle["hazards_warned"]) == (1, 0)
+    trace = tune.record_trace(tmp_path / "walk", config, load_model(tiny_model), str(tiny_model), use_cache=False)
+    oracle = tune.reference_scores([trace], config, HysteresisSettings.from_config(config.hysteresis))["oracle"]
+    assert (oracle["hazards_scored"], oracle["hazards_warned"]) == (1, 0)
+
+
+def test_the_sweep_holds_frozen_and_blank_frames_tick_by_tick_as_the_live_loop_did():
+    """Found by a review: a frozen camera is a problem at once live (after frozen_after_s of identical frames),
+    while the sweep, handed a dark picture for it, began a no-picture timer of its own and stayed UNSAFE 2 s longer."""
+    from walkaid.replay.recorded import CAMERA_LOST, NOT_INFERRED, recorded_p
+    from walkaid.runtime.audio import NullSink
+    from walkaid.runtime.clock import VirtualClock
+    from walkaid.runtime.loop import Loop, build_loop_parts
+    from walkaid.runtime.sources import PacedSource, TimedImage
+
+    class PixelModel:  # p is written in the frame's first pixel
+        input_size, channels = 32, 3
+
+        def initial_state(self):
+            return None
+
+        def step(self, image, state):
+            return image[0, 0, 0] / 255, state, (0.0, 0.0, 0.0)
+
+    rng, n = np.random.default_rng(0), 75
+    frozen = rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+    frozen[0, 0, 0] = 25  # a hazard ahead when the camera froze
+    images = []
+    for i in range(n):
+        image = rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+        image[0, 0, 0] = 25 if 8 <= i < 20 or 40 <= i < 46 else 230
+        images.append(np.zeros((32, 32, 3), np.uint8) if 12 <= i < 15 or 26 <= i < 38 else frozen if 46 <= i < 62 else image)
+    config = WalkaidConfig()
+    clock = VirtualClock(0.0)
+    source = PacedSource("frames", lambda: [TimedImage(i, i / FPS, im) for i, im in enumerate(images)], clock)
+    records = []
+    loop = Loop(source=source, clock=clock, observers=[records.append],
+                **build_loop_parts(config, model=PixelModel(), preprocess=lambda image: image, sink=NullSink()))
+    source.open()
+    loop.start(config.rate.inference_hz)
+    held = [r.held for r in records]
+    assert {"no picture", "camera"} <= set(held) and any(r.fault and "frozen" in r.fault for r in records)
+    trace = tune.Trace("t", np.array([r.frame_index for r in records]), np.array([r.source_t_s for r in records]),
+                       np.array([recorded_p(r) for r in records]), None, 0.0)
+    assert {NOT_INFERRED, CAMERA_LOST} <= set(trace.p.tolist())
+    ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts())
+    assert ticks["unsafe"].tolist() == [r.state == "UNSAFE" for r in records]
+    assert np.allclose(ticks["p"], [np.nan if r.p is None else r.p for r in records], equal_nan=True)
 
 
 def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, capsys):

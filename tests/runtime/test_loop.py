@@ -37,7 +37,7 @@ def test_ready_only_after_the_first_successful_inference():
     assert [r.sound for r in records] == ["fault"] + [None] * 7 + ["ready", None]
 
 
-def test_a_setting_that_does_not_fit_the_frames_is_refused_before_any_inference_and_a_fault_after():
+def test_a_setting_that_does_not_fit_the_frames_is_refused_before_any_inference_and_a_fault_after(caplog):
     """Found by an audit: a fisheye centre outside the picture (or a stereo model on a mono camera) failed on
     every frame as a "model error", so replay, tune and evaluate reported a quiet walk and `run` played the
     fault sound for ever, exit 0."""
@@ -50,7 +50,9 @@ def test_a_setting_that_does_not_fit_the_frames_is_refused_before_any_inference_
     with pytest.raises(UserError, match=r"^frame 2: fisheye centre \(5000, 128\) lies outside"):
         loop.preprocess = refusing
         loop.start(3.0, 5)
-    assert loop.summary.inferences == 0 and len(records) == 2  # the first SETTING_ERROR_FRAMES - 1 were faults
+    assert loop.summary.inferences == 0 and len(records) == 2  # the first SETTING_ERROR_FRAMES - 1 were held
+    assert not any(r.fault or r.sound for r in records)  # no fault sound before the stop's (a review)
+    assert "frame 0 not inferred: fisheye centre" in caplog.text and not any(r.exc_info for r in caplog.records)
     # a camera still settling may send one odd first frame: a brief fault, not the end of the run
     loop, records, _ = make_loop(ScriptedModel([0.9]), recover_after_s=1.0)
     odd = [True, True]
@@ -63,7 +65,7 @@ def test_a_setting_that_does_not_fit_the_frames_is_refused_before_any_inference_
     loop.preprocess = settling
     loop.start(3.0, 8)
     assert [r.p for r in records] == [None, None] + [0.9] * 6
-    assert [r.fault is not None for r in records] == [True] * 5 + [False] * 3
+    assert not any(r.fault for r in records) and [r.sound for r in records][2] == "ready"  # held, no fault, no traceback
     # once frames were inferred, the same error is a fault the wearer hears, and the loop goes on
     loop, records, _ = make_loop(ScriptedModel([0.9]))
     calls = []

@@ -17,17 +17,29 @@ from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 from walkaid.runtime.sources import PacedSource, TimedImage
 
 
-# The recorded p of a frame the live loop's camera rules held (it showed nothing, or was frozen): not
-# inferred. The recorded loop is handed HELD_IMAGE for it, which its own rules hold as well (a dark,
-# flat picture), so it holds the last decision and becomes a fault after the same time as live.
+# The recorded p of a frame the live loop's camera rules held, not inferred: one that showed nothing, the
+# fault not yet due (the recorded loop is handed NO_PICTURE_IMAGE for it, which its own rules hold the same
+# way, so its fault comes after the same time), and one held by a camera problem (frozen, too small, no
+# picture for too long: handed LOST_IMAGE, smaller than the recorded loop's least side, a problem at once).
 NOT_INFERRED = -1.0
-HELD_IMAGE = np.zeros((64, 64, 3), np.uint8)
+CAMERA_LOST = -2.0
+HELD_P = {"no picture": NOT_INFERRED, "camera": CAMERA_LOST}
+NO_PICTURE_IMAGE = np.zeros((64, 64, 3), np.uint8)
+LOST_IMAGE = np.zeros((1, 1), np.int64)
+INDEX_SIDE_PX = 2  # each recorded frame is its index in a 2 x 2 picture
+
+
+def recorded_p(record) -> float:
+    """What a trace keeps of a tick's frame: its p, NaN for a model error, or why the camera rules held it."""
+    if record.held is not None:
+        return HELD_P[record.held]
+    return math.nan if record.p is None else float(record.p)
 
 
 @dataclass
 class Trace:
-    """One walk's recorded loop: the frames the ticks met and their p (NaN = model error, :data:`NOT_INFERRED`
-    = held by the camera rules)."""
+    """One walk's recorded loop: the frames the ticks met and their p (NaN = model error; :data:`NOT_INFERRED`
+    and :data:`CAMERA_LOST` = held by the camera rules: :func:`recorded_p`)."""
 
     name: str
     frame: np.ndarray  # int64 (F,) frame indices, in tick order
@@ -65,7 +77,7 @@ def recorded_parts(config) -> dict[str, Any]:
     from walkaid.runtime.loop import build_loop_parts
 
     parts = build_loop_parts(config, model=RecordedModel({}), preprocess=lambda image: int(image[0, 0]), sink=NullSink())
-    return {**parts, "min_frame_side_px": 0}  # its "frames" are 1 x 1 frame indices, not pictures
+    return {**parts, "min_frame_side_px": INDEX_SIDE_PX}  # its "frames" are frame indices, not pictures
 
 
 def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -77,8 +89,9 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
 
     clock = VirtualClock(start_s=trace.first_t_s)
     # Each "image" is its frame index (1 x 1), which recorded_parts' preprocessing hands to the RecordedModel.
-    frames = [TimedImage(int(f), float(t), HELD_IMAGE if p == NOT_INFERRED else np.full((1, 1), f, np.int64))
-              for f, t, p in zip(trace.frame, trace.source_t_s, trace.p)]
+    pictures = {NOT_INFERRED: NO_PICTURE_IMAGE, CAMERA_LOST: LOST_IMAGE}
+    frames = [TimedImage(int(f), float(t), pictures.get(p, np.full((INDEX_SIDE_PX, INDEX_SIDE_PX), f, np.int64)))
+              for f, t, p in zip(trace.frame, trace.source_t_s, trace.p.tolist())]
     source = PacedSource(f"trace {trace.name}", lambda: frames, clock)
     ticks: dict[str, list] = {"t_s": [], "frame": [], "p": [], "unsafe": []}
 
@@ -107,7 +120,7 @@ def reference_rows(trace: Trace, config, settings: HysteresisSettings, parts: di
     rows = {"oracle": free, "always_unsafe": dict.fromkeys(free, 0.0), "never_unsafe": dict.fromkeys(free, 1.0)}
     out = {}
     for name, p_by_frame in rows.items():
-        p = np.array([NOT_INFERRED if q == NOT_INFERRED else p_by_frame[int(f)] for f, q in zip(trace.frame, trace.p)])
+        p = np.array([q if q in (NOT_INFERRED, CAMERA_LOST) else p_by_frame[int(f)] for f, q in zip(trace.frame, trace.p)])
         row = Trace(trace.name, trace.frame, trace.source_t_s, p, trace.truth, trace.first_t_s)
         out[name] = evaluate(truth=trace.truth, **simulate_ticks(row, config, settings, parts))
     return out

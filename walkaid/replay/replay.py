@@ -39,6 +39,7 @@ from walkaid.errors import Interrupted, UserError
 from walkaid.jsonsafe import json_safe
 from walkaid.outdir import atomic_write_text, check_writable_dir, require_empty_dir
 from walkaid.replay.inputs import ReplayInput, open_input
+from walkaid.replay.recorded import recorded_p
 from walkaid.runtime.loop import TickRecord
 from walkaid.runtime.scheduler import HAZARD_SOUNDS
 from walkaid.runtime.signals import Signals, describe
@@ -109,7 +110,7 @@ class Timeline:
     frame: list[int] = field(default_factory=list)
     source_t_s: list[float] = field(default_factory=list)  # the frame's time in the walk (NaN: no frame)
     p: list[float] = field(default_factory=list)
-    held: list[bool] = field(default_factory=list)  # the frame was held by the camera rules, not inferred
+    recorded_p: list[float] = field(default_factory=list)  # as a trace keeps it (recorded.recorded_p): held frames marked
     unsafe: list[bool] = field(default_factory=list)
     sound: list[str] = field(default_factory=list)
     truth: list[int] = field(default_factory=list)  # 1 / 0, -1 unknown
@@ -166,7 +167,7 @@ class ReplayRecorder:
         tl.frame.append(frame)
         tl.source_t_s.append(math.nan if record.source_t_s is None else float(record.source_t_s))
         tl.p.append(p)
-        tl.held.append(record.held)
+        tl.recorded_p.append(recorded_p(record))
         tl.unsafe.append(record.state == "UNSAFE")
         tl.sound.append(record.sound or "")
         tl.truth.append(truth)
@@ -351,7 +352,7 @@ def _finish_outputs(out: Path, summary: dict[str, Any], timeline: Timeline, repl
 def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Timeline,
              partial_reason: str | None, out: Path) -> dict[str, Any]:
     from walkaid.replay.metrics import evaluate
-    from walkaid.replay.recorded import NOT_INFERRED, Trace, recorded_parts, reference_rows
+    from walkaid.replay.recorded import Trace, recorded_parts, reference_rows
     from walkaid.runtime.hysteresis import HysteresisSettings
 
     arrays = timeline.arrays()
@@ -379,9 +380,8 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
         summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"], truth=seen)
         # the ceiling and the floors through the same loop, at the frames and times the model's loop saw
         had = arrays["frame"] >= 0
-        p = np.where(np.asarray(timeline.held, bool), NOT_INFERRED, arrays["p"])
-        trace = Trace(str(replay_input.path), arrays["frame"][had], arrays["source_t_s"][had], p[had], seen,
-                      replay_input.first_t_s)
+        trace = Trace(str(replay_input.path), arrays["frame"][had], arrays["source_t_s"][had],
+                      np.asarray(timeline.recorded_p, np.float64)[had], seen, replay_input.first_t_s)
         references = reference_rows(trace, config, HysteresisSettings(**thresholds), recorded_parts(config))
         summary["references"] = {name: {key: m[key] for key in REFERENCE_KEYS} | {"per_frame": {
             "balanced_accuracy": m["per_frame"]["balanced_accuracy"]}}

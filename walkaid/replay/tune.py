@@ -35,7 +35,7 @@ from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
 from walkaid.replay.metrics import REFERENCES, Definitions, evaluate, find_encounters
-from walkaid.replay.recorded import NOT_INFERRED, Trace, recorded_parts, reference_rows, simulate_ticks
+from walkaid.replay.recorded import NOT_INFERRED, Trace, recorded_p, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
 
 log = logging.getLogger(__name__)
@@ -106,10 +106,10 @@ class _TraceObserver:
         if record.frame_index is not None:
             self.frame.append(record.frame_index)
             self.source_t_s.append(record.source_t_s)
-            self.p.append(NOT_INFERRED if record.held else math.nan if record.p is None else record.p)
+            self.p.append(recorded_p(record))
 
 
-TRACE_FORMAT = 2  # 2: a frame the camera rules held is NOT_INFERRED (1 stored NaN, a model error, for it)
+TRACE_FORMAT = 3  # 3: a frame the camera rules held is NOT_INFERRED or CAMERA_LOST (1 stored NaN, a model error, for it)
 # What a recorded p(t) depends on beside the walk, the model and the config: which frames reach
 # the model and how (the loop, its fault rules, the sources, the preprocessing).
 TRACE_CODE = ("runtime/loop.py", "runtime/faults.py", "runtime/sources.py", "runtime/inputs.py", "runtime/model.py",

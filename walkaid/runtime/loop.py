@@ -21,7 +21,8 @@ not inferred, so the last decision holds, and after ``frozen_after_s`` of them (
 or output that is not a probability and three energies, is "model error" (the recurrent state is
 reset; the hysteresis keeps its last judgement), except that a :class:`UserError` on each of the first
 ``SETTING_ERROR_FRAMES`` frames, none inferred (a setting that does not fit the frames), stops the loop with
-that error (one odd first frame from a camera still settling is a brief fault, not the end of the run); a decision made more than ``max_decision_age_s`` after
+that error (until then such a frame is held, with one log line and no fault: one odd first frame from a
+camera still settling is not the end of the run); a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
 its sounds keep starting late). A
@@ -78,7 +79,8 @@ class TickRecord:
     capture_time_s: float | None = None  # loop clock
     source_t_s: float | None = None  # the frame's time within its walk or video
     p: float | None = None  # traversable probability; None: no inference this tick
-    held: bool = False  # a frame came but the camera rules held it, not inferred (no picture, frozen, too small)
+    held: str | None = None  # why a frame that came was not inferred: "no picture" (the last decision holds, no
+    # fault yet) or "camera" (a camera problem: frozen, too small, no picture for too long); None: inferred or no frame
     energies: tuple[float, float, float] | None = None  # residual (left, centre, right)
     pan: float = 0.0  # of the sound started, -1 left .. +1 right
     sound: str | None = None  # Sound value started this tick
@@ -318,8 +320,12 @@ class Loop:
         now_s = self.clock.now()
         problem = self._camera_problem(now_s, frame, read_error)
         p = energies = x = generated = None
-        held = frame is not None and (problem is not None or (self._blind is not None and self._blind.blind_now))
-        if frame is not None and not held:
+        held = None
+        if frame is not None and problem is not None:
+            held = "camera"
+        elif frame is not None and self._blind is not None and self._blind.blind_now:
+            held = "no picture"
+        if frame is not None and held is None:
             p, energies, x, generated, problem = self._infer(frame, timings)  # a frame showing nothing holds the last decision
         problem = problem or self._slow_problem(frame if p is not None else None)
         problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
@@ -483,13 +489,20 @@ class Loop:
             if len(energies) != 3:
                 raise ValueError(f"{len(energies)} residual energies, not 3 (left, centre, right)")
         except Exception as exc:
-            self._setting_errors = self._setting_errors + 1 if isinstance(exc, UserError) else 0
-            if not self.summary.inferences and self._setting_errors >= SETTING_ERROR_FRAMES:
-                # a setting that does not fit the frames (a fisheye centre outside the picture, a stereo model's
-                # pair on a mono camera) before any frame was inferred: refused, not a fault it would play forever
-                raise UserError(f"frame {frame.index}: {exc}") from exc
             timings.setdefault("preprocess", perf() - t)
             timings.setdefault("infer", perf() - t)
+            self._setting_errors = self._setting_errors + 1 if isinstance(exc, UserError) else 0
+            if not self.summary.inferences and self._setting_errors:
+                # a setting that does not fit the frames (a fisheye centre outside the picture, a stereo model's
+                # pair on a mono camera) before any frame was inferred: refused, not a fault it would play forever;
+                # until SETTING_ERROR_FRAMES frames refused it, the frame is held (a camera still settling), one line
+                if self._setting_errors >= SETTING_ERROR_FRAMES:
+                    raise UserError(f"frame {frame.index}: {exc}") from exc
+                log.warning("frame %d not inferred: %s (the run stops if the first %d frames all refuse it)",
+                            frame.index, exc, SETTING_ERROR_FRAMES)
+                self.summary.model_errors += 1
+                self.summary.first_model_error = self.summary.first_model_error or f"model error: UserError: {str(exc)[:120]}"
+                return None, None, x, None, None
             self.summary.model_errors += 1
             if not self._model_failing:
                 log.exception("model error on frame %d", frame.index)
