@@ -207,7 +207,7 @@ def test_a_full_disk_names_the_file_that_was_not_written(tmp_path, capsys, monke
     import os
 
     from walkaid import cli
-    from walkaid.outdir import atomic_file, atomic_write_text
+    from walkaid.outdir import atomic_file
 
     target = tmp_path / "results.json"
     target.write_text("old")
@@ -232,4 +232,3 @@ def test_a_full_disk_names_the_file_that_was_not_written(tmp_path, capsys, monke
     assert cli.main(["simulate", "--seconds", "1", "--out", str(out)]) == 2
     assert capsys.readouterr().err == f"walkaid: error: {out / 'walk.yaml'}: No space left on device (-v shows where)\n"
     assert not (out / "walk.yaml").exists()
-    assert atomic_write_text  # the one the rest of walkaid writes with is untouched

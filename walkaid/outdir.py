@@ -101,8 +101,10 @@ def require_free_space(folder: str | Path, needed_bytes: int, what: str) -> None
     For writers that cannot fail cleanly on a full disk: torch.jit.save ends the process there
     (a C++ terminate no ``except`` catches), leaving its half-written file behind.
     """
+    folder = Path(folder)
+    existing = next((f for f in (folder, *folder.parents) if f.exists()), folder)  # the disk it will be made on
     try:
-        free = shutil.disk_usage(folder).free
+        free = shutil.disk_usage(existing).free
     except OSError:  # not measurable here (a special file system): the write itself will say
         return
     if free < needed_bytes:

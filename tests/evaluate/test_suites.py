@@ -419,7 +419,11 @@ def test_a_folder_of_results_is_regenerated_by_its_own_command_only(tmp_path, ca
     theirs = f"walkaid evaluate warnings --seeds 9003-9005 --seconds 60.0 --camera-height 1.0 --out {out}"
     (out / "results.json").write_text(json.dumps({"format": FORMAT, "command": theirs}))
     check_results_dir(str(out), "warnings", theirs)
-    check_results_dir(str(out), "warnings", theirs.replace(f"--out {out}", "--jobs 2 --out elsewhere"))  # same results
+    check_results_dir(str(out), "warnings", theirs.replace(f"--out {out}", "--out elsewhere"))  # the folder given otherwise
+    (out / "results.json").write_text(json.dumps({"format": FORMAT, "command": "walkaid 'unclosed"}))  # edited by hand
+    with pytest.raises(UserError, match="holds the results of `walkaid 'unclosed`"):
+        check_results_dir(str(out), "warnings", theirs)
+    (out / "results.json").write_text(json.dumps({"format": FORMAT, "command": theirs}))
     with pytest.raises(UserError, match=r"holds the results of `walkaid evaluate warnings --seeds 9003-9005 .*`, which "
                                         r"this command would replace \(regenerating in place takes that command"):
         check_results_dir(str(out), "warnings", theirs.replace("9003-9005", "9001"))
@@ -442,10 +446,16 @@ def test_a_stopped_suite_leaves_its_mark_and_goes_on_there_a_refused_one_leaves_
     argv = ["evaluate", "figures", "--run", str(tmp_path / "run"), "--out", str(tmp_path / "out")]
     with pytest.raises(KeyboardInterrupt, match=f"is marked unfinished \\({IN_PROGRESS}\\): the same command again"):
         commands._evaluate(build_parser().parse_args(argv))
-    assert (tmp_path / "out" / IN_PROGRESS).read_text() == "figures\n"
-    check_results_dir(str(tmp_path / "out"), "figures")
+    command = (tmp_path / "out" / IN_PROGRESS).read_text().strip()  # the mark holds the command that stopped
+    assert command.startswith("walkaid evaluate figures --run ") and command.endswith(f"--out {tmp_path / 'out'}")
+    check_results_dir(str(tmp_path / "out"), "figures", command)
+    with pytest.raises(UserError, match="not the results of an earlier `walkaid evaluate figures`"):  # another command
+        check_results_dir(str(tmp_path / "out"), "figures", command.replace("--seed 0", "--seed 1"))
     with pytest.raises(UserError, match="not the results of an earlier `walkaid evaluate mono`"):
-        check_results_dir(str(tmp_path / "out"), "mono")
+        check_results_dir(str(tmp_path / "out"), "mono", "walkaid evaluate mono --out x")
+    (tmp_path / "marked").mkdir()  # a run that failed before writing anything: the folder is as good as empty
+    (tmp_path / "marked" / IN_PROGRESS).write_text(command + "\n")
+    check_results_dir(str(tmp_path / "marked"), "mono", "walkaid evaluate mono --out x")
 
     def finished(run, out, **kwargs):
         (tmp_path / "out" / "results.md").write_text("done")

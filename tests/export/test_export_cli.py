@@ -265,6 +265,8 @@ def test_export_refuses_a_disk_too_full_before_writing(tiny_nets, tiny_frames, t
     monkeypatch.setattr("walkaid.outdir.shutil.disk_usage", lambda path: usage._replace(free=needed - 1))
     with pytest.raises(UserError, match=rf"^{tmp_path}: \d+\.\d MB free on its disk, exporting m\.pt needs about "):
         export_model(tiny_nets, tmp_path / "m.pt", tiny_frames, precision="fp32")
+    with pytest.raises(UserError, match="nothing was written"):  # a folder to make is not made either (a review)
+        export_model(tiny_nets, tmp_path / "new" / "m.pt", tiny_frames, precision="fp32")
     assert list(tmp_path.iterdir()) == []
     monkeypatch.setattr("walkaid.outdir.shutil.disk_usage", lambda path: usage._replace(free=needed))
     export_model(tiny_nets, tmp_path / "m.pt", tiny_frames, precision="fp32")

@@ -629,6 +629,9 @@ def test_warnings_lost_or_delayed_by_adapting_are_found_against_the_original_mod
     assert "fewer --steps or a longer guided walk may help; where the fine-tuned model alone warned in time" in advice
     w = adapt.warnings_against([original], [adapted], [t], loop, [clear], fine_tuned=[original])
     assert "fewer --steps" not in warnings_lines(w)[-1] and "its shift did it" in warnings_lines(w)[-1]
+    # a calibration that was skipped is not blamed (a review): only the shift for the false-alarm target moved it
+    uncalibrated = warnings_lines(w, calibrated=False)[-1]
+    assert "calibration" not in uncalibrated and "the output's shift for the false-alarm target did it" in uncalibrated
 
 
 def test_a_model_file_whose_checkpoint_beside_it_is_another_models_is_refused(tmp_path, tiny_checkpoint, walk, capsys):
@@ -681,11 +684,12 @@ def test_a_stopped_adaptation_says_where_its_work_is_and_a_new_one_names_what_it
     assert "stopped by SIGTERM at step 1; the same command again resumes" in err and f"is in {work}: delete it" in err
     monkeypatch.setattr(STOP, "requested", False)
     assert main([*args[:-3], "--steps", "2", "--no-progress"]) == 0  # other settings: another adaptation
-    assert f"{work}: an interrupted adaptation to home.fp32.pt with other walks or settings, not resumed" in caplog.text
+    assert f"{work}: an interrupted adaptation to home.fp32.pt with other walks or settings; this one does not resume it, " \
+           "and once this one has written home.fp32.pt that one cannot finish there" in caplog.text
     assert work.is_file()  # kept: its own command resumes it
 
 
-def test_a_stop_while_the_model_is_written_waits_for_its_checkpoint(tmp_path, tiny_checkpoint, walk, monkeypatch):
+def test_a_stop_while_the_model_is_written_waits_for_its_checkpoint(tmp_path, tiny_checkpoint, walk, monkeypatch, capsys):
     """Found by an interruption audit: Ctrl-C just after the model file appeared left it without its checkpoint
     (so it could never be adapted again), the work file behind, and a rerun refused ("already exists")."""
     import os
@@ -702,5 +706,22 @@ def test_a_stop_while_the_model_is_written_waits_for_its_checkpoint(tmp_path, ti
 
     monkeypatch.setattr(script, "export_model", interrupted_export)
     out = tmp_path / "home.fp32.pt"
-    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2", "--no-progress"]) == 0
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2", "--no-progress"]) == 130
+    assert f"stopped by SIGINT once {out} and home.ckpt were written" in capsys.readouterr().err  # the stop is not lost
     assert out.is_file() and (tmp_path / "home.ckpt").is_file() and not list(tmp_path.glob(".home*"))
+
+
+def test_a_disk_without_room_for_the_model_and_its_checkpoint_is_refused_before_either(tmp_path, tiny_checkpoint, walk,
+                                                                                       capsys, monkeypatch):
+    """Found by a review: the export measured room for the model only; a full disk at the checkpoint, written
+    after it, left the model alone (the state a stop there left, mended for signals only)."""
+    import shutil as sh
+
+    usage = sh.disk_usage(tmp_path)
+    monkeypatch.setattr("walkaid.outdir.shutil.disk_usage", lambda path: usage._replace(free=1_000_000))
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "MB free on its disk, adapting to home.fp32.pt and its checkpoint needs about" in err
+    assert not out.exists() and not (tmp_path / "home.ckpt").exists()
+    assert list(tmp_path.glob(".home.ckpt.adapt-*.pt"))  # the fine-tuning is kept for when there is room

@@ -47,6 +47,11 @@ def weights_sha256(nets: dict[str, nn.Module]) -> str:
     return digest.hexdigest()
 
 
+def weights_bytes(nets: dict[str, nn.Module]) -> int:
+    """The bytes of the nets' float weights and buffers: about what one saved copy of them takes."""
+    return sum(t.numel() * t.element_size() for net in nets.values() for t in net.state_dict().values())
+
+
 def export_model(
     nets: dict[str, nn.Module],
     out: str | Path,
@@ -69,12 +74,11 @@ def export_model(
     out = Path(out)
     if out.is_dir():
         raise UserError(f"{out}: is a directory; --out names the model file, e.g. models/gonet-t.int8.pt")
+    nets = {k: v.eval() for k, v in nets.items()}
+    # the verified file and the final one lie side by side for a moment; the int8 file is smaller than this
+    require_free_space(out.parent, 2 * weights_bytes(nets) + SAVE_MARGIN_BYTES, f"exporting {out.name}")
     out.parent.mkdir(parents=True, exist_ok=True)
     quiet_quantization_warnings()
-    nets = {k: v.eval() for k, v in nets.items()}
-    float_bytes = sum(t.numel() * t.element_size() for net in nets.values() for t in net.state_dict().values())
-    # the verified file and the final one lie side by side for a moment; the int8 file is smaller than this
-    require_free_space(out.parent, 2 * float_bytes + SAVE_MARGIN_BYTES, f"exporting {out.name}")
     cfg = nets["temporal"].cfg
     model = build_step_model(nets)
     bits = None

@@ -170,7 +170,7 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
                      f"before the shift (always UNSAFE and the caregiver's word: {k['stretches']}, never UNSAFE: 0)"
                      + (f"; the targets needed logit offset {k['offset_for_target']:+.2f}, which would silence some of them: "
                         f"kept at {summary['logit_offset']:+.2f}" if capped else kept))
-    lines += warnings_lines(summary["warnings_against_original"], whose)
+    lines += warnings_lines(summary["warnings_against_original"], whose, calibrated="skipped" not in c)
     worse = noisier_than_before(summary["held_out_false_alarms_before"], after_fa)
     if worse:
         lines.append(f"WARNING: on the held-out part the adapted model is noisier than the one it started from ({'; '.join(worse)}): "
@@ -184,7 +184,7 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     return lines
 
 
-def warnings_lines(w: dict, whose: str = "walk's") -> list[str]:
+def warnings_lines(w: dict, whose: str = "walk's", calibrated: bool = True) -> list[str]:
     """What adapting did to the warnings of the caregiver's excluded ranges, beside the model it started from;
     a loud line for each range it no longer warns of, or warns of later (a late warning is one the wearer
     cannot act on)."""
@@ -205,7 +205,9 @@ def warnings_lines(w: dict, whose: str = "walk's") -> list[str]:
         helps = {"fine-tuning": "fewer --steps or a longer guided walk may help",
                  "output": "where the fine-tuned model alone warned in time, the output's calibration on the excluded "
                            "ranges and its shift did it (mark each range from when the thing came into view until it "
-                           "was passed: one marked short teaches a late warning)"}
+                           "was passed: one marked short teaches a late warning)" if calibrated else
+                           "where the fine-tuned model alone warned in time, the output's shift for the false-alarm "
+                           "target did it (a higher --max-false-alarms shifts it less)"}
         advice = "; ".join(helps[c] for c in ("fine-tuning", "output") if c in causes) or helps["fine-tuning"]
         lines.append("  check the adapted model on another walk (walkaid replay WALK --model FILE) before the wearer "
                      f"relies on it; {advice}; or keep the model you had")
@@ -334,7 +336,8 @@ def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict,
     from walkaid.checkpoint import save_checkpoint
     from walkaid.data.fisheye import uint8_tensor_to_input as as_input  # uint8 -> the network's [-1, 1], as live
     from walkaid.export.frames import FrameSet
-    from walkaid.export.script import checkpoint_metadata, export_model
+    from walkaid.export.script import SAVE_MARGIN_BYTES, checkpoint_metadata, export_model, weights_bytes
+    from walkaid.outdir import require_free_space
 
     rng = np.random.default_rng(seed)
     chosen = np.sort(rng.choice(len(positives.train), size=min(calibration_frames, len(positives.train)), replace=False))
@@ -344,6 +347,8 @@ def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict,
     meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
     if preprocessing:
         meta["preprocessing"] = preprocessing
+    # the model (and its check copy) and then the checkpoint: all the room first, so a full disk cannot leave one alone
+    require_free_space(out.parent, 3 * weights_bytes(tuned) + 2 * SAVE_MARGIN_BYTES, f"adapting to {out.name} and its checkpoint")
     written = export_model(tuned, out, frames, precision="int8" if int8 else "fp32", meta=meta)
     save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
                     **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "view", "invgen_lambda")},
@@ -369,7 +374,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.outdir import require_new_file
     from walkaid.replay.inputs import refuse_repeated_walks
     from walkaid.train import adapt
-    from walkaid.train.loop import graceful_stop
+    from walkaid.train.loop import Interrupted, graceful_stop
 
     refuse_repeated_walks(walks, flag="adapt", why="its frames would count twice")
     out = require_new_file(out)
@@ -405,8 +410,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     if earlier.is_file() and not work.exists():
         earlier.rename(work)
     for other in sorted(set(out.parent.glob(f".{checkpoint_beside(out).name}.adapt-*.pt")) - {work}):
-        log.warning("%s: an interrupted adaptation to %s with other walks or settings, not resumed by this one "
-                    "(its own command resumes it; delete it if it is not needed)", other, out.name)
+        log.warning("%s: an interrupted adaptation to %s with other walks or settings; this one does not resume it, "
+                    "and once this one has written %s that one cannot finish there (delete it then)", other, out.name, out.name)
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
         tuned, info = adapt.fine_tune(nets, positives.train, settings, checkpoint=work, progress=progress)
@@ -426,16 +431,19 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "fine_tune": info, **point,
     }
     try:
-        with graceful_stop():  # a stop asked now waits for both files: a model without its checkpoint could not be finished
+        with graceful_stop() as stop:  # a stop asked now waits for both files: a model without its checkpoint could not be finished
             written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
                                      calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
+            work.unlink(missing_ok=True)
+            if stop.requested:
+                raise Interrupted(f"adapt: stopped by {stop.signal_name or 'request'} once {out} and "
+                                  f"{checkpoint_beside(out).name} were written")
     except UserError as exc:
         if not int8 or not work.exists():
             raise
         fp32 = checkpoint_beside(out).with_suffix(".fp32.pt")
         raise UserError(f"{exc}; the fine-tuning is kept ({work.name}, {work.stat().st_size / 2**20:.0f} MB): the same "
                         f"command with --out {fp32} and without --int8 writes the float model from it at once") from None
-    work.unlink(missing_ok=True)
 
     return {**summary, "precision": written["precision"], "verification": written["verification"]}
 

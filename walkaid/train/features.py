@@ -23,7 +23,7 @@ from walkaid.nets import FeatureExtractor, Features
 from walkaid.train.augment import augment_walk
 from walkaid.train.data import load_images, to_float
 from walkaid.train.distributed import barrier
-from walkaid.train.loop import STOP, Interrupted
+from walkaid.train.loop import STOP, stop_if_requested
 from walkaid.train.run import Context
 
 KEYS = ("R", "D", "F")
@@ -80,6 +80,9 @@ def feature_stores(ctx: Context, extractor: FeatureExtractor) -> dict[str, Featu
         if ctx.dist.is_main and not (folder / "done.json").is_file():
             _compute(ctx, extractor, split, copy, folder, name)
         barrier(ctx.dist)
+        # every rank stops together (the others wait at the barrier while the main one computes)
+        stop_if_requested(ctx.dist, f"features {name}", "the stores already computed are kept, this one is computed "
+                                                       "again on resume")
         stores[name] = FeatureStore(folder)
     return stores
 
@@ -109,8 +112,7 @@ def _compute(ctx: Context, extractor: FeatureExtractor, split, copy: int, folder
             for k, t in zip(KEYS, (feats.residual, feats.dis_residual, feats.dis_features)):
                 arrays[k][start : start + len(idx)] = torch.flatten(t, 1).cpu().numpy().astype(np.float16)
             if STOP.requested:  # minutes of work per store at the cpu preset: a stop must not wait for them
-                raise Interrupted(f"features {name}: stopped by {STOP.signal_name or 'request'}; the stores already "
-                                  "computed are kept, this one is computed again on resume")
+                return  # no done.json: computed again on resume
     for a in arrays.values():
         a.flush()
     (folder / "done.json").write_text(json.dumps({"frames": n, "dims": dims, "augmented_copy": copy}) + "\n")
