@@ -453,6 +453,8 @@ def test_a_stopped_suite_leaves_its_mark_and_goes_on_there_a_refused_one_leaves_
         check_results_dir(str(tmp_path / "out"), "figures", command.replace("--seed 0", "--seed 1"))
     with pytest.raises(UserError, match="not the results of an earlier `walkaid evaluate mono`"):
         check_results_dir(str(tmp_path / "out"), "mono", "walkaid evaluate mono --out x")
+    (tmp_path / "out" / IN_PROGRESS).write_text("figures\n")  # an earlier walkaid's mark: the suite's name alone
+    check_results_dir(str(tmp_path / "out"), "figures", command)
     (tmp_path / "marked").mkdir()  # a run that failed before writing anything: the folder is as good as empty
     (tmp_path / "marked" / IN_PROGRESS).write_text(command + "\n")
     check_results_dir(str(tmp_path / "marked"), "mono", "walkaid evaluate mono --out x")

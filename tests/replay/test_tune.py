@@ -73,7 +73,7 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     traceback per frame); replay held the last decision, and faulted only after 2 s of it."""
     from walkaid.data.walk import CameraModel, WalkMeta
     from walkaid.data.walk_writer import WalkWriter
-    from walkaid.replay.recorded import CAMERA_LOST
+    from walkaid.replay.recorded import FROZEN
     from walkaid.replay.replay import run_replay
     from walkaid.runtime.model import load_model
 
@@ -91,7 +91,7 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     assert [r["p"] == "" for r in rows] == [i in blank for i in range(45)] and {r["fault"][:11] for r in rows} == {"", "camera lost"}
     caplog.clear()
     trace = tune.record_trace(tmp_path / "walk", config, load_model(tiny_model), str(tiny_model), use_cache=False)
-    assert [p in (tune.NOT_INFERRED, CAMERA_LOST) for p in trace.p] == [i in blank for i in range(45)]
+    assert [p in (tune.NOT_INFERRED, FROZEN) for p in trace.p] == [i in blank for i in range(45)]
     ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts())
     assert "model error" not in caplog.text
     assert [r["state"] == "UNSAFE" for r in rows] == ticks["unsafe"].tolist()
@@ -125,48 +125,78 @@ def test_the_references_are_held_where_the_model_was_in_replay_and_in_tune(tmp_p
     assert (oracle["hazards_scored"], oracle["hazards_warned"]) == (1, 0)
 
 
-def test_the_sweep_holds_frozen_and_blank_frames_tick_by_tick_as_the_live_loop_did():
-    """Found by a review: a frozen camera is a problem at once live (after frozen_after_s of identical frames),
-    while the sweep, handed a dark picture for it, began a no-picture timer of its own and stayed UNSAFE 2 s longer."""
-    from walkaid.replay.recorded import CAMERA_LOST, NOT_INFERRED, recorded_p
+def test_the_sweep_holds_frozen_blank_tiny_and_refused_frames_tick_by_tick_as_the_live_loop_did():
+    """Found by two reviews: a frozen camera is a problem at once live (after frozen_after_s of identical frames),
+    while the sweep, handed a dark picture for it, began a no-picture timer of its own and stayed UNSAFE 2 s longer;
+    then a tick without a frame beside frozen ones saw another gap in each loop; a frame refused by a setting
+    was a model error in the sweep."""
+    from walkaid.errors import UserError
+    from walkaid.replay.recorded import HELD_P, recorded_p
     from walkaid.runtime.audio import NullSink
     from walkaid.runtime.clock import VirtualClock
     from walkaid.runtime.loop import Loop, build_loop_parts
     from walkaid.runtime.sources import PacedSource, TimedImage
 
-    class PixelModel:  # p is written in the frame's first pixel
+    class PixelModel:  # p is written in the frame's first pixel; 1 there is a setting that does not fit
         input_size, channels = 32, 3
 
         def initial_state(self):
             return None
 
         def step(self, image, state):
+            if image[0, 0, 0] == 1:
+                raise UserError("the fisheye centre lies outside the picture")
             return image[0, 0, 0] / 255, state, (0.0, 0.0, 0.0)
 
-    rng, n = np.random.default_rng(0), 75
-    frozen = rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
-    frozen[0, 0, 0] = 25  # a hazard ahead when the camera froze
-    images = []
-    for i in range(n):
+    def picture(p: int, rng) -> np.ndarray:
         image = rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
-        image[0, 0, 0] = 25 if 8 <= i < 20 or 40 <= i < 46 else 230
-        images.append(np.zeros((32, 32, 3), np.uint8) if 12 <= i < 15 or 26 <= i < 38 else frozen if 46 <= i < 62 else image)
-    config = WalkaidConfig()
-    clock = VirtualClock(0.0)
-    source = PacedSource("frames", lambda: [TimedImage(i, i / FPS, im) for i, im in enumerate(images)], clock)
-    records = []
-    loop = Loop(source=source, clock=clock, observers=[records.append],
-                **build_loop_parts(config, model=PixelModel(), preprocess=lambda image: image, sink=NullSink()))
-    source.open()
-    loop.start(config.rate.inference_hz)
-    held = [r.held for r in records]
-    assert {"no picture", "camera"} <= set(held) and any(r.fault and "frozen" in r.fault for r in records)
-    trace = tune.Trace("t", np.array([r.frame_index for r in records]), np.array([r.source_t_s for r in records]),
-                       np.array([recorded_p(r) for r in records]), None, 0.0)
-    assert {NOT_INFERRED, CAMERA_LOST} <= set(trace.p.tolist())
-    ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts())
-    assert ticks["unsafe"].tolist() == [r.state == "UNSAFE" for r in records]
-    assert np.allclose(ticks["p"], [np.nan if r.p is None else r.p for r in records], equal_nan=True)
+        image[0, 0, 0] = p
+        return image
+
+    def both_loops(frames: list) -> tuple[list, list]:
+        """The live loop's records over ``frames``, and the recorded loop's over the trace they leave."""
+        config, clock = WalkaidConfig(), VirtualClock(0.0)
+        source, live = PacedSource("frames", lambda: frames, clock), []
+        loop = Loop(source=source, clock=clock, observers=[live.append],
+                    **build_loop_parts(config, model=PixelModel(), preprocess=lambda image: image, sink=NullSink()))
+        source.open()
+        loop.start(config.rate.inference_hz)
+        seen = [r for r in live if r.frame_index is not None]
+        trace = tune.Trace("t", np.array([r.frame_index for r in seen]), np.array([r.source_t_s for r in seen]),
+                           np.array([recorded_p(r) for r in seen]), None, 0.0)
+        recorded = []
+        tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts(), observers=[recorded.append])
+        return live, recorded
+
+    def same(live: list, recorded: list) -> None:
+        assert [r.state for r in recorded] == [r.state for r in live]
+        assert [r.frame_index for r in recorded] == [r.frame_index for r in live]
+        assert [(r.fault or "").split(":")[0] for r in recorded] == [(r.fault or "").split(":")[0] for r in live]
+        assert [r.sound for r in recorded] == [r.sound for r in live]
+        assert np.allclose([np.nan if r.p is None else r.p for r in recorded], [np.nan if r.p is None else r.p for r in live],
+                           equal_nan=True)
+
+    rng = np.random.default_rng(0)
+    frozen = picture(25, rng)  # a hazard ahead when the camera froze
+    frames = []
+    for i in range(100):
+        image = picture(1 if i == 0 else 25 if 8 <= i < 20 or 40 <= i < 46 or 66 <= i < 80 else 230, rng)
+        if 12 <= i < 15 or 26 <= i < 38:
+            image = np.zeros((32, 32, 3), np.uint8)  # a covered lens: briefly, then long enough to be lost
+        elif 46 <= i < 62:
+            image = frozen
+        elif i in (70, 85):
+            image = image[:8, :8]  # too small to show anything
+        if i not in (63, 90, 91):  # frames the camera dropped: ticks without a frame
+            frames.append(TimedImage(i, i / FPS, image))
+    live, recorded = both_loops(frames)
+    assert {r.held for r in live} == {None, *HELD_P}  # every way of holding a frame is met
+    assert any(r.frame_index is None for r in live) and any(r.fault and "frozen" in r.fault for r in live)
+    same(live, recorded)
+    # the second review's case: a frame dropped just after a frozen stretch, a hazard, then a tiny frame
+    frames = [TimedImage(i, i / FPS, frozen if 6 <= i < 14 else picture(25 if 15 <= i < 24 else 230, rng)[: 8 if i == 21 else 32])
+              for i in range(30) if i != 14]
+    same(*both_loops(frames))
 
 
 def test_cli_writes_a_snippet_that_config_check_accepts(tmp_path, tiny_model, capsys):

@@ -224,6 +224,8 @@ def check_results_dir(out: str, suite: str, command: str | None = None) -> None:
         return  # a run that wrote nothing before it failed
     if earlier is None and stopped is not None and command is not None and _what_it_computes(stopped) == _what_it_computes(command):
         return
+    if earlier is None and stopped == suite:  # the mark of a walkaid before session 35 held the suite's name only
+        return
     raise UserError(f"--out {folder}: not empty, and not the results of an earlier `walkaid evaluate {suite}` "
                     "(which it would regenerate in place); give a new or empty folder")
 

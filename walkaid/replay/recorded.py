@@ -8,38 +8,66 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from walkaid.errors import UserError
 from walkaid.replay.metrics import evaluate
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 from walkaid.runtime.sources import PacedSource, TimedImage
 
 
-# The recorded p of a frame the live loop's camera rules held, not inferred: one that showed nothing, the
-# fault not yet due (the recorded loop is handed NO_PICTURE_IMAGE for it, which its own rules hold the same
-# way, so its fault comes after the same time), and one held by a camera problem (frozen, too small, no
-# picture for too long: handed LOST_IMAGE, smaller than the recorded loop's least side, a problem at once).
-NOT_INFERRED = -1.0
-CAMERA_LOST = -2.0
-HELD_P = {"no picture": NOT_INFERRED, "camera": CAMERA_LOST}
-NO_PICTURE_IMAGE = np.zeros((64, 64, 3), np.uint8)
-LOST_IMAGE = np.zeros((1, 1), np.int64)
-INDEX_SIDE_PX = 2  # each recorded frame is its index in a 2 x 2 picture
+# The recorded p of a frame the live loop did not infer, by why (TickRecord.held). The recorded loop is handed,
+# for each frame, a 2 x 2 picture holding its index and that code, and replays the live loop's verdict with
+# RecordedCameraRules in place of its frozen and no-picture detectors: held where and as the live loop held.
+NOT_INFERRED = -1.0  # showed nothing, the fault not yet due: the last decision holds
+FROZEN = -2.0  # frozen, or nothing shown for too long: a camera problem, and not a fresh frame
+CAMERA_LOST = -3.0  # another camera problem (too small, the source lost): a problem, yet a fresh frame
+SETTING_HELD = -4.0  # refused by a setting before any frame was inferred
+HELD_P = {"no picture": NOT_INFERRED, "frozen": FROZEN, "camera": CAMERA_LOST, "setting": SETTING_HELD}
+INDEX_SIDE_PX = 2  # each recorded frame's picture; CAMERA_LOST ones are 1 x 1, under the recorded loop's least side
 
 
 def recorded_p(record) -> float:
-    """What a trace keeps of a tick's frame: its p, NaN for a model error, or why the camera rules held it."""
+    """What a trace keeps of a tick's frame: its p, NaN for a model error, or why it was held (:data:`HELD_P`)."""
     if record.held is not None:
         return HELD_P[record.held]
     return math.nan if record.p is None else float(record.p)
 
 
+def _picture(frame: int, p: float) -> np.ndarray:
+    """The recorded loop's "image" of a frame: its index, and (beside it) the code of why it was held, if it was."""
+    if p == CAMERA_LOST:
+        return np.full((1, 1), frame, np.int64)  # too small: a camera problem at once, as live
+    picture = np.full((INDEX_SIDE_PX, INDEX_SIDE_PX), frame, np.int64)
+    picture[0, 1] = p if p in (NOT_INFERRED, FROZEN) else 0
+    return picture
+
+
+class _RecordedFrozen:
+    """The live FrozenDetector's verdict, replayed: a frame recorded FROZEN is a problem at once."""
+
+    def update(self, picture: np.ndarray, t_s: float) -> tuple[str | None, bool]:
+        return ("frozen or showing nothing when p(t) was recorded" if picture.size > 1 and picture[0, 1] == FROZEN
+                else None), False
+
+
+class _RecordedBlind:
+    """The live BlindDetector's verdict, replayed: a frame recorded NOT_INFERRED is held, no problem yet."""
+
+    blind_now = False
+
+    def update(self, lenses, t_s: float) -> tuple[str | None, bool]:
+        picture = lenses[0][1]
+        self.blind_now = bool(picture.size > 1 and picture[0, 1] == NOT_INFERRED)
+        return None, False
+
+
 @dataclass
 class Trace:
-    """One walk's recorded loop: the frames the ticks met and their p (NaN = model error; :data:`NOT_INFERRED`
-    and :data:`CAMERA_LOST` = held by the camera rules: :func:`recorded_p`)."""
+    """One walk's recorded loop: the frames the ticks met and their p (NaN = model error; the codes of
+    :data:`HELD_P` = not inferred, and why: :func:`recorded_p`)."""
 
     name: str
     frame: np.ndarray  # int64 (F,) frame indices, in tick order
@@ -66,6 +94,8 @@ class RecordedModel:
 
     def step(self, frame_index, state):
         p = self.p_by_frame[int(frame_index)]
+        if p == SETTING_HELD:
+            raise UserError("a setting refused this frame when p(t) was recorded")
         if not math.isfinite(p):
             raise RuntimeError("the model failed on this frame when p(t) was recorded")
         return p, state, (0.0, 0.0, 0.0)
@@ -77,21 +107,20 @@ def recorded_parts(config) -> dict[str, Any]:
     from walkaid.runtime.loop import build_loop_parts
 
     parts = build_loop_parts(config, model=RecordedModel({}), preprocess=lambda image: int(image[0, 0]), sink=NullSink())
-    return {**parts, "min_frame_side_px": INDEX_SIDE_PX}  # its "frames" are frame indices, not pictures
+    return {**parts, "min_frame_side_px": INDEX_SIDE_PX, "lens_rects": None}  # its "frames" are frame indices and codes
 
 
-def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: dict[str, Any]) -> dict[str, np.ndarray]:
+def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: dict[str, Any],
+                   observers: Sequence[Callable] = ()) -> dict[str, np.ndarray]:
     """Run the live loop over ``trace`` with ``settings``, a :class:`RecordedModel` answering each frame with the
-    trace's p; per-tick arrays for :func:`evaluate`."""
+    trace's p; per-tick arrays for :func:`evaluate` (``observers`` see every TickRecord too)."""
     from walkaid.runtime.clock import VirtualClock
     from walkaid.runtime.loop import Loop
     from walkaid.runtime.scheduler import SchedulerSettings, WarningScheduler
 
     clock = VirtualClock(start_s=trace.first_t_s)
     # Each "image" is its frame index (1 x 1), which recorded_parts' preprocessing hands to the RecordedModel.
-    pictures = {NOT_INFERRED: NO_PICTURE_IMAGE, CAMERA_LOST: LOST_IMAGE}
-    frames = [TimedImage(int(f), float(t), pictures.get(p, np.full((INDEX_SIDE_PX, INDEX_SIDE_PX), f, np.int64)))
-              for f, t, p in zip(trace.frame, trace.source_t_s, trace.p.tolist())]
+    frames = [TimedImage(int(f), float(t), _picture(int(f), p)) for f, t, p in zip(trace.frame, trace.source_t_s, trace.p.tolist())]
     source = PacedSource(f"trace {trace.name}", lambda: frames, clock)
     ticks: dict[str, list] = {"t_s": [], "frame": [], "p": [], "unsafe": []}
 
@@ -103,8 +132,9 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
 
     scheduler = WarningScheduler(SchedulerSettings.from_config(config.audio), parts["sounds"].durations_s)
     model = RecordedModel(dict(zip(trace.frame.tolist(), trace.p.tolist())))
-    loop = Loop(source=source, clock=clock, observers=[observe],
-                **{**parts, "model": model, "hysteresis": Hysteresis(settings), "scheduler": scheduler})
+    loop = Loop(source=source, clock=clock, observers=[observe, *observers],
+                **{**parts, "model": model, "hysteresis": Hysteresis(settings), "scheduler": scheduler,
+                   "camera_rules": (_RecordedFrozen(), _RecordedBlind())})
     source.open()
     loop.start(config.rate.inference_hz)
     return {k: np.asarray(v) for k, v in ticks.items()}
@@ -120,7 +150,7 @@ def reference_rows(trace: Trace, config, settings: HysteresisSettings, parts: di
     rows = {"oracle": free, "always_unsafe": dict.fromkeys(free, 0.0), "never_unsafe": dict.fromkeys(free, 1.0)}
     out = {}
     for name, p_by_frame in rows.items():
-        p = np.array([q if q in (NOT_INFERRED, CAMERA_LOST) else p_by_frame[int(f)] for f, q in zip(trace.frame, trace.p)])
+        p = np.array([q if q in HELD_P.values() else p_by_frame[int(f)] for f, q in zip(trace.frame, trace.p)])
         row = Trace(trace.name, trace.frame, trace.source_t_s, p, trace.truth, trace.first_t_s)
         out[name] = evaluate(truth=trace.truth, **simulate_ticks(row, config, settings, parts))
     return out

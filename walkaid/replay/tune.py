@@ -109,11 +109,11 @@ class _TraceObserver:
             self.p.append(recorded_p(record))
 
 
-TRACE_FORMAT = 3  # 3: a frame the camera rules held is NOT_INFERRED or CAMERA_LOST (1 stored NaN, a model error, for it)
+TRACE_FORMAT = 4  # 4: a frame not inferred keeps why (recorded.HELD_P); 1 stored NaN, a model error, for it
 # What a recorded p(t) depends on beside the walk, the model and the config: which frames reach
 # the model and how (the loop, its fault rules, the sources, the preprocessing).
 TRACE_CODE = ("runtime/loop.py", "runtime/faults.py", "runtime/sources.py", "runtime/inputs.py", "runtime/model.py",
-              "replay/inputs.py", "data/fisheye.py", "data/walk.py", "modelfile.py")
+              "replay/inputs.py", "replay/recorded.py", "data/fisheye.py", "data/walk.py", "modelfile.py")
 
 
 def _trace_key(replay_input: ReplayInput, config, model_path: str) -> str:

@@ -80,7 +80,8 @@ class TickRecord:
     source_t_s: float | None = None  # the frame's time within its walk or video
     p: float | None = None  # traversable probability; None: no inference this tick
     held: str | None = None  # why a frame that came was not inferred: "no picture" (the last decision holds, no
-    # fault yet) or "camera" (a camera problem: frozen, too small, no picture for too long); None: inferred or no frame
+    # fault yet), "frozen" (frozen, or no picture for too long), "camera" (another camera problem: too small, the
+    # source lost) or "setting" (refused by a setting, none inferred yet); None: inferred (or failed), or no frame
     energies: tuple[float, float, float] | None = None  # residual (left, centre, right)
     pan: float = 0.0  # of the sound started, -1 left .. +1 right
     sound: str | None = None  # Sound value started this tick
@@ -208,6 +209,7 @@ class Loop:
         max_decision_age_s: float | None = None,
         min_frame_side_px: int = 0,
         lens_rects: Callable[[tuple[int, int]], Sequence[tuple[str, tuple[int, int, int, int]]]] | None = None,
+        camera_rules: tuple[Any, Any] | None = None,
     ):
         self.source = source
         self.model = model
@@ -222,6 +224,9 @@ class Loop:
         self.faults = FaultDebounce(recover_after_s)
         self._frozen = FrozenDetector(frozen_after_s) if frozen_after_s else None
         self._blind = BlindDetector(min(frozen_after_s, NO_PICTURE_AFTER_S)) if frozen_after_s else None
+        if camera_rules is not None:  # (frozen, blind) detectors of another make: a recorded loop replays the verdicts
+            self._frozen, self._blind = camera_rules  # of the live loop that recorded it (walkaid.replay.recorded)
+        self._frozen_now = False  # the latest frame was frozen, or showed nothing for too long: not a fresh frame
         self.min_frame_side_px = min_frame_side_px
         self.lens_rects = lens_rects  # (H, W) -> [(lens, (x0, y0, w, h))] of each lens the model reads: no_picture looks there
         self.volume = volume
@@ -322,11 +327,13 @@ class Loop:
         p = energies = x = generated = None
         held = None
         if frame is not None and problem is not None:
-            held = "camera"
+            held = "frozen" if self._frozen_now else "camera"
         elif frame is not None and self._blind is not None and self._blind.blind_now:
             held = "no picture"
         if frame is not None and held is None:
             p, energies, x, generated, problem = self._infer(frame, timings)  # a frame showing nothing holds the last decision
+            if p is None and problem is None:
+                held = "setting"  # refused by a setting before any frame was inferred (see _infer)
         problem = problem or self._slow_problem(frame if p is not None else None)
         problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
         fault = self._debounced(now_s, problem)
@@ -419,6 +426,7 @@ class Loop:
             stuck, reopen_stuck = self._frozen.update(frame.image_bgr, frame.capture_time_s) if self._frozen else (None, False)
             blind, reopen_blind = self._blind.update(self._lens_images(frame.image_bgr), frame.capture_time_s) if self._blind else (None, False)
             frozen = stuck or blind
+            self._frozen_now = frozen is not None
             reopen = reopen_stuck if stuck else reopen_blind  # the detector that spoke says when to reopen
             if frozen is None:
                 self._last_frame_s = frame.capture_time_s
