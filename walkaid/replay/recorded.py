@@ -20,7 +20,7 @@ from walkaid.runtime.sources import PacedSource, TimedImage
 
 # The recorded p of a frame the live loop did not infer, by why (TickRecord.held). The recorded loop is handed,
 # for each frame, a 2 x 2 picture holding its index and that code, and replays the live loop's verdict with
-# RecordedCameraRules in place of its frozen and no-picture detectors: held where and as the live loop held.
+# _RecordedFrozen and _RecordedBlind in place of its frozen and no-picture detectors: held where and as live.
 NOT_INFERRED = -1.0  # showed nothing, the fault not yet due: the last decision holds
 FROZEN = -2.0  # frozen, or nothing shown for too long: a camera problem, and not a fresh frame
 CAMERA_LOST = -3.0  # another camera problem (too small, the source lost): a problem, yet a fresh frame
@@ -119,7 +119,7 @@ def simulate_ticks(trace: Trace, config, settings: HysteresisSettings, parts: di
     from walkaid.runtime.scheduler import SchedulerSettings, WarningScheduler
 
     clock = VirtualClock(start_s=trace.first_t_s)
-    # Each "image" is its frame index (1 x 1), which recorded_parts' preprocessing hands to the RecordedModel.
+    # Each "image" holds its frame index (:func:`_picture`), which recorded_parts' preprocessing hands to the RecordedModel.
     frames = [TimedImage(int(f), float(t), _picture(int(f), p)) for f, t, p in zip(trace.frame, trace.source_t_s, trace.p.tolist())]
     source = PacedSource(f"trace {trace.name}", lambda: frames, clock)
     ticks: dict[str, list] = {"t_s": [], "frame": [], "p": [], "unsafe": []}
