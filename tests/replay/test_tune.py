@@ -73,7 +73,7 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     traceback per frame); replay held the last decision, and faulted only after 2 s of it."""
     from walkaid.data.walk import CameraModel, WalkMeta
     from walkaid.data.walk_writer import WalkWriter
-    from walkaid.replay.recorded import FROZEN
+    from walkaid.replay.recorded import FROZEN, NOT_INFERRED
     from walkaid.replay.replay import run_replay
     from walkaid.runtime.model import load_model
 
@@ -91,7 +91,7 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     assert [r["p"] == "" for r in rows] == [i in blank for i in range(45)] and {r["fault"][:11] for r in rows} == {"", "camera lost"}
     caplog.clear()
     trace = tune.record_trace(tmp_path / "walk", config, load_model(tiny_model), str(tiny_model), use_cache=False)
-    assert [p in (tune.NOT_INFERRED, FROZEN) for p in trace.p] == [i in blank for i in range(45)]
+    assert [p in (NOT_INFERRED, FROZEN) for p in trace.p] == [i in blank for i in range(45)]
     ticks = tune.simulate_ticks(trace, config, HysteresisSettings.from_config(config.hysteresis), _parts())
     assert "model error" not in caplog.text
     assert [r["state"] == "UNSAFE" for r in rows] == ticks["unsafe"].tolist()

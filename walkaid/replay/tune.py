@@ -35,7 +35,7 @@ from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
 from walkaid.replay.metrics import REFERENCES, Definitions, evaluate, find_encounters
-from walkaid.replay.recorded import NOT_INFERRED, Trace, recorded_p, recorded_parts, reference_rows, simulate_ticks
+from walkaid.replay.recorded import Trace, recorded_p, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
 
 log = logging.getLogger(__name__)
