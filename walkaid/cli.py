@@ -118,10 +118,12 @@ def _sigterm_raises():
     if threading.current_thread() is not threading.main_thread():
         return None
 
+    from walkaid.runtime.signals import catch
+
     def interrupt(signum, _frame):
         raise Interrupted(signum)
 
-    return signal.signal(signal.SIGTERM, interrupt)
+    return catch(signal.SIGTERM, interrupt)
 
 
 # How torch.save and torch.jit.save say that writing failed: measured on a full tmpfs, "[enforce fail at

@@ -192,3 +192,34 @@ def test_map_in_workers_keeps_the_order_in_this_process_and_in_workers():
 
     for jobs in (1, 2):
         assert map_in_workers(_square, [3, 1, 2], jobs, desc="test", unit="job") == [9, 1, 4]
+
+
+def test_a_signal_the_process_was_started_ignoring_stays_ignored():
+    """A shell starts a background job (`walkaid run &`) with SIGINT ignored, so that a Ctrl-C meant
+    for the foreground command does not stop the aid; every handler walkaid installs keeps it so."""
+    from walkaid.cli import _sigterm_raises
+    from walkaid.train.loop import graceful_stop
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        loop = FakeLoop()
+        with Signals() as signals:
+            signals.loop = loop
+            signal.raise_signal(signal.SIGINT)
+            time.sleep(0.05)
+            assert signals.received is None and not loop.stopped.is_set()
+            signal.raise_signal(signal.SIGTERM)  # not ignored: it still stops the loop
+            assert loop.stopped.wait(5)
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        with graceful_stop() as stop:
+            signal.raise_signal(signal.SIGINT)
+            assert not stop.requested
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    try:
+        assert _sigterm_raises() == signal.SIG_IGN
+        signal.raise_signal(signal.SIGTERM)  # no Interrupted
+    finally:
+        signal.signal(signal.SIGTERM, previous)

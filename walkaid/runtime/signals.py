@@ -19,6 +19,10 @@ recorded, and raises when the block ends. After a first signal, a second Ctrl-C 
 person insisting) while a repeated SIGTERM is ignored (a supervisor repeating itself; the
 outputs are being finished, and SIGKILL is the hard stop). ``walkaid run`` and ``walkaid
 replay`` both use it.
+
+A signal the process was started ignoring stays ignored (:func:`catch`, which every handler in
+walkaid goes through): a shell starts a background job (``walkaid run &``) with SIGINT ignored,
+so that a Ctrl-C meant for the foreground command does not stop the aid too.
 """
 
 from __future__ import annotations
@@ -38,6 +42,15 @@ log = logging.getLogger(__name__)
 
 RESEND_S = 1.0  # a start-up Interrupted not yet heard is raised again this often
 CLOSE_DOWN_S = 10.0  # the most a stuck run's close-down may take before the exit
+
+
+def catch(sig: int, handler) -> object:
+    """``signal.signal(sig, handler)``, unless ``sig`` is ignored (SIG_IGN, as the process was started
+    or as a pool worker set it): then it stays ignored. The previous handler, for restoring."""
+    previous = signal.getsignal(sig)
+    if previous == signal.SIG_IGN:
+        return previous
+    return signal.signal(sig, handler)
 
 
 class Signals:
@@ -64,7 +77,7 @@ class Signals:
     def install(self) -> "Signals":
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
-                self._previous[sig] = signal.signal(sig, self._on_signal)
+                self._previous[sig] = catch(sig, self._on_signal)
             # Python runs _on_signal only when the main thread gets back to the interpreter; a tick stuck
             # in native code (a driver, ATen) never does. The C-level handler still writes the signal to
             # this pipe, and a thread reading it arms the stuck-tick exit whatever the main thread does.

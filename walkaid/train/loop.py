@@ -19,6 +19,8 @@ from typing import Iterator
 import numpy as np
 import torch
 
+from walkaid.runtime.signals import catch
+
 
 class StopFlag:
     def __init__(self) -> None:
@@ -50,7 +52,7 @@ def graceful_stop() -> Iterator[StopFlag]:
 
     try:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, handler)
+            previous[sig] = catch(sig, handler)
     except ValueError:  # not the main thread (e.g. a test runner thread): no handlers
         pass
     try:

@@ -44,7 +44,7 @@ from pathlib import Path
 from walkaid.data.fisheye import View
 from walkaid.errors import Interrupted, UserError, finite_float
 from walkaid.outdir import check_writable_dir, require_empty_dir
-from walkaid.runtime.signals import worker_signals
+from walkaid.runtime.signals import catch, worker_signals
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,7 @@ def simulate_all(simulate, jobs: list, processes: int) -> None:
     def stop(signum, _frame):
         raise Interrupted(signum)
 
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: catch(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         with multiprocessing.get_context().Pool(processes, initializer=worker_signals) as pool:  # exit: terminate()
             pool.map(simulate, jobs, chunksize=1)
