@@ -95,8 +95,9 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     return path
 
 
-def require_free_space(folder: str | Path, needed_bytes: int, what: str) -> None:
-    """A :class:`UserError` when ``folder``'s disk has less than ``needed_bytes`` free.
+def require_free_space(folder: str | Path, needed_bytes: int, what: str,
+                       advice: str = "free some space or write elsewhere; nothing was written") -> None:
+    """A :class:`UserError` when ``folder``'s disk has less than ``needed_bytes`` free; ``advice`` ends it.
 
     For writers that cannot fail cleanly on a full disk: torch.jit.save ends the process there
     (a C++ terminate no ``except`` catches), leaving its half-written file behind.
@@ -109,7 +110,7 @@ def require_free_space(folder: str | Path, needed_bytes: int, what: str) -> None
         return
     if free < needed_bytes:
         raise UserError(f"{folder}: {free / 1e6:.1f} MB free on its disk, {what} needs about {needed_bytes / 1e6:.1f} MB "
-                        "(free some space or write elsewhere; nothing was written)")
+                        f"({advice})")
 
 
 def make_dir(path: str | Path, flag: str = "--out") -> Path:

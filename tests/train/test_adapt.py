@@ -724,4 +724,9 @@ def test_a_disk_without_room_for_the_model_and_its_checkpoint_is_refused_before_
     err = capsys.readouterr().err
     assert "MB free on its disk, adapting to home.fp32.pt and its checkpoint needs about" in err
     assert not out.exists() and not (tmp_path / "home.ckpt").exists()
-    assert list(tmp_path.glob(".home.ckpt.adapt-*.pt"))  # the fine-tuning is kept for when there is room
+    work = list(tmp_path.glob(".home.ckpt.adapt-*.pt"))  # the fine-tuning is kept for when there is room, and the line says so
+    assert len(work) == 1 and f"give the same command: it writes them from the fine-tuning, kept in {work[0].name}" in err
+    assert "nothing was written" not in err
+    monkeypatch.undo()  # room again: the same command writes both from the kept fine-tuning
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2", "--no-progress"]) == 0
+    assert out.is_file() and (tmp_path / "home.ckpt").is_file() and not work[0].exists()

@@ -328,7 +328,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
 
 
 def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict, preprocessing: dict | None, summary: dict,
-                   *, seed: int, calibration_frames: int, int8: bool, steps: int) -> dict:
+                   *, seed: int, calibration_frames: int, int8: bool, steps: int, work: Path) -> dict:
     """The adapted model file, exported and verified like `walkaid export` (positives calibrate, the
     held-out part verifies), with what it was adapted on; its checkpoint beside it. Returns the export's figures."""
     import numpy as np
@@ -348,7 +348,9 @@ def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict,
     if preprocessing:
         meta["preprocessing"] = preprocessing
     # the model (and its check copy) and then the checkpoint: all the room first, so a full disk cannot leave one alone
-    require_free_space(out.parent, 3 * weights_bytes(tuned) + 2 * SAVE_MARGIN_BYTES, f"adapting to {out.name} and its checkpoint")
+    require_free_space(out.parent, 3 * weights_bytes(tuned) + 2 * SAVE_MARGIN_BYTES, f"adapting to {out.name} and its checkpoint",
+                       advice=f"free some space there and give the same command: it writes them from the fine-tuning, "
+                              f"kept in {work.name}; nothing else was written")
     written = export_model(tuned, out, frames, precision="int8" if int8 else "fp32", meta=meta)
     save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
                     **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "view", "invgen_lambda")},
@@ -433,7 +435,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     try:
         with graceful_stop() as stop:  # a stop asked now waits for both files: a model without its checkpoint could not be finished
             written = _write_adapted(tuned, out, positives, names, payload, preprocessing, summary, seed=settings.seed,
-                                     calibration_frames=calibration_frames, int8=int8, steps=info["steps"])
+                                     calibration_frames=calibration_frames, int8=int8, steps=info["steps"], work=work)
             work.unlink(missing_ok=True)
             if stop.requested:
                 raise Interrupted(f"adapt: stopped by {stop.signal_name or 'request'} once {out} and "
