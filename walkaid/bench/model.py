@@ -12,12 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import statistics
 import subprocess
 import sys
 import time
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -26,7 +26,7 @@ from walkaid.nets import GONetT, GONetTConfig, build_gonet_t, init_dcgan_weights
 MIB = 1024.0  # ru_maxrss is in KiB on Linux
 # The deployment targets (issue "Deployment model"), defined for GONet+T int8 at 128 px, w = 64, one thread.
 TARGETS = {"median_ms": 5.0, "peak_rss_mib": 300.0, "max_abs_dp": 0.02}
-TARGET_SIZE = {"image_size": 128, "width": 64}
+TARGET_FILE = {"precision": "int8", "image_size": 128, "width": 64, "threads": 1}
 
 
 def _peak_rss_mib() -> float:
@@ -88,19 +88,22 @@ def worker(kind: str, model: str, threads: int, frames: int, warmup: int) -> dic
     module = load_exported(model)[0] if kind == "model" else reference_module(meta["config"])
     load_s = time.perf_counter() - start
     times = _time_steps(module, int(meta["channels"]), int(meta["image_size"]), frames, warmup)
-    ms = sorted(t * 1e3 for t in times)
-    median = statistics.median(ms)
     return {
         "precision": meta["precision"] if kind == "model" else "fp32",
         "engine": meta.get("quantized_engine") if kind == "model" else None,
         "frames": frames,
-        "median_ms": round(median, 3),
-        "p99_ms": round(ms[min(len(ms) - 1, int(0.99 * len(ms)))], 3),
-        "mean_ms": round(statistics.fmean(ms), 3),
-        "hz": round(1e3 / median, 1),
+        **step_figures(times),
         "peak_rss_mib": round(_peak_rss_mib(), 1),
         "load_s": round(load_s, 3),
     }
+
+
+def step_figures(times_s: list[float]) -> dict[str, float]:
+    """Median, p99 (interpolated, as bench live and soak compute theirs), mean in ms, and Hz at the median."""
+    ms = np.asarray(times_s, dtype=float) * 1e3
+    median = float(np.median(ms))
+    return {"median_ms": round(median, 3), "p99_ms": round(float(np.percentile(ms, 99)), 3),
+            "mean_ms": round(float(ms.mean()), 3), "hz": round(1e3 / median, 1)}
 
 
 def _run_worker(kind: str, model: str, threads: int, frames: int, warmup: int) -> dict[str, Any]:
@@ -125,6 +128,7 @@ def bench(model: str, threads: int = 1, frames: int = 500, reference_frames: int
     result: dict[str, Any] = {
         "image_size": meta["image_size"],
         "width": (meta.get("config") or {}).get("width"),
+        "threads": threads,
         "exported": _run_worker("model", model, threads, frames, warmup),
     }
     if reference_frames:
@@ -146,7 +150,10 @@ def targets(result: dict[str, Any]) -> dict[str, Any]:
         for key, value, limit in ((k, measured[k], v) for k, v in TARGETS.items())
     }
     out["defined_for"] = "GONet+T int8, 128 px, w = 64, 1 thread"
-    out["same_size"] = result["image_size"] == TARGET_SIZE["image_size"] and result["width"] == TARGET_SIZE["width"]
+    measured_as = {"precision": result["exported"]["precision"], "image_size": result["image_size"],
+                   "width": result["width"], "threads": result.get("threads", 1)}
+    out["differs"] = [f"{key.replace('_', ' ')} {measured_as[key]}" for key, value in TARGET_FILE.items() if measured_as[key] != value]
+    out["same_size"] = not out["differs"]  # the file and setting the targets are for (the name kept for --json readers)
     return out
 
 
@@ -163,12 +170,12 @@ def format_table(settings: dict[str, Any], result: dict[str, Any]) -> str:
     lines.append(f"(imports alone, no model: {result['import_torch_rss_mib']:.1f} MiB peak RSS; each row measured in its own process)")
     t = result.get("targets")
     if t:
-        lines.append(f"targets ({t['defined_for']}{'' if t['same_size'] else '; this file is another size'}):")
+        lines.append(f"targets ({t['defined_for']}{'' if t['same_size'] else '; measured: ' + ', '.join(t['differs'])}):")
         for key, unit in (("median_ms", "ms median"), ("peak_rss_mib", "MiB peak RSS"), ("max_abs_dp", "max |dp| at export")):
             row = t[key]
             verdict = "not recorded" if row["met"] is None else ("met" if row["met"] else "MISSED")
             if row["met"] is not None and not t["same_size"]:  # found by a tester: "met" for a file the target is not about
-                verdict = ("under" if row["met"] else "OVER") + " the limit at this size (the target is for the size above)"
+                verdict = ("under" if row["met"] else "OVER") + " the limit, but the target is for the file and setting above"
             lines.append(f"  {unit:20} {row['measured'] if row['measured'] is not None else '-':>10} <= {row['limit']:<6} {verdict}")
     return "\n".join(lines)
 
