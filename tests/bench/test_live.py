@@ -24,6 +24,60 @@ def test_live_reports_latency_stages_memory_and_drift(tiny_model, tmp_path, caps
     assert {"latency_ms", "tick_lateness_ms", "cpu_percent_of_one_core", "rss_mib", "peak_rss_mib"} <= set(results)
 
 
+def test_live_times_a_sound_to_when_the_output_took_it_not_to_when_it_was_queued(tiny_model, tmp_path, capsys, monkeypatch):
+    """Found by an audit: "capture -> sound start" stopped when the sound was queued for the audio
+    worker, leaving out the hand-off and the backend's own call; and the device's output latency
+    always printed 0.0 ms (read from an attribute the guarded sink does not have)."""
+    import time
+
+    from walkaid.runtime import audio, guard
+
+    class SlowRecording(audio.RecordingSink):  # a backend that takes 40 ms to start each sound
+        output_latency_s = 0.05
+
+        def play(self, samples, at_s, sound=None):
+            time.sleep(0.04)
+            super().play(samples, at_s, sound)
+
+    monkeypatch.setattr(guard, "RecordingSink", SlowRecording)
+    config = tmp_path / "bench.yaml"
+    config.write_text("audio:\n  backend: recording\n")
+    assert main(["bench", "live", "--seconds", "2", "--model", str(tiny_model), "--config", str(config), "--json"]) == 0
+    results = json.loads(capsys.readouterr().out)["results"]
+    started, queued = results["latency_ms"], results["queued_latency_ms"]
+    assert started["n"] == results["sounds_asked"] - results["sounds_not_started"] >= 2  # a hazard every other tick
+    assert started["p50"] >= 40 > queued["p50"] and started["p50"] - queued["p50"] >= 35
+    assert results["output_latency_ms"] == 50.0
+
+
+def test_the_simulated_hour_sees_a_loop_that_falls_behind(monkeypatch):
+    """Found by an audit: the drift figure compared the due time with itself, so it was 0 whatever the loop did."""
+    from walkaid.bench.live import simulated_drift
+    from walkaid.runtime.clock import VirtualClock
+
+    assert simulated_drift(3.0, 0.05)["last_tick_error_s"] == 0.0
+    on_time = VirtualClock.sleep_until
+
+    def late(self, deadline_s, interrupt=None):  # every sleep ends 0.1 s late
+        on_time(self, deadline_s + 0.1, interrupt)
+
+    monkeypatch.setattr(VirtualClock, "sleep_until", late)
+    drift = simulated_drift(3.0, 0.05)
+    assert drift["last_tick_error_s"] > 0.099 and drift["ticks"] + drift["skipped_ticks"] == drift["due_ticks"]
+
+
+def test_live_cuts_the_models_view_as_walkaid_run_does():
+    """Found by an audit: the wrapper that alternates p hid the model file's metadata, so bench live
+    timed the whole lens for a model of the 70-degree view."""
+    from types import SimpleNamespace
+
+    from walkaid.bench.live import AlternatingProbability
+
+    model = SimpleNamespace(input_size=64, channels=3, path="m.pt", info=SimpleNamespace(view={"fov_deg": 70.0, "pitch_deg": 20.0}))
+    wrapped = AlternatingProbability(model)
+    assert wrapped.info.view == {"fov_deg": 70.0, "pitch_deg": 20.0} and wrapped.path == "m.pt"
+
+
 def test_live_refuses_a_model_it_cannot_find(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["bench", "live", "--model", "models/none.pt"]) == 2

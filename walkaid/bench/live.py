@@ -7,7 +7,12 @@ model (found as ``walkaid run`` finds it, from any folder; a missing one is refu
 than silently replaced) and the configured audio chain (the recording backend when no
 audible output opens, said in the report). To measure capture-to-sound latency on
 every other tick, the model's p is overridden to alternate hazard / clear, with zero dwell
-and zero cooldown, so each hazard onset starts a sound in the tick that saw it.
+and zero cooldown, so each hazard onset starts a sound in the tick that saw it. A sound's start
+is when the output backend took it (its ``play`` returned; for a sounddevice stream, when the
+callback picked it up), timed on the audio worker thread: the hand-off from the loop and the
+backend's own call are inside the figure, the device's output latency (printed beside it,
+where the backend reports one) is not. The loop runs as ``walkaid run`` runs it: the model's
+view, the event log and the watchdog.
 
 Targets (docs): capture-to-sound-start <= 50 ms p99 (dwell not counted), CPU <= 5% of one
 core at 3 Hz, RSS <= 300 MiB, no drift over a simulated hour.
@@ -67,11 +72,13 @@ class SyntheticCapture:
 
 
 class AlternatingProbability:
-    """Wraps a model: runs it, then reports p alternating low / high (a hazard every other tick)."""
+    """Wraps a model: runs it, then reports p alternating low / high (a hazard every other tick).
+    Its file's metadata goes with it, so the loop cuts the model's view, as ``walkaid run`` does."""
 
     def __init__(self, model):
         self.model = model
         self.input_size, self.channels = model.input_size, model.channels
+        self.info, self.path = getattr(model, "info", None), getattr(model, "path", "the model")
         self._n = 0
 
     def initial_state(self):
@@ -81,6 +88,35 @@ class AlternatingProbability:
         _, state, energies = self.model.step(x, state)
         self._n += 1
         return (0.05 if self._n % 2 else 0.95), state, energies
+
+
+PICKUP_WAIT_S = 0.2  # the longest a stream's callback may take to pick a sound up (blocks are ~12 ms)
+
+
+class StartTimes:
+    """Wraps an output backend: when each sound started, by the loop time it was asked for at (``at_s``).
+
+    Started means the backend took it: its ``play`` returned, or for a stream that plays from a
+    callback (``last_pickup_monotonic_s``), the callback's pick-up. Runs on the audio worker thread.
+    """
+
+    def __init__(self, sink, started_s: dict[float, float]):
+        self.sink, self.started_s = sink, started_s
+
+    def play(self, samples, at_s: float, sound=None) -> None:
+        before = getattr(self.sink, "last_pickup_monotonic_s", None)
+        self.sink.play(samples, at_s)
+        started = time.monotonic()
+        if hasattr(self.sink, "last_pickup_monotonic_s"):
+            deadline = started + PICKUP_WAIT_S
+            while self.sink.last_pickup_monotonic_s == before and time.monotonic() < deadline:
+                time.sleep(0.0005)
+            if self.sink.last_pickup_monotonic_s != before:
+                started = self.sink.last_pickup_monotonic_s
+        self.started_s[at_s] = started
+
+    def __getattr__(self, name: str):  # name, check, close, output_latency_s: the backend's own
+        return getattr(self.sink, name)
 
 
 def percentiles_ms(values: list[float]) -> dict[str, float]:
@@ -137,12 +173,14 @@ def simulated_drift(rate_hz: float = 3.0, hours: float = 1.0, seed: int = 0) -> 
     loop = Loop(source=source, model=BusyModel(), preprocess=lambda f: f, clock=clock,
                 hysteresis=Hysteresis(HysteresisSettings(**SENSITIVITY_PRESETS["standard"])),
                 scheduler=WarningScheduler(SchedulerSettings(), sounds.durations_s), sounds=sounds, sink=NullSink(),
-                observers=[lambda r: last.update(index=r.index, scheduled_s=r.scheduled_s, frame=r.frame_index)])
+                observers=[lambda r: last.update(index=r.index, t_s=r.t_s, frame=r.frame_index)])
     t0 = clock.now()
     summary = loop.start(rate_hz, n)
     return {
-        "ticks": summary.ticks, "skipped_ticks": summary.skipped_ticks,
-        "last_tick_error_s": last["scheduled_s"] - (t0 + last["index"] * period_s),
+        "ticks": summary.ticks, "skipped_ticks": summary.skipped_ticks, "due_ticks": n,
+        # when the hour's last tick ran against when it was due from the start: sleeps that each
+        # added their error (a loop sleeping a period after each tick's work) would be minutes off
+        "last_tick_error_s": last["t_s"] - (t0 + last["index"] * period_s),
         "frames_used": last["frame"] + 1 if last.get("frame") is not None else 0,
     }
 
@@ -154,6 +192,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     from walkaid.runtime.audio import AudioError
     from walkaid.runtime.camera import CameraSource
     from walkaid.runtime.clock import SystemClock
+    from walkaid.runtime.events import EventLog, EventLogger
     from walkaid.runtime.guard import open_sink
     from walkaid.runtime.live import frame_wait_s
     from walkaid.runtime.loop import Loop, build_loop_parts
@@ -176,45 +215,63 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     source = CameraSource("synthetic", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
                           opener=lambda d, w, h, f: SyntheticCapture(w, h, f))
     source.open()
+    started_s: dict[float, float] = {}  # loop time a sound was asked for at -> monotonic time it started
+    backends: list[StartTimes] = []
+
+    def timed(backend):
+        backends.append(StartTimes(backend, started_s))
+        return backends[-1]
+
     try:
-        sink = open_sink(config.audio, origin_s=clock.now())
+        sink = open_sink(config.audio, origin_s=clock.now(), wrap_backend=timed)
     except AudioError as exc:  # measuring needs no speaker: record instead, and say so
         log.warning("%s: measuring with the recording backend", exc)
         config.audio.backend = "recording"
-        sink = open_sink(config.audio, origin_s=clock.now())
+        sink = open_sink(config.audio, origin_s=clock.now(), wrap_backend=timed)
+    event_log = EventLog(Path(tmp.name) / "events.jsonl", config.logging.max_bytes, config.logging.backups, background=True)
     records: list = []
+
+    def observe(r) -> None:
+        records.append({"asked_s": r.t_s if r.sound else None, "capture_s": r.capture_time_s, "queued_s": r.latency_s,
+                        "timings": dict(r.timings_s), "late_s": r.t_s - r.scheduled_s - r.timings_s.get("grab", 0.0)})
+
     parts = build_loop_parts(config, model=AlternatingProbability(model), sink=sink, clock=clock)
     loop = Loop(source=source, clock=clock, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),
-                observers=[lambda r: records.append((r.latency_s, dict(r.timings_s), r.t_s - r.scheduled_s, r.sound))],
-                **parts)
+                watchdog_s=config.rate.watchdog_s, observers=[EventLogger(event_log), observe], **parts)
     ticks = max(3, int(seconds * config.rate.inference_hz))
-    warmup = min(3, ticks // 4)
-    usage0 = wall0 = None
+    warmup = 3  # first ticks build remap maps, warm caches; never counted, however short the run
     try:
-        loop.start(config.rate.inference_hz, warmup)  # first ticks build remap maps, warm caches
-        usage0, wall0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
-        loop.summary.ticks = 0
+        loop.start(config.rate.inference_hz, warmup)
+        usage0 = resource.getrusage(resource.RUSAGE_SELF)
+        loop.summary.ticks = loop.summary.skipped_ticks = 0
         loop.start(config.rate.inference_hz, ticks)
-        usage1, wall1 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
+        usage1 = resource.getrusage(resource.RUSAGE_SELF)
     finally:
         source.close()
-        sink.close(clock.now())
+        sink.close(clock.now())  # waits for the audio worker: every start time is in
+        event_log.close()
     measured = records[warmup:]
-    if not any("infer" in timings for _, timings, _, _ in measured):
+    if not any("infer" in r["timings"] for r in measured):
         raise UserError("bench live: no measured tick ran the model (each was a fault: see the log above); "
                         "its figures would time a loop that judges nothing")
     cpu_s = (usage1.ru_utime - usage0.ru_utime) + (usage1.ru_stime - usage0.ru_stime)
     rss, peak = rss_mib()
-    stage = {name: percentiles_ms([t[name] for _, t, _, _ in measured if name in t])
+    stage = {name: percentiles_ms([r["timings"][name] for r in measured if name in r["timings"]])
              for name in ("grab", "preprocess", "infer", "decide", "audio")}
+    asked = [r for r in measured if r["asked_s"] is not None and r["capture_s"] is not None]
+    output_latency_s = next((b.output_latency_s for b in backends if hasattr(b.sink, "output_latency_s")), None)
+    period_s = 1.0 / config.rate.inference_hz
     result = {
-        "seconds": wall1 - wall0, "ticks": len(measured), "rate_hz": config.rate.inference_hz,
+        "seconds": ticks * period_s, "ticks": len(measured), "rate_hz": config.rate.inference_hz,
         "camera": f"synthetic {cam.width_px}x{cam.height_px} @ {cam.fps:g} fps",
         "model": str(model_path),
-        "audio": sink.name, "output_latency_ms": 1000 * getattr(getattr(sink, "sink", sink), "output_latency_s", 0.0),
-        "latency_ms": percentiles_ms([lat for lat, _, _, _ in measured if lat is not None]),
-        "tick_lateness_ms": percentiles_ms([late for _, _, late, _ in measured]),
-        "stages_ms": stage, "cpu_percent_of_one_core": 100 * cpu_s / (wall1 - wall0),
+        "audio": sink.name, "output_latency_ms": None if output_latency_s is None else 1000 * output_latency_s,
+        "latency_ms": percentiles_ms([started_s[r["asked_s"]] - r["capture_s"] for r in asked if r["asked_s"] in started_s]),
+        "sounds_asked": len(asked), "sounds_not_started": sum(r["asked_s"] not in started_s for r in asked),
+        "queued_latency_ms": percentiles_ms([r["queued_s"] for r in asked if r["queued_s"] is not None]),
+        "tick_lateness_ms": percentiles_ms([r["late_s"] for r in measured]),
+        # the CPU the measured ticks took, over the time they stand for (ticks x period)
+        "stages_ms": stage, "cpu_percent_of_one_core": 100 * cpu_s / (ticks * period_s),
         "rss_mib": rss, "peak_rss_mib": peak, "skipped_ticks": loop.summary.skipped_ticks,
         "drift": simulated_drift(config.rate.inference_hz),
     }
@@ -230,10 +287,15 @@ def format_report(r: dict[str, Any]) -> str:
         f"walkaid bench live: {r['ticks']} ticks in {r['seconds']:.1f} s at {r['rate_hz']:g} Hz",
         f"  camera  {r['camera']}",
         f"  model   {r['model']}",
-        f"  audio   {r['audio']} (device output latency {r['output_latency_ms']:.1f} ms, not included below)",
+        f"  audio   {r['audio']} ("
+        + ("the backend reports no output latency" if r["output_latency_ms"] is None else
+           f"device output latency {r['output_latency_ms']:.1f} ms, not included below") + ")",
         f"  capture -> sound start  {pct(r['latency_ms'])}   [target p99 <= 50 ms]",
-        f"  tick lateness           {pct(r['tick_lateness_ms'])}",
+        f"  capture -> sound queued {pct(r['queued_latency_ms'])}   (handed to the audio worker)",
+        f"  tick lateness           {pct(r['tick_lateness_ms'])}   (start after due, not counting the wait for a fresh frame)",
     ]
+    if r["sounds_not_started"]:
+        lines.append(f"  {r['sounds_not_started']} of {r['sounds_asked']} sounds asked for never started (dropped as stale or late)")
     for name, d in r["stages_ms"].items():
         lines.append(f"    {name:<11} {pct(d)}")
     drift = r["drift"]
@@ -241,7 +303,8 @@ def format_report(r: dict[str, Any]) -> str:
         f"  CPU     {r['cpu_percent_of_one_core']:.2f}% of one core   [target <= 5%]",
         f"  RSS     {r['rss_mib']:.0f} MiB (peak {r['peak_rss_mib']:.0f} MiB)   [target <= 300 MiB]",
         f"  skipped ticks {r['skipped_ticks']}",
-        f"  simulated hour (virtual clock, random work 0-90% of a period): {drift['ticks']} ticks, "
-        f"{drift['skipped_ticks']} skipped, last tick off schedule by {drift['last_tick_error_s']:.2e} s   [target: no drift]",
+        f"  simulated hour (virtual clock, random work 0-90% of a period): {drift['ticks']} of {drift['due_ticks']} ticks "
+        f"ran, {drift['skipped_ticks']} skipped, the last one {drift['last_tick_error_s']:.2e} s after its due time   "
+        "[target: no drift]",
     ]
     return "\n".join(lines)

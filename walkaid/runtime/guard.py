@@ -398,11 +398,12 @@ def _most_important(plays: list[tuple]) -> tuple:
 
 
 def open_sink(audio_config, origin_s: float | None = None, *, on_event: Callable[[dict], None] | None = None,
-              timeout_s: float = 5.0) -> GuardedSink:
+              timeout_s: float = 5.0, wrap_backend: Callable[[AudioSink], AudioSink] | None = None) -> GuardedSink:
     """The started sink for ``audio.backend``; AudioError when it cannot open (``walkaid run`` refuses).
 
     ``auto`` and the audible names open the audible chain; ``recording`` writes
     ``audio.recording_path`` (default :func:`default_recording_path`) and ``none`` discards.
+    ``wrap_backend`` wraps each backend opened (``walkaid bench live`` times when sounds start).
     """
     backend = audio_config.backend
     if backend == "recording":
@@ -414,6 +415,9 @@ def open_sink(audio_config, origin_s: float | None = None, *, on_event: Callable
         open_backend = NullSink
     else:
         open_backend = audible_chain(audio_config, None if backend == "auto" else backend)
+    if wrap_backend is not None:
+        unwrapped = open_backend
+        open_backend = lambda: wrap_backend(unwrapped())  # noqa: E731
     sink = GuardedSink(open_backend, stall_after_s=audio_config.stall_after_s, reopen_min_s=audio_config.reopen_min_s,
                        reopen_max_s=audio_config.reopen_max_s, on_event=on_event)
     return sink.start(timeout_s)
