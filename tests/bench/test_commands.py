@@ -45,6 +45,10 @@ def test_simulate_table_and_json_file_carry_the_same_figures(tmp_path, capsys):
     assert f"{report['results']['mono']['fps_cpu']:.1f} frames/s" in table[0]
 
 
+SOAK_RANGE = ("--minutes must be at least 0.2 (its two sound stalls and the faults they raise need 12 s) and at most "
+              "10080 (a week)")
+
+
 @pytest.mark.parametrize("argv, message", [
     (["bench", "simulate", "--size", "33"], "--size must be an even number of pixels from 32 to 1024, got 33"),
     (["bench", "simulate", "--frames", "0"], "--frames must be 1 to 1,000,000, got 0"),
@@ -55,8 +59,9 @@ def test_simulate_table_and_json_file_carry_the_same_figures(tmp_path, capsys):
     (["bench", "model", "x.pt", "--frames", "100000000000"], "--frames must be 1 to 1,000,000, got 100000000000"),  # ran for days
     (["bench", "live", "--seconds", "0"], "--seconds must be more than 0 and at most 86400 (a day), got 0"),
     (["bench", "live", "--seconds", "1e9"], "--seconds must be more than 0 and at most 86400 (a day), got 1e+09"),
-    (["bench", "soak", "--minutes", "-1"], "--minutes must be more than 0 and at most 10080 (a week), got -1"),
-    (["bench", "soak", "--minutes", "1e9"], "--minutes must be more than 0 and at most 10080 (a week), got 1e+09"),  # a thread crashed
+    (["bench", "soak", "--minutes", "-1"], f"{SOAK_RANGE}, got -1"),
+    (["bench", "soak", "--minutes", "1e9"], f"{SOAK_RANGE}, got 1e+09"),  # a thread crashed
+    (["bench", "soak", "--minutes", "0.00001"], f"{SOAK_RANGE}, got 1e-05"),  # it measured, then a traceback (an audit)
 ])
 def test_bad_arguments_are_one_line_and_exit_2(argv, message, capsys):
     assert main(argv) == 2
@@ -76,7 +81,7 @@ def test_a_number_that_is_not_finite_is_refused_by_the_parser(argv, capsys):
 def test_soak_refuses_a_bad_model_before_the_sound_output_opens(tmp_path, capsys, caplog):
     (tmp_path / "bad.pt").write_text("not a model")
     caplog.set_level(logging.INFO)
-    assert main(["bench", "soak", "--model", str(tmp_path / "bad.pt"), "--minutes", "0.1"]) == 2
+    assert main(["bench", "soak", "--model", str(tmp_path / "bad.pt"), "--minutes", "0.2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"walkaid: error: {tmp_path / 'bad.pt'}: not a readable model file"), err
     assert not [r for r in caplog.records if r.name.startswith("walkaid.runtime")], caplog.text  # "sound output: ..." came first
@@ -92,5 +97,5 @@ def test_an_existing_json_file_is_refused_before_measuring(tmp_path, capsys):
     assert json.loads((tmp_path / "a" / "new.json").read_text())["bench"] == "preprocess"  # its folder is made
     capsys.readouterr()
     # found by an audit: a trailing slash was refused only after the whole benchmark had run
-    assert main(["bench", "soak", "--minutes", "0.1", "--json", f"{tmp_path / 'soak.json'}/"]) == 2
+    assert main(["bench", "soak", "--minutes", "0.2", "--json", f"{tmp_path / 'soak.json'}/"]) == 2
     assert "ends in '/', a folder's name" in capsys.readouterr().err

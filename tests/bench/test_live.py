@@ -94,7 +94,10 @@ def test_a_short_soak_logs_both_stalls_as_faults(tiny_model, tmp_path, capsys):
     results = report["results"]
     assert report["bench"] == "soak" and report["settings"]["minutes"] == 0.2
     assert results["stalls_injected"] == 2 and results["stalls_logged"] == 2  # each stall is an audio_stall event
-    assert len(results["first_sound_fault_s"]) == 2 and all(math.isfinite(s) for s in results["first_sound_fault_s"])  # ... and a fault
+    # ... and a fault: one that began during it, or, in so short a run, the first stall's still sounding
+    assert [d is not None and math.isfinite(d) or already
+            for d, already in zip(results["first_sound_fault_s"], results["stall_began_in_sound_fault"])] == [True, True]
+    assert results["first_sound_fault_s"][0] is not None and results["stall_began_in_sound_fault"][0] is False
     assert {"on_time_fraction", "lateness_ms", "rss_start_mib", "rss_end_mib", "camera_reconnects"} <= set(results)
     # the fault episodes that ended while SAFE, each answered by "recovered" or cut off (tests/bench/test_soak.py)
     assert {"fault_episodes_ended_safe", "ended_safe_then_cut_off"} <= set(results) and results["ended_safe_unanswered"] >= 0

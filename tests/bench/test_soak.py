@@ -4,6 +4,8 @@ The soak's random frames keep the way UNSAFE, where "recovered" is rightly held 
 played none in 8 fault episodes, which could not tell a broken "recovered" from a suppressed one.
 """
 
+import json
+
 from walkaid.bench.soak import RecoveryTally, format_soak
 from walkaid.runtime.clock import VirtualClock
 from walkaid.runtime.loop import TickRecord
@@ -64,3 +66,35 @@ def test_the_report_prints_the_tally_beside_the_recovered_played():
     line = next(line for line in format_soak(r).splitlines() if line.strip().startswith("recovered:"))
     assert "1 fault episodes ended while the way was SAFE: 0 followed by \"recovered\"" in line
     assert "1 neither" in line and "0 \"recovered\" played" in line
+
+
+def test_each_stall_is_credited_only_with_a_fault_that_began_while_it_lasted():
+    """Found by an audit: the first sound fault after a stall's start was credited to it, even the earlier
+    stall's fault still sounding (a 0.2 s detection), and a stall that raised none gave NaN in the JSON."""
+    from walkaid.bench.soak import sound_fault_delays
+
+    def tick(t_s, fault=None):
+        return {"tick": int(t_s * 10), "t_s": 100.0 + t_s, "fault": fault}
+
+    lost = "sound output lost: a call stalled"
+    events = [tick(1.0), tick(2.6, lost), tick(3.0, lost), {"event": "audio_stall", "t_s": 102.5}, tick(4.2, lost), tick(5.0),
+              tick(8.0), tick(9.5, "camera lost: no frame")]
+    # stall 1 at 2 s: its fault began at 2.6 s; stall 2 at 4 s: the fault then was stall 1's; stall 3 at 8 s: none
+    assert sound_fault_delays(events, 100.0, [2.0, 4.0, 8.0], 1.5) == ([0.6, None, None], [False, True, False])
+
+
+def test_the_report_of_a_run_too_short_to_measure_says_so_and_its_json_has_no_nan(capsys):
+    from walkaid.bench.report import emit, envelope
+
+    r = {"ticks": 0, "seconds": 0.1, "rate_hz": 3.0, "expected_ticks": 0, "skipped_ticks": 0, "model": "m.pt",
+         "on_time_fraction": 0.0, "lateness_ms": {}, "rss_start_mib": None, "rss_end_mib": 101.0, "cpu_percent_of_one_core": 5.0,
+         "flickers": 0, "dropouts": 0, "camera_reconnects": 0, "fault_episodes": 0, "fault_sounds": 0, "recovered_sounds": 0,
+         "hazard_sounds": 0, "stalls_injected": 2, "stalls_logged": 0, "stall_events": 0, "audio_reopened": 0,
+         "first_sound_fault_s": [None, None], "stall_began_in_sound_fault": [False, True], "fault_episodes_ended_safe": 0, "ended_safe_then_recovered": 0,
+         "ended_safe_then_cut_off": 0, "ended_safe_unanswered": 0}
+    table = format_soak(r)
+    assert "no tick ran" in table and "RSS not measured after a warm-up" in table
+    assert "a sound-output fault began after each stall began: none, none (one was already sounding)" in table
+    emit(envelope("soak", {}, {**r, "cpu_percent_of_one_core": float("nan")}), table, "-")
+    text = capsys.readouterr().out
+    assert "NaN" not in text and json.loads(text)["results"]["cpu_percent_of_one_core"] is None

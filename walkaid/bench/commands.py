@@ -14,7 +14,7 @@ from walkaid.resources import shipped_or_given
 
 BENCH_HELP = """\
 Measure and print; nothing here changes a file except --json OUT. Each subcommand prints its
-figures (a table, or one line for simulate and preprocess); --json prints them as JSON instead,
+figures (a table, or a line or two for preprocess and simulate); --json prints them as JSON instead,
 --json OUT writes them there too, as {"bench", "settings", "results", "machine"}
 (docs/architecture.md, "Benchmarks").
 """
@@ -90,6 +90,7 @@ def _config(args: argparse.Namespace):
 MAX_FRAMES = 1_000_000  # a benchmark of more frames is a mistake, not a measurement
 MAX_LIVE_S = 24 * 3600.0  # bench live: a day
 MAX_SOAK_MIN = 7 * 24 * 60.0  # bench soak: a week
+MIN_SOAK_MIN = 0.2  # bench soak: a shorter run has no room for its stalls to be seen as faults
 
 
 def _in_range(name: str, value: float, minimum: float, maximum: float | None = None) -> None:
@@ -127,8 +128,9 @@ def _live(args: argparse.Namespace) -> int:
 def _soak(args: argparse.Namespace) -> int:
     from walkaid.bench.soak import format_soak, run_soak
 
-    if not 0 < args.minutes <= MAX_SOAK_MIN:
-        raise UserError(f"--minutes must be more than 0 and at most {MAX_SOAK_MIN:.0f} (a week), got {args.minutes:g}")
+    if not MIN_SOAK_MIN <= args.minutes <= MAX_SOAK_MIN:
+        raise UserError(f"--minutes must be at least {MIN_SOAK_MIN:g} (its two sound stalls and the faults they raise need "
+                        f"{60 * MIN_SOAK_MIN:.0f} s) and at most {MAX_SOAK_MIN:.0f} (a week), got {args.minutes:g}")
     return _run_loop_bench(args, "soak", {"minutes": args.minutes}, lambda c: run_soak(c, seconds=60 * args.minutes), format_soak)
 
 

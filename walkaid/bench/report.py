@@ -73,7 +73,9 @@ def envelope(bench: str, settings: dict[str, Any], results: dict[str, Any]) -> d
 
 def emit(report: dict[str, Any], table: str, target: str | None) -> None:
     """Print the table (or, for a bare ``--json``, the JSON); write ``--json OUT``."""
-    text = json.dumps(report, indent=1)
+    from walkaid.jsonsafe import json_safe
+
+    text = json.dumps(json_safe(report), indent=1, allow_nan=False)  # a figure not measured is null, never NaN
     if target == STDOUT:
         print(text)
         return

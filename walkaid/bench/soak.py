@@ -193,7 +193,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     loop = Loop(source=source, clock=clock, observers=[EventLogger(event_log), observe],
                 frame_wait_s=frame_wait_s(source, config.rate.inference_hz), watchdog_s=config.rate.watchdog_s, **parts)
     timer = threading.Timer(seconds, loop.stop)
-    usage0 = resource.getrusage(resource.RUSAGE_SELF)
+    usage0, loop_started_s = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
     timer.start()
     try:
         loop.start(config.rate.inference_hz)
@@ -202,13 +202,12 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
         source.close()
         sink.close(clock.now())
     usage1 = resource.getrusage(resource.RUSAGE_SELF)
-    wall_s = time.monotonic() - started_s
+    wall_s = time.monotonic() - loop_started_s  # the loop's own time, the window the CPU and the due ticks are counted in
     rss_end = rss_mib()[0]
     event_log.close()
     events = [json.loads(line) for line in events_path.read_text().splitlines()]
     tmp.cleanup()
     stall_events = [e for e in events if e.get("event") == "audio_stall"]
-    sound_faults = [e for e in events if "tick" in e and (e.get("fault") or "").startswith("sound output lost")]
     stalls_logged = sum(any(at_s <= e["t_s"] - started_s <= at_s + 1.5 for e in stall_events) for at_s in stalls_at_s)
     late = np.asarray(lateness_s)
     summary = loop.summary
@@ -216,13 +215,13 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
         "seconds": wall_s, "ticks": summary.ticks, "rate_hz": config.rate.inference_hz,
         "expected_ticks": int(wall_s * config.rate.inference_hz),
         "skipped_ticks": summary.skipped_ticks, "lateness_ms": percentiles_ms(lateness_s),
-        "on_time_fraction": float(np.mean(late <= ON_TIME_S)) if late.size else 0.0,
-        "rss_start_mib": memory.get("rss_start_mib", float("nan")), "rss_end_mib": rss_end,
+        # a skipped tick was not on time either
+        "on_time_fraction": float(np.sum(late <= ON_TIME_S)) / (late.size + summary.skipped_ticks) if late.size else 0.0,
+        "rss_start_mib": memory.get("rss_start_mib"), "rss_end_mib": rss_end,
         "cpu_percent_of_one_core": 100 * ((usage1.ru_utime - usage0.ru_utime) + (usage1.ru_stime - usage0.ru_stime)) / wall_s,
         "stalls_injected": len(stalls_at_s), "stalls_logged": stalls_logged, "stall_events": len(stall_events),
         "audio_reopened": sum(e.get("event") == "audio_reopened" for e in events),
-        "first_sound_fault_s": [round(min((e["t_s"] - started_s - at_s for e in sound_faults if e["t_s"] - started_s >= at_s), default=float("nan")), 2)
-                                for at_s in stalls_at_s],
+        **dict(zip(("first_sound_fault_s", "stall_began_in_sound_fault"), sound_fault_delays(events, started_s, stalls_at_s, stall_s))),
         "fault_episodes": summary.faults, "fault_sounds": summary.sounds.get("fault", 0),
         "recovered_sounds": summary.sounds.get("recovered", 0),
         "fault_episodes_ended_safe": recoveries.ended_safe, "ended_safe_then_recovered": recoveries.recovered,
@@ -233,15 +232,33 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     }
 
 
+def sound_fault_delays(events: list[dict], started_s: float, stalls_at_s: list[float],
+                       stall_s: float) -> tuple[list[float | None], list[bool]]:
+    """Per stall, the seconds from its start to the onset of a "sound output lost" fault during it
+    (None: no fault began while it lasted), and whether such a fault was already sounding when it
+    began (an earlier stall's: the onset after it is not this stall's detection)."""
+    ticks = [e for e in events if "tick" in e]
+    lost = [(e.get("fault") or "").startswith("sound output lost") for e in ticks]
+    onsets = [e["t_s"] - started_s for e, now, before in zip(ticks, lost, [False] + lost) if now and not before]
+    delays = [next((round(t - at_s, 2) for t in onsets if at_s <= t <= at_s + stall_s), None) for at_s in stalls_at_s]
+    already = [next((was for e, was in zip(reversed(ticks), reversed(lost)) if e["t_s"] - started_s < at_s), False)
+               for at_s in stalls_at_s]
+    return delays, already
+
+
 def format_soak(r: dict[str, Any]) -> str:
-    growth = r["rss_end_mib"] - r["rss_start_mib"]
+    late = r["lateness_ms"]
+    memory = ("RSS not measured after a warm-up (the run was shorter than it)" if r["rss_start_mib"] is None else
+              f"RSS {r['rss_start_mib']:.1f} MiB after the warm-up -> {r['rss_end_mib']:.1f} MiB at the end: "
+              f"growth {r['rss_end_mib'] - r['rss_start_mib']:+.2f} MiB   [target < 5 MiB]")
+    delays = ", ".join(f"{d:g} s" if d is not None else "none (one was already sounding)" if already else "none"
+                       for d, already in zip(r["first_sound_fault_s"], r.get("stall_began_in_sound_fault") or [False] * 2))
     lines = [
         f"walkaid bench soak: {r['ticks']} ticks in {r['seconds']:.0f} s at {r['rate_hz']:g} Hz "
         f"(expected {r['expected_ticks']}), {r['skipped_ticks']} skipped; model {r['model']}",
-        f"  ticks on time (<= {1000 * ON_TIME_S:.0f} ms late): {100 * r['on_time_fraction']:.2f}%   "
-        f"lateness p50 {r['lateness_ms']['p50']:.1f}  p99 {r['lateness_ms']['p99']:.1f}  max {r['lateness_ms']['max']:.1f} ms",
-        f"  RSS {r['rss_start_mib']:.1f} MiB after the warm-up -> {r['rss_end_mib']:.1f} MiB at the end: "
-        f"growth {growth:+.2f} MiB   [target < 5 MiB]",
+        f"  ticks on time (<= {1000 * ON_TIME_S:.0f} ms late; skipped ones are not): {100 * r['on_time_fraction']:.2f}%   "
+        + (f"lateness p50 {late['p50']:.1f}  p99 {late['p99']:.1f}  max {late['max']:.1f} ms" if late else "no tick ran"),
+        f"  {memory}",
         f"  CPU {r['cpu_percent_of_one_core']:.1f}% of one core",
         f"  camera: {r['flickers']} short gaps and {r['dropouts']} drop-outs scheduled, {r['camera_reconnects']} reconnects; "
         f"{r['fault_episodes']} fault episodes, {r['fault_sounds']} fault sounds, {r['recovered_sounds']} recovered "
@@ -250,6 +267,6 @@ def format_soak(r: dict[str, Any]) -> str:
         f"{r['ended_safe_then_recovered']} followed by \"recovered\", {r['ended_safe_then_cut_off']} cut off first by a "
         f"hazard or a new fault, {r['ended_safe_unanswered']} neither   [target 0; {r['recovered_sounds']} \"recovered\" played in all]",
         f"  sound: {r['stalls_injected']} stalls injected, {r['stalls_logged']} logged ({r['stall_events']} audio_stall events, "
-        f"{r['audio_reopened']} reopens); sound-output fault in the log {r['first_sound_fault_s']} s after each stall began",
+        f"{r['audio_reopened']} reopens); a sound-output fault began after each stall began: {delays}",
     ]
     return "\n".join(lines)
