@@ -113,3 +113,17 @@ def test_a_subfolder_that_may_not_be_searched_does_not_hide_what_the_folder_is(t
     monkeypatch.setattr(Path, "is_file", locked)
     with pytest.raises(UserError, match="a folder with no walk.yaml and no images"):
         input_kind(tmp_path / "stick")
+
+
+def test_an_image_folder_plays_in_the_order_its_names_number_the_frames(tmp_path):
+    """Found by an audit: a plain sort played frame10-frame12 right after frame1, so every time in a
+    hazards file or an --exclude named other frames; a Mac's hidden ._frame1.jpg stopped the folder at frame 0."""
+    from walkaid.runtime.inputs import image_frames
+
+    for i in range(1, 13):
+        cv2.imwrite(str(tmp_path / f"frame{i}.png"), np.full((16, 16, 3), i * 10, np.uint8))
+    (tmp_path / "._frame1.png").write_bytes(b"\x00\x05\x16\x07 AppleDouble, not an image")
+    frames = list(image_frames(tmp_path, fps=3.0))
+    assert [int(f.image_bgr[0, 0, 0]) // 10 for f in frames] == list(range(1, 13))
+    assert [f.t_s for f in frames[:3]] == [0.0, 1 / 3, 2 / 3]
+

@@ -6,7 +6,6 @@ there is no speed rule: the folders say which images are positives and which han
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -14,20 +13,13 @@ import numpy as np
 
 from walkaid.data.dataset import SPLITS
 from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_dataset
+from walkaid.data.image_files import image_files, name_order
 from walkaid.data.splits import assign_splits
 from walkaid.errors import UserError, require_folder, utf8_path
 
-_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
-
-
-def _natural_key(path: Path):
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
-
 
 def _images_in(folder: Path) -> list[Path]:
-    if not folder.is_dir():
-        return []
-    return sorted((p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES), key=_natural_key)
+    return image_files(folder) if folder.is_dir() else []
 
 
 def _read_rgb(path: Path, size: int) -> np.ndarray:
@@ -141,7 +133,7 @@ def import_folders(
     for env in envs:
         split = split_of[env]
         files = sorted([(p, 1) for p in _images_in(src / env / "free")] + [(p, 0) for p in _images_in(src / env / "blocked")],
-                       key=lambda item: _natural_key(item[0]))
+                       key=lambda item: name_order(item[0]))
         part = _files_part(len(walks), [[p] for p, _ in files], size, False, -1)
         part.hand_label = np.array([label for _, label in files], np.int8)
         if free_as_positive and split == "train":

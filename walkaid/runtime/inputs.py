@@ -8,7 +8,7 @@ says what is wrong and what is allowed:
 - ``stream``: a URL (``rtsp://...``), opened by OpenCV like a camera;
 - ``device``: an existing ``/dev/...`` path (``/dev/video0``);
 - ``walk``: a recorded walk folder (it holds ``walk.yaml``);
-- ``images``: a folder of images, in name order, timed at ``fps`` (default :data:`IMAGE_FOLDER_FPS`);
+- ``images``: a folder of images, in the order their names number them, timed at ``fps`` (default :data:`IMAGE_FOLDER_FPS`);
 - ``video``: any other file (OpenCV says whether it can decode it when it is opened).
 
 The frame iterators for files (:func:`video_frames`, :func:`image_frames`) live here too, so
@@ -24,10 +24,10 @@ from typing import Iterator
 
 import numpy as np
 
+from walkaid.data.image_files import IMAGE_SUFFIXES, image_files
 from walkaid.data.walk import META_FILE as WALK_META_FILE
 from walkaid.errors import UserError, utf8_path
 
-IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 # A folder of images has no frame rate of its own: it plays at the aid's rate.
 IMAGE_FOLDER_FPS = 3.0
 
@@ -109,11 +109,6 @@ def _holds_walk(folder: Path) -> bool:
         return (folder / WALK_META_FILE).is_file()
     except OSError:  # a subfolder that may not be searched (a USB stick's lost+found)
         return False
-
-
-def image_files(folder: Path) -> list[Path]:
-    """The images of an image folder, in name order."""
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
 
 
 def image_frames(folder: str | Path, fps: float = IMAGE_FOLDER_FPS) -> Iterator[TimedImage]:

@@ -239,7 +239,7 @@ class VideoFileSource(FileSource):
 
 
 class ImageFolderSource(FileSource):
-    """A folder of images played as if it were the camera, ``fps`` apart (in name order)."""
+    """A folder of images played as if it were the camera, ``fps`` apart (in the order their names number them: frame2 before frame10)."""
 
     def __init__(self, path: str | Path, clock: Clock, fps: float = IMAGE_FOLDER_FPS, open_timeout_s: float = 5.0,
                  read_timeout_s: float | None = 0.02):

@@ -1,0 +1,27 @@
+"""The images of a folder, in the order their names number them.
+
+Every reader of an image folder takes its files from here (``walkaid run`` and ``replay`` of a
+folder as a camera, ``adapt``, ``tune``, the dataset importers), so they agree on which files
+are images and in what order: ``frame2.jpg`` before ``frame10.jpg``, as ffmpeg's ``%d`` and most
+cameras number them (a plain sort put ``frame10`` to ``frame19`` after ``frame1``, and every
+time in a hazards file or an ``--exclude`` then named other frames).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"})
+
+
+def name_order(path: Path) -> list:
+    """A sort key: the name's runs of digits compared as numbers, the rest as text."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path.name)]
+
+
+def image_files(folder: Path) -> list[Path]:
+    """The images in ``folder`` (not its subfolders), in :func:`name_order`. A hidden file is not one
+    of them: a Mac copying ``frame1.jpg`` to a USB stick leaves ``._frame1.jpg``, which is no image."""
+    return sorted((p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")
+                   and p.is_file()), key=name_order)
