@@ -553,6 +553,34 @@ def test_an_image_folder_or_a_video_adapts_every_frame_but_the_excluded(tmp_path
     assert adapted["train_frames"] == 90 and adapted["held_out_frames"] == 30  # the last quarter of the 120
 
 
+def test_frames_the_live_loop_would_not_read_are_not_learnt_as_clear_floor(tmp_path, tiny_checkpoint, capsys):
+    """Found by an audit: a covered lens (black frames) or frames too small to read adapted as clear walking,
+    though live the loop holds them (no picture) or calls the camera lost."""
+    import cv2
+
+    from walkaid.modelfile import read_metadata
+
+    rng = np.random.default_rng(2)
+    src = tmp_path / "frames"
+    src.mkdir()
+    for i in range(150):  # frames 40-69 (13.3-23 s) black: the lens covered
+        frame = np.zeros((48, 48, 3), np.uint8) if 40 <= i < 70 else rng.integers(0, 255, (48, 48, 3), dtype=np.uint8)
+        cv2.imwrite(str(src / f"{i:04d}.png"), frame)
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(src), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1", "--no-progress"]) == 0
+    adapted = read_metadata(out)["adapted"]
+    assert adapted["unjudged_frames"] == 30 and adapted["excluded_frames"] == 30 and adapted["excluded_by_caregiver_frames"] == 0
+    assert "30 that the live loop would not read: no picture, or too small to read, 0 not certified" in capsys.readouterr().out
+    tiny = tmp_path / "tiny"
+    tiny.mkdir()
+    for i in range(150):
+        cv2.imwrite(str(tiny / f"{i:04d}.png"), rng.integers(0, 255, (12, 12, 3), dtype=np.uint8))
+    assert main(["adapt", str(tiny), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "t.fp32.pt"), "--steps", "1",
+                 "--no-progress"]) == 2  # nothing the live loop would read is left to learn from
+    assert "after exclusions and 150 of 150 frames the live loop would not read (no picture, or too small)" in capsys.readouterr().err
+    assert not (tmp_path / "t.fp32.pt").exists()
+
+
 def test_a_faster_video_is_taken_as_the_live_loop_takes_it(tmp_path, tiny_checkpoint):
     """Found by a helper: a 30 fps video ran the LSTM and the false-alarm count at 30 Hz, where the live loop
     infers at rate.inference_hz (3 Hz), and "30 s of walking" meant 3 s of it."""

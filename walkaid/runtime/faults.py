@@ -173,7 +173,7 @@ _Y, _X = np.mgrid[0:16, 0:16]
 _PLANE = np.stack([np.ones(256), _X.ravel(), _Y.ravel()], axis=1)  # a + b x + c y over the 16 x 16 cells
 
 
-def _first_blind(lenses: Sequence[tuple[str, np.ndarray]]) -> str | None:
+def first_blind(lenses: Sequence[tuple[str, np.ndarray]]) -> str | None:
     """no_picture's reason for the first (name, lens image) that shows nothing; of several, naming the lens."""
     for name, image in lenses:
         why = no_picture(image)
@@ -197,7 +197,7 @@ class BlindDetector:
 
         ``lenses``: (name, image) of each lens the model reads from this frame; one that shows nothing
         is enough (a stereo pair with one lens covered cannot be read)."""
-        why = _first_blind(lenses)
+        why = first_blind(lenses)
         self.blind_now = why is not None
         if why is None:
             self._blind.restart(None)

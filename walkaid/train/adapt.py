@@ -144,14 +144,15 @@ def parse_time_range(text: str) -> tuple[float, float]:
 
 def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[np.ndarray],
                     settings: AdaptSettings, names: list[str], excluded: int = 0,
-                    clear: list[np.ndarray] | None = None, by_spans: int = 0, spans_files: str = "hazards.csv") -> Positives:
+                    clear: list[np.ndarray] | None = None, by_spans: int = 0, spans_files: str = "hazards.csv",
+                    unjudged: int = 0) -> Positives:
     """Per walk: the kept frames before the cut are learnt from, every frame after it is held out.
 
     The cut is where the last ``holdout_fraction`` of the kept frames begins. ``clear`` marks the
     frames the caregiver did not exclude (default: the kept ones); ``excluded`` counts those the
     caregiver's ranges leave out (the rest of what ``keep`` drops is what the speed rule does not
-    certify; ``by_spans`` of them the walks' ``spans_files`` leave out): a walk mostly excluded is refused,
-    in one line.
+    certify, or ``unjudged`` frames the live loop would not read; ``by_spans`` of them the walks'
+    ``spans_files`` leave out): a walk mostly excluded is refused, in one line.
     """
     clear = clear if clear is not None else keep
     train, holdout, holdout_t, holdout_clear, before, before_clear, before_t = [], [], [], [], [], [], []
@@ -181,8 +182,9 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
             holdout_walk.append(w)
     n_train = sum(len(a) for a in train)
     if n_train < settings.min_positives or not holdout:
+        unread = f" and {unjudged} of {frames} frames the live loop would not read (no picture, or too small)" if unjudged else ""
         raise UserError(f"{', '.join(names)}: {n_train} frames to learn from and {sum(len(h) for h in holdout)} held out, "
-                        f"after exclusions; adaptation needs at least {settings.min_positives} and some held out "
+                        f"after exclusions{unread}; adaptation needs at least {settings.min_positives} and some held out "
                         f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
     return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear, before_t,

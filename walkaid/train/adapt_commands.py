@@ -140,13 +140,16 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     after_fa = next(r for r in summary["offset_sweep"] if r["logit_offset"] == summary["logit_offset"])
     by_spans = summary["excluded_by_spans_frames"]
     whose = "walks'" if len(summary["walks"]) > 1 else "walk's"
-    uncertified = summary["excluded_frames"] - summary["excluded_by_caregiver_frames"]
+    unjudged = summary.get("unjudged_frames", 0)
+    uncertified = summary["excluded_frames"] - summary["excluded_by_caregiver_frames"] - unjudged
     train, held = summary["train_frames"], summary["held_out_frames"]
     lines.append(f"adapted on {train} frames of {len(summary['walks'])} walk(s), {info['steps']} steps in {info['elapsed_s']:.0f} s. "
                  f"Of the {summary['frames']} frames, {train} were learnt from, {summary['frames'] - train - held} before the "
                  f"held-out part left out and the last {held} held out; {summary['excluded_frames']} were left out in all "
                  f"({summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
                  + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["spans_files"] else "")
+                 + (f"{unjudged} that the live loop would not read: no picture, or too small to read, "
+                    if unjudged else "")
                  + f"{uncertified} not certified by the speed rule)")
     c = summary["output_calibration"]
     lines.append(f"output not calibrated: {c['skipped']}" if "skipped" in c else
@@ -256,6 +259,7 @@ class _WalkFrames:
     clear: list = field(default_factory=list)
     names: list[str] = field(default_factory=list)
     excluded: int = 0  # frames left out by --exclude or the walk's spans
+    unjudged: int = 0  # frames left out besides: the live loop would hold them (no picture, or too small to read)
     by_spans: int = 0  # of which by hazards.csv / truth.csv
     spans_sha256: list[str] = field(default_factory=list)  # of each walk's spans file, per walk that has one
     spans_names: list[str] = field(default_factory=list)
@@ -269,13 +273,24 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     import numpy as np
 
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import STEREO_CHANNELS, Preprocessor, frame_layout
+    from walkaid.data.fisheye import STEREO_CHANNELS, Preprocessor, frame_layout, lens_rect, model_lenses
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
     from walkaid.errors import UserError
     from walkaid.replay.inputs import open_input
     from walkaid.replay.metrics import clear_walking
     from walkaid.replay.replay import walk_config
+    from walkaid.runtime.faults import first_blind
+    from walkaid.runtime.loop import MIN_FRAME_SIDE_PX
+
+    min_side_px = max(MIN_FRAME_SIDE_PX, cfg.image_size // 2)  # as the live loop refuses a frame
+
+    def judged(image, lenses) -> bool:
+        """Would the live loop read this frame? Not one too small, or whose lens shows nothing (a cap, darkness)."""
+        if min(image.shape[:2]) < min_side_px:
+            return False
+        rects = ((lens, lens_rect(lens, image.shape[:2])) for lens in lenses)
+        return first_blind([(lens, image[y0 : y0 + h, x0 : x0 + w]) for lens, (x0, y0, w, h) in rects]) is None
 
     read = _WalkFrames()
     for walk_path in walks:
@@ -285,7 +300,8 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             raise UserError(f"{walk_path}: a {walk.meta.layout} walk, but the model reads "
                             f"{'stereo pairs' if cfg.channels == STEREO_CHANNELS else 'one lens'} ({cfg.channels} channels)")
         fisheye = walk_config(config, replay_input).fisheye
-        pre, rows, t_s = None, [], []
+        lenses = model_lenses(fisheye.lens, frame_layout(cfg.channels))
+        pre, rows, t_s, seen = None, [], [], []
         period_s, next_t_s = 1.0 / config.rate.inference_hz, -math.inf
         for frame in replay_input.frames():
             if frame.t_s < next_t_s - 1e-6:  # a faster video, as the live loop takes it: one frame per tick
@@ -297,6 +313,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
                                    view=view)
             rows.append(pre.to_uint8(frame.image_bgr))
             t_s.append(frame.t_s)
+            seen.append(judged(frame.image_bgr, lenses))
         if not rows:
             raise UserError(f"{walk_path}: no frames")
         t = np.asarray(t_s, np.float64)
@@ -314,6 +331,9 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             read.spans_names.append(spans_file)
         read.excluded += int((~k).sum())
         read.clear.append(k.copy())  # what the caregiver calls clear walking
+        unjudged = k & ~np.asarray(seen)  # no clear floor to learn: the live loop holds such a frame, never reads it
+        read.unjudged += int(unjudged.sum())
+        k &= ~unjudged
         if walk is not None and np.isfinite(walk.telemetry["speed_mps"]).all():
             k &= speed_rule(walk.telemetry)[: len(k)]
         read.images.append(np.stack(rows))
@@ -401,7 +421,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     read = _read_walks(walks, config, cfg, view, excludes, use_simulator_truth)
     names = read.names
     positives = adapt.split_positives(read.images, read.times, read.keep, settings, names, read.excluded, read.clear,
-                                      by_spans=read.by_spans, spans_files=" and ".join(sorted(set(read.spans_names))))
+                                      by_spans=read.by_spans, spans_files=" and ".join(sorted(set(read.spans_names))),
+                                      unjudged=read.unjudged)
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written; named by the
     # checkpoint, so home.fp32.pt takes up the fine-tuning of a home.int8.pt whose int8 export was refused)
@@ -427,6 +448,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     summary = {
         "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
         "excluded_by_caregiver_frames": read.excluded, "excluded_by_spans_frames": read.by_spans,
+        "unjudged_frames": read.unjudged,
         "spans_files": sorted(set(read.spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
         "from_checkpoint": str(source), "settings": asdict(settings), "invgen_lambda": settings.lam,
