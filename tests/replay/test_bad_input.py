@@ -82,6 +82,24 @@ def test_an_image_folder_replays(tmp_path, tiny_model):
     assert sorted(p.name for p in folder.iterdir()) == before
 
 
+def test_a_hazards_file_in_an_image_folder_is_refused_not_ignored(tmp_path, tiny_model, capsys):
+    """Found by an audit: replay scored nothing, tune said there was no hazards.csv, and adapt learnt the
+    hazard it names as clear floor (tests/train/test_adapt.py): an image folder's frames have no recorded times."""
+    folder = tmp_path / "images"
+    folder.mkdir()
+    rng = np.random.default_rng(1)
+    for i in range(6):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), rng.integers(0, 255, (40, 40, 3), dtype=np.uint8))
+    (folder / "hazards.csv").write_text("start_s,end_s,what\n0.5,1.5,bin\n")
+    for argv in (["replay", str(folder), "--out", str(tmp_path / "r"), "--model", str(tiny_model), "--no-video"],
+                 ["tune", "--walks", str(folder), "--out", str(tmp_path / "t.yaml"), "--model", str(tiny_model)]):
+        assert main(argv) == 2, argv
+        err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("walkaid:")]
+        assert len(err) == 1 and "hazards.csv: a hazards file is read only in a recorded walk folder" in err[0], (argv, err)
+        assert f"walkaid run --camera {folder} --record WALK" in err[0]
+    assert not any((tmp_path / name).exists() for name in ("r", "t.yaml"))
+
+
 def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp_path, sim_walk, capsys):
     from walkaid.export.frames import generated_frames
     from walkaid.export.script import export_model

@@ -581,6 +581,20 @@ def test_frames_the_live_loop_would_not_read_are_not_learnt_as_clear_floor(tmp_p
     assert not (tmp_path / "t.fp32.pt").exists()
 
 
+def test_a_hazards_file_in_an_image_folder_is_refused_not_learnt_as_clear_floor(tmp_path, tiny_checkpoint, capsys):
+    import cv2
+
+    folder = tmp_path / "images"
+    folder.mkdir()
+    for i in range(150):
+        cv2.imwrite(str(folder / f"{i:04d}.png"), np.random.default_rng(i).integers(0, 255, (48, 48, 3), dtype=np.uint8))
+    (folder / "hazards.csv").write_text("start_s,end_s,what\n12.5,16.0,bin\n")
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(folder), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1", "--no-progress"]) == 2
+    assert "hazards.csv: a hazards file is read only in a recorded walk folder" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_a_faster_video_is_taken_as_the_live_loop_takes_it(tmp_path, tiny_checkpoint):
     """Found by a helper: a 30 fps video ran the LSTM and the false-alarm count at 30 Hz, where the live loop
     infers at rate.inference_hz (3 Hz), and "30 s of walking" meant 3 s of it."""

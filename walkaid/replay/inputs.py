@@ -151,6 +151,12 @@ def _open_video(path: Path, fps: float | None) -> ReplayInput:
 
 
 def _open_images(path: Path, fps: float) -> ReplayInput:
+    from walkaid.data.hazard_spans import HAZARDS_FILE
+
+    if (path / HAZARDS_FILE).exists():  # replay, tune and adapt would each ignore it: the hazard scored, learnt as clear
+        raise UserError(f"{path / HAZARDS_FILE}: a hazards file is read only in a recorded walk folder (walk.yaml), whose "
+                        f"frames carry the times it names; in a folder of images it would be ignored. Record the images as "
+                        f"a walk first (walkaid run --camera {path} --record WALK) and put {HAZARDS_FILE} in WALK")
     count = len(image_files(path))
     return ReplayInput(path=path, kind="images", fps=fps, frame_count=count, first_t_s=0.0,
                        duration_s=count / fps, walk=None, frames=lambda: image_frames(path, fps))
