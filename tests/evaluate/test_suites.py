@@ -306,6 +306,17 @@ def test_a_real_tree_with_bad_flags_is_refused_before_any_training(tmp_path, cap
     assert not (tmp_path / "out").exists() and (tmp_path / "a-file").read_text() == "kept"
 
 
+def test_an_environment_without_blocked_images_is_named_before_any_training(tmp_path, capsys):
+    """Found by an audit: the import took it, a first fold trained for minutes, then the next fold's
+    classifier failed on a scratch folder, never naming e3/blocked."""
+    tree = make_image_tree(tmp_path / "tree", {"a": (12, 12), "b": (12, 12), "c": (12, 0)}, size=32)
+    assert main(["evaluate", "real", "--data", str(tree), "--folds", "2", "--gan-steps", "1", "--work", str(tmp_path / "work"),
+                 "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{tree / 'c'}: no blocked/ images" in err[0], err
+    assert not (tmp_path / "out").exists() and not list((tmp_path / "work").rglob("*.ckpt"))
+
+
 def test_a_work_folder_walkaid_did_not_make_is_left_alone(tmp_path, capsys):
     """--work's folds are replaced on every run: only in a folder this suite made."""
     tree = make_image_tree(tmp_path / "tree", {"a": (12, 12), "b": (12, 12), "c": (12, 12), "d": (12, 12)}, size=32)

@@ -68,6 +68,7 @@ def read_environments(src: Path, size: int, work: Path, seed: int, name: str = "
     from walkaid.data.importers import import_folders
 
     require_folder(src, "<env>/free/*.jpg and <env>/blocked/*.jpg")
+    require_both_classes(src)
     imported = work / name
     if imported.exists():
         shutil.rmtree(imported)
@@ -81,6 +82,19 @@ def read_environments(src: Path, size: int, work: Path, seed: int, name: str = "
             rows = np.flatnonzero(np.asarray(s.walk) == w)
             envs[names[int(w)]] = {"images": np.asarray(s.images[rows]), "labels": np.asarray(s.hand_label[rows]).astype(np.int8)}
     return dict(sorted(envs.items())), ds.fingerprint
+
+
+def require_both_classes(src: Path) -> None:
+    """Every environment of ``src`` holds free/ and blocked/ images (each is scored on both, and trains the
+    classifier of the folds that do not test it); one line naming the first that does not, before any import."""
+    from walkaid.data.image_files import image_files
+
+    for env in sorted(p for p in src.iterdir() if p.is_dir()):
+        has = {cls: (env / cls).is_dir() and bool(image_files(env / cls)) for cls in ("free", "blocked")}
+        if any(has.values()) and not all(has.values()):
+            missing = next(cls for cls, found in has.items() if not found)
+            raise UserError(f"{env}: no {missing}/ images (every environment is scored on free and blocked images and trains "
+                            f"the folds that do not test it: give it both, or move it out of {src})")
 
 
 def make_folds(envs: dict[str, dict], k: int, seed: int) -> list[dict[str, list[str]]]:
