@@ -373,3 +373,20 @@ def test_an_import_source_that_is_a_file_is_named_a_file(tmp_path, capsys, comma
     assert main(["dataset", command, str(tmp_path / "notes.txt"), "--out", str(tmp_path / "ds")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{tmp_path / 'notes.txt'}: a file, not a folder (expected" in err[0]
+
+
+def test_import_folders_takes_the_central_square_of_a_wide_image_as_the_live_loop_does(tmp_path):
+    """Found by an audit: a 640x480 frame was stretched to a square (its circle an ellipse), where the live
+    loop takes the square of the shorter side about the centre."""
+    import cv2
+
+    src = tmp_path / "wide"
+    for e in range(3):
+        for cls in ("free", "blocked"):
+            (src / f"env{e}" / cls).mkdir(parents=True)
+            image = np.zeros((48, 64, 3), np.uint8)
+            image[:, 8:56] = 200  # the central 48 x 48 square bright, 8 px of black each side
+            cv2.imwrite(str(src / f"env{e}" / cls / "0.png"), image)
+    assert main(["dataset", "import-folders", str(src), "--out", str(tmp_path / "ds"), "--size", "16", "--no-progress"]) == 0
+    images = np.concatenate([s.images for s in load_dataset(tmp_path / "ds").splits.values()])
+    assert len(images) == 6 and (images == 200).all()  # stretched, the outer columns were dark

@@ -127,3 +127,20 @@ def test_an_image_folder_plays_in_the_order_its_names_number_the_frames(tmp_path
     assert [int(f.image_bgr[0, 0, 0]) // 10 for f in frames] == list(range(1, 13))
     assert [f.t_s for f in frames[:3]] == [0.0, 1 / 3, 2 / 3]
 
+
+
+def test_a_jpeg_cut_short_is_one_line_naming_it_not_a_frame_half_grey(tmp_path):
+    """Found by an audit: OpenCV decodes a truncated JPEG with its missing rows grey, and the model read it."""
+    from walkaid.runtime.inputs import image_frames
+
+    rng = np.random.default_rng(0)
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"{i}.jpg"), rng.integers(0, 255, (64, 64, 3), dtype=np.uint8))
+    whole = (tmp_path / "1.jpg").read_bytes()
+    (tmp_path / "1.jpg").write_bytes(whole[: len(whole) * 8 // 10])
+    frames = image_frames(tmp_path)
+    assert next(frames).index == 0
+    with pytest.raises(UserError, match=r"1\.jpg: a JPEG cut short \(it ends before its end marker"):
+        next(frames)
+    (tmp_path / "1.jpg").write_bytes(whole + b"\x00" * 100)  # padding after the end marker is a whole image
+    assert [f.index for f in image_frames(tmp_path)] == [0, 1, 2]

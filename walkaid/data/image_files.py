@@ -12,6 +12,10 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
+
+from walkaid.errors import UserError, utf8_path
+
 IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"})
 
 
@@ -25,3 +29,24 @@ def image_files(folder: Path) -> list[Path]:
     of them: a Mac copying ``frame1.jpg`` to a USB stick leaves ``._frame1.jpg``, which is no image."""
     return sorted((p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")
                    and p.is_file()), key=name_order)
+
+
+JPEG_SUFFIXES = frozenset({".jpg", ".jpeg"})
+JPEG_END = b"\xff\xd9"  # the end-of-image marker; inside a JPEG's coded data 0xFF is never followed by 0xD9
+JPEG_TAIL_BYTES = 4096  # how far before the file's end the marker may lie (some writers pad after it)
+
+
+def read_image(path: Path) -> np.ndarray:
+    """The image as BGR uint8; UserError, naming the file, for one that cannot be read or a JPEG cut short
+    (OpenCV decodes those with their missing rows grey, and a model reads them as a view)."""
+    import cv2
+
+    image = cv2.imread(utf8_path(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise UserError(f"{path}: cannot read the image (damaged or not an image)")
+    if path.suffix.lower() in JPEG_SUFFIXES:
+        with open(path, "rb") as f:
+            f.seek(max(0, path.stat().st_size - JPEG_TAIL_BYTES))
+            if JPEG_END not in f.read():
+                raise UserError(f"{path}: a JPEG cut short (it ends before its end marker: copied or written only in part)")
+    return image

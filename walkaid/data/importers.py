@@ -13,9 +13,9 @@ import numpy as np
 
 from walkaid.data.dataset import SPLITS
 from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_dataset
-from walkaid.data.image_files import image_files, name_order
+from walkaid.data.image_files import image_files, name_order, read_image
 from walkaid.data.splits import assign_splits
-from walkaid.errors import UserError, require_folder, utf8_path
+from walkaid.errors import UserError, require_folder
 
 
 def _images_in(folder: Path) -> list[Path]:
@@ -23,12 +23,14 @@ def _images_in(folder: Path) -> list[Path]:
 
 
 def _read_rgb(path: Path, size: int) -> np.ndarray:
-    """uint8 (size, size, 3) RGB from an image file (area-resized if needed)."""
+    """uint8 (size, size, 3) RGB from an image file: its central square (as the live loop takes a frame's
+    lens, half the shorter side about the centre, never stretched), area-resized if needed."""
     import cv2
 
-    image = cv2.imread(utf8_path(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise UserError(f"{path}: not a readable image")
+    image = read_image(path)
+    h, w = image.shape[:2]
+    side = min(h, w)
+    image = image[(h - side) // 2 : (h - side) // 2 + side, (w - side) // 2 : (w - side) // 2 + side]
     if image.shape[:2] != (size, size):
         interpolation = cv2.INTER_AREA if min(image.shape[:2]) >= size else cv2.INTER_LINEAR
         image = cv2.resize(image, (size, size), interpolation=interpolation)

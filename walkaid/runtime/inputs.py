@@ -24,9 +24,9 @@ from typing import Iterator
 
 import numpy as np
 
-from walkaid.data.image_files import IMAGE_SUFFIXES, image_files
+from walkaid.data.image_files import IMAGE_SUFFIXES, image_files, read_image
 from walkaid.data.walk import META_FILE as WALK_META_FILE
-from walkaid.errors import UserError, utf8_path
+from walkaid.errors import UserError
 
 # A folder of images has no frame rate of its own: it plays at the aid's rate.
 IMAGE_FOLDER_FPS = 3.0
@@ -113,13 +113,9 @@ def _holds_walk(folder: Path) -> bool:
 
 def image_frames(folder: str | Path, fps: float = IMAGE_FOLDER_FPS) -> Iterator[TimedImage]:
     """The images of ``folder`` as frames ``fps`` apart; UserError for an unreadable image or a size change."""
-    import cv2
-
     shape = None
     for index, file in enumerate(image_files(Path(folder))):
-        image = cv2.imread(utf8_path(file), cv2.IMREAD_COLOR)
-        if image is None:
-            raise UserError(f"{file}: cannot read the image (damaged or not an image)")
+        image = read_image(file)
         if shape is None:
             shape = image.shape
         elif image.shape != shape:
