@@ -209,3 +209,16 @@ def test_find_circle_says_a_missing_file_or_a_folder_is_one(tmp_path, capsys):
                       (tmp_path / "junk.png", "not a readable image")):
         assert main(["dataset", "find-circle", str(arg)]) == 2
         assert capsys.readouterr().err.strip().splitlines() == [f"walkaid: error: {arg}: {line}"]
+
+
+def test_a_frame_of_another_channel_count_or_bit_depth_is_named_for_what_it_is():
+    """Found by an audit: a grey or BGRA frame was called a changed resolution, and a 16-bit frame went
+    through to the network with inputs up to 427 instead of [-1, 1]."""
+    pre = Preprocessor(FisheyeConfig(), (48, 64), 32)
+    for frame, message in ((np.zeros((48, 64), np.uint8), r"frame has 1 channel \(grey\); the model reads colour frames of 3"),
+                           (np.zeros((48, 64, 4), np.uint8), "frame has 4 channels; the model reads colour frames of 3"),
+                           (np.zeros((48, 64, 3), np.uint16), "frame is uint16; the model reads 8-bit frames"),
+                           (np.zeros((40, 64, 3), np.uint8), r"the preprocessor was built for 48x64x3 \(camera resolution")):
+        with pytest.raises(UserError, match=message):
+            pre.to_uint8(frame)
+    assert pre.to_uint8(np.zeros((48, 64, 3), np.uint8)).shape == (32, 32, 3)

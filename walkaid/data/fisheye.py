@@ -231,7 +231,13 @@ class Preprocessor:
 
     def to_uint8(self, frame_bgr: np.ndarray) -> np.ndarray:
         """uint8 (S, S, C) RGB; C = 3 (mono) or 6 (stereo: left RGB, right RGB)."""
-        if frame_bgr.shape[:2] != self.frame_shape or frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
+        if frame_bgr.ndim != 3 or frame_bgr.shape[2] != 3:
+            has = ("1 channel (grey)" if frame_bgr.ndim == 2 else f"{frame_bgr.shape[2]} channels" if frame_bgr.ndim == 3
+                   else f"the shape {frame_bgr.shape}")
+            raise UserError(f"frame has {has}; the model reads colour frames of 3 channels (BGR)")
+        if frame_bgr.dtype != np.uint8:
+            raise UserError(f"frame is {frame_bgr.dtype}; the model reads 8-bit frames (uint8, 0-255 per channel)")
+        if frame_bgr.shape[:2] != self.frame_shape:
             raise UserError(
                 f"frame is {frame_bgr.shape}, the preprocessor was built for "
                 f"{self.frame_shape[0]}x{self.frame_shape[1]}x3 (camera resolution changed?)"
