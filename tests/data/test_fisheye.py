@@ -39,6 +39,14 @@ def test_circle_finder_clipped_by_frame():
     assert abs(fx - 150) < 3 and abs(fy - 100) < 3 and abs(fr - 115) < 3
 
 
+def test_circle_finder_refuses_a_picture_with_no_circle_edge():
+    """Found by an audit: a rectilinear photo (bright to its border) got the frame's enclosing circle, printed
+    ready to paste into the config as the lens."""
+    frame = _disc_frame(200, 300, 150, 100, 1000)  # a "circle" far larger than the frame: bright all round
+    with pytest.raises(UserError, match="no fisheye circle edge inside the image: the bright region reaches its border"):
+        find_fisheye_circle(frame)
+
+
 def test_circle_finder_refuses_a_dark_image():
     with pytest.raises(UserError):
         find_fisheye_circle(np.zeros((64, 64, 3), np.uint8))

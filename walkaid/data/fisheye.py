@@ -348,15 +348,15 @@ def find_fisheye_circle(frame_bgr: np.ndarray, threshold: int | None = None) -> 
     hull = cv2.convexHull(contour)[:, 0, :].astype(np.float64)  # (K, 2) x, y
     margin = 2
     inner = hull[(hull[:, 0] > margin) & (hull[:, 0] < w - 1 - margin) & (hull[:, 1] > margin) & (hull[:, 1] < h - 1 - margin)]
-    if len(inner) >= 8:
-        # Kasa fit: x^2 + y^2 = a x + b y + c
-        A = np.column_stack([inner[:, 0], inner[:, 1], np.ones(len(inner))])
-        rhs = (inner**2).sum(axis=1)
-        (a, b, c), *_ = np.linalg.lstsq(A, rhs, rcond=None)
-        cx, cy = a / 2, b / 2
-        radius = math.sqrt(max(c + cx**2 + cy**2, 0.0))
-    else:
-        (cx, cy), radius = cv2.minEnclosingCircle(hull.astype(np.float32))
+    if len(inner) < 8:  # its enclosing circle would be the frame's own, pasted into a config as the lens
+        raise UserError("no fisheye circle edge inside the image: the bright region reaches its border all round "
+                        "(not a fisheye picture, or a circle larger than the frame: set fisheye.radius_px by hand)")
+    # Kasa fit: x^2 + y^2 = a x + b y + c
+    A = np.column_stack([inner[:, 0], inner[:, 1], np.ones(len(inner))])
+    rhs = (inner**2).sum(axis=1)
+    (a, b, c), *_ = np.linalg.lstsq(A, rhs, rcond=None)
+    cx, cy = a / 2, b / 2
+    radius = math.sqrt(max(c + cx**2 + cy**2, 0.0))
     # The fitted edge is the last bright pixel; the circle's edge lies half a pixel beyond.
     return float(cx), float(cy), float(radius + 0.5)
 
