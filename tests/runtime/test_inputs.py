@@ -144,3 +144,35 @@ def test_a_jpeg_cut_short_is_one_line_naming_it_not_a_frame_half_grey(tmp_path):
         next(frames)
     (tmp_path / "1.jpg").write_bytes(whole + b"\x00" * 100)  # padding after the end marker is a whole image
     assert [f.index for f in image_frames(tmp_path)] == [0, 1, 2]
+
+
+def test_a_video_is_timed_by_its_frames_stamps_where_its_rate_varies(tmp_path, monkeypatch):
+    """Found by an audit: a phone's variable-rate video was timed by its nominal rate, frame 30 at 2.5 s
+    where it was shown at 1.0 s, so hazards.csv and --exclude seconds named other frames."""
+    from walkaid.runtime import inputs
+
+    stamps_ms = [0.0, 33.3, 66.7, 100.0, 233.3, 366.7, 366.7, 500.0]  # 30 fps, then 7.5 fps; one stamp repeated
+
+    class VariableRate:
+        def __init__(self, _path):
+            self.i = -1
+
+        def isOpened(self):
+            return True
+
+        def get(self, prop):
+            return {cv2.CAP_PROP_FPS: 12.0, cv2.CAP_PROP_FRAME_COUNT: len(stamps_ms)}.get(prop, stamps_ms[max(self.i, 0)])
+
+        def read(self):
+            self.i += 1
+            return (True, np.zeros((8, 8, 3), np.uint8)) if self.i < len(stamps_ms) else (False, None)
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(cv2, "VideoCapture", VariableRate)
+    times = [round(f.t_s, 4) for f in inputs.video_frames(tmp_path / "phone.mp4")]
+    assert times == [0.0, 0.0333, 0.0667, 0.1, 0.2333, 0.3667, round(0.3667 + 1 / 12, 4), 0.5]
+    assert [round(f.t_s, 4) for f in inputs.video_frames(tmp_path / "phone.mp4", fps=3.0)] == [round(i / 3, 4) for i in range(8)]
+    stamps_ms[:] = [0.0] * 8  # no stamps: the nominal rate
+    assert [round(f.t_s, 4) for f in inputs.video_frames(tmp_path / "phone.mp4")] == [round(i / 12, 4) for i in range(8)]

@@ -17,6 +17,7 @@ The frame iterators for files (:func:`video_frames`, :func:`image_frames`) live 
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,7 +125,9 @@ def image_frames(folder: str | Path, fps: float = IMAGE_FOLDER_FPS) -> Iterator[
 
 
 def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedImage]:
-    """Decode a video file frame by frame, timed by its frame rate (``fps`` overrides it).
+    """Decode a video file frame by frame, each at its own time stamp in the file (a phone's video has a
+    frame rate that varies: its nominal rate would put the frames seconds off), or by its frame rate where
+    the file has no usable stamps; ``fps`` times them at that rate instead.
 
     Raises UserError (one line naming the file) when it cannot be opened, when a frame's size
     changes, and when it ends before the frame count its container declares (truncated), so
@@ -139,7 +142,7 @@ def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedIm
             raise UserError(f"{path}: cannot open the video (truncated, or not a video OpenCV can read)")
         rate = float(fps or capture.get(cv2.CAP_PROP_FPS) or 30.0)
         count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
-        shape = None
+        shape, t_s, first_s, stamped = None, 0.0, 0.0, False
         while True:
             ok, image = capture.read()
             if not ok or image is None:
@@ -148,7 +151,16 @@ def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedIm
                 shape = image.shape
             elif image.shape != shape:
                 raise UserError(f"{path}: frame {index} is {image.shape[1]}x{image.shape[0]}, the first was {shape[1]}x{shape[0]}")
-            yield TimedImage(index, index / rate, image)
+            stamp_s = capture.get(cv2.CAP_PROP_POS_MSEC) / 1000.0  # the frame just read (FFmpeg's backend)
+            if index == 0:
+                first_s = stamp_s if math.isfinite(stamp_s) else 0.0
+            elif index == 1:  # a file, or a backend, without stamps says 0 here: its frame rate times it all
+                stamped = fps is None and math.isfinite(stamp_s) and stamp_s > first_s
+            if not stamped:
+                t_s = index / rate
+            elif index:  # a stamp that does not move on (a damaged file) puts the frame a period after the last
+                t_s = stamp_s - first_s if math.isfinite(stamp_s) and stamp_s - first_s > t_s else t_s + 1.0 / rate
+            yield TimedImage(index, t_s, image)
             index += 1
     finally:
         capture.release()
