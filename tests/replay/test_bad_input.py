@@ -100,6 +100,39 @@ def test_a_hazards_file_in_an_image_folder_is_refused_not_ignored(tmp_path, tiny
     assert not any((tmp_path / name).exists() for name in ("r", "t.yaml"))
 
 
+def test_a_damaged_first_frame_is_refused_before_force_clears_the_earlier_report(tmp_path, tiny_model, capsys):
+    """Found by an audit: --force cleared a good earlier report, then the first image failed to decode."""
+    folder = tmp_path / "images"
+    folder.mkdir()
+    (folder / "000.jpg").write_bytes(b"not a jpeg")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text('{"kept": true}')
+    argv = ["replay", str(folder), "--out", str(out), "--model", str(tiny_model), "--no-video", "--force"]
+    assert main(argv) == 2
+    assert "000.jpg: cannot read the image" in capsys.readouterr().err
+    assert (out / "summary.json").read_text() == '{"kept": true}'
+
+
+def test_frames_that_are_no_fisheyes_view_are_warned_of(tmp_path, tiny_model, caplog):
+    """Found by an audit: a rectilinear camera's frames (lit to their corners, where a fisheye sees nothing)
+    replayed and adapted without a word."""
+    folder = tmp_path / "images"
+    folder.mkdir()
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[0:40, 0:40]
+    circle = np.hypot(xx - 19.5, yy - 19.5) <= 20
+    for i in range(3):
+        cv2.imwrite(str(folder / f"{i}.png"), rng.integers(60, 255, (40, 40, 3), dtype=np.uint8))
+    run_replay(folder, tmp_path / "o1", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
+    assert "of the frame outside the fisheye circle is lit, where a fisheye sees nothing" in caplog.text
+    caplog.clear()
+    for i in range(3):  # the same, seen through a fisheye: dark outside its circle
+        cv2.imwrite(str(folder / f"{i}.png"), rng.integers(60, 255, (40, 40, 3), dtype=np.uint8) * circle[..., None])
+    run_replay(folder, tmp_path / "o2", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
+    assert "outside the fisheye circle" not in caplog.text
+
+
 def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp_path, sim_walk, capsys):
     from walkaid.export.frames import generated_frames
     from walkaid.export.script import export_model

@@ -194,6 +194,44 @@ def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str
     return _LensMaps(map1, map2, k)
 
 
+SURROUND_GREY = 48  # brighter than this (of 255), a pixel outside the fisheye's circle sees something
+SURROUND_LIT_SHARE = 0.25  # real fisheye frames: 0%; rectilinear photos 41-100%; a dual-fisheye frame read as one lens: 40%
+SURROUND_MARGIN = 1.06  # the surround begins this far out (times the radius): a circle a little off is no mismatch
+
+
+def surround_lit_share(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: Literal["mono", "stereo-sbs"] = "mono") -> float | None:
+    """The share of the frame outside the configured fisheye circle (within the circle's square) that is lit,
+    the largest of the lenses the model reads; None where the circle leaves no such surround in the frame.
+
+    A fisheye sees nothing there: a lit surround means frames of another camera (a rectilinear one, a
+    dual fisheye read as one lens, a circle set in the wrong place) than the model was trained on.
+    """
+    gray = frame_bgr.max(axis=2) if frame_bgr.ndim == 3 else frame_bgr
+    shares = []
+    for lens in model_lenses(cfg.lens, layout):
+        lx, ly, lw, lh = lens_rect(lens, gray.shape[:2])
+        cx = cfg.center_x_px if cfg.center_x_px is not None else (lw - 1) / 2
+        cy = cfg.center_y_px if cfg.center_y_px is not None else (lh - 1) / 2
+        radius = cfg.radius_px if cfg.radius_px is not None else min(lw, lh) / 2
+        yy, xx = np.mgrid[0:lh, 0:lw]
+        dx, dy = xx - cx, yy - cy
+        surround = (np.abs(dx) <= radius) & (np.abs(dy) <= radius) & (np.hypot(dx, dy) > SURROUND_MARGIN * radius)
+        if surround.sum() >= 0.01 * lw * lh:
+            shares.append(float((gray[ly : ly + lh, lx : lx + lw][surround] > SURROUND_GREY).mean()))
+    return max(shares) if shares else None
+
+
+def surround_warning(frames_bgr: list[np.ndarray], cfg: FisheyeConfig, layout: Literal["mono", "stereo-sbs"] = "mono") -> str | None:
+    """Words for frames whose surround is lit (the median of :func:`surround_lit_share` over them), or None."""
+    shares = [s for s in (surround_lit_share(f, cfg, layout) for f in frames_bgr) if s is not None]
+    if not shares or float(np.median(shares)) <= SURROUND_LIT_SHARE:
+        return None
+    return (f"{float(np.median(shares)):.0%} of the frame outside the fisheye circle is lit, where a fisheye sees "
+            f"nothing: not frames of the 180-degree fisheye the model reads (a rectilinear camera? a dual fisheye with "
+            f"fisheye.lens: {cfg.lens}?), or fisheye.center_x_px / center_y_px / radius_px do not place its circle "
+            f"(walkaid dataset find-circle IMAGE measures them)")
+
+
 class Preprocessor:
     """Camera frame → network input, with the remap maps computed once for one frame shape.
 

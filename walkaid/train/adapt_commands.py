@@ -14,6 +14,8 @@ from walkaid.resources import shipped_or_given
 
 log = logging.getLogger(__name__)
 
+SURROUND_FRAMES = 10  # the first frames of a walk the live loop would read: do they look like the fisheye the model reads?
+
 HELP = """\
 Adapt the model to the place where the aid will be worn, from one guided walk. WALK is a recorded
 walk (`walkaid run --record`), a video or an image folder from that place, taken as the live loop
@@ -273,7 +275,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     import numpy as np
 
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import STEREO_CHANNELS, Preprocessor, frame_layout, lens_rect, model_lenses
+    from walkaid.data.fisheye import STEREO_CHANNELS, Preprocessor, frame_layout, lens_rect, model_lenses, surround_warning
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
     from walkaid.errors import UserError
@@ -301,7 +303,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
                             f"{'stereo pairs' if cfg.channels == STEREO_CHANNELS else 'one lens'} ({cfg.channels} channels)")
         fisheye = walk_config(config, replay_input).fisheye
         lenses = model_lenses(fisheye.lens, frame_layout(cfg.channels))
-        pre, rows, t_s, seen = None, [], [], []
+        pre, rows, t_s, seen, firsts = None, [], [], [], []
         period_s, next_t_s = 1.0 / config.rate.inference_hz, -math.inf
         for frame in replay_input.frames():
             if frame.t_s < next_t_s - 1e-6:  # a faster video, as the live loop takes it: one frame per tick
@@ -314,8 +316,13 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             rows.append(pre.to_uint8(frame.image_bgr))
             t_s.append(frame.t_s)
             seen.append(judged(frame.image_bgr, lenses))
+            if seen[-1] and len(firsts) < SURROUND_FRAMES:
+                firsts.append(frame.image_bgr)
         if not rows:
             raise UserError(f"{walk_path}: no frames")
+        why = surround_warning(firsts, fisheye, frame_layout(cfg.channels))
+        if why:
+            log.warning("%s: %s", walk_path, why)
         t = np.asarray(t_s, np.float64)
         k = np.ones(len(t), bool)
         for a, b in excludes:
