@@ -3,6 +3,8 @@
 import json
 import math
 
+import pytest
+
 from walkaid.cli import main
 
 
@@ -114,3 +116,18 @@ def test_the_synthetic_cameras_show_a_picture_at_every_size():
         frames = synthetic_frames(width, height, 2)
         assert frames[0].shape == (height, width, 3) and not (frames[0] == frames[1]).all()
         assert all(no_picture(f) is None for f in frames)
+
+
+@pytest.mark.parametrize("lens, layout", [("single", "mono"), ("dual-left", "mono"), ("dual-left", "stereo-sbs")])
+def test_the_benches_camera_shows_the_configured_fisheyes_view(lens, layout):
+    """The loop warns of frames lit outside the fisheye circle (another camera than the config's): the benches'
+    test card, pure noise to its corners, drew that warning in every `walkaid bench live`."""
+    from walkaid.bench.live import synthetic_frames
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.fisheye import surround_warning
+    from walkaid.runtime.faults import no_picture
+
+    fisheye = FisheyeConfig(lens=lens)
+    frames = synthetic_frames(1920, 960, 2, fisheye=fisheye, layout=layout)
+    assert surround_warning(frames, fisheye, layout) is None and all(no_picture(f) is None for f in frames)
+    assert surround_warning(synthetic_frames(1920, 960, 2), fisheye, layout) is not None

@@ -35,20 +35,24 @@ from walkaid.config import SENSITIVITY_PRESETS
 log = logging.getLogger(__name__)
 
 
-def synthetic_frames(width_px: int, height_px: int, count: int, seed: int = 0) -> list[np.ndarray]:
+def synthetic_frames(width_px: int, height_px: int, count: int, seed: int = 0, fisheye=None, layout: str = "mono") -> list[np.ndarray]:
     """Test-card frames: a diagonal ramp under noise, so that they show something at any size (noise
-    alone averages to a uniform grey, which the loop takes for a covered lens: ``faults.no_picture``)."""
+    alone averages to a uniform grey, which the loop takes for a covered lens: ``faults.no_picture``);
+    with ``fisheye`` (a FisheyeConfig), black outside its circle, as that fisheye shows a scene."""
+    from walkaid.data.fisheye import fisheye_view
+
     rng = np.random.default_rng(seed)
     y, x = np.mgrid[0:height_px, 0:width_px]
     ramp = (150 * (x / max(1, width_px - 1) + y / max(1, height_px - 1)) / 2)[..., None]
-    return [(ramp + rng.integers(0, 100, (height_px, width_px, 3))).astype(np.uint8) for _ in range(count)]
+    frames = [(ramp + rng.integers(0, 100, (height_px, width_px, 3))).astype(np.uint8) for _ in range(count)]
+    return [fisheye_view(f, fisheye, layout) for f in frames] if fisheye is not None else frames
 
 
 class SyntheticCapture:
     """A fake ``cv2.VideoCapture``: ``grab`` paces at ``fps``; frames differ (not frozen)."""
 
-    def __init__(self, width_px: int, height_px: int, fps: float, seed: int = 0):
-        self._frames = synthetic_frames(width_px, height_px, 2, seed)
+    def __init__(self, width_px: int, height_px: int, fps: float, seed: int = 0, fisheye=None, layout: str = "mono"):
+        self._frames = synthetic_frames(width_px, height_px, 2, seed, fisheye, layout)
         self._period_s = 1.0 / fps
         self._next_s = time.monotonic()
         self._i = 0
@@ -190,6 +194,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     from walkaid.config import SENSITIVITY_PRESETS
     from walkaid.errors import UserError
     from walkaid.runtime.audio import AudioError
+    from walkaid.data.fisheye import frame_layout
     from walkaid.runtime.camera import CameraSource
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLog, EventLogger
@@ -213,7 +218,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     clock = SystemClock()
     cam = config.camera
     source = CameraSource("synthetic", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
-                          opener=lambda d, w, h, f: SyntheticCapture(w, h, f))
+                          opener=lambda d, w, h, f: SyntheticCapture(w, h, f, fisheye=config.fisheye, layout=frame_layout(model.channels)))
     source.open()
     started_s: dict[float, float] = {}  # loop time a sound was asked for at -> monotonic time it started
     backends: list[StartTimes] = []

@@ -75,8 +75,9 @@ class RecoveryTally:
 class FlickeringCapture:
     """A fake ``cv2.VideoCapture`` paced at ``fps``, dark on the schedule above."""
 
-    def __init__(self, width_px: int, height_px: int, fps: float, started_s: float, seed: int = 0):
-        self._frames = synthetic_frames(width_px, height_px, 4, seed)
+    def __init__(self, width_px: int, height_px: int, fps: float, started_s: float, seed: int = 0, fisheye=None,
+                 layout: str = "mono"):
+        self._frames = synthetic_frames(width_px, height_px, 4, seed, fisheye, layout)
         self._period_s = 1.0 / fps
         self._started_s = started_s
         self._next_s = time.monotonic()
@@ -147,6 +148,7 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
 
     The two stalls begin at one third and two thirds of the run and last ``STALL_S`` (less
     in a short run, so that they do not overlap)."""
+    from walkaid.data.fisheye import frame_layout
     from walkaid.runtime.camera import CameraSource
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLog, EventLogger
@@ -175,7 +177,8 @@ def run_soak(config, seconds: float, warmup_s: float | None = None) -> dict[str,
     sink.start()
     source = CameraSource("flickering test camera", clock, width_px=cam.width_px, height_px=cam.height_px, fps=cam.fps,
                           reconnect_min_s=cam.reconnect_min_s, reconnect_max_s=cam.reconnect_max_s,
-                          opener=lambda d, w, h, f: FlickeringCapture(w, h, f, started_s))
+                          opener=lambda d, w, h, f: FlickeringCapture(w, h, f, started_s, fisheye=config.fisheye,
+                                                                      layout=frame_layout(parts["model"].channels)))
     source.open()
     lateness_s: list[float] = []
     faults: list[tuple[float, str]] = []

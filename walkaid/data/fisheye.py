@@ -161,11 +161,29 @@ def lens_rect(lens: str, frame_shape: tuple[int, int]) -> tuple[int, int, int, i
     raise UserError(f"fisheye.lens must be single, dual-left or dual-right, got {lens!r}")
 
 
+def lens_circle(cfg: FisheyeConfig, lens_w: int, lens_h: int) -> tuple[float, float, float]:
+    """The fisheye circle (centre x, centre y, radius; pixels in the lens image): the config's, else centred and
+    touching the lens image's shorter sides."""
+    cx = cfg.center_x_px if cfg.center_x_px is not None else (lens_w - 1) / 2
+    cy = cfg.center_y_px if cfg.center_y_px is not None else (lens_h - 1) / 2
+    return cx, cy, cfg.radius_px if cfg.radius_px is not None else min(lens_w, lens_h) / 2
+
+
+def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> np.ndarray:
+    """The frame as the configured fisheye would show it: black outside the circle of each lens the model reads
+    (a test card for the benches)."""
+    keep = np.zeros(frame_bgr.shape[:2], bool)
+    for lens in model_lenses(cfg.lens, layout):
+        lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
+        cx, cy, radius = lens_circle(cfg, lw, lh)
+        yy, xx = np.mgrid[0:lh, 0:lw]
+        keep[ly : ly + lh, lx : lx + lw] |= np.hypot(xx - cx, yy - cy) <= radius
+    return frame_bgr * keep[..., None].astype(frame_bgr.dtype)
+
+
 def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str, size: int, view: View = View()) -> _LensMaps:
     lx, ly, lw, lh = lens_rect(lens, frame_shape)
-    cx = cfg.center_x_px if cfg.center_x_px is not None else (lw - 1) / 2
-    cy = cfg.center_y_px if cfg.center_y_px is not None else (lh - 1) / 2
-    radius = cfg.radius_px if cfg.radius_px is not None else min(lw, lh) / 2
+    cx, cy, radius = lens_circle(cfg, lw, lh)
     if not (0 <= cx < lw and 0 <= cy < lh):
         pair = " (each half of a side-by-side stereo frame)" if lens.startswith("dual") else ""
         raise UserError(f"fisheye centre ({cx}, {cy}) lies outside the {lw}x{lh} lens image{pair}: fisheye.center_x_px "
@@ -206,13 +224,11 @@ def surround_lit_share(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: Litera
     A fisheye sees nothing there: a lit surround means frames of another camera (a rectilinear one, a
     dual fisheye read as one lens, a circle set in the wrong place) than the model was trained on.
     """
-    gray = frame_bgr.max(axis=2) if frame_bgr.ndim == 3 else frame_bgr
+    gray = frame_bgr[..., :3].max(axis=2) if frame_bgr.ndim == 3 else frame_bgr  # BGRA: not the alpha
     shares = []
     for lens in model_lenses(cfg.lens, layout):
         lx, ly, lw, lh = lens_rect(lens, gray.shape[:2])
-        cx = cfg.center_x_px if cfg.center_x_px is not None else (lw - 1) / 2
-        cy = cfg.center_y_px if cfg.center_y_px is not None else (lh - 1) / 2
-        radius = cfg.radius_px if cfg.radius_px is not None else min(lw, lh) / 2
+        cx, cy, radius = lens_circle(cfg, lw, lh)
         yy, xx = np.mgrid[0:lh, 0:lw]
         dx, dy = xx - cx, yy - cy
         surround = (np.abs(dx) <= radius) & (np.abs(dy) <= radius) & (np.hypot(dx, dy) > SURROUND_MARGIN * radius)

@@ -208,17 +208,9 @@ def walk_config(config, replay_input: ReplayInput):
     return config
 
 
-def _check_first_frame(replay_input: ReplayInput, config, model) -> None:
-    """Decode the input's first frame (a UserError for a damaged one, before anything is written or
-    cleared) and warn when it does not look like the fisheye the config describes."""
-    from walkaid.data.fisheye import frame_layout, surround_warning
-
-    first = next(iter(replay_input.frames()), None)
-    if first is None:
-        return
-    why = surround_warning([first.image_bgr], config.fisheye, frame_layout(getattr(model, "channels", 3)))
-    if why:
-        log.warning("%s: %s", replay_input.path, why)
+def _decode_first_frame(replay_input: ReplayInput) -> None:
+    """Decode the input's first frame: a damaged one is a UserError before anything is written or cleared."""
+    next(iter(replay_input.frames()), None)
 
 
 def run_replay(
@@ -263,7 +255,7 @@ def run_replay(
                 model = load_model(model_path or config.model.path, threads=config.model.threads)
         load_s = time.perf_counter() - load_started
         replay_input.check_model(model)
-        _check_first_frame(replay_input, config, model)  # a damaged first file or the wrong camera: before --out is cleared
+        _decode_first_frame(replay_input)  # a damaged first file: refused before --out is cleared
         out.mkdir(parents=True, exist_ok=True)
         remove_earlier_outputs(out)
         _say_what_replay_writes_instead(config, out)

@@ -549,11 +549,12 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
     trained on; None is the whole lens.
 
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
-    shape changes (a camera reopened at another resolution).
+    shape changes (a camera reopened at another resolution); that frame is also checked for a
+    fisheye's dark surround, and a warning logged where it is lit (another camera than the config's).
     """
     import torch
 
-    from walkaid.data.fisheye import Preprocessor, View
+    from walkaid.data.fisheye import Preprocessor, View, surround_warning
 
     cache: dict[tuple[int, int], Any] = {}
     view_ = View.from_meta(view)
@@ -564,6 +565,9 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
         if pre is None:
             cache.clear()
             pre = cache[shape] = Preprocessor(fisheye_config, shape, input_size, layout=layout, view=view_)
+            why = surround_warning([frame_bgr], fisheye_config, layout)
+            if why:
+                log.warning("camera frames %dx%d: %s", shape[1], shape[0], why)
         return torch.from_numpy(pre.to_tensor_input(frame_bgr))[None]
 
     return preprocess
