@@ -553,6 +553,29 @@ def test_an_image_folder_or_a_video_adapts_every_frame_but_the_excluded(tmp_path
     assert adapted["train_frames"] == 90 and adapted["held_out_frames"] == 30  # the last quarter of the 120
 
 
+def test_fps_times_an_image_folder_as_replay_fps_does_and_a_recorded_walk_refuses_it(tmp_path, tiny_checkpoint, walk, capsys):
+    """Found by a helper: a phone's burst at 6 fps was timed at 3 fps by adapt (replay has --fps), so
+    --exclude 0-9.9 left out the first 5 s of the walk, not the first 10."""
+    import cv2
+
+    from walkaid.modelfile import read_metadata
+
+    rng = np.random.default_rng(2)
+    src = tmp_path / "frames"
+    src.mkdir()
+    for i in range(300):  # 50 s at 6 fps
+        cv2.imwrite(str(src / f"{i:04d}.png"), rng.integers(0, 255, (48, 48, 3), dtype=np.uint8))
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(src), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1", "--fps", "6",
+                 "--exclude", "0-9.9", "--no-progress"]) == 0
+    adapted = read_metadata(out)["adapted"]
+    assert adapted["frames"] == 150 and adapted["fps"] == 6  # one frame per tick at 3 Hz
+    assert adapted["excluded_by_caregiver_frames"] == 30  # 0 .. 9.67 s
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "w.fp32.pt"), "--fps", "6",
+                 "--no-progress"]) == 2
+    assert "is a recorded walk, timed by its telemetry.csv; leave --fps out" in capsys.readouterr().err
+
+
 def test_frames_the_live_loop_would_not_read_are_not_learnt_as_clear_floor(tmp_path, tiny_checkpoint, capsys):
     """Found by an audit: a covered lens (black frames) or frames too small to read adapted as clear walking,
     though live the loop holds them (no picture) or calls the camera lost."""

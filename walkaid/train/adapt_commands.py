@@ -60,6 +60,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--int8", action="store_true", help="export int8 (default float32, as the shipped default)")
     p.add_argument("--calibration-frames", type=int, default=128, help=argparse.SUPPRESS)
     p.add_argument("--config", metavar="FILE", help="walkaid config whose fisheye section reads the walks' frames")
+    p.add_argument("--fps", type=finite_float, metavar="HZ", help="frame rate of image folders (default 3) or videos (default: "
+                   "their own stamps), as `walkaid replay --fps`: --exclude's seconds count in it")
     p.add_argument("--seed", type=int, default=0, help="seed of the batch order and augmentation (default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_adapt)
@@ -128,7 +130,7 @@ def _adapt(args: argparse.Namespace) -> int:
     settings = adapt.AdaptSettings(steps=args.steps, max_false_alarms_per_10min=args.max_false_alarms, seed=args.seed)
     summary = adapt_model(args.walks, args.model, Path(args.out), excludes=excludes, settings=settings,
                           config_path=args.config, int8=args.int8, calibration_frames=args.calibration_frames,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, fps=args.fps)
     for line in summary_lines(summary, settings, Path(args.out)):
         print(line)
     return 0
@@ -268,8 +270,9 @@ class _WalkFrames:
 
 
 def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float, float]],
-                use_simulator_truth: bool) -> _WalkFrames:
-    """Every walk's frames, one per tick at ``rate.inference_hz``, and which of them adapt may learn from."""
+                use_simulator_truth: bool, fps: float | None = None) -> _WalkFrames:
+    """Every walk's frames, one per tick at ``rate.inference_hz``, and which of them adapt may learn from
+    (``fps``: the frame rate of image folders and videos, as ``open_input`` takes it)."""
     import math
 
     import numpy as np
@@ -296,7 +299,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
 
     read = _WalkFrames()
     for walk_path in walks:
-        replay_input = open_input(walk_path)
+        replay_input = open_input(walk_path, fps)
         walk = replay_input.walk
         if walk is not None and walk.meta.layout != frame_layout(cfg.channels):
             raise UserError(f"{walk_path}: a {walk.meta.layout} walk, but the model reads "
@@ -388,7 +391,7 @@ def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict,
 
 def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple[float, float]], settings,
                 config_path: str | None = None, int8: bool = False, calibration_frames: int = 128,
-                progress: bool = True, use_simulator_truth: bool = True) -> dict:
+                progress: bool = True, use_simulator_truth: bool = True, fps: float | None = None) -> dict:
     """Adapt ``model`` on ``walks`` and write ``out`` (and its checkpoint beside it); returns the summary.
 
     ``walkaid adapt`` and ``walkaid evaluate adapt`` both come through here. What a walk's
@@ -425,7 +428,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         settings = replace(settings, lam=float(payload["invgen_lambda"]) if payload.get("invgen_lambda") is not None else 0.3)
 
     # (1) the walks' frames, as the live loop would see them, and which of them are positives
-    read = _read_walks(walks, config, cfg, view, excludes, use_simulator_truth)
+    read = _read_walks(walks, config, cfg, view, excludes, use_simulator_truth, fps)
     names = read.names
     positives = adapt.split_positives(read.images, read.times, read.keep, settings, names, read.excluded, read.clear,
                                       by_spans=read.by_spans, spans_files=" and ".join(sorted(set(read.spans_names))),
@@ -433,8 +436,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written; named by the
     # checkpoint, so home.fp32.pt takes up the fine-tuning of a home.int8.pt whose int8 export was refused)
-    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256,
-                                     asdict(settings)]).encode()).hexdigest()[:16]
+    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256, asdict(settings)]
+                                    + ([fps] if fps is not None else [])).encode()).hexdigest()[:16]
     work = out.with_name(f".{checkpoint_beside(out).name}.adapt-{key}.pt")
     earlier = out.with_name(f".{out.name}.adapt-{key}.pt")  # the name until session 34: its run is resumed too
     if earlier.is_file() and not work.exists():
@@ -453,7 +456,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (4) export and verify like `walkaid export`, with what it was adapted on
     summary = {
-        "walks": names, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
+        "walks": names, "fps": fps, "exclude_s": excludes, "frames": positives.frames, "excluded_frames": positives.excluded,
         "excluded_by_caregiver_frames": read.excluded, "excluded_by_spans_frames": read.by_spans,
         "unjudged_frames": read.unjudged,
         "spans_files": sorted(set(read.spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
