@@ -309,6 +309,20 @@ def test_import_folders_splits_by_environment(tmp_path):
     assert main(["dataset", "import-folders", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
 
 
+def test_import_folders_names_a_folder_it_leaves_out(tmp_path, caplog):
+    """Found by a helper: an environment whose folders were named Free/ and Blocked/ was left out without a word."""
+    src = tmp_path / "jet"
+    for e in range(4):
+        _jpg(src / f"env{e}" / ("Free" if e == 3 else "free") / "f.jpg", 180)
+        _jpg(src / f"env{e}" / "blocked" / "b.jpg", 20)
+    (src / "env3" / "blocked" / "b.jpg").rename(src / "env3" / "b.jpg")
+    (src / ".thumbnails").mkdir()
+    assert main(["dataset", "import-folders", str(src), "--out", str(tmp_path / "ds"), "--size", str(SIZE), "--no-progress"]) == 0
+    assert [w["name"] for w in load_dataset(tmp_path / "ds").meta["walks"]] == ["env0", "env1", "env2"]
+    assert f"{src / 'env3'}: neither free/ nor blocked/ images (named in lower case): not imported" in caplog.text
+    assert ".thumbnails" not in caplog.text
+
+
 def test_import_folders_too_few_environments_names_its_own_remedy(tmp_path, capsys):
     """Two environments: the line speaks of environments, not of --split-by (import-folders has none)."""
     src = tmp_path / "jet"

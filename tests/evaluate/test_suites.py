@@ -588,3 +588,20 @@ def test_rgbd_dataset_puts_depth_in_a_fourth_channel_and_trains(tmp_path):
     assert np.array_equal(images[..., :3], load_dataset(src).splits["train"].images)
     expected = np.round(255 * np.clip(depth.astype(np.float32), 0, 8) / 8)
     assert np.abs(images[..., 3].astype(int) - expected).max() <= 1 and images[..., 3].max() == 255
+
+
+def test_a_folder_of_the_tree_with_neither_class_is_named_not_dropped(tmp_path, capsys):
+    """Found by a helper: an environment whose folders were named Free/ and Blocked/ (or nothing) was dropped
+    by the import without a word, and the figures stood for fewer environments than were given."""
+    tree = make_image_tree(tmp_path / "parent" / "tree", {"a": (12, 12), "b": (12, 12), "c": (12, 12)}, size=32)
+    (tree / "c" / "free").rename(tree / "c" / "Free")
+    (tree / "c" / "blocked").rename(tree / "c" / "Blocked")
+    (tree / ".cache").mkdir()  # a hidden folder is no environment
+    argv = ["evaluate", "real", "--folds", "2", "--gan-steps", "1", "--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+    assert main([*argv, "--data", str(tree)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{tree / 'c'}: neither free/ nor blocked/ images (it holds Blocked/, Free/;" in err[0], err
+    assert main([*argv, "--data", str(tmp_path / "parent")]) == 2  # the tree's parent: its one folder is the tree
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "none of its 1 folders (tree) holds free/ and blocked/ images" in err[0], err
+    assert not (tmp_path / "out").exists()

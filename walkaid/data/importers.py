@@ -6,6 +6,7 @@ there is no speed rule: the folders say which images are positives and which han
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -16,6 +17,8 @@ from walkaid.data.dataset_writer import Part, check_out_dir, check_size, write_d
 from walkaid.data.image_files import image_files, name_order, read_image
 from walkaid.data.splits import assign_splits
 from walkaid.errors import UserError, require_folder
+
+log = logging.getLogger(__name__)
 
 
 def _images_in(folder: Path) -> list[Path]:
@@ -124,7 +127,10 @@ def import_folders(
     if seed < 0:
         raise UserError(f"--seed must be 0 or more, got {seed}")
     require_folder(src, "<env>/free/*.jpg and <env>/blocked/*.jpg")
-    envs = sorted(p.name for p in src.iterdir() if p.is_dir() and (_images_in(p / "free") or _images_in(p / "blocked")))
+    folders = sorted(p for p in src.iterdir() if p.is_dir() and not p.name.startswith("."))
+    envs = [p.name for p in folders if _images_in(p / "free") or _images_in(p / "blocked")]
+    for dropped in (p for p in folders if p.name not in envs):  # Free/, traversable/, an empty folder: said, not silently left out
+        log.warning("%s: neither free/ nor blocked/ images (named in lower case): not imported", dropped)
     if not envs:
         raise UserError(f"{src}: no <env>/free or <env>/blocked image folders found")
     split_of = {env: split for env in envs} if split else assign_splits(

@@ -86,15 +86,29 @@ def read_environments(src: Path, size: int, work: Path, seed: int, name: str = "
 
 def require_both_classes(src: Path) -> None:
     """Every environment of ``src`` holds free/ and blocked/ images (each is scored on both, and trains the
-    classifier of the folds that do not test it); one line naming the first that does not, before any import."""
+    classifier of the folds that do not test it); one line naming the first that does not, before any import.
+    A folder of ``src`` with neither (``Free/``, ``traversable/``, nothing) is named too: the import would drop
+    it without a word, and the figures would stand for fewer environments than the caregiver gave."""
     from walkaid.data.image_files import image_files
 
-    for env in sorted(p for p in src.iterdir() if p.is_dir()):
+    layout = "<environment>/free/*.jpg and <environment>/blocked/*.jpg"
+    folders = sorted(p for p in src.iterdir() if p.is_dir() and not p.name.startswith("."))
+    neither = []
+    for env in folders:
         has = {cls: (env / cls).is_dir() and bool(image_files(env / cls)) for cls in ("free", "blocked")}
         if any(has.values()) and not all(has.values()):
             missing = next(cls for cls, found in has.items() if not found)
             raise UserError(f"{env}: no {missing}/ images (every environment is scored on free and blocked images and trains "
                             f"the folds that do not test it: give it both, or move it out of {src})")
+        if not any(has.values()):
+            neither.append(env)
+    if neither and len(neither) == len(folders):
+        raise UserError(f"{src}: none of its {len(folders)} folders ({', '.join(p.name for p in folders[:4])}"
+                        f"{', ...' if len(folders) > 4 else ''}) holds free/ and blocked/ images; the layout is {layout}")
+    if neither:
+        held = sorted(p.name + ("/" if p.is_dir() else "") for p in neither[0].iterdir())[:4]
+        raise UserError(f"{neither[0]}: neither free/ nor blocked/ images ({'it holds ' + ', '.join(held) if held else 'empty'}; "
+                        f"the layout is {layout}, named in lower case): fix it, or move it out of {src}")
 
 
 def make_folds(envs: dict[str, dict], k: int, seed: int) -> list[dict[str, list[str]]]:
