@@ -146,6 +146,35 @@ def test_a_jpeg_cut_short_is_one_line_naming_it_not_a_frame_half_grey(tmp_path):
     assert [f.index for f in image_frames(tmp_path)] == [0, 1, 2]
 
 
+def test_a_motion_photo_is_a_whole_jpeg_and_a_thumbnails_end_marker_does_not_hide_a_cut(tmp_path):
+    """Found by a review: a phone's motion photo (a video appended after the JPEG's end marker) was refused as
+    cut short; and a cut JPEG whose EXIF thumbnail's end marker lay near its end passed."""
+    from walkaid.data.image_files import jpeg_complete, read_image
+
+    rng = np.random.default_rng(0)
+    ok, coded = cv2.imencode(".jpg", rng.integers(0, 255, (64, 64, 3), dtype=np.uint8) // 16 + 100)
+    whole = coded.tobytes()
+    assert len(whole) < 3000  # small enough that the thumbnail's end marker lies in the cut file's last 4 KiB
+    motion = whole + b"\x00\x00\x00\x18ftypmp42" + rng.integers(0, 255, 200_000, dtype=np.uint8).tobytes()
+    (tmp_path / "PXL_1.MP.jpg").write_bytes(motion)
+    assert read_image(tmp_path / "PXL_1.MP.jpg").shape == (64, 64, 3)
+    thumbnail = b"Exif\x00\x00" + whole[:200] + b"\xff\xd9"  # an APP1 segment holding a JPEG's end marker
+    with_thumbnail = whole[:2] + b"\xff\xe1" + (len(thumbnail) + 2).to_bytes(2, "big") + thumbnail + whole[2:]
+    assert jpeg_complete(with_thumbnail) and cv2.imdecode(np.frombuffer(with_thumbnail, np.uint8), cv2.IMREAD_COLOR) is not None
+    cut = with_thumbnail[: len(with_thumbnail) - 300]
+    assert b"\xff\xd9" in cut[-4096:] and not jpeg_complete(cut)
+    (tmp_path / "cut.jpg").write_bytes(cut)
+    with pytest.raises(UserError, match="cut.jpg: a JPEG cut short"):
+        read_image(tmp_path / "cut.jpg")
+
+
+def test_names_sort_by_their_ascii_numbers_whatever_else_they_hold():
+    from walkaid.data.image_files import name_order
+
+    names = ["a1\u00b22.jpg", "a10.jpg", "a3.jpg", "\u2460.jpg"]  # a superscript two and a circled one are text
+    assert [n for n in sorted(names, key=lambda n: name_order(Path(n)))] == ["a1\u00b22.jpg", "a3.jpg", "a10.jpg", "\u2460.jpg"]
+
+
 def test_a_video_is_timed_by_its_frames_stamps_where_its_rate_varies(tmp_path, monkeypatch):
     """Found by an audit: a phone's variable-rate video was timed by its nominal rate, frame 30 at 2.5 s
     where it was shown at 1.0 s, so hazards.csv and --exclude seconds named other frames."""

@@ -21,7 +21,7 @@ IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".
 
 def name_order(path: Path) -> list:
     """A sort key: the name's runs of digits compared as numbers, the rest as text."""
-    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path.name)]
+    return [int(part) if part.isdecimal() else part for part in re.split(r"([0-9]+)", path.name)]
 
 
 def image_files(folder: Path) -> list[Path]:
@@ -33,7 +33,33 @@ def image_files(folder: Path) -> list[Path]:
 
 JPEG_SUFFIXES = frozenset({".jpg", ".jpeg"})
 JPEG_END = b"\xff\xd9"  # the end-of-image marker; inside a JPEG's coded data 0xFF is never followed by 0xD9
-JPEG_TAIL_BYTES = 4096  # how far before the file's end the marker may lie (some writers pad after it)
+
+
+def jpeg_complete(data: bytes) -> bool:
+    """Whether a JPEG's coded data reaches its end marker.
+
+    The header segments are stepped over by their lengths (an EXIF thumbnail carries an end marker of
+    its own), then the marker is looked for after the first scan begins. What follows it is not looked
+    at: a phone's motion photo appends a video there. Bytes that are no JPEG are left to the decoder.
+    """
+    if data[:2] != b"\xff\xd8":
+        return True
+    i = 2
+    while i + 4 <= len(data):
+        if data[i] != 0xFF:
+            return False  # the headers themselves are broken
+        marker = data[i + 1]
+        if marker == 0xFF:  # a fill byte before a marker
+            i += 1
+            continue
+        if marker in (0x01, 0xD8) or 0xD0 <= marker <= 0xD7:  # markers without a length
+            i += 2
+            continue
+        length = int.from_bytes(data[i + 2 : i + 4], "big")
+        if marker == 0xDA:  # start of scan: the coded data follows its header
+            return data.find(JPEG_END, i + 2 + length) != -1
+        i += 2 + length
+    return False
 
 
 def read_image(path: Path) -> np.ndarray:
@@ -44,9 +70,6 @@ def read_image(path: Path) -> np.ndarray:
     image = cv2.imread(utf8_path(path), cv2.IMREAD_COLOR)
     if image is None:
         raise UserError(f"{path}: cannot read the image (damaged or not an image)")
-    if path.suffix.lower() in JPEG_SUFFIXES:
-        with open(path, "rb") as f:
-            f.seek(max(0, path.stat().st_size - JPEG_TAIL_BYTES))
-            if JPEG_END not in f.read():
-                raise UserError(f"{path}: a JPEG cut short (it ends before its end marker: copied or written only in part)")
+    if path.suffix.lower() in JPEG_SUFFIXES and not jpeg_complete(path.read_bytes()):
+        raise UserError(f"{path}: a JPEG cut short (it ends before its end marker: copied or written only in part)")
     return image
