@@ -178,6 +178,7 @@ def test_names_sort_by_their_ascii_numbers_whatever_else_they_hold():
 def test_a_video_is_timed_by_its_frames_stamps_where_its_rate_varies(tmp_path, monkeypatch):
     """Found by an audit: a phone's variable-rate video was timed by its nominal rate, frame 30 at 2.5 s
     where it was shown at 1.0 s, so hazards.csv and --exclude seconds named other frames."""
+    from walkaid.replay.inputs import open_input
     from walkaid.runtime import inputs
 
     stamps_ms = [0.0, 33.3, 66.7, 100.0, 233.3, 366.7, 366.7, 500.0]  # 30 fps, then 7.5 fps; one stamp repeated
@@ -203,5 +204,8 @@ def test_a_video_is_timed_by_its_frames_stamps_where_its_rate_varies(tmp_path, m
     times = [round(f.t_s, 4) for f in inputs.video_frames(tmp_path / "phone.mp4")]
     assert times == [0.0, 0.0333, 0.0667, 0.1, 0.2333, 0.3667, round(0.3667 + 1 / 12, 4), 0.5]
     assert [round(f.t_s, 4) for f in inputs.video_frames(tmp_path / "phone.mp4", fps=3.0)] == [round(i / 3, 4) for i in range(8)]
+    (tmp_path / "phone.mp4").write_bytes(b"")  # replay, tune and adapt open it as an input: the same times
+    assert [round(f.t_s, 4) for f in open_input(tmp_path / "phone.mp4").frames()] == times  # (found by a review: 1/12 s apart)
+    assert [round(f.t_s, 4) for f in open_input(tmp_path / "phone.mp4", fps=3.0).frames()] == [round(i / 3, 4) for i in range(8)]
     stamps_ms[:] = [0.0] * 8  # no stamps: the nominal rate
     assert [round(f.t_s, 4) for f in inputs.video_frames(tmp_path / "phone.mp4")] == [round(i / 12, 4) for i in range(8)]

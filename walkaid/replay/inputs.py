@@ -141,10 +141,10 @@ def _open_video(path: Path, fps: float | None) -> ReplayInput:
         capture.release()
     if not ok:
         raise UserError(f"{path}: the video has no readable frames")
-    rate = float(fps or (video_fps if video_fps and video_fps > 0 else 30.0))
+    rate = float(fps or (video_fps if video_fps and video_fps > 0 else 30.0))  # for its duration; frames keep their stamps
 
     def frames() -> Iterator[TimedImage]:
-        return video_frames(path, rate)
+        return video_frames(path, fps)  # each at its own stamp, unless --fps times them
 
     return ReplayInput(path=path, kind="video", fps=rate, frame_count=count, first_t_s=0.0,
                        duration_s=max(count, 1) / rate, walk=None, frames=frames)
