@@ -122,12 +122,12 @@ def test_frames_that_are_no_fisheyes_view_are_warned_of(tmp_path, tiny_model, ca
     rng = np.random.default_rng(1)
     yy, xx = np.mgrid[0:40, 0:40]
     circle = np.hypot(xx - 19.5, yy - 19.5) <= 20
-    for i in range(3):
+    for i in range(6):
         cv2.imwrite(str(folder / f"{i}.png"), rng.integers(60, 255, (40, 40, 3), dtype=np.uint8))
     run_replay(folder, tmp_path / "o1", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
     assert "of the frame outside the fisheye circle is lit, where a fisheye sees nothing" in caplog.text
     caplog.clear()
-    for i in range(3):  # the same, seen through a fisheye: dark outside its circle
+    for i in range(6):  # the same, seen through a fisheye: dark outside its circle
         cv2.imwrite(str(folder / f"{i}.png"), rng.integers(60, 255, (40, 40, 3), dtype=np.uint8) * circle[..., None])
     run_replay(folder, tmp_path / "o2", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
     assert "outside the fisheye circle" not in caplog.text

@@ -235,18 +235,25 @@ def test_watchdog_alarms_while_a_tick_hangs():
 
 
 def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no_fisheyes_view(caplog):
-    """Found by an audit: `walkaid run` on a rectilinear webcam (lit to its corners) judged its frames without a word."""
+    """Found by an audit: `walkaid run` on a rectilinear webcam (lit to its corners) judged its frames without a word.
+    The verdict is the median over the first frames of a shape: one dark frame while exposure settles is not it."""
     from walkaid.config import FisheyeConfig
+    from walkaid.data.fisheye import SURROUND_FRAMES
     from walkaid.runtime.loop import make_preprocess
 
     preprocess = make_preprocess(FisheyeConfig(), 16)
     rng = np.random.default_rng(0)
     lit = rng.integers(60, 255, (40, 40, 3), dtype=np.uint8)
-    preprocess(lit)
-    preprocess(lit)
-    assert caplog.text.count("outside the fisheye circle is lit") == 1 and "camera frames 40x40" in caplog.text
+    preprocess(lit // 8)  # dark while the exposure settles
+    for _ in range(2 * SURROUND_FRAMES):
+        preprocess(lit)
+    assert caplog.text.count("outside the fisheye circle is lit") == 1 and "frames 40x40" in caplog.text
     caplog.clear()
     yy, xx = np.mgrid[0:48, 0:48]
     fisheye = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8) * (np.hypot(xx - 23.5, yy - 23.5) <= 24)[..., None].astype(np.uint8)
-    preprocess(fisheye)  # the camera reopened at another size, now a fisheye's view: dark outside its circle
+    for _ in range(SURROUND_FRAMES):
+        preprocess(fisheye)  # the camera reopened at another size, now a fisheye's view: dark outside its circle
+    assert "outside the fisheye circle" not in caplog.text
+    with pytest.raises(Exception, match="frame is uint16"):  # a frame the preprocessing refuses is named for what it is, not warned of
+        preprocess(np.full((40, 40, 3), 256, np.uint16))
     assert "outside the fisheye circle" not in caplog.text

@@ -169,18 +169,6 @@ def lens_circle(cfg: FisheyeConfig, lens_w: int, lens_h: int) -> tuple[float, fl
     return cx, cy, cfg.radius_px if cfg.radius_px is not None else min(lens_w, lens_h) / 2
 
 
-def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> np.ndarray:
-    """The frame as the configured fisheye would show it: black outside the circle of each lens the model reads
-    (a test card for the benches)."""
-    keep = np.zeros(frame_bgr.shape[:2], bool)
-    for lens in model_lenses(cfg.lens, layout):
-        lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
-        cx, cy, radius = lens_circle(cfg, lw, lh)
-        yy, xx = np.mgrid[0:lh, 0:lw]
-        keep[ly : ly + lh, lx : lx + lw] |= np.hypot(xx - cx, yy - cy) <= radius
-    return frame_bgr * keep[..., None].astype(frame_bgr.dtype)
-
-
 def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str, size: int, view: View = View()) -> _LensMaps:
     lx, ly, lw, lh = lens_rect(lens, frame_shape)
     cx, cy, radius = lens_circle(cfg, lw, lh)
@@ -215,6 +203,8 @@ def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str
 SURROUND_GREY = 48  # brighter than this (of 255), a pixel outside the fisheye's circle sees something
 SURROUND_LIT_SHARE = 0.25  # real fisheye frames: 0%; rectilinear photos 41-100%; a dual-fisheye frame read as one lens: 40%
 SURROUND_MARGIN = 1.06  # the surround begins this far out (times the radius): a circle a little off is no mismatch
+SURROUND_FRAMES = 5  # the verdict is the median over a camera's first frames (one may be dark while exposure settles)
+SURROUND_SAMPLES_PX = 256  # every how-manieth pixel is looked at: about this many across the lens (a 4K frame in ms)
 
 
 def surround_lit_share(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: Literal["mono", "stereo-sbs"] = "mono") -> float | None:
@@ -222,30 +212,52 @@ def surround_lit_share(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: Litera
     the largest of the lenses the model reads; None where the circle leaves no such surround in the frame.
 
     A fisheye sees nothing there: a lit surround means frames of another camera (a rectilinear one, a
-    dual fisheye read as one lens, a circle set in the wrong place) than the model was trained on.
+    dual fisheye read as one lens, a circle set in the wrong place) than the model was trained on. The
+    pixels are sampled on a grid about :data:`SURROUND_SAMPLES_PX` across, so a 4K frame costs milliseconds.
     """
-    gray = frame_bgr[..., :3].max(axis=2) if frame_bgr.ndim == 3 else frame_bgr  # BGRA: not the alpha
     shares = []
     for lens in model_lenses(cfg.lens, layout):
-        lx, ly, lw, lh = lens_rect(lens, gray.shape[:2])
+        lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
         cx, cy, radius = lens_circle(cfg, lw, lh)
-        yy, xx = np.mgrid[0:lh, 0:lw]
-        dx, dy = xx - cx, yy - cy
-        surround = (np.abs(dx) <= radius) & (np.abs(dy) <= radius) & (np.hypot(dx, dy) > SURROUND_MARGIN * radius)
-        if surround.sum() >= 0.01 * lw * lh:
-            shares.append(float((gray[ly : ly + lh, lx : lx + lw][surround] > SURROUND_GREY).mean()))
+        step = max(1, min(lw, lh) // SURROUND_SAMPLES_PX)
+        sub = frame_bgr[ly : ly + lh : step, lx : lx + lw : step]
+        gray = sub[..., :3].max(axis=2) if sub.ndim == 3 else sub  # BGRA: not the alpha
+        dy = np.arange(0, lh, step, dtype=np.float32)[:, None] - np.float32(cy)
+        dx = np.arange(0, lw, step, dtype=np.float32)[None, :] - np.float32(cx)
+        surround = (np.abs(dx) <= radius) & (np.abs(dy) <= radius) & (dx * dx + dy * dy > (SURROUND_MARGIN * radius) ** 2)
+        if surround.sum() >= 0.01 * surround.size:
+            shares.append(float((gray[surround] > SURROUND_GREY).mean()))
     return max(shares) if shares else None
 
 
-def surround_warning(frames_bgr: list[np.ndarray], cfg: FisheyeConfig, layout: Literal["mono", "stereo-sbs"] = "mono") -> str | None:
-    """Words for frames whose surround is lit (the median of :func:`surround_lit_share` over them), or None."""
-    shares = [s for s in (surround_lit_share(f, cfg, layout) for f in frames_bgr) if s is not None]
-    if not shares or float(np.median(shares)) <= SURROUND_LIT_SHARE:
+def surround_words(shares: list[float | None], cfg: FisheyeConfig, layout: str = "mono") -> str | None:
+    """Words for frames whose surround is lit (the median of their :func:`surround_lit_share`), or None."""
+    known = [s for s in shares if s is not None]
+    if not known or float(np.median(known)) <= SURROUND_LIT_SHARE:
         return None
-    return (f"{float(np.median(shares)):.0%} of the frame outside the fisheye circle is lit, where a fisheye sees "
-            f"nothing: not frames of the 180-degree fisheye the model reads (a rectilinear camera? a dual fisheye with "
-            f"fisheye.lens: {cfg.lens}?), or fisheye.center_x_px / center_y_px / radius_px do not place its circle "
-            f"(walkaid dataset find-circle IMAGE measures them)")
+    lens_hint = f"? a dual fisheye with fisheye.lens: {cfg.lens}" if layout == "mono" else ""
+    return (f"{float(np.median(known)):.0%} of the frame outside the fisheye circle is lit, where a fisheye sees "
+            f"nothing: not frames of the 180-degree fisheye the model reads (a rectilinear camera{lens_hint}?), or "
+            f"fisheye.center_x_px / center_y_px / radius_px do not place its circle (walkaid dataset find-circle IMAGE "
+            f"measures them)")
+
+
+def surround_warning(frames_bgr: list[np.ndarray], cfg: FisheyeConfig, layout: Literal["mono", "stereo-sbs"] = "mono") -> str | None:
+    """:func:`surround_words` for these frames."""
+    return surround_words([surround_lit_share(f, cfg, layout) for f in frames_bgr], cfg, layout)
+
+
+def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> np.ndarray:
+    """The frame as the configured fisheye would show it: black outside the circle of each lens the model reads
+    (a test card for the benches)."""
+    keep = np.zeros(frame_bgr.shape[:2], bool)
+    for lens in model_lenses(cfg.lens, layout):
+        lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
+        cx, cy, radius = lens_circle(cfg, lw, lh)
+        dy = np.arange(lh, dtype=np.float32)[:, None] - np.float32(cy)
+        dx = np.arange(lw, dtype=np.float32)[None, :] - np.float32(cx)
+        keep[ly : ly + lh, lx : lx + lw] |= dx * dx + dy * dy <= radius * radius
+    return frame_bgr * keep[..., None].astype(frame_bgr.dtype)
 
 
 class Preprocessor:

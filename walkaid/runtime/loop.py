@@ -549,14 +549,16 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
     trained on; None is the whole lens.
 
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
-    shape changes (a camera reopened at another resolution); that frame is also checked for a
-    fisheye's dark surround, and a warning logged where it is lit (another camera than the config's).
+    shape changes (a camera reopened at another resolution). The first frames of each shape are
+    also checked for a fisheye's dark surround, and a warning logged where it is lit (frames of
+    another camera than the config describes).
     """
     import torch
 
-    from walkaid.data.fisheye import Preprocessor, View, surround_warning
+    from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor, View, surround_lit_share, surround_words
 
     cache: dict[tuple[int, int], Any] = {}
+    shares: list[float | None] = []
     view_ = View.from_meta(view)
 
     def preprocess(frame_bgr: np.ndarray):
@@ -564,11 +566,15 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
         pre = cache.get(shape)
         if pre is None:
             cache.clear()
+            shares.clear()
             pre = cache[shape] = Preprocessor(fisheye_config, shape, input_size, layout=layout, view=view_)
-            why = surround_warning([frame_bgr], fisheye_config, layout)
+        x = torch.from_numpy(pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
+        if len(shares) < SURROUND_FRAMES:
+            shares.append(surround_lit_share(frame_bgr, fisheye_config, layout))
+            why = surround_words(shares, fisheye_config, layout) if len(shares) == SURROUND_FRAMES else None
             if why:
-                log.warning("camera frames %dx%d: %s", shape[1], shape[0], why)
-        return torch.from_numpy(pre.to_tensor_input(frame_bgr))[None]
+                log.warning("frames %dx%d: %s", shape[1], shape[0], why)
+        return x
 
     return preprocess
 

@@ -14,8 +14,6 @@ from walkaid.resources import shipped_or_given
 
 log = logging.getLogger(__name__)
 
-SURROUND_FRAMES = 10  # the first frames of a walk the live loop would read: do they look like the fisheye the model reads?
-
 HELP = """\
 Adapt the model to the place where the aid will be worn, from one guided walk. WALK is a recorded
 walk (`walkaid run --record`), a video or an image folder from that place, taken as the live loop
@@ -278,7 +276,8 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     import numpy as np
 
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import STEREO_CHANNELS, Preprocessor, frame_layout, lens_rect, model_lenses, surround_warning
+    from walkaid.data.fisheye import (STEREO_CHANNELS, SURROUND_FRAMES, Preprocessor, frame_layout, lens_rect, model_lenses,
+                                      surround_lit_share, surround_words)
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
     from walkaid.errors import UserError
@@ -306,7 +305,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
                             f"{'stereo pairs' if cfg.channels == STEREO_CHANNELS else 'one lens'} ({cfg.channels} channels)")
         fisheye = walk_config(config, replay_input).fisheye
         lenses = model_lenses(fisheye.lens, frame_layout(cfg.channels))
-        pre, rows, t_s, seen, firsts = None, [], [], [], []
+        pre, rows, t_s, seen, shares = None, [], [], [], []  # shares: do its first frames look like the model's fisheye?
         period_s, next_t_s = 1.0 / config.rate.inference_hz, -math.inf
         for frame in replay_input.frames():
             if frame.t_s < next_t_s - 1e-6:  # a faster video, as the live loop takes it: one frame per tick
@@ -319,11 +318,11 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             rows.append(pre.to_uint8(frame.image_bgr))
             t_s.append(frame.t_s)
             seen.append(judged(frame.image_bgr, lenses))
-            if seen[-1] and len(firsts) < SURROUND_FRAMES:
-                firsts.append(frame.image_bgr)
+            if seen[-1] and len(shares) < SURROUND_FRAMES:
+                shares.append(surround_lit_share(frame.image_bgr, fisheye, frame_layout(cfg.channels)))
         if not rows:
             raise UserError(f"{walk_path}: no frames")
-        why = surround_warning(firsts, fisheye, frame_layout(cfg.channels))
+        why = surround_words(shares, fisheye, frame_layout(cfg.channels))
         if why:
             log.warning("%s: %s", walk_path, why)
         t = np.asarray(t_s, np.float64)
