@@ -95,6 +95,10 @@ def check_writable_dir(path: str | Path, flag: str = "--out") -> Path:
     return path
 
 
+class NoSpaceError(UserError):
+    """A disk without room for what is about to be written (:func:`require_free_space`)."""
+
+
 def require_free_space(folder: str | Path, needed_bytes: int, what: str,
                        advice: str = "free some space or write elsewhere; nothing was written") -> None:
     """A :class:`UserError` when ``folder``'s disk has less than ``needed_bytes`` free; ``advice`` ends it.
@@ -109,7 +113,7 @@ def require_free_space(folder: str | Path, needed_bytes: int, what: str,
     except OSError:  # not measurable here (a special file system): the write itself will say
         return
     if free < needed_bytes:
-        raise UserError(f"{folder}: {free / 1e6:.1f} MB free on its disk, {what} needs about {needed_bytes / 1e6:.1f} MB "
+        raise NoSpaceError(f"{folder}: {free / 1e6:.1f} MB free on its disk, {what} needs about {needed_bytes / 1e6:.1f} MB "
                         f"({advice})")
 
 

@@ -159,6 +159,23 @@ def test_the_parts_of_each_walk_are_joined_again_in_walk_order():
     assert [list(x) for x in joined] == [[1, 2, 3], [5], [7, 8, 9]]
 
 
+def test_frames_the_live_loop_would_not_read_are_gaps_in_the_held_out_and_calibration_parts():
+    """Found by a review: black frames were left out of the fine-tuning but scored in the held-out part as
+    clear walking (and calibrated as clear), with a p the live loop never computes for them."""
+    n = 120
+    images = [np.arange(n, dtype=np.uint8)[:, None, None, None].repeat(3, 1).repeat(4, 2).repeat(4, 3)]
+    t = [np.arange(n) / 3.0]
+    judged = np.ones(n, bool)
+    judged[[10, 11, 100, 101, 102]] = False  # a covered lens before the cut and after it
+    keep = [judged.copy()]
+    settings = adapt.AdaptSettings(min_positives=10)
+    positives = adapt.split_positives(images, t, keep, settings, ["walk"], unjudged=5, judged=[judged])
+    seen = np.concatenate([s[:, 0, 0, 0].numpy() for s in positives.before_cut + positives.holdout])
+    assert list(seen) == [i for i in range(n) if judged[i]]  # every frame the loop reads, once, in walk order
+    assert np.concatenate(positives.holdout_t_s + positives.before_cut_t_s).size == n - 5
+    assert positives.frames == n and all(c.all() for c in positives.holdout_clear + positives.before_cut_clear)
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--exclude", "0-50"], "151 of 180 frames are excluded (more than 50%: 151 by --exclude): record a walk"),
     (["--exclude", "5-3"], "--exclude must be START-END"),
@@ -784,6 +801,10 @@ def test_a_disk_without_room_for_the_model_and_its_checkpoint_is_refused_before_
 
     usage = sh.disk_usage(tmp_path)
     monkeypatch.setattr("walkaid.outdir.shutil.disk_usage", lambda path: usage._replace(free=1_000_000))
+    int8 = tmp_path / "home.int8.pt"  # the advice for a refused int8 export (write the float file) is not given: it needs room too
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(int8), "--steps", "2", "--int8", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "MB free on its disk" in err and "without --int8" not in err and len(err.strip().splitlines()) == 1
     out = tmp_path / "home.fp32.pt"
     assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2", "--no-progress"]) == 2
     err = capsys.readouterr().err

@@ -145,14 +145,16 @@ def parse_time_range(text: str) -> tuple[float, float]:
 def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[np.ndarray],
                     settings: AdaptSettings, names: list[str], excluded: int = 0,
                     clear: list[np.ndarray] | None = None, by_spans: int = 0, spans_files: str = "hazards.csv",
-                    unjudged: int = 0) -> Positives:
+                    unjudged: int = 0, judged: list[np.ndarray] | None = None) -> Positives:
     """Per walk: the kept frames before the cut are learnt from, every frame after it is held out.
 
     The cut is where the last ``holdout_fraction`` of the kept frames begins. ``clear`` marks the
     frames the caregiver did not exclude (default: the kept ones); ``excluded`` counts those the
     caregiver's ranges leave out (the rest of what ``keep`` drops is what the speed rule does not
     certify, or ``unjudged`` frames the live loop would not read; ``by_spans`` of them the walks'
-    ``spans_files`` leave out): a walk mostly excluded is refused, in one line.
+    ``spans_files`` leave out): a walk mostly excluded is refused, in one line. ``judged`` marks per
+    walk the frames the live loop would read: the others are left out of the held-out and before-cut
+    sequences too, a gap in the frames as live (no p, no LSTM step, not scored as clear walking).
     """
     clear = clear if clear is not None else keep
     train, holdout, holdout_t, holdout_clear, before, before_clear, before_t = [], [], [], [], [], [], []
@@ -166,6 +168,9 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
                         f"{settings.max_excluded_fraction:.0%}: {excluded - by_spans} by --exclude{spans}): record a walk "
                         "with more clear walking, or exclude only what was in the way")
     for w, (x, t, k, c) in enumerate(zip(images, t_s, keep, clear)):
+        if judged is not None:
+            j = np.asarray(judged[w], bool)
+            x, t, k, c = x[j], t[j], np.asarray(k)[j], np.asarray(c)[j]
         idx = np.flatnonzero(k)
         cut = int(round(len(idx) * (1 - settings.holdout_fraction)))
         train.append(x[idx[:cut]])

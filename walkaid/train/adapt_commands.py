@@ -259,6 +259,7 @@ class _WalkFrames:
     times: list = field(default_factory=list)
     keep: list = field(default_factory=list)
     clear: list = field(default_factory=list)
+    judged: list = field(default_factory=list)  # per walk, bool per frame: would the live loop read it?
     names: list[str] = field(default_factory=list)
     excluded: int = 0  # frames left out by --exclude or the walk's spans
     unjudged: int = 0  # frames left out besides: the live loop would hold them (no picture, or too small to read)
@@ -348,6 +349,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
         read.images.append(np.stack(rows))
         read.times.append(t)
         read.keep.append(k)
+        read.judged.append(np.asarray(seen, bool))
         read.names.append(str(walk_path))
     for a, b in excludes:  # a range typed in minutes, or for another walk, would leave the obstacle in as clear walking
         if not any(((t >= a) & (t <= b)).any() for t in read.times):
@@ -402,7 +404,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.data.fisheye import View
     from walkaid.errors import UserError
     from walkaid.export.script import load_gonet_t
-    from walkaid.outdir import require_new_file
+    from walkaid.outdir import NoSpaceError, require_new_file
     from walkaid.replay.inputs import refuse_repeated_walks
     from walkaid.train import adapt
     from walkaid.train.loop import Interrupted, graceful_stop
@@ -431,7 +433,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     names = read.names
     positives = adapt.split_positives(read.images, read.times, read.keep, settings, names, read.excluded, read.clear,
                                       by_spans=read.by_spans, spans_files=" and ".join(sorted(set(read.spans_names))),
-                                      unjudged=read.unjudged)
+                                      unjudged=read.unjudged, judged=read.judged)
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written; named by the
     # checkpoint, so home.fp32.pt takes up the fine-tuning of a home.int8.pt whose int8 export was refused)
@@ -472,7 +474,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
                 raise Interrupted(f"adapt: stopped by {stop.signal_name or 'request'} once {out} and "
                                   f"{checkpoint_beside(out).name} were written")
     except UserError as exc:
-        if not int8 or not work.exists():
+        if not int8 or not work.exists() or isinstance(exc, NoSpaceError):  # the float model needs the room too
             raise
         fp32 = checkpoint_beside(out).with_suffix(".fp32.pt")
         raise UserError(f"{exc}; the fine-tuning is kept ({work.name}, {work.stat().st_size / 2**20:.0f} MB): the same "
