@@ -39,11 +39,19 @@ def test_circle_finder_clipped_by_frame():
     assert abs(fx - 150) < 3 and abs(fy - 100) < 3 and abs(fr - 115) < 3
 
 
+def test_circle_finder_finds_a_circle_clipped_to_the_corners():
+    """Found by a review: a circle clipped on all four sides (only the corners dark) was refused as no fisheye
+    picture: its corner arcs bend less than a pixel, and left the convex hull no vertex off the border."""
+    frame = _disc_frame(480, 640, 319.5, 239.5, 380)
+    fx, fy, fr = find_fisheye_circle(frame)
+    assert abs(fx - 319.5) < 2 and abs(fy - 239.5) < 2 and abs(fr - 380) < 2, (fx, fy, fr)
+
+
 def test_circle_finder_refuses_a_picture_with_no_circle_edge():
     """Found by an audit: a rectilinear photo (bright to its border) got the frame's enclosing circle, printed
     ready to paste into the config as the lens."""
     frame = _disc_frame(200, 300, 150, 100, 1000)  # a "circle" far larger than the frame: bright all round
-    with pytest.raises(UserError, match="no fisheye circle edge inside the image: the bright region reaches its border"):
+    with pytest.raises(UserError, match="no fisheye circle edge inside the image: too little of it shows, the bright region reaching the border"):
         find_fisheye_circle(frame)
 
 

@@ -389,12 +389,16 @@ def resize_area(image: np.ndarray, size: int) -> np.ndarray:
     return np.concatenate([p.reshape(size, size, -1) for p in parts], axis=-1)
 
 
+ON_HULL_SHARE = 0.015  # an outline pixel this near its hull (times the region's radius) is on the circle's edge
+
+
 def find_fisheye_circle(frame_bgr: np.ndarray, threshold: int | None = None) -> tuple[float, float, float]:
     """Find the fisheye circle in a lens image: (cx_px, cy_px, radius_px).
 
-    Thresholds away the dark surround, takes the largest bright region's convex hull and fits
-    a circle (least squares) to its vertices that do not touch the image border, so a circle
-    clipped by the frame or darkened at its rim is still found. ``threshold`` defaults to a
+    Thresholds away the dark surround, takes the largest bright region's convex hull and fits a
+    circle (least squares) to its vertices that do not touch the image border (to the outline near
+    the hull where the circle is clipped to the frame's corners), so a circle clipped by the frame or
+    darkened at its rim is still found. ``threshold`` defaults to a
     level just above the surround's (the darkest 2% of pixels) noise.
     """
     gray = np.asarray(frame_bgr).max(axis=2) if frame_bgr.ndim == 3 else np.asarray(frame_bgr)
@@ -411,12 +415,23 @@ def find_fisheye_circle(frame_bgr: np.ndarray, threshold: int | None = None) -> 
     contour = max(contours, key=cv2.contourArea)
     if cv2.contourArea(contour) < 0.05 * h * w:
         raise UserError("no fisheye circle found (the bright region covers under 5% of the image)")
-    hull = cv2.convexHull(contour)[:, 0, :].astype(np.float64)  # (K, 2) x, y
+    # The edge: the convex hull's vertices off the image border (a dark sector at the rim dents the outline,
+    # not the hull). An arc clipped to the corners bends less than a pixel there and leaves the hull no
+    # vertex of its own: then the outline's pixels that lie near the hull are the edge.
+    hull = cv2.convexHull(contour)
     margin = 2
-    inner = hull[(hull[:, 0] > margin) & (hull[:, 0] < w - 1 - margin) & (hull[:, 1] > margin) & (hull[:, 1] < h - 1 - margin)]
+
+    def off_border(points: np.ndarray) -> np.ndarray:
+        return points[(points[:, 0] > margin) & (points[:, 0] < w - 1 - margin) & (points[:, 1] > margin) & (points[:, 1] < h - 1 - margin)]
+
+    inner = off_border(hull[:, 0, :].astype(np.float64))
+    if len(inner) < 8:
+        near_px = max(1.5, ON_HULL_SHARE * math.sqrt(cv2.contourArea(contour) / math.pi))  # the closing rounds a clipped arc's ends
+        outline = contour[:, 0, :].astype(np.float64)
+        inner = off_border(outline[[cv2.pointPolygonTest(hull, (float(x), float(y)), True) <= near_px for x, y in outline]])
     if len(inner) < 8:  # its enclosing circle would be the frame's own, pasted into a config as the lens
-        raise UserError("no fisheye circle edge inside the image: the bright region reaches its border all round "
-                        "(not a fisheye picture, or a circle larger than the frame: set fisheye.radius_px by hand)")
+        raise UserError("no fisheye circle edge inside the image: too little of it shows, the bright region reaching the border "
+                        "all round (not a fisheye picture, or a circle larger than the frame: set fisheye.radius_px by hand)")
     # Kasa fit: x^2 + y^2 = a x + b y + c
     A = np.column_stack([inner[:, 0], inner[:, 1], np.ones(len(inner))])
     rhs = (inner**2).sum(axis=1)
