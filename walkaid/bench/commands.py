@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     m = sub.add_parser("model", help="time an exported model: ms per frame, Hz, peak memory, against the fp32 reference",
                        description="Each row is measured in its own subprocess, so one row's memory never inflates another's; its "
-                       "peak RSS includes the imports, measured alone on the last line for scale.")
+                       "peak RSS includes the imports, measured alone on the line under the table for scale.")
     m.add_argument("model", metavar="FILE", type=shipped_or_given, help="exported model file")
     m.add_argument("--threads", type=int, default=1, help="CPU threads (default 1, as the aid runs)")
     m.add_argument("--frames", type=int, default=500, help="timed frames for the model (default 500)")

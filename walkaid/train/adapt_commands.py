@@ -21,22 +21,21 @@ takes it (a frame per tick at rate.inference_hz: a 30 fps video gives 3 a second
 taken as traversable, except the time ranges given with --exclude (anything that was in the way),
 what a walk's hazards.csv says was in the way (its spans, as `walkaid replay` scores them: from a
 moment before each start until clear walking resumes after its end), and, where the walk has speed
-telemetry, the frames the speed rule does not certify. InvGen and the generator are fine-tuned on
-them (positives only, as the paper trains the GAN; the discriminator and the heads are not
-fine-tuned); the walk from where its last quarter of usable frames begins is held out. Before it,
-the excluded ranges (read as "something was in the way") and the clear walking recalibrate the
-output (logit x a + b; one walk, at least 30 frames of each, and an output that already tells them
-apart); then the output is shifted by the smallest amount under which the held-out part, with the
-standard preset, raises at most --max-false-alarms (counted as `walkaid evaluate warnings` counts
-them, through the same live loop over the recorded p: each unbroken spell of UNSAFE during clear
-walking; clear walking resumes 2 s after an excluded range) and spends at most 5% of its clear
-walking UNSAFE, but never so far that an excluded range the model warned of goes unwarned (one
-walk): then the target is missed and said so. Every excluded range is then compared with the model
-it started from: a WARNING line names each one the adapted model no longer warns of, or warns of
-more than 1 s later. The new file is exported and verified like `walkaid export` and records what
-it was adapted on; its checkpoint is written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same
-command again resumes.
-"""
+telemetry, the frames the speed rule does not certify (and frames the live loop would not read: no
+picture, or too small). InvGen and the generator are fine-tuned on them (positives only, as the
+paper trains the GAN; the discriminator and the heads are not fine-tuned); the walk from where its
+last quarter of usable frames begins is held out. Before it, the excluded ranges (read as
+"something was in the way") and the clear walking recalibrate the output (logit x a + b; one walk,
+at least 30 frames of each, and an output that already tells them apart); then the output is
+shifted by the smallest amount under which the held-out part, with the standard preset, raises at
+most --max-false-alarms (counted as `walkaid evaluate warnings` counts them, through the same live
+loop over the recorded p: each unbroken spell of UNSAFE during clear walking; clear walking resumes
+2 s after an excluded range) and spends at most 5% of its clear walking UNSAFE, but never so far
+that an excluded range the model warned of goes unwarned (one walk): then the target is missed and
+said so. Every excluded range is then compared with the model it started from: a WARNING line names
+each one the adapted model no longer warns of, or warns of more than 1 s later. The new file is
+exported and verified like `walkaid export` and records what it was adapted on; its checkpoint is
+written beside it (NAME.ckpt). Ctrl-C stops cleanly: the same command again resumes."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
