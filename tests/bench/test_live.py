@@ -75,9 +75,19 @@ def test_live_cuts_the_models_view_as_walkaid_run_does():
 
     from walkaid.bench.live import AlternatingProbability
 
-    model = SimpleNamespace(input_size=64, channels=3, path="m.pt", info=SimpleNamespace(view={"fov_deg": 70.0, "pitch_deg": 20.0}))
-    wrapped = AlternatingProbability(model)
-    assert wrapped.info.view == {"fov_deg": 70.0, "pitch_deg": 20.0} and wrapped.path == "m.pt"
+    import numpy as np
+
+    from walkaid.runtime.audio import NullSink
+    from walkaid.config import WalkaidConfig
+    from walkaid.runtime.loop import build_loop_parts, make_preprocess
+
+    view = {"fov_deg": 70.0, "pitch_deg": 20.0}
+    model = SimpleNamespace(input_size=16, channels=3, path="m.pt", info=SimpleNamespace(view=view, metadata={}))
+    config = WalkaidConfig()
+    preprocess = build_loop_parts(config, model=AlternatingProbability(model), sink=NullSink())["preprocess"]
+    frame = np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)
+    assert np.array_equal(preprocess(frame), make_preprocess(config.fisheye, 16, view=view)(frame))  # the 70-degree view
+    assert not np.array_equal(preprocess(frame), make_preprocess(config.fisheye, 16)(frame))  # not the whole lens
 
 
 def test_live_refuses_a_model_it_cannot_find(tmp_path, capsys, monkeypatch):
