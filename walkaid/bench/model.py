@@ -78,7 +78,9 @@ def reference_module(config: dict[str, Any]):
 
 def worker(kind: str, model: str, threads: int, frames: int, warmup: int) -> dict[str, Any]:
     """One measurement in this process: 'model' (the exported file), 'reference' (fp32 nets) or 'baseline'."""
-    torch.set_num_threads(threads)
+    from walkaid.threads import use_threads
+
+    use_threads(threads)
     if kind == "baseline":
         return {"peak_rss_mib": round(_peak_rss_mib(), 1)}
     from walkaid.modelfile import load_exported, read_metadata

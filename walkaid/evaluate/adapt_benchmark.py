@@ -90,16 +90,15 @@ class _BuildingJob:
 
 def _adapt_building(job: _BuildingJob) -> dict:
     """One building: its guided walk adapted on (cached), its benchmark walk scored before and after (runs in a worker)."""
-    import torch
-
     from walkaid.data.walk import open_walk
     from walkaid.evaluate.warning_benchmark import WalkSpec, score_walk
     from walkaid.horizon import truth_traversable
     from walkaid.outdir import atomic_write_text
     from walkaid.resources import cache_dir
+    from walkaid.threads import use_threads
     from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
 
-    torch.set_num_threads(1)
+    use_threads(1)
     guided = guided_walk(job.seed, job.guided_s, job.camera_height_m)
     walk = open_walk(guided)
     excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))

@@ -245,11 +245,10 @@ def command_line(args: argparse.Namespace) -> str:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    import torch
-
     from walkaid.config import MAX_THREADS
     from walkaid.errors import UserError
     from walkaid.outdir import check_writable_dir
+    from walkaid.threads import use_threads
 
     for name in ("out", *_SUITE_OPTIONS):  # left out (no parser defaults: see register)
         if not hasattr(args, name):
@@ -273,7 +272,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     command = command_line(args)
     check_results_dir(args.out, args.suite, command)
     check_writable_dir(args.out)  # now, not after an hour of work
-    torch.set_num_threads(args.threads)
+    use_threads(args.threads)
     path = _run_suite(args, command)
     print(f"walkaid evaluate {args.suite}: wrote {path}")
     return 0

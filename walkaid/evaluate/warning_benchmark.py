@@ -87,16 +87,15 @@ def walk_path(spec: WalkSpec) -> Path:
 
 def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     """Simulate (or reuse) one walk, replay it with the model, score all four rows (runs in a worker)."""
-    import torch
-
     from walkaid.config import load_config
     from walkaid.data.walk import open_walk
     from walkaid.replay.metrics import evaluate
     from walkaid.replay.recorded import recorded_parts, reference_rows, simulate_ticks
     from walkaid.replay.tune import record_trace
     from walkaid.runtime.model import load_model
+    from walkaid.threads import use_threads
 
-    torch.set_num_threads(1)
+    use_threads(1)
     spec, model_path, config_path = job
     config = load_config(config_path)
     config.model.path = model_path

@@ -100,14 +100,13 @@ def resolve_model_path(path: str | Path) -> Path:
 
 def load_model(path: str | Path, threads: int = 1) -> TorchScriptModel:
     """Load and smoke-test an exported model (``walkaid.modelfile``); any problem is one UserError line."""
-    import torch
-
     from walkaid.modelfile import load_exported
+    from walkaid.threads import use_threads
 
     path = resolve_model_path(path)
     if path.is_dir():
         raise UserError(f"model.path {path} is a folder, not a model file (make one with `walkaid export`)")
-    torch.set_num_threads(threads)
+    use_threads(threads)
     module, meta = load_exported(path)
     info = ModelInfo.from_metadata(meta)
     if meta.get("untrained"):

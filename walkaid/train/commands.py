@@ -62,13 +62,14 @@ def _train(args: argparse.Namespace) -> int:
 
     import torch
 
+    from walkaid.threads import use_threads
     from walkaid.train.distributed import barrier, setup_from_env
     from walkaid.train.inherit import inherit_gan
     from walkaid.train.loop import Interrupted, graceful_stop
     from walkaid.train.pipeline import run_stages
     from walkaid.train.run import Context
 
-    torch.set_num_threads(args.threads)
+    use_threads(args.threads)
     device = torch_device(args.device)
     dist = setup_from_env(device.type)
     if device.type == "cuda":
