@@ -29,9 +29,28 @@ def test_preprocess_report_has_the_common_envelope(capsys):
     assert main(["bench", "preprocess", "--width", "64", "--height", "32", "--size", "32", "--frames", "2", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["bench"] == "preprocess" and report["format"] == "walkaid-bench/1"
-    assert report["settings"] == {"width_px": 64, "height_px": 32, "size_px": 32, "lens": "dual-left", "layout": "mono", "frames": 2}
+    assert report["settings"] == {"width_px": 64, "height_px": 32, "size_px": 32, "lens": "dual-left", "layout": "mono",
+                                  "view": "the whole lens", "model": None, "frames": 2}
     assert set(report["results"]) == {"setup_ms", "median_ms", "p95_ms"}
     assert report["machine"]["logical_cpus"] >= 1
+
+
+def test_preprocess_times_what_a_model_file_reads(tmp_path, capsys):
+    """Found by a helper: bench preprocess timed the whole lens at 128 px, while the shipped model reads a
+    70-degree view at 64 px (its file says so)."""
+    from walkaid.export.frames import generated_frames
+    from walkaid.export.script import export_model
+    from walkaid.export.untrained import untrained_nets
+
+    nets = untrained_nets(image_size=32, width=8, seed=0)
+    model = tmp_path / "view.fp32.pt"
+    export_model(nets, model, generated_frames(nets["gen"], calibration=2, verification=2), precision="fp32",
+                 meta={"untrained": True, "preprocessing": {"view": {"fov_deg": 70.0, "pitch_deg": 20.0}}})
+    assert main(["bench", "preprocess", "--model", str(model), "--width", "64", "--height", "32", "--frames", "2", "--json"]) == 0
+    settings = json.loads(capsys.readouterr().out)["settings"]
+    assert (settings["size_px"], settings["layout"], settings["view"]) == (32, "mono", "a 70° view pitched 20° down")
+    assert main(["bench", "preprocess", "--model", str(model), "--size", "64"]) == 2
+    assert "--size: --model" in capsys.readouterr().err
 
 
 def test_simulate_table_and_json_file_carry_the_same_figures(tmp_path, capsys):

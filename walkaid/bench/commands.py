@@ -56,11 +56,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pre = sub.add_parser("preprocess", help="time the fisheye preprocessing (ms per frame)")
     pre.add_argument("--width", type=int, default=1920, help="frame width, px (default 1920)")
     pre.add_argument("--height", type=int, default=960, help="frame height, px (default 960)")
-    pre.add_argument("--size", type=int, default=128, help="output side, px (default 128)")
+    pre.add_argument("--size", type=int, help="output side, px (default 128)")
     pre.add_argument("--lens", choices=("single", "dual-left", "dual-right"), default="dual-left",
                      help="which lens of the frame is cut (default dual-left)")
-    pre.add_argument("--layout", choices=("mono", "stereo-sbs"), default="mono",
+    pre.add_argument("--layout", choices=("mono", "stereo-sbs"),
                      help="one view, or both lenses side by side for GONet+TS (default mono)")
+    pre.add_argument("--model", metavar="FILE", type=shipped_or_given,
+                     help="time what this exported model reads: its size, layout and view (the shipped default's "
+                          "is a 70-degree view at 64 px); instead of --size and --layout")
     pre.add_argument("--frames", type=int, default=200, help="timed frames (default 200)")
     add_json_option(pre)
     pre.set_defaults(func=_preprocess)
@@ -146,8 +149,20 @@ def _run_loop_bench(args: argparse.Namespace, name: str, settings: dict, measure
 
 def _preprocess(args: argparse.Namespace) -> int:
     from walkaid.config import FisheyeConfig
-    from walkaid.data.fisheye import benchmark
+    from walkaid.data.fisheye import View, benchmark, frame_layout
 
+    view = View()
+    if args.model is not None:
+        from walkaid.modelfile import read_metadata
+
+        given = [f"--{name}" for name in ("size", "layout") if getattr(args, name) is not None]
+        if given:
+            raise UserError(f"{' and '.join(given)}: --model {args.model} sets {'them' if len(given) > 1 else 'it'}; give one or the other")
+        meta = read_metadata(args.model)
+        args.size, args.layout = int(meta["image_size"]), frame_layout(int(meta["channels"]))
+        view = View.from_meta((meta.get("preprocessing") or {}).get("view"))
+    args.size = 128 if args.size is None else args.size
+    args.layout = args.layout or "mono"
     for name in ("width", "height", "size"):
         _in_range(f"--{name}", getattr(args, name), 1)
     _in_range("--frames", args.frames, 1, MAX_FRAMES)
@@ -156,9 +171,10 @@ def _preprocess(args: argparse.Namespace) -> int:
             raise UserError(f"--{name} must be at most 8192 px, got {getattr(args, name)}")
     check_json_target(args.json)
     settings = {"width_px": args.width, "height_px": args.height, "size_px": args.size, "lens": args.lens,
-                "layout": args.layout, "frames": args.frames}
-    r = benchmark(FisheyeConfig(lens=args.lens), (args.height, args.width), args.size, args.frames, args.layout)
-    table = (f"walkaid bench preprocess: {args.width}x{args.height} -> {args.size}x{args.size} ({args.lens}, {args.layout}): "
+                "layout": args.layout, "view": view.describe(), "model": args.model, "frames": args.frames}
+    r = benchmark(FisheyeConfig(lens=args.lens), (args.height, args.width), args.size, args.frames, args.layout, view=view)
+    table = (f"walkaid bench preprocess: {args.width}x{args.height} -> {args.size}x{args.size} ({args.lens}, {args.layout}, "
+             f"{view.describe()}): "
              f"{r['median_ms']:.2f} ms/frame median, {r['p95_ms']:.2f} ms p95 over {args.frames} frames "
              f"(maps built once in {r['setup_ms']:.1f} ms)")
     emit(envelope("preprocess", settings, r), table, args.json)

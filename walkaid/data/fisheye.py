@@ -444,13 +444,13 @@ def find_fisheye_circle(frame_bgr: np.ndarray, threshold: int | None = None) -> 
 
 def benchmark(
     cfg: FisheyeConfig, frame_shape: tuple[int, int] = (960, 1920), size: int = 128, frames: int = 200,
-    layout: Literal["mono", "stereo-sbs"] = "mono", seed: int = 0,
+    layout: Literal["mono", "stereo-sbs"] = "mono", seed: int = 0, view: View = View(),
 ) -> dict[str, float]:
-    """Time ``to_tensor_input`` on random frames: median and 95th-percentile ms per frame."""
+    """Time ``to_tensor_input`` (of ``view``) on random frames: median and 95th-percentile ms per frame."""
     rng = np.random.default_rng(seed)
     frame = rng.integers(0, 256, size=(*frame_shape, 3), dtype=np.uint8)
     start = time.perf_counter()
-    pre = Preprocessor(cfg, frame_shape, size=size, layout=layout)
+    pre = Preprocessor(cfg, frame_shape, size=size, layout=layout, view=view)
     setup_ms = (time.perf_counter() - start) * 1e3
     for _ in range(5):  # warm caches and OpenCV's thread pool
         pre.to_tensor_input(frame)
