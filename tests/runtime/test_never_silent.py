@@ -498,3 +498,20 @@ def test_a_long_frozen_limit_does_not_hold_a_camera_that_shows_nothing_longer_th
     loop, records, _ = make_loop(_SeesTexture(), clock=clock, source=_BlindAfter(clock, 1.0, "black"), frozen_after_s=10.0)
     loop.start(3.0, 3 * 5)
     assert [r for r in records if r.fault][0].t_s == pytest.approx(3.0)
+
+
+def test_the_fault_sound_and_the_loops_sounds_are_one_reading_of_the_sounds(tmp_path, stub, monkeypatch):
+    """The sounds were read twice at start-up (for the fault sound, then for the loop): a caregiver's file
+    replaced in between gave the loop other sounds than the ones checked and announced with."""
+    from walkaid.runtime import sounds as sounds_module
+
+    banks = []
+    real_init = sounds_module.SoundBank.__init__
+
+    def counting(self, *args, **kwargs):
+        banks.append(self)
+        real_init(self, *args, **kwargs)
+
+    monkeypatch.setattr(sounds_module.SoundBank, "__init__", counting)
+    assert run_live(_live_config(tmp_path, stub), max_ticks=3, clock=VirtualClock(0.0), allow_untrained=True) == 0
+    assert len(banks) == 1

@@ -140,7 +140,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
                 observers.append(recorder)
         except OSError as exc:
             raise UserError(f"cannot write {exc.filename}: {exc.strerror} (check --record)") from None
-        parts = build_loop_parts(config, model=model, sink=sink, clock=clock)
+        parts = build_loop_parts(config, model=model, sink=sink, clock=clock, sounds=sounds)
         loop = Loop(source=source, clock=clock, observers=observers, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),
                     watchdog_s=config.rate.watchdog_s, **parts)
         if event_log:

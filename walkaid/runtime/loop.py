@@ -587,12 +587,14 @@ def build_loop_parts(
     sink: AudioSink | None = None,
     clock: Clock | None = None,
     preprocess: Callable[[np.ndarray], Any] | None = None,
+    sounds: SoundBank | None = None,
 ) -> dict[str, Any]:
     """Everything but the source, clock and observers, from a :class:`WalkaidConfig`.
 
     ``Loop(source=..., clock=..., observers=[...], **build_loop_parts(config, ...))``. The model
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
-    is the config's fallback chain unless one is given.
+    is the config's fallback chain unless one is given; the sounds are read from the config's
+    folder unless already read (``sounds``: the bank ``walkaid run`` announces its faults with).
     """
     from walkaid.data.fisheye import frame_layout, lens_rect, model_lenses
     from walkaid.runtime.guard import open_sink
@@ -609,7 +611,7 @@ def build_loop_parts(
                                   getattr(model, "path", "the model"))
         preprocess = make_preprocess(config.fisheye, model.input_size, layout, view=getattr(info, "view", None))
     lenses = model_lenses(config.fisheye.lens, layout)
-    sounds = SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
+    sounds = sounds if sounds is not None else SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
     if sink is None:
         sink = open_sink(config.audio, origin_s=clock.now() if clock is not None else None)
     return {
