@@ -222,9 +222,16 @@ def test_find_circle_says_a_missing_file_or_a_folder_is_one(tmp_path, capsys):
     (tmp_path / "junk.png").write_text("not an image")
     for arg, line in ((tmp_path / "missing.png", "no such image file"),  # was "not a readable image", as for junk
                       (tmp_path, "a folder; name one frame of the lens, e.g. a .png or .jpg"),
-                      (tmp_path / "junk.png", "not a readable image")):
+                      (tmp_path / "junk.png", "cannot read the image (damaged or not an image)")):
         assert main(["dataset", "find-circle", str(arg)]) == 2
         assert capsys.readouterr().err.strip().splitlines() == [f"walkaid: error: {arg}: {line}"]
+    import cv2
+    import numpy as np
+
+    ok, coded = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8))
+    (tmp_path / "cut.jpg").write_bytes(coded.tobytes()[: coded.size * 8 // 10])  # as every reader of images says it
+    assert main(["dataset", "find-circle", str(tmp_path / "cut.jpg")]) == 2
+    assert "cut.jpg: a JPEG cut short" in capsys.readouterr().err
 
 
 def test_a_frame_of_another_channel_count_or_bit_depth_is_named_for_what_it_is():

@@ -82,9 +82,14 @@ def register(subparsers) -> None:
     i.add_argument("dir", metavar="DIR")
     i.set_defaults(func=_info)
 
-    c = sub.add_parser("find-circle", help="find the fisheye circle in an image; prints the fisheye config lines")
-    c.add_argument("image", metavar="IMAGE")
-    c.add_argument("--lens", choices=("single", "dual-left", "dual-right"), default="single")
+    c = sub.add_parser("find-circle", help="find the fisheye circle in an image; prints the fisheye config lines",
+                       description="Find the fisheye circle in one frame of the camera (a well-lit view, the lens uncovered) "
+                       "and print the config's fisheye: lines that place it. `walkaid run`, replay and adapt warn when "
+                       "frames are lit outside the configured circle; this measures the circle to configure.")
+    c.add_argument("image", metavar="IMAGE", help="one frame of the camera, as an image file (.jpg, .png, ...)")
+    c.add_argument("--lens", choices=("single", "dual-left", "dual-right"), default="single",
+                   help="which lens of the frame to measure: single = one fisheye fills the frame (default); "
+                        "dual-left / dual-right = a half of a side-by-side dual fisheye frame")
     c.set_defaults(func=_find_circle)
 
 
@@ -184,16 +189,13 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _find_circle(args: argparse.Namespace) -> int:
-    import cv2
-
     from walkaid.data.fisheye import find_fisheye_circle, lens_rect
+    from walkaid.data.image_files import read_image
 
     if not Path(args.image).is_file():
         raise UserError(f"{args.image}: no such image file" if not Path(args.image).exists()
                         else f"{args.image}: a folder; name one frame of the lens, e.g. a .png or .jpg")
-    image = cv2.imread(args.image, cv2.IMREAD_COLOR)
-    if image is None:
-        raise UserError(f"{args.image}: not a readable image")
+    image = read_image(Path(args.image))  # a damaged file or a JPEG cut short: one line naming it
     x0, y0, w, h = lens_rect(args.lens, image.shape[:2])
     cx, cy, r = find_fisheye_circle(image[y0 : y0 + h, x0 : x0 + w])
     print(f"# {Path(args.image).name}: circle found in the {args.lens} lens image ({w}x{h})")
