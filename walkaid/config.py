@@ -99,7 +99,7 @@ class ModelConfig(Section):
         "config file, then in the working folder, then among the shipped models (the installed package's, else the checkout's models/). models/gonet-t.int8.pt is 4x faster "
         "but is the previous model's int8 copy (the whole lens), not the default's (models/README.md)",
     )
-    threads: int = Field(1, ge=1, le=MAX_THREADS, description="CPU threads for inference")
+    threads: int = Field(1, ge=1, le=MAX_THREADS, description="CPU threads for inference and the preprocessing (torch and OpenCV)")
 
 
 class RateConfig(Section):

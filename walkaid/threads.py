@@ -5,10 +5,14 @@ laptop, or beside a training run given one core, that takes the core meant to st
 """
 
 
+import os
+
+
 def use_threads(threads: int) -> None:
-    """Run torch and OpenCV on ``threads`` threads each (1: one core)."""
+    """Run torch and OpenCV on ``threads`` threads each (1: one core; OpenCV at most one per core).
+    A video's decoding (FFmpeg's own threads) is not held to it."""
     import cv2
     import torch
 
     torch.set_num_threads(threads)
-    cv2.setNumThreads(threads)
+    cv2.setNumThreads(min(threads, os.cpu_count() or 1))

@@ -45,6 +45,14 @@ def test_circle_finder_finds_a_circle_clipped_to_the_corners():
     frame = _disc_frame(480, 640, 319.5, 239.5, 380)
     fx, fy, fr = find_fisheye_circle(frame)
     assert abs(fx - 319.5) < 2 and abs(fy - 239.5) < 2 and abs(fr - 380) < 2, (fx, fy, fr)
+    # a photo whose corners are dark but straight-edged (no arcs of one circle) is still refused (found by a review:
+    # such corners were fitted and printed as a lens; so were real rectilinear photos)
+    frame = np.random.default_rng(0).integers(60, 250, (480, 640, 3)).astype(np.uint8)
+    for corner in ([(0, 0), (80, 0), (0, 60)], [(639, 0), (559, 0), (639, 60)], [(0, 479), (80, 479), (0, 419)],
+                   [(639, 479), (559, 479), (639, 419)]):
+        cv2.fillPoly(frame, [np.array(corner, np.int32)], (3, 3, 3))
+    with pytest.raises(UserError, match="no fisheye circle edge inside the image"):
+        find_fisheye_circle(frame)
 
 
 def test_circle_finder_refuses_a_picture_with_no_circle_edge():

@@ -161,6 +161,9 @@ def test_a_motion_photo_is_a_whole_jpeg_and_a_thumbnails_end_marker_does_not_hid
     thumbnail = b"Exif\x00\x00" + whole[:200] + b"\xff\xd9"  # an APP1 segment holding a JPEG's end marker
     with_thumbnail = whole[:2] + b"\xff\xe1" + (len(thumbnail) + 2).to_bytes(2, "big") + thumbnail + whole[2:]
     assert jpeg_complete(with_thumbnail) and cv2.imdecode(np.frombuffer(with_thumbnail, np.uint8), cv2.IMREAD_COLOR) is not None
+    dqt = whole.index(b"\xff\xdb")
+    stray = whole[:dqt] + b"\x00\x00" + whole[dqt:]  # bytes before a marker, which libjpeg skips (found by a review)
+    assert jpeg_complete(stray) and cv2.imdecode(np.frombuffer(stray, np.uint8), cv2.IMREAD_COLOR) is not None
     cut = with_thumbnail[: len(with_thumbnail) - 300]
     assert b"\xff\xd9" in cut[-4096:] and not jpeg_complete(cut)
     (tmp_path / "cut.jpg").write_bytes(cut)
@@ -173,6 +176,7 @@ def test_names_sort_by_their_ascii_numbers_whatever_else_they_hold():
 
     names = ["a1\u00b22.jpg", "a10.jpg", "a3.jpg", "\u2460.jpg"]  # a superscript two and a circled one are text
     assert [n for n in sorted(names, key=lambda n: name_order(Path(n)))] == ["a1\u00b22.jpg", "a3.jpg", "a10.jpg", "\u2460.jpg"]
+    assert sorted(["1\u06632.jpg", "1a2.jpg"], key=lambda n: name_order(Path(n))) == ["1a2.jpg", "1\u06632.jpg"]  # an Arabic three
 
 
 def test_a_video_is_timed_by_its_frames_stamps_where_its_rate_varies(tmp_path, monkeypatch):

@@ -771,6 +771,28 @@ def test_a_stopped_adaptation_says_where_its_work_is_and_a_new_one_names_what_it
     assert work.is_file()  # kept: its own command resumes it
 
 
+def test_the_resumed_run_is_the_one_whose_frames_are_timed_alike(tmp_path, tiny_checkpoint, caplog, monkeypatch):
+    """Found by a review: the resume key held --fps as typed, so --fps 3 on an image folder (its default rate)
+    did not resume the run begun without it; it now holds what times each walk's frames."""
+    import cv2
+
+    from walkaid.train.loop import STOP
+
+    src = tmp_path / "frames"
+    src.mkdir()
+    rng = np.random.default_rng(2)
+    for i in range(150):
+        cv2.imwrite(str(src / f"{i:04d}.png"), rng.integers(0, 255, (48, 48, 3), dtype=np.uint8))
+    out = tmp_path / "home.fp32.pt"
+    args = ["adapt", str(src), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2", "--no-progress"]
+    monkeypatch.setattr(STOP, "requested", True)
+    assert main(args) == 130
+    (work,) = tmp_path.glob(".home.ckpt.adapt-*.pt")
+    monkeypatch.setattr(STOP, "requested", False)
+    assert main([*args, "--fps", "3"]) == 0
+    assert not work.exists() and "an interrupted adaptation" not in caplog.text  # resumed, not begun again
+
+
 def test_a_stop_while_the_model_is_written_waits_for_its_checkpoint(tmp_path, tiny_checkpoint, walk, monkeypatch, capsys):
     """Found by an interruption audit: Ctrl-C just after the model file appeared left it without its checkpoint
     (so it could never be adapted again), the work file behind, and a rerun refused ("already exists")."""

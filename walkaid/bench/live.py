@@ -194,7 +194,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     from walkaid.config import SENSITIVITY_PRESETS
     from walkaid.errors import UserError
     from walkaid.runtime.audio import AudioError
-    from walkaid.data.fisheye import frame_layout
+    from walkaid.data.fisheye import SURROUND_FRAMES, frame_layout
     from walkaid.runtime.camera import CameraSource
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLog, EventLogger
@@ -244,7 +244,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     loop = Loop(source=source, clock=clock, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),
                 watchdog_s=config.rate.watchdog_s, observers=[EventLogger(event_log), observe], **parts)
     ticks = max(3, int(seconds * config.rate.inference_hz))
-    warmup = 3  # first ticks build remap maps, warm caches; never counted, however short the run
+    warmup = max(3, SURROUND_FRAMES)  # first ticks build remap maps, check the camera's view, warm caches; never counted
     try:
         loop.start(config.rate.inference_hz, warmup)
         usage0 = resource.getrusage(resource.RUSAGE_SELF)

@@ -78,9 +78,7 @@ def reference_module(config: dict[str, Any]):
 
 def worker(kind: str, model: str, threads: int, frames: int, warmup: int) -> dict[str, Any]:
     """One measurement in this process: 'model' (the exported file), 'reference' (fp32 nets) or 'baseline'."""
-    from walkaid.threads import use_threads
-
-    use_threads(threads)
+    torch.set_num_threads(threads)  # not walkaid.threads: OpenCV's import would count in every row's memory
     if kind == "baseline":
         return {"peak_rss_mib": round(_peak_rss_mib(), 1)}
     from walkaid.modelfile import load_exported, read_metadata

@@ -204,7 +204,7 @@ SURROUND_GREY = 48  # brighter than this (of 255), a pixel outside the fisheye's
 SURROUND_LIT_SHARE = 0.25  # real fisheye frames: 0%; rectilinear photos 41-100%; a dual-fisheye frame read as one lens: 40%
 SURROUND_MARGIN = 1.06  # the surround begins this far out (times the radius): a circle a little off is no mismatch
 SURROUND_FRAMES = 5  # the verdict is the median over a camera's first frames (one may be dark while exposure settles)
-SURROUND_SAMPLES_PX = 256  # every how-manieth pixel is looked at: about this many across the lens (a 4K frame in ms)
+SURROUND_SAMPLES_PX = 256  # every how-manieth pixel is looked at: about this many across the circle (a 4K frame in ms)
 
 
 def surround_lit_share(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: Literal["mono", "stereo-sbs"] = "mono") -> float | None:
@@ -219,13 +219,18 @@ def surround_lit_share(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: Litera
     for lens in model_lenses(cfg.lens, layout):
         lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
         cx, cy, radius = lens_circle(cfg, lw, lh)
-        step = max(1, min(lw, lh) // SURROUND_SAMPLES_PX)
-        sub = frame_bgr[ly : ly + lh : step, lx : lx + lw : step]
+        # the circle's square, within the lens image, sampled about SURROUND_SAMPLES_PX across
+        x0, x1 = max(0, math.floor(cx - radius)), min(lw, math.ceil(cx + radius) + 1)
+        y0, y1 = max(0, math.floor(cy - radius)), min(lh, math.ceil(cy + radius) + 1)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        step = max(1, math.ceil(max(x1 - x0, y1 - y0) / SURROUND_SAMPLES_PX))
+        sub = frame_bgr[ly + y0 : ly + y1 : step, lx + x0 : lx + x1 : step]
         gray = sub[..., :3].max(axis=2) if sub.ndim == 3 else sub  # BGRA: not the alpha
-        dy = np.arange(0, lh, step, dtype=np.float32)[:, None] - np.float32(cy)
-        dx = np.arange(0, lw, step, dtype=np.float32)[None, :] - np.float32(cx)
-        surround = (np.abs(dx) <= radius) & (np.abs(dy) <= radius) & (dx * dx + dy * dy > (SURROUND_MARGIN * radius) ** 2)
-        if surround.sum() >= 0.01 * surround.size:
+        dy = np.arange(y0, y1, step, dtype=np.float32)[:, None] - np.float32(cy)
+        dx = np.arange(x0, x1, step, dtype=np.float32)[None, :] - np.float32(cx)
+        surround = np.broadcast_to(dx * dx + dy * dy > (SURROUND_MARGIN * radius) ** 2, gray.shape)
+        if surround.sum() * step * step >= 0.01 * lw * lh:
             shares.append(float((gray[surround] > SURROUND_GREY).mean()))
     return max(shares) if shares else None
 
@@ -390,6 +395,7 @@ def resize_area(image: np.ndarray, size: int) -> np.ndarray:
 
 
 ON_HULL_SHARE = 0.015  # an outline pixel this near its hull (times the region's radius) is on the circle's edge
+CORNER_FIT_RESIDUAL_PX = 1.5  # a circle clipped to the corners fits its arcs this well (rms); a photo's dark corners do not
 
 
 def find_fisheye_circle(frame_bgr: np.ndarray, threshold: int | None = None) -> tuple[float, float, float]:
@@ -424,17 +430,30 @@ def find_fisheye_circle(frame_bgr: np.ndarray, threshold: int | None = None) -> 
     def off_border(points: np.ndarray) -> np.ndarray:
         return points[(points[:, 0] > margin) & (points[:, 0] < w - 1 - margin) & (points[:, 1] > margin) & (points[:, 1] < h - 1 - margin)]
 
+    no_edge = UserError("no fisheye circle edge inside the image: too little of it shows, the bright region reaching the "
+                        "border all round (not a fisheye picture, or a circle larger than the frame: set fisheye.radius_px by hand)")
     inner = off_border(hull[:, 0, :].astype(np.float64))
-    if len(inner) < 8:
-        near_px = max(1.5, ON_HULL_SHARE * math.sqrt(cv2.contourArea(contour) / math.pi))  # the closing rounds a clipped arc's ends
-        outline = contour[:, 0, :].astype(np.float64)
-        inner = off_border(outline[[cv2.pointPolygonTest(hull, (float(x), float(y)), True) <= near_px for x, y in outline]])
+    if len(inner) >= 8:
+        return _fit_circle(inner)
+    # Clipped to the corners, if anything: the outline near the hull is the edge, and the circle found must be one
+    near_px = max(1.5, ON_HULL_SHARE * math.sqrt(cv2.contourArea(contour) / math.pi))  # the closing rounds a clipped arc's ends
+    outline = contour[:, 0, :].astype(np.float64)
+    inner = off_border(outline[[cv2.pointPolygonTest(hull, (float(x), float(y)), True) <= near_px for x, y in outline]])
     if len(inner) < 8:  # its enclosing circle would be the frame's own, pasted into a config as the lens
-        raise UserError("no fisheye circle edge inside the image: too little of it shows, the bright region reaching the border "
-                        "all round (not a fisheye picture, or a circle larger than the frame: set fisheye.radius_px by hand)")
-    # Kasa fit: x^2 + y^2 = a x + b y + c
-    A = np.column_stack([inner[:, 0], inner[:, 1], np.ones(len(inner))])
-    rhs = (inner**2).sum(axis=1)
+        raise no_edge
+    cx, cy, radius = _fit_circle(inner)
+    residual_px = float(np.sqrt(np.mean((np.hypot(inner[:, 0] - cx, inner[:, 1] - cy) - (radius - 0.5)) ** 2)))
+    corners = {(x > cx, y > cy) for x, y in inner}
+    clipped_all_round = radius >= max(cx, w - 1 - cx, cy, h - 1 - cy) and radius < math.hypot(max(cx, w - 1 - cx), max(cy, h - 1 - cy))
+    if not (0 <= cx < w and 0 <= cy < h and clipped_all_round and residual_px <= CORNER_FIT_RESIDUAL_PX and len(corners) >= 3):
+        raise no_edge  # the dark corners of a photo (vignetting, a dark floor), not the arcs of one circle
+    return cx, cy, radius
+
+
+def _fit_circle(points: np.ndarray) -> tuple[float, float, float]:
+    """Kasa's least-squares circle through ``points`` ((K, 2) x, y of the last bright pixels)."""
+    A = np.column_stack([points[:, 0], points[:, 1], np.ones(len(points))])
+    rhs = (points**2).sum(axis=1)
     (a, b, c), *_ = np.linalg.lstsq(A, rhs, rcond=None)
     cx, cy = a / 2, b / 2
     radius = math.sqrt(max(c + cx**2 + cy**2, 0.0))

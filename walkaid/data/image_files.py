@@ -21,7 +21,8 @@ IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".
 
 def name_order(path: Path) -> list:
     """A sort key: the name's runs of digits compared as numbers, the rest as text."""
-    return [int(part) if part.isdecimal() else part for part in re.split(r"([0-9]+)", path.name)]
+    parts = re.split(r"([0-9]+)", path.name)  # text, digits, text, ...: the digits at the odd places
+    return [int(part) if i % 2 else part for i, part in enumerate(parts)]
 
 
 def image_files(folder: Path) -> list[Path]:
@@ -46,8 +47,11 @@ def jpeg_complete(data: bytes) -> bool:
         return True
     i = 2
     while i + 4 <= len(data):
-        if data[i] != 0xFF:
-            return False  # the headers themselves are broken
+        if data[i] != 0xFF:  # stray bytes before a marker: libjpeg skips them (with a warning), so does this
+            i = data.find(b"\xff", i)
+            if i == -1:
+                return False
+            continue
         marker = data[i + 1]
         if marker == 0xFF:  # a fill byte before a marker
             i += 1

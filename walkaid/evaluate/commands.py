@@ -105,7 +105,7 @@ _COMMON_ARGUMENTS = {
     "out": ("--out", dict(metavar="DIR", help="output folder (required), e.g. docs/results/SUITE/: new, empty, or the "
                                               "results of an earlier run of the same command (other --out aside), "
                                               "which are regenerated in place")),
-    "threads": ("--threads", dict(type=int, help="torch CPU threads (default 1; the cores are shared)")),
+    "threads": ("--threads", dict(type=int, help="CPU threads of torch and OpenCV (default 1; the cores are shared)")),
 }
 
 

@@ -140,7 +140,8 @@ def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedIm
     try:
         if not capture.isOpened():
             raise UserError(f"{path}: cannot open the video (truncated, or not a video OpenCV can read)")
-        rate = float(fps or capture.get(cv2.CAP_PROP_FPS) or 30.0)
+        nominal = capture.get(cv2.CAP_PROP_FPS)
+        rate = float(fps or (nominal if math.isfinite(nominal) and nominal > 0 else 30.0))
         count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
         shape, t_s, first_s, stamped = None, 0.0, 0.0, False
         while True:

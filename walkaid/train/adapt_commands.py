@@ -259,6 +259,7 @@ class _WalkFrames:
     keep: list = field(default_factory=list)
     clear: list = field(default_factory=list)
     judged: list = field(default_factory=list)  # per walk, bool per frame: would the live loop read it?
+    timings: list[str] = field(default_factory=list)  # per walk, what times its frames: telemetry, a rate, stamps
     names: list[str] = field(default_factory=list)
     excluded: int = 0  # frames left out by --exclude or the walk's spans
     unjudged: int = 0  # frames left out besides: the live loop would hold them (no picture, or too small to read)
@@ -300,6 +301,8 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     for walk_path in walks:
         replay_input = open_input(walk_path, fps)
         walk = replay_input.walk
+        read.timings.append("telemetry" if walk is not None else "stamps" if replay_input.kind == "video" and fps is None
+                            else f"{replay_input.fps:g} fps")
         if walk is not None and walk.meta.layout != frame_layout(cfg.channels):
             raise UserError(f"{walk_path}: a {walk.meta.layout} walk, but the model reads "
                             f"{'stereo pairs' if cfg.channels == STEREO_CHANNELS else 'one lens'} ({cfg.channels} channels)")
@@ -436,8 +439,8 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written; named by the
     # checkpoint, so home.fp32.pt takes up the fine-tuning of a home.int8.pt whose int8 export was refused)
-    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256, asdict(settings)]
-                                    + ([fps] if fps is not None else [])).encode()).hexdigest()[:16]
+    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256, asdict(settings),
+                                     read.timings]).encode()).hexdigest()[:16]
     work = out.with_name(f".{checkpoint_beside(out).name}.adapt-{key}.pt")
     earlier = out.with_name(f".{out.name}.adapt-{key}.pt")  # the name until session 34: its run is resumed too
     if earlier.is_file() and not work.exists():

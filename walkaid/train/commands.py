@@ -35,7 +35,7 @@ def register(subparsers) -> None:
                         "models/gonet-t.ckpt) as they are, and trains only the heads and GONet+T: minutes instead of an hour")
     p.add_argument("--print-preset", metavar="NAME", help=f"print a preset ({', '.join(PRESET_NAMES)}) as an editable YAML file and exit")
     p.add_argument("--threads", type=int, default=1, metavar="N",
-                   help="CPU threads for torch (default 1: on cores shared with other work, 2 threads ran 3x slower than 1)")
+                   help="CPU threads for torch and OpenCV (default 1: on cores shared with other work, 2 threads ran 3x slower than 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_train)
 
