@@ -515,3 +515,10 @@ def test_the_fault_sound_and_the_loops_sounds_are_one_reading_of_the_sounds(tmp_
     monkeypatch.setattr(sounds_module.SoundBank, "__init__", counting)
     assert run_live(_live_config(tmp_path, stub), max_ticks=3, clock=VirtualClock(0.0), allow_untrained=True) == 0
     assert len(banks) == 1
+
+
+def test_frames_that_are_no_fisheyes_view_are_in_the_event_log(tmp_path, stub):
+    """The caregiver reads the event log after a walk, not the console the aid started on."""
+    assert run_live(_live_config(tmp_path, stub), max_ticks=8, clock=VirtualClock(0.0), allow_untrained=True) == 0
+    views = [e for e in events_of(tmp_path) if e.get("event") == "camera_view"]  # the camera: noise to its corners
+    assert len(views) == 1 and views[0]["warning"].startswith("frames 32x24: ") and "wall_time" in views[0]

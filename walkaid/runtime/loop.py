@@ -542,7 +542,8 @@ class Loop:
 # ---------------------------------------------------------------------- assembly
 
 
-def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None) -> Callable[[np.ndarray], Any]:
+def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
+                    on_view_warning: Callable[[str], None] | None = None) -> Callable[[np.ndarray], Any]:
     """frame BGR -> torch (1, C, S, S) float32 in [-1, 1], via ``walkaid.data.fisheye.Preprocessor``.
 
     ``view`` is the model's (its file's ``preprocessing.view``): the part of the fisheye it was
@@ -551,7 +552,7 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
     shape changes (a camera reopened at another resolution). The first frames of each shape are
     also checked for a fisheye's dark surround, and a warning logged where it is lit (frames of
-    another camera than the config describes).
+    another camera than the config describes), and given to ``on_view_warning`` (the event log).
     """
     import torch
 
@@ -574,6 +575,8 @@ def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view:
             why = surround_words(shares, fisheye_config, layout) if len(shares) == SURROUND_FRAMES else None
             if why:
                 log.warning("frames %dx%d: %s", shape[1], shape[0], why)
+                if on_view_warning is not None:
+                    on_view_warning(f"frames {shape[1]}x{shape[0]}: {why}")
         return x
 
     return preprocess
@@ -588,6 +591,7 @@ def build_loop_parts(
     clock: Clock | None = None,
     preprocess: Callable[[np.ndarray], Any] | None = None,
     sounds: SoundBank | None = None,
+    on_view_warning: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Everything but the source, clock and observers, from a :class:`WalkaidConfig`.
 
@@ -595,6 +599,7 @@ def build_loop_parts(
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
     is the config's fallback chain unless one is given; the sounds are read from the config's
     folder unless already read (``sounds``: the bank ``walkaid run`` announces its faults with).
+    ``on_view_warning`` hears it when the camera's first frames are no view of the configured fisheye.
     """
     from walkaid.data.fisheye import frame_layout, lens_rect, model_lenses
     from walkaid.runtime.guard import open_sink
@@ -609,7 +614,8 @@ def build_loop_parts(
         info = getattr(model, "info", None)
         check_model_preprocessing(getattr(info, "metadata", {}).get("preprocessing"), config.fisheye,
                                   getattr(model, "path", "the model"))
-        preprocess = make_preprocess(config.fisheye, model.input_size, layout, view=getattr(info, "view", None))
+        preprocess = make_preprocess(config.fisheye, model.input_size, layout, view=getattr(info, "view", None),
+                                     on_view_warning=on_view_warning)
     lenses = model_lenses(config.fisheye.lens, layout)
     sounds = sounds if sounds is not None else SoundBank(config.audio.sample_rate_hz, config.audio.sounds_dir)
     if sink is None:
