@@ -237,3 +237,23 @@ def test_a_damaged_tune_cache_entry_is_recorded_again(sim_walk, tiny_model, tmp_
         assert "is unreadable" in caplog.text and "recording it again" in caplog.text
         caplog.clear()
     assert np.array_equal(np.load(entry)["p"], first.p)  # written whole again
+
+
+def test_a_dual_fisheye_walk_replays_through_the_lens_the_config_names(tmp_path, tiny_model, capsys):
+    """Found by a caregiver's walk-through: `walkaid run --record` records a dual fisheye (fisheye.lens: dual-left)
+    as a stereo-sbs walk, which replay, tune and adapt then refused for a mono model, though run plays it."""
+    from walkaid.data.walk import CameraModel, WalkMeta
+    from walkaid.data.walk_writer import WalkWriter
+
+    walk = tmp_path / "dual"
+    meta = WalkMeta(fps=3.0, width_px=64, height_px=32, camera=CameraModel(), source="test", building="home", layout="stereo-sbs")
+    rng = np.random.default_rng(0)
+    with WalkWriter(walk, meta, video="png") as writer:
+        for i in range(12):
+            writer.add(rng.integers(0, 255, (32, 64, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+    argv = ["replay", str(walk), "--model", str(tiny_model), "--no-video"]
+    assert main([*argv, "--out", str(tmp_path / "r1")]) == 2
+    assert "a stereo-sbs walk (a dual fisheye's two lenses side by side)" in capsys.readouterr().err
+    (tmp_path / "dual.yaml").write_text("fisheye:\n  lens: dual-left\n")
+    assert main([*argv, "--out", str(tmp_path / "r2"), "--config", str(tmp_path / "dual.yaml")]) == 0
+    assert json.loads((tmp_path / "r2" / "summary.json").read_text())["ticks"] == 12

@@ -266,9 +266,13 @@ def test_a_walk_too_short_or_of_another_lens_is_refused(tmp_path, tiny_checkpoin
     short = write_walk(tmp_path / "short", 40)
     assert main(["adapt", str(short), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
     assert "adaptation needs at least" in capsys.readouterr().err
-    stereo = write_walk(tmp_path / "stereo", 180, layout="stereo-sbs")
+    stereo = write_walk(tmp_path / "stereo", 180, layout="stereo-sbs")  # a dual fisheye, recorded as walkaid run records it
     assert main(["adapt", str(stereo), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
-    assert "stereo-sbs walk, but the model reads one lens" in capsys.readouterr().err
+    assert "a stereo-sbs walk (a dual fisheye's two lenses side by side) and the model reads one lens: say which in " \
+           "--config, fisheye.lens: dual-left or dual-right" in capsys.readouterr().err
+    (tmp_path / "dual.yaml").write_text("fisheye:\n  lens: dual-left\n")  # as the live loop reads it (found by a walk-through)
+    assert main(["adapt", str(stereo), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt"), "--steps", "1",
+                 "--config", str(tmp_path / "dual.yaml"), "--no-progress"]) == 0
 
 
 def test_an_exported_file_without_its_checkpoint_is_refused(tmp_path, tiny_model, walk, capsys):

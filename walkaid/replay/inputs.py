@@ -57,17 +57,29 @@ class ReplayInput:
     def make_source(self, clock: Clock) -> PacedSource:
         return PacedSource(f"{self.kind} {self.path}", lambda: prefetched(self.frames()), clock)
 
-    def check_model(self, model) -> None:
-        """Refuse a model that reads other frames than this walk's (a stereo model on a mono walk, or the
-        reverse), by name; a video or image folder says nothing of its layout."""
+    def check_model(self, model, lens: str = "single") -> None:
+        """:meth:`check_channels` for ``model`` (an exported model, by its file's name)."""
+        self.check_channels(getattr(model, "channels", 3), lens, getattr(model, "path", "the model"))
+
+    def check_channels(self, channels: int, lens: str = "single", model_name: str = "the model") -> None:
+        """Refuse a model of ``channels`` that cannot read this walk's frames: a stereo model on a mono
+        walk, or a mono model on a stereo-sbs walk without ``lens`` (the config's ``fisheye.lens``)
+        naming the half it reads, as the live loop reads a dual fisheye. A video or image folder says
+        nothing of its layout."""
         from walkaid.data.fisheye import frame_layout
 
         if self.walk is None:
             return
-        needs, has = frame_layout(getattr(model, "channels", 3)), self.walk.meta.layout
+        needs, has = frame_layout(channels), self.walk.meta.layout
+        if needs == "mono" and has == "stereo-sbs":
+            if lens == "single":
+                raise UserError(f"{self.path}: a stereo-sbs walk (a dual fisheye's two lenses side by side) and {model_name} "
+                                "reads one lens: say which in --config, fisheye.lens: dual-left or dual-right (as the "
+                                "walk was recorded)")
+            return
         if needs != has:
-            raise UserError(f"{getattr(model, 'path', 'the model')}: a {'stereo' if needs == 'stereo-sbs' else 'mono'} "
-                            f"model ({model.channels} channels) reads {needs} frames, but {self.path} is a {has} walk")
+            raise UserError(f"{model_name}: a {'stereo' if needs == 'stereo-sbs' else 'mono'} "
+                            f"model ({channels} channels) reads {needs} frames, but {self.path} is a {has} walk")
 
 
 def prefetched(frames: Iterable[TimedImage], depth: int = PREFETCH_FRAMES) -> Iterator[TimedImage]:

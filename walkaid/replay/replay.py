@@ -254,7 +254,7 @@ def run_replay(
             with signals.deferred():  # importing torch must not be interrupted half-way
                 model = load_model(model_path or config.model.path, threads=config.model.threads)
         load_s = time.perf_counter() - load_started
-        replay_input.check_model(model)
+        replay_input.check_model(model, config.fisheye.lens)
         _decode_first_frame(replay_input)  # a damaged first file: refused before --out is cleared
         out.mkdir(parents=True, exist_ok=True)
         remove_earlier_outputs(out)

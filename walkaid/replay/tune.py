@@ -159,8 +159,8 @@ def record_trace(walk_path: str | Path, config, model, model_path: str, use_cach
     from walkaid.runtime.loop import Loop, build_loop_parts
 
     replay_input = replay_input or open_scored_walk(walk_path)
-    replay_input.check_model(model)
     config = walk_config(config, replay_input)
+    replay_input.check_model(model, config.fisheye.lens)
     cache_file = cache_dir() / "tune" / f"{_trace_key(replay_input, config, model_path)}.npz"
     if use_cache and cache_file.exists():
         try:

@@ -277,7 +277,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     import numpy as np
 
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import (STEREO_CHANNELS, SURROUND_FRAMES, Preprocessor, frame_layout, lens_rect, model_lenses,
+    from walkaid.data.fisheye import (SURROUND_FRAMES, Preprocessor, frame_layout, lens_rect, model_lenses,
                                       surround_lit_share, surround_words)
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
@@ -303,10 +303,8 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
         walk = replay_input.walk
         read.timings.append("telemetry" if walk is not None else "stamps" if replay_input.kind == "video" and fps is None
                             else f"{replay_input.fps:g} fps")
-        if walk is not None and walk.meta.layout != frame_layout(cfg.channels):
-            raise UserError(f"{walk_path}: a {walk.meta.layout} walk, but the model reads "
-                            f"{'stereo pairs' if cfg.channels == STEREO_CHANNELS else 'one lens'} ({cfg.channels} channels)")
         fisheye = walk_config(config, replay_input).fisheye
+        replay_input.check_channels(cfg.channels, fisheye.lens)
         lenses = model_lenses(fisheye.lens, frame_layout(cfg.channels))
         pre, rows, t_s, seen, shares = None, [], [], [], []  # shares: do its first frames look like the model's fisheye?
         period_s, next_t_s = 1.0 / config.rate.inference_hz, -math.inf
