@@ -29,6 +29,9 @@ def test_reads_spans_with_comments_and_calls_walls_dead_ends(tmp_path):
     ("start_s,end_s,what\n3,2,box\n", ":2: a span needs 0 <= start_s < end_s"),
     ("start_s,end_s,what\n1,5,box\n4,8,door\n", ":3: starts at 4 s, before the previous span ends at 5 s"),
     ("start_s,end_s,what\n1,5,\n", ":2: what must be a word"),
+    ("start_s;end_s;what\n1;5;box\n", ":1: the first line must be the header start_s,end_s,what (lower case, commas), "
+                                         "got 'start_s;end_s;what'"),  # a spreadsheet of a comma-decimal locale
+    ("\n\n", ": empty; the first line must be the header"),
     ("start_s,end_s,what\n1,5\n", ":2: 2 values"),
     ("start_s,end_s,what\n100,105,box\n", ":2: starts at 100 s, after the walk's end at 60 s"),
     # a span running past the walk would have no 1 m crossing: the hazard would vanish from the score
@@ -172,3 +175,20 @@ def test_a_span_whose_end_falls_in_a_gap_of_the_recording_is_still_scored():
     truth = spans_truth([HazardSpan(10.0, 14.0, "box"), HazardSpan(40.0, 44.0, "bin")], np.arange(len(t_s)), t_s, TRUTH_DTYPE)
     encounters = find_encounters(truth)
     assert [e.hazard_type for e in encounters] == ["box", "bin"] and np.allclose([e.crossing_t_s for e in encounters], [14.0, 44.0], atol=0.05)
+
+
+def test_a_span_that_holds_no_frame_is_refused_naming_the_nearest_frames():
+    """Found by a caregiver's walk-through: minutes typed as decimals (0.41-0.45 for 0:41-0:45) were scored as a
+    span at the next frame, 0.7-0.7 s in the report, a time the file never said."""
+    t_s = np.arange(0, 60, 1 / 3)
+    with pytest.raises(UserError, match=r"hazards.csv:2: 0.41-0.45 s holds no frame of the walk \(the nearest at 0.33 s "
+                                        r"and 0.67 s\).*minutes typed as seconds"):
+        spans_truth([HazardSpan(0.41, 0.45, "bag", 2)], np.arange(len(t_s)), t_s, TRUTH_DTYPE)
+    gap = np.concatenate([np.arange(0, 13.9, 1 / 3), np.arange(15.2, 60, 1 / 3)])  # a second without frames: a span there
+    assert len(spans_truth([HazardSpan(14.0, 15.1, "box", 2)], np.arange(len(gap)), gap, TRUTH_DTYPE)) == len(gap)
+
+
+def test_what_may_be_a_word_of_any_language(tmp_path):
+    """Found by a caregiver's walk-through: 'Mülltonne' was refused as not 'a word of letters'."""
+    spans = read_hazard_spans(write(tmp_path, "start_s,end_s,what\n1,5,Mülltonne\n8,12,poubelle à roulettes\n"))
+    assert [s.what for s in spans] == ["Mülltonne", "poubelle à roulettes"]

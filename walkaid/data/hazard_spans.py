@@ -44,7 +44,7 @@ WALL_WORDS = ("wall", "dead_end")
 SECONDS_PATTERN = re.compile(r"^\d+(\.\d*)?$|^\.\d+$")  # plain decimals: float() would also take 1_0, 1e3, nan
 # A span may end this long after the last frame (the end is typed by hand, to the half second).
 END_SLACK_S = 0.5
-_WHAT = re.compile(r"^[A-Za-z][A-Za-z0-9 _-]{0,39}$")
+_WHAT = re.compile(r"^[^\W\d_][\w -]{0,39}$")  # a letter (any language's) first, then letters, digits, spaces, _ or -
 # After end_s the wearer is taken to be at the obstacle this long (blocked, at under 1 m).
 AT_HAZARD_S = 1.0
 # Frame times this close to end_s are at it (times summed from 1/3 s land a hair off).
@@ -72,8 +72,12 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
     except (OSError, UnicodeDecodeError) as exc:
         raise UserError(f"{path}: cannot read the hazard spans ({exc})") from None
     rows = [(n, line) for n, line in enumerate(lines, 1) if line.strip() and not line.lstrip().startswith("#")]
-    if not rows or tuple(c.strip() for c in next(csv.reader([rows[0][1]]))) != HEADER:
-        raise UserError(f"{path}: the first line must be the header {','.join(HEADER)}")
+    if not rows:
+        raise UserError(f"{path}: empty; the first line must be the header {','.join(HEADER)}, then a span per line")
+    if tuple(c.strip() for c in next(csv.reader([rows[0][1]]))) != HEADER:
+        found = rows[0][1].strip()
+        raise UserError(f"{path}:{rows[0][0]}: the first line must be the header {','.join(HEADER)} (lower case, commas), "
+                        f"got {found[:60]!r}{'...' if len(found) > 60 else ''}")
     spans: list[HazardSpan] = []
     for n, line in rows[1:]:
         where = f"{path}:{n}"
@@ -127,12 +131,20 @@ def spans_truth(spans: list[HazardSpan], frame: np.ndarray, t_s: np.ndarray, tru
     truth["hazard_distance_m"] = truth["hazard_bearing_deg"] = truth["corridor_distance_m"] = np.nan
     if not len(t_s):
         return truth
-    tail_s = max(float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0, AT_HAZARD_S)
+    period_s = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.0
+    tail_s = max(period_s, AT_HAZARD_S)
     placed: list[_Placed] = []
     for k, span in enumerate(spans, 1):
         end = min(span.end_s, float(t_s[-1]))
         if span.start_s > end:  # after the last frame: nothing of it was recorded
             continue
+        frameless = not ((t_s >= span.start_s - SAME_TIME_S) & (t_s <= span.end_s + SAME_TIME_S)).any()
+        if frameless and span.end_s - span.start_s < 2 * period_s:  # not a gap in the recording: a typo
+            before, after = t_s[t_s < span.start_s], t_s[t_s > span.end_s]
+            near = " and ".join(f"{v:.2f} s" for v in (before[-1:].tolist() + after[:1].tolist()))
+            raise UserError(f"{source}:{span.line}: {span.start_s:g}-{span.end_s:g} s holds no frame of the walk (the nearest "
+                            f"at {near}): a thing met lies in the way for seconds; times are seconds from the walk's "
+                            "start (minutes typed as seconds?)")
         at_line = int(np.searchsorted(t_s, end - SAME_TIME_S, side="left"))  # the first row at or after the end: at 1 m or nearer
         last = max(at_line, int(np.searchsorted(t_s, end + tail_s, side="right")) - 1)
         rows = np.arange(int(np.searchsorted(t_s, span.start_s, side="left")), last + 1)
