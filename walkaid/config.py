@@ -36,7 +36,8 @@ class CameraConfig(Section):
     device: int | str = Field(
         0,
         description="OpenCV camera index (0 = first camera), an existing device path such as /dev/video2, "
-        "a stream URL, or an existing video file or recorded walk folder, which is then played as if it were the camera",
+        "a stream URL, or an existing video file, folder of images (3 per second) or recorded walk folder, which is then "
+        "played as if it were the camera",
     )
     width_px: int = Field(1920, ge=64, le=7680, description="requested capture width in pixels")
     height_px: int = Field(960, ge=64, le=4320, description="requested capture height in pixels")

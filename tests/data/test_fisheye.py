@@ -253,3 +253,15 @@ def test_a_frame_of_another_channel_count_or_bit_depth_is_named_for_what_it_is()
         with pytest.raises(UserError, match=message):
             pre.to_uint8(frame)
     assert pre.to_uint8(np.zeros((48, 64, 3), np.uint8)).shape == (32, 32, 3)
+
+
+def test_find_circle_asks_whether_a_two_to_one_frame_is_a_dual_fisheye(tmp_path, capsys):
+    """Found by a caregiver's walk-through: a THETA frame measured as one lens printed lens: single, no hint."""
+    from walkaid.cli import main
+
+    frame = np.concatenate([_disc_frame(150, 150, 74.5, 74.5, 70), _disc_frame(150, 150, 74.5, 74.5, 70, seed=1)], axis=1)
+    cv2.imwrite(str(tmp_path / "pair.png"), frame)
+    assert main(["dataset", "find-circle", str(tmp_path / "pair.png")]) == 0
+    assert "two fisheyes side by side? --lens dual-left" in capsys.readouterr().out
+    assert main(["dataset", "find-circle", str(tmp_path / "pair.png"), "--lens", "dual-left"]) == 0
+    assert "side by side" not in capsys.readouterr().out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -257,3 +258,23 @@ def test_a_dual_fisheye_walk_replays_through_the_lens_the_config_names(tmp_path,
     (tmp_path / "dual.yaml").write_text("fisheye:\n  lens: dual-left\n")
     assert main([*argv, "--out", str(tmp_path / "r2"), "--config", str(tmp_path / "dual.yaml")]) == 0
     assert json.loads((tmp_path / "r2" / "summary.json").read_text())["ticks"] == 12
+
+
+def test_small_slips_of_a_caregiver_get_a_line_that_names_them(tmp_path, sim_walk, capsys):
+    """Found by a caregiver's walk-through: replay --force wrote its report among a recorded walk's files; adapt
+    called a walk folder given as --model a training run; --exclude 12,5-16 got no word on the comma; a square
+    single-lens frame read as dual-left was asked whether it was a dual fisheye with lens dual-left."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.fisheye import surround_words
+
+    other = tmp_path / "walk"
+    shutil.copytree(sim_walk, other)
+    assert main(["replay", str(sim_walk), "--out", str(other), "--force", "--no-video"]) == 2
+    assert f"--out {other}: a recorded walk (walk.yaml); give the report a folder of its own" in capsys.readouterr().err
+    assert main(["adapt", str(sim_walk), "--model", str(other), "--out", str(tmp_path / "m.fp32.pt")]) == 2
+    assert f"{other}: a recorded walk, not a model" in capsys.readouterr().err
+    assert main(["adapt", str(sim_walk), "--model", str(other), "--out", str(tmp_path / "m.fp32.pt"),
+                 "--exclude", "12,5-16"]) == 2  # said first, before the model is read
+    assert "(a decimal point, not a comma: 12.5-16)" in capsys.readouterr().err
+    assert "a single fisheye with fisheye.lens: dual-left?" in surround_words([0.9] * 5, FisheyeConfig(lens="dual-left"))
+    assert "a dual fisheye with fisheye.lens: single?" in surround_words([0.9] * 5, FisheyeConfig())

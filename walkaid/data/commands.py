@@ -199,5 +199,7 @@ def _find_circle(args: argparse.Namespace) -> int:
     x0, y0, w, h = lens_rect(args.lens, image.shape[:2])
     cx, cy, r = find_fisheye_circle(image[y0 : y0 + h, x0 : x0 + w])
     print(f"# {Path(args.image).name}: circle found in the {args.lens} lens image ({w}x{h})")
+    if args.lens == "single" and 1.8 <= w / h <= 2.2:
+        print("# a 2:1 frame: two fisheyes side by side? --lens dual-left (or dual-right) measures one of them")
     print(f"fisheye:\n  lens: {args.lens}\n  center_x_px: {cx:.1f}\n  center_y_px: {cy:.1f}\n  radius_px: {r:.1f}")
     return 0

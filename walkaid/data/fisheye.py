@@ -240,7 +240,8 @@ def surround_words(shares: list[float | None], cfg: FisheyeConfig, layout: str =
     known = [s for s in shares if s is not None]
     if not known or float(np.median(known)) <= SURROUND_LIT_SHARE:
         return None
-    lens_hint = f"? a dual fisheye with fisheye.lens: {cfg.lens}" if layout == "mono" else ""
+    lens_hint = ("" if layout != "mono" else "? a dual fisheye with fisheye.lens: single" if cfg.lens == "single"
+                 else f"? a single fisheye with fisheye.lens: {cfg.lens}")
     return (f"{float(np.median(known)):.0%} of the frame outside the fisheye circle is lit, where a fisheye sees "
             f"nothing: not frames of the 180-degree fisheye the model reads (a rectilinear camera{lens_hint}?), or "
             f"fisheye.center_x_px / center_y_px / radius_px do not place its circle (walkaid dataset find-circle IMAGE "

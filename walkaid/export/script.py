@@ -154,6 +154,11 @@ def resolve_checkpoint(source: str | Path) -> Path:
     if source.is_dir():
         path = source / CHECKPOINT_NAME
         if not path.is_file():
+            from walkaid.data.walk import META_FILE as WALK_META_FILE
+
+            if (source / WALK_META_FILE).is_file():
+                raise UserError(f"{source}: a recorded walk, not a model: give a model file with its checkpoint beside it "
+                                "(models/gonet-t.fp32.pt), a checkpoint (.ckpt) or a training run")
             raise UserError(f"{source}: run directory without {CHECKPOINT_NAME} (GONet+T training writes it)")
         return path
     if not source.exists():

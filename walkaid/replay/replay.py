@@ -59,9 +59,13 @@ PROGRESS_MIN_TICKS = 200
 def check_out_dir(out_dir: str | Path, force: bool = False) -> Path:
     """``out_dir`` as a Path; one that exists and is not empty is refused unless ``force``
     (which then replaces only the files replay writes: :func:`remove_earlier_outputs`)."""
+    from walkaid.data.walk import META_FILE as WALK_META_FILE
+
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
+    if (out / WALK_META_FILE).is_file():  # --force would write the report among a walk's own files
+        raise UserError(f"--out {out}: a recorded walk ({WALK_META_FILE}); give the report a folder of its own")
     if not force:
         require_empty_dir(out, "use --force to replace its replay files", flag="--out")
     return check_writable_dir(out)

@@ -138,7 +138,8 @@ def parse_time_range(text: str) -> tuple[float, float]:
     else:
         a = b = math.nan
     if not (math.isfinite(a) and math.isfinite(b)) or a < 0 or b <= a:
-        raise UserError(f"--exclude must be START-END in seconds of the walk with 0 <= START < END, got {text!r}")
+        comma = " (a decimal point, not a comma: 12.5-16)" if "," in text else ""
+        raise UserError(f"--exclude must be START-END in seconds of the walk with 0 <= START < END{comma}, got {text!r}")
     return a, b
 
 
