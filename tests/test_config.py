@@ -477,3 +477,16 @@ def test_a_relative_model_path_is_looked_for_beside_the_config_first(tmp_path, t
 def test_the_edges_of_each_cross_field_rule_load(text):
     """Found by an audit: the tests only checked refusals, so a rule tightened past its documented edge passed."""
     parse_config(text)
+
+
+def test_a_value_is_named_as_the_yaml_wrote_it(tmp_path, capsys):
+    """Found by a caregiver's walk-through: `sensitivity: null` was 'None is not allowed', and `t_enter: 0,3`
+    (a comma-decimal locale) got no word on the comma."""
+    from walkaid.cli import main
+
+    path = tmp_path / "c.yaml"
+    path.write_text("hysteresis:\n  t_enter: 0,3\n  sensitivity: null\n")
+    assert main(["config", "check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "hysteresis.t_enter: '0,3' is not allowed: Input should be a valid number (a decimal point, not a comma: 0.3)" in err
+    assert "hysteresis.sensitivity: null is not allowed" in err and "None" not in err

@@ -271,10 +271,14 @@ def _describe(root: type[BaseModel], error: dict[str, Any], lines: dict[tuple, i
         allowed = ", ".join(parent.model_fields) if parent else ""
         return [Problem(line, f"{key}: unknown key (allowed here: {allowed})")]
     value = error.get("input")
-    shown = repr(value) if not isinstance(value, dict) else "a mapping"
+    # as the YAML says it: null, true, false (not Python's None, True, False)
+    shown = ("null" if value is None else str(value).lower() if isinstance(value, bool)
+             else repr(value) if not isinstance(value, dict) else "a mapping")
     if len(shown) > 60:
         shown = shown[:57] + "..."
     message = error["msg"].removeprefix("Value error, ")
+    if isinstance(value, str) and re.fullmatch(r"-?\d+,\d+", value.strip()):
+        message += f" (a decimal point, not a comma: {value.strip().replace(',', '.')})"
     if error["type"] == "model_type" and real:  # not "... instance of CameraConfig": a caregiver never sees a class
         message = "a section holds keys, each on its own indented line below its name (or leave the section out)"
     description = ""
