@@ -2,6 +2,9 @@
 
 import json
 
+import cv2
+import numpy as np
+
 from walkaid.cli import main
 from walkaid.config import WalkaidConfig
 from walkaid.replay import tune
@@ -37,6 +40,12 @@ def test_tune_accepts_a_walk_with_hazard_spans_and_refuses_one_without(tmp_path,
     (walk / "hazards.csv").unlink()
     assert main(["tune", "--walks", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "again.yaml")]) == 2
     assert "no truth.csv or hazards.csv" in capsys.readouterr().err
+    frames = tmp_path / "frames"  # found by a walk-through: a video or image folder was told it had no truth.csv
+    frames.mkdir()
+    cv2.imwrite(str(frames / "0.png"), np.zeros((32, 32, 3), np.uint8))
+    assert main(["tune", "--walks", str(frames), "--model", str(tiny_model), "--out", str(tmp_path / "again.yaml")]) == 2
+    assert f"{frames}: a folder of images carries no truth to score against; record it as a walk (walkaid run " \
+           f"--camera {frames} --record WALK) and put a hazards.csv in WALK" in capsys.readouterr().err
 
 
 def test_a_span_too_short_to_warn_of_is_named_not_dropped_in_silence(tmp_path, tiny_model, capsys):

@@ -135,6 +135,10 @@ def _trace_key(replay_input: ReplayInput, config, model_path: str) -> str:
 def open_scored_walk(walk_path: str | Path) -> ReplayInput:
     """A walk with ground truth to score warnings against, or one line saying what it lacks."""
     replay_input = open_input(walk_path)
+    if replay_input.walk is None:  # a video or a folder of images: no times a hazards file could name
+        what = "a video" if replay_input.kind == "video" else "a folder of images"
+        raise UserError(f"{walk_path}: {what} carries no truth to score against; record it as a walk (walkaid run "
+                        f"--camera {walk_path} --record WALK) and put a hazards.csv in WALK (see the README)")
     if replay_input.truth is None:
         raise UserError(f"{walk_path}: no truth.csv or hazards.csv; tune scores warnings against the simulator's truth "
                         "or a caregiver's hazard spans (hazards.csv: start_s,end_s,what; see the README)")
