@@ -25,6 +25,15 @@ def _images_in(folder: Path) -> list[Path]:
     return image_files(folder) if folder.is_dir() else []
 
 
+CLASSES = ("free", "blocked")  # an environment's folders of traversable and of blocked images
+
+
+def environment_classes(src: Path) -> dict[Path, dict[str, bool]]:
+    """Per folder of ``src`` (hidden ones aside, in name order): whether its free/ and its blocked/ hold images."""
+    folders = sorted(p for p in src.iterdir() if p.is_dir() and not p.name.startswith("."))
+    return {env: {cls: bool(_images_in(env / cls)) for cls in CLASSES} for env in folders}
+
+
 def _read_rgb(path: Path, size: int) -> np.ndarray:
     """uint8 (size, size, 3) RGB from an image file: its central square (as the live loop takes a frame's
     lens, half the shorter side about the centre, never stretched), area-resized if needed."""
@@ -127,9 +136,9 @@ def import_folders(
     if seed < 0:
         raise UserError(f"--seed must be 0 or more, got {seed}")
     require_folder(src, "<env>/free/*.jpg and <env>/blocked/*.jpg")
-    folders = sorted(p for p in src.iterdir() if p.is_dir() and not p.name.startswith("."))
-    envs = [p.name for p in folders if _images_in(p / "free") or _images_in(p / "blocked")]
-    for dropped in (p for p in folders if p.name not in envs):  # Free/, traversable/, an empty folder: said, not silently left out
+    classes = environment_classes(src)
+    envs = [p.name for p, has in classes.items() if any(has.values())]
+    for dropped in (p for p, has in classes.items() if not any(has.values())):  # Free/, an empty folder: said, not left out in silence
         log.warning("%s: neither free/ nor blocked/ images (named in lower case): not imported", dropped)
     if not envs:
         raise UserError(f"{src}: no <env>/free or <env>/blocked image folders found")

@@ -89,19 +89,17 @@ def require_both_classes(src: Path) -> None:
     classifier of the folds that do not test it); one line naming the first that does not, before any import.
     A folder of ``src`` with neither (``Free/``, ``traversable/``, nothing) is named too: the import would drop
     it without a word, and the figures would stand for fewer environments than the caregiver gave."""
-    from walkaid.data.image_files import image_files
+    from walkaid.data.importers import environment_classes
 
     layout = "<environment>/free/*.jpg and <environment>/blocked/*.jpg"
-    folders = sorted(p for p in src.iterdir() if p.is_dir() and not p.name.startswith("."))
-    neither = []
-    for env in folders:
-        has = {cls: (env / cls).is_dir() and bool(image_files(env / cls)) for cls in ("free", "blocked")}
+    classes = environment_classes(src)
+    folders = list(classes)
+    for env, has in classes.items():
         if any(has.values()) and not all(has.values()):
             missing = next(cls for cls, found in has.items() if not found)
             raise UserError(f"{env}: no {missing}/ images (every environment is scored on free and blocked images and trains "
                             f"the folds that do not test it: give it both, or move it out of {src})")
-        if not any(has.values()):
-            neither.append(env)
+    neither = [env for env, has in classes.items() if not any(has.values())]
     if neither and len(neither) == len(folders):
         raise UserError(f"{src}: none of its {len(folders)} folders ({', '.join(p.name for p in folders[:4])}"
                         f"{', ...' if len(folders) > 4 else ''}) holds free/ and blocked/ images; the layout is {layout}")

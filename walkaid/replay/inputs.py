@@ -17,10 +17,11 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
+from walkaid.data.image_files import image_files
 from walkaid.data.walk import Walk, open_walk, read_meta
 from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
-from walkaid.runtime.inputs import FILE_KINDS, IMAGE_FOLDER_FPS, TimedImage, image_files, image_frames, input_kind, video_frames
+from walkaid.runtime.inputs import FILE_KINDS, IMAGE_FOLDER_FPS, TimedImage, image_frames, input_kind, video_frames, video_rate
 from walkaid.runtime.sources import PacedSource, ReadAhead
 
 log = logging.getLogger(__name__)
@@ -153,7 +154,7 @@ def _open_video(path: Path, fps: float | None) -> ReplayInput:
         capture.release()
     if not ok:
         raise UserError(f"{path}: the video has no readable frames")
-    rate = float(fps or (video_fps if video_fps and video_fps > 0 else 30.0))  # for its duration; frames keep their stamps
+    rate = video_rate(video_fps, fps)  # for its duration; the frames keep their stamps
 
     def frames() -> Iterator[TimedImage]:
         return video_frames(path, fps)  # each at its own stamp, unless --fps times them

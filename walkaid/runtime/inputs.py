@@ -124,6 +124,11 @@ def image_frames(folder: str | Path, fps: float = IMAGE_FOLDER_FPS) -> Iterator[
         yield TimedImage(index, index / fps, image)
 
 
+def video_rate(nominal_fps: float, fps: float | None = None) -> float:
+    """A video's frame rate: ``fps`` where given, else the container's (30 where it says none, or nonsense)."""
+    return float(fps or (nominal_fps if math.isfinite(nominal_fps) and nominal_fps > 0 else 30.0))
+
+
 def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedImage]:
     """Decode a video file frame by frame, each at its own time stamp in the file (a phone's video has a
     frame rate that varies: its nominal rate would put the frames seconds off), or by its frame rate where
@@ -140,8 +145,7 @@ def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedIm
     try:
         if not capture.isOpened():
             raise UserError(f"{path}: cannot open the video (truncated, or not a video OpenCV can read)")
-        nominal = capture.get(cv2.CAP_PROP_FPS)
-        rate = float(fps or (nominal if math.isfinite(nominal) and nominal > 0 else 30.0))
+        rate = video_rate(capture.get(cv2.CAP_PROP_FPS), fps)
         count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
         shape, t_s, first_s, stamped = None, 0.0, 0.0, False
         while True:
