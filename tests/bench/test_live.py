@@ -134,10 +134,14 @@ def test_the_benches_camera_shows_the_configured_fisheyes_view(lens, layout):
     test card, pure noise to its corners, drew that warning in every `walkaid bench live`."""
     from walkaid.bench.live import synthetic_frames
     from walkaid.config import FisheyeConfig
-    from walkaid.data.fisheye import surround_warning
+    from walkaid.data.fisheye import surround_lit_share, surround_words
     from walkaid.runtime.faults import no_picture
 
     fisheye = FisheyeConfig(lens=lens)
     frames = synthetic_frames(1920, 960, 2, fisheye=fisheye, layout=layout)
-    assert surround_warning(frames, fisheye, layout) is None and all(no_picture(f) is None for f in frames)
-    assert surround_warning(synthetic_frames(1920, 960, 2), fisheye, layout) is not None
+
+    def words(frames):
+        return surround_words([surround_lit_share(f, fisheye, layout) for f in frames], fisheye, layout)
+
+    assert words(frames) is None and all(no_picture(f) is None for f in frames)
+    assert words(synthetic_frames(1920, 960, 2)) is not None

@@ -248,11 +248,6 @@ def surround_words(shares: list[float | None], cfg: FisheyeConfig, layout: str =
             f"measures them)")
 
 
-def surround_warning(frames_bgr: list[np.ndarray], cfg: FisheyeConfig, layout: Literal["mono", "stereo-sbs"] = "mono") -> str | None:
-    """:func:`surround_words` for these frames."""
-    return surround_words([surround_lit_share(f, cfg, layout) for f in frames_bgr], cfg, layout)
-
-
 def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> np.ndarray:
     """The frame as the configured fisheye would show it: black outside the circle of each lens the model reads
     (a test card for the benches)."""
