@@ -12,6 +12,15 @@ from walkaid.data.walk_writer import WalkWriter
 FPS = 3.0
 
 
+def in_circle(image: np.ndarray) -> np.ndarray:
+    """``image`` as a fisheye shows it: black outside the circle touching its shorter sides (a lit surround is
+    a fault of its own: frames of another camera)."""
+    h, w = image.shape[:2]
+    yy, xx = np.mgrid[:h, :w]
+    inside = np.hypot(yy - (h - 1) / 2, xx - (w - 1) / 2) <= min(h, w) / 2
+    return image * inside[..., None].astype(image.dtype)
+
+
 def scripted_truth(n: int, hazards: list[tuple[str, int, int]], kind: str = "box") -> list[TruthRow]:
     """Truth rows for ``n`` frames at FPS: each (id, first, last) obstacle is in the walking corridor from
     ``first`` to ``last``, approached at 1 m/s so that it is 1.0 m ahead at ``last - 1`` (not traversable

@@ -179,12 +179,14 @@ def test_the_report_shows_the_faults_the_wearer_heard(tmp_path, tiny_model):
     from walkaid.data.walk import CameraModel, TruthRow, WalkMeta
     from walkaid.data.walk_writer import WalkWriter
 
+    from .helpers import in_circle
+
     rng = np.random.default_rng(0)
     meta = WalkMeta(fps=3.0, width_px=32, height_px=32, camera=CameraModel(), source="test", building="t")
-    stuck = rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+    stuck = in_circle(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8))
     with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
         for i in range(45):  # frames 9-24 bit-identical: a frozen camera from 3 s for 5 s
-            image = stuck if 9 <= i <= 24 else rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+            image = stuck if 9 <= i <= 24 else in_circle(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8))
             writer.add(image, t_s=i / 3.0, speed_mps=1.0, yaw_rate_rps=0.0, truth=TruthRow(traversable=True))
     summary = run_replay(tmp_path / "walk", tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model),
                          progress=False, video=False)

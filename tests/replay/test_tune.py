@@ -14,7 +14,7 @@ from walkaid.config import WalkaidConfig
 from walkaid.replay import tune
 from walkaid.runtime.hysteresis import HysteresisSettings
 
-from .helpers import FPS, scripted_truth, truth_array, write_scripted_walk
+from .helpers import FPS, in_circle, scripted_truth, truth_array, write_scripted_walk
 
 
 def _parts():
@@ -82,7 +82,7 @@ def test_frames_that_show_nothing_are_held_in_the_sweep_as_the_live_loop_holds_t
     meta = WalkMeta(fps=FPS, width_px=32, height_px=32, camera=CameraModel(), source="test", building="t")
     with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
         for i, row in enumerate(truth):
-            image = np.zeros((32, 32, 3), np.uint8) if i in blank else rng.integers(0, 255, (32, 32, 3), dtype=np.uint8)
+            image = np.zeros((32, 32, 3), np.uint8) if i in blank else in_circle(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8))
             writer.add(image, t_s=i / FPS, speed_mps=1.0, yaw_rate_rps=0.0, truth=row)
     config = WalkaidConfig()
     run_replay(tmp_path / "walk", tmp_path / "out", config, model_path=str(tiny_model), video=False, report=False, progress=False)

@@ -132,6 +132,41 @@ def test_camera_loss_gives_the_fault_sound_within_a_second_then_recovered():
     assert all(r.p is None for r in records if 102.0 <= r.t_s < 109.0)
 
 
+class _JudgedView:
+    """A preprocessing whose verdict on the camera's view is scripted: wrong from the ``wrong_from``-th frame it
+    reads until the ``right_from``-th (the camera reopened as the fisheye the config describes)."""
+
+    def __init__(self, wrong_from, right_from):
+        self.calls, self.wrong_from, self.right_from = 0, wrong_from, right_from
+        self.view_problem = None
+
+    def __call__(self, image):
+        self.calls += 1
+        wrong = self.wrong_from <= self.calls < self.right_from
+        self.view_problem = "camera view: frames 8x6: 99% of the frame outside the fisheye circle is lit" if wrong else None
+        return image
+
+
+def test_frames_that_are_no_fisheyes_view_are_a_fault_the_wearer_hears_while_hazards_are_still_warned_of():
+    """Found in session 37's notes: the verdict was on the console and in the event log only, so a wearer alone
+    walked on a camera or circle the model cannot read, trusting warnings that mean little."""
+    loop, records, _ = make_loop(ScriptedModel([0.9]), recover_after_s=2.0)
+    loop.preprocess = _JudgedView(wrong_from=5, right_from=25)
+    loop.start(3.0, 36)
+    faults = [r.fault for r in records]
+    assert faults[:4] == [None] * 4 and all(f.startswith("camera view: frames 8x6") for f in faults[4:24])
+    assert faults[30:] == [None] * 6  # cleared recover_after_s after the last wrong frame
+    timeline = sounds(records)
+    assert [s for _, s in timeline] == ["ready", "fault", "fault", "recovered"]
+    assert [t for t, s in timeline if s == "fault"] == pytest.approx([4 / 3, 4 / 3 + 5], abs=0.01)  # every fault_repeat_s
+    # the frames are inferred and decided as ever: a hazard on them is warned of during the fault
+    loop, records, _ = make_loop(ScriptedModel([0.9] * 9 + [0.1]), recover_after_s=2.0)
+    loop.preprocess = _JudgedView(wrong_from=5, right_from=10**6)
+    loop.start(3.0, 18)
+    assert all(r.fault for r in records[4:]) and [r.state for r in records][9] == "UNSAFE"
+    assert sounds(records) == [(0.0, "ready"), (1.333, "fault"), (3.0, "hazard"), (5.0, "hazard")]
+
+
 def test_model_error_keeps_running_resets_state_and_recovers():
     model = ScriptedModel([0.9, 0.9, None, 0.9, 0.9])
     loop, records, _ = make_loop(model, recover_after_s=2.0)
@@ -248,12 +283,13 @@ def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no
     for _ in range(2 * SURROUND_FRAMES):
         preprocess(lit)
     assert caplog.text.count("outside the fisheye circle is lit") == 1 and "frames 40x40" in caplog.text
+    assert preprocess.view_problem.startswith("camera view: frames 40x40: ")  # the loop's fault, while these frames come
     caplog.clear()
     yy, xx = np.mgrid[0:48, 0:48]
     fisheye = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8) * (np.hypot(xx - 23.5, yy - 23.5) <= 24)[..., None].astype(np.uint8)
     for _ in range(SURROUND_FRAMES):
         preprocess(fisheye)  # the camera reopened at another size, now a fisheye's view: dark outside its circle
-    assert "outside the fisheye circle" not in caplog.text
+    assert "outside the fisheye circle" not in caplog.text and preprocess.view_problem is None
     with pytest.raises(Exception, match="frame is uint16"):  # a frame the preprocessing refuses is named for what it is, not warned of
         preprocess(np.full((40, 40, 3), 256, np.uint16))
     assert "outside the fisheye circle" not in caplog.text

@@ -25,13 +25,14 @@ that error (until then such a frame is held, with one log line and no fault: one
 camera still settling is not the end of the run); a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
-its sounds keep starting late). A
+its sounds keep starting late); frames the preprocessing judged no view of the configured fisheye (its
+``view_problem``: another camera, a circle set wrong) are "camera view" while they come. A
 :class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
 ``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
 brief gap (under ``lost_after_s``) resets nothing. The scheduler turns the fault into the fault
 sound and its end into "recovered"; a tick whose frame was inferred in time still warns of a
-hazard while the fault lasts (a lost sound output, or a model error every few frames, must not
-hide what the good frames show). The optional watchdog thread plays the fault sound while one
+hazard while the fault lasts (a lost sound output, a camera view judged wrong, or a model error every
+few frames, must not hide what the good frames show). The optional watchdog thread plays the fault sound while one
 tick hangs (a stuck driver or model), since the loop cannot.
 
 The scheduler runs on the ticks' scheduled times, so warnings keep the grid's rhythm: waiting
@@ -64,6 +65,8 @@ log = logging.getLogger(__name__)
 
 STAGES = ("grab", "preprocess", "infer", "decide", "audio")
 MIN_FRAME_SIDE_PX = 16
+# problems that leave this tick's decision fresh: its hazard is still warned of (the frame was inferred in time)
+_FRESH_PROBLEMS = ("sound output", "camera view")
 SETTING_ERROR_FRAMES = 3  # frames in a row, from the first, that a setting must refuse before the run stops
 
 
@@ -87,7 +90,7 @@ class TickRecord:
     sound: str | None = None  # Sound value started this tick
     interrupted: str | None = None  # the sound it cut off
     fault: str | None = None  # "camera lost: ..." / "model error: ..." / "too slow: ..." / "loop stuck: ..." /
-    # "sound output lost: ..." / "sound output slow: ..."; None = fine
+    # "sound output lost: ..." / "sound output slow: ..." / "camera view: ..."; None = fine
     skipped_ticks: int = 0  # ticks skipped just before this one (overrun)
     latency_s: float | None = None  # frame capture -> sound handed to the sink (clock time)
     timings_s: dict[str, float] = field(default_factory=dict)  # per stage, perf_counter seconds
@@ -336,6 +339,8 @@ class Loop:
                 held = "setting"  # refused by a setting before any frame was inferred (see _infer)
         problem = problem or self._slow_problem(frame if p is not None else None)
         problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
+        if frame is not None:  # a view judged wrong stays a fault while its frames come (held ones too: no flapping)
+            problem = problem or getattr(self.preprocess, "view_problem", None)
         fault = self._debounced(now_s, problem)
 
         t = perf()
@@ -347,7 +352,7 @@ class Loop:
             self._pan = pan_from_energies(energies, self.pan_strength)
         cue = self.scheduler.update(
             scheduled_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None,
-            pan=self._pan, decision_fresh=problem is None or problem.startswith("sound output"),
+            pan=self._pan, decision_fresh=problem is None or problem.startswith(_FRESH_PROBLEMS),
             warning_pending=self.hysteresis.warning_pending,  # good news must not come just before a warning
         )
         timings["decide"] = perf() - t
@@ -542,44 +547,61 @@ class Loop:
 # ---------------------------------------------------------------------- assembly
 
 
-def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
-                    on_view_warning: Callable[[str], None] | None = None) -> Callable[[np.ndarray], Any]:
-    """frame BGR -> torch (1, C, S, S) float32 in [-1, 1], via ``walkaid.data.fisheye.Preprocessor``.
+class FramePreprocess:
+    """frame BGR -> torch (1, C, S, S) float32 in [-1, 1], via ``walkaid.data.fisheye.Preprocessor``, and a
+    verdict on the camera's view.
 
     ``view`` is the model's (its file's ``preprocessing.view``): the part of the fisheye it was
     trained on; None is the whole lens.
 
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
-    shape changes (a camera reopened at another resolution). The first frames of each shape are
-    also checked for a fisheye's dark surround, and a warning logged where it is lit (frames of
-    another camera than the config describes), and given to ``on_view_warning`` (the event log).
+    shape changes (a camera reopened at another resolution). The first :data:`SURROUND_FRAMES`
+    frames of each shape are checked for a fisheye's dark surround; where it is lit (frames of
+    another camera than the config describes, or a circle set wrong) the verdict is logged, given
+    to ``on_view_warning`` (the event log), and held in :attr:`view_problem` while frames of that
+    shape come: the loop makes it a fault, so the wearer hears that the aid is not to be relied on.
     """
-    import torch
 
-    from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor, View, surround_lit_share, surround_words
+    def __init__(self, fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
+                 on_view_warning: Callable[[str], None] | None = None):
+        from walkaid.data.fisheye import View
 
-    cache: dict[tuple[int, int], Any] = {}
-    shares: list[float | None] = []
-    view_ = View.from_meta(view)
+        self.fisheye_config = fisheye_config
+        self.input_size = input_size
+        self.layout = layout
+        self.view = View.from_meta(view)
+        self.on_view_warning = on_view_warning
+        self.view_problem: str | None = None  # "camera view: ..." once the first frames of this shape are judged wrong
+        self._shape: tuple[int, int] | None = None
+        self._pre = None
+        self._shares: list[float | None] = []
 
-    def preprocess(frame_bgr: np.ndarray):
+    def __call__(self, frame_bgr: np.ndarray):
+        import torch
+
+        from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor, surround_lit_share, surround_words
+
         shape = frame_bgr.shape[:2]
-        pre = cache.get(shape)
-        if pre is None:
-            cache.clear()
-            shares.clear()
-            pre = cache[shape] = Preprocessor(fisheye_config, shape, input_size, layout=layout, view=view_)
-        x = torch.from_numpy(pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
-        if len(shares) < SURROUND_FRAMES:
-            shares.append(surround_lit_share(frame_bgr, fisheye_config, layout))
-            why = surround_words(shares, fisheye_config, layout) if len(shares) == SURROUND_FRAMES else None
+        if shape != self._shape:
+            self._pre = Preprocessor(self.fisheye_config, shape, self.input_size, layout=self.layout, view=self.view)
+            self._shape, self._shares, self.view_problem = shape, [], None
+        x = torch.from_numpy(self._pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
+        if len(self._shares) < SURROUND_FRAMES:
+            self._shares.append(surround_lit_share(frame_bgr, self.fisheye_config, self.layout))
+            why = surround_words(self._shares, self.fisheye_config, self.layout) if len(self._shares) == SURROUND_FRAMES else None
             if why:
-                log.warning("frames %dx%d: %s", shape[1], shape[0], why)
-                if on_view_warning is not None:
-                    on_view_warning(f"frames {shape[1]}x{shape[0]}: {why}")
+                words = f"frames {shape[1]}x{shape[0]}: {why}"
+                log.warning("%s", words)
+                self.view_problem = f"camera view: {words}"
+                if self.on_view_warning is not None:
+                    self.on_view_warning(words)
         return x
 
-    return preprocess
+
+def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
+                    on_view_warning: Callable[[str], None] | None = None) -> FramePreprocess:
+    """The live loop's preprocessing (:class:`FramePreprocess`)."""
+    return FramePreprocess(fisheye_config, input_size, layout, view, on_view_warning)
 
 
 def build_loop_parts(

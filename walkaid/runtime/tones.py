@@ -35,7 +35,7 @@ PULSES: dict[str, tuple[float, list[tuple[float, float, float]]]] = {
     # Five faster, higher pulses in a 3 + 2 rhythm: the hazard persists, stop.
     "urgent": (0.84, [(0.00, 1319.0, 0.07), (0.11, 1319.0, 0.07), (0.22, 1319.0, 0.07),
                      (0.44, 1319.0, 0.07), (0.55, 1319.0, 0.07)]),
-    # Two long falling notes: the aid cannot see (camera lost) or cannot judge (model error).
+    # Two long falling notes: the aid cannot see (camera lost, no fisheye view) or cannot judge (model error).
     "fault": (0.7, [(0.00, 784.0, 0.28), (0.36, 523.0, 0.34)]),
     # One short, soft tick: the aid is alive (optional, off by default).
     "alive": (0.15, [(0.00, 1175.0, 0.04)]),
