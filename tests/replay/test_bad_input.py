@@ -133,8 +133,13 @@ def test_frames_that_are_no_fisheyes_view_are_warned_of(tmp_path, tiny_model, ca
     caplog.clear()
     for i in range(6):  # the same, seen through a fisheye: dark outside its circle
         cv2.imwrite(str(folder / f"{i}.png"), rng.integers(60, 255, (40, 40, 3), dtype=np.uint8) * circle[..., None])
-    run_replay(folder, tmp_path / "o2", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
-    assert "outside the fisheye circle" not in caplog.text
+    summary = run_replay(folder, tmp_path / "o2", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
+    assert "outside the fisheye circle" not in caplog.text and not summary["sounds"].get("fault")
+    # a circle set for far larger frames: the fisheye's surround lies off the frame, and the model reads black there
+    config = WalkaidConfig.model_validate({"fisheye": {"radius_px": 200}})
+    summary = run_replay(folder, tmp_path / "o3", config, model_path=str(tiny_model), progress=False, video=False)
+    assert "of the fisheye view the model reads lies outside the frame (fisheye.radius_px 200)" in caplog.text
+    assert summary["sounds"].get("fault")  # what the wearer would have heard
 
 
 def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp_path, sim_walk, capsys):

@@ -269,6 +269,28 @@ def test_watchdog_alarms_while_a_tick_hangs():
     assert all(later > earlier + 0.05 for earlier, later in zip(alarms, alarms[1:]))  # the hang, longer each time
 
 
+def test_a_circle_set_for_other_frames_is_a_camera_view_fault_from_the_first_frame(caplog):
+    """Found in session 37's notes: fisheye.radius_px far larger than the frame drew no word (no surround to be
+    lit): the model read a few central degrees of the lens, black around them. Real fisheyes' fitted circles leave
+    under 1% of the view outside their frames; a circle clipped to the frame's corners 15% (1920x1080, radius 700)."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.runtime.loop import make_preprocess
+
+    frame = np.zeros((96, 192, 3), np.uint8)
+    for fisheye, wrong in ((FisheyeConfig(radius_px=500), True), (FisheyeConfig(center_x_px=10), True),
+                           (FisheyeConfig(), False), (FisheyeConfig(radius_px=62), False)):
+        caplog.clear()
+        preprocess = make_preprocess(fisheye, 16)
+        preprocess(frame)
+        assert (preprocess.view_problem or "").startswith("camera view: frames 192x96: ") == wrong, fisheye
+        assert ("of the fisheye view the model reads lies outside the frame" in caplog.text) == wrong
+    preprocess = make_preprocess(FisheyeConfig(radius_px=500), 16)
+    preprocess(frame)
+    assert "(fisheye.radius_px 500)" in preprocess.view_problem
+    preprocess(np.zeros((960, 1920, 3), np.uint8))  # the camera reopened at a size the circle fits
+    assert preprocess.view_problem is None
+
+
 def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no_fisheyes_view(caplog):
     """Found by an audit: `walkaid run` on a rectilinear webcam (lit to its corners) judged its frames without a word.
     The verdict is the median over the first frames of a shape: one dark frame while exposure settles is not it."""

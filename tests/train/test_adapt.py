@@ -275,6 +275,19 @@ def test_a_walk_too_short_or_of_another_lens_is_refused(tmp_path, tiny_checkpoin
                  "--config", str(tmp_path / "dual.yaml"), "--no-progress"]) == 0
 
 
+def test_a_walk_that_is_no_view_of_the_configured_fisheye_is_warned_of(tmp_path, tiny_checkpoint, caplog, capsys):
+    """adapt learns "clear floor" from what the model reads of the walk: a rectilinear camera's frames (lit to their
+    corners) or a circle set for far larger frames (read as black) teach it another camera."""
+    short = write_walk(tmp_path / "short", 40)  # refused as too short after its frames were read: no fine-tuning
+    assert main(["adapt", str(short), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
+    assert "of the frame outside the fisheye circle is lit" in caplog.text
+    caplog.clear()
+    (tmp_path / "wide.yaml").write_text("fisheye:\n  radius_px: 100\n")
+    assert main(["adapt", str(short), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt"),
+                 "--config", str(tmp_path / "wide.yaml")]) == 2
+    assert "of the fisheye view the model reads lies outside the frame (fisheye.radius_px 100)" in caplog.text
+
+
 def test_an_exported_file_without_its_checkpoint_is_refused(tmp_path, tiny_model, walk, capsys):
     assert main(["adapt", str(walk), "--model", str(tiny_model), "--out", str(tmp_path / "m.pt")]) == 2
     err = capsys.readouterr().err

@@ -128,6 +128,7 @@ class _LensMaps:
     map1: np.ndarray
     map2: np.ndarray
     supersample: int  # the maps give (S*k, S*k) samples, box-averaged down to (S, S)
+    off_frame_share: float = 0.0  # of the samples within the view's and the lens' circle, those outside the lens image
 
 
 STEREO_CHANNELS = 6  # a stereo pair's two RGB lens images, stacked (GONet+TS)
@@ -191,19 +192,22 @@ def _build_lens_maps(cfg: FisheyeConfig, frame_shape: tuple[int, int], lens: str
     map_x = lx + cx + radius * xr  # frame pixels
     map_y = ly + cy + radius * yr
     black = (map_x < lx - 0.5) | (map_x > lx + lw - 0.5) | (map_y < ly - 0.5) | (map_y > ly + lh - 0.5)
+    seen = (xo**2 + yo**2 <= 1.0) & (xl**2 + yl**2 <= 1.0)  # what a fisheye shows of the view
+    off_frame_share = float(black[seen].mean()) if seen.any() else 0.0
     if cfg.mask_outside:
         black |= (xo**2 + yo**2 > 1.0) | (xl**2 + yl**2 > 1.0)  # outside the view's or the lens' circle
     # Never sample the other lens of a dual frame; remap's constant black border does the masking.
     map_x[black] = -10.0
     map_y[black] = -10.0
     map1, map2 = cv2.convertMaps(map_x.astype(np.float32), map_y.astype(np.float32), cv2.CV_16SC2)
-    return _LensMaps(map1, map2, k)
+    return _LensMaps(map1, map2, k, off_frame_share)
 
 
 SURROUND_GREY = 48  # brighter than this (of 255), a pixel outside the fisheye's circle sees something
 SURROUND_LIT_SHARE = 0.25  # real fisheye frames: 0%; rectilinear photos 41-100%; a dual-fisheye frame read as one lens: 40%
 SURROUND_MARGIN = 1.06  # the surround begins this far out (times the radius): a circle a little off is no mismatch
 SURROUND_FRAMES = 5  # the verdict is the median over a camera's first frames (one may be dark while exposure settles)
+OFF_FRAME_SHARE = 0.25  # more of the view the model reads than this outside the frame: a circle set for other frames
 SURROUND_SAMPLES_PX = 256  # every how-manieth pixel is looked at: about this many across the circle (a 4K frame in ms)
 
 
@@ -248,6 +252,18 @@ def surround_words(shares: list[float | None], cfg: FisheyeConfig, layout: str =
             f"measures them)")
 
 
+def off_frame_words(share: float, cfg: FisheyeConfig) -> str | None:
+    """Words for a configured circle (and the model's view of it) that lies largely outside the frame
+    (:attr:`Preprocessor.off_frame_share` over :data:`OFF_FRAME_SHARE`), or None."""
+    if share <= OFF_FRAME_SHARE:
+        return None
+    set_ = {name: value for name, value in (("center_x_px", cfg.center_x_px), ("center_y_px", cfg.center_y_px),
+                                            ("radius_px", cfg.radius_px)) if value is not None}
+    told = ", ".join(f"fisheye.{name} {value:g}" for name, value in set_.items()) or "the default circle"
+    return (f"{share:.0%} of the fisheye view the model reads lies outside the frame ({told}) and is read as black, where the model learnt from a whole circle: a circle set for another "
+            f"camera or resolution (walkaid dataset find-circle IMAGE measures it), or a lens whose circle the frame cuts")
+
+
 def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> np.ndarray:
     """The frame as the configured fisheye would show it: black outside the circle of each lens the model reads
     (a test card for the benches)."""
@@ -289,6 +305,12 @@ class Preprocessor:
     @property
     def channels(self) -> int:
         return 3 * len(self._lenses)
+
+    @property
+    def off_frame_share(self) -> float:
+        """The share of the fisheye view the model reads that lies outside the frame (read as black), the
+        largest of its lenses: 0 where the configured circle and view lie within the frame."""
+        return max(lens.off_frame_share for lens in self._lenses)
 
     def _lens_rgb(self, frame_bgr: np.ndarray, lens: _LensMaps) -> np.ndarray:
         out = cv2.remap(frame_bgr, lens.map1, lens.map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)

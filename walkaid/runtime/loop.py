@@ -555,9 +555,10 @@ class FramePreprocess:
     trained on; None is the whole lens.
 
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
-    shape changes (a camera reopened at another resolution). The first :data:`SURROUND_FRAMES`
-    frames of each shape are checked for a fisheye's dark surround; where it is lit (frames of
-    another camera than the config describes, or a circle set wrong) the verdict is logged, given
+    shape changes (a camera reopened at another resolution). Each shape's frame is checked against
+    the configured circle (most of the view the model reads outside the frame: a circle set for another
+    camera), and its first :data:`SURROUND_FRAMES` frames for a fisheye's dark surround (lit: frames of
+    another camera than the config describes, or a circle set wrong). A verdict is logged, given
     to ``on_view_warning`` (the event log), and held in :attr:`view_problem` while frames of that
     shape come: the loop makes it a fault, so the wearer hears that the aid is not to be relied on.
     """
@@ -579,23 +580,27 @@ class FramePreprocess:
     def __call__(self, frame_bgr: np.ndarray):
         import torch
 
-        from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor, surround_lit_share, surround_words
+        from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor, off_frame_words, surround_lit_share, surround_words
 
         shape = frame_bgr.shape[:2]
         if shape != self._shape:
             self._pre = Preprocessor(self.fisheye_config, shape, self.input_size, layout=self.layout, view=self.view)
             self._shape, self._shares, self.view_problem = shape, [], None
+            self._judged(off_frame_words(self._pre.off_frame_share, self.fisheye_config))  # geometry: at once
         x = torch.from_numpy(self._pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
         if len(self._shares) < SURROUND_FRAMES:
             self._shares.append(surround_lit_share(frame_bgr, self.fisheye_config, self.layout))
-            why = surround_words(self._shares, self.fisheye_config, self.layout) if len(self._shares) == SURROUND_FRAMES else None
-            if why:
-                words = f"frames {shape[1]}x{shape[0]}: {why}"
-                log.warning("%s", words)
-                self.view_problem = f"camera view: {words}"
-                if self.on_view_warning is not None:
-                    self.on_view_warning(words)
+            if len(self._shares) == SURROUND_FRAMES and self.view_problem is None:
+                self._judged(surround_words(self._shares, self.fisheye_config, self.layout))
         return x
+
+    def _judged(self, why: str | None) -> None:
+        if why:
+            words = f"frames {self._shape[1]}x{self._shape[0]}: {why}"
+            log.warning("%s", words)
+            self.view_problem = f"camera view: {words}"
+            if self.on_view_warning is not None:
+                self.on_view_warning(words)
 
 
 def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,

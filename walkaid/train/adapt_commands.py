@@ -278,7 +278,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
 
     from walkaid.data.annotate import speed_rule
     from walkaid.data.fisheye import (SURROUND_FRAMES, Preprocessor, frame_layout, lens_rect, model_lenses,
-                                      surround_lit_share, surround_words)
+                                      off_frame_words, surround_lit_share, surround_words)
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
     from walkaid.errors import UserError
@@ -323,7 +323,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
                 shares.append(surround_lit_share(frame.image_bgr, fisheye, frame_layout(cfg.channels)))
         if not rows:
             raise UserError(f"{walk_path}: no frames")
-        why = surround_words(shares, fisheye, frame_layout(cfg.channels))
+        why = off_frame_words(pre.off_frame_share, fisheye) or surround_words(shares, fisheye, frame_layout(cfg.channels))
         if why:
             log.warning("%s: %s", walk_path, why)
         t = np.asarray(t_s, np.float64)
