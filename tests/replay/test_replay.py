@@ -246,6 +246,32 @@ def test_replay_says_where_it_writes_what_the_config_would_have_run_write(tmp_pa
     assert "is for `walkaid run`" not in caplog.text
 
 
+def test_a_configs_circle_that_the_walks_own_camera_overrides_is_said_so(tmp_path, caplog):
+    """Found by a walk-through: a caregiver trying another fisheye.radius_px on a recorded walk saw no effect and no
+    word (the walk records the camera it was taken with, and that wins)."""
+    import logging
+
+    from walkaid.config import parse_config
+    from walkaid.data.walk import CameraModel, TruthRow, WalkMeta
+    from walkaid.data.walk_writer import WalkWriter
+    from walkaid.replay.inputs import open_input
+    from walkaid.replay.replay import walk_config
+
+    meta = WalkMeta(fps=3.0, width_px=32, height_px=32, camera=CameraModel(radius_px=15.0), source="test", building="t")
+    with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
+        writer.add(np.zeros((32, 32, 3), np.uint8), t_s=0.0, speed_mps=1.0, yaw_rate_rps=0.0, truth=TruthRow(traversable=True))
+    walk = open_input(tmp_path / "walk")
+    with caplog.at_level(logging.INFO, logger="walkaid.replay.replay"):
+        config = walk_config(parse_config("fisheye:\n  radius_px: 12\n  center_x_px: 15\n  lens: dual-left\n"), walk)
+    assert (config.fisheye.radius_px, config.fisheye.center_x_px, config.fisheye.lens) == (15.0, 15.0, "single")
+    assert ("read through the camera the walk records, not the config's fisheye.lens dual-left (the walk's: single), "
+            "fisheye.radius_px 12.0 (the walk's: 15.0)") in caplog.text  # the centre the walk leaves unknown is the config's
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="walkaid.replay.replay"):
+        walk_config(parse_config("fisheye:\n  radius_px: 15\n"), walk)  # the same circle: no word
+    assert "read through the camera" not in caplog.text
+
+
 def test_the_video_shows_each_sound_while_it_plays_and_no_longer(tmp_path):
     """Found by a tester: a warning label stayed a whole second, past its sound (so a silent frame said
     WARNING), and the ready and fault sounds were never shown."""
