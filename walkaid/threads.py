@@ -7,12 +7,26 @@ laptop, or beside a training run given one core, that takes the core meant to st
 
 import os
 
+_video_threads: int | None = None  # FFmpeg's decoding threads per video: use_threads sets it; None = FFmpeg's choice
+
 
 def use_threads(threads: int) -> None:
-    """Run torch and OpenCV on ``threads`` threads each (1: one core; OpenCV at most one per core).
-    A video's decoding (FFmpeg's own threads) is not held to it."""
+    """Run torch and OpenCV on ``threads`` threads each (1: one core; OpenCV at most one per core),
+    and decode the videos :func:`open_video` opens on as many."""
+    global _video_threads
     import cv2
     import torch
 
     torch.set_num_threads(threads)
-    cv2.setNumThreads(min(threads, os.cpu_count() or 1))
+    _video_threads = min(threads, os.cpu_count() or 1)
+    cv2.setNumThreads(_video_threads)
+
+
+def open_video(path):
+    """``cv2.VideoCapture`` of a video file, its decoder held to the threads :func:`use_threads` gave (FFmpeg
+    starts one per core otherwise, which cv2.setNumThreads does not reach)."""
+    import cv2
+
+    if _video_threads is None:
+        return cv2.VideoCapture(str(path))
+    return cv2.VideoCapture(str(path), cv2.CAP_ANY, [cv2.CAP_PROP_N_THREADS, _video_threads])

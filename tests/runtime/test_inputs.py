@@ -188,7 +188,7 @@ def test_a_video_is_timed_by_its_frames_stamps_where_its_rate_varies(tmp_path, m
     stamps_ms = [0.0, 33.3, 66.7, 100.0, 233.3, 366.7, 366.7, 500.0]  # 30 fps, then 7.5 fps; one stamp repeated
 
     class VariableRate:
-        def __init__(self, _path):
+        def __init__(self, _path, *_api_and_params):
             self.i = -1
 
         def isOpened(self):

@@ -29,6 +29,7 @@ import numpy as np
 
 from walkaid.data.hazard_spans import HAZARDS_FILE, read_hazard_spans, spans_truth
 from walkaid.errors import UserError
+from walkaid.threads import open_video
 
 log = logging.getLogger(__name__)
 
@@ -376,7 +377,7 @@ class Walk:
         shape = (self.meta.height_px, self.meta.width_px, 3)
         if self.meta.video == MP4_FILE:
             path = self.path / MP4_FILE
-            capture = cv2.VideoCapture(str(path))
+            capture = open_video(path)
             if not capture.isOpened():
                 raise UserError(f"{path}: cannot open the video (truncated or not a video)")
             try:
@@ -411,7 +412,7 @@ def _video_frame_count(walk_dir: Path, meta: WalkMeta) -> int:
         path = walk_dir / MP4_FILE
         if not path.exists():
             raise UserError(f"{path}: missing (walk.yaml says the frames are in {MP4_FILE})")
-        capture = cv2.VideoCapture(str(path))
+        capture = open_video(path)
         try:
             if not capture.isOpened():
                 raise UserError(f"{path}: cannot open the video (truncated or not a video)")

@@ -23,6 +23,7 @@ from walkaid.errors import UserError
 from walkaid.runtime.clock import Clock
 from walkaid.runtime.inputs import FILE_KINDS, IMAGE_FOLDER_FPS, TimedImage, image_frames, input_kind, video_frames, video_rate
 from walkaid.runtime.sources import PacedSource, ReadAhead
+from walkaid.threads import open_video
 
 log = logging.getLogger(__name__)
 
@@ -143,7 +144,7 @@ def _open_walk(path: Path) -> ReplayInput:
 def _open_video(path: Path, fps: float | None) -> ReplayInput:
     import cv2
 
-    capture = cv2.VideoCapture(str(path))
+    capture = open_video(path)
     try:
         if not capture.isOpened():
             raise UserError(f"{path}: cannot open the video (truncated, or not a video OpenCV can read)")

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from walkaid.replay.metrics import REFERENCES
+from walkaid.threads import open_video
 
 log = logging.getLogger(__name__)
 
@@ -135,7 +136,7 @@ def write_thumbnails(out: Path, events: list[dict[str, Any]]) -> None:
         return
     folder = out / "thumbs"
     folder.mkdir(exist_ok=True)
-    capture = cv2.VideoCapture(str(video))
+    capture = open_video(video)
     files: dict[int, str] = {}
     try:
         index, want = 0, iter(wanted)

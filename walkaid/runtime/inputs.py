@@ -28,6 +28,7 @@ import numpy as np
 from walkaid.data.image_files import IMAGE_SUFFIXES, image_files, read_image
 from walkaid.data.walk import META_FILE as WALK_META_FILE
 from walkaid.errors import UserError
+from walkaid.threads import open_video
 
 # A folder of images has no frame rate of its own: it plays at the aid's rate.
 IMAGE_FOLDER_FPS = 3.0
@@ -140,7 +141,7 @@ def video_frames(path: str | Path, fps: float | None = None) -> Iterator[TimedIm
     """
     import cv2
 
-    capture = cv2.VideoCapture(str(path))
+    capture = open_video(path)
     index, count = 0, 0
     try:
         if not capture.isOpened():
