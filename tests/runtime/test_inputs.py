@@ -171,6 +171,29 @@ def test_a_motion_photo_is_a_whole_jpeg_and_a_thumbnails_end_marker_does_not_hid
         read_image(tmp_path / "cut.jpg")
 
 
+def test_a_phone_photo_turned_by_its_exif_orientation_is_read_turned_and_an_unreadable_file_is_named(tmp_path):
+    """read_image decodes the bytes it read for the end-marker check (it read each JPEG twice), as imread does:
+    a photo taken in portrait and stored landscape (EXIF orientation 6, "turn 90 degrees clockwise") is turned."""
+    from walkaid.data.image_files import read_image
+
+    image = np.zeros((40, 80, 3), np.uint8)
+    image[:, :40] = 255  # left half white
+    ok, coded = cv2.imencode(".jpg", image)
+    tiff = b"MM\x00\x2a\x00\x00\x00\x08" + b"\x00\x01" + b"\x01\x12\x00\x03\x00\x00\x00\x01\x00\x06\x00\x00" + b"\x00" * 4
+    app1 = b"Exif\x00\x00" + tiff
+    photo = coded.tobytes()[:2] + b"\xff\xe1" + (len(app1) + 2).to_bytes(2, "big") + app1 + coded.tobytes()[2:]
+    (tmp_path / "portrait.jpg").write_bytes(photo)
+    turned = read_image(tmp_path / "portrait.jpg")
+    assert turned.shape == (80, 40, 3) and turned[:40].mean() > 200 > 50 > turned[40:].mean()  # white on top
+    assert np.array_equal(turned, cv2.imread(str(tmp_path / "portrait.jpg"), cv2.IMREAD_COLOR))
+    (tmp_path / "empty.png").write_bytes(b"")
+    with pytest.raises(UserError, match="empty.png: cannot read the image"):
+        read_image(tmp_path / "empty.png")
+    (tmp_path / "folder.jpg").mkdir()
+    with pytest.raises(UserError, match="folder.jpg: cannot read the image"):
+        read_image(tmp_path / "folder.jpg")
+
+
 def test_names_sort_by_their_ascii_numbers_whatever_else_they_hold():
     from walkaid.data.image_files import name_order
 
