@@ -140,6 +140,15 @@ def test_frames_that_are_no_fisheyes_view_are_warned_of(tmp_path, tiny_model, ca
     summary = run_replay(folder, tmp_path / "o3", config, model_path=str(tiny_model), progress=False, video=False)
     assert "of the fisheye view the model reads lies outside the frame (fisheye.radius_px 200)" in caplog.text
     assert summary["sounds"].get("fault")  # what the wearer would have heard
+    caplog.clear()
+    for i in range(3, 6):  # three photos: fewer than the verdict waits for, judged when the replay ends
+        (folder / f"{i}.png").unlink()
+    for i in range(3):
+        cv2.imwrite(str(folder / f"{i}.png"), rng.integers(60, 255, (40, 40, 3), dtype=np.uint8))
+    run_replay(folder, tmp_path / "o4", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
+    assert "of the frame outside the fisheye circle is lit" in caplog.text
+    events = [json.loads(line) for line in (tmp_path / "o4" / "events.jsonl").read_text().splitlines()]
+    assert [e["event"] for e in events if e.get("event") in ("camera_view", "stop")] == ["camera_view", "stop"]
 
 
 def test_a_config_that_masks_otherwise_than_the_model_was_trained_is_refused(tmp_path, sim_walk, capsys):

@@ -316,6 +316,7 @@ def run_replay(
             partial_reason, failure = f"replay failed: {type(exc).__name__}: {exc}", exc
         finally:
             source.close()
+            getattr(parts["preprocess"], "judge_what_came", lambda: None)()  # a walk of under 5 frames: judged now
             recorder.close()  # waits for the video's last frames: part of the replay's time
             loop_s = time.perf_counter() - started
             timeline = recorder.timeline

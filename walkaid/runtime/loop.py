@@ -594,6 +594,15 @@ class FramePreprocess:
                 self._judged(surround_words(self._shares, self.fisheye_config, self.layout))
         return x
 
+    def judge_what_came(self) -> None:
+        """Judge the view on the frames of the latest shape read so far, where the input ended before
+        :data:`SURROUND_FRAMES` of them came (a replay of a few photos): on the console and to
+        ``on_view_warning``, too late for a fault."""
+        from walkaid.data.fisheye import SURROUND_FRAMES, surround_words
+
+        if self._shares and len(self._shares) < SURROUND_FRAMES and self.view_problem is None:
+            self._judged(surround_words(self._shares, self.fisheye_config, self.layout))
+
     def _judged(self, why: str | None) -> None:
         if why:
             words = f"frames {self._shape[1]}x{self._shape[0]}: {why}"
