@@ -51,7 +51,8 @@ MALFORMED = {
     "out of range": ("audio:\n  volume: 1.5\n", "audio.volume: 1.5"),
     "negative rate": ("rate:\n  inference_hz: -3\n", "rate.inference_hz: -3"),
     "thresholds in wrong order": ("hysteresis:\n  t_enter: 0.8\n  t_exit: 0.4\n", "t_enter (0.8) must be below t_exit (0.4)"),
-    "preset order broken by one override": ("hysteresis:\n  sensitivity: quiet\n  t_exit: 0.3\n", "must be below t_exit"),
+    "preset order broken by one override": ("hysteresis:\n  sensitivity: quiet\n  t_exit: 0.3\n",
+                                            "t_enter (0.35 from sensitivity: quiet) must be below t_exit (0.3)"),
     "unknown preset": ("hysteresis:\n  sensitivity: loud\n", "hysteresis.sensitivity: 'loud'"),
     "list instead of mapping": ("- camera\n- audio\n", "must be a mapping of sections"),
     "section is a scalar": ("camera: 5\n", "camera: 5"),
@@ -418,7 +419,8 @@ def test_a_problem_between_keys_points_at_the_key_the_file_gives(tmp_path):
     path.write_text("hysteresis:\n  sensitivity: standard\n  t_exit: 0.3\n")
     with pytest.raises(ConfigError) as err:
         load_config(path)
-    assert err.value.problems == [f"{path}:3: hysteresis: t_enter (0.45) must be below t_exit (0.3)"]
+    # the value the caregiver did not write is named as the preset's (found in session 37's notes: as if set)
+    assert err.value.problems == [f"{path}:3: hysteresis: t_enter (0.45 from sensitivity: standard) must be below t_exit (0.3)"]
 
 
 def test_a_relative_output_path_is_beside_the_config_never_the_working_folder(tmp_path, monkeypatch):

@@ -158,8 +158,12 @@ class HysteresisConfig(Section):
 
     def cross_field_problems(self) -> list[str]:
         v = self.resolved()
+
+        def told(key: str) -> str:  # a value the caregiver did not write is named as the preset's
+            return f"{v[key]:g}" if getattr(self, key) is not None else f"{v[key]:g} from sensitivity: {self.sensitivity}"
+
         if not v["t_enter"] < v["t_exit"]:
-            return [f"t_enter ({v['t_enter']}) must be below t_exit ({v['t_exit']})"]
+            return [f"t_enter ({told('t_enter')}) must be below t_exit ({told('t_exit')})"]
         return []
 
 
