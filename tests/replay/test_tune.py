@@ -323,7 +323,8 @@ def test_walks_are_checked_before_the_model_loads_and_each_is_scored_once(tmp_pa
     assert capsys.readouterr().err.strip().splitlines() == [
         f"walkaid: error: --walks: {walk}/ is listed twice (as {walk}); each walk is scored once"]
     assert main(["tune", "--walks", str(walk), str(tmp_path / "missing"), "--out", str(snippet)]) == 2
-    assert f"{tmp_path / 'missing'}: no such file or folder" in capsys.readouterr().err
+    assert (f"{tmp_path / 'missing'}: no such file or folder (allowed: a recorded walk folder holding a truth.csv "
+            "(walkaid simulate) or a caregiver's hazards.csv") in capsys.readouterr().err  # tune's own list, not replay's
     assert not snippet.exists()
 
 

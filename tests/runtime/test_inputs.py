@@ -52,9 +52,12 @@ def test_each_kind_of_input(tmp_path):
     ("0", FILE_KINDS, "0: a camera, not a file"),
     ("", None, "'': empty: no camera, file or folder named"),  # found by an audit: it ran the current folder's images
     (" ", FILE_KINDS, "' ': empty"),
+    ("{tmp}/walkaid.yaml", FILE_KINDS, "walkaid.yaml: a config file (give it as --config), not a video"),  # mixed up
+    ("{tmp}/gonet-t.fp32.pt", None, "gonet-t.fp32.pt: a model file (give it as --model), not a video"),
 ])
 def test_what_is_not_an_input_is_one_line_saying_what_is_allowed(tmp_path, name, allowed, message):
-    (tmp_path / "one.png").write_bytes(b"")  # a file named as an image: refused by name, before decoding
+    for name_ in ("one.png", "walkaid.yaml", "gonet-t.fp32.pt"):  # files named as what they are: refused by name,
+        (tmp_path / name_).write_bytes(b"")  # before decoding
     if isinstance(name, str):
         name = name.format(tmp=tmp_path / "empty" if name == "{tmp}" else tmp_path)
         (tmp_path / "empty").mkdir(exist_ok=True)

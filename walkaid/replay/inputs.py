@@ -108,9 +108,10 @@ def refuse_repeated_walks(walks: Iterable[str | Path], flag: str = "--walks", wh
         seen[key] = walk
 
 
-def open_input(path: str | Path, fps: float | None = None) -> ReplayInput:
-    """Open INPUT; ``fps`` times the frames of an image folder (default 3) or overrides a video's."""
-    kind = input_kind(path, FILE_KINDS)
+def open_input(path: str | Path, fps: float | None = None, allowed_words: str | None = None) -> ReplayInput:
+    """Open INPUT; ``fps`` times the frames of an image folder (default 3) or overrides a video's. A path that
+    is no input names what is allowed (``allowed_words``: a command's own list)."""
+    kind = input_kind(path, FILE_KINDS, allowed_words)
     path = Path(path)
     if fps is not None and not MIN_FPS <= fps <= MAX_FPS:
         raise UserError(f"--fps must be between {MIN_FPS:g} and {MAX_FPS:g} frames per second, got {fps:g}")

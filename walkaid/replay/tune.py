@@ -132,9 +132,12 @@ def _trace_key(replay_input: ReplayInput, config, model_path: str) -> str:
     return digest.hexdigest()[:32]
 
 
+SCORED_WALKS = "a recorded walk folder holding a truth.csv (walkaid simulate) or a caregiver's hazards.csv (a walk of walkaid run --record)"
+
+
 def open_scored_walk(walk_path: str | Path) -> ReplayInput:
     """A walk with ground truth to score warnings against, or one line saying what it lacks."""
-    replay_input = open_input(walk_path)
+    replay_input = open_input(walk_path, allowed_words=SCORED_WALKS)
     if replay_input.walk is None:  # a video or a folder of images: no times a hazards file could name
         what = "a video" if replay_input.kind == "video" else "a folder of images"
         raise UserError(f"{walk_path}: {what} carries no truth to score against; record it as a walk (walkaid run "

@@ -33,6 +33,12 @@ from walkaid.threads import open_video
 # A folder of images has no frame rate of its own: it plays at the aid's rate.
 IMAGE_FOLDER_FPS = 3.0
 
+# Files a caregiver may give where a video was meant (a config or model mixed up with the input), named for what they are.
+NOT_VIDEOS = {".yaml": "a config file (give it as --config)", ".yml": "a config file (give it as --config)",
+              ".pt": "a model file (give it as --model)", ".ckpt": "a training checkpoint (give it as --model)",
+              ".csv": "a table (a walk's truth.csv or hazards.csv belongs in its walk folder)", ".json": "a JSON file",
+              ".txt": "a text file", ".md": "a text file", ".wav": "a sound file"}
+
 LIVE_KINDS = ("camera", "stream", "device", "walk", "video", "images")  # walkaid run
 FILE_KINDS = ("walk", "video", "images")  # walkaid replay, tune
 _ALLOWED = {
@@ -48,9 +54,10 @@ class TimedImage:
     image_bgr: np.ndarray
 
 
-def input_kind(name: int | str | Path, allowed: tuple[str, ...] = LIVE_KINDS) -> str:
-    """The kind of input ``name`` is (see the module doc); UserError when it is none of ``allowed``."""
-    kind, problem = _checked(name, allowed)
+def input_kind(name: int | str | Path, allowed: tuple[str, ...] = LIVE_KINDS, allowed_words: str | None = None) -> str:
+    """The kind of input ``name`` is (see the module doc); UserError when it is none of ``allowed`` (named by
+    ``allowed_words`` where a command takes fewer kinds than those, as ``walkaid tune``)."""
+    kind, problem = _checked(name, allowed, allowed_words)
     if problem is not None:
         raise UserError(f"{name if str(name).strip() else repr(str(name))}: {problem}")
     return kind
@@ -64,14 +71,15 @@ def input_problem(name: int | str | Path, allowed: tuple[str, ...] = LIVE_KINDS)
     return _checked(name, allowed)[1]
 
 
-def _checked(name: int | str | Path, allowed: tuple[str, ...]) -> tuple[str | None, str | None]:
+def _checked(name: int | str | Path, allowed: tuple[str, ...],
+             allowed_words: str | None = None) -> tuple[str | None, str | None]:
     kind, problem = _classify(name)
     if problem is None and kind not in allowed:
         problem = f"a {kind}, not a file"
     if problem == "no such file, folder or device" and "device" not in allowed:
         problem = "no such file or folder"
     if problem is not None:
-        return None, f"{problem} (allowed: {_ALLOWED.get(allowed, ', '.join(allowed))})"
+        return None, f"{problem} (allowed: {allowed_words or _ALLOWED.get(allowed, ', '.join(allowed))})"
     return kind, None
 
 
@@ -103,6 +111,8 @@ def _classify(name: int | str | Path) -> tuple[str | None, str | None]:
         return None, f"a folder with no {WALK_META_FILE} and no images ({suffixes}) in it"
     if path.suffix.lower() in IMAGE_SUFFIXES:
         return None, f"a single image; a folder of images plays as a camera, {IMAGE_FOLDER_FPS:g} per second: give the folder"
+    if path.suffix.lower() in NOT_VIDEOS:
+        return None, f"{NOT_VIDEOS[path.suffix.lower()]}, not a video"
     return "video", None
 
 
