@@ -15,8 +15,8 @@ def test_loading_a_model_holds_torch_and_opencv_to_its_threads(tiny_model):
 
 
 def test_a_videos_decoder_is_held_to_the_threads_too(tmp_path):
-    """Found in session 37's notes: FFmpeg started a decoding thread per core for every video replayed, tuned or
-    adapted, which cv2.setNumThreads does not reach: the core left free for the wearer's loop was taken."""
+    """Found in session 37's notes: FFmpeg started a decoding thread per core for every video replayed or tuned,
+    which cv2.setNumThreads does not reach: the core left free for the wearer's loop was taken."""
     import cv2
     import numpy as np
 
@@ -31,3 +31,28 @@ def test_a_videos_decoder_is_held_to_the_threads_too(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")}
     done = subprocess.run([sys.executable, "-c", code, str(video)], capture_output=True, text=True, check=True, env=env)
     assert done.stdout.split() == ["True", "(160,", "320,", "3)", "1"]  # decoded, on one thread
+
+
+def test_a_video_backend_that_takes_no_thread_count_still_opens_the_video(monkeypatch):
+    """Found by a review: a backend other than FFmpeg (an OpenCV built without it) refuses to open a video given
+    parameters it does not know, so every video would have been refused there."""
+    import cv2
+
+    from walkaid import threads
+
+    opened = []
+
+    class NoThreadCount:
+        def __init__(self, path, *api_and_params):
+            self.ok = not api_and_params
+            opened.append(api_and_params)
+
+        def isOpened(self):
+            return self.ok
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(cv2, "VideoCapture", NoThreadCount)
+    monkeypatch.setattr(threads, "_video_threads", 1)
+    assert threads.open_video("walk.mp4").isOpened() and opened == [(cv2.CAP_ANY, [cv2.CAP_PROP_N_THREADS, 1]), ()]

@@ -24,9 +24,13 @@ def use_threads(threads: int) -> None:
 
 def open_video(path):
     """``cv2.VideoCapture`` of a video file, its decoder held to the threads :func:`use_threads` gave (FFmpeg
-    starts one per core otherwise, which cv2.setNumThreads does not reach)."""
+    starts one per core otherwise, which cv2.setNumThreads does not reach), where its backend takes that.
+    ``walkaid adapt`` sets no threads: an offline job, it decodes and trains on every core."""
     import cv2
 
-    if _video_threads is None:
-        return cv2.VideoCapture(str(path))
-    return cv2.VideoCapture(str(path), cv2.CAP_ANY, [cv2.CAP_PROP_N_THREADS, _video_threads])
+    if _video_threads is not None:
+        capture = cv2.VideoCapture(str(path), cv2.CAP_ANY, [cv2.CAP_PROP_N_THREADS, _video_threads])
+        if capture.isOpened():
+            return capture
+        capture.release()  # a backend that takes no thread count (an OpenCV built without FFmpeg) refuses to open
+    return cv2.VideoCapture(str(path))

@@ -2,6 +2,7 @@
 
 import random
 
+import cv2
 import numpy as np
 import pytest
 
@@ -167,6 +168,27 @@ def test_frames_that_are_no_fisheyes_view_are_a_fault_the_wearer_hears_while_haz
     assert sounds(records) == [(0.0, "ready"), (1.333, "fault"), (3.0, "hazard"), (5.0, "hazard")]
 
 
+def test_a_camera_view_fault_leaves_a_flickering_cameras_losses_and_warnings_as_they_were():
+    """Found by a review: the view problem renewed the debounced fault on every good frame, so a camera hovering near
+    lost_after_s never counted as recovering, each drop-out was a new loss that reset the hysteresis, and the
+    hazard it showed (p = 0.1 on every frame) was never warned of."""
+    from walkaid.config import WalkaidConfig
+
+    settings = HysteresisSettings.from_config(WalkaidConfig().hysteresis)
+    runs = {}
+    for wrong in (False, True):
+        clock = VirtualClock(100.0)
+        source = ScriptedSource(clock, dark=lambda t: (t - 100.0) % 1.2 > 0.05)  # one frame, then 1.1 s of none
+        loop, records, _ = make_loop(ScriptedModel([0.1]), clock=clock, source=source, settings=settings,
+                                     recover_after_s=2.0, lost_after_s=1.0)
+        loop.preprocess = _JudgedView(wrong_from=1 if wrong else 10**6, right_from=10**6)
+        loop.start(3.0, 90)
+        runs[wrong] = [(r.state, r.sound in ("hazard", "urgent")) for r in records]
+        assert all(r.fault for r in records) == wrong
+    assert [state for state, _ in runs[True]] == [state for state, _ in runs[False]]  # the same judgements, and warned of
+    assert sum(hazard for _, hazard in runs[True]) >= 3  # (the sounds differ: the view's fault sound every 5 s)
+
+
 def test_model_error_keeps_running_resets_state_and_recovers():
     model = ScriptedModel([0.9, 0.9, None, 0.9, 0.9])
     loop, records, _ = make_loop(model, recover_after_s=2.0)
@@ -269,26 +291,34 @@ def test_watchdog_alarms_while_a_tick_hangs():
     assert all(later > earlier + 0.05 for earlier, later in zip(alarms, alarms[1:]))  # the hang, longer each time
 
 
-def test_a_circle_set_for_other_frames_is_a_camera_view_fault_from_the_first_frame(caplog):
+def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_another_size_are_judged_right(caplog):
     """Found in session 37's notes: fisheye.radius_px far larger than the frame drew no word (no surround to be
-    lit): the model read a few central degrees of the lens, black around them. Real fisheyes' fitted circles leave
-    under 1% of the view outside their frames; a circle clipped to the frame's corners 15% (1920x1080, radius 700)."""
+    lit). And found by a review: at a new size the verdict was dropped at once, then judged again 5 frames later,
+    so the wearer heard "recovered" and the fault again."""
     from walkaid.config import FisheyeConfig
+    from walkaid.data.fisheye import SURROUND_FRAMES
     from walkaid.runtime.loop import make_preprocess
 
-    frame = np.zeros((96, 192, 3), np.uint8)
-    for fisheye, wrong in ((FisheyeConfig(radius_px=500), True), (FisheyeConfig(center_x_px=10), True),
-                           (FisheyeConfig(), False), (FisheyeConfig(radius_px=62), False)):
-        caplog.clear()
-        preprocess = make_preprocess(fisheye, 16)
-        preprocess(frame)
-        assert (preprocess.view_problem or "").startswith("camera view: frames 192x96: ") == wrong, fisheye
-        assert ("of the fisheye view the model reads lies outside the frame" in caplog.text) == wrong
-    preprocess = make_preprocess(FisheyeConfig(radius_px=500), 16)
-    preprocess(frame)
-    assert "(fisheye.radius_px 500)" in preprocess.view_problem
-    preprocess(np.zeros((960, 1920, 3), np.uint8))  # the camera reopened at a size the circle fits
-    assert preprocess.view_problem is None
+    rng = np.random.default_rng(0)
+
+    def fisheye_frame(h, w):
+        yy, xx = np.mgrid[:h, :w]
+        image = cv2.GaussianBlur(rng.integers(60, 255, (h, w, 3), dtype=np.uint8), (5, 5), 0)
+        return image * (np.hypot(xx - (w - 1) / 2, yy - (h - 1) / 2) <= min(h, w) / 2)[..., None].astype(np.uint8)
+
+    said = []
+    preprocess = make_preprocess(FisheyeConfig(radius_px=500), 16, on_view_warning=said.append)
+    for _ in range(SURROUND_FRAMES - 1):
+        preprocess(fisheye_frame(96, 192))
+    assert preprocess.view_problem is None and not said  # judged on the first frames together
+    preprocess(fisheye_frame(96, 192))
+    assert preprocess.view_problem.startswith("camera view: frames 192x96: the fisheye circle in these frames measures centre (")
+    assert "where the config places it at (95.5, 47.5), radius 500.0 px" in preprocess.view_problem and len(said) == 1
+    wrong = preprocess.view_problem
+    for k in range(SURROUND_FRAMES):  # the camera reopened at a size the circle fits: the verdict holds until judged
+        assert preprocess.view_problem == wrong
+        preprocess(fisheye_frame(1000, 1000))
+    assert preprocess.view_problem is None and len(said) == 1
 
 
 def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no_fisheyes_view(caplog):

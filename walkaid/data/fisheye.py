@@ -260,8 +260,8 @@ def off_frame_words(share: float, cfg: FisheyeConfig) -> str | None:
     set_ = {name: value for name, value in (("center_x_px", cfg.center_x_px), ("center_y_px", cfg.center_y_px),
                                             ("radius_px", cfg.radius_px)) if value is not None}
     told = ", ".join(f"fisheye.{name} {value:g}" for name, value in set_.items()) or "the default circle"
-    return (f"{share:.0%} of the fisheye view the model reads lies outside the frame ({told}) and is read as black, where the model learnt from a whole circle: a circle set for another "
-            f"camera or resolution (walkaid dataset find-circle IMAGE measures it), or a lens whose circle the frame cuts")
+    return (f"{share:.0%} of the fisheye view the model reads lies outside the frame ({told}) and is read as black, "
+            f"where the model learnt from whole circles")
 
 
 def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> np.ndarray:

@@ -6,7 +6,8 @@
    three presets) is run through the *same loop* again, with the recorded p standing in for
    the network: a :class:`RecordedModel` answers each frame with its recorded p. So faults,
    the "ready" sound, sound priorities and the scheduler's repeat rhythm behave exactly as
-   live, and a sweep costs milliseconds per walk-minute instead of a network pass.
+   live (but for a camera-view fault, which moves sounds and never the hysteresis scored), and a
+   sweep costs milliseconds per walk-minute instead of a network pass.
 3. Each setting is scored with :mod:`walkaid.replay.metrics`, summed over the walks; the
    recommendation is the setting with the fewest false alarms among those missing at most
    ``--max-missed`` hazards (ties: less clear walking spent UNSAFE, the longer median lead,

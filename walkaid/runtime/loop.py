@@ -25,11 +25,12 @@ that error (until then such a frame is held, with one log line and no fault: one
 camera still settling is not the end of the run); a decision made more than ``max_decision_age_s`` after
 its frame was captured is "too slow" (its warning would come too late to act on); a tick the :class:`Watchdog` caught hanging
 is "loop stuck"; a sink whose ``problem`` is set is "sound output lost" (or "sound output slow":
-its sounds keep starting late); frames the preprocessing judged no view of the configured fisheye (its
-``view_problem``: another camera, a circle set wrong) are "camera view" while they come. A
+its sounds keep starting late). A
 :class:`~walkaid.runtime.faults.FaultDebounce` turns problems into one fault that ends after
 ``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
-brief gap (under ``lost_after_s``) resets nothing. The scheduler turns the fault into the fault
+brief gap (under ``lost_after_s``) resets nothing. Frames the preprocessing judged no view of the
+configured fisheye (its ``view_problem``: another camera, a circle set wrong) are a "camera view"
+fault beside those, until frames of another size are judged right. The scheduler turns the fault into the fault
 sound and its end into "recovered"; a tick whose frame was inferred in time still warns of a
 hazard while the fault lasts (a lost sound output, a camera view judged wrong, or a model error every
 few frames, must not hide what the good frames show). The optional watchdog thread plays the fault sound while one
@@ -65,8 +66,6 @@ log = logging.getLogger(__name__)
 
 STAGES = ("grab", "preprocess", "infer", "decide", "audio")
 MIN_FRAME_SIDE_PX = 16
-# problems that leave this tick's decision fresh: its hazard is still warned of (the frame was inferred in time)
-_FRESH_PROBLEMS = ("sound output", "camera view")
 SETTING_ERROR_FRAMES = 3  # frames in a row, from the first, that a setting must refuse before the run stops
 
 
@@ -245,6 +244,7 @@ class Loop:
         self._state = None
         self._last_frame_s: float | None = None  # capture time of the latest good (not frozen) frame
         self._problem_kind: str | None = None
+        self._fault_before: str | None = None  # the last tick's fault (a new episode begins when it was None)
         self._model_failing = False
         self._setting_errors = 0  # frames in a row from the first refused by a UserError, none inferred
         self._source_failing = False
@@ -339,9 +339,13 @@ class Loop:
                 held = "setting"  # refused by a setting before any frame was inferred (see _infer)
         problem = problem or self._slow_problem(frame if p is not None else None)
         problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
-        if frame is not None:  # a view judged wrong stays a fault while its frames come (held ones too: no flapping)
-            problem = problem or getattr(self.preprocess, "view_problem", None)
         fault = self._debounced(now_s, problem)
+        # A view judged wrong is a fault of its own, beside the debounced problems (it must neither end a camera loss's
+        # recovery nor make each drop-out a new loss): it lasts until frames of another size are judged right.
+        fault = fault or getattr(self.preprocess, "view_problem", None)
+        if fault is not None and self._fault_before is None:
+            self.summary.faults += 1
+        self._fault_before = fault
 
         t = perf()
         if p is not None:
@@ -352,7 +356,7 @@ class Loop:
             self._pan = pan_from_energies(energies, self.pan_strength)
         cue = self.scheduler.update(
             scheduled_s, hazard=safety is Safety.UNSAFE, fault=fault is not None, inference_ok=p is not None,
-            pan=self._pan, decision_fresh=problem is None or problem.startswith(_FRESH_PROBLEMS),
+            pan=self._pan, decision_fresh=problem is None or problem.startswith("sound output"),
             warning_pending=self.hysteresis.warning_pending,  # good news must not come just before a warning
         )
         timings["decide"] = perf() - t
@@ -475,13 +479,11 @@ class Loop:
                 log.info("%s: no longer (the fault clears after %.1f s without a problem)", self._problem_kind, self.faults.needed_clear_s)
             self._problem_kind = kind
         was = self.faults.fault
-        fault, started = self.faults.update(now_s, problem)
+        fault, _ = self.faults.update(now_s, problem)
         if kind == "camera lost" and not (was or "").startswith("camera lost"):
             self.hysteresis.reset()  # a new loss: what it knew is stale; start afresh when frames return
             self._state = self._fresh_state()
-        if started:
-            self.summary.faults += 1
-        elif was is not None and fault is None:
+        if was is not None and fault is None:
             log.info("fault cleared: %s", was)
         return fault
 
@@ -555,12 +557,12 @@ class FramePreprocess:
     trained on; None is the whole lens.
 
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
-    shape changes (a camera reopened at another resolution). Each shape's frame is checked against
-    the configured circle (most of the view the model reads outside the frame: a circle set for another
-    camera), and its first :data:`SURROUND_FRAMES` frames for a fisheye's dark surround (lit: frames of
-    another camera than the config describes, or a circle set wrong). A verdict is logged, given
-    to ``on_view_warning`` (the event log), and held in :attr:`view_problem` while frames of that
-    shape come: the loop makes it a fault, so the wearer hears that the aid is not to be relied on.
+    shape changes (a camera reopened at another resolution). The first :data:`SURROUND_FRAMES`
+    frames of each shape are judged (:mod:`walkaid.data.view_check`: lit outside the configured
+    circle, a circle of their own far from it, most of the model's view outside the frame). A
+    verdict is logged and given to ``on_view_warning`` (the event log); one the aid is not to be
+    relied on with is held in :attr:`view_problem`, which the loop makes a fault the wearer hears,
+    until frames of another shape are judged right (the last verdict holds while they are judged).
     """
 
     def __init__(self, fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
@@ -572,42 +574,42 @@ class FramePreprocess:
         self.layout = layout
         self.view = View.from_meta(view)
         self.on_view_warning = on_view_warning
-        self.view_problem: str | None = None  # "camera view: ..." once the first frames of this shape are judged wrong
+        self.view_problem: str | None = None  # "camera view: ..." while frames judged no view of the fisheye come
         self._shape: tuple[int, int] | None = None
         self._pre = None
-        self._shares: list[float | None] = []
+        self._looks: list = []  # view_check.Look of this shape's first frames
+        self._judged = False
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
 
-        from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor, off_frame_words, surround_lit_share, surround_words
+        from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor
+        from walkaid.data.view_check import look
 
         shape = frame_bgr.shape[:2]
         if shape != self._shape:
             self._pre = Preprocessor(self.fisheye_config, shape, self.input_size, layout=self.layout, view=self.view)
-            self._shape, self._shares, self.view_problem = shape, [], None
-            self._judged(off_frame_words(self._pre.off_frame_share, self.fisheye_config))  # geometry: at once
+            self._shape, self._looks, self._judged = shape, [], False
         x = torch.from_numpy(self._pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
-        if len(self._shares) < SURROUND_FRAMES:
-            self._shares.append(surround_lit_share(frame_bgr, self.fisheye_config, self.layout))
-            if len(self._shares) == SURROUND_FRAMES and self.view_problem is None:
-                self._judged(surround_words(self._shares, self.fisheye_config, self.layout))
+        if not self._judged:
+            self._looks.append(look(frame_bgr, self.fisheye_config, self.layout))
+            if len(self._looks) == SURROUND_FRAMES:
+                self.judge_what_came()
         return x
 
     def judge_what_came(self) -> None:
-        """Judge the view on the frames of the latest shape read so far, where the input ended before
-        :data:`SURROUND_FRAMES` of them came (a replay of a few photos): on the console and to
-        ``on_view_warning``, too late for a fault."""
-        from walkaid.data.fisheye import SURROUND_FRAMES, surround_words
+        """Judge the view on the frames of the latest shape read so far: after :data:`SURROUND_FRAMES` of
+        them, or where the input ended before (a replay of a few photos: too late for a fault)."""
+        from walkaid.data.view_check import verdict
 
-        if self._shares and len(self._shares) < SURROUND_FRAMES and self.view_problem is None:
-            self._judged(surround_words(self._shares, self.fisheye_config, self.layout))
-
-    def _judged(self, why: str | None) -> None:
-        if why:
-            words = f"frames {self._shape[1]}x{self._shape[0]}: {why}"
+        if self._judged or not self._looks:
+            return
+        self._judged = True
+        said = verdict(self._looks, self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
+        words = f"frames {self._shape[1]}x{self._shape[0]}: {said.words}" if said.words else None
+        self.view_problem = f"camera view: {words}" if said.fault else None
+        if words:
             log.warning("%s", words)
-            self.view_problem = f"camera view: {words}"
             if self.on_view_warning is not None:
                 self.on_view_warning(words)
 

@@ -277,8 +277,8 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     import numpy as np
 
     from walkaid.data.annotate import speed_rule
-    from walkaid.data.fisheye import (SURROUND_FRAMES, Preprocessor, frame_layout, lens_rect, model_lenses,
-                                      off_frame_words, surround_lit_share, surround_words)
+    from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor, frame_layout, lens_rect, model_lenses
+    from walkaid.data.view_check import look, verdict
     from walkaid.data.hazard_spans import HAZARDS_FILE
     from walkaid.data.walk import TRUTH_FILE
     from walkaid.errors import UserError
@@ -306,7 +306,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
         fisheye = walk_config(config, replay_input).fisheye
         replay_input.check_channels(cfg.channels, fisheye.lens)
         lenses = model_lenses(fisheye.lens, frame_layout(cfg.channels))
-        pre, rows, t_s, seen, shares = None, [], [], [], []  # shares: do its first frames look like the model's fisheye?
+        pre, rows, t_s, seen, looks = None, [], [], [], []  # looks: are its first frames a view of the model's fisheye?
         period_s, next_t_s = 1.0 / config.rate.inference_hz, -math.inf
         for frame in replay_input.frames():
             if frame.t_s < next_t_s - 1e-6:  # a faster video, as the live loop takes it: one frame per tick
@@ -319,13 +319,13 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             rows.append(pre.to_uint8(frame.image_bgr))
             t_s.append(frame.t_s)
             seen.append(judged(frame.image_bgr, lenses))
-            if seen[-1] and len(shares) < SURROUND_FRAMES:
-                shares.append(surround_lit_share(frame.image_bgr, fisheye, frame_layout(cfg.channels)))
+            if seen[-1] and len(looks) < SURROUND_FRAMES:
+                looks.append(look(frame.image_bgr, fisheye, frame_layout(cfg.channels)))
         if not rows:
             raise UserError(f"{walk_path}: no frames")
-        why = off_frame_words(pre.off_frame_share, fisheye) or surround_words(shares, fisheye, frame_layout(cfg.channels))
-        if why:
-            log.warning("%s: %s", walk_path, why)
+        said = verdict(looks, pre.off_frame_share, fisheye, frame_layout(cfg.channels), pre.frame_shape)
+        if said.words:  # it learns this view as clear floor
+            log.warning("%s: %s", walk_path, said.words)
         t = np.asarray(t_s, np.float64)
         k = np.ones(len(t), bool)
         for a, b in excludes:

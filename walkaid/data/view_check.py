@@ -1,0 +1,145 @@
+"""Are a camera's frames a view of the configured fisheye? The verdict ``walkaid run``, ``walkaid replay``
+and ``walkaid adapt`` give on a camera's first frames (:class:`walkaid.runtime.loop.FramePreprocess`,
+adapt's reading of a walk).
+
+Three looks at each of the first :data:`~walkaid.data.fisheye.SURROUND_FRAMES` frames, each cheap:
+
+- **the surround**: outside the configured circle a fisheye sees nothing. Lit there, the frames are
+  another camera's (a rectilinear one, a dual fisheye read as one lens) or the circle is set in the
+  wrong place (:func:`~walkaid.data.fisheye.surround_lit_share`);
+- **the circle**: the fisheye circle the frames show (:func:`~walkaid.data.fisheye.find_fisheye_circle`
+  on a copy about :data:`MEASURE_PX` across). One far from the configured circle, and a lens's edge
+  (bright just inside and dark just outside nearly all round: not a lamp in a dark scene), means a config set for another camera or resolution: a
+  radius set too large leaves no surround in the frame to be lit, and the model reads a magnified
+  middle of the lens;
+- **the frame**: most of the view the model reads outside the frame is read as black
+  (:attr:`~walkaid.data.fisheye.Preprocessor.off_frame_share`). Where the frames' own circle is the
+  configured one, the camera's sensor cuts its circle: a warning, not a fault.
+
+A verdict is a fault (the wearer hears that the aid is not to be relied on) or a warning (the
+caregiver reads it); real fisheye frames with their measured circle draw neither.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from walkaid.config import FisheyeConfig
+from walkaid.data.fisheye import (find_fisheye_circle, lens_circle, lens_rect, model_lenses, off_frame_words,
+                                  surround_lit_share, surround_words)
+from walkaid.errors import UserError
+
+MEASURE_PX = 256  # the circle is measured on a copy of the lens image about this many pixels across
+RADIUS_TOLERANCE = 1.3  # a configured radius over this many times the measured one (or under its inverse): set wrong
+CENTRE_TOLERANCE = 0.2  # a configured centre further than this (times the measured radius) from the measured one
+EDGE_SHARE = 0.8  # a measured circle is a lens's edge where this share of its rim is bright inside and dark outside
+EDGE_STEP = 0.04  # just inside and just outside: the radius times (1 -/+ this)
+EDGE_MIN_ANGLES = 16  # of the 90 angles looked along, at least this many must see both sides within the frame
+
+
+Circle = tuple[float, float, float]  # centre x, centre y, radius; pixels of the lens image
+
+
+@dataclass(frozen=True)
+class Look:
+    """What one frame shows of its camera."""
+
+    lit_share: float | None  # outside the configured circle (surround_lit_share)
+    circles: tuple[Circle | None, ...]  # per lens the model reads: the circle measured, None where none is found
+    edges: tuple[bool, ...]  # per lens: the measured circle is a lens's edge (bright inside, dark outside, all round)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    words: str | None = None  # what is wrong; None: a view of the configured fisheye
+    fault: bool = False  # True: the aid is not to be relied on; False: a warning for the caregiver
+
+
+def look(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> Look:
+    circles, edges = [], []
+    for lens in model_lenses(cfg.lens, layout):
+        lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
+        circle, edge = _measured(frame_bgr[ly : ly + lh, lx : lx + lw])
+        circles.append(circle)
+        edges.append(edge)
+    return Look(surround_lit_share(frame_bgr, cfg, layout), tuple(circles), tuple(edges))
+
+
+def _measured(image: np.ndarray) -> tuple[Circle | None, bool]:
+    """The circle the lens image shows (lens pixels), and whether it is a lens's edge: bright just inside and dark
+    just outside nearly all round (a bright lamp or window in a dark scene is not)."""
+    h, w = image.shape[:2]
+    scale = min(1.0, MEASURE_PX / max(h, w))
+    small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else image
+    small = small[..., :3] if small.ndim == 3 else small
+    try:
+        cx, cy, radius = find_fisheye_circle(small)
+    except (UserError, ValueError, cv2.error):
+        return None, False
+    gray = small.max(axis=2) if small.ndim == 3 else small
+    threshold = min(float(np.percentile(gray, 2)) + 12, 60)  # find_fisheye_circle's own
+    angles = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+
+    def at(r: float) -> tuple[np.ndarray, np.ndarray]:
+        x, y = np.rint(cx + r * np.cos(angles)).astype(int), np.rint(cy + r * np.sin(angles)).astype(int)
+        seen = (x >= 0) & (x < gray.shape[1]) & (y >= 0) & (y < gray.shape[0])
+        values = np.zeros(len(angles))
+        values[seen] = gray[y[seen], x[seen]]
+        return values, seen
+
+    step = max(2.0, EDGE_STEP * radius)
+    (inside, seen_in), (outside, seen_out) = at(radius - step), at(radius + step)
+    both = seen_in & seen_out
+    edge = int(both.sum()) >= EDGE_MIN_ANGLES and float(((inside > threshold) & (outside <= threshold))[both].mean()) >= EDGE_SHARE
+    # pixel centres: x_small = (x + 0.5) * scale - 0.5
+    return ((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, radius / scale), edge
+
+
+def verdict(looks: Sequence[Look], off_frame_share: float, cfg: FisheyeConfig, layout: str,
+            frame_shape: tuple[int, int]) -> Verdict:
+    """The verdict on a camera's first frames (their :func:`look`), or none (``Verdict()``)."""
+    if not looks:
+        return Verdict()
+    lit = surround_words([one.lit_share for one in looks], cfg, layout)
+    if lit:
+        return Verdict(lit, True)
+    lenses = model_lenses(cfg.lens, layout)
+    agreed = []
+    for i, lens in enumerate(lenses):
+        _, _, lw, lh = lens_rect(lens, frame_shape)
+        configured = lens_circle(cfg, lw, lh)
+        found = [one.circles[i] for one in looks if one.circles[i] is not None]
+        if len(found) * 2 < len(looks):
+            agreed.append(False)  # not measured: nothing to say either way
+            continue
+        measured = tuple(float(np.median([c[k] for c in found])) for k in range(3))
+        if _agree(measured, configured):
+            agreed.append(True)
+            continue
+        agreed.append(False)
+        if sum(one.edges[i] for one in looks) * 2 >= len(looks):  # a lens's edge, not a dark part of the scene
+            return Verdict(_circle_words(measured, configured, lens, layout), True)
+    off = off_frame_words(off_frame_share, cfg)
+    if off and all(agreed):
+        return Verdict(f"{off}: the frames' own circle is the configured one, so this camera's sensor cuts its circle, "
+                       "and the aid's warnings mean less with it", False)
+    return Verdict(f"{off}: a circle set for another camera or resolution (walkaid dataset find-circle IMAGE measures "
+                   "it), or a lens whose circle the frame cuts", True) if off else Verdict()
+
+
+def _agree(measured: Circle, configured: Circle) -> bool:
+    (mx, my, mr), (cx, cy, cr) = measured, configured
+    return (1 / RADIUS_TOLERANCE <= cr / mr <= RADIUS_TOLERANCE) and math.hypot(cx - mx, cy - my) <= CENTRE_TOLERANCE * mr
+
+
+def _circle_words(measured: Circle, configured: Circle, lens: str, layout: str) -> str:
+    (mx, my, mr), (cx, cy, cr) = measured, configured
+    where = "" if lens == "single" else f" (the {lens.removeprefix('dual-')} lens)"
+    return (f"the fisheye circle in these frames{where} measures centre ({mx:.1f}, {my:.1f}) px, radius {mr:.1f} px, "
+            f"where the config places it at ({cx:.1f}, {cy:.1f}), radius {cr:.1f} px: set fisheye.center_x_px, "
+            f"center_y_px and radius_px to what it measures (walkaid dataset find-circle IMAGE measures them on a saved frame)")
