@@ -299,6 +299,7 @@ def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_ano
     from walkaid.data.fisheye import SURROUND_FRAMES
     from walkaid.runtime.loop import make_preprocess
 
+    caplog.set_level("INFO", logger="walkaid.runtime.loop")
     rng = np.random.default_rng(0)
 
     def fisheye_frame(h, w):
@@ -319,6 +320,7 @@ def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_ano
         assert preprocess.view_problem == wrong
         preprocess(fisheye_frame(1000, 1000))
     assert preprocess.view_problem is None and len(said) == 1
+    assert "frames 1000x1000: a view of the configured fisheye (the camera-view fault ends)" in caplog.text
 
 
 def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no_fisheyes_view(caplog):

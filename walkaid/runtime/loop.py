@@ -607,6 +607,8 @@ class FramePreprocess:
         self._judged = True
         said = verdict(self._looks, self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
         words = f"frames {self._shape[1]}x{self._shape[0]}: {said.words}" if said.words else None
+        if self.view_problem is not None and not said.fault:
+            log.info("frames %dx%d: a view of the configured fisheye (the camera-view fault ends)", self._shape[1], self._shape[0])
         self.view_problem = f"camera view: {words}" if said.fault else None
         if words:
             log.warning("%s", words)
