@@ -11,15 +11,17 @@ from walkaid.data.view_check import look, verdict
 PITCHED = View(70.0, 20.0)  # the shipped model's: 70 degrees, pitched 20 down
 
 
-def lens_frames(h, w, radius, *, dark_below=None, seed=0):
+def lens_frames(h, w, radius, *, dark_below=None, vignette=0.0, seed=0):
     """SURROUND_FRAMES frames of a textured fisheye circle centred in an h x w frame, black outside it;
-    ``dark_below``: the scene itself black below that row (a dark floor), inside the circle."""
+    ``dark_below``: the scene itself black below that row (a dark floor), inside the circle; ``vignette``: the
+    rim darkened by that much (1 - vignette (r / radius)^2)."""
     rng = np.random.default_rng(seed)
     yy, xx = np.mgrid[:h, :w]
-    inside = np.hypot(xx - (w - 1) / 2, yy - (h - 1) / 2) <= radius
+    r = np.hypot(xx - (w - 1) / 2, yy - (h - 1) / 2)
+    gain = ((r <= radius) * (1 - vignette * (r / radius) ** 2))[..., None]
     frames = []
     for _ in range(SURROUND_FRAMES):
-        image = cv2.GaussianBlur(rng.integers(60, 255, (h, w, 3), dtype=np.uint8), (5, 5), 0) * inside[..., None].astype(np.uint8)
+        image = (cv2.GaussianBlur(rng.integers(60, 255, (h, w, 3), dtype=np.uint8), (5, 5), 0) * gain).astype(np.uint8)
         if dark_below is not None:
             image[dark_below:] = 3
         frames.append(image)
@@ -47,6 +49,10 @@ def test_a_radius_set_for_other_frames_is_a_fault_naming_the_measured_circle_wha
         assert said.fault and said.words.startswith("the fisheye circle in these frames measures centre (159.")
         assert ", radius 120.8 px, where the config places it at (159.5, 119.5), radius 240.0 px: set fisheye" in said.words
     assert not judged(frames, FisheyeConfig(radius_px=125.0), PITCHED).words  # a few per cent off: no verdict
+    # a rim darkened by vignetting (found by a review: a real dual fisheye's rim hid its edge), and a wide frame
+    # whose dark sides are the lens's own surround, under a radius 1.4 times the lens's
+    assert judged(lens_frames(240, 320, 119.5, vignette=1.0), FisheyeConfig(radius_px=240.0), PITCHED).fault
+    assert judged(lens_frames(180, 320, 89.5), FisheyeConfig(radius_px=126.0), PITCHED).fault
 
 
 def test_frames_lit_outside_the_circle_are_a_fault():
@@ -68,11 +74,15 @@ def test_a_circle_the_sensor_cuts_is_a_warning_when_the_config_places_it_and_a_f
     assert far.fault and "px, radius 193.9 px, where the config places it at (191.5, 107.5), radius 1000.0 px" in far.words
 
 
-def test_a_circle_that_cannot_be_measured_leaves_the_frame_check_a_fault():
+def test_a_view_off_the_frame_whose_circle_cannot_be_measured_is_a_warning_not_a_fault():
+    """Found by a review: a dark start (auto exposure) or a night scene left the circle unmeasured, and a camera set
+    right whose sensor cuts its circle was a fault for the whole walk."""
     dark = [np.full((216, 384, 3), 2, np.uint8)] * SURROUND_FRAMES  # nothing to measure a circle on
     said = judged(dark, FisheyeConfig(radius_px=192.5))
-    assert said.fault and said.words.startswith("32% of the fisheye view the model reads lies outside the frame")
-    assert "a circle set for another camera or resolution" in said.words
+    assert not said.fault and said.words.startswith("32% of the fisheye view the model reads lies outside the frame")
+    assert "check the circle (walkaid dataset find-circle IMAGE measures it on a saved frame)" in said.words
+    assert not verdict([], 0.32, FisheyeConfig(radius_px=192.5), "mono", (216, 384)).fault  # every first frame blind
+    assert verdict([], 0.32, FisheyeConfig(radius_px=192.5), "mono", (216, 384)).words.startswith("32% of the")
 
 
 def test_a_lamp_in_a_dark_scene_is_no_lens_edge_and_draws_no_verdict():
@@ -86,3 +96,12 @@ def test_a_lamp_in_a_dark_scene_is_no_lens_edge_and_draws_no_verdict():
     said = judged(frames, FisheyeConfig())
     assert said.words is None
     assert look(frames[0], FisheyeConfig()).circles[0] is not None  # measured, but not taken for the lens
+    # a large oval lamp, and a ring of light: neither dark just outside all round nor lit well inside, as a lens is
+    for shape in ({"axes": (150, 80), "thickness": -1}, {"axes": (100, 100), "thickness": 6}):
+        lamp = [cv2.ellipse(np.zeros((240, 320, 3), np.uint8), (160, 120), shape["axes"], 0, 0, 360, (230, 230, 230),
+                            shape["thickness"])] * SURROUND_FRAMES
+        assert look(lamp[0], FisheyeConfig(radius_px=240.0)).edges == (False,), shape
+        assert not judged(lamp, FisheyeConfig(radius_px=240.0)).fault, shape
+    # a round skylight (found by a review): a circle all round, but a small part of the picture, as no lens's is
+    skylight = [cv2.circle(np.zeros((240, 320, 3), np.uint8), (170, 110), 45, (230, 230, 230), -1)] * SURROUND_FRAMES
+    assert look(skylight[0], FisheyeConfig()).circles[0] is not None and judged(skylight, FisheyeConfig()).words is None

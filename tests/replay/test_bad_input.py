@@ -136,9 +136,15 @@ def test_frames_that_are_no_fisheyes_view_are_warned_of(tmp_path, tiny_model, ca
     summary = run_replay(folder, tmp_path / "o2", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
     assert "outside the fisheye circle" not in caplog.text and not summary["sounds"].get("fault")
     # a circle set for far larger frames: the fisheye's surround lies off the frame, and the model reads black there
+    wide = tmp_path / "wide"
+    wide.mkdir()
+    yy, xx = np.mgrid[0:96, 0:96]
+    for i in range(6):
+        texture = cv2.GaussianBlur(rng.integers(60, 255, (96, 96, 3), dtype=np.uint8), (5, 5), 0)
+        cv2.imwrite(str(wide / f"{i}.png"), texture * (np.hypot(xx - 47.5, yy - 47.5) <= 48)[..., None].astype(np.uint8))
     config = WalkaidConfig.model_validate({"fisheye": {"radius_px": 200}})
-    summary = run_replay(folder, tmp_path / "o3", config, model_path=str(tiny_model), progress=False, video=False)
-    assert "of the fisheye view the model reads lies outside the frame (fisheye.radius_px 200)" in caplog.text
+    summary = run_replay(wide, tmp_path / "o3", config, model_path=str(tiny_model), progress=False, video=False)
+    assert "the fisheye circle in these frames measures centre (47." in caplog.text and "radius 200.0 px" in caplog.text
     assert summary["sounds"].get("fault")  # what the wearer would have heard
     caplog.clear()
     for i in range(3, 6):  # three photos: fewer than the verdict waits for, judged when the replay ends

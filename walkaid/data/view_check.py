@@ -8,16 +8,18 @@ Three looks at each of the first :data:`~walkaid.data.fisheye.SURROUND_FRAMES` f
   another camera's (a rectilinear one, a dual fisheye read as one lens) or the circle is set in the
   wrong place (:func:`~walkaid.data.fisheye.surround_lit_share`);
 - **the circle**: the fisheye circle the frames show (:func:`~walkaid.data.fisheye.find_fisheye_circle`
-  on a copy about :data:`MEASURE_PX` across). One far from the configured circle, and a lens's edge
-  (bright just inside and dark just outside nearly all round: not a lamp in a dark scene), means a config set for another camera or resolution: a
-  radius set too large leaves no surround in the frame to be lit, and the model reads a magnified
-  middle of the lens;
+  on a copy about :data:`MEASURE_PX` across). One far from the configured circle that is a lens's
+  edge (most of the image across, dark just outside nearly all round, lit well inside: not a lamp or
+  a skylight in a dark scene) means a config set for another camera or resolution: a radius set too
+  large leaves no surround in the frame to be lit, and the model reads a magnified middle of the lens;
 - **the frame**: most of the view the model reads outside the frame is read as black
-  (:attr:`~walkaid.data.fisheye.Preprocessor.off_frame_share`). Where the frames' own circle is the
-  configured one, the camera's sensor cuts its circle: a warning, not a fault.
+  (:attr:`~walkaid.data.fisheye.Preprocessor.off_frame_share`): a warning, whether the frames' own
+  circle is the configured one (a sensor that cuts its lens's circle) or could not be measured.
 
-A verdict is a fault (the wearer hears that the aid is not to be relied on) or a warning (the
-caregiver reads it); real fisheye frames with their measured circle draw neither.
+A verdict is a fault (the wearer hears that the aid is not to be relied on, for the rest of the walk
+at that frame size) only on strong evidence: a lit surround, or a lens edge far from the configured
+circle. Everything else is a warning for the caregiver. Real fisheye frames with their measured circle
+draw neither.
 """
 
 from __future__ import annotations
@@ -37,8 +39,10 @@ from walkaid.errors import UserError
 MEASURE_PX = 256  # the circle is measured on a copy of the lens image about this many pixels across
 RADIUS_TOLERANCE = 1.3  # a configured radius over this many times the measured one (or under its inverse): set wrong
 CENTRE_TOLERANCE = 0.2  # a configured centre further than this (times the measured radius) from the measured one
-EDGE_SHARE = 0.8  # a measured circle is a lens's edge where this share of its rim is bright inside and dark outside
-EDGE_STEP = 0.04  # just inside and just outside: the radius times (1 -/+ this)
+LENS_MIN_RADIUS = 0.35  # a lens's circle spans most of the lens image: its radius at least this times the shorter side
+EDGE_OUTSIDE_SHARE = 0.8  # a lens's edge: dark just outside it at this share of the angles that see both sides
+EDGE_INSIDE_SHARE = 0.5  # and lit well inside it (past a vignetted rim) at this share
+EDGE_STEP = 0.04  # just outside: the radius times (1 + this); well inside: times (1 - 4 x this)
 EDGE_MIN_ANGLES = 16  # of the 90 angles looked along, at least this many must see both sides within the frame
 
 
@@ -61,6 +65,7 @@ class Verdict:
 
 
 def look(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> Look:
+    """One frame's look: about 10 ms a lens (the circle's measure), for each of a camera's first frames only."""
     circles, edges = [], []
     for lens in model_lenses(cfg.lens, layout):
         lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
@@ -71,8 +76,9 @@ def look(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> Loo
 
 
 def _measured(image: np.ndarray) -> tuple[Circle | None, bool]:
-    """The circle the lens image shows (lens pixels), and whether it is a lens's edge: bright just inside and dark
-    just outside nearly all round (a bright lamp or window in a dark scene is not)."""
+    """The circle the lens image shows (lens pixels), and whether it is a lens's edge: one that spans most of the
+    image, dark just outside nearly all round and lit well inside (a lamp, a window or a round skylight in a dark
+    scene is not)."""
     h, w = image.shape[:2]
     scale = min(1.0, MEASURE_PX / max(h, w))
     small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else image
@@ -93,43 +99,43 @@ def _measured(image: np.ndarray) -> tuple[Circle | None, bool]:
         return values, seen
 
     step = max(2.0, EDGE_STEP * radius)
-    (inside, seen_in), (outside, seen_out) = at(radius - step), at(radius + step)
+    (inside, seen_in), (outside, seen_out) = at(radius - 4 * step), at(radius + step)
     both = seen_in & seen_out
-    edge = int(both.sum()) >= EDGE_MIN_ANGLES and float(((inside > threshold) & (outside <= threshold))[both].mean()) >= EDGE_SHARE
+    edge = (radius >= LENS_MIN_RADIUS * min(gray.shape[:2]) and int(both.sum()) >= EDGE_MIN_ANGLES
+            and float((outside <= threshold)[both].mean()) >= EDGE_OUTSIDE_SHARE
+            and float((inside > threshold)[both].mean()) >= EDGE_INSIDE_SHARE)
     # pixel centres: x_small = (x + 0.5) * scale - 0.5
     return ((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, radius / scale), edge
 
 
 def verdict(looks: Sequence[Look], off_frame_share: float, cfg: FisheyeConfig, layout: str,
             frame_shape: tuple[int, int]) -> Verdict:
-    """The verdict on a camera's first frames (their :func:`look`), or none (``Verdict()``)."""
-    if not looks:
-        return Verdict()
+    """The verdict on a camera's first frames (their :func:`look`; none where every one showed nothing), or none
+    (``Verdict()``). A fault only on strong evidence (the wearer would hear it all walk): a lit surround, or a lens
+    edge of the frames' own far from the configured circle; a view largely off the frame is a warning."""
     lit = surround_words([one.lit_share for one in looks], cfg, layout)
     if lit:
         return Verdict(lit, True)
-    lenses = model_lenses(cfg.lens, layout)
     agreed = []
-    for i, lens in enumerate(lenses):
+    for i, lens in enumerate(model_lenses(cfg.lens, layout)):
         _, _, lw, lh = lens_rect(lens, frame_shape)
         configured = lens_circle(cfg, lw, lh)
-        found = [one.circles[i] for one in looks if one.circles[i] is not None]
-        if len(found) * 2 < len(looks):
-            agreed.append(False)  # not measured: nothing to say either way
+        edges = [one.circles[i] for one in looks if one.edges[i]]
+        if not looks or len(edges) * 2 < len(looks):
+            agreed.append(False)  # no lens edge measured: nothing to say either way
             continue
-        measured = tuple(float(np.median([c[k] for c in found])) for k in range(3))
-        if _agree(measured, configured):
-            agreed.append(True)
-            continue
-        agreed.append(False)
-        if sum(one.edges[i] for one in looks) * 2 >= len(looks):  # a lens's edge, not a dark part of the scene
-            return Verdict(_circle_words(measured, configured, lens, layout), True)
+        measured = tuple(float(np.median([c[k] for c in edges])) for k in range(3))
+        if not _agree(measured, configured):
+            return Verdict(_circle_words(measured, configured, lens), True)
+        agreed.append(True)
     off = off_frame_words(off_frame_share, cfg)
-    if off and all(agreed):
+    if not off:
+        return Verdict()
+    if all(agreed):
         return Verdict(f"{off}: the frames' own circle is the configured one, so this camera's sensor cuts its circle, "
                        "and the aid's warnings mean less with it", False)
-    return Verdict(f"{off}: a circle set for another camera or resolution (walkaid dataset find-circle IMAGE measures "
-                   "it), or a lens whose circle the frame cuts", True) if off else Verdict()
+    return Verdict(f"{off}: check the circle (walkaid dataset find-circle IMAGE measures it on a saved frame): one set for "
+                   "another camera or resolution, or a lens whose circle the frame cuts", False)
 
 
 def _agree(measured: Circle, configured: Circle) -> bool:
@@ -137,7 +143,7 @@ def _agree(measured: Circle, configured: Circle) -> bool:
     return (1 / RADIUS_TOLERANCE <= cr / mr <= RADIUS_TOLERANCE) and math.hypot(cx - mx, cy - my) <= CENTRE_TOLERANCE * mr
 
 
-def _circle_words(measured: Circle, configured: Circle, lens: str, layout: str) -> str:
+def _circle_words(measured: Circle, configured: Circle, lens: str) -> str:
     (mx, my, mr), (cx, cy, cr) = measured, configured
     where = "" if lens == "single" else f" (the {lens.removeprefix('dual-')} lens)"
     return (f"the fisheye circle in these frames{where} measures centre ({mx:.1f}, {my:.1f}) px, radius {mr:.1f} px, "

@@ -610,8 +610,8 @@ class FramePreprocess:
         if self.view_problem is not None and not said.fault:
             log.info("frames %dx%d: a view of the configured fisheye (the camera-view fault ends)", self._shape[1], self._shape[0])
         self.view_problem = f"camera view: {words}" if said.fault else None
-        if words:
-            log.warning("%s", words)
+        if words:  # a fault is logged as the loop's other faults are; a warning for the caregiver as a warning
+            (log.error if said.fault else log.warning)("%s", f"camera view: {words}" if said.fault else words)
             if self.on_view_warning is not None:
                 self.on_view_warning(words)
 
