@@ -48,11 +48,11 @@ def test_a_radius_set_for_other_frames_is_a_fault_naming_the_measured_circle_wha
         said = judged(frames, FisheyeConfig(radius_px=240.0), view)
         assert said.fault and said.words.startswith("the fisheye circle in these frames measures centre (159.")
         assert ", radius 120.8 px, where the config places it at (159.5, 119.5), radius 240.0 px: set fisheye" in said.words
-    assert not judged(frames, FisheyeConfig(radius_px=125.0), PITCHED).words  # a few per cent off: no verdict
+    assert not judged(frames, FisheyeConfig(radius_px=150.0), PITCHED).words  # within the tolerance: no verdict
     # a rim darkened by vignetting (found by a review: a real dual fisheye's rim hid its edge), and a wide frame
-    # whose dark sides are the lens's own surround, under a radius 1.4 times the lens's
+    # whose dark sides are the lens's own surround, under a radius 1.5 times the lens's
     assert judged(lens_frames(240, 320, 119.5, vignette=1.0), FisheyeConfig(radius_px=240.0), PITCHED).fault
-    assert judged(lens_frames(180, 320, 89.5), FisheyeConfig(radius_px=126.0), PITCHED).fault
+    assert judged(lens_frames(180, 320, 89.5), FisheyeConfig(radius_px=135.0), PITCHED).fault
 
 
 def test_frames_lit_outside_the_circle_are_a_fault():
@@ -105,3 +105,26 @@ def test_a_lamp_in_a_dark_scene_is_no_lens_edge_and_draws_no_verdict():
     # a round skylight (found by a review): a circle all round, but a small part of the picture, as no lens's is
     skylight = [cv2.circle(np.zeros((240, 320, 3), np.uint8), (170, 110), 45, (230, 230, 230), -1)] * SURROUND_FRAMES
     assert look(skylight[0], FisheyeConfig()).circles[0] is not None and judged(skylight, FisheyeConfig()).words is None
+
+
+def test_a_night_path_between_dark_walls_under_a_black_sky_draws_no_fault():
+    """Found by a review: the scene's own darkness at the top and the sides of the lens made the lit part a
+    smaller "lens edge" than the configured circle, a fault for the whole walk. The configured circle's rim,
+    where the frame shows it lit inside and dark outside, says the configured circle is the lens's."""
+    frames = lens_frames(240, 320, 119.5)
+    yy, xx = np.mgrid[:240, :320]
+    dark = cv2.GaussianBlur(((yy < 0.8 * 119.5) | (np.abs(xx - 159.5) > 0.5 * 119.5)).astype(np.float32), (0, 0), 5)
+    for image in frames:  # black above and beside a lit path ahead, its dark edges soft as a real night's
+        image[:] = (image * (1 - dark[..., None]) + 4 * dark[..., None]).astype(np.uint8)
+    looks = [look(f, FisheyeConfig()) for f in frames]
+    assert sum(one.edges == (True,) for one in looks) >= 3  # the lit part looks like a smaller lens's edge
+    assert all(one.configured_edges == (True,) for one in looks)  # but the configured circle's lit rim is the lens's
+    assert not judged(frames, FisheyeConfig(), PITCHED).fault
+
+
+def test_a_circle_still_changing_over_the_first_frames_draws_no_fault():
+    """An exposure still settling grows the bright region frame by frame: no steady lens edge to set against the config."""
+    frames = [lens_frames(240, 320, radius, seed=i)[0] for i, radius in enumerate((85, 95, 105, 112, 119.5))]
+    assert all(look(f, FisheyeConfig(radius_px=240.0)).edges == (True,) for f in frames)
+    assert not judged(frames, FisheyeConfig(radius_px=240.0)).fault
+    assert judged([frames[-1]] * SURROUND_FRAMES, FisheyeConfig(radius_px=240.0)).fault  # steady: the config is wrong

@@ -130,6 +130,7 @@ def test_frames_that_are_no_fisheyes_view_are_warned_of(tmp_path, tiny_model, ca
     events = [json.loads(line) for line in (tmp_path / "o1" / "events.jsonl").read_text().splitlines()]
     (view,) = [e for e in events if e.get("event") == "camera_view"]  # in the walk's event log too, where a tester looks
     assert view["warning"].startswith("frames 40x40: ") and "outside the fisheye circle is lit" in view["warning"]
+    assert view["fault"] is True
     caplog.clear()
     for i in range(6):  # the same, seen through a fisheye: dark outside its circle
         cv2.imwrite(str(folder / f"{i}.png"), rng.integers(60, 255, (40, 40, 3), dtype=np.uint8) * circle[..., None])

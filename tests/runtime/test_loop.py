@@ -308,18 +308,18 @@ def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_ano
         return image * (np.hypot(xx - (w - 1) / 2, yy - (h - 1) / 2) <= min(h, w) / 2)[..., None].astype(np.uint8)
 
     said = []
-    preprocess = make_preprocess(FisheyeConfig(radius_px=500), 16, on_view_warning=said.append)
+    preprocess = make_preprocess(FisheyeConfig(radius_px=500), 16, on_view_warning=lambda words, fault: said.append(fault))
     for _ in range(SURROUND_FRAMES - 1):
         preprocess(fisheye_frame(96, 192))
     assert preprocess.view_problem is None and not said  # judged on the first frames together
     preprocess(fisheye_frame(96, 192))
     assert preprocess.view_problem.startswith("camera view: frames 192x96: the fisheye circle in these frames measures centre (")
-    assert "where the config places it at (95.5, 47.5), radius 500.0 px" in preprocess.view_problem and len(said) == 1
+    assert "where the config places it at (95.5, 47.5), radius 500.0 px" in preprocess.view_problem and said == [True]
     wrong = preprocess.view_problem
     for k in range(SURROUND_FRAMES):  # the camera reopened at a size the circle fits: the verdict holds until judged
         assert preprocess.view_problem == wrong
         preprocess(fisheye_frame(1000, 1000))
-    assert preprocess.view_problem is None and len(said) == 1
+    assert preprocess.view_problem is None and said == [True]
     assert "frames 1000x1000: a view of the configured fisheye (the camera-view fault ends)" in caplog.text
 
 

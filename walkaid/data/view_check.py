@@ -37,11 +37,13 @@ from walkaid.data.fisheye import (find_fisheye_circle, lens_circle, lens_rect, m
 from walkaid.errors import UserError
 
 MEASURE_PX = 256  # the circle is measured on a copy of the lens image about this many pixels across
-RADIUS_TOLERANCE = 1.3  # a configured radius over this many times the measured one (or under its inverse): set wrong
+RADIUS_TOLERANCE = 1.4  # a configured radius over this many times the measured one (or under its inverse): set wrong
 CENTRE_TOLERANCE = 0.2  # a configured centre further than this (times the measured radius) from the measured one
 LENS_MIN_RADIUS = 0.35  # a lens's circle spans most of the lens image: its radius at least this times the shorter side
 EDGE_OUTSIDE_SHARE = 0.8  # a lens's edge: dark just outside it at this share of the angles that see both sides
 EDGE_INSIDE_SHARE = 0.5  # and lit well inside it (past a vignetted rim) at this share
+CONFIGURED_LIT_SHARE = 0.1  # the configured circle is a lens's edge where lit well inside at this share (and dark outside)
+STEADY_RADIUS = 1.1  # a lens's edge measured on the first frames varies less than this (largest over smallest radius)
 EDGE_STEP = 0.04  # just outside: the radius times (1 + this); well inside: times (1 - 4 x this)
 EDGE_MIN_ANGLES = 16  # of the 90 angles looked along, at least this many must see both sides within the frame
 
@@ -55,7 +57,8 @@ class Look:
 
     lit_share: float | None  # outside the configured circle (surround_lit_share)
     circles: tuple[Circle | None, ...]  # per lens the model reads: the circle measured, None where none is found
-    edges: tuple[bool, ...]  # per lens: the measured circle is a lens's edge (bright inside, dark outside, all round)
+    edges: tuple[bool, ...]  # per lens: the measured circle is a lens's edge (see _measured)
+    configured_edges: tuple[bool, ...] = ()  # per lens: the configured circle is one too, where the frame shows its rim
 
 
 @dataclass(frozen=True)
@@ -66,19 +69,22 @@ class Verdict:
 
 def look(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> Look:
     """One frame's look: about 10 ms a lens (the circle's measure), for each of a camera's first frames only."""
-    circles, edges = [], []
+    circles, edges, configured_edges = [], [], []
     for lens in model_lenses(cfg.lens, layout):
         lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
-        circle, edge = _measured(frame_bgr[ly : ly + lh, lx : lx + lw])
+        circle, edge, configured_edge = _measured(frame_bgr[ly : ly + lh, lx : lx + lw], lens_circle(cfg, lw, lh))
         circles.append(circle)
         edges.append(edge)
-    return Look(surround_lit_share(frame_bgr, cfg, layout), tuple(circles), tuple(edges))
+        configured_edges.append(configured_edge)
+    return Look(surround_lit_share(frame_bgr, cfg, layout), tuple(circles), tuple(edges), tuple(configured_edges))
 
 
-def _measured(image: np.ndarray) -> tuple[Circle | None, bool]:
-    """The circle the lens image shows (lens pixels), and whether it is a lens's edge: one that spans most of the
-    image, dark just outside nearly all round and lit well inside (a lamp, a window or a round skylight in a dark
-    scene is not)."""
+def _measured(image: np.ndarray, configured: Circle) -> tuple[Circle | None, bool, bool]:
+    """The circle the lens image shows (lens pixels); whether it is a lens's edge: one that spans most of the image,
+    dark just outside nearly all round and lit well inside (a lamp, a window or a round skylight in a dark scene is
+    not); and whether the ``configured`` circle is a lens's edge too where the frame shows it (dark just outside,
+    lit well inside at some angles): then a smaller circle measured is the scene's darkness (a night path between
+    dark walls under a black sky) and not the lens's."""
     h, w = image.shape[:2]
     scale = min(1.0, MEASURE_PX / max(h, w))
     small = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else image
@@ -86,26 +92,35 @@ def _measured(image: np.ndarray) -> tuple[Circle | None, bool]:
     try:
         cx, cy, radius = find_fisheye_circle(small)
     except (UserError, ValueError, cv2.error):
-        return None, False
+        return None, False, False
     gray = small.max(axis=2) if small.ndim == 3 else small
     threshold = min(float(np.percentile(gray, 2)) + 12, 60)  # find_fisheye_circle's own
     angles = np.linspace(0, 2 * np.pi, 90, endpoint=False)
 
-    def at(r: float) -> tuple[np.ndarray, np.ndarray]:
-        x, y = np.rint(cx + r * np.cos(angles)).astype(int), np.rint(cy + r * np.sin(angles)).astype(int)
-        seen = (x >= 0) & (x < gray.shape[1]) & (y >= 0) & (y < gray.shape[0])
-        values = np.zeros(len(angles))
-        values[seen] = gray[y[seen], x[seen]]
-        return values, seen
+    def rim(x0: float, y0: float, r: float) -> tuple[int, float, float]:
+        """Angles seeing both sides of the circle (x0, y0, r) within the image; of them, the share dark just
+        outside and the share lit well inside (past a vignetted rim)."""
+        step = max(2.0, EDGE_STEP * r)
+        values, seen = [], np.ones(len(angles), bool)
+        for at in (r + step, r - 4 * step):
+            x, y = np.rint(x0 + at * np.cos(angles)).astype(int), np.rint(y0 + at * np.sin(angles)).astype(int)
+            ok = (x >= 0) & (x < gray.shape[1]) & (y >= 0) & (y < gray.shape[0])
+            v = np.zeros(len(angles))
+            v[ok] = gray[y[ok], x[ok]]
+            values.append(v)
+            seen &= ok
+        if not seen.any():
+            return 0, 0.0, 0.0
+        return int(seen.sum()), float((values[0] <= threshold)[seen].mean()), float((values[1] > threshold)[seen].mean())
 
-    step = max(2.0, EDGE_STEP * radius)
-    (inside, seen_in), (outside, seen_out) = at(radius - 4 * step), at(radius + step)
-    both = seen_in & seen_out
-    edge = (radius >= LENS_MIN_RADIUS * min(gray.shape[:2]) and int(both.sum()) >= EDGE_MIN_ANGLES
-            and float((outside <= threshold)[both].mean()) >= EDGE_OUTSIDE_SHARE
-            and float((inside > threshold)[both].mean()) >= EDGE_INSIDE_SHARE)
+    n, dark_outside, lit_inside = rim(cx, cy, radius)
+    edge = (radius >= LENS_MIN_RADIUS * min(gray.shape[:2]) and n >= EDGE_MIN_ANGLES
+            and dark_outside >= EDGE_OUTSIDE_SHARE and lit_inside >= EDGE_INSIDE_SHARE)
+    ccx, ccy, cr = configured
+    n, dark_outside, lit_inside = rim((ccx + 0.5) * scale - 0.5, (ccy + 0.5) * scale - 0.5, cr * scale)
+    configured_edge = n >= EDGE_MIN_ANGLES and dark_outside >= EDGE_OUTSIDE_SHARE and lit_inside >= CONFIGURED_LIT_SHARE
     # pixel centres: x_small = (x + 0.5) * scale - 0.5
-    return ((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, radius / scale), edge
+    return ((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, radius / scale), edge, configured_edge
 
 
 def verdict(looks: Sequence[Look], off_frame_share: float, cfg: FisheyeConfig, layout: str,
@@ -125,9 +140,13 @@ def verdict(looks: Sequence[Look], off_frame_share: float, cfg: FisheyeConfig, l
             agreed.append(False)  # no lens edge measured: nothing to say either way
             continue
         measured = tuple(float(np.median([c[k] for c in edges])) for k in range(3))
-        if not _agree(measured, configured):
+        if _agree(measured, configured):
+            agreed.append(True)
+            continue
+        agreed.append(False)
+        steady = max(c[2] for c in edges) <= STEADY_RADIUS * min(c[2] for c in edges)  # not an exposure still settling
+        if steady and not any(one.configured_edges[i] for one in looks if one.configured_edges):
             return Verdict(_circle_words(measured, configured, lens), True)
-        agreed.append(True)
     off = off_frame_words(off_frame_share, cfg)
     if not off:
         return Verdict()

@@ -140,9 +140,10 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
                 observers.append(recorder)
         except OSError as exc:
             raise UserError(f"cannot write {exc.filename}: {exc.strerror} (check --record)") from None
-        def view_warning(words: str) -> None:  # also in the event log: the caregiver reads it there, not the console
+        def view_warning(words: str, fault: bool) -> None:  # also in the event log: the caregiver reads it there
             if event_log:
-                event_log.write({"event": "camera_view", "t_s": clock.now(), "wall_time": round(time.time(), 3), "warning": words})
+                event_log.write({"event": "camera_view", "t_s": clock.now(), "wall_time": round(time.time(), 3),
+                                 "warning": words, "fault": fault})
 
         parts = build_loop_parts(config, model=model, sink=sink, clock=clock, sounds=sounds, on_view_warning=view_warning)
         loop = Loop(source=source, clock=clock, observers=observers, frame_wait_s=frame_wait_s(source, config.rate.inference_hz),

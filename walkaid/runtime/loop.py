@@ -566,7 +566,7 @@ class FramePreprocess:
     """
 
     def __init__(self, fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
-                 on_view_warning: Callable[[str], None] | None = None):
+                 on_view_warning: Callable[[str, bool], None] | None = None):
         from walkaid.data.fisheye import View
 
         self.fisheye_config = fisheye_config
@@ -613,11 +613,11 @@ class FramePreprocess:
         if words:  # a fault is logged as the loop's other faults are; a warning for the caregiver as a warning
             (log.error if said.fault else log.warning)("%s", f"camera view: {words}" if said.fault else words)
             if self.on_view_warning is not None:
-                self.on_view_warning(words)
+                self.on_view_warning(words, said.fault)
 
 
 def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
-                    on_view_warning: Callable[[str], None] | None = None) -> FramePreprocess:
+                    on_view_warning: Callable[[str, bool], None] | None = None) -> FramePreprocess:
     """The live loop's preprocessing (:class:`FramePreprocess`)."""
     return FramePreprocess(fisheye_config, input_size, layout, view, on_view_warning)
 
@@ -631,7 +631,7 @@ def build_loop_parts(
     clock: Clock | None = None,
     preprocess: Callable[[np.ndarray], Any] | None = None,
     sounds: SoundBank | None = None,
-    on_view_warning: Callable[[str], None] | None = None,
+    on_view_warning: Callable[[str, bool], None] | None = None,
 ) -> dict[str, Any]:
     """Everything but the source, clock and observers, from a :class:`WalkaidConfig`.
 
@@ -639,7 +639,8 @@ def build_loop_parts(
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
     is the config's fallback chain unless one is given; the sounds are read from the config's
     folder unless already read (``sounds``: the bank ``walkaid run`` announces its faults with).
-    ``on_view_warning`` hears it when the camera's first frames are no view of the configured fisheye.
+    ``on_view_warning`` hears it (words, and whether a fault) when the camera's first frames are no view of the
+    configured fisheye.
     """
     from walkaid.data.fisheye import frame_layout, lens_rect, model_lenses
     from walkaid.runtime.guard import open_sink

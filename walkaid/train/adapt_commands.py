@@ -325,7 +325,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             raise UserError(f"{walk_path}: no frames")
         said = verdict(looks, pre.off_frame_share, fisheye, frame_layout(cfg.channels), pre.frame_shape)
         if said.words:  # it learns this view as clear floor
-            log.warning("%s: %s", walk_path, said.words)
+            (log.error if said.fault else log.warning)("%s: %s", walk_path, said.words)
         t = np.asarray(t_s, np.float64)
         k = np.ones(len(t), bool)
         for a, b in excludes:
