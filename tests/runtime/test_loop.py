@@ -323,6 +323,22 @@ def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_ano
     assert "frames 1000x1000: a view of the configured fisheye (the camera-view fault ends)" in caplog.text
 
 
+def test_a_camera_view_check_that_breaks_does_not_fail_the_frame(monkeypatch, caplog):
+    """The check is beside the aid's work: an exception in it (none is known) must not turn frames into model errors."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data import view_check
+    from walkaid.runtime.loop import make_preprocess
+
+    def broken(*args, **kwargs):
+        raise ValueError("a defect in the check")
+
+    monkeypatch.setattr(view_check, "look", broken)
+    preprocess = make_preprocess(FisheyeConfig(), 16)
+    for _ in range(3):
+        assert preprocess(np.zeros((40, 40, 3), np.uint8)).shape == (1, 3, 16, 16)
+    assert caplog.text.count("the camera-view check failed") == 1 and preprocess.view_problem is None
+
+
 def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no_fisheyes_view(caplog):
     """Found by an audit: `walkaid run` on a rectilinear webcam (lit to its corners) judged its frames without a word.
     The verdict is the median over the first frames of a shape: one dark frame while exposure settles is not it."""

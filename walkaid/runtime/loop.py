@@ -592,7 +592,12 @@ class FramePreprocess:
             self._shape, self._looks, self._judged = shape, [], False
         x = torch.from_numpy(self._pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
         if not self._judged:
-            self._looks.append(look(frame_bgr, self.fisheye_config, self.layout))
+            try:
+                self._looks.append(look(frame_bgr, self.fisheye_config, self.layout))
+            except Exception:  # a check that breaks must not fail the frame it checks: judged on what came
+                log.exception("frames %dx%d: the camera-view check failed", shape[1], shape[0])
+                self.judge_what_came()
+                self._judged = True  # and not tried again at this size
             if len(self._looks) == SURROUND_FRAMES:
                 self.judge_what_came()
         return x
