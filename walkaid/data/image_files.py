@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from walkaid.errors import UserError
+from walkaid.errors import UserError, utf8_path
 
 IMAGE_SUFFIXES = frozenset({".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"})
 
@@ -71,11 +71,12 @@ def read_image(path: Path) -> np.ndarray:
     (OpenCV decodes those with their missing rows grey, and a model reads them as a view)."""
     import cv2
 
+    path = Path(utf8_path(path))  # a name that is not UTF-8 is refused: the console and the logs cannot print it
     try:
-        data = Path(path).read_bytes()  # read once: decoded, and a JPEG's end looked for
+        data = path.read_bytes()  # read once: decoded, and a JPEG's end looked for
     except OSError as exc:
         raise UserError(f"{path}: cannot read the image ({exc.strerror or exc})") from None
-    if Path(path).suffix.lower() in JPEG_SUFFIXES and not jpeg_complete(data):  # decoded, its missing rows grey
+    if path.suffix.lower() in JPEG_SUFFIXES and not jpeg_complete(data):  # decoded, its missing rows grey
         raise UserError(f"{path}: a JPEG cut short (it ends before its end marker: copied or written only in part)")
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None  # EXIF-turned, as imread
     if image is None:
