@@ -323,6 +323,47 @@ def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_ano
     assert "frames 1000x1000: a view of the configured fisheye (the camera-view fault ends)" in caplog.text
 
 
+def test_the_camera_view_is_judged_again_at_the_same_size_and_told_only_when_the_verdict_changes(monkeypatch, caplog):
+    """Found in session 39's notes: the view was judged once per frame size, so a fault (a camera held the wrong way
+    at the start, a circle misjudged) lasted the whole walk, and a camera swapped for another of the same size later
+    was never judged. Now later frames are judged again; a verdict the same as the last is not told again."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.fisheye import SURROUND_FRAMES
+    from walkaid.data import view_check
+    from walkaid.data.view_check import LOOK_EVERY_FRAMES
+    from walkaid.runtime.loop import make_preprocess
+
+    looked, look = [], view_check.look
+    monkeypatch.setattr(view_check, "look", lambda *args: looked.append(1) or look(*args))
+    caplog.set_level("INFO", logger="walkaid.runtime.loop")
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:48, 0:48]
+    fisheye = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8) * (np.hypot(xx - 23.5, yy - 23.5) <= 24)[..., None].astype(np.uint8)
+    lit = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8)  # a rectilinear camera's view, lit to its corners
+    said = []
+    preprocess = make_preprocess(FisheyeConfig(), 16, on_view_warning=lambda words, fault: said.append(fault))
+
+    def feed(frame, n):
+        problems = []
+        for _ in range(n):
+            preprocess(frame)
+            problems.append(preprocess.view_problem)
+        return problems
+
+    assert feed(lit, SURROUND_FRAMES)[-1].startswith("camera view: frames 48x48: ") and said == [True]
+    assert all(feed(lit, LOOK_EVERY_FRAMES * SURROUND_FRAMES)) and said == [True]  # judged again: not told again
+    assert len(looked) == 2 * SURROUND_FRAMES  # every first frame, then one in LOOK_EVERY_FRAMES: a few ms each
+    assert caplog.text.count("outside the fisheye circle is lit") == 1
+    problems = feed(fisheye, LOOK_EVERY_FRAMES * SURROUND_FRAMES)  # the camera put right: the fault ends
+    assert problems[-1] is None and "a view of the configured fisheye (the camera-view fault ends)" in caplog.text
+    ended = problems.index(None)
+    assert 0 < ended <= 3 * LOOK_EVERY_FRAMES and not any(problems[ended:])  # held until judged, then over for good
+    assert said == [True]
+    problems = feed(lit, LOOK_EVERY_FRAMES * SURROUND_FRAMES)  # swapped for a camera of the same size
+    assert problems[-1] is not None and said == [True, True]
+    assert caplog.text.count("outside the fisheye circle is lit") == 2
+
+
 def test_a_camera_view_check_that_breaks_does_not_fail_the_frame(monkeypatch, caplog):
     """The check is beside the aid's work: an exception in it (none is known) must not turn frames into model errors."""
     from walkaid.config import FisheyeConfig

@@ -1,8 +1,9 @@
 """Are a camera's frames a view of the configured fisheye? The verdict ``walkaid run``, ``walkaid replay``
-and ``walkaid adapt`` give on a camera's first frames (:class:`walkaid.runtime.loop.FramePreprocess`,
-adapt's reading of a walk).
+and ``walkaid adapt`` give on a camera's first frames, and run and replay on later ones
+(:class:`walkaid.runtime.loop.FramePreprocess`, adapt's reading of a walk).
 
-Three looks at each of the first :data:`~walkaid.data.fisheye.SURROUND_FRAMES` frames, each cheap:
+Three looks at each of :data:`~walkaid.data.fisheye.SURROUND_FRAMES` frames (the first of a size; after them, the
+last five of one frame in :data:`LOOK_EVERY_FRAMES`), each cheap:
 
 - **the surround**: outside the configured circle a fisheye sees nothing. Lit there, the frames are
   another camera's (a rectilinear one, a dual fisheye read as one lens) or the circle is set in the
@@ -16,8 +17,8 @@ Three looks at each of the first :data:`~walkaid.data.fisheye.SURROUND_FRAMES` f
   (:attr:`~walkaid.data.fisheye.Preprocessor.off_frame_share`): a warning, whether the frames' own
   circle is the configured one (a sensor that cuts its lens's circle) or could not be measured.
 
-A verdict is a fault (the wearer hears that the aid is not to be relied on, for the rest of the walk
-at that frame size) only on strong evidence: a lit surround, or a lens edge far from the configured
+A verdict is a fault (the wearer hears that the aid is not to be relied on, until a later
+verdict finds the view right) only on strong evidence: a lit surround, or a lens edge far from the configured
 circle. Everything else is a warning for the caregiver. Real fisheye frames with their measured circle
 draw neither.
 """
@@ -43,6 +44,7 @@ LENS_MIN_RADIUS = 0.35  # a lens's circle spans most of the lens image: its radi
 EDGE_OUTSIDE_SHARE = 0.8  # a lens's edge: dark just outside it at this share of the angles that see both sides
 EDGE_INSIDE_SHARE = 0.5  # and lit well inside it (past a vignetted rim) at this share
 CONFIGURED_LIT_SHARE = 0.1  # the configured circle is a lens's edge where lit well inside at this share (and dark outside)
+LOOK_EVERY_FRAMES = 30  # after the first verdict, one frame in this many (10 s at 3 Hz) is looked at and judged again
 STEADY_RADIUS = 1.1  # a lens's edge measured on the first frames varies less than this (largest over smallest radius)
 EDGE_STEP = 0.04  # just outside: the radius times (1 + this); well inside: times (1 - 4 x this)
 EDGE_MIN_ANGLES = 16  # of the 90 angles looked along, at least this many must see both sides within the frame
@@ -68,7 +70,7 @@ class Verdict:
 
 
 def look(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> Look:
-    """One frame's look: about 10 ms a lens (the circle's measure), for each of a camera's first frames only."""
+    """One frame's look: about 10 ms a lens (the circle's measure), for the frames judged only."""
     circles, edges, configured_edges = [], [], []
     for lens in model_lenses(cfg.lens, layout):
         lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
@@ -125,7 +127,7 @@ def _measured(image: np.ndarray, configured: Circle) -> tuple[Circle | None, boo
 
 def verdict(looks: Sequence[Look], off_frame_share: float, cfg: FisheyeConfig, layout: str,
             frame_shape: tuple[int, int]) -> Verdict:
-    """The verdict on a camera's first frames (their :func:`look`; none where every one showed nothing), or none
+    """The verdict on a camera's frames (their :func:`look`; none where every one showed nothing), or none
     (``Verdict()``). A fault only on strong evidence (the wearer would hear it all walk): a lit surround, or a lens
     edge of the frames' own far from the configured circle; a view largely off the frame is a warning."""
     lit = surround_words([one.lit_share for one in looks], cfg, layout)

@@ -30,7 +30,7 @@ its sounds keep starting late). A
 ``recover_after_s`` without a problem, so a flickering camera cannot make the aid flap, and a
 brief gap (under ``lost_after_s``) resets nothing. Frames the preprocessing judged no view of the
 configured fisheye (its ``view_problem``: another camera, a circle set wrong) are a "camera view"
-fault beside those, until frames of another size are judged right. The scheduler turns the fault into the fault
+fault beside those, until frames judged later are right. The scheduler turns the fault into the fault
 sound and its end into "recovered"; a tick whose frame was inferred in time still warns of a
 hazard while the fault lasts (a lost sound output, a camera view judged wrong, or a model error every
 few frames, must not hide what the good frames show). The optional watchdog thread plays the fault sound while one
@@ -45,7 +45,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -341,7 +341,7 @@ class Loop:
         problem = problem or getattr(self.sink, "problem", None)  # a lost or slow sound output is a fault too
         fault = self._debounced(now_s, problem)
         # A view judged wrong is a fault of its own, beside the debounced problems (it must neither end a camera loss's
-        # recovery nor make each drop-out a new loss): it lasts until frames of another size are judged right.
+        # recovery nor make each drop-out a new loss): it lasts until frames judged later are right.
         fault = fault or getattr(self.preprocess, "view_problem", None)
         if fault is not None and self._fault_before is None:
             self.summary.faults += 1
@@ -559,15 +559,17 @@ class FramePreprocess:
     The preprocessor's remap maps are built for the first frame's shape and rebuilt if the
     shape changes (a camera reopened at another resolution). The first :data:`SURROUND_FRAMES`
     frames of each shape are judged (:mod:`walkaid.data.view_check`: lit outside the configured
-    circle, a circle of their own far from it, most of the model's view outside the frame). A
-    verdict is logged and given to ``on_view_warning`` (the event log); one the aid is not to be
-    relied on with is held in :attr:`view_problem`, which the loop makes a fault the wearer hears,
-    until frames of another shape are judged right (the last verdict holds while they are judged).
+    circle, a circle of their own far from it, most of the model's view outside the frame); after
+    that one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES` is looked at and the view
+    judged again on the last five looked at (a camera put right, or swapped, at the same size:
+    about three looks to turn a verdict). A verdict that differs from the last at that shape is logged and given to ``on_view_warning`` (the event log); one the aid is not to be relied
+    on with is held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a
+    later verdict finds the view right (the last verdict holds while frames are judged).
     """
 
     def __init__(self, fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
                  on_view_warning: Callable[[str, bool], None] | None = None):
-        from walkaid.data.fisheye import View
+        from walkaid.data.fisheye import SURROUND_FRAMES, View
 
         self.fisheye_config = fisheye_config
         self.input_size = input_size
@@ -577,45 +579,56 @@ class FramePreprocess:
         self.view_problem: str | None = None  # "camera view: ..." while frames judged no view of the fisheye come
         self._shape: tuple[int, int] | None = None
         self._pre = None
-        self._looks: list = []  # view_check.Look of this shape's first frames
-        self._judged = False
+        self._looks: deque = deque(maxlen=SURROUND_FRAMES)  # view_check.Look of the latest frames looked at
+        self._since_look = 0  # frames since the last looked at
+        self._said: tuple[str | None, bool] | None = None  # this shape's last verdict: words, fault
+        self._check_broke = False  # the check raised at this shape: not tried again there
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
 
-        from walkaid.data.fisheye import SURROUND_FRAMES, Preprocessor
-        from walkaid.data.view_check import look
+        from walkaid.data.fisheye import Preprocessor
+        from walkaid.data.view_check import LOOK_EVERY_FRAMES, look
 
         shape = frame_bgr.shape[:2]
         if shape != self._shape:
             self._pre = Preprocessor(self.fisheye_config, shape, self.input_size, layout=self.layout, view=self.view)
-            self._shape, self._looks, self._judged = shape, [], False
+            self._shape, self._said, self._check_broke = shape, None, False
+            self._looks.clear()
         x = torch.from_numpy(self._pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
-        if not self._judged:
+        self._since_look += 1
+        if not self._check_broke and (self._said is None or self._since_look >= LOOK_EVERY_FRAMES):
+            self._since_look = 0  # every frame until the first verdict, then one in LOOK_EVERY_FRAMES
             try:
                 self._looks.append(look(frame_bgr, self.fisheye_config, self.layout))
             except Exception:  # a check that breaks must not fail the frame it checks: judged on what came
                 log.exception("frames %dx%d: the camera-view check failed", shape[1], shape[0])
+                self._check_broke = True  # and not tried again at this size
                 self.judge_what_came()
-                self._judged = True  # and not tried again at this size
-            if len(self._looks) == SURROUND_FRAMES:
-                self.judge_what_came()
+            else:
+                if len(self._looks) == self._looks.maxlen:
+                    self._judge()
         return x
 
     def judge_what_came(self) -> None:
-        """Judge the view on the frames of the latest shape read so far: after :data:`SURROUND_FRAMES` of
-        them, or where the input ended before (a replay of a few photos: too late for a fault)."""
+        """Judge the view on the frames of the latest shape looked at so far, if none of that shape was judged
+        yet: where the input ended before :data:`SURROUND_FRAMES` of them (a replay of a few photos: too
+        late for a fault)."""
+        if self._said is None and self._looks:
+            self._judge()
+
+    def _judge(self) -> None:
         from walkaid.data.view_check import verdict
 
-        if self._judged or not self._looks:
-            return
-        self._judged = True
-        said = verdict(self._looks, self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
+        said = verdict(list(self._looks), self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
         words = f"frames {self._shape[1]}x{self._shape[0]}: {said.words}" if said.words else None
+        before, self._said = self._said, (words, said.fault)
         if self.view_problem is not None and not said.fault:
             log.info("frames %dx%d: a view of the configured fisheye (the camera-view fault ends)", self._shape[1], self._shape[0])
+        elif before is not None and before[0] and not words:
+            log.info("frames %dx%d: a view of the configured fisheye again", self._shape[1], self._shape[0])
         self.view_problem = f"camera view: {words}" if said.fault else None
-        if words:  # a fault is logged as the loop's other faults are; a warning for the caregiver as a warning
+        if words and self._said != before:  # a fault is logged as the loop's other faults are; a warning as a warning
             (log.error if said.fault else log.warning)("%s", f"camera view: {words}" if said.fault else words)
             if self.on_view_warning is not None:
                 self.on_view_warning(words, said.fault)
@@ -644,8 +657,8 @@ def build_loop_parts(
     is loaded from ``model_path`` (default ``config.model.path``) unless one is given; the sink
     is the config's fallback chain unless one is given; the sounds are read from the config's
     folder unless already read (``sounds``: the bank ``walkaid run`` announces its faults with).
-    ``on_view_warning`` hears it (words, and whether a fault) when the camera's first frames are no view of the
-    configured fisheye.
+    ``on_view_warning`` hears it (words, and whether a fault) when the camera's frames are judged no view of the
+    configured fisheye (a verdict the same as the last is not told again).
     """
     from walkaid.data.fisheye import frame_layout, lens_rect, model_lenses
     from walkaid.runtime.guard import open_sink
