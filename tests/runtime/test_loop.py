@@ -189,6 +189,20 @@ def test_a_camera_view_fault_leaves_a_flickering_cameras_losses_and_warnings_as_
     assert sum(hazard for _, hazard in runs[True]) >= 3  # (the sounds differ: the view's fault sound every 5 s)
 
 
+def test_a_camera_loss_that_clears_during_a_camera_view_fault_says_the_view_fault_goes_on(caplog):
+    """Found in session 39's notes: "fault cleared: camera lost" was logged while the wearer still heard the view's
+    fault, so a caregiver reading the log took the aid to be trusted again."""
+    clock = VirtualClock(100.0)
+    source = ScriptedSource(clock, dark=lambda t: 102.0 <= t < 104.0)
+    loop, records, _ = make_loop(ScriptedModel([0.9]), clock=clock, source=source, recover_after_s=1.0, lost_after_s=1.0)
+    loop.preprocess = _JudgedView(wrong_from=1, right_from=10**6)
+    caplog.set_level("INFO", logger="walkaid.runtime.loop")
+    loop.start(3.0, 30)
+    assert any((r.fault or "").startswith("camera lost") for r in records) and records[-1].fault.startswith("camera view")
+    assert "fault cleared: camera lost" in caplog.text
+    assert all(line.endswith("(the camera-view fault goes on)") for line in caplog.text.splitlines() if "fault cleared" in line)
+
+
 def test_model_error_keeps_running_resets_state_and_recovers():
     model = ScriptedModel([0.9, 0.9, None, 0.9, 0.9])
     loop, records, _ = make_loop(model, recover_after_s=2.0)

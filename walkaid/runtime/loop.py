@@ -483,8 +483,9 @@ class Loop:
         if kind == "camera lost" and not (was or "").startswith("camera lost"):
             self.hysteresis.reset()  # a new loss: what it knew is stale; start afresh when frames return
             self._state = self._fresh_state()
-        if was is not None and fault is None:
-            log.info("fault cleared: %s", was)
+        if was is not None and fault is None:  # a camera-view fault is not debounced: it may go on
+            goes_on = " (the camera-view fault goes on)" if getattr(self.preprocess, "view_problem", None) else ""
+            log.info("fault cleared: %s%s", was, goes_on)
         return fault
 
     def _infer(self, frame: Frame, timings: dict[str, float]):
