@@ -48,6 +48,7 @@ def test_export_run_directory_with_dataset(run_dir, dataset, tiny_nets, tmp_path
     module, meta = load_exported(out, expect_size=32, expect_channels=3)
     assert meta["data_fingerprint"] == "abc123"  # from the checkpoint
     assert meta["thresholds"] == {"t_enter": 0.4, "t_exit": 0.65}
+    assert meta["checkpoint"]["stage"] == "temporal" and meta["checkpoint"]["step"] == 7
     assert meta["weights_sha256"] == weights_sha256(tiny_nets)
     assert meta["calibration"]["frames"] == 12 and "(6 positives)" in meta["calibration"]["source"]
     assert meta["verification"]["frames"] == 12 and meta["verification"]["max_abs_dp"] <= 0.02
@@ -271,3 +272,15 @@ def test_export_refuses_a_disk_too_full_before_writing(tiny_nets, tiny_frames, t
     monkeypatch.setattr("walkaid.outdir.shutil.disk_usage", lambda path: usage._replace(free=needed))
     export_model(tiny_nets, tmp_path / "m.pt", tiny_frames, precision="fp32")
     assert [p.name for p in tmp_path.iterdir()] == ["m.pt"]
+
+
+def test_a_combined_checkpoint_is_exported_with_each_stages_steps(tiny_nets, dataset, tmp_path):
+    """Found in earlier notes: a model file from `walkaid train all` said step 0, the combined file's made-up step."""
+    nets = {name: (name, net) for name, net in tiny_nets.items()}
+    steps = {"gan": 1452, "invgen": 600, "temporal": 90}
+    save_checkpoint(tmp_path / "gonet-t.ckpt", stage="gonet-t", nets=nets, data_fingerprint="abc123", stage_steps=steps)
+    out = tmp_path / "m.pt"
+    assert main(["export", str(tmp_path / "gonet-t.ckpt"), "--fp32", "--out", str(out), "--calibration", str(dataset)]) == 0
+    _, meta = load_exported(out, expect_size=32, expect_channels=3)
+    assert meta["checkpoint"]["stage"] == "gonet-t" and meta["checkpoint"]["stage_steps"] == steps
+    assert "step" not in meta["checkpoint"]

@@ -44,6 +44,9 @@ def test_tiny_pipeline_end_to_end(tiny_data, tmp_path, capsys):
     chosen = load_checkpoint(run / "checkpoints" / "invgen.ckpt")["invgen_lambda"]
     assert load_checkpoint(run / "gonet-t.ckpt")["invgen_lambda"] == chosen  # walkaid adapt fine-tunes with it
     assert set(load_nets(run / "gonet.ckpt")) == {"gen", "invgen", "dis", "classifier"}
+    stage_steps = {stage: load_checkpoint(run / "checkpoints" / f"{stage}.ckpt")["step"] for stage in ("gan", "invgen", "temporal")}
+    assert all(stage_steps.values()) and load_checkpoint(run / "gonet-t.ckpt")["stage_steps"] == stage_steps  # not one made-up step 0
+    assert "step" not in load_checkpoint(run / "gonet.ckpt") and "temporal" not in load_checkpoint(run / "gonet.ckpt")["stage_steps"]
     assert (run / "config.yaml").is_file() and (run / "samples" / "gan-epoch000.png").is_file()
     print(f"tiny pipeline wall time {wall_s:.1f} s")
 

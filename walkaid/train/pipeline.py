@@ -84,13 +84,16 @@ def write_final(ctx: Context) -> None:
         return
     nets = {**ctx.completed("gan")["nets"], **ctx.completed("invgen")["nets"]}
     frozen = {name: (name, build_net(nets[name])) for name in ("gen", "invgen", "dis")}
-    extra = ctx.checkpoint_extra(step=0, epoch=0, complete=True)
+    steps = {stage: ctx.completed(stage).get("step") for stage in ("gan", "invgen")}  # a combined file has no one step
+    extra = ctx.checkpoint_extra(stage_steps=steps, complete=True)
     extra["invgen_lambda"] = ctx.completed("invgen").get("invgen_lambda")  # walkaid adapt fine-tunes with it
     classifier = build_net(ctx.completed("classifier")["nets"]["classifier"])
     save_checkpoint(ctx.run.path / "gonet.ckpt", stage="gonet", nets={**frozen, "classifier": ("classifier", classifier)}, **extra)
     if _complete(ctx, "temporal"):
         temporal = build_net(ctx.completed("temporal")["nets"]["temporal"])
-        save_checkpoint(ctx.run.path / "gonet-t.ckpt", stage="gonet-t", nets={**frozen, "temporal": ("temporal", temporal)}, **extra)
+        steps = {**steps, "temporal": ctx.completed("temporal").get("step")}
+        save_checkpoint(ctx.run.path / "gonet-t.ckpt", stage="gonet-t", nets={**frozen, "temporal": ("temporal", temporal)},
+                        **{**extra, "stage_steps": steps})
         write_summary(ctx)
 
 
