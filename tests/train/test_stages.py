@@ -583,6 +583,8 @@ def test_a_run_started_from_a_checkpoint_keeps_its_gan_and_trains_the_rest(sourc
     for name in ("gen", "invgen", "dis"):  # the very weights of the source, untouched by the heads' training
         assert all(torch.equal(a, b) for a, b in zip(source[name].state_dict().values(), result[name].state_dict().values()))
     assert load_checkpoint(run / "gonet-t.ckpt")["invgen_lambda"] == load_checkpoint(source_checkpoint)["invgen_lambda"]
+    theirs, ours = load_checkpoint(source_checkpoint)["stage_steps"], load_checkpoint(run / "gonet-t.ckpt")["stage_steps"]
+    assert theirs["gan"] > 0 and {k: ours[k] for k in ("gan", "invgen")} == theirs  # the steps they trained, not this run's 0
     summary = json.loads((run / "summary.json").read_text())
     assert summary["gan_from"] == str(source_checkpoint) and summary["lambda_sweep"] == []
     assert set(summary["stage_wall_s"]) == {"classifier", "reannotate", "temporal"}  # the GAN and InvGen were not trained

@@ -58,12 +58,13 @@ def inherit_gan(ctx: Context, path: str | Path, payload: dict) -> None:
     """Write the run's gan and invgen stages, complete, from the checkpoint at ``path`` (its ``payload``, checked)."""
     nets = {name: build_net(payload["nets"][name]) for name in NEEDED}
     taken = {"taken_from": str(path), "gan_data_fingerprint": payload.get("data_fingerprint")}
-    extra = ctx.checkpoint_extra(step=0, epoch=0, batch=0, elapsed_s=0.0, complete=True)
+    extra = ctx.checkpoint_extra(step=0, epoch=0, batch=0, elapsed_s=0.0, complete=True)  # none trained in this run
+    theirs = payload.get("stage_steps") or {}  # the steps the nets trained where they came from (None: not recorded)
     save_checkpoint(ctx.run.checkpoint("gan"), stage="gan", nets={"gen": ("gen", nets["gen"]), "dis": ("dis", nets["dis"])},
-                    summary={"epochs": 0, "steps": 0, "stopped_by": "taken", **taken}, **extra)
+                    summary={"epochs": 0, "steps": 0, "stopped_by": "taken", **taken}, taken_steps=theirs.get("gan"), **extra)
     lam = payload["invgen_lambda"]
     save_checkpoint(ctx.run.checkpoint("invgen"), stage="invgen", nets={"invgen": ("invgen", nets["invgen"])},
-                    summary={"lambda": lam, **taken}, invgen_lambda=lam, **extra)
+                    summary={"lambda": lam, **taken}, invgen_lambda=lam, taken_steps=theirs.get("invgen"), **extra)
     ctx.run.update_info(gan_from=taken)
 
 

@@ -76,6 +76,11 @@ def _complete(ctx: Context, stage: str) -> bool:
         return False
 
 
+def _steps(payload: dict) -> int | None:
+    """The steps a stage's nets trained: in this run, or where they were taken from (``--gan-from``; None: not recorded)."""
+    return payload.get("taken_steps") if (payload.get("summary") or {}).get("taken_from") else payload.get("step")
+
+
 def write_final(ctx: Context) -> None:
     """Combined checkpoints and the summary, once the stages they need are complete."""
     from walkaid.checkpoint import build_net, save_checkpoint
@@ -84,14 +89,14 @@ def write_final(ctx: Context) -> None:
         return
     nets = {**ctx.completed("gan")["nets"], **ctx.completed("invgen")["nets"]}
     frozen = {name: (name, build_net(nets[name])) for name in ("gen", "invgen", "dis")}
-    steps = {stage: ctx.completed(stage).get("step") for stage in ("gan", "invgen")}  # a combined file has no one step
+    steps = {stage: _steps(ctx.completed(stage)) for stage in ("gan", "invgen")}  # a combined file has no one step
     extra = ctx.checkpoint_extra(stage_steps=steps, complete=True)
     extra["invgen_lambda"] = ctx.completed("invgen").get("invgen_lambda")  # walkaid adapt fine-tunes with it
     classifier = build_net(ctx.completed("classifier")["nets"]["classifier"])
     save_checkpoint(ctx.run.path / "gonet.ckpt", stage="gonet", nets={**frozen, "classifier": ("classifier", classifier)}, **extra)
     if _complete(ctx, "temporal"):
         temporal = build_net(ctx.completed("temporal")["nets"]["temporal"])
-        steps = {**steps, "temporal": ctx.completed("temporal").get("step")}
+        steps = {**steps, "temporal": _steps(ctx.completed("temporal"))}
         save_checkpoint(ctx.run.path / "gonet-t.ckpt", stage="gonet-t", nets={**frozen, "temporal": ("temporal", temporal)},
                         **{**extra, "stage_steps": steps})
         write_summary(ctx)
