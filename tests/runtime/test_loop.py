@@ -9,6 +9,7 @@ import pytest
 from walkaid.bench.live import simulated_drift
 from walkaid.runtime.clock import VirtualClock
 from walkaid.runtime.hysteresis import HysteresisSettings
+from walkaid.runtime.audio import NullSink
 from walkaid.runtime.loop import Watchdog
 
 from .fakes import ScriptedModel, ScriptedSource, make_loop, wait_until
@@ -305,6 +306,13 @@ def test_watchdog_alarms_while_a_tick_hangs():
     assert all(later > earlier + 0.05 for earlier, later in zip(alarms, alarms[1:]))  # the hang, longer each time
 
 
+def step(preprocess, frame):
+    """The live preprocessing of one frame, with the camera-view look the loop makes after the tick's sound."""
+    x = preprocess(frame)
+    preprocess.look_due()
+    return x
+
+
 def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_another_size_are_judged_right(caplog):
     """Found in session 37's notes: fisheye.radius_px far larger than the frame drew no word (no surround to be
     lit). And found by a review: at a new size the verdict was dropped at once, then judged again 5 frames later,
@@ -324,17 +332,17 @@ def test_a_circle_set_for_other_frames_is_a_fault_that_holds_until_frames_of_ano
     said = []
     preprocess = make_preprocess(FisheyeConfig(radius_px=500), 16, on_view_warning=lambda words, fault: said.append(fault))
     for _ in range(SURROUND_FRAMES - 1):
-        preprocess(fisheye_frame(96, 192))
+        step(preprocess, fisheye_frame(96, 192))
     assert preprocess.view_problem is None and not said  # judged on the first frames together
-    preprocess(fisheye_frame(96, 192))
+    step(preprocess, fisheye_frame(96, 192))
     assert preprocess.view_problem.startswith("camera view: frames 192x96: the fisheye circle in these frames measures centre (")
     assert "where the config places it at (95.5, 47.5), radius 500.0 px" in preprocess.view_problem and said == [True]
     wrong = preprocess.view_problem
     for k in range(SURROUND_FRAMES):  # the camera reopened at a size the circle fits: the verdict holds until judged
         assert preprocess.view_problem == wrong
-        preprocess(fisheye_frame(1000, 1000))
-    assert preprocess.view_problem is None and said == [True]
-    assert "frames 1000x1000: a view of the configured fisheye (the camera-view fault ends)" in caplog.text
+        step(preprocess, fisheye_frame(1000, 1000))
+    assert preprocess.view_problem is None and said == [True, False]  # the end in the event log too
+    assert "frames 1000x1000: the camera-view fault ends: a view of the configured fisheye" in caplog.text
 
 
 def test_the_camera_view_is_judged_again_at_the_same_size_and_told_only_when_the_verdict_changes(monkeypatch, caplog):
@@ -351,31 +359,112 @@ def test_the_camera_view_is_judged_again_at_the_same_size_and_told_only_when_the
     monkeypatch.setattr(view_check, "look", lambda *args: looked.append(1) or look(*args))
     caplog.set_level("INFO", logger="walkaid.runtime.loop")
     rng = np.random.default_rng(0)
-    yy, xx = np.mgrid[0:48, 0:48]
-    fisheye = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8) * (np.hypot(xx - 23.5, yy - 23.5) <= 24)[..., None].astype(np.uint8)
-    lit = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8)  # a rectilinear camera's view, lit to its corners
+    yy, xx = np.mgrid[0:96, 0:96]  # (the lens edge is measured on frames over 64 px or so)
+    fisheye = rng.integers(60, 255, (96, 96, 3), dtype=np.uint8) * (np.hypot(xx - 47.5, yy - 47.5) <= 48)[..., None].astype(np.uint8)
+    lit = rng.integers(60, 255, (96, 96, 3), dtype=np.uint8)  # a rectilinear camera's view, lit to its corners
     said = []
     preprocess = make_preprocess(FisheyeConfig(), 16, on_view_warning=lambda words, fault: said.append(fault))
 
     def feed(frame, n):
         problems = []
         for _ in range(n):
-            preprocess(frame)
+            step(preprocess, frame)
             problems.append(preprocess.view_problem)
         return problems
 
-    assert feed(lit, SURROUND_FRAMES)[-1].startswith("camera view: frames 48x48: ") and said == [True]
+    assert feed(lit, SURROUND_FRAMES)[-1].startswith("camera view: frames 96x96: ") and said == [True]
     assert all(feed(lit, LOOK_EVERY_FRAMES * SURROUND_FRAMES)) and said == [True]  # judged again: not told again
     assert len(looked) == 2 * SURROUND_FRAMES  # every first frame, then one in LOOK_EVERY_FRAMES: a few ms each
     assert caplog.text.count("outside the fisheye circle is lit") == 1
     problems = feed(fisheye, LOOK_EVERY_FRAMES * SURROUND_FRAMES)  # the camera put right: the fault ends
-    assert problems[-1] is None and "a view of the configured fisheye (the camera-view fault ends)" in caplog.text
+    assert problems[-1] is None and "the camera-view fault ends: a view of the configured fisheye" in caplog.text
     ended = problems.index(None)
     assert 0 < ended <= 3 * LOOK_EVERY_FRAMES and not any(problems[ended:])  # held until judged, then over for good
-    assert said == [True]
+    assert said == [True, False]
     problems = feed(lit, LOOK_EVERY_FRAMES * SURROUND_FRAMES)  # swapped for a camera of the same size
-    assert problems[-1] is not None and said == [True, True]
+    assert problems[-1] is not None and said == [True, False, True]
     assert caplog.text.count("outside the fisheye circle is lit") == 2
+
+
+def _lit_and_fisheye_frames(rng, n=96):
+    yy, xx = np.mgrid[0:n, 0:n]
+    inside = (np.hypot(xx - (n - 1) / 2, yy - (n - 1) / 2) <= n / 2)[..., None].astype(np.uint8)
+    return (lambda: rng.integers(60, 255, (n, n, 3), dtype=np.uint8),  # a rectilinear camera's view, lit to its corners
+            lambda: rng.integers(60, 255, (n, n, 3), dtype=np.uint8) * inside)  # the configured fisheye's
+
+
+def test_a_camera_view_fault_whose_measures_vary_look_to_look_is_told_once(caplog):
+    """Found by a review: a verdict the same as the last was told again whenever its words differed, and they hold
+    measures (the share lit, a circle's centre): an unchanged rectilinear camera filled the event log every 10 s."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.fisheye import surround_lit_share
+    from walkaid.data.view_check import LOOK_EVERY_FRAMES
+    from walkaid.runtime.loop import make_preprocess
+
+    rng = np.random.default_rng(1)
+    lit, _ = _lit_and_fisheye_frames(rng)
+    said = []
+    preprocess = make_preprocess(FisheyeConfig(), 16, on_view_warning=lambda words, fault: said.append(words))
+    shares = []
+    for _ in range(12 * LOOK_EVERY_FRAMES):
+        frame = lit()
+        frame[: int(rng.integers(0, 40))] = 0  # a dark band of a height that varies: the share lit, in the words, varies
+        step(preprocess, frame)
+        shares.append(surround_lit_share(frame, FisheyeConfig()))
+    assert max(shares) - min(shares) > 0.2 and preprocess.view_problem.startswith("camera view: frames 96x96: ")
+    assert len(said) == 1 and caplog.text.count("outside the fisheye circle is lit") == 1
+
+
+def test_a_dark_scene_does_not_end_a_camera_view_fault(caplog):
+    """Found by a review: a verdict that saw nothing either way (no lens edge measured: a dark scene) counted as a
+    view of the fisheye, so one dim look ended a real fault and the wearer heard "recovered"."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.view_check import LOOK_EVERY_FRAMES
+    from walkaid.runtime.loop import make_preprocess
+
+    caplog.set_level("INFO", logger="walkaid.runtime.loop")
+    rng = np.random.default_rng(2)
+    lit, fisheye = _lit_and_fisheye_frames(rng)
+    yy, xx = np.mgrid[0:96, 0:96]
+    lamp = np.where((np.hypot(xx - 47.5, yy - 47.5) <= 12)[..., None], 220, 0).astype(np.uint8).repeat(3, axis=2)  # a lamp, dark all round
+    said = []
+    preprocess = make_preprocess(FisheyeConfig(), 16, on_view_warning=lambda words, fault: said.append(fault))
+    for _ in range(5):
+        step(preprocess, lit())
+    assert preprocess.view_problem is not None and said == [True]
+    for _ in range(10 * LOOK_EVERY_FRAMES):  # dark outside the circle, and no lens edge: no sign either way
+        step(preprocess, lamp)
+        assert preprocess.view_problem is not None
+    assert said == [True] and "fault ends" not in caplog.text
+    for _ in range(5 * LOOK_EVERY_FRAMES):  # the fisheye's own edge on the configured circle: the fault ends
+        step(preprocess, fisheye())
+    assert preprocess.view_problem is None and said == [True, False]
+
+
+def test_the_camera_view_check_is_made_after_the_ticks_sound():
+    """The check costs about 10 ms a 1920x960 frame: made before the model, it delayed the warnings of the ticks
+    it looked at (capture to sound start p99 30 ms in walkaid bench live, 16 ms without it)."""
+    order = []
+
+    class Preprocess:
+        view_problem = None
+
+        def __call__(self, image):
+            order.append("preprocess")
+            return image
+
+        def look_due(self):
+            order.append("look")
+
+    class Sink(NullSink):
+        def play(self, samples, at_s, sound=None):
+            order.append("sound")
+
+    loop, records, _ = make_loop(ScriptedModel([0.1]), sink=Sink())
+    loop.preprocess = Preprocess()
+    loop.start(3.0, 3)
+    assert order[:3] == ["preprocess", "sound", "look"] and order.count("look") == 3
+    assert all("view" in r.timings_s for r in records)
 
 
 def test_a_camera_view_check_that_breaks_does_not_fail_the_frame(monkeypatch, caplog):
@@ -390,8 +479,42 @@ def test_a_camera_view_check_that_breaks_does_not_fail_the_frame(monkeypatch, ca
     monkeypatch.setattr(view_check, "look", broken)
     preprocess = make_preprocess(FisheyeConfig(), 16)
     for _ in range(3):
-        assert preprocess(np.zeros((40, 40, 3), np.uint8)).shape == (1, 3, 16, 16)
+        assert step(preprocess, np.zeros((40, 40, 3), np.uint8)).shape == (1, 3, 16, 16)
     assert caplog.text.count("the camera-view check failed") == 1 and preprocess.view_problem is None
+
+
+@pytest.mark.parametrize("broken_part", ["look", "verdict"])
+def test_a_camera_view_check_that_breaks_is_tried_again_and_keeps_no_fault_of_another_size(monkeypatch, caplog, broken_part):
+    """Found by a review: a check that raised was never tried again at that size, so a fault judged before it stayed
+    for good (even one of frames of another size); and one in the verdict failed every frame after it."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data import view_check
+    from walkaid.data.view_check import LOOK_EVERY_FRAMES
+    from walkaid.runtime.loop import make_preprocess
+
+    rng = np.random.default_rng(3)
+    lit, _ = _lit_and_fisheye_frames(rng)
+    lit_128, fisheye = _lit_and_fisheye_frames(rng, 128)
+    preprocess = make_preprocess(FisheyeConfig(), 16)
+    for _ in range(5):
+        step(preprocess, lit())
+    assert preprocess.view_problem is not None
+    working, broken = getattr(view_check, broken_part), [True]
+
+    def sometimes(*args):
+        if broken[0]:
+            raise ValueError("a defect in the check")
+        return working(*args)
+
+    monkeypatch.setattr(view_check, broken_part, sometimes)
+    for _ in range(2 * LOOK_EVERY_FRAMES):  # the camera reopened at another size: the check breaks on its frames
+        assert step(preprocess, fisheye()).shape == (1, 3, 16, 16)
+    assert caplog.text.count("the camera-view check failed") == 1
+    assert preprocess.view_problem is None and "frames 128x128: the camera-view fault ends: these frames cannot be judged" in caplog.text
+    broken[0] = False
+    for _ in range(5 * LOOK_EVERY_FRAMES):  # tried again one frame in LOOK_EVERY_FRAMES: judged once it works
+        step(preprocess, lit_128())
+    assert preprocess.view_problem.startswith("camera view: frames 128x128: ")
 
 
 def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no_fisheyes_view(caplog):
@@ -404,17 +527,17 @@ def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no
     preprocess = make_preprocess(FisheyeConfig(), 16)
     rng = np.random.default_rng(0)
     lit = rng.integers(60, 255, (40, 40, 3), dtype=np.uint8)
-    preprocess(lit // 8)  # dark while the exposure settles
+    step(preprocess, lit // 8)  # dark while the exposure settles
     for _ in range(2 * SURROUND_FRAMES):
-        preprocess(lit)
+        step(preprocess, lit)
     assert caplog.text.count("outside the fisheye circle is lit") == 1 and "frames 40x40" in caplog.text
     assert preprocess.view_problem.startswith("camera view: frames 40x40: ")  # the loop's fault, while these frames come
     caplog.clear()
     yy, xx = np.mgrid[0:48, 0:48]
     fisheye = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8) * (np.hypot(xx - 23.5, yy - 23.5) <= 24)[..., None].astype(np.uint8)
     for _ in range(SURROUND_FRAMES):
-        preprocess(fisheye)  # the camera reopened at another size, now a fisheye's view: dark outside its circle
+        step(preprocess, fisheye)  # the camera reopened at another size, now a fisheye's view: dark outside its circle
     assert "outside the fisheye circle" not in caplog.text and preprocess.view_problem is None
     with pytest.raises(Exception, match="frame is uint16"):  # a frame the preprocessing refuses is named for what it is, not warned of
-        preprocess(np.full((40, 40, 3), 256, np.uint16))
+        step(preprocess, np.full((40, 40, 3), 256, np.uint16))
     assert "outside the fisheye circle" not in caplog.text

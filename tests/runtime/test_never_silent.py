@@ -523,6 +523,6 @@ def test_frames_that_are_no_fisheyes_view_are_in_the_event_log(tmp_path, stub):
     views = [e for e in events_of(tmp_path) if e.get("event") == "camera_view"]  # the camera: noise to its corners
     assert len(views) == 1 and views[0]["warning"].startswith("frames 32x24: ") and "wall_time" in views[0]
     assert views[0]["fault"] is True  # the line says whether the wearer heard it as a fault
-    ticks = [e for e in events_of(tmp_path) if "tick" in e]  # and the wearer heard it, from the 5th frame
-    assert [bool(e["fault"]) for e in ticks] == [False] * 4 + [True] * 4 and ticks[4]["fault"].startswith("camera view")
-    assert [e["sound"] for e in ticks][:5] == ["ready", None, None, None, "fault"]
+    ticks = [e for e in events_of(tmp_path) if "tick" in e]  # and the wearer heard it, from the tick after the 5th frame's
+    assert [bool(e["fault"]) for e in ticks] == [False] * 5 + [True] * 3 and ticks[5]["fault"].startswith("camera view")
+    assert [e["sound"] for e in ticks][:6] == ["ready", None, None, None, None, "fault"]  # (looked at after its sound)

@@ -20,7 +20,8 @@ last five of one frame in :data:`LOOK_EVERY_FRAMES`), each cheap:
 A verdict is a fault (the wearer hears that the aid is not to be relied on, until a later
 verdict finds the view right) only on strong evidence: a lit surround, or a lens edge far from the configured
 circle. Everything else is a warning for the caregiver. Real fisheye frames with their measured circle
-draw neither.
+draw neither. A later verdict ends a fault only on strong evidence too: the frames' own lens edge measured on
+the configured circle (a dark scene, where none is measured, keeps the last verdict).
 """
 
 from __future__ import annotations
@@ -67,6 +68,8 @@ class Look:
 class Verdict:
     words: str | None = None  # what is wrong; None: a view of the configured fisheye
     fault: bool = False  # True: the aid is not to be relied on; False: a warning for the caregiver
+    kind: str | None = None  # what is wrong in a word the looks' varying measures leave the same: "lit", "circle", "cut", "off-frame"
+    conclusive: bool = True  # False: the frames' own lens edge was not measured on the configured circle: no sign either way
 
 
 def look(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> Look:
@@ -129,15 +132,19 @@ def verdict(looks: Sequence[Look], off_frame_share: float, cfg: FisheyeConfig, l
             frame_shape: tuple[int, int]) -> Verdict:
     """The verdict on a camera's frames (their :func:`look`; none where every one showed nothing), or none
     (``Verdict()``). A fault only on strong evidence (the wearer would hear it all walk): a lit surround, or a lens
-    edge of the frames' own far from the configured circle; a view largely off the frame is a warning."""
+    edge of the frames' own far from the configured circle; a view largely off the frame is a warning. A verdict
+    that finds nothing wrong without the frames' own lens edge measured on the configured circle (a dark scene, an
+    edge still changing, the lit part of a night scene smaller than the lens) is not :attr:`~Verdict.conclusive`:
+    after a first verdict it says nothing new."""
     lit = surround_words([one.lit_share for one in looks], cfg, layout)
     if lit:
-        return Verdict(lit, True)
-    agreed = []
+        return Verdict(lit, True, "lit")
+    agreed = []  # per lens: the frames' own lens edge is the configured circle
     for i, lens in enumerate(model_lenses(cfg.lens, layout)):
         _, _, lw, lh = lens_rect(lens, frame_shape)
         configured = lens_circle(cfg, lw, lh)
         edges = [one.circles[i] for one in looks if one.edges[i]]
+        configured_edge = any(one.configured_edges[i] for one in looks if one.configured_edges)
         if not looks or len(edges) * 2 < len(looks):
             agreed.append(False)  # no lens edge measured: nothing to say either way
             continue
@@ -147,16 +154,16 @@ def verdict(looks: Sequence[Look], off_frame_share: float, cfg: FisheyeConfig, l
             continue
         agreed.append(False)
         steady = max(c[2] for c in edges) <= STEADY_RADIUS * min(c[2] for c in edges)  # not an exposure still settling
-        if steady and not any(one.configured_edges[i] for one in looks if one.configured_edges):
-            return Verdict(_circle_words(measured, configured, lens), True)
+        if steady and not configured_edge:
+            return Verdict(_circle_words(measured, configured, lens), True, "circle")
     off = off_frame_words(off_frame_share, cfg)
-    if not off:
-        return Verdict()
-    if all(agreed):
+    if off and all(agreed):
         return Verdict(f"{off}: the frames' own circle is the configured one, so this camera's sensor cuts its circle, "
-                       "and the aid's warnings mean less with it", False)
-    return Verdict(f"{off}: check the circle (walkaid dataset find-circle IMAGE measures it on a saved frame): one set for "
-                   "another camera or resolution, or a lens whose circle the frame cuts", False)
+                       "and the aid's warnings mean less with it", False, "cut")
+    if off:
+        return Verdict(f"{off}: check the circle (walkaid dataset find-circle IMAGE measures it on a saved frame): one set "
+                       "for another camera or resolution, or a lens whose circle the frame cuts", False, "off-frame", False)
+    return Verdict(conclusive=all(agreed))
 
 
 def _agree(measured: Circle, configured: Circle) -> bool:

@@ -273,7 +273,7 @@ def run_replay(
         clock = SystemClock(start_s=replay_input.first_t_s) if realtime else VirtualClock(start_s=replay_input.first_t_s)
         origin_s = clock.now()
         sink = RecordingSink(out / "audio.wav", config.audio.sample_rate_hz, origin_s=origin_s)
-        def view_warning(words: str, fault: bool) -> None:  # said during the loop, once events.jsonl is open
+        def view_warning(words: str | None, fault: bool) -> None:  # said during the loop, once events.jsonl is open
             event_log.write({"event": "camera_view", "t_s": clock.now(), "warning": words, "fault": fault})
 
         parts = build_loop_parts(config, model=model, sink=sink, clock=clock, on_view_warning=view_warning)

@@ -140,7 +140,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
                 observers.append(recorder)
         except OSError as exc:
             raise UserError(f"cannot write {exc.filename}: {exc.strerror} (check --record)") from None
-        def view_warning(words: str, fault: bool) -> None:  # also in the event log: the caregiver reads it there
+        def view_warning(words: str | None, fault: bool) -> None:  # also in the event log: the caregiver reads it there
             if event_log:
                 event_log.write({"event": "camera_view", "t_s": clock.now(), "wall_time": round(time.time(), 3),
                                  "warning": words, "fault": fault})

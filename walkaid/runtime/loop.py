@@ -369,6 +369,11 @@ class Loop:
             if frame is not None:
                 latency_s = self.clock.now() - frame.capture_time_s
         timings["audio"] = perf() - t
+        look_due = getattr(self.preprocess, "look_due", None)
+        if look_due is not None:  # the camera-view check looks at this tick's frame after its sound: it never delays one
+            t = perf()
+            look_due()
+            timings["view"] = perf() - t
 
         record = TickRecord(
             index=index, t_s=now_s, scheduled_s=scheduled_s, state=safety.value,
@@ -562,14 +567,21 @@ class FramePreprocess:
     frames of each shape are judged (:mod:`walkaid.data.view_check`: lit outside the configured
     circle, a circle of their own far from it, most of the model's view outside the frame); after
     that one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES` is looked at and the view
-    judged again on the last five looked at (a camera put right, or swapped, at the same size:
-    about three looks to turn a verdict). A verdict that differs from the last at that shape is logged and given to ``on_view_warning`` (the event log); one the aid is not to be relied
-    on with is held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a
-    later verdict finds the view right (the last verdict holds while frames are judged).
+    judged again on the last five looked at (a camera put right, or swapped, at the same size: three
+    to five looks to turn a verdict). A frame is looked at in :meth:`look_due`, which the loop calls
+    after the tick's sound, so the check (about 10 ms a 1920x960 frame) never delays a warning.
+
+    A verdict of another kind than the last at that shape is logged and given to ``on_view_warning``
+    (the event log; words None: the view is right again); one the aid is not to be relied on with is
+    held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a later verdict
+    finds the view right (the last verdict holds while frames are judged, and when a later one is
+    not conclusive: a dark scene shows no lens edge). A check that raises is logged once a shape and
+    tried again one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES`; frames of a new
+    shape it cannot judge do not keep the last shape's fault.
     """
 
     def __init__(self, fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
-                 on_view_warning: Callable[[str, bool], None] | None = None):
+                 on_view_warning: Callable[[str | None, bool], None] | None = None):
         from walkaid.data.fisheye import SURROUND_FRAMES, View
 
         self.fisheye_config = fisheye_config
@@ -581,62 +593,91 @@ class FramePreprocess:
         self._shape: tuple[int, int] | None = None
         self._pre = None
         self._looks: deque = deque(maxlen=SURROUND_FRAMES)  # view_check.Look of the latest frames looked at
-        self._since_look = 0  # frames since the last looked at
-        self._said: tuple[str | None, bool] | None = None  # this shape's last verdict: words, fault
-        self._check_broke = False  # the check raised at this shape: not tried again there
+        self._since_look = 0  # frames since the last one due a look
+        self._due: np.ndarray | None = None  # the frame look_due looks at
+        self._said: tuple[str | None, bool] | None = None  # this shape's last verdict: its kind, fault
+        self._failing = False  # the check raised at this shape (logged once)
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
 
         from walkaid.data.fisheye import Preprocessor
-        from walkaid.data.view_check import LOOK_EVERY_FRAMES, look
+        from walkaid.data.view_check import LOOK_EVERY_FRAMES
 
         shape = frame_bgr.shape[:2]
         if shape != self._shape:
             self._pre = Preprocessor(self.fisheye_config, shape, self.input_size, layout=self.layout, view=self.view)
-            self._shape, self._said, self._check_broke = shape, None, False
+            self._shape, self._said, self._failing, self._due = shape, None, False, None
             self._looks.clear()
         x = torch.from_numpy(self._pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
         self._since_look += 1
-        if not self._check_broke and (self._said is None or self._since_look >= LOOK_EVERY_FRAMES):
+        if (self._said is None and not self._failing) or self._since_look >= LOOK_EVERY_FRAMES:
             self._since_look = 0  # every frame until the first verdict, then one in LOOK_EVERY_FRAMES
-            try:
-                self._looks.append(look(frame_bgr, self.fisheye_config, self.layout))
-            except Exception:  # a check that breaks must not fail the frame it checks: judged on what came
-                log.exception("frames %dx%d: the camera-view check failed", shape[1], shape[0])
-                self._check_broke = True  # and not tried again at this size
-                self.judge_what_came()
-            else:
-                if len(self._looks) == self._looks.maxlen:
-                    self._judge()
+            self._due = frame_bgr
         return x
+
+    def look_due(self) -> None:
+        """Look at the frame due a look, if one is, and judge the view when five are in. Never raises: a check
+        that breaks must not fail the frame it checks, nor the tick."""
+        from walkaid.data.view_check import look
+
+        frame_bgr, self._due = self._due, None
+        if frame_bgr is None:
+            return
+        try:
+            self._looks.append(look(frame_bgr, self.fisheye_config, self.layout))
+            if len(self._looks) == self._looks.maxlen:
+                self._judge()
+        except Exception:
+            self._check_failed()
 
     def judge_what_came(self) -> None:
         """Judge the view on the frames of the latest shape looked at so far, if none of that shape was judged
         yet: where the input ended before :data:`SURROUND_FRAMES` of them (a replay of a few photos: too
-        late for a fault)."""
+        late for a fault). Never raises."""
         if self._said is None and self._looks:
-            self._judge()
+            try:
+                self._judge()
+            except Exception:
+                self._check_failed()
+
+    def _check_failed(self) -> None:
+        from walkaid.data.view_check import LOOK_EVERY_FRAMES
+
+        width, height = self._shape[1], self._shape[0]
+        if not self._failing:
+            log.exception("frames %dx%d: the camera-view check failed (tried again one frame in %d)", width, height,
+                          LOOK_EVERY_FRAMES)
+        self._failing = True
+        if self._said is None and self.view_problem is not None:  # a fault judged on frames of another size
+            log.warning("frames %dx%d: the camera-view fault ends: these frames cannot be judged", width, height)
+            self.view_problem = None
 
     def _judge(self) -> None:
         from walkaid.data.view_check import verdict
 
+        width, height = self._shape[1], self._shape[0]
         said = verdict(list(self._looks), self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
-        words = f"frames {self._shape[1]}x{self._shape[0]}: {said.words}" if said.words else None
-        before, self._said = self._said, (words, said.fault)
-        if self.view_problem is not None and not said.fault:
-            log.info("frames %dx%d: a view of the configured fisheye (the camera-view fault ends)", self._shape[1], self._shape[0])
-        elif before is not None and before[0] and not words:
-            log.info("frames %dx%d: a view of the configured fisheye again", self._shape[1], self._shape[0])
+        if self._said is not None and not said.conclusive:
+            return  # no sign either way (a dark scene): the last verdict holds
+        before, self._said = self._said, (said.kind, said.fault)
+        if self._said == before:
+            return  # the same verdict, its measures varied: not told again
+        words = f"frames {width}x{height}: {said.words}" if said.words else None
+        fault_ended = self.view_problem is not None and not said.fault
         self.view_problem = f"camera view: {words}" if said.fault else None
-        if words and self._said != before:  # a fault is logged as the loop's other faults are; a warning as a warning
+        if fault_ended:
+            log.info("frames %dx%d: the camera-view fault ends%s", width, height, "" if words else ": a view of the configured fisheye")
+        elif before is not None and before[0] and not words:
+            log.info("frames %dx%d: a view of the configured fisheye again", width, height)
+        if words:  # a fault is logged as the loop's other faults are; a warning as a warning
             (log.error if said.fault else log.warning)("%s", f"camera view: {words}" if said.fault else words)
-            if self.on_view_warning is not None:
-                self.on_view_warning(words, said.fault)
+        if self.on_view_warning is not None and (words or before is not None or fault_ended):
+            self.on_view_warning(words, said.fault)
 
 
 def make_preprocess(fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
-                    on_view_warning: Callable[[str, bool], None] | None = None) -> FramePreprocess:
+                    on_view_warning: Callable[[str | None, bool], None] | None = None) -> FramePreprocess:
     """The live loop's preprocessing (:class:`FramePreprocess`)."""
     return FramePreprocess(fisheye_config, input_size, layout, view, on_view_warning)
 
@@ -650,7 +691,7 @@ def build_loop_parts(
     clock: Clock | None = None,
     preprocess: Callable[[np.ndarray], Any] | None = None,
     sounds: SoundBank | None = None,
-    on_view_warning: Callable[[str, bool], None] | None = None,
+    on_view_warning: Callable[[str | None, bool], None] | None = None,
 ) -> dict[str, Any]:
     """Everything but the source, clock and observers, from a :class:`WalkaidConfig`.
 
@@ -659,7 +700,8 @@ def build_loop_parts(
     is the config's fallback chain unless one is given; the sounds are read from the config's
     folder unless already read (``sounds``: the bank ``walkaid run`` announces its faults with).
     ``on_view_warning`` hears it (words, and whether a fault) when the camera's frames are judged no view of the
-    configured fisheye (a verdict the same as the last is not told again).
+    configured fisheye, and (None, False) when a later verdict finds it right (a verdict of the same kind as the
+    last is not told again).
     """
     from walkaid.data.fisheye import frame_layout, lens_rect, model_lenses
     from walkaid.runtime.guard import open_sink
