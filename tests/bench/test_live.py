@@ -21,7 +21,8 @@ def test_live_reports_latency_stages_memory_and_drift(tiny_model, tmp_path, caps
     assert report["bench"] == "live" and report["settings"]["model"] == str(tiny_model)
     results = report["results"]
     assert results["ticks"] >= 1 and "none" in results["audio"]
-    assert set(results["stages_ms"]) == {"grab", "preprocess", "infer", "decide", "audio"}
+    assert set(results["stages_ms"]) == {"grab", "preprocess", "infer", "decide", "audio", "view"}
+    assert results["stages_ms"]["view"]["n"] == results["ticks"]  # the camera-view check: timed on every tick
     assert results["drift"]["ticks"] == 3 * 3600 and results["drift"]["skipped_ticks"] == 0
     assert {"latency_ms", "tick_lateness_ms", "cpu_percent_of_one_core", "rss_mib", "peak_rss_mib"} <= set(results)
 

@@ -262,7 +262,7 @@ def run_bench(config, seconds: float = 20.0) -> dict[str, Any]:
     cpu_s = (usage1.ru_utime - usage0.ru_utime) + (usage1.ru_stime - usage0.ru_stime)
     rss, peak = rss_mib()
     stage = {name: percentiles_ms([r["timings"][name] for r in measured if name in r["timings"]])
-             for name in ("grab", "preprocess", "infer", "decide", "audio")}
+             for name in ("grab", "preprocess", "infer", "decide", "audio", "view")}  # view: the camera-view look, after the sound
     asked = [r for r in measured if r["asked_s"] is not None and r["capture_s"] is not None]
     output_latency_s = next((b.output_latency_s for b in backends if hasattr(b.sink, "output_latency_s")), None)
     period_s = 1.0 / config.rate.inference_hz
@@ -302,7 +302,7 @@ def format_report(r: dict[str, Any]) -> str:
     if r["sounds_not_started"]:
         lines.append(f"  {r['sounds_not_started']} of {r['sounds_asked']} sounds asked for never started (dropped as stale or late)")
     for name, d in r["stages_ms"].items():
-        lines.append(f"    {name:<11} {pct(d)}")
+        lines.append(f"    {name:<11} {pct(d)}" + ("   (the camera-view check, after the tick's sound)" if name == "view" else ""))
     drift = r["drift"]
     lines += [
         f"  CPU     {r['cpu_percent_of_one_core']:.2f}% of one core   [target <= 5%]",
