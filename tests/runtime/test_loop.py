@@ -424,21 +424,31 @@ def test_a_dark_scene_does_not_end_a_camera_view_fault(caplog):
 
     caplog.set_level("INFO", logger="walkaid.runtime.loop")
     rng = np.random.default_rng(2)
-    lit, fisheye = _lit_and_fisheye_frames(rng)
-    yy, xx = np.mgrid[0:96, 0:96]
-    lamp = np.where((np.hypot(xx - 47.5, yy - 47.5) <= 12)[..., None], 220, 0).astype(np.uint8).repeat(3, axis=2)  # a lamp, dark all round
+    lit, _ = _lit_and_fisheye_frames(rng)
+    _, fisheye = _lit_and_fisheye_frames(rng, 128)
+
+    def lamp(n):  # a lamp, dark all round
+        yy, xx = np.mgrid[0:n, 0:n]
+        return np.where((np.hypot(xx - (n - 1) / 2, yy - (n - 1) / 2) <= n / 8)[..., None], 220, 0).astype(np.uint8).repeat(3, axis=2)
+
     said = []
     preprocess = make_preprocess(FisheyeConfig(), 16, on_view_warning=lambda words, fault: said.append(fault))
     for _ in range(5):
         step(preprocess, lit())
     assert preprocess.view_problem is not None and said == [True]
+    with pytest.raises(Exception, match="frame is uint16"):  # one frame the preprocessing refuses, of another size
+        step(preprocess, np.zeros((80, 96, 3), np.uint16))
     for _ in range(10 * LOOK_EVERY_FRAMES):  # dark outside the circle, and no lens edge: no sign either way
-        step(preprocess, lamp)
+        step(preprocess, lamp(96))
+        assert preprocess.view_problem is not None
+    for _ in range(3 * LOOK_EVERY_FRAMES):  # nor at a new size: the fault judged on the last holds
+        step(preprocess, lamp(128))
         assert preprocess.view_problem is not None
     assert said == [True] and "fault ends" not in caplog.text
     for _ in range(5 * LOOK_EVERY_FRAMES):  # the fisheye's own edge on the configured circle: the fault ends
         step(preprocess, fisheye())
     assert preprocess.view_problem is None and said == [True, False]
+    assert "frames 128x128: the camera-view fault ends: a view of the configured fisheye" in caplog.text
 
 
 def test_the_camera_view_check_is_made_after_the_ticks_sound():
@@ -490,7 +500,7 @@ def test_a_camera_view_check_that_breaks_is_tried_again_and_keeps_no_fault_of_an
     from walkaid.config import FisheyeConfig
     from walkaid.data import view_check
     from walkaid.data.view_check import LOOK_EVERY_FRAMES
-    from walkaid.runtime.loop import make_preprocess
+    from walkaid.runtime.loop import FAILED_TRIES, make_preprocess
 
     rng = np.random.default_rng(3)
     lit, _ = _lit_and_fisheye_frames(rng)
@@ -507,9 +517,12 @@ def test_a_camera_view_check_that_breaks_is_tried_again_and_keeps_no_fault_of_an
         return working(*args)
 
     monkeypatch.setattr(view_check, broken_part, sometimes)
-    for _ in range(2 * LOOK_EVERY_FRAMES):  # the camera reopened at another size: the check breaks on its frames
+    for _ in range((FAILED_TRIES - 1) * LOOK_EVERY_FRAMES):  # the camera reopened at another size: the check breaks
         assert step(preprocess, fisheye()).shape == (1, 3, 16, 16)
-    assert caplog.text.count("the camera-view check failed") == 1
+    assert preprocess.view_problem is not None  # a passing failure does not drop the fault
+    for _ in range(LOOK_EVERY_FRAMES):
+        assert step(preprocess, fisheye()).shape == (1, 3, 16, 16)
+    assert caplog.text.count("the camera-view check failed") == 1  # logged once, however often it is tried
     assert preprocess.view_problem is None and "frames 128x128: the camera-view fault ends: these frames cannot be judged" in caplog.text
     broken[0] = False
     for _ in range(5 * LOOK_EVERY_FRAMES):  # tried again one frame in LOOK_EVERY_FRAMES: judged once it works
@@ -533,10 +546,9 @@ def test_the_live_preprocessing_warns_once_per_camera_shape_when_the_frame_is_no
     assert caplog.text.count("outside the fisheye circle is lit") == 1 and "frames 40x40" in caplog.text
     assert preprocess.view_problem.startswith("camera view: frames 40x40: ")  # the loop's fault, while these frames come
     caplog.clear()
-    yy, xx = np.mgrid[0:48, 0:48]
-    fisheye = rng.integers(60, 255, (48, 48, 3), dtype=np.uint8) * (np.hypot(xx - 23.5, yy - 23.5) <= 24)[..., None].astype(np.uint8)
+    _, fisheye = _lit_and_fisheye_frames(rng)  # (96 px: its lens edge is measured, which ends the fault)
     for _ in range(SURROUND_FRAMES):
-        step(preprocess, fisheye)  # the camera reopened at another size, now a fisheye's view: dark outside its circle
+        step(preprocess, fisheye())  # the camera reopened at another size, now a fisheye's view: dark outside its circle
     assert "outside the fisheye circle" not in caplog.text and preprocess.view_problem is None
     with pytest.raises(Exception, match="frame is uint16"):  # a frame the preprocessing refuses is named for what it is, not warned of
         step(preprocess, np.full((40, 40, 3), 256, np.uint16))

@@ -555,6 +555,9 @@ class Loop:
 # ---------------------------------------------------------------------- assembly
 
 
+FAILED_TRIES = 3  # a camera-view check that raised this many tries in a row keeps no fault of frames of another size
+
+
 class FramePreprocess:
     """frame BGR -> torch (1, C, S, S) float32 in [-1, 1], via ``walkaid.data.fisheye.Preprocessor``, and a
     verdict on the camera's view.
@@ -575,9 +578,9 @@ class FramePreprocess:
     (the event log; words None: the view is right again); one the aid is not to be relied on with is
     held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a later verdict
     finds the view right (the last verdict holds while frames are judged, and when a later one is
-    not conclusive: a dark scene shows no lens edge). A check that raises is logged once a shape and
-    tried again one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES`; frames of a new
-    shape it cannot judge do not keep the last shape's fault.
+    not conclusive: a dark scene shows no lens edge; at a new shape too). A check that raises is
+    logged once a shape and tried again one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES`;
+    frames of a new shape it cannot judge in :data:`FAILED_TRIES` tries keep no fault of the last shape.
     """
 
     def __init__(self, fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
@@ -596,7 +599,8 @@ class FramePreprocess:
         self._since_look = 0  # frames since the last one due a look
         self._due: np.ndarray | None = None  # the frame look_due looks at
         self._said: tuple[str | None, bool] | None = None  # this shape's last verdict: its kind, fault
-        self._failing = False  # the check raised at this shape (logged once)
+        self._failures = 0  # the check's tries that raised, in a row, at this shape (the first logged)
+        self._failure_logged = False
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
@@ -605,13 +609,15 @@ class FramePreprocess:
         from walkaid.data.view_check import LOOK_EVERY_FRAMES
 
         shape = frame_bgr.shape[:2]
-        if shape != self._shape:
-            self._pre = Preprocessor(self.fisheye_config, shape, self.input_size, layout=self.layout, view=self.view)
-            self._shape, self._said, self._failing, self._due = shape, None, False, None
+        pre = self._pre if shape == self._shape else Preprocessor(self.fisheye_config, shape, self.input_size,
+                                                                   layout=self.layout, view=self.view)
+        x = torch.from_numpy(pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
+        if shape != self._shape:  # a new shape, once a frame of it is read: judged afresh
+            self._pre, self._shape, self._said, self._due = pre, shape, None, None
+            self._failures, self._failure_logged = 0, False
             self._looks.clear()
-        x = torch.from_numpy(self._pre.to_tensor_input(frame_bgr))[None]  # a frame it refuses (16-bit, grey) is named there
         self._since_look += 1
-        if (self._said is None and not self._failing) or self._since_look >= LOOK_EVERY_FRAMES:
+        if (self._said is None and not self._failures) or self._since_look >= LOOK_EVERY_FRAMES:
             self._since_look = 0  # every frame until the first verdict, then one in LOOK_EVERY_FRAMES
             self._due = frame_bgr
         return x
@@ -630,6 +636,8 @@ class FramePreprocess:
                 self._judge()
         except Exception:
             self._check_failed()
+        else:
+            self._failures = 0
 
     def judge_what_came(self) -> None:
         """Judge the view on the frames of the latest shape looked at so far, if none of that shape was judged
@@ -645,11 +653,13 @@ class FramePreprocess:
         from walkaid.data.view_check import LOOK_EVERY_FRAMES
 
         width, height = self._shape[1], self._shape[0]
-        if not self._failing:
+        if not self._failure_logged:
             log.exception("frames %dx%d: the camera-view check failed (tried again one frame in %d)", width, height,
                           LOOK_EVERY_FRAMES)
-        self._failing = True
-        if self._said is None and self.view_problem is not None:  # a fault judged on frames of another size
+        self._failures += 1
+        self._failure_logged = True
+        if self._said is None and self.view_problem is not None and self._failures >= FAILED_TRIES:
+            # a fault judged on frames of another size, and these cannot be judged
             log.warning("frames %dx%d: the camera-view fault ends: these frames cannot be judged", width, height)
             self.view_problem = None
 
@@ -658,8 +668,11 @@ class FramePreprocess:
 
         width, height = self._shape[1], self._shape[0]
         said = verdict(list(self._looks), self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
+        if not said.conclusive and self.view_problem is not None:  # no sign either way (a dark scene): the fault holds,
+            self._said = self._said or ("held", True)  # even one judged on frames of another size
+            return
         if self._said is not None and not said.conclusive:
-            return  # no sign either way (a dark scene): the last verdict holds
+            return  # the last verdict holds
         before, self._said = self._said, (said.kind, said.fault)
         if self._said == before:
             return  # the same verdict, its measures varied: not told again
