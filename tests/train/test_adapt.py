@@ -73,6 +73,11 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     p = model.step(torch.zeros(1, 3, 32, 32), model.initial_state())[0]
     assert np.isfinite(p) and 0.0 <= p <= 1.0  # a probability
     assert (tmp_path / "home.ckpt").is_file()  # so it can be adapted again or exported as int8
+    from walkaid.checkpoint import load_checkpoint
+
+    beside = load_checkpoint(tmp_path / "home.ckpt")  # says what adapted it, not as if it were training
+    assert beside["adapt_steps"] == 3 and "step" not in beside
+    assert beside.get("stage_steps") == load_checkpoint(tiny_checkpoint).get("stage_steps")
     assert not list(tmp_path.glob(".home*.adapt-*"))  # the work file is gone
     assert main(args) == 2  # never overwrites
     assert "already exists" in capsys.readouterr().err

@@ -385,7 +385,7 @@ def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict,
     written = export_model(tuned, out, frames, precision="int8" if int8 else "fp32", meta=meta)
     save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
                     **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "view", "invgen_lambda", "stage_steps")},
-                    adapt_steps=steps, complete=True, adapted=summary,
+                    adapt_steps=payload.get("adapt_steps", 0) + steps, complete=True, adapted=summary,  # over every adaptation
                     preprocessing=meta["preprocessing"])  # fmt: skip
     return written
 

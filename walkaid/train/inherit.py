@@ -57,7 +57,8 @@ def _sizes(sizes: dict) -> str:
 def inherit_gan(ctx: Context, path: str | Path, payload: dict) -> None:
     """Write the run's gan and invgen stages, complete, from the checkpoint at ``path`` (its ``payload``, checked)."""
     nets = {name: build_net(payload["nets"][name]) for name in NEEDED}
-    taken = {"taken_from": str(path), "gan_data_fingerprint": payload.get("data_fingerprint")}
+    taken = {"taken_from": str(path), "gan_data_fingerprint": payload.get("data_fingerprint"),
+             **({"adapt_steps": payload["adapt_steps"]} if "adapt_steps" in payload else {})}  # fine-tuned by walkaid adapt
     extra = ctx.checkpoint_extra(step=0, epoch=0, batch=0, elapsed_s=0.0, complete=True)  # none trained in this run
     theirs = payload.get("stage_steps") or {}  # the steps the nets trained where they came from (None: not recorded)
     save_checkpoint(ctx.run.checkpoint("gan"), stage="gan", nets={"gen": ("gen", nets["gen"]), "dis": ("dis", nets["dis"])},
