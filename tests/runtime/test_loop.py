@@ -505,7 +505,8 @@ def test_a_camera_view_check_that_breaks_is_tried_again_and_keeps_no_fault_of_an
     rng = np.random.default_rng(3)
     lit, _ = _lit_and_fisheye_frames(rng)
     lit_128, fisheye = _lit_and_fisheye_frames(rng, 128)
-    preprocess = make_preprocess(FisheyeConfig(), 16)
+    said = []
+    preprocess = make_preprocess(FisheyeConfig(), 16, on_view_warning=lambda words, fault: said.append((words, fault)))
     for _ in range(5):
         step(preprocess, lit())
     assert preprocess.view_problem is not None
@@ -523,7 +524,8 @@ def test_a_camera_view_check_that_breaks_is_tried_again_and_keeps_no_fault_of_an
     for _ in range(LOOK_EVERY_FRAMES):
         assert step(preprocess, fisheye()).shape == (1, 3, 16, 16)
     assert caplog.text.count("the camera-view check failed") == 1  # logged once, however often it is tried
-    assert preprocess.view_problem is None and "frames 128x128: the camera-view fault ends: these frames cannot be judged" in caplog.text
+    assert preprocess.view_problem is None and "frames 128x128: these frames cannot be judged" in caplog.text
+    assert said[-1] == ("frames 128x128: these frames cannot be judged (3 checks in a row raised)", False)  # told
     broken[0] = False
     for _ in range(5 * LOOK_EVERY_FRAMES):  # tried again one frame in LOOK_EVERY_FRAMES: judged once it works
         step(preprocess, lit_128())

@@ -580,7 +580,8 @@ class FramePreprocess:
     finds the view right (the last verdict holds while frames are judged, and when a later one is
     not conclusive: a dark scene shows no lens edge; at a new shape too). A check that raises is
     logged once a shape and tried again one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES`;
-    frames of a new shape it cannot judge in :data:`FAILED_TRIES` tries keep no fault of the last shape.
+    frames of a new shape on which it raised :data:`FAILED_TRIES` times before any verdict keep no fault
+    of the last shape (one judged not conclusive there keeps it: the safe side).
     """
 
     def __init__(self, fisheye_config, input_size: int, layout: str = "mono", view: dict | None = None,
@@ -659,9 +660,12 @@ class FramePreprocess:
         self._failures += 1
         self._failure_logged = True
         if self._said is None and self.view_problem is not None and self._failures >= FAILED_TRIES:
-            # a fault judged on frames of another size, and these cannot be judged
-            log.warning("frames %dx%d: the camera-view fault ends: these frames cannot be judged", width, height)
-            self.view_problem = None
+            # a fault judged on frames of another size, and these cannot be judged: it ends, and is told to end
+            words = f"frames {width}x{height}: these frames cannot be judged ({self._failures} checks in a row raised)"
+            log.warning("%s: the camera-view fault ends", words)
+            self.view_problem, self._said = None, ("unjudged", False)
+            if self.on_view_warning is not None:
+                self.on_view_warning(words, False)
 
     def _judge(self) -> None:
         from walkaid.data.view_check import verdict
