@@ -76,7 +76,7 @@ def test_a_tiny_walk_adapts_end_to_end_and_records_what_it_learnt_from(tmp_path,
     from walkaid.checkpoint import load_checkpoint
 
     beside = load_checkpoint(tmp_path / "home.ckpt")  # says what adapted it, not as if it were training
-    assert beside["adapt_steps"] == 3 and "step" not in beside
+    assert beside["adapt_steps"] == 3 and "step" not in beside and read_metadata(out)["checkpoint"]["adapt_steps"] == 3
     assert beside.get("stage_steps") == load_checkpoint(tiny_checkpoint).get("stage_steps")
     assert not list(tmp_path.glob(".home*.adapt-*"))  # the work file is gone
     assert main(args) == 2  # never overwrites

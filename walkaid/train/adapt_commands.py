@@ -375,7 +375,9 @@ def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict,
     frames = FrameSet(calibration=[as_input(positives.train[i : i + 1]) for i in chosen],
                       verification=[[as_input(s[i : i + 1]) for i in range(len(s))] for s in positives.holdout],
                       source=f"adaptation walks ({', '.join(names)}): positives calibrate, the held-out part verifies")
+    adapt_steps = payload.get("adapt_steps", 0) + steps  # over every adaptation of these weights
     meta = {**checkpoint_metadata(payload, frames), "adapted": summary}
+    meta["checkpoint"] = {**meta["checkpoint"], "adapt_steps": adapt_steps}
     if preprocessing:
         meta["preprocessing"] = preprocessing
     # the model (and its check copy) and then the checkpoint: all the room first, so a full disk cannot leave one alone
@@ -385,7 +387,7 @@ def _write_adapted(tuned, out: Path, positives, names: list[str], payload: dict,
     written = export_model(tuned, out, frames, precision="int8" if int8 else "fp32", meta=meta)
     save_checkpoint(checkpoint_beside(out), stage="gonet-t", nets={k: (k, v) for k, v in tuned.items()},
                     **{k: v for k, v in payload.items() if k in ("train_config", "data_fingerprint", "view", "invgen_lambda", "stage_steps")},
-                    adapt_steps=payload.get("adapt_steps", 0) + steps, complete=True, adapted=summary,  # over every adaptation
+                    adapt_steps=adapt_steps, complete=True, adapted=summary,
                     preprocessing=meta["preprocessing"])  # fmt: skip
     return written
 
