@@ -223,8 +223,7 @@ def checkpoint_metadata(payload: dict[str, Any], frames: FrameSet) -> dict[str, 
         "thresholds": thresholds,
         "data_fingerprint": payload.get("data_fingerprint") or frames.fingerprint,
         "checkpoint": {"stage": payload.get("stage"), "walkaid_version": payload.get("walkaid_version"),
-                       **({"stage_steps": payload["stage_steps"]} if "stage_steps" in payload else {"step": payload.get("step")}),
-                       **({"adapt_steps": payload["adapt_steps"]} if "adapt_steps" in payload else {})},
+                       **{key: payload[key] for key in ("stage_steps", "adapt_steps", "step") if key in payload}},
     }
 
 
