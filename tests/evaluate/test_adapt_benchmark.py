@@ -134,6 +134,36 @@ def test_a_guided_walk_with_too_little_to_learn_is_reported_not_fatal(tmp_path, 
     (b,) = json.loads((tmp_path / "o" / "results.json").read_text())["per_building"]
     assert "adaptation needs at least 100000" in b["refused"]
     assert b["after"] == b["before"]
+    # walked again, once, twice as long, as the refusal tells a caregiver; refused again, both are named
+    assert [r["guided_s"] for r in b["refused_walks"]] == [60, 120]
+    assert b["refused"].startswith("60 s walk: ") and "; 120 s walk: " in b["refused"]
+    assert "0 adapted** (1 refused, not counted" in (tmp_path / "o" / "results.md").read_text()
+
+
+def test_a_refused_guided_walk_is_walked_again_twice_as_long_and_adapted_on(tmp_path, tiny_fp32):
+    import re
+
+    from walkaid.train.adapt import AdaptSettings
+
+    args = dict(command="test", seeds=[9005], guided_s=60, walk_duration_s=30)
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "probe", **args,
+                        settings=AdaptSettings(steps=2, min_positives=100000, max_excluded_fraction=1.0))
+    (probe,) = json.loads((tmp_path / "probe" / "results.json").read_text())["per_building"]
+    learnt = [int(re.search(r"(\d+) frames to learn from", r["refused"]).group(1)) for r in probe["refused_walks"]]
+    assert learnt[1] > learnt[0]  # the longer walk walks on from the same start: more clear walking
+    # a minimum the 60 s walk misses and the 120 s one meets
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "o", **args,
+                        settings=AdaptSettings(steps=2, min_positives=learnt[0] + 1, max_excluded_fraction=1.0))
+    results = json.loads((tmp_path / "o" / "results.json").read_text())
+    (b,) = results["per_building"]
+    assert b["refused"] is None and b["guided_s"] == 120 and b["train_frames"] == learnt[1]
+    assert [r["guided_s"] for r in b["refused_walks"]] == [60] and "-120s-" in b["guided_walk"]
+    assert b["scored_model_files"]["after"] != b["scored_model_files"]["before"]  # the adapted model was scored
+    assert results["guided_retry_factor"] == 2
+    text = (tmp_path / "o" / "results.md").read_text()
+    assert "**1 of 1 adapted** (1 of them on a guided walk walked again)" in text
+    assert "Walked again (adapted on the longer walk):\n- 9005: the 60 s walk was refused: " in text
+    assert f"| 9005 | 120 | {learnt[1]} |" in text
 
 
 @pytest.mark.parametrize("extra, words", [

@@ -7,9 +7,11 @@ Per unseen building (a simulator seed):
    caregiver would: its clear walking only, i.e. every stretch where something is within the
    horizon in the walking corridor is excluded (padded by ``EXCLUDE_PAD_S`` each side), and the
    speed rule applies as to any recorded walk. Hazards take much of a walk, so the refusal of a
-   "mostly excluded" walk (meant for a caregiver's mistake) is lifted here; a building whose
-   guided walk still leaves too little to learn from is reported as refused, its "after" equal
-   to its "before";
+   "mostly excluded" walk (meant for a caregiver's mistake) is lifted here. A building whose
+   guided walk still leaves too little to learn from is walked again, once, for
+   ``RETRY_FACTOR`` times as long (the same start, walking on), as the refusal tells a caregiver
+   to record a walk with more clear walking; refused again, it is reported as refused, its
+   "after" equal to its "before";
 2. ``walkaid adapt`` on it (the same function, :func:`walkaid.train.adapt_commands.adapt_model`);
 3. the **benchmark walk** of that building (the one ``walkaid evaluate warnings`` scores, a
    different start and route) scored with the model before and after, with the same floors and
@@ -44,6 +46,7 @@ GUIDED_WALK_SEED_OFFSET = 500000
 ADAPTING_CODE = ("walkaid/train", "walkaid/replay", "walkaid/runtime", "walkaid/data", "walkaid/nets", "walkaid/export",
                  "walkaid/checkpoint.py", "walkaid/modelfile.py", "walkaid/config.py", "walkaid/horizon.py")
 EXCLUDE_PAD_S = 1.0
+RETRY_FACTOR = 2.0  # a refused guided walk is walked again this many times as long, once
 ROWS = ("before", "after", "oracle", "always_unsafe", "never_unsafe")
 TITLES = {"before": "model before adapting", "after": "model after adapting", "oracle": "oracle (truth as p)",
           "always_unsafe": "always UNSAFE (p = 0)", "never_unsafe": "never UNSAFE (p = 1)"}
@@ -99,29 +102,36 @@ def _adapt_building(job: _BuildingJob) -> dict:
     from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
 
     use_threads(1)
-    guided = guided_walk(job.seed, job.guided_s, job.camera_height_m)
-    walk = open_walk(guided)
-    excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
-    name = f"{job.model_key}-{job.seed}-{job.guided_s:g}s-{job.camera_height_m:g}m-{job.settings_key}.fp32.pt"
-    adapted = cache_dir() / "adapt" / "models" / name
-    summary_file = adapted.with_suffix(".json")
-    adapted.parent.mkdir(parents=True, exist_ok=True)
-    if not summary_file.is_file():  # a run stopped before its summary: start the building afresh
-        adapted.unlink(missing_ok=True)
-        checkpoint_beside(adapted).unlink(missing_ok=True)
-        try:
-            # a caregiver has no simulator truth: the guided walk's hazards are the excludes above alone
-            summary = adapt_model([str(guided)], job.model_file, adapted, excludes=excludes, settings=job.settings,
-                                  config_path=job.config_path, progress=False, use_simulator_truth=False)
-        except UserError as error:  # too little clear walking to learn from: reported, not fatal
-            summary = {"refused": str(error)}
-        atomic_write_text(summary_file, json.dumps(summary, default=str))
-    summary = json.loads(summary_file.read_text())
+    refused_walks: list[dict] = []  # the guided walks refused before the one adapted on
+    for guided_s in (job.guided_s, job.guided_s * RETRY_FACTOR):
+        guided = guided_walk(job.seed, guided_s, job.camera_height_m)
+        walk = open_walk(guided)
+        excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
+        name = f"{job.model_key}-{job.seed}-{guided_s:g}s-{job.camera_height_m:g}m-{job.settings_key}.fp32.pt"
+        adapted = cache_dir() / "adapt" / "models" / name
+        summary_file = adapted.with_suffix(".json")
+        adapted.parent.mkdir(parents=True, exist_ok=True)
+        if not summary_file.is_file():  # a run stopped before its summary: start the building afresh
+            adapted.unlink(missing_ok=True)
+            checkpoint_beside(adapted).unlink(missing_ok=True)
+            try:
+                # a caregiver has no simulator truth: the guided walk's hazards are the excludes above alone
+                summary = adapt_model([str(guided)], job.model_file, adapted, excludes=excludes, settings=job.settings,
+                                      config_path=job.config_path, progress=False, use_simulator_truth=False)
+            except UserError as error:  # too little clear walking to learn from: reported, not fatal
+                summary = {"refused": str(error)}
+            atomic_write_text(summary_file, json.dumps(summary, default=str))
+        summary = json.loads(summary_file.read_text())
+        if "refused" not in summary:
+            break
+        refused_walks.append({"guided_s": guided_s, "refused": summary["refused"]})
     spec = WalkSpec(job.seed, job.walk_duration_s, job.camera_height_m)
     before = score_walk((spec, job.model_file, job.config_path))
     after = before if "refused" in summary else score_walk((spec, str(adapted), job.config_path))
-    return {"seed": job.seed, "building": before["building"], "guided_walk": str(guided),
-            "excluded_s": excludes, "refused": summary.get("refused"),
+    return {"seed": job.seed, "building": before["building"], "guided_walk": str(guided), "guided_s": guided_s,
+            "refused_walks": refused_walks, "excluded_s": excludes,
+            "refused": ("; ".join(f"{r['guided_s']:g} s walk: {r['refused']}" for r in refused_walks)
+                        if "refused" in summary else None),
             "train_frames": summary.get("train_frames", 0),
             "held_out_frames": summary.get("held_out_frames", 0),
             "output_calibration": summary.get("output_calibration"), "logit_offset": summary.get("logit_offset"),
@@ -174,7 +184,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     results = {
         "format": FORMAT, "command": command, "model_file": model_file, "seeds": seeds, "guided_s": guided_s,
         "seconds": walk_duration_s, "camera_height_m": camera_height_m, "steps": settings.steps, "settings": asdict(settings),
-        "exclude_pad_s": EXCLUDE_PAD_S,
+        "exclude_pad_s": EXCLUDE_PAD_S, "guided_retry_factor": RETRY_FACTOR,
         "guided_walk_seed_offset": GUIDED_WALK_SEED_OFFSET,
         "pooled": {row: combine([b["rows"][row] for b in per_building]) for row in ROWS},
         "per_building": [{**{k: v for k, v in b.items() if k != "rows"},
@@ -218,9 +228,12 @@ def kept_line(buildings: list[dict]) -> str:
     """The claim's count over the buildings that were adapted, the refused ones named apart."""
     adapted = [b for b in buildings if not b.get("refused")]
     refused = len(buildings) - len(adapted)
+    again = sum(bool(b.get("refused_walks")) for b in adapted)
+    notes = ([f"{again} of them on a guided walk walked again"] if again else []) + (
+        [f"{refused} refused, not counted: scored as before"] if refused else [])
     silent = sum(kept_warnings({"before": b["before"], "after": {"hazards_warned": 0}}) for b in adapted)
     return (f"Buildings that warn of at least as many hazards after as before, within one: **{sum(map(kept_warnings, adapted))} "
-            f"of {len(adapted)} adapted**" + (f" ({refused} refused, not counted: scored as before)" if refused else "")
+            f"of {len(adapted)} adapted**" + (f" ({'; '.join(notes)})" if notes else "")
             + f". A weak criterion: a model never UNSAFE after adapting would keep {silent} of them, always UNSAFE all "
             f"{len(adapted)}; the warned counts and the false alarms say more.")
 
@@ -238,6 +251,8 @@ def results_markdown(results: dict) -> str:
              f"Model: `{results['model_file']}`. Per building: a {results['guided_s']:g} s guided walk (walk seed = seed + "
              f"{results['guided_walk_seed_offset']}), adapted on its clear walking only (every stretch with something within "
              f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk), "
+             f"(a walk refused for too little clear walking walked again, once, {results['guided_retry_factor']:g} times as "
+             "long from the same start, as the refusal tells a caregiver), "
              f"{results['steps']} fine-tuning steps, the output calibrated on the excluded stretches before the held-out "
              "part (logit x a + b) and shifted for the false-alarm target on the held-out part, but never so far that an "
              "excluded stretch of the guided walk that the model warned of goes unwarned; then the building's "
@@ -255,17 +270,17 @@ def results_markdown(results: dict) -> str:
               "Beside each building's figures, in brackets: the oracle (truth as p) for hazards warned, always UNSAFE for "
               "false alarms and clear time UNSAFE (never UNSAFE warns of none and raises none); of the guided walk's "
               "excluded stretches, always UNSAFE warns of all and never UNSAFE of none.", "",
-              "| seed | frames learnt | output calibration | guided walk: excluded stretches warned | logit offset "
+              "| seed | guided walk s | frames learnt | output calibration | guided walk: excluded stretches warned | logit offset "
               "| hazards | warned before → after (oracle) "
               "| false alarms /10 min before → after (always UNSAFE) | clear time UNSAFE before → after (always UNSAFE) "
               "| kept warnings |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for b in buildings:
         k = b.get("caregiver_warnings") or {}
         offset = "refused" if b["refused"] else f"{b['logit_offset']:+.2f}" + (
             f" (target: {k['offset_for_target']:+.2f})" if bounded(b) else "")
         stretches = f"{k['warned']} of {k['stretches']}" if "stretches" in k else "–"
-        lines.append(f"| {b['seed']} | {b['train_frames']} | {_calibration(b.get('output_calibration'))} | {stretches} | {offset} | "
+        lines.append(f"| {b['seed']} | {b['guided_s']:g} | {b['train_frames']} | {_calibration(b.get('output_calibration'))} | {stretches} | {offset} | "
                      f"{b['before']['hazards_scored']} | "
                      f"{b['before']['hazards_warned']} → {b['after']['hazards_warned']} ({b['oracle']['hazards_warned']}) | "
                      f"{_num(b['before']['false_alarms_per_10min'])} → {_num(b['after']['false_alarms_per_10min'])} "
@@ -276,6 +291,11 @@ def results_markdown(results: dict) -> str:
     skipped = [b for b in buildings if (b.get("output_calibration") or {}).get("skipped")]
     if skipped:
         lines += ["", "Output not calibrated:"] + [f"- {b['seed']}: {b['output_calibration']['skipped']}" for b in skipped]
+    again = [b for b in buildings if b["refused_walks"] and not b["refused"]]
+    if again:
+        lines += ["", "Walked again (adapted on the longer walk):"] + [
+            f"- {b['seed']}: " + "; ".join(f"the {r['guided_s']:g} s walk was refused: {r['refused']}" for r in b["refused_walks"])
+            for b in again]
     refused = [b for b in buildings if b["refused"]]
     if refused:
         lines += ["", "Refused (scored as before):"] + [f"- {b['seed']}: {b['refused']}" for b in refused]

@@ -87,7 +87,9 @@ def _suite_arguments() -> dict[str, tuple[str, dict]]:
                                                                           "the belt; 1.3: the hand)")),
         "jobs": ("--jobs", dict(type=int, help="worker processes (default: one per core)")),
         "guided_seconds": ("--guided-seconds", dict(type=finite_float, help="length of each building's guided walk that "
-                                                                            "is adapted on, s (default 180)")),
+                                                                            "is adapted on, s (default 180; a walk refused for "
+                                                                            "too little clear walking is walked again, once, "
+                                                                            "twice as long)")),
         "steps": ("--steps", dict(help="fine-tuning steps of each adaptation (default 400)")),
     }
 
