@@ -42,9 +42,12 @@ def synthetic_frames(width_px: int, height_px: int, count: int, seed: int = 0, f
     from walkaid.data.fisheye import fisheye_view
 
     rng = np.random.default_rng(seed)
-    y, x = np.mgrid[0:height_px, 0:width_px]
-    ramp = (150 * (x / max(1, width_px - 1) + y / max(1, height_px - 1)) / 2)[..., None]
-    frames = [(ramp + rng.integers(0, 100, (height_px, width_px, 3))).astype(np.uint8) for _ in range(count)]
+    # built in uint8 (ramp <= 150, noise < 100): in int64 and float64 the temporaries of a 1920 x 960
+    # frame came to about 150 MiB, which the allocator kept, and the bench reported them as the loop's RSS
+    x = np.linspace(0.0, 75.0, width_px, dtype=np.float32)
+    y = np.linspace(0.0, 75.0, height_px, dtype=np.float32)
+    ramp = (y[:, None] + x[None, :]).astype(np.uint8)[..., None]
+    frames = [ramp + rng.integers(0, 100, (height_px, width_px, 3), dtype=np.uint8) for _ in range(count)]
     return [fisheye_view(f, fisheye, layout) for f in frames] if fisheye is not None else frames
 
 
