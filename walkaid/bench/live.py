@@ -47,8 +47,12 @@ def synthetic_frames(width_px: int, height_px: int, count: int, seed: int = 0, f
     x = np.linspace(0.0, 75.0, width_px, dtype=np.float32)
     y = np.linspace(0.0, 75.0, height_px, dtype=np.float32)
     ramp = (y[:, None] + x[None, :]).astype(np.uint8)[..., None]
-    frames = [ramp + rng.integers(0, 100, (height_px, width_px, 3), dtype=np.uint8) for _ in range(count)]
-    return [fisheye_view(f, fisheye, layout) for f in frames] if fisheye is not None else frames
+    frames = []
+    for _ in range(count):
+        frame = rng.integers(0, 100, (height_px, width_px, 3), dtype=np.uint8)
+        frame += ramp
+        frames.append(fisheye_view(frame, fisheye, layout) if fisheye is not None else frame)
+    return frames
 
 
 class SyntheticCapture:

@@ -266,7 +266,7 @@ def off_frame_words(share: float, cfg: FisheyeConfig) -> str | None:
 
 def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono") -> np.ndarray:
     """The frame as the configured fisheye would show it: black outside the circle of each lens the model reads
-    (a test card for the benches)."""
+    (a test card for the benches), in place."""
     keep = np.zeros(frame_bgr.shape[:2], bool)
     for lens in model_lenses(cfg.lens, layout):
         lx, ly, lw, lh = lens_rect(lens, frame_bgr.shape[:2])
@@ -274,7 +274,8 @@ def fisheye_view(frame_bgr: np.ndarray, cfg: FisheyeConfig, layout: str = "mono"
         dy = np.arange(lh, dtype=np.float32)[:, None] - np.float32(cy)
         dx = np.arange(lw, dtype=np.float32)[None, :] - np.float32(cx)
         keep[ly : ly + lh, lx : lx + lw] |= dx * dx + dy * dy <= radius * radius
-    return frame_bgr * keep[..., None].astype(frame_bgr.dtype)
+    frame_bgr[~keep] = 0
+    return frame_bgr
 
 
 class Preprocessor:
