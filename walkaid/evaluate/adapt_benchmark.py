@@ -211,6 +211,10 @@ def _num(value) -> str:
     return "–" if value is None else f"{value:.2f}"
 
 
+def _times(factor: float) -> str:
+    return "twice" if factor == 2 else f"{factor:g} times"
+
+
 def _calibration(c: dict | None) -> str:
     """The output calibration of one building: "logit x a + b", or why there was none."""
     if not c:
@@ -250,11 +254,10 @@ def results_markdown(results: dict) -> str:
              f"Regenerate: `{results['command']}`", "",
              f"Model: `{results['model_file']}`. Per building: a {results['guided_s']:g} s guided walk (walk seed = seed + "
              f"{results['guided_walk_seed_offset']}), adapted on its clear walking only (every stretch with something within "
-             f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk), "
-             f"(a walk refused for too little clear walking walked again, once, {results['guided_retry_factor']:g} times as "
-             "long from the same start, as the refusal tells a caregiver), "
-             f"{results['steps']} fine-tuning steps, the output calibrated on the excluded stretches before the held-out "
-             "part (logit x a + b) and shifted for the false-alarm target on the held-out part, but never so far that an "
+             f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk; a walk "
+             f"refused for too little clear walking is walked again, once, {_times(results['guided_retry_factor'])} as long "
+             f"from the same start, as the refusal tells a caregiver), {results['steps']} fine-tuning steps, the output "
+             "calibrated on the excluded stretches before the held-out part (logit x a + b) and shifted for the false-alarm target on the held-out part, but never so far that an "
              "excluded stretch of the guided walk that the model warned of goes unwarned; then the building's "
              f"benchmark walk ({results['seconds']:g} s, "
              f"another route, the one `walkaid evaluate warnings` scores) at camera height {results['camera_height_m']:g} m, "
