@@ -451,6 +451,28 @@ def test_a_dark_scene_does_not_end_a_camera_view_fault(caplog):
     assert "frames 128x128: the camera-view fault ends: a view of the configured fisheye" in caplog.text
 
 
+def test_a_view_largely_off_a_new_frame_size_is_told_while_a_fault_of_the_last_size_holds(caplog):
+    """Found by a review: with a camera-view fault of one frame size held, frames of another size whose view lies
+    mostly off the frame (a warning, with no sign either way of the lens: a dark scene) were not told at all."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.view_check import LOOK_EVERY_FRAMES
+    from walkaid.runtime.loop import make_preprocess
+
+    rng = np.random.default_rng(4)
+    said = []
+    cfg = FisheyeConfig(radius_px=100)  # a circle set for frames 200 px across
+    preprocess = make_preprocess(cfg, 16, on_view_warning=lambda words, fault: said.append((words, fault)))
+    for _ in range(5):  # a rectilinear camera, lit to its corners: a fault
+        step(preprocess, rng.integers(60, 255, (200, 200, 3), dtype=np.uint8))
+    assert preprocess.view_problem is not None and said[0][1] is True and "lit" in said[0][0]
+    for _ in range(3 * LOOK_EVERY_FRAMES):  # reopened at 64 px, in the dark: most of that circle lies off these frames
+        step(preprocess, np.zeros((64, 64, 3), np.uint8))
+    assert preprocess.view_problem is not None and preprocess.view_problem.startswith("camera view: frames 200x200: ")
+    assert len(said) == 2 and said[1][1] is True  # told once, the fault of the other frames still held
+    assert said[1][0].startswith("frames 64x64: ") and "lies outside the frame (fisheye.radius_px 100)" in said[1][0]
+    assert "frames 64x64: " in caplog.text and "(the camera-view fault of frames 200x200 goes on)" in caplog.text
+
+
 def test_the_camera_view_check_is_made_after_the_ticks_sound():
     """The check costs about 10 ms a 1920x960 frame: made before the model, it delayed the warnings of the ticks
     it looked at (capture to sound start p99 30 ms in walkaid bench live, 16 ms without it)."""

@@ -578,7 +578,8 @@ class FramePreprocess:
     (the event log; words None: the view is right again); one the aid is not to be relied on with is
     held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a later verdict
     finds the view right (the last verdict holds while frames are judged, and when a later one is
-    not conclusive: a dark scene shows no lens edge; at a new shape too). A check that raises is
+    not conclusive: a dark scene shows no lens edge; at a new shape too, where a warning of the new
+    frames, such as a view mostly off them, is told all the same, the fault still on). A check that raises is
     logged once a shape and tried again one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES`;
     frames of a new shape on which it raised :data:`FAILED_TRIES` times before any verdict keep no fault
     of the last shape (one judged not conclusive there keeps it: the safe side).
@@ -602,6 +603,7 @@ class FramePreprocess:
         self._said: tuple[str | None, bool] | None = None  # this shape's last verdict: its kind, fault
         self._failures = 0  # the check's tries that raised, in a row, at this shape (the first logged)
         self._failure_logged = False
+        self._fault_frames = ""  # the frame size view_problem was judged on ("1920x960")
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
@@ -673,7 +675,12 @@ class FramePreprocess:
         width, height = self._shape[1], self._shape[0]
         said = verdict(list(self._looks), self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
         if not said.conclusive and self.view_problem is not None:  # no sign either way (a dark scene): the fault holds,
-            self._said = self._said or ("held", True)  # even one judged on frames of another size
+            if said.words and self._said is None:  # even one judged on frames of another size; a warning of these is told
+                words = f"frames {width}x{height}: {said.words}"
+                log.warning("%s (the camera-view fault of frames %s goes on)", words, self._fault_frames)
+                if self.on_view_warning is not None:
+                    self.on_view_warning(words, True)
+            self._said = self._said or ("held", True)
             return
         if self._said is not None and not said.conclusive:
             return  # the last verdict holds
@@ -683,6 +690,7 @@ class FramePreprocess:
         words = f"frames {width}x{height}: {said.words}" if said.words else None
         fault_ended = self.view_problem is not None and not said.fault
         self.view_problem = f"camera view: {words}" if said.fault else None
+        self._fault_frames = f"{width}x{height}"
         if fault_ended:
             log.info("frames %dx%d: the camera-view fault ends%s", width, height, "" if words else ": a view of the configured fisheye")
         elif before is not None and before[0] and not words:
