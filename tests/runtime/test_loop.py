@@ -473,6 +473,34 @@ def test_a_view_largely_off_a_new_frame_size_is_told_while_a_fault_of_the_last_s
     assert "frames 64x64: " in caplog.text and "(the camera-view fault of frames 200x200 goes on)" in caplog.text
 
 
+def test_a_held_camera_view_fault_is_not_told_again_after_one_frame_of_another_size(caplog):
+    """Found by a review: one readable frame of another size between frames of the first made the fault held on
+    them be told again once they were judged again (an ERROR and an event-log line for a fault that never ended)."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.view_check import LOOK_EVERY_FRAMES
+    from walkaid.runtime.loop import make_preprocess
+
+    rng = np.random.default_rng(5)
+    lit, fisheye = _lit_and_fisheye_frames(rng)
+    lit_128, _ = _lit_and_fisheye_frames(rng, 128)
+    said = []
+    preprocess = make_preprocess(FisheyeConfig(), 16, on_view_warning=lambda words, fault: said.append((words, fault)))
+    for _ in range(5):
+        step(preprocess, lit())
+    assert preprocess.view_problem is not None and len(said) == 1
+    step(preprocess, lit_128())  # one stray frame of another size
+    for _ in range(3 * LOOK_EVERY_FRAMES):
+        step(preprocess, lit())
+        assert preprocess.view_problem is not None
+    assert len(said) == 1 and caplog.text.count("outside the fisheye circle is lit") == 1
+    for _ in range(5 * LOOK_EVERY_FRAMES):  # put right: the fault ends, and is told to
+        step(preprocess, fisheye())
+    assert preprocess.view_problem is None and said[-1] == (None, False)
+    for _ in range(5 * LOOK_EVERY_FRAMES):  # wrong again: a new fault, told again
+        step(preprocess, lit())
+    assert preprocess.view_problem is not None and [fault for _, fault in said] == [True, False, True]
+
+
 def test_the_camera_view_check_is_made_after_the_ticks_sound():
     """The check costs about 10 ms a 1920x960 frame: made before the model, it delayed the warnings of the ticks
     it looked at (capture to sound start p99 30 ms in walkaid bench live, 16 ms without it)."""

@@ -575,7 +575,8 @@ class FramePreprocess:
     after the tick's sound, so the check (about 10 ms a 1920x960 frame) never delays a warning.
 
     A verdict of another kind than the last at that shape is logged and given to ``on_view_warning``
-    (the event log; words None: the view is right again); one the aid is not to be relied on with is
+    (the event log; words None: the view is right again), but not the fault still held, found again on
+    the frames it was judged on after frames of another size came between; one the aid is not to be relied on with is
     held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a later verdict
     finds the view right (the last verdict holds while frames are judged, and when a later one is
     not conclusive: a dark scene shows no lens edge; at a new shape too, where a warning of the new
@@ -603,7 +604,7 @@ class FramePreprocess:
         self._said: tuple[str | None, bool] | None = None  # this shape's last verdict: its kind, fault
         self._failures = 0  # the check's tries that raised, in a row, at this shape (the first logged)
         self._failure_logged = False
-        self._fault_frames = ""  # the frame size view_problem was judged on ("1920x960")
+        self._fault_of: tuple[tuple[int, int], str] | None = None  # the frame shape and kind view_problem was judged on
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
@@ -665,7 +666,7 @@ class FramePreprocess:
             # a fault judged on frames of another size, and these cannot be judged: it ends, and is told to end
             words = f"frames {width}x{height}: these frames cannot be judged ({self._failures} checks in a row raised)"
             log.warning("%s: the camera-view fault ends", words)
-            self.view_problem, self._said = None, ("unjudged", False)
+            self.view_problem, self._said, self._fault_of = None, ("unjudged", False), None
             if self.on_view_warning is not None:
                 self.on_view_warning(words, False)
 
@@ -677,7 +678,7 @@ class FramePreprocess:
         if not said.conclusive and self.view_problem is not None:  # no sign either way (a dark scene): the fault holds,
             if said.words and self._said is None:  # even one judged on frames of another size; a warning of these is told
                 words = f"frames {width}x{height}: {said.words}"
-                log.warning("%s (the camera-view fault of frames %s goes on)", words, self._fault_frames)
+                log.warning("%s (the camera-view fault of frames %dx%d goes on)", words, *self._fault_of[0][::-1])
                 if self.on_view_warning is not None:
                     self.on_view_warning(words, True)
             self._said = self._said or ("held", True)
@@ -687,10 +688,12 @@ class FramePreprocess:
         before, self._said = self._said, (said.kind, said.fault)
         if self._said == before:
             return  # the same verdict, its measures varied: not told again
+        if said.fault and self.view_problem is not None and self._fault_of == (self._shape, said.kind):
+            return  # the fault held, found again on its own frames after frames of another size: not told again
         words = f"frames {width}x{height}: {said.words}" if said.words else None
         fault_ended = self.view_problem is not None and not said.fault
         self.view_problem = f"camera view: {words}" if said.fault else None
-        self._fault_frames = f"{width}x{height}"
+        self._fault_of = (self._shape, said.kind) if said.fault else None
         if fault_ended:
             log.info("frames %dx%d: the camera-view fault ends%s", width, height, "" if words else ": a view of the configured fisheye")
         elif before is not None and before[0] and not words:
