@@ -471,6 +471,31 @@ def test_a_view_largely_off_a_new_frame_size_is_told_while_a_fault_of_the_last_s
     assert len(said) == 2 and said[1][1] is True  # told once, the fault of the other frames still held
     assert said[1][0].startswith("frames 64x64: ") and "lies outside the frame (fisheye.radius_px 100)" in said[1][0]
     assert "frames 64x64: " in caplog.text and "(the camera-view fault of frames 200x200 goes on)" in caplog.text
+    for _ in range(3):  # found by a review: each return to a size told its fault or its warning again
+        for _ in range(6):
+            step(preprocess, rng.integers(60, 255, (200, 200, 3), dtype=np.uint8))
+        for _ in range(6):
+            step(preprocess, np.zeros((64, 64, 3), np.uint8))
+    assert len(said) == 2 and preprocess.view_problem is not None
+
+
+def test_a_stray_frame_does_not_make_a_view_warning_of_the_faults_own_frames_be_told(caplog):
+    """Found by a review: after one frame of another size, a dark verdict on the fault's own frames told their
+    off-frame warning, as a fault, and again after every stray frame (never without one)."""
+    from walkaid.config import FisheyeConfig
+    from walkaid.runtime.loop import make_preprocess
+
+    rng = np.random.default_rng(6)
+    said = []
+    cfg = FisheyeConfig(radius_px=100, center_x_px=30)  # about a third of the view off 200 px frames
+    preprocess = make_preprocess(cfg, 16, on_view_warning=lambda words, fault: said.append((words, fault)))
+    for _ in range(2):
+        for _ in range(5):
+            step(preprocess, rng.integers(60, 255, (200, 200, 3), dtype=np.uint8))  # lit: the fault
+        step(preprocess, np.zeros((64, 64, 3), np.uint8))  # one stray frame of another size
+        for _ in range(6):
+            step(preprocess, np.zeros((200, 200, 3), np.uint8))  # dark: judged again, no sign either way
+    assert preprocess.view_problem is not None and len(said) == 1 and "lit" in said[0][0]
 
 
 def test_a_held_camera_view_fault_is_not_told_again_after_one_frame_of_another_size(caplog):

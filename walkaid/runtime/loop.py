@@ -575,11 +575,11 @@ class FramePreprocess:
     after the tick's sound, so the check (about 10 ms a 1920x960 frame) never delays a warning.
 
     A verdict of another kind than the last at that shape is logged and given to ``on_view_warning``
-    (the event log; words None: the view is right again), but not the fault still held, found again on
-    the frames it was judged on after frames of another size came between; one the aid is not to be relied on with is
+    (the event log; words None: the view is right again), but not a fault or warning of a frame size
+    already told while the fault has held (frames of two sizes taking turns, a stray frame); one the aid is not to be relied on with is
     held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a later verdict
     finds the view right (the last verdict holds while frames are judged, and when a later one is
-    not conclusive: a dark scene shows no lens edge; at a new shape too, where a warning of the new
+    not conclusive: a dark scene shows no lens edge; at a new shape too, where a warning of those
     frames, such as a view mostly off them, is told all the same, the fault still on). A check that raises is
     logged once a shape and tried again one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES`;
     frames of a new shape on which it raised :data:`FAILED_TRIES` times before any verdict keep no fault
@@ -605,6 +605,7 @@ class FramePreprocess:
         self._failures = 0  # the check's tries that raised, in a row, at this shape (the first logged)
         self._failure_logged = False
         self._fault_of: tuple[tuple[int, int], str] | None = None  # the frame shape and kind view_problem was judged on
+        self._told: set[tuple[tuple[int, int], str]] = set()  # (shape, kind) told while view_problem has held
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
@@ -666,7 +667,7 @@ class FramePreprocess:
             # a fault judged on frames of another size, and these cannot be judged: it ends, and is told to end
             words = f"frames {width}x{height}: these frames cannot be judged ({self._failures} checks in a row raised)"
             log.warning("%s: the camera-view fault ends", words)
-            self.view_problem, self._said, self._fault_of = None, ("unjudged", False), None
+            self.view_problem, self._said, self._fault_of, self._told = None, ("unjudged", False), None, set()
             if self.on_view_warning is not None:
                 self.on_view_warning(words, False)
 
@@ -675,25 +676,30 @@ class FramePreprocess:
 
         width, height = self._shape[1], self._shape[0]
         said = verdict(list(self._looks), self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
+        words = f"frames {width}x{height}: {said.words}" if said.words else None
+        told = (self._shape, said.kind)
         if not said.conclusive and self.view_problem is not None:  # no sign either way (a dark scene): the fault holds,
-            if said.words and self._said is None:  # even one judged on frames of another size; a warning of these is told
-                words = f"frames {width}x{height}: {said.words}"
+            self._said = self._said or ("held", True)  # even one judged on frames of another size
+            if words and self._shape != self._fault_of[0] and told not in self._told:  # a warning of new frames is told
+                self._told.add(told)
                 log.warning("%s (the camera-view fault of frames %dx%d goes on)", words, *self._fault_of[0][::-1])
                 if self.on_view_warning is not None:
                     self.on_view_warning(words, True)
-            self._said = self._said or ("held", True)
             return
         if self._said is not None and not said.conclusive:
             return  # the last verdict holds
         before, self._said = self._said, (said.kind, said.fault)
         if self._said == before:
             return  # the same verdict, its measures varied: not told again
-        if said.fault and self.view_problem is not None and self._fault_of == (self._shape, said.kind):
-            return  # the fault held, found again on its own frames after frames of another size: not told again
-        words = f"frames {width}x{height}: {said.words}" if said.words else None
-        fault_ended = self.view_problem is not None and not said.fault
+        if said.fault and self.view_problem is not None and told in self._told:
+            # the fault held, found again on frames it was told of after frames of another size came between
+            self.view_problem, self._fault_of = f"camera view: {words}", told
+            return
+        held = self.view_problem is not None
+        fault_ended = held and not said.fault
         self.view_problem = f"camera view: {words}" if said.fault else None
-        self._fault_of = (self._shape, said.kind) if said.fault else None
+        self._fault_of = told if said.fault else None
+        self._told = ((self._told if held else set()) | {told}) if said.fault else set()  # what this fault's telling covers
         if fault_ended:
             log.info("frames %dx%d: the camera-view fault ends%s", width, height, "" if words else ": a view of the configured fisheye")
         elif before is not None and before[0] and not words:
