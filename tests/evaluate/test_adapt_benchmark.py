@@ -166,6 +166,32 @@ def test_a_refused_guided_walk_is_walked_again_twice_as_long_and_adapted_on(tmp_
     assert f"| 9005 | 120 | {learnt[1]} |" in text
 
 
+def test_a_walk_is_walked_again_at_most_to_the_longest_guided_walk():
+    from walkaid.evaluate.adapt_benchmark import MAX_GUIDED_S, guided_lengths_s
+
+    assert guided_lengths_s(180.0) == [180.0, 360.0]
+    assert guided_lengths_s(1000.0) == [1000.0, MAX_GUIDED_S] and guided_lengths_s(MAX_GUIDED_S) == [MAX_GUIDED_S]
+
+
+def test_an_error_other_than_too_little_to_learn_stops_the_run_and_is_not_kept_as_a_refusal(tmp_path, tiny_fp32):
+    """Found by a review: every error of adapt (a model without its checkpoint, a full disk) was kept in the cache as
+    this building's refusal, for good, and a walk twice as long was simulated and refused for it too."""
+    import shutil
+
+    from walkaid.errors import UserError
+    from walkaid.train.adapt import AdaptSettings
+
+    alone = tmp_path / "alone" / "tiny.fp32.pt"  # the model file without the checkpoint adapt fine-tunes
+    alone.parent.mkdir()
+    shutil.copy(tiny_fp32, alone)
+    with pytest.raises(UserError, match="its checkpoint .* is missing"):
+        run_adapt_benchmark(str(alone), tmp_path / "o", command="test", seeds=[9005], guided_s=60, walk_duration_s=30,
+                            settings=AdaptSettings(steps=2, min_positives=5, max_excluded_fraction=1.0))
+    cache = tmp_path / "cache" / "adapt"
+    assert not list((cache / "models").glob("*.json")) and not list(cache.glob("guided-9005-*-120s-*"))
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("extra, words", [
     ([], "--seeds"),
     (["--seeds", "9001", "--guided-seconds", "5"], "--guided-seconds"),

@@ -9,9 +9,9 @@ Per unseen building (a simulator seed):
    speed rule applies as to any recorded walk. Hazards take much of a walk, so the refusal of a
    "mostly excluded" walk (meant for a caregiver's mistake) is lifted here. A building whose
    guided walk still leaves too little to learn from is walked again, once, for
-   ``RETRY_FACTOR`` times as long (the same start, walking on), as the refusal tells a caregiver
-   to record a walk with more clear walking; refused again, it is reported as refused, its
-   "after" equal to its "before";
+   ``RETRY_FACTOR`` times as long (the same start, walking on; at most ``MAX_GUIDED_S``), as the
+   refusal tells a caregiver to record a walk with more clear walking; refused again, it is
+   reported as refused, its "after" equal to its "before". Any other error stops the run;
 2. ``walkaid adapt`` on it (the same function, :func:`walkaid.train.adapt_commands.adapt_model`);
 3. the **benchmark walk** of that building (the one ``walkaid evaluate warnings`` scores, a
    different start and route) scored with the model before and after, with the same floors and
@@ -47,6 +47,7 @@ ADAPTING_CODE = ("walkaid/train", "walkaid/replay", "walkaid/runtime", "walkaid/
                  "walkaid/checkpoint.py", "walkaid/modelfile.py", "walkaid/config.py", "walkaid/horizon.py")
 EXCLUDE_PAD_S = 1.0
 RETRY_FACTOR = 2.0  # a refused guided walk is walked again this many times as long, once
+MIN_GUIDED_S, MAX_GUIDED_S = 60.0, 1800.0  # --guided-seconds, and the longest walk walked again
 ROWS = ("before", "after", "oracle", "always_unsafe", "never_unsafe")
 TITLES = {"before": "model before adapting", "after": "model after adapting", "oracle": "oracle (truth as p)",
           "always_unsafe": "always UNSAFE (p = 0)", "never_unsafe": "never UNSAFE (p = 1)"}
@@ -61,6 +62,13 @@ def guided_walk(seed: int, duration_s: float, camera_height_m: float) -> Path:
     walk_seed = seed + GUIDED_WALK_SEED_OFFSET
     path = cache_dir() / "adapt" / f"guided-{seed}-w{walk_seed}-{duration_s:g}s-{camera_height_m:g}m-{SIM_VERSION}"
     return cached_walk(path, seed, SimSettings(seconds=duration_s, camera_height_m=camera_height_m), walk_seed=walk_seed)
+
+
+def guided_lengths_s(guided_s: float) -> list[float]:
+    """The guided walk's lengths to try in turn: the one asked for, then (if refused) ``RETRY_FACTOR`` times it, at
+    most :data:`MAX_GUIDED_S`."""
+    again = min(guided_s * RETRY_FACTOR, MAX_GUIDED_S)
+    return [guided_s, again] if again > guided_s else [guided_s]
 
 
 def caregiver_excludes(t_s: np.ndarray, traversable: np.ndarray, pad_s: float = EXCLUDE_PAD_S) -> list[tuple[float, float]]:
@@ -99,11 +107,12 @@ def _adapt_building(job: _BuildingJob) -> dict:
     from walkaid.outdir import atomic_write_text
     from walkaid.resources import cache_dir
     from walkaid.threads import use_threads
+    from walkaid.train.adapt import TooLittleToLearn
     from walkaid.train.adapt_commands import adapt_model, checkpoint_beside
 
     use_threads(1)
     refused_walks: list[dict] = []  # the guided walks refused before the one adapted on
-    for guided_s in (job.guided_s, job.guided_s * RETRY_FACTOR):
+    for guided_s in guided_lengths_s(job.guided_s):
         guided = guided_walk(job.seed, guided_s, job.camera_height_m)
         walk = open_walk(guided)
         excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
@@ -118,7 +127,7 @@ def _adapt_building(job: _BuildingJob) -> dict:
                 # a caregiver has no simulator truth: the guided walk's hazards are the excludes above alone
                 summary = adapt_model([str(guided)], job.model_file, adapted, excludes=excludes, settings=job.settings,
                                       config_path=job.config_path, progress=False, use_simulator_truth=False)
-            except UserError as error:  # too little clear walking to learn from: reported, not fatal
+            except TooLittleToLearn as error:  # reported, not fatal (any other error is: the same in every building)
                 summary = {"refused": str(error)}
             atomic_write_text(summary_file, json.dumps(summary, default=str))
         summary = json.loads(summary_file.read_text())
@@ -159,8 +168,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     from walkaid.runtime.model import load_model, resolve_model_path
     from walkaid.train.adapt import AdaptSettings
 
-    if not 60.0 <= guided_s <= 1800.0:
-        raise UserError(f"--guided-seconds must be 60 to 1800, got {guided_s:g}")
+    if not MIN_GUIDED_S <= guided_s <= MAX_GUIDED_S:
+        raise UserError(f"--guided-seconds must be {MIN_GUIDED_S:g} to {MAX_GUIDED_S:g}, got {guided_s:g}")
     if steps < 1:
         raise UserError(f"--steps must be at least 1, got {steps}")
     check_walk(walk_duration_s, camera_height_m)

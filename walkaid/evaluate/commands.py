@@ -89,7 +89,7 @@ def _suite_arguments() -> dict[str, tuple[str, dict]]:
         "guided_seconds": ("--guided-seconds", dict(type=finite_float, help="length of each building's guided walk that "
                                                                             "is adapted on, s (default 180; a walk refused for "
                                                                             "too little clear walking is walked again, once, "
-                                                                            "twice as long)")),
+                                                                            "twice as long, at most 1800 s)")),
         "steps": ("--steps", dict(help="fine-tuning steps of each adaptation (default 400)")),
     }
 

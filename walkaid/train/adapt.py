@@ -84,6 +84,10 @@ OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, sm
 LATER_WARNING_S = 1.0  # a caregiver's hazard warned of this much later than before adapting is reported (1.2 m of walking)
 
 
+class TooLittleToLearn(UserError):
+    """A walk refused for too little clear walking to learn from: a longer walk may do."""
+
+
 @dataclass(frozen=True)
 class AdaptSettings:
     steps: int = 400  # optimizer steps of the fine-tuning
@@ -165,7 +169,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
     if frames and excluded / frames > settings.max_excluded_fraction:
         spans = (f", {by_spans} by the walk's {spans_files} (what was in the way and the time around it that replay "
                  "does not count as clear walking)") if by_spans else ""
-        raise UserError(f"{', '.join(names)}: {excluded} of {frames} frames are excluded (more than "
+        raise TooLittleToLearn(f"{', '.join(names)}: {excluded} of {frames} frames are excluded (more than "
                         f"{settings.max_excluded_fraction:.0%}: {excluded - by_spans} by --exclude{spans}): record a walk "
                         "with more clear walking, or exclude only what was in the way")
     for w, (x, t, k, c) in enumerate(zip(images, t_s, keep, clear)):
@@ -189,7 +193,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
     n_train = sum(len(a) for a in train)
     if n_train < settings.min_positives or not holdout:
         unread = f" and {unjudged} of {frames} frames the live loop would not read (no picture, or too small)" if unjudged else ""
-        raise UserError(f"{', '.join(names)}: {n_train} frames to learn from and {sum(len(h) for h in holdout)} held out, "
+        raise TooLittleToLearn(f"{', '.join(names)}: {n_train} frames to learn from and {sum(len(h) for h in holdout)} held out, "
                         f"after exclusions{unread}; adaptation needs at least {settings.min_positives} and some held out "
                         f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
