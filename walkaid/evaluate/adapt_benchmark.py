@@ -10,7 +10,7 @@ Per unseen building (a simulator seed):
    "mostly excluded" walk (meant for a caregiver's mistake) is lifted here. A building whose
    guided walk still leaves too little to learn from is walked again, once, for
    ``RETRY_FACTOR`` times as long (the same start, walking on; at most ``MAX_GUIDED_S``), as the
-   refusal tells a caregiver to record a walk with more clear walking; refused again, it is
+   refusal (how much clear walking adapt needs) would lead a caregiver to; refused again, it is
    reported as refused, its "after" equal to its "before". Any other error stops the run;
 2. ``walkaid adapt`` on it (the same function, :func:`walkaid.train.adapt_commands.adapt_model`);
 3. the **benchmark walk** of that building (the one ``walkaid evaluate warnings`` scores, a
@@ -265,7 +265,7 @@ def results_markdown(results: dict) -> str:
              f"{results['guided_walk_seed_offset']}), adapted on its clear walking only (every stretch with something within "
              f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk; a walk "
              f"refused for too little clear walking is walked again, once, {_times(results['guided_retry_factor'])} as long "
-             f"from the same start, as the refusal tells a caregiver), {results['steps']} fine-tuning steps, the output "
+             f"from the same start, as a caregiver told of the refusal would), {results['steps']} fine-tuning steps, the output "
              "calibrated on the excluded stretches before the held-out part (logit x a + b) and shifted for the false-alarm target on the held-out part, but never so far that an "
              "excluded stretch of the guided walk that the model warned of goes unwarned; then the building's "
              f"benchmark walk ({results['seconds']:g} s, "
