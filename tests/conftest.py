@@ -1,9 +1,16 @@
 """Shared test settings: small thread counts keep the suite fast and repeatable on 2 cores."""
 
+import signal
 from pathlib import Path
 
 import pytest
 import torch
+
+# A suite started in the background by a shell without job control (`nohup make test &`, some CI
+# runners) inherits SIGINT ignored, and Python then installs no Ctrl-C handler, in this process or
+# in the walkaid processes the tests start. The tests of Ctrl-C need one: give it back.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(autouse=True)
