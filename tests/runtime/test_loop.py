@@ -526,6 +526,45 @@ def test_a_held_camera_view_fault_is_not_told_again_after_one_frame_of_another_s
     assert preprocess.view_problem is not None and [fault for _, fault in said] == [True, False, True]
 
 
+def test_a_held_fault_that_changes_kind_and_back_is_told_each_time_and_no_warning_of_a_size_told_a_fault():
+    """Found by a second review: remembering every (size, kind) told while a fault held made a fault that went from
+    "lit" to "circle" and back at the same size silent on its return (the last thing told was "circle"); and a
+    size told a fault could still be told a warning, as a fault, once frames of another size had been told one."""
+    import cv2
+
+    from walkaid.config import FisheyeConfig
+    from walkaid.data.view_check import LOOK_EVERY_FRAMES
+    from walkaid.runtime.loop import make_preprocess
+
+    rng = np.random.default_rng(7)
+
+    def lit(n):
+        return rng.integers(60, 255, (n, n, 3), dtype=np.uint8)
+
+    def disc(n, r):  # a fisheye's circle of radius r, dark outside it
+        yy, xx = np.mgrid[:n, :n]
+        image = cv2.GaussianBlur(rng.integers(60, 255, (n, n, 3), dtype=np.uint8), (5, 5), 0)
+        return image * (np.hypot(xx - (n - 1) / 2, yy - (n - 1) / 2) <= r)[..., None].astype(np.uint8)
+
+    said = []
+    preprocess = make_preprocess(FisheyeConfig(radius_px=100), 16, on_view_warning=lambda words, fault: said.append((words, fault)))
+    for frame in (lambda: lit(200), lambda: disc(200, 70), lambda: lit(200)):  # lit, a circle far from the set one, lit
+        for _ in range(6 * LOOK_EVERY_FRAMES):
+            step(preprocess, frame())
+    kinds = ["lit" if "is lit" in words else "circle" if "circle in these frames measures" in words else words
+             for words, _ in said]
+    assert kinds == ["lit", "circle", "lit"] and all(fault for _, fault in said)
+
+    said.clear()
+    preprocess = make_preprocess(FisheyeConfig(radius_px=100, center_x_px=30), 16,
+                                 on_view_warning=lambda words, fault: said.append((words, fault)))
+    for frame in (lambda: lit(200), lambda: lit(128), lambda: np.zeros((200, 200, 3), np.uint8)):
+        for _ in range(6 * LOOK_EVERY_FRAMES):  # a fault at 200 px, one at 128 px, then 200 px frames in the dark
+            step(preprocess, frame())
+    assert [words.split(":")[0] for words, _ in said] == ["frames 200x200", "frames 128x128"]
+    assert preprocess.view_problem is not None
+
+
 def test_the_camera_view_check_is_made_after_the_ticks_sound():
     """The check costs about 10 ms a 1920x960 frame: made before the model, it delayed the warnings of the ticks
     it looked at (capture to sound start p99 30 ms in walkaid bench live, 16 ms without it)."""

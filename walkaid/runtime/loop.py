@@ -575,12 +575,13 @@ class FramePreprocess:
     after the tick's sound, so the check (about 10 ms a 1920x960 frame) never delays a warning.
 
     A verdict of another kind than the last at that shape is logged and given to ``on_view_warning``
-    (the event log; words None: the view is right again), but not a fault or warning of a frame size
-    already told while the fault has held (frames of two sizes taking turns, a stray frame); one the aid is not to be relied on with is
+    (the event log; words None: the view is right again), but not the verdict last told of a frame
+    size while the fault has held, found again (frames of two sizes taking turns, a stray frame); one the aid is not to be relied on with is
     held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a later verdict
     finds the view right (the last verdict holds while frames are judged, and when a later one is
     not conclusive: a dark scene shows no lens edge; at a new shape too, where a warning of those
-    frames, such as a view mostly off them, is told all the same, the fault still on). A check that raises is
+    frames, such as a view mostly off them, is told all the same, the fault still on, unless that
+    shape was told of already). A check that raises is
     logged once a shape and tried again one frame in :data:`~walkaid.data.view_check.LOOK_EVERY_FRAMES`;
     frames of a new shape on which it raised :data:`FAILED_TRIES` times before any verdict keep no fault
     of the last shape (one judged not conclusive there keeps it: the safe side).
@@ -605,7 +606,7 @@ class FramePreprocess:
         self._failures = 0  # the check's tries that raised, in a row, at this shape (the first logged)
         self._failure_logged = False
         self._fault_of: tuple[tuple[int, int], str] | None = None  # the frame shape and kind view_problem was judged on
-        self._told: set[tuple[tuple[int, int], str]] = set()  # (shape, kind) told while view_problem has held
+        self._told: dict[tuple[int, int], str] = {}  # frame shape -> the kind last told of it while view_problem has held
 
     def __call__(self, frame_bgr: np.ndarray):
         import torch
@@ -667,7 +668,7 @@ class FramePreprocess:
             # a fault judged on frames of another size, and these cannot be judged: it ends, and is told to end
             words = f"frames {width}x{height}: these frames cannot be judged ({self._failures} checks in a row raised)"
             log.warning("%s: the camera-view fault ends", words)
-            self.view_problem, self._said, self._fault_of, self._told = None, ("unjudged", False), None, set()
+            self.view_problem, self._said, self._fault_of, self._told = None, ("unjudged", False), None, {}
             if self.on_view_warning is not None:
                 self.on_view_warning(words, False)
 
@@ -677,11 +678,10 @@ class FramePreprocess:
         width, height = self._shape[1], self._shape[0]
         said = verdict(list(self._looks), self._pre.off_frame_share, self.fisheye_config, self.layout, self._shape)
         words = f"frames {width}x{height}: {said.words}" if said.words else None
-        told = (self._shape, said.kind)
         if not said.conclusive and self.view_problem is not None:  # no sign either way (a dark scene): the fault holds,
             self._said = self._said or ("held", True)  # even one judged on frames of another size
-            if words and self._shape != self._fault_of[0] and told not in self._told:  # a warning of new frames is told
-                self._told.add(told)
+            if words and self._shape not in self._told:  # a warning of frames nothing was told of yet is told
+                self._told[self._shape] = said.kind
                 log.warning("%s (the camera-view fault of frames %dx%d goes on)", words, *self._fault_of[0][::-1])
                 if self.on_view_warning is not None:
                     self.on_view_warning(words, True)
@@ -691,15 +691,15 @@ class FramePreprocess:
         before, self._said = self._said, (said.kind, said.fault)
         if self._said == before:
             return  # the same verdict, its measures varied: not told again
-        if said.fault and self.view_problem is not None and told in self._told:
-            # the fault held, found again on frames it was told of after frames of another size came between
-            self.view_problem, self._fault_of = f"camera view: {words}", told
+        if said.fault and self.view_problem is not None and self._told.get(self._shape) == said.kind:
+            # the fault held, found again on frames it was last told of, after frames of another size came between
+            self.view_problem, self._fault_of = f"camera view: {words}", (self._shape, said.kind)
             return
         held = self.view_problem is not None
         fault_ended = held and not said.fault
         self.view_problem = f"camera view: {words}" if said.fault else None
-        self._fault_of = told if said.fault else None
-        self._told = ((self._told if held else set()) | {told}) if said.fault else set()  # what this fault's telling covers
+        self._fault_of = (self._shape, said.kind) if said.fault else None
+        self._told = {**(self._told if held else {}), self._shape: said.kind} if said.fault else {}
         if fault_ended:
             log.info("frames %dx%d: the camera-view fault ends%s", width, height, "" if words else ": a view of the configured fisheye")
         elif before is not None and before[0] and not words:
