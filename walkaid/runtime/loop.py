@@ -576,7 +576,8 @@ class FramePreprocess:
 
     A verdict of another kind than the last at that shape is logged and given to ``on_view_warning``
     (the event log; words None: the view is right again), but not the verdict last told of a frame
-    size while the fault has held, found again (frames of two sizes taking turns, a stray frame); one the aid is not to be relied on with is
+    size while the fault has held, found again (frames of two sizes taking turns, a stray frame).
+    One the aid is not to be relied on with is
     held in :attr:`view_problem`, which the loop makes a fault the wearer hears, until a later verdict
     finds the view right (the last verdict holds while frames are judged, and when a later one is
     not conclusive: a dark scene shows no lens edge; at a new shape too, where a warning of those
