@@ -606,7 +606,7 @@ class FramePreprocess:
         self._said: tuple[str | None, bool] | None = None  # this shape's last verdict: its kind, fault
         self._failures = 0  # the check's tries that raised, in a row, at this shape (the first logged)
         self._failure_logged = False
-        self._fault_of: tuple[tuple[int, int], str] | None = None  # the frame shape and kind view_problem was judged on
+        self._fault_shape: tuple[int, int] | None = None  # the frame shape view_problem was judged on
         self._told: dict[tuple[int, int], str] = {}  # frame shape -> the kind last told of it while view_problem has held
 
     def __call__(self, frame_bgr: np.ndarray):
@@ -669,7 +669,7 @@ class FramePreprocess:
             # a fault judged on frames of another size, and these cannot be judged: it ends, and is told to end
             words = f"frames {width}x{height}: these frames cannot be judged ({self._failures} checks in a row raised)"
             log.warning("%s: the camera-view fault ends", words)
-            self.view_problem, self._said, self._fault_of, self._told = None, ("unjudged", False), None, {}
+            self.view_problem, self._said, self._fault_shape, self._told = None, ("unjudged", False), None, {}
             if self.on_view_warning is not None:
                 self.on_view_warning(words, False)
 
@@ -683,7 +683,7 @@ class FramePreprocess:
             self._said = self._said or ("held", True)  # even one judged on frames of another size
             if words and self._shape not in self._told:  # a warning of frames nothing was told of yet is told
                 self._told[self._shape] = said.kind
-                log.warning("%s (the camera-view fault of frames %dx%d goes on)", words, *self._fault_of[0][::-1])
+                log.warning("%s (the camera-view fault of frames %dx%d goes on)", words, *self._fault_shape[::-1])
                 if self.on_view_warning is not None:
                     self.on_view_warning(words, True)
             return
@@ -694,12 +694,12 @@ class FramePreprocess:
             return  # the same verdict, its measures varied: not told again
         if said.fault and self.view_problem is not None and self._told.get(self._shape) == said.kind:
             # the fault held, found again on frames it was last told of, after frames of another size came between
-            self.view_problem, self._fault_of = f"camera view: {words}", (self._shape, said.kind)
+            self.view_problem, self._fault_shape = f"camera view: {words}", self._shape
             return
         held = self.view_problem is not None
         fault_ended = held and not said.fault
         self.view_problem = f"camera view: {words}" if said.fault else None
-        self._fault_of = (self._shape, said.kind) if said.fault else None
+        self._fault_shape = self._shape if said.fault else None
         self._told = {**(self._told if held else {}), self._shape: said.kind} if said.fault else {}
         if fault_ended:
             log.info("frames %dx%d: the camera-view fault ends%s", width, height, "" if words else ": a view of the configured fisheye")
