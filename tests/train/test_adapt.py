@@ -270,7 +270,8 @@ def test_an_out_that_cannot_be_written_is_refused_before_any_work(tmp_path, tiny
 def test_a_walk_too_short_or_of_another_lens_is_refused(tmp_path, tiny_checkpoint, capsys):
     short = write_walk(tmp_path / "short", 40)
     assert main(["adapt", str(short), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
-    assert "adaptation needs at least" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "adaptation needs at least" in err and "record a longer walk" in err and len(err.splitlines()) == 1
     stereo = write_walk(tmp_path / "stereo", 180, layout="stereo-sbs")  # a dual fisheye, recorded as walkaid run records it
     assert main(["adapt", str(stereo), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "m.pt")]) == 2
     assert "a stereo-sbs walk (a dual fisheye's two lenses side by side) and the model reads one lens: say which in " \

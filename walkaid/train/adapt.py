@@ -195,7 +195,8 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
         unread = f" and {unjudged} of {frames} frames the live loop would not read (no picture, or too small)" if unjudged else ""
         raise TooLittleToLearn(f"{', '.join(names)}: {n_train} frames to learn from and {sum(len(h) for h in holdout)} held out, "
                         f"after exclusions{unread}; adaptation needs at least {settings.min_positives} and some held out "
-                        f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz)")
+                        f"(about {settings.min_positives / 3 / (1 - settings.holdout_fraction):.0f} s of clear walking at 3 Hz): "
+                        "record a longer walk, with more of it clear")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
     return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear, before_t,
                      holdout_walk, before_walk)
