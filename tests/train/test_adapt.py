@@ -816,6 +816,45 @@ def test_the_resumed_run_is_the_one_whose_frames_are_timed_alike(tmp_path, tiny_
     assert not work.exists() and "an interrupted adaptation" not in caplog.text  # resumed, not begun again
 
 
+def test_a_resumed_run_is_keyed_by_the_frames_it_learns_from(tmp_path, tiny_checkpoint, walk, caplog, monkeypatch):
+    """Found by a review: the resume key held the walk's path as typed and not --config, so `walk/` began the
+    run of `walk` again, and a config that reads the frames otherwise resumed fine-tuning on the old frames."""
+    from walkaid.train.loop import STOP
+
+    def stopped(out, *extra):
+        monkeypatch.setattr(STOP, "requested", True)
+        assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "2",
+                     "--no-progress", *extra]) == 130
+        monkeypatch.setattr(STOP, "requested", False)
+        (work,) = out.parent.glob(f".{out.stem.split('.')[0]}.ckpt.adapt-*.pt")
+        return work
+
+    home = tmp_path / "home.fp32.pt"
+    work = stopped(home)
+    assert main(["adapt", f"{walk}/", "--model", str(tiny_checkpoint), "--out", str(home), "--steps", "2",
+                 "--no-progress"]) == 0  # the same walk, typed with a slash
+    assert not work.exists() and "an interrupted adaptation" not in caplog.text  # resumed, not begun again
+    (tmp_path / "turned.yaml").write_text("fisheye:\n  rotation_deg: 90\n")  # the same walk, read otherwise
+    work = stopped(tmp_path / "turned.fp32.pt")
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "turned.fp32.pt"),
+                 "--steps", "2", "--no-progress", "--config", str(tmp_path / "turned.yaml")]) == 0
+    assert work.exists() and "an interrupted adaptation to turned.fp32.pt with other walks or settings" in caplog.text
+
+
+def test_a_held_out_part_without_clear_walking_to_count_is_not_shifted():
+    """Found by a review: with no clear walking in the held-out part, its false-alarm rate was NaN, which meets
+    no target, so the most lenient offset (+4 logits, a model nearly never UNSAFE) was chosen."""
+    from walkaid.runtime.hysteresis import HysteresisSettings
+
+    loop = adapt.RecordedLoop(WalkaidConfig(), HysteresisSettings(0.45, 0.6, 0.6, 1.0))
+    t = np.arange(0, 60, 1 / 3)
+    clear = (t % 2) >= 0.5  # something in the way every 2 s: no clear walking 2 s past it
+    p = np.where(clear, 0.9, 0.3)
+    assert np.isnan(adapt.held_out_false_alarms([p], [t], loop, [clear], 0.0)["per_10min"])
+    offset, rows = adapt.choose_offset([p], [t], loop, [clear], 1.0)
+    assert offset == 0.0 and len(rows) == 1
+
+
 def test_a_stop_while_the_model_is_written_waits_for_its_checkpoint(tmp_path, tiny_checkpoint, walk, monkeypatch, capsys):
     """Found by an interruption audit: Ctrl-C just after the model file appeared left it without its checkpoint
     (so it could never be adapted again), the work file behind, and a rerun refused ("already exists")."""

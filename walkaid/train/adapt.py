@@ -385,12 +385,15 @@ def choose_offset(probabilities: list[np.ndarray], t_s: list[np.ndarray], loop: 
     of the clear walking spent UNSAFE (an alarm that begins at a hazard and never ends raises no
     false alarm, but the wearer hears it all the same), each through the live loop
     (:func:`held_out_false_alarms`). Returns the offset and the rows tried; the most lenient offset
-    allowed when none meets them. The search stops at the first offset that meets them: at most
-    ``len(OFFSET_GRID)`` runs of the loop per walk (measured: about 8 ms for 225 frames, 75 s at 3 Hz).
+    allowed when none meets them, and 0 when the held-out walks hold no clear walking to count them in.
+    The search stops at the first offset that meets them: at most ``len(OFFSET_GRID)`` runs of the
+    loop per walk (measured: about 8 ms for 225 frames, 75 s at 3 Hz).
     """
     rows = []
     for b in OFFSET_GRID[OFFSET_GRID <= max_offset]:
         rows.append(held_out_false_alarms(probabilities, t_s, loop, clear, b))
+        if math.isnan(rows[-1]["per_10min"]):  # no clear walking to count false alarms in: no case for a shift
+            return 0.0, rows
         if rows[-1]["per_10min"] <= max_per_10min and rows[-1]["clear_unsafe_fraction"] <= max_clear_unsafe_fraction:
             return float(b), rows
     return rows[-1]["logit_offset"], rows

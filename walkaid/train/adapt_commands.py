@@ -259,12 +259,10 @@ class _WalkFrames:
     keep: list = field(default_factory=list)
     clear: list = field(default_factory=list)
     judged: list = field(default_factory=list)  # per walk, bool per frame: would the live loop read it?
-    timings: list[str] = field(default_factory=list)  # per walk, what times its frames: telemetry, a rate, stamps
     names: list[str] = field(default_factory=list)
     excluded: int = 0  # frames left out by --exclude or the walk's spans
     unjudged: int = 0  # frames left out besides: the live loop would hold them (no picture, or too small to read)
     by_spans: int = 0  # of which by hazards.csv / truth.csv
-    spans_sha256: list[str] = field(default_factory=list)  # of each walk's spans file, per walk that has one
     spans_names: list[str] = field(default_factory=list)
 
 
@@ -301,8 +299,6 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
     for walk_path in walks:
         replay_input = open_input(walk_path, fps)
         walk = replay_input.walk
-        read.timings.append("telemetry" if walk is not None else "stamps" if replay_input.kind == "video" and fps is None
-                            else f"{replay_input.fps:g} fps")
         fisheye = walk_config(config, replay_input).fisheye
         replay_input.check_channels(cfg.channels, fisheye.lens)
         lenses = model_lenses(fisheye.lens, frame_layout(cfg.channels))
@@ -337,7 +333,6 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
             in_way = ~clear_walking(walk.truth, t)  # as replay scores it
             read.by_spans += int((in_way & k).sum())
             k &= ~in_way
-            read.spans_sha256.append(hashlib.sha256((Path(walk_path) / spans_file).read_bytes()).hexdigest())
             read.spans_names.append(spans_file)
         read.excluded += int((~k).sum())
         read.clear.append(k.copy())  # what the caregiver calls clear walking
@@ -439,8 +434,10 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
 
     # (2) fine-tune, resumably (the work file sits beside --out until the model is written; named by the
     # checkpoint, so home.fp32.pt takes up the fine-tuning of a home.int8.pt whose int8 export was refused)
-    key = hashlib.sha256(json.dumps([str(source.resolve()), names, excludes, read.spans_sha256, asdict(settings),
-                                     read.timings]).encode()).hexdigest()[:16]
+    # keyed by what the fine-tuning learns from (the frames, however the walks were named, excluded or read through
+    # --config), what it starts from and how: a stopped run resumes only work it would redo exactly
+    frames_sha256 = hashlib.sha256(positives.train.numpy().tobytes()).hexdigest()
+    key = hashlib.sha256(json.dumps([str(source.resolve()), frames_sha256, asdict(settings)]).encode()).hexdigest()[:16]
     work = out.with_name(f".{checkpoint_beside(out).name}.adapt-{key}.pt")
     earlier = out.with_name(f".{out.name}.adapt-{key}.pt")  # the name until session 34: its run is resumed too
     if earlier.is_file() and not work.exists():
