@@ -111,6 +111,23 @@ def test_a_model_adapted_by_other_code_is_adapted_again(tmp_path, tiny_fp32, mon
     assert len(list((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))) == 2
 
 
+def test_a_model_adapted_on_other_excludes_is_adapted_again(tmp_path, tiny_fp32, monkeypatch):
+    """Found by a review: the excludes (made in this module, which the code hash leaves out) were not in the
+    cached model's name, so a wider padding reused every model adapted with the narrower one."""
+    from walkaid.evaluate import adapt_benchmark
+    from walkaid.train.adapt import AdaptSettings
+
+    settings = AdaptSettings(steps=1, min_positives=5, max_excluded_fraction=1.0)
+    args = dict(command="test", seeds=[9005], guided_s=60, walk_duration_s=30, settings=settings)
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "a", **args)
+    padded = adapt_benchmark.caregiver_excludes
+    monkeypatch.setattr(adapt_benchmark, "caregiver_excludes", lambda t_s, traversable: padded(t_s, traversable, pad_s=2.0))
+    run_adapt_benchmark(str(tiny_fp32), tmp_path / "b", **args)
+    assert len(list((tmp_path / "cache" / "adapt" / "models").glob("*.fp32.pt"))) == 2
+    (a,), (b,) = (json.loads((tmp_path / d / "results.json").read_text())["per_building"] for d in "ab")
+    assert a["excluded_s"] != b["excluded_s"]
+
+
 def test_buildings_adapted_in_parallel_give_the_same_results(tmp_path, tiny_fp32, monkeypatch):
     from walkaid.train.adapt import AdaptSettings
 
@@ -173,9 +190,9 @@ def test_a_walk_is_walked_again_at_most_to_the_longest_guided_walk():
     assert guided_lengths_s(1000.0) == [1000.0, MAX_GUIDED_S] and guided_lengths_s(MAX_GUIDED_S) == [MAX_GUIDED_S]
 
 
-def test_an_error_other_than_too_little_to_learn_stops_the_run_and_is_not_kept_as_a_refusal(tmp_path, tiny_fp32):
-    """Found by a review: every error of adapt (a model without its checkpoint, a full disk) was kept in the cache as
-    this building's refusal, for good, and a walk twice as long was simulated and refused for it too."""
+def test_a_model_adapt_cannot_fine_tune_is_refused_before_any_simulation(tmp_path, tiny_fp32):
+    """Found by a review: a model file without its checkpoint was found out only in each worker, after each had
+    simulated its building's guided walk."""
     import shutil
 
     from walkaid.errors import UserError
@@ -187,9 +204,27 @@ def test_an_error_other_than_too_little_to_learn_stops_the_run_and_is_not_kept_a
     with pytest.raises(UserError, match="its checkpoint .* is missing"):
         run_adapt_benchmark(str(alone), tmp_path / "o", command="test", seeds=[9005], guided_s=60, walk_duration_s=30,
                             settings=AdaptSettings(steps=2, min_positives=5, max_excluded_fraction=1.0))
+    assert not list((tmp_path / "cache" / "adapt").glob("guided-*")) and not (tmp_path / "o").exists()
+
+
+def test_an_error_other_than_too_little_to_learn_stops_the_run_and_is_not_kept_as_a_refusal(tmp_path, tiny_fp32,
+                                                                                            monkeypatch):
+    """Found by a review: every error of adapt (a model without its checkpoint, a full disk) was kept in the cache as
+    this building's refusal, for good, and a walk twice as long was simulated and refused for it too."""
+    from walkaid.errors import UserError
+    from walkaid.train import adapt_commands
+    from walkaid.train.adapt import AdaptSettings
+
+    def disk_full(*args, **kwargs):
+        raise UserError("--out: no room left on the disk")
+
+    monkeypatch.setattr(adapt_commands, "adapt_model", disk_full)
+    with pytest.raises(UserError, match="no room left"):
+        run_adapt_benchmark(str(tiny_fp32), tmp_path / "o", command="test", seeds=[9005], guided_s=60, walk_duration_s=30,
+                            settings=AdaptSettings(steps=2, min_positives=5, max_excluded_fraction=1.0))
     cache = tmp_path / "cache" / "adapt"
-    assert not list((cache / "models").glob("*.json")) and not list(cache.glob("guided-9005-*-120s-*"))
-    assert not (tmp_path / "o").exists()
+    assert list(cache.glob("guided-9005-*-60s-*")) and not list(cache.glob("guided-9005-*-120s-*"))
+    assert not list((cache / "models").glob("*.json")) and not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("extra, words", [

@@ -187,6 +187,7 @@ def test_frames_the_live_loop_would_not_read_are_gaps_in_the_held_out_and_calibr
     (["--exclude", "1e1-2e1"], "--exclude must be START-END"),  # plain decimals, as a hazards.csv takes them
     (["--exclude", "1_0-12"], "--exclude must be START-END"),
     (["--steps", "0"], "--steps must be at least 1"),
+    (["--calibration-frames", "-1"], "--calibration-frames must be at least 1"),  # a traceback until a review
     (["--seed", "-1"], "--seed must be 0 or more"),
     (["--max-false-alarms", "-1"], "--max-false-alarms must be a number of 0 or more per 10 minutes, got -1"),
     # typed in minutes, say: the obstacle's frames would be learnt from as clear walking

@@ -44,7 +44,7 @@ FORMAT = "walkaid-adapt/1"  # results.json's format, by which `evaluate --out` k
 GUIDED_WALK_SEED_OFFSET = 500000
 # What an adapted model depends on beside its inputs: a cached one adapted by other code is not reused.
 ADAPTING_CODE = ("walkaid/train", "walkaid/replay", "walkaid/runtime", "walkaid/data", "walkaid/nets", "walkaid/export",
-                 "walkaid/checkpoint.py", "walkaid/modelfile.py", "walkaid/config.py", "walkaid/horizon.py")
+                 "walkaid/checkpoint.py", "walkaid/modelfile.py", "walkaid/config.py", "walkaid/horizon.py", "walkaid/metrics.py")
 EXCLUDE_PAD_S = 1.0
 RETRY_FACTOR = 2.0  # a refused guided walk is walked again this many times as long, once
 MIN_GUIDED_S, MAX_GUIDED_S = 60.0, 1800.0  # --guided-seconds, and the longest walk walked again
@@ -116,7 +116,8 @@ def _adapt_building(job: _BuildingJob) -> dict:
         guided = guided_walk(job.seed, guided_s, job.camera_height_m)
         walk = open_walk(guided)
         excludes = caregiver_excludes(walk.truth["t_s"], truth_traversable(walk.truth))
-        name = f"{job.model_key}-{job.seed}-{guided_s:g}s-{job.camera_height_m:g}m-{job.settings_key}.fp32.pt"
+        excludes_key = hashlib.sha256(json.dumps(excludes).encode()).hexdigest()[:6]  # the caregiver's word, as padded
+        name = f"{job.model_key}-{job.seed}-{guided_s:g}s-{job.camera_height_m:g}m-{job.settings_key}-{excludes_key}.fp32.pt"
         adapted = cache_dir() / "adapt" / "models" / name
         summary_file = adapted.with_suffix(".json")
         adapted.parent.mkdir(parents=True, exist_ok=True)
@@ -167,6 +168,7 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     from walkaid.replay.metrics import combine
     from walkaid.runtime.model import load_model, resolve_model_path
     from walkaid.train.adapt import AdaptSettings
+    from walkaid.train.adapt_commands import check_adaptable
 
     if not MIN_GUIDED_S <= guided_s <= MAX_GUIDED_S:
         raise UserError(f"--guided-seconds must be {MIN_GUIDED_S:g} to {MAX_GUIDED_S:g}, got {guided_s:g}")
@@ -175,7 +177,8 @@ def run_adapt_benchmark(model_path: str | None, out_dir: str | Path, *, command:
     check_walk(walk_duration_s, camera_height_m)
     config = load_config(config_path)  # a bad config fails now, not in every building's worker
     model_file = str(resolve_model_path(model_path or config.model.path))  # as its help says: the config's model
-    load_model(model_file, threads=1)  # a bad model fails before minutes of simulation
+    load_model(model_file, threads=1)  # a bad model fails before minutes of simulation,
+    check_adaptable(model_file)  # and so does one adapt cannot fine-tune
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
@@ -265,7 +268,7 @@ def results_markdown(results: dict) -> str:
              f"{results['guided_walk_seed_offset']}), adapted on its clear walking only (every stretch with something within "
              f"the horizon excluded, ±{results['exclude_pad_s']:g} s; the speed rule as for any recorded walk; a walk "
              f"refused for too little clear walking is walked again, once, {_times(results['guided_retry_factor'])} as long "
-             f"from the same start, as a caregiver told of the refusal would), {results['steps']} fine-tuning steps, the output "
+             f"(at most {MAX_GUIDED_S:g} s) from the same start, as a caregiver told of the refusal would), {results['steps']} fine-tuning steps, the output "
              "calibrated on the excluded stretches before the held-out part (logit x a + b) and shifted for the false-alarm target on the held-out part, but never so far that an "
              "excluded stretch of the guided walk that the model warned of goes unwarned; then the building's "
              f"benchmark walk ({results['seconds']:g} s, "

@@ -113,12 +113,24 @@ def _check_checkpoint_matches(model: str, checkpoint: Path, metadata: dict | Non
                     "that checkpoint (models/gonet-t.fp32.pt for the shipped one)")
 
 
+def check_adaptable(model: str) -> None:
+    """Refuse, in one line, a model adapt cannot fine-tune (an exported file without its checkpoint beside it, or
+    with another model's): ``walkaid evaluate adapt`` asks before minutes of simulation."""
+    from walkaid.export.script import load_gonet_t
+
+    source, metadata = _source(model)
+    payload, nets = load_gonet_t(source)
+    _check_checkpoint_matches(model, source, metadata, payload, nets)
+
+
 def _adapt(args: argparse.Namespace) -> int:
     from walkaid.errors import UserError
     from walkaid.train import adapt
 
     if args.steps < 1:
         raise UserError(f"--steps must be at least 1, got {args.steps}")
+    if args.calibration_frames < 1:
+        raise UserError(f"--calibration-frames must be at least 1 (int8 calibration frames), got {args.calibration_frames}")
     if not 0 <= args.max_false_alarms < float("inf"):
         raise UserError(f"--max-false-alarms must be a number of 0 or more per 10 minutes, got {args.max_false_alarms}")
     if args.seed < 0:
