@@ -451,10 +451,13 @@ def test_a_walks_hazards_csv_is_left_out_as_replay_scores_it(tmp_path, tiny_chec
     lead_s = CLEAR_MARGIN_M / ((HORIZON_M - CRITICAL_M) / 5.0)
     t = np.arange(180) / 3
     in_way = (t >= 10 - lead_s - 1e-6) & (t < 15 + AT_HAZARD_S + CLEAR_GRACE_S - 1e-6)
-    in_way |= t < CLEAR_GRACE_S - 1e-6  # replay does not call a walk's first seconds clear (no history yet)
+    # the walk's first seconds are no stretch in the way (a walk-through found them one: replay does not score
+    # them as clear walking, having no history yet, and adapt calibrated on them as a hazard)
     assert adapted["excluded_by_spans_frames"] == int(in_way.sum())
-    assert f"{int(in_way.sum())} by the walk's hazards.csv" in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    assert f"{int(in_way.sum())} by the walk's hazards.csv" in out_text
     assert adapted["output_calibration"]["excluded_frames"] == int(in_way.sum())  # the calibration's blocked class
+    assert adapted["caregiver_warnings"]["stretches"] == 1
 
 
 def test_a_simulated_walks_truth_is_left_out_as_its_hazards_csv_would_be(tmp_path, tiny_checkpoint, capsys):
@@ -475,8 +478,8 @@ def test_a_simulated_walks_truth_is_left_out_as_its_hazards_csv_would_be(tmp_pat
                              0.0 if pole else None, 2.0 if pole else None)
             writer.add(rng.integers(0, 255, (32, 32, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0,
                        truth=truth)
-    in_way = int((~clear_walking(open_walk(path).truth, np.arange(180) / 3)).sum())
-    assert in_way > 15
+    in_way = int((~clear_walking(open_walk(path).truth, np.arange(180) / 3, history_clear=True)).sum())
+    assert in_way > 15 and in_way < int((~clear_walking(open_walk(path).truth, np.arange(180) / 3)).sum())
     runs = {}
     for use in (True, False):
         out = tmp_path / f"{use}.fp32.pt"

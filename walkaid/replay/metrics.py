@@ -220,15 +220,20 @@ def missed_because(e: Encounter, check_t_s: float, t_s: np.ndarray, p: np.ndarra
     return "late" if low[0] > check_t_s + _EPS_S else "not_held"
 
 
-def clear_walking(truth: np.ndarray, tick_t_s: np.ndarray, d: Definitions = Definitions()) -> np.ndarray:
-    """bool per tick: nothing in the corridor within horizon + margin for the last ``clear_grace_s``."""
+def clear_walking(truth: np.ndarray, tick_t_s: np.ndarray, d: Definitions = Definitions(),
+                  history_clear: bool = False) -> np.ndarray:
+    """bool per tick: nothing in the corridor within horizon + margin for the last ``clear_grace_s``.
+
+    The walk's first ``clear_grace_s`` have no such history and are not clear walking to the score;
+    ``history_clear`` counts them clear when nothing was in the way in them (adapt asks what was in
+    the way, not what the score can judge)."""
     t_s = truth["t_s"].astype(np.float64)
     tick_t_s = np.asarray(tick_t_s, dtype=np.float64)
     if not len(t_s):
         return np.zeros(len(tick_t_s), bool)
     busy_t = t_s[corridor_distance(truth) <= d.horizon_m + d.clear_margin_m]
     inside = (tick_t_s >= t_s[0] - _EPS_S) & (tick_t_s <= t_s[-1] + _EPS_S)
-    return inside & quiet_for(busy_t, tick_t_s, d.clear_grace_s, since_t_s=float(t_s[0]))  # no history is not clear
+    return inside & quiet_for(busy_t, tick_t_s, d.clear_grace_s, since_t_s=-np.inf if history_clear else float(t_s[0]))
 
 
 def quiet_for(busy_t_s: np.ndarray, tick_t_s: np.ndarray, grace_s: float, since_t_s: float = -np.inf) -> np.ndarray:

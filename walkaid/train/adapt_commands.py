@@ -342,7 +342,7 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
         if spans_file == TRUTH_FILE and not use_simulator_truth:
             spans_file = None
         if spans_file is not None:  # its hazards.csv or truth.csv: what was in the way is no clear floor
-            in_way = ~clear_walking(walk.truth, t)  # as replay scores it
+            in_way = ~clear_walking(walk.truth, t, history_clear=True)  # as replay scores it, but for the walk's start
             read.by_spans += int((in_way & k).sum())
             k &= ~in_way
             read.spans_names.append(spans_file)
