@@ -269,6 +269,9 @@ def test_a_configs_circle_that_the_walks_own_camera_overrides_is_said_so(tmp_pat
     caplog.clear()
     with caplog.at_level(logging.INFO, logger="walkaid.replay.replay"):
         walk_config(parse_config("fisheye:\n  radius_px: 15\n"), walk)  # the same circle: no word
+        # null, as `walkaid config default` writes it, is the default, not another circle (a walk-through found
+        # "fisheye.radius_px None (the walk's: 15.0)")
+        walk_config(parse_config("fisheye:\n  radius_px: null\n  center_x_px: null\n"), walk)
     assert "read through the camera" not in caplog.text
 
 

@@ -46,6 +46,18 @@ def test_recording_is_a_readable_walk_with_model_labels_and_sounds(tmp_path, ima
         assert error < 4
 
 
+def test_a_recording_under_the_default_circle_records_the_circle_its_frames_were_read_through(tmp_path):
+    from walkaid.config import FisheyeConfig
+
+    recorder = WalkRecorder(tmp_path / "rec", fps=3.0, fisheye_config=FisheyeConfig())
+    loop, _, clock = make_loop(ScriptedModel([0.9, 0.9]), observers=[recorder])
+    loop.source = image_source(clock)  # 64 x 48 frames
+    loop.start(3.0, 2)
+    recorder.close()
+    camera = read_meta(tmp_path / "rec").camera
+    assert (camera.cx_px, camera.cy_px, camera.radius_px) == (31.5, 23.5, 24.0)
+
+
 def test_a_crash_leaves_a_readable_prefix(tmp_path, monkeypatch):
     """The writer thread ends without closing a file (as in a crash): what it wrote is readable all the same."""
     finish = WalkRecorder._finish

@@ -212,7 +212,8 @@ def walk_config(config, replay_input: ReplayInput):
     config.fisheye = fisheye_for_camera(walk.meta.camera, walk.meta.layout, given)
     overridden = [f"fisheye.{name} {getattr(given, name)} (the walk's: {getattr(config.fisheye, name)})"
                   for name in ("lens", "center_x_px", "center_y_px", "radius_px")
-                  if name in given.model_fields_set and getattr(given, name) != getattr(config.fisheye, name)]
+                  if name in given.model_fields_set and getattr(given, name) is not None  # null: the default, not a circle
+                  and getattr(given, name) != getattr(config.fisheye, name)]
     if overridden:  # a caregiver trying another circle on a recorded walk would otherwise see no effect
         log.info("%s: read through the camera the walk records, not the config's %s", replay_input.path,
                  ", ".join(overridden))

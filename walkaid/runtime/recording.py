@@ -144,7 +144,7 @@ class WalkRecorder:
         from walkaid.data.walk_writer import WalkWriter
 
         height, width = frame.image_bgr.shape[:2]
-        circle, layout = camera_for_fisheye(self.fisheye_config)
+        circle, layout = camera_for_fisheye(self.fisheye_config, (height, width))  # the circle as read, defaults too
         meta = WalkMeta(fps=self.fps, width_px=width, height_px=height, layout=layout, camera=CameraModel(**circle),
                         source=f"{self.source} {time.strftime('%Y-%m-%d %H:%M:%S')}")
         self._writer = WalkWriter(self.out_dir, meta, video=self.image_format)
