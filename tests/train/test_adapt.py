@@ -820,7 +820,7 @@ def test_the_resumed_run_is_the_one_whose_frames_are_timed_alike(tmp_path, tiny_
     assert not work.exists() and "an interrupted adaptation" not in caplog.text  # resumed, not begun again
 
 
-def test_a_resumed_run_is_keyed_by_the_frames_it_learns_from(tmp_path, tiny_checkpoint, walk, caplog, monkeypatch):
+def test_a_resumed_run_is_keyed_by_the_frames_it_learns_from(tmp_path, tiny_checkpoint, walk, caplog, capsys, monkeypatch):
     """Found by a review: the resume key held the walk's path as typed and not --config, so `walk/` began the
     run of `walk` again, and a config that reads the frames otherwise resumed fine-tuning on the old frames."""
     from walkaid.train.loop import STOP
@@ -838,6 +838,7 @@ def test_a_resumed_run_is_keyed_by_the_frames_it_learns_from(tmp_path, tiny_chec
     assert main(["adapt", f"{walk}/", "--model", str(tiny_checkpoint), "--out", str(home), "--steps", "2",
                  "--no-progress"]) == 0  # the same walk, typed with a slash
     assert not work.exists() and "an interrupted adaptation" not in caplog.text  # resumed, not begun again
+    assert "2 steps in " in (out := capsys.readouterr().out) and "(resumed at step 1)" in out  # and said so
     (tmp_path / "turned.yaml").write_text("fisheye:\n  rotation_deg: 90\n")  # the same walk, read otherwise
     work = stopped(tmp_path / "turned.fp32.pt")
     assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "turned.fp32.pt"),

@@ -79,6 +79,7 @@ from walkaid.metrics import rank_auc
 from walkaid.outdir import atomic_file
 from walkaid.replay.metrics import false_alarm_starts, frame_intervals_s, quiet_for
 
+log = logging.getLogger(__name__)
 # The standard preset's numbers come from the config; held-out parts are scored through the live loop (RecordedLoop).
 OFFSET_GRID = np.round(np.arange(0.0, 4.01, 0.25), 2)  # logit offsets tried, smallest first
 LATER_WARNING_S = 1.0  # a caregiver's hazard warned of this much later than before adapting is reported (1.2 m of walking)
@@ -232,6 +233,8 @@ def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: Ada
         step, losses = int(state["step"]), list(state["losses"])
         if step > settings.steps:
             raise ValueError(f"{checkpoint}: holds {step} fine-tuning steps, more than the {settings.steps} asked for")
+        log.info("resuming the fine-tuning of %s at step %d of %d", checkpoint, step, settings.steps)
+    resumed_at_step = step
     aug = AugmentSettings()
 
     def save() -> None:
@@ -262,7 +265,7 @@ def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: Ada
                 save()
     for net in nets.values():
         net.eval()
-    return nets, {"steps": step, "loss_first": losses[0] if losses else None,
+    return nets, {"steps": step, "resumed_at_step": resumed_at_step, "loss_first": losses[0] if losses else None,
                   "loss_last": float(np.mean(losses[-10:])) if losses else None,
                   "elapsed_s": round(time.monotonic() - started, 1)}
 

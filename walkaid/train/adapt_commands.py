@@ -156,7 +156,8 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     unjudged = summary.get("unjudged_frames", 0)
     uncertified = summary["excluded_frames"] - summary["excluded_by_caregiver_frames"] - unjudged
     train, held = summary["train_frames"], summary["held_out_frames"]
-    lines.append(f"adapted on {train} frames of {len(summary['walks'])} walk(s), {info['steps']} steps in {info['elapsed_s']:.0f} s. "
+    lines.append(f"adapted on {train} frames of {len(summary['walks'])} walk(s), {info['steps']} steps in {info['elapsed_s']:.0f} s"
+                 + (f" (resumed at step {info['resumed_at_step']})" if info.get("resumed_at_step") else "") + ". "
                  f"Of the {summary['frames']} frames, {train} were learnt from, {summary['frames'] - train - held} before the "
                  f"held-out part left out and the last {held} held out; {summary['excluded_frames']} were left out in all "
                  f"({summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
