@@ -195,6 +195,12 @@ def test_mismatched_counts(tmp_path):
     (tmp_path / "v" / "frames" / "000004.png").unlink()
     with pytest.raises(UserError, match="frames: 4 frames"):
         open_walk(tmp_path / "v")
+    # one from the middle: named (a walk-through was told "1 frames" of a folder holding 4)
+    write_walk(tmp_path / "m", [1.0] * 5)
+    (tmp_path / "m" / "frames" / "000001.png").unlink()
+    with pytest.raises(UserError, match=r"frames/000001\.png: missing, and walk.yaml and telemetry.csv say 5 frames "
+                                        r"\(4 of them are there\)"):
+        open_walk(tmp_path / "m")
 
 
 def test_time_going_backwards(tmp_path):

@@ -483,6 +483,11 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
         if len(telemetry) != n:
             raise UserError(f"{telemetry_path}: {len(telemetry)} rows, but walk.yaml says {n} frames (one row per frame)")
         if video_count != n:
+            present = video_count if meta.video == MP4_FILE else sum(
+                (video_name / (meta.frame_pattern % i)).exists() for i in range(n))
+            if present > video_count:  # a frame missing from the middle of the folder: name it
+                raise UserError(f"{video_name / (meta.frame_pattern % video_count)}: missing, and walk.yaml and "
+                                f"telemetry.csv say {n} frames ({present} of them are there)")
             raise UserError(f"{video_name}: {video_count} frames, but walk.yaml and telemetry.csv say {n} (truncated?)")
         if truth is not None and len(truth) != n:
             raise UserError(f"{walk_dir / TRUTH_FILE}: {len(truth)} rows, but the walk has {n} frames")
