@@ -195,6 +195,21 @@ def test_the_report_shows_the_faults_the_wearer_heard(tmp_path, tiny_model):
     assert "<h2>Faults (the wearer heard the fault sound" in html and "camera lost: frozen: identical frames" in html
 
 
+def test_a_walk_without_truth_is_said_to_be_unscored(tmp_path, tiny_model):
+    """Found by a walk-through: a simulated walk whose truth.csv was gone replayed with no word of a score."""
+    from walkaid.replay.report import console_summary
+
+    from .helpers import scripted_truth, write_scripted_walk
+
+    walk = write_scripted_walk(tmp_path / "walk", scripted_truth(30, [("a", 10, 20)]))
+    (walk / "truth.csv").unlink()
+    summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
+    assert summary["metrics"] is None
+    assert "warnings not scored: the walk has no truth.csv, hazards.csv" in console_summary(summary, tmp_path / "out")
+    video = console_summary({**summary, "kind": "video"}, tmp_path / "out")
+    assert "warnings not scored: a video carries no truth" in video
+
+
 def test_the_replay_shows_the_ceiling_and_both_floors_beside_the_model(tmp_path, tiny_model):
     """Found by a helper: the replay and the demo printed the model's figures alone."""
     from walkaid.replay.report import console_summary
