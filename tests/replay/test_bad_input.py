@@ -81,6 +81,12 @@ def test_an_image_folder_replays(tmp_path, tiny_model):
     with pytest.raises(UserError, match="is the input itself"):
         run_replay(folder, folder, WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False, force=True)
     assert sorted(p.name for p in folder.iterdir()) == before
+    # and a folder inside it, as a walk's own frames/ inside a walk (found by a walk-through)
+    (folder / "sub").mkdir()
+    with pytest.raises(UserError, match="lies inside the input"):
+        run_replay(folder, folder / "sub", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False,
+                   force=True)
+    assert not any((folder / "sub").iterdir())
 
 
 def test_a_hazards_file_in_an_image_folder_is_refused_not_ignored(tmp_path, tiny_model, capsys):

@@ -258,8 +258,10 @@ def run_replay(
     with Signals() as signals:
         out = check_out_dir(out_dir, force)  # --out, input and model are checked before anything is written
         replay_input = open_input(input_path, fps)
-        if out.resolve() == Path(input_path).resolve():  # its report and plot would become frames of the input
-            raise UserError(f"--out {out}: is the input itself; give another folder for the results")
+        source = Path(input_path).resolve()
+        if source.is_dir() and out.resolve().is_relative_to(source):  # its report and plot would become frames of the input
+            where = "is the input itself" if out.resolve() == source else f"lies inside the input {input_path}"
+            raise UserError(f"--out {out}: {where}; give a folder of its own for the results")
         config = walk_config(config, replay_input)
         load_started = time.perf_counter()
         if model is None:
