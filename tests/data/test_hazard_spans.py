@@ -33,6 +33,8 @@ def test_reads_spans_with_comments_and_calls_walls_dead_ends(tmp_path):
                                          "got 'start_s;end_s;what'"),  # a spreadsheet of a comma-decimal locale
     ("\n\n", ": empty; the first line must be the header"),
     ("start_s,end_s,what\n1,5\n", ":2: 2 values"),
+    ("start_s,end_s,what\n12,5,16.0,bin\n", ":2: 4 values; a span is start_s,end_s,what (a decimal comma? seconds take "
+                                            "a point: 12.5)"),  # found by a walk-through
     ("start_s,end_s,what\n100,105,box\n", ":2: starts at 100 s, after the walk's end at 60 s"),
     # a span running past the walk would have no 1 m crossing: the hazard would vanish from the score
     ("start_s,end_s,what\n1,300,box\n", ":2: ends at 300 s, after the walk's end at 60 s"),
@@ -47,6 +49,15 @@ def test_refuses_a_bad_file_in_one_line_naming_file_and_line(tmp_path, body, mes
         read_hazard_spans(write(tmp_path, body), walk_end_s=60.0)
     assert message in str(err.value) and str(tmp_path / "hazards.csv") in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_a_file_that_is_not_utf8_text_is_named_so_in_one_line(tmp_path):
+    """Found by a walk-through: a spreadsheet's CSV in a legacy code page showed Python's codec error."""
+    path = tmp_path / "hazards.csv"
+    path.write_bytes("start_s,end_s,what\n1,5,Stra\u00dfenschild\n".encode("cp1252"))
+    with pytest.raises(UserError, match=r"hazards.csv: not UTF-8 text; save the hazard spans as CSV UTF-8 "
+                                        r"\(start_s,end_s,what\)$"):
+        read_hazard_spans(path)
 
 
 def test_a_span_may_end_within_half_a_second_of_the_walks_end(tmp_path):

@@ -69,8 +69,10 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
     path = Path(path)
     try:
         lines = path.read_text(encoding="utf-8-sig").splitlines()  # -sig: spreadsheets' "CSV UTF-8" starts with a BOM
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read the hazard spans ({exc})") from None
+    except UnicodeDecodeError:  # a spreadsheet's "CSV" in a legacy code page, or no text at all
+        raise UserError(f"{path}: not UTF-8 text; save the hazard spans as CSV UTF-8 (start_s,end_s,what)") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read the hazard spans ({exc.strerror or exc})") from None
     rows = [(n, line) for n, line in enumerate(lines, 1) if line.strip() and not line.lstrip().startswith("#")]
     if not rows:
         raise UserError(f"{path}: empty; the first line must be the header {','.join(HEADER)}, then a span per line")
@@ -86,7 +88,9 @@ def read_hazard_spans(path: str | Path, walk_end_s: float | None = None) -> list
         except csv.Error:
             raise UserError(f"{where}: a quote is not closed, or stray; a span is start_s,end_s,what") from None
         if len(cells) != 3:
-            raise UserError(f"{where}: {len(cells)} values; a span is start_s,end_s,what")
+            decimal_comma = len(cells) > 3 and cells[0].isdigit() and cells[1].isdigit()  # 12,5,16.0,bin
+            comma = " (a decimal comma? seconds take a point: 12.5)" if decimal_comma else ""
+            raise UserError(f"{where}: {len(cells)} values; a span is start_s,end_s,what{comma}")
         if not (SECONDS_PATTERN.match(cells[0]) and SECONDS_PATTERN.match(cells[1])):
             negative = any(SECONDS_PATTERN.match(c.removeprefix("-")) and c.startswith("-") for c in cells[:2])
             raise UserError(f"{where}: start_s and end_s must be numbers of seconds (like 12.5)"
