@@ -80,6 +80,26 @@ def test_model_info_json_counts_the_real_module():
     assert wider["params"] > info["params"] and wider["macs"] > info["macs"]
 
 
+def test_model_info_of_a_file_says_what_the_file_records_and_counts_its_network(tiny_model, tmp_path, capsys):
+    """Found by a walk-through: `walkaid model info` described the paper's 128 px network, whatever was shipped, and
+    took no model file, so a caregiver could not tell which model (or which adaptation) a file holds."""
+    from walkaid.modelfile import read_metadata
+
+    meta = read_metadata(tiny_model)
+    assert main(["model", "info", str(tiny_model)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.startswith(f"{tiny_model}: {meta['precision']}") and "UNTRAINED" in printed
+    assert f"at {meta['image_size']} px, {meta['channels']} channels, width {meta['config']['width']}" in printed
+    assert main(["model", "info", str(tiny_model), "--json"]) == 0
+    counted = json.loads(capsys.readouterr().out)
+    assert counted["file"]["weights_sha256"] == meta["weights_sha256"] and counted["params"] > 0
+    assert main(["model", "info", str(tiny_model), "--size", "64"]) == 2  # the file's network is its own
+    assert "--size cannot be given with it" in capsys.readouterr().err
+    (tmp_path / "notes.pt").write_text("not a model")
+    assert main(["model", "info", str(tmp_path / "notes.pt")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize("args", [["--size", "33"], ["--features", "R+X"], ["--arch", "resnet"],
                                   ["--size", "100000"], ["--width", "100000"], ["--channels", "5"]])  # MemoryError, or accepted
 def test_model_info_bad_values_exit_2(args):

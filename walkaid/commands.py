@@ -25,12 +25,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Builds the network and counts its parameters, and its multiply-adds for one "
         "frame with torch.utils.flop_counter (a multiply-add = 2 FLOPs).",
     )
-    info.add_argument("--arch", choices=("gonet", "gonet-t"), default="gonet-t", help="network (default gonet-t)")
-    info.add_argument("--features", default="R+D+F", help="feature set: R, D, F, R+D, D+F, R+F or R+D+F (default R+D+F)")
-    info.add_argument("--size", type=int, default=128, help="image size in pixels, a multiple of 16 from 32 to 512 (default 128)")
-    info.add_argument("--width", type=int, default=64, help="base width w of the conv stacks, 1 to 256 (default 64)")
-    info.add_argument("--channels", type=int, default=3, help="input channels: 3 mono, 6 stereo, 4 RGB-D (default 3)")
-    info.add_argument("--latent", type=int, default=100, help="latent size z (default 100)")
+    info.add_argument("file", nargs="?", metavar="FILE",
+                      help="a model file (walkaid export or adapt, e.g. models/gonet-t.fp32.pt): its network is counted, "
+                      "and what the file records is printed (input and view, precision, thresholds, the data it was "
+                      "trained on, what it was adapted on); without it, the network the options below describe "
+                      "(the defaults are the paper's)")
+    for flag, default, words in (("--arch", "gonet-t", "network (default gonet-t)"),
+                                 ("--features", "R+D+F", "feature set: R, D, F, R+D, D+F, R+F or R+D+F (default R+D+F)"),
+                                 ("--size", 128, "image size in pixels, a multiple of 16 from 32 to 512 (default 128)"),
+                                 ("--width", 64, "base width w of the conv stacks, 1 to 256 (default 64)"),
+                                 ("--channels", 3, "input channels: 3 mono, 6 stereo, 4 RGB-D (default 3)"),
+                                 ("--latent", 100, "latent size z (default 100)")):
+        kind = {"type": int} if isinstance(default, int) else {"choices": ("gonet", "gonet-t")} if flag == "--arch" else {}
+        info.add_argument(flag, default=None, help=words, **kind)
+    info.set_defaults(network_defaults={"arch": "gonet-t", "features": "R+D+F", "size": 128, "width": 64, "channels": 3,
+                                        "latent": 100})
     info.add_argument("--json", action="store_true", help="print JSON (keys include params and macs)")
     info.set_defaults(func=_model_info)
 
@@ -124,6 +133,16 @@ def _model_info(args: argparse.Namespace) -> int:
 
     from walkaid.train.config import check_network_size
 
+    given = [f"--{name}" for name in args.network_defaults if getattr(args, name) is not None]
+    about_file: list[str] = []
+    if args.file is not None:
+        if given:
+            raise UserError(f"{args.file}: a model file's network is its own, so {', '.join(given)} cannot be given with "
+                            "it (the options describe a network without a file)")
+        about_file = _model_file_lines(args.file, args)
+    for name, default in args.network_defaults.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
     check_network_size(args.size, args.width, args.latent)
     if args.channels not in (3, 4, 6):
         raise UserError(f"--channels must be 3 (mono), 4 (RGB-D) or 6 (stereo), got {args.channels}")
@@ -133,11 +152,48 @@ def _model_info(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(str(exc)) from None
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json.dumps({**info, "file": args.metadata} if args.file else info, indent=2))
         return 0
+    if about_file:
+        print("\n".join(about_file))
     print(f"{info['arch']} ({info['features']}) at {args.size} px, {args.channels} channels, width {args.width}, latent {args.latent}")
     print(f"  parameters        {info['params']:>15,}  ({info['params'] / 1e6:.2f} M)")
     print(f"  multiply-adds     {info['macs']:>15,}  ({info['macs'] / 1e9:.3f} G per frame)")
     for name, part in info["parts"].items():
         print(f"    {name:<14}{part['params']:>15,} params {part['macs']:>15,} MACs")
     return 0
+
+
+def _model_file_lines(path: str, args: argparse.Namespace) -> list[str]:
+    """What a model file records, in a few lines; sets ``args``' network options (and ``args.metadata``) from it."""
+    from walkaid.modelfile import read_metadata
+    from walkaid.runtime.model import resolve_model_path
+
+    resolved = resolve_model_path(path)
+    if resolved.is_dir():
+        raise UserError(f"{path}: a folder, not a model file (walkaid export or adapt writes NAME.pt)")
+    meta = read_metadata(resolved)  # not a model file: one line naming it
+    net = meta.get("config") or {}
+    args.metadata = meta
+    args.arch, args.features, args.size = meta.get("arch", "gonet-t"), meta.get("features", "R+D+F"), int(meta["image_size"])
+    args.width, args.channels, args.latent = int(net.get("width", 64)), int(meta["channels"]), int(net.get("latent", 100))
+    pre = meta.get("preprocessing") or {}
+    view = pre.get("view")
+    thresholds = meta.get("thresholds") or {}
+    quantization = meta.get("quantization") or {}
+    lines = [f"{resolved}: {meta.get('precision', '?')}"
+             + (f" ({quantization.get('activation_bits')}-bit activations, {meta.get('quantized_engine')} engine)"
+                if quantization else ""),
+             f"  input         {args.size} x {args.size} px, {meta.get('layout', 'mono')}, "
+             + (f"a {view['fov_deg']:g}° view of the fisheye pitched {view['pitch_deg']:g}° down" if view else "the whole lens"),
+             f"  thresholds    t_enter {thresholds.get('t_enter')}, t_exit {thresholds.get('t_exit')} "
+             f"({thresholds.get('source', 'recorded')})",
+             f"  trained on    data {str(meta.get('data_fingerprint'))[:12]} (weights {str(meta.get('weights_sha256'))[:12]})"]
+    adapted = meta.get("adapted")
+    if adapted:
+        walks = ", ".join(adapted.get("walks", []))
+        lines.append(f"  adapted on    {walks}: {adapted.get('train_frames')} frames learnt, {adapted.get('held_out_frames')} "
+                     f"held out, logit offset {adapted.get('logit_offset'):+g}, from {adapted.get('from_checkpoint')}")
+    if meta.get("untrained"):
+        lines.append("  UNTRAINED: its warnings mean nothing, never walk with it")
+    return lines
