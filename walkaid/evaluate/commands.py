@@ -31,6 +31,8 @@ _SUITE_HELP = {
     "adapt": "the warnings benchmark before and after `walkaid adapt` on a guided walk of each building",
 }
 
+_NO_PLOTS = {"adapt"}  # its per-building table is its figure
+
 
 def _suite_arguments() -> dict[str, tuple[str, dict]]:
     """Every suite option: name -> (flag, add_argument keywords). Each suite's parser shows its own and
@@ -116,7 +118,7 @@ def register(subparsers) -> None:
         "evaluate",
         help="the paper's experiments (tables I-III, figures), the real-image test and the warnings benchmark",
         description="Run one evaluation suite and write OUT/results.md, OUT/results.json (every number, "
-        "the seeds, the data fingerprints and the command that regenerates them) and PNG plots.",
+        "the seeds, the data fingerprints and the command that regenerates them) and, but for adapt, PNG plots.",
         epilog="`walkaid evaluate SUITE --help` lists the suite's own options.",
     )
     arguments = {**_suite_arguments(), **_COMMON_ARGUMENTS}
@@ -127,8 +129,9 @@ def register(subparsers) -> None:
         p.add_argument(flag, dest=name, **{**kwargs, "help": argparse.SUPPRESS, "default": argparse.SUPPRESS})
     suites = p.add_subparsers(dest="suite", metavar="SUITE", required=True)
     for suite, what in _SUITE_HELP.items():
-        s = suites.add_parser(suite, help=what, description=f"walkaid evaluate {suite}: {what}. Writes OUT/results.md, "
-                              "OUT/results.json and PNG plots.")
+        plots = "" if suite in _NO_PLOTS else " and PNG plots"
+        s = suites.add_parser(suite, help=what, description=f"walkaid evaluate {suite}: {what}. Writes OUT/results.md"
+                              f"{',' if plots else ' and'} OUT/results.json{plots}.")
         reads = ("out", "threads", *_OPTIONS[suite], *_NOT_IN_COMMAND.get(suite, ()))
         for name, (flag, kwargs) in arguments.items():
             shown = _SUITE_HELP_FOR.get((suite, name), kwargs["help"]) if name in reads else argparse.SUPPRESS
