@@ -638,6 +638,16 @@ def test_frames_the_live_loop_would_not_read_are_not_learnt_as_clear_floor(tmp_p
     adapted = read_metadata(out)["adapted"]
     assert adapted["unjudged_frames"] == 30 and adapted["excluded_frames"] == 30 and adapted["excluded_by_caregiver_frames"] == 0
     assert "30 that the live loop would not read: no picture, or too small to read, 0 not certified" in capsys.readouterr().out
+    # covered after the cut: counted in the held-out part, not before it (found by a review)
+    late = tmp_path / "late"
+    late.mkdir()
+    for i in range(150):  # frames 130-139 black; the cut falls at frame 105 (the last quarter of the 140 read)
+        cv2.imwrite(str(late / f"{i:04d}.png"), np.zeros((48, 48, 3), np.uint8) if 130 <= i < 140 else
+                    rng.integers(0, 255, (48, 48, 3), dtype=np.uint8))
+    assert main(["adapt", str(late), "--model", str(tiny_checkpoint), "--out", str(tmp_path / "late.fp32.pt"),
+                 "--steps", "1", "--no-progress"]) == 0
+    assert ("Of the 150 frames, 105 were learnt from, 0 before the held-out part left out and the last 45 held out "
+            "(10 of them the live loop would not read)") in capsys.readouterr().out
     tiny = tmp_path / "tiny"
     tiny.mkdir()
     for i in range(150):

@@ -123,6 +123,7 @@ class Positives:
     before_cut_t_s: list[np.ndarray]
     holdout_walk: list[int]  # which walk (its index in the walks given) each held-out sequence is of
     before_cut_walk: list[int]
+    from_cut_frames: int = 0  # frames from each walk's cut to its end, those the live loop would not read among them
 
     def whole_walks(self, before_cut: list, holdout: list, walks: int) -> list[np.ndarray]:
         """Per walk given: its part before the cut and its held-out part joined again (``before_cut`` and
@@ -173,14 +174,15 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
         raise TooLittleToLearn(f"{', '.join(names)}: {excluded} of {frames} frames are excluded (more than "
                         f"{settings.max_excluded_fraction:.0%}: {excluded - by_spans} by --exclude{spans}): record a walk "
                         "with more clear walking, or exclude only what was in the way")
+    from_cut = 0
     for w, (x, t, k, c) in enumerate(zip(images, t_s, keep, clear)):
-        if judged is not None:
-            j = np.asarray(judged[w], bool)
-            x, t, k, c = x[j], t[j], np.asarray(k)[j], np.asarray(c)[j]
+        read = np.flatnonzero(np.asarray(judged[w], bool)) if judged is not None else np.arange(len(x))
+        x, t, k, c = x[read], t[read], np.asarray(k)[read], np.asarray(c)[read]
         idx = np.flatnonzero(k)
         cut = int(round(len(idx) * (1 - settings.holdout_fraction)))
         train.append(x[idx[:cut]])
         start = idx[cut] if cut < len(idx) else len(x)
+        from_cut += len(images[w]) - read[start] if start < len(x) else 0
         if start:
             before.append(torch.from_numpy(x[:start]).permute(0, 3, 1, 2).contiguous())
             before_clear.append(np.asarray(c[:start], bool))
@@ -200,7 +202,7 @@ def split_positives(images: list[np.ndarray], t_s: list[np.ndarray], keep: list[
                         "record a longer walk, with more of it clear")
     train_images = torch.from_numpy(np.concatenate(train)).permute(0, 3, 1, 2).contiguous()
     return Positives(train_images, holdout, holdout_t, holdout_clear, frames, frames - kept, before, before_clear, before_t,
-                     holdout_walk, before_walk)
+                     holdout_walk, before_walk, from_cut)
 
 
 def fine_tune(nets: dict[str, nn.Module], positives: torch.Tensor, settings: AdaptSettings,

@@ -156,10 +156,13 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     unjudged = summary.get("unjudged_frames", 0)
     uncertified = summary["excluded_frames"] - summary["excluded_by_caregiver_frames"] - unjudged
     train, held = summary["train_frames"], summary["held_out_frames"]
+    from_cut = summary.get("from_cut_frames", held)  # the held-out part, and the unread frames within it
+    unread_held = f" ({from_cut - held} of them the live loop would not read)" if from_cut > held else ""
     lines.append(f"adapted on {train} frames of {len(summary['walks'])} walk(s), {info['steps']} steps in {info['elapsed_s']:.0f} s"
                  + (f" (resumed at step {info['resumed_at_step']})" if info.get("resumed_at_step") else "") + ". "
-                 f"Of the {summary['frames']} frames, {train} were learnt from, {summary['frames'] - train - held} before the "
-                 f"held-out part left out and the last {held} held out; {summary['excluded_frames']} were left out in all "
+                 f"Of the {summary['frames']} frames, {train} were learnt from, {summary['frames'] - train - from_cut} before "
+                 f"the held-out part left out and the last {from_cut} held out{unread_held}; {summary['excluded_frames']} "
+                 "were left out in all "
                  f"({summary['excluded_by_caregiver_frames'] - by_spans} by --exclude, "
                  + (f"{by_spans} by the {whose} {' and '.join(summary['spans_files'])}, " if summary["spans_files"] else "")
                  + (f"{unjudged} that the live loop would not read: no picture, or too small to read, "
@@ -474,6 +477,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         "unjudged_frames": read.unjudged,
         "spans_files": sorted(set(read.spans_names)),  # hazards.csv and/or truth.csv: what left excluded_by_spans_frames out
         "train_frames": int(len(positives.train)), "held_out_frames": int(sum(len(s) for s in positives.holdout)),
+        "from_cut_frames": int(positives.from_cut_frames),
         "from_checkpoint": str(source), "settings": asdict(settings), "invgen_lambda": settings.lam,
         "fine_tune": info, **point,
     }
