@@ -87,6 +87,18 @@ def test_an_image_folder_replays(tmp_path, tiny_model):
         run_replay(folder, folder / "sub", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False,
                    force=True)
     assert not any((folder / "sub").iterdir())
+    # the reverse: the input among the outputs --force would replace (found by a review: the frames were deleted)
+    thumbs = tmp_path / "earlier" / "thumbs"
+    thumbs.mkdir(parents=True)
+    for i in range(3):
+        cv2.imwrite(str(thumbs / f"tick-{i:06d}.jpg"), np.zeros((40, 40, 3), np.uint8))
+    with pytest.raises(UserError, match="holds the input .* among the files replay writes there \\(its thumbs\\)"):
+        run_replay(thumbs, tmp_path / "earlier", WalkaidConfig(), model_path=str(tiny_model), progress=False,
+                   video=False, force=True)
+    assert len(list(thumbs.glob("tick-*.jpg"))) == 3
+    (folder / "sub" / "notes.txt").write_text("mine")  # a folder inside the input, not empty: refused for that, first
+    with pytest.raises(UserError, match="lies inside the input"):
+        run_replay(folder, folder / "sub", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
 
 
 def test_a_hazards_file_in_an_image_folder_is_refused_not_ignored(tmp_path, tiny_model, capsys):

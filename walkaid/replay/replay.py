@@ -71,6 +71,18 @@ def check_out_dir(out_dir: str | Path, force: bool = False) -> Path:
     return check_writable_dir(out)
 
 
+def check_out_apart(out_dir: str | Path, input_path: str | Path) -> None:
+    """Refuse an ``--out`` whose results would land among the input's frames (the input folder or one inside it),
+    or whose ``--force`` would remove the input (an earlier replay's ``annotated.mp4`` or ``thumbs/`` replayed again)."""
+    out, source = Path(out_dir).resolve(), Path(input_path).resolve()
+    if source.is_dir() and out.is_relative_to(source):
+        where = "is the input itself" if out == source else f"lies inside the input {input_path}"
+        raise UserError(f"--out {out_dir}: {where}; give a folder of its own for the results")
+    if source.is_relative_to(out) and source != out and source.relative_to(out).parts[0] in OUTPUTS:
+        raise UserError(f"--out {out_dir}: holds the input {input_path} among the files replay writes there (its "
+                        f"{source.relative_to(out).parts[0]}); give another folder for the results")
+
+
 def remove_earlier_outputs(out: Path) -> None:
     """``--force``: remove what an earlier replay wrote (the event log would be appended to),
     and nothing else: in ``thumbs/`` only walkaid's thumbnails, the folder only if then empty."""
@@ -256,12 +268,9 @@ def run_replay(
     partial_reason: str | None = None
     failure: BaseException | None = None
     with Signals() as signals:
+        check_out_apart(out_dir, input_path)
         out = check_out_dir(out_dir, force)  # --out, input and model are checked before anything is written
         replay_input = open_input(input_path, fps)
-        source = Path(input_path).resolve()
-        if source.is_dir() and out.resolve().is_relative_to(source):  # its report and plot would become frames of the input
-            where = "is the input itself" if out.resolve() == source else f"lies inside the input {input_path}"
-            raise UserError(f"--out {out}: {where}; give a folder of its own for the results")
         config = walk_config(config, replay_input)
         load_started = time.perf_counter()
         if model is None:
