@@ -209,20 +209,24 @@ def test_a_recording_replays_with_the_circle_it_was_recorded_through(lens, layou
 
 
 
-@pytest.mark.parametrize("lens, frame_shape, circle", [("single", (240, 320), (159.5, 119.5, 120.0)),
-                                                       ("dual-right", (240, 640), (159.5, 119.5, 120.0))])
-def test_a_recording_through_the_default_circle_records_that_circle(lens, frame_shape, circle):
+@pytest.mark.parametrize("lens, model_layout, frame_shape, circle, layout", [
+    ("single", "mono", (240, 320), (159.5, 119.5, 120.0), "mono"),
+    ("dual-right", "mono", (240, 640), (159.5, 119.5, 120.0), "stereo-sbs"),
+    ("single", "stereo-sbs", (240, 640), (159.5, 119.5, 120.0), "stereo-sbs"),  # a stereo model reads both halves
+])
+def test_a_recording_through_the_default_circle_records_that_circle(lens, model_layout, frame_shape, circle, layout):
     """Found by a walk-through: a walk recorded under the defaults said its circle was unknown, so a config
     replaying it with another fisheye.radius_px read its frames through that one, against the rule that
-    the walk's own camera wins."""
+    the walk's own camera wins. (And by a review: a stereo model's recording was recorded as one mono lens.)"""
     from walkaid.data.fisheye import camera_for_fisheye, fisheye_for_camera, lens_circle, lens_rect
     from walkaid.data.walk import CameraModel
 
     live = FisheyeConfig(lens=lens)
-    recorded, layout = camera_for_fisheye(live, frame_shape)
-    assert (recorded["cx_px"], recorded["cy_px"], recorded["radius_px"]) == circle
+    recorded, recorded_layout = camera_for_fisheye(live, frame_shape, model_layout)
+    assert (recorded["cx_px"], recorded["cy_px"], recorded["radius_px"]) == circle and recorded_layout == layout
+    read = lens if lens != "single" or layout == "mono" else "dual-left"
     replayed = fisheye_for_camera(CameraModel(**recorded), layout, FisheyeConfig(lens=lens, radius_px=100.0))
-    assert lens_circle(replayed, *lens_rect(lens, frame_shape)[2:]) == lens_circle(live, *lens_rect(lens, frame_shape)[2:])
+    assert lens_circle(replayed, *lens_rect(read, frame_shape)[2:]) == lens_circle(live, *lens_rect(read, frame_shape)[2:])
 
 
 def test_a_config_that_reads_the_lens_otherwise_than_the_model_was_trained_is_refused():

@@ -92,22 +92,27 @@ def fisheye_for_camera(camera, layout: str, base: FisheyeConfig | None = None) -
     return cfg.model_copy(update=updates)
 
 
-def camera_for_fisheye(fisheye: FisheyeConfig | None, frame_shape: tuple[int, int] | None = None) -> tuple[dict, str]:
+def camera_for_fisheye(fisheye: FisheyeConfig | None, frame_shape: tuple[int, int] | None = None,
+                       model_layout: str = "mono") -> tuple[dict, str]:
     """What a walk recorded through ``fisheye`` says of its camera: (CameraModel fields, layout).
 
     The reverse of :func:`fisheye_for_camera`: replaying the recording gives back the same
     circle, whatever config replays it. With ``frame_shape`` (H, W of the recorded frames) a
     circle the config leaves to its default is recorded as the one the frames were read through
-    (:func:`lens_circle`), else as unknown. A dual-fisheye lens records the whole side-by-side
-    frame (``stereo-sbs``); ``None`` (no settings) records an unknown circle on a mono frame.
+    (:func:`lens_circle`), else as unknown. A dual-fisheye lens, or a stereo model
+    (``model_layout`` ``stereo-sbs``: both halves), records the whole side-by-side frame
+    (``stereo-sbs``) and the circle of one half; ``None`` (no settings) records an unknown circle
+    on a mono frame.
     """
     if fisheye is None:
         return {}, "mono"
+    layout = "mono" if fisheye.lens == "single" and model_layout == "mono" else "stereo-sbs"
     cx, cy, radius = fisheye.center_x_px, fisheye.center_y_px, fisheye.radius_px
     if frame_shape is not None:
-        _, _, lens_w, lens_h = lens_rect(fisheye.lens, frame_shape)
+        lens = fisheye.lens if layout == "mono" or fisheye.lens != "single" else "dual-left"
+        _, _, lens_w, lens_h = lens_rect(lens, frame_shape)
         cx, cy, radius = lens_circle(fisheye, lens_w, lens_h)
-    return {"cx_px": cx, "cy_px": cy, "radius_px": radius}, "mono" if fisheye.lens == "single" else "stereo-sbs"
+    return {"cx_px": cx, "cy_px": cy, "radius_px": radius}, layout
 
 
 def view_to_lens(xo: np.ndarray, yo: np.ndarray, view: View) -> tuple[np.ndarray, np.ndarray]:

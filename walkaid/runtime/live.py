@@ -133,10 +133,12 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             source.open()
             observers = [EventLogger(event_log)] if event_log else []
             if record_dir:
+                from walkaid.data.fisheye import frame_layout
                 from walkaid.runtime.recording import WalkRecorder
 
                 recorder = WalkRecorder(record_dir, fps=config.rate.inference_hz, queue_frames=config.logging.record_queue_frames,
-                                        fisheye_config=config.fisheye, source=f"walkaid run {source.name}")
+                                        fisheye_config=config.fisheye, model_layout=frame_layout(model.channels),
+                                        source=f"walkaid run {source.name}")
                 observers.append(recorder)
         except OSError as exc:
             raise UserError(f"cannot write {exc.filename}: {exc.strerror} (check --record)") from None

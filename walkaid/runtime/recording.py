@@ -58,6 +58,7 @@ class WalkRecorder:
         fps: float,
         queue_frames: int = 30,
         fisheye_config=None,
+        model_layout: str = "mono",
         source: str = "walkaid run",
         image_format: str = "jpg",
     ):
@@ -67,6 +68,7 @@ class WalkRecorder:
         self.fps = fps
         self.image_format = image_format  # "jpg" (fast) or "png" (lossless)
         self.fisheye_config = fisheye_config
+        self.model_layout = model_layout  # "stereo-sbs": the model reads both halves of each frame
         self.source = source
         self.dropped_frames = 0
         self.recorded_frames = 0
@@ -144,7 +146,7 @@ class WalkRecorder:
         from walkaid.data.walk_writer import WalkWriter
 
         height, width = frame.image_bgr.shape[:2]
-        circle, layout = camera_for_fisheye(self.fisheye_config, (height, width))  # the circle as read, defaults too
+        circle, layout = camera_for_fisheye(self.fisheye_config, (height, width), self.model_layout)  # the circle as read, defaults too
         meta = WalkMeta(fps=self.fps, width_px=width, height_px=height, layout=layout, camera=CameraModel(**circle),
                         source=f"{self.source} {time.strftime('%Y-%m-%d %H:%M:%S')}")
         self._writer = WalkWriter(self.out_dir, meta, video=self.image_format)
