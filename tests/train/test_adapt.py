@@ -1,6 +1,7 @@
 """walkaid adapt: a tiny walk adapts end to end; exclusions, refusals and resume."""
 
 import json
+import math
 import re
 import shutil
 
@@ -700,6 +701,24 @@ def test_a_missed_target_is_named_with_its_figure_and_limit():
         "26.47 false alarms per 10 min of clear walking, at most 1 wanted", "29.4% of clear walking UNSAFE, at most 5% wanted"]
     assert missed_targets({"per_10min": 0.0, "clear_unsafe_fraction": 0.2}, settings) == [
         "20.0% of clear walking UNSAFE, at most 5% wanted"]  # not "the false-alarm target": there were none
+
+
+def test_a_held_out_part_without_clear_walking_is_said_so_not_printed_as_nan(tmp_path, tiny_checkpoint, walk):
+    """Found by a review: with no clear walking to count (offset 0 since the fix above), the console went on to
+    say "misses the target: nan false alarms", and that more --exclude might help."""
+    from walkaid.modelfile import read_metadata
+    from walkaid.train.adapt_commands import summary_lines
+
+    out = tmp_path / "home.fp32.pt"
+    assert main(["adapt", str(walk), "--model", str(tiny_checkpoint), "--out", str(out), "--steps", "1", "--no-progress"]) == 0
+    meta = read_metadata(out)
+    summary = {**meta["adapted"], "precision": meta["precision"], "verification": meta["verification"]}
+    summary["offset_sweep"] = [{**summary["offset_sweep"][0], "logit_offset": 0.0, "per_10min": math.nan,
+                                "clear_unsafe_fraction": math.nan}]
+    summary["logit_offset"] = 0.0
+    text = "\n".join(summary_lines(summary, adapt.AdaptSettings(), out))
+    assert "holds no clear walking to count false alarms in, so the output was not shifted" in text
+    assert "misses the target" not in text
 
 
 def test_an_adapted_model_noisier_than_before_is_said_so():

@@ -6,6 +6,7 @@ import argparse
 import hashlib
 import json
 import logging
+import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -196,7 +197,10 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
         lines.append(f"WARNING: on the held-out part the adapted model is noisier than the one it started from ({'; '.join(worse)}): "
                      "keep the model you had, or adapt again on a longer guided walk")
     missed = missed_targets(after_fa, settings)
-    if missed:
+    if math.isnan(after_fa["per_10min"]):  # held out, but none of it clear walking the count takes (2 s past a range)
+        lines.append("the held-out part holds no clear walking to count false alarms in, so the output was not shifted: "
+                     "check the model on another walk, or adapt again on a longer one with more of it clear")
+    elif missed:
         lines.append(f"the held-out part misses the target{'s' if len(missed) > 1 else ''}: {'; '.join(missed)} "
                      "(a longer guided walk, more --exclude of what was in the way, or a quieter hysteresis may help)")
     v = summary["verification"]
@@ -286,8 +290,6 @@ def _read_walks(walks: list[str], config, cfg, view, excludes: list[tuple[float,
                 use_simulator_truth: bool, fps: float | None = None) -> _WalkFrames:
     """Every walk's frames, one per tick at ``rate.inference_hz``, and which of them adapt may learn from
     (``fps``: the frame rate of image folders and videos, as ``open_input`` takes it)."""
-    import math
-
     import numpy as np
 
     from walkaid.data.annotate import speed_rule
@@ -513,8 +515,6 @@ def _operating_point(nets: dict, tuned: dict, positives, names: list[str], *, sh
     that an excluded stretch the model warned of goes unwarned. Every held-out count, and the floors
     beside it, goes through the live loop over the recorded p, as the benchmark scores it.
     """
-    import math
-
     import numpy as np
 
     from walkaid.config import SENSITIVITY_PRESETS
