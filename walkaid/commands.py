@@ -166,6 +166,7 @@ def _model_info(args: argparse.Namespace) -> int:
 
 def _model_file_lines(path: str, args: argparse.Namespace) -> list[str]:
     """What a model file records, in a few lines; sets ``args``' network options (and ``args.metadata``) from it."""
+    from walkaid.data.fisheye import View
     from walkaid.modelfile import read_metadata
     from walkaid.runtime.model import resolve_model_path
 
@@ -178,14 +179,14 @@ def _model_file_lines(path: str, args: argparse.Namespace) -> list[str]:
     args.arch, args.features, args.size = meta.get("arch", "gonet-t"), meta.get("features", "R+D+F"), int(meta["image_size"])
     args.width, args.channels, args.latent = int(net.get("width", 64)), int(meta["channels"]), int(net.get("latent", 100))
     pre = meta.get("preprocessing") or {}
-    view = pre.get("view")
+    view = pre.get("view")  # None: the whole lens
     thresholds = meta.get("thresholds") or {}
     quantization = meta.get("quantization") or {}
     lines = [f"{resolved}: {meta.get('precision', '?')}"
              + (f" ({quantization.get('activation_bits')}-bit activations, {meta.get('quantized_engine')} engine)"
                 if quantization else ""),
              f"  input         {args.size} x {args.size} px, {meta.get('layout', 'mono')}, "
-             + (f"a {view['fov_deg']:g}° view of the fisheye pitched {view['pitch_deg']:g}° down" if view else "the whole lens"),
+             + View.from_meta(view).describe(),
              f"  thresholds    t_enter {thresholds.get('t_enter')}, t_exit {thresholds.get('t_exit')} "
              f"({thresholds.get('source', 'recorded')})",
              f"  trained on    data {str(meta.get('data_fingerprint'))[:12]} (weights {str(meta.get('weights_sha256'))[:12]})"]

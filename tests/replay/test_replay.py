@@ -205,9 +205,9 @@ def test_a_walk_without_truth_is_said_to_be_unscored(tmp_path, tiny_model):
     (walk / "truth.csv").unlink()
     summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False)
     assert summary["metrics"] is None
-    assert "warnings not scored: the walk has no truth.csv, hazards.csv" in console_summary(summary, tmp_path / "out")
-    video = console_summary({**summary, "kind": "video"}, tmp_path / "out")
-    assert "warnings not scored: a video carries no truth" in video
+    assert "warnings not scored: the walk has no truth.csv or hazards.csv" in console_summary(summary, tmp_path / "out")
+    assert "warnings not scored: a video carries no truth" in console_summary({**summary, "kind": "video"}, tmp_path)
+    assert "warnings not scored: an image folder carries" in console_summary({**summary, "kind": "images"}, tmp_path)
 
 
 def test_the_replay_shows_the_ceiling_and_both_floors_beside_the_model(tmp_path, tiny_model):

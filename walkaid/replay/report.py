@@ -363,11 +363,12 @@ def console_summary(summary: dict, out_dir) -> str:
         lines += [f"  {REFERENCES[k]}: {score(references[k]['per_frame']):.3f} (accuracy {references[k]['per_frame']['accuracy']:.3f})"
                   for k in REFERENCES if k in references]
     elif summary.get("kind") == "walk":  # a tester would otherwise take the silence for a clean score
-        lines.append("warnings not scored: the walk has no truth.csv, hazards.csv or hand labels "
-                     "(a hazards.csv of start_s,end_s,what lets replay score them)")
+        lines.append("warnings not scored: the walk has no truth.csv or hazards.csv, and no hand-labelled frame was "
+                     "replayed (a hazards.csv of start_s,end_s,what lets replay score them)")
     else:
-        lines.append(f"warnings not scored: a {summary.get('kind', 'input')} carries no truth (record a walk with "
-                     "`walkaid run --record` and give it a hazards.csv to score them)")
+        what = {"video": "a video", "images": "an image folder"}.get(summary.get("kind"), "this input")
+        lines.append(f"warnings not scored: {what} carries no truth (record a walk with `walkaid run --record` and give "
+                     "it a hazards.csv to score them)")
     speed = summary.get("speed") or {}
     if speed.get("x_realtime"):
         lines.append(f"speed: {speed['x_realtime']:.1f}x real time")
