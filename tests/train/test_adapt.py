@@ -822,7 +822,7 @@ def test_a_stopped_adaptation_says_where_its_work_is_and_a_new_one_names_what_it
     assert "stopped by SIGTERM at step 1; the same command again resumes" in err and f"is in {work}: delete it" in err
     monkeypatch.setattr(STOP, "requested", False)
     assert main([*args[:-3], "--steps", "2", "--no-progress"]) == 0  # other settings: another adaptation
-    assert f"{work}: an interrupted adaptation to home.fp32.pt with other walks or settings; this one does not resume it, " \
+    assert f"{work}: an interrupted adaptation to home.fp32.pt with other walks or settings, or begun by an older walkaid; this one does not resume it, " \
            "and once this one has written home.fp32.pt that one cannot finish there" in caplog.text
     assert work.is_file()  # kept: its own command resumes it
 

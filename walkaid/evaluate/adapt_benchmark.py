@@ -44,7 +44,8 @@ FORMAT = "walkaid-adapt/1"  # results.json's format, by which `evaluate --out` k
 GUIDED_WALK_SEED_OFFSET = 500000
 # What an adapted model depends on beside its inputs: a cached one adapted by other code is not reused.
 ADAPTING_CODE = ("walkaid/train", "walkaid/replay", "walkaid/runtime", "walkaid/data", "walkaid/nets", "walkaid/export",
-                 "walkaid/checkpoint.py", "walkaid/modelfile.py", "walkaid/config.py", "walkaid/horizon.py", "walkaid/metrics.py")
+                 "walkaid/checkpoint.py", "walkaid/modelfile.py", "walkaid/config.py", "walkaid/configbase.py", "walkaid/horizon.py",
+                 "walkaid/metrics.py")
 EXCLUDE_PAD_S = 1.0
 RETRY_FACTOR = 2.0  # a refused guided walk is walked again this many times as long, once
 MIN_GUIDED_S, MAX_GUIDED_S = 60.0, 1800.0  # --guided-seconds, and the longest walk walked again

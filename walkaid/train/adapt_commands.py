@@ -461,8 +461,9 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     if earlier.is_file() and not work.exists():
         earlier.rename(work)
     for other in sorted(set(out.parent.glob(f".{checkpoint_beside(out).name}.adapt-*.pt")) - {work}):
-        log.warning("%s: an interrupted adaptation to %s with other walks or settings; this one does not resume it, "
-                    "and once this one has written %s that one cannot finish there (delete it then)", other, out.name, out.name)
+        log.warning("%s: an interrupted adaptation to %s with other walks or settings, or begun by an older walkaid; "
+                    "this one does not resume it, and once this one has written %s that one cannot finish there "
+                    "(delete it then)", other, out.name, out.name)
     out.parent.mkdir(parents=True, exist_ok=True)
     with graceful_stop():
         tuned, info = adapt.fine_tune(nets, positives.train, settings, checkpoint=work, progress=progress)
