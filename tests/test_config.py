@@ -205,6 +205,23 @@ def test_config_check_refuses_a_camera_that_does_not_exist(tmp_path):
     assert "camera.device: 'fast': no such file, folder or device" in result.stderr
 
 
+def test_run_camera_takes_the_place_of_a_config_camera_that_does_not_exist(tmp_path):
+    """Found by a walk-through: `walkaid run --camera` "overrides camera.device", yet a config naming a camera that
+    was gone was refused before the override (while --model did override a missing model.path)."""
+    from walkaid.config import ConfigError
+
+    path = tmp_path / "c.yaml"
+    path.write_text("camera:\n  device: nosuch.mp4\n  fps: 15\n")
+    with pytest.raises(ConfigError, match="nosuch.mp4"):
+        load_config(path)
+    config = load_config(path, camera_device=str(tmp_path))
+    assert config.camera.device == str(tmp_path) and config.camera.fps == 15  # the rest of the file still holds
+    with pytest.raises(ConfigError, match="camera.fps"):  # and is still checked
+        (tmp_path / "d.yaml").write_text("camera:\n  device: nosuch.mp4\n  fps: -1\n")
+        load_config(tmp_path / "d.yaml", camera_device=str(tmp_path))
+    assert load_config(None, camera_device=2).camera.device == 2
+
+
 def test_config_check_refuses_a_model_that_is_not_there(tmp_path):
     """`walkaid run` would refuse it; the caregiver hears it from the check first."""
     path = tmp_path / "c.yaml"

@@ -330,20 +330,25 @@ def _exists(path: Path) -> bool:
         return False
 
 
-def check_config_text(text: str | bytes, source: str = "<config>", config_dir: Path | None = None) -> Checked[WalkaidConfig]:
+def check_config_text(text: str | bytes, source: str = "<config>", config_dir: Path | None = None,
+                      camera_device: str | int | None = None) -> Checked[WalkaidConfig]:
     """Every problem of YAML text as a walkaid config, listed at once (a file that is no YAML: a :class:`ConfigError`).
 
     The keys' values, each section's keys against each other (where each of them is valid), and
     what must exist on this computer (the camera, the sounds folder; where that key is valid).
+    ``camera_device`` (``walkaid run --camera``) replaces the file's ``camera.device``, which is then
+    not checked: the command checks what it opens.
     """
     duplicates: list[Problem] = []  # listed with every other problem, not instead of them
     data, lines = read_yaml(text, source, WalkaidConfig, WHAT, duplicates)
     data = beside_config(data, config_dir)
+    if camera_device is not None and isinstance(data, dict) and isinstance(data.get("camera") or {}, dict):
+        data = {**data, "camera": {**(data.get("camera") or {}), "device": camera_device}}
     if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
         raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
                                    "`walkaid config default` writes one"])
     checked = check(WalkaidConfig, data, lines, source)
-    if ("camera", "device") in checked.valid:
+    if ("camera", "device") in checked.valid and camera_device is None:
         from walkaid.runtime.inputs import input_problem  # the same answer as `walkaid run`'s
 
         device = checked.valid[("camera", "device")]
@@ -363,17 +368,22 @@ def parse_config(text: str | bytes, source: str = "<config>") -> WalkaidConfig:
     return check_config_text(text, source).raise_if_any()
 
 
-def check_config(path: str | Path) -> Checked[WalkaidConfig]:
+def check_config(path: str | Path, camera_device: str | int | None = None) -> Checked[WalkaidConfig]:
     """:func:`check_config_text` of a file, ``"-"`` = standard input (a file that cannot be read: a :class:`ConfigError`)."""
     if str(path) == "-":
-        return check_config_text(sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1), "<stdin>")
+        return check_config_text(sys.stdin.buffer.read(MAX_CONFIG_BYTES + 1), "<stdin>", camera_device=camera_device)
     raw = read_config_file(path, WHAT, f"`walkaid config default > {Path(path).name}` writes one")
-    return check_config_text(raw, str(Path(path)), config_dir=Path(path).resolve().parent)  # a link: beside its target
+    return check_config_text(raw, str(Path(path)), config_dir=Path(path).resolve().parent,  # a link: beside its target
+                             camera_device=camera_device)
 
 
-def load_config(path: str | Path | None) -> WalkaidConfig:
-    """Load a config file; ``None`` gives the defaults and ``"-"`` reads standard input."""
-    return WalkaidConfig() if path is None else check_config(path).raise_if_any()
+def load_config(path: str | Path | None, camera_device: str | int | None = None) -> WalkaidConfig:
+    """Load a config file; ``None`` gives the defaults and ``"-"`` reads standard input. ``camera_device``
+    (``walkaid run --camera``) replaces the config's ``camera.device``."""
+    config = WalkaidConfig() if path is None else check_config(path, camera_device).raise_if_any()
+    if camera_device is not None:
+        config.camera.device = camera_device
+    return config
 
 
 # --------------------------------------------------------------------------- the commented default

@@ -40,11 +40,10 @@ def register(subparsers) -> None:
 def _load(args):
     from walkaid.config import load_config
 
-    config = load_config(args.config)
+    camera = None if args.camera is None else int(args.camera) if args.camera.isdigit() else args.camera
+    config = load_config(args.config, camera_device=camera)  # --camera in place of the config's: its device not checked
     if args.model:
         config.model.path = args.model
-    if args.camera is not None:
-        config.camera.device = int(args.camera) if args.camera.isdigit() else args.camera
     if args.max_ticks is not None and args.max_ticks < 1:
         from walkaid.errors import UserError
 
