@@ -276,13 +276,13 @@ def test_a_configs_circle_that_the_walks_own_camera_overrides_is_said_so(tmp_pat
     with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
         writer.add(np.zeros((32, 32, 3), np.uint8), t_s=0.0, speed_mps=1.0, yaw_rate_rps=0.0, truth=TruthRow(traversable=True))
     walk = open_input(tmp_path / "walk")
-    with caplog.at_level(logging.INFO, logger="walkaid.replay.replay"):
+    with caplog.at_level(logging.INFO, logger="walkaid.data.fisheye"):
         config = walk_config(parse_config("fisheye:\n  radius_px: 12\n  center_x_px: 15\n  lens: dual-left\n"), walk)
     assert (config.fisheye.radius_px, config.fisheye.center_x_px, config.fisheye.lens) == (15.0, 15.0, "single")
     assert ("read through the camera the walk records, not the config's fisheye.lens dual-left (the walk's: single), "
             "fisheye.radius_px 12.0 (the walk's: 15.0)") in caplog.text  # the centre the walk leaves unknown is the config's
     caplog.clear()
-    with caplog.at_level(logging.INFO, logger="walkaid.replay.replay"):
+    with caplog.at_level(logging.INFO, logger="walkaid.data.fisheye"):
         walk_config(parse_config("fisheye:\n  radius_px: 15\n"), walk)  # the same circle: no word
         # null, as `walkaid config default` writes it, is the default, not another circle (a walk-through found
         # "fisheye.radius_px None (the walk's: 15.0)")

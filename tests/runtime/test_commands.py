@@ -79,6 +79,27 @@ def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub, c
         assert w.getnframes() > 0
 
 
+def test_run_on_a_recorded_walk_reads_it_through_the_walks_own_circle(tmp_path, config, stub, caplog):
+    """Found by a walk-through: run on a walk read it through the config's circle and replay through the walk's,
+    so the same walk sounded differently in the two (0.5 px apart: the walk's 128 against the default 127.5)."""
+    import logging
+
+    from walkaid.data.walk import CameraModel, read_meta
+
+    rng = np.random.default_rng(0)
+    meta = WalkMeta(fps=3.0, width_px=64, height_px=48, camera=CameraModel(cx_px=30.0, cy_px=22.0, radius_px=20.0))
+    with WalkWriter(tmp_path / "walk", meta, video="png") as writer:
+        for i in range(3):
+            writer.add(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+    config.write_text(config.read_text() + "fisheye:\n  radius_px: 10\n")
+    with caplog.at_level(logging.INFO, logger="walkaid.data.fisheye"):
+        assert main(["run", "--config", str(config), "--model", str(stub), "--allow-untrained", "--camera",
+                     str(tmp_path / "walk"), "--record", str(tmp_path / "rec")]) == 0
+    assert "read through the camera the walk records, not the config's fisheye.radius_px 10.0 (the walk's: 20.0)" in caplog.text
+    camera = read_meta(tmp_path / "rec").camera  # recorded through the circle it was read through
+    assert (camera.cx_px, camera.cy_px, camera.radius_px) == (30.0, 22.0, 20.0)
+
+
 def test_help_explains_the_command(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["run", "--help"])

@@ -19,6 +19,7 @@ tames aliasing of thin structures at a fraction of a full ``INTER_AREA`` resize'
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -29,6 +30,8 @@ import numpy as np
 
 from walkaid.config import FisheyeConfig
 from walkaid.errors import UserError
+
+log = logging.getLogger(__name__)
 
 
 # Sample each output pixel this many times per axis (then box-average) when the circle is
@@ -90,6 +93,21 @@ def fisheye_for_camera(camera, layout: str, base: FisheyeConfig | None = None) -
     if layout == "mono":
         updates["lens"] = "single"
     return cfg.model_copy(update=updates)
+
+
+def config_for_walk(config, walk_meta, name: str):
+    """``config`` with the fisheye settings of the walk's own camera (:func:`fisheye_for_camera`), as replay and
+    ``walkaid run`` on a recorded walk read it; a lens or circle the config sets otherwise is said, once."""
+    config = config.model_copy(deep=True)
+    given = config.fisheye
+    config.fisheye = fisheye_for_camera(walk_meta.camera, walk_meta.layout, given)
+    overridden = [f"fisheye.{key} {getattr(given, key)} (the walk's: {getattr(config.fisheye, key)})"
+                  for key in ("lens", "center_x_px", "center_y_px", "radius_px")
+                  if key in given.model_fields_set and getattr(given, key) is not None  # null: the default, not a circle
+                  and getattr(given, key) != getattr(config.fisheye, key)]
+    if overridden:  # a caregiver trying another circle on a recorded walk would otherwise see no effect
+        log.info("%s: read through the camera the walk records, not the config's %s", name, ", ".join(overridden))
+    return config
 
 
 def camera_for_fisheye(fisheye: FisheyeConfig | None, frame_shape: tuple[int, int] | None = None,

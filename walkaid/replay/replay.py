@@ -213,23 +213,11 @@ def _truth_by_frame(replay_input: ReplayInput) -> dict[int, int]:
 
 
 def walk_config(config, replay_input: ReplayInput):
-    """The config with the fisheye settings of the walk's own camera (:func:`walkaid.data.fisheye.fisheye_for_camera`)."""
-    from walkaid.data.fisheye import fisheye_for_camera
+    """The config with the fisheye settings of the walk's own camera (:func:`walkaid.data.fisheye.config_for_walk`)."""
+    from walkaid.data.fisheye import config_for_walk
 
     walk = replay_input.walk
-    if walk is None:
-        return config
-    config = config.model_copy(deep=True)
-    given = config.fisheye
-    config.fisheye = fisheye_for_camera(walk.meta.camera, walk.meta.layout, given)
-    overridden = [f"fisheye.{name} {getattr(given, name)} (the walk's: {getattr(config.fisheye, name)})"
-                  for name in ("lens", "center_x_px", "center_y_px", "radius_px")
-                  if name in given.model_fields_set and getattr(given, name) is not None  # null: the default, not a circle
-                  and getattr(given, name) != getattr(config.fisheye, name)]
-    if overridden:  # a caregiver trying another circle on a recorded walk would otherwise see no effect
-        log.info("%s: read through the camera the walk records, not the config's %s", replay_input.path,
-                 ", ".join(overridden))
-    return config
+    return config if walk is None else config_for_walk(config, walk.meta, str(replay_input.path))
 
 
 def _decode_first_frame(replay_input: ReplayInput) -> None:

@@ -102,7 +102,9 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
 
     An untrained model (``walkaid export --untrained``: its p means nothing) is refused unless
     ``allow_untrained`` (plumbing tests of the loop)."""
+    from walkaid.data.fisheye import config_for_walk
     from walkaid.runtime.camera import make_source, opencv_opener
+    from walkaid.runtime.sources import WalkSource
     from walkaid.runtime.clock import SystemClock
     from walkaid.runtime.events import EventLogger
     from walkaid.runtime.loop import Loop, build_loop_parts
@@ -131,6 +133,8 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
                                 "walk with it (--allow-untrained runs it for plumbing tests only)")
             source = make_source(config.camera, clock, opener or opencv_opener)
             source.open()
+            if isinstance(source, WalkSource):  # read through the walk's own circle, as replay reads it
+                config = config_for_walk(config, source.walk.meta, str(config.camera.device))
             observers = [EventLogger(event_log)] if event_log else []
             if record_dir:
                 from walkaid.data.fisheye import frame_layout
