@@ -75,6 +75,13 @@ def test_run_on_a_recorded_walk_logs_records_and_plays(tmp_path, config, stub, c
     played = Counter(e["sound"] for e in ticks if e["sound"])
     assert events[-1]["sounds"] == {**played, "fault": played["fault"] + 1}
     assert len(open_walk(tmp_path / "rec")) == 4
+    # the fault sound at the stop is in the recording's sounds.csv too (found by a walk-through: only the event log had it)
+    import csv
+
+    with open(tmp_path / "rec" / "sounds.csv") as f:
+        rows = [r for r in csv.DictReader(f) if r["sound"]]
+    assert Counter(r["sound"] for r in rows) == events[-1]["sounds"]
+    assert rows[-1]["sound"] == "fault" and rows[-1]["frame"] == "" and rows[-1]["fault"].startswith("stopped: ")
     with wave.open(str(tmp_path / "audio.wav")) as w:
         assert w.getnframes() > 0
 

@@ -30,9 +30,9 @@ RECORDER_CLOSE_S = 3.0
 STUCK_EXIT_MIN_S = 5.0  # a signal's stop waits this long (or two watchdog periods) for a hung tick
 
 
-def _announce_fault(sink, sounds, clock, volume: float, loop=None) -> None:
+def _announce_fault(sink, sounds, clock, volume: float, loop=None, recorder=None) -> None:
     """Play the fault sound and let it finish (the aid did not start, or stopped: the wearer must hear it);
-    counted among ``loop``'s sounds, so the stop event says it was played."""
+    counted among ``loop``'s sounds, so the stop event says it was played, and in the recording's sounds.csv."""
     from walkaid.runtime.scheduler import Sound
 
     try:
@@ -40,6 +40,8 @@ def _announce_fault(sink, sounds, clock, volume: float, loop=None) -> None:
         sink.play(sounds.render(Sound.FAULT, 0.0, volume), now_s, Sound.FAULT)
         if loop is not None:
             loop.summary.sounds[Sound.FAULT.value] += 1
+        if recorder is not None:
+            recorder.note_stop_sound(now_s, f"stopped: {loop.summary.stopped_by}" if loop is not None else "stopped")
         end_s = now_s + sounds.durations_s[Sound.FAULT] + 0.1
         clock.sleep_until(end_s)
         sink.close(end_s)
@@ -171,7 +173,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         _leave_to_the_signal_thread_unless(closer.take("main"))
         if signals.received is not None:
             loop.summary.stopped_by = signal.Signals(signals.received).name
-        _announce_fault(sink, sounds, clock, config.audio.volume, loop)  # stopped: the silence that follows is not "all clear"
+        _announce_fault(sink, sounds, clock, config.audio.volume, loop, recorder)  # stopped: the silence that follows is not "all clear"
         if signals.received is not None:  # a signal during that last sound: the exit code says so, and so does the record
             loop.summary.stopped_by = signal.Signals(signals.received).name
     except (UserError, Interrupted) as exc:
@@ -183,7 +185,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         if event_log:
             event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
         if sink is not None:  # the wearer hears that it did not start (or stopped), whatever the reason
-            _announce_fault(sink, sounds, clock, config.audio.volume, loop)
+            _announce_fault(sink, sounds, clock, config.audio.volume, loop, recorder)
         raise
     except Exception as exc:  # a defect: the aid stops, and the wearer must hear that it did
         _leave_to_the_signal_thread_unless(closer.take("main"))
@@ -192,7 +194,7 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         if event_log:
             event_log.write({"event": "crashed", "t_s": clock.now(), "reason": f"{type(exc).__name__}: {exc}"})
         if sink is not None:
-            _announce_fault(sink, sounds, clock, config.audio.volume, loop)
+            _announce_fault(sink, sounds, clock, config.audio.volume, loop, recorder)
         raise
     finally:
         _leave_to_the_signal_thread_unless(closer.take("main"))
@@ -235,7 +237,7 @@ def _close_down_stuck(signum, loop, sounds, config, signals, recorder, sink, eve
         return False
     signals.ignore_further()  # Ctrl-C pressed again and again must not cut the close-down short
     loop.summary.stopped_by = f"{signal.Signals(signum).name}: a tick hung, exited without it"
-    _announce_fault(sink, sounds, clock, config.audio.volume, loop)
+    _announce_fault(sink, sounds, clock, config.audio.volume, loop, recorder)
     _shut_down(signals, None, recorder, sink, event_log, loop, clock)
     return True
 

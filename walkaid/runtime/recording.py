@@ -25,6 +25,7 @@ import os
 import queue
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from walkaid.errors import UserError
@@ -35,6 +36,20 @@ log = logging.getLogger(__name__)
 
 SOUNDS_FILE = "sounds.csv"
 SOUNDS_COLUMNS = ("frame", "t_s", "state", "p", "sound", "pan", "fault")
+
+
+@dataclass(frozen=True)
+class _StopSound:
+    """The fault sound played as the run stops, shaped as a tick's record for :meth:`WalkRecorder._write`."""
+
+    t_s: float
+    fault: str
+    frame: None = None
+    capture_time_s: None = None
+    state: str = ""
+    p: None = None
+    sound: str = "fault"
+    pan: float = 0.0
 _STOP = object()
 
 
@@ -82,6 +97,10 @@ class WalkRecorder:
         self._thread.start()
 
     # -- the loop's side (never blocks)
+
+    def note_stop_sound(self, t_s: float, why: str) -> None:
+        """The fault sound the run plays as it stops, after its last tick (loop time ``t_s``): a row of sounds.csv too."""
+        self(_StopSound(t_s=t_s, fault=why))
 
     def __call__(self, record) -> None:
         if self.stopped_reason is not None or (record.frame is None and record.sound is None):
