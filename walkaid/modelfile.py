@@ -34,6 +34,8 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if path.is_dir():
         raise UserError(f"{path}: a folder, not a model file (give the .pt file `walkaid export` wrote)")
+    if path.exists() and not path.is_file():  # a device, a pipe: nothing a model was written to
+        raise UserError(f"{path}: not a regular file, so no model file (give the .pt file `walkaid export` wrote)")
     if not path.is_file():
         from walkaid.resources import override_note
 

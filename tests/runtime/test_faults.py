@@ -324,8 +324,10 @@ def test_a_signal_during_a_blocked_start_up_ends_it(tmp_path, stub, signal_name,
             process.kill()
     assert got == code, stderr[-2000:]
     assert "Traceback" not in stderr and f"walkaid: interrupted ({signal_name})" in stderr
-    assert events_of(tmp_path)[-1] == {"event": "start_failed", "t_s": events_of(tmp_path)[-1]["t_s"],
-                                       "reason": f"interrupted ({signal_name})"}
+    last = events_of(tmp_path)[-1]
+    assert last == {"event": "start_failed", "t_s": last["t_s"], "wall_time": last["wall_time"],
+                    "reason": f"interrupted ({signal_name})"}
+    assert abs(last["wall_time"] - time.time()) < 600  # Unix time, to find it (found by a walk-through: none)
     assert ends_with_the_fault_sound(tmp_path / "audio.wav")  # the aid stopped: the wearer hears it (it was silent)
 
 

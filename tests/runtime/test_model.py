@@ -50,6 +50,14 @@ def test_missing_file_is_one_line(tmp_path):
     assert "walkaid export" in one_line_error(tmp_path / "nope.pt")
 
 
+def test_a_device_or_pipe_is_named_no_regular_file_not_a_missing_one(tmp_path):
+    """Found by a walk-through: --model /dev/zero said "no such model file"."""
+    import os
+
+    os.mkfifo(tmp_path / "pipe.pt")
+    assert "not a regular file" in one_line_error(tmp_path / "pipe.pt")
+
+
 def test_not_torchscript_is_one_line(tmp_path):
     path = tmp_path / "junk.pt"
     path.write_bytes(b"definitely not a model")

@@ -93,8 +93,9 @@ def _open_audio(config, clock, event_log):
     except AudioError as exc:
         if config.audio.backend == "recording":
             raise UserError(f"audio.backend {config.audio.backend}: {exc}") from None
-        raise UserError(f"{exc}: the aid would be silent, so it does not start (install libportaudio2, check the "
-                        "sound card and audio.device; audio.backend: recording only writes a WAV file, for tests)") from None
+        # (a missing libportaudio2 is named in exc itself, by the sounddevice backend)
+        raise UserError(f"{exc}: the aid would be silent, so it does not start (check the sound card and "
+                        "audio.device; audio.backend: recording only writes a WAV file, for tests)") from None
 
 
 def run_live(config, record_dir: str | None = None, max_ticks: int | None = None, clock=None, opener=None,
@@ -183,7 +184,8 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
             loop.summary.stopped_by = (signal.Signals(signals.received).name if signals.received is not None
                                        else "SIGINT" if isinstance(exc, Interrupted) else f"error: {exc}")
         if event_log:
-            event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(), "reason": str(exc)})
+            event_log.write({"event": "stopped" if loop else "start_failed", "t_s": clock.now(),
+                             "wall_time": round(time.time(), 3), "reason": str(exc)})
         if sink is not None:  # the wearer hears that it did not start (or stopped), whatever the reason
             _announce_fault(sink, sounds, clock, config.audio.volume, loop, recorder)
         raise
@@ -192,7 +194,8 @@ def run_live(config, record_dir: str | None = None, max_ticks: int | None = None
         if loop is not None:
             loop.summary.stopped_by = f"crashed: {type(exc).__name__}: {exc}"
         if event_log:
-            event_log.write({"event": "crashed", "t_s": clock.now(), "reason": f"{type(exc).__name__}: {exc}"})
+            event_log.write({"event": "crashed", "t_s": clock.now(), "wall_time": round(time.time(), 3),
+                             "reason": f"{type(exc).__name__}: {exc}"})
         if sink is not None:
             _announce_fault(sink, sounds, clock, config.audio.volume, loop, recorder)
         raise
