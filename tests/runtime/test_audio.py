@@ -380,6 +380,22 @@ def test_a_player_command_that_fails_is_refused_at_open(monkeypatch, tmp_path):
         CommandSink(RATE)
 
 
+def test_a_player_commands_sound_files_go_with_it_even_unclosed(monkeypatch, tmp_path):
+    """Found by a walk-through: a close cut short (Ctrl-C pressed again) left /tmp/walkaid-sound-* folders behind."""
+    import gc
+
+    bin_dir, _ = fake_player(tmp_path, "pw-play")
+    monkeypatch.setenv("PATH", str(bin_dir))
+    closed = CommandSink(RATE)
+    assert closed._dir.is_dir()
+    closed.close()
+    dropped = CommandSink(RATE)
+    folders = [closed._dir, dropped._dir]
+    del dropped  # never closed
+    gc.collect()
+    assert not any(f.exists() for f in folders)
+
+
 def test_a_player_command_that_hangs_is_a_failure(monkeypatch, tmp_path):
     """Found by an audit: aplay waiting for a device another program holds heard nothing, and no fault was raised."""
     bin_dir, _ = fake_player(tmp_path, "pw-play")

@@ -34,6 +34,7 @@ import tempfile
 import threading
 import time
 import wave
+import weakref
 from pathlib import Path
 from typing import Callable, Protocol, Sequence
 
@@ -221,6 +222,8 @@ class CommandSink:
         self.name = f"command {Path(found[0]).name}"
         self._rate = sample_rate_hz
         self._dir = Path(tempfile.mkdtemp(prefix="walkaid-sound-"))
+        # removed at close, or at the latest when the process ends (a close cut short by a second Ctrl-C)
+        self._remove_dir = weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
         self._files = itertools.cycle([self._dir / "a.wav", self._dir / "b.wav"])
         self._process: subprocess.Popen | None = None
         self._stopped_by_us = False
@@ -287,7 +290,7 @@ class CommandSink:
 
     def close(self, at_s: float | None = None) -> None:
         self._stop_current()
-        shutil.rmtree(self._dir, ignore_errors=True)
+        self._remove_dir()
 
 
 def default_recording_path() -> Path:
