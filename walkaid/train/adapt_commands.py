@@ -114,14 +114,16 @@ def _check_checkpoint_matches(model: str, checkpoint: Path, metadata: dict | Non
                     "that checkpoint (models/gonet-t.fp32.pt for the shipped one)")
 
 
-def check_adaptable(model: str) -> None:
-    """Refuse, in one line, a model adapt cannot fine-tune (an exported file without its checkpoint beside it, or
-    with another model's): ``walkaid evaluate adapt`` asks before minutes of simulation."""
+def check_adaptable(model: str) -> tuple[Path, dict | None, dict, dict]:
+    """What adapt fine-tunes ``model`` from: (checkpoint, the model file's metadata, its payload, nets); a model it
+    cannot fine-tune (an exported file without its checkpoint beside it, or with another model's) is refused in
+    one line. ``walkaid evaluate adapt`` asks before minutes of simulation."""
     from walkaid.export.script import load_gonet_t
 
     source, metadata = _source(model)
     payload, nets = load_gonet_t(source)
     _check_checkpoint_matches(model, source, metadata, payload, nets)
+    return source, metadata, payload, nets
 
 
 def _adapt(args: argparse.Namespace) -> int:
@@ -418,7 +420,6 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
     from walkaid.config import load_config
     from walkaid.data.fisheye import View
     from walkaid.errors import UserError
-    from walkaid.export.script import load_gonet_t
     from walkaid.outdir import NoSpaceError, require_new_file
     from walkaid.replay.inputs import refuse_repeated_walks
     from walkaid.train import adapt
@@ -432,9 +433,7 @@ def adapt_model(walks: list[str], model: str, out: Path, *, excludes: list[tuple
         raise UserError(f"--out {out}: its checkpoint {checkpoint_beside(out)} already exists "
                         "(adapt never overwrites a checkpoint; choose a new name)")
     config = load_config(config_path)
-    source, metadata = _source(model)
-    payload, nets = load_gonet_t(source)
-    _check_checkpoint_matches(model, source, metadata, payload, nets)
+    source, metadata, payload, nets = check_adaptable(model)
     preprocessing = (metadata or {}).get("preprocessing") or payload.get("preprocessing")
     if preprocessing:  # the model file's (or an adapted checkpoint's) word on the view overrides the checkpoint's
         payload = {**payload, "view": preprocessing.get("view")}
