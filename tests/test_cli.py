@@ -296,3 +296,17 @@ def test_a_signal_while_the_commands_load_is_one_line_and_its_exit_code(monkeypa
         signal.signal(signal.SIGINT, previous_int)
     assert capsys.readouterr().err.strip().splitlines() == [line]
     assert signal.getsignal(signal.SIGTERM) is before  # main leaves the handler as it found it
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_process_ends_changes_neither_its_output_nor_its_exit_code(signum):
+    """Found by the wearer walk-through: Ctrl-C or SIGTERM that landed after the command had finished (the
+    interpreter shutting down) killed the process by that signal, or printed a KeyboardInterrupt traceback."""
+    script = (f"import atexit, os, walkaid.cli\n"
+              f"walkaid.cli.main = lambda argv=None: 3  # a command that finished with its exit code\n"
+              f"atexit.register(lambda: os.kill(os.getpid(), {int(signum)}))  # runs as the interpreter shuts down\n"
+              f"walkaid.cli.entry()\n")
+    # as in a terminal: SIGINT not ignored, whatever the shell that started the suite did
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert (result.returncode, result.stderr) == (3, "")

@@ -1,3 +1,3 @@
-from walkaid.cli import main
+from walkaid.cli import entry
 
-raise SystemExit(main())
+entry()

@@ -111,6 +111,21 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def entry() -> None:
+    """The ``walkaid`` console script and ``python -m walkaid``: :func:`main`, then the exit. Once the
+    command has finished, its outputs are written and its exit code decided, so a Ctrl-C or SIGTERM
+    while the interpreter shuts down (torch takes a moment) changes neither: it is ignored, rather
+    than killing the process by that signal or printing a KeyboardInterrupt traceback. (Only here:
+    ``oneshot`` runs :func:`main` for each of its steps, and must stay interruptible between them.)"""
+    from walkaid.runtime.signals import catch
+
+    code = main()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            catch(sig, signal.SIG_IGN)
+    sys.exit(code)
+
+
 def _sigterm_raises():
     """SIGTERM raises Interrupted, as Ctrl-C raises KeyboardInterrupt, until main returns (a command
     may install its own handling meanwhile: walkaid.runtime.signals); the previous handler, or None
