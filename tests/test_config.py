@@ -5,7 +5,7 @@ import sys
 import pytest
 import yaml
 
-from walkaid.config import SENSITIVITY_PRESETS, ConfigError, WalkaidConfig, default_config_text, load_config, parse_config
+from walkaid.config import SENSITIVITY_PRESETS, ConfigError, HysteresisConfig, WalkaidConfig, default_config_text, load_config, parse_config
 
 
 def test_default_config_round_trips():
@@ -418,6 +418,25 @@ def test_a_key_given_twice_is_listed_beside_the_other_problems(tmp_path):
     assert len(err.value.problems) == 2, err.value.problems
     assert err.value.problems[0] == f"{path}:3: camera: duplicate key (first given at line 1); give each section once: put its keys together under one, or replace the old section with the one pasted in"
     assert err.value.problems[1].startswith(f"{path}:6: audio.volume: 7 is not allowed")
+
+
+def test_the_value_a_key_given_twice_replaced_is_checked_too_at_its_own_line(tmp_path):
+    """Found by the caregiver walk-through: `t_enter: 5` then `t_enter: 0.4` said only "duplicate key";
+    deleting the later line, as a caregiver might, then met the range error in a second round."""
+    path = tmp_path / "c.yaml"
+    path.write_text("hysteresis:\n  t_enter: 5\n  t_enter: 0.4\n  t_enter: 0.3\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.problems == [
+        f"{path}:2: hysteresis.t_enter: 5 is not allowed: Input should be less than 1 "
+        f"({HysteresisConfig.model_fields['t_enter'].description}) "
+        "(line 3 gives the key again)",
+        f"{path}:3: hysteresis.t_enter: duplicate key (first given at line 2); give each key once",
+        f"{path}:4: hysteresis.t_enter: duplicate key (first given at line 2); give each key once"]
+    path.write_text("hysteresis:\n  t_enter: 0.4\n  t_enter: 0.3\n")  # a valid value replaced: only the duplicate
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.problems == [f"{path}:3: hysteresis.t_enter: duplicate key (first given at line 2); give each key once"]
 
 
 def test_a_section_given_twice_is_checked_at_the_lines_of_the_one_that_counts(tmp_path):

@@ -22,6 +22,13 @@ def test_training_configs_are_strict_and_refuse_duplicates_and_aliases():
         assert needle in str(err.value), (text, str(err.value))
 
 
+def test_a_training_config_key_given_twice_has_the_value_it_replaced_checked():
+    with pytest.raises(ConfigError) as err:
+        parse_train_config("gan:\n  epochs: -3\n  epochs: 2\n", "t.yaml")
+    assert [line.split(": ", 2)[:2] for line in err.value.problems] == [["t.yaml:2", "gan.epochs"], ["t.yaml:3", "gan.epochs"]]
+    assert "-3 is not allowed" in err.value.problems[0] and "(line 3 gives the key again)" in err.value.problems[0]
+
+
 def test_an_exponent_is_a_number_and_a_missing_file_says_how_to_make_one(tmp_path):
     assert parse_train_config("gan:\n  lr: 2e-4\n", "t.yaml").gan.lr == 2e-4
     with pytest.raises(ConfigError, match=r"no such config file \(a preset: .*--print-preset cpu > none.yaml"):

@@ -22,7 +22,8 @@ from typing import Any, Literal
 
 from pydantic import Field
 
-from walkaid.configbase import MAX_CONFIG_BYTES, Checked, ConfigError, Problem, Section, check, commented_yaml, read_config_file, read_yaml
+from walkaid.configbase import (MAX_CONFIG_BYTES, Checked, ConfigError, Problem, Section, check, commented_yaml, read_config_file,
+                                read_yaml, replaced_value_problems)
 
 # Below this master volume the fault sound may go unheard, so the config is refused.
 MIN_VOLUME = 0.2
@@ -359,7 +360,7 @@ def check_config_text(text: str | bytes, source: str = "<config>", config_dir: P
     if sounds is not None and not os.path.isdir(sounds):  # its files: walkaid.runtime.sounds.check_sounds_dir
         checked.add(("audio", "sounds_dir"), f"{sounds!r}: no such folder (a folder of the warning WAV files, see "
                                              "sounds/README.md; null = the sounds shipped with walkaid)")
-    checked.add_problems(duplicates)
+    checked.add_problems(duplicates + replaced_value_problems(WalkaidConfig, data, lines, duplicates))
     return checked
 
 

@@ -7,7 +7,8 @@ a person can act on, and one commented-YAML writer.
   every number is finite.
 - :func:`read_yaml` reads the text: at most :data:`MAX_CONFIG_BYTES`, UTF-8, no YAML aliases
   (an alias bomb expands exponentially), no key given twice (a second section would silently
-  replace the first); it returns the data and the line of every key. ``2e-4`` is a number, as
+  replace the first; a key's replaced value is checked too, :func:`replaced_value_problems`); it returns
+  the data and the line of every key. ``2e-4`` is a number, as
   in YAML 1.2 (PyYAML alone reads it as a string).
 - :func:`validate` turns pydantic's errors into :class:`ConfigError` lines
   ``file:line: key.path: bad value is not allowed: what is wrong (the key's description)``;
@@ -22,6 +23,8 @@ a person can act on, and one commented-YAML writer.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import re
 from pathlib import Path
 from dataclasses import dataclass, field
@@ -89,6 +92,17 @@ class Problem:
         return f"{source}:{self.line}: {self.text}" if self.line else f"{source}: {self.text}"
 
 
+@dataclass(frozen=True)
+class Duplicate(Problem):
+    """A key given twice: the later value counts, as YAML has it. For a key of a section (not a section),
+    the value it replaced and that value's line, so that what is wrong with it is listed too
+    (:func:`replaced_value_problems`): a caregiver who deletes the later line then meets no new error."""
+
+    path: tuple = ()
+    replaced_line: int | None = None
+    replaced: Any = field(default=None, compare=False, repr=False)  # a YAML node while reading, then its value
+
+
 def in_file_order(problems: list[Problem], source: str) -> list[str]:
     """The lines a person reads, in the order of the lines they are about (the whole file's first)."""
     return [problem.at(source) for problem in sorted(problems, key=lambda problem: problem.line or 0)]
@@ -142,6 +156,7 @@ def _line_index(node: yaml.Node, source: str, duplicates: list[Problem] | None =
         current, path = stack.pop()
         if isinstance(current, yaml.MappingNode):
             first_line: dict[Any, int] = {}
+            given_before: dict[Any, tuple[int, yaml.Node]] = {}  # the latest line and value of each key so far
             last_value = {key_node.value: value_node for key_node, value_node in current.value
                           if isinstance(key_node, yaml.ScalarNode)}  # a key given twice: YAML keeps the later value
             for key_node, value_node in current.value:
@@ -153,12 +168,15 @@ def _line_index(node: yaml.Node, source: str, duplicates: list[Problem] | None =
                 if key_node.value in first_line:
                     again = ("give each section once: put its keys together under one, or replace the old section "
                              "with the one pasted in" if len(key_path) == 1 else "give each key once")
-                    problem = Problem(line, f"{_key_name(key_path)}: duplicate key (first given at line "
-                                            f"{first_line[key_node.value]}); {again}")
+                    text = f"{_key_name(key_path)}: duplicate key (first given at line {first_line[key_node.value]}); {again}"
                     if duplicates is None:
-                        raise ConfigError(source, [problem.at(source)])
-                    duplicates.append(problem)
+                        raise ConfigError(source, [f"{source}:{line}: {text}"])
+                    replaced_line, replaced = given_before[key_node.value]
+                    if len(key_path) < 2 or isinstance(replaced, yaml.MappingNode):  # a section: its keys come with it
+                        replaced_line, replaced = None, None
+                    duplicates.append(Duplicate(line, text, key_path, replaced_line, replaced))
                 first_line.setdefault(key_node.value, line)
+                given_before[key_node.value] = (line, value_node)
                 if value_node is last_value[key_node.value]:  # the lines of the value that counts
                     out[key_path] = line
                     stack.append((value_node, key_path))
@@ -213,6 +231,9 @@ def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what
             node = loader.get_single_node()
             lines = _line_index(node, source, duplicates) if node is not None else {}
             data = loader.construct_document(node) if node is not None else None
+            for i, problem in enumerate(duplicates or []):  # the values YAML dropped, as values
+                if isinstance(problem, Duplicate) and isinstance(problem.replaced, yaml.Node):
+                    duplicates[i] = dataclasses.replace(problem, replaced=loader.construct_object(problem.replaced, deep=True))
         finally:
             loader.dispose()
     except yaml.YAMLError as exc:
@@ -400,6 +421,29 @@ def check(root: type[Model], data: dict, lines: dict[tuple, int], source: str) -
             notes.append(Problem(_line_of((name,), lines), f"{name}: whether its keys agree with each other is checked once "
                                                            "its errors above are fixed"))
     return Checked(source, lines, None, problems, notes, _valid_values(root, data, bad))
+
+
+def replaced_value_problems(root: type[BaseModel], data: dict, lines: dict[tuple, int],
+                            duplicates: list[Problem]) -> list[Problem]:
+    """What is wrong with each value a key given twice replaced (:class:`Duplicate`), at that value's line:
+    YAML drops it, but the person who wrote it may delete the later line instead."""
+    out: list[Problem] = []
+    for duplicate in duplicates:
+        if not isinstance(duplicate, Duplicate) or duplicate.replaced_line is None:
+            continue
+        *sections, key = duplicate.path
+        trial = copy.deepcopy(data)
+        owner = trial
+        for name in sections:
+            owner = owner.get(name) if isinstance(owner, dict) else None
+        if not isinstance(owner, dict):
+            continue
+        owner[key] = duplicate.replaced
+        prefix = f"{_key_name(duplicate.path)}: "
+        checked = check(root, trial, {**lines, duplicate.path: duplicate.replaced_line}, "<replaced>")
+        out += [Problem(duplicate.replaced_line, f"{problem.text} (line {duplicate.line} gives the key again)")
+                for problem in checked.problems if problem.text.startswith(prefix) and " is not allowed: " in problem.text]
+    return out
 
 
 def _is_section(root: type[BaseModel], name: str) -> bool:

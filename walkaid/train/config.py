@@ -16,7 +16,7 @@ from typing import Any, Literal
 from pydantic import Field, field_validator
 
 from walkaid.configbase import (ConfigError, Problem, check, commented_yaml, empty_sections_as_defaults, in_file_order,
-                                read_config_file, read_yaml, validate)
+                                read_config_file, read_yaml, replaced_value_problems, validate)
 from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
 
@@ -273,7 +273,7 @@ def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
             raise ConfigError(source, in_file_order([problem, *duplicates], source))
         data = _merge(PRESETS[str(base)], data)
     checked = check(TrainConfig, data, lines, source)
-    checked.add_problems(duplicates)
+    checked.add_problems(duplicates + replaced_value_problems(TrainConfig, data, lines, duplicates))
     return checked.raise_if_any()
 
 
