@@ -25,7 +25,9 @@ The walking corridor is ``CORRIDOR_WIDTH_M`` = 0.8 m wide (shoulders 0.6 m plus 
 the walker's heading. Per-frame scores leave out frames whose nearest obstacle in the corridor
 lies within ``AMBIGUOUS_BAND_M`` of the horizon: there, a step either way changes the label.
 *Clear walking* is time when nothing has been in the corridor within ``HORIZON_M +
-CLEAR_MARGIN_M`` for ``CLEAR_GRACE_S``: an alarm there is false by any reading.
+CLEAR_MARGIN_M`` for ``CLEAR_GRACE_S`` (or for as long as the hysteresis scored takes to say all-clear
+once the way is clear, when that is longer: ``walkaid.replay.metrics.definitions_for``): an alarm
+there is false by any reading.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ from walkaid.config import SENSITIVITY_PRESETS
 from walkaid.errors import UserError
 from walkaid.horizon import HORIZON_M
 from walkaid.replay.metrics import (
-    Definitions, blocked_bands, clear_walking, combine, distance_bands, evaluate, find_encounters,
+    Definitions, blocked_bands, clear_walking, combine, definitions_for, distance_bands, evaluate, find_encounters,
 )
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 
@@ -144,6 +144,38 @@ def test_the_truth_scores_perfectly_and_the_trivial_policies_score_as_they_shoul
     assert always["clear_time_unsafe_fraction"] == pytest.approx(1.0)
     never = score(through_hysteresis(np.ones(N)), truth, p=np.ones(N))
     assert never["hazards_warned"] == 0
+
+
+@pytest.mark.parametrize("dwell_exit_s", [0.0, 1.0, 1.8, 2.0, 5.0, 10.0])
+def test_the_truth_raises_no_false_alarm_whatever_the_exit_dwell(truth, dwell_exit_s):
+    """Found by a review: with dwell_exit_s 2.0 (one of tune's settings) the truth's own alarm outlasted the 2 s
+    before clear walking began, and the oracle scored 47 false alarms per 10 min (always UNSAFE: 70)."""
+    settings = HysteresisSettings(0.45, 0.6, 0.6, dwell_exit_s)
+    d = definitions_for(dwell_exit_s, FPS)
+    t = np.arange(N) / FPS
+
+    def through(p: np.ndarray) -> dict:
+        h = Hysteresis(settings)
+        unsafe = np.array([h.update(float(v), i / FPS).value == "UNSAFE" for i, v in enumerate(p)])
+        return evaluate(t_s=t, frame=np.arange(N), p=p, unsafe=unsafe, truth=truth, definitions=d)
+
+    oracle = through(truth["traversable"].astype(float))
+    assert (oracle["false_alarms"], oracle["clear_time_unsafe_fraction"], oracle["warned_fraction"]) == (0, 0.0, 1.0)
+    always = through(np.zeros(N))
+    assert always["false_alarms"] >= 1 and always["clear_time_unsafe_fraction"] == 1.0  # there is clear walking to count
+    assert d.clear_grace_s == max(Definitions().clear_grace_s, dwell_exit_s + 2 / FPS)
+
+
+def test_the_references_of_replay_and_tune_use_the_exit_dwell_being_scored(truth):
+    from walkaid.config import WalkaidConfig
+    from walkaid.replay.recorded import Trace, recorded_parts, reference_rows
+
+    config = WalkaidConfig()
+    frames = np.arange(N)
+    trace = Trace("scripted", frames, frames / FPS, np.full(N, 0.9), truth, 0.0)
+    rows = reference_rows(trace, config, HysteresisSettings(0.45, 0.6, 0.6, 2.0), recorded_parts(config))
+    assert rows["oracle"]["false_alarms"] == 0 and rows["always_unsafe"]["false_alarms"] >= 1
+    assert rows["oracle"]["definitions"]["clear_grace_s"] == pytest.approx(2.0 + 2 / FPS)
 
 
 def test_a_missed_hazard_says_whether_the_model_never_saw_it_saw_it_late_or_let_it_go(truth):

@@ -89,7 +89,7 @@ def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     """Simulate (or reuse) one walk, replay it with the model, score all four rows (runs in a worker)."""
     from walkaid.config import load_config
     from walkaid.data.walk import open_walk
-    from walkaid.replay.metrics import evaluate
+    from walkaid.replay.metrics import definitions_for, evaluate
     from walkaid.replay.recorded import recorded_parts, reference_rows, simulate_ticks
     from walkaid.replay.tune import record_trace
     from walkaid.runtime.model import load_model
@@ -107,7 +107,8 @@ def score_walk(job: tuple[WalkSpec, str, str | None]) -> dict:
     settings = parts["hysteresis"].settings
     result = {"seed": spec.seed, "building": walk.meta.building, "walk": str(path), "model_file": model_path}
     # Every row sees the frames the model's loop saw, at the ticks it saw them.
-    result["model"] = evaluate(truth=walk.truth, **simulate_ticks(trace, config, settings, parts))
+    result["model"] = evaluate(truth=walk.truth, definitions=definitions_for(settings.dwell_exit_s, config.rate.inference_hz),
+                               **simulate_ticks(trace, config, settings, parts))
     return {**result, **reference_rows(trace, config, settings, parts)}
 
 
@@ -233,7 +234,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
                  camera_height_m: float = 1.0, config_path: str | None = None, jobs: int | None = None) -> Path:
     """Run the benchmark and write ``results.json``, ``results.md`` and ``results.png`` in ``out_dir``."""
     from walkaid.config import load_config
-    from walkaid.replay.metrics import Definitions, combine
+    from walkaid.replay.metrics import combine, definitions_for
     from walkaid.runtime.model import load_model, resolve_model_path
 
     check_walk(walk_duration_s, camera_height_m)
@@ -252,7 +253,7 @@ def run_warnings(model_path: str | None, out_dir: str | Path, *, command: str, s
     results = {
         "format": FORMAT, "command": command, "model_file": model_file, "seeds": seeds, "seconds": walk_duration_s,
         "camera_height_m": camera_height_m, "hysteresis": asdict(HysteresisSettings.from_config(config.hysteresis)),
-        "definitions": asdict(Definitions()),
+        "definitions": asdict(definitions_for(config.hysteresis.resolved()["dwell_exit_s"], config.rate.inference_hz)),
         **{row: combine([w[row] for w in per_walk]) for row in ROWS},
         "per_building": {str(w["seed"]): {"building": w["building"], **{row: {k: w[row][k] for k in KEYS + ("per_type",)}
                                                                          for row in ROWS}} for w in per_walk},

@@ -25,7 +25,9 @@ exactly these definitions:
 - **walls** (``hazard_type`` ``dead_end``: a wall met head-on) are scored apart from hazards
   (objects, people, glass, drop-offs).
 - **clear walking**: a tick at which nothing has been in the corridor within ``horizon_m +
-  clear_margin_m`` for the last ``clear_grace_s`` (2 s). A **false alarm** is an unbroken
+  clear_margin_m`` for the last ``clear_grace_s``: 2 s, or longer where the hysteresis being scored
+  holds an alarm longer than that after the way clears (:func:`definitions_for`: its exit dwell and
+  two ticks), so that the truth never raises a false alarm. A **false alarm** is an unbroken
   spell of UNSAFE during clear walking, however the alarm began: an onset during clear walking,
   or an alarm still sounding when clear walking begins (the wearer hears it all the same). So an
   alarm that never stops raises one per stretch of clear walking, not none, and one that stops
@@ -93,6 +95,14 @@ class Definitions:
     clear_margin_m: float = CLEAR_MARGIN_M
     clear_grace_s: float = CLEAR_GRACE_S
     ambiguous_band_m: float = AMBIGUOUS_BAND_M
+
+
+def definitions_for(dwell_exit_s: float, inference_hz: float) -> Definitions:
+    """The definitions for an aid whose hysteresis ends an alarm once p has stayed high for ``dwell_exit_s``,
+    judged at ``inference_hz``: clear walking begins no sooner than the truth itself, through that hysteresis,
+    says all-clear (up to two ticks more than the dwell after the way clears: one to see it, one to reach the
+    dwell), so the oracle never raises a false alarm. At the presets' 1 s and 3 Hz: the usual 2 s."""
+    return Definitions(clear_grace_s=max(CLEAR_GRACE_S, dwell_exit_s + 2.0 / inference_hz))
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from walkaid.errors import UserError
-from walkaid.replay.metrics import evaluate
+from walkaid.replay.metrics import definitions_for, evaluate
 from walkaid.runtime.hysteresis import Hysteresis, HysteresisSettings
 from walkaid.runtime.sources import PacedSource, TimedImage
 
@@ -152,5 +152,6 @@ def reference_rows(trace: Trace, config, settings: HysteresisSettings, parts: di
     for name, p_by_frame in rows.items():
         p = np.array([q if q in HELD_P.values() else p_by_frame[int(f)] for f, q in zip(trace.frame, trace.p)])
         row = Trace(trace.name, trace.frame, trace.source_t_s, p, trace.truth, trace.first_t_s)
-        out[name] = evaluate(truth=trace.truth, **simulate_ticks(row, config, settings, parts))
+        out[name] = evaluate(truth=trace.truth, definitions=definitions_for(settings.dwell_exit_s, config.rate.inference_hz),
+                             **simulate_ticks(row, config, settings, parts))
     return out

@@ -372,7 +372,7 @@ def _finish_outputs(out: Path, summary: dict[str, Any], timeline: Timeline, repl
 
 def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Timeline,
              partial_reason: str | None, out: Path) -> dict[str, Any]:
-    from walkaid.replay.metrics import evaluate
+    from walkaid.replay.metrics import definitions_for, evaluate
     from walkaid.replay.recorded import Trace, recorded_parts, reference_rows
     from walkaid.runtime.hysteresis import HysteresisSettings
 
@@ -398,7 +398,8 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
     if truth is not None and len(timeline.t_s):
         last_frame = int(arrays["frame"].max())
         seen = truth[truth["frame"] <= last_frame]  # a partial replay is scored on what it saw
-        summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"], truth=seen)
+        summary["metrics"] = evaluate(t_s=arrays["t_s"], frame=arrays["frame"], p=arrays["p"], unsafe=arrays["unsafe"], truth=seen,
+                                      definitions=definitions_for(thresholds["dwell_exit_s"], config.rate.inference_hz))
         # the ceiling and the floors through the same loop, at the frames and times the model's loop saw
         had = arrays["frame"] >= 0
         trace = Trace(str(replay_input.path), arrays["frame"][had], arrays["source_t_s"][had],

@@ -35,7 +35,7 @@ from walkaid.outdir import atomic_file, atomic_write_text, require_new_file
 from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
-from walkaid.replay.metrics import REFERENCES, Definitions, evaluate, find_encounters
+from walkaid.replay.metrics import REFERENCES, Definitions, definitions_for, evaluate, find_encounters
 from walkaid.replay.recorded import Trace, recorded_p, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
 
@@ -221,7 +221,8 @@ def score(candidate: Candidate, traces: Sequence[Trace], config, parts: dict[str
     free_s = unsafe_s = 0.0
     leads: list[float] = []
     for trace in traces:
-        m = evaluate(truth=trace.truth, **simulate_ticks(trace, config, candidate.settings, parts))
+        m = evaluate(truth=trace.truth, definitions=definitions_for(candidate.settings.dwell_exit_s, config.rate.inference_hz),
+                     **simulate_ticks(trace, config, candidate.settings, parts))
         hazards += m["hazards_scored"]
         missed += m["hazards_missed"]
         false_alarms += m["false_alarms"]
