@@ -258,6 +258,33 @@ def test_walls_are_shown_apart_and_a_walk_of_walls_alone_is_refused_saying_so(tm
     assert "no hazard the walker approached to within 1 m" in err and "1 wall(s) met head-on, which are scored apart" in err
 
 
+def test_walks_without_clear_walking_are_refused_and_little_of_it_is_said(tmp_path, tiny_model, capsys):
+    """Found by a review: with no clear walking every false-alarm rate is NaN, which tune read as quiet, and it
+    recommended the setting that alarms most (the longest lead) without a word."""
+    busy = write_scripted_walk(tmp_path / "busy", scripted_truth(40, [("a", 0, 20), ("b", 21, 39)]))
+    out = tmp_path / "t.yaml"
+    assert main(["tune", "--walks", str(busy), "--model", str(tiny_model), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the walks have no clear walking" in err[0] and "add a walk" in err[0], err
+    assert not out.exists() and not out.with_suffix(".png").exists()
+    short = write_scripted_walk(tmp_path / "short", scripted_truth(60, [("a", 10, 30)]))
+    assert main(["tune", "--walks", str(short), "--model", str(tiny_model), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert re.search(r"NOTE: only 0\.\d min of clear walking: one false alarm is \d+\.\d per 10 min", printed), printed
+    assert "NOTE: only 0." in out.read_text()  # the snippet says it too
+
+
+@pytest.mark.parametrize("max_false_alarms", [None, 1.0])
+def test_a_setting_whose_false_alarms_could_not_be_counted_is_not_taken_for_quiet(max_false_alarms):
+    """The same review: a NaN rate (no clear walking long enough for that setting's exit dwell) ranked as 0."""
+    quiet = tune.Candidate(HysteresisSettings(0.45, 0.6, 0.6, 1.0))
+    uncounted = tune.Candidate(HysteresisSettings(0.7, 0.9, 0.0, 2.0))
+    scores = [tune.Score(quiet, 2, 0, 0, 60.0, [1.0]), tune.Score(uncounted, 2, 0, 0, 0.0, [3.0])]
+    best, met = tune.recommend(scores, 0, max_false_alarms)
+    assert (best.candidate, met) == (quiet, True)
+    assert tune.few_clear_note(scores[1]).startswith("NOTE: no clear walking is long enough")
+
+
 def test_a_recommendation_that_keeps_the_aid_unsafe_through_clear_walking_says_so():
     """Found by the same walk-through: tune recommended a setting 51% UNSAFE on clear walking without a word."""
     noisy = tune.Score(tune.candidates()[0], 1, 0, 3, 600.0, [2.0], clear_unsafe_s=305.0)

@@ -26,7 +26,7 @@ import numpy as np
 from walkaid.errors import UserError
 from walkaid.jsonsafe import json_safe
 from walkaid.outdir import atomic_file, atomic_write_text
-from walkaid.replay.metrics import MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
+from walkaid.replay.metrics import FEW_CLEAR_MIN, MISSED_BECAUSE, REFERENCES, Definitions, blocked_bands
 from walkaid.runtime.signals import map_in_workers
 
 log = logging.getLogger(__name__)
@@ -122,7 +122,6 @@ def _cell(value, key: str) -> str:
     return str(value)
 
 
-FEW_CLEAR_MIN = 5.0  # under this much clear walking in all, results.md says the false-alarm rates say little
 
 
 def results_markdown(results: dict) -> str:

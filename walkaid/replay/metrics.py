@@ -80,6 +80,7 @@ WALL_TYPES = ("dead_end",)
 # 4 to the horizon (blocked by the truth), the horizon to horizon + clear margin (not blocked),
 # then farther or nothing in the corridor.
 DISTANCE_BANDS_M = (0.0, 1.0, 2.0, 3.0, 4.0)
+FEW_CLEAR_MIN = 5.0  # under this much clear walking in all, a false-alarm rate says little (one alarm is 2 per 10 min)
 MISSED_BECAUSE = ("unseen", "late", "not_held")
 _EPS_S = 1e-6
 

@@ -35,7 +35,7 @@ from walkaid.outdir import atomic_file, atomic_write_text, require_new_file
 from walkaid.replay.cache import file_sha256
 from walkaid.resources import cache_dir
 from walkaid.replay.inputs import ReplayInput, open_input, refuse_repeated_walks
-from walkaid.replay.metrics import REFERENCES, Definitions, definitions_for, evaluate, find_encounters
+from walkaid.replay.metrics import FEW_CLEAR_MIN, REFERENCES, Definitions, definitions_for, evaluate, find_encounters
 from walkaid.replay.recorded import Trace, recorded_p, recorded_parts, reference_rows, simulate_ticks
 from walkaid.runtime.hysteresis import HysteresisSettings
 
@@ -251,14 +251,14 @@ def recommend(scores: Sequence[Score], max_missed: int, max_false_alarms: float 
     def rank(s: Score):
         fa, unsafe, lead = s.false_alarms_per_10min, s.clear_time_unsafe_fraction, s.lead_s_median
         # An alarm that never ends raises one false alarm per stretch: the time spent UNSAFE while clear counts too.
-        return (fa if math.isfinite(fa) else 0.0, round(unsafe, 2) if math.isfinite(unsafe) else 0.0,
+        # No clear walking under a setting (its exit dwell outlasts every clear stretch): nothing shows it quiet.
+        return (fa if math.isfinite(fa) else math.inf, round(unsafe, 2) if math.isfinite(unsafe) else math.inf,
                 -(lead if math.isfinite(lead) else -1e9), s.candidate.preset is None)
 
     if max_false_alarms is not None:
         def quiet(s: Score) -> bool:
             fa, unsafe = s.false_alarms_per_10min, s.clear_time_unsafe_fraction
-            return (not math.isfinite(fa) or fa <= max_false_alarms + 1e-9) and \
-                (not math.isfinite(unsafe) or unsafe <= QUIET_UNSAFE_FRACTION)
+            return math.isfinite(fa) and fa <= max_false_alarms + 1e-9 and unsafe <= QUIET_UNSAFE_FRACTION
 
         def warns(s: Score):
             lead = s.lead_s_median
@@ -294,7 +294,18 @@ def notes(best: Score, met: bool, max_missed: int, max_false_alarms: float | Non
     elif not met:
         out.append(f"NOTE: no setting misses at most {max_missed} hazard(s); recommending the one that misses fewest "
                    f"({best.missed})")
-    return out + [n for n in (noisy_note(best, max_false_alarms),) if n]
+    return out + [n for n in (few_clear_note(best), noisy_note(best, max_false_alarms)) if n]
+
+
+def few_clear_note(best: Score) -> str | None:
+    """A word when the walks hold too little clear walking for their false-alarm rates to mean much."""
+    minutes = best.clear_walking_s / 60.0
+    if minutes >= FEW_CLEAR_MIN:
+        return None
+    if minutes == 0:  # the others had some: this setting's exit dwell outlasts every stretch of it
+        return "NOTE: no clear walking is long enough for this setting's exit dwell: its false alarms were not counted"
+    return (f"NOTE: only {minutes:.1f} min of clear walking: one false alarm is {10.0 / minutes:.1f} per 10 min, so "
+            f"the false-alarm rates say little; tune on walks with at least {FEW_CLEAR_MIN:g} min of it")
 
 
 def quiet_shortfall(best: Score, max_false_alarms: float) -> str:
@@ -463,6 +474,11 @@ def run_tune(walks: Sequence[str], config, *, out_path: str, max_missed: int = 0
                  "finds a wall; the settings are tuned for what it may not: objects, people, glass, drops)") if scores[0].walls else ""
         raise UserError(f"the walks have no hazard the walker approached to within 1 m from far enough to be warned: "
                         f"nothing to tune for ({', '.join(walks)}){walls}" + "".join(f"; {line}" for line in sudden))
+    if not any(s.clear_walking_s > 0 for s in scores):
+        d = Definitions()
+        raise UserError(f"the walks have no clear walking (nothing in the corridor within {d.horizon_m + d.clear_margin_m:.1f} m "
+                        f"for {d.clear_grace_s:g} s): no false alarm can be counted, and tune would recommend the setting "
+                        f"that alarms most; add a walk with clear walking in it ({', '.join(walks)})")
     best, met = recommend(scores, max_missed, max_false_alarms)
     front = pareto(scores)
     shown = [s for s in scores if s.candidate.preset] + [s for s in front if not s.candidate.preset][:TABLE_ROWS]
