@@ -716,9 +716,12 @@ def test_a_held_out_part_without_clear_walking_is_said_so_not_printed_as_nan(tmp
     summary["offset_sweep"] = [{**summary["offset_sweep"][0], "logit_offset": 0.0, "per_10min": math.nan,
                                 "clear_unsafe_fraction": math.nan}]
     summary["logit_offset"] = 0.0
+    uncounted = {"per_10min": math.nan, "clear_unsafe_fraction": math.nan}
+    summary["held_out_false_alarms_before"] = uncounted  # as adapt records them then (found by a second review)
+    summary["held_out_references"] = dict.fromkeys(summary["held_out_references"], uncounted)
     text = "\n".join(summary_lines(summary, adapt.AdaptSettings(), out))
     assert "holds no clear walking to count false alarms in, so the output was not shifted" in text
-    assert "misses the target" not in text
+    assert "misses the target" not in text and "nan" not in text.lower(), text
 
 
 def test_an_adapted_model_noisier_than_before_is_said_so():

@@ -176,15 +176,19 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
                  f"output calibrated on {c['excluded_frames']} excluded and {c['clear_frames']} clear frames before the "
                  f"held-out part: logit x {c['scale']:.2f} {c['shift']:+.2f} (the output ranked clear walking above the excluded "
                  f"stretches with AUC {c['auc']:.2f}; a constant ranks at 0.5, the caregiver's word at 1)")
-    lines.append(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
-                 f"{summary['held_out_false_alarms_before']['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
-                 f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
-                 f"{summary['held_out_false_alarms_before']['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; "
-                 f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}")
-    always, never, word = (summary["held_out_references"][k] for k in ("always_unsafe", "never_unsafe", "caregiver"))
-    lines.append(f"  beside it, under the same count: always UNSAFE {always['per_10min']:.2f} and {always['clear_unsafe_fraction']:.1%}, "
-                 f"never UNSAFE {never['per_10min']:.2f} and {never['clear_unsafe_fraction']:.1%}, the caregiver's word "
-                 f"{word['per_10min']:.2f} and {word['clear_unsafe_fraction']:.1%}")
+    before_fa = summary["held_out_false_alarms_before"]
+    mean_p = f"mean p {summary['held_out_mean_p_before']:.3f} -> {summary['held_out_mean_p_after']:.3f}"
+    if math.isnan(before_fa["per_10min"]):  # said below, with what to do; no rate and no floors to print
+        lines.append(f"held-out part ({summary['held_out_frames']} frames): no clear walking to count false alarms in; {mean_p}")
+    else:
+        lines.append(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
+                     f"{before_fa['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
+                     f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
+                     f"{before_fa['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; {mean_p}")
+        always, never, word = (summary["held_out_references"][k] for k in ("always_unsafe", "never_unsafe", "caregiver"))
+        lines.append(f"  beside it, under the same count: always UNSAFE {always['per_10min']:.2f} and {always['clear_unsafe_fraction']:.1%}, "
+                     f"never UNSAFE {never['per_10min']:.2f} and {never['clear_unsafe_fraction']:.1%}, the caregiver's word "
+                     f"{word['per_10min']:.2f} and {word['clear_unsafe_fraction']:.1%}")
     k = summary["caregiver_warnings"]
     if k.get("stretches"):
         capped = k["max_offset"] is not None and k["offset_for_target"] > summary["logit_offset"]
