@@ -97,6 +97,29 @@ def test_a_hazard_that_appears_suddenly_is_listed_not_scored():
     assert [e["hazard_id"] for e in m["sudden"]] == ["s"]
 
 
+def test_a_second_hazard_reached_within_one_blocked_run_is_an_encounter_of_its_own():
+    """Found by a review: 9002's stairs down, reached 1 m 3.7 s after they came into the way, were dropped without
+    a word because a box held the corridor blocked until then (one blocked run held one encounter)."""
+    rows = scripted_truth(90, [("box-1", 30, 50)])[:51] + scripted_truth(90, [("stairs-1", 51, 62)], kind="stairs_down")[51:]
+    truth = truth_array(rows)
+    assert (truth["corridor_distance_m"][39:63] <= HORIZON_M).all()  # one blocked run, from the box to the stairs
+    box, stairs = find_encounters(truth)
+    assert (box.hazard_id, stairs.hazard_id, stairs.hazard_type) == ("box-1", "stairs-1", "stairs_down")
+    assert stairs.crossing_t_s == pytest.approx(61 / FPS) and stairs.blocked_since_t_s == pytest.approx(51 / FPS)
+    assert not stairs.sudden  # 3.3 s in the way
+    held = np.zeros(90, bool)
+    held[40:64] = True  # UNSAFE from the box through the stairs: warned of both
+    assert score(held, truth)["hazards_warned"] == 2
+    let_go = held.copy()
+    let_go[50:58] = False  # all-clear between them: the stairs are missed, and said so
+    m = score(let_go, truth)
+    assert (m["hazards_scored"], m["hazards_warned"], m["missed"][0]["hazard_id"]) == (2, 1, "stairs-1")
+    # standing at the box (its 1 m line crossed twice) or a wall's corner after it still counts once
+    again = truth_array(scripted_truth(90, [("box-1", 30, 50)])[:51] + [scripted_truth(90, [("box-1", 30, 50)])[49]] * 3
+                        + scripted_truth(90, [("wall-7", 54, 62)], kind="dead_end")[54:])
+    assert [e.hazard_id for e in find_encounters(again)] == ["box-1"]
+
+
 def test_walls_are_scored_apart_from_hazards():
     truth = truth_array(scripted_truth(60, [("wall-3", 10, 30)], kind="dead_end"))
     m = score(np.zeros(60, bool), truth)

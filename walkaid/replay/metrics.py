@@ -9,11 +9,13 @@ exactly these definitions:
   horizon (``corridor_distance_m <= horizon_m``).
 - an **encounter**: the walker crosses the ``critical_m`` (1 m) line of an obstacle in its
   corridor. The time of the crossing is interpolated between the two truth rows around it.
-  One blocked run (consecutive blocked rows) holds at most one encounter, its first crossing,
-  so standing at a hazard or turning away from it past a wall does not count twice. An
-  encounter whose blocked run began less than ``min_approach_s`` (2.5 s) before the crossing
-  is **sudden** (a hazard that swung into the way as the walker turned): listed, not scored,
-  since no aid could warn of it in time.
+  A blocked run (consecutive blocked rows) holds one encounter, its first crossing, so standing
+  at a hazard or turning away from it past a wall does not count twice; and one more for each
+  other hazard (not a wall) whose line the walker reaches later in the same run, in the way
+  from the first row of the run where it is the nearest obstacle (a box, then the stairs behind
+  it). An encounter that came into the way less than ``min_approach_s`` (2.5 s) before the
+  crossing is **sudden** (a hazard that swung into the way as the walker turned): listed, not
+  scored, since no aid could warn of it in time.
 - **warned in time**: the state is UNSAFE at ``lead_s`` (1.5 s) before the crossing. The
   **lead** is the time from the start of that UNSAFE span, or from the start of the blocked
   run if the alarm began earlier, to the crossing: a warning cannot be earlier than the
@@ -176,24 +178,30 @@ def find_encounters(truth: np.ndarray, d: Definitions = Definitions()) -> list[E
     distance = corridor_distance(truth)
     blocked = distance <= d.horizon_m
     near = distance <= d.critical_m
+    ids, types = truth["hazard_id"].astype(str), truth["hazard_type"].astype(str)
     encounters = []
-    for start, stop in _runs(blocked):
-        crossing = [i for i in range(start, stop) if near[i] and (i == 0 or not near[i - 1])]
-        if not crossing:
-            continue
-        i = crossing[0]
+
+    def encounter(i: int, since: int) -> Encounter:
         t_cross = float(t_s[i])
-        if i > 0 and np.isfinite(distance[i - 1]) and distance[i - 1] > distance[i]:
+        if i > 0 and not near[i - 1] and np.isfinite(distance[i - 1]) and distance[i - 1] > distance[i]:
             # Linear between the row before (farther than the line) and this one.
             share = (distance[i - 1] - d.critical_m) / (distance[i - 1] - distance[i])
             t_cross = float(t_s[i - 1] + share * (t_s[i] - t_s[i - 1]))
-        hazard_type = str(truth["hazard_type"][i])
-        encounters.append(Encounter(
-            hazard_id=str(truth["hazard_id"][i]), hazard_type=hazard_type, wall=hazard_type in WALL_TYPES,
-            blocked_since_t_s=float(t_s[start]), crossing_t_s=t_cross,
-            sudden=t_cross - float(t_s[start]) + _EPS_S < d.min_approach_s,
-        ))
-    return encounters
+        return Encounter(hazard_id=ids[i], hazard_type=types[i], wall=types[i] in WALL_TYPES,
+                         blocked_since_t_s=float(t_s[since]), crossing_t_s=t_cross,
+                         sudden=t_cross - float(t_s[since]) + _EPS_S < d.min_approach_s)
+
+    for start, stop in _runs(blocked):
+        first = next((i for i in range(start, stop) if near[i] and (i == 0 or not near[i - 1])), None)
+        if first is None:
+            continue
+        encounters.append(encounter(first, start))
+        counted = {ids[first]}
+        for i in range(first + 1, stop):  # another hazard reached within the same run: in the way since it was nearest
+            if near[i] and ids[i] not in counted and types[i] not in WALL_TYPES:
+                counted.add(ids[i])
+                encounters.append(encounter(i, next(j for j in range(start, i + 1) if ids[j] == ids[i])))
+    return sorted(encounters, key=lambda e: e.crossing_t_s)
 
 
 def unsafe_spans(t_s: np.ndarray, unsafe: np.ndarray) -> list[tuple[float, float]]:
