@@ -349,6 +349,25 @@ def test_a_walk_with_hand_labels_only_is_scored_beside_the_labels_and_both_const
     assert "per-frame recall of traversable (the labels are all traversable) against 18 hand labels: " in lines
     assert "  never UNSAFE (p = 1): 1.000 (accuracy 1.000)" in lines and "  always UNSAFE (p = 0): 0.000 (accuracy 0.000)" in lines
     assert "recall of traversable (the labels are all traversable)" in (tmp_path / "out" / "report.html").read_text()
+    # the floor then scores as the ceiling: said, beside the figures (found by a second review)
+    assert any(line.startswith("NOTE: the labels hold one class only") for line in lines.splitlines())
+    assert "the labels hold one class only" in (tmp_path / "out" / "report.html").read_text()
+
+
+def test_labelled_frames_without_p_are_left_out_of_every_row_alike_and_counted():
+    """Found by a review: the model was scored on the frames it answered, the references on every labelled frame,
+    so a model that errored on the 10 blocked frames scored 1.0 "against 20 hand labels"."""
+    from walkaid.replay.replay import hand_label_scores
+    from walkaid.replay.report import console_summary
+
+    labels = np.array([1] * 10 + [0] * 10 + [-1] * 4)
+    p = np.array([0.9] * 10 + [np.nan] * 10 + [0.1] * 4)
+    metrics, refs = hand_label_scores(p, labels)
+    assert (metrics["per_frame"]["frames"], metrics["labelled_without_p"]) == (10, 10)
+    assert {k: r["per_frame"]["frames"] for k, r in refs.items()} == dict.fromkeys(refs, 10)
+    text = console_summary({"metrics": metrics, "references": refs, "kind": "walk", "ticks": 24, "inference_hz": 3.0,
+                            "input": "walk"}, "out")
+    assert any("against 10 hand labels" in line and "10 more labelled frames had no p" in line for line in text.splitlines()), text
 
 
 class _SeesFrames:

@@ -409,15 +409,24 @@ def _summary(replay_input: ReplayInput, config, parts, thresholds, timeline: Tim
             "balanced_accuracy": m["per_frame"]["balanced_accuracy"]}}
             for name, m in references.items()}
     elif any(v >= 0 for v in timeline.truth):
-        from walkaid.replay.metrics import frame_scores
-
-        known = arrays["truth"] >= 0
-        p, labels = arrays["p"][known], arrays["truth"][known]
-        summary["metrics"] = {"per_frame": frame_scores(p, labels)}
-        # beside it on the same frames: the labels themselves and both constant answers
-        summary["references"] = {name: {"per_frame": frame_scores(ref_p, labels)} for name, ref_p in (
-            ("oracle", labels.astype(float)), ("always_unsafe", np.zeros(len(p))), ("never_unsafe", np.ones(len(p))))}
+        summary["metrics"], summary["references"] = hand_label_scores(arrays["p"], arrays["truth"])
     return summary
+
+
+def hand_label_scores(p: np.ndarray, labels: np.ndarray) -> tuple[dict, dict]:
+    """The model's per-frame scores against hand labels (1 traversable, 0 blocked, -1 none per tick), and beside
+    them, on the same frames, the labels themselves and both constant answers. A labelled tick without a p (a
+    fault, a model error) is left out of every row alike, and counted."""
+    from walkaid.replay.metrics import frame_scores
+
+    p, labels = np.asarray(p, np.float64), np.asarray(labels)
+    known = labels >= 0
+    scored = known & np.isfinite(p)
+    p, labels = p[scored], labels[scored]
+    metrics = {"per_frame": frame_scores(p, labels), "labelled_without_p": int(known.sum() - scored.sum())}
+    references = {name: {"per_frame": frame_scores(ref_p, labels)} for name, ref_p in (
+        ("oracle", labels.astype(float)), ("always_unsafe", np.zeros(len(p))), ("never_unsafe", np.ones(len(p))))}
+    return metrics, references
 
 
 # What summary.json keeps of each reference policy's metrics (the figures the report and console show).

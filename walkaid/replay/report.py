@@ -261,6 +261,8 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
                          row(f"per-frame {what} (p ≥ 0.5)", lambda pf: _fmt(score(pf), 3)),
                          row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
                      ]) + "</table>")
+        if not np.isfinite(metrics["per_frame"]["balanced_accuracy"]):
+            parts.append(f"<p><b>Note:</b> {html.escape(ONE_CLASS_NOTE)}.</p>")
     else:
         parts.append("<p>No ground truth in this input: the timeline shows what the aid did, not whether it was right. "
                      "To score it, write down what was in the way in a hazards.csv beside the walk (README: \"Checking "
@@ -296,6 +298,10 @@ def write_report(out: Path, summary: dict[str, Any], arrays: dict[str, np.ndarra
 def _because(e: dict[str, Any]) -> str:
     """Why an encounter was missed, in parentheses ("" when the benchmark did not say)."""
     return f" ({MISSED_TEXT[e['missed_because']]})" if e.get("missed_because") in MISSED_TEXT else ""
+
+
+ONE_CLASS_NOTE = ("the labels hold one class only, so a constant answer scores as well as the labels do: this says "
+                  "how often the model agrees, not whether it tells the two apart; label frames of both to judge it")
 
 
 def _hand_label_score(pf: dict[str, Any]):
@@ -358,10 +364,14 @@ def console_summary(summary: dict, out_dir) -> str:
     elif m.get("per_frame"):
         pf, references = m["per_frame"], summary.get("references") or {}
         score, what = _hand_label_score(pf)
-        lines.append(f"per-frame {what} against {pf['frames']} hand labels: {score(pf):.3f} (accuracy {pf['accuracy']:.3f})")
+        without = m.get("labelled_without_p") or 0
+        lines.append(f"per-frame {what} against {pf['frames']} hand labels: {score(pf):.3f} (accuracy {pf['accuracy']:.3f})"
+                     + (f"; {without} more labelled frames had no p (a fault or a model error) and are not scored" if without else ""))
         lines.append("beside it, on the same frames:")
         lines += [f"  {REFERENCES[k]}: {score(references[k]['per_frame']):.3f} (accuracy {references[k]['per_frame']['accuracy']:.3f})"
                   for k in REFERENCES if k in references]
+        if not np.isfinite(pf["balanced_accuracy"]):
+            lines.append(f"NOTE: {ONE_CLASS_NOTE}")
     elif summary.get("kind") == "walk":  # a tester would otherwise take the silence for a clean score
         lines.append("warnings not scored: the walk has no truth.csv or hazards.csv, and no hand-labelled frame was "
                      "replayed (a hazards.csv of start_s,end_s,what lets replay score them)")
