@@ -181,9 +181,10 @@ def summary_lines(summary: dict, settings, out: Path) -> list[str]:
     if math.isnan(before_fa["per_10min"]):  # said below, with what to do; no rate and no floors to print
         lines.append(f"held-out part ({summary['held_out_frames']} frames): no clear walking to count false alarms in; {mean_p}")
     else:
-        lines.append(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored): false alarms per 10 min "
-                     f"{before_fa['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
-                     f"(logit offset {summary['logit_offset']:+.2f}); clear walking UNSAFE "
+        lines.append(f"held-out part ({summary['held_out_frames']} frames, its clear walking scored, the standard preset): "
+                     f"false alarms per 10 min {before_fa['per_10min']:.2f} before, {after_fa['per_10min']:.2f} after "
+                     f"(logit offset {summary['logit_offset']:+.2f}, chosen on this part: check on another walk with "
+                     "`walkaid replay`); clear walking UNSAFE "
                      f"{before_fa['clear_unsafe_fraction']:.1%} before, {after_fa['clear_unsafe_fraction']:.1%} after; {mean_p}")
         always, never, word = (summary["held_out_references"][k] for k in ("always_unsafe", "never_unsafe", "caregiver"))
         lines.append(f"  beside it, under the same count: always UNSAFE {always['per_10min']:.2f} and {always['clear_unsafe_fraction']:.1%}, "
