@@ -455,8 +455,8 @@ def test_a_stopped_suite_leaves_its_mark_and_goes_on_there_a_refused_one_leaves_
 
     monkeypatch.setattr("walkaid.evaluate.figures.run_figures", stopped)
     argv = ["evaluate", "figures", "--run", str(tmp_path / "run"), "--out", str(tmp_path / "out")]
-    with pytest.raises(KeyboardInterrupt, match=f"is marked unfinished \\({IN_PROGRESS}\\): the same command again"):
-        commands._evaluate(build_parser().parse_args(argv))
+    with pytest.raises(KeyboardInterrupt, match=f"^interrupted; --out .* is marked unfinished \\({IN_PROGRESS}\\): the same command again"):
+        commands._evaluate(build_parser().parse_args(argv))  # a bare Ctrl-C says "interrupted", not "" (found by a walk-through)
     command = (tmp_path / "out" / IN_PROGRESS).read_text().strip()  # the mark holds the command that stopped
     assert command.startswith("walkaid evaluate figures --run ") and command.endswith(f"--out {tmp_path / 'out'}")
     check_results_dir(str(tmp_path / "out"), "figures", command)

@@ -304,7 +304,7 @@ def _run_suite(args: argparse.Namespace, command: str) -> object:
                 mark.parent.rmdir()
         raise
     except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM: what is in --out may be half this run's, half an earlier one's
-        exc.args = (f"{exc or 'interrupted'}; --out {args.out} is marked unfinished ({IN_PROGRESS}): "
+        exc.args = (f"{str(exc) or 'interrupted'}; --out {args.out} is marked unfinished ({IN_PROGRESS}): "
                     "the same command again regenerates it",)
         raise
     mark.unlink(missing_ok=True)
