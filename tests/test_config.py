@@ -420,6 +420,26 @@ def test_a_key_given_twice_is_listed_beside_the_other_problems(tmp_path):
     assert err.value.problems[1].startswith(f"{path}:6: audio.volume: 7 is not allowed")
 
 
+def test_a_file_of_another_kind_is_one_line_not_a_line_per_key(tmp_path):
+    """Found by a developer walk-through: a walk's walk.yaml given as --config gave 11 to 15 lines of unknown keys."""
+    walk_yaml = tmp_path / "walk.yaml"
+    walk_yaml.write_text("format: walkaid-walk/1\nfps: 3.0\nwidth_px: 256\nlayout: mono\ncamera:\n  model: equidistant\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(walk_yaml)
+    assert err.value.problems == [f"{walk_yaml}: a recorded walk's walk.yaml (walkaid-walk/1), not a walkaid config; "
+                                  "`walkaid config default` writes one"]
+    other = tmp_path / "other.yaml"
+    other.write_text("name: x\nepochs: 3\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(other)
+    assert len(err.value.problems) == 1 and "none of its keys (name, epochs) is a section of a walkaid config (allowed: camera, " \
+        in err.value.problems[0], err.value.problems
+    assert load_config(None).camera == WalkaidConfig().camera  # and one unknown key beside known ones is still named as before
+    other.write_text("camera:\n  fps: 3\nextra: 1\n")
+    with pytest.raises(ConfigError, match="extra: unknown key"):
+        load_config(other)
+
+
 def test_the_value_a_key_given_twice_replaced_is_checked_too_at_its_own_line(tmp_path):
     """Found by the caregiver walk-through: `t_enter: 5` then `t_enter: 0.4` said only "duplicate key";
     deleting the later line, as a caregiver might, then met the range error in a second round."""

@@ -22,6 +22,23 @@ def test_training_configs_are_strict_and_refuse_duplicates_and_aliases():
         assert needle in str(err.value), (text, str(err.value))
 
 
+def test_a_walkaid_config_or_a_walk_given_as_a_training_config_is_one_line():
+    """Found by a developer walk-through: `walkaid config default`'s file as --config gave 8 lines of unknown keys."""
+    from walkaid.config import default_config_text
+
+    with pytest.raises(ConfigError) as err:
+        parse_train_config(default_config_text(), "w.yaml")
+    assert err.value.problems == ["w.yaml: a walkaid config (for `walkaid run --config`), not a training config; "
+                                  "`walkaid train --print-preset cpu` writes one"]
+    from walkaid.config import WalkaidConfig
+    from walkaid.train.config import WALKAID_ONLY_KEYS, TrainConfig
+
+    assert WALKAID_ONLY_KEYS == set(WalkaidConfig.model_fields) - set(TrainConfig.model_fields)
+    with pytest.raises(ConfigError) as err:
+        parse_train_config("format: walkaid-walk/1\nfps: 3.0\n", "walk.yaml")
+    assert len(err.value.problems) == 1 and "a recorded walk's walk.yaml" in err.value.problems[0]
+
+
 def test_a_training_config_key_given_twice_has_the_value_it_replaced_checked():
     with pytest.raises(ConfigError) as err:
         parse_train_config("gan:\n  epochs: -3\n  epochs: 2\n", "t.yaml")

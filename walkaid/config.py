@@ -23,7 +23,7 @@ from typing import Any, Literal
 from pydantic import Field
 
 from walkaid.configbase import (MAX_CONFIG_BYTES, Checked, ConfigError, Problem, Section, check, commented_yaml, read_config_file,
-                                read_yaml, replaced_value_problems)
+                                read_yaml, refuse_another_kind, replaced_value_problems)
 
 # Below this master volume the fault sound may go unheard, so the config is refused.
 MIN_VOLUME = 0.2
@@ -345,6 +345,7 @@ def check_config_text(text: str | bytes, source: str = "<config>", config_dir: P
     data = beside_config(data, config_dir)
     if camera_device is not None and isinstance(data, dict) and isinstance(data.get("camera") or {}, dict):
         data = {**data, "camera": {**(data.get("camera") or {}), "device": camera_device}}
+    refuse_another_kind(data, source, WalkaidConfig, WHAT, "`walkaid config default` writes one")
     if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
         raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
                                    "`walkaid config default` writes one"])

@@ -254,6 +254,20 @@ def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what
 # --------------------------------------------------------------------------- validating
 
 
+def refuse_another_kind(data: dict, source: str, root: type[BaseModel], what: str, hint: str) -> None:
+    """One line, not a line per unknown key, for a file that is plainly not ``what``: a recorded walk's
+    walk.yaml, or a mapping none of whose keys ``root`` has. ``hint`` says how to get the right file."""
+    kind = data.get("format")
+    if isinstance(kind, str) and kind.startswith("walkaid-walk/"):
+        raise ConfigError(source, [f"{source}: a recorded walk's walk.yaml ({kind}), not {what}; {hint}"])
+    keys = [str(key) for key in data]
+    if len(keys) >= 2 and not set(keys) & set(root.model_fields):
+        noun = "section" if all(_is_section(root, name) for name in root.model_fields) else "top-level key"
+        shown = ", ".join(keys[:6]) + (", ..." if len(keys) > 6 else "")
+        raise ConfigError(source, [f"{source}: none of its keys ({shown}) is a {noun} of {what} (allowed: "
+                                   f"{', '.join(root.model_fields)}): is it the right file? {hint}"])
+
+
 def _model_at(root: type[BaseModel], path: tuple) -> type[BaseModel] | None:
     """The pydantic model class that owns the mapping at ``path`` (for 'allowed keys')."""
     model: type[BaseModel] = root

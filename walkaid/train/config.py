@@ -16,7 +16,7 @@ from typing import Any, Literal
 from pydantic import Field, field_validator
 
 from walkaid.configbase import (ConfigError, Problem, check, commented_yaml, empty_sections_as_defaults, in_file_order,
-                                read_config_file, read_yaml, replaced_value_problems, validate)
+                                read_config_file, read_yaml, refuse_another_kind, replaced_value_problems, validate)
 from walkaid.configbase import Section as _Section
 from walkaid.errors import UserError
 
@@ -251,6 +251,8 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 WHAT = "a training config"
+# Top-level sections only the aid's config (walkaid.config) has.
+WALKAID_ONLY_KEYS = frozenset({"camera", "fisheye", "rate", "hysteresis", "audio", "logging"})
 
 
 def preset(name: str) -> TrainConfig:
@@ -263,6 +265,10 @@ def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     """A YAML training config. ``preset: NAME`` at the top starts from that preset."""
     duplicates: list[Problem] = []  # listed with every other problem, not instead of them
     data, lines = read_yaml(text, source, TrainConfig, WHAT, duplicates)
+    if WALKAID_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
+        raise ConfigError(source, [f"{source}: a walkaid config (for `walkaid run --config`), not a training config; "
+                                   "`walkaid train --print-preset cpu` writes one"])
+    refuse_another_kind(data, source, TrainConfig, WHAT, "`walkaid train --print-preset cpu` writes one")
     data = empty_sections_as_defaults(TrainConfig, data)  # before the merge: an empty section keeps the preset's
     given = "preset" in data
     base = data.pop("preset", None)
