@@ -191,7 +191,7 @@ PRESET_NOTES = {
         "under a minute on 2 CPU cores; the tests use it. Not a useful model.",
     ],
     "cpu": [
-        "cpu: the mono pipeline on 2 shared CPU cores in about 50-60 minutes.",
+        "cpu: the mono pipeline on 2 shared CPU cores in about 70 minutes (the shipped model: 70.6, models/README.md).",
         "Measured GAN step (batch 64, D + G) on the 2 shared cores:",
         "  2 threads, light load: 32 px w=8 0.13 s, 64 px w=16 0.23 s, 64 px w=32 0.56 s,",
         "                         64 px w=64 2.7 s, 128 px w=32 7.0 s, 128 px w=64 ~3.7 s+",
