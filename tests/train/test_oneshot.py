@@ -37,8 +37,16 @@ def test_end_to_end_on_the_cpu(tmp_path, capsys):
     back = sorted(p.name for p in (tmp_path / "OUT").iterdir())  # flat, few and small: what the device tool returns
     assert back == sorted(n.replace("/", "-") for n in summary["bring_back"]) and len(back) <= 8
     assert all((tmp_path / "OUT" / n).stat().st_size < 16 * 2**20 for n in back)
-    assert "bring back" in capsys.readouterr().out
+    assert f"copied {', '.join(summary['bring_back'])} into {tmp_path / 'OUT'}" in capsys.readouterr().out
     assert main(argv) == 2  # never over an earlier run
+
+
+def test_the_help_shows_both_commands_of_its_docstring_in_plain_text(capsys):
+    with pytest.raises(SystemExit):
+        main(["oneshot", "--help"])
+    text = capsys.readouterr().out
+    assert "``" not in text and "::" not in text  # no reStructuredText markup (found by a developer walk-through)
+    assert "--device cuda --train-minutes 7" in text and "--preset tiny --walks 3" in text
 
 
 def test_the_last_share_of_walks_is_at_hand_height():
@@ -120,7 +128,10 @@ def test_a_sigterm_while_simulating_ends_the_workers_too(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    assert code == 143 and "Traceback" not in process.stderr.read()
+    stderr = process.stderr.read()
+    assert code == 143 and "Traceback" not in stderr
+    # found by a developer walk-through: the same command then refused the folder, and nothing had said what to do
+    assert f"stopped while simulating: a simulation does not resume; delete {out} and run the same command again" in stderr, stderr
 
     def still_running() -> list[str]:
         found = []
