@@ -404,3 +404,27 @@ def test_import_folders_takes_the_central_square_of_a_wide_image_as_the_live_loo
     assert main(["dataset", "import-folders", str(src), "--out", str(tmp_path / "ds"), "--size", "16", "--no-progress"]) == 0
     images = np.concatenate([s.images for s in load_dataset(tmp_path / "ds").splits.values()])
     assert len(images) == 6 and (images == 200).all()  # stretched, the outer columns were dark
+
+
+def test_a_walk_cut_short_by_ctrl_c_is_refused_saying_so_and_what_to_do(tmp_path, capsys):
+    """Found by a developer walk-through: a walk that `walkaid simulate` wrote until Ctrl-C was refused by build and
+    annotate as "the writer did not finish (crashed?)"; nothing had crashed, and nothing said what to do."""
+    from walkaid.data.walk import WalkMeta
+    from walkaid.data.walk_writer import WalkWriter
+
+    from .helpers import fisheye_frame
+
+    rng = np.random.default_rng(0)
+    cut = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        with WalkWriter(cut, WalkMeta(fps=3.0, width_px=SIZE, height_px=SIZE, building="b0"), video="png") as writer:
+            for i in range(4):
+                writer.add(fisheye_frame(SIZE, SIZE, 100, rng), t_s=i / 3, speed_mps=1.0, yaw_rate_rps=0.0)
+            raise KeyboardInterrupt
+    for argv in (["dataset", "build", "--walks", str(cut), "--out", str(tmp_path / "ds"), "--no-progress"], ["annotate", str(cut)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and "crashed?" not in err, err
+        assert f"{cut / 'walk.yaml'}: no frame count: the walk was cut short (stopped or crashed before it was finished)" in err
+        assert f"`walkaid replay {cut}` plays the frames it holds; simulate or record it again" in err
+    assert not (tmp_path / "ds").exists() and not (cut / "labels.csv").exists()

@@ -240,7 +240,7 @@ def test_writer_refuses_to_overwrite_and_crash_leaves_prefix(tmp_path):
             np.testing.assert_allclose(walk.telemetry["t_s"], [0.0, 0.3, 0.6])
             raise RuntimeError("simulated crash")
     assert read_meta(tmp_path / "c").frames is None
-    with pytest.raises(UserError, match="writer did not finish"):
+    with pytest.raises(UserError, match="the walk was cut short"):
         open_walk(tmp_path / "c")
     walk = open_walk(tmp_path / "c", allow_incomplete=True)
     assert len(walk) == 3 and len(list(walk.frames())) == 3 and walk.depth().shape == (3, 32, 32)

@@ -471,8 +471,8 @@ def open_walk(path: str | Path, allow_incomplete: bool = False) -> Walk:
     if meta.frames is None:
         if not allow_incomplete:
             raise UserError(
-                f"{walk_dir / META_FILE}: no frame count: the writer did not finish (crashed?); "
-                f"`walkaid replay {walk_dir}` replays the frames it kept"
+                f"{walk_dir / META_FILE}: no frame count: the walk was cut short (stopped or crashed before it was "
+                f"finished); `walkaid replay {walk_dir}` plays the frames it holds; simulate or record it again to use it here"
             )
         n = min([len(telemetry), video_count] + ([len(truth)] if truth is not None else []))
         telemetry = telemetry[:n]
