@@ -58,6 +58,14 @@ def test_a_device_or_pipe_is_named_no_regular_file_not_a_missing_one(tmp_path):
     assert "not a regular file" in one_line_error(tmp_path / "pipe.pt")
 
 
+def test_a_folder_is_named_as_given_with_how_to_make_a_model_of_a_run(tmp_path):
+    """Found by a developer walk-through: `--model runs/tiny` said "model.path runs/tiny is a folder", naming a config
+    key that was never set."""
+    message = one_line_error(tmp_path)
+    assert message.startswith(f"{tmp_path}: a folder, not a model file") and "model.path" not in message
+    assert "walkaid export RUN --fp32 --out FILE" in message
+
+
 def test_not_torchscript_is_one_line(tmp_path):
     path = tmp_path / "junk.pt"
     path.write_bytes(b"definitely not a model")

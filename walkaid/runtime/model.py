@@ -105,7 +105,8 @@ def load_model(path: str | Path, threads: int = 1) -> TorchScriptModel:
 
     path = resolve_model_path(path)
     if path.is_dir():
-        raise UserError(f"model.path {path} is a folder, not a model file (make one with `walkaid export`)")
+        raise UserError(f"{path}: a folder, not a model file (of a training run, `walkaid export RUN --fp32 --out FILE` "
+                        "makes one)")
     use_threads(threads)
     module, meta = load_exported(path)
     info = ModelInfo.from_metadata(meta)
