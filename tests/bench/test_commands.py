@@ -73,7 +73,8 @@ SOAK_RANGE = ("--minutes must be at least 0.2 (its two sound stalls and the faul
     (["bench", "simulate", "--frames", "0"], "--frames must be 1 to 1,000,000, got 0"),
     (["bench", "preprocess", "--frames", "0"], "--frames must be 1 to 1,000,000, got 0"),
     (["bench", "preprocess", "--frames", "100000000000"], "--frames must be 1 to 1,000,000, got 100000000000"),
-    (["bench", "model", "x.pt", "--threads", "0"], "--threads must be >= 1, got 0"),
+    (["bench", "model", "x.pt", "--threads", "0"], "--threads must be 1 to 64, got 0"),  # as above it (a walk-through)
+    (["bench", "preprocess", "--width", "1", "--height", "1"], "--width must be 16 to 8,192 px, got 1"),  # not the circle's centre
     (["bench", "model", "x.pt", "--threads", "100000"], "--threads must be 1 to 64, got 100000"),
     (["bench", "model", "x.pt", "--frames", "100000000000"], "--frames must be 1 to 1,000,000, got 100000000000"),  # ran for days
     (["bench", "live", "--seconds", "0"], "--seconds must be more than 0 and at most 86400 (a day), got 0"),

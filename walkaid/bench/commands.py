@@ -96,10 +96,10 @@ MAX_SOAK_MIN = 7 * 24 * 60.0  # bench soak: a week
 MIN_SOAK_MIN = 0.2  # bench soak: a shorter run has no room for its stalls to be seen as faults
 
 
-def _in_range(name: str, value: float, minimum: float, maximum: float | None = None) -> None:
+def _in_range(name: str, value: float, minimum: float, maximum: float | None = None, unit: str = "") -> None:
     """One line unless minimum <= value (<= maximum, when there is one)."""
     if not value >= minimum or (maximum is not None and value > maximum):
-        allowed = f">= {minimum:g}" if maximum is None else f"{minimum:g} to {maximum:,.0f}"
+        allowed = (f">= {minimum:g}" if maximum is None else f"{minimum:g} to {maximum:,.0f}") + (f" {unit}" if unit else "")
         raise UserError(f"{name} must be {allowed}, got {value if isinstance(value, int) else format(value, 'g')}")
 
 
@@ -108,9 +108,7 @@ def _model(args: argparse.Namespace) -> int:
 
     from walkaid.config import MAX_THREADS
 
-    _in_range("--threads", args.threads, 1)
-    if args.threads > MAX_THREADS:
-        raise UserError(f"--threads must be 1 to {MAX_THREADS}, got {args.threads}")
+    _in_range("--threads", args.threads, 1, MAX_THREADS)
     _in_range("--frames", args.frames, 1, MAX_FRAMES)
     _in_range("--reference-frames", args.reference_frames, 0, MAX_FRAMES)
     check_json_target(args.json)
@@ -150,6 +148,7 @@ def _run_loop_bench(args: argparse.Namespace, name: str, settings: dict, measure
 def _preprocess(args: argparse.Namespace) -> int:
     from walkaid.config import FisheyeConfig
     from walkaid.data.fisheye import View, benchmark, frame_layout
+    from walkaid.runtime.loop import MIN_FRAME_SIDE_PX
 
     view = View()
     if args.model is not None:
@@ -163,12 +162,10 @@ def _preprocess(args: argparse.Namespace) -> int:
         view = View.from_meta((meta.get("preprocessing") or {}).get("view"))
     args.size = 128 if args.size is None else args.size
     args.layout = args.layout or "mono"
-    for name in ("width", "height", "size"):
-        _in_range(f"--{name}", getattr(args, name), 1)
+    for name in ("width", "height"):  # the live loop reads no frame under MIN_FRAME_SIDE_PX; 8K is the largest camera it could meet
+        _in_range(f"--{name}", getattr(args, name), MIN_FRAME_SIDE_PX, 8192, "px")
+    _in_range("--size", args.size, 1, 8192, "px")
     _in_range("--frames", args.frames, 1, MAX_FRAMES)
-    for name in ("width", "height", "size"):
-        if getattr(args, name) > 8192:  # a 8K frame is the largest camera the aid could meet
-            raise UserError(f"--{name} must be at most 8192 px, got {getattr(args, name)}")
     check_json_target(args.json)
     settings = {"width_px": args.width, "height_px": args.height, "size_px": args.size, "lens": args.lens,
                 "layout": args.layout, "view": view.describe(), "model": args.model, "frames": args.frames}
