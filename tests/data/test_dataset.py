@@ -428,3 +428,23 @@ def test_a_walk_cut_short_by_ctrl_c_is_refused_saying_so_and_what_to_do(tmp_path
         assert f"{cut / 'walk.yaml'}: no frame count: the walk was cut short (stopped or crashed before it was finished)" in err
         assert f"`walkaid replay {cut}` plays the frames it holds; simulate or record it again" in err
     assert not (tmp_path / "ds").exists() and not (cut / "labels.csv").exists()
+
+
+def test_a_train_split_without_both_hand_classes_is_warned_of_naming_what_train_does(tmp_path, caplog, capsys):
+    """Found by a developer walk-through: a build whose train split had no blocked hand label exited 0 with "n/0 hand
+    +/-", and `walkaid train` refused the dataset later. It is still built (the GAN stages need no hand labels)."""
+    walks = [write_walk(tmp_path / f"w{i}", _speeds(24, i), building="b0", truth=[True] * 24, seed=i) for i in range(3)]
+    out = tmp_path / "ds"
+    argv = ["dataset", "build", "--walks", *map(str, walks), "--out", str(out), "--split-by", "walk", "--size", str(SIZE),
+            "--hand-per-class", "3", "--horizon", str(HORIZON_M), "--no-progress"]
+    assert main(argv) == 0
+    hand = load_dataset(out).splits["train"].hand_label
+    assert (hand == 1).sum() > 0 and (hand == 0).sum() == 0
+    warnings = [r for r in caplog.records if r.levelname == "WARNING" and "train split" in r.getMessage()]
+    assert len(warnings) == 1, caplog.text
+    assert (f"{out}: the train split's hand labels hold {(hand == 1).sum()} traversable and 0 untraversable frames: "
+            "`walkaid train all` will refuse this dataset (its classifier needs both classes)") in warnings[0].getMessage()
+    caplog.clear()
+    mixed = [write_walk(tmp_path / f"m{i}", _speeds(24, i), building="b0", truth=_truth(24, i), seed=i) for i in range(3)]
+    assert main([*argv[:3], *map(str, mixed), "--out", str(tmp_path / "ds2"), *argv[8:]]) == 0
+    assert "train split's hand labels" not in caplog.text

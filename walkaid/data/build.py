@@ -10,6 +10,7 @@ anything is written.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Iterator, Literal
@@ -25,6 +26,8 @@ from walkaid.horizon import HORIZON_M, truth_traversable
 
 if TYPE_CHECKING:
     from walkaid.data.walk import Walk
+
+log = logging.getLogger(__name__)
 
 
 def sample_hand_labels(
@@ -216,6 +219,13 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
             f"no positives in the train split: no walk there moved {opt.window_s} s at >= {opt.min_speed_mps} m/s "
             f"and then {opt.horizon_m:g} m straight ahead (check telemetry.csv speeds, or --window-s / --min-speed-mps / --horizon)"
         )
+    train_hand = np.concatenate([p.hand_label for p in parts["train"]])
+    hand_positives, hand_negatives = int((train_hand == 1).sum()), int((train_hand == 0).sum())
+    if not hand_positives or not hand_negatives:  # the GAN stages need none: built, but `train all` refuses it
+        log.warning("%s: the train split's hand labels hold %d traversable and %d untraversable frames: `walkaid train all` "
+                    "will refuse this dataset (its classifier needs both classes); give the train split walks with frames "
+                    "of both (labels.csv source=hand, or truth.csv): more walks, or another --seed",
+                    out_dir, hand_positives, hand_negatives)
     meta = {
         "view": None if view.whole else {"fov_deg": view.fov_deg, "pitch_deg": view.pitch_deg},
         "hazard_types": hazard_types,
