@@ -448,3 +448,18 @@ def test_a_train_split_without_both_hand_classes_is_warned_of_naming_what_train_
     mixed = [write_walk(tmp_path / f"m{i}", _speeds(24, i), building="b0", truth=_truth(24, i), seed=i) for i in range(3)]
     assert main([*argv[:3], *map(str, mixed), "--out", str(tmp_path / "ds2"), *argv[8:]]) == 0
     assert "train split's hand labels" not in caplog.text
+
+
+def test_mixed_layouts_and_a_walk_listed_twice_are_refused_naming_the_walks(tmp_path, capsys):
+    """Found by a developer walk-through: "walks mix layouts ['mono', 'stereo-sbs']" and "a walk is listed twice in
+    --walks" named no walk, so which of many to leave out was anyone's guess."""
+    mono = [write_walk(tmp_path / f"mono{i}", _speeds(12, i), building=f"b{i}", seed=i) for i in range(2)]
+    stereo = write_walk(tmp_path / "stereo", _speeds(12, 2), building="b2", layout="stereo-sbs")
+    for walks, line in (
+        ([*mono, stereo], f"walks mix layouts ({mono[0]} is mono, {stereo} is stereo-sbs): a dataset is all mono or all stereo-sbs"),
+        ([*mono, tmp_path / "x" / ".." / "mono0"], f"--walks: {tmp_path / 'x' / '..' / 'mono0'} is listed twice (as {mono[0]})"),
+    ):
+        assert main(["dataset", "build", "--walks", *map(str, walks), "--out", str(tmp_path / "ds"), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and line in err, err
+        assert not (tmp_path / "ds").exists()

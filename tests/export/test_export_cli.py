@@ -284,3 +284,13 @@ def test_a_combined_checkpoint_is_exported_with_each_stages_steps(tiny_nets, dat
     _, meta = load_exported(out, expect_size=32, expect_channels=3)
     assert meta["checkpoint"]["stage"] == "gonet-t" and meta["checkpoint"]["stage_steps"] == steps
     assert "step" not in meta["checkpoint"]
+
+
+def test_export_says_what_it_wrote_once(run_dir, tmp_path, capsys, caplog):
+    """Found by a developer walk-through: "wrote models/X.pt" came twice, as a log line and as the printed line."""
+    caplog.set_level("INFO")
+    out = tmp_path / "m.pt"
+    assert main(["export", str(run_dir), "--fp32", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    said = captured.out + captured.err + caplog.text
+    assert said.count(f"wrote {out}") == 1 and f"wrote {out}: fp32 GONet+T 32 px" in captured.out

@@ -113,10 +113,13 @@ class _WalkSlice:
 
 def _check_walks(walks: list, opt: BuildOptions) -> str:
     """The walks' one layout; UserError when they mix layouts, lack depth for --depth or a building to split by."""
-    layouts = {w.meta.layout for w in walks}
-    if len(layouts) > 1:
-        raise UserError(f"walks mix layouts {sorted(layouts)}: a dataset is all mono or all stereo-sbs")
-    layout = layouts.pop()
+    first_of_layout = {}  # layout -> the first walk of it
+    for walk in walks:
+        first_of_layout.setdefault(walk.meta.layout, walk.path)
+    if len(first_of_layout) > 1:
+        named = ", ".join(f"{path} is {layout}" for layout, path in first_of_layout.items())
+        raise UserError(f"walks mix layouts ({named}): a dataset is all mono or all stereo-sbs")
+    layout = next(iter(first_of_layout))
     if opt.depth:
         if layout != "mono":
             raise UserError("--depth needs mono walks (the RGB-D baseline)")
@@ -170,8 +173,11 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     if opt.hand_per_class < 0:
         raise UserError(f"--hand-per-class must be >= 0, got {opt.hand_per_class}")
     resolved = [Path(p).resolve() for p in walk_dirs]
-    if len(set(resolved)) != len(resolved):
-        raise UserError("a walk is listed twice in --walks")
+    given_as: dict[Path, str | Path] = {}
+    for given, path in zip(walk_dirs, resolved):
+        if path in given_as:
+            raise UserError(f"--walks: {given} is listed twice (as {given_as[path]}); each walk's frames go into a dataset once")
+        given_as[path] = given
     walks = [open_walk(p) for p in walk_dirs]
     layout = _check_walks(walks, opt)
     ranges = _split_ranges(walks, resolved, opt)

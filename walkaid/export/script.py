@@ -130,8 +130,7 @@ def export_model(
                 raise RuntimeError("re-saving the verified model changed its outputs")
     finally:
         first.unlink(missing_ok=True)
-    log.info("wrote %s (%s, max |dp| %.4f on %d frames)", out, precision, result.max_abs_dp, result.frames)
-    return metadata
+    return metadata  # its callers say what they wrote
 
 
 def _scheme(bits: int) -> dict[str, Any]:
