@@ -291,3 +291,11 @@ def test_train_help_names_every_preset(capsys):
         main(["train", "--help"])
     out = capsys.readouterr().out
     assert all(name in out for name in PRESETS)
+
+
+def test_resuming_a_folder_that_does_not_exist_says_so(tmp_path, capsys):
+    """Found by a developer walk-through: --resume runs/nope said "not a walkaid training run (no config.yaml / run.json)"."""
+    nope = tmp_path / "runs" / "nope"
+    assert main(["train", "all", "--resume", str(nope), "--no-progress"]) == 2
+    assert f"{nope}: no such folder" in _error_line(capsys)
+    assert not (tmp_path / "runs").exists()

@@ -59,6 +59,8 @@ class Run:
     @classmethod
     def open(cls, path: str | Path, is_main: bool = True) -> tuple["Run", TrainConfig]:
         path = Path(path)
+        if not path.exists():
+            raise UserError(f"{path}: no such folder (a training run is the folder `walkaid train all --out RUN` made)")
         if not (path / "config.yaml").is_file() or not (path / "run.json").is_file():
             raise UserError(f"{path}: not a walkaid training run (no config.yaml / run.json)")
         cfg = parse_train_config((path / "config.yaml").read_text(), str(path / "config.yaml"))
