@@ -33,6 +33,7 @@ from walkaid.nets import (
 )
 
 FORMAT = "walkaid-checkpoint/1"
+GONET_T_NETS = frozenset({"gen", "invgen", "dis", "temporal"})  # what `walkaid export` takes: a run's gonet-t.ckpt holds them
 
 # kind -> (module class, settings dataclass)
 NET_KINDS: dict[str, tuple[type[nn.Module], type]] = {

@@ -45,8 +45,7 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
             names = [n for n in archive.namelist() if n.endswith(f"/extra/{META_NAME}")]
             if not names:
                 if any(n.endswith("/data.pkl") for n in archive.namelist()) and not any("/code/" in n for n in archive.namelist()):
-                    raise UserError(f"{path}: a training checkpoint, not an exported model file "
-                                    "(make one from it with `walkaid export`)")
+                    raise UserError(f"{path}: a training checkpoint, not an exported model file {_made_from(path)}")
                 raise UserError(f"{path}: not a walkaid model (a TorchScript file without {META_NAME} metadata)")
             bad = archive.testzip()  # reads every member and checks its CRC: catches flipped bytes
             if bad is not None:
@@ -73,6 +72,21 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     if problem:
         raise UserError(f"{path}: {META_NAME} has {problem}; export the model again")
     return meta
+
+
+def _made_from(path: Path) -> str:
+    """How a model file is made from the training checkpoint ``path``, in brackets: `walkaid export` takes GONet+T's only."""
+    from walkaid.checkpoint import GONET_T_NETS, load_checkpoint
+
+    try:
+        payload = load_checkpoint(path)
+    except UserError:  # damaged: `walkaid export` says how
+        payload = None
+    if payload is None or GONET_T_NETS <= set(payload.get("nets", {})):
+        return "(make one from it with `walkaid export`)"
+    run = next((str(p) for p in (path.parent, path.parent.parent) if (p / "run.json").is_file()), "RUN")
+    return (f"(of the {payload.get('stage')} stage; `walkaid export` takes the gonet-t.ckpt that `walkaid train all` writes "
+            f"last: finish the run with `walkaid train all --resume {run}`, then `walkaid export {run}`)")
 
 
 def _number(value: Any) -> bool:

@@ -294,3 +294,27 @@ def test_export_says_what_it_wrote_once(run_dir, tmp_path, capsys, caplog):
     captured = capsys.readouterr()
     said = captured.out + captured.err + caplog.text
     assert said.count(f"wrote {out}") == 1 and f"wrote {out}: fp32 GONet+T 32 px" in captured.out
+
+
+def test_a_run_stopped_before_gonet_t_and_its_stage_checkpoint_say_how_to_get_a_model(tiny_nets, run_dir, tmp_path, capsys):
+    """Found by a developer walk-through: export of a run stopped in its GAN stage said only "run directory without
+    gonet-t.ckpt"; `model info` on its gan.ckpt advised `walkaid export`, which refuses that checkpoint."""
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "run.json").write_text("{}")
+    (run / "config.yaml").write_text("preset: tiny\n")
+    gan = save_checkpoint(run / "checkpoints" / "gan.ckpt", stage="gan",
+                          nets={name: (name, tiny_nets[name]) for name in ("gen", "dis")})
+    out = tmp_path / "m.pt"
+    assert main(["export", str(run), "--fp32", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"finish the run with `walkaid train all --resume {run}`, then export it" in err, err
+    assert main(["model", "info", str(gan)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"{gan}: a training checkpoint, not an exported model file" in err, err
+    assert "make one from it with `walkaid export`" not in err
+    assert (f"(of the gan stage; `walkaid export` takes the gonet-t.ckpt that `walkaid train all` writes last: "
+            f"finish the run with `walkaid train all --resume {run}`, then `walkaid export {run}`)") in err
+    assert main(["model", "info", str(run_dir / "gonet-t.ckpt")]) == 2  # what export takes is still named so
+    assert "a training checkpoint, not an exported model file (make one from it with `walkaid export`)" in capsys.readouterr().err
+    assert not out.exists()

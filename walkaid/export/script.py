@@ -158,6 +158,9 @@ def resolve_checkpoint(source: str | Path) -> Path:
             if (source / WALK_META_FILE).is_file():
                 raise UserError(f"{source}: a recorded walk, not a model: give a model file with its checkpoint beside it "
                                 "(models/gonet-t.fp32.pt), a checkpoint (.ckpt) or a training run")
+            if (source / "run.json").is_file():
+                raise UserError(f"{source}: a training run without {CHECKPOINT_NAME}, which its last stage (GONet+T) writes: "
+                                f"finish the run with `walkaid train all --resume {source}`, then export it")
             raise UserError(f"{source}: run directory without {CHECKPOINT_NAME} (GONet+T training writes it)")
         return path
     if not source.exists():
@@ -167,12 +170,12 @@ def resolve_checkpoint(source: str | Path) -> Path:
 
 def load_gonet_t(source: str | Path) -> tuple[dict[str, Any], dict[str, nn.Module]]:
     """A run directory or GONet+T checkpoint -> (its payload, its nets in eval mode); UserError otherwise."""
-    from walkaid.checkpoint import load_checkpoint, load_nets
+    from walkaid.checkpoint import GONET_T_NETS, load_checkpoint, load_nets
 
     path = resolve_checkpoint(source)
     payload = load_checkpoint(path)
     nets = {name: net.eval() for name, net in load_nets(path).items()}
-    missing = {"gen", "invgen", "dis", "temporal"} - set(nets)
+    missing = GONET_T_NETS - set(nets)
     if missing:
         raise UserError(f"{path}: not a GONet+T checkpoint (no {', '.join(sorted(missing))}; it has {', '.join(sorted(nets))})")
     return payload, nets
