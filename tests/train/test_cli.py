@@ -299,3 +299,30 @@ def test_resuming_a_folder_that_does_not_exist_says_so(tmp_path, capsys):
     assert main(["train", "all", "--resume", str(nope), "--no-progress"]) == 2
     assert f"{nope}: no such folder" in _error_line(capsys)
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_resumed_run_refuses_another_dataset_set_in_its_config_yaml(tiny_data, tmp_path, capsys):
+    """Found by a developer walk-through: --resume says to edit RUN/config.yaml to change a resumed run, but a dataset:
+    edited there was silently ignored (it trained on run.json's dataset), while --data OTHER is refused."""
+    import shutil
+
+    from .helpers import tiny_context
+
+    run = tmp_path / "run"
+    tiny_context(run, tiny_data, {"dataset": str(tmp_path / "the-configs-own")})  # started with --data tiny_data
+    config = (run / "config.yaml").read_text()
+    other = make_dataset(tmp_path / "other", seed=1)
+    for dataset, says in ((other, f"{run}/config.yaml: dataset: {other} is dataset "),
+                          (tmp_path / "nope", f"{run}/config.yaml: dataset: {tmp_path / 'nope'}: no such dataset folder")):
+        (run / "config.yaml").write_text(config.replace(str(tmp_path / "the-configs-own"), str(dataset)))
+        assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 2
+        line = _error_line(capsys)
+        assert says in line and f"set dataset: back to {tmp_path / 'the-configs-own'}" in line, line
+    assert not (run / "checkpoints").exists() or not any((run / "checkpoints").iterdir())
+    (run / "config.yaml").write_text(config)  # unedited, it names the dataset --data overrode: the run goes on
+    assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 0
+    moved = tmp_path / "moved"  # the same data elsewhere is taken, as --data takes it, and remembered
+    shutil.copytree(tiny_data, moved)
+    (run / "config.yaml").write_text(config.replace(str(tmp_path / "the-configs-own"), str(moved)))
+    assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 0
+    assert json.loads((run / "run.json").read_text())["dataset"] == str(moved.resolve())

@@ -115,14 +115,24 @@ def _check_arguments(args: argparse.Namespace) -> None:
 
 
 def _resumed_run(args: argparse.Namespace, dist):
-    """(run, config, dataset, None) of ``--resume RUN``: its own config, and the dataset it started on, unchanged."""
+    """(run, config, dataset, None) of ``--resume RUN``: its own config, and the dataset it started on, unchanged.
+
+    That dataset is the one run.json names; --data, or an edited dataset: in config.yaml, may name it where it moved,
+    never another one."""
     from walkaid.data.dataset import fingerprint
     from walkaid.train.data import check_model_fits, open_dataset
     from walkaid.train.run import Run
 
     run, cfg = Run.open(args.resume, dist.is_main)
-    data = args.data or run.info.get("dataset")
-    if not args.data and data and not Path(data).is_dir():
+    was = run.info.get("config_dataset", cfg.dataset)  # config.yaml's dataset: as the run started (--data overrides it)
+    edited = cfg.dataset if not args.data and cfg.dataset != was else None  # then checked as --data is
+    undo = f"set dataset: back to {'null' if was is None else was}"
+    if edited and not Path(edited).is_dir():
+        raise UserError(f"{args.resume}/config.yaml: dataset: {edited}: no such dataset folder; the run trains on the one "
+                        f"its run.json names ({run.info.get('dataset')}): {undo}")
+    given = args.data or edited
+    data = given or run.info.get("dataset")
+    if not given and data and not Path(data).is_dir():
         raise UserError(f"{args.resume} was started on the dataset {data}, which is no longer there: if it moved, "
                         "resume with --data and its new place")
     ds = open_dataset(data)
@@ -132,13 +142,17 @@ def _resumed_run(args: argparse.Namespace, dist):
                         f"says {ds.fingerprint[:12]}...): rebuild it, or resume with the data the run started with")
     if run.info.get("data_fingerprint") not in (None, ds.fingerprint):
         started = f"{args.resume} was started on dataset {str(run.info['data_fingerprint'])[:12]}..."
-        raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {started}; a run trains on one dataset: "
-                        "leave --data out, or start a new run" if args.data else
-                        f"{data}: now holds dataset {ds.fingerprint[:12]}..., but {started} (rebuilt since?); a run "
+        if args.data:
+            raise UserError(f"--data {data}: dataset {ds.fingerprint[:12]}..., but {started}; a run trains on one dataset: "
+                            "leave --data out, or start a new run")
+        if edited:
+            raise UserError(f"{args.resume}/config.yaml: dataset: {data} is dataset {ds.fingerprint[:12]}..., but {started}; "
+                            f"a run trains on one dataset: {undo}, or start a new run")
+        raise UserError(f"{data}: now holds dataset {ds.fingerprint[:12]}..., but {started} (rebuilt since?); a run "
                         "trains on one dataset: pass --data with that one, or start a new run")
     check_model_fits(ds, cfg.model.image_size, cfg.model.channels)
-    if args.data and dist.is_main:  # the same data (checked above), perhaps moved: remember where
-        run.update_info(dataset=str(Path(args.data).resolve()))
+    if given and dist.is_main:  # the same data (checked above), perhaps moved: remember where
+        run.update_info(dataset=str(Path(given).resolve()))
     return run, cfg, ds, None
 
 

@@ -47,6 +47,7 @@ class Run:
         run.update_info(
             dataset=str(ds.path.resolve()),
             data_fingerprint=ds.fingerprint,
+            config_dataset=cfg.dataset,  # as config.yaml says it (--data may have overridden it): an edit there is seen
             data={"image_size": ds.image_size, "channels": ds.channels, "layout": ds.layout,
                   "counts": {k: len(s) for k, s in ds.splits.items()}},
             created=time.strftime("%Y-%m-%d %H:%M:%S"),
