@@ -326,3 +326,16 @@ def test_a_resumed_run_refuses_another_dataset_set_in_its_config_yaml(tiny_data,
     (run / "config.yaml").write_text(config.replace(str(tmp_path / "the-configs-own"), str(moved)))
     assert main(["train", "gan", "--resume", str(run), "--no-progress"]) == 0
     assert json.loads((run / "run.json").read_text())["dataset"] == str(moved.resolve())
+
+
+def test_a_new_run_needs_out_and_writes_nothing_into_the_current_folder(tiny_data, tmp_path, monkeypatch, capsys):
+    """Found by a developer walk-through: `walkaid train all` without --out made runs/<timestamp>-all in the current
+    folder, against the rule that nothing is written there unless asked."""
+    monkeypatch.chdir(tmp_path)
+    for stage in ("all", "gan"):
+        assert main(["train", stage, "--config", "tiny", "--data", str(tiny_data), "--no-progress"]) == 2
+        assert "a new run needs --out RUN_DIR" in _error_line(capsys)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    assert "default: runs/" not in capsys.readouterr().out

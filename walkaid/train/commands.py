@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from walkaid.errors import UserError
@@ -29,7 +28,7 @@ def register(subparsers) -> None:
     p.add_argument("--data", metavar="DIR", help="dataset folder (walkaid dataset build); default: the config's dataset")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="auto = cuda when present")
     p.add_argument("--resume", metavar="RUN", help="continue this run directory with its own config.yaml")
-    p.add_argument("--out", metavar="RUN_DIR", help="new run directory (default: runs/DATE-TIME)")
+    p.add_argument("--out", metavar="RUN_DIR", help="the new run directory (needed for a new run; --resume continues one in place)")
     p.add_argument("--gan-from", metavar="CKPT", type=shipped_or_given,
                    help="a new `train all` run takes the GAN and InvGen of this checkpoint (a run's gonet-t.ckpt, or "
                         "models/gonet-t.ckpt) as they are, and trains only the heads and GONet+T: minutes instead of an hour")
@@ -106,6 +105,9 @@ def _check_arguments(args: argparse.Namespace) -> None:
         raise UserError("--resume RUN continues RUN in place; --out is for a new run (give one of them)")
     if not args.resume and args.stage not in ("gan", "all"):
         raise UserError(f"a new run starts with `train gan` or `train all`; `train {args.stage}` continues one: add --resume RUN")
+    if not args.resume and not args.out:  # nothing is written into the current folder unless asked
+        raise UserError(f"a new run needs --out RUN_DIR, the new run directory (e.g. --out runs/{args.stage}); "
+                        "--resume RUN continues one")
     if args.gan_from and (args.resume or args.stage != "all"):
         raise UserError("--gan-from starts a new run that trains everything after the GAN: use it with `train all` (a new run), not with --resume or another stage")
     if args.resume and args.config:
@@ -175,7 +177,7 @@ def _new_run(args: argparse.Namespace, device, dist):
     taken = ("gan", "invgen") if args.gan_from else ()
     check_data(probe, tuple(s for s in stages_for(args.stage) if s not in taken))
     source = check_source(args.gan_from, probe) if args.gan_from else None
-    out = broadcast(dist, args.out or f"runs/{time.strftime('%Y%m%d-%H%M%S')}-{args.stage}")
+    out = broadcast(dist, args.out)
     run = Run.create(out, cfg, ds, device.type, dist.is_main) if dist.is_main else None
     barrier(dist)
     return run or Run(out, False), cfg, ds, source
