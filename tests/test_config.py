@@ -434,6 +434,15 @@ def test_a_file_of_another_kind_is_one_line_not_a_line_per_key(tmp_path):
         load_config(other)
     assert len(err.value.problems) == 1 and "none of its keys (name, epochs) is a section of a walkaid config (allowed: camera, " \
         in err.value.problems[0], err.value.problems
+    other.write_text("preset: cpu\ngan:\n  epochs: 2\n")  # a training config without `model:` (found by a review)
+    with pytest.raises(ConfigError) as err:
+        load_config(other)
+    assert err.value.problems == [f"{other}: a training config (for `walkaid train --config`), not a walkaid config; "
+                                  "`walkaid config default` writes one"]
+    other.write_text("name: x\nepochs: 3\n")
+    with pytest.raises(ConfigError) as err:  # --camera adds a camera section: the file's own keys still decide
+        load_config(other, camera_device=0)
+    assert len(err.value.problems) == 1 and "none of its keys (name, epochs)" in err.value.problems[0]
     assert load_config(None).camera == WalkaidConfig().camera  # and one unknown key beside known ones is still named as before
     other.write_text("camera:\n  fps: 3\nextra: 1\n")
     with pytest.raises(ConfigError, match="extra: unknown key"):
@@ -453,6 +462,10 @@ def test_the_value_a_key_given_twice_replaced_is_checked_too_at_its_own_line(tmp
         "(line 3 gives the key again)",
         f"{path}:3: hysteresis.t_enter: duplicate key (first given at line 2); give each key once",
         f"{path}:4: hysteresis.t_enter: duplicate key (first given at line 2); give each key once"]
+    path.write_text("hysteresis:\n  t_enter: 0.9\n  t_enter: 0.4\n")  # valid alone, not beside t_exit (found by a review)
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.problems[0].startswith(f"{path}:2: hysteresis: t_enter (0.9) must be below t_exit")
     path.write_text("hysteresis:\n  t_enter: 0.4\n  t_enter: 0.3\n")  # a valid value replaced: only the duplicate
     with pytest.raises(ConfigError) as err:
         load_config(path)

@@ -35,8 +35,11 @@ def test_a_walkaid_config_or_a_walk_given_as_a_training_config_is_one_line():
 
     assert WALKAID_ONLY_KEYS == set(WalkaidConfig.model_fields) - set(TrainConfig.model_fields)
     with pytest.raises(ConfigError) as err:
-        parse_train_config("format: walkaid-walk/1\nfps: 3.0\n", "walk.yaml")
-    assert len(err.value.problems) == 1 and "a recorded walk's walk.yaml" in err.value.problems[0]
+        parse_train_config("format: walkaid-walk/1\nfps: 3.0\ncamera:\n  model: equidistant\n", "walk.yaml")
+    assert len(err.value.problems) == 1 and "a recorded walk's walk.yaml" in err.value.problems[0]  # its camera: no matter
+    with pytest.raises(ConfigError) as err:  # `preset` is a training config's key: the typo is named as before (a review)
+        parse_train_config("preset: cpu\nepoch: 3\n", "t.yaml")
+    assert len(err.value.problems) == 1 and err.value.problems[0].startswith("t.yaml:2: epoch: unknown key"), err.value.problems
 
 
 def test_a_training_config_key_given_twice_has_the_value_it_replaced_checked():
@@ -44,6 +47,10 @@ def test_a_training_config_key_given_twice_has_the_value_it_replaced_checked():
         parse_train_config("gan:\n  epochs: -3\n  epochs: 2\n", "t.yaml")
     assert [line.split(": ", 2)[:2] for line in err.value.problems] == [["t.yaml:2", "gan.epochs"], ["t.yaml:3", "gan.epochs"]]
     assert "-3 is not allowed" in err.value.problems[0] and "(line 3 gives the key again)" in err.value.problems[0]
+    with pytest.raises(ConfigError) as err:  # a top-level key that is not a section (found by a review)
+        parse_train_config("seed: -1\nseed: 3\n", "t.yaml")
+    assert err.value.problems[0].startswith("t.yaml:1: seed: -1 is not allowed")
+    assert err.value.problems[1] == "t.yaml:2: seed: duplicate key (first given at line 1); give each key once"
 
 
 def test_an_exponent_is_a_number_and_a_missing_file_says_how_to_make_one(tmp_path):

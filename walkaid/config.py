@@ -342,13 +342,12 @@ def check_config_text(text: str | bytes, source: str = "<config>", config_dir: P
     """
     duplicates: list[Problem] = []  # listed with every other problem, not instead of them
     data, lines = read_yaml(text, source, WalkaidConfig, WHAT, duplicates)
+    # one line, not a line per unknown key, none of them the point
+    refuse_another_kind(data, source, WHAT, "`walkaid config default` writes one", list(WalkaidConfig.model_fields), "section",
+                        (TRAINING_ONLY_KEYS, "a training config (for `walkaid train --config`)"))
     data = beside_config(data, config_dir)
     if camera_device is not None and isinstance(data, dict) and isinstance(data.get("camera") or {}, dict):
         data = {**data, "camera": {**(data.get("camera") or {}), "device": camera_device}}
-    refuse_another_kind(data, source, WalkaidConfig, WHAT, "`walkaid config default` writes one")
-    if isinstance(data, dict) and TRAINING_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
-        raise ConfigError(source, [f"{source}: a training config (for `walkaid train --config`), not a walkaid config; "
-                                   "`walkaid config default` writes one"])
     checked = check(WalkaidConfig, data, lines, source)
     if ("camera", "device") in checked.valid and camera_device is None:
         from walkaid.runtime.inputs import input_problem  # the same answer as `walkaid run`'s

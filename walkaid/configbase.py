@@ -24,11 +24,10 @@ a person can act on, and one commented-YAML writer.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import re
 from pathlib import Path
-from dataclasses import dataclass, field
-from typing import Any, Generic, TypeVar
+from dataclasses import dataclass, field, replace
+from typing import Any, Generic, Sequence, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
@@ -166,13 +165,14 @@ def _line_index(node: yaml.Node, source: str, duplicates: list[Problem] | None =
                                                "not a list or a mapping"])
                 key_path = path + (key_node.value,)
                 if key_node.value in first_line:
+                    section = len(key_path) == 1 and isinstance(value_node, yaml.MappingNode)
                     again = ("give each section once: put its keys together under one, or replace the old section "
-                             "with the one pasted in" if len(key_path) == 1 else "give each key once")
+                             "with the one pasted in" if section else "give each key once")
                     text = f"{_key_name(key_path)}: duplicate key (first given at line {first_line[key_node.value]}); {again}"
                     if duplicates is None:
                         raise ConfigError(source, [f"{source}:{line}: {text}"])
                     replaced_line, replaced = given_before[key_node.value]
-                    if len(key_path) < 2 or isinstance(replaced, yaml.MappingNode):  # a section: its keys come with it
+                    if len(key_path) == 1 and isinstance(replaced, yaml.MappingNode):  # a section: its keys come with it
                         replaced_line, replaced = None, None
                     duplicates.append(Duplicate(line, text, key_path, replaced_line, replaced))
                 first_line.setdefault(key_node.value, line)
@@ -233,7 +233,7 @@ def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what
             data = loader.construct_document(node) if node is not None else None
             for i, problem in enumerate(duplicates or []):  # the values YAML dropped, as values
                 if isinstance(problem, Duplicate) and isinstance(problem.replaced, yaml.Node):
-                    duplicates[i] = dataclasses.replace(problem, replaced=loader.construct_object(problem.replaced, deep=True))
+                    duplicates[i] = replace(problem, replaced=loader.construct_object(problem.replaced, deep=True))
         finally:
             loader.dispose()
     except yaml.YAMLError as exc:
@@ -254,18 +254,21 @@ def read_yaml(text: str | bytes, source: str, root: type[BaseModel] | None, what
 # --------------------------------------------------------------------------- validating
 
 
-def refuse_another_kind(data: dict, source: str, root: type[BaseModel], what: str, hint: str) -> None:
-    """One line, not a line per unknown key, for a file that is plainly not ``what``: a recorded walk's
-    walk.yaml, or a mapping none of whose keys ``root`` has. ``hint`` says how to get the right file."""
+def refuse_another_kind(data: dict, source: str, what: str, hint: str, allowed: Sequence[str], noun: str,
+                        other: tuple[frozenset[str], str] | None = None) -> None:
+    """One line, not a line per unknown key, for a file that is plainly not ``what``: a recorded walk's walk.yaml;
+    ``other`` = (keys only that kind has, what it is: "a training config (...)"); or a mapping none of whose
+    keys is ``allowed`` (each a ``noun``: "section"). ``hint`` says how to get the right file."""
     kind = data.get("format")
     if isinstance(kind, str) and kind.startswith("walkaid-walk/"):
         raise ConfigError(source, [f"{source}: a recorded walk's walk.yaml ({kind}), not {what}; {hint}"])
+    if other is not None and other[0] & set(data):
+        raise ConfigError(source, [f"{source}: {other[1]}, not {what}; {hint}"])
     keys = [str(key) for key in data]
-    if len(keys) >= 2 and not set(keys) & set(root.model_fields):
-        noun = "section" if all(_is_section(root, name) for name in root.model_fields) else "top-level key"
+    if len(keys) >= 2 and not set(keys) & set(allowed):
         shown = ", ".join(keys[:6]) + (", ..." if len(keys) > 6 else "")
         raise ConfigError(source, [f"{source}: none of its keys ({shown}) is a {noun} of {what} (allowed: "
-                                   f"{', '.join(root.model_fields)}): is it the right file? {hint}"])
+                                   f"{', '.join(allowed)}): is it the right file? {hint}"])
 
 
 def _model_at(root: type[BaseModel], path: tuple) -> type[BaseModel] | None:
@@ -453,10 +456,13 @@ def replaced_value_problems(root: type[BaseModel], data: dict, lines: dict[tuple
         if not isinstance(owner, dict):
             continue
         owner[key] = duplicate.replaced
-        prefix = f"{_key_name(duplicate.path)}: "
+        own = f"{_key_name(duplicate.path)}: "  # its own value's problems, and its section's checks that name it
+        across = f"{_key_name(tuple(sections))}: " if sections else None
         checked = check(root, trial, {**lines, duplicate.path: duplicate.replaced_line}, "<replaced>")
         out += [Problem(duplicate.replaced_line, f"{problem.text} (line {duplicate.line} gives the key again)")
-                for problem in checked.problems if problem.text.startswith(prefix) and " is not allowed: " in problem.text]
+                for problem in checked.problems
+                if problem.text.startswith(own) and " is not allowed: " in problem.text
+                or across is not None and problem.text.startswith(across) and re.search(rf"\b{re.escape(str(key))}\b", problem.text)]
     return out
 
 

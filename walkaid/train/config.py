@@ -265,10 +265,10 @@ def parse_train_config(text: str | bytes, source: str) -> TrainConfig:
     """A YAML training config. ``preset: NAME`` at the top starts from that preset."""
     duplicates: list[Problem] = []  # listed with every other problem, not instead of them
     data, lines = read_yaml(text, source, TrainConfig, WHAT, duplicates)
-    if WALKAID_ONLY_KEYS & set(data):  # else: a line per unknown key, none of them the point
-        raise ConfigError(source, [f"{source}: a walkaid config (for `walkaid run --config`), not a training config; "
-                                   "`walkaid train --print-preset cpu` writes one"])
-    refuse_another_kind(data, source, TrainConfig, WHAT, "`walkaid train --print-preset cpu` writes one")
+    # one line, not a line per unknown key, none of them the point
+    refuse_another_kind(data, source, WHAT, "`walkaid train --print-preset cpu` writes one",
+                        ["preset", *TrainConfig.model_fields], "top-level key",
+                        (WALKAID_ONLY_KEYS, "a walkaid config (for `walkaid run --config`)"))
     data = empty_sections_as_defaults(TrainConfig, data)  # before the merge: an empty section keeps the preset's
     given = "preset" in data
     base = data.pop("preset", None)
