@@ -41,7 +41,7 @@ def write_rgbd_dataset(src: str | Path, out: str | Path, depth_range_m: float = 
 
     The 4th channel is depth as uint8: 255 * min(d, depth_range_m) / depth_range_m (0 where the
     fisheye mask is). Every other array is copied; the fingerprint is recomputed. Then
-    ``walkaid train all --data OUT`` trains the RGB-D GONet and ``--rgbd-run`` evaluates it.
+    ``walkaid train all --data OUT --out RUN`` trains the RGB-D GONet and ``--rgbd-run`` evaluates it.
     """
     import json
     import shutil
@@ -221,7 +221,8 @@ def run_stereo(run, data, out, *, command: str, mono_run: str | None = None, mon
 
     if rgbd is None:
         report.missing("RGB-D GONet", "no run on a 4-channel RGB-D dataset given (--rgbd-run RUN; make the dataset with "
-                       "walkaid.evaluate.stereo.write_rgbd_dataset from a mono dataset built with --depth, then walkaid train all)")
+                       "walkaid.evaluate.stereo.write_rgbd_dataset from a mono dataset built with --depth, then walkaid train all "
+                       "--data DATASET --out RUN)")
     else:
         r_idx, r_y = labelled(rgbd, "test")
         rows, missing = run_rows(rgbd, ("RGB-D GONet", "RGB-D GONet + re-annotation", "RGB-D GONet+T"), rgbd.ds.splits["test"], r_idx, r_y)

@@ -295,7 +295,7 @@ def load_train_config(name_or_path: str) -> TrainConfig:
 def config_yaml(cfg: TrainConfig, header: list[str] | None = None) -> str:
     """The config as YAML, each key commented with its meaning and bounds."""
     lines = [f"# {line}" if line else "#" for line in (header or [])]
-    lines += ["# walkaid training config: `walkaid train all --config THIS_FILE --data DATASET_DIR`", ""]
+    lines += ["# walkaid training config: `walkaid train all --config THIS_FILE --data DATASET_DIR --out RUN_DIR`", ""]
     return commented_yaml(cfg, lines)
 
 
