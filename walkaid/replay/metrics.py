@@ -13,7 +13,9 @@ exactly these definitions:
   at a hazard or turning away from it past a wall does not count twice; and one more for each
   other hazard (not a wall) whose line the walker reaches later in the same run, in the way
   from the first row of the run where it is the nearest obstacle (a box, then the stairs behind
-  it). An encounter that came into the way less than ``min_approach_s`` (2.5 s) before the
+  it). The rows name the nearest obstacle only, so while another is nearer they cannot show
+  whether it is still in the way; the run being unbroken, it is taken to be (a hazard the
+  nearest for one row early in the run, then hidden for long, counts from that row). An encounter that came into the way less than ``min_approach_s`` (2.5 s) before the
   crossing is **sudden** (a hazard that swung into the way as the walker turned): listed, not
   scored, since no aid could warn of it in time.
 - **warned in time**: the state is UNSAFE at ``lead_s`` (1.5 s) before the crossing. The
@@ -115,7 +117,7 @@ class Encounter:
     hazard_id: str
     hazard_type: str
     wall: bool
-    blocked_since_t_s: float  # the start of the blocked run
+    blocked_since_t_s: float  # the start of the blocked run (of a hazard reached later in it: its first row as the nearest)
     crossing_t_s: float  # when the walker crossed the critical line
     sudden: bool
 
