@@ -114,15 +114,25 @@ def main(argv: list[str] | None = None) -> int:
 def entry() -> None:
     """The ``walkaid`` console script and ``python -m walkaid``: :func:`main`, then the exit. Once the
     command has finished, its outputs are written and its exit code decided, so a Ctrl-C or SIGTERM
-    while the interpreter shuts down (torch takes a moment) changes neither: it is ignored, rather
-    than killing the process by that signal or printing a KeyboardInterrupt traceback. (Only here:
-    ``oneshot`` runs :func:`main` for each of its steps, and must stay interruptible between them.)"""
+    while the interpreter shuts down (torch takes a moment) ends the process at once with that exit
+    code, rather than killing it by the signal or printing a KeyboardInterrupt traceback; a shutdown
+    that hangs stays stoppable. (Only here: ``oneshot`` runs :func:`main` for each of its steps, and
+    must stay interruptible between them.)"""
     from walkaid.runtime.signals import catch
 
     code = main()
+
+    def end_now(_signum, _frame) -> None:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:  # a closed pipe, or a write the signal cut: the outputs that matter are files
+                pass
+        os._exit(code)
+
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
-            catch(sig, signal.SIG_IGN)
+            catch(sig, end_now)
     sys.exit(code)
 
 

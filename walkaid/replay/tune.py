@@ -368,7 +368,8 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score, references: 
     rng = np.random.default_rng(0)  # a little vertical jitter: many settings share a miss count
     jitter = rng.uniform(-0.15, 0.15, len(scores))
     fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=100)
-    points = ax.scatter(np.nan_to_num(fa), missed + jitter, c=np.nan_to_num(lead), cmap="viridis", s=18, alpha=0.8)
+    # a setting whose false alarms could not be counted (its exit dwell outlasts every clear stretch) is not drawn at 0
+    points = ax.scatter(fa, missed + jitter, c=np.nan_to_num(lead), cmap="viridis", s=18, alpha=0.8)
     fig.colorbar(points, ax=ax, label="median lead time (s)")
     presets = [s for s in scores if s.candidate.preset]
     for k, s in enumerate(presets):  # labels stacked apart: two presets often share a point
@@ -380,7 +381,9 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score, references: 
         m = (references or {}).get(key)
         if m is not None:
             ax.plot(m["false_alarms_per_10min"] or 0.0, m["hazards_missed"], marker, color="0.3", ms=9, mfc="none", label=title)
-    ax.set_xlabel("false alarms per 10 min of clear walking")
+    uncounted = int(np.sum(~np.isfinite(fa)))
+    ax.set_xlabel("false alarms per 10 min of clear walking"
+                  + (f" ({uncounted} settings not drawn: their false alarms could not be counted)" if uncounted else ""))
     ax.set_ylabel(f"missed hazards (of {best.hazards})")
     ax.set_yticks(range(best.hazards + 1) if best.hazards <= 12 else ax.get_yticks())
     ax.set_ylim(-0.5, best.hazards + 0.5)
