@@ -34,10 +34,11 @@ def test_end_to_end_on_the_cpu(tmp_path, capsys):
     assert heights == [1.0, 1.0, 1.3] and summary["hand_walks"] == 1
     for name in summary["bring_back"]:
         assert (out / name).is_file(), name
+    back_names = [n.replace("/", "-") for n in summary["bring_back"]]
     back = sorted(p.name for p in (tmp_path / "OUT").iterdir())  # flat, few and small: what the device tool returns
     assert back == sorted(n.replace("/", "-") for n in summary["bring_back"]) and len(back) <= 8
     assert all((tmp_path / "OUT" / n).stat().st_size < 16 * 2**20 for n in back)
-    assert f"copied {', '.join(summary['bring_back'])} into {tmp_path / 'OUT'}" in capsys.readouterr().out
+    assert f"copied {', '.join(back_names)} into {tmp_path / 'OUT'}" in capsys.readouterr().out  # the names they have there
     assert main(argv) == 2  # never over an earlier run
 
 
@@ -131,7 +132,8 @@ def test_a_sigterm_while_simulating_ends_the_workers_too(tmp_path):
     stderr = process.stderr.read()
     assert code == 143 and "Traceback" not in stderr
     # found by a developer walk-through: the same command then refused the folder, and nothing had said what to do
-    assert f"stopped while simulating: a simulation does not resume; delete {out} and run the same command again" in stderr, stderr
+    assert stderr.strip().splitlines()[-1] == (f"walkaid: interrupted (SIGTERM) while simulating: a simulation does not "
+                                               f"resume; delete {out} and run the same command again"), stderr  # one line
 
     def still_running() -> list[str]:
         found = []

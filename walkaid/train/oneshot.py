@@ -37,7 +37,6 @@ import json
 import logging
 import os
 import signal
-import sys
 import time
 from pathlib import Path
 
@@ -211,14 +210,13 @@ def _oneshot(args: argparse.Namespace) -> int:
         code = walkaid(argv)
         steps[name] = round(time.perf_counter() - started, 1)
         if code in (130, 143):  # stopped by a signal: the training resumes, and the exports are the steps left
-            if name == "dataset":  # a build does not resume either
-                print(f"walkaid oneshot: stopped while building the dataset: delete {out} and run the same command again",
-                      file=sys.stderr)
-            else:
-                print(f"walkaid oneshot: stopped during {name}; what was made is in {out}: continue with `walkaid train all "
-                      f"--resume {out / 'run'}`, then `walkaid export {out / 'run'} --fp32 --out {out / 'gonet-t.fp32.pt'} "
-                      f"--calibration {out / 'data'}`", file=sys.stderr)
-            raise Interrupted(code - 128)
+            stopped = Interrupted(code - 128)  # the line main prints says what to do
+            stopped.args = ((f"{stopped} while building the dataset: a build does not resume; delete {out} and run the same "
+                             "command again") if name == "dataset" else
+                            (f"{stopped} during {name}; what was made is in {out}: continue with `walkaid train all "
+                             f"--resume {out / 'run'}`, then `walkaid export {out / 'run'} --fp32 --out {out / 'gonet-t.fp32.pt'} "
+                             f"--calibration {out / 'data'}`"),)
+            raise stopped
         if code != 0:
             raise UserError(f"oneshot: `walkaid {' '.join(argv)}` failed (exit {code}); what was made so far is in {out}")
 
@@ -229,9 +227,9 @@ def _oneshot(args: argparse.Namespace) -> int:
     try:
         simulate_all(_simulate_one, [(w, args.first_seed + i, args.seconds, args.size, h)
                                      for i, (w, h) in enumerate(zip(walks, heights))], min(jobs, len(walks)))
-    except KeyboardInterrupt:  # Ctrl-C or SIGTERM (Interrupted)
-        print(f"walkaid oneshot: stopped while simulating: a simulation does not resume; delete {out} and run the same "
-              "command again", file=sys.stderr)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (Interrupted): the line main prints says what to do
+        exc.args = (f"{str(exc) or 'interrupted'} while simulating: a simulation does not resume; delete {out} and run the "
+                    "same command again",)
         raise
     steps["simulate"] = round(time.perf_counter() - started, 1)
     size = cfg["model"]["image_size"]
@@ -263,7 +261,8 @@ def _oneshot(args: argparse.Namespace) -> int:
         back.mkdir(parents=True, exist_ok=True)
         for name in summary["bring_back"]:  # flat: run/summary.md -> run-summary.md
             shutil.copy2(out / name, back / name.replace("/", "-"))
-    where = (f"copied {', '.join(summary['bring_back'])} into {args.bring_back}" if args.bring_back is not None
+    where = (f"copied {', '.join(n.replace('/', '-') for n in summary['bring_back'])} into {args.bring_back}"
+             if args.bring_back is not None
              else f"bring back {', '.join(str(out / f) for f in files)}")
     print(f"walkaid oneshot: done in {summary['total_s']:.0f} s ({', '.join(f'{k} {v:.0f} s' for k, v in steps.items())}); "
           f"{where}")
