@@ -346,12 +346,12 @@ def test_a_walk_with_hand_labels_only_is_scored_beside_the_labels_and_both_const
     summary = run_replay(walk, tmp_path / "out", WalkaidConfig(), model_path=str(tiny_model), progress=False, video=False,
                          force=True)
     lines = console_summary(summary, tmp_path / "out")
-    assert "per-frame recall of traversable (the labels are all traversable) against 18 hand labels: " in lines
+    assert "per-frame recall of traversable (the scored labels are all traversable) against 18 hand labels: " in lines
     assert "  never UNSAFE (p = 1): 1.000 (accuracy 1.000)" in lines and "  always UNSAFE (p = 0): 0.000 (accuracy 0.000)" in lines
-    assert "recall of traversable (the labels are all traversable)" in (tmp_path / "out" / "report.html").read_text()
+    assert "recall of traversable (the scored labels are all traversable)" in (tmp_path / "out" / "report.html").read_text()
     # the floor then scores as the ceiling: said, beside the figures (found by a second review)
-    assert any(line.startswith("NOTE: the labels hold one class only") for line in lines.splitlines())
-    assert "the labels hold one class only" in (tmp_path / "out" / "report.html").read_text()
+    assert any(line.startswith("NOTE: the scored labels hold one class only") for line in lines.splitlines())
+    assert "the scored labels hold one class only" in (tmp_path / "out" / "report.html").read_text()
 
 
 def test_labelled_frames_without_p_are_left_out_of_every_row_alike_and_counted():
@@ -368,6 +368,10 @@ def test_labelled_frames_without_p_are_left_out_of_every_row_alike_and_counted()
     text = console_summary({"metrics": metrics, "references": refs, "kind": "walk", "ticks": 24, "inference_hz": 3.0,
                             "input": "walk"}, "out")
     assert any("against 10 hand labels" in line and "10 more labelled frames had no p" in line for line in text.splitlines()), text
+    metrics, refs = hand_label_scores(np.full(24, np.nan), labels)  # nothing scored: said, not "nan" (found by a review)
+    text = console_summary({"metrics": metrics, "references": refs, "kind": "walk", "ticks": 24, "inference_hz": 3.0,
+                            "input": "walk"}, "out")
+    assert "hand labels not scored: none of the 20 labelled frames had a p" in text and "nan" not in text, text
 
 
 class _SeesFrames:

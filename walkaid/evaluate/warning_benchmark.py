@@ -122,8 +122,6 @@ def _cell(value, key: str) -> str:
     return str(value)
 
 
-
-
 def results_markdown(results: dict) -> str:
     """The tables of results.md: the four rows pooled, per hazard type, per building."""
     heads = ["row", "hazards", "warned in time", "median lead s", "walls", "walls warned", "clear min", "false alarms /10 min",

@@ -244,7 +244,7 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
             f"runs from the start of that UNSAFE span, or from when the hazard came into the way if the aid was UNSAFE before "
             f"that. Not scored: {sudden} sudden encounter(s), in the way for less than "
             f"{d['min_approach_s']:g} s before the line. Clear walking: nothing in the corridor within "
-            f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:g} s; a false alarm is each unbroken "
+            f"{d['horizon_m'] + d['clear_margin_m']:g} m for {d['clear_grace_s']:.3g} s; a false alarm is each unbroken "
             "spell of UNSAFE during clear walking, however the alarm began.</p>")
     elif metrics.get("per_frame"):
         columns = [("model", metrics)] + [(REFERENCES[k], summary["references"][k]) for k in REFERENCES
@@ -261,6 +261,8 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
                          row(f"per-frame {what} (p ≥ 0.5)", lambda pf: _fmt(score(pf), 3)),
                          row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
                      ]) + "</table>")
+        if metrics.get("labelled_without_p"):
+            parts.append(f"<p>{html.escape(_without_p(metrics['labelled_without_p']))}.</p>")
         if not np.isfinite(metrics["per_frame"]["balanced_accuracy"]):
             parts.append(f"<p><b>Note:</b> {html.escape(ONE_CLASS_NOTE)}.</p>")
     else:
@@ -300,8 +302,12 @@ def _because(e: dict[str, Any]) -> str:
     return f" ({MISSED_TEXT[e['missed_because']]})" if e.get("missed_because") in MISSED_TEXT else ""
 
 
-ONE_CLASS_NOTE = ("the labels hold one class only, so a constant answer scores as well as the labels do: this says "
-                  "how often the model agrees, not whether it tells the two apart; label frames of both to judge it")
+ONE_CLASS_NOTE = ("the scored labels hold one class only, so a constant answer scores as well as the labels do: this "
+                  "says how often the model agrees, not whether it tells the two apart; label frames of both to judge it")
+
+
+def _without_p(count: int) -> str:
+    return f"{count} more labelled frames had no p (a fault or a model error) and are not scored in any row"
 
 
 def _hand_label_score(pf: dict[str, Any]):
@@ -310,8 +316,8 @@ def _hand_label_score(pf: dict[str, Any]):
     if np.isfinite(pf["balanced_accuracy"]):
         return (lambda x: x["balanced_accuracy"]), "balanced accuracy"
     if pf["traversable_frames"]:
-        return (lambda x: x["traversable_recall"]), "recall of traversable (the labels are all traversable)"
-    return (lambda x: x["blocked_recall"]), "recall of blocked (the labels are all blocked)"
+        return (lambda x: x["traversable_recall"]), "recall of traversable (the scored labels are all traversable)"
+    return (lambda x: x["blocked_recall"]), "recall of blocked (the scored labels are all blocked)"
 
 
 def _missed_line(e: dict[str, Any]) -> str:
@@ -365,13 +371,16 @@ def console_summary(summary: dict, out_dir) -> str:
         pf, references = m["per_frame"], summary.get("references") or {}
         score, what = _hand_label_score(pf)
         without = m.get("labelled_without_p") or 0
-        lines.append(f"per-frame {what} against {pf['frames']} hand labels: {score(pf):.3f} (accuracy {pf['accuracy']:.3f})"
-                     + (f"; {without} more labelled frames had no p (a fault or a model error) and are not scored" if without else ""))
-        lines.append("beside it, on the same frames:")
-        lines += [f"  {REFERENCES[k]}: {score(references[k]['per_frame']):.3f} (accuracy {references[k]['per_frame']['accuracy']:.3f})"
-                  for k in REFERENCES if k in references]
-        if not np.isfinite(pf["balanced_accuracy"]):
-            lines.append(f"NOTE: {ONE_CLASS_NOTE}")
+        if not pf["frames"]:
+            lines.append(f"hand labels not scored: none of the {without} labelled frames had a p (a fault or a model error)")
+        else:
+            lines.append(f"per-frame {what} against {pf['frames']} hand labels: {score(pf):.3f} (accuracy {pf['accuracy']:.3f})"
+                         + (f"; {_without_p(without)}" if without else ""))
+            lines.append("beside it, on the same frames:")
+            lines += [f"  {REFERENCES[k]}: {score(references[k]['per_frame']):.3f} (accuracy "
+                      f"{references[k]['per_frame']['accuracy']:.3f})" for k in REFERENCES if k in references]
+            if not np.isfinite(pf["balanced_accuracy"]):
+                lines.append(f"NOTE: {ONE_CLASS_NOTE}")
     elif summary.get("kind") == "walk":  # a tester would otherwise take the silence for a clean score
         lines.append("warnings not scored: the walk has no truth.csv or hazards.csv, and no hand-labelled frame was "
                      "replayed (a hazards.csv of start_s,end_s,what lets replay score them)")
