@@ -77,3 +77,10 @@ def test_only_torchs_pickle_protocol_note_is_silenced_while_loading(tmp_path, mo
     with pytest.warns(UserWarning) as seen:
         assert checkpoint.safe_torch_load(tmp_path / "x.pt", "test file", "made by a test") == {"ok": 1}
     assert [str(w.message) for w in seen] == ["something else worth seeing"]
+
+
+def test_the_checkpoint_module_names_an_exported_model_s_metadata_as_modelfile_does():
+    from walkaid.checkpoint import EXPORTED_META_NAME
+    from walkaid.modelfile import META_NAME
+
+    assert EXPORTED_META_NAME == META_NAME

@@ -33,6 +33,9 @@ from walkaid.nets import (
 )
 
 FORMAT = "walkaid-checkpoint/1"
+# The metadata entry of an exported model file (walkaid.modelfile.META_NAME, which reads those files; named here too so
+# that this module, which walkaid.modelfile uses, need not import it back).
+EXPORTED_META_NAME = "walkaid.json"
 GONET_T_NETS = frozenset({"gen", "invgen", "dis", "temporal"})  # what `walkaid export` takes: a run's gonet-t.ckpt holds them
 
 # kind -> (module class, settings dataclass)
@@ -82,11 +85,9 @@ def save_checkpoint(path: str | Path, *, stage: str, nets: dict[str, tuple[str, 
 
 def _is_exported_model(path: Path) -> bool:
     """A TorchScript file with walkaid's metadata (``walkaid export``), not a ``torch.save`` checkpoint."""
-    from walkaid.modelfile import META_NAME
-
     try:
         with zipfile.ZipFile(path) as archive:
-            return any(n.endswith(f"/extra/{META_NAME}") for n in archive.namelist())
+            return any(n.endswith(f"/extra/{EXPORTED_META_NAME}") for n in archive.namelist())
     except (OSError, zipfile.BadZipFile):
         return False
 
