@@ -310,3 +310,23 @@ def test_a_signal_while_the_process_ends_changes_neither_its_output_nor_its_exit
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert (result.returncode, result.stderr) == (3, "")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_shutdown_that_hangs_after_the_command_finished_stays_stoppable(signum):
+    """From a review: with both signals ignored once main returned, a shutdown hung joining a thread could only be
+    ended by SIGKILL. The signal now ends it at once, with the command's exit code."""
+    script = (f"import os, threading, time, walkaid.cli\n"
+              f"def main(argv=None):\n"
+              f"    def late():\n"
+              f"        time.sleep(1.0)\n"
+              f"        os.kill(os.getpid(), {int(signum)})  # while the interpreter waits for this thread\n"
+              f"        time.sleep(60)\n"
+              f"    threading.Thread(target=late).start()  # not a daemon: the shutdown joins it\n"
+              f"    return 3\n"
+              f"walkaid.cli.main = main\n"
+              f"walkaid.cli.entry()\n")
+    started = time.monotonic()
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert (result.returncode, result.stderr) == (3, "") and time.monotonic() - started < 30

@@ -114,13 +114,25 @@ def main(argv: list[str] | None = None) -> int:
 def entry() -> None:
     """The ``walkaid`` console script and ``python -m walkaid``: :func:`main`, then the exit. Once the
     command has finished, its outputs are written and its exit code decided, so a Ctrl-C or SIGTERM
-    while the interpreter shuts down (torch takes a moment) ends the process at once with that exit
-    code, rather than killing it by the signal or printing a KeyboardInterrupt traceback; a shutdown
-    that hangs stays stoppable. (Only here: ``oneshot`` runs :func:`main` for each of its steps, and
-    must stay interruptible between them.)"""
+    while the interpreter shuts down (torch takes a moment) must change neither: until the atexit
+    handlers have run it ends the process at once with that exit code (a shutdown that hangs there,
+    joining a thread, stays stoppable); after them, when Python resets its own handlers to the
+    default action (which would kill the process by the signal), it is ignored. (Only here:
+    ``oneshot`` runs :func:`main` for each of its steps, and must stay interruptible between them.)"""
+    import atexit
+
     from walkaid.runtime.signals import catch
 
+    done: list[int] = []
+
+    def ignore_from_now() -> None:  # registered first, so it runs last of the atexit handlers
+        if done and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                catch(sig, signal.SIG_IGN)
+
+    atexit.register(ignore_from_now)
     code = main()
+    done.append(code)
 
     def end_now(_signum, _frame) -> None:
         for stream in (sys.stdout, sys.stderr):
