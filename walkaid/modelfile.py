@@ -84,7 +84,10 @@ def _made_from(path: Path) -> str:
         payload = None
     if payload is None or GONET_T_NETS <= set(payload.get("nets", {})):
         return "(make one from it with `walkaid export`)"
-    run = next((str(p) for p in (path.parent, path.parent.parent) if (p / "run.json").is_file()), "RUN")
+    run = next((p for p in (path.parent, path.parent.parent) if (p / "run.json").is_file()), None)
+    if run is not None and (run / "gonet-t.ckpt").is_file():  # a finished run: export it
+        return f"(of the {payload.get('stage')} stage; the run is finished: `walkaid export {run}` exports its gonet-t.ckpt)"
+    run = run or "RUN"
     return (f"(of the {payload.get('stage')} stage; `walkaid export` takes the gonet-t.ckpt that `walkaid train all` writes "
             f"last: finish the run with `walkaid train all --resume {run}`, then `walkaid export {run}`)")
 

@@ -444,10 +444,16 @@ def test_a_train_split_without_both_hand_classes_is_warned_of_naming_what_train_
     assert len(warnings) == 1, caplog.text
     assert (f"{out}: the train split's hand labels hold {(hand == 1).sum()} traversable and 0 untraversable frames: "
             "`walkaid train all` will refuse this dataset (its classifier needs both classes)") in warnings[0].getMessage()
+    assert warnings[0].getMessage().endswith("more walks, or another --seed")
     caplog.clear()
     mixed = [write_walk(tmp_path / f"m{i}", _speeds(24, i), building="b0", truth=_truth(24, i), seed=i) for i in range(3)]
     assert main([*argv[:3], *map(str, mixed), "--out", str(tmp_path / "ds2"), *argv[8:]]) == 0
     assert "train split's hand labels" not in caplog.text
+    # with no labels sampled, the way out is to sample some, not another seed (found by a review)
+    none = [*argv[:3], *map(str, mixed), "--out", str(tmp_path / "ds3"), *argv[8:]]
+    none[none.index("--hand-per-class") + 1] = "0"
+    assert main(none) == 0
+    assert "--hand-per-class N samples them from the walks' truth.csv" in caplog.text
 
 
 def test_mixed_layouts_and_a_walk_listed_twice_are_refused_naming_the_walks(tmp_path, capsys):

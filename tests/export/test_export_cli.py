@@ -318,3 +318,7 @@ def test_a_run_stopped_before_gonet_t_and_its_stage_checkpoint_say_how_to_get_a_
     assert main(["model", "info", str(run_dir / "gonet-t.ckpt")]) == 2  # what export takes is still named so
     assert "a training checkpoint, not an exported model file (make one from it with `walkaid export`)" in capsys.readouterr().err
     assert not out.exists()
+    # once the run is finished, its stage checkpoints point at exporting it, not at resuming it (found by a review)
+    save_checkpoint(run / "gonet-t.ckpt", stage="gonet-t", nets={name: (name, tiny_nets[name]) for name in ("gen", "dis")})
+    assert main(["model", "info", str(gan)]) == 2
+    assert f"(of the gan stage; the run is finished: `walkaid export {run}` exports its gonet-t.ckpt)" in capsys.readouterr().err

@@ -372,6 +372,12 @@ def test_labelled_frames_without_p_are_left_out_of_every_row_alike_and_counted()
     text = console_summary({"metrics": metrics, "references": refs, "kind": "walk", "ticks": 24, "inference_hz": 3.0,
                             "input": "walk"}, "out")
     assert "hand labels not scored: none of the 20 labelled frames had a p" in text and "nan" not in text, text
+    from walkaid.replay.report import render_html
+
+    page = render_html({"metrics": metrics, "references": refs, "kind": "walk", "ticks": 24, "inference_hz": 3.0,
+                        "input": "walk", "hysteresis": dict(t_enter=0.45, t_exit=0.6, dwell_enter_s=0.6, dwell_exit_s=1.0),
+                        "sounds": {}}, [])
+    assert "Not scored: none of the 20 labelled frames had a p" in page and "one class only" not in page
 
 
 class _SeesFrames:

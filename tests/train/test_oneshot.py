@@ -36,7 +36,7 @@ def test_end_to_end_on_the_cpu(tmp_path, capsys):
         assert (out / name).is_file(), name
     back_names = [n.replace("/", "-") for n in summary["bring_back"]]
     back = sorted(p.name for p in (tmp_path / "OUT").iterdir())  # flat, few and small: what the device tool returns
-    assert back == sorted(n.replace("/", "-") for n in summary["bring_back"]) and len(back) <= 8
+    assert back == sorted(back_names) and len(back) <= 8
     assert all((tmp_path / "OUT" / n).stat().st_size < 16 * 2**20 for n in back)
     assert f"copied {', '.join(back_names)} into {tmp_path / 'OUT'}" in capsys.readouterr().out  # the names they have there
     assert main(argv) == 2  # never over an earlier run

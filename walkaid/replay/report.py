@@ -256,15 +256,19 @@ def render_html(summary: dict[str, Any], events: list[dict[str, Any]], files: tu
                 f"<td>{html.escape(value(m['per_frame']))}</td>" for _, m in columns) + "</tr>"
 
         score, what = _hand_label_score(metrics["per_frame"])
-        parts.append(f"<h2>Summary (hand labels, {metrics['per_frame']['frames']} labelled frames)</h2><p>Beside the model, "
-                     "on the same frames: the labels themselves and the two constant answers.</p><table>" + head + "".join([
-                         row(f"per-frame {what} (p ≥ 0.5)", lambda pf: _fmt(score(pf), 3)),
-                         row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
-                     ]) + "</table>")
-        if metrics.get("labelled_without_p"):
-            parts.append(f"<p>{html.escape(_without_p(metrics['labelled_without_p']))}.</p>")
-        if not np.isfinite(metrics["per_frame"]["balanced_accuracy"]):
-            parts.append(f"<p><b>Note:</b> {html.escape(ONE_CLASS_NOTE)}.</p>")
+        if not metrics["per_frame"]["frames"]:
+            parts.append(f"<h2>Summary (hand labels)</h2><p>Not scored: none of the {metrics.get('labelled_without_p', 0)} "
+                         "labelled frames had a p (a fault or a model error).</p>")
+        else:
+            parts.append(f"<h2>Summary (hand labels, {metrics['per_frame']['frames']} labelled frames)</h2><p>Beside the model, "
+                         "on the same frames: the labels themselves and the two constant answers.</p><table>" + head + "".join([
+                             row(f"per-frame {what} (p ≥ 0.5)", lambda pf: _fmt(score(pf), 3)),
+                             row("per-frame accuracy / precision", lambda pf: f"{_fmt(pf['accuracy'], 3)} / {_fmt(pf['precision'], 3)}"),
+                         ]) + "</table>")
+            if metrics.get("labelled_without_p"):
+                parts.append(f"<p>{html.escape(_without_p(metrics['labelled_without_p']))}.</p>")
+            if not np.isfinite(metrics["per_frame"]["balanced_accuracy"]):
+                parts.append(f"<p><b>Note:</b> {html.escape(ONE_CLASS_NOTE)}.</p>")
     else:
         parts.append("<p>No ground truth in this input: the timeline shows what the aid did, not whether it was right. "
                      "To score it, write down what was in the way in a hazards.csv beside the walk (README: \"Checking "

@@ -371,7 +371,7 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score, references: 
     # a setting whose false alarms could not be counted (its exit dwell outlasts every clear stretch) is not drawn at 0
     points = ax.scatter(fa, missed + jitter, c=np.nan_to_num(lead), cmap="viridis", s=18, alpha=0.8)
     fig.colorbar(points, ax=ax, label="median lead time (s)")
-    presets = [s for s in scores if s.candidate.preset]
+    presets = [s for s in scores if s.candidate.preset and math.isfinite(s.false_alarms_per_10min)]
     for k, s in enumerate(presets):  # labels stacked apart: two presets often share a point
         ax.annotate(s.candidate.preset, (np.nan_to_num(s.false_alarms_per_10min), s.missed), fontsize=8,
                     xytext=(6, 6 + 10 * k), textcoords="offset points", arrowprops={"arrowstyle": "-", "lw": 0.5})
