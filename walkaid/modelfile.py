@@ -45,7 +45,7 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
             names = [n for n in archive.namelist() if n.endswith(f"/extra/{META_NAME}")]
             if not names:
                 if any(n.endswith("/data.pkl") for n in archive.namelist()) and not any("/code/" in n for n in archive.namelist()):
-                    raise UserError(f"{path}: a training checkpoint, not an exported model file {_made_from(path)}")
+                    raise UserError(f"{path}: a training checkpoint, not an exported model file {how_to_export(path)}")
                 raise UserError(f"{path}: not a walkaid model (a TorchScript file without {META_NAME} metadata)")
             bad = archive.testzip()  # reads every member and checks its CRC: catches flipped bytes
             if bad is not None:
@@ -74,7 +74,7 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
     return meta
 
 
-def _made_from(path: Path) -> str:
+def how_to_export(path: Path) -> str:
     """How a model file is made from the training checkpoint ``path``, in brackets: `walkaid export` takes GONet+T's only."""
     from walkaid.checkpoint import GONET_T_NETS, load_checkpoint
 

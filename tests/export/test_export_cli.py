@@ -322,3 +322,5 @@ def test_a_run_stopped_before_gonet_t_and_its_stage_checkpoint_say_how_to_get_a_
     save_checkpoint(run / "gonet-t.ckpt", stage="gonet-t", nets={name: (name, tiny_nets[name]) for name in ("gen", "dis")})
     assert main(["model", "info", str(gan)]) == 2
     assert f"(of the gan stage; the run is finished: `walkaid export {run}` exports its gonet-t.ckpt)" in capsys.readouterr().err
+    assert main(["export", str(gan), "--fp32", "--out", str(out)]) == 2  # a stage checkpoint given to export says the same
+    assert f"it has dis, gen) (of the gan stage; the run is finished: `walkaid export {run}`" in capsys.readouterr().err

@@ -26,7 +26,7 @@ from walkaid.errors import UserError
 from walkaid.outdir import atomic_file, require_free_space
 from walkaid.export.frames import FrameSet, dataset_frames, generated_frames
 from walkaid.export.graph import StepModel, build_step_model
-from walkaid.modelfile import FORMAT, META_NAME, load_exported
+from walkaid.modelfile import FORMAT, META_NAME, how_to_export, load_exported
 from walkaid.export.quantize import DEFAULT_ENGINE, activation_bits, quantize_step_model, quiet_quantization_warnings
 from walkaid.export.verify import MAX_ABS_DP, MAX_FLIP_FRACTION, candidate_outputs, compare, reference_outputs, require
 
@@ -177,7 +177,8 @@ def load_gonet_t(source: str | Path) -> tuple[dict[str, Any], dict[str, nn.Modul
     nets = {name: net.eval() for name, net in load_nets(path).items()}
     missing = GONET_T_NETS - set(nets)
     if missing:
-        raise UserError(f"{path}: not a GONet+T checkpoint (no {', '.join(sorted(missing))}; it has {', '.join(sorted(nets))})")
+        raise UserError(f"{path}: not a GONet+T checkpoint (no {', '.join(sorted(missing))}; it has {', '.join(sorted(nets))}) "
+                        f"{how_to_export(path)}")
     return payload, nets
 
 
