@@ -313,6 +313,23 @@ def test_a_signal_while_the_process_ends_changes_neither_its_output_nor_its_exit
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_in_the_last_of_the_teardown_is_ignored_too(signum):
+    """From a review: after the atexit handlers Python resets its own signal handlers to the default action, so a
+    signal during module teardown (here from a __del__) killed the process by the signal."""
+    script = (f"import os, time, walkaid.cli\n"
+              f"class Late:\n"
+              f"    def __del__(self):  # module teardown: after the atexit handlers, and after Python reset its handlers\n"
+              f"        os.kill(os.getpid(), {int(signum)})\n"
+              f"        time.sleep(0.3)\n"
+              f"late = Late()\n"
+              f"walkaid.cli.main = lambda argv=None: 3\n"
+              f"walkaid.cli.entry()\n")
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert (result.returncode, result.stderr) == (3, "")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_shutdown_that_hangs_after_the_command_finished_stays_stoppable(signum):
     """From a review: with both signals ignored once main returned, a shutdown hung joining a thread could only be
     ended by SIGKILL. The signal now ends it at once, with the command's exit code."""

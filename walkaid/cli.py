@@ -114,10 +114,12 @@ def main(argv: list[str] | None = None) -> int:
 def entry() -> None:
     """The ``walkaid`` console script and ``python -m walkaid``: :func:`main`, then the exit. Once the
     command has finished, its outputs are written and its exit code decided, so a Ctrl-C or SIGTERM
-    while the interpreter shuts down (torch takes a moment) must change neither: until the atexit
-    handlers have run it ends the process at once with that exit code (a shutdown that hangs there,
+    while the interpreter shuts down (torch takes a moment) must change neither. Until the atexit
+    handlers have run, it ends the process at once with that exit code (a shutdown that hangs there,
     joining a thread, stays stoppable); after them, when Python resets its own handlers to the
-    default action (which would kill the process by the signal), it is ignored. (Only here:
+    default action (which would kill the process by the signal), it is ignored, so a teardown that
+    hangs after that takes SIGKILL. The handlers are in place before :func:`main` runs (each signal
+    raising as Python's own would, until main returns), so no moment is left between. (Only here:
     ``oneshot`` runs :func:`main` for each of its steps, and must stay interruptible between them.)"""
     import atexit
 
@@ -125,26 +127,31 @@ def entry() -> None:
 
     done: list[int] = []
 
-    def ignore_from_now() -> None:  # registered first, so it runs last of the atexit handlers
-        if done and threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                catch(sig, signal.SIG_IGN)
-
-    atexit.register(ignore_from_now)
-    code = main()
-    done.append(code)
-
-    def end_now(_signum, _frame) -> None:
+    def signalled(signum, _frame) -> None:
+        if not done:  # the command still runs: as Python's own handler (main's SIGTERM handling replaces this one)
+            raise KeyboardInterrupt if signum == signal.SIGINT else Interrupted(signum)
         for stream in (sys.stdout, sys.stderr):
             try:
                 stream.flush()
             except Exception:  # a closed pipe, or a write the signal cut: the outputs that matter are files
                 pass
-        os._exit(code)
+        os._exit(done[0])
+
+    def ignore_from_now() -> None:  # registered before main, so after the atexit handlers main's imports add (torch's)
+        if done and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                catch(sig, signal.SIG_IGN)
 
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
-            catch(sig, end_now)
+            catch(sig, signalled)
+    atexit.register(ignore_from_now)
+    try:
+        code = main()
+    except KeyboardInterrupt as exc:  # a signal in main's last moment, after its own handling
+        print(f"walkaid: {str(exc) or 'interrupted'}", file=sys.stderr)
+        code = getattr(exc, "exit_code", 130)
+    done.append(code)
     sys.exit(code)
 
 

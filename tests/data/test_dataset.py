@@ -444,7 +444,8 @@ def test_a_train_split_without_both_hand_classes_is_warned_of_naming_what_train_
     assert len(warnings) == 1, caplog.text
     assert (f"{out}: the train split's hand labels hold {(hand == 1).sum()} traversable and 0 untraversable frames: "
             "`walkaid train all` will refuse this dataset (its classifier needs both classes)") in warnings[0].getMessage()
-    assert warnings[0].getMessage().endswith("more walks, or another --seed")
+    assert warnings[0].getMessage().endswith("give the train split walks with frames of both (labels.csv source=hand, or a "
+                                             "truth.csv that holds both): more walks, or another --seed")
     caplog.clear()
     mixed = [write_walk(tmp_path / f"m{i}", _speeds(24, i), building="b0", truth=_truth(24, i), seed=i) for i in range(3)]
     assert main([*argv[:3], *map(str, mixed), "--out", str(tmp_path / "ds2"), *argv[8:]]) == 0

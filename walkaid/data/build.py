@@ -228,12 +228,13 @@ def build_dataset(walk_dirs: list[str | Path], out_dir: str | Path, options: Bui
     train_hand = np.concatenate([p.hand_label for p in parts["train"]])
     hand_positives, hand_negatives = int((train_hand == 1).sum()), int((train_hand == 0).sum())
     if not hand_positives or not hand_negatives:  # the GAN stages need none: built, but `train all` refuses it
+        both = "walks with frames of both (labels.csv source=hand, or a truth.csv that holds both)"
         if opt.hand_per_class == 0:
-            how = "--hand-per-class N samples them from the walks' truth.csv"
+            how = f"--hand-per-class N samples them from the walks' truth.csv, where they have {both}"
         elif opt.split_by == "time":
-            how = "walks with frames of both (labels.csv source=hand, or truth.csv)"
+            how = f"give it {both}"
         else:
-            how = "walks with frames of both (labels.csv source=hand, or truth.csv) in it: more walks, or another --seed"
+            how = f"give the train split {both}: more walks, or another --seed"
         log.warning("%s: the train split's hand labels hold %d traversable and %d untraversable frames: `walkaid train all` "
                     "will refuse this dataset (its classifier needs both classes); %s",
                     out_dir, hand_positives, hand_negatives, how)

@@ -373,21 +373,23 @@ def plot_tradeoff(path: Path, scores: Sequence[Score], best: Score, references: 
     fig.colorbar(points, ax=ax, label="median lead time (s)")
     presets = [s for s in scores if s.candidate.preset and math.isfinite(s.false_alarms_per_10min)]
     for k, s in enumerate(presets):  # labels stacked apart: two presets often share a point
-        ax.annotate(s.candidate.preset, (np.nan_to_num(s.false_alarms_per_10min), s.missed), fontsize=8,
+        ax.annotate(s.candidate.preset, (s.false_alarms_per_10min, s.missed), fontsize=8,
                     xytext=(6, 6 + 10 * k), textcoords="offset points", arrowprops={"arrowstyle": "-", "lw": 0.5})
-        ax.plot(np.nan_to_num(s.false_alarms_per_10min), s.missed, "s", mfc="none", mec="black", ms=8)
-    ax.plot(np.nan_to_num(best.false_alarms_per_10min), best.missed, "*", color="tab:red", ms=16, label="recommended")
+        ax.plot(s.false_alarms_per_10min, s.missed, "s", mfc="none", mec="black", ms=8)
+    if math.isfinite(best.false_alarms_per_10min):  # an uncounted rate is not drawn at 0 (few_clear_note says so)
+        ax.plot(best.false_alarms_per_10min, best.missed, "*", color="tab:red", ms=16, label="recommended")
     for (key, title), marker in zip(REFERENCES.items(), ("P", "X", "D")):
         m = (references or {}).get(key)
-        if m is not None:
-            ax.plot(m["false_alarms_per_10min"] or 0.0, m["hazards_missed"], marker, color="0.3", ms=9, mfc="none", label=title)
+        if m is not None and m["false_alarms_per_10min"] is not None:
+            ax.plot(m["false_alarms_per_10min"], m["hazards_missed"], marker, color="0.3", ms=9, mfc="none", label=title)
     uncounted = int(np.sum(~np.isfinite(fa)))
     ax.set_xlabel("false alarms per 10 min of clear walking"
                   + (f" ({uncounted} settings not drawn: their false alarms could not be counted)" if uncounted else ""))
     ax.set_ylabel(f"missed hazards (of {best.hazards})")
     ax.set_yticks(range(best.hazards + 1) if best.hazards <= 12 else ax.get_yticks())
     ax.set_ylim(-0.5, best.hazards + 0.5)
-    ax.legend(loc="upper right", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
