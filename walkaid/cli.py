@@ -147,12 +147,11 @@ def entry() -> None:
             catch(sig, signalled)
     atexit.register(ignore_from_now)
     try:
-        code = main()
+        done.append(main())
     except KeyboardInterrupt as exc:  # a signal in main's last moment, after its own handling
         print(f"walkaid: {str(exc) or 'interrupted'}", file=sys.stderr)
-        code = getattr(exc, "exit_code", 130)
-    done.append(code)
-    sys.exit(code)
+        done[:] = [getattr(exc, "exit_code", 130)]
+    sys.exit(done[0])
 
 
 def _sigterm_raises():
