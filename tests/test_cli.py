@@ -298,6 +298,13 @@ def test_a_signal_while_the_commands_load_is_one_line_and_its_exit_code(monkeypa
     assert signal.getsignal(signal.SIGTERM) is before  # main leaves the handler as it found it
 
 
+def _entry_in_a_process(script: str) -> subprocess.CompletedProcess:
+    """``script`` (which ends in walkaid.cli.entry()) in a Python of its own, with SIGINT not ignored, as in a
+    terminal, whatever the shell that started the suite did."""
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_while_the_process_ends_changes_neither_its_output_nor_its_exit_code(signum):
     """Found by the wearer walk-through: Ctrl-C or SIGTERM that landed after the command had finished (the
@@ -306,9 +313,7 @@ def test_a_signal_while_the_process_ends_changes_neither_its_output_nor_its_exit
               f"walkaid.cli.main = lambda argv=None: 3  # a command that finished with its exit code\n"
               f"atexit.register(lambda: os.kill(os.getpid(), {int(signum)}))  # runs as the interpreter shuts down\n"
               f"walkaid.cli.entry()\n")
-    # as in a terminal: SIGINT not ignored, whatever the shell that started the suite did
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    result = _entry_in_a_process(script)
     assert (result.returncode, result.stderr) == (3, "")
 
 
@@ -324,8 +329,7 @@ def test_a_signal_in_the_last_of_the_teardown_is_ignored_too(signum):
               f"late = Late()\n"
               f"walkaid.cli.main = lambda argv=None: 3\n"
               f"walkaid.cli.entry()\n")
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    result = _entry_in_a_process(script)
     assert (result.returncode, result.stderr) == (3, "")
 
 
@@ -344,6 +348,5 @@ def test_a_shutdown_that_hangs_after_the_command_finished_stays_stoppable(signum
               f"walkaid.cli.main = main\n"
               f"walkaid.cli.entry()\n")
     started = time.monotonic()
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    result = _entry_in_a_process(script)
     assert (result.returncode, result.stderr) == (3, "") and time.monotonic() - started < 30
